@@ -1,0 +1,128 @@
+"""Declaration of every hydraulic-plant parameter (Section 4 and Table 1 of the paper).
+
+Time-varying quantities are profiles ``offset + amplitude * sin(angular_frequency * t + phase)``
+with four parameters each (``<profile>.offset`` ...). Values are SI.
+"""
+from __future__ import annotations
+
+import math
+
+from .paramspec import ParamGroup, ParamSpec, less_than
+
+SAMPLE_TIME = ParamSpec(
+    "sample_time", 5e-4, "s", "Controller sample time; the plant holds u over one sample",
+    min=1e-5, max=1e-2, read_only=True)
+
+# Table 1 -----------------------------------------------------------------------------------
+PHYSICAL = (
+    ParamSpec("load_mass", 30.0, "kg", "Load mass m_l (Table 1)", min=0.0, min_exclusive=True,
+              max=1e5),
+    ParamSpec("piston_area", 904.778e-6, "m^2", "Effective piston area A (Table 1)", min=0.0,
+              min_exclusive=True, max=1.0),
+    ParamSpec("supply_pressure", 10e6, "Pa", "Supply pressure P_s (Table 1)", min=0.0,
+              min_exclusive=True, max=1e9),
+    ParamSpec("return_pressure", 0.1e6, "Pa", "Return pressure P_r (Table 1)", min=0.0, max=1e9),
+    ParamSpec("chamber1_volume", 3.98e-5, "m^3",
+              "Chamber 1 volume V_01 at y = 0 (Table 1); V_1 = V_01 + A y",
+              min=0.0, min_exclusive=True, max=1.0),
+    ParamSpec("chamber2_volume", 3.98e-5, "m^3",
+              "Chamber 2 volume V_02 at y = 0 (Table 1); V_2 = V_02 - A y",
+              min=0.0, min_exclusive=True, max=1.0),
+    ParamSpec("bulk_modulus", 700e6, "Pa", "Effective oil bulk modulus beta_e (Table 1)",
+              min=0.0, min_exclusive=True, max=1e11),
+    ParamSpec("flow_gain", 7.937e-8, "m^4/(s V sqrt(N))", "Valve flow gain k_q (Table 1)",
+              min=0.0, min_exclusive=True, max=1.0),
+    ParamSpec("friction_shape_c1", 1000.0, "s/m",
+              "Coulomb friction shape c_1 in tanh(c_1 v) (not given in the paper)",
+              min=0.0, max=1e7, note="gap in the paper; SEED-NOTES value"),
+    ParamSpec("friction_shape_c2", 1000.0, "s/m",
+              "Stribeck shape c_2 in tanh(c_2 v) - tanh(c_3 v) (not given in the paper)",
+              min=0.0, max=1e7, note="gap in the paper; SEED-NOTES value"),
+    ParamSpec("friction_shape_c3", 100.0, "s/m",
+              "Stribeck shape c_3 in tanh(c_2 v) - tanh(c_3 v) (not given in the paper)",
+              min=0.0, max=1e7, note="gap in the paper; SEED-NOTES value"),
+)
+
+# Section 4: time-varying parameters and disturbances ------------------------------------------
+#: name -> (symbol, unit, offset, amplitude, angular frequency [rad/s], description)
+PROFILES = {
+    "viscous_friction": ("a_1", "N s/m", 4000.0, 20.0, 1.0, "Viscous friction coefficient a_1(t)"),
+    "coulomb_friction": ("a_2", "N", 100.0, 5.0, 1.0,
+                         "Coulomb friction amplitude a_2(t) (the paper prints N s/m; it multiplies tanh, so N)"),
+    "stribeck_friction": ("a_3", "N", 100.0, 2.0, 1.0,
+                          "Stribeck friction amplitude a_3(t) (the paper prints N s/m; it multiplies tanh, so N)"),
+    "internal_leakage": ("C_t", "m^5/(N s)", 7e-12, 1e-13, 1.0, "Internal leakage coefficient C_t(t)"),
+    "load_force": ("f", "N", 300.0, 10.0, 0.5 * math.pi, "Mismatched load disturbance f(t) = d_1(t)"),
+    "flow_disturbance_1": ("Delta_1", "m^3/s", 0.0, -1e-7, math.pi, "Chamber 1 flow uncertainty Delta_1(t)"),
+    "flow_disturbance_2": ("Delta_2", "m^3/s", 0.0, 1e-7, math.pi, "Chamber 2 flow uncertainty Delta_2(t)"),
+}
+
+
+def _profile_specs(name: str, symbol: str, unit: str, offset: float, amplitude: float,
+                   omega: float, description: str) -> tuple[ParamSpec, ...]:
+    big = 1e12
+    return (
+        ParamSpec(f"{name}.offset", offset, unit, f"{description}: constant part", min=-big, max=big),
+        ParamSpec(f"{name}.amplitude", amplitude, unit, f"{description}: sine amplitude", min=-big, max=big),
+        ParamSpec(f"{name}.angular_frequency", omega, "rad/s", f"{description}: sine angular frequency",
+                  min=0.0, max=1e5),
+        ParamSpec(f"{name}.phase", 0.0, "rad", f"{description}: sine phase", min=-100.0, max=100.0),
+    )
+
+
+PROFILE_SPECS = tuple(s for n, p in PROFILES.items() for s in _profile_specs(n, *p))
+
+
+def equilibrium_pressures(load_force: float = 300.0, area: float = 904.778e-6,
+                          supply: float = 10e6, ret: float = 0.1e6) -> tuple[float, float]:
+    """Chamber pressures at rest at t = 0: A (P1 - P2) + f(0) = 0 and P1 + P2 = P_s + P_r."""
+    dp = -load_force / area
+    mid = 0.5 * (supply + ret)
+    return mid + 0.5 * dp, mid - 0.5 * dp
+
+
+_P1_0, _P2_0 = equilibrium_pressures()
+
+INITIAL = (
+    ParamSpec("initial_position", 0.0, "m", "Piston position y(0)", min=-1.0, max=1.0),
+    ParamSpec("initial_velocity", 0.0, "m/s", "Piston velocity y'(0)", min=-100.0, max=100.0),
+    ParamSpec("initial_pressure_1", round(_P1_0, 3), "Pa",
+              "Chamber 1 pressure P_1(0) (not given in the paper; default: force balance with f(0) at rest)",
+              min=0.0, max=1e9, note="gap in the paper; static equilibrium with f(0) = 300 N"),
+    ParamSpec("initial_pressure_2", round(_P2_0, 3), "Pa",
+              "Chamber 2 pressure P_2(0) (not given in the paper; default: force balance with f(0) at rest)",
+              min=0.0, max=1e9, note="gap in the paper; static equilibrium with f(0) = 300 N"),
+)
+
+INTEGRATOR = (
+    SAMPLE_TIME,
+    ParamSpec("integrator_substeps", 2, "1",
+              "RK4 substeps per sample (zero-order hold on u over the sample)", min=1, max=1000),
+    ParamSpec("minimum_chamber_volume", 1e-7, "m^3",
+              "End-stop: the plant faults when V_1 or V_2 falls to this volume or below",
+              min=0.0, min_exclusive=True, max=1.0),
+)
+
+
+def _volumes_positive(values) -> str | None:
+    area, y0 = values["piston_area"], values["initial_position"]
+    vmin = values["minimum_chamber_volume"]
+    if values["chamber1_volume"] + area * y0 <= vmin or values["chamber2_volume"] - area * y0 <= vmin:
+        return (f"inconsistent parameters: initial_position = {y0!r} m puts a chamber volume at or "
+                f"below minimum_chamber_volume")
+    return None
+
+
+def _pressures_ordered(values) -> str | None:
+    if not values["return_pressure"] < values["supply_pressure"]:
+        return "inconsistent parameters: 'return_pressure' must be smaller than 'supply_pressure'"
+    return None
+
+
+#: Every parameter of the plant core (the node adds its transport parameters on top).
+PLANT_CORE = ParamGroup(
+    "hydraulic_plant",
+    PHYSICAL + PROFILE_SPECS + INITIAL + INTEGRATOR,
+    rules=(_volumes_positive, _pressures_ordered),
+    title="Hydraulic plant (Eqs. 1-3, Section 4, Table 1)",
+)

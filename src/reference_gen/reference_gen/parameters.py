@@ -1,0 +1,54 @@
+"""Declaration of every reference-generator parameter.
+
+The paper calls its commands only "step-like" (Case 1) and "sine-like" (Case 2); the formulas
+here are this project's choice, documented in ``reference_gen.signals``.
+"""
+from __future__ import annotations
+
+from hydraulic_plant.paramspec import ParamGroup, ParamSpec
+from hydraulic_plant.parameters import SAMPLE_TIME
+
+STROKE = 0.04  # |r| must stay well inside V0/A = 44 mm
+
+REFERENCE_SPECS = (
+    SAMPLE_TIME,
+    ParamSpec("scenario", "step", "", "Reference command shape",
+              choices=("step", "sine", "constant", "multisine")),
+    # step-like (Case 1)
+    ParamSpec("step.low", 0.0, "m", "Step-like command: lower level", min=-STROKE, max=STROKE),
+    ParamSpec("step.high", 0.02, "m", "Step-like command: upper level", min=-STROKE, max=STROKE),
+    ParamSpec("step.period", 8.0, "s", "Step-like command: period of one low-high-low cycle",
+              min=0.0, min_exclusive=True, max=1e4),
+    ParamSpec("step.ramp_time", 1.0, "s",
+              "Step-like command: duration of each smooth (quintic, C2) transition",
+              min=0.0, min_exclusive=True, max=1e4),
+    # sine-like (Case 2)
+    ParamSpec("sine.amplitude", 0.01, "m", "Sine-like command: amplitude", min=0.0, max=STROKE),
+    ParamSpec("sine.frequency", 0.5, "Hz", "Sine-like command: frequency", min=0.0, max=100.0),
+    ParamSpec("sine.offset", 0.0, "m", "Sine-like command: centre position", min=-STROKE, max=STROKE),
+    ParamSpec("sine.start_time", 1.0, "s",
+              "Sine-like command: duration of the smooth (C2) amplitude fade-in from rest",
+              min=0.0, min_exclusive=True, max=1e4),
+    # constant
+    ParamSpec("constant.value", 0.0, "m", "Constant command", min=-STROKE, max=STROKE),
+    # multi-sine: sum of three sines, same fade-in as the sine-like command
+    ParamSpec("multisine.amplitude_1", 0.005, "m", "Multi-sine: amplitude of component 1", min=0.0, max=STROKE),
+    ParamSpec("multisine.frequency_1", 0.2, "Hz", "Multi-sine: frequency of component 1", min=0.0, max=100.0),
+    ParamSpec("multisine.amplitude_2", 0.003, "m", "Multi-sine: amplitude of component 2", min=0.0, max=STROKE),
+    ParamSpec("multisine.frequency_2", 0.7, "Hz", "Multi-sine: frequency of component 2", min=0.0, max=100.0),
+    ParamSpec("multisine.amplitude_3", 0.001, "m", "Multi-sine: amplitude of component 3", min=0.0, max=STROKE),
+    ParamSpec("multisine.frequency_3", 2.3, "Hz", "Multi-sine: frequency of component 3", min=0.0, max=100.0),
+)
+
+
+def _inside_stroke(values) -> str | None:
+    peak = values["multisine.amplitude_1"] + values["multisine.amplitude_2"] + values["multisine.amplitude_3"]
+    if peak > STROKE:
+        return f"inconsistent parameters: multi-sine amplitudes sum to {peak} m, beyond the {STROKE} m stroke"
+    if abs(values["sine.offset"]) + values["sine.amplitude"] > STROKE:
+        return "inconsistent parameters: |sine.offset| + sine.amplitude exceeds the stroke"
+    return None
+
+
+REFERENCE = ParamGroup("reference_gen", REFERENCE_SPECS, rules=(_inside_stroke,),
+                       title="Reference generator")
