@@ -126,3 +126,24 @@ PLANT_CORE = ParamGroup(
     rules=(_volumes_positive, _pressures_ordered),
     title="Hydraulic plant (Eqs. 1-3, Section 4, Table 1)",
 )
+
+# Node-only parameters (transport and run control; the core ignores them) -------------------
+NODE_SPECS = (
+    ParamSpec("run_mode", "lockstep", "",
+              "lockstep: integrate to k+1 only when command k has arrived (deterministic); "
+              "realtime: step on a 2 kHz wall-clock timer holding the latest command",
+              choices=("lockstep", "realtime"), read_only=True),
+    ParamSpec("duration", 40.0, "s", "Run length; the plant stops after round(duration / sample_time) "
+              "samples (0 = until stopped)", min=0.0, max=1e7, read_only=True),
+    ParamSpec("peer_timeout", 30.0, "s", "Startup: how long to wait for the controller and the "
+              "reference generator before giving up", min=0.0, min_exclusive=True, max=3600.0, read_only=True),
+    ParamSpec("command_timeout", 5.0, "s", "Lockstep: how long to wait for the command of a sample "
+              "before the run fails with an error", min=0.0, min_exclusive=True, max=3600.0),
+    ParamSpec("clock_divider", 10, "1", "Publish /clock every N samples (1 = every sample)",
+              min=1, max=100000, read_only=True),
+    ParamSpec("status_period", 1.0, "s", "Period of /axis/plant_status (sample time)",
+              min=0.0, min_exclusive=True, max=3600.0, read_only=True),
+)
+
+PLANT_NODE = ParamGroup("hydraulic_plant", PLANT_CORE.specs + NODE_SPECS, rules=PLANT_CORE.rules,
+                        title="Hydraulic plant node (Eqs. 1-3, Section 4, Table 1)")

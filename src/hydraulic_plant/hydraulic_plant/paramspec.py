@@ -115,9 +115,16 @@ class ParamSpec:
         kind = self.python_type
         if kind is float:
             if isinstance(value, bool) or not isinstance(value, (int, float)):
+                hint = ""
+                if isinstance(value, str):
+                    try:
+                        float(value)
+                        hint = " (YAML reads exponents without a '.' as text: write e.g. 7.0e-12)"
+                    except ValueError:
+                        pass
                 raise ParamError(
                     f"parameter '{self.name}' expects a double [{self.unit}], got "
-                    f"{type(value).__name__} {value!r}")
+                    f"{type(value).__name__} {value!r}{hint}")
             value = float(value)
             if not math.isfinite(value):
                 raise ParamError(f"parameter '{self.name}' must be finite, got {value!r}")
@@ -202,6 +209,10 @@ class ParamGroup:
 
     def names(self) -> list[str]:
         return [s.name for s in self.specs]
+
+    def select(self, values: Mapping[str, object]) -> dict[str, object]:
+        """The entries of ``values`` this group declares (a node's set -> its core's set)."""
+        return {name: values[name] for name in self.by_name if name in values}
 
     def preset(self, preset: str = "default") -> dict[str, object]:
         """All values of a preset (``default`` or ``paper``)."""

@@ -64,6 +64,15 @@ _STRUCTURE = (
               "Phi_i(t), i.e. on z_i (keeps the Lyapunov argument, see docs)",
               choices=("z", "chi"), read_only=True, paper="chi",
               note="the literal chi scaling gives a position gain k1 w1/Phi1 = 1e7 1/s (SEED-NOTES)"),
+    ParamSpec("filter_error_feedback", "off", "",
+              "Algebraic loop of Eqs. (19)/(23): previous_sample = use eps_i of sample k-1 in alpha_i; "
+              "off = drop the -eps_i term", choices=("previous_sample", "off"), read_only=True, paper="previous_sample",
+              note="previous_sample is marginally stable at filter_gain * sample_time = 1 (docs)"),
+    ParamSpec("aac_gamma_normalization", "final_bounds", "",
+              "AAC only: adaptation rates used by AAC. final_bounds = Gamma_jj / Phi_2inf^2 (j <= 4) and "
+              "Gamma_jj / Phi_3inf^2 (j = 5, 6), the rates AAPPC's law (33) has in steady state; "
+              "none = the printed Gamma unchanged (diverges in SI, see docs)",
+              choices=("final_bounds", "none"), read_only=True),
     ParamSpec("valve_command_limit", 10.0, "V", "Saturation |u| <= limit of the valve command",
               min=0.0, min_exclusive=True, max=1e3, note="not given in the paper; a +-10 V servo valve"),
 )
@@ -123,3 +132,15 @@ CONTROLLER_CORE = ParamGroup(
     rules=tuple(less_than(f"phi{i}_final", f"phi{i}_initial") for i in (1, 2, 3)),
     title="Controller (AAPPC Eqs. 12-33, AAC)",
 )
+
+NODE_SPECS = (
+    ParamSpec("diagnostics_batch", 10, "1",
+              "Samples per /axis/controller_diagnostics message (rows of the array)",
+              min=1, max=10000, read_only=True),
+    ParamSpec("input_timeout", 30.0, "s",
+              "How long the controller waits for a state or reference sample before reporting "
+              "a missing peer", min=0.0, min_exclusive=True, max=3600.0, read_only=True),
+)
+
+CONTROLLER_NODE = ParamGroup("ppc_controller", CONTROLLER_CORE.specs + NODE_SPECS,
+                             rules=CONTROLLER_CORE.rules, title=CONTROLLER_CORE.title)

@@ -5,6 +5,8 @@ here are this project's choice, documented in ``reference_gen.signals``.
 """
 from __future__ import annotations
 
+from typing import Mapping
+
 from hydraulic_plant.paramspec import ParamGroup, ParamSpec
 from hydraulic_plant.parameters import SAMPLE_TIME
 
@@ -50,5 +52,26 @@ def _inside_stroke(values) -> str | None:
     return None
 
 
-REFERENCE = ParamGroup("reference_gen", REFERENCE_SPECS, rules=(_inside_stroke,),
+def ramp_fits_period(values: Mapping[str, object]) -> str | None:
+    """Rule ``step.ramp_time <= step.period / 2`` in :class:`ParamGroup` rule form.
+
+    Returns an error message naming both parameters, or ``None``.
+    """
+    ramp, period = values["step.ramp_time"], values["step.period"]
+    if ramp > 0.5 * period:  # type: ignore[operator]
+        return (f"inconsistent parameters: 'step.ramp_time' = {ramp!r} s must be at most half of "
+                f"'step.period' = {period!r} s (one rise and one fall per period)")
+    return None
+
+
+REFERENCE = ParamGroup("reference_gen", REFERENCE_SPECS, rules=(_inside_stroke, ramp_fits_period),
                        title="Reference generator")
+
+NODE_SPECS = (
+    ParamSpec("lead_samples", 20, "1",
+              "Publish the reference this many samples ahead of the plant's latest state "
+              "(keeps the reference off the lockstep critical path)", min=1, max=100000, read_only=True),
+)
+
+REFERENCE_NODE = ParamGroup("reference_gen", REFERENCE.specs + NODE_SPECS, rules=REFERENCE.rules,
+                            title="Reference generator node")

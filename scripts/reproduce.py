@@ -1,0 +1,167 @@
+#!/usr/bin/env python3
+"""Regenerate the reproduction study: docs/REPRODUCTION.md and docs/figures/*.png.
+
+    scripts/reproduce.sh [--duration 40] [--jobs 2] [--out out/reproduce]
+
+Cases 1 (step-like) and 2 (sine-like) for AAPPC and AAC with the default preset; the paper
+preset as printed; and, for each parameter where the default preset departs from the printed
+value, the default preset with that one value put back (Case 1), to show why it departs.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from multiprocessing import Pool
+from pathlib import Path
+
+from ppc_controller.config import resolve
+from ppc_controller.figures import paper_figures
+from ppc_controller.parameters import CONTROLLER_CORE
+from ppc_controller.simulation import simulate, write_outputs
+
+ROOT = Path(__file__).resolve().parent.parent
+CASES = (("step", "Case 1 (step-like)", 3), ("sine", "Case 2 (sine-like)", 10))
+#: The paper's reported steady-state tracking error (Section 4), metres.
+PAPER_ERROR = {("step", "aappc"): 1e-6, ("step", "aac"): 2e-6, ("sine", "aappc"): 2e-6}
+TARGET = {"step": 2e-6, "sine": 3e-6}
+
+
+def _run(job):
+    key, preset, sets, scenario, controller, duration, out = job
+    result = simulate(resolve(preset, None, sets, scenario, controller), duration)
+    if out:
+        write_outputs(result, out)
+    return key, result
+
+
+def deviations() -> list[tuple[str, list[str]]]:
+    """Groups of controller parameters whose default differs from the printed value."""
+    groups: dict[str, list[str]] = {}
+    for spec in CONTROLLER_CORE.specs:
+        paper = spec.value_for("paper")
+        if paper != spec.default:
+            label = spec.name.rsplit("_", 1)[0] if spec.name.startswith("phi") else spec.name
+            groups.setdefault(label, []).append(f"ppc_controller/{spec.name}={paper!r}")
+    return list(groups.items())
+
+
+def um(x) -> str:
+    return "fault" if x is None else f"{x * 1e6:.3f}"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="reproduce.sh", description=__doc__.split("\n")[0])
+    ap.add_argument("--duration", type=float, default=40.0)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--out", default=str(ROOT / "out" / "reproduce"))
+    ap.add_argument("--docs", default=str(ROOT / "docs"))
+    args = ap.parse_args(argv)
+    out, docs = Path(args.out), Path(args.docs)
+    jobs = []
+    for scenario, _, _ in CASES:
+        for controller in ("aappc", "aac"):
+            jobs.append(((scenario, controller, "default"), "default", [], scenario, controller,
+                         args.duration, out / f"{scenario}_{controller}"))
+            jobs.append(((scenario, controller, "paper"), "paper", [], scenario, controller,
+                         args.duration, None))
+    for label, sets in deviations():
+        jobs.append(((label, "revert"), "default", sets, "step", "aappc", args.duration, None))
+    with Pool(args.jobs) as pool:
+        results = dict(pool.map(_run, jobs))
+
+    figures = []
+    for scenario, title, number in CASES:
+        runs = {c.upper(): results[(scenario, c, "default")].columns for c in ("aappc", "aac")}
+        figures += paper_figures(runs, docs / "figures", title, number, main="AAPPC")
+
+    lines = _report(results, figures, args, docs)
+    (docs / "REPRODUCTION.md").write_text("\n".join(lines) + "\n")
+    summary = {f"{k[0]}_{k[1]}": r.metrics for k, r in results.items() if len(k) == 3 and k[2] == "default"}
+    (docs / "reproduction_metrics.json").write_text(json.dumps(summary, indent=1) + "\n")
+    print(f"wrote {docs / 'REPRODUCTION.md'} and {len(figures)} figures in {docs / 'figures'}")
+    return 0
+
+
+def _report(results, figures, args, docs: Path) -> list[str]:
+    R = lambda s, c, p="default": results[(s, c, p)]  # noqa: E731
+    L = ["# Reproduction of Shi et al. (2025), Section 4", "",
+         "Regenerate everything on this page (tables, figures) with:", "",
+         "    scripts/reproduce.sh", "",
+         f"Set-up: the paper's plant (Table 1, Section 4 profiles), sample time 0.5 ms, RK4 plant "
+         f"with the default substeps, {args.duration:g} s per run, preset `default` "
+         "(config/default.yaml). Steady-state window: the last 10 s. M_e = max|z1|, mu = mean|z1|, "
+         "sigma = std of |z1|, RMS of z1, all in micrometres.", "",
+         "## Metrics (default preset)", "",
+         "| case | controller | M_e [um] | mu [um] | sigma [um] | RMS [um] | paper's error [um] | "
+         "max abs u [V] | max abs chi_1,2,3 | bounds held | z1 left +-Phi_1 |",
+         "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for scenario, title, _ in CASES:
+        for c in ("aappc", "aac"):
+            m = R(scenario, c).metrics
+            paper = PAPER_ERROR.get((scenario, c))
+            chi = ", ".join(f"{x:.3f}" for x in m["max_abs_chi"])
+            left = "yes, first at t = %.4f s" % m["first_phi1_exit_time"] if m["z1_left_phi1"] else "no"
+            L.append(f"| {title} | {c.upper()} | {um(m['max_abs_z1'])} | {um(m['mean_abs_z1'])} | "
+                     f"{um(m['std_abs_z1'])} | {um(m['rms_z1'])} | "
+                     f"{'about %.0f' % (paper * 1e6) if paper else 'not given (worse than AAPPC)'} | "
+                     f"{m['max_abs_u']:.4f} | {chi} | {m['bounds_held'] if c == 'aappc' else 'n/a (no PPF)'} | {left} |")
+    L += ["", "## Targets", "", "| target | measured | met |", "|---|---|---|"]
+    for scenario, title, _ in CASES:
+        a, b = R(scenario, "aappc").metrics, R(scenario, "aac").metrics
+        L.append(f"| {title}: AAPPC all abs chi_i < 1 for the whole run | max {max(a['max_abs_chi']):.3f} | "
+                 f"{a['bounds_held']} |")
+        L.append(f"| {title}: AAPPC steady-state max abs z1 <= {TARGET[scenario] * 1e6:.0f} um | "
+                 f"{um(a['max_abs_z1'])} um | {a['max_abs_z1'] is not None and a['max_abs_z1'] <= TARGET[scenario]} |")
+        if scenario == "step":
+            L.append(f"| {title}: AAPPC max abs u <= 0.25 V | {a['max_abs_u']:.4f} V | {a['max_abs_u'] <= 0.25} |")
+        ratio = a["max_abs_z1"] / b["max_abs_z1"] if a["max_abs_z1"] and b["max_abs_z1"] else None
+        L.append(f"| {title}: AAPPC max abs z1 <= 50 % of AAC's | "
+                 f"{'n/a' if ratio is None else '%.1f %%' % (100 * ratio)} | {ratio is not None and ratio <= 0.5} |")
+        du = a["du_to_range_steady"]
+        L.append(f"| {title}: AAPPC steady-state sample-to-sample abs du <= 1 % of u's range | "
+                 f"{'n/a' if du is None else '%.3f %% (%.2e V)' % (100 * du, a['max_abs_du_steady'])} | "
+                 f"{du is not None and du <= 0.01} |")
+    L += ["", "AAC's z1 and the +-Phi_1 bound: the paper reports that AAC's z1 leaves +-Phi_1 in the "
+          "initial transient. Measured with the default preset's Phi_1 (AAC has no PPF; its z1 is "
+          "compared with the same Phi_1(t)): " + "; ".join(
+              f"{title}: " + ("leaves it, first at t = %.4f s" % R(s, 'aac').metrics['first_phi1_exit_time']
+                              if R(s, "aac").metrics["z1_left_phi1"] else
+                              "stays inside (max abs chi_1 = %.3f)" % R(s, "aac").metrics["max_abs_chi"][0])
+              for s, title, _ in CASES) + ".", ""]
+    L += ["## The paper's printed parameters at 0.5 ms (preset `paper`)", "",
+          "| case | controller | status |", "|---|---|---|"]
+    for scenario, title, _ in CASES:
+        for c in ("aappc", "aac"):
+            r = R(scenario, c, "paper")
+            L.append(f"| {title} | {c.upper()} | {r.status if not r.ok else 'ok, M_e = %s um' % um(r.metrics['max_abs_z1'])} |")
+    L += ["", "## Each deviation from the printed parameters", "",
+          "Default preset (Case 1, AAPPC) with one group of values put back to the printed one:", "",
+          "| parameter(s) put back | values | result |", "|---|---|---|"]
+    for label, sets in deviations():
+        r = results[(label, "revert")]
+        shown = ", ".join(s.split("/", 1)[1] for s in sets)
+        outcome = (f"ok, M_e = {um(r.metrics['max_abs_z1'])} um, max abs u = {r.metrics['max_abs_u']:.3f} V"
+                   if r.ok else f"FAULT: {r.status}")
+        L.append(f"| {label} | `{shown}` | {outcome} |")
+    L += ["", "Why each departs (see also docs/CONTROLLER.md):", ""] + [
+        f"- `{s.name}`: {s.note}" for s in CONTROLLER_CORE.specs if s.note]
+    tuning = docs / "tuning_result.json"
+    L += ["", "## Tuning", ""]
+    if tuning.exists():
+        t = json.loads(tuning.read_text())
+        L += [f"The default preset's gains come from `{t['command']}` (seed {t['seed']}, "
+              f"{t['evaluated']} candidates, {t['wall_time_s']} s wall). Score = worst of "
+              "M_e(step)/2 um, M_e(sine)/3 um, 2 M_e(AAPPC)/M_e(AAC) per case (<= 1 meets every target); "
+              "infeasible = a bound violated, max abs u > 0.25 V in Case 1 or steady-state chatter > 1 %. "
+              "Id 0 is the starting point (SEED-NOTES working point). Top 12:", ""] + t["table"]
+        L += ["", "Winner (now `DEFAULT_TUNED` in src/ppc_controller/ppc_controller/parameters.py):", "",
+              "    " + json.dumps(t["winner"])]
+    else:
+        L.append("docs/tuning_result.json is missing: run scripts/tune.sh.")
+    L += ["", "## Figures", ""] + [f"![{p.stem}](figures/{p.name})" for p in figures]
+    return L
+
+
+if __name__ == "__main__":
+    sys.exit(main())

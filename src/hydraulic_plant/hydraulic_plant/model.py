@@ -1,0 +1,380 @@
+"""Valve-controlled hydraulic cylinder: Eqs. (1)-(4) of the paper, integrated with RK4.
+
+State ``x = (y, v, P1, P2)``: piston position [m], velocity [m/s], chamber pressures [Pa].
+
+* Load, Eq. (1)::
+
+      m v' = A (P1 - P2) - a1(t) v - a2(t) tanh(c1 v) - a3(t) [tanh(c2 v) - tanh(c3 v)] + f(t)
+
+* Chambers, Eq. (2), with ``V1 = V01 + A y`` and ``V2 = V02 - A y``::
+
+      V1 P1' / beta_e = -A v - Ct(t) (P1 - P2) + Delta1(t) + q1
+      V2 P2' / beta_e =  A v - Ct(t) (P2 - P1) + Delta2(t) - q2
+
+* Valve, Eqs. (3)-(4), ``sg(x) = 1 if x >= 0 else 0``::
+
+      q1 = kq u [sg(u) sqrt|Ps - P1| + sg(-u) sqrt|P1 - Pr|]
+      q2 = kq u [sg(u) sqrt|P2 - Pr| + sg(-u) sqrt|Ps - P2|]
+
+  At ``u = 0`` both ``sg`` are 1, but the factor ``u`` makes both flows 0, so the code takes the
+  ``u >= 0`` branch there.
+
+The plant integrates Eq. (2) directly, not Eq. (5)/(6): the printed Eq. (5)/(6) lose the minus sign
+of the Delta_2 term (``/work/shared/SEED-NOTES.md``). Every time-varying quantity is a
+:class:`Profile` ``offset + amplitude sin(angular_frequency t + phase)`` (Section 4).
+
+Sampling: ``u`` is held over one sample (zero-order hold), ``t_k = k * T`` and the RK4 substep
+instants are ``t_k + j * h`` (``h = T / integrator_substeps``) with midpoints ``t_k + (j + 0.5) * h``,
+always computed by these expressions so that runs are bit-identical.
+
+This module does not import rclpy or numpy (the step is plain-float arithmetic for speed).
+"""
+from __future__ import annotations
+
+import math
+from typing import Mapping
+
+from .parameters import PLANT_CORE, PROFILES
+from .paramspec import ParamError
+
+__all__ = ["Profile", "PlantFault", "HydraulicPlant", "PROFILE_ORDER"]
+
+#: Order of the profile values inside the plant: a1, a2, a3, f, Ct, Delta1, Delta2.
+PROFILE_ORDER = ("viscous_friction", "coulomb_friction", "stribeck_friction", "load_force",
+                 "internal_leakage", "flow_disturbance_1", "flow_disturbance_2")
+assert set(PROFILE_ORDER) == set(PROFILES)
+
+
+class Profile:
+    """Time profile ``offset + amplitude * sin(angular_frequency * t + phase)`` (Section 4).
+
+    Parameters
+    ----------
+    offset, amplitude : float
+        Constant part and sine amplitude, in the unit of the quantity.
+    angular_frequency : float
+        [rad/s].
+    phase : float
+        [rad].
+    """
+
+    __slots__ = ("offset", "amplitude", "angular_frequency", "phase")
+
+    def __init__(self, offset: float, amplitude: float, angular_frequency: float,
+                 phase: float = 0.0) -> None:
+        self.offset = float(offset)
+        self.amplitude = float(amplitude)
+        self.angular_frequency = float(angular_frequency)
+        self.phase = float(phase)
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, object], name: str) -> "Profile":
+        """Build profile ``name`` from ``<name>.offset/.amplitude/.angular_frequency/.phase``."""
+        return cls(params[f"{name}.offset"], params[f"{name}.amplitude"],  # type: ignore[arg-type]
+                   params[f"{name}.angular_frequency"], params[f"{name}.phase"])  # type: ignore[arg-type]
+
+    def __call__(self, t: float) -> float:
+        return self.offset + self.amplitude * math.sin(self.angular_frequency * t + self.phase)
+
+    def __repr__(self) -> str:
+        return (f"Profile({self.offset!r} + {self.amplitude!r} sin({self.angular_frequency!r} t"
+                f" + {self.phase!r}))")
+
+
+class PlantFault(Exception):
+    """The plant cannot continue: end-stop reached, non-finite state or non-finite input.
+
+    Attributes
+    ----------
+    time : float
+        Instant of the fault [s] (the RK4 substep end at which it was detected, or ``t_k`` for a
+        refused input).
+    cause : str
+        What happened, e.g. ``"end-stop: chamber 2 volume 9.8e-08 m^3 <= minimum_chamber_volume
+        1e-07 m^3"``.
+    """
+
+    def __init__(self, time: float, cause: str, position: float | None = None) -> None:
+        self.time = float(time)
+        self.cause = cause
+        self.position = position
+        where = f" at t={self.time:.9g} s"
+        if position is not None:
+            where += f", y={position:.9g} m"
+        super().__init__(cause + where)
+
+
+def _make_profile_function(profiles: tuple[Profile, ...]):
+    """Return ``values(t) -> (a1, a2, a3, f, Ct, Delta1, Delta2)`` with constants in closure."""
+    (o1, A1, w1, p1), (o2, A2, w2, p2), (o3, A3, w3, p3), (o4, A4, w4, p4), \
+        (o5, A5, w5, p5), (o6, A6, w6, p6), (o7, A7, w7, p7) = (
+            (p.offset, p.amplitude, p.angular_frequency, p.phase) for p in profiles)
+    sin = math.sin
+
+    def values(t: float) -> tuple[float, float, float, float, float, float, float]:
+        return (o1 + A1 * sin(w1 * t + p1), o2 + A2 * sin(w2 * t + p2),
+                o3 + A3 * sin(w3 * t + p3), o4 + A4 * sin(w4 * t + p4),
+                o5 + A5 * sin(w5 * t + p5), o6 + A6 * sin(w6 * t + p6),
+                o7 + A7 * sin(w7 * t + p7))
+
+    return values
+
+
+def _make_rhs(params: Mapping[str, object]):
+    """Return ``rhs(y, v, P1, P2, kq_u, u_nonneg, prof) -> (y', v', P1', P2')``.
+
+    ``kq_u = kq * u``; ``u_nonneg = u >= 0`` selects the valve branch of Eq. (3); ``prof`` is
+    the tuple of :func:`_make_profile_function`. All constants live in the closure.
+    """
+    inv_m = 1.0 / float(params["load_mass"])  # type: ignore[arg-type]
+    A = float(params["piston_area"])  # type: ignore[arg-type]
+    Ps = float(params["supply_pressure"])  # type: ignore[arg-type]
+    Pr = float(params["return_pressure"])  # type: ignore[arg-type]
+    V01 = float(params["chamber1_volume"])  # type: ignore[arg-type]
+    V02 = float(params["chamber2_volume"])  # type: ignore[arg-type]
+    beta = float(params["bulk_modulus"])  # type: ignore[arg-type]
+    c1 = float(params["friction_shape_c1"])  # type: ignore[arg-type]
+    c2 = float(params["friction_shape_c2"])  # type: ignore[arg-type]
+    c3 = float(params["friction_shape_c3"])  # type: ignore[arg-type]
+    tanh, sqrt = math.tanh, math.sqrt
+
+    def rhs(y, v, P1, P2, kq_u, u_nonneg, prof):
+        a1, a2, a3, f, Ct, D1, D2 = prof
+        dP = P1 - P2
+        # Eq. (1): load dynamics
+        dv = (A * dP - a1 * v - a2 * tanh(c1 * v) - a3 * (tanh(c2 * v) - tanh(c3 * v)) + f) * inv_m
+        # Eqs. (3)-(4): valve flows, branch fixed by sg(u) over the sample
+        if u_nonneg:
+            q1 = kq_u * sqrt(abs(Ps - P1))
+            q2 = kq_u * sqrt(abs(P2 - Pr))
+        else:
+            q1 = kq_u * sqrt(abs(P1 - Pr))
+            q2 = kq_u * sqrt(abs(Ps - P2))
+        # Eq. (2): chamber pressures; -Ct (P2 - P1) == +Ct (P1 - P2) exactly in IEEE arithmetic
+        Av = A * v
+        leak = Ct * dP
+        dP1 = beta * (-Av - leak + D1 + q1) / (V01 + A * y)
+        dP2 = beta * (Av + leak + D2 - q2) / (V02 - A * y)
+        return v, dv, dP1, dP2
+
+    return rhs
+
+
+class HydraulicPlant:
+    """Valve-controlled cylinder, Eqs. (1)-(4), RK4 with a zero-order hold on ``u``.
+
+    Parameters
+    ----------
+    params : Mapping
+        A complete set of :data:`hydraulic_plant.parameters.PLANT_CORE` values, typically
+        ``{**PLANT_CORE.preset('default'), **overrides}``; validated here.
+
+    Raises
+    ------
+    ParamError
+        If a value is missing, of the wrong type, out of range or inconsistent.
+
+    Notes
+    -----
+    After a :class:`PlantFault` the state stays at the last good sample and every further
+    :meth:`step` raises the same fault until :meth:`reset`.
+    """
+
+    def __init__(self, params: Mapping[str, object]) -> None:
+        self._configure(PLANT_CORE.validate(params))
+        self.reset()
+
+    # -- configuration ------------------------------------------------------------------------
+    def _configure(self, params: dict[str, object]) -> None:
+        self.params = params
+        self.profiles = tuple(Profile.from_params(params, n) for n in PROFILE_ORDER)
+        self._profile_values = _make_profile_function(self.profiles)
+        self._rhs = _make_rhs(params)
+        self._T = float(params["sample_time"])  # type: ignore[arg-type]
+        self._substeps = int(params["integrator_substeps"])  # type: ignore[arg-type]
+        self._h = self._T / self._substeps
+        self._kq = float(params["flow_gain"])  # type: ignore[arg-type]
+        self._A = float(params["piston_area"])  # type: ignore[arg-type]
+        self._V01 = float(params["chamber1_volume"])  # type: ignore[arg-type]
+        self._V02 = float(params["chamber2_volume"])  # type: ignore[arg-type]
+        self._vmin = float(params["minimum_chamber_volume"])  # type: ignore[arg-type]
+        self._mass = float(params["load_mass"])  # type: ignore[arg-type]
+        self._beta = float(params["bulk_modulus"])  # type: ignore[arg-type]
+        self._cache_t = math.nan  # profile values at the end of the last step (never == nan)
+        self._cache_p = self._profile_values(0.0)
+
+    def update_params(self, changes: Mapping[str, object]) -> dict[str, object]:
+        """Apply new parameter values between steps, all-or-nothing; keep state and ``k``.
+
+        Initial-state parameters take effect at the next :meth:`reset`. Read-only parameters
+        (``sample_time``) cannot change.
+
+        Returns
+        -------
+        dict
+            The new complete parameter set.
+
+        Raises
+        ------
+        ParamError
+            If a value is invalid or a read-only parameter would change.
+        """
+        new = PLANT_CORE.merged(self.params, changes)
+        for name, value in new.items():
+            if PLANT_CORE[name].read_only and value != self.params[name]:
+                raise ParamError(f"parameter '{name}' is read-only")
+        y = self._y
+        vmin = float(new["minimum_chamber_volume"])  # type: ignore[arg-type]
+        area = float(new["piston_area"])  # type: ignore[arg-type]
+        if (float(new["chamber1_volume"]) + area * y <= vmin  # type: ignore[arg-type]
+                or float(new["chamber2_volume"]) - area * y <= vmin):  # type: ignore[arg-type]
+            raise ParamError(f"inconsistent parameters: the current position y = {y!r} m would "
+                             "put a chamber volume at or below minimum_chamber_volume")
+        self._configure(new)
+        return new
+
+    def reset(self) -> None:
+        """Return to the initial state of the parameters, ``k = 0``, and clear any fault."""
+        p = self.params
+        self._y = float(p["initial_position"])  # type: ignore[arg-type]
+        self._v = float(p["initial_velocity"])  # type: ignore[arg-type]
+        self._P1 = float(p["initial_pressure_1"])  # type: ignore[arg-type]
+        self._P2 = float(p["initial_pressure_2"])  # type: ignore[arg-type]
+        self.k = 0
+        self.fault: PlantFault | None = None
+
+    # -- read access --------------------------------------------------------------------------
+    @property
+    def sample_time(self) -> float:
+        """``T`` [s]."""
+        return self._T
+
+    @property
+    def t(self) -> float:
+        """Current sample instant ``t_k = k * T`` [s]."""
+        return self.k * self._T
+
+    @property
+    def state(self) -> tuple[float, float, float, float]:
+        """``(y [m], v [m/s], P1 [Pa], P2 [Pa])`` at sample ``k``."""
+        return (self._y, self._v, self._P1, self._P2)
+
+    def chamber_volumes(self, y: float) -> tuple[float, float]:
+        """``(V1, V2) = (V01 + A y, V02 - A y)`` [m^3] (Eq. 2)."""
+        return self._V01 + self._A * y, self._V02 - self._A * y
+
+    def profile_values(self, t: float) -> dict[str, float]:
+        """Values of every time-varying quantity at ``t``, keyed by profile name."""
+        return dict(zip(PROFILE_ORDER, self._profile_values(t)))
+
+    def derivatives(self, t: float, y: float, v: float, P1: float, P2: float,
+                    u: float) -> tuple[float, float, float, float]:
+        """Right-hand side of Eqs. (1)-(3): ``(y', v', P1', P2')`` at time ``t`` and input ``u``.
+
+        The same function the integrator uses.
+        """
+        return self._rhs(y, v, P1, P2, self._kq * u, u >= 0.0, self._profile_values(t))
+
+    def true_theta(self, t: float, y: float) -> tuple[float, ...]:
+        """The true parameter vector of Eq. (10)/(11) at time ``t`` and position ``y``.
+
+        Returns ``(a1, a2, a3, -f/m, Ct, -D2)``, the values in the controller's convention,
+        with which the plant satisfies exactly (Eq. 10)::
+
+            zeta2' = zeta3 - theta^T H1,   zeta3' = G1 u - G2 - theta^T H2
+
+        with ``zeta3 = A (P1 - P2) / m`` and ``H1[3] = H2[5] = 1``. Two signs differ from the
+        printed Eq. (8)/(9):
+
+        * ``theta4 = -D1 = -f/m``: Eq. (8) has ``+D1`` but Eq. (10) ``-theta^T H1``.
+        * ``theta6 = -D2`` with ``D2 = (A beta_e / m) (Delta1/V1 - Delta2/V2)``, the disturbance
+          that Eq. (2) (what the plant simulates) actually produces in ``zeta3'``. The printed
+          Eq. (9) ``Delta1/V1 + Delta2/V2`` carries the Eq. (5) sign slip (SEED-NOTES); with the
+          paper's ``Delta2 = -Delta1`` it would be ~0 at ``y = 0`` instead of the true value.
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        y : float
+            Piston position [m] (sets ``V1``, ``V2``).
+        """
+        a1, a2, a3, f, Ct, D1, D2 = self._profile_values(t)
+        V1, V2 = self.chamber_volumes(y)
+        m = self._mass
+        d2 = self._A * self._beta / m * (D1 / V1 - D2 / V2)
+        return (a1, a2, a3, -f / m, Ct, -d2)
+
+    # -- integration --------------------------------------------------------------------------
+    def step(self, u: float) -> tuple[float, float, float, float]:
+        """Advance one sample ``k -> k + 1`` with ``u`` [V] held (ZOH); return the new state.
+
+        Classic RK4 with ``integrator_substeps`` substeps. After every substep the chamber
+        volumes and the finiteness of the state are checked.
+
+        Raises
+        ------
+        PlantFault
+            ``u`` not finite, a chamber volume at or below ``minimum_chamber_volume``
+            (end-stop), or a non-finite state. The state is left at sample ``k``.
+        """
+        if self.fault is not None:
+            raise self.fault
+        tk = self.k * self._T
+        u = float(u)
+        if not math.isfinite(u):
+            self._raise(PlantFault(tk, f"non-finite valve command u={u!r}"))
+        rhs, prof = self._rhs, self._profile_values
+        h = self._h
+        half, sixth = 0.5 * h, h / 6.0
+        kq_u, u_nonneg = self._kq * u, u >= 0.0
+        A, V01, V02, vmin = self._A, self._V01, self._V02, self._vmin
+        y, v, P1, P2 = self._y, self._v, self._P1, self._P2
+        p0 = self._cache_p if tk == self._cache_t else prof(tk)
+        j = 0
+        try:
+            for j in range(self._substeps):
+                pm = prof(tk + (j + 0.5) * h)
+                p1 = prof(tk + (j + 1) * h)
+                # classic RK4 stages at t, t + h/2, t + h/2, t + h
+                k1y, k1v, k1a, k1b = rhs(y, v, P1, P2, kq_u, u_nonneg, p0)
+                k2y, k2v, k2a, k2b = rhs(y + half * k1y, v + half * k1v, P1 + half * k1a,
+                                         P2 + half * k1b, kq_u, u_nonneg, pm)
+                k3y, k3v, k3a, k3b = rhs(y + half * k2y, v + half * k2v, P1 + half * k2a,
+                                         P2 + half * k2b, kq_u, u_nonneg, pm)
+                k4y, k4v, k4a, k4b = rhs(y + h * k3y, v + h * k3v, P1 + h * k3a,
+                                         P2 + h * k3b, kq_u, u_nonneg, p1)
+                y += sixth * (k1y + 2.0 * (k2y + k3y) + k4y)
+                v += sixth * (k1v + 2.0 * (k2v + k3v) + k4v)
+                P1 += sixth * (k1a + 2.0 * (k2a + k3a) + k4a)
+                P2 += sixth * (k1b + 2.0 * (k2b + k3b) + k4b)
+                # end-stop (Eq. 2 volumes) and finiteness; NaN compares false, hence "not >"
+                s = y + v + P1 + P2
+                if not (V01 + A * y > vmin and V02 - A * y > vmin and s - s == 0.0):
+                    self._raise(self._substep_fault(tk + (j + 1) * h, y, v, P1, P2))
+                p0 = p1
+        except (ZeroDivisionError, OverflowError, ValueError) as exc:
+            # a stage state hit V = 0 exactly or overflowed: report, never return garbage
+            self._raise(PlantFault(tk + (j + 1) * h, f"numerical failure in RK4 stage: {exc}"))
+        self._cache_t, self._cache_p = tk + self._substeps * h, p0
+        self._y, self._v, self._P1, self._P2 = y, v, P1, P2
+        self.k += 1
+        return (y, v, P1, P2)
+
+    def _substep_fault(self, t: float, y: float, v: float, P1: float, P2: float) -> PlantFault:
+        V1, V2 = self.chamber_volumes(y)
+        vmin = self._vmin
+        for name, value in (("y", y), ("v", v), ("P1", P1), ("P2", P2)):
+            if not math.isfinite(value):
+                return PlantFault(t, f"non-finite state {name}={value!r}")
+        if not V1 > vmin:
+            return PlantFault(t, f"end-stop: chamber 1 volume {V1:.6g} m^3 at or below "
+                                 f"minimum_chamber_volume {vmin:.6g} m^3", y)
+        if not V2 > vmin:
+            return PlantFault(t, f"end-stop: chamber 2 volume {V2:.6g} m^3 at or below "
+                                 f"minimum_chamber_volume {vmin:.6g} m^3", y)
+        return PlantFault(t, "non-finite state (sum overflow)", y)  # pragma: no cover
+
+    def _raise(self, fault: PlantFault) -> None:
+        self.fault = fault
+        raise fault

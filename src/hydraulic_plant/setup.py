@@ -1,0 +1,30 @@
+import os
+
+from setuptools import find_packages, setup
+
+package_name = 'hydraulic_plant'
+_HERE = os.path.dirname(os.path.abspath(__file__))
+
+data_files = [
+    ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+    ('share/' + package_name, ['package.xml']),
+]
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=data_files,
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='Project maintainers',
+    maintainer_email='maintainer@example.com',
+    description='Hydraulic servo axis plant model node; wire contract and parameter machinery.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'plant_node = hydraulic_plant.plant_node:main',
+        ],
+    },
+)

@@ -1,0 +1,165 @@
+"""Resolve a run configuration: preset, parameter file, ``--set`` overrides, shortcuts.
+
+Used by the in-process simulator, the tuning and reproduction scripts and the launch script,
+so that a run over ROS and a run in process see the same effective parameters. No rclpy.
+
+Order of precedence (later wins): preset ``default``/``paper`` -> ``--params FILE.yaml`` ->
+``--set NAME=VALUE`` -> ``--scenario``/``--controller``. A bare ``NAME`` applies to every node
+that declares it (the physical constants live in both the plant and the controller);
+``NODE/NAME`` targets one node (for example ``ppc_controller/load_mass=31`` to study a model
+mismatch). Values are converted with ``yaml.safe_load`` rules, as ``ros2 param set`` does.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Iterable, Mapping
+
+import yaml
+
+from hydraulic_plant.paramspec import ParamError, ParamGroup
+from hydraulic_plant.parameters import PLANT_CORE, PLANT_NODE
+from reference_gen.parameters import REFERENCE, REFERENCE_NODE
+from .parameters import CONTROLLER_CORE, CONTROLLER_NODE
+
+__all__ = ["CORE_GROUPS", "NODE_GROUPS", "RunConfig", "resolve", "load_params_file", "parse_set", "PRESETS"]
+
+PRESETS = ("default", "paper")
+
+#: node name -> parameter group of the core that node wraps
+CORE_GROUPS: dict[str, ParamGroup] = {
+    PLANT_CORE.node_name: PLANT_CORE,
+    CONTROLLER_CORE.node_name: CONTROLLER_CORE,
+    REFERENCE.node_name: REFERENCE,
+}
+
+#: node name -> every parameter of that node (core + transport); the config/ files hold these
+NODE_GROUPS: dict[str, ParamGroup] = {g.node_name: g for g in (PLANT_NODE, CONTROLLER_NODE, REFERENCE_NODE)}
+
+
+class RunConfig(dict):
+    """``{node_name: {param: value}}`` of validated values, plus the run's labels."""
+
+    @property
+    def plant(self) -> dict:
+        return self[PLANT_CORE.node_name]
+
+    @property
+    def controller(self) -> dict:
+        return self[CONTROLLER_CORE.node_name]
+
+    @property
+    def reference(self) -> dict:
+        return self[REFERENCE.node_name]
+
+    @property
+    def labels(self) -> dict[str, str]:
+        return {"scenario": self.reference["scenario"],
+                "controller": self.controller["controller_type"],
+                "preset": self.preset}
+
+    preset: str = "default"
+
+
+def load_params_file(path: str | Path) -> dict[str, dict[str, object]]:
+    """Read a ROS 2 parameter file: ``node: {ros__parameters: {...}}`` with nested keys.
+
+    Node keys may carry a leading ``/``; ``/**`` applies to every node. Nested mappings are
+    flattened with dots (``step: {period: 8.0}`` -> ``step.period``).
+    """
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ParamError(f"parameter file '{path}' does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ParamError(f"parameter file '{path}' cannot be read: {exc}") from None
+    except yaml.YAMLError as exc:
+        raise ParamError(f"parameter file '{path}' is not valid YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise ParamError(f"parameter file '{path}': expected 'node_name: {{ros__parameters: ...}}'")
+    out: dict[str, dict[str, object]] = {}
+    for node, section in data.items():
+        name = str(node).lstrip("/")
+        if not isinstance(section, dict) or "ros__parameters" not in section:
+            raise ParamError(f"parameter file '{path}': section '{node}' has no 'ros__parameters'")
+        params = section["ros__parameters"] or {}
+        if not isinstance(params, dict):
+            raise ParamError(f"parameter file '{path}': '{node}.ros__parameters' is not a mapping")
+        out.setdefault(name, {}).update(_flatten(params))
+    return out
+
+
+def _flatten(tree: Mapping, prefix: str = "") -> dict[str, object]:
+    flat: dict[str, object] = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            flat.update(_flatten(value, name + "."))
+        else:
+            flat[name] = value
+    return flat
+
+
+def parse_set(item: str) -> tuple[str | None, str, object]:
+    """``[NODE/]NAME=VALUE`` -> (node or None, name, value converted like ``ros2 param set``)."""
+    if "=" not in item:
+        raise ParamError(f"--set expects NAME=VALUE, got '{item}'")
+    key, text = item.split("=", 1)
+    key = key.strip()
+    node = None
+    if "/" in key:
+        node, key = key.split("/", 1)
+    if not key:
+        raise ParamError(f"--set expects NAME=VALUE, got '{item}'")
+    try:
+        value = yaml.safe_load(text) if text.strip() else ""
+    except yaml.YAMLError:
+        value = text
+    return node, key, value
+
+
+def resolve(preset: str = "default", params_file: str | Path | None = None,
+            sets: Iterable[str] = (), scenario: str | None = None,
+            controller: str | None = None,
+            groups: Mapping[str, ParamGroup] | None = None) -> RunConfig:
+    """Effective, validated parameters of every node. Raises :class:`ParamError`."""
+    groups = dict(groups or NODE_GROUPS)
+    if preset not in PRESETS:
+        raise ParamError(f"unknown preset '{preset}' (choose {' or '.join(PRESETS)})")
+    values = {node: group.preset(preset) for node, group in groups.items()}
+
+    def assign(node: str | None, name: str, value: object, origin: str) -> None:
+        targets = [node] if node else [n for n, g in groups.items() if name in g]
+        if node and node not in groups:
+            raise ParamError(f"{origin}: unknown node '{node}' (nodes: {', '.join(groups)})")
+        if not targets or (node and name not in groups[node]):
+            where = f"node '{node}'" if node else "any node"
+            raise ParamError(f"{origin}: unknown parameter '{name}' for {where}")
+        for target in targets:
+            values[target][name] = groups[target][name].validate(value)
+
+    if params_file is not None:
+        for node, params in load_params_file(params_file).items():
+            nodes = list(groups) if node == "**" else [node]
+            if node != "**" and node not in groups:
+                raise ParamError(f"parameter file '{params_file}': unknown node '{node}' "
+                                 f"(nodes: {', '.join(groups)})")
+            for name, value in params.items():
+                for target in nodes:
+                    if node == "**" and name not in groups[target]:
+                        continue
+                    assign(target, name, value, f"parameter file '{params_file}'")
+    for item in sets:
+        node, name, value = parse_set(item)
+        assign(node, name, value, f"--set {item}")
+    if scenario is not None:
+        assign(REFERENCE.node_name, "scenario", scenario, "--scenario")
+    if controller is not None:
+        assign(CONTROLLER_CORE.node_name, "controller_type", controller, "--controller")
+    config = RunConfig({node: groups[node].validate(v) for node, v in values.items()})
+    config.preset = preset
+    times = {node: v["sample_time"] for node, v in config.items() if "sample_time" in v}
+    if len(set(times.values())) > 1:
+        raise ParamError("inconsistent parameters: 'sample_time' differs between nodes: "
+                         + ", ".join(f"{n}={t}" for n, t in times.items()))
+    return config

@@ -1,0 +1,124 @@
+"""The paper's figures (Figs. 3-9 for Case 1, 10-16 for Case 2) from run tables.
+
+A *run* is a mapping of column name -> array with at least ``t, r, y, u, z1, z2, z3, Phi1,
+Phi2, Phi3, theta1..6`` (``true_theta1..6`` optional), as produced by the in-process simulator
+or decoded from a recording. Several runs overlay (for example AAPPC vs AAC). Axes are in SI
+or in mm / um where the paper's magnitudes need it; every axis names its unit.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Mapping
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+__all__ = ["paper_figures", "FIGURES"]
+
+Run = Mapping[str, np.ndarray]
+
+#: (suffix, caption) of the seven figures of one case, in the paper's order
+FIGURES = (
+    ("tracking", "Tracking performance (r and y)"),
+    ("z1", "Tracking errors z1 of the compared controllers with +-Phi_1"),
+    ("theta1-3", "Estimates theta_1..theta_3"),
+    ("theta4-6", "Estimates theta_4..theta_6"),
+    ("z2", "Control error z2 with +-Phi_2"),
+    ("z3", "Control error z3 with +-Phi_3"),
+    ("input", "Control input u"),
+)
+_THETA_LABELS = ("theta1 = a1 [N s/m]", "theta2 = a2 [N]", "theta3 = a3 [N]",
+                 "theta4 -> -f/m [m/s^2]", "theta5 = Ct [m^5/(N s)]", "theta6 -> -D2 [m/s^3]")
+_STYLES = ("-", "--", ":", "-.")
+
+
+def _bounds(ax, run: Run, name: str, scale: float) -> None:
+    ax.plot(run["t"], scale * run[name], "k--", lw=0.8, label=f"+-{name}")
+    ax.plot(run["t"], -scale * run[name], "k--", lw=0.8)
+
+
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def paper_figures(runs: Mapping[str, Run], out_dir: str | Path, case: str, first_number: int,
+                  main: str | None = None) -> list[Path]:
+    """Write the seven figures of one case; returns the PNG paths.
+
+    Parameters
+    ----------
+    runs : mapping label -> run
+        Every run is drawn in the z1 figure; the others show ``main`` (default: the first run).
+    case : str
+        Title prefix, for example ``"Case 1 (step-like)"``.
+    first_number : int
+        Figure number of the tracking figure (3 for Case 1, 10 for Case 2).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    labels = list(runs)
+    main = main or labels[0]
+    m = runs[main]
+    t = m["t"]
+    paths = []
+    slug = case.split("(")[0].strip().lower().replace(" ", "")
+
+    def new(i: int, rows: int = 1):
+        fig, axes = plt.subplots(rows, 1, figsize=(8, 3.2 * rows), sharex=True, squeeze=False)
+        fig.suptitle(f"Fig. {first_number + i}: {case}: {FIGURES[i][1]} ({main if i != 1 else 'all'})",
+                     fontsize=10)
+        return fig, axes[:, 0]
+
+    def name(i: int) -> Path:
+        return out / f"fig{first_number + i:02d}_{slug}_{FIGURES[i][0]}.png"
+
+    fig, (ax,) = new(0)
+    ax.plot(t, 1e3 * m["r"], "k-", lw=1.2, label="reference r")
+    ax.plot(t, 1e3 * m["y"], "r--", lw=1.0, label=f"output y ({main})")
+    ax.set_ylabel("position [mm]")
+    ax.set_xlabel("time [s]")
+    ax.legend(loc="upper right")
+    paths.append(_save(fig, name(0)))
+
+    fig, (ax,) = new(1)
+    for j, (label, run) in enumerate(runs.items()):
+        ax.plot(run["t"], 1e6 * run["z1"], _STYLES[j % 4], lw=0.9, label=f"z1 {label}")
+    _bounds(ax, m, "Phi1", 1e6)
+    ax.set_ylabel("z1 [um]")
+    ax.set_xlabel("time [s]")
+    ax.legend(loc="upper right")
+    paths.append(_save(fig, name(1)))
+
+    for i, idx in ((2, (1, 2, 3)), (3, (4, 5, 6))):
+        fig, axes = new(i, 3)
+        for ax, k in zip(axes, idx):
+            ax.plot(t, m[f"theta{k}"], "b-", lw=1.0, label="estimate")
+            if f"true_theta{k}" in m:
+                ax.plot(t, m[f"true_theta{k}"], "k:", lw=1.0, label="true value (Eq. 10/11 sign)")
+            ax.set_ylabel(_THETA_LABELS[k - 1], fontsize=8)
+            ax.legend(loc="upper right", fontsize=7)
+        axes[-1].set_xlabel("time [s]")
+        paths.append(_save(fig, name(i)))
+
+    for i, zi, phi, unit, scale in ((4, "z2", "Phi2", "z2 [mm/s]", 1e3), (5, "z3", "Phi3", "z3 [m/s^2]", 1.0)):
+        fig, (ax,) = new(i)
+        ax.plot(t, scale * m[zi], "b-", lw=0.9, label=zi)
+        _bounds(ax, m, phi, scale)
+        ax.set_ylabel(unit)
+        ax.set_xlabel("time [s]")
+        ax.legend(loc="upper right")
+        paths.append(_save(fig, name(i)))
+
+    fig, (ax,) = new(6)
+    ax.plot(t, m["u"], "b-", lw=0.9, label="u")
+    ax.set_ylabel("valve command u [V]")
+    ax.set_xlabel("time [s]")
+    ax.legend(loc="upper right")
+    paths.append(_save(fig, name(6)))
+    return paths

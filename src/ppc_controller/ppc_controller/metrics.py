@@ -1,0 +1,74 @@
+"""Run metrics shared by the in-process simulator and the recording report.
+
+The steady-state window is the last ``steady_window`` seconds of the run (10 s by default,
+[30 s, 40 s] for the paper's 40 s runs). Metrics of the literature, reported in metres here
+(the report shows micrometres): M_e = max|e|, mu = mean|e|, sigma = sqrt(mean((|e| - mu)^2)),
+RMS e.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["compute_metrics", "METRIC_KEYS"]
+
+METRIC_KEYS = ("status", "fault_time", "samples", "duration", "steady_state_window",
+               "max_abs_z1", "mean_abs_z1", "std_abs_z1", "rms_z1", "max_abs_u", "max_abs_u_steady",
+               "max_abs_chi", "bounds_held", "max_abs_du_steady", "u_range", "du_to_range_steady",
+               "z1_left_phi1", "first_phi1_exit_time")
+
+
+def _f(x) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def compute_metrics(t: np.ndarray, z1: np.ndarray, u: np.ndarray, chi: np.ndarray,
+                    duration: float, status: str = "ok", fault_time: float | None = None,
+                    steady_window: float = 10.0) -> dict:
+    """Metrics of one run.
+
+    Parameters
+    ----------
+    t, z1, u : arrays of shape (n,)
+        Sample times [s], tracking error [m], applied command [V].
+    chi : array of shape (n, 3)
+        z_i / Phi_i(t).
+    duration : float
+        Requested run length [s]; the steady window is ``[duration - steady_window, duration]``.
+    """
+    t = np.asarray(t, float)
+    z1 = np.asarray(z1, float)
+    u = np.asarray(u, float)
+    chi = np.asarray(chi, float).reshape(-1, 3)
+    t0 = max(0.0, duration - steady_window)
+    ss = t >= t0 - 1e-12
+    out: dict = {"status": status, "fault_time": fault_time, "samples": int(t.size),
+                 "duration": float(duration), "steady_state_window": [t0, float(duration)]}
+    if ss.any() and status == "ok":
+        e = np.abs(z1[ss])
+        mu = e.mean()
+        out.update(max_abs_z1=_f(e.max()), mean_abs_z1=_f(mu),
+                   std_abs_z1=_f(np.sqrt(np.mean((e - mu) ** 2))),
+                   rms_z1=_f(np.sqrt(np.mean(z1[ss] ** 2))),
+                   max_abs_u_steady=_f(np.abs(u[ss]).max()))
+        du = np.abs(np.diff(u[ss])) if ss.sum() > 1 else np.zeros(1)
+        out["max_abs_du_steady"] = _f(du.max())
+    else:  # a faulted or too short run has no steady state
+        out.update(max_abs_z1=None, mean_abs_z1=None, std_abs_z1=None, rms_z1=None,
+                   max_abs_u_steady=None, max_abs_du_steady=None)
+    if t.size:
+        out["max_abs_u"] = _f(np.abs(u).max())
+        out["u_range"] = _f(u.max() - u.min())
+        out["max_abs_chi"] = [_f(c) for c in np.abs(chi).max(axis=0)]
+        out["bounds_held"] = bool(status == "ok" and np.all(np.abs(chi) < 1.0))
+        outside = np.flatnonzero(np.abs(chi[:, 0]) >= 1.0)
+        out["z1_left_phi1"] = bool(outside.size)
+        out["first_phi1_exit_time"] = _f(t[outside[0]]) if outside.size else None
+    else:
+        out.update(max_abs_u=None, u_range=None, max_abs_chi=[None] * 3, bounds_held=False,
+                   z1_left_phi1=False, first_phi1_exit_time=None)
+    rng, du = out.get("u_range"), out.get("max_abs_du_steady")
+    out["du_to_range_steady"] = _f(du / rng) if (rng and du is not None) else None
+    return {k: out[k] for k in METRIC_KEYS}

@@ -1,0 +1,123 @@
+"""In-process closed loop: the same core objects the ROS nodes hold, in one Python loop.
+
+Sample ``k`` (``t_k = k T``): the reference core gives ``r, r', r''`` at ``t_k``; the control
+law maps the plant state of sample ``k`` and that reference to ``u_k``; the plant integrates
+from ``t_k`` to ``t_{k+1}`` holding ``u_k``. The lockstep node graph performs exactly these
+calls in this order, so both give the same numbers bit for bit.
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hydraulic_plant.model import HydraulicPlant, PlantFault
+from hydraulic_plant.parameters import PLANT_CORE
+from reference_gen.parameters import REFERENCE
+from reference_gen.signals import ReferenceGenerator
+from .parameters import CONTROLLER_CORE
+from .config import RunConfig
+from .law import DIAG_FIELDS, AdaptivePPC, ControllerFault
+from .metrics import compute_metrics
+
+__all__ = ["SimulationResult", "simulate", "CSV_COLUMNS", "write_outputs"]
+
+_STATE = ("y", "v", "P1", "P2")
+_REF = ("r", "r_dot", "r_ddot")
+#: Column order of the in-process result table and of ``timeseries.csv``.
+CSV_COLUMNS = (("t",) + _REF[:1] + _STATE + ("u", "z1", "z2", "z3", "Phi1", "Phi2", "Phi3",
+               "chi1", "chi2", "chi3") + tuple(f"theta{i}" for i in range(1, 7))
+               + ("r_dot", "r_ddot", "u_unsaturated", "alpha1", "alpha2", "alpha1f", "alpha2f",
+                  "eps1", "eps2") + tuple(f"true_theta{i}" for i in range(1, 7)))
+
+
+@dataclass
+class SimulationResult:
+    """Outcome of :func:`simulate`.
+
+    ``columns`` maps every name of :data:`CSV_COLUMNS` to an array of one value per sample
+    that was completed (a faulted run keeps what it had).
+    """
+
+    config: RunConfig
+    duration: float
+    columns: dict[str, np.ndarray]
+    status: str = "ok"
+    fault_time: float | None = None
+    wall_time: float = 0.0
+    metrics: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.columns[name]
+
+
+def run_loop(plant: HydraulicPlant, law: AdaptivePPC, reference: ReferenceGenerator,
+             samples: int, sample_time: float):
+    """The bare closed loop. Returns (rows, fault) with one tuple per completed sample."""
+    rows = []
+    append = rows.append
+    evaluate, compute, step = reference.evaluate, law.compute, plant.step
+    fault = None
+    try:
+        for k in range(samples):
+            t = k * sample_time
+            y, v, p1, p2 = plant.state
+            r, r_dot, r_ddot = evaluate(t)
+            compute(t, y, v, p1, p2, r, r_dot)
+            append((t, r, r_dot, r_ddot, y, v, p1, p2) + law.diagnostics)
+            step(law.diagnostics[0])
+    except (PlantFault, ControllerFault) as exc:
+        fault = exc
+    return rows, fault
+
+
+def simulate(config: RunConfig, duration: float) -> SimulationResult:
+    """Run the closed loop of ``config`` for ``duration`` seconds (``round(duration/T)`` samples)."""
+    sample_time = config.controller["sample_time"]
+    samples = int(round(duration / sample_time))
+    plant = HydraulicPlant(PLANT_CORE.select(config.plant))
+    law = AdaptivePPC(CONTROLLER_CORE.select(config.controller))
+    reference = ReferenceGenerator(REFERENCE.select(config.reference))
+    start = time.perf_counter()
+    rows, fault = run_loop(plant, law, reference, samples, sample_time)
+    wall = time.perf_counter() - start
+    names = ("t", "r", "r_dot", "r_ddot") + _STATE + DIAG_FIELDS
+    table = np.array(rows, dtype=float).reshape(-1, len(names))
+    cols = {name: table[:, i] for i, name in enumerate(names)}
+    truth = np.array([plant.true_theta(t, y) for t, y in zip(cols["t"], cols["y"])],
+                     dtype=float).reshape(-1, 6)
+    for i in range(6):
+        cols[f"true_theta{i + 1}"] = truth[:, i]
+    columns = {name: cols[name] for name in CSV_COLUMNS}
+    status = "ok" if fault is None else str(fault)
+    fault_time = None if fault is None else float(fault.time)
+    result = SimulationResult(config, duration, columns, status, fault_time, wall)
+    chi = np.column_stack([cols["chi1"], cols["chi2"], cols["chi3"]]) if len(rows) else np.zeros((0, 3))
+    result.metrics = compute_metrics(cols["t"], cols["z1"], cols["u"], chi, duration, status, fault_time)
+    return result
+
+
+def write_outputs(result: SimulationResult, out_dir: str | Path) -> Path:
+    """Write ``timeseries.csv``, ``params.yaml`` and ``metrics.json`` into ``out_dir``."""
+    import yaml
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    table = np.column_stack([result.columns[c] for c in CSV_COLUMNS]) if result.columns["t"].size \
+        else np.zeros((0, len(CSV_COLUMNS)))
+    np.savetxt(out / "timeseries.csv", table, delimiter=",", header=",".join(CSV_COLUMNS),
+               comments="", fmt="%.17g")
+    params = {node: {"ros__parameters": dict(values)} for node, values in result.config.items()}
+    (out / "params.yaml").write_text(
+        f"# effective parameters ({', '.join(f'{k}={v}' for k, v in result.config.labels.items())})\n"
+        + yaml.safe_dump(params, sort_keys=False))
+    metrics = dict(result.metrics, **result.config.labels, wall_time=result.wall_time)
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    return out

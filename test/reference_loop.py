@@ -1,0 +1,66 @@
+"""A straightforward closed loop built from the tests' independent implementations.
+
+Plant: ``test_plant_model.ref_rhs`` (numpy, Eqs. 1-3) with plain RK4; law:
+``test_control_law.Direct`` (numpy vector form of Eqs. 12-33); reference: the quintic blend
+written out here. None of it shares code with the product's cores. Used by
+``test_closed_loop.py`` and ``scripts/bench_sim.py`` ("same results as the straightforward
+implementation").
+"""
+import math
+
+import numpy as np
+
+from test_control_law import Direct
+from test_plant_model import ref_rhs
+
+
+def step_reference(t, low=0.0, high=0.02, period=8.0, ramp=1.0):
+    phase = t % period
+    rising = phase < period / 2
+    x = min(1.0, max(0.0, (phase if rising else phase - period / 2) / ramp))
+    s, ds = 10 * x**3 - 15 * x**4 + 6 * x**5, (30 * x**2 - 60 * x**3 + 30 * x**4) / ramp
+    if phase >= period / 2 + ramp or (rising and phase >= ramp):
+        ds = 0.0
+    if not rising:
+        s, ds = 1 - s, -ds
+    return low + (high - low) * s, (high - low) * ds
+
+
+def straightforward_run(plant_params, law_params, samples):
+    """Returns arrays (y, u) of ``samples`` samples."""
+    direct = Direct(law_params)
+    T = law_params["sample_time"]
+    sub = plant_params["integrator_substeps"]
+    h = T / sub
+    x = np.array([plant_params["initial_position"], plant_params["initial_velocity"],
+                  plant_params["initial_pressure_1"], plant_params["initial_pressure_2"]])
+    theta = np.array([law_params[f"theta_hat_initial_{i}"] for i in range(1, 7)])
+    a1f = a2f = None
+    eps = np.zeros(2)
+    lim = law_params["valve_command_limit"]
+    ys, us = [], []
+    for k in range(samples):
+        t = k * T
+        r, rd = step_reference(t)
+        if a1f is None:  # alpha_if(0) = alpha_i(0): evaluate once to get alpha_1, alpha_2
+            first = direct.evaluate(t, *x, r, rd, 0.0, 0.0, theta, eps)
+            a1f = first["alpha1"]
+            a2f = direct.evaluate(t, *x, r, rd, a1f, 0.0, theta, eps)["alpha2"]
+        d = direct.evaluate(t, *x, r, rd, a1f, a2f, theta, eps)
+        u = min(lim, max(-lim, d["u"]))
+        ys.append(x[0])
+        us.append(u)
+        theta = theta + T * d["theta_dot"]
+        a1f, a2f = a1f + T * d["da1f"], a2f + T * d["da2f"]
+        if law_params["filter_error_feedback"] == "previous_sample":
+            eps = np.array([d["e1"], d["e2"]])
+        for j in range(sub):
+            tj = t + j * h
+            k1 = ref_rhs(plant_params, tj, x, u)
+            k2 = ref_rhs(plant_params, tj + h / 2, x + h / 2 * k1, u)
+            k3 = ref_rhs(plant_params, tj + h / 2, x + h / 2 * k2, u)
+            k4 = ref_rhs(plant_params, tj + h, x + h * k3, u)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if not all(map(math.isfinite, x)):
+            break
+    return np.array(ys), np.array(us)

@@ -1,0 +1,125 @@
+"""Closed loop in process: agreement with the straightforward loop, and the targets on short runs."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from hydraulic_plant.parameters import PLANT_CORE
+from ppc_controller.config import resolve
+from ppc_controller.parameters import CONTROLLER_CORE
+from ppc_controller.simulation import CSV_COLUMNS, simulate, write_outputs
+from reference_loop import straightforward_run
+
+
+@pytest.mark.parametrize("controller", ["aappc", "aac"])
+def test_simulator_equals_straightforward_loop(controller):
+    config = resolve(controller=controller, scenario="step")
+    result = simulate(config, 1.5)
+    y, u = straightforward_run(PLANT_CORE.select(config.plant), CONTROLLER_CORE.select(config.controller), 3000)
+    assert result.ok and len(y) == 3000
+    # different operation order only: agreement to rounding, far below 1 nm / 1 uV
+    np.testing.assert_allclose(result["y"], y, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(result["u"], u, rtol=0, atol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def short_runs():
+    """12 s of Case 1: the first rise, hold, fall and the start of the next rise."""
+    return {c: simulate(resolve(controller=c, scenario="step"), 12.0) for c in ("aappc", "aac")}
+
+
+def test_aappc_keeps_every_bound_and_small_input(short_runs):
+    m = short_runs["aappc"].metrics
+    assert short_runs["aappc"].ok and m["bounds_held"]
+    assert max(m["max_abs_chi"]) < 1.0
+    assert m["max_abs_u"] <= 0.25
+
+
+def test_aappc_at_most_half_of_aac_after_the_transient(short_runs):
+    window = lambda r: np.abs(r["z1"][r["t"] >= 2.0]).max()  # noqa: E731
+    assert window(short_runs["aappc"]) <= 0.5 * window(short_runs["aac"])
+
+
+def test_input_has_no_chatter_in_steady_state(short_runs):
+    r = short_runs["aappc"]
+    u = r["u"][r["t"] >= 2.0]
+    assert np.abs(np.diff(u)).max() <= 0.01 * (r["u"].max() - r["u"].min())
+
+
+def test_faulted_run_keeps_what_it_has_and_says_why():
+    config = resolve(preset="paper")
+    result = simulate(config, 1.0)
+    assert not result.ok and "chi_" in result.status
+    assert result.fault_time is not None and result.fault_time < 1.0
+    assert 0 < len(result["t"]) < 2000
+    assert result.metrics["status"] == result.status and result.metrics["bounds_held"] is False
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "ppc_controller.simulate_cli", *args],
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_cli_writes_the_three_outputs(tmp_path):
+    proc = _cli("--scenario", "sine", "--controller", "aac", "--duration", "0.5", "--out", str(tmp_path),
+                "--set", "k1=600")
+    assert proc.returncode == 0, proc.stderr
+    header = (tmp_path / "timeseries.csv").read_text().splitlines()[0].split(",")
+    assert tuple(header) == CSV_COLUMNS
+    rows = np.loadtxt(tmp_path / "timeseries.csv", delimiter=",", skiprows=1)
+    assert rows.shape == (1000, len(CSV_COLUMNS))
+    assert rows[1, 0] == 0.0005
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    for key in ("status", "fault_time", "steady_state_window", "max_abs_z1", "mean_abs_z1", "std_abs_z1",
+                "rms_z1", "max_abs_u", "max_abs_chi", "bounds_held"):
+        assert key in metrics
+    assert metrics["status"] == "ok" and len(metrics["max_abs_chi"]) == 3
+    params = (tmp_path / "params.yaml").read_text()
+    assert "k1: 600.0" in params and "controller_type: aac" in params and "scenario: sine" in params
+    # the written params reproduce the run
+    again = resolve(params_file=tmp_path / "params.yaml")
+    assert again.controller["k1"] == 600.0 and again.reference["scenario"] == "sine"
+
+
+def test_cli_fault_exits_1_and_still_writes(tmp_path):
+    proc = _cli("--preset", "paper", "--duration", "1", "--out", str(tmp_path))
+    assert proc.returncode == 1
+    assert "FAULT" in proc.stderr and "chi_" in proc.stderr
+    assert json.loads((tmp_path / "metrics.json").read_text())["fault_time"] is not None
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--scenario", "ramp"], "ramp"),
+    (["--controller", "pid"], "pid"),
+    (["--preset", "fast"], "fast"),
+    (["--set", "no_such_gain=1"], "no_such_gain"),
+    (["--set", "k1=-5"], "k1"),
+    (["--set", "k1=fast"], "k1"),
+    (["--set", "integrator_substeps=2.5"], "integrator_substeps"),
+    (["--set", "phi2_final=0.9"], "phi2_final"),
+    (["--set", "scenario=ramp"], "scenario"),
+    (["--set", "k1"], "NAME=VALUE"),
+    (["--set", "nonode/k1=1"], "nonode"),
+    (["--duration", "-1"], "duration"),
+    (["--params", "/nonexistent.yaml"], "/nonexistent.yaml"),
+])
+def test_cli_bad_input_exits_2_naming_it(tmp_path, args, needle):
+    proc = _cli(*args, "--out", str(tmp_path / "o"))
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert needle in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_params_file_with_unknown_parameter_is_refused(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("ppc_controller:\n  ros__parameters:\n    k9: 1.0\n")
+    proc = _cli("--params", str(bad), "--out", str(tmp_path / "o"))
+    assert proc.returncode == 2 and "k9" in proc.stderr
+
+
+def test_written_outputs_of_a_result(tmp_path):
+    result = simulate(resolve(), 0.05)
+    write_outputs(result, tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["metrics.json", "params.yaml", "timeseries.csv"]
