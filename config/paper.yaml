@@ -144,3 +144,4 @@ reference_gen:
       amplitude_3: 0.001  # Multi-sine: amplitude of component 3 [m]
       frequency_3: 2.3  # Multi-sine: frequency of component 3 [Hz]
     lead_samples: 20  # Publish the reference this many samples ahead of the plant's latest state (keeps the reference off the lockstep critical path) [1], read-only
+    reference_batch: 10  # Samples (rows) per /axis/reference message [1], read-only

@@ -108,7 +108,7 @@ _ppc_env_setup_wheels() {  # no system ROS 2 Jazzy: ROS wheels in a python3.11 v
             printf 'wheels\n' >"$venv/.ppc-env-mode"
         fi
         rm -f -- "$venv/.ppc-env-stamp"
-        _ppc_env_log "installing pinned requirements into $venv (first run: about half a minute)"
+        _ppc_env_log "installing pinned requirements into $venv (about half a minute into a new venv)"
         _ppc_env_pip_install -r "$REPO_ROOT/requirements.txt" -c "$REPO_ROOT/requirements-lock.txt" \
             || return 1
         if ! "$venv/bin/python" -c 'import rclpy, std_msgs.msg, rosgraph_msgs.msg, rcl_interfaces.msg' \
@@ -203,8 +203,10 @@ _ppc_env_main() {
     syspy=""
     if [ "${ROS_DISTRO:-}" = "jazzy" ] && command -v python3 >/dev/null 2>&1 \
             && python3 -c 'import rclpy' >/dev/null 2>&1; then
-        syspy="$(command -v python3)"
-        syspy="$(python3 -c 'import sys; print(sys.executable)' 2>/dev/null || printf '%s' "$syspy")"
+        # The base interpreter: after a first `source`, python3 on PATH is .venv's own.
+        syspy="$(python3 -c 'import sys
+print(sys._base_executable if sys.prefix != sys.base_prefix else sys.executable)' 2>/dev/null)"
+        [ -n "$syspy" ] || syspy="$(command -v python3)"
     elif [ -n "${ROS_DISTRO:-}" ]; then
         _ppc_env_log "warning: ROS_DISTRO=$ROS_DISTRO is sourced but is not a usable Jazzy;" \
             "using the ROS 2 Jazzy wheels in .venv (a mixed environment may misbehave)"

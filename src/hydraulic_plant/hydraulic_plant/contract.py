@@ -93,8 +93,11 @@ DIAGNOSTICS = ArrayContract(
 PLANT_STATUS = ArrayContract(
     "/axis/plant_status",
     *_fields(*_KT, ("late_commands", "1"), ("missing_commands", "1"),
-             ("period_p50", "s"), ("period_p99", "s"), ("period_max", "s"), ("fault", "1")),
-    "Plant run statistics (realtime mode: commands late / missing, step-period jitter)",
+             ("period_p50", "s"), ("period_p99", "s"), ("period_max", "s"), ("fault", "1"),
+             ("finished", "1"), ("states_published", "1")),
+    "Plant run statistics (realtime mode: commands late / missing, step-period jitter); "
+    "fault = 1 plant fault (end-stop, non-finite), 2 missing peer or command timeout; "
+    "finished = 1 on the last message of a completed run",
 )
 
 ALL_ARRAYS = (STATE, REFERENCE, COMMAND, DIAGNOSTICS, PLANT_STATUS)

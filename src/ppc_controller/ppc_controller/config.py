@@ -7,7 +7,8 @@ Order of precedence (later wins): preset ``default``/``paper`` -> ``--params FIL
 ``--set NAME=VALUE`` -> ``--scenario``/``--controller``. A bare ``NAME`` applies to every node
 that declares it (the physical constants live in both the plant and the controller);
 ``NODE/NAME`` targets one node (for example ``ppc_controller/load_mass=31`` to study a model
-mismatch). Values are converted with ``yaml.safe_load`` rules, as ``ros2 param set`` does.
+mismatch). Values are converted with ``yaml.safe_load`` rules, as ``ros2 param set`` does,
+except that a number YAML 1.1 reads as text (``5e-05``) is taken as the number.
 """
 from __future__ import annotations
 
@@ -115,6 +116,11 @@ def parse_set(item: str) -> tuple[str | None, str, object]:
         value = yaml.safe_load(text) if text.strip() else ""
     except yaml.YAMLError:
         value = text
+    if isinstance(value, str):  # YAML 1.1 reads '5e-05' as text; a number is meant
+        try:
+            value = float(value) if value.strip().lower() not in ("nan", "inf", "-inf", "+inf") else value
+        except ValueError:
+            pass
     return node, key, value
 
 

@@ -71,6 +71,8 @@ NODE_SPECS = (
     ParamSpec("lead_samples", 20, "1",
               "Publish the reference this many samples ahead of the plant's latest state "
               "(keeps the reference off the lockstep critical path)", min=1, max=100000, read_only=True),
+    ParamSpec("reference_batch", 10, "1",
+              "Samples (rows) per /axis/reference message", min=1, max=10000, read_only=True),
 )
 
 REFERENCE_NODE = ParamGroup("reference_gen", REFERENCE.specs + NODE_SPECS, rules=REFERENCE.rules,

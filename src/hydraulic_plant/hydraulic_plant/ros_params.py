@@ -1,0 +1,346 @@
+"""ROS side of the parameter declarations: descriptors, checked start-up values, live updates.
+
+Everything here is derived from :mod:`hydraulic_plant.paramspec`; no rule is written twice.
+
+Declaration (:func:`declare_group`)
+    Every :class:`ParamSpec` becomes a ROS parameter with a ``ParameterDescriptor``: the
+    description with its unit (``spec.full_description()``), the static type, ``read_only``, a
+    ``FloatingPointRange``/``IntegerRange`` (``step = 0``) from the bounds and, for strings with
+    choices, ``additional_constraints = "one of: ..."``. Values from ``--ros-args --params-file``
+    or ``-p`` are validated with the same :meth:`ParamGroup.validate` as everything else before
+    anything is declared; an invalid one raises :class:`ParamError` naming the parameter (the
+    node's ``main`` exits with :data:`EXIT_BAD_PARAMETERS` = 2, see :func:`startup_error`).
+
+What rclpy 7.1.6 does, and what this module adds
+    * rclpy checks the range itself (``Node._apply_floating_point_range``): it orders
+      ``from_value``/``to_value`` with min/max, always accepts values within ``rel_tol = 1e-6``
+      of an end, skips the step test for ``step = 0.0``, and accepts ``1e30``, ``DBL_MAX`` and
+      ``inf`` bounds. One-sided bounds are therefore declared with ``+-DBL_MAX`` (``inf`` works in
+      rclpy but not every tool prints it). rclpy's ranges are inclusive; ``min_exclusive`` is
+      written into ``additional_constraints`` and enforced by :meth:`ParamSpec.validate`.
+    * A statically typed DOUBLE refuses an INTEGER (``Wrong parameter type, expected
+      'Type.DOUBLE' got 'Type.INTEGER'``), yet ``ros2 param set /node k1 500`` sends one (the CLI
+      value goes through ``yaml.safe_load``). ``dynamic_typing=True`` would avoid that but lets
+      rclpy overwrite the stored descriptor's type with whatever arrives (even when the value is
+      then refused) and allows undeclaring. Instead the parameters stay statically typed and one
+      ``add_pre_set_parameters_callback`` per node (Jazzy; it may rewrite the list) passes every
+      incoming value through :meth:`ParamSpec.validate`: a valid value is replaced by the coerced
+      one of the declared type (INTEGER 500 -> DOUBLE 500.0, stored as DOUBLE); an invalid one
+      (wrong type, out of range, non-finite, undeclare request) is replaced by a placeholder
+      carrying the current value and the reason, which rclpy's own checks let through and the
+      on-set callback refuses with exactly that reason (``parameter 'k1' = -5.0 is out of range:
+      must be > 0.0``). Read-only parameters are left to rclpy, whose reason is
+      ``Trying to set a read-only parameter: sample_time.``
+    * rclpy calls *all* pre-set callbacks and concatenates their lists, so a node must not add a
+      second pre-set callback of its own.
+    * The pre-set callback runs only for ``set_parameters*`` (service or local), never for
+      declarations; start-up values are checked by :func:`declare_group` instead.
+
+Live updates (:class:`LiveParameters`)
+    Validation in the on-set callback (all-or-nothing with :meth:`ParamGroup.merged`, so a rule
+    such as ``phi1_final < phi1_initial`` is checked against the other current values), commit in
+    the post-set callback (runs only when every on-set callback accepted): the new snapshot is
+    logged, ``revision`` is incremented and the snapshot is left pending; the control loop picks
+    it up between two samples with :meth:`LiveParameters.take_pending`, which calls
+    ``on_change(values, changed_names)``. The ``SetParameters`` service sets parameters one at a
+    time; to change two parameters that constrain each other use ``set_parameters_atomically``.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import weakref
+from typing import Callable, Iterable, Mapping
+
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.parameter import Parameter
+
+from .paramspec import ParamError, ParamGroup, ParamSpec
+
+__all__ = ["EXIT_BAD_PARAMETERS", "descriptor_for", "declare_group", "LiveParameters",
+           "unused_overrides", "startup_error", "ParamError"]
+
+#: Exit status of a node whose start-up parameters are invalid.
+EXIT_BAD_PARAMETERS = 2
+
+_DBL_MAX = sys.float_info.max
+_INT64_MIN, _INT64_MAX = -(2 ** 63), 2 ** 63 - 1
+_ROS_TYPE = {"double": Parameter.Type.DOUBLE, "integer": Parameter.Type.INTEGER,
+             "string": Parameter.Type.STRING, "bool": Parameter.Type.BOOL}
+
+
+# ----------------------------------------------------------------------------- descriptors
+def descriptor_for(spec: ParamSpec) -> ParameterDescriptor:
+    """The ``ParameterDescriptor`` of one declaration (description with unit, type, range)."""
+    descriptor = ParameterDescriptor(
+        name=spec.name, type=_ROS_TYPE[spec.type_name].value,
+        description=spec.full_description(), read_only=spec.read_only)
+    constraints = []
+    if spec.type_name in ("double", "integer") and (spec.min is not None or spec.max is not None):
+        if spec.type_name == "double":
+            lo = -_DBL_MAX if spec.min is None else float(spec.min)
+            hi = _DBL_MAX if spec.max is None else float(spec.max)
+            descriptor.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi,
+                                                                  step=0.0)]
+        else:
+            lo = _INT64_MIN if spec.min is None else max(_INT64_MIN, math.ceil(spec.min))
+            hi = _INT64_MAX if spec.max is None else min(_INT64_MAX, math.floor(spec.max))
+            descriptor.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=0)]
+        if spec.min_exclusive:
+            constraints.append(f"must be > {spec.min!r} (the lower end of the range is excluded)")
+    if spec.choices:
+        constraints.append("one of: " + ", ".join(spec.choices))
+    if spec.unit:
+        constraints.append(f"unit: {spec.unit}")
+    descriptor.additional_constraints = "; ".join(constraints)
+    return descriptor
+
+
+# ----------------------------------------------------------------------------- declaration
+def _ros_overrides(node) -> Mapping[str, Parameter]:
+    # rclpy 7.1.6 keeps --params-file / -p values here; there is no public accessor.
+    return getattr(node, "_parameter_overrides", {}) or {}
+
+
+def declare_group(node, group: ParamGroup, overrides: Mapping[str, object] | None = None
+                  ) -> dict[str, object]:
+    """Declare every parameter of ``group`` on ``node`` and return the validated values.
+
+    Value of each parameter, first found wins: a ROS override of the node (``--params-file``,
+    ``-p name:=value``), ``overrides[name]``, the spec default. All values are validated
+    (types coerced, ranges, rules) before any is declared.
+
+    Raises
+    ------
+    ParamError
+        An override is unknown to ``group`` (only for ``overrides``), has a wrong type, is out of
+        range, or the set violates a rule. The message names every offending parameter.
+    """
+    overrides = dict(overrides or {})
+    unknown = [n for n in overrides if n not in group]
+    if unknown:
+        raise ParamError(f"{group.node_name}: unknown parameter(s) {', '.join(unknown)}")
+    ros = _ros_overrides(node)
+    values: dict[str, object] = {}
+    errors: list[str] = []
+    for spec in group.specs:
+        if node.has_parameter(spec.name):  # declared by another group of this node
+            raw, origin = node.get_parameter(spec.name).value, "already declared"
+        elif spec.name in ros:
+            raw, origin = ros[spec.name].value, "parameter file / --ros-args"
+        elif spec.name in overrides:
+            raw, origin = overrides[spec.name], "overrides"
+        else:
+            raw, origin = spec.default, "default"
+        try:
+            values[spec.name] = spec.validate(raw)
+        except ParamError as exc:
+            errors.append(f"{exc} (from {origin})")
+    if errors:
+        raise ParamError(f"{node.get_name()}: invalid parameter value(s): " + "; ".join(errors))
+    try:
+        values = group.validate(values)
+    except ParamError as exc:
+        raise ParamError(f"{node.get_name()}: {exc}") from None
+    to_declare = [(spec.name, values[spec.name], descriptor_for(spec))
+                  for spec in group.specs if not node.has_parameter(spec.name)]
+    node.declare_parameters("", to_declare, ignore_override=True)
+    _Coercer.of(node).add(group)
+    return values
+
+
+def unused_overrides(node) -> list[str]:
+    """Names given in ``--params-file``/``-p`` for this node that it never declared (typos)."""
+    return sorted(n for n in _ros_overrides(node) if not node.has_parameter(n))
+
+
+def startup_error(exc: BaseException, node_name: str) -> int:
+    """Report an invalid start-up parameter on stderr and return :data:`EXIT_BAD_PARAMETERS`.
+
+    Usage in a node's ``main``::
+
+        try:
+            node = ControllerNode()
+        except ParamError as exc:
+            rclpy.try_shutdown()
+            return startup_error(exc, "ppc_controller")
+    """
+    print(f"[FATAL] [{node_name}]: {exc}", file=sys.stderr, flush=True)
+    return EXIT_BAD_PARAMETERS
+
+
+# ----------------------------------------------------------------------------- set callbacks
+class _Refused(Parameter):
+    """Placeholder for a refused value: the current value plus the reason for the on-set step."""
+
+    def __init__(self, name: str, type_: Parameter.Type, value: object, reason: str) -> None:
+        super().__init__(name, type_, value)
+        self.reason = reason
+
+
+def _first_refusal(parameters: Iterable[Parameter]) -> SetParametersResult | None:
+    for p in parameters:
+        if isinstance(p, _Refused):
+            return SetParametersResult(successful=False, reason=p.reason)
+    return None
+
+
+class _Coercer:
+    """The node's single pre-set callback (coercion) and the on-set refusal of placeholders."""
+
+    _by_node: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+    @classmethod
+    def of(cls, node) -> "_Coercer":
+        coercer = cls._by_node.get(node)
+        if coercer is None:
+            coercer = cls._by_node[node] = cls(node)
+        return coercer
+
+    def __init__(self, node) -> None:
+        self._node_ref = weakref.ref(node)
+        self.specs: dict[str, ParamSpec] = {}
+        node.add_pre_set_parameters_callback(self.pre_set)
+        node.add_on_set_parameters_callback(self.on_set)
+
+    def add(self, group: ParamGroup) -> None:
+        for spec in group.specs:
+            self.specs.setdefault(spec.name, spec)
+
+    def pre_set(self, parameters: list[Parameter]) -> list[Parameter]:
+        return [self._coerce(p) for p in parameters]
+
+    def _coerce(self, p: Parameter) -> Parameter:
+        spec = self.specs.get(p.name)
+        if spec is None or spec.read_only:
+            return p  # not ours, or rclpy's read-only refusal (it names the parameter)
+        if p.type_ == Parameter.Type.NOT_SET:
+            return self._refuse(p, spec, f"parameter '{p.name}' cannot be undeclared")
+        try:
+            value = spec.validate(p.value)
+        except ParamError as exc:
+            return self._refuse(p, spec, str(exc))
+        if type(value) is type(p.value):
+            return p
+        return Parameter(p.name, _ROS_TYPE[spec.type_name], value)
+
+    def _refuse(self, p: Parameter, spec: ParamSpec, reason: str) -> Parameter:
+        node = self._node_ref()
+        current = node.get_parameter(p.name).value if node is not None else spec.default
+        return _Refused(p.name, _ROS_TYPE[spec.type_name], current, reason)
+
+    @staticmethod
+    def on_set(parameters: list[Parameter]) -> SetParametersResult:
+        return _first_refusal(parameters) or SetParametersResult(successful=True)
+
+
+# ----------------------------------------------------------------------------- live snapshot
+class LiveParameters:
+    """The validated parameter snapshot of one group, updated between control steps.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+    group : ParamGroup
+    on_change : callable(values: dict, changed: frozenset[str]), optional
+        Called by :meth:`take_pending` (on the loop's thread, between two samples).
+    overrides : mapping, optional
+        Passed to :func:`declare_group` when the group is not declared yet.
+
+    Attributes
+    ----------
+    values : dict
+        Latest accepted snapshot (replaced, never mutated: a reference stays consistent).
+    revision : int
+        Number of accepted changes so far.
+    applied_revision : int
+        Revision of the snapshot last handed out by :meth:`take_pending` (0 = start-up values);
+        the one to stamp diagnostics with.
+    """
+
+    def __init__(self, node, group: ParamGroup,
+                 on_change: Callable[[dict, frozenset], None] | None = None,
+                 overrides: Mapping[str, object] | None = None) -> None:
+        self.node = node
+        self.group = group
+        self.on_change = on_change
+        declared = [n for n in group.names() if node.has_parameter(n)]
+        if not declared or overrides is not None:
+            self.values = declare_group(node, group, overrides)
+        elif len(declared) == len(group.names()):
+            self.values = group.validate({n: node.get_parameter(n).value for n in declared})
+            _Coercer.of(node).add(group)
+        else:
+            missing = sorted(set(group.names()) - set(declared))
+            raise ParamError(f"{group.node_name}: parameters partly declared, missing "
+                             f"{', '.join(missing)}")
+        self.revision = 0
+        self.applied_revision = 0
+        self._names = frozenset(group.names())
+        self._lock = threading.Lock()
+        self._pending: tuple[dict, frozenset, int] | None = None
+        node.add_on_set_parameters_callback(self._on_set)
+        node.add_post_set_parameters_callback(self._post_set)
+
+    def __getitem__(self, name: str) -> object:
+        return self.values[name]
+
+    def _changes(self, parameters: Iterable[Parameter]) -> dict[str, object]:
+        return {p.name: p.value for p in parameters if p.name in self._names}
+
+    def _on_set(self, parameters: list[Parameter]) -> SetParametersResult:
+        refusal = _first_refusal(parameters)
+        if refusal is not None:
+            return refusal
+        changes = self._changes(parameters)
+        if changes:
+            try:
+                self.group.merged(self.values, changes)
+            except ParamError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _post_set(self, parameters: list[Parameter]) -> None:
+        changes = self._changes(parameters)
+        if not changes:
+            return
+        old = self.values
+        new = self.group.merged(old, changes)  # validated by _on_set already
+        changed = frozenset(n for n in changes if new[n] != old[n])
+        if not changed:
+            return
+        logger = self.node.get_logger()
+        for name in sorted(changed):
+            unit = self.group[name].unit
+            unit = f" {unit}" if unit not in ("", "1") else ""
+            logger.info(f"parameter {name}: {old[name]!r} -> {new[name]!r}{unit}")
+        with self._lock:
+            self.values = new
+            self.revision += 1
+            if self._pending is not None:
+                changed = changed | self._pending[1]
+            self._pending = (new, changed, self.revision)
+
+    def has_pending(self) -> bool:
+        return self._pending is not None
+
+    def take_pending(self) -> tuple[dict, frozenset] | None:
+        """Hand the newest accepted snapshot to the loop (call between two samples).
+
+        Returns ``None`` if nothing changed since the last call, else ``(values, changed)``
+        after calling ``on_change(values, changed)``; ``changed`` accumulates every name changed
+        since the last call.
+        """
+        if self._pending is None:
+            return None
+        with self._lock:
+            pending, self._pending = self._pending, None
+        if pending is None:
+            return None
+        values, changed, revision = pending
+        self.applied_revision = revision
+        if self.on_change is not None:
+            self.on_change(values, changed)
+        return values, changed
