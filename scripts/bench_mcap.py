@@ -108,7 +108,8 @@ def unpaced(msgs, compression: str, samples: int, chunk_size: int, tmp: str) -> 
     per_chunk = n / max(1, info.chunks)
     payload = sum(len(msgs[tp][0]) for tp in topics)
     return dict(compression=compression, msgs=n, wall=wall, cpu=cpu, rate=n / wall,
-                us_per_msg=1e6 * cpu / n, chunk_ms=1e3 * statistics.median(flush_calls), close_ms=1e3 * close_s,
+                us_per_msg=1e6 * cpu / n, chunk_ms=1e3 * statistics.median(flush_calls),
+                close_ms=1e3 * close_s,
                 size=size, ratio=(n * 31 + samples * payload) / size, chunks=info.chunks,
                 msgs_per_chunk=per_chunk, window_s=per_chunk / (len(topics) * RATE),
                 read_s=read_s, read_rate=n / read_s)

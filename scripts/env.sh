@@ -204,8 +204,9 @@ _ppc_env_main() {
     if [ "${ROS_DISTRO:-}" = "jazzy" ] && command -v python3 >/dev/null 2>&1 \
             && python3 -c 'import rclpy' >/dev/null 2>&1; then
         # The base interpreter: after a first `source`, python3 on PATH is .venv's own.
-        syspy="$(python3 -c 'import sys
-print(sys._base_executable if sys.prefix != sys.base_prefix else sys.executable)' 2>/dev/null)"
+        syspy="$(python3 -c 'import os, sys
+print(os.path.realpath(sys._base_executable if sys.prefix != sys.base_prefix else sys.executable))' \
+            2>/dev/null)"
         [ -n "$syspy" ] || syspy="$(command -v python3)"
     elif [ -n "${ROS_DISTRO:-}" ]; then
         _ppc_env_log "warning: ROS_DISTRO=$ROS_DISTRO is sourced but is not a usable Jazzy;" \

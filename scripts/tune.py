@@ -6,7 +6,8 @@
 Each candidate is evaluated on the paper's set-up (40 s, 0.5 ms, default plant) for AAPPC and AAC
 on Case 1 (step) and Case 2 (sine) with the candidate's parameters (AAC uses the same ones).
 Constraints: AAPPC keeps every |chi_i| < 1, max|u| <= 0.25 V in Case 1, and the largest
-sample-to-sample change of u in steady state is at most 1 % of u's range. The score is the
+sample-to-sample change of u after the first second (steady state and every later transition)
+is at most 1 % of u's range. The gain ranges keep omega_i k_i T <= 1. The score is the
 worst of the target ratios (smaller is better, <= 1 meets every target):
 ``max|z1|_step / 2 um``, ``max|z1|_sine / 3 um``, ``2 max|z1|_AAPPC / max|z1|_AAC`` (each case).
 The result table and the winner go to ``--out``; ``ppc_controller/parameters.py``
@@ -30,7 +31,8 @@ from ppc_controller.simulation import simulate
 DURATION = 40.0
 #: searched parameter -> (low, high, log scale); the PPF finals follow their initials
 SPACE = {
-    "k1": (150.0, 3000.0, True), "k2": (100.0, 2000.0, True), "k3": (50.0, 1500.0, True),
+    # omega_i k_i T <= 1: faster discrete loops ring at the sample rate (alternating u)
+    "k1": (150.0, 1000.0, True), "k2": (100.0, 1000.0, True), "k3": (50.0, 500.0, True),
     "phi1_initial": (1e-4, 8e-4, True), "phi2_initial": (0.1, 0.8, True),
     "phi3_initial": (50.0, 400.0, True),
     "adaptation_rate_1": (4e6, 4e8, True), "adaptation_rate_2": (2e3, 2e5, True),
@@ -55,11 +57,15 @@ def evaluate(point: dict) -> dict:
     res = {}
     for scenario in ("step", "sine"):
         for controller in ("aappc", "aac"):
-            m = simulate(resolve("default", None, sets, scenario, controller), DURATION).metrics
+            run = simulate(resolve("default", None, sets, scenario, controller), DURATION)
+            m = dict(run.metrics)
+            after = run["t"] >= 1.0  # whole run after the first second, not only the steady window
+            du = np.abs(np.diff(run["u"][after])).max() if after.sum() > 1 else np.inf
+            m["du_to_range_after_1s"] = float(du / m["u_range"]) if m["u_range"] else np.inf
             res[f"{controller}_{scenario}"] = m
     a_step, a_sine = res["aappc_step"], res["aappc_sine"]
     feasible = (a_step["bounds_held"] and a_sine["bounds_held"] and a_step["max_abs_u"] <= 0.25
-                and all((res[k]["du_to_range_steady"] or 1.0) <= 0.01 for k in ("aappc_step", "aappc_sine")))
+                and all(res[k]["du_to_range_after_1s"] <= 0.01 for k in ("aappc_step", "aappc_sine")))
     score = math.inf
     if a_step["status"] == "ok" and a_sine["status"] == "ok":
         ratios = [a_step["max_abs_z1"] / 2e-6, a_sine["max_abs_z1"] / 3e-6]

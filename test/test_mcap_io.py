@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 from pathlib import Path
 
@@ -29,7 +30,8 @@ from mcap.reader import make_reader  # noqa: E402
 from mcap.records import Schema  # noqa: E402
 from mcap_ros2.decoder import DecoderFactory  # noqa: E402
 from mcap_ros2.reader import read_ros2_messages  # noqa: E402
-from rcl_interfaces.msg import Log, Parameter, ParameterEvent, ParameterType, ParameterValue  # noqa: E402,E501
+from rcl_interfaces.msg import (  # noqa: E402
+    Log, Parameter, ParameterEvent, ParameterType, ParameterValue)
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension  # noqa: E402
 
@@ -110,7 +112,6 @@ def child_env():
 
 
 def share_msg(type_name):
-    pkg, _, name = type_name.split("/")
     return mcap_io._find_definition_file(type_name, ".msg").read_text()
 
 
@@ -178,7 +179,8 @@ def assert_param_event(got, want):
     assert list(got.new_parameters) == []
     assert [p.name for p in got.changed_parameters] == ["k1", "gains"]
     assert got.changed_parameters[0].value.type == ParameterType.PARAMETER_DOUBLE
-    assert got.changed_parameters[0].value.double_value == want.changed_parameters[0].value.double_value
+    assert (got.changed_parameters[0].value.double_value
+            == want.changed_parameters[0].value.double_value)
     assert list(got.changed_parameters[1].value.double_array_value) == \
         list(want.changed_parameters[1].value.double_array_value)
     assert got.deleted_parameters[0].value.string_value == "x"
@@ -422,6 +424,35 @@ def test_labels_changing_within_a_topic_is_an_error(tmp_path):
         mcap_io.read_arrays(p)
 
 
+def test_layout_variants(tmp_path):
+    """Non-contract layouts: data_offset / wider stride, one dimension, none, bad stride."""
+    p = tmp_path / "var.mcap"
+    m_off = f64ma(("k", "t"), [[1, 2], [3, 4]], data_offset=1, pad=(99,))
+    m_stride = Float64MultiArray()
+    m_stride.layout.dim = [MultiArrayDimension(label="samples", size=2, stride=6),
+                           MultiArrayDimension(label="a,b", size=2, stride=3)]
+    m_stride.data = [1.0, 2.0, -1.0, 3.0, 4.0]
+    m_1d = Float64MultiArray()
+    m_1d.layout.dim = [MultiArrayDimension(label="x,y,z", size=3, stride=3)]
+    m_1d.data = [7.0, 8.0, 9.0]
+    m_0d = Float64MultiArray(data=[5.0, 6.0])
+    m_bad = Float64MultiArray()
+    m_bad.layout.dim = [MultiArrayDimension(label="samples", size=2, stride=4),
+                        MultiArrayDimension(label="a,b", size=2, stride=1)]
+    m_bad.data = [1.0, 2.0, 3.0, 4.0]
+    with mcap_io.RunWriter(p) as w:
+        for i, m in enumerate((m_off, m_stride, m_1d, m_0d, m_bad)):
+            w.add_topic(f"/m{i}", mcap_io.FLOAT64_MULTIARRAY)
+            w.write(f"/m{i}", serialize_message(m), 10 + i)
+    got = mcap_io.read_arrays(p, ["/m0", "/m1", "/m2", "/m3"])
+    assert got["/m0"].fields == ("k", "t") and got["/m0"].data.tolist() == [[1, 2], [3, 4]]
+    assert got["/m1"].data.tolist() == [[1, 2], [3, 4]]
+    assert got["/m2"].fields == ("x", "y", "z") and got["/m2"].data.tolist() == [[7, 8, 9]]
+    assert got["/m3"].fields == ("data0", "data1") and got["/m3"].data.tolist() == [[5, 6]]
+    with pytest.raises(RecordingError, match="stride 1 < width 2"):
+        mcap_io.read_arrays(p, ["/m4"])
+
+
 # ------------------------------------------------------------------------------------------
 # writer behaviour
 # ------------------------------------------------------------------------------------------
@@ -582,6 +613,9 @@ def start_child(tmp_path, mode):
     proc = subprocess.Popen([sys.executable, str(script), mode, str(path)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=child_env())
+    watchdog = threading.Timer(120, proc.kill)  # a stalled child cannot hang the test run
+    watchdog.daemon = True
+    watchdog.start()
     assert proc.stdout.readline().strip() == "READY", proc.stderr.read()
     return proc, path
 
@@ -711,11 +745,13 @@ def test_cut_files_read_every_complete_chunk(small_file, tmp_path):
         prev = len(rows)
         seen_partial |= 0 < len(rows) < 500
     assert seen_partial
-    for cut_bytes in (1, 5, 8):  # inside the closing magic / footer: all data still there
+    for cut_bytes in (1, 5, 8, 20):  # in the closing magic / footer: all data still there
         cut = tmp_path / f"tail_{cut_bytes}.mcap"
         cut.write_bytes(data[:-cut_bytes])
         arr = mcap_io.read_arrays(cut)
         assert arr.truncated and arr["/a"].data.shape == (500, 2)
+        assert mcap_io.topic_counts(cut) == mcap_io.topic_counts(small_file) == {"/a": 500}
+        assert mcap_io.read_metadata(cut) == {"run": {"x": "1"}}
 
 
 def test_corrupt_chunk_is_reported(small_file, tmp_path):

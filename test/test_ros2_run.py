@@ -110,7 +110,7 @@ def test_colcon_identifies_ament_python_packages():
         assert Path(path).resolve() == (REPO_ROOT / "src" / pkg).resolve()
 
 
-STARTUP_S = 5.0
+STARTUP_S = 3.0
 STOP_TIMEOUT_S = 15.0
 
 

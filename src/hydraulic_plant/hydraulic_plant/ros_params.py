@@ -31,8 +31,14 @@ What rclpy 7.1.6 does, and what this module adds
       on-set callback refuses with exactly that reason (``parameter 'k1' = -5.0 is out of range:
       must be > 0.0``). Read-only parameters are left to rclpy, whose reason is
       ``Trying to set a read-only parameter: sample_time.``
+    * A name the node does not declare gets ``parameter 'k_1' is not declared by /node; did you
+      mean 'k1'?`` (rclpy's own reason lists no name: ``Invalid access to undeclared
+      parameter(s): []``).
     * rclpy calls *all* pre-set callbacks and concatenates their lists, so a node must not add a
       second pre-set callback of its own.
+    * ``ros2 param set`` parses its value with ``yaml.safe_load`` (YAML 1.1): ``5e-4`` is a
+      *string* there (a float needs a dot: ``5.0e-4``), while rcl's parameter-file parser reads
+      ``5e-4`` as a double. A numeric string for a double is still refused, with a hint.
     * The pre-set callback runs only for ``set_parameters*`` (service or local), never for
       declarations; start-up values are checked by :func:`declare_group` instead.
 
@@ -47,6 +53,7 @@ Live updates (:class:`LiveParameters`)
 """
 from __future__ import annotations
 
+import difflib
 import math
 import sys
 import threading
@@ -92,8 +99,6 @@ def descriptor_for(spec: ParamSpec) -> ParameterDescriptor:
             constraints.append(f"must be > {spec.min!r} (the lower end of the range is excluded)")
     if spec.choices:
         constraints.append("one of: " + ", ".join(spec.choices))
-    if spec.unit:
-        constraints.append(f"unit: {spec.unit}")
     descriptor.additional_constraints = "; ".join(constraints)
     return descriptor
 
@@ -139,11 +144,13 @@ def declare_group(node, group: ParamGroup, overrides: Mapping[str, object] | Non
         except ParamError as exc:
             errors.append(f"{exc} (from {origin})")
     if errors:
-        raise ParamError(f"{node.get_name()}: invalid parameter value(s): " + "; ".join(errors))
+        raise ParamError(f"invalid parameter value(s) for {node.get_fully_qualified_name()}: "
+                         + "; ".join(errors))
     try:
         values = group.validate(values)
     except ParamError as exc:
-        raise ParamError(f"{node.get_name()}: {exc}") from None
+        raise ParamError(f"invalid parameters for {node.get_fully_qualified_name()}: {exc}"
+                         ) from None
     to_declare = [(spec.name, values[spec.name], descriptor_for(spec))
                   for spec in group.specs if not node.has_parameter(spec.name)]
     node.declare_parameters("", to_declare, ignore_override=True)
@@ -187,6 +194,25 @@ def _first_refusal(parameters: Iterable[Parameter]) -> SetParametersResult | Non
     return None
 
 
+def _yaml_hint(spec: ParamSpec, value: object) -> str:
+    """``ros2 param set`` reads ``5e-4`` with YAML 1.1 rules, i.e. as a string: say so."""
+    if spec.type_name != "double" or not isinstance(value, str):
+        return ""
+    try:
+        number = float(value)
+    except ValueError:
+        return ""
+    if not math.isfinite(number):
+        return ""
+    mantissa, _, exponent = value.strip().lower().partition("e")
+    if "." not in mantissa and exponent:
+        suggestion = f"{mantissa}.0e{exponent}"
+    else:
+        suggestion = repr(number)
+    return (f" (the command line reads '{value}' as a string under YAML 1.1 rules; "
+            f"write {suggestion})")
+
+
 class _Coercer:
     """The node's single pre-set callback (coercion) and the on-set refusal of placeholders."""
 
@@ -214,17 +240,35 @@ class _Coercer:
 
     def _coerce(self, p: Parameter) -> Parameter:
         spec = self.specs.get(p.name)
-        if spec is None or spec.read_only:
-            return p  # not ours, or rclpy's read-only refusal (it names the parameter)
+        if spec is None:
+            return self._unknown(p)
+        if spec.read_only:
+            return p  # rclpy's read-only refusal names the parameter
         if p.type_ == Parameter.Type.NOT_SET:
             return self._refuse(p, spec, f"parameter '{p.name}' cannot be undeclared")
         try:
             value = spec.validate(p.value)
         except ParamError as exc:
-            return self._refuse(p, spec, str(exc))
+            return self._refuse(p, spec, str(exc) + _yaml_hint(spec, p.value))
         if type(value) is type(p.value):
             return p
         return Parameter(p.name, _ROS_TYPE[spec.type_name], value)
+
+    def _unknown(self, p: Parameter) -> Parameter:
+        # rclpy 7.1.6 would answer "Invalid access to undeclared parameter(s): []" (it exhausts
+        # a generator before listing the names). Refuse with the name and a suggestion instead.
+        node = self._node_ref()
+        if node is None or node.has_parameter(p.name) or \
+                getattr(node, "_allow_undeclared_parameters", False):
+            return p
+        carrier = next((s for s in self.specs.values() if not s.read_only), None)
+        if carrier is None:
+            return p
+        close = difflib.get_close_matches(p.name, self.specs, n=1)
+        hint = f"; did you mean '{close[0]}'?" if close else ""
+        return self._refuse(Parameter(carrier.name), carrier,
+                            f"parameter '{p.name}' is not declared by "
+                            f"{node.get_fully_qualified_name()}{hint}")
 
     def _refuse(self, p: Parameter, spec: ParamSpec, reason: str) -> Parameter:
         node = self._node_ref()

@@ -33,7 +33,7 @@ import zlib
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator, Mapping, NamedTuple, Optional, Union
+from typing import Any, Callable, Iterable, Mapping, NamedTuple, Optional, Union
 
 import numpy as np
 from mcap.data_stream import ReadDataStream
@@ -138,8 +138,9 @@ def _share_prefixes() -> list[Path]:
     for mod in ("std_msgs", "builtin_interfaces", "rclpy"):
         m = sys.modules.get(mod)
         f = getattr(m, "__file__", None) if m else None
-        if f:  # <prefix>/lib/pythonX.Y/site-packages/<mod>/__init__.py
-            out.append(Path(f).resolve().parents[4])
+        parents = Path(f).resolve().parents if f else ()
+        if len(parents) > 4:  # <prefix>/lib/pythonX.Y/site-packages/<mod>/__init__.py
+            out.append(parents[4])
     out.append(Path("/opt/ros") / os.environ.get("ROS_DISTRO", "jazzy"))
     seen: set[Path] = set()
     uniq = []
@@ -360,14 +361,20 @@ class RunWriter:
     ``max_chunk_age`` s of wall time (default 0.25 s; checked on each write, so a topic that
     goes silent leaves its last chunk open until the next write or close). The file object is
     unbuffered (:class:`_FileSink`): every finished chunk is handed to the kernel at once, so a
-    SIGKILL loses at most the open chunk. With the graph's stream at 2 kHz (state 100 B,
-    reference 92 B, valve command 76 B, diagnostics 412 B, /clock 12 B CDR per sample, i.e.
-    5 messages + ~155 B of MCAP record overhead per sample, ~1.7 MB/s) a 256 KiB chunk holds
-    ~750 messages = 0.15 s of data, so the at-risk window is ~0.15 s (measured by
-    scripts/bench_mcap.py: 0.153 s at 2 kHz; bounded by 0.25 s at lower data rates).
+    SIGKILL loses at most the open chunk. With the graph's stream at 2 kHz (CDR per sample:
+    state 116 B, reference 108 B, valve command 84 B, diagnostics 452 B, /clock 12 B, i.e.
+    5 messages, 772 B + 5 x 31 B of MCAP record overhead = 927 B/sample = 1.85 MB/s) a
+    256 KiB chunk holds 1408 messages = 0.141 s of data. At-risk window measured by
+    scripts/bench_mcap.py --paced (real-time 2 kHz): chunks written every 0.141 s on
+    average, longest gap 0.15-0.21 s (pacing jitter of the shared machine); at lower data
+    rates the age limit bounds it at ~0.25 s.
 
-    Compression: ``"lz4"`` (default), ``"zstd"`` or ``"none"``; per-message cost is dominated
-    by mcap's Python record building, not by the codec (numbers in scripts/bench_mcap.py).
+    Compression: ``"zstd"`` (default, level 3), ``"lz4"`` or ``"none"``. Measured on this
+    2-core machine (scripts/bench_mcap.py, 20000 samples x 5 topics, medians): the per-message
+    cost is the same for all three, ~4.5-5.1 us CPU (mcap's Python record building; the raw
+    mcap Writer alone is ~3.5 us), i.e. ~5 % of one core at 10000 msg/s; closing a chunk costs
+    0.61 / 0.66 / 0.76 ms (none / lz4 / zstd) every 0.14 s; files are 20.2 / 5.5 / 3.5 MB
+    (ratio 0.92 / 3.4 / 5.4). zstd: smallest file for the same CPU.
 
     Signals: :meth:`close` is idempotent and may be called from a signal handler. If the
     handler interrupted a :meth:`write` of this writer in the same thread, close() only marks
@@ -678,7 +685,9 @@ def _rows_of(dims: tuple, data_offset: int, nvals: int, channel: str
         rows, width, stride, label = 1, dims[0][1], dims[0][1], dims[0][0]
     else:
         rows, width, stride, label = 1, nvals - data_offset, nvals - data_offset, ""
-    stride = stride or width
+    stride = stride or width  # a publisher that leaves dim[1].stride 0 means packed rows
+    if stride < width:
+        raise RecordingError(f"{channel}: row stride {stride} < width {width} in the layout")
     names = tuple(label.split(",")) if label else ()
     if len(names) != width:
         names = tuple(f"data{j}" for j in range(width))
@@ -736,13 +745,15 @@ MessageSink = Callable[[int, int, int, memoryview], None]  # channel, log, publi
 
 def _scan(path: Union[str, os.PathLike], on_message: Optional[MessageSink] = None,
           want_channels: Optional[Callable[[Channel], bool]] = None,
-          s: Optional[_Scan] = None) -> _Scan:
+          s: Optional[_Scan] = None, parse_chunks: bool = True) -> _Scan:
     """Walk the records of an MCAP file front to back, stopping cleanly at a cut.
 
     Every record's length is checked against the file size before its body is read, so a file
     cut anywhere (killed writer, copied while recording) yields every complete record before
-    the cut; chunks are checked against their CRC. mcap's own StreamReader is not used for
-    this: it accepts short reads of a cut record as data (only an empty read is EndOfFile).
+    the cut; chunks are checked against their CRC. mcap 1.6.0's own readers do not do this:
+    ``make_reader`` / ``read_ros2_messages`` need the footer (on a cut file they fail, e.g.
+    RecordLengthLimitExceeded), and ``StreamReader`` takes short reads as data, so a cut
+    ends in EndOfFile or, when it falls in a fixed-size field, in ``struct.error``.
     Records are parsed with mcap's record classes; messages inside chunks are parsed here.
     """
     p = os.fspath(path)
@@ -788,7 +799,10 @@ def _scan(path: Union[str, os.PathLike], on_message: Optional[MessageSink] = Non
                 s.problem = (f"file cut inside a record (opcode 0x{opcode:02x}) at byte {pos}: "
                              f"{length} bytes announced, {size - pos - 9} present")
                 break
-            if opcode in (Opcode.CHUNK, Opcode.SCHEMA, Opcode.CHANNEL, Opcode.METADATA,
+            if opcode == Opcode.CHUNK and not parse_chunks:
+                s.chunks += 1
+                f.seek(length, io.SEEK_CUR)
+            elif opcode in (Opcode.CHUNK, Opcode.SCHEMA, Opcode.CHANNEL, Opcode.METADATA,
                           Opcode.FOOTER, Opcode.HEADER, Opcode.STATISTICS):
                 body = f.read(length)
                 st = ReadDataStream(io.BytesIO(body))
@@ -933,7 +947,6 @@ def read_arrays(path: Union[str, os.PathLike], topics: Optional[Iterable[str]] =
     want_topics = None if topics is None else (
         {topics} if isinstance(topics, str) else set(topics))
     acc: dict[int, dict] = {}
-    state: dict[int, Any] = {}
     p = os.fspath(path)
 
     def want(ch: Channel) -> bool:
@@ -966,7 +979,7 @@ def read_arrays(path: Union[str, os.PathLike], topics: Optional[Iterable[str]] =
         if rows == 0:
             return
         if bo == "<" and data_offset == 0 and stride == width:
-            a["parts"].append(data[start:start + 8 * rows * width])
+            a["parts"].append(data[start:start + 8 * rows * width].tobytes())
         else:
             vals = np.frombuffer(data, dtype=bo + "f8", count=n, offset=start)
             idx = data_offset + stride * np.arange(rows)[:, None] + np.arange(width)[None, :]
@@ -1002,10 +1015,11 @@ def read_arrays(path: Union[str, os.PathLike], topics: Optional[Iterable[str]] =
             out[ch.topic] = ArrayTable((), np.zeros((0, 0)), np.zeros(0, dtype=np.int64))
             continue
         width = a["width"]
+        counts = np.asarray(a["counts"], dtype=np.int64)
         buf = b"".join(a["parts"])
-        arr = np.frombuffer(buf, dtype="<f8").astype(np.float64).reshape(-1, width)
-        times = np.repeat(np.asarray(a["times"], dtype=np.int64),
-                          np.asarray(a["counts"], dtype=np.int64))
+        arr = np.frombuffer(buf, dtype="<f8").astype(np.float64).reshape(
+            int(counts.sum()), width)
+        times = np.repeat(np.asarray(a["times"], dtype=np.int64), counts)
         if times.size > 1 and np.any(np.diff(times) < 0):
             order = np.argsort(times, kind="stable")
             arr, times = arr[order], times[order]
@@ -1015,29 +1029,35 @@ def read_arrays(path: Union[str, os.PathLike], topics: Optional[Iterable[str]] =
 
 def read_metadata(path: Union[str, os.PathLike]) -> dict[str, dict[str, str]]:
     """``{name: {key: value}}`` of the recording's Metadata records (later names win)."""
-    s = _scan(path)
+    s = _scan(path, parse_chunks=False)  # metadata records are outside chunks
     return {m.name: dict(m.metadata) for m in s.metadata}
 
 
-def topic_counts(path: Union[str, os.PathLike]) -> dict[str, int]:
-    """Messages per topic actually present (every registered topic, 0 if none)."""
+def _counted_scan(path: Union[str, os.PathLike]) -> tuple[_Scan, dict[int, int]]:
+    """Scan with per-channel message counts: from the summary's Statistics record when the
+    file is complete (no chunk is decompressed), else by walking every complete chunk."""
+    s = _scan(path, parse_chunks=False)
+    st = s.statistics
+    if s.footer and not s.truncated and st is not None and st.chunk_count == s.chunks:
+        s.messages = st.message_count
+        return s, dict(st.channel_message_counts)
     counts: dict[int, int] = {}
 
     def on_message(cid: int, *_):
         counts[cid] = counts.get(cid, 0) + 1
 
-    s = _scan(path, on_message)
+    return _scan(path, on_message), counts
+
+
+def topic_counts(path: Union[str, os.PathLike]) -> dict[str, int]:
+    """Messages per topic present in the file (every registered topic, 0 if none)."""
+    s, counts = _counted_scan(path)
     return {ch.topic: counts.get(cid, 0) for cid, ch in sorted(s.channels.items())}
 
 
 def recording_info(path: Union[str, os.PathLike]) -> RecordingInfo:
     """Header, topics (type, count, channel metadata), completeness of a recording."""
-    counts: dict[int, int] = {}
-
-    def on_message(cid: int, *_):
-        counts[cid] = counts.get(cid, 0) + 1
-
-    s = _scan(path, on_message)
+    s, counts = _counted_scan(path)
     topics = {}
     for cid, ch in sorted(s.channels.items()):
         sc = s.schemas.get(ch.schema_id)

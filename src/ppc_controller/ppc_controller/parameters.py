@@ -44,14 +44,28 @@ THETA_UNITS = ("N s/m", "N", "N", "m/s^2", "m^5/(N s)", "m/s^3")
 
 # Tuned default preset: values from scripts/tune.py (see docs/REPRODUCTION.md, "Tuning").
 DEFAULT_TUNED = {
-    "k1": 500.0, "k2": 300.0, "k3": 200.0,
-    "control_weight_1": 2.0, "control_weight_2": 2.0, "control_weight_3": 2.0,
-    "filter_gain_1": 2000.0, "filter_gain_2": 2000.0,
-    "robust_gain_2": 0.01, "robust_gain_3": 1.0,
-    "phi1_initial": 4e-4, "phi1_final": 2e-4,
-    "phi2_initial": 0.4, "phi2_final": 0.2,
-    "phi3_initial": 150.0, "phi3_final": 50.0,
+    "k1": 189.0,
+    "k2": 242.0,
+    "k3": 1500.0,
+    "control_weight_1": 2.0,
+    "control_weight_2": 2.0,
+    "control_weight_3": 2.0,
+    "filter_gain_1": 2000.0,
+    "filter_gain_2": 2000.0,
+    "robust_gain_2": 0.198,
+    "robust_gain_3": 6.05,
+    "phi1_initial": 0.000696,
+    "phi1_final": 0.000348,
+    "phi2_initial": 0.727,
+    "phi2_final": 0.3635,
+    "phi3_initial": 66.9,
+    "phi3_final": 22.3,
+    "adaptation_rate_1": 190000000.0,
+    "adaptation_rate_2": 149000.0,
+    "adaptation_rate_3": 4650000.0,
+    "adaptation_rate_4": 136.0,
     "adaptation_rate_5": 0.0,
+    "adaptation_rate_6": 2490000.0,
 }
 
 _STRUCTURE = (
