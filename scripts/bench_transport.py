@@ -18,6 +18,10 @@ interleaved (the machine is shared and noisy: compare ratios within one run):
 ``lean_thread``
     lean loop without services plus a background thread running ``executor.spin()``.
 
+Reported per variant: round trips per second, wall time per round trip (mean, p50, p99, max)
+and the CPU time both processes spent per round trip (``time.process_time``, all threads,
+Fast DDS's included): on two shared cores the CPU figure is what the other nodes feel.
+
 While each variant runs, this parent process sets a parameter of the pong node through
 ``AsyncParameterClient.set_parameters`` (what ``ros2 param set`` does) every 50 ms and reports
 the service latency. Every process uses ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``.
@@ -48,6 +52,7 @@ for _pkg in ("hydraulic_plant", "ppc_controller", "reference_gen"):
 
 VARIANTS = ("executor", "lean", "lean_bare", "lean_spin_once", "lean_thread")
 WIDTH = 6
+WARMUP = 200
 PING_TOPIC = "/bench/ping"
 PONG_TOPIC = "/bench/pong"
 
@@ -127,6 +132,8 @@ def _child(role: str, variant: str, samples: int, tag: str) -> int:
     status = 0
     if role == "pong":
         served = 0
+        timed = 0
+        cpu_start = None
         while rclpy.ok():
             got = receive(1.0)
             if got is None:
@@ -136,8 +143,15 @@ def _child(role: str, variant: str, samples: int, tag: str) -> int:
             data = got.data
             if data[0] < 0:  # stop marker
                 break
+            if data[0] == WARMUP + 1:
+                cpu_start = time.process_time()
             publish(pack(msg, data))
             served += 1
+            if cpu_start is not None:
+                timed += 1
+        if cpu_start is not None and timed:
+            cpu = time.process_time() - cpu_start
+            print(json.dumps({"pong_cpu_us": 1e6 * cpu / timed}), flush=True)
     else:
         # first contact: resend k = 0 until echoed (the pong may still be matching)
         got = None
@@ -150,7 +164,7 @@ def _child(role: str, variant: str, samples: int, tag: str) -> int:
             print(json.dumps({"error": "no echo from pong"}), flush=True)
             status = 1
         else:
-            warmup = 200
+            warmup = WARMUP
             times = []
             for k in range(1, warmup + samples + 1):
                 values[0] = float(k)
@@ -168,8 +182,10 @@ def _child(role: str, variant: str, samples: int, tag: str) -> int:
                 if k == warmup:
                     print("READY", flush=True)
                     t_start = time.perf_counter()
+                    cpu_start = time.process_time()
             else:
                 elapsed = time.perf_counter() - t_start
+                cpu = time.process_time() - cpu_start
                 rt = sorted(times[warmup:])
                 print(json.dumps({
                     "variant": variant, "samples": samples,
@@ -178,6 +194,7 @@ def _child(role: str, variant: str, samples: int, tag: str) -> int:
                     "p50_us": 1e6 * rt[len(rt) // 2],
                     "p99_us": 1e6 * rt[int(0.99 * len(rt))],
                     "max_us": 1e6 * rt[-1],
+                    "ping_cpu_us": 1e6 * cpu / samples,
                 }), flush=True)
             values[0] = -1.0
             for _ in range(3):
@@ -204,7 +221,11 @@ class _Prober:
         self.rclpy = rclpy
         if not rclpy.ok():
             rclpy.init()
+        from rclpy.executors import SingleThreadedExecutor
+
         self.node = Node(f"bench_probe_{tag}")
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
         self.client = AsyncParameterClient(self.node, f"/bench_pong_{tag}")
         self.latencies: list[float] = []
         self.failures = 0
@@ -212,27 +233,29 @@ class _Prober:
     def run(self, stop: threading.Event, period_s: float = 0.05) -> None:
         from rclpy.parameter import Parameter
 
-        self.client.wait_for_services(timeout_sec=10.0)
+        while not stop.is_set() and not self.client.wait_for_services(timeout_sec=0.1):
+            pass
         value = 1.0
         while not stop.is_set():
             value += 1.0
             t = time.perf_counter()
             future = self.client.set_parameters([Parameter("gain", value=value)])
-            self.rclpy.spin_until_future_complete(self.node, future, timeout_sec=1.0)
+            self.executor.spin_until_future_complete(future, timeout_sec=1.0)
             if future.done() and future.result().results[0].successful:
                 self.latencies.append(time.perf_counter() - t)
-            else:
+            elif not stop.is_set():  # not just the pong exiting under a pending call
                 self.failures += 1
             stop.wait(period_s)
 
     def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
 
 
 def _run_pair(variant: str, samples: int, tag: str, env: dict, probe: bool) -> dict:
     cmd = [sys.executable, str(HERE), "--role"]
     common = ["--variant", variant, "--samples", str(samples), "--tag", tag]
-    pong = subprocess.Popen(cmd + ["pong"] + common, env=env, stdout=subprocess.DEVNULL)
+    pong = subprocess.Popen(cmd + ["pong"] + common, env=env, stdout=subprocess.PIPE, text=True)
     ping = subprocess.Popen(cmd + ["ping"] + common, env=env, stdout=subprocess.PIPE, text=True)
     prober = _Prober(tag) if probe and variant != "lean_bare" else None
     stop = threading.Event()
@@ -245,6 +268,7 @@ def _run_pair(variant: str, samples: int, tag: str, env: dict, probe: bool) -> d
                 probe_thread = threading.Thread(target=prober.run, args=(stop,), daemon=True)
                 probe_thread.start()
             elif line.startswith("{"):
+                stop.set()  # the pong is about to exit: stop probing it
                 result = json.loads(line)
         ping.wait(timeout=60)
     finally:
@@ -252,10 +276,14 @@ def _run_pair(variant: str, samples: int, tag: str, env: dict, probe: bool) -> d
         if probe_thread is not None:
             probe_thread.join(timeout=5)
         try:
-            pong.wait(timeout=10)
+            pong_out, _ = pong.communicate(timeout=10)
         except subprocess.TimeoutExpired:
             pong.kill()
-            pong.wait()
+            pong_out, _ = pong.communicate()
+    for line in pong_out.splitlines():
+        if line.startswith("{") and "mean_us" in result:
+            result.update(json.loads(line))
+            result["cpu_us"] = result["ping_cpu_us"] + result["pong_cpu_us"]
     if prober is not None:
         lat = sorted(prober.latencies)
         if lat:
@@ -272,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--samples", type=int, default=4000)
     parser.add_argument("--repeat", type=int, default=2)
     parser.add_argument("--domain", type=int, default=62)
-    parser.add_argument("--variants", default="executor,lean,lean_bare,lean_spin_once,lean_thread")
+    parser.add_argument("--variants", default=",".join(VARIANTS))
     parser.add_argument("--no-probe", action="store_true", help="do not set parameters meanwhile")
     parser.add_argument("--role", choices=("ping", "pong"), help=argparse.SUPPRESS)
     parser.add_argument("--variant", choices=VARIANTS, help=argparse.SUPPRESS)
@@ -300,7 +328,8 @@ def main(argv: list[str] | None = None) -> int:
             results[v].append(r)
             print(f"  run {rep + 1} {v:15s} " + (
                 f"{r['round_trips_per_s']:8.0f} rt/s {r['mean_us']:7.1f} us/rt "
-                f"(p50 {r['p50_us']:.0f}, p99 {r['p99_us']:.0f}, max {r['max_us']:.0f} us)"
+                f"(p50 {r['p50_us']:.0f}, p99 {r['p99_us']:.0f}, max {r['max_us']:.0f} us) "
+                f"CPU {r.get('cpu_us', float('nan')):5.0f} us/rt"
                 + (f"  param set p50 {r['param_set_ms_p50']:.2f} ms max "
                    f"{r['param_set_ms_max']:.2f} ms ({r['param_set_count']} ok, "
                    f"{r['param_set_failures']} failed)" if "param_set_ms_p50" in r else "")
@@ -308,6 +337,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\nsummary ({args.samples} lockstep round trips of {WIDTH} doubles, best of "
           f"{args.repeat}; ratio = executor / variant):")
     base = [r["mean_us"] for r in results.get("executor", []) if "mean_us" in r]
+    base_cpu = [r["cpu_us"] for r in results.get("executor", []) if "cpu_us" in r]
     for v in variants:
         ok = [r for r in results[v] if "mean_us" in r]
         if not ok:
@@ -315,8 +345,10 @@ def main(argv: list[str] | None = None) -> int:
             continue
         best = min(ok, key=lambda r: r["mean_us"])
         ratio = f"  x{min(base) / best['mean_us']:.2f}" if base else ""
+        cpu = min(r.get("cpu_us", float("inf")) for r in ok)
+        cpu_ratio = f" x{min(base_cpu) / cpu:.2f}" if base_cpu else ""
         print(f"  {v:15s} {best['round_trips_per_s']:8.0f} rt/s {best['mean_us']:7.1f} us/rt"
-              f"{ratio}")
+              f"{ratio}   CPU (both processes) {cpu:5.0f} us/rt{cpu_ratio}")
     try:
         import rclpy
         rclpy.try_shutdown()

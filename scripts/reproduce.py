@@ -15,7 +15,7 @@ import sys
 from multiprocessing import Pool
 from pathlib import Path
 
-from ppc_controller.config import resolve
+from ppc_controller.config import NODE_GROUPS, resolve
 from ppc_controller.figures import paper_figures
 from ppc_controller.parameters import CONTROLLER_CORE
 from ppc_controller.simulation import simulate, write_outputs
@@ -40,7 +40,7 @@ def deviations() -> list[tuple[str, list[str]]]:
     groups: dict[str, list[str]] = {}
     for spec in CONTROLLER_CORE.specs:
         paper = spec.value_for("paper")
-        if paper != spec.default:
+        if paper != spec.default and not spec.gap:
             label = spec.name.rsplit("_", 1)[0] if spec.name.startswith("phi") else spec.name
             groups.setdefault(label, []).append(f"ppc_controller/{spec.name}={paper!r}")
     return list(groups.items())
@@ -144,8 +144,14 @@ def _report(results, figures, args, docs: Path) -> list[str]:
         outcome = (f"ok, M_e = {um(r.metrics['max_abs_z1'])} um, max abs u = {r.metrics['max_abs_u']:.3f} V"
                    if r.ok else f"FAULT: {r.status}")
         L.append(f"| {label} | `{shown}` | {outcome} |")
-    L += ["", "Why each departs (see also docs/CONTROLLER.md):", ""] + [
-        f"- `{s.name}`: {s.note}" for s in CONTROLLER_CORE.specs if s.note]
+    L += ["", "Why each departs (see also docs/CONTROLLER.md): the gains, PPF sizes, Gamma and "
+          "delta come from the tuning below; the others:", ""] + [
+        f"- `{s.name}`: {s.note}" for s in CONTROLLER_CORE.specs if s.note and not s.gap]
+    L += ["", "Gaps in the paper and the values chosen (both presets):", ""] + [
+        f"- `{s.name}` = `{s.default!r}`{' (paper preset: `%r`)' % s.value_for('paper') if s.value_for('paper') != s.default else ''}: {s.note}"
+        for g in NODE_GROUPS.values() for s in g.specs if s.gap and g.node_name != "reference_gen"]
+    L += ["- The reference commands (`reference_gen`): the paper only says step-like and sine-like; "
+          "the formulas are in src/reference_gen/reference_gen/signals.py."]
     tuning = docs / "tuning_result.json"
     L += ["", "## Tuning", ""]
     if tuning.exists():
@@ -153,7 +159,8 @@ def _report(results, figures, args, docs: Path) -> list[str]:
         L += [f"The default preset's gains come from `{t['command']}` (seed {t['seed']}, "
               f"{t['evaluated']} candidates, {t['wall_time_s']} s wall). Score = worst of "
               "M_e(step)/2 um, M_e(sine)/3 um, 2 M_e(AAPPC)/M_e(AAC) per case (<= 1 meets every target); "
-              "infeasible = a bound violated, max abs u > 0.25 V in Case 1 or steady-state chatter > 1 %. "
+              "infeasible = a bound violated, max abs u > 0.25 V in Case 1, or a sample-to-sample change of u "
+              "larger than 1 % of its range after the first second. "
               "Id 0 is the starting point (SEED-NOTES working point). Top 12:", ""] + t["table"]
         L += ["", "Winner (now `DEFAULT_TUNED` in src/ppc_controller/ppc_controller/parameters.py):", "",
               "    " + json.dumps(t["winner"])]

@@ -37,8 +37,9 @@ def test_aappc_keeps_every_bound_and_small_input(short_runs):
     assert m["max_abs_u"] <= 0.25
 
 
-def test_aappc_at_most_half_of_aac_after_the_transient(short_runs):
-    window = lambda r: np.abs(r["z1"][r["t"] >= 2.0]).max()  # noqa: E731
+def test_aappc_at_most_half_of_aac_once_adapted(short_runs):
+    """The 50 % claim on the third transition (8-12 s); the 40 s figures are in the report."""
+    window = lambda r: np.abs(r["z1"][r["t"] >= 8.0]).max()  # noqa: E731
     assert window(short_runs["aappc"]) <= 0.5 * window(short_runs["aac"])
 
 

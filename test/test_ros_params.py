@@ -103,6 +103,8 @@ def param_get(ros, client, name: str):
 
 # ----------------------------------------------------------------------------- live updates
 def test_integer_for_a_double_is_accepted_and_stored_as_double(ros, client, node):
+    before = param_get(ros, client, "k1").double_value
+    assert before != 650.0
     result = param_set(ros, client, "k1", "650")  # yaml: INTEGER 650
     assert result.successful, result.reason
     value = param_get(ros, client, "k1")
@@ -113,7 +115,7 @@ def test_integer_for_a_double_is_accepted_and_stored_as_double(ros, client, node
     applied = json.loads(line)
     assert applied["changed"] == ["k1"] and applied["values"]["k1"] == 650.0
     assert applied["revision"] >= 1
-    assert node.wait_for_stderr("parameter k1: 500.0 -> 650.0 1/s"), node.stderr  # logged
+    assert node.wait_for_stderr(f"parameter k1: {before!r} -> 650.0 1/s"), node.stderr  # logged
 
 
 def test_out_of_range_is_refused_and_the_value_stays(ros, client):

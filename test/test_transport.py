@@ -206,6 +206,21 @@ def test_bad_message_is_refused_and_the_node_keeps_running(graph, echo):
     assert echo.wait_for_stderr("ignored message")
 
 
+def test_waiting_on_one_subscription_ignores_the_backlog_of_another(graph):
+    waiter, out, errors = graph["waiter"], graph["out"], graph["errors"]
+    bad = Float64MultiArray(data=array("d", STATE_ROW))  # no layout: refused, no echo
+    graph["pub"].publish(bad)
+    deadline = time.monotonic() + 10.0
+    while not waiter.wait(0.5) and time.monotonic() < deadline:
+        pass  # level-triggered: True once /echo/errors holds the reason
+    assert waiter.wait(0.0), "the error message did not arrive"
+    waits, t0 = waiter._waits, time.monotonic()
+    assert waiter.take(out, 0.3) is None  # nothing to echo
+    assert time.monotonic() - t0 >= 0.25
+    assert waiter._waits - waits < 20, "busy-waited on the other subscription's message"
+    assert "dimensions" in errors.take().data
+
+
 def test_parameter_services_answer_while_the_lean_loop_runs(graph):
     client = AsyncParameterClient(graph["client_node"], "/echo")
     assert client.wait_for_services(timeout_sec=20.0)

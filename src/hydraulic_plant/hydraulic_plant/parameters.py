@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-from .paramspec import ParamGroup, ParamSpec, less_than
+from .paramspec import ParamGroup, ParamSpec
 
 SAMPLE_TIME = ParamSpec(
     "sample_time", 5e-4, "s", "Controller sample time; the plant holds u over one sample",
@@ -34,13 +34,13 @@ PHYSICAL = (
               min=0.0, min_exclusive=True, max=1.0),
     ParamSpec("friction_shape_c1", 1000.0, "s/m",
               "Coulomb friction shape c_1 in tanh(c_1 v) (not given in the paper)",
-              min=0.0, max=1e7, note="gap in the paper; SEED-NOTES value"),
+              min=0.0, max=1e7, note="gap in the paper; SEED-NOTES value", gap=True),
     ParamSpec("friction_shape_c2", 1000.0, "s/m",
               "Stribeck shape c_2 in tanh(c_2 v) - tanh(c_3 v) (not given in the paper)",
-              min=0.0, max=1e7, note="gap in the paper; SEED-NOTES value"),
+              min=0.0, max=1e7, note="gap in the paper; SEED-NOTES value", gap=True),
     ParamSpec("friction_shape_c3", 100.0, "s/m",
               "Stribeck shape c_3 in tanh(c_2 v) - tanh(c_3 v) (not given in the paper)",
-              min=0.0, max=1e7, note="gap in the paper; SEED-NOTES value"),
+              min=0.0, max=1e7, note="gap in the paper; SEED-NOTES value", gap=True),
 )
 
 # Section 4: time-varying parameters and disturbances ------------------------------------------
@@ -88,10 +88,10 @@ INITIAL = (
     ParamSpec("initial_velocity", 0.0, "m/s", "Piston velocity y'(0)", min=-100.0, max=100.0),
     ParamSpec("initial_pressure_1", round(_P1_0, 3), "Pa",
               "Chamber 1 pressure P_1(0) (not given in the paper; default: force balance with f(0) at rest)",
-              min=0.0, max=1e9, note="gap in the paper; static equilibrium with f(0) = 300 N"),
+              min=0.0, max=1e9, note="gap in the paper; static equilibrium with f(0) = 300 N", gap=True),
     ParamSpec("initial_pressure_2", round(_P2_0, 3), "Pa",
               "Chamber 2 pressure P_2(0) (not given in the paper; default: force balance with f(0) at rest)",
-              min=0.0, max=1e9, note="gap in the paper; static equilibrium with f(0) = 300 N"),
+              min=0.0, max=1e9, note="gap in the paper; static equilibrium with f(0) = 300 N", gap=True),
 )
 
 INTEGRATOR = (

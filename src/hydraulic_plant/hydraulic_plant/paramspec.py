@@ -63,6 +63,8 @@ class ParamSpec:
         Value of the ``paper`` preset (the printed value), where it differs from the default.
     note : str
         Why the default differs from the paper, or which gap of the paper the value fills.
+    gap : bool
+        The paper gives no value; both presets use this project's choice.
     """
 
     name: str
@@ -76,6 +78,7 @@ class ParamSpec:
     read_only: bool = False
     paper: object = SAME_AS_DEFAULT
     note: str = ""
+    gap: bool = False
 
     def __post_init__(self) -> None:
         if type(self.default) not in _TYPE_NAMES:

@@ -17,9 +17,9 @@ second copy. :func:`pack` therefore assigns the sequence directly. :func:`unpack
 The lean loop
 -------------
 ``rclpy``'s executors rebuild a wait set, enter every handle in an ``ExitStack`` and go through
-tasks and futures for every callback; at 2 kHz that, not DDS, is most of the cost (see
-``docs``/``ROS2-HERE.md``: 3-5x slower than a lean loop). :class:`LeanWaiter` uses rclpy's own
-pybind11 layer (``rclpy.impl.implementation_singleton.rclpy_implementation``) directly:
+tasks and futures for every callback; at 2 kHz that, not DDS, is most of the cost (numbers
+below). :class:`LeanWaiter` uses rclpy's own pybind11 layer
+(``rclpy.impl.implementation_singleton.rclpy_implementation``) directly:
 
 * ``_rclpy.WaitSet(n_subs, n_guards, 0, 0, n_services, 0, context.handle)`` is built once and
   reused: each wait is ``clear_entities()``, ``add_subscription(sub.handle)`` /
@@ -32,23 +32,49 @@ pybind11 layer (``rclpy.impl.implementation_singleton.rclpy_implementation``) di
   simply never spun; their callback only queues a message should an executor ever spin the node.
 * The handles are entered once (one ``ExitStack`` kept open while the waiter lives) instead of
   once per wait; :meth:`LeanWaiter.close` releases them.
+* :meth:`LeanWaiter.take` first tries ``take_message`` and waits only if nothing is queued,
+  and then on that one subscription alone (a message queued on another subscription would
+  otherwise make the level-triggered wait return at once, i.e. busy-wait).
 * A ``SignalHandlerGuardCondition`` wakes the wait on Ctrl-C, and a second guard condition lets
   another thread wake it (:meth:`LeanWaiter.wake`).
+* :func:`fast_publisher` returns ``publisher.handle.publish``, skipping rclpy's per-call type
+  check and handle guard (about 9 instead of 12-20 us per 6-double message here).
 
 Parameter services while the lean loop runs
 -------------------------------------------
 The node's services (``~/set_parameters``, ``~/get_parameters``, ``~/describe_parameters``, ...,
-``~/get_type_description``) are put into the **same wait set** as the subscriptions. When one is
-ready, :meth:`LeanWaiter.wait` takes the request with ``srv.handle.service_take_request``, calls
-the service's callback and sends the response, inline, between two samples. So a
-``ros2 param set`` is answered as soon as the loop next waits (within one sample, 0.5 ms, while
-the loop runs; immediately while it idles), no thread is involved, and the parameter callbacks
-run on the loop's thread. If the loop finds its data already queued and does not need to wait,
-:meth:`LeanWaiter.take` still polls the services once per ``service_period_s`` (5 ms).
-``scripts/bench_transport.py`` compares this with the alternatives (``executor.spin_once(0)``
-every N samples, a background executor thread): serving the services from the same wait set
-costs a few microseconds per sample; a background executor thread costs far more on two cores
-because it competes for the GIL.
+``~/get_type_description``: 7 in Jazzy) are put into the **same wait set** as the
+subscriptions. When one is ready, the wait takes the request with
+``srv.handle.service_take_request(srv.srv_type.Request)``, calls ``srv.callback(request,
+Response())`` and answers with ``srv.send_response(response, header)``, inline, between two
+samples. A ``ros2 param set`` is thus answered as soon as the loop next waits (every sample of a
+lockstep loop, and at once while it idles); the parameter callbacks run on the loop's thread, so
+nothing needs a lock. If the loop finds its data already queued and never has to wait,
+:meth:`LeanWaiter.take` polls the services once per ``service_period_s`` (5 ms).
+
+Measured with ``scripts/bench_transport.py`` (rclpy 7.1.6, Fast DDS, 2 shared cores, best of
+3 interleaved runs of 4000 lockstep round trips of 6 doubles; wall time per round trip, then CPU
+time of both processes per round trip):
+
+===================================  =======================  ====================
+variant                              busy machine (load 3.5)  quiet (load 0.6-1.5)
+===================================  =======================  ====================
+executor ``spin_once`` loop          613-633 us               372 us, CPU 619 us
+lean, services in the same wait set  169-189 us               288 us, CPU 285 us
+lean, no services                    173 us                   267 us, CPU 273 us
+lean + ``spin_once(0)`` every 4      346 us                   407 us, CPU 436 us
+lean + executor thread for services  182 us                   306 us, CPU 315 us
+===================================  =======================  ====================
+
+The lean loop needs about half the CPU of the executor loop per round trip; how much of that
+shows as latency depends on how busy the cores are (x3.3-3.6 busy, x1.3 quiet). Serving the 7
+services from the wait set costs a few microseconds per wait (2.5 us in-process; within noise in
+the ping-pong). ``spin_once(timeout_sec=0)`` is expensive because a wait that times out costs
+~0.1 ms here even with timeout 0. A background ``executor.spin()`` thread costs as little (it
+sleeps in ``rcl_wait`` without the GIL), but needs the subscriptions hidden from the executor
+(``register=False``), runs parameter callbacks concurrently with the loop and makes the process
+multi-threaded; the shared wait set is as cheap and simpler. A ``set_parameters`` call from
+another process was answered in about 2 ms (median, including the caller's own executor).
 
 This module imports rclpy; the message helpers need only ``std_msgs``.
 """
@@ -362,14 +388,20 @@ class LeanWaiter:
         """Wait until a subscription has data, a service request came, a wake or the timeout.
 
         Service requests are answered before returning. Returns True if at least one
-        subscription has a message ready. ``timeout_s`` None waits forever, 0 polls. A wait
-        that times out costs about 0.1 ms on a loaded 2-core VM even with ``timeout_s = 0``
-        (the scheduler, not rcl): poll only when needed.
+        subscription has a message ready. Level-triggered: a message left untaken makes the
+        next wait return at once. ``timeout_s`` None waits forever, 0 polls. A wait that times
+        out costs about 0.1 ms on a loaded 2-core VM even with ``timeout_s = 0`` (the
+        scheduler, not rcl): poll only when needed.
         """
+        if self._wait(self._sub_handles, timeout_s):
+            return True
+        return any(s._queued for s in self._subs)
+
+    def _wait(self, sub_handles: tuple, timeout_s: float | None) -> bool:
         ws = self._wait_set
         ws.clear_entities()
         add_sub = ws.add_subscription
-        for h in self._sub_handles:
+        for h in sub_handles:
             add_sub(h)
         if self._srv_handles:
             add_srv = ws.add_service
@@ -387,39 +419,44 @@ class LeanWaiter:
                 self._n_services_seen != _count(self.node.services):
             self._rebuild()  # a service was added to the node: include it from now on
             return True  # indices changed; let the caller just try its takes
-        for i in range(len(self._sub_handles)):
+        for i in range(len(sub_handles)):
             if ws.is_ready("subscription", i):
                 return True
-        return any(s._queued for s in self._subs)
+        return False
 
     def take(self, sub: LeanSubscriber, timeout_s: float | None) -> Any | None:
         """Take the next message of ``sub``, waiting up to ``timeout_s`` (None: forever).
 
-        Other subscriptions' messages stay queued for their own :meth:`LeanSubscriber.take`.
-        Returns ``None`` on timeout or shutdown.
+        Waits on ``sub`` alone (plus services and guard conditions), so messages queued on the
+        waiter's other subscriptions neither wake nor disturb it; take those with their own
+        :meth:`take` / :meth:`LeanSubscriber.take`. Returns ``None`` on timeout or shutdown
+        (Ctrl-C wakes the wait; rclpy's handler then raises ``KeyboardInterrupt`` as usual).
         """
         msg = sub.take()
         if msg is not None:
             if self._srv_handles and \
                     time.monotonic() - self._last_service_poll > self.service_period_s:
-                self.wait(0.0)
+                self._wait((), 0.0)  # the loop never waits: poll the services now and then
             return msg
+        if sub not in self._subs:
+            self.add(sub)
+        handles = (sub.handle,)
         deadline = None if timeout_s is None else time.monotonic() + timeout_s
         while self.ok():
             remaining = None if deadline is None else deadline - time.monotonic()
             if remaining is not None and remaining <= 0.0:
                 return None
-            self.wait(remaining)
+            self._wait(handles, remaining)
             msg = sub.take()
             if msg is not None:
                 return msg
         return None
 
     def spin_for(self, duration_s: float) -> None:
-        """Only serve services (and ignore data) for ``duration_s``: for idle phases."""
+        """Only serve services for ``duration_s`` (data stays queued): for idle phases."""
         deadline = time.monotonic() + duration_s
         while self.ok() and (remaining := deadline - time.monotonic()) > 0.0:
-            self.wait(remaining)
+            self._wait((), remaining)
 
     def wake(self) -> None:
         """Make a concurrent :meth:`wait` return (thread-safe)."""
@@ -434,6 +471,10 @@ class LeanWaiter:
                 if header is None:
                     continue
                 response = srv.callback(request, srv.srv_type.Response())
+                if not isinstance(response, srv.srv_type.Response):  # e.g. an async callback
+                    getattr(response, "close", lambda: None)()
+                    raise TypeError(f"callback returned {type(response).__name__}; only "
+                                    "synchronous service callbacks are served here")
                 srv.send_response(response, header)
                 self.services_served += 1
             except Exception as exc:  # a bad request must not stop the loop

@@ -86,13 +86,18 @@ def paper_figures(runs: Mapping[str, Run], out_dir: str | Path, case: str, first
     ax.legend(loc="upper right")
     paths.append(_save(fig, name(0)))
 
-    fig, (ax,) = new(1)
+    fig, (ax, zoom) = new(1, 2)
     for j, (label, run) in enumerate(runs.items()):
-        ax.plot(run["t"], 1e6 * run["z1"], _STYLES[j % 4], lw=0.9, label=f"z1 {label}")
+        for a in (ax, zoom):
+            a.plot(run["t"], 1e6 * run["z1"], _STYLES[j % 4], lw=0.9, label=f"z1 {label}")
     _bounds(ax, m, "Phi1", 1e6)
     ax.set_ylabel("z1 [um]")
-    ax.set_xlabel("time [s]")
     ax.legend(loc="upper right")
+    zoom.set_ylabel("z1 [um] (zoom, no bounds)")
+    zoom.set_xlabel("time [s]")
+    late = np.concatenate([np.abs(r["z1"][r["t"] >= r["t"][-1] / 4]) for r in runs.values()]) if t.size else []
+    if len(late):
+        zoom.set_ylim(-1.2e6 * late.max(), 1.2e6 * late.max())
     paths.append(_save(fig, name(1)))
 
     for i, idx in ((2, (1, 2, 3)), (3, (4, 5, 6))):

@@ -30,9 +30,9 @@ BIG = 1e30
 
 
 def _gain(name: str, default: float, paper: float, unit: str, description: str,
-          note: str = "", allow_zero: bool = False) -> ParamSpec:
+          note: str = "", allow_zero: bool = False, gap: bool = False) -> ParamSpec:
     return ParamSpec(name, default, unit, description, min=0.0, min_exclusive=not allow_zero,
-                     max=BIG, paper=paper, note=note)
+                     max=BIG, paper=paper, note=note, gap=gap)
 
 
 #: Printed values (Section 4).
@@ -44,28 +44,28 @@ THETA_UNITS = ("N s/m", "N", "N", "m/s^2", "m^5/(N s)", "m/s^3")
 
 # Tuned default preset: values from scripts/tune.py (see docs/REPRODUCTION.md, "Tuning").
 DEFAULT_TUNED = {
-    "k1": 189.0,
-    "k2": 242.0,
-    "k3": 1500.0,
+    "k1": 431.0,
+    "k2": 194.0,
+    "k3": 262.0,
     "control_weight_1": 2.0,
     "control_weight_2": 2.0,
     "control_weight_3": 2.0,
     "filter_gain_1": 2000.0,
     "filter_gain_2": 2000.0,
-    "robust_gain_2": 0.198,
-    "robust_gain_3": 6.05,
-    "phi1_initial": 0.000696,
-    "phi1_final": 0.000348,
-    "phi2_initial": 0.727,
-    "phi2_final": 0.3635,
-    "phi3_initial": 66.9,
-    "phi3_final": 22.3,
-    "adaptation_rate_1": 190000000.0,
-    "adaptation_rate_2": 149000.0,
-    "adaptation_rate_3": 4650000.0,
-    "adaptation_rate_4": 136.0,
+    "robust_gain_2": 0.0766,
+    "robust_gain_3": 0.558,
+    "phi1_initial": 0.000142,
+    "phi1_final": 7.1e-05,
+    "phi2_initial": 0.137,
+    "phi2_final": 0.0685,
+    "phi3_initial": 147.0,
+    "phi3_final": 49.0,
+    "adaptation_rate_1": 21100000.0,
+    "adaptation_rate_2": 130000.0,
+    "adaptation_rate_3": 1200000.0,
+    "adaptation_rate_4": 375.0,
     "adaptation_rate_5": 0.0,
-    "adaptation_rate_6": 2490000.0,
+    "adaptation_rate_6": 1700000.0,
 }
 
 _STRUCTURE = (
@@ -88,7 +88,7 @@ _STRUCTURE = (
               "none = the printed Gamma unchanged (diverges in SI, see docs)",
               choices=("final_bounds", "none"), read_only=True),
     ParamSpec("valve_command_limit", 10.0, "V", "Saturation |u| <= limit of the valve command",
-              min=0.0, min_exclusive=True, max=1e3, note="not given in the paper; a +-10 V servo valve"),
+              min=0.0, min_exclusive=True, max=1e3, note="not given in the paper; a +-10 V servo valve", gap=True),
 )
 
 _GAINS = tuple(
@@ -108,9 +108,11 @@ _GAINS = tuple(
     _gain("filter_robust_gain_2", 1e-4, 1e-4, "m/s^3",
           "Command-filter robust gain gamma_2 of Eq. (13) (bound on |d alpha_2/dt|)"),
     _gain("robust_gain_2", DEFAULT_TUNED["robust_gain_2"], 0.01, "m/s^2",
-          "Robust gain delta_2 of Eq. (24)", note="not given in the paper"),
+          "Robust gain delta_2 of Eq. (24)", gap=True,
+          note="not given in the paper; the paper preset uses 0.01, the default is tuned"),
     _gain("robust_gain_3", DEFAULT_TUNED["robust_gain_3"], 1.0, "m/s^3",
-          "Robust gain delta_3 of Eq. (30)", note="not given in the paper"),
+          "Robust gain delta_3 of Eq. (30)", gap=True,
+          note="not given in the paper; the paper preset uses 1.0, the default is tuned"),
 )
 
 _ADAPTATION = tuple(

@@ -1,0 +1,57 @@
+"""Declaration of every recorder-node parameter (one ``ParamSpec`` each; no rclpy).
+
+The recorder (``ppc_controller.recorder_node``) declares these with
+:func:`hydraulic_plant.ros_params.declare_group`, so they are validated, typed, ranged and
+documented like the other nodes' parameters. They are structural (``read_only``): a recording's
+set-up does not change while it is written.
+"""
+from __future__ import annotations
+
+from hydraulic_plant.paramspec import ParamGroup, ParamSpec
+
+from .mcap_io import DEFAULT_CHUNK_SIZE, DEFAULT_COMPRESSION, DEFAULT_MAX_CHUNK_AGE
+
+__all__ = ["RECORDER", "RECORDER_SPECS"]
+
+RECORDER_SPECS = (
+    ParamSpec("output_path", "", "",
+              "MCAP file to write (required); its directory is created if missing; an existing "
+              "file is refused unless overwrite is true", read_only=True),
+    ParamSpec("overwrite", False, "", "Replace an existing output_path", read_only=True),
+    ParamSpec("run_config", "", "",
+              "The run's effective parameters (params.yaml: node: {ros__parameters: ...}); "
+              "written into the MCAP metadata record 'run' (optional)", read_only=True),
+    ParamSpec("scenario", "", "",
+              "Label of the run in the metadata (default: from run_config)", read_only=True),
+    ParamSpec("controller", "", "",
+              "Label of the run in the metadata (default: from run_config)", read_only=True),
+    ParamSpec("preset", "", "",
+              "Label of the run in the metadata (default: from run_config)", read_only=True),
+    ParamSpec("topics", "", "",
+              "Comma-separated topics to record; empty = every contract topic, /clock, "
+              "/parameter_events and /rosout. A topic outside that set needs its type: "
+              "/name=pkg/msg/Type", read_only=True),
+    ParamSpec("stop_on_finish", True, "",
+              "Close the file and exit once /axis/plant_status reports finished = 1 (or a "
+              "fault), after drain_time", read_only=True),
+    ParamSpec("drain_time", 0.5, "s",
+              "Wall time to keep recording after the plant's last status (late diagnostics "
+              "batches, final log lines)", min=0.0, max=3600.0, read_only=True),
+    ParamSpec("queue_depth", 1000, "1",
+              "keep_last depth of every subscription (reliable, volatile): messages a "
+              "subscription buffers between two reads", min=1, max=1000000, read_only=True),
+    ParamSpec("read_period", 0.01, "s",
+              "Minimum wall time between two reads of the subscription queues: messages "
+              "accumulate meanwhile, so the recorder wakes ~100 times per second instead of "
+              "once per message (CPU on the shared cores)", min=0.0, max=0.5, read_only=True),
+    ParamSpec("compression", DEFAULT_COMPRESSION, "", "Chunk compression",
+              choices=("zstd", "lz4", "none"), read_only=True),
+    ParamSpec("chunk_size", DEFAULT_CHUNK_SIZE, "B",
+              "Uncompressed bytes after which a chunk is written", min=1024, max=1 << 30,
+              read_only=True),
+    ParamSpec("max_chunk_age", DEFAULT_MAX_CHUNK_AGE, "s",
+              "Wall time after which an open chunk is written even if not full (bounds what a "
+              "SIGKILL can lose)", min=0.0, min_exclusive=True, max=60.0, read_only=True),
+)
+
+RECORDER = ParamGroup("recorder", RECORDER_SPECS, title="Recorder node (MCAP, ros2 profile)")

@@ -1,0 +1,171 @@
+#!/usr/bin/env python3
+"""Test node: publishes the graph's topics in contract shape, as the real nodes would.
+
+Per sample ``k`` (``t = k T``), in the order of the lockstep graph: the reference batch of rows
+``k .. k+B-1`` when ``k % B == 0`` (published ahead, as the reference generator does), the state
+row ``k``, the valve command ``k``, the diagnostics batch ending at ``k`` (``B`` rows), ``/clock``
+every ``clock_divider`` samples and ``/axis/plant_status`` every ``status_every`` samples; the
+last status has ``finished = 1``. Publishers use the graph's QoS (``lockstep_qos(10)``:
+reliable, volatile, keep_last 10).
+
+Sources of the numbers (:func:`sample_rows`):
+
+* ``sim``: the in-process closed loop (``ppc_controller.simulation.simulate``) of the default
+  configuration with ``duration = samples * T``: what a lockstep run of the nodes publishes;
+* ``synthetic``: field ``j`` of sample ``k`` is ``k + j / 1000`` (``k`` and ``t`` exact), any
+  number of samples, no simulation.
+
+Usage: ``contract_publisher.py --samples N [--source sim|synthetic] [--rate HZ (0 = as fast as
+possible)] [--wait-subscribers S] [--counts FILE.json]``. Waits until every publisher has a
+matched subscription (the recorder), prints ``PUBLISHING``, publishes, prints ``K <k>`` every
+100 samples and ``DONE <json counts>`` at the end; SIGINT stops early (counts still printed).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hydraulic_plant.contract import (CLOCK_TOPIC, COMMAND, DIAGNOSTICS, PLANT_STATUS,
+                                      REFERENCE, STATE)
+
+SAMPLE_TIME = 5e-4
+ARRAYS = (STATE, REFERENCE, COMMAND, DIAGNOSTICS, PLANT_STATUS)
+
+
+def sim_config(samples: int):
+    """The configuration a ``sim`` stream comes from (default preset, step, duration)."""
+    from ppc_controller.config import resolve
+
+    return resolve("default", None, [f"duration={samples * SAMPLE_TIME!r}"])
+
+
+def sample_rows(source: str, samples: int) -> dict[str, np.ndarray]:
+    """``{topic: rows x fields}`` for k = 0 .. samples-1 of STATE, REFERENCE, COMMAND,
+    DIAGNOSTICS (one row per sample, contract field order)."""
+    k = np.arange(samples, dtype=float)
+    t = k * SAMPLE_TIME  # == contract.sample_time_of(k, T) element by element
+    out = {}
+    if source == "synthetic":
+        for c in (STATE, REFERENCE, COMMAND, DIAGNOSTICS):
+            rows = k[:, None] + np.arange(c.width)[None, :] / 1000.0
+            rows[:, 0], rows[:, 1] = k, t
+            out[c.topic] = rows
+        return out
+    from ppc_controller.simulation import simulate
+
+    cfg = sim_config(samples)
+    res = simulate(cfg, samples * SAMPLE_TIME)
+    cols = dict(res.columns, k=k, fault=np.zeros(samples), compute_time=np.zeros(samples),
+                param_revision=np.zeros(samples))
+    for c in (STATE, REFERENCE, COMMAND, DIAGNOSTICS):
+        out[c.topic] = np.column_stack([cols[f] for f in c.fields])
+    return out
+
+
+def status_row(k: int, finished: bool) -> list[float]:
+    values = dict(k=k, t=k * SAMPLE_TIME, late_commands=0, missing_commands=0,
+                  period_p50=SAMPLE_TIME, period_p99=SAMPLE_TIME, period_max=SAMPLE_TIME,
+                  fault=0, finished=1.0 if finished else 0.0, states_published=k + 1)
+    return PLANT_STATUS.row(values)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--samples", type=int, default=2000)
+    ap.add_argument("--source", choices=("sim", "synthetic"), default="synthetic")
+    ap.add_argument("--rate", type=float, default=0.0, help="samples/s; 0 = unpaced")
+    ap.add_argument("--batch", type=int, default=10, help="rows per reference/diagnostics msg")
+    ap.add_argument("--clock-divider", type=int, default=10)
+    ap.add_argument("--status-every", type=int, default=500)
+    ap.add_argument("--wait-subscribers", type=float, default=20.0)
+    ap.add_argument("--counts", default="")
+    args, ros_args = ap.parse_known_args(argv)
+
+    import rclpy
+    from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray
+
+    from hydraulic_plant.transport import lockstep_qos, make_array_message, pack, set_rows
+
+    rows = sample_rows(args.source, args.samples)
+    rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = []
+    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    node = Node("contract_publisher")
+    qos = lockstep_qos(10)
+    pubs = {c.topic: node.create_publisher(Float64MultiArray, c.topic, qos) for c in ARRAYS}
+    pubs[CLOCK_TOPIC] = node.create_publisher(Clock, CLOCK_TOPIC, qos)
+    deadline = time.monotonic() + args.wait_subscribers
+    while any(p.get_subscription_count() < 1 for p in pubs.values()):
+        if time.monotonic() > deadline:
+            print("NO SUBSCRIBERS", flush=True)
+            return 3
+        time.sleep(0.02)
+    time.sleep(0.2)  # let the DDS readers finish matching
+    counts = {topic: 0 for topic in pubs}
+    one = {c.topic: make_array_message(c, 1) for c in ARRAYS}
+    batch = {c.topic: make_array_message(c, args.batch) for c in (REFERENCE, DIAGNOSTICS)}
+    B = args.batch
+    clock = Clock()
+
+    def publish(topic, msg):
+        pubs[topic].publish(msg)
+        counts[topic] += 1
+
+    def publish_rows(topic, block):
+        msg = batch[topic] if len(block) == B else make_array_message(
+            next(c for c in ARRAYS if c.topic == topic), len(block))
+        set_rows(msg, len(block))
+        publish(topic, pack(msg, block.ravel().tolist()))
+
+    print("PUBLISHING", flush=True)
+    n = args.samples
+    ref, st, cmd, diag = (rows[c.topic] for c in (REFERENCE, STATE, COMMAND, DIAGNOSTICS))
+    t_start = time.perf_counter()
+    last_k = -1
+    for k in range(n):
+        if stop:
+            break
+        if args.rate > 0:
+            target = t_start + k / args.rate
+            delay = target - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+        if k % B == 0:
+            publish_rows(REFERENCE.topic, ref[k:k + B])
+        publish(STATE.topic, pack(one[STATE.topic], st[k].tolist()))
+        publish(COMMAND.topic, pack(one[COMMAND.topic], cmd[k].tolist()))
+        if (k + 1) % B == 0 or k == n - 1:
+            publish_rows(DIAGNOSTICS.topic, diag[k - k % B:k + 1])
+        if k % args.clock_divider == 0:
+            ns = int(round(k * SAMPLE_TIME * 1e9))
+            clock.clock.sec, clock.clock.nanosec = divmod(ns, 1_000_000_000)
+            publish(CLOCK_TOPIC, clock)
+        last_k = k
+        if k == n - 1 or (k + 1) % args.status_every == 0:
+            publish(PLANT_STATUS.topic, pack(one[PLANT_STATUS.topic],
+                                             status_row(k, finished=k == n - 1)))
+        if k % 100 == 0:
+            print(f"K {k}", flush=True)
+    elapsed = time.perf_counter() - t_start
+    result = {"counts": counts, "samples": last_k + 1, "elapsed": elapsed}
+    if args.counts:
+        Path(args.counts).write_text(json.dumps(result))
+    print("DONE " + json.dumps(result), flush=True)
+    time.sleep(0.3)  # let reliable delivery finish before the writers go away
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
