@@ -69,7 +69,7 @@ ppc_controller:
     sample_time: 0.0005  # Controller sample time; the plant holds u over one sample [s], read-only
     controller_type: 'aappc'  # Control law: aappc (Eqs. 12-33) or aac (same law without PPFs), read-only
     gain_scaling: 'z'  # Where k_i acts: 'chi' = literal -omega_i k_i (1-chi_i^2) chi_i; 'z' = the same term times Phi_i(t), i.e. on z_i (keeps the Lyapunov argument, see docs), read-only
-    filter_error_feedback: 'off'  # Algebraic loop of Eqs. (19)/(23): previous_sample = use eps_i of sample k-1 in alpha_i; off = drop the -eps_i term, read-only
+    filter_error_feedback: 'none'  # Algebraic loop of Eqs. (19)/(23): previous_sample = use eps_i of sample k-1 in alpha_i; none = drop the -eps_i term, read-only
     aac_gamma_normalization: 'final_bounds'  # AAC only: adaptation rates used by AAC. final_bounds = Gamma_jj / Phi_2inf^2 (j <= 4) and Gamma_jj / Phi_3inf^2 (j = 5, 6), the rates AAPPC's law (33) has in steady state; none = the printed Gamma unchanged (diverges in SI, see docs), read-only
     valve_command_limit: 10.0  # Saturation |u| <= limit of the valve command [V]
     load_mass: 30.0  # Load mass m_l (Table 1) [kg]

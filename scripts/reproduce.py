@@ -25,6 +25,14 @@ CASES = (("step", "Case 1 (step-like)", 3), ("sine", "Case 2 (sine-like)", 10))
 #: The paper's reported steady-state tracking error (Section 4), metres.
 PAPER_ERROR = {("step", "aappc"): 1e-6, ("step", "aac"): 2e-6, ("sine", "aappc"): 2e-6}
 TARGET = {"step": 2e-6, "sine": 3e-6}
+#: From the printed parameters to the SEED-NOTES working point, one change at a time (cumulative).
+PATH = (
+    ("gain_scaling = z (gains act on z_i, not chi_i)", ["ppc_controller/gain_scaling=z"]),
+    ("filter_error_feedback = none (break the algebraic loop)", ["ppc_controller/filter_error_feedback=none"]),
+    ("Gamma_55 = 0 (no leakage adaptation)", ["ppc_controller/adaptation_rate_5=0.0"]),
+    ("Phi_1 four times looser (0.4 -> 0.2 mm)",
+     ["ppc_controller/phi1_initial=0.0004", "ppc_controller/phi1_final=0.0002"]),
+)
 
 
 def _run(job):
@@ -44,6 +52,15 @@ def deviations() -> list[tuple[str, list[str]]]:
             label = spec.name.rsplit("_", 1)[0] if spec.name.startswith("phi") else spec.name
             groups.setdefault(label, []).append(f"ppc_controller/{spec.name}={paper!r}")
     return list(groups.items())
+
+
+def _g3(c):
+    """G_3 = beta_e (1/V_1 + 1/V_2) zeta_3 (Eq. 9) with the default plant's constants."""
+    p = resolve().plant
+    area, m, beta = p["piston_area"], p["load_mass"], p["bulk_modulus"]
+    v1 = p["chamber1_volume"] + area * c["y"]
+    v2 = p["chamber2_volume"] - area * c["y"]
+    return beta * (1 / v1 + 1 / v2) * area * (c["P1"] - c["P2"]) / m
 
 
 def um(x) -> str:
@@ -67,6 +84,9 @@ def main(argv=None) -> int:
                          args.duration, None))
     for label, sets in deviations():
         jobs.append(((label, "revert"), "default", sets, "step", "aappc", args.duration, None))
+    for i in range(len(PATH)):
+        sets = [item for _, items in PATH[: i + 1] for item in items]
+        jobs.append(((f"path{i}", "path"), "paper", sets, "step", "aappc", args.duration, None))
     with Pool(args.jobs) as pool:
         results = dict(pool.map(_run, jobs))
 
@@ -135,6 +155,18 @@ def _report(results, figures, args, docs: Path) -> list[str]:
         for c in ("aappc", "aac"):
             r = R(scenario, c, "paper")
             L.append(f"| {title} | {c.upper()} | {r.status if not r.ok else 'ok, M_e = %s um' % um(r.metrics['max_abs_z1'])} |")
+    L += ["", "With the printed values the literal law (`gain_scaling = chi`) has a position gain "
+          "omega_1 k_1 / Phi_1 = 1e7 1/s and cross terms coupling the loops at Phi_2/Phi_1 = 4000 rad/s, "
+          "both beyond what a 2 kHz sampled loop can realise, so u saturates in the first samples and a "
+          "bound is crossed within milliseconds. AAC has no bounds to cross; with the printed gains "
+          "its error is large. From the printed values towards the SEED-NOTES working point, one "
+          "change at a time (cumulative, Case 1, AAPPC):", "",
+          "| step | change | result |", "|---|---|---|"]
+    for i, (label, _) in enumerate(PATH):
+        r = results[(f"path{i}", "path")]
+        outcome = (f"ok, M_e = {um(r.metrics['max_abs_z1'])} um, max abs u = {r.metrics['max_abs_u']:.3f} V"
+                   if r.ok else f"FAULT: {r.status}")
+        L.append(f"| {i + 1} | {label} | {outcome} |")
     L += ["", "## Each deviation from the printed parameters", "",
           "Default preset (Case 1, AAPPC) with one group of values put back to the printed one:", "",
           "| parameter(s) put back | values | result |", "|---|---|---|"]
@@ -147,9 +179,10 @@ def _report(results, figures, args, docs: Path) -> list[str]:
     L += ["", "Why each departs (see also docs/CONTROLLER.md): the gains, PPF sizes, Gamma and "
           "delta come from the tuning below; the others:", ""] + [
         f"- `{s.name}`: {s.note}" for s in CONTROLLER_CORE.specs if s.note and not s.gap]
+    gaps = {s.name: s for g in NODE_GROUPS.values() for s in g.specs if s.gap}
     L += ["", "Gaps in the paper and the values chosen (both presets):", ""] + [
         f"- `{s.name}` = `{s.default!r}`{' (paper preset: `%r`)' % s.value_for('paper') if s.value_for('paper') != s.default else ''}: {s.note}"
-        for g in NODE_GROUPS.values() for s in g.specs if s.gap and g.node_name != "reference_gen"]
+        for s in gaps.values()]
     L += ["- The reference commands (`reference_gen`): the paper only says step-like and sine-like; "
           "the formulas are in src/reference_gen/reference_gen/signals.py."]
     tuning = docs / "tuning_result.json"
@@ -166,6 +199,24 @@ def _report(results, figures, args, docs: Path) -> list[str]:
               "    " + json.dumps(t["winner"])]
     else:
         L.append("docs/tuning_result.json is missing: run scripts/tune.sh.")
+    L += ["", "## Parameter estimates", "", "Means over the steady window [30, 40] s (AAPPC) against the "
+          "true values in the law's sign convention (theta_4 -> -f/m, theta_6 -> -D_2). theta_5 is not "
+          "adapted (Gamma_55 = 0), so theta_6 also absorbs the leakage term G_3 (C_t - theta_5_hat); "
+          "the column 'lumped' is -D_2 + G_3 (C_t - theta_5_hat), computed from the recorded states.", "",
+          "| case | theta_1 | theta_2 | theta_3 | theta_4 | theta_6 | true a_1, a_2, a_3, -f/m | lumped theta_6 target |",
+          "|---|---|---|---|---|---|---|---|"]
+    for scenario, title, _ in CASES:
+        c = R(scenario, "aappc").columns
+        w = c["t"] >= args.duration - 10.0
+        lumped = c["true_theta6"] + _g3(c) * (c["true_theta5"] - c["theta5"])
+        est = " | ".join(f"{c[f'theta{i}'][w].mean():.4g}" for i in (1, 2, 3, 4, 6))
+        true = ", ".join(f"{c[f'true_theta{i}'][w].mean():.4g}" for i in (1, 2, 3, 4))
+        L.append(f"| {title} | {est} | {true} | {lumped[w].mean():.4g} |")
+    L += ["", "theta_4 converges to -f/m and theta_6 to the lumped term; the friction estimates "
+          "theta_1..theta_3 do not converge to a_1..a_3: over these commands v, tanh(c_1 v) and "
+          "tanh(c_2 v) - tanh(c_3 v) are nearly collinear and not persistently exciting, so the "
+          "adaptation only needs their combination. The paper reports 'good convergence'; this "
+          "reproduction does not see it for theta_1..theta_3 and theta_5."]
     L += ["", "## Figures", ""] + [f"![{p.stem}](figures/{p.name})" for p in figures]
     return L
 

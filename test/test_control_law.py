@@ -133,7 +133,7 @@ def _random_case(rng, law, direct, p, consistent=False):
 
 
 CASES = [dict(controller_type=c, gain_scaling=g, filter_error_feedback=f)
-         for c in ("aappc", "aac") for g in ("z", "chi") for f in ("off", "previous_sample")]
+         for c in ("aappc", "aac") for g in ("z", "chi") for f in ("none", "previous_sample")]
 
 
 @pytest.mark.parametrize("changes", CASES, ids=lambda c: "-".join(c.values()))

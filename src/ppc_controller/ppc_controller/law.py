@@ -19,7 +19,7 @@ Interpretations the paper's text forces (see docs/CONTROLLER.md for the derivati
   ``omega_i k_i chi_i^2 / Phi_i``, so the stability argument is unchanged.
 * **Algebraic loop.** alpha_i contains ``-eps_i`` with ``eps_i = alpha_if - alpha_i``
   (13), (19), (23): taken literally alpha_i cancels out. ``filter_error_feedback`` picks
-  the sampled resolution: ``previous_sample`` uses ``eps_i`` of sample ``k-1``; ``off``
+  the sampled resolution: ``previous_sample`` uses ``eps_i`` of sample ``k-1``; ``none``
   drops the term.
 * **Valve branch.** G_1 depends on sg(u) (7), (9). The branch is chosen by the sign of
   the numerator of (29), which is the sign of u because G_1 > 0 on both branches.

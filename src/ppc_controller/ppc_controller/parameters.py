@@ -78,9 +78,9 @@ _STRUCTURE = (
               "Phi_i(t), i.e. on z_i (keeps the Lyapunov argument, see docs)",
               choices=("z", "chi"), read_only=True, paper="chi",
               note="the literal chi scaling gives a position gain k1 w1/Phi1 = 1e7 1/s (SEED-NOTES)"),
-    ParamSpec("filter_error_feedback", "off", "",
+    ParamSpec("filter_error_feedback", "none", "",
               "Algebraic loop of Eqs. (19)/(23): previous_sample = use eps_i of sample k-1 in alpha_i; "
-              "off = drop the -eps_i term", choices=("previous_sample", "off"), read_only=True, paper="previous_sample",
+              "none = drop the -eps_i term", choices=("previous_sample", "none"), read_only=True, paper="previous_sample",
               note="previous_sample is marginally stable at filter_gain * sample_time = 1 (docs)"),
     ParamSpec("aac_gamma_normalization", "final_bounds", "",
               "AAC only: adaptation rates used by AAC. final_bounds = Gamma_jj / Phi_2inf^2 (j <= 4) and "

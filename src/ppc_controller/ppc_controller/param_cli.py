@@ -1,0 +1,104 @@
+"""``scripts/param.sh``: what ``ros2 param get/set/describe/list`` do, for machines without ros2cli.
+
+    scripts/param.sh set /ppc_controller k1 500
+    scripts/param.sh get /ppc_controller k1
+    scripts/param.sh describe /ppc_controller phi1_final
+    scripts/param.sh list /ppc_controller
+
+Values are converted with ``yaml.safe_load`` exactly as ``ros2 param set`` does (``500`` is an
+INTEGER, ``500.0`` a DOUBLE; the node accepts an INTEGER for a DOUBLE gain) and sent with
+``rclpy.parameter_client.AsyncParameterClient``, i.e. the same ``SetParameters`` service call.
+Exit codes: 0 done, 1 refused by the node (the reason is printed), 2 bad arguments or the node
+does not answer.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+import yaml
+
+_TYPE_NAMES = {1: "bool", 2: "integer", 3: "double", 4: "string", 5: "byte array", 6: "bool array",
+               7: "integer array", 8: "double array", 9: "string array"}
+
+
+def _value(pv):
+    from rclpy.parameter import parameter_value_to_python
+    return parameter_value_to_python(pv)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="param.sh", description=__doc__.split("\n")[0])
+    ap.add_argument("verb", choices=("get", "set", "describe", "list"))
+    ap.add_argument("node", help="node name, e.g. /ppc_controller")
+    ap.add_argument("name", nargs="?")
+    ap.add_argument("value", nargs="?")
+    ap.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the node")
+    args = ap.parse_args(argv)
+    if args.verb != "list" and not args.name:
+        ap.error(f"'{args.verb}' needs a parameter name")
+    if args.verb == "set" and args.value is None:
+        ap.error("'set' needs a value")
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    rclpy.init()
+    node = rclpy.create_node("param_cli", start_parameter_services=False)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    target = "/" + args.node.lstrip("/")
+    client = AsyncParameterClient(node, target)
+    try:
+        if not client.wait_for_services(timeout_sec=args.timeout):
+            print(f"param.sh: node '{target}' does not answer (is it running, same ROS_DOMAIN_ID?)",
+                  file=sys.stderr)
+            return 2
+
+        def call(future):
+            executor.spin_until_future_complete(future, timeout_sec=args.timeout)
+            if not future.done():
+                raise TimeoutError(f"no answer from '{target}' within {args.timeout} s")
+            return future.result()
+
+        if args.verb == "set":
+            value = yaml.safe_load(args.value)
+            result = call(client.set_parameters([Parameter(args.name, value=value)])).results[0]
+            if result.successful:
+                print("Set parameter successful")
+                return 0
+            print(f"Setting parameter failed: {result.reason}")
+            return 1
+        if args.verb == "get":
+            values = call(client.get_parameters([args.name])).values
+            if not values or values[0].type == 0:
+                print(f"Parameter not set: {args.name}")
+                return 1
+            print(f"{_TYPE_NAMES.get(values[0].type, values[0].type)} value is: {_value(values[0])}")
+            return 0
+        if args.verb == "describe":
+            d = call(client.describe_parameters([args.name])).descriptors[0]
+            print(f"Parameter name: {d.name}\n  Type: {_TYPE_NAMES.get(d.type, d.type)}\n"
+                  f"  Description: {d.description}\n  Read only: {d.read_only}")
+            if d.additional_constraints:
+                print(f"  Constraints: {d.additional_constraints}")
+            for r in d.floating_point_range:
+                print(f"  Min value: {r.from_value}\n  Max value: {r.to_value}")
+            for r in d.integer_range:
+                print(f"  Min value: {r.from_value}\n  Max value: {r.to_value}")
+            return 0
+        names = call(client.list_parameters()).result.names
+        print("\n".join(f"  {n}" for n in sorted(names)))
+        return 0
+    except TimeoutError as exc:
+        print(f"param.sh: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
