@@ -63,6 +63,7 @@ hydraulic_plant:
     command_timeout: 5.0  # Lockstep: how long to wait for the command of a sample before the run fails with an error [s]
     clock_divider: 10  # Publish /clock every N samples (1 = every sample) [1], read-only
     status_period: 1.0  # Period of /axis/plant_status (sample time) [s], read-only
+    wait_for_nodes: ''  # Startup: comma-separated names of further nodes (e.g. recorder) the plant waits for, like the controller and the reference generator, before sample 0, read-only
 
 ppc_controller:
   ros__parameters:
@@ -143,5 +144,6 @@ reference_gen:
       frequency_2: 0.7  # Multi-sine: frequency of component 2 [Hz]
       amplitude_3: 0.001  # Multi-sine: amplitude of component 3 [m]
       frequency_3: 2.3  # Multi-sine: frequency of component 3 [Hz]
-    lead_samples: 20  # Publish the reference this many samples ahead of the plant's latest state (keeps the reference off the lockstep critical path) [1], read-only
+    lead_samples: 200  # Publish the reference this many samples ahead of the plant's progress (keeps the reference off the critical path; at least the plant's clock_divider). A reference parameter change shows after this lead (200 = 0.1 s at 2 kHz) [1], read-only
     reference_batch: 10  # Samples (rows) per /axis/reference message [1], read-only
+    follow: 'clock'  # How the node follows the plant's progress: clock = /clock (published every clock_divider samples; lead_samples must be >= clock_divider), state = /axis/state (one more reader on the lockstep topic, read every 5 ms), read-only

@@ -84,6 +84,7 @@ def main(argv=None) -> int:
     ap.add_argument("--clock-divider", type=int, default=10)
     ap.add_argument("--status-every", type=int, default=500)
     ap.add_argument("--wait-subscribers", type=float, default=20.0)
+    ap.add_argument("--depth", type=int, default=10, help="publishers' keep_last depth")
     ap.add_argument("--counts", default="")
     args, ros_args = ap.parse_known_args(argv)
 
@@ -101,7 +102,7 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     node = Node("contract_publisher")
-    qos = lockstep_qos(10)
+    qos = lockstep_qos(args.depth)
     pubs = {c.topic: node.create_publisher(Float64MultiArray, c.topic, qos) for c in ARRAYS}
     pubs[CLOCK_TOPIC] = node.create_publisher(Clock, CLOCK_TOPIC, qos)
     deadline = time.monotonic() + args.wait_subscribers

@@ -143,6 +143,10 @@ NODE_SPECS = (
               min=1, max=100000, read_only=True),
     ParamSpec("status_period", 1.0, "s", "Period of /axis/plant_status (sample time)",
               min=0.0, min_exclusive=True, max=3600.0, read_only=True),
+    ParamSpec("wait_for_nodes", "", "",
+              "Startup: comma-separated names of further nodes (e.g. recorder) the plant waits "
+              "for, like the controller and the reference generator, before sample 0",
+              read_only=True),
 )
 
 PLANT_NODE = ParamGroup("hydraulic_plant", PLANT_CORE.specs + NODE_SPECS, rules=PLANT_CORE.rules,

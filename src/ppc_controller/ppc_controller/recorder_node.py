@@ -21,14 +21,25 @@ Time stamps
     topic or ``/clock`` (0 before the first; a log line is stamped with the newest sample of the
     run at the moment the recorder took it).
 
-Cost on the 2 kHz loop
+Nothing lost, and saying so when something is
+    Subscriptions are reliable, volatile, keep_last ``queue_depth`` (1000: 0.5 s of the 2 kHz
+    state stream). The per-publisher ``publication_sequence_number`` of every message is
+    checked: a gap means DDS never delivered a message (it happens when the machine is
+    saturated and the publisher's keep_last history is shorter than the reliable repair
+    needs); it is logged and counted per topic in ``counts`` (``lost/axis/state``,
+    ``lost_total``), so a report knows the file is incomplete.
+
+Cost on the 2 kHz loop (numbers: ``scripts/bench_recording.py``)
     No executor: the subscriptions are read with
     :class:`hydraulic_plant.transport.LeanWaiter` (``take_message`` on raw subscriptions, one
     reused wait set, the parameter services served from it). After each read the node sleeps
-    ``read_period`` (10 ms): messages queue in the subscriptions (reliable, volatile,
-    keep_last ``queue_depth`` = 1000, i.e. 0.5 s of the 2 kHz state stream) and are taken in
-    batches, so the recorder wakes ~100 times per second instead of ~4400 (measured in
-    ``scripts/bench_recording.py``).
+    ``read_period`` (10 ms), so messages are taken in batches: ~100 wake-ups per second
+    instead of ~4600. ``t`` is read at a cached offset (:func:`recording.fast_sample_time_ns`,
+    0.4 us). Every thread of the process is reniced by ``nice`` (10): when the two cores are
+    contended the loop's processes run first and the queues absorb the delay. Measured at the
+    graph's 2 kHz stream (4600 msg/s): 17-24 % of one core, ~40 us per message, about 15 us
+    of it in Fast DDS's shared-memory receive thread and ~20 us in Python (mostly mcap's
+    record building in ``RunWriter.write``).
 
 Stopping
     * ``/axis/plant_status`` with ``finished = 1`` (or ``fault != 0``: the plant ends the run)
@@ -47,222 +58,40 @@ Exit status: 0 done, 1 an I/O error while recording, 2 bad parameters (missing
 """
 from __future__ import annotations
 
-import datetime as _dt
-import importlib
-import os
-import re
 import signal
 import struct
-import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Callable, Mapping, Optional
+from typing import Optional
 
 import rclpy
-import yaml
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from hydraulic_plant.contract import ALL_ARRAYS, CLOCK_TOPIC, PLANT_STATUS
+from hydraulic_plant.contract import PLANT_STATUS
 from hydraulic_plant.paramspec import ParamError
-from . import mcap_io
 from hydraulic_plant.ros_params import declare_group, unused_overrides
 from hydraulic_plant.transport import LeanWaiter, lockstep_qos
+from . import mcap_io
 from .mcap_io import (FLOAT64_MULTIARRAY, MessageDefinitionError, RecordingError, RunWriter,
                       metadata_strings, qos_profiles_yaml)
 from .recorder_parameters import RECORDER
+from .recording import (clock_time_ns, fast_sample_time_ns, message_class, parse_topics,
+                        renice, run_metadata)
 
-__all__ = ["DEFAULT_TOPICS", "RecorderNode", "main", "message_class", "parse_topics",
-           "run_metadata", "sample_time_ns", "clock_time_ns", "software_versions"]
+__all__ = ["RecorderNode", "main", "EXIT_BAD_INPUT", "EXIT_IO_ERROR"]
 
-#: topic -> type recorded by default
-DEFAULT_TOPICS: dict[str, str] = {
-    **{c.topic: FLOAT64_MULTIARRAY for c in ALL_ARRAYS},
-    CLOCK_TOPIC: "rosgraph_msgs/msg/Clock",
-    "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
-    "/rosout": "rcl_interfaces/msg/Log",
-}
 #: QoS written for a topic whose publishers are unknown when its channel is registered
 _FALLBACK_QOS = {"/rosout": dict(depth=1000, durability="transient_local"),
                  "/parameter_events": dict(depth=1000)}
 EXIT_IO_ERROR = 1
 EXIT_BAD_INPUT = 2
 _WAIT_S = 0.05  # longest wait between two checks of the stop flag
+_BURST = 64  # messages of one topic taken in a row before the next topic's turn
 
 
 # ------------------------------------------------------------------------------- helpers
-def message_class(type_name: str):
-    """The Python message class of ``pkg/msg/Type`` (``std_msgs/msg/Float64MultiArray`` ->
-    ``std_msgs.msg.Float64MultiArray``). Raises ``ImportError`` with the reason."""
-    pkg, ns, name = mcap_io._split_type(type_name)
-    try:
-        module = importlib.import_module(f"{pkg}.{ns}")
-        return getattr(module, name)
-    except (ImportError, AttributeError) as exc:
-        raise ImportError(f"message type '{type_name}' is not importable as {pkg}.{ns}.{name} "
-                          f"({exc}); install its ROS 2 package") from None
-
-
-def parse_topics(text: str) -> dict[str, str]:
-    """``topics`` parameter -> ``{topic: type}``. Empty: :data:`DEFAULT_TOPICS`.
-
-    Entries are separated by commas or blanks: ``/name`` (a default topic) or
-    ``/name=pkg/msg/Type``. Raises :class:`ParamError` for an entry without a known type.
-    """
-    entries = [e for e in re.split(r"[,\s]+", text.strip()) if e]
-    if not entries:
-        return dict(DEFAULT_TOPICS)
-    out: dict[str, str] = {}
-    for entry in entries:
-        name, _, type_name = entry.partition("=")
-        name = name if name.startswith("/") else "/" + name
-        type_name = type_name or DEFAULT_TOPICS.get(name, "")
-        if not type_name:
-            raise ParamError(f"parameter 'topics': '{name}' is not a graph topic; give its type "
-                             f"as {name}=pkg/msg/Type (graph topics: {', '.join(DEFAULT_TOPICS)})")
-        out[name] = type_name
-    return out
-
-
-_F64 = {"<": struct.Struct("<d").unpack_from, ">": struct.Struct(">d").unpack_from}
-_CLOCK = {"<": struct.Struct("<iI").unpack_from, ">": struct.Struct(">iI").unpack_from}
-
-
-def sample_time_ns(cdr: bytes) -> Optional[int]:
-    """``t`` of row 0 of a contract ``Float64MultiArray`` (CDR) in ns, or ``None``.
-
-    Only the layout and the one double are decoded (:func:`mcap_io._parse_f64ma`, ~3 us).
-    ``None`` if the message is malformed, has no rows, is not labelled ``k,t,...`` or its
-    ``t`` is negative or not finite.
-    """
-    try:
-        dims, offset, start, n, bo = mcap_io._parse_f64ma(cdr)
-        if len(dims) < 2 or dims[0][1] < 1 or not dims[1][0].startswith("k,t") or n < offset + 2:
-            return None
-        t = _F64[bo](cdr, start + 8 * (offset + 1))[0]
-    except (ValueError, struct.error, UnicodeDecodeError):
-        return None
-    if not 0.0 <= t < 1.8e10:  # also refuses nan
-        return None
-    return int(round(t * 1e9))
-
-
-def clock_time_ns(cdr: bytes) -> Optional[int]:
-    """Time of a ``rosgraph_msgs/Clock`` (CDR) in ns, or ``None``."""
-    try:
-        sec, nsec = _CLOCK["<" if cdr[1] & 1 else ">"](cdr, 4)
-    except (IndexError, struct.error):
-        return None
-    return sec * 1_000_000_000 + nsec if sec >= 0 else None
-
-
-def _package_version(package: str) -> str:
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        text = Path(get_package_share_directory(package), "package.xml").read_text()
-        m = re.search(r"<version>\s*([^<\s]+)\s*</version>", text)
-        if m:
-            return m.group(1)
-    except Exception:  # not installed in an ament prefix (source tree)
-        pass
-    try:
-        from importlib.metadata import version
-        return version(package)
-    except Exception:
-        return "unknown"
-
-
-def _git_revision() -> str:
-    here = Path(__file__).resolve().parent
-    try:
-        out = subprocess.run(["git", "-C", str(here), "describe", "--always", "--dirty",
-                              "--abbrev=12"], capture_output=True, text=True, timeout=2.0)
-    except (OSError, subprocess.SubprocessError):
-        return ""
-    return out.stdout.strip() if out.returncode == 0 else ""
-
-
-def software_versions() -> dict[str, str]:
-    """Versions of the project's packages (package.xml), its git revision and mcap."""
-    versions = {f"version/{p}": _package_version(p)
-                for p in ("ppc_controller", "hydraulic_plant", "reference_gen")}
-    versions["software_version"] = versions["version/ppc_controller"]
-    rev = _git_revision()
-    if rev:
-        versions["software_revision"] = rev
-    versions["mcap_library"] = mcap_io.LIBRARY
-    return versions
-
-
-def _flatten(tree: Mapping, prefix: str = "") -> dict[str, object]:
-    flat: dict[str, object] = {}
-    for key, value in tree.items():
-        if isinstance(value, dict):
-            flat.update(_flatten(value, f"{prefix}{key}."))
-        else:
-            flat[f"{prefix}{key}"] = value
-    return flat
-
-
-_LABEL_RE = re.compile(r"\b(scenario|controller|preset)\s*[=:]\s*([A-Za-z0-9_.-]+)")
-
-
-def run_metadata(run_config: str = "", labels: Optional[Mapping[str, str]] = None
-                 ) -> dict[str, str]:
-    """The ``run`` metadata record (string -> string).
-
-    From ``run_config`` (a ROS params YAML ``node: {ros__parameters: {...}}``, e.g. the
-    ``params.yaml`` of ``simulation.write_outputs``): every parameter as ``<node>/<name>`` (nested
-    keys joined with dots, values by :func:`mcap_io.metadata_strings`: floats exact), the whole
-    text as ``params_yaml``. Labels ``scenario``, ``controller``, ``preset``, first found wins:
-    ``labels`` (non-empty values), a top-level ``labels:`` mapping of the YAML, ``key=value``
-    in its leading comment lines, then ``reference_gen/scenario`` and
-    ``ppc_controller/controller_type``. Plus :func:`software_versions` and ``recorded_at``.
-    Raises :class:`ParamError` if the file cannot be read or is not a parameter file.
-    """
-    meta: dict[str, object] = {}
-    found: dict[str, str] = {}
-    if run_config:
-        path = Path(run_config)
-        try:
-            text = path.read_text()
-            data = yaml.safe_load(text) or {}
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ParamError(f"run_config '{run_config}' cannot be read: "
-                             f"{getattr(exc, 'strerror', None) or exc}") from None
-        except yaml.YAMLError as exc:
-            raise ParamError(f"run_config '{run_config}' is not valid YAML: {exc}") from None
-        if not isinstance(data, dict):
-            raise ParamError(f"run_config '{run_config}': expected node: {{ros__parameters: ...}}")
-        file_labels = data.pop("labels", None)
-        for line in text.splitlines():
-            if not line.startswith("#"):
-                break
-            for key, value in _LABEL_RE.findall(line):
-                found.setdefault(key, value)
-        if isinstance(file_labels, dict):
-            found.update({k: str(v) for k, v in file_labels.items()
-                          if k in ("scenario", "controller", "preset")})
-        for node, section in data.items():
-            params = section.get("ros__parameters") if isinstance(section, dict) else None
-            if not isinstance(params, dict):
-                raise ParamError(f"run_config '{run_config}': section '{node}' has no "
-                                 f"'ros__parameters' mapping")
-            for name, value in _flatten(params).items():
-                meta[f"{str(node).lstrip('/')}/{name}"] = value
-        meta["run_config"] = str(path.resolve())
-        meta["params_yaml"] = text
-    fallback = {"scenario": meta.get("reference_gen/scenario"),
-                "controller": meta.get("ppc_controller/controller_type")}
-    for key in ("scenario", "controller", "preset"):
-        given = (labels or {}).get(key) or found.get(key) or fallback.get(key) or ""
-        meta[key] = str(given)
-    meta.update(software_versions())
-    meta["recorded_at"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-    return metadata_strings(meta)
-
-
 def _qos_text(profile) -> str:
     def name(policy) -> str:
         return policy.name.lower()
@@ -274,15 +103,25 @@ def _qos_text(profile) -> str:
 
 # ------------------------------------------------------------------------------- the node
 class _Stream:
-    """One recorded topic: its lean subscription, time-stamp rule and counters."""
+    """One recorded topic: its lean subscription, time-stamp rule and counters.
 
-    __slots__ = ("topic", "type_name", "sub", "kind", "count", "registered")
+    ``lost`` counts gaps in the publisher's ``publication_sequence_number`` (rmw message info),
+    for the graph's single-publisher topics (arrays, ``/clock``): a message the DDS layer
+    never delivered, so the file can say it is incomplete.
+    """
+
+    __slots__ = ("topic", "type_name", "sub", "kind", "count", "registered", "track",
+                 "last_seq", "lost", "layout")
 
     def __init__(self, topic: str, type_name: str, kind: str) -> None:
         self.topic, self.type_name, self.kind = topic, type_name, kind
         self.sub = None
         self.count = 0
         self.registered = False
+        self.track = kind != "latest"
+        self.last_seq: Optional[int] = None
+        self.lost = 0
+        self.layout: Optional[tuple] = None  # see array_layout
 
 
 class RecorderNode(Node):
@@ -291,6 +130,7 @@ class RecorderNode(Node):
     def __init__(self) -> None:
         super().__init__("recorder")
         self.values = p = declare_group(self, RECORDER)
+        renice(int(p["nice"]))
         typos = unused_overrides(self)
         if typos:  # a shared parameter file may carry other nodes' names: warn only
             self.get_logger().warning(f"ignoring parameters the recorder does not declare: "
@@ -370,7 +210,10 @@ class RecorderNode(Node):
         kind = stream.kind
         if kind == "latest":
             return self.latest_ns
-        ns = clock_time_ns(data) if kind == "clock" else sample_time_ns(data)
+        if kind == "clock":
+            ns = clock_time_ns(data)
+        else:
+            ns, stream.layout = fast_sample_time_ns(stream.layout, data)
         if ns is None:
             return self.latest_ns
         if ns > self.latest_ns:
@@ -397,25 +240,55 @@ class RecorderNode(Node):
             self.stop_reason = self.stop_reason or f"plant {why}"
 
     def drain(self) -> int:
-        """Take and write every queued message of every topic; returns how many."""
-        n = 0
+        """Take and write every queued message of every topic; returns how many.
+
+        Round robin, at most ``_BURST`` messages of one topic at a time, so that a topic
+        arriving faster than it is written cannot starve the others' queues.
+        """
+        total = 0
         write = self.writer.write
-        for stream in self.streams:
-            take = stream.sub.take
-            while (data := take()) is not None:
-                if not stream.registered:
-                    self._register(stream)
-                ns = self._stamp(stream, data)
-                write(stream.topic, data, ns, ns, stream.count & 0xFFFFFFFF)
-                stream.count += 1
-                n += 1
-        return n
+        busy = True
+        while busy:
+            busy = False
+            for stream in self.streams:
+                take = stream.sub.handle.take_message  # raw: (cdr bytes, message info)
+                msg_type = stream.sub.msg_type
+                for _ in range(_BURST):
+                    got = take(msg_type, True)
+                    if got is None:
+                        break
+                    data = got[0]
+                    if stream.track:
+                        self._sequence(stream, got[1].get("publication_sequence_number"))
+                    if not stream.registered:
+                        self._register(stream)
+                    ns = self._stamp(stream, data)
+                    write(stream.topic, data, ns, ns, stream.count & 0xFFFFFFFF)
+                    stream.count += 1
+                    total += 1
+                else:
+                    busy = True
+        return total
+
+    def _sequence(self, stream: _Stream, seq: Optional[int]) -> None:
+        last = stream.last_seq
+        stream.last_seq = seq
+        if seq is None or last is None or seq <= last + 1:
+            return  # in order, unknown, or another publisher's numbering
+        if stream.sub.publisher_count() > 1:
+            stream.track = False  # several publishers: their numbers interleave
+            return
+        missing = seq - last - 1
+        if not stream.lost:
+            self.get_logger().warning(
+                f"{stream.topic}: {missing} message(s) were published but never delivered "
+                f"(publication sequence {last} -> {seq}); the recording is incomplete")
+        stream.lost += missing
 
     def request_stop(self, reason: str) -> None:
         """Signal handlers call this: only sets the flag (the loop finishes the file)."""
-        if not self.stop_reason or self.finish_deadline is not None:
-            self.stop_reason = reason
-        self.finish_deadline = self.finish_deadline or 0.0  # "now"
+        self.stop_reason = reason
+        self.finish_deadline = 0.0  # now, also during the drain after a finished run
 
     def spin(self) -> None:
         read_period = float(self.values["read_period"])
@@ -446,9 +319,11 @@ class RecorderNode(Node):
             for stream in self.streams:
                 if not stream.registered:
                     self._register(stream)
-            total = sum(counts.values())
+            lost = {f"lost{s.topic}": s.lost for s in self.streams if s.lost}
             self.writer.add_metadata("counts", metadata_strings(
-                {**counts, "total": total, "stopped_by": self.stop_reason or "shutdown"}))
+                {**counts, "total": sum(counts.values()), **lost,
+                 "lost_total": sum(lost.values()),
+                 "stopped_by": self.stop_reason or "shutdown"}))
             self.writer.close()
         return counts
 
@@ -475,6 +350,9 @@ def main(args: Optional[list[str]] = None) -> int:
         except (ParamError, RecordingError) as exc:
             _fatal(str(exc))
             return EXIT_BAD_INPUT
+        except Exception as exc:  # rcl / DDS errors: a message, not a traceback
+            _fatal(f"cannot start: {type(exc).__name__}: {exc}")
+            return EXIT_IO_ERROR
 
         def on_signal(signum, _frame) -> None:
             node.request_stop(signal.Signals(signum).name)
@@ -492,6 +370,10 @@ def main(args: Optional[list[str]] = None) -> int:
                 node.writer.close()
             return EXIT_IO_ERROR
         counts = node.finish()
+        lost = {s.topic: s.lost for s in node.streams if s.lost}
+        if lost:
+            node.get_logger().warning("messages published but never delivered to the recorder: "
+                                      + ", ".join(f"{t} {n}" for t, n in lost.items()))
         node.get_logger().info(
             f"closed {node.writer.path} ({node.stop_reason or 'shutdown'}): "
             + ", ".join(f"{t} {n}" for t, n in counts.items())

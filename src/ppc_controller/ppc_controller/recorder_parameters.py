@@ -44,6 +44,11 @@ RECORDER_SPECS = (
               "Minimum wall time between two reads of the subscription queues: messages "
               "accumulate meanwhile, so the recorder wakes ~100 times per second instead of "
               "once per message (CPU on the shared cores)", min=0.0, max=0.5, read_only=True),
+    ParamSpec("nice", 10, "1",
+              "Niceness added to the recorder's Python threads (0 = none; the DDS receive "
+              "threads keep theirs): on the shared cores the lockstep loop goes first and the "
+              "subscription queues absorb the delay",
+              min=0, max=19, read_only=True),
     ParamSpec("compression", DEFAULT_COMPRESSION, "", "Chunk compression",
               choices=("zstd", "lz4", "none"), read_only=True),
     ParamSpec("chunk_size", DEFAULT_CHUNK_SIZE, "B",

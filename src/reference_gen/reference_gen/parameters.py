@@ -68,11 +68,18 @@ REFERENCE = ParamGroup("reference_gen", REFERENCE_SPECS, rules=(_inside_stroke, 
                        title="Reference generator")
 
 NODE_SPECS = (
-    ParamSpec("lead_samples", 20, "1",
-              "Publish the reference this many samples ahead of the plant's latest state "
-              "(keeps the reference off the lockstep critical path)", min=1, max=100000, read_only=True),
+    ParamSpec("lead_samples", 200, "1",
+              "Publish the reference this many samples ahead of the plant's progress (keeps the "
+              "reference off the critical path; at least the plant's clock_divider). A reference "
+              "parameter change shows after this lead (200 = 0.1 s at 2 kHz)",
+              min=1, max=100000, read_only=True),
     ParamSpec("reference_batch", 10, "1",
               "Samples (rows) per /axis/reference message", min=1, max=10000, read_only=True),
+    ParamSpec("follow", "clock", "",
+              "How the node follows the plant's progress: clock = /clock (published every "
+              "clock_divider samples; lead_samples must be >= clock_divider), state = "
+              "/axis/state (one more reader on the lockstep topic, read every 5 ms)",
+              choices=("clock", "state"), read_only=True),
 )
 
 REFERENCE_NODE = ParamGroup("reference_gen", REFERENCE.specs + NODE_SPECS, rules=REFERENCE.rules,

@@ -1,0 +1,200 @@
+#!/usr/bin/env python3
+"""Benchmark the node graph over ROS: lockstep throughput and realtime lateness / jitter.
+
+    scripts/bench_lockstep.sh [--duration 10] [--repeats 3] [--variants a,b,..]
+                              [--domain-id 31] [--json FILE] [--profile]
+
+Every run is a real ``scripts/launch.sh`` run (recorder, reference generator, controller,
+plant; localhost-only discovery; ``--domain-id``), the figures are what the plant reports in
+its last log line (``run finished: samples=.. wall=.. late=.. period_p50=..``), so they are
+the loop alone, without process start-up. Variants (interleaved, ``--repeats`` rounds, because
+the shared machine is noisy: compare within one round):
+
+``lockstep+rec``      lockstep with the recorder (the headline figure)
+``lockstep``          lockstep, ``--no-record``
+``lockstep+rec:state`` the reference generator follows ``/axis/state`` instead of ``/clock``
+``realtime+rec``      realtime, recorder on
+``realtime``          realtime, ``--no-record``
+``sleep``             no ROS: a Python loop sleeping to absolute 0.5 ms deadlines, i.e. what
+                      the machine's scheduler alone does to a 2 kHz schedule (run just before
+                      the realtime variants, for comparison)
+
+Lockstep: samples per second of sample time (2000 samples/s = 1.0 x real time; goal >= 1.0,
+moonshot 2.0) and CPU time of all processes per sample. Realtime: fraction of steps whose
+command was late, p50/p99/max step period, p50/p99 command latency (state k out -> command k
+in); goal < 1 % late, p99 period < 1 ms. The realtime runs use the AAC law holding r = 0 with
+|u| <= 0.2 V, which survives the stalls of this machine (see test/test_realtime.py); the
+default AAPPC step run faults after a stall of more than ~10 ms of held commands.
+
+``--profile``: one more lockstep run with every node under cProfile (through launch.sh's
+``PPC_NODE_WRAPPER``), printing each node's top functions by own time.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+LAUNCH = ROOT / "scripts" / "launch.sh"
+REALTIME_ARGS = ["--mode", "realtime", "--controller", "aac", "--scenario", "constant",
+                 "--set", "ppc_controller/valve_command_limit=0.2"]
+VARIANTS = {
+    "lockstep+rec": [],
+    "lockstep": ["--no-record"],
+    "lockstep+rec:state": ["--set", "reference_gen/follow=state"],
+    "lockstep+rec:lead20": ["--set", "reference_gen/lead_samples=20"],
+    "sleep": None,
+    "realtime+rec": REALTIME_ARGS,
+    "realtime": REALTIME_ARGS + ["--no-record"],
+}
+DEFAULT = ("lockstep+rec", "lockstep", "lockstep+rec:state", "sleep", "realtime+rec", "realtime")
+_FIELD = re.compile(r"(\w+)=([-\d.e+inf]+)")
+
+
+def _children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def run_launch(args: list[str], out: Path, domain: int, duration: float,
+               env_extra: dict | None = None) -> dict:
+    """One launch.sh run; the plant's summary fields plus wall and CPU time."""
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", **(env_extra or {}))
+    cpu0, t0 = _children_cpu(), time.perf_counter()
+    proc = subprocess.run(["bash", str(LAUNCH), "--duration", repr(duration), "--out", str(out),
+                           "--domain-id", str(domain), *args], env=env, capture_output=True,
+                          text=True, stdin=subprocess.DEVNULL)
+    total_wall, cpu = time.perf_counter() - t0, _children_cpu() - cpu0
+    log = (out / "hydraulic_plant.log").read_text() if (out / "hydraulic_plant.log").exists() \
+        else ""
+    line = next((ln for ln in reversed(log.splitlines()) if "samples=" in ln), "")
+    fields = {k: float(v) for k, v in _FIELD.findall(line)}
+    fields.update(ok=proc.returncode == 0, code=proc.returncode, launch_wall=total_wall, cpu=cpu)
+    if not fields["ok"]:
+        fields["error"] = (proc.stderr or proc.stdout)[-400:]
+    return fields
+
+
+def sleep_loop(duration: float, period: float = 5e-4) -> dict:
+    """Absolute-deadline sleep loop without ROS: the scheduler's own jitter."""
+    n = int(duration / period)
+    now = time.perf_counter
+    t0 = now()
+    last, periods, late = t0, [], 0
+    for k in range(1, n + 1):
+        deadline = t0 + k * period
+        if (d := deadline - now()) > 0:
+            time.sleep(d)
+        t = now()
+        periods.append(t - last)
+        late += t - deadline > period  # would have missed the next sample
+        last = t
+    periods.sort()
+    return {"ok": True, "samples": n, "late": late, "period_p50": 1e3 * periods[n // 2],
+            "period_p99": 1e3 * periods[int(0.99 * n)], "period_max": 1e3 * periods[-1]}
+
+
+def _fmt(values: list[float], digits: int = 3) -> str:
+    if not values:
+        return "-"
+    med = statistics.median(values)
+    return f"{med:.{digits}f} [{min(values):.{digits}f}-{max(values):.{digits}f}]"
+
+
+def report(results: dict[str, list[dict]], duration: float) -> None:
+    print(f"\nmedian [min-max] of {max(len(v) for v in results.values())} interleaved rounds, "
+          f"{duration:g} s of sample time each (2000 samples/s = 1.0 x real time)")
+    print(f"{'variant':22} {'x real time':>22} {'samples/s':>22} {'CPU us/sample':>18}")
+    for name, runs in results.items():
+        if not name.startswith("lockstep"):
+            continue
+        ok = [r for r in runs if r.get("ok") and r.get("samples_per_s")]
+        cpu = [1e6 * r["cpu"] / r["samples"] for r in ok if r.get("samples")]
+        print(f"{name:22} {_fmt([r['realtime_ratio'] for r in ok]):>22} "
+              f"{_fmt([r['samples_per_s'] for r in ok], 0):>22} {_fmt(cpu, 0):>18}"
+              + ("" if len(ok) == len(runs) else f"  ({len(runs) - len(ok)} failed)"))
+    print(f"\n{'variant':14} {'late %':>20} {'period p50 ms':>20} {'period p99 ms':>22} "
+          f"{'period max ms':>24} {'cmd latency p50/p99 ms':>24}")
+    for name, runs in results.items():
+        if name.startswith("lockstep"):
+            continue
+        ok = [r for r in runs if r.get("samples")]
+        late = [100.0 * r["late"] / r["samples"] for r in ok]
+        lat = "-"
+        if ok and "command_latency_p50" in ok[0]:
+            lat = (f"{statistics.median(r['command_latency_p50'] for r in ok):.3f} / "
+                   f"{statistics.median(r['command_latency_p99'] for r in ok):.3f}")
+        print(f"{name:14} {_fmt(late, 2):>20} {_fmt([r['period_p50'] for r in ok]):>20} "
+              f"{_fmt([r['period_p99'] for r in ok]):>22} "
+              f"{_fmt([r['period_max'] for r in ok], 1):>24} {lat:>24}"
+              + ("" if all(r.get("ok") for r in runs) else
+                 f"  ({sum(not r.get('ok') for r in runs)} run(s) ended early)"))
+
+
+def profile(tmp: Path, domain: int, duration: float) -> None:
+    wrapper = tmp / "profile_node.sh"
+    wrapper.write_text('#!/usr/bin/env bash\nname="$1"; shift\n'
+                       f'exec "$PYTHON" -m cProfile -o "{tmp}/$name.prof" "$@"\n')
+    wrapper.chmod(0o755)
+    fields = run_launch(["--no-record"], tmp / "profile", domain, duration,
+                        {"PPC_NODE_WRAPPER": str(wrapper)})
+    print(f"\nprofiled lockstep run (no recorder): {fields.get('samples_per_s', 0):.0f} "
+          f"samples/s under cProfile")
+    import pstats
+
+    for name in ("hydraulic_plant", "ppc_controller", "reference_gen"):
+        path = tmp / f"{name}.prof"
+        if path.exists():
+            print(f"--- {name}: top functions by own time")
+            stats = pstats.Stats(str(path))
+            stats.sort_stats("tottime").print_stats(8)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--duration", type=float, default=10.0, help="sample time per run [s]")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--variants", default=",".join(DEFAULT),
+                    help=f"comma-separated subset of {', '.join(VARIANTS)}")
+    ap.add_argument("--domain-id", type=int, default=31)
+    ap.add_argument("--json", metavar="FILE", help="write every run's figures as JSON")
+    ap.add_argument("--profile", action="store_true", help="add a cProfile'd lockstep run")
+    args = ap.parse_args(argv)
+    names = [v.strip() for v in args.variants.split(",") if v.strip()]
+    unknown = [v for v in names if v not in VARIANTS]
+    if unknown:
+        ap.error(f"unknown variant(s) {', '.join(unknown)}")
+    results: dict[str, list[dict]] = {name: [] for name in names}
+    with tempfile.TemporaryDirectory(prefix="bench_lockstep_") as tmpdir:
+        tmp = Path(tmpdir)
+        for rnd in range(args.repeats):
+            for name in names:
+                if VARIANTS[name] is None:
+                    fields = sleep_loop(args.duration)
+                else:
+                    out = tmp / f"{name.replace(':', '_').replace('+', '_')}-{rnd}"
+                    fields = run_launch(VARIANTS[name], out, args.domain_id, args.duration)
+                results[name].append(fields)
+                brief = {k: fields.get(k) for k in ("samples_per_s", "realtime_ratio", "late",
+                                                     "period_p99", "code") if k in fields}
+                print(f"round {rnd + 1} {name}: {brief}"
+                      + (f" ERROR {fields['error']}" if "error" in fields else ""), flush=True)
+        report(results, args.duration)
+        if args.profile:
+            profile(tmp, args.domain_id, args.duration)
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

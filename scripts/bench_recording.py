@@ -1,0 +1,373 @@
+#!/usr/bin/env python3
+"""What recording costs: recorder throughput and CPU, lockstep loop with and without it.
+
+Three measurements, each in fresh processes on this machine (every process with
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``; the machine is shared and noisy, so runs are
+interleaved and compared as ratios within one invocation):
+
+``paced``
+    ``test/nodes/contract_publisher.py`` publishes the graph's stream at 2 kHz (per sample:
+    state, valve command; every 10 samples a 10-row reference batch, a 10-row diagnostics
+    batch and /clock; plant status every 500) for ``--seconds``; the recorder node records it.
+    Reported: messages/s recorded, the recorder's CPU share of one core (utime + stime from
+    /proc over the publishing interval), messages lost (publication sequence gaps), file size
+    per simulated second.
+``burst``
+    The same stream unpaced (as fast as the publisher can): the rate the recorder sustains,
+    and whether anything was lost.
+``lockstep``
+    A plant-like and a controller-like process in lean wait-set loops exchange state k and
+    command k in lockstep as fast as they can (plus the graph's batched reference,
+    diagnostics and /clock), with and without the recorder subscribed to every topic.
+    Reported: samples/s of the loop and the ratio (the requirement: recording costs < 10 %).
+
+``--launch``: if ``scripts/launch.sh`` exists and its ``--help`` mentions ``--no-record``,
+the real node graph is also timed with and without the recorder.
+
+Usage::
+
+    python scripts/bench_recording.py [--seconds 5] [--samples 10000] [--repeat 2]
+                                      [--depth 1000] [--domain 90] [--only paced,burst,lockstep]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve()
+ROOT = HERE.parent.parent
+SRC = ROOT / "src"
+for _pkg in ("hydraulic_plant", "ppc_controller", "reference_gen"):
+    _p = str(SRC / _pkg)
+    if _p not in sys.path:
+        sys.path.insert(0, _p)
+PUBLISHER = ROOT / "test" / "nodes" / "contract_publisher.py"
+T = 5e-4
+TICK = os.sysconf("SC_CLK_TCK")
+
+
+# ------------------------------------------------------------------------------ helpers
+def _env(domain: int) -> dict:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env["PYTHONPATH"] = os.pathsep.join(
+        [str(SRC / p) for p in ("hydraulic_plant", "ppc_controller", "reference_gen")]
+        + [str(ROOT / "test"), env.get("PYTHONPATH", "")])
+    return env
+
+
+def _cpu_s(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / TICK  # utime + stime
+
+
+RECORDER_ARGS: list = []
+
+
+def _start_recorder(out: str, env: dict) -> subprocess.Popen:
+    rec = subprocess.Popen([sys.executable, "-m", "ppc_controller.recorder_node", "--ros-args",
+                            "-p", f"output_path:={out}", "-p", "drain_time:=0.3",
+                            *RECORDER_ARGS],
+                           env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    for line in rec.stderr:  # "recording N topics to ..." once subscribed
+        if "recording " in line:
+            return rec
+    raise RuntimeError("recorder did not start")
+
+
+def _stop(rec: subprocess.Popen, grace_s: float = 5.0) -> None:
+    """Wait for the recorder to stop on the plant's finished status; SIGINT it if that status
+    was lost (an unpaced burst can lose it, see the output)."""
+    try:
+        rec.wait(timeout=grace_s)
+    except subprocess.TimeoutExpired:
+        rec.send_signal(signal.SIGINT)
+        rec.wait(timeout=30)
+
+
+def _counts(path: str) -> dict:
+    from ppc_controller import mcap_io
+
+    return mcap_io.read_metadata(path).get("counts", {})
+
+
+# ------------------------------------------------------------------------------ paced / burst
+def stream(rate: float, samples: int, depth: int, env: dict) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "bench.mcap")
+        rec = _start_recorder(out, env)
+        pub = subprocess.Popen([sys.executable, str(PUBLISHER), "--samples", str(samples),
+                                "--rate", str(rate), "--depth", str(depth)], env=env,
+                               stdout=subprocess.PIPE, text=True)
+        cpu0 = t0 = None
+        result = {}
+        for line in pub.stdout:
+            if line.startswith("PUBLISHING"):
+                cpu0, t0 = _cpu_s(rec.pid), time.perf_counter()
+            elif line.startswith("DONE "):
+                cpu1, t1 = _cpu_s(rec.pid), time.perf_counter()
+                result = json.loads(line[5:])
+        pub.wait()
+        _stop(rec)
+        counts = _counts(out)
+        published = sum(result["counts"].values())
+        recorded = sum(int(counts.get(t, 0)) for t in result["counts"])
+        wall = t1 - t0
+        return {"rate": rate or "unpaced", "samples": samples, "wall_s": wall,
+                "published": published, "recorded": recorded,
+                "lost": int(counts.get("lost_total", 0)),
+                "msgs_per_s": recorded / wall, "recorder_cpu_share": (cpu1 - cpu0) / wall,
+                "recorder_cpu_us_per_msg": 1e6 * (cpu1 - cpu0) / max(recorded, 1),
+                "file_bytes": os.path.getsize(out),
+                "bytes_per_sim_s": os.path.getsize(out) / (samples * T)}
+
+
+# ------------------------------------------------------------------------------ lockstep pair
+def _child(role: str, samples: int, depth: int) -> int:
+    import rclpy
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray
+
+    from hydraulic_plant.contract import (COMMAND, DIAGNOSTICS, PLANT_STATUS, REFERENCE, STATE)
+    from hydraulic_plant.transport import (LeanWaiter, fast_publisher, lockstep_qos,
+                                           make_array_message, pack)
+
+    rclpy.init()
+    node = Node(f"bench_{role}")
+    qos = lockstep_qos(depth)
+    waiter = LeanWaiter(node)
+    if role == "null":  # an extra subscriber that only takes and drops (what DDS costs)
+        from ppc_controller.recording import DEFAULT_TOPICS, message_class
+
+        subs = [waiter.subscribe(message_class(t), topic, lockstep_qos(1000), raw=True)
+                for topic, t in DEFAULT_TOPICS.items()]
+        print("READY", flush=True)
+        idle = 0.0
+        while waiter.ok() and idle < 5.0:
+            waiter.wait(0.05)
+            n = 0
+            for sub in subs:
+                while sub.take() is not None:
+                    n += 1
+            idle = 0.0 if n else idle + 0.05
+            time.sleep(0.01)
+    elif role == "controller":
+        sub = waiter.subscribe(Float64MultiArray, STATE.topic, qos)
+        cmd_pub = node.create_publisher(Float64MultiArray, COMMAND.topic, qos)
+        diag_pub = fast_publisher(node.create_publisher(Float64MultiArray, DIAGNOSTICS.topic,
+                                                        qos))
+        cmd, diag = make_array_message(COMMAND), make_array_message(DIAGNOSTICS, 10)
+        rows = [0.0] * (10 * DIAGNOSTICS.width)
+        publish_cmd = fast_publisher(cmd_pub)
+        while waiter.ok():
+            msg = waiter.take(sub, 5.0)
+            if msg is None or msg.data[0] < 0:
+                break
+            k = msg.data[0]
+            publish_cmd(pack(cmd, [k, msg.data[1], 0.1]))
+            j = int(k) % 10
+            rows[j * DIAGNOSTICS.width] = k
+            if j == 9:
+                diag_pub(pack(diag, rows))
+    else:
+        sub = waiter.subscribe(Float64MultiArray, COMMAND.topic, qos)
+        st_pub = node.create_publisher(Float64MultiArray, STATE.topic, qos)
+        publish_state = fast_publisher(st_pub)
+        ref_pub = fast_publisher(node.create_publisher(Float64MultiArray, REFERENCE.topic, qos))
+        clock_pub = node.create_publisher(Clock, "/clock", qos)
+        status_pub = node.create_publisher(Float64MultiArray, PLANT_STATUS.topic, qos)
+        state, ref = make_array_message(STATE), make_array_message(REFERENCE, 10)
+        ref_rows = [0.0] * (10 * REFERENCE.width)
+        clock = Clock()
+        while st_pub.get_subscription_count() < 1 or sub.publisher_count() < 1:
+            waiter.wait(0.02)
+        time.sleep(0.3)
+        warmup = 200
+        t_start = cpu = 0.0
+        for k in range(warmup + samples):
+            if k == warmup:
+                print("READY", flush=True)
+                t_start, cpu = time.perf_counter(), time.process_time()
+            t = k * T
+            if k % 10 == 0:
+                ref_pub(pack(ref, ref_rows))
+                clock.clock.sec, clock.clock.nanosec = divmod(int(round(t * 1e9)), 10**9)
+                clock_pub.publish(clock)
+            publish_state(pack(state, [k, t, 0.0, 0.0, 5e6, 4e6]))
+            while True:
+                got = waiter.take(sub, 5.0)
+                if got is None:
+                    print(json.dumps({"error": f"no command for k={k}"}), flush=True)
+                    return 1
+                if got.data[0] == k:
+                    break
+        elapsed = time.perf_counter() - t_start
+        print(json.dumps({"samples_per_s": samples / elapsed,
+                          "plant_cpu_us": 1e6 * (time.process_time() - cpu) / samples}),
+              flush=True)
+        status = make_array_message(PLANT_STATUS)
+        values = [0.0] * PLANT_STATUS.width
+        values[0], values[PLANT_STATUS.index("finished")] = k, 1.0
+        status_pub.publish(pack(status, values))
+        publish_state(pack(state, [-1.0, 0, 0, 0, 0, 0]))
+        time.sleep(0.3)
+    waiter.close()
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+def lockstep(samples: int, depth: int, env: dict, mode: str) -> dict:
+    """One lockstep run; ``mode``: ``none``, ``null`` (a subscriber that drops everything) or
+    ``recorder``."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "lockstep.mcap")
+        rec = _start_recorder(out, env) if mode == "recorder" else None
+        null = None
+        if mode == "null":
+            null = subprocess.Popen([sys.executable, str(HERE), "--samples", "0", "--role",
+                                     "null"], env=env, stdout=subprocess.PIPE, text=True)
+            null.stdout.readline()  # READY
+        cmd = [sys.executable, str(HERE), "--samples", str(samples), "--depth", str(depth),
+               "--role"]
+        ctl = subprocess.Popen(cmd + ["controller"], env=env)
+        plant = subprocess.Popen(cmd + ["plant"], env=env, stdout=subprocess.PIPE, text=True)
+        result: dict = {}
+        cpu0 = t0 = None
+        for line in plant.stdout:
+            if line.startswith("READY") and rec is not None:
+                cpu0, t0 = _cpu_s(rec.pid), time.perf_counter()
+            elif line.startswith("{"):
+                result = json.loads(line)
+                if rec is not None:
+                    result["recorder_cpu_share"] = (_cpu_s(rec.pid) - cpu0) / (
+                        time.perf_counter() - t0)
+        plant.wait()
+        ctl.wait(timeout=30)
+        if rec is not None:
+            _stop(rec)
+            counts = _counts(out)
+            result["recorded"] = int(counts.get("total", 0))
+            result["lost"] = int(counts.get("lost_total", 0))
+            result["bytes_per_sim_s"] = os.path.getsize(out) / ((samples + 200) * T)
+        if null is not None:
+            null.terminate()
+            null.wait(timeout=30)
+        result["mode"] = mode
+        return result
+
+
+# ------------------------------------------------------------------------------ launch.sh
+def launch_available() -> bool:
+    launch = ROOT / "scripts" / "launch.sh"
+    if not launch.exists():
+        return False
+    try:
+        text = subprocess.run([str(launch), "--help"], capture_output=True, text=True,
+                              timeout=120).stdout
+    except (OSError, subprocess.SubprocessError):
+        return False
+    return "--no-record" in text
+
+
+def launch_run(record: bool, duration: float, env: dict) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        argv = [str(ROOT / "scripts" / "launch.sh"), "--duration", str(duration), "--out", tmp]
+        if not record:
+            argv.append("--no-record")
+        t0 = time.perf_counter()
+        proc = subprocess.run(argv, capture_output=True, text=True, env=env, timeout=3600)
+        wall = time.perf_counter() - t0
+        return {"record": record, "rc": proc.returncode, "wall_s": wall,
+                "samples_per_s": duration / T / wall}
+
+
+# ------------------------------------------------------------------------------ main
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seconds", type=float, default=5.0, help="paced run length [s]")
+    ap.add_argument("--samples", type=int, default=10000, help="lockstep / burst samples")
+    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--depth", type=int, default=1000, help="publishers' keep_last depth")
+    ap.add_argument("--domain", type=int, default=90)
+    ap.add_argument("--only", default="paced,burst,lockstep")
+    ap.add_argument("--launch", action="store_true", help="also time scripts/launch.sh")
+    ap.add_argument("--recorder-param", action="append", default=[], metavar="NAME:=VALUE",
+                    help="extra recorder parameter (repeatable), e.g. read_period:=0.02")
+    ap.add_argument("--modes", default="none,null,recorder",
+                    help="lockstep variants: none, null (a subscriber that drops all), recorder")
+    ap.add_argument("--role", choices=("plant", "controller", "null"), help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.role:
+        return _child(args.role, args.samples, args.depth)
+    env = _env(args.domain)
+    for p in args.recorder_param:
+        RECORDER_ARGS.extend(["-p", p])
+    only = set(args.only.split(","))
+    report: dict = {}
+    if "paced" in only:
+        runs = [stream(2000.0, int(args.seconds / T), args.depth, env) for _ in range(args.repeat)]
+        report["paced_2kHz"] = runs
+        for r in runs:
+            print(f"paced 2 kHz: {r['msgs_per_s']:.0f} msg/s recorded ({r['recorded']}/"
+                  f"{r['published']}, lost {r['lost']}), recorder CPU "
+                  f"{100 * r['recorder_cpu_share']:.1f} % of a core "
+                  f"({r['recorder_cpu_us_per_msg']:.1f} us/msg), "
+                  f"{r['bytes_per_sim_s'] / 1e3:.0f} kB per simulated second", flush=True)
+    if "burst" in only:
+        runs = [stream(0.0, args.samples, args.depth, env) for _ in range(args.repeat)]
+        report["burst"] = runs
+        for r in runs:
+            print(f"burst: {r['msgs_per_s']:.0f} msg/s recorded ({r['recorded']}/"
+                  f"{r['published']}, lost {r['lost']}), recorder CPU "
+                  f"{100 * r['recorder_cpu_share']:.1f} %", flush=True)
+    if "lockstep" in only:
+        modes = [m for m in args.modes.split(",") if m]
+        runs: dict = {m: [] for m in modes}
+        for rep in range(args.repeat):
+            for mode in (modes if rep % 2 == 0 else modes[::-1]):  # cancel drift
+                r = lockstep(args.samples, args.depth, env, mode)
+                runs[mode].append(r)
+                extra = (f", recorder CPU {100 * r['recorder_cpu_share']:.1f} %, recorded "
+                         f"{r['recorded']}, lost {r['lost']}") if mode == "recorder" else ""
+                print(f"lockstep, {mode:8s}: {r.get('samples_per_s', 0):.0f} samples/s{extra}",
+                      flush=True)
+        report["lockstep"] = runs
+        base = runs.get("none")
+        for mode in modes:
+            if mode == "none" or not base:
+                continue
+            pairs = [b["samples_per_s"] / a["samples_per_s"] for a, b in zip(base, runs[mode])]
+            med = statistics.median(r["samples_per_s"] for r in runs[mode])
+            med0 = statistics.median(r["samples_per_s"] for r in base)
+            report[f"lockstep_cost_{mode}"] = {"ratio_of_medians": med / med0,
+                                               "paired_ratios": pairs}
+            print(f"lockstep {mode}: median {med0:.0f} -> {med:.0f} samples/s "
+                  f"({100 * (1 - med / med0):+.1f} % cost); median paired cost "
+                  f"{100 * (1 - statistics.median(pairs)):+.1f} % (pairs "
+                  f"{', '.join(f'{x:.2f}' for x in pairs)})", flush=True)
+    if args.launch:
+        if launch_available():
+            runs = [launch_run(record, 10.0, env) for _ in range(args.repeat)
+                    for record in (False, True)]
+            report["launch"] = runs
+            for r in runs:
+                print(f"launch.sh {'with' if r['record'] else 'without'} recorder: "
+                      f"{r['samples_per_s']:.0f} samples/s (rc {r['rc']})", flush=True)
+        else:
+            print("launch.sh with --no-record is not available yet: skipped", flush=True)
+    print(json.dumps(report, indent=1, default=str))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,289 @@
+#!/usr/bin/env bash
+# Start the node graph for one run and wait for it to finish:
+#
+#   scripts/launch.sh [--scenario step|sine|constant|multisine] [--controller aappc|aac]
+#                     [--preset default|paper] [--params FILE.yaml] [--set [NODE/]NAME=VALUE ..]
+#                     [--mode lockstep|realtime] [--duration S] [--out DIR] [--domain-id N]
+#                     [--no-record]
+#
+# Defaults: preset default, scenario step (Case 1), controller aappc, lockstep, 40 s,
+# out/run-<timestamp>, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless already set.
+#
+# 1. `python -m ppc_controller.launch_config` resolves the parameters exactly as simulate.sh
+#    does and writes DIR/params.yaml (every effective parameter of every node; mode and duration
+#    included). A bad argument exits 2 with a message before anything starts.
+# 2. Starts the recorder (DIR/run.mcap; waits until it is subscribed), the reference generator,
+#    the controller and the plant last, each with `--ros-args --params-file DIR/params.yaml`,
+#    through `ros2 run PKG EXE` when the ros2 CLI exists, else the executables installed under
+#    $(get_package_prefix PKG)/lib/PKG/. Each logs to DIR/<node name>.log and runs in its own
+#    process group (Ctrl-C reaches only this script, which stops the nodes in order).
+# 3. Waits for the plant to finish and the others to exit by themselves (then SIGINT, SIGTERM,
+#    SIGKILL). A node exiting non-zero stops the rest; the script then exits with that node's
+#    status, naming it and printing the tail of its log. Ctrl-C / SIGTERM stop every node,
+#    the recorder last with SIGINT so it finishes the file (exit 130 / 143).
+# Leaves DIR/ with run.mcap, params.yaml and the logs; prints a one-line summary.
+# PPC_NODE_WRAPPER="CMD ARGS" (for profiling) starts each node as: CMD ARGS NAME EXECUTABLE ...
+set -uo pipefail
+
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+# shellcheck source=env.sh
+source "$here/env.sh" || { echo "launch.sh: environment set-up failed" >&2; exit 1; }
+
+cfg="$("$PYTHON" -m ppc_controller.launch_config "$@")"
+rc=$?
+[ "$rc" = 0 ] || exit "$rc"
+if ! grep -q '^LAUNCH_OUT=' <<<"$cfg"; then  # --help
+    printf '%s\n' "$cfg"
+    exit 0
+fi
+eval "$cfg"  # KEY=VALUE lines, shell-quoted by launch_config
+[ -n "$LAUNCH_DOMAIN_ID" ] && export ROS_DOMAIN_ID="$LAUNCH_DOMAIN_ID"
+export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+export PYTHONUNBUFFERED=1
+OUT="$LAUNCH_OUT"
+PARAMS="$LAUNCH_PARAMS"
+
+log() { printf 'launch.sh: %s\n' "$*"; }
+
+# Fast DDS announces a participant every 3 s after its first 0.5 s: with localhost-only
+# discovery a node started after the recorder did not see it for up to 3 s (measured), and the
+# first messages went unrecorded. Unless the user has a profile of their own, the nodes get one
+# that announces every 0.25 s (discovery traffic only; on this machine only).
+if [ -z "${FASTRTPS_DEFAULT_PROFILES_FILE:-}${FASTDDS_DEFAULT_PROFILES_FILE:-}" ] \
+        && [[ "${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}" == rmw_fastrtps* ]]; then
+    cat >"$OUT/fastdds.xml" <<'EOF'
+<?xml version="1.0" encoding="UTF-8" ?>
+<!-- written by scripts/launch.sh: SPDP announcement every 0.25 s instead of 3 s -->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="ppc_launch_participant" is_default_profile="true">
+    <rtps>
+      <builtin>
+        <discovery_config>
+          <leaseAnnouncement><sec>0</sec><nanosec>250000000</nanosec></leaseAnnouncement>
+        </discovery_config>
+      </builtin>
+    </rtps>
+  </participant>
+</profiles>
+EOF
+    export FASTRTPS_DEFAULT_PROFILES_FILE="$OUT/fastdds.xml"
+fi
+
+# ---------------------------------------------------------------- executables
+declare -A EXE=()
+USE_ROS2=0
+command -v ros2 >/dev/null 2>&1 && USE_ROS2=1
+# What `ros2 run PKG EXE` executes: $(get_package_prefix PKG)/lib/PKG/EXE (checked either way).
+exes="$("$PYTHON" - <<'EOF'
+import os
+from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+for pkg, exe in (("hydraulic_plant", "plant_node"), ("reference_gen", "reference_node"),
+                 ("ppc_controller", "controller_node"), ("ppc_controller", "recorder_node")):
+    try:
+        path = os.path.join(get_package_prefix(pkg), "lib", pkg, exe)
+    except PackageNotFoundError:
+        path = ""
+    print(f"{pkg}/{exe}={path}")
+EOF
+)" || { log "ERROR: cannot query the ament index" >&2; exit 1; }
+while IFS='=' read -r key path; do
+    if [ -z "$path" ] || [ ! -x "$path" ]; then
+        log "ERROR: executable ${key/\// } not found (package not built? source scripts/env.sh)" >&2
+        exit 1
+    fi
+    EXE[$key]="$path"
+done <<<"$exes"
+
+# ---------------------------------------------------------------- process bookkeeping
+declare -A PID=() RC=() STOPPED=()
+NAMES=()
+INTERRUPT=""
+trap 'INTERRUPT=INT' INT
+trap 'INTERRUPT=TERM' TERM
+
+start_node() {  # name pkg exe [args...]
+    local name="$1" pkg="$2" exe="$3"
+    shift 3
+    local logfile="$OUT/$name.log"
+    set -m  # own process group: the terminal's Ctrl-C goes to this script only
+    if [ -n "${PPC_NODE_WRAPPER:-}" ]; then  # e.g. a profiler: WRAPPER NAME EXECUTABLE ARGS..
+        $PPC_NODE_WRAPPER "$name" "${EXE[$pkg/$exe]}" "$@" </dev/null >"$logfile" 2>&1 &
+    elif [ "$USE_ROS2" = 1 ]; then
+        ros2 run "$pkg" "$exe" "$@" </dev/null >"$logfile" 2>&1 &
+    else
+        "${EXE[$pkg/$exe]}" "$@" </dev/null >"$logfile" 2>&1 &
+    fi
+    PID[$name]=$!
+    set +m
+    NAMES+=("$name")
+    log "started $name (pid ${PID[$name]}) -> $logfile"
+}
+
+running() {  # name: true while the process exists and is not a zombie
+    local pid="${PID[$1]}" state=""
+    [ -n "${RC[$1]:-}" ] && return 1
+    if [ -r "/proc/$pid/stat" ]; then
+        read -r _ _ state _ <"/proc/$pid/stat" 2>/dev/null || return 1
+        [ "$state" != Z ]
+    else
+        kill -0 "$pid" 2>/dev/null
+    fi
+}
+
+reap() {  # name: collect the exit status once the process has ended
+    local name="$1"
+    if [ -z "${RC[$name]:-}" ] && ! running "$name"; then
+        wait "${PID[$name]}" 2>/dev/null
+        RC[$name]=$?
+        return 0
+    fi
+    return 1
+}
+
+describe() {  # exit status -> text
+    local rc="$1"
+    if [ "$rc" -gt 128 ]; then
+        printf 'was killed by signal %s (status %s)' "$(kill -l $((rc - 128)) 2>/dev/null || echo $((rc - 128)))" "$rc"
+    else
+        printf 'exited with status %s' "$rc"
+    fi
+}
+
+signal_and_wait() {  # seconds signal names...: send, then wait until they are gone
+    local secs="$1" sig="$2" name deadline
+    shift 2
+    for name in "$@"; do
+        running "$name" && kill -s "$sig" "${PID[$name]}" 2>/dev/null && STOPPED[$name]=1
+    done
+    deadline=$((SECONDS + secs))
+    while [ "$SECONDS" -lt "$deadline" ]; do
+        local left=0
+        for name in "$@"; do
+            reap "$name" || { running "$name" && left=1; }
+        done
+        [ "$left" = 0 ] && return 0
+        sleep 0.1
+    done
+    return 1
+}
+
+stop_group() {  # names...: SIGINT, then SIGTERM, then SIGKILL
+    local alive=() name
+    for name in "$@"; do running "$name" && alive+=("$name"); done
+    [ "${#alive[@]}" = 0 ] && return 0
+    signal_and_wait 5 INT "${alive[@]}" && return 0
+    log "still running after SIGINT: sending SIGTERM"
+    signal_and_wait 3 TERM "${alive[@]}" && return 0
+    log "still running after SIGTERM: sending SIGKILL"
+    signal_and_wait 2 KILL "${alive[@]}"
+}
+
+stop_all() {  # the nodes first, the recorder last (SIGINT: it finishes the file)
+    local others=() name
+    for name in "${NAMES[@]}"; do [ "$name" != recorder ] && others+=("$name"); done
+    [ "${#others[@]}" -gt 0 ] && stop_group "${others[@]}"
+    [ -n "${PID[recorder]:-}" ] && stop_group recorder
+    for name in "${NAMES[@]}"; do reap "$name"; done
+}
+
+fail() {  # name rc
+    local name="$1" rc="$2"
+    log "ERROR: node $name $(describe "$rc"); stopping the others. Last lines of $OUT/$name.log:" >&2
+    tail -n 15 "$OUT/$name.log" 2>/dev/null | sed 's/^/    /' >&2
+    stop_all
+    finish_message
+    [ "$rc" = 0 ] && rc=1
+    exit "$rc"
+}
+
+finish_message() {
+    if [ -f "$OUT/run.mcap" ]; then
+        log "recording: $OUT/run.mcap"
+    fi
+    log "parameters: $PARAMS; logs: $OUT/*.log"
+}
+
+check_interrupt() {
+    [ -z "$INTERRUPT" ] && return 0
+    log "$INTERRUPT received: stopping every node (recorder last)"
+    stop_all
+    finish_message
+    [ "$INTERRUPT" = INT ] && exit 130
+    exit 143
+}
+
+watch_others() {  # a node other than the plant exiting non-zero is a failure
+    local name
+    for name in "${NAMES[@]}"; do
+        [ "$name" = hydraulic_plant ] && continue
+        if reap "$name"; then
+            [ "${RC[$name]}" != 0 ] && [ -z "${STOPPED[$name]:-}" ] && fail "$name" "${RC[$name]}"
+        fi
+    done
+    return 0
+}
+
+# ---------------------------------------------------------------- the run
+ROS=(--ros-args --params-file "$PARAMS")
+log "$LAUNCH_LABELS, ${LAUNCH_DURATION} s ($LAUNCH_SAMPLES samples), ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-0}, discovery ${ROS_AUTOMATIC_DISCOVERY_RANGE} -> $OUT"
+START=$SECONDS
+if [ "$LAUNCH_RECORD" = 1 ]; then
+    start_node recorder ppc_controller recorder_node "${ROS[@]}" \
+        -p "output_path:=$OUT/run.mcap" -p "run_config:=$PARAMS"
+    deadline=$((SECONDS + 30))
+    until grep -q "recording " "$OUT/recorder.log" 2>/dev/null; do
+        check_interrupt
+        reap recorder && fail recorder "${RC[recorder]}"
+        [ "$SECONDS" -ge "$deadline" ] && { log "ERROR: the recorder did not get ready within 30 s" >&2; stop_all; exit 1; }
+        sleep 0.1
+    done
+fi
+start_node reference_gen reference_gen reference_node "${ROS[@]}"
+start_node ppc_controller ppc_controller controller_node "${ROS[@]}"
+start_node hydraulic_plant hydraulic_plant plant_node "${ROS[@]}"
+
+PLANT_DONE=""
+until [ -n "$PLANT_DONE" ]; do
+    check_interrupt
+    watch_others
+    if reap hydraulic_plant; then
+        [ "${RC[hydraulic_plant]}" != 0 ] && fail hydraulic_plant "${RC[hydraulic_plant]}"
+        PLANT_DONE=1
+    else
+        sleep 0.2
+    fi
+done
+
+# the plant finished: the others stop on its final status
+deadline=$((SECONDS + 15))
+while :; do
+    check_interrupt
+    watch_others
+    left=0
+    for name in "${NAMES[@]}"; do running "$name" && left=1; done
+    [ "$left" = 0 ] && break
+    if [ "$SECONDS" -ge "$deadline" ]; then
+        log "nodes still running 15 s after the plant finished: stopping them"
+        stop_all
+        break
+    fi
+    sleep 0.2
+done
+for name in "${NAMES[@]}"; do
+    if [ "${RC[$name]:-0}" != 0 ] && [ -z "${STOPPED[$name]:-}" ]; then
+        fail "$name" "${RC[$name]}"
+    fi
+done
+
+summary="$(grep -o 'run finished: .*' "$OUT/hydraulic_plant.log" | tail -n 1)"
+read_field() { sed -n "s/.* $1=\([^ ]*\).*/\1/p" <<<" ${summary#run finished: }"; }
+samples="$(read_field samples)"
+wall="$(read_field wall)"
+ratio="$(read_field realtime_ratio)"
+extra=""
+if [ "$LAUNCH_MODE" = realtime ]; then
+    extra=", late commands $(read_field late), period p50 $(read_field period_p50) ms p99 $(read_field period_p99) ms max $(read_field period_max) ms"
+fi
+log "done: $LAUNCH_LABELS: ${samples:-?} samples in ${wall:-?} s wall (${ratio:-?}x real time)${extra}; $((SECONDS - START)) s in all"
+finish_message
+exit 0

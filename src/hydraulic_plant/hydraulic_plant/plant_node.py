@@ -1,0 +1,685 @@
+"""Plant node ``hydraulic_plant``: the valve-controlled cylinder core behind the wire contract.
+
+``ros2 run hydraulic_plant plant_node --ros-args --params-file config/default.yaml``
+
+The node holds a :class:`hydraulic_plant.model.HydraulicPlant` and adds no mathematics. It is
+the node that knows the run: it publishes ``/axis/state`` (one row per sample), ``/clock``
+(every ``clock_divider`` samples) and ``/axis/plant_status`` (every ``status_period`` of sample
+time, and a last one with ``finished = 1`` or ``fault != 0``), and ends the run.
+
+Lockstep (``run_mode = lockstep``, deterministic)
+    Waits up to ``peer_timeout`` for the controller (a node subscribing ``/axis/state`` and
+    publishing ``/axis/valve_command``) and the reference generator (a publisher of
+    ``/axis/reference``), and until every discovered subscriber of its topics is matched (so a
+    recorder started first misses nothing). Then for ``k = 0 .. N-1`` (``N = round(duration /
+    sample_time)``): publish state ``k``; wait for the command of sample ``k`` (stale ones are
+    dropped, malformed ones logged and ignored); apply pending parameter changes;
+    ``plant.step(u)``. After the last sample: state ``N``, ``/clock``, the final status, then
+    ``wait_for_all_acked`` on its publishers. These are the calls of
+    :func:`ppc_controller.simulation.run_loop` with the same floats (``t = k * T``; float64
+    over the wire is lossless), so ``y`` and ``u`` equal ``scripts/simulate.sh`` bit for bit.
+    Should command 0 not come within 0.5 s (a reader not yet matched on its side), state 0 is
+    sent again; the controller ignores repeated samples.
+
+Realtime (``run_mode = realtime``)
+    Sample 0 goes like lockstep (the schedule starts once command 0 is there, so start-up is
+    not counted as late). Then the plant steps on a 2 kHz wall-clock schedule with absolute deadlines ``t0 + k T`` (waiting in the
+    lean wait set until the next deadline, so commands are taken as they arrive), zero-order
+    hold on the newest command. A command for sample ``k`` that has not arrived when the plant
+    steps ``k -> k+1`` is *late*; one that never arrives is also *missing*. The step periods
+    (wall time between two steps) go into a 1 us histogram: p50/p99/max in every status.
+    A step that falls behind its deadline is taken at once (the schedule catches up; it does not
+    drift).
+
+Exit status: 0 finished, 1 plant fault (end-stop, non-finite: logged with its time and cause,
+status ``fault = 1``), 2 invalid start-up parameter, 3 missing peer or command timeout
+(status ``fault = 2``), 130 interrupted (SIGINT/SIGTERM).
+
+The section "shared by the three nodes" below (raw CDR codec, main wrapper, peer checks) is
+imported by ``ppc_controller.controller_node`` and ``reference_gen.reference_node``
+(``hydraulic_plant`` is the package they all depend on).
+"""
+from __future__ import annotations
+
+import copy
+import difflib
+import gc
+import signal
+import math
+import struct
+import sys
+import time
+import traceback
+from array import array
+from typing import Callable, Sequence
+
+import numpy as np
+import rclpy
+from rclpy.duration import Duration
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+
+from .contract import CLOCK_TOPIC, COMMAND, PLANT_STATUS, STATE, ArrayContract, sample_time_of
+from .model import HydraulicPlant, PlantFault
+from .parameters import PLANT_CORE, PLANT_NODE
+from .paramspec import ParamError
+from .ros_params import EXIT_BAD_PARAMETERS, LiveParameters, startup_error, unused_overrides
+from .transport import LeanWaiter, check_array, lockstep_qos, make_array_message, rows_of
+
+__all__ = ["PlantNode", "main", "RawArray", "decode_slow", "run_node", "PeerError",
+           "Interrupted", "NodeBase", "EXIT_OK", "EXIT_FAULT", "EXIT_PEER", "EXIT_INTERRUPTED",
+           "STATUS_QOS", "status_qos", "peers_matched"]
+
+EXIT_OK, EXIT_FAULT, EXIT_PEER, EXIT_INTERRUPTED = 0, 1, 3, 130
+FAULT_PLANT, FAULT_PEER = 1.0, 2.0
+STATUS_QOS = dict(depth=5)
+_RESEND_S = 0.5       # resend state 0 if command 0 has not come by then
+_SLICE_S = 0.25       # longest single wait (checks for a vanished peer in between)
+_SETTLE_S = 0.1       # after the peers matched, before sample 0
+_HIST_US = 50_000     # period histogram: 1 us bins up to 50 ms, plus one overflow bin
+
+
+# =========================================================================== shared by the nodes
+class PeerError(RuntimeError):
+    """A peer node is missing or stopped answering (exit status 3)."""
+
+
+class Interrupted(Exception):
+    """The ROS context was shut down (SIGINT / SIGTERM through rclpy's handlers)."""
+
+
+class RawArray:
+    """Serialized (CDR) form of one contract array with a fixed number of rows.
+
+    The layout part of a labelled ``Float64MultiArray`` does not depend on the values, so a
+    message is ``prefix + doubles``: :meth:`encode` packs the values behind a constant prefix
+    (0.2 us instead of 6 us for ``serialize``), :meth:`decode` checks every layout byte of a
+    received message (labels, sizes, strides, ``data_offset``, lengths; not the CDR padding,
+    whose content is unspecified) and unpacks the doubles (0.3 us instead of 12 us for a
+    deserialization). A message that is not byte-for-byte this layout (another row count, a
+    big-endian writer, a malformed message) gives ``None``: use :func:`decode_slow`.
+    """
+
+    def __init__(self, contract: ArrayContract, rows: int = 1) -> None:
+        self.contract, self.rows = contract, int(rows)
+        n = self.rows * contract.width
+        body = bytearray(b"\x00\x01\x00\x00")  # CDR little endian
+        fixed: list[tuple[int, int]] = [(0, 2)]  # representation id; not the options
+        start = [4]
+
+        def put(data: bytes) -> None:
+            body.extend(data)
+
+        def pad(align: int) -> None:
+            rel = (len(body) - 4) % align
+            if rel:
+                fixed.append((start[0], len(body)))
+                body.extend(b"\x00" * (align - rel))
+                start[0] = len(body)
+
+        put(struct.pack("<I", 2))
+        for label, size, stride in (("samples", self.rows, n),
+                                    (contract.label, contract.width, contract.width)):
+            raw = label.encode() + b"\x00"
+            pad(4)
+            put(struct.pack("<I", len(raw)) + raw)
+            pad(4)
+            put(struct.pack("<II", size, stride))
+        put(struct.pack("<II", 0, n))  # data_offset, sequence length
+        pad(8)
+        fixed.append((start[0], len(body)))
+        self.prefix = bytes(body)
+        self.data_start = len(body)
+        self.size = self.data_start + 8 * n
+        self._fixed = tuple((a, b, self.prefix[a:b]) for a, b in fixed if b > a)
+        self._struct = struct.Struct(f"<{n}d")
+        self.unpack_from = self._struct.unpack_from
+        self.pack = self._struct.pack
+
+    def encode(self, values: Sequence[float]) -> bytes:
+        """CDR bytes of a message holding ``values`` (``rows * width`` floats, row-major)."""
+        return self.prefix + self.pack(*values)
+
+    def decode(self, buf: bytes) -> tuple | None:
+        """The values of ``buf`` if it is exactly this layout, else ``None``."""
+        if len(buf) != self.size:
+            return None
+        for a, b, ref in self._fixed:
+            if buf[a:b] != ref:
+                return None
+        return self.unpack_from(buf, self.data_start)
+
+    def check_against_rclpy(self) -> None:
+        """Assert that rclpy serializes the same layout (used by the tests)."""
+        from rclpy.serialization import serialize_message
+
+        msg = make_array_message(self.contract, self.rows)
+        msg.data = array("d", [float(i) for i in range(self.rows * self.contract.width)])
+        ser = serialize_message(msg)
+        assert len(ser) == self.size, (len(ser), self.size)
+        assert self.decode(ser) == tuple(msg.data)
+
+
+def decode_slow(buf: bytes, contract: ArrayContract) -> tuple[list | None, str | None]:
+    """Deserialize and validate any message of ``contract``: ``(rows, None)`` or ``(None, why)``.
+
+    Accepts any number of rows and unlabelled messages (as typed on a command line).
+    """
+    from rclpy.serialization import deserialize_message
+
+    try:
+        msg = deserialize_message(buf, Float64MultiArray)
+    except Exception as exc:  # garbage bytes
+        return None, f"{contract.topic}: undecodable message ({type(exc).__name__}: {exc})"
+    problem = check_array(msg, contract, strict_layout=False)
+    if problem:
+        return None, problem
+    return [tuple(r) for r in rows_of(msg, contract.width)], None
+
+
+def status_qos():
+    """Reliable, transient local, depth 5: a late subscriber still sees the last status."""
+    from rclpy.qos import DurabilityPolicy
+
+    qos = lockstep_qos(STATUS_QOS["depth"])
+    qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
+    return qos
+
+
+def peers_matched(node: Node, publishers: Sequence, subscriptions: Sequence) -> bool:
+    """True when every discovered reader of ``publishers`` and writer of ``subscriptions`` is
+    matched at the DDS level (a reader that is listed in the graph but not yet matched would
+    miss the first messages of a volatile topic)."""
+    for pub in publishers:
+        if pub.get_subscription_count() < node.count_subscribers(pub.topic_name):
+            return False
+    for sub in subscriptions:
+        if sub.handle.get_publisher_count() < node.count_publishers(sub.topic):
+            return False
+    return True
+
+
+class NodeBase(Node):
+    """What the three nodes share: strict overrides, lean waiter, interruption, logging."""
+
+    waiter: LeanWaiter | None = None
+
+    def check_overrides(self) -> None:
+        """Refuse ``--params-file`` / ``-p`` names the node does not declare (typos)."""
+        unused = unused_overrides(self)
+        if unused:
+            names = list(self.list_parameters([], 0).names)
+            hints = []
+            for name in unused:
+                close = difflib.get_close_matches(name, names, n=1)
+                hints.append(f"{name} (did you mean {close[0]}?)" if close else name)
+            raise ParamError(f"{self.get_fully_qualified_name()} does not declare parameter(s) "
+                             f"{', '.join(hints)}")
+
+    def check_ok(self) -> None:
+        if not self.waiter.ok():
+            raise Interrupted()
+
+    def close(self) -> None:
+        if self.waiter is not None:
+            self.waiter.close()
+        self.destroy_node()
+
+
+def run_node(factory: Callable[[], NodeBase], name: str, args: list[str] | None) -> int:
+    """The ``main`` of every node: init, build (bad parameter -> 2), ``run()``, clean up.
+
+    ``run()`` returns the exit status. KeyboardInterrupt / context shut down -> 130;
+    :class:`PeerError` -> 3 with its message; any other exception -> logged with its
+    traceback, 1. The node is always destroyed and rclpy shut down. A SIGINT that arrives
+    while the node is already ending (e.g. during its last ``wait_for_all_acked``) does not
+    turn the exit status into a death by signal.
+    """
+    try:
+        code = _run_node(factory, name, args)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a pending SIGINT is raised here
+        return code
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
+
+
+def _run_node(factory: Callable[[], NodeBase], name: str, args: list[str] | None) -> int:
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # bad --ros-args
+        print(f"[FATAL] [{name}]: cannot initialise ROS (bad --ros-args?): {exc}",
+              file=sys.stderr, flush=True)
+        return EXIT_BAD_PARAMETERS
+    node = None
+    try:
+        try:
+            node = factory()
+        except ParamError as exc:
+            return startup_error(exc, name)
+        # Everything allocated so far (rclpy, numpy, the node) is long-lived: keep it out of the
+        # cyclic collector, so that a full collection during the 2 kHz loop scans only what the
+        # loop allocates (a gen-2 pass over ~10^5 start-up objects would be a pause of ms).
+        gc.collect()
+        gc.freeze()
+        return node.run()
+    except (KeyboardInterrupt, Interrupted):
+        if node is not None:
+            _log(node, "info", "interrupted: shutting down")
+        return EXIT_INTERRUPTED
+    except PeerError as exc:
+        _log(node, "error", str(exc), name)
+        return EXIT_PEER
+    except Exception as exc:  # noqa: BLE001 - report, never a silent death
+        _log(node, "fatal", f"unhandled error: {exc!r}\n{traceback.format_exc()}", name)
+        return EXIT_FAULT
+    finally:
+        if node is not None:
+            try:
+                node.close()
+            except Exception:  # noqa: BLE001
+                pass
+        rclpy.try_shutdown()
+
+
+def _log(node, level: str, text: str, name: str = "") -> None:
+    """Log through the node while its context is up, else in the same format on stderr
+    (rclpy would also try /rosout and complain that the context is invalid)."""
+    try:
+        if node is not None and node.context.ok():
+            getattr(node.get_logger(), level)(text)
+            return
+        name = node.get_name() if node is not None else name
+    except Exception:  # noqa: BLE001
+        pass
+    print(f"[{level.upper()}] [{time.time():.9f}] [{name or 'node'}]: {text}", file=sys.stderr,
+          flush=True)
+
+
+# =========================================================================== the plant node
+class _Histogram:
+    """Durations in a 1 us histogram: O(1) per value, percentiles at any time.
+
+    ``tick(now)`` adds the time since the previous tick (step periods), ``add(seconds)`` a value.
+    """
+
+    def __init__(self) -> None:
+        self.hist = array("q", bytes(8 * (_HIST_US + 1)))
+        self.count = 0
+        self.max = 0.0
+        self.last = None
+
+    def tick(self, now: float) -> None:
+        last, self.last = self.last, now
+        if last is not None:
+            self.add(now - last)
+
+    def add(self, seconds: float) -> None:
+        i = int(seconds * 1e6)
+        self.hist[i if 0 <= i < _HIST_US else _HIST_US] += 1
+        self.count += 1
+        if seconds > self.max:
+            self.max = seconds
+
+    def percentile(self, q: float) -> float:
+        """Upper edge of the 1 us bin holding quantile ``q`` [s] (nan without data)."""
+        if not self.count:
+            return math.nan
+        cum = np.cumsum(np.frombuffer(self.hist, dtype=np.int64))
+        i = int(np.searchsorted(cum, q * self.count))
+        return self.max if i >= _HIST_US else min((i + 1) * 1e-6, self.max)
+
+
+class PlantNode(NodeBase):
+    """The plant node (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__(PLANT_NODE.node_name)
+        self.live = LiveParameters(self, PLANT_NODE, on_change=self._apply)
+        self.check_overrides()
+        values = self.live.values
+        self.plant = HydraulicPlant(PLANT_CORE.select(values))
+        self.T = self.plant.sample_time
+        self.mode = values["run_mode"]
+        duration = float(values["duration"])
+        self.samples = int(round(duration / self.T)) if duration > 0.0 else None
+        self.clock_divider = int(values["clock_divider"])
+        self.status_every = max(1, int(round(float(values["status_period"]) / self.T)))
+        self.command_timeout = float(values["command_timeout"])
+        self.wait_for_nodes = [n.strip() for n in str(values["wait_for_nodes"]).split(",")
+                               if n.strip()]
+        self.add_on_set_parameters_callback(self._check_with_plant)
+
+        from rosgraph_msgs.msg import Clock
+
+        qos = lockstep_qos(10)
+        self.state_pub = self.create_publisher(Float64MultiArray, STATE.topic, qos)
+        self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, qos)
+        self.status_pub = self.create_publisher(Float64MultiArray, PLANT_STATUS.topic,
+                                                status_qos())
+        self.waiter = LeanWaiter(self)
+        self.cmd_sub = self.waiter.subscribe(Float64MultiArray, COMMAND.topic,
+                                             lockstep_qos(100), raw=True)
+        self._publish_state = self.state_pub.handle.publish_raw
+        self._publish_status = self.status_pub.handle.publish_raw
+        self._clock_msg = Clock()
+        self._publish_clock = self.clock_pub.handle.publish
+        self.state_codec = RawArray(STATE)
+        self.cmd_codec = RawArray(COMMAND)
+        self.status_codec = RawArray(PLANT_STATUS)
+        self.stats = _Histogram()
+        self.latency = _Histogram()  # realtime: state k published -> command k taken
+        self.late = 0
+        self.missing = 0
+        self.published = 0
+        self.bad_commands = 0
+        n = "until stopped" if self.samples is None else f"{self.samples} samples"
+        self.get_logger().info(
+            f"{self.mode} run, {n} at T = {self.T * 1e3:g} ms; waiting for the controller and "
+            f"the reference generator (peer_timeout {values['peer_timeout']:g} s)")
+
+    # -- parameters ---------------------------------------------------------------------
+    def _apply(self, values: dict, changed: frozenset) -> None:
+        """LiveParameters hands an accepted snapshot over between two steps."""
+        core = PLANT_CORE.select(values)
+        if any(name in core for name in changed):
+            self.plant.update_params(core)
+            later = sorted(n for n in changed if n.startswith("initial_"))
+            if later:
+                self.get_logger().info(f"{', '.join(later)}: take effect at the next run only")
+        self.command_timeout = float(values["command_timeout"])
+
+    def _check_with_plant(self, parameters) -> "SetParametersResult":  # noqa: F821
+        """Dry-run a change on a copy of the plant (position-dependent end-stop rule)."""
+        from rcl_interfaces.msg import SetParametersResult
+
+        changes = {p.name: p.value for p in parameters if p.name in PLANT_CORE}
+        if changes:
+            try:
+                copy.copy(self.plant).update_params(changes)
+            except ParamError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    # -- publishing ---------------------------------------------------------------------
+    def _state(self, k: int) -> None:
+        y, v, p1, p2 = self.plant.state
+        self._publish_state(self.state_codec.encode((k, sample_time_of(k, self.T), y, v, p1, p2)))
+        self.published += 1
+        if k % self.clock_divider == 0:
+            self._publish_clock_at(k)
+
+    def _publish_clock_at(self, k: int) -> None:
+        ns = int(round(sample_time_of(k, self.T) * 1e9))
+        stamp = self._clock_msg.clock
+        stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
+        self._publish_clock(self._clock_msg)
+
+    def _status(self, k: int, fault: float = 0.0, finished: bool = False) -> None:
+        s = self.stats
+        row = (k, sample_time_of(k, self.T), self.late, self.missing, s.percentile(0.5),
+               s.percentile(0.99), s.max if s.count else math.nan, fault,
+               1.0 if finished else 0.0, self.published)
+        self._publish_status(self.status_codec.encode(row))
+
+    # -- peers --------------------------------------------------------------------------
+    def _missing_peers(self) -> list[str]:
+        missing = []
+        commanders = {(i.node_namespace, i.node_name)
+                      for i in self.get_publishers_info_by_topic(COMMAND.topic)}
+        readers = {(i.node_namespace, i.node_name)
+                   for i in self.get_subscriptions_info_by_topic(STATE.topic)}
+        if not commanders & readers:
+            missing.append(f"the controller (a node subscribing {STATE.topic} and publishing "
+                           f"{COMMAND.topic}: ppc_controller controller_node)")
+        if self.count_publishers("/axis/reference") == 0:
+            missing.append("the reference generator (a publisher of /axis/reference: "
+                           "reference_gen reference_node)")
+        if self.wait_for_nodes:
+            present = set()
+            for name, namespace in self.get_node_names_and_namespaces():
+                present.add(name)
+                present.add(f"{namespace.rstrip('/')}/{name}")
+            missing += [f"node '{n}' (wait_for_nodes)" for n in self.wait_for_nodes
+                        if n not in present]
+        return missing
+
+    def wait_for_peers(self, timeout_s: float) -> None:
+        """Until the peers are there and every discovered reader/writer of ours is matched.
+
+        Checked twice, ``_SETTLE_S`` apart, so endpoints discovered meanwhile are matched too.
+        """
+        deadline = time.monotonic() + timeout_s
+        pubs = (self.state_pub, self.clock_pub, self.status_pub)
+        settled = False
+        while True:
+            self.check_ok()
+            missing = self._missing_peers()
+            if not missing and self.cmd_sub.publisher_count() >= 1 \
+                    and peers_matched(self, pubs, (self.cmd_sub,)):
+                if settled:
+                    break
+                settled = True
+                self.waiter.spin_for(_SETTLE_S)
+                continue
+            settled = False
+            if time.monotonic() >= deadline:
+                missing = missing or ["the matching of the discovered subscribers"]
+                raise PeerError(f"missing peer(s) after {timeout_s:g} s (peer_timeout): "
+                                f"{'; '.join(missing)}. Are they running, in ROS_DOMAIN_ID "
+                                f"{self.context.get_domain_id()}?")
+            self.waiter.spin_for(0.02)
+        extra = f" and {', '.join(self.wait_for_nodes)}" if self.wait_for_nodes else ""
+        self.get_logger().info(f"controller, reference generator{extra} present: starting")
+
+    def _fail(self, k: int, fault: float, text: str) -> None:
+        self.get_logger().error(text)
+        self._status(k, fault=fault)
+        self._flush(2.0)
+
+    def _flush(self, timeout_s: float) -> bool:
+        ok = True
+        for pub in (self.state_pub, self.clock_pub, self.status_pub):
+            ok &= pub.wait_for_all_acked(Duration(seconds=timeout_s))
+        return ok
+
+    # -- commands -----------------------------------------------------------------------
+    def _decode_command(self, buf: bytes) -> list | None:
+        row = self.cmd_codec.decode(buf)
+        if row is not None:
+            return [row]
+        rows, problem = decode_slow(buf, COMMAND)
+        if problem:
+            self.bad_commands += 1
+            if self.bad_commands <= 10 or self.bad_commands % 1000 == 0:
+                self.get_logger().warning(f"ignoring malformed command ({self.bad_commands} so "
+                                          f"far): {problem}")
+            return None
+        return rows
+
+    def _wait_command(self, k: int) -> float:
+        """Lockstep: the command of sample ``k`` (resend state 0 if it does not come)."""
+        take, decode = self.cmd_sub.take, self.cmd_codec.decode
+        start = time.monotonic()
+        resent = k != 0
+        while True:
+            buf = take()
+            if buf is None:
+                buf = self.waiter.take(self.cmd_sub, _SLICE_S if resent else _RESEND_S)
+            if buf is not None:
+                row = decode(buf)
+                rows = (row,) if row is not None else (self._decode_command(buf) or ())
+                for j, _t, u in rows:
+                    if j == k:
+                        return u
+                continue  # stale (j < k) or not for this sample
+            self.check_ok()
+            waited = time.monotonic() - start
+            if not resent:
+                resent = True
+                self.get_logger().warning("no command 0 yet: sending state 0 again")
+                self._state(0)
+                continue
+            if waited >= self.command_timeout:
+                raise PeerError(f"no valve command for sample {k} within "
+                                f"{self.command_timeout:g} s (command_timeout)")
+            if self.cmd_sub.publisher_count() == 0:
+                raise PeerError(f"the controller left while the plant waited for the "
+                                f"command of sample {k} ({COMMAND.topic} has no publisher)")
+
+    # -- runs ---------------------------------------------------------------------------
+    def run(self) -> int:
+        try:
+            self.wait_for_peers(float(self.live.values["peer_timeout"]))
+        except PeerError as exc:
+            self._fail(0, FAULT_PEER, str(exc))
+            return EXIT_PEER
+        self._wall0 = time.perf_counter()
+        self._wall1 = None
+        try:
+            k = self._run_lockstep() if self.mode == "lockstep" else self._run_realtime()
+            self._wall1 = time.perf_counter()
+        except PlantFault as fault:
+            k = self.plant.k
+            self._fail(k, FAULT_PLANT, f"plant fault at t = {fault.time:.9g} s (sample {k}): "
+                                       f"{fault.cause}")
+            self._report("run stopped by a plant fault", k)
+            return EXIT_FAULT
+        except PeerError as exc:
+            self._fail(self.plant.k, FAULT_PEER, str(exc))
+            self._report("run stopped", self.plant.k)
+            return EXIT_PEER
+        except (KeyboardInterrupt, Interrupted):
+            self._report("run interrupted", self.plant.k)
+            raise
+        if k % self.clock_divider:
+            self._publish_clock_at(k)
+        self._drain_late_commands()
+        self._status(k, finished=True)
+        acked = self._flush(5.0)
+        self._report("run finished", k, "" if acked else
+                     " (not every subscriber acknowledged the last messages)")
+        return EXIT_OK
+
+    def _report(self, what: str, k: int, note: str = "") -> None:
+        """One ``key=value`` line (launch.sh and the benchmark read it); ``wall`` is the
+        loop's time (realtime: from the start of the schedule), not start-up or flushing."""
+        wall = (self._wall1 or time.perf_counter()) - self._wall0
+        s, sim = self.stats, k * self.T
+        _log(self, "info",
+             f"{what}: samples={k} sim_time={sim:.6g} s wall={wall:.3f} s "
+             f"realtime_ratio={sim / wall if wall > 0 else math.inf:.3f} "
+             f"samples_per_s={k / wall if wall > 0 else math.inf:.0f} late={self.late} "
+             f"missing={self.missing} period_p50={s.percentile(0.5) * 1e3:.3f} ms "
+             f"period_p99={s.percentile(0.99) * 1e3:.3f} ms period_max={s.max * 1e3:.3f} ms"
+             + (self._latency_text() if self.latency.count else "")
+             + f" cpu={time.process_time():.2f} s" + note)
+
+    def _latency_text(self) -> str:
+        h = self.latency
+        return (f" command_latency_p50={h.percentile(0.5) * 1e3:.3f} ms "
+                f"command_latency_p99={h.percentile(0.99) * 1e3:.3f} ms "
+                f"command_latency_max={h.max * 1e3:.3f} ms")
+
+    def _run_lockstep(self) -> int:
+        plant, stats, live = self.plant, self.stats, self.live
+        step, tick, now = plant.step, stats.tick, time.perf_counter
+        state, wait_command = self._state, self._wait_command
+        status_every = self.status_every
+        k = 0
+        limit = self.samples
+        state(0)
+        while limit is None or k < limit:
+            u = wait_command(k)
+            if live._pending is not None:
+                live.take_pending()
+            tick(now())
+            step(u)
+            k += 1
+            state(k)
+            if k % status_every == 0:
+                self._status(k)
+        return k
+
+    def _run_realtime(self) -> int:
+        """Absolute 2 kHz deadlines, ZOH on the newest command, late/missing bookkeeping."""
+        plant, stats, live, waiter, sub = self.plant, self.stats, self.live, self.waiter, \
+            self.cmd_sub
+        T, now = self.T, time.perf_counter
+        limit = self.samples
+        arrived = bytearray(limit + 1 if limit is not None else 1 << 20)
+        late_pending: set[int] = set()
+        self._late_pending = late_pending
+        newest_k, u = -1, 0.0
+        decode = self.cmd_codec.decode
+        status_every = self.status_every
+        sent = array("d", bytes(8 * len(arrived)))
+        latency = self.latency.add
+
+        def receive(buf) -> None:
+            nonlocal newest_k, u
+            row = decode(buf)
+            for j, _t, cmd in ((row,) if row is not None else (self._decode_command(buf) or ())):
+                j = int(j)
+                if 0 <= j < len(arrived):
+                    if not arrived[j]:
+                        latency(now() - sent[j])
+                    arrived[j] = 1
+                late_pending.discard(j)
+                if j > newest_k:
+                    newest_k, u = j, cmd
+
+        self._receive = receive
+        k = 0
+        # prime the loop: the schedule starts once command 0 is there (like lockstep for one
+        # sample), so start-up (first reference block, first calls) does not count as late
+        self._state(0)
+        u = self._wait_command(0)
+        arrived[0], newest_k = 1, 0
+        t0 = self._wall0 = now()
+        while limit is None or k < limit:
+            deadline = t0 + (k + 1) * T
+            while (remaining := deadline - now()) > 0.0:
+                buf = waiter.take(sub, remaining)
+                if buf is not None:
+                    receive(buf)
+            while (buf := sub.take()) is not None:
+                receive(buf)
+            self.check_ok()
+            if k >= len(arrived) or not arrived[k]:
+                self.late += 1
+                late_pending.add(k)
+            if live._pending is not None:
+                live.take_pending()
+            stats.tick(now())
+            plant.step(u)
+            k += 1
+            self._state(k)
+            if k < len(sent):
+                sent[k] = now()
+            if k % status_every == 0:
+                self.missing = len(late_pending)
+                self._status(k)
+            if limit is None and k + 1 >= len(arrived):
+                arrived.extend(bytes(len(arrived)))
+                sent.extend(array("d", bytes(8 * (len(arrived) - len(sent)))))
+        return k
+
+    def _drain_late_commands(self) -> None:
+        """Realtime: give late commands 0.1 s to arrive, then count the missing ones."""
+        if self.mode != "realtime":
+            return
+        deadline = time.monotonic() + 0.1
+        while self._late_pending and (remaining := deadline - time.monotonic()) > 0.0:
+            buf = self.waiter.take(self.cmd_sub, remaining)
+            if buf is not None:
+                self._receive(buf)
+        self.missing = len(self._late_pending)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console-script entry point ``plant_node``."""
+    return run_node(PlantNode, PLANT_NODE.node_name, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))

@@ -1,0 +1,364 @@
+"""Controller node ``ppc_controller``: the AAPPC / AAC law between state, reference and valve.
+
+``ros2 run ppc_controller controller_node --ros-args --params-file config/default.yaml``
+
+The node holds a :class:`ppc_controller.law.AdaptivePPC` and adds no mathematics; the variant
+is the read-only parameter ``controller_type`` (``aappc`` / ``aac``).
+
+Per state sample ``k`` of ``/axis/state`` (a lean wait-set loop, raw CDR takes):
+
+1. reference ``k`` from the blocks the reference generator publishes ahead (kept by ``k``; if
+   it is not there yet the node waits for it, at most ``input_timeout``);
+2. pending parameter changes (``ros2 param set``) are applied: ``law.update_params``, filter and
+   adaptation state kept, so a change takes effect at this sample;
+3. ``u = law.compute(t, y, v, P1, P2, r, r')`` with ``t = k T``, the call
+   ``scripts/simulate.sh`` makes, and ``/axis/valve_command`` ``(k, t, u)`` is published at
+   once;
+4. only then the diagnostics row ``k, t, law.diagnostics, compute_time, param_revision`` is
+   appended; every ``diagnostics_batch`` rows go out as one ``/axis/controller_diagnostics``
+   message (the partial batch at the end).
+
+A repeated or older state sample is ignored (the plant resends state 0 if command 0 does not
+come). Should several states be queued (realtime mode, the node fell behind), all are computed
+in order (the law's filters and estimates advance sample by sample) but only the newest gets a
+command: the plant holds the newest anyway, and the stale commands would only delay it. In
+lockstep there is never more than one. On a :class:`~ppc_controller.law.ControllerFault` the node publishes a last diagnostics
+row for that sample (``fault`` = 1 bound violated / 2 non-finite, the law's fields NaN, no
+command for it: never a NaN command), logs time, sample and chi index, and exits 1. It ends with
+0 once the plant's final ``/axis/plant_status`` (``finished = 1`` or ``fault != 0``) has come
+and every state up to it is answered (the plant's final state ``N`` gets a command too; the
+plant does not apply it). No state or reference within ``input_timeout``, or the plant leaving
+without a final status, exits 3 with a message naming the missing node; SIGINT/SIGTERM 130.
+
+``use_sim_time`` is rclpy's: the node's time source is fed from ``/clock`` between samples.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+from rclpy.duration import Duration
+from std_msgs.msg import Float64MultiArray
+
+from hydraulic_plant.contract import (COMMAND, DIAGNOSTICS, PLANT_STATUS, REFERENCE, STATE,
+                                      sample_time_of)
+from hydraulic_plant.plant_node import (EXIT_FAULT, EXIT_OK, NodeBase, PeerError, RawArray,
+                                        decode_slow, peers_matched, run_node, status_qos)
+from hydraulic_plant.ros_params import LiveParameters
+from hydraulic_plant.transport import LeanWaiter, lockstep_qos
+from .law import DIAG_FIELDS, AdaptivePPC, ControllerFault
+from .parameters import CONTROLLER_CORE, CONTROLLER_NODE
+
+__all__ = ["ControllerNode", "main", "reference_qos", "REFERENCE_DEPTH"]
+
+#: keep_last depth of the reference subscription: blocks that may queue between two takes
+REFERENCE_DEPTH = 1000
+_SLICE_S = 0.05      # longest single wait for a state (then: status, timeouts, /clock)
+_FINISH_S = 1.0      # after the final status: how long to wait for states still in flight
+_FIELDS = len(DIAG_FIELDS)
+_NAN_ROW = (math.nan,) * (_FIELDS - 1)
+_I_STATUS_FAULT = PLANT_STATUS.index("fault")
+_I_STATUS_FINISHED = PLANT_STATUS.index("finished")
+
+
+def reference_qos(depth: int = REFERENCE_DEPTH):
+    """Reliable, transient local: blocks published before this reader matched still arrive."""
+    from rclpy.qos import DurabilityPolicy
+
+    qos = lockstep_qos(depth)
+    qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
+    return qos
+
+
+class _RowsDecoder:
+    """Raw takes of one topic with any row count: fast path per row count, checked fallback."""
+
+    def __init__(self, node, contract) -> None:
+        self.node, self.contract = node, contract
+        self.codecs: dict[int, RawArray] = {}
+        probe = RawArray(contract, 1)
+        self.data_start, self.row_bytes = probe.data_start, 8 * contract.width
+        self.bad = 0
+
+    def rows(self, buf: bytes) -> tuple[tuple, int]:
+        """``(flat values, rows)`` of a message; ``((), 0)`` for a malformed one (logged)."""
+        n, rest = divmod(len(buf) - self.data_start, self.row_bytes)
+        if n >= 1 and not rest:
+            codec = self.codecs.get(n)
+            if codec is None:
+                codec = self.codecs[n] = RawArray(self.contract, n)
+            values = codec.decode(buf)
+            if values is not None:
+                return values, n
+        rows, problem = decode_slow(buf, self.contract)
+        if problem:
+            self.bad += 1
+            if self.bad <= 10 or self.bad % 1000 == 0:
+                self.node.get_logger().warning(f"ignoring malformed message ({self.bad} so far):"
+                                               f" {problem}")
+            return (), 0
+        return tuple(v for row in rows for v in row), len(rows)
+
+
+class ControllerNode(NodeBase):
+    """The controller node (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__(CONTROLLER_NODE.node_name)
+        self.live = LiveParameters(self, CONTROLLER_NODE, on_change=self._apply)
+        self.check_overrides()
+        values = self.live.values
+        self.law = AdaptivePPC(CONTROLLER_CORE.select(values))
+        self.T = float(values["sample_time"])
+        self.batch = int(values["diagnostics_batch"])
+        self.input_timeout = float(values["input_timeout"])
+        self.cmd_pub = self.create_publisher(Float64MultiArray, COMMAND.topic, lockstep_qos(10))
+        self.diag_pub = self.create_publisher(Float64MultiArray, DIAGNOSTICS.topic,
+                                              lockstep_qos(50))
+        self.waiter = LeanWaiter(self)
+        self.state_sub = self.waiter.subscribe(Float64MultiArray, STATE.topic,
+                                               lockstep_qos(100), raw=True)
+        self.ref_sub = self.waiter.subscribe(Float64MultiArray, REFERENCE.topic,
+                                             reference_qos(), raw=True)
+        self.status_sub = self.waiter.subscribe(Float64MultiArray, PLANT_STATUS.topic,
+                                                status_qos(), raw=True)
+        self._lean = {id(s.handle) for s in (self.state_sub, self.ref_sub, self.status_sub)}
+        self.state_rows = _RowsDecoder(self, STATE)
+        self.ref_rows = _RowsDecoder(self, REFERENCE)
+        self.status_rows = _RowsDecoder(self, PLANT_STATUS)
+        self.cmd_codec = RawArray(COMMAND)
+        self.diag_codec = RawArray(DIAGNOSTICS, self.batch)
+        self.refs: dict[int, tuple[float, float]] = {}
+        self.diag: list[float] = []
+        self.diag_rows = 0
+        self.next_k = 0
+        self.answered = 0
+        self.ignored = 0
+        self.not_commanded = 0
+        self.skipped = 0
+        self.ref_waits = 0
+        self.compute_total = 0.0
+        self.compute_max = 0.0
+        self.final: tuple[int, float] | None = None
+        self.get_logger().info(
+            f"{values['controller_type']} controller (T = {self.T * 1e3:g} ms, diagnostics "
+            f"every {self.batch} samples): waiting for {STATE.topic} and {REFERENCE.topic}")
+
+    # -- parameters ---------------------------------------------------------------------
+    def _apply(self, values: dict, changed: frozenset) -> None:
+        if any(n in CONTROLLER_CORE for n in changed):
+            self.law.update_params(CONTROLLER_CORE.select(values))
+            self.get_logger().info(f"parameter change (revision {self.live.applied_revision}) "
+                                   f"applied from sample {self.next_k}")
+
+    # -- inputs -------------------------------------------------------------------------
+    def _add_references(self, buf: bytes) -> None:
+        values, n = self.ref_rows.rows(buf)
+        refs = self.refs
+        for i in range(0, 5 * n, 5):
+            refs[int(values[i])] = (values[i + 2], values[i + 3])
+
+    def _take_references(self) -> None:
+        take, add = self.ref_sub.take, self._add_references
+        while (buf := take()) is not None:
+            add(buf)
+
+    def _reference(self, k: int) -> tuple[float, float]:
+        """Reference of sample ``k``: queued blocks first, then wait (``input_timeout``)."""
+        self._take_references()
+        ref = self.refs.pop(k, None)
+        if ref is not None:
+            return ref
+        self.ref_waits += 1
+        deadline = time.monotonic() + self.input_timeout
+        while ref is None:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0.0:
+                raise PeerError(
+                    f"no reference for sample {k} within {self.input_timeout:g} s "
+                    f"(input_timeout): is the reference generator (reference_gen "
+                    f"reference_node) running? {REFERENCE.topic} has "
+                    f"{self.ref_sub.publisher_count()} publisher(s)")
+            buf = self.waiter.take(self.ref_sub, min(remaining, _SLICE_S))
+            if buf is None:
+                self.check_ok()
+                self.serve_executor_subscriptions()
+                continue
+            self._add_references(buf)
+            self._take_references()
+            ref = self.refs.pop(k, None)
+        for j in [j for j in self.refs if j < k]:
+            del self.refs[j]
+        return ref
+
+    def _poll_status(self) -> None:
+        while (buf := self.status_sub.take()) is not None:
+            values, n = self.status_rows.rows(buf)
+            w = PLANT_STATUS.width
+            for i in range(0, w * n, w):
+                if values[i + _I_STATUS_FINISHED] == 1.0 or values[i + _I_STATUS_FAULT] != 0.0:
+                    if self.final is None:
+                        self.final = (int(values[i]), values[i + _I_STATUS_FAULT])
+                        self._final_seen = time.monotonic()
+
+    def serve_executor_subscriptions(self) -> None:
+        """Feed subscriptions an executor would serve (rclpy's /clock for use_sim_time)."""
+        for sub in self.subscriptions:
+            if id(sub.handle) in self._lean:
+                continue
+            got = sub.handle.take_message(sub.msg_type, sub.raw)
+            if got is not None:
+                sub.callback(got[0])
+
+    # -- outputs ------------------------------------------------------------------------
+    def _flush_diagnostics(self) -> None:
+        if not self.diag_rows:
+            return
+        codec = self.diag_codec if self.diag_rows == self.batch else \
+            RawArray(DIAGNOSTICS, self.diag_rows)
+        self.diag_pub.handle.publish_raw(codec.encode(self.diag))
+        self.diag.clear()
+        self.diag_rows = 0
+
+    def _finish(self) -> None:
+        self._flush_diagnostics()
+        for pub in (self.cmd_pub, self.diag_pub):
+            pub.wait_for_all_acked(Duration(seconds=5.0))
+
+    def _fault(self, k: int, t: float, fault: ControllerFault, compute_time: float) -> int:
+        self.diag.extend((k, t) + _NAN_ROW + (fault.code, compute_time,
+                                              self.live.applied_revision))
+        self.diag_rows += 1
+        self._finish()
+        where = f", chi_{fault.index}" if fault.index else ""
+        self.get_logger().error(f"controller fault at t = {fault.time:.6f} s (sample {k}{where}):"
+                                f" {fault.cause}; no command for this sample, stopping")
+        return EXIT_FAULT
+
+    # -- the loop -----------------------------------------------------------------------
+    def run(self) -> int:
+        waiter, state_sub, live, law = self.waiter, self.state_sub, self.live, self.law
+        take_state, decode_state = state_sub.take, self.state_rows.rows
+        publish_cmd, encode_cmd = self.cmd_pub.handle.publish_raw, self.cmd_codec.encode
+        compute, refs, diag, T = law.compute, self.refs, self.diag, self.T
+        now = time.perf_counter
+        batch = self.batch
+        last_input = time.monotonic()
+        started = False
+        while True:
+            buf = take_state()
+            if buf is None:
+                buf = waiter.take(state_sub, _SLICE_S)
+            if buf is None:
+                self.check_ok()
+                if self._idle(started, last_input):
+                    break
+                continue
+            values, n = decode_state(buf)
+            if not started:
+                self._await_readers()
+            more = take_state()
+            if more is not None:  # fallen behind (realtime): compute all, command the newest
+                values = list(values)
+                while more is not None:
+                    extra, m = decode_state(more)
+                    values.extend(extra)
+                    n += m
+                    more = take_state()
+            newest = 6 * (n - 1)
+            for i in range(0, 6 * n, 6):
+                k = int(values[i])
+                if k < self.next_k:
+                    self.ignored += 1
+                    continue
+                if k > self.next_k:
+                    self._gap(k)
+                t = sample_time_of(k, T)
+                ref = refs.pop(k, None) or self._reference(k)
+                if live._pending is not None:
+                    live.take_pending()
+                c0 = now()
+                try:
+                    u = compute(t, values[i + 2], values[i + 3], values[i + 4], values[i + 5],
+                                ref[0], ref[1])
+                except ControllerFault as fault:
+                    return self._fault(k, t, fault, now() - c0)
+                dt = now() - c0
+                if i == newest:
+                    publish_cmd(encode_cmd((k, t, u)))
+                else:
+                    self.not_commanded += 1
+                # bookkeeping after the command is out
+                diag.append(k)
+                diag.append(t)
+                diag.extend(law.diagnostics)
+                diag.append(dt)
+                diag.append(live.applied_revision)
+                self.diag_rows += 1
+                if self.diag_rows == batch:
+                    self._flush_diagnostics()
+                    self.serve_executor_subscriptions()
+                self.next_k = k + 1
+                self.answered += 1
+                self.compute_total += dt
+                if dt > self.compute_max:
+                    self.compute_max = dt
+            if not started:
+                started = True
+                self.get_logger().info("first state received: running")
+            last_input = time.monotonic()
+        return self._summary()
+
+    def _await_readers(self, timeout_s: float = 1.0) -> None:
+        """Before the first command: every discovered reader of ours matched (recorder)."""
+        deadline = time.monotonic() + timeout_s
+        while not peers_matched(self, (self.cmd_pub, self.diag_pub), ()) \
+                and time.monotonic() < deadline:
+            self.waiter.spin_for(0.005)
+
+    def _gap(self, k: int) -> None:
+        skipped = k - self.next_k
+        self.skipped += skipped
+        if self.skipped == skipped or self.skipped % 1000 < skipped:
+            self.get_logger().warning(f"{skipped} state sample(s) before {k} never arrived "
+                                      f"({self.skipped} so far); computing sample {k}")
+
+    def _idle(self, started: bool, last_input: float) -> bool:
+        """No state for a slice: status, peers, timeouts. True when the run is over."""
+        self._poll_status()
+        self.serve_executor_subscriptions()
+        if self.final is not None:
+            final_k = self.final[0]
+            return self.next_k > final_k or time.monotonic() - self._final_seen > _FINISH_S
+        if started and self.state_sub.publisher_count() == 0:
+            raise PeerError(f"the plant left without a final status after sample "
+                            f"{self.next_k - 1} ({STATE.topic} has no publisher)")
+        if time.monotonic() - last_input > self.input_timeout:
+            what = "any state" if not started else f"the state of sample {self.next_k}"
+            raise PeerError(f"no {what} within {self.input_timeout:g} s (input_timeout): is the "
+                            f"plant (hydraulic_plant plant_node) running? {STATE.topic} has "
+                            f"{self.state_sub.publisher_count()} publisher(s)")
+        return False
+
+    def _summary(self) -> int:
+        self._finish()
+        final_k, fault = self.final
+        mean = self.compute_total / self.answered if self.answered else math.nan
+        self.get_logger().info(
+            f"plant {'finished' if fault == 0.0 else f'ended with fault {fault:g}'} at sample "
+            f"{final_k}: answered {self.answered} states (ignored {self.ignored} repeated, "
+            f"{self.skipped} never arrived, {self.not_commanded} computed while a newer one "
+            f"was queued, so not commanded), waited for the reference {self.ref_waits} times, "
+            f"compute time mean {mean * 1e6:.1f} us max {self.compute_max * 1e6:.1f} us, "
+            f"{self.live.revision} parameter change(s); cpu={time.process_time():.2f} s")
+        return EXIT_OK
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console-script entry point ``controller_node``."""
+    return run_node(ControllerNode, CONTROLLER_NODE.node_name, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))

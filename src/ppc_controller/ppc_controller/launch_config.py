@@ -1,0 +1,165 @@
+"""``scripts/launch.sh`` argument handling: resolve the run and write ``DIR/params.yaml``.
+
+``python -m ppc_controller.launch_config [launch.sh arguments]`` resolves the run configuration
+exactly as ``scripts/simulate.sh`` does (:func:`ppc_controller.config.resolve`: preset ->
+``--params`` -> ``--set`` -> ``--scenario``/``--controller``), with ``--mode`` and
+``--duration`` as the plant's ``run_mode`` and ``duration`` (they win over ``--set``), checks
+what only the whole graph can check (the reference generator's lead against the plant's
+``/clock`` divider), and writes ``DIR/params.yaml``: every effective parameter of every node in
+ROS 2 parameter-file form (``node: {ros__parameters: ...}``, floats exact), labels in the
+leading comment (``scenario=.. controller=.. preset=.. mode=..``, read by the recorder). The
+same file given back as ``--params`` reproduces the run.
+
+On success it prints ``KEY=VALUE`` lines for the script (``LAUNCH_OUT``, ``LAUNCH_SAMPLES``,
+...). Exit status 2 with a message naming the offending argument or parameter, before anything
+is started; ``--help`` prints the usage and exits 0 without ``LAUNCH_*`` lines.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import shlex
+import sys
+from pathlib import Path
+
+import yaml
+
+from hydraulic_plant.paramspec import ParamError
+from hydraulic_plant.parameters import PLANT_NODE
+from reference_gen.parameters import REFERENCE_NODE
+from .config import RunConfig, resolve
+from .parameters import CONTROLLER_NODE
+from .simulate_cli import add_run_arguments
+
+__all__ = ["build_parser", "resolve_launch", "write_params", "check_graph", "main"]
+
+PLANT, CONTROLLER, REFERENCE = PLANT_NODE.node_name, CONTROLLER_NODE.node_name, \
+    REFERENCE_NODE.node_name
+RECORDER_NODE = "recorder"
+DOMAIN_MAX = 232  # ROS_DOMAIN_ID range (Fast DDS port arithmetic; 0-101 on every OS)
+
+
+def _domain(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer 0..{DOMAIN_MAX}, got '{text}'") \
+            from None
+    if not 0 <= value <= DOMAIN_MAX:
+        raise argparse.ArgumentTypeError(f"must be in 0..{DOMAIN_MAX}, got {value}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="launch.sh",
+        description="Start the recorder, reference generator, controller and plant nodes "
+        "(plant last), wait for the run to finish and leave DIR/ with run.mcap, params.yaml "
+        "and one log per node.")
+    add_run_arguments(parser)
+    parser.set_defaults(duration=None)  # None: the plant's own duration (default 40 s)
+    parser.add_argument("--mode", choices=PLANT_NODE["run_mode"].choices, default=None,
+                        help="plant run mode (default: lockstep)")
+    parser.add_argument("--out", metavar="DIR", default=None,
+                        help="output directory (default: out/run-<timestamp>)")
+    parser.add_argument("--domain-id", type=_domain, default=None, metavar="N",
+                        help="ROS_DOMAIN_ID of every node (default: $ROS_DOMAIN_ID or 0)")
+    parser.add_argument("--no-record", action="store_true",
+                        help="do not start the recorder (no run.mcap)")
+    return parser
+
+
+def check_graph(config: RunConfig) -> None:
+    """Rules across nodes. Raises :class:`ParamError` naming the parameters."""
+    plant, ref = config[PLANT], config[REFERENCE]
+    if ref["follow"] == "clock" and ref["lead_samples"] < plant["clock_divider"]:
+        raise ParamError(
+            f"inconsistent parameters: 'reference_gen/lead_samples' = {ref['lead_samples']} must "
+            f"be >= 'hydraulic_plant/clock_divider' = {plant['clock_divider']} (the reference "
+            f"generator follows /clock, published every clock_divider samples)")
+
+
+def resolve_launch(args: argparse.Namespace) -> RunConfig:
+    """The run of ``args``; the plant waits for the recorder unless ``--no-record``."""
+    sets = list(args.sets)
+    if args.mode is not None:
+        sets.append(f"{PLANT}/run_mode={args.mode}")
+    if args.duration is not None:
+        sets.append(f"{PLANT}/duration={args.duration!r}")
+    config = resolve(args.preset, args.params, sets, args.scenario, args.controller)
+    plant = config[PLANT]
+    nodes = [n.strip() for n in str(plant["wait_for_nodes"]).split(",")
+             if n.strip() and n.strip() != RECORDER_NODE]
+    if not args.no_record:
+        nodes.append(RECORDER_NODE)
+    plant["wait_for_nodes"] = ",".join(nodes)
+    check_graph(config)
+    return config
+
+
+def labels_of(config: RunConfig) -> dict[str, str]:
+    return dict(config.labels, mode=str(config[PLANT]["run_mode"]))
+
+
+def write_params(config: RunConfig, path: Path, argv: list[str]) -> None:
+    """``params.yaml``: labels and the command in comments, then every node's parameters."""
+    labels = " ".join(f"{k}={v}" for k, v in labels_of(config).items())
+    body = {node: {"ros__parameters": dict(values)} for node, values in config.items()}
+    text = (f"# launch.sh run: {labels} duration={config[PLANT]['duration']!r} s\n"
+            f"# command: launch.sh {shlex.join(argv)}\n"
+            f"# effective parameters of every node (ROS 2 parameter file; reuse with --params)\n"
+            + yaml.safe_dump(body, sort_keys=False))
+    path.write_text(text)
+
+
+def _out_dir(text: str | None) -> Path:
+    if text:
+        return Path(text)
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return Path("out") / f"run-{stamp}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)  # exits 2 naming a bad argument
+    try:
+        config = resolve_launch(args)
+    except ParamError as exc:
+        print(f"launch.sh: error: {exc}", file=sys.stderr)
+        return 2
+    out = _out_dir(args.out)
+    if out.exists() and not out.is_dir():
+        print(f"launch.sh: error: --out {out}: exists and is not a directory", file=sys.stderr)
+        return 2
+    taken = [name for name in ("run.mcap", "params.yaml") if (out / name).exists()]
+    if taken:
+        print(f"launch.sh: error: --out {out}: already holds a run ({', '.join(taken)}); "
+              f"choose another directory or remove it", file=sys.stderr)
+        return 2
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        write_params(config, out / "params.yaml", argv)
+    except OSError as exc:
+        print(f"launch.sh: error: --out {out}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    plant = config[PLANT]
+    sample_time = float(plant["sample_time"])
+    duration = float(plant["duration"])
+    info = {
+        "LAUNCH_OUT": str(out.resolve()),
+        "LAUNCH_PARAMS": str((out / "params.yaml").resolve()),
+        "LAUNCH_MODE": plant["run_mode"],
+        "LAUNCH_DURATION": repr(duration),
+        "LAUNCH_SAMPLES": str(int(round(duration / sample_time))),
+        "LAUNCH_SAMPLE_TIME": repr(sample_time),
+        "LAUNCH_DOMAIN_ID": "" if args.domain_id is None else str(args.domain_id),
+        "LAUNCH_RECORD": "0" if args.no_record else "1",
+        "LAUNCH_LABELS": " ".join(f"{k}={v}" for k, v in labels_of(config).items()),
+    }
+    for key, value in info.items():
+        print(f"{key}={shlex.quote(value)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

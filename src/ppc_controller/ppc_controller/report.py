@@ -1,0 +1,417 @@
+"""``scripts/report.sh FILE.mcap [FILE2.mcap ...] --out DIR [--csv TOPIC ...]``.
+
+Turns recordings into the paper's figures, a metrics table and ``metrics.json``, without the
+project's nodes and without rclpy: :func:`ppc_controller.mcap_io.read_arrays` decodes the
+``Float64MultiArray`` topics by their layout labels.
+
+A run's columns (:func:`run_columns`)
+    ``/axis/state`` (``y, v, P1, P2``), ``/axis/reference`` (``r, r_dot, r_ddot``) and
+    ``/axis/controller_diagnostics`` (``u, z1..3, chi1..3, Phi1..3, theta1..6, ...``) rows are
+    joined by the sample index ``k``: a sample is in the run when all three have it (the
+    reference runs ahead of the plant, the plant may publish a last state nobody answered).
+    Rows from the first diagnostics row with ``fault != 0`` on are left out, as the in-process
+    simulator leaves out the faulting sample. ``true_theta1..6`` come from the recorded plant
+    parameters through the plant *model* (``HydraulicPlant.true_theta``), when the recording's
+    ``run`` metadata holds every plant parameter.
+
+Metrics (:func:`ppc_controller.metrics.compute_metrics`, the in-process simulator's keys)
+    ``duration`` = the recorded ``hydraulic_plant/duration`` when > 0, else samples x T.
+    ``status``: ``ok``; ``controller fault at t=... s (chi_i): ...`` (first diagnostics row
+    with ``fault != 0``; ``fault_time`` = its ``t``, as the simulator's ``ControllerFault``);
+    ``plant fault at t=... s: ...`` (last ``/axis/plant_status``); or ``incomplete: ...`` when
+    samples are missing (a truncated file, a recorder that stopped early, messages lost) --
+    a run that is not ``ok`` has no steady-state metrics, as in the simulator. A lockstep recording of a run gives exactly
+    the in-process simulator's numbers: same values, same formulas.
+
+Outputs in DIR
+    ``metrics.json`` (one entry per file, keyed ``controller/scenario`` from the metadata or
+    the file stem), ``metrics.md`` (M_e, mu, sigma, RMS of z1 in um over the steady window,
+    max |u|, bounds held), the seven figures per scenario (``figures.paper_figures``: Case 1 =
+    step, Figs. 3-9; Case 2 = sine, Figs. 10-16; every run of a scenario overlaid in the z1
+    figure) and, with ``--csv TOPIC``, ``<topic>.csv`` (``axis_state.csv``; prefixed with the
+    run label when several files are given) headed by the layout labels.
+
+Exit status: 0; 2 bad input (missing file, not MCAP, corrupt, a file with no run in it,
+unknown ``--csv`` topic) with a message, never a traceback; a truncated file is reported as
+far as it is readable, with a warning, and also gives 2.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping, Optional, Sequence
+
+import numpy as np
+
+from hydraulic_plant.contract import DIAGNOSTICS, PLANT_STATUS, REFERENCE, STATE
+from . import mcap_io
+from .config import NODE_GROUPS
+from .metrics import compute_metrics
+from .mcap_io import RecordingError
+
+__all__ = ["RecordedRun", "load_run", "run_columns", "run_parameters", "write_report", "main",
+           "CASES"]
+
+EXIT_BAD_INPUT = 2
+#: scenario -> (figure title, number of the first figure) as in the paper
+CASES = {"step": ("Case 1 (step-like)", 3), "sine": ("Case 2 (sine-like)", 10)}
+_FAULTS = {1.0: "bound violated", 2.0: "non-finite value"}
+_PLANT_FAULTS = {1.0: "end-stop or non-finite state", 2.0: "missing peer or command timeout"}
+
+
+class ReportError(Exception):
+    """A recording cannot be reported (no run in it, unknown topic)."""
+
+
+@dataclass
+class RecordedRun:
+    """One recording decoded into run columns and metrics."""
+
+    path: str
+    labels: dict  # scenario, controller, preset ('' when unknown)
+    params: dict  # node -> {name: value} from the 'run' metadata
+    columns: dict  # name -> array, one value per sample
+    metrics: dict
+    truncated: bool = False
+    problem: str = ""
+    warnings: list = field(default_factory=list)
+    label: str = ""
+    counts: dict = field(default_factory=dict)
+
+    @property
+    def stem(self) -> str:
+        return Path(self.path).stem
+
+
+# ------------------------------------------------------------------------------- metadata
+def _typed(node: str, name: str, text: str) -> object:
+    group = NODE_GROUPS.get(node)
+    kind = group[name].type_name if group is not None and name in group else None
+    try:
+        if kind == "double":
+            return float(text)
+        if kind == "integer":
+            return int(text)
+        if kind == "bool" or (kind is None and text in ("true", "false")):
+            return text == "true"
+        if kind == "string":
+            return text
+        for convert in (int, float):
+            try:
+                return convert(text)
+            except ValueError:
+                pass
+    except ValueError:
+        pass
+    return text
+
+
+def run_parameters(run_meta: Mapping[str, str]) -> dict[str, dict[str, object]]:
+    """``{node: {name: value}}`` from the ``run`` metadata's ``<node>/<name>`` entries, typed by
+    the parameter declarations (unknown names: int, float, bool or text)."""
+    out: dict[str, dict[str, object]] = {}
+    for key, text in run_meta.items():
+        node, sep, name = key.partition("/")
+        if not sep or not name or node in ("version", "lost"):
+            continue
+        out.setdefault(node, {})[name] = _typed(node, name, text)
+    return out
+
+
+# ------------------------------------------------------------------------------- columns
+def _rows_by_k(table: mcap_io.ArrayTable, topic: str, warnings: list
+               ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    fields, data, _ = table
+    if "k" not in fields or data.shape[0] == 0:
+        return np.zeros(0, dtype=np.int64), {}
+    k = data[:, fields.index("k")].astype(np.int64)
+    uk, first = np.unique(k, return_index=True)
+    if uk.size != k.size:
+        warnings.append(f"{topic}: {k.size - uk.size} duplicate samples ignored")
+    return uk, {f: data[first, j] for j, f in enumerate(fields)}
+
+
+def run_columns(arrays: Mapping[str, mcap_io.ArrayTable], warnings: list) -> dict[str, np.ndarray]:
+    """Join state, reference and diagnostics rows by ``k`` (see the module docstring)."""
+    parts = {}
+    for c in (STATE, REFERENCE, DIAGNOSTICS):
+        if c.topic not in arrays:
+            raise ReportError(f"no {c.topic} in the recording: it holds no closed-loop run")
+        parts[c.topic] = _rows_by_k(arrays[c.topic], c.topic, warnings)
+    common = parts[STATE.topic][0]
+    for topic in (REFERENCE.topic, DIAGNOSTICS.topic):
+        common = np.intersect1d(common, parts[topic][0], assume_unique=True)
+    cols: dict[str, np.ndarray] = {"k": common}
+    for topic in (REFERENCE.topic, STATE.topic, DIAGNOSTICS.topic):  # diagnostics' t wins
+        ks, values = parts[topic]
+        idx = np.searchsorted(ks, common)
+        for name, column in values.items():
+            if name != "k":
+                cols[name] = column[idx]
+    return cols
+
+
+def _true_theta(cols: dict, plant: Mapping[str, object]) -> Optional[str]:
+    from hydraulic_plant.model import HydraulicPlant
+    from hydraulic_plant.parameters import PLANT_CORE
+
+    missing = [n for n in PLANT_CORE.names() if n not in plant]
+    if missing:
+        return f"true theta not drawn: plant parameters missing from the metadata ({len(missing)})"
+    try:
+        model = HydraulicPlant(PLANT_CORE.select(plant))
+    except Exception as exc:  # recorded values the model refuses
+        return f"true theta not drawn: {exc}"
+    truth = np.array([model.true_theta(t, y) for t, y in zip(cols["t"].tolist(),
+                                                             cols["y"].tolist())],
+                     dtype=float).reshape(-1, 6)
+    for i in range(6):
+        cols[f"true_theta{i + 1}"] = truth[:, i]
+    return None
+
+
+def _status(cols: dict, arrays, params: dict, samples_expected: Optional[int]
+            ) -> tuple[dict, str, Optional[float]]:
+    """Cut a faulted run at its first fault; return (columns, status, fault_time).
+
+    The fault is looked up in every diagnostics row, joined or not (the faulting sample's
+    row may have no partner, e.g. when the plant stopped first).
+    """
+    diag = arrays.get(DIAGNOSTICS.topic)
+    if diag is not None and diag.data.shape[0] and {"fault", "k", "t"} <= set(diag.fields):
+        fields, data = diag.fields, diag.data
+        bad = np.flatnonzero(data[:, fields.index("fault")] != 0.0)
+        if bad.size:
+            row = data[bad[np.argmin(data[bad, fields.index("k")])]]
+            code, t = float(row[fields.index("fault")]), float(row[fields.index("t")])
+            keep = cols["k"] < row[fields.index("k")]
+            cut = {n: c[keep] for n, c in cols.items()}
+            chi = [abs(float(row[fields.index(f"chi{j}")])) for j in (1, 2, 3)
+                   if f"chi{j}" in fields]
+            where = f" (chi_{int(np.argmax(chi)) + 1})" if chi and max(chi) >= 1.0 else ""
+            return cut, (f"controller fault at t={t:.6f} s{where}: "
+                         f"{_FAULTS.get(code, 'unknown fault')} (diagnostics fault = {code:g})"), t
+    ps = arrays.get(PLANT_STATUS.topic)
+    if ps is not None and ps.data.shape[0] and "fault" in ps.fields:
+        row = ps.data[-1]
+        code = float(row[ps.fields.index("fault")])
+        if code != 0.0:
+            t = float(row[ps.fields.index("t")])
+            return cols, (f"plant fault at t={t:.6f} s: {_PLANT_FAULTS.get(code, 'unknown')} "
+                          f"(plant_status fault = {code:g})"), t
+    n = cols["k"].size
+    if n and (int(cols["k"][-1]) - int(cols["k"][0]) + 1 != n or int(cols["k"][0]) != 0):
+        return cols, f"incomplete: {n} samples with gaps in k (0..{int(cols['k'][-1])})", None
+    if samples_expected and n < samples_expected:
+        return cols, f"incomplete: {n} of {samples_expected} samples recorded", None
+    return cols, "ok", None
+
+
+def load_run(path: str) -> RecordedRun:
+    """Decode one recording into a :class:`RecordedRun` (raises RecordingError/ReportError)."""
+    arrays = mcap_io.read_arrays(path)
+    meta = mcap_io.read_metadata(path)
+    run_meta = meta.get("run", {})
+    params = run_parameters(run_meta)
+    labels = {k: run_meta.get(k, "") for k in ("scenario", "controller", "preset")}
+    labels["scenario"] = labels["scenario"] or str(params.get("reference_gen", {})
+                                                   .get("scenario", ""))
+    labels["controller"] = labels["controller"] or str(params.get("ppc_controller", {})
+                                                       .get("controller_type", ""))
+    warnings: list = []
+    cols = run_columns(arrays, warnings)
+    if cols["k"].size == 0:
+        raise ReportError("the recording has no complete sample (state, reference and "
+                          "diagnostics of one k)")
+    plant = params.get("hydraulic_plant", {})
+    T = next((float(params[n]["sample_time"]) for n in ("hydraulic_plant", "ppc_controller")
+              if "sample_time" in params.get(n, {})), None)
+    if T is None:
+        T = float(np.median(np.diff(cols["t"]))) if cols["t"].size > 1 else 5e-4
+    recorded = float(plant.get("duration", 0.0) or 0.0)
+    expected = int(round(recorded / T)) if recorded > 0 else None
+    cols, status, fault_time = _status(cols, arrays, params, expected)
+    duration = recorded if recorded > 0 else cols["k"].size * T
+    note = _true_theta(cols, plant) if cols["t"].size else None
+    if note:
+        warnings.append(note)
+    chi = np.column_stack([cols["chi1"], cols["chi2"], cols["chi3"]])
+    metrics = compute_metrics(cols["t"], cols["z1"], cols["u"], chi, duration, status, fault_time)
+    counts = meta.get("counts", {})
+    if counts.get("lost_total", "0") not in ("", "0"):
+        warnings.append(f"the recorder reports {counts['lost_total']} messages published but "
+                        f"not delivered to it")
+    if arrays.truncated:
+        warnings.append(f"truncated recording ({arrays.problem}): reporting the "
+                        f"{arrays.messages} messages of its complete chunks")
+    if not meta.get("counts") and not arrays.truncated:
+        warnings.append("no 'counts' metadata: the recorder did not close this file itself")
+    return RecordedRun(str(path), labels, params, cols, metrics, arrays.truncated,
+                       arrays.problem, warnings, counts=counts)
+
+
+# ------------------------------------------------------------------------------- outputs
+def _label_runs(runs: Sequence[RecordedRun]) -> None:
+    base = [f"{r.labels['controller']}/{r.labels['scenario']}"
+            if r.labels["controller"] and r.labels["scenario"] else r.stem for r in runs]
+    for r, b in zip(runs, base):
+        r.label = b if base.count(b) == 1 else f"{b} ({r.stem})"
+    labels = [r.label for r in runs]
+    for i, r in enumerate(runs):  # same stem in two directories
+        if labels.count(r.label) > 1:
+            r.label = f"{r.label} #{i + 1}"
+
+
+def _um(x) -> str:
+    return "-" if x is None else f"{x * 1e6:.3f}"
+
+
+def metrics_table(runs: Sequence[RecordedRun]) -> str:
+    """``metrics.md``: one line per run."""
+    lines = ["# Recorded runs", "",
+             "Tracking error z1 over the steady-state window (last 10 s of the run): M_e = max|z1|,"
+             " mu = mean|z1|, sigma = std|z1|, RMS; in micrometres.", "",
+             "| run | file | status | window [s] | M_e [um] | mu [um] | sigma [um] | RMS [um] | "
+             "max abs u [V] | bounds held |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in runs:
+        m = r.metrics
+        w = m["steady_state_window"]
+        umax = "-" if m["max_abs_u"] is None else f"{m['max_abs_u']:.4f}"
+        lines.append(f"| {r.label} | {Path(r.path).name} | {m['status']} | {w[0]:g}-{w[1]:g} | "
+                     f"{_um(m['max_abs_z1'])} | {_um(m['mean_abs_z1'])} | "
+                     f"{_um(m['std_abs_z1'])} | {_um(m['rms_z1'])} | {umax} | "
+                     f"{'yes' if m['bounds_held'] else 'no'} |")
+    return "\n".join(lines) + "\n"
+
+
+def _figures(runs: Sequence[RecordedRun], out: Path) -> list[Path]:
+    from .figures import paper_figures
+
+    groups: dict[str, list[RecordedRun]] = {}
+    for r in runs:
+        if r.columns["t"].size:
+            groups.setdefault(r.labels["scenario"] or "unlabelled", []).append(r)
+    paths: list[Path] = []
+    extra = 17
+    for scenario, members in groups.items():
+        if scenario in CASES:
+            title, number = CASES[scenario]
+        else:
+            title, number = f"{scenario.capitalize()} command", extra
+            extra += 7
+        names = [m.labels["controller"].upper() or m.label for m in members]
+        if len(set(names)) != len(names):
+            names = [m.label for m in members]
+        series = {n: m.columns for n, m in zip(names, members)}
+        main = "AAPPC" if "AAPPC" in series else names[0]
+        paths += paper_figures(series, out, title, number, main=main)
+    return paths
+
+
+def _sanitize(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", text.strip("/")) or "topic"
+
+
+def write_report(runs: Sequence[RecordedRun], out_dir, csv_topics: Sequence[str] = ()
+                 ) -> dict[str, list[Path]]:
+    """Write metrics.json, metrics.md, the figures and the CSV tables; returns the paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    _label_runs(runs)
+    doc = {}
+    for r in runs:
+        lost = r.counts.get("lost_total", "")
+        doc[r.label] = dict(r.metrics, **r.labels, recording=str(Path(r.path).resolve()),
+                            truncated=r.truncated, messages_lost=int(lost) if lost.isdigit()
+                            else None, warnings=list(r.warnings))
+    (out / "metrics.json").write_text(json.dumps(doc, indent=2) + "\n")
+    (out / "metrics.md").write_text(metrics_table(runs))
+    written = {"metrics": [out / "metrics.json", out / "metrics.md"],
+               "figures": _figures(runs, out), "csv": []}
+    for r in runs:
+        for topic in csv_topics:
+            name = _sanitize(topic) + ".csv"
+            if len(runs) > 1:
+                name = f"{_sanitize(r.label)}_{name}"
+            mcap_io.export_csv(r.path, topic, out / name)
+            written["csv"].append(out / name)
+    return written
+
+
+def _check_csv_topics(run: RecordedRun, topics: Sequence[str]) -> None:
+    if not topics:
+        return
+    available = mcap_io.topic_counts(run.path)
+    arrays = [t for t, info in mcap_io.recording_info(run.path).topics.items()
+              if info["type"] == mcap_io.FLOAT64_MULTIARRAY]
+    for topic in topics:
+        if topic not in available:
+            raise ReportError(f"--csv {topic}: no such topic in {run.path} (topics: "
+                              f"{', '.join(sorted(available))})")
+        if topic not in arrays:
+            raise ReportError(f"--csv {topic}: not a Float64MultiArray topic; CSV export "
+                              f"takes one of {', '.join(sorted(arrays))}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="report.sh", description="Figures, metrics and CSV tables from recorded runs "
+        "(MCAP), decoded without the project's nodes.")
+    ap.add_argument("files", nargs="+", metavar="FILE.mcap")
+    ap.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    ap.add_argument("--csv", nargs="+", action="extend", default=[], metavar="TOPIC",
+                    help="also export these Float64MultiArray topics as CSV")
+    return ap
+
+
+def _fail(message: str) -> int:
+    print(f"report.sh: error: {message}", file=sys.stderr, flush=True)
+    return EXIT_BAD_INPUT
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    """Entry point of report.sh; returns the exit status (see the module docstring)."""
+    args = build_parser().parse_args(argv)
+    try:
+        return _main(args)
+    except KeyboardInterrupt:
+        return 130
+    except Exception as exc:  # never a traceback for a user
+        print(f"report.sh: error: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
+        return 1
+
+
+def _main(args) -> int:
+    runs = []
+    for path in args.files:
+        try:
+            run = load_run(path)
+            _check_csv_topics(run, args.csv)
+        except (RecordingError, ReportError) as exc:
+            return _fail(f"{path}: {exc}" if path not in str(exc) else str(exc))
+        runs.append(run)
+    try:
+        written = write_report(runs, args.out, args.csv)
+    except (RecordingError, OSError) as exc:
+        return _fail(str(exc))
+    bad = False
+    for r in runs:
+        m = r.metrics
+        for w in r.warnings:
+            print(f"report.sh: warning: {r.path}: {w}", file=sys.stderr, flush=True)
+        bad = bad or r.truncated
+        print(f"{r.label}: {m['status']}; {m['samples']} samples, steady-state max|z1| "
+              f"{_um(m['max_abs_z1'])} um, rms {_um(m['rms_z1'])} um, bounds held: "
+              f"{m['bounds_held']}")
+    print(f"report written to {Path(args.out).resolve()}: metrics.json, metrics.md, "
+          f"{len(written['figures'])} figures, {len(written['csv'])} CSV tables")
+    return EXIT_BAD_INPUT if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,193 @@
+"""Reference node ``reference_gen``: the reference command r, r', r'' ahead of the plant.
+
+``ros2 run reference_gen reference_node --ros-args --params-file config/default.yaml``
+
+The node holds a :class:`reference_gen.signals.ReferenceGenerator` and adds no mathematics:
+row ``k`` of ``/axis/reference`` is ``(k, t, *evaluate(t))`` with ``t = k T``, the call the
+in-process simulator makes. Rows go out in blocks of ``reference_batch`` and the node keeps
+``lead_samples`` ahead of the plant's progress, which it follows on ``/clock`` (published by the
+plant every ``clock_divider`` samples; ``follow = state`` reads ``/axis/state`` instead, see
+``scripts/bench_lockstep.py`` for what each costs). ``lead_samples`` must be at least the
+plant's ``clock_divider``, or the controller would wait for a block that only the next
+``/clock`` (which needs that block) triggers; ``launch_config`` checks it.
+
+The first blocks go out at the plant's first ``/clock`` (the plant starts only once its peers
+and every node of its ``wait_for_nodes``, e.g. the recorder, are there, so nothing is published
+before the recorder listens; the controller waits for block 0 once, about a millisecond). The
+topic is reliable and transient local with room for the lead, so a controller that matches
+later still receives them.
+
+Parameter changes (``ros2 param set /reference_gen step.high 0.01``) take effect for the blocks
+computed after the change: rows already published (up to ``lead_samples + reference_batch``
+samples ahead, i.e. that many sample times) keep the old values. This is the lead.
+
+Exit status: 0 after the plant's final ``/axis/plant_status`` (``finished = 1`` or a fault),
+2 invalid start-up parameter, 3 the plant left without a final status, 130 interrupted.
+"""
+from __future__ import annotations
+
+import math
+import struct
+import sys
+import time
+
+from rclpy.duration import Duration
+from std_msgs.msg import Float64MultiArray
+
+from hydraulic_plant.contract import CLOCK_TOPIC, PLANT_STATUS, STATE, sample_time_of
+from hydraulic_plant.contract import REFERENCE as REFERENCE_TOPIC
+from hydraulic_plant.plant_node import (EXIT_OK, NodeBase, PeerError, RawArray, decode_slow,
+                                        run_node, status_qos)
+from hydraulic_plant.ros_params import LiveParameters
+from hydraulic_plant.transport import LeanWaiter, lockstep_qos
+from .parameters import REFERENCE, REFERENCE_NODE
+from .signals import ReferenceGenerator
+
+__all__ = ["ReferenceNode", "main", "publisher_depth"]
+
+_SLICE_S = 0.1            # longest single wait
+_STATE_READ_PERIOD = 5e-3  # follow = state: read the queued states at most this often
+_CLOCK = struct.Struct("<iI")
+_I_FAULT = PLANT_STATUS.index("fault")
+_I_FINISHED = PLANT_STATUS.index("finished")
+
+
+def publisher_depth(lead_samples: int, batch: int) -> int:
+    """History depth of the reference publisher: the lead twice over, plus margin."""
+    return 2 * math.ceil((lead_samples + batch) / batch) + 10
+
+
+class ReferenceNode(NodeBase):
+    """The reference node (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__(REFERENCE_NODE.node_name)
+        self.live = LiveParameters(self, REFERENCE_NODE, on_change=self._apply)
+        self.check_overrides()
+        values = self.live.values
+        self.gen = ReferenceGenerator(REFERENCE.select(values))
+        self.T = float(values["sample_time"])
+        self.lead = int(values["lead_samples"])
+        self.batch = int(values["reference_batch"])
+        self.follow = str(values["follow"])
+        qos = lockstep_qos(publisher_depth(self.lead, self.batch))
+        from rclpy.qos import DurabilityPolicy
+
+        qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
+        self.pub = self.create_publisher(Float64MultiArray, REFERENCE_TOPIC.topic, qos)
+        self.waiter = LeanWaiter(self)
+        if self.follow == "state":
+            self.progress_sub = self.waiter.subscribe(Float64MultiArray, STATE.topic,
+                                                      lockstep_qos(1000), raw=True)
+        else:
+            from rosgraph_msgs.msg import Clock
+
+            self.progress_sub = self.waiter.subscribe(Clock, CLOCK_TOPIC, lockstep_qos(100),
+                                                      raw=True)
+        self.status_sub = self.waiter.subscribe(Float64MultiArray, PLANT_STATUS.topic,
+                                                status_qos(), raw=True)
+        self.codec = RawArray(REFERENCE_TOPIC, self.batch)
+        self.state_codec = RawArray(STATE)
+        self.next_k = 0
+        self.progress = -1
+        self.blocks = 0
+        self.started = False
+        self.get_logger().info(
+            f"scenario {values['scenario']}: blocks of {self.batch} samples, {self.lead} "
+            f"samples ahead of the plant (following {self.follow})")
+
+    # -- parameters ---------------------------------------------------------------------
+    def _apply(self, values: dict, changed: frozenset) -> None:
+        if any(n in REFERENCE for n in changed):
+            self.gen = ReferenceGenerator(REFERENCE.select(values))
+            self.get_logger().info(f"reference change applies from sample {self.next_k} "
+                                   f"(published ahead up to {self.next_k - 1})")
+
+    # -- progress -----------------------------------------------------------------------
+    def _progress_of(self, buf: bytes) -> int:
+        """Sample index a /clock (or state) message reports, -1 if unreadable."""
+        if self.follow == "state":
+            row = self.state_codec.decode(buf)
+            if row is None:
+                rows, _problem = decode_slow(buf, STATE)
+                row = rows[-1] if rows else None
+            return -1 if row is None else int(row[0])
+        try:
+            sec, nsec = _CLOCK.unpack_from(buf, 4) if buf[1] == 1 else \
+                struct.unpack_from(">iI", buf, 4)
+        except (struct.error, IndexError):
+            return -1
+        return int(round((sec + nsec * 1e-9) / self.T))
+
+    def _final_status(self) -> bool:
+        finished = False
+        width = PLANT_STATUS.width
+        while (buf := self.status_sub.take()) is not None:
+            rows, _problem = decode_slow(buf, PLANT_STATUS)
+            for row in rows or ():
+                if len(row) == width and (row[_I_FINISHED] == 1.0 or row[_I_FAULT] != 0.0):
+                    finished = True
+        return finished
+
+    # -- publishing ---------------------------------------------------------------------
+    def _publish_until(self, target: int) -> None:
+        """Publish whole blocks until sample ``target`` is out."""
+        evaluate, T, batch = self.gen.evaluate, self.T, self.batch
+        publish, encode = self.pub.handle.publish_raw, self.codec.encode
+        while self.next_k <= target:
+            rows = []
+            for k in range(self.next_k, self.next_k + batch):
+                t = sample_time_of(k, T)
+                rows.extend((k, t))
+                rows.extend(evaluate(t))
+            publish(encode(rows))
+            self.next_k += batch
+            self.blocks += 1
+
+    def run(self) -> int:
+        waiter, sub = self.waiter, self.progress_sub
+        warned = False
+        while True:
+            buf = waiter.take(sub, _SLICE_S)
+            self.check_ok()
+            newest = -1
+            while buf is not None:
+                newest = max(newest, self._progress_of(buf))
+                buf = sub.take()
+            if newest >= 0:
+                if self.progress >= 0 and newest - self.progress > self.lead and not warned:
+                    warned = True
+                    self.get_logger().warning(
+                        f"the plant's progress jumped {newest - self.progress} samples, more "
+                        f"than lead_samples = {self.lead}: the controller may have to wait "
+                        f"(raise lead_samples above clock_divider)")
+                self.progress = max(self.progress, newest)
+            if not self.started and newest >= 0:
+                self.started = True
+                self.get_logger().info(f"the plant started (sample {newest}): publishing")
+            if self.started:
+                self._publish_until(max(self.progress, 0) + self.lead)
+            if self._final_status():
+                return self._finish()
+            if self.progress >= 0 and buf is None and newest < 0 \
+                    and sub.publisher_count() == 0:
+                raise PeerError(f"the plant left without a final status after sample "
+                                f"{self.progress} ({sub.topic} has no publisher)")
+            if self.follow == "state" and newest >= 0:
+                time.sleep(_STATE_READ_PERIOD)
+
+    def _finish(self) -> int:
+        self.pub.wait_for_all_acked(Duration(seconds=2.0))
+        self.get_logger().info(f"plant finished at or after sample {self.progress}: published "
+                               f"{self.next_k} samples in {self.blocks} blocks; "
+                               f"cpu={time.process_time():.2f} s")
+        return EXIT_OK
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console-script entry point ``reference_node``."""
+    return run_node(ReferenceNode, REFERENCE_NODE.node_name, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))

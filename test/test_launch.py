@@ -1,0 +1,147 @@
+"""scripts/launch.sh end to end: a short run, a node killed mid-run, bad arguments.
+
+The script is run as a user would (bash, its own environment set-up through scripts/env.sh),
+with ``--domain-id`` from the ``ros_domain_id`` fixture and localhost-only discovery.
+"""
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from ros_helpers import REPO_ROOT
+
+pytest.importorskip("rclpy")
+
+from ppc_controller import mcap_io  # noqa: E402
+
+LAUNCH = str(REPO_ROOT / "scripts" / "launch.sh")
+
+
+def _env() -> dict:
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
+    return env
+
+
+def _run(args: list[str], timeout_s: float = 60.0) -> subprocess.CompletedProcess:
+    return subprocess.run(["bash", LAUNCH, *args], env=_env(), capture_output=True, text=True,
+                          timeout=timeout_s, stdin=subprocess.DEVNULL)
+
+
+@pytest.mark.parametrize("args,words", [
+    (["--mode", "fast"], ["--mode", "invalid choice: 'fast'"]),
+    (["--duration", "-1"], ["--duration", "must be > 0 s"]),
+    (["--set", "k1=-5"], ["k1", "out of range"]),
+    (["--set", "kk1=5"], ["unknown parameter 'kk1'"]),
+    (["--set", "reference_gen/lead_samples=5"], ["lead_samples", "clock_divider"]),
+    (["--params", "/nonexistent/run.yaml"], ["/nonexistent/run.yaml", "does not exist"]),
+    (["--domain-id", "999"], ["--domain-id", "0..232"]),
+    (["--bogus"], ["unrecognized arguments: --bogus"]),
+])
+def test_bad_arguments_exit_2_before_starting_anything(tmp_path, args, words):
+    out = tmp_path / "run"
+    result = _run([*args, "--out", str(out)])
+    assert result.returncode == 2, (result.stdout, result.stderr)
+    for word in words:
+        assert word in result.stderr, (word, result.stderr)
+    assert not out.exists(), "nothing may be written or started for bad arguments"
+    assert "started" not in result.stdout
+
+
+def test_help_exits_0():
+    result = _run(["--help"])
+    assert result.returncode == 0 and "--no-record" in result.stdout and "--mode" in result.stdout
+
+
+def test_short_run_leaves_recording_parameters_and_logs(tmp_path, ros_domain_id):
+    out = tmp_path / "run"
+    result = _run(["--duration", "1", "--out", str(out), "--domain-id", str(ros_domain_id)])
+    assert result.returncode == 0, result.stdout + result.stderr
+    for name in ("run.mcap", "params.yaml", "hydraulic_plant.log", "ppc_controller.log",
+                 "reference_gen.log", "recorder.log"):
+        assert (out / name).is_file(), name
+    summary = [line for line in result.stdout.splitlines() if "launch.sh: done:" in line]
+    assert summary and "2000 samples in" in summary[0] and "x real time" in summary[0], \
+        result.stdout
+    arrays = mcap_io.read_arrays(out / "run.mcap")
+    assert not arrays.truncated
+    assert arrays["/axis/state"].data.shape == (2001, 6)
+    meta = mcap_io.read_metadata(out / "run.mcap")["run"]
+    assert (meta["scenario"], meta["controller"], meta["preset"]) == ("step", "aappc", "default")
+    assert meta["hydraulic_plant/run_mode"] == "lockstep"
+    assert "# launch.sh run: scenario=step controller=aappc preset=default mode=lockstep" in \
+        (out / "params.yaml").read_text()
+    # an existing run directory is refused
+    again = _run(["--duration", "1", "--out", str(out)])
+    assert again.returncode == 2 and "already holds a run" in again.stderr
+
+
+class _Reader(threading.Thread):
+    def __init__(self, stream) -> None:
+        super().__init__(daemon=True)
+        self.stream, self.lines = stream, []
+        self.start()
+
+    def run(self) -> None:
+        for line in self.stream:
+            self.lines.append(line.rstrip("\n"))
+
+    def wait_for(self, pattern: str, timeout_s: float) -> re.Match:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            for line in list(self.lines):
+                match = re.search(pattern, line)
+                if match:
+                    return match
+            time.sleep(0.05)
+        raise AssertionError(f"no '{pattern}' in {self.lines}")
+
+
+def _wait_text(path: Path, text: str, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if path.exists() and text in path.read_text():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"no '{text}' in {path}")
+
+
+def test_killed_controller_stops_the_rest_and_leaves_a_readable_recording(tmp_path,
+                                                                          ros_domain_id):
+    out = tmp_path / "run"
+    proc = subprocess.Popen(["bash", LAUNCH, "--duration", "60", "--out", str(out),
+                             "--domain-id", str(ros_domain_id)], env=_env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            stdin=subprocess.DEVNULL)
+    reader = _Reader(proc.stdout)
+    try:
+        pid = int(reader.wait_for(r"started ppc_controller \(pid (\d+)\)", 30.0).group(1))
+        plants = {int(m) for m in re.findall(r"started \S+ \(pid (\d+)\)",
+                                             "\n".join(reader.lines))}
+        _wait_text(out / "hydraulic_plant.log", "present: starting", 30.0)
+        time.sleep(1.0)  # a second of the run
+        os.kill(pid, signal.SIGKILL)
+        code = proc.wait(timeout=40.0)
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            proc.wait(timeout=20)
+    reader.join(timeout=5)
+    text = "\n".join(reader.lines)
+    assert code != 0, text
+    assert "ERROR: node ppc_controller was killed by signal KILL" in text, text
+    assert "stopping the others" in text
+    for other in plants - {pid}:  # every process the script started is gone
+        assert not Path(f"/proc/{other}").exists() or \
+            "Z" in Path(f"/proc/{other}/stat").read_text().split()[2], other
+    arrays = mcap_io.read_arrays(out / "run.mcap")  # finished or truncated: readable
+    states = arrays["/axis/state"].data
+    assert len(states) >= 500, len(states)
+    assert (states[:, 0] == range(len(states))).all()

@@ -1,0 +1,144 @@
+"""Live tuning of the running graph, the way ``ros2 param set /ppc_controller k1 500`` does it.
+
+The graph (plant, controller, reference generator; real processes, real DDS) runs a long
+lockstep run; this process calls ``AsyncParameterClient.set_parameters`` on ``/ppc_controller``
+with values converted by ``yaml.safe_load`` (what the ros2 CLI does: ``500`` is an INTEGER) and
+reads ``/axis/controller_diagnostics`` to see when a change took effect (``param_revision``).
+"""
+from __future__ import annotations
+
+import time
+
+import pytest
+import yaml
+
+rclpy = pytest.importorskip("rclpy")
+from rcl_interfaces.msg import ParameterType  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+
+from hydraulic_plant.contract import DIAGNOSTICS  # noqa: E402
+from hydraulic_plant.transport import lockstep_qos  # noqa: E402
+from test_nodes_lockstep import Graph  # noqa: E402
+
+I_K, I_REV = DIAGNOSTICS.index("k"), DIAGNOSTICS.index("param_revision")
+
+
+class Client:
+    """rclpy context of this test: parameter clients and the diagnostics stream."""
+
+    def __init__(self, domain_id: int) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = Node("live_tuning_test", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.rows: list[tuple[int, int]] = []  # (k, param_revision)
+        width = DIAGNOSTICS.width
+        self.node.create_subscription(
+            Float64MultiArray, DIAGNOSTICS.topic,
+            lambda m: self.rows.extend((int(m.data[i + I_K]), int(m.data[i + I_REV]))
+                                       for i in range(0, len(m.data), width)),
+            lockstep_qos(1000))
+
+    def client(self, name: str) -> AsyncParameterClient:
+        client = AsyncParameterClient(self.node, name)
+        assert client.wait_for_services(timeout_sec=20.0), f"no parameter services of {name}"
+        return client
+
+    def call(self, future, timeout_s: float = 10.0):
+        self.executor.spin_until_future_complete(future, timeout_sec=timeout_s)
+        assert future.done(), "parameter service did not answer"
+        return future.result()
+
+    def set(self, client, name: str, text: str):
+        """``ros2 param set NODE name text``."""
+        result = self.call(client.set_parameters([Parameter(name, value=yaml.safe_load(text))]))
+        return result.results[0]
+
+    def get(self, client, name: str):
+        return self.call(client.get_parameters([name])).values[0]
+
+    def spin_until(self, predicate, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.05)
+            if predicate():
+                return True
+        return False
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def test_live_tuning_accepts_and_refuses_with_reasons(tmp_path, ros_domain_id):
+    graph = Graph(tmp_path / "run", ros_domain_id, ["--duration", "120"],
+                  nodes=("reference_gen", "ppc_controller", "hydraulic_plant"))
+    ros = Client(ros_domain_id)
+    try:
+        graph.wait_log("hydraulic_plant", "present: starting", 30.0)
+        ctl = ros.client("/ppc_controller")
+        assert ros.spin_until(lambda: len(ros.rows) > 100, 20.0), graph.logs()
+        before = ros.get(ctl, "k1")
+        assert before.type == ParameterType.PARAMETER_DOUBLE and before.double_value != 500.0
+
+        # accepted: an INTEGER for a DOUBLE gain (users type 500), stored as DOUBLE
+        result = ros.set(ctl, "k1", "500")
+        assert result.successful, result.reason
+        value = ros.get(ctl, "k1")
+        assert value.type == ParameterType.PARAMETER_DOUBLE and value.double_value == 500.0
+        assert ros.spin_until(lambda: ros.rows[-1][1] == 1, 10.0), "revision 1 never seen"
+        revisions = [rev for _, rev in ros.rows]
+        first = revisions.index(1)
+        assert set(revisions[:first]) == {0} and set(revisions[first:]) == {1}
+        ks = [k for k, _ in ros.rows]
+        assert ks == list(range(ks[0], ks[0] + len(ks))), "diagnostics rows missing"
+        graph.wait_log("ppc_controller", f"parameter k1: {before.double_value!r} -> 500.0 1/s",
+                       5.0)
+        graph.wait_log("ppc_controller", "parameter change (revision 1) applied from sample",
+                       5.0)
+
+        # refused, each with a reason naming it; the running value stays
+        refusals = {
+            ("k1", "-1.0"): ["'k1'", "out of range"],
+            ("k1", "fast"): ["'k1'", "expects a double"],
+            ("phi1_final", "0.001"): ["'phi1_final'", "'phi1_initial'"],  # Phi_inf >= Phi_0
+            ("sample_time", "0.001"): ["sample_time", "read-only"],
+            ("controller_type", "aac"): ["controller_type", "read-only"],
+        }
+        for (name, text), words in refusals.items():
+            old = ros.get(ctl, name)
+            result = ros.set(ctl, name, text)
+            assert not result.successful, (name, text)
+            for word in words:
+                assert word in result.reason, (name, text, result.reason)
+            new = ros.get(ctl, name)
+            assert (new.type, new.double_value, new.string_value) == \
+                (old.type, old.double_value, old.string_value), name
+        n = len(ros.rows)
+        assert ros.spin_until(lambda: len(ros.rows) > n + 50, 10.0)
+        assert ros.rows[-1][1] == 1, "a refused value changed the revision"
+        assert ros.get(ctl, "k1").double_value == 500.0
+
+        # the plant tunes live too (INTEGER for DOUBLE), between two steps
+        plant = ros.client("/hydraulic_plant")
+        result = ros.set(plant, "load_force.offset", "310")
+        assert result.successful, result.reason
+        assert ros.get(plant, "load_force.offset").double_value == 310.0
+        graph.wait_log("hydraulic_plant", "parameter load_force.offset: 300.0 -> 310.0", 5.0)
+        assert not ros.set(plant, "run_mode", "realtime").successful
+    finally:
+        ros.close()
+        codes = graph.stop()
+    # interrupted (130), or ended a moment earlier because the peer had just left (3)
+    assert set(codes) == {"reference_gen", "ppc_controller", "hydraulic_plant"}
+    assert all(code in (130, 3) for code in codes.values()), (codes, graph.logs())
+    assert "run interrupted: samples=" in graph.log("hydraulic_plant") or \
+        "run stopped: samples=" in graph.log("hydraulic_plant")
+    assert "Traceback" not in graph.logs()

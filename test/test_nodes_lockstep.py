@@ -1,0 +1,227 @@
+"""The node graph over real DDS: ``ros2 run`` path and lockstep bit-identity with simulate.sh.
+
+The executables are resolved through the ament index of the built workspace, as ``ros2 run``
+does (:func:`ros_helpers.resolve_executable`), and started as processes with the run's
+``params.yaml`` (written by ``ppc_controller.launch_config``, the launch script's helper). The
+recorder writes the run to MCAP; ``mcap_io.read_arrays`` reads it back.
+
+:class:`Graph` (also used by test_live_tuning.py and test_realtime.py) starts the nodes as
+``scripts/launch.sh`` does, including its Fast DDS profile (0.25 s participant announcements).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ros_helpers import REPO_ROOT, resolve_executable
+
+pytest.importorskip("rclpy")
+
+from ppc_controller import mcap_io  # noqa: E402
+from ppc_controller.config import resolve  # noqa: E402
+from ppc_controller.law import DIAG_FIELDS  # noqa: E402
+from ppc_controller.launch_config import build_parser, resolve_launch, write_params  # noqa: E402
+from ppc_controller.simulation import simulate  # noqa: E402
+
+NODES = {  # log name -> (package, executable)
+    "recorder": ("ppc_controller", "recorder_node"),
+    "reference_gen": ("reference_gen", "reference_node"),
+    "ppc_controller": ("ppc_controller", "controller_node"),
+    "hydraulic_plant": ("hydraulic_plant", "plant_node"),
+}
+
+
+def _fastdds_profile() -> str:
+    """The profile launch.sh writes (taken from the script itself, so both stay the same)."""
+    text = (REPO_ROOT / "scripts" / "launch.sh").read_text()
+    start = text.index("<?xml")
+    return text[start:text.index("</profiles>", start) + len("</profiles>")] + "\n"
+
+
+class Graph:
+    """The four processes of one run, started like launch.sh, logs in ``out/<node>.log``."""
+
+    def __init__(self, out: Path, domain_id: int, launch_args: list[str],
+                 nodes: tuple[str, ...] = tuple(NODES), extra: dict | None = None) -> None:
+        self.out = Path(out)
+        args = build_parser().parse_args(["--out", str(self.out), *launch_args]
+                                         + ([] if "recorder" in nodes else ["--no-record"]))
+        self.config = resolve_launch(args)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.params = self.out / "params.yaml"
+        write_params(self.config, self.params, launch_args)
+        (self.out / "fastdds.xml").write_text(_fastdds_profile())
+        self.env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED="1",
+                        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                        FASTRTPS_DEFAULT_PROFILES_FILE=str(self.out / "fastdds.xml"))
+        self.procs: dict[str, subprocess.Popen] = {}
+        extra = extra or {}
+        for name in NODES:
+            if name not in nodes:
+                continue
+            argv = [resolve_executable(*NODES[name]), "--ros-args", "--params-file",
+                    str(self.params), *extra.get(name, [])]
+            if name == "recorder":
+                argv += ["-p", f"output_path:={self.out / 'run.mcap'}",
+                         "-p", f"run_config:={self.params}"]
+            log = open(self.out / f"{name}.log", "w")
+            self.procs[name] = subprocess.Popen(argv, env=self.env, stdout=log,
+                                                stderr=subprocess.STDOUT,
+                                                stdin=subprocess.DEVNULL)
+            log.close()
+            if name == "recorder":
+                self.wait_log("recorder", "recording ", 30.0)
+
+    def log(self, name: str) -> str:
+        return (self.out / f"{name}.log").read_text()
+
+    def wait_log(self, name: str, text: str, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while text not in self.log(name):
+            proc = self.procs[name]
+            assert proc.poll() is None, f"{name} exited ({proc.returncode}):\n{self.log(name)}"
+            assert time.monotonic() < deadline, f"no '{text}' from {name}:\n{self.log(name)}"
+            time.sleep(0.05)
+
+    def wait(self, timeout_s: float) -> dict[str, int]:
+        """Exit status of every process (all must end by themselves within ``timeout_s``)."""
+        deadline = time.monotonic() + timeout_s
+        codes = {}
+        for name, proc in self.procs.items():
+            try:
+                codes[name] = proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                self.stop()
+                raise AssertionError(f"{name} did not exit within {timeout_s} s:\n"
+                                     + self.logs()) from None
+        return codes
+
+    def stop(self) -> dict[str, int]:
+        """SIGINT the nodes (what launch.sh does), the recorder last; their exit status.
+
+        A node may also end by itself meanwhile because its peer left (status 3).
+        """
+        codes = {}
+        groups = [[n for n in self.procs if n != "recorder"],
+                  [n for n in self.procs if n == "recorder"]]
+        for group in groups:
+            for name in group:
+                if self.procs[name].poll() is None:
+                    self.procs[name].send_signal(signal.SIGINT)
+            for name in group:
+                try:
+                    codes[name] = self.procs[name].wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    self.procs[name].kill()
+                    codes[name] = self.procs[name].wait()
+        return codes
+
+    def logs(self) -> str:
+        return "\n".join(f"--- {n}\n{self.log(n)}" for n in self.procs)
+
+
+@pytest.fixture
+def run_dir(tmp_path):
+    return tmp_path / "run"
+
+
+def _check_identical(out: Path, config, duration: float) -> int:
+    arrays = mcap_io.read_arrays(out / "run.mcap")
+    assert not arrays.truncated, arrays.problem
+    ref = simulate(config, duration)
+    assert ref.ok, ref.status
+    n = len(ref["t"])
+    assert n == int(round(duration / 5e-4))
+    state = arrays["/axis/state"]
+    diag = arrays["/axis/controller_diagnostics"]
+    command = arrays["/axis/valve_command"]
+    # plant: states 0..N (N = final state); controller: a row and a command for each of them
+    for table in (state, diag, command):
+        np.testing.assert_array_equal(table.data[:, 0], np.arange(n + 1))
+    np.testing.assert_array_equal(state.data[:n, 1], ref["t"])
+    assert np.array_equal(state.data[:n, state.fields.index("y")], ref["y"]), "y differs"
+    assert np.array_equal(diag.data[:n, diag.fields.index("u")], ref["u"]), "u differs"
+    assert np.array_equal(command.data[:n, 2], ref["u"]), "commanded u differs"
+    for field in DIAG_FIELDS:
+        if field in ref.columns:
+            assert np.array_equal(diag.data[:n, diag.fields.index(field)], ref[field]), field
+    assert np.all(diag.data[:, diag.fields.index("param_revision")] == 0)
+    status = arrays["/axis/plant_status"]
+    last = dict(zip(status.fields, status.data[-1]))
+    assert last["finished"] == 1.0 and last["fault"] == 0.0
+    assert last["states_published"] == n + 1 and last["late_commands"] == 0
+    meta = mcap_io.read_metadata(out / "run.mcap")["run"]
+    assert meta["controller"] == config.controller["controller_type"]
+    return n
+
+
+@pytest.mark.parametrize("controller,scenario", [("aappc", "step"), ("aac", "sine")])
+def test_lockstep_over_ros_equals_simulate_bit_for_bit(run_dir, ros_domain_id, controller,
+                                                       scenario):
+    """ros2-run executables + recorder, 2 s lockstep: y and u equal simulate() exactly."""
+    duration = 2.0
+    graph = Graph(run_dir, ros_domain_id, ["--controller", controller, "--scenario", scenario,
+                                           "--duration", str(duration)])
+    codes = graph.wait(60.0)
+    assert codes == {name: 0 for name in NODES}, graph.logs()
+    config = resolve("default", run_dir / "params.yaml")  # the file reproduces the run
+    assert config.controller["controller_type"] == controller
+    n = _check_identical(run_dir, config, duration)
+    plant_log = graph.log("hydraulic_plant")
+    assert f"run finished: samples={n} " in plant_log
+    assert "answered 4001 states" in graph.log("ppc_controller")
+
+
+def test_plant_alone_reports_the_missing_peers(run_dir, ros_domain_id):
+    """Only the plant, peer_timeout 1 s: exit 3 and a message naming both missing nodes."""
+    graph = Graph(run_dir, ros_domain_id, ["--duration", "1"], nodes=("hydraulic_plant",),
+                  extra={"hydraulic_plant": ["-p", "peer_timeout:=1.0"]})
+    codes = graph.wait(20.0)
+    log = graph.log("hydraulic_plant")
+    assert codes["hydraulic_plant"] == 3, log
+    assert "missing peer(s) after 1 s (peer_timeout): the controller" in log, log
+    assert "ppc_controller controller_node" in log and "reference_gen reference_node" in log
+
+
+def test_bad_startup_parameter_exits_2(run_dir, ros_domain_id):
+    """An out-of-range value and a typo in --ros-args: exit 2 with the names, no traceback."""
+    graph = Graph(run_dir, ros_domain_id, ["--duration", "1"],
+                  nodes=("ppc_controller", "reference_gen"),
+                  extra={"ppc_controller": ["-p", "k1:=-5.0"],
+                         "reference_gen": ["-p", "lead_sample:=30"]})
+    codes = graph.wait(20.0)
+    assert codes == {"ppc_controller": 2, "reference_gen": 2}, graph.logs()
+    assert "'k1' = -5.0 is out of range" in graph.log("ppc_controller")
+    ref_log = graph.log("reference_gen")
+    assert "lead_sample (did you mean lead_samples?)" in ref_log, ref_log
+    assert "Traceback" not in graph.logs()
+
+
+def test_raw_codec_matches_rclpy_serialization():
+    from hydraulic_plant.contract import ALL_ARRAYS
+    from hydraulic_plant.plant_node import RawArray, decode_slow
+
+    for contract in ALL_ARRAYS:
+        for rows in (1, 7):
+            codec = RawArray(contract, rows)
+            codec.check_against_rclpy()
+            data = codec.encode([0.5 * i for i in range(rows * contract.width)])
+            assert decode_slow(data, contract)[1] is None
+            assert codec.decode(data[:-1]) is None
+            other = RawArray(ALL_ARRAYS[(ALL_ARRAYS.index(contract) + 1) % len(ALL_ARRAYS)], rows)
+            assert codec.decode(other.encode([0.0] * (rows * other.contract.width))) is None
+
+
+def test_namespace_cli_parses_like_launch():
+    args = build_parser().parse_args(["--mode", "realtime", "--duration", "3"])
+    assert isinstance(args, argparse.Namespace) and args.mode == "realtime"
+    config = resolve_launch(args)
+    assert config.plant["run_mode"] == "realtime" and config.plant["duration"] == 3.0
+    assert config.plant["wait_for_nodes"] == "recorder"

@@ -1,0 +1,192 @@
+"""scripts/play.sh with real processes and real DDS.
+
+A recording is written with ``RunWriter`` (state at 400 Hz with a jitter pattern in its
+spacing, reference, recorded ``/clock``); ``play.sh`` republishes it and
+``test/nodes/sample_listener.py`` (a lean wait-set loop) writes down every message it receives
+with its arrival time.
+
+Timing tolerance: the player publishes on an absolute wall-clock schedule, so errors do not
+add up; what remains is DDS latency on localhost (0.1-1 ms) and the shared VM: a plain
+``time.sleep`` loop here was measured overshooting by 20-100 ms once or twice per second
+under the other sessions' load (host scheduling), for the player and the listener alike. A
+stall delays the messages due during it, which then go out back to back. So the checks are
+the ones a stall cannot fake or break: order and values exact; the median deviation from the
+recorded schedule below 2 ms; the median of the long and of the short gaps (the recording's
+irregular spacing) within 1-1.5 ms of the recorded ones; the last message within 250 ms of
+its due time (no accumulated drift).
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+from builtin_interfaces.msg import Time  # noqa: E402
+from rclpy.serialization import serialize_message  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+
+from hydraulic_plant.contract import REFERENCE, STATE  # noqa: E402
+from hydraulic_plant.transport import make_array_message, pack  # noqa: E402
+from ppc_controller import mcap_io, playback  # noqa: E402
+from ros_helpers import REPO_ROOT  # noqa: E402
+
+from nodes.script_process import ScriptProcess, script_argv  # noqa: E402
+
+PLAY_SH = str(REPO_ROOT / "scripts" / "play.sh")
+N_STATE = 320
+CLOCK_EVERY_NS = 10_000_000
+
+
+def state_times_ns() -> np.ndarray:
+    """Recorded spacing 2.5 ms, every 8th gap 7.5 ms: playback must follow it, not a rate."""
+    gaps = np.where(np.arange(N_STATE) % 8 == 7, 7_500_000, 2_500_000)
+    return np.concatenate([[0], np.cumsum(gaps[:-1])]).astype(np.int64) + 1_000_000_000
+
+
+def write_recording(path: Path, with_clock: bool = True, chunk_size: int = 256 * 1024) -> None:
+    times = state_times_ns()
+    with mcap_io.RunWriter(path, chunk_size=chunk_size) as w:
+        w.add_topic(STATE.topic, mcap_io.FLOAT64_MULTIARRAY)
+        w.add_topic(REFERENCE.topic, mcap_io.FLOAT64_MULTIARRAY)
+        if with_clock:
+            w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
+        msg = make_array_message(STATE)
+        ref = make_array_message(REFERENCE)
+        next_clock = int(times[0])
+        for k, ns in enumerate(times.tolist()):
+            while with_clock and next_clock <= ns:
+                c = Clock()
+                c.clock.sec, c.clock.nanosec = divmod(next_clock, 10**9)
+                w.write("/clock", serialize_message(c), next_clock, next_clock)
+                next_clock += CLOCK_EVERY_NS
+            t = ns * 1e-9
+            w.write(STATE.topic, serialize_message(pack(msg, [k, t, 1e-3 * k, 0.0, 5e6, 4e6])),
+                    ns, ns)
+            if k % 10 == 0:
+                w.write(REFERENCE.topic, serialize_message(pack(ref, [k, t, 0.01, 0.0, 0.0])),
+                        ns, ns)
+
+
+def env_for(domain_id: int) -> dict:
+    return dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                PYTHONUNBUFFERED="1")
+
+
+def play(domain_id: int, *args, timeout: float = 60) -> subprocess.CompletedProcess:
+    return subprocess.run([PLAY_SH, *map(str, args)], capture_output=True, text=True,
+                          env=env_for(domain_id), timeout=timeout)
+
+
+def listen(domain_id: int, out: Path, topics, expect: int) -> ScriptProcess:
+    proc = ScriptProcess(script_argv("sample_listener.py", "--topics", *topics, "--out",
+                                     str(out), "--expect", str(expect), "--idle", "3"),
+                         domain_id)
+    proc.wait_for(lambda s: s == "READY", 30)
+    return proc
+
+
+def received(out: Path) -> dict[str, list]:
+    by_topic: dict[str, list] = {}
+    for topic, arrival, value in json.loads(out.read_text())["messages"]:
+        by_topic.setdefault(topic, []).append((arrival, value))
+    return by_topic
+
+
+def assert_spacing(arrivals, times_ns, rate: float) -> dict:
+    """The arrivals follow the recorded spacing / rate (criteria robust to a few stalls)."""
+    arrivals = np.asarray(arrivals)
+    times = np.asarray(times_ns)
+    wanted = (times - times[0]) * 1e-9 / rate
+    err = (arrivals - arrivals[0]) - wanted
+    dev = np.abs(err - np.median(err)) * 1e3  # ms, independent of the first message's delay
+    gaps, recorded = np.diff(arrivals) * 1e3, np.diff(times) * 1e-6 / rate
+    long = recorded > 1.5 * recorded.min()
+    stats = {"median_dev_ms": float(np.median(dev)), "max_dev_ms": float(dev.max()),
+             "long_gap_ms": float(np.median(gaps[long])),
+             "short_gap_ms": float(np.median(gaps[~long])),
+             "span_error_ms": float(1e3 * err[-1])}
+    assert stats["median_dev_ms"] < 2.0, stats
+    assert abs(stats["long_gap_ms"] - recorded[long][0]) < 1.5, stats  # the irregular
+    assert abs(stats["short_gap_ms"] - recorded[~long][0]) < 1.0, stats  # spacing is kept
+    assert abs(stats["span_error_ms"]) < 250.0 and stats["max_dev_ms"] < 500.0, stats
+    return stats
+
+
+def test_plays_recorded_samples_in_order_with_recorded_spacing(ros_domain_id, tmp_path):
+    rec = tmp_path / "run.mcap"
+    write_recording(rec)
+    times = state_times_ns()
+    n_clock = len(range(int(times[0]), int(times[-1]) + 1, CLOCK_EVERY_NS))
+    out = tmp_path / "got.json"
+    lis = listen(ros_domain_id, out, [STATE.topic, REFERENCE.topic, "/clock"], N_STATE + n_clock)
+    proc = play(ros_domain_id, rec, "--topics", STATE.topic, "--wait-subscribers", "10")
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert lis.wait_exit(30) == 0
+    got = received(out)
+    assert REFERENCE.topic not in got  # --topics filters
+    state = got[STATE.topic]
+    assert [int(v[0]) for _, v in state] == list(range(N_STATE))  # order, nothing lost
+    assert all(v[2] == 1e-3 * k and v[1] == times[k] * 1e-9 for k, (_, v) in enumerate(state))
+    assert_spacing([a for a, _ in state], times, 1.0)
+    clock = [v for _, v in got["/clock"]]  # the recorded /clock, replayed even though
+    assert clock == list(range(int(times[0]), int(times[-1]) + 1, CLOCK_EVERY_NS))  # filtered
+
+
+def test_rate_and_synthesised_clock(ros_domain_id, tmp_path):
+    rec = tmp_path / "noclock.mcap"
+    write_recording(rec, with_clock=False)
+    times = state_times_ns()
+    period = 5_000_000  # --clock-rate 200
+    ticks = list(range(int(times[0]), int(times[-1]) + 1, period))
+    out = tmp_path / "got.json"
+    lis = listen(ros_domain_id, out, [STATE.topic, "/clock"], N_STATE + len(ticks))
+    proc = play(ros_domain_id, rec, "--topics", STATE.topic, "--rate", "2", "--clock-rate",
+                "200", "--wait-subscribers", "10")
+    assert proc.returncode == 0, proc.stderr
+    assert lis.wait_exit(30) == 0
+    got = received(out)
+    state = got[STATE.topic]
+    assert [int(v[0]) for _, v in state] == list(range(N_STATE))
+    assert_spacing([a for a, _ in state], times, 2.0)
+    assert [v for _, v in got["/clock"]] == ticks  # simulated time, from the log times
+    assert playback.clock_cdr(1_234_567_890_123) == serialize_message(
+        Clock(clock=Time(sec=1234, nanosec=567_890_123)))
+
+
+def test_bad_input_exits_2_with_a_message(ros_domain_id, tmp_path):
+    rec = tmp_path / "run.mcap"
+    write_recording(rec, chunk_size=8 * 1024)
+    text = tmp_path / "notes.mcap"
+    text.write_text("not a recording\n")
+    cut = tmp_path / "cut.mcap"
+    data = rec.read_bytes()
+    cut.write_bytes(data[:len(data) // 2])
+    recovered = mcap_io.read_arrays(cut).messages
+    cases = {
+        "missing": ([tmp_path / "missing.mcap"], ["does not exist"]),
+        "not mcap": ([text], ["not an MCAP file"]),
+        "unknown topic": ([rec, "--topics", "/axis/nope"],
+                          ["/axis/nope", "recorded topics", STATE.topic, "/clock"]),
+        "truncated": ([cut, "--rate", "20", "--no-clock"],
+                      ["truncated", f"{recovered} messages recovered"]),
+    }
+    procs = {name: subprocess.Popen([PLAY_SH, *map(str, args)], stdout=subprocess.PIPE,
+                                    stderr=subprocess.PIPE, text=True, env=env_for(ros_domain_id))
+             for name, (args, _) in cases.items()}
+    outputs = {}
+    for name, proc in procs.items():
+        stdout, stderr = proc.communicate(timeout=60)
+        outputs[name] = stdout
+        assert proc.returncode == 2, (name, stdout, stderr)
+        assert "Traceback" not in stdout + stderr, name
+        for needle in cases[name][1]:
+            assert needle in stderr, (name, stderr)
+    arrays = mcap_io.read_arrays(cut)
+    played = sum(t.data.shape[0] for t in arrays.values())  # one row per message here
+    assert 0 < played and f"published {played} messages" in outputs["truncated"]
