@@ -63,7 +63,7 @@ hydraulic_plant:
     command_timeout: 5.0  # Lockstep: how long to wait for the command of a sample before the run fails with an error [s]
     clock_divider: 10  # Publish /clock every N samples (1 = every sample) [1], read-only
     status_period: 1.0  # Period of /axis/plant_status (sample time) [s], read-only
-    wait_for_nodes: ''  # Startup: comma-separated names of further nodes (e.g. recorder) the plant waits for, like the controller and the reference generator, before sample 0, read-only
+    wait_for_recorder: false  # Startup: publish nothing until the node 'recorder' is subscribed to this node's topics, so that the recording starts at sample 0 (the plant fails after peer_timeout, the others warn after 10 s; launch.sh sets it unless --no-record), read-only
 
 ppc_controller:
   ros__parameters:
@@ -120,6 +120,7 @@ ppc_controller:
     h_offset: 500.0  # h(t) = h_numerator / (t^2 + h_offset) (Section 4) [s^2]
     diagnostics_batch: 10  # Samples per /axis/controller_diagnostics message (rows of the array) [1], read-only
     input_timeout: 30.0  # How long the controller waits for a state or reference sample before reporting a missing peer [s], read-only
+    wait_for_recorder: false  # Startup: publish nothing until the node 'recorder' is subscribed to this node's topics, so that the recording starts at sample 0 (the plant fails after peer_timeout, the others warn after 10 s; launch.sh sets it unless --no-record), read-only
 
 reference_gen:
   ros__parameters:
@@ -147,3 +148,4 @@ reference_gen:
     lead_samples: 200  # Publish the reference this many samples ahead of the plant's progress (keeps the reference off the critical path; at least the plant's clock_divider). A reference parameter change shows after this lead (200 = 0.1 s at 2 kHz) [1], read-only
     reference_batch: 10  # Samples (rows) per /axis/reference message [1], read-only
     follow: 'clock'  # How the node follows the plant's progress: clock = /clock (published every clock_divider samples; lead_samples must be >= clock_divider), state = /axis/state (one more reader on the lockstep topic, read every 5 ms), read-only
+    wait_for_recorder: false  # Startup: publish nothing until the node 'recorder' is subscribed to this node's topics, so that the recording starts at sample 0 (the plant fails after peer_timeout, the others warn after 10 s; launch.sh sets it unless --no-record), read-only

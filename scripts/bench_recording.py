@@ -21,19 +21,31 @@ interleaved and compared as ratios within one invocation):
     diagnostics and /clock), with and without the recorder subscribed to every topic.
     Reported: samples/s of the loop and the ratio (the requirement: recording costs < 10 %).
 
-``--launch``: if ``scripts/launch.sh`` exists and its ``--help`` mentions ``--no-record``,
-the real node graph is also timed with and without the recorder.
+``launch`` (``--launch``)
+    The real node graph: ``scripts/launch.sh --duration S`` (lockstep) with ``--no-record``,
+    with ``--no-record`` plus a subscriber that drops every topic (``null``: what one more
+    DDS reader costs), and with the recorder, interleaved; samples/s from launch.sh's summary
+    line, messages lost and file size per simulated second from the recording.
 
 Usage::
 
     python scripts/bench_recording.py [--seconds 5] [--samples 10000] [--repeat 2]
                                       [--depth 1000] [--domain 90] [--only paced,burst,lockstep]
+                                      [--modes none,null,recorder] [--launch]
+                                      [--launch-duration 10] [--recorder-param NAME:=VALUE]
+
+Measured on the project's 2-core VM (shared, noisy; see the report of the recording issue):
+2 kHz stream 4600 msg/s recorded with nothing lost, recorder 14-24 % of one core (30-50 us
+per message); ~0.55 MB per simulated second on real runs (zstd); lockstep graph
+(launch.sh, flat out) 21-31 % fewer samples/s with the recorder -- and as much with a
+subscriber that only drops the messages: the cost is one more DDS reader process.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
+import re
 import signal
 import statistics
 import subprocess
@@ -279,16 +291,72 @@ def launch_available() -> bool:
     return "--no-record" in text
 
 
-def launch_run(record: bool, duration: float, env: dict) -> dict:
+def _start_null(env: dict) -> subprocess.Popen:
+    null = subprocess.Popen([sys.executable, str(HERE), "--samples", "0", "--role", "null"],
+                            env=env, stdout=subprocess.PIPE, text=True)
+    null.stdout.readline()  # READY
+    time.sleep(1.0)  # discovered before the nodes start
+    return null
+
+
+def launch_run(mode: str, duration: float, env: dict) -> dict:
+    """One ``scripts/launch.sh`` run (the real node graph, lockstep); samples/s from its
+    ``done: N samples in S s wall`` line. ``mode``: ``none`` (``--no-record``), ``null``
+    (``--no-record`` plus a subscriber that drops everything), ``recorder``."""
     with tempfile.TemporaryDirectory() as tmp:
-        argv = [str(ROOT / "scripts" / "launch.sh"), "--duration", str(duration), "--out", tmp]
-        if not record:
+        out = os.path.join(tmp, "run")
+        argv = [str(ROOT / "scripts" / "launch.sh"), "--duration", str(duration), "--out", out,
+                "--domain-id", env["ROS_DOMAIN_ID"]]
+        if mode != "recorder":
             argv.append("--no-record")
-        t0 = time.perf_counter()
-        proc = subprocess.run(argv, capture_output=True, text=True, env=env, timeout=3600)
-        wall = time.perf_counter() - t0
-        return {"record": record, "rc": proc.returncode, "wall_s": wall,
-                "samples_per_s": duration / T / wall}
+        null = _start_null(env) if mode == "null" else None
+        try:
+            proc = subprocess.run(argv, capture_output=True, text=True, env=env, timeout=3600)
+        finally:
+            if null is not None:
+                null.terminate()
+                null.wait(timeout=30)
+        m = re.search(r"done: .*?(\d+) samples in ([\d.]+) s wall", proc.stdout)
+        result = {"mode": mode, "rc": proc.returncode,
+                  "samples_per_s": int(m.group(1)) / float(m.group(2)) if m else 0.0}
+        mcap = os.path.join(out, "run.mcap")
+        if mode == "recorder" and os.path.exists(mcap):
+            counts = _counts(mcap)
+            result["lost"] = int(counts.get("lost_total", -1) or 0)
+            result["recorded"] = int(counts.get("total", 0) or 0)
+            result["bytes_per_sim_s"] = os.path.getsize(mcap) / duration
+        return result
+
+
+def compare(label: str, modes: list, repeat: int, run) -> dict:
+    """Interleaved runs of every mode (order reversed every other repetition), paired costs."""
+    runs: dict = {m: [] for m in modes}
+    for rep in range(repeat):
+        for mode in (modes if rep % 2 == 0 else modes[::-1]):
+            r = run(mode)
+            runs[mode].append(r)
+            extra = ""
+            if mode == "recorder":
+                extra = (f", recorded {r.get('recorded')}, lost {r.get('lost')}"
+                         + (f", recorder CPU {100 * r['recorder_cpu_share']:.1f} %"
+                            if "recorder_cpu_share" in r else "")
+                         + (f", {r['bytes_per_sim_s'] / 1e3:.0f} kB per simulated second"
+                            if "bytes_per_sim_s" in r else ""))
+            print(f"{label}, {mode:8s}: {r.get('samples_per_s', 0):.0f} samples/s{extra}",
+                  flush=True)
+    out = {"runs": runs}
+    base = runs.get("none")
+    for mode in modes:
+        if mode == "none" or not base:
+            continue
+        pairs = [b["samples_per_s"] / a["samples_per_s"] for a, b in zip(base, runs[mode])
+                 if a.get("samples_per_s") and b.get("samples_per_s")]
+        if not pairs:
+            continue
+        out[f"cost_{mode}"] = {"paired_ratios": pairs, "median_cost": 1 - statistics.median(pairs)}
+        print(f"{label} {mode}: median paired cost {100 * (1 - statistics.median(pairs)):+.1f} %"
+              f" (pairs {', '.join(f'{x:.2f}' for x in pairs)})", flush=True)
+    return out
 
 
 # ------------------------------------------------------------------------------ main
@@ -300,7 +368,10 @@ def main(argv=None) -> int:
     ap.add_argument("--depth", type=int, default=1000, help="publishers' keep_last depth")
     ap.add_argument("--domain", type=int, default=90)
     ap.add_argument("--only", default="paced,burst,lockstep")
-    ap.add_argument("--launch", action="store_true", help="also time scripts/launch.sh")
+    ap.add_argument("--launch", action="store_true",
+                    help="also time the real graph: scripts/launch.sh with and without "
+                    "--no-record")
+    ap.add_argument("--launch-duration", type=float, default=10.0, metavar="S")
     ap.add_argument("--recorder-param", action="append", default=[], metavar="NAME:=VALUE",
                     help="extra recorder parameter (repeatable), e.g. read_period:=0.02")
     ap.add_argument("--modes", default="none,null,recorder",
@@ -330,41 +401,16 @@ def main(argv=None) -> int:
             print(f"burst: {r['msgs_per_s']:.0f} msg/s recorded ({r['recorded']}/"
                   f"{r['published']}, lost {r['lost']}), recorder CPU "
                   f"{100 * r['recorder_cpu_share']:.1f} %", flush=True)
+    modes = [m for m in args.modes.split(",") if m]
     if "lockstep" in only:
-        modes = [m for m in args.modes.split(",") if m]
-        runs: dict = {m: [] for m in modes}
-        for rep in range(args.repeat):
-            for mode in (modes if rep % 2 == 0 else modes[::-1]):  # cancel drift
-                r = lockstep(args.samples, args.depth, env, mode)
-                runs[mode].append(r)
-                extra = (f", recorder CPU {100 * r['recorder_cpu_share']:.1f} %, recorded "
-                         f"{r['recorded']}, lost {r['lost']}") if mode == "recorder" else ""
-                print(f"lockstep, {mode:8s}: {r.get('samples_per_s', 0):.0f} samples/s{extra}",
-                      flush=True)
-        report["lockstep"] = runs
-        base = runs.get("none")
-        for mode in modes:
-            if mode == "none" or not base:
-                continue
-            pairs = [b["samples_per_s"] / a["samples_per_s"] for a, b in zip(base, runs[mode])]
-            med = statistics.median(r["samples_per_s"] for r in runs[mode])
-            med0 = statistics.median(r["samples_per_s"] for r in base)
-            report[f"lockstep_cost_{mode}"] = {"ratio_of_medians": med / med0,
-                                               "paired_ratios": pairs}
-            print(f"lockstep {mode}: median {med0:.0f} -> {med:.0f} samples/s "
-                  f"({100 * (1 - med / med0):+.1f} % cost); median paired cost "
-                  f"{100 * (1 - statistics.median(pairs)):+.1f} % (pairs "
-                  f"{', '.join(f'{x:.2f}' for x in pairs)})", flush=True)
+        report["lockstep"] = compare("lockstep", modes, args.repeat,
+                                     lambda mode: lockstep(args.samples, args.depth, env, mode))
     if args.launch:
         if launch_available():
-            runs = [launch_run(record, 10.0, env) for _ in range(args.repeat)
-                    for record in (False, True)]
-            report["launch"] = runs
-            for r in runs:
-                print(f"launch.sh {'with' if r['record'] else 'without'} recorder: "
-                      f"{r['samples_per_s']:.0f} samples/s (rc {r['rc']})", flush=True)
+            report["launch"] = compare("launch.sh", modes, args.repeat,
+                                       lambda mode: launch_run(mode, args.launch_duration, env))
         else:
-            print("launch.sh with --no-record is not available yet: skipped", flush=True)
+            print("launch.sh with --no-record is not available: skipped", flush=True)
     print(json.dumps(report, indent=1, default=str))
     return 0
 

@@ -20,6 +20,7 @@ from ros_helpers import REPO_ROOT
 pytest.importorskip("rclpy")
 
 from ppc_controller import mcap_io  # noqa: E402
+from test_nodes_lockstep import unique_rows  # noqa: E402
 
 LAUNCH = str(REPO_ROOT / "scripts" / "launch.sh")
 
@@ -72,7 +73,7 @@ def test_short_run_leaves_recording_parameters_and_logs(tmp_path, ros_domain_id)
         result.stdout
     arrays = mcap_io.read_arrays(out / "run.mcap")
     assert not arrays.truncated
-    assert arrays["/axis/state"].data.shape == (2001, 6)
+    assert unique_rows(arrays["/axis/state"].data).shape == (2001, 6)
     meta = mcap_io.read_metadata(out / "run.mcap")["run"]
     assert (meta["scenario"], meta["controller"], meta["preset"]) == ("step", "aappc", "default")
     assert meta["hydraulic_plant/run_mode"] == "lockstep"
@@ -142,6 +143,34 @@ def test_killed_controller_stops_the_rest_and_leaves_a_readable_recording(tmp_pa
         assert not Path(f"/proc/{other}").exists() or \
             "Z" in Path(f"/proc/{other}/stat").read_text().split()[2], other
     arrays = mcap_io.read_arrays(out / "run.mcap")  # finished or truncated: readable
-    states = arrays["/axis/state"].data
+    states = unique_rows(arrays["/axis/state"].data)
     assert len(states) >= 500, len(states)
     assert (states[:, 0] == range(len(states))).all()
+
+
+def test_ctrl_c_stops_every_node_and_the_recording_is_finished(tmp_path, ros_domain_id):
+    """SIGINT to launch.sh (Ctrl-C): the nodes stop, the recorder last and cleanly; 130."""
+    out = tmp_path / "run"
+    proc = subprocess.Popen(["bash", LAUNCH, "--duration", "60", "--out", str(out),
+                             "--domain-id", str(ros_domain_id)], env=_env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            stdin=subprocess.DEVNULL)
+    reader = _Reader(proc.stdout)
+    try:
+        _wait_text(out / "hydraulic_plant.log", "present: starting", 30.0)
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+        code = proc.wait(timeout=40.0)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    reader.join(timeout=5)
+    text = "\n".join(reader.lines)
+    assert code == 130, text
+    assert "INT received: stopping every node (recorder last)" in text
+    pids = {int(m) for m in re.findall(r"started \S+ \(pid (\d+)\)", text)}
+    assert len(pids) == 4 and not any(Path(f"/proc/{pid}").exists() for pid in pids), text
+    arrays = mcap_io.read_arrays(out / "run.mcap")
+    assert not arrays.truncated, arrays.problem  # the recorder finished the file
+    assert "closed" in (out / "recorder.log").read_text()

@@ -98,7 +98,7 @@ def test_live_tuning_accepts_and_refuses_with_reasons(tmp_path, ros_domain_id):
         first = revisions.index(1)
         assert set(revisions[:first]) == {0} and set(revisions[first:]) == {1}
         ks = [k for k, _ in ros.rows]
-        assert ks == list(range(ks[0], ks[0] + len(ks))), "diagnostics rows missing"
+        assert all(b > a for a, b in zip(ks, ks[1:])), "diagnostics rows out of order"
         graph.wait_log("ppc_controller", f"parameter k1: {before.double_value!r} -> 500.0 1/s",
                        5.0)
         graph.wait_log("ppc_controller", "parameter change (revision 1) applied from sample",

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import signal
 import subprocess
 import time
@@ -70,7 +71,7 @@ class Graph:
                     str(self.params), *extra.get(name, [])]
             if name == "recorder":
                 argv += ["-p", f"output_path:={self.out / 'run.mcap'}",
-                         "-p", f"run_config:={self.params}"]
+                         "-p", f"run_config:={self.params}", "-p", "queue_depth:=20000"]
             log = open(self.out / f"{name}.log", "w")
             self.procs[name] = subprocess.Popen(argv, env=self.env, stdout=log,
                                                 stderr=subprocess.STDOUT,
@@ -132,6 +133,13 @@ def run_dir(tmp_path):
     return tmp_path / "run"
 
 
+def unique_rows(data: np.ndarray) -> np.ndarray:
+    """Rows in order of first appearance of ``k`` (column 0): the plant may send state 0 twice
+    at start-up (if command 0 is slow to come), the controller ignores the repetition."""
+    _, first = np.unique(data[:, 0], return_index=True)
+    return data[np.sort(first)]
+
+
 def _check_identical(out: Path, config, duration: float) -> int:
     arrays = mcap_io.read_arrays(out / "run.mcap")
     assert not arrays.truncated, arrays.problem
@@ -142,11 +150,12 @@ def _check_identical(out: Path, config, duration: float) -> int:
     state = arrays["/axis/state"]
     diag = arrays["/axis/controller_diagnostics"]
     command = arrays["/axis/valve_command"]
+    states = unique_rows(state.data)
     # plant: states 0..N (N = final state); controller: a row and a command for each of them
-    for table in (state, diag, command):
-        np.testing.assert_array_equal(table.data[:, 0], np.arange(n + 1))
-    np.testing.assert_array_equal(state.data[:n, 1], ref["t"])
-    assert np.array_equal(state.data[:n, state.fields.index("y")], ref["y"]), "y differs"
+    for data in (states, diag.data, command.data):
+        np.testing.assert_array_equal(data[:, 0], np.arange(n + 1))
+    np.testing.assert_array_equal(states[:n, 1], ref["t"])
+    assert np.array_equal(states[:n, state.fields.index("y")], ref["y"]), "y differs"
     assert np.array_equal(diag.data[:n, diag.fields.index("u")], ref["u"]), "u differs"
     assert np.array_equal(command.data[:n, 2], ref["u"]), "commanded u differs"
     for field in DIAG_FIELDS:
@@ -156,19 +165,25 @@ def _check_identical(out: Path, config, duration: float) -> int:
     status = arrays["/axis/plant_status"]
     last = dict(zip(status.fields, status.data[-1]))
     assert last["finished"] == 1.0 and last["fault"] == 0.0
-    assert last["states_published"] == n + 1 and last["late_commands"] == 0
+    assert last["states_published"] == len(state.data) and last["late_commands"] == 0
     meta = mcap_io.read_metadata(out / "run.mcap")["run"]
     assert meta["controller"] == config.controller["controller_type"]
     return n
 
 
-@pytest.mark.parametrize("controller,scenario", [("aappc", "step"), ("aac", "sine")])
+@pytest.mark.parametrize("controller,scenario,sim_time", [("aappc", "step", False),
+                                                          ("aac", "sine", True)])
 def test_lockstep_over_ros_equals_simulate_bit_for_bit(run_dir, ros_domain_id, controller,
-                                                       scenario):
-    """ros2-run executables + recorder, 2 s lockstep: y and u equal simulate() exactly."""
+                                                       scenario, sim_time):
+    """ros2-run executables + recorder, 2 s lockstep: y and u equal simulate() exactly.
+
+    The AAC run also gives the controller and the reference generator ``use_sim_time``.
+    """
     duration = 2.0
+    sim = ["-p", "use_sim_time:=true"] if sim_time else []
     graph = Graph(run_dir, ros_domain_id, ["--controller", controller, "--scenario", scenario,
-                                           "--duration", str(duration)])
+                                           "--duration", str(duration)],
+                  extra={"ppc_controller": sim, "reference_gen": sim})
     codes = graph.wait(60.0)
     assert codes == {name: 0 for name in NODES}, graph.logs()
     config = resolve("default", run_dir / "params.yaml")  # the file reproduces the run
@@ -177,6 +192,9 @@ def test_lockstep_over_ros_equals_simulate_bit_for_bit(run_dir, ros_domain_id, c
     plant_log = graph.log("hydraulic_plant")
     assert f"run finished: samples={n} " in plant_log
     assert "answered 4001 states" in graph.log("ppc_controller")
+    if sim_time:  # the node clock followed the plant's /clock
+        clock = re.search(r"node clock \(use_sim_time\) (\S+) s", graph.log("ppc_controller"))
+        assert clock and 1.9 <= float(clock.group(1)) <= duration, graph.log("ppc_controller")
 
 
 def test_plant_alone_reports_the_missing_peers(run_dir, ros_domain_id):
@@ -224,4 +242,6 @@ def test_namespace_cli_parses_like_launch():
     assert isinstance(args, argparse.Namespace) and args.mode == "realtime"
     config = resolve_launch(args)
     assert config.plant["run_mode"] == "realtime" and config.plant["duration"] == 3.0
-    assert config.plant["wait_for_nodes"] == "recorder"
+    assert config.plant["wait_for_recorder"] is True
+    assert resolve_launch(build_parser().parse_args(["--no-record"])).plant[
+        "wait_for_recorder"] is False

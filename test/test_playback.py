@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -78,8 +80,20 @@ def env_for(domain_id: int) -> dict:
 
 
 def play(domain_id: int, *args, timeout: float = 60) -> subprocess.CompletedProcess:
-    return subprocess.run([PLAY_SH, *map(str, args)], capture_output=True, text=True,
-                          env=env_for(domain_id), timeout=timeout)
+    """``python -m ppc_controller.playback`` (what play.sh executes after sourcing env.sh; the
+    script itself is run by the bad-input test). On a timeout the player's threads are dumped
+    (faulthandler, SIGABRT) into the failure message."""
+    env = dict(env_for(domain_id), PYTHONFAULTHANDLER="1")
+    argv = [sys.executable, "-m", "ppc_controller.playback", *map(str, args)]
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env)
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGABRT)
+        out, err = proc.communicate()
+        raise AssertionError(f"playback did not finish in {timeout} s:\n{out}\n{err}") from None
+    return subprocess.CompletedProcess(argv, proc.returncode, out, err)
 
 
 def listen(domain_id: int, out: Path, topics, expect: int) -> ScriptProcess:

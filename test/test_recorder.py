@@ -4,13 +4,16 @@ The recorder is started as ``ros2 run ppc_controller recorder_node`` would start
 installed executable, resolved through the ament index). ``test/nodes/contract_publisher.py``
 publishes the graph's topics in contract shape (numbers of the in-process simulator, or a
 synthetic pattern), paced at a few kHz, and a final ``/axis/plant_status`` with
-``finished = 1``. Files are decoded with mcap-ros2-support's reader (not the project's
-decoding) and with the project's report.
+``finished = 1``; the last test records the real node graph (``scripts/launch.sh``). Files are
+decoded with mcap-ros2-support's reader (not the project's decoding) and with the project's
+report.
 """
 from __future__ import annotations
 
 import json
+import os
 import signal
+import subprocess
 import time
 
 import numpy as np
@@ -25,14 +28,17 @@ from mcap_ros2.reader import read_ros2_messages  # noqa: E402
 from hydraulic_plant.contract import (ALL_ARRAYS, COMMAND, DIAGNOSTICS, PLANT_STATUS,  # noqa: E402
                                       REFERENCE, STATE)
 from ppc_controller import mcap_io, report  # noqa: E402
+from ppc_controller.config import resolve  # noqa: E402
 from ppc_controller.metrics import METRIC_KEYS  # noqa: E402
 from ppc_controller.recording import software_versions  # noqa: E402
-from ros_helpers import resolve_executable  # noqa: E402
+from ppc_controller.simulation import simulate, write_outputs  # noqa: E402
+from ros_helpers import REPO_ROOT, resolve_executable  # noqa: E402
 
 from nodes.contract_publisher import SAMPLE_TIME, sample_rows, sim_config  # noqa: E402
 from nodes.script_process import ScriptProcess, script_argv  # noqa: E402
 
 ARRAY_TOPICS = [c.topic for c in ALL_ARRAYS]
+LAUNCH = REPO_ROOT / "scripts" / "launch.sh"
 PUBLISHED = ARRAY_TOPICS + ["/clock"]
 
 
@@ -76,8 +82,6 @@ def rows_of(msg) -> np.ndarray:
 # ----------------------------------------------------------------------------------- round trip
 def test_round_trip_sim_run_counts_values_schema_metadata_and_report(ros_domain_id, tmp_path):
     samples = 3000
-    from ppc_controller.simulation import simulate, write_outputs
-
     result = simulate(sim_config(samples), samples * SAMPLE_TIME)
     write_outputs(result, tmp_path / "sim")
     out = tmp_path / "runs" / "run.mcap"  # the directory is created by the recorder
@@ -231,3 +235,36 @@ def test_bad_parameters_exit_2_with_a_message(ros_domain_id, tmp_path):
         err = proc.stderr_text
         assert expect in err and "Traceback" not in err, err
     assert not (tmp_path / "r.mcap").exists()  # nothing written for a refused start
+
+
+# ----------------------------------------------------------------------------------- node graph
+def test_lockstep_graph_recording_equals_the_in_process_run(ros_domain_id, tmp_path):
+    """The real graph (scripts/launch.sh, lockstep, 1 s): mcap-ros2-support decodes every
+    message, nothing was lost, and the report's columns and metrics are the in-process
+    simulator's for the run's own params.yaml, bit for bit."""
+    if not LAUNCH.exists():
+        pytest.skip("scripts/launch.sh not written yet")
+    out = tmp_path / "run"
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
+    proc = subprocess.run(["bash", str(LAUNCH), "--duration", "1", "--out", str(out),
+                           "--domain-id", str(ros_domain_id)], env=env, capture_output=True,
+                          text=True, timeout=120, stdin=subprocess.DEVNULL)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    path = out / "run.mcap"
+    got = ros2_messages(path)
+    counts = mcap_io.read_metadata(path)["counts"]
+    assert counts["lost_total"] == "0", counts  # every message published reached the file
+    for topic in PUBLISHED:
+        assert len(got[topic]) == int(counts[topic]) > 0, topic
+    status = rows_of(got[PLANT_STATUS.topic][-1][2])[-1]
+    assert status[PLANT_STATUS.index("finished")] == 1.0
+    assert len(got[STATE.topic]) == status[PLANT_STATUS.index("states_published")]
+
+    config = resolve("default", out / "params.yaml")
+    result = simulate(config, config.plant["duration"])
+    run = report.load_run(str(path))
+    assert run.metrics["status"] == "ok" == result.status
+    for name in result.columns:
+        np.testing.assert_array_equal(run.columns[name], result.columns[name], err_msg=name)
+    assert {k: run.metrics[k] for k in METRIC_KEYS} == {k: result.metrics[k] for k in METRIC_KEYS}

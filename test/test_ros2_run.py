@@ -122,6 +122,8 @@ def test_executable_starts_and_stops_on_sigint(pkg, exe, module, ros_env, tmp_pa
         pytest.skip("node module not written yet")
     _prefix(pkg)
     argv = [resolve_executable(pkg, exe)]
+    if exe == "recorder_node":  # the recorder refuses to start without a file (exit 2)
+        argv += ["--ros-args", "-p", f"output_path:={tmp_path / 'run.mcap'}"]
     out, err = tmp_path / "stdout.txt", tmp_path / "stderr.txt"
     with open(out, "wb") as fo, open(err, "wb") as fe:
         proc = subprocess.Popen(argv, env=ros_env, cwd=tmp_path, stdout=fo, stderr=fe,

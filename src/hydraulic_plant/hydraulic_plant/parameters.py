@@ -128,6 +128,13 @@ PLANT_CORE = ParamGroup(
 )
 
 # Node-only parameters (transport and run control; the core ignores them) -------------------
+#: Shared by the three nodes (one declaration, like SAMPLE_TIME).
+WAIT_FOR_RECORDER = ParamSpec(
+    "wait_for_recorder", False, "",
+    "Startup: publish nothing until the node 'recorder' is subscribed to this node's topics, so "
+    "that the recording starts at sample 0 (the plant fails after peer_timeout, the others "
+    "warn after 10 s; launch.sh sets it unless --no-record)", read_only=True)
+
 NODE_SPECS = (
     ParamSpec("run_mode", "lockstep", "",
               "lockstep: integrate to k+1 only when command k has arrived (deterministic); "
@@ -143,10 +150,7 @@ NODE_SPECS = (
               min=1, max=100000, read_only=True),
     ParamSpec("status_period", 1.0, "s", "Period of /axis/plant_status (sample time)",
               min=0.0, min_exclusive=True, max=3600.0, read_only=True),
-    ParamSpec("wait_for_nodes", "", "",
-              "Startup: comma-separated names of further nodes (e.g. recorder) the plant waits "
-              "for, like the controller and the reference generator, before sample 0",
-              read_only=True),
+    WAIT_FOR_RECORDER,
 )
 
 PLANT_NODE = ParamGroup("hydraulic_plant", PLANT_CORE.specs + NODE_SPECS, rules=PLANT_CORE.rules,

@@ -9,24 +9,28 @@ time, and a last one with ``finished = 1`` or ``fault != 0``), and ends the run.
 
 Lockstep (``run_mode = lockstep``, deterministic)
     Waits up to ``peer_timeout`` for the controller (a node subscribing ``/axis/state`` and
-    publishing ``/axis/valve_command``) and the reference generator (a publisher of
-    ``/axis/reference``), and until every discovered subscriber of its topics is matched (so a
-    recorder started first misses nothing). Then for ``k = 0 .. N-1`` (``N = round(duration /
+    publishing ``/axis/valve_command``), the reference generator (a publisher of
+    ``/axis/reference``) and, with ``wait_for_recorder``, the recorder, and until every
+    discovered subscriber of its topics is matched (a volatile reader matched late would miss
+    the first samples; the controller and the reference generator wait for the recorder before
+    their first message too). Then for ``k = 0 .. N-1`` (``N = round(duration /
     sample_time)``): publish state ``k``; wait for the command of sample ``k`` (stale ones are
     dropped, malformed ones logged and ignored); apply pending parameter changes;
     ``plant.step(u)``. After the last sample: state ``N``, ``/clock``, the final status, then
     ``wait_for_all_acked`` on its publishers. These are the calls of
     :func:`ppc_controller.simulation.run_loop` with the same floats (``t = k * T``; float64
     over the wire is lossless), so ``y`` and ``u`` equal ``scripts/simulate.sh`` bit for bit.
-    Should command 0 not come within 0.5 s (a reader not yet matched on its side), state 0 is
-    sent again; the controller ignores repeated samples.
+    Command 0 may take up to ``peer_timeout`` (start-up); should it not come within 2 s,
+    state 0 is sent once more (the controller ignores repeated samples).
 
 Realtime (``run_mode = realtime``)
     Sample 0 goes like lockstep (the schedule starts once command 0 is there, so start-up is
-    not counted as late). Then the plant steps on a 2 kHz wall-clock schedule with absolute deadlines ``t0 + k T`` (waiting in the
-    lean wait set until the next deadline, so commands are taken as they arrive), zero-order
-    hold on the newest command. A command for sample ``k`` that has not arrived when the plant
-    steps ``k -> k+1`` is *late*; one that never arrives is also *missing*. The step periods
+    not counted as late). Then the plant steps on a 2 kHz wall-clock schedule with absolute
+    deadlines ``t0 + k T`` (waiting in the lean wait set until the next deadline, so commands
+    are taken as they arrive), zero-order hold on the newest command. A command for sample ``k`` that has not arrived when the plant
+    steps ``k -> k+1`` is *late*; one that never arrives is also *missing*. The last log line
+    also counts ``late_on_schedule``: late although the plant stepped within one period of
+    its deadline, i.e. not while catching up after a stall of the machine. The step periods
     (wall time between two steps) go into a 1 us histogram: p50/p99/max in every status.
     A step that falls behind its deadline is taken at once (the schedule catches up; it does not
     drift).
@@ -43,11 +47,14 @@ from __future__ import annotations
 
 import copy
 import difflib
+import faulthandler
 import gc
-import signal
 import math
+import os
+import signal
 import struct
 import sys
+import threading
 import time
 import traceback
 from array import array
@@ -59,7 +66,8 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
-from .contract import CLOCK_TOPIC, COMMAND, PLANT_STATUS, STATE, ArrayContract, sample_time_of
+from .contract import (CLOCK_TOPIC, COMMAND, PLANT_STATUS, REFERENCE, STATE, ArrayContract,
+                       sample_time_of)
 from .model import HydraulicPlant, PlantFault
 from .parameters import PLANT_CORE, PLANT_NODE
 from .paramspec import ParamError
@@ -68,14 +76,21 @@ from .transport import LeanWaiter, check_array, lockstep_qos, make_array_message
 
 __all__ = ["PlantNode", "main", "RawArray", "decode_slow", "run_node", "PeerError",
            "Interrupted", "NodeBase", "EXIT_OK", "EXIT_FAULT", "EXIT_PEER", "EXIT_INTERRUPTED",
-           "STATUS_QOS", "status_qos", "peers_matched"]
+           "STATUS_QOS", "WRITER_DEPTH", "status_qos", "peers_matched"]
 
 EXIT_OK, EXIT_FAULT, EXIT_PEER, EXIT_INTERRUPTED = 0, 1, 3, 130
 FAULT_PLANT, FAULT_PEER = 1.0, 2.0
 STATUS_QOS = dict(depth=5)
-_RESEND_S = 0.5       # resend state 0 if command 0 has not come by then
+#: History of the per-sample writers. Reliable keep_last drops the oldest sample when full, even
+#: if a slow subscriber (the recorder, starved for CPU on the shared cores) has not acknowledged
+#: it yet: 1 s of samples at 2 kHz covers such stalls. Publishing cost the same (43 vs 48 us per
+#: state at depth 1000 vs 10).
+WRITER_DEPTH = 2000
+_RESEND_S = 2.0       # resend state 0 if command 0 has not come by then
 _SLICE_S = 0.25       # longest single wait (checks for a vanished peer in between)
 _SETTLE_S = 0.1       # after the peers matched, before sample 0
+_TEARDOWN_S = 5.0     # longest wait for the middleware to tear down, then exit anyway
+RECORDER_NODE = "recorder"  # the recorder's node name (ppc_controller recorder_node)
 _HIST_US = 50_000     # period histogram: 1 us bins up to 50 ms, plus one overflow bin
 
 
@@ -200,9 +215,31 @@ def peers_matched(node: Node, publishers: Sequence, subscriptions: Sequence) -> 
 
 
 class NodeBase(Node):
-    """What the three nodes share: strict overrides, lean waiter, interruption, logging."""
+    """What the three nodes share: strict overrides, lean waiter, interruption, sim time."""
 
     waiter: LeanWaiter | None = None
+    _lean_handles: frozenset = frozenset()
+
+    def lean_subscribe(self, topic: str, qos, msg_type=Float64MultiArray):
+        """A raw (bytes) :class:`LeanSubscriber` in the node's waiter (created on first use)."""
+        if self.waiter is None:
+            self.waiter = LeanWaiter(self)
+        sub = self.waiter.subscribe(msg_type, topic, qos, raw=True)
+        self._lean_handles = self._lean_handles | {id(sub.handle)}
+        return sub
+
+    def serve_executor_subscriptions(self) -> None:
+        """Feed the subscriptions an executor would serve, i.e. rclpy's own ``/clock``
+        subscription when ``use_sim_time`` is true (the node clock then follows the plant)."""
+        for sub in self.subscriptions:
+            if id(sub.handle) in self._lean_handles:
+                continue
+            with sub.handle:
+                got = sub.handle.take_message(sub.msg_type, sub.raw)
+            while got is not None:
+                sub.callback(got[0])
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, sub.raw)
 
     def check_overrides(self) -> None:
         """Refuse ``--params-file`` / ``-p`` names the node does not declare (typos)."""
@@ -220,6 +257,29 @@ class NodeBase(Node):
         if not self.waiter.ok():
             raise Interrupted()
 
+    def recorder_ready(self, publishers: Sequence) -> bool:
+        """The node 'recorder' subscribes to every topic of ``publishers``, all matched."""
+        for pub in publishers:
+            readers = {i.node_name for i in self.get_subscriptions_info_by_topic(pub.topic_name)}
+            if RECORDER_NODE not in readers:
+                return False
+        return peers_matched(self, publishers, ())
+
+    def wait_for_recorder(self, publishers: Sequence, timeout_s: float) -> None:
+        """Before the first message (``wait_for_recorder``): wait, then warn and go on."""
+        start = time.monotonic()
+        while not self.recorder_ready(publishers):
+            self.check_ok()
+            if time.monotonic() - start >= timeout_s:
+                topics = ", ".join(p.topic_name for p in publishers)
+                self.get_logger().warning(f"the recorder is not subscribed to {topics} after "
+                                          f"{timeout_s:g} s: the recording may miss the first "
+                                          f"messages")
+                return
+            self.waiter.spin_for(0.01)
+        if time.monotonic() - start > 0.2:
+            self.get_logger().info(f"waited {time.monotonic() - start:.2f} s for the recorder")
+
     def close(self) -> None:
         if self.waiter is not None:
             self.waiter.close()
@@ -235,6 +295,7 @@ def run_node(factory: Callable[[], NodeBase], name: str, args: list[str] | None)
     while the node is already ending (e.g. during its last ``wait_for_all_acked``) does not
     turn the exit status into a death by signal.
     """
+    faulthandler.enable()  # a crash in the middleware prints the Python stack
     try:
         code = _run_node(factory, name, args)
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # a pending SIGINT is raised here
@@ -250,12 +311,23 @@ def _run_node(factory: Callable[[], NodeBase], name: str, args: list[str] | None
         print(f"[FATAL] [{name}]: cannot initialise ROS (bad --ros-args?): {exc}",
               file=sys.stderr, flush=True)
         return EXIT_BAD_PARAMETERS
+    holder: list[NodeBase] = []
+    code = EXIT_FAULT
+    try:
+        code = _build_and_run(factory, name, holder)
+    finally:
+        _teardown(holder[0] if holder else None, name, code)
+    return code
+
+
+def _build_and_run(factory: Callable[[], NodeBase], name: str, holder: list) -> int:
     node = None
     try:
         try:
             node = factory()
         except ParamError as exc:
             return startup_error(exc, name)
+        holder.append(node)
         # Everything allocated so far (rclpy, numpy, the node) is long-lived: keep it out of the
         # cyclic collector, so that a full collection during the 2 kHz loop scans only what the
         # loop allocates (a gen-2 pass over ~10^5 start-up objects would be a pause of ms).
@@ -270,15 +342,38 @@ def _run_node(factory: Callable[[], NodeBase], name: str, args: list[str] | None
         _log(node, "error", str(exc), name)
         return EXIT_PEER
     except Exception as exc:  # noqa: BLE001 - report, never a silent death
+        if node is not None and not node.context.ok():
+            # SIGINT/SIGTERM shut the context down under a publish or take (RCLError "context
+            # is invalid") before KeyboardInterrupt was raised: an interruption
+            _log(node, "info", f"interrupted: shutting down ({type(exc).__name__})")
+            return EXIT_INTERRUPTED
         _log(node, "fatal", f"unhandled error: {exc!r}\n{traceback.format_exc()}", name)
         return EXIT_FAULT
-    finally:
+
+
+def _teardown(node: NodeBase | None, name: str, code: int) -> None:
+    """Destroy the node and shut rclpy down, under a watchdog.
+
+    Fast DDS 2.14 was seen (once in about a hundred runs) spinning for minutes at 100 % CPU in
+    ``DomainParticipant::set_listener`` inside ``rcl_node_fini`` after a finished run. The work
+    is done and flushed by then, so after ``_TEARDOWN_S`` the process exits with its status.
+    """
+    def hard_exit() -> None:
+        print(f"[WARN] [{time.time():.9f}] [{name}]: middleware teardown did not finish within "
+              f"{_TEARDOWN_S:g} s: exiting with status {code}", file=sys.stderr, flush=True)
+        os._exit(code)
+
+    watchdog = threading.Timer(_TEARDOWN_S, hard_exit)
+    watchdog.daemon = True
+    watchdog.start()
+    try:
         if node is not None:
-            try:
-                node.close()
-            except Exception:  # noqa: BLE001
-                pass
+            node.close()
+    except Exception:  # noqa: BLE001
+        pass
+    finally:
         rclpy.try_shutdown()
+        watchdog.cancel()
 
 
 def _log(node, level: str, text: str, name: str = "") -> None:
@@ -345,20 +440,20 @@ class PlantNode(NodeBase):
         self.clock_divider = int(values["clock_divider"])
         self.status_every = max(1, int(round(float(values["status_period"]) / self.T)))
         self.command_timeout = float(values["command_timeout"])
-        self.wait_for_nodes = [n.strip() for n in str(values["wait_for_nodes"]).split(",")
-                               if n.strip()]
+        self.peer_timeout = float(values["peer_timeout"])
+        self.wait_for_recorder = bool(values["wait_for_recorder"])
         self.add_on_set_parameters_callback(self._check_with_plant)
 
         from rosgraph_msgs.msg import Clock
 
-        qos = lockstep_qos(10)
-        self.state_pub = self.create_publisher(Float64MultiArray, STATE.topic, qos)
-        self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, qos)
+        self.state_pub = self.create_publisher(Float64MultiArray, STATE.topic,
+                                               lockstep_qos(WRITER_DEPTH))
+        clock_depth = max(10, WRITER_DEPTH // self.clock_divider)
+        self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, lockstep_qos(clock_depth))
         self.status_pub = self.create_publisher(Float64MultiArray, PLANT_STATUS.topic,
                                                 status_qos())
         self.waiter = LeanWaiter(self)
-        self.cmd_sub = self.waiter.subscribe(Float64MultiArray, COMMAND.topic,
-                                             lockstep_qos(100), raw=True)
+        self.cmd_sub = self.lean_subscribe(COMMAND.topic, lockstep_qos(100))
         self._publish_state = self.state_pub.handle.publish_raw
         self._publish_status = self.status_pub.handle.publish_raw
         self._clock_msg = Clock()
@@ -369,6 +464,7 @@ class PlantNode(NodeBase):
         self.stats = _Histogram()
         self.latency = _Histogram()  # realtime: state k published -> command k taken
         self.late = 0
+        self.late_on_schedule = 0  # realtime: late although the plant stepped on time
         self.missing = 0
         self.published = 0
         self.bad_commands = 0
@@ -431,16 +527,14 @@ class PlantNode(NodeBase):
         if not commanders & readers:
             missing.append(f"the controller (a node subscribing {STATE.topic} and publishing "
                            f"{COMMAND.topic}: ppc_controller controller_node)")
-        if self.count_publishers("/axis/reference") == 0:
-            missing.append("the reference generator (a publisher of /axis/reference: "
+        if self.count_publishers(REFERENCE.topic) == 0:
+            missing.append(f"the reference generator (a publisher of {REFERENCE.topic}: "
                            "reference_gen reference_node)")
-        if self.wait_for_nodes:
-            present = set()
-            for name, namespace in self.get_node_names_and_namespaces():
-                present.add(name)
-                present.add(f"{namespace.rstrip('/')}/{name}")
-            missing += [f"node '{n}' (wait_for_nodes)" for n in self.wait_for_nodes
-                        if n not in present]
+        if self.wait_for_recorder and not self.recorder_ready(
+                (self.state_pub, self.clock_pub, self.status_pub)):
+            missing.append(f"the recorder (node '{RECORDER_NODE}' subscribed to {STATE.topic},"
+                           f" {CLOCK_TOPIC} and {PLANT_STATUS.topic}: ppc_controller "
+                           f"recorder_node; wait_for_recorder is true)")
         return missing
 
     def wait_for_peers(self, timeout_s: float) -> None:
@@ -468,7 +562,7 @@ class PlantNode(NodeBase):
                                 f"{'; '.join(missing)}. Are they running, in ROS_DOMAIN_ID "
                                 f"{self.context.get_domain_id()}?")
             self.waiter.spin_for(0.02)
-        extra = f" and {', '.join(self.wait_for_nodes)}" if self.wait_for_nodes else ""
+        extra = " and recorder" if self.wait_for_recorder else ""
         self.get_logger().info(f"controller, reference generator{extra} present: starting")
 
     def _fail(self, k: int, fault: float, text: str) -> None:
@@ -497,14 +591,22 @@ class PlantNode(NodeBase):
         return rows
 
     def _wait_command(self, k: int) -> float:
-        """Lockstep: the command of sample ``k`` (resend state 0 if it does not come)."""
+        """Lockstep: the command of sample ``k`` (within ``command_timeout``).
+
+        Sample 0 is start-up: the controller and the reference generator may still be waiting
+        for the recorder, so it gets ``peer_timeout``, and state 0 is sent once more after
+        ``_RESEND_S`` (should a reader have matched too late on its side; the controller
+        ignores the repetition, a recording then holds state 0 twice).
+        """
         take, decode = self.cmd_sub.take, self.cmd_codec.decode
         start = time.monotonic()
-        resent = k != 0
+        timeout, what = (self.peer_timeout, "peer_timeout") if k == 0 else \
+            (self.command_timeout, "command_timeout")
+        resend_at = start + _RESEND_S if k == 0 else math.inf
         while True:
             buf = take()
             if buf is None:
-                buf = self.waiter.take(self.cmd_sub, _SLICE_S if resent else _RESEND_S)
+                buf = self.waiter.take(self.cmd_sub, _SLICE_S)
             if buf is not None:
                 row = decode(buf)
                 rows = (row,) if row is not None else (self._decode_command(buf) or ())
@@ -513,15 +615,15 @@ class PlantNode(NodeBase):
                         return u
                 continue  # stale (j < k) or not for this sample
             self.check_ok()
-            waited = time.monotonic() - start
-            if not resent:
-                resent = True
-                self.get_logger().warning("no command 0 yet: sending state 0 again")
+            now = time.monotonic()
+            if now >= resend_at:
+                resend_at = math.inf
+                self.get_logger().warning(f"no command 0 after {_RESEND_S:g} s: sending state 0 "
+                                          f"again")
                 self._state(0)
                 continue
-            if waited >= self.command_timeout:
-                raise PeerError(f"no valve command for sample {k} within "
-                                f"{self.command_timeout:g} s (command_timeout)")
+            if now - start >= timeout:
+                raise PeerError(f"no valve command for sample {k} within {timeout:g} s ({what})")
             if self.cmd_sub.publisher_count() == 0:
                 raise PeerError(f"the controller left while the plant waited for the "
                                 f"command of sample {k} ({COMMAND.topic} has no publisher)")
@@ -551,6 +653,10 @@ class PlantNode(NodeBase):
         except (KeyboardInterrupt, Interrupted):
             self._report("run interrupted", self.plant.k)
             raise
+        except Exception:
+            if not self.context.ok():  # a publish under a context SIGINT just shut down
+                self._report("run interrupted", self.plant.k)
+            raise
         if k % self.clock_divider:
             self._publish_clock_at(k)
         self._drain_late_commands()
@@ -576,7 +682,8 @@ class PlantNode(NodeBase):
 
     def _latency_text(self) -> str:
         h = self.latency
-        return (f" command_latency_p50={h.percentile(0.5) * 1e3:.3f} ms "
+        return (f" late_on_schedule={self.late_on_schedule}"
+                f" command_latency_p50={h.percentile(0.5) * 1e3:.3f} ms "
                 f"command_latency_p99={h.percentile(0.99) * 1e3:.3f} ms "
                 f"command_latency_max={h.max * 1e3:.3f} ms")
 
@@ -598,6 +705,7 @@ class PlantNode(NodeBase):
             state(k)
             if k % status_every == 0:
                 self._status(k)
+                self.serve_executor_subscriptions()
         return k
 
     def _run_realtime(self) -> int:
@@ -648,6 +756,8 @@ class PlantNode(NodeBase):
             if k >= len(arrived) or not arrived[k]:
                 self.late += 1
                 late_pending.add(k)
+                if now() - deadline < T:  # on schedule, not catching up after a stall
+                    self.late_on_schedule += 1
             if live._pending is not None:
                 live.take_pending()
             stats.tick(now())

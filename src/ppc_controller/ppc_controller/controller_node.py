@@ -5,7 +5,9 @@
 The node holds a :class:`ppc_controller.law.AdaptivePPC` and adds no mathematics; the variant
 is the read-only parameter ``controller_type`` (``aappc`` / ``aac``).
 
-Per state sample ``k`` of ``/axis/state`` (a lean wait-set loop, raw CDR takes):
+Before its first command the node waits until every discovered reader of its topics is matched
+(and, with ``wait_for_recorder``, the recorder is subscribed). Then per state sample ``k`` of
+``/axis/state`` (a lean wait-set loop, raw CDR takes):
 
 1. reference ``k`` from the blocks the reference generator publishes ahead (kept by ``k``; if
    it is not there yet the node waits for it, at most ``input_timeout``);
@@ -43,10 +45,11 @@ from std_msgs.msg import Float64MultiArray
 
 from hydraulic_plant.contract import (COMMAND, DIAGNOSTICS, PLANT_STATUS, REFERENCE, STATE,
                                       sample_time_of)
-from hydraulic_plant.plant_node import (EXIT_FAULT, EXIT_OK, NodeBase, PeerError, RawArray,
-                                        decode_slow, peers_matched, run_node, status_qos)
+from hydraulic_plant.plant_node import (EXIT_FAULT, EXIT_OK, WRITER_DEPTH, NodeBase, PeerError,
+                                        RawArray, decode_slow, peers_matched, run_node,
+                                        status_qos)
 from hydraulic_plant.ros_params import LiveParameters
-from hydraulic_plant.transport import LeanWaiter, lockstep_qos
+from hydraulic_plant.transport import lockstep_qos
 from .law import DIAG_FIELDS, AdaptivePPC, ControllerFault
 from .parameters import CONTROLLER_CORE, CONTROLLER_NODE
 
@@ -113,17 +116,13 @@ class ControllerNode(NodeBase):
         self.T = float(values["sample_time"])
         self.batch = int(values["diagnostics_batch"])
         self.input_timeout = float(values["input_timeout"])
-        self.cmd_pub = self.create_publisher(Float64MultiArray, COMMAND.topic, lockstep_qos(10))
+        self.cmd_pub = self.create_publisher(Float64MultiArray, COMMAND.topic,
+                                             lockstep_qos(WRITER_DEPTH))
         self.diag_pub = self.create_publisher(Float64MultiArray, DIAGNOSTICS.topic,
-                                              lockstep_qos(50))
-        self.waiter = LeanWaiter(self)
-        self.state_sub = self.waiter.subscribe(Float64MultiArray, STATE.topic,
-                                               lockstep_qos(100), raw=True)
-        self.ref_sub = self.waiter.subscribe(Float64MultiArray, REFERENCE.topic,
-                                             reference_qos(), raw=True)
-        self.status_sub = self.waiter.subscribe(Float64MultiArray, PLANT_STATUS.topic,
-                                                status_qos(), raw=True)
-        self._lean = {id(s.handle) for s in (self.state_sub, self.ref_sub, self.status_sub)}
+                                              lockstep_qos(max(10, WRITER_DEPTH // self.batch)))
+        self.state_sub = self.lean_subscribe(STATE.topic, lockstep_qos(100))
+        self.ref_sub = self.lean_subscribe(REFERENCE.topic, reference_qos())
+        self.status_sub = self.lean_subscribe(PLANT_STATUS.topic, status_qos())
         self.state_rows = _RowsDecoder(self, STATE)
         self.ref_rows = _RowsDecoder(self, REFERENCE)
         self.status_rows = _RowsDecoder(self, PLANT_STATUS)
@@ -201,15 +200,6 @@ class ControllerNode(NodeBase):
                     if self.final is None:
                         self.final = (int(values[i]), values[i + _I_STATUS_FAULT])
                         self._final_seen = time.monotonic()
-
-    def serve_executor_subscriptions(self) -> None:
-        """Feed subscriptions an executor would serve (rclpy's /clock for use_sim_time)."""
-        for sub in self.subscriptions:
-            if id(sub.handle) in self._lean:
-                continue
-            got = sub.handle.take_message(sub.msg_type, sub.raw)
-            if got is not None:
-                sub.callback(got[0])
 
     # -- outputs ------------------------------------------------------------------------
     def _flush_diagnostics(self) -> None:
@@ -311,10 +301,13 @@ class ControllerNode(NodeBase):
         return self._summary()
 
     def _await_readers(self, timeout_s: float = 1.0) -> None:
-        """Before the first command: every discovered reader of ours matched (recorder)."""
+        """Before the first command: the recorder subscribed (``wait_for_recorder``), and
+        every discovered reader of ours matched."""
+        pubs = (self.cmd_pub, self.diag_pub)
+        if self.live.values["wait_for_recorder"]:
+            self.wait_for_recorder(pubs, 10.0)
         deadline = time.monotonic() + timeout_s
-        while not peers_matched(self, (self.cmd_pub, self.diag_pub), ()) \
-                and time.monotonic() < deadline:
+        while not peers_matched(self, pubs, ()) and time.monotonic() < deadline:
             self.waiter.spin_for(0.005)
 
     def _gap(self, k: int) -> None:
@@ -351,7 +344,9 @@ class ControllerNode(NodeBase):
             f"{self.skipped} never arrived, {self.not_commanded} computed while a newer one "
             f"was queued, so not commanded), waited for the reference {self.ref_waits} times, "
             f"compute time mean {mean * 1e6:.1f} us max {self.compute_max * 1e6:.1f} us, "
-            f"{self.live.revision} parameter change(s); cpu={time.process_time():.2f} s")
+            f"{self.live.revision} parameter change(s); cpu={time.process_time():.2f} s"
+            + (f"; node clock (use_sim_time) {self.get_clock().now().nanoseconds * 1e-9:.3f} s"
+               if self.get_parameter("use_sim_time").value else ""))
         return EXIT_OK
 
 

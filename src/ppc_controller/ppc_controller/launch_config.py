@@ -35,7 +35,6 @@ __all__ = ["build_parser", "resolve_launch", "write_params", "check_graph", "mai
 
 PLANT, CONTROLLER, REFERENCE = PLANT_NODE.node_name, CONTROLLER_NODE.node_name, \
     REFERENCE_NODE.node_name
-RECORDER_NODE = "recorder"
 DOMAIN_MAX = 232  # ROS_DOMAIN_ID range (Fast DDS port arithmetic; 0-101 on every OS)
 
 
@@ -87,12 +86,8 @@ def resolve_launch(args: argparse.Namespace) -> RunConfig:
     if args.duration is not None:
         sets.append(f"{PLANT}/duration={args.duration!r}")
     config = resolve(args.preset, args.params, sets, args.scenario, args.controller)
-    plant = config[PLANT]
-    nodes = [n.strip() for n in str(plant["wait_for_nodes"]).split(",")
-             if n.strip() and n.strip() != RECORDER_NODE]
-    if not args.no_record:
-        nodes.append(RECORDER_NODE)
-    plant["wait_for_nodes"] = ",".join(nodes)
+    for node in (PLANT, CONTROLLER, REFERENCE):
+        config[node]["wait_for_recorder"] = not args.no_record
     check_graph(config)
     return config
 

@@ -24,7 +24,7 @@ Defaults are the tuned ``default`` preset (see ``scripts/tune.py`` and docs/REPR
 from __future__ import annotations
 
 from hydraulic_plant.paramspec import ParamGroup, ParamSpec, less_than
-from hydraulic_plant.parameters import PHYSICAL, SAMPLE_TIME
+from hydraulic_plant.parameters import PHYSICAL, SAMPLE_TIME, WAIT_FOR_RECORDER
 
 BIG = 1e30
 
@@ -156,6 +156,7 @@ NODE_SPECS = (
     ParamSpec("input_timeout", 30.0, "s",
               "How long the controller waits for a state or reference sample before reporting "
               "a missing peer", min=0.0, min_exclusive=True, max=3600.0, read_only=True),
+    WAIT_FOR_RECORDER,
 )
 
 CONTROLLER_NODE = ParamGroup("ppc_controller", CONTROLLER_CORE.specs + NODE_SPECS,

@@ -35,11 +35,13 @@ Cost on the 2 kHz loop (numbers: ``scripts/bench_recording.py``)
     reused wait set, the parameter services served from it). After each read the node sleeps
     ``read_period`` (10 ms), so messages are taken in batches: ~100 wake-ups per second
     instead of ~4600. ``t`` is read at a cached offset (:func:`recording.fast_sample_time_ns`,
-    0.4 us). Every thread of the process is reniced by ``nice`` (10): when the two cores are
-    contended the loop's processes run first and the queues absorb the delay. Measured at the
-    graph's 2 kHz stream (4600 msg/s): 17-24 % of one core, ~40 us per message, about 15 us
-    of it in Fast DDS's shared-memory receive thread and ~20 us in Python (mostly mcap's
-    record building in ``RunWriter.write``).
+    0.4 us). Measured at the graph's 2 kHz stream (4600 msg/s): 14-24 % of one core, 30-50 us
+    per message, about 15 us of it in Fast DDS's shared-memory receive thread and ~20 us in
+    Python (mostly mcap's record building in ``RunWriter.write``). A subscriber that only
+    takes and drops the same topics slows the lockstep loop as much as the recorder does: the
+    cost is that of one more DDS reader process on the two cores. ``nice`` can lower the
+    Python thread's priority, but a lockstep run uses all the CPU and a niced recorder then
+    falls behind its queues, so it defaults to 0.
 
 Stopping
     * ``/axis/plant_status`` with ``finished = 1`` (or ``fault != 0``: the plant ends the run)

@@ -44,10 +44,11 @@ RECORDER_SPECS = (
               "Minimum wall time between two reads of the subscription queues: messages "
               "accumulate meanwhile, so the recorder wakes ~100 times per second instead of "
               "once per message (CPU on the shared cores)", min=0.0, max=0.5, read_only=True),
-    ParamSpec("nice", 10, "1",
-              "Niceness added to the recorder's Python threads (0 = none; the DDS receive "
-              "threads keep theirs): on the shared cores the lockstep loop goes first and the "
-              "subscription queues absorb the delay",
+    ParamSpec("nice", 0, "1",
+              "Niceness added to the recorder's Python threads (the DDS receive threads keep "
+              "theirs). Leave 0 for lockstep runs: they use all the CPU, and a niced recorder "
+              "fell behind its queues and lost messages (4 of 8 two-second runs at 10); a "
+              "paced realtime run may use it to give way to the loop",
               min=0, max=19, read_only=True),
     ParamSpec("compression", DEFAULT_COMPRESSION, "", "Chunk compression",
               choices=("zstd", "lz4", "none"), read_only=True),

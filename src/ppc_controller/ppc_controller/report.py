@@ -8,7 +8,9 @@ A run's columns (:func:`run_columns`)
     ``/axis/state`` (``y, v, P1, P2``), ``/axis/reference`` (``r, r_dot, r_ddot``) and
     ``/axis/controller_diagnostics`` (``u, z1..3, chi1..3, Phi1..3, theta1..6, ...``) rows are
     joined by the sample index ``k``: a sample is in the run when all three have it (the
-    reference runs ahead of the plant, the plant may publish a last state nobody answered).
+    reference runs ahead of the plant) and ``k < N = round(duration / T)`` (the plant's
+    final state ``N``, and the controller's answer to it, are not part of the run, as in the
+    simulator).
     Rows from the first diagnostics row with ``fault != 0`` on are left out, as the in-process
     simulator leaves out the faulting sample. ``true_theta1..6`` come from the recorded plant
     parameters through the plant *model* (``HydraulicPlant.true_theta``), when the recording's
@@ -20,8 +22,9 @@ Metrics (:func:`ppc_controller.metrics.compute_metrics`, the in-process simulato
     with ``fault != 0``; ``fault_time`` = its ``t``, as the simulator's ``ControllerFault``);
     ``plant fault at t=... s: ...`` (last ``/axis/plant_status``); or ``incomplete: ...`` when
     samples are missing (a truncated file, a recorder that stopped early, messages lost) --
-    a run that is not ``ok`` has no steady-state metrics, as in the simulator. A lockstep recording of a run gives exactly
-    the in-process simulator's numbers: same values, same formulas.
+    a run that is not ``ok`` has no steady-state metrics, as in the simulator. A lockstep
+    recording of a run gives exactly the in-process simulator's numbers (same values, same
+    formulas; checked on a launch.sh run: every column and metric identical).
 
 Outputs in DIR
     ``metrics.json`` (one entry per file, keyed ``controller/scenario`` from the metadata or
@@ -234,6 +237,11 @@ def load_run(path: str) -> RecordedRun:
         T = float(np.median(np.diff(cols["t"]))) if cols["t"].size > 1 else 5e-4
     recorded = float(plant.get("duration", 0.0) or 0.0)
     expected = int(round(recorded / T)) if recorded > 0 else None
+    if expected is not None and cols["k"].size and cols["k"][-1] >= expected:
+        # the plant publishes its final state N and the controller answers it; the run (as in
+        # the simulator) is the samples k = 0 .. N-1 whose command the plant applied
+        keep = cols["k"] < expected
+        cols = {n: c[keep] for n, c in cols.items()}
     cols, status, fault_time = _status(cols, arrays, params, expected)
     duration = recorded if recorded > 0 else cols["k"].size * T
     note = _true_theta(cols, plant) if cols["t"].size else None

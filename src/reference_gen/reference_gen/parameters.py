@@ -8,7 +8,7 @@ from __future__ import annotations
 from typing import Mapping
 
 from hydraulic_plant.paramspec import ParamGroup, ParamSpec
-from hydraulic_plant.parameters import SAMPLE_TIME
+from hydraulic_plant.parameters import SAMPLE_TIME, WAIT_FOR_RECORDER
 
 STROKE = 0.04  # |r| must stay well inside V0/A = 44 mm
 
@@ -80,6 +80,7 @@ NODE_SPECS = (
               "clock_divider samples; lead_samples must be >= clock_divider), state = "
               "/axis/state (one more reader on the lockstep topic, read every 5 ms)",
               choices=("clock", "state"), read_only=True),
+    WAIT_FOR_RECORDER,
 )
 
 REFERENCE_NODE = ParamGroup("reference_gen", REFERENCE.specs + NODE_SPECS, rules=REFERENCE.rules,

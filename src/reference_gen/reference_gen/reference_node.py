@@ -11,9 +11,8 @@ plant every ``clock_divider`` samples; ``follow = state`` reads ``/axis/state`` 
 plant's ``clock_divider``, or the controller would wait for a block that only the next
 ``/clock`` (which needs that block) triggers; ``launch_config`` checks it.
 
-The first blocks go out at the plant's first ``/clock`` (the plant starts only once its peers
-and every node of its ``wait_for_nodes``, e.g. the recorder, are there, so nothing is published
-before the recorder listens; the controller waits for block 0 once, about a millisecond). The
+The first blocks go out at the plant's first ``/clock`` (with ``wait_for_recorder``, once the
+recorder is subscribed too; the controller waits for block 0 once, about a millisecond). The
 topic is reliable and transient local with room for the lead, so a controller that matches
 later still receives them.
 
@@ -36,10 +35,10 @@ from std_msgs.msg import Float64MultiArray
 
 from hydraulic_plant.contract import CLOCK_TOPIC, PLANT_STATUS, STATE, sample_time_of
 from hydraulic_plant.contract import REFERENCE as REFERENCE_TOPIC
-from hydraulic_plant.plant_node import (EXIT_OK, NodeBase, PeerError, RawArray, decode_slow,
-                                        run_node, status_qos)
+from hydraulic_plant.plant_node import (EXIT_OK, WRITER_DEPTH, NodeBase, PeerError, RawArray,
+                                        decode_slow, run_node, status_qos)
 from hydraulic_plant.ros_params import LiveParameters
-from hydraulic_plant.transport import LeanWaiter, lockstep_qos
+from hydraulic_plant.transport import lockstep_qos
 from .parameters import REFERENCE, REFERENCE_NODE
 from .signals import ReferenceGenerator
 
@@ -53,8 +52,10 @@ _I_FINISHED = PLANT_STATUS.index("finished")
 
 
 def publisher_depth(lead_samples: int, batch: int) -> int:
-    """History depth of the reference publisher: the lead twice over, plus margin."""
-    return 2 * math.ceil((lead_samples + batch) / batch) + 10
+    """History depth of the reference publisher: the lead twice over plus margin, and at least
+    1 s of blocks (``WRITER_DEPTH`` samples) for a subscriber that falls behind."""
+    return max(2 * math.ceil((lead_samples + batch) / batch) + 10,
+               math.ceil(WRITER_DEPTH / batch))
 
 
 class ReferenceNode(NodeBase):
@@ -75,17 +76,13 @@ class ReferenceNode(NodeBase):
 
         qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
         self.pub = self.create_publisher(Float64MultiArray, REFERENCE_TOPIC.topic, qos)
-        self.waiter = LeanWaiter(self)
         if self.follow == "state":
-            self.progress_sub = self.waiter.subscribe(Float64MultiArray, STATE.topic,
-                                                      lockstep_qos(1000), raw=True)
+            self.progress_sub = self.lean_subscribe(STATE.topic, lockstep_qos(1000))
         else:
             from rosgraph_msgs.msg import Clock
 
-            self.progress_sub = self.waiter.subscribe(Clock, CLOCK_TOPIC, lockstep_qos(100),
-                                                      raw=True)
-        self.status_sub = self.waiter.subscribe(Float64MultiArray, PLANT_STATUS.topic,
-                                                status_qos(), raw=True)
+            self.progress_sub = self.lean_subscribe(CLOCK_TOPIC, lockstep_qos(100), Clock)
+        self.status_sub = self.lean_subscribe(PLANT_STATUS.topic, status_qos())
         self.codec = RawArray(REFERENCE_TOPIC, self.batch)
         self.state_codec = RawArray(STATE)
         self.next_k = 0
@@ -163,12 +160,15 @@ class ReferenceNode(NodeBase):
                         f"(raise lead_samples above clock_divider)")
                 self.progress = max(self.progress, newest)
             if not self.started and newest >= 0:
+                if self.live.values["wait_for_recorder"]:
+                    self.wait_for_recorder((self.pub,), 10.0)
                 self.started = True
                 self.get_logger().info(f"the plant started (sample {newest}): publishing")
             if self.started:
                 self._publish_until(max(self.progress, 0) + self.lead)
             if self._final_status():
                 return self._finish()
+            self.serve_executor_subscriptions()
             if self.progress >= 0 and buf is None and newest < 0 \
                     and sub.publisher_count() == 0:
                 raise PeerError(f"the plant left without a final status after sample "
