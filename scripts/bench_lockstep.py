@@ -13,6 +13,7 @@ the shared machine is noisy: compare within one round):
 ``lockstep+rec``      lockstep with the recorder (the headline figure)
 ``lockstep``          lockstep, ``--no-record``
 ``lockstep+rec:state`` the reference generator follows ``/axis/state`` instead of ``/clock``
+``lockstep+rec:lead20`` ``lead_samples = 20`` instead of 200 (not run by default)
 ``realtime+rec``      realtime, recorder on
 ``realtime``          realtime, ``--no-record``
 ``sleep``             no ROS: a Python loop sleeping to absolute 0.5 ms deadlines, i.e. what
@@ -20,9 +21,12 @@ the shared machine is noisy: compare within one round):
                       the realtime variants, for comparison)
 
 Lockstep: samples per second of sample time (2000 samples/s = 1.0 x real time; goal >= 1.0,
-moonshot 2.0) and CPU time of all processes per sample. Realtime: fraction of steps whose
-command was late, p50/p99/max step period, p50/p99 command latency (state k out -> command k
-in); goal < 1 % late, p99 period < 1 ms. The realtime runs use the AAC law holding r = 0 with
+moonshot 2.0) and CPU time of all processes per sample (start-up included, about 2 s of CPU).
+Realtime: fraction of steps whose command was late, of those the steps the plant took on
+schedule (within one period of the deadline, i.e. not while catching up after a stall),
+p50/p99/max step period, p50/p99 command latency (state k out -> command k in); goal < 1 %
+late, p99 period < 1 ms. ``sleep`` counts a wake-up more than one period after its deadline
+as late. The realtime runs use the AAC law holding r = 0 with
 |u| <= 0.2 V, which survives the stalls of this machine (see test/test_realtime.py); the
 default AAPPC step run faults after a stall of more than ~10 ms of held commands.
 
@@ -70,9 +74,13 @@ def run_launch(args: list[str], out: Path, domain: int, duration: float,
     """One launch.sh run; the plant's summary fields plus wall and CPU time."""
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", **(env_extra or {}))
     cpu0, t0 = _children_cpu(), time.perf_counter()
-    proc = subprocess.run(["bash", str(LAUNCH), "--duration", repr(duration), "--out", str(out),
-                           "--domain-id", str(domain), *args], env=env, capture_output=True,
-                          text=True, stdin=subprocess.DEVNULL)
+    try:
+        proc = subprocess.run(["bash", str(LAUNCH), "--duration", repr(duration), "--out",
+                               str(out), "--domain-id", str(domain), *args], env=env,
+                              capture_output=True, text=True, stdin=subprocess.DEVNULL,
+                              timeout=5 * duration + 90)
+    except subprocess.TimeoutExpired as exc:  # launch.sh stops its nodes on SIGTERM... kill
+        proc = subprocess.CompletedProcess(exc.cmd, -1, exc.stdout or "", "timed out")
     total_wall, cpu = time.perf_counter() - t0, _children_cpu() - cpu0
     log = (out / "hydraulic_plant.log").read_text() if (out / "hydraulic_plant.log").exists() \
         else ""
@@ -122,18 +130,21 @@ def report(results: dict[str, list[dict]], duration: float) -> None:
         print(f"{name:22} {_fmt([r['realtime_ratio'] for r in ok]):>22} "
               f"{_fmt([r['samples_per_s'] for r in ok], 0):>22} {_fmt(cpu, 0):>18}"
               + ("" if len(ok) == len(runs) else f"  ({len(runs) - len(ok)} failed)"))
-    print(f"\n{'variant':14} {'late %':>20} {'period p50 ms':>20} {'period p99 ms':>22} "
-          f"{'period max ms':>24} {'cmd latency p50/p99 ms':>24}")
+    print(f"\n{'variant':14} {'late %':>20} {'on schedule %':>20} {'period p50 ms':>20} "
+          f"{'period p99 ms':>22} {'period max ms':>24} {'cmd latency p50/p99 ms':>24}")
     for name, runs in results.items():
         if name.startswith("lockstep"):
             continue
         ok = [r for r in runs if r.get("samples")]
         late = [100.0 * r["late"] / r["samples"] for r in ok]
+        on_time = [100.0 * r["late_on_schedule"] / r["samples"] for r in ok
+                   if "late_on_schedule" in r]
         lat = "-"
         if ok and "command_latency_p50" in ok[0]:
             lat = (f"{statistics.median(r['command_latency_p50'] for r in ok):.3f} / "
                    f"{statistics.median(r['command_latency_p99'] for r in ok):.3f}")
-        print(f"{name:14} {_fmt(late, 2):>20} {_fmt([r['period_p50'] for r in ok]):>20} "
+        print(f"{name:14} {_fmt(late, 2):>20} {_fmt(on_time, 2):>20} "
+              f"{_fmt([r['period_p50'] for r in ok]):>20} "
               f"{_fmt([r['period_p99'] for r in ok]):>22} "
               f"{_fmt([r['period_max'] for r in ok], 1):>24} {lat:>24}"
               + ("" if all(r.get("ok") for r in runs) else

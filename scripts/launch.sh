@@ -21,8 +21,14 @@
 #    SIGKILL). A node exiting non-zero stops the rest; the script then exits with that node's
 #    status, naming it and printing the tail of its log. Ctrl-C / SIGTERM stop every node,
 #    the recorder last with SIGINT so it finishes the file (exit 130 / 143).
-# Leaves DIR/ with run.mcap, params.yaml and the logs; prints a one-line summary.
-# PPC_NODE_WRAPPER="CMD ARGS" (for profiling) starts each node as: CMD ARGS NAME EXECUTABLE ...
+# Leaves DIR/ with run.mcap, params.yaml, the logs and fastdds.xml (the Fast DDS profile the
+# nodes used, see below); prints a one-line summary (samples, loop wall time, x real time).
+# Exit status: 0 done; 2 bad arguments; the status of the node that failed (1 fault, 3 missing
+# peer, 128+N killed by signal N); 130 / 143 interrupted.
+# Environment: ROS_AUTOMATIC_DISCOVERY_RANGE (default LOCALHOST), ROS_DOMAIN_ID (or
+# --domain-id), FASTRTPS_DEFAULT_PROFILES_FILE (yours replaces ours), PPC_RECORDER_ARGS (more
+# -p options for the recorder), PPC_NODE_WRAPPER="CMD ARGS" (profiling: each node is started as
+# CMD ARGS NAME EXECUTABLE --ros-args ...).
 set -uo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -152,8 +158,10 @@ describe() {  # exit status -> text
 signal_and_wait() {  # seconds signal names...: send, then wait until they are gone
     local secs="$1" sig="$2" name deadline
     shift 2
-    for name in "$@"; do
-        running "$name" && kill -s "$sig" "${PID[$name]}" 2>/dev/null && STOPPED[$name]=1
+    for name in "$@"; do  # to the node's process group (it leads it; under `ros2 run` the
+        # node is a child of ros2, which does not pass the signal on)
+        running "$name" && { kill -s "$sig" -- "-${PID[$name]}" 2>/dev/null \
+            || kill -s "$sig" "${PID[$name]}" 2>/dev/null; } && STOPPED[$name]=1
     done
     deadline=$((SECONDS + secs))
     while [ "$SECONDS" -lt "$deadline" ]; do

@@ -197,6 +197,27 @@ def test_lockstep_over_ros_equals_simulate_bit_for_bit(run_dir, ros_domain_id, c
         assert clock and 1.9 <= float(clock.group(1)) <= duration, graph.log("ppc_controller")
 
 
+def test_controller_fault_ends_the_run_without_a_nan_command(run_dir, ros_domain_id):
+    """|chi_1| > 1 at sample 0 (the plant starts 1 mm off, Phi_1(0) = 0.142 mm): the controller
+    records the fault row, publishes no command, exits 1; the plant notices it left (3)."""
+    graph = Graph(run_dir, ros_domain_id,
+                  ["--duration", "2", "--set", "hydraulic_plant/initial_position=0.001"])
+    codes = graph.wait(60.0)
+    assert codes == {"recorder": 0, "reference_gen": 0, "ppc_controller": 1,
+                     "hydraulic_plant": 3}, graph.logs()
+    assert "controller fault at t = 0.000000 s (sample 0, chi_1): prescribed bound violated" \
+        in graph.log("ppc_controller")
+    assert "the controller left while the plant waited for the command of sample 0" in \
+        graph.log("hydraulic_plant")
+    arrays = mcap_io.read_arrays(run_dir / "run.mcap")
+    diag = arrays["/axis/controller_diagnostics"]
+    row = dict(zip(diag.fields, diag.data[-1]))
+    assert (row["k"], row["fault"]) == (0.0, 1.0) and np.isnan(row["u"])
+    assert arrays["/axis/valve_command"].data.shape[0] == 0  # never a NaN command
+    status = arrays["/axis/plant_status"]
+    assert dict(zip(status.fields, status.data[-1]))["fault"] == 2.0
+
+
 def test_plant_alone_reports_the_missing_peers(run_dir, ros_domain_id):
     """Only the plant, peer_timeout 1 s: exit 3 and a message naming both missing nodes."""
     graph = Graph(run_dir, ros_domain_id, ["--duration", "1"], nodes=("hydraulic_plant",),

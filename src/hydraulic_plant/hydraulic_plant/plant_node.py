@@ -27,8 +27,10 @@ Realtime (``run_mode = realtime``)
     Sample 0 goes like lockstep (the schedule starts once command 0 is there, so start-up is
     not counted as late). Then the plant steps on a 2 kHz wall-clock schedule with absolute
     deadlines ``t0 + k T`` (waiting in the lean wait set until the next deadline, so commands
-    are taken as they arrive), zero-order hold on the newest command. A command for sample ``k`` that has not arrived when the plant
-    steps ``k -> k+1`` is *late*; one that never arrives is also *missing*. The last log line
+    are taken as they arrive), zero-order hold on the newest command. A command for sample
+    ``k`` that has not arrived when the plant steps ``k -> k+1`` is *late*; one that never
+    arrives is also *missing* (this includes commands the controller skipped while catching
+    up, see ``ppc_controller.controller_node``). The last log line
     also counts ``late_on_schedule``: late although the plant stepped within one period of
     its deadline, i.e. not while catching up after a stall of the machine. The step periods
     (wall time between two steps) go into a 1 us histogram: p50/p99/max in every status.
@@ -689,7 +691,8 @@ class PlantNode(NodeBase):
 
     def _run_lockstep(self) -> int:
         plant, stats, live = self.plant, self.stats, self.live
-        step, tick, now = plant.step, stats.tick, time.perf_counter
+        step, tick, now, has_pending = plant.step, stats.tick, time.perf_counter, \
+            live.has_pending
         state, wait_command = self._state, self._wait_command
         status_every = self.status_every
         k = 0
@@ -697,7 +700,7 @@ class PlantNode(NodeBase):
         state(0)
         while limit is None or k < limit:
             u = wait_command(k)
-            if live._pending is not None:
+            if has_pending():
                 live.take_pending()
             tick(now())
             step(u)
@@ -712,7 +715,7 @@ class PlantNode(NodeBase):
         """Absolute 2 kHz deadlines, ZOH on the newest command, late/missing bookkeeping."""
         plant, stats, live, waiter, sub = self.plant, self.stats, self.live, self.waiter, \
             self.cmd_sub
-        T, now = self.T, time.perf_counter
+        T, now, has_pending = self.T, time.perf_counter, live.has_pending
         limit = self.samples
         arrived = bytearray(limit + 1 if limit is not None else 1 << 20)
         late_pending: set[int] = set()
@@ -758,17 +761,18 @@ class PlantNode(NodeBase):
                 late_pending.add(k)
                 if now() - deadline < T:  # on schedule, not catching up after a stall
                     self.late_on_schedule += 1
-            if live._pending is not None:
+            if has_pending():
                 live.take_pending()
             stats.tick(now())
             plant.step(u)
             k += 1
-            self._state(k)
             if k < len(sent):
                 sent[k] = now()
+            self._state(k)
             if k % status_every == 0:
                 self.missing = len(late_pending)
                 self._status(k)
+                self.serve_executor_subscriptions()
             if limit is None and k + 1 >= len(arrived):
                 arrived.extend(bytes(len(arrived)))
                 sent.extend(array("d", bytes(8 * (len(arrived) - len(sent)))))

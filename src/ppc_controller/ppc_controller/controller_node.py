@@ -24,10 +24,11 @@ A repeated or older state sample is ignored (the plant resends state 0 if comman
 come). Should several states be queued (realtime mode, the node fell behind), all are computed
 in order (the law's filters and estimates advance sample by sample) but only the newest gets a
 command: the plant holds the newest anyway, and the stale commands would only delay it. In
-lockstep there is never more than one. On a :class:`~ppc_controller.law.ControllerFault` the node publishes a last diagnostics
-row for that sample (``fault`` = 1 bound violated / 2 non-finite, the law's fields NaN, no
-command for it: never a NaN command), logs time, sample and chi index, and exits 1. It ends with
-0 once the plant's final ``/axis/plant_status`` (``finished = 1`` or ``fault != 0``) has come
+lockstep there is never more than one.
+
+On a :class:`~ppc_controller.law.ControllerFault` the node publishes a last diagnostics row for
+that sample (``fault`` = 1 bound violated / 2 non-finite, the law's fields NaN, no command for
+it: never a NaN command), logs time, sample and chi index, and exits 1. It ends with 0 once the plant's final ``/axis/plant_status`` (``finished = 1`` or ``fault != 0``) has come
 and every state up to it is answered (the plant's final state ``N`` gets a command too; the
 plant does not apply it). No state or reference within ``input_timeout``, or the plant leaving
 without a final status, exits 3 with a message naming the missing node; SIGINT/SIGTERM 130.
@@ -232,7 +233,7 @@ class ControllerNode(NodeBase):
         take_state, decode_state = state_sub.take, self.state_rows.rows
         publish_cmd, encode_cmd = self.cmd_pub.handle.publish_raw, self.cmd_codec.encode
         compute, refs, diag, T = law.compute, self.refs, self.diag, self.T
-        now = time.perf_counter
+        now, has_pending = time.perf_counter, live.has_pending
         batch = self.batch
         last_input = time.monotonic()
         started = False
@@ -266,7 +267,7 @@ class ControllerNode(NodeBase):
                     self._gap(k)
                 t = sample_time_of(k, T)
                 ref = refs.pop(k, None) or self._reference(k)
-                if live._pending is not None:
+                if has_pending():
                     live.take_pending()
                 c0 = now()
                 try:

@@ -153,11 +153,11 @@ class ReferenceNode(NodeBase):
                 buf = sub.take()
             if newest >= 0:
                 if self.progress >= 0 and newest - self.progress > self.lead and not warned:
-                    warned = True
+                    warned = True  # this node was not scheduled for a while (shared cores)
                     self.get_logger().warning(
-                        f"the plant's progress jumped {newest - self.progress} samples, more "
-                        f"than lead_samples = {self.lead}: the controller may have to wait "
-                        f"(raise lead_samples above clock_divider)")
+                        f"the plant advanced {newest - self.progress} samples between two "
+                        f"reads, more than lead_samples = {self.lead}: the controller had to "
+                        f"wait for the reference (a larger lead_samples avoids that)")
                 self.progress = max(self.progress, newest)
             if not self.started and newest >= 0:
                 if self.live.values["wait_for_recorder"]:
@@ -169,8 +169,7 @@ class ReferenceNode(NodeBase):
             if self._final_status():
                 return self._finish()
             self.serve_executor_subscriptions()
-            if self.progress >= 0 and buf is None and newest < 0 \
-                    and sub.publisher_count() == 0:
+            if self.progress >= 0 and newest < 0 and sub.publisher_count() == 0:
                 raise PeerError(f"the plant left without a final status after sample "
                                 f"{self.progress} ({sub.topic} has no publisher)")
             if self.follow == "state" and newest >= 0:
