@@ -236,11 +236,11 @@ ROS=(--ros-args --params-file "$PARAMS")
 log "$LAUNCH_LABELS, ${LAUNCH_DURATION} s ($LAUNCH_SAMPLES samples), ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-0}, discovery ${ROS_AUTOMATIC_DISCOVERY_RANGE} -> $OUT"
 START=$SECONDS
 if [ "$LAUNCH_RECORD" = 1 ]; then
-    # queue_depth: with the recorder's default of 1000 (0.36 s at 1.4x real time) its reader
-    # history overflowed while it was starved on the shared cores: 379 states lost in 1 of 3
-    # 10 s runs, none in 3 runs with 20000 (10 s). PPC_RECORDER_ARGS adds -p options.
+    # The recorder's queue_depth default (20000) is sized for this: with 1000 (0.36 s at 1.4x
+    # real time) its reader history overflowed while it was starved on the shared cores (379
+    # states lost in 1 of 3 10 s runs). PPC_RECORDER_ARGS adds -p options.
     start_node recorder ppc_controller recorder_node "${ROS[@]}" \
-        -p "output_path:=$OUT/run.mcap" -p "run_config:=$PARAMS" -p queue_depth:=20000 \
+        -p "output_path:=$OUT/run.mcap" -p "run_config:=$PARAMS" \
         ${PPC_RECORDER_ARGS:-}
     deadline=$((SECONDS + 30))
     until grep -q "recording " "$OUT/recorder.log" 2>/dev/null; do

@@ -245,7 +245,7 @@ def test_bad_startup_parameter_exits_2(run_dir, ros_domain_id):
 
 def test_raw_codec_matches_rclpy_serialization():
     from hydraulic_plant.contract import ALL_ARRAYS
-    from hydraulic_plant.plant_node import RawArray, decode_slow
+    from hydraulic_plant.node_support import RawArray, decode_slow
 
     for contract in ALL_ARRAYS:
         for rows in (1, 7):

@@ -46,7 +46,7 @@ from std_msgs.msg import Float64MultiArray
 
 from hydraulic_plant.contract import (COMMAND, DIAGNOSTICS, PLANT_STATUS, REFERENCE, STATE,
                                       sample_time_of)
-from hydraulic_plant.plant_node import (EXIT_FAULT, EXIT_OK, WRITER_DEPTH, NodeBase, PeerError,
+from hydraulic_plant.node_support import (EXIT_FAULT, EXIT_OK, WRITER_DEPTH, NodeBase, PeerError,
                                         RawArray, decode_slow, peers_matched, run_node,
                                         status_qos)
 from hydraulic_plant.ros_params import LiveParameters

@@ -37,7 +37,7 @@ RECORDER_SPECS = (
     ParamSpec("drain_time", 0.5, "s",
               "Wall time to keep recording after the plant's last status (late diagnostics "
               "batches, final log lines)", min=0.0, max=3600.0, read_only=True),
-    ParamSpec("queue_depth", 1000, "1",
+    ParamSpec("queue_depth", 20000, "1",
               "keep_last depth of every subscription (reliable, volatile): messages a "
               "subscription buffers between two reads", min=1, max=1000000, read_only=True),
     ParamSpec("read_period", 0.01, "s",

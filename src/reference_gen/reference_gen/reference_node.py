@@ -35,7 +35,7 @@ from std_msgs.msg import Float64MultiArray
 
 from hydraulic_plant.contract import CLOCK_TOPIC, PLANT_STATUS, STATE, sample_time_of
 from hydraulic_plant.contract import REFERENCE as REFERENCE_TOPIC
-from hydraulic_plant.plant_node import (EXIT_OK, WRITER_DEPTH, NodeBase, PeerError, RawArray,
+from hydraulic_plant.node_support import (EXIT_OK, WRITER_DEPTH, NodeBase, PeerError, RawArray,
                                         decode_slow, run_node, status_qos)
 from hydraulic_plant.ros_params import LiveParameters
 from hydraulic_plant.transport import lockstep_qos
