@@ -162,7 +162,7 @@ def profile(tmp: Path, domain: int, duration: float) -> None:
           f"samples/s under cProfile")
     import pstats
 
-    for name in ("hydraulic_plant", "ppc_controller", "reference_gen"):
+    for name in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_tools"):
         path = tmp / f"{name}.prof"
         if path.exists():
             print(f"--- {name}: top functions by own time")

@@ -1,9 +1,9 @@
 #!/usr/bin/env python3
-"""Benchmark of the run recorder's MCAP writing (ppc_controller.mcap_io.RunWriter).
+"""Benchmark of the run recorder's MCAP writing (axis_tools.mcap_io.RunWriter).
 
 Messages are the graph's real ones, serialized once with rclpy (CDR exactly as published):
 per 2 kHz sample /axis/state, /axis/reference, /axis/valve_command, /axis/controller_diagnostics
-and /clock (5 messages), widths and labels from hydraulic_plant.contract.
+and /clock (5 messages), widths and labels from axis_common.contract.
 
 Measures, for each chunk compression (none / lz4 / zstd):
   * unpaced write throughput [messages/s] and CPU time per message (write() calls only);
@@ -28,13 +28,13 @@ import time
 import numpy as np
 
 _REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-for _pkg in ("hydraulic_plant", "ppc_controller", "reference_gen"):
+for _pkg in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_tools"):
     _p = os.path.join(_REPO, "src", _pkg)
     if _p not in sys.path:
         sys.path.insert(0, _p)
 
 from hydraulic_plant import contract  # noqa: E402
-from ppc_controller import mcap_io  # noqa: E402
+from axis_tools import mcap_io  # noqa: E402
 
 RATE = 2000.0
 STREAMS = (contract.STATE, contract.REFERENCE, contract.COMMAND, contract.DIAGNOSTICS)

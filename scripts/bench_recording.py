@@ -57,7 +57,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve()
 ROOT = HERE.parent.parent
 SRC = ROOT / "src"
-for _pkg in ("hydraulic_plant", "ppc_controller", "reference_gen"):
+for _pkg in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_tools"):
     _p = str(SRC / _pkg)
     if _p not in sys.path:
         sys.path.insert(0, _p)
@@ -71,7 +71,7 @@ def _env(domain: int) -> dict:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env["PYTHONPATH"] = os.pathsep.join(
-        [str(SRC / p) for p in ("hydraulic_plant", "ppc_controller", "reference_gen")]
+        [str(SRC / p) for p in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_tools")]
         + [str(ROOT / "test"), env.get("PYTHONPATH", "")])
     return env
 
@@ -85,7 +85,7 @@ RECORDER_ARGS: list = []
 
 
 def _start_recorder(out: str, env: dict) -> subprocess.Popen:
-    rec = subprocess.Popen([sys.executable, "-m", "ppc_controller.recorder_node", "--ros-args",
+    rec = subprocess.Popen([sys.executable, "-m", "axis_tools.recorder_node", "--ros-args",
                             "-p", f"output_path:={out}", "-p", "drain_time:=0.3",
                             *RECORDER_ARGS],
                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -106,7 +106,7 @@ def _stop(rec: subprocess.Popen, grace_s: float = 5.0) -> None:
 
 
 def _counts(path: str) -> dict:
-    from ppc_controller import mcap_io
+    from axis_tools import mcap_io
 
     return mcap_io.read_metadata(path).get("counts", {})
 
@@ -149,8 +149,8 @@ def _child(role: str, samples: int, depth: int) -> int:
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64MultiArray
 
-    from hydraulic_plant.contract import (COMMAND, DIAGNOSTICS, PLANT_STATUS, REFERENCE, STATE)
-    from hydraulic_plant.transport import (LeanWaiter, fast_publisher, lockstep_qos,
+    from axis_common.contract import (COMMAND, DIAGNOSTICS, PLANT_STATUS, REFERENCE, STATE)
+    from axis_common.transport import (LeanWaiter, fast_publisher, lockstep_qos,
                                            make_array_message, pack)
 
     rclpy.init()
@@ -158,7 +158,7 @@ def _child(role: str, samples: int, depth: int) -> int:
     qos = lockstep_qos(depth)
     waiter = LeanWaiter(node)
     if role == "null":  # an extra subscriber that only takes and drops (what DDS costs)
-        from ppc_controller.recording import DEFAULT_TOPICS, message_class
+        from axis_tools.recording import DEFAULT_TOPICS, message_class
 
         subs = [waiter.subscribe(message_class(t), topic, lockstep_qos(1000), raw=True)
                 for topic, t in DEFAULT_TOPICS.items()]

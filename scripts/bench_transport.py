@@ -9,7 +9,7 @@ interleaved (the machine is shared and noisy: compare ratios within one run):
 ``executor``
     both sides: subscription callbacks + ``SingleThreadedExecutor.spin_once``.
 ``lean``
-    both sides: :class:`hydraulic_plant.transport.LeanWaiter` with the node's services
+    both sides: :class:`axis_common.transport.LeanWaiter` with the node's services
     (parameter services) in the same wait set -- the design used by the nodes.
 ``lean_bare``
     the lean loop without services (what serving the parameter services costs).
@@ -45,7 +45,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve()
 SRC = HERE.parent.parent / "src"
-for _pkg in ("hydraulic_plant", "ppc_controller", "reference_gen"):
+for _pkg in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_tools"):
     _p = str(SRC / _pkg)
     if _p not in sys.path:
         sys.path.insert(0, _p)
@@ -64,8 +64,8 @@ def _child(role: str, variant: str, samples: int, tag: str) -> int:
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
 
-    from hydraulic_plant.contract import STATE
-    from hydraulic_plant.transport import (LeanSubscriber, LeanWaiter, fast_publisher,
+    from axis_common.contract import STATE
+    from axis_common.transport import (LeanSubscriber, LeanWaiter, fast_publisher,
                                            lockstep_qos, make_array_message, pack)
 
     rclpy.init()
@@ -313,7 +313,7 @@ def main(argv: list[str] | None = None) -> int:
     os.environ["ROS_DOMAIN_ID"] = str(args.domain)
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(
-        [str(SRC / p) for p in ("hydraulic_plant", "ppc_controller", "reference_gen")]
+        [str(SRC / p) for p in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_tools")]
         + [env.get("PYTHONPATH", "")])
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
     for v in variants:

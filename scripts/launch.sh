@@ -9,7 +9,7 @@
 # Defaults: preset default, scenario step (Case 1), controller aappc, lockstep, 40 s,
 # out/run-<timestamp>, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless already set.
 #
-# 1. `python -m ppc_controller.launch_config` resolves the parameters exactly as simulate.sh
+# 1. `python -m axis_tools.launch_config` resolves the parameters exactly as simulate.sh
 #    does and writes DIR/params.yaml (every effective parameter of every node; mode and duration
 #    included). A bad argument exits 2 with a message before anything starts.
 # 2. Starts the recorder (DIR/run.mcap; waits until it is subscribed), the reference generator,
@@ -35,7 +35,7 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 # shellcheck source=env.sh
 source "$here/env.sh" || { echo "launch.sh: environment set-up failed" >&2; exit 1; }
 
-cfg="$("$PYTHON" -m ppc_controller.launch_config "$@")"
+cfg="$("$PYTHON" -m axis_tools.launch_config "$@")"
 rc=$?
 [ "$rc" = 0 ] || exit "$rc"
 if ! grep -q '^LAUNCH_OUT=' <<<"$cfg"; then  # --help
@@ -84,7 +84,7 @@ exes="$("$PYTHON" - <<'EOF'
 import os
 from ament_index_python.packages import PackageNotFoundError, get_package_prefix
 for pkg, exe in (("hydraulic_plant", "plant_node"), ("reference_gen", "reference_node"),
-                 ("ppc_controller", "controller_node"), ("ppc_controller", "recorder_node")):
+                 ("ppc_controller", "controller_node"), ("axis_tools", "recorder_node")):
     try:
         path = os.path.join(get_package_prefix(pkg), "lib", pkg, exe)
     except PackageNotFoundError:
@@ -239,7 +239,7 @@ if [ "$LAUNCH_RECORD" = 1 ]; then
     # The recorder's queue_depth default (20000) is sized for this: with 1000 (0.36 s at 1.4x
     # real time) its reader history overflowed while it was starved on the shared cores (379
     # states lost in 1 of 3 10 s runs). PPC_RECORDER_ARGS adds -p options.
-    start_node recorder ppc_controller recorder_node "${ROS[@]}" \
+    start_node recorder axis_tools recorder_node "${ROS[@]}" \
         -p "output_path:=$OUT/run.mcap" -p "run_config:=$PARAMS" \
         ${PPC_RECORDER_ARGS:-}
     deadline=$((SECONDS + 30))

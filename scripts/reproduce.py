@@ -15,10 +15,10 @@ import sys
 from multiprocessing import Pool
 from pathlib import Path
 
-from ppc_controller.config import NODE_GROUPS, resolve
-from ppc_controller.figures import paper_figures
+from axis_tools.config import NODE_GROUPS, resolve
+from axis_tools.figures import paper_figures
 from ppc_controller.parameters import CONTROLLER_CORE
-from ppc_controller.simulation import simulate, write_outputs
+from axis_tools.simulation import simulate, write_outputs
 
 ROOT = Path(__file__).resolve().parent.parent
 CASES = (("step", "Case 1 (step-like)", 3), ("sine", "Case 2 (sine-like)", 10))

@@ -24,9 +24,9 @@ from multiprocessing import Pool
 
 import numpy as np
 
-from ppc_controller.config import resolve
+from axis_tools.config import resolve
 from ppc_controller.parameters import DEFAULT_TUNED
-from ppc_controller.simulation import simulate
+from axis_tools.simulation import simulate
 
 DURATION = 40.0
 #: searched parameter -> (low, high, log scale); the PPF finals follow their initials

@@ -29,15 +29,20 @@ __all__ = [
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
-# Package dependency order: each package may depend only on those before it.
-PACKAGES = ("hydraulic_plant", "reference_gen", "ppc_controller")
+# Package dependency order: each package may depend only on those before it
+# (axis_common <- hydraulic_plant, reference_gen, ppc_controller <- axis_tools).
+PACKAGES = ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_tools")
 
 # (package, executable, module providing main) for every console script the packages declare.
 EXECUTABLES = (
     ("hydraulic_plant", "plant_node", "hydraulic_plant.plant_node"),
     ("reference_gen", "reference_node", "reference_gen.reference_node"),
     ("ppc_controller", "controller_node", "ppc_controller.controller_node"),
-    ("ppc_controller", "recorder_node", "ppc_controller.recorder_node"),
+    ("axis_tools", "recorder_node", "axis_tools.recorder_node"),
+    ("axis_tools", "simulate", "axis_tools.simulate_cli"),
+    ("axis_tools", "report", "axis_tools.report"),
+    ("axis_tools", "play", "axis_tools.playback"),
+    ("axis_tools", "param", "axis_tools.param_cli"),
 )
 
 

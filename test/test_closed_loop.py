@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from hydraulic_plant.parameters import PLANT_CORE
-from ppc_controller.config import resolve
+from axis_tools.config import resolve
 from ppc_controller.parameters import CONTROLLER_CORE
-from ppc_controller.simulation import CSV_COLUMNS, simulate, write_outputs
+from axis_tools.simulation import CSV_COLUMNS, simulate, write_outputs
 from reference_loop import straightforward_run
 
 
@@ -59,7 +59,7 @@ def test_faulted_run_keeps_what_it_has_and_says_why():
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "ppc_controller.simulate_cli", *args],
+    return subprocess.run([sys.executable, "-m", "axis_tools.simulate_cli", *args],
                           capture_output=True, text=True, timeout=120)
 
 

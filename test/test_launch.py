@@ -19,7 +19,7 @@ from ros_helpers import REPO_ROOT
 
 pytest.importorskip("rclpy")
 
-from ppc_controller import mcap_io  # noqa: E402
+from axis_tools import mcap_io  # noqa: E402
 from test_nodes_lockstep import unique_rows  # noqa: E402
 
 LAUNCH = str(REPO_ROOT / "scripts" / "launch.sh")

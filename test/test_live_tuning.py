@@ -21,8 +21,8 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
-from hydraulic_plant.contract import DIAGNOSTICS  # noqa: E402
-from hydraulic_plant.transport import lockstep_qos  # noqa: E402
+from axis_common.contract import DIAGNOSTICS  # noqa: E402
+from axis_common.transport import lockstep_qos  # noqa: E402
 from test_nodes_lockstep import Graph  # noqa: E402
 
 I_K, I_REV = DIAGNOSTICS.index("k"), DIAGNOSTICS.index("param_revision")

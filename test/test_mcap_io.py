@@ -1,4 +1,4 @@
-"""Tests of ppc_controller.mcap_io: schemas, writing, reading, killed writers, bad files.
+"""Tests of axis_tools.mcap_io: schemas, writing, reading, killed writers, bad files.
 
 Real files, real mcap / mcap-ros2-support, CDR produced by rclpy's serialize_message (no DDS
 traffic: serialization does not need rclpy.init).
@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 import yaml
 
-from ppc_controller import mcap_io
-from ppc_controller.mcap_io import RecordingError
+from axis_tools import mcap_io
+from axis_tools.mcap_io import RecordingError
 
 rclpy_serialization = pytest.importorskip("rclpy.serialization")
 serialize_message = rclpy_serialization.serialize_message
@@ -37,7 +37,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 PYPATH = os.pathsep.join(str(REPO / "src" / p)
-                         for p in ("hydraulic_plant", "ppc_controller", "reference_gen"))
+                         for p in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_tools"))
 TYPES = ("std_msgs/msg/Float64MultiArray", "rosgraph_msgs/msg/Clock",
          "rcl_interfaces/msg/ParameterEvent", "rcl_interfaces/msg/Log")
 
@@ -331,7 +331,7 @@ def test_file_layout_profile_channels_summary(recording):
         header = reader.get_header()
         summary = reader.get_summary()
     assert header.profile == "ros2"
-    assert header.library.startswith(f"ppc_controller.mcap_io/{mcap_io.__version__}")
+    assert header.library.startswith(f"axis_tools.mcap_io/{mcap_io.__version__}")
     assert summary is not None and summary.statistics is not None
     topics = {c.topic: c for c in summary.channels.values()}
     for t, c in topics.items():
@@ -568,7 +568,7 @@ CHILD = textwrap.dedent("""
     import math, signal, sys, time
     from rclpy.serialization import serialize_message
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-    from ppc_controller import mcap_io
+    from axis_tools import mcap_io
 
     mode, path = sys.argv[1], sys.argv[2]
     fields = ("k", "t", "y", "v", "P1", "P2", "u", "z1", "z2", "z3")

@@ -2,7 +2,7 @@
 
 The executables are resolved through the ament index of the built workspace, as ``ros2 run``
 does (:func:`ros_helpers.resolve_executable`), and started as processes with the run's
-``params.yaml`` (written by ``ppc_controller.launch_config``, the launch script's helper). The
+``params.yaml`` (written by ``axis_tools.launch_config``, the launch script's helper). The
 recorder writes the run to MCAP; ``mcap_io.read_arrays`` reads it back.
 
 :class:`Graph` (also used by test_live_tuning.py and test_realtime.py) starts the nodes as
@@ -25,14 +25,14 @@ from ros_helpers import REPO_ROOT, resolve_executable
 
 pytest.importorskip("rclpy")
 
-from ppc_controller import mcap_io  # noqa: E402
-from ppc_controller.config import resolve  # noqa: E402
+from axis_tools import mcap_io  # noqa: E402
+from axis_tools.config import resolve  # noqa: E402
 from ppc_controller.law import DIAG_FIELDS  # noqa: E402
-from ppc_controller.launch_config import build_parser, resolve_launch, write_params  # noqa: E402
-from ppc_controller.simulation import simulate  # noqa: E402
+from axis_tools.launch_config import build_parser, resolve_launch, write_params  # noqa: E402
+from axis_tools.simulation import simulate  # noqa: E402
 
 NODES = {  # log name -> (package, executable)
-    "recorder": ("ppc_controller", "recorder_node"),
+    "recorder": ("axis_tools", "recorder_node"),
     "reference_gen": ("reference_gen", "reference_node"),
     "ppc_controller": ("ppc_controller", "controller_node"),
     "hydraulic_plant": ("hydraulic_plant", "plant_node"),
@@ -244,8 +244,8 @@ def test_bad_startup_parameter_exits_2(run_dir, ros_domain_id):
 
 
 def test_raw_codec_matches_rclpy_serialization():
-    from hydraulic_plant.contract import ALL_ARRAYS
-    from hydraulic_plant.node_support import RawArray, decode_slow
+    from axis_common.contract import ALL_ARRAYS
+    from axis_common.node_support import RawArray, decode_slow
 
     for contract in ALL_ARRAYS:
         for rows in (1, 7):

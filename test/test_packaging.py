@@ -1,9 +1,9 @@
-"""The three packages are well-formed ament_python packages (no build needed for these tests).
+"""The five packages are well-formed ament_python packages (no build needed for these tests).
 
 package.xml parses with catkin_pkg (the parser colcon uses: an invalid one makes colcon build
-the package as plain Python, without the ament index entry), declares its dependencies in the
-package order hydraulic_plant <- reference_gen <- ppc_controller, and covers what the code
-imports; setup.py / setup.cfg install the executables where ``ros2 run`` looks for them.
+the package as plain Python, without the ament index entry), declares its dependencies by role
+(axis_common <- hydraulic_plant, reference_gen, ppc_controller <- axis_tools: no package imports
+a sibling or one above it), and covers what the code imports; setup.py / setup.cfg install the executables where ``ros2 run`` looks for them.
 """
 from __future__ import annotations
 
@@ -20,7 +20,11 @@ catkin_pkg_package = pytest.importorskip("catkin_pkg.package")
 
 SRC = REPO_ROOT / "src"
 COMMON_EXEC_DEPENDS = {"rclpy", "std_msgs", "rosgraph_msgs", "rcl_interfaces"}
-SIBLINGS = {pkg: set(PACKAGES[:i]) for i, pkg in enumerate(PACKAGES)}
+ROLES = ("hydraulic_plant", "reference_gen", "ppc_controller")
+#: package -> the project packages it may (and must) depend on
+ALLOWED = {"axis_common": set(), **{pkg: {"axis_common"} for pkg in ROLES},
+           "axis_tools": {"axis_common", *ROLES}}
+assert set(ALLOWED) == set(PACKAGES)
 
 # Top-level import name -> the package.xml (rosdep) key that provides it.
 IMPORT_KEYS = {
@@ -70,10 +74,30 @@ def test_package_xml_parses_and_validates(pkg):
 @pytest.mark.parametrize("pkg", PACKAGES)
 def test_package_xml_declares_dependencies(pkg):
     deps = _exec_depends(pkg)
-    missing = (COMMON_EXEC_DEPENDS | SIBLINGS[pkg] | {"python3-numpy"}) - deps
+    missing = (COMMON_EXEC_DEPENDS | ALLOWED[pkg] | {"python3-numpy"}) - deps
     assert not missing, f"{pkg}/package.xml lacks <exec_depend> on {sorted(missing)}"
-    later = set(PACKAGES[PACKAGES.index(pkg):]) & deps
-    assert not later, f"{pkg} must not depend on itself or later packages {sorted(later)}"
+    forbidden = (set(PACKAGES) - ALLOWED[pkg]) & deps
+    assert not forbidden, f"{pkg} must not depend on {sorted(forbidden)} (a sibling or above)"
+
+
+@pytest.mark.parametrize("pkg", PACKAGES)
+def test_code_imports_only_allowed_packages(pkg):
+    """The import graph follows the roles: no module imports a sibling package or one above."""
+    bad: dict[str, str] = {}
+    for path in sorted((SRC / pkg / pkg).rglob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module]
+            else:
+                continue
+            for name in names:
+                top = name.split(".")[0]
+                if top in PACKAGES and top != pkg and top not in ALLOWED[pkg]:
+                    bad.setdefault(top, str(path.relative_to(REPO_ROOT)))
+    assert not bad, f"{pkg} imports " + ", ".join(f"{k} (in {v})" for k, v in sorted(bad.items()))
 
 
 @pytest.mark.parametrize("pkg", PACKAGES)
@@ -122,11 +146,11 @@ def test_setup_py(pkg, monkeypatch):
     assert {s.replace(" ", "") for s in scripts} == {s.replace(" ", "") for s in expected}
 
 
-def test_config_files_are_installed_by_ppc_controller(monkeypatch):
+def test_config_files_are_installed_by_axis_tools(monkeypatch):
     configs = sorted(p.name for p in (REPO_ROOT / "config").glob("*.yaml"))
     if not configs:
         pytest.skip("no config/*.yaml in the repository yet")
-    kw = _setup_kwargs("ppc_controller", monkeypatch)
+    kw = _setup_kwargs("axis_tools", monkeypatch)
     data_files = {dest: list(files) for dest, files in kw["data_files"]}
-    installed = sorted(Path(f).name for f in data_files.get("share/ppc_controller/config", []))
+    installed = sorted(Path(f).name for f in data_files.get("share/axis_tools/config", []))
     assert installed == configs

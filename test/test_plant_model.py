@@ -12,7 +12,7 @@ import pytest
 
 from hydraulic_plant.model import HydraulicPlant, PlantFault, Profile
 from hydraulic_plant.parameters import PLANT_CORE, PROFILES
-from hydraulic_plant.paramspec import ParamError
+from axis_common.paramspec import ParamError
 
 DEFAULT = PLANT_CORE.preset("default")
 

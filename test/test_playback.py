@@ -32,9 +32,9 @@ from builtin_interfaces.msg import Time  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
-from hydraulic_plant.contract import REFERENCE, STATE  # noqa: E402
-from hydraulic_plant.transport import make_array_message, pack  # noqa: E402
-from ppc_controller import mcap_io, playback  # noqa: E402
+from axis_common.contract import REFERENCE, STATE  # noqa: E402
+from axis_common.transport import make_array_message, pack  # noqa: E402
+from axis_tools import mcap_io, playback  # noqa: E402
 from ros_helpers import REPO_ROOT  # noqa: E402
 
 from nodes.script_process import ScriptProcess, script_argv  # noqa: E402
@@ -80,11 +80,11 @@ def env_for(domain_id: int) -> dict:
 
 
 def play(domain_id: int, *args, timeout: float = 60) -> subprocess.CompletedProcess:
-    """``python -m ppc_controller.playback`` (what play.sh executes after sourcing env.sh; the
+    """``python -m axis_tools.playback`` (what play.sh executes after sourcing env.sh; the
     script itself is run by the bad-input test). On a timeout the player's threads are dumped
     (faulthandler, SIGABRT) into the failure message."""
     env = dict(env_for(domain_id), PYTHONFAULTHANDLER="1")
-    argv = [sys.executable, "-m", "ppc_controller.playback", *map(str, args)]
+    argv = [sys.executable, "-m", "axis_tools.playback", *map(str, args)]
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=env)
     try:

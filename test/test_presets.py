@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from ppc_controller.config import NODE_GROUPS, load_params_file, resolve
+from axis_tools.config import NODE_GROUPS, load_params_file, resolve
 from ppc_controller.parameters import CONTROLLER_CORE, DEFAULT_TUNED
 
 ROOT = Path(__file__).resolve().parent.parent

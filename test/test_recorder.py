@@ -1,6 +1,6 @@
 """The recorder node with real processes, real DDS and real files.
 
-The recorder is started as ``ros2 run ppc_controller recorder_node`` would start it (the
+The recorder is started as ``ros2 run axis_tools recorder_node`` would start it (the
 installed executable, resolved through the ament index). ``test/nodes/contract_publisher.py``
 publishes the graph's topics in contract shape (numbers of the in-process simulator, or a
 synthetic pattern), paced at a few kHz, and a final ``/axis/plant_status`` with
@@ -25,13 +25,13 @@ from mcap.reader import make_reader  # noqa: E402
 from mcap_ros2.decoder import DecoderFactory  # noqa: E402
 from mcap_ros2.reader import read_ros2_messages  # noqa: E402
 
-from hydraulic_plant.contract import (ALL_ARRAYS, COMMAND, DIAGNOSTICS, PLANT_STATUS,  # noqa: E402
+from axis_common.contract import (ALL_ARRAYS, COMMAND, DIAGNOSTICS, PLANT_STATUS,  # noqa: E402
                                       REFERENCE, STATE)
-from ppc_controller import mcap_io, report  # noqa: E402
-from ppc_controller.config import resolve  # noqa: E402
-from ppc_controller.metrics import METRIC_KEYS  # noqa: E402
-from ppc_controller.recording import software_versions  # noqa: E402
-from ppc_controller.simulation import simulate, write_outputs  # noqa: E402
+from axis_tools import mcap_io, report  # noqa: E402
+from axis_tools.config import resolve  # noqa: E402
+from axis_tools.metrics import METRIC_KEYS  # noqa: E402
+from axis_tools.recording import software_versions  # noqa: E402
+from axis_tools.simulation import simulate, write_outputs  # noqa: E402
 from ros_helpers import REPO_ROOT, resolve_executable  # noqa: E402
 
 from nodes.contract_publisher import SAMPLE_TIME, sample_rows, sim_config  # noqa: E402
@@ -43,7 +43,7 @@ PUBLISHED = ARRAY_TOPICS + ["/clock"]
 
 
 def recorder(domain_id: int, output, *params: str) -> ScriptProcess:
-    argv = [resolve_executable("ppc_controller", "recorder_node"), "--ros-args",
+    argv = [resolve_executable("axis_tools", "recorder_node"), "--ros-args",
             "-p", f"output_path:={output}", *sum((["-p", p] for p in params), [])]
     return ScriptProcess(argv, domain_id)
 
@@ -227,7 +227,7 @@ def test_bad_parameters_exit_2_with_a_message(ros_domain_id, tmp_path):
     }
     procs = {}
     for expect, params in cases.items():
-        argv = [resolve_executable("ppc_controller", "recorder_node"), "--ros-args",
+        argv = [resolve_executable("axis_tools", "recorder_node"), "--ros-args",
                 *sum((["-p", p] for p in params), [])]
         procs[expect] = ScriptProcess(argv, ros_domain_id)
     for expect, proc in procs.items():

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from hydraulic_plant.paramspec import ParamError
+from axis_common.paramspec import ParamError
 from reference_gen.parameters import REFERENCE, STROKE
 from reference_gen.signals import ReferenceGenerator, quintic_blend
 

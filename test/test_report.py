@@ -20,14 +20,14 @@ import pytest
 pytest.importorskip("rclpy")
 from rclpy.serialization import serialize_message  # noqa: E402
 
-from hydraulic_plant.contract import (COMMAND, DIAGNOSTICS, PLANT_STATUS, REFERENCE,  # noqa: E402
+from axis_common.contract import (COMMAND, DIAGNOSTICS, PLANT_STATUS, REFERENCE,  # noqa: E402
                                       STATE)
-from hydraulic_plant.transport import make_array_message, pack  # noqa: E402
-from ppc_controller import mcap_io, report  # noqa: E402
-from ppc_controller.config import resolve  # noqa: E402
-from ppc_controller.metrics import METRIC_KEYS  # noqa: E402
-from ppc_controller.recording import run_metadata  # noqa: E402
-from ppc_controller.simulation import simulate, write_outputs  # noqa: E402
+from axis_common.transport import make_array_message, pack  # noqa: E402
+from axis_tools import mcap_io, report  # noqa: E402
+from axis_tools.config import resolve  # noqa: E402
+from axis_tools.metrics import METRIC_KEYS  # noqa: E402
+from axis_tools.recording import run_metadata  # noqa: E402
+from axis_tools.simulation import simulate, write_outputs  # noqa: E402
 from ros_helpers import REPO_ROOT  # noqa: E402
 
 from nodes.contract_publisher import status_row  # noqa: E402

@@ -51,12 +51,12 @@ def test_share_directory_has_package_xml(pkg):
     assert f"<name>{pkg}</name>" in xml.read_text(encoding="utf-8")
 
 
-def test_config_files_in_ppc_controller_share():
+def test_config_files_in_axis_tools_share():
     configs = sorted(p.name for p in (REPO_ROOT / "config").glob("*.yaml"))
     if not configs:
         pytest.skip("no config/*.yaml in the repository yet")
-    _prefix("ppc_controller")
-    share = Path(package_share("ppc_controller")) / "config"
+    _prefix("axis_tools")
+    share = Path(package_share("axis_tools")) / "config"
     missing = [c for c in configs if not (share / c).is_file()]
     assert not missing, (f"not installed in {share}: {missing} "
                          "(rebuild: PPC_ENV_FORCE_BUILD=1 source scripts/env.sh)")
@@ -114,7 +114,21 @@ STARTUP_S = 3.0
 STOP_TIMEOUT_S = 15.0
 
 
-@pytest.mark.parametrize("pkg,exe,module", EXECUTABLES, ids=[e[1] for e in EXECUTABLES])
+NODES = [e for e in EXECUTABLES if e[1].endswith("_node")]
+TOOLS = [e for e in EXECUTABLES if not e[1].endswith("_node")]
+
+
+@pytest.mark.parametrize("pkg,exe,module", TOOLS, ids=[e[1] for e in TOOLS])
+def test_tool_executable_answers_help(pkg, exe, module, ros_env, tmp_path):
+    """`ros2 run axis_tools TOOL --help` reaches the tool (the scripts call the same code)."""
+    _prefix(pkg)
+    proc = subprocess.run([resolve_executable(pkg, exe), "--help"], env=ros_env, cwd=tmp_path,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("usage:"), proc.stdout
+
+
+@pytest.mark.parametrize("pkg,exe,module", NODES, ids=[e[1] for e in NODES])
 def test_executable_starts_and_stops_on_sigint(pkg, exe, module, ros_env, tmp_path):
     """`ros2 run PKG EXE` with no arguments: it starts (no crash within a few seconds, or a
     clean exit 0) and ends after SIGINT (Ctrl-C), as under ros2 run."""

@@ -24,7 +24,7 @@ from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 
-from hydraulic_plant.ros_params import EXIT_BAD_PARAMETERS, descriptor_for  # noqa: E402
+from axis_common.ros_params import EXIT_BAD_PARAMETERS, descriptor_for  # noqa: E402
 from ppc_controller.parameters import CONTROLLER_CORE  # noqa: E402
 from ros_helpers import allocate_domain_id  # noqa: E402
 
@@ -226,7 +226,7 @@ def test_descriptor_examples(ros, client):
 
 
 def test_one_sided_and_infinite_bounds_are_valid_ros_ranges():
-    from hydraulic_plant.paramspec import ParamSpec
+    from axis_common.paramspec import ParamSpec
 
     lower_only = descriptor_for(ParamSpec("x", 1.0, "m", "x", min=0.0))
     (rng,) = lower_only.floating_point_range

@@ -21,8 +21,8 @@ from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String  # noqa: E402
 
-from hydraulic_plant.contract import ALL_ARRAYS, COMMAND, DIAGNOSTICS, STATE  # noqa: E402
-from hydraulic_plant.transport import (LeanWaiter, check_array, lockstep_qos,  # noqa: E402
+from axis_common.contract import ALL_ARRAYS, COMMAND, DIAGNOSTICS, STATE  # noqa: E402
+from axis_common.transport import (LeanWaiter, check_array, lockstep_qos,  # noqa: E402
                                        make_array_message, pack, rows_of, set_rows, unpack)
 from ros_helpers import allocate_domain_id  # noqa: E402
 

@@ -2,11 +2,12 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>hydraulic_plant</name>
-  <version>0.1.0</version>
-  <description>Hydraulic servo axis plant model (valve-controlled cylinder) as a ROS 2 node; owns the wire contract and the parameter declaration machinery.</description>
+  <version>0.2.0</version>
+  <description>Hydraulic servo axis plant model (valve-controlled cylinder, Eqs. 1-4) and the plant simulator node.</description>
   <maintainer email="maintainer@example.com">Project maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>axis_common</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>

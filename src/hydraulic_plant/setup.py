@@ -12,14 +12,14 @@ data_files = [
 
 setup(
     name=package_name,
-    version='0.1.0',
+    version='0.2.0',
     packages=find_packages(exclude=['test', 'test.*']),
     data_files=data_files,
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='Project maintainers',
     maintainer_email='maintainer@example.com',
-    description='Hydraulic servo axis plant model node; wire contract and parameter machinery.',
+    description='Hydraulic servo axis plant model and plant simulator node.',
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

@@ -2,8 +2,8 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>ppc_controller</name>
-  <version>0.1.0</version>
-  <description>Adaptive prescribed-performance controller for the hydraulic servo axis, with the in-process simulator, the recorder and tools.</description>
+  <version>0.2.0</version>
+  <description>Control laws of the hydraulic servo axis (AAPPC, AAC, PID) behind one interface, and the controller node.</description>
   <maintainer email="maintainer@example.com">Project maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -11,12 +11,8 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
-  <exec_depend>ament_index_python</exec_depend>
-  <exec_depend>hydraulic_plant</exec_depend>
-  <exec_depend>reference_gen</exec_depend>
+  <exec_depend>axis_common</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -2,16 +2,16 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>reference_gen</name>
-  <version>0.1.0</version>
+  <version>0.2.0</version>
   <description>Reference trajectory generator node for the hydraulic servo axis.</description>
   <maintainer email="maintainer@example.com">Project maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>axis_common</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
-  <exec_depend>hydraulic_plant</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 

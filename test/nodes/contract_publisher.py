@@ -10,7 +10,7 @@ reliable, volatile, keep_last 10).
 
 Sources of the numbers (:func:`sample_rows`):
 
-* ``sim``: the in-process closed loop (``ppc_controller.simulation.simulate``) of the default
+* ``sim``: the in-process closed loop (``axis_tools.simulation.simulate``) of the default
   configuration with ``duration = samples * T``: what a lockstep run of the nodes publishes;
 * ``synthetic``: field ``j`` of sample ``k`` is ``k + j / 1000`` (``k`` and ``t`` exact), any
   number of samples, no simulation.
@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hydraulic_plant.contract import (CLOCK_TOPIC, COMMAND, DIAGNOSTICS, PLANT_STATUS,
+from axis_common.contract import (CLOCK_TOPIC, COMMAND, DIAGNOSTICS, PLANT_STATUS,
                                       REFERENCE, STATE)
 
 SAMPLE_TIME = 5e-4
@@ -40,7 +40,7 @@ ARRAYS = (STATE, REFERENCE, COMMAND, DIAGNOSTICS, PLANT_STATUS)
 
 def sim_config(samples: int):
     """The configuration a ``sim`` stream comes from (default preset, step, duration)."""
-    from ppc_controller.config import resolve
+    from axis_tools.config import resolve
 
     return resolve("default", None, [f"duration={samples * SAMPLE_TIME!r}"])
 
@@ -57,7 +57,7 @@ def sample_rows(source: str, samples: int) -> dict[str, np.ndarray]:
             rows[:, 0], rows[:, 1] = k, t
             out[c.topic] = rows
         return out
-    from ppc_controller.simulation import simulate
+    from axis_tools.simulation import simulate
 
     cfg = sim_config(samples)
     res = simulate(cfg, samples * SAMPLE_TIME)
@@ -94,7 +94,7 @@ def main(argv=None) -> int:
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64MultiArray
 
-    from hydraulic_plant.transport import lockstep_qos, make_array_message, pack, set_rows
+    from axis_common.transport import lockstep_qos, make_array_message, pack, set_rows
 
     rows = sample_rows(args.source, args.samples)
     rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)

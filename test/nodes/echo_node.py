@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Test node: lean-loop echo of ``/axis/state``-layout arrays, refusing bad messages.
 
-Takes ``/echo/in`` with :class:`hydraulic_plant.transport.LeanWaiter` (no executor), validates
+Takes ``/echo/in`` with :class:`axis_common.transport.LeanWaiter` (no executor), validates
 each message with :func:`check_array` against the ``STATE`` contract (one row), republishes a
 valid one unchanged on ``/echo/out`` and, for an invalid one, logs the reason and publishes it on
 ``/echo/errors`` (std_msgs/String) -- and keeps running. The node's parameter services are served
@@ -15,8 +15,8 @@ import rclpy
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, String
 
-from hydraulic_plant.contract import STATE
-from hydraulic_plant.transport import (LeanWaiter, check_array, fast_publisher, lockstep_qos,
+from axis_common.contract import STATE
+from axis_common.transport import (LeanWaiter, check_array, fast_publisher, lockstep_qos,
                                        make_array_message, pack, unpack)
 
 

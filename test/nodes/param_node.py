@@ -2,9 +2,9 @@
 """Test node: the controller's parameter group served from a lean 2 kHz-style loop.
 
 Declares ``ppc_controller.parameters.CONTROLLER_CORE`` with
-:func:`hydraulic_plant.ros_params.declare_group` (start-up values from ``--ros-args
+:func:`axis_common.ros_params.declare_group` (start-up values from ``--ros-args
 --params-file``/``-p`` are validated: an invalid one exits with status 2), keeps a
-:class:`~hydraulic_plant.ros_params.LiveParameters` snapshot and runs the loop the real nodes
+:class:`~axis_common.ros_params.LiveParameters` snapshot and runs the loop the real nodes
 run: :meth:`LeanWaiter.wait` with a 0.5 ms timeout (parameter services are served from the same
 wait set) and :meth:`LiveParameters.take_pending` between two "samples". Every applied snapshot
 is printed as one JSON line on stdout; ``READY`` is printed once the services are up.
@@ -19,8 +19,8 @@ import sys
 import rclpy
 from rclpy.node import Node
 
-from hydraulic_plant.ros_params import LiveParameters, ParamError, startup_error
-from hydraulic_plant.transport import LeanWaiter
+from axis_common.ros_params import LiveParameters, ParamError, startup_error
+from axis_common.transport import LeanWaiter
 from ppc_controller.parameters import CONTROLLER_CORE
 
 

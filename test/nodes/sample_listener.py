@@ -36,7 +36,7 @@ def main(argv=None) -> int:
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64MultiArray
 
-    from hydraulic_plant.transport import LeanWaiter, lockstep_qos
+    from axis_common.transport import LeanWaiter, lockstep_qos
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     stop = []

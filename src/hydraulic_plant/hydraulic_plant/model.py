@@ -35,7 +35,7 @@ import math
 from typing import Mapping
 
 from .parameters import PLANT_CORE, PROFILES
-from .paramspec import ParamError
+from axis_common.paramspec import ParamError
 
 __all__ = ["Profile", "PlantFault", "HydraulicPlant", "PROFILE_ORDER"]
 

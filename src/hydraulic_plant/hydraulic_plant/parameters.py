@@ -7,41 +7,8 @@ from __future__ import annotations
 
 import math
 
-from .paramspec import ParamGroup, ParamSpec
-
-SAMPLE_TIME = ParamSpec(
-    "sample_time", 5e-4, "s", "Controller sample time; the plant holds u over one sample",
-    min=1e-5, max=1e-2, read_only=True)
-
-# Table 1 -----------------------------------------------------------------------------------
-PHYSICAL = (
-    ParamSpec("load_mass", 30.0, "kg", "Load mass m_l (Table 1)", min=0.0, min_exclusive=True,
-              max=1e5),
-    ParamSpec("piston_area", 904.778e-6, "m^2", "Effective piston area A (Table 1)", min=0.0,
-              min_exclusive=True, max=1.0),
-    ParamSpec("supply_pressure", 10e6, "Pa", "Supply pressure P_s (Table 1)", min=0.0,
-              min_exclusive=True, max=1e9),
-    ParamSpec("return_pressure", 0.1e6, "Pa", "Return pressure P_r (Table 1)", min=0.0, max=1e9),
-    ParamSpec("chamber1_volume", 3.98e-5, "m^3",
-              "Chamber 1 volume V_01 at y = 0 (Table 1); V_1 = V_01 + A y",
-              min=0.0, min_exclusive=True, max=1.0),
-    ParamSpec("chamber2_volume", 3.98e-5, "m^3",
-              "Chamber 2 volume V_02 at y = 0 (Table 1); V_2 = V_02 - A y",
-              min=0.0, min_exclusive=True, max=1.0),
-    ParamSpec("bulk_modulus", 700e6, "Pa", "Effective oil bulk modulus beta_e (Table 1)",
-              min=0.0, min_exclusive=True, max=1e11),
-    ParamSpec("flow_gain", 7.937e-8, "m^4/(s V sqrt(N))", "Valve flow gain k_q (Table 1)",
-              min=0.0, min_exclusive=True, max=1.0),
-    ParamSpec("friction_shape_c1", 1000.0, "s/m",
-              "Coulomb friction shape c_1 in tanh(c_1 v) (not given in the paper)",
-              min=0.0, max=1e7, note="gap in the paper; SEED-NOTES value", gap=True),
-    ParamSpec("friction_shape_c2", 1000.0, "s/m",
-              "Stribeck shape c_2 in tanh(c_2 v) - tanh(c_3 v) (not given in the paper)",
-              min=0.0, max=1e7, note="gap in the paper; SEED-NOTES value", gap=True),
-    ParamSpec("friction_shape_c3", 100.0, "s/m",
-              "Stribeck shape c_3 in tanh(c_2 v) - tanh(c_3 v) (not given in the paper)",
-              min=0.0, max=1e7, note="gap in the paper; SEED-NOTES value", gap=True),
-)
+from axis_common.common_params import PHYSICAL, SAMPLE_TIME, WAIT_FOR_RECORDER
+from axis_common.paramspec import ParamGroup, ParamSpec
 
 # Section 4: time-varying parameters and disturbances ------------------------------------------
 #: name -> (symbol, unit, offset, amplitude, angular frequency [rad/s], description)
@@ -128,12 +95,6 @@ PLANT_CORE = ParamGroup(
 )
 
 # Node-only parameters (transport and run control; the core ignores them) -------------------
-#: Shared by the three nodes (one declaration, like SAMPLE_TIME).
-WAIT_FOR_RECORDER = ParamSpec(
-    "wait_for_recorder", False, "",
-    "Startup: publish nothing until the node 'recorder' is subscribed to this node's topics, so "
-    "that the recording starts at sample 0 (the plant fails after peer_timeout, the others "
-    "warn after 10 s; launch.sh sets it unless --no-record)", read_only=True)
 
 NODE_SPECS = (
     ParamSpec("run_mode", "lockstep", "",

@@ -18,7 +18,7 @@ Lockstep (``run_mode = lockstep``, deterministic)
     dropped, malformed ones logged and ignored); apply pending parameter changes;
     ``plant.step(u)``. After the last sample: state ``N``, ``/clock``, the final status, then
     ``wait_for_all_acked`` on its publishers. These are the calls of
-    :func:`ppc_controller.simulation.run_loop` with the same floats (``t = k * T``; float64
+    :func:`axis_tools.simulation.run_loop` with the same floats (``t = k * T``; float64
     over the wire is lossless), so ``y`` and ``u`` equal ``scripts/simulate.sh`` bit for bit.
     Command 0 may take up to ``peer_timeout`` (start-up); should it not come within 2 s,
     state 0 is sent once more (the controller ignores repeated samples).
@@ -42,7 +42,7 @@ status ``fault = 1``), 2 invalid start-up parameter, 3 missing peer or command t
 (status ``fault = 2``), 130 interrupted (SIGINT/SIGTERM).
 
 What the three nodes share (raw CDR codec, main wrapper, peer checks) is in
-:mod:`hydraulic_plant.node_support`.
+:mod:`axis_common.node_support`.
 """
 from __future__ import annotations
 
@@ -56,14 +56,14 @@ import numpy as np
 from rclpy.duration import Duration
 from std_msgs.msg import Float64MultiArray
 
-from .contract import (CLOCK_TOPIC, COMMAND, PLANT_STATUS, REFERENCE, STATE,
+from axis_common.contract import (CLOCK_TOPIC, COMMAND, PLANT_STATUS, REFERENCE, STATE,
                        sample_time_of)
 from .model import HydraulicPlant, PlantFault
 from .parameters import PLANT_CORE, PLANT_NODE
-from .paramspec import ParamError
-from .ros_params import LiveParameters
-from .transport import LeanWaiter, lockstep_qos
-from .node_support import (EXIT_FAULT, EXIT_OK, EXIT_PEER, FAULT_PEER, FAULT_PLANT, RECORDER_NODE,
+from axis_common.paramspec import ParamError
+from axis_common.ros_params import LiveParameters
+from axis_common.transport import LeanWaiter, lockstep_qos
+from axis_common.node_support import (EXIT_FAULT, EXIT_OK, EXIT_PEER, FAULT_PEER, FAULT_PLANT, RECORDER_NODE,
                            WRITER_DEPTH, _HIST_US, _RESEND_S, _SETTLE_S, _SLICE_S, Interrupted,
                            NodeBase, PeerError, RawArray, _log, decode_slow, peers_matched,
                            run_node, status_qos)
@@ -213,7 +213,7 @@ class PlantNode(NodeBase):
         if self.wait_for_recorder and not self.recorder_ready(
                 (self.state_pub, self.clock_pub, self.status_pub)):
             missing.append(f"the recorder (node '{RECORDER_NODE}' subscribed to {STATE.topic},"
-                           f" {CLOCK_TOPIC} and {PLANT_STATUS.topic}: ppc_controller "
+                           f" {CLOCK_TOPIC} and {PLANT_STATUS.topic}: axis_tools "
                            f"recorder_node; wait_for_recorder is true)")
         return missing
 

@@ -44,13 +44,13 @@ import time
 from rclpy.duration import Duration
 from std_msgs.msg import Float64MultiArray
 
-from hydraulic_plant.contract import (COMMAND, DIAGNOSTICS, PLANT_STATUS, REFERENCE, STATE,
+from axis_common.contract import (COMMAND, DIAGNOSTICS, PLANT_STATUS, REFERENCE, STATE,
                                       sample_time_of)
-from hydraulic_plant.node_support import (EXIT_FAULT, EXIT_OK, WRITER_DEPTH, NodeBase, PeerError,
+from axis_common.node_support import (EXIT_FAULT, EXIT_OK, WRITER_DEPTH, NodeBase, PeerError,
                                         RawArray, decode_slow, peers_matched, run_node,
                                         status_qos)
-from hydraulic_plant.ros_params import LiveParameters
-from hydraulic_plant.transport import lockstep_qos
+from axis_common.ros_params import LiveParameters
+from axis_common.transport import lockstep_qos
 from .law import DIAG_FIELDS, AdaptivePPC, ControllerFault
 from .parameters import CONTROLLER_CORE, CONTROLLER_NODE
 

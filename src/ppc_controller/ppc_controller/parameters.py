@@ -23,8 +23,8 @@ Defaults are the tuned ``default`` preset (see ``scripts/tune.py`` and docs/REPR
 """
 from __future__ import annotations
 
-from hydraulic_plant.paramspec import ParamGroup, ParamSpec, less_than
-from hydraulic_plant.parameters import PHYSICAL, SAMPLE_TIME, WAIT_FOR_RECORDER
+from axis_common.paramspec import ParamGroup, ParamSpec, less_than
+from axis_common.common_params import PHYSICAL, SAMPLE_TIME, WAIT_FOR_RECORDER
 
 BIG = 1e30
 

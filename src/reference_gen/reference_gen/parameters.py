@@ -7,8 +7,8 @@ from __future__ import annotations
 
 from typing import Mapping
 
-from hydraulic_plant.paramspec import ParamGroup, ParamSpec
-from hydraulic_plant.parameters import SAMPLE_TIME, WAIT_FOR_RECORDER
+from axis_common.paramspec import ParamGroup, ParamSpec
+from axis_common.common_params import SAMPLE_TIME, WAIT_FOR_RECORDER
 
 STROKE = 0.04  # |r| must stay well inside V0/A = 44 mm
 

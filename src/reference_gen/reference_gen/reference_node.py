@@ -33,12 +33,12 @@ import time
 from rclpy.duration import Duration
 from std_msgs.msg import Float64MultiArray
 
-from hydraulic_plant.contract import CLOCK_TOPIC, PLANT_STATUS, STATE, sample_time_of
-from hydraulic_plant.contract import REFERENCE as REFERENCE_TOPIC
-from hydraulic_plant.node_support import (EXIT_OK, WRITER_DEPTH, NodeBase, PeerError, RawArray,
+from axis_common.contract import CLOCK_TOPIC, PLANT_STATUS, STATE, sample_time_of
+from axis_common.contract import REFERENCE as REFERENCE_TOPIC
+from axis_common.node_support import (EXIT_OK, WRITER_DEPTH, NodeBase, PeerError, RawArray,
                                         decode_slow, run_node, status_qos)
-from hydraulic_plant.ros_params import LiveParameters
-from hydraulic_plant.transport import lockstep_qos
+from axis_common.ros_params import LiveParameters
+from axis_common.transport import lockstep_qos
 from .parameters import REFERENCE, REFERENCE_NODE
 from .signals import ReferenceGenerator
 

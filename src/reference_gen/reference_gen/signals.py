@@ -45,7 +45,7 @@ from __future__ import annotations
 import math
 from typing import Callable, Mapping
 
-from hydraulic_plant.paramspec import ParamError
+from axis_common.paramspec import ParamError
 
 from .parameters import REFERENCE, ramp_fits_period
 

@@ -1,7 +1,7 @@
 """``scripts/launch.sh`` argument handling: resolve the run and write ``DIR/params.yaml``.
 
-``python -m ppc_controller.launch_config [launch.sh arguments]`` resolves the run configuration
-exactly as ``scripts/simulate.sh`` does (:func:`ppc_controller.config.resolve`: preset ->
+``python -m axis_tools.launch_config [launch.sh arguments]`` resolves the run configuration
+exactly as ``scripts/simulate.sh`` does (:func:`axis_tools.config.resolve`: preset ->
 ``--params`` -> ``--set`` -> ``--scenario``/``--controller``), with ``--mode`` and
 ``--duration`` as the plant's ``run_mode`` and ``duration`` (they win over ``--set``), checks
 what only the whole graph can check (the reference generator's lead against the plant's
@@ -24,11 +24,11 @@ from pathlib import Path
 
 import yaml
 
-from hydraulic_plant.paramspec import ParamError
+from axis_common.paramspec import ParamError
 from hydraulic_plant.parameters import PLANT_NODE
 from reference_gen.parameters import REFERENCE_NODE
 from .config import RunConfig, resolve
-from .parameters import CONTROLLER_NODE
+from ppc_controller.parameters import CONTROLLER_NODE
 from .simulate_cli import add_run_arguments
 
 __all__ = ["build_parser", "resolve_launch", "write_params", "check_graph", "main"]

@@ -3,7 +3,7 @@
 Messages
 --------
 :func:`make_array_message` builds one reusable ``std_msgs/Float64MultiArray`` with the labelled
-layout of :mod:`hydraulic_plant.contract`; :func:`pack` fills it, :func:`unpack` reads one, and
+layout of :mod:`axis_common.contract`; :func:`pack` fills it, :func:`unpack` reads one, and
 :func:`check_array` validates an incoming one (wrong width, labels or size give an error string,
 never an exception: a bad message must not crash the graph).
 

@@ -17,10 +17,10 @@ from typing import Iterable, Mapping
 
 import yaml
 
-from hydraulic_plant.paramspec import ParamError, ParamGroup
+from axis_common.paramspec import ParamError, ParamGroup
 from hydraulic_plant.parameters import PLANT_CORE, PLANT_NODE
 from reference_gen.parameters import REFERENCE, REFERENCE_NODE
-from .parameters import CONTROLLER_CORE, CONTROLLER_NODE
+from ppc_controller.parameters import CONTROLLER_CORE, CONTROLLER_NODE
 
 __all__ = ["CORE_GROUPS", "NODE_GROUPS", "RunConfig", "resolve", "load_params_file", "parse_set", "PRESETS"]
 

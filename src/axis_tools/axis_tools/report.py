@@ -1,7 +1,7 @@
 """``scripts/report.sh FILE.mcap [FILE2.mcap ...] --out DIR [--csv TOPIC ...]``.
 
 Turns recordings into the paper's figures, a metrics table and ``metrics.json``, without the
-project's nodes and without rclpy: :func:`ppc_controller.mcap_io.read_arrays` decodes the
+project's nodes and without rclpy: :func:`axis_tools.mcap_io.read_arrays` decodes the
 ``Float64MultiArray`` topics by their layout labels.
 
 A run's columns (:func:`run_columns`)
@@ -16,7 +16,7 @@ A run's columns (:func:`run_columns`)
     parameters through the plant *model* (``HydraulicPlant.true_theta``), when the recording's
     ``run`` metadata holds every plant parameter.
 
-Metrics (:func:`ppc_controller.metrics.compute_metrics`, the in-process simulator's keys)
+Metrics (:func:`axis_tools.metrics.compute_metrics`, the in-process simulator's keys)
     ``duration`` = the recorded ``hydraulic_plant/duration`` when > 0, else samples x T.
     ``status``: ``ok``; ``controller fault at t=... s (chi_i): ...`` (first diagnostics row
     with ``fault != 0``; ``fault_time`` = its ``t``, as the simulator's ``ControllerFault``);
@@ -50,7 +50,7 @@ from typing import Mapping, Optional, Sequence
 
 import numpy as np
 
-from hydraulic_plant.contract import DIAGNOSTICS, PLANT_STATUS, REFERENCE, STATE
+from axis_common.contract import DIAGNOSTICS, PLANT_STATUS, REFERENCE, STATE
 from . import mcap_io
 from .config import NODE_GROUPS
 from .metrics import compute_metrics

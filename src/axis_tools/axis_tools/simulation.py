@@ -18,9 +18,9 @@ from hydraulic_plant.model import HydraulicPlant, PlantFault
 from hydraulic_plant.parameters import PLANT_CORE
 from reference_gen.parameters import REFERENCE
 from reference_gen.signals import ReferenceGenerator
-from .parameters import CONTROLLER_CORE
+from ppc_controller.parameters import CONTROLLER_CORE
 from .config import RunConfig
-from .law import DIAG_FIELDS, AdaptivePPC, ControllerFault
+from ppc_controller.law import DIAG_FIELDS, AdaptivePPC, ControllerFault
 from .metrics import compute_metrics
 
 __all__ = ["SimulationResult", "simulate", "CSV_COLUMNS", "write_outputs"]

@@ -1,13 +1,13 @@
 """Recorder node: every topic of the graph into one MCAP file (ros2 profile), losslessly.
 
-``ros2 run ppc_controller recorder_node --ros-args -p output_path:=run.mcap
--p run_config:=params.yaml`` (parameters: :mod:`ppc_controller.recorder_parameters`).
+``ros2 run axis_tools recorder_node --ros-args -p output_path:=run.mcap
+-p run_config:=params.yaml`` (parameters: :mod:`axis_tools.recorder_parameters`).
 
 What is stored
     The CDR bytes exactly as published (``raw=True`` subscriptions: nothing is deserialized),
     one channel per topic with the schema, ``offered_qos_profiles`` (of the publishers seen
     when the first message of the topic arrives) and type hash, written by
-    :class:`ppc_controller.mcap_io.RunWriter`. Metadata record ``run``: labels (scenario,
+    :class:`axis_tools.mcap_io.RunWriter`. Metadata record ``run``: labels (scenario,
     controller, preset), software versions, the run_config path, its full text
     (``params_yaml``) and every effective parameter as ``<node>/<name>`` (see
     :func:`run_metadata`). Metadata record ``counts`` at close: messages per topic, total,
@@ -31,7 +31,7 @@ Nothing lost, and saying so when something is
 
 Cost on the 2 kHz loop (numbers: ``scripts/bench_recording.py``)
     No executor: the subscriptions are read with
-    :class:`hydraulic_plant.transport.LeanWaiter` (``take_message`` on raw subscriptions, one
+    :class:`axis_common.transport.LeanWaiter` (``take_message`` on raw subscriptions, one
     reused wait set, the parameter services served from it). After each read the node sleeps
     ``read_period`` (10 ms), so messages are taken in batches: ~100 wake-ups per second
     instead of ~4600. ``t`` is read at a cached offset (:func:`recording.fast_sample_time_ns`,
@@ -71,10 +71,10 @@ import rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from hydraulic_plant.contract import PLANT_STATUS
-from hydraulic_plant.paramspec import ParamError
-from hydraulic_plant.ros_params import declare_group, unused_overrides
-from hydraulic_plant.transport import LeanWaiter, lockstep_qos
+from axis_common.contract import PLANT_STATUS
+from axis_common.paramspec import ParamError
+from axis_common.ros_params import declare_group, unused_overrides
+from axis_common.transport import LeanWaiter, lockstep_qos
 from . import mcap_io
 from .mcap_io import (FLOAT64_MULTIARRAY, MessageDefinitionError, RecordingError, RunWriter,
                       metadata_strings, qos_profiles_yaml)

@@ -46,7 +46,7 @@ _RESEND_S = 2.0       # resend state 0 if command 0 has not come by then
 _SLICE_S = 0.25       # longest single wait (checks for a vanished peer in between)
 _SETTLE_S = 0.1       # after the peers matched, before sample 0
 _TEARDOWN_S = 5.0     # longest wait for the middleware to tear down, then exit anyway
-RECORDER_NODE = "recorder"  # the recorder's node name (ppc_controller recorder_node)
+RECORDER_NODE = "recorder"  # the recorder's node name (axis_tools recorder_node)
 _HIST_US = 50_000     # period histogram: 1 us bins up to 50 ms, plus one overflow bin
 
 

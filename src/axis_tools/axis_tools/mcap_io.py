@@ -65,7 +65,7 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 def _our_version() -> str:
     try:
         from importlib.metadata import version
-        return version("ppc_controller")
+        return version("axis_tools")
     except Exception:  # not installed as a distribution (source tree on PYTHONPATH)
         return "0.1.0"
 
@@ -82,7 +82,7 @@ def _mcap_version() -> str:
 
 
 #: ``library`` field of the MCAP header.
-LIBRARY = f"ppc_controller.mcap_io/{__version__}; mcap-python/{_mcap_version()}"
+LIBRARY = f"axis_tools.mcap_io/{__version__}; mcap-python/{_mcap_version()}"
 
 #: Uncompressed bytes after which a chunk is closed and written (see :class:`RunWriter`).
 DEFAULT_CHUNK_SIZE = 256 * 1024

@@ -8,10 +8,10 @@ import argparse
 import math
 import sys
 
-from hydraulic_plant.paramspec import ParamError
+from axis_common.paramspec import ParamError
 from reference_gen.parameters import REFERENCE
 from .config import PRESETS, resolve
-from .parameters import CONTROLLER_CORE
+from ppc_controller.parameters import CONTROLLER_CORE
 
 
 def build_parser(prog: str = "simulate.sh") -> argparse.ArgumentParser:

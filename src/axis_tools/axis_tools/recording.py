@@ -1,6 +1,6 @@
 """ROS-free parts of the recorder: topics, sample-time stamps, run metadata, versions.
 
-Used by :mod:`ppc_controller.recorder_node` (and :mod:`ppc_controller.playback` for
+Used by :mod:`axis_tools.recorder_node` (and :mod:`axis_tools.playback` for
 :func:`message_class`). No rclpy: the stamping rules and the ``run`` metadata can be used and
 tested without ROS. See the recorder node's docstring for what the rules mean.
 """
@@ -17,8 +17,8 @@ from typing import Mapping, Optional
 
 import yaml
 
-from hydraulic_plant.contract import ALL_ARRAYS, CLOCK_TOPIC
-from hydraulic_plant.paramspec import ParamError
+from axis_common.contract import ALL_ARRAYS, CLOCK_TOPIC
+from axis_common.paramspec import ParamError
 from . import mcap_io
 from .mcap_io import FLOAT64_MULTIARRAY, metadata_strings
 
@@ -170,8 +170,8 @@ def _git_revision() -> str:
 def software_versions() -> dict[str, str]:
     """Versions of the project's packages (package.xml), its git revision and mcap."""
     versions = {f"version/{p}": _package_version(p)
-                for p in ("ppc_controller", "hydraulic_plant", "reference_gen")}
-    versions["software_version"] = versions["version/ppc_controller"]
+                for p in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_tools")}
+    versions["software_version"] = versions["version/axis_tools"]
     rev = _git_revision()
     if rev:
         versions["software_revision"] = rev

@@ -1,13 +1,13 @@
 """Declaration of every recorder-node parameter (one ``ParamSpec`` each; no rclpy).
 
-The recorder (``ppc_controller.recorder_node``) declares these with
-:func:`hydraulic_plant.ros_params.declare_group`, so they are validated, typed, ranged and
+The recorder (``axis_tools.recorder_node``) declares these with
+:func:`axis_common.ros_params.declare_group`, so they are validated, typed, ranged and
 documented like the other nodes' parameters. They are structural (``read_only``): a recording's
 set-up does not change while it is written.
 """
 from __future__ import annotations
 
-from hydraulic_plant.paramspec import ParamGroup, ParamSpec
+from axis_common.paramspec import ParamGroup, ParamSpec
 
 from .mcap_io import DEFAULT_CHUNK_SIZE, DEFAULT_COMPRESSION, DEFAULT_MAX_CHUNK_AGE
 

@@ -1,6 +1,6 @@
 """ROS side of the parameter declarations: descriptors, checked start-up values, live updates.
 
-Everything here is derived from :mod:`hydraulic_plant.paramspec`; no rule is written twice.
+Everything here is derived from :mod:`axis_common.paramspec`; no rule is written twice.
 
 Declaration (:func:`declare_group`)
     Every :class:`ParamSpec` becomes a ROS parameter with a ``ParameterDescriptor``: the

@@ -1,0 +1,22 @@
+from setuptools import find_packages, setup
+
+package_name = 'axis_common'
+
+setup(
+    name=package_name,
+    version='0.2.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='Project maintainers',
+    maintainer_email='maintainer@example.com',
+    description='Shared by every node of the axis graph: parameter declarations, wire contract '
+                'and codec, ROS parameter bridge, node support.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={'console_scripts': []},
+)

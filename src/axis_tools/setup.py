@@ -1,0 +1,45 @@
+import glob
+import os
+
+from setuptools import find_packages, setup
+
+package_name = 'axis_tools'
+# realpath: `colcon build --symlink-install` runs a symlink of this file from the build directory.
+_HERE = os.path.dirname(os.path.realpath(__file__))
+
+data_files = [
+    ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+    ('share/' + package_name, ['package.xml']),
+]
+
+# The repository's config/*.yaml (at the repo root, two levels up) go to share/<pkg>/config.
+# Relative to the working directory (setuptools wants that; colcon runs this file from the
+# source or, with --symlink-install, the build directory). Nothing is added outside this repo.
+_config = sorted(glob.glob(os.path.join(_HERE, '..', '..', 'config', '*.yaml')))
+if _config:
+    data_files.append((os.path.join('share', package_name, 'config'),
+                       [os.path.relpath(p) for p in _config]))
+
+
+setup(
+    name=package_name,
+    version='0.2.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=data_files,
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='Project maintainers',
+    maintainer_email='maintainer@example.com',
+    description='Tools around the axis graph: in-process simulator, recorder, MCAP reader and writer, playback, report, launch and parameter helpers.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'recorder_node = axis_tools.recorder_node:main',
+            'simulate = axis_tools.simulate_cli:main',
+            'report = axis_tools.report:main',
+            'play = axis_tools.playback:main',
+            'param = axis_tools.param_cli:main',
+        ],
+    },
+)
