@@ -30,6 +30,15 @@ as late. The realtime runs use the AAC law holding r = 0 with
 |u| <= 0.2 V, which survives the stalls of this machine (see test/test_realtime.py); the
 default AAPPC step run faults after a stall of more than ~10 ms of held commands.
 
+``old:lockstep+rec``, ``old:lockstep``
+                      the same runs with the graph of git revision ``--baseline-rev`` (default
+                      53d0361, the last revision whose nodes ran the hand-made wait-set loop on
+                      rclpy's private layer), extracted with ``git archive`` into a temporary
+                      directory and built there with colcon: today's public-API path (raw
+                      subscriptions and ``publish(bytes)`` on rclpy's EventsExecutor) against
+                      the old lean loop, side by side, interleaved in the same rounds.
+                      ``--no-baseline`` leaves them out.
+
 ``--profile``: one more lockstep run with every node under cProfile (through launch.sh's
 ``PPC_NODE_WRAPPER``), printing each node's top functions by own time.
 """
@@ -60,7 +69,11 @@ VARIANTS = {
     "realtime+rec": REALTIME_ARGS,
     "realtime": REALTIME_ARGS + ["--no-record"],
 }
-DEFAULT = ("lockstep+rec", "lockstep", "lockstep+rec:state", "sleep", "realtime+rec", "realtime")
+BASELINE = {"old:lockstep+rec": [], "old:lockstep": ["--no-record"]}
+VARIANTS.update(BASELINE)
+DEFAULT = ("lockstep+rec", "old:lockstep+rec", "lockstep", "old:lockstep", "lockstep+rec:state",
+           "sleep", "realtime+rec", "realtime")
+BASELINE_REV = "53d0361"
 _FIELD = re.compile(r"(\w+)=([-\d.e+inf]+)")
 
 
@@ -69,13 +82,59 @@ def _children_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
+_SHIM = """# written by scripts/bench_lockstep.py: the baseline tree uses the caller's interpreter
+REPO_ROOT="{root}"
+PYTHON="{python}"
+export ROS_AUTOMATIC_DISCOVERY_RANGE="${{ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}}"
+set +u  # colcon's setup.bash reads unset variables
+# shellcheck disable=SC1091
+source "$REPO_ROOT/install/setup.bash"
+set -u
+"""
+
+
+def _strip_paths(env: dict, root: Path) -> dict:
+    """``env`` without this checkout's install prefix in the search paths (for the baseline)."""
+    out = dict(env)
+    for key in ("PYTHONPATH", "AMENT_PREFIX_PATH", "COLCON_PREFIX_PATH", "CMAKE_PREFIX_PATH"):
+        parts = [p for p in out.get(key, "").split(os.pathsep) if p and str(root) not in p]
+        out[key] = os.pathsep.join(parts)
+    return out
+
+
+def build_baseline(rev: str, tmp: Path) -> Path:
+    """Extract revision ``rev`` of this repository into ``tmp`` and build it with colcon."""
+    root = tmp / f"baseline-{rev}"
+    root.mkdir()
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], capture_output=True)
+    if archive.returncode != 0:
+        raise SystemExit(f"bench_lockstep: cannot extract revision {rev}: "
+                         f"{archive.stderr.decode(errors='replace').strip()}")
+    subprocess.run(["tar", "-x", "-C", str(root)], input=archive.stdout, check=True)
+    env = _strip_paths(os.environ, ROOT)
+    build = subprocess.run(
+        [sys.executable, "-c", "import sys; from colcon_core.command import main; "
+         "sys.argv[0] = 'colcon'; sys.exit(main())", "--log-base", str(root / "log"), "build",
+         "--symlink-install", "--base-paths", str(root / "src"), "--build-base",
+         str(root / "build"), "--install-base", str(root / "install")],
+        cwd=root, env=env, capture_output=True, text=True)
+    if build.returncode != 0:
+        raise SystemExit(f"bench_lockstep: colcon build of {rev} failed:\n{build.stdout[-2000:]}")
+    (root / "scripts" / "env.sh").write_text(_SHIM.format(root=root, python=sys.executable))
+    print(f"baseline: revision {rev} built in {root}", flush=True)
+    return root
+
+
 def run_launch(args: list[str], out: Path, domain: int, duration: float,
-               env_extra: dict | None = None) -> dict:
-    """One launch.sh run; the plant's summary fields plus wall and CPU time."""
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", **(env_extra or {}))
+               env_extra: dict | None = None, root: Path | None = None) -> dict:
+    """One launch.sh run (of ``root``, default this checkout); the plant's summary fields plus
+    wall and CPU time."""
+    base = os.environ if root is None else _strip_paths(os.environ, ROOT)
+    env = dict(base, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", **(env_extra or {}))
+    launch = LAUNCH if root is None else root / "scripts" / "launch.sh"
     cpu0, t0 = _children_cpu(), time.perf_counter()
     try:
-        proc = subprocess.run(["bash", str(LAUNCH), "--duration", repr(duration), "--out",
+        proc = subprocess.run(["bash", str(launch), "--duration", repr(duration), "--out",
                                str(out), "--domain-id", str(domain), *args], env=env,
                               capture_output=True, text=True, stdin=subprocess.DEVNULL,
                               timeout=5 * duration + 90)
@@ -123,17 +182,27 @@ def report(results: dict[str, list[dict]], duration: float) -> None:
           f"{duration:g} s of sample time each (2000 samples/s = 1.0 x real time)")
     print(f"{'variant':22} {'x real time':>22} {'samples/s':>22} {'CPU us/sample':>18}")
     for name, runs in results.items():
-        if not name.startswith("lockstep"):
+        if "lockstep" not in name:
             continue
         ok = [r for r in runs if r.get("ok") and r.get("samples_per_s")]
         cpu = [1e6 * r["cpu"] / r["samples"] for r in ok if r.get("samples")]
         print(f"{name:22} {_fmt([r['realtime_ratio'] for r in ok]):>22} "
               f"{_fmt([r['samples_per_s'] for r in ok], 0):>22} {_fmt(cpu, 0):>18}"
               + ("" if len(ok) == len(runs) else f"  ({len(runs) - len(ok)} failed)"))
+    for name in BASELINE:
+        new = name.split(":", 1)[1]
+        if name in results and new in results:
+            ratios = [a["samples_per_s"] / b["samples_per_s"]
+                      for a, b in zip(results[new], results[name])
+                      if a.get("ok") and b.get("ok") and a.get("samples_per_s")
+                      and b.get("samples_per_s")]
+            print(f"public path / old lean loop, {new}, per round: "
+                  + (", ".join(f"{r:.3f}" for r in ratios) or "-")
+                  + (f" (median {statistics.median(ratios):.3f})" if ratios else ""))
     print(f"\n{'variant':14} {'late %':>20} {'on schedule %':>20} {'period p50 ms':>20} "
           f"{'period p99 ms':>22} {'period max ms':>24} {'cmd latency p50/p99 ms':>24}")
     for name, runs in results.items():
-        if name.startswith("lockstep"):
+        if "lockstep" in name:
             continue
         ok = [r for r in runs if r.get("samples")]
         late = [100.0 * r["late"] / r["samples"] for r in ok]
@@ -179,21 +248,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--domain-id", type=int, default=31)
     ap.add_argument("--json", metavar="FILE", help="write every run's figures as JSON")
     ap.add_argument("--profile", action="store_true", help="add a cProfile'd lockstep run")
+    ap.add_argument("--baseline-rev", default=BASELINE_REV, metavar="REV",
+                    help=f"git revision of the old:* variants (default {BASELINE_REV})")
+    ap.add_argument("--no-baseline", action="store_true", help="leave out the old:* variants")
     args = ap.parse_args(argv)
     names = [v.strip() for v in args.variants.split(",") if v.strip()]
+    if args.no_baseline:
+        names = [n for n in names if n not in BASELINE]
     unknown = [v for v in names if v not in VARIANTS]
     if unknown:
         ap.error(f"unknown variant(s) {', '.join(unknown)}")
     results: dict[str, list[dict]] = {name: [] for name in names}
     with tempfile.TemporaryDirectory(prefix="bench_lockstep_") as tmpdir:
         tmp = Path(tmpdir)
+        old_root = build_baseline(args.baseline_rev, tmp) if any(n in BASELINE for n in names) \
+            else None
         for rnd in range(args.repeats):
             for name in names:
                 if VARIANTS[name] is None:
                     fields = sleep_loop(args.duration)
                 else:
                     out = tmp / f"{name.replace(':', '_').replace('+', '_')}-{rnd}"
-                    fields = run_launch(VARIANTS[name], out, args.domain_id, args.duration)
+                    fields = run_launch(VARIANTS[name], out, args.domain_id, args.duration,
+                                        root=old_root if name in BASELINE else None)
                 results[name].append(fields)
                 brief = {k: fields.get(k) for k in ("samples_per_s", "realtime_ratio", "late",
                                                      "period_p99", "code") if k in fields}

@@ -8,7 +8,8 @@ interleaved and compared as ratios within one invocation):
 ``paced``
     ``test/nodes/contract_publisher.py`` publishes the graph's stream at 2 kHz (per sample:
     state, valve command; every 10 samples a 10-row reference batch, a 10-row diagnostics
-    batch and /clock; plant status every 500) for ``--seconds``; the recorder node records it.
+    batch and the sample clock; plant status every 500; all in /axis) for ``--seconds``; the
+    recorder node (in /axis) records it.
     Reported: messages/s recorded, the recorder's CPU share of one core (utime + stime from
     /proc over the publishing interval), messages lost (publication sequence gaps), file size
     per simulated second.
@@ -16,9 +17,10 @@ interleaved and compared as ratios within one invocation):
     The same stream unpaced (as fast as the publisher can): the rate the recorder sustains,
     and whether anything was lost.
 ``lockstep``
-    A plant-like and a controller-like process in lean wait-set loops exchange state k and
+    A plant-like and a controller-like process on the nodes' transport exchange state k and
     command k in lockstep as fast as they can (plus the graph's batched reference,
-    diagnostics and /clock), with and without the recorder subscribed to every topic.
+    diagnostics and sample clock, all in /axis), with and without the recorder subscribed to
+    every topic.
     Reported: samples/s of the loop and the ratio (the requirement: recording costs < 10 %).
 
 ``launch`` (``--launch``)
@@ -64,6 +66,8 @@ for _pkg in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller"
 PUBLISHER = ROOT / "test" / "nodes" / "contract_publisher.py"
 T = 5e-4
 TICK = os.sysconf("SC_CLK_TCK")
+#: Namespace of the benchmark's graph (the recorder records the namespace it runs in).
+NAMESPACE = "/axis"
 
 
 # ------------------------------------------------------------------------------ helpers
@@ -86,8 +90,8 @@ RECORDER_ARGS: list = []
 
 def _start_recorder(out: str, env: dict) -> subprocess.Popen:
     rec = subprocess.Popen([sys.executable, "-m", "axis_tools.recorder_node", "--ros-args",
-                            "-p", f"output_path:={out}", "-p", "drain_time:=0.3",
-                            *RECORDER_ARGS],
+                            "-r", f"__ns:={NAMESPACE}", "-p", f"output_path:={out}",
+                            "-p", "drain_time:=0.3", *RECORDER_ARGS],
                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     for line in rec.stderr:  # "recording N topics to ..." once subscribed
         if "recording " in line:
@@ -106,9 +110,9 @@ def _stop(rec: subprocess.Popen, grace_s: float = 5.0) -> None:
 
 
 def _counts(path: str) -> dict:
-    from axis_tools import mcap_io
+    from axis_tools.mcap_reader import read_metadata
 
-    return mcap_io.read_metadata(path).get("counts", {})
+    return read_metadata(path).get("counts", {})
 
 
 # ------------------------------------------------------------------------------ paced / burst
@@ -117,7 +121,8 @@ def stream(rate: float, samples: int, depth: int, env: dict) -> dict:
         out = os.path.join(tmp, "bench.mcap")
         rec = _start_recorder(out, env)
         pub = subprocess.Popen([sys.executable, str(PUBLISHER), "--samples", str(samples),
-                                "--rate", str(rate), "--depth", str(depth)], env=env,
+                                "--rate", str(rate), "--depth", str(depth),
+                                "--namespace", NAMESPACE], env=env,
                                stdout=subprocess.PIPE, text=True)
         cpu0 = t0 = None
         result = {}
@@ -144,64 +149,70 @@ def stream(rate: float, samples: int, depth: int, env: dict) -> dict:
 
 # ------------------------------------------------------------------------------ lockstep pair
 def _child(role: str, samples: int, depth: int) -> int:
+    """A process of the lockstep pair (or the ``null`` subscriber), in :data:`NAMESPACE`, on
+    the nodes' transport (``NodeLoop``, bytes encoded by ``axis_common.codec``)."""
     import rclpy
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64MultiArray
 
-    from axis_common.contract import (COMMAND, DIAGNOSTICS, PLANT_STATUS, REFERENCE, STATE)
-    from axis_common.transport import (LeanWaiter, fast_publisher, lockstep_qos,
-                                           make_array_message, pack)
+    from axis_common.codec import RawArray, encode_clock
+    from axis_common.contract import COMMAND, PLANT_STATUS, REFERENCE, SAMPLE_CLOCK, STATE
+    from axis_common.transport import NodeLoop, lockstep_qos
+    from ppc_controller.registry import diagnostics_contract
 
+    diagnostics = diagnostics_contract("aappc")
     rclpy.init()
-    node = Node(f"bench_{role}")
+    node = Node(f"bench_{role}", namespace=NAMESPACE)
     qos = lockstep_qos(depth)
-    waiter = LeanWaiter(node)
+    loop = NodeLoop(node)
     if role == "null":  # an extra subscriber that only takes and drops (what DDS costs)
-        from axis_tools.recording import DEFAULT_TOPICS, message_class
+        from axis_tools.recording import default_topics, message_class
 
-        subs = [waiter.subscribe(message_class(t), topic, lockstep_qos(1000), raw=True)
-                for topic, t in DEFAULT_TOPICS.items()]
+        subs = [loop.inbox(message_class(t), topic, lockstep_qos(1000))
+                for topic, t in default_topics(NAMESPACE).items()]
+        from rclpy.executors import ExternalShutdownException
+
         print("READY", flush=True)
         idle = 0.0
-        while waiter.ok() and idle < 5.0:
-            waiter.wait(0.05)
-            n = 0
-            for sub in subs:
-                while sub.take() is not None:
-                    n += 1
-            idle = 0.0 if n else idle + 0.05
-            time.sleep(0.01)
+        try:
+            while loop.ok() and idle < 5.0:
+                loop.spin_for(0.01)
+                n = 0
+                for sub in subs:
+                    while sub.take() is not None:
+                        n += 1
+                idle = 0.0 if n else idle + 0.01
+        except (ExternalShutdownException, KeyboardInterrupt):  # SIGTERM / SIGINT: done
+            pass
     elif role == "controller":
-        sub = waiter.subscribe(Float64MultiArray, STATE.topic, qos)
-        cmd_pub = node.create_publisher(Float64MultiArray, COMMAND.topic, qos)
-        diag_pub = fast_publisher(node.create_publisher(Float64MultiArray, DIAGNOSTICS.topic,
-                                                        qos))
-        cmd, diag = make_array_message(COMMAND), make_array_message(DIAGNOSTICS, 10)
-        rows = [0.0] * (10 * DIAGNOSTICS.width)
-        publish_cmd = fast_publisher(cmd_pub)
-        while waiter.ok():
-            msg = waiter.take(sub, 5.0)
-            if msg is None or msg.data[0] < 0:
+        sub = loop.inbox(Float64MultiArray, STATE.name, qos)
+        publish_cmd = node.create_publisher(Float64MultiArray, COMMAND.name, qos).publish
+        publish_diag = node.create_publisher(Float64MultiArray, diagnostics.name, qos).publish
+        state, cmd, diag = RawArray(STATE), RawArray(COMMAND), RawArray(diagnostics, 10)
+        rows = [0.0] * (10 * diagnostics.width)
+        while loop.ok():
+            buf = loop.take(sub, 5.0)
+            values = None if buf is None else state.decode(buf)
+            if values is None or values[0] < 0:
                 break
-            k = msg.data[0]
-            publish_cmd(pack(cmd, [k, msg.data[1], 0.1]))
+            k = values[0]
+            publish_cmd(cmd.encode([k, values[1], 0.1]))
             j = int(k) % 10
-            rows[j * DIAGNOSTICS.width] = k
+            rows[j * diagnostics.width] = k
             if j == 9:
-                diag_pub(pack(diag, rows))
+                publish_diag(diag.encode(rows))
     else:
-        sub = waiter.subscribe(Float64MultiArray, COMMAND.topic, qos)
-        st_pub = node.create_publisher(Float64MultiArray, STATE.topic, qos)
-        publish_state = fast_publisher(st_pub)
-        ref_pub = fast_publisher(node.create_publisher(Float64MultiArray, REFERENCE.topic, qos))
-        clock_pub = node.create_publisher(Clock, "/clock", qos)
-        status_pub = node.create_publisher(Float64MultiArray, PLANT_STATUS.topic, qos)
-        state, ref = make_array_message(STATE), make_array_message(REFERENCE, 10)
+        sub = loop.inbox(Float64MultiArray, COMMAND.name, qos)
+        st_pub = node.create_publisher(Float64MultiArray, STATE.name, qos)
+        publish_state = st_pub.publish
+        publish_ref = node.create_publisher(Float64MultiArray, REFERENCE.name, qos).publish
+        publish_clock = node.create_publisher(Clock, SAMPLE_CLOCK, qos).publish
+        status_pub = node.create_publisher(Float64MultiArray, PLANT_STATUS.name, qos)
+        state, ref, cmd = RawArray(STATE), RawArray(REFERENCE, 10), RawArray(COMMAND)
         ref_rows = [0.0] * (10 * REFERENCE.width)
-        clock = Clock()
         while st_pub.get_subscription_count() < 1 or sub.publisher_count() < 1:
-            waiter.wait(0.02)
+            loop.wait(0.02)
         time.sleep(0.3)
         warmup = 200
         t_start = cpu = 0.0
@@ -211,28 +222,27 @@ def _child(role: str, samples: int, depth: int) -> int:
                 t_start, cpu = time.perf_counter(), time.process_time()
             t = k * T
             if k % 10 == 0:
-                ref_pub(pack(ref, ref_rows))
-                clock.clock.sec, clock.clock.nanosec = divmod(int(round(t * 1e9)), 10**9)
-                clock_pub.publish(clock)
-            publish_state(pack(state, [k, t, 0.0, 0.0, 5e6, 4e6]))
+                publish_ref(ref.encode(ref_rows))
+                publish_clock(encode_clock(int(round(t * 1e9))))
+            publish_state(state.encode([k, t, 0.0, 0.0, 5e6, 4e6]))
             while True:
-                got = waiter.take(sub, 5.0)
+                got = loop.take(sub, 5.0)
                 if got is None:
                     print(json.dumps({"error": f"no command for k={k}"}), flush=True)
                     return 1
-                if got.data[0] == k:
+                values = cmd.decode(got)
+                if values is not None and values[0] == k:
                     break
         elapsed = time.perf_counter() - t_start
         print(json.dumps({"samples_per_s": samples / elapsed,
                           "plant_cpu_us": 1e6 * (time.process_time() - cpu) / samples}),
               flush=True)
-        status = make_array_message(PLANT_STATUS)
         values = [0.0] * PLANT_STATUS.width
         values[0], values[PLANT_STATUS.index("finished")] = k, 1.0
-        status_pub.publish(pack(status, values))
-        publish_state(pack(state, [-1.0, 0, 0, 0, 0, 0]))
+        status_pub.publish(RawArray(PLANT_STATUS).encode(values))
+        publish_state(state.encode([-1.0, 0, 0, 0, 0, 0]))
         time.sleep(0.3)
-    waiter.close()
+    loop.close()
     node.destroy_node()
     rclpy.try_shutdown()
     return 0

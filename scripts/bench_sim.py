@@ -7,7 +7,8 @@ Prints the best and median wall time of ``repeats`` runs per (scenario, controll
 speed-up over real time (goal: >= 20x, i.e. under 2 s for 40 s). It then checks that the
 optimised cores give the same results as the straightforward implementation of the tests
 (test/reference_loop.py: numpy plant RK4 + vector-form law) over ``--check-seconds``, and
-prints the largest differences. Printed figures, not a test.
+prints the largest differences. Every law of ``ppc_controller.registry.LAWS``. Printed
+figures, not a test.
 """
 from __future__ import annotations
 
@@ -25,6 +26,7 @@ sys.path.insert(0, str(ROOT / "test"))
 from hydraulic_plant.parameters import PLANT_CORE  # noqa: E402
 from axis_tools.config import resolve  # noqa: E402
 from ppc_controller.parameters import CONTROLLER_CORE  # noqa: E402
+from ppc_controller.registry import LAWS  # noqa: E402
 from axis_tools.simulation import simulate  # noqa: E402
 
 
@@ -39,7 +41,7 @@ def main(argv=None) -> int:
     print("| scenario | controller | best wall [s] | median wall [s] | x real time (best) | samples/s |")
     print("|---|---|---|---|---|---|")
     for scenario in ("step", "sine"):
-        for controller in ("aappc", "aac"):
+        for controller in LAWS:
             config = resolve(scenario=scenario, controller=controller)
             walls = []
             for _ in range(args.repeats):
@@ -52,7 +54,7 @@ def main(argv=None) -> int:
     from reference_loop import straightforward_run
 
     samples = round(args.check_seconds / 5e-4)
-    for controller in ("aappc", "aac"):
+    for controller in LAWS:
         config = resolve(scenario="step", controller=controller)
         fast = simulate(config, args.check_seconds)
         start = time.perf_counter()

@@ -1,16 +1,23 @@
 #!/usr/bin/env python3
-"""Lockstep ping-pong benchmark: rclpy executor loop versus the lean wait-set loop.
+"""Lockstep ping-pong benchmark: the nodes' public transport versus the old lean loop.
 
 Two processes (``ping`` and ``pong``) exchange a 6-double ``Float64MultiArray`` (the
 ``/axis/state`` layout) over reliable QoS, depth 10, in lockstep: ping publishes sample k, pong
 echoes it, ping waits for the echo before sending k+1. Variants, run side by side and
 interleaved (the machine is shared and noisy: compare ratios within one run):
 
+Every variant moves serialized bytes (``publish(bytes)``, raw subscriptions), as the nodes do.
+
+``events``
+    both sides: :class:`axis_common.transport.NodeLoop` (rclpy's public
+    ``rclpy.experimental.EventsExecutor``, one event per ``spin_once``, the node's services
+    served by it) -- the transport of the nodes.
 ``executor``
     both sides: subscription callbacks + ``SingleThreadedExecutor.spin_once``.
 ``lean``
-    both sides: :class:`axis_common.transport.LeanWaiter` with the node's services
-    (parameter services) in the same wait set -- the design used by the nodes.
+    both sides: the old hand-made wait-set loop on rclpy's private layer
+    (``scripts/legacy_lean_loop.py``, the nodes' transport up to revision 53d0361) with the
+    node's services (parameter services) in the same wait set.
 ``lean_bare``
     the lean loop without services (what serving the parameter services costs).
 ``lean_spin_once``
@@ -50,7 +57,7 @@ for _pkg in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller"
     if _p not in sys.path:
         sys.path.insert(0, _p)
 
-VARIANTS = ("executor", "lean", "lean_bare", "lean_spin_once", "lean_thread")
+VARIANTS = ("events", "lean", "executor", "lean_bare", "lean_spin_once", "lean_thread")
 WIDTH = 6
 WARMUP = 200
 PING_TOPIC = "/bench/ping"
@@ -64,9 +71,11 @@ def _child(role: str, variant: str, samples: int, tag: str) -> int:
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
 
+    from axis_common.codec import RawArray
     from axis_common.contract import STATE
-    from axis_common.transport import (LeanSubscriber, LeanWaiter, fast_publisher,
-                                           lockstep_qos, make_array_message, pack)
+    from axis_common.transport import NodeLoop, lockstep_qos
+    sys.path.insert(0, str(HERE.parent))
+    from legacy_lean_loop import LeanSubscriber, LeanWaiter, fast_publisher
 
     rclpy.init()
     node = Node(f"bench_{role}_{tag}")
@@ -74,16 +83,35 @@ def _child(role: str, variant: str, samples: int, tag: str) -> int:
     qos = lockstep_qos(10)
     out_topic, in_topic = (PING_TOPIC, PONG_TOPIC) if role == "ping" else (PONG_TOPIC, PING_TOPIC)
     pub = node.create_publisher(Float64MultiArray, out_topic, qos)
-    msg = make_array_message(STATE, 1)
+    codec = RawArray(STATE, 1)
     values = [0.0, 0.0, 0.01, 0.2, 5e6, 4e6]
 
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
+    def pack(_msg, vals):
+        return codec.encode(vals)
+
+    msg = None
+
+    executor = None
+    if variant != "events":
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
     waiter = None
     thread = None
-    if variant == "executor":
+    loop = None
+    if variant == "events":
+        loop = NodeLoop(node)
+        events_inbox = loop.inbox(Float64MultiArray, in_topic, qos)
+        publish = pub.publish
+
+        def receive(timeout_s):
+            return loop.take(events_inbox, timeout_s)
+
+        def publisher_count():
+            return pub.get_subscription_count()
+    elif variant == "executor":
         inbox: list = []
-        node.create_subscription(Float64MultiArray, in_topic, inbox.append, qos)
+        node.create_subscription(Float64MultiArray, in_topic, lambda m: inbox.append(m), qos,
+                                 raw=True)
 
         def publish(m):
             pub.publish(m)
@@ -102,7 +130,7 @@ def _child(role: str, variant: str, samples: int, tag: str) -> int:
     else:
         serve = variant == "lean"
         waiter = LeanWaiter(node, serve_services=serve)
-        sub = LeanSubscriber(node, Float64MultiArray, in_topic, qos, register=serve)
+        sub = LeanSubscriber(node, Float64MultiArray, in_topic, qos, raw=True, register=serve)
         waiter.add(sub)
         publish = fast_publisher(pub)
         count = [0]
@@ -127,6 +155,8 @@ def _child(role: str, variant: str, samples: int, tag: str) -> int:
     while publisher_count() < 1 and time.monotonic() - t0 < 20.0:
         if waiter is not None:
             waiter.wait(0.01)
+        elif loop is not None:
+            loop.wait(0.01)
         else:
             executor.spin_once(timeout_sec=0.01)
     status = 0
@@ -140,7 +170,7 @@ def _child(role: str, variant: str, samples: int, tag: str) -> int:
                 if served:
                     break  # ping finished
                 continue
-            data = got.data
+            data = codec.decode(got)
             if data[0] < 0:  # stop marker
                 break
             if data[0] == WARMUP + 1:
@@ -172,7 +202,7 @@ def _child(role: str, variant: str, samples: int, tag: str) -> int:
                 t = time.perf_counter()
                 publish(pack(msg, values))
                 got = receive(2.0)
-                while got is not None and got.data[0] != k:  # stale resend of k = 0
+                while got is not None and codec.decode(got)[0] != k:  # stale resend of k = 0
                     got = receive(2.0)
                 if got is None:
                     print(json.dumps({"error": f"lost echo at k={k}"}), flush=True)
@@ -201,7 +231,10 @@ def _child(role: str, variant: str, samples: int, tag: str) -> int:
                 publish(pack(msg, values))
     if waiter is not None:
         waiter.close()
-    executor.shutdown(timeout_sec=0.5)
+    if loop is not None:
+        loop.close()
+    if executor is not None:
+        executor.shutdown(timeout_sec=0.5)
     node.destroy_node()
     rclpy.try_shutdown()
     if thread is not None:

@@ -1,13 +1,16 @@
 #!/usr/bin/env bash
 # Start the node graph for one run and wait for it to finish:
 #
-#   scripts/launch.sh [--scenario step|sine|constant|multisine] [--controller aappc|aac]
+#   scripts/launch.sh [--scenario step|sine|constant|multisine] [--controller aappc|aac|pid]
 #                     [--preset default|paper] [--params FILE.yaml] [--set [NODE/]NAME=VALUE ..]
 #                     [--mode lockstep|realtime] [--duration S] [--out DIR] [--domain-id N]
-#                     [--no-record]
+#                     [--namespace NS] [--no-clock] [--no-record]
 #
 # Defaults: preset default, scenario step (Case 1), controller aappc, lockstep, 40 s,
-# out/run-<timestamp>, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless already set.
+# namespace /axis, out/run-<timestamp>, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless set.
+# Every node runs in the namespace (--ros-args -r __ns:=NS) and talks on relative topics, so
+# graphs in two namespaces run side by side on one ROS_DOMAIN_ID; the plant of each publishes
+# the global /clock unless --no-clock (give it to every graph but one).
 #
 # 1. `python -m axis_tools.launch_config` resolves the parameters exactly as simulate.sh
 #    does and writes DIR/params.yaml (every effective parameter of every node; mode and duration
@@ -232,7 +235,7 @@ watch_others() {  # a node other than the plant exiting non-zero is a failure
 }
 
 # ---------------------------------------------------------------- the run
-ROS=(--ros-args --params-file "$PARAMS")
+ROS=(--ros-args -r "__ns:=$LAUNCH_NAMESPACE" --params-file "$PARAMS")
 log "$LAUNCH_LABELS, ${LAUNCH_DURATION} s ($LAUNCH_SAMPLES samples), ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-0}, discovery ${ROS_AUTOMATIC_DISCOVERY_RANGE} -> $OUT"
 START=$SECONDS
 if [ "$LAUNCH_RECORD" = 1 ]; then

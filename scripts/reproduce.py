@@ -3,9 +3,11 @@
 
     scripts/reproduce.sh [--duration 40] [--jobs 2] [--out out/reproduce]
 
-Cases 1 (step-like) and 2 (sine-like) for AAPPC and AAC with the default preset; the paper
-preset as printed; and, for each parameter where the default preset departs from the printed
-value, the default preset with that one value put back (Case 1), to show why it departs.
+Cases 1 (step-like) and 2 (sine-like) for every law of ``ppc_controller.registry.LAWS``
+(AAPPC, AAC and the PID baseline) with the default preset; the paper preset as printed (a law
+without printed values, PID, runs its default); and, for each AAPPC parameter where the
+default preset departs from the printed value, the default preset with that one value put
+back (Case 1), to show why it departs.
 """
 from __future__ import annotations
 
@@ -16,12 +18,16 @@ from multiprocessing import Pool
 from pathlib import Path
 
 from axis_tools.config import NODE_GROUPS, resolve
-from axis_tools.figures import paper_figures
-from ppc_controller.parameters import CONTROLLER_CORE
+from axis_tools.figures import law_comparison, paper_figures
+from ppc_controller.aappc import AAPPC_PARAMS
+from ppc_controller.registry import LAWS, law_class
 from axis_tools.simulation import simulate, write_outputs
 
 ROOT = Path(__file__).resolve().parent.parent
 CASES = (("step", "Case 1 (step-like)", 3), ("sine", "Case 2 (sine-like)", 10))
+#: The laws of the paper's own study (its Figs. 3-16 and printed values); every law of
+#: ``LAWS`` is run and tabulated.
+PAPER_LAWS = ("aappc", "aac")
 #: The paper's reported steady-state tracking error (Section 4), metres.
 PAPER_ERROR = {("step", "aappc"): 1e-6, ("step", "aac"): 2e-6, ("sine", "aappc"): 2e-6}
 TARGET = {"step": 2e-6, "sine": 3e-6}
@@ -46,7 +52,7 @@ def _run(job):
 def deviations() -> list[tuple[str, list[str]]]:
     """Groups of controller parameters whose default differs from the printed value."""
     groups: dict[str, list[str]] = {}
-    for spec in CONTROLLER_CORE.specs:
+    for spec in AAPPC_PARAMS.specs:
         paper = spec.value_for("paper")
         if paper != spec.default and not spec.gap:
             label = spec.name.rsplit("_", 1)[0] if spec.name.startswith("phi") else spec.name
@@ -77,7 +83,7 @@ def main(argv=None) -> int:
     out, docs = Path(args.out), Path(args.docs)
     jobs = []
     for scenario, _, _ in CASES:
-        for controller in ("aappc", "aac"):
+        for controller in LAWS:
             jobs.append(((scenario, controller, "default"), "default", [], scenario, controller,
                          args.duration, out / f"{scenario}_{controller}"))
             jobs.append(((scenario, controller, "paper"), "paper", [], scenario, controller,
@@ -92,8 +98,12 @@ def main(argv=None) -> int:
 
     figures = []
     for scenario, title, number in CASES:
-        runs = {c.upper(): results[(scenario, c, "default")].columns for c in ("aappc", "aac")}
+        runs = {c.upper(): results[(scenario, c, "default")].columns for c in PAPER_LAWS}
         figures += paper_figures(runs, docs / "figures", title, number, main="AAPPC")
+    for i, (scenario, title, _) in enumerate(CASES):
+        slug = title.split("(")[0].strip().lower().replace(" ", "")
+        runs = {c.upper(): results[(scenario, c, "default")].columns for c in LAWS}
+        figures.append(law_comparison(runs, docs / "figures" / f"fig{17 + i:02d}_{slug}_laws.png", title))
 
     lines = _report(results, figures, args, docs)
     (docs / "REPRODUCTION.md").write_text("\n".join(lines) + "\n")
@@ -117,15 +127,20 @@ def _report(results, figures, args, docs: Path) -> list[str]:
          "max abs u [V] | max abs chi_1,2,3 | bounds held | z1 left +-Phi_1 |",
          "|---|---|---|---|---|---|---|---|---|---|---|"]
     for scenario, title, _ in CASES:
-        for c in ("aappc", "aac"):
+        for c in LAWS:
             m = R(scenario, c).metrics
+            law = law_class(c)
             paper = PAPER_ERROR.get((scenario, c))
-            chi = ", ".join(f"{x:.3f}" for x in m["max_abs_chi"])
-            left = "yes, first at t = %.4f s" % m["first_phi1_exit_time"] if m["z1_left_phi1"] else "no"
+            chi = ", ".join(f"{x:.3f}" for x in m["max_abs_chi"]) or "-"
+            left = ("n/a" if m["z1_left_phi1"] is None else "yes, first at t = %.4f s"
+                    % m["first_phi1_exit_time"] if m["z1_left_phi1"] else "no")
+            held = (m["bounds_held"] if law.ENFORCES_BOUNDS else
+                    "n/a (no PPF)" if law.BOUND_RATIOS else "n/a (no bounds)")
+            paper_text = ("about %.0f" % (paper * 1e6) if paper else
+                          "not given (worse than AAPPC)" if c in PAPER_LAWS else "not in the paper")
             L.append(f"| {title} | {c.upper()} | {um(m['max_abs_z1'])} | {um(m['mean_abs_z1'])} | "
-                     f"{um(m['std_abs_z1'])} | {um(m['rms_z1'])} | "
-                     f"{'about %.0f' % (paper * 1e6) if paper else 'not given (worse than AAPPC)'} | "
-                     f"{m['max_abs_u']:.4f} | {chi} | {m['bounds_held'] if c == 'aappc' else 'n/a (no PPF)'} | {left} |")
+                     f"{um(m['std_abs_z1'])} | {um(m['rms_z1'])} | {paper_text} | "
+                     f"{m['max_abs_u']:.4f} | {chi} | {held} | {left} |")
     L += ["", "## Targets", "", "| target | measured | met |", "|---|---|---|"]
     for scenario, title, _ in CASES:
         a, b = R(scenario, "aappc").metrics, R(scenario, "aac").metrics
@@ -152,9 +167,10 @@ def _report(results, figures, args, docs: Path) -> list[str]:
     L += ["## The paper's printed parameters at 0.5 ms (preset `paper`)", "",
           "| case | controller | status |", "|---|---|---|"]
     for scenario, title, _ in CASES:
-        for c in ("aappc", "aac"):
+        for c in LAWS:
             r = R(scenario, c, "paper")
-            L.append(f"| {title} | {c.upper()} | {r.status if not r.ok else 'ok, M_e = %s um' % um(r.metrics['max_abs_z1'])} |")
+            note = "" if c in PAPER_LAWS else " (no printed values: the default preset)"
+            L.append(f"| {title} | {c.upper()} | {r.status if not r.ok else 'ok, M_e = %s um' % um(r.metrics['max_abs_z1'])}{note} |")
     L += ["", "With the printed values the literal law (`gain_scaling = chi`) has a position gain "
           "omega_1 k_1 / Phi_1 = 1e7 1/s and cross terms coupling the loops at Phi_2/Phi_1 = 4000 rad/s, "
           "both beyond what a 2 kHz sampled loop can realise, so u saturates in the first samples and a "
@@ -178,7 +194,7 @@ def _report(results, figures, args, docs: Path) -> list[str]:
         L.append(f"| {label} | `{shown}` | {outcome} |")
     L += ["", "Why each departs (see also docs/CONTROLLER.md): the gains, PPF sizes, Gamma and "
           "delta come from the tuning below; the others:", ""] + [
-        f"- `{s.name}`: {s.note}" for s in CONTROLLER_CORE.specs if s.note and not s.gap]
+        f"- `{s.name}`: {s.note}" for s in AAPPC_PARAMS.specs if s.note and not s.gap]
     gaps = {s.name: s for g in NODE_GROUPS.values() for s in g.specs if s.gap}
     L += ["", "Gaps in the paper and the values chosen (both presets):", ""] + [
         f"- `{s.name}` = `{s.default!r}`{' (paper preset: `%r`)' % s.value_for('paper') if s.value_for('paper') != s.default else ''}: {s.note}"
@@ -195,10 +211,11 @@ def _report(results, figures, args, docs: Path) -> list[str]:
               "infeasible = a bound violated, max abs u > 0.25 V in Case 1, or a sample-to-sample change of u "
               "larger than 1 % of its range after the first second. "
               "Id 0 is the starting point (SEED-NOTES working point). Top 12:", ""] + t["table"]
-        L += ["", "Winner (now `DEFAULT_TUNED` in src/ppc_controller/ppc_controller/parameters.py):", "",
+        L += ["", "Winner (now `DEFAULT_TUNED` in src/ppc_controller/ppc_controller/aappc.py):", "",
               "    " + json.dumps(t["winner"])]
     else:
         L.append("docs/tuning_result.json is missing: run scripts/tune.sh.")
+    L += _pid_section(results, docs)
     L += ["", "## Parameter estimates", "", "Means over the steady window [30, 40] s (AAPPC) against the "
           "true values in the law's sign convention (theta_4 -> -f/m, theta_6 -> -D_2). theta_5 is not "
           "adapted (Gamma_55 = 0), so theta_6 also absorbs the leakage term G_3 (C_t - theta_5_hat); "
@@ -218,6 +235,40 @@ def _report(results, figures, args, docs: Path) -> list[str]:
           "adaptation only needs their combination. The paper reports 'good convergence'; this "
           "reproduction does not see it for theta_1..theta_3 and theta_5."]
     L += ["", "## Figures", ""] + [f"![{p.stem}](figures/{p.name})" for p in figures]
+    return L
+
+
+def _pid_section(results, docs: Path) -> list[str]:
+    """The PID baseline: its tuning (docs/tuning_pid.json) and where it stands."""
+    if "pid" not in LAWS:
+        return []
+    L = ["", "## PID baseline", "",
+         "Not in the paper: the industrial position controller (PID on y with the model "
+         "feed-forward of r' and r'' through the nominal valve and cylinder, back-calculation "
+         "anti-windup; docs/CONTROLLER.md, PID). It needs no adaptation and no bounds, so it shows "
+         "what the adaptive laws buy on this axis."]
+    rows = []
+    for scenario, title, _ in CASES:
+        pid = results[(scenario, "pid", "default")].metrics["max_abs_z1"]
+        others = ", ".join(f"{c.upper()} {um(results[(scenario, c, 'default')].metrics['max_abs_z1'])} um"
+                           for c in LAWS if c != "pid")
+        rows.append(f"| {title} | {um(pid)} | {others} |")
+    L += ["", "| case | PID M_e [um] | the other laws |", "|---|---|---|"] + rows
+    tuning = docs / "tuning_pid.json"
+    if tuning.exists():
+        t = json.loads(tuning.read_text())
+        L += ["", f"Its preset comes from `{t['command']}` (seed {t['seed']}, {t['evaluated']} "
+              f"candidates, {t['wall_time_s']} s wall): a seeded search over a class of set-ups, "
+              "not only the paper's two (Cases 1 and 2, a faster larger step, a faster sine, and "
+              "each case on a different plant: mass, bulk modulus, friction, load, flow gain; the "
+              "controller keeps its nominal model). Score = the worst of M_e/2 um (step runs) and "
+              "M_e/3 um (sine runs); infeasible = a run not ok, max abs u > 0.25 V in Case 1, or "
+              "chatter (a sample-to-sample change of u above 1 % of its range after the first "
+              "second). Top 12:", ""] + t["table"]
+        L += ["", "Winner (now `PID_TUNED` in src/ppc_controller/ppc_controller/pid.py):", "",
+              "    " + json.dumps(t["winner"])]
+    else:
+        L.append("docs/tuning_pid.json is missing: run scripts/tune.sh --controller pid.")
     return L
 
 

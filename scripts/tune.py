@@ -1,17 +1,30 @@
 #!/usr/bin/env python3
 """Reproducible tuning of the ``default`` preset: seeded random search, then local refinement.
 
-    scripts/tune.sh [--seed 1] [--candidates 48] [--refine 24] [--jobs 2] [--out docs/tuning_result.json]
+    scripts/tune.sh [--controller aappc|pid] [--seed 1] [--candidates 48] [--refine 24] [--jobs 2]
+                    [--out FILE.json]
 
-Each candidate is evaluated on the paper's set-up (40 s, 0.5 ms, default plant) for AAPPC and AAC
-on Case 1 (step) and Case 2 (sine) with the candidate's parameters (AAC uses the same ones).
+``--controller aappc`` (default; AAPPC and AAC share the preset): each candidate is evaluated
+on the paper's set-up (40 s, 0.5 ms, default plant) for AAPPC and AAC on Case 1 (step) and
+Case 2 (sine) with the candidate's parameters (AAC uses the same ones).
 Constraints: AAPPC keeps every |chi_i| < 1, max|u| <= 0.25 V in Case 1, and the largest
 sample-to-sample change of u after the first second (steady state and every later transition)
 is at most 1 % of u's range. The gain ranges keep omega_i k_i T <= 1. The score is the
 worst of the target ratios (smaller is better, <= 1 meets every target):
 ``max|z1|_step / 2 um``, ``max|z1|_sine / 3 um``, ``2 max|z1|_AAPPC / max|z1|_AAC`` (each case).
-The result table and the winner go to ``--out``; ``ppc_controller/parameters.py``
-(``DEFAULT_TUNED``) holds the winner, and a test checks that the two agree.
+The result table and the winner go to ``--out`` (docs/tuning_result.json);
+``ppc_controller/aappc.py`` (``DEFAULT_TUNED``) holds the winner, and a test checks that the
+two agree.
+
+``--controller pid``: the PID baseline on a class of set-ups, not only the paper's two: Cases 1
+and 2 (40 s) plus a faster, larger step, a faster sine, and each case with a different plant
+(heavier/softer and lighter/stiffer, other friction, load and flow gain; the controller keeps
+its nominal model), 20 s each (:data:`PID_RUNS`). Constraints: every run ok, max|u| <= 0.25 V
+in Case 1, no chatter (the 1 % rule above) in any run. Score: the worst of
+``max|z1| / 2 um`` over the step runs and ``max|z1| / 3 um`` over the sine runs. Winner ->
+``--out`` (docs/tuning_pid.json) and ``ppc_controller/pid.py`` (``PID_TUNED``).
+
+Every candidate's result is printed as it comes in.
 """
 from __future__ import annotations
 
@@ -25,8 +38,8 @@ from multiprocessing import Pool
 import numpy as np
 
 from axis_tools.config import resolve
-from ppc_controller.parameters import DEFAULT_TUNED
 from axis_tools.simulation import simulate
+from ppc_controller.registry import LAWS
 
 DURATION = 40.0
 #: searched parameter -> (low, high, log scale); the PPF finals follow their initials
@@ -52,16 +65,22 @@ def overrides(point: dict) -> dict:
     return out
 
 
+def _chatter(run) -> float:
+    """Largest sample-to-sample |du| after the first second, over u's range."""
+    after = run["t"] >= 1.0  # whole run after the first second, not only the steady window
+    du = np.abs(np.diff(run["u"][after])).max() if after.sum() > 1 else np.inf
+    return float(du / run.metrics["u_range"]) if run.metrics["u_range"] else np.inf
+
+
 def evaluate(point: dict) -> dict:
+    """One AAPPC/AAC candidate (see the module docstring)."""
     sets = [f"ppc_controller/{k}={v!r}" for k, v in overrides(point).items()]
     res = {}
     for scenario in ("step", "sine"):
         for controller in ("aappc", "aac"):
             run = simulate(resolve("default", None, sets, scenario, controller), DURATION)
             m = dict(run.metrics)
-            after = run["t"] >= 1.0  # whole run after the first second, not only the steady window
-            du = np.abs(np.diff(run["u"][after])).max() if after.sum() > 1 else np.inf
-            m["du_to_range_after_1s"] = float(du / m["u_range"]) if m["u_range"] else np.inf
+            m["du_to_range_after_1s"] = _chatter(run)
             res[f"{controller}_{scenario}"] = m
     a_step, a_sine = res["aappc_step"], res["aappc_sine"]
     feasible = (a_step["bounds_held"] and a_sine["bounds_held"] and a_step["max_abs_u"] <= 0.25
@@ -80,14 +99,16 @@ def evaluate(point: dict) -> dict:
             "max_chi_sine": a_sine["max_abs_chi"]}
 
 
-def sample(rng: np.random.Generator, center: dict | None, spread: float) -> dict:
+def sample(rng: np.random.Generator, center: dict | None, spread: float, space=None) -> dict:
     point = {}
-    for name, (lo, hi, log) in SPACE.items():
+    for name, (lo, hi, log) in (space or SPACE).items():
         if center is None:
             x = math.exp(rng.uniform(math.log(lo), math.log(hi))) if log else rng.uniform(lo, hi)
-        else:
+        elif log:
             x = center[name] * math.exp(rng.normal(0.0, spread))
             x = min(hi, max(lo, x))
+        else:
+            x = min(hi, max(lo, center[name] + rng.normal(0.0, spread) * (hi - lo)))
         point[name] = float(f"{x:.3g}")
     return point
 
@@ -101,48 +122,144 @@ def baseline() -> dict:
     return base
 
 
+# ----------------------------------------------------------------------------- PID baseline
+#: searched PID parameter -> (low, high, log scale); anti-windup values are not searched (the
+#: paper's set-ups do not saturate the valve), they stay at their declared defaults
+PID_SPACE = {
+    "pid.kp": (200.0, 3000.0, True), "pid.ki": (3e3, 3e5, True),
+    "pid.kd": (0.0, 3.0, False), "pid.feedforward": (0.8, 1.0, False),
+}
+#: the class of set-ups: (label, scenario, extra --set items, duration [s])
+_OTHER_PLANT_1 = ["hydraulic_plant/load_mass=36.0", "hydraulic_plant/bulk_modulus=560000000.0",
+                  "hydraulic_plant/viscous_friction.offset=4800.0",
+                  "hydraulic_plant/load_force.offset=400.0"]
+_OTHER_PLANT_2 = ["hydraulic_plant/load_mass=24.0", "hydraulic_plant/bulk_modulus=840000000.0",
+                  "hydraulic_plant/viscous_friction.offset=3200.0",
+                  "hydraulic_plant/flow_gain=7.5e-08", "hydraulic_plant/load_force.offset=200.0"]
+PID_RUNS = (
+    ("step", "step", [], DURATION),
+    ("sine", "sine", [], DURATION),
+    ("step_fast", "step", ["step.high=0.03", "step.period=6.0", "step.ramp_time=0.8"], 20.0),
+    ("sine_fast", "sine", ["sine.amplitude=0.008", "sine.frequency=0.8"], 20.0),
+    ("step_plant1", "step", _OTHER_PLANT_1, 20.0),
+    ("sine_plant2", "sine", _OTHER_PLANT_2, 20.0),
+)
+PID_TARGET = {"step": 2e-6, "sine": 3e-6}
+
+
+def evaluate_pid(point: dict) -> dict:
+    """One PID candidate over :data:`PID_RUNS` (see the module docstring)."""
+    sets = [f"ppc_controller/{k}={v!r}" for k, v in point.items()]
+    z1, chatter, ok, worst = {}, {}, True, 0.0
+    max_u_step = None
+    for label, scenario, extra, duration in PID_RUNS:
+        run = simulate(resolve("default", None, sets + extra, scenario, "pid"), duration)
+        m = run.metrics
+        ok = ok and run.ok
+        z1[label] = None if m["max_abs_z1"] is None else m["max_abs_z1"] * 1e6
+        chatter[label] = _chatter(run) if run.ok else math.inf
+        worst = max(worst, m["max_abs_z1"] / PID_TARGET[scenario] if run.ok else math.inf)
+        if label == "step":
+            max_u_step = m["max_abs_u"]
+    feasible = ok and max_u_step <= 0.25 and all(c <= 0.01 for c in chatter.values())
+    return {"point": point, "feasible": bool(feasible), "score": worst, "z1_um": z1,
+            "max_u_step": max_u_step, "chatter": chatter}
+
+
+def baseline_pid() -> dict:
+    """Starting point (id 0), fixed so that the search is reproducible whatever the declared
+    defaults are: k_p from the valve-cylinder velocity gain K_v = k_q sqrt((P_s - P_r)/2) / A
+    = 0.195 m/(s V) for a position-loop crossover k_p K_v = 78 1/s (well below the hydraulic
+    resonance, about 980 rad/s), k_i = 20 k_p, no D term, full feed-forward."""
+    return {"pid.kp": 400.0, "pid.ki": 8000.0, "pid.kd": 0.0, "pid.feedforward": 1.0}
+
+
+def _table_pid(results) -> list[str]:
+    labels = [label for label, *_ in PID_RUNS]
+    table = ["| rank | id | feasible | score | " + " | ".join(f"{x} um" for x in labels)
+             + " | max u step V | " + " | ".join(n.split(".", 1)[1] for n in PID_SPACE) + " |",
+             "|---|---|---|---|" + "---|" * (len(labels) + 1 + len(PID_SPACE))]
+    for rank, r in enumerate(results[:12], 1):
+        table.append(f"| {rank} | {r['id']} | {r['feasible']} | {r['score']:.3f} | "
+                     + " | ".join(_fmt(r["z1_um"][x]) for x in labels)
+                     + f" | {r['max_u_step']:.4f} | "
+                     + " | ".join(f"{r['point'][n]:.4g}" for n in PID_SPACE) + " |")
+    return table
+
+
+# ----------------------------------------------------------------------------- search
 def rank_key(r: dict):
     return (not r["feasible"], r["score"])
 
 
+def _fmt(x) -> str:
+    return "fault" if x is None else f"{x:.3f}"
+
+
+def _table_aappc(results) -> list[str]:
+    table = ["| rank | id | feasible | score | AAPPC step um | AAC step um | AAPPC sine um | AAC sine um | max u step V |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for rank, r in enumerate(results[:12], 1):
+        z = r["z1_um"]
+        table.append(f"| {rank} | {r['id']} | {r['feasible']} | {r['score']:.3f} | {_fmt(z['aappc_step'])} | "
+                     f"{_fmt(z['aac_step'])} | {_fmt(z['aappc_sine'])} | {_fmt(z['aac_sine'])} | {r['max_u_step']:.4f} |")
+    return table
+
+
+#: law (family) -> (evaluate, search space, starting point, derived overrides, table, default --out)
+SEARCHES = {
+    "aappc": (evaluate, SPACE, baseline, overrides, _table_aappc, "docs/tuning_result.json"),
+    "pid": (evaluate_pid, PID_SPACE, baseline_pid, dict, _table_pid, "docs/tuning_pid.json"),
+}
+
+
+def _progress(results, done: int, total: int, start: float):
+    for r in results:
+        done += 1
+        z = ", ".join(f"{k} {_fmt(v)}" for k, v in r["z1_um"].items())
+        print(f"[{done}/{total} {time.time() - start:6.1f} s] feasible={r['feasible']} "
+              f"score={r['score']:.3f}: {z} um <- {json.dumps(r['point'])}", flush=True)
+        yield r
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="tune.sh", description=__doc__.split("\n")[0])
+    ap.add_argument("--controller", choices=[c for c in SEARCHES if c in LAWS], default="aappc",
+                    help="the law whose preset is tuned (aappc: AAPPC and AAC together)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--candidates", type=int, default=48)
     ap.add_argument("--refine", type=int, default=24)
     ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--out", default="docs/tuning_result.json")
+    ap.add_argument("--out", default=None, help="result file (default: per law, see --help)")
     args = ap.parse_args(argv)
+    evaluate_one, space, start_point, derived, make_table, default_out = SEARCHES[args.controller]
+    out_path = args.out or default_out
     rng = np.random.default_rng(args.seed)
     start = time.time()
-    stage1 = [baseline()] + [sample(rng, None, 0.0) for _ in range(args.candidates)]
+    stage1 = [start_point()] + [sample(rng, None, 0.0, space) for _ in range(args.candidates)]
+    total = len(stage1) + args.refine
     with Pool(args.jobs) as pool:
-        results = pool.map(evaluate, stage1)
+        results = list(_progress(pool.imap(evaluate_one, stage1), 0, total, start))
         best = min(results, key=rank_key)
-        stage2 = [sample(rng, best["point"], 0.25) for _ in range(args.refine)]
-        results += pool.map(evaluate, stage2)
+        stage2 = [sample(rng, best["point"], 0.25, space) for _ in range(args.refine)]
+        results += list(_progress(pool.imap(evaluate_one, stage2), len(results), total, start))
     for i, r in enumerate(results):
         r["id"] = i
         r["stage"] = 1 if i < len(stage1) else 2
     results.sort(key=rank_key)
     winner = results[0]
-    table = ["| rank | id | feasible | score | AAPPC step um | AAC step um | AAPPC sine um | AAC sine um | max u step V |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    fmt = lambda x: "fault" if x is None else f"{x:.3f}"  # noqa: E731
-    for rank, r in enumerate(results[:12], 1):
-        z = r["z1_um"]
-        table.append(f"| {rank} | {r['id']} | {r['feasible']} | {r['score']:.3f} | {fmt(z['aappc_step'])} | "
-                     f"{fmt(z['aac_step'])} | {fmt(z['aappc_sine'])} | {fmt(z['aac_sine'])} | {r['max_u_step']:.4f} |")
+    table = make_table(results)
     summary = {"command": "scripts/tune.sh " + " ".join(argv if argv is not None else sys.argv[1:]),
+               "controller": args.controller,
                "seed": args.seed, "evaluated": len(results), "wall_time_s": round(time.time() - start, 1),
-               "winner": overrides(winner["point"]), "winner_result": winner,
+               "winner": derived(winner["point"]), "winner_result": winner,
                "baseline_result": next(r for r in results if r["id"] == 0), "table": table,
                "all": results}
-    with open(args.out, "w") as fh:
+    with open(out_path, "w") as fh:
         json.dump(summary, fh, indent=1, default=float)
     print("\n".join(table))
-    print("winner overrides:", json.dumps(overrides(winner["point"])))
-    print(f"{len(results)} candidates in {summary['wall_time_s']} s -> {args.out}")
+    print("winner overrides:", json.dumps(derived(winner["point"])))
+    print(f"{len(results)} candidates in {summary['wall_time_s']} s -> {out_path}")
     return 0
 
 

@@ -1,7 +1,7 @@
 """A straightforward closed loop built from the tests' independent implementations.
 
 Plant: ``test_plant_model.ref_rhs`` (numpy, Eqs. 1-3) with plain RK4; law:
-``test_control_law.Direct`` (numpy vector form of Eqs. 12-33); reference: the quintic blend
+``test_control_law.Direct`` (numpy vector form of Eqs. 12-33) or ``test_pid.Reference``; reference: the quintic blend
 written out here. None of it shares code with the product's cores. Used by
 ``test_closed_loop.py`` and ``scripts/bench_sim.py`` ("same results as the straightforward
 implementation").
@@ -14,20 +14,55 @@ from test_control_law import Direct
 from test_plant_model import ref_rhs
 
 
-def step_reference(t, low=0.0, high=0.02, period=8.0, ramp=1.0):
+def step_reference(t, low=0.0, high=0.02, period=8.0, ramp=1.0, acceleration=False):
     phase = t % period
     rising = phase < period / 2
     x = min(1.0, max(0.0, (phase if rising else phase - period / 2) / ramp))
     s, ds = 10 * x**3 - 15 * x**4 + 6 * x**5, (30 * x**2 - 60 * x**3 + 30 * x**4) / ramp
+    dds = (60 * x - 180 * x**2 + 120 * x**3) / ramp**2
     if phase >= period / 2 + ramp or (rising and phase >= ramp):
-        ds = 0.0
+        ds = dds = 0.0
     if not rising:
-        s, ds = 1 - s, -ds
+        s, ds, dds = 1 - s, -ds, -dds
+    if acceleration:
+        return low + (high - low) * s, (high - low) * ds, (high - low) * dds
     return low + (high - low) * s, (high - low) * ds
 
 
+def _rk4(plant_params, t, x, u):
+    sub = plant_params["integrator_substeps"]
+    h = plant_params["sample_time"] / sub
+    for j in range(sub):
+        tj = t + j * h
+        k1 = ref_rhs(plant_params, tj, x, u)
+        k2 = ref_rhs(plant_params, tj + h / 2, x + h / 2 * k1, u)
+        k3 = ref_rhs(plant_params, tj + h / 2, x + h / 2 * k2, u)
+        k4 = ref_rhs(plant_params, tj + h, x + h * k3, u)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+def _pid_run(plant_params, law_params, samples):
+    from test_pid import Reference
+
+    pid = Reference(law_params)
+    T = law_params["sample_time"]
+    x = np.array([plant_params["initial_position"], plant_params["initial_velocity"],
+                  plant_params["initial_pressure_1"], plant_params["initial_pressure_2"]])
+    ys, us = [], []
+    for k in range(samples):
+        r, rd, rdd = step_reference(k * T, acceleration=True)
+        u = pid.step(x[0], x[1], r, rd, rdd)[0]
+        ys.append(x[0])
+        us.append(u)
+        x = _rk4(plant_params, k * T, x, u)
+    return np.array(ys), np.array(us)
+
+
 def straightforward_run(plant_params, law_params, samples):
-    """Returns arrays (y, u) of ``samples`` samples."""
+    """Returns arrays (y, u) of ``samples`` samples (AAPPC, AAC or PID by ``controller_type``)."""
+    if law_params["controller_type"] == "pid":
+        return _pid_run(plant_params, law_params, samples)
     direct = Direct(law_params)
     T = law_params["sample_time"]
     sub = plant_params["integrator_substeps"]

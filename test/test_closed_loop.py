@@ -9,11 +9,12 @@ import pytest
 from hydraulic_plant.parameters import PLANT_CORE
 from axis_tools.config import resolve
 from ppc_controller.parameters import CONTROLLER_CORE
-from axis_tools.simulation import CSV_COLUMNS, simulate, write_outputs
+from ppc_controller.registry import LAWS
+from axis_tools.simulation import csv_columns, simulate, write_outputs
 from reference_loop import straightforward_run
 
 
-@pytest.mark.parametrize("controller", ["aappc", "aac"])
+@pytest.mark.parametrize("controller", tuple(LAWS))
 def test_simulator_equals_straightforward_loop(controller):
     config = resolve(controller=controller, scenario="step")
     result = simulate(config, 1.5)
@@ -68,9 +69,11 @@ def test_cli_writes_the_three_outputs(tmp_path):
                 "--set", "k1=600")
     assert proc.returncode == 0, proc.stderr
     header = (tmp_path / "timeseries.csv").read_text().splitlines()[0].split(",")
-    assert tuple(header) == CSV_COLUMNS
+    assert tuple(header) == csv_columns("aac")
+    assert header[:8] == ["t", "r", "r_dot", "r_ddot", "y", "v", "P1", "P2"]
+    assert header[-6:] == [f"true_theta{i}" for i in range(1, 7)]
     rows = np.loadtxt(tmp_path / "timeseries.csv", delimiter=",", skiprows=1)
-    assert rows.shape == (1000, len(CSV_COLUMNS))
+    assert rows.shape == (1000, len(csv_columns("aac")))
     assert rows[1, 0] == 0.0005
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     for key in ("status", "fault_time", "steady_state_window", "max_abs_z1", "mean_abs_z1", "std_abs_z1",
@@ -93,7 +96,7 @@ def test_cli_fault_exits_1_and_still_writes(tmp_path):
 
 @pytest.mark.parametrize("args,needle", [
     (["--scenario", "ramp"], "ramp"),
-    (["--controller", "pid"], "pid"),
+    (["--controller", "lqr"], "lqr"),
     (["--preset", "fast"], "fast"),
     (["--set", "no_such_gain=1"], "no_such_gain"),
     (["--set", "k1=-5"], "k1"),

@@ -1,7 +1,7 @@
 """The control law against a direct, independent evaluation of Eqs. (12)-(33).
 
 The reference implementation below is written from the paper in vector form (numpy) and
-shares no code with ``ppc_controller.law``. The Lyapunov identities (31) and (34) are checked
+shares no code with ``ppc_controller.aappc``. The Lyapunov identities (31) and (34) are checked
 with the true dynamics of Eq. (10) for random states.
 """
 import math
@@ -9,14 +9,20 @@ import math
 import numpy as np
 import pytest
 
-from ppc_controller.law import AdaptivePPC, ControllerFault
-from ppc_controller.parameters import CONTROLLER_CORE
+from ppc_controller.law import ControllerFault, named_diagnostics
+from ppc_controller.registry import core_group, make_law
 
 
 def _params(**changes):
-    p = CONTROLLER_CORE.preset("default")
+    group = core_group(changes.get("controller_type", "aappc"))
+    p = group.preset("default")
     p.update(changes)
-    return CONTROLLER_CORE.validate(p)
+    return group.validate(p)
+
+
+def _law(p):
+    """The AAPPC or AAC law of ``p['controller_type']``."""
+    return make_law(p)
 
 
 class Direct:
@@ -124,10 +130,11 @@ def _random_case(rng, law, direct, p, consistent=False):
     mid = 5.05e6
     p1 = mid + 0.5 * zeta3 * m / A
     p2 = mid - 0.5 * zeta3 * m / A
-    law.theta = list(theta)
-    law.alpha1f, law.alpha2f = a1f, a2f
-    law.eps1_prev, law.eps2_prev = eps_used
-    law.started = True
+    st = law.state
+    st.theta_hat = list(theta)
+    st.alpha1f, st.alpha2f = a1f, a2f
+    st.eps1_prev, st.eps2_prev = eps_used
+    st.started = True
     terms = direct.evaluate(t, y, v, p1, p2, r, rd, a1f, a2f, theta, eps_used)
     return (t, y, v, p1, p2, r, rd), terms, theta
 
@@ -142,22 +149,21 @@ def test_law_matches_direct_evaluation(changes):
     p = _params(valve_command_limit=1000.0, **changes)
     direct = Direct(p)
     for _ in range(200):
-        law = AdaptivePPC(p)
+        law = _law(p)
         inputs, d, theta = _random_case(rng, law, direct, p)
-        a1f, a2f = law.alpha1f, law.alpha2f
-        u = law.compute(*inputs)
-        diag = dict(zip(("u", "u_unsaturated", "z1", "z2", "z3", "chi1", "chi2", "chi3",
-                         "Phi1", "Phi2", "Phi3"), law.diagnostics))
+        a1f, a2f = law.state.alpha1f, law.state.alpha2f
+        u = law.compute(*inputs, 0.0)
+        diag = named_diagnostics(law)
         assert diag["u_unsaturated"] == pytest.approx(d["u"], rel=1e-9, abs=1e-12)
         assert u == min(1000.0, max(-1000.0, diag["u_unsaturated"]))
         for i in range(3):
             assert diag[f"z{i + 1}"] == pytest.approx(d["z"][i], rel=1e-12, abs=1e-15)
-        assert law.diagnostics[17] == pytest.approx(d["alpha1"], rel=1e-10, abs=1e-12)
-        assert law.diagnostics[18] == pytest.approx(d["alpha2"], rel=1e-9, abs=1e-9)
+        assert diag["alpha1"] == pytest.approx(d["alpha1"], rel=1e-10, abs=1e-12)
+        assert diag["alpha2"] == pytest.approx(d["alpha2"], rel=1e-9, abs=1e-9)
         T = p["sample_time"]
-        np.testing.assert_allclose(law.theta, theta + T * d["theta_dot"], rtol=1e-10, atol=1e-25)
-        assert law.alpha1f == pytest.approx(a1f + T * d["da1f"], rel=1e-12, abs=1e-15)
-        assert law.alpha2f == pytest.approx(a2f + T * d["da2f"], rel=1e-10, abs=1e-12)
+        np.testing.assert_allclose(law.state.theta_hat, theta + T * d["theta_dot"], rtol=1e-10, atol=1e-25)
+        assert law.state.alpha1f == pytest.approx(a1f + T * d["da1f"], rel=1e-12, abs=1e-15)
+        assert law.state.alpha2f == pytest.approx(a2f + T * d["da2f"], rel=1e-10, abs=1e-12)
 
 
 @pytest.mark.parametrize("changes", [c for c in CASES if c["filter_error_feedback"] == "previous_sample"],
@@ -169,9 +175,9 @@ def test_lyapunov_identities_31_and_34(changes):
     direct = Direct(p)
     gamma = direct.gamma
     for _ in range(200):
-        law = AdaptivePPC(p)
+        law = _law(p)
         (t, y, v, p1, p2, r, rd), d, theta_hat = _random_case(rng, law, direct, p, consistent=True)
-        u = law.compute(t, y, v, p1, p2, r, rd)
+        u = law.compute(t, y, v, p1, p2, r, rd, 0.0)
         theta = np.array([rng.uniform(1000, 5000), rng.uniform(0, 200), rng.uniform(0, 200),
                           rng.uniform(-20, 20), rng.uniform(0, 1e-11), rng.uniform(-100, 100)])
         theta_max = theta + rng.uniform(0, 1, 6) * np.abs(theta)
@@ -181,7 +187,7 @@ def test_lyapunov_identities_31_and_34(changes):
         z_dot = np.array([v - rd, v_dot - d["da1f"], zeta3_dot - d["da2f"]])
         x, b, P, dP = d["x"], d["b"], d["P"], d["dP"]
         x_dot = (z_dot - x * dP) / P
-        barrier = x * x_dot / b if law.ppc else d["z"] * z_dot  # barrier or quadratic Lyapunov terms
+        barrier = x * x_dot / b if law.ENFORCES_BOUNDS else d["z"] * z_dot  # barrier or quadratic Lyapunov terms
         theta_dot = d["theta_dot"]
         lhs = barrier.sum() - (theta_max - theta_hat) @ (theta_dot / gamma)
         rhs31 = (-(d["wk"] * x ** 2 * d["s"] / P).sum()
@@ -200,33 +206,33 @@ def test_lyapunov_identities_31_and_34(changes):
 
 def test_bound_violation_is_a_fault_with_time_and_index():
     p = _params()
-    law = AdaptivePPC(p)
+    law = _law(p)
     with pytest.raises(ControllerFault) as info:
-        law.compute(0.25, 0.0, 0.0, 5e6, 5e6, 1.0e-3, 0.0)  # z1 = -1 mm > Phi_1(0.25)
+        law.compute(0.25, 0.0, 0.0, 5e6, 5e6, 1.0e-3, 0.0, 0.0)  # z1 = -1 mm > Phi_1(0.25)
     assert info.value.index == 1 and info.value.time == 0.25 and info.value.code == 1.0
     assert "chi_1" in str(info.value) and "t=0.250000" in str(info.value)
 
 
 def test_non_finite_input_is_a_fault_not_a_nan_command():
-    law = AdaptivePPC(_params())
+    law = _law(_params())
     with pytest.raises(ControllerFault) as info:
-        law.compute(0.0, float("nan"), 0.0, 5e6, 5e6, 0.0, 0.0)
+        law.compute(0.0, float("nan"), 0.0, 5e6, 5e6, 0.0, 0.0, 0.0)
     assert info.value.code == 2.0
-    law = AdaptivePPC(_params(controller_type="aac"))
+    law = _law(_params(controller_type="aac"))
     with pytest.raises(ControllerFault):
-        law.compute(0.0, 0.0, float("inf"), 5e6, 5e6, 0.0, 0.0)
+        law.compute(0.0, 0.0, float("inf"), 5e6, 5e6, 0.0, 0.0, 0.0)
 
 
 def test_aac_does_not_fault_outside_the_bounds_but_reports_chi():
-    law = AdaptivePPC(_params(controller_type="aac"))
-    law.compute(0.0, 0.0, 0.0, 5e6, 5e6, 2e-3, 0.0)
-    chi1, phi1 = law.diagnostics[5], law.diagnostics[8]
+    law = _law(_params(controller_type="aac"))
+    law.compute(0.0, 0.0, 0.0, 5e6, 5e6, 2e-3, 0.0, 0.0)
+    chi1, phi1 = named_diagnostics(law)["chi1"], named_diagnostics(law)["Phi1"]
     assert chi1 == pytest.approx(-2e-3 / phi1)
     assert abs(chi1) > 1
 
 
 def test_saturation_limits_the_applied_command_only():
-    law = AdaptivePPC(_params(valve_command_limit=0.01, controller_type="aac"))
-    u = law.compute(0.0, 0.0, 0.0, 5e6, 5e6, 1e-4, 0.0)
+    law = _law(_params(valve_command_limit=0.01, controller_type="aac"))
+    u = law.compute(0.0, 0.0, 0.0, 5e6, 5e6, 1e-4, 0.0, 0.0)
     assert u == pytest.approx(0.01 * math.copysign(1, law.diagnostics[1]))
     assert abs(law.diagnostics[1]) > 0.01

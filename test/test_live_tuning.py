@@ -1,7 +1,8 @@
-"""Live tuning of the running graph, the way ``ros2 param set /ppc_controller k1 500`` does it.
+"""Live tuning of the running graph, as ``ros2 param set /axis/ppc_controller k1 500`` does it.
 
 The graph (plant, controller, reference generator; real processes, real DDS) runs a long
-lockstep run; this process calls ``AsyncParameterClient.set_parameters`` on ``/ppc_controller``
+lockstep run; this process calls ``AsyncParameterClient.set_parameters`` on
+``/axis/ppc_controller``
 with values converted by ``yaml.safe_load`` (what the ros2 CLI does: ``500`` is an INTEGER) and
 reads ``/axis/controller_diagnostics`` to see when a change took effect (``param_revision``).
 """
@@ -21,10 +22,11 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
-from axis_common.contract import DIAGNOSTICS  # noqa: E402
 from axis_common.transport import lockstep_qos  # noqa: E402
+from ppc_controller.registry import diagnostics_contract  # noqa: E402
 from test_nodes_lockstep import Graph  # noqa: E402
 
+DIAGNOSTICS = diagnostics_contract("aappc")
 I_K, I_REV = DIAGNOSTICS.index("k"), DIAGNOSTICS.index("param_revision")
 
 
@@ -40,7 +42,7 @@ class Client:
         self.rows: list[tuple[int, int]] = []  # (k, param_revision)
         width = DIAGNOSTICS.width
         self.node.create_subscription(
-            Float64MultiArray, DIAGNOSTICS.topic,
+            Float64MultiArray, DIAGNOSTICS.topic(),
             lambda m: self.rows.extend((int(m.data[i + I_K]), int(m.data[i + I_REV]))
                                        for i in range(0, len(m.data), width)),
             lockstep_qos(1000))
@@ -83,7 +85,7 @@ def test_live_tuning_accepts_and_refuses_with_reasons(tmp_path, ros_domain_id):
     ros = Client(ros_domain_id)
     try:
         graph.wait_log("hydraulic_plant", "present: starting", 30.0)
-        ctl = ros.client("/ppc_controller")
+        ctl = ros.client("/axis/ppc_controller")
         assert ros.spin_until(lambda: len(ros.rows) > 100, 20.0), graph.logs()
         before = ros.get(ctl, "k1")
         assert before.type == ParameterType.PARAMETER_DOUBLE and before.double_value != 500.0
@@ -127,7 +129,7 @@ def test_live_tuning_accepts_and_refuses_with_reasons(tmp_path, ros_domain_id):
         assert ros.get(ctl, "k1").double_value == 500.0
 
         # the plant tunes live too (INTEGER for DOUBLE), between two steps
-        plant = ros.client("/hydraulic_plant")
+        plant = ros.client("/axis/hydraulic_plant")
         result = ros.set(plant, "load_force.offset", "310")
         assert result.successful, result.reason
         assert ros.get(plant, "load_force.offset").double_value == 310.0

@@ -3,7 +3,7 @@
 The executables are resolved through the ament index of the built workspace, as ``ros2 run``
 does (:func:`ros_helpers.resolve_executable`), and started as processes with the run's
 ``params.yaml`` (written by ``axis_tools.launch_config``, the launch script's helper). The
-recorder writes the run to MCAP; ``mcap_io.read_arrays`` reads it back.
+recorder writes the run to MCAP; ``mcap_reader.read_arrays`` reads it back.
 
 :class:`Graph` (also used by test_live_tuning.py and test_realtime.py) starts the nodes as
 ``scripts/launch.sh`` does, including its Fast DDS profile (0.25 s participant announcements).
@@ -25,9 +25,8 @@ from ros_helpers import REPO_ROOT, resolve_executable
 
 pytest.importorskip("rclpy")
 
-from axis_tools import mcap_io  # noqa: E402
+from axis_tools import mcap_reader  # noqa: E402
 from axis_tools.config import resolve  # noqa: E402
-from ppc_controller.law import DIAG_FIELDS  # noqa: E402
 from axis_tools.launch_config import build_parser, resolve_launch, write_params  # noqa: E402
 from axis_tools.simulation import simulate  # noqa: E402
 
@@ -141,7 +140,7 @@ def unique_rows(data: np.ndarray) -> np.ndarray:
 
 
 def _check_identical(out: Path, config, duration: float) -> int:
-    arrays = mcap_io.read_arrays(out / "run.mcap")
+    arrays = mcap_reader.read_arrays(out / "run.mcap")
     assert not arrays.truncated, arrays.problem
     ref = simulate(config, duration)
     assert ref.ok, ref.status
@@ -158,7 +157,7 @@ def _check_identical(out: Path, config, duration: float) -> int:
     assert np.array_equal(states[:n, state.fields.index("y")], ref["y"]), "y differs"
     assert np.array_equal(diag.data[:n, diag.fields.index("u")], ref["u"]), "u differs"
     assert np.array_equal(command.data[:n, 2], ref["u"]), "commanded u differs"
-    for field in DIAG_FIELDS:
+    for field in diag.fields[2:]:  # the law's fields (and the tail, not in ref)
         if field in ref.columns:
             assert np.array_equal(diag.data[:n, diag.fields.index(field)], ref[field]), field
     assert np.all(diag.data[:, diag.fields.index("param_revision")] == 0)
@@ -166,13 +165,14 @@ def _check_identical(out: Path, config, duration: float) -> int:
     last = dict(zip(status.fields, status.data[-1]))
     assert last["finished"] == 1.0 and last["fault"] == 0.0
     assert last["states_published"] == len(state.data) and last["late_commands"] == 0
-    meta = mcap_io.read_metadata(out / "run.mcap")["run"]
+    meta = mcap_reader.read_metadata(out / "run.mcap")["run"]
     assert meta["controller"] == config.controller["controller_type"]
     return n
 
 
 @pytest.mark.parametrize("controller,scenario,sim_time", [("aappc", "step", False),
-                                                          ("aac", "sine", True)])
+                                                          ("aac", "sine", True),
+                                                          ("pid", "step", False)])
 def test_lockstep_over_ros_equals_simulate_bit_for_bit(run_dir, ros_domain_id, controller,
                                                        scenario, sim_time):
     """ros2-run executables + recorder, 2 s lockstep: y and u equal simulate() exactly.
@@ -209,7 +209,7 @@ def test_controller_fault_ends_the_run_without_a_nan_command(run_dir, ros_domain
         in graph.log("ppc_controller")
     assert "the controller left while the plant waited for the command of sample 0" in \
         graph.log("hydraulic_plant")
-    arrays = mcap_io.read_arrays(run_dir / "run.mcap")
+    arrays = mcap_reader.read_arrays(run_dir / "run.mcap")
     diag = arrays["/axis/controller_diagnostics"]
     row = dict(zip(diag.fields, diag.data[-1]))
     assert (row["k"], row["fault"]) == (0.0, 1.0) and np.isnan(row["u"])
@@ -225,8 +225,10 @@ def test_plant_alone_reports_the_missing_peers(run_dir, ros_domain_id):
     codes = graph.wait(20.0)
     log = graph.log("hydraulic_plant")
     assert codes["hydraulic_plant"] == 3, log
-    assert "missing peer(s) after 1 s (peer_timeout): the controller" in log, log
-    assert "ppc_controller controller_node" in log and "reference_gen reference_node" in log
+    assert "missing peer(s) after 1 s (peer_timeout): a controller" in log, log
+    # named by what they do on the graph's topics (in the plant's namespace), not by package
+    assert "subscribing /axis/state and publishing /axis/valve_command" in log, log
+    assert "a reference generator (a publisher of /axis/reference)" in log, log
 
 
 def test_bad_startup_parameter_exits_2(run_dir, ros_domain_id):
@@ -244,17 +246,27 @@ def test_bad_startup_parameter_exits_2(run_dir, ros_domain_id):
 
 
 def test_raw_codec_matches_rclpy_serialization():
-    from axis_common.contract import ALL_ARRAYS
-    from axis_common.node_support import RawArray, decode_slow
+    from rclpy.serialization import deserialize_message, serialize_message
+    from std_msgs.msg import Float64MultiArray
 
-    for contract in ALL_ARRAYS:
+    from axis_common.codec import RawArray, decode_rows, make_array_message
+    from axis_common.contract import FIXED_ARRAYS
+    from ppc_controller.registry import LAWS, diagnostics_contract
+
+    # distinct layouts only (AAPPC and AAC share theirs)
+    arrays = FIXED_ARRAYS + tuple(dict.fromkeys(diagnostics_contract(name) for name in LAWS))
+    for contract in arrays:
         for rows in (1, 7):
             codec = RawArray(contract, rows)
-            codec.check_against_rclpy()
-            data = codec.encode([0.5 * i for i in range(rows * contract.width)])
-            assert decode_slow(data, contract)[1] is None
+            values = [0.5 * i for i in range(rows * contract.width)]
+            data = codec.encode(values)
+            msg = deserialize_message(data, Float64MultiArray)  # rclpy reads our bytes
+            assert list(msg.data) == values and msg.layout.dim[1].label == contract.label
+            ours = serialize_message(make_array_message(contract, rows, values))
+            assert codec.decode(ours) == tuple(values)  # we read rclpy's bytes
+            assert decode_rows(data, contract)[1] is None
             assert codec.decode(data[:-1]) is None
-            other = RawArray(ALL_ARRAYS[(ALL_ARRAYS.index(contract) + 1) % len(ALL_ARRAYS)], rows)
+            other = RawArray(arrays[(arrays.index(contract) + 1) % len(arrays)], rows)
             assert codec.decode(other.encode([0.0] * (rows * other.contract.width))) is None
 
 
@@ -263,6 +275,10 @@ def test_namespace_cli_parses_like_launch():
     assert isinstance(args, argparse.Namespace) and args.mode == "realtime"
     config = resolve_launch(args)
     assert config.plant["run_mode"] == "realtime" and config.plant["duration"] == 3.0
-    assert config.plant["wait_for_recorder"] is True
+    assert config.plant["wait_for_subscriber"] == "recorder"
     assert resolve_launch(build_parser().parse_args(["--no-record"])).plant[
-        "wait_for_recorder"] is False
+        "wait_for_subscriber"] == ""
+    ns = build_parser().parse_args(["--namespace", "axis2/"])
+    assert ns.namespace == "/axis2"
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["--namespace", "2bad"])

@@ -1,9 +1,10 @@
-"""scripts/play.sh with real processes and real DDS.
+"""scripts/play.sh with real processes and real DDS, and its option checks and clock merge.
 
 A recording is written with ``RunWriter`` (state at 400 Hz with a jitter pattern in its
-spacing, reference, recorded ``/clock``); ``play.sh`` republishes it and
-``test/nodes/sample_listener.py`` (a lean wait-set loop) writes down every message it receives
-with its arrival time.
+spacing, reference, and either a recorded ``/clock`` or, as the recorder now writes a graph,
+the plant's ``/axis/sample_clock`` only); ``play.sh`` republishes it and
+``test/nodes/sample_listener.py`` writes down every message it receives with its arrival time.
+Messages are encoded with :mod:`axis_common.codec` (what the nodes publish).
 
 Timing tolerance: the player publishes on an absolute wall-clock schedule, so errors do not
 add up; what remains is DDS latency on localhost (0.1-1 ms) and the shared VM: a plain
@@ -17,6 +18,7 @@ its due time (no accumulated drift).
 """
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import signal
@@ -28,13 +30,10 @@ import numpy as np
 import pytest
 
 pytest.importorskip("rclpy")
-from builtin_interfaces.msg import Time  # noqa: E402
-from rclpy.serialization import serialize_message  # noqa: E402
-from rosgraph_msgs.msg import Clock  # noqa: E402
-
-from axis_common.contract import REFERENCE, STATE  # noqa: E402
-from axis_common.transport import make_array_message, pack  # noqa: E402
-from axis_tools import mcap_io, playback  # noqa: E402
+from axis_common.codec import CLOCK_TYPE, FLOAT64_MULTIARRAY, RawArray, encode_clock  # noqa: E402
+from axis_common.contract import REFERENCE, SAMPLE_CLOCK, STATE, qualify  # noqa: E402
+from axis_tools import mcap_reader, playback  # noqa: E402
+from axis_tools.mcap_writer import RunWriter  # noqa: E402
 from ros_helpers import REPO_ROOT  # noqa: E402
 
 from nodes.script_process import ScriptProcess, script_argv  # noqa: E402
@@ -42,6 +41,8 @@ from nodes.script_process import ScriptProcess, script_argv  # noqa: E402
 PLAY_SH = str(REPO_ROOT / "scripts" / "play.sh")
 N_STATE = 320
 CLOCK_EVERY_NS = 10_000_000
+STATE_TOPIC, REFERENCE_TOPIC = STATE.topic(), REFERENCE.topic()
+SAMPLE_CLOCK_TOPIC = qualify(SAMPLE_CLOCK)  # /axis/sample_clock
 
 
 def state_times_ns() -> np.ndarray:
@@ -51,27 +52,23 @@ def state_times_ns() -> np.ndarray:
 
 
 def write_recording(path: Path, with_clock: bool = True, chunk_size: int = 256 * 1024) -> None:
+    """``with_clock``: a recorded ``/clock``; else the graph's ``/axis/sample_clock``."""
     times = state_times_ns()
-    with mcap_io.RunWriter(path, chunk_size=chunk_size) as w:
-        w.add_topic(STATE.topic, mcap_io.FLOAT64_MULTIARRAY)
-        w.add_topic(REFERENCE.topic, mcap_io.FLOAT64_MULTIARRAY)
-        if with_clock:
-            w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
-        msg = make_array_message(STATE)
-        ref = make_array_message(REFERENCE)
+    clock_topic = "/clock" if with_clock else SAMPLE_CLOCK_TOPIC
+    with RunWriter(path, chunk_size=chunk_size) as w:
+        w.add_topic(STATE_TOPIC, FLOAT64_MULTIARRAY)
+        w.add_topic(REFERENCE_TOPIC, FLOAT64_MULTIARRAY)
+        w.add_topic(clock_topic, CLOCK_TYPE)
+        state, ref = RawArray(STATE), RawArray(REFERENCE)
         next_clock = int(times[0])
         for k, ns in enumerate(times.tolist()):
-            while with_clock and next_clock <= ns:
-                c = Clock()
-                c.clock.sec, c.clock.nanosec = divmod(next_clock, 10**9)
-                w.write("/clock", serialize_message(c), next_clock, next_clock)
+            while next_clock <= ns:
+                w.write(clock_topic, encode_clock(next_clock), next_clock, next_clock)
                 next_clock += CLOCK_EVERY_NS
             t = ns * 1e-9
-            w.write(STATE.topic, serialize_message(pack(msg, [k, t, 1e-3 * k, 0.0, 5e6, 4e6])),
-                    ns, ns)
+            w.write(STATE_TOPIC, state.encode([k, t, 1e-3 * k, 0.0, 5e6, 4e6]), ns, ns)
             if k % 10 == 0:
-                w.write(REFERENCE.topic, serialize_message(pack(ref, [k, t, 0.01, 0.0, 0.0])),
-                        ns, ns)
+                w.write(REFERENCE_TOPIC, ref.encode([k, t, 0.01, 0.0, 0.0]), ns, ns)
 
 
 def env_for(domain_id: int) -> dict:
@@ -137,14 +134,14 @@ def test_plays_recorded_samples_in_order_with_recorded_spacing(ros_domain_id, tm
     times = state_times_ns()
     n_clock = len(range(int(times[0]), int(times[-1]) + 1, CLOCK_EVERY_NS))
     out = tmp_path / "got.json"
-    lis = listen(ros_domain_id, out, [STATE.topic, REFERENCE.topic, "/clock"], N_STATE + n_clock)
-    proc = play(ros_domain_id, rec, "--topics", STATE.topic, "--wait-subscribers", "10")
+    lis = listen(ros_domain_id, out, [STATE_TOPIC, REFERENCE_TOPIC, "/clock"], N_STATE + n_clock)
+    proc = play(ros_domain_id, rec, "--topics", STATE_TOPIC, "--wait-subscribers", "10")
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr
     assert lis.wait_exit(30) == 0
     got = received(out)
-    assert REFERENCE.topic not in got  # --topics filters
-    state = got[STATE.topic]
+    assert REFERENCE_TOPIC not in got  # --topics filters
+    state = got[STATE_TOPIC]
     assert [int(v[0]) for _, v in state] == list(range(N_STATE))  # order, nothing lost
     assert all(v[2] == 1e-3 * k and v[1] == times[k] * 1e-9 for k, (_, v) in enumerate(state))
     assert_spacing([a for a, _ in state], times, 1.0)
@@ -153,24 +150,56 @@ def test_plays_recorded_samples_in_order_with_recorded_spacing(ros_domain_id, tm
 
 
 def test_rate_and_synthesised_clock(ros_domain_id, tmp_path):
+    """A graph recording (sample_clock, no /clock): /clock is synthesised from the log times,
+    the recorded sample clock is replayed as it is."""
     rec = tmp_path / "noclock.mcap"
     write_recording(rec, with_clock=False)
     times = state_times_ns()
     period = 5_000_000  # --clock-rate 200
     ticks = list(range(int(times[0]), int(times[-1]) + 1, period))
+    recorded = list(range(int(times[0]), int(times[-1]) + 1, CLOCK_EVERY_NS))
     out = tmp_path / "got.json"
-    lis = listen(ros_domain_id, out, [STATE.topic, "/clock"], N_STATE + len(ticks))
-    proc = play(ros_domain_id, rec, "--topics", STATE.topic, "--rate", "2", "--clock-rate",
-                "200", "--wait-subscribers", "10")
+    lis = listen(ros_domain_id, out, [STATE_TOPIC, "/clock", SAMPLE_CLOCK_TOPIC],
+                 N_STATE + len(ticks) + len(recorded))
+    proc = play(ros_domain_id, rec, "--topics", STATE_TOPIC, SAMPLE_CLOCK_TOPIC, "--rate", "2",
+                "--clock-rate", "200", "--wait-subscribers", "10")
     assert proc.returncode == 0, proc.stderr
     assert lis.wait_exit(30) == 0
     got = received(out)
-    state = got[STATE.topic]
+    state = got[STATE_TOPIC]
     assert [int(v[0]) for _, v in state] == list(range(N_STATE))
     assert_spacing([a for a, _ in state], times, 2.0)
     assert [v for _, v in got["/clock"]] == ticks  # simulated time, from the log times
-    assert playback.clock_cdr(1_234_567_890_123) == serialize_message(
-        Clock(clock=Time(sec=1234, nanosec=567_890_123)))
+    assert [v for _, v in got[SAMPLE_CLOCK_TOPIC]] == recorded
+    assert f"published {N_STATE + len(ticks) + len(recorded)} messages on 3 topics" in proc.stdout
+
+
+def test_clock_ticks_are_merged_lazily_clock_first():
+    times, chan = [10, 20, 20, 35], [0, 1, 0, 1]
+    got = list(playback.events(times, chan, 10, clock_channel=2))
+    assert got == [(10, 2, -1), (10, 0, 0), (20, 2, -1), (20, 1, 1), (20, 0, 2), (30, 2, -1),
+                   (35, 1, 3)]
+    assert list(playback.events(times, chan)) == [(10, 0, 0), (20, 1, 1), (20, 0, 2),
+                                                  (35, 1, 3)]
+    # one tick per ns over 100 s of log time: nothing is precomputed
+    huge = playback.events([0, 100 * 10**9], [0, 0], 1, clock_channel=1)
+    assert list(itertools.islice(huge, 3)) == [(0, 1, -1), (0, 0, 0), (1, 1, -1)]
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--delay", "nan"], "--delay must be a finite number >= 0, got nan"),
+    (["--delay", "-1"], "--delay must be a finite number >= 0"),
+    (["--wait-subscribers", "-0.5"], "--wait-subscribers must be a finite number >= 0"),
+    (["--wait-subscribers", "nan"], "--wait-subscribers must be a finite number >= 0"),
+    (["--clock-rate", "1e8"], "--clock-rate must be <= 100000 Hz"),
+    (["--clock-rate", "0"], "--clock-rate must be > 0"),
+    (["--rate", "inf"], "--rate must be > 0"),
+])
+def test_bad_options_are_refused_before_reading(tmp_path, capsys, args, needle):
+    missing = tmp_path / "missing.mcap"  # options are checked first: no 'does not exist'
+    assert playback.main([str(missing), *args]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and "does not exist" not in err and len(err.splitlines()) == 1, err
 
 
 def test_bad_input_exits_2_with_a_message(ros_domain_id, tmp_path):
@@ -181,12 +210,12 @@ def test_bad_input_exits_2_with_a_message(ros_domain_id, tmp_path):
     cut = tmp_path / "cut.mcap"
     data = rec.read_bytes()
     cut.write_bytes(data[:len(data) // 2])
-    recovered = mcap_io.read_arrays(cut).messages
+    recovered = mcap_reader.read_arrays(cut).messages
     cases = {
         "missing": ([tmp_path / "missing.mcap"], ["does not exist"]),
         "not mcap": ([text], ["not an MCAP file"]),
         "unknown topic": ([rec, "--topics", "/axis/nope"],
-                          ["/axis/nope", "recorded topics", STATE.topic, "/clock"]),
+                          ["/axis/nope", "recorded topics", STATE_TOPIC, "/clock"]),
         "truncated": ([cut, "--rate", "20", "--no-clock"],
                       ["truncated", f"{recovered} messages recovered"]),
     }
@@ -201,6 +230,6 @@ def test_bad_input_exits_2_with_a_message(ros_domain_id, tmp_path):
         assert "Traceback" not in stdout + stderr, name
         for needle in cases[name][1]:
             assert needle in stderr, (name, stderr)
-    arrays = mcap_io.read_arrays(cut)
+    arrays = mcap_reader.read_arrays(cut)
     played = sum(t.data.shape[0] for t in arrays.values())  # one row per message here
     assert 0 < played and f"published {played} messages" in outputs["truncated"]

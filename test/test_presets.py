@@ -49,6 +49,20 @@ def test_default_preset_is_the_tuning_result():
         assert DEFAULT_TUNED[name] == pytest.approx(value, rel=1e-12), name
 
 
+def test_pid_preset_is_its_tuning_result():
+    """The PID's tuned values (no printed PID: the paper preset is the same)."""
+    from ppc_controller.pid import PID_PARAMS, PID_TUNED
+
+    tuning = json.loads((ROOT / "docs" / "tuning_pid.json").read_text())
+    assert tuning["controller"] == "pid"
+    default, paper = resolve("default").controller, resolve("paper").controller
+    for name, value in tuning["winner"].items():
+        assert PID_TUNED[name] == pytest.approx(value, rel=1e-12), name
+        assert default[name] == paper[name] == pytest.approx(value, rel=1e-12), name
+    for spec in PID_PARAMS.specs:
+        assert spec.value_for("paper") == spec.default and not spec.gap, spec.name
+
+
 def test_generated_files_are_in_sync_with_the_declarations():
     proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "gen_config.py"), "--check"],
                           capture_output=True, text=True)
@@ -71,7 +85,7 @@ def test_every_declaration_has_a_description_and_unit_or_choices():
             assert spec.description
             if spec.type_name in ("double", "integer"):
                 assert spec.unit, spec.name
-            if spec.type_name == "string" and spec.name not in ():
+            if spec.type_name == "string" and spec.name not in ("wait_for_subscriber",):  # a node name
                 assert spec.choices, spec.name
 
 

@@ -17,7 +17,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from axis_tools import mcap_io  # noqa: E402
+from axis_tools import mcap_reader  # noqa: E402
 from test_nodes_lockstep import NODES, Graph, unique_rows  # noqa: E402
 
 DURATION = 3.0
@@ -31,7 +31,7 @@ def test_realtime_run_reports_late_commands_and_jitter(tmp_path, ros_domain_id):
     codes = graph.wait(60.0)
     assert codes == {name: 0 for name in NODES}, graph.logs()
 
-    arrays = mcap_io.read_arrays(tmp_path / "run" / "run.mcap")
+    arrays = mcap_reader.read_arrays(tmp_path / "run" / "run.mcap")
     status = arrays["/axis/plant_status"]
     rows = [dict(zip(status.fields, row)) for row in status.data]
     final = rows[-1]

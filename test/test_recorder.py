@@ -25,21 +25,23 @@ from mcap.reader import make_reader  # noqa: E402
 from mcap_ros2.decoder import DecoderFactory  # noqa: E402
 from mcap_ros2.reader import read_ros2_messages  # noqa: E402
 
-from axis_common.contract import (ALL_ARRAYS, COMMAND, DIAGNOSTICS, PLANT_STATUS,  # noqa: E402
-                                      REFERENCE, STATE)
-from axis_tools import mcap_io, report  # noqa: E402
+from axis_common.contract import (COMMAND, PLANT_STATUS, REFERENCE,  # noqa: E402
+                                  SAMPLE_CLOCK, STATE, qualify)
+from axis_tools import mcap_reader, report  # noqa: E402
 from axis_tools.config import resolve  # noqa: E402
 from axis_tools.metrics import METRIC_KEYS  # noqa: E402
 from axis_tools.recording import software_versions  # noqa: E402
 from axis_tools.simulation import simulate, write_outputs  # noqa: E402
 from ros_helpers import REPO_ROOT, resolve_executable  # noqa: E402
 
-from nodes.contract_publisher import SAMPLE_TIME, sample_rows, sim_config  # noqa: E402
+from nodes.contract_publisher import (ARRAYS, DIAGNOSTICS, SAMPLE_TIME,  # noqa: E402
+                                      sample_rows, sim_config)
 from nodes.script_process import ScriptProcess, script_argv  # noqa: E402
 
-ARRAY_TOPICS = [c.topic for c in ALL_ARRAYS]
+ARRAY_TOPICS = [c.topic() for c in ARRAYS]
 LAUNCH = REPO_ROOT / "scripts" / "launch.sh"
-PUBLISHED = ARRAY_TOPICS + ["/clock"]
+CLOCK = qualify(SAMPLE_CLOCK)  # /axis/sample_clock
+PUBLISHED = ARRAY_TOPICS + [CLOCK]
 
 
 def recorder(domain_id: int, output, *params: str) -> ScriptProcess:
@@ -103,15 +105,15 @@ def test_round_trip_sim_run_counts_values_schema_metadata_and_report(ros_domain_
         assert len(got.get(topic, [])) == published[topic], topic
     expected = sample_rows("sim", samples)
     for c in (STATE, REFERENCE, COMMAND, DIAGNOSTICS):
-        msgs = got[c.topic]
+        msgs = got[c.topic()]
         for log_t, pub_t, msg in msgs:
             assert [d.label for d in msg.layout.dim] == ["samples", c.label]
             assert log_t == pub_t == int(round(msg.data[1] * 1e9))  # t of row 0
         table = np.vstack([rows_of(m) for _, _, m in msgs])
-        np.testing.assert_array_equal(table, expected[c.topic])  # bit for bit
-    clock = [(lt, m.clock.sec * 10**9 + m.clock.nanosec) for lt, _, m in got["/clock"]]
+        np.testing.assert_array_equal(table, expected[c.name])  # bit for bit
+    clock = [(lt, m.clock.sec * 10**9 + m.clock.nanosec) for lt, _, m in got[CLOCK]]
     assert all(lt == value for lt, value in clock)
-    status = got[PLANT_STATUS.topic][-1][2]
+    status = got[PLANT_STATUS.topic()][-1][2]
     assert rows_of(status)[-1][PLANT_STATUS.index("finished")] == 1.0
 
     # -- file layout: profile, schemas that build decoders, QoS metadata
@@ -127,20 +129,20 @@ def test_round_trip_sim_run_counts_values_schema_metadata_and_report(ros_domain_
         assert factory.decoder_for("cdr", schema) is not None
         qos = yaml.safe_load(ch.metadata["offered_qos_profiles"])
         assert qos and qos[0]["reliability"] in ("reliable", "best_effort")
-    f64 = next(s for s in summary.schemas.values() if s.name == mcap_io.FLOAT64_MULTIARRAY)
+    f64 = next(s for s in summary.schemas.values() if s.name == mcap_reader.FLOAT64_MULTIARRAY)
     assert ("=" * 80 + "\nMSG: std_msgs/MultiArrayLayout\n") in f64.data.decode()
     assert "MSG: std_msgs/MultiArrayDimension" in f64.data.decode()
 
     # -- metadata: run description and counts
-    meta = mcap_io.read_metadata(out)
+    meta = mcap_reader.read_metadata(out)
     run = meta["run"]
     assert (run["scenario"], run["controller"], run["preset"]) == ("step", "aappc", "default")
     assert run["software_version"] == software_versions()["software_version"] != "unknown"
     assert float(run["hydraulic_plant/duration"]) == samples * SAMPLE_TIME
     assert float(run["ppc_controller/k1"]) == result.config.controller["k1"]
-    assert yaml.safe_load(run["params_yaml"])["ppc_controller"]["ros__parameters"]
+    assert yaml.safe_load(run["params_yaml"])["/**/ppc_controller"]["ros__parameters"]
     counts = meta["counts"]
-    file_counts = mcap_io.topic_counts(out)
+    file_counts = mcap_reader.topic_counts(out)
     for topic in PUBLISHED:
         assert int(counts[topic]) == file_counts[topic] == published[topic]
     assert counts["lost_total"] == "0" and counts["stopped_by"] == "plant finished"
@@ -175,10 +177,10 @@ def _run_until_signal(ros_domain_id, tmp_path, signum):
 
 
 def _contiguous_state(arrays) -> np.ndarray:
-    k = arrays[STATE.topic].data[:, 0]
+    k = arrays[STATE.topic()].data[:, 0]
     np.testing.assert_array_equal(k, np.arange(k.size))  # nothing lost, nothing reordered
-    expected = sample_rows("synthetic", k.size)[STATE.topic]
-    np.testing.assert_array_equal(arrays[STATE.topic].data, expected)
+    expected = sample_rows("synthetic", k.size)[STATE.name]
+    np.testing.assert_array_equal(arrays[STATE.topic()].data, expected)
     return k
 
 
@@ -187,29 +189,29 @@ def test_sigterm_and_ctrl_c_finish_the_file(ros_domain_id, tmp_path, signum):
     out, rec, rc, last_k = _run_until_signal(ros_domain_id, tmp_path, signum)
     assert rc == 0, rec.stderr_text
     assert "Traceback" not in rec.stderr_text
-    info = mcap_io.recording_info(out)
+    info = mcap_reader.recording_info(out)
     assert not info.truncated  # summary and footer written
     with open(out, "rb") as f:
         summary = make_reader(f).get_summary()
     assert summary is not None and summary.statistics.message_count == info.messages
     got = ros2_messages(out)  # needs the summary: a finished file
-    k = _contiguous_state(mcap_io.read_arrays(out))
-    assert len(got[STATE.topic]) == k.size >= last_k  # everything up to the signal
-    counts = mcap_io.read_metadata(out)["counts"]
+    k = _contiguous_state(mcap_reader.read_arrays(out))
+    assert len(got[STATE.topic()]) == k.size >= last_k  # everything up to the signal
+    counts = mcap_reader.read_metadata(out)["counts"]
     assert counts["stopped_by"] == signal.Signals(signum).name
-    assert int(counts[STATE.topic]) == k.size
+    assert int(counts[STATE.topic()]) == k.size
 
 
 def test_sigkill_leaves_every_complete_chunk_readable(ros_domain_id, tmp_path):
     out, rec, rc, last_k = _run_until_signal(ros_domain_id, tmp_path, signal.SIGKILL)
     assert rc == -signal.SIGKILL
-    arrays = mcap_io.read_arrays(out)
+    arrays = mcap_reader.read_arrays(out)
     assert arrays.truncated and arrays.messages > 0
     k = _contiguous_state(arrays)
     # what a kill loses is the open chunk: max_chunk_age (0.25 s) + one read_period (0.01 s) of
     # data, plus scheduling delays of the shared machine; last_k was printed before the kill
     assert k.size >= last_k - int(0.75 / SAMPLE_TIME), (k.size, last_k)
-    assert "run" in mcap_io.read_metadata(out)  # written before the first message
+    assert "run" in mcap_reader.read_metadata(out)  # written before the first message
 
 
 # ----------------------------------------------------------------------------------- bad input
@@ -253,13 +255,13 @@ def test_lockstep_graph_recording_equals_the_in_process_run(ros_domain_id, tmp_p
     assert proc.returncode == 0, proc.stdout + proc.stderr
     path = out / "run.mcap"
     got = ros2_messages(path)
-    counts = mcap_io.read_metadata(path)["counts"]
+    counts = mcap_reader.read_metadata(path)["counts"]
     assert counts["lost_total"] == "0", counts  # every message published reached the file
     for topic in PUBLISHED:
         assert len(got[topic]) == int(counts[topic]) > 0, topic
-    status = rows_of(got[PLANT_STATUS.topic][-1][2])[-1]
+    status = rows_of(got[PLANT_STATUS.topic()][-1][2])[-1]
     assert status[PLANT_STATUS.index("finished")] == 1.0
-    assert len(got[STATE.topic]) == status[PLANT_STATUS.index("states_published")]
+    assert len(got[STATE.topic()]) == status[PLANT_STATUS.index("states_published")]
 
     config = resolve("default", out / "params.yaml")
     result = simulate(config, config.plant["duration"])

@@ -1,11 +1,11 @@
 """report.py / scripts/report.sh on real MCAP files, without the project's nodes.
 
 The recordings are written the way the recorder writes a lockstep run: the in-process
-simulator's samples packed into contract messages (``transport.make_array_message``/``pack``),
-serialized by rclpy (``serialize_message``, the bytes a node publishes), batched as the nodes
-batch them, stamped with the sample time, with the ``run`` metadata the recorder builds from
-the run's ``params.yaml``. So "metrics from a recording equal those of the in-process run" is
-checked on exactly the data path the report reads.
+simulator's samples encoded as contract messages by ``axis_common.codec.RawArray`` (the bytes a
+node publishes), batched as the nodes batch them, stamped with the sample time, in the graph's
+namespace, with the ``run`` metadata the recorder builds from the run's ``params.yaml``. So
+"metrics from a recording equal those of the in-process run" is checked on exactly the data
+path the report reads. The run's topics are found by namespace (metadata or detection).
 """
 from __future__ import annotations
 
@@ -18,55 +18,69 @@ import numpy as np
 import pytest
 
 pytest.importorskip("rclpy")
-from rclpy.serialization import serialize_message  # noqa: E402
-
-from axis_common.contract import (COMMAND, DIAGNOSTICS, PLANT_STATUS, REFERENCE,  # noqa: E402
-                                      STATE)
-from axis_common.transport import make_array_message, pack  # noqa: E402
-from axis_tools import mcap_io, report  # noqa: E402
+from axis_common.codec import FLOAT64_MULTIARRAY, RawArray  # noqa: E402
+from axis_common.contract import (COMMAND, DEFAULT_NAMESPACE, PLANT_STATUS,  # noqa: E402
+                                  REFERENCE, STATE)
+from axis_tools import mcap_reader, report  # noqa: E402
+from axis_tools.mcap_writer import DEFAULT_CHUNK_SIZE, RunWriter  # noqa: E402
 from axis_tools.config import resolve  # noqa: E402
 from axis_tools.metrics import METRIC_KEYS  # noqa: E402
 from axis_tools.recording import run_metadata  # noqa: E402
 from axis_tools.simulation import simulate, write_outputs  # noqa: E402
 from ros_helpers import REPO_ROOT  # noqa: E402
 
-from nodes.contract_publisher import status_row  # noqa: E402
+from nodes.contract_publisher import diagnostics_contract, status_row  # noqa: E402
 
 T = 5e-4
 SAMPLES = 2000  # 1 s: the steady window is then the whole run
 REPORT_SH = str(REPO_ROOT / "scripts" / "report.sh")
 
 
-def write_recording(path: Path, result, params_yaml: Path, batch: int = 10,
-                    extra_diag_row=None, chunk_size: int = mcap_io.DEFAULT_CHUNK_SIZE) -> None:
-    """``result`` (SimulationResult) as the recorder would have written its lockstep run."""
-    n = result.columns["t"].size
-    cols = dict(result.columns, k=np.arange(n, dtype=float), fault=np.zeros(n),
-                compute_time=np.zeros(n), param_revision=np.zeros(n))
-    tables = {c.topic: np.column_stack([cols[f] for f in c.fields])
-              for c in (STATE, REFERENCE, COMMAND, DIAGNOSTICS)}
-    if extra_diag_row is not None:
-        tables[DIAGNOSTICS.topic] = np.vstack([tables[DIAGNOSTICS.topic], extra_diag_row])
-    with mcap_io.RunWriter(path, chunk_size=chunk_size) as w:
-        for c in (STATE, REFERENCE, COMMAND, DIAGNOSTICS, PLANT_STATUS):
-            w.add_topic(c.topic, mcap_io.FLOAT64_MULTIARRAY)
-        w.add_metadata("run", run_metadata(str(params_yaml)))
-        messages = []  # (sample time of the last row, topic, ns, cdr): graph order
-        for c in (STATE, REFERENCE, COMMAND, DIAGNOSTICS):
-            rows = tables[c.topic]
-            b = batch if c in (REFERENCE, DIAGNOSTICS) else 1
+DIAGNOSTICS = diagnostics_contract("aappc")
+
+
+def write_tables(path: Path, tables: dict, run_meta: dict, namespace: str = DEFAULT_NAMESPACE,
+                 batch: int = 10, chunk_size: int = DEFAULT_CHUNK_SIZE) -> None:
+    """``{contract: rows}`` as the recorder writes a lockstep run of a graph in ``namespace``:
+    reference and diagnostics in batches of ``batch`` rows, graph order, sample-time stamps,
+    a final plant status with ``finished = 1``, the ``run`` and ``counts`` metadata."""
+    n = next(rows.shape[0] for c, rows in tables.items() if c.name == STATE.name)
+    contracts = list(tables) + [PLANT_STATUS]
+    with RunWriter(path, chunk_size=chunk_size) as w:
+        for c in contracts:
+            w.add_topic(c.topic(namespace), FLOAT64_MULTIARRAY)
+        w.add_metadata("run", run_meta)
+        messages = []  # (sample of the last row, topic, ns, cdr): graph order
+        for c, rows in tables.items():
+            b = batch if c.name in (REFERENCE.name, DIAGNOSTICS.name) else 1
             for k0 in range(0, rows.shape[0], b):
                 block = rows[k0:k0 + b]
-                msg = pack(make_array_message(c, len(block)), block.ravel().tolist())
                 ns = int(round(block[0, 1] * 1e9))
                 last = block[0, 0] if c is REFERENCE else block[-1, 0]  # reference runs ahead
-                messages.append((last, c.topic, ns, serialize_message(msg)))
-        msg = pack(make_array_message(PLANT_STATUS), status_row(n - 1, True))
-        messages.append((n, PLANT_STATUS.topic, int(round((n - 1) * T * 1e9)),
-                         serialize_message(msg)))
+                messages.append((last, c.topic(namespace), ns,
+                                 RawArray(c, len(block)).encode(block.ravel().tolist())))
+        messages.append((n, PLANT_STATUS.topic(namespace), int(round((n - 1) * T * 1e9)),
+                         RawArray(PLANT_STATUS).encode(status_row(n - 1, True))))
         for _, topic, ns, cdr in sorted(messages, key=lambda m: m[0]):
             w.write(topic, cdr, ns, ns)
         w.add_metadata("counts", {"lost_total": "0", "stopped_by": "plant finished"})
+
+
+def write_recording(path: Path, result, params_yaml: Path, batch: int = 10,
+                    extra_diag_row=None, chunk_size: int = DEFAULT_CHUNK_SIZE,
+                    namespace: str = DEFAULT_NAMESPACE, controller: str = "aappc") -> None:
+    """``result`` (SimulationResult of ``controller``) as the recorder would have written its
+    lockstep run."""
+    n = result.columns["t"].size
+    diag = diagnostics_contract(controller)
+    cols = dict(result.columns, k=np.arange(n, dtype=float), fault=np.zeros(n),
+                compute_time=np.zeros(n), param_revision=np.zeros(n))
+    tables = {c: np.column_stack([cols[f] for f in c.fields])
+              for c in (STATE, REFERENCE, COMMAND, diag)}
+    if extra_diag_row is not None:
+        tables[diag] = np.vstack([tables[diag], extra_diag_row])
+    write_tables(path, tables, run_metadata(str(params_yaml), namespace=namespace), namespace,
+                 batch, chunk_size)
 
 
 def sim_run(tmp: Path, name: str, scenario: str, controller: str, sets=()):
@@ -74,7 +88,7 @@ def sim_run(tmp: Path, name: str, scenario: str, controller: str, sets=()):
     result = simulate(cfg, SAMPLES * T)
     write_outputs(result, tmp / name)
     path = tmp / f"{name}.mcap"
-    write_recording(path, result, tmp / name / "params.yaml")
+    write_recording(path, result, tmp / name / "params.yaml", controller=controller)
     return result, path
 
 
@@ -130,10 +144,11 @@ def test_columns_are_the_simulators_bit_for_bit(runs):
 
 def test_csv_export_has_the_layout_labels(runs, tmp_path):
     result, path = runs[("step", "aappc")]
-    proc = report_sh(path, "--out", tmp_path, "--csv", STATE.topic, DIAGNOSTICS.topic)
+    # an absolute name and a relative one (in the run's namespace)
+    proc = report_sh(path, "--out", tmp_path, "--csv", STATE.topic(), DIAGNOSTICS.name)
     assert proc.returncode == 0, proc.stderr
-    for c in (STATE, DIAGNOSTICS):
-        lines = (tmp_path / f"{c.topic.strip('/').replace('/', '_')}.csv").read_text().splitlines()
+    for c, name in ((STATE, "axis_state"), (DIAGNOSTICS, DIAGNOSTICS.name)):
+        lines = (tmp_path / f"{name}.csv").read_text().splitlines()
         assert lines[0] == c.label
         assert len(lines) == SAMPLES + 1
         table = np.array([[float(v) for v in line.split(",")] for line in lines[1:]])
@@ -188,5 +203,62 @@ def test_truncated_recording_is_reported_as_far_as_readable(runs, tmp_path):
     assert entry["truncated"] is True
     assert entry["status"].startswith("incomplete: ")
     assert 0 < entry["samples"] < SAMPLES
-    recovered = mcap_io.read_arrays(cut)
+    recovered = mcap_reader.read_arrays(cut)
     assert f"the {recovered.messages} messages" in proc.stderr
+
+
+# ------------------------------------------------------------------------------- namespaces
+def synthetic_tables(samples: int = 400) -> dict:
+    """Contract rows of a quiet run without the simulator: z1 = 1 um, u = 0.1 V, chi = 0.1."""
+    k = np.arange(samples, dtype=float)
+    out = {}
+    for c in (STATE, REFERENCE, DIAGNOSTICS):
+        rows = np.zeros((samples, c.width))
+        rows[:, 0], rows[:, 1] = k, k * T
+        for name, value in (("z1", 1e-6), ("u", 0.1), ("chi1", 0.1), ("chi2", 0.1),
+                            ("chi3", 0.1), ("y", 0.01)):
+            if name in c.fields:
+                rows[:, c.index(name)] = value
+        out[c] = rows
+    return out
+
+
+@pytest.mark.parametrize("namespace,meta", [("/bench", None), ("", None), ("/bench", "/bench"),
+                                            ("/axis", "axis/")])
+def test_the_runs_topics_are_found_by_namespace(tmp_path, namespace, meta):
+    path = tmp_path / "ns.mcap"
+    run_meta = {} if meta is None else {"namespace": meta}
+    write_tables(path, synthetic_tables(), run_meta, namespace)
+    run = report.load_run(str(path))
+    assert run.namespace == namespace
+    assert run.columns["k"].tolist() == list(range(400))
+    assert run.metrics["status"] == "ok"
+    proc = report_sh(path, "--out", tmp_path / "out", "--csv", "state")
+    assert proc.returncode == 0, proc.stderr
+    lines = (tmp_path / "out" / "state.csv").read_text().splitlines()
+    assert lines[0] == STATE.label and len(lines) == 401
+
+
+def test_two_graphs_need_the_namespace_metadata(tmp_path):
+    path = tmp_path / "two.mcap"
+    tables = synthetic_tables()
+    with RunWriter(path) as w:
+        for ns in ("/a", "/b"):
+            for c, rows in tables.items():
+                w.add_topic(c.topic(ns), FLOAT64_MULTIARRAY)
+                for row in rows:
+                    w.write(c.topic(ns), RawArray(c).encode(row.tolist()),
+                            int(round(row[1] * 1e9)))
+        w.add_metadata("run", {"scenario": "step"})
+    with pytest.raises(report.ReportError, match=r"several runs in the recording \(/a/state, "
+                       r"/b/state\) and no 'namespace'"):
+        report.load_run(str(path))
+    arrays = mcap_reader.read_arrays(path)
+    assert report.run_namespace(arrays, {"namespace": "/b"}) == "/b"
+    assert_clean_failure(report_sh(path, "--out", tmp_path / "o"), "several runs")
+    empty = tmp_path / "empty.mcap"
+    with RunWriter(empty) as w:
+        w.add_topic("/axis/other", FLOAT64_MULTIARRAY)
+    assert_clean_failure(report_sh(empty, "--out", tmp_path / "o2"),
+                         "no Float64MultiArray topic .../state", "/axis/other")
+

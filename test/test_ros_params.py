@@ -222,7 +222,7 @@ def test_descriptor_examples(ros, client):
     assert ts.read_only and "[s]" in ts.description
     assert (ts.floating_point_range[0].from_value, ts.floating_point_range[0].to_value) == \
         (1e-5, 1e-2)
-    assert law.read_only and law.additional_constraints == "one of: aappc, aac"
+    assert law.read_only and law.additional_constraints == "one of: aappc, aac, pid"
 
 
 def test_one_sided_and_infinite_bounds_are_valid_ros_ranges():
@@ -279,7 +279,7 @@ def test_exponent_without_dot_in_a_params_file_is_a_double(tmp_path, domain_id):
 @pytest.mark.parametrize("values,names", [
     ({"k1": -5.0}, ["k1"]),
     ({"k2": "fast"}, ["k2"]),
-    ({"controller_type": "pid"}, ["controller_type"]),
+    ({"controller_type": "lqr"}, ["controller_type"]),
     ({"phi1_final": 1e-3}, ["phi1_final", "phi1_initial"]),
     ({"sample_time": 1.0}, ["sample_time"]),
 ])

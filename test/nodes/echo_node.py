@@ -1,11 +1,13 @@
 #!/usr/bin/env python3
-"""Test node: lean-loop echo of ``/axis/state``-layout arrays, refusing bad messages.
+"""Test node: echo of ``state``-layout arrays on the nodes' transport, refusing bad messages.
 
-Takes ``/echo/in`` with :class:`axis_common.transport.LeanWaiter` (no executor), validates
-each message with :func:`check_array` against the ``STATE`` contract (one row), republishes a
-valid one unchanged on ``/echo/out`` and, for an invalid one, logs the reason and publishes it on
-``/echo/errors`` (std_msgs/String) -- and keeps running. The node's parameter services are served
-from the same wait set. Prints ``READY`` when set up; stop with SIGINT (exit status 0).
+Takes ``/echo/in`` as raw bytes from an :class:`axis_common.transport.Inbox` served by the
+node's :class:`~axis_common.transport.NodeLoop` (rclpy's EventsExecutor), checks each message
+with :func:`axis_common.codec.decode_rows` against the ``STATE`` contract (one row),
+republishes a valid one (re-encoded by :class:`~axis_common.codec.RawArray`) on ``/echo/out``
+and, for an invalid one, logs the reason and publishes it on ``/echo/errors``
+(std_msgs/String) -- and keeps running. The node's parameter services are served by the same
+executor. Prints ``READY`` when set up; stop with SIGINT (exit status 0).
 """
 from __future__ import annotations
 
@@ -15,9 +17,9 @@ import rclpy
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, String
 
+from axis_common.codec import RawArray, decode_rows
 from axis_common.contract import STATE
-from axis_common.transport import (LeanWaiter, check_array, fast_publisher, lockstep_qos,
-                                       make_array_message, pack, unpack)
+from axis_common.transport import NodeLoop, lockstep_qos
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -25,23 +27,25 @@ def main(argv: list[str] | None = None) -> int:
     node = Node("echo")
     node.declare_parameter("gain", 1.0)
     qos = lockstep_qos(10)
-    out = make_array_message(STATE, 1)
-    publish = fast_publisher(node.create_publisher(Float64MultiArray, "/echo/out", qos))
+    codec = RawArray(STATE, 1)
+    publish = node.create_publisher(Float64MultiArray, "/echo/out", qos).publish
     errors = node.create_publisher(String, "/echo/errors", 10)
-    with LeanWaiter(node) as waiter:
-        sub = waiter.subscribe(Float64MultiArray, "/echo/in", qos)
+    with NodeLoop(node) as loop:
+        inbox = loop.inbox(Float64MultiArray, "/echo/in", qos)
         print("READY", flush=True)
         try:
-            while waiter.ok():
-                msg = waiter.take(sub, 0.05)
-                if msg is None:
+            while loop.ok():
+                buf = loop.take(inbox, 0.05)
+                if buf is None:
                     continue
-                problem = check_array(msg, STATE, rows=1)
+                rows, problem = decode_rows(buf, STATE)
+                if not problem and len(rows) != 1:
+                    problem = f"{STATE.name}: {len(rows)} rows, expected 1"
                 if problem:
                     node.get_logger().error(f"ignored message: {problem}")
                     errors.publish(String(data=problem))
                     continue
-                publish(pack(out, unpack(msg)))
+                publish(codec.encode(rows[0]))
         except KeyboardInterrupt:
             pass
     node.destroy_node()

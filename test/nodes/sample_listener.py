@@ -3,11 +3,13 @@
 
 ``sample_listener.py --topics /axis/state /clock --out FILE.json [--expect N] [--idle S]``
 
-For a ``Float64MultiArray`` it keeps the values of every message; for ``/clock`` the clock
-value in ns. Arrival times are ``time.perf_counter()`` when the message was taken, right after
-the wait set woke (a lean loop: no executor, no batching). Prints ``READY`` once subscribed;
-stops after ``--expect`` messages in total, after ``--idle`` seconds without a message once
-the first one arrived, or on SIGINT/SIGTERM, and writes
+For a ``Float64MultiArray`` it keeps the values of every message; for a clock topic
+(``/clock``, ``.../sample_clock``: a name ending in ``clock``) the clock value in ns. Messages
+are taken as bytes and decoded with :mod:`axis_common.codec`. Arrival times are
+``time.perf_counter()`` when the message was taken, right after the executor delivered it
+(``axis_common.transport.NodeLoop``, one event at a time: no batching). Prints ``READY``
+once subscribed; stops after ``--expect`` messages in total, after ``--idle`` seconds without
+a message once the first one arrived, or on SIGINT/SIGTERM, and writes
 ``{"messages": [[topic, arrival_s, value], ...]}``.
 """
 from __future__ import annotations
@@ -31,12 +33,12 @@ def main(argv=None) -> int:
 
     import rclpy
     from rclpy.node import Node
-    from rclpy.serialization import deserialize_message
     from rclpy.signals import SignalHandlerOptions
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64MultiArray
 
-    from axis_common.transport import LeanWaiter, lockstep_qos
+    from axis_common.codec import decode_array, decode_clock_ns
+    from axis_common.transport import NodeLoop, lockstep_qos
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     stop = []
@@ -44,23 +46,22 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     node = Node("sample_listener")
     got = []
-    with LeanWaiter(node, serve_services=False) as waiter:
+    with NodeLoop(node) as loop:
         subs = []
         for topic in args.topics:
-            kind = Clock if topic == "/clock" else Float64MultiArray
-            subs.append((topic, kind, waiter.subscribe(kind, topic, lockstep_qos(1000), raw=True)))
+            kind = Clock if topic.endswith("clock") else Float64MultiArray
+            subs.append((topic, kind, loop.inbox(kind, topic, lockstep_qos(1000))))
         print("READY", flush=True)
         t_end = time.monotonic() + args.timeout
         last = None
         while not stop and time.monotonic() < t_end:
-            waiter.wait(0.05)
+            loop.wait(0.05)
             for topic, kind, sub in subs:
                 while (raw := sub.take()) is not None:
-                    msg = deserialize_message(raw, kind)
                     if kind is Clock:
-                        value = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+                        value = decode_clock_ns(raw)
                     else:
-                        value = list(msg.data)
+                        value = decode_array(raw)[1].tolist()
                     got.append([topic, time.perf_counter(), value])
                     last = time.monotonic()
             if args.expect and len(got) >= args.expect:

@@ -8,17 +8,18 @@ from __future__ import annotations
 
 from .paramspec import ParamSpec
 
-__all__ = ["PHYSICAL", "SAMPLE_TIME", "WAIT_FOR_RECORDER"]
+__all__ = ["PHYSICAL", "SAMPLE_TIME", "WAIT_FOR_SUBSCRIBER"]
 
 SAMPLE_TIME = ParamSpec(
     "sample_time", 5e-4, "s", "Controller sample time; the plant holds u over one sample",
     min=1e-5, max=1e-2, read_only=True)
 
-WAIT_FOR_RECORDER = ParamSpec(
-    "wait_for_recorder", False, "",
-    "Startup: publish nothing until the node 'recorder' is subscribed to this node's topics, so "
-    "that the recording starts at sample 0 (the plant fails after peer_timeout, the others "
-    "warn after 10 s; launch.sh sets it unless --no-record)", read_only=True)
+WAIT_FOR_SUBSCRIBER = ParamSpec(
+    "wait_for_subscriber", "", "",
+    "Start-up: publish nothing until the node of this name in this node's namespace subscribes "
+    "to this node's topics, so that it records from sample 0 (the plant fails after "
+    "peer_timeout, the others warn after 10 s); empty = do not wait. launch.sh sets the "
+    "recorder's name unless --no-record", read_only=True)
 
 # Table 1 -----------------------------------------------------------------------------------
 PHYSICAL = (
@@ -41,11 +42,11 @@ PHYSICAL = (
               min=0.0, min_exclusive=True, max=1.0),
     ParamSpec("friction_shape_c1", 1000.0, "s/m",
               "Coulomb friction shape c_1 in tanh(c_1 v) (not given in the paper)",
-              min=0.0, max=1e7, note="gap in the paper; SEED-NOTES value", gap=True),
+              min=0.0, max=1e7, note="gap in the paper; the shape is chosen in docs/MODEL.md", gap=True),
     ParamSpec("friction_shape_c2", 1000.0, "s/m",
               "Stribeck shape c_2 in tanh(c_2 v) - tanh(c_3 v) (not given in the paper)",
-              min=0.0, max=1e7, note="gap in the paper; SEED-NOTES value", gap=True),
+              min=0.0, max=1e7, note="gap in the paper; the shape is chosen in docs/MODEL.md", gap=True),
     ParamSpec("friction_shape_c3", 100.0, "s/m",
               "Stribeck shape c_3 in tanh(c_2 v) - tanh(c_3 v) (not given in the paper)",
-              min=0.0, max=1e7, note="gap in the paper; SEED-NOTES value", gap=True),
+              min=0.0, max=1e7, note="gap in the paper; the shape is chosen in docs/MODEL.md", gap=True),
 )

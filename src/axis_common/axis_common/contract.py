@@ -1,8 +1,14 @@
 """The graph's wire contract: topic names and the field order of every Float64MultiArray.
 
-Declared once here; nodes, recorder, simulator CSV and report all use it. Every array is a
-table of ``rows x fields`` (row-major). Its ``layout.dim`` carries the labels, so a recording
-can be read without this code:
+Declared once here; nodes, recorder, simulator and report all use it. Topic names are
+*relative* (``state``, not ``/axis/state``): a node resolves them in its namespace, so one
+graph runs per namespace (default :data:`DEFAULT_NAMESPACE`, ``/axis``), and tools that look
+at a graph from outside qualify them with :func:`qualify` / :meth:`ArrayContract.topic`.
+The diagnostics layout depends on the control law (its named fields): the controller package
+builds it with :func:`diagnostics_contract` from the law's declaration.
+
+Every array is a table of ``rows x fields`` (row-major). Its ``layout.dim`` carries the
+labels, so a recording can be read without this code:
 
 * ``dim[0]``: ``label = "samples"``, ``size = rows``, ``stride = rows * len(fields)``
 * ``dim[1]``: ``label = "k,t,y,..."`` (comma-separated field names), ``size = len(fields)``,
@@ -15,23 +21,56 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["ArrayContract", "STATE", "REFERENCE", "COMMAND", "DIAGNOSTICS", "PLANT_STATUS",
-           "ALL_ARRAYS", "CLOCK_TOPIC", "sample_time_of", "by_topic"]
+__all__ = ["ArrayContract", "STATE", "REFERENCE", "COMMAND", "PLANT_STATUS", "FIXED_ARRAYS",
+           "DIAGNOSTICS_NAME", "DIAGNOSTICS_TAIL", "diagnostics_contract", "SAMPLE_CLOCK",
+           "CLOCK_TOPIC", "DEFAULT_NAMESPACE", "qualify", "normalize_namespace",
+           "sample_time_of"]
+
+#: Namespace of a graph when none is given (``launch.sh --namespace``, ``__ns:=``).
+DEFAULT_NAMESPACE = "/axis"
+#: The plant's sample clock (``rosgraph_msgs/Clock``, every ``clock_divider`` samples), relative:
+#: what the reference generator paces on. Each graph has its own.
+SAMPLE_CLOCK = "sample_clock"
+#: The global ROS time (``use_sim_time``, playback), published by one time master at most.
+CLOCK_TOPIC = "/clock"
+
+
+def normalize_namespace(namespace: str) -> str:
+    """``axis``, ``/axis`` and ``/axis/`` -> ``/axis``; ``""`` and ``/`` -> ``""`` (root)."""
+    ns = "/" + namespace.strip().strip("/")
+    return "" if ns == "/" else ns
+
+
+def qualify(name: str, namespace: str = DEFAULT_NAMESPACE) -> str:
+    """Fully qualified topic of relative ``name`` in ``namespace`` (absolute names unchanged)."""
+    if name.startswith("/"):
+        return name
+    return f"{normalize_namespace(namespace)}/{name}"
 
 
 @dataclass(frozen=True)
 class ArrayContract:
-    """Topic name, field names (with SI units) and meaning of one Float64MultiArray stream."""
+    """Relative topic name, field names (with SI units) and meaning of one Float64MultiArray
+    stream."""
 
-    topic: str
+    name: str
     fields: tuple[str, ...]
     units: tuple[str, ...]
     description: str
 
     def __post_init__(self) -> None:
-        assert self.fields[:2] == ("k", "t"), self.topic
-        assert len(self.fields) == len(self.units), self.topic
-        assert len(set(self.fields)) == len(self.fields), self.topic
+        if self.fields[:2] != ("k", "t"):
+            raise ValueError(f"{self.name}: every row starts with k, t; got {self.fields[:2]}")
+        if len(self.fields) != len(self.units):
+            raise ValueError(f"{self.name}: {len(self.fields)} fields but {len(self.units)} units")
+        if len(set(self.fields)) != len(self.fields):
+            raise ValueError(f"{self.name}: field names repeat: {self.fields}")
+        if any(not f or "," in f for f in self.fields):
+            raise ValueError(f"{self.name}: a field name is empty or holds a comma")
+
+    def topic(self, namespace: str = DEFAULT_NAMESPACE) -> str:
+        """Fully qualified topic in ``namespace`` (``/axis/state``)."""
+        return qualify(self.name, namespace)
 
     @property
     def width(self) -> int:
@@ -57,41 +96,40 @@ def _fields(*pairs: tuple[str, str]) -> tuple[tuple[str, ...], tuple[str, ...]]:
 _KT = (("k", "1"), ("t", "s"))
 
 STATE = ArrayContract(
-    "/axis/state",
+    "state",
     *_fields(*_KT, ("y", "m"), ("v", "m/s"), ("P1", "Pa"), ("P2", "Pa")),
     "Plant state at sample k (published by the plant, before integrating to k+1)",
 )
 
 REFERENCE = ArrayContract(
-    "/axis/reference",
+    "reference",
     *_fields(*_KT, ("r", "m"), ("r_dot", "m/s"), ("r_ddot", "m/s^2")),
     "Reference command r, r', r'' at sample k",
 )
 
 COMMAND = ArrayContract(
-    "/axis/valve_command",
+    "valve_command",
     *_fields(*_KT, ("u", "V")),
     "Valve command u applied by the plant from sample k to k+1 (zero-order hold)",
 )
 
-_THETA = tuple((f"theta{i}", "see docs") for i in range(1, 7))
+DIAGNOSTICS_NAME = "controller_diagnostics"
+#: What the controller node appends to the law's own fields in every diagnostics row.
+DIAGNOSTICS_TAIL = (("fault", "1"), ("compute_time", "s"), ("param_revision", "1"))
 
-DIAGNOSTICS = ArrayContract(
-    "/axis/controller_diagnostics",
-    *_fields(*_KT, ("u", "V"), ("u_unsaturated", "V"),
-             ("z1", "m"), ("z2", "m/s"), ("z3", "m/s^2"),
-             ("chi1", "1"), ("chi2", "1"), ("chi3", "1"),
-             ("Phi1", "m"), ("Phi2", "m/s"), ("Phi3", "m/s^2"),
-             *_THETA,
-             ("alpha1", "m/s"), ("alpha2", "m/s^2"), ("alpha1f", "m/s"), ("alpha2f", "m/s^2"),
-             ("eps1", "m/s"), ("eps2", "m/s^2"),
-             ("fault", "1"), ("compute_time", "s"), ("param_revision", "1")),
-    "Controller internals at sample k; fault = 0 ok, 1 bound violated, 2 non-finite; "
-    "param_revision counts accepted parameter changes",
-)
+
+def diagnostics_contract(law_fields) -> ArrayContract:
+    """The diagnostics layout of a control law: ``k, t``, the law's ``(name, unit)`` fields in
+    its order, then :data:`DIAGNOSTICS_TAIL` (``fault`` 0 ok, 1 bound violated, 2 non-finite;
+    the compute time of the law; ``param_revision``, accepted parameter changes)."""
+    return ArrayContract(
+        DIAGNOSTICS_NAME, *_fields(*_KT, *tuple(law_fields), *DIAGNOSTICS_TAIL),
+        "Controller internals at sample k; fault = 0 ok, 1 bound violated, 2 non-finite; "
+        "param_revision counts accepted parameter changes")
+
 
 PLANT_STATUS = ArrayContract(
-    "/axis/plant_status",
+    "plant_status",
     *_fields(*_KT, ("late_commands", "1"), ("missing_commands", "1"),
              ("period_p50", "s"), ("period_p99", "s"), ("period_max", "s"), ("fault", "1"),
              ("finished", "1"), ("states_published", "1")),
@@ -100,15 +138,8 @@ PLANT_STATUS = ArrayContract(
     "finished = 1 on the last message of a completed run",
 )
 
-ALL_ARRAYS = (STATE, REFERENCE, COMMAND, DIAGNOSTICS, PLANT_STATUS)
-CLOCK_TOPIC = "/clock"
-
-
-def by_topic(topic: str) -> ArrayContract:
-    for c in ALL_ARRAYS:
-        if c.topic == topic:
-            return c
-    raise KeyError(f"no array contract for topic '{topic}'")
+#: The arrays whose layout does not depend on the control law.
+FIXED_ARRAYS = (STATE, REFERENCE, COMMAND, PLANT_STATUS)
 
 
 def sample_time_of(k: int, sample_time: float) -> float:

@@ -36,6 +36,16 @@ SAME_AS_DEFAULT = _SameAsDefault()
 _TYPE_NAMES = {float: "double", int: "integer", str: "string", bool: "bool"}
 
 
+def _show(value: object) -> str:
+    """``repr(value)`` for a message, short: a huge int is described, a long text cut."""
+    if isinstance(value, int) and not isinstance(value, bool) and \
+            not -10 ** 30 < value < 10 ** 30:
+        digits = value.bit_length() * 30103 // 100000 + 1  # log10(2): no int-to-str limit
+        return f"{'-' if value < 0 else ''}<an integer of about {digits} digits>"
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
 @dataclass(frozen=True)
 class ParamSpec:
     """Declaration of one scalar parameter.
@@ -127,10 +137,14 @@ class ParamSpec:
                         pass
                 raise ParamError(
                     f"parameter '{self.name}' expects a double [{self.unit}], got "
-                    f"{type(value).__name__} {value!r}{hint}")
-            value = float(value)
+                    f"{type(value).__name__} {_show(value)}{hint}")
+            try:
+                value = float(value)
+            except OverflowError:
+                raise ParamError(f"parameter '{self.name}' = {_show(value)} is out of range: "
+                                 f"beyond any double") from None
             if not math.isfinite(value):
-                raise ParamError(f"parameter '{self.name}' must be finite, got {value!r}")
+                raise ParamError(f"parameter '{self.name}' must be finite, got {_show(value)}")
         elif kind is int:
             if isinstance(value, bool) or not isinstance(value, int):
                 if isinstance(value, float) and value.is_integer():
@@ -138,15 +152,15 @@ class ParamSpec:
                 else:
                     raise ParamError(
                         f"parameter '{self.name}' expects an integer, got "
-                        f"{type(value).__name__} {value!r}")
+                        f"{type(value).__name__} {_show(value)}")
         elif kind is bool:
             if not isinstance(value, bool):
                 raise ParamError(
-                    f"parameter '{self.name}' expects a bool, got {type(value).__name__} {value!r}")
+                    f"parameter '{self.name}' expects a bool, got {type(value).__name__} {_show(value)}")
         else:
             if not isinstance(value, str):
                 raise ParamError(
-                    f"parameter '{self.name}' expects a string, got {type(value).__name__} {value!r}")
+                    f"parameter '{self.name}' expects a string, got {type(value).__name__} {_show(value)}")
             if self.choices is not None and value not in self.choices:
                 raise ParamError(
                     f"parameter '{self.name}' must be one of {', '.join(self.choices)}; got '{value}'")
@@ -156,11 +170,11 @@ class ParamSpec:
                 if value < self.min or (self.min_exclusive and value == self.min):
                     op = ">" if self.min_exclusive else ">="
                     raise ParamError(
-                        f"parameter '{self.name}' = {value!r} is out of range: must be {op} {self.min!r}"
+                        f"parameter '{self.name}' = {_show(value)} is out of range: must be {op} {self.min!r}"
                         + (f" {self.unit}" if self.unit not in ("", "1") else ""))
             if self.max is not None and value > self.max:
                 raise ParamError(
-                    f"parameter '{self.name}' = {value!r} is out of range: must be <= {self.max!r}"
+                    f"parameter '{self.name}' = {_show(value)} is out of range: must be <= {self.max!r}"
                     + (f" {self.unit}" if self.unit not in ("", "1") else ""))
         return value
 

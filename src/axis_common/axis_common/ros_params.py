@@ -1,6 +1,8 @@
 """ROS side of the parameter declarations: descriptors, checked start-up values, live updates.
 
-Everything here is derived from :mod:`axis_common.paramspec`; no rule is written twice.
+Everything here is derived from :mod:`axis_common.paramspec`; no rule is written twice. Only
+rclpy's public API is used: a node made with :func:`node_options` has its overrides declared by
+rclpy, :func:`declare_group` validates and re-declares them.
 
 Declaration (:func:`declare_group`)
     Every :class:`ParamSpec` becomes a ROS parameter with a ``ParameterDescriptor``: the
@@ -66,8 +68,9 @@ from rclpy.parameter import Parameter
 
 from .paramspec import ParamError, ParamGroup, ParamSpec
 
-__all__ = ["EXIT_BAD_PARAMETERS", "descriptor_for", "declare_group", "LiveParameters",
-           "unused_overrides", "startup_error", "ParamError"]
+__all__ = ["EXIT_BAD_PARAMETERS", "descriptor_for", "node_options", "declare_group",
+           "LiveParameters", "unused_overrides", "drop_overrides", "startup_error", "ParamError",
+           "RCLPY_PARAMETERS"]
 
 #: Exit status of a node whose start-up parameters are invalid.
 EXIT_BAD_PARAMETERS = 2
@@ -104,18 +107,29 @@ def descriptor_for(spec: ParamSpec) -> ParameterDescriptor:
 
 
 # ----------------------------------------------------------------------------- declaration
-def _ros_overrides(node) -> Mapping[str, Parameter]:
-    # rclpy 7.1.6 keeps --params-file / -p values here; there is no public accessor.
-    return getattr(node, "_parameter_overrides", {}) or {}
+#: Parameters rclpy declares on every node by itself.
+RCLPY_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
+
+
+def node_options() -> dict:
+    """Keyword arguments for ``Node(...)`` that :func:`declare_group` relies on.
+
+    ``automatically_declare_parameters_from_overrides=True`` makes rclpy declare every value of
+    ``--params-file`` / ``-p`` for this node (dynamically typed, no descriptor) before anything
+    else runs: the public way to see the overrides (rclpy keeps them in a private attribute).
+    :func:`declare_group` then validates each one and re-declares it with its descriptor.
+    """
+    return {"automatically_declare_parameters_from_overrides": True}
 
 
 def declare_group(node, group: ParamGroup, overrides: Mapping[str, object] | None = None
                   ) -> dict[str, object]:
     """Declare every parameter of ``group`` on ``node`` and return the validated values.
 
-    Value of each parameter, first found wins: a ROS override of the node (``--params-file``,
-    ``-p name:=value``), ``overrides[name]``, the spec default. All values are validated
-    (types coerced, ranges, rules) before any is declared.
+    ``node`` must have been created with :func:`node_options`. Value of each parameter, first
+    found wins: a ROS override of the node (``--params-file``, ``-p name:=value``),
+    ``overrides[name]``, the spec default. All values are validated (types coerced, ranges,
+    rules) before any is declared.
 
     Raises
     ------
@@ -127,14 +141,16 @@ def declare_group(node, group: ParamGroup, overrides: Mapping[str, object] | Non
     unknown = [n for n in overrides if n not in group]
     if unknown:
         raise ParamError(f"{group.node_name}: unknown parameter(s) {', '.join(unknown)}")
-    ros = _ros_overrides(node)
+    coercer = _Coercer.of(node)
     values: dict[str, object] = {}
+    from_ros: list[str] = []
     errors: list[str] = []
     for spec in group.specs:
-        if node.has_parameter(spec.name):  # declared by another group of this node
+        if spec.name in coercer.specs:  # declared by another group of this node
             raw, origin = node.get_parameter(spec.name).value, "already declared"
-        elif spec.name in ros:
-            raw, origin = ros[spec.name].value, "parameter file / --ros-args"
+        elif node.has_parameter(spec.name):  # declared by rclpy from an override
+            raw, origin = node.get_parameter(spec.name).value, "parameter file / --ros-args"
+            from_ros.append(spec.name)
         elif spec.name in overrides:
             raw, origin = overrides[spec.name], "overrides"
         else:
@@ -151,16 +167,29 @@ def declare_group(node, group: ParamGroup, overrides: Mapping[str, object] | Non
     except ParamError as exc:
         raise ParamError(f"invalid parameters for {node.get_fully_qualified_name()}: {exc}"
                          ) from None
+    for name in from_ros:  # re-declared below with its type, range and description
+        node.undeclare_parameter(name)
     to_declare = [(spec.name, values[spec.name], descriptor_for(spec))
-                  for spec in group.specs if not node.has_parameter(spec.name)]
+                  for spec in group.specs if spec.name not in coercer.specs]
     node.declare_parameters("", to_declare, ignore_override=True)
-    _Coercer.of(node).add(group)
+    coercer.add(group)
     return values
 
 
 def unused_overrides(node) -> list[str]:
-    """Names given in ``--params-file``/``-p`` for this node that it never declared (typos)."""
-    return sorted(n for n in _ros_overrides(node) if not node.has_parameter(n))
+    """Names given in ``--params-file``/``-p`` for this node that no group declared (typos)."""
+    declared = _Coercer.of(node).specs
+    return sorted(n for n in node.list_parameters([], 0).names
+                  if n not in declared and n not in RCLPY_PARAMETERS)
+
+
+def drop_overrides(node, names) -> None:
+    """Undeclare override parameters the node deliberately does not use (e.g. the parameters
+    of a control law other than the selected one, from a file that carries every law's)."""
+    declared = _Coercer.of(node).specs
+    for name in names:
+        if name not in declared and name not in RCLPY_PARAMETERS and node.has_parameter(name):
+            node.undeclare_parameter(name)
 
 
 def startup_error(exc: BaseException, node_name: str) -> int:
@@ -258,8 +287,7 @@ class _Coercer:
         # rclpy 7.1.6 would answer "Invalid access to undeclared parameter(s): []" (it exhausts
         # a generator before listing the names). Refuse with the name and a suggestion instead.
         node = self._node_ref()
-        if node is None or node.has_parameter(p.name) or \
-                getattr(node, "_allow_undeclared_parameters", False):
+        if node is None or node.has_parameter(p.name):
             return p
         carrier = next((s for s in self.specs.values() if not s.read_only), None)
         if carrier is None:
@@ -310,12 +338,12 @@ class LiveParameters:
         self.node = node
         self.group = group
         self.on_change = on_change
-        declared = [n for n in group.names() if node.has_parameter(n)]
+        ours = _Coercer.of(node).specs
+        declared = [n for n in group.names() if n in ours]
         if not declared or overrides is not None:
             self.values = declare_group(node, group, overrides)
         elif len(declared) == len(group.names()):
             self.values = group.validate({n: node.get_parameter(n).value for n in declared})
-            _Coercer.of(node).add(group)
         else:
             missing = sorted(set(group.names()) - set(declared))
             raise ParamError(f"{group.node_name}: parameters partly declared, missing "

@@ -9,6 +9,12 @@ that declares it (the physical constants live in both the plant and the controll
 ``NODE/NAME`` targets one node (for example ``ppc_controller/load_mass=31`` to study a model
 mismatch). Values are converted with ``yaml.safe_load`` rules, as ``ros2 param set`` does,
 except that a number YAML 1.1 reads as text (``5e-05``) is taken as the number.
+
+The controller's section holds every law's parameters (``ppc_controller.parameters.
+CONTROLLER_NODE``, the union over ``ppc_controller.registry.LAWS``): a parameter of a law that
+is not selected (``pid.kp`` with ``controller_type: aappc``) is accepted in a file or
+``--set``, validated by its declaration, kept in the configuration (and in a written
+``params.yaml``) and simply not used by the selected law.
 """
 from __future__ import annotations
 
@@ -80,7 +86,7 @@ def load_params_file(path: str | Path) -> dict[str, dict[str, object]]:
         raise ParamError(f"parameter file '{path}': expected 'node_name: {{ros__parameters: ...}}'")
     out: dict[str, dict[str, object]] = {}
     for node, section in data.items():
-        name = str(node).lstrip("/")
+        name = _node_key(str(node))
         if not isinstance(section, dict) or "ros__parameters" not in section:
             raise ParamError(f"parameter file '{path}': section '{node}' has no 'ros__parameters'")
         params = section["ros__parameters"] or {}
@@ -88,6 +94,17 @@ def load_params_file(path: str | Path) -> dict[str, dict[str, object]]:
             raise ParamError(f"parameter file '{path}': '{node}.ros__parameters' is not a mapping")
         out.setdefault(name, {}).update(_flatten(params))
     return out
+
+
+def _node_key(key: str) -> str:
+    """Section key of a parameter file -> node name: ``hydraulic_plant``, ``/hydraulic_plant``
+    and ``/**/hydraulic_plant`` (any namespace, what config/*.yaml use) name the same node;
+    ``/**`` is every node. A namespaced key (``/axis2/hydraulic_plant``) is taken by its node
+    name too: the namespace is launch.sh's choice, not the file's."""
+    parts = [p for p in key.strip().split("/") if p]
+    if not parts:
+        return "**"
+    return parts[-1]
 
 
 def _flatten(tree: Mapping, prefix: str = "") -> dict[str, object]:

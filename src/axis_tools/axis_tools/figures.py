@@ -1,9 +1,12 @@
 """The paper's figures (Figs. 3-9 for Case 1, 10-16 for Case 2) from run tables.
 
-A *run* is a mapping of column name -> array with at least ``t, r, y, u, z1, z2, z3, Phi1,
-Phi2, Phi3, theta1..6`` (``true_theta1..6`` optional), as produced by the in-process simulator
-or decoded from a recording. Several runs overlay (for example AAPPC vs AAC). Axes are in SI
-or in mm / um where the paper's magnitudes need it; every axis names its unit.
+A *run* is a mapping of column name -> array with at least ``t, r, y, u, z1``, as produced by
+the in-process simulator or decoded from a recording; a law's other diagnostics are drawn when
+present: ``theta1..6`` (``true_theta1..6`` optional), ``z2``, ``z3``, and the bounds ``Phi1..3``
+around z1..z3. A law without them (the PID baseline) gets the tracking, z1 and input figures
+(and z2 when it has one) without bound curves. Several runs overlay in the z1 figure (for
+example AAPPC vs AAC). Axes are in SI or in mm / um where the paper's magnitudes need it; every
+axis names its unit.
 """
 from __future__ import annotations
 
@@ -16,7 +19,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["paper_figures", "FIGURES"]
+__all__ = ["paper_figures", "law_comparison", "FIGURES"]
 
 Run = Mapping[str, np.ndarray]
 
@@ -36,6 +39,8 @@ _STYLES = ("-", "--", ":", "-.")
 
 
 def _bounds(ax, run: Run, name: str, scale: float) -> None:
+    if name not in run:
+        return
     ax.plot(run["t"], scale * run[name], "k--", lw=0.8, label=f"+-{name}")
     ax.plot(run["t"], -scale * run[name], "k--", lw=0.8)
 
@@ -49,7 +54,8 @@ def _save(fig, path: Path) -> Path:
 
 def paper_figures(runs: Mapping[str, Run], out_dir: str | Path, case: str, first_number: int,
                   main: str | None = None) -> list[Path]:
-    """Write the seven figures of one case; returns the PNG paths.
+    """Write the figures of one case (up to seven, see the module docstring); returns the PNG
+    paths.
 
     Parameters
     ----------
@@ -101,6 +107,8 @@ def paper_figures(runs: Mapping[str, Run], out_dir: str | Path, case: str, first
     paths.append(_save(fig, name(1)))
 
     for i, idx in ((2, (1, 2, 3)), (3, (4, 5, 6))):
+        if not all(f"theta{k}" in m for k in idx):
+            continue
         fig, axes = new(i, 3)
         for ax, k in zip(axes, idx):
             ax.plot(t, m[f"theta{k}"], "b-", lw=1.0, label="estimate")
@@ -112,6 +120,8 @@ def paper_figures(runs: Mapping[str, Run], out_dir: str | Path, case: str, first
         paths.append(_save(fig, name(i)))
 
     for i, zi, phi, unit, scale in ((4, "z2", "Phi2", "z2 [mm/s]", 1e3), (5, "z3", "Phi3", "z3 [m/s^2]", 1.0)):
+        if zi not in m:
+            continue
         fig, (ax,) = new(i)
         ax.plot(t, scale * m[zi], "b-", lw=0.9, label=zi)
         _bounds(ax, m, phi, scale)
@@ -127,3 +137,29 @@ def paper_figures(runs: Mapping[str, Run], out_dir: str | Path, case: str, first
     ax.legend(loc="upper right")
     paths.append(_save(fig, name(6)))
     return paths
+
+
+def law_comparison(runs: Mapping[str, Run], path: str | Path, case: str) -> Path:
+    """One figure comparing any number of laws on one case: z1 (whole run, and the last
+    three quarters on a common scale) and u, with no bound curves (not every law has them)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, (ax, zoom, ua) = plt.subplots(3, 1, figsize=(8, 9.6), sharex=True)
+    fig.suptitle(f"{case}: every control law ({', '.join(runs)})", fontsize=10)
+    late = []
+    for j, (label, run) in enumerate(runs.items()):
+        style = _STYLES[j % 4]
+        for a in (ax, zoom):
+            a.plot(run["t"], 1e6 * run["z1"], style, lw=0.9, label=f"z1 {label}")
+        ua.plot(run["t"], run["u"], style, lw=0.9, label=f"u {label}")
+        if run["t"].size:
+            late.append(np.abs(run["z1"][run["t"] >= run["t"][-1] / 4]).max())
+    ax.set_ylabel("z1 [um]")
+    ax.legend(loc="upper right", fontsize=8)
+    zoom.set_ylabel("z1 [um] (scaled to the last 3/4)")
+    if late:
+        zoom.set_ylim(-1.2e6 * max(late), 1.2e6 * max(late))
+    ua.set_ylabel("valve command u [V]")
+    ua.set_xlabel("time [s]")
+    ua.legend(loc="upper right", fontsize=8)
+    return _save(fig, path)

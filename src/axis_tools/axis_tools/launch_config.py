@@ -24,6 +24,7 @@ from pathlib import Path
 
 import yaml
 
+from axis_common.contract import DEFAULT_NAMESPACE, normalize_namespace
 from axis_common.paramspec import ParamError
 from hydraulic_plant.parameters import PLANT_NODE
 from reference_gen.parameters import REFERENCE_NODE
@@ -36,6 +37,19 @@ __all__ = ["build_parser", "resolve_launch", "write_params", "check_graph", "mai
 PLANT, CONTROLLER, REFERENCE = PLANT_NODE.node_name, CONTROLLER_NODE.node_name, \
     REFERENCE_NODE.node_name
 DOMAIN_MAX = 232  # ROS_DOMAIN_ID range (Fast DDS port arithmetic; 0-101 on every OS)
+RECORDER_NAME = "recorder"  # the recorder's node name (axis_tools recorder_node)
+
+
+def _namespace(text: str) -> str:
+    """A ROS namespace (``axis2`` or ``/axis2``, ``/robot1/axis``) -> ``/axis2``."""
+    ns = normalize_namespace(text)
+    parts = ns.split("/")[1:]
+    if not parts or any(not p or not (p[0].isalpha() or p[0] == "_")
+                        or not all(c.isalnum() or c == "_" for c in p) for p in parts):
+        raise argparse.ArgumentTypeError(
+            f"'{text}' is not a ROS namespace (letters, digits, '_', separated by '/'; each "
+            f"part starting with a letter or '_')")
+    return ns
 
 
 def _domain(text: str) -> int:
@@ -65,6 +79,12 @@ def build_parser() -> argparse.ArgumentParser:
                         help="ROS_DOMAIN_ID of every node (default: $ROS_DOMAIN_ID or 0)")
     parser.add_argument("--no-record", action="store_true",
                         help="do not start the recorder (no run.mcap)")
+    parser.add_argument("--namespace", type=_namespace, default=DEFAULT_NAMESPACE, metavar="NS",
+                        help=f"namespace of the graph's nodes and topics (default "
+                        f"{DEFAULT_NAMESPACE}); graphs in different namespaces run side by side")
+    parser.add_argument("--no-clock", action="store_true",
+                        help="the plant does not publish the global /clock (another graph on "
+                        "this ROS_DOMAIN_ID is the time master)")
     return parser
 
 
@@ -85,21 +105,25 @@ def resolve_launch(args: argparse.Namespace) -> RunConfig:
         sets.append(f"{PLANT}/run_mode={args.mode}")
     if args.duration is not None:
         sets.append(f"{PLANT}/duration={args.duration!r}")
+    if args.no_clock:
+        sets.append(f"{PLANT}/publish_clock=false")
     config = resolve(args.preset, args.params, sets, args.scenario, args.controller)
     for node in (PLANT, CONTROLLER, REFERENCE):
-        config[node]["wait_for_recorder"] = not args.no_record
+        config[node]["wait_for_subscriber"] = "" if args.no_record else RECORDER_NAME
     check_graph(config)
     return config
 
 
-def labels_of(config: RunConfig) -> dict[str, str]:
-    return dict(config.labels, mode=str(config[PLANT]["run_mode"]))
+def labels_of(config: RunConfig, namespace: str = DEFAULT_NAMESPACE) -> dict[str, str]:
+    return dict(config.labels, mode=str(config[PLANT]["run_mode"]), namespace=namespace)
 
 
-def write_params(config: RunConfig, path: Path, argv: list[str]) -> None:
-    """``params.yaml``: labels and the command in comments, then every node's parameters."""
-    labels = " ".join(f"{k}={v}" for k, v in labels_of(config).items())
-    body = {node: {"ros__parameters": dict(values)} for node, values in config.items()}
+def write_params(config: RunConfig, path: Path, argv: list[str],
+                 namespace: str = DEFAULT_NAMESPACE) -> None:
+    """``params.yaml``: labels and the command in comments, then every node's parameters,
+    keyed ``/**/node`` so that they apply to the node in any namespace."""
+    labels = " ".join(f"{k}={v}" for k, v in labels_of(config, namespace).items())
+    body = {f"/**/{node}": {"ros__parameters": dict(values)} for node, values in config.items()}
     text = (f"# launch.sh run: {labels} duration={config[PLANT]['duration']!r} s\n"
             f"# command: launch.sh {shlex.join(argv)}\n"
             f"# effective parameters of every node (ROS 2 parameter file; reuse with --params)\n"
@@ -133,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         out.mkdir(parents=True, exist_ok=True)
-        write_params(config, out / "params.yaml", argv)
+        write_params(config, out / "params.yaml", argv, args.namespace)
     except OSError as exc:
         print(f"launch.sh: error: --out {out}: {exc.strerror or exc}", file=sys.stderr)
         return 2
@@ -149,7 +173,8 @@ def main(argv: list[str] | None = None) -> int:
         "LAUNCH_SAMPLE_TIME": repr(sample_time),
         "LAUNCH_DOMAIN_ID": "" if args.domain_id is None else str(args.domain_id),
         "LAUNCH_RECORD": "0" if args.no_record else "1",
-        "LAUNCH_LABELS": " ".join(f"{k}={v}" for k, v in labels_of(config).items()),
+        "LAUNCH_LABELS": " ".join(f"{k}={v}" for k, v in labels_of(config, args.namespace).items()),
+        "LAUNCH_NAMESPACE": args.namespace,
     }
     for key, value in info.items():
         print(f"{key}={shlex.quote(value)}")

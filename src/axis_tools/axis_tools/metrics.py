@@ -4,6 +4,11 @@ The steady-state window is the last ``steady_window`` seconds of the run (10 s b
 [30 s, 40 s] for the paper's 40 s runs). Metrics of the literature, reported in metres here
 (the report shows micrometres): M_e = max|e|, mu = mean|e|, sigma = sqrt(mean((|e| - mu)^2)),
 RMS e.
+
+Bound metrics use the law's bound ratios chi_i = z_i / Phi_i (``BOUND_RATIOS`` of
+``ppc_controller.law.ControlLaw``, any number, the first being z1's): ``max_abs_chi`` has one
+entry per ratio, and ``bounds_held``, ``z1_left_phi1``, ``first_phi1_exit_time`` are ``None``
+for a law without bound ratios (no prescribed bound to hold or leave).
 """
 from __future__ import annotations
 
@@ -11,7 +16,7 @@ import math
 
 import numpy as np
 
-__all__ = ["compute_metrics", "METRIC_KEYS"]
+__all__ = ["compute_metrics", "METRIC_KEYS", "bound_ratio_matrix", "bound_ratios_of"]
 
 METRIC_KEYS = ("status", "fault_time", "samples", "duration", "steady_state_window",
                "max_abs_z1", "mean_abs_z1", "std_abs_z1", "rms_z1", "max_abs_u", "max_abs_u_steady",
@@ -24,6 +29,29 @@ def _f(x) -> float | None:
     return x if math.isfinite(x) else None
 
 
+def bound_ratios_of(controller_type: str, columns) -> tuple[str, ...]:
+    """The bound-ratio columns of a run: the law's ``BOUND_RATIOS`` when ``controller_type`` is
+    a key of ``ppc_controller.registry.LAWS``, else the ``chi1, chi2, ...`` columns present
+    (a recording of a law this code does not know)."""
+    from ppc_controller.registry import LAWS
+
+    law = LAWS.get(controller_type)
+    if law is not None:
+        return tuple(law.BOUND_RATIOS)
+    names = []
+    while f"chi{len(names) + 1}" in columns:
+        names.append(f"chi{len(names) + 1}")
+    return tuple(names)
+
+
+def bound_ratio_matrix(columns, names) -> np.ndarray:
+    """``(n, len(names))`` array of the bound-ratio columns ``names`` (``(n, 0)`` for none)."""
+    n = len(columns["t"])
+    if not names:
+        return np.zeros((n, 0))
+    return np.column_stack([np.asarray(columns[name], float) for name in names]).reshape(n, len(names))
+
+
 def compute_metrics(t: np.ndarray, z1: np.ndarray, u: np.ndarray, chi: np.ndarray,
                     duration: float, status: str = "ok", fault_time: float | None = None,
                     steady_window: float = 10.0) -> dict:
@@ -33,15 +61,21 @@ def compute_metrics(t: np.ndarray, z1: np.ndarray, u: np.ndarray, chi: np.ndarra
     ----------
     t, z1, u : arrays of shape (n,)
         Sample times [s], tracking error [m], applied command [V].
-    chi : array of shape (n, 3)
-        z_i / Phi_i(t).
+    chi : array of shape (n, m)
+        The law's bound ratios z_i / Phi_i(t), z1's first (:func:`bound_ratio_matrix`);
+        ``m = 0`` for a law without prescribed bounds.
     duration : float
         Requested run length [s]; the steady window is ``[duration - steady_window, duration]``.
     """
     t = np.asarray(t, float)
     z1 = np.asarray(z1, float)
     u = np.asarray(u, float)
-    chi = np.asarray(chi, float).reshape(-1, 3)
+    chi = np.asarray(chi, float)
+    if chi.ndim == 1:  # a single ratio
+        chi = chi.reshape(-1, 1)
+    if chi.shape[0] != t.size:
+        raise ValueError(f"chi has {chi.shape[0]} rows for {t.size} samples")
+    bounded = chi.shape[1] > 0
     t0 = max(0.0, duration - steady_window)
     ss = t >= t0 - 1e-12
     out: dict = {"status": status, "fault_time": fault_time, "samples": int(t.size),
@@ -61,14 +95,18 @@ def compute_metrics(t: np.ndarray, z1: np.ndarray, u: np.ndarray, chi: np.ndarra
     if t.size:
         out["max_abs_u"] = _f(np.abs(u).max())
         out["u_range"] = _f(u.max() - u.min())
-        out["max_abs_chi"] = [_f(c) for c in np.abs(chi).max(axis=0)]
-        out["bounds_held"] = bool(status == "ok" and np.all(np.abs(chi) < 1.0))
-        outside = np.flatnonzero(np.abs(chi[:, 0]) >= 1.0)
-        out["z1_left_phi1"] = bool(outside.size)
-        out["first_phi1_exit_time"] = _f(t[outside[0]]) if outside.size else None
+        out["max_abs_chi"] = [_f(c) for c in np.abs(chi).max(axis=0)] if bounded else []
+        if bounded:
+            out["bounds_held"] = bool(status == "ok" and np.all(np.abs(chi) < 1.0))
+            outside = np.flatnonzero(np.abs(chi[:, 0]) >= 1.0)
+            out["z1_left_phi1"] = bool(outside.size)
+            out["first_phi1_exit_time"] = _f(t[outside[0]]) if outside.size else None
+        else:
+            out.update(bounds_held=None, z1_left_phi1=None, first_phi1_exit_time=None)
     else:
-        out.update(max_abs_u=None, u_range=None, max_abs_chi=[None] * 3, bounds_held=False,
-                   z1_left_phi1=False, first_phi1_exit_time=None)
+        out.update(max_abs_u=None, u_range=None, max_abs_chi=[None] * chi.shape[1],
+                   bounds_held=False if bounded else None,
+                   z1_left_phi1=False if bounded else None, first_phi1_exit_time=None)
     rng, du = out.get("u_range"), out.get("max_abs_du_steady")
     out["du_to_range_steady"] = _f(du / rng) if (rng and du is not None) else None
     return {k: out[k] for k in METRIC_KEYS}

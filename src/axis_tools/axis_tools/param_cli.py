@@ -1,9 +1,9 @@
 """``scripts/param.sh``: what ``ros2 param get/set/describe/list`` do, for machines without ros2cli.
 
-    scripts/param.sh set /ppc_controller k1 500
-    scripts/param.sh get /ppc_controller k1
-    scripts/param.sh describe /ppc_controller phi1_final
-    scripts/param.sh list /ppc_controller
+    scripts/param.sh set /axis/ppc_controller k1 500
+    scripts/param.sh get /axis/ppc_controller k1
+    scripts/param.sh describe /axis/ppc_controller phi1_final
+    scripts/param.sh list /axis/ppc_controller
 
 Values are converted with ``yaml.safe_load`` exactly as ``ros2 param set`` does (``500`` is an
 INTEGER, ``500.0`` a DOUBLE; the node accepts an INTEGER for a DOUBLE gain) and sent with
@@ -30,7 +30,7 @@ def _value(pv):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="param.sh", description=__doc__.split("\n")[0])
     ap.add_argument("verb", choices=("get", "set", "describe", "list"))
-    ap.add_argument("node", help="node name, e.g. /ppc_controller")
+    ap.add_argument("node", help="fully qualified node name, e.g. /axis/ppc_controller")
     ap.add_argument("name", nargs="?")
     ap.add_argument("value", nargs="?")
     ap.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the node")

@@ -12,11 +12,16 @@ controller can run against a recorded plant or a plot tool can be fed live.
   on an absolute schedule (``time.perf_counter``), so sleep errors do not accumulate; messages
   with the same log time go out back to back in file order. Lateness (publish time minus
   schedule) is summarised at the end.
-* ``/clock``: the recorded ``/clock`` is replayed if the file has it; otherwise, or with
-  ``--clock-rate``, a ``rosgraph_msgs/Clock`` is synthesised from the log times at HZ (default
-  100 Hz). ``--no-clock`` publishes none.
+* ``/clock``: a recording of the graph holds the plant's ``<namespace>/sample_clock`` (replayed
+  like any other topic) and ``/clock`` only if the recorder was asked for it. The recorded
+  ``/clock`` is replayed if the file has it; otherwise, or with ``--clock-rate``, a
+  ``rosgraph_msgs/Clock`` is synthesised from the log times at HZ (default 100 Hz, at most
+  :data:`MAX_CLOCK_RATE`). The ticks are generated while playing (:func:`events`), so memory
+  does not grow with the rate. ``--no-clock`` publishes none.
 * ``--loop`` replays until Ctrl-C (the next pass starts one median message spacing after the
-  last message).
+  last message). The lateness summary keeps a bounded sample, so a long loop does not grow.
+* Options are checked before the file is read: ``--rate`` and ``--clock-rate`` finite and
+  > 0, ``--delay`` and ``--wait-subscribers`` finite and >= 0.
 
 Exit status: 0 played (or stopped with Ctrl-C / SIGTERM); 2 bad input: missing file, not MCAP,
 corrupt, unknown topic (the message names it and lists the recorded ones), a type that is not
@@ -27,25 +32,30 @@ from __future__ import annotations
 
 import argparse
 import math
+import random
 import signal
-import struct
 import sys
 import time
+from array import array
 from dataclasses import dataclass, field
-from typing import Optional, Sequence
+from typing import Iterator, Optional, Sequence
 
 import numpy as np
 import yaml
 
-from .mcap_io import RecordingError, _scan, _Scan
+from axis_common.codec import CLOCK_TYPE, encode_clock
+from axis_common.contract import CLOCK_TOPIC
+from .mcap_reader import RecordingError, iter_messages
 
-__all__ = ["Recording", "load_recording", "clock_cdr", "schedule", "main"]
+__all__ = ["Recording", "PlaybackError", "load_recording", "drop_topic", "events", "main",
+           "DEFAULT_CLOCK_RATE", "MAX_CLOCK_RATE"]
 
-CLOCK_TOPIC = "/clock"
-CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
 DEFAULT_CLOCK_RATE = 100.0
+#: Highest --clock-rate [Hz]: one tick per 10 us, beyond what one process can publish.
+MAX_CLOCK_RATE = 100_000.0
 MIN_DEPTH = 1000
 EXIT_BAD_INPUT = 2
+_LATENESS_SAMPLES = 100_000  # lateness values kept for the percentiles (a uniform sample)
 
 
 class PlaybackError(Exception):
@@ -57,7 +67,7 @@ class Recording:
     """Messages of a recording in log-time order (file order among equal times)."""
 
     path: str
-    topics: dict  # topic -> {"type": str, "qos": str}
+    topics: dict  # topic -> {"type": str, "qos": str, "encoding": str}
     times: np.ndarray  # int64 ns, sorted
     channel: np.ndarray  # index into topic_order
     payloads: list  # bytes
@@ -77,52 +87,80 @@ def load_recording(path: str, topics: Optional[Sequence[str]] = None,
     (``truncated`` set).
     """
     want = None if topics is None else set(topics) | set(optional)
-    rows: list = []  # (log_time, channel id, payload)
-    s = _Scan(path=str(path))
-
-    def wanted(ch) -> bool:
-        return want is None or ch.topic in want
-
-    def on_message(cid: int, log_t: int, _pub: int, data) -> None:
-        rows.append((log_t, cid, bytes(data)))
-
-    _scan(path, on_message, wanted, s)
-    by_topic = {ch.topic: ch for ch in s.channels.values()}
-    available = sorted(by_topic)
-    if want is not None:
-        unknown = sorted(set(topics) - set(by_topic))
+    stream = iter_messages(path, want)
+    rows = [(m.log_time, m.topic, bytes(m.data)) for m in stream]
+    info = stream.info
+    available = sorted(info.topics)
+    if topics is not None:
+        unknown = sorted(set(topics) - set(info.topics))
         if unknown:
             raise PlaybackError(
                 f"topic(s) not in {path}: {', '.join(unknown)} (recorded topics: "
                 f"{', '.join(available) or 'none'})")
     order = [t for t in available if want is None or t in want]
-    index = {by_topic[t].id: i for i, t in enumerate(order)}
-    info = {}
-    for t in order:
-        ch = by_topic[t]
-        sc = s.schemas.get(ch.schema_id)
-        info[t] = {"type": sc.name if sc else "",
-                   "qos": ch.metadata.get("offered_qos_profiles", ""),
-                   "encoding": ch.message_encoding}
+    index = {t: i for i, t in enumerate(order)}
+    meta = {t: {"type": info.topics[t]["type"],
+                "qos": info.topics[t]["metadata"].get("offered_qos_profiles", ""),
+                "encoding": info.topics[t]["message_encoding"]} for t in order}
     times = np.fromiter((r[0] for r in rows), dtype=np.int64, count=len(rows))
-    chan = np.fromiter((index.get(r[1], -1) for r in rows), dtype=np.int64, count=len(rows))
+    chan = np.fromiter((index[r[1]] for r in rows), dtype=np.int64, count=len(rows))
     sort = np.argsort(times, kind="stable")
     payloads = [rows[i][2] for i in sort]
-    return Recording(str(path), info, times[sort], chan[sort], payloads, order, s.truncated,
-                     s.problem, s.messages, available)
+    return Recording(str(path), meta, times[sort], chan[sort], payloads, order, info.truncated,
+                     info.problem, info.messages, available)
 
 
-def clock_cdr(ns: int) -> bytes:
-    """CDR (little endian) of a ``rosgraph_msgs/Clock`` holding ``ns`` nanoseconds."""
-    sec, nsec = divmod(int(ns), 1_000_000_000)
-    return b"\x00\x01\x00\x00" + struct.pack("<iI", sec, nsec)
+def drop_topic(rec: Recording, topic: str) -> Recording:
+    """``rec`` without ``topic`` (e.g. the recorded /clock when it is synthesised instead)."""
+    if topic not in rec.topic_order:
+        return rec
+    ci = rec.topic_order.index(topic)
+    keep = rec.channel != ci
+    chan = rec.channel[keep]
+    order = [t for t in rec.topic_order if t != topic]
+    return Recording(rec.path, {t: v for t, v in rec.topics.items() if t != topic},
+                     rec.times[keep], np.where(chan > ci, chan - 1, chan),
+                     [p for p, k in zip(rec.payloads, keep.tolist()) if k], order,
+                     rec.truncated, rec.problem, rec.recovered, rec.available)
 
 
-def schedule(times_ns: np.ndarray, rate: float) -> np.ndarray:
-    """Wall-clock offsets [s] of the messages from the first one: log-time spacing / rate."""
-    if times_ns.size == 0:
-        return np.zeros(0)
-    return (times_ns - times_ns[0]).astype(np.float64) * (1e-9 / rate)
+def events(times: Sequence[int], channel: Sequence[int], clock_period_ns: Optional[int] = None,
+           clock_channel: int = -1) -> Iterator[tuple[int, int, int]]:
+    """``(time ns, channel, message index)`` of the messages (sorted ``times``) merged, lazily,
+    with clock ticks every ``clock_period_ns`` from the first to the last time (message index
+    -1, channel ``clock_channel``; a tick goes first among equal times). Memory does not
+    depend on the tick rate."""
+    n = len(times)
+    i = 0
+    if clock_period_ns and n:
+        for tick in range(int(times[0]), int(times[-1]) + 1, int(clock_period_ns)):
+            while i < n and times[i] < tick:
+                yield times[i], channel[i], i
+                i += 1
+            yield tick, clock_channel, -1
+    while i < n:
+        yield times[i], channel[i], i
+        i += 1
+
+
+class _Lateness:
+    """Count, maximum and a bounded uniform sample (reservoir) of lateness values [s]."""
+
+    def __init__(self, keep: int = _LATENESS_SAMPLES) -> None:
+        self.n, self.max, self.keep = 0, -math.inf, keep
+        self.sample = array("d")
+        self._rng = random.Random(0)
+
+    def add(self, value: float) -> None:
+        self.n += 1
+        if value > self.max:
+            self.max = value
+        if len(self.sample) < self.keep:
+            self.sample.append(value)
+        else:
+            j = self._rng.randrange(self.n)
+            if j < self.keep:
+                self.sample[j] = value
 
 
 def _qos(text: str):
@@ -143,31 +181,6 @@ def _qos(text: str):
             depth = p["depth"]
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(depth, MIN_DEPTH),
                       reliability=reliability, durability=durability)
-
-
-def _with_clock(rec: Recording, mode: str, rate_hz: float
-                ) -> tuple[list, np.ndarray, np.ndarray, list]:
-    """(topic_order, times, channel, payloads) with /clock replayed, synthesised or dropped."""
-    order, times, chan, payloads = list(rec.topic_order), rec.times, rec.channel, rec.payloads
-    if CLOCK_TOPIC in order and mode in ("synthesize", "none"):  # drop the recorded clock
-        ci = order.index(CLOCK_TOPIC)
-        keep = chan != ci
-        times, chan = times[keep], chan[keep]
-        payloads = [p for p, k in zip(payloads, keep) if k]
-        chan = np.where(chan > ci, chan - 1, chan)
-        order.pop(ci)
-    if mode == "synthesize" and times.size:
-        period = int(round(1e9 / rate_hz))
-        ticks = np.arange(times[0], times[-1] + 1, period, dtype=np.int64)
-        order.append(CLOCK_TOPIC)
-        ci = len(order) - 1
-        times = np.concatenate([ticks, times])  # clock first among equal times
-        chan = np.concatenate([np.full(ticks.size, ci, dtype=np.int64), chan])
-        payloads = [clock_cdr(t) for t in ticks.tolist()] + payloads
-        sort = np.argsort(times, kind="stable")
-        times, chan = times[sort], chan[sort]
-        payloads = [payloads[i] for i in sort]
-    return order, times, chan, payloads
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -208,11 +221,26 @@ def main(argv: Optional[list[str]] = None) -> int:
         return 1
 
 
-def _main(args) -> int:
+def _check_args(args) -> Optional[str]:
+    """The first bad option, as a one-line message, or None."""
     for name in ("rate", "clock_rate"):
         value = getattr(args, name)
         if value is not None and not (math.isfinite(value) and value > 0):
-            return _fail(f"--{name.replace('_', '-')} must be > 0, got {value}")
+            return f"--{name.replace('_', '-')} must be > 0, got {value}"
+    if args.clock_rate is not None and args.clock_rate > MAX_CLOCK_RATE:
+        return (f"--clock-rate must be <= {MAX_CLOCK_RATE:g} Hz (one tick per "
+                f"{1e6 / MAX_CLOCK_RATE:g} us), got {args.clock_rate:g}")
+    for name in ("delay", "wait_subscribers"):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and value >= 0):
+            return f"--{name.replace('_', '-')} must be a finite number >= 0, got {value}"
+    return None
+
+
+def _main(args) -> int:
+    problem = _check_args(args)
+    if problem:
+        return _fail(problem)
     try:
         rec = load_recording(args.file, args.topics,
                              optional=() if args.no_clock else (CLOCK_TOPIC,))
@@ -222,28 +250,23 @@ def _main(args) -> int:
         print(f"play.sh: warning: {args.file} is truncated ({rec.problem}); playing the "
               f"{rec.recovered} messages recovered from its complete chunks", file=sys.stderr,
               flush=True)
-    if args.no_clock:
-        clock_mode = "none"
-    elif args.clock_rate is not None or CLOCK_TOPIC not in rec.available:
-        clock_mode = "synthesize"
-    else:
-        clock_mode = "recorded"
-    if args.delay < 0:
-        return _fail(f"--delay must be >= 0, got {args.delay}")
-    order, times, chan, payloads = _with_clock(rec, clock_mode,
-                                               args.clock_rate or DEFAULT_CLOCK_RATE)
-    if times.size == 0:
+    synthesize = not args.no_clock and (args.clock_rate is not None
+                                        or CLOCK_TOPIC not in rec.available)
+    if args.no_clock or synthesize:  # the recorded /clock (if any) is not replayed
+        rec = drop_topic(rec, CLOCK_TOPIC)
+    if rec.times.size == 0:
         print(f"play.sh: {args.file}: no messages to play", file=sys.stderr, flush=True)
         return EXIT_BAD_INPUT if rec.truncated else 0
+    order = list(rec.topic_order) + ([CLOCK_TOPIC] if synthesize else [])
+    period_ns = int(round(1e9 / (args.clock_rate or DEFAULT_CLOCK_RATE))) if synthesize else 0
     types = dict({t: v["type"] for t, v in rec.topics.items()}, **{CLOCK_TOPIC: CLOCK_TYPE})
     try:
-        return _play(args, rec, order, types, times, chan, payloads)
+        return _play(args, rec, order, types, period_ns)
     except PlaybackError as exc:
         return _fail(str(exc))
 
 
-def _play(args, rec: Recording, order: list, types: dict, times: np.ndarray, chan: np.ndarray,
-          payloads: list) -> int:
+def _play(args, rec: Recording, order: list, types: dict, period_ns: int) -> int:
     import rclpy
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
@@ -268,36 +291,39 @@ def _play(args, rec: Recording, order: list, types: dict, times: np.ndarray, cha
     try:
         pubs = [node.create_publisher(classes[t], t, _qos(rec.topics.get(t, {}).get("qos", "")))
                 for t in order]
-        publish = [p.handle.publish_raw for p in pubs]
+        publish = [p.publish for p in pubs]  # serialized bytes: Publisher.publish accepts them
         _wait_subscribers(pubs, order, args.wait_subscribers, stop)
         _sleep_until(time.perf_counter() + args.delay, stop)
-        offsets = schedule(times, args.rate)
-        gap = float(np.median(np.diff(offsets))) if offsets.size > 1 else 0.0
-        lateness: list = []
+        times = rec.times.tolist()
+        span = (times[-1] - times[0]) * 1e-9 / args.rate
+        gap = float(np.median(np.diff(rec.times))) * 1e-9 / args.rate if len(times) > 1 else 0.0
+        lateness = _Lateness()
         passes = 0
         start = time.perf_counter() + 0.01
         t_begin = start
         while not stop:
-            _one_pass(publish, chan, payloads, offsets, start, stop, lateness)
+            _one_pass(publish, events(times, rec.channel.tolist(), period_ns, len(order) - 1),
+                      rec.payloads, times[0], 1e-9 / args.rate, start, stop, lateness)
             passes += 1
             if not args.loop:
                 break
-            start += (offsets[-1] if offsets.size else 0.0) + max(gap, 1e-3)
+            start += span + max(gap, 1e-3)
         elapsed = time.perf_counter() - t_begin
         _wait_acked(pubs, 2.0)
-        _summary(args, rec, order, len(lateness), passes, elapsed, lateness, stop)
+        _summary(args, order, passes, elapsed, lateness, stop)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
     return EXIT_BAD_INPUT if rec.truncated else 0
 
 
-def _one_pass(publish, chan, payloads, offsets, start, stop, lateness) -> None:
+def _one_pass(publish, stream, payloads, t0_ns: int, scale: float, start: float, stop: list,
+              lateness: _Lateness) -> None:
+    """Publish every event of ``stream`` at ``start + (t - t0) * scale`` (wall clock)."""
     now = time.perf_counter
     sleep = time.sleep
-    chan_list = chan.tolist()
-    for i, off in enumerate(offsets.tolist()):
-        target = start + off
+    for t_ns, ch, i in stream:
+        target = start + (t_ns - t0_ns) * scale
         d = target - now()
         while d > 0.0:
             if stop:
@@ -306,8 +332,8 @@ def _one_pass(publish, chan, payloads, offsets, start, stop, lateness) -> None:
             d = target - now()
         if stop:
             return
-        publish[chan_list[i]](payloads[i])
-        lateness.append(now() - target)
+        publish[ch](payloads[i] if i >= 0 else encode_clock(t_ns))
+        lateness.add(now() - target)
 
 
 def _wait_acked(pubs, timeout_s: float) -> None:
@@ -342,13 +368,14 @@ def _wait_subscribers(pubs, order, timeout_s: float, stop: list) -> None:
               file=sys.stderr, flush=True)
 
 
-def _summary(args, rec, order, n, passes, elapsed, lateness, stop) -> None:
-    late = np.asarray(lateness) * 1e3
+def _summary(args, order, passes, elapsed, lateness: _Lateness, stop) -> None:
+    late = np.asarray(lateness.sample) * 1e3
     stats = (f"; lateness vs schedule p50 {np.percentile(late, 50):.3f} ms, p99 "
-             f"{np.percentile(late, 99):.3f} ms, max {late.max():.3f} ms") if late.size else ""
+             f"{np.percentile(late, 99):.3f} ms, max {lateness.max * 1e3:.3f} ms"
+             ) if late.size else ""
     why = f" (stopped by {stop[0]})" if stop else ""
-    print(f"play.sh: published {n} messages on {len(order)} topics ({', '.join(order)}) in "
-          f"{elapsed:.3f} s, {passes} pass(es) at rate {args.rate:g}{why}{stats}", flush=True)
+    print(f"play.sh: published {lateness.n} messages on {len(order)} topics ({', '.join(order)}) "
+          f"in {elapsed:.3f} s, {passes} pass(es) at rate {args.rate:g}{why}{stats}", flush=True)
 
 
 if __name__ == "__main__":

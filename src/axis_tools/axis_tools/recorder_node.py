@@ -1,47 +1,46 @@
-"""Recorder node: every topic of the graph into one MCAP file (ros2 profile), losslessly.
+"""Recorder node: every topic of one graph (its namespace) into one MCAP file, losslessly.
 
-``ros2 run axis_tools recorder_node --ros-args -p output_path:=run.mcap
+``ros2 run axis_tools recorder_node --ros-args -r __ns:=/axis -p output_path:=run.mcap
 -p run_config:=params.yaml`` (parameters: :mod:`axis_tools.recorder_parameters`).
 
 What is stored
     The CDR bytes exactly as published (``raw=True`` subscriptions: nothing is deserialized),
     one channel per topic with the schema, ``offered_qos_profiles`` (of the publishers seen
     when the first message of the topic arrives) and type hash, written by
-    :class:`axis_tools.mcap_io.RunWriter`. Metadata record ``run``: labels (scenario,
-    controller, preset), software versions, the run_config path, its full text
+    :class:`axis_tools.mcap_writer.RunWriter`. The topics are the graph's, resolved in the
+    recorder's namespace (``/axis/state``, ..., ``/axis/sample_clock``), plus the global
+    ``/parameter_events`` and ``/rosout``. Metadata record ``run``: labels (scenario,
+    controller, preset), the namespace, software versions, the run_config path, its full text
     (``params_yaml``) and every effective parameter as ``<node>/<name>`` (see
-    :func:`run_metadata`). Metadata record ``counts`` at close: messages per topic, total,
-    why the recording stopped.
+    :func:`axis_tools.recording.run_metadata`). Metadata record ``counts`` at close: messages
+    per topic, total, samples missing, why the recording stopped.
 
 Time stamps
-    ``log_time`` = ``publish_time`` = the run's *sample time* (so a replay with ``/clock``
-    keeps the simulated timeline): for a ``Float64MultiArray`` the ``t`` of its row 0 (only the
-    layout and that one double are decoded); for ``/clock`` the clock value; for every other
-    topic (``/rosout``, ``/parameter_events``) the latest sample time seen so far on any array
-    topic or ``/clock`` (0 before the first; a log line is stamped with the newest sample of the
-    run at the moment the recorder took it).
+    ``log_time`` = ``publish_time`` = the run's *sample time* (so a replay keeps the simulated
+    timeline): for a ``Float64MultiArray`` the ``t`` of its row 0 (only that double is read,
+    :class:`axis_common.codec.SampleTimeReader`); for a ``Clock`` the clock value; for every
+    other topic (``/rosout``, ``/parameter_events``) the latest sample time seen so far on any
+    array or clock topic (0 before the first).
 
 Nothing lost, and saying so when something is
-    Subscriptions are reliable, volatile, keep_last ``queue_depth`` (1000: 0.5 s of the 2 kHz
-    state stream). The per-publisher ``publication_sequence_number`` of every message is
-    checked: a gap means DDS never delivered a message (it happens when the machine is
-    saturated and the publisher's keep_last history is shorter than the reliable repair
-    needs); it is logged and counted per topic in ``counts`` (``lost/axis/state``,
-    ``lost_total``), so a report knows the file is incomplete.
+    Subscriptions are reliable, volatile, keep_last ``queue_depth``. The streams whose rows are
+    contiguous by contract (``state``, ``reference``, ``controller_diagnostics``) are checked
+    for gaps in the sample index ``k``: a gap means samples never reached the file (DDS dropped
+    them when the machine was saturated and a history overflowed, or the recorder was stopped);
+    it is logged and counted per topic in ``counts`` (``lost/axis/state``, ``lost_total``), so a
+    report knows the file is incomplete. ``k`` restarting at 0 means a second run is being
+    recorded into the same file (counted as ``restarts``). ``valve_command`` is not checked:
+    in realtime mode the controller deliberately skips commands it computed while behind.
+    (rclpy's public executors deliver no rmw message info to raw subscriptions on the
+    events executor, so publication sequence numbers are not available; the sample index is
+    the contract's own and also catches losses before DDS.)
 
 Cost on the 2 kHz loop (numbers: ``scripts/bench_recording.py``)
-    No executor: the subscriptions are read with
-    :class:`axis_common.transport.LeanWaiter` (``take_message`` on raw subscriptions, one
-    reused wait set, the parameter services served from it). After each read the node sleeps
-    ``read_period`` (10 ms), so messages are taken in batches: ~100 wake-ups per second
-    instead of ~4600. ``t`` is read at a cached offset (:func:`recording.fast_sample_time_ns`,
-    0.4 us). Measured at the graph's 2 kHz stream (4600 msg/s): 14-24 % of one core, 30-50 us
-    per message, about 15 us of it in Fast DDS's shared-memory receive thread and ~20 us in
-    Python (mostly mcap's record building in ``RunWriter.write``). A subscriber that only
-    takes and drops the same topics slows the lockstep loop as much as the recorder does: the
-    cost is that of one more DDS reader process on the two cores. ``nice`` can lower the
-    Python thread's priority, but a lockstep run uses all the CPU and a niced recorder then
-    falls behind its queues, so it defaults to 0.
+    The subscriptions are served by the node's events executor (:class:`axis_common.transport
+    .NodeLoop`); each message is written from its callback. After a burst the node sleeps
+    ``read_period`` (10 ms), so messages arrive at the executor in batches: ~100 wake-ups per
+    second instead of ~4600. ``nice`` can lower the Python thread's priority, but a lockstep
+    run uses all the CPU and a niced recorder then falls behind its queues, so it defaults to 0.
 
 Stopping
     * ``/axis/plant_status`` with ``finished = 1`` (or ``fault != 0``: the plant ends the run)
@@ -61,7 +60,6 @@ Exit status: 0 done, 1 an I/O error while recording, 2 bad parameters (missing
 from __future__ import annotations
 
 import signal
-import struct
 import sys
 import time
 from pathlib import Path
@@ -71,16 +69,17 @@ import rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from axis_common.contract import PLANT_STATUS
+from axis_common.codec import (CLOCK_TYPE, FLOAT64_MULTIARRAY, SampleTimeReader,
+                               decode_clock_ns, decode_rows)
+from axis_common.contract import (DEFAULT_NAMESPACE, DIAGNOSTICS_NAME, PLANT_STATUS, REFERENCE,
+                                  STATE, qualify)
 from axis_common.paramspec import ParamError
-from axis_common.ros_params import declare_group, unused_overrides
-from axis_common.transport import LeanWaiter, lockstep_qos
-from . import mcap_io
-from .mcap_io import (FLOAT64_MULTIARRAY, MessageDefinitionError, RecordingError, RunWriter,
-                      metadata_strings, qos_profiles_yaml)
+from axis_common.ros_params import declare_group, node_options, unused_overrides
+from axis_common.transport import NodeLoop, lockstep_qos
+from .mcap_writer import (MessageDefinitionError, RecordingError, RunWriter, metadata_strings,
+                          qos_profiles_yaml, ros2msg_schema)
 from .recorder_parameters import RECORDER
-from .recording import (clock_time_ns, fast_sample_time_ns, message_class, parse_topics,
-                        renice, run_metadata)
+from .recording import message_class, parse_topics, renice, run_metadata
 
 __all__ = ["RecorderNode", "main", "EXIT_BAD_INPUT", "EXIT_IO_ERROR"]
 
@@ -90,7 +89,8 @@ _FALLBACK_QOS = {"/rosout": dict(depth=1000, durability="transient_local"),
 EXIT_IO_ERROR = 1
 EXIT_BAD_INPUT = 2
 _WAIT_S = 0.05  # longest wait between two checks of the stop flag
-_BURST = 64  # messages of one topic taken in a row before the next topic's turn
+#: relative names of the streams whose rows are contiguous in k (checked for gaps)
+_CONTIGUOUS = (STATE.name, REFERENCE.name, DIAGNOSTICS_NAME)
 
 
 # ------------------------------------------------------------------------------- helpers
@@ -105,65 +105,73 @@ def _qos_text(profile) -> str:
 
 # ------------------------------------------------------------------------------- the node
 class _Stream:
-    """One recorded topic: its lean subscription, time-stamp rule and counters.
+    """One recorded topic: its subscription, time-stamp rule and counters.
 
-    ``lost`` counts gaps in the publisher's ``publication_sequence_number`` (rmw message info),
-    for the graph's single-publisher topics (arrays, ``/clock``): a message the DDS layer
-    never delivered, so the file can say it is incomplete.
+    ``lost`` counts samples missing between two messages of a contiguous stream (a gap in k);
+    ``repeated`` rows whose k was already recorded (the plant resends state 0 once).
     """
 
     __slots__ = ("topic", "type_name", "sub", "kind", "count", "registered", "track",
-                 "last_seq", "lost", "layout")
+                 "next_k", "lost", "repeated", "restarts", "times")
 
-    def __init__(self, topic: str, type_name: str, kind: str) -> None:
+    def __init__(self, topic: str, type_name: str, kind: str, track: bool) -> None:
         self.topic, self.type_name, self.kind = topic, type_name, kind
         self.sub = None
         self.count = 0
         self.registered = False
-        self.track = kind != "latest"
-        self.last_seq: Optional[int] = None
+        self.track = track
+        self.next_k: Optional[int] = None
         self.lost = 0
-        self.layout: Optional[tuple] = None  # see array_layout
+        self.repeated = 0
+        self.restarts = 0
+        self.times = SampleTimeReader()
 
 
 class RecorderNode(Node):
     """The recorder (see the module docstring). Raises ParamError / RecordingError."""
 
     def __init__(self) -> None:
-        super().__init__("recorder")
+        super().__init__("recorder", namespace=DEFAULT_NAMESPACE, **node_options())
         self.values = p = declare_group(self, RECORDER)
         renice(int(p["nice"]))
         typos = unused_overrides(self)
         if typos:  # a shared parameter file may carry other nodes' names: warn only
             self.get_logger().warning(f"ignoring parameters the recorder does not declare: "
                                       f"{', '.join(typos)}")
-        topics = parse_topics(str(p["topics"]))
+        self.namespace = self.get_namespace()
+        topics = parse_topics(str(p["topics"]), self.namespace)
         classes = {}
         for topic, type_name in topics.items():
             try:
-                mcap_io.ros2msg_schema(type_name)
+                ros2msg_schema(type_name)
                 classes[topic] = message_class(type_name)
             except (MessageDefinitionError, ImportError) as exc:
                 raise ParamError(f"parameter 'topics': {topic}: {exc}") from None
         meta = run_metadata(str(p["run_config"]),
-                            {k: str(p[k]) for k in ("scenario", "controller", "preset")})
+                            {k: str(p[k]) for k in ("scenario", "controller", "preset")},
+                            namespace=self.namespace)
         self.writer = self._open_writer(p)
         self.writer.add_metadata("run", meta)
         self.stop_reason = ""
         self.finish_deadline: Optional[float] = None
         self.latest_ns = 0
         self.streams: list[_Stream] = []
+        self.received = 0
         qos = lockstep_qos(int(p["queue_depth"]))
-        self.waiter = LeanWaiter(self)
+        self.loop = NodeLoop(self)
+        status = PLANT_STATUS.topic(self.namespace)
+        contiguous = {qualify(n, self.namespace) for n in _CONTIGUOUS}
         for topic, type_name in topics.items():
-            kind = ("status" if topic == PLANT_STATUS.topic else
+            kind = ("status" if topic == status else
                     "array" if type_name == FLOAT64_MULTIARRAY else
-                    "clock" if type_name == "rosgraph_msgs/msg/Clock" else "latest")
-            stream = _Stream(topic, type_name, kind)
-            stream.sub = self.waiter.subscribe(classes[topic], topic, qos, raw=True)
+                    "clock" if type_name == CLOCK_TYPE else "latest")
+            stream = _Stream(topic, type_name, kind, topic in contiguous)
+            stream.sub = self.create_subscription(
+                classes[topic], topic, lambda data, s=stream: self._on_message(s, data), qos,
+                raw=True)
             self.streams.append(stream)
         self.get_logger().info(
-            f"recording {len(topics)} topics to {self.writer.path} "
+            f"recording {len(topics)} topics of {self.namespace or '/'} to {self.writer.path} "
             f"(scenario={meta['scenario'] or '?'}, controller={meta['controller'] or '?'}, "
             f"preset={meta['preset'] or '?'})")
 
@@ -213,9 +221,14 @@ class RecorderNode(Node):
         if kind == "latest":
             return self.latest_ns
         if kind == "clock":
-            ns = clock_time_ns(data)
+            ns = decode_clock_ns(data)
+        elif stream.track:
+            head = stream.times.head(data)
+            ns = None if head is None else head[1]
+            if head is not None:
+                self._check_contiguous(stream, head[0], head[2])
         else:
-            ns, stream.layout = fast_sample_time_ns(stream.layout, data)
+            ns = stream.times(data)
         if ns is None:
             return self.latest_ns
         if ns > self.latest_ns:
@@ -224,15 +237,35 @@ class RecorderNode(Node):
             self._check_finished(data)
         return ns
 
+    def _check_contiguous(self, stream: _Stream, k: int, rows: int) -> None:
+        expected = stream.next_k
+        if expected is None or k == expected:
+            stream.next_k = k + rows
+        elif k > expected:
+            missing = k - expected
+            if not stream.lost:
+                self.get_logger().warning(
+                    f"{stream.topic}: samples {expected}..{k - 1} never reached the recorder "
+                    f"({missing} sample(s)); the recording is incomplete")
+            stream.lost += missing
+            stream.next_k = k + rows
+        elif k == 0 and expected > 1:
+            stream.restarts += 1
+            self.get_logger().warning(
+                f"{stream.topic}: the sample index restarted at 0 after {expected - 1}: "
+                f"another run is being recorded into {self.writer.path}")
+            stream.next_k = rows
+        else:
+            stream.repeated += min(rows, expected - k)
+            stream.next_k = max(expected, k + rows)
+
     def _check_finished(self, data: bytes) -> None:
-        try:
-            arr = mcap_io.decode_float64_multiarray(data)
-            fields = arr.dims[1][0].split(",")
-            row = arr.data[arr.data_offset + (arr.dims[0][1] - 1) * arr.dims[1][2]:]
-            finished = row[fields.index("finished")] == 1.0
-            fault = row[fields.index("fault")]
-        except (ValueError, IndexError, struct.error, UnicodeDecodeError):
+        rows, _problem = decode_rows(data, PLANT_STATUS)
+        if not rows:
             return
+        row = rows[-1]
+        finished = row[PLANT_STATUS.index("finished")] == 1.0
+        fault = row[PLANT_STATUS.index("fault")]
         if (finished or fault != 0.0) and self.finish_deadline is None \
                 and self.values["stop_on_finish"]:
             why = "finished" if finished else f"fault {fault:g}"
@@ -241,51 +274,25 @@ class RecorderNode(Node):
             self.finish_deadline = time.monotonic() + float(self.values["drain_time"])
             self.stop_reason = self.stop_reason or f"plant {why}"
 
+    def _on_message(self, stream: _Stream, data: bytes) -> None:
+        """Subscription callback: stamp and write one message."""
+        if not stream.registered:
+            self._register(stream)
+        ns = self._stamp(stream, data)
+        self.writer.write(stream.topic, data, ns, ns, stream.count & 0xFFFFFFFF)
+        stream.count += 1
+        self.received += 1
+
     def drain(self) -> int:
-        """Take and write every queued message of every topic; returns how many.
-
-        Round robin, at most ``_BURST`` messages of one topic at a time, so that a topic
-        arriving faster than it is written cannot starve the others' queues.
-        """
-        total = 0
-        write = self.writer.write
-        busy = True
-        while busy:
-            busy = False
-            for stream in self.streams:
-                take = stream.sub.handle.take_message  # raw: (cdr bytes, message info)
-                msg_type = stream.sub.msg_type
-                for _ in range(_BURST):
-                    got = take(msg_type, True)
-                    if got is None:
-                        break
-                    data = got[0]
-                    if stream.track:
-                        self._sequence(stream, got[1].get("publication_sequence_number"))
-                    if not stream.registered:
-                        self._register(stream)
-                    ns = self._stamp(stream, data)
-                    write(stream.topic, data, ns, ns, stream.count & 0xFFFFFFFF)
-                    stream.count += 1
-                    total += 1
-                else:
-                    busy = True
-        return total
-
-    def _sequence(self, stream: _Stream, seq: Optional[int]) -> None:
-        last = stream.last_seq
-        stream.last_seq = seq
-        if seq is None or last is None or seq <= last + 1:
-            return  # in order, unknown, or another publisher's numbering
-        if stream.sub.publisher_count() > 1:
-            stream.track = False  # several publishers: their numbers interleave
-            return
-        missing = seq - last - 1
-        if not stream.lost:
-            self.get_logger().warning(
-                f"{stream.topic}: {missing} message(s) were published but never delivered "
-                f"(publication sequence {last} -> {seq}); the recording is incomplete")
-        stream.lost += missing
+        """Serve every event already queued at the executor (each message is written by its
+        callback); returns how many messages were written."""
+        start = self.received
+        while self.loop.ok():
+            before = self.received
+            self.loop.wait(0.0)
+            if self.received == before:
+                break
+        return self.received - start
 
     def request_stop(self, reason: str) -> None:
         """Signal handlers call this: only sets the flag (the loop finishes the file)."""
@@ -294,25 +301,29 @@ class RecorderNode(Node):
 
     def spin(self) -> None:
         read_period = float(self.values["read_period"])
-        waiter = self.waiter
-        while waiter.ok():
+        loop = self.loop
+        while loop.ok():
             deadline = self.finish_deadline
             if deadline is not None and time.monotonic() >= deadline:
                 break
             timeout = _WAIT_S if deadline is None else \
                 max(0.0, min(_WAIT_S, deadline - time.monotonic()))
-            waiter.wait(timeout)
-            if self.drain() and read_period > 0.0 and self.finish_deadline is None:
-                time.sleep(read_period)
+            before = self.received
+            loop.wait(timeout)
+            if self.received != before:
+                self.drain()
+                if read_period > 0.0 and self.finish_deadline is None:
+                    time.sleep(read_period)
         self._final_drain()
 
     def _final_drain(self) -> None:
         limit = time.monotonic() + max(0.05, float(self.values["drain_time"]))
-        while self.waiter.ok() and time.monotonic() < limit:
-            if not self.drain():
-                self.waiter.wait(0.02)
-                if not self.drain():
-                    break
+        while self.loop.ok() and time.monotonic() < limit:
+            before = self.received
+            self.loop.wait(0.02)
+            self.drain()
+            if self.received == before:
+                break
 
     def finish(self) -> dict[str, int]:
         """Register silent topics, write the ``counts`` record, close; returns the counts."""
@@ -322,15 +333,16 @@ class RecorderNode(Node):
                 if not stream.registered:
                     self._register(stream)
             lost = {f"lost{s.topic}": s.lost for s in self.streams if s.lost}
+            restarts = sum(s.restarts for s in self.streams)
             self.writer.add_metadata("counts", metadata_strings(
                 {**counts, "total": sum(counts.values()), **lost,
-                 "lost_total": sum(lost.values()),
+                 "lost_total": sum(lost.values()), "restarts": restarts,
                  "stopped_by": self.stop_reason or "shutdown"}))
             self.writer.close()
         return counts
 
     def destroy_node(self) -> None:
-        self.waiter.close()
+        self.loop.close()
         super().destroy_node()
 
 
@@ -374,7 +386,7 @@ def main(args: Optional[list[str]] = None) -> int:
         counts = node.finish()
         lost = {s.topic: s.lost for s in node.streams if s.lost}
         if lost:
-            node.get_logger().warning("messages published but never delivered to the recorder: "
+            node.get_logger().warning("samples that never reached the recorder: "
                                       + ", ".join(f"{t} {n}" for t, n in lost.items()))
         node.get_logger().info(
             f"closed {node.writer.path} ({node.stop_reason or 'shutdown'}): "

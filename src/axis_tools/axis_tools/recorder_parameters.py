@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from axis_common.paramspec import ParamGroup, ParamSpec
 
-from .mcap_io import DEFAULT_CHUNK_SIZE, DEFAULT_COMPRESSION, DEFAULT_MAX_CHUNK_AGE
+from .mcap_writer import DEFAULT_CHUNK_SIZE, DEFAULT_COMPRESSION, DEFAULT_MAX_CHUNK_AGE
 
 __all__ = ["RECORDER", "RECORDER_SPECS"]
 
@@ -28,9 +28,11 @@ RECORDER_SPECS = (
     ParamSpec("preset", "", "",
               "Label of the run in the metadata (default: from run_config)", read_only=True),
     ParamSpec("topics", "", "",
-              "Comma-separated topics to record; empty = every contract topic, /clock, "
-              "/parameter_events and /rosout. A topic outside that set needs its type: "
-              "/name=pkg/msg/Type", read_only=True),
+              "Comma-separated topics to record; a relative name is resolved in the "
+              "recorder's namespace. Empty = the graph's topics there (state, reference, "
+              "valve_command, controller_diagnostics, plant_status, sample_clock), "
+              "/parameter_events and /rosout. Any other topic (except /clock) needs its type: "
+              "name=pkg/msg/Type", read_only=True),
     ParamSpec("stop_on_finish", True, "",
               "Close the file and exit once /axis/plant_status reports finished = 1 (or a "
               "fault), after drain_time", read_only=True),

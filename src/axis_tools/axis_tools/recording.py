@@ -1,8 +1,15 @@
-"""ROS-free parts of the recorder: topics, sample-time stamps, run metadata, versions.
+"""ROS-free parts of the recorder: topics, message classes, run metadata, versions.
 
 Used by :mod:`axis_tools.recorder_node` (and :mod:`axis_tools.playback` for
-:func:`message_class`). No rclpy: the stamping rules and the ``run`` metadata can be used and
-tested without ROS. See the recorder node's docstring for what the rules mean.
+:func:`message_class`). No rclpy: the topic rules and the ``run`` metadata can be used and
+tested without ROS. Time stamps come from :mod:`axis_common.codec`
+(:class:`~axis_common.codec.SampleTimeReader`, :func:`~axis_common.codec.decode_clock_ns`).
+See the recorder node's docstring for what the rules mean.
+
+Topics: the graph's topics are *relative* (``state``, ``sample_clock``: one graph per
+namespace) and the recorder records the namespace it runs in: :func:`default_topics` resolves
+:data:`DEFAULT_TOPICS` there, :func:`parse_topics` qualifies relative entries of its
+``topics`` parameter there and keeps absolute ones.
 """
 from __future__ import annotations
 
@@ -10,35 +17,46 @@ import datetime as _dt
 import importlib
 import os
 import re
-import struct
 import subprocess
 from pathlib import Path
 from typing import Mapping, Optional
 
 import yaml
 
-from axis_common.contract import ALL_ARRAYS, CLOCK_TOPIC
+from axis_common.codec import CLOCK_TYPE, FLOAT64_MULTIARRAY
+from axis_common.contract import (CLOCK_TOPIC, COMMAND, DEFAULT_NAMESPACE, DIAGNOSTICS_NAME,
+                                  PLANT_STATUS, REFERENCE, SAMPLE_CLOCK, STATE,
+                                  normalize_namespace, qualify)
 from axis_common.paramspec import ParamError
-from . import mcap_io
-from .mcap_io import FLOAT64_MULTIARRAY, metadata_strings
+from .mcap_schema import metadata_strings, split_type_name
+from .mcap_writer import LIBRARY
 
-__all__ = ["DEFAULT_TOPICS", "message_class", "parse_topics", "sample_time_ns",
-           "array_layout", "fast_sample_time_ns", "clock_time_ns", "software_versions",
-           "run_metadata", "renice"]
+__all__ = ["DEFAULT_TOPICS", "KNOWN_TOPICS", "default_topics", "message_class", "parse_topics",
+           "software_versions", "run_metadata", "renice"]
 
-#: topic -> type recorded by default
+#: topic -> type recorded by default: the graph's relative topics (resolved in the recorder's
+#: namespace by :func:`default_topics`) and the global ``/parameter_events`` and ``/rosout``.
 DEFAULT_TOPICS: dict[str, str] = {
-    **{c.topic: FLOAT64_MULTIARRAY for c in ALL_ARRAYS},
-    CLOCK_TOPIC: "rosgraph_msgs/msg/Clock",
+    **{name: FLOAT64_MULTIARRAY for name in (STATE.name, REFERENCE.name, COMMAND.name,
+                                             DIAGNOSTICS_NAME, PLANT_STATUS.name)},
+    SAMPLE_CLOCK: CLOCK_TYPE,
     "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
     "/rosout": "rcl_interfaces/msg/Log",
 }
+#: Topics whose type is known without being recorded by default (``topics:=/clock``).
+KNOWN_TOPICS: dict[str, str] = {CLOCK_TOPIC: CLOCK_TYPE}
+
+
+def default_topics(namespace: str = DEFAULT_NAMESPACE) -> dict[str, str]:
+    """:data:`DEFAULT_TOPICS` resolved in ``namespace``: ``{fully qualified topic: type}``
+    (``/axis/state``, ..., ``/axis/sample_clock``, ``/parameter_events``, ``/rosout``)."""
+    return {qualify(name, namespace): type_name for name, type_name in DEFAULT_TOPICS.items()}
 
 
 def message_class(type_name: str):
     """The Python message class of ``pkg/msg/Type`` (``std_msgs/msg/Float64MultiArray`` ->
     ``std_msgs.msg.Float64MultiArray``). Raises ``ImportError`` with the reason."""
-    pkg, ns, name = mcap_io._split_type(type_name)
+    pkg, ns, name = split_type_name(type_name)
     try:
         module = importlib.import_module(f"{pkg}.{ns}")
         return getattr(module, name)
@@ -47,98 +65,31 @@ def message_class(type_name: str):
                           f"({exc}); install its ROS 2 package") from None
 
 
-def parse_topics(text: str) -> dict[str, str]:
-    """``topics`` parameter -> ``{topic: type}``. Empty: :data:`DEFAULT_TOPICS`.
+def parse_topics(text: str, namespace: str = DEFAULT_NAMESPACE) -> dict[str, str]:
+    """``topics`` parameter -> ``{fully qualified topic: type}``. Empty: :func:`default_topics`.
 
-    Entries are separated by commas or blanks: ``/name`` (a default topic) or
-    ``/name=pkg/msg/Type``. Raises :class:`ParamError` for an entry without a known type.
+    Entries are separated by commas or blanks: ``name`` (relative: qualified in
+    ``namespace``) or ``/name`` (absolute), each optionally ``=pkg/msg/Type``; without a type
+    the entry must be a graph topic of ``namespace`` or ``/clock``. Raises
+    :class:`ParamError` for an entry without a known type or with an invalid name.
     """
+    ns = normalize_namespace(namespace)
+    known = {**default_topics(ns), **KNOWN_TOPICS}
     entries = [e for e in re.split(r"[,\s]+", text.strip()) if e]
     if not entries:
-        return dict(DEFAULT_TOPICS)
+        return default_topics(ns)
     out: dict[str, str] = {}
     for entry in entries:
         name, _, type_name = entry.partition("=")
-        name = name if name.startswith("/") else "/" + name
-        type_name = type_name or DEFAULT_TOPICS.get(name, "")
+        if not re.fullmatch(r"/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*", name):
+            raise ParamError(f"parameter 'topics': '{name}' is not a valid topic name")
+        topic = qualify(name, ns)
+        type_name = type_name or known.get(topic, "")
         if not type_name:
-            raise ParamError(f"parameter 'topics': '{name}' is not a graph topic; give its type "
-                             f"as {name}=pkg/msg/Type (graph topics: {', '.join(DEFAULT_TOPICS)})")
-        out[name] = type_name
+            raise ParamError(f"parameter 'topics': '{topic}' is not a graph topic; give its "
+                             f"type as {name}=pkg/msg/Type (graph topics: {', '.join(known)})")
+        out[topic] = type_name
     return out
-
-
-_F64 = {"<": struct.Struct("<d").unpack_from, ">": struct.Struct(">d").unpack_from}
-_U32 = {"<": struct.Struct("<I").unpack_from, ">": struct.Struct(">I").unpack_from}
-_CLOCK = {"<": struct.Struct("<iI").unpack_from, ">": struct.Struct(">iI").unpack_from}
-
-
-def sample_time_ns(cdr: bytes) -> Optional[int]:
-    """``t`` of row 0 of a contract ``Float64MultiArray`` (CDR) in ns, or ``None``.
-
-    Only the layout and the one double are decoded (:func:`mcap_io._parse_f64ma`, ~3 us).
-    ``None`` if the message is malformed, has no rows, is not labelled ``k,t,...`` or its
-    ``t`` is negative or not finite.
-    """
-    try:
-        dims, offset, start, n, bo = mcap_io._parse_f64ma(cdr)
-        if len(dims) < 2 or dims[0][1] < 1 or not dims[1][0].startswith("k,t") or n < offset + 2:
-            return None
-        t = _F64[bo](cdr, start + 8 * (offset + 1))[0]
-    except (ValueError, struct.error, UnicodeDecodeError):
-        return None
-    if not 0.0 <= t < 1.8e10:  # also refuses nan
-        return None
-    return int(round(t * 1e9))
-
-
-def array_layout(cdr: bytes) -> Optional[tuple]:
-    """What locates ``t`` of row 0 in every message of one stream, or ``None``.
-
-    In a contract array only ``dim[0].size``/``stride`` (rows) and the data length vary from
-    message to message; the bytes before them (encapsulation, ``dim[0]`` label) and between
-    them and the data (``dim[1]`` label, size, stride, ``data_offset``) do not, so neither does
-    the position of ``t``. Returns ``(head, tail_start, tail, t_pos, unpack)``:
-    :func:`fast_sample_time_ns` checks ``head`` and ``tail`` (``bytes.startswith``, no copy) and
-    reads one double; any other message is parsed in full again.
-    """
-    try:
-        dims, offset, start, n, bo = mcap_io._parse_f64ma(cdr)
-    except (ValueError, struct.error, UnicodeDecodeError):
-        return None
-    if len(dims) != 2 or not dims[1][0].startswith("k,t") or n < offset + 2:
-        return None
-    u32 = _U32[bo]
-    head_end = 12 + u32(cdr, 8)[0]  # encapsulation, ndim, dim[0] label length and label
-    o = head_end + ((-(head_end - 4)) & 3) + 8  # padding, dim[0] size and stride
-    tail_start = o
-    o += 4 + u32(cdr, o)[0]  # dim[1] label
-    o += ((-(o - 4)) & 3) + 12  # padding, dim[1] size and stride, data_offset
-    return (bytes(cdr[:head_end]), tail_start, bytes(cdr[tail_start:o]),
-            start + 8 * (offset + 1), _F64[bo])
-
-
-def fast_sample_time_ns(layout: Optional[tuple], cdr: bytes) -> tuple[Optional[int], tuple]:
-    """``(sample_time_ns(cdr), layout)`` reusing ``layout`` from :func:`array_layout` (~0.4 us
-    instead of ~3 us); the returned layout is the one to pass next time."""
-    if layout is None or len(cdr) < layout[3] + 8 or not cdr.startswith(layout[0]) \
-            or not cdr.startswith(layout[2], layout[1]):
-        layout = array_layout(cdr)
-        if layout is None:
-            return None, None
-    t = layout[4](cdr, layout[3])[0]
-    if not 0.0 <= t < 1.8e10:
-        return None, layout
-    return int(round(t * 1e9)), layout
-
-
-def clock_time_ns(cdr: bytes) -> Optional[int]:
-    """Time of a ``rosgraph_msgs/Clock`` (CDR) in ns, or ``None``."""
-    try:
-        sec, nsec = _CLOCK["<" if cdr[1] & 1 else ">"](cdr, 4)
-    except (IndexError, struct.error):
-        return None
-    return sec * 1_000_000_000 + nsec if sec >= 0 else None
 
 
 def _package_version(package: str) -> str:
@@ -170,12 +121,13 @@ def _git_revision() -> str:
 def software_versions() -> dict[str, str]:
     """Versions of the project's packages (package.xml), its git revision and mcap."""
     versions = {f"version/{p}": _package_version(p)
-                for p in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_tools")}
+                for p in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller",
+                          "axis_tools")}
     versions["software_version"] = versions["version/axis_tools"]
     rev = _git_revision()
     if rev:
         versions["software_revision"] = rev
-    versions["mcap_library"] = mcap_io.LIBRARY
+    versions["mcap_library"] = LIBRARY
     return versions
 
 
@@ -192,14 +144,16 @@ def _flatten(tree: Mapping, prefix: str = "") -> dict[str, object]:
 _LABEL_RE = re.compile(r"\b(scenario|controller|preset)\s*[=:]\s*([A-Za-z0-9_.-]+)")
 
 
-def run_metadata(run_config: str = "", labels: Optional[Mapping[str, str]] = None
-                 ) -> dict[str, str]:
+def run_metadata(run_config: str = "", labels: Optional[Mapping[str, str]] = None,
+                 namespace: Optional[str] = None) -> dict[str, str]:
     """The ``run`` metadata record (string -> string).
 
     From ``run_config`` (a ROS params YAML ``node: {ros__parameters: {...}}``, e.g. the
-    ``params.yaml`` of ``simulation.write_outputs``): every parameter as ``<node>/<name>`` (nested
-    keys joined with dots, values by :func:`mcap_io.metadata_strings`: floats exact), the whole
-    text as ``params_yaml``. Labels ``scenario``, ``controller``, ``preset``, first found wins:
+    ``params.yaml`` of ``simulation.write_outputs``): every parameter as ``<node>/<name>``
+    (nested keys joined with dots, values by :func:`~axis_tools.mcap_schema.metadata_strings`:
+    floats exact), the whole text as ``params_yaml``. ``namespace`` (the graph's, e.g. the
+    recorder's own ``/axis``) is stored normalized as ``namespace``: what a report looks up the
+    run's topics in. Labels ``scenario``, ``controller``, ``preset``, first found wins:
     ``labels`` (non-empty values), a top-level ``labels:`` mapping of the YAML, ``key=value``
     in its leading comment lines, then ``reference_gen/scenario`` and
     ``ppc_controller/controller_type``. Plus :func:`software_versions` and ``recorded_at``.
@@ -234,7 +188,8 @@ def run_metadata(run_config: str = "", labels: Optional[Mapping[str, str]] = Non
                 raise ParamError(f"run_config '{run_config}': section '{node}' has no "
                                  f"'ros__parameters' mapping")
             for name, value in _flatten(params).items():
-                meta[f"{str(node).lstrip('/')}/{name}"] = value
+                node_name = str(node).strip("/").rsplit("/", 1)[-1]  # /**/plant -> plant
+                meta[f"{node_name}/{name}"] = value
         meta["run_config"] = str(path.resolve())
         meta["params_yaml"] = text
     fallback = {"scenario": meta.get("reference_gen/scenario"),
@@ -242,6 +197,8 @@ def run_metadata(run_config: str = "", labels: Optional[Mapping[str, str]] = Non
     for key in ("scenario", "controller", "preset"):
         given = (labels or {}).get(key) or found.get(key) or fallback.get(key) or ""
         meta[key] = str(given)
+    if namespace is not None:
+        meta["namespace"] = normalize_namespace(namespace)
     meta.update(software_versions())
     meta["recorded_at"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
     return metadata_strings(meta)

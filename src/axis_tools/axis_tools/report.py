@@ -1,8 +1,15 @@
 """``scripts/report.sh FILE.mcap [FILE2.mcap ...] --out DIR [--csv TOPIC ...]``.
 
 Turns recordings into the paper's figures, a metrics table and ``metrics.json``, without the
-project's nodes and without rclpy: :func:`axis_tools.mcap_io.read_arrays` decodes the
+project's nodes and without rclpy: :func:`axis_tools.mcap_reader.read_arrays` decodes the
 ``Float64MultiArray`` topics by their layout labels.
+
+The run's topics (:func:`run_namespace`)
+    A recording holds one graph's topics in its namespace (``/axis/state``, ...): the one
+    named by the ``run`` metadata's ``namespace`` (the recorder writes the namespace it ran
+    in), else the namespace of the one ``Float64MultiArray`` topic whose name ends with
+    ``/state``. ``--csv`` takes relative names (``state``: in the run's namespace) or absolute
+    ones.
 
 A run's columns (:func:`run_columns`)
     ``/axis/state`` (``y, v, P1, P2``), ``/axis/reference`` (``r, r_dot, r_ddot``) and
@@ -50,14 +57,16 @@ from typing import Mapping, Optional, Sequence
 
 import numpy as np
 
-from axis_common.contract import DIAGNOSTICS, PLANT_STATUS, REFERENCE, STATE
-from . import mcap_io
+from axis_common.codec import FLOAT64_MULTIARRAY
+from axis_common.contract import (DEFAULT_NAMESPACE, DIAGNOSTICS_NAME, PLANT_STATUS, REFERENCE,
+                                  STATE, normalize_namespace, qualify)
+from . import mcap_reader
 from .config import NODE_GROUPS
-from .metrics import compute_metrics
-from .mcap_io import RecordingError
+from .metrics import bound_ratio_matrix, bound_ratios_of, compute_metrics
+from .mcap_reader import RecordingError
 
-__all__ = ["RecordedRun", "load_run", "run_columns", "run_parameters", "write_report", "main",
-           "CASES"]
+__all__ = ["RecordedRun", "load_run", "run_columns", "run_namespace", "run_parameters",
+           "write_report", "main", "CASES"]
 
 EXIT_BAD_INPUT = 2
 #: scenario -> (figure title, number of the first figure) as in the paper
@@ -84,6 +93,7 @@ class RecordedRun:
     warnings: list = field(default_factory=list)
     label: str = ""
     counts: dict = field(default_factory=dict)
+    namespace: str = DEFAULT_NAMESPACE  # of the run's topics ('' = root)
 
     @property
     def stem(self) -> str:
@@ -126,7 +136,7 @@ def run_parameters(run_meta: Mapping[str, str]) -> dict[str, dict[str, object]]:
 
 
 # ------------------------------------------------------------------------------- columns
-def _rows_by_k(table: mcap_io.ArrayTable, topic: str, warnings: list
+def _rows_by_k(table: mcap_reader.ArrayTable, topic: str, warnings: list
                ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     fields, data, _ = table
     if "k" not in fields or data.shape[0] == 0:
@@ -138,18 +148,22 @@ def _rows_by_k(table: mcap_io.ArrayTable, topic: str, warnings: list
     return uk, {f: data[first, j] for j, f in enumerate(fields)}
 
 
-def run_columns(arrays: Mapping[str, mcap_io.ArrayTable], warnings: list) -> dict[str, np.ndarray]:
-    """Join state, reference and diagnostics rows by ``k`` (see the module docstring)."""
+def run_columns(arrays: Mapping[str, mcap_reader.ArrayTable], warnings: list,
+                namespace: str = DEFAULT_NAMESPACE) -> dict[str, np.ndarray]:
+    """Join the state, reference and diagnostics rows of ``namespace`` by ``k`` (see the
+    module docstring)."""
+    state, reference, diagnostics = (qualify(n, namespace) for n in (
+        STATE.name, REFERENCE.name, DIAGNOSTICS_NAME))
     parts = {}
-    for c in (STATE, REFERENCE, DIAGNOSTICS):
-        if c.topic not in arrays:
-            raise ReportError(f"no {c.topic} in the recording: it holds no closed-loop run")
-        parts[c.topic] = _rows_by_k(arrays[c.topic], c.topic, warnings)
-    common = parts[STATE.topic][0]
-    for topic in (REFERENCE.topic, DIAGNOSTICS.topic):
+    for topic in (state, reference, diagnostics):
+        if topic not in arrays:
+            raise ReportError(f"no {topic} in the recording: it holds no closed-loop run")
+        parts[topic] = _rows_by_k(arrays[topic], topic, warnings)
+    common = parts[state][0]
+    for topic in (reference, diagnostics):
         common = np.intersect1d(common, parts[topic][0], assume_unique=True)
     cols: dict[str, np.ndarray] = {"k": common}
-    for topic in (REFERENCE.topic, STATE.topic, DIAGNOSTICS.topic):  # diagnostics' t wins
+    for topic in (reference, state, diagnostics):  # diagnostics' t wins
         ks, values = parts[topic]
         idx = np.searchsorted(ks, common)
         for name, column in values.items():
@@ -177,14 +191,14 @@ def _true_theta(cols: dict, plant: Mapping[str, object]) -> Optional[str]:
     return None
 
 
-def _status(cols: dict, arrays, params: dict, samples_expected: Optional[int]
-            ) -> tuple[dict, str, Optional[float]]:
+def _status(cols: dict, arrays, params: dict, samples_expected: Optional[int],
+            namespace: str = DEFAULT_NAMESPACE) -> tuple[dict, str, Optional[float]]:
     """Cut a faulted run at its first fault; return (columns, status, fault_time).
 
     The fault is looked up in every diagnostics row, joined or not (the faulting sample's
     row may have no partner, e.g. when the plant stopped first).
     """
-    diag = arrays.get(DIAGNOSTICS.topic)
+    diag = arrays.get(qualify(DIAGNOSTICS_NAME, namespace))
     if diag is not None and diag.data.shape[0] and {"fault", "k", "t"} <= set(diag.fields):
         fields, data = diag.fields, diag.data
         bad = np.flatnonzero(data[:, fields.index("fault")] != 0.0)
@@ -198,7 +212,7 @@ def _status(cols: dict, arrays, params: dict, samples_expected: Optional[int]
             where = f" (chi_{int(np.argmax(chi)) + 1})" if chi and max(chi) >= 1.0 else ""
             return cut, (f"controller fault at t={t:.6f} s{where}: "
                          f"{_FAULTS.get(code, 'unknown fault')} (diagnostics fault = {code:g})"), t
-    ps = arrays.get(PLANT_STATUS.topic)
+    ps = arrays.get(PLANT_STATUS.topic(namespace))
     if ps is not None and ps.data.shape[0] and "fault" in ps.fields:
         row = ps.data[-1]
         code = float(row[ps.fields.index("fault")])
@@ -214,11 +228,32 @@ def _status(cols: dict, arrays, params: dict, samples_expected: Optional[int]
     return cols, "ok", None
 
 
+def run_namespace(arrays: Mapping[str, mcap_reader.ArrayTable],
+                  run_meta: Mapping[str, str]) -> str:
+    """Namespace of the run's topics ('' = root): the ``run`` metadata's ``namespace`` if the
+    recorder wrote one, else that of the one Float64MultiArray topic ``<namespace>/state``
+    (``arrays`` as :func:`~axis_tools.mcap_reader.read_arrays` returns them). Raises
+    :class:`ReportError` when no topic or several topics qualify."""
+    if "namespace" in run_meta:
+        return normalize_namespace(run_meta["namespace"])
+    suffix = "/" + STATE.name
+    found = sorted(t for t in arrays if t.endswith(suffix))
+    if not found:
+        raise ReportError(f"no Float64MultiArray topic .../{STATE.name} in the recording: it "
+                          f"holds no closed-loop run (arrays: "
+                          f"{', '.join(sorted(arrays)) or 'none'})")
+    if len(found) > 1:
+        raise ReportError(f"several runs in the recording ({', '.join(found)}) and no "
+                          f"'namespace' in its 'run' metadata to choose one")
+    return normalize_namespace(found[0][:-len(suffix)])
+
+
 def load_run(path: str) -> RecordedRun:
     """Decode one recording into a :class:`RecordedRun` (raises RecordingError/ReportError)."""
-    arrays = mcap_io.read_arrays(path)
-    meta = mcap_io.read_metadata(path)
+    arrays = mcap_reader.read_arrays(path)
+    meta = mcap_reader.read_metadata(path)
     run_meta = meta.get("run", {})
+    namespace = run_namespace(arrays, run_meta)
     params = run_parameters(run_meta)
     labels = {k: run_meta.get(k, "") for k in ("scenario", "controller", "preset")}
     labels["scenario"] = labels["scenario"] or str(params.get("reference_gen", {})
@@ -226,7 +261,7 @@ def load_run(path: str) -> RecordedRun:
     labels["controller"] = labels["controller"] or str(params.get("ppc_controller", {})
                                                        .get("controller_type", ""))
     warnings: list = []
-    cols = run_columns(arrays, warnings)
+    cols = run_columns(arrays, warnings, namespace)
     if cols["k"].size == 0:
         raise ReportError("the recording has no complete sample (state, reference and "
                           "diagnostics of one k)")
@@ -242,12 +277,12 @@ def load_run(path: str) -> RecordedRun:
         # the simulator) is the samples k = 0 .. N-1 whose command the plant applied
         keep = cols["k"] < expected
         cols = {n: c[keep] for n, c in cols.items()}
-    cols, status, fault_time = _status(cols, arrays, params, expected)
+    cols, status, fault_time = _status(cols, arrays, params, expected, namespace)
     duration = recorded if recorded > 0 else cols["k"].size * T
     note = _true_theta(cols, plant) if cols["t"].size else None
     if note:
         warnings.append(note)
-    chi = np.column_stack([cols["chi1"], cols["chi2"], cols["chi3"]])
+    chi = bound_ratio_matrix(cols, bound_ratios_of(labels["controller"], cols))
     metrics = compute_metrics(cols["t"], cols["z1"], cols["u"], chi, duration, status, fault_time)
     counts = meta.get("counts", {})
     if counts.get("lost_total", "0") not in ("", "0"):
@@ -259,7 +294,7 @@ def load_run(path: str) -> RecordedRun:
     if not meta.get("counts") and not arrays.truncated:
         warnings.append("no 'counts' metadata: the recorder did not close this file itself")
     return RecordedRun(str(path), labels, params, cols, metrics, arrays.truncated,
-                       arrays.problem, warnings, counts=counts)
+                       arrays.problem, warnings, counts=counts, namespace=namespace)
 
 
 # ------------------------------------------------------------------------------- outputs
@@ -293,7 +328,7 @@ def metrics_table(runs: Sequence[RecordedRun]) -> str:
         lines.append(f"| {r.label} | {Path(r.path).name} | {m['status']} | {w[0]:g}-{w[1]:g} | "
                      f"{_um(m['max_abs_z1'])} | {_um(m['mean_abs_z1'])} | "
                      f"{_um(m['std_abs_z1'])} | {_um(m['rms_z1'])} | {umax} | "
-                     f"{'yes' if m['bounds_held'] else 'no'} |")
+                     f"{'n/a' if m['bounds_held'] is None else 'yes' if m['bounds_held'] else 'no'} |")
     return "\n".join(lines) + "\n"
 
 
@@ -346,7 +381,7 @@ def write_report(runs: Sequence[RecordedRun], out_dir, csv_topics: Sequence[str]
             name = _sanitize(topic) + ".csv"
             if len(runs) > 1:
                 name = f"{_sanitize(r.label)}_{name}"
-            mcap_io.export_csv(r.path, topic, out / name)
+            mcap_reader.export_csv(r.path, qualify(topic, r.namespace), out / name)
             written["csv"].append(out / name)
     return written
 
@@ -354,10 +389,10 @@ def write_report(runs: Sequence[RecordedRun], out_dir, csv_topics: Sequence[str]
 def _check_csv_topics(run: RecordedRun, topics: Sequence[str]) -> None:
     if not topics:
         return
-    available = mcap_io.topic_counts(run.path)
-    arrays = [t for t, info in mcap_io.recording_info(run.path).topics.items()
-              if info["type"] == mcap_io.FLOAT64_MULTIARRAY]
-    for topic in topics:
+    available = mcap_reader.recording_info(run.path).topics
+    arrays = [t for t, info in available.items() if info["type"] == FLOAT64_MULTIARRAY]
+    for name in topics:
+        topic = qualify(name, run.namespace)
         if topic not in available:
             raise ReportError(f"--csv {topic}: no such topic in {run.path} (topics: "
                               f"{', '.join(sorted(available))})")

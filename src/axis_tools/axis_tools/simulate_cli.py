@@ -11,12 +11,12 @@ import sys
 from axis_common.paramspec import ParamError
 from reference_gen.parameters import REFERENCE
 from .config import PRESETS, resolve
-from ppc_controller.parameters import CONTROLLER_CORE
+from ppc_controller.registry import LAWS
 
 
 def build_parser(prog: str = "simulate.sh") -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog=prog, description="Run the AAPPC/AAC closed loop in process (no ROS) and write "
+        prog=prog, description="Run the closed loop of one control law in process (no ROS) and write "
         "timeseries.csv, params.yaml and metrics.json.")
     add_run_arguments(parser)
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
@@ -37,8 +37,9 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments shared by simulate.sh and launch.sh."""
     parser.add_argument("--scenario", choices=REFERENCE["scenario"].choices, default=None,
                         help="reference command (default: the preset's, step)")
-    parser.add_argument("--controller", choices=CONTROLLER_CORE["controller_type"].choices,
-                        default=None, help="control law (default: the preset's, aappc)")
+    parser.add_argument("--controller", choices=tuple(LAWS), default=None,
+                        help="control law, a key of ppc_controller.registry.LAWS (default: the "
+                        "preset's, aappc)")
     parser.add_argument("--preset", choices=PRESETS, default="default", help="parameter preset")
     parser.add_argument("--params", metavar="FILE.yaml", default=None,
                         help="ROS 2 parameter file applied on top of the preset")
@@ -67,7 +68,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{config.labels['controller']} / {config.labels['scenario']} / preset {args.preset}: "
           f"steady-state max|z1| {um(m['max_abs_z1'])}, rms {um(m['rms_z1'])}, "
           f"max|u| {m['max_abs_u']:.4f} V, max|chi| {[round(c, 3) for c in m['max_abs_chi']]}, "
-          f"bounds held: {m['bounds_held']}; {result.wall_time:.2f} s wall -> {out}")
+          f"bounds held: {'n/a' if m['bounds_held'] is None else m['bounds_held']}; "
+          f"{result.wall_time:.2f} s wall -> {out}")
     return 0
 
 

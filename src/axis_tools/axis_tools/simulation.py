@@ -18,28 +18,32 @@ from hydraulic_plant.model import HydraulicPlant, PlantFault
 from hydraulic_plant.parameters import PLANT_CORE
 from reference_gen.parameters import REFERENCE
 from reference_gen.signals import ReferenceGenerator
-from ppc_controller.parameters import CONTROLLER_CORE
+from ppc_controller.law import ControlLaw, ControllerFault
+from ppc_controller.registry import law_class, make_law
 from .config import RunConfig
-from ppc_controller.law import DIAG_FIELDS, AdaptivePPC, ControllerFault
-from .metrics import compute_metrics
+from .metrics import bound_ratio_matrix, compute_metrics
 
-__all__ = ["SimulationResult", "simulate", "CSV_COLUMNS", "write_outputs"]
+__all__ = ["SimulationResult", "simulate", "csv_columns", "write_outputs"]
 
 _STATE = ("y", "v", "P1", "P2")
 _REF = ("r", "r_dot", "r_ddot")
-#: Column order of the in-process result table and of ``timeseries.csv``.
-CSV_COLUMNS = (("t",) + _REF[:1] + _STATE + ("u", "z1", "z2", "z3", "Phi1", "Phi2", "Phi3",
-               "chi1", "chi2", "chi3") + tuple(f"theta{i}" for i in range(1, 7))
-               + ("r_dot", "r_ddot", "u_unsaturated", "alpha1", "alpha2", "alpha1f", "alpha2f",
-                  "eps1", "eps2") + tuple(f"true_theta{i}" for i in range(1, 7)))
+_TRUTH = tuple(f"true_theta{i}" for i in range(1, 7))
+
+
+def csv_columns(controller_type: str) -> tuple[str, ...]:
+    """Column order of the in-process result table and of ``timeseries.csv`` for a law:
+    ``t, r, r_dot, r_ddot, y, v, P1, P2``, the law's ``DIAGNOSTICS`` fields, then the plant's
+    ``true_theta1..6`` (Eq. 10/11 signs)."""
+    law = law_class(controller_type)
+    return ("t",) + _REF + _STATE + tuple(name for name, _ in law.DIAGNOSTICS) + _TRUTH
 
 
 @dataclass
 class SimulationResult:
     """Outcome of :func:`simulate`.
 
-    ``columns`` maps every name of :data:`CSV_COLUMNS` to an array of one value per sample
-    that was completed (a faulted run keeps what it had).
+    ``columns`` maps every name of :func:`csv_columns` (of the run's ``controller_type``) to
+    an array of one value per sample that was completed (a faulted run keeps what it had).
     """
 
     config: RunConfig
@@ -57,10 +61,23 @@ class SimulationResult:
     def __getitem__(self, name: str) -> np.ndarray:
         return self.columns[name]
 
+    @property
+    def controller_type(self) -> str:
+        return str(self.config.controller["controller_type"])
 
-def run_loop(plant: HydraulicPlant, law: AdaptivePPC, reference: ReferenceGenerator,
+    @property
+    def bound_ratios(self) -> tuple[str, ...]:
+        """The law's z_i/Phi_i columns (``()`` for a law without prescribed bounds)."""
+        return tuple(law_class(self.controller_type).BOUND_RATIOS)
+
+
+def run_loop(plant: HydraulicPlant, law: ControlLaw, reference: ReferenceGenerator,
              samples: int, sample_time: float):
-    """The bare closed loop. Returns (rows, fault) with one tuple per completed sample."""
+    """The bare closed loop. Returns (rows, fault) with one tuple per completed sample.
+
+    Per sample exactly the node graph's calls: ``law.compute(t, y, v, p1, p2, r, r_dot,
+    r_ddot)`` with ``t = k T``, then ``plant.step(u)``.
+    """
     rows = []
     append = rows.append
     evaluate, compute, step = reference.evaluate, law.compute, plant.step
@@ -70,9 +87,9 @@ def run_loop(plant: HydraulicPlant, law: AdaptivePPC, reference: ReferenceGenera
             t = k * sample_time
             y, v, p1, p2 = plant.state
             r, r_dot, r_ddot = evaluate(t)
-            compute(t, y, v, p1, p2, r, r_dot)
+            u = compute(t, y, v, p1, p2, r, r_dot, r_ddot)
             append((t, r, r_dot, r_ddot, y, v, p1, p2) + law.diagnostics)
-            step(law.diagnostics[0])
+            step(u)
     except (PlantFault, ControllerFault) as exc:
         fault = exc
     return rows, fault
@@ -83,23 +100,23 @@ def simulate(config: RunConfig, duration: float) -> SimulationResult:
     sample_time = config.controller["sample_time"]
     samples = int(round(duration / sample_time))
     plant = HydraulicPlant(PLANT_CORE.select(config.plant))
-    law = AdaptivePPC(CONTROLLER_CORE.select(config.controller))
+    law = make_law(config.controller)
     reference = ReferenceGenerator(REFERENCE.select(config.reference))
     start = time.perf_counter()
     rows, fault = run_loop(plant, law, reference, samples, sample_time)
     wall = time.perf_counter() - start
-    names = ("t", "r", "r_dot", "r_ddot") + _STATE + DIAG_FIELDS
+    names = ("t",) + _REF + _STATE + tuple(name for name, _ in law.DIAGNOSTICS)
     table = np.array(rows, dtype=float).reshape(-1, len(names))
     cols = {name: table[:, i] for i, name in enumerate(names)}
     truth = np.array([plant.true_theta(t, y) for t, y in zip(cols["t"], cols["y"])],
                      dtype=float).reshape(-1, 6)
     for i in range(6):
         cols[f"true_theta{i + 1}"] = truth[:, i]
-    columns = {name: cols[name] for name in CSV_COLUMNS}
+    columns = {name: cols[name] for name in csv_columns(law.controller_type)}
     status = "ok" if fault is None else str(fault)
     fault_time = None if fault is None else float(fault.time)
     result = SimulationResult(config, duration, columns, status, fault_time, wall)
-    chi = np.column_stack([cols["chi1"], cols["chi2"], cols["chi3"]]) if len(rows) else np.zeros((0, 3))
+    chi = bound_ratio_matrix(cols, law.BOUND_RATIOS)
     result.metrics = compute_metrics(cols["t"], cols["z1"], cols["u"], chi, duration, status, fault_time)
     return result
 
@@ -110,11 +127,13 @@ def write_outputs(result: SimulationResult, out_dir: str | Path) -> Path:
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    table = np.column_stack([result.columns[c] for c in CSV_COLUMNS]) if result.columns["t"].size \
-        else np.zeros((0, len(CSV_COLUMNS)))
-    np.savetxt(out / "timeseries.csv", table, delimiter=",", header=",".join(CSV_COLUMNS),
+    names = csv_columns(result.controller_type)
+    table = np.column_stack([result.columns[c] for c in names]) if result.columns["t"].size \
+        else np.zeros((0, len(names)))
+    np.savetxt(out / "timeseries.csv", table, delimiter=",", header=",".join(names),
                comments="", fmt="%.17g")
-    params = {node: {"ros__parameters": dict(values)} for node, values in result.config.items()}
+    params = {f"/**/{node}": {"ros__parameters": dict(values)}
+              for node, values in result.config.items()}
     (out / "params.yaml").write_text(
         f"# effective parameters ({', '.join(f'{k}={v}' for k, v in result.config.labels.items())})\n"
         + yaml.safe_dump(params, sort_keys=False))

@@ -20,7 +20,7 @@ State ``x = (y, v, P1, P2)``: piston position [m], velocity [m/s], chamber press
   ``u >= 0`` branch there.
 
 The plant integrates Eq. (2) directly, not Eq. (5)/(6): the printed Eq. (5)/(6) lose the minus sign
-of the Delta_2 term (``/work/shared/SEED-NOTES.md``). Every time-varying quantity is a
+of the Delta_2 term (docs/MODEL.md, "Signs"). Every time-varying quantity is a
 :class:`Profile` ``offset + amplitude sin(angular_frequency t + phase)`` (Section 4).
 
 Sampling: ``u`` is held over one sample (zero-order hold), ``t_k = k * T`` and the RK4 substep
@@ -289,7 +289,7 @@ class HydraulicPlant:
         * ``theta4 = -D1 = -f/m``: Eq. (8) has ``+D1`` but Eq. (10) ``-theta^T H1``.
         * ``theta6 = -D2`` with ``D2 = (A beta_e / m) (Delta1/V1 - Delta2/V2)``, the disturbance
           that Eq. (2) (what the plant simulates) actually produces in ``zeta3'``. The printed
-          Eq. (9) ``Delta1/V1 + Delta2/V2`` carries the Eq. (5) sign slip (SEED-NOTES); with the
+          Eq. (9) ``Delta1/V1 + Delta2/V2`` carries the Eq. (5) sign slip (docs/MODEL.md); with the
           paper's ``Delta2 = -Delta1`` it would be ~0 at ``y = 0`` instead of the true value.
 
         Parameters

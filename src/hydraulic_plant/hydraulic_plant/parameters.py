@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-from axis_common.common_params import PHYSICAL, SAMPLE_TIME, WAIT_FOR_RECORDER
+from axis_common.common_params import PHYSICAL, SAMPLE_TIME, WAIT_FOR_SUBSCRIBER
 from axis_common.paramspec import ParamGroup, ParamSpec
 
 # Section 4: time-varying parameters and disturbances ------------------------------------------
@@ -107,11 +107,15 @@ NODE_SPECS = (
               "reference generator before giving up", min=0.0, min_exclusive=True, max=3600.0, read_only=True),
     ParamSpec("command_timeout", 5.0, "s", "Lockstep: how long to wait for the command of a sample "
               "before the run fails with an error", min=0.0, min_exclusive=True, max=3600.0),
-    ParamSpec("clock_divider", 10, "1", "Publish /clock every N samples (1 = every sample)",
+    ParamSpec("clock_divider", 10, "1", "Publish the sample clock (sample_clock in the node's "
+              "namespace, and /clock if publish_clock) every N samples (1 = every sample)",
               min=1, max=100000, read_only=True),
-    ParamSpec("status_period", 1.0, "s", "Period of /axis/plant_status (sample time)",
+    ParamSpec("publish_clock", True, "", "Also publish the global /clock (for use_sim_time and "
+              "tools): the time master. With several graphs on one ROS_DOMAIN_ID, at most one "
+              "plant may publish it (launch.sh --no-clock for the others)", read_only=True),
+    ParamSpec("status_period", 1.0, "s", "Period of plant_status (sample time)",
               min=0.0, min_exclusive=True, max=3600.0, read_only=True),
-    WAIT_FOR_RECORDER,
+    WAIT_FOR_SUBSCRIBER,
 )
 
 PLANT_NODE = ParamGroup("hydraulic_plant", PLANT_CORE.specs + NODE_SPECS, rules=PLANT_CORE.rules,

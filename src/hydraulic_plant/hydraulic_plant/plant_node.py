@@ -1,32 +1,34 @@
 """Plant node ``hydraulic_plant``: the valve-controlled cylinder core behind the wire contract.
 
-``ros2 run hydraulic_plant plant_node --ros-args --params-file config/default.yaml``
+``ros2 run hydraulic_plant plant_node --ros-args --params-file config/default.yaml
+[-r __ns:=/axis2]``
 
 The node holds a :class:`hydraulic_plant.model.HydraulicPlant` and adds no mathematics. It is
-the node that knows the run: it publishes ``/axis/state`` (one row per sample), ``/clock``
-(every ``clock_divider`` samples) and ``/axis/plant_status`` (every ``status_period`` of sample
-time, and a last one with ``finished = 1`` or ``fault != 0``), and ends the run.
+the node that knows the run: in its namespace (default ``/axis``) it publishes ``state`` (one
+row per sample), ``sample_clock`` (every ``clock_divider`` samples; the reference generator
+paces on it) and ``plant_status`` (every ``status_period`` of sample time, and a last one with
+``finished = 1`` or ``fault != 0``), with ``publish_clock`` also the global ``/clock`` (the time
+master for ``use_sim_time``), and ends the run.
 
 Lockstep (``run_mode = lockstep``, deterministic)
-    Waits up to ``peer_timeout`` for the controller (a node subscribing ``/axis/state`` and
-    publishing ``/axis/valve_command``), the reference generator (a publisher of
-    ``/axis/reference``) and, with ``wait_for_recorder``, the recorder, and until every
-    discovered subscriber of its topics is matched (a volatile reader matched late would miss
-    the first samples; the controller and the reference generator wait for the recorder before
-    their first message too). Then for ``k = 0 .. N-1`` (``N = round(duration /
-    sample_time)``): publish state ``k``; wait for the command of sample ``k`` (stale ones are
-    dropped, malformed ones logged and ignored); apply pending parameter changes;
-    ``plant.step(u)``. After the last sample: state ``N``, ``/clock``, the final status, then
-    ``wait_for_all_acked`` on its publishers. These are the calls of
-    :func:`axis_tools.simulation.run_loop` with the same floats (``t = k * T``; float64
-    over the wire is lossless), so ``y`` and ``u`` equal ``scripts/simulate.sh`` bit for bit.
-    Command 0 may take up to ``peer_timeout`` (start-up); should it not come within 2 s,
-    state 0 is sent once more (the controller ignores repeated samples).
+    Waits up to ``peer_timeout`` for a controller (a node subscribing ``state`` and publishing
+    ``valve_command``), a reference generator (a publisher of ``reference``) and, with
+    ``wait_for_subscriber``, that node (the recorder), and until every discovered subscriber
+    of its topics is matched (a volatile reader matched late would miss the first samples; the
+    controller and the reference generator wait for it before their first message too). Then
+    for ``k = 0 .. N-1`` (``N = round(duration / sample_time)``): publish state ``k``; wait for
+    the command of sample ``k`` (stale ones are dropped, malformed ones logged and ignored);
+    apply pending parameter changes; ``plant.step(u)``. After the last sample: state ``N``, the
+    clocks, the final status, then ``wait_for_all_acked`` on its publishers. These are the calls
+    of :func:`axis_tools.simulation.run_loop` with the same floats (``t = k * T``; float64 over
+    the wire is lossless), so ``y`` and ``u`` equal ``scripts/simulate.sh`` bit for bit. Command
+    0 may take up to ``peer_timeout`` (start-up); should it not come within 2 s, state 0 is
+    sent once more (the controller ignores repeated samples).
 
 Realtime (``run_mode = realtime``)
     Sample 0 goes like lockstep (the schedule starts once command 0 is there, so start-up is
     not counted as late). Then the plant steps on a 2 kHz wall-clock schedule with absolute
-    deadlines ``t0 + k T`` (waiting in the lean wait set until the next deadline, so commands
+    deadlines ``t0 + k T`` (serving its executor until the next deadline, so commands
     are taken as they arrive), zero-order hold on the newest command. A command for sample
     ``k`` that has not arrived when the plant steps ``k -> k+1`` is *late*; one that never
     arrives is also *missing* (this includes commands the controller skipped while catching
@@ -41,8 +43,8 @@ Exit status: 0 finished, 1 plant fault (end-stop, non-finite: logged with its ti
 status ``fault = 1``), 2 invalid start-up parameter, 3 missing peer or command timeout
 (status ``fault = 2``), 130 interrupted (SIGINT/SIGTERM).
 
-What the three nodes share (raw CDR codec, main wrapper, peer checks) is in
-:mod:`axis_common.node_support`.
+What the nodes share (the loop, main wrapper, peer checks) is in :mod:`axis_common.node_support`,
+the wire codec in :mod:`axis_common.codec`.
 """
 from __future__ import annotations
 
@@ -54,21 +56,27 @@ from array import array
 
 import numpy as np
 from rclpy.duration import Duration
+from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
-from axis_common.contract import (CLOCK_TOPIC, COMMAND, PLANT_STATUS, REFERENCE, STATE,
-                       sample_time_of)
-from .model import HydraulicPlant, PlantFault
-from .parameters import PLANT_CORE, PLANT_NODE
+from axis_common.codec import RawArray, decode_rows, encode_clock
+from axis_common.contract import (CLOCK_TOPIC, COMMAND, PLANT_STATUS, REFERENCE, SAMPLE_CLOCK,
+                                  STATE, sample_time_of)
+from axis_common.node_support import (EXIT_FAULT, EXIT_OK, EXIT_PEER, FAULT_PEER, FAULT_PLANT,
+                                      WRITER_DEPTH, Interrupted, NodeBase, PeerError, log_line,
+                                      peers_matched, run_node, status_qos)
 from axis_common.paramspec import ParamError
 from axis_common.ros_params import LiveParameters
-from axis_common.transport import LeanWaiter, lockstep_qos
-from axis_common.node_support import (EXIT_FAULT, EXIT_OK, EXIT_PEER, FAULT_PEER, FAULT_PLANT, RECORDER_NODE,
-                           WRITER_DEPTH, _HIST_US, _RESEND_S, _SETTLE_S, _SLICE_S, Interrupted,
-                           NodeBase, PeerError, RawArray, _log, decode_slow, peers_matched,
-                           run_node, status_qos)
+from axis_common.transport import lockstep_qos
+from .model import HydraulicPlant, PlantFault
+from .parameters import PLANT_CORE, PLANT_NODE
 
 __all__ = ["PlantNode", "main"]
+
+_RESEND_S = 2.0       # resend state 0 if command 0 has not come by then
+_SLICE_S = 0.25       # longest single wait (checks for a vanished peer in between)
+_SETTLE_S = 0.1       # after the peers matched, before sample 0
+_HIST_US = 50_000     # period histogram: 1 us bins up to 50 ms, plus one overflow bin
 
 
 class _Histogram:
@@ -121,23 +129,21 @@ class PlantNode(NodeBase):
         self.status_every = max(1, int(round(float(values["status_period"]) / self.T)))
         self.command_timeout = float(values["command_timeout"])
         self.peer_timeout = float(values["peer_timeout"])
-        self.wait_for_recorder = bool(values["wait_for_recorder"])
+        self.wait_for = str(values["wait_for_subscriber"])
         self.add_on_set_parameters_callback(self._check_with_plant)
 
-        from rosgraph_msgs.msg import Clock
-
-        self.state_pub = self.create_publisher(Float64MultiArray, STATE.topic,
+        self.state_pub = self.create_publisher(Float64MultiArray, STATE.name,
                                                lockstep_qos(WRITER_DEPTH))
-        clock_depth = max(10, WRITER_DEPTH // self.clock_divider)
-        self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, lockstep_qos(clock_depth))
-        self.status_pub = self.create_publisher(Float64MultiArray, PLANT_STATUS.topic,
+        clock_qos = lockstep_qos(max(10, WRITER_DEPTH // self.clock_divider))
+        self.clock_pubs = [self.create_publisher(Clock, SAMPLE_CLOCK, clock_qos)]
+        if values["publish_clock"]:
+            self.clock_pubs.append(self.create_publisher(Clock, CLOCK_TOPIC, clock_qos))
+        self.status_pub = self.create_publisher(Float64MultiArray, PLANT_STATUS.name,
                                                 status_qos())
-        self.waiter = LeanWaiter(self)
-        self.cmd_sub = self.lean_subscribe(COMMAND.topic, lockstep_qos(100))
-        self._publish_state = self.state_pub.handle.publish_raw
-        self._publish_status = self.status_pub.handle.publish_raw
-        self._clock_msg = Clock()
-        self._publish_clock = self.clock_pub.handle.publish
+        self.cmd_sub = self.inbox(COMMAND.name, lockstep_qos(100))
+        self._publish_state = self.state_pub.publish
+        self._publish_status = self.status_pub.publish
+        self._publish_clocks = tuple(p.publish for p in self.clock_pubs)
         self.state_codec = RawArray(STATE)
         self.cmd_codec = RawArray(COMMAND)
         self.status_codec = RawArray(PLANT_STATUS)
@@ -185,10 +191,9 @@ class PlantNode(NodeBase):
             self._publish_clock_at(k)
 
     def _publish_clock_at(self, k: int) -> None:
-        ns = int(round(sample_time_of(k, self.T) * 1e9))
-        stamp = self._clock_msg.clock
-        stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
-        self._publish_clock(self._clock_msg)
+        cdr = encode_clock(int(round(sample_time_of(k, self.T) * 1e9)))
+        for publish in self._publish_clocks:
+            publish(cdr)
 
     def _status(self, k: int, fault: float = 0.0, finished: bool = False) -> None:
         s = self.stats
@@ -200,22 +205,34 @@ class PlantNode(NodeBase):
     # -- peers --------------------------------------------------------------------------
     def _missing_peers(self) -> list[str]:
         missing = []
+        state, command = self.state_pub.topic_name, self.cmd_sub.topic
+        reference = self.resolve_topic_name(REFERENCE.name)
         commanders = {(i.node_namespace, i.node_name)
-                      for i in self.get_publishers_info_by_topic(COMMAND.topic)}
+                      for i in self.get_publishers_info_by_topic(command)}
         readers = {(i.node_namespace, i.node_name)
-                   for i in self.get_subscriptions_info_by_topic(STATE.topic)}
+                   for i in self.get_subscriptions_info_by_topic(state)}
         if not commanders & readers:
-            missing.append(f"the controller (a node subscribing {STATE.topic} and publishing "
-                           f"{COMMAND.topic}: ppc_controller controller_node)")
-        if self.count_publishers(REFERENCE.topic) == 0:
-            missing.append(f"the reference generator (a publisher of {REFERENCE.topic}: "
-                           "reference_gen reference_node)")
-        if self.wait_for_recorder and not self.recorder_ready(
-                (self.state_pub, self.clock_pub, self.status_pub)):
-            missing.append(f"the recorder (node '{RECORDER_NODE}' subscribed to {STATE.topic},"
-                           f" {CLOCK_TOPIC} and {PLANT_STATUS.topic}: axis_tools "
-                           f"recorder_node; wait_for_recorder is true)")
+            missing.append(f"a controller (a node subscribing {state} and publishing {command})")
+        if self.count_publishers(reference) == 0:
+            missing.append(f"a reference generator (a publisher of {reference})")
+        pubs = (self.state_pub, self.clock_pubs[0], self.status_pub)  # not the global /clock
+        if self.wait_for and not self.subscriber_ready(self.wait_for, pubs):
+            missing.append(f"node '{self.wait_for}' subscribed to "
+                           f"{', '.join(p.topic_name for p in pubs)} (wait_for_subscriber)")
         return missing
+
+    def _check_time_master(self) -> None:
+        """Warn if another node publishes the global /clock too (two time masters)."""
+        if len(self.clock_pubs) < 2:
+            return
+        others = [f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                  for i in self.get_publishers_info_by_topic(CLOCK_TOPIC)
+                  if (i.node_namespace, i.node_name) != (self.get_namespace(), self.get_name())]
+        if others:
+            self.get_logger().warning(
+                f"{CLOCK_TOPIC} is also published by {', '.join(others)}: two time masters on "
+                f"ROS_DOMAIN_ID {self.context.get_domain_id()}; give all plants but one "
+                f"publish_clock:=false (launch.sh --no-clock)")
 
     def wait_for_peers(self, timeout_s: float) -> None:
         """Until the peers are there and every discovered reader/writer of ours is matched.
@@ -223,7 +240,7 @@ class PlantNode(NodeBase):
         Checked twice, ``_SETTLE_S`` apart, so endpoints discovered meanwhile are matched too.
         """
         deadline = time.monotonic() + timeout_s
-        pubs = (self.state_pub, self.clock_pub, self.status_pub)
+        pubs = (self.state_pub, *self.clock_pubs, self.status_pub)
         settled = False
         while True:
             self.check_ok()
@@ -233,7 +250,7 @@ class PlantNode(NodeBase):
                 if settled:
                     break
                 settled = True
-                self.waiter.spin_for(_SETTLE_S)
+                self.loop.spin_for(_SETTLE_S)
                 continue
             settled = False
             if time.monotonic() >= deadline:
@@ -241,9 +258,10 @@ class PlantNode(NodeBase):
                 raise PeerError(f"missing peer(s) after {timeout_s:g} s (peer_timeout): "
                                 f"{'; '.join(missing)}. Are they running, in ROS_DOMAIN_ID "
                                 f"{self.context.get_domain_id()}?")
-            self.waiter.spin_for(0.02)
-        extra = " and recorder" if self.wait_for_recorder else ""
+            self.loop.spin_for(0.02)
+        extra = f" and '{self.wait_for}'" if self.wait_for else ""
         self.get_logger().info(f"controller, reference generator{extra} present: starting")
+        self._check_time_master()
 
     def _fail(self, k: int, fault: float, text: str) -> None:
         self.get_logger().error(text)
@@ -252,7 +270,7 @@ class PlantNode(NodeBase):
 
     def _flush(self, timeout_s: float) -> bool:
         ok = True
-        for pub in (self.state_pub, self.clock_pub, self.status_pub):
+        for pub in (self.state_pub, *self.clock_pubs, self.status_pub):
             ok &= pub.wait_for_all_acked(Duration(seconds=timeout_s))
         return ok
 
@@ -261,7 +279,7 @@ class PlantNode(NodeBase):
         row = self.cmd_codec.decode(buf)
         if row is not None:
             return [row]
-        rows, problem = decode_slow(buf, COMMAND)
+        rows, problem = decode_rows(buf, COMMAND)
         if problem:
             self.bad_commands += 1
             if self.bad_commands <= 10 or self.bad_commands % 1000 == 0:
@@ -286,7 +304,7 @@ class PlantNode(NodeBase):
         while True:
             buf = take()
             if buf is None:
-                buf = self.waiter.take(self.cmd_sub, _SLICE_S)
+                buf = self.loop.take(self.cmd_sub, _SLICE_S)
             if buf is not None:
                 row = decode(buf)
                 rows = (row,) if row is not None else (self._decode_command(buf) or ())
@@ -306,7 +324,7 @@ class PlantNode(NodeBase):
                 raise PeerError(f"no valve command for sample {k} within {timeout:g} s ({what})")
             if self.cmd_sub.publisher_count() == 0:
                 raise PeerError(f"the controller left while the plant waited for the "
-                                f"command of sample {k} ({COMMAND.topic} has no publisher)")
+                                f"command of sample {k} ({self.cmd_sub.topic} has no publisher)")
 
     # -- runs ---------------------------------------------------------------------------
     def run(self) -> int:
@@ -351,7 +369,7 @@ class PlantNode(NodeBase):
         loop's time (realtime: from the start of the schedule), not start-up or flushing."""
         wall = (self._wall1 or time.perf_counter()) - self._wall0
         s, sim = self.stats, k * self.T
-        _log(self, "info",
+        log_line(self, "info",
              f"{what}: samples={k} sim_time={sim:.6g} s wall={wall:.3f} s "
              f"realtime_ratio={sim / wall if wall > 0 else math.inf:.3f} "
              f"samples_per_s={k / wall if wall > 0 else math.inf:.0f} late={self.late} "
@@ -386,12 +404,11 @@ class PlantNode(NodeBase):
             state(k)
             if k % status_every == 0:
                 self._status(k)
-                self.serve_executor_subscriptions()
         return k
 
     def _run_realtime(self) -> int:
         """Absolute 2 kHz deadlines, ZOH on the newest command, late/missing bookkeeping."""
-        plant, stats, live, waiter, sub = self.plant, self.stats, self.live, self.waiter, \
+        plant, stats, live, loop, sub = self.plant, self.stats, self.live, self.loop, \
             self.cmd_sub
         T, now, has_pending = self.T, time.perf_counter, live.has_pending
         limit = self.samples
@@ -428,7 +445,7 @@ class PlantNode(NodeBase):
         while limit is None or k < limit:
             deadline = t0 + (k + 1) * T
             while (remaining := deadline - now()) > 0.0:
-                buf = waiter.take(sub, remaining)
+                buf = loop.take(sub, remaining)
                 if buf is not None:
                     receive(buf)
             while (buf := sub.take()) is not None:
@@ -450,7 +467,6 @@ class PlantNode(NodeBase):
             if k % status_every == 0:
                 self.missing = len(late_pending)
                 self._status(k)
-                self.serve_executor_subscriptions()
             if limit is None and k + 1 >= len(arrived):
                 arrived.extend(bytes(len(arrived)))
                 sent.extend(array("d", bytes(8 * (len(arrived) - len(sent)))))
@@ -462,7 +478,7 @@ class PlantNode(NodeBase):
             return
         deadline = time.monotonic() + 0.1
         while self._late_pending and (remaining := deadline - time.monotonic()) > 0.0:
-            buf = self.waiter.take(self.cmd_sub, remaining)
+            buf = self.loop.take(self.cmd_sub, remaining)
             if buf is not None:
                 self._receive(buf)
         self.missing = len(self._late_pending)

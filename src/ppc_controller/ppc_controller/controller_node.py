@@ -1,23 +1,25 @@
-"""Controller node ``ppc_controller``: the AAPPC / AAC law between state, reference and valve.
+"""Controller node ``ppc_controller``: a control law between state, reference and valve.
 
 ``ros2 run ppc_controller controller_node --ros-args --params-file config/default.yaml``
 
-The node holds a :class:`ppc_controller.law.AdaptivePPC` and adds no mathematics; the variant
-is the read-only parameter ``controller_type`` (``aappc`` / ``aac``).
+The node holds one control law of :data:`ppc_controller.registry.LAWS` (``controller_type``,
+read-only: ``aappc``, ``aac``, ``pid``, ...) and adds no mathematics. It declares the
+parameters of that law only (a parameter file may carry every law's; the others are dropped
+silently, unknown names are refused), and its diagnostics layout is the law's declaration
+(:func:`ppc_controller.registry.diagnostics_contract`).
 
 Before its first command the node waits until every discovered reader of its topics is matched
-(and, with ``wait_for_recorder``, the recorder is subscribed). Then per state sample ``k`` of
-``/axis/state`` (a lean wait-set loop, raw CDR takes):
+(and, with ``wait_for_subscriber``, that node is subscribed). Then per sample ``k`` of ``state``
+(topics in the node's namespace, default ``/axis``):
 
 1. reference ``k`` from the blocks the reference generator publishes ahead (kept by ``k``; if
    it is not there yet the node waits for it, at most ``input_timeout``);
 2. pending parameter changes (``ros2 param set``) are applied: ``law.update_params``, filter and
    adaptation state kept, so a change takes effect at this sample;
-3. ``u = law.compute(t, y, v, P1, P2, r, r')`` with ``t = k T``, the call
-   ``scripts/simulate.sh`` makes, and ``/axis/valve_command`` ``(k, t, u)`` is published at
-   once;
-4. only then the diagnostics row ``k, t, law.diagnostics, compute_time, param_revision`` is
-   appended; every ``diagnostics_batch`` rows go out as one ``/axis/controller_diagnostics``
+3. ``u = law.compute(t, y, v, P1, P2, r, r', r'')`` with ``t = k T``, the call
+   ``scripts/simulate.sh`` makes, and ``valve_command`` ``(k, t, u)`` is published at once;
+4. only then the diagnostics row ``k, t, law.diagnostics, fault, compute_time, param_revision``
+   is appended; every ``diagnostics_batch`` rows go out as one ``controller_diagnostics``
    message (the partial batch at the end).
 
 A repeated or older state sample is ignored (the plant resends state 0 if command 0 does not
@@ -33,7 +35,8 @@ and every state up to it is answered (the plant's final state ``N`` gets a comma
 plant does not apply it). No state or reference within ``input_timeout``, or the plant leaving
 without a final status, exits 3 with a message naming the missing node; SIGINT/SIGTERM 130.
 
-``use_sim_time`` is rclpy's: the node's time source is fed from ``/clock`` between samples.
+``use_sim_time`` is rclpy's: its ``/clock`` subscription is served by the node's executor
+between samples.
 """
 from __future__ import annotations
 
@@ -44,15 +47,16 @@ import time
 from rclpy.duration import Duration
 from std_msgs.msg import Float64MultiArray
 
-from axis_common.contract import (COMMAND, DIAGNOSTICS, PLANT_STATUS, REFERENCE, STATE,
-                                      sample_time_of)
+from axis_common.codec import RawArray, decode_rows
+from axis_common.contract import COMMAND, PLANT_STATUS, REFERENCE, STATE, sample_time_of
 from axis_common.node_support import (EXIT_FAULT, EXIT_OK, WRITER_DEPTH, NodeBase, PeerError,
-                                        RawArray, decode_slow, peers_matched, run_node,
-                                        status_qos)
+                                      peers_matched, run_node, status_qos)
+from axis_common.paramspec import ParamError
 from axis_common.ros_params import LiveParameters
-from axis_common.transport import lockstep_qos
-from .law import DIAG_FIELDS, AdaptivePPC, ControllerFault
-from .parameters import CONTROLLER_CORE, CONTROLLER_NODE
+from axis_common.transport import latched_qos, lockstep_qos
+from .law import FAULT_NONE, ControllerFault
+from .parameters import CONTROLLER_NODE, node_group
+from .registry import CONTROLLER_TYPE, core_group, diagnostics_contract, make_law
 
 __all__ = ["ControllerNode", "main", "reference_qos", "REFERENCE_DEPTH"]
 
@@ -60,19 +64,28 @@ __all__ = ["ControllerNode", "main", "reference_qos", "REFERENCE_DEPTH"]
 REFERENCE_DEPTH = 1000
 _SLICE_S = 0.05      # longest single wait for a state (then: status, timeouts, /clock)
 _FINISH_S = 1.0      # after the final status: how long to wait for states still in flight
-_FIELDS = len(DIAG_FIELDS)
-_NAN_ROW = (math.nan,) * (_FIELDS - 1)
 _I_STATUS_FAULT = PLANT_STATUS.index("fault")
 _I_STATUS_FINISHED = PLANT_STATUS.index("finished")
+#: positions of the fields the node reads, from the contract by name
+_I_Y, _I_V, _I_P1, _I_P2 = (STATE.index(f) for f in ("y", "v", "P1", "P2"))
+_I_R, _I_RD, _I_RDD = (REFERENCE.index(f) for f in ("r", "r_dot", "r_ddot"))
 
 
 def reference_qos(depth: int = REFERENCE_DEPTH):
     """Reliable, transient local: blocks published before this reader matched still arrive."""
-    from rclpy.qos import DurabilityPolicy
+    return latched_qos(depth)
 
-    qos = lockstep_qos(depth)
-    qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
-    return qos
+
+def _controller_type(node) -> str:
+    """``controller_type`` as given (file, ``-p``) or its default, validated: it selects which
+    parameters the node declares."""
+    name = CONTROLLER_TYPE.name
+    raw = node.get_parameter(name).value if node.has_parameter(name) else CONTROLLER_TYPE.default
+    try:
+        return CONTROLLER_TYPE.validate(raw)
+    except ParamError as exc:
+        raise ParamError(f"invalid parameter value for {node.get_fully_qualified_name()}: {exc}"
+                         ) from None
 
 
 class _RowsDecoder:
@@ -95,7 +108,7 @@ class _RowsDecoder:
             values = codec.decode(buf)
             if values is not None:
                 return values, n
-        rows, problem = decode_slow(buf, self.contract)
+        rows, problem = decode_rows(buf, self.contract)
         if problem:
             self.bad += 1
             if self.bad <= 10 or self.bad % 1000 == 0:
@@ -110,26 +123,31 @@ class ControllerNode(NodeBase):
 
     def __init__(self) -> None:
         super().__init__(CONTROLLER_NODE.node_name)
-        self.live = LiveParameters(self, CONTROLLER_NODE, on_change=self._apply)
-        self.check_overrides()
+        controller_type = _controller_type(self)
+        group = node_group(controller_type)
+        self.live = LiveParameters(self, group, on_change=self._apply)
+        self.core_names = frozenset(core_group(controller_type).names())
+        self.check_overrides(ignore=CONTROLLER_NODE.names())
         values = self.live.values
-        self.law = AdaptivePPC(CONTROLLER_CORE.select(values))
+        self.law = make_law(self._core(values))
+        self.diagnostics = diagnostics_contract(controller_type)
         self.T = float(values["sample_time"])
         self.batch = int(values["diagnostics_batch"])
         self.input_timeout = float(values["input_timeout"])
-        self.cmd_pub = self.create_publisher(Float64MultiArray, COMMAND.topic,
+        self.cmd_pub = self.create_publisher(Float64MultiArray, COMMAND.name,
                                              lockstep_qos(WRITER_DEPTH))
-        self.diag_pub = self.create_publisher(Float64MultiArray, DIAGNOSTICS.topic,
+        self.diag_pub = self.create_publisher(Float64MultiArray, self.diagnostics.name,
                                               lockstep_qos(max(10, WRITER_DEPTH // self.batch)))
-        self.state_sub = self.lean_subscribe(STATE.topic, lockstep_qos(100))
-        self.ref_sub = self.lean_subscribe(REFERENCE.topic, reference_qos())
-        self.status_sub = self.lean_subscribe(PLANT_STATUS.topic, status_qos())
+        self.state_sub = self.inbox(STATE.name, lockstep_qos(100))
+        self.ref_sub = self.inbox(REFERENCE.name, reference_qos())
+        self.status_sub = self.inbox(PLANT_STATUS.name, status_qos())
         self.state_rows = _RowsDecoder(self, STATE)
         self.ref_rows = _RowsDecoder(self, REFERENCE)
         self.status_rows = _RowsDecoder(self, PLANT_STATUS)
         self.cmd_codec = RawArray(COMMAND)
-        self.diag_codec = RawArray(DIAGNOSTICS, self.batch)
-        self.refs: dict[int, tuple[float, float]] = {}
+        self.diag_codec = RawArray(self.diagnostics, self.batch)
+        self._nan_row = (math.nan,) * len(self.law.DIAGNOSTICS)
+        self.refs: dict[int, tuple[float, float, float]] = {}
         self.diag: list[float] = []
         self.diag_rows = 0
         self.next_k = 0
@@ -143,28 +161,33 @@ class ControllerNode(NodeBase):
         self.final: tuple[int, float] | None = None
         self.get_logger().info(
             f"{values['controller_type']} controller (T = {self.T * 1e3:g} ms, diagnostics "
-            f"every {self.batch} samples): waiting for {STATE.topic} and {REFERENCE.topic}")
+            f"every {self.batch} samples): waiting for {self.state_sub.topic} and "
+            f"{self.ref_sub.topic}")
 
     # -- parameters ---------------------------------------------------------------------
+    def _core(self, values: dict) -> dict:
+        """The node's values without its transport parameters: the law's value set."""
+        return {n: v for n, v in values.items() if n in self.core_names}
+
     def _apply(self, values: dict, changed: frozenset) -> None:
-        if any(n in CONTROLLER_CORE for n in changed):
-            self.law.update_params(CONTROLLER_CORE.select(values))
+        if any(n in self.core_names for n in changed):
+            self.law.update_params(self._core(values))
             self.get_logger().info(f"parameter change (revision {self.live.applied_revision}) "
                                    f"applied from sample {self.next_k}")
 
     # -- inputs -------------------------------------------------------------------------
     def _add_references(self, buf: bytes) -> None:
         values, n = self.ref_rows.rows(buf)
-        refs = self.refs
-        for i in range(0, 5 * n, 5):
-            refs[int(values[i])] = (values[i + 2], values[i + 3])
+        refs, w = self.refs, REFERENCE.width
+        for i in range(0, w * n, w):
+            refs[int(values[i])] = (values[i + _I_R], values[i + _I_RD], values[i + _I_RDD])
 
     def _take_references(self) -> None:
         take, add = self.ref_sub.take, self._add_references
         while (buf := take()) is not None:
             add(buf)
 
-    def _reference(self, k: int) -> tuple[float, float]:
+    def _reference(self, k: int) -> tuple[float, float, float]:
         """Reference of sample ``k``: queued blocks first, then wait (``input_timeout``)."""
         self._take_references()
         ref = self.refs.pop(k, None)
@@ -177,13 +200,12 @@ class ControllerNode(NodeBase):
             if remaining <= 0.0:
                 raise PeerError(
                     f"no reference for sample {k} within {self.input_timeout:g} s "
-                    f"(input_timeout): is the reference generator (reference_gen "
-                    f"reference_node) running? {REFERENCE.topic} has "
+                    f"(input_timeout): is the reference generator running? "
+                    f"{self.ref_sub.topic} has "
                     f"{self.ref_sub.publisher_count()} publisher(s)")
-            buf = self.waiter.take(self.ref_sub, min(remaining, _SLICE_S))
+            buf = self.loop.take(self.ref_sub, min(remaining, _SLICE_S))
             if buf is None:
                 self.check_ok()
-                self.serve_executor_subscriptions()
                 continue
             self._add_references(buf)
             self._take_references()
@@ -207,8 +229,8 @@ class ControllerNode(NodeBase):
         if not self.diag_rows:
             return
         codec = self.diag_codec if self.diag_rows == self.batch else \
-            RawArray(DIAGNOSTICS, self.diag_rows)
-        self.diag_pub.handle.publish_raw(codec.encode(self.diag))
+            RawArray(self.diagnostics, self.diag_rows)
+        self.diag_pub.publish(codec.encode(self.diag))
         self.diag.clear()
         self.diag_rows = 0
 
@@ -218,8 +240,8 @@ class ControllerNode(NodeBase):
             pub.wait_for_all_acked(Duration(seconds=5.0))
 
     def _fault(self, k: int, t: float, fault: ControllerFault, compute_time: float) -> int:
-        self.diag.extend((k, t) + _NAN_ROW + (fault.code, compute_time,
-                                              self.live.applied_revision))
+        self.diag.extend((k, t) + self._nan_row + (fault.code, compute_time,
+                                                   self.live.applied_revision))
         self.diag_rows += 1
         self._finish()
         where = f", chi_{fault.index}" if fault.index else ""
@@ -229,9 +251,9 @@ class ControllerNode(NodeBase):
 
     # -- the loop -----------------------------------------------------------------------
     def run(self) -> int:
-        waiter, state_sub, live, law = self.waiter, self.state_sub, self.live, self.law
+        loop, state_sub, live, law = self.loop, self.state_sub, self.live, self.law
         take_state, decode_state = state_sub.take, self.state_rows.rows
-        publish_cmd, encode_cmd = self.cmd_pub.handle.publish_raw, self.cmd_codec.encode
+        publish_cmd, encode_cmd = self.cmd_pub.publish, self.cmd_codec.encode
         compute, refs, diag, T = law.compute, self.refs, self.diag, self.T
         now, has_pending = time.perf_counter, live.has_pending
         batch = self.batch
@@ -240,7 +262,7 @@ class ControllerNode(NodeBase):
         while True:
             buf = take_state()
             if buf is None:
-                buf = waiter.take(state_sub, _SLICE_S)
+                buf = loop.take(state_sub, _SLICE_S)
             if buf is None:
                 self.check_ok()
                 if self._idle(started, last_input):
@@ -257,8 +279,9 @@ class ControllerNode(NodeBase):
                     values.extend(extra)
                     n += m
                     more = take_state()
-            newest = 6 * (n - 1)
-            for i in range(0, 6 * n, 6):
+            w = STATE.width
+            newest = w * (n - 1)
+            for i in range(0, w * n, w):
                 k = int(values[i])
                 if k < self.next_k:
                     self.ignored += 1
@@ -271,8 +294,8 @@ class ControllerNode(NodeBase):
                     live.take_pending()
                 c0 = now()
                 try:
-                    u = compute(t, values[i + 2], values[i + 3], values[i + 4], values[i + 5],
-                                ref[0], ref[1])
+                    u = compute(t, values[i + _I_Y], values[i + _I_V], values[i + _I_P1],
+                                values[i + _I_P2], ref[0], ref[1], ref[2])
                 except ControllerFault as fault:
                     return self._fault(k, t, fault, now() - c0)
                 dt = now() - c0
@@ -284,12 +307,12 @@ class ControllerNode(NodeBase):
                 diag.append(k)
                 diag.append(t)
                 diag.extend(law.diagnostics)
+                diag.append(FAULT_NONE)
                 diag.append(dt)
                 diag.append(live.applied_revision)
                 self.diag_rows += 1
                 if self.diag_rows == batch:
                     self._flush_diagnostics()
-                    self.serve_executor_subscriptions()
                 self.next_k = k + 1
                 self.answered += 1
                 self.compute_total += dt
@@ -302,14 +325,13 @@ class ControllerNode(NodeBase):
         return self._summary()
 
     def _await_readers(self, timeout_s: float = 1.0) -> None:
-        """Before the first command: the recorder subscribed (``wait_for_recorder``), and
-        every discovered reader of ours matched."""
+        """Before the first command: the node of ``wait_for_subscriber`` (the recorder)
+        subscribed, and every discovered reader of ours matched."""
         pubs = (self.cmd_pub, self.diag_pub)
-        if self.live.values["wait_for_recorder"]:
-            self.wait_for_recorder(pubs, 10.0)
+        self.wait_for_subscriber(str(self.live.values["wait_for_subscriber"]), pubs, 10.0)
         deadline = time.monotonic() + timeout_s
         while not peers_matched(self, pubs, ()) and time.monotonic() < deadline:
-            self.waiter.spin_for(0.005)
+            self.loop.spin_for(0.005)
 
     def _gap(self, k: int) -> None:
         skipped = k - self.next_k
@@ -321,17 +343,16 @@ class ControllerNode(NodeBase):
     def _idle(self, started: bool, last_input: float) -> bool:
         """No state for a slice: status, peers, timeouts. True when the run is over."""
         self._poll_status()
-        self.serve_executor_subscriptions()
         if self.final is not None:
             final_k = self.final[0]
             return self.next_k > final_k or time.monotonic() - self._final_seen > _FINISH_S
         if started and self.state_sub.publisher_count() == 0:
             raise PeerError(f"the plant left without a final status after sample "
-                            f"{self.next_k - 1} ({STATE.topic} has no publisher)")
+                            f"{self.next_k - 1} ({self.state_sub.topic} has no publisher)")
         if time.monotonic() - last_input > self.input_timeout:
             what = "any state" if not started else f"the state of sample {self.next_k}"
             raise PeerError(f"no {what} within {self.input_timeout:g} s (input_timeout): is the "
-                            f"plant (hydraulic_plant plant_node) running? {STATE.topic} has "
+                            f"plant running? {self.state_sub.topic} has "
                             f"{self.state_sub.publisher_count()} publisher(s)")
         return False
 

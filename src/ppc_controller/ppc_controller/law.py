@@ -1,50 +1,33 @@
-"""AAPPC, the adaptive full-state prescribed performance controller (Eqs. 12-33), and AAC.
+"""The control-law interface: what every law of :mod:`ppc_controller.registry` provides.
 
-The core holds only the mathematics and its state; it does not import rclpy. One call of
-:meth:`AdaptivePPC.compute` per sample ``k`` maps the measured state and the reference of
-sample ``k`` to the valve command applied from ``k`` to ``k + 1``.
+A law is a ROS-free core object. One call of ``compute`` per sample ``k`` maps the measured
+state and the reference of sample ``k`` to the valve command applied from ``k`` to ``k + 1``;
+the controller node and the in-process simulator make exactly the same calls, so a lockstep
+run over ROS and an in-process run agree bit for bit.
 
-Interpretations the paper's text forces (see docs/CONTROLLER.md for the derivations):
+Every law gets the same inputs, :data:`LAW_INPUTS`: the sample time, the valve command limit
+and the nominal physical model (:data:`axis_common.common_params.PHYSICAL`, under the plant's
+names; ``ppc_controller/load_mass=31`` gives the controller a mismatched model). Its own
+parameters are its ``PARAMS`` group. Its gains are an immutable value validated as a whole and
+swapped by ``update_params``; its running state (filters, estimates, integrators) lives apart
+and is reset on its own.
 
-* **Two laws, one code path.** Every formula is written in the transformed variables
-  ``x_i``, barrier factors ``b_i`` and bounds ``P_i``. AAPPC: ``x_i = chi_i = z_i/Phi_i``
-  (16), ``b_i = 1 - chi_i^2``, ``P_i = Phi_i(t)`` (15), ``P_i' = Phi_i'(t)``. AAC ("without
-  PPFs"): ``x_i = z_i``, ``b_i = 1``, ``P_i = 1``, ``P_i' = 0``, which is the same design
-  with the barrier Lyapunov terms ``ln(1/(1 - chi_i^2))/2`` replaced by ``z_i^2/2``. AAC
-  keeps every other term and gain. Its chi_i are still reported against the same Phi_i(t)
-  so the two can be compared, but they never fault.
-* **Gain scaling.** ``gain_scaling = 'chi'`` is Eqs. (19)/(23)/(29) literally:
-  ``-omega_i k_i b_i x_i``. ``'z'`` multiplies that term by ``P_i`` (so it acts on
-  ``z_i``): ``dL/dt`` keeps the form of (31) with ``omega_i k_i chi_i^2`` in place of
-  ``omega_i k_i chi_i^2 / Phi_i``, so the stability argument is unchanged.
-* **Algebraic loop.** alpha_i contains ``-eps_i`` with ``eps_i = alpha_if - alpha_i``
-  (13), (19), (23): taken literally alpha_i cancels out. ``filter_error_feedback`` picks
-  the sampled resolution: ``previous_sample`` uses ``eps_i`` of sample ``k-1``; ``none``
-  drops the term.
-* **Valve branch.** G_1 depends on sg(u) (7), (9). The branch is chosen by the sign of
-  the numerator of (29), which is the sign of u because G_1 > 0 on both branches.
-* **Discretisation.** Command filters (13) and the adaptation law (33) are integrated
-  with forward Euler at the sample time; alpha_if' in (23), (29) is the right-hand side
-  of (13) at sample ``k`` (not a numerical derivative). alpha_if(0) = alpha_i(0).
-* **Signs of theta_4, theta_6.** The code follows (10)/(11): ``-theta^T H_1`` with
-  ``H_1[3] = +1``, so theta_4 estimates ``-f/m`` and theta_6 estimates ``-D_2``.
-* r'' (Assumption 1) is not used by the law: alpha_1f' comes from filter (13).
+This module holds no control mathematics and does not import rclpy. The laws:
+:mod:`ppc_controller.aappc` (AAPPC, AAC), :mod:`ppc_controller.pid` (PID baseline).
 """
 from __future__ import annotations
 
-import math
-from typing import Mapping
+import dataclasses
+from typing import ClassVar, Mapping, Protocol, runtime_checkable
 
-from .parameters import CONTROLLER_CORE
+from axis_common.common_params import PHYSICAL, SAMPLE_TIME
+from axis_common.paramspec import ParamError, ParamGroup, ParamSpec
 
-__all__ = ["AdaptivePPC", "ControllerFault", "DIAG_FIELDS"]
+__all__ = ["ControllerFault", "FAULT_NONE", "FAULT_BOUND", "FAULT_NONFINITE", "ControlLaw",
+           "VALVE_COMMAND_LIMIT", "LAW_INPUTS", "LawInputs", "named_diagnostics", "law_group",
+           "law_values", "gains_from_values", "check_law_class"]
 
-#: Field names of :attr:`AdaptivePPC.diagnostics` (the contract's DIAGNOSTICS without the
-#: transport-only fields k, t, compute_time, param_revision).
-DIAG_FIELDS = ("u", "u_unsaturated", "z1", "z2", "z3", "chi1", "chi2", "chi3",
-               "Phi1", "Phi2", "Phi3", "theta1", "theta2", "theta3", "theta4", "theta5", "theta6",
-               "alpha1", "alpha2", "alpha1f", "alpha2f", "eps1", "eps2", "fault")
-
+#: The ``fault`` field of the diagnostics: 0 ok, 1 bound violated, 2 non-finite value.
 FAULT_NONE, FAULT_BOUND, FAULT_NONFINITE = 0.0, 1.0, 2.0
 
 
@@ -59,7 +42,8 @@ class ControllerFault(Exception):
         Error index i of chi_i (1..3), or 0 when the cause is not tied to one.
     cause : str
     code : float
-        1.0 bound violated, 2.0 non-finite value (the diagnostics ``fault`` field).
+        :data:`FAULT_BOUND` (1.0) bound violated, :data:`FAULT_NONFINITE` (2.0) non-finite
+        value (the diagnostics ``fault`` field).
     """
 
     def __init__(self, time: float, index: int, cause: str, code: float):
@@ -68,193 +52,189 @@ class ControllerFault(Exception):
         super().__init__(f"controller fault at t={time:.6f} s{where}: {cause}")
 
 
-class AdaptivePPC:
-    """AAPPC / AAC control law with its filter and adaptation state.
+VALVE_COMMAND_LIMIT = ParamSpec(
+    "valve_command_limit", 10.0, "V", "Saturation |u| <= limit of the valve command",
+    min=0.0, min_exclusive=True, max=1e3, note="not given in the paper; a +-10 V servo valve",
+    gap=True)
 
-    Parameters
-    ----------
-    params : mapping
-        A complete value set of :data:`ppc_controller.parameters.CONTROLLER_CORE`.
+#: What every law gets besides its own parameters (declared once, shared by every law).
+LAW_INPUTS: tuple[ParamSpec, ...] = (SAMPLE_TIME, VALVE_COMMAND_LIMIT) + PHYSICAL
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class LawInputs:
+    """The validated values of :data:`LAW_INPUTS` (attribute = parameter name).
+
+    A law's gains class derives from this one and adds its own parameters, so one immutable
+    value holds everything the law was configured with.
     """
 
-    def __init__(self, params: Mapping[str, object]):
-        self.params = CONTROLLER_CORE.validate(params)
-        self._configure(self.params)
-        self.reset()
+    sample_time: float          # T [s]
+    valve_command_limit: float  # |u| <= limit [V]
+    load_mass: float            # m_l [kg]
+    piston_area: float          # A [m^2]
+    supply_pressure: float      # P_s [Pa]
+    return_pressure: float      # P_r [Pa]
+    chamber1_volume: float      # V_01 [m^3]
+    chamber2_volume: float      # V_02 [m^3]
+    bulk_modulus: float         # beta_e [Pa]
+    flow_gain: float            # k_q [m^4/(s V sqrt(N))]
+    friction_shape_c1: float    # c_1 [s/m]
+    friction_shape_c2: float    # c_2 [s/m]
+    friction_shape_c3: float    # c_3 [s/m]
 
-    # -- configuration -------------------------------------------------------------------
-    def _configure(self, p: Mapping[str, object]) -> None:
-        self.sample_time = p["sample_time"]
-        self.ppc = p["controller_type"] == "aappc"
-        self.scale_z = p["gain_scaling"] == "z"
-        self.use_eps = p["filter_error_feedback"] == "previous_sample"
-        self.limit = p["valve_command_limit"]
-        m, area, beta = p["load_mass"], p["piston_area"], p["bulk_modulus"]
-        self.m, self.area, self.beta = m, area, beta
-        self.v01, self.v02 = p["chamber1_volume"], p["chamber2_volume"]
-        self.ps, self.pr = p["supply_pressure"], p["return_pressure"]
-        self.c1, self.c2, self.c3 = p["friction_shape_c1"], p["friction_shape_c2"], p["friction_shape_c3"]
-        self.g1_const = p["flow_gain"] * area * beta / m  # k_q A beta_e / m, Eq. (9)
-        self.wk = tuple(p[f"control_weight_{i}"] * p[f"k{i}"] for i in (1, 2, 3))
-        self.wf = (p["filter_gain_1"], p["filter_gain_2"])
-        self.gf = (p["filter_robust_gain_1"], p["filter_robust_gain_2"])
-        self.delta2, self.delta3 = p["robust_gain_2"], p["robust_gain_3"]
-        gamma = [p[f"adaptation_rate_{i}"] for i in range(1, 7)]
-        if not self.ppc and p["aac_gamma_normalization"] == "final_bounds":
-            # AAC is driven by z_i where AAPPC's (33) is driven by chi_i/Phi_i = z_i/Phi_i^2.
-            gamma = [g / p["phi2_final"] ** 2 for g in gamma[:4]] + [g / p["phi3_final"] ** 2 for g in gamma[4:]]
-        self.gamma = tuple(gamma)
-        self.kappa = p["adaptation_leakage"]
-        self.phi0 = tuple(p[f"phi{i}_initial"] for i in (1, 2, 3))
-        self.phiinf = tuple(p[f"phi{i}_final"] for i in (1, 2, 3))
-        self.decay = p["ppf_decay_rate"]
-        self.h_num, self.h_off = p["h_numerator"], p["h_offset"]
 
-    def update_params(self, params: Mapping[str, object]) -> None:
-        """Apply a new validated value set; filter and adaptation state are kept."""
-        new = CONTROLLER_CORE.validate(params)
-        self.params = new
-        self._configure(new)
+@runtime_checkable
+class ControlLaw(Protocol):
+    """The interface of a control law (implemented by the classes in ``registry.LAWS``).
+
+    Class attributes
+    ----------------
+    controller_type : str
+        Its key in ``registry.LAWS`` and the value of the ``controller_type`` parameter.
+    SUMMARY : str
+        A few words for the ``controller_type`` description (``"Eqs. 12-33"``).
+    PARAMS : ParamGroup
+        The law's own parameters (beside :data:`LAW_INPUTS`). Names of a law family not in
+        the paper carry a dotted prefix (``pid.kp``) so that they nest in the YAML files.
+    DIAGNOSTICS : tuple of (name, SI unit)
+        The fields of :attr:`diagnostics`, in row order. Starts with ``("u", "V")`` (applied
+        command) and ``("u_unsaturated", "V")``, and holds ``("z1", "m")`` = y - r.
+        The diagnostics topic adds ``k, t`` in front and ``fault, compute_time,
+        param_revision`` behind (``axis_common.contract.diagnostics_contract``).
+    BOUND_RATIOS : tuple of str
+        Names of diagnostics that are z_i / Phi_i, in the order i = 1, 2, ... (the first is
+        z1's); ``()`` for a law without prescribed bounds. Metrics and figures use them.
+    ENFORCES_BOUNDS : bool
+        True if |ratio| >= 1 is a :class:`ControllerFault`.
+
+    Attributes
+    ----------
+    gains
+        The immutable, validated value set in use (attribute = parameter name without the
+        law's dotted prefix).
+    diagnostics : tuple of float
+        After :meth:`compute`: the values of :attr:`DIAGNOSTICS`; ``()`` before the first.
+    """
+
+    controller_type: ClassVar[str]
+    SUMMARY: ClassVar[str]
+    PARAMS: ClassVar[ParamGroup]
+    DIAGNOSTICS: ClassVar[tuple[tuple[str, str], ...]]
+    BOUND_RATIOS: ClassVar[tuple[str, ...]]
+    ENFORCES_BOUNDS: ClassVar[bool]
+    gains: object
+    diagnostics: tuple[float, ...]
+
+    def __init__(self, params: Mapping[str, object]) -> None:
+        """Configure from a complete value set of the law's core group
+        (``registry.core_group(controller_type)``: :data:`LAW_INPUTS`, ``controller_type``
+        and ``PARAMS``); validated here. Raises ``ParamError``."""
 
     def reset(self) -> None:
-        p = self.params
-        self.theta = [p[f"theta_hat_initial_{i}"] for i in range(1, 7)]
-        self.alpha1f = self.alpha2f = 0.0
-        self.eps1_prev = self.eps2_prev = 0.0
-        self.started = False
-        self.diagnostics: tuple = ()
-
-    # -- the law ---------------------------------------------------------------------------
-    def ppf(self, t: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-        """Phi_i(t) and Phi_i'(t), Eq. (15)."""
-        e = math.exp(-self.decay * t)
-        d = tuple(a - b for a, b in zip(self.phi0, self.phiinf))
-        return (tuple(di * e + b for di, b in zip(d, self.phiinf)),
-                tuple(-self.decay * di * e for di in d))
+        """Back to the initial state (filters, estimates, integrators); gains unchanged."""
 
     def compute(self, t: float, y: float, v: float, p1: float, p2: float,
-                r: float, r_dot: float) -> float:
-        """Valve command for the sample at time ``t`` [s]; advances the internal state.
+                r: float, r_dot: float, r_ddot: float) -> float:
+        """Valve command [V] for the sample at time ``t`` [s]; advances the state.
+
+        Inputs: position ``y`` [m], velocity ``v`` [m/s], chamber pressures ``p1``, ``p2``
+        [Pa], reference ``r`` [m], ``r_dot`` [m/s], ``r_ddot`` [m/s^2] (positional on purpose:
+        about 80,000 calls per 40 s run). The result equals ``diagnostics[0]``, is finite and
+        within ``valve_command_limit``.
 
         Raises
         ------
         ControllerFault
-            |chi_i| >= 1 (AAPPC), or a non-finite value anywhere.
+            A bound violated (laws with ``ENFORCES_BOUNDS``) or a non-finite value; the state
+            is then undefined (``reset`` before reuse). Never returns NaN.
         """
-        tanh = math.tanh
-        m = self.m
-        # Eq. (15) prescribed performance functions and h(t)
-        e = math.exp(-self.decay * t)
-        phi1 = (self.phi0[0] - self.phiinf[0]) * e + self.phiinf[0]
-        phi2 = (self.phi0[1] - self.phiinf[1]) * e + self.phiinf[1]
-        phi3 = (self.phi0[2] - self.phiinf[2]) * e + self.phiinf[2]
-        h = self.h_num / (t * t + self.h_off)
-        zeta3 = self.area * (p1 - p2) / m
-        # Eq. (12), (16)
-        z1 = y - r
-        chi1 = z1 / phi1
-        if self.ppc:
-            if not -1.0 < chi1 < 1.0:
-                self._fault(t, 1, chi1, z1, phi1)
-            x1, b1, q1, dq1 = chi1, 1.0 - chi1 * chi1, phi1, -self.decay * (self.phi0[0] - self.phiinf[0]) * e
-        else:
-            x1, b1, q1, dq1 = z1, 1.0, 1.0, 0.0
-        wk1, wk2, wk3 = self.wk
-        # Eq. (19): alpha_1
-        s1 = q1 if self.scale_z else 1.0
-        alpha1 = r_dot + x1 * dq1 - wk1 * b1 * x1 * s1
-        if self.use_eps:
-            alpha1 -= self.eps1_prev
-        if not self.started:
-            self.alpha1f = alpha1  # alpha_1f(0) = alpha_1(0), Eq. (13)
-        eps1 = self.alpha1f - alpha1
-        g = self.gf[0]
-        da1f = -self.wf[0] * eps1 - eps1 * g * g / (eps1 * g * tanh(eps1 / h) + h)  # Eq. (13)
-        # Eq. (12), (16): z_2
-        z2 = v - self.alpha1f
-        chi2 = z2 / phi2
-        if self.ppc:
-            if not -1.0 < chi2 < 1.0:
-                self._fault(t, 2, chi2, z2, phi2)
-            x2, b2, q2, dq2 = chi2, 1.0 - chi2 * chi2, phi2, -self.decay * (self.phi0[1] - self.phiinf[1]) * e
-        else:
-            x2, b2, q2, dq2 = z2, 1.0, 1.0, 0.0
-        # Eq. (11): H_1 (regressor of theta_1..theta_4)
-        h11 = v / m
-        h12 = tanh(self.c1 * v) / m
-        h13 = (tanh(self.c2 * v) - tanh(self.c3 * v)) / m
-        th = self.theta
-        th_h1 = th[0] * h11 + th[1] * h12 + th[2] * h13 + th[3]
-        d2 = self.delta2
-        alpha2s = -x2 * d2 * d2 / (x2 * d2 * tanh(x2 / h) + q2 * b2 * h)  # Eq. (24)
-        s2 = q2 if self.scale_z else 1.0
-        # Eq. (23): alpha_2
-        alpha2 = (th_h1 + da1f + x2 * dq2 - wk2 * b2 * x2 * s2
-                  - q2 * q2 * x1 * b2 / (q1 * b1) + alpha2s)
-        if self.use_eps:
-            alpha2 -= self.eps2_prev
-        if not self.started:
-            self.alpha2f = alpha2
-        eps2 = self.alpha2f - alpha2
-        g = self.gf[1]
-        da2f = -self.wf[1] * eps2 - eps2 * g * g / (eps2 * g * tanh(eps2 / h) + h)  # Eq. (13)
-        # z_3
-        z3 = zeta3 - self.alpha2f
-        chi3 = z3 / phi3
-        if self.ppc:
-            if not -1.0 < chi3 < 1.0:
-                self._fault(t, 3, chi3, z3, phi3)
-            x3, b3, q3, dq3 = chi3, 1.0 - chi3 * chi3, phi3, -self.decay * (self.phi0[2] - self.phiinf[2]) * e
-        else:
-            x3, b3, q3, dq3 = z3, 1.0, 1.0, 0.0
-        # Eq. (9): G_2, G_3 with the controller's model volumes
-        area = self.area
-        vol1 = self.v01 + area * y
-        vol2 = self.v02 - area * y
-        inv_v = 1.0 / vol1 + 1.0 / vol2
-        g2 = self.beta * area * area * inv_v * v / m
-        g3 = self.beta * inv_v * zeta3
-        th_h2 = th[4] * g3 + th[5]  # H_2 = [0,0,0,0,G_3,1], Eq. (11)
-        d3 = self.delta3
-        u_s = -x3 * d3 * d3 / (x3 * d3 * tanh(x3 / h) + q3 * b3 * h)  # Eq. (30)
-        s3 = q3 if self.scale_z else 1.0
-        # Eq. (29): numerator; u = numerator / G_1
-        num = (g2 + th_h2 + da2f + x3 * dq3 - wk3 * b3 * x3 * s3 + u_s
-               - q3 * q3 * x2 * b3 / (q2 * b2))
-        if num >= 0.0:  # sg(u) = 1, Eq. (7)
-            s_1 = math.sqrt(abs(self.ps - p1))
-            s_2 = math.sqrt(abs(p2 - self.pr))
-        else:
-            s_1 = math.sqrt(abs(p1 - self.pr))
-            s_2 = math.sqrt(abs(self.ps - p2))
-        g1 = self.g1_const * (s_1 / vol1 + s_2 / vol2)
-        u = num / g1
-        lim = self.limit
-        u_applied = lim if u > lim else (-lim if u < -lim else u)
-        if not (math.isfinite(u) and math.isfinite(alpha2) and math.isfinite(da2f)):
-            raise ControllerFault(t, 0, f"non-finite value (u={u!r}, alpha2={alpha2!r}, G1={g1!r})",
-                                  FAULT_NONFINITE)
-        self.diagnostics = (u_applied, u, z1, z2, z3, chi1, chi2, chi3, phi1, phi2, phi3,
-                            th[0], th[1], th[2], th[3], th[4], th[5],
-                            alpha1, alpha2, self.alpha1f, self.alpha2f, eps1, eps2, FAULT_NONE)
-        # Eq. (33): adaptation, forward Euler over one sample
-        ts = self.sample_time
-        w2 = x2 / (q2 * b2)
-        w3 = x3 / (q3 * b3)
-        leak = self.kappa * h
-        gam = self.gamma
-        reg = (h11 * w2, h12 * w2, h13 * w2, w2, g3 * w3, w3)
-        self.theta = [th[i] - ts * gam[i] * (reg[i] + leak * th[i]) for i in range(6)]
-        # Eq. (13): filters, forward Euler
-        self.alpha1f += ts * da1f
-        self.alpha2f += ts * da2f
-        self.eps1_prev, self.eps2_prev = eps1, eps2
-        self.started = True
-        return u_applied
 
-    def _fault(self, t: float, index: int, chi: float, z: float, phi: float) -> None:
-        if not math.isfinite(chi):
-            raise ControllerFault(t, index, f"non-finite z_{index} = {z!r}", FAULT_NONFINITE)
-        raise ControllerFault(
-            t, index, f"prescribed bound violated: |chi_{index}| = {abs(chi):.4g} >= 1 "
-            f"(z_{index} = {z:.6g}, Phi_{index} = {phi:.6g})", FAULT_BOUND)
+    def update_params(self, values: Mapping[str, object]) -> None:
+        """Use a new complete value set (validated here, all-or-nothing: on ``ParamError``
+        nothing changes); filter, adaptation and integrator state are kept."""
+
+
+def named_diagnostics(law: ControlLaw) -> dict[str, float]:
+    """``{name: value}`` of the law's last :attr:`ControlLaw.diagnostics`."""
+    return dict(zip((name for name, _ in law.DIAGNOSTICS), law.diagnostics))
+
+
+_GROUPS: dict[type, ParamGroup] = {}
+
+
+def law_group(law_cls: type) -> ParamGroup:
+    """:data:`LAW_INPUTS` + ``law_cls.PARAMS``: what a law validates (``controller_type`` is
+    the registry's: it picks the class)."""
+    group = _GROUPS.get(law_cls)
+    if group is None:
+        params = law_cls.PARAMS
+        group = _GROUPS[law_cls] = ParamGroup(
+            params.node_name, LAW_INPUTS + tuple(params.specs), rules=params.rules,
+            title=params.title)
+    return group
+
+
+def law_values(law_cls: type, params: Mapping[str, object]) -> dict[str, object]:
+    """Validate a complete value set for ``law_cls`` (a ``controller_type`` entry, if given,
+    must name this law). Raises :class:`ParamError`."""
+    values = dict(params)
+    chosen = values.pop("controller_type", law_cls.controller_type)
+    if chosen != law_cls.controller_type:
+        raise ParamError(f"controller_type '{chosen}' given to the {law_cls.controller_type} law")
+    return law_group(law_cls).validate(values)
+
+
+def _attribute(name: str, prefix: str) -> str:
+    return name[len(prefix):] if prefix and name.startswith(prefix) else name
+
+
+def gains_from_values(gains_cls: type, law_cls: type, params: Mapping[str, object],
+                      prefix: str = ""):
+    """The frozen gains value of ``law_cls`` from a value set, validated as a whole.
+
+    Attribute names are the parameter names with ``prefix`` (``"pid."``) removed.
+    """
+    values = law_values(law_cls, params)
+    return gains_cls(**{_attribute(name, prefix): value for name, value in values.items()})
+
+
+def _gains_fields_match(gains_cls: type, law_cls: type, prefix: str) -> str | None:
+    fields = {f.name for f in dataclasses.fields(gains_cls) if f.init}
+    names = {_attribute(n, prefix) for n in law_group(law_cls).names()}
+    if fields != names:
+        return (f"{gains_cls.__name__} fields and the parameters of {law_cls.__name__} differ: "
+                f"only fields {sorted(fields - names)}, only parameters {sorted(names - fields)}")
+    return None
+
+
+def check_law_class(law_cls: type, gains_cls: type, prefix: str = "") -> None:
+    """Check a law's declaration (at import, by the registry and the tests).
+
+    Raises ``TypeError`` naming what is wrong: a missing interface attribute, a diagnostics
+    layout that does not start with u, u_unsaturated or lacks z1 [m], an unknown bound ratio,
+    a parameter that clashes with :data:`LAW_INPUTS`, or gains fields that are not the
+    parameter names.
+    """
+    name = law_cls.__name__
+    for attr in ("controller_type", "SUMMARY", "PARAMS", "DIAGNOSTICS", "BOUND_RATIOS",
+                 "ENFORCES_BOUNDS", "reset", "compute", "update_params"):
+        if not hasattr(law_cls, attr):
+            raise TypeError(f"{name} lacks '{attr}' of the ControlLaw interface")
+    diag = tuple(law_cls.DIAGNOSTICS)
+    fields = [f for f, _ in diag]
+    if diag[:2] != (("u", "V"), ("u_unsaturated", "V")) or ("z1", "m") not in diag:
+        raise TypeError(f"{name}.DIAGNOSTICS must start with (u, V), (u_unsaturated, V) and "
+                        f"hold (z1, m); got {diag[:3]}...")
+    if len(set(fields)) != len(fields) or any(f in ("k", "t", "fault", "compute_time",
+                                                    "param_revision") for f in fields):
+        raise TypeError(f"{name}.DIAGNOSTICS repeats a name or uses a transport field name")
+    unknown = [b for b in law_cls.BOUND_RATIOS if b not in fields]
+    if unknown:
+        raise TypeError(f"{name}.BOUND_RATIOS {unknown} are not diagnostics")
+    clash = {s.name for s in LAW_INPUTS} & set(law_cls.PARAMS.names())
+    if clash or "controller_type" in law_cls.PARAMS:
+        raise TypeError(f"{name}.PARAMS redeclares {sorted(clash) or ['controller_type']}")
+    problem = _gains_fields_match(gains_cls, law_cls, prefix)
+    if problem:
+        raise TypeError(problem)

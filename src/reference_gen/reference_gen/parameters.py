@@ -8,7 +8,7 @@ from __future__ import annotations
 from typing import Mapping
 
 from axis_common.paramspec import ParamGroup, ParamSpec
-from axis_common.common_params import SAMPLE_TIME, WAIT_FOR_RECORDER
+from axis_common.common_params import SAMPLE_TIME, WAIT_FOR_SUBSCRIBER
 
 STROKE = 0.04  # |r| must stay well inside V0/A = 44 mm
 
@@ -80,7 +80,7 @@ NODE_SPECS = (
               "clock_divider samples; lead_samples must be >= clock_divider), state = "
               "/axis/state (one more reader on the lockstep topic, read every 5 ms)",
               choices=("clock", "state"), read_only=True),
-    WAIT_FOR_RECORDER,
+    WAIT_FOR_SUBSCRIBER,
 )
 
 REFERENCE_NODE = ParamGroup("reference_gen", REFERENCE.specs + NODE_SPECS, rules=REFERENCE.rules,

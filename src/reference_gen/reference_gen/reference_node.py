@@ -3,42 +3,45 @@
 ``ros2 run reference_gen reference_node --ros-args --params-file config/default.yaml``
 
 The node holds a :class:`reference_gen.signals.ReferenceGenerator` and adds no mathematics:
-row ``k`` of ``/axis/reference`` is ``(k, t, *evaluate(t))`` with ``t = k T``, the call the
-in-process simulator makes. Rows go out in blocks of ``reference_batch`` and the node keeps
-``lead_samples`` ahead of the plant's progress, which it follows on ``/clock`` (published by the
-plant every ``clock_divider`` samples; ``follow = state`` reads ``/axis/state`` instead, see
-``scripts/bench_lockstep.py`` for what each costs). ``lead_samples`` must be at least the
-plant's ``clock_divider``, or the controller would wait for a block that only the next
-``/clock`` (which needs that block) triggers; ``launch_config`` checks it.
+row ``k`` of ``reference`` (in the node's namespace, default ``/axis``) is
+``(k, t, *evaluate(t))`` with ``t = k T``, the call the in-process simulator makes. Rows go out
+in blocks of ``reference_batch`` and the node keeps ``lead_samples`` ahead of the plant's
+progress, which it follows on the plant's ``sample_clock`` of the same namespace (published
+every ``clock_divider`` samples; ``follow = state`` reads ``state`` instead, see
+``scripts/bench_lockstep.py`` for what each costs). It never paces on the global ``/clock``,
+which another graph may publish. ``lead_samples`` must be at least the plant's
+``clock_divider``, or the controller would wait for a block that only the next sample clock
+(which needs that block) triggers; ``launch_config`` checks it.
 
-The first blocks go out at the plant's first ``/clock`` (with ``wait_for_recorder``, once the
-recorder is subscribed too; the controller waits for block 0 once, about a millisecond). The
-topic is reliable and transient local with room for the lead, so a controller that matches
-later still receives them.
+The first blocks go out at the plant's first sample clock (with ``wait_for_subscriber``, once
+that node, the recorder, is subscribed too; the controller waits for block 0 once, about a
+millisecond). The topic is reliable and transient local with room for the lead, so a
+controller that matches later still receives them.
 
-Parameter changes (``ros2 param set /reference_gen step.high 0.01``) take effect for the blocks
+Parameter changes (``ros2 param set /axis/reference_gen step.high 0.01``) take effect for the blocks
 computed after the change: rows already published (up to ``lead_samples + reference_batch``
 samples ahead, i.e. that many sample times) keep the old values. This is the lead.
 
-Exit status: 0 after the plant's final ``/axis/plant_status`` (``finished = 1`` or a fault),
+Exit status: 0 after the plant's final ``plant_status`` (``finished = 1`` or a fault),
 2 invalid start-up parameter, 3 the plant left without a final status, 130 interrupted.
 """
 from __future__ import annotations
 
 import math
-import struct
 import sys
 import time
 
 from rclpy.duration import Duration
+from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
-from axis_common.contract import CLOCK_TOPIC, PLANT_STATUS, STATE, sample_time_of
+from axis_common.codec import RawArray, clock_sample, decode_clock_ns, decode_rows
+from axis_common.contract import PLANT_STATUS, SAMPLE_CLOCK, STATE, sample_time_of
 from axis_common.contract import REFERENCE as REFERENCE_TOPIC
-from axis_common.node_support import (EXIT_OK, WRITER_DEPTH, NodeBase, PeerError, RawArray,
-                                        decode_slow, run_node, status_qos)
+from axis_common.node_support import (EXIT_OK, WRITER_DEPTH, NodeBase, PeerError, run_node,
+                                      status_qos)
 from axis_common.ros_params import LiveParameters
-from axis_common.transport import lockstep_qos
+from axis_common.transport import latched_qos, lockstep_qos
 from .parameters import REFERENCE, REFERENCE_NODE
 from .signals import ReferenceGenerator
 
@@ -46,7 +49,6 @@ __all__ = ["ReferenceNode", "main", "publisher_depth"]
 
 _SLICE_S = 0.1            # longest single wait
 _STATE_READ_PERIOD = 5e-3  # follow = state: read the queued states at most this often
-_CLOCK = struct.Struct("<iI")
 _I_FAULT = PLANT_STATUS.index("fault")
 _I_FINISHED = PLANT_STATUS.index("finished")
 
@@ -71,18 +73,13 @@ class ReferenceNode(NodeBase):
         self.lead = int(values["lead_samples"])
         self.batch = int(values["reference_batch"])
         self.follow = str(values["follow"])
-        qos = lockstep_qos(publisher_depth(self.lead, self.batch))
-        from rclpy.qos import DurabilityPolicy
-
-        qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
-        self.pub = self.create_publisher(Float64MultiArray, REFERENCE_TOPIC.topic, qos)
+        qos = latched_qos(publisher_depth(self.lead, self.batch))
+        self.pub = self.create_publisher(Float64MultiArray, REFERENCE_TOPIC.name, qos)
         if self.follow == "state":
-            self.progress_sub = self.lean_subscribe(STATE.topic, lockstep_qos(1000))
+            self.progress_sub = self.inbox(STATE.name, lockstep_qos(1000))
         else:
-            from rosgraph_msgs.msg import Clock
-
-            self.progress_sub = self.lean_subscribe(CLOCK_TOPIC, lockstep_qos(100), Clock)
-        self.status_sub = self.lean_subscribe(PLANT_STATUS.topic, status_qos())
+            self.progress_sub = self.inbox(SAMPLE_CLOCK, lockstep_qos(100), Clock)
+        self.status_sub = self.inbox(PLANT_STATUS.name, status_qos())
         self.codec = RawArray(REFERENCE_TOPIC, self.batch)
         self.state_codec = RawArray(STATE)
         self.next_k = 0
@@ -102,25 +99,21 @@ class ReferenceNode(NodeBase):
 
     # -- progress -----------------------------------------------------------------------
     def _progress_of(self, buf: bytes) -> int:
-        """Sample index a /clock (or state) message reports, -1 if unreadable."""
+        """Sample index a sample clock (or state) message reports, -1 if unreadable."""
         if self.follow == "state":
             row = self.state_codec.decode(buf)
             if row is None:
-                rows, _problem = decode_slow(buf, STATE)
+                rows, _problem = decode_rows(buf, STATE)
                 row = rows[-1] if rows else None
             return -1 if row is None else int(row[0])
-        try:
-            sec, nsec = _CLOCK.unpack_from(buf, 4) if buf[1] == 1 else \
-                struct.unpack_from(">iI", buf, 4)
-        except (struct.error, IndexError):
-            return -1
-        return int(round((sec + nsec * 1e-9) / self.T))
+        ns = decode_clock_ns(buf)
+        return -1 if ns is None else clock_sample(ns, self.T)
 
     def _final_status(self) -> bool:
         finished = False
         width = PLANT_STATUS.width
         while (buf := self.status_sub.take()) is not None:
-            rows, _problem = decode_slow(buf, PLANT_STATUS)
+            rows, _problem = decode_rows(buf, PLANT_STATUS)
             for row in rows or ():
                 if len(row) == width and (row[_I_FINISHED] == 1.0 or row[_I_FAULT] != 0.0):
                     finished = True
@@ -130,7 +123,7 @@ class ReferenceNode(NodeBase):
     def _publish_until(self, target: int) -> None:
         """Publish whole blocks until sample ``target`` is out."""
         evaluate, T, batch = self.gen.evaluate, self.T, self.batch
-        publish, encode = self.pub.handle.publish_raw, self.codec.encode
+        publish, encode = self.pub.publish, self.codec.encode
         while self.next_k <= target:
             rows = []
             for k in range(self.next_k, self.next_k + batch):
@@ -142,10 +135,10 @@ class ReferenceNode(NodeBase):
             self.blocks += 1
 
     def run(self) -> int:
-        waiter, sub = self.waiter, self.progress_sub
+        loop, sub = self.loop, self.progress_sub
         warned = False
         while True:
-            buf = waiter.take(sub, _SLICE_S)
+            buf = loop.take(sub, _SLICE_S)
             self.check_ok()
             newest = -1
             while buf is not None:
@@ -160,15 +153,14 @@ class ReferenceNode(NodeBase):
                         f"wait for the reference (a larger lead_samples avoids that)")
                 self.progress = max(self.progress, newest)
             if not self.started and newest >= 0:
-                if self.live.values["wait_for_recorder"]:
-                    self.wait_for_recorder((self.pub,), 10.0)
+                self.wait_for_subscriber(str(self.live.values["wait_for_subscriber"]),
+                                         (self.pub,), 10.0)
                 self.started = True
                 self.get_logger().info(f"the plant started (sample {newest}): publishing")
             if self.started:
                 self._publish_until(max(self.progress, 0) + self.lead)
             if self._final_status():
                 return self._finish()
-            self.serve_executor_subscriptions()
             if self.progress >= 0 and newest < 0 and sub.publisher_count() == 0:
                 raise PeerError(f"the plant left without a final status after sample "
                                 f"{self.progress} ({sub.topic} has no publisher)")

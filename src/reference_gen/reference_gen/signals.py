@@ -3,7 +3,7 @@ r"""Reference commands ``r(t)`` with exact ``r'(t)``, ``r''(t)`` (C2, starting a
 The paper only calls its commands "step-like" (Case 1) and "sine-like" (Case 2); the formulas
 below are this project's choice. The controller needs ``r, r', r''`` (Assumption 1) and the
 command must start at rest (``r'(0) = r''(0) = 0``), otherwise ``z1`` leaves its bound in the
-first sample (SEED-NOTES).
+first sample (docs/MODEL.md, "Reference commands").
 
 Quintic blend (C2 on [0, 1], ``s(0) = 0``, ``s(1) = 1``, ``s' = s'' = 0`` at both ends)::
 

@@ -1,0 +1,81 @@
+"""The control laws by ``controller_type``, and what derives from that choice.
+
+Adding a law = its module (a class implementing :class:`ppc_controller.law.ControlLaw`) and
+one line in :data:`LAWS`. Everything else follows from here: the ``controller_type`` choices,
+the parameters the node declares (:func:`core_group`), the diagnostics layout
+(:func:`diagnostics_contract`), the YAML files and docs/PARAMETERS.md
+(``scripts/gen_config.py``), the ``--controller`` choices of simulate.sh / launch.sh and the
+scripts that loop over laws. No rclpy.
+"""
+from __future__ import annotations
+
+import dataclasses
+from functools import lru_cache
+from typing import Mapping
+
+from axis_common import contract
+from axis_common.paramspec import ParamError, ParamGroup, ParamSpec
+from .aappc import AAC, AAPPC
+from .law import LAW_INPUTS, ControlLaw
+from .pid import PID
+
+__all__ = ["LAWS", "CONTROLLER_TYPE", "law_class", "make_law", "core_group",
+           "diagnostics_contract", "law_param_groups"]
+
+#: controller_type -> law class
+LAWS: dict[str, type] = {
+    "aappc": AAPPC,
+    "aac": AAC,
+    "pid": PID,
+}
+
+CONTROLLER_TYPE = ParamSpec(
+    "controller_type", "aappc", "",
+    "Control law: " + "; ".join(f"{name} = {cls.SUMMARY}" for name, cls in LAWS.items()),
+    choices=tuple(LAWS), read_only=True)
+
+
+def law_class(controller_type: str) -> type:
+    """The class of ``controller_type``; :class:`ParamError` naming the choices otherwise."""
+    try:
+        return LAWS[controller_type]
+    except (KeyError, TypeError):
+        raise ParamError(f"unknown controller_type '{controller_type}' (choose "
+                         f"{', '.join(LAWS)})") from None
+
+
+@lru_cache(maxsize=None)
+def core_group(controller_type: str) -> ParamGroup:
+    """``LAW_INPUTS`` + ``controller_type`` + the law's ``PARAMS``: what the law validates and
+    the controller node declares (besides its transport parameters). Its ``controller_type``
+    declaration defaults to this law, so ``core_group(name).preset()`` is that law's preset."""
+    cls = law_class(controller_type)
+    chosen = dataclasses.replace(CONTROLLER_TYPE, default=controller_type)
+    return ParamGroup(cls.PARAMS.node_name, LAW_INPUTS + (chosen,) + tuple(cls.PARAMS.specs),
+                      rules=cls.PARAMS.rules, title=f"Controller `{controller_type}`: {cls.SUMMARY}")
+
+
+def make_law(values: Mapping[str, object]) -> ControlLaw:
+    """The law ``values['controller_type']`` configured with ``values`` (a superset is fine:
+    the entries of its :func:`core_group` are taken). Raises :class:`ParamError`."""
+    controller_type = values.get("controller_type", CONTROLLER_TYPE.default)
+    cls = law_class(controller_type)
+    return cls(core_group(controller_type).select(values))
+
+
+def diagnostics_contract(controller_type: str) -> contract.ArrayContract:
+    """Layout of ``controller_diagnostics`` for this law (``k, t``, its ``DIAGNOSTICS``, then
+    ``fault, compute_time, param_revision``)."""
+    return contract.diagnostics_contract(law_class(controller_type).DIAGNOSTICS)
+
+
+def law_param_groups() -> dict[str, tuple[ParamGroup, tuple[str, ...]]]:
+    """Each distinct ``PARAMS`` group, keyed by its title, with the laws that use it (AAPPC
+    and AAC share one)."""
+    out: dict[str, tuple[ParamGroup, tuple[str, ...]]] = {}
+    for name, cls in LAWS.items():
+        group, users = out.get(cls.PARAMS.title, (cls.PARAMS, ()))
+        if group is not cls.PARAMS:
+            raise TypeError(f"two laws' PARAMS groups are both titled '{group.title}'")
+        out[cls.PARAMS.title] = (group, users + (name,))
+    return out
