@@ -15,9 +15,10 @@ Every variant moves serialized bytes (``publish(bytes)``, raw subscriptions), as
 ``executor``
     both sides: subscription callbacks + ``SingleThreadedExecutor.spin_once``.
 ``lean``
-    both sides: the old hand-made wait-set loop on rclpy's private layer
-    (``scripts/legacy_lean_loop.py``, the nodes' transport up to revision 53d0361) with the
-    node's services (parameter services) in the same wait set.
+    both sides: the old hand-made wait-set loop on rclpy's private layer (``LeanWaiter``, the
+    nodes' transport up to revision 53d0361, taken from that revision with ``git archive`` into
+    a temporary directory: its code is not in today's tree) with the node's services
+    (parameter services) in the same wait set.
 ``lean_bare``
     the lean loop without services (what serving the parameter services costs).
 ``lean_spin_once``
@@ -46,6 +47,7 @@ import os
 import statistics
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -58,6 +60,19 @@ for _pkg in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller"
         sys.path.insert(0, _p)
 
 VARIANTS = ("events", "lean", "executor", "lean_bare", "lean_spin_once", "lean_thread")
+BASELINE_REV = "53d0361"
+
+
+def _extract_baseline(rev: str, tmp: Path) -> str:
+    """The ``hydraulic_plant`` package of revision ``rev`` (its transport module held the lean
+    loop) into ``tmp``; returns the directory to put on ``sys.path``."""
+    archive = subprocess.run(["git", "-C", str(HERE.parent.parent), "archive", rev,
+                              "src/hydraulic_plant/hydraulic_plant"], capture_output=True)
+    if archive.returncode != 0:
+        raise SystemExit(f"bench_transport: cannot extract revision {rev}: "
+                         f"{archive.stderr.decode(errors='replace').strip()}")
+    subprocess.run(["tar", "-x", "-C", str(tmp)], input=archive.stdout, check=True)
+    return str(tmp / "src" / "hydraulic_plant")
 WIDTH = 6
 WARMUP = 200
 PING_TOPIC = "/bench/ping"
@@ -74,8 +89,10 @@ def _child(role: str, variant: str, samples: int, tag: str) -> int:
     from axis_common.codec import RawArray
     from axis_common.contract import STATE
     from axis_common.transport import NodeLoop, lockstep_qos
-    sys.path.insert(0, str(HERE.parent))
-    from legacy_lean_loop import LeanSubscriber, LeanWaiter, fast_publisher
+    lean = None
+    if variant.startswith("lean"):  # the old tree (see --baseline-rev), for comparison only
+        sys.path.insert(0, os.environ["BENCH_BASELINE_SRC"])
+        from hydraulic_plant import transport as lean  # noqa: F401 - the baseline's package
 
     rclpy.init()
     node = Node(f"bench_{role}_{tag}")
@@ -129,10 +146,11 @@ def _child(role: str, variant: str, samples: int, tag: str) -> int:
             return pub.get_subscription_count()
     else:
         serve = variant == "lean"
-        waiter = LeanWaiter(node, serve_services=serve)
-        sub = LeanSubscriber(node, Float64MultiArray, in_topic, qos, raw=True, register=serve)
+        waiter = lean.LeanWaiter(node, serve_services=serve)
+        sub = lean.LeanSubscriber(node, Float64MultiArray, in_topic, qos, raw=True,
+                                  register=serve)
         waiter.add(sub)
-        publish = fast_publisher(pub)
+        publish = pub.handle.publish_raw  # what the old nodes did
         count = [0]
         if variant == "lean_spin_once":
             def receive(timeout_s):
@@ -335,6 +353,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--domain", type=int, default=62)
     parser.add_argument("--variants", default=",".join(VARIANTS))
     parser.add_argument("--no-probe", action="store_true", help="do not set parameters meanwhile")
+    parser.add_argument("--baseline-rev", default=BASELINE_REV, metavar="REV",
+                        help=f"git revision of the lean* variants' loop (default {BASELINE_REV})")
     parser.add_argument("--role", choices=("ping", "pong"), help=argparse.SUPPRESS)
     parser.add_argument("--variant", choices=VARIANTS, help=argparse.SUPPRESS)
     parser.add_argument("--tag", default="0", help=argparse.SUPPRESS)
@@ -345,10 +365,13 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ["ROS_DOMAIN_ID"] = str(args.domain)
     env = dict(os.environ)
+    variants = [v.strip() for v in args.variants.split(",") if v.strip()]
+    tmp = tempfile.TemporaryDirectory(prefix="bench_transport_")
+    if any(v.startswith("lean") for v in variants):
+        env["BENCH_BASELINE_SRC"] = _extract_baseline(args.baseline_rev, Path(tmp.name))
     env["PYTHONPATH"] = os.pathsep.join(
         [str(SRC / p) for p in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_tools")]
         + [env.get("PYTHONPATH", "")])
-    variants = [v.strip() for v in args.variants.split(",") if v.strip()]
     for v in variants:
         if v not in VARIANTS:
             parser.error(f"unknown variant '{v}' (choose from {', '.join(VARIANTS)})")

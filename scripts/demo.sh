@@ -4,20 +4,25 @@
 #   scripts/demo.sh [extra launch.sh arguments, e.g. --duration 10]
 #
 # 1. source scripts/env.sh (venv or system ROS 2 Jazzy, colcon build);
-# 2. scripts/launch.sh: AAPPC, Case 1 (step), default preset, lockstep, 40 s, recorded to
-#    out/demo/aappc/ (run.mcap, params.yaml, logs), then the same with AAC to out/demo/aac/;
-# 3. scripts/report.sh on both recordings -> out/demo/report.
-# Earlier demo output (out/demo/aappc, aac, report) is replaced. DEMO_OUT=DIR moves it.
+# 2. scripts/launch.sh for every control law of the registry (ppc_controller/registry.py: AAPPC,
+#    AAC, PID): Case 1 (step), default preset, lockstep, 40 s, recorded to out/demo/<law>/
+#    (run.mcap, params.yaml, logs);
+# 3. scripts/report.sh on the recordings -> out/demo/report.
+# Earlier demo output (out/demo/<law>, report) is replaced. DEMO_OUT=DIR moves it.
 set -uo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 # shellcheck source=env.sh
 source "$here/env.sh" || { echo "demo.sh: environment set-up failed" >&2; exit 1; }
 
 out="${DEMO_OUT:-$REPO_ROOT/out/demo}"
+laws="$("$PYTHON" -c 'from ppc_controller.registry import LAWS; print(" ".join(LAWS))')" || {
+    echo "demo.sh: cannot read the control-law registry" >&2; exit 1; }
 mkdir -p "$out" || exit 1
-rm -rf -- "$out/aappc" "$out/aac" "$out/report"
+rm -rf -- "$out/report"
+for controller in $laws; do rm -rf -- "${out:?}/$controller"; done
 
-for controller in aappc aac; do
+recordings=()
+for controller in $laws; do
     echo "demo.sh: $controller run -> $out/$controller"
     "$here/launch.sh" --controller "$controller" --scenario step --mode lockstep \
         --out "$out/$controller" "$@"
@@ -26,13 +31,10 @@ for controller in aappc aac; do
         echo "demo.sh: the $controller run failed (launch.sh status $rc); see $out/$controller" >&2
         exit "$rc"
     fi
+    recordings+=("$out/$controller/run.mcap")
 done
 
-if [ ! -x "$here/report.sh" ]; then
-    echo "demo.sh: scripts/report.sh is missing; the recordings are $out/aappc/run.mcap and" \
-        "$out/aac/run.mcap" >&2
-fi
-"$here/report.sh" "$out/aappc/run.mcap" "$out/aac/run.mcap" --out "$out/report" || {
+"$here/report.sh" "${recordings[@]}" --out "$out/report" || {
     echo "demo.sh: the report failed (status $?)" >&2
     exit 1
 }

@@ -31,7 +31,8 @@ PAPER_LAWS = ("aappc", "aac")
 #: The paper's reported steady-state tracking error (Section 4), metres.
 PAPER_ERROR = {("step", "aappc"): 1e-6, ("step", "aac"): 2e-6, ("sine", "aappc"): 2e-6}
 TARGET = {"step": 2e-6, "sine": 3e-6}
-#: From the printed parameters to the SEED-NOTES working point, one change at a time (cumulative).
+#: From the printed parameters to the first working point (the four changes below, found by
+#: writing the law out in SI at 0.5 ms; docs/CONTROLLER.md), one change at a time (cumulative).
 PATH = (
     ("gain_scaling = z (gains act on z_i, not chi_i)", ["ppc_controller/gain_scaling=z"]),
     ("filter_error_feedback = none (break the algebraic loop)", ["ppc_controller/filter_error_feedback=none"]),
@@ -175,8 +176,9 @@ def _report(results, figures, args, docs: Path) -> list[str]:
           "omega_1 k_1 / Phi_1 = 1e7 1/s and cross terms coupling the loops at Phi_2/Phi_1 = 4000 rad/s, "
           "both beyond what a 2 kHz sampled loop can realise, so u saturates in the first samples and a "
           "bound is crossed within milliseconds. AAC has no bounds to cross; with the printed gains "
-          "its error is large. From the printed values towards the SEED-NOTES working point, one "
-          "change at a time (cumulative, Case 1, AAPPC):", "",
+          "its error is large. From the printed values towards the first working point (the fewest "
+          "changes that run: gains on z_i, the algebraic loop broken, no leakage adaptation, "
+          "Phi_1 four times looser), one change at a time (cumulative, Case 1, AAPPC):", "",
           "| step | change | result |", "|---|---|---|"]
     for i, (label, _) in enumerate(PATH):
         r = results[(f"path{i}", "path")]
@@ -210,7 +212,7 @@ def _report(results, figures, args, docs: Path) -> list[str]:
               "M_e(step)/2 um, M_e(sine)/3 um, 2 M_e(AAPPC)/M_e(AAC) per case (<= 1 meets every target); "
               "infeasible = a bound violated, max abs u > 0.25 V in Case 1, or a sample-to-sample change of u "
               "larger than 1 % of its range after the first second. "
-              "Id 0 is the starting point (SEED-NOTES working point). Top 12:", ""] + t["table"]
+              "Id 0 is the starting point (the first working point above). Top 12:", ""] + t["table"]
         L += ["", "Winner (now `DEFAULT_TUNED` in src/ppc_controller/ppc_controller/aappc.py):", "",
               "    " + json.dumps(t["winner"])]
     else:

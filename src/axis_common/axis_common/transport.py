@@ -152,6 +152,20 @@ class NodeLoop:
             if msg is not None:
                 return msg
 
+    def drain(self, inbox: Inbox, limit: int = 100_000) -> int:
+        """Serve the events already queued at the executor until one adds nothing to ``inbox``;
+        returns how many messages it added. Costs one idle ``spin_once(0)`` at the end
+        (about 60 us here): for catching up after a pause, not for every sample."""
+        start = len(inbox)
+        for _ in range(limit):
+            before = len(inbox)
+            if not self.ok():
+                break
+            self._spin_once(timeout_sec=0.0)
+            if len(inbox) == before:
+                break
+        return len(inbox) - start
+
     def spin_for(self, duration_s: float) -> None:
         """Serve events (services, inboxes) for ``duration_s``: for idle phases."""
         deadline = time.monotonic() + duration_s

@@ -109,7 +109,7 @@ _STRUCTURE = (
               "Where k_i acts: 'chi' = literal -omega_i k_i (1-chi_i^2) chi_i; 'z' = the same term times "
               "Phi_i(t), i.e. on z_i (keeps the Lyapunov argument, see docs)",
               choices=("z", "chi"), read_only=True, paper="chi",
-              note="the literal chi scaling gives a position gain k1 w1/Phi1 = 1e7 1/s (SEED-NOTES)"),
+              note="the literal chi scaling gives a position gain k1 w1/Phi1 = 1e7 1/s (docs/CONTROLLER.md)"),
     ParamSpec("filter_error_feedback", "none", "",
               "Algebraic loop of Eqs. (19)/(23): previous_sample = use eps_i of sample k-1 in alpha_i; "
               "none = drop the -eps_i term", choices=("previous_sample", "none"), read_only=True, paper="previous_sample",

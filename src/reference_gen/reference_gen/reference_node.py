@@ -140,6 +140,8 @@ class ReferenceNode(NodeBase):
         while True:
             buf = loop.take(sub, _SLICE_S)
             self.check_ok()
+            if buf is not None and self.follow == "state":
+                loop.drain(sub)  # every state that came while this node slept
             newest = -1
             while buf is not None:
                 newest = max(newest, self._progress_of(buf))
