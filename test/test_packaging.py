@@ -60,6 +60,18 @@ def _setup_kwargs(pkg: str, monkeypatch) -> dict:
     return captured
 
 
+def _absolute_imports(pkg: str):
+    """``(file, module name)`` of every absolute import in the package's code."""
+    for path in sorted((SRC / pkg / pkg).rglob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                for alias in node.names:
+                    yield path, alias.name
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                yield path, node.module
+
+
 @pytest.mark.parametrize("pkg", PACKAGES)
 def test_package_xml_parses_and_validates(pkg):
     package = _parse(pkg)
@@ -84,19 +96,10 @@ def test_package_xml_declares_dependencies(pkg):
 def test_code_imports_only_allowed_packages(pkg):
     """The import graph follows the roles: no module imports a sibling package or one above."""
     bad: dict[str, str] = {}
-    for path in sorted((SRC / pkg / pkg).rglob("*.py")):
-        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
-        for node in ast.walk(tree):
-            if isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-                names = [node.module]
-            else:
-                continue
-            for name in names:
-                top = name.split(".")[0]
-                if top in PACKAGES and top != pkg and top not in ALLOWED[pkg]:
-                    bad.setdefault(top, str(path.relative_to(REPO_ROOT)))
+    for path, name in _absolute_imports(pkg):
+        top = name.split(".")[0]
+        if top in PACKAGES and top != pkg and top not in ALLOWED[pkg]:
+            bad.setdefault(top, str(path.relative_to(REPO_ROOT)))
     assert not bad, f"{pkg} imports " + ", ".join(f"{k} (in {v})" for k, v in sorted(bad.items()))
 
 
@@ -105,19 +108,10 @@ def test_package_xml_covers_imports(pkg):
     """Every ROS package / rosdep-known module the code imports is an <exec_depend>."""
     deps = _exec_depends(pkg) | {pkg}
     needed: dict[str, str] = {}
-    for path in sorted((SRC / pkg / pkg).rglob("*.py")):
-        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
-        for node in ast.walk(tree):
-            if isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-                names = [node.module]
-            else:
-                continue
-            for name in names:
-                key = IMPORT_KEYS.get(name.split(".")[0])
-                if key and key not in deps:
-                    needed.setdefault(key, str(path.relative_to(REPO_ROOT)))
+    for path, name in _absolute_imports(pkg):
+        key = IMPORT_KEYS.get(name.split(".")[0])
+        if key and key not in deps:
+            needed.setdefault(key, str(path.relative_to(REPO_ROOT)))
     assert not needed, (f"{pkg}/package.xml lacks <exec_depend> for imports: "
                         + ", ".join(f"{k} (imported in {v})" for k, v in sorted(needed.items())))
 

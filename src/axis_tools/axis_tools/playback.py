@@ -45,6 +45,7 @@ import yaml
 
 from axis_common.codec import CLOCK_TYPE, encode_clock
 from axis_common.contract import CLOCK_TOPIC
+from .cli import EXIT_BAD_INPUT, fail, run_cli
 from .mcap_reader import RecordingError, iter_messages
 
 __all__ = ["Recording", "PlaybackError", "load_recording", "drop_topic", "events", "main",
@@ -54,7 +55,6 @@ DEFAULT_CLOCK_RATE = 100.0
 #: Highest --clock-rate [Hz]: one tick per 10 us, beyond what one process can publish.
 MAX_CLOCK_RATE = 100_000.0
 MIN_DEPTH = 1000
-EXIT_BAD_INPUT = 2
 _LATENESS_SAMPLES = 100_000  # lateness values kept for the percentiles (a uniform sample)
 
 
@@ -205,20 +205,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _fail(message: str) -> int:
-    print(f"play.sh: error: {message}", file=sys.stderr, flush=True)
-    return EXIT_BAD_INPUT
+    return fail("play.sh", message)
 
 
 def main(argv: Optional[list[str]] = None) -> int:
     """Entry point of play.sh; returns the exit status (see the module docstring)."""
-    args = build_parser().parse_args(argv)
-    try:
-        return _main(args)
-    except KeyboardInterrupt:
-        return 0
-    except Exception as exc:  # never a traceback for a user
-        print(f"play.sh: error: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
-        return 1
+    return run_cli("play.sh", _main, build_parser().parse_args(argv), interrupted=0)
 
 
 def _check_args(args) -> Optional[str]:

@@ -60,6 +60,7 @@ import numpy as np
 from axis_common.codec import FLOAT64_MULTIARRAY
 from axis_common.contract import (DEFAULT_NAMESPACE, DIAGNOSTICS_NAME, PLANT_STATUS, REFERENCE,
                                   STATE, normalize_namespace, qualify)
+from .cli import EXIT_BAD_INPUT, fail, run_cli
 from . import mcap_reader
 from .config import NODE_GROUPS
 from .metrics import bound_ratio_matrix, bound_ratios_of, compute_metrics
@@ -68,7 +69,6 @@ from .mcap_reader import RecordingError
 __all__ = ["RecordedRun", "load_run", "run_columns", "run_namespace", "run_parameters",
            "write_report", "main", "CASES"]
 
-EXIT_BAD_INPUT = 2
 #: scenario -> (figure title, number of the first figure) as in the paper
 CASES = {"step": ("Case 1 (step-like)", 3), "sine": ("Case 2 (sine-like)", 10)}
 _FAULTS = {1.0: "bound violated", 2.0: "non-finite value"}
@@ -413,20 +413,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _fail(message: str) -> int:
-    print(f"report.sh: error: {message}", file=sys.stderr, flush=True)
-    return EXIT_BAD_INPUT
+    return fail("report.sh", message)
 
 
 def main(argv: Optional[list[str]] = None) -> int:
     """Entry point of report.sh; returns the exit status (see the module docstring)."""
-    args = build_parser().parse_args(argv)
-    try:
-        return _main(args)
-    except KeyboardInterrupt:
-        return 130
-    except Exception as exc:  # never a traceback for a user
-        print(f"report.sh: error: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
-        return 1
+    return run_cli("report.sh", _main, build_parser().parse_args(argv), interrupted=130)
 
 
 def _main(args) -> int:

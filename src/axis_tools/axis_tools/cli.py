@@ -1,0 +1,27 @@
+"""What the command-line tools share: one-line errors and exit statuses, never a traceback."""
+from __future__ import annotations
+
+import sys
+from typing import Callable
+
+__all__ = ["EXIT_BAD_INPUT", "fail", "run_cli"]
+
+#: Exit status for bad input (a file, a flag, a parameter).
+EXIT_BAD_INPUT = 2
+
+
+def fail(prog: str, message: str, status: int = EXIT_BAD_INPUT) -> int:
+    """Print ``prog: error: message`` on stderr; return ``status``."""
+    print(f"{prog}: error: {message}", file=sys.stderr, flush=True)
+    return status
+
+
+def run_cli(prog: str, body: Callable[[object], int], args: object,
+            interrupted: int = 130) -> int:
+    """``body(args)``; Ctrl-C gives ``interrupted``, any other exception one line and 1."""
+    try:
+        return body(args)
+    except KeyboardInterrupt:
+        return interrupted
+    except Exception as exc:  # noqa: BLE001 - never a traceback for a user
+        return fail(prog, f"{type(exc).__name__}: {exc}", 1)
