@@ -270,3 +270,52 @@ def test_lockstep_graph_recording_equals_the_in_process_run(ros_domain_id, tmp_p
     for name in result.columns:
         np.testing.assert_array_equal(run.columns[name], result.columns[name], err_msg=name)
     assert {k: run.metrics[k] for k in METRIC_KEYS} == {k: result.metrics[k] for k in METRIC_KEYS}
+
+
+# ----------------------------------------------------------------------------------- losses
+def test_gaps_and_restarts_of_the_sample_index_are_counted_and_logged(ros_domain_id, tmp_path):
+    """A state stream with samples 10..19 missing, then a second run starting at k = 0: the
+    recorder says the file is incomplete (``lost/axis/state``) and that two runs share it."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.duration import Duration
+    from rclpy.node import Node
+    from std_msgs.msg import Float64MultiArray
+
+    from axis_common.codec import RawArray
+    from axis_common.node_support import status_qos
+    from axis_common.transport import lockstep_qos
+    from nodes.contract_publisher import status_row
+
+    out = tmp_path / "gaps.mcap"
+    rec = recorder(ros_domain_id, out, "drain_time:=0.3")
+    wait_subscribed(rec)
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain_id)
+    try:
+        node = Node("gap_publisher", namespace="/axis", context=context)
+        state = node.create_publisher(Float64MultiArray, STATE.name, lockstep_qos(100))
+        status = node.create_publisher(Float64MultiArray, PLANT_STATUS.name, status_qos())
+        deadline = time.monotonic() + 20.0
+        while state.get_subscription_count() < 1 or status.get_subscription_count() < 1:
+            assert time.monotonic() < deadline, rec.stderr_text
+            time.sleep(0.05)
+        time.sleep(0.2)
+        codec = RawArray(STATE)
+        ks = [*range(0, 10), *range(20, 30), *range(0, 5)]  # 10 lost, then a restart
+        for k in ks:
+            state.publish(codec.encode((k, k * SAMPLE_TIME, 0.0, 0.0, 5e6, 5e6)))
+            time.sleep(0.002)
+        status.publish(RawArray(PLANT_STATUS).encode(status_row(4, True)))
+        for pub in (state, status):
+            pub.wait_for_all_acked(Duration(seconds=5.0))
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert rec.wait_exit(20) == 0, rec.stderr_text
+    counts = mcap_reader.read_metadata(out)["counts"]
+    assert counts[STATE.topic()] == str(len(ks))
+    assert counts[f"lost{STATE.topic()}"] == "10" and counts["lost_total"] == "10", counts
+    assert counts["restarts"] == "1", counts
+    assert "samples 10..19 never reached the recorder" in rec.stderr_text
+    assert "another run is being recorded" in rec.stderr_text

@@ -23,10 +23,13 @@ Before its first command the node waits until every discovered reader of its top
    message (the partial batch at the end).
 
 A repeated or older state sample is ignored (the plant resends state 0 if command 0 does not
-come). Should several states be queued (realtime mode, the node fell behind), all are computed
-in order (the law's filters and estimates advance sample by sample) but only the newest gets a
-command: the plant holds the newest anyway, and the stale commands would only delay it. In
-lockstep there is never more than one.
+come). Should several states be in the inbox at once, all are computed in order (the law's
+filters and estimates advance sample by sample) but only the newest gets a command: the plant
+holds the newest anyway, and the stale commands would only delay it. The events executor hands
+a backlog over one message per event, though, so a node that fell behind in realtime mode still
+commands every state (looking ahead would cost an idle ``spin_once(0)``, ~60 us, per sample);
+acting on the newest state only belongs to the realtime design. In lockstep there is never
+more than one.
 
 On a :class:`~ppc_controller.law.ControllerFault` the node publishes a last diagnostics row for
 that sample (``fault`` = 1 bound violated / 2 non-finite, the law's fields NaN, no command for
