@@ -22,12 +22,15 @@
 #    process group (Ctrl-C reaches only this script, which stops the nodes in order).
 # 3. Waits for the plant to finish and the others to exit by themselves (then SIGINT, SIGTERM,
 #    SIGKILL). A node exiting non-zero stops the rest; the script then exits with that node's
-#    status, naming it and printing the tail of its log. Ctrl-C / SIGTERM stop every node,
-#    the recorder last with SIGINT so it finishes the file (exit 130 / 143).
+#    status, naming it and printing the tail of its log. Ctrl-C / SIGTERM / SIGHUP (the
+#    terminal closed) stop every node, the recorder last with SIGINT so it finishes the file
+#    (exit 130 / 143 / 129). SIGKILL of this script cannot be trapped: every node gets
+#    AXIS_PARENT_PID=<this script's pid> and arms a parent-death SIGTERM with it
+#    (axis_common.node_support.arm_parent_death), so it ends, the recorder finishing its file.
 # Leaves DIR/ with run.mcap, params.yaml, the logs and fastdds.xml (the Fast DDS profile the
 # nodes used, see below); prints a one-line summary (samples, loop wall time, x real time).
 # Exit status: 0 done; 2 bad arguments; the status of the node that failed (1 fault, 3 missing
-# peer, 128+N killed by signal N); 130 / 143 interrupted.
+# peer, 128+N killed by signal N); 130 / 143 / 129 interrupted (SIGINT / SIGTERM / SIGHUP).
 # Environment: ROS_AUTOMATIC_DISCOVERY_RANGE (default LOCALHOST), ROS_DOMAIN_ID (or
 # --domain-id), FASTRTPS_DEFAULT_PROFILES_FILE (yours replaces ours), PPC_RECORDER_ARGS (more
 # -p options for the recorder), PPC_NODE_WRAPPER="CMD ARGS" (profiling: each node is started as
@@ -49,6 +52,7 @@ eval "$cfg"  # KEY=VALUE lines, shell-quoted by launch_config
 [ -n "$LAUNCH_DOMAIN_ID" ] && export ROS_DOMAIN_ID="$LAUNCH_DOMAIN_ID"
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export PYTHONUNBUFFERED=1
+export AXIS_PARENT_PID=$$  # the nodes end with this script, even if it is SIGKILLed
 OUT="$LAUNCH_OUT"
 PARAMS="$LAUNCH_PARAMS"
 
@@ -109,6 +113,7 @@ NAMES=()
 INTERRUPT=""
 trap 'INTERRUPT=INT' INT
 trap 'INTERRUPT=TERM' TERM
+trap 'INTERRUPT=HUP' HUP  # the terminal closed: stop the nodes like Ctrl-C (they have no tty)
 
 start_node() {  # name pkg exe [args...]
     local name="$1" pkg="$2" exe="$3"
@@ -219,7 +224,10 @@ check_interrupt() {
     log "$INTERRUPT received: stopping every node (recorder last)"
     stop_all
     finish_message
-    [ "$INTERRUPT" = INT ] && exit 130
+    case "$INTERRUPT" in
+        INT) exit 130 ;;
+        HUP) exit 129 ;;
+    esac
     exit 143
 }
 

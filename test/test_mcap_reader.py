@@ -5,6 +5,7 @@ in mcap_samples.py); mcap-ros2-support's decoder is the independent reference fo
 """
 from __future__ import annotations
 
+import os
 import struct
 
 import numpy as np
@@ -287,16 +288,48 @@ def test_cut_files_read_every_complete_chunk(small_file, tmp_path):
         assert mcap_reader.read_metadata(cut) == {"run": {"x": "1"}}
 
 
-def test_corrupt_chunk_is_reported(small_file, tmp_path):
-    data = bytearray(small_file.read_bytes())
-    pos = 8
-    while True:  # find the first Chunk record (opcode 0x06)
+def _chunks(data):
+    """(position, length) of every Chunk record (opcode 0x06) of an MCAP file."""
+    pos, out = 8, []
+    while pos + 9 <= len(data):
         op, ln = struct.unpack_from("<BQ", data, pos)
         if op == 0x06:
+            out.append((pos, ln))
+        if op == 0x02:  # footer
             break
         pos += 9 + ln
-    data[pos + 9 + ln - 10] ^= 0xFF  # a byte in the chunk's compressed records
+    return out
+
+
+@pytest.mark.parametrize("where", ["compressed data", "chunk header"])
+def test_a_corrupt_chunk_costs_that_chunk_only(small_file, tmp_path, where):
+    data = bytearray(small_file.read_bytes())
+    chunks = _chunks(data)
+    assert len(chunks) > 3
+    pos, ln = chunks[1]
+    if where == "compressed data":
+        for i in range(pos + ln - 40, pos + ln - 10):
+            data[i] ^= 0xFF  # bytes in the chunk's compressed records
+    else:  # the compression name's length: the chunk record no longer parses
+        struct.pack_into("<I", data, pos + 9 + 8 + 8 + 8 + 4, 0xFFFFFF)
     bad = tmp_path / "corrupt.mcap"
     bad.write_bytes(bytes(data))
-    with pytest.raises(RecordingError, match=r"corrupt\.mcap' is corrupt: .*chunk at byte"):
-        mcap_reader.read_arrays(bad)
+    arr = mcap_reader.read_arrays(bad)
+    rows = arr["/a"].data[:, 0].astype(int).tolist()
+    lost = sorted(set(range(500)) - set(rows))
+    assert arr.corrupt_chunks == 1 and arr.damaged and not arr.truncated
+    assert arr.lost_messages == len(lost) > 0 and arr.messages == len(rows) == 500 - len(lost)
+    assert lost == list(range(lost[0], lost[0] + len(lost)))  # exactly one chunk's messages
+    assert f"at byte {pos}" in arr.corruption and f"{len(lost)} messages lost" in arr.corruption
+    stream = mcap_reader.iter_messages(bad)
+    assert sum(1 for _ in stream) == len(rows)
+    assert stream.info.corrupt_chunks == 1 and stream.info.lost_messages == len(lost)
+
+
+def test_non_regular_files_are_refused_before_reading(tmp_path):
+    fifo = tmp_path / "run.mcap"
+    os.mkfifo(fifo)  # opening it would block until a writer comes
+    with pytest.raises(RecordingError, match=r"run\.mcap' is not a regular file \(a FIFO\)"):
+        mcap_reader.read_arrays(fifo)
+    with pytest.raises(RecordingError, match=r"'/dev/zero' is not a regular file"):
+        mcap_reader.iter_messages("/dev/zero")

@@ -68,7 +68,7 @@ def write_recording(path: Path, with_clock: bool = True, chunk_size: int = 256 *
             t = ns * 1e-9
             w.write(STATE_TOPIC, state.encode([k, t, 1e-3 * k, 0.0, 5e6, 4e6]), ns, ns)
             if k % 10 == 0:
-                w.write(REFERENCE_TOPIC, ref.encode([k, t, 0.01, 0.0, 0.0]), ns, ns)
+                w.write(REFERENCE_TOPIC, ref.encode([k, t, 0.01, 0.0, 0.0, 0.0]), ns, ns)
 
 
 def env_for(domain_id: int) -> dict:

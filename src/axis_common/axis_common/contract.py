@@ -103,8 +103,9 @@ STATE = ArrayContract(
 
 REFERENCE = ArrayContract(
     "reference",
-    *_fields(*_KT, ("r", "m"), ("r_dot", "m/s"), ("r_ddot", "m/s^2")),
-    "Reference command r, r', r'' at sample k",
+    *_fields(*_KT, ("r", "m"), ("r_dot", "m/s"), ("r_ddot", "m/s^2"), ("param_revision", "1")),
+    "Reference command r, r', r'' at sample k; param_revision = accepted parameter changes of "
+    "the reference generator in effect for this row",
 )
 
 COMMAND = ArrayContract(
@@ -132,10 +133,12 @@ PLANT_STATUS = ArrayContract(
     "plant_status",
     *_fields(*_KT, ("late_commands", "1"), ("missing_commands", "1"),
              ("period_p50", "s"), ("period_p99", "s"), ("period_max", "s"), ("fault", "1"),
-             ("finished", "1"), ("states_published", "1")),
+             ("finished", "1"), ("states_published", "1"), ("param_revision", "1")),
     "Plant run statistics (realtime mode: commands late / missing, step-period jitter); "
-    "fault = 1 plant fault (end-stop, non-finite), 2 missing peer or command timeout; "
-    "finished = 1 on the last message of a completed run",
+    "fault = 1 plant fault (end-stop, non-finite), 2 missing peer or command timeout, "
+    "3 interrupted (SIGINT/SIGTERM); "
+    "finished = 1 on the last message of a completed run; param_revision = accepted parameter "
+    "changes of the plant applied so far",
 )
 
 #: The arrays whose layout does not depend on the control law.

@@ -3,6 +3,10 @@
 Imported by the plant, controller and reference nodes (and the recorder uses the same
 parameter bridge). Exit statuses of every node: 0 finished, 1 fault, 2 invalid start-up
 parameter, 3 missing peer or timeout, 130 interrupted. Only rclpy's public API is used.
+
+Started by ``scripts/launch.sh`` (``AXIS_PARENT_PID`` set to its pid), a node ends with its
+launcher, even a SIGKILLed one: :func:`arm_parent_death` (called by :func:`run_node` and by
+the recorder's ``main``).
 """
 from __future__ import annotations
 
@@ -30,10 +34,17 @@ from .transport import Inbox, NodeLoop, latched_qos
 
 __all__ = ["run_node", "PeerError", "Interrupted", "NodeBase", "EXIT_OK", "EXIT_FAULT",
            "EXIT_PEER", "EXIT_INTERRUPTED", "FAULT_PLANT", "FAULT_PEER", "WRITER_DEPTH",
-           "status_qos", "peers_matched", "log_line"]
+           "FAULT_INTERRUPTED", "status_qos", "peers_matched", "log_line",
+           "arm_parent_death", "PARENT_PID_ENV"]
 
 EXIT_OK, EXIT_FAULT, EXIT_PEER, EXIT_INTERRUPTED = 0, 1, 3, 130
-FAULT_PLANT, FAULT_PEER = 1.0, 2.0
+#: plant_status ``fault``: 1 plant fault, 2 missing peer / command timeout, 3 interrupted
+#: (SIGINT / SIGTERM: the plant's last status, sent if its context still allows)
+FAULT_PLANT, FAULT_PEER, FAULT_INTERRUPTED = 1.0, 2.0, 3.0
+#: set by scripts/launch.sh to its pid: the node arms a parent-death signal (arm_parent_death)
+PARENT_PID_ENV = "AXIS_PARENT_PID"
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+_WATCH_S = 0.5         # poll period of the launcher watch (launcher not the direct parent)
 #: History of the per-sample writers. Reliable keep_last drops the oldest sample when full, even
 #: if a slow subscriber (the recorder, starved for CPU on the shared cores) has not acknowledged
 #: it yet: 1 s of samples at 2 kHz covers such stalls. Publishing cost the same (43 vs 48 us per
@@ -141,6 +152,80 @@ class NodeBase(Node):
         self.destroy_node()
 
 
+def _proc_stat(pid: int) -> tuple[int, str] | None:
+    """(ppid, start time) of ``pid`` from /proc/<pid>/stat; None if gone or a zombie."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            text = f.read().decode(errors="replace")
+    except OSError:
+        return None
+    fields = text[text.rindex(")") + 2:].split()  # after "pid (comm) "
+    if fields[0] in ("Z", "X"):
+        return None
+    return int(fields[1]), fields[19]
+
+
+def arm_parent_death(sig: int = signal.SIGTERM) -> str:
+    """End this process with ``sig`` when the launcher named by ``AXIS_PARENT_PID`` dies, even
+    by SIGKILL (which it cannot pass on to its nodes). Returns how: ``""`` (not asked, not
+    Linux, or the launcher is no ancestor: a leaked variable), ``"pdeathsig"`` or ``"watch"``.
+
+    * The launcher is the direct parent (launch.sh runs the executable itself): Linux
+      ``prctl(PR_SET_PDEATHSIG, sig)``, then ``getppid()`` is checked once more, so a launcher
+      that died before the call (the node was re-parented already) still ends the node.
+    * A process in between (under ``ros2 run`` the node's parent is the ros2 process, which
+      outlives a SIGKILLed launch.sh; or PPC_NODE_WRAPPER): the parent-death signal is armed
+      for that parent and a daemon thread checks every 0.5 s that the launcher (same pid and
+      start time) still exists.
+    The signal reaches the node's handlers like a ``kill``: the plant, controller and reference
+    generator end with 130, the recorder finishes its file. No-op off Linux.
+    """
+    value = os.environ.get(PARENT_PID_ENV, "")
+    if not value or not sys.platform.startswith("linux"):
+        return ""
+    try:
+        launcher = int(value)
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(_PR_SET_PDEATHSIG, int(sig), 0, 0, 0) != 0:
+            return ""
+    except (ValueError, OSError, AttributeError):
+        return ""
+    parent = os.getppid()
+    if parent == launcher:
+        return "pdeathsig"
+    launcher_stat = _proc_stat(launcher)
+    if launcher_stat is None:  # the launcher died before the parent-death signal was armed
+        os.kill(os.getpid(), sig)
+        return "pdeathsig"
+    pid = parent
+    for _ in range(16):  # is the launcher an ancestor (through ros2 run / a wrapper)?
+        stat = _proc_stat(pid)
+        if stat is None or pid <= 1:
+            break
+        if stat[0] == launcher:
+            break
+        pid = stat[0]
+    else:
+        stat = None
+    if stat is None or stat[0] != launcher:  # not an ancestor: a variable leaked from elsewhere
+        libc.prctl(_PR_SET_PDEATHSIG, 0, 0, 0, 0)
+        return ""
+    start = launcher_stat[1]
+
+    def watch() -> None:
+        while True:
+            time.sleep(_WATCH_S)
+            stat = _proc_stat(launcher)
+            if stat is None or stat[1] != start:
+                os.kill(os.getpid(), sig)
+                return
+
+    threading.Thread(target=watch, name="launcher-watch", daemon=True).start()
+    return "watch"
+
+
 def run_node(factory: Callable[[], NodeBase], name: str, args: list[str] | None) -> int:
     """The ``main`` of every node: init, build (bad parameter -> 2), ``run()``, clean up.
 
@@ -151,6 +236,7 @@ def run_node(factory: Callable[[], NodeBase], name: str, args: list[str] | None)
     turn the exit status into a death by signal.
     """
     faulthandler.enable()  # a crash in the middleware prints the Python stack
+    arm_parent_death()  # started by launch.sh: end with it, even if it is SIGKILLed
     try:
         code = _run_node(factory, name, args)
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # a pending SIGINT is raised here

@@ -18,6 +18,7 @@ is not selected (``pid.kp`` with ``controller_type: aappc``) is accepted in a fi
 """
 from __future__ import annotations
 
+import stat
 from pathlib import Path
 from typing import Iterable, Mapping
 
@@ -31,6 +32,9 @@ from ppc_controller.parameters import CONTROLLER_CORE, CONTROLLER_NODE
 __all__ = ["CORE_GROUPS", "NODE_GROUPS", "RunConfig", "resolve", "load_params_file", "parse_set", "PRESETS"]
 
 PRESETS = ("default", "paper")
+
+#: largest parameter file read (bytes); config/default.yaml is about 10 KiB
+MAX_PARAMS_FILE = 1 << 20
 
 #: node name -> parameter group of the core that node wraps
 CORE_GROUPS: dict[str, ParamGroup] = {
@@ -71,11 +75,24 @@ def load_params_file(path: str | Path) -> dict[str, dict[str, object]]:
     """Read a ROS 2 parameter file: ``node: {ros__parameters: {...}}`` with nested keys.
 
     Node keys may carry a leading ``/``; ``/**`` applies to every node. Nested mappings are
-    flattened with dots (``step: {period: 8.0}`` -> ``step.period``).
+    flattened with dots (``step: {period: 8.0}`` -> ``step.period``). Checked before it is
+    read: a regular file (not a FIFO or a device) of at most :data:`MAX_PARAMS_FILE` bytes.
     """
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        st = path.stat()
+        if not stat.S_ISREG(st.st_mode):
+            raise ParamError(f"parameter file '{path}' is not a regular file "
+                             f"({'a directory' if stat.S_ISDIR(st.st_mode) else 'a FIFO or device'})")
+        if st.st_size > MAX_PARAMS_FILE:
+            raise ParamError(f"parameter file '{path}' is {st.st_size} bytes, over the limit of "
+                             f"{MAX_PARAMS_FILE} bytes (1 MiB) for a parameter file")
+        with path.open("rb") as f:
+            raw = f.read(MAX_PARAMS_FILE + 1)
+        if len(raw) > MAX_PARAMS_FILE:
+            raise ParamError(f"parameter file '{path}' grew over the limit of "
+                             f"{MAX_PARAMS_FILE} bytes (1 MiB) while read")
+        data = yaml.safe_load(raw.decode("utf-8"))
     except FileNotFoundError:
         raise ParamError(f"parameter file '{path}' does not exist") from None
     except (OSError, UnicodeDecodeError) as exc:

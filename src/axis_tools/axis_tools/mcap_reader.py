@@ -3,7 +3,9 @@
 Everything here rests on one record scanner that walks the file front to back and stops
 cleanly at a cut: every record's length is checked against the file size before its body is
 read, so a file cut anywhere (killed writer, copied while recording) yields every complete
-record before the cut; chunks are checked against their CRC. mcap 1.6.0's own readers do not
+record before the cut; chunks are checked against their CRC, and a chunk that does not parse,
+decompress or match its CRC costs that chunk only: it is skipped and counted (with the
+messages its message indexes list) and every other chunk is read. mcap 1.6.0's own readers do not
 do this: ``make_reader`` / ``read_ros2_messages`` need the footer (on a cut file they fail,
 e.g. RecordLengthLimitExceeded), and ``StreamReader`` takes short reads as data, so a cut ends
 in EndOfFile or, when it falls in a fixed-size field, in ``struct.error``. Records are parsed
@@ -25,6 +27,7 @@ from __future__ import annotations
 
 import io
 import os
+import stat
 import struct
 import zlib
 from dataclasses import dataclass, field
@@ -54,6 +57,8 @@ __all__ = ["MessageRecord", "MessageStream", "iter_messages", "RecordingInfo",
 PathLike = Union[str, os.PathLike]
 _MESSAGE_HDR = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log, publish
 _REC_HDR = struct.Struct("<BQ")
+_KINDS = {stat.S_IFIFO: "a FIFO", stat.S_IFCHR: "a character device",
+          stat.S_IFBLK: "a block device", stat.S_IFSOCK: "a socket"}
 _TOP_LEVEL = (Opcode.CHUNK, Opcode.SCHEMA, Opcode.CHANNEL, Opcode.METADATA, Opcode.FOOTER,
               Opcode.HEADER, Opcode.STATISTICS)
 
@@ -80,7 +85,10 @@ class RecordingInfo:
     ``metadata``: ``{name: {key: value}}`` of the Metadata records (a later record of a name
     wins), ``metadata_names`` their names in file order; ``truncated``: no footer (the writer
     was killed or the file cut), ``problem`` says why ('' otherwise); ``messages``: messages
-    in the whole file (recovered ones if truncated).
+    in the whole file (recovered ones if truncated or corrupt); ``corrupt_chunks``: chunks
+    skipped because they did not parse, decompress or match their CRC, ``lost_messages`` the
+    messages their message indexes list (None if a skipped chunk had no index), ``corruption``
+    a one-line account ('' if none). :attr:`damaged`: truncated or a chunk skipped.
     """
 
     path: str
@@ -93,6 +101,10 @@ class RecordingInfo:
     topics: dict
     metadata: dict = field(default_factory=dict)
     metadata_names: list = field(default_factory=list)
+    corrupt_chunks: int = 0
+    lost_messages: Optional[int] = 0
+    corruption: str = ""
+    damaged = property(lambda self: self.truncated or self.corrupt_chunks > 0)
 
 
 @dataclass
@@ -111,6 +123,17 @@ class _State:
     problem: str = ""
     chunks: int = 0
     messages: int = 0
+    corrupt_chunks: int = 0
+    lost_messages: int = 0  # listed by the message indexes of the skipped chunks
+    unindexed: int = 0  # skipped chunks whose message index was not met (loss unknown)
+    first_corrupt: str = ""
+    awaiting_index: int = 0  # 1: the last chunk was skipped, its indexes follow; 2: met
+
+    def skip_chunk(self, pos: int, why: str) -> None:
+        self.corrupt_chunks += 1
+        self.unindexed += 1
+        self.first_corrupt = self.first_corrupt or f"first at byte {pos}: {why}"
+        self.awaiting_index = 1
 
     def info(self) -> RecordingInfo:
         topics = {}
@@ -119,11 +142,15 @@ class _State:
             topics[ch.topic] = {"type": sc.name if sc else "", "count": self.counts.get(cid, 0),
                                 "message_encoding": ch.message_encoding,
                                 "metadata": dict(ch.metadata)}
-        h = self.header
+        h, n = self.header, self.corrupt_chunks
+        lost = None if self.unindexed else self.lost_messages
         return RecordingInfo(self.path, h.profile if h else "", h.library if h else "",
                              self.truncated, self.problem, self.chunks, self.messages, topics,
                              {m.name: dict(m.metadata) for m in self.metadata},
-                             [m.name for m in self.metadata])
+                             [m.name for m in self.metadata], self.corrupt_chunks, lost,
+                             f"{n} corrupt chunk{'s' * (n > 1)} skipped ({self.first_corrupt}):"
+                             f" {'an unknown number of' if lost is None else lost} messages "
+                             f"lost, every other chunk read" if n else "")
 
 
 # --------------------------------------------------------------------------------------------
@@ -131,13 +158,19 @@ class _State:
 # --------------------------------------------------------------------------------------------
 
 def _open(p: str):
-    """``(file, size)`` positioned after the magic; RecordingError for anything not MCAP."""
+    """``(file, size)`` positioned after the magic; RecordingError for anything not MCAP.
+
+    The path is checked before it is opened: a FIFO would block and a device never end."""
     try:
+        mode = os.stat(p).st_mode
+        if stat.S_ISDIR(mode):
+            raise RecordingError(f"recording '{p}' is a directory, not an MCAP file")
+        if not stat.S_ISREG(mode):
+            raise RecordingError(f"recording '{p}' is not a regular file ("
+                                 f"{_KINDS.get(stat.S_IFMT(mode), 'special')}): not an MCAP file")
         f = open(p, "rb")
     except FileNotFoundError:
         raise RecordingError(f"recording '{p}' does not exist") from None
-    except IsADirectoryError:
-        raise RecordingError(f"recording '{p}' is a directory, not an MCAP file") from None
     except OSError as e:
         raise RecordingError(f"cannot open recording '{p}': {e.strerror}") from e
     try:
@@ -197,14 +230,27 @@ def _records(st: _State, read_chunks: bool, want: Optional[frozenset]
                 st.problem = (f"file cut inside a record (opcode 0x{opcode:02x}) at byte {pos}: "
                               f"{length} bytes announced, {size - pos - 9} present")
                 return
-            if opcode == Opcode.CHUNK and not read_chunks:
+            if opcode == Opcode.MESSAGE_INDEX and st.awaiting_index and length >= 6:
+                # an index of the skipped chunk (one per channel): 16 bytes per message
+                st.unindexed -= st.awaiting_index == 1
+                st.awaiting_index = 2
+                st.lost_messages += struct.unpack("<I", f.read(6)[2:])[0] // 16
+                f.seek(length - 6, io.SEEK_CUR)
+            elif opcode == Opcode.CHUNK and not read_chunks:
                 st.chunks += 1
                 f.seek(length, io.SEEK_CUR)
-            elif opcode in _TOP_LEVEL:
-                record = _parse_record(st, opcode, f.read(length), pos)
-                if opcode == Opcode.CHUNK:
+            elif opcode == Opcode.CHUNK:
+                st.awaiting_index = 0
+                try:
+                    record = Chunk.read(ReadDataStream(io.BytesIO(f.read(length))))
+                except Exception as e:  # noqa: BLE001 - a damaged chunk header
+                    st.skip_chunk(pos, f"the record does not parse ({type(e).__name__})")
+                else:
                     yield from _chunk_messages(st, record, pos, want)
-                    st.chunks += 1
+                st.chunks += 1
+            elif opcode in _TOP_LEVEL:
+                st.awaiting_index = 0
+                _parse_record(st, opcode, f.read(length), pos)
             else:
                 f.seek(length, io.SEEK_CUR)
             pos = end
@@ -218,8 +264,6 @@ def _records(st: _State, read_chunks: bool, want: Optional[frozenset]
 def _parse_record(st: _State, opcode: int, body: bytes, pos: int):
     stream = ReadDataStream(io.BytesIO(body))
     try:
-        if opcode == Opcode.CHUNK:
-            return Chunk.read(stream)
         if opcode == Opcode.SCHEMA:
             sc = Schema.read(stream)
             st.schemas.setdefault(sc.id, sc)
@@ -244,16 +288,19 @@ def _parse_record(st: _State, opcode: int, body: bytes, pos: int):
 
 def _chunk_messages(st: _State, chunk: Chunk, pos: int, want: Optional[frozenset]
                     ) -> Iterator[tuple[int, int, int, int, memoryview]]:
+    """The messages of one chunk; a chunk that does not decompress, fails its CRC or holds a
+    record overrunning it (a chunk written without CRC) is skipped (``st.skip_chunk``): a bad
+    CRC before any of its messages is yielded, an overrun from that record on."""
     try:
         data = _decompress(chunk)
     except RecordingError:
-        raise
-    except Exception as e:
-        raise RecordingError(f"recording '{st.path}' is corrupt: chunk at byte {pos} does not "
-                             f"decompress ({type(e).__name__}: {e})") from e
+        raise  # a codec that is not installed: every chunk would fail
+    except Exception as e:  # noqa: BLE001
+        return st.skip_chunk(pos, f"does not decompress ({type(e).__name__})")
     if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
-        raise RecordingError(f"recording '{st.path}' is corrupt: CRC mismatch in the chunk at "
-                             f"byte {pos}")
+        return st.skip_chunk(pos, "CRC mismatch")
+    if len(data) != chunk.uncompressed_size:
+        return st.skip_chunk(pos, f"{len(data)} bytes, {chunk.uncompressed_size} announced")
     mv = memoryview(data)
     n = len(data)
     o = 0
@@ -263,9 +310,8 @@ def _chunk_messages(st: _State, chunk: Chunk, pos: int, want: Optional[frozenset
     while o + 9 <= n:
         opcode, length = unpack_rec(data, o)
         end = o + 9 + length
-        if end > n:
-            raise RecordingError(f"recording '{st.path}' is corrupt: a record overruns the "
-                                 f"chunk at byte {pos}")
+        if end > n or (opcode == Opcode.MESSAGE and length < 22):  # only without a CRC
+            return st.skip_chunk(pos, "a record overruns the chunk (its earlier messages read)")
         if opcode == Opcode.MESSAGE:
             _, _, cid, seq, log_t, pub_t = unpack_msg(data, o)
             st.messages += 1
@@ -343,11 +389,11 @@ def iter_messages(path: PathLike, topics: Optional[Iterable[str]] = None) -> Mes
 
     Yields :class:`MessageRecord` in file order (the writer's order; a recorder writes in
     arrival order, which is log-time order per topic). Works on a file whose writer was killed
-    or that was cut: every complete chunk is read and ``stream.info.truncated`` is then True.
-    A topic in ``topics`` that the file lacks is simply not met (see ``stream.info.topics``).
-
-    Raises :class:`RecordingError` at once for a missing / empty / non-MCAP file, and during
-    the iteration for a corrupt record or chunk.
+    or that was cut: every complete chunk is read and ``stream.info.truncated`` is then True;
+    a corrupt chunk is skipped and counted (``stream.info.corrupt_chunks``). A topic in
+    ``topics`` that the file lacks is simply not met (see ``stream.info.topics``). Raises
+    :class:`RecordingError` at once for a missing / empty / non-regular / non-MCAP file, and
+    during the iteration for a corrupt record outside the chunks.
     """
     return MessageStream(path, topics)
 
@@ -399,13 +445,18 @@ class Arrays(dict):
 
     Attributes: ``truncated`` (no footer: the writer was killed or the file cut),
     ``messages`` (messages recovered in the whole file, all topics), ``problem`` (why
-    truncated, '' otherwise), ``path``.
+    truncated, '' otherwise), ``path``, and as in :class:`RecordingInfo` ``corrupt_chunks``,
+    ``lost_messages``, ``corruption`` and ``damaged``.
     """
 
     truncated: bool = False
     messages: int = 0
     problem: str = ""
     path: str = ""
+    corrupt_chunks: int = 0
+    lost_messages: Optional[int] = 0
+    corruption: str = ""
+    damaged = property(lambda self: self.truncated or self.corrupt_chunks > 0)
 
 
 def _table_shape(dims: tuple, data_offset: int, nvals: int, where: str
@@ -499,7 +550,8 @@ def read_arrays(path: PathLike, topics: Optional[Iterable[str]] = None) -> Array
     Field names come from each topic's layout labels (``dim[1].label`` split at commas); a
     message with ``dim[0].size`` rows contributes that many rows. Works on a file whose writer
     was killed or that was cut: every complete chunk is read and the result says
-    ``truncated=True``. Raises :class:`RecordingError` for a missing / non-MCAP / corrupt file,
+    ``truncated=True``; a corrupt chunk is skipped (``corrupt_chunks``, ``lost_messages``).
+    Raises :class:`RecordingError` for a missing / non-MCAP file, a corrupt record,
     for a requested topic that is not in the file or is not a Float64MultiArray, and for a
     topic whose labels change within the file.
     """
@@ -526,6 +578,8 @@ def read_arrays(path: PathLike, topics: Optional[Iterable[str]] = None) -> Array
     out = Arrays()
     out.truncated, out.messages, out.problem, out.path = (info.truncated, info.messages,
                                                           info.problem, p)
+    out.corrupt_chunks, out.lost_messages, out.corruption = (
+        info.corrupt_chunks, info.lost_messages, info.corruption)
     for t, v in info.topics.items():
         if v["type"] == FLOAT64_MULTIARRAY and (want is None or t in want):
             out[t] = (acc.get(t) or _Accumulator()).table()

@@ -23,10 +23,11 @@ controller can run against a recorded plant or a plot tool can be fed live.
 * Options are checked before the file is read: ``--rate`` and ``--clock-rate`` finite and
   > 0, ``--delay`` and ``--wait-subscribers`` finite and >= 0.
 
-Exit status: 0 played (or stopped with Ctrl-C / SIGTERM); 2 bad input: missing file, not MCAP,
-corrupt, unknown topic (the message names it and lists the recorded ones), a type that is not
-installed, or a truncated file -- which is still played as far as it is readable, with a
-warning saying how many messages were recovered. Never a traceback.
+Exit status: 0 played (or stopped with Ctrl-C / SIGTERM); 2 bad input: missing file, not a
+regular file (a FIFO, a device), not MCAP, a corrupt record, unknown topic (the message names
+it and lists the recorded ones), a type that is not installed, or a truncated file or one with
+corrupt chunks -- which is still played as far as it is readable (every intact chunk), with a
+warning saying how many messages were recovered and lost. Never a traceback.
 """
 from __future__ import annotations
 
@@ -76,6 +77,11 @@ class Recording:
     problem: str = ""
     recovered: int = 0  # messages recovered in the file (all topics)
     available: list = field(default_factory=list)  # every topic of the file
+    corruption: str = ""  # chunks skipped as corrupt ('' if none), see mcap_reader
+
+    @property
+    def damaged(self) -> bool:
+        return self.truncated or bool(self.corruption)
 
 
 def load_recording(path: str, topics: Optional[Sequence[str]] = None,
@@ -107,7 +113,7 @@ def load_recording(path: str, topics: Optional[Sequence[str]] = None,
     sort = np.argsort(times, kind="stable")
     payloads = [rows[i][2] for i in sort]
     return Recording(str(path), meta, times[sort], chan[sort], payloads, order, info.truncated,
-                     info.problem, info.messages, available)
+                     info.problem, info.messages, available, info.corruption)
 
 
 def drop_topic(rec: Recording, topic: str) -> Recording:
@@ -121,7 +127,7 @@ def drop_topic(rec: Recording, topic: str) -> Recording:
     return Recording(rec.path, {t: v for t, v in rec.topics.items() if t != topic},
                      rec.times[keep], np.where(chan > ci, chan - 1, chan),
                      [p for p, k in zip(rec.payloads, keep.tolist()) if k], order,
-                     rec.truncated, rec.problem, rec.recovered, rec.available)
+                     rec.truncated, rec.problem, rec.recovered, rec.available, rec.corruption)
 
 
 def events(times: Sequence[int], channel: Sequence[int], clock_period_ns: Optional[int] = None,
@@ -242,13 +248,16 @@ def _main(args) -> int:
         print(f"play.sh: warning: {args.file} is truncated ({rec.problem}); playing the "
               f"{rec.recovered} messages recovered from its complete chunks", file=sys.stderr,
               flush=True)
+    if rec.corruption:
+        print(f"play.sh: warning: {args.file} is corrupt ({rec.corruption}); playing the "
+              f"{rec.recovered} messages of its intact chunks", file=sys.stderr, flush=True)
     synthesize = not args.no_clock and (args.clock_rate is not None
                                         or CLOCK_TOPIC not in rec.available)
     if args.no_clock or synthesize:  # the recorded /clock (if any) is not replayed
         rec = drop_topic(rec, CLOCK_TOPIC)
     if rec.times.size == 0:
         print(f"play.sh: {args.file}: no messages to play", file=sys.stderr, flush=True)
-        return EXIT_BAD_INPUT if rec.truncated else 0
+        return EXIT_BAD_INPUT if rec.damaged else 0
     order = list(rec.topic_order) + ([CLOCK_TOPIC] if synthesize else [])
     period_ns = int(round(1e9 / (args.clock_rate or DEFAULT_CLOCK_RATE))) if synthesize else 0
     types = dict({t: v["type"] for t, v in rec.topics.items()}, **{CLOCK_TOPIC: CLOCK_TYPE})
@@ -306,7 +315,7 @@ def _play(args, rec: Recording, order: list, types: dict, period_ns: int) -> int
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-    return EXIT_BAD_INPUT if rec.truncated else 0
+    return EXIT_BAD_INPUT if rec.damaged else 0
 
 
 def _one_pass(publish, stream, payloads, t0_ns: int, scale: float, start: float, stop: list,

@@ -45,6 +45,12 @@ Cost on the 2 kHz loop (numbers: ``scripts/bench_recording.py``)
 Stopping
     * ``/axis/plant_status`` with ``finished = 1`` (or ``fault != 0``: the plant ends the run)
       and ``stop_on_finish``: keep recording ``drain_time`` s, then close and exit 0.
+    * The plant is gone without a final status (killed, or interrupted under a shut-down
+      context): once ``plant_status`` has had a publisher and has had none for
+      ``peer_lost_time`` s (matched publishers checked every 0.2 s), close and exit 0; ``counts``
+      ``stopped_by`` says ``plant lost (...)``.
+    * Started by launch.sh (``AXIS_PARENT_PID``): a SIGTERM when launch.sh dies, even by SIGKILL
+      (:func:`axis_common.node_support.arm_parent_death`).
     * SIGINT (Ctrl-C) / SIGTERM: rclpy's own handlers are not installed
       (``SignalHandlerOptions.NO``); this node's handlers only set a flag. The loop sees it
       within 50 ms, takes what is still queued (until a pass finds nothing, at most
@@ -73,6 +79,7 @@ from axis_common.codec import (CLOCK_TYPE, FLOAT64_MULTIARRAY, SampleTimeReader,
                                decode_clock_ns, decode_rows)
 from axis_common.contract import (DEFAULT_NAMESPACE, DIAGNOSTICS_NAME, PLANT_STATUS, REFERENCE,
                                   STATE, qualify)
+from axis_common.node_support import arm_parent_death
 from axis_common.paramspec import ParamError
 from axis_common.ros_params import declare_group, node_options, unused_overrides
 from axis_common.transport import NodeLoop, lockstep_qos
@@ -89,6 +96,7 @@ _FALLBACK_QOS = {"/rosout": dict(depth=1000, durability="transient_local"),
 EXIT_IO_ERROR = 1
 EXIT_BAD_INPUT = 2
 _WAIT_S = 0.05  # longest wait between two checks of the stop flag
+_PEER_CHECK_S = 0.2  # wall time between two graph checks for the plant (peer_lost_time)
 #: relative names of the streams whose rows are contiguous in k (checked for gaps)
 _CONTIGUOUS = (STATE.name, REFERENCE.name, DIAGNOSTICS_NAME)
 
@@ -157,6 +165,11 @@ class RecorderNode(Node):
         self.latest_ns = 0
         self.streams: list[_Stream] = []
         self.received = 0
+        self.status_topic = PLANT_STATUS.topic(self.namespace)
+        self.peer_lost_time = float(p["peer_lost_time"])
+        self._plant_seen = False
+        self._plant_gone_since: Optional[float] = None
+        self._next_peer_check = 0.0
         qos = lockstep_qos(int(p["queue_depth"]))
         self.loop = NodeLoop(self)
         status = PLANT_STATUS.topic(self.namespace)
@@ -299,10 +312,36 @@ class RecorderNode(Node):
         self.stop_reason = reason
         self.finish_deadline = 0.0  # now, also during the drain after a finished run
 
+    def _check_plant_present(self, now: float) -> None:
+        """peer_lost_time: stop once plant_status has had a publisher and has none any more."""
+        if self.peer_lost_time <= 0.0 or now < self._next_peer_check \
+                or self.finish_deadline is not None:
+            return
+        self._next_peer_check = now + _PEER_CHECK_S
+        try:  # matched at the DDS level (the graph cache lags when a participant goes)
+            present = any(s.sub.get_publisher_count() > 0 for s in self.streams
+                          if s.kind == "status")
+        except Exception:  # noqa: BLE001 - context going down: the loop ends anyway
+            return
+        if present:
+            self._plant_seen, self._plant_gone_since = True, None
+            return
+        if not self._plant_seen:
+            return
+        if self._plant_gone_since is None:
+            self._plant_gone_since = now
+        elif now - self._plant_gone_since >= self.peer_lost_time:
+            why = (f"plant lost ({self.status_topic} has had no publisher for "
+                   f"{self.peer_lost_time:g} s)")
+            self.get_logger().warning(f"{why}: closing the recording")
+            self.stop_reason = self.stop_reason or why
+            self.finish_deadline = now
+
     def spin(self) -> None:
         read_period = float(self.values["read_period"])
         loop = self.loop
         while loop.ok():
+            self._check_plant_present(time.monotonic())
             deadline = self.finish_deadline
             if deadline is not None and time.monotonic() >= deadline:
                 break
@@ -353,6 +392,7 @@ def _fatal(message: str) -> None:
 def main(args: Optional[list[str]] = None) -> int:
     """Console-script entry point: record until finished / SIGINT / SIGTERM."""
     node = None
+    arm_parent_death()  # started by launch.sh: a SIGTERM when it dies, even by SIGKILL
     try:
         try:
             rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)

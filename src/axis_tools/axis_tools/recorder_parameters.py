@@ -39,6 +39,11 @@ RECORDER_SPECS = (
     ParamSpec("drain_time", 0.5, "s",
               "Wall time to keep recording after the plant's last status (late diagnostics "
               "batches, final log lines)", min=0.0, max=3600.0, read_only=True),
+    ParamSpec("peer_lost_time", 3.0, "s",
+              "Close the file and exit once the plant_status topic, after having had a "
+              "publisher, has had none for this wall time (the plant was killed or interrupted "
+              "without a final status); 0 = never (e.g. to record several plant runs)",
+              min=0.0, max=3600.0, read_only=True),
     ParamSpec("queue_depth", 20000, "1",
               "keep_last depth of every subscription (reliable, volatile): messages a "
               "subscription buffers between two reads", min=1, max=1000000, read_only=True),

@@ -41,9 +41,10 @@ Outputs in DIR
     figure) and, with ``--csv TOPIC``, ``<topic>.csv`` (``axis_state.csv``; prefixed with the
     run label when several files are given) headed by the layout labels.
 
-Exit status: 0; 2 bad input (missing file, not MCAP, corrupt, a file with no run in it,
-unknown ``--csv`` topic) with a message, never a traceback; a truncated file is reported as
-far as it is readable, with a warning, and also gives 2.
+Exit status: 0; 2 bad input (missing or non-regular file, not MCAP, a corrupt record, a file
+with no run in it, unknown ``--csv`` topic) with a message, never a traceback; a truncated
+file, or one with corrupt chunks (skipped), is reported as far as it is readable, with a
+warning, and also gives 2.
 """
 from __future__ import annotations
 
@@ -94,6 +95,7 @@ class RecordedRun:
     label: str = ""
     counts: dict = field(default_factory=dict)
     namespace: str = DEFAULT_NAMESPACE  # of the run's topics ('' = root)
+    corrupt_chunks: int = 0  # chunks skipped (CRC mismatch, not decompressible)
 
     @property
     def stem(self) -> str:
@@ -291,10 +293,14 @@ def load_run(path: str) -> RecordedRun:
     if arrays.truncated:
         warnings.append(f"truncated recording ({arrays.problem}): reporting the "
                         f"{arrays.messages} messages of its complete chunks")
+    if arrays.corrupt_chunks:
+        warnings.append(f"corrupt recording: {arrays.corruption}; reporting the "
+                        f"{arrays.messages} messages of its intact chunks")
     if not meta.get("counts") and not arrays.truncated:
         warnings.append("no 'counts' metadata: the recorder did not close this file itself")
     return RecordedRun(str(path), labels, params, cols, metrics, arrays.truncated,
-                       arrays.problem, warnings, counts=counts, namespace=namespace)
+                       arrays.problem, warnings, counts=counts, namespace=namespace,
+                       corrupt_chunks=arrays.corrupt_chunks)
 
 
 # ------------------------------------------------------------------------------- outputs
@@ -370,7 +376,8 @@ def write_report(runs: Sequence[RecordedRun], out_dir, csv_topics: Sequence[str]
     for r in runs:
         lost = r.counts.get("lost_total", "")
         doc[r.label] = dict(r.metrics, **r.labels, recording=str(Path(r.path).resolve()),
-                            truncated=r.truncated, messages_lost=int(lost) if lost.isdigit()
+                            truncated=r.truncated, corrupt_chunks=r.corrupt_chunks,
+                            messages_lost=int(lost) if lost.isdigit()
                             else None, warnings=list(r.warnings))
     (out / "metrics.json").write_text(json.dumps(doc, indent=2) + "\n")
     (out / "metrics.md").write_text(metrics_table(runs))
@@ -439,7 +446,7 @@ def _main(args) -> int:
         m = r.metrics
         for w in r.warnings:
             print(f"report.sh: warning: {r.path}: {w}", file=sys.stderr, flush=True)
-        bad = bad or r.truncated
+        bad = bad or r.truncated or r.corrupt_chunks > 0
         print(f"{r.label}: {m['status']}; {m['samples']} samples, steady-state max|z1| "
               f"{_um(m['max_abs_z1'])} um, rms {_um(m['rms_z1'])} um, bounds held: "
               f"{m['bounds_held']}")

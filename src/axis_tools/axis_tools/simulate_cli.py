@@ -1,12 +1,17 @@
 """``scripts/simulate.sh``: one closed-loop run in process, written to a directory.
 
-Exit codes: 0 ok, 1 the run faulted (outputs still written), 2 bad command line or parameter.
+Exit codes: 0 ok, 1 the run faulted (outputs still written), 2 bad command line, parameter
+or output directory (checked before the run: created, writable, not holding a run unless
+``--overwrite``), or a duration whose in-memory result would exceed the memory budget. A long
+run prints a progress line on stderr every few seconds. Never a traceback.
 """
 from __future__ import annotations
 
 import argparse
 import math
 import sys
+import tempfile
+from pathlib import Path
 
 from axis_common.paramspec import ParamError
 from reference_gen.parameters import REFERENCE
@@ -20,7 +25,37 @@ def build_parser(prog: str = "simulate.sh") -> argparse.ArgumentParser:
         "timeseries.csv, params.yaml and metrics.json.")
     add_run_arguments(parser)
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace the results of a run already in --out")
+    parser.add_argument("--progress-every", type=float, default=5.0, metavar="S",
+                        help="seconds of wall time between progress lines on stderr (default 5)")
     return parser
+
+
+def check_out_dir(out: str, overwrite: bool) -> str | None:
+    """Create ``out`` and probe-write it; the problem as one line, or None."""
+    from .simulation import RESULT_FILES
+    path = Path(out)
+    if path.exists() and not path.is_dir():
+        return f"--out {out}: exists and is not a directory"
+    taken = [name for name in RESULT_FILES if (path / name).exists()]
+    if taken and not overwrite:
+        return (f"--out {out}: already holds a run ({', '.join(taken)}); choose another "
+                f"directory, remove it or pass --overwrite")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path, prefix=".simulate-probe-") as probe:
+            probe.write(b"probe")
+            probe.flush()
+    except OSError as exc:
+        return f"--out {out}: cannot write there: {exc.strerror or exc}"
+    return None
+
+
+def _progress(t: float, duration: float, wall: float) -> None:
+    left = wall * (duration - t) / t if t > 0 else float("nan")
+    print(f"simulate.sh: {t:.1f} of {duration:g} s simulated ({100 * t / duration:.0f} %), "
+          f"{wall:.1f} s wall, about {left:.0f} s to go", file=sys.stderr, flush=True)
 
 
 def _duration(text: str) -> float:
@@ -56,10 +91,33 @@ def main(argv: list[str] | None = None) -> int:
     except ParamError as exc:
         print(f"simulate.sh: error: {exc}", file=sys.stderr)
         return 2
-    from .simulation import simulate, write_outputs
+    from .simulation import MEMORY_BUDGET, result_bytes, simulate, write_outputs
 
-    result = simulate(config, args.duration)
-    out = write_outputs(result, args.out)
+    sample_time = float(config.controller["sample_time"])
+    samples = int(round(args.duration / sample_time))
+    need = result_bytes(config.controller["controller_type"], samples)
+    if need > MEMORY_BUDGET:
+        longest = args.duration * MEMORY_BUDGET / need
+        print(f"simulate.sh: error: --duration {args.duration:g} s: {samples} samples would need "
+              f"about {need / 2**30:.1f} GiB in memory, over the budget of "
+              f"{MEMORY_BUDGET / 2**30:g} GiB (the whole time series is held until it is "
+              f"written); at most about {longest:.0f} s per run", file=sys.stderr)
+        return 2
+    if not (math.isfinite(args.progress_every) and args.progress_every > 0):
+        print(f"simulate.sh: error: --progress-every must be > 0 s, got {args.progress_every:g}",
+              file=sys.stderr)
+        return 2
+    problem = check_out_dir(args.out, args.overwrite)
+    if problem:
+        print(f"simulate.sh: error: {problem}", file=sys.stderr)
+        return 2
+    result = simulate(config, args.duration, _progress, args.progress_every)
+    try:
+        out = write_outputs(result, args.out)
+    except OSError as exc:
+        print(f"simulate.sh: error: --out {args.out}: writing the results failed: "
+              f"{exc.strerror or exc}", file=sys.stderr)
+        return 2
     m = result.metrics
     if not result.ok:
         print(f"simulate.sh: run FAULTED: {result.status}; partial outputs in {out}", file=sys.stderr)

@@ -23,7 +23,16 @@ from ppc_controller.registry import law_class, make_law
 from .config import RunConfig
 from .metrics import bound_ratio_matrix, compute_metrics
 
-__all__ = ["SimulationResult", "simulate", "csv_columns", "write_outputs"]
+__all__ = ["SimulationResult", "simulate", "csv_columns", "write_outputs", "result_bytes",
+           "MEMORY_BUDGET", "RESULT_FILES"]
+
+#: what a run writes into its output directory
+RESULT_FILES = ("timeseries.csv", "params.yaml", "metrics.json")
+#: peak memory allowed for a run's in-memory result (the whole time series is held until it is
+#: written; streaming it to disk is the batch engine's later work)
+MEMORY_BUDGET = 2 << 30
+#: measured peak per sample and column (rows as tuples, the table, the CSV): 49 B, AAPPC
+_BYTES_PER_VALUE = 50
 
 _STATE = ("y", "v", "P1", "P2")
 _REF = ("r", "r_dot", "r_ddot")
@@ -71,19 +80,25 @@ class SimulationResult:
         return tuple(law_class(self.controller_type).BOUND_RATIOS)
 
 
+def result_bytes(controller_type: str, samples: int) -> int:
+    """Estimated peak memory [B] of the in-memory result of ``samples`` samples."""
+    return _BYTES_PER_VALUE * len(csv_columns(controller_type)) * samples
+
+
 def run_loop(plant: HydraulicPlant, law: ControlLaw, reference: ReferenceGenerator,
-             samples: int, sample_time: float):
-    """The bare closed loop. Returns (rows, fault) with one tuple per completed sample.
+             samples: int, sample_time: float, first: int = 0, rows: list | None = None):
+    """The bare closed loop over samples ``first .. samples-1``. Returns (rows, fault) with one
+    tuple per completed sample (appended to ``rows`` if given).
 
     Per sample exactly the node graph's calls: ``law.compute(t, y, v, p1, p2, r, r_dot,
     r_ddot)`` with ``t = k T``, then ``plant.step(u)``.
     """
-    rows = []
+    rows = [] if rows is None else rows
     append = rows.append
     evaluate, compute, step = reference.evaluate, law.compute, plant.step
     fault = None
     try:
-        for k in range(samples):
+        for k in range(first, samples):
             t = k * sample_time
             y, v, p1, p2 = plant.state
             r, r_dot, r_ddot = evaluate(t)
@@ -95,15 +110,29 @@ def run_loop(plant: HydraulicPlant, law: ControlLaw, reference: ReferenceGenerat
     return rows, fault
 
 
-def simulate(config: RunConfig, duration: float) -> SimulationResult:
-    """Run the closed loop of ``config`` for ``duration`` seconds (``round(duration/T)`` samples)."""
+def simulate(config: RunConfig, duration: float, progress=None,
+             progress_every: float = 5.0) -> SimulationResult:
+    """Run the closed loop of ``config`` for ``duration`` seconds (``round(duration/T)`` samples).
+
+    ``progress(t_simulated, duration, wall_seconds)`` is called about every ``progress_every``
+    seconds of wall time (between blocks of samples; the numbers are the same either way)."""
     sample_time = config.controller["sample_time"]
     samples = int(round(duration / sample_time))
     plant = HydraulicPlant(PLANT_CORE.select(config.plant))
     law = make_law(config.controller)
     reference = ReferenceGenerator(REFERENCE.select(config.reference))
     start = time.perf_counter()
-    rows, fault = run_loop(plant, law, reference, samples, sample_time)
+    if progress is None:
+        rows, fault = run_loop(plant, law, reference, samples, sample_time)
+    else:
+        rows, fault, k, last = [], None, 0, start
+        while k < samples and fault is None:
+            end = min(samples, k + 4000)
+            rows, fault = run_loop(plant, law, reference, end, sample_time, k, rows)
+            k, now = end, time.perf_counter()
+            if now - last >= progress_every and k < samples and fault is None:
+                progress(k * sample_time, duration, now - start)
+                last = now
     wall = time.perf_counter() - start
     names = ("t",) + _REF + _STATE + tuple(name for name, _ in law.DIAGNOSTICS)
     table = np.array(rows, dtype=float).reshape(-1, len(names))

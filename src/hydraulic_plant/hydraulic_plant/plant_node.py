@@ -41,7 +41,9 @@ Realtime (``run_mode = realtime``)
 
 Exit status: 0 finished, 1 plant fault (end-stop, non-finite: logged with its time and cause,
 status ``fault = 1``), 2 invalid start-up parameter, 3 missing peer or command timeout
-(status ``fault = 2``), 130 interrupted (SIGINT/SIGTERM).
+(status ``fault = 2``), 130 interrupted (SIGINT/SIGTERM; a last status with ``fault = 3`` if
+the context still allows). Started by launch.sh, the plant also ends when launch.sh dies
+(:func:`axis_common.node_support.arm_parent_death`).
 
 What the nodes share (the loop, main wrapper, peer checks) is in :mod:`axis_common.node_support`,
 the wire codec in :mod:`axis_common.codec`.
@@ -62,9 +64,10 @@ from std_msgs.msg import Float64MultiArray
 from axis_common.codec import RawArray, decode_rows, encode_clock
 from axis_common.contract import (CLOCK_TOPIC, COMMAND, PLANT_STATUS, REFERENCE, SAMPLE_CLOCK,
                                   STATE, sample_time_of)
-from axis_common.node_support import (EXIT_FAULT, EXIT_OK, EXIT_PEER, FAULT_PEER, FAULT_PLANT,
-                                      WRITER_DEPTH, Interrupted, NodeBase, PeerError, log_line,
-                                      peers_matched, run_node, status_qos)
+from axis_common.node_support import (EXIT_FAULT, EXIT_OK, EXIT_PEER, FAULT_INTERRUPTED,
+                                      FAULT_PEER, FAULT_PLANT, WRITER_DEPTH, Interrupted,
+                                      NodeBase, PeerError, log_line, peers_matched, run_node,
+                                      status_qos)
 from axis_common.paramspec import ParamError
 from axis_common.ros_params import LiveParameters
 from axis_common.transport import lockstep_qos
@@ -165,6 +168,9 @@ class PlantNode(NodeBase):
         core = PLANT_CORE.select(values)
         if any(name in core for name in changed):
             self.plant.update_params(core)
+            self.get_logger().info(f"parameter change (revision {self.live.applied_revision}) "
+                                   f"applied from sample {self.plant.k} (the step "
+                                   f"{self.plant.k} -> {self.plant.k + 1} on)")
             later = sorted(n for n in changed if n.startswith("initial_"))
             if later:
                 self.get_logger().info(f"{', '.join(later)}: take effect at the next run only")
@@ -199,7 +205,7 @@ class PlantNode(NodeBase):
         s = self.stats
         row = (k, sample_time_of(k, self.T), self.late, self.missing, s.percentile(0.5),
                s.percentile(0.99), s.max if s.count else math.nan, fault,
-               1.0 if finished else 0.0, self.published)
+               1.0 if finished else 0.0, self.published, self.live.applied_revision)
         self._publish_status(self.status_codec.encode(row))
 
     # -- peers --------------------------------------------------------------------------
@@ -349,6 +355,7 @@ class PlantNode(NodeBase):
             self._report("run stopped", self.plant.k)
             return EXIT_PEER
         except (KeyboardInterrupt, Interrupted):
+            self._interrupted_status()
             self._report("run interrupted", self.plant.k)
             raise
         except Exception:
@@ -363,6 +370,17 @@ class PlantNode(NodeBase):
         self._report("run finished", k, "" if acked else
                      " (not every subscriber acknowledged the last messages)")
         return EXIT_OK
+
+    def _interrupted_status(self) -> None:
+        """SIGINT / SIGTERM: a last status with ``fault = 3`` (FAULT_INTERRUPTED) so that the
+        peers and the recorder end, if the context still allows it (rclpy's handlers usually
+        shut it down first; the peers then see the plant's publishers go)."""
+        try:
+            if self.context.ok():
+                self._status(self.plant.k, fault=FAULT_INTERRUPTED)
+                self.status_pub.wait_for_all_acked(Duration(seconds=0.5))
+        except Exception:  # noqa: BLE001 - context shut down under the publish
+            pass
 
     def _report(self, what: str, k: int, note: str = "") -> None:
         """One ``key=value`` line (launch.sh and the benchmark read it); ``wall`` is the

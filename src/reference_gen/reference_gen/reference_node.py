@@ -18,9 +18,11 @@ that node, the recorder, is subscribed too; the controller waits for block 0 onc
 millisecond). The topic is reliable and transient local with room for the lead, so a
 controller that matches later still receives them.
 
-Parameter changes (``ros2 param set /axis/reference_gen step.high 0.01``) take effect for the blocks
-computed after the change: rows already published (up to ``lead_samples + reference_batch``
-samples ahead, i.e. that many sample times) keep the old values. This is the lead.
+Parameter changes (``ros2 param set /axis/reference_gen step.high 0.01``) take effect for the
+blocks computed after the change: rows already published (up to ``lead_samples +
+reference_batch`` samples ahead, i.e. that many sample times) keep the old values. This is the
+lead. The node logs the first sample of the new values (``applied from sample K``), and every
+row carries the ``param_revision`` it was computed with.
 
 Exit status: 0 after the plant's final ``plant_status`` (``finished = 1`` or a fault),
 2 invalid start-up parameter, 3 the plant left without a final status, 130 interrupted.
@@ -94,8 +96,9 @@ class ReferenceNode(NodeBase):
     def _apply(self, values: dict, changed: frozenset) -> None:
         if any(n in REFERENCE for n in changed):
             self.gen = ReferenceGenerator(REFERENCE.select(values))
-            self.get_logger().info(f"reference change applies from sample {self.next_k} "
-                                   f"(published ahead up to {self.next_k - 1})")
+            self.get_logger().info(f"parameter change (revision {self.live.applied_revision}) "
+                                   f"applied from sample {self.next_k} (published ahead up to "
+                                   f"{self.next_k - 1} with the previous values)")
 
     # -- progress -----------------------------------------------------------------------
     def _progress_of(self, buf: bytes) -> int:
@@ -122,14 +125,18 @@ class ReferenceNode(NodeBase):
     # -- publishing ---------------------------------------------------------------------
     def _publish_until(self, target: int) -> None:
         """Publish whole blocks until sample ``target`` is out."""
+        if self.live.has_pending():
+            self.live.take_pending()  # applies from the next block: sample self.next_k
         evaluate, T, batch = self.gen.evaluate, self.T, self.batch
         publish, encode = self.pub.publish, self.codec.encode
+        revision = self.live.applied_revision
         while self.next_k <= target:
             rows = []
             for k in range(self.next_k, self.next_k + batch):
                 t = sample_time_of(k, T)
                 rows.extend((k, t))
                 rows.extend(evaluate(t))
+                rows.append(revision)
             publish(encode(rows))
             self.next_k += batch
             self.blocks += 1

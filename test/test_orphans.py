@@ -1,0 +1,211 @@
+"""No orphans: every process of a run ends when the run does, with real processes and signals.
+
+* SIGHUP to ``scripts/launch.sh`` (the terminal closed) stops every node, the recorder last
+  with a finished file; the script exits 129.
+* SIGKILL of ``scripts/launch.sh`` (untrappable): every node ends through its parent-death
+  signal (``AXIS_PARENT_PID``, ``axis_common.node_support.arm_parent_death``), the recorder
+  finishing its file.
+* Nodes started by hand: SIGTERM to the plant ends the controller, the reference generator
+  and the recorder, which closes its file within ``peer_lost_time`` (or on the plant's last
+  status with ``fault = 3``).
+
+"Left" is checked in /proc: no live (non-zombie) process whose command line holds the run's
+unique output directory (every node of a launch.sh run has DIR/params.yaml or DIR/run.mcap on
+its command line), nor any pid the script reported starting.
+"""
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from ros_helpers import REPO_ROOT, resolve_executable
+
+pytest.importorskip("rclpy")
+
+from axis_tools import mcap_reader  # noqa: E402
+
+LAUNCH = str(REPO_ROOT / "scripts" / "launch.sh")
+CONFIG = str(REPO_ROOT / "config" / "default.yaml")
+
+
+# ------------------------------------------------------------------------------- helpers
+def _alive(pid: int) -> bool:
+    """The process exists and is not a zombie (/proc/<pid>/stat state)."""
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return text[text.rindex(")") + 2:].split()[0] not in ("Z", "X")
+
+
+def _processes_with(marker: str) -> dict[int, str]:
+    """Live processes whose command line contains ``marker`` (pid -> command line)."""
+    found = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit() or int(entry) == os.getpid():
+            continue
+        try:
+            cmdline = Path(f"/proc/{entry}/cmdline").read_bytes().replace(b"\0", b" ").decode(
+                errors="replace")
+        except OSError:
+            continue
+        if marker in cmdline and _alive(int(entry)):
+            found[int(entry)] = cmdline
+    return found
+
+
+def _wait_gone(pids, marker: str, timeout_s: float) -> dict[int, str]:
+    """Wait until none of ``pids`` and no process naming ``marker`` is alive; what is left."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        left = {pid: "" for pid in pids if _alive(pid)}
+        left.update(_processes_with(marker))
+        if not left or time.monotonic() >= deadline:
+            return left
+        time.sleep(0.1)
+
+
+def _kill_leftovers(pids, marker: str) -> None:
+    """Clean-up after a failure (old code): SIGKILL whatever of the run is left."""
+    for pid in set(pids) | set(_processes_with(marker)):
+        if _alive(pid):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
+
+
+def _wait_text(path: Path, text: str, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if path.exists() and text in path.read_text(errors="replace"):
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"no '{text}' in {path}: "
+                         f"{path.read_text(errors='replace') if path.exists() else '(none)'}")
+
+
+def _launch(out: Path, domain_id: int) -> tuple[subprocess.Popen, Path]:
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
+    env.pop("AXIS_PARENT_PID", None)
+    log = out.parent / "launch.out"
+    with open(log, "w") as f:  # a file, not a pipe: the script must not block on its output
+        proc = subprocess.Popen(["bash", LAUNCH, "--duration", "600", "--out", str(out),
+                                 "--domain-id", str(domain_id)], env=env, stdout=f,
+                                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    return proc, log
+
+
+def _started_pids(log: Path) -> set[int]:
+    return {int(m) for m in re.findall(r"started \S+ \(pid (\d+)\)", log.read_text())}
+
+
+def _running_launch(tmp_path: Path, domain_id: int):
+    out = tmp_path / "run"
+    proc, log = _launch(out, domain_id)
+    _wait_text(out / "hydraulic_plant.log", "present: starting", 40.0)
+    time.sleep(0.5)  # half a second of the run
+    pids = _started_pids(log)
+    assert len(pids) == 4, log.read_text()
+    assert all(_alive(pid) for pid in pids), log.read_text()
+    return out, proc, log, pids
+
+
+def _assert_finished_recording(out: Path, stopped_by: str) -> None:
+    info = mcap_reader.recording_info(out / "run.mcap")
+    assert not info.truncated, info  # summary and footer: the recorder closed the file
+    counts = mcap_reader.read_metadata(out / "run.mcap")["counts"]
+    assert counts["stopped_by"].startswith(stopped_by), counts
+    assert int(counts["/axis/state"]) > 0, counts
+
+
+# ------------------------------------------------------------------------------- launch.sh
+def test_sighup_to_launch_stops_every_node_and_exits_129(tmp_path, ros_domain_id):
+    out, proc, log, pids = _running_launch(tmp_path, ros_domain_id)
+    try:
+        proc.send_signal(signal.SIGHUP)  # the terminal closed
+        code = proc.wait(timeout=30.0)
+        left = _wait_gone(pids, str(out), 5.0)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        _kill_leftovers(pids, str(out))
+    text = log.read_text()
+    assert not left, f"left running after SIGHUP: {left}\n{text}"
+    assert code == 129, text
+    assert "HUP received: stopping every node (recorder last)" in text
+    _assert_finished_recording(out, "SIGINT")  # stopped last, with SIGINT
+
+
+def test_sigkill_of_launch_leaves_no_node_running(tmp_path, ros_domain_id):
+    out, proc, log, pids = _running_launch(tmp_path, ros_domain_id)
+    try:
+        proc.kill()  # SIGKILL: no trap runs; the nodes' parent-death signal must stop them
+        proc.wait(timeout=10.0)
+        left = _wait_gone(pids, str(out), 20.0)
+    finally:
+        _kill_leftovers(pids, str(out))
+    assert not left, f"left running after SIGKILL of launch.sh: {left}\n{log.read_text()}"
+    _assert_finished_recording(out, "SIGTERM")  # the recorder's parent-death SIGTERM
+
+
+# ------------------------------------------------------------------------------- by hand
+def test_sigterm_to_a_hand_started_plant_ends_every_peer_and_the_recording(tmp_path,
+                                                                            ros_env):
+    """No launch.sh (no AXIS_PARENT_PID): the plant's departure alone ends the others."""
+    env = dict(ros_env)
+    env.pop("AXIS_PARENT_PID", None)
+    env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
+    out = tmp_path / "byhand"
+    out.mkdir()
+    mcap = out / "run.mcap"
+    common = ["--ros-args", "--params-file", CONFIG]
+    nodes = [("recorder", "axis_tools", "recorder_node",
+              ["-p", f"output_path:={mcap}", "-p", "peer_lost_time:=2.0"]),
+             ("reference_gen", "reference_gen", "reference_node", []),
+             ("ppc_controller", "ppc_controller", "controller_node", []),
+             ("hydraulic_plant", "hydraulic_plant", "plant_node", ["-p", "duration:=600.0"])]
+    procs: dict[str, subprocess.Popen] = {}
+    try:
+        for name, pkg, exe, extra in nodes:
+            with open(out / f"{name}.log", "w") as f:
+                procs[name] = subprocess.Popen(
+                    [resolve_executable(pkg, exe), *common, *extra],
+                    env=env, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                    start_new_session=True)
+            if name == "recorder":
+                _wait_text(out / "recorder.log", "recording ", 30.0)
+        _wait_text(out / "hydraulic_plant.log", "present: starting", 40.0)
+        time.sleep(0.5)
+        procs["hydraulic_plant"].send_signal(signal.SIGTERM)
+        codes = {}
+        deadline = time.monotonic() + 20.0
+        for name, proc in procs.items():
+            try:
+                codes[name] = proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                codes[name] = None
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    logs = {name: (out / f"{name}.log").read_text(errors="replace") for name in procs}
+    assert all(code is not None for code in codes.values()), (codes, logs)
+    assert codes["hydraulic_plant"] == 130, logs["hydraulic_plant"]
+    assert codes["recorder"] == 0, logs["recorder"]
+    assert not any(_alive(p.pid) for p in procs.values())
+    info = mcap_reader.recording_info(mcap)
+    assert not info.truncated, (info, logs["recorder"])
+    counts = mcap_reader.read_metadata(mcap)["counts"]
+    # the plant's last status (fault 3, interrupted) if its context allowed, else the topic's
+    # publisher gone for peer_lost_time
+    assert counts["stopped_by"].startswith(("plant fault 3", "plant lost")), counts
