@@ -3,7 +3,9 @@
 A recorded lockstep run of the whole graph (real processes, real DDS); while it runs, this
 process changes one parameter of each node the way ``ros2 param set`` does (the reference's
 ``step.high``, the plant's ``load_force.offset``, the controller's ``k1``) and tries a refused
-one (``step.high`` beyond the stroke). Each node logs the first sample of its new values and
+one (``step.high`` beyond the stroke). The law is AAC: a new ``step.high`` makes r jump by up to
+10 mm at the sample it takes effect, which AAPPC refuses by design (its prescribed bound on z_1
+is 0.14 mm: a fault), while AAC follows. Each node logs the first sample of its new values and
 stamps its rows with ``param_revision``. The proof that the signals changed exactly there, and
 that the refused value changed nothing: an in-process replica that applies the three accepted
 changes at the stated samples (and only those) gives the recorded y and u bit for bit.
@@ -73,12 +75,12 @@ def _replica(config, samples: int, at: dict[str, int]):
 
 
 def test_each_node_applies_a_live_change_at_its_stated_sample(tmp_path, ros_domain_id):
-    graph = Graph(tmp_path / "run", ros_domain_id, ["--duration", str(DURATION)])
-    ros = Client(ros_domain_id)
+    ros = Client(ros_domain_id)  # discovered before the run starts
+    graph = Graph(tmp_path / "run", ros_domain_id, ["--duration", str(DURATION), "--controller",
+                                                    "aac"])
     try:
-        graph.wait_log("hydraulic_plant", "present: starting", 30.0)
-        assert ros.spin_until(lambda: len(ros.rows) > 1000, 30.0), graph.logs()
         clients = {node: ros.client(f"/axis/{node}") for node in CHANGES}
+        assert ros.spin_until(lambda: len(ros.rows) > 2500, 30.0), graph.logs()
         for node, (name, value, text) in CHANGES.items():
             result = ros.set(clients[node], name, text)
             assert result.successful, (node, result.reason)

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import os
 import struct
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -329,6 +331,16 @@ def test_a_corrupt_chunk_costs_that_chunk_only(small_file, tmp_path, where):
 def test_non_regular_files_are_refused_before_reading(tmp_path):
     fifo = tmp_path / "run.mcap"
     os.mkfifo(fifo)  # opening it would block until a writer comes
+
+    def writer():  # lets a reader that opened the FIFO go on (to fail) instead of hanging
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            try:
+                os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
+                return
+            except OSError:  # ENXIO: no reader
+                time.sleep(0.2)
+    threading.Thread(target=writer, daemon=True).start()
     with pytest.raises(RecordingError, match=r"run\.mcap' is not a regular file \(a FIFO\)"):
         mcap_reader.read_arrays(fifo)
     with pytest.raises(RecordingError, match=r"'/dev/zero' is not a regular file"):

@@ -172,7 +172,8 @@ def test_sigterm_to_a_hand_started_plant_ends_every_peer_and_the_recording(tmp_p
               ["-p", f"output_path:={mcap}", "-p", "peer_lost_time:=2.0"]),
              ("reference_gen", "reference_gen", "reference_node", []),
              ("ppc_controller", "ppc_controller", "controller_node", []),
-             ("hydraulic_plant", "hydraulic_plant", "plant_node", ["-p", "duration:=600.0"])]
+             ("hydraulic_plant", "hydraulic_plant", "plant_node",
+              ["-p", "duration:=600.0", "-p", "wait_for_subscriber:=recorder"])]
     procs: dict[str, subprocess.Popen] = {}
     try:
         for name, pkg, exe, extra in nodes:
@@ -184,7 +185,7 @@ def test_sigterm_to_a_hand_started_plant_ends_every_peer_and_the_recording(tmp_p
             if name == "recorder":
                 _wait_text(out / "recorder.log", "recording ", 30.0)
         _wait_text(out / "hydraulic_plant.log", "present: starting", 40.0)
-        time.sleep(0.5)
+        time.sleep(1.0)
         procs["hydraulic_plant"].send_signal(signal.SIGTERM)
         codes = {}
         deadline = time.monotonic() + 20.0

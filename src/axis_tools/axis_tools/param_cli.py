@@ -8,8 +8,9 @@
 Values are converted with ``yaml.safe_load`` exactly as ``ros2 param set`` does (``500`` is an
 INTEGER, ``500.0`` a DOUBLE; the node accepts an INTEGER for a DOUBLE gain) and sent with
 ``rclpy.parameter_client.AsyncParameterClient``, i.e. the same ``SetParameters`` service call.
-Exit codes: 0 done, 1 refused by the node (the reason is printed), 2 bad arguments or the node
-does not answer.
+Exit codes: 0 done, 1 refused by the node (the reason is printed), 2 bad arguments (a node name
+that is not a valid fully qualified ROS name, checked before anything is created) or the node
+does not answer. Never a traceback.
 """
 from __future__ import annotations
 
@@ -27,6 +28,22 @@ def _value(pv):
     return parameter_value_to_python(pv)
 
 
+def check_node_name(name: str) -> str | None:
+    """Why ``name`` (made absolute) is not a valid fully qualified node name, or None."""
+    from rclpy.exceptions import NameValidationException
+    from rclpy.validate_namespace import validate_namespace
+    from rclpy.validate_node_name import validate_node_name
+
+    namespace, _, node = ("/" + name.lstrip("/")).rpartition("/")
+    try:
+        validate_namespace(namespace or "/")
+        validate_node_name(node)
+    except NameValidationException as exc:  # rclpy's text: reason, then the name marked
+        reason = str(exc).splitlines()[0].rstrip(":").split(": ", 1)[-1]
+        return f"'{name}' is not a valid node name: {reason}"
+    return None
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="param.sh", description=__doc__.split("\n")[0])
     ap.add_argument("verb", choices=("get", "set", "describe", "list"))
@@ -39,6 +56,10 @@ def main(argv=None) -> int:
         ap.error(f"'{args.verb}' needs a parameter name")
     if args.verb == "set" and args.value is None:
         ap.error("'set' needs a value")
+    problem = check_node_name(args.node)
+    if problem:
+        print(f"param.sh: error: {problem}", file=sys.stderr)
+        return 2
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor

@@ -96,7 +96,7 @@ _FALLBACK_QOS = {"/rosout": dict(depth=1000, durability="transient_local"),
 EXIT_IO_ERROR = 1
 EXIT_BAD_INPUT = 2
 _WAIT_S = 0.05  # longest wait between two checks of the stop flag
-_PEER_CHECK_S = 0.2  # wall time between two graph checks for the plant (peer_lost_time)
+_PEER_CHECK_S = 0.2  # wall time between two checks for the plant's publisher (peer_lost_time)
 #: relative names of the streams whose rows are contiguous in k (checked for gaps)
 _CONTIGUOUS = (STATE.name, REFERENCE.name, DIAGNOSTICS_NAME)
 
