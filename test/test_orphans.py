@@ -118,11 +118,17 @@ def _running_launch(tmp_path: Path, domain_id: int):
     return out, proc, log, pids
 
 
+#: The plant, interrupted before the recorder, may get its last status (fault 3, interrupted)
+#: out first: the recorder then ends on that, before its own signal arrives. Either is a
+#: finished file.
+INTERRUPTED_STATUS = "plant fault 3"
+
+
 def _assert_finished_recording(out: Path, stopped_by: str) -> None:
     info = mcap_reader.recording_info(out / "run.mcap")
     assert not info.truncated, info  # summary and footer: the recorder closed the file
     counts = mcap_reader.read_metadata(out / "run.mcap")["counts"]
-    assert counts["stopped_by"].startswith(stopped_by), counts
+    assert counts["stopped_by"].startswith((stopped_by, INTERRUPTED_STATUS)), counts
     assert int(counts["/axis/state"]) > 0, counts
 
 

@@ -73,7 +73,8 @@ __all__ = ["RecordedRun", "load_run", "run_columns", "run_namespace", "run_param
 #: scenario -> (figure title, number of the first figure) as in the paper
 CASES = {"step": ("Case 1 (step-like)", 3), "sine": ("Case 2 (sine-like)", 10)}
 _FAULTS = {1.0: "bound violated", 2.0: "non-finite value"}
-_PLANT_FAULTS = {1.0: "end-stop or non-finite state", 2.0: "missing peer or command timeout"}
+_PLANT_FAULTS = {1.0: "end-stop or non-finite state", 2.0: "missing peer or command timeout",
+                 3.0: "interrupted (SIGINT or SIGTERM)"}
 
 
 class ReportError(Exception):
