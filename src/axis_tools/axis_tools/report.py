@@ -450,7 +450,7 @@ def _main(args) -> int:
         bad = bad or r.truncated or r.corrupt_chunks > 0
         print(f"{r.label}: {m['status']}; {m['samples']} samples, steady-state max|z1| "
               f"{_um(m['max_abs_z1'])} um, rms {_um(m['rms_z1'])} um, bounds held: "
-              f"{m['bounds_held']}")
+              f"{'n/a (no prescribed bounds)' if m['bounds_held'] is None else m['bounds_held']}")
     print(f"report written to {Path(args.out).resolve()}: metrics.json, metrics.md, "
           f"{len(written['figures'])} figures, {len(written['csv'])} CSV tables")
     return EXIT_BAD_INPUT if bad else 0
