@@ -56,6 +56,9 @@ import tempfile
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from baseline_tree import BASELINE_REV, extract  # noqa: E402
+
 ROOT = Path(__file__).resolve().parent.parent
 LAUNCH = ROOT / "scripts" / "launch.sh"
 REALTIME_ARGS = ["--mode", "realtime", "--controller", "aac", "--scenario", "constant",
@@ -73,7 +76,6 @@ BASELINE = {"old:lockstep+rec": [], "old:lockstep": ["--no-record"]}
 VARIANTS.update(BASELINE)
 DEFAULT = ("lockstep+rec", "old:lockstep+rec", "lockstep", "old:lockstep", "lockstep+rec:state",
            "sleep", "realtime+rec", "realtime")
-BASELINE_REV = "53d0361"
 _FIELD = re.compile(r"(\w+)=([-\d.e+inf]+)")
 
 
@@ -106,11 +108,7 @@ def build_baseline(rev: str, tmp: Path) -> Path:
     """Extract revision ``rev`` of this repository into ``tmp`` and build it with colcon."""
     root = tmp / f"baseline-{rev}"
     root.mkdir()
-    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], capture_output=True)
-    if archive.returncode != 0:
-        raise SystemExit(f"bench_lockstep: cannot extract revision {rev}: "
-                         f"{archive.stderr.decode(errors='replace').strip()}")
-    subprocess.run(["tar", "-x", "-C", str(root)], input=archive.stdout, check=True)
+    extract(rev, root, prog="bench_lockstep")
     env = _strip_paths(os.environ, ROOT)
     build = subprocess.run(
         [sys.executable, "-c", "import sys; from colcon_core.command import main; "

@@ -60,19 +60,17 @@ for _pkg in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller"
         sys.path.insert(0, _p)
 
 VARIANTS = ("events", "lean", "executor", "lean_bare", "lean_spin_once", "lean_thread")
-BASELINE_REV = "53d0361"
+sys.path.insert(0, str(HERE.parent))
+from baseline_tree import BASELINE_REV, extract  # noqa: E402
 
 
 def _extract_baseline(rev: str, tmp: Path) -> str:
     """The ``hydraulic_plant`` package of revision ``rev`` (its transport module held the lean
     loop) into ``tmp``; returns the directory to put on ``sys.path``."""
-    archive = subprocess.run(["git", "-C", str(HERE.parent.parent), "archive", rev,
-                              "src/hydraulic_plant/hydraulic_plant"], capture_output=True)
-    if archive.returncode != 0:
-        raise SystemExit(f"bench_transport: cannot extract revision {rev}: "
-                         f"{archive.stderr.decode(errors='replace').strip()}")
-    subprocess.run(["tar", "-x", "-C", str(tmp)], input=archive.stdout, check=True)
+    extract(rev, tmp, "src/hydraulic_plant/hydraulic_plant", prog="bench_transport")
     return str(tmp / "src" / "hydraulic_plant")
+
+
 WIDTH = 6
 WARMUP = 200
 PING_TOPIC = "/bench/ping"

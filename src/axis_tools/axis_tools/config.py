@@ -29,7 +29,8 @@ from hydraulic_plant.parameters import PLANT_CORE, PLANT_NODE
 from reference_gen.parameters import REFERENCE, REFERENCE_NODE
 from ppc_controller.parameters import CONTROLLER_CORE, CONTROLLER_NODE
 
-__all__ = ["CORE_GROUPS", "NODE_GROUPS", "RunConfig", "resolve", "load_params_file", "parse_set", "PRESETS"]
+__all__ = ["CORE_GROUPS", "NODE_GROUPS", "RunConfig", "resolve", "load_params_file", "parse_set",
+           "PRESETS", "node_of_key", "flatten_params"]
 
 PRESETS = ("default", "paper")
 
@@ -103,17 +104,17 @@ def load_params_file(path: str | Path) -> dict[str, dict[str, object]]:
         raise ParamError(f"parameter file '{path}': expected 'node_name: {{ros__parameters: ...}}'")
     out: dict[str, dict[str, object]] = {}
     for node, section in data.items():
-        name = _node_key(str(node))
+        name = node_of_key(str(node))
         if not isinstance(section, dict) or "ros__parameters" not in section:
             raise ParamError(f"parameter file '{path}': section '{node}' has no 'ros__parameters'")
         params = section["ros__parameters"] or {}
         if not isinstance(params, dict):
             raise ParamError(f"parameter file '{path}': '{node}.ros__parameters' is not a mapping")
-        out.setdefault(name, {}).update(_flatten(params))
+        out.setdefault(name, {}).update(flatten_params(params))
     return out
 
 
-def _node_key(key: str) -> str:
+def node_of_key(key: str) -> str:
     """Section key of a parameter file -> node name: ``hydraulic_plant``, ``/hydraulic_plant``
     and ``/**/hydraulic_plant`` (any namespace, what config/*.yaml use) name the same node;
     ``/**`` is every node. A namespaced key (``/axis2/hydraulic_plant``) is taken by its node
@@ -124,12 +125,13 @@ def _node_key(key: str) -> str:
     return parts[-1]
 
 
-def _flatten(tree: Mapping, prefix: str = "") -> dict[str, object]:
+def flatten_params(tree: Mapping, prefix: str = "") -> dict[str, object]:
+    """Nested parameter mappings -> dotted names (``step: {period: 8.0}`` -> ``step.period``)."""
     flat: dict[str, object] = {}
     for key, value in tree.items():
         name = f"{prefix}{key}"
         if isinstance(value, dict):
-            flat.update(_flatten(value, name + "."))
+            flat.update(flatten_params(value, name + "."))
         else:
             flat[name] = value
     return flat

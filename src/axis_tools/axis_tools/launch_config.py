@@ -28,6 +28,7 @@ from axis_common.contract import DEFAULT_NAMESPACE, normalize_namespace
 from axis_common.paramspec import ParamError
 from hydraulic_plant.parameters import PLANT_NODE
 from reference_gen.parameters import REFERENCE_NODE
+from .cli import fail
 from .config import RunConfig, resolve
 from ppc_controller.parameters import CONTROLLER_NODE
 from .simulate_cli import add_run_arguments
@@ -41,14 +42,19 @@ RECORDER_NAME = "recorder"  # the recorder's node name (axis_tools recorder_node
 
 
 def _namespace(text: str) -> str:
-    """A ROS namespace (``axis2`` or ``/axis2``, ``/robot1/axis``) -> ``/axis2``."""
+    """A ROS namespace (``axis2`` or ``/axis2``, ``/robot1/axis``) -> ``/axis2``, checked by
+    rclpy's own rules."""
+    from rclpy.exceptions import NameValidationException
+    from rclpy.validate_namespace import validate_namespace
+
     ns = normalize_namespace(text)
-    parts = ns.split("/")[1:]
-    if not parts or any(not p or not (p[0].isalpha() or p[0] == "_")
-                        or not all(c.isalnum() or c == "_" for c in p) for p in parts):
-        raise argparse.ArgumentTypeError(
-            f"'{text}' is not a ROS namespace (letters, digits, '_', separated by '/'; each "
-            f"part starting with a letter or '_')")
+    try:
+        validate_namespace(ns or "/")
+    except NameValidationException as exc:  # rclpy's text: reason, then the name marked
+        reason = str(exc).splitlines()[0].rstrip(":").split(": ", 1)[-1]
+        raise argparse.ArgumentTypeError(f"'{text}' is not a ROS namespace: {reason}") from None
+    if not ns:
+        raise argparse.ArgumentTypeError("the root namespace '/' is not a graph's namespace")
     return ns
 
 
@@ -144,23 +150,19 @@ def main(argv: list[str] | None = None) -> int:
     try:
         config = resolve_launch(args)
     except ParamError as exc:
-        print(f"launch.sh: error: {exc}", file=sys.stderr)
-        return 2
+        return fail("launch.sh", str(exc))
     out = _out_dir(args.out)
     if out.exists() and not out.is_dir():
-        print(f"launch.sh: error: --out {out}: exists and is not a directory", file=sys.stderr)
-        return 2
+        return fail("launch.sh", f"--out {out}: exists and is not a directory")
     taken = [name for name in ("run.mcap", "params.yaml") if (out / name).exists()]
     if taken:
-        print(f"launch.sh: error: --out {out}: already holds a run ({', '.join(taken)}); "
-              f"choose another directory or remove it", file=sys.stderr)
-        return 2
+        return fail("launch.sh", f"--out {out}: already holds a run ({', '.join(taken)}); "
+                                 f"choose another directory or remove it")
     try:
         out.mkdir(parents=True, exist_ok=True)
         write_params(config, out / "params.yaml", argv, args.namespace)
     except OSError as exc:
-        print(f"launch.sh: error: --out {out}: {exc.strerror or exc}", file=sys.stderr)
-        return 2
+        return fail("launch.sh", f"--out {out}: {exc.strerror or exc}")
     plant = config[PLANT]
     sample_time = float(plant["sample_time"])
     duration = float(plant["duration"])

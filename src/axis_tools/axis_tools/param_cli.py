@@ -19,6 +19,8 @@ import sys
 
 import yaml
 
+from .cli import fail
+
 _TYPE_NAMES = {1: "bool", 2: "integer", 3: "double", 4: "string", 5: "byte array", 6: "bool array",
                7: "integer array", 8: "double array", 9: "string array"}
 
@@ -58,8 +60,7 @@ def main(argv=None) -> int:
         ap.error("'set' needs a value")
     problem = check_node_name(args.node)
     if problem:
-        print(f"param.sh: error: {problem}", file=sys.stderr)
-        return 2
+        return fail("param.sh", problem)
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor

@@ -34,7 +34,7 @@ RECORDER_SPECS = (
               "/parameter_events and /rosout. Any other topic (except /clock) needs its type: "
               "name=pkg/msg/Type", read_only=True),
     ParamSpec("stop_on_finish", True, "",
-              "Close the file and exit once /axis/plant_status reports finished = 1 (or a "
+              "Close the file and exit once plant_status reports finished = 1 (or a "
               "fault), after drain_time", read_only=True),
     ParamSpec("drain_time", 0.5, "s",
               "Wall time to keep recording after the plant's last status (late diagnostics "

@@ -28,6 +28,7 @@ from axis_common.contract import (CLOCK_TOPIC, COMMAND, DEFAULT_NAMESPACE, DIAGN
                                   PLANT_STATUS, REFERENCE, SAMPLE_CLOCK, STATE,
                                   normalize_namespace, qualify)
 from axis_common.paramspec import ParamError
+from .config import flatten_params, node_of_key
 from .mcap_schema import metadata_strings, split_type_name
 from .mcap_writer import LIBRARY
 
@@ -131,16 +132,6 @@ def software_versions() -> dict[str, str]:
     return versions
 
 
-def _flatten(tree: Mapping, prefix: str = "") -> dict[str, object]:
-    flat: dict[str, object] = {}
-    for key, value in tree.items():
-        if isinstance(value, dict):
-            flat.update(_flatten(value, f"{prefix}{key}."))
-        else:
-            flat[f"{prefix}{key}"] = value
-    return flat
-
-
 _LABEL_RE = re.compile(r"\b(scenario|controller|preset)\s*[=:]\s*([A-Za-z0-9_.-]+)")
 
 
@@ -187,8 +178,8 @@ def run_metadata(run_config: str = "", labels: Optional[Mapping[str, str]] = Non
             if not isinstance(params, dict):
                 raise ParamError(f"run_config '{run_config}': section '{node}' has no "
                                  f"'ros__parameters' mapping")
-            for name, value in _flatten(params).items():
-                node_name = str(node).strip("/").rsplit("/", 1)[-1]  # /**/plant -> plant
+            node_name = node_of_key(str(node))  # /**/plant -> plant
+            for name, value in flatten_params(params).items():
                 meta[f"{node_name}/{name}"] = value
         meta["run_config"] = str(path.resolve())
         meta["params_yaml"] = text

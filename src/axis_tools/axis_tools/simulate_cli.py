@@ -15,6 +15,7 @@ from pathlib import Path
 
 from axis_common.paramspec import ParamError
 from reference_gen.parameters import REFERENCE
+from .cli import fail
 from .config import PRESETS, resolve
 from ppc_controller.registry import LAWS
 
@@ -89,8 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         config = resolve(args.preset, args.params, args.sets, args.scenario, args.controller)
     except ParamError as exc:
-        print(f"simulate.sh: error: {exc}", file=sys.stderr)
-        return 2
+        return fail("simulate.sh", str(exc))
     from .simulation import MEMORY_BUDGET, result_bytes, simulate, write_outputs
 
     sample_time = float(config.controller["sample_time"])
@@ -98,26 +98,22 @@ def main(argv: list[str] | None = None) -> int:
     need = result_bytes(config.controller["controller_type"], samples)
     if need > MEMORY_BUDGET:
         longest = args.duration * MEMORY_BUDGET / need
-        print(f"simulate.sh: error: --duration {args.duration:g} s: {samples} samples would need "
-              f"about {need / 2**30:.1f} GiB in memory, over the budget of "
-              f"{MEMORY_BUDGET / 2**30:g} GiB (the whole time series is held until it is "
-              f"written); at most about {longest:.0f} s per run", file=sys.stderr)
-        return 2
+        return fail("simulate.sh", (
+            f"--duration {args.duration:g} s: {samples} samples would need about "
+            f"{need / 2**30:.1f} GiB in memory, over the budget of {MEMORY_BUDGET / 2**30:g} GiB "
+            f"(the whole time series is held until it is written); at most about "
+            f"{longest:.0f} s per run"))
     if not (math.isfinite(args.progress_every) and args.progress_every > 0):
-        print(f"simulate.sh: error: --progress-every must be > 0 s, got {args.progress_every:g}",
-              file=sys.stderr)
-        return 2
+        return fail("simulate.sh", f"--progress-every must be > 0 s, got {args.progress_every:g}")
     problem = check_out_dir(args.out, args.overwrite)
     if problem:
-        print(f"simulate.sh: error: {problem}", file=sys.stderr)
-        return 2
+        return fail("simulate.sh", problem)
     result = simulate(config, args.duration, _progress, args.progress_every)
     try:
         out = write_outputs(result, args.out)
     except OSError as exc:
-        print(f"simulate.sh: error: --out {args.out}: writing the results failed: "
-              f"{exc.strerror or exc}", file=sys.stderr)
-        return 2
+        return fail("simulate.sh", f"--out {args.out}: writing the results failed: "
+                                   f"{exc.strerror or exc}")
     m = result.metrics
     if not result.ok:
         print(f"simulate.sh: run FAULTED: {result.status}; partial outputs in {out}", file=sys.stderr)

@@ -259,7 +259,7 @@ class ControllerNode(NodeBase):
         publish_cmd, encode_cmd = self.cmd_pub.publish, self.cmd_codec.encode
         compute, refs, diag, T = law.compute, self.refs, self.diag, self.T
         now, has_pending = time.perf_counter, live.has_pending
-        batch = self.batch
+        batch, w = self.batch, STATE.width
         last_input = time.monotonic()
         started = False
         while True:
@@ -282,7 +282,6 @@ class ControllerNode(NodeBase):
                     values.extend(extra)
                     n += m
                     more = take_state()
-            w = STATE.width
             newest = w * (n - 1)
             for i in range(0, w * n, w):
                 k = int(values[i])
