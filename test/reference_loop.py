@@ -65,8 +65,6 @@ def straightforward_run(plant_params, law_params, samples):
         return _pid_run(plant_params, law_params, samples)
     direct = Direct(law_params)
     T = law_params["sample_time"]
-    sub = plant_params["integrator_substeps"]
-    h = T / sub
     x = np.array([plant_params["initial_position"], plant_params["initial_velocity"],
                   plant_params["initial_pressure_1"], plant_params["initial_pressure_2"]])
     theta = np.array([law_params[f"theta_hat_initial_{i}"] for i in range(1, 7)])
@@ -89,13 +87,7 @@ def straightforward_run(plant_params, law_params, samples):
         a1f, a2f = a1f + T * d["da1f"], a2f + T * d["da2f"]
         if law_params["filter_error_feedback"] == "previous_sample":
             eps = np.array([d["e1"], d["e2"]])
-        for j in range(sub):
-            tj = t + j * h
-            k1 = ref_rhs(plant_params, tj, x, u)
-            k2 = ref_rhs(plant_params, tj + h / 2, x + h / 2 * k1, u)
-            k3 = ref_rhs(plant_params, tj + h / 2, x + h / 2 * k2, u)
-            k4 = ref_rhs(plant_params, tj + h, x + h * k3, u)
-            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x = _rk4(plant_params, t, x, u)
         if not all(map(math.isfinite, x)):
             break
     return np.array(ys), np.array(us)
