@@ -1,13 +1,17 @@
 #!/usr/bin/env python3
-"""Regenerate the reproduction study: docs/REPRODUCTION.md and docs/figures/*.png.
+"""Regenerate the reproduction study: docs/REPRODUCTION.md and docs/figures/ (PNG and SVG).
 
-    scripts/reproduce.sh [--duration 40] [--jobs 2] [--out out/reproduce]
+    scripts/reproduce.sh [--duration 40] [--jobs 2] [--out out/reproduce] [--[no-]progress]
 
 Cases 1 (step-like) and 2 (sine-like) for every law of ``ppc_controller.registry.LAWS``
 (AAPPC, AAC and the PID baseline) with the default preset; the paper preset as printed (a law
 without printed values, PID, runs its default); and, for each AAPPC parameter where the
 default preset departs from the printed value, the default preset with that one value put
 back (Case 1), to show why it departs.
+
+Progress: a bar on stderr (runs done, then figures written, with ETA) when stderr is a
+terminal; ``--progress`` shows it anyway, ``--no-progress`` never. stdout gets one line at the
+end.
 """
 from __future__ import annotations
 
@@ -18,7 +22,8 @@ from multiprocessing import Pool
 from pathlib import Path
 
 from axis_tools.config import NODE_GROUPS, resolve
-from axis_tools.figures import law_comparison, paper_figures
+from axis_tools.figures import case_figures, law_comparison_figure, markdown, save_figure
+from axis_tools.report import progress_bar
 from ppc_controller.aappc import AAPPC_PARAMS
 from ppc_controller.registry import LAWS, law_class
 from axis_tools.simulation import simulate, write_outputs
@@ -80,6 +85,9 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--out", default=str(ROOT / "out" / "reproduce"))
     ap.add_argument("--docs", default=str(ROOT / "docs"))
+    ap.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                    help="progress bar on stderr (runs, figures, ETA); default: only when "
+                    "stderr is a terminal")
     args = ap.parse_args(argv)
     out, docs = Path(args.out), Path(args.docs)
     jobs = []
@@ -94,17 +102,10 @@ def main(argv=None) -> int:
     for i in range(len(PATH)):
         sets = [item for _, items in PATH[: i + 1] for item in items]
         jobs.append(((f"path{i}", "path"), "paper", sets, "step", "aappc", args.duration, None))
-    with Pool(args.jobs) as pool:
-        results = dict(pool.map(_run, jobs))
-
-    figures = []
-    for scenario, title, number in CASES:
-        runs = {c.upper(): results[(scenario, c, "default")].columns for c in PAPER_LAWS}
-        figures += paper_figures(runs, docs / "figures", title, number, main="AAPPC")
-    for i, (scenario, title, _) in enumerate(CASES):
-        slug = title.split("(")[0].strip().lower().replace(" ", "")
-        runs = {c.upper(): results[(scenario, c, "default")].columns for c in LAWS}
-        figures.append(law_comparison(runs, docs / "figures" / f"fig{17 + i:02d}_{slug}_laws.png", title))
+    with Pool(args.jobs) as pool, progress_bar(pool.imap(_run, jobs), total=len(jobs),
+                                               desc="runs", enabled=args.progress) as bar:
+        results = dict(bar)  # in the jobs' order (that of the tables and the JSON)
+    figures = _figures(results, docs / "figures", args.progress)
 
     lines = _report(results, figures, args, docs)
     (docs / "REPRODUCTION.md").write_text("\n".join(lines) + "\n")
@@ -112,6 +113,19 @@ def main(argv=None) -> int:
     (docs / "reproduction_metrics.json").write_text(json.dumps(summary, indent=1) + "\n")
     print(f"wrote {docs / 'REPRODUCTION.md'} and {len(figures)} figures in {docs / 'figures'}")
     return 0
+
+
+def _figures(results, out: Path, progress) -> list:
+    """Figs. 3-16 (AAPPC and AAC, as the paper) and 17-18 (every law), saved under a bar."""
+    drawn = []
+    for scenario, title, number in CASES:
+        runs = {c.upper(): results[(scenario, c, "default")].columns for c in PAPER_LAWS}
+        drawn += case_figures(runs, title, number, main="AAPPC")
+    for i, (scenario, title, _) in enumerate(CASES):
+        runs = {c.upper(): results[(scenario, c, "default")].columns for c in LAWS}
+        drawn.append(law_comparison_figure(runs, title, 17 + i))
+    with progress_bar(drawn, desc="figures", unit="figure", enabled=progress) as bar:
+        return [save_figure(f, out) for f in bar]
 
 
 def _report(results, figures, args, docs: Path) -> list[str]:
@@ -236,7 +250,10 @@ def _report(results, figures, args, docs: Path) -> list[str]:
           "tanh(c_2 v) - tanh(c_3 v) are nearly collinear and not persistently exciting, so the "
           "adaptation only needs their combination. The paper reports 'good convergence'; this "
           "reproduction does not see it for theta_1..theta_3 and theta_5."]
-    L += ["", "## Figures", ""] + [f"![{p.stem}](figures/{p.name})" for p in figures]
+    L += ["", "## Figures", "",
+          "Each figure as PNG and SVG; the zoom panels show the metrics' steady-state window "
+          "on the scale of its largest peak; AAPPC is drawn over the other laws.", ""]
+    L += markdown(figures, "figures/")
     return L
 
 

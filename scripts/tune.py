@@ -2,7 +2,7 @@
 """Reproducible tuning of the ``default`` preset: seeded random search, then local refinement.
 
     scripts/tune.sh [--controller aappc|pid] [--seed 1] [--candidates 48] [--refine 24] [--jobs 2]
-                    [--out FILE.json]
+                    [--out FILE.json] [--duration S] [--[no-]progress]
 
 ``--controller aappc`` (default; AAPPC and AAC share the preset): each candidate is evaluated
 on the paper's set-up (40 s, 0.5 ms, default plant) for AAPPC and AAC on Case 1 (step) and
@@ -24,7 +24,10 @@ in Case 1, no chatter (the 1 % rule above) in any run. Score: the worst of
 ``max|z1| / 2 um`` over the step runs and ``max|z1| / 3 um`` over the sine runs. Winner ->
 ``--out`` (docs/tuning_pid.json) and ``ppc_controller/pid.py`` (``PID_TUNED``).
 
-Every candidate's result is printed as it comes in.
+Every candidate's result is printed on stdout as it comes in, then the table and the winner.
+Progress: a bar on stderr (candidates done, rate, ETA) when stderr is a terminal;
+``--progress`` shows it anyway, ``--no-progress`` never. ``--duration S`` shortens every run
+to at most S seconds (a quick check of the search; the presets come from the full runs).
 """
 from __future__ import annotations
 
@@ -33,11 +36,13 @@ import json
 import math
 import sys
 import time
+from functools import partial
 from multiprocessing import Pool
 
 import numpy as np
 
 from axis_tools.config import resolve
+from axis_tools.report import progress_bar
 from axis_tools.simulation import simulate
 from ppc_controller.registry import LAWS
 
@@ -72,13 +77,13 @@ def _chatter(run) -> float:
     return float(du / run.metrics["u_range"]) if run.metrics["u_range"] else np.inf
 
 
-def evaluate(point: dict) -> dict:
+def evaluate(point: dict, duration: float = DURATION) -> dict:
     """One AAPPC/AAC candidate (see the module docstring)."""
     sets = [f"ppc_controller/{k}={v!r}" for k, v in overrides(point).items()]
     res = {}
     for scenario in ("step", "sine"):
         for controller in ("aappc", "aac"):
-            run = simulate(resolve("default", None, sets, scenario, controller), DURATION)
+            run = simulate(resolve("default", None, sets, scenario, controller), duration)
             m = dict(run.metrics)
             m["du_to_range_after_1s"] = _chatter(run)
             res[f"{controller}_{scenario}"] = m
@@ -147,13 +152,15 @@ PID_RUNS = (
 PID_TARGET = {"step": 2e-6, "sine": 3e-6}
 
 
-def evaluate_pid(point: dict) -> dict:
-    """One PID candidate over :data:`PID_RUNS` (see the module docstring)."""
+def evaluate_pid(point: dict, duration: float = DURATION) -> dict:
+    """One PID candidate over :data:`PID_RUNS` (see the module docstring), each run at most
+    ``duration`` seconds."""
     sets = [f"ppc_controller/{k}={v!r}" for k, v in point.items()]
     z1, chatter, ok, worst = {}, {}, True, 0.0
     max_u_step = None
-    for label, scenario, extra, duration in PID_RUNS:
-        run = simulate(resolve("default", None, sets + extra, scenario, "pid"), duration)
+    for label, scenario, extra, length in PID_RUNS:
+        run = simulate(resolve("default", None, sets + extra, scenario, "pid"),
+                       min(length, duration))
         m = run.metrics
         ok = ok and run.ok
         z1[label] = None if m["max_abs_z1"] is None else m["max_abs_z1"] * 1e6
@@ -213,12 +220,16 @@ SEARCHES = {
 }
 
 
-def _progress(results, done: int, total: int, start: float):
+def _each(results, done: int, total: int, bar, start: float):
+    """Yield every candidate's result as it comes in: its line on stdout, the bar advanced
+    (a disabled bar does not count, hence ``done``)."""
     for r in results:
         done += 1
+        bar.update(1)
         z = ", ".join(f"{k} {_fmt(v)}" for k, v in r["z1_um"].items())
-        print(f"[{done}/{total} {time.time() - start:6.1f} s] feasible={r['feasible']} "
-              f"score={r['score']:.3f}: {z} um <- {json.dumps(r['point'])}", flush=True)
+        bar.write(f"[{done}/{total} {time.time() - start:6.1f} s] feasible={r['feasible']} "
+                  f"score={r['score']:.3f}: {z} um <- {json.dumps(r['point'])}", file=sys.stdout)
+        sys.stdout.flush()
         yield r
 
 
@@ -231,18 +242,25 @@ def main(argv=None) -> int:
     ap.add_argument("--refine", type=int, default=24)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--out", default=None, help="result file (default: per law, see --help)")
+    ap.add_argument("--duration", type=float, default=DURATION, metavar="S",
+                    help="every run at most S seconds (default 40: the paper's runs)")
+    ap.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                    help="progress bar on stderr (candidates, ETA); default: only when stderr "
+                    "is a terminal")
     args = ap.parse_args(argv)
     evaluate_one, space, start_point, derived, make_table, default_out = SEARCHES[args.controller]
     out_path = args.out or default_out
     rng = np.random.default_rng(args.seed)
     start = time.time()
     stage1 = [start_point()] + [sample(rng, None, 0.0, space) for _ in range(args.candidates)]
+    job = partial(evaluate_one, duration=args.duration)
     total = len(stage1) + args.refine
-    with Pool(args.jobs) as pool:
-        results = list(_progress(pool.imap(evaluate_one, stage1), 0, total, start))
+    with Pool(args.jobs) as pool, progress_bar(total=total, desc="candidates", unit="cand",
+                                               enabled=args.progress) as bar:
+        results = list(_each(pool.imap(job, stage1), 0, total, bar, start))
         best = min(results, key=rank_key)
         stage2 = [sample(rng, best["point"], 0.25, space) for _ in range(args.refine)]
-        results += list(_progress(pool.imap(evaluate_one, stage2), len(results), total, start))
+        results += list(_each(pool.imap(job, stage2), len(results), total, bar, start))
     for i, r in enumerate(results):
         r["id"] = i
         r["stage"] = 1 if i < len(stage1) else 2

@@ -3,13 +3,18 @@
 package.xml parses with catkin_pkg (the parser colcon uses: an invalid one makes colcon build
 the package as plain Python, without the ament index entry), declares its dependencies by role
 (axis_common <- hydraulic_plant, reference_gen, ppc_controller <- axis_tools: no package imports
-a sibling or one above it), and covers what the code imports; setup.py / setup.cfg install the executables where ``ros2 run`` looks for them.
+a sibling or one above it), and covers what the code imports: every third-party module a
+package imports (found with ast) has its rosdep key in package.xml and its distribution in
+setup.py's install_requires; setup.py / setup.cfg install the executables where ``ros2 run``
+looks for them.
 """
 from __future__ import annotations
 
 import ast
 import configparser
+import re
 import runpy
+import sys
 from pathlib import Path
 
 import pytest
@@ -26,19 +31,32 @@ ALLOWED = {"axis_common": set(), **{pkg: {"axis_common"} for pkg in ROLES},
            "axis_tools": {"axis_common", *ROLES}}
 assert set(ALLOWED) == set(PACKAGES)
 
-# Top-level import name -> the package.xml (rosdep) key that provides it.
-IMPORT_KEYS = {
-    "rclpy": "rclpy",
-    "std_msgs": "std_msgs",
-    "rosgraph_msgs": "rosgraph_msgs",
-    "rcl_interfaces": "rcl_interfaces",
-    "builtin_interfaces": "builtin_interfaces",
-    "ament_index_python": "ament_index_python",
-    "numpy": "python3-numpy",
-    "yaml": "python3-yaml",
-    "matplotlib": "python3-matplotlib",
-    **{pkg: pkg for pkg in PACKAGES},
+#: Third-party top-level module -> (package.xml key, setup.py install_requires name; None for
+#: a ROS package, which comes from the ROS install). The keys are rosdep keys of ros/rosdistro
+#: (rosdep/python.yaml) where one exists; where none does (mcap, zstandard, lz4, foxglove-sdk)
+#: the pip key convention python3-<name>-pip.
+THIRD_PARTY = {
+    "rclpy": ("rclpy", None),
+    "std_msgs": ("std_msgs", None),
+    "rosgraph_msgs": ("rosgraph_msgs", None),
+    "rcl_interfaces": ("rcl_interfaces", None),
+    "builtin_interfaces": ("builtin_interfaces", None),
+    "ament_index_python": ("ament_index_python", None),
+    "numpy": ("python3-numpy", "numpy"),
+    "yaml": ("python3-yaml", "PyYAML"),
+    "matplotlib": ("python3-matplotlib", "matplotlib"),
+    "tqdm": ("python3-tqdm", "tqdm"),
+    "websockets": ("python3-websockets", "websockets"),
+    "mcap": ("python3-mcap-pip", "mcap"),
+    "zstandard": ("python3-zstandard-pip", "zstandard"),
+    "lz4": ("python3-lz4-pip", "lz4"),
+    "foxglove": ("python3-foxglove-sdk-pip", "foxglove-sdk"),
+    "rosbags": ("python3-rosbags-pip", "rosbags"),
 }
+# Top-level import name -> the package.xml (rosdep) key that provides it.
+IMPORT_KEYS = {**{m: key for m, (key, _) in THIRD_PARTY.items()}, **{pkg: pkg for pkg in PACKAGES}}
+#: console scripts declared before their module is written (not yet in ros_helpers.EXECUTABLES)
+PLANNED_EXECUTABLES: set = set()  # entry points whose module is not written yet
 
 
 def _parse(pkg: str):
@@ -136,8 +154,78 @@ def test_setup_py(pkg, monkeypatch):
     assert f"resource/{pkg}" in data_files["share/ament_index/resource_index/packages"]
     assert "package.xml" in data_files[f"share/{pkg}"]
     scripts = set(kw["entry_points"]["console_scripts"])
-    expected = {f"{exe} = {module}:main" for p, exe, module in EXECUTABLES if p == pkg}
+    expected = {f"{exe} = {module}:main" for p, exe, module in (*EXECUTABLES, *PLANNED_EXECUTABLES)
+                if p == pkg}
     assert {s.replace(" ", "") for s in scripts} == {s.replace(" ", "") for s in expected}
+
+
+def _third_party_imports(pkg: str) -> dict[str, str]:
+    """Top-level module -> first file importing it, for every import of the package's code
+    that is neither the standard library nor a package of this workspace."""
+    found: dict[str, str] = {}
+    for path, name in _absolute_imports(pkg):
+        top = name.split(".")[0]
+        if top not in sys.stdlib_module_names and top not in PACKAGES:
+            found.setdefault(top, str(path.relative_to(SRC)))
+    return found
+
+
+def _requirement_names(kw: dict) -> set[str]:
+    return {re.split(r"[\s<>=!~;\[]", r, maxsplit=1)[0].lower()
+            for r in kw.get("install_requires", [])}
+
+
+@pytest.mark.parametrize("pkg", PACKAGES)
+def test_every_third_party_import_is_declared(pkg, monkeypatch):
+    """Each third-party module the package imports (ast scan) is known to THIRD_PARTY, its key
+    is an <exec_depend> of package.xml and its distribution is in setup.py's install_requires."""
+    imports = _third_party_imports(pkg)
+    unknown = {m: f for m, f in imports.items() if m not in THIRD_PARTY}
+    assert not unknown, (f"{pkg} imports modules without a known key (add them to THIRD_PARTY "
+                         f"and declare them): {unknown}")
+    deps = _exec_depends(pkg)
+    requires = _requirement_names(_setup_kwargs(pkg, monkeypatch))
+    no_key = {THIRD_PARTY[m][0]: f for m, f in imports.items() if THIRD_PARTY[m][0] not in deps}
+    assert not no_key, f"{pkg}/package.xml lacks <exec_depend> for {no_key}"
+    no_req = {THIRD_PARTY[m][1]: f for m, f in imports.items()
+              if THIRD_PARTY[m][1] and THIRD_PARTY[m][1].lower() not in requires}
+    assert not no_req, f"{pkg}/setup.py install_requires lacks {no_req}"
+
+
+@pytest.mark.parametrize("pkg", PACKAGES)
+def test_package_xml_and_setup_py_declare_the_same_python_distributions(pkg, monkeypatch):
+    """install_requires (without setuptools) = the distributions of package.xml's Python keys."""
+    by_key = {key: dist for key, dist in THIRD_PARTY.values() if dist}
+    from_xml = {by_key[d].lower() for d in _exec_depends(pkg) if d in by_key}
+    unmapped = {d for d in _exec_depends(pkg) if d.startswith("python3-") and d not in by_key}
+    assert not unmapped, f"{pkg}/package.xml: keys not in THIRD_PARTY: {sorted(unmapped)}"
+    requires = _requirement_names(_setup_kwargs(pkg, monkeypatch)) - {"setuptools"}
+    assert requires == from_xml
+
+
+def test_the_import_scan_sees_a_third_party_import(tmp_path, monkeypatch):
+    """The scan itself: a lazy import inside a function counts, stdlib and siblings do not."""
+    pkg_dir = tmp_path / "axis_common" / "axis_common"
+    pkg_dir.mkdir(parents=True)
+    (pkg_dir / "m.py").write_text("import os\nfrom axis_common import x\n"
+                                  "def f():\n    import zstandard.backend\n")
+    monkeypatch.setitem(globals(), "SRC", tmp_path)
+    assert _third_party_imports("axis_common") == {"zstandard": "axis_common/axis_common/m.py"}
+
+
+def test_console_scripts_name_existing_modules_with_main(monkeypatch):
+    """Every console script's module exists and defines main (planned ones once written)."""
+    for pkg in PACKAGES:
+        for script in _setup_kwargs(pkg, monkeypatch)["entry_points"]["console_scripts"]:
+            exe, target = (x.strip() for x in script.split("="))
+            module, func = target.split(":")
+            path = SRC / pkg / (module.replace(".", "/") + ".py")
+            if not path.is_file():
+                assert (pkg, exe, module) in PLANNED_EXECUTABLES, f"{script}: no {path}"
+                continue
+            tree = ast.parse(path.read_text(encoding="utf-8"))
+            assert any(isinstance(n, ast.FunctionDef) and n.name == func for n in tree.body), (
+                f"{script}: {path} defines no {func}()")
 
 
 def test_config_files_are_installed_by_axis_tools(monkeypatch):

@@ -133,6 +133,28 @@ def test_report_equals_in_process_metrics_and_draws_both_cases(runs, tmp_path):
     assert f"| {m['max_abs_z1'] * 1e6:.3f} |" in table
     figures = sorted(p.name for p in (tmp_path / "out").glob("fig*.png"))
     assert [f[:5] for f in figures] == [f"fig{i:02d}" for i in range(3, 17)]  # Case 1 + Case 2
+    svgs = sorted(p.name for p in (tmp_path / "out").glob("fig*.svg"))
+    assert [f[:-4] for f in svgs] == [f[:-4] for f in figures]
+    assert all((tmp_path / "out" / f).stat().st_size > 0 for f in figures + svgs)
+    figure_part = table.split("## Figures", 1)[1]  # every figure with its caption
+    for name in figures:
+        number = int(name[3:5])
+        assert f"![Fig. {number}]({name})" in figure_part
+        assert f"*Fig. {number}. Case {1 if number < 10 else 2} (" in figure_part
+    assert "recordings:" not in proc.stderr and "figures:" not in proc.stderr  # not a terminal
+
+
+def test_progress_bar_on_stderr_when_forced_and_stdout_unchanged(runs, tmp_path):
+    files = [runs[k][1] for k in (("step", "aappc"), ("step", "aac"))]
+    proc = report_sh(*files, "--out", tmp_path / "out", "--progress")
+    assert proc.returncode == 0, proc.stderr
+    refreshes = proc.stderr.replace("\r", "\n").splitlines()
+    assert any(ln.startswith("recordings: 100%") and "2/2 [" in ln for ln in refreshes), proc.stderr
+    assert any(ln.startswith("figures: 100%") and "7/7 [" in ln for ln in refreshes), proc.stderr
+    lines = proc.stdout.splitlines()
+    assert "\r" not in proc.stdout and len(lines) == 3, proc.stdout
+    assert lines[0].startswith("aappc/step: ok;") and lines[1].startswith("aac/step: ok;")
+    assert lines[2].startswith("report written to ") and "7 figures" in lines[2]
 
 
 def test_columns_are_the_simulators_bit_for_bit(runs):

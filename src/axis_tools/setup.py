@@ -26,7 +26,10 @@ setup(
     version='0.2.0',
     packages=find_packages(exclude=['test', 'test.*']),
     data_files=data_files,
-    install_requires=['setuptools'],
+    # the Python distributions of package.xml's python3-* keys (ROS packages are not
+    # listed: they come from the ROS install)
+    install_requires=['setuptools', 'numpy', 'PyYAML', 'matplotlib', 'tqdm', 'mcap', 'zstandard',
+                      'lz4', 'foxglove-sdk'],
     zip_safe=True,
     maintainer='Project maintainers',
     maintainer_email='maintainer@example.com',
@@ -40,6 +43,7 @@ setup(
             'report = axis_tools.report:main',
             'play = axis_tools.playback:main',
             'param = axis_tools.param_cli:main',
+            'live_bridge = axis_tools.live_bridge:main',
         ],
     },
 )

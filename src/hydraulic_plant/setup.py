@@ -15,7 +15,9 @@ setup(
     version='0.2.0',
     packages=find_packages(exclude=['test', 'test.*']),
     data_files=data_files,
-    install_requires=['setuptools'],
+    # the Python distributions of package.xml's python3-* keys (ROS packages are not
+    # listed: they come from the ROS install)
+    install_requires=['setuptools', 'numpy', 'PyYAML'],
     zip_safe=True,
     maintainer='Project maintainers',
     maintainer_email='maintainer@example.com',

@@ -10,7 +10,9 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
     ],
-    install_requires=['setuptools'],
+    # the Python distributions of package.xml's python3-* keys (ROS packages are not
+    # listed: they come from the ROS install)
+    install_requires=['setuptools', 'numpy'],
     zip_safe=True,
     maintainer='Project maintainers',
     maintainer_email='maintainer@example.com',

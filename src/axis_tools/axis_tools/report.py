@@ -36,10 +36,16 @@ Metrics (:func:`axis_tools.metrics.compute_metrics`, the in-process simulator's 
 Outputs in DIR
     ``metrics.json`` (one entry per file, keyed ``controller/scenario`` from the metadata or
     the file stem), ``metrics.md`` (M_e, mu, sigma, RMS of z1 in um over the steady window,
-    max |u|, bounds held), the seven figures per scenario (``figures.paper_figures``: Case 1 =
-    step, Figs. 3-9; Case 2 = sine, Figs. 10-16; every run of a scenario overlaid in the z1
-    figure) and, with ``--csv TOPIC``, ``<topic>.csv`` (``axis_state.csv``; prefixed with the
-    run label when several files are given) headed by the layout labels.
+    max |u|, bounds held; then the figures with their captions), the seven figures per
+    scenario as PNG and SVG (``figures.paper_figures``: Case 1 = step, Figs. 3-9; Case 2 =
+    sine, Figs. 10-16; every run of a scenario overlaid in the z1 figure, AAPPC on top) and,
+    with ``--csv TOPIC``, ``<topic>.csv`` (``axis_state.csv``; prefixed with the run label
+    when several files are given) headed by the layout labels.
+
+Progress
+    A bar on stderr (files decoded, figures written, with ETA) when stderr is a terminal;
+    ``--progress`` shows it anyway, ``--no-progress`` never. stdout carries only the summary
+    lines.
 
 Exit status: 0; 2 bad input (missing or non-regular file, not MCAP, a corrupt record, a file
 with no run in it, unknown ``--csv`` topic) with a message, never a traceback; a truncated
@@ -57,6 +63,7 @@ from pathlib import Path
 from typing import Mapping, Optional, Sequence
 
 import numpy as np
+from tqdm import tqdm
 
 from axis_common.codec import FLOAT64_MULTIARRAY
 from axis_common.contract import (DEFAULT_NAMESPACE, DIAGNOSTICS_NAME, PLANT_STATUS, REFERENCE,
@@ -68,13 +75,22 @@ from .metrics import bound_ratio_matrix, bound_ratios_of, compute_metrics
 from .mcap_reader import RecordingError
 
 __all__ = ["RecordedRun", "load_run", "run_columns", "run_namespace", "run_parameters",
-           "write_report", "main", "CASES"]
+           "write_report", "progress_bar", "main", "CASES"]
 
 #: scenario -> (figure title, number of the first figure) as in the paper
 CASES = {"step": ("Case 1 (step-like)", 3), "sine": ("Case 2 (sine-like)", 10)}
 _FAULTS = {1.0: "bound violated", 2.0: "non-finite value"}
 _PLANT_FAULTS = {1.0: "end-stop or non-finite state", 2.0: "missing peer or command timeout",
                  3.0: "interrupted (SIGINT or SIGTERM)"}
+
+
+def progress_bar(iterable=None, *, total: Optional[int] = None, desc: str = "",
+                 unit: str = "run", enabled: Optional[bool] = None):
+    """A tqdm bar on stderr (count, rate, ETA): ``enabled=None`` shows it only when stderr is a
+    terminal, ``True`` always, ``False`` never. Write other lines with ``bar.write(text,
+    file=sys.stdout)`` so that they do not mix with it."""
+    return tqdm(iterable, total=total, desc=desc, unit=unit, file=sys.stderr,
+                disable=None if enabled is None else not enabled, dynamic_ncols=True)
 
 
 class ReportError(Exception):
@@ -339,14 +355,15 @@ def metrics_table(runs: Sequence[RecordedRun]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _figures(runs: Sequence[RecordedRun], out: Path) -> list[Path]:
-    from .figures import paper_figures
+def _figures(runs: Sequence[RecordedRun], out: Path, progress: Optional[bool] = None) -> list:
+    """The figures of every scenario (drawn, then saved under a progress bar)."""
+    from .figures import case_figures, save_figure
 
     groups: dict[str, list[RecordedRun]] = {}
     for r in runs:
         if r.columns["t"].size:
             groups.setdefault(r.labels["scenario"] or "unlabelled", []).append(r)
-    paths: list[Path] = []
+    drawn = []
     extra = 17
     for scenario, members in groups.items():
         if scenario in CASES:
@@ -359,17 +376,22 @@ def _figures(runs: Sequence[RecordedRun], out: Path) -> list[Path]:
             names = [m.label for m in members]
         series = {n: m.columns for n, m in zip(names, members)}
         main = "AAPPC" if "AAPPC" in series else names[0]
-        paths += paper_figures(series, out, title, number, main=main)
-    return paths
+        drawn.append(case_figures(series, title, number, main=main))
+    todo = [f for group in drawn for f in group]
+    with progress_bar(todo, desc="figures", unit="figure", enabled=progress) as bar:
+        return [save_figure(f, out) for f in bar]
 
 
 def _sanitize(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", text.strip("/")) or "topic"
 
 
-def write_report(runs: Sequence[RecordedRun], out_dir, csv_topics: Sequence[str] = ()
-                 ) -> dict[str, list[Path]]:
-    """Write metrics.json, metrics.md, the figures and the CSV tables; returns the paths."""
+def write_report(runs: Sequence[RecordedRun], out_dir, csv_topics: Sequence[str] = (),
+                 progress: Optional[bool] = None) -> dict[str, list[Path]]:
+    """Write metrics.json, metrics.md, the figures and the CSV tables; returns the paths
+    (``figures``: one PNG per figure; ``figure_files``: every file of every figure)."""
+    from .figures import markdown
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     _label_runs(runs)
@@ -381,9 +403,14 @@ def write_report(runs: Sequence[RecordedRun], out_dir, csv_topics: Sequence[str]
                             messages_lost=int(lost) if lost.isdigit()
                             else None, warnings=list(r.warnings))
     (out / "metrics.json").write_text(json.dumps(doc, indent=2) + "\n")
-    (out / "metrics.md").write_text(metrics_table(runs))
+    figures = _figures(runs, out, progress)
+    table = metrics_table(runs)
+    if figures:
+        table += "\n".join(["", "## Figures", ""] + markdown(figures))
+    (out / "metrics.md").write_text(table)
     written = {"metrics": [out / "metrics.json", out / "metrics.md"],
-               "figures": _figures(runs, out), "csv": []}
+               "figures": [f.png for f in figures],
+               "figure_files": [p for f in figures for p in f.files], "csv": []}
     for r in runs:
         for topic in csv_topics:
             name = _sanitize(topic) + ".csv"
@@ -417,6 +444,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", required=True, metavar="DIR", help="output directory")
     ap.add_argument("--csv", nargs="+", action="extend", default=[], metavar="TOPIC",
                     help="also export these Float64MultiArray topics as CSV")
+    ap.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                    help="progress bar on stderr (files, figures, ETA); default: only when "
+                    "stderr is a terminal")
     return ap
 
 
@@ -429,17 +459,27 @@ def main(argv: Optional[list[str]] = None) -> int:
     return run_cli("report.sh", _main, build_parser().parse_args(argv), interrupted=130)
 
 
-def _main(args) -> int:
+def _load_all(args) -> list[RecordedRun]:
+    """Every file of ``args.files`` decoded (raises ReportError naming the file)."""
     runs = []
-    for path in args.files:
-        try:
-            run = load_run(path)
-            _check_csv_topics(run, args.csv)
-        except (RecordingError, ReportError) as exc:
-            return _fail(f"{path}: {exc}" if path not in str(exc) else str(exc))
-        runs.append(run)
+    with progress_bar(args.files, desc="recordings", unit="file", enabled=args.progress) as bar:
+        for path in bar:
+            try:
+                run = load_run(path)
+                _check_csv_topics(run, args.csv)
+            except (RecordingError, ReportError) as exc:
+                raise ReportError(f"{path}: {exc}" if path not in str(exc) else str(exc)) from exc
+            runs.append(run)
+    return runs
+
+
+def _main(args) -> int:
     try:
-        written = write_report(runs, args.out, args.csv)
+        runs = _load_all(args)
+    except (RecordingError, ReportError) as exc:
+        return _fail(str(exc))
+    try:
+        written = write_report(runs, args.out, args.csv, args.progress)
     except (RecordingError, OSError) as exc:
         return _fail(str(exc))
     bad = False
