@@ -61,10 +61,12 @@
     duration: 40.0  # Run length; the plant stops after round(duration / sample_time) samples (0 = until stopped) [s], read-only
     peer_timeout: 30.0  # Startup: how long to wait for the controller and the reference generator before giving up [s], read-only
     command_timeout: 5.0  # Lockstep: how long to wait for the command of a sample before the run fails with an error [s]
+    safe_command_timeout: 0.02  # Realtime: after this wall time without a new valve command the plant (standing in for the valve amplifier) applies the safe command u = 0 V, valve centred, until commands return; counted in plant_status safe_samples and logged. At least one sample_time [s]
     clock_divider: 10  # Publish the sample clock (sample_clock in the node's namespace, and /clock if publish_clock) every N samples (1 = every sample) [1], read-only
     publish_clock: true  # Also publish the global /clock (for use_sim_time and tools): the time master. With several graphs on one ROS_DOMAIN_ID, at most one plant may publish it (launch.sh --no-clock for the others), read-only
     status_period: 1.0  # Period of plant_status (sample time) [s], read-only
     wait_for_subscriber: ''  # Start-up: publish nothing until the node of this name in this node's namespace subscribes to this node's topics, so that it records from sample 0 (the plant fails after peer_timeout, the others warn after 10 s); empty = do not wait. launch.sh sets the recorder's name unless --no-record, read-only
+    run_id: ''  # Identity of the graph run this node belongs to, carried by every array message (layout.dim[0] label samples@RUN_ID); a message of another run stops the node with a fault naming its publishers. Empty: the plant makes one up, the other nodes adopt the plant's. launch.sh gives every node of a run the same fresh id, read-only
 
 /**/ppc_controller:
   ros__parameters:
@@ -132,6 +134,7 @@
     diagnostics_batch: 10  # Samples per /axis/controller_diagnostics message (rows of the array) [1], read-only
     input_timeout: 30.0  # How long the controller waits for a state or reference sample before reporting a missing peer [s], read-only
     wait_for_subscriber: ''  # Start-up: publish nothing until the node of this name in this node's namespace subscribes to this node's topics, so that it records from sample 0 (the plant fails after peer_timeout, the others warn after 10 s); empty = do not wait. launch.sh sets the recorder's name unless --no-record, read-only
+    run_id: ''  # Identity of the graph run this node belongs to, carried by every array message (layout.dim[0] label samples@RUN_ID); a message of another run stops the node with a fault naming its publishers. Empty: the plant makes one up, the other nodes adopt the plant's. launch.sh gives every node of a run the same fresh id, read-only
 
 /**/reference_gen:
   ros__parameters:
@@ -160,3 +163,4 @@
     reference_batch: 10  # Samples (rows) per /axis/reference message [1], read-only
     follow: 'clock'  # How the node follows the plant's progress: clock = /clock (published every clock_divider samples; lead_samples must be >= clock_divider), state = /axis/state (one more reader on the lockstep topic, read every 5 ms), read-only
     wait_for_subscriber: ''  # Start-up: publish nothing until the node of this name in this node's namespace subscribes to this node's topics, so that it records from sample 0 (the plant fails after peer_timeout, the others warn after 10 s); empty = do not wait. launch.sh sets the recorder's name unless --no-record, read-only
+    run_id: ''  # Identity of the graph run this node belongs to, carried by every array message (layout.dim[0] label samples@RUN_ID); a message of another run stops the node with a fault naming its publishers. Empty: the plant makes one up, the other nodes adopt the plant's. launch.sh gives every node of a run the same fresh id, read-only

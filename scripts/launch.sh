@@ -4,7 +4,8 @@
 #   scripts/launch.sh [--scenario step|sine|constant|multisine] [--controller aappc|aac|pid]
 #                     [--preset default|paper] [--params FILE.yaml] [--set [NODE/]NAME=VALUE ..]
 #                     [--mode lockstep|realtime] [--duration S] [--out DIR] [--domain-id N]
-#                     [--namespace NS] [--no-clock] [--no-record]
+#                     [--namespace NS] [--run-id ID] [--no-clock] [--no-record]
+#                     [--live [PORT]]
 #
 # Defaults: preset default, scenario step (Case 1), controller aappc, lockstep, 40 s,
 # namespace /axis, out/run-<timestamp>, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless set.
@@ -29,8 +30,10 @@
 #    (axis_common.node_support.arm_parent_death), so it ends, the recorder finishing its file.
 # Leaves DIR/ with run.mcap, params.yaml, the logs and fastdds.xml (the Fast DDS profile the
 # nodes used, see below); prints a one-line summary (samples, loop wall time, x real time).
-# Exit status: 0 done; 2 bad arguments; the status of the node that failed (1 fault, 3 missing
-# peer, 128+N killed by signal N); 130 / 143 / 129 interrupted (SIGINT / SIGTERM / SIGHUP).
+# Exit status: 0 done (every node finished, the recording complete); 2 bad arguments; the
+# status of the node that failed (1 fault, 3 missing peer, 4 a message of another run on its
+# topics, 5 the recorder lost samples (the count is printed), 128+N killed by signal N);
+# 130 / 143 / 129 interrupted (SIGINT / SIGTERM / SIGHUP).
 # Environment: ROS_AUTOMATIC_DISCOVERY_RANGE (default LOCALHOST), ROS_DOMAIN_ID (or
 # --domain-id), FASTRTPS_DEFAULT_PROFILES_FILE (yours replaces ours), PPC_RECORDER_ARGS (more
 # -p options for the recorder), PPC_NODE_WRAPPER="CMD ARGS" (profiling: each node is started as
@@ -91,7 +94,8 @@ exes="$("$PYTHON" - <<'EOF'
 import os
 from ament_index_python.packages import PackageNotFoundError, get_package_prefix
 for pkg, exe in (("hydraulic_plant", "plant_node"), ("reference_gen", "reference_node"),
-                 ("ppc_controller", "controller_node"), ("axis_tools", "recorder_node")):
+                 ("ppc_controller", "controller_node"), ("axis_tools", "recorder_node"),
+                 ("axis_tools", "live_bridge")):
     try:
         path = os.path.join(get_package_prefix(pkg), "lib", pkg, exe)
     except PackageNotFoundError:
@@ -156,7 +160,12 @@ reap() {  # name: collect the exit status once the process has ended
 
 describe() {  # exit status -> text
     local rc="$1"
-    if [ "$rc" -gt 128 ]; then
+    if [ "$rc" = 4 ]; then
+        printf 'stopped on a message of another run (status 4: a foreign publisher, see its log)'
+    elif [ "$rc" = 5 ]; then
+        printf 'reported an incomplete recording (status 5): %s' \
+            "$(grep -o 'lost_total=[0-9]* samples' "$OUT/recorder.log" 2>/dev/null | tail -n 1)"
+    elif [ "$rc" -gt 128 ]; then
         printf 'was killed by signal %s (status %s)' "$(kill -l $((rc - 128)) 2>/dev/null || echo $((rc - 128)))" "$rc"
     else
         printf 'exited with status %s' "$rc"
@@ -236,6 +245,12 @@ watch_others() {  # a node other than the plant exiting non-zero is a failure
     for name in "${NAMES[@]}"; do
         [ "$name" = hydraulic_plant ] && continue
         if reap "$name"; then
+            if [ "$name" = live_bridge ] && [ -z "${STOPPED[$name]:-}" ]; then
+                # the viewer's bridge is optional: the run goes on without it
+                STOPPED[$name]=1
+                log "WARNING: the live bridge $(describe "${RC[$name]}"); the run goes on without the live view (see $OUT/live_bridge.log)" >&2
+                continue
+            fi
             [ "${RC[$name]}" != 0 ] && [ -z "${STOPPED[$name]:-}" ] && fail "$name" "${RC[$name]}"
         fi
     done
@@ -244,14 +259,26 @@ watch_others() {  # a node other than the plant exiting non-zero is a failure
 
 # ---------------------------------------------------------------- the run
 ROS=(--ros-args -r "__ns:=$LAUNCH_NAMESPACE" --params-file "$PARAMS")
-log "$LAUNCH_LABELS, ${LAUNCH_DURATION} s ($LAUNCH_SAMPLES samples), ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-0}, discovery ${ROS_AUTOMATIC_DISCOVERY_RANGE} -> $OUT"
+log "run $LAUNCH_RUN_ID: $LAUNCH_LABELS, ${LAUNCH_DURATION} s ($LAUNCH_SAMPLES samples), ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-0}, discovery ${ROS_AUTOMATIC_DISCOVERY_RANGE} -> $OUT"
 START=$SECONDS
+if [ -n "$LAUNCH_LIVE" ]; then  # first: a busy port fails before anything else starts
+    start_node live_bridge axis_tools live_bridge --ros-args -r "__ns:=$LAUNCH_NAMESPACE" \
+        -p "port:=$LAUNCH_LIVE"
+    deadline=$((SECONDS + 30))
+    until grep -q "live view on ws://" "$OUT/live_bridge.log" 2>/dev/null; do
+        check_interrupt
+        reap live_bridge && fail live_bridge "${RC[live_bridge]}"
+        [ "$SECONDS" -ge "$deadline" ] && { log "ERROR: the live bridge did not get ready within 30 s" >&2; stop_all; exit 1; }
+        sleep 0.1
+    done
+    log "$(grep -o 'live view on ws://[0-9.:]*' "$OUT/live_bridge.log" | head -n 1): open it in Foxglove (Open connection > Foxglove WebSocket)"
+fi
 if [ "$LAUNCH_RECORD" = 1 ]; then
     # The recorder's queue_depth default (20000) is sized for this: with 1000 (0.36 s at 1.4x
     # real time) its reader history overflowed while it was starved on the shared cores (379
     # states lost in 1 of 3 10 s runs). PPC_RECORDER_ARGS adds -p options.
     start_node recorder axis_tools recorder_node "${ROS[@]}" \
-        -p "output_path:=$OUT/run.mcap" -p "run_config:=$PARAMS" \
+        -p "output_path:=$OUT/run.mcap" -p "run_config:=$PARAMS" -p "run_id:=$LAUNCH_RUN_ID" \
         ${PPC_RECORDER_ARGS:-}
     deadline=$((SECONDS + 30))
     until grep -q "recording " "$OUT/recorder.log" 2>/dev/null; do
@@ -283,7 +310,7 @@ while :; do
     check_interrupt
     watch_others
     left=0
-    for name in "${NAMES[@]}"; do running "$name" && left=1; done
+    for name in "${NAMES[@]}"; do [ "$name" != live_bridge ] && running "$name" && left=1; done
     [ "$left" = 0 ] && break
     if [ "$SECONDS" -ge "$deadline" ]; then
         log "nodes still running 15 s after the plant finished: stopping them"
@@ -292,8 +319,11 @@ while :; do
     fi
     sleep 0.2
 done
+[ -n "${PID[live_bridge]:-}" ] && stop_group live_bridge  # the viewer's bridge ends with the run
 for name in "${NAMES[@]}"; do
-    if [ "${RC[$name]:-0}" != 0 ] && [ -z "${STOPPED[$name]:-}" ]; then
+    # a node this script stopped may exit non-zero, except the recorder: its status says
+    # whether the file is finished and complete (5: samples lost, 4: foreign messages)
+    if [ "${RC[$name]:-0}" != 0 ] && { [ -z "${STOPPED[$name]:-}" ] || [ "$name" = recorder ]; }; then
         fail "$name" "${RC[$name]}"
     fi
 done

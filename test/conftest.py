@@ -45,6 +45,18 @@ def _add_sources_if_needed() -> list[str]:
 _SOURCES_ADDED = _add_sources_if_needed()
 
 
+def pytest_configure(config):
+    config.addinivalue_line("markers", "faults: the fault-injection suite (test_faults.py): "
+                            "signals to the nodes of real runs; its table is "
+                            "docs/RELIABILITY.md")
+
+
+def pytest_sessionfinish(session, exitstatus):
+    from reliability_table import write_tables
+
+    write_tables()
+
+
 def pytest_report_header(config):
     lines = [f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '(unset)')} "
              f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}"]

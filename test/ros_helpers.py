@@ -43,6 +43,7 @@ EXECUTABLES = (
     ("axis_tools", "report", "axis_tools.report"),
     ("axis_tools", "play", "axis_tools.playback"),
     ("axis_tools", "param", "axis_tools.param_cli"),
+    ("axis_tools", "live_bridge", "axis_tools.live_bridge"),
 )
 
 

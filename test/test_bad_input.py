@@ -242,11 +242,12 @@ def test_play_plays_every_intact_chunk_of_a_corrupt_recording(tmp_path, ros_env)
 
 
 # ------------------------------------------------------------------ 6: long runs
-def test_a_duration_over_the_memory_budget_is_refused_at_once(tmp_path):
+def test_a_timeseries_larger_than_the_free_disk_is_refused_at_once(tmp_path):
     start = time.monotonic()
     proc = script("simulate.sh", "--duration", "1e6", "--out", tmp_path / "out", timeout=30)
-    line = assert_one_line_failure(proc, "--duration 1e+06 s", "GiB", "budget", "in memory")
-    assert "at most about" in line
+    line = assert_one_line_failure(proc, "--duration 1e+06 s", "timeseries.csv", "GB free",
+                                   "--no-timeseries")
+    assert "would take about" in line
     assert time.monotonic() - start < 25 and not (tmp_path / "out").exists()
 
 

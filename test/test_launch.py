@@ -45,6 +45,8 @@ def _run(args: list[str], timeout_s: float = 60.0) -> subprocess.CompletedProces
     (["--params", "/nonexistent/run.yaml"], ["/nonexistent/run.yaml", "does not exist"]),
     (["--domain-id", "999"], ["--domain-id", "0..232"]),
     (["--bogus"], ["unrecognized arguments: --bogus"]),
+    (["--live", "70000"], ["--live", "TCP port 0..65535"]),
+    (["--run-id", "two words"], ["--run-id", "letters, digits"]),
 ])
 def test_bad_arguments_exit_2_before_starting_anything(tmp_path, args, words):
     out = tmp_path / "run"
@@ -174,3 +176,18 @@ def test_ctrl_c_stops_every_node_and_the_recording_is_finished(tmp_path, ros_dom
     arrays = mcap_reader.read_arrays(out / "run.mcap")
     assert not arrays.truncated, arrays.problem  # the recorder finished the file
     assert "closed" in (out / "recorder.log").read_text()
+
+
+def test_live_view_starts_serves_and_ends_with_the_run(tmp_path, ros_domain_id):
+    """``--live 0``: the bridge starts first, on a free localhost port, and ends with the run."""
+    out = tmp_path / "run"
+    result = _run(["--duration", "1", "--out", str(out), "--domain-id", str(ros_domain_id),
+                   "--live", "0"], timeout_s=120)
+    assert result.returncode == 0, result.stdout + result.stderr
+    url = [ln for ln in result.stdout.splitlines() if "live view on ws://127.0.0.1:" in ln]
+    assert url and "open it in Foxglove" in url[0], result.stdout
+    started = [ln.split("started ")[1].split()[0] for ln in result.stdout.splitlines()
+               if "launch.sh: started " in ln]
+    assert started[0] == "live_bridge", started
+    log = (out / "live_bridge.log").read_text()
+    assert "stopped (SIGINT)" in log and "Traceback" not in log

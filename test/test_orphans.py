@@ -24,6 +24,7 @@ from pathlib import Path
 
 import pytest
 
+from reliability_table import Case, record_case
 from ros_helpers import REPO_ROOT, resolve_executable
 
 pytest.importorskip("rclpy")
@@ -149,6 +150,9 @@ def test_sighup_to_launch_stops_every_node_and_exits_129(tmp_path, ros_domain_id
     assert code == 129, text
     assert "HUP received: stopping every node (recorder last)" in text
     _assert_finished_recording(out, "SIGINT")  # stopped last, with SIGINT
+    record_case(Case("SIGHUP to launch.sh (terminal closed)", "lockstep",
+                     "every node stopped, the recorder last; file finished; status 129",
+                     f"status {code}; 0 processes left; file finished", ok=True))
 
 
 def test_sigkill_of_launch_leaves_no_node_running(tmp_path, ros_domain_id):
@@ -161,6 +165,9 @@ def test_sigkill_of_launch_leaves_no_node_running(tmp_path, ros_domain_id):
         _kill_leftovers(pids, str(out))
     assert not left, f"left running after SIGKILL of launch.sh: {left}\n{log.read_text()}"
     _assert_finished_recording(out, "SIGTERM")  # the recorder's parent-death SIGTERM
+    record_case(Case("SIGKILL of launch.sh", "lockstep",
+                     "every node ends by its parent-death signal, the recorder finishing its "
+                     "file", "0 processes left; file finished", ok=True))
 
 
 # ------------------------------------------------------------------------------- by hand
@@ -216,3 +223,8 @@ def test_sigterm_to_a_hand_started_plant_ends_every_peer_and_the_recording(tmp_p
     # the plant's last status (fault 3, interrupted) if its context allowed, else the topic's
     # publisher gone for peer_lost_time
     assert counts["stopped_by"].startswith(("plant fault 3", "plant lost")), counts
+    record_case(Case("SIGTERM to a hand-started plant", "lockstep",
+                     "the controller, reference generator and recorder end by themselves; "
+                     "the recorder closes its file (peer_lost_time)",
+                     f"plant 130, recorder {codes['recorder']}; stopped_by "
+                     f"'{counts['stopped_by'][:40]}'; 0 processes left", ok=True))

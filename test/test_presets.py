@@ -86,7 +86,7 @@ def test_every_declaration_has_a_description_and_unit_or_choices():
             if spec.type_name in ("double", "integer"):
                 assert spec.unit, spec.name
             if spec.type_name == "string" and spec.name not in ("wait_for_subscriber",):  # a node name
-                assert spec.choices, spec.name
+                assert spec.choices or spec.pattern, spec.name
 
 
 def test_departures_from_the_paper_are_explained():

@@ -58,13 +58,16 @@ def expected_validation(spec: ParamSpec, value):
 
     Written from the docstring: the declared Python type; an int (not a bool) is accepted for a
     double, an integral float for an integer; doubles must be finite; numbers must lie in
-    ``[min, max]`` (``> min`` with ``min_exclusive``); strings must be among ``choices``.
+    ``[min, max]`` (``> min`` with ``min_exclusive``); strings must be among ``choices`` and
+    match ``pattern`` in full.
     """
     kind = type(spec.default)
     if kind is bool:
         return value if isinstance(value, bool) else _REJECT
     if kind is str:
         if not isinstance(value, str):
+            return _REJECT
+        if spec.pattern is not None and re.fullmatch(spec.pattern, value) is None:
             return _REJECT
         return value if spec.choices is None or value in spec.choices else _REJECT
     if isinstance(value, bool):
@@ -208,6 +211,8 @@ def values_for(spec: ParamSpec):
         if spec.choices:
             near += list(spec.choices) + [c + " " for c in spec.choices]
             inside = st.sampled_from(spec.choices)
+        elif spec.pattern:
+            inside = st.from_regex(spec.pattern, fullmatch=True)
         else:
             inside = st.text(max_size=8)
     else:

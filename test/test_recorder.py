@@ -312,7 +312,8 @@ def test_gaps_and_restarts_of_the_sample_index_are_counted_and_logged(ros_domain
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
-    assert rec.wait_exit(20) == 0, rec.stderr_text
+    assert rec.wait_exit(20) == 5, rec.stderr_text  # EXIT_DATA_LOST: the file is incomplete
+    assert "recording incomplete: lost_total=10" in rec.stderr_text
     counts = mcap_reader.read_metadata(out)["counts"]
     assert counts[STATE.topic()] == str(len(ks))
     assert counts[f"lost{STATE.topic()}"] == "10" and counts["lost_total"] == "10", counts

@@ -1,7 +1,9 @@
 """The one codec of the wire format: labelled ``Float64MultiArray`` and ``rosgraph_msgs/Clock``.
 
 Every array of the graph is a ``std_msgs/msg/Float64MultiArray`` laid out by
-:mod:`axis_common.contract`: ``layout.dim[0]`` = (``"samples"``, rows, rows * width),
+:mod:`axis_common.contract`: ``layout.dim[0]`` = (``"samples@RUN"``, rows, rows * width) where
+RUN is the run identity (:mod:`axis_common.run_identity`; plain ``"samples"`` for a message of
+no run, e.g. typed on a command line),
 ``layout.dim[1]`` = (``"k,t,..."``, width, width), ``data_offset`` 0, ``data`` row-major. Its CDR
 (XCDR1, what rmw_fastrtps writes; little endian here) is::
 
@@ -32,12 +34,13 @@ from typing import NamedTuple, Optional, Sequence, Union
 
 from .contract import ArrayContract
 
-__all__ = ["SAMPLES_LABEL", "FLOAT64_MULTIARRAY", "CLOCK_TYPE", "CodecError", "RawArray",
+__all__ = ["SAMPLES_LABEL", "samples_label", "label_run", "message_run", "FLOAT64_MULTIARRAY", "CLOCK_TYPE", "CodecError", "RawArray",
            "ArrayLayout", "parse_array", "decode_array", "decode_rows", "encode_array",
            "SampleTimeReader", "encode_clock", "decode_clock_ns", "clock_sample",
            "make_array_message"]
 
 SAMPLES_LABEL = "samples"
+_RUN_MARK = "@"
 FLOAT64_MULTIARRAY = "std_msgs/msg/Float64MultiArray"
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
 _CDR_LE = b"\x00\x01\x00\x00"
@@ -46,6 +49,31 @@ Buffer = Union[bytes, bytearray, memoryview]
 
 class CodecError(ValueError):
     """Bytes that are not a well-formed message of the expected type; the message says why."""
+
+
+# ----------------------------------------------------------------------------- labels
+def samples_label(run_id: str = "") -> str:
+    """``layout.dim[0].label`` of the messages of run ``run_id`` (``"samples@<id>"``)."""
+    return f"{SAMPLES_LABEL}{_RUN_MARK}{run_id}" if run_id else SAMPLES_LABEL
+
+
+def label_run(label: str) -> Optional[str]:
+    """The run id in a ``dim[0]`` label (``""`` for plain ``samples``), ``None`` if the label
+    is not a samples label at all."""
+    if label == SAMPLES_LABEL:
+        return ""
+    head, mark, run_id = label.partition(_RUN_MARK)
+    return run_id if head == SAMPLES_LABEL and mark and run_id else None
+
+
+def message_run(buf: "Buffer") -> Optional[str]:
+    """The run id a message carries (``""``: none, also for a message without dims);
+    ``None`` if it is not a well-formed ``Float64MultiArray`` or dim[0] is not ``samples``."""
+    try:
+        dims = parse_array(buf).dims
+    except CodecError:
+        return None
+    return label_run(dims[0][0]) if dims else ""
 
 
 # ----------------------------------------------------------------------------- encoding
@@ -90,17 +118,19 @@ def encode_array(dims: Sequence[tuple[str, int, int]], data: Sequence[float],
 class RawArray:
     """Serialized form of one contract array with a fixed number of rows (see the module doc).
 
-    A message that is not byte for byte this layout (another row count, a big-endian writer, a
-    malformed message) decodes to ``None``: use :func:`decode_rows` for those.
+    A message that is not byte for byte this layout (another row count, another run's label, a
+    big-endian writer, a malformed message) decodes to ``None``: use :func:`decode_rows` for
+    those.
     """
 
-    def __init__(self, contract: ArrayContract, rows: int = 1) -> None:
+    def __init__(self, contract: ArrayContract, rows: int = 1, run_id: str = "") -> None:
         if int(rows) < 1:
             raise ValueError(f"{contract.name}: rows must be >= 1, got {rows!r}")
-        self.contract, self.rows = contract, int(rows)
+        self.contract, self.rows, self.run_id = contract, int(rows), run_id
         n = self.rows * contract.width
         self.prefix, fixed = _encode_layout(
-            ((SAMPLES_LABEL, self.rows, n), (contract.label, contract.width, contract.width)), 0, n)
+            ((samples_label(run_id), self.rows, n), (contract.label, contract.width,
+                                                      contract.width)), 0, n)
         self.data_start = len(self.prefix)
         self.size = self.data_start + 8 * n
         self._fixed = tuple((a, b, self.prefix[a:b]) for a, b in fixed)
@@ -221,8 +251,8 @@ def decode_rows(buf: Buffer, contract: ArrayContract) -> tuple[Optional[list], O
         (l0, rows, _), (l1, w1, _) = dims
         if l1 != contract.label:
             return None, f"{where}: field labels '{l1}' do not match the contract '{contract.label}'"
-        if l0 != SAMPLES_LABEL:
-            return None, f"{where}: dim[0] label '{l0}', expected '{SAMPLES_LABEL}'"
+        if label_run(l0) is None:
+            return None, f"{where}: dim[0] label '{l0}', expected '{SAMPLES_LABEL}[@RUN]'"
         if w1 != width:
             return None, f"{where}: width {w1}, expected {width} ({contract.label})"
         if rows < 1 or n != rows * width:
@@ -239,13 +269,15 @@ class SampleTimeReader:
     are compared and two doubles are read (0.4 us). Any other message is parsed in full.
     """
 
-    __slots__ = ("_cached",)
+    __slots__ = ("_cached", "run")
 
     def __init__(self) -> None:
         self._cached: Optional[tuple] = None
+        #: run id of the last message read (its dim[0] label; cached with the layout)
+        self.run: Optional[str] = None
 
-    @staticmethod
-    def _locate(buf: Buffer) -> Optional[tuple]:
+    def _locate(self, buf: Buffer) -> Optional[tuple]:
+        self.run = None
         try:
             layout = parse_array(buf)
         except CodecError:
@@ -260,6 +292,7 @@ class SampleTimeReader:
         o += 4 + u32(buf, o)[0]  # dim[1] label
         o += ((-(o - 4)) & 3) + 12  # padding, dim[1] size and stride, data_offset
         k_pos = layout.data_start + 8 * layout.data_offset
+        self.run = label_run(dims[0][0])
         return (bytes(buf[:head_end]), tail_start, bytes(buf[tail_start:o]), k_pos + 8,
                 _F64[layout.byteorder], k_pos, tail_start - 8, u32)
 
@@ -321,7 +354,8 @@ def clock_sample(ns: int, sample_time: float) -> int:
 
 
 # ----------------------------------------------------------------------------- messages
-def make_array_message(contract: ArrayContract, rows: int = 1, values: Sequence[float] = ()):
+def make_array_message(contract: ArrayContract, rows: int = 1, values: Sequence[float] = (),
+                       run_id: str = ""):
     """A ``std_msgs/Float64MultiArray`` object with the labelled layout of ``contract`` (for
     code that publishes message objects, e.g. tests and tools; the nodes publish bytes)."""
     from array import array
@@ -335,7 +369,7 @@ def make_array_message(contract: ArrayContract, rows: int = 1, values: Sequence[
         raise ValueError(f"{contract.name}: {len(values)} values for {rows} rows of {width}")
     msg = Float64MultiArray()
     msg.layout.dim = [
-        MultiArrayDimension(label=SAMPLES_LABEL, size=rows, stride=rows * width),
+        MultiArrayDimension(label=samples_label(run_id), size=rows, stride=rows * width),
         MultiArrayDimension(label=contract.label, size=width, stride=width),
     ]
     msg.layout.data_offset = 0

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from .paramspec import ParamSpec
 
-__all__ = ["PHYSICAL", "SAMPLE_TIME", "WAIT_FOR_SUBSCRIBER"]
+__all__ = ["PHYSICAL", "RUN_ID", "SAMPLE_TIME", "WAIT_FOR_SUBSCRIBER"]
 
 SAMPLE_TIME = ParamSpec(
     "sample_time", 5e-4, "s", "Controller sample time; the plant holds u over one sample",
@@ -20,6 +20,16 @@ WAIT_FOR_SUBSCRIBER = ParamSpec(
     "to this node's topics, so that it records from sample 0 (the plant fails after "
     "peer_timeout, the others warn after 10 s); empty = do not wait. launch.sh sets the "
     "recorder's name unless --no-record", read_only=True)
+
+#: see axis_common.run_identity
+RUN_ID = ParamSpec(
+    "run_id", "", "",
+    "Identity of the graph run this node belongs to, carried by every array message "
+    "(layout.dim[0] label samples@RUN_ID); a message of another run stops the node with a "
+    "fault naming its publishers. Empty: the plant makes one up, the other nodes adopt the "
+    "plant's. launch.sh gives every node of a run the same fresh id",
+    pattern=r"[A-Za-z0-9_-]{0,32}", pattern_hint="up to 32 letters, digits, '_' or '-'",
+    read_only=True)
 
 # Table 1 -----------------------------------------------------------------------------------
 PHYSICAL = (

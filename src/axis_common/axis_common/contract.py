@@ -133,10 +133,12 @@ PLANT_STATUS = ArrayContract(
     "plant_status",
     *_fields(*_KT, ("late_commands", "1"), ("missing_commands", "1"),
              ("period_p50", "s"), ("period_p99", "s"), ("period_max", "s"), ("fault", "1"),
-             ("finished", "1"), ("states_published", "1"), ("param_revision", "1")),
+             ("finished", "1"), ("states_published", "1"), ("param_revision", "1"),
+             ("safe_samples", "1")),
     "Plant run statistics (realtime mode: commands late / missing, step-period jitter); "
     "fault = 1 plant fault (end-stop, non-finite), 2 missing peer or command timeout, "
-    "3 interrupted (SIGINT/SIGTERM); "
+    "3 interrupted (SIGINT/SIGTERM), 4 a command of another run; safe_samples = realtime "
+    "samples stepped with the safe command u = 0 V (no command within safe_command_timeout); "
     "finished = 1 on the last message of a completed run; param_revision = accepted parameter "
     "changes of the plant applied so far",
 )

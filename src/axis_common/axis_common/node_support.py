@@ -2,7 +2,8 @@
 
 Imported by the plant, controller and reference nodes (and the recorder uses the same
 parameter bridge). Exit statuses of every node: 0 finished, 1 fault, 2 invalid start-up
-parameter, 3 missing peer or timeout, 130 interrupted. Only rclpy's public API is used.
+parameter, 3 missing peer or timeout, 4 a message of another run on one of its topics
+(:mod:`axis_common.run_identity`), 5 (recorder) the recording is incomplete, 130 interrupted. Only rclpy's public API is used.
 
 Started by ``scripts/launch.sh`` (``AXIS_PARENT_PID`` set to its pid), a node ends with its
 launcher, even a SIGKILLed one: :func:`arm_parent_death` (called by :func:`run_node` and by
@@ -29,18 +30,22 @@ from .contract import DEFAULT_NAMESPACE
 from .paramspec import ParamError
 from .ros_params import (EXIT_BAD_PARAMETERS, drop_overrides, node_options, startup_error,
                          unused_overrides)
+from .run_identity import ForeignRun
 from .transport import Inbox, NodeLoop, latched_qos
 
 
 __all__ = ["run_node", "PeerError", "Interrupted", "NodeBase", "EXIT_OK", "EXIT_FAULT",
-           "EXIT_PEER", "EXIT_INTERRUPTED", "FAULT_PLANT", "FAULT_PEER", "WRITER_DEPTH",
+           "EXIT_PEER", "EXIT_FOREIGN", "EXIT_DATA_LOST", "EXIT_INTERRUPTED", "FAULT_PLANT",
+           "FAULT_PEER", "FAULT_FOREIGN", "WRITER_DEPTH",
            "FAULT_INTERRUPTED", "status_qos", "peers_matched", "log_line",
            "arm_parent_death", "PARENT_PID_ENV"]
 
-EXIT_OK, EXIT_FAULT, EXIT_PEER, EXIT_INTERRUPTED = 0, 1, 3, 130
+EXIT_OK, EXIT_FAULT, EXIT_PEER, EXIT_FOREIGN, EXIT_DATA_LOST, EXIT_INTERRUPTED = \
+    0, 1, 3, 4, 5, 130
 #: plant_status ``fault``: 1 plant fault, 2 missing peer / command timeout, 3 interrupted
-#: (SIGINT / SIGTERM: the plant's last status, sent if its context still allows)
-FAULT_PLANT, FAULT_PEER, FAULT_INTERRUPTED = 1.0, 2.0, 3.0
+#: (SIGINT / SIGTERM: the plant's last status, sent if its context still allows), 4 a command
+#: of another run (a second graph, a stray publisher)
+FAULT_PLANT, FAULT_PEER, FAULT_INTERRUPTED, FAULT_FOREIGN = 1.0, 2.0, 3.0, 4.0
 #: set by scripts/launch.sh to its pid: the node arms a parent-death signal (arm_parent_death)
 PARENT_PID_ENV = "AXIS_PARENT_PID"
 _PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
@@ -230,7 +235,8 @@ def run_node(factory: Callable[[], NodeBase], name: str, args: list[str] | None)
     """The ``main`` of every node: init, build (bad parameter -> 2), ``run()``, clean up.
 
     ``run()`` returns the exit status. KeyboardInterrupt / context shut down -> 130;
-    :class:`PeerError` -> 3 with its message; any other exception -> logged with its
+    :class:`PeerError` -> 3 with its message; :class:`~axis_common.run_identity.ForeignRun`
+    -> 4 with its message; any other exception -> logged with its
     traceback, 1. The node is always destroyed and rclpy shut down. A SIGINT that arrives
     while the node is already ending (e.g. during its last ``wait_for_all_acked``) does not
     turn the exit status into a death by signal.
@@ -282,6 +288,9 @@ def _build_and_run(factory: Callable[[], NodeBase], name: str, holder: list) -> 
     except PeerError as exc:
         log_line(node, "error", str(exc), name)
         return EXIT_PEER
+    except ForeignRun as exc:
+        log_line(node, "error", f"foreign publisher: {exc}", name)
+        return EXIT_FOREIGN
     except Exception as exc:  # noqa: BLE001 - report, never a silent death
         if node is not None and not node.context.ok():
             # SIGINT/SIGTERM shut the context down under a publish or take (RCLError "context

@@ -15,6 +15,7 @@ This module does not import rclpy.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from typing import Callable, Iterable, Mapping
 
@@ -67,6 +68,9 @@ class ParamSpec:
         descriptor shows ``min`` and the validator refuses the end point with a reason).
     choices : tuple of str, optional
         Allowed values of a string parameter.
+    pattern : str, optional
+        Regular expression a string parameter must match in full (``pattern_hint`` says in
+        words what it allows, for the error message).
     read_only : bool
         Structural parameter: fixed once the node is running.
     paper : value or SAME_AS_DEFAULT
@@ -85,6 +89,8 @@ class ParamSpec:
     max: float | None = None
     min_exclusive: bool = False
     choices: tuple[str, ...] | None = None
+    pattern: str | None = None
+    pattern_hint: str = ""
     read_only: bool = False
     paper: object = SAME_AS_DEFAULT
     note: str = ""
@@ -164,6 +170,9 @@ class ParamSpec:
             if self.choices is not None and value not in self.choices:
                 raise ParamError(
                     f"parameter '{self.name}' must be one of {', '.join(self.choices)}; got '{value}'")
+            if self.pattern is not None and re.fullmatch(self.pattern, value) is None:
+                raise ParamError(f"parameter '{self.name}' = {_show(value)} is not valid: "
+                                 f"{self.pattern_hint or 'must match ' + self.pattern}")
             return value
         if kind in (float, int):
             if self.min is not None:

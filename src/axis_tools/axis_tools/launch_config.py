@@ -24,11 +24,14 @@ from pathlib import Path
 
 import yaml
 
+from axis_common.common_params import RUN_ID
 from axis_common.contract import DEFAULT_NAMESPACE, normalize_namespace
+from axis_common.run_identity import new_run_id
 from axis_common.paramspec import ParamError
 from hydraulic_plant.parameters import PLANT_NODE
 from reference_gen.parameters import REFERENCE_NODE
 from .cli import fail
+from .live_bridge_parameters import DEFAULT_PORT, LIVE_BRIDGE
 from .config import RunConfig, resolve
 from ppc_controller.parameters import CONTROLLER_NODE
 from .simulate_cli import add_run_arguments
@@ -69,6 +72,23 @@ def _domain(text: str) -> int:
     return value
 
 
+def _run_id(text: str) -> str:
+    try:
+        value = RUN_ID.validate(text)
+    except ParamError as exc:
+        raise argparse.ArgumentTypeError(str(exc).split(" is not valid: ")[-1]) from None
+    if not value:
+        raise argparse.ArgumentTypeError("must not be empty")
+    return value
+
+
+def _port(text: str) -> int:
+    try:
+        return LIVE_BRIDGE["port"].validate(int(text))
+    except ValueError:  # ParamError is a ValueError
+        raise argparse.ArgumentTypeError(f"must be a TCP port 0..65535, got '{text}'") from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="launch.sh",
@@ -88,6 +108,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--namespace", type=_namespace, default=DEFAULT_NAMESPACE, metavar="NS",
                         help=f"namespace of the graph's nodes and topics (default "
                         f"{DEFAULT_NAMESPACE}); graphs in different namespaces run side by side")
+    parser.add_argument("--run-id", type=_run_id, default=None, metavar="ID",
+                        help="the run's identity, given to every node (default: a fresh "
+                        "random one; a params.yaml given back with --params gets a fresh one "
+                        "too)")
+    parser.add_argument("--live", nargs="?", const=DEFAULT_PORT, default=None, type=_port,
+                        metavar="PORT",
+                        help="also start the live bridge: the graph's topics over the Foxglove "
+                        f"WebSocket protocol on ws://127.0.0.1:PORT (default {DEFAULT_PORT}; "
+                        "0 = any free port)")
     parser.add_argument("--no-clock", action="store_true",
                         help="the plant does not publish the global /clock (another graph on "
                         "this ROS_DOMAIN_ID is the time master)")
@@ -114,8 +143,10 @@ def resolve_launch(args: argparse.Namespace) -> RunConfig:
     if args.no_clock:
         sets.append(f"{PLANT}/publish_clock=false")
     config = resolve(args.preset, args.params, sets, args.scenario, args.controller)
+    run_id = args.run_id or new_run_id()
     for node in (PLANT, CONTROLLER, REFERENCE):
         config[node]["wait_for_subscriber"] = "" if args.no_record else RECORDER_NAME
+        config[node]["run_id"] = run_id
     check_graph(config)
     return config
 
@@ -177,6 +208,8 @@ def main(argv: list[str] | None = None) -> int:
         "LAUNCH_RECORD": "0" if args.no_record else "1",
         "LAUNCH_LABELS": " ".join(f"{k}={v}" for k, v in labels_of(config, args.namespace).items()),
         "LAUNCH_NAMESPACE": args.namespace,
+        "LAUNCH_RUN_ID": str(plant["run_id"]),
+        "LAUNCH_LIVE": "" if args.live is None else str(args.live),
     }
     for key, value in info.items():
         print(f"{key}={shlex.quote(value)}")

@@ -106,8 +106,15 @@ class _FileSink:
         if n:
             mv = memoryview(data)
             off = 0
-            while off < n:
-                off += os.write(self._fd, mv[off:])
+            try:
+                while off < n:
+                    off += os.write(self._fd, mv[off:])
+            except OSError:  # a full disk: end the file at the last whole record
+                try:
+                    os.ftruncate(self._fd, self.pos)
+                except OSError:
+                    pass
+                raise
             self.pos += n
             if self._fsync:
                 os.fsync(self._fd)
@@ -358,6 +365,14 @@ class RunWriter:
                 return False
             self._close_locked()
             return True
+
+    def abort(self) -> None:
+        """Close the file without writing anything more (after a write failed: a full disk).
+        What was written up to the last whole record stays readable."""
+        with self._lock:
+            if not self.closed:
+                self._poisoned = True
+                self._close_locked()
 
     def _close_locked(self) -> None:
         self._closing = True

@@ -16,7 +16,8 @@ import math
 
 import numpy as np
 
-__all__ = ["compute_metrics", "METRIC_KEYS", "bound_ratio_matrix", "bound_ratios_of"]
+__all__ = ["compute_metrics", "METRIC_KEYS", "bound_ratio_matrix", "bound_ratios_of",
+           "RunningMetrics"]
 
 METRIC_KEYS = ("status", "fault_time", "samples", "duration", "steady_state_window",
                "max_abs_z1", "mean_abs_z1", "std_abs_z1", "rms_z1", "max_abs_u", "max_abs_u_steady",
@@ -110,3 +111,79 @@ def compute_metrics(t: np.ndarray, z1: np.ndarray, u: np.ndarray, chi: np.ndarra
     rng, du = out.get("u_range"), out.get("max_abs_du_steady")
     out["du_to_range_steady"] = _f(du / rng) if (rng and du is not None) else None
     return {k: out[k] for k in METRIC_KEYS}
+
+
+class RunningMetrics:
+    """:func:`compute_metrics` of a run fed in blocks, in memory bounded by the steady window.
+
+    The steady-state metrics need the samples of the last ``steady_window`` seconds: those are
+    kept (``duration`` is known in advance, so the window is too); the whole-run metrics
+    (``max_abs_u``, ``u_range``, ``max_abs_chi``, ``bounds_held``, the first Phi_1 exit) are
+    running maxima and minima, which give the same numbers as over the whole arrays. So a run of
+    any length gives exactly the dict :func:`compute_metrics` gives for all of its samples.
+    """
+
+    def __init__(self, duration: float, bound_ratios, steady_window: float = 10.0) -> None:
+        self.duration, self.names, self.window = float(duration), tuple(bound_ratios), \
+            steady_window
+        self.t0 = max(0.0, self.duration - steady_window)
+        self.samples = 0
+        self.u_max = self.u_min = self.abs_u_max = None
+        self.chi_max = None  # per ratio, max |chi|
+        self.first_exit = None
+        self.tail: list[dict] = []
+
+    def add(self, columns) -> None:
+        """One block: a mapping with ``t``, ``z1``, ``u`` and the bound-ratio columns."""
+        t = np.asarray(columns["t"], float)
+        if not t.size:
+            return
+        u = np.asarray(columns["u"], float)
+        chi = bound_ratio_matrix(columns, self.names)
+        self.samples += t.size
+        # np.maximum / np.minimum propagate nan as the max / min over all samples do
+        block = (u.max(), u.min(), np.abs(u).max())
+        if self.u_max is None:
+            self.u_max, self.u_min, self.abs_u_max = block
+        else:
+            self.u_max = np.maximum(self.u_max, block[0])
+            self.u_min = np.minimum(self.u_min, block[1])
+            self.abs_u_max = np.maximum(self.abs_u_max, block[2])
+        if self.names:
+            block_max = np.abs(chi).max(axis=0)
+            self.chi_max = block_max if self.chi_max is None else np.maximum(self.chi_max,
+                                                                             block_max)
+            outside = np.flatnonzero(np.abs(chi[:, 0]) >= 1.0)
+            if outside.size and self.first_exit is None:
+                self.first_exit = float(t[outside[0]])
+        ss = t >= self.t0 - 1e-12
+        if ss.any():
+            keep = ("t", "z1", "u") + self.names
+            self.tail.append({n: np.asarray(columns[n], float)[ss] for n in keep})
+
+    @property
+    def kept_names(self) -> tuple[str, ...]:
+        """The columns kept for the steady window."""
+        return ("t", "z1", "u") + self.names
+
+    def tail_column(self, name: str) -> np.ndarray:
+        """Column ``name`` (of :attr:`kept_names`) over the steady window seen so far."""
+        return np.concatenate([b[name] for b in self.tail]) if self.tail else np.zeros(0)
+
+    def metrics(self, status: str = "ok", fault_time: float | None = None) -> dict:
+        cols = {n: self.tail_column(n) for n in self.kept_names}
+        out = compute_metrics(cols["t"], cols["z1"], cols["u"],
+                              bound_ratio_matrix(cols, self.names), self.duration, status,
+                              fault_time, self.window)
+        out["samples"] = self.samples
+        if self.samples:
+            out["max_abs_u"] = _f(self.abs_u_max)
+            out["u_range"] = _f(self.u_max - self.u_min)
+            if self.names:
+                out["max_abs_chi"] = [_f(c) for c in self.chi_max]
+                out["bounds_held"] = bool(status == "ok" and np.all(self.chi_max < 1.0))
+                out["z1_left_phi1"] = self.first_exit is not None
+                out["first_phi1_exit_time"] = self.first_exit
+            rng, du = out["u_range"], out["max_abs_du_steady"]
+            out["du_to_range_steady"] = _f(du / rng) if (rng and du is not None) else None
+        return out

@@ -30,7 +30,9 @@ Nothing lost, and saying so when something is
     it is logged and counted per topic in ``counts`` (``lost/axis/state``, ``lost_total``), so a
     report knows the file is incomplete. ``k`` restarting at 0 means a second run is being
     recorded into the same file (counted as ``restarts``). ``valve_command`` is not checked:
-    in realtime mode the controller deliberately skips commands it computed while behind.
+    in realtime mode the controller deliberately skips commands it computed while behind; nor
+    are the diagnostics of a realtime run (``run_config`` says the mode), where the controller
+    skips the states that never reached it.
     (rclpy's public executors deliver no rmw message info to raw subscriptions on the
     events executor, so publication sequence numbers are not available; the sample index is
     the contract's own and also catches losses before DDS.)
@@ -41,6 +43,16 @@ Cost on the 2 kHz loop (numbers: ``scripts/bench_recording.py``)
     ``read_period`` (10 ms), so messages arrive at the executor in batches: ~100 wake-ups per
     second instead of ~4600. ``nice`` can lower the Python thread's priority, but a lockstep
     run uses all the CPU and a niced recorder then falls behind its queues, so it defaults to 0.
+
+Only its own run
+    Every array message carries its run's id (:mod:`axis_common.run_identity`). The recorder
+    takes ``run_id`` (launch.sh sets it) or adopts the id of the first message; a message of
+    another run is never written: on ``state`` or ``plant_status`` (another plant: a second
+    graph in this namespace, or a new run reaching a recorder left over from an earlier one)
+    the recorder closes the file with ``stopped_by`` naming the foreign run and its
+    publishers; on another topic (a stray publisher) it drops and counts them
+    (``foreign/<topic>`` in ``counts``) and goes on. Either way it exits 4. The id is stored as
+    ``run_id`` in the ``run`` and ``counts`` records.
 
 Stopping
     * ``/axis/plant_status`` with ``finished = 1`` (or ``fault != 0``: the plant ends the run)
@@ -59,7 +71,9 @@ Stopping
       chunks closed every 256 KiB or ``max_chunk_age`` = 0.25 s); at most the open chunk is
       lost.
 
-Exit status: 0 done, 1 an I/O error while recording, 2 bad parameters (missing
+Exit status: 0 done, 1 an I/O error while recording (the file written so far stays
+readable), 4 a message of another run (see above), 5 done but samples were lost (counted in
+``counts`` and logged), 2 bad parameters (missing
 ``output_path``, existing file without ``overwrite``, unwritable directory, unreadable
 ``run_config``, unknown topic type) with a one-line message, never a traceback.
 """
@@ -79,9 +93,10 @@ from axis_common.codec import (CLOCK_TYPE, FLOAT64_MULTIARRAY, SampleTimeReader,
                                decode_clock_ns, decode_rows)
 from axis_common.contract import (DEFAULT_NAMESPACE, DIAGNOSTICS_NAME, PLANT_STATUS, REFERENCE,
                                   STATE, qualify)
-from axis_common.node_support import arm_parent_death
+from axis_common.node_support import EXIT_DATA_LOST, EXIT_FOREIGN, arm_parent_death
 from axis_common.paramspec import ParamError
 from axis_common.ros_params import declare_group, node_options, unused_overrides
+from axis_common.run_identity import ForeignRun, RunIdentity
 from axis_common.transport import NodeLoop, lockstep_qos
 from .mcap_writer import (MessageDefinitionError, RecordingError, RunWriter, metadata_strings,
                           qos_profiles_yaml, ros2msg_schema)
@@ -120,7 +135,7 @@ class _Stream:
     """
 
     __slots__ = ("topic", "type_name", "sub", "kind", "count", "registered", "track",
-                 "next_k", "lost", "repeated", "restarts", "times")
+                 "next_k", "lost", "repeated", "restarts", "times", "foreign")
 
     def __init__(self, topic: str, type_name: str, kind: str, track: bool) -> None:
         self.topic, self.type_name, self.kind = topic, type_name, kind
@@ -132,6 +147,7 @@ class _Stream:
         self.lost = 0
         self.repeated = 0
         self.restarts = 0
+        self.foreign = 0  # messages of another run, not written
         self.times = SampleTimeReader()
 
 
@@ -158,6 +174,13 @@ class RecorderNode(Node):
         meta = run_metadata(str(p["run_config"]),
                             {k: str(p[k]) for k in ("scenario", "controller", "preset")},
                             namespace=self.namespace)
+        self.run_identity = RunIdentity(str(p["run_id"]), self)
+        self.foreign = ""  # the first foreign message's description
+        self.closing_foreign = False
+        self.write_error: Optional[OSError] = None
+        self.state_topic = STATE.topic(self.namespace)
+        if self.run_identity.known:
+            meta["run_id"] = self.run_identity.id
         self.writer = self._open_writer(p)
         self.writer.add_metadata("run", meta)
         self.stop_reason = ""
@@ -174,6 +197,10 @@ class RecorderNode(Node):
         self.loop = NodeLoop(self)
         status = PLANT_STATUS.topic(self.namespace)
         contiguous = {qualify(n, self.namespace) for n in _CONTIGUOUS}
+        if meta.get("hydraulic_plant/run_mode") == "realtime":
+            # the controller skips states it never received while behind: gaps in its
+            # diagnostics are its own (it logs them), not samples lost on the way here
+            contiguous.discard(qualify(DIAGNOSTICS_NAME, self.namespace))
         for topic, type_name in topics.items():
             kind = ("status" if topic == status else
                     "array" if type_name == FLOAT64_MULTIARRAY else
@@ -242,6 +269,8 @@ class RecorderNode(Node):
                 self._check_contiguous(stream, head[0], head[2])
         else:
             ns = stream.times(data)
+        if kind != "clock" and kind != "latest":
+            self._check_run(stream)
         if ns is None:
             return self.latest_ns
         if ns > self.latest_ns:
@@ -249,6 +278,33 @@ class RecorderNode(Node):
         if kind == "status":
             self._check_finished(data)
         return ns
+
+    def _foreign(self, stream: _Stream, text: str) -> None:
+        """A message of another run: never written. On the plant's topics (another plant in
+        this namespace: a new run) the file is closed; elsewhere (a stray publisher) the
+        message is dropped and counted, and the exit status says so."""
+        stream.foreign += 1
+        if not self.foreign:
+            self.foreign = text
+        if stream.kind == "status" or stream.topic == self.state_topic:
+            self.get_logger().error(f"foreign publisher: {text}; closing the recording")
+            self.stop_reason = self.stop_reason or f"foreign run: {text}"
+            self.closing_foreign = True
+            self.finish_deadline = 0.0
+        elif stream.foreign == 1:
+            self.get_logger().error(f"foreign publisher: {text}; not recording its messages")
+
+    def _check_run(self, stream: _Stream) -> None:
+        """The message just read belongs to this run (adopting the first id seen), else
+        :class:`ForeignRun`."""
+        found, run = stream.times.run, self.run_identity
+        if found is None or found == run.id:
+            return
+        if not run.known and found:
+            run.adopt(found)
+            self.get_logger().info(f"run id {found} (adopted from {stream.topic})")
+            return
+        raise ForeignRun(run.describe(stream.topic, found))
 
     def _check_contiguous(self, stream: _Stream, k: int, rows: int) -> None:
         expected = stream.next_k
@@ -288,11 +344,23 @@ class RecorderNode(Node):
             self.stop_reason = self.stop_reason or f"plant {why}"
 
     def _on_message(self, stream: _Stream, data: bytes) -> None:
-        """Subscription callback: stamp and write one message."""
-        if not stream.registered:
-            self._register(stream)
-        ns = self._stamp(stream, data)
-        self.writer.write(stream.topic, data, ns, ns, stream.count & 0xFFFFFFFF)
+        """Subscription callback: stamp and write one message of this run."""
+        if self.closing_foreign or self.write_error is not None:
+            return
+        try:
+            ns = self._stamp(stream, data)
+        except ForeignRun as exc:
+            self._foreign(stream, str(exc))
+            return
+        try:
+            if not stream.registered:
+                self._register(stream)
+            self.writer.write(stream.topic, data, ns, ns, stream.count & 0xFFFFFFFF)
+        except OSError as exc:  # a full disk: stop writing, keep what is written
+            self.write_error = exc
+            self.stop_reason = f"error: {exc.strerror or exc}"
+            self.finish_deadline = 0.0
+            return
         stream.count += 1
         self.received += 1
 
@@ -372,10 +440,12 @@ class RecorderNode(Node):
                 if not stream.registered:
                     self._register(stream)
             lost = {f"lost{s.topic}": s.lost for s in self.streams if s.lost}
+            foreign = {f"foreign{s.topic}": s.foreign for s in self.streams if s.foreign}
             restarts = sum(s.restarts for s in self.streams)
             self.writer.add_metadata("counts", metadata_strings(
                 {**counts, "total": sum(counts.values()), **lost,
                  "lost_total": sum(lost.values()), "restarts": restarts,
+                 **foreign, "run_id": self.run_identity.id,
                  "stopped_by": self.stop_reason or "shutdown"}))
             self.writer.close()
         return counts
@@ -415,23 +485,35 @@ def main(args: Optional[list[str]] = None) -> int:
         signal.signal(signal.SIGTERM, on_signal)
         try:
             node.spin()
+            if node.write_error is not None:
+                raise node.write_error
         except (OSError, RecordingError) as exc:
+            if isinstance(exc, OSError):
+                node.writer.abort()  # nothing more: what is on disk stays readable
+                _fatal(f"recording failed: {exc.strerror or exc} after "
+                       f"{node.writer.messages_flushed} messages; those stay readable in "
+                       f"{node.writer.path}")
+                return EXIT_IO_ERROR
             _fatal(f"recording failed: {exc}")
             node.stop_reason = f"error: {exc}"
             try:
                 node.finish()
-            except Exception:
-                node.writer.close()
+            except Exception:  # noqa: BLE001 - the file must still end readable
+                node.writer.abort()
             return EXIT_IO_ERROR
         counts = node.finish()
         lost = {s.topic: s.lost for s in node.streams if s.lost}
-        if lost:
-            node.get_logger().warning("samples that never reached the recorder: "
-                                      + ", ".join(f"{t} {n}" for t, n in lost.items()))
         node.get_logger().info(
             f"closed {node.writer.path} ({node.stop_reason or 'shutdown'}): "
             + ", ".join(f"{t} {n}" for t, n in counts.items())
             + f"; total {sum(counts.values())}")
+        if node.foreign:
+            return EXIT_FOREIGN
+        if lost:
+            node.get_logger().error(
+                f"recording incomplete: lost_total={sum(lost.values())} samples never reached "
+                f"the recorder (" + ", ".join(f"{t} {n}" for t, n in lost.items()) + ")")
+            return EXIT_DATA_LOST
         return 0
     except KeyboardInterrupt:  # Ctrl-C before the handlers were installed
         if node is not None and not node.writer.closed:

@@ -7,6 +7,7 @@ set-up does not change while it is written.
 """
 from __future__ import annotations
 
+from axis_common.common_params import RUN_ID
 from axis_common.paramspec import ParamGroup, ParamSpec
 
 from .mcap_writer import DEFAULT_CHUNK_SIZE, DEFAULT_COMPRESSION, DEFAULT_MAX_CHUNK_AGE
@@ -65,6 +66,7 @@ RECORDER_SPECS = (
     ParamSpec("max_chunk_age", DEFAULT_MAX_CHUNK_AGE, "s",
               "Wall time after which an open chunk is written even if not full (bounds what a "
               "SIGKILL can lose)", min=0.0, min_exclusive=True, max=60.0, read_only=True),
+    RUN_ID,
 )
 
 RECORDER = ParamGroup("recorder", RECORDER_SPECS, title="Recorder node (MCAP, ros2 profile)")

@@ -1,9 +1,15 @@
 """``scripts/simulate.sh``: one closed-loop run in process, written to a directory.
 
+The run streams: ``timeseries.csv`` is written block by block while the loop runs and only
+the steady-state window is kept for the metrics, so memory stays flat for any duration
+(``--no-timeseries`` writes only params.yaml and metrics.json). A long run prints a progress
+line on stderr every few seconds.
+
 Exit codes: 0 ok, 1 the run faulted (outputs still written), 2 bad command line, parameter
 or output directory (checked before the run: created, writable, not holding a run unless
-``--overwrite``), or a duration whose in-memory result would exceed the memory budget. A long
-run prints a progress line on stderr every few seconds. Never a traceback.
+``--overwrite``, room on its disk for the estimated timeseries.csv), or a write that failed
+during the run (a full disk: the rows written so far stay a readable CSV). Never a
+traceback.
 """
 from __future__ import annotations
 
@@ -28,6 +34,8 @@ def build_parser(prog: str = "simulate.sh") -> argparse.ArgumentParser:
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace the results of a run already in --out")
+    parser.add_argument("--no-timeseries", action="store_true",
+                        help="write only params.yaml and metrics.json (no timeseries.csv)")
     parser.add_argument("--progress-every", type=float, default=5.0, metavar="S",
                         help="seconds of wall time between progress lines on stderr (default 5)")
     return parser
@@ -51,6 +59,48 @@ def check_out_dir(out: str, overwrite: bool) -> str | None:
     except OSError as exc:
         return f"--out {out}: cannot write there: {exc.strerror or exc}"
     return None
+
+
+def check_disk(out: str, config, duration: float) -> str | None:
+    """Room on the disk of ``out`` for the estimated ``timeseries.csv``; the problem or None."""
+    import shutil
+
+    from .simulation import csv_bytes
+
+    samples = int(round(duration / float(config.controller["sample_time"])))
+    need = csv_bytes(config.controller["controller_type"], samples)
+    where = Path(out).absolute()
+    while not where.exists():  # the nearest existing ancestor holds the disk
+        where = where.parent
+    free = shutil.disk_usage(where).free
+    if need > free:
+        return (f"--duration {duration:g} s: timeseries.csv would take about "
+                f"{need / 1e9:.3g} GB and {out} has {free / 1e9:.3g} GB free; shorten the run "
+                f"or pass --no-timeseries (metrics only)")
+    return None
+
+
+def _run(config, args):
+    """The streamed run: CSV block by block, then params.yaml and metrics.json."""
+    from .simulation import CsvSink, csv_columns, simulate, write_run_files
+
+    out = Path(args.out)
+    sink = None
+    if not args.no_timeseries:
+        sink = CsvSink(out / "timeseries.csv",
+                       csv_columns(str(config.controller["controller_type"])))
+    try:
+        result = simulate(config, args.duration, _progress, args.progress_every, sink=sink,
+                          keep=False)
+    except OSError as exc:
+        rows = sink.rows if sink is not None else 0
+        raise OSError(f"{exc.strerror or exc} after {rows} samples; {out / 'timeseries.csv'} "
+                      f"holds those {rows} rows") from None
+    finally:
+        if sink is not None:
+            sink.close()
+    write_run_files(result, out)
+    return result, out
 
 
 def _progress(t: float, duration: float, wall: float) -> None:
@@ -91,29 +141,21 @@ def main(argv: list[str] | None = None) -> int:
         config = resolve(args.preset, args.params, args.sets, args.scenario, args.controller)
     except ParamError as exc:
         return fail("simulate.sh", str(exc))
-    from .simulation import MEMORY_BUDGET, result_bytes, simulate, write_outputs
-
-    sample_time = float(config.controller["sample_time"])
-    samples = int(round(args.duration / sample_time))
-    need = result_bytes(config.controller["controller_type"], samples)
-    if need > MEMORY_BUDGET:
-        longest = args.duration * MEMORY_BUDGET / need
-        return fail("simulate.sh", (
-            f"--duration {args.duration:g} s: {samples} samples would need about "
-            f"{need / 2**30:.1f} GiB in memory, over the budget of {MEMORY_BUDGET / 2**30:g} GiB "
-            f"(the whole time series is held until it is written); at most about "
-            f"{longest:.0f} s per run"))
     if not (math.isfinite(args.progress_every) and args.progress_every > 0):
         return fail("simulate.sh", f"--progress-every must be > 0 s, got {args.progress_every:g}")
-    problem = check_out_dir(args.out, args.overwrite)
+    problem = (None if args.no_timeseries else check_disk(args.out, config, args.duration)) \
+        or check_out_dir(args.out, args.overwrite)
     if problem:
         return fail("simulate.sh", problem)
-    result = simulate(config, args.duration, _progress, args.progress_every)
     try:
-        out = write_outputs(result, args.out)
+        result, out = _run(config, args)
     except OSError as exc:
         return fail("simulate.sh", f"--out {args.out}: writing the results failed: "
                                    f"{exc.strerror or exc}")
+    except KeyboardInterrupt:
+        print(f"simulate.sh: interrupted; {args.out} holds the samples written so far "
+              f"(no metrics.json)", file=sys.stderr)
+        return 130
     m = result.metrics
     if not result.ok:
         print(f"simulate.sh: run FAULTED: {result.status}; partial outputs in {out}", file=sys.stderr)

@@ -21,18 +21,19 @@ from reference_gen.signals import ReferenceGenerator
 from ppc_controller.law import ControlLaw, ControllerFault
 from ppc_controller.registry import law_class, make_law
 from .config import RunConfig
-from .metrics import bound_ratio_matrix, compute_metrics
+from .metrics import RunningMetrics
 
-__all__ = ["SimulationResult", "simulate", "csv_columns", "write_outputs", "result_bytes",
-           "MEMORY_BUDGET", "RESULT_FILES"]
+__all__ = ["SimulationResult", "simulate", "csv_columns", "write_outputs", "write_run_files",
+           "CsvSink", "result_bytes", "csv_bytes", "BLOCK", "RESULT_FILES"]
 
 #: what a run writes into its output directory
 RESULT_FILES = ("timeseries.csv", "params.yaml", "metrics.json")
-#: peak memory allowed for a run's in-memory result (the whole time series is held until it is
-#: written; streaming it to disk is the batch engine's later work)
-MEMORY_BUDGET = 2 << 30
-#: measured peak per sample and column (rows as tuples, the table, the CSV): 49 B, AAPPC
+#: samples per block of the loop (and per write of a streamed run)
+BLOCK = 4000
+#: measured peak per sample and column of an in-memory result (rows, table, columns): 49 B
 _BYTES_PER_VALUE = 50
+#: bytes per value in timeseries.csv (%.17g and a separator: 20-25 characters)
+_CSV_BYTES_PER_VALUE = 24
 
 _STATE = ("y", "v", "P1", "P2")
 _REF = ("r", "r_dot", "r_ddot")
@@ -81,8 +82,13 @@ class SimulationResult:
 
 
 def result_bytes(controller_type: str, samples: int) -> int:
-    """Estimated peak memory [B] of the in-memory result of ``samples`` samples."""
+    """Estimated peak memory [B] of the in-memory result (``keep=True``) of ``samples``."""
     return _BYTES_PER_VALUE * len(csv_columns(controller_type)) * samples
+
+
+def csv_bytes(controller_type: str, samples: int) -> int:
+    """Estimated size [B] of the ``timeseries.csv`` of ``samples`` samples."""
+    return _CSV_BYTES_PER_VALUE * len(csv_columns(controller_type)) * samples
 
 
 def run_loop(plant: HydraulicPlant, law: ControlLaw, reference: ReferenceGenerator,
@@ -110,57 +116,116 @@ def run_loop(plant: HydraulicPlant, law: ControlLaw, reference: ReferenceGenerat
     return rows, fault
 
 
-def simulate(config: RunConfig, duration: float, progress=None,
-             progress_every: float = 5.0) -> SimulationResult:
-    """Run the closed loop of ``config`` for ``duration`` seconds (``round(duration/T)`` samples).
+class CsvSink:
+    """``timeseries.csv`` written block by block (same bytes as one ``np.savetxt`` of the
+    whole table). After an ``OSError`` (a full disk) the file is cut back to the last whole
+    block, so what was written stays a readable table; ``rows`` says how many."""
 
-    ``progress(t_simulated, duration, wall_seconds)`` is called about every ``progress_every``
-    seconds of wall time (between blocks of samples; the numbers are the same either way)."""
-    sample_time = config.controller["sample_time"]
-    samples = int(round(duration / sample_time))
-    plant = HydraulicPlant(PLANT_CORE.select(config.plant))
-    law = make_law(config.controller)
-    reference = ReferenceGenerator(REFERENCE.select(config.reference))
-    start = time.perf_counter()
-    if progress is None:
-        rows, fault = run_loop(plant, law, reference, samples, sample_time)
-    else:
-        rows, fault, k, last = [], None, 0, start
-        while k < samples and fault is None:
-            end = min(samples, k + 4000)
-            rows, fault = run_loop(plant, law, reference, end, sample_time, k, rows)
-            k, now = end, time.perf_counter()
-            if now - last >= progress_every and k < samples and fault is None:
-                progress(k * sample_time, duration, now - start)
-                last = now
-    wall = time.perf_counter() - start
-    names = ("t",) + _REF + _STATE + tuple(name for name, _ in law.DIAGNOSTICS)
+    def __init__(self, path: str | Path, names: tuple[str, ...]) -> None:
+        self.path, self.names, self.rows = Path(path), names, 0
+        self.file = open(self.path, "w")
+        try:
+            self.file.write(",".join(names) + "\n")
+            self.file.flush()
+        except OSError:
+            self.close()
+            raise
+
+    def __call__(self, columns: dict) -> None:
+        table = np.column_stack([columns[c] for c in self.names])
+        good = self.file.tell()
+        try:
+            np.savetxt(self.file, table, delimiter=",", fmt="%.17g")
+            self.file.flush()
+        except OSError:
+            self.file.truncate(good)
+            raise
+        self.rows += len(table)
+
+    def close(self) -> None:
+        try:
+            self.file.close()
+        except OSError:
+            pass
+
+
+def _block_columns(rows: list, names: tuple, plant: HydraulicPlant, law) -> dict:
+    """Columns (csv order) of a block of :func:`run_loop` rows, with the plant's true theta."""
     table = np.array(rows, dtype=float).reshape(-1, len(names))
     cols = {name: table[:, i] for i, name in enumerate(names)}
     truth = np.array([plant.true_theta(t, y) for t, y in zip(cols["t"], cols["y"])],
                      dtype=float).reshape(-1, 6)
     for i in range(6):
         cols[f"true_theta{i + 1}"] = truth[:, i]
-    columns = {name: cols[name] for name in csv_columns(law.controller_type)}
+    return {name: cols[name] for name in csv_columns(law.controller_type)}
+
+
+def simulate(config: RunConfig, duration: float, progress=None,
+             progress_every: float = 5.0, sink=None, keep: bool = True) -> SimulationResult:
+    """Run the closed loop of ``config`` for ``duration`` seconds (``round(duration/T)`` samples).
+
+    The loop runs in blocks of :data:`BLOCK` samples (the numbers are the same either way).
+    ``sink(columns)`` gets each block's columns (e.g. a :class:`CsvSink`); with ``keep=False``
+    the result holds only the steady-state window's samples, so memory does not grow with the
+    duration (the metrics are those of every sample, :class:`~axis_tools.metrics
+    .RunningMetrics`). ``progress(t_simulated, duration, wall_seconds)`` is called about every
+    ``progress_every`` seconds of wall time."""
+    sample_time = config.controller["sample_time"]
+    samples = int(round(duration / sample_time))
+    plant = HydraulicPlant(PLANT_CORE.select(config.plant))
+    law = make_law(config.controller)
+    reference = ReferenceGenerator(REFERENCE.select(config.reference))
+    names = ("t",) + _REF + _STATE + tuple(name for name, _ in law.DIAGNOSTICS)
+    running = RunningMetrics(duration, law.BOUND_RATIOS)
+    kept: list[dict] = []
+    start = last = time.perf_counter()
+    k, fault = 0, None
+    while k < samples and fault is None:
+        rows, fault = run_loop(plant, law, reference, min(samples, k + BLOCK), sample_time, k)
+        k += len(rows)
+        block = _block_columns(rows, names, plant, law)
+        running.add(block)
+        if sink is not None:
+            sink(block)
+        if keep:
+            kept.append(block)
+        now = time.perf_counter()
+        if progress is not None and now - last >= progress_every and k < samples \
+                and fault is None:
+            progress(k * sample_time, duration, now - start)
+            last = now
+    wall = time.perf_counter() - start
+    if keep:
+        columns = {n: np.concatenate([b[n] for b in kept]) for n in csv_columns(
+            law.controller_type)}
+    else:
+        columns = {n: running.tail_column(n) for n in csv_columns(law.controller_type)
+                   if n in running.kept_names}
     status = "ok" if fault is None else str(fault)
     fault_time = None if fault is None else float(fault.time)
     result = SimulationResult(config, duration, columns, status, fault_time, wall)
-    chi = bound_ratio_matrix(cols, law.BOUND_RATIOS)
-    result.metrics = compute_metrics(cols["t"], cols["z1"], cols["u"], chi, duration, status, fault_time)
+    result.metrics = running.metrics(status, fault_time)
     return result
 
 
 def write_outputs(result: SimulationResult, out_dir: str | Path) -> Path:
     """Write ``timeseries.csv``, ``params.yaml`` and ``metrics.json`` into ``out_dir``."""
-    import yaml
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    names = csv_columns(result.controller_type)
-    table = np.column_stack([result.columns[c] for c in names]) if result.columns["t"].size \
-        else np.zeros((0, len(names)))
-    np.savetxt(out / "timeseries.csv", table, delimiter=",", header=",".join(names),
-               comments="", fmt="%.17g")
+    sink = CsvSink(out / "timeseries.csv", csv_columns(result.controller_type))
+    try:
+        if result.columns["t"].size:
+            sink(result.columns)
+    finally:
+        sink.close()
+    write_run_files(result, out)
+    return out
+
+
+def write_run_files(result: SimulationResult, out: Path) -> None:
+    """``params.yaml`` and ``metrics.json`` of a run (``timeseries.csv`` is written apart)."""
+    import yaml
+
     params = {f"/**/{node}": {"ros__parameters": dict(values)}
               for node, values in result.config.items()}
     (out / "params.yaml").write_text(
@@ -168,4 +233,3 @@ def write_outputs(result: SimulationResult, out_dir: str | Path) -> Path:
         + yaml.safe_dump(params, sort_keys=False))
     metrics = dict(result.metrics, **result.config.labels, wall_time=result.wall_time)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-    return out

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-from axis_common.common_params import PHYSICAL, SAMPLE_TIME, WAIT_FOR_SUBSCRIBER
+from axis_common.common_params import PHYSICAL, SAMPLE_TIME, RUN_ID, WAIT_FOR_SUBSCRIBER
 from axis_common.paramspec import ParamGroup, ParamSpec
 
 # Section 4: time-varying parameters and disturbances ------------------------------------------
@@ -107,6 +107,11 @@ NODE_SPECS = (
               "reference generator before giving up", min=0.0, min_exclusive=True, max=3600.0, read_only=True),
     ParamSpec("command_timeout", 5.0, "s", "Lockstep: how long to wait for the command of a sample "
               "before the run fails with an error", min=0.0, min_exclusive=True, max=3600.0),
+    ParamSpec("safe_command_timeout", 0.02, "s",
+              "Realtime: after this wall time without a new valve command the plant (standing "
+              "in for the valve amplifier) applies the safe command u = 0 V, valve centred, "
+              "until commands return; counted in plant_status safe_samples and logged. At "
+              "least one sample_time", min=0.0, min_exclusive=True, max=3600.0),
     ParamSpec("clock_divider", 10, "1", "Publish the sample clock (sample_clock in the node's "
               "namespace, and /clock if publish_clock) every N samples (1 = every sample)",
               min=1, max=100000, read_only=True),
@@ -116,7 +121,17 @@ NODE_SPECS = (
     ParamSpec("status_period", 1.0, "s", "Period of plant_status (sample time)",
               min=0.0, min_exclusive=True, max=3600.0, read_only=True),
     WAIT_FOR_SUBSCRIBER,
+    RUN_ID,
 )
 
-PLANT_NODE = ParamGroup("hydraulic_plant", PLANT_CORE.specs + NODE_SPECS, rules=PLANT_CORE.rules,
+def _safe_timeout_rule(values) -> "str | None":
+    timeout, T = values.get("safe_command_timeout"), values.get("sample_time")
+    if timeout is not None and T is not None and timeout < T:
+        return (f"parameter 'safe_command_timeout' = {timeout!r} s is shorter than one sample "
+                f"(sample_time = {T!r} s): the safe command would replace every command")
+    return None
+
+
+PLANT_NODE = ParamGroup("hydraulic_plant", PLANT_CORE.specs + NODE_SPECS,
+                        rules=tuple(PLANT_CORE.rules) + (_safe_timeout_rule,),
                         title="Hydraulic plant node (Eqs. 1-3, Section 4, Table 1)")

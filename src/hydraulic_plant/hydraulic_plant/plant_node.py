@@ -61,15 +61,17 @@ from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
-from axis_common.codec import RawArray, decode_rows, encode_clock
+from axis_common.codec import RawArray, encode_clock
 from axis_common.contract import (CLOCK_TOPIC, COMMAND, PLANT_STATUS, REFERENCE, SAMPLE_CLOCK,
                                   STATE, sample_time_of)
-from axis_common.node_support import (EXIT_FAULT, EXIT_OK, EXIT_PEER, FAULT_INTERRUPTED,
-                                      FAULT_PEER, FAULT_PLANT, WRITER_DEPTH, Interrupted,
+from axis_common.node_support import (EXIT_FAULT, EXIT_FOREIGN, EXIT_OK, EXIT_PEER,
+                                      FAULT_FOREIGN, FAULT_INTERRUPTED, FAULT_PEER,
+                                      FAULT_PLANT, WRITER_DEPTH, Interrupted,
                                       NodeBase, PeerError, log_line, peers_matched, run_node,
                                       status_qos)
 from axis_common.paramspec import ParamError
 from axis_common.ros_params import LiveParameters
+from axis_common.run_identity import ForeignRun, RunIdentity, RunRows, new_run_id
 from axis_common.transport import lockstep_qos
 from .model import HydraulicPlant, PlantFault
 from .parameters import PLANT_CORE, PLANT_NODE
@@ -131,6 +133,9 @@ class PlantNode(NodeBase):
         self.clock_divider = int(values["clock_divider"])
         self.status_every = max(1, int(round(float(values["status_period"]) / self.T)))
         self.command_timeout = float(values["command_timeout"])
+        self.safe_timeout = float(values["safe_command_timeout"])
+        self.safe_samples = 0
+        self.safe_episodes = 0
         self.peer_timeout = float(values["peer_timeout"])
         self.wait_for = str(values["wait_for_subscriber"])
         self.add_on_set_parameters_callback(self._check_with_plant)
@@ -147,9 +152,13 @@ class PlantNode(NodeBase):
         self._publish_state = self.state_pub.publish
         self._publish_status = self.status_pub.publish
         self._publish_clocks = tuple(p.publish for p in self.clock_pubs)
-        self.state_codec = RawArray(STATE)
-        self.cmd_codec = RawArray(COMMAND)
-        self.status_codec = RawArray(PLANT_STATUS)
+        run_id = str(values["run_id"]) or new_run_id()
+        self.run_identity = RunIdentity(run_id, self)
+        self.state_codec = RawArray(STATE, 1, run_id)
+        self.cmd_codec = RawArray(COMMAND, 1, run_id)
+        self.status_codec = RawArray(PLANT_STATUS, 1, run_id)
+        self.cmd_rows = RunRows(COMMAND, self.run_identity, self.cmd_sub.topic,
+                                self._warn_bad_command)
         self.stats = _Histogram()
         self.latency = _Histogram()  # realtime: state k published -> command k taken
         self.late = 0
@@ -159,8 +168,9 @@ class PlantNode(NodeBase):
         self.bad_commands = 0
         n = "until stopped" if self.samples is None else f"{self.samples} samples"
         self.get_logger().info(
-            f"{self.mode} run, {n} at T = {self.T * 1e3:g} ms; waiting for the controller and "
-            f"the reference generator (peer_timeout {values['peer_timeout']:g} s)")
+            f"{self.mode} run {run_id}, {n} at T = {self.T * 1e3:g} ms; waiting for the "
+            f"controller and the reference generator (peer_timeout {values['peer_timeout']:g} s)")
+        self._status(0)  # latched: nodes without a run_id adopt the run's id from it
 
     # -- parameters ---------------------------------------------------------------------
     def _apply(self, values: dict, changed: frozenset) -> None:
@@ -175,6 +185,7 @@ class PlantNode(NodeBase):
             if later:
                 self.get_logger().info(f"{', '.join(later)}: take effect at the next run only")
         self.command_timeout = float(values["command_timeout"])
+        self.safe_timeout = float(values["safe_command_timeout"])
 
     def _check_with_plant(self, parameters) -> "SetParametersResult":  # noqa: F821
         """Dry-run a change on a copy of the plant (position-dependent end-stop rule)."""
@@ -205,7 +216,8 @@ class PlantNode(NodeBase):
         s = self.stats
         row = (k, sample_time_of(k, self.T), self.late, self.missing, s.percentile(0.5),
                s.percentile(0.99), s.max if s.count else math.nan, fault,
-               1.0 if finished else 0.0, self.published, self.live.applied_revision)
+               1.0 if finished else 0.0, self.published, self.live.applied_revision,
+               self.safe_samples)
         self._publish_status(self.status_codec.encode(row))
 
     # -- peers --------------------------------------------------------------------------
@@ -281,18 +293,16 @@ class PlantNode(NodeBase):
         return ok
 
     # -- commands -----------------------------------------------------------------------
+    def _warn_bad_command(self, text: str) -> None:
+        self.bad_commands += 1
+        self.get_logger().warning(text)
+
     def _decode_command(self, buf: bytes) -> list | None:
-        row = self.cmd_codec.decode(buf)
-        if row is not None:
-            return [row]
-        rows, problem = decode_rows(buf, COMMAND)
-        if problem:
-            self.bad_commands += 1
-            if self.bad_commands <= 10 or self.bad_commands % 1000 == 0:
-                self.get_logger().warning(f"ignoring malformed command ({self.bad_commands} so "
-                                          f"far): {problem}")
-            return None
-        return rows
+        """Rows of a command message (of this run: raises ForeignRun otherwise), None if
+        malformed."""
+        values, n = self.cmd_rows.rows(buf)
+        w = COMMAND.width
+        return [values[i:i + w] for i in range(0, w * n, w)] or None
 
     def _wait_command(self, k: int) -> float:
         """Lockstep: the command of sample ``k`` (within ``command_timeout``).
@@ -339,6 +349,9 @@ class PlantNode(NodeBase):
         except PeerError as exc:
             self._fail(0, FAULT_PEER, str(exc))
             return EXIT_PEER
+        except ForeignRun as exc:
+            self._fail(0, FAULT_FOREIGN, f"foreign publisher: {exc}")
+            return EXIT_FOREIGN
         self._wall0 = time.perf_counter()
         self._wall1 = None
         try:
@@ -354,6 +367,10 @@ class PlantNode(NodeBase):
             self._fail(self.plant.k, FAULT_PEER, str(exc))
             self._report("run stopped", self.plant.k)
             return EXIT_PEER
+        except ForeignRun as exc:
+            self._fail(self.plant.k, FAULT_FOREIGN, f"foreign publisher: {exc}")
+            self._report("run stopped", self.plant.k)
+            return EXIT_FOREIGN
         except (KeyboardInterrupt, Interrupted):
             self._interrupted_status()
             self._report("run interrupted", self.plant.k)
@@ -391,7 +408,8 @@ class PlantNode(NodeBase):
              f"{what}: samples={k} sim_time={sim:.6g} s wall={wall:.3f} s "
              f"realtime_ratio={sim / wall if wall > 0 else math.inf:.3f} "
              f"samples_per_s={k / wall if wall > 0 else math.inf:.0f} late={self.late} "
-             f"missing={self.missing} period_p50={s.percentile(0.5) * 1e3:.3f} ms "
+             f"missing={self.missing} safe_samples={self.safe_samples} "
+             f"period_p50={s.percentile(0.5) * 1e3:.3f} ms "
              f"period_p99={s.percentile(0.99) * 1e3:.3f} ms period_max={s.max * 1e3:.3f} ms"
              + (self._latency_text() if self.latency.count else "")
              + f" cpu={time.process_time():.2f} s" + note)
@@ -433,14 +451,15 @@ class PlantNode(NodeBase):
         arrived = bytearray(limit + 1 if limit is not None else 1 << 20)
         late_pending: set[int] = set()
         self._late_pending = late_pending
-        newest_k, u = -1, 0.0
+        newest_k, u, fresh_at = -1, 0.0, 0.0
+        safe_since = None  # sample from which the safe command is applied
         decode = self.cmd_codec.decode
         status_every = self.status_every
         sent = array("d", bytes(8 * len(arrived)))
         latency = self.latency.add
 
         def receive(buf) -> None:
-            nonlocal newest_k, u
+            nonlocal newest_k, u, fresh_at
             row = decode(buf)
             for j, _t, cmd in ((row,) if row is not None else (self._decode_command(buf) or ())):
                 j = int(j)
@@ -450,7 +469,7 @@ class PlantNode(NodeBase):
                     arrived[j] = 1
                 late_pending.discard(j)
                 if j > newest_k:
-                    newest_k, u = j, cmd
+                    newest_k, u, fresh_at = j, cmd, now()
 
         self._receive = receive
         k = 0
@@ -459,7 +478,7 @@ class PlantNode(NodeBase):
         self._state(0)
         u = self._wait_command(0)
         arrived[0], newest_k = 1, 0
-        t0 = self._wall0 = now()
+        t0 = self._wall0 = fresh_at = now()
         while limit is None or k < limit:
             deadline = t0 + (k + 1) * T
             while (remaining := deadline - now()) > 0.0:
@@ -476,8 +495,13 @@ class PlantNode(NodeBase):
                     self.late_on_schedule += 1
             if has_pending():
                 live.take_pending()
+            stale = now() - fresh_at > self.safe_timeout
+            if stale != (safe_since is not None):
+                safe_since = self._safe_episode(k, stale, safe_since)
             stats.tick(now())
-            plant.step(u)
+            plant.step(0.0 if stale else u)
+            if stale:
+                self.safe_samples += 1
             k += 1
             if k < len(sent):
                 sent[k] = now()
@@ -489,6 +513,23 @@ class PlantNode(NodeBase):
                 arrived.extend(bytes(len(arrived)))
                 sent.extend(array("d", bytes(8 * (len(arrived) - len(sent)))))
         return k
+
+    def _safe_episode(self, k: int, stale: bool, since: int | None) -> int | None:
+        """Log the start / end of a stretch stepped with the safe command (the first ten,
+        then every hundredth); returns the new state."""
+        if stale:
+            self.safe_episodes += 1
+        if not (self.safe_episodes <= 10 or self.safe_episodes % 100 == 0):
+            return k if stale else None
+        if stale:
+            self.get_logger().warning(
+                f"no new valve command for {self.safe_timeout * 1e3:g} ms "
+                f"(safe_command_timeout): applying the safe command u = 0 V (valve centred) "
+                f"from sample {k}")
+            return k
+        self.get_logger().warning(f"valve commands again from sample {k}: {k - since} "
+                                  f"sample(s) were stepped with the safe command")
+        return None
 
     def _drain_late_commands(self) -> None:
         """Realtime: give late commands 0.1 s to arrive, then count the missing ones."""

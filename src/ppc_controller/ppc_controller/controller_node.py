@@ -50,12 +50,13 @@ import time
 from rclpy.duration import Duration
 from std_msgs.msg import Float64MultiArray
 
-from axis_common.codec import RawArray, decode_rows
+from axis_common.codec import RawArray
 from axis_common.contract import COMMAND, PLANT_STATUS, REFERENCE, STATE, sample_time_of
 from axis_common.node_support import (EXIT_FAULT, EXIT_OK, WRITER_DEPTH, NodeBase, PeerError,
                                       peers_matched, run_node, status_qos)
 from axis_common.paramspec import ParamError
 from axis_common.ros_params import LiveParameters
+from axis_common.run_identity import RunIdentity, RunRows
 from axis_common.transport import latched_qos, lockstep_qos
 from .law import FAULT_NONE, ControllerFault
 from .parameters import CONTROLLER_NODE, node_group
@@ -91,36 +92,6 @@ def _controller_type(node) -> str:
                          ) from None
 
 
-class _RowsDecoder:
-    """Raw takes of one topic with any row count: fast path per row count, checked fallback."""
-
-    def __init__(self, node, contract) -> None:
-        self.node, self.contract = node, contract
-        self.codecs: dict[int, RawArray] = {}
-        probe = RawArray(contract, 1)
-        self.data_start, self.row_bytes = probe.data_start, 8 * contract.width
-        self.bad = 0
-
-    def rows(self, buf: bytes) -> tuple[tuple, int]:
-        """``(flat values, rows)`` of a message; ``((), 0)`` for a malformed one (logged)."""
-        n, rest = divmod(len(buf) - self.data_start, self.row_bytes)
-        if n >= 1 and not rest:
-            codec = self.codecs.get(n)
-            if codec is None:
-                codec = self.codecs[n] = RawArray(self.contract, n)
-            values = codec.decode(buf)
-            if values is not None:
-                return values, n
-        rows, problem = decode_rows(buf, self.contract)
-        if problem:
-            self.bad += 1
-            if self.bad <= 10 or self.bad % 1000 == 0:
-                self.node.get_logger().warning(f"ignoring malformed message ({self.bad} so far):"
-                                               f" {problem}")
-            return (), 0
-        return tuple(v for row in rows for v in row), len(rows)
-
-
 class ControllerNode(NodeBase):
     """The controller node (see the module docstring)."""
 
@@ -144,11 +115,12 @@ class ControllerNode(NodeBase):
         self.state_sub = self.inbox(STATE.name, lockstep_qos(100))
         self.ref_sub = self.inbox(REFERENCE.name, reference_qos())
         self.status_sub = self.inbox(PLANT_STATUS.name, status_qos())
-        self.state_rows = _RowsDecoder(self, STATE)
-        self.ref_rows = _RowsDecoder(self, REFERENCE)
-        self.status_rows = _RowsDecoder(self, PLANT_STATUS)
-        self.cmd_codec = RawArray(COMMAND)
-        self.diag_codec = RawArray(self.diagnostics, self.batch)
+        self.run_identity = RunIdentity(str(values["run_id"]), self)
+        warn = self.get_logger().warning
+        self.state_rows = RunRows(STATE, self.run_identity, self.state_sub.topic, warn)
+        self.ref_rows = RunRows(REFERENCE, self.run_identity, self.ref_sub.topic, warn)
+        self.status_rows = RunRows(PLANT_STATUS, self.run_identity, self.status_sub.topic, warn)
+        self._bind_run()
         self._nan_row = (math.nan,) * len(self.law.DIAGNOSTICS)
         self.refs: dict[int, tuple[float, float, float]] = {}
         self.diag: list[float] = []
@@ -166,6 +138,12 @@ class ControllerNode(NodeBase):
             f"{values['controller_type']} controller (T = {self.T * 1e3:g} ms, diagnostics "
             f"every {self.batch} samples): waiting for {self.state_sub.topic} and "
             f"{self.ref_sub.topic}")
+
+    def _bind_run(self) -> None:
+        """Output codecs labelled with the run id (again once it is adopted from the plant)."""
+        run_id = self.run_identity.id
+        self.cmd_codec = RawArray(COMMAND, 1, run_id)
+        self.diag_codec = RawArray(self.diagnostics, self.batch, run_id)
 
     # -- parameters ---------------------------------------------------------------------
     def _core(self, values: dict) -> dict:
@@ -232,7 +210,7 @@ class ControllerNode(NodeBase):
         if not self.diag_rows:
             return
         codec = self.diag_codec if self.diag_rows == self.batch else \
-            RawArray(self.diagnostics, self.diag_rows)
+            RawArray(self.diagnostics, self.diag_rows, self.run_identity.id)
         self.diag_pub.publish(codec.encode(self.diag))
         self.diag.clear()
         self.diag_rows = 0
@@ -273,6 +251,10 @@ class ControllerNode(NodeBase):
                 continue
             values, n = decode_state(buf)
             if not started:
+                if self.run_identity.adopted:
+                    self._bind_run()
+                    encode_cmd = self.cmd_codec.encode
+                    self.get_logger().info(f"run id {self.run_identity.id} (the plant's)")
                 self._await_readers()
             more = take_state()
             if more is not None:  # fallen behind (realtime): compute all, command the newest

@@ -8,7 +8,7 @@ from __future__ import annotations
 from typing import Mapping
 
 from axis_common.paramspec import ParamGroup, ParamSpec
-from axis_common.common_params import SAMPLE_TIME, WAIT_FOR_SUBSCRIBER
+from axis_common.common_params import SAMPLE_TIME, RUN_ID, WAIT_FOR_SUBSCRIBER
 
 STROKE = 0.04  # |r| must stay well inside V0/A = 44 mm
 
@@ -81,6 +81,7 @@ NODE_SPECS = (
               "/axis/state (one more reader on the lockstep topic, read every 5 ms)",
               choices=("clock", "state"), read_only=True),
     WAIT_FOR_SUBSCRIBER,
+    RUN_ID,
 )
 
 REFERENCE_NODE = ParamGroup("reference_gen", REFERENCE.specs + NODE_SPECS, rules=REFERENCE.rules,

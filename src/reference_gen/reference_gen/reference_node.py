@@ -37,12 +37,13 @@ from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
-from axis_common.codec import RawArray, clock_sample, decode_clock_ns, decode_rows
+from axis_common.codec import RawArray, clock_sample, decode_clock_ns
 from axis_common.contract import PLANT_STATUS, SAMPLE_CLOCK, STATE, sample_time_of
 from axis_common.contract import REFERENCE as REFERENCE_TOPIC
 from axis_common.node_support import (EXIT_OK, WRITER_DEPTH, NodeBase, PeerError, run_node,
                                       status_qos)
 from axis_common.ros_params import LiveParameters
+from axis_common.run_identity import RunIdentity, RunRows, check_single_publisher
 from axis_common.transport import latched_qos, lockstep_qos
 from .parameters import REFERENCE, REFERENCE_NODE
 from .signals import ReferenceGenerator
@@ -82,8 +83,11 @@ class ReferenceNode(NodeBase):
         else:
             self.progress_sub = self.inbox(SAMPLE_CLOCK, lockstep_qos(100), Clock)
         self.status_sub = self.inbox(PLANT_STATUS.name, status_qos())
-        self.codec = RawArray(REFERENCE_TOPIC, self.batch)
-        self.state_codec = RawArray(STATE)
+        self.run_identity = RunIdentity(str(values["run_id"]), self)
+        warn = self.get_logger().warning
+        self.status_rows = RunRows(PLANT_STATUS, self.run_identity, self.status_sub.topic, warn)
+        self.state_rows = RunRows(STATE, self.run_identity, self.progress_sub.topic, warn)
+        self.codec = RawArray(REFERENCE_TOPIC, self.batch, self.run_identity.id)
         self.next_k = 0
         self.progress = -1
         self.blocks = 0
@@ -104,11 +108,8 @@ class ReferenceNode(NodeBase):
     def _progress_of(self, buf: bytes) -> int:
         """Sample index a sample clock (or state) message reports, -1 if unreadable."""
         if self.follow == "state":
-            row = self.state_codec.decode(buf)
-            if row is None:
-                rows, _problem = decode_rows(buf, STATE)
-                row = rows[-1] if rows else None
-            return -1 if row is None else int(row[0])
+            values, n = self.state_rows.rows(buf)
+            return int(values[STATE.width * (n - 1)]) if n else -1
         ns = decode_clock_ns(buf)
         return -1 if ns is None else clock_sample(ns, self.T)
 
@@ -116,11 +117,27 @@ class ReferenceNode(NodeBase):
         finished = False
         width = PLANT_STATUS.width
         while (buf := self.status_sub.take()) is not None:
-            rows, _problem = decode_rows(buf, PLANT_STATUS)
-            for row in rows or ():
-                if len(row) == width and (row[_I_FINISHED] == 1.0 or row[_I_FAULT] != 0.0):
+            values, n = self.status_rows.rows(buf)
+            for i in range(0, width * n, width):
+                if values[i + _I_FINISHED] == 1.0 or values[i + _I_FAULT] != 0.0:
                     finished = True
         return finished
+
+    def _learn_run(self, timeout_s: float = 5.0) -> None:
+        """No ``run_id`` given: adopt the plant's (from its ``plant_status``, which it sends
+        before it waits for its peers, latched; or already from a state) before the first
+        block goes out, and label the blocks with it."""
+        deadline = time.monotonic() + timeout_s
+        while not self.run_identity.known:
+            buf = self.loop.take(self.status_sub, 0.05)
+            if buf is not None:
+                self.status_rows.rows(buf)
+            elif time.monotonic() >= deadline:
+                raise PeerError(f"no run id: run_id is empty and no plant_status arrived on "
+                                f"{self.status_sub.topic} within {timeout_s:g} s")
+        if self.codec.run_id != self.run_identity.id:
+            self.codec = RawArray(REFERENCE_TOPIC, self.batch, self.run_identity.id)
+            self.get_logger().info(f"run id {self.run_identity.id} (the plant's)")
 
     # -- publishing ---------------------------------------------------------------------
     def _publish_until(self, target: int) -> None:
@@ -147,6 +164,8 @@ class ReferenceNode(NodeBase):
         while True:
             buf = loop.take(sub, _SLICE_S)
             self.check_ok()
+            if self.follow != "state":  # a Clock carries no run id: one publisher only
+                check_single_publisher(self, sub.topic, sub.publisher_count())
             if buf is not None and self.follow == "state":
                 loop.drain(sub)  # every state that came while this node slept
             newest = -1
@@ -162,6 +181,7 @@ class ReferenceNode(NodeBase):
                         f"wait for the reference (a larger lead_samples avoids that)")
                 self.progress = max(self.progress, newest)
             if not self.started and newest >= 0:
+                self._learn_run()
                 self.wait_for_subscriber(str(self.live.values["wait_for_subscriber"]),
                                          (self.pub,), 10.0)
                 self.started = True

@@ -1,0 +1,204 @@
+"""Fault injection: SIGKILL and SIGSTOP of each node during lockstep and realtime runs.
+
+For every case a real ``scripts/launch.sh`` graph runs; one second into the run one node gets
+SIGKILL, or SIGSTOP and SIGCONT ``STOP_S`` seconds later. Checked for each:
+
+* the graph stops, or degrades, as documented in docs/RELIABILITY.md (the exit status of
+  launch.sh, the node it names, the recorder's verdict);
+* the recording up to the fault is readable, its states run from sample 0, and every gap
+  (counted here from the states read back) is the recorder's own ``lost_total`` and shows in
+  the exit status (5);
+* no process of the run is left.
+
+The measured outcome of every case (and the other reliability cases of the suite's sibling
+tests) goes into a table: ``out/reliability/RELIABILITY.md`` on every run, and
+``docs/RELIABILITY.md`` when ``AXIS_RELIABILITY_DOCS=1`` (``scripts/reliability.sh``).
+Marker ``faults`` (``scripts/test.sh -m faults`` runs only these).
+"""
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from ros_helpers import REPO_ROOT
+
+pytest.importorskip("rclpy")
+
+from axis_common.codec import decode_rows  # noqa: E402
+from axis_common.contract import STATE  # noqa: E402
+from axis_tools import mcap_reader  # noqa: E402
+from reliability_table import Case, record_case  # noqa: E402
+
+pytestmark = pytest.mark.faults
+
+LAUNCH = str(REPO_ROOT / "scripts" / "launch.sh")
+STOP_S = 3.0
+NODES = ("hydraulic_plant", "ppc_controller", "reference_gen", "recorder")
+MODES = {
+    "lockstep": ["--duration", "8"],
+    # realtime: AAC holding r = 0, as the realtime tests (the default AAPPC step run does not
+    # hold in realtime yet)
+    "realtime": ["--mode", "realtime", "--duration", "6", "--controller", "aac",
+                 "--scenario", "constant", "--set", "ppc_controller/valve_command_limit=0.2"],
+}
+
+
+@dataclass
+class Expected:
+    """What the case must show: launch.sh's status, the node it names (or none), and whether
+    the recording is finished (summary written) and complete (no sample lost)."""
+
+    status: tuple[int, ...]  # launch.sh's exit status: one of these
+    named: str | None
+    finished: bool
+    complete: bool | None  # None: either, but a loss is counted and gives status 5
+    what: str  # the documented behaviour, one line
+
+
+def expected(node: str, action: str, mode: str) -> Expected:
+    if action == "SIGKILL":
+        if node == "recorder":
+            return Expected((137,), "recorder", False, True,
+                            "launch.sh stops the graph and names the recorder; the file lacks "
+                            "its summary, every chunk written before the kill is readable")
+        return Expected((137,), node, True, True,
+                        "launch.sh stops the other nodes, the recorder last (file finished), "
+                        "and exits with the killed node's status")
+    if node == "recorder":
+        return Expected((0, 5), None, True, None,
+                        "samples the writers' 1 s histories could not keep for the stopped "
+                        "recorder are counted (lost_total): it exits 5 and launch.sh exits 5 "
+                        "with the count; nothing lost: status 0. Never a silent gap")
+    if mode == "lockstep":
+        return Expected((0,), None, True, True,
+                        "lockstep waits for the stopped node (timeouts are longer than the "
+                        "pause) and finishes the run")
+    return Expected((0,), None, True, True,
+                    "realtime: after safe_command_timeout without a command the plant applies "
+                    "u = 0 V (valve centred) until commands return (safe_samples counted); the "
+                    "run finishes")
+
+
+# ------------------------------------------------------------------------------- helpers
+def _alive(pid: int) -> bool:
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return text[text.rindex(")") + 2:].split()[0] not in ("Z", "X")
+
+
+def _left(marker: str, pids) -> list[int]:
+    left = [pid for pid in pids if _alive(pid)]
+    for entry in os.listdir("/proc"):
+        if entry.isdigit() and int(entry) != os.getpid() and int(entry) not in left:
+            try:
+                cmd = Path(f"/proc/{entry}/cmdline").read_bytes()
+            except OSError:
+                continue
+            if marker.encode() in cmd and _alive(int(entry)):
+                left.append(int(entry))
+    return left
+
+
+def _wait_for(path: Path, text: str, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if path.exists() and text in path.read_text(errors="replace"):
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"no '{text}' in {path}")
+
+
+def _recording(mcap: Path) -> tuple[bool, int, int, int, int]:
+    """(finished, states, samples missing between 0 and the last state, the recorder's own
+    count of lost states, its lost_total over every stream) of a recording: the gaps are
+    counted from the states read back."""
+    info = mcap_reader.recording_info(mcap)
+    ks = []
+    for message in mcap_reader.iter_messages(mcap, [STATE.topic()]):
+        rows, _ = decode_rows(message.data, STATE)
+        ks.extend(int(row[0]) for row in rows or ())
+    unique = set(ks)
+    missing = max(unique) + 1 - len(unique) if unique else 0
+    counts = mcap_reader.read_metadata(mcap).get("counts", {})
+    return (not info.truncated, len(unique), missing,
+            int(counts.get(f"lost{STATE.topic()}", 0)), int(counts.get("lost_total", 0)))
+
+
+def _inject(pid: int, action: str) -> None:
+    if action == "SIGKILL":
+        os.killpg(pid, signal.SIGKILL)
+    else:
+        os.killpg(pid, signal.SIGSTOP)
+        time.sleep(STOP_S)
+        os.killpg(pid, signal.SIGCONT)
+
+
+# ------------------------------------------------------------------------------- the cases
+@pytest.mark.parametrize("mode", tuple(MODES))
+@pytest.mark.parametrize("action", ("SIGKILL", "SIGSTOP"))
+@pytest.mark.parametrize("node", NODES)
+def test_fault(tmp_path, ros_env, node, action, mode):
+    out = tmp_path / "run"
+    env = dict(ros_env)
+    env.pop("AXIS_PARENT_PID", None)
+    log = tmp_path / "launch.out"
+    with open(log, "w") as f:
+        proc = subprocess.Popen(["bash", LAUNCH, "--out", str(out), *MODES[mode]], env=env,
+                                stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    pids: dict[str, int] = {}
+    try:
+        _wait_for(out / "hydraulic_plant.log", "present: starting", 60.0)
+        time.sleep(1.0)
+        pids = {m[0]: int(m[1]) for m in re.findall(r"started (\S+) \(pid (\d+)\)",
+                                                     log.read_text())}
+        _inject(pids[node], action)
+        status = proc.wait(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    text = log.read_text()
+    left = _left(str(out), pids.values())
+    for pid in left:
+        os.kill(pid, signal.SIGKILL)
+    named = re.search(r"ERROR: node (\S+) ", text)
+    finished, states, missing, lost, lost_total = _recording(out / "run.mcap")
+    want = expected(node, action, mode)
+    got_named = named.group(1) if named else None
+    if want.complete is None and lost_total:  # a counted loss: the recorder and launch.sh say so
+        want.named = "recorder"
+    done = re.search(r"done: .*", text)
+    timing = re.search(r"late commands (\d+).*max ([\d.]+) ms", done.group(0)) if done else None
+    safe = re.findall(r"safe_samples=(\d+)", (out / "hydraulic_plant.log").read_text())
+    ok = (status in want.status and got_named == want.named and finished == want.finished
+          and states > 0 and missing == lost and want.complete in (None, lost_total == 0)
+          and (status == 5) == (lost_total > 0) and not left)
+    record_case(Case(f"{action} {node}", mode, want.what,
+                     f"status {status}" + (f", names {got_named}" if named else "")
+                     + f"; recording {'finished' if finished else 'without summary'}, "
+                     f"{states} states from 0, {missing} missing, {lost} counted lost "
+                     f"(lost_total {lost_total})"
+                     + (f"; late commands {timing.group(1)}, period max {timing.group(2)} ms"
+                        if timing and mode == "realtime" else "")
+                     + (f", safe_samples {safe[-1]}" if safe and mode == "realtime" else "")
+                     + f"; {len(left)} process(es) left", ok=ok))
+    assert not left, (left, text)
+    assert status in want.status, text
+    assert got_named == want.named, text
+    assert finished == want.finished and states > 0, (finished, states, text)
+    assert missing == lost, (missing, lost, text)  # every gap is counted by the recorder
+    assert want.complete in (None, lost_total == 0), (lost_total, text)
+    assert (status == 5) == (lost_total > 0), (status, lost_total, text)
+    if status == 5:
+        assert "lost_total=" in text, text
+    assert "Traceback" not in text + "".join(p.read_text(errors="replace")
+                                             for p in out.glob("*.log"))
