@@ -61,6 +61,7 @@
     duration: 40.0  # Run length; the plant stops after round(duration / sample_time) samples (0 = until stopped) [s], read-only
     peer_timeout: 30.0  # Startup: how long to wait for the controller and the reference generator before giving up [s], read-only
     command_timeout: 5.0  # Lockstep: how long to wait for the command of a sample before the run fails with an error [s]
+    command_delay: 0  # Lockstep: samples between a command's state and its application (the computational delay of a digital servo, hydraulic_plant.delay): 0 = the paper's ideal zero-order hold, 1 = the command of state k acts from k + 1 on (0 V before the first one). Realtime has its own timing and requires 0 [1], read-only
     safe_command_timeout: 0.02  # Realtime: after this wall time without a new valve command the plant (standing in for the valve amplifier) applies the safe command u = 0 V, valve centred, until commands return; counted in plant_status safe_samples and logged. At least one sample_time [s]
     clock_divider: 10  # Publish the sample clock (sample_clock in the node's namespace, and /clock if publish_clock) every N samples (1 = every sample) [1], read-only
     publish_clock: true  # Also publish the global /clock (for use_sim_time and tools): the time master. With several graphs on one ROS_DOMAIN_ID, at most one plant may publish it (launch.sh --no-clock for the others), read-only
@@ -87,6 +88,7 @@
     # -- AAPPC (Eqs. 12-33) and AAC (controller_type: aappc, aac)
     gain_scaling: 'z'  # Where k_i acts: 'chi' = literal -omega_i k_i (1-chi_i^2) chi_i; 'z' = the same term times Phi_i(t), i.e. on z_i (keeps the Lyapunov argument, see docs), read-only
     filter_error_feedback: 'none'  # Algebraic loop of Eqs. (19)/(23): previous_sample = use eps_i of sample k-1 in alpha_i; none = drop the -eps_i term, read-only
+    bound_policy: 'fault'  # AAPPC: what a violated prescribed bound (|chi_i| >= 1) does. fault = stop with a controller fault (the paper's claim is that it never happens; the reproduction uses this); clamp = go on with chi_i clamped just inside +-1 (|chi_i| = 1 - 1e-6 in the law) and count the clamped samples in the diagnostics (bound_violations)
     aac_gamma_normalization: 'final_bounds'  # AAC only: adaptation rates used by AAC. final_bounds = Gamma_jj / Phi_2inf^2 (j <= 4) and Gamma_jj / Phi_3inf^2 (j = 5, 6), the rates AAPPC's law (33) has in steady state; none = the printed Gamma unchanged (diverges in SI, see docs), read-only
     k1: 431.0  # Stabilising gain k_1 (Eq. 19) [1/s]
     k2: 194.0  # Stabilising gain k_2 (Eq. 23) [1/s]

@@ -329,7 +329,7 @@ def launch_run(mode: str, duration: float, env: dict) -> dict:
         m = re.search(r"done: .*?(\d+) samples in ([\d.]+) s wall", proc.stdout)
         result = {"mode": mode, "rc": proc.returncode,
                   "samples_per_s": int(m.group(1)) / float(m.group(2)) if m else 0.0}
-        mcap = os.path.join(out, "run.mcap")
+        mcap = os.path.join(out, "run", "run_0.mcap")
         if mode == "recorder" and os.path.exists(mcap):
             counts = _counts(mcap)
             result["lost"] = int(counts.get("lost_total", -1) or 0)

@@ -6,7 +6,7 @@
 # 1. source scripts/env.sh (venv or system ROS 2 Jazzy, colcon build);
 # 2. scripts/launch.sh for every control law of the registry (ppc_controller/registry.py: AAPPC,
 #    AAC, PID): Case 1 (step), default preset, lockstep, 40 s, recorded to out/demo/<law>/
-#    (run.mcap, params.yaml, logs);
+#    (the bag run/ with run_0.mcap, params.yaml, logs);
 # 3. scripts/report.sh on the recordings -> out/demo/report.
 # Earlier demo output (out/demo/<law>, report) is replaced. DEMO_OUT=DIR moves it.
 set -uo pipefail
@@ -31,7 +31,7 @@ for controller in $laws; do
         echo "demo.sh: the $controller run failed (launch.sh status $rc); see $out/$controller" >&2
         exit "$rc"
     fi
-    recordings+=("$out/$controller/run.mcap")
+    recordings+=("$out/$controller/run")
 done
 
 "$here/report.sh" "${recordings[@]}" --out "$out/report" || {

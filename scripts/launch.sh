@@ -16,7 +16,8 @@
 # 1. `python -m axis_tools.launch_config` resolves the parameters exactly as simulate.sh
 #    does and writes DIR/params.yaml (every effective parameter of every node; mode and duration
 #    included). A bad argument exits 2 with a message before anything starts.
-# 2. Starts the recorder (DIR/run.mcap; waits until it is subscribed), the reference generator,
+# 2. Starts the recorder (the rosbag2 bag DIR/run/: run_0.mcap and metadata.yaml; waits until it
+#    is subscribed), the reference generator,
 #    the controller and the plant last, each with `--ros-args --params-file DIR/params.yaml`,
 #    through `ros2 run PKG EXE` when the ros2 CLI exists, else the executables installed under
 #    $(get_package_prefix PKG)/lib/PKG/. Each logs to DIR/<node name>.log and runs in its own
@@ -28,7 +29,7 @@
 #    (exit 130 / 143 / 129). SIGKILL of this script cannot be trapped: every node gets
 #    AXIS_PARENT_PID=<this script's pid> and arms a parent-death SIGTERM with it
 #    (axis_common.node_support.arm_parent_death), so it ends, the recorder finishing its file.
-# Leaves DIR/ with run.mcap, params.yaml, the logs and fastdds.xml (the Fast DDS profile the
+# Leaves DIR/ with the bag run/, params.yaml, the logs and fastdds.xml (the Fast DDS profile the
 # nodes used, see below); prints a one-line summary (samples, loop wall time, x real time).
 # Exit status: 0 done (every node finished, the recording complete); 2 bad arguments; the
 # status of the node that failed (1 fault, 3 missing peer, 4 a message of another run on its
@@ -222,8 +223,8 @@ fail() {  # name rc
 }
 
 finish_message() {
-    if [ -f "$OUT/run.mcap" ]; then
-        log "recording: $OUT/run.mcap"
+    if [ -d "$OUT/run" ]; then
+        log "recording: $OUT/run (rosbag2 bag: metadata.yaml, run_0.mcap)"
     fi
     log "parameters: $PARAMS; logs: $OUT/*.log"
 }
@@ -278,7 +279,7 @@ if [ "$LAUNCH_RECORD" = 1 ]; then
     # real time) its reader history overflowed while it was starved on the shared cores (379
     # states lost in 1 of 3 10 s runs). PPC_RECORDER_ARGS adds -p options.
     start_node recorder axis_tools recorder_node "${ROS[@]}" \
-        -p "output_path:=$OUT/run.mcap" -p "run_config:=$PARAMS" -p "run_id:=$LAUNCH_RUN_ID" \
+        -p "output_path:=$OUT/run" -p "run_config:=$PARAMS" -p "run_id:=$LAUNCH_RUN_ID" \
         ${PPC_RECORDER_ARGS:-}
     deadline=$((SECONDS + 30))
     until grep -q "recording " "$OUT/recorder.log" 2>/dev/null; do

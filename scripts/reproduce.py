@@ -97,6 +97,9 @@ def main(argv=None) -> int:
                          args.duration, out / f"{scenario}_{controller}"))
             jobs.append(((scenario, controller, "paper"), "paper", [], scenario, controller,
                          args.duration, None))
+            jobs.append(((scenario, controller, "delay1"), "default",
+                         ["hydraulic_plant/command_delay=1"], scenario, controller,
+                         args.duration, None))
     for label, sets in deviations():
         jobs.append(((label, "revert"), "default", sets, "step", "aappc", args.duration, None))
     for i in range(len(PATH)):
@@ -126,6 +129,30 @@ def _figures(results, out: Path, progress) -> list:
         drawn.append(law_comparison_figure(runs, title, 17 + i))
     with progress_bar(drawn, desc="figures", unit="figure", enabled=progress) as bar:
         return [save_figure(f, out) for f in bar]
+
+
+def _delay_section(results) -> list[str]:
+    """M_e with the ideal zero-order hold (command_delay 0, the paper's) and with one sample of
+    computational delay (what a realtime loop has), same preset."""
+    L = ["## Computational delay (`command_delay`)", "",
+         "The paper's loop applies the command computed from the state of sample k over the same "
+         "sample (an ideal zero-order hold, `hydraulic_plant/command_delay = 0`, the default). A "
+         "digital servo cannot: the command of state k acts from k + 1 on (`command_delay = 1`, "
+         "what the realtime mode does; lockstep reproduces it bit for bit). Same default preset, "
+         "no re-tuning:", "",
+         "| case | controller | M_e [um], delay 0 | M_e [um] or outcome, delay 1 |",
+         "|---|---|---|---|"]
+    for scenario, title, _ in CASES:
+        for c in LAWS:
+            ideal, late = results[(scenario, c, "default")], results[(scenario, c, "delay1")]
+            outcome = (f"{um(late.metrics['max_abs_z1'])}" if late.ok else
+                       "FAULT: " + late.status.replace("|", "\\|"))
+            L.append(f"| {title} | {c.upper()} | {um(ideal.metrics['max_abs_z1'])} | {outcome} |")
+    L += ["", "The default AAPPC and AAC presets were tuned for the ideal hold and do not tolerate "
+          "the delay (AAPPC leaves the chi_2 bound within 0.2 s, AAC drives the piston into an "
+          "end stop); the PID baseline does. Compensating the delay with the model or re-tuning "
+          "for it is the work of the real-time conditions issue.", ""]
+    return L
 
 
 def _report(results, figures, args, docs: Path) -> list[str]:
@@ -179,6 +206,7 @@ def _report(results, figures, args, docs: Path) -> list[str]:
                               if R(s, "aac").metrics["z1_left_phi1"] else
                               "stays inside (max abs chi_1 = %.3f)" % R(s, "aac").metrics["max_abs_chi"][0])
               for s, title, _ in CASES) + ".", ""]
+    L += _delay_section(results)
     L += ["## The paper's printed parameters at 0.5 ms (preset `paper`)", "",
           "| case | controller | status |", "|---|---|---|"]
     for scenario, title, _ in CASES:

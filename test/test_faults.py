@@ -39,7 +39,7 @@ from reliability_table import Case, record_case  # noqa: E402
 pytestmark = pytest.mark.faults
 
 LAUNCH = str(REPO_ROOT / "scripts" / "launch.sh")
-STOP_S = 3.0
+STOP_S = 1.5  # a pause DDS recovers from within command_timeout (5 s): see expected()
 NODES = ("hydraulic_plant", "ppc_controller", "reference_gen", "recorder")
 MODES = {
     "lockstep": ["--duration", "8"],
@@ -78,8 +78,9 @@ def expected(node: str, action: str, mode: str) -> Expected:
                         "with the count; nothing lost: status 0. Never a silent gap")
     if mode == "lockstep":
         return Expected((0,), None, True, True,
-                        "lockstep waits for the stopped node (timeouts are longer than the "
-                        "pause) and finishes the run")
+                        "lockstep waits for the stopped node and finishes the run, if the pause "
+                        "plus DDS's repair of what the stopped reader missed (up to its 3 s "
+                        "heartbeat period) stays within command_timeout (5 s); else status 3")
     return Expected((0,), None, True, True,
                     "realtime: after safe_command_timeout without a command the plant applies "
                     "u = 0 V (valve centred) until commands return (safe_samples counted); the "
@@ -171,7 +172,7 @@ def test_fault(tmp_path, ros_env, node, action, mode):
     for pid in left:
         os.kill(pid, signal.SIGKILL)
     named = re.search(r"ERROR: node (\S+) ", text)
-    finished, states, missing, lost, lost_total = _recording(out / "run.mcap")
+    finished, states, missing, lost, lost_total = _recording(out / "run")
     want = expected(node, action, mode)
     got_named = named.group(1) if named else None
     if want.complete is None and lost_total:  # a counted loss: the recorder and launch.sh say so

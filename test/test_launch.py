@@ -67,16 +67,16 @@ def test_short_run_leaves_recording_parameters_and_logs(tmp_path, ros_domain_id)
     out = tmp_path / "run"
     result = _run(["--duration", "1", "--out", str(out), "--domain-id", str(ros_domain_id)])
     assert result.returncode == 0, result.stdout + result.stderr
-    for name in ("run.mcap", "params.yaml", "hydraulic_plant.log", "ppc_controller.log",
-                 "reference_gen.log", "recorder.log"):
+    for name in ("run/run_0.mcap", "run/metadata.yaml", "params.yaml", "hydraulic_plant.log",
+                 "ppc_controller.log", "reference_gen.log", "recorder.log"):
         assert (out / name).is_file(), name
     summary = [line for line in result.stdout.splitlines() if "launch.sh: done:" in line]
     assert summary and "2000 samples in" in summary[0] and "x real time" in summary[0], \
         result.stdout
-    arrays = mcap_reader.read_arrays(out / "run.mcap")
+    arrays = mcap_reader.read_arrays(out / "run")
     assert not arrays.truncated
     assert unique_rows(arrays["/axis/state"].data).shape == (2001, 6)
-    meta = mcap_reader.read_metadata(out / "run.mcap")["run"]
+    meta = mcap_reader.read_metadata(out / "run")["run"]
     assert (meta["scenario"], meta["controller"], meta["preset"]) == ("step", "aappc", "default")
     assert meta["hydraulic_plant/run_mode"] == "lockstep"
     assert "# launch.sh run: scenario=step controller=aappc preset=default mode=lockstep" in \
@@ -144,7 +144,7 @@ def test_killed_controller_stops_the_rest_and_leaves_a_readable_recording(tmp_pa
     for other in plants - {pid}:  # every process the script started is gone
         assert not Path(f"/proc/{other}").exists() or \
             "Z" in Path(f"/proc/{other}/stat").read_text().split()[2], other
-    arrays = mcap_reader.read_arrays(out / "run.mcap")  # finished or truncated: readable
+    arrays = mcap_reader.read_arrays(out / "run")  # finished or truncated: readable
     states = unique_rows(arrays["/axis/state"].data)
     assert len(states) >= 500, len(states)
     assert (states[:, 0] == range(len(states))).all()
@@ -173,7 +173,7 @@ def test_ctrl_c_stops_every_node_and_the_recording_is_finished(tmp_path, ros_dom
     assert "INT received: stopping every node (recorder last)" in text
     pids = {int(m) for m in re.findall(r"started \S+ \(pid (\d+)\)", text)}
     assert len(pids) == 4 and not any(Path(f"/proc/{pid}").exists() for pid in pids), text
-    arrays = mcap_reader.read_arrays(out / "run.mcap")
+    arrays = mcap_reader.read_arrays(out / "run")
     assert not arrays.truncated, arrays.problem  # the recorder finished the file
     assert "closed" in (out / "recorder.log").read_text()
 

@@ -151,7 +151,7 @@ def test_recorder_on_a_full_disk_ends_in_one_line_and_keeps_what_it_wrote(tmp_pa
     assert "Traceback" not in recorder_log, recorder_log
     fatal = [ln for ln in recorder_log.splitlines() if "[FATAL]" in ln]
     assert len(fatal) == 1 and "File too large" in fatal[0], recorder_log
-    states = [m for m in mcap_reader.iter_messages(out / "run.mcap")
+    states = [m for m in mcap_reader.iter_messages(out / "run")
               if m.topic == "/axis/state"]
     assert len(states) > 100  # 256 KiB of chunks, readable up to the failure
     record_case(Case("recorder on a full disk", "lockstep",

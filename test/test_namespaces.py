@@ -54,7 +54,7 @@ def test_two_namespaced_graphs_run_at_once_and_each_equals_its_simulation(tmp_pa
         assert proc.returncode == 0, f"{ns}:\n{logs[ns]}"
     n = int(round(DURATION / 5e-4))
     for ns, (out, _proc) in procs.items():
-        path = out / "run.mcap"
+        path = out / "run"
         meta = read_metadata(path)["run"]
         assert meta["namespace"] == ns
         arrays = read_arrays(path)
@@ -76,5 +76,5 @@ def test_two_namespaced_graphs_run_at_once_and_each_equals_its_simulation(tmp_pa
         plant_log = (out / "hydraulic_plant.log").read_text()
         assert "two time masters" not in plant_log, plant_log
     # the two runs are different runs (a graph that read the other's topics would not be)
-    a, b = (read_arrays(out / "run.mcap") for out, _ in procs.values())
+    a, b = (read_arrays(out / "run") for out, _ in procs.values())
     assert not np.array_equal(a["/axis/state"].data[:50, 2], b["/axis2/state"].data[:50, 2])

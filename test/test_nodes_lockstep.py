@@ -199,7 +199,8 @@ def test_lockstep_over_ros_equals_simulate_bit_for_bit(run_dir, ros_domain_id, c
 
 def test_controller_fault_ends_the_run_without_a_nan_command(run_dir, ros_domain_id):
     """|chi_1| > 1 at sample 0 (the plant starts 1 mm off, Phi_1(0) = 0.142 mm): the controller
-    records the fault row, publishes no command, exits 1; the plant notices it left (3)."""
+    sends the safe command (0 V) for that sample, records the fault row, exits 1; the plant
+    applies it and then notices the controller left (3)."""
     graph = Graph(run_dir, ros_domain_id,
                   ["--duration", "2", "--set", "hydraulic_plant/initial_position=0.001"])
     codes = graph.wait(60.0)
@@ -207,13 +208,14 @@ def test_controller_fault_ends_the_run_without_a_nan_command(run_dir, ros_domain
                      "hydraulic_plant": 3}, graph.logs()
     assert "controller fault at t = 0.000000 s (sample 0, chi_1): prescribed bound violated" \
         in graph.log("ppc_controller")
-    assert "the controller left while the plant waited for the command of sample 0" in \
+    assert "the controller left while the plant waited for the command of sample 1" in \
         graph.log("hydraulic_plant")
     arrays = mcap_reader.read_arrays(run_dir / "run.mcap")
     diag = arrays["/axis/controller_diagnostics"]
     row = dict(zip(diag.fields, diag.data[-1]))
     assert (row["k"], row["fault"]) == (0.0, 1.0) and np.isnan(row["u"])
-    assert arrays["/axis/valve_command"].data.shape[0] == 0  # never a NaN command
+    command = arrays["/axis/valve_command"].data
+    assert command.shape[0] == 1 and tuple(command[0]) == (0.0, 0.0, 0.0)  # safe, never NaN
     status = arrays["/axis/plant_status"]
     assert dict(zip(status.fields, status.data[-1]))["fault"] == 2.0
 

@@ -10,7 +10,7 @@
   status with ``fault = 3``).
 
 "Left" is checked in /proc: no live (non-zombie) process whose command line holds the run's
-unique output directory (every node of a launch.sh run has DIR/params.yaml or DIR/run.mcap on
+unique output directory (every node of a launch.sh run has DIR/params.yaml or DIR/run (the bag) on
 its command line), nor any pid the script reported starting.
 """
 from __future__ import annotations
@@ -126,9 +126,9 @@ INTERRUPTED_STATUS = "plant fault 3"
 
 
 def _assert_finished_recording(out: Path, stopped_by: str) -> None:
-    info = mcap_reader.recording_info(out / "run.mcap")
+    info = mcap_reader.recording_info(out / "run")
     assert not info.truncated, info  # summary and footer: the recorder closed the file
-    counts = mcap_reader.read_metadata(out / "run.mcap")["counts"]
+    counts = mcap_reader.read_metadata(out / "run")["counts"]
     assert counts["stopped_by"].startswith((stopped_by, INTERRUPTED_STATUS)), counts
     assert int(counts["/axis/state"]) > 0, counts
 

@@ -253,7 +253,7 @@ def test_lockstep_graph_recording_equals_the_in_process_run(ros_domain_id, tmp_p
                            "--domain-id", str(ros_domain_id)], env=env, capture_output=True,
                           text=True, timeout=120, stdin=subprocess.DEVNULL)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    path = out / "run.mcap"
+    path = out / "run" / "run_0.mcap"  # the bag's file (launch.sh records a bag: out/run)
     got = ros2_messages(path)
     counts = mcap_reader.read_metadata(path)["counts"]
     assert counts["lost_total"] == "0", counts  # every message published reached the file

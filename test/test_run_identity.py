@@ -159,8 +159,8 @@ def test_two_graphs_on_one_domain_stop_on_each_others_messages(tmp_path, ros_dom
     assert any("foreign publisher" in t and ("run 'graph1'" in t or "run 'graph2'" in t)
                for t in texts), texts
     for out, run in ((one, "graph1"), (two, "graph2")):
-        if (out / "run.mcap").exists():
-            assert set(_runs_in(out / "run.mcap")) <= {run}, (out, _runs_in(out / "run.mcap"))
+        if (out / "run").exists():
+            assert set(_runs_in(out / "run")) <= {run}, (out, _runs_in(out / "run"))
     record_case(Case("two graphs in one namespace on one ROS_DOMAIN_ID", "lockstep",
                      "the graph that meets the other's messages stops (status 4) naming the "
                      "foreign run and its publishers; no recording mixes runs",
@@ -203,12 +203,12 @@ def test_a_stray_command_publisher_stops_the_plant_before_it_acts(tmp_path, ros_
     assert code == 4, text
     assert "foreign publisher" in plant_log and "/axis/stray_commander" in plant_log, plant_log
     assert "end stop" not in plant_log and "volume" not in plant_log, plant_log
-    statuses = [m for m in mcap_reader.iter_messages(out / "run.mcap")
+    statuses = [m for m in mcap_reader.iter_messages(out / "run")
                 if m.topic == PLANT_STATUS.topic()]
     rows, _ = decode_rows(statuses[-1].data, PLANT_STATUS)
     assert rows[-1][PLANT_STATUS.index("fault")] == 4.0
-    assert set(_runs_in(out / "run.mcap")) == {_launch_run_id(out)}
-    counts = mcap_reader.read_metadata(out / "run.mcap")["counts"]
+    assert set(_runs_in(out / "run")) == {_launch_run_id(out)}
+    counts = mcap_reader.read_metadata(out / "run")["counts"]
     assert int(counts[f"foreign{COMMAND.topic()}"]) >= 1, counts  # dropped, not recorded
     record_case(Case("stray publisher of well-formed commands u = +10 V", "lockstep",
                      "the plant stops before applying one (fault 4, status 4) naming the "

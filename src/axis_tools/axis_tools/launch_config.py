@@ -93,7 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="launch.sh",
         description="Start the recorder, reference generator, controller and plant nodes "
-        "(plant last), wait for the run to finish and leave DIR/ with run.mcap, params.yaml "
+        "(plant last), wait for the run to finish and leave DIR/ with the bag run/, params.yaml "
         "and one log per node.")
     add_run_arguments(parser)
     parser.set_defaults(duration=None)  # None: the plant's own duration (default 40 s)
@@ -104,7 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--domain-id", type=_domain, default=None, metavar="N",
                         help="ROS_DOMAIN_ID of every node (default: $ROS_DOMAIN_ID or 0)")
     parser.add_argument("--no-record", action="store_true",
-                        help="do not start the recorder (no run.mcap)")
+                        help="do not start the recorder (no bag)")
     parser.add_argument("--namespace", type=_namespace, default=DEFAULT_NAMESPACE, metavar="NS",
                         help=f"namespace of the graph's nodes and topics (default "
                         f"{DEFAULT_NAMESPACE}); graphs in different namespaces run side by side")
@@ -185,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
     out = _out_dir(args.out)
     if out.exists() and not out.is_dir():
         return fail("launch.sh", f"--out {out}: exists and is not a directory")
-    taken = [name for name in ("run.mcap", "params.yaml") if (out / name).exists()]
+    taken = [name for name in ("run", "run.mcap", "params.yaml") if (out / name).exists()]
     if taken:
         return fail("launch.sh", f"--out {out}: already holds a run ({', '.join(taken)}); "
                                  f"choose another directory or remove it")

@@ -52,7 +52,8 @@ except ImportError:  # pragma: no cover
 
 __all__ = ["MessageRecord", "MessageStream", "iter_messages", "RecordingInfo",
            "recording_info", "ArrayTable", "Arrays", "read_arrays", "read_metadata",
-           "topic_counts", "export_csv", "RecordingError", "MCAP_MAGIC", "FLOAT64_MULTIARRAY"]
+           "topic_counts", "export_csv", "RecordingError", "MCAP_MAGIC", "FLOAT64_MULTIARRAY",
+           "resolve_input"]
 
 PathLike = Union[str, os.PathLike]
 _MESSAGE_HDR = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log, publish
@@ -157,10 +158,22 @@ class _State:
 # The scanner
 # --------------------------------------------------------------------------------------------
 
+def resolve_input(path: PathLike) -> tuple[str, str]:
+    """What the tools accept as a recording: a rosbag2 bag directory (its MCAP file, see
+    :func:`axis_tools.bag.resolve`) or an MCAP file. Returns ``(MCAP path, warning or '')``;
+    raises :class:`RecordingError` for a directory that is not a bag."""
+    from .bag import resolve
+
+    target, warning = resolve(path)
+    return os.fspath(target), warning
+
+
 def _open(p: str):
     """``(file, size)`` positioned after the magic; RecordingError for anything not MCAP.
 
-    The path is checked before it is opened: a FIFO would block and a device never end."""
+    A bag directory opens its MCAP file. The path is checked before it is opened: a FIFO
+    would block and a device never end."""
+    p = resolve_input(p)[0]
     try:
         mode = os.stat(p).st_mode
         if stat.S_ISDIR(mode):

@@ -211,6 +211,7 @@ class RunWriter:
         self._writer.start(profile="ros2", library=library)
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
+        self._channel_meta: dict[str, tuple[str, str, str]] = {}
         self._lock = threading.RLock()
         self._busy = False
         self._closing = False
@@ -253,6 +254,8 @@ class RunWriter:
                     topic_type_hash if topic_type_hash is not None else type_hash(full)}
             cid = self._writer.register_channel(topic, "cdr", sid, meta)
             self._channels[topic] = cid
+            self._channel_meta[topic] = (full, meta["offered_qos_profiles"],
+                                         meta["topic_type_hash"])
             self._after_io()
             return cid
 
@@ -398,6 +401,10 @@ class RunWriter:
     @property
     def topics(self) -> tuple[str, ...]:
         return tuple(self._channels)
+
+    def channel_info(self, topic: str) -> tuple[str, str, str]:
+        """``(type name, offered_qos_profiles YAML, type hash)`` of a registered topic."""
+        return self._channel_meta[topic]
 
     def __enter__(self) -> "RunWriter":
         return self

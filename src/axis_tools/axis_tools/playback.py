@@ -1,4 +1,4 @@
-"""``scripts/play.sh FILE.mcap [--rate X] [--topics T ...] [--loop] [--clock-rate HZ]``.
+"""``scripts/play.sh BAG|FILE.mcap [--rate X] [--topics T ...] [--loop] [--clock-rate HZ]``.
 
 Republishes a recording's topics with their recorded types and timing, and ``/clock``, so a
 controller can run against a recorded plant or a plot tool can be fed live.
@@ -47,7 +47,7 @@ import yaml
 from axis_common.codec import CLOCK_TYPE, encode_clock
 from axis_common.contract import CLOCK_TOPIC
 from .cli import EXIT_BAD_INPUT, fail, run_cli
-from .mcap_reader import RecordingError, iter_messages
+from .mcap_reader import RecordingError, iter_messages, resolve_input
 
 __all__ = ["Recording", "PlaybackError", "load_recording", "drop_topic", "events", "main",
            "DEFAULT_CLOCK_RATE", "MAX_CLOCK_RATE"]
@@ -192,7 +192,8 @@ def _qos(text: str):
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="play.sh", description="Republish a recorded run (MCAP) with its recorded timing.")
-    ap.add_argument("file", metavar="FILE.mcap")
+    ap.add_argument("file", metavar="BAG|FILE.mcap",
+                    help="a rosbag2 bag directory (as launch.sh writes: DIR/run) or an MCAP file")
     ap.add_argument("--rate", type=float, default=1.0,
                     help="playback speed factor (2 = twice as fast; default 1)")
     ap.add_argument("--topics", nargs="+", metavar="TOPIC", default=None,
@@ -240,6 +241,9 @@ def _main(args) -> int:
     if problem:
         return _fail(problem)
     try:
+        _path, note = resolve_input(args.file)
+        if note:
+            print(f"play.sh: warning: {note}", file=sys.stderr, flush=True)
         rec = load_recording(args.file, args.topics,
                              optional=() if args.no_clock else (CLOCK_TOPIC,))
     except (RecordingError, PlaybackError) as exc:

@@ -98,6 +98,8 @@ from axis_common.paramspec import ParamError
 from axis_common.ros_params import declare_group, node_options, unused_overrides
 from axis_common.run_identity import ForeignRun, RunIdentity
 from axis_common.transport import NodeLoop, lockstep_qos
+from .bag import (METADATA_FILE, BagTopic, bagfile_information, mcap_name,
+                  serialized_metadata, write_metadata)
 from .mcap_writer import (MessageDefinitionError, RecordingError, RunWriter, metadata_strings,
                           qos_profiles_yaml, ros2msg_schema)
 from .recorder_parameters import RECORDER
@@ -178,10 +180,12 @@ class RecorderNode(Node):
         self.foreign = ""  # the first foreign message's description
         self.closing_foreign = False
         self.write_error: Optional[OSError] = None
+        self.first_ns: Optional[int] = None  # log-time range, for the bag's metadata
+        self.last_ns: Optional[int] = None
         self.state_topic = STATE.topic(self.namespace)
         if self.run_identity.known:
             meta["run_id"] = self.run_identity.id
-        self.writer = self._open_writer(p)
+        self.writer, self.bag_dir = self._open_writer(p)
         self.writer.add_metadata("run", meta)
         self.stop_reason = ""
         self.finish_deadline: Optional[float] = None
@@ -211,20 +215,32 @@ class RecorderNode(Node):
                 raw=True)
             self.streams.append(stream)
         self.get_logger().info(
-            f"recording {len(topics)} topics of {self.namespace or '/'} to {self.writer.path} "
+            f"recording {len(topics)} topics of {self.namespace or '/'} to "
+            f"{self.bag_dir or self.writer.path} "
             f"(scenario={meta['scenario'] or '?'}, controller={meta['controller'] or '?'}, "
             f"preset={meta['preset'] or '?'})")
 
     @staticmethod
-    def _open_writer(p) -> RunWriter:
+    def _open_writer(p) -> tuple[RunWriter, Optional[Path]]:
+        """The MCAP writer of ``output_path``: the file itself (``*.mcap``), or ``NAME_0.mcap``
+        in the bag directory ``NAME`` (created; its ``metadata.yaml`` written at once)."""
         path = str(p["output_path"])
         if not path:
-            raise ParamError("parameter 'output_path' is required (the MCAP file to write), "
-                             "e.g. --ros-args -p output_path:=run.mcap")
+            raise ParamError("parameter 'output_path' is required (a bag directory or an MCAP "
+                             "file to write), e.g. --ros-args -p output_path:=out/run")
         target = Path(path)
-        if target.is_dir():
+        bag_dir = None if target.suffix == ".mcap" else target
+        if bag_dir is not None:
+            if bag_dir.exists() and not bag_dir.is_dir():
+                raise ParamError(f"output_path '{path}' exists and is not a directory; give a "
+                                 f"new bag directory, or NAME.mcap for a bare MCAP file")
+            if bag_dir.is_dir() and any(bag_dir.iterdir()) and not p["overwrite"]:
+                raise ParamError(f"output_path '{path}' is a directory that is not empty; "
+                                 f"remove it or set overwrite:=true")
+            target = bag_dir / mcap_name(bag_dir)
+        elif target.is_dir():
             raise ParamError(f"output_path '{path}' is a directory; give a file name")
-        if target.exists() and not p["overwrite"]:
+        elif target.exists() and not p["overwrite"]:
             raise ParamError(f"output_path '{path}' exists; remove it or set "
                              f"overwrite:=true")
         parent = target.parent
@@ -235,12 +251,23 @@ class RecorderNode(Node):
                 break
         try:
             parent.mkdir(parents=True, exist_ok=True)
+            if bag_dir is not None:
+                (bag_dir / METADATA_FILE).unlink(missing_ok=True)
+                write_metadata(bag_dir, bagfile_information(bag_dir, (), 0, 0))
         except OSError as exc:
-            raise RecordingError(f"cannot create the directory '{parent}' of '{path}': "
-                                 f"{exc.strerror or exc}") from None
-        return RunWriter(path, compression=str(p["compression"]),
-                         chunk_size=int(p["chunk_size"]),
-                         max_chunk_age=float(p["max_chunk_age"]))
+            raise RecordingError(f"cannot create '{path}': {exc.strerror or exc}") from None
+        writer = RunWriter(target, compression=str(p["compression"]),
+                           chunk_size=int(p["chunk_size"]),
+                           max_chunk_age=float(p["max_chunk_age"]))
+        return writer, bag_dir
+
+    def _bag_information(self, counts: dict[str, int]) -> dict:
+        topics = []
+        for topic in self.writer.topics:
+            type_name, qos, digest = self.writer.channel_info(topic)
+            topics.append(BagTopic(topic, type_name, qos, digest, counts.get(topic, 0)))
+        return bagfile_information(self.bag_dir, topics, self.first_ns or 0,
+                                   self.last_ns or 0, {"run_id": self.run_identity.id})
 
     # -- recording --------------------------------------------------------------------
     def _register(self, stream: _Stream) -> None:
@@ -352,6 +379,10 @@ class RecorderNode(Node):
         except ForeignRun as exc:
             self._foreign(stream, str(exc))
             return
+        if self.first_ns is None or ns < self.first_ns:
+            self.first_ns = ns
+        if self.last_ns is None or ns > self.last_ns:
+            self.last_ns = ns
         try:
             if not stream.registered:
                 self._register(stream)
@@ -447,7 +478,13 @@ class RecorderNode(Node):
                  "lost_total": sum(lost.values()), "restarts": restarts,
                  **foreign, "run_id": self.run_identity.id,
                  "stopped_by": self.stop_reason or "shutdown"}))
+            information = self._bag_information(counts) if self.bag_dir else None
+            if information is not None:  # what the rosbag2 MCAP storage plugin writes
+                self.writer.add_metadata("rosbag2", {
+                    "serialized_metadata": serialized_metadata(information)})
             self.writer.close()
+            if information is not None:
+                write_metadata(self.bag_dir, information)
         return counts
 
     def destroy_node(self) -> None:

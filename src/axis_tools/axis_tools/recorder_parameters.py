@@ -16,8 +16,10 @@ __all__ = ["RECORDER", "RECORDER_SPECS"]
 
 RECORDER_SPECS = (
     ParamSpec("output_path", "", "",
-              "MCAP file to write (required); its directory is created if missing; an existing "
-              "file is refused unless overwrite is true", read_only=True),
+              "Where to record (required): a rosbag2 bag directory NAME (created, with "
+              "NAME_0.mcap and metadata.yaml inside; a non-empty directory is refused unless "
+              "overwrite is true), or a bare MCAP file if the path ends in .mcap (an existing "
+              "file is refused unless overwrite is true)", read_only=True),
     ParamSpec("overwrite", False, "", "Replace an existing output_path", read_only=True),
     ParamSpec("run_config", "", "",
               "The run's effective parameters (params.yaml: node: {ros__parameters: ...}); "

@@ -1,4 +1,4 @@
-"""``scripts/report.sh FILE.mcap [FILE2.mcap ...] --out DIR [--csv TOPIC ...]``.
+"""``scripts/report.sh BAG|FILE.mcap [BAG2 ...] --out DIR [--csv TOPIC ...]``.
 
 Turns recordings into the paper's figures, a metrics table and ``metrics.json``, without the
 project's nodes and without rclpy: :func:`axis_tools.mcap_reader.read_arrays` decodes the
@@ -72,7 +72,7 @@ from .cli import EXIT_BAD_INPUT, fail, run_cli
 from . import mcap_reader
 from .config import NODE_GROUPS
 from .metrics import bound_ratio_matrix, bound_ratios_of, compute_metrics
-from .mcap_reader import RecordingError
+from .mcap_reader import RecordingError, resolve_input
 
 __all__ = ["RecordedRun", "load_run", "run_columns", "run_namespace", "run_parameters",
            "write_report", "progress_bar", "main", "CASES"]
@@ -440,7 +440,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="report.sh", description="Figures, metrics and CSV tables from recorded runs "
         "(MCAP), decoded without the project's nodes.")
-    ap.add_argument("files", nargs="+", metavar="FILE.mcap")
+    ap.add_argument("files", nargs="+", metavar="BAG|FILE.mcap",
+                    help="rosbag2 bag directories (launch.sh: DIR/run) or MCAP files")
     ap.add_argument("--out", required=True, metavar="DIR", help="output directory")
     ap.add_argument("--csv", nargs="+", action="extend", default=[], metavar="TOPIC",
                     help="also export these Float64MultiArray topics as CSV")
@@ -465,6 +466,9 @@ def _load_all(args) -> list[RecordedRun]:
     with progress_bar(args.files, desc="recordings", unit="file", enabled=args.progress) as bar:
         for path in bar:
             try:
+                _file, note = resolve_input(path)
+                if note:
+                    print(f"report.sh: warning: {note}", file=sys.stderr, flush=True)
                 run = load_run(path)
                 _check_csv_topics(run, args.csv)
             except (RecordingError, ReportError) as exc:

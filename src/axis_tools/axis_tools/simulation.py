@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hydraulic_plant.delay import CommandDelay
 from hydraulic_plant.model import HydraulicPlant, PlantFault
 from hydraulic_plant.parameters import PLANT_CORE
 from reference_gen.parameters import REFERENCE
@@ -92,16 +93,19 @@ def csv_bytes(controller_type: str, samples: int) -> int:
 
 
 def run_loop(plant: HydraulicPlant, law: ControlLaw, reference: ReferenceGenerator,
-             samples: int, sample_time: float, first: int = 0, rows: list | None = None):
+             samples: int, sample_time: float, first: int = 0, rows: list | None = None,
+             delay: CommandDelay | None = None):
     """The bare closed loop over samples ``first .. samples-1``. Returns (rows, fault) with one
     tuple per completed sample (appended to ``rows`` if given).
 
     Per sample exactly the node graph's calls: ``law.compute(t, y, v, p1, p2, r, r_dot,
-    r_ddot)`` with ``t = k T``, then ``plant.step(u)``.
+    r_ddot)`` with ``t = k T``, then ``plant.step(u)`` (with ``delay``: the command the
+    :class:`~hydraulic_plant.delay.CommandDelay` returns, as the plant node does).
     """
     rows = [] if rows is None else rows
     append = rows.append
     evaluate, compute, step = reference.evaluate, law.compute, plant.step
+    delayed = delay.push if delay is not None and delay.samples else None
     fault = None
     try:
         for k in range(first, samples):
@@ -110,7 +114,7 @@ def run_loop(plant: HydraulicPlant, law: ControlLaw, reference: ReferenceGenerat
             r, r_dot, r_ddot = evaluate(t)
             u = compute(t, y, v, p1, p2, r, r_dot, r_ddot)
             append((t, r, r_dot, r_ddot, y, v, p1, p2) + law.diagnostics)
-            step(u)
+            step(u if delayed is None else delayed(u))
     except (PlantFault, ControllerFault) as exc:
         fault = exc
     return rows, fault
@@ -175,13 +179,15 @@ def simulate(config: RunConfig, duration: float, progress=None,
     plant = HydraulicPlant(PLANT_CORE.select(config.plant))
     law = make_law(config.controller)
     reference = ReferenceGenerator(REFERENCE.select(config.reference))
+    delay = CommandDelay(int(config.plant.get("command_delay", 0)))
     names = ("t",) + _REF + _STATE + tuple(name for name, _ in law.DIAGNOSTICS)
     running = RunningMetrics(duration, law.BOUND_RATIOS)
     kept: list[dict] = []
     start = last = time.perf_counter()
     k, fault = 0, None
     while k < samples and fault is None:
-        rows, fault = run_loop(plant, law, reference, min(samples, k + BLOCK), sample_time, k)
+        rows, fault = run_loop(plant, law, reference, min(samples, k + BLOCK), sample_time, k,
+                               delay=delay)
         k += len(rows)
         block = _block_columns(rows, names, plant, law)
         running.add(block)

@@ -107,6 +107,12 @@ NODE_SPECS = (
               "reference generator before giving up", min=0.0, min_exclusive=True, max=3600.0, read_only=True),
     ParamSpec("command_timeout", 5.0, "s", "Lockstep: how long to wait for the command of a sample "
               "before the run fails with an error", min=0.0, min_exclusive=True, max=3600.0),
+    ParamSpec("command_delay", 0, "1",
+              "Lockstep: samples between a command's state and its application (the "
+              "computational delay of a digital servo, hydraulic_plant.delay): 0 = the "
+              "paper's ideal zero-order hold, 1 = the command of state k acts from k + 1 on "
+              "(0 V before the first one). Realtime has its own timing and requires 0",
+              min=0, max=100, read_only=True),
     ParamSpec("safe_command_timeout", 0.02, "s",
               "Realtime: after this wall time without a new valve command the plant (standing "
               "in for the valve amplifier) applies the safe command u = 0 V, valve centred, "
@@ -124,6 +130,13 @@ NODE_SPECS = (
     RUN_ID,
 )
 
+def _delay_rule(values) -> "str | None":
+    if values.get("run_mode") == "realtime" and values.get("command_delay"):
+        return ("parameter 'command_delay' must be 0 with run_mode realtime (the wall clock "
+                "gives that run its own delay; command_delay models it in lockstep)")
+    return None
+
+
 def _safe_timeout_rule(values) -> "str | None":
     timeout, T = values.get("safe_command_timeout"), values.get("sample_time")
     if timeout is not None and T is not None and timeout < T:
@@ -133,5 +146,5 @@ def _safe_timeout_rule(values) -> "str | None":
 
 
 PLANT_NODE = ParamGroup("hydraulic_plant", PLANT_CORE.specs + NODE_SPECS,
-                        rules=tuple(PLANT_CORE.rules) + (_safe_timeout_rule,),
+                        rules=tuple(PLANT_CORE.rules) + (_safe_timeout_rule, _delay_rule),
                         title="Hydraulic plant node (Eqs. 1-3, Section 4, Table 1)")

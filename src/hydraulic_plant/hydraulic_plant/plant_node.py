@@ -73,6 +73,7 @@ from axis_common.paramspec import ParamError
 from axis_common.ros_params import LiveParameters
 from axis_common.run_identity import ForeignRun, RunIdentity, RunRows, new_run_id
 from axis_common.transport import lockstep_qos
+from .delay import CommandDelay
 from .model import HydraulicPlant, PlantFault
 from .parameters import PLANT_CORE, PLANT_NODE
 
@@ -134,6 +135,7 @@ class PlantNode(NodeBase):
         self.status_every = max(1, int(round(float(values["status_period"]) / self.T)))
         self.command_timeout = float(values["command_timeout"])
         self.safe_timeout = float(values["safe_command_timeout"])
+        self.command_delay = int(values["command_delay"])
         self.safe_samples = 0
         self.safe_episodes = 0
         self.peer_timeout = float(values["peer_timeout"])
@@ -429,9 +431,10 @@ class PlantNode(NodeBase):
         status_every = self.status_every
         k = 0
         limit = self.samples
+        delayed = CommandDelay(self.command_delay).push
         state(0)
         while limit is None or k < limit:
-            u = wait_command(k)
+            u = delayed(wait_command(k))
             if has_pending():
                 live.take_pending()
             tick(now())

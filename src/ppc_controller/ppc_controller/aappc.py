@@ -114,6 +114,12 @@ _STRUCTURE = (
               "Algebraic loop of Eqs. (19)/(23): previous_sample = use eps_i of sample k-1 in alpha_i; "
               "none = drop the -eps_i term", choices=("previous_sample", "none"), read_only=True, paper="previous_sample",
               note="previous_sample is marginally stable at filter_gain * sample_time = 1 (docs)"),
+    ParamSpec("bound_policy", "fault", "",
+              "AAPPC: what a violated prescribed bound (|chi_i| >= 1) does. fault = stop with a "
+              "controller fault (the paper's claim is that it never happens; the reproduction "
+              "uses this); clamp = go on with chi_i clamped just inside +-1 (|chi_i| = "
+              "1 - 1e-6 in the law) and count the clamped samples in the diagnostics "
+              "(bound_violations)", choices=("fault", "clamp")),
     ParamSpec("aac_gamma_normalization", "final_bounds", "",
               "AAC only: adaptation rates used by AAC. final_bounds = Gamma_jj / Phi_2inf^2 (j <= 4) and "
               "Gamma_jj / Phi_3inf^2 (j = 5, 6), the rates AAPPC's law (33) has in steady state; "
@@ -186,6 +192,7 @@ class AAPPCGains(LawInputs):
 
     gain_scaling: str
     filter_error_feedback: str
+    bound_policy: str
     aac_gamma_normalization: str
     k1: float
     k2: float
@@ -272,6 +279,8 @@ class AAPPCState:
     eps1_prev: float = 0.0
     eps2_prev: float = 0.0
     started: bool = False
+    bound_violations: int = 0  # samples computed with a clamped chi_i (bound_policy = clamp)
+    counted_at: float = math.nan  # time of the last sample counted there
 
     @classmethod
     def initial(cls, gains: AAPPCGains) -> "AAPPCState":
@@ -284,8 +293,10 @@ _DIAGNOSTICS = (
     ("chi1", "1"), ("chi2", "1"), ("chi3", "1"), ("Phi1", "m"), ("Phi2", "m/s"), ("Phi3", "m/s^2"),
 ) + tuple((f"theta{i + 1}", THETA_UNITS[i]) for i in range(6)) + (
     ("alpha1", "m/s"), ("alpha2", "m/s^2"), ("alpha1f", "m/s"), ("alpha2f", "m/s^2"),
-    ("eps1", "m/s"), ("eps2", "m/s^2"),
+    ("eps1", "m/s"), ("eps2", "m/s^2"), ("bound_violations", "1"),
 )
+#: |chi_i| a violated bound is clamped to with bound_policy = clamp
+CHI_CLAMP = 1.0 - 1e-6
 
 
 class AAPPC:
@@ -365,7 +376,7 @@ class AAPPC:
         chi1 = z1 / phi1
         if prescribed:
             if not -1.0 < chi1 < 1.0:
-                self._fault(t, 1, chi1, z1, phi1)
+                chi1 = self._violated(t, 1, chi1, z1, phi1)
             x1, b1, bound1, bound1_dot = chi1, 1.0 - chi1 * chi1, phi1, c.minus_c_phi_delta[0] * e
         else:
             x1, b1, bound1, bound1_dot = z1, 1.0, 1.0, 0.0
@@ -384,7 +395,7 @@ class AAPPC:
         chi2 = z2 / phi2
         if prescribed:
             if not -1.0 < chi2 < 1.0:
-                self._fault(t, 2, chi2, z2, phi2)
+                chi2 = self._violated(t, 2, chi2, z2, phi2)
             x2, b2, bound2, bound2_dot = chi2, 1.0 - chi2 * chi2, phi2, c.minus_c_phi_delta[1] * e
         else:
             x2, b2, bound2, bound2_dot = z2, 1.0, 1.0, 0.0
@@ -412,7 +423,7 @@ class AAPPC:
         chi3 = z3 / phi3
         if prescribed:
             if not -1.0 < chi3 < 1.0:
-                self._fault(t, 3, chi3, z3, phi3)
+                chi3 = self._violated(t, 3, chi3, z3, phi3)
             x3, b3, bound3, bound3_dot = chi3, 1.0 - chi3 * chi3, phi3, c.minus_c_phi_delta[2] * e
         else:
             x3, b3, bound3, bound3_dot = z3, 1.0, 1.0, 0.0
@@ -443,9 +454,12 @@ class AAPPC:
         if not (math.isfinite(u) and math.isfinite(alpha2) and math.isfinite(da2f)):
             raise ControllerFault(t, 0, f"non-finite value (u={u!r}, alpha2={alpha2!r}, G1={g1!r})",
                                   FAULT_NONFINITE)
-        self.diagnostics = (u_applied, u, z1, z2, z3, chi1, chi2, chi3, phi1, phi2, phi3,
+        # chi_i as measured (z_i / Phi_i, also when the law went on with a clamped one)
+        self.diagnostics = (u_applied, u, z1, z2, z3, z1 / phi1, z2 / phi2, z3 / phi3,
+                            phi1, phi2, phi3,
                             th1, th2, th3, th4, th5, th6,
-                            alpha1, alpha2, st.alpha1f, st.alpha2f, eps1, eps2)
+                            alpha1, alpha2, st.alpha1f, st.alpha2f, eps1, eps2,
+                            float(st.bound_violations))
         # Eq. (33): adaptation, forward Euler over one sample (regressors H_1 w_2, H_2 w_3)
         w2 = x2 / (bound2 * b2)
         w3 = x3 / (bound3 * b3)
@@ -461,6 +475,16 @@ class AAPPC:
         st.eps1_prev, st.eps2_prev = eps1, eps2
         st.started = True
         return u_applied
+
+    def _violated(self, t: float, index: int, chi: float, z: float, phi: float) -> float:
+        """|chi_index| >= 1: a fault, or (bound_policy = clamp) chi clamped just inside +-1,
+        the sample counted in ``state.bound_violations`` (once per sample)."""
+        if self.gains.bound_policy != "clamp" or not math.isfinite(chi):
+            self._fault(t, index, chi, z, phi)
+        if self.state.counted_at != t:
+            self.state.counted_at = t
+            self.state.bound_violations += 1
+        return math.copysign(CHI_CLAMP, chi)
 
     @staticmethod
     def _fault(t: float, index: int, chi: float, z: float, phi: float) -> None:

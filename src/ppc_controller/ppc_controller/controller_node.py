@@ -64,6 +64,8 @@ from .registry import CONTROLLER_TYPE, core_group, diagnostics_contract, make_la
 
 __all__ = ["ControllerNode", "main", "reference_qos", "REFERENCE_DEPTH"]
 
+#: the command a faulted controller leaves the valve with [V]: centred
+SAFE_COMMAND = 0.0
 #: keep_last depth of the reference subscription: blocks that may queue between two takes
 REFERENCE_DEPTH = 1000
 _SLICE_S = 0.05      # longest single wait for a state (then: status, timeouts, /clock)
@@ -221,13 +223,17 @@ class ControllerNode(NodeBase):
             pub.wait_for_all_acked(Duration(seconds=5.0))
 
     def _fault(self, k: int, t: float, fault: ControllerFault, compute_time: float) -> int:
+        """A fault: the safe command (0 V, valve centred) for this sample, the fault row in
+        the diagnostics (the controller's status), then stop."""
+        self.cmd_pub.publish(self.cmd_codec.encode((k, t, SAFE_COMMAND)))
         self.diag.extend((k, t) + self._nan_row + (fault.code, compute_time,
                                                    self.live.applied_revision))
         self.diag_rows += 1
         self._finish()
         where = f", chi_{fault.index}" if fault.index else ""
         self.get_logger().error(f"controller fault at t = {fault.time:.6f} s (sample {k}{where}):"
-                                f" {fault.cause}; no command for this sample, stopping")
+                                f" {fault.cause}; sent the safe command u = {SAFE_COMMAND:g} V "
+                                f"for this sample, stopping")
         return EXIT_FAULT
 
     # -- the loop -----------------------------------------------------------------------

@@ -1,0 +1,162 @@
+"""Recordings are rosbag2 bags: checked with the rosbags library as an independent reader.
+
+One short lockstep run of ``scripts/launch.sh`` leaves ``DIR/run/`` (``metadata.yaml`` and
+``run_0.mcap``) with the run's own files next to it. rosbags' ``AnyReader`` opens the
+directory; every message it reads equals, byte for byte and decoded, what this project's reader
+reads, the states equal the in-process simulation of the same parameters bit for bit, and the
+counts of ``metadata.yaml`` and of the MCAP ``rosbag2`` metadata record are what is in the file.
+report.sh and play.sh take the bag directory; a directory without metadata, or with metadata
+naming a missing file, gets a warning or a one-line error.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from ros_helpers import REPO_ROOT
+
+pytest.importorskip("rclpy")
+rosbags_highlevel = pytest.importorskip("rosbags.highlevel")
+
+from axis_common.codec import decode_rows  # noqa: E402
+from axis_common.contract import STATE  # noqa: E402
+from axis_tools import mcap_reader  # noqa: E402
+from axis_tools.config import resolve  # noqa: E402
+from axis_tools.simulation import simulate  # noqa: E402
+
+SCRIPTS = REPO_ROOT / "scripts"
+DURATION = 1.0
+
+
+@pytest.fixture(scope="module")
+def bag_run(tmp_path_factory):
+    from ros_helpers import allocate_domain_id
+
+    lease = allocate_domain_id()
+    out = tmp_path_factory.mktemp("bag") / "out"
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               ROS_DOMAIN_ID=str(lease.domain_id))
+    env.pop("AXIS_PARENT_PID", None)
+    try:
+        proc = subprocess.run(["bash", str(SCRIPTS / "launch.sh"), "--duration", str(DURATION),
+                               "--out", str(out)], env=env, capture_output=True, text=True,
+                              timeout=180)
+    finally:
+        lease.release()
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return out
+
+
+def _rosbags_messages(bag: Path) -> dict[str, list]:
+    from rosbags.typesys import Stores, get_typestore
+
+    got: dict[str, list] = {}
+    with rosbags_highlevel.AnyReader([bag], default_typestore=get_typestore(
+            Stores.ROS2_JAZZY)) as reader:
+        for conn, stamp, raw in reader.messages():
+            got.setdefault(conn.topic, []).append((stamp, bytes(raw),
+                                                   reader.deserialize(raw, conn.msgtype)))
+    return got
+
+
+def test_the_run_directory_holds_a_bag_and_the_runs_own_files_beside_it(bag_run):
+    assert sorted(p.name for p in (bag_run / "run").iterdir()) == ["metadata.yaml",
+                                                                    "run_0.mcap"]
+    for name in ("params.yaml", "recorder.log", "hydraulic_plant.log"):
+        assert (bag_run / name).is_file()
+    info = yaml.safe_load((bag_run / "run" / "metadata.yaml").read_text())
+    meta = info["rosbag2_bagfile_information"]
+    assert meta["version"] == 9 and meta["storage_identifier"] == "mcap"
+    assert meta["relative_file_paths"] == ["run_0.mcap"] and meta["ros_distro"] == "jazzy"
+
+
+def test_rosbags_reads_every_message_as_our_reader_does(bag_run):
+    bag = bag_run / "run"
+    theirs = _rosbags_messages(bag)
+    ours: dict[str, list] = {}
+    for m in mcap_reader.iter_messages(bag):
+        ours.setdefault(m.topic, []).append((m.log_time, bytes(m.data)))
+    assert set(theirs) == set(ours)
+    for topic, messages in ours.items():
+        assert [(t, raw) for t, raw, _ in theirs[topic]] == messages, topic
+    # decoded by rosbags' own CDR code: the state rows, every field
+    rows = [tuple(msg.data) for _, _, msg in theirs[STATE.topic()]]
+    assert rows == [tuple(decode_rows(raw, STATE)[0][0]) for _, raw in ours[STATE.topic()]]
+
+
+def test_recorded_states_equal_the_in_process_run_bit_for_bit(bag_run):
+    theirs = _rosbags_messages(bag_run / "run")[STATE.topic()]
+    by_k = {}
+    for _, _, msg in theirs:
+        by_k.setdefault(int(msg.data[0]), np.asarray(msg.data))
+    sim = simulate(resolve(params_file=str(bag_run / "params.yaml")), DURATION)
+    ks = sorted(by_k)
+    assert ks == list(range(len(ks))) and len(ks) == int(DURATION / 5e-4) + 1
+    y = np.array([by_k[k][STATE.index("y")] for k in ks[:-1]])
+    assert np.array_equal(y, sim["y"])
+
+
+def test_metadata_counts_are_the_files_and_the_mcap_carries_them_too(bag_run):
+    bag = bag_run / "run"
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    theirs = _rosbags_messages(bag)
+    counts = {t["topic_metadata"]["name"]: t["message_count"]
+              for t in info["topics_with_message_count"]}
+    assert {t: n for t, n in counts.items() if n} == {t: len(m) for t, m in theirs.items()}
+    assert info["message_count"] == sum(len(m) for m in theirs.values())
+    record = mcap_reader.read_metadata(bag)["rosbag2"]
+    assert yaml.safe_load(record["serialized_metadata"]) == info
+    for t in info["topics_with_message_count"]:
+        assert t["topic_metadata"]["type_description_hash"].startswith("RIHS01_")
+        assert t["topic_metadata"]["offered_qos_profiles"], t
+
+
+def test_report_and_play_take_the_bag_directory(bag_run, tmp_path, ros_env):
+    rep = subprocess.run([SCRIPTS / "report.sh", bag_run / "run", "--out", tmp_path / "rep"],
+                         capture_output=True, text=True, timeout=300)
+    assert rep.returncode == 0, rep.stderr
+    assert (tmp_path / "rep" / "metrics.json").is_file()
+    play = subprocess.run([SCRIPTS / "play.sh", bag_run / "run", "--rate", "20", "--no-clock",
+                           "--wait-subscribers", "0", "--topics", STATE.topic()],
+                          capture_output=True, text=True, timeout=300, env=ros_env)
+    assert play.returncode == 0, play.stderr
+    assert f"published {int(DURATION / 5e-4) + 1}" in play.stdout, play.stdout
+
+
+def _one_line(proc) -> str:
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip() and not ln.startswith("env.sh")]
+    assert "Traceback" not in proc.stdout + proc.stderr
+    assert len(lines) == 1, lines
+    return lines[0]
+
+
+def test_a_bag_without_metadata_is_read_with_a_warning(bag_run, tmp_path):
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    shutil.copy(bag_run / "run" / "run_0.mcap", copy / "run_0.mcap")
+    rep = subprocess.run([SCRIPTS / "report.sh", copy, "--out", tmp_path / "rep"],
+                         capture_output=True, text=True, timeout=300)
+    assert rep.returncode == 0, rep.stderr
+    assert "has no metadata.yaml (not a complete bag): reading run_0.mcap" in rep.stderr
+
+
+@pytest.mark.parametrize("damage", ["empty", "missing_file", "not_yaml"])
+def test_a_directory_that_is_not_a_bag_is_one_line(bag_run, tmp_path, damage):
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    if damage == "missing_file":
+        shutil.copy(bag_run / "run" / "metadata.yaml", bad / "metadata.yaml")
+    elif damage == "not_yaml":
+        (bad / "metadata.yaml").write_text("{{{ not yaml")
+    rep = subprocess.run([SCRIPTS / "report.sh", bad, "--out", tmp_path / "rep"],
+                         capture_output=True, text=True, timeout=300)
+    line = _one_line(rep)
+    assert rep.returncode == 2, rep.stderr
+    assert {"empty": "not a bag", "missing_file": "which is missing",
+            "not_yaml": "not a rosbag2 metadata file"}[damage] in line, line

@@ -1,0 +1,77 @@
+"""The computational delay (``command_delay``): command k acts from sample k + d on.
+
+* The FIFO itself, and bad values refused.
+* In process: a run with d = 1 drives the plant with the commands shifted by one sample (0 V
+  first), checked by replaying the plant alone with that shifted sequence.
+* Over ROS: a lockstep run with d = 1 equals simulate.sh with d = 1 bit for bit (states,
+  diagnostics, commands); realtime with d != 0 is refused before anything starts.
+"""
+from __future__ import annotations
+
+import subprocess
+
+import numpy as np
+import pytest
+
+from ros_helpers import REPO_ROOT
+
+from axis_common.paramspec import ParamError
+from axis_tools.config import resolve
+from axis_tools.simulation import simulate
+from hydraulic_plant.delay import CommandDelay
+from hydraulic_plant.model import HydraulicPlant
+from hydraulic_plant.parameters import PLANT_CORE, PLANT_NODE
+
+
+def test_the_fifo_shifts_by_d_samples_with_0_volt_first():
+    d = CommandDelay(2)
+    assert [d.push(u) for u in (1.0, 2.0, 3.0, 4.0)] == [0.0, 0.0, 1.0, 2.0]
+    assert [CommandDelay(0).push(u) for u in (5.0, 6.0)] == [5.0, 6.0]
+    for bad in (-1, 0.5):
+        with pytest.raises(ValueError, match="whole number of samples"):
+            CommandDelay(bad)
+
+
+def test_bad_delays_are_refused_with_the_reason():
+    with pytest.raises(ParamError, match="command_delay"):
+        PLANT_NODE["command_delay"].validate(-1)
+    values = dict(PLANT_NODE.preset(), run_mode="realtime", command_delay=1)
+    with pytest.raises(ParamError, match="command_delay' must be 0 with run_mode realtime"):
+        PLANT_NODE.validate(values)
+
+
+@pytest.mark.parametrize("controller,duration", [("aappc", 0.1), ("pid", 0.5)])
+def test_in_process_delay_applies_the_previous_command(controller, duration):
+    """(AAPPC's default preset faults at 0.118 s with the delay: docs/REPRODUCTION.md.)"""
+    config = resolve(controller=controller, scenario="step",
+                     sets=["hydraulic_plant/command_delay=1"])
+    run = simulate(config, duration)
+    assert run.ok, run.status
+    plant = HydraulicPlant(PLANT_CORE.select(config.plant))
+    applied = np.concatenate([[0.0], run["u"][:-1]])  # u_k computed, u_{k-1} applied
+    y = []
+    for u in applied:
+        y.append(plant.state[0])
+        plant.step(float(u))
+    assert np.array_equal(np.array(y), run["y"])
+    ideal = simulate(resolve(controller=controller, scenario="step"), duration)
+    assert not np.array_equal(ideal["y"], run["y"])  # the delay changes the run
+
+
+def test_lockstep_with_delay_1_equals_simulate_bit_for_bit(tmp_path, ros_domain_id):
+    from test_nodes_lockstep import Graph, _check_identical
+
+    out = tmp_path / "run"
+    graph = Graph(out, ros_domain_id, ["--duration", "0.5", "--controller", "pid", "--set",
+                                       "hydraulic_plant/command_delay=1"])
+    codes = graph.wait(90.0)
+    assert set(codes.values()) == {0}, graph.logs()
+    assert _check_identical(out, graph.config, 0.5) > 0
+
+
+def test_realtime_with_a_delay_is_refused_by_launch(tmp_path):
+    proc = subprocess.run(["bash", str(REPO_ROOT / "scripts" / "launch.sh"), "--mode",
+                           "realtime", "--set", "hydraulic_plant/command_delay=1", "--out",
+                           str(tmp_path / "run")], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "must be 0 with run_mode realtime" in proc.stderr
+    assert not (tmp_path / "run").exists()
