@@ -1,5 +1,8 @@
 #!/usr/bin/env python3
-"""Generate config/default.yaml, config/paper.yaml and docs/PARAMETERS.md from the declarations.
+"""Generate config/default.yaml, config/paper.yaml, the layouts and docs/PARAMETERS.md.
+
+From the declarations: the parameters, and for config/foxglove_layout.json and
+config/plotjuggler_layout.xml the topic contracts (axis_tools.layouts).
 
     python scripts/gen_config.py           # write the files
     python scripts/gen_config.py --check   # exit 1 if a file differs from the declarations
@@ -132,8 +135,12 @@ def _controller_md() -> list[str]:
 
 
 def outputs() -> dict[Path, str]:
+    from axis_tools.layouts import foxglove_layout_text, plotjuggler_layout
+
     return {ROOT / "config" / "default.yaml": preset_yaml("default"),
             ROOT / "config" / "paper.yaml": preset_yaml("paper"),
+            ROOT / "config" / "foxglove_layout.json": foxglove_layout_text("aappc"),
+            ROOT / "config" / "plotjuggler_layout.xml": plotjuggler_layout("aappc"),
             ROOT / "docs" / "PARAMETERS.md": parameters_md()}
 
 

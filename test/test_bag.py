@@ -10,9 +10,11 @@ naming a missing file, gets a warning or a one-line error.
 """
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -160,3 +162,69 @@ def test_a_directory_that_is_not_a_bag_is_one_line(bag_run, tmp_path, damage):
     assert rep.returncode == 2, rep.stderr
     assert {"empty": "not a bag", "missing_file": "which is missing",
             "not_yaml": "not a rosbag2 metadata file"}[damage] in line, line
+
+
+# ------------------------------------------------------------------------------- layouts
+def test_every_sample_is_a_message_so_plots_by_name_see_every_sample(bag_run):
+    arrays = mcap_reader.read_arrays(bag_run / "run")
+    n = int(DURATION / 5e-4) + 1
+    for topic in ("/axis/state", "/axis/plant_log", "/axis/controller_diagnostics"):
+        assert arrays[topic].data.shape[0] == n, topic  # one row per message, every sample
+    counts = mcap_reader.topic_counts(bag_run / "run")
+    assert counts["/axis/state"] == n and "/axis/valve_command" not in counts
+
+
+def test_the_shipped_foxglove_layout_resolves_against_a_recording(bag_run):
+    from axis_tools.layouts import check_layout, foxglove_layout
+
+    shipped = yaml.safe_load((REPO_ROOT / "config" / "foxglove_layout.json").read_text())
+    assert shipped == foxglove_layout("aappc")  # generated, in sync with the contracts
+    assert check_layout(shipped, bag_run / "run") == []
+    labels = {p["label"] for c in shipped["configById"].values() for p in c["paths"]}
+    assert {"y [m]", "r [m]", "z1 [m]", "Phi1 [m]", "-Phi1 [m]", "u [V]"} <= labels
+
+
+def test_a_layout_for_a_topic_that_is_not_there_is_reported(bag_run, tmp_path):
+    layout = {"configById": {"Plot!x": {"paths": [
+        {"value": "/axis/nothing.data[2]", "label": "y [m]"},
+        {"value": "/axis/state.data[3]", "label": "y [m]"},
+        {"value": "/axis/state.data[99]", "label": "z [m]"}]}}}
+    path = tmp_path / "layout.json"
+    path.write_text(json.dumps(layout))
+    proc = subprocess.run([sys.executable, "-m", "axis_tools.layouts",
+                           str(path), str(bag_run / "run")], capture_output=True, text=True)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    lines = proc.stderr.splitlines()
+    assert any("no messages on /axis/nothing" in ln for ln in lines), lines
+    assert any("labelled 'y', the recording's field 3 is 'v'" in ln for ln in lines), lines
+    assert any("index 99 past the 6 fields" in ln for ln in lines), lines
+
+
+def test_the_plotjuggler_layout_names_the_same_fields(bag_run):
+    import xml.etree.ElementTree as ET
+
+    from axis_tools.layouts import series
+
+    root = ET.parse(REPO_ROOT / "config" / "plotjuggler_layout.xml").getroot()
+    curves = {c.get("name") for c in root.iter("curve")}
+    assert curves == {f"{s.topic}/data[{s.index}]" for s in series() if not s.negate}
+
+
+def test_a_bag_of_another_tool_with_foreign_topics_is_one_line(tmp_path):
+    """A bag rosbags wrote (its own metadata, a /chatter String topic): opened as a bag, and
+    report.sh says in one line that it holds no closed-loop run."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    string = store.types["std_msgs/msg/String"]
+    bag = tmp_path / "foreign"
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conn = writer.add_connection("/chatter", string.__msgtype__, typestore=store)
+        for i in range(5):
+            writer.write(conn, i * 1000, store.serialize_cdr(string(data=f"hi {i}"),
+                                                             string.__msgtype__))
+    assert [m.topic for m in mcap_reader.iter_messages(bag)] == ["/chatter"] * 5
+    rep = subprocess.run([SCRIPTS / "report.sh", bag, "--out", tmp_path / "rep"],
+                         capture_output=True, text=True, timeout=300)
+    assert rep.returncode == 2 and "holds no closed-loop run" in _one_line(rep)

@@ -32,13 +32,14 @@ from ros_helpers import REPO_ROOT
 pytest.importorskip("rclpy")
 
 from axis_common.codec import decode_rows  # noqa: E402
-from axis_common.contract import STATE  # noqa: E402
+from axis_common.contract import PLANT_LOG, STATE  # noqa: E402
 from axis_tools import mcap_reader  # noqa: E402
 from reliability_table import Case, record_case  # noqa: E402
 
 pytestmark = pytest.mark.faults
 
 LAUNCH = str(REPO_ROOT / "scripts" / "launch.sh")
+LOG = PLANT_LOG.topic()
 STOP_S = 1.5  # a pause DDS recovers from within command_timeout (5 s): see expected()
 NODES = ("hydraulic_plant", "ppc_controller", "reference_gen", "recorder")
 MODES = {
@@ -131,7 +132,9 @@ def _recording(mcap: Path) -> tuple[bool, int, int, int, int]:
     missing = max(unique) + 1 - len(unique) if unique else 0
     counts = mcap_reader.read_metadata(mcap).get("counts", {})
     return (not info.truncated, len(unique), missing,
-            int(counts.get(f"lost{STATE.topic()}", 0)), int(counts.get("lost_total", 0)))
+            # states are recorded from plant_log (or, if asked, from state itself)
+            int(counts.get(f"lost{STATE.topic()}", 0)) + int(counts.get(f"lost{LOG}", 0)),
+            int(counts.get("lost_total", 0)))
 
 
 def _inject(pid: int, action: str) -> None:

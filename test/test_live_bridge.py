@@ -30,7 +30,7 @@ from axis_common.contract import STATE, sample_time_of  # noqa: E402
 from axis_tools import mcap_reader  # noqa: E402
 from axis_tools.live_bridge import READY_TEXT, SUBPROTOCOL  # noqa: E402
 from axis_tools.mcap_schema import ros2msg_schema  # noqa: E402
-from axis_tools.recording import default_topics  # noqa: E402
+from axis_tools.recording import graph_topics  # noqa: E402
 from test_nodes_lockstep import Graph, _fastdds_profile  # noqa: E402
 
 class Bridge:
@@ -163,7 +163,7 @@ def test_help_lists_the_parameters(ros_env):
 def test_advertises_the_namespace_topics_and_subscribes_only_while_viewed(ros_env, tmp_path):
     bridge = Bridge(ros_env, tmp_path, "-r", "__ns:=/cell2")
     try:
-        expected = default_topics("/cell2")
+        expected = graph_topics("/cell2")
         with bridge.connect() as ws:
             assert ws.subprotocol == SUBPROTOCOL
             info, channels = _advertised(ws, set(expected))
@@ -174,7 +174,7 @@ def test_advertises_the_namespace_topics_and_subscribes_only_while_viewed(ros_en
                 assert (c["encoding"], c["schemaEncoding"], c["schemaName"]) == \
                     ("cdr", "ros2msg", type_name), c
                 assert c["schema"] == ros2msg_schema(type_name), topic
-            assert sum(t == FLOAT64_MULTIARRAY for t in expected.values()) == 5
+            assert sum(t == FLOAT64_MULTIARRAY for t in expected.values()) == 6
             assert "subscribed to" not in bridge.text()  # no viewer yet: no reader
             _subscribe(ws, [channels["/cell2/state"]])
             bridge.wait_for(r"viewed: subscribed to /cell2/state")
@@ -191,7 +191,7 @@ def test_messages_arrive_while_a_run_goes_on(ros_env, ros_domain_id, tmp_path):
     every graph topic while the run goes on, the state byte for byte as recorded, stamped with
     its sample time, in order, with finite values; the run itself completes normally."""
     bridge = Bridge(ros_env, tmp_path)
-    expected = default_topics("/axis")
+    expected = graph_topics("/axis")
     graph = None
     try:
         with bridge.connect() as ws:

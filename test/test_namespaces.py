@@ -59,7 +59,7 @@ def test_two_namespaced_graphs_run_at_once_and_each_equals_its_simulation(tmp_pa
         assert meta["namespace"] == ns
         arrays = read_arrays(path)
         topics = set(arrays)
-        assert topics == {f"{ns}/{name}" for name in ("state", "reference", "valve_command",
+        assert topics == {f"{ns}/{name}" for name in ("state", "reference", "plant_log",
                                                        "controller_diagnostics",
                                                        "plant_status")}, topics
         config = resolve("default", out / "params.yaml")  # the file reproduces the run
@@ -67,9 +67,9 @@ def test_two_namespaced_graphs_run_at_once_and_each_equals_its_simulation(tmp_pa
         assert ref.ok and len(ref["t"]) == n
         state = arrays[f"{ns}/state"]
         states = unique_rows(state.data)
-        command = arrays[f"{ns}/valve_command"]
+        command = arrays[f"{ns}/plant_log"]  # the commands the plant applied
         np.testing.assert_array_equal(states[:, 0], np.arange(n + 1))
-        np.testing.assert_array_equal(command.data[:, 0], np.arange(n + 1))
+        np.testing.assert_array_equal(command.data[:, 0], np.arange(n + 1))  # and the last state
         assert np.array_equal(states[:n, state.fields.index("y")], ref["y"]), f"{ns}: y differs"
         assert np.array_equal(command.data[:n, command.fields.index("u")], ref["u"]), \
             f"{ns}: u differs"

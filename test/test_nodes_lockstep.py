@@ -29,6 +29,8 @@ from axis_tools import mcap_reader  # noqa: E402
 from axis_tools.config import resolve  # noqa: E402
 from axis_tools.launch_config import build_parser, resolve_launch, write_params  # noqa: E402
 from axis_tools.simulation import simulate  # noqa: E402
+from axis_tools.recording import DEFAULT_TOPICS  # noqa: E402
+from axis_common.contract import COMMAND  # noqa: E402
 
 NODES = {  # log name -> (package, executable)
     "recorder": ("axis_tools", "recorder_node"),
@@ -43,6 +45,10 @@ def _fastdds_profile() -> str:
     text = (REPO_ROOT / "scripts" / "launch.sh").read_text()
     start = text.index("<?xml")
     return text[start:text.index("</profiles>", start) + len("</profiles>")] + "\n"
+
+
+#: what Graph's recorder records: launch.sh's default topics and valve_command
+RECORDED = ",".join(list(DEFAULT_TOPICS) + [COMMAND.name])
 
 
 class Graph:
@@ -69,8 +75,10 @@ class Graph:
             argv = [resolve_executable(*NODES[name]), "--ros-args", "--params-file",
                     str(self.params), *extra.get(name, [])]
             if name == "recorder":
+                # the default topics plus the controller's commands, which these tests check
                 argv += ["-p", f"output_path:={self.out / 'run.mcap'}",
-                         "-p", f"run_config:={self.params}", "-p", "queue_depth:=20000"]
+                         "-p", f"run_config:={self.params}", "-p", "queue_depth:=20000",
+                         "-p", f"topics:={RECORDED}"]
             log = open(self.out / f"{name}.log", "w")
             self.procs[name] = subprocess.Popen(argv, env=self.env, stdout=log,
                                                 stderr=subprocess.STDOUT,

@@ -1,5 +1,4 @@
 """scripts/param.sh (ros2 param get/set/describe/list without ros2cli) against a live node."""
-import os
 import subprocess
 import sys
 

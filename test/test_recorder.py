@@ -44,9 +44,16 @@ CLOCK = qualify(SAMPLE_CLOCK)  # /axis/sample_clock
 PUBLISHED = ARRAY_TOPICS + [CLOCK]
 
 
+#: what contract_publisher.py publishes (the graph's topics as the nodes publish them)
+PUBLISHED_TOPICS = "state,reference,valve_command,controller_diagnostics,plant_status,sample_clock"
+
+
 def recorder(domain_id: int, output, *params: str) -> ScriptProcess:
+    """A recorder of what contract_publisher.py publishes, every message as published."""
     argv = [resolve_executable("axis_tools", "recorder_node"), "--ros-args",
-            "-p", f"output_path:={output}", *sum((["-p", p] for p in params), [])]
+            "-p", f"output_path:={output}",
+            "-p", f"topics:={PUBLISHED_TOPICS},/rosout,/parameter_events",
+            "-p", "split_rows:=false", *sum((["-p", p] for p in params), [])]
     return ScriptProcess(argv, domain_id)
 
 
@@ -257,7 +264,9 @@ def test_lockstep_graph_recording_equals_the_in_process_run(ros_domain_id, tmp_p
     got = ros2_messages(path)
     counts = mcap_reader.read_metadata(path)["counts"]
     assert counts["lost_total"] == "0", counts  # every message published reached the file
-    for topic in PUBLISHED:
+    # launch.sh's recorder: the blocks, one row per message, and the states from plant_log
+    for topic in ("/axis/plant_log", STATE.topic(), REFERENCE.topic(), "/axis/sample_clock",
+                  "/axis/controller_diagnostics", PLANT_STATUS.topic()):
         assert len(got[topic]) == int(counts[topic]) > 0, topic
     status = rows_of(got[PLANT_STATUS.topic()][-1][2])[-1]
     assert status[PLANT_STATUS.index("finished")] == 1.0

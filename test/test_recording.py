@@ -9,7 +9,8 @@ from axis_common.paramspec import ParamError
 from axis_tools.recording import (DEFAULT_TOPICS, default_topics, message_class, parse_topics,
                                   run_metadata)
 
-GRAPH = ("state", "reference", "valve_command", "controller_diagnostics", "plant_status")
+#: recorded by default: the blocks, not the 2 kHz control topics (state, valve_command)
+GRAPH = ("plant_log", "reference", "controller_diagnostics", "plant_status")
 
 
 def test_default_topics_are_relative_and_resolve_in_a_namespace():
@@ -19,8 +20,9 @@ def test_default_topics_are_relative_and_resolve_in_a_namespace():
                    "/bench/sample_clock": CLOCK_TYPE,
                    "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
                    "/rosout": "rcl_interfaces/msg/Log"}
-    assert "/axis/state" in default_topics()  # the default namespace
-    assert "/state" in default_topics("/") and "/state" in default_topics("")
+    assert "/axis/plant_log" in default_topics()  # the default namespace
+    assert "/plant_log" in default_topics("/") and "/plant_log" in default_topics("")
+    assert "/axis/state" not in default_topics()
     assert default_topics("bench/") == got  # namespaces are normalized
 
 

@@ -154,8 +154,9 @@ def test_two_graphs_on_one_domain_stop_on_each_others_messages(tmp_path, ros_dom
     finally:
         _stop(first)
     texts = (_text(one), _text(two))
-    # the graph that meets the other's messages stops (4); one that met none may finish
-    assert 4 in codes and set(codes) <= {0, 4}, (codes, texts)
+    # the graph that meets the other's messages stops (4); the other may finish (0), or stop
+    # because a peer of its own stopped on a foreign message (3)
+    assert 4 in codes and set(codes) <= {0, 3, 4}, (codes, texts)
     assert any("foreign publisher" in t and ("run 'graph1'" in t or "run 'graph2'" in t)
                for t in texts), texts
     for out, run in ((one, "graph1"), (two, "graph2")):
@@ -209,12 +210,12 @@ def test_a_stray_command_publisher_stops_the_plant_before_it_acts(tmp_path, ros_
     assert rows[-1][PLANT_STATUS.index("fault")] == 4.0
     assert set(_runs_in(out / "run")) == {_launch_run_id(out)}
     counts = mcap_reader.read_metadata(out / "run")["counts"]
-    assert int(counts[f"foreign{COMMAND.topic()}"]) >= 1, counts  # dropped, not recorded
+    assert COMMAND.topic() not in counts  # the recorder reads the plant's applied commands
     record_case(Case("stray publisher of well-formed commands u = +10 V", "lockstep",
                      "the plant stops before applying one (fault 4, status 4) naming the "
-                     "publisher; no end stop; the recorder drops the foreign messages",
+                     "publisher; no end stop; nothing of the stray's in the recording",
                      f"status {code}; plant names /axis/stray_commander; final status fault 4; "
-                     f"{counts[f'foreign{COMMAND.topic()}']} foreign commands dropped", ok=True))
+                     f"recording of this run only", ok=True))
 
 
 def _launch_run_id(out: Path) -> str:

@@ -12,10 +12,12 @@ data_files = [
     ('share/' + package_name, ['package.xml']),
 ]
 
-# The repository's config/*.yaml (at the repo root, two levels up) go to share/<pkg>/config.
+# The repository's config/ (presets *.yaml, layouts *.json / *.xml; at the repo root, two
+# levels up) go to share/<pkg>/config.
 # Relative to the working directory (setuptools wants that; colcon runs this file from the
 # source or, with --symlink-install, the build directory). Nothing is added outside this repo.
-_config = sorted(glob.glob(os.path.join(_HERE, '..', '..', 'config', '*.yaml')))
+_config = sorted(p for ext in ('*.yaml', '*.json', '*.xml')
+                 for p in glob.glob(os.path.join(_HERE, '..', '..', 'config', ext)))
 if _config:
     data_files.append((os.path.join('share', package_name, 'config'),
                        [os.path.relpath(p) for p in _config]))

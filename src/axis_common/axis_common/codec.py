@@ -36,7 +36,7 @@ from .contract import ArrayContract
 
 __all__ = ["SAMPLES_LABEL", "samples_label", "label_run", "message_run", "FLOAT64_MULTIARRAY", "CLOCK_TYPE", "CodecError", "RawArray",
            "ArrayLayout", "parse_array", "decode_array", "decode_rows", "encode_array",
-           "SampleTimeReader", "encode_clock", "decode_clock_ns", "clock_sample",
+           "SampleTimeReader", "RowSplitter", "encode_clock", "decode_clock_ns", "clock_sample",
            "make_array_message"]
 
 SAMPLES_LABEL = "samples"
@@ -133,6 +133,7 @@ class RawArray:
                                                       contract.width)), 0, n)
         self.data_start = len(self.prefix)
         self.size = self.data_start + 8 * n
+        self.size_values = n  # doubles per message: rows * width
         self._fixed = tuple((a, b, self.prefix[a:b]) for a, b in fixed)
         packer = struct.Struct(f"<{n}d")
         self._unpack_from = packer.unpack_from
@@ -259,6 +260,36 @@ def decode_rows(buf: Buffer, contract: ArrayContract) -> tuple[Optional[list], O
             return None, f"{where}: {n} values for {rows} rows of {width} ({contract.label})"
     values = _values(buf, layout)
     return [values[i:i + width] for i in range(0, n, width)], None
+
+
+class RowSplitter:
+    """The rows of a contract array as one-row messages of the same layout and run label (what
+    the recorder writes, so that every sample is a message of its own in a recording)."""
+
+    def __init__(self) -> None:
+        self._prefixes: dict[tuple, tuple[bytes, struct.Struct]] = {}
+
+    def split(self, buf: Buffer) -> list[tuple[tuple, bytes]]:
+        """``[(row values, one-row message bytes), ...]``; raises :class:`CodecError` for a
+        message that is not a two-dimensional ``samples`` array."""
+        layout = parse_array(buf)
+        if len(layout.dims) != 2 or label_run(layout.dims[0][0]) is None:
+            raise CodecError("not a samples x fields array")
+        (l0, rows, _), (l1, width, _) = layout.dims
+        if rows * width != layout.n or width < 1 or layout.data_offset:
+            raise CodecError(f"{layout.n} values for {rows} rows of {width}")
+        key = (l0, l1, width)
+        cached = self._prefixes.get(key)
+        if cached is None:
+            prefix, _ = _encode_layout(((l0, 1, width), (l1, width, width)), 0, width)
+            cached = self._prefixes[key] = (prefix, struct.Struct(f"<{width}d"))
+        prefix, packer = cached
+        values = _values(buf, layout)
+        out = []
+        for i in range(0, layout.n, width):
+            row = values[i:i + width]
+            out.append((row, prefix + packer.pack(*row)))
+        return out
 
 
 class SampleTimeReader:

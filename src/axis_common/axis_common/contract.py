@@ -21,7 +21,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["ArrayContract", "STATE", "REFERENCE", "COMMAND", "PLANT_STATUS", "FIXED_ARRAYS",
+__all__ = ["ArrayContract", "STATE", "REFERENCE", "COMMAND", "PLANT_LOG", "PLANT_STATUS",
+           "FIXED_ARRAYS",
            "DIAGNOSTICS_NAME", "DIAGNOSTICS_TAIL", "diagnostics_contract", "SAMPLE_CLOCK",
            "CLOCK_TOPIC", "DEFAULT_NAMESPACE", "qualify", "normalize_namespace",
            "sample_time_of"]
@@ -114,6 +115,13 @@ COMMAND = ArrayContract(
     "Valve command u applied by the plant from sample k to k+1 (zero-order hold)",
 )
 
+PLANT_LOG = ArrayContract(
+    "plant_log",
+    *_fields(*_KT, ("y", "m"), ("v", "m/s"), ("P1", "Pa"), ("P2", "Pa"), ("u", "V")),
+    "The plant's own record, in blocks of log_batch rows for the recorder (which then needs no "
+    "reader on the 2 kHz control topics): the state of sample k and the command u the plant "
+    "applied from k to k+1 (nan after the last state: none)")
+
 DIAGNOSTICS_NAME = "controller_diagnostics"
 #: What the controller node appends to the law's own fields in every diagnostics row.
 DIAGNOSTICS_TAIL = (("fault", "1"), ("compute_time", "s"), ("param_revision", "1"))
@@ -144,7 +152,7 @@ PLANT_STATUS = ArrayContract(
 )
 
 #: The arrays whose layout does not depend on the control law.
-FIXED_ARRAYS = (STATE, REFERENCE, COMMAND, PLANT_STATUS)
+FIXED_ARRAYS = (STATE, REFERENCE, COMMAND, PLANT_LOG, PLANT_STATUS)
 
 
 def sample_time_of(k: int, sample_time: float) -> float:

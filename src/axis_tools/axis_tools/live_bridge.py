@@ -52,7 +52,7 @@ from axis_common.paramspec import ParamError
 from axis_common.ros_params import EXIT_BAD_PARAMETERS, declare_group, startup_error
 from .live_bridge_parameters import HOST, LIVE_BRIDGE
 from .mcap_schema import MessageDefinitionError, ros2msg_schema
-from .recording import message_class, parse_topics, renice
+from .recording import graph_topics, message_class, parse_topics, renice
 
 __all__ = ["LiveBridge", "SetupError", "main", "NODE_NAME", "SUBPROTOCOL", "READY_TEXT"]
 
@@ -131,7 +131,8 @@ class LiveBridge(NodeBase):
         self.values = p = declare_group(self, LIVE_BRIDGE)
         self.check_overrides()
         self.namespace = self.get_namespace()
-        topics = parse_topics(str(p["topics"]), self.namespace)
+        topics = (parse_topics(str(p["topics"]), self.namespace) if str(p["topics"]).strip()
+                  else graph_topics(self.namespace))
         schemas, classes = {}, {}
         for topic, type_name in topics.items():
             try:

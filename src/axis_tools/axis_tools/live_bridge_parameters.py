@@ -24,7 +24,8 @@ LIVE_BRIDGE_SPECS = (
     ParamSpec("topics", "", "",
               "Comma-separated topics to serve, the recorder's rules: a relative name is "
               "resolved in the bridge's namespace. Empty = the graph's topics there (state, "
-              "reference, valve_command, controller_diagnostics, plant_status, sample_clock), "
+              "reference, valve_command, controller_diagnostics, plant_log, plant_status, "
+              "sample_clock), "
               "/parameter_events and /rosout. Any other topic (except /clock) needs its type: "
               "name=pkg/msg/Type", read_only=True),
     ParamSpec("queue_depth", 1000, "1",

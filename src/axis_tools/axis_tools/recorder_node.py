@@ -3,8 +3,21 @@
 ``ros2 run axis_tools recorder_node --ros-args -r __ns:=/axis -p output_path:=run.mcap
 -p run_config:=params.yaml`` (parameters: :mod:`axis_tools.recorder_parameters`).
 
+Where
+    ``output_path`` NAME: a rosbag2 bag directory (``NAME/NAME_0.mcap`` and ``metadata.yaml``,
+    :mod:`axis_tools.bag`; launch.sh records ``DIR/run``), or ``NAME.mcap``: a bare MCAP file.
+
 What is stored
-    The CDR bytes exactly as published (``raw=True`` subscriptions: nothing is deserialized),
+    By default the recorder reads no 2 kHz control topic (one more reader of ``state`` and
+    ``valve_command`` cost the lockstep loop as much as the whole recording): it reads the
+    plant's ``plant_log`` (the state of every sample and the command the plant applied, in
+    blocks of ``log_batch`` rows), the reference and diagnostics blocks, the status and the
+    sample clock. Every row of a block is written as a message of its own, stamped with its
+    own sample time, so a plot of ``data[i]`` shows every sample; the rows of ``plant_log``
+    are also written as the ``state`` messages they hold (byte for byte what the plant
+    published on ``state``). ``topics`` may add ``state`` or ``valve_command`` (then recorded
+    as published, at the cost of a reader on the loop). Otherwise the CDR bytes are stored as
+    published (``raw=True`` subscriptions: nothing is deserialized),
     one channel per topic with the schema, ``offered_qos_profiles`` (of the publishers seen
     when the first message of the topic arrives) and type hash, written by
     :class:`axis_tools.mcap_writer.RunWriter`. The topics are the graph's, resolved in the
@@ -82,26 +95,25 @@ from __future__ import annotations
 import signal
 import sys
 import time
-from pathlib import Path
 from typing import Optional
 
 import rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from axis_common.codec import (CLOCK_TYPE, FLOAT64_MULTIARRAY, SampleTimeReader,
-                               decode_clock_ns, decode_rows)
-from axis_common.contract import (DEFAULT_NAMESPACE, DIAGNOSTICS_NAME, PLANT_STATUS, REFERENCE,
-                                  STATE, qualify)
+from axis_common.codec import (CLOCK_TYPE, FLOAT64_MULTIARRAY, CodecError, RawArray,
+                               RowSplitter, SampleTimeReader, decode_clock_ns, decode_rows)
+from axis_common.contract import (DEFAULT_NAMESPACE, DIAGNOSTICS_NAME, PLANT_LOG, PLANT_STATUS,
+                                  REFERENCE, STATE, qualify)
 from axis_common.node_support import EXIT_DATA_LOST, EXIT_FOREIGN, arm_parent_death
 from axis_common.paramspec import ParamError
 from axis_common.ros_params import declare_group, node_options, unused_overrides
 from axis_common.run_identity import ForeignRun, RunIdentity
 from axis_common.transport import NodeLoop, lockstep_qos
-from .bag import (METADATA_FILE, BagTopic, bagfile_information, mcap_name,
-                  serialized_metadata, write_metadata)
-from .mcap_writer import (MessageDefinitionError, RecordingError, RunWriter, metadata_strings,
+from .bag import BagTopic, bagfile_information, serialized_metadata, write_metadata
+from .mcap_writer import (MessageDefinitionError, RecordingError, metadata_strings,
                           qos_profiles_yaml, ros2msg_schema)
+from .recorder_output import open_output
 from .recorder_parameters import RECORDER
 from .recording import message_class, parse_topics, renice, run_metadata
 
@@ -115,7 +127,9 @@ EXIT_BAD_INPUT = 2
 _WAIT_S = 0.05  # longest wait between two checks of the stop flag
 _PEER_CHECK_S = 0.2  # wall time between two checks for the plant's publisher (peer_lost_time)
 #: relative names of the streams whose rows are contiguous in k (checked for gaps)
-_CONTIGUOUS = (STATE.name, REFERENCE.name, DIAGNOSTICS_NAME)
+_CONTIGUOUS = (STATE.name, PLANT_LOG.name, REFERENCE.name, DIAGNOSTICS_NAME)
+#: relative names of the batched streams written one row per message
+_SPLIT = (PLANT_LOG.name, REFERENCE.name, DIAGNOSTICS_NAME)
 
 
 # ------------------------------------------------------------------------------- helpers
@@ -137,7 +151,7 @@ class _Stream:
     """
 
     __slots__ = ("topic", "type_name", "sub", "kind", "count", "registered", "track",
-                 "next_k", "lost", "repeated", "restarts", "times", "foreign")
+                 "next_k", "lost", "repeated", "restarts", "times", "foreign", "split")
 
     def __init__(self, topic: str, type_name: str, kind: str, track: bool) -> None:
         self.topic, self.type_name, self.kind = topic, type_name, kind
@@ -150,6 +164,7 @@ class _Stream:
         self.repeated = 0
         self.restarts = 0
         self.foreign = 0  # messages of another run, not written
+        self.split = False  # a batched topic, written one row per message
         self.times = SampleTimeReader()
 
 
@@ -185,7 +200,7 @@ class RecorderNode(Node):
         self.state_topic = STATE.topic(self.namespace)
         if self.run_identity.known:
             meta["run_id"] = self.run_identity.id
-        self.writer, self.bag_dir = self._open_writer(p)
+        self.writer, self.bag_dir = open_output(p)
         self.writer.add_metadata("run", meta)
         self.stop_reason = ""
         self.finish_deadline: Optional[float] = None
@@ -201,6 +216,14 @@ class RecorderNode(Node):
         self.loop = NodeLoop(self)
         status = PLANT_STATUS.topic(self.namespace)
         contiguous = {qualify(n, self.namespace) for n in _CONTIGUOUS}
+        split = {qualify(n, self.namespace) for n in _SPLIT} if p["split_rows"] else set()
+        self.splitter = RowSplitter()
+        self.log_topic = PLANT_LOG.topic(self.namespace)
+        self.state_codec: Optional[RawArray] = None
+        self.state_view = None  # /axis/state rebuilt from plant_log (unless state is recorded)
+        if self.log_topic in split and STATE.topic(self.namespace) not in topics:
+            self.state_view = _Stream(STATE.topic(self.namespace), FLOAT64_MULTIARRAY, "view",
+                                      False)
         if meta.get("hydraulic_plant/run_mode") == "realtime":
             # the controller skips states it never received while behind: gaps in its
             # diagnostics are its own (it logs them), not samples lost on the way here
@@ -210,6 +233,7 @@ class RecorderNode(Node):
                     "array" if type_name == FLOAT64_MULTIARRAY else
                     "clock" if type_name == CLOCK_TYPE else "latest")
             stream = _Stream(topic, type_name, kind, topic in contiguous)
+            stream.split = topic in split
             stream.sub = self.create_subscription(
                 classes[topic], topic, lambda data, s=stream: self._on_message(s, data), qos,
                 raw=True)
@@ -220,47 +244,6 @@ class RecorderNode(Node):
             f"(scenario={meta['scenario'] or '?'}, controller={meta['controller'] or '?'}, "
             f"preset={meta['preset'] or '?'})")
 
-    @staticmethod
-    def _open_writer(p) -> tuple[RunWriter, Optional[Path]]:
-        """The MCAP writer of ``output_path``: the file itself (``*.mcap``), or ``NAME_0.mcap``
-        in the bag directory ``NAME`` (created; its ``metadata.yaml`` written at once)."""
-        path = str(p["output_path"])
-        if not path:
-            raise ParamError("parameter 'output_path' is required (a bag directory or an MCAP "
-                             "file to write), e.g. --ros-args -p output_path:=out/run")
-        target = Path(path)
-        bag_dir = None if target.suffix == ".mcap" else target
-        if bag_dir is not None:
-            if bag_dir.exists() and not bag_dir.is_dir():
-                raise ParamError(f"output_path '{path}' exists and is not a directory; give a "
-                                 f"new bag directory, or NAME.mcap for a bare MCAP file")
-            if bag_dir.is_dir() and any(bag_dir.iterdir()) and not p["overwrite"]:
-                raise ParamError(f"output_path '{path}' is a directory that is not empty; "
-                                 f"remove it or set overwrite:=true")
-            target = bag_dir / mcap_name(bag_dir)
-        elif target.is_dir():
-            raise ParamError(f"output_path '{path}' is a directory; give a file name")
-        elif target.exists() and not p["overwrite"]:
-            raise ParamError(f"output_path '{path}' exists; remove it or set "
-                             f"overwrite:=true")
-        parent = target.parent
-        for up in (parent, *parent.parents):  # the nearest existing ancestor must be a dir
-            if up.exists():
-                if not up.is_dir():
-                    raise RecordingError(f"cannot create '{path}': '{up}' is not a directory")
-                break
-        try:
-            parent.mkdir(parents=True, exist_ok=True)
-            if bag_dir is not None:
-                (bag_dir / METADATA_FILE).unlink(missing_ok=True)
-                write_metadata(bag_dir, bagfile_information(bag_dir, (), 0, 0))
-        except OSError as exc:
-            raise RecordingError(f"cannot create '{path}': {exc.strerror or exc}") from None
-        writer = RunWriter(target, compression=str(p["compression"]),
-                           chunk_size=int(p["chunk_size"]),
-                           max_chunk_age=float(p["max_chunk_age"]))
-        return writer, bag_dir
-
     def _bag_information(self, counts: dict[str, int]) -> dict:
         topics = []
         for topic in self.writer.topics:
@@ -270,10 +253,13 @@ class RecorderNode(Node):
                                    self.last_ns or 0, {"run_id": self.run_identity.id})
 
     # -- recording --------------------------------------------------------------------
-    def _register(self, stream: _Stream) -> None:
+    def _register(self, stream: _Stream, like: Optional[str] = None) -> None:
+        """Add the topic's channel, with the QoS of its publishers (of ``like``'s for a view
+        the recorder writes itself)."""
         profiles = []
         try:
-            profiles = [i.qos_profile for i in self.get_publishers_info_by_topic(stream.topic)]
+            profiles = [i.qos_profile for i in self.get_publishers_info_by_topic(
+                like or stream.topic)]
         except Exception:  # graph query failed: fall back to the known profile
             pass
         if profiles:
@@ -379,21 +365,48 @@ class RecorderNode(Node):
         except ForeignRun as exc:
             self._foreign(stream, str(exc))
             return
-        if self.first_ns is None or ns < self.first_ns:
-            self.first_ns = ns
-        if self.last_ns is None or ns > self.last_ns:
-            self.last_ns = ns
         try:
             if not stream.registered:
                 self._register(stream)
-            self.writer.write(stream.topic, data, ns, ns, stream.count & 0xFFFFFFFF)
+            if stream.split:
+                self._write_rows(stream, data, ns)
+            else:
+                self._write_one(stream, data, ns)
         except OSError as exc:  # a full disk: stop writing, keep what is written
             self.write_error = exc
             self.stop_reason = f"error: {exc.strerror or exc}"
             self.finish_deadline = 0.0
             return
-        stream.count += 1
         self.received += 1
+
+    def _write_one(self, stream: _Stream, data, ns: int) -> None:
+        self.writer.write(stream.topic, data, ns, ns, stream.count & 0xFFFFFFFF)
+        stream.count += 1
+        if self.first_ns is None or ns < self.first_ns:
+            self.first_ns = ns
+        if self.last_ns is None or ns > self.last_ns:
+            self.last_ns = ns
+
+    def _write_rows(self, stream: _Stream, data: bytes, ns: int) -> None:
+        """A batched topic: every row as a message of its own, stamped with its own t (so a
+        plot of data[i] has every sample); plant_log rows also as the states they hold."""
+        try:
+            rows = self.splitter.split(data)
+        except CodecError:  # not a samples array: as it came
+            self._write_one(stream, data, ns)
+            return
+        view = self.state_view if stream.topic == self.log_topic else None
+        if view is not None and not view.registered:
+            self._register(view, like=stream.topic)
+        for row, one in rows:
+            t = row[1]
+            row_ns = int(round(t * 1e9)) if 0.0 <= t < 1.8e10 else ns
+            self._write_one(stream, one, row_ns)
+            if view is not None:
+                if self.state_codec is None or self.state_codec.run_id != self.run_identity.id:
+                    self.state_codec = RawArray(STATE, 1, self.run_identity.id)
+                self._write_one(view, self.state_codec.encode(row[:STATE.width]), row_ns)
+        self.latest_ns = max(self.latest_ns, row_ns)
 
     def drain(self) -> int:
         """Serve every event already queued at the executor (each message is written by its
@@ -465,7 +478,8 @@ class RecorderNode(Node):
 
     def finish(self) -> dict[str, int]:
         """Register silent topics, write the ``counts`` record, close; returns the counts."""
-        counts = {s.topic: s.count for s in self.streams}
+        views = [self.state_view] if self.state_view is not None else []
+        counts = {s.topic: s.count for s in (*self.streams, *views)}
         if not self.writer.closed:
             for stream in self.streams:
                 if not stream.registered:

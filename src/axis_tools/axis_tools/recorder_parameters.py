@@ -32,10 +32,16 @@ RECORDER_SPECS = (
               "Label of the run in the metadata (default: from run_config)", read_only=True),
     ParamSpec("topics", "", "",
               "Comma-separated topics to record; a relative name is resolved in the "
-              "recorder's namespace. Empty = the graph's topics there (state, reference, "
-              "valve_command, controller_diagnostics, plant_status, sample_clock), "
+              "recorder's namespace. Empty = the graph's topics there except the 2 kHz "
+              "control topics (plant_log, reference, controller_diagnostics, plant_status, "
+              "sample_clock; state is rebuilt from plant_log), "
               "/parameter_events and /rosout. Any other topic (except /clock) needs its type: "
               "name=pkg/msg/Type", read_only=True),
+    ParamSpec("split_rows", True, "",
+              "Write every row of the batched topics (plant_log, reference, "
+              "controller_diagnostics) as a message of its own, stamped with its sample time, "
+              "and the plant_log rows also as state messages, so that plots show every sample; "
+              "false = every message exactly as published", read_only=True),
     ParamSpec("stop_on_finish", True, "",
               "Close the file and exit once plant_status reports finished = 1 (or a "
               "fault), after drain_time", read_only=True),

@@ -25,33 +25,45 @@ import yaml
 
 from axis_common.codec import CLOCK_TYPE, FLOAT64_MULTIARRAY
 from axis_common.contract import (CLOCK_TOPIC, COMMAND, DEFAULT_NAMESPACE, DIAGNOSTICS_NAME,
-                                  PLANT_STATUS, REFERENCE, SAMPLE_CLOCK, STATE,
+                                  PLANT_LOG, PLANT_STATUS, REFERENCE, SAMPLE_CLOCK, STATE,
                                   normalize_namespace, qualify)
 from axis_common.paramspec import ParamError
 from .config import flatten_params, node_of_key
 from .mcap_schema import metadata_strings, split_type_name
 from .mcap_writer import LIBRARY
 
-__all__ = ["DEFAULT_TOPICS", "KNOWN_TOPICS", "default_topics", "message_class", "parse_topics",
+__all__ = ["DEFAULT_TOPICS", "KNOWN_TOPICS", "default_topics", "graph_topics", "message_class",
+           "parse_topics",
            "software_versions", "run_metadata", "renice"]
 
 #: topic -> type recorded by default: the graph's relative topics (resolved in the recorder's
 #: namespace by :func:`default_topics`) and the global ``/parameter_events`` and ``/rosout``.
 DEFAULT_TOPICS: dict[str, str] = {
-    **{name: FLOAT64_MULTIARRAY for name in (STATE.name, REFERENCE.name, COMMAND.name,
-                                             DIAGNOSTICS_NAME, PLANT_STATUS.name)},
+    **{name: FLOAT64_MULTIARRAY for name in (PLANT_LOG.name, REFERENCE.name, DIAGNOSTICS_NAME,
+                                             PLANT_STATUS.name)},
     SAMPLE_CLOCK: CLOCK_TYPE,
     "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
     "/rosout": "rcl_interfaces/msg/Log",
 }
-#: Topics whose type is known without being recorded by default (``topics:=/clock``).
-KNOWN_TOPICS: dict[str, str] = {CLOCK_TOPIC: CLOCK_TYPE}
+#: Topics whose type is known without being recorded by default (``topics:=/clock``); the
+#: relative ones are the 2 kHz control topics, which the recorder leaves to the control loop
+#: (their content is in plant_log and the diagnostics) unless asked.
+KNOWN_TOPICS: dict[str, str] = {CLOCK_TOPIC: CLOCK_TYPE, STATE.name: FLOAT64_MULTIARRAY,
+                                COMMAND.name: FLOAT64_MULTIARRAY}
 
 
 def default_topics(namespace: str = DEFAULT_NAMESPACE) -> dict[str, str]:
     """:data:`DEFAULT_TOPICS` resolved in ``namespace``: ``{fully qualified topic: type}``
     (``/axis/state``, ..., ``/axis/sample_clock``, ``/parameter_events``, ``/rosout``)."""
     return {qualify(name, namespace): type_name for name, type_name in DEFAULT_TOPICS.items()}
+
+
+def graph_topics(namespace: str = DEFAULT_NAMESPACE) -> dict[str, str]:
+    """Every topic of the graph in ``namespace``: :func:`default_topics` and the 2 kHz control
+    topics ``state`` and ``valve_command`` (what a live viewer may want to see)."""
+    ns = normalize_namespace(namespace)
+    extra = {qualify(n, ns): t for n, t in KNOWN_TOPICS.items() if not n.startswith("/")}
+    return {**default_topics(ns), **extra}
 
 
 def message_class(type_name: str):
@@ -75,7 +87,7 @@ def parse_topics(text: str, namespace: str = DEFAULT_NAMESPACE) -> dict[str, str
     :class:`ParamError` for an entry without a known type or with an invalid name.
     """
     ns = normalize_namespace(namespace)
-    known = {**default_topics(ns), **KNOWN_TOPICS}
+    known = {**default_topics(ns), **{qualify(n, ns): t for n, t in KNOWN_TOPICS.items()}}
     entries = [e for e in re.split(r"[,\s]+", text.strip()) if e]
     if not entries:
         return default_topics(ns)

@@ -62,8 +62,8 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
 from axis_common.codec import RawArray, encode_clock
-from axis_common.contract import (CLOCK_TOPIC, COMMAND, PLANT_STATUS, REFERENCE, SAMPLE_CLOCK,
-                                  STATE, sample_time_of)
+from axis_common.contract import (CLOCK_TOPIC, COMMAND, PLANT_LOG, PLANT_STATUS, REFERENCE,
+                                  SAMPLE_CLOCK, STATE, sample_time_of)
 from axis_common.node_support import (EXIT_FAULT, EXIT_FOREIGN, EXIT_OK, EXIT_PEER,
                                       FAULT_FOREIGN, FAULT_INTERRUPTED, FAULT_PEER,
                                       FAULT_PLANT, WRITER_DEPTH, Interrupted,
@@ -150,6 +150,9 @@ class PlantNode(NodeBase):
             self.clock_pubs.append(self.create_publisher(Clock, CLOCK_TOPIC, clock_qos))
         self.status_pub = self.create_publisher(Float64MultiArray, PLANT_STATUS.name,
                                                 status_qos())
+        self.log_batch = int(values["log_batch"])
+        self.log_pub = self.create_publisher(Float64MultiArray, PLANT_LOG.name,
+                                             lockstep_qos(max(10, WRITER_DEPTH // self.log_batch)))
         self.cmd_sub = self.inbox(COMMAND.name, lockstep_qos(100))
         self._publish_state = self.state_pub.publish
         self._publish_status = self.status_pub.publish
@@ -159,6 +162,8 @@ class PlantNode(NodeBase):
         self.state_codec = RawArray(STATE, 1, run_id)
         self.cmd_codec = RawArray(COMMAND, 1, run_id)
         self.status_codec = RawArray(PLANT_STATUS, 1, run_id)
+        self.log_codec = RawArray(PLANT_LOG, self.log_batch, run_id)
+        self.log_rows: list[float] = []
         self.cmd_rows = RunRows(COMMAND, self.run_identity, self.cmd_sub.topic,
                                 self._warn_bad_command)
         self.stats = _Histogram()
@@ -209,6 +214,27 @@ class PlantNode(NodeBase):
         if k % self.clock_divider == 0:
             self._publish_clock_at(k)
 
+    def _log(self, k: int, u: float) -> None:
+        """plant_log: the state of sample k and the command applied from k to k+1."""
+        rows = self.log_rows
+        rows.append(k)
+        rows.append(sample_time_of(k, self.T))
+        rows.extend(self.plant.state)
+        rows.append(u)
+        if len(rows) == self.log_codec.size_values:
+            self.log_pub.publish(self.log_codec.encode(rows))
+            rows.clear()
+
+    def _flush_log(self, k: int | None = None) -> None:
+        """The rows still held, and (``k``) the last state with u = nan: before a final status."""
+        if k is not None:
+            self.log_rows.extend((k, sample_time_of(k, self.T), *self.plant.state, math.nan))
+        n = len(self.log_rows) // PLANT_LOG.width
+        if n:
+            self.log_pub.publish(RawArray(PLANT_LOG, n, self.run_identity.id).encode(
+                self.log_rows))
+            self.log_rows.clear()
+
     def _publish_clock_at(self, k: int) -> None:
         cdr = encode_clock(int(round(sample_time_of(k, self.T) * 1e9)))
         for publish in self._publish_clocks:
@@ -235,7 +261,8 @@ class PlantNode(NodeBase):
             missing.append(f"a controller (a node subscribing {state} and publishing {command})")
         if self.count_publishers(reference) == 0:
             missing.append(f"a reference generator (a publisher of {reference})")
-        pubs = (self.state_pub, self.clock_pubs[0], self.status_pub)  # not the global /clock
+        # what the recorder reads (not the 2 kHz state, not the global /clock)
+        pubs = (self.log_pub, self.clock_pubs[0], self.status_pub)
         if self.wait_for and not self.subscriber_ready(self.wait_for, pubs):
             missing.append(f"node '{self.wait_for}' subscribed to "
                            f"{', '.join(p.topic_name for p in pubs)} (wait_for_subscriber)")
@@ -260,7 +287,7 @@ class PlantNode(NodeBase):
         Checked twice, ``_SETTLE_S`` apart, so endpoints discovered meanwhile are matched too.
         """
         deadline = time.monotonic() + timeout_s
-        pubs = (self.state_pub, *self.clock_pubs, self.status_pub)
+        pubs = (self.state_pub, *self.clock_pubs, self.log_pub, self.status_pub)
         settled = False
         while True:
             self.check_ok()
@@ -285,12 +312,13 @@ class PlantNode(NodeBase):
 
     def _fail(self, k: int, fault: float, text: str) -> None:
         self.get_logger().error(text)
+        self._flush_log()
         self._status(k, fault=fault)
         self._flush(2.0)
 
     def _flush(self, timeout_s: float) -> bool:
         ok = True
-        for pub in (self.state_pub, *self.clock_pubs, self.status_pub):
+        for pub in (self.state_pub, *self.clock_pubs, self.log_pub, self.status_pub):
             ok &= pub.wait_for_all_acked(Duration(seconds=timeout_s))
         return ok
 
@@ -384,6 +412,7 @@ class PlantNode(NodeBase):
         if k % self.clock_divider:
             self._publish_clock_at(k)
         self._drain_late_commands()
+        self._flush_log(k)
         self._status(k, finished=True)
         acked = self._flush(5.0)
         self._report("run finished", k, "" if acked else
@@ -433,11 +462,13 @@ class PlantNode(NodeBase):
         limit = self.samples
         delayed = CommandDelay(self.command_delay).push
         state(0)
+        log = self._log
         while limit is None or k < limit:
             u = delayed(wait_command(k))
             if has_pending():
                 live.take_pending()
             tick(now())
+            log(k, u)
             step(u)
             k += 1
             state(k)
@@ -502,6 +533,7 @@ class PlantNode(NodeBase):
             if stale != (safe_since is not None):
                 safe_since = self._safe_episode(k, stale, safe_since)
             stats.tick(now())
+            self._log(k, 0.0 if stale else u)
             plant.step(0.0 if stale else u)
             if stale:
                 self.safe_samples += 1

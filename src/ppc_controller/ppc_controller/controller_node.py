@@ -270,7 +270,10 @@ class ControllerNode(NodeBase):
                     values.extend(extra)
                     n += m
                     more = take_state()
-            newest = w * (n - 1)
+            newest, kmax = -1, self.next_k - 1  # the last row that is not a repetition
+            for i in range(0, w * n, w):
+                if values[i] > kmax:
+                    newest, kmax = i, values[i]
             for i in range(0, w * n, w):
                 k = int(values[i])
                 if k < self.next_k:
@@ -318,7 +321,9 @@ class ControllerNode(NodeBase):
         """Before the first command: the node of ``wait_for_subscriber`` (the recorder)
         subscribed, and every discovered reader of ours matched."""
         pubs = (self.cmd_pub, self.diag_pub)
-        self.wait_for_subscriber(str(self.live.values["wait_for_subscriber"]), pubs, 10.0)
+        # the recorder reads the diagnostics (the commands are in the plant's plant_log)
+        self.wait_for_subscriber(str(self.live.values["wait_for_subscriber"]),
+                                 (self.diag_pub,), 10.0)
         deadline = time.monotonic() + timeout_s
         while not peers_matched(self, pubs, ()) and time.monotonic() < deadline:
             self.loop.spin_for(0.005)
