@@ -60,8 +60,9 @@ Cost on the 2 kHz loop (numbers: ``scripts/bench_recording.py``)
 Only its own run
     Every array message carries its run's id (:mod:`axis_common.run_identity`). The recorder
     takes ``run_id`` (launch.sh sets it) or adopts the id of the first message; a message of
-    another run is never written: on ``state`` or ``plant_status`` (another plant: a second
-    graph in this namespace, or a new run reaching a recorder left over from an earlier one)
+    another run is never written: on ``plant_log``, ``state`` or ``plant_status`` (another
+    plant: a second graph in this namespace, or a new run reaching a recorder left over from
+    an earlier one)
     the recorder closes the file with ``stopped_by`` naming the foreign run and its
     publishers; on another topic (a stray publisher) it drops and counts them
     (``foreign/<topic>`` in ``counts``) and goes on. Either way it exits 4. The id is stored as
@@ -299,7 +300,7 @@ class RecorderNode(Node):
         stream.foreign += 1
         if not self.foreign:
             self.foreign = text
-        if stream.kind == "status" or stream.topic == self.state_topic:
+        if stream.kind == "status" or stream.topic in (self.state_topic, self.log_topic):
             self.get_logger().error(f"foreign publisher: {text}; closing the recording")
             self.stop_reason = self.stop_reason or f"foreign run: {text}"
             self.closing_foreign = True
