@@ -22,6 +22,7 @@ from axis_common.contract import PLANT_STATUS  # noqa: E402
 from axis_tools import mcap_reader  # noqa: E402
 from axis_tools.config import resolve  # noqa: E402
 from axis_tools.simulation import simulate  # noqa: E402
+from reliability_table import Case, record_case  # noqa: E402
 from test_nodes_lockstep import Graph  # noqa: E402
 
 REALTIME = ["--mode", "realtime", "--duration", "4", "--controller", "aac", "--scenario",
@@ -45,6 +46,11 @@ def test_a_killed_controller_leaves_the_valve_centred(tmp_path, ros_domain_id):
     final = _final_status(tmp_path / "run")
     assert final["finished"] == 1.0 and final["fault"] == 0.0
     assert final["safe_samples"] > 1000  # about the last 3 s of 4 at 2 kHz
+    record_case(Case("SIGKILL ppc_controller, nodes started by hand (no launch.sh)", "realtime",
+                     "after safe_command_timeout the plant applies u = 0 V and finishes the "
+                     "run: no end stop, safe_samples counted",
+                     f"plant status 0, fault 0, safe_samples {int(final['safe_samples'])}",
+                     ok=True))
 
 
 def test_a_controller_fault_sends_the_safe_command_before_it_stops(tmp_path, ros_domain_id):
@@ -60,6 +66,11 @@ def test_a_controller_fault_sends_the_safe_command_before_it_stops(tmp_path, ros
     assert command.shape[0] >= 1 and command[-1][2] == 0.0  # the last command: 0 V
     assert _final_status(tmp_path / "run")["fault"] == 0.0  # no end stop
     assert PLANT_STATUS.index("safe_samples") > 0
+    record_case(Case("controller fault on a bound (plant 1 mm off Phi_1)", "realtime",
+                     "the controller sends u = 0 V for that sample and exits 1; the plant goes "
+                     "on with the valve centred, no end stop",
+                     f"controller 1, plant 0, last command {command[-1][2]:g} V, fault 0",
+                     ok=True))
 
 
 def test_clamp_policy_goes_on_and_counts_every_clamped_sample():
