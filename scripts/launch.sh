@@ -241,6 +241,16 @@ check_interrupt() {
     exit 143
 }
 
+wait_ready() {  # name text what: until the node logs text (30 s); else stop all, exit 1
+    local name="$1" text="$2" deadline=$((SECONDS + 30))
+    until grep -q "$text" "$OUT/$name.log" 2>/dev/null; do
+        check_interrupt
+        reap "$name" && fail "$name" "${RC[$name]}"
+        [ "$SECONDS" -ge "$deadline" ] && { log "ERROR: $3 did not get ready within 30 s" >&2; stop_all; exit 1; }
+        sleep 0.1
+    done
+}
+
 watch_others() {  # a node other than the plant exiting non-zero is a failure
     local name
     for name in "${NAMES[@]}"; do
@@ -265,13 +275,7 @@ START=$SECONDS
 if [ -n "$LAUNCH_LIVE" ]; then  # first: a busy port fails before anything else starts
     start_node live_bridge axis_tools live_bridge --ros-args -r "__ns:=$LAUNCH_NAMESPACE" \
         -p "port:=$LAUNCH_LIVE"
-    deadline=$((SECONDS + 30))
-    until grep -q "live view on ws://" "$OUT/live_bridge.log" 2>/dev/null; do
-        check_interrupt
-        reap live_bridge && fail live_bridge "${RC[live_bridge]}"
-        [ "$SECONDS" -ge "$deadline" ] && { log "ERROR: the live bridge did not get ready within 30 s" >&2; stop_all; exit 1; }
-        sleep 0.1
-    done
+    wait_ready live_bridge "live view on ws://" "the live bridge"
     log "$(grep -o 'live view on ws://[0-9.:]*' "$OUT/live_bridge.log" | head -n 1): open it in Foxglove (Open connection > Foxglove WebSocket)"
 fi
 if [ "$LAUNCH_RECORD" = 1 ]; then
@@ -281,13 +285,7 @@ if [ "$LAUNCH_RECORD" = 1 ]; then
     start_node recorder axis_tools recorder_node "${ROS[@]}" \
         -p "output_path:=$OUT/run" -p "run_config:=$PARAMS" -p "run_id:=$LAUNCH_RUN_ID" \
         ${PPC_RECORDER_ARGS:-}
-    deadline=$((SECONDS + 30))
-    until grep -q "recording " "$OUT/recorder.log" 2>/dev/null; do
-        check_interrupt
-        reap recorder && fail recorder "${RC[recorder]}"
-        [ "$SECONDS" -ge "$deadline" ] && { log "ERROR: the recorder did not get ready within 30 s" >&2; stop_all; exit 1; }
-        sleep 0.1
-    done
+    wait_ready recorder "recording " "the recorder"
 fi
 start_node reference_gen reference_gen reference_node "${ROS[@]}"
 start_node ppc_controller ppc_controller controller_node "${ROS[@]}"

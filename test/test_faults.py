@@ -34,6 +34,7 @@ pytest.importorskip("rclpy")
 from axis_common.codec import decode_rows  # noqa: E402
 from axis_common.contract import PLANT_LOG, STATE  # noqa: E402
 from axis_tools import mcap_reader  # noqa: E402
+from process_helpers import alive, processes_with, wait_text  # noqa: E402
 from reliability_table import Case, record_case  # noqa: E402
 
 pytestmark = pytest.mark.faults
@@ -89,36 +90,6 @@ def expected(node: str, action: str, mode: str) -> Expected:
 
 
 # ------------------------------------------------------------------------------- helpers
-def _alive(pid: int) -> bool:
-    try:
-        text = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return text[text.rindex(")") + 2:].split()[0] not in ("Z", "X")
-
-
-def _left(marker: str, pids) -> list[int]:
-    left = [pid for pid in pids if _alive(pid)]
-    for entry in os.listdir("/proc"):
-        if entry.isdigit() and int(entry) != os.getpid() and int(entry) not in left:
-            try:
-                cmd = Path(f"/proc/{entry}/cmdline").read_bytes()
-            except OSError:
-                continue
-            if marker.encode() in cmd and _alive(int(entry)):
-                left.append(int(entry))
-    return left
-
-
-def _wait_for(path: Path, text: str, timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if path.exists() and text in path.read_text(errors="replace"):
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"no '{text}' in {path}")
-
-
 def _recording(mcap: Path) -> tuple[bool, int, int, int, int]:
     """(finished, states, samples missing between 0 and the last state, the recorder's own
     count of lost states, its lost_total over every stream) of a recording: the gaps are
@@ -160,7 +131,7 @@ def test_fault(tmp_path, ros_env, node, action, mode):
                                 stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
     pids: dict[str, int] = {}
     try:
-        _wait_for(out / "hydraulic_plant.log", "present: starting", 60.0)
+        wait_text(out / "hydraulic_plant.log", "present: starting", 60.0)
         time.sleep(1.0)
         pids = {m[0]: int(m[1]) for m in re.findall(r"started (\S+) \(pid (\d+)\)",
                                                      log.read_text())}
@@ -171,7 +142,7 @@ def test_fault(tmp_path, ros_env, node, action, mode):
             proc.kill()
             proc.wait()
     text = log.read_text()
-    left = _left(str(out), pids.values())
+    left = sorted({p for p in pids.values() if alive(p)} | set(processes_with(str(out))))
     for pid in left:
         os.kill(pid, signal.SIGKILL)
     named = re.search(r"ERROR: node (\S+) ", text)

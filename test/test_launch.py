@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from process_helpers import wait_text
 from ros_helpers import REPO_ROOT
 
 pytest.importorskip("rclpy")
@@ -107,15 +108,6 @@ class _Reader(threading.Thread):
         raise AssertionError(f"no '{pattern}' in {self.lines}")
 
 
-def _wait_text(path: Path, text: str, timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if path.exists() and text in path.read_text():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"no '{text}' in {path}")
-
-
 def test_killed_controller_stops_the_rest_and_leaves_a_readable_recording(tmp_path,
                                                                           ros_domain_id):
     out = tmp_path / "run"
@@ -128,7 +120,7 @@ def test_killed_controller_stops_the_rest_and_leaves_a_readable_recording(tmp_pa
         pid = int(reader.wait_for(r"started ppc_controller \(pid (\d+)\)", 30.0).group(1))
         plants = {int(m) for m in re.findall(r"started \S+ \(pid (\d+)\)",
                                              "\n".join(reader.lines))}
-        _wait_text(out / "hydraulic_plant.log", "present: starting", 30.0)
+        wait_text(out / "hydraulic_plant.log", "present: starting", 30.0)
         time.sleep(1.0)  # a second of the run
         os.kill(pid, signal.SIGKILL)
         code = proc.wait(timeout=40.0)
@@ -159,7 +151,7 @@ def test_ctrl_c_stops_every_node_and_the_recording_is_finished(tmp_path, ros_dom
                             stdin=subprocess.DEVNULL)
     reader = _Reader(proc.stdout)
     try:
-        _wait_text(out / "hydraulic_plant.log", "present: starting", 30.0)
+        wait_text(out / "hydraulic_plant.log", "present: starting", 30.0)
         time.sleep(0.5)
         proc.send_signal(signal.SIGINT)
         code = proc.wait(timeout=40.0)

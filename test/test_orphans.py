@@ -24,6 +24,7 @@ from pathlib import Path
 
 import pytest
 
+from process_helpers import alive, processes_with, wait_text
 from reliability_table import Case, record_case
 from ros_helpers import REPO_ROOT, resolve_executable
 
@@ -36,37 +37,12 @@ CONFIG = str(REPO_ROOT / "config" / "default.yaml")
 
 
 # ------------------------------------------------------------------------------- helpers
-def _alive(pid: int) -> bool:
-    """The process exists and is not a zombie (/proc/<pid>/stat state)."""
-    try:
-        text = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return text[text.rindex(")") + 2:].split()[0] not in ("Z", "X")
-
-
-def _processes_with(marker: str) -> dict[int, str]:
-    """Live processes whose command line contains ``marker`` (pid -> command line)."""
-    found = {}
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit() or int(entry) == os.getpid():
-            continue
-        try:
-            cmdline = Path(f"/proc/{entry}/cmdline").read_bytes().replace(b"\0", b" ").decode(
-                errors="replace")
-        except OSError:
-            continue
-        if marker in cmdline and _alive(int(entry)):
-            found[int(entry)] = cmdline
-    return found
-
-
 def _wait_gone(pids, marker: str, timeout_s: float) -> dict[int, str]:
     """Wait until none of ``pids`` and no process naming ``marker`` is alive; what is left."""
     deadline = time.monotonic() + timeout_s
     while True:
-        left = {pid: "" for pid in pids if _alive(pid)}
-        left.update(_processes_with(marker))
+        left = {pid: "" for pid in pids if alive(pid)}
+        left.update(processes_with(marker))
         if not left or time.monotonic() >= deadline:
             return left
         time.sleep(0.1)
@@ -74,22 +50,12 @@ def _wait_gone(pids, marker: str, timeout_s: float) -> dict[int, str]:
 
 def _kill_leftovers(pids, marker: str) -> None:
     """Clean-up after a failure (old code): SIGKILL whatever of the run is left."""
-    for pid in set(pids) | set(_processes_with(marker)):
-        if _alive(pid):
+    for pid in set(pids) | set(processes_with(marker)):
+        if alive(pid):
             try:
                 os.kill(pid, signal.SIGKILL)
             except OSError:
                 pass
-
-
-def _wait_text(path: Path, text: str, timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if path.exists() and text in path.read_text(errors="replace"):
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"no '{text}' in {path}: "
-                         f"{path.read_text(errors='replace') if path.exists() else '(none)'}")
 
 
 def _launch(out: Path, domain_id: int) -> tuple[subprocess.Popen, Path]:
@@ -111,11 +77,11 @@ def _started_pids(log: Path) -> set[int]:
 def _running_launch(tmp_path: Path, domain_id: int):
     out = tmp_path / "run"
     proc, log = _launch(out, domain_id)
-    _wait_text(out / "hydraulic_plant.log", "present: starting", 40.0)
+    wait_text(out / "hydraulic_plant.log", "present: starting", 40.0)
     time.sleep(0.5)  # half a second of the run
     pids = _started_pids(log)
     assert len(pids) == 4, log.read_text()
-    assert all(_alive(pid) for pid in pids), log.read_text()
+    assert all(alive(pid) for pid in pids), log.read_text()
     return out, proc, log, pids
 
 
@@ -196,8 +162,8 @@ def test_sigterm_to_a_hand_started_plant_ends_every_peer_and_the_recording(tmp_p
                     env=env, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                     start_new_session=True)
             if name == "recorder":
-                _wait_text(out / "recorder.log", "recording ", 30.0)
-        _wait_text(out / "hydraulic_plant.log", "present: starting", 40.0)
+                wait_text(out / "recorder.log", "recording ", 30.0)
+        wait_text(out / "hydraulic_plant.log", "present: starting", 40.0)
         time.sleep(1.0)
         procs["hydraulic_plant"].send_signal(signal.SIGTERM)
         codes = {}
@@ -216,7 +182,7 @@ def test_sigterm_to_a_hand_started_plant_ends_every_peer_and_the_recording(tmp_p
     assert all(code is not None for code in codes.values()), (codes, logs)
     assert codes["hydraulic_plant"] == 130, logs["hydraulic_plant"]
     assert codes["recorder"] == 0, logs["recorder"]
-    assert not any(_alive(p.pid) for p in procs.values())
+    assert not any(alive(p.pid) for p in procs.values())
     info = mcap_reader.recording_info(mcap)
     assert not info.truncated, (info, logs["recorder"])
     counts = mcap_reader.read_metadata(mcap)["counts"]

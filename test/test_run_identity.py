@@ -20,6 +20,7 @@ from pathlib import Path
 
 import pytest
 
+from process_helpers import wait_text
 from reliability_table import Case, record_case
 from ros_helpers import REPO_ROOT, resolve_executable
 
@@ -108,15 +109,6 @@ def _text(out: Path) -> str:
     return "\n".join(parts)
 
 
-def _wait_text(path: Path, text: str, timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if path.exists() and text in path.read_text(errors="replace"):
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"no '{text}' in {path}")
-
-
 def _runs_in(mcap: Path) -> dict[str, int]:
     """Run id -> number of array messages in a recording (read back independently)."""
     from axis_tools import mcap_reader
@@ -145,7 +137,7 @@ def test_two_graphs_on_one_domain_stop_on_each_others_messages(tmp_path, ros_dom
     one, two = tmp_path / "one", tmp_path / "two"
     first = _launch(one, ros_domain_id, "--duration", "30", "--run-id", "graph1")
     try:
-        _wait_text(one / "hydraulic_plant.log", "present: starting", 60.0)
+        wait_text(one / "hydraulic_plant.log", "present: starting", 60.0)
         second = _launch(two, ros_domain_id, "--duration", "30", "--run-id", "graph2")
         try:
             codes = (first.wait(timeout=90), second.wait(timeout=90))
@@ -182,7 +174,7 @@ def test_a_stray_command_publisher_stops_the_plant_before_it_acts(tmp_path, ros_
     proc = _launch(out, ros_domain_id, "--duration", "60")
     context = Context()
     try:
-        _wait_text(out / "hydraulic_plant.log", "present: starting", 60.0)
+        wait_text(out / "hydraulic_plant.log", "present: starting", 60.0)
         rclpy.init(context=context, domain_id=ros_domain_id)
         node = Node("stray_commander", namespace="/axis", context=context)
         pub = node.create_publisher(Float64MultiArray, COMMAND.name, lockstep_qos(10))
@@ -240,7 +232,7 @@ def test_a_leftover_recorder_does_not_append_the_next_run(tmp_path, ros_domain_i
          "-p", "peer_lost_time:=0.0"],
         env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
     try:
-        _wait_text(tmp_path / "stale.log", "recording ", 30.0)
+        wait_text(tmp_path / "stale.log", "recording ", 30.0)
         first = _launch(tmp_path / "a", ros_domain_id, "--duration", "1", "--no-record",
                         "--run-id", "earlier")
         assert first.wait(timeout=90) == 0, _text(tmp_path / "a")

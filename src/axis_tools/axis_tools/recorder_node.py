@@ -397,16 +397,19 @@ class RecorderNode(Node):
             self._write_one(stream, data, ns)
             return
         view = self.state_view if stream.topic == self.log_topic else None
-        if view is not None and not view.registered:
-            self._register(view, like=stream.topic)
+        if view is not None:
+            if not view.registered:
+                self._register(view, like=stream.topic)
+            if self.state_codec is None or self.state_codec.run_id != self.run_identity.id:
+                self.state_codec = RawArray(STATE, 1, self.run_identity.id)
+            encode_state, width = self.state_codec.encode, STATE.width
+        row_ns = ns
         for row, one in rows:
             t = row[1]
             row_ns = int(round(t * 1e9)) if 0.0 <= t < 1.8e10 else ns
             self._write_one(stream, one, row_ns)
             if view is not None:
-                if self.state_codec is None or self.state_codec.run_id != self.run_identity.id:
-                    self.state_codec = RawArray(STATE, 1, self.run_identity.id)
-                self._write_one(view, self.state_codec.encode(row[:STATE.width]), row_ns)
+                self._write_one(view, encode_state(row[:width]), row_ns)
         self.latest_ns = max(self.latest_ns, row_ns)
 
     def drain(self) -> int:

@@ -1,0 +1,48 @@
+"""Process and log helpers for tests that start real processes (/proc, log files).
+
+``from process_helpers import alive, processes_with, wait_text``.
+"""
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+__all__ = ["alive", "processes_with", "wait_text"]
+
+
+def alive(pid: int) -> bool:
+    """The process exists and is not a zombie (/proc/<pid>/stat state)."""
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return text[text.rindex(")") + 2:].split()[0] not in ("Z", "X")
+
+
+def processes_with(marker: str) -> dict[int, str]:
+    """Live processes (not this one) whose command line contains ``marker``: pid -> line."""
+    found = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit() or int(entry) == os.getpid():
+            continue
+        try:
+            cmdline = Path(f"/proc/{entry}/cmdline").read_bytes().replace(b"\0", b" ").decode(
+                errors="replace")
+        except OSError:
+            continue
+        if marker in cmdline and alive(int(entry)):
+            found[int(entry)] = cmdline
+    return found
+
+
+def wait_text(path: Path, text: str, timeout_s: float) -> None:
+    """Until ``path`` holds ``text``; an AssertionError with the file's content after
+    ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if path.exists() and text in path.read_text(errors="replace"):
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"no '{text}' in {path}: "
+                         f"{path.read_text(errors='replace') if path.exists() else '(none)'}")
