@@ -101,18 +101,18 @@ def test_saturation_and_non_finite(name):
 def test_update_params_keeps_state(name):
     a, b = make_law(_values(name)), make_law(_values(name))
     _run(a, 30), _run(b, 30)
-    state = dataclasses.asdict(b.state)
+    state = b.state_vector.copy()
     b.update_params(_values(name))  # same values: nothing may change
-    assert dataclasses.asdict(b.state) == state
+    np.testing.assert_array_equal(b.state_vector, state)
     assert _run(a, 30, 30) == _run(b, 30, 30)
     # a real change: the state is kept, the next command differs
     gain = next(s.name for s in law_class(name).PARAMS.specs if s.python_type is float and not s.read_only
                 and s.default > 0)
     c = make_law(_values(name))
     _run(c, 60)
-    state = dataclasses.asdict(c.state)
+    state = c.state_vector.copy()
     c.update_params(_values(name, **{gain: law_class(name).PARAMS[gain].default * 1.5}))
-    assert dataclasses.asdict(c.state) == state
+    np.testing.assert_array_equal(c.state_vector, state)
     c.reset()
     assert c.diagnostics == ()
 

@@ -27,21 +27,21 @@ Sampling: ``u`` is held over one sample (zero-order hold), ``t_k = k * T`` and t
 instants are ``t_k + j * h`` (``h = T / integrator_substeps``) with midpoints ``t_k + (j + 0.5) * h``,
 always computed by these expressions so that runs are bit-identical.
 
-This module does not import rclpy or numpy (the step is plain-float arithmetic for speed).
+The arithmetic is :mod:`hydraulic_plant.kernel` (compiled, shared with the batch engine); this
+class holds the parameters, the state and the faults. It does not import rclpy.
 """
 from __future__ import annotations
 
 import math
 from typing import Mapping
 
+from . import kernel
+from .kernel import PROFILE_ORDER
 from .parameters import PLANT_CORE, PROFILES
 from axis_common.paramspec import ParamError
 
 __all__ = ["Profile", "PlantFault", "HydraulicPlant", "PROFILE_ORDER"]
 
-#: Order of the profile values inside the plant: a1, a2, a3, f, Ct, Delta1, Delta2.
-PROFILE_ORDER = ("viscous_friction", "coulomb_friction", "stribeck_friction", "load_force",
-                 "internal_leakage", "flow_disturbance_1", "flow_disturbance_2")
 assert set(PROFILE_ORDER) == set(PROFILES)
 
 
@@ -104,62 +104,6 @@ class PlantFault(Exception):
         super().__init__(cause + where)
 
 
-def _make_profile_function(profiles: tuple[Profile, ...]):
-    """Return ``values(t) -> (a1, a2, a3, f, Ct, Delta1, Delta2)`` with constants in closure."""
-    (o1, A1, w1, p1), (o2, A2, w2, p2), (o3, A3, w3, p3), (o4, A4, w4, p4), \
-        (o5, A5, w5, p5), (o6, A6, w6, p6), (o7, A7, w7, p7) = (
-            (p.offset, p.amplitude, p.angular_frequency, p.phase) for p in profiles)
-    sin = math.sin
-
-    def values(t: float) -> tuple[float, float, float, float, float, float, float]:
-        return (o1 + A1 * sin(w1 * t + p1), o2 + A2 * sin(w2 * t + p2),
-                o3 + A3 * sin(w3 * t + p3), o4 + A4 * sin(w4 * t + p4),
-                o5 + A5 * sin(w5 * t + p5), o6 + A6 * sin(w6 * t + p6),
-                o7 + A7 * sin(w7 * t + p7))
-
-    return values
-
-
-def _make_rhs(params: Mapping[str, object]):
-    """Return ``rhs(y, v, P1, P2, kq_u, u_nonneg, prof) -> (y', v', P1', P2')``.
-
-    ``kq_u = kq * u``; ``u_nonneg = u >= 0`` selects the valve branch of Eq. (3); ``prof`` is
-    the tuple of :func:`_make_profile_function`. All constants live in the closure.
-    """
-    inv_m = 1.0 / float(params["load_mass"])  # type: ignore[arg-type]
-    A = float(params["piston_area"])  # type: ignore[arg-type]
-    Ps = float(params["supply_pressure"])  # type: ignore[arg-type]
-    Pr = float(params["return_pressure"])  # type: ignore[arg-type]
-    V01 = float(params["chamber1_volume"])  # type: ignore[arg-type]
-    V02 = float(params["chamber2_volume"])  # type: ignore[arg-type]
-    beta = float(params["bulk_modulus"])  # type: ignore[arg-type]
-    c1 = float(params["friction_shape_c1"])  # type: ignore[arg-type]
-    c2 = float(params["friction_shape_c2"])  # type: ignore[arg-type]
-    c3 = float(params["friction_shape_c3"])  # type: ignore[arg-type]
-    tanh, sqrt = math.tanh, math.sqrt
-
-    def rhs(y, v, P1, P2, kq_u, u_nonneg, prof):
-        a1, a2, a3, f, Ct, D1, D2 = prof
-        dP = P1 - P2
-        # Eq. (1): load dynamics
-        dv = (A * dP - a1 * v - a2 * tanh(c1 * v) - a3 * (tanh(c2 * v) - tanh(c3 * v)) + f) * inv_m
-        # Eqs. (3)-(4): valve flows, branch fixed by sg(u) over the sample
-        if u_nonneg:
-            q1 = kq_u * sqrt(abs(Ps - P1))
-            q2 = kq_u * sqrt(abs(P2 - Pr))
-        else:
-            q1 = kq_u * sqrt(abs(P1 - Pr))
-            q2 = kq_u * sqrt(abs(Ps - P2))
-        # Eq. (2): chamber pressures; -Ct (P2 - P1) == +Ct (P1 - P2) exactly in IEEE arithmetic
-        Av = A * v
-        leak = Ct * dP
-        dP1 = beta * (-Av - leak + D1 + q1) / (V01 + A * y)
-        dP2 = beta * (Av + leak + D2 - q2) / (V02 - A * y)
-        return v, dv, dP1, dP2
-
-    return rhs
-
-
 class HydraulicPlant:
     """Valve-controlled cylinder, Eqs. (1)-(4), RK4 with a zero-order hold on ``u``.
 
@@ -188,20 +132,12 @@ class HydraulicPlant:
     def _configure(self, params: dict[str, object]) -> None:
         self.params = params
         self.profiles = tuple(Profile.from_params(params, n) for n in PROFILE_ORDER)
-        self._profile_values = _make_profile_function(self.profiles)
-        self._rhs = _make_rhs(params)
+        self.vector = kernel.pack(params)  # hydraulic_plant.kernel.PLANT_VECTOR
         self._T = float(params["sample_time"])  # type: ignore[arg-type]
-        self._substeps = int(params["integrator_substeps"])  # type: ignore[arg-type]
-        self._h = self._T / self._substeps
-        self._kq = float(params["flow_gain"])  # type: ignore[arg-type]
         self._A = float(params["piston_area"])  # type: ignore[arg-type]
         self._V01 = float(params["chamber1_volume"])  # type: ignore[arg-type]
         self._V02 = float(params["chamber2_volume"])  # type: ignore[arg-type]
         self._vmin = float(params["minimum_chamber_volume"])  # type: ignore[arg-type]
-        self._mass = float(params["load_mass"])  # type: ignore[arg-type]
-        self._beta = float(params["bulk_modulus"])  # type: ignore[arg-type]
-        self._cache_t = math.nan  # profile values at the end of the last step (never == nan)
-        self._cache_p = self._profile_values(0.0)
 
     def update_params(self, changes: Mapping[str, object]) -> dict[str, object]:
         """Apply new parameter values between steps, all-or-nothing; keep state and ``k``.
@@ -265,7 +201,7 @@ class HydraulicPlant:
 
     def profile_values(self, t: float) -> dict[str, float]:
         """Values of every time-varying quantity at ``t``, keyed by profile name."""
-        return dict(zip(PROFILE_ORDER, self._profile_values(t)))
+        return dict(zip(PROFILE_ORDER, kernel.profile_values(self.vector, float(t))))
 
     def derivatives(self, t: float, y: float, v: float, P1: float, P2: float,
                     u: float) -> tuple[float, float, float, float]:
@@ -273,7 +209,8 @@ class HydraulicPlant:
 
         The same function the integrator uses.
         """
-        return self._rhs(y, v, P1, P2, self._kq * u, u >= 0.0, self._profile_values(t))
+        return kernel.derivatives(self.vector, float(t), float(y), float(v), float(P1), float(P2),
+                                  float(u))
 
     def true_theta(self, t: float, y: float) -> tuple[float, ...]:
         """The true parameter vector of Eq. (10)/(11) at time ``t`` and position ``y``.
@@ -299,11 +236,7 @@ class HydraulicPlant:
         y : float
             Piston position [m] (sets ``V1``, ``V2``).
         """
-        a1, a2, a3, f, Ct, D1, D2 = self._profile_values(t)
-        V1, V2 = self.chamber_volumes(y)
-        m = self._mass
-        d2 = self._A * self._beta / m * (D1 / V1 - D2 / V2)
-        return (a1, a2, a3, -f / m, Ct, -d2)
+        return kernel.true_theta(self.vector, float(t), float(y))
 
     # -- integration --------------------------------------------------------------------------
     def step(self, u: float) -> tuple[float, float, float, float]:
@@ -322,41 +255,12 @@ class HydraulicPlant:
             raise self.fault
         tk = self.k * self._T
         u = float(u)
-        if not math.isfinite(u):
-            self._raise(PlantFault(tk, f"non-finite valve command u={u!r}"))
-        rhs, prof = self._rhs, self._profile_values
-        h = self._h
-        half, sixth = 0.5 * h, h / 6.0
-        kq_u, u_nonneg = self._kq * u, u >= 0.0
-        A, V01, V02, vmin = self._A, self._V01, self._V02, self._vmin
-        y, v, P1, P2 = self._y, self._v, self._P1, self._P2
-        p0 = self._cache_p if tk == self._cache_t else prof(tk)
-        j = 0
-        try:
-            for j in range(self._substeps):
-                pm = prof(tk + (j + 0.5) * h)
-                p1 = prof(tk + (j + 1) * h)
-                # classic RK4 stages at t, t + h/2, t + h/2, t + h
-                k1y, k1v, k1a, k1b = rhs(y, v, P1, P2, kq_u, u_nonneg, p0)
-                k2y, k2v, k2a, k2b = rhs(y + half * k1y, v + half * k1v, P1 + half * k1a,
-                                         P2 + half * k1b, kq_u, u_nonneg, pm)
-                k3y, k3v, k3a, k3b = rhs(y + half * k2y, v + half * k2v, P1 + half * k2a,
-                                         P2 + half * k2b, kq_u, u_nonneg, pm)
-                k4y, k4v, k4a, k4b = rhs(y + h * k3y, v + h * k3v, P1 + h * k3a,
-                                         P2 + h * k3b, kq_u, u_nonneg, p1)
-                y += sixth * (k1y + 2.0 * (k2y + k3y) + k4y)
-                v += sixth * (k1v + 2.0 * (k2v + k3v) + k4v)
-                P1 += sixth * (k1a + 2.0 * (k2a + k3a) + k4a)
-                P2 += sixth * (k1b + 2.0 * (k2b + k3b) + k4b)
-                # end-stop (Eq. 2 volumes) and finiteness; NaN compares false, hence "not >"
-                s = y + v + P1 + P2
-                if not (V01 + A * y > vmin and V02 - A * y > vmin and s - s == 0.0):
-                    self._raise(self._substep_fault(tk + (j + 1) * h, y, v, P1, P2))
-                p0 = p1
-        except (ZeroDivisionError, OverflowError, ValueError) as exc:
-            # a stage state hit V = 0 exactly or overflowed: report, never return garbage
-            self._raise(PlantFault(tk + (j + 1) * h, f"numerical failure in RK4 stage: {exc}"))
-        self._cache_t, self._cache_p = tk + self._substeps * h, p0
+        code, t, y, v, P1, P2 = kernel.plant_step(self.vector, self._y, self._v, self._P1,
+                                                  self._P2, u, tk)
+        if code != kernel.OK:
+            if code == kernel.BAD_INPUT:
+                self._raise(PlantFault(tk, f"non-finite valve command u={u!r}"))
+            self._raise(self._substep_fault(t, y, v, P1, P2))
         self._y, self._v, self._P1, self._P2 = y, v, P1, P2
         self.k += 1
         return (y, v, P1, P2)

@@ -54,11 +54,14 @@ import dataclasses
 import math
 from typing import Mapping
 
-from axis_common.paramspec import ParamGroup, ParamSpec, less_than
-from .law import (FAULT_BOUND, FAULT_NONFINITE, ControllerFault, LawInputs, check_law_class,
-                  gains_from_values)
+import numpy as np
 
-__all__ = ["AAPPC", "AAC", "AAPPCGains", "AAPPCState", "AAPPC_PARAMS", "DEFAULT_TUNED",
+from axis_common.paramspec import ParamGroup, ParamSpec, less_than
+from . import aappc_kernel
+from .aappc_kernel import CHI_CLAMP
+from .law import KernelLaw, LawInputs, check_law_class, gains_from_values
+
+__all__ = ["AAPPC", "AAC", "AAPPCGains", "AAPPC_PARAMS", "DEFAULT_TUNED",
            "PAPER_THETA_HAT0", "PAPER_GAMMA", "THETA_MEANING", "THETA_UNITS"]
 
 BIG = 1e30
@@ -268,26 +271,6 @@ def _coefficients(g: AAPPCGains, prescribed: bool) -> _Coefficients:
     )
 
 
-@dataclasses.dataclass(slots=True)
-class AAPPCState:
-    """The law's running state: estimates theta_hat (33), filter outputs alpha_if (13), the
-    filter errors eps_i of the previous sample, and whether sample 0 has been computed."""
-
-    theta_hat: list
-    alpha1f: float = 0.0
-    alpha2f: float = 0.0
-    eps1_prev: float = 0.0
-    eps2_prev: float = 0.0
-    started: bool = False
-    bound_violations: int = 0  # samples computed with a clamped chi_i (bound_policy = clamp)
-    counted_at: float = math.nan  # time of the last sample counted there
-
-    @classmethod
-    def initial(cls, gains: AAPPCGains) -> "AAPPCState":
-        return cls([gains.theta_hat_initial_1, gains.theta_hat_initial_2, gains.theta_hat_initial_3,
-                    gains.theta_hat_initial_4, gains.theta_hat_initial_5, gains.theta_hat_initial_6])
-
-
 _DIAGNOSTICS = (
     ("u", "V"), ("u_unsaturated", "V"), ("z1", "m"), ("z2", "m/s"), ("z3", "m/s^2"),
     ("chi1", "1"), ("chi2", "1"), ("chi3", "1"), ("Phi1", "m"), ("Phi2", "m/s"), ("Phi3", "m/s^2"),
@@ -295,11 +278,24 @@ _DIAGNOSTICS = (
     ("alpha1", "m/s"), ("alpha2", "m/s^2"), ("alpha1f", "m/s"), ("alpha2f", "m/s^2"),
     ("eps1", "m/s"), ("eps2", "m/s^2"), ("bound_violations", "1"),
 )
-#: |chi_i| a violated bound is clamped to with bound_policy = clamp
-CHI_CLAMP = 1.0 - 1e-6
 
 
-class AAPPC:
+def _kernel_values(g: AAPPCGains, c: _Coefficients, prescribed: bool) -> dict:
+    """``{name: value}`` of :data:`ppc_controller.aappc_kernel.GAINS`."""
+    values = {name: getattr(g, name) for name in aappc_kernel.GAINS if hasattr(g, name)}
+    values.update(prescribed=prescribed, scale_z=c.scale_z, use_eps=c.use_eps,
+                  clamp=g.bound_policy == "clamp", minus_c=c.minus_c,
+                  kq_A_beta_over_m=c.kq_A_beta_over_m, beta_A2=c.beta_A2)
+    for i in range(3):
+        values[f"phi_delta_{i + 1}"] = c.phi_delta[i]
+        values[f"minus_c_phi_delta_{i + 1}"] = c.minus_c_phi_delta[i]
+        values[f"omega_k_{i + 1}"] = c.omega_k[i]
+    for i in range(6):
+        values[f"T_Gamma_{i + 1}"] = c.T_Gamma[i]
+    return values
+
+
+class AAPPC(KernelLaw):
     """AAPPC control law (Eqs. 12-33) with its filter and adaptation state.
 
     Parameters
@@ -312,8 +308,9 @@ class AAPPC:
     ----------
     gains : AAPPCGains
         The value set in use (swapped whole by :meth:`update_params`).
-    state : AAPPCState
-        theta_hat, alpha_1f, alpha_2f, eps_i of the previous sample (reset by :meth:`reset`).
+    state : StateView
+        theta_hat, alpha_1f, alpha_2f, eps_i of the previous sample, ... (the names of
+        ``aappc_kernel.STATE``; a view of ``state_vector``, reset by :meth:`reset`).
     diagnostics : tuple of float
         After :meth:`compute`: the values of :attr:`DIAGNOSTICS`.
     """
@@ -326,20 +323,26 @@ class AAPPC:
     #: AAPPC: the errors are transformed by the PPFs (16) and |chi_i| >= 1 is a fault.
     ENFORCES_BOUNDS = True
 
-    def __init__(self, params: Mapping[str, object]):
-        self.update_params(params)
-        self.reset()
+    KERNEL = aappc_kernel.aappc_step
+    STATE = aappc_kernel.STATE
+    STATE_GROUPS = {"theta_hat": slice(0, 6)}
+    NONFINITE_FIELDS = ("u", "alpha2", "G1")
 
     def update_params(self, values: Mapping[str, object]) -> None:
         """Use a new complete value set (validated, all-or-nothing); state is kept."""
         gains = gains_from_values(AAPPCGains, type(self), values)
         coefficients = _coefficients(gains, self.ENFORCES_BOUNDS)
-        self.gains, self._coef = gains, coefficients
+        vector = aappc_kernel.pack(_kernel_values(gains, coefficients, self.ENFORCES_BOUNDS))
+        self.gains, self._coef, self.vector = gains, coefficients, vector
 
-    def reset(self) -> None:
-        """theta_hat back to theta_hat_initial, filters restart at sample 0's alpha_i."""
-        self.state = AAPPCState.initial(self.gains)
-        self.diagnostics: tuple = ()
+    def initial_state(self) -> np.ndarray:
+        """theta_hat = theta_hat_initial, filters not started, no violation counted."""
+        g = self.gains
+        state = np.zeros(len(self.STATE))
+        state[:6] = (g.theta_hat_initial_1, g.theta_hat_initial_2, g.theta_hat_initial_3,
+                     g.theta_hat_initial_4, g.theta_hat_initial_5, g.theta_hat_initial_6)
+        state[self.STATE.index("counted_at")] = math.nan
+        return state
 
     def ppf(self, t: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         """Phi_i(t) and Phi_i'(t), Eq. (15)."""
@@ -348,151 +351,6 @@ class AAPPC:
         final = (g.phi1_final, g.phi2_final, g.phi3_final)
         return (tuple(d * e + f for d, f in zip(c.phi_delta, final)),
                 tuple(cd * e for cd in c.minus_c_phi_delta))
-
-    def compute(self, t: float, y: float, v: float, p1: float, p2: float,
-                r: float, r_dot: float, r_ddot: float) -> float:
-        """Valve command for the sample at time ``t`` [s]; advances the internal state.
-
-        Raises
-        ------
-        ControllerFault
-            |chi_i| >= 1 (AAPPC), or a non-finite value anywhere.
-        """
-        tanh = math.tanh
-        g, c, st = self.gains, self._coef, self.state
-        prescribed = self.ENFORCES_BOUNDS
-        m = g.load_mass
-        # Eq. (15) prescribed performance functions and h(t)
-        e = math.exp(c.minus_c * t)
-        d1, d2, d3 = c.phi_delta
-        phi1 = d1 * e + g.phi1_final
-        phi2 = d2 * e + g.phi2_final
-        phi3 = d3 * e + g.phi3_final
-        h = g.h_numerator / (t * t + g.h_offset)
-        zeta3 = g.piston_area * (p1 - p2) / m
-        wk1, wk2, wk3 = c.omega_k
-        # Eq. (12), (16): z_1; x_i, b_i, bound B_i and B_i' (see the module docstring)
-        z1 = y - r
-        chi1 = z1 / phi1
-        if prescribed:
-            if not -1.0 < chi1 < 1.0:
-                chi1 = self._violated(t, 1, chi1, z1, phi1)
-            x1, b1, bound1, bound1_dot = chi1, 1.0 - chi1 * chi1, phi1, c.minus_c_phi_delta[0] * e
-        else:
-            x1, b1, bound1, bound1_dot = z1, 1.0, 1.0, 0.0
-        scale1 = bound1 if c.scale_z else 1.0  # gain_scaling
-        # Eq. (19): alpha_1
-        alpha1 = r_dot + x1 * bound1_dot - wk1 * b1 * x1 * scale1
-        if c.use_eps:
-            alpha1 -= st.eps1_prev
-        if not st.started:
-            st.alpha1f = alpha1  # alpha_1f(0) = alpha_1(0), Eq. (13)
-        eps1 = st.alpha1f - alpha1
-        gamma1 = g.filter_robust_gain_1  # gamma_1 of Eq. (13)
-        da1f = -g.filter_gain_1 * eps1 - eps1 * gamma1 * gamma1 / (eps1 * gamma1 * tanh(eps1 / h) + h)
-        # Eq. (12), (16): z_2
-        z2 = v - st.alpha1f
-        chi2 = z2 / phi2
-        if prescribed:
-            if not -1.0 < chi2 < 1.0:
-                chi2 = self._violated(t, 2, chi2, z2, phi2)
-            x2, b2, bound2, bound2_dot = chi2, 1.0 - chi2 * chi2, phi2, c.minus_c_phi_delta[1] * e
-        else:
-            x2, b2, bound2, bound2_dot = z2, 1.0, 1.0, 0.0
-        # Eq. (11): H_1 (regressor of theta_1..theta_4)
-        h11 = v / m
-        h12 = tanh(g.friction_shape_c1 * v) / m
-        h13 = (tanh(g.friction_shape_c2 * v) - tanh(g.friction_shape_c3 * v)) / m
-        th1, th2, th3, th4, th5, th6 = st.theta_hat
-        th_h1 = th1 * h11 + th2 * h12 + th3 * h13 + th4
-        delta2 = g.robust_gain_2  # delta_2 of Eq. (24)
-        alpha2s = -x2 * delta2 * delta2 / (x2 * delta2 * tanh(x2 / h) + bound2 * b2 * h)  # Eq. (24)
-        scale2 = bound2 if c.scale_z else 1.0
-        # Eq. (23): alpha_2
-        alpha2 = (th_h1 + da1f + x2 * bound2_dot - wk2 * b2 * x2 * scale2
-                  - bound2 * bound2 * x1 * b2 / (bound1 * b1) + alpha2s)
-        if c.use_eps:
-            alpha2 -= st.eps2_prev
-        if not st.started:
-            st.alpha2f = alpha2
-        eps2 = st.alpha2f - alpha2
-        gamma2 = g.filter_robust_gain_2  # gamma_2 of Eq. (13)
-        da2f = -g.filter_gain_2 * eps2 - eps2 * gamma2 * gamma2 / (eps2 * gamma2 * tanh(eps2 / h) + h)
-        # z_3
-        z3 = zeta3 - st.alpha2f
-        chi3 = z3 / phi3
-        if prescribed:
-            if not -1.0 < chi3 < 1.0:
-                chi3 = self._violated(t, 3, chi3, z3, phi3)
-            x3, b3, bound3, bound3_dot = chi3, 1.0 - chi3 * chi3, phi3, c.minus_c_phi_delta[2] * e
-        else:
-            x3, b3, bound3, bound3_dot = z3, 1.0, 1.0, 0.0
-        # Eq. (9): G_2, G_3 with the controller's model volumes V_1, V_2
-        area = g.piston_area
-        vol1 = g.chamber1_volume + area * y
-        vol2 = g.chamber2_volume - area * y
-        inv_v = 1.0 / vol1 + 1.0 / vol2
-        g2 = c.beta_A2 * inv_v * v / m
-        g3 = g.bulk_modulus * inv_v * zeta3
-        th_h2 = th5 * g3 + th6  # H_2 = [0,0,0,0,G_3,1], Eq. (11)
-        delta3 = g.robust_gain_3  # delta_3 of Eq. (30)
-        u_s = -x3 * delta3 * delta3 / (x3 * delta3 * tanh(x3 / h) + bound3 * b3 * h)  # Eq. (30)
-        scale3 = bound3 if c.scale_z else 1.0
-        # Eq. (29): numerator; u = numerator / G_1
-        num = (g2 + th_h2 + da2f + x3 * bound3_dot - wk3 * b3 * x3 * scale3 + u_s
-               - bound3 * bound3 * x2 * b3 / (bound2 * b2))
-        if num >= 0.0:  # sg(u) = 1: S_1, S_2 of Eq. (7)
-            S1 = math.sqrt(abs(g.supply_pressure - p1))
-            S2 = math.sqrt(abs(p2 - g.return_pressure))
-        else:
-            S1 = math.sqrt(abs(p1 - g.return_pressure))
-            S2 = math.sqrt(abs(g.supply_pressure - p2))
-        g1 = c.kq_A_beta_over_m * (S1 / vol1 + S2 / vol2)  # G_1, Eq. (9)
-        u = num / g1
-        lim = g.valve_command_limit
-        u_applied = lim if u > lim else (-lim if u < -lim else u)
-        if not (math.isfinite(u) and math.isfinite(alpha2) and math.isfinite(da2f)):
-            raise ControllerFault(t, 0, f"non-finite value (u={u!r}, alpha2={alpha2!r}, G1={g1!r})",
-                                  FAULT_NONFINITE)
-        # chi_i as measured (z_i / Phi_i, also when the law went on with a clamped one)
-        self.diagnostics = (u_applied, u, z1, z2, z3, z1 / phi1, z2 / phi2, z3 / phi3,
-                            phi1, phi2, phi3,
-                            th1, th2, th3, th4, th5, th6,
-                            alpha1, alpha2, st.alpha1f, st.alpha2f, eps1, eps2,
-                            float(st.bound_violations))
-        # Eq. (33): adaptation, forward Euler over one sample (regressors H_1 w_2, H_2 w_3)
-        w2 = x2 / (bound2 * b2)
-        w3 = x3 / (bound3 * b3)
-        leak = g.adaptation_leakage * h
-        tg1, tg2, tg3, tg4, tg5, tg6 = c.T_Gamma
-        st.theta_hat = [th1 - tg1 * (h11 * w2 + leak * th1), th2 - tg2 * (h12 * w2 + leak * th2),
-                        th3 - tg3 * (h13 * w2 + leak * th3), th4 - tg4 * (w2 + leak * th4),
-                        th5 - tg5 * (g3 * w3 + leak * th5), th6 - tg6 * (w3 + leak * th6)]
-        # Eq. (13): filters, forward Euler
-        ts = g.sample_time
-        st.alpha1f += ts * da1f
-        st.alpha2f += ts * da2f
-        st.eps1_prev, st.eps2_prev = eps1, eps2
-        st.started = True
-        return u_applied
-
-    def _violated(self, t: float, index: int, chi: float, z: float, phi: float) -> float:
-        """|chi_index| >= 1: a fault, or (bound_policy = clamp) chi clamped just inside +-1,
-        the sample counted in ``state.bound_violations`` (once per sample)."""
-        if self.gains.bound_policy != "clamp" or not math.isfinite(chi):
-            self._fault(t, index, chi, z, phi)
-        if self.state.counted_at != t:
-            self.state.counted_at = t
-            self.state.bound_violations += 1
-        return math.copysign(CHI_CLAMP, chi)
-
-    @staticmethod
-    def _fault(t: float, index: int, chi: float, z: float, phi: float) -> None:
-        if not math.isfinite(chi):
-            raise ControllerFault(t, index, f"non-finite z_{index} = {z!r}", FAULT_NONFINITE)
-        raise ControllerFault(
-            t, index, f"prescribed bound violated: |chi_{index}| = {abs(chi):.4g} >= 1 "
-            f"(z_{index} = {z:.6g}, Phi_{index} = {phi:.6g})", FAULT_BOUND)
 
 
 class AAC(AAPPC):

@@ -25,7 +25,8 @@ from axis_common.paramspec import ParamError, ParamGroup, ParamSpec
 
 __all__ = ["ControllerFault", "FAULT_NONE", "FAULT_BOUND", "FAULT_NONFINITE", "ControlLaw",
            "VALVE_COMMAND_LIMIT", "LAW_INPUTS", "LawInputs", "named_diagnostics", "law_group",
-           "law_values", "gains_from_values", "check_law_class"]
+           "law_values", "gains_from_values", "check_law_class", "FAULT_SIZE", "StateView",
+           "fault_from_record", "KernelLaw"]
 
 #: The ``fault`` field of the diagnostics: 0 ok, 1 bound violated, 2 non-finite value.
 FAULT_NONE, FAULT_BOUND, FAULT_NONFINITE = 0.0, 1.0, 2.0
@@ -50,6 +51,106 @@ class ControllerFault(Exception):
         self.time, self.index, self.cause, self.code = time, index, cause, code
         where = f" (chi_{index})" if index else ""
         super().__init__(f"controller fault at t={time:.6f} s{where}: {cause}")
+
+
+#: Length of a law kernel's fault record ``[code, index, a, b, c]`` (see :class:`KernelLaw`).
+FAULT_SIZE = 5
+
+
+def fault_from_record(law_cls: type, t: float, record) -> ControllerFault:
+    """The :class:`ControllerFault` of a kernel's fault record at sample time ``t``.
+
+    ``code`` 1: bound ``index`` violated, ``a, b, c`` = chi_i, z_i, Phi_i; code 2 with
+    ``index > 0``: non-finite z_i = ``b``; code 2 with index 0: a non-finite value, ``a, b, c``
+    the values named by the law's ``NONFINITE_FIELDS``.
+    """
+    code, index, a, b, c = (float(x) for x in record[:FAULT_SIZE])
+    i = int(index)
+    if code == FAULT_BOUND:
+        return ControllerFault(t, i, f"prescribed bound violated: |chi_{i}| = {abs(a):.4g} >= 1 "
+                               f"(z_{i} = {b:.6g}, Phi_{i} = {c:.6g})", FAULT_BOUND)
+    if i:
+        return ControllerFault(t, i, f"non-finite z_{i} = {b!r}", FAULT_NONFINITE)
+    names = law_cls.NONFINITE_FIELDS
+    return ControllerFault(t, 0, "non-finite value (" + ", ".join(
+        f"{n}={x!r}" for n, x in zip(names, (a, b, c))) + ")", FAULT_NONFINITE)
+
+
+class StateView:
+    """Named attribute access to a law's running-state vector (``law.state.alpha1f``);
+    ``groups`` maps a name to a slice read as a list (``theta_hat``)."""
+
+    __slots__ = ("_vector", "_index", "_groups")
+
+    def __init__(self, vector, names, groups=None) -> None:
+        object.__setattr__(self, "_vector", vector)
+        object.__setattr__(self, "_index", {n: i for i, n in enumerate(names)})
+        object.__setattr__(self, "_groups", dict(groups or {}))
+
+    def __getattr__(self, name: str):
+        if name in self._groups:
+            return self._vector[self._groups[name]].tolist()
+        try:
+            return float(self._vector[self._index[name]])
+        except KeyError:
+            raise AttributeError(name) from None
+
+    def __setattr__(self, name: str, value) -> None:
+        if name in self._groups:
+            self._vector[self._groups[name]] = value
+        elif name in self._index:
+            self._vector[self._index[name]] = value
+        else:
+            raise AttributeError(name)
+
+
+class KernelLaw:
+    """Base of a law whose arithmetic is a compiled kernel (the calling convention below); the
+    same kernel runs in the node, the in-process simulator and the batch engine.
+
+    Kernel: ``u = KERNEL(vector, state, diag, fault, t, y, v, p1, p2, r, r_dot, r_ddot)`` with
+    ``vector`` the packed gains (:meth:`pack`), ``state`` the running state (``STATE`` names,
+    updated in place), ``diag`` the ``DIAGNOSTICS`` values written, ``fault`` the record of
+    :func:`fault_from_record` (``fault[0] = 0`` when all is well).
+
+    A subclass sets ``KERNEL``, ``STATE``, ``STATE_GROUPS``, ``NONFINITE_FIELDS`` and
+    implements :meth:`update_params` (setting ``gains`` and ``vector``) and
+    :meth:`initial_state`.
+    """
+
+    KERNEL = None
+    STATE: tuple[str, ...] = ()
+    STATE_GROUPS: dict = {}
+    NONFINITE_FIELDS: tuple[str, ...] = ("u",)
+
+    def __init__(self, params: Mapping[str, object]):
+        self.update_params(params)
+        self.reset()
+
+    def initial_state(self):
+        """A fresh running-state vector for the gains in use (``STATE`` order)."""
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        """Back to the initial state; gains unchanged."""
+        import numpy as np
+
+        self.state_vector = self.initial_state()
+        self.state = StateView(self.state_vector, self.STATE, self.STATE_GROUPS)
+        self._diag = np.zeros(len(self.DIAGNOSTICS))
+        self._fault = np.zeros(FAULT_SIZE)
+        self.diagnostics: tuple = ()
+
+    def compute(self, t: float, y: float, v: float, p1: float, p2: float,
+                r: float, r_dot: float, r_ddot: float) -> float:
+        """Valve command [V] for the sample at ``t`` [s] (see :class:`ControlLaw`)."""
+        u = type(self).KERNEL(self.vector, self.state_vector, self._diag, self._fault, float(t),
+                              float(y), float(v), float(p1), float(p2), float(r), float(r_dot),
+                              float(r_ddot))
+        if self._fault[0] != 0.0:
+            raise fault_from_record(type(self), float(t), self._fault)
+        self.diagnostics = tuple(self._diag.tolist())
+        return u
 
 
 VALVE_COMMAND_LIMIT = ParamSpec(

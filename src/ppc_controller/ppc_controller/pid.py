@@ -50,10 +50,13 @@ import dataclasses
 import math
 from typing import Mapping
 
-from axis_common.paramspec import ParamGroup, ParamSpec
-from .law import FAULT_NONFINITE, ControllerFault, LawInputs, check_law_class, gains_from_values
+import numpy as np
+from numba import njit
 
-__all__ = ["PID", "PIDGains", "PIDState", "PID_PARAMS", "PREFIX", "MIN_VALVE_DROP"]
+from axis_common.paramspec import ParamGroup, ParamSpec
+from .law import KernelLaw, LawInputs, check_law_class, gains_from_values
+
+__all__ = ["PID", "PIDGains", "PID_PARAMS", "PREFIX", "MIN_VALVE_DROP", "GAINS", "STATE", "pid_step"]
 
 #: Name prefix of the PID parameters (``pid.kp``); the gains' attributes drop it (``kp``).
 PREFIX = "pid."
@@ -125,14 +128,49 @@ def _coefficients(g: PIDGains) -> _Coefficients:
     )
 
 
-@dataclasses.dataclass(slots=True)
-class PIDState:
-    """The integrator ``I`` [V]."""
+#: The packed gains vector of :func:`pid_step`.
+GAINS = ("ff_gain", "m_over_A", "half_drop", "min_drop", "T_ki", "tracking", "kp", "kd",
+         "valve_command_limit", "integral_limit")
+(_FF, _M_A, _HALF, _MIN, _TKI, _TRACK, _KP, _KD, _LIM, _ILIM) = range(len(GAINS))
+#: The running state: the integrator I [V].
+STATE = ("integral",)
 
-    integral: float = 0.0
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _feedforward(g, r_dot, r_ddot):
+    """u_ff [V] of the module docstring."""
+    if r_dot == 0.0:
+        return 0.0
+    load_pressure = g[_M_A] * r_ddot  # P_L = m r'' / A
+    drop = g[_HALF] - 0.5 * load_pressure if r_dot > 0.0 else g[_HALF] + 0.5 * load_pressure
+    return g[_FF] * r_dot / math.sqrt(drop if drop > g[_MIN] else g[_MIN])
 
 
-class PID:
+@njit(cache=True, error_model="numpy")
+def pid_step(g, s, d, fault, t, y, v, p1, p2, r, r_dot, r_ddot):
+    """The PID command [V] at sample time ``t`` (kernel convention of ``law.KernelLaw``)."""
+    fault[0] = 0.0
+    z1 = y - r
+    z2 = v - r_dot
+    u_ff = _feedforward(g, r_dot, r_ddot)
+    u_p = -g[_KP] * z1
+    u_i = s[0]
+    u_d = -g[_KD] * z2
+    u_unsat = u_ff + u_p + u_i + u_d
+    lim = g[_LIM]
+    u = lim if u_unsat > lim else (-lim if u_unsat < -lim else u_unsat)
+    if not (math.isfinite(u_unsat) and math.isfinite(z2)):
+        fault[0], fault[1], fault[2], fault[3], fault[4] = 2.0, 0.0, u_unsat, z1, z2
+        return math.nan
+    d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7] = u, u_unsat, z1, z2, u_ff, u_p, u_i, u_d
+    # integrator: error term forward Euler, back-calculation term exact over one sample
+    integral = u_i - g[_TKI] * z1 + g[_TRACK] * (u - u_unsat)
+    limit = g[_ILIM]
+    s[0] = limit if integral > limit else (-limit if integral < -limit else integral)
+    return u
+
+
+class PID(KernelLaw):
     """PID position controller with model feed-forward and back-calculation anti-windup.
 
     Parameters
@@ -144,7 +182,8 @@ class PID:
     Attributes
     ----------
     gains : PIDGains
-    state : PIDState
+    state : StateView
+        ``state.integral`` [V], a view of ``state_vector``.
     diagnostics : tuple of float
         ``u, u_unsaturated, z1, z2, u_feedforward, u_p, u_i, u_d`` after :meth:`compute`.
     """
@@ -157,58 +196,25 @@ class PID:
     BOUND_RATIOS = ()
     ENFORCES_BOUNDS = False
 
-    def __init__(self, params: Mapping[str, object]):
-        self.update_params(params)
-        self.reset()
+    KERNEL = pid_step
+    STATE = STATE
+    NONFINITE_FIELDS = ("u", "z1", "z2")
 
     def update_params(self, values: Mapping[str, object]) -> None:
         """Use a new complete value set (validated, all-or-nothing); the integrator is kept."""
         gains = gains_from_values(PIDGains, PID, values, PREFIX)
-        coefficients = _coefficients(gains)
-        self.gains, self._coef = gains, coefficients
+        c = _coefficients(gains)
+        vector = np.array([float(getattr(c, n) if hasattr(c, n) else getattr(gains, n))
+                           for n in GAINS])
+        self.gains, self._coef, self.vector = gains, c, vector
 
-    def reset(self) -> None:
-        """Integrator back to 0."""
-        self.state = PIDState()
-        self.diagnostics: tuple = ()
+    def initial_state(self) -> np.ndarray:
+        """Integrator at 0."""
+        return np.zeros(len(STATE))
 
     def feedforward(self, r_dot: float, r_ddot: float) -> float:
         """u_ff [V] of the module docstring for reference velocity and acceleration."""
-        c = self._coef
-        if r_dot == 0.0:
-            return 0.0
-        load_pressure = c.m_over_A * r_ddot  # P_L = m r'' / A
-        drop = c.half_drop - 0.5 * load_pressure if r_dot > 0.0 else c.half_drop + 0.5 * load_pressure
-        return c.ff_gain * r_dot / math.sqrt(drop if drop > c.min_drop else c.min_drop)
-
-    def compute(self, t: float, y: float, v: float, p1: float, p2: float,
-                r: float, r_dot: float, r_ddot: float) -> float:
-        """Valve command for the sample at time ``t`` [s]; advances the integrator.
-
-        Raises
-        ------
-        ControllerFault
-            A non-finite input or command (code ``FAULT_NONFINITE``).
-        """
-        g, c, st = self.gains, self._coef, self.state
-        z1 = y - r
-        z2 = v - r_dot
-        u_ff = self.feedforward(r_dot, r_ddot)
-        u_p = -g.kp * z1
-        u_i = st.integral
-        u_d = -g.kd * z2
-        u_unsat = u_ff + u_p + u_i + u_d
-        lim = g.valve_command_limit
-        u = lim if u_unsat > lim else (-lim if u_unsat < -lim else u_unsat)
-        if not (math.isfinite(u_unsat) and math.isfinite(z2)):
-            raise ControllerFault(t, 0, f"non-finite value (u={u_unsat!r}, z1={z1!r}, z2={z2!r})",
-                                  FAULT_NONFINITE)
-        self.diagnostics = (u, u_unsat, z1, z2, u_ff, u_p, u_i, u_d)
-        # integrator: error term forward Euler, back-calculation term exact over one sample
-        integral = u_i - c.T_ki * z1 + c.tracking * (u - u_unsat)
-        limit = g.integral_limit
-        st.integral = limit if integral > limit else (-limit if integral < -limit else integral)
-        return u
+        return _feedforward(self.vector, float(r_dot), float(r_ddot))
 
 
 check_law_class(PID, PIDGains, PREFIX)

@@ -38,31 +38,23 @@ It starts at rest at ``c`` and stays in ``[c - a, c + a]``.
 
 ``scenario = constant``: ``r = constant.value``, ``r' = r'' = 0``.
 
-For ``t < 0`` every command is its value at rest at ``t = 0``. This module does not import rclpy.
+For ``t < 0`` every command is its value at rest at ``t = 0``. The arithmetic is
+:mod:`reference_gen.kernel` (compiled, shared with the batch engine). No rclpy.
 """
 from __future__ import annotations
 
 import math
-from typing import Callable, Mapping
+from typing import Mapping
 
 from axis_common.paramspec import ParamError
 
+from . import kernel
+from .kernel import quintic_blend
 from .parameters import REFERENCE, ramp_fits_period
 
 __all__ = ["ReferenceGenerator", "quintic_blend", "ramp_fits_period"]
 
-TWO_PI = 2.0 * math.pi
-
-
-def quintic_blend(x: float) -> tuple[float, float, float]:
-    """``(s(x), s'(x), s''(x))`` of ``s = 10 x^3 - 15 x^4 + 6 x^5``, clamped outside [0, 1]."""
-    if x <= 0.0:
-        return 0.0, 0.0, 0.0
-    if x >= 1.0:
-        return 1.0, 0.0, 0.0
-    xm = 1.0 - x
-    x2 = x * x
-    return x2 * x * (10.0 + x * (6.0 * x - 15.0)), 30.0 * x2 * xm * xm, 60.0 * x * xm * (1.0 - 2.0 * x)
+TWO_PI = kernel.TWO_PI
 
 
 class ReferenceGenerator:
@@ -87,12 +79,7 @@ class ReferenceGenerator:
         self.params = values
         self.scenario: str = values["scenario"]  # type: ignore[assignment]
         self._T = float(values["sample_time"])  # type: ignore[arg-type]
-        self._impl: Callable[[float], tuple[float, float, float]] = {
-            "step": self._make_step,
-            "sine": self._make_sine,
-            "multisine": self._make_multisine,
-            "constant": self._make_constant,
-        }[self.scenario](values)
+        self.vector = kernel.pack(values)  # reference_gen.kernel layout
 
     @property
     def sample_time(self) -> float:
@@ -101,92 +88,8 @@ class ReferenceGenerator:
 
     def evaluate(self, t: float) -> tuple[float, float, float]:
         """``(r [m], r' [m/s], r'' [m/s^2])`` at time ``t`` [s]."""
-        return self._impl(t)
+        return kernel.reference_eval(self.vector, float(t))
 
     def at_sample(self, k: int) -> tuple[float, float, float]:
         """``evaluate(k * T)``, the sample instant computed as everywhere else."""
-        return self._impl(k * self._T)
-
-    # -- scenarios ------------------------------------------------------------------------------
-    @staticmethod
-    def _make_constant(p: Mapping[str, object]):
-        value = (float(p["constant.value"]), 0.0, 0.0)  # type: ignore[arg-type]
-
-        def constant(t: float) -> tuple[float, float, float]:
-            return value
-
-        return constant
-
-    @staticmethod
-    def _make_step(p: Mapping[str, object]):
-        low = float(p["step.low"])  # type: ignore[arg-type]
-        high = float(p["step.high"])  # type: ignore[arg-type]
-        span = high - low
-        period = float(p["step.period"])  # type: ignore[arg-type]
-        ramp = float(p["step.ramp_time"])  # type: ignore[arg-type]
-        half = 0.5 * period
-        d1, d2 = span / ramp, span / (ramp * ramp)
-        fmod, blend = math.fmod, quintic_blend
-
-        def step(t: float) -> tuple[float, float, float]:
-            if t <= 0.0:
-                return low, 0.0, 0.0
-            tau = fmod(t, period)
-            if tau < ramp:                       # rise
-                x = tau / ramp
-                sign, base = 1.0, low
-            elif tau < half:                     # hold high
-                return high, 0.0, 0.0
-            elif tau < half + ramp:              # fall
-                x = (tau - half) / ramp
-                sign, base = -1.0, high
-            else:                                # hold low
-                return low, 0.0, 0.0
-            s, ds, dds = blend(x)
-            return base + sign * span * s, sign * d1 * ds, sign * d2 * dds
-
-        return step
-
-    @staticmethod
-    def _make_sine(p: Mapping[str, object]):
-        comps = ((float(p["sine.amplitude"]), TWO_PI * float(p["sine.frequency"])),)  # type: ignore[arg-type]
-        offset, start = float(p["sine.offset"]), float(p["sine.start_time"])  # type: ignore[arg-type]
-        return _faded_sines(offset, comps, start)
-
-    @staticmethod
-    def _make_multisine(p: Mapping[str, object]):
-        comps = tuple((float(p[f"multisine.amplitude_{i}"]),  # type: ignore[arg-type]
-                       TWO_PI * float(p[f"multisine.frequency_{i}"]))  # type: ignore[arg-type]
-                      for i in (1, 2, 3))
-        return _faded_sines(0.0, comps, float(p["sine.start_time"]))  # type: ignore[arg-type]
-
-
-def _faded_sines(offset: float, comps: tuple[tuple[float, float], ...], start: float):
-    """``offset + g(t) sum a_i sin(w_i t)`` with the quintic fade-in ``g`` over ``start`` s."""
-    sin, cos = math.sin, math.cos
-    comps = tuple((a, w, a * w, a * w * w) for a, w in comps)
-    inv, inv2 = 1.0 / start, 1.0 / (start * start)
-
-    def sines(t: float) -> tuple[float, float, float]:
-        # q = sum a sin(w t), q' and q''
-        q = dq = ddq = 0.0
-        for a, w, aw, aw2 in comps:
-            sn, cs = sin(w * t), cos(w * t)
-            q += a * sn
-            dq += aw * cs
-            ddq -= aw2 * sn
-        return q, dq, ddq
-
-    def faded(t: float) -> tuple[float, float, float]:
-        if t <= 0.0:
-            return offset, 0.0, 0.0
-        q, dq, ddq = sines(t)
-        if t >= start:
-            return offset + q, dq, ddq
-        g, dg, ddg = quintic_blend(t * inv)
-        dg *= inv
-        ddg *= inv2
-        # product rule: (g q)' = g' q + g q',  (g q)'' = g'' q + 2 g' q' + g q''
-        return offset + g * q, dg * q + g * dq, ddg * q + 2.0 * dg * dq + g * ddq
-
-    return faded
+        return kernel.reference_eval(self.vector, k * self._T)

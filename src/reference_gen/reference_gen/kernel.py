@@ -1,0 +1,117 @@
+"""The compiled reference: ``(r, r', r'')`` of every scenario on a packed parameter vector.
+
+The one implementation of the formulas of :mod:`reference_gen.signals` (documented there):
+:class:`~reference_gen.signals.ReferenceGenerator` (reference node, in-process simulator)
+calls :func:`reference_eval`, and the batch engine calls it inside its compiled loop. Compiled
+with numba (cached, IEEE arithmetic). No rclpy.
+"""
+from __future__ import annotations
+
+import math
+from typing import Mapping
+
+import numpy as np
+from numba import njit
+
+__all__ = ["SCENARIOS", "VECTOR_SIZE", "pack", "reference_eval", "quintic_blend"]
+
+#: scenario -> its code in the vector's first entry
+SCENARIOS = {"constant": 0.0, "step": 1.0, "sine": 2.0, "multisine": 3.0}
+TWO_PI = 2.0 * math.pi
+#: [code, then per scenario: constant: value | step: low, high, span, period, ramp, half, d1,
+#: d2 | sines: offset, start, 1/start, 1/start^2, count, (a, w, a w, a w^2) x count]
+VECTOR_SIZE = 18
+_SINES = 6  # first (a, w, a w, a w^2) entry of the sines layout
+
+
+def pack(p: Mapping[str, object]) -> np.ndarray:
+    """The vector of a validated :data:`reference_gen.parameters.REFERENCE` value set."""
+    scenario = str(p["scenario"])
+    out = np.zeros(VECTOR_SIZE)
+    out[0] = SCENARIOS[scenario]
+    if scenario == "constant":
+        out[1] = float(p["constant.value"])  # type: ignore[arg-type]
+    elif scenario == "step":
+        low, high = float(p["step.low"]), float(p["step.high"])  # type: ignore[arg-type]
+        period, ramp = float(p["step.period"]), float(p["step.ramp_time"])  # type: ignore[arg-type]
+        span = high - low
+        out[1:9] = (low, high, span, period, ramp, 0.5 * period, span / ramp, span / (ramp * ramp))
+    else:
+        if scenario == "sine":
+            offset = float(p["sine.offset"])  # type: ignore[arg-type]
+            comps = [(float(p["sine.amplitude"]), TWO_PI * float(p["sine.frequency"]))]  # type: ignore[arg-type]
+        else:
+            offset = 0.0
+            comps = [(float(p[f"multisine.amplitude_{i}"]),  # type: ignore[arg-type]
+                      TWO_PI * float(p[f"multisine.frequency_{i}"])) for i in (1, 2, 3)]  # type: ignore[arg-type]
+        start = float(p["sine.start_time"])  # type: ignore[arg-type]
+        out[1:6] = (offset, start, 1.0 / start, 1.0 / (start * start), len(comps))
+        for i, (a, w) in enumerate(comps):
+            out[_SINES + 4 * i:_SINES + 4 * i + 4] = (a, w, a * w, a * w * w)
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def quintic_blend(x):
+    """``(s(x), s'(x), s''(x))`` of ``s = 10 x^3 - 15 x^4 + 6 x^5``, clamped outside [0, 1]."""
+    if x <= 0.0:
+        return 0.0, 0.0, 0.0
+    if x >= 1.0:
+        return 1.0, 0.0, 0.0
+    xm = 1.0 - x
+    x2 = x * x
+    return (x2 * x * (10.0 + x * (6.0 * x - 15.0)), 30.0 * x2 * xm * xm,
+            60.0 * x * xm * (1.0 - 2.0 * x))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _step(c, t):
+    low, high, span, period, ramp, half, d1, d2 = c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8]
+    if t <= 0.0:
+        return low, 0.0, 0.0
+    tau = np.fmod(t, period)  # exact remainder (frem, as C fmod)
+    if tau < ramp:                       # rise
+        x = tau / ramp
+        sign, base = 1.0, low
+    elif tau < half:                     # hold high
+        return high, 0.0, 0.0
+    elif tau < half + ramp:              # fall
+        x = (tau - half) / ramp
+        sign, base = -1.0, high
+    else:                                # hold low
+        return low, 0.0, 0.0
+    s, ds, dds = quintic_blend(x)
+    return base + sign * span * s, sign * d1 * ds, sign * d2 * dds
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _sines(c, t):
+    offset, start, inv, inv2 = c[1], c[2], c[3], c[4]
+    if t <= 0.0:
+        return offset, 0.0, 0.0
+    # q = sum a sin(w t), q' and q''
+    q = dq = ddq = 0.0
+    for i in range(int(c[5])):
+        j = _SINES + 4 * i
+        sn, cs = math.sin(c[j + 1] * t), math.cos(c[j + 1] * t)
+        q += c[j] * sn
+        dq += c[j + 2] * cs
+        ddq -= c[j + 3] * sn
+    if t >= start:
+        return offset + q, dq, ddq
+    g, dg, ddg = quintic_blend(t * inv)
+    dg *= inv
+    ddg *= inv2
+    # product rule: (g q)' = g' q + g q',  (g q)'' = g'' q + 2 g' q' + g q''
+    return offset + g * q, dg * q + g * dq, ddg * q + 2.0 * dg * dq + g * ddq
+
+
+@njit(cache=True, error_model="numpy")
+def reference_eval(c, t):
+    """``(r [m], r' [m/s], r'' [m/s^2])`` at ``t`` [s] of the packed scenario ``c``."""
+    code = c[0]
+    if code == 1.0:
+        return _step(c, t)
+    if code == 0.0:
+        return c[1], 0.0, 0.0
+    return _sines(c, t)
