@@ -8,6 +8,7 @@ calls in this order, so both give the same numbers bit for bit.
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,16 +16,19 @@ from pathlib import Path
 import numpy as np
 
 from hydraulic_plant.delay import CommandDelay
-from hydraulic_plant.model import HydraulicPlant, PlantFault
+from hydraulic_plant.kernel import true_theta_rows
+from hydraulic_plant.model import HydraulicPlant
 from hydraulic_plant.parameters import PLANT_CORE
 from reference_gen.parameters import REFERENCE
 from reference_gen.signals import ReferenceGenerator
-from ppc_controller.law import ControlLaw, ControllerFault
+from ppc_controller.law import FAULT_SIZE, fault_from_record
 from ppc_controller.registry import law_class, make_law
+from .closed_loop import (CONTROLLER_FAULT, PLANT_FAULT, ROW_HEAD, closed_loop, lane_layout,
+                          new_accumulator, new_ring, steady_start)
 from .config import RunConfig
 from .metrics import RunningMetrics
 
-__all__ = ["SimulationResult", "simulate", "csv_columns", "write_outputs", "write_run_files",
+__all__ = ["SimulationResult", "simulate", "LoopRun", "csv_columns", "write_outputs", "write_run_files",
            "CsvSink", "result_bytes", "csv_bytes", "BLOCK", "RESULT_FILES"]
 
 #: what a run writes into its output directory
@@ -92,32 +96,54 @@ def csv_bytes(controller_type: str, samples: int) -> int:
     return _CSV_BYTES_PER_VALUE * len(csv_columns(controller_type)) * samples
 
 
-def run_loop(plant: HydraulicPlant, law: ControlLaw, reference: ReferenceGenerator,
-             samples: int, sample_time: float, first: int = 0, rows: list | None = None,
-             delay: CommandDelay | None = None):
-    """The bare closed loop over samples ``first .. samples-1``. Returns (rows, fault) with one
-    tuple per completed sample (appended to ``rows`` if given).
+class LoopRun:
+    """One run's compiled closed loop (:func:`axis_tools.closed_loop.closed_loop`) with its
+    state, advanced block by block: the core objects give the packed vectors and the fault
+    messages, the kernels do the arithmetic.
 
-    Per sample exactly the node graph's calls: ``law.compute(t, y, v, p1, p2, r, r_dot,
-    r_ddot)`` with ``t = k T``, then ``plant.step(u)`` (with ``delay``: the command the
-    :class:`~hydraulic_plant.delay.CommandDelay` returns, as the plant node does).
+    Parameters
+    ----------
+    plant, law, reference
+        The configured core objects (their vectors and initial states are used).
+    delay : int
+        Command delay [samples], as the plant node's ``command_delay``.
+    duration, steady_window : float
+        [s]: the metrics' steady window starts at ``max(0, duration - steady_window)``.
     """
-    rows = [] if rows is None else rows
-    append = rows.append
-    evaluate, compute, step = reference.evaluate, law.compute, plant.step
-    delayed = delay.push if delay is not None and delay.samples else None
-    fault = None
-    try:
-        for k in range(first, samples):
-            t = k * sample_time
-            y, v, p1, p2 = plant.state
-            r, r_dot, r_ddot = evaluate(t)
-            u = compute(t, y, v, p1, p2, r, r_dot, r_ddot)
-            append((t, r, r_dot, r_ddot, y, v, p1, p2) + law.diagnostics)
-            step(u if delayed is None else delayed(u))
-    except (PlantFault, ControllerFault) as exc:
-        fault = exc
-    return rows, fault
+
+    def __init__(self, plant: HydraulicPlant, law, reference: ReferenceGenerator, delay: int,
+                 duration: float, steady_window: float = 10.0) -> None:
+        self.plant, self.law, self.reference = plant, law, reference
+        self.sample_time = plant.sample_time
+        self.x = np.array(plant.state, dtype=float)
+        self.ring = new_ring([CommandDelay(delay).samples])[0]
+        self.acc = new_accumulator()[0]
+        self.diag = np.zeros(len(law.DIAGNOSTICS))
+        self.fault_record = np.zeros(FAULT_SIZE)
+        self.layout = lane_layout(type(law))
+        self.steady_k0 = steady_start(duration, steady_window, self.sample_time)
+        self.k = 0
+        self.names = ROW_HEAD + tuple(name for name, _ in law.DIAGNOSTICS)
+
+    def advance(self, k_end: int, record: bool = True):
+        """Samples ``k .. k_end-1``: ``(rows, fault)``, rows ``(n, len(names))`` of the
+        samples whose command was computed, fault a PlantFault, ControllerFault or None."""
+        n = k_end - self.k
+        rows = np.empty((n if record else 0, len(self.names)))
+        chi_index, z1_index, viol_index = self.layout
+        done, status, code, t_fault = closed_loop(
+            type(self.law).KERNEL, self.plant.vector, self.reference.vector, self.law.vector,
+            self.law.state_vector, self.x, self.ring, self.k, k_end, self.sample_time, rows,
+            self.diag, self.fault_record, self.acc, chi_index, z1_index, viol_index,
+            self.steady_k0)
+        self.k += done
+        fault = None
+        if status == PLANT_FAULT:
+            fault = self.plant.fault_of(code, t_fault, tuple(self.x), float(rows[done - 1, 8])
+                                        if record and done else math.nan)
+        elif status == CONTROLLER_FAULT:
+            fault = fault_from_record(type(self.law), t_fault, self.fault_record)
+        return rows[:done], fault
 
 
 class CsvSink:
@@ -153,12 +179,11 @@ class CsvSink:
             pass
 
 
-def _block_columns(rows: list, names: tuple, plant: HydraulicPlant, law) -> dict:
-    """Columns (csv order) of a block of :func:`run_loop` rows, with the plant's true theta."""
-    table = np.array(rows, dtype=float).reshape(-1, len(names))
-    cols = {name: table[:, i] for i, name in enumerate(names)}
-    truth = np.array([plant.true_theta(t, y) for t, y in zip(cols["t"], cols["y"])],
-                     dtype=float).reshape(-1, 6)
+def _block_columns(rows: np.ndarray, names: tuple, plant: HydraulicPlant, law) -> dict:
+    """Columns (csv order) of a block of :class:`LoopRun` rows, with the plant's true theta."""
+    cols = {name: rows[:, i] for i, name in enumerate(names)}
+    truth = true_theta_rows(plant.vector, np.ascontiguousarray(cols["t"]),
+                            np.ascontiguousarray(cols["y"]))
     for i in range(6):
         cols[f"true_theta{i + 1}"] = truth[:, i]
     return {name: cols[name] for name in csv_columns(law.controller_type)}
@@ -179,17 +204,15 @@ def simulate(config: RunConfig, duration: float, progress=None,
     plant = HydraulicPlant(PLANT_CORE.select(config.plant))
     law = make_law(config.controller)
     reference = ReferenceGenerator(REFERENCE.select(config.reference))
-    delay = CommandDelay(int(config.plant.get("command_delay", 0)))
-    names = ("t",) + _REF + _STATE + tuple(name for name, _ in law.DIAGNOSTICS)
+    loop = LoopRun(plant, law, reference, int(config.plant.get("command_delay", 0)), duration)
     running = RunningMetrics(duration, law.BOUND_RATIOS)
     kept: list[dict] = []
     start = last = time.perf_counter()
     k, fault = 0, None
     while k < samples and fault is None:
-        rows, fault = run_loop(plant, law, reference, min(samples, k + BLOCK), sample_time, k,
-                               delay=delay)
+        rows, fault = loop.advance(min(samples, k + BLOCK))
         k += len(rows)
-        block = _block_columns(rows, names, plant, law)
+        block = _block_columns(rows, loop.names, plant, law)
         running.add(block)
         if sink is not None:
             sink(block)

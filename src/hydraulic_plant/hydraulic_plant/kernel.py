@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["PLANT_VECTOR", "PROFILE_ORDER", "pack", "plant_step", "profile_values", "derivatives",
-           "true_theta", "OK", "BAD_INPUT", "END_STOP_1", "END_STOP_2", "NON_FINITE"]
+           "true_theta", "true_theta_rows", "OK", "BAD_INPUT", "END_STOP_1", "END_STOP_2", "NON_FINITE"]
 
 #: Order of the profile values inside the plant: a1, a2, a3, f, Ct, Delta1, Delta2.
 PROFILE_ORDER = ("viscous_friction", "coulomb_friction", "stribeck_friction", "load_force",
@@ -56,21 +56,38 @@ def pack(params: Mapping[str, object]) -> np.ndarray:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _profile(p, i, t):
-    """``offset + amplitude sin(w t + phase)`` of the profile at ``p[i:i+4]`` (a zero amplitude
-    skips the sine: ``offset + 0 * s`` is ``offset`` exactly for a finite ``s``)."""
+def _sine(p, i, t, j, s_j):
+    """``sin(w t + phase)`` of the profile at ``p[i:i+4]``; if the profile at ``j`` has the
+    same ``w`` and phase and computed its sine ``s_j`` (non-zero amplitude), that value (the
+    same arguments of the same function)."""
+    if p[j + 1] != 0.0 and p[i + 2] == p[j + 2] and p[i + 3] == p[j + 3]:
+        return s_j
+    return math.sin(p[i + 2] * t + p[i + 3])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _value(p, i, s):
+    """``offset + amplitude * s``; a zero amplitude gives ``offset`` (exactly the same for a
+    finite ``s``), so no sine is needed for a constant profile."""
     amplitude = p[i + 1]
-    if amplitude == 0.0:
-        return p[i]
-    return p[i] + amplitude * math.sin(p[i + 2] * t + p[i + 3])
+    return p[i] if amplitude == 0.0 else p[i] + amplitude * s
 
 
 @njit(cache=True, error_model="numpy")
 def profile_values(p, t):
-    """``(a1, a2, a3, f, Ct, Delta1, Delta2)`` at ``t`` [s]."""
-    return (_profile(p, _P0, t), _profile(p, _P0 + 4, t), _profile(p, _P0 + 8, t),
-            _profile(p, _P0 + 12, t), _profile(p, _P0 + 16, t), _profile(p, _P0 + 20, t),
-            _profile(p, _P0 + 24, t))
+    """``(a1, a2, a3, f, Ct, Delta1, Delta2)`` at ``t`` [s]: ``offset + amplitude sin(w t +
+    phase)`` each. A sine is computed once per distinct ``(w, phase)`` among neighbours (the
+    Table 1 profiles share three frequencies) and not at all for zero amplitudes."""
+    i1, i2, i3, i4, i5, i6, i7 = _P0, _P0 + 4, _P0 + 8, _P0 + 12, _P0 + 16, _P0 + 20, _P0 + 24
+    s1 = math.sin(p[i1 + 2] * t + p[i1 + 3]) if p[i1 + 1] != 0.0 else 0.0
+    s2 = _sine(p, i2, t, i1, s1) if p[i2 + 1] != 0.0 else 0.0
+    s3 = _sine(p, i3, t, i2, s2) if p[i3 + 1] != 0.0 else 0.0
+    s4 = _sine(p, i4, t, i3, s3) if p[i4 + 1] != 0.0 else 0.0
+    s5 = _sine(p, i5, t, i1, s1) if p[i5 + 1] != 0.0 else 0.0
+    s6 = _sine(p, i6, t, i5, s5) if p[i6 + 1] != 0.0 else 0.0
+    s7 = _sine(p, i7, t, i6, s6) if p[i7 + 1] != 0.0 else 0.0
+    return (_value(p, i1, s1), _value(p, i2, s2), _value(p, i3, s3), _value(p, i4, s4),
+            _value(p, i5, s5), _value(p, i6, s6), _value(p, i7, s7))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -156,3 +173,13 @@ def derivatives(p, t, y, v, P1, P2, u):
     """Right-hand side ``(y', v', P1', P2')`` of Eqs. (1)-(3) at ``t`` and input ``u``: the
     function the integrator uses."""
     return _rhs(p, y, v, P1, P2, p[_KQ] * u, u >= 0.0, profile_values(p, t))
+
+
+@njit(cache=True, error_model="numpy")
+def true_theta_rows(p, t, y):
+    """:func:`true_theta` of every sample: ``(n, 6)`` for the arrays ``t``, ``y``."""
+    out = np.empty((t.size, 6))
+    for i in range(t.size):
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3], out[i, 4], out[i, 5] = true_theta(
+            p, t[i], y[i])
+    return out

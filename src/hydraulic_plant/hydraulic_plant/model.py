@@ -258,14 +258,17 @@ class HydraulicPlant:
         code, t, y, v, P1, P2 = kernel.plant_step(self.vector, self._y, self._v, self._P1,
                                                   self._P2, u, tk)
         if code != kernel.OK:
-            if code == kernel.BAD_INPUT:
-                self._raise(PlantFault(tk, f"non-finite valve command u={u!r}"))
-            self._raise(self._substep_fault(t, y, v, P1, P2))
+            self._raise(self.fault_of(code, t, (y, v, P1, P2), u))
         self._y, self._v, self._P1, self._P2 = y, v, P1, P2
         self.k += 1
         return (y, v, P1, P2)
 
-    def _substep_fault(self, t: float, y: float, v: float, P1: float, P2: float) -> PlantFault:
+    def fault_of(self, code: int, t: float, state, u: float) -> PlantFault:
+        """The :class:`PlantFault` of a plant-kernel status ``code`` at ``t`` [s] with the
+        state ``(y, v, P1, P2)`` the kernel returned and the command ``u`` [V]."""
+        if code == kernel.BAD_INPUT:
+            return PlantFault(t, f"non-finite valve command u={u!r}")
+        y, v, P1, P2 = state
         V1, V2 = self.chamber_volumes(y)
         vmin = self._vmin
         for name, value in (("y", y), ("v", v), ("P1", P1), ("P2", P2)):
