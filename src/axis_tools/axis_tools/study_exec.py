@@ -19,7 +19,8 @@ order or chunking. Errors are :class:`StudyExecError` with a one-line message. O
 ``on_rows`` and the KeyboardInterrupt is re-raised once the cluster is closed.
 
 With ``workers=N`` the worker processes are started with the ``spawn`` method: the program's
-main module must guard its entry point with ``if __name__ == "__main__":``.
+main module must guard its entry point with ``if __name__ == "__main__":``. A Ctrl-C in a
+terminal reaches them too; they stop quietly and the cluster is closed within about a second.
 
 :class:`Journal` is the resume journal: JSON Lines, a header line ``{"journal": 1,
 "spec_hash": "..."}`` and then one row per line, flushed and fsync'ed after each chunk. Floats
@@ -37,15 +38,20 @@ import re
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Optional, Sequence, Union
 
-__all__ = ["StudyExecError", "CONNECT_TIMEOUT_S", "JOURNAL_VERSION", "chunk_runs", "runs_of",
-           "normalise_address", "execute", "spec_hash", "Journal"]
+__all__ = ["StudyExecError", "CONNECT_TIMEOUT_S", "LOCAL_HTTP_ADDRESS", "JOURNAL_VERSION",
+           "chunk_runs", "runs_of", "normalise_address", "execute", "spec_hash", "Journal"]
 
 #: Seconds to reach an external scheduler (and to see one of its workers) before giving up.
 CONNECT_TIMEOUT_S = 5.0
+#: Where a local cluster's scheduler serves HTTP (its health and metrics routes; the dashboard
+#: is off): a free port on the loopback interface, not 8787.
+LOCAL_HTTP_ADDRESS = "127.0.0.1:0"
 #: Version written in (and required of) a journal's header line.
 JOURNAL_VERSION = 1
 #: Seconds to wait for the result of a chunk known to be finished, after a Ctrl-C.
 _HARVEST_TIMEOUT_S = 5.0
+#: Seconds a local worker process gets to stop before it is killed, when the cluster closes.
+_STOP_TIMEOUT_S = 1.0
 
 PathLike = Union[str, os.PathLike]
 Rows = list[dict]
@@ -297,14 +303,31 @@ def _start_local(stack: contextlib.ExitStack, workers: int):
         cluster = distributed.LocalCluster(
             n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
             dashboard_address=None, worker_dashboard_address=None,
+            scheduler_kwargs={"dashboard_address": LOCAL_HTTP_ADDRESS},
             silence_logs=logging.CRITICAL)
     except Exception as exc:
         raise StudyExecError(f"cannot start a local Dask cluster of {workers} workers: "
                              f"{_describe(exc)}") from None
-    stack.callback(_quietly, cluster.close)
+    stack.callback(_close_local, cluster)
     client = distributed.Client(cluster, set_as_default=False)
     stack.callback(_quietly, client.close)
     return client
+
+
+def _close_local(cluster) -> None:
+    """Close a local cluster without waiting for running tasks (a Ctrl-C, a failed chunk).
+
+    Its nannies stop their worker processes first, killing a busy one after about a second
+    (``cluster.close`` alone waits some 4 s for a running task before it kills).
+    """
+    import asyncio
+
+    async def stop(nannies):
+        await asyncio.gather(*(nanny.close(timeout=_STOP_TIMEOUT_S) for nanny in nannies),
+                             return_exceptions=True)
+
+    _quietly(lambda: cluster.sync(stop, list(cluster.workers.values())))
+    _quietly(cluster.close)
 
 
 def _quietly(close: Callable[[], Any]) -> None:
@@ -323,12 +346,13 @@ def _run_on(client, plan: list[tuple[Any, list[int]]], fn: Callable[[Any], Rows]
         for payload, runs in plan:
             pending[client.submit(fn, payload, pure=False)] = runs
         for future in distributed.as_completed(list(pending), loop=client.loop):
-            runs = pending.pop(future)
+            runs = pending[future]
             try:
                 rows = future.result()
             except Exception as exc:
                 raise _task_error(runs, exc) from None
             collector.accept(runs, rows)
+            del pending[future]  # after on_rows: a Ctrl-C inside it passes them on again
     except KeyboardInterrupt:
         _cancel(client, pending)
         _harvest(pending, collector)
@@ -352,8 +376,8 @@ def _harvest(pending: dict, collector: _Collector) -> None:
                 rows = future.result(timeout=_HARVEST_TIMEOUT_S)
             except Exception:
                 continue
-            pending.pop(future)
             collector.accept(runs, rows)
+            del pending[future]
 
 
 # ----------------------------------------------------------------------------- journal
@@ -474,17 +498,17 @@ class Journal:
             if not _is_int(row.get("run")):
                 raise StudyExecError(f"a journal row needs an int 'run', not "
                                      f"{row.get('run')!r}")
-        text = "".join(_encode(row) + "\n" for row in rows)
-        if not text:
+        lines = [_encode(row) for row in rows]  # no newline inside: json escapes it
+        if not lines:
             return
         try:
             with open(self.path, "ab") as stream:
-                stream.write(text.encode("utf-8"))
+                stream.write("".join(line + "\n" for line in lines).encode("utf-8"))
                 stream.flush()
                 os.fsync(stream.fileno())
         except OSError as exc:
             raise StudyExecError(f"journal {self.path}: {_describe(exc)}") from None
-        for line in text.splitlines():
+        for line in lines:
             row = json.loads(line)  # as a later reader sees it (numpy scalars made plain)
             self._rows[row["run"]] = row
 
