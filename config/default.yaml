@@ -85,7 +85,7 @@
     friction_shape_c1: 1000.0  # Coulomb friction shape c_1 in tanh(c_1 v) (not given in the paper) [s/m]
     friction_shape_c2: 1000.0  # Stribeck shape c_2 in tanh(c_2 v) - tanh(c_3 v) (not given in the paper) [s/m]
     friction_shape_c3: 100.0  # Stribeck shape c_3 in tanh(c_2 v) - tanh(c_3 v) (not given in the paper) [s/m]
-    controller_type: 'aappc'  # Control law: aappc = adaptive full-state prescribed performance control (Eqs. 12-33); aac = the same law without prescribed performance functions; pid = PID baseline with model feed-forward and anti-windup (not in the paper), read-only
+    controller_type: 'aappc'  # Control law: aappc = adaptive full-state prescribed performance control (Eqs. 12-33); aac = the same law without prescribed performance functions; pid = PID baseline with model feed-forward and anti-windup (not in the paper); backstepping = nonlinear backstepping on the nominal model, no adaptation, no PPF (not in the paper), read-only
     # -- AAPPC (Eqs. 12-33) and AAC (controller_type: aappc, aac)
     gain_scaling: 'z'  # Where k_i acts: 'chi' = literal -omega_i k_i (1-chi_i^2) chi_i; 'z' = the same term times Phi_i(t), i.e. on z_i (keeps the Lyapunov argument, see docs), read-only
     filter_error_feedback: 'none'  # Algebraic loop of Eqs. (19)/(23): previous_sample = use eps_i of sample k-1 in alpha_i; none = drop the -eps_i term, read-only
@@ -133,6 +133,16 @@
       feedforward: 0.991  # PID: share of the model feed-forward A r' / (k_q sqrt(valve drop)) (1 = full, 0 = none; nominal valve and cylinder model, see docs) [1]
       antiwindup_time: 0.01  # PID: back-calculation tracking time T_t of the anti-windup (smaller = the integrator follows the saturated command faster) [s]
       integral_limit: 2.0  # PID: clamp |integrator| <= limit (a hard bound besides the back-calculation) [V]
+    # -- Nonlinear backstepping baseline (nominal model, no adaptation, no PPF) (controller_type: backstepping)
+    backstepping:
+      k1: 300.0  # Backstepping: damping gain k1 of z1 = y - r (alpha1 = r' - k1 z1) [1/s]
+      k2: 300.0  # Backstepping: damping gain k2 of z2 = v - alpha1 (in alpha2) [1/s]
+      k3: 300.0  # Backstepping: damping gain k3 of z3 = zeta3 - alpha2 (in u) [1/s]
+      viscous_friction: 4000.0  # Backstepping: nominal viscous friction a1 of Eq. (1) (Section 4 offset) [N s/m]
+      coulomb_friction: 100.0  # Backstepping: nominal Coulomb friction amplitude a2 of Eq. (1) (Section 4 offset) [N]
+      stribeck_friction: 100.0  # Backstepping: nominal Stribeck amplitude a3 of Eq. (1) (Section 4 offset) [N]
+      load_force: 300.0  # Backstepping: nominal load force f of Eq. (1) (+f pushes towards +y; Section 4 offset) [N]
+      internal_leakage: 7.0e-12  # Backstepping: nominal internal leakage C_t of Eq. (2) (Section 4 offset; 0 = none) [m^5/(N s)]
     # -- the controller node (every law)
     diagnostics_batch: 10  # Samples per /axis/controller_diagnostics message (rows of the array) [1], read-only
     input_timeout: 30.0  # How long the controller waits for a state or reference sample before reporting a missing peer [s], read-only

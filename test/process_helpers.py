@@ -46,3 +46,12 @@ def wait_text(path: Path, text: str, timeout_s: float) -> None:
         time.sleep(0.05)
     raise AssertionError(f"no '{text}' in {path}: "
                          f"{path.read_text(errors='replace') if path.exists() else '(none)'}")
+
+
+def free_port() -> int:
+    """A localhost TCP port nobody listens on (bound and released)."""
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]

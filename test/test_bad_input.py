@@ -129,9 +129,9 @@ def test_a_directory_holding_a_run_is_refused_unless_overwrite(tmp_path):
     first = sim(out, "--scenario", "step")
     assert first.returncode == 0, first.stderr
     before = {p.name: p.read_bytes() for p in out.iterdir()}
-    assert set(before) == {"timeseries.csv", "params.yaml", "metrics.json"}
+    assert set(before) == {"timeseries.npy", "params.yaml", "metrics.json"}
     proc = sim(out, "--scenario", "sine")
-    assert_one_line_failure(proc, str(out), "already holds a run", "timeseries.csv", "--overwrite")
+    assert_one_line_failure(proc, str(out), "already holds a run", "timeseries.npy", "--overwrite")
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     only = tmp_path / "only_metrics"
     only.mkdir()
@@ -245,7 +245,7 @@ def test_play_plays_every_intact_chunk_of_a_corrupt_recording(tmp_path, ros_env)
 def test_a_timeseries_larger_than_the_free_disk_is_refused_at_once(tmp_path):
     start = time.monotonic()
     proc = script("simulate.sh", "--duration", "1e6", "--out", tmp_path / "out", timeout=30)
-    line = assert_one_line_failure(proc, "--duration 1e+06 s", "timeseries.csv", "GB free",
+    line = assert_one_line_failure(proc, "--duration 1e+06 s", "timeseries.npy", "GB free",
                                    "--no-timeseries")
     assert "would take about" in line
     assert time.monotonic() - start < 25 and not (tmp_path / "out").exists()
@@ -257,4 +257,4 @@ def test_a_long_run_prints_progress(tmp_path):
     assert proc.returncode == 0, proc.stderr
     progress = [ln for ln in error_lines(proc) if "s simulated" in ln]
     assert progress and all(ln.startswith("simulate.sh: ") for ln in progress), proc.stderr
-    assert (tmp_path / "out" / "timeseries.csv").exists()
+    assert (tmp_path / "out" / "timeseries.npy").exists()

@@ -64,9 +64,22 @@ def _cli(*args):
                           capture_output=True, text=True, timeout=120)
 
 
+def test_cli_npy_and_csv_hold_the_same_numbers(tmp_path):
+    args = ("--scenario", "step", "--controller", "pid", "--duration", "0.3")
+    npy, csv = _cli(*args, "--out", str(tmp_path / "n")), _cli(*args, "--format", "csv", "--out",
+                                                                str(tmp_path / "c"))
+    assert npy.returncode == 0 and csv.returncode == 0, npy.stderr + csv.stderr
+    table = np.load(tmp_path / "n" / "timeseries.npy")
+    assert table.dtype.names == csv_columns("pid") and table.shape == (600,)
+    rows = np.loadtxt(tmp_path / "c" / "timeseries.csv", delimiter=",", skiprows=1)
+    for i, name in enumerate(table.dtype.names):  # %.17g round-trips every double exactly
+        np.testing.assert_array_equal(table[name], rows[:, i], err_msg=name)
+    assert not (tmp_path / "n" / "timeseries.csv").exists()
+
+
 def test_cli_writes_the_three_outputs(tmp_path):
     proc = _cli("--scenario", "sine", "--controller", "aac", "--duration", "0.5", "--out", str(tmp_path),
-                "--set", "k1=600")
+                "--set", "k1=600", "--format", "csv")
     assert proc.returncode == 0, proc.stderr
     header = (tmp_path / "timeseries.csv").read_text().splitlines()[0].split(",")
     assert tuple(header) == csv_columns("aac")

@@ -114,9 +114,12 @@ def test_a_long_run_streams_at_flat_memory_and_stops_cleanly_on_ctrl_c(tmp_path)
 
 
 # ------------------------------------------------------------------------------- full disk
-def test_simulate_on_a_full_disk_fails_in_one_line_with_whole_rows_written(tmp_path):
-    proc = subprocess.run([SIMULATE, "--duration", "5", "--out", str(tmp_path / "out")],
-                          capture_output=True, text=True, preexec_fn=_file_limit(3 << 20),
+@pytest.mark.parametrize("fmt", ["npy", "csv"])
+def test_simulate_on_a_full_disk_fails_in_one_line_with_whole_rows_written(tmp_path, fmt):
+    proc = subprocess.run([SIMULATE, "--duration", "5", "--format", fmt,
+                           "--out", str(tmp_path / "out")],
+                          capture_output=True, text=True,
+                          preexec_fn=_file_limit((3 if fmt == "csv" else 2) << 20),
                           timeout=300)
     text = proc.stdout + proc.stderr
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip() and not ln.startswith("env.sh:")
@@ -124,10 +127,18 @@ def test_simulate_on_a_full_disk_fails_in_one_line_with_whole_rows_written(tmp_p
     assert "Traceback" not in text and proc.returncode == 2, text
     assert len(lines) == 1 and "File too large" in lines[0] and "holds those" in lines[0], lines
     rows = int(lines[0].split("holds those ")[1].split()[0])
-    table = np.loadtxt(tmp_path / "out" / "timeseries.csv", delimiter=",", skiprows=1, ndmin=2)
-    assert 0 < rows < 10000 and table.shape == (rows, len(csv_columns("aappc")))
-    assert np.allclose(np.diff(table[:, 0]), 5e-4)  # whole, consecutive samples
-    record_case(Case("simulate.sh on a full disk", "in process",
+    if fmt == "csv":
+        table = np.loadtxt(tmp_path / "out" / "timeseries.csv", delimiter=",", skiprows=1,
+                           ndmin=2)
+        assert table.shape == (rows, len(csv_columns("aappc")))
+        t = table[:, 0]
+    else:
+        table = np.load(tmp_path / "out" / "timeseries.npy")
+        assert table.shape == (rows,) and table.dtype.names == csv_columns("aappc")
+        t = table["t"]
+    assert 0 < rows < 10000
+    assert np.allclose(np.diff(t), 5e-4)  # whole, consecutive samples
+    record_case(Case(f"simulate.sh on a full disk ({fmt})", "in process",
                      "one line naming the error and the rows kept, status 2; the CSV holds "
                      "whole rows", f"status 2; {rows} whole rows readable", ok=True))
 

@@ -19,6 +19,8 @@ import time
 import psutil
 import pytest
 
+from process_helpers import free_port
+
 from axis_tools.study_exec import (Journal, StudyExecError, chunk_runs, execute,
                                    normalise_address, runs_of, spec_hash)
 
@@ -129,13 +131,6 @@ def external_scheduler(no_processes_left):
                                   host="127.0.0.1", dashboard_address=None,
                                   scheduler_kwargs=LOCAL_HTTP) as cluster:
         yield cluster.scheduler_address
-
-
-def free_port():
-    """A localhost TCP port nobody listens on (bound and released)."""
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 # ----------------------------------------------------------------------------- chunks

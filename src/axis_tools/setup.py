@@ -42,6 +42,7 @@ setup(
         'console_scripts': [
             'recorder_node = axis_tools.recorder_node:main',
             'simulate = axis_tools.simulate_cli:main',
+            'study = axis_tools.study_cli:main',
             'report = axis_tools.report:main',
             'play = axis_tools.playback:main',
             'param = axis_tools.param_cli:main',

@@ -33,6 +33,7 @@ from ppc_controller.registry import make_law
 from .closed_loop import (ACC, CONTROLLER_FAULT, OK, PLANT_FAULT, lane_layout, new_accumulator,
                           new_ring, run_lanes, steady_start)
 from .config import RunConfig
+from .law_dispatch import kernel_code
 from .metrics import METRIC_KEYS
 
 __all__ = ["Lane", "prepare", "run_batch", "STATUS_NAMES"]
@@ -109,7 +110,7 @@ def _run_group(law_cls: type, lanes: list[Lane], duration: float,
     acc, status = new_accumulator(n), np.zeros((n, 4))
     fault = np.zeros((n, FAULT_SIZE))
     chi_index, z1_index, viol_index = lane_layout(law_cls)
-    run_lanes(law_cls.KERNEL, PV, RV, GV, LS, X, RING, samples, T, steady, acc, status, fault,
+    run_lanes(kernel_code(law_cls), PV, RV, GV, LS, X, RING, samples, T, steady, acc, status, fault,
               chi_index, z1_index, viol_index, len(law_cls.DIAGNOSTICS))
     return [_result(lanes[i], acc[i], status[i], fault[i], X[i], duration, steady_window,
                     chi_index.size) for i in range(n)]
@@ -146,7 +147,7 @@ def _metrics(acc, status: str, fault_time, duration: float, window: float,
     ns = a["steady_samples"]
     if ns and status == "ok":
         mu = a["sum_abs_z1"] / ns
-        var = max(0.0, a["sum_z1_sq"] / ns - mu * mu)  # mean((|e| - mu)^2), |e|^2 = e^2
+        var = a["running_m2_abs_z1"] / ns  # mean((|e| - mu)^2), Welford
         out.update(max_abs_z1=_num(a["max_abs_z1"]), mean_abs_z1=_num(mu),
                    std_abs_z1=_num(math.sqrt(var)), rms_z1=_num(math.sqrt(a["sum_z1_sq"] / ns)),
                    max_abs_u_steady=_num(a["max_abs_u_steady"]),

@@ -10,7 +10,8 @@ what each lane of the batch engine runs (:func:`run_lanes`, accumulating metrics
 
 Metrics accumulated per run (:data:`ACC`, over the samples whose command was computed; the
 steady window is the samples from ``steady_k0`` on): the definitions of
-:func:`axis_tools.metrics.compute_metrics`, as running sums and extrema. No rclpy.
+:func:`axis_tools.metrics.compute_metrics`, as running sums and extrema (the std of |z1| by
+Welford's update). No rclpy.
 """
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ from numba import njit, prange
 
 from hydraulic_plant.kernel import plant_step
 from reference_gen.kernel import reference_eval
+from .law_dispatch import law_step
 
 __all__ = ["ACC", "ROW_HEAD", "closed_loop", "run_lanes", "lane_layout", "steady_start", "new_accumulator", "new_ring", "OK",
            "PLANT_FAULT", "CONTROLLER_FAULT"]
@@ -34,9 +36,9 @@ ROW_HEAD = ("t", "r", "r_dot", "r_ddot", "y", "v", "P1", "P2")
 ACC = ("samples", "steady_samples", "max_abs_z1", "sum_abs_z1", "sum_z1_sq", "max_abs_u",
        "u_max", "u_min", "max_abs_u_steady", "max_abs_du_steady", "last_u_steady",
        "max_abs_chi1", "max_abs_chi2", "max_abs_chi3", "first_phi1_exit_time",
-       "bound_violations")
+       "bound_violations", "running_mean_abs_z1", "running_m2_abs_z1")
 (_N, _NS, _MAXE, _SUME, _SUME2, _MAXU, _UMAX, _UMIN, _MAXUS, _MAXDU, _LASTU, _CHI,
- _CHI2, _CHI3, _EXIT, _VIOL) = range(len(ACC))
+ _CHI2, _CHI3, _EXIT, _VIOL, _WMEAN, _WM2) = range(len(ACC))
 
 
 def lane_layout(law_cls: type) -> tuple[np.ndarray, int, int]:
@@ -98,6 +100,11 @@ def _accumulate(acc, k, t, z1, u, diag, chi_index, steady_k0):
         acc[_MAXE] = e if not e <= acc[_MAXE] else acc[_MAXE]
         acc[_SUME] += e
         acc[_SUME2] += z1 * z1
+        # Welford's update of mean and M2 of |z1| (the std without the cancellation of
+        # mean(e^2) - mean(e)^2)
+        delta = e - acc[_WMEAN]
+        acc[_WMEAN] += delta / acc[_NS]
+        acc[_WM2] += delta * (e - acc[_WMEAN])
         acc[_MAXUS] = au if not au <= acc[_MAXUS] else acc[_MAXUS]
         if not math.isnan(acc[_LASTU]):
             du = abs(u - acc[_LASTU])
@@ -106,10 +113,11 @@ def _accumulate(acc, k, t, z1, u, diag, chi_index, steady_k0):
 
 
 @njit(cache=True, error_model="numpy")
-def closed_loop(law_step, pv, rv, gv, ls, x, ring, k0, k1, sample_time, rows, diag, fault,
+def closed_loop(law_code, pv, rv, gv, ls, x, ring, k0, k1, sample_time, rows, diag, fault,
                 acc, chi_index, z1_index, viol_index, steady_k0):
     """Samples ``k0 .. k1-1`` of one run; returns ``(k_done, status, plant_code, plant_t)``.
 
+    ``law_code``: the law's kernel (:func:`axis_tools.law_dispatch.kernel_code`).
     ``pv``, ``rv``, ``gv``: packed plant, reference and law vectors; ``ls`` the law state and
     ``x = [y, v, P1, P2]`` the plant state (both advanced in place); ``ring`` the command
     delay ``[head, d, d commands...]`` (:func:`new_ring`). ``rows`` gets one row per
@@ -124,7 +132,7 @@ def closed_loop(law_step, pv, rv, gv, ls, x, ring, k0, k1, sample_time, rows, di
         t = k * sample_time
         y, v, p1, p2 = x[0], x[1], x[2], x[3]
         r, r_dot, r_ddot = reference_eval(rv, t)
-        u = law_step(gv, ls, diag, fault, t, y, v, p1, p2, r, r_dot, r_ddot)
+        u = law_step(law_code, gv, ls, diag, fault, t, y, v, p1, p2, r, r_dot, r_ddot)
         if fault[0] != 0.0:
             return k - k0, CONTROLLER_FAULT, 0, t
         if record:
@@ -150,7 +158,7 @@ def closed_loop(law_step, pv, rv, gv, ls, x, ring, k0, k1, sample_time, rows, di
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def run_lanes(law_step, PV, RV, GV, LS, X, RING, samples, sample_time, steady_k0, ACC_,
+def run_lanes(law_code, PV, RV, GV, LS, X, RING, samples, sample_time, steady_k0, ACC_,
               STATUS, FAULT, chi_index, z1_index, viol_index, n_diag):
     """Every lane ``i`` of the batch as one whole run (:func:`closed_loop`, nothing recorded),
     lanes in parallel. ``STATUS[i] = (k_done, status, plant_code, fault_time)``, ``FAULT[i]``
@@ -160,7 +168,7 @@ def run_lanes(law_step, PV, RV, GV, LS, X, RING, samples, sample_time, steady_k0
         diag = np.zeros(n_diag)
         rows = np.zeros((0, 8 + n_diag))
         k_done, status, code, tf = closed_loop(
-            law_step, PV[i], RV[i], GV[i], LS[i], X[i], RING[i], 0, samples[i],
+            law_code, PV[i], RV[i], GV[i], LS[i], X[i], RING[i], 0, samples[i],
             sample_time[i], rows, diag, FAULT[i], ACC_[i], chi_index, z1_index, viol_index,
             steady_k0[i])
         STATUS[i, 0], STATUS[i, 1], STATUS[i, 2], STATUS[i, 3] = k_done, status, code, tf

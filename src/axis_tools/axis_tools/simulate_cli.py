@@ -1,14 +1,15 @@
 """``scripts/simulate.sh``: one closed-loop run in process, written to a directory.
 
-The run streams: ``timeseries.csv`` is written block by block while the loop runs and only
+The run streams: the timeseries (``timeseries.npy`` by default, ``--format csv`` for
+``timeseries.csv``) is written block by block while the loop runs and only
 the steady-state window is kept for the metrics, so memory stays flat for any duration
 (``--no-timeseries`` writes only params.yaml and metrics.json). A long run prints a progress
 line on stderr every few seconds.
 
 Exit codes: 0 ok, 1 the run faulted (outputs still written), 2 bad command line, parameter
 or output directory (checked before the run: created, writable, not holding a run unless
-``--overwrite``, room on its disk for the estimated timeseries.csv), or a write that failed
-during the run (a full disk: the rows written so far stay a readable CSV). Never a
+``--overwrite``, room on its disk for the estimated timeseries file), or a write that failed
+during the run (a full disk: the rows written so far stay a readable file). Never a
 traceback.
 """
 from __future__ import annotations
@@ -34,8 +35,14 @@ def build_parser(prog: str = "simulate.sh") -> argparse.ArgumentParser:
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace the results of a run already in --out")
+    parser.add_argument("--format", choices=("npy", "csv"), default="npy",
+                        help="timeseries file: npy = timeseries.npy, a NumPy structured array "
+                        "(np.load(path)['y']), written in milliseconds (default); csv = "
+                        "timeseries.csv (text, seconds for a 40 s run)")
     parser.add_argument("--no-timeseries", action="store_true",
-                        help="write only params.yaml and metrics.json (no timeseries.csv)")
+                        help="write only params.yaml and metrics.json (no timeseries file)")
+    parser.add_argument("--steady-window", type=_window, default=10.0, metavar="S",
+                        help="the metrics' steady-state window: the last S seconds (default 10)")
     parser.add_argument("--progress-every", type=float, default=5.0, metavar="S",
                         help="seconds of wall time between progress lines on stderr (default 5)")
     return parser
@@ -61,40 +68,43 @@ def check_out_dir(out: str, overwrite: bool) -> str | None:
     return None
 
 
-def check_disk(out: str, config, duration: float) -> str | None:
-    """Room on the disk of ``out`` for the estimated ``timeseries.csv``; the problem or None."""
+def check_disk(out: str, config, duration: float, fmt: str = "csv") -> str | None:
+    """Room on the disk of ``out`` for the estimated timeseries file; the problem or None."""
     import shutil
 
-    from .simulation import csv_bytes
+    from .simulation import csv_bytes, npy_bytes
 
     samples = int(round(duration / float(config.controller["sample_time"])))
-    need = csv_bytes(config.controller["controller_type"], samples)
+    need = (npy_bytes if fmt == "npy" else csv_bytes)(config.controller["controller_type"],
+                                                      samples)
     where = Path(out).absolute()
     while not where.exists():  # the nearest existing ancestor holds the disk
         where = where.parent
     free = shutil.disk_usage(where).free
     if need > free:
-        return (f"--duration {duration:g} s: timeseries.csv would take about "
+        return (f"--duration {duration:g} s: timeseries.{fmt} would take about "
                 f"{need / 1e9:.3g} GB and {out} has {free / 1e9:.3g} GB free; shorten the run "
                 f"or pass --no-timeseries (metrics only)")
     return None
 
 
 def _run(config, args):
-    """The streamed run: CSV block by block, then params.yaml and metrics.json."""
-    from .simulation import CsvSink, csv_columns, simulate, write_run_files
+    """The streamed run: the timeseries block by block, then params.yaml and metrics.json."""
+    from .simulation import CsvSink, NpySink, csv_columns, simulate, write_run_files
 
     out = Path(args.out)
     sink = None
+    names = csv_columns(str(config.controller["controller_type"]))
+    target = out / f"timeseries.{args.format}"
     if not args.no_timeseries:
-        sink = CsvSink(out / "timeseries.csv",
-                       csv_columns(str(config.controller["controller_type"])))
+        samples = int(round(args.duration / float(config.controller["sample_time"])))
+        sink = NpySink(target, names, samples) if args.format == "npy" else CsvSink(target, names)
     try:
         result = simulate(config, args.duration, _progress, args.progress_every, sink=sink,
-                          keep=False)
+                          keep=False, steady_window=args.steady_window)
     except OSError as exc:
         rows = sink.rows if sink is not None else 0
-        raise OSError(f"{exc.strerror or exc} after {rows} samples; {out / 'timeseries.csv'} "
+        raise OSError(f"{exc.strerror or exc} after {rows} samples; {target} "
                       f"holds those {rows} rows") from None
     finally:
         if sink is not None:
@@ -117,6 +127,13 @@ def _duration(text: str) -> float:
     if not (math.isfinite(value) and value > 0.0):
         raise argparse.ArgumentTypeError(f"duration must be > 0 s, got '{text}'")
     return value
+
+
+def _window(text: str) -> float:
+    try:
+        return _duration(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"the steady window must be > 0 s, got '{text}'") from None
 
 
 def add_run_arguments(parser: argparse.ArgumentParser) -> None:
@@ -143,7 +160,8 @@ def main(argv: list[str] | None = None) -> int:
         return fail("simulate.sh", str(exc))
     if not (math.isfinite(args.progress_every) and args.progress_every > 0):
         return fail("simulate.sh", f"--progress-every must be > 0 s, got {args.progress_every:g}")
-    problem = (None if args.no_timeseries else check_disk(args.out, config, args.duration)) \
+    problem = (None if args.no_timeseries else check_disk(args.out, config, args.duration,
+                                                           args.format)) \
         or check_out_dir(args.out, args.overwrite)
     if problem:
         return fail("simulate.sh", problem)

@@ -26,13 +26,14 @@ from ppc_controller.registry import law_class, make_law
 from .closed_loop import (CONTROLLER_FAULT, PLANT_FAULT, ROW_HEAD, closed_loop, lane_layout,
                           new_accumulator, new_ring, steady_start)
 from .config import RunConfig
+from .law_dispatch import kernel_code
 from .metrics import RunningMetrics
 
 __all__ = ["SimulationResult", "simulate", "LoopRun", "csv_columns", "write_outputs", "write_run_files",
-           "CsvSink", "result_bytes", "csv_bytes", "BLOCK", "RESULT_FILES"]
+           "CsvSink", "NpySink", "result_bytes", "csv_bytes", "npy_bytes", "BLOCK", "RESULT_FILES"]
 
-#: what a run writes into its output directory
-RESULT_FILES = ("timeseries.csv", "params.yaml", "metrics.json")
+#: what a run writes into its output directory (one of the two timeseries files)
+RESULT_FILES = ("timeseries.npy", "timeseries.csv", "params.yaml", "metrics.json")
 #: samples per block of the loop (and per write of a streamed run)
 BLOCK = 4000
 #: measured peak per sample and column of an in-memory result (rows, table, columns): 49 B
@@ -91,6 +92,11 @@ def result_bytes(controller_type: str, samples: int) -> int:
     return _BYTES_PER_VALUE * len(csv_columns(controller_type)) * samples
 
 
+def npy_bytes(controller_type: str, samples: int) -> int:
+    """Size [B] of the ``timeseries.npy`` of ``samples`` samples (8 bytes per value)."""
+    return 8 * len(csv_columns(controller_type)) * samples + 4096
+
+
 def csv_bytes(controller_type: str, samples: int) -> int:
     """Estimated size [B] of the ``timeseries.csv`` of ``samples`` samples."""
     return _CSV_BYTES_PER_VALUE * len(csv_columns(controller_type)) * samples
@@ -132,7 +138,7 @@ class LoopRun:
         rows = np.empty((n if record else 0, len(self.names)))
         chi_index, z1_index, viol_index = self.layout
         done, status, code, t_fault = closed_loop(
-            type(self.law).KERNEL, self.plant.vector, self.reference.vector, self.law.vector,
+            kernel_code(type(self.law)), self.plant.vector, self.reference.vector, self.law.vector,
             self.law.state_vector, self.x, self.ring, self.k, k_end, self.sample_time, rows,
             self.diag, self.fault_record, self.acc, chi_index, z1_index, viol_index,
             self.steady_k0)
@@ -179,6 +185,60 @@ class CsvSink:
             pass
 
 
+class NpySink:
+    """``timeseries.npy`` written block by block: a NumPy structured array, one record per
+    sample and one float64 field per column of :func:`csv_columns` (``np.load(path)["y"]``).
+
+    The header is written for ``capacity`` records and rewritten with the number actually
+    written when the file is closed (its length is kept: padded with spaces, as the .npy
+    format allows), so a run that stops early or meets a full disk leaves a loadable file
+    of its whole rows. Writing costs about 8 bytes per value and no text formatting (a CSV
+    of a 40 s run takes seconds to format; this takes milliseconds)."""
+
+    def __init__(self, path: str | Path, names: tuple[str, ...], capacity: int) -> None:
+        self.path, self.names, self.rows = Path(path), names, 0
+        self.dtype = np.dtype([(name, "<f8") for name in names])
+        self._size = len(self._header(capacity))
+        self.file = open(self.path, "wb")
+        try:
+            self.file.write(self._header(0))
+            self.file.flush()
+        except OSError:
+            self.close()
+            raise
+
+    def _header(self, rows: int) -> bytes:
+        text = repr({"descr": np.lib.format.dtype_to_descr(self.dtype), "fortran_order": False,
+                     "shape": (rows,)})
+        size = getattr(self, "_size", None)
+        if size is None:  # the length for the capacity: magic (8) + length (2) + text, 64-aligned
+            size = -(-(10 + len(text) + 1) // 64) * 64
+        body = text.ljust(size - 10 - 1) + "\n"
+        return np.lib.format.magic(1, 0) + len(body).to_bytes(2, "little") + body.encode("latin1")
+
+    def __call__(self, columns: dict) -> None:
+        n = len(columns[self.names[0]])
+        table = np.empty(n, dtype=self.dtype)
+        for name in self.names:
+            table[name] = columns[name]
+        good = self.file.tell()
+        try:
+            self.file.write(table.tobytes())
+            self.file.flush()
+        except OSError:
+            self.file.truncate(good)
+            raise
+        self.rows += n
+
+    def close(self) -> None:
+        try:
+            self.file.seek(0)
+            self.file.write(self._header(self.rows))
+            self.file.close()
+        except (OSError, ValueError):
+            pass
+
+
 def _block_columns(rows: np.ndarray, names: tuple, plant: HydraulicPlant, law) -> dict:
     """Columns (csv order) of a block of :class:`LoopRun` rows, with the plant's true theta."""
     cols = {name: rows[:, i] for i, name in enumerate(names)}
@@ -190,7 +250,8 @@ def _block_columns(rows: np.ndarray, names: tuple, plant: HydraulicPlant, law) -
 
 
 def simulate(config: RunConfig, duration: float, progress=None,
-             progress_every: float = 5.0, sink=None, keep: bool = True) -> SimulationResult:
+             progress_every: float = 5.0, sink=None, keep: bool = True,
+             steady_window: float = 10.0) -> SimulationResult:
     """Run the closed loop of ``config`` for ``duration`` seconds (``round(duration/T)`` samples).
 
     The loop runs in blocks of :data:`BLOCK` samples (the numbers are the same either way).
@@ -198,14 +259,16 @@ def simulate(config: RunConfig, duration: float, progress=None,
     the result holds only the steady-state window's samples, so memory does not grow with the
     duration (the metrics are those of every sample, :class:`~axis_tools.metrics
     .RunningMetrics`). ``progress(t_simulated, duration, wall_seconds)`` is called about every
-    ``progress_every`` seconds of wall time."""
+    ``progress_every`` seconds of wall time; the metrics' steady window is the last
+    ``steady_window`` seconds."""
     sample_time = config.controller["sample_time"]
     samples = int(round(duration / sample_time))
     plant = HydraulicPlant(PLANT_CORE.select(config.plant))
     law = make_law(config.controller)
     reference = ReferenceGenerator(REFERENCE.select(config.reference))
-    loop = LoopRun(plant, law, reference, int(config.plant.get("command_delay", 0)), duration)
-    running = RunningMetrics(duration, law.BOUND_RATIOS)
+    loop = LoopRun(plant, law, reference, int(config.plant.get("command_delay", 0)), duration,
+                   steady_window)
+    running = RunningMetrics(duration, law.BOUND_RATIOS, steady_window)
     kept: list[dict] = []
     start = last = time.perf_counter()
     k, fault = 0, None

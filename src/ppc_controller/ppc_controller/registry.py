@@ -16,6 +16,7 @@ from typing import Mapping
 from axis_common import contract
 from axis_common.paramspec import ParamError, ParamGroup, ParamSpec
 from .aappc import AAC, AAPPC
+from .backstepping import Backstepping
 from .law import LAW_INPUTS, ControlLaw
 from .pid import PID
 
@@ -27,6 +28,7 @@ LAWS: dict[str, type] = {
     "aappc": AAPPC,
     "aac": AAC,
     "pid": PID,
+    "backstepping": Backstepping,
 }
 
 CONTROLLER_TYPE = ParamSpec(
