@@ -16,6 +16,15 @@ The result table and the winner go to ``--out`` (docs/tuning_result.json);
 ``ppc_controller/aappc.py`` (``DEFAULT_TUNED``) holds the winner, and a test checks that the
 two agree.
 
+``--spec FILE.yaml`` (robust search, AAPPC): every candidate is run on every run of the study
+spec for ``--study-controller`` (default aappc) and on the paper's two cases, on the batch
+engine (``--batch`` candidates per call); it must hold every bound with no clamped sample in
+every run and keep the paper cases within last round's targets (2 um, 3 um, max|u| <= 0.25 V);
+among those the smallest worst ``M_e / target`` (5 um steps, 8 um sines) wins
+(``axis_tools.robust_tune``). Stages: ``--candidates`` random points (log-uniform over
+:data:`ROBUST_SPACE`) plus the current default, then ``--rounds`` refinements of ``--refine``
+points around the best. Result -> ``--out`` (docs/tuning_robust.json).
+
 ``--controller pid``: the PID baseline on a class of set-ups, not only the paper's two: Cases 1
 and 2 (40 s) plus a faster, larger step, a faster sine, and each case with a different plant
 (heavier/softer and lighter/stiffer, other friction, load and flow gain; the controller keeps
@@ -233,6 +242,72 @@ def _each(results, done: int, total: int, bar, start: float):
         yield r
 
 
+#: the robust search (``--spec``): SPACE with wider prescribed bounds
+ROBUST_SPACE = dict(SPACE, phi1_initial=(5e-5, 2e-3, True), phi2_initial=(0.05, 2.0, True),
+                    phi3_initial=(50.0, 3000.0, True), k3=(50.0, 1000.0, True),
+                    adaptation_rate_2=(20.0, 2e5, True), adaptation_rate_3=(700.0, 7e6, True))
+
+
+def current_point(space) -> dict:
+    """The declared default of every searched parameter (candidate 0)."""
+    from ppc_controller.parameters import CONTROLLER_CORE
+    defaults = CONTROLLER_CORE.preset("default")
+    return {name: defaults[name] for name in space}
+
+
+def robust_main(args, argv) -> int:
+    """``--spec``: candidates scored over every run of the spec on the batch engine."""
+    from axis_tools import robust_tune
+    from axis_tools.study_spec import load_spec
+
+    spec = load_spec(args.spec)
+    rng = np.random.default_rng(args.seed)
+    start = time.time()
+    first = current_point(ROBUST_SPACE)
+    if args.start:  # continue a search: its winner (the searched values) is candidate 0
+        first = json.loads(open(args.start).read())["winner_result"]["searched"]
+    stages = [[first] + [sample(rng, None, 0.0, ROBUST_SPACE) for _ in range(args.candidates)]]
+    spreads = [0.3, 0.15, 0.08, 0.04][:max(0, args.rounds)]
+    total = len(stages[0]) + args.refine * len(spreads)
+    results: list[dict] = []
+    with progress_bar(total=total, desc="candidates", unit="cand", enabled=args.progress) as bar:
+        for stage in range(1 + len(spreads)):
+            if stage:
+                top = robust_tune.best(results)
+                stages.append([sample(rng, top["point"], spreads[stage - 1], ROBUST_SPACE)
+                               for _ in range(args.refine)])
+            batch = stages[stage]
+            for i in range(0, len(batch), args.batch):
+                chunk = [overrides(p) for p in batch[i:i + args.batch]]
+                for r, raw in zip(robust_tune.evaluate(chunk, spec, args.study_controller),
+                                  batch[i:i + args.batch]):
+                    r.update(id=len(results), stage=stage + 1, searched=raw)
+                    results.append(r)
+                    bar.update(1)
+                    bar.write(f"[{len(results)}/{total} {time.time() - start:6.1f} s] "
+                              f"succeeded {r['succeeded']}/{r['runs']} worst {r['worst']:.3f} "
+                              f"paper_ok {r['paper_ok']} {r['paper_um']} <- "
+                              f"{json.dumps(raw)}", file=sys.stdout)
+                    sys.stdout.flush()
+    results.sort(key=robust_tune.rank_key)
+    winner = results[0]
+    summary = {"command": "scripts/tune.sh " + " ".join(argv if argv is not None else sys.argv[1:]),
+               "spec": args.spec, "controller": args.study_controller, "seed": args.seed,
+               "evaluated": len(results), "wall_time_s": round(time.time() - start, 1),
+               "winner": winner["point"], "winner_result": winner,
+               "baseline_result": next(r for r in results if r["id"] == 0),
+               "top": results[:10]}
+    out_path = args.out or "docs/tuning_robust.json"
+    with open(out_path, "w") as fh:
+        json.dump(summary, fh, indent=1, default=float)
+    print("winner overrides:", json.dumps(winner["point"]))
+    print(f"winner: succeeded {winner['succeeded']}/{winner['runs']}, worst M_e/target "
+          f"{winner['worst']:.3f}, paper cases {winner['paper_um']} um (targets met: "
+          f"{winner['paper_ok']})")
+    print(f"{len(results)} candidates in {summary['wall_time_s']} s -> {out_path}")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="tune.sh", description=__doc__.split("\n")[0])
     ap.add_argument("--controller", choices=[c for c in SEARCHES if c in LAWS], default="aappc",
@@ -247,7 +322,19 @@ def main(argv=None) -> int:
     ap.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                     help="progress bar on stderr (candidates, ETA); default: only when stderr "
                     "is a terminal")
+    ap.add_argument("--spec", metavar="FILE.yaml", default=None,
+                    help="robust search: score every candidate over the runs of this study "
+                    "spec on the batch engine (AAPPC; see axis_tools.robust_tune)")
+    ap.add_argument("--study-controller", default="aappc", metavar="LABEL",
+                    help="with --spec: the spec's controller label whose runs are scored")
+    ap.add_argument("--rounds", type=int, default=2, help="with --spec: refinement rounds")
+    ap.add_argument("--start", metavar="RESULT.json", default=None,
+                    help="with --spec: start from the winner of an earlier robust search")
+    ap.add_argument("--batch", type=int, default=6,
+                    help="with --spec: candidates per batch-engine call")
     args = ap.parse_args(argv)
+    if args.spec:
+        return robust_main(args, argv)
     evaluate_one, space, start_point, derived, make_table, default_out = SEARCHES[args.controller]
     out_path = args.out or default_out
     rng = np.random.default_rng(args.seed)

@@ -40,6 +40,7 @@ EXECUTABLES = (
     ("ppc_controller", "controller_node", "ppc_controller.controller_node"),
     ("axis_tools", "recorder_node", "axis_tools.recorder_node"),
     ("axis_tools", "simulate", "axis_tools.simulate_cli"),
+    ("axis_tools", "study", "axis_tools.study_cli"),
     ("axis_tools", "report", "axis_tools.report"),
     ("axis_tools", "play", "axis_tools.playback"),
     ("axis_tools", "param", "axis_tools.param_cli"),

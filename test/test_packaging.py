@@ -52,6 +52,9 @@ THIRD_PARTY = {
     "lz4": ("python3-lz4-pip", "lz4"),
     "foxglove": ("python3-foxglove-sdk-pip", "foxglove-sdk"),
     "rosbags": ("python3-rosbags-pip", "rosbags"),
+    "numba": ("python3-numba", "numba"),
+    "distributed": ("python3-distributed", "distributed"),
+    "dask": ("python3-dask", "dask"),
 }
 # Top-level import name -> the package.xml (rosdep) key that provides it.
 IMPORT_KEYS = {**{m: key for m, (key, _) in THIRD_PARTY.items()}, **{pkg: pkg for pkg in PACKAGES}}

@@ -31,7 +31,7 @@ setup(
     # the Python distributions of package.xml's python3-* keys (ROS packages are not
     # listed: they come from the ROS install)
     install_requires=['setuptools', 'numpy', 'PyYAML', 'matplotlib', 'tqdm', 'mcap', 'zstandard',
-                      'lz4', 'foxglove-sdk'],
+                      'lz4', 'foxglove-sdk', 'numba', 'distributed'],
     zip_safe=True,
     maintainer='Project maintainers',
     maintainer_email='maintainer@example.com',

@@ -639,6 +639,8 @@ def simulate_command(run_spec: RunSpec, spec: StudySpec, out: "str | None" = Non
     """``scripts/simulate.sh --preset P --duration D --set ... --out DIR``, shell-quoted: the
     command that reproduces ``run_spec`` of ``spec`` in ``out`` (default ``runs/<run>``)."""
     words = ["scripts/simulate.sh", "--preset", spec.preset, "--duration", repr(spec.duration)]
+    if spec.steady_window != 10.0:  # simulate.sh's default window
+        words += ["--steady-window", repr(spec.steady_window)]
     for item in run_spec.sets:
         words += ["--set", item]
     words += ["--out", out if out is not None else f"runs/{run_spec.run}"]

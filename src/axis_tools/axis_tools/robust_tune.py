@@ -1,0 +1,102 @@
+"""Robust tuning on the batch engine: score a law's parameter candidates over a study spec.
+
+A candidate is a set of ``ppc_controller`` values. It is run on every run of a study spec
+(:mod:`axis_tools.study_spec`) for one controller label, plus the paper's two cases on the
+default plant, all as lanes of one :func:`axis_tools.batch.run_batch` call (several
+candidates per call, so the cores stay busy). Its result:
+
+* ``succeeded``: the spec runs that finished with every prescribed bound held and no clamped
+  sample (whatever the bound policy) -- the envelope goal of the real-time conditions issue;
+* ``worst``: the largest ``M_e / target`` over the spec runs (targets per scenario,
+  :data:`TARGETS`: 5 um for steps, 8 um for sines and multisines), ``p95`` the 95th
+  percentile of that ratio;
+* ``paper``: M_e of the paper's cases (step, sine; default plant) against last round's
+  targets (:data:`PAPER_TARGETS`: 2 um and 3 um, max|u| <= 0.25 V in the step case).
+
+Ranking (:func:`rank_key`): candidates that meet the paper targets and succeed on every spec
+run come first, by ``worst``; then by the number of failed runs. No rclpy.
+"""
+from __future__ import annotations
+
+import math
+from typing import Iterable
+
+import numpy as np
+
+from .batch import run_batch
+from .config import resolve
+
+__all__ = ["TARGETS", "PAPER_TARGETS", "evaluate", "rank_key", "candidate_sets"]
+
+#: M_e target [m] per scenario of the envelope
+TARGETS = {"step": 5e-6, "sine": 8e-6, "multisine": 8e-6}
+#: last round's targets of the paper cases: M_e [m] per case, and max |u| [V] of the step case
+PAPER_TARGETS = {"step": 2e-6, "sine": 3e-6, "max_abs_u_step": 0.25}
+
+
+def candidate_sets(point: dict) -> list[str]:
+    """``ppc_controller/NAME=VALUE`` overrides of a candidate."""
+    return [f"ppc_controller/{name}={value!r}" for name, value in point.items()]
+
+
+def _succeeded(result: dict) -> bool:
+    return (result["status"] == "ok" and result["bound_violations"] == 0
+            and result["metrics"]["bounds_held"] is not False)
+
+
+def _target(scenario: str) -> float:
+    return TARGETS.get(scenario, TARGETS["sine"])
+
+
+def evaluate(points: list[dict], spec, controller: str, threads: int | None = None) -> list[dict]:
+    """The result dict of every candidate of ``points`` (see the module docstring)."""
+    runs = [r for r in spec.runs() if r.controller == controller]
+    if not runs:
+        raise ValueError(f"the spec has no run of controller '{controller}'")
+    ctype = spec.controllers[controller].controller_type
+    configs, owners = [], []
+    for c, point in enumerate(points):
+        extra = candidate_sets(point)
+        configs += [resolve(spec.preset, sets=list(r.sets) + extra) for r in runs]
+        configs += [resolve("default", sets=extra, scenario=s, controller=ctype)
+                    for s in ("step", "sine")]
+        owners.append(len(runs) + 2)
+    results = run_batch(configs, spec.duration, spec.steady_window, threads=threads)
+    out, at = [], 0
+    for point, n in zip(points, owners):
+        out.append(_score(point, runs, results[at:at + n - 2], results[at + n - 2:at + n]))
+        at += n
+    return out
+
+
+def _score(point: dict, runs, spec_results: list[dict], paper: list[dict]) -> dict:
+    ok = [_succeeded(r) for r in spec_results]
+    ratios = [r["metrics"]["max_abs_z1"] / _target(run.scenario)
+              for run, r, good in zip(runs, spec_results, ok) if good]
+    step, sine = paper
+    paper_ok = (all(_succeeded(r) for r in paper)
+                and step["metrics"]["max_abs_z1"] <= PAPER_TARGETS["step"]
+                and sine["metrics"]["max_abs_z1"] <= PAPER_TARGETS["sine"]
+                and step["metrics"]["max_abs_u"] <= PAPER_TARGETS["max_abs_u_step"])
+    failures = [(run.run, run.scenario, r["status"], r["fault_cause"])
+                for run, r, good in zip(runs, spec_results, ok) if not good]
+    return {"point": dict(point), "runs": len(runs), "succeeded": int(sum(ok)),
+            "worst": max(ratios) if ratios else math.inf,
+            "p95": float(np.percentile(ratios, 95)) if ratios else math.inf,
+            "paper_ok": bool(paper_ok),
+            "paper_um": {name: (None if r["metrics"]["max_abs_z1"] is None
+                                else r["metrics"]["max_abs_z1"] * 1e6)
+                         for name, r in zip(("step", "sine"), paper)},
+            "first_failures": failures[:5]}
+
+
+def rank_key(result: dict):
+    """Sort key: meeting everything first (by worst ratio), then fewest failures."""
+    complete = result["paper_ok"] and result["succeeded"] == result["runs"]
+    return (not complete, result["runs"] - result["succeeded"] + (0 if result["paper_ok"] else 1),
+            result["worst"])
+
+
+def best(results: Iterable[dict]) -> dict:
+    """The best result by :func:`rank_key`."""
+    return min(results, key=rank_key)
