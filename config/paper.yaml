@@ -135,9 +135,9 @@
       integral_limit: 2.0  # PID: clamp |integrator| <= limit (a hard bound besides the back-calculation) [V]
     # -- Nonlinear backstepping baseline (nominal model, no adaptation, no PPF) (controller_type: backstepping)
     backstepping:
-      k1: 300.0  # Backstepping: damping gain k1 of z1 = y - r (alpha1 = r' - k1 z1) [1/s]
-      k2: 300.0  # Backstepping: damping gain k2 of z2 = v - alpha1 (in alpha2) [1/s]
-      k3: 300.0  # Backstepping: damping gain k3 of z3 = zeta3 - alpha2 (in u) [1/s]
+      k1: 1250.0  # Backstepping: damping gain k1 of z1 = y - r (alpha1 = r' - k1 z1) [1/s]
+      k2: 1120.0  # Backstepping: damping gain k2 of z2 = v - alpha1 (in alpha2) [1/s]
+      k3: 1250.0  # Backstepping: damping gain k3 of z3 = zeta3 - alpha2 (in u) [1/s]
       viscous_friction: 4000.0  # Backstepping: nominal viscous friction a1 of Eq. (1) (Section 4 offset) [N s/m]
       coulomb_friction: 100.0  # Backstepping: nominal Coulomb friction amplitude a2 of Eq. (1) (Section 4 offset) [N]
       stribeck_friction: 100.0  # Backstepping: nominal Stribeck amplitude a3 of Eq. (1) (Section 4 offset) [N]

@@ -148,10 +148,14 @@ def _delay_section(results) -> list[str]:
             outcome = (f"{um(late.metrics['max_abs_z1'])}" if late.ok else
                        "FAULT: " + late.status.replace("|", "\\|"))
             L.append(f"| {title} | {c.upper()} | {um(ideal.metrics['max_abs_z1'])} | {outcome} |")
-    L += ["", "The default AAPPC and AAC presets were tuned for the ideal hold and do not tolerate "
-          "the delay (AAPPC leaves the chi_2 bound within 0.2 s, AAC drives the piston into an "
-          "end stop); the PID baseline does. Compensating the delay with the model or re-tuning "
-          "for it is the work of the real-time conditions issue.", ""]
+    delayed = {key: r for key, r in results.items() if len(key) == 3 and key[2] == "delay1"}
+    failing = sorted({key[1].upper() for key, r in delayed.items() if not r.ok})
+    tolerant = sorted({key[1].upper() for key in delayed} - set(failing))
+    L += ["", "The presets were tuned for the ideal hold. With the delay, "
+          + (", ".join(failing) + " fault in at least one case" if failing else "every law runs")
+          + ("; " + ", ".join(tolerant) + " complete both cases" if tolerant else "")
+          + " (outcomes above). Compensating the delay with the model or re-tuning for it is the "
+          "work of the real-time conditions issue.", ""]
     return L
 
 
@@ -249,14 +253,18 @@ def _report(results, figures, args, docs: Path) -> list[str]:
     L += ["", "## Tuning", ""]
     if tuning.exists():
         t = json.loads(tuning.read_text())
-        L += [f"The default preset's gains come from `{t['command']}` (seed {t['seed']}, "
+        ratios = {sc: R(sc, "aappc").metrics["max_abs_z1"] / R(sc, "aac").metrics["max_abs_z1"]
+                  for sc, _, _ in CASES if R(sc, "aappc").ok and R(sc, "aac").ok}
+        L += _robust_tuning_section(docs, t["winner"], ratios)
+        L += ["", "### The first tuning (paper cases only)", ""]
+        L += [f"The first default preset's gains came from `{t['command']}` (seed {t['seed']}, "
               f"{t['evaluated']} candidates, {t['wall_time_s']} s wall). Score = worst of "
               "M_e(step)/2 um, M_e(sine)/3 um, 2 M_e(AAPPC)/M_e(AAC) per case (<= 1 meets every target); "
               "infeasible = a bound violated, max abs u > 0.25 V in Case 1, or a sample-to-sample change of u "
               "larger than 1 % of its range after the first second. "
               "Id 0 is the starting point (the first working point above). Top 12:", ""] + t["table"]
-        L += ["", "Winner (now `DEFAULT_TUNED` in src/ppc_controller/ppc_controller/aappc.py):", "",
-              "    " + json.dumps(t["winner"])]
+        L += ["", "Its winner (the values the robust search did not change are still in "
+              "`DEFAULT_TUNED`):", "", "    " + json.dumps(t["winner"])]
     else:
         L.append("docs/tuning_result.json is missing: run scripts/tune.sh.")
     L += _pid_section(results, docs)
@@ -283,6 +291,40 @@ def _report(results, figures, args, docs: Path) -> list[str]:
           "on the scale of its largest peak; AAPPC is drawn over the other laws.", ""]
     L += markdown(figures, "figures/")
     return L
+
+
+def _robust_tuning_section(docs, first: dict, ratios: dict) -> list[str]:
+    """The robust re-tuning of the default preset over the envelope (docs/tuning_robust.json)."""
+    path = docs / "tuning_robust.json"
+    if not path.exists():
+        return ["docs/tuning_robust.json is missing: run scripts/tune.sh --spec "
+                "config/studies/envelope_tune.yaml."]
+    t = json.loads(path.read_text())
+    w = t["winner_result"]
+    stage1_path = docs / "tuning_robust_stage1.json"
+    stage1 = json.loads(stage1_path.read_text()) if stage1_path.exists() else None
+    lines = ["The default preset's gains and prescribed bounds come from the robust search over "
+             "the envelope of docs/ROBUSTNESS.md, on the batch engine: "
+             + (f"`{stage1['command']}` ({stage1['evaluated']} candidates, "
+                f"{stage1['wall_time_s']} s wall), then " if stage1 else "")
+             + f"`{t['command']}` ({t['evaluated']} candidates, {t['wall_time_s']} s wall). "
+             "Each candidate runs every AAPPC run of the tuning spec (another seed than "
+             "config/studies/envelope.yaml) and the two paper cases; it must hold every bound "
+             "with no clamped sample in every run and keep the paper cases at M_e <= 2 um (step) "
+             "and 3 um (sine) with max abs u <= 0.25 V; among those the smallest worst M_e / "
+             "target (5 um steps, 8 um sines) wins.",
+             "", f"Winner: every bound held in {w['succeeded']} of {w['runs']} tuning runs, "
+             f"worst M_e / target {w['worst']:.2f} (the M_e goal is not met in every run), paper "
+             f"cases {w['paper_um']['step']:.3f} um and {w['paper_um']['sine']:.3f} um. The "
+             "bounds that let it hold are wider than the first tuning's (Phi_1 final "
+             f"{t['winner']['phi1_final'] * 1e6:.0f} um against {first['phi1_final'] * 1e6:.0f} um, "
+             f"Phi_3 final {t['winner']['phi3_final']:.0f} against {first['phi3_final']:.0f} "
+             "m/s^2). The trade-off against the first tuning is in the targets table above: "
+             "M_e(AAPPC)/M_e(AAC) is now " + ", ".join(
+                 f"{100 * r:.1f} % ({sc})" for sc, r in ratios.items())
+             + ", because AAC shares the preset and gained more from the re-tuning.",
+             "", "    " + json.dumps(t["winner"])]
+    return lines
 
 
 def _pid_section(results, docs: Path) -> list[str]:

@@ -1,7 +1,8 @@
 """A straightforward closed loop built from the tests' independent implementations.
 
 Plant: ``test_plant_model.ref_rhs`` (numpy, Eqs. 1-3) with plain RK4; law:
-``test_control_law.Direct`` (numpy vector form of Eqs. 12-33) or ``test_pid.Reference``; reference: the quintic blend
+``test_control_law.Direct`` (numpy vector form of Eqs. 12-33), ``test_pid.Reference`` or
+``test_backstepping.Reference``; reference: the quintic blend
 written out here. None of it shares code with the product's cores. Used by
 ``test_closed_loop.py`` and ``scripts/bench_sim.py`` ("same results as the straightforward
 implementation").
@@ -59,10 +60,30 @@ def _pid_run(plant_params, law_params, samples):
     return np.array(ys), np.array(us)
 
 
+def _backstepping_run(plant_params, law_params, samples):
+    from test_backstepping import Reference
+
+    law = Reference(law_params)
+    T = law_params["sample_time"]
+    x = np.array([plant_params["initial_position"], plant_params["initial_velocity"],
+                  plant_params["initial_pressure_1"], plant_params["initial_pressure_2"]])
+    ys, us = [], []
+    for k in range(samples):
+        r, rd, rdd = step_reference(k * T, acceleration=True)
+        u = law.step(x[0], x[1], x[2], x[3], r, rd, rdd)["u"]
+        ys.append(x[0])
+        us.append(u)
+        x = _rk4(plant_params, k * T, x, u)
+    return np.array(ys), np.array(us)
+
+
 def straightforward_run(plant_params, law_params, samples):
-    """Returns arrays (y, u) of ``samples`` samples (AAPPC, AAC or PID by ``controller_type``)."""
+    """Returns arrays (y, u) of ``samples`` samples (AAPPC, AAC, PID or backstepping by
+    ``controller_type``)."""
     if law_params["controller_type"] == "pid":
         return _pid_run(plant_params, law_params, samples)
+    if law_params["controller_type"] == "backstepping":
+        return _backstepping_run(plant_params, law_params, samples)
     direct = Direct(law_params)
     T = law_params["sample_time"]
     x = np.array([plant_params["initial_position"], plant_params["initial_velocity"],

@@ -84,6 +84,8 @@ def test_a_faulted_lane_stops_alone_and_order_does_not_matter():
 
 def test_clamped_lanes_count_violations_like_the_single_run():
     config = resolve("default", sets=["ppc_controller/bound_policy=clamp",
+                                      "ppc_controller/phi3_initial=30.0",
+                                      "ppc_controller/phi3_final=10.0",
                                       "hydraulic_plant/load_force.offset=1500"],
                      scenario="step", controller="aappc")
     result = run_batch([config], DURATION)[0]
@@ -104,3 +106,24 @@ def test_plant_fault_cause_is_the_single_runs():
     assert result["status"] == "plant_fault"
     assert single.status.startswith(result["fault_cause"])
     assert math.isclose(result["fault_time"], single.fault_time, rel_tol=0, abs_tol=0)
+
+
+def test_the_loops_cache_is_dropped_when_a_kernel_source_changes():
+    """numba checks a cached function against its own file only; closed_loop.refresh_cache
+    keeps a hash of every kernel source the loop calls and drops the loop's cache when it
+    differs (here: a stamp of other sources), so an edited kernel is never run stale."""
+    from pathlib import Path
+
+    from axis_tools import closed_loop
+
+    cache = Path(closed_loop.__file__).parent / "__pycache__"
+    stamp = cache / "closed_loop.kernels"
+    assert closed_loop.refresh_cache() is False  # unchanged sources: kept
+    good = stamp.read_text()
+    stamp.write_text("0" * 64)  # as if a kernel had been edited since the loop was compiled
+    assert closed_loop.refresh_cache() is True
+    assert not list(cache.glob("closed_loop.*.nb[ic]")) and not list(cache.glob(
+        "law_dispatch.*.nb[ic]"))
+    assert stamp.read_text() == good
+    config = resolve("default", scenario="step", controller="pid")
+    assert run_batch([config], 0.01)[0]["status"] == "ok"  # compiled afresh, runs

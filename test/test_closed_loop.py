@@ -2,6 +2,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -38,10 +39,17 @@ def test_aappc_keeps_every_bound_and_small_input(short_runs):
     assert m["max_abs_u"] <= 0.25
 
 
-def test_aappc_at_most_half_of_aac_once_adapted(short_runs):
-    """The 50 % claim on the third transition (8-12 s); the 40 s figures are in the report."""
+def test_aappc_at_most_half_of_aac_once_adapted():
+    """The 50 % claim on the third transition (8-12 s) with the preset tuned for the paper's
+    cases (the first tuning, docs/tuning_result.json); the robust default trades it away
+    (docs/REPRODUCTION.md, Tuning); the 40 s figures are in the report."""
+    root = Path(__file__).resolve().parent.parent
+    first = json.loads((root / "docs" / "tuning_result.json").read_text())["winner"]
+    sets = [f"ppc_controller/{k}={v!r}" for k, v in first.items()]
+    runs = {c: simulate(resolve(controller=c, scenario="step", sets=sets), 12.0)
+            for c in ("aappc", "aac")}
     window = lambda r: np.abs(r["z1"][r["t"] >= 8.0]).max()  # noqa: E731
-    assert window(short_runs["aappc"]) <= 0.5 * window(short_runs["aac"])
+    assert window(runs["aappc"]) <= 0.5 * window(runs["aac"])
 
 
 def test_input_has_no_chatter_in_steady_state(short_runs):

@@ -42,9 +42,13 @@ def test_paper_preset_holds_the_printed_values():
 
 
 def test_default_preset_is_the_tuning_result():
-    tuning = json.loads((ROOT / "docs" / "tuning_result.json").read_text())
+    """The robust search's winner (docs/tuning_robust.json), and for the values it did not
+    search the first tuning's (docs/tuning_result.json)."""
+    robust = json.loads((ROOT / "docs" / "tuning_robust.json").read_text())["winner"]
+    first = json.loads((ROOT / "docs" / "tuning_result.json").read_text())["winner"]
     default = resolve("default").controller
-    for name, value in tuning["winner"].items():
+    assert set(robust) <= set(DEFAULT_TUNED)
+    for name, value in {**first, **robust}.items():
         assert default[name] == pytest.approx(value, rel=1e-12), name
         assert DEFAULT_TUNED[name] == pytest.approx(value, rel=1e-12), name
 

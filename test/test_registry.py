@@ -2,6 +2,7 @@
 derives from the registry (parameters, diagnostics layout, YAML files, simulator, CLI) follows."""
 import dataclasses
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -54,13 +55,18 @@ def test_controller_type_choices_are_the_registry():
         law_class("lqr")
 
 
+def _prefix(cls) -> str:
+    """The dotted parameter prefix of a law family not in the paper (``pid.``), from its module."""
+    return getattr(sys.modules[cls.__module__], "PREFIX", "")
+
+
 @pytest.mark.parametrize("name", NAMES)
 def test_law_declares_the_interface(name):
     cls = law_class(name)
     assert cls.controller_type == name
     law = make_law(_values(name))
     assert isinstance(law, ControlLaw)
-    check_law_class(cls, type(law.gains), "pid." if name == "pid" else "")
+    check_law_class(cls, type(law.gains), _prefix(cls))
     fields = [f for f, _ in cls.DIAGNOSTICS]
     assert cls.DIAGNOSTICS[:2] == (("u", "V"), ("u_unsaturated", "V")) and ("z1", "m") in cls.DIAGNOSTICS
     assert all(unit for _, unit in cls.DIAGNOSTICS)
@@ -123,7 +129,7 @@ def test_parameters_are_validated_and_frozen(name):
     gains = law.gains
     with pytest.raises(dataclasses.FrozenInstanceError):
         gains.sample_time = 1.0
-    prefix = "pid." if name == "pid" else ""
+    prefix = _prefix(law_class(name))
     for spec in core_group(name).specs:
         if spec.name != "controller_type":
             assert getattr(gains, spec.name[len(prefix):] if spec.name.startswith(prefix) else spec.name) \

@@ -15,17 +15,63 @@ Welford's update). No rclpy.
 """
 from __future__ import annotations
 
+import hashlib
 import math
+from pathlib import Path
 
 import numpy as np
 from numba import njit, prange
 
 from hydraulic_plant.kernel import plant_step
 from reference_gen.kernel import reference_eval
+from . import law_dispatch
 from .law_dispatch import law_step
 
-__all__ = ["ACC", "ROW_HEAD", "closed_loop", "run_lanes", "lane_layout", "steady_start", "new_accumulator", "new_ring", "OK",
+__all__ = ["refresh_cache", "ACC", "ROW_HEAD", "closed_loop", "run_lanes", "lane_layout", "steady_start", "new_accumulator", "new_ring", "OK",
            "PLANT_FAULT", "CONTROLLER_FAULT"]
+
+def _kernel_sources() -> list[Path]:
+    """The source files whose code the compiled loop contains."""
+    import importlib
+
+    modules = ["hydraulic_plant.kernel", "reference_gen.kernel"]
+    modules += [module for module, _ in law_dispatch.KERNELS]
+    files = [Path(importlib.import_module(m).__file__) for m in modules]
+    return files + [Path(law_dispatch.__file__), Path(__file__)]
+
+
+def refresh_cache() -> bool:
+    """Drop the cached machine code of this loop and of the law dispatch when a kernel they
+    call has changed since it was compiled; True if it did.
+
+    numba checks a cached function against its own source file only, not against the files of
+    the functions it calls, so after an edit of a plant, reference or law kernel the loop would
+    go on running the old code. A hash of every kernel source is kept beside the cache
+    (``__pycache__/closed_loop.kernels``); when it differs, this module's and
+    ``law_dispatch``'s cache files are removed before anything is compiled or loaded. (A cache
+    moved elsewhere with ``NUMBA_CACHE_DIR`` is not covered.)"""
+    digest = hashlib.sha256()
+    for path in _kernel_sources():
+        digest.update(path.read_bytes())
+    cache = Path(__file__).parent / "__pycache__"
+    stamp = cache / "closed_loop.kernels"
+    try:
+        if stamp.read_text() == digest.hexdigest():
+            return False
+    except OSError:
+        pass
+    for pattern in ("closed_loop.*.nb[ic]", "law_dispatch.*.nb[ic]"):
+        for old in cache.glob(pattern):
+            old.unlink(missing_ok=True)
+    try:
+        cache.mkdir(exist_ok=True)
+        stamp.write_text(digest.hexdigest())
+    except OSError:  # a read-only install: numba then caches elsewhere or not at all
+        pass
+    return True
+
+
+refresh_cache()
 
 #: loop status: all samples done, the plant stopped (plant kernel code returned), the law
 #: faulted (its fault record filled)

@@ -74,30 +74,32 @@ THETA_MEANING = ("a_1 [N s/m]", "a_2 [N]", "a_3 [N]", "-D_1 = -f/m [m/s^2] (sign
                  "C_t [m^5/(N s)]", "-D_2 [m/s^3] (sign: Eq. 10/11)")
 THETA_UNITS = ("N s/m", "N", "N", "m/s^2", "m^5/(N s)", "m/s^3")
 
-#: Tuned default preset: values from scripts/tune.py (see docs/REPRODUCTION.md, "Tuning").
+#: Tuned default preset: the robust search of scripts/tune.py --spec config/studies/envelope_tune.yaml
+#: (docs/tuning_robust.json; docs/ROBUSTNESS.md), the other values from the first tuning
+#: (docs/tuning_result.json, docs/REPRODUCTION.md, "Tuning").
 DEFAULT_TUNED = {
-    "k1": 431.0,
-    "k2": 194.0,
-    "k3": 262.0,
+    "k1": 439.0,
+    "k2": 463.0,
+    "k3": 775.0,
     "control_weight_1": 2.0,
     "control_weight_2": 2.0,
     "control_weight_3": 2.0,
     "filter_gain_1": 2000.0,
     "filter_gain_2": 2000.0,
-    "robust_gain_2": 0.0766,
-    "robust_gain_3": 0.558,
-    "phi1_initial": 0.000142,
-    "phi1_final": 7.1e-05,
-    "phi2_initial": 0.137,
-    "phi2_final": 0.0685,
-    "phi3_initial": 147.0,
-    "phi3_final": 49.0,
-    "adaptation_rate_1": 21100000.0,
-    "adaptation_rate_2": 130000.0,
-    "adaptation_rate_3": 1200000.0,
-    "adaptation_rate_4": 375.0,
+    "robust_gain_2": 0.0215,
+    "robust_gain_3": 16.5,
+    "phi1_initial": 0.000998,
+    "phi1_final": 0.000499,
+    "phi2_initial": 0.369,
+    "phi2_final": 0.1845,
+    "phi3_initial": 528.0,
+    "phi3_final": 176.0,
+    "adaptation_rate_1": 37600000.0,
+    "adaptation_rate_2": 2770.0,
+    "adaptation_rate_3": 77200.0,
+    "adaptation_rate_4": 98.1,
     "adaptation_rate_5": 0.0,
-    "adaptation_rate_6": 1700000.0,
+    "adaptation_rate_6": 219000.0,
 }
 
 

@@ -3,19 +3,20 @@
 Not in the paper. The backstepping controller of the model (8)/(10) with every uncertain
 quantity at its nominal value, **no adaptation, no prescribed performance functions and no
 command filter**: what is left of AAPPC (Eqs. 12-33) without theta_hat, Phi_i, alpha_if and the
-robust terms. Implements :class:`ppc_controller.law.ControlLaw`; derivation and tuning in
+robust terms (the nominal theta: a_i, f/m and C_t at the Section 4 offsets, D_2 = 0).
+Implements :class:`ppc_controller.law.ControlLaw`; derivation, sampling effects and tuning in
 docs/CONTROLLER.md, "Backstepping baseline".
 
 Nominal model (``law.LAW_INPUTS`` for m, A, V_0i, beta_e, k_q, P_s, P_r, c_i; the law's own
-parameters for the friction amplitudes a_i and the load force f; no leakage, no flow
+parameters for the friction amplitudes a_i, the load force f and the leakage C_t; no flow
 disturbance)::
 
     y' = v
     v' = zeta3 - F(v)/m + f/m,          F(v) = a1 v + a2 tanh(c1 v) + a3 (tanh(c2 v) - tanh(c3 v))
-    zeta3' = G1 u - G2,                 zeta3 = A (P1 - P2) / m
+    zeta3' = G1 u - G2 - G3 C_t,        zeta3 = A (P1 - P2) / m
 
-with G1, G2 of Eq. (9) (G1 on the branch sg(u) of Eq. 7, chosen like AAPPC by the sign of the
-numerator, since G1 > 0 on both branches).
+with G1, G2, G3 of Eq. (9) (G1 on the branch sg(u) of Eq. 7, chosen like AAPPC by the sign of
+the numerator, since G1 > 0 on both branches while the chamber volumes are positive).
 
 Law (sample ``k``; the derivatives are analytic, not filtered)::
 
@@ -26,14 +27,15 @@ Law (sample ``k``; the derivatives are analytic, not filtered)::
     alpha2  = F(v)/m - f/m + alpha1' - k2 z2 - z1
     z3 = zeta3 - alpha2
     alpha2' = F'(v) a_n / m + r''' - k1 (a_n - r'') - k2 (a_n - alpha1') - (v - r')
-    u_unsat = (G2 + alpha2' - k3 z3 - z2) / G1,   u = sat(u_unsat, valve_command_limit)
+    u_unsat = (G2 + G3 C_t + alpha2' - k3 z3 - z2) / G1,   u = sat(u_unsat, valve_command_limit)
 
 ``F'(v) = a1 + a2 c1 sech^2(c1 v) + a3 (c2 sech^2(c2 v) - c3 sech^2(c3 v))``. With the model
 exact, ``z1' = z2 - k1 z1``, ``z2' = z3 - k2 z2 - z1``, ``z3' = -k3 z3 - z2`` and
-``V = (z1^2 + z2^2 + z3^2)/2`` has ``V' = -k1 z1^2 - k2 z2^2 - k3 z3^2`` (away from
-saturation). r''' is not an input (the reference gives r, r', r''): it is the backward
-difference ``(r''[k] - r''[k-1]) / T`` (0 at the first sample after a reset), exact to O(T) on
-the C2 references of ``reference_gen`` (r'' continuous, so no spike).
+``V = (z1^2 + z2^2 + z3^2)/2`` has ``V' = -k1 z1^2 - k2 z2^2 - k3 z3^2`` (continuous time,
+away from saturation; held over a sample the command only approximates this). r''' is not an
+input (the reference gives r, r', r''): it is the backward difference
+``(r''[k] - r''[k-1]) / T`` (0 at the first sample after a reset), exact to O(T) on the C2
+references of ``reference_gen`` (r'' continuous, so no spike).
 
 Diagnostics: ``u, u_unsaturated, z1, z2, z3, alpha1, alpha2, alpha1_dot, alpha2_dot,
 acceleration (a_n), r_dddot``. No prescribed bounds (``BOUND_RATIOS = ()``); a non-finite
@@ -58,12 +60,13 @@ __all__ = ["Backstepping", "BacksteppingGains", "BACKSTEPPING_PARAMS", "BACKSTEP
 #: Name prefix of the parameters (``backstepping.k1``); the gains' attributes drop it (``k1``).
 PREFIX = "backstepping."
 
-#: Tuned defaults (grid search, docs/CONTROLLER.md "Backstepping baseline"); friction and load
+#: Tuned defaults: k1..k3 from the grid search of docs/CONTROLLER.md "Backstepping baseline"
+#: (smallest max(M_e step, M_e sine) with a 20 % valve-gain margin); friction, load and leakage
 #: at the offsets of Section 4.
 BACKSTEPPING_TUNED = {
-    "backstepping.k1": 1400.0,
-    "backstepping.k2": 1250.0,
-    "backstepping.k3": 1600.0,
+    "backstepping.k1": 1250.0,
+    "backstepping.k2": 1120.0,
+    "backstepping.k3": 1250.0,
     "backstepping.viscous_friction": 4000.0,
     "backstepping.coulomb_friction": 100.0,
     "backstepping.stribeck_friction": 100.0,
