@@ -40,9 +40,9 @@ def test_bad_delays_are_refused_with_the_reason():
         PLANT_NODE.validate(values)
 
 
-@pytest.mark.parametrize("controller,duration", [("aappc", 0.1), ("pid", 0.5)])
+@pytest.mark.parametrize("controller,duration", [("aappc", 0.01), ("pid", 0.5)])
 def test_in_process_delay_applies_the_previous_command(controller, duration):
-    """(AAPPC's default preset faults at 0.118 s with the delay: docs/REPRODUCTION.md.)"""
+    """(AAPPC's default preset faults at 0.015 s with the delay: docs/REPRODUCTION.md.)"""
     config = resolve(controller=controller, scenario="step",
                      sets=["hydraulic_plant/command_delay=1"])
     run = simulate(config, duration)

@@ -173,9 +173,11 @@ def test_docs_reference_the_shipped_figures():
     for md in docs.glob("*.md"):
         for ref in re.findall(r"\]\((figures/[^)\s]+)\)", md.read_text(encoding="utf-8")):
             assert (docs / ref).is_file(), f"{md.name} links {ref}, which does not exist"
-            linked.add(Path(ref).name)
-    shipped = {p.name for p in (docs / "figures").iterdir()}
+            linked.add(ref[len("figures/"):])
+    shipped = {str(p.relative_to(docs / "figures")) for p in (docs / "figures").rglob("*")
+               if p.is_file()}
     assert shipped == linked, f"not linked: {sorted(shipped - linked)}"
-    pngs = {p.stem for p in (docs / "figures").glob("*.png")}
-    assert pngs == {p.stem for p in (docs / "figures").glob("*.svg")}
-    assert len(pngs) == 16
+    pngs = {str(p.with_suffix("")) for p in (docs / "figures").rglob("*.png")}
+    assert pngs == {str(p.with_suffix("")) for p in (docs / "figures").rglob("*.svg")}
+    assert len([p for p in pngs if "/envelope/" not in p]) == 16  # Figs. 3-18
+    assert len([p for p in pngs if "/envelope/" in p]) == 2  # docs/ROBUSTNESS.md

@@ -4,8 +4,9 @@ A recorded lockstep run of the whole graph (real processes, real DDS); while it 
 process changes one parameter of each node the way ``ros2 param set`` does (the reference's
 ``step.high``, the plant's ``load_force.offset``, the controller's ``k1``) and tries a refused
 one (``step.high`` beyond the stroke). The law is AAC: a new ``step.high`` makes r jump by up to
-10 mm at the sample it takes effect, which AAPPC refuses by design (its prescribed bound on z_1
-is 0.14 mm: a fault), while AAC follows. Each node logs the first sample of its new values and
+0.5 mm at the sample it takes effect (a command that is not C2, outside Assumption 1), which
+AAPPC refuses by design (its prescribed bound on z_1 is 0.5 mm: a fault) while AAC follows. (A
+10 mm jump drives AAC with the envelope-tuned default preset into an end stop.) Each node logs the first sample of its new values and
 stamps its rows with ``param_revision``. The proof that the signals changed exactly there, and
 that the refused value changed nothing: an in-process replica that applies the three accepted
 changes at the stated samples (and only those) gives the recorded y and u bit for bit.
@@ -32,9 +33,9 @@ from test_nodes_lockstep import Graph, unique_rows  # noqa: E402
 
 DURATION = 8.0
 CHANGES = {  # node -> (parameter, typed value, the value ros2 param set would send)
-    "reference_gen": ("step.high", 0.01, "0.01"),
+    "reference_gen": ("step.high", 0.0195, "0.0195"),
     "hydraulic_plant": ("load_force.offset", 350.0, "350"),
-    "ppc_controller": ("k1", 500.0, "500"),
+    "ppc_controller": ("k1", 480.0, "480"),
 }
 _APPLIED = re.compile(r"parameter change \(revision 1\) applied from sample (\d+)")
 
@@ -86,7 +87,7 @@ def test_each_node_applies_a_live_change_at_its_stated_sample(tmp_path, ros_doma
             assert result.successful, (node, result.reason)
         refused = ros.set(clients["reference_gen"], "step.high", "0.5")
         assert not refused.successful and "'step.high'" in refused.reason, refused.reason
-        assert ros.get(clients["reference_gen"], "step.high").double_value == 0.01
+        assert ros.get(clients["reference_gen"], "step.high").double_value == 0.0195
     finally:
         ros.close()
     codes = graph.wait(90.0)
@@ -115,6 +116,6 @@ def test_each_node_applies_a_live_change_at_its_stated_sample(tmp_path, ros_doma
     # the changes did change the signals: r stays at or below the new step.high from the
     # stated sample on, and the run without the changes is another run
     r = rows[:, reference.fields.index("r")]
-    assert r[rows[:, 0] >= at["reference_gen"]].max() <= 0.01
+    assert r[rows[:, 0] >= at["reference_gen"]].max() <= 0.0195
     unchanged = simulate(config, DURATION)
     assert not np.array_equal(unchanged["y"], y)

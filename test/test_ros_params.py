@@ -222,7 +222,8 @@ def test_descriptor_examples(ros, client):
     assert ts.read_only and "[s]" in ts.description
     assert (ts.floating_point_range[0].from_value, ts.floating_point_range[0].to_value) == \
         (1e-5, 1e-2)
-    assert law.read_only and law.additional_constraints == "one of: aappc, aac, pid"
+    from ppc_controller.registry import LAWS
+    assert law.read_only and law.additional_constraints == "one of: " + ", ".join(LAWS)
 
 
 def test_one_sided_and_infinite_bounds_are_valid_ros_ranges():

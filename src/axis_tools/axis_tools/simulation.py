@@ -7,6 +7,7 @@ calls in this order, so both give the same numbers bit for bit.
 """
 from __future__ import annotations
 
+import io
 import json
 import math
 import time
@@ -154,27 +155,34 @@ class LoopRun:
 
 class CsvSink:
     """``timeseries.csv`` written block by block (same bytes as one ``np.savetxt`` of the
-    whole table). After an ``OSError`` (a full disk) the file is cut back to the last whole
-    block, so what was written stays a readable table; ``rows`` says how many."""
+    whole table). Each block is formatted in memory and written unbuffered, so after an
+    ``OSError`` (a full disk) nothing is left in a buffer: the file is cut back to the last
+    whole block and stays a readable table; ``rows`` says how many."""
 
     def __init__(self, path: str | Path, names: tuple[str, ...]) -> None:
         self.path, self.names, self.rows = Path(path), names, 0
-        self.file = open(self.path, "w")
+        self.file = open(self.path, "wb", buffering=0)
         try:
-            self.file.write(",".join(names) + "\n")
-            self.file.flush()
+            self._write((",".join(names) + "\n").encode())
         except OSError:
             self.close()
             raise
 
+    def _write(self, data: bytes) -> None:
+        view = memoryview(data)
+        while view:  # an unbuffered write may take part of the bytes
+            view = view[self.file.write(view):]
+
     def __call__(self, columns: dict) -> None:
         table = np.column_stack([columns[c] for c in self.names])
+        text = io.StringIO()
+        np.savetxt(text, table, delimiter=",", fmt="%.17g")
         good = self.file.tell()
         try:
-            np.savetxt(self.file, table, delimiter=",", fmt="%.17g")
-            self.file.flush()
+            self._write(text.getvalue().encode())
         except OSError:
             self.file.truncate(good)
+            self.file.seek(good)
             raise
         self.rows += len(table)
 

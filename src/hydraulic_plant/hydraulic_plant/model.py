@@ -179,6 +179,12 @@ class HydraulicPlant:
         self.k = 0
         self.fault: PlantFault | None = None
 
+    def warm_up(self) -> None:
+        """Load (or compile) the compiled step now, not at the first sample: one step from
+        the current state computed and thrown away (the state is not changed)."""
+        kernel.plant_step(self.vector, self._y, self._v, self._P1, self._P2, 0.0, self.t)
+        kernel.true_theta(self.vector, 0.0, self._y)
+
     # -- read access --------------------------------------------------------------------------
     @property
     def sample_time(self) -> float:

@@ -127,6 +127,7 @@ class PlantNode(NodeBase):
         self.check_overrides()
         values = self.live.values
         self.plant = HydraulicPlant(PLANT_CORE.select(values))
+        self.plant.warm_up()  # the compiled step loaded before the first sample
         self.T = self.plant.sample_time
         self.mode = values["run_mode"]
         duration = float(values["duration"])

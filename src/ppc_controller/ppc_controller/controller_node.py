@@ -106,6 +106,7 @@ class ControllerNode(NodeBase):
         self.check_overrides(ignore=CONTROLLER_NODE.names())
         values = self.live.values
         self.law = make_law(self._core(values))
+        self.law.warm_up()  # the compiled law loaded before the first sample
         self.diagnostics = diagnostics_contract(controller_type)
         self.T = float(values["sample_time"])
         self.batch = int(values["diagnostics_batch"])

@@ -141,6 +141,14 @@ class KernelLaw:
         self._fault = np.zeros(FAULT_SIZE)
         self.diagnostics: tuple = ()
 
+    def warm_up(self) -> None:
+        """Load (or compile) the kernel now, not at the first sample: one call on a copy of
+        the state, its result thrown away (state and diagnostics unchanged)."""
+        import numpy as np
+
+        type(self).KERNEL(self.vector, self.state_vector.copy(), np.zeros(len(self.DIAGNOSTICS)),
+                          np.zeros(FAULT_SIZE), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
     def compute(self, t: float, y: float, v: float, p1: float, p2: float,
                 r: float, r_dot: float, r_ddot: float) -> float:
         """Valve command [V] for the sample at ``t`` [s] (see :class:`ControlLaw`)."""

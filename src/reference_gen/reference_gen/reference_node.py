@@ -72,6 +72,7 @@ class ReferenceNode(NodeBase):
         self.check_overrides()
         values = self.live.values
         self.gen = ReferenceGenerator(REFERENCE.select(values))
+        self.gen.warm_up()  # the compiled reference loaded before the first sample
         self.T = float(values["sample_time"])
         self.lead = int(values["lead_samples"])
         self.batch = int(values["reference_batch"])

@@ -86,6 +86,10 @@ class ReferenceGenerator:
         """``T`` [s]."""
         return self._T
 
+    def warm_up(self) -> None:
+        """Load (or compile) the compiled reference now, not at the first sample."""
+        kernel.reference_eval(self.vector, 0.0)
+
     def evaluate(self, t: float) -> tuple[float, float, float]:
         """``(r [m], r' [m/s], r'' [m/s^2])`` at time ``t`` [s]."""
         return kernel.reference_eval(self.vector, float(t))
