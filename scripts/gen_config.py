@@ -152,7 +152,7 @@ def law_dispatch_py() -> str:
              "The compiled dispatch of the closed loop over the law kernels: ``law_step(code, ...)``",
              "calls kernel number ``code`` of :data:`KERNELS` with the calling convention of",
              "``ppc_controller.law.KernelLaw``; :func:`kernel_code` gives a law class's code. No rclpy.",
-             '"""', "import math", "", "from numba import njit", ""]
+             '"""', "import math", "", "from axis_common.jit import njit", ""]
     for i, k in enumerate(kernels):
         lines.append(f"from {k.py_func.__module__} import {k.py_func.__name__} as _kernel_{i}")
     lines += ["", '__all__ = ["KERNELS", "kernel_code", "law_step"]', "",

@@ -12,7 +12,7 @@ setup(
     ],
     # the Python distributions of package.xml's python3-* keys (ROS packages are not
     # listed: they come from the ROS install)
-    install_requires=['setuptools', 'numpy', 'PyYAML'],
+    install_requires=['setuptools', 'numpy', 'PyYAML', 'numba'],
     zip_safe=True,
     maintainer='Project maintainers',
     maintainer_email='maintainer@example.com',

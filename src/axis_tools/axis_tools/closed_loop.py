@@ -20,12 +20,16 @@ import math
 from pathlib import Path
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
+from axis_common import jit
 from hydraulic_plant.kernel import plant_step
 from reference_gen.kernel import reference_eval
 from . import law_dispatch
 from .law_dispatch import law_step
+
+jit.compile_all()  # the kernels called here are numba dispatchers before anything compiles
+njit = jit.njit
 
 __all__ = ["refresh_cache", "ACC", "ROW_HEAD", "closed_loop", "run_lanes", "lane_layout", "steady_start", "new_accumulator", "new_ring", "OK",
            "PLANT_FAULT", "CONTROLLER_FAULT"]

@@ -6,7 +6,7 @@ calls kernel number ``code`` of :data:`KERNELS` with the calling convention of
 """
 import math
 
-from numba import njit
+from axis_common.jit import njit
 
 from ppc_controller.aappc_kernel import aappc_step as _kernel_0
 from ppc_controller.pid import pid_step as _kernel_1

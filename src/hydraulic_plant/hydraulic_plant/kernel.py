@@ -22,7 +22,7 @@ import math
 from typing import Mapping
 
 import numpy as np
-from numba import njit
+from axis_common.jit import njit
 
 __all__ = ["PLANT_VECTOR", "PROFILE_ORDER", "pack", "plant_step", "profile_values", "derivatives",
            "true_theta", "true_theta_rows", "OK", "BAD_INPUT", "END_STOP_1", "END_STOP_2", "NON_FINITE"]

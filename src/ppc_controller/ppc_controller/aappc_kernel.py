@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from axis_common.jit import njit
 
 __all__ = ["GAINS", "STATE", "FAULT_SIZE", "CHI_CLAMP", "pack", "aappc_step"]
 

@@ -49,7 +49,7 @@ import math
 from typing import Mapping
 
 import numpy as np
-from numba import njit
+from axis_common.jit import njit
 
 from axis_common.paramspec import ParamGroup, ParamSpec
 from .law import KernelLaw, LawInputs, check_law_class, gains_from_values

@@ -11,7 +11,7 @@ import math
 from typing import Mapping
 
 import numpy as np
-from numba import njit
+from axis_common.jit import njit
 
 __all__ = ["SCENARIOS", "VECTOR_SIZE", "pack", "reference_eval", "quintic_blend"]
 

@@ -1,0 +1,74 @@
+"""Compiled kernels whose compiler is imported when a kernel is first needed, not before.
+
+Every kernel of the project (the plant step, the reference, the laws, the closed loop) is
+declared with :func:`njit`, numba's decorator with the same options. Importing numba costs
+about half a second, which a process that only declares parameters, records, reports or
+refuses a bad flag should not pay. So until a kernel is first called (or :func:`compile_all`
+is), a decorated function is a :class:`LazyKernel`; then numba is imported, every pending
+kernel becomes a numba dispatcher (compiled, or loaded from numba's cache, at its first call
+as usual) and every module global of the project's packages that held a pending kernel is
+rebound to its dispatcher, so that compiled callers find compiled callees. Kernels declared
+after that are dispatchers at once. The arithmetic is numba's in every case. No rclpy.
+"""
+from __future__ import annotations
+
+import sys
+from typing import Callable
+
+__all__ = ["njit", "compile_all", "LazyKernel", "PACKAGES"]
+
+#: packages whose module globals are rebound from pending kernels to their dispatchers
+PACKAGES = ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_tools")
+_pending: list["LazyKernel"] = []
+_numba = None
+
+
+class LazyKernel:
+    """A kernel not compiled yet: calling it (from Python) compiles every pending kernel and
+    calls its dispatcher. ``py_func`` is the Python function, as on a numba dispatcher."""
+
+    __slots__ = ("py_func", "options", "dispatcher", "__weakref__")
+
+    def __init__(self, fn: Callable, options: dict) -> None:
+        self.py_func, self.options, self.dispatcher = fn, options, None
+
+    def __call__(self, *args):
+        if self.dispatcher is None:
+            compile_all()
+        return self.dispatcher(*args)
+
+    def __repr__(self) -> str:
+        return f"LazyKernel({self.py_func.__module__}.{self.py_func.__qualname__})"
+
+
+def njit(**options) -> Callable:
+    """``numba.njit(**options)``, applied when the first kernel is needed."""
+    def wrap(fn: Callable):
+        if _numba is not None:
+            return _numba.njit(**options)(fn)
+        kernel = LazyKernel(fn, options)
+        _pending.append(kernel)
+        return kernel
+    return wrap
+
+
+def compile_all() -> None:
+    """Import numba, make every pending kernel a dispatcher and rebind the project's module
+    globals that hold one (idempotent)."""
+    global _numba
+    if _numba is None:
+        import numba
+
+        _numba = numba
+    if not _pending:
+        return
+    for kernel in _pending:
+        kernel.dispatcher = _numba.njit(**kernel.options)(kernel.py_func)
+    _pending.clear()
+    for name, module in list(sys.modules.items()):
+        if name.split(".")[0] not in PACKAGES or module is None:
+            continue
+        namespace = vars(module)
+        for key, value in list(namespace.items()):
+            if isinstance(value, LazyKernel):
+                namespace[key] = value.dispatcher

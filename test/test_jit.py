@@ -1,0 +1,34 @@
+"""Kernels compile lazily: a process that only declares, records or reports never imports
+numba; the first kernel call turns every pending kernel into a numba dispatcher and rebinds
+the project's module globals, so compiled callers find compiled callees."""
+import subprocess
+import sys
+
+CHECK = """
+import sys
+import axis_tools.config, axis_tools.recorder_node, axis_tools.report, ppc_controller.registry
+assert 'numba' not in sys.modules, 'numba imported by a module that runs no kernel'
+from hydraulic_plant import kernel
+from axis_common.jit import LazyKernel
+assert isinstance(kernel.plant_step, LazyKernel)
+import numpy as np
+from hydraulic_plant.model import HydraulicPlant
+from hydraulic_plant.parameters import PLANT_CORE
+plant = HydraulicPlant(PLANT_CORE.preset())
+y0 = plant.state
+plant.step(0.1)  # the first call: numba imported, every kernel a dispatcher
+import numba
+assert 'numba' in sys.modules
+assert isinstance(kernel.plant_step, numba.core.registry.CPUDispatcher), type(kernel.plant_step)
+assert isinstance(kernel.profile_values, numba.core.registry.CPUDispatcher)
+from ppc_controller import aappc_kernel
+assert isinstance(aappc_kernel.aappc_step, numba.core.registry.CPUDispatcher)
+print(plant.state != y0)
+"""
+
+
+def test_no_numba_until_a_kernel_runs_then_every_kernel_is_a_dispatcher():
+    proc = subprocess.run([sys.executable, "-c", CHECK], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "True"
