@@ -15,6 +15,7 @@ import textwrap
 import numpy as np
 import pytest
 
+from axis_tools import study_figures as sf
 from axis_tools import study_report as sr
 from axis_tools.simulate_cli import build_parser
 from axis_tools.study_spec import load_spec
@@ -205,7 +206,7 @@ def test_summary_is_json_clean_without_ok_runs(spec, rows):
 @pytest.mark.parametrize("controller", ["aappc", "pid"])
 @pytest.mark.parametrize("scenario", SCOPES)
 def test_success_grid_matches_a_hand_count(spec, rows, controller, scenario):
-    x_edges, y_edges, fraction = sr.success_grid(rows, spec, controller, scenario)
+    x_edges, y_edges, fraction = sf.success_grid(rows, spec, controller, scenario)
     assert np.array_equal(x_edges, np.linspace(0.9, 1.1, 4))
     assert np.array_equal(y_edges, np.linspace(24.0, 45.0, 4))
     good, total = np.zeros((3, 3)), np.zeros((3, 3))
@@ -224,7 +225,7 @@ def test_success_grid_matches_a_hand_count(spec, rows, controller, scenario):
 
 def test_success_grid_leaves_cells_without_runs_blank(spec, rows):
     few = [r for r in rows if r["kind"] == "corner"]  # only the corner cells hold runs
-    _, _, fraction = sr.success_grid(few, spec, "aappc", "step")
+    _, _, fraction = sf.success_grid(few, spec, "aappc", "step")
     assert np.isnan(fraction[1, :]).all() and np.isnan(fraction[:, 1]).all()
     assert fraction[0, 0] == 1.0 and fraction[2, 2] == 0.0  # (0.9, 24 kg) and (1.1, 45 kg)
 
@@ -241,7 +242,7 @@ def check_files(paths, names):
 
 
 def test_figures_are_written_as_png_and_svg(tmp_path, spec, rows):
-    paths = sr.write_figures(rows, spec, tmp_path / "figures")
+    paths = sf.write_figures(rows, spec, tmp_path / "figures")
     check_files(paths, ["success_grid", "me_cdf"])
     svg = (tmp_path / "figures" / "success_grid.svg").read_text()
     assert "Success fraction" not in svg  # the caption is not in the image
@@ -249,7 +250,7 @@ def test_figures_are_written_as_png_and_svg(tmp_path, spec, rows):
 
 def test_without_success_grid_only_the_cdf_is_drawn(tmp_path, rows):
     spec = write_spec(tmp_path, SPEC.split("figures:")[0])
-    check_files(sr.write_figures(rows, spec, tmp_path / "figures"), ["me_cdf"])
+    check_files(sf.write_figures(rows, spec, tmp_path / "figures"), ["me_cdf"])
 
 
 def test_success_grid_of_a_text_and_a_loguniform_quantity(tmp_path):
@@ -264,7 +265,7 @@ def test_success_grid_of_a_text_and_a_loguniform_quantity(tmp_path):
         ok = run.values["policy"] == "clamp" and run.values["gain"] < 1.0
         rows.append({"run": run.run, "controller": run.controller, "scenario": run.scenario,
                      **run.values, "status": "ok", "bounds_held": ok, "M_e": 1e-6 * run.values["gain"]})
-    x_edges, y_edges, fraction = sr.success_grid(rows, spec, "aappc")
+    x_edges, y_edges, fraction = sf.success_grid(rows, spec, "aappc")
     assert list(x_edges) == [-0.5, 0.5, 1.5]  # fault, clamp
     assert np.allclose(y_edges, [0.5, 1.0, 2.0], rtol=1e-15)
     mine = [r for r in rows if r["controller"] == "aappc"]
@@ -274,7 +275,7 @@ def test_success_grid_of_a_text_and_a_loguniform_quantity(tmp_path):
             want = sum(r["bounds_held"] for r in cell) / len(cell) if cell else math.nan
             assert fraction[i, j] == pytest.approx(want, nan_ok=True)
     assert fraction[1, 0] == 1.0 and fraction[0, 0] == 0.0
-    check_files(sr.write_figures(rows, spec, tmp_path / "figures"), ["success_grid", "me_cdf"])
+    check_files(sf.write_figures(rows, spec, tmp_path / "figures"), ["success_grid", "me_cdf"])
 
 
 # -- worst cases -----------------------------------------------------------------------------
@@ -311,7 +312,7 @@ def test_worst_cases_order_and_commands(spec, rows):
 
 def page(tmp_path, spec, rows, draw=True):
     summary = sr.summarize(rows, spec)
-    files = sr.write_figures(rows, spec, tmp_path / "figures") if draw else []
+    files = sf.write_figures(rows, spec, tmp_path / "figures") if draw else []
     text = sr.markdown(spec, summary, sr.worst_cases(rows, spec, n=N_WORST),
                        [f.relative_to(tmp_path) for f in files], COMMAND)
     return text, summary

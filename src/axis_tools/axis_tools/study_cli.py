@@ -152,6 +152,7 @@ def _execute(args, spec, journal) -> list[dict]:
 
 def _write_outputs(args, spec, rows: list[dict], wall: float) -> None:
     from . import study_report as report
+    from .study_figures import write_figures
 
     out = Path(args.out)
     report.write_table(rows, spec, out / "runs.csv")
@@ -159,7 +160,7 @@ def _write_outputs(args, spec, rows: list[dict], wall: float) -> None:
     worst = report.worst_cases(rows, spec)
     page = Path(args.report) if args.report else out / "REPORT.md"
     fig_dir = page.parent / "figures" / spec.name if args.report else out / "figures"
-    figures = report.write_figures(rows, spec, fig_dir)
+    figures = write_figures(rows, spec, fig_dir)
     links = [str(Path(f).relative_to(page.parent)) for f in figures]
     (out / "metrics.json").write_text(json.dumps(
         {"study": spec.name, "spec": str(args.spec), "runs": len(rows), "wall_time": wall,

@@ -18,30 +18,24 @@ and ``bound_violations`` is 0. A fault's *kind* (:func:`fault_kind`) comes from 
 "bound violated" (a prescribed bound), "end-stop", "non-finite" or "other".
 
 Outputs: the CSV table (:func:`write_table`, :func:`read_table`), metrics.json
-(:func:`summarize`), the figures (:func:`write_figures`), the worst runs with their commands
-(:func:`worst_cases`) and the report page (:func:`markdown`). No rclpy.
+(:func:`summarize`), the worst runs with their commands (:func:`worst_cases`) and the report
+page (:func:`markdown`); the figures are :mod:`axis_tools.study_figures`. No rclpy.
 """
 from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Optional, Sequence
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from . import config  # noqa: E402
-from .figures import PaperFigure, save_figure  # noqa: E402
-from .study_spec import Quantity, StudySpec, quantity_columns, simulate_command  # noqa: E402
+from . import config
+from .study_runs import Quantity, StudySpec, quantity_columns, simulate_command
 
 __all__ = ["HEAD", "METRICS", "FAULT_KINDS", "PERCENTILES", "REFERENCE", "columns", "succeeded",
-           "fault_kind", "write_table", "read_table", "summarize", "success_grid",
-           "write_figures", "worst_cases", "markdown"]
+           "fault_kind", "write_table", "read_table", "summarize", "worst_cases", "markdown",
+           "quantities_of", "unit_of", "value_type", "me_of", "check_labels"]
 
 HEAD = ("run", "controller", "scenario", "point", "kind")  #: first columns of the table
 METRICS = ("status", "fault_time", "fault_cause", "M_e", "mu", "sigma", "rms", "max_abs_u",
@@ -50,14 +44,11 @@ METRICS = ("status", "fault_time", "fault_cause", "M_e", "mu", "sigma", "rms", "
 FAULT_KINDS = ("bound violated", "end-stop", "non-finite", "other")  #: fault causes by kind
 PERCENTILES = (50, 90, 95, 99)  #: percentiles of M_e in the summary
 REFERENCE = "aappc"  #: the controller compared with the others in the report
-CMAP = "viridis"  #: colormap of the success fraction (0 ... 1)
 _INTS = ("run", "point", "bound_violations", "samples")
 _FLOATS = ("fault_time", "M_e", "mu", "sigma", "rms", "max_abs_u", "max_abs_chi1",
            "max_abs_chi2", "max_abs_chi3")
 _CAUSES = (("prescribed bound", "bound violated"), ("end-stop", "end-stop"),
            ("non-finite", "non-finite"))
-_STYLES = ("-", "--", "-.", ":")
-_ME_UM = r"$M_e$ [$\mathrm{\mu}$m]"
 
 
 # ------------------------------------------------------------------------------ rows
@@ -78,7 +69,7 @@ def fault_kind(cause: Optional[str]) -> str:
     return next((kind for key, kind in _CAUSES if key in text), "other")
 
 
-def _quantities(spec: StudySpec) -> dict[str, Quantity]:
+def quantities_of(spec: StudySpec) -> dict[str, Quantity]:
     """Every quantity of ``spec`` by label (global ones, then each scenario's)."""
     out = dict(spec.uncertain)
     for scenario in spec.scenarios.values():
@@ -86,12 +77,12 @@ def _quantities(spec: StudySpec) -> dict[str, Quantity]:
     return out
 
 
-def _unit(q: Quantity) -> str:
+def unit_of(q: Quantity) -> str:
     """Unit of a quantity's column: "x nominal" for a factor, else its first parameter's."""
     return "x nominal" if q.mode == "factor" else config.NODE_GROUPS[q.params[0][0]][q.params[0][1]].unit
 
 
-def _value_type(q: Quantity) -> type:
+def value_type(q: Quantity) -> type:
     """Python type of a quantity's values: its first parameter's (a factor is a float)."""
     return float if q.mode == "factor" else config.NODE_GROUPS[q.params[0][0]][q.params[0][1]].python_type
 
@@ -154,7 +145,7 @@ def read_table(path: "str | Path", spec: StudySpec) -> list[dict]:
     """
     names = columns(spec)
     kinds = {n: int for n in _INTS} | {n: float for n in _FLOATS} | {"bounds_held": bool}
-    kinds |= {label: _value_type(q) for label, q in _quantities(spec).items()}
+    kinds |= {label: value_type(q) for label, q in quantities_of(spec).items()}
     parsers = [_parser(kinds.get(n, str)) for n in names]
     rows = []
     with Path(path).open(newline="", encoding="utf-8") as f:
@@ -188,7 +179,7 @@ def _json(value: Any) -> Any:
     return None if isinstance(value, float) and not math.isfinite(value) else value
 
 
-def _me(row: Mapping[str, Any]) -> float:
+def me_of(row: Mapping[str, Any]) -> float:
     """M_e of a row [m], NaN when missing."""
     value = row.get("M_e")
     return math.nan if value is None else float(value)
@@ -200,7 +191,7 @@ def _severity(row: Mapping[str, Any]) -> tuple:
     if row.get("status") != "ok":
         t = row.get("fault_time")
         return (0, math.inf if t is None else float(t), row["run"])
-    me = _me(row)
+    me = me_of(row)
     return (1, -math.inf if math.isnan(me) else -me, row["run"])
 
 
@@ -208,7 +199,7 @@ def _stats(rows: Sequence[Mapping[str, Any]]) -> dict:
     """Summary of a group of runs (see :func:`summarize`)."""
     n = len(rows)
     ok = [r for r in rows if r.get("status") == "ok"]
-    me = np.array([_me(r) for r in ok if r.get("M_e") is not None], float)
+    me = np.array([me_of(r) for r in ok if r.get("M_e") is not None], float)
     mu = [float(r["mu"]) for r in ok if r.get("mu") is not None]
     levels = np.percentile(me, PERCENTILES) if me.size else [None] * len(PERCENTILES)
     spread = {f"p{p}": v for p, v in zip(PERCENTILES, levels)}
@@ -229,7 +220,7 @@ def _stats(rows: Sequence[Mapping[str, Any]]) -> dict:
             "faults": faults, "status": status}
 
 
-def _check_labels(rows: Sequence[Mapping[str, Any]], spec: StudySpec) -> None:
+def check_labels(rows: Sequence[Mapping[str, Any]], spec: StudySpec) -> None:
     for r in rows:
         if r.get("controller") not in spec.controllers or r.get("scenario") not in spec.scenarios:
             raise ValueError(f"run {r.get('run')!r}: controller {r.get('controller')!r} / scenario "
@@ -254,7 +245,7 @@ def summarize(rows: Sequence[Mapping[str, Any]], spec: StudySpec) -> dict:
         ``worst`` (``run``, ``M_e``, ``status`` of the worst run: :func:`worst_cases`' order),
         ``faults`` (count by :data:`FAULT_KINDS`) and ``status`` (count by status).
     """
-    _check_labels(rows, spec)
+    check_labels(rows, spec)
     controllers = {}
     for ctl in spec.controllers:
         mine = [r for r in rows if r["controller"] == ctl]
@@ -266,170 +257,7 @@ def summarize(rows: Sequence[Mapping[str, Any]], spec: StudySpec) -> dict:
 
 
 # ------------------------------------------------------------------------------ success grid
-@dataclass(frozen=True)
-class _Axis:
-    """An axis of the success grid: bin ``edges``, value -> coordinate, category ticks, log."""
-    edges: np.ndarray
-    coord: Callable[[Any], float]
-    ticks: Optional[tuple] = None
-    log: bool = False
 
-
-def _axis(rows: Sequence[Mapping[str, Any]], spec: StudySpec, label: str) -> _Axis:
-    """The bins of quantity ``label`` (see :func:`success_grid`)."""
-    q = _quantities(spec)[label]
-    values = [r[label] for r in rows if r.get(label) is not None]
-    if _value_type(q) in (str, bool):
-        cats = list(dict.fromkeys(list(q.dist.args) + values))
-        return _Axis(np.arange(len(cats) + 1) - 0.5, lambda v: float(cats.index(v)),
-                     (tuple(range(len(cats))), tuple(str(c) for c in cats)))
-    if q.dist.ranged:
-        lo, hi = q.dist.args
-    else:
-        lo, hi = (min(values), max(values)) if values else (q.nominal, q.nominal)
-    lo, hi = float(lo), float(hi)
-    if lo == hi:
-        half = 0.5 * abs(lo) or 0.5
-        lo, hi = lo - half, hi + half
-    log = q.dist.kind == "loguniform"
-    edges = (np.geomspace if log else np.linspace)(lo, hi, spec.figures.bins + 1)
-    return _Axis(edges, float, None, log)
-
-
-def _bin(edges: np.ndarray, x: float) -> Optional[int]:
-    """Index of the bin ``[e_i, e_i+1)`` holding ``x`` (the last bin closed), or None."""
-    n = len(edges) - 1
-    if not math.isfinite(x) or not edges[0] <= x <= edges[-1]:
-        return None
-    return n - 1 if x == edges[-1] else int(np.searchsorted(edges, x, side="right")) - 1
-
-
-def success_grid(rows: Sequence[Mapping[str, Any]], spec: StudySpec, controller: str,
-                 scenario: Optional[str] = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Success fraction of ``controller`` over the quantities of ``spec.figures.success_grid``.
-
-    Parameters
-    ----------
-    rows, spec : the runs and their study; the edges are over every row (any controller).
-    controller : str
-    scenario : str, optional
-        Only this scenario's runs (default: every run that has both quantities).
-
-    Returns
-    -------
-    x_edges, y_edges : ndarray
-        ``spec.figures.bins`` bins over each quantity's range (uniform/loguniform: its range,
-        log-spaced for loguniform; else its values' range), in its unit; a text or bool
-        quantity has one bin per value, at 0, 1, ...
-    fraction : ndarray, shape (len(x_edges) - 1, len(y_edges) - 1)
-        ``fraction[i, j]``: the succeeded share of the runs in ``[x_edges[i], x_edges[i+1])`` x
-        ``[y_edges[j], y_edges[j+1])`` (last bins closed); NaN where there is no run.
-    """
-    if spec.figures.success_grid is None:
-        raise ValueError(f"study '{spec.name}' has no figures.success_grid")
-    qx, qy = spec.figures.success_grid
-    ax, ay = _axis(rows, spec, qx), _axis(rows, spec, qy)
-    total = np.zeros((len(ax.edges) - 1, len(ay.edges) - 1))
-    good = np.zeros_like(total)
-    for r in rows:
-        if r["controller"] != controller or (scenario is not None and r["scenario"] != scenario) \
-                or r.get(qx) is None or r.get(qy) is None:
-            continue
-        i, j = _bin(ax.edges, ax.coord(r[qx])), _bin(ay.edges, ay.coord(r[qy]))
-        if i is not None and j is not None:
-            total[i, j] += 1
-            good[i, j] += succeeded(r)
-    fraction = np.divide(good, total, out=np.full_like(total, np.nan), where=total > 0)
-    return ax.edges, ay.edges, fraction
-
-
-# ------------------------------------------------------------------------------ figures
-def _dress(axes, axis: _Axis, which: str, q: Quantity) -> None:
-    """Scale, category ticks and label (quantity [unit]) of the x or y axis of a panel."""
-    if axis.log:
-        getattr(axes, f"set_{which}scale")("log")
-    if axis.ticks:
-        getattr(axes, f"set_{which}ticks")(*axis.ticks)
-    getattr(axes, f"set_{which}label")(f"{q.label} [{_unit(q)}]" if _unit(q) else q.label)
-
-
-def _grid_figure(rows: Sequence[Mapping[str, Any]], spec: StudySpec) -> Optional[plt.Figure]:
-    """Success fraction: one panel per scenario (row) and controller (column)."""
-    qx, qy = spec.figures.success_grid
-    scenarios = [s for s in spec.scenarios if {qx, qy} <= {q.label for q in spec.quantities(s)}]
-    if not scenarios:
-        return None
-    quantities, ctls = _quantities(spec), list(spec.controllers)
-    ax_x, ax_y = _axis(rows, spec, qx), _axis(rows, spec, qy)
-    fig, axes = plt.subplots(len(scenarios), len(ctls), squeeze=False, sharex=True, sharey=True,
-                             figsize=(1.4 + 3.2 * len(ctls), 0.6 + 2.8 * len(scenarios)),
-                             layout="constrained")
-    for row, sc in zip(axes, scenarios):
-        for ax, ctl in zip(row, ctls):
-            xe, ye, fraction = success_grid(rows, spec, ctl, sc)
-            mesh = ax.pcolormesh(xe, ye, np.ma.masked_invalid(fraction.T), cmap=CMAP,
-                                 vmin=0.0, vmax=1.0)
-            ax.set_title(f"{ctl}, {sc}", fontsize=9)
-            _dress(ax, ax_x, "x", quantities[qx])
-            _dress(ax, ax_y, "y", quantities[qy])
-            ax.label_outer()
-    fig.colorbar(mesh, ax=axes, label="success fraction [1]", shrink=0.9)
-    return fig
-
-
-def _cdf_panel(ax, rows: Sequence[Mapping[str, Any]], spec: StudySpec, scenario: str) -> None:
-    """CDF of M_e [µm] of every controller in ``scenario``, faulted runs at +inf."""
-    curves = {}
-    for ctl in spec.controllers:
-        mine = [r for r in rows if r["controller"] == ctl and r["scenario"] == scenario]
-        ok = [r for r in mine if r.get("status") == "ok"]
-        x = np.sort([1e6 * _me(r) for r in ok if math.isfinite(_me(r))])
-        curves[ctl] = (x, len(mine), len(ok))
-    finite = np.concatenate([c[0] for c in curves.values()])
-    positive = finite[finite > 0]
-    right = float(finite.max()) if finite.size else 1.0
-    for j, (ctl, (x, n, ok)) in enumerate(curves.items()):
-        label = f"{ctl} (ok {100 * ok / n:.0f} %)" if n else f"{ctl} (no run)"
-        style = dict(color=f"C{j}", ls=_STYLES[j % len(_STYLES)], lw=1.3, label=label,
-                     zorder=3 if ctl == REFERENCE else 2)
-        if x.size:
-            y = np.arange(1, x.size + 1) / n
-            ax.step(np.r_[x[0], x, right], np.r_[0.0, y, y[-1]], where="post", **style)
-        else:
-            ax.plot([], [], **style)
-    if positive.size and positive.max() > 10 * positive.min():
-        ax.set_xscale("log")
-    ax.set_ylim(0.0, 1.02)
-    ax.set_title(scenario, fontsize=9)
-    ax.set_xlabel(_ME_UM)
-    ax.grid(True, lw=0.3, alpha=0.5)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=2, fontsize=8, frameon=False)
-
-
-def write_figures(rows: Sequence[Mapping[str, Any]], spec: StudySpec,
-                  out_dir: "str | Path") -> list[Path]:
-    """Draw the figures of a study; save each as PNG and SVG in ``out_dir``; the files.
-
-    ``success_grid`` (if ``spec.figures.success_grid`` is set): :func:`success_grid` of each
-    scenario (rows) and controller (columns), colormap :data:`CMAP` over 0 ... 1, blank cells
-    without runs. ``me_cdf``: the CDF of M_e [µm] per controller, one panel per scenario, a
-    faulted run at +inf (the curve ends at the ok fraction the legend gives), log x beyond a
-    decade. Captions are in :func:`markdown`, not in the images.
-    """
-    _check_labels(rows, spec)
-    drawn = []
-    if spec.figures.success_grid is not None:
-        drawn.append(("success_grid", _grid_figure(rows, spec)))
-    fig, axes = plt.subplots(1, len(spec.scenarios), squeeze=False, sharey=True,
-                             figsize=(0.8 + 4.0 * len(spec.scenarios), 3.8), layout="constrained")
-    for ax, sc in zip(axes[0], spec.scenarios):
-        _cdf_panel(ax, rows, spec, sc)
-    axes[0, 0].set_ylabel(r"fraction of runs with $M_e \leq x$ [1]")
-    drawn.append(("me_cdf", fig))
-    files: list[Path] = []
-    for number, (name, fig) in enumerate((d for d in drawn if d[1] is not None), start=1):
-        files += save_figure(PaperFigure(number, name, "", fig), out_dir).files
-    return files
 
 
 # ------------------------------------------------------------------------------ worst cases
@@ -491,11 +319,11 @@ def _envelope(spec: StudySpec) -> list[str]:
     for sc in spec.scenarios.values():
         scope.update({label: sc.label for label in sc.uncertain})
     body = []
-    for label, q in _quantities(spec).items():
+    for label, q in quantities_of(spec).items():
         args = ", ".join(f"{a:.10g}" if isinstance(a, float) else str(a) for a in q.dist.args)
         body.append([f"`{label}`", ", ".join(f"`{n}/{p}`" for n, p in q.params),
                      f"{q.mode}: {q.dist.kind} [{args}]", _cell_md(q.nominal),
-                     _unit(q) or "-", scope[label]])
+                     unit_of(q) or "-", scope[label]])
     if not body:
         return ["No uncertain quantity: every run is at the preset's values."]
     return _table(["quantity", "parameters", "distribution", "nominal", "unit", "scenarios"], body)
