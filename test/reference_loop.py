@@ -43,38 +43,35 @@ def _rk4(plant_params, t, x, u):
     return x
 
 
-def _pid_run(plant_params, law_params, samples):
-    from test_pid import Reference
-
-    pid = Reference(law_params)
+def _law_run(plant_params, law_params, samples, command):
+    """The loop with ``command(x, r, r', r'') -> u`` (a reference law of the tests)."""
     T = law_params["sample_time"]
     x = np.array([plant_params["initial_position"], plant_params["initial_velocity"],
                   plant_params["initial_pressure_1"], plant_params["initial_pressure_2"]])
     ys, us = [], []
     for k in range(samples):
         r, rd, rdd = step_reference(k * T, acceleration=True)
-        u = pid.step(x[0], x[1], r, rd, rdd)[0]
+        u = command(x, r, rd, rdd)
         ys.append(x[0])
         us.append(u)
         x = _rk4(plant_params, k * T, x, u)
     return np.array(ys), np.array(us)
+
+
+def _pid_run(plant_params, law_params, samples):
+    from test_pid import Reference
+
+    pid = Reference(law_params)
+    return _law_run(plant_params, law_params, samples,
+                    lambda x, r, rd, rdd: pid.step(x[0], x[1], r, rd, rdd)[0])
 
 
 def _backstepping_run(plant_params, law_params, samples):
     from test_backstepping import Reference
 
     law = Reference(law_params)
-    T = law_params["sample_time"]
-    x = np.array([plant_params["initial_position"], plant_params["initial_velocity"],
-                  plant_params["initial_pressure_1"], plant_params["initial_pressure_2"]])
-    ys, us = [], []
-    for k in range(samples):
-        r, rd, rdd = step_reference(k * T, acceleration=True)
-        u = law.step(x[0], x[1], x[2], x[3], r, rd, rdd)["u"]
-        ys.append(x[0])
-        us.append(u)
-        x = _rk4(plant_params, k * T, x, u)
-    return np.array(ys), np.array(us)
+    return _law_run(plant_params, law_params, samples,
+                    lambda x, r, rd, rdd: law.step(x[0], x[1], x[2], x[3], r, rd, rdd)["u"])
 
 
 def straightforward_run(plant_params, law_params, samples):

@@ -15,7 +15,7 @@ from __future__ import annotations
 import sys
 from typing import Callable
 
-__all__ = ["njit", "compile_all", "LazyKernel", "PACKAGES"]
+__all__ = ["njit", "compile_all", "compiled", "LazyKernel", "PACKAGES"]
 
 #: packages whose module globals are rebound from pending kernels to their dispatchers
 PACKAGES = ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_tools")
@@ -72,3 +72,13 @@ def compile_all() -> None:
         for key, value in list(namespace.items()):
             if isinstance(value, LazyKernel):
                 namespace[key] = value.dispatcher
+
+
+def compiled(kernel):
+    """The numba dispatcher of ``kernel`` (compiling every pending kernel first if it is still
+    lazy), for callers that call it every sample and keep it: no wrapper call per sample."""
+    if isinstance(kernel, LazyKernel):
+        if kernel.dispatcher is None:
+            compile_all()
+        return kernel.dispatcher
+    return kernel

@@ -87,6 +87,18 @@ def _robust(x, delta, bound, b, h):
     return -x * delta * delta / (x * delta * math.tanh(x / h) + bound * b * h)
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _filter(g, s, alpha, use_eps, started, prev, out, gain, robust_gain, h):
+    """Command filter (13) of stage i: ``(alpha_i, eps_i, alpha_if')``, alpha_i less the
+    previous sample's eps_i with ``previous_sample``; alpha_if(0) = alpha_i(0) at sample 0."""
+    if use_eps:
+        alpha -= s[prev]
+    if not started:
+        s[out] = alpha
+    eps = s[out] - alpha
+    return alpha, eps, -g[gain] * eps + _robust(eps, g[robust_gain], 1.0, 1.0, h)
+
+
 @njit(cache=True, error_model="numpy")
 def aappc_step(g, s, d, fault, t, y, v, p1, p2, r, r_dot, r_ddot):
     """Valve command [V] of AAPPC / AAC at sample time ``t``; see the module docstring."""
@@ -108,12 +120,7 @@ def aappc_step(g, s, d, fault, t, y, v, p1, p2, r, r_dot, r_ddot):
     scale1 = bound1 if scale_z else 1.0  # gain_scaling
     # Eq. (19): alpha_1
     alpha1 = r_dot + x1 * bound1_dot - g[_WK1] * b1 * x1 * scale1
-    if use_eps:
-        alpha1 -= s[_E1P]
-    if not started:
-        s[_A1F] = alpha1  # alpha_1f(0) = alpha_1(0), Eq. (13)
-    eps1 = s[_A1F] - alpha1
-    da1f = -g[_FG1] * eps1 + _robust(eps1, g[_FR1], 1.0, 1.0, h)
+    alpha1, eps1, da1f = _filter(g, s, alpha1, use_eps, started, _E1P, _A1F, _FG1, _FR1, h)
     # Eq. (12), (16): z_2
     z2 = v - s[_A1F]
     x2, b2, bound2, bound2_dot = _transformed(g, s, fault, t, 2.0, z2, phi2, g[_CD2] * e)
@@ -130,12 +137,7 @@ def aappc_step(g, s, d, fault, t, y, v, p1, p2, r, r_dot, r_ddot):
     # Eq. (23): alpha_2
     alpha2 = (th_h1 + da1f + x2 * bound2_dot - g[_WK2] * b2 * x2 * scale2
               - bound2 * bound2 * x1 * b2 / (bound1 * b1) + alpha2s)
-    if use_eps:
-        alpha2 -= s[_E2P]
-    if not started:
-        s[_A2F] = alpha2
-    eps2 = s[_A2F] - alpha2
-    da2f = -g[_FG2] * eps2 + _robust(eps2, g[_FR2], 1.0, 1.0, h)
+    alpha2, eps2, da2f = _filter(g, s, alpha2, use_eps, started, _E2P, _A2F, _FG2, _FR2, h)
     # z_3
     z3 = zeta3 - s[_A2F]
     x3, b3, bound3, bound3_dot = _transformed(g, s, fault, t, 3.0, z3, phi3, g[_CD3] * e)

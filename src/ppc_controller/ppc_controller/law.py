@@ -21,6 +21,7 @@ import dataclasses
 from typing import ClassVar, Mapping, Protocol, runtime_checkable
 
 from axis_common.common_params import PHYSICAL, SAMPLE_TIME
+from axis_common.jit import compiled
 from axis_common.paramspec import ParamError, ParamGroup, ParamSpec
 
 __all__ = ["ControllerFault", "FAULT_NONE", "FAULT_BOUND", "FAULT_NONFINITE", "ControlLaw",
@@ -139,6 +140,7 @@ class KernelLaw:
         self.state = StateView(self.state_vector, self.STATE, self.STATE_GROUPS)
         self._diag = np.zeros(len(self.DIAGNOSTICS))
         self._fault = np.zeros(FAULT_SIZE)
+        self._kernel = compiled(type(self).KERNEL)  # the dispatcher itself, not a lazy wrapper
         self.diagnostics: tuple = ()
 
     def warm_up(self) -> None:
@@ -146,15 +148,15 @@ class KernelLaw:
         the state, its result thrown away (state and diagnostics unchanged)."""
         import numpy as np
 
-        type(self).KERNEL(self.vector, self.state_vector.copy(), np.zeros(len(self.DIAGNOSTICS)),
-                          np.zeros(FAULT_SIZE), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        self._kernel(self.vector, self.state_vector.copy(), np.zeros(len(self.DIAGNOSTICS)),
+                     np.zeros(FAULT_SIZE), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
     def compute(self, t: float, y: float, v: float, p1: float, p2: float,
                 r: float, r_dot: float, r_ddot: float) -> float:
         """Valve command [V] for the sample at ``t`` [s] (see :class:`ControlLaw`)."""
-        u = type(self).KERNEL(self.vector, self.state_vector, self._diag, self._fault, float(t),
-                              float(y), float(v), float(p1), float(p2), float(r), float(r_dot),
-                              float(r_ddot))
+        u = self._kernel(self.vector, self.state_vector, self._diag, self._fault, float(t),
+                         float(y), float(v), float(p1), float(p2), float(r), float(r_dot),
+                         float(r_ddot))
         if self._fault[0] != 0.0:
             raise fault_from_record(type(self), float(t), self._fault)
         self.diagnostics = tuple(self._diag.tolist())
