@@ -61,7 +61,7 @@
     duration: 40.0  # Run length; the plant stops after round(duration / sample_time) samples (0 = until stopped) [s], read-only
     peer_timeout: 30.0  # Startup: how long to wait for the controller and the reference generator before giving up [s], read-only
     command_timeout: 5.0  # Lockstep: how long to wait for the command of a sample before the run fails with an error [s]
-    command_delay: 0  # Lockstep: samples between a command's state and its application (the computational delay of a digital servo, hydraulic_plant.delay): 0 = the paper's ideal zero-order hold, 1 = the command of state k acts from k + 1 on (0 V before the first one). Realtime has its own timing and requires 0 [1], read-only
+    command_delay: 0  # Samples between a command's state and its application (the computational delay of a digital servo, hydraulic_plant.delay): 0 = the paper's ideal zero-order hold, 1 = the command of state k acts from k + 1 on (0 V before the first one). Realtime: command k is due at the step k + d -> k + d + 1 and is late if it has not arrived by then (launch.sh sets 1 there, with the controller's delay_compensation) [1], read-only
     safe_command_timeout: 0.02  # Realtime: after this wall time without a new valve command the plant (standing in for the valve amplifier) applies the safe command u = 0 V, valve centred, until commands return; counted in plant_status safe_samples and logged. At least one sample_time [s]
     clock_divider: 10  # Publish the sample clock (sample_clock in the node's namespace, and /clock if publish_clock) every N samples (1 = every sample) [1], read-only
     publish_clock: true  # Also publish the global /clock (for use_sim_time and tools): the time master. With several graphs on one ROS_DOMAIN_ID, at most one plant may publish it (launch.sh --no-clock for the others), read-only
@@ -85,6 +85,8 @@
     friction_shape_c1: 1000.0  # Coulomb friction shape c_1 in tanh(c_1 v) (not given in the paper) [s/m]
     friction_shape_c2: 1000.0  # Stribeck shape c_2 in tanh(c_2 v) - tanh(c_3 v) (not given in the paper) [s/m]
     friction_shape_c3: 100.0  # Stribeck shape c_3 in tanh(c_2 v) - tanh(c_3 v) (not given in the paper) [s/m]
+    delay_compensation: 0  # Samples of computational delay the controller compensates (0 or 1): with 1 it predicts the state of sample k + 1 with its nominal model and the command in flight, and computes the command for t_{k+1} (set it to hydraulic_plant/command_delay; launch.sh sets both to 1 in realtime) [1]
+    delay_compensation_gain: 0.2  # Predictor: fraction of the one-sample velocity prediction error turned into the load force estimate per sample (1 = dead-beat, smaller = smoother with noisy sensors) [1]
     controller_type: 'aappc'  # Control law: aappc = adaptive full-state prescribed performance control (Eqs. 12-33); aac = the same law without prescribed performance functions; pid = PID baseline with model feed-forward and anti-windup (not in the paper); backstepping = nonlinear backstepping on the nominal model, no adaptation, no PPF (not in the paper), read-only
     # -- AAPPC (Eqs. 12-33) and AAC (controller_type: aappc, aac)
     gain_scaling: 'chi'  # Where k_i acts: 'chi' = literal -omega_i k_i (1-chi_i^2) chi_i; 'z' = the same term times Phi_i(t), i.e. on z_i (keeps the Lyapunov argument, see docs), read-only

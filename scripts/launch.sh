@@ -5,7 +5,7 @@
 #                     [--preset default|paper] [--params FILE.yaml] [--set [NODE/]NAME=VALUE ..]
 #                     [--mode lockstep|realtime] [--duration S] [--out DIR] [--domain-id N]
 #                     [--namespace NS] [--run-id ID] [--no-clock] [--no-record]
-#                     [--live [PORT]]
+#                     [--live [PORT]] [--compose] [--rt-priority N]
 #
 # Defaults: preset default, scenario step (Case 1), controller aappc, lockstep, 40 s,
 # namespace /axis, out/run-<timestamp>, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless set.
@@ -96,7 +96,7 @@ import os
 from ament_index_python.packages import PackageNotFoundError, get_package_prefix
 for pkg, exe in (("hydraulic_plant", "plant_node"), ("reference_gen", "reference_node"),
                  ("ppc_controller", "controller_node"), ("axis_tools", "recorder_node"),
-                 ("axis_tools", "live_bridge")):
+                 ("axis_tools", "live_bridge"), ("axis_tools", "composed_node")):
     try:
         path = os.path.join(get_package_prefix(pkg), "lib", pkg, exe)
     except PackageNotFoundError:
@@ -125,8 +125,14 @@ start_node() {  # name pkg exe [args...]
     shift 3
     local logfile="$OUT/$name.log"
     set -m  # own process group: the terminal's Ctrl-C goes to this script only
+    local prio=()  # --rt-priority: the graph's nodes (not the recorder / live bridge)
+    if [ "$LAUNCH_RT_PRIORITY" != 0 ] && { [ "$pkg" != axis_tools ] || [ "$exe" = composed_node ]; }; then
+        prio=(chrt -f "$LAUNCH_RT_PRIORITY")
+    fi
     if [ -n "${PPC_NODE_WRAPPER:-}" ]; then  # e.g. a profiler: WRAPPER NAME EXECUTABLE ARGS..
         $PPC_NODE_WRAPPER "$name" "${EXE[$pkg/$exe]}" "$@" </dev/null >"$logfile" 2>&1 &
+    elif [ "${#prio[@]}" -gt 0 ]; then
+        "${prio[@]}" "${EXE[$pkg/$exe]}" "$@" </dev/null >"$logfile" 2>&1 &
     elif [ "$USE_ROS2" = 1 ]; then
         ros2 run "$pkg" "$exe" "$@" </dev/null >"$logfile" 2>&1 &
     else
@@ -254,7 +260,7 @@ wait_ready() {  # name text what: until the node logs text (30 s); else stop all
 watch_others() {  # a node other than the plant exiting non-zero is a failure
     local name
     for name in "${NAMES[@]}"; do
-        [ "$name" = hydraulic_plant ] && continue
+        [ "$name" = "$PLANT" ] && continue
         if reap "$name"; then
             if [ "$name" = live_bridge ] && [ -z "${STOPPED[$name]:-}" ]; then
                 # the viewer's bridge is optional: the run goes on without it
@@ -287,16 +293,22 @@ if [ "$LAUNCH_RECORD" = 1 ]; then
         ${PPC_RECORDER_ARGS:-}
     wait_ready recorder "recording " "the recorder"
 fi
-start_node reference_gen reference_gen reference_node "${ROS[@]}"
-start_node ppc_controller ppc_controller controller_node "${ROS[@]}"
-start_node hydraulic_plant hydraulic_plant plant_node "${ROS[@]}"
+PLANT=hydraulic_plant  # the process whose end is the run's end (and whose log has the summary)
+if [ "$LAUNCH_COMPOSE" = 1 ]; then  # the three nodes in one process (axis_tools.composed)
+    PLANT=composed_node
+    start_node composed_node axis_tools composed_node "${ROS[@]}"
+else
+    start_node reference_gen reference_gen reference_node "${ROS[@]}"
+    start_node ppc_controller ppc_controller controller_node "${ROS[@]}"
+    start_node hydraulic_plant hydraulic_plant plant_node "${ROS[@]}"
+fi
 
 PLANT_DONE=""
 until [ -n "$PLANT_DONE" ]; do
     check_interrupt
     watch_others
-    if reap hydraulic_plant; then
-        [ "${RC[hydraulic_plant]}" != 0 ] && fail hydraulic_plant "${RC[hydraulic_plant]}"
+    if reap "$PLANT"; then
+        [ "${RC[$PLANT]}" != 0 ] && fail "$PLANT" "${RC[$PLANT]}"
         PLANT_DONE=1
     else
         sleep 0.2
@@ -327,7 +339,7 @@ for name in "${NAMES[@]}"; do
     fi
 done
 
-summary="$(grep -o 'run finished: .*' "$OUT/hydraulic_plant.log" | tail -n 1)"
+summary="$(grep -o 'run finished: .*' "$OUT/$PLANT.log" | tail -n 1)"
 read_field() { sed -n "s/.* $1=\([^ ]*\).*/\1/p" <<<" ${summary#run finished: }"; }
 samples="$(read_field samples)"
 wall="$(read_field wall)"

@@ -42,6 +42,7 @@ EXECUTABLES = (
     ("axis_tools", "simulate", "axis_tools.simulate_cli"),
     ("axis_tools", "study", "axis_tools.study_cli"),
     ("axis_tools", "report", "axis_tools.report"),
+    ("axis_tools", "composed_node", "axis_tools.composed"),
     ("axis_tools", "play", "axis_tools.playback"),
     ("axis_tools", "param", "axis_tools.param_cli"),
     ("axis_tools", "live_bridge", "axis_tools.live_bridge"),

@@ -3,24 +3,23 @@
 * The FIFO itself, and bad values refused.
 * In process: a run with d = 1 drives the plant with the commands shifted by one sample (0 V
   first), checked by replaying the plant alone with that shifted sequence.
-* Over ROS: a lockstep run with d = 1 equals simulate.sh with d = 1 bit for bit (states,
-  diagnostics, commands); realtime with d != 0 is refused before anything starts.
+* Over ROS: a lockstep run with d = 1 and the controller's delay compensation equals
+  simulate.sh with the same settings bit for bit (states, diagnostics, commands); realtime
+  gets d = 1 and the compensation from launch.sh unless set otherwise.
 """
 from __future__ import annotations
-
-import subprocess
 
 import numpy as np
 import pytest
 
-from ros_helpers import REPO_ROOT
-
 from axis_common.paramspec import ParamError
 from axis_tools.config import resolve
+from axis_tools.launch_config import build_parser, resolve_launch
 from axis_tools.simulation import simulate
 from hydraulic_plant.delay import CommandDelay
 from hydraulic_plant.model import HydraulicPlant
 from hydraulic_plant.parameters import PLANT_CORE, PLANT_NODE
+from ppc_controller.parameters import CONTROLLER_NODE
 
 
 def test_the_fifo_shifts_by_d_samples_with_0_volt_first():
@@ -35,9 +34,26 @@ def test_the_fifo_shifts_by_d_samples_with_0_volt_first():
 def test_bad_delays_are_refused_with_the_reason():
     with pytest.raises(ParamError, match="command_delay"):
         PLANT_NODE["command_delay"].validate(-1)
-    values = dict(PLANT_NODE.preset(), run_mode="realtime", command_delay=1)
-    with pytest.raises(ParamError, match="command_delay' must be 0 with run_mode realtime"):
-        PLANT_NODE.validate(values)
+    for bad in (-1, 2, 0.5):
+        with pytest.raises(ParamError, match="delay_compensation"):
+            CONTROLLER_NODE["delay_compensation"].validate(bad)
+    with pytest.raises(ParamError, match="delay_compensation_gain"):
+        CONTROLLER_NODE["delay_compensation_gain"].validate(0.0)
+
+
+def test_realtime_gets_a_digital_servo_timing_unless_set():
+    """launch.sh --mode realtime: command k applied from k + 1 on, compensated by the
+    controller; an explicit --set wins; lockstep keeps the ideal hold."""
+    parser = build_parser()
+    config = resolve_launch(parser.parse_args(["--mode", "realtime"]))
+    assert config["hydraulic_plant"]["command_delay"] == 1
+    assert config["ppc_controller"]["delay_compensation"] == 1
+    config = resolve_launch(parser.parse_args(
+        ["--mode", "realtime", "--set", "ppc_controller/delay_compensation=0"]))
+    assert config["ppc_controller"]["delay_compensation"] == 0
+    config = resolve_launch(parser.parse_args([]))
+    assert config["hydraulic_plant"]["command_delay"] == 0
+    assert config["ppc_controller"]["delay_compensation"] == 0
 
 
 @pytest.mark.parametrize("controller,duration", [("aappc", 0.01), ("pid", 0.5)])
@@ -58,20 +74,16 @@ def test_in_process_delay_applies_the_previous_command(controller, duration):
     assert not np.array_equal(ideal["y"], run["y"])  # the delay changes the run
 
 
-def test_lockstep_with_delay_1_equals_simulate_bit_for_bit(tmp_path, ros_domain_id):
+def test_lockstep_with_delay_1_and_compensation_equals_simulate_bit_for_bit(tmp_path,
+                                                                           ros_domain_id):
+    """The controller node predicts and looks one reference sample ahead exactly as the
+    compiled loop does (AAPPC, whose bounds would not survive the delay uncompensated)."""
     from test_nodes_lockstep import Graph, _check_identical
 
     out = tmp_path / "run"
-    graph = Graph(out, ros_domain_id, ["--duration", "0.5", "--controller", "pid", "--set",
-                                       "hydraulic_plant/command_delay=1"])
+    graph = Graph(out, ros_domain_id, ["--duration", "0.5", "--set",
+                                       "hydraulic_plant/command_delay=1", "--set",
+                                       "ppc_controller/delay_compensation=1"])
     codes = graph.wait(90.0)
     assert set(codes.values()) == {0}, graph.logs()
     assert _check_identical(out, graph.config, 0.5) > 0
-
-
-def test_realtime_with_a_delay_is_refused_by_launch(tmp_path):
-    proc = subprocess.run(["bash", str(REPO_ROOT / "scripts" / "launch.sh"), "--mode",
-                           "realtime", "--set", "hydraulic_plant/command_delay=1", "--out",
-                           str(tmp_path / "run")], capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 2 and "must be 0 with run_mode realtime" in proc.stderr
-    assert not (tmp_path / "run").exists()

@@ -28,6 +28,8 @@ COMMON_EXEC_DEPENDS = {"rclpy", "std_msgs", "rosgraph_msgs", "rcl_interfaces"}
 ROLES = ("hydraulic_plant", "reference_gen", "ppc_controller")
 #: package -> the project packages it may (and must) depend on
 ALLOWED = {"axis_common": set(), **{pkg: {"axis_common"} for pkg in ROLES},
+           # the controller predicts with the plant model (ppc_controller.predictor)
+           "ppc_controller": {"axis_common", "hydraulic_plant"},
            "axis_tools": {"axis_common", *ROLES}}
 assert set(ALLOWED) == set(PACKAGES)
 

@@ -47,6 +47,7 @@ setup(
             'play = axis_tools.playback:main',
             'param = axis_tools.param_cli:main',
             'live_bridge = axis_tools.live_bridge:main',
+            'composed_node = axis_tools.composed:main',
         ],
     },
 )

@@ -34,7 +34,7 @@ from .run_identity import ForeignRun
 from .transport import Inbox, NodeLoop, latched_qos
 
 
-__all__ = ["run_node", "PeerError", "Interrupted", "NodeBase", "EXIT_OK", "EXIT_FAULT",
+__all__ = ["run_node", "guarded_run", "teardown", "PeerError", "Interrupted", "NodeBase", "EXIT_OK", "EXIT_FAULT",
            "EXIT_PEER", "EXIT_FOREIGN", "EXIT_DATA_LOST", "EXIT_INTERRUPTED", "FAULT_PLANT",
            "FAULT_PEER", "FAULT_FOREIGN", "WRITER_DEPTH",
            "FAULT_INTERRUPTED", "status_qos", "peers_matched", "log_line",
@@ -263,27 +263,35 @@ def _run_node(factory: Callable[[], NodeBase], name: str, args: list[str] | None
     try:
         code = _build_and_run(factory, name, holder)
     finally:
-        _teardown(holder[0] if holder else None, name, code)
+        teardown(holder, name, code)
     return code
 
 
 def _build_and_run(factory: Callable[[], NodeBase], name: str, holder: list) -> int:
-    node = None
     try:
-        try:
-            node = factory()
-        except ParamError as exc:
-            return startup_error(exc, name)
-        holder.append(node)
-        # Everything allocated so far (rclpy, numpy, the node) is long-lived: keep it out of the
-        # cyclic collector, so that a full collection during the 2 kHz loop scans only what the
-        # loop allocates (a gen-2 pass over ~10^5 start-up objects would be a pause of ms).
-        gc.collect()
-        gc.freeze()
+        node = factory()
+    except ParamError as exc:
+        return startup_error(exc, name)
+    except (KeyboardInterrupt, Interrupted):
+        return EXIT_INTERRUPTED
+    except Exception as exc:  # noqa: BLE001 - report, never a silent death
+        log_line(None, "fatal", f"unhandled error: {exc!r}\n{traceback.format_exc()}", name)
+        return EXIT_FAULT
+    holder.append(node)
+    # Everything allocated so far (rclpy, numpy, the node) is long-lived: keep it out of the
+    # cyclic collector, so that a full collection during the 2 kHz loop scans only what the
+    # loop allocates (a gen-2 pass over ~10^5 start-up objects would be a pause of ms).
+    gc.collect()
+    gc.freeze()
+    return guarded_run(node, name)
+
+
+def guarded_run(node: NodeBase, name: str) -> int:
+    """``node.run()`` with every way out turned into an exit status (see :func:`run_node`)."""
+    try:
         return node.run()
     except (KeyboardInterrupt, Interrupted):
-        if node is not None:
-            log_line(node, "info", "interrupted: shutting down")
+        log_line(node, "info", "interrupted: shutting down")
         return EXIT_INTERRUPTED
     except PeerError as exc:
         log_line(node, "error", str(exc), name)
@@ -292,7 +300,7 @@ def _build_and_run(factory: Callable[[], NodeBase], name: str, holder: list) -> 
         log_line(node, "error", f"foreign publisher: {exc}", name)
         return EXIT_FOREIGN
     except Exception as exc:  # noqa: BLE001 - report, never a silent death
-        if node is not None and not node.context.ok():
+        if not node.context.ok():
             # SIGINT/SIGTERM shut the context down under a publish or take (RCLError "context
             # is invalid") before KeyboardInterrupt was raised: an interruption
             log_line(node, "info", f"interrupted: shutting down ({type(exc).__name__})")
@@ -301,8 +309,8 @@ def _build_and_run(factory: Callable[[], NodeBase], name: str, holder: list) -> 
         return EXIT_FAULT
 
 
-def _teardown(node: NodeBase | None, name: str, code: int) -> None:
-    """Destroy the node and shut rclpy down, under a watchdog.
+def teardown(nodes: Sequence[NodeBase], name: str, code: int) -> None:
+    """Destroy the nodes and shut rclpy down, under a watchdog.
 
     Fast DDS 2.14 was seen (once in about a hundred runs) spinning for minutes at 100 % CPU in
     ``DomainParticipant::set_listener`` inside ``rcl_node_fini`` after a finished run. The work
@@ -317,10 +325,11 @@ def _teardown(node: NodeBase | None, name: str, code: int) -> None:
     watchdog.daemon = True
     watchdog.start()
     try:
-        if node is not None:
-            node.close()
-    except Exception:  # noqa: BLE001
-        pass
+        for node in nodes:
+            try:
+                node.close()
+            except Exception:  # noqa: BLE001
+                pass
     finally:
         rclpy.try_shutdown()
         watchdog.cancel()

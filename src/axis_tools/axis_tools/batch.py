@@ -109,9 +109,10 @@ def _run_group(law_cls: type, lanes: list[Lane], duration: float,
     RING = new_ring([lane.delay for lane in lanes])
     acc, status = new_accumulator(n), np.zeros((n, 4))
     fault = np.zeros((n, FAULT_SIZE))
-    chi_index, z1_index, viol_index = lane_layout(law_cls)
-    run_lanes(kernel_code(law_cls), PV, RV, GV, LS, X, RING, samples, T, steady, acc, status, fault,
-              chi_index, z1_index, viol_index, len(law_cls.DIAGNOSTICS))
+    PRED = np.stack([lane.law.predictor_vector() for lane in lanes])
+    chi_index, viol_index = lane_layout(law_cls)
+    run_lanes(kernel_code(law_cls), PV, RV, GV, LS, X, RING, PRED, samples, T, steady, acc,
+              status, fault, chi_index, viol_index, len(law_cls.DIAGNOSTICS))
     return [_result(lanes[i], acc[i], status[i], fault[i], X[i], duration, steady_window,
                     chi_index.size) for i in range(n)]
 

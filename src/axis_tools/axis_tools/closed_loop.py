@@ -24,6 +24,7 @@ from numba import prange
 
 from axis_common import jit
 from hydraulic_plant.kernel import plant_step
+from ppc_controller.predictor import predict, sent
 from reference_gen.kernel import reference_eval
 from . import law_dispatch
 from .law_dispatch import law_step
@@ -38,7 +39,7 @@ def _kernel_sources() -> list[Path]:
     """The source files whose code the compiled loop contains."""
     import importlib
 
-    modules = ["hydraulic_plant.kernel", "reference_gen.kernel"]
+    modules = ["hydraulic_plant.kernel", "reference_gen.kernel", "ppc_controller.predictor"]
     modules += [module for module, _ in law_dispatch.KERNELS]
     files = [Path(importlib.import_module(m).__file__) for m in modules]
     return files + [Path(law_dispatch.__file__), Path(__file__)]
@@ -91,15 +92,15 @@ ACC = ("samples", "steady_samples", "max_abs_z1", "sum_abs_z1", "sum_z1_sq", "ma
  _CHI2, _CHI3, _EXIT, _VIOL, _WMEAN, _WM2) = range(len(ACC))
 
 
-def lane_layout(law_cls: type) -> tuple[np.ndarray, int, int]:
-    """``(chi_index, z1_index, viol_index)`` of a law's diagnostics for :func:`closed_loop`:
-    the positions of its ``BOUND_RATIOS``, of z1 and of ``bound_violations`` (-1: none)."""
+def lane_layout(law_cls: type) -> tuple[np.ndarray, int]:
+    """``(chi_index, viol_index)`` of a law's diagnostics for :func:`closed_loop`: the
+    positions of its ``BOUND_RATIOS`` and of ``bound_violations`` (-1: none)."""
     names = [name for name, _ in law_cls.DIAGNOSTICS]
     chi = np.array([names.index(b) for b in law_cls.BOUND_RATIOS], dtype=np.int64)
     if chi.size > 3:
         raise ValueError(f"{law_cls.__name__}: at most 3 bound ratios are accumulated")
     viol = names.index("bound_violations") if "bound_violations" in names else -1
-    return chi, names.index("z1"), viol
+    return chi, viol
 
 
 def steady_start(duration: float, steady_window: float, sample_time: float) -> int:
@@ -163,26 +164,38 @@ def _accumulate(acc, k, t, z1, u, diag, chi_index, steady_k0):
 
 
 @njit(cache=True, error_model="numpy")
-def closed_loop(law_code, pv, rv, gv, ls, x, ring, k0, k1, sample_time, rows, diag, fault,
-                acc, chi_index, z1_index, viol_index, steady_k0):
+def closed_loop(law_code, pv, rv, gv, ls, x, ring, pred, k0, k1, sample_time, rows, diag,
+                fault, acc, chi_index, viol_index, steady_k0):
     """Samples ``k0 .. k1-1`` of one run; returns ``(k_done, status, plant_code, plant_t)``.
 
     ``law_code``: the law's kernel (:func:`axis_tools.law_dispatch.kernel_code`).
     ``pv``, ``rv``, ``gv``: packed plant, reference and law vectors; ``ls`` the law state and
     ``x = [y, v, P1, P2]`` the plant state (both advanced in place); ``ring`` the command
-    delay ``[head, d, d commands...]`` (:func:`new_ring`). ``rows`` gets one row per
+    delay ``[head, d, d commands...]`` (:func:`new_ring`); ``pred`` the packed delay
+    compensation (:mod:`ppc_controller.predictor`; when on, the law gets the state predicted
+    for ``t_{k+1}`` and the reference of ``t_{k+1}``). ``rows`` gets one row per
     computed sample (:data:`ROW_HEAD` + diagnostics) when it has ``k1 - k0`` rows (0 rows:
-    nothing recorded). ``acc`` (:data:`ACC`) accumulates the metrics: ``chi_index`` are the
-    diagnostics positions of the bound ratios, ``z1_index`` of z1, ``viol_index`` of the
+    nothing recorded). ``acc`` (:data:`ACC`) accumulates the metrics (the tracking error is
+    the plant's ``y - r`` at ``t_k``, whatever the law saw): ``chi_index`` are the
+    diagnostics positions of the bound ratios, ``viol_index`` of the
     bound-violation count (-1: none). A plant fault leaves ``x`` at the last good sample.
     """
     record = rows.shape[0] > 0
     d = int(ring[1])
+    compensate = pred[0] != 0.0
     for k in range(k0, k1):
         t = k * sample_time
         y, v, p1, p2 = x[0], x[1], x[2], x[3]
         r, r_dot, r_ddot = reference_eval(rv, t)
-        u = law_step(law_code, gv, ls, diag, fault, t, y, v, p1, p2, r, r_dot, r_ddot)
+        if compensate:
+            tl = (k + 1) * sample_time
+            ly, lv, lp1, lp2 = predict(pred, t, y, v, p1, p2)
+            lr, lr_dot, lr_ddot = reference_eval(rv, tl)
+            u = law_step(law_code, gv, ls, diag, fault, tl, ly, lv, lp1, lp2, lr, lr_dot,
+                         lr_ddot)
+            sent(pred, u)
+        else:
+            u = law_step(law_code, gv, ls, diag, fault, t, y, v, p1, p2, r, r_dot, r_ddot)
         if fault[0] != 0.0:
             return k - k0, CONTROLLER_FAULT, 0, t
         if record:
@@ -190,7 +203,7 @@ def closed_loop(law_code, pv, rv, gv, ls, x, ring, k0, k1, sample_time, rows, di
             row[0], row[1], row[2], row[3] = t, r, r_dot, r_ddot
             row[4], row[5], row[6], row[7] = y, v, p1, p2
             row[8:] = diag
-        _accumulate(acc, k, t, diag[z1_index], u, diag, chi_index, steady_k0)
+        _accumulate(acc, k, t, y - r, u, diag, chi_index, steady_k0)
         if viol_index >= 0:
             acc[_VIOL] = diag[viol_index]
         if d > 0:  # FIFO: apply the command of sample k - d
@@ -208,8 +221,8 @@ def closed_loop(law_code, pv, rv, gv, ls, x, ring, k0, k1, sample_time, rows, di
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def run_lanes(law_code, PV, RV, GV, LS, X, RING, samples, sample_time, steady_k0, ACC_,
-              STATUS, FAULT, chi_index, z1_index, viol_index, n_diag):
+def run_lanes(law_code, PV, RV, GV, LS, X, RING, PRED, samples, sample_time, steady_k0, ACC_,
+              STATUS, FAULT, chi_index, viol_index, n_diag):
     """Every lane ``i`` of the batch as one whole run (:func:`closed_loop`, nothing recorded),
     lanes in parallel. ``STATUS[i] = (k_done, status, plant_code, fault_time)``, ``FAULT[i]``
     the law's fault record."""
@@ -218,7 +231,7 @@ def run_lanes(law_code, PV, RV, GV, LS, X, RING, samples, sample_time, steady_k0
         diag = np.zeros(n_diag)
         rows = np.zeros((0, 8 + n_diag))
         k_done, status, code, tf = closed_loop(
-            law_code, PV[i], RV[i], GV[i], LS[i], X[i], RING[i], 0, samples[i],
-            sample_time[i], rows, diag, FAULT[i], ACC_[i], chi_index, z1_index, viol_index,
+            law_code, PV[i], RV[i], GV[i], LS[i], X[i], RING[i], PRED[i], 0, samples[i],
+            sample_time[i], rows, diag, FAULT[i], ACC_[i], chi_index, viol_index,
             steady_k0[i])
         STATUS[i, 0], STATUS[i, 1], STATUS[i, 2], STATUS[i, 3] = k_done, status, code, tf

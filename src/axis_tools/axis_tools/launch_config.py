@@ -117,10 +117,47 @@ def build_parser() -> argparse.ArgumentParser:
                         help="also start the live bridge: the graph's topics over the Foxglove "
                         f"WebSocket protocol on ws://127.0.0.1:PORT (default {DEFAULT_PORT}; "
                         "0 = any free port)")
+    parser.add_argument("--compose", action="store_true",
+                        help="run the reference generator, controller and plant as one process "
+                        "(ROS 2 composition: axis_tools composed_node; their messages stay "
+                        "inside it), the recorder and live bridge apart")
+    parser.add_argument("--rt-priority", type=_priority, default=0, metavar="N",
+                        help="run the graph's nodes under the SCHED_FIFO real-time policy at "
+                        "priority N (1-99; chrt); 0 = the normal scheduler (default). Needs "
+                        "the right to (root, CAP_SYS_NICE or an rtprio limit): refused "
+                        "otherwise")
     parser.add_argument("--no-clock", action="store_true",
                         help="the plant does not publish the global /clock (another graph on "
                         "this ROS_DOMAIN_ID is the time master)")
     return parser
+
+
+#: what ``--mode realtime`` sets before the user's ``--set``: the command of state k is applied
+#: from k + 1 on (the controller has one sample to compute and deliver it) and the controller
+#: compensates that sample with its model (ppc_controller.predictor)
+REALTIME_TIMING = (f"{PLANT}/command_delay=1", f"{CONTROLLER}/delay_compensation=1")
+
+
+def _priority(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if not 0 <= value <= 99:
+        raise argparse.ArgumentTypeError(f"{value} is outside 0-99 (SCHED_FIFO priorities 1-99)")
+    if value:
+        import os
+
+        try:
+            low = os.sched_get_priority_min(os.SCHED_FIFO)
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(max(low, value)))
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        except (OSError, AttributeError) as exc:
+            raise argparse.ArgumentTypeError(
+                f"priority {value}: this user may not use SCHED_FIFO "
+                f"({getattr(exc, 'strerror', None) or exc}); give it an rtprio limit "
+                f"(/etc/security/limits.conf) or run without --rt-priority") from None
+    return value
 
 
 def check_graph(config: RunConfig) -> None:
@@ -136,6 +173,8 @@ def check_graph(config: RunConfig) -> None:
 def resolve_launch(args: argparse.Namespace) -> RunConfig:
     """The run of ``args``; the plant waits for the recorder unless ``--no-record``."""
     sets = list(args.sets)
+    if args.mode == "realtime":  # a digital servo's timing, unless --set says otherwise
+        sets = list(REALTIME_TIMING) + sets
     if args.mode is not None:
         sets.append(f"{PLANT}/run_mode={args.mode}")
     if args.duration is not None:
@@ -210,6 +249,8 @@ def main(argv: list[str] | None = None) -> int:
         "LAUNCH_NAMESPACE": args.namespace,
         "LAUNCH_RUN_ID": str(plant["run_id"]),
         "LAUNCH_LIVE": "" if args.live is None else str(args.live),
+        "LAUNCH_COMPOSE": "1" if args.compose else "0",
+        "LAUNCH_RT_PRIORITY": str(args.rt_priority),
     }
     for key, value in info.items():
         print(f"{key}={shlex.quote(value)}")

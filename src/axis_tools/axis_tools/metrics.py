@@ -3,7 +3,10 @@
 The steady-state window is the last ``steady_window`` seconds of the run (10 s by default,
 [30 s, 40 s] for the paper's 40 s runs). Metrics of the literature, reported in metres here
 (the report shows micrometres): M_e = max|e|, mu = mean|e|, sigma = sqrt(mean((|e| - mu)^2)),
-RMS e.
+RMS e, of the tracking error ``e = y - r`` of the plant at each sample (:func:`tracking_error`;
+the keys keep the paper's name z1). That is the law's z1 when the law sees the plant's state at
+its own sample; a law that acts on a predicted state (``delay_compensation``) or on measured
+values (sensor noise) has a z1 of its own, which the figures show but the metrics do not use.
 
 Bound metrics use the law's bound ratios chi_i = z_i / Phi_i (``BOUND_RATIOS`` of
 ``ppc_controller.law.ControlLaw``, any number, the first being z1's): ``max_abs_chi`` has one
@@ -16,7 +19,7 @@ import math
 
 import numpy as np
 
-__all__ = ["compute_metrics", "METRIC_KEYS", "bound_ratio_matrix", "bound_ratios_of",
+__all__ = ["compute_metrics", "tracking_error", "METRIC_KEYS", "bound_ratio_matrix", "bound_ratios_of",
            "RunningMetrics"]
 
 METRIC_KEYS = ("status", "fault_time", "samples", "duration", "steady_state_window",
@@ -43,6 +46,12 @@ def bound_ratios_of(controller_type: str, columns) -> tuple[str, ...]:
     while f"chi{len(names) + 1}" in columns:
         names.append(f"chi{len(names) + 1}")
     return tuple(names)
+
+
+def tracking_error(columns) -> np.ndarray:
+    """``e = y - r`` [m] of a block of columns (the true tracking error, see the module
+    docstring)."""
+    return np.asarray(columns["y"], float) - np.asarray(columns["r"], float)
 
 
 def bound_ratio_matrix(columns, names) -> np.ndarray:
@@ -134,7 +143,7 @@ class RunningMetrics:
         self.tail: list[dict] = []
 
     def add(self, columns) -> None:
-        """One block: a mapping with ``t``, ``z1``, ``u`` and the bound-ratio columns."""
+        """One block: a mapping with ``t``, ``y``, ``r``, ``u`` and the bound-ratio columns."""
         t = np.asarray(columns["t"], float)
         if not t.size:
             return
@@ -158,13 +167,13 @@ class RunningMetrics:
                 self.first_exit = float(t[outside[0]])
         ss = t >= self.t0 - 1e-12
         if ss.any():
-            keep = ("t", "z1", "u") + self.names
+            keep = ("t", "y", "r", "u") + self.names
             self.tail.append({n: np.asarray(columns[n], float)[ss] for n in keep})
 
     @property
     def kept_names(self) -> tuple[str, ...]:
         """The columns kept for the steady window."""
-        return ("t", "z1", "u") + self.names
+        return ("t", "y", "r", "u") + self.names
 
     def tail_column(self, name: str) -> np.ndarray:
         """Column ``name`` (of :attr:`kept_names`) over the steady window seen so far."""
@@ -172,7 +181,7 @@ class RunningMetrics:
 
     def metrics(self, status: str = "ok", fault_time: float | None = None) -> dict:
         cols = {n: self.tail_column(n) for n in self.kept_names}
-        out = compute_metrics(cols["t"], cols["z1"], cols["u"],
+        out = compute_metrics(cols["t"], tracking_error(cols), cols["u"],
                               bound_ratio_matrix(cols, self.names), self.duration, status,
                               fault_time, self.window)
         out["samples"] = self.samples

@@ -71,7 +71,7 @@ from axis_common.contract import (DEFAULT_NAMESPACE, DIAGNOSTICS_NAME, PLANT_STA
 from .cli import EXIT_BAD_INPUT, fail, run_cli
 from . import mcap_reader
 from .config import NODE_GROUPS
-from .metrics import bound_ratio_matrix, bound_ratios_of, compute_metrics
+from .metrics import bound_ratio_matrix, bound_ratios_of, compute_metrics, tracking_error
 from .mcap_reader import RecordingError, resolve_input
 
 __all__ = ["RecordedRun", "load_run", "run_columns", "run_namespace", "run_parameters",
@@ -302,7 +302,8 @@ def load_run(path: str) -> RecordedRun:
     if note:
         warnings.append(note)
     chi = bound_ratio_matrix(cols, bound_ratios_of(labels["controller"], cols))
-    metrics = compute_metrics(cols["t"], cols["z1"], cols["u"], chi, duration, status, fault_time)
+    metrics = compute_metrics(cols["t"], tracking_error(cols), cols["u"], chi, duration, status,
+                              fault_time)
     counts = meta.get("counts", {})
     if counts.get("lost_total", "0") not in ("", "0"):
         warnings.append(f"the recorder reports {counts['lost_total']} messages published but "

@@ -124,6 +124,7 @@ class LoopRun:
         self.sample_time = plant.sample_time
         self.x = np.array(plant.state, dtype=float)
         self.ring = new_ring([CommandDelay(delay).samples])[0]
+        self.predictor = law.predictor_vector()
         self.acc = new_accumulator()[0]
         self.diag = np.zeros(len(law.DIAGNOSTICS))
         self.fault_record = np.zeros(FAULT_SIZE)
@@ -137,11 +138,11 @@ class LoopRun:
         samples whose command was computed, fault a PlantFault, ControllerFault or None."""
         n = k_end - self.k
         rows = np.empty((n if record else 0, len(self.names)))
-        chi_index, z1_index, viol_index = self.layout
+        chi_index, viol_index = self.layout
         done, status, code, t_fault = closed_loop(
             kernel_code(type(self.law)), self.plant.vector, self.reference.vector, self.law.vector,
-            self.law.state_vector, self.x, self.ring, self.k, k_end, self.sample_time, rows,
-            self.diag, self.fault_record, self.acc, chi_index, z1_index, viol_index,
+            self.law.state_vector, self.x, self.ring, self.predictor, self.k, k_end,
+            self.sample_time, rows, self.diag, self.fault_record, self.acc, chi_index, viol_index,
             self.steady_k0)
         self.k += done
         fault = None

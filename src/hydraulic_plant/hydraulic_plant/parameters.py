@@ -108,10 +108,12 @@ NODE_SPECS = (
     ParamSpec("command_timeout", 5.0, "s", "Lockstep: how long to wait for the command of a sample "
               "before the run fails with an error", min=0.0, min_exclusive=True, max=3600.0),
     ParamSpec("command_delay", 0, "1",
-              "Lockstep: samples between a command's state and its application (the "
-              "computational delay of a digital servo, hydraulic_plant.delay): 0 = the "
-              "paper's ideal zero-order hold, 1 = the command of state k acts from k + 1 on "
-              "(0 V before the first one). Realtime has its own timing and requires 0",
+              "Samples between a command's state and its application (the computational "
+              "delay of a digital servo, hydraulic_plant.delay): 0 = the paper's ideal "
+              "zero-order hold, 1 = the command of state k acts from k + 1 on (0 V before "
+              "the first one). Realtime: command k is due at the step k + d -> k + d + 1 and "
+              "is late if it has not arrived by then (launch.sh sets 1 there, with the "
+              "controller's delay_compensation)",
               min=0, max=100, read_only=True),
     ParamSpec("safe_command_timeout", 0.02, "s",
               "Realtime: after this wall time without a new valve command the plant (standing "
@@ -133,13 +135,6 @@ NODE_SPECS = (
     RUN_ID,
 )
 
-def _delay_rule(values) -> "str | None":
-    if values.get("run_mode") == "realtime" and values.get("command_delay"):
-        return ("parameter 'command_delay' must be 0 with run_mode realtime (the wall clock "
-                "gives that run its own delay; command_delay models it in lockstep)")
-    return None
-
-
 def _safe_timeout_rule(values) -> "str | None":
     timeout, T = values.get("safe_command_timeout"), values.get("sample_time")
     if timeout is not None and T is not None and timeout < T:
@@ -149,5 +144,5 @@ def _safe_timeout_rule(values) -> "str | None":
 
 
 PLANT_NODE = ParamGroup("hydraulic_plant", PLANT_CORE.specs + NODE_SPECS,
-                        rules=tuple(PLANT_CORE.rules) + (_safe_timeout_rule, _delay_rule),
+                        rules=tuple(PLANT_CORE.rules) + (_safe_timeout_rule,),
                         title="Hydraulic plant node (Eqs. 1-3, Section 4, Table 1)")

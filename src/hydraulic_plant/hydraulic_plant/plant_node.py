@@ -29,10 +29,13 @@ Realtime (``run_mode = realtime``)
     Sample 0 goes like lockstep (the schedule starts once command 0 is there, so start-up is
     not counted as late). Then the plant steps on a 2 kHz wall-clock schedule with absolute
     deadlines ``t0 + k T`` (serving its executor until the next deadline, so commands
-    are taken as they arrive), zero-order hold on the newest command. A command for sample
-    ``k`` that has not arrived when the plant steps ``k -> k+1`` is *late*; one that never
-    arrives is also *missing* (this includes commands the controller skipped while catching
-    up, see ``ppc_controller.controller_node``). The last log line
+    are taken as they arrive). The step ``k -> k+1`` applies command ``k - d``
+    (``d = command_delay``; launch.sh sets 1 in realtime, the digital servo's computational
+    delay: the controller has one whole sample to compute and deliver command ``k``, and
+    compensates it with ``delay_compensation``); 0 V before the first. A command that has
+    not arrived when its step comes is *late* and the valve holds the last command applied;
+    one that never arrives is also *missing* (this includes commands the controller skipped
+    while catching up, see ``ppc_controller.controller_node``). The last log line
     also counts ``late_on_schedule``: late although the plant stepped within one period of
     its deadline, i.e. not while catching up after a stall of the machine. The step periods
     (wall time between two steps) go into a 1 us histogram: p50/p99/max in every status.
@@ -484,8 +487,10 @@ class PlantNode(NodeBase):
         T, now, has_pending = self.T, time.perf_counter, live.has_pending
         limit = self.samples
         arrived = bytearray(limit + 1 if limit is not None else 1 << 20)
+        commands = array("d", bytes(8 * len(arrived)))  # command j, once arrived[j]
         late_pending: set[int] = set()
         self._late_pending = late_pending
+        d = self.command_delay  # command j is applied at the step j + d -> j + d + 1
         newest_k, u, fresh_at = -1, 0.0, 0.0
         safe_since = None  # sample from which the safe command is applied
         decode = self.cmd_codec.decode
@@ -502,17 +507,19 @@ class PlantNode(NodeBase):
                     if not arrived[j]:
                         latency(now() - sent[j])
                     arrived[j] = 1
+                    commands[j] = cmd
                 late_pending.discard(j)
                 if j > newest_k:
-                    newest_k, u, fresh_at = j, cmd, now()
+                    newest_k, fresh_at = j, now()
 
         self._receive = receive
         k = 0
         # prime the loop: the schedule starts once command 0 is there (like lockstep for one
         # sample), so start-up (first reference block, first calls) does not count as late
         self._state(0)
-        u = self._wait_command(0)
+        commands[0] = self._wait_command(0)
         arrived[0], newest_k = 1, 0
+        u = 0.0 if d else commands[0]  # before the first d commands: 0 V, as CommandDelay
         t0 = self._wall0 = fresh_at = now()
         while limit is None or k < limit:
             deadline = t0 + (k + 1) * T
@@ -523,11 +530,15 @@ class PlantNode(NodeBase):
             while (buf := sub.take()) is not None:
                 receive(buf)
             self.check_ok()
-            if k >= len(arrived) or not arrived[k]:
-                self.late += 1
-                late_pending.add(k)
-                if now() - deadline < T:  # on schedule, not catching up after a stall
-                    self.late_on_schedule += 1
+            j = k - d  # the command due at this step
+            if j >= 0:
+                if j < len(arrived) and arrived[j]:
+                    u = commands[j]
+                else:  # late: the valve holds the last command applied
+                    self.late += 1
+                    late_pending.add(j)
+                    if now() - deadline < T:  # on schedule, not catching up after a stall
+                        self.late_on_schedule += 1
             if has_pending():
                 live.take_pending()
             stale = now() - fresh_at > self.safe_timeout
@@ -547,7 +558,8 @@ class PlantNode(NodeBase):
                 self._status(k)
             if limit is None and k + 1 >= len(arrived):
                 arrived.extend(bytes(len(arrived)))
-                sent.extend(array("d", bytes(8 * (len(arrived) - len(sent)))))
+                for grown in (sent, commands):
+                    grown.extend(array("d", bytes(8 * (len(arrived) - len(grown)))))
         return k
 
     def _safe_episode(self, k: int, stale: bool, since: int | None) -> int | None:

@@ -17,7 +17,10 @@ Before its first command the node waits until every discovered reader of its top
 2. pending parameter changes (``ros2 param set``) are applied: ``law.update_params``, filter and
    adaptation state kept, so a change takes effect at this sample;
 3. ``u = law.compute(t, y, v, P1, P2, r, r', r'')`` with ``t = k T``, the call
-   ``scripts/simulate.sh`` makes, and ``valve_command`` ``(k, t, u)`` is published at once;
+   ``scripts/simulate.sh`` makes, and ``valve_command`` ``(k, t, u)`` is published at once.
+   With ``delay_compensation = 1`` (the plant applies command k from k + 1 on) the law gets
+   the state predicted for ``t_{k+1}`` by the nominal model (:mod:`ppc_controller.predictor`)
+   and the reference of sample ``k + 1`` instead (still published as command ``k``);
 4. only then the diagnostics row ``k, t, law.diagnostics, fault, compute_time, param_revision``
    is appended; every ``diagnostics_batch`` rows go out as one ``controller_diagnostics``
    message (the partial batch at the end).
@@ -59,6 +62,7 @@ from axis_common.ros_params import LiveParameters
 from axis_common.run_identity import RunIdentity, RunRows
 from axis_common.transport import latched_qos, lockstep_qos
 from .law import FAULT_NONE, ControllerFault
+from .predictor import Predictor
 from .parameters import CONTROLLER_NODE, node_group
 from .registry import CONTROLLER_TYPE, core_group, diagnostics_contract, make_law
 
@@ -107,6 +111,8 @@ class ControllerNode(NodeBase):
         values = self.live.values
         self.law = make_law(self._core(values))
         self.law.warm_up()  # the compiled law loaded before the first sample
+        self.predictor = Predictor(self._core(values))
+        self.lead = 1 if self.predictor.enabled else 0  # samples the law looks ahead
         self.diagnostics = diagnostics_contract(controller_type)
         self.T = float(values["sample_time"])
         self.batch = int(values["diagnostics_batch"])
@@ -156,6 +162,7 @@ class ControllerNode(NodeBase):
     def _apply(self, values: dict, changed: frozenset) -> None:
         if any(n in self.core_names for n in changed):
             self.law.update_params(self._core(values))
+            self.predictor.update(self._core(values))
             self.get_logger().info(f"parameter change (revision {self.live.applied_revision}) "
                                    f"applied from sample {self.next_k}")
 
@@ -244,7 +251,7 @@ class ControllerNode(NodeBase):
         publish_cmd, encode_cmd = self.cmd_pub.publish, self.cmd_codec.encode
         compute, refs, diag, T = law.compute, self.refs, self.diag, self.T
         now, has_pending = time.perf_counter, live.has_pending
-        batch, w = self.batch, STATE.width
+        batch, w, lead = self.batch, STATE.width, self.lead
         last_input = time.monotonic()
         started = False
         while True:
@@ -283,13 +290,16 @@ class ControllerNode(NodeBase):
                 if k > self.next_k:
                     self._gap(k)
                 t = sample_time_of(k, T)
-                ref = refs.pop(k, None) or self._reference(k)
+                ref = refs.pop(k + lead, None) or self._reference(k + lead)
                 if has_pending():
                     live.take_pending()
                 c0 = now()
                 try:
-                    u = compute(t, values[i + _I_Y], values[i + _I_V], values[i + _I_P1],
-                                values[i + _I_P2], ref[0], ref[1], ref[2])
+                    if lead:
+                        u = self._compute_ahead(k, values, i, ref)
+                    else:
+                        u = compute(t, values[i + _I_Y], values[i + _I_V], values[i + _I_P1],
+                                    values[i + _I_P2], ref[0], ref[1], ref[2])
                 except ControllerFault as fault:
                     return self._fault(k, t, fault, now() - c0)
                 dt = now() - c0
@@ -317,6 +327,18 @@ class ControllerNode(NodeBase):
                 self.get_logger().info("first state received: running")
             last_input = time.monotonic()
         return self._summary()
+
+    def _compute_ahead(self, k: int, values, i: int, ref) -> float:
+        """The command of sample ``k`` (state row at ``values[i:]``) with delay compensation:
+        the law's command for ``t_{k+1}``, from the state predicted for it and the reference
+        of ``k + 1`` (:mod:`ppc_controller.predictor`)."""
+        y, v, p1, p2 = self.predictor.predict(sample_time_of(k, self.T), values[i + _I_Y],
+                                              values[i + _I_V], values[i + _I_P1],
+                                              values[i + _I_P2])
+        u = self.law.compute(sample_time_of(k + 1, self.T), y, v, p1, p2, ref[0], ref[1],
+                             ref[2])
+        self.predictor.sent(u)
+        return u
 
     def _await_readers(self, timeout_s: float = 1.0) -> None:
         """Before the first command: the node of ``wait_for_subscriber`` (the recorder)

@@ -23,6 +23,8 @@ from typing import ClassVar, Mapping, Protocol, runtime_checkable
 from axis_common.common_params import PHYSICAL, SAMPLE_TIME
 from axis_common.jit import compiled
 from axis_common.paramspec import ParamError, ParamGroup, ParamSpec
+from . import predictor
+from .predictor import DELAY_COMPENSATION, DELAY_COMPENSATION_GAIN
 
 __all__ = ["ControllerFault", "FAULT_NONE", "FAULT_BOUND", "FAULT_NONFINITE", "ControlLaw",
            "VALVE_COMMAND_LIMIT", "LAW_INPUTS", "LawInputs", "named_diagnostics", "law_group",
@@ -151,6 +153,11 @@ class KernelLaw:
         self._kernel(self.vector, self.state_vector.copy(), np.zeros(len(self.DIAGNOSTICS)),
                      np.zeros(FAULT_SIZE), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
+    def predictor_vector(self) -> np.ndarray:
+        """A new packed delay compensation for this law's inputs
+        (:func:`ppc_controller.predictor.pack`: off unless ``delay_compensation``)."""
+        return predictor.pack({spec.name: getattr(self.gains, spec.name) for spec in LAW_INPUTS})
+
     def compute(self, t: float, y: float, v: float, p1: float, p2: float,
                 r: float, r_dot: float, r_ddot: float) -> float:
         """Valve command [V] for the sample at ``t`` [s] (see :class:`ControlLaw`)."""
@@ -169,7 +176,8 @@ VALVE_COMMAND_LIMIT = ParamSpec(
     gap=True)
 
 #: What every law gets besides its own parameters (declared once, shared by every law).
-LAW_INPUTS: tuple[ParamSpec, ...] = (SAMPLE_TIME, VALVE_COMMAND_LIMIT) + PHYSICAL
+LAW_INPUTS: tuple[ParamSpec, ...] = (SAMPLE_TIME, VALVE_COMMAND_LIMIT) + PHYSICAL + (
+    DELAY_COMPENSATION, DELAY_COMPENSATION_GAIN)
 
 
 @dataclasses.dataclass(frozen=True, slots=True)
@@ -193,6 +201,8 @@ class LawInputs:
     friction_shape_c1: float    # c_1 [s/m]
     friction_shape_c2: float    # c_2 [s/m]
     friction_shape_c3: float    # c_3 [s/m]
+    delay_compensation: int     # samples predicted ahead (ppc_controller.predictor)
+    delay_compensation_gain: float  # predictor load-estimate gain [1]
 
 
 @runtime_checkable
