@@ -57,6 +57,13 @@
     sample_time: 0.0005  # Controller sample time; the plant holds u over one sample [s], read-only
     integrator_substeps: 2  # RK4 substeps per sample (zero-order hold on u over the sample) [1]
     minimum_chamber_volume: 1.0e-07  # End-stop: the plant faults when V_1 or V_2 falls to this volume or below [m^3]
+    sensor:
+      position_resolution: 0.0  # Sensors: position encoder resolution q_y; y_m is rounded to the nearest multiple, after the noise (0 = exact) [m]
+      position_noise_std: 0.0  # Sensors: standard deviation sigma_y of the white Gaussian noise on the position y (0 = none) [m]
+      velocity_noise_std: 0.0  # Sensors: standard deviation sigma_v of the white Gaussian noise on the velocity v (0 = none) [m/s]
+      pressure_noise_std: 0.0  # Sensors: standard deviation sigma_P of the white Gaussian noise on each chamber pressure P1, P2 (independent; 0 = none) [Pa]
+      pressure_resolution: 0.0  # Sensors: pressure transducer resolution q_P; P1_m, P2_m are rounded to the nearest multiple, after the noise (0 = exact) [Pa]
+      seed: 0  # Sensors: seed of the counter-based noise; the noise of sample k and channel c is a pure function of (seed, k, c), so a run is reproducible from it [1], read-only
     run_mode: 'lockstep'  # lockstep: integrate to k+1 only when command k has arrived (deterministic); realtime: step on a 2 kHz wall-clock timer holding the latest command, read-only
     duration: 40.0  # Run length; the plant stops after round(duration / sample_time) samples (0 = until stopped) [s], read-only
     peer_timeout: 30.0  # Startup: how long to wait for the controller and the reference generator before giving up [s], read-only
@@ -87,6 +94,11 @@
     friction_shape_c3: 100.0  # Stribeck shape c_3 in tanh(c_2 v) - tanh(c_3 v) (not given in the paper) [s/m]
     delay_compensation: 0  # Samples of computational delay the controller compensates (0 or 1): with 1 it predicts the state of sample k + 1 with its nominal model and the command in flight, and computes the command for t_{k+1} (set it to hydraulic_plant/command_delay; launch.sh sets both to 1 in realtime) [1]
     delay_compensation_gain: 0.2  # Predictor: fraction of the one-sample velocity prediction error turned into the load force estimate per sample (1 = dead-beat, smaller = smoother with noisy sensors) [1]
+    velocity_source: 'measured'  # Velocity the law gets: measured = v of the state message; estimated = the observer's v_hat from the measured y, P1, P2 (ppc_controller.velocity), read-only
+    velocity_observer:
+      model: 'pressure'  # Velocity observer: pressure = nominal load model driven by A (P1 - P2) with a lumped disturbance state; luenberger = the same without it (biased by any unmodelled force); kinematic = third-order observer of y alone (no model), read-only
+      bandwidth: 800.0  # Velocity observer: every pole of its error dynamics at z = exp(-bandwidth T) (continuous (s + bandwidth)^n) [rad/s]
+      viscous_friction: 4000.0  # Velocity observer: nominal viscous friction a_1 of its load model (the Section 4 offset) [N s/m]
     controller_type: 'aappc'  # Control law: aappc = adaptive full-state prescribed performance control (Eqs. 12-33); aac = the same law without prescribed performance functions; pid = PID baseline with model feed-forward and anti-windup (not in the paper); backstepping = nonlinear backstepping on the nominal model, no adaptation, no PPF (not in the paper), read-only
     # -- AAPPC (Eqs. 12-33) and AAC (controller_type: aappc, aac)
     gain_scaling: 'chi'  # Where k_i acts: 'chi' = literal -omega_i k_i (1-chi_i^2) chi_i; 'z' = the same term times Phi_i(t), i.e. on z_i (keeps the Lyapunov argument, see docs), read-only

@@ -14,11 +14,17 @@ the shared machine is noisy: compare within one round):
 ``lockstep``          lockstep, ``--no-record``
 ``lockstep+rec:state`` the reference generator follows ``/axis/state`` instead of ``/clock``
 ``lockstep+rec:lead20`` ``lead_samples = 20`` instead of 200 (not run by default)
-``realtime+rec``      realtime, recorder on
+``realtime+rec``      realtime, recorder on, separate processes
 ``realtime``          realtime, ``--no-record``
+``realtime:fifo+rec`` separate processes under SCHED_FIFO (``--rt-priority 20``)
+``realtime:composed+rec``, ``realtime:composed``
+                      the three nodes in one process (``--compose``)
+``realtime:composed+fifo+rec``, ``realtime:composed+fifo``
+                      one process under SCHED_FIFO 20: the recommended realtime arrangement
 ``sleep``             no ROS: a Python loop sleeping to absolute 0.5 ms deadlines, i.e. what
                       the machine's scheduler alone does to a 2 kHz schedule (run just before
-                      the realtime variants, for comparison)
+                      the realtime variants, for comparison); ``sleep:fifo`` the same under
+                      SCHED_FIFO 20
 
 Lockstep: samples per second of sample time (2000 samples/s = 1.0 x real time; goal >= 1.0,
 moonshot 2.0) and CPU time of all processes per sample (start-up included, about 2 s of CPU).
@@ -26,9 +32,9 @@ Realtime: fraction of steps whose command was late, of those the steps the plant
 schedule (within one period of the deadline, i.e. not while catching up after a stall),
 p50/p99/max step period, p50/p99 command latency (state k out -> command k in); goal < 1 %
 late, p99 period < 1 ms. ``sleep`` counts a wake-up more than one period after its deadline
-as late. The realtime runs use the AAC law holding r = 0 with
-|u| <= 0.2 V, which survives the stalls of this machine (see test/test_realtime.py); the
-default AAPPC step run faults after a stall of more than ~10 ms of held commands.
+as late. The realtime runs are the default AAPPC step run (Case 1) with launch.sh's realtime
+timing: command k is due at the step k+1 -> k+2 (``command_delay = 1``), compensated by the
+controller (``delay_compensation = 1``); a run that faults ends early (noted).
 
 ``old:lockstep+rec``, ``old:lockstep``
                       the same runs with the graph of git revision ``--baseline-rev`` (default
@@ -61,21 +67,33 @@ from baseline_tree import BASELINE_REV, extract  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 LAUNCH = ROOT / "scripts" / "launch.sh"
-REALTIME_ARGS = ["--mode", "realtime", "--controller", "aac", "--scenario", "constant",
-                 "--set", "ppc_controller/valve_command_limit=0.2"]
+#: the realtime runs: the default AAPPC step run (Case 1), the configuration of the realtime
+#: goals; launch.sh gives realtime the one-sample delay and its compensation
+REALTIME_ARGS = ["--mode", "realtime", "--controller", "aappc", "--scenario", "step"]
+#: SCHED_FIFO priority of the ``fifo`` variants (launch.sh --rt-priority; the sleep loop too)
+FIFO_PRIORITY = 20
+COMPOSED = ["--compose"]
+FIFO = ["--rt-priority", str(FIFO_PRIORITY)]
 VARIANTS = {
     "lockstep+rec": [],
     "lockstep": ["--no-record"],
     "lockstep+rec:state": ["--set", "reference_gen/follow=state"],
     "lockstep+rec:lead20": ["--set", "reference_gen/lead_samples=20"],
     "sleep": None,
+    "sleep:fifo": None,
     "realtime+rec": REALTIME_ARGS,
     "realtime": REALTIME_ARGS + ["--no-record"],
+    "realtime:fifo+rec": REALTIME_ARGS + FIFO,
+    "realtime:composed+rec": REALTIME_ARGS + COMPOSED,
+    "realtime:composed": REALTIME_ARGS + COMPOSED + ["--no-record"],
+    "realtime:composed+fifo+rec": REALTIME_ARGS + COMPOSED + FIFO,
+    "realtime:composed+fifo": REALTIME_ARGS + COMPOSED + FIFO + ["--no-record"],
 }
 BASELINE = {"old:lockstep+rec": [], "old:lockstep": ["--no-record"]}
 VARIANTS.update(BASELINE)
 DEFAULT = ("lockstep+rec", "old:lockstep+rec", "lockstep", "old:lockstep", "lockstep+rec:state",
-           "sleep", "realtime+rec", "realtime")
+           "sleep", "sleep:fifo", "realtime+rec", "realtime", "realtime:composed+rec",
+           "realtime:composed+fifo+rec", "realtime:composed+fifo")
 _FIELD = re.compile(r"(\w+)=([-\d.e+inf]+)")
 
 
@@ -139,8 +157,8 @@ def run_launch(args: list[str], out: Path, domain: int, duration: float,
     except subprocess.TimeoutExpired as exc:  # launch.sh stops its nodes on SIGTERM... kill
         proc = subprocess.CompletedProcess(exc.cmd, -1, exc.stdout or "", "timed out")
     total_wall, cpu = time.perf_counter() - t0, _children_cpu() - cpu0
-    log = (out / "hydraulic_plant.log").read_text() if (out / "hydraulic_plant.log").exists() \
-        else ""
+    logs = [out / name for name in ("hydraulic_plant.log", "composed_node.log")]
+    log = next((p.read_text() for p in logs if p.exists()), "")
     line = next((ln for ln in reversed(log.splitlines()) if "samples=" in ln), "")
     fields = {k: float(v) for k, v in _FIELD.findall(line)}
     fields.update(ok=proc.returncode == 0, code=proc.returncode, launch_wall=total_wall, cpu=cpu)
@@ -149,8 +167,15 @@ def run_launch(args: list[str], out: Path, domain: int, duration: float,
     return fields
 
 
-def sleep_loop(duration: float, period: float = 5e-4) -> dict:
-    """Absolute-deadline sleep loop without ROS: the scheduler's own jitter."""
+def sleep_loop(duration: float, period: float = 5e-4, fifo: int = 0) -> dict:
+    """Absolute-deadline sleep loop without ROS: the scheduler's own jitter (under SCHED_FIFO
+    priority ``fifo`` if not 0, as launch.sh --rt-priority runs the nodes)."""
+    if fifo:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(fifo))
+        try:
+            return sleep_loop(duration, period)
+        finally:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     n = int(duration / period)
     now = time.perf_counter
     t0 = now()
@@ -264,7 +289,8 @@ def main(argv: list[str] | None = None) -> int:
         for rnd in range(args.repeats):
             for name in names:
                 if VARIANTS[name] is None:
-                    fields = sleep_loop(args.duration)
+                    fields = sleep_loop(args.duration,
+                                        fifo=FIFO_PRIORITY if name.endswith("fifo") else 0)
                 else:
                     out = tmp / f"{name.replace(':', '_').replace('+', '_')}-{rnd}"
                     fields = run_launch(VARIANTS[name], out, args.domain_id, args.duration,

@@ -22,6 +22,12 @@ from hydraulic_plant.parameters import PLANT_CORE, PLANT_NODE
 from ppc_controller.parameters import CONTROLLER_NODE
 
 
+#: a 1 um encoder, 20 kPa pressure noise, the estimated velocity (issue: sensors)
+SENSORS = ["hydraulic_plant/sensor.position_resolution=1e-6",
+           "hydraulic_plant/sensor.pressure_noise_std=2e4", "hydraulic_plant/sensor.seed=5",
+           "ppc_controller/velocity_source=estimated"]
+
+
 def test_the_fifo_shifts_by_d_samples_with_0_volt_first():
     d = CommandDelay(2)
     assert [d.push(u) for u in (1.0, 2.0, 3.0, 4.0)] == [0.0, 0.0, 1.0, 2.0]
@@ -77,13 +83,14 @@ def test_in_process_delay_applies_the_previous_command(controller, duration):
 def test_lockstep_with_delay_1_and_compensation_equals_simulate_bit_for_bit(tmp_path,
                                                                            ros_domain_id):
     """The controller node predicts and looks one reference sample ahead exactly as the
-    compiled loop does (AAPPC, whose bounds would not survive the delay uncompensated)."""
+    compiled loop does (AAPPC, whose bounds would not survive the delay uncompensated), here
+    with the sensor model and the estimated velocity on as well (the whole front end)."""
     from test_nodes_lockstep import Graph, _check_identical
 
     out = tmp_path / "run"
-    graph = Graph(out, ros_domain_id, ["--duration", "0.5", "--set",
-                                       "hydraulic_plant/command_delay=1", "--set",
-                                       "ppc_controller/delay_compensation=1"])
+    sets = ["hydraulic_plant/command_delay=1", "ppc_controller/delay_compensation=1"] + SENSORS
+    graph = Graph(out, ros_domain_id, ["--duration", "0.5"]
+                  + [a for s in sets for a in ("--set", s)])
     codes = graph.wait(90.0)
     assert set(codes.values()) == {0}, graph.logs()
     assert _check_identical(out, graph.config, 0.5) > 0

@@ -14,8 +14,10 @@ from axis_tools.config import load_params_file, resolve
 from axis_tools.simulate_cli import build_parser
 from axis_tools.simulation import csv_columns, simulate
 from ppc_controller import law as law_module
-from ppc_controller.law import LAW_INPUTS, ControlLaw, check_law_class, named_diagnostics
+from ppc_controller.law import (LAW_INPUTS, ControlLaw, check_law_class, law_group,
+                                named_diagnostics)
 from ppc_controller.parameters import CONTROLLER_NODE, NODE_SPECS, node_group
+from ppc_controller.velocity import VELOCITY_SPECS
 from ppc_controller.registry import (CONTROLLER_TYPE, LAWS, core_group, diagnostics_contract,
                                      law_class, make_law)
 
@@ -130,7 +132,7 @@ def test_parameters_are_validated_and_frozen(name):
     with pytest.raises(dataclasses.FrozenInstanceError):
         gains.sample_time = 1.0
     prefix = _prefix(law_class(name))
-    for spec in core_group(name).specs:
+    for spec in law_group(law_class(name)).specs:
         if spec.name != "controller_type":
             assert getattr(gains, spec.name[len(prefix):] if spec.name.startswith(prefix) else spec.name) \
                 == spec.default
@@ -152,7 +154,8 @@ def test_parameters_are_validated_and_frozen(name):
 def test_groups_and_diagnostics_contract_derive_from_the_law(name):
     cls = law_class(name)
     core = core_group(name)
-    assert core.names() == [s.name for s in LAW_INPUTS] + ["controller_type"] + cls.PARAMS.names()
+    assert core.names() == ([s.name for s in LAW_INPUTS] + [s.name for s in VELOCITY_SPECS]
+                            + ["controller_type"] + cls.PARAMS.names())
     assert node_group(name).names() == core.names() + [s.name for s in NODE_SPECS]
     assert set(node_group(name).names()) <= set(CONTROLLER_NODE.names())
     c = diagnostics_contract(name)

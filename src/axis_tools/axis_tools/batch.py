@@ -30,6 +30,7 @@ from reference_gen.parameters import REFERENCE
 from reference_gen.signals import ReferenceGenerator
 from ppc_controller.law import FAULT_SIZE, fault_from_record
 from ppc_controller.registry import make_law
+from ppc_controller.velocity import pack_source
 from .closed_loop import (ACC, CONTROLLER_FAULT, OK, PLANT_FAULT, lane_layout, new_accumulator,
                           new_ring, run_lanes, steady_start)
 from .config import RunConfig
@@ -110,9 +111,11 @@ def _run_group(law_cls: type, lanes: list[Lane], duration: float,
     acc, status = new_accumulator(n), np.zeros((n, 4))
     fault = np.zeros((n, FAULT_SIZE))
     PRED = np.stack([lane.law.predictor_vector() for lane in lanes])
+    SV = np.stack([lane.plant.sensor_vector for lane in lanes])
+    VS = np.stack([pack_source(lane.config.controller) for lane in lanes])
     chi_index, viol_index = lane_layout(law_cls)
-    run_lanes(kernel_code(law_cls), PV, RV, GV, LS, X, RING, PRED, samples, T, steady, acc,
-              status, fault, chi_index, viol_index, len(law_cls.DIAGNOSTICS))
+    run_lanes(kernel_code(law_cls), PV, SV, RV, GV, LS, X, RING, PRED, VS, samples, T, steady,
+              acc, status, fault, chi_index, viol_index, len(law_cls.DIAGNOSTICS))
     return [_result(lanes[i], acc[i], status[i], fault[i], X[i], duration, steady_window,
                     chi_index.size) for i in range(n)]
 

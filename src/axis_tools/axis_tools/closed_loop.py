@@ -24,7 +24,9 @@ from numba import prange
 
 from axis_common import jit
 from hydraulic_plant.kernel import plant_step
+from hydraulic_plant.sensors import measure
 from ppc_controller.predictor import predict, sent
+from ppc_controller.velocity import velocity_of
 from reference_gen.kernel import reference_eval
 from . import law_dispatch
 from .law_dispatch import law_step
@@ -39,7 +41,8 @@ def _kernel_sources() -> list[Path]:
     """The source files whose code the compiled loop contains."""
     import importlib
 
-    modules = ["hydraulic_plant.kernel", "reference_gen.kernel", "ppc_controller.predictor"]
+    modules = ["hydraulic_plant.kernel", "hydraulic_plant.sensors", "reference_gen.kernel",
+               "ppc_controller.predictor", "ppc_controller.velocity"]
     modules += [module for module, _ in law_dispatch.KERNELS]
     files = [Path(importlib.import_module(m).__file__) for m in modules]
     return files + [Path(law_dispatch.__file__), Path(__file__)]
@@ -164,12 +167,15 @@ def _accumulate(acc, k, t, z1, u, diag, chi_index, steady_k0):
 
 
 @njit(cache=True, error_model="numpy")
-def closed_loop(law_code, pv, rv, gv, ls, x, ring, pred, k0, k1, sample_time, rows, diag,
-                fault, acc, chi_index, viol_index, steady_k0):
+def closed_loop(law_code, pv, sv, rv, gv, ls, x, ring, pred, vs, k0, k1, sample_time, rows,
+                diag, fault, acc, chi_index, viol_index, steady_k0):
     """Samples ``k0 .. k1-1`` of one run; returns ``(k_done, status, plant_code, plant_t)``.
 
     ``law_code``: the law's kernel (:func:`axis_tools.law_dispatch.kernel_code`).
-    ``pv``, ``rv``, ``gv``: packed plant, reference and law vectors; ``ls`` the law state and
+    ``pv``, ``sv``, ``rv``, ``gv``: packed plant, sensor, reference and law vectors (the law
+    gets the state as the sensors report it, :func:`hydraulic_plant.sensors.measure`, and
+    the velocity of the velocity source ``vs``, :func:`ppc_controller.velocity.velocity_of`);
+    ``ls`` the law state and
     ``x = [y, v, P1, P2]`` the plant state (both advanced in place); ``ring`` the command
     delay ``[head, d, d commands...]`` (:func:`new_ring`); ``pred`` the packed delay
     compensation (:mod:`ppc_controller.predictor`; when on, the law gets the state predicted
@@ -183,19 +189,24 @@ def closed_loop(law_code, pv, rv, gv, ls, x, ring, pred, k0, k1, sample_time, ro
     record = rows.shape[0] > 0
     d = int(ring[1])
     compensate = pred[0] != 0.0
+    sensed = False
+    for i in range(sv.size - 1):  # every noise and resolution (the last entry is the seed)
+        sensed = sensed or sv[i] != 0.0
     for k in range(k0, k1):
         t = k * sample_time
         y, v, p1, p2 = x[0], x[1], x[2], x[3]
         r, r_dot, r_ddot = reference_eval(rv, t)
+        my, mv, mp1, mp2 = measure(sv, k, y, v, p1, p2) if sensed else (y, v, p1, p2)
+        mv = velocity_of(vs, my, mv, mp1, mp2)
         if compensate:
             tl = (k + 1) * sample_time
-            ly, lv, lp1, lp2 = predict(pred, t, y, v, p1, p2)
+            ly, lv, lp1, lp2 = predict(pred, t, my, mv, mp1, mp2)
             lr, lr_dot, lr_ddot = reference_eval(rv, tl)
             u = law_step(law_code, gv, ls, diag, fault, tl, ly, lv, lp1, lp2, lr, lr_dot,
                          lr_ddot)
             sent(pred, u)
         else:
-            u = law_step(law_code, gv, ls, diag, fault, t, y, v, p1, p2, r, r_dot, r_ddot)
+            u = law_step(law_code, gv, ls, diag, fault, t, my, mv, mp1, mp2, r, r_dot, r_ddot)
         if fault[0] != 0.0:
             return k - k0, CONTROLLER_FAULT, 0, t
         if record:
@@ -221,8 +232,8 @@ def closed_loop(law_code, pv, rv, gv, ls, x, ring, pred, k0, k1, sample_time, ro
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def run_lanes(law_code, PV, RV, GV, LS, X, RING, PRED, samples, sample_time, steady_k0, ACC_,
-              STATUS, FAULT, chi_index, viol_index, n_diag):
+def run_lanes(law_code, PV, SV, RV, GV, LS, X, RING, PRED, VS, samples, sample_time, steady_k0,
+              ACC_, STATUS, FAULT, chi_index, viol_index, n_diag):
     """Every lane ``i`` of the batch as one whole run (:func:`closed_loop`, nothing recorded),
     lanes in parallel. ``STATUS[i] = (k_done, status, plant_code, fault_time)``, ``FAULT[i]``
     the law's fault record."""
@@ -231,7 +242,8 @@ def run_lanes(law_code, PV, RV, GV, LS, X, RING, PRED, samples, sample_time, ste
         diag = np.zeros(n_diag)
         rows = np.zeros((0, 8 + n_diag))
         k_done, status, code, tf = closed_loop(
-            law_code, PV[i], RV[i], GV[i], LS[i], X[i], RING[i], PRED[i], 0, samples[i],
+            law_code, PV[i], SV[i], RV[i], GV[i], LS[i], X[i], RING[i], PRED[i], VS[i], 0,
+            samples[i],
             sample_time[i], rows, diag, FAULT[i], ACC_[i], chi_index, viol_index,
             steady_k0[i])
         STATUS[i, 0], STATUS[i, 1], STATUS[i, 2], STATUS[i, 3] = k_done, status, code, tf

@@ -13,6 +13,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Mapping
 
 import numpy as np
 
@@ -24,6 +25,7 @@ from reference_gen.parameters import REFERENCE
 from reference_gen.signals import ReferenceGenerator
 from ppc_controller.law import FAULT_SIZE, fault_from_record
 from ppc_controller.registry import law_class, make_law
+from ppc_controller.velocity import pack_source
 from .closed_loop import (CONTROLLER_FAULT, PLANT_FAULT, ROW_HEAD, closed_loop, lane_layout,
                           new_accumulator, new_ring, steady_start)
 from .config import RunConfig
@@ -116,15 +118,20 @@ class LoopRun:
         Command delay [samples], as the plant node's ``command_delay``.
     duration, steady_window : float
         [s]: the metrics' steady window starts at ``max(0, duration - steady_window)``.
+    velocity_values : Mapping, optional
+        The controller values holding the velocity source (``velocity_*``, the nominal model);
+        none: the measured velocity.
     """
 
     def __init__(self, plant: HydraulicPlant, law, reference: ReferenceGenerator, delay: int,
-                 duration: float, steady_window: float = 10.0) -> None:
+                 duration: float, steady_window: float = 10.0,
+                 velocity_values: Mapping[str, object] | None = None) -> None:
         self.plant, self.law, self.reference = plant, law, reference
         self.sample_time = plant.sample_time
         self.x = np.array(plant.state, dtype=float)
         self.ring = new_ring([CommandDelay(delay).samples])[0]
         self.predictor = law.predictor_vector()
+        self.velocity = pack_source(velocity_values or {})
         self.acc = new_accumulator()[0]
         self.diag = np.zeros(len(law.DIAGNOSTICS))
         self.fault_record = np.zeros(FAULT_SIZE)
@@ -140,8 +147,9 @@ class LoopRun:
         rows = np.empty((n if record else 0, len(self.names)))
         chi_index, viol_index = self.layout
         done, status, code, t_fault = closed_loop(
-            kernel_code(type(self.law)), self.plant.vector, self.reference.vector, self.law.vector,
-            self.law.state_vector, self.x, self.ring, self.predictor, self.k, k_end,
+            kernel_code(type(self.law)), self.plant.vector, self.plant.sensor_vector,
+            self.reference.vector, self.law.vector, self.law.state_vector, self.x, self.ring,
+            self.predictor, self.velocity, self.k, k_end,
             self.sample_time, rows, self.diag, self.fault_record, self.acc, chi_index, viol_index,
             self.steady_k0)
         self.k += done
@@ -276,7 +284,7 @@ def simulate(config: RunConfig, duration: float, progress=None,
     law = make_law(config.controller)
     reference = ReferenceGenerator(REFERENCE.select(config.reference))
     loop = LoopRun(plant, law, reference, int(config.plant.get("command_delay", 0)), duration,
-                   steady_window)
+                   steady_window, config.controller)
     running = RunningMetrics(duration, law.BOUND_RATIOS, steady_window)
     kept: list[dict] = []
     start = last = time.perf_counter()

@@ -35,9 +35,10 @@ from __future__ import annotations
 import math
 from typing import Mapping
 
-from . import kernel
+from . import kernel, sensors
 from .kernel import PROFILE_ORDER
 from .parameters import PLANT_CORE, PROFILES
+from axis_common.jit import compiled
 from axis_common.paramspec import ParamError
 
 __all__ = ["Profile", "PlantFault", "HydraulicPlant", "PROFILE_ORDER"]
@@ -133,6 +134,9 @@ class HydraulicPlant:
         self.params = params
         self.profiles = tuple(Profile.from_params(params, n) for n in PROFILE_ORDER)
         self.vector = kernel.pack(params)  # hydraulic_plant.kernel.PLANT_VECTOR
+        self.sensor_vector = sensors.pack(params)  # hydraulic_plant.sensors.SENSOR_VECTOR
+        self.sensed = sensors.enabled(params)
+        self._measure = compiled(sensors.measure)
         self._T = float(params["sample_time"])  # type: ignore[arg-type]
         self._A = float(params["piston_area"])  # type: ignore[arg-type]
         self._V01 = float(params["chamber1_volume"])  # type: ignore[arg-type]
@@ -200,6 +204,13 @@ class HydraulicPlant:
     def state(self) -> tuple[float, float, float, float]:
         """``(y [m], v [m/s], P1 [Pa], P2 [Pa])`` at sample ``k``."""
         return (self._y, self._v, self._P1, self._P2)
+
+    def measured(self) -> tuple[float, float, float, float]:
+        """:attr:`state` as the sensors report it at sample ``k`` (``sensor.*``; the state
+        itself when they are off)."""
+        if not self.sensed:
+            return self.state
+        return self._measure(self.sensor_vector, self.k, self._y, self._v, self._P1, self._P2)
 
     def chamber_volumes(self, y: float) -> tuple[float, float]:
         """``(V1, V2) = (V01 + A y, V02 - A y)`` [m^3] (Eq. 2)."""

@@ -9,6 +9,7 @@ import math
 
 from axis_common.common_params import PHYSICAL, SAMPLE_TIME, RUN_ID, WAIT_FOR_SUBSCRIBER
 from axis_common.paramspec import ParamGroup, ParamSpec
+from .sensors import SENSOR_SPECS
 
 # Section 4: time-varying parameters and disturbances ------------------------------------------
 #: name -> (symbol, unit, offset, amplitude, angular frequency [rad/s], description)
@@ -89,7 +90,7 @@ def _pressures_ordered(values) -> str | None:
 #: Every parameter of the plant core (the node adds its transport parameters on top).
 PLANT_CORE = ParamGroup(
     "hydraulic_plant",
-    PHYSICAL + PROFILE_SPECS + INITIAL + INTEGRATOR,
+    PHYSICAL + PROFILE_SPECS + INITIAL + INTEGRATOR + SENSOR_SPECS,
     rules=(_volumes_positive, _pressures_ordered),
     title="Hydraulic plant (Eqs. 1-3, Section 4, Table 1)",
 )

@@ -212,7 +212,7 @@ class PlantNode(NodeBase):
 
     # -- publishing ---------------------------------------------------------------------
     def _state(self, k: int) -> None:
-        y, v, p1, p2 = self.plant.state
+        y, v, p1, p2 = self.plant.measured()  # the state itself unless sensor.* are set
         self._publish_state(self.state_codec.encode((k, sample_time_of(k, self.T), y, v, p1, p2)))
         self.published += 1
         if k % self.clock_divider == 0:

@@ -54,6 +54,7 @@ from rclpy.duration import Duration
 from std_msgs.msg import Float64MultiArray
 
 from axis_common.codec import RawArray
+from axis_common.jit import compiled
 from axis_common.contract import COMMAND, PLANT_STATUS, REFERENCE, STATE, sample_time_of
 from axis_common.node_support import (EXIT_FAULT, EXIT_OK, WRITER_DEPTH, NodeBase, PeerError,
                                       peers_matched, run_node, status_qos)
@@ -63,6 +64,7 @@ from axis_common.run_identity import RunIdentity, RunRows
 from axis_common.transport import latched_qos, lockstep_qos
 from .law import FAULT_NONE, ControllerFault
 from .predictor import Predictor
+from .velocity import pack_source, repack_source, velocity_of
 from .parameters import CONTROLLER_NODE, node_group
 from .registry import CONTROLLER_TYPE, core_group, diagnostics_contract, make_law
 
@@ -113,6 +115,10 @@ class ControllerNode(NodeBase):
         self.law.warm_up()  # the compiled law loaded before the first sample
         self.predictor = Predictor(self._core(values))
         self.lead = 1 if self.predictor.enabled else 0  # samples the law looks ahead
+        self.velocity = pack_source(values)  # the velocity source (measured or estimated)
+        self._velocity_of = compiled(velocity_of)
+        self._velocity_of(self.velocity.copy(), 0.0, 0.0, 0.0, 0.0)  # load before sample 0
+        self.front = bool(self.lead or self.velocity[0])  # anything between state and law
         self.diagnostics = diagnostics_contract(controller_type)
         self.T = float(values["sample_time"])
         self.batch = int(values["diagnostics_batch"])
@@ -163,6 +169,7 @@ class ControllerNode(NodeBase):
         if any(n in self.core_names for n in changed):
             self.law.update_params(self._core(values))
             self.predictor.update(self._core(values))
+            self.velocity = repack_source(self.velocity, values)
             self.get_logger().info(f"parameter change (revision {self.live.applied_revision}) "
                                    f"applied from sample {self.next_k}")
 
@@ -251,7 +258,7 @@ class ControllerNode(NodeBase):
         publish_cmd, encode_cmd = self.cmd_pub.publish, self.cmd_codec.encode
         compute, refs, diag, T = law.compute, self.refs, self.diag, self.T
         now, has_pending = time.perf_counter, live.has_pending
-        batch, w, lead = self.batch, STATE.width, self.lead
+        batch, w, lead, front = self.batch, STATE.width, self.lead, self.front
         last_input = time.monotonic()
         started = False
         while True:
@@ -295,8 +302,8 @@ class ControllerNode(NodeBase):
                     live.take_pending()
                 c0 = now()
                 try:
-                    if lead:
-                        u = self._compute_ahead(k, values, i, ref)
+                    if front:
+                        u = self._compute_front(k, values, i, ref)
                     else:
                         u = compute(t, values[i + _I_Y], values[i + _I_V], values[i + _I_P1],
                                     values[i + _I_P2], ref[0], ref[1], ref[2])
@@ -328,15 +335,17 @@ class ControllerNode(NodeBase):
             last_input = time.monotonic()
         return self._summary()
 
-    def _compute_ahead(self, k: int, values, i: int, ref) -> float:
-        """The command of sample ``k`` (state row at ``values[i:]``) with delay compensation:
-        the law's command for ``t_{k+1}``, from the state predicted for it and the reference
-        of ``k + 1`` (:mod:`ppc_controller.predictor`)."""
-        y, v, p1, p2 = self.predictor.predict(sample_time_of(k, self.T), values[i + _I_Y],
-                                              values[i + _I_V], values[i + _I_P1],
-                                              values[i + _I_P2])
-        u = self.law.compute(sample_time_of(k + 1, self.T), y, v, p1, p2, ref[0], ref[1],
-                             ref[2])
+    def _compute_front(self, k: int, values, i: int, ref) -> float:
+        """The command of sample ``k`` (state row at ``values[i:]``) through the front end,
+        in the order of the compiled loop: the velocity source (:mod:`ppc_controller.velocity`),
+        then, with delay compensation, the state predicted for ``t_{k+1}`` and the reference
+        of ``k + 1`` (``ref`` is that one; :mod:`ppc_controller.predictor`)."""
+        y, p1, p2 = values[i + _I_Y], values[i + _I_P1], values[i + _I_P2]
+        v = self._velocity_of(self.velocity, y, values[i + _I_V], p1, p2)
+        if not self.lead:
+            return self.law.compute(sample_time_of(k, self.T), y, v, p1, p2, *ref)
+        y, v, p1, p2 = self.predictor.predict(sample_time_of(k, self.T), y, v, p1, p2)
+        u = self.law.compute(sample_time_of(k + 1, self.T), y, v, p1, p2, *ref)
         self.predictor.sent(u)
         return u
 

@@ -25,6 +25,7 @@ from axis_common.jit import compiled
 from axis_common.paramspec import ParamError, ParamGroup, ParamSpec
 from . import predictor
 from .predictor import DELAY_COMPENSATION, DELAY_COMPENSATION_GAIN
+from .velocity import VELOCITY_SPECS
 
 __all__ = ["ControllerFault", "FAULT_NONE", "FAULT_BOUND", "FAULT_NONFINITE", "ControlLaw",
            "VALVE_COMMAND_LIMIT", "LAW_INPUTS", "LawInputs", "named_diagnostics", "law_group",
@@ -296,10 +297,15 @@ def law_group(law_cls: type) -> ParamGroup:
     return group
 
 
+#: the controller's front end, not the law's: in a controller value set, not given to the law
+_FRONT_END = frozenset(spec.name for spec in VELOCITY_SPECS)
+
+
 def law_values(law_cls: type, params: Mapping[str, object]) -> dict[str, object]:
     """Validate a complete value set for ``law_cls`` (a ``controller_type`` entry, if given,
-    must name this law). Raises :class:`ParamError`."""
-    values = dict(params)
+    must name this law; the velocity-source entries of a controller value set are left out).
+    Raises :class:`ParamError`."""
+    values = {n: v for n, v in params.items() if n not in _FRONT_END}
     chosen = values.pop("controller_type", law_cls.controller_type)
     if chosen != law_cls.controller_type:
         raise ParamError(f"controller_type '{chosen}' given to the {law_cls.controller_type} law")

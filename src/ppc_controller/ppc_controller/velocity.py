@@ -1,0 +1,236 @@
+"""The controller's velocity source: the measured v, or an observer's estimate from y (and P).
+
+``velocity_source`` = ``measured`` (default) feeds the law the velocity of the state message
+as it is, so every reproduction stays exact; ``estimated`` feeds it :func:`estimate`'s
+``v_hat``, computed from the measured position ``y_m`` (and, for the model-based observers,
+the chamber pressures ``P1_m, P2_m``): a real axis has an encoder and pressure transducers,
+rarely a velocity sensor.
+
+**Three observers, one kernel** (``velocity_observer.model``). Each is the discrete observer
+of a linear model ``x' = A_c x + B dP`` (``dP = P1 - P2``) with the measurement ``y``:
+
+* ``pressure`` (default): the nominal load model of Eq. (1) with the known force ``A dP`` as
+  the input and everything else (load force ``f``, Coulomb and Stribeck friction, the error of
+  the nominal ``a_1, m``) lumped into an unknown acceleration ``d``: ``y' = v, v' = (A dP -
+  a_1 v)/m + d, d' = 0``, an extended-state observer, ``x = (y_hat, v_hat, d_hat)``.
+* ``luenberger``: the same without ``d``: ``y_hat' = v_hat + l_1 e, v_hat' = (A dP -
+  a_1 v_hat)/m + l_2 e``. Any unmodelled acceleration ``D`` biases it, in steady state by
+  ``l_1 D / (l_2 + l_1 a_1 / m)``: the plant's 300 N load force alone (10 m/s^2 on 30 kg)
+  gives about 55, 26, 9 mm/s at 100, 500, 2000 rad/s, against peak velocities of 30 mm/s.
+  For a plant that matches the nominal model only.
+* ``kinematic``: ``y' = v, v' = a, a' = 0``, no pressure: a third-order tracking observer
+  of the position alone, ``x = (y_hat, v_hat, a_hat)``.
+
+``A`` = ``piston_area``, ``m`` = ``load_mass`` (the law's nominal model, ``LAW_INPUTS``),
+``a_1`` = ``velocity_observer.viscous_friction`` (the Section 4 offset, 4000 N s/m).
+
+*Why pressure at 800 rad/s.* In closed loop the laws excite the hydraulic mode (980 rad/s),
+whose accelerations the measured pressures explain at once and a kinematic observer only
+with lag: with the kinematic observer in the loop the AAPPC faults (a prescribed bound) at
+every bandwidth tried from 200 to 3000 rad/s, exact sensors or not. The pressure observer
+runs every default case (AAPPC and PID; step, sine, multisine; 1 um encoder, 20 kPa noise);
+800 rad/s is the bandwidth that degrades none of them (higher ones pass more pressure noise
+into the AAPPC step run). Replayed open loop on recorded runs the kinematic observer is the
+more accurate one (friction switches by about 200 N at each velocity reversal and the
+pressures follow it, so ``d`` jumps where the acceleration does not), which is why it stays
+available.
+
+**Discretisation: exact, first-order hold on the pressure.** Over one sample ``T`` the model
+is integrated exactly with ``dP`` linear between the samples ``k-1`` and ``k`` (both are known
+when ``v_hat_k`` is computed): ``x_bar_k = Phi x_hat_{k-1} + Gamma_0 dP_{k-1} + Gamma_1
+(dP_k - dP_{k-1})``, ``Phi = exp(A_c T)``, ``Gamma_0, Gamma_1`` from the exponential of the
+augmented matrix. The measurement ``y_m,k`` corrects the prediction at once (the "current
+estimator" of Franklin, Powell and Workman, *Digital Control of Dynamic Systems*, Sec. 8.2):
+``x_hat_k = x_bar_k + K (y_m,k - y_bar_k)``, so ``v_hat_k`` uses the sample it is computed
+at, no extra delay. ``K`` puts every eigenvalue of the error dynamics ``(I - K C) Phi`` at
+``z = exp(-omega_o T)`` (Ackermann's formula), ``omega_o`` = ``velocity_observer.bandwidth``:
+the discrete image of the continuous poles ``(s + omega_o)^n`` (``l_1 = 2 omega_o, l_2 =
+omega_o^2`` for ``luenberger``, ``3 omega_o, 3 omega_o^2, omega_o^3`` for ``kinematic``).
+
+**Start.** :func:`initial_state` sets ``y_hat = y_0``, ``v_hat = v_0``; the first call does no
+prediction (there is no previous pressure), takes the third state such that the acceleration
+is zero (the axis starts at rest: ``a_hat = 0``; for ``pressure`` ``A dP_0 + m d_hat =
+a_1 v_0``, so the equilibrium pressures against the load force cause no transient) and
+corrects with ``y_m,0``. A non-finite input makes the estimate non-finite from then on (the
+law reports it); start again with :func:`initial_state`. No rclpy.
+"""
+from __future__ import annotations
+
+import math
+from typing import Mapping
+
+import numpy as np
+from axis_common.jit import njit
+from axis_common.paramspec import ParamSpec
+
+__all__ = ["VELOCITY_SPECS", "VELOCITY_SOURCES", "OBSERVER_MODELS", "ESTIMATOR_VECTOR",
+           "ESTIMATOR_STATE", "pack", "initial_state", "estimate", "discretise", "pack_source",
+           "repack_source", "velocity_of"]
+
+VELOCITY_SOURCES = ("measured", "estimated")
+OBSERVER_MODELS = ("pressure", "luenberger", "kinematic")
+
+VELOCITY_SPECS = (
+    ParamSpec("velocity_source", "measured", "",
+              "Velocity the law gets: measured = v of the state message; estimated = the "
+              "observer's v_hat from the measured y, P1, P2 (ppc_controller.velocity)",
+              choices=VELOCITY_SOURCES, read_only=True),
+    ParamSpec("velocity_observer.model", "pressure", "",
+              "Velocity observer: pressure = nominal load model driven by A (P1 - P2) with "
+              "a lumped disturbance state; luenberger = the same without it (biased by any "
+              "unmodelled force); kinematic = third-order observer of y alone (no model)",
+              choices=OBSERVER_MODELS, read_only=True),
+    ParamSpec("velocity_observer.bandwidth", 800.0, "rad/s",
+              "Velocity observer: every pole of its error dynamics at z = exp(-bandwidth T) "
+              "(continuous (s + bandwidth)^n)", min=0.0, min_exclusive=True, max=2e4),
+    ParamSpec("velocity_observer.viscous_friction", 4000.0, "N s/m",
+              "Velocity observer: nominal viscous friction a_1 of its load model "
+              "(the Section 4 offset)", min=0.0, max=1e7),
+)
+
+#: The packed vector of :func:`estimate`: Phi (row-major), Gamma_0, Gamma_1, K, then the
+#: start coefficients of the model, A/m and a_1/m (0 for kinematic), and the third-state flag
+#: (1: the third state is estimated, 0: it stays 0).
+ESTIMATOR_VECTOR = (tuple(f"Phi{i}{j}" for i in range(3) for j in range(3))
+                    + tuple(f"Gamma0_{i}" for i in range(3))
+                    + tuple(f"Gamma1_{i}" for i in range(3))
+                    + ("K0", "K1", "K2", "A_over_m", "a1_over_m", "third_state"))
+_PHI, _G0, _G1, _K = 0, 9, 12, 15
+_A_M, _A1_M, _THIRD = 18, 19, 20
+#: The running state ``es``: the estimates (the third is a_hat or d_hat, 0 for luenberger),
+#: the previous pressure difference, a started flag.
+ESTIMATOR_STATE = ("y_hat", "v_hat", "third", "delta_P_previous", "started")
+_STARTED = 4
+
+
+def _get(source, name: str) -> float:
+    """``source[name]`` of a mapping, else ``source.name`` (e.g. a law's frozen gains)."""
+    if isinstance(source, Mapping):
+        return float(source[name])
+    return float(getattr(source, name))
+
+
+def _expm(M: np.ndarray) -> np.ndarray:
+    """Matrix exponential by scaling and squaring with a 24-term Taylor series (small,
+    well-scaled matrices; numpy only, deterministic)."""
+    norm = float(np.max(np.sum(np.abs(M), axis=1)))
+    s = max(0, int(math.ceil(math.log2(norm))) + 1) if norm > 0.0 else 0
+    X = M / 2.0 ** s
+    E, term = np.eye(M.shape[0]), np.eye(M.shape[0])
+    for n in range(1, 25):
+        term = term @ X / n
+        E = E + term
+    for _ in range(s):
+        E = E @ E
+    return E
+
+
+def discretise(T: float, A_over_m: float, a1_over_m: float, omega: float,
+               order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(Phi, Gamma_0, Gamma_1, K)`` of the module docstring for the sample time ``T``: the
+    model ``y' = v, v' = A/m dP - a_1/m v + x_3, x_3' = 0``, gains for its first ``order``
+    (2 or 3) states (``K[2] = 0`` for 2). ``A/m = a_1/m = 0`` is the kinematic model."""
+    M = np.zeros((5, 5))  # (y, v, x3, dP, dP'): x' = Ac x + B dP, dP' = w, w' = 0
+    M[0, 1], M[1, 1], M[1, 2], M[1, 3], M[3, 4] = 1.0, -a1_over_m, 1.0, A_over_m, 1.0
+    E = _expm(M * T)
+    Phi, Gamma0, Gamma1 = E[:3, :3].copy(), E[:3, 3].copy(), E[:3, 4] / T
+    n = order
+    P = Phi[:n, :n]
+    O = np.array([P[0, :] @ np.linalg.matrix_power(P, i) for i in range(n)])  # C Phi^(i+1)
+    lam = math.exp(-omega * T)
+    alpha = np.linalg.matrix_power(P - lam * np.eye(n), n)  # (z - lam)^n at Phi
+    K = np.zeros(3)
+    K[:n] = alpha @ np.linalg.solve(O, np.eye(n)[:, n - 1])
+    return Phi, Gamma0, Gamma1, K
+
+
+def _spec_value(values, name: str):
+    spec = next(s for s in VELOCITY_SPECS if s.name == name)
+    return spec.validate(values[name]) if name in values else spec.default
+
+
+def pack(values, physical) -> np.ndarray:
+    """The :data:`ESTIMATOR_VECTOR` of the ``velocity_observer.*`` values (defaults for those
+    missing) and the nominal model: ``piston_area``, ``load_mass`` and ``sample_time`` from
+    ``physical`` (a mapping such as the law's value set, or an object with these attributes
+    such as its gains; ``sample_time`` is taken from ``values`` if it holds one)."""
+    T = float(values["sample_time"]) if "sample_time" in values else _get(physical, "sample_time")
+    model = _spec_value(values, "velocity_observer.model")
+    omega = float(_spec_value(values, "velocity_observer.bandwidth"))
+    if model == "kinematic":
+        A_over_m = a1_over_m = 0.0
+    else:
+        m = _get(physical, "load_mass")
+        A_over_m = _get(physical, "piston_area") / m
+        a1_over_m = float(_spec_value(values, "velocity_observer.viscous_friction")) / m
+    order = 2 if model == "luenberger" else 3
+    Phi, Gamma0, Gamma1, K = discretise(T, A_over_m, a1_over_m, omega, order)
+    ev = np.concatenate([Phi.ravel(), Gamma0, Gamma1, K,
+                         [A_over_m, a1_over_m, 1.0 if order == 3 else 0.0]]).astype(np.float64)
+    if not np.all(np.isfinite(ev)):
+        raise ValueError(f"velocity observer design is not finite: {ev!r}")
+    return ev
+
+
+def initial_state(y0: float, v0: float = 0.0) -> np.ndarray:
+    """The observer state ``es`` (:data:`ESTIMATOR_STATE`) before the first sample."""
+    return np.array([float(y0), float(v0), 0.0, 0.0, 0.0], dtype=np.float64)
+
+
+@njit(cache=True, error_model="numpy")
+def estimate(ev, es, y_m, P1_m, P2_m):
+    """``v_hat`` [m/s] of this sample from the measured ``y_m`` [m], ``P1_m``, ``P2_m`` [Pa];
+    advances ``es`` in place (one call per sample, in order)."""
+    dP = P1_m - P2_m
+    y, v, x3 = es[0], es[1], es[2]
+    if es[_STARTED] == 0.0:
+        # no previous pressure: no prediction; the third state makes the acceleration zero
+        yb, vb = y, v
+        xb = ev[_THIRD] * (ev[_A1_M] * v - ev[_A_M] * dP)
+        es[_STARTED] = 1.0
+    else:
+        u0 = es[3]
+        du = dP - u0
+        yb = (ev[_PHI] * y + ev[_PHI + 1] * v + ev[_PHI + 2] * x3
+              + ev[_G0] * u0 + ev[_G1] * du)
+        vb = (ev[_PHI + 3] * y + ev[_PHI + 4] * v + ev[_PHI + 5] * x3
+              + ev[_G0 + 1] * u0 + ev[_G1 + 1] * du)
+        xb = (ev[_PHI + 6] * y + ev[_PHI + 7] * v + ev[_PHI + 8] * x3
+              + ev[_G0 + 2] * u0 + ev[_G1 + 2] * du)
+    e = y_m - yb
+    es[0] = yb + ev[_K] * e
+    es[1] = vb + ev[_K + 1] * e
+    es[2] = xb + ev[_K + 2] * e
+    es[3] = dP
+    return es[1]
+
+
+#: The packed velocity source of a run (one vector for the compiled loop and the node): the
+#: source flag (1 = estimated), then :data:`ESTIMATOR_VECTOR`, then :data:`ESTIMATOR_STATE`.
+_NE, _NS = len(ESTIMATOR_VECTOR), len(ESTIMATOR_STATE)
+
+
+def pack_source(values: Mapping[str, object]) -> np.ndarray:
+    """The velocity source of a controller value set (its ``velocity_*`` entries and the
+    nominal model of ``LAW_INPUTS``), state at the start."""
+    flag = 1.0 if _spec_value(values, "velocity_source") == "estimated" else 0.0
+    return np.concatenate(([flag], pack(values, values), np.zeros(_NS)))
+
+
+def repack_source(vector: np.ndarray, values: Mapping[str, object]) -> np.ndarray:
+    """A live change of the observer's tuning: a new design, the running state kept."""
+    out = pack_source(values)
+    out[1 + _NE:] = vector[1 + _NE:]
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def velocity_of(vs, y_m, v_m, P1_m, P2_m):
+    """The velocity the law gets: ``v_m`` (measured) or the estimate (the observer starts at
+    the first measured position, at rest)."""
+    if vs[0] == 0.0:
+        return v_m
+    es = vs[1 + _NE:]
+    if es[_STARTED] == 0.0:
+        es[0], es[1] = y_m, 0.0
+    return estimate(vs[1:1 + _NE], es, y_m, P1_m, P2_m)
