@@ -26,7 +26,7 @@ from axis_common import jit
 from hydraulic_plant.kernel import plant_step
 from hydraulic_plant.sensors import measure
 from ppc_controller.predictor import predict, sent
-from ppc_controller.velocity import velocity_of
+from ppc_controller.velocity import law_state
 from reference_gen.kernel import reference_eval
 from . import law_dispatch
 from .law_dispatch import law_step
@@ -174,7 +174,7 @@ def closed_loop(law_code, pv, sv, rv, gv, ls, x, ring, pred, vs, k0, k1, sample_
     ``law_code``: the law's kernel (:func:`axis_tools.law_dispatch.kernel_code`).
     ``pv``, ``sv``, ``rv``, ``gv``: packed plant, sensor, reference and law vectors (the law
     gets the state as the sensors report it, :func:`hydraulic_plant.sensors.measure`, and
-    the velocity of the velocity source ``vs``, :func:`ppc_controller.velocity.velocity_of`);
+    the velocity of the velocity source ``vs``, :func:`ppc_controller.velocity.law_state`);
     ``ls`` the law state and
     ``x = [y, v, P1, P2]`` the plant state (both advanced in place); ``ring`` the command
     delay ``[head, d, d commands...]`` (:func:`new_ring`); ``pred`` the packed delay
@@ -197,7 +197,7 @@ def closed_loop(law_code, pv, sv, rv, gv, ls, x, ring, pred, vs, k0, k1, sample_
         y, v, p1, p2 = x[0], x[1], x[2], x[3]
         r, r_dot, r_ddot = reference_eval(rv, t)
         my, mv, mp1, mp2 = measure(sv, k, y, v, p1, p2) if sensed else (y, v, p1, p2)
-        mv = velocity_of(vs, my, mv, mp1, mp2)
+        my, mv, mp1, mp2 = law_state(vs, my, mv, mp1, mp2)
         if compensate:
             tl = (k + 1) * sample_time
             ly, lv, lp1, lp2 = predict(pred, t, my, mv, mp1, mp2)

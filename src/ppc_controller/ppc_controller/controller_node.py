@@ -64,7 +64,7 @@ from axis_common.run_identity import RunIdentity, RunRows
 from axis_common.transport import latched_qos, lockstep_qos
 from .law import FAULT_NONE, ControllerFault
 from .predictor import Predictor
-from .velocity import pack_source, repack_source, velocity_of
+from .velocity import law_state, pack_source, repack_source
 from .parameters import CONTROLLER_NODE, node_group
 from .registry import CONTROLLER_TYPE, core_group, diagnostics_contract, make_law
 
@@ -116,8 +116,8 @@ class ControllerNode(NodeBase):
         self.predictor = Predictor(self._core(values))
         self.lead = 1 if self.predictor.enabled else 0  # samples the law looks ahead
         self.velocity = pack_source(values)  # the velocity source (measured or estimated)
-        self._velocity_of = compiled(velocity_of)
-        self._velocity_of(self.velocity.copy(), 0.0, 0.0, 0.0, 0.0)  # load before sample 0
+        self._law_state = compiled(law_state)
+        self._law_state(self.velocity.copy(), 0.0, 0.0, 0.0, 0.0)  # load before sample 0
         self.front = bool(self.lead or self.velocity[0])  # anything between state and law
         self.diagnostics = diagnostics_contract(controller_type)
         self.T = float(values["sample_time"])
@@ -340,8 +340,8 @@ class ControllerNode(NodeBase):
         in the order of the compiled loop: the velocity source (:mod:`ppc_controller.velocity`),
         then, with delay compensation, the state predicted for ``t_{k+1}`` and the reference
         of ``k + 1`` (``ref`` is that one; :mod:`ppc_controller.predictor`)."""
-        y, p1, p2 = values[i + _I_Y], values[i + _I_P1], values[i + _I_P2]
-        v = self._velocity_of(self.velocity, y, values[i + _I_V], p1, p2)
+        y, v, p1, p2 = self._law_state(self.velocity, values[i + _I_Y], values[i + _I_V],
+                                       values[i + _I_P1], values[i + _I_P2])
         if not self.lead:
             return self.law.compute(sample_time_of(k, self.T), y, v, p1, p2, *ref)
         y, v, p1, p2 = self.predictor.predict(sample_time_of(k, self.T), y, v, p1, p2)

@@ -65,7 +65,7 @@ from axis_common.paramspec import ParamSpec
 
 __all__ = ["VELOCITY_SPECS", "VELOCITY_SOURCES", "OBSERVER_MODELS", "ESTIMATOR_VECTOR",
            "ESTIMATOR_STATE", "pack", "initial_state", "estimate", "discretise", "pack_source",
-           "repack_source", "velocity_of"]
+           "repack_source", "law_state"]
 
 VELOCITY_SOURCES = ("measured", "estimated")
 OBSERVER_MODELS = ("pressure", "luenberger", "kinematic")
@@ -225,12 +225,13 @@ def repack_source(vector: np.ndarray, values: Mapping[str, object]) -> np.ndarra
 
 
 @njit(cache=True, error_model="numpy")
-def velocity_of(vs, y_m, v_m, P1_m, P2_m):
-    """The velocity the law gets: ``v_m`` (measured) or the estimate (the observer starts at
-    the first measured position, at rest)."""
+def law_state(vs, y_m, v_m, P1_m, P2_m):
+    """The state the law gets from the measured one: ``(y, v, P1, P2)`` with ``v`` the
+    measured velocity or the estimate (the observer starts at the first measured position, at
+    rest). One call per sample, in order."""
     if vs[0] == 0.0:
-        return v_m
+        return y_m, v_m, P1_m, P2_m
     es = vs[1 + _NE:]
     if es[_STARTED] == 0.0:
         es[0], es[1] = y_m, 0.0
-    return estimate(vs[1:1 + _NE], es, y_m, P1_m, P2_m)
+    return y_m, estimate(vs[1:1 + _NE], es, y_m, P1_m, P2_m), P1_m, P2_m
