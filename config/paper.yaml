@@ -99,6 +99,8 @@
       model: 'pressure'  # Velocity observer: pressure = nominal load model driven by A (P1 - P2) with a lumped disturbance state; luenberger = the same without it (biased by any unmodelled force); kinematic = third-order observer of y alone (no model), read-only
       bandwidth: 800.0  # Velocity observer: every pole of its error dynamics at z = exp(-bandwidth T) (continuous (s + bandwidth)^n) [rad/s]
       viscous_friction: 4000.0  # Velocity observer: nominal viscous friction a_1 of its load model (the Section 4 offset) [N s/m]
+      coulomb_friction: 0.0  # Velocity observer: Coulomb friction a_2 taken as a known input of the pressure models at the estimated velocity (shape friction_shape_c1); 0 = lumped into the disturbance (default: at rest the steep tanh feeds the estimate's error back, docs/MODEL.md) [N]
+      stribeck_friction: 0.0  # Velocity observer: Stribeck friction a_3 as a known input like a_2 (shapes friction_shape_c2, c3); 0 = lumped into the disturbance [N]
     controller_type: 'aappc'  # Control law: aappc = adaptive full-state prescribed performance control (Eqs. 12-33); aac = the same law without prescribed performance functions; pid = PID baseline with model feed-forward and anti-windup (not in the paper); backstepping = nonlinear backstepping on the nominal model, no adaptation, no PPF (not in the paper), read-only
     # -- AAPPC (Eqs. 12-33) and AAC (controller_type: aappc, aac)
     gain_scaling: 'chi'  # Where k_i acts: 'chi' = literal -omega_i k_i (1-chi_i^2) chi_i; 'z' = the same term times Phi_i(t), i.e. on z_i (keeps the Lyapunov argument, see docs), read-only

@@ -86,6 +86,14 @@ VELOCITY_SPECS = (
     ParamSpec("velocity_observer.viscous_friction", 4000.0, "N s/m",
               "Velocity observer: nominal viscous friction a_1 of its load model "
               "(the Section 4 offset)", min=0.0, max=1e7),
+    ParamSpec("velocity_observer.coulomb_friction", 0.0, "N",
+              "Velocity observer: Coulomb friction a_2 taken as a known input of the pressure "
+              "models at the estimated velocity (shape friction_shape_c1); 0 = lumped into the "
+              "disturbance (default: at rest the steep tanh feeds the estimate's error back, "
+              "docs/MODEL.md)", min=0.0, max=1e7),
+    ParamSpec("velocity_observer.stribeck_friction", 0.0, "N",
+              "Velocity observer: Stribeck friction a_3 as a known input like a_2 (shapes "
+              "friction_shape_c2, c3); 0 = lumped into the disturbance", min=0.0, max=1e7),
 )
 
 #: The packed vector of :func:`estimate`: Phi (row-major), Gamma_0, Gamma_1, K, then the
@@ -206,21 +214,30 @@ def estimate(ev, es, y_m, P1_m, P2_m):
 
 
 #: The packed velocity source of a run (one vector for the compiled loop and the node): the
-#: source flag (1 = estimated), then :data:`ESTIMATOR_VECTOR`, then :data:`ESTIMATOR_STATE`.
+#: source flag (1 = estimated), the nominal friction input (a_2 / A, a_3 / A [Pa], c_1, c_2,
+#: c_3 [s/m]), then :data:`ESTIMATOR_VECTOR`, then :data:`ESTIMATOR_STATE`.
 _NE, _NS = len(ESTIMATOR_VECTOR), len(ESTIMATOR_STATE)
+_FR = 1        # friction input
+_EV = _FR + 5  # estimator vector
+_ES = _EV + _NE  # estimator state
 
 
 def pack_source(values: Mapping[str, object]) -> np.ndarray:
     """The velocity source of a controller value set (its ``velocity_*`` entries and the
     nominal model of ``LAW_INPUTS``), state at the start."""
     flag = 1.0 if _spec_value(values, "velocity_source") == "estimated" else 0.0
-    return np.concatenate(([flag], pack(values, values), np.zeros(_NS)))
+    area = float(values["piston_area"])
+    friction = [float(_spec_value(values, "velocity_observer.coulomb_friction")) / area,
+                float(_spec_value(values, "velocity_observer.stribeck_friction")) / area,
+                float(values["friction_shape_c1"]), float(values["friction_shape_c2"]),
+                float(values["friction_shape_c3"])]
+    return np.concatenate(([flag], friction, pack(values, values), np.zeros(_NS)))
 
 
 def repack_source(vector: np.ndarray, values: Mapping[str, object]) -> np.ndarray:
     """A live change of the observer's tuning: a new design, the running state kept."""
     out = pack_source(values)
-    out[1 + _NE:] = vector[1 + _NE:]
+    out[_ES:] = vector[_ES:]
     return out
 
 
@@ -228,10 +245,17 @@ def repack_source(vector: np.ndarray, values: Mapping[str, object]) -> np.ndarra
 def law_state(vs, y_m, v_m, P1_m, P2_m):
     """The state the law gets from the measured one: ``(y, v, P1, P2)`` with ``v`` the
     measured velocity or the estimate (the observer starts at the first measured position, at
-    rest). One call per sample, in order."""
+    rest). The nominal Coulomb and Stribeck friction at the last estimate enter the pressure
+    models as a known force, i.e. as a pressure difference ``F(v_hat) / A`` taken off
+    ``P1 - P2``, so that their switch at a velocity reversal is not left to the lumped
+    disturbance. One call per sample, in order."""
     if vs[0] == 0.0:
         return y_m, v_m, P1_m, P2_m
-    es = vs[1 + _NE:]
+    es = vs[_ES:]
     if es[_STARTED] == 0.0:
         es[0], es[1] = y_m, 0.0
-    return y_m, estimate(vs[1:1 + _NE], es, y_m, P1_m, P2_m), P1_m, P2_m
+    vh = es[1]
+    friction = (vs[_FR] * math.tanh(vs[_FR + 2] * vh)
+                + vs[_FR + 1] * (math.tanh(vs[_FR + 3] * vh) - math.tanh(vs[_FR + 4] * vh)))
+    v = estimate(vs[_EV:_ES], es, y_m, P1_m - friction, P2_m)
+    return y_m, v, P1_m, P2_m
