@@ -100,6 +100,9 @@ def main(argv=None) -> int:
             jobs.append(((scenario, controller, "delay1"), "default",
                          ["hydraulic_plant/command_delay=1"], scenario, controller,
                          args.duration, None))
+            jobs.append(((scenario, controller, "delay1c"), "default",
+                         ["hydraulic_plant/command_delay=1", "ppc_controller/delay_compensation=1"],
+                         scenario, controller, args.duration, None))
     for label, sets in deviations():
         jobs.append(((label, "revert"), "default", sets, "step", "aappc", args.duration, None))
     for i in range(len(PATH)):
@@ -132,30 +135,42 @@ def _figures(results, out: Path, progress) -> list:
 
 
 def _delay_section(results) -> list[str]:
-    """M_e with the ideal zero-order hold (command_delay 0, the paper's) and with one sample of
-    computational delay (what a realtime loop has), same preset."""
-    L = ["## Computational delay (`command_delay`)", "",
+    """M_e with the ideal zero-order hold (command_delay 0, the paper's), with one sample of
+    computational delay (what a realtime loop has), and with that delay compensated by the
+    controller's prediction (delay_compensation 1), same preset."""
+    L = ["## Computational delay (`command_delay`) and its compensation", "",
          "The paper's loop applies the command computed from the state of sample k over the same "
          "sample (an ideal zero-order hold, `hydraulic_plant/command_delay = 0`, the default). A "
          "digital servo cannot: the command of state k acts from k + 1 on (`command_delay = 1`, "
-         "what the realtime mode does; lockstep reproduces it bit for bit). Same default preset, "
-         "no re-tuning:", "",
-         "| case | controller | M_e [um], delay 0 | M_e [um] or outcome, delay 1 |",
-         "|---|---|---|---|"]
+         "what the realtime mode does; lockstep reproduces it bit for bit). With "
+         "`ppc_controller/delay_compensation = 1` the controller predicts the state of k + 1 "
+         "with its nominal model and the command in flight, and computes the command for "
+         "t_{k+1} (ppc_controller/predictor.py; launch.sh `--mode realtime` sets both). Same "
+         "default preset, no re-tuning:", "",
+         "| case | controller | M_e [um], delay 0 | M_e [um] or outcome, delay 1 | "
+         "M_e [um] or outcome, delay 1 compensated |",
+         "|---|---|---|---|---|"]
+
+    def outcome(run) -> str:
+        return (f"{um(run.metrics['max_abs_z1'])}" if run.ok else
+                "FAULT: " + run.status.replace("|", "\\|"))
+
     for scenario, title, _ in CASES:
         for c in LAWS:
-            ideal, late = results[(scenario, c, "default")], results[(scenario, c, "delay1")]
-            outcome = (f"{um(late.metrics['max_abs_z1'])}" if late.ok else
-                       "FAULT: " + late.status.replace("|", "\\|"))
-            L.append(f"| {title} | {c.upper()} | {um(ideal.metrics['max_abs_z1'])} | {outcome} |")
-    delayed = {key: r for key, r in results.items() if len(key) == 3 and key[2] == "delay1"}
-    failing = sorted({key[1].upper() for key, r in delayed.items() if not r.ok})
-    tolerant = sorted({key[1].upper() for key in delayed} - set(failing))
-    L += ["", "The presets were tuned for the ideal hold. With the delay, "
-          + (", ".join(failing) + " fault in at least one case" if failing else "every law runs")
-          + ("; " + ", ".join(tolerant) + " complete both cases" if tolerant else "")
-          + " (outcomes above). Compensating the delay with the model or re-tuning for it is the "
-          "work of the real-time conditions issue.", ""]
+            ideal = results[(scenario, c, "default")]
+            L.append(f"| {title} | {c.upper()} | {um(ideal.metrics['max_abs_z1'])} | "
+                     f"{outcome(results[(scenario, c, 'delay1')])} | "
+                     f"{outcome(results[(scenario, c, 'delay1c')])} |")
+    for kind, text in (("delay1", "With the delay"), ("delay1c", "With the compensation")):
+        runs = {key: r for key, r in results.items() if len(key) == 3 and key[2] == kind}
+        failing = sorted({key[1].upper() for key, r in runs.items() if not r.ok})
+        tolerant = sorted({key[1].upper() for key in runs} - set(failing))
+        L += ["", f"{text}, "
+              + (", ".join(failing) + " fault in at least one case" if failing else "every law "
+                 "completes both cases")
+              + ("; " + ", ".join(tolerant) + " complete both cases" if tolerant and failing
+                 else "") + "."]
+    L.append("")
     return L
 
 
