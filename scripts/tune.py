@@ -245,7 +245,10 @@ def _each(results, done: int, total: int, bar, start: float):
 #: the robust search (``--spec``): SPACE with wider prescribed bounds
 ROBUST_SPACE = dict(SPACE, phi1_initial=(5e-5, 2e-3, True), phi2_initial=(0.05, 2.0, True),
                     phi3_initial=(50.0, 3000.0, True), k3=(50.0, 1000.0, True),
-                    adaptation_rate_2=(20.0, 2e5, True), adaptation_rate_3=(700.0, 7e6, True))
+                    adaptation_rate_2=(20.0, 2e5, True), adaptation_rate_3=(700.0, 7e6, True),
+                    # theta_4 (-f/m) must follow the envelope's 0-200 N load sine: a study of
+                    # the rate alone over the envelope put its useful range near 1e3-3e3
+                    adaptation_rate_4=(7.0, 2e4, True))
 
 
 def current_point(space) -> dict:
