@@ -92,7 +92,7 @@
     friction_shape_c1: 1000.0  # Coulomb friction shape c_1 in tanh(c_1 v) (not given in the paper) [s/m]
     friction_shape_c2: 1000.0  # Stribeck shape c_2 in tanh(c_2 v) - tanh(c_3 v) (not given in the paper) [s/m]
     friction_shape_c3: 100.0  # Stribeck shape c_3 in tanh(c_2 v) - tanh(c_3 v) (not given in the paper) [s/m]
-    delay_compensation: 0  # Samples of computational delay the controller compensates (0 or 1): with 1 it predicts the state of sample k + 1 with its nominal model and the command in flight, and computes the command for t_{k+1} (set it to hydraulic_plant/command_delay; launch.sh sets both to 1 in realtime) [1]
+    delay_compensation: 0  # Samples of computational delay the controller compensates (0 or 1): with 1 it predicts the state of sample k + 1 with its nominal model and the command in flight, and computes the command for t_{k+1} (set it to hydraulic_plant/command_delay; launch.sh sets both to 1 in realtime) [1], read-only
     delay_compensation_gain: 0.2  # Predictor: fraction of the one-sample velocity prediction error turned into the load force estimate per sample (1 = dead-beat, smaller = smoother with noisy sensors) [1]
     velocity_source: 'measured'  # Velocity the law gets: measured = v of the state message; estimated = the observer's v_hat from the measured y, P1, P2 (ppc_controller.velocity), read-only
     velocity_observer:

@@ -45,6 +45,12 @@ def test_bad_delays_are_refused_with_the_reason():
             CONTROLLER_NODE["delay_compensation"].validate(bad)
     with pytest.raises(ParamError, match="delay_compensation_gain"):
         CONTROLLER_NODE["delay_compensation_gain"].validate(0.0)
+    # noise parameters, at start (the path of simulate.sh and launch.sh)
+    for bad in ("hydraulic_plant/sensor.pressure_noise_std=-1",
+                "hydraulic_plant/sensor.position_resolution=0.5",
+                "ppc_controller/velocity_source=guessed"):
+        with pytest.raises(ParamError, match=bad.split("/")[1].split("=")[0]):
+            resolve(sets=[bad])
 
 
 def test_realtime_gets_a_digital_servo_timing_unless_set():

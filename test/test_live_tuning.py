@@ -135,6 +135,17 @@ def test_live_tuning_accepts_and_refuses_with_reasons(tmp_path, ros_domain_id):
         assert ros.get(plant, "load_force.offset").double_value == 310.0
         graph.wait_log("hydraulic_plant", "parameter load_force.offset: 300.0 -> 310.0", 5.0)
         assert not ros.set(plant, "run_mode", "realtime").successful
+        # sensor noise and the controller's front end: out of range / read-only, with reasons
+        for client, name, text, word in (
+                (plant, "sensor.pressure_noise_std", "-1.0", "out of range"),
+                (plant, "sensor.seed", "3", "read-only"),
+                (ctl, "delay_compensation", "1", "read-only"),
+                (ctl, "delay_compensation_gain", "0.0", "out of range"),
+                (ctl, "velocity_observer.bandwidth", "-5.0", "out of range")):
+            result = ros.set(client, name, text)
+            assert not result.successful and name in result.reason and word in result.reason, \
+                (name, result.reason)
+        assert ros.set(plant, "sensor.pressure_noise_std", "20000.0").successful  # live noise
     finally:
         ros.close()
         codes = graph.stop()

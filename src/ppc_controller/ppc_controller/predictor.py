@@ -43,7 +43,7 @@ DELAY_COMPENSATION = ParamSpec(
     "Samples of computational delay the controller compensates (0 or 1): with 1 it predicts "
     "the state of sample k + 1 with its nominal model and the command in flight, and "
     "computes the command for t_{k+1} (set it to hydraulic_plant/command_delay; launch.sh "
-    "sets both to 1 in realtime)", min=0, max=1)
+    "sets both to 1 in realtime)", min=0, max=1, read_only=True)
 DELAY_COMPENSATION_GAIN = ParamSpec(
     "delay_compensation_gain", 0.2, "1",
     "Predictor: fraction of the one-sample velocity prediction error turned into the load "
