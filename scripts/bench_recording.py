@@ -41,6 +41,11 @@ Measured on the project's 2-core VM (shared, noisy; see the report of the record
 per message); ~0.55 MB per simulated second on real runs (zstd); lockstep graph
 (launch.sh, flat out) 21-31 % fewer samples/s with the recorder -- and as much with a
 subscriber that only drops the messages: the cost is one more DDS reader process.
+Since the recorder reads the blocks and writes them in bulk (recorder_rows.RowQueue,
+read_period 0.05 s; issue 10 item 4): the recorder process uses ~42 us of CPU per lockstep
+sample during a launch.sh run, against ~107 us with one mcap add_message per message, in the
+same interleaved rounds; a recorder whose callbacks only count (what DDS and the executor
+cost, at read_period 0.01 s) uses ~28 us. The write path alone: scripts/bench_recorder_rows.py.
 """
 from __future__ import annotations
 

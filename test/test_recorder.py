@@ -215,7 +215,7 @@ def test_sigkill_leaves_every_complete_chunk_readable(ros_domain_id, tmp_path):
     arrays = mcap_reader.read_arrays(out)
     assert arrays.truncated and arrays.messages > 0
     k = _contiguous_state(arrays)
-    # what a kill loses is the open chunk: max_chunk_age (0.25 s) + one read_period (0.01 s) of
+    # what a kill loses is the open chunk: max_chunk_age (0.25 s) + one read_period (0.05 s) of
     # data, plus scheduling delays of the shared machine; last_k was printed before the kill
     assert k.size >= last_k - int(0.75 / SAMPLE_TIME), (k.size, last_k)
     assert "run" in mcap_reader.read_metadata(out)  # written before the first message

@@ -14,7 +14,10 @@ plugin (Jazzy) lays it out, so ``ros2 bag info/play``, Foxglove and ``mcap-ros2-
 * Metadata records for the run description (scenario, controller, preset, parameters, version).
 
 Writing (:class:`RunWriter`) is cheap on purpose: the recorder stores bytes that rclpy already
-serialized; nothing is decoded on the 2 kHz path. Reading is :mod:`axis_tools.mcap_reader`.
+serialized; nothing is decoded on the 2 kHz path, and the records are built by this package
+(:mod:`axis_tools.mcap_chunks`, the same bytes as mcap's own Python ``Writer``; whole blocks
+of rows at once with :mod:`axis_tools.mcap_rows`), not one mcap call per message. Reading is
+:mod:`axis_tools.mcap_reader`.
 The schema, QoS and metadata helpers and the errors live in :mod:`axis_tools.mcap_schema` and
 are re-exported here, so a writer needs one import.
 
@@ -25,11 +28,13 @@ from __future__ import annotations
 import os
 import threading
 import time
-from typing import Mapping, Optional, Union
+from typing import Mapping, Optional, Sequence, Union
 
-from mcap.writer import CompressionType, IndexType, Writer
+import numpy as np
 
 from axis_common.codec import FLOAT64_MULTIARRAY
+from .mcap_chunks import ChunkedWriter
+from .mcap_rows import Records, RowPart, RowRecords
 from .mcap_schema import (MessageDefinitionError, RecordingError, full_type_name,
                           metadata_strings, qos_profiles_yaml, ros2msg_schema, split_type_name,
                           type_hash)
@@ -86,13 +91,13 @@ DEFAULT_MAX_CHUNK_AGE = 0.25
 # --------------------------------------------------------------------------------------------
 
 class _FileSink:
-    """Unbuffered file for mcap's Writer: every ``write`` goes to the kernel at once.
+    """Unbuffered file for the MCAP writer: every ``write`` goes to the kernel at once.
 
-    mcap's Writer writes to its stream only when a chunk is finished (chunk record, then its
-    message indexes) and for out-of-chunk records (header, metadata, summary). With no user-space
-    buffer, a finished chunk is in the page cache as soon as it is written, so a SIGKILL of the
-    recorder loses only the chunk still being filled (a power loss can lose more unless
-    ``fsync_chunks``). Not a RawIOBase on purpose: Writer would wrap that in a BufferedWriter.
+    The writer (:class:`~axis_tools.mcap_chunks.ChunkedWriter`) writes to its stream only when
+    a chunk is finished (chunk record, then its message indexes) and for out-of-chunk records
+    (header, metadata, summary). With no user-space buffer, a finished chunk is in the page
+    cache as soon as it is written, so a SIGKILL of the recorder loses only the chunk still
+    being filled (a power loss can lose more unless ``fsync_chunks``).
     """
 
     def __init__(self, path: str, fsync_chunks: bool = False):
@@ -137,10 +142,8 @@ class _FileSink:
 
 _U64_MAX = (1 << 64) - 1
 _U32_MAX = (1 << 32) - 1
-_COMPRESSION = {"none": CompressionType.NONE, "lz4": CompressionType.LZ4,
-                "zstd": CompressionType.ZSTD}
 #: The chunk compressions :class:`RunWriter` accepts.
-COMPRESSIONS = tuple(_COMPRESSION)
+COMPRESSIONS = ("none", "lz4", "zstd")
 
 
 class RunWriter:
@@ -168,11 +171,14 @@ class RunWriter:
     rates the age limit bounds it at ~0.25 s.
 
     Compression: ``"zstd"`` (default, level 3), ``"lz4"`` or ``"none"``. Measured on this
-    2-core machine (scripts/bench_mcap.py, 20000 samples x 5 topics, medians): the per-message
-    cost is the same for all three, ~4.5-5.1 us CPU (mcap's Python record building; the raw
-    mcap Writer alone is ~3.5 us), i.e. ~5 % of one core at 10000 msg/s; closing a chunk costs
-    0.61 / 0.66 / 0.76 ms (none / lz4 / zstd) every 0.14 s; files are 20.2 / 5.5 / 3.5 MB
-    (ratio 0.92 / 3.4 / 5.4). zstd: smallest file for the same CPU.
+    2-core machine (scripts/bench_mcap.py, 20000 samples x 5 topics, medians): one
+    :meth:`write` costs ~2.6-3.0 us CPU for all three (mcap's ``Writer.add_message`` took
+    ~4.5-5.1 us); closing a chunk costs 0.46 / 0.60 / 0.73 ms (none / lz4 / zstd) every
+    0.14 s; files are 21.1 / 5.7 / 3.6 MB (ratio 0.92 / 3.4 / 5.4). zstd: smallest file for
+    nearly the same CPU (on a real run's chunks zstd takes 0.57 ms, lz4 0.28 ms per 256 KiB).
+    The rows of blocks go in through :meth:`write_rows` / :meth:`write_records` at ~2-3 us
+    per message including their decoding (scripts/bench_recorder_rows.py: 9-14 us per 2 kHz
+    sample of the recorder's 4.1 messages, against 38-42 us with one mcap call per message).
 
     Signals: :meth:`close` is idempotent and may be called from a signal handler. If the
     handler interrupted a :meth:`write` of this writer in the same thread, close() only marks
@@ -189,8 +195,8 @@ class RunWriter:
                  max_chunk_age: Optional[float] = DEFAULT_MAX_CHUNK_AGE,
                  fsync_chunks: bool = False, fsync_on_close: bool = True,
                  library: str = LIBRARY):
-        if compression not in _COMPRESSION:
-            raise ValueError(f"compression must be one of {sorted(_COMPRESSION)}")
+        if compression not in COMPRESSIONS:
+            raise ValueError(f"compression must be one of {sorted(COMPRESSIONS)}")
         if compression == "lz4" and _lz4 is None:
             raise RecordingError("lz4 compression requested but the 'lz4' package is missing")
         if compression == "zstd" and _zstd is None:
@@ -204,10 +210,7 @@ class RunWriter:
         self.chunk_size = int(chunk_size)
         self._max_age_ns = None if max_chunk_age is None else int(max_chunk_age * 1e9)
         self._fsync_on_close = fsync_on_close
-        self._writer = Writer(self._sink, chunk_size=self.chunk_size,
-                              compression=_COMPRESSION[compression], index_types=IndexType.ALL,
-                              repeat_channels=True, repeat_schemas=True, use_chunking=True,
-                              use_statistics=True, use_summary_offsets=True, enable_crcs=True)
+        self._writer = ChunkedWriter(self._sink, self.chunk_size, compression)
         self._writer.start(profile="ros2", library=library)
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
@@ -227,7 +230,6 @@ class RunWriter:
         self.chunks_flushed = 0
         #: writes refused because the writer was closed
         self.dropped = 0
-        self._pos_seen = self._sink.pos
         self._chunk_t0: Optional[int] = None
 
     # -- registration ------------------------------------------------------------------------
@@ -273,8 +275,7 @@ class RunWriter:
                                 f"(got {k!r}: {type(v).__name__}); use metadata_strings()")
         with self._lock:
             self._check_open()
-            self._writer.add_metadata(name, data)
-            self._pos_seen = self._sink.pos  # not a chunk
+            self._writer.add_metadata(name, data)  # not a chunk
 
     # -- the hot path ------------------------------------------------------------------------
     def write(self, topic: str, data: Union[bytes, bytearray, memoryview], log_time_ns: int,
@@ -301,55 +302,87 @@ class RunWriter:
             raise ValueError("log/publish time must be uint64 ns and sequence uint32")
         if not isinstance(data, (bytes, bytearray, memoryview)):
             raise TypeError(f"data must be bytes, not {type(data).__name__}")
+        return self._append(self._writer.add_message, 1,
+                            (cid, log_time_ns, data, publish_time_ns, sequence))
+
+    def channel_id(self, topic: str) -> int:
+        """The MCAP channel id of a registered topic (for records built elsewhere)."""
+        cid = self._channels.get(topic)
+        if cid is None:
+            raise RecordingError(f"topic '{topic}' was not added to {self.path}")
+        return cid
+
+    def row_records(self, parts: Sequence[tuple[str, bytes, int]]) -> RowRecords:
+        """The record layout for :meth:`write_rows`: per part ``(topic, prefix, width)``, a
+        message ``prefix`` + the row's first ``width`` doubles on ``topic`` (added before)."""
+        return RowRecords([RowPart(self.channel_id(t), p, w) for t, p, w in parts])
+
+    def write_rows(self, rows: RowRecords, values: np.ndarray, log_times: np.ndarray,
+                   sequences: Sequence[int]) -> bool:
+        """Append every row of ``values`` as one message per part of ``rows`` (row by row, the
+        parts in order), each with ``log_times[i]`` as log and publish time [ns, uint64] and
+        sequence ``sequences[part] + i`` (mod 2**32): what one :meth:`write` per message
+        writes, for a fraction of the CPU. Returns False if the writer is closed."""
+        if len(values) == 0:
+            return not (self.closed or self._closing)
+        return self.write_records(rows.build(values, log_times, sequences))
+
+    def write_records(self, records: Records) -> bool:
+        """Append Message records built elsewhere (:class:`~axis_tools.mcap_rows.Records`:
+        back to back, with their channel ids, of this writer, and log times). Returns False
+        if the writer is closed."""
+        if not len(records.ends):
+            return not (self.closed or self._closing)
+        return self._append(self._writer.add_records, len(records.ends), records)
+
+    def _append(self, add, count: int, args) -> bool:
+        """Call ``add(*args)`` (adds ``count`` messages) unless closed; a close requested by a
+        signal handler during the call is done when it returns (see the class docstring)."""
         with self._lock:
             self._busy = True
             done = False
             try:
                 if self.closed or self._closing:
-                    self.dropped += 1
+                    self.dropped += count
                     done = True
                     return False
-                self._writer.add_message(cid, log_time_ns, data, publish_time_ns, sequence)
-                self.messages_written += 1
+                add(*args)
+                self.messages_written += count
                 done = True
-                if self._sink.pos != self._pos_seen or self._max_age_ns is not None:
-                    self._after_io()
+                self._after_io()
             finally:
                 self._busy = False
-                if not done:  # interrupted inside mcap's record building
+                if not done:  # interrupted inside the record building
                     self._poisoned = True
                 if self._close_requested and not self.closed and not self._closing:
                     self._close_locked()
         return True
 
     def _after_io(self) -> None:
-        pos = self._sink.pos
-        if pos != self._pos_seen:  # mcap finished a chunk during this call
-            self._pos_seen = pos
-            self.chunks_flushed += 1
-            self.messages_flushed = self.messages_written
+        w = self._writer
+        if w.chunk_count != self.chunks_flushed:  # a chunk was finished during this call
+            self.chunks_flushed = w.chunk_count
             self._chunk_t0 = None
-        elif self._max_age_ns is not None and self.messages_written > self.messages_flushed:
+        self.messages_flushed = self.messages_written - w.open_messages
+        if self._max_age_ns is not None and w.open_messages:
             now = time.monotonic_ns()
             if self._chunk_t0 is None:
                 self._chunk_t0 = now
             elif now - self._chunk_t0 >= self._max_age_ns:
-                self._writer.flush()  # finishes the open chunk
-                self._pos_seen = self._sink.pos
-                self.chunks_flushed += 1
-                self.messages_flushed = self.messages_written
-                self._chunk_t0 = None
+                self._flush_chunk()
+
+    def _flush_chunk(self) -> None:
+        self._writer.flush()  # finishes the open chunk
+        self.chunks_flushed = self._writer.chunk_count
+        self.messages_flushed = self.messages_written
+        self._chunk_t0 = None
 
     def flush(self) -> None:
         """Finish the open chunk now (it then survives a kill)."""
         with self._lock:
             self._check_open()
-            if self.messages_written > self.messages_flushed:
-                self._writer.flush()
-                self._pos_seen = self._sink.pos
-                self.chunks_flushed += 1
-                self.messages_flushed = self.messages_written
-                self._chunk_t0 = None
+            if self._writer.open_messages:
+                self._flush_chunk()
 
     # -- closing -----------------------------------------------------------------------------
     def close(self) -> bool:
@@ -401,6 +434,11 @@ class RunWriter:
     @property
     def topics(self) -> tuple[str, ...]:
         return tuple(self._channels)
+
+    def time_range(self) -> Optional[tuple[int, int]]:
+        """``(first, last)`` log time of the messages written so far [ns] (``None``: none)."""
+        with self._lock:
+            return self._writer.time_range()
 
     def channel_info(self, topic: str) -> tuple[str, str, str]:
         """``(type name, offered_qos_profiles YAML, type hash)`` of a registered topic."""

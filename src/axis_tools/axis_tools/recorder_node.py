@@ -52,10 +52,12 @@ Nothing lost, and saying so when something is
 
 Cost on the 2 kHz loop (numbers: ``scripts/bench_recording.py``)
     The subscriptions are served by the node's events executor (:class:`axis_common.transport
-    .NodeLoop`); each message is written from its callback. After a burst the node sleeps
-    ``read_period`` (10 ms), so messages arrive at the executor in batches: ~100 wake-ups per
-    second instead of ~4600. ``nice`` can lower the Python thread's priority, but a lockstep
-    run uses all the CPU and a niced recorder then falls behind its queues, so it defaults to 0.
+    .NodeLoop`); each callback queues its message, and what a drain took is written at its end
+    in one call (:mod:`axis_tools.recorder_rows`: the records of all blocks of a layout built
+    at once with numpy). After a burst the node sleeps ``read_period`` (50 ms), so messages
+    arrive at the executor in batches: ~20 wake-ups per second instead of ~4600. ``nice`` can
+    lower the Python thread's priority, but a lockstep run uses all the CPU and a niced
+    recorder then falls behind its queues, so it defaults to 0.
 
 Only its own run
     Every array message carries its run's id (:mod:`axis_common.run_identity`). The recorder
@@ -102,8 +104,8 @@ import rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from axis_common.codec import (CLOCK_TYPE, FLOAT64_MULTIARRAY, CodecError, RawArray,
-                               RowSplitter, SampleTimeReader, decode_clock_ns, decode_rows)
+from axis_common.codec import (CLOCK_TYPE, FLOAT64_MULTIARRAY, SampleTimeReader,
+                               decode_clock_ns, decode_rows)
 from axis_common.contract import (DEFAULT_NAMESPACE, DIAGNOSTICS_NAME, PLANT_LOG, PLANT_STATUS,
                                   REFERENCE, STATE, qualify)
 from axis_common.node_support import EXIT_DATA_LOST, EXIT_FOREIGN, arm_parent_death
@@ -116,7 +118,8 @@ from .mcap_writer import (MessageDefinitionError, RecordingError, metadata_strin
                           qos_profiles_yaml, ros2msg_schema)
 from .recorder_output import open_output
 from .recorder_parameters import RECORDER
-from .recording import message_class, parse_topics, renice, run_metadata
+from .recorder_rows import RowQueue
+from .recording import message_class, parse_topics, qos_text, renice, run_metadata
 
 __all__ = ["RecorderNode", "main", "EXIT_BAD_INPUT", "EXIT_IO_ERROR"]
 
@@ -131,16 +134,6 @@ _PEER_CHECK_S = 0.2  # wall time between two checks for the plant's publisher (p
 _CONTIGUOUS = (STATE.name, PLANT_LOG.name, REFERENCE.name, DIAGNOSTICS_NAME)
 #: relative names of the batched streams written one row per message
 _SPLIT = (PLANT_LOG.name, REFERENCE.name, DIAGNOSTICS_NAME)
-
-
-# ------------------------------------------------------------------------------- helpers
-def _qos_text(profile) -> str:
-    def name(policy) -> str:
-        return policy.name.lower()
-
-    return qos_profiles_yaml(depth=profile.depth, reliability=name(profile.reliability),
-                             durability=name(profile.durability), history=name(profile.history),
-                             liveliness=name(profile.liveliness))
 
 
 # ------------------------------------------------------------------------------- the node
@@ -196,8 +189,6 @@ class RecorderNode(Node):
         self.foreign = ""  # the first foreign message's description
         self.closing_foreign = False
         self.write_error: Optional[OSError] = None
-        self.first_ns: Optional[int] = None  # log-time range, for the bag's metadata
-        self.last_ns: Optional[int] = None
         self.state_topic = STATE.topic(self.namespace)
         if self.run_identity.known:
             meta["run_id"] = self.run_identity.id
@@ -218,9 +209,8 @@ class RecorderNode(Node):
         status = PLANT_STATUS.topic(self.namespace)
         contiguous = {qualify(n, self.namespace) for n in _CONTIGUOUS}
         split = {qualify(n, self.namespace) for n in _SPLIT} if p["split_rows"] else set()
-        self.splitter = RowSplitter()
+        self.rows = RowQueue(self.writer)  # written when a drain ends
         self.log_topic = PLANT_LOG.topic(self.namespace)
-        self.state_codec: Optional[RawArray] = None
         self.state_view = None  # /axis/state rebuilt from plant_log (unless state is recorded)
         if self.log_topic in split and STATE.topic(self.namespace) not in topics:
             self.state_view = _Stream(STATE.topic(self.namespace), FLOAT64_MULTIARRAY, "view",
@@ -250,13 +240,16 @@ class RecorderNode(Node):
         for topic in self.writer.topics:
             type_name, qos, digest = self.writer.channel_info(topic)
             topics.append(BagTopic(topic, type_name, qos, digest, counts.get(topic, 0)))
-        return bagfile_information(self.bag_dir, topics, self.first_ns or 0,
-                                   self.last_ns or 0, {"run_id": self.run_identity.id})
+        first, last = self.writer.time_range() or (0, 0)
+        return bagfile_information(self.bag_dir, topics, first, last,
+                                   {"run_id": self.run_identity.id})
 
     # -- recording --------------------------------------------------------------------
     def _register(self, stream: _Stream, like: Optional[str] = None) -> None:
         """Add the topic's channel, with the QoS of its publishers (of ``like``'s for a view
-        the recorder writes itself)."""
+        the recorder writes itself). What is queued is written first: the file keeps the
+        order of arrival."""
+        self._flush()
         profiles = []
         try:
             profiles = [i.qos_profile for i in self.get_publishers_info_by_topic(
@@ -264,7 +257,7 @@ class RecorderNode(Node):
         except Exception:  # graph query failed: fall back to the known profile
             pass
         if profiles:
-            qos = "\n".join(_qos_text(q) for q in profiles)
+            qos = "\n".join(qos_text(q) for q in profiles)
         else:
             qos = qos_profiles_yaml(**_FALLBACK_QOS.get(stream.topic, {"depth": 10}))
         self.writer.add_topic(stream.topic, stream.type_name, qos)
@@ -374,53 +367,51 @@ class RecorderNode(Node):
             else:
                 self._write_one(stream, data, ns)
         except OSError as exc:  # a full disk: stop writing, keep what is written
-            self.write_error = exc
-            self.stop_reason = f"error: {exc.strerror or exc}"
-            self.finish_deadline = 0.0
+            self._write_failed(exc)
             return
         self.received += 1
 
     def _write_one(self, stream: _Stream, data, ns: int) -> None:
-        self.writer.write(stream.topic, data, ns, ns, stream.count & 0xFFFFFFFF)
+        self.rows.add_one(stream.topic, data, ns, stream.count)
         stream.count += 1
-        if self.first_ns is None or ns < self.first_ns:
-            self.first_ns = ns
-        if self.last_ns is None or ns > self.last_ns:
-            self.last_ns = ns
 
     def _write_rows(self, stream: _Stream, data: bytes, ns: int) -> None:
         """A batched topic: every row as a message of its own, stamped with its own t (so a
-        plot of data[i] has every sample); plant_log rows also as the states they hold."""
-        try:
-            rows = self.splitter.split(data)
-        except CodecError:  # not a samples array: as it came
+        plot of data[i] has every sample); plant_log rows also as the states they hold
+        (queued, :mod:`axis_tools.recorder_rows`)."""
+        block = self.rows.parse(data, ns)
+        if block is None:  # not a samples array: as it came
             self._write_one(stream, data, ns)
             return
         view = self.state_view if stream.topic == self.log_topic else None
-        if view is not None:
-            if not view.registered:
-                self._register(view, like=stream.topic)
-            if self.state_codec is None or self.state_codec.run_id != self.run_identity.id:
-                self.state_codec = RawArray(STATE, 1, self.run_identity.id)
-            encode_state, width = self.state_codec.encode, STATE.width
-        row_ns = ns
-        for row, one in rows:
-            t = row[1]
-            row_ns = int(round(t * 1e9)) if 0.0 <= t < 1.8e10 else ns
-            self._write_one(stream, one, row_ns)
-            if view is not None:
-                self._write_one(view, encode_state(row[:width]), row_ns)
-        self.latest_ns = max(self.latest_ns, row_ns)
+        if view is not None and not view.registered:
+            self._register(view, like=stream.topic)
+        last = self.rows.add_block(block, stream, view, self.run_identity.id)
+        self.latest_ns = max(self.latest_ns, ns if last is None else last)
+
+    def _flush(self) -> None:
+        """Write what the callbacks queued (one call per drain)."""
+        try:
+            self.rows.flush()
+        except OSError as exc:  # a full disk: stop writing, keep what is written
+            self._write_failed(exc)
+
+    def _write_failed(self, exc: OSError) -> None:
+        self.write_error = exc
+        self.stop_reason = f"error: {exc.strerror or exc}"
+        self.finish_deadline = 0.0
 
     def drain(self) -> int:
-        """Serve every event already queued at the executor (each message is written by its
-        callback); returns how many messages were written."""
+        """Serve every event already queued at the executor (each callback queues its
+        message), then write them all; returns how many messages were taken."""
         start = self.received
-        while self.loop.ok():
+        ok, spin_once = self.loop.ok, self.loop.executor.spin_once
+        while ok():
             before = self.received
-            self.loop.wait(0.0)
+            spin_once(timeout_sec=0.0)
             if self.received == before:
                 break
+        self._flush()
         return self.received - start
 
     def request_stop(self, reason: str) -> None:
@@ -485,6 +476,7 @@ class RecorderNode(Node):
         views = [self.state_view] if self.state_view is not None else []
         counts = {s.topic: s.count for s in (*self.streams, *views)}
         if not self.writer.closed:
+            self.rows.flush()
             for stream in self.streams:
                 if not stream.registered:
                     self._register(stream)

@@ -56,10 +56,12 @@ RECORDER_SPECS = (
     ParamSpec("queue_depth", 20000, "1",
               "keep_last depth of every subscription (reliable, volatile): messages a "
               "subscription buffers between two reads", min=1, max=1000000, read_only=True),
-    ParamSpec("read_period", 0.01, "s",
+    ParamSpec("read_period", 0.05, "s",
               "Minimum wall time between two reads of the subscription queues: messages "
-              "accumulate meanwhile, so the recorder wakes ~100 times per second instead of "
-              "once per message (CPU on the shared cores)", min=0.0, max=0.5, read_only=True),
+              "accumulate meanwhile and are written together, so the recorder wakes ~20 times "
+              "per second instead of once per message (CPU on the shared cores: 0.05 s took "
+              "~25 % less recorder CPU than 0.01 s in a lockstep run)",
+              min=0.0, max=0.5, read_only=True),
     ParamSpec("nice", 0, "1",
               "Niceness added to the recorder's Python threads (the DDS receive threads keep "
               "theirs). Leave 0 for lockstep runs: they use all the CPU, and a niced recorder "

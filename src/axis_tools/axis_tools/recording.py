@@ -29,11 +29,11 @@ from axis_common.contract import (CLOCK_TOPIC, COMMAND, DEFAULT_NAMESPACE, DIAGN
                                   normalize_namespace, qualify)
 from axis_common.paramspec import ParamError
 from .config import flatten_params, node_of_key
-from .mcap_schema import metadata_strings, split_type_name
+from .mcap_schema import metadata_strings, qos_profiles_yaml, split_type_name
 from .mcap_writer import LIBRARY
 
 __all__ = ["DEFAULT_TOPICS", "KNOWN_TOPICS", "default_topics", "graph_topics", "message_class",
-           "parse_topics",
+           "parse_topics", "qos_text",
            "software_versions", "run_metadata", "renice"]
 
 #: topic -> type recorded by default: the graph's relative topics (resolved in the recorder's
@@ -103,6 +103,17 @@ def parse_topics(text: str, namespace: str = DEFAULT_NAMESPACE) -> dict[str, str
                              f"type as {name}=pkg/msg/Type (graph topics: {', '.join(known)})")
         out[topic] = type_name
     return out
+
+
+def qos_text(profile) -> str:
+    """rosbag2's ``offered_qos_profiles`` YAML of one rclpy ``QoSProfile`` (a publisher's, as
+    the graph reports it), for the channel of its topic."""
+    def name(policy) -> str:
+        return policy.name.lower()
+
+    return qos_profiles_yaml(depth=profile.depth, reliability=name(profile.reliability),
+                             durability=name(profile.durability), history=name(profile.history),
+                             liveliness=name(profile.liveliness))
 
 
 def _package_version(package: str) -> str:
