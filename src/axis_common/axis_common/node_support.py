@@ -34,7 +34,8 @@ from .run_identity import ForeignRun
 from .transport import Inbox, NodeLoop, latched_qos
 
 
-__all__ = ["run_node", "guarded_run", "teardown", "PeerError", "Interrupted", "NodeBase", "EXIT_OK", "EXIT_FAULT",
+__all__ = ["run_node", "guarded_run", "teardown", "PeerError", "Interrupted", "NodeBase",
+           "ReadyGate", "EXIT_OK", "EXIT_FAULT",
            "EXIT_PEER", "EXIT_FOREIGN", "EXIT_DATA_LOST", "EXIT_INTERRUPTED", "FAULT_PLANT",
            "FAULT_PEER", "FAULT_FOREIGN", "WRITER_DEPTH",
            "FAULT_INTERRUPTED", "status_qos", "peers_matched", "log_line",
@@ -137,24 +138,53 @@ class NodeBase(Node):
 
     def wait_for_subscriber(self, node_name: str, publishers: Sequence, timeout_s: float) -> None:
         """Before the first message (``wait_for_subscriber``): wait, then warn and go on."""
-        if not node_name:
-            return
-        start = time.monotonic()
-        while not self.subscriber_ready(node_name, publishers):
+        gate = ReadyGate(self, node_name, publishers, timeout_s)
+        while not gate.ready():
             self.check_ok()
-            if time.monotonic() - start >= timeout_s:
-                topics = ", ".join(p.topic_name for p in publishers)
-                self.get_logger().warning(f"node '{node_name}' is not subscribed to {topics} "
-                                          f"after {timeout_s:g} s: its recording may miss the "
-                                          f"first messages")
-                return
             self.loop.spin_for(0.01)
-        if time.monotonic() - start > 0.2:
-            self.get_logger().info(f"waited {time.monotonic() - start:.2f} s for '{node_name}'")
 
     def close(self) -> None:
         self.loop.close()
         self.destroy_node()
+
+
+class ReadyGate:
+    """:meth:`NodeBase.wait_for_subscriber` as a question asked again and again: a node driven
+    by callbacks on a shared executor must not spin it to wait, so it asks :meth:`ready` at
+    each event and timer tick and holds its first message back until the answer is yes.
+
+    Ready once the node ``node_name`` of the node's namespace subscribes to every topic of
+    ``publishers``, all matched (logged if that took over 0.2 s), or after ``timeout_s`` with
+    a warning (its recording may miss the first messages); at once if ``node_name`` is empty.
+    The clock starts at the first question.
+    """
+
+    def __init__(self, node: NodeBase, node_name: str, publishers: Sequence,
+                 timeout_s: float) -> None:
+        self.node, self.node_name, self.publishers = node, node_name, tuple(publishers)
+        self.timeout_s = timeout_s
+        self.start: float | None = None
+        self.passed = not node_name
+
+    def ready(self) -> bool:
+        if self.passed:
+            return True
+        now = time.monotonic()
+        if self.start is None:
+            self.start = now
+        node = self.node
+        if node.subscriber_ready(self.node_name, self.publishers):
+            if now - self.start > 0.2:
+                node.get_logger().info(f"waited {now - self.start:.2f} s for '{self.node_name}'")
+        elif now - self.start >= self.timeout_s:
+            topics = ", ".join(p.topic_name for p in self.publishers)
+            node.get_logger().warning(f"node '{self.node_name}' is not subscribed to {topics} "
+                                      f"after {self.timeout_s:g} s: its recording may miss the "
+                                      f"first messages")
+        else:
+            return False
+        self.passed = True
+        return True
 
 
 def _proc_stat(pid: int) -> tuple[int, str] | None:
@@ -286,10 +316,12 @@ def _build_and_run(factory: Callable[[], NodeBase], name: str, holder: list) -> 
     return guarded_run(node, name)
 
 
-def guarded_run(node: NodeBase, name: str) -> int:
-    """``node.run()`` with every way out turned into an exit status (see :func:`run_node`)."""
+def guarded_run(node: NodeBase, name: str, run: Callable[[], int | None] | None = None
+                ) -> int | None:
+    """``node.run()`` (or ``run()``: a callback of a hosted node, None while it goes on) with
+    every way out turned into an exit status (see :func:`run_node`)."""
     try:
-        return node.run()
+        return node.run() if run is None else run()
     except (KeyboardInterrupt, Interrupted):
         log_line(node, "info", "interrupted: shutting down")
         return EXIT_INTERRUPTED
@@ -309,8 +341,9 @@ def guarded_run(node: NodeBase, name: str) -> int:
         return EXIT_FAULT
 
 
-def teardown(nodes: Sequence[NodeBase], name: str, code: int) -> None:
-    """Destroy the nodes and shut rclpy down, under a watchdog.
+def teardown(nodes: Sequence[NodeBase], name: str, code: int, executors: Sequence = ()) -> None:
+    """Destroy the nodes, shut down ``executors`` (shared ones, once their nodes are gone) and
+    shut rclpy down, under a watchdog.
 
     Fast DDS 2.14 was seen (once in about a hundred runs) spinning for minutes at 100 % CPU in
     ``DomainParticipant::set_listener`` inside ``rcl_node_fini`` after a finished run. The work
@@ -328,6 +361,11 @@ def teardown(nodes: Sequence[NodeBase], name: str, code: int) -> None:
         for node in nodes:
             try:
                 node.close()
+            except Exception:  # noqa: BLE001
+                pass
+        for executor in executors:
+            try:
+                executor.shutdown(timeout_sec=0.5)
             except Exception:  # noqa: BLE001
                 pass
     finally:

@@ -22,6 +22,18 @@ two processes; the earlier hand-made wait-set loop on rclpy's private layer meas
 268 us). ``scripts/bench_lockstep.sh`` compares the graph on this path with that old loop side
 by side.
 
+Composition: one executor for several nodes
+-------------------------------------------
+The composed graph (:mod:`axis_tools.composed`) hosts the plant, the controller and the
+reference generator on ONE executor in one thread (:func:`new_executor`,
+:meth:`NodeLoop.share`): the plant's loop is the only loop, and every ``take`` / ``wait`` of it
+also serves the other nodes' events, whose nodes then run callback-driven
+(:meth:`Inbox.notify`: the per-message work runs in the subscription's callback). So state k ->
+controller -> command k happens inside the plant's own ``spin_once`` calls, with no thread
+wake-up in between. A callback must never spin the executor itself (the EventsExecutor refuses
+a re-entrant spin): a node that must wait for an input keeps its work pending and finishes it in
+that input's callback.
+
 Ctrl-C / SIGTERM: rclpy's signal handler shuts the context down, which wakes the executor;
 :meth:`NodeLoop.ok` turns false and the loop ends.
 """
@@ -29,9 +41,9 @@ from __future__ import annotations
 
 import time
 from collections import deque
-from typing import Optional
+from typing import Callable, Optional
 
-__all__ = ["lockstep_qos", "latched_qos", "Inbox", "NodeLoop"]
+__all__ = ["lockstep_qos", "latched_qos", "Inbox", "NodeLoop", "new_executor"]
 
 
 def lockstep_qos(depth: int = 10):
@@ -68,11 +80,23 @@ class Inbox:
     def __init__(self, node, msg_type, topic: str, qos) -> None:
         self.msg_type = msg_type
         self._queue: deque = deque()
+        self._notify: Optional[Callable[[], None]] = None
         append = self._queue.append
+
         # rclpy inspects the callback's signature: a bound builtin (deque.append) has none
-        self.subscription = node.create_subscription(msg_type, topic, lambda msg: append(msg),
-                                                     qos, raw=True)
+        def deliver(msg) -> None:
+            append(msg)
+            notify = self._notify
+            if notify is not None:
+                notify()
+
+        self.subscription = node.create_subscription(msg_type, topic, deliver, qos, raw=True)
         self.taken = 0
+
+    def notify(self, fn: Optional[Callable[[], None]]) -> None:
+        """Call ``fn()`` in the subscription's callback after each message is queued (a node
+        driven by callbacks on a shared executor takes it from there); ``None`` stops it."""
+        self._notify = fn
 
     def __len__(self) -> int:
         return len(self._queue)
@@ -93,25 +117,50 @@ class Inbox:
         return self.subscription.get_publisher_count()
 
 
+def new_executor(context):
+    """A new ``EventsExecutor`` of ``context``: a node's own, or one that hosts several nodes
+    (:meth:`NodeLoop.share`; its owner shuts it down after the nodes are closed)."""
+    from rclpy.experimental import EventsExecutor
+
+    return EventsExecutor(context=context)
+
+
 class NodeLoop:
     """The node's executor, driven by the node's own loop (see the module docstring).
 
     Parameters
     ----------
     node : rclpy.node.Node
-        Added to a new ``EventsExecutor`` of the node's context.
+        Added to a new ``EventsExecutor`` of the node's context, or to ``executor``.
+    executor : EventsExecutor, optional
+        A shared executor (:func:`new_executor`): the node is one of several on it, every
+        spin serves them all, and :meth:`close` removes only this node.
     """
 
-    def __init__(self, node) -> None:
-        from rclpy.experimental import EventsExecutor
-
+    def __init__(self, node, executor=None) -> None:
         self.node = node
         self.context = node.context
-        self.executor = EventsExecutor(context=node.context)
-        self.executor.add_node(node)
-        self._spin_once = self.executor.spin_once
+        self.shared = executor is not None
+        self._attach(new_executor(node.context) if executor is None else executor)
         self._ok = node.context.ok
         self._closed = False
+
+    def _attach(self, executor) -> None:
+        self.executor = executor
+        executor.add_node(self.node)
+        self._spin_once = executor.spin_once
+
+    def share(self, executor) -> None:
+        """Move the node from its own executor onto the shared ``executor`` (composition;
+        before the first spin). Its own executor is shut down."""
+        if executor is self.executor:
+            return
+        own, owned = self.executor, not self.shared
+        own.remove_node(self.node)
+        if owned:
+            own.shutdown(timeout_sec=0.5)
+        self.shared = True
+        self._attach(executor)
 
     def ok(self) -> bool:
         """False once the context is shut down (Ctrl-C, SIGTERM, ``rclpy.shutdown``) or closed."""
@@ -166,18 +215,56 @@ class NodeLoop:
                 break
         return len(inbox) - start
 
+    def serve_ready(self, inbox: Inbox, events: int = 2) -> None:
+        """Shared executor only: serve up to ``events`` events that are ready, without waiting,
+        until ``inbox`` has a message. For a loop behind its schedule, which steps at once
+        instead of waiting: hosted with it, the controller runs only inside its spin, and
+        state k -> command k takes two events (the state's callback, the command's); without
+        them every step of a catch-up would miss its command. With an own executor the peers
+        run elsewhere and this is a no-op (an idle ``spin_once(0)`` costs ~65 us)."""
+        if not self.shared:
+            return
+        spin_once = self._spin_once
+        for _ in range(events):
+            if len(inbox) or not self.ok():
+                return
+            spin_once(timeout_sec=0.0)
+
     def spin_for(self, duration_s: float) -> None:
         """Serve events (services, inboxes) for ``duration_s``: for idle phases."""
         deadline = time.monotonic() + duration_s
         while self.ok() and (remaining := deadline - time.monotonic()) > 0.0:
             self._spin_once(timeout_sec=remaining)
 
+    def flush(self, publishers, timeout_s: float) -> bool:
+        """``wait_for_all_acked`` on every publisher (up to ``timeout_s`` each); True if all
+        were acknowledged. On a shared executor the other nodes are served meanwhile: the
+        plant's last messages (final state, status) are answered by the hosted controller
+        while the plant waits for the recorder's acknowledgements, as in separate processes."""
+        from rclpy.duration import Duration
+
+        if not self.shared:
+            ok = True
+            for pub in publishers:
+                ok &= pub.wait_for_all_acked(Duration(seconds=timeout_s))
+            return ok
+        instant, clock, ok = Duration(seconds=0.0), time.monotonic, True
+        for pub in publishers:
+            deadline = clock() + timeout_s
+            while not pub.wait_for_all_acked(instant):
+                if clock() >= deadline or not self.ok():
+                    ok = False
+                    break
+                self._spin_once(timeout_sec=0.002)
+        return ok
+
     def wake(self) -> None:
         """Make a concurrent :meth:`wait` return (thread-safe)."""
         self.executor.wake()
 
     def close(self) -> None:
-        """Detach the node from the executor (call before ``node.destroy_node()``)."""
+        """Detach the node from the executor (call before ``node.destroy_node()``); a shared
+        executor keeps serving its other nodes (its owner shuts it down)."""
         if self._closed:
             return
         self._closed = True
@@ -185,6 +272,8 @@ class NodeLoop:
             self.executor.remove_node(self.node)
         except Exception:  # noqa: BLE001 - the context may be gone already
             pass
+        if self.shared:
+            return
         try:
             self.executor.shutdown(timeout_sec=0.5)
         except Exception:  # noqa: BLE001

@@ -59,7 +59,6 @@ import sys
 import time
 from array import array
 
-import numpy as np
 from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
@@ -77,6 +76,7 @@ from axis_common.ros_params import LiveParameters
 from axis_common.run_identity import ForeignRun, RunIdentity, RunRows, new_run_id
 from axis_common.transport import lockstep_qos
 from .delay import CommandDelay
+from .histogram import Histogram as _Histogram
 from .model import HydraulicPlant, PlantFault
 from .parameters import PLANT_CORE, PLANT_NODE
 
@@ -85,40 +85,6 @@ __all__ = ["PlantNode", "main"]
 _RESEND_S = 2.0       # resend state 0 if command 0 has not come by then
 _SLICE_S = 0.25       # longest single wait (checks for a vanished peer in between)
 _SETTLE_S = 0.1       # after the peers matched, before sample 0
-_HIST_US = 50_000     # period histogram: 1 us bins up to 50 ms, plus one overflow bin
-
-
-class _Histogram:
-    """Durations in a 1 us histogram: O(1) per value, percentiles at any time.
-
-    ``tick(now)`` adds the time since the previous tick (step periods), ``add(seconds)`` a value.
-    """
-
-    def __init__(self) -> None:
-        self.hist = array("q", bytes(8 * (_HIST_US + 1)))
-        self.count = 0
-        self.max = 0.0
-        self.last = None
-
-    def tick(self, now: float) -> None:
-        last, self.last = self.last, now
-        if last is not None:
-            self.add(now - last)
-
-    def add(self, seconds: float) -> None:
-        i = int(seconds * 1e6)
-        self.hist[i if 0 <= i < _HIST_US else _HIST_US] += 1
-        self.count += 1
-        if seconds > self.max:
-            self.max = seconds
-
-    def percentile(self, q: float) -> float:
-        """Upper edge of the 1 us bin holding quantile ``q`` [s] (nan without data)."""
-        if not self.count:
-            return math.nan
-        cum = np.cumsum(np.frombuffer(self.hist, dtype=np.int64))
-        i = int(np.searchsorted(cum, q * self.count))
-        return self.max if i >= _HIST_US else min((i + 1) * 1e-6, self.max)
 
 
 class PlantNode(NodeBase):
@@ -321,10 +287,8 @@ class PlantNode(NodeBase):
         self._flush(2.0)
 
     def _flush(self, timeout_s: float) -> bool:
-        ok = True
-        for pub in (self.state_pub, *self.clock_pubs, self.log_pub, self.status_pub):
-            ok &= pub.wait_for_all_acked(Duration(seconds=timeout_s))
-        return ok
+        pubs = (self.state_pub, *self.clock_pubs, self.log_pub, self.status_pub)
+        return self.loop.flush(pubs, timeout_s)  # composed: serving the others meanwhile
 
     # -- commands -----------------------------------------------------------------------
     def _warn_bad_command(self, text: str) -> None:
@@ -523,6 +487,8 @@ class PlantNode(NodeBase):
         t0 = self._wall0 = fresh_at = now()
         while limit is None or k < limit:
             deadline = t0 + (k + 1) * T
+            if deadline <= now():  # behind: composed, the controller runs only in our spin
+                loop.serve_ready(sub)
             while (remaining := deadline - now()) > 0.0:
                 buf = loop.take(sub, remaining)
                 if buf is not None:

@@ -43,6 +43,11 @@ without a final status, exits 3 with a message naming the missing node; SIGINT/S
 
 ``use_sim_time`` is rclpy's: its ``/clock`` subscription is served by the node's executor
 between samples.
+
+In the composed graph (:mod:`axis_tools.composed`) the node has no loop of its own: it is hosted
+on the plant's executor (:meth:`ControllerNode.host`) and answers each state in that state's
+callback, inside the plant's own spin, with the same per-state body (:meth:`_answer`) and the
+same end; in its own process it runs :meth:`ControllerNode.run`.
 """
 from __future__ import annotations
 
@@ -56,8 +61,9 @@ from std_msgs.msg import Float64MultiArray
 from axis_common.codec import RawArray
 from axis_common.jit import compiled
 from axis_common.contract import COMMAND, PLANT_STATUS, REFERENCE, STATE, sample_time_of
+from axis_common.hosting import Hosting
 from axis_common.node_support import (EXIT_FAULT, EXIT_OK, WRITER_DEPTH, NodeBase, PeerError,
-                                      peers_matched, run_node, status_qos)
+                                      ReadyGate, peers_matched, run_node, status_qos)
 from axis_common.paramspec import ParamError
 from axis_common.ros_params import LiveParameters
 from axis_common.run_identity import RunIdentity, RunRows
@@ -149,6 +155,7 @@ class ControllerNode(NodeBase):
         self.compute_total = 0.0
         self.compute_max = 0.0
         self.final: tuple[int, float] | None = None
+        self.hosting = None  # callback-driven on a shared executor (composed): host()
         self.get_logger().info(
             f"{values['controller_type']} controller (T = {self.T * 1e3:g} ms, diagnostics "
             f"every {self.batch} samples): waiting for {self.state_sub.topic} and "
@@ -196,11 +203,7 @@ class ControllerNode(NodeBase):
         while ref is None:
             remaining = deadline - time.monotonic()
             if remaining <= 0.0:
-                raise PeerError(
-                    f"no reference for sample {k} within {self.input_timeout:g} s "
-                    f"(input_timeout): is the reference generator running? "
-                    f"{self.ref_sub.topic} has "
-                    f"{self.ref_sub.publisher_count()} publisher(s)")
+                raise self._no_reference(k)
             buf = self.loop.take(self.ref_sub, min(remaining, _SLICE_S))
             if buf is None:
                 self.check_ok()
@@ -211,6 +214,12 @@ class ControllerNode(NodeBase):
         for j in [j for j in self.refs if j < k]:
             del self.refs[j]
         return ref
+
+    def _no_reference(self, k: int) -> PeerError:
+        return PeerError(f"no reference for sample {k} within {self.input_timeout:g} s "
+                         f"(input_timeout): is the reference generator running? "
+                         f"{self.ref_sub.topic} has {self.ref_sub.publisher_count()} "
+                         f"publisher(s)")
 
     def _poll_status(self) -> None:
         while (buf := self.status_sub.take()) is not None:
@@ -234,6 +243,10 @@ class ControllerNode(NodeBase):
 
     def _finish(self) -> None:
         self._flush_diagnostics()
+        if self.hosting is None:  # hosted: after the plant's loop (Hosting.conclude)
+            self._acknowledged()
+
+    def _acknowledged(self) -> None:
         for pub in (self.cmd_pub, self.diag_pub):
             pub.wait_for_all_acked(Duration(seconds=5.0))
 
@@ -253,12 +266,10 @@ class ControllerNode(NodeBase):
 
     # -- the loop -----------------------------------------------------------------------
     def run(self) -> int:
-        loop, state_sub, live, law = self.loop, self.state_sub, self.live, self.law
+        """Separate process: the node's own loop, pulling states (see the module docstring)."""
+        loop, state_sub, refs, answer = self.loop, self.state_sub, self.refs, self._answer
         take_state, decode_state = state_sub.take, self.state_rows.rows
-        publish_cmd, encode_cmd = self.cmd_pub.publish, self.cmd_codec.encode
-        compute, refs, diag, T = law.compute, self.refs, self.diag, self.T
-        now, has_pending = time.perf_counter, live.has_pending
-        batch, w, lead, front = self.batch, STATE.width, self.lead, self.front
+        w, lead = STATE.width, self.lead
         last_input = time.monotonic()
         started = False
         while True:
@@ -272,23 +283,9 @@ class ControllerNode(NodeBase):
                 continue
             values, n = decode_state(buf)
             if not started:
-                if self.run_identity.adopted:
-                    self._bind_run()
-                    encode_cmd = self.cmd_codec.encode
-                    self.get_logger().info(f"run id {self.run_identity.id} (the plant's)")
+                self._adopted_run()
                 self._await_readers()
-            more = take_state()
-            if more is not None:  # fallen behind (realtime): compute all, command the newest
-                values = list(values)
-                while more is not None:
-                    extra, m = decode_state(more)
-                    values.extend(extra)
-                    n += m
-                    more = take_state()
-            newest, kmax = -1, self.next_k - 1  # the last row that is not a repetition
-            for i in range(0, w * n, w):
-                if values[i] > kmax:
-                    newest, kmax = i, values[i]
+            values, n, newest = self._with_queued(values, n)
             for i in range(0, w * n, w):
                 k = int(values[i])
                 if k < self.next_k:
@@ -296,44 +293,80 @@ class ControllerNode(NodeBase):
                     continue
                 if k > self.next_k:
                     self._gap(k)
-                t = sample_time_of(k, T)
                 ref = refs.pop(k + lead, None) or self._reference(k + lead)
-                if has_pending():
-                    live.take_pending()
-                c0 = now()
-                try:
-                    if front:
-                        u = self._compute_front(k, values, i, ref)
-                    else:
-                        u = compute(t, values[i + _I_Y], values[i + _I_V], values[i + _I_P1],
-                                    values[i + _I_P2], ref[0], ref[1], ref[2])
-                except ControllerFault as fault:
-                    return self._fault(k, t, fault, now() - c0)
-                dt = now() - c0
-                if i == newest:
-                    publish_cmd(encode_cmd((k, t, u)))
-                else:
-                    self.not_commanded += 1
-                # bookkeeping after the command is out
-                diag.append(k)
-                diag.append(t)
-                diag.extend(law.diagnostics)
-                diag.append(FAULT_NONE)
-                diag.append(dt)
-                diag.append(live.applied_revision)
-                self.diag_rows += 1
-                if self.diag_rows == batch:
-                    self._flush_diagnostics()
-                self.next_k = k + 1
-                self.answered += 1
-                self.compute_total += dt
-                if dt > self.compute_max:
-                    self.compute_max = dt
+                code = answer(k, values, i, ref, i == newest)
+                if code is not None:
+                    return code
             if not started:
                 started = True
                 self.get_logger().info("first state received: running")
             last_input = time.monotonic()
         return self._summary()
+
+    def _with_queued(self, values, n: int) -> tuple:
+        """``(values, n, newest)``: the states still queued appended to the taken ones (fallen
+        behind, realtime: all are computed, the newest commanded); ``newest`` is the offset of
+        the last row that is not a repetition (-1: none)."""
+        take_state, decode_state = self.state_sub.take, self.state_rows.rows
+        more = take_state()
+        if more is not None:
+            values = list(values)
+            while more is not None:
+                extra, m = decode_state(more)
+                values.extend(extra)
+                n += m
+                more = take_state()
+        newest, kmax, w = -1, self.next_k - 1, STATE.width
+        for i in range(0, w * n, w):
+            if values[i] > kmax:
+                newest, kmax = i, values[i]
+        return values, n, newest
+
+    def _answer(self, k: int, values, i: int, ref, command: bool) -> int | None:
+        """Sample ``k`` (state row at ``values[i:]``, its reference ``ref``): pending parameter
+        changes, the law, the command (if ``command``: the newest state), then the diagnostics
+        row. The per-state body of both modes; None, or the exit status of a fault."""
+        t = sample_time_of(k, self.T)
+        live, law, now = self.live, self.law, time.perf_counter
+        if live.has_pending():
+            live.take_pending()
+        c0 = now()
+        try:
+            if self.front:
+                u = self._compute_front(k, values, i, ref)
+            else:
+                u = law.compute(t, values[i + _I_Y], values[i + _I_V], values[i + _I_P1],
+                                values[i + _I_P2], ref[0], ref[1], ref[2])
+        except ControllerFault as fault:
+            return self._fault(k, t, fault, now() - c0)
+        dt = now() - c0
+        if command:
+            self.cmd_pub.publish(self.cmd_codec.encode((k, t, u)))
+        else:
+            self.not_commanded += 1
+        # bookkeeping after the command is out
+        diag = self.diag
+        diag.append(k)
+        diag.append(t)
+        diag.extend(law.diagnostics)
+        diag.append(FAULT_NONE)
+        diag.append(dt)
+        diag.append(live.applied_revision)
+        self.diag_rows += 1
+        if self.diag_rows == self.batch:
+            self._flush_diagnostics()
+        self.next_k = k + 1
+        self.answered += 1
+        self.compute_total += dt
+        if dt > self.compute_max:
+            self.compute_max = dt
+        return None
+
+    def _adopted_run(self) -> None:
+        """After the first state: label the outputs with the plant's run id if adopted."""
+        if self.run_identity.adopted:
+            self._bind_run()
+            self.get_logger().info(f"run id {self.run_identity.id} (the plant's)")
 
     def _compute_front(self, k: int, values, i: int, ref) -> float:
         """The command of sample ``k`` (state row at ``values[i:]``) through the front end,
@@ -397,6 +430,120 @@ class ControllerNode(NodeBase):
             + (f"; node clock (use_sim_time) {self.get_clock().now().nanoseconds * 1e-9:.3f} s"
                if self.get_parameter("use_sim_time").value else ""))
         return EXIT_OK
+
+    # -- hosted on the plant's executor (composed graph) --------------------------------
+    def host(self) -> Hosting:
+        """From now on callback-driven, on the executor the plant's loop spins
+        (:mod:`axis_common.hosting`): the body of :meth:`run` per state in the ``state``
+        callback. A state whose reference has not come yet stays pending (a callback must not
+        spin to wait) and is answered in the ``reference`` callback that brings it; the timer
+        does what :meth:`run` does between states (final status, timeouts, a vanished plant).
+        The end is :meth:`run`'s, its acknowledgement wait left to ``Hosting.conclude``."""
+        self._pending: list | None = None  # [values, n, offset, newest] not all answered yet
+        self._waiting: tuple[int, float] | None = None  # (k, since): state k waits
+        self._last_input = time.monotonic()
+        self._started = False
+        self._gate = ReadyGate(self, str(self.live.values["wait_for_subscriber"]),
+                               (self.diag_pub,), 10.0)
+        self._matched_by: float | None = None
+        self.hosting = Hosting(self, ((self.state_sub, self._serve),
+                                      (self.ref_sub, self._on_reference),
+                                      (self.status_sub, self._on_status)),
+                               self._tick, _SLICE_S, self._acknowledged)
+        self.hosting.kick(self._on_reference)  # what was queued before
+        return self.hosting
+
+    def _readers_ready(self) -> bool:
+        """:meth:`_await_readers` as a question (hosted): asked until it says yes."""
+        if not self._gate.ready():
+            return False
+        now = time.monotonic()
+        if self._matched_by is None:
+            self._matched_by = now + 1.0
+        return now >= self._matched_by or peers_matched(self, (self.cmd_pub, self.diag_pub), ())
+
+    def _serve(self) -> int | None:
+        """Hosted: answer the queued states (all whose reference is there)."""
+        if not self._started and not self._readers_ready():
+            return None  # the first state stays queued: asked again at the next event / tick
+        while True:
+            if self._pending is None:
+                buf = self.state_sub.take()
+                if buf is None:
+                    break
+                values, n = self.state_rows.rows(buf)
+                if not self._started:
+                    self._adopted_run()
+                values, n, newest = self._with_queued(values, n)
+                self._pending = [values, n, 0, newest]
+            code = self._answer_pending()
+            if code is not None or self._pending is not None:
+                return code  # ended, or waiting for a reference
+            self._last_input = time.monotonic()
+            if not self._started:
+                self._started = True
+                self.get_logger().info("first state received: running")
+        return self._check_end()
+
+    def _answer_pending(self) -> int | None:
+        """The rows of the pending batch in order, as :meth:`run` does; stops at a row whose
+        reference is not there yet (``_pending`` keeps its offset) or at a fault."""
+        values, n, i, newest = self._pending
+        w, lead, refs = STATE.width, self.lead, self.refs
+        while i < w * n:
+            k = int(values[i])
+            if k < self.next_k:
+                self.ignored += 1
+                i += w
+                continue
+            ref = refs.pop(k + lead, None)
+            if ref is None:
+                if self._waiting is None or self._waiting[0] != k:
+                    self._waiting = (k, time.monotonic())
+                    self.ref_waits += 1
+                self._pending[2] = i
+                return None
+            if self._waiting is not None:
+                self._waiting = None
+                for j in [j for j in refs if j < k + lead]:
+                    del refs[j]
+            if k > self.next_k:
+                self._gap(k)
+            code = self._answer(k, values, i, ref, i == newest)
+            if code is not None:
+                return code
+            i += w
+        self._pending = None
+        return None
+
+    def _on_reference(self) -> int | None:
+        self._take_references()
+        return self._serve() if self._pending is not None else None
+
+    def _on_status(self) -> int | None:
+        self._poll_status()
+        return self._check_end()
+
+    def _check_end(self) -> int | None:
+        """Hosted: the run is over once the final status has come and every state up to it is
+        answered (or ``_FINISH_S`` after it)."""
+        if self.final is None:
+            return None
+        if self.next_k > self.final[0] or time.monotonic() - self._final_seen > _FINISH_S:
+            return self._summary()
+        return None
+
+    def _tick(self) -> int | None:
+        """Hosted, every ``_SLICE_S``: what :meth:`run` checks while it waits."""
+        self.check_ok()
+        if self._waiting is not None and self._pending is not None:  # as in _reference
+            k, since = self._waiting
+            if time.monotonic() - since > self.input_timeout:
+                raise self._no_reference(k + self.lead)
+            return None
+        if len(self.state_sub):  # held back by the start-up gate
+            return self._serve()
+        return self._summary() if self._idle(self._started, self._last_input) else None
 
 
 def main(args: list[str] | None = None) -> int:

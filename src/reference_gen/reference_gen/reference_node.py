@@ -24,6 +24,10 @@ reference_batch`` samples ahead, i.e. that many sample times) keep the old value
 lead. The node logs the first sample of the new values (``applied from sample K``), and every
 row carries the ``param_revision`` it was computed with.
 
+In the composed graph (:mod:`axis_tools.composed`) the node has no loop of its own: hosted on
+the plant's executor (:meth:`ReferenceNode.host`), it does the same work in the callbacks of
+its inputs.
+
 Exit status: 0 after the plant's final ``plant_status`` (``finished = 1`` or a fault),
 2 invalid start-up parameter, 3 the plant left without a final status, 130 interrupted.
 """
@@ -40,8 +44,9 @@ from std_msgs.msg import Float64MultiArray
 from axis_common.codec import RawArray, clock_sample, decode_clock_ns
 from axis_common.contract import PLANT_STATUS, SAMPLE_CLOCK, STATE, sample_time_of
 from axis_common.contract import REFERENCE as REFERENCE_TOPIC
-from axis_common.node_support import (EXIT_OK, WRITER_DEPTH, NodeBase, PeerError, run_node,
-                                      status_qos)
+from axis_common.hosting import Hosting
+from axis_common.node_support import (EXIT_OK, WRITER_DEPTH, NodeBase, PeerError, ReadyGate,
+                                      run_node, status_qos)
 from axis_common.ros_params import LiveParameters
 from axis_common.run_identity import RunIdentity, RunRows, check_single_publisher
 from axis_common.transport import latched_qos, lockstep_qos
@@ -93,6 +98,8 @@ class ReferenceNode(NodeBase):
         self.progress = -1
         self.blocks = 0
         self.started = False
+        self._warned = False
+        self.hosting = None  # callback-driven on a shared executor (composed): host()
         self.get_logger().info(
             f"scenario {values['scenario']}: blocks of {self.batch} samples, {self.lead} "
             f"samples ahead of the plant (following {self.follow})")
@@ -159,9 +166,38 @@ class ReferenceNode(NodeBase):
             self.next_k += batch
             self.blocks += 1
 
+    def _read_progress(self, buf) -> int:
+        """The newest sample of ``buf`` and of every progress message still queued (-1: none);
+        the node's progress follows it (warning once if the plant ran ahead of the lead)."""
+        sub = self.progress_sub
+        newest = -1
+        while buf is not None:
+            newest = max(newest, self._progress_of(buf))
+            buf = sub.take()
+        if newest >= 0:
+            if self.progress >= 0 and newest - self.progress > self.lead and not self._warned:
+                self._warned = True  # this node was not scheduled for a while (shared cores)
+                self.get_logger().warning(
+                    f"the plant advanced {newest - self.progress} samples between two "
+                    f"reads, more than lead_samples = {self.lead}: the controller had to "
+                    f"wait for the reference (a larger lead_samples avoids that)")
+            self.progress = max(self.progress, newest)
+        return newest
+
+    def _started_log(self, newest: int) -> None:
+        self.started = True
+        self.get_logger().info(f"the plant started (sample {newest}): publishing")
+
+    def _check_plant(self, newest: int) -> None:
+        """No progress this time: has the plant gone without a final status?"""
+        sub = self.progress_sub
+        if self.progress >= 0 and newest < 0 and sub.publisher_count() == 0:
+            raise PeerError(f"the plant left without a final status after sample "
+                            f"{self.progress} ({sub.topic} has no publisher)")
+
     def run(self) -> int:
+        """Separate process: the node's own loop (see the module docstring)."""
         loop, sub = self.loop, self.progress_sub
-        warned = False
         while True:
             buf = loop.take(sub, _SLICE_S)
             self.check_ok()
@@ -169,40 +205,90 @@ class ReferenceNode(NodeBase):
                 check_single_publisher(self, sub.topic, sub.publisher_count())
             if buf is not None and self.follow == "state":
                 loop.drain(sub)  # every state that came while this node slept
-            newest = -1
-            while buf is not None:
-                newest = max(newest, self._progress_of(buf))
-                buf = sub.take()
-            if newest >= 0:
-                if self.progress >= 0 and newest - self.progress > self.lead and not warned:
-                    warned = True  # this node was not scheduled for a while (shared cores)
-                    self.get_logger().warning(
-                        f"the plant advanced {newest - self.progress} samples between two "
-                        f"reads, more than lead_samples = {self.lead}: the controller had to "
-                        f"wait for the reference (a larger lead_samples avoids that)")
-                self.progress = max(self.progress, newest)
+            newest = self._read_progress(buf)
             if not self.started and newest >= 0:
                 self._learn_run()
                 self.wait_for_subscriber(str(self.live.values["wait_for_subscriber"]),
                                          (self.pub,), 10.0)
-                self.started = True
-                self.get_logger().info(f"the plant started (sample {newest}): publishing")
+                self._started_log(newest)
             if self.started:
                 self._publish_until(max(self.progress, 0) + self.lead)
             if self._final_status():
                 return self._finish()
-            if self.progress >= 0 and newest < 0 and sub.publisher_count() == 0:
-                raise PeerError(f"the plant left without a final status after sample "
-                                f"{self.progress} ({sub.topic} has no publisher)")
+            self._check_plant(newest)
             if self.follow == "state" and newest >= 0:
                 time.sleep(_STATE_READ_PERIOD)
 
-    def _finish(self) -> int:
+    def _acknowledged(self) -> None:
         self.pub.wait_for_all_acked(Duration(seconds=2.0))
+
+    def _finish(self) -> int:
+        if self.hosting is None:  # hosted: after the plant's loop (Hosting.conclude)
+            self._acknowledged()
         self.get_logger().info(f"plant finished at or after sample {self.progress}: published "
                                f"{self.next_k} samples in {self.blocks} blocks; "
                                f"cpu={time.process_time():.2f} s")
         return EXIT_OK
+
+    # -- hosted on the plant's executor (composed graph) --------------------------------
+    def host(self) -> Hosting:
+        """From now on callback-driven, on the executor the plant's loop spins
+        (:mod:`axis_common.hosting`): one iteration of :meth:`run` in the callback of each
+        progress (sample clock or state) and status message, without its waits: the run id
+        and the recorder's subscription are asked for again at every event and tick until
+        they are there (``_learn_run``'s 5 s and the 10 s of ``wait_for_subscriber`` hold)."""
+        self._gate = ReadyGate(self, str(self.live.values["wait_for_subscriber"]), (self.pub,),
+                               10.0)
+        self._run_by: float | None = None  # deadline for the plant's run id
+        self._first = -1  # the first sample seen (for the start-up log)
+        self.hosting = Hosting(self, ((self.progress_sub, self._serve),
+                                      (self.status_sub, self._serve)),
+                               self._tick, _SLICE_S, self._acknowledged)
+        self.hosting.kick(self._serve)  # what was queued before
+        return self.hosting
+
+    def _serve(self, tick: bool = False) -> int | None:
+        """Hosted: :meth:`run`'s iteration on what is queued, never waiting."""
+        sub = self.progress_sub
+        buf = sub.take()
+        if self.follow != "state" and (buf is not None or tick):
+            check_single_publisher(self, sub.topic, sub.publisher_count())
+        newest = self._read_progress(buf)
+        if self._first < 0 <= newest:
+            self._first = newest
+        if not self.started and self._first >= 0 and self._ready_to_start():
+            self._started_log(self._first)
+        if self.started:
+            self._publish_until(max(self.progress, 0) + self.lead)
+        if self._final_status():
+            return self._finish()
+        if tick:
+            self._check_plant(newest)
+        return None
+
+    def _ready_to_start(self) -> bool:
+        """``_learn_run`` and ``wait_for_subscriber`` as questions: the run id (from a status
+        of the plant, within 5 s of its first sample), then the recorder subscribed."""
+        if not self.run_identity.known:
+            while (buf := self.status_sub.take()) is not None and not self.run_identity.known:
+                self.status_rows.rows(buf)
+        if not self.run_identity.known:
+            now = time.monotonic()
+            self._run_by = self._run_by or now + 5.0
+            if now >= self._run_by:
+                raise PeerError(f"no run id: run_id is empty and no plant_status arrived on "
+                                f"{self.status_sub.topic} within 5 s")
+            return False
+        if self.codec.run_id != self.run_identity.id:
+            self.codec = RawArray(REFERENCE_TOPIC, self.batch, self.run_identity.id)
+            self.get_logger().info(f"run id {self.run_identity.id} (the plant's)")
+        return self._gate.ready()
+
+    def _tick(self) -> int | None:
+        """Hosted, every ``_SLICE_S``: the start-up questions, the final status, a vanished
+        plant (what :meth:`run` does when no progress came within a slice)."""
+        self.check_ok()
+        return self._serve(tick=True)
 
 
 def main(args: list[str] | None = None) -> int:
