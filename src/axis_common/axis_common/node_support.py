@@ -34,7 +34,7 @@ from .run_identity import ForeignRun
 from .transport import Inbox, NodeLoop, latched_qos
 
 
-__all__ = ["run_node", "guarded_run", "teardown", "PeerError", "Interrupted", "NodeBase",
+__all__ = ["run_node", "init_ros", "guarded_run", "teardown", "PeerError", "Interrupted", "NodeBase",
            "ReadyGate", "EXIT_OK", "EXIT_FAULT",
            "EXIT_PEER", "EXIT_FOREIGN", "EXIT_DATA_LOST", "EXIT_INTERRUPTED", "FAULT_PLANT",
            "FAULT_PEER", "FAULT_FOREIGN", "WRITER_DEPTH",
@@ -281,12 +281,19 @@ def run_node(factory: Callable[[], NodeBase], name: str, args: list[str] | None)
         return EXIT_INTERRUPTED
 
 
-def _run_node(factory: Callable[[], NodeBase], name: str, args: list[str] | None) -> int:
+def init_ros(args: list[str] | None, name: str) -> bool:
+    """``rclpy.init(args)``; False after printing why (bad ``--ros-args``: exit status 2)."""
     try:
         rclpy.init(args=args)
     except Exception as exc:  # bad --ros-args
         print(f"[FATAL] [{name}]: cannot initialise ROS (bad --ros-args?): {exc}",
               file=sys.stderr, flush=True)
+        return False
+    return True
+
+
+def _run_node(factory: Callable[[], NodeBase], name: str, args: list[str] | None) -> int:
+    if not init_ros(args, name):
         return EXIT_BAD_PARAMETERS
     holder: list[NodeBase] = []
     code = EXIT_FAULT

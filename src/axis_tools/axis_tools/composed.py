@@ -44,10 +44,8 @@ import signal
 import sys
 import time
 
-import rclpy
-
 from axis_common.node_support import (EXIT_FAULT, EXIT_INTERRUPTED, arm_parent_death,
-                                      guarded_run, log_line, teardown)
+                                      guarded_run, init_ros, log_line, teardown)
 from axis_common.paramspec import ParamError
 from axis_common.ros_params import EXIT_BAD_PARAMETERS, startup_error
 from axis_common.transport import new_executor
@@ -127,11 +125,7 @@ def main(args: list[str] | None = None) -> int:
     """Console-script entry point ``composed_node``."""
     faulthandler.enable()
     arm_parent_death()
-    try:
-        rclpy.init(args=args)
-    except Exception as exc:  # bad --ros-args
-        print(f"[FATAL] [{NAME}]: cannot initialise ROS (bad --ros-args?): {exc}",
-              file=sys.stderr, flush=True)
+    if not init_ros(args, NAME):
         return EXIT_BAD_PARAMETERS
     nodes: list = []
     executors: list = []
