@@ -44,9 +44,9 @@ LOG = PLANT_LOG.topic()
 STOP_S = 1.5  # a pause DDS recovers from within command_timeout (5 s): see expected()
 NODES = ("hydraulic_plant", "ppc_controller", "reference_gen", "recorder")
 MODES = {
-    "lockstep": ["--duration", "8"],
-    # realtime: AAC holding r = 0, as the realtime tests (the default AAPPC step run does not
-    # hold in realtime yet)
+    "lockstep": ["--duration", "5"],
+    # realtime: AAC holding r = 0, as the realtime tests, in separate processes (the fault of
+    # one node must not take the others with it: the composed node is one process)
     "realtime": ["--mode", "realtime", "--duration", "6", "--controller", "aac",
                  "--scenario", "constant", "--set", "ppc_controller/valve_command_limit=0.2"],
 }
