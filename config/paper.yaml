@@ -70,7 +70,7 @@
     command_timeout: 5.0  # Lockstep: how long to wait for the command of a sample before the run fails with an error [s]
     command_delay: 0  # Samples between a command's state and its application (the computational delay of a digital servo, hydraulic_plant.delay): 0 = the paper's ideal zero-order hold, 1 = the command of state k acts from k + 1 on (0 V before the first one). Realtime: command k is due at the step k + d -> k + d + 1 and is late if it has not arrived by then (launch.sh sets 1 there, with the controller's delay_compensation) [1], read-only
     safe_command_timeout: 0.02  # Realtime: after this wall time without a new valve command the plant (standing in for the valve amplifier) applies the safe command u = 0 V, valve centred, until commands return; counted in plant_status safe_samples and logged. At least one sample_time [s]
-    clock_divider: 10  # Publish the sample clock (sample_clock in the node's namespace, and /clock if publish_clock) every N samples (1 = every sample) [1], read-only
+    clock_divider: 50  # Publish the sample clock (sample_clock in the node's namespace, and /clock if publish_clock) every N samples (1 = every sample) [1], read-only
     publish_clock: true  # Also publish the global /clock (for use_sim_time and tools): the time master. With several graphs on one ROS_DOMAIN_ID, at most one plant may publish it (launch.sh --no-clock for the others), read-only
     log_batch: 50  # Rows per plant_log message (the plant's record for the recorder: state and applied command of every sample) [1], read-only
     status_period: 1.0  # Period of plant_status (sample time) [s], read-only
@@ -160,7 +160,7 @@
       load_force: 300.0  # Backstepping: nominal load force f of Eq. (1) (+f pushes towards +y; Section 4 offset) [N]
       internal_leakage: 7.0e-12  # Backstepping: nominal internal leakage C_t of Eq. (2) (Section 4 offset; 0 = none) [m^5/(N s)]
     # -- the controller node (every law)
-    diagnostics_batch: 10  # Samples per /axis/controller_diagnostics message (rows of the array) [1], read-only
+    diagnostics_batch: 50  # Samples per /axis/controller_diagnostics message (rows of the array) [1], read-only
     input_timeout: 30.0  # How long the controller waits for a state or reference sample before reporting a missing peer [s], read-only
     wait_for_subscriber: ''  # Start-up: publish nothing until the node of this name in this node's namespace subscribes to this node's topics, so that it records from sample 0 (the plant fails after peer_timeout, the others warn after 10 s); empty = do not wait. launch.sh sets the recorder's name unless --no-record, read-only
     run_id: ''  # Identity of the graph run this node belongs to, carried by every array message (layout.dim[0] label samples@RUN_ID); a message of another run stops the node with a fault naming its publishers. Empty: the plant makes one up, the other nodes adopt the plant's. launch.sh gives every node of a run the same fresh id, read-only
@@ -189,7 +189,7 @@
       amplitude_3: 0.001  # Multi-sine: amplitude of component 3 [m]
       frequency_3: 2.3  # Multi-sine: frequency of component 3 [Hz]
     lead_samples: 200  # Publish the reference this many samples ahead of the plant's progress (keeps the reference off the critical path; at least the plant's clock_divider). A reference parameter change shows after this lead (200 = 0.1 s at 2 kHz) [1], read-only
-    reference_batch: 10  # Samples (rows) per /axis/reference message [1], read-only
+    reference_batch: 50  # Samples (rows) per /axis/reference message [1], read-only
     follow: 'clock'  # How the node follows the plant's progress: clock = /clock (published every clock_divider samples; lead_samples must be >= clock_divider), state = /axis/state (one more reader on the lockstep topic, read every 5 ms), read-only
     wait_for_subscriber: ''  # Start-up: publish nothing until the node of this name in this node's namespace subscribes to this node's topics, so that it records from sample 0 (the plant fails after peer_timeout, the others warn after 10 s); empty = do not wait. launch.sh sets the recorder's name unless --no-record, read-only
     run_id: ''  # Identity of the graph run this node belongs to, carried by every array message (layout.dim[0] label samples@RUN_ID); a message of another run stops the node with a fault naming its publishers. Empty: the plant makes one up, the other nodes adopt the plant's. launch.sh gives every node of a run the same fresh id, read-only

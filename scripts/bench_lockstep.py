@@ -14,6 +14,8 @@ the shared machine is noisy: compare within one round):
 ``lockstep``          lockstep, ``--no-record``
 ``lockstep+rec:state`` the reference generator follows ``/axis/state`` instead of ``/clock``
 ``lockstep+rec:lead20`` ``lead_samples = 20`` instead of 200 (not run by default)
+``lockstep:composed+rec``, ``lockstep:composed``
+                      lockstep with the three nodes in one process (``--compose``)
 ``realtime+rec``      realtime, recorder on, separate processes
 ``realtime``          realtime, ``--no-record``
 ``realtime:fifo+rec`` separate processes under SCHED_FIFO (``--rt-priority 20``)
@@ -79,6 +81,8 @@ VARIANTS = {
     "lockstep": ["--no-record"],
     "lockstep+rec:state": ["--set", "reference_gen/follow=state"],
     "lockstep+rec:lead20": ["--set", "reference_gen/lead_samples=20"],
+    "lockstep:composed+rec": COMPOSED,
+    "lockstep:composed": COMPOSED + ["--no-record"],
     "sleep": None,
     "sleep:fifo": None,
     "realtime+rec": REALTIME_ARGS,
@@ -92,6 +96,7 @@ VARIANTS = {
 BASELINE = {"old:lockstep+rec": [], "old:lockstep": ["--no-record"]}
 VARIANTS.update(BASELINE)
 DEFAULT = ("lockstep+rec", "old:lockstep+rec", "lockstep", "old:lockstep", "lockstep+rec:state",
+           "lockstep:composed+rec", "lockstep:composed",
            "sleep", "sleep:fifo", "realtime+rec", "realtime", "realtime:composed+rec",
            "realtime:composed+fifo+rec", "realtime:composed+fifo")
 _FIELD = re.compile(r"(\w+)=([-\d.e+inf]+)")
@@ -200,6 +205,26 @@ def _fmt(values: list[float], digits: int = 3) -> str:
     return f"{med:.{digits}f} [{min(values):.{digits}f}-{max(values):.{digits}f}]"
 
 
+#: the pairs whose throughput shows what the recorder costs the loop: (with, without)
+RECORDING_PAIRS = (("lockstep+rec", "lockstep"), ("lockstep:composed+rec", "lockstep:composed"))
+
+
+def recording_cost(results: dict[str, list[dict]]) -> None:
+    """Print the recorder's cost per round: 1 - (samples/s with it) / (samples/s without it),
+    the two runs of a round taken next to each other (the order alternates between rounds)."""
+    for rec, bare in RECORDING_PAIRS:
+        if rec not in results or bare not in results:
+            continue
+        costs = [1.0 - a["samples_per_s"] / b["samples_per_s"]
+                 for a, b in zip(results[rec], results[bare])
+                 if a.get("ok") and b.get("ok") and a.get("samples_per_s")
+                 and b.get("samples_per_s")]
+        if costs:
+            print(f"recording cost, {bare}, per round: "
+                  + ", ".join(f"{100 * c:+.1f} %" for c in costs)
+                  + f" (median {100 * statistics.median(costs):+.1f} %)")
+
+
 def report(results: dict[str, list[dict]], duration: float) -> None:
     print(f"\nmedian [min-max] of {max(len(v) for v in results.values())} interleaved rounds, "
           f"{duration:g} s of sample time each (2000 samples/s = 1.0 x real time)")
@@ -222,6 +247,7 @@ def report(results: dict[str, list[dict]], duration: float) -> None:
             print(f"public path / old lean loop, {new}, per round: "
                   + (", ".join(f"{r:.3f}" for r in ratios) or "-")
                   + (f" (median {statistics.median(ratios):.3f})" if ratios else ""))
+    recording_cost(results)
     print(f"\n{'variant':14} {'late %':>20} {'on schedule %':>20} {'period p50 ms':>20} "
           f"{'period p99 ms':>22} {'period max ms':>24} {'cmd latency p50/p99 ms':>24}")
     for name, runs in results.items():
@@ -287,7 +313,9 @@ def main(argv: list[str] | None = None) -> int:
         old_root = build_baseline(args.baseline_rev, tmp) if any(n in BASELINE for n in names) \
             else None
         for rnd in range(args.repeats):
-            for name in names:
+            # alternate the order, so that a drift of the machine within a round does not
+            # always favour the same variant of a pair
+            for name in (names if rnd % 2 == 0 else names[::-1]):
                 if VARIANTS[name] is None:
                     fields = sleep_loop(args.duration,
                                         fifo=FIFO_PRIORITY if name.endswith("fifo") else 0)

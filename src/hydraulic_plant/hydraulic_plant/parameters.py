@@ -121,7 +121,7 @@ NODE_SPECS = (
               "in for the valve amplifier) applies the safe command u = 0 V, valve centred, "
               "until commands return; counted in plant_status safe_samples and logged. At "
               "least one sample_time", min=0.0, min_exclusive=True, max=3600.0),
-    ParamSpec("clock_divider", 10, "1", "Publish the sample clock (sample_clock in the node's "
+    ParamSpec("clock_divider", 50, "1", "Publish the sample clock (sample_clock in the node's "
               "namespace, and /clock if publish_clock) every N samples (1 = every sample)",
               min=1, max=100000, read_only=True),
     ParamSpec("publish_clock", True, "", "Also publish the global /clock (for use_sim_time and "

@@ -28,7 +28,7 @@ __all__ = ["NODE_SPECS", "node_group", "CONTROLLER_CORE", "CONTROLLER_NODE", "DE
 NODE_NAME = "ppc_controller"
 
 NODE_SPECS = (
-    ParamSpec("diagnostics_batch", 10, "1",
+    ParamSpec("diagnostics_batch", 50, "1",
               "Samples per /axis/controller_diagnostics message (rows of the array)",
               min=1, max=10000, read_only=True),
     ParamSpec("input_timeout", 30.0, "s",

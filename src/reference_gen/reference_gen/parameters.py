@@ -73,7 +73,7 @@ NODE_SPECS = (
               "reference off the critical path; at least the plant's clock_divider). A reference "
               "parameter change shows after this lead (200 = 0.1 s at 2 kHz)",
               min=1, max=100000, read_only=True),
-    ParamSpec("reference_batch", 10, "1",
+    ParamSpec("reference_batch", 50, "1",
               "Samples (rows) per /axis/reference message", min=1, max=10000, read_only=True),
     ParamSpec("follow", "clock", "",
               "How the node follows the plant's progress: clock = /clock (published every "
