@@ -57,6 +57,7 @@ def one(law: str, scenario: str, args, tmp: Path) -> dict:
     real = recorded_metrics(run_dir) if (run_dir / "run").exists() else {"status": "no bag"}
     me_ideal, me_real = ideal.get("max_abs_z1"), real.get("max_abs_z1")
     return {"law": law, "scenario": scenario, "launch_status": timing.get("code"),
+            "launch_error": timing.get("error"),
             "status": real.get("status"), "bounds_held": real.get("bounds_held"),
             "me_lockstep_um": None if me_ideal is None else 1e6 * me_ideal,
             "me_realtime_um": None if me_real is None else 1e6 * me_real,
@@ -80,25 +81,30 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--arrangement", choices=ARRANGEMENTS, default="composed+fifo")
     ap.add_argument("--domain-id", type=int, default=33)
     ap.add_argument("--json", metavar="FILE")
+    ap.add_argument("--keep", metavar="DIR", help="keep every run's directory (bag, logs) here")
     args = ap.parse_args(argv)
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench_realtime_") as tmpdir:
+        base = Path(args.keep) if args.keep else Path(tmpdir)
         for law in args.laws.split(","):
             for scenario in args.scenarios.split(","):
-                rows.append(one(law.strip(), scenario.strip(), args, Path(tmpdir)))
+                rows.append(one(law.strip(), scenario.strip(), args, base))
                 print(f"{law}/{scenario}: {rows[-1]}", flush=True)
     print(f"\nrealtime ({args.arrangement}, recorder on) against lockstep, {args.duration:g} s "
           f"each; goals: no fault, bounds held, M_e ratio <= 2, late <= 1 %, p99 < 1 ms")
-    print(f"{'run':12} {'status':>8} {'bounds':>7} {'M_e lockstep um':>16} "
+    print(f"{'run':12} {'launch':>7} {'status':>8} {'bounds':>7} {'M_e lockstep um':>16} "
           f"{'M_e realtime um':>16} {'ratio':>6} {'late %':>7} {'p99 ms':>7}")
     for r in rows:
         status = "ok" if r["status"] == "ok" else "FAULT"
-        print(f"{r['law'] + '/' + r['scenario']:12} {status:>8} {str(r['bounds_held']):>7} "
+        print(f"{r['law'] + '/' + r['scenario']:12} {r['launch_status']:>7} {status:>8} "
+              f"{str(r['bounds_held']):>7} "
               f"{_cell(r['me_lockstep_um'], '.3f'):>16} {_cell(r['me_realtime_um'], '.3f'):>16} "
               f"{_cell(r['me_ratio'], '.2f'):>6} {_cell(r['late_percent'], '.2f'):>7} "
               f"{_cell(r['period_p99_ms'], '.3f'):>7}")
         if status != "ok":
             print(f"    {r['status']}")
+        if r["launch_status"] != 0:  # the run's numbers may still be whole: say why it failed
+            print(f"    launch.sh: {(r['launch_error'] or '').strip().splitlines()[-1:]}")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1) + "\n")
     return 0
