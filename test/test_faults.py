@@ -154,7 +154,11 @@ def test_fault(tmp_path, ros_env, node, action, mode):
     done = re.search(r"done: .*", text)
     timing = re.search(r"late commands (\d+).*max ([\d.]+) ms", done.group(0)) if done else None
     safe = re.findall(r"safe_samples=(\d+)", (out / "hydraulic_plant.log").read_text())
-    ok = (status in want.status and got_named == want.named and finished == want.finished
+    # every node ends by itself once the plant has finished (a controller paused in realtime
+    # resumes at the newest state instead of working through a backlog it never catches up on)
+    stopped_late = "nodes still running 15 s after the plant finished" in text
+    ok = (not stopped_late and status in want.status and got_named == want.named
+          and finished == want.finished
           and states > 0 and missing == lost and want.complete in (None, lost_total == 0)
           and (status == 5) == (lost_total > 0) and not left)
     record_case(Case(f"{action} {node}", mode, want.what,
@@ -167,6 +171,7 @@ def test_fault(tmp_path, ros_env, node, action, mode):
                      + (f", safe_samples {safe[-1]}" if safe and mode == "realtime" else "")
                      + f"; {len(left)} process(es) left", ok=ok))
     assert not left, (left, text)
+    assert not stopped_late, text
     assert status in want.status, text
     assert got_named == want.named, text
     assert finished == want.finished and states > 0, (finished, states, text)

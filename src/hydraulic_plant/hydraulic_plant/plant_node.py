@@ -112,8 +112,11 @@ class PlantNode(NodeBase):
         self.wait_for = str(values["wait_for_subscriber"])
         self.add_on_set_parameters_callback(self._check_with_plant)
 
-        self.state_pub = self.create_publisher(Float64MultiArray, STATE.name,
-                                               lockstep_qos(WRITER_DEPTH))
+        # realtime: only the newest state matters (a reader that fell behind gets it, not a
+        # repair of the backlog); lockstep: every state, repaired if a reader missed one
+        self.state_pub = self.create_publisher(
+            Float64MultiArray, STATE.name,
+            lockstep_qos(1 if self.mode == "realtime" else WRITER_DEPTH))
         clock_qos = lockstep_qos(max(10, WRITER_DEPTH // self.clock_divider))
         self.clock_pubs = [self.create_publisher(Clock, SAMPLE_CLOCK, clock_qos)]
         if values["publish_clock"]:

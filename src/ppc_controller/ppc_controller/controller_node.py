@@ -26,13 +26,13 @@ Before its first command the node waits until every discovered reader of its top
    message (the partial batch at the end).
 
 A repeated or older state sample is ignored (the plant resends state 0 if command 0 does not
-come). Should several states be in the inbox at once, all are computed in order (the law's
-filters and estimates advance sample by sample) but only the newest gets a command: the plant
-holds the newest anyway, and the stale commands would only delay it. The events executor hands
-a backlog over one message per event, though, so a node that fell behind in realtime mode still
-commands every state (looking ahead would cost an idle ``spin_once(0)``, ~60 us, per sample);
-acting on the newest state only belongs to the realtime design. In lockstep there is never
-more than one.
+come). The state subscription keeps the newest state only (keep_last 1), and in realtime the
+plant's state writer keeps only the newest too: a controller that fell behind (a stall, a
+SIGSTOP) resumes at the newest state, the ones in between never arrive (logged as a gap,
+counted in the summary), instead of DDS repairing a backlog it would work through sample by
+sample and never catch up on. Should several states still be in the inbox at once, all are
+computed in order (the law's filters and estimates advance sample by sample) but only the
+newest gets a command. In lockstep there is never more than one.
 
 On a :class:`~ppc_controller.law.ControllerFault` the node publishes a last diagnostics row for
 that sample (``fault`` = 1 bound violated / 2 non-finite, the law's fields NaN, no command for
@@ -133,7 +133,7 @@ class ControllerNode(NodeBase):
                                              lockstep_qos(WRITER_DEPTH))
         self.diag_pub = self.create_publisher(Float64MultiArray, self.diagnostics.name,
                                               lockstep_qos(max(10, WRITER_DEPTH // self.batch)))
-        self.state_sub = self.inbox(STATE.name, lockstep_qos(100))
+        self.state_sub = self.inbox(STATE.name, lockstep_qos(1))
         self.ref_sub = self.inbox(REFERENCE.name, reference_qos())
         self.status_sub = self.inbox(PLANT_STATUS.name, status_qos())
         self.run_identity = RunIdentity(str(values["run_id"]), self)
