@@ -289,7 +289,7 @@ if [ "$LAUNCH_RECORD" = 1 ]; then
     # real time) its reader history overflowed while it was starved on the shared cores (379
     # states lost in 1 of 3 10 s runs). PPC_RECORDER_ARGS adds -p options.
     start_node recorder axis_tools recorder_node "${ROS[@]}" \
-        -p "output_path:=$OUT/run" -p "run_config:=$PARAMS" -p "run_id:=$LAUNCH_RUN_ID" \
+        -p "output_path:=$OUT/run" -p "run_config:=$PARAMS" -p "run_id:='$LAUNCH_RUN_ID'" \
         ${PPC_RECORDER_ARGS:-}
     wait_ready recorder "recording " "the recorder"
 fi

@@ -263,3 +263,19 @@ def test_a_leftover_recorder_does_not_append_the_next_run(tmp_path, ros_domain_i
                      "run stays complete in it, nothing of the next is appended",
                      f"status {code}; file closed with run 'earlier' only, states "
                      f"{ks[0]}..{ks[-1]}", ok=True))
+
+
+def test_a_run_id_of_digits_only_stays_a_string_for_every_node(tmp_path, ros_domain_id):
+    """launch.sh passes the id to the recorder on its command line, where ROS reads a value as
+    YAML: 12 random hex digits are all decimal digits in about 1 of 300 runs (once an int, the
+    recorder refused it and the run failed). The id must reach every node as the string."""
+    from axis_tools import mcap_reader
+
+    out = tmp_path / "run"
+    proc = _launch(out, ros_domain_id, "--duration", "0.5", "--run-id", "012345678901")
+    try:
+        assert proc.wait(timeout=90) == 0, _text(out)
+    finally:
+        _stop(proc)
+    assert set(_runs_in(out / "run")) == {"012345678901"}
+    assert mcap_reader.read_metadata(out / "run")["counts"]["run_id"] == "012345678901"

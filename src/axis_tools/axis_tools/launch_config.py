@@ -194,16 +194,32 @@ def labels_of(config: RunConfig, namespace: str = DEFAULT_NAMESPACE) -> dict[str
     return dict(config.labels, mode=str(config[PLANT]["run_mode"]), namespace=namespace)
 
 
+class _Quoted(str):
+    """A string parameter value, written quoted: ROS's parameter-file parser reads a plain
+    scalar such as ``012345678901`` as a number where PyYAML writes it plain as a string."""
+
+
+class _ParamsDumper(yaml.SafeDumper):
+    pass
+
+
+_ParamsDumper.add_representer(
+    _Quoted, lambda dumper, value: dumper.represent_scalar("tag:yaml.org,2002:str", str(value),
+                                                           style="'"))
+
+
 def write_params(config: RunConfig, path: Path, argv: list[str],
                  namespace: str = DEFAULT_NAMESPACE) -> None:
     """``params.yaml``: labels and the command in comments, then every node's parameters,
     keyed ``/**/node`` so that they apply to the node in any namespace."""
     labels = " ".join(f"{k}={v}" for k, v in labels_of(config, namespace).items())
-    body = {f"/**/{node}": {"ros__parameters": dict(values)} for node, values in config.items()}
+    body = {f"/**/{node}": {"ros__parameters": {name: _Quoted(v) if isinstance(v, str) else v
+                                                for name, v in values.items()}}
+            for node, values in config.items()}
     text = (f"# launch.sh run: {labels} duration={config[PLANT]['duration']!r} s\n"
             f"# command: launch.sh {shlex.join(argv)}\n"
             f"# effective parameters of every node (ROS 2 parameter file; reuse with --params)\n"
-            + yaml.safe_dump(body, sort_keys=False))
+            + yaml.dump(body, Dumper=_ParamsDumper, sort_keys=False))
     path.write_text(text)
 
 

@@ -40,7 +40,8 @@ Realtime (``run_mode = realtime``)
     its deadline, i.e. not while catching up after a stall of the machine. The step periods
     (wall time between two steps) go into a 1 us histogram: p50/p99/max in every status.
     A step that falls behind its deadline is taken at once (the schedule catches up; it does not
-    drift).
+    drift). The state writer keeps the newest state only (keep_last 1): a controller that fell
+    behind gets the newest, not a repair of the states it missed.
 
 Exit status: 0 finished, 1 plant fault (end-stop, non-finite: logged with its time and cause,
 status ``fault = 1``), 2 invalid start-up parameter, 3 missing peer or command timeout
