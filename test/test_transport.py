@@ -291,7 +291,9 @@ def test_lockstep_echo_through_the_loop(graph):
         if got is not None:
             break
     assert got is not None, "no echo"
-    while graph["out"].take() is not None:  # drop duplicates of sample 0
+    # drop the echoes of the other copies of sample 0, also those still in flight (on a loaded
+    # machine they arrive after the first: then they were taken for the echo of sample 1)
+    while graph["loop"].take(graph["out"], 0.5) is not None:
         pass
     for k in range(1, 301):
         row = [float(k), k * 5e-4, 1e-3 * k, -0.5, 5e6 + k, 4e6 - k]
