@@ -204,10 +204,17 @@ stop_group() {  # names...: SIGINT, then SIGTERM, then SIGKILL
     for name in "$@"; do running "$name" && alive+=("$name"); done
     [ "${#alive[@]}" = 0 ] && return 0
     signal_and_wait 5 INT "${alive[@]}" && return 0
-    log "still running after SIGINT: sending SIGTERM"
+    log "still running after SIGINT: $(running_names "${alive[@]}"): sending SIGTERM"
     signal_and_wait 3 TERM "${alive[@]}" && return 0
-    log "still running after SIGTERM: sending SIGKILL"
+    log "still running after SIGTERM: $(running_names "${alive[@]}"): sending SIGKILL"
     signal_and_wait 2 KILL "${alive[@]}"
+}
+
+running_names() {  # names...: those still running, comma-separated
+    local name out=()
+    for name in "$@"; do running "$name" && out+=("$name"); done
+    local IFS=,
+    echo "${out[*]}"
 }
 
 stop_all() {  # the nodes first, the recorder last (SIGINT: it finishes the file)
