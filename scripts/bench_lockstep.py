@@ -209,16 +209,19 @@ def _fmt(values: list[float], digits: int = 3) -> str:
 RECORDING_PAIRS = (("lockstep+rec", "lockstep"), ("lockstep:composed+rec", "lockstep:composed"))
 
 
+def round_ratios(results: dict[str, list[dict]], a: str, b: str) -> list[float]:
+    """samples/s of variant ``a`` over ``b``, per round in which both ran fine."""
+    if a not in results or b not in results:
+        return []
+    return [x["samples_per_s"] / y["samples_per_s"] for x, y in zip(results[a], results[b])
+            if x.get("ok") and y.get("ok") and x.get("samples_per_s") and y.get("samples_per_s")]
+
+
 def recording_cost(results: dict[str, list[dict]]) -> None:
     """Print the recorder's cost per round: 1 - (samples/s with it) / (samples/s without it),
     the two runs of a round taken next to each other (the order alternates between rounds)."""
     for rec, bare in RECORDING_PAIRS:
-        if rec not in results or bare not in results:
-            continue
-        costs = [1.0 - a["samples_per_s"] / b["samples_per_s"]
-                 for a, b in zip(results[rec], results[bare])
-                 if a.get("ok") and b.get("ok") and a.get("samples_per_s")
-                 and b.get("samples_per_s")]
+        costs = [1.0 - r for r in round_ratios(results, rec, bare)]
         if costs:
             print(f"recording cost, {bare}, per round: "
                   + ", ".join(f"{100 * c:+.1f} %" for c in costs)
@@ -240,10 +243,7 @@ def report(results: dict[str, list[dict]], duration: float) -> None:
     for name in BASELINE:
         new = name.split(":", 1)[1]
         if name in results and new in results:
-            ratios = [a["samples_per_s"] / b["samples_per_s"]
-                      for a, b in zip(results[new], results[name])
-                      if a.get("ok") and b.get("ok") and a.get("samples_per_s")
-                      and b.get("samples_per_s")]
+            ratios = round_ratios(results, new, name)
             print(f"public path / old lean loop, {new}, per round: "
                   + (", ".join(f"{r:.3f}" for r in ratios) or "-")
                   + (f" (median {statistics.median(ratios):.3f})" if ratios else ""))

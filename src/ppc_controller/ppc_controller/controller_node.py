@@ -156,6 +156,8 @@ class ControllerNode(NodeBase):
         self.compute_max = 0.0
         self.final: tuple[int, float] | None = None
         self.hosting = None  # callback-driven on a shared executor (composed): host()
+        self._pending: list | None = None  # [values, n, offset, newest] not all answered yet
+        self._waiting: tuple[int, float] | None = None  # hosted: (k, since) state k waits
         self.get_logger().info(
             f"{values['controller_type']} controller (T = {self.T * 1e3:g} ms, diagnostics "
             f"every {self.batch} samples): waiting for {self.state_sub.topic} and "
@@ -267,9 +269,8 @@ class ControllerNode(NodeBase):
     # -- the loop -----------------------------------------------------------------------
     def run(self) -> int:
         """Separate process: the node's own loop, pulling states (see the module docstring)."""
-        loop, state_sub, refs, answer = self.loop, self.state_sub, self.refs, self._answer
+        loop, state_sub = self.loop, self.state_sub
         take_state, decode_state = state_sub.take, self.state_rows.rows
-        w, lead = STATE.width, self.lead
         last_input = time.monotonic()
         started = False
         while True:
@@ -286,22 +287,51 @@ class ControllerNode(NodeBase):
                 self._adopted_run()
                 self._await_readers()
             values, n, newest = self._with_queued(values, n)
-            for i in range(0, w * n, w):
-                k = int(values[i])
-                if k < self.next_k:
-                    self.ignored += 1
-                    continue
-                if k > self.next_k:
-                    self._gap(k)
-                ref = refs.pop(k + lead, None) or self._reference(k + lead)
-                code = answer(k, values, i, ref, i == newest)
-                if code is not None:
-                    return code
+            self._pending = [values, n, 0, newest]
+            code = self._answer_pending(wait=True)
+            if code is not None:
+                return code
             if not started:
                 started = True
                 self.get_logger().info("first state received: running")
             last_input = time.monotonic()
         return self._summary()
+
+    def _answer_pending(self, wait: bool = False) -> int | None:
+        """The rows of the pending batch in order (repeated states ignored, a gap logged, the
+        newest commanded), in both modes. A row whose reference is not there yet is waited for
+        if ``wait`` (the node's own loop, :meth:`_reference`); hosted, where a callback must
+        not wait, it stays pending (``_pending`` keeps its offset) until the reference comes.
+        None, or the exit status of a fault."""
+        values, n, i, newest = self._pending
+        w, lead, refs = STATE.width, self.lead, self.refs
+        while i < w * n:
+            k = int(values[i])
+            if k < self.next_k:
+                self.ignored += 1
+                i += w
+                continue
+            ref = refs.pop(k + lead, None)
+            if ref is None and wait:
+                ref = self._reference(k + lead)
+            elif ref is None:
+                if self._waiting is None or self._waiting[0] != k:
+                    self._waiting = (k, time.monotonic())
+                    self.ref_waits += 1
+                self._pending[2] = i
+                return None
+            if self._waiting is not None:
+                self._waiting = None
+                for j in [j for j in refs if j < k + lead]:
+                    del refs[j]
+            if k > self.next_k:
+                self._gap(k)
+            code = self._answer(k, values, i, ref, i == newest)
+            if code is not None:
+                return code
+            i += w
+        self._pending = None
+        return None
 
     def _with_queued(self, values, n: int) -> tuple:
         """``(values, n, newest)``: the states still queued appended to the taken ones (fallen
@@ -439,8 +469,6 @@ class ControllerNode(NodeBase):
         spin to wait) and is answered in the ``reference`` callback that brings it; the timer
         does what :meth:`run` does between states (final status, timeouts, a vanished plant).
         The end is :meth:`run`'s, its acknowledgement wait left to ``Hosting.conclude``."""
-        self._pending: list | None = None  # [values, n, offset, newest] not all answered yet
-        self._waiting: tuple[int, float] | None = None  # (k, since): state k waits
         self._last_input = time.monotonic()
         self._started = False
         self._gate = ReadyGate(self, str(self.live.values["wait_for_subscriber"]),
@@ -484,37 +512,6 @@ class ControllerNode(NodeBase):
                 self._started = True
                 self.get_logger().info("first state received: running")
         return self._check_end()
-
-    def _answer_pending(self) -> int | None:
-        """The rows of the pending batch in order, as :meth:`run` does; stops at a row whose
-        reference is not there yet (``_pending`` keeps its offset) or at a fault."""
-        values, n, i, newest = self._pending
-        w, lead, refs = STATE.width, self.lead, self.refs
-        while i < w * n:
-            k = int(values[i])
-            if k < self.next_k:
-                self.ignored += 1
-                i += w
-                continue
-            ref = refs.pop(k + lead, None)
-            if ref is None:
-                if self._waiting is None or self._waiting[0] != k:
-                    self._waiting = (k, time.monotonic())
-                    self.ref_waits += 1
-                self._pending[2] = i
-                return None
-            if self._waiting is not None:
-                self._waiting = None
-                for j in [j for j in refs if j < k + lead]:
-                    del refs[j]
-            if k > self.next_k:
-                self._gap(k)
-            code = self._answer(k, values, i, ref, i == newest)
-            if code is not None:
-                return code
-            i += w
-        self._pending = None
-        return None
 
     def _on_reference(self) -> int | None:
         self._take_references()

@@ -56,6 +56,7 @@ from .signals import ReferenceGenerator
 __all__ = ["ReferenceNode", "main", "publisher_depth"]
 
 _SLICE_S = 0.1            # longest single wait
+_RUN_ID_WAIT_S = 5.0  # no run_id given: how long to wait for the plant's (its status)
 _STATE_READ_PERIOD = 5e-3  # follow = state: read the queued states at most this often
 _I_FAULT = PLANT_STATUS.index("fault")
 _I_FINISHED = PLANT_STATUS.index("finished")
@@ -131,7 +132,7 @@ class ReferenceNode(NodeBase):
                     finished = True
         return finished
 
-    def _learn_run(self, timeout_s: float = 5.0) -> None:
+    def _learn_run(self, timeout_s: float = _RUN_ID_WAIT_S) -> None:
         """No ``run_id`` given: adopt the plant's (from its ``plant_status``, which it sends
         before it waits for its peers, latched; or already from a state) before the first
         block goes out, and label the blocks with it."""
@@ -141,8 +142,15 @@ class ReferenceNode(NodeBase):
             if buf is not None:
                 self.status_rows.rows(buf)
             elif time.monotonic() >= deadline:
-                raise PeerError(f"no run id: run_id is empty and no plant_status arrived on "
-                                f"{self.status_sub.topic} within {timeout_s:g} s")
+                raise self._no_run_id(timeout_s)
+        self._label_blocks()
+
+    def _no_run_id(self, timeout_s: float) -> PeerError:
+        return PeerError(f"no run id: run_id is empty and no plant_status arrived on "
+                         f"{self.status_sub.topic} within {timeout_s:g} s")
+
+    def _label_blocks(self) -> None:
+        """Label the blocks with the run id (the plant's, once adopted)."""
         if self.codec.run_id != self.run_identity.id:
             self.codec = RawArray(REFERENCE_TOPIC, self.batch, self.run_identity.id)
             self.get_logger().info(f"run id {self.run_identity.id} (the plant's)")
@@ -274,14 +282,11 @@ class ReferenceNode(NodeBase):
                 self.status_rows.rows(buf)
         if not self.run_identity.known:
             now = time.monotonic()
-            self._run_by = self._run_by or now + 5.0
+            self._run_by = self._run_by or now + _RUN_ID_WAIT_S
             if now >= self._run_by:
-                raise PeerError(f"no run id: run_id is empty and no plant_status arrived on "
-                                f"{self.status_sub.topic} within 5 s")
+                raise self._no_run_id(_RUN_ID_WAIT_S)
             return False
-        if self.codec.run_id != self.run_identity.id:
-            self.codec = RawArray(REFERENCE_TOPIC, self.batch, self.run_identity.id)
-            self.get_logger().info(f"run id {self.run_identity.id} (the plant's)")
+        self._label_blocks()
         return self._gate.ready()
 
     def _tick(self) -> int | None:
