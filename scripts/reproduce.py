@@ -308,37 +308,40 @@ def _report(results, figures, args, docs: Path) -> list[str]:
     return L
 
 
+#: the robust searches behind the default preset, in order (each continues the previous one)
+ROBUST_CHAIN = ("tuning_robust_stage1.json", "tuning_robust.json", "tuning_robust_r4.json",
+                "tuning_robust_r5.json", "tuning_robust_r6.json", "tuning_robust_r8.json")
+
+
 def _robust_tuning_section(docs, first: dict, ratios: dict) -> list[str]:
-    """The robust re-tuning of the default preset over the envelope (docs/tuning_robust.json)."""
-    path = docs / "tuning_robust.json"
-    if not path.exists():
+    """The robust re-tuning of the default preset over the envelope (docs/tuning_robust*.json)."""
+    chain = [json.loads((docs / name).read_text()) for name in ROBUST_CHAIN if (docs / name).exists()]
+    if not chain:
         return ["docs/tuning_robust.json is missing: run scripts/tune.sh --spec "
                 "config/studies/envelope_tune.yaml."]
-    t = json.loads(path.read_text())
+    t = chain[-1]
     w = t["winner_result"]
-    stage1_path = docs / "tuning_robust_stage1.json"
-    stage1 = json.loads(stage1_path.read_text()) if stage1_path.exists() else None
-    lines = ["The default preset's gains and prescribed bounds come from the robust search over "
-             "the envelope of docs/ROBUSTNESS.md, on the batch engine: "
-             + (f"`{stage1['command']}` ({stage1['evaluated']} candidates, "
-                f"{stage1['wall_time_s']} s wall), then " if stage1 else "")
-             + f"`{t['command']}` ({t['evaluated']} candidates, {t['wall_time_s']} s wall). "
+    steps = ", then ".join(f"`{c['command']}` ({c['evaluated']} candidates, {c['wall_time_s']} s wall)"
+                           for c in chain)
+    lines = ["The default preset's gains and prescribed bounds come from robust searches over "
+             "the envelope of docs/ROBUSTNESS.md, on the batch engine, each starting from the "
+             f"previous one's winner: {steps}. "
              "Each candidate runs every AAPPC run of the tuning spec (another seed than "
              "config/studies/envelope.yaml) and the two paper cases; it must hold every bound "
              "with no clamped sample in every run and keep the paper cases at M_e <= 2 um (step) "
              "and 3 um (sine) with max abs u <= 0.25 V; among those the smallest worst M_e / "
-             "target (5 um steps, 8 um sines) wins.",
-             "", f"Winner: every bound held in {w['succeeded']} of {w['runs']} tuning runs, "
-             f"worst M_e / target {w['worst']:.2f} (the M_e goal is not met in every run), paper "
-             f"cases {w['paper_um']['step']:.3f} um and {w['paper_um']['sine']:.3f} um. The "
-             "bounds that let it hold are wider than the first tuning's (Phi_1 final "
-             f"{t['winner']['phi1_final'] * 1e6:.0f} um against {first['phi1_final'] * 1e6:.0f} um, "
-             f"Phi_3 final {t['winner']['phi3_final']:.0f} against {first['phi3_final']:.0f} "
-             "m/s^2). The trade-off against the first tuning is in the targets table above: "
-             "M_e(AAPPC)/M_e(AAC) is now " + ", ".join(
-                 f"{100 * r:.1f} % ({sc})" for sc, r in ratios.items())
-             + ", because AAC shares the preset and gained more from the re-tuning.",
-             "", "    " + json.dumps(t["winner"])]
+             "target (5 um steps, 8 um sines) wins."]
+    lines += [f"- `{c['command'].split('--out ')[-1].split()[0]}`: {c['note']}"
+              for c in chain if c.get("note")]
+    lines += ["", f"Winner: every bound held in {w['succeeded']} of {w['runs']} tuning runs, "
+              f"worst M_e / target {w['worst']:.2f}, paper cases {w['paper_um']['step']:.3f} um "
+              f"and {w['paper_um']['sine']:.3f} um. Its bounds against the first tuning's: Phi_1 "
+              f"final {t['winner']['phi1_final'] * 1e6:.0f} um against "
+              f"{first['phi1_final'] * 1e6:.0f} um, Phi_3 final {t['winner']['phi3_final']:.0f} "
+              f"against {first['phi3_final']:.0f} m/s^2. M_e(AAPPC)/M_e(AAC) in the targets table "
+              "above: " + ", ".join(f"{100 * r:.1f} % ({sc})" for sc, r in ratios.items())
+              + " (AAC shares the preset).",
+              "", "    " + json.dumps(t["winner"])]
     return lines
 
 

@@ -264,6 +264,11 @@ def robust_main(args, argv) -> int:
     from axis_tools.study_spec import load_spec
 
     spec = load_spec(args.spec)
+    for label in [args.study_controller] + args.guard:
+        if label not in spec.controllers:
+            print(f"tune.sh: error: {args.spec} has no controller '{label}' (controllers: "
+                  f"{', '.join(spec.controllers)})", file=sys.stderr)
+            return 2
     rng = np.random.default_rng(args.seed)
     start = time.time()
     first = current_point(ROBUST_SPACE)
@@ -282,13 +287,15 @@ def robust_main(args, argv) -> int:
             batch = stages[stage]
             for i in range(0, len(batch), args.batch):
                 chunk = [overrides(p) for p in batch[i:i + args.batch]]
-                for r, raw in zip(robust_tune.evaluate(chunk, spec, args.study_controller),
+                for r, raw in zip(robust_tune.evaluate(chunk, spec, args.study_controller,
+                                                       guards=args.guard),
                                   batch[i:i + args.batch]):
                     r.update(id=len(results), stage=stage + 1, searched=raw)
                     results.append(r)
                     bar.update(1)
                     bar.write(f"[{len(results)}/{total} {time.time() - start:6.1f} s] "
-                              f"succeeded {r['succeeded']}/{r['runs']} worst {r['worst']:.3f} "
+                              f"succeeded {r['succeeded']}/{r['runs']} guards failed "
+                              f"{r['guard_failed']}/{r['guard_runs']} worst {r['worst']:.3f} "
                               f"paper_ok {r['paper_ok']} {r['paper_um']} <- "
                               f"{json.dumps(raw)}", file=sys.stdout)
                     sys.stdout.flush()
@@ -330,6 +337,10 @@ def main(argv=None) -> int:
                     "spec on the batch engine (AAPPC; see axis_tools.robust_tune)")
     ap.add_argument("--study-controller", default="aappc", metavar="LABEL",
                     help="with --spec: the spec's controller label whose runs are scored")
+    ap.add_argument("--guard", action="append", default=[], metavar="LABEL",
+                    help="with --spec: another controller label of the spec whose runs must "
+                         "also end without a fault (a law sharing the preset, e.g. aac); "
+                         "repeatable")
     ap.add_argument("--rounds", type=int, default=2, help="with --spec: refinement rounds")
     ap.add_argument("--start", metavar="RESULT.json", default=None,
                     help="with --spec: start from the winner of an earlier robust search")

@@ -15,6 +15,19 @@ from test_control_law import Direct
 from test_plant_model import ref_rhs
 
 
+def initial_state(p):
+    """``[y, v, P1, P2](0)``: with ``initial_pressures = equilibrium`` the pressures that hold
+    ``f(0)`` with ``P1 + P2 = Ps + Pr`` (to 1 mPa), else the two parameters."""
+    if p["initial_pressures"] == "parameters":
+        P1, P2 = p["initial_pressure_1"], p["initial_pressure_2"]
+    else:
+        f0 = p["load_force.offset"] + p["load_force.amplitude"] * math.sin(p["load_force.phase"])
+        half_sum = (p["supply_pressure"] + p["return_pressure"]) / 2
+        half_difference = f0 / p["piston_area"] / 2
+        P1, P2 = round(half_sum - half_difference, 3), round(half_sum + half_difference, 3)
+    return np.array([p["initial_position"], p["initial_velocity"], P1, P2])
+
+
 def step_reference(t, low=0.0, high=0.02, period=8.0, ramp=1.0, acceleration=False):
     phase = t % period
     rising = phase < period / 2
@@ -46,8 +59,7 @@ def _rk4(plant_params, t, x, u):
 def _law_run(plant_params, law_params, samples, command):
     """The loop with ``command(x, r, r', r'') -> u`` (a reference law of the tests)."""
     T = law_params["sample_time"]
-    x = np.array([plant_params["initial_position"], plant_params["initial_velocity"],
-                  plant_params["initial_pressure_1"], plant_params["initial_pressure_2"]])
+    x = initial_state(plant_params)
     ys, us = [], []
     for k in range(samples):
         r, rd, rdd = step_reference(k * T, acceleration=True)
@@ -83,9 +95,13 @@ def straightforward_run(plant_params, law_params, samples):
         return _backstepping_run(plant_params, law_params, samples)
     direct = Direct(law_params)
     T = law_params["sample_time"]
-    x = np.array([plant_params["initial_position"], plant_params["initial_velocity"],
-                  plant_params["initial_pressure_1"], plant_params["initial_pressure_2"]])
+    x = initial_state(plant_params)
     theta = np.array([law_params[f"theta_hat_initial_{i}"] for i in range(1, 7)])
+    low = np.array([law_params[f"theta_min_{i}"] for i in range(1, 7)])
+    high = np.array([law_params[f"theta_max_{i}"] for i in range(1, 7)])
+    if law_params["load_estimate_start"] == "first_state":  # zero acceleration at sample 0
+        zeta3, _, _, H1, _ = direct.model(*x, 1)
+        theta[3] = min(max(zeta3 - theta[:3] @ H1[:3], low[3]), high[3])
     a1f = a2f = None
     eps = np.zeros(2)
     lim = law_params["valve_command_limit"]
@@ -101,7 +117,7 @@ def straightforward_run(plant_params, law_params, samples):
         u = min(lim, max(-lim, d["u"]))
         ys.append(x[0])
         us.append(u)
-        theta = theta + T * d["theta_dot"]
+        theta = np.clip(theta + T * d["theta_dot"], low, high)  # projection
         a1f, a2f = a1f + T * d["da1f"], a2f + T * d["da2f"]
         if law_params["filter_error_feedback"] == "previous_sample":
             eps = np.array([d["e1"], d["e2"]])

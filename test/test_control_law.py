@@ -161,7 +161,10 @@ def test_law_matches_direct_evaluation(changes):
         assert diag["alpha1"] == pytest.approx(d["alpha1"], rel=1e-10, abs=1e-12)
         assert diag["alpha2"] == pytest.approx(d["alpha2"], rel=1e-9, abs=1e-9)
         T = p["sample_time"]
-        np.testing.assert_allclose(law.state.theta_hat, theta + T * d["theta_dot"], rtol=1e-10, atol=1e-25)
+        low = [p[f"theta_min_{i}"] for i in range(1, 7)]
+        high = [p[f"theta_max_{i}"] for i in range(1, 7)]
+        np.testing.assert_allclose(law.state.theta_hat, np.clip(theta + T * d["theta_dot"], low, high),
+                                   rtol=1e-10, atol=1e-25)
         assert law.state.alpha1f == pytest.approx(a1f + T * d["da1f"], rel=1e-12, abs=1e-15)
         assert law.state.alpha2f == pytest.approx(a2f + T * d["da2f"], rel=1e-10, abs=1e-12)
 

@@ -79,7 +79,11 @@ def test_clamp_policy_goes_on_and_counts_every_clamped_sample():
     assert not faulted.ok and "prescribed bound violated" in faulted.status
     clamped = simulate(resolve(controller="aappc", scenario="step",
                                sets=sets + ["ppc_controller/bound_policy=clamp"]), 1.0)
-    assert clamped.ok, clamped.status
+    # the law goes on past the violation (no bound fault); it keeps the run, not its
+    # performance: from this start it saturates, and the plant may end on its end stop
+    assert "prescribed bound violated" not in clamped.status, clamped.status
+    assert clamped.ok or clamped.status.startswith("end-stop"), clamped.status
+    assert len(clamped["chi1"]) > 1
     counted = clamped["bound_violations"]
     outside = np.any(np.abs(np.column_stack([clamped["chi1"], clamped["chi2"],
                                              clamped["chi3"]])) >= 1.0, axis=1)

@@ -180,6 +180,7 @@ def quiet_params(pressure=4e6):
     for name in PROFILES:
         changes[f"{name}.offset"] = 0.0
         changes[f"{name}.amplitude"] = 0.0
+    changes["initial_pressures"] = "parameters"
     changes["initial_pressure_1"] = pressure
     changes["initial_pressure_2"] = pressure
     return {**DEFAULT, **changes}
@@ -384,3 +385,25 @@ def test_true_theta_sign_of_d2_is_not_the_printed_one():
     # -D2 = -(A beta / m)(Delta1 - Delta2)/V0 = -(A beta / m)(-2e-7)/V0
     assert theta6 == pytest.approx(A * beta / m * 2e-7 / V0, rel=1e-12)
     assert theta6 > 100.0
+
+
+def test_equilibrium_start_holds_the_plants_own_load():
+    """``initial_pressures = equilibrium`` (default): an axis whose load and supply differ from
+    the nominal ones starts at rest, with P1 + P2 = Ps + Pr and A (P1 - P2) = -f(0)."""
+    p = {**DEFAULT, "load_force.offset": 1500.0, "load_force.amplitude": 200.0,
+         "load_force.phase": 0.5, "supply_pressure": 9e6}
+    plant = HydraulicPlant(p)
+    y, v, P1, P2 = plant.state
+    f0 = 1500.0 + 200.0 * math.sin(0.5)
+    assert P1 + P2 == pytest.approx(9e6 + DEFAULT["return_pressure"], abs=2e-3)
+    assert p["piston_area"] * (P1 - P2) == pytest.approx(-f0, abs=1e-5)
+    _, dv, _, _ = plant.derivatives(0.0, y, v, P1, P2, 0.0)
+    assert abs(dv) < 1e-6  # m/s^2: only the 1 mPa rounding is left
+    given = HydraulicPlant({**p, "initial_pressures": "parameters"}).state
+    assert given[2:] == (DEFAULT["initial_pressure_1"], DEFAULT["initial_pressure_2"])
+
+
+def test_equilibrium_start_that_needs_a_negative_pressure_is_refused():
+    with pytest.raises(ParamError, match="initial_pressures = equilibrium needs a negative"):
+        HydraulicPlant({**DEFAULT, "load_force.offset": 1e4})
+    HydraulicPlant({**DEFAULT, "load_force.offset": 1e4, "initial_pressures": "parameters"})

@@ -42,9 +42,9 @@ def test_paper_preset_holds_the_printed_values():
 
 
 def test_default_preset_is_the_tuning_result():
-    """The robust search's winner (docs/tuning_robust.json), and for the values it did not
-    search the first tuning's (docs/tuning_result.json)."""
-    robust = json.loads((ROOT / "docs" / "tuning_robust.json").read_text())["winner"]
+    """The last robust search's winner (docs/tuning_robust_r8.json), and for the values it did
+    not search the first tuning's (docs/tuning_result.json)."""
+    robust = json.loads((ROOT / "docs" / "tuning_robust_r8.json").read_text())["winner"]
     first = json.loads((ROOT / "docs" / "tuning_result.json").read_text())["winner"]
     default = resolve("default").controller
     assert set(robust) <= set(DEFAULT_TUNED)

@@ -14,7 +14,8 @@ candidates per call, so the cores stay busy). Its result:
   targets (:data:`PAPER_TARGETS`: 2 um and 3 um, max|u| <= 0.25 V in the step case).
 
 Ranking (:func:`rank_key`): candidates that meet the paper targets and succeed on every spec
-run come first, by ``worst``; then by the number of failed runs. No rclpy.
+run (and every guard run, see :func:`evaluate`) come first, by ``worst``; then by the number of
+failed runs. No rclpy.
 """
 from __future__ import annotations
 
@@ -48,23 +49,37 @@ def _target(scenario: str) -> float:
     return TARGETS.get(scenario, TARGETS["sine"])
 
 
-def evaluate(points: list[dict], spec, controller: str, threads: int | None = None) -> list[dict]:
-    """The result dict of every candidate of ``points`` (see the module docstring)."""
+def evaluate(points: list[dict], spec, controller: str, threads: int | None = None,
+             guards: Iterable[str] = ()) -> list[dict]:
+    """The result dict of every candidate of ``points`` (see the module docstring).
+
+    ``guards``: other controller labels of the spec whose runs must also end without a fault
+    with the candidate's values (a law that shares the preset, e.g. AAC); each guard run that
+    does not counts as a failed run (``guard_failed``)."""
     runs = [r for r in spec.runs() if r.controller == controller]
     if not runs:
         raise ValueError(f"the spec has no run of controller '{controller}'")
+    guard_runs = [r for r in spec.runs() if r.controller in set(guards)]
+    missing = set(guards) - {r.controller for r in guard_runs}
+    if missing:
+        raise ValueError(f"the spec has no run of controller '{sorted(missing)[0]}'")
     ctype = spec.controllers[controller].controller_type
     configs, owners = [], []
     for c, point in enumerate(points):
         extra = candidate_sets(point)
-        configs += [resolve(spec.preset, sets=list(r.sets) + extra) for r in runs]
+        configs += [resolve(spec.preset, sets=list(r.sets) + extra) for r in runs + guard_runs]
         configs += [resolve("default", sets=extra, scenario=s, controller=ctype)
                     for s in ("step", "sine")]
-        owners.append(len(runs) + 2)
+        owners.append(len(runs) + len(guard_runs) + 2)
     results = run_batch(configs, spec.duration, spec.steady_window, threads=threads)
     out, at = [], 0
     for point, n in zip(points, owners):
-        out.append(_score(point, runs, results[at:at + n - 2], results[at + n - 2:at + n]))
+        mine = results[at:at + n]
+        scored = _score(point, runs, mine[:len(runs)], mine[n - 2:])
+        guarded = mine[len(runs):n - 2]
+        scored["guard_runs"] = len(guarded)
+        scored["guard_failed"] = sum(r["status"] != "ok" for r in guarded)
+        out.append(scored)
         at += n
     return out
 
@@ -92,9 +107,10 @@ def _score(point: dict, runs, spec_results: list[dict], paper: list[dict]) -> di
 
 def rank_key(result: dict):
     """Sort key: meeting everything first (by worst ratio), then fewest failures."""
-    complete = result["paper_ok"] and result["succeeded"] == result["runs"]
-    return (not complete, result["runs"] - result["succeeded"] + (0 if result["paper_ok"] else 1),
-            result["worst"])
+    guard_failed = result.get("guard_failed", 0)
+    complete = result["paper_ok"] and result["succeeded"] == result["runs"] and not guard_failed
+    return (not complete, result["runs"] - result["succeeded"] + guard_failed
+            + (0 if result["paper_ok"] else 1), result["worst"])
 
 
 def best(results: Iterable[dict]) -> dict:

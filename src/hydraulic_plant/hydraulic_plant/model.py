@@ -37,7 +37,7 @@ from typing import Mapping
 
 from . import kernel, sensors
 from .kernel import PROFILE_ORDER
-from .parameters import PLANT_CORE, PROFILES
+from .parameters import PLANT_CORE, PROFILES, initial_pressures
 from axis_common.jit import compiled
 from axis_common.paramspec import ParamError
 
@@ -178,8 +178,7 @@ class HydraulicPlant:
         p = self.params
         self._y = float(p["initial_position"])  # type: ignore[arg-type]
         self._v = float(p["initial_velocity"])  # type: ignore[arg-type]
-        self._P1 = float(p["initial_pressure_1"])  # type: ignore[arg-type]
-        self._P2 = float(p["initial_pressure_2"])  # type: ignore[arg-type]
+        self._P1, self._P2 = initial_pressures(p)
         self.k = 0
         self.fault: PlantFault | None = None
 

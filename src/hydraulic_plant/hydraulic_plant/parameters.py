@@ -54,13 +54,31 @@ _P1_0, _P2_0 = equilibrium_pressures()
 INITIAL = (
     ParamSpec("initial_position", 0.0, "m", "Piston position y(0)", min=-1.0, max=1.0),
     ParamSpec("initial_velocity", 0.0, "m/s", "Piston velocity y'(0)", min=-100.0, max=100.0),
+    ParamSpec("initial_pressures", "equilibrium", "",
+              "Where P_1(0), P_2(0) come from: equilibrium = at rest against this plant's own load "
+              "force f(0) (A (P_1 - P_2) + f(0) = 0, P_1 + P_2 = P_s + P_r, rounded to 1 mPa), "
+              "so that a changed load or supply pressure does not start the run with a force "
+              "step; parameters = initial_pressure_1 and initial_pressure_2 as set",
+              choices=("equilibrium", "parameters")),
     ParamSpec("initial_pressure_1", round(_P1_0, 3), "Pa",
-              "Chamber 1 pressure P_1(0) (not given in the paper; default: force balance with f(0) at rest)",
+              "Chamber 1 pressure P_1(0) when initial_pressures = parameters (not given in the "
+              "paper; default: force balance with the default f(0) at rest)",
               min=0.0, max=1e9, note="gap in the paper; static equilibrium with f(0) = 300 N", gap=True),
     ParamSpec("initial_pressure_2", round(_P2_0, 3), "Pa",
-              "Chamber 2 pressure P_2(0) (not given in the paper; default: force balance with f(0) at rest)",
+              "Chamber 2 pressure P_2(0) when initial_pressures = parameters (not given in the "
+              "paper; default: force balance with the default f(0) at rest)",
               min=0.0, max=1e9, note="gap in the paper; static equilibrium with f(0) = 300 N", gap=True),
 )
+
+
+def initial_pressures(values) -> tuple[float, float]:
+    """``(P_1(0), P_2(0))`` of a set of plant parameters (see ``initial_pressures``)."""
+    if values["initial_pressures"] == "parameters":
+        return float(values["initial_pressure_1"]), float(values["initial_pressure_2"])
+    f0 = values["load_force.offset"] + values["load_force.amplitude"] * math.sin(values["load_force.phase"])
+    P1, P2 = equilibrium_pressures(f0, values["piston_area"], values["supply_pressure"],
+                                   values["return_pressure"])
+    return round(P1, 3), round(P2, 3)
 
 INTEGRATOR = (
     SAMPLE_TIME,
@@ -87,11 +105,22 @@ def _pressures_ordered(values) -> str | None:
     return None
 
 
+def _equilibrium_possible(values) -> str | None:
+    if values["initial_pressures"] != "equilibrium":
+        return None
+    P1, P2 = initial_pressures(values)
+    if min(P1, P2) < 0.0:
+        return ("inconsistent parameters: initial_pressures = equilibrium needs a negative chamber "
+                f"pressure to hold f(0) (P_1 = {P1:g} Pa, P_2 = {P2:g} Pa); reduce the load force or "
+                "set initial_pressures = parameters")
+    return None
+
+
 #: Every parameter of the plant core (the node adds its transport parameters on top).
 PLANT_CORE = ParamGroup(
     "hydraulic_plant",
     PHYSICAL + PROFILE_SPECS + INITIAL + INTEGRATOR + SENSOR_SPECS,
-    rules=(_volumes_positive, _pressures_ordered),
+    rules=(_volumes_positive, _pressures_ordered, _equilibrium_possible),
     title="Hydraulic plant (Eqs. 1-3, Section 4, Table 1)",
 )
 

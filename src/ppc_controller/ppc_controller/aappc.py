@@ -27,6 +27,10 @@ in docs/CONTROLLER.md):
 * **Signs of theta_4, theta_6.** The code follows (10)/(11): ``-theta^T H_1`` with
   ``H_1[3] = +1``, so theta_4 estimates ``-f/m`` and theta_6 estimates ``-D_2``.
 * r'' (Assumption 1) is not used by the law: alpha_1f' comes from filter (13).
+* **Not in the paper** (the ``paper`` preset has neither): each update of (33) is projected
+  onto ``[theta_min_j, theta_max_j]`` (default: the friction and leakage estimates stay >= 0),
+  and with ``load_estimate_start = first_state`` theta_hat_4(0) is the load that holds the
+  first measured state at zero acceleration. Reasons and measurements: docs/CONTROLLER.md.
 
 Parameter names for the paper's clashing symbols (omega_i and gamma_i are used twice):
 
@@ -74,32 +78,33 @@ THETA_MEANING = ("a_1 [N s/m]", "a_2 [N]", "a_3 [N]", "-D_1 = -f/m [m/s^2] (sign
                  "C_t [m^5/(N s)]", "-D_2 [m/s^3] (sign: Eq. 10/11)")
 THETA_UNITS = ("N s/m", "N", "N", "m/s^2", "m^5/(N s)", "m/s^3")
 
-#: Tuned default preset: the robust search of scripts/tune.py --spec config/studies/envelope_tune.yaml
-#: (docs/tuning_robust.json; docs/ROBUSTNESS.md), the other values from the first tuning
-#: (docs/tuning_result.json, docs/REPRODUCTION.md, "Tuning").
+#: Tuned default preset: the robust searches of scripts/tune.py --spec (the last one
+#: docs/tuning_robust_r8.json, over config/studies/envelope_tune_corners.yaml with AAC as a
+#: guard; docs/REPRODUCTION.md, "Tuning"; docs/ROBUSTNESS.md), the other values from the first
+#: tuning (docs/tuning_result.json).
 DEFAULT_TUNED = {
-    "k1": 439.0,
-    "k2": 463.0,
-    "k3": 775.0,
+    "k1": 427.0,
+    "k2": 286.0,
+    "k3": 1000.0,
     "control_weight_1": 2.0,
     "control_weight_2": 2.0,
     "control_weight_3": 2.0,
     "filter_gain_1": 2000.0,
     "filter_gain_2": 2000.0,
-    "robust_gain_2": 0.0215,
-    "robust_gain_3": 16.5,
-    "phi1_initial": 0.000998,
-    "phi1_final": 0.000499,
-    "phi2_initial": 0.369,
-    "phi2_final": 0.1845,
-    "phi3_initial": 528.0,
-    "phi3_final": 176.0,
-    "adaptation_rate_1": 37600000.0,
-    "adaptation_rate_2": 2770.0,
-    "adaptation_rate_3": 77200.0,
-    "adaptation_rate_4": 98.1,
+    "robust_gain_2": 0.0658,
+    "robust_gain_3": 40.7,
+    "phi1_initial": 0.000933,
+    "phi1_final": 0.0004665,
+    "phi2_initial": 0.147,
+    "phi2_final": 0.0735,
+    "phi3_initial": 268.0,
+    "phi3_final": 89.33333333333333,
+    "adaptation_rate_1": 28800000.0,
+    "adaptation_rate_2": 2840.0,
+    "adaptation_rate_3": 211000.0,
+    "adaptation_rate_4": 1640.0,
     "adaptation_rate_5": 0.0,
-    "adaptation_rate_6": 219000.0,
+    "adaptation_rate_6": 103000.0,
 }
 
 
@@ -169,6 +174,39 @@ _ADAPTATION = tuple(
     ParamSpec(f"theta_hat_initial_{i + 1}", PAPER_THETA_HAT0[i], THETA_UNITS[i],
               f"Initial estimate theta_hat_{i + 1}(0) of {THETA_MEANING[i]}", min=-BIG, max=BIG)
     for i in range(6)
+) + (
+    ParamSpec("load_estimate_start", "first_state", "",
+              "Where theta_hat_4(0) = -f/m comes from (not in the paper): parameter = "
+              "theta_hat_initial_4; first_state = the load that holds the first measured state "
+              "at zero acceleration with the initial friction estimates, theta_hat_4(0) = "
+              "A (P_1 - P_2)/m - (theta_hat_1 v + theta_hat_2 tanh(c_1 v) + theta_hat_3 "
+              "(tanh(c_2 v) - tanh(c_3 v)))/m (a bumpless start on an axis at rest under an "
+              "unknown load; projected like every update)",
+              choices=("parameter", "first_state"), read_only=True, paper="parameter"),
+)
+
+#: Projection of Eq. (33) (not in the paper): the default preset keeps the estimates of the
+#: physically non-negative coefficients (a_1, a_2, a_3, C_t) at or above 0; the paper preset
+#: does not project (bounds +-BIG are never reached).
+PROJECTION_MIN = (0.0, 0.0, 0.0, -BIG, 0.0, -BIG)
+#: ... and the Stribeck estimate at or below 5 x the Section 4 amplitude (100 N): without it,
+#: at a corner of the envelope the estimate climbs to 2500 N (the plant's a_3: 204 N) and feeds
+#: a limit cycle of the piston (docs/CONTROLLER.md)
+PROJECTION_MAX = (BIG, BIG, 500.0, BIG, BIG, BIG)
+_PROJECTION = tuple(
+    ParamSpec(f"theta_min_{i + 1}", PROJECTION_MIN[i], THETA_UNITS[i],
+              f"Projection of Eq. (33) (not in the paper): theta_hat_{i + 1} of {THETA_MEANING[i]} "
+              f"is kept at or above this after every update (-1e30 = no lower bound)",
+              min=-BIG, max=BIG, paper=-BIG,
+              note="an adaptive estimate free to leave the physical range drifts (a negative "
+                   "viscous friction a_1 undamps the axis; docs/CONTROLLER.md)")
+    for i in range(6)
+) + tuple(
+    ParamSpec(f"theta_max_{i + 1}", PROJECTION_MAX[i], THETA_UNITS[i],
+              f"Projection of Eq. (33) (not in the paper): theta_hat_{i + 1} of {THETA_MEANING[i]} "
+              f"is kept at or below this after every update (1e30 = no upper bound)",
+              min=-BIG, max=BIG, paper=BIG)
+    for i in range(6)
 )
 
 _PPF = tuple(
@@ -183,10 +221,22 @@ _PPF = tuple(
     _gain("h_offset", 500.0, 500.0, "s^2", "h(t) = h_numerator / (t^2 + h_offset) (Section 4)"),
 )
 
+def _initial_inside_projection(values: Mapping[str, object]) -> "str | None":
+    for i in range(1, 7):
+        low, high = values[f"theta_min_{i}"], values[f"theta_max_{i}"]
+        start = values[f"theta_hat_initial_{i}"]
+        if not low <= start <= high:  # type: ignore[operator]
+            return (f"inconsistent parameters: 'theta_hat_initial_{i}' = {start!r} lies outside "
+                    f"the projection ['theta_min_{i}', 'theta_max_{i}'] = [{low!r}, {high!r}]")
+    return None
+
+
 #: The parameters of AAPPC and AAC (beside ``law.LAW_INPUTS``), with the PPF rules.
 AAPPC_PARAMS = ParamGroup(
-    "ppc_controller", _STRUCTURE + _GAINS + _ADAPTATION + _PPF,
-    rules=tuple(less_than(f"phi{i}_final", f"phi{i}_initial") for i in (1, 2, 3)),
+    "ppc_controller", _STRUCTURE + _GAINS + _ADAPTATION + _PROJECTION + _PPF,
+    rules=tuple(less_than(f"phi{i}_final", f"phi{i}_initial") for i in (1, 2, 3))
+    + tuple(less_than(f"theta_min_{i}", f"theta_max_{i}") for i in range(1, 7))
+    + (_initial_inside_projection,),
     title="AAPPC (Eqs. 12-33) and AAC",
 )
 
@@ -224,6 +274,19 @@ class AAPPCGains(LawInputs):
     theta_hat_initial_4: float
     theta_hat_initial_5: float
     theta_hat_initial_6: float
+    load_estimate_start: str
+    theta_min_1: float
+    theta_min_2: float
+    theta_min_3: float
+    theta_min_4: float
+    theta_min_5: float
+    theta_min_6: float
+    theta_max_1: float
+    theta_max_2: float
+    theta_max_3: float
+    theta_max_4: float
+    theta_max_5: float
+    theta_max_6: float
     phi1_initial: float
     phi1_final: float
     phi2_initial: float
@@ -287,6 +350,7 @@ def _kernel_values(g: AAPPCGains, c: _Coefficients, prescribed: bool) -> dict:
     values = {name: getattr(g, name) for name in aappc_kernel.GAINS if hasattr(g, name)}
     values.update(prescribed=prescribed, scale_z=c.scale_z, use_eps=c.use_eps,
                   clamp=g.bound_policy == "clamp", minus_c=c.minus_c,
+                  theta4_from_state=g.load_estimate_start == "first_state",
                   kq_A_beta_over_m=c.kq_A_beta_over_m, beta_A2=c.beta_A2)
     for i in range(3):
         values[f"phi_delta_{i + 1}"] = c.phi_delta[i]

@@ -3,8 +3,10 @@
 :class:`ppc_controller.aappc.AAPPC` (controller node, in-process simulator) calls
 :func:`aappc_step` once per sample; the batch engine calls it inside its compiled loop. The
 interpretations (one code path for both laws, gain scaling, the sampled algebraic loop, the
-valve branch, forward Euler, the theta_4/theta_6 signs) are documented in
-:mod:`ppc_controller.aappc`; the expressions here are those, in the same order. Compiled with
+valve branch, forward Euler, the theta_4/theta_6 signs, and the two additions that are not in
+the paper: the projection of (33) onto ``[theta_min_j, theta_max_j]`` and the load estimate's
+start from the first state) are documented in :mod:`ppc_controller.aappc` and
+docs/CONTROLLER.md; the expressions here are those, in the same order. Compiled with
 numba (cached, IEEE arithmetic, ``error_model="numpy"``).
 
 Calling convention shared by every law kernel (``ppc_controller.law``)::
@@ -34,7 +36,7 @@ FAULT_SIZE = 5
 
 #: The packed gains vector: flags (1.0 / 0.0), then values and products of values named after
 #: the paper's symbols (see ``aappc._Coefficients``).
-GAINS = ("prescribed", "scale_z", "use_eps", "clamp", "minus_c",
+GAINS = ("prescribed", "scale_z", "use_eps", "clamp", "minus_c", "theta4_from_state",
          "phi_delta_1", "phi_delta_2", "phi_delta_3", "phi1_final", "phi2_final", "phi3_final",
          "minus_c_phi_delta_1", "minus_c_phi_delta_2", "minus_c_phi_delta_3",
          "omega_k_1", "omega_k_2", "omega_k_3", "h_numerator", "h_offset", "load_mass",
@@ -43,16 +45,19 @@ GAINS = ("prescribed", "scale_z", "use_eps", "clamp", "minus_c",
          "robust_gain_2", "robust_gain_3", "chamber1_volume", "chamber2_volume", "beta_A2",
          "bulk_modulus", "supply_pressure", "return_pressure", "kq_A_beta_over_m",
          "valve_command_limit", "adaptation_leakage", "T_Gamma_1", "T_Gamma_2", "T_Gamma_3",
-         "T_Gamma_4", "T_Gamma_5", "T_Gamma_6", "sample_time")
+         "T_Gamma_4", "T_Gamma_5", "T_Gamma_6", "sample_time",
+         "theta_min_1", "theta_min_2", "theta_min_3", "theta_min_4", "theta_min_5", "theta_min_6",
+         "theta_max_1", "theta_max_2", "theta_max_3", "theta_max_4", "theta_max_5", "theta_max_6")
 #: The running state: theta_hat (33), alpha_if (13), eps_i of the previous sample, whether
 #: sample 0 was computed, samples computed with a clamped chi_i, time of the last one counted.
 STATE = ("theta1", "theta2", "theta3", "theta4", "theta5", "theta6", "alpha1f", "alpha2f",
          "eps1_prev", "eps2_prev", "started", "bound_violations", "counted_at")
 
-(_PRESCRIBED, _SCALE_Z, _USE_EPS, _CLAMP, _MINUS_C, _D1, _D2, _D3, _F1, _F2, _F3, _CD1, _CD2,
- _CD3, _WK1, _WK2, _WK3, _HN, _HO, _M, _AREA, _FG1, _FR1, _FG2, _FR2, _C1, _C2, _C3, _RG2, _RG3,
+(_PRESCRIBED, _SCALE_Z, _USE_EPS, _CLAMP, _MINUS_C, _TH4_STATE, _D1, _D2, _D3, _F1, _F2, _F3,
+ _CD1, _CD2, _CD3, _WK1, _WK2, _WK3, _HN, _HO, _M, _AREA, _FG1, _FR1, _FG2, _FR2, _C1, _C2, _C3, _RG2, _RG3,
  _V01, _V02, _BA2, _BETA, _PS, _PR, _KABM, _LIM, _LEAK, _TG1, _TG2, _TG3, _TG4, _TG5, _TG6,
- _TS) = range(len(GAINS))
+ _TS) = range(len(GAINS) - 12)
+_TMIN, _TMAX = len(GAINS) - 12, len(GAINS) - 6
 _TH, _A1F, _A2F, _E1P, _E2P, _STARTED, _VIOL, _COUNTED = 0, 6, 7, 8, 9, 10, 11, 12
 
 
@@ -130,6 +135,8 @@ def aappc_step(g, s, d, fault, t, y, v, p1, p2, r, r_dot, r_ddot):
     h11 = v / m
     h12 = math.tanh(g[_C1] * v) / m
     h13 = (math.tanh(g[_C2] * v) - math.tanh(g[_C3] * v)) / m
+    if not started and g[_TH4_STATE] != 0.0:  # load_estimate_start = first_state
+        s[3] = min(max(zeta3 - (s[0] * h11 + s[1] * h12 + s[2] * h13), g[_TMIN + 3]), g[_TMAX + 3])
     th1, th2, th3, th4, th5, th6 = s[0], s[1], s[2], s[3], s[4], s[5]
     th_h1 = th1 * h11 + th2 * h12 + th3 * h13 + th4
     alpha2s = _robust(x2, g[_RG2], bound2, b2, h)  # Eq. (24)
@@ -185,6 +192,8 @@ def aappc_step(g, s, d, fault, t, y, v, p1, p2, r, r_dot, r_ddot):
     s[3] = th4 - g[_TG4] * (w2 + leak * th4)
     s[4] = th5 - g[_TG5] * (g3 * w3 + leak * th5)
     s[5] = th6 - g[_TG6] * (w3 + leak * th6)
+    for j in range(6):  # projection onto [theta_min_j, theta_max_j]
+        s[j] = min(max(s[j], g[_TMIN + j]), g[_TMAX + j])
     # Eq. (13): filters, forward Euler
     ts = g[_TS]
     s[_A1F] += ts * da1f
