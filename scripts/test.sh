@@ -17,4 +17,4 @@ cd "$REPO_ROOT" || exit 1
 # compile every kernel once here (a fresh checkout has no numba cache), not in many node
 # processes at once during the tests
 "$PYTHON" scripts/warm_kernels.py || { echo "test.sh: compiling the kernels failed" >&2; exit 1; }
-exec "$PYTHON" -m pytest test/ -q "$@"
+exec "$PYTHON" -m pytest test/ -q --durations=25 "$@"

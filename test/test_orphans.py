@@ -104,7 +104,10 @@ def test_sighup_to_launch_stops_every_node_and_exits_129(tmp_path, ros_domain_id
     out, proc, log, pids = _running_launch(tmp_path, ros_domain_id)
     try:
         proc.send_signal(signal.SIGHUP)  # the terminal closed
-        code = proc.wait(timeout=30.0)
+        try:
+            code = proc.wait(timeout=30.0)
+        except subprocess.TimeoutExpired:
+            pytest.fail(f"launch.sh still running 30 s after SIGHUP:\n{log.read_text()}")
         left = _wait_gone(pids, str(out), 5.0)
     finally:
         if proc.poll() is None:
