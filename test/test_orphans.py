@@ -63,10 +63,16 @@ def _launch(out: Path, domain_id: int) -> tuple[subprocess.Popen, Path]:
     env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
     env.pop("AXIS_PARENT_PID", None)
     log = out.parent / "launch.out"
-    with open(log, "w") as f:  # a file, not a pipe: the script must not block on its output
-        proc = subprocess.Popen(["bash", LAUNCH, "--duration", "600", "--out", str(out),
-                                 "--domain-id", str(domain_id)], env=env, stdout=f,
-                                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    # as from a terminal: SIGHUP at its default. A shell started with SIGHUP ignored (the test
+    # run under nohup) cannot trap it, so launch.sh would never see the terminal close.
+    inherited = signal.signal(signal.SIGHUP, signal.SIG_DFL)
+    try:
+        with open(log, "w") as f:  # a file, not a pipe: the script must not block on its output
+            proc = subprocess.Popen(["bash", LAUNCH, "--duration", "600", "--out", str(out),
+                                     "--domain-id", str(domain_id)], env=env, stdout=f,
+                                    stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    finally:
+        signal.signal(signal.SIGHUP, inherited)
     return proc, log
 
 
