@@ -56,13 +56,12 @@ def evaluate(points: list[dict], spec, controller: str, threads: int | None = No
     ``guards``: other controller labels of the spec whose runs must also end without a fault
     with the candidate's values (a law that shares the preset, e.g. AAC); each guard run that
     does not counts as a failed run (``guard_failed``)."""
-    runs = [r for r in spec.runs() if r.controller == controller]
-    if not runs:
-        raise ValueError(f"the spec has no run of controller '{controller}'")
-    guard_runs = [r for r in spec.runs() if r.controller in set(guards)]
-    missing = set(guards) - {r.controller for r in guard_runs}
-    if missing:
-        raise ValueError(f"the spec has no run of controller '{sorted(missing)[0]}'")
+    every, wanted = spec.runs(), set(guards)
+    runs = [r for r in every if r.controller == controller]
+    guard_runs = [r for r in every if r.controller in wanted]
+    for label in [controller, *sorted(wanted - {r.controller for r in guard_runs})]:
+        if not any(r.controller == label for r in runs + guard_runs):
+            raise ValueError(f"the spec has no run of controller '{label}'")
     ctype = spec.controllers[controller].controller_type
     configs, owners = [], []
     for c, point in enumerate(points):
