@@ -14,7 +14,9 @@ realtime run's metrics come from its recording (``scripts/report.sh``), its timi
 plant's last log line. Printed per run: outcome, every bound held (the default
 ``bound_policy = fault`` stops at the first violated bound, so a run that finishes has no
 clamped sample), M_e of both runs and their ratio (goal <= 2), late commands (goal <= 1 %)
-and the step period p99 (goal < 1 ms). Figures, not a test.
+and the step period p99 (goal < 1 ms), and the states the controller skipped (it acts on the
+newest state: those samples have no controller row, and the report checks u and the bounds
+on the others). Figures, not a test.
 """
 from __future__ import annotations
 
@@ -59,6 +61,7 @@ def one(law: str, scenario: str, args, tmp: Path) -> dict:
     return {"law": law, "scenario": scenario, "launch_status": timing.get("code"),
             "launch_error": timing.get("error"),
             "status": real.get("status"), "bounds_held": real.get("bounds_held"),
+            "not_computed": real.get("samples_not_computed"),
             "me_lockstep_um": None if me_ideal is None else 1e6 * me_ideal,
             "me_realtime_um": None if me_real is None else 1e6 * me_real,
             "me_ratio": None if not (me_ideal and me_real) else me_real / me_ideal,
@@ -93,14 +96,14 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\nrealtime ({args.arrangement}, recorder on) against lockstep, {args.duration:g} s "
           f"each; goals: no fault, bounds held, M_e ratio <= 2, late <= 1 %, p99 < 1 ms")
     print(f"{'run':12} {'launch':>7} {'status':>8} {'bounds':>7} {'M_e lockstep um':>16} "
-          f"{'M_e realtime um':>16} {'ratio':>6} {'late %':>7} {'p99 ms':>7}")
+          f"{'M_e realtime um':>16} {'ratio':>6} {'late %':>7} {'p99 ms':>7} {'skipped':>8}")
     for r in rows:
         status = "ok" if r["status"] == "ok" else "FAULT"
         print(f"{r['law'] + '/' + r['scenario']:12} {r['launch_status']:>7} {status:>8} "
               f"{str(r['bounds_held']):>7} "
               f"{_cell(r['me_lockstep_um'], '.3f'):>16} {_cell(r['me_realtime_um'], '.3f'):>16} "
               f"{_cell(r['me_ratio'], '.2f'):>6} {_cell(r['late_percent'], '.2f'):>7} "
-              f"{_cell(r['period_p99_ms'], '.3f'):>7}")
+              f"{_cell(r['period_p99_ms'], '.3f'):>7} {_cell(r['not_computed'], 'd'):>8}")
         if status != "ok":
             print(f"    {r['status']}")
         if r["launch_status"] != 0:  # the run's numbers may still be whole: say why it failed

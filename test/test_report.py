@@ -284,3 +284,51 @@ def test_two_graphs_need_the_namespace_metadata(tmp_path):
     assert_clean_failure(report_sh(empty, "--out", tmp_path / "o2"),
                          "no Float64MultiArray topic .../state", "/axis/other")
 
+
+
+# ------------------------------------------------------------------------------- realtime skips
+def skipped_run(tmp_path, mode: str, drop) -> report.RecordedRun:
+    """A synthetic run whose diagnostics lack the rows ``drop``: at those samples the state
+    is 5 um off the reference and the (dropped) rows would say u = 9 V, chi1 = 2."""
+    tables = synthetic_tables()
+    state, diag = tables[STATE], tables[DIAGNOSTICS]
+    state[:, STATE.index("y")] = 1e-6 * (1.0 + 0.5 * np.sin(state[:, 0] / 7.0))
+    diag[:, DIAGNOSTICS.index("u")] = 0.1 + 0.01 * np.cos(diag[:, 0] / 5.0)
+    state[drop, STATE.index("y")] = 5e-6
+    diag[drop, DIAGNOSTICS.index("u")] = 9.0
+    diag[drop, DIAGNOSTICS.index("chi1")] = 2.0
+    tables[DIAGNOSTICS] = np.delete(diag, drop, axis=0)
+    path = tmp_path / f"{mode}.mcap"
+    write_tables(path, tables, {"hydraulic_plant/run_mode": mode, "controller": "aappc"})
+    return report.load_run(str(path))
+
+
+def test_a_realtime_run_with_skipped_states_is_reported_on_every_sample(tmp_path):
+    drop = [17, 18, 250]
+    run = skipped_run(tmp_path, "realtime", drop)
+    m = run.metrics
+    assert m["status"] == "ok" and run.samples_not_computed == 3
+    assert run.columns["computed"].sum() == 400 - 3
+    assert np.isnan(run.columns["u"][drop]).all()
+    assert m["max_abs_z1"] == pytest.approx(5e-6)  # y - r of the skipped samples counts
+    kept = np.delete(np.arange(400), drop)
+    u = 0.1 + 0.01 * np.cos(kept / 5.0)
+    assert m["max_abs_u"] == pytest.approx(u.max())
+    assert m["max_abs_du_steady"] == pytest.approx(np.abs(np.diff(u)).max())
+    assert m["bounds_held"] is True and m["max_abs_chi"][0] == pytest.approx(0.1)
+    assert any("3 of 400 samples have no controller row" in w for w in run.warnings)
+    proc = report_sh(tmp_path / "realtime.mcap", "--out", tmp_path / "out")
+    assert proc.returncode == 0, proc.stderr
+    entry = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert next(iter(entry.values()))["samples_not_computed"] == 3
+
+
+def test_missing_controller_rows_are_incomplete_in_lockstep_or_at_the_end(tmp_path):
+    run = skipped_run(tmp_path, "lockstep", [40])
+    assert run.metrics["status"] == ("incomplete: 1 of 400 samples have no controller "
+                                     "diagnostics row (a lockstep controller answers every "
+                                     "state)")
+    assert run.metrics["max_abs_z1"] is None
+    run = skipped_run(tmp_path, "realtime", list(range(390, 400)))
+    assert run.metrics["status"] == ("incomplete: the controller diagnostics end at sample "
+                                     "389, the state goes on to 399")

@@ -12,6 +12,12 @@ Bound metrics use the law's bound ratios chi_i = z_i / Phi_i (``BOUND_RATIOS`` o
 ``ppc_controller.law.ControlLaw``, any number, the first being z1's): ``max_abs_chi`` has one
 entry per ratio, and ``bounds_held``, ``z1_left_phi1``, ``first_phi1_exit_time`` are ``None``
 for a law without bound ratios (no prescribed bound to hold or leave).
+
+A recording of a realtime run may lack the controller's row of a few samples (the controller
+acts on the newest state and skips one it is too late for): ``computed`` marks the samples
+that have one. The tracking error metrics use every sample (``y`` and ``r`` are recorded for
+each); ``u`` and the bound ratios only the computed ones, so ``bounds_held`` means "held at
+every sample the controller computed".
 """
 from __future__ import annotations
 
@@ -64,7 +70,7 @@ def bound_ratio_matrix(columns, names) -> np.ndarray:
 
 def compute_metrics(t: np.ndarray, z1: np.ndarray, u: np.ndarray, chi: np.ndarray,
                     duration: float, status: str = "ok", fault_time: float | None = None,
-                    steady_window: float = 10.0) -> dict:
+                    steady_window: float = 10.0, computed: np.ndarray | None = None) -> dict:
     """Metrics of one run.
 
     Parameters
@@ -76,6 +82,9 @@ def compute_metrics(t: np.ndarray, z1: np.ndarray, u: np.ndarray, chi: np.ndarra
         ``m = 0`` for a law without prescribed bounds.
     duration : float
         Requested run length [s]; the steady window is ``[duration - steady_window, duration]``.
+    computed : bool array of shape (n,), optional
+        The samples the controller computed (default: all); ``u`` and ``chi`` of the others
+        are not used (see the module docstring).
     """
     t = np.asarray(t, float)
     z1 = np.asarray(z1, float)
@@ -88,6 +97,12 @@ def compute_metrics(t: np.ndarray, z1: np.ndarray, u: np.ndarray, chi: np.ndarra
     bounded = chi.shape[1] > 0
     t0 = max(0.0, duration - steady_window)
     ss = t >= t0 - 1e-12
+    if computed is not None:
+        computed = np.asarray(computed, bool)
+        ss_u = ss[computed]
+        t_c, u, chi = t[computed], u[computed], chi[computed]
+    else:
+        ss_u, t_c = ss, t
     out: dict = {"status": status, "fault_time": fault_time, "samples": int(t.size),
                  "duration": float(duration), "steady_state_window": [t0, float(duration)]}
     if ss.any() and status == "ok":
@@ -96,13 +111,13 @@ def compute_metrics(t: np.ndarray, z1: np.ndarray, u: np.ndarray, chi: np.ndarra
         out.update(max_abs_z1=_f(e.max()), mean_abs_z1=_f(mu),
                    std_abs_z1=_f(np.sqrt(np.mean((e - mu) ** 2))),
                    rms_z1=_f(np.sqrt(np.mean(z1[ss] ** 2))),
-                   max_abs_u_steady=_f(np.abs(u[ss]).max()))
-        du = np.abs(np.diff(u[ss])) if ss.sum() > 1 else np.zeros(1)
+                   max_abs_u_steady=_f(np.abs(u[ss_u]).max()) if ss_u.any() else None)
+        du = np.abs(np.diff(u[ss_u])) if ss_u.sum() > 1 else np.zeros(1)
         out["max_abs_du_steady"] = _f(du.max())
     else:  # a faulted or too short run has no steady state
         out.update(max_abs_z1=None, mean_abs_z1=None, std_abs_z1=None, rms_z1=None,
                    max_abs_u_steady=None, max_abs_du_steady=None)
-    if t.size:
+    if t_c.size:
         out["max_abs_u"] = _f(np.abs(u).max())
         out["u_range"] = _f(u.max() - u.min())
         out["max_abs_chi"] = [_f(c) for c in np.abs(chi).max(axis=0)] if bounded else []
@@ -110,7 +125,7 @@ def compute_metrics(t: np.ndarray, z1: np.ndarray, u: np.ndarray, chi: np.ndarra
             out["bounds_held"] = bool(status == "ok" and np.all(np.abs(chi) < 1.0))
             outside = np.flatnonzero(np.abs(chi[:, 0]) >= 1.0)
             out["z1_left_phi1"] = bool(outside.size)
-            out["first_phi1_exit_time"] = _f(t[outside[0]]) if outside.size else None
+            out["first_phi1_exit_time"] = _f(t_c[outside[0]]) if outside.size else None
         else:
             out.update(bounds_held=None, z1_left_phi1=None, first_phi1_exit_time=None)
     else:

@@ -14,10 +14,16 @@ The run's topics (:func:`run_namespace`)
 A run's columns (:func:`run_columns`)
     ``/axis/state`` (``y, v, P1, P2``), ``/axis/reference`` (``r, r_dot, r_ddot``) and
     ``/axis/controller_diagnostics`` (``u, z1..3, chi1..3, Phi1..3, theta1..6, ...``) rows are
-    joined by the sample index ``k``: a sample is in the run when all three have it (the
-    reference runs ahead of the plant) and ``k < N = round(duration / T)`` (the plant's
-    final state ``N``, and the controller's answer to it, are not part of the run, as in the
-    simulator).
+    joined by the sample index ``k``: a sample is in the run when the state and the reference
+    have it (the reference runs ahead of the plant) and ``k < N = round(duration / T)`` (the
+    plant's final state ``N``, and the controller's answer to it, are not part of the run, as
+    in the simulator). ``computed`` is 1 where the sample has its diagnostics row; where it
+    has none, the diagnostics columns are nan. In lockstep the controller answers every state,
+    so a missing row makes the run ``incomplete``; in realtime the controller acts on the
+    newest state and skips one it is too late for, so the run stays ``ok``, the samples
+    without a row are counted (``samples_not_computed`` in ``metrics.json``, and a warning)
+    and ``u`` and the bound metrics are taken over the computed samples
+    (:func:`axis_tools.metrics.compute_metrics`).
     Rows from the first diagnostics row with ``fault != 0`` on are left out, as the in-process
     simulator leaves out the faulting sample. ``true_theta1..6`` come from the recorded plant
     parameters through the plant *model* (``HydraulicPlant.true_theta``), when the recording's
@@ -113,6 +119,7 @@ class RecordedRun:
     counts: dict = field(default_factory=dict)
     namespace: str = DEFAULT_NAMESPACE  # of the run's topics ('' = root)
     corrupt_chunks: int = 0  # chunks skipped (CRC mismatch, not decompressible)
+    samples_not_computed: int = 0  # samples without a controller row (realtime skips)
 
     @property
     def stem(self) -> str:
@@ -169,8 +176,8 @@ def _rows_by_k(table: mcap_reader.ArrayTable, topic: str, warnings: list
 
 def run_columns(arrays: Mapping[str, mcap_reader.ArrayTable], warnings: list,
                 namespace: str = DEFAULT_NAMESPACE) -> dict[str, np.ndarray]:
-    """Join the state, reference and diagnostics rows of ``namespace`` by ``k`` (see the
-    module docstring)."""
+    """Join the state, reference and diagnostics rows of ``namespace`` by ``k``; ``computed``
+    marks the samples with a diagnostics row (see the module docstring)."""
     state, reference, diagnostics = (qualify(n, namespace) for n in (
         STATE.name, REFERENCE.name, DIAGNOSTICS_NAME))
     parts = {}
@@ -178,16 +185,22 @@ def run_columns(arrays: Mapping[str, mcap_reader.ArrayTable], warnings: list,
         if topic not in arrays:
             raise ReportError(f"no {topic} in the recording: it holds no closed-loop run")
         parts[topic] = _rows_by_k(arrays[topic], topic, warnings)
-    common = parts[state][0]
-    for topic in (reference, diagnostics):
-        common = np.intersect1d(common, parts[topic][0], assume_unique=True)
+    common = np.intersect1d(parts[state][0], parts[reference][0], assume_unique=True)
     cols: dict[str, np.ndarray] = {"k": common}
-    for topic in (reference, state, diagnostics):  # diagnostics' t wins
+    for topic in (reference, state):
         ks, values = parts[topic]
         idx = np.searchsorted(ks, common)
         for name, column in values.items():
             if name != "k":
                 cols[name] = column[idx]
+    ks, values = parts[diagnostics]
+    idx = np.minimum(np.searchsorted(ks, common), max(ks.size - 1, 0))
+    have = (ks[idx] == common) if ks.size else np.zeros(common.size, dtype=bool)
+    for name, column in values.items():
+        if name not in ("k", "t"):
+            cols[name] = np.where(have, column[idx], np.nan) if ks.size else \
+                np.full(common.size, np.nan)
+    cols["computed"] = have.astype(float)
     return cols
 
 
@@ -244,6 +257,15 @@ def _status(cols: dict, arrays, params: dict, samples_expected: Optional[int],
         return cols, f"incomplete: {n} samples with gaps in k (0..{int(cols['k'][-1])})", None
     if samples_expected and n < samples_expected:
         return cols, f"incomplete: {n} of {samples_expected} samples recorded", None
+    missing = int(n - np.count_nonzero(cols["computed"]))
+    if missing and params.get("hydraulic_plant", {}).get("run_mode") != "realtime":
+        return cols, (f"incomplete: {missing} of {n} samples have no controller diagnostics "
+                      f"row (a lockstep controller answers every state)"), None
+    last = int(diag.data[:, diag.fields.index("k")].max()) if diag is not None and \
+        diag.data.shape[0] and "k" in diag.fields else -1
+    if missing and last < int(cols["k"][-1]):  # not a skip: nothing computed after it
+        return cols, (f"incomplete: the controller diagnostics end at sample {last}, the "
+                      f"state goes on to {int(cols['k'][-1])}"), None
     return cols, "ok", None
 
 
@@ -301,9 +323,15 @@ def load_run(path: str) -> RecordedRun:
     note = _true_theta(cols, plant) if cols["t"].size else None
     if note:
         warnings.append(note)
+    computed = cols["computed"] != 0.0
+    skipped = int(computed.size - np.count_nonzero(computed))
+    if skipped and status == "ok":
+        warnings.append(f"{skipped} of {computed.size} samples have no controller row (states "
+                        f"the realtime controller skipped, acting on a newer one): u and the "
+                        f"bounds are checked on the {computed.size - skipped} computed samples")
     chi = bound_ratio_matrix(cols, bound_ratios_of(labels["controller"], cols))
     metrics = compute_metrics(cols["t"], tracking_error(cols), cols["u"], chi, duration, status,
-                              fault_time)
+                              fault_time, computed=computed)
     counts = meta.get("counts", {})
     if counts.get("lost_total", "0") not in ("", "0"):
         warnings.append(f"the recorder reports {counts['lost_total']} messages published but "
@@ -318,7 +346,7 @@ def load_run(path: str) -> RecordedRun:
         warnings.append("no 'counts' metadata: the recorder did not close this file itself")
     return RecordedRun(str(path), labels, params, cols, metrics, arrays.truncated,
                        arrays.problem, warnings, counts=counts, namespace=namespace,
-                       corrupt_chunks=arrays.corrupt_chunks)
+                       corrupt_chunks=arrays.corrupt_chunks, samples_not_computed=skipped)
 
 
 # ------------------------------------------------------------------------------- outputs
@@ -401,6 +429,7 @@ def write_report(runs: Sequence[RecordedRun], out_dir, csv_topics: Sequence[str]
         lost = r.counts.get("lost_total", "")
         doc[r.label] = dict(r.metrics, **r.labels, recording=str(Path(r.path).resolve()),
                             truncated=r.truncated, corrupt_chunks=r.corrupt_chunks,
+                            samples_not_computed=r.samples_not_computed,
                             messages_lost=int(lost) if lost.isdigit()
                             else None, warnings=list(r.warnings))
     (out / "metrics.json").write_text(json.dumps(doc, indent=2) + "\n")
