@@ -195,6 +195,16 @@ def test_at_sample_uses_k_times_T():
         assert ref.at_sample(k) == ref.evaluate(k * T)
 
 
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_a_block_is_its_samples_bit_for_bit(name):
+    ref = SCENARIOS[name][0]()
+    for k0, n in ((0, 50), (7, 1), (12345, 200), (79950, 50)):
+        block = ref.block(k0, n)
+        assert block.shape == (n, 3)
+        assert block.tolist() == [list(ref.at_sample(k)) for k in range(k0, k0 + n)]
+
+
 # -- parameter errors -----------------------------------------------------------------------
 
 def test_ramp_longer_than_half_period_is_refused():

@@ -25,7 +25,7 @@ __all__ = ["ArrayContract", "STATE", "REFERENCE", "COMMAND", "PLANT_LOG", "PLANT
            "FIXED_ARRAYS",
            "DIAGNOSTICS_NAME", "DIAGNOSTICS_TAIL", "diagnostics_contract", "SAMPLE_CLOCK",
            "CLOCK_TOPIC", "DEFAULT_NAMESPACE", "qualify", "normalize_namespace",
-           "sample_time_of"]
+           "sample_time_of", "BLOCK_PHASE", "first_block_rows"]
 
 #: Namespace of a graph when none is given (``launch.sh --namespace``, ``__ns:=``).
 DEFAULT_NAMESPACE = "/axis"
@@ -153,6 +153,22 @@ PLANT_STATUS = ArrayContract(
 
 #: The arrays whose layout does not depend on the control law.
 FIXED_ARRAYS = (STATE, REFERENCE, COMMAND, PLANT_LOG, PLANT_STATUS)
+
+
+#: Where the blocks of the batched topics end, as a fraction of a block after the plant's sample
+#: clock (``k = 0 mod clock_divider``, when the reference generator publishes its next block).
+#: Each publication costs about 0.1 ms on this machine's 2 cores when another process (the
+#: recorder) reads the topic; with equal block sizes (the defaults: 50 samples) the plant_log,
+#: the reference and the diagnostics blocks then fall on three different samples instead of one
+#: (the composed graph does all three on its one thread; docs/ARCHITECTURE.md, "Realtime").
+BLOCK_PHASE = {PLANT_LOG.name: 1.0 / 3.0, DIAGNOSTICS_NAME: 2.0 / 3.0}
+
+
+def first_block_rows(name: str, rows: int) -> int:
+    """Rows of the first block of topic ``name`` (blocks of ``rows`` rows from then on), so that
+    its blocks end after samples ``k`` with ``k + 1 = first (mod rows)``: :data:`BLOCK_PHASE`
+    of a block, at least one row (``rows`` itself for a topic without a phase)."""
+    return max(1, round(rows * BLOCK_PHASE.get(name, 1.0)))
 
 
 def sample_time_of(k: int, sample_time: float) -> float:

@@ -66,7 +66,7 @@ from std_msgs.msg import Float64MultiArray
 
 from axis_common.codec import RawArray, encode_clock
 from axis_common.contract import (CLOCK_TOPIC, COMMAND, PLANT_LOG, PLANT_STATUS, REFERENCE,
-                                  SAMPLE_CLOCK, STATE, sample_time_of)
+                                  SAMPLE_CLOCK, STATE, first_block_rows, sample_time_of)
 from axis_common.node_support import (EXIT_FAULT, EXIT_FOREIGN, EXIT_OK, EXIT_PEER,
                                       FAULT_FOREIGN, FAULT_INTERRUPTED, FAULT_PEER,
                                       FAULT_PLANT, WRITER_DEPTH, Interrupted,
@@ -137,6 +137,9 @@ class PlantNode(NodeBase):
         self.cmd_codec = RawArray(COMMAND, 1, run_id)
         self.status_codec = RawArray(PLANT_STATUS, 1, run_id)
         self.log_codec = RawArray(PLANT_LOG, self.log_batch, run_id)
+        # the block being filled: the first is shorter (contract.BLOCK_PHASE)
+        self.log_block = RawArray(PLANT_LOG, first_block_rows(PLANT_LOG.name, self.log_batch),
+                                  run_id)
         self.log_rows: list[float] = []
         self.cmd_rows = RunRows(COMMAND, self.run_identity, self.cmd_sub.topic,
                                 self._warn_bad_command)
@@ -195,9 +198,10 @@ class PlantNode(NodeBase):
         rows.append(sample_time_of(k, self.T))
         rows.extend(self.plant.state)
         rows.append(u)
-        if len(rows) == self.log_codec.size_values:
-            self.log_pub.publish(self.log_codec.encode(rows))
+        if len(rows) == self.log_block.size_values:
+            self.log_pub.publish(self.log_block.encode(rows))
             rows.clear()
+            self.log_block = self.log_codec
 
     def _flush_log(self, k: int | None = None) -> None:
         """The rows still held, and (``k``) the last state with u = nan: before a final status."""

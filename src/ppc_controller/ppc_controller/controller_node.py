@@ -60,7 +60,8 @@ from std_msgs.msg import Float64MultiArray
 
 from axis_common.codec import RawArray
 from axis_common.jit import compiled
-from axis_common.contract import COMMAND, PLANT_STATUS, REFERENCE, STATE, sample_time_of
+from axis_common.contract import (COMMAND, PLANT_STATUS, REFERENCE, STATE, first_block_rows,
+                                  sample_time_of)
 from axis_common.hosting import Hosting
 from axis_common.node_support import (EXIT_FAULT, EXIT_OK, WRITER_DEPTH, NodeBase, PeerError,
                                       ReadyGate, peers_matched, run_node, status_qos)
@@ -146,6 +147,8 @@ class ControllerNode(NodeBase):
         self.refs: dict[int, tuple[float, float, float]] = {}
         self.diag: list[float] = []
         self.diag_rows = 0
+        # blocks end after sample k = block_end (mod batch): contract.BLOCK_PHASE
+        self.block_end = first_block_rows(self.diagnostics.name, self.batch) - 1
         self.next_k = 0
         self.answered = 0
         self.ignored = 0
@@ -168,6 +171,7 @@ class ControllerNode(NodeBase):
         run_id = self.run_identity.id
         self.cmd_codec = RawArray(COMMAND, 1, run_id)
         self.diag_codec = RawArray(self.diagnostics, self.batch, run_id)
+        self.diag_codecs = {self.batch: self.diag_codec}  # a block cut short: its row count
 
     # -- parameters ---------------------------------------------------------------------
     def _core(self, values: dict) -> dict:
@@ -237,8 +241,10 @@ class ControllerNode(NodeBase):
     def _flush_diagnostics(self) -> None:
         if not self.diag_rows:
             return
-        codec = self.diag_codec if self.diag_rows == self.batch else \
-            RawArray(self.diagnostics, self.diag_rows, self.run_identity.id)
+        codec = self.diag_codecs.get(self.diag_rows)
+        if codec is None:
+            codec = self.diag_codecs[self.diag_rows] = RawArray(
+                self.diagnostics, self.diag_rows, self.run_identity.id)
         self.diag_pub.publish(codec.encode(self.diag))
         self.diag.clear()
         self.diag_rows = 0
@@ -383,7 +389,7 @@ class ControllerNode(NodeBase):
         diag.append(dt)
         diag.append(live.applied_revision)
         self.diag_rows += 1
-        if self.diag_rows == self.batch:
+        if self.diag_rows == self.batch or (k - self.block_end) % self.batch == 0:
             self._flush_diagnostics()
         self.next_k = k + 1
         self.answered += 1

@@ -13,7 +13,8 @@ from typing import Mapping
 import numpy as np
 from axis_common.jit import njit
 
-__all__ = ["SCENARIOS", "VECTOR_SIZE", "pack", "reference_eval", "quintic_blend"]
+__all__ = ["SCENARIOS", "VECTOR_SIZE", "pack", "reference_eval", "reference_block",
+           "quintic_blend"]
 
 #: scenario -> its code in the vector's first entry
 SCENARIOS = {"constant": 0.0, "step": 1.0, "sine": 2.0, "multisine": 3.0}
@@ -115,3 +116,15 @@ def reference_eval(c, t):
     if code == 0.0:
         return c[1], 0.0, 0.0
     return _sines(c, t)
+
+
+@njit(cache=True, error_model="numpy")
+def reference_block(c, k0, T, out):
+    """Row ``i`` of ``out`` (shape ``(n, 3)``) = :func:`reference_eval` at ``t = (k0 + i) T``,
+    the sample instant computed as :func:`axis_common.contract.sample_time_of` does: a whole
+    block of the reference node in one call (the same values as ``n`` calls)."""
+    for i in range(out.shape[0]):
+        r, r_dot, r_ddot = reference_eval(c, (k0 + i) * T)
+        out[i, 0] = r
+        out[i, 1] = r_dot
+        out[i, 2] = r_ddot

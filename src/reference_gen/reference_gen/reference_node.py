@@ -37,12 +37,13 @@ import math
 import sys
 import time
 
+import numpy as np
 from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
 from axis_common.codec import RawArray, clock_sample, decode_clock_ns
-from axis_common.contract import PLANT_STATUS, SAMPLE_CLOCK, STATE, sample_time_of
+from axis_common.contract import PLANT_STATUS, SAMPLE_CLOCK, STATE
 from axis_common.contract import REFERENCE as REFERENCE_TOPIC
 from axis_common.hosting import Hosting
 from axis_common.node_support import (EXIT_OK, WRITER_DEPTH, NodeBase, PeerError, ReadyGate,
@@ -60,6 +61,8 @@ _RUN_ID_WAIT_S = 5.0  # no run_id given: how long to wait for the plant's (its s
 _STATE_READ_PERIOD = 5e-3  # follow = state: read the queued states at most this often
 _I_FAULT = PLANT_STATUS.index("fault")
 _I_FINISHED = PLANT_STATUS.index("finished")
+_I_K, _I_T, _I_REVISION = (REFERENCE_TOPIC.index(n) for n in ("k", "t", "param_revision"))
+_I_SIGNAL = [REFERENCE_TOPIC.index(n) for n in ("r", "r_dot", "r_ddot")]  # ReferenceGenerator.block
 
 
 def publisher_depth(lead_samples: int, batch: int) -> int:
@@ -95,6 +98,8 @@ class ReferenceNode(NodeBase):
         self.status_rows = RunRows(PLANT_STATUS, self.run_identity, self.status_sub.topic, warn)
         self.state_rows = RunRows(STATE, self.run_identity, self.progress_sub.topic, warn)
         self.codec = RawArray(REFERENCE_TOPIC, self.batch, self.run_identity.id)
+        self.rows = np.empty((self.batch, REFERENCE_TOPIC.width))  # one block, reused
+        self.k_offsets = np.arange(self.batch, dtype=float)
         self.next_k = 0
         self.progress = -1
         self.blocks = 0
@@ -160,18 +165,16 @@ class ReferenceNode(NodeBase):
         """Publish whole blocks until sample ``target`` is out."""
         if self.live.has_pending():
             self.live.take_pending()  # applies from the next block: sample self.next_k
-        evaluate, T, batch = self.gen.evaluate, self.T, self.batch
+        block, rows = self.gen.block, self.rows
         publish, encode = self.pub.publish, self.codec.encode
-        revision = self.live.applied_revision
+        rows[:, _I_REVISION] = self.live.applied_revision
         while self.next_k <= target:
-            rows = []
-            for k in range(self.next_k, self.next_k + batch):
-                t = sample_time_of(k, T)
-                rows.extend((k, t))
-                rows.extend(evaluate(t))
-                rows.append(revision)
-            publish(encode(rows))
-            self.next_k += batch
+            k0 = self.next_k
+            rows[:, _I_K] = self.k_offsets + k0
+            rows[:, _I_T] = rows[:, _I_K] * self.T  # sample_time_of, element by element
+            rows[:, _I_SIGNAL] = block(k0, self.batch)
+            publish(encode(rows.ravel().tolist()))
+            self.next_k += self.batch
             self.blocks += 1
 
     def _read_progress(self, buf) -> int:

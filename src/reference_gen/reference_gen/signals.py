@@ -46,6 +46,7 @@ from __future__ import annotations
 import math
 from typing import Mapping
 
+import numpy as np
 from axis_common.paramspec import ParamError
 
 from . import kernel
@@ -93,6 +94,13 @@ class ReferenceGenerator:
     def evaluate(self, t: float) -> tuple[float, float, float]:
         """``(r [m], r' [m/s], r'' [m/s^2])`` at time ``t`` [s]."""
         return kernel.reference_eval(self.vector, float(t))
+
+    def block(self, k0: int, n: int) -> np.ndarray:
+        """``(n, 3)`` array: row ``i`` is :meth:`at_sample` ``(k0 + i)``, bit for bit, computed in
+        one compiled call (the reference node's blocks)."""
+        out = np.empty((n, 3))
+        kernel.reference_block(self.vector, k0, self._T, out)
+        return out
 
     def at_sample(self, k: int) -> tuple[float, float, float]:
         """``evaluate(k * T)``, the sample instant computed as everywhere else."""
