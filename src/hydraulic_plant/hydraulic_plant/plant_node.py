@@ -41,7 +41,13 @@ Realtime (``run_mode = realtime``)
     (wall time between two steps) go into a 1 us histogram: p50/p99/max in every status.
     A step that falls behind its deadline is taken at once (the schedule catches up; it does not
     drift). The state writer keeps the newest state only (keep_last 1): a controller that fell
-    behind gets the newest, not a repair of the states it missed.
+    behind gets the newest, not a repair of the states it missed. What is not on the control
+    path waits for the slack of the sample: the sample clock (and with it the reference
+    generator's next block) and a full block of ``plant_log`` are published once command
+    ``k`` has come in, while the plant waits for its next deadline (at that deadline if it
+    has not: a missing controller does not hold them back). In the composed graph, where all
+    three nodes share one thread, that keeps about 0.4 ms of work every ``clock_divider``
+    samples out of the way between state ``k`` and command ``k``.
 
 Exit status: 0 finished, 1 plant fault (end-stop, non-finite: logged with its time and cause,
 status ``fault = 1``), 2 invalid start-up parameter, 3 missing peer or command timeout
@@ -141,6 +147,10 @@ class PlantNode(NodeBase):
         self.log_block = RawArray(PLANT_LOG, first_block_rows(PLANT_LOG.name, self.log_batch),
                                   run_id)
         self.log_rows: list[float] = []
+        # realtime, once the schedule runs: publications held for the slack of the sample
+        # (see the module docstring)
+        self.in_slack = False
+        self.slack: list = []
         self.cmd_rows = RunRows(COMMAND, self.run_identity, self.cmd_sub.topic,
                                 self._warn_bad_command)
         self.stats = _Histogram()
@@ -189,7 +199,10 @@ class PlantNode(NodeBase):
         self._publish_state(self.state_codec.encode((k, sample_time_of(k, self.T), y, v, p1, p2)))
         self.published += 1
         if k % self.clock_divider == 0:
-            self._publish_clock_at(k)
+            if self.in_slack:
+                self.slack.append(lambda: self._publish_clock_at(k))
+            else:
+                self._publish_clock_at(k)
 
     def _log(self, k: int, u: float) -> None:
         """plant_log: the state of sample k and the command applied from k to k+1."""
@@ -199,12 +212,18 @@ class PlantNode(NodeBase):
         rows.extend(self.plant.state)
         rows.append(u)
         if len(rows) == self.log_block.size_values:
-            self.log_pub.publish(self.log_block.encode(rows))
+            cdr = self.log_block.encode(rows)
             rows.clear()
             self.log_block = self.log_codec
+            if self.in_slack:
+                self.slack.append(lambda: self.log_pub.publish(cdr))
+            else:
+                self.log_pub.publish(cdr)
 
     def _flush_log(self, k: int | None = None) -> None:
-        """The rows still held, and (``k``) the last state with u = nan: before a final status."""
+        """The publications still held for the slack, the rows still held and (``k``) the last
+        state with u = nan: before a final status."""
+        self._run_slack()
         if k is not None:
             self.log_rows.extend((k, sample_time_of(k, self.T), *self.plant.state, math.nan))
         n = len(self.log_rows) // PLANT_LOG.width
@@ -492,17 +511,23 @@ class PlantNode(NodeBase):
         commands[0] = self._wait_command(0)
         arrived[0], newest_k = 1, 0
         u = 0.0 if d else commands[0]  # before the first d commands: 0 V, as CommandDelay
+        self.in_slack = True
         t0 = self._wall0 = fresh_at = now()
         while limit is None or k < limit:
             deadline = t0 + (k + 1) * T
             if deadline <= now():  # behind: composed, the controller runs only in our spin
                 loop.serve_ready(sub)
+            slack = self.slack
             while (remaining := deadline - now()) > 0.0:
                 buf = loop.take(sub, remaining)
                 if buf is not None:
                     receive(buf)
+                    if slack and arrived[k]:  # command k is in: the sample's slack
+                        self._run_slack()
             while (buf := sub.take()) is not None:
                 receive(buf)
+            if slack:  # command k did not come in time
+                self._run_slack()
             self.check_ok()
             j = k - d  # the command due at this step
             if j >= 0:
@@ -535,6 +560,12 @@ class PlantNode(NodeBase):
                 for grown in (sent, commands):
                     grown.extend(array("d", bytes(8 * (len(arrived) - len(grown)))))
         return k
+
+    def _run_slack(self) -> None:
+        """The publications held for the slack, in the order they were held."""
+        for publish in self.slack:
+            publish()
+        self.slack.clear()
 
     def _safe_episode(self, k: int, stale: bool, since: int | None) -> int | None:
         """Log the start / end of a stretch stepped with the safe command (the first ten,
