@@ -143,6 +143,14 @@ class RawArray:
         """CDR bytes of a message holding ``values`` (``rows * width`` floats, row-major)."""
         return self.prefix + self._pack(*values)
 
+    def encode_doubles(self, data: bytes) -> bytes:
+        """CDR bytes of a message whose values are ``data``, ``rows * width`` little-endian
+        float64 as they are (e.g. ``ndarray.astype("<f8").tobytes()``): no per-value packing."""
+        if len(data) != 8 * self.size_values:
+            raise ValueError(f"{self.contract.name}: {len(data)} bytes of values, expected "
+                             f"{8 * self.size_values}")
+        return self.prefix + data
+
     def decode(self, buf: Buffer) -> Optional[tuple]:
         """The values of ``buf`` if it is exactly this layout, else ``None``."""
         if len(buf) != self.size:

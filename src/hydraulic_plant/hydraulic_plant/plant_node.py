@@ -42,12 +42,13 @@ Realtime (``run_mode = realtime``)
     A step that falls behind its deadline is taken at once (the schedule catches up; it does not
     drift). The state writer keeps the newest state only (keep_last 1): a controller that fell
     behind gets the newest, not a repair of the states it missed. What is not on the control
-    path waits for the slack of the sample: the sample clock (and with it the reference
-    generator's next block) and a full block of ``plant_log`` are published once command
-    ``k`` has come in, while the plant waits for its next deadline (at that deadline if it
-    has not: a missing controller does not hold them back). In the composed graph, where all
-    three nodes share one thread, that keeps about 0.4 ms of work every ``clock_divider``
-    samples out of the way between state ``k`` and command ``k``.
+    path waits for the slack of a sample: the sample clock (and with it the reference
+    generator's next block), ``/clock`` and a full block of ``plant_log`` are held, and one
+    of them is published once command ``k`` has come in, while the plant waits for its next
+    deadline (at that deadline if it has not: a missing controller does not hold them back).
+    In the composed graph, where all three nodes share one thread, that keeps about 0.5 ms of
+    work every ``clock_divider`` samples out of the way between state ``k`` and command ``k``
+    and spreads it over several samples.
 
 Exit status: 0 finished, 1 plant fault (end-stop, non-finite: logged with its time and cause,
 status ``fault = 1``), 2 invalid start-up parameter, 3 missing peer or command timeout
@@ -64,6 +65,7 @@ import copy
 import math
 import sys
 import time
+from collections import deque
 from array import array
 
 from rclpy.duration import Duration
@@ -150,7 +152,7 @@ class PlantNode(NodeBase):
         # realtime, once the schedule runs: publications held for the slack of the sample
         # (see the module docstring)
         self.in_slack = False
-        self.slack: list = []
+        self.slack: deque = deque()  # (publish, cdr), oldest first
         self.cmd_rows = RunRows(COMMAND, self.run_identity, self.cmd_sub.topic,
                                 self._warn_bad_command)
         self.stats = _Histogram()
@@ -200,7 +202,8 @@ class PlantNode(NodeBase):
         self.published += 1
         if k % self.clock_divider == 0:
             if self.in_slack:
-                self.slack.append(lambda: self._publish_clock_at(k))
+                cdr = encode_clock(int(round(sample_time_of(k, self.T) * 1e9)))
+                self.slack.extend((publish, cdr) for publish in self._publish_clocks)
             else:
                 self._publish_clock_at(k)
 
@@ -216,7 +219,7 @@ class PlantNode(NodeBase):
             rows.clear()
             self.log_block = self.log_codec
             if self.in_slack:
-                self.slack.append(lambda: self.log_pub.publish(cdr))
+                self.slack.append((self.log_pub.publish, cdr))
             else:
                 self.log_pub.publish(cdr)
 
@@ -523,11 +526,13 @@ class PlantNode(NodeBase):
                 if buf is not None:
                     receive(buf)
                     if slack and arrived[k]:  # command k is in: the sample's slack
-                        self._run_slack()
+                        publish, cdr = slack.popleft()
+                        publish(cdr)
             while (buf := sub.take()) is not None:
                 receive(buf)
-            if slack:  # command k did not come in time
-                self._run_slack()
+            if slack and not arrived[k]:  # command k did not come in time
+                publish, cdr = slack.popleft()
+                publish(cdr)
             self.check_ok()
             j = k - d  # the command due at this step
             if j >= 0:
@@ -562,10 +567,10 @@ class PlantNode(NodeBase):
         return k
 
     def _run_slack(self) -> None:
-        """The publications held for the slack, in the order they were held."""
-        for publish in self.slack:
-            publish()
-        self.slack.clear()
+        """Every publication still held for the slack, in the order they were held."""
+        while self.slack:
+            publish, cdr = self.slack.popleft()
+            publish(cdr)
 
     def _safe_episode(self, k: int, stale: bool, since: int | None) -> int | None:
         """Log the start / end of a stretch stepped with the safe command (the first ten,

@@ -71,6 +71,7 @@ from axis_common.run_identity import RunIdentity, RunRows
 from axis_common.transport import latched_qos, lockstep_qos
 from .law import FAULT_NONE, ControllerFault
 from .predictor import Predictor
+from .reference_queue import ReferenceQueue
 from .velocity import law_state, pack_source, repack_source
 from .parameters import CONTROLLER_NODE, node_group
 from .registry import CONTROLLER_TYPE, core_group, diagnostics_contract, make_law
@@ -87,7 +88,7 @@ _I_STATUS_FAULT = PLANT_STATUS.index("fault")
 _I_STATUS_FINISHED = PLANT_STATUS.index("finished")
 #: positions of the fields the node reads, from the contract by name
 _I_Y, _I_V, _I_P1, _I_P2 = (STATE.index(f) for f in ("y", "v", "P1", "P2"))
-_I_R, _I_RD, _I_RDD = (REFERENCE.index(f) for f in ("r", "r_dot", "r_ddot"))
+_I_K, _I_R, _I_RD, _I_RDD = (REFERENCE.index(f) for f in ("k", "r", "r_dot", "r_ddot"))
 
 
 def reference_qos(depth: int = REFERENCE_DEPTH):
@@ -144,7 +145,7 @@ class ControllerNode(NodeBase):
         self.status_rows = RunRows(PLANT_STATUS, self.run_identity, self.status_sub.topic, warn)
         self._bind_run()
         self._nan_row = (math.nan,) * len(self.law.DIAGNOSTICS)
-        self.refs: dict[int, tuple[float, float, float]] = {}
+        self.refs = ReferenceQueue(REFERENCE.width, _I_K, (_I_R, _I_RD, _I_RDD))
         self.diag: list[float] = []
         self.diag_rows = 0
         # blocks end after sample k = block_end (mod batch): contract.BLOCK_PHASE
@@ -188,10 +189,7 @@ class ControllerNode(NodeBase):
 
     # -- inputs -------------------------------------------------------------------------
     def _add_references(self, buf: bytes) -> None:
-        values, n = self.ref_rows.rows(buf)
-        refs, w = self.refs, REFERENCE.width
-        for i in range(0, w * n, w):
-            refs[int(values[i])] = (values[i + _I_R], values[i + _I_RD], values[i + _I_RDD])
+        self.refs.add(*self.ref_rows.rows(buf))
 
     def _take_references(self) -> None:
         take, add = self.ref_sub.take, self._add_references
@@ -201,7 +199,7 @@ class ControllerNode(NodeBase):
     def _reference(self, k: int) -> tuple[float, float, float]:
         """Reference of sample ``k``: queued blocks first, then wait (``input_timeout``)."""
         self._take_references()
-        ref = self.refs.pop(k, None)
+        ref = self.refs.take(k)
         if ref is not None:
             return ref
         self.ref_waits += 1
@@ -216,9 +214,7 @@ class ControllerNode(NodeBase):
                 continue
             self._add_references(buf)
             self._take_references()
-            ref = self.refs.pop(k, None)
-        for j in [j for j in self.refs if j < k]:
-            del self.refs[j]
+            ref = self.refs.take(k)
         return ref
 
     def _no_reference(self, k: int) -> PeerError:
@@ -317,7 +313,7 @@ class ControllerNode(NodeBase):
                 self.ignored += 1
                 i += w
                 continue
-            ref = refs.pop(k + lead, None)
+            ref = refs.take(k + lead)
             if ref is None and wait:
                 ref = self._reference(k + lead)
             elif ref is None:
@@ -328,8 +324,6 @@ class ControllerNode(NodeBase):
                 return None
             if self._waiting is not None:
                 self._waiting = None
-                for j in [j for j in refs if j < k + lead]:
-                    del refs[j]
             if k > self.next_k:
                 self._gap(k)
             code = self._answer(k, values, i, ref, i == newest)

@@ -166,14 +166,14 @@ class ReferenceNode(NodeBase):
         if self.live.has_pending():
             self.live.take_pending()  # applies from the next block: sample self.next_k
         block, rows = self.gen.block, self.rows
-        publish, encode = self.pub.publish, self.codec.encode
+        publish, encode = self.pub.publish, self.codec.encode_doubles
         rows[:, _I_REVISION] = self.live.applied_revision
         while self.next_k <= target:
             k0 = self.next_k
             rows[:, _I_K] = self.k_offsets + k0
             rows[:, _I_T] = rows[:, _I_K] * self.T  # sample_time_of, element by element
             rows[:, _I_SIGNAL] = block(k0, self.batch)
-            publish(encode(rows.ravel().tolist()))
+            publish(encode(rows.astype("<f8", copy=False).tobytes()))
             self.next_k += self.batch
             self.blocks += 1
 
