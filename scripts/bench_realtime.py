@@ -14,7 +14,10 @@ realtime run's metrics come from its recording (``scripts/report.sh``), its timi
 plant's last log line. Printed per run: outcome, every bound held (the default
 ``bound_policy = fault`` stops at the first violated bound, so a run that finishes has no
 clamped sample), M_e of both runs and their ratio (goal <= 2), late commands (goal <= 1 %)
-and the step period p99 (goal < 1 ms), and the states the controller skipped (it acts on the
+and the step period p99 (goal < 1 ms), the late fraction of a bare Python loop sleeping to
+the same 2 kHz deadlines just before the run, under the same scheduler (``scripts/
+bench_lockstep.py``'s ``sleep`` / ``sleep:fifo``; late = woken more than one period after
+its deadline), and their ratio (goal <= 3), and the states the controller skipped (it acts on the
 newest state: those samples have no controller row, and the report checks u and the bounds
 on the others). Figures, not a test.
 """
@@ -28,7 +31,7 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_lockstep import COMPOSED, FIFO, ROOT, run_launch  # noqa: E402
+from bench_lockstep import COMPOSED, FIFO, FIFO_PRIORITY, ROOT, run_launch, sleep_loop  # noqa: E402
 
 ARRANGEMENTS = {"composed+fifo": COMPOSED + FIFO, "composed": COMPOSED,
                 "separate+fifo": FIFO, "separate": []}
@@ -52,6 +55,7 @@ def recorded_metrics(run_dir: Path) -> dict:
 
 def one(law: str, scenario: str, args, tmp: Path) -> dict:
     ideal = lockstep_metrics(law, scenario, args.duration)
+    bare = sleep_loop(args.duration, fifo=FIFO_PRIORITY if "fifo" in args.arrangement else 0)
     run_dir = tmp / f"{law}-{scenario}"
     timing = run_launch(["--mode", "realtime", "--controller", law, "--scenario", scenario,
                          *ARRANGEMENTS[args.arrangement]], run_dir, args.domain_id,
@@ -69,7 +73,17 @@ def one(law: str, scenario: str, args, tmp: Path) -> dict:
             "late_percent": None if not timing.get("samples") else
             100.0 * timing["late"] / timing["samples"],
             "period_p99_ms": timing.get("period_p99"),
+            "bare_late_percent": 100.0 * bare["late"] / bare["samples"],
             "command_latency_p99_ms": timing.get("command_latency_p99")}
+
+
+def _ratio(row: dict):
+    """Late fraction of the run over the bare loop's (None when either is unknown; inf when
+    the bare loop had no late wake-up and the run had some)."""
+    late, bare = row["late_percent"], row["bare_late_percent"]
+    if late is None or bare is None:
+        return None
+    return late / bare if bare else (0.0 if late == 0 else float("inf"))
 
 
 def _cell(value, fmt: str) -> str:
@@ -94,15 +108,18 @@ def main(argv: list[str] | None = None) -> int:
                 rows.append(one(law.strip(), scenario.strip(), args, base))
                 print(f"{law}/{scenario}: {rows[-1]}", flush=True)
     print(f"\nrealtime ({args.arrangement}, recorder on) against lockstep, {args.duration:g} s "
-          f"each; goals: no fault, bounds held, M_e ratio <= 2, late <= 1 %, p99 < 1 ms")
+          f"each; goals: no fault, bounds held, M_e ratio <= 2, late <= 1 % and <= 3 x the bare "
+          f"loop, p99 < 1 ms")
     print(f"{'run':12} {'launch':>7} {'status':>8} {'bounds':>7} {'M_e lockstep um':>16} "
-          f"{'M_e realtime um':>16} {'ratio':>6} {'late %':>7} {'p99 ms':>7} {'skipped':>8}")
+          f"{'M_e realtime um':>16} {'ratio':>6} {'late %':>7} {'bare %':>7} {'x bare':>7} "
+          f"{'p99 ms':>7} {'skipped':>8}")
     for r in rows:
         status = "ok" if r["status"] == "ok" else "FAULT"
         print(f"{r['law'] + '/' + r['scenario']:12} {r['launch_status']:>7} {status:>8} "
               f"{str(r['bounds_held']):>7} "
               f"{_cell(r['me_lockstep_um'], '.3f'):>16} {_cell(r['me_realtime_um'], '.3f'):>16} "
-              f"{_cell(r['me_ratio'], '.2f'):>6} {_cell(r['late_percent'], '.2f'):>7} "
+              f"{_cell(r['me_ratio'], '.2f'):>6} {_cell(r['late_percent'], '.3f'):>7} "
+              f"{_cell(r['bare_late_percent'], '.3f'):>7} {_cell(_ratio(r), '.1f'):>7} "
               f"{_cell(r['period_p99_ms'], '.3f'):>7} {_cell(r['not_computed'], 'd'):>8}")
         if status != "ok":
             print(f"    {r['status']}")
