@@ -160,7 +160,8 @@ FIXED_ARRAYS = (STATE, REFERENCE, COMMAND, PLANT_LOG, PLANT_STATUS)
 #: Each publication costs about 0.1 ms on this machine's 2 cores when another process (the
 #: recorder) reads the topic; with equal block sizes (the defaults: 50 samples) the plant_log,
 #: the reference and the diagnostics blocks then fall on three different samples instead of one
-#: (the composed graph does all three on its one thread; docs/ARCHITECTURE.md, "Realtime").
+#: (the composed graph does all three on its one thread; docs/ARCHITECTURE.md, "Realtime on
+#: one thread").
 BLOCK_PHASE = {PLANT_LOG.name: 1.0 / 3.0, DIAGNOSTICS_NAME: 2.0 / 3.0}
 
 
