@@ -98,7 +98,7 @@
     velocity_source: 'measured'  # Velocity the law gets: measured = v of the state message; estimated = the observer's v_hat from the measured y, P1, P2 (ppc_controller.velocity), read-only
     velocity_observer:
       model: 'pressure'  # Velocity observer: pressure = nominal load model driven by A (P1 - P2) with a lumped disturbance state; luenberger = the same without it (biased by any unmodelled force); kinematic = third-order observer of y alone (no model), read-only
-      bandwidth: 800.0  # Velocity observer: every pole of its error dynamics at z = exp(-bandwidth T) (continuous (s + bandwidth)^n) [rad/s]
+      bandwidth: 1500.0  # Velocity observer: every pole of its error dynamics at z = exp(-bandwidth T) (continuous (s + bandwidth)^n) [rad/s]
       viscous_friction: 4000.0  # Velocity observer: nominal viscous friction a_1 of its load model (the Section 4 offset) [N s/m]
       coulomb_friction: 0.0  # Velocity observer: Coulomb friction a_2 taken as a known input of the pressure models at the estimated velocity (shape friction_shape_c1); 0 = lumped into the disturbance (default: at rest the steep tanh feeds the estimate's error back, docs/MODEL.md) [N]
       stribeck_friction: 0.0  # Velocity observer: Stribeck friction a_3 as a known input like a_2 (shapes friction_shape_c2, c3); 0 = lumped into the disturbance [N]

@@ -109,6 +109,15 @@ def _text(out: Path) -> str:
     return "\n".join(parts)
 
 
+def _tails(out: Path, lines: int = 6) -> str:
+    """The last ``lines`` lines of launch.sh's output and of each node log of ``out``."""
+    parts = []
+    for path in [out.parent / f"{out.name}.out", *sorted(out.glob("*.log"))]:
+        text = path.read_text(errors="replace").splitlines() if path.exists() else ["(none)"]
+        parts.append(f"== {path.name}\n" + "\n".join(text[-lines:]))
+    return "\n".join(parts)
+
+
 def _runs_in(mcap: Path) -> dict[str, int]:
     """Run id -> number of array messages in a recording (read back independently)."""
     from axis_tools import mcap_reader
@@ -141,11 +150,16 @@ def test_two_graphs_on_one_domain_stop_on_each_others_messages(tmp_path, ros_dom
         second = _launch(two, ros_domain_id, "--duration", "30", "--run-id", "graph2")
         try:
             codes = (first.wait(timeout=90), second.wait(timeout=90))
+        except subprocess.TimeoutExpired:
+            codes = None  # say what every node logged last, once both are stopped
         finally:
             _stop(second)
     finally:
         _stop(first)
     texts = (_text(one), _text(two))
+    if codes is None:
+        pytest.fail("a graph did not end within 90 s; the last lines of each log:\n"
+                    + "\n".join(_tails(out) for out in (one, two)))
     # the graph that meets the other's messages stops (4); the other may finish (0), or stop
     # because a peer of its own stopped on a foreign message (3)
     assert 4 in codes and set(codes) <= {0, 3, 4}, (codes, texts)

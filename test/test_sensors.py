@@ -208,14 +208,15 @@ def test_discretisation_is_the_closed_form_and_the_poles_are_placed():
     assert not G0.any()
 
 
-def _sine_run(model, load_force=0.0, sv=None, seconds=4.0):
-    """y = Y sin(W t) with the pressures of the nominal model (and a constant load force)."""
+def _sine_run(model, load_force=0.0, sv=None, seconds=4.0, bandwidth=None):
+    """y = Y sin(W t) with the pressures of the nominal model (and a constant load force);
+    the observer at ``bandwidth`` [rad/s] (default: the declared default)."""
     Y, W = 0.02, 2 * math.pi * 0.5
     t = np.arange(int(round(seconds / T))) * T
     y, v, a = Y * np.sin(W * t), Y * W * np.cos(W * t), -Y * W * W * np.sin(W * t)
     dP = (M * a + A1 * v - load_force) / AREA
     P1, P2 = 5.05e6 + 0.5 * dP, 5.05e6 - 0.5 * dP
-    ev, es = _ev(model), velocity.initial_state(0.0)
+    ev, es = _ev(model, bandwidth), velocity.initial_state(0.0)
     sv = _sv() if sv is None else sv
     v_hat = np.empty(t.size)
     for k in range(t.size):
@@ -237,7 +238,7 @@ def test_observer_converges_on_a_nominal_sine(model, bound):
 def test_the_disturbance_state_removes_the_load_force_bias():
     err, _ = _sine_run("pressure", load_force=300.0)
     assert np.max(np.abs(err)) < 1e-9
-    err, ev = _sine_run("luenberger", load_force=300.0)
+    err, ev = _sine_run("luenberger", load_force=300.0, bandwidth=800.0)
     # steady error of e_k = (I - K C)(Phi e_{k-1} + Phi[:, 2] D) for the constant D = f/m
     Phi, _, _, K = _split(ev)
     IKC = np.eye(2) - np.outer(K[:2], [1.0, 0.0])
@@ -250,7 +251,7 @@ def test_observer_with_quantised_position_and_noisy_pressures():
     sv = _sv(position_resolution=1e-6, pressure_noise_std=2e4, seed=3)
     err, _ = _sine_run("pressure", sv=sv)
     rms = float(np.sqrt(np.mean(err ** 2)))
-    print(f"\nvelocity observer (pressure, 800 rad/s), 1 um + 20 kPa: RMS error "
+    print(f"\nvelocity observer (pressure, default bandwidth), 1 um + 20 kPa: RMS error "
           f"{rms * 1e3:.3f} mm/s, max {np.max(np.abs(err)) * 1e3:.3f} mm/s")
     assert rms < 0.7e-3, f"RMS velocity error {rms * 1e3:.3f} mm/s (measured 0.47 mm/s)"
     assert abs(np.mean(err)) < 0.1e-3  # no bias from the noise

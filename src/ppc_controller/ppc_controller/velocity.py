@@ -24,13 +24,15 @@ of a linear model ``x' = A_c x + B dP`` (``dP = P1 - P2``) with the measurement 
 ``A`` = ``piston_area``, ``m`` = ``load_mass`` (the law's nominal model, ``LAW_INPUTS``),
 ``a_1`` = ``velocity_observer.viscous_friction`` (the Section 4 offset, 4000 N s/m).
 
-*Why pressure at 800 rad/s.* In closed loop the laws excite the hydraulic mode (980 rad/s),
+*Why pressure at 1500 rad/s.* In closed loop the laws excite the hydraulic mode (980 rad/s),
 whose accelerations the measured pressures explain at once and a kinematic observer only
 with lag: with the kinematic observer in the loop the AAPPC faults (a prescribed bound) at
-every bandwidth tried from 200 to 3000 rad/s, exact sensors or not. The pressure observer
-runs every default case (AAPPC and PID; step, sine, multisine; 1 um encoder, 20 kPa noise);
-800 rad/s is the bandwidth that degrades none of them (higher ones pass more pressure noise
-into the AAPPC step run). Replayed open loop on recorded runs the kinematic observer is the
+every bandwidth tried from 200 to 3000 rad/s, exact sensors or not. With a 1 um encoder and
+20 kPa pressure noise the AAPPC of the current default preset tracks best between 1200 and
+2000 rad/s (below, the estimate lags the sine; from 3000 on, Case 2 picks up the pressure
+noise): 1500 rad/s gives M_e at most 3.3 / 3.7 um in Case 1 / 2 over 20 unseen noise seeds,
+against 3.4 / 5.3 um at the 800 rad/s of the earlier preset (config/studies/
+sensors_bandwidth.yaml, docs/MODEL.md). Replayed open loop on recorded runs the kinematic observer is the
 more accurate one (friction switches by about 200 N at each velocity reversal and the
 pressures follow it, so ``d`` jumps where the acceleration does not), which is why it stays
 available.
@@ -80,7 +82,7 @@ VELOCITY_SPECS = (
               "a lumped disturbance state; luenberger = the same without it (biased by any "
               "unmodelled force); kinematic = third-order observer of y alone (no model)",
               choices=OBSERVER_MODELS, read_only=True),
-    ParamSpec("velocity_observer.bandwidth", 800.0, "rad/s",
+    ParamSpec("velocity_observer.bandwidth", 1500.0, "rad/s",
               "Velocity observer: every pole of its error dynamics at z = exp(-bandwidth T) "
               "(continuous (s + bandwidth)^n)", min=0.0, min_exclusive=True, max=2e4),
     ParamSpec("velocity_observer.viscous_friction", 4000.0, "N s/m",
