@@ -3,7 +3,7 @@
 
     scripts/bench_realtime.sh [--duration 40] [--laws aappc,aac] [--scenarios step,sine]
                               [--arrangement composed+fifo|composed|separate+fifo|separate]
-                              [--domain-id 33] [--json FILE]
+                              [--keep-cpus-awake] [--domain-id 33] [--json FILE]
 
 For every law and scenario: the lockstep run of the same configuration (the in-process
 simulator, which equals lockstep over ROS bit for bit) and one ``scripts/launch.sh --mode
@@ -19,12 +19,14 @@ the same 2 kHz deadlines just before the run, under the same scheduler (``script
 bench_lockstep.py``'s ``sleep`` / ``sleep:fifo``; late = woken more than one period after
 its deadline), and their ratio (goal <= 3), and the states the controller skipped (it acts on the
 newest state: those samples have no controller row, and the report checks u and the bounds
-on the others). Figures, not a test.
+on the others). ``--keep-cpus-awake`` gives every realtime run launch.sh's SCHED_IDLE busy
+loops, and the bare loop the same loops. Figures, not a test.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -53,12 +55,26 @@ def recorded_metrics(run_dir: Path) -> dict:
     return next(iter(json.loads((out / "metrics.json").read_text()).values()))
 
 
+def bare_loop(args) -> dict:
+    """The bare sleep loop under the run's scheduler (and its busy loops, if asked)."""
+    awake = [subprocess.Popen(["chrt", "-i", "0", "sh", "-c", "while :; do :; done"])
+             for _ in range(os.cpu_count() or 1)] if args.keep_cpus_awake else []
+    try:
+        return sleep_loop(args.duration, fifo=FIFO_PRIORITY if "fifo" in args.arrangement else 0)
+    finally:
+        for proc in awake:
+            proc.kill()
+            proc.wait()
+
+
 def one(law: str, scenario: str, args, tmp: Path) -> dict:
     ideal = lockstep_metrics(law, scenario, args.duration)
-    bare = sleep_loop(args.duration, fifo=FIFO_PRIORITY if "fifo" in args.arrangement else 0)
+    bare = bare_loop(args)
     run_dir = tmp / f"{law}-{scenario}"
     timing = run_launch(["--mode", "realtime", "--controller", law, "--scenario", scenario,
-                         *ARRANGEMENTS[args.arrangement]], run_dir, args.domain_id,
+                         *ARRANGEMENTS[args.arrangement],
+                         *(["--keep-cpus-awake"] if args.keep_cpus_awake else [])],
+                        run_dir, args.domain_id,
                         args.duration)
     real = recorded_metrics(run_dir) if (run_dir / "run").exists() else {"status": "no bag"}
     me_ideal, me_real = ideal.get("max_abs_z1"), real.get("max_abs_z1")
@@ -96,6 +112,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--laws", default="aappc,aac")
     ap.add_argument("--scenarios", default="step,sine")
     ap.add_argument("--arrangement", choices=ARRANGEMENTS, default="composed+fifo")
+    ap.add_argument("--keep-cpus-awake", action="store_true",
+                    help="launch.sh --keep-cpus-awake, and the same busy loops for the bare loop")
     ap.add_argument("--domain-id", type=int, default=33)
     ap.add_argument("--json", metavar="FILE")
     ap.add_argument("--keep", metavar="DIR", help="keep every run's directory (bag, logs) here")
@@ -107,7 +125,8 @@ def main(argv: list[str] | None = None) -> int:
             for scenario in args.scenarios.split(","):
                 rows.append(one(law.strip(), scenario.strip(), args, base))
                 print(f"{law}/{scenario}: {rows[-1]}", flush=True)
-    print(f"\nrealtime ({args.arrangement}, recorder on) against lockstep, {args.duration:g} s "
+    awake = ", CPUs kept awake" if args.keep_cpus_awake else ""
+    print(f"\nrealtime ({args.arrangement}{awake}, recorder on) against lockstep, {args.duration:g} s "
           f"each; goals: no fault, bounds held, M_e ratio <= 2, late <= 1 % and <= 3 x the bare "
           f"loop, p99 < 1 ms")
     print(f"{'run':12} {'launch':>7} {'status':>8} {'bounds':>7} {'M_e lockstep um':>16} "

@@ -5,7 +5,7 @@
 #                     [--preset default|paper] [--params FILE.yaml] [--set [NODE/]NAME=VALUE ..]
 #                     [--mode lockstep|realtime] [--duration S] [--out DIR] [--domain-id N]
 #                     [--namespace NS] [--run-id ID] [--no-clock] [--no-record]
-#                     [--live [PORT]] [--compose] [--rt-priority N]
+#                     [--live [PORT]] [--compose] [--rt-priority N] [--keep-cpus-awake]
 #
 # Defaults: preset default, scenario step (Case 1), controller aappc, lockstep, 40 s,
 # namespace /axis, out/run-<timestamp>, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless set.
@@ -111,6 +111,22 @@ while IFS='=' read -r key path; do
     fi
     EXE[$key]="$path"
 done <<<"$exes"
+
+# ---------------------------------------------------------------- idle CPUs
+# --keep-cpus-awake: one SCHED_IDLE busy loop per CPU (chrt -i: any user may), so no CPU halts
+# while the graph runs. Each loop checks every few ms that this script is alive, so they end
+# with it even when it is SIGKILLed; the EXIT trap ends them at once otherwise.
+AWAKE_PIDS=()
+stop_awake() { [ "${#AWAKE_PIDS[@]}" -gt 0 ] && kill "${AWAKE_PIDS[@]}" 2>/dev/null; AWAKE_PIDS=(); }
+if [ "${LAUNCH_KEEP_AWAKE:-0}" = 1 ]; then
+    trap stop_awake EXIT
+    for _ in $(seq "$(nproc)"); do
+        chrt -i 0 sh -c 'while kill -0 "$1" 2>/dev/null; do i=0
+            while [ "$i" -lt 5000 ]; do i=$((i + 1)); done; done' ppc-keep-awake "$$" &
+        AWAKE_PIDS+=("$!")
+    done
+    log "keeping $(nproc) CPU(s) awake: SCHED_IDLE busy loops ${AWAKE_PIDS[*]}"
+fi
 
 # ---------------------------------------------------------------- process bookkeeping
 declare -A PID=() RC=() STOPPED=()

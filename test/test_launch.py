@@ -183,3 +183,49 @@ def test_live_view_starts_serves_and_ends_with_the_run(tmp_path, ros_domain_id):
     assert started[0] == "live_bridge", started
     log = (out / "live_bridge.log").read_text()
     assert "stopped (SIGINT)" in log and "Traceback" not in log
+
+
+# ------------------------------------------------------------------------- --keep-cpus-awake
+_AWAKE = r"SCHED_IDLE busy loops ([\d ]+)$"
+
+
+def _running(pid: int) -> bool:
+    """The process exists and is not a zombie."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return False
+
+
+def _gone(pids, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while any(_running(p) for p in pids):
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.1)
+    return True
+
+
+def test_keep_cpus_awake_runs_one_idle_loop_per_cpu_that_ends_with_the_run(tmp_path,
+                                                                           ros_domain_id):
+    args = ["--mode", "realtime", "--compose", "--no-record", "--keep-cpus-awake",
+            "--domain-id", str(ros_domain_id)]
+    done = _run([*args, "--duration", "2", "--out", str(tmp_path / "a")])
+    assert done.returncode == 0, done.stdout + done.stderr
+    pids = [int(p) for p in re.search(_AWAKE, done.stdout, re.M).group(1).split()]
+    assert len(pids) == os.cpu_count() and not any(_running(p) for p in pids)
+    # launch.sh SIGKILLed (no trap runs): the loops see it gone and end by themselves
+    proc = subprocess.Popen(["bash", LAUNCH, *args, "--duration", "60", "--out",
+                             str(tmp_path / "b")], env=_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, stdin=subprocess.DEVNULL)
+    reader = _Reader(proc.stdout)
+    try:
+        pids = [int(p) for p in reader.wait_for(_AWAKE, 30.0).group(1).split()]
+        assert all(os.sched_getscheduler(p) == os.SCHED_IDLE for p in pids)
+        node = int(reader.wait_for(r"started composed_node \(pid (\d+)\)", 30.0).group(1))
+        wait_text(tmp_path / "b" / "composed_node.log", "present: starting", 30.0)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert _gone(pids, 20.0), [p for p in pids if _running(p)]
+    assert _gone([node], 20.0)  # the node's parent-death signal

@@ -126,6 +126,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "priority N (1-99; chrt); 0 = the normal scheduler (default). Needs "
                         "the right to (root, CAP_SYS_NICE or an rtprio limit): refused "
                         "otherwise")
+    parser.add_argument("--keep-cpus-awake", action="store_true",
+                        help="also run one SCHED_IDLE busy loop per CPU while the graph runs: "
+                        "they get only time no other process wants, so a CPU never idles (a "
+                        "halted vCPU wakes 0.1-0.2 ms late here; what idle=poll does in the "
+                        "kernel). Costs the idle time of every core; they end with the run")
     parser.add_argument("--no-clock", action="store_true",
                         help="the plant does not publish the global /clock (another graph on "
                         "this ROS_DOMAIN_ID is the time master)")
@@ -267,6 +272,7 @@ def main(argv: list[str] | None = None) -> int:
         "LAUNCH_LIVE": "" if args.live is None else str(args.live),
         "LAUNCH_COMPOSE": "1" if args.compose else "0",
         "LAUNCH_RT_PRIORITY": str(args.rt_priority),
+        "LAUNCH_KEEP_AWAKE": "1" if args.keep_cpus_awake else "0",
     }
     for key, value in info.items():
         print(f"{key}={shlex.quote(value)}")
