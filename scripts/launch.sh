@@ -117,7 +117,12 @@ done <<<"$exes"
 # while the graph runs. Each loop checks every few ms that this script is alive, so they end
 # with it even when it is SIGKILLed; the EXIT trap ends them at once otherwise.
 AWAKE_PIDS=()
-stop_awake() { [ "${#AWAKE_PIDS[@]}" -gt 0 ] && kill "${AWAKE_PIDS[@]}" 2>/dev/null; AWAKE_PIDS=(); }
+stop_awake() {  # end them and wait until they are gone (a SCHED_IDLE loop may wait for a slice)
+    [ "${#AWAKE_PIDS[@]}" -gt 0 ] || return 0
+    kill -KILL "${AWAKE_PIDS[@]}" 2>/dev/null
+    wait "${AWAKE_PIDS[@]}" 2>/dev/null
+    AWAKE_PIDS=()
+}
 if [ "${LAUNCH_KEEP_AWAKE:-0}" = 1 ]; then
     trap stop_awake EXIT
     for _ in $(seq "$(nproc)"); do

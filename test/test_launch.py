@@ -213,7 +213,8 @@ def test_keep_cpus_awake_runs_one_idle_loop_per_cpu_that_ends_with_the_run(tmp_p
     done = _run([*args, "--duration", "2", "--out", str(tmp_path / "a")])
     assert done.returncode == 0, done.stdout + done.stderr
     pids = [int(p) for p in re.search(_AWAKE, done.stdout, re.M).group(1).split()]
-    assert len(pids) == os.cpu_count() and not any(_running(p) for p in pids)
+    assert len(pids) == os.cpu_count()
+    assert not any(_running(p) for p in pids)  # launch.sh waited for them
     # launch.sh SIGKILLed (no trap runs): the loops see it gone and end by themselves
     proc = subprocess.Popen(["bash", LAUNCH, *args, "--duration", "60", "--out",
                              str(tmp_path / "b")], env=_env(), stdout=subprocess.PIPE,
