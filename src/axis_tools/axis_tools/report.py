@@ -196,10 +196,9 @@ def run_columns(arrays: Mapping[str, mcap_reader.ArrayTable], warnings: list,
     ks, values = parts[diagnostics]
     idx = np.minimum(np.searchsorted(ks, common), max(ks.size - 1, 0))
     have = (ks[idx] == common) if ks.size else np.zeros(common.size, dtype=bool)
-    for name, column in values.items():
+    for name, column in values.items():  # none when the topic has no row
         if name not in ("k", "t"):
-            cols[name] = np.where(have, column[idx], np.nan) if ks.size else \
-                np.full(common.size, np.nan)
+            cols[name] = np.where(have, column[idx], np.nan)
     cols["computed"] = have.astype(float)
     return cols
 
@@ -303,7 +302,7 @@ def load_run(path: str) -> RecordedRun:
                                                        .get("controller_type", ""))
     warnings: list = []
     cols = run_columns(arrays, warnings, namespace)
-    if cols["k"].size == 0:
+    if not cols["computed"].any():  # no sample, or not one the controller computed
         raise ReportError("the recording has no complete sample (state, reference and "
                           "diagnostics of one k)")
     plant = params.get("hydraulic_plant", {})

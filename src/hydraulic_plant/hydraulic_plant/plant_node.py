@@ -202,7 +202,7 @@ class PlantNode(NodeBase):
         self.published += 1
         if k % self.clock_divider == 0:
             if self.in_slack:
-                cdr = encode_clock(int(round(sample_time_of(k, self.T) * 1e9)))
+                cdr = self._clock_cdr(k)
                 self.slack.extend((publish, cdr) for publish in self._publish_clocks)
             else:
                 self._publish_clock_at(k)
@@ -235,8 +235,11 @@ class PlantNode(NodeBase):
                 self.log_rows))
             self.log_rows.clear()
 
+    def _clock_cdr(self, k: int) -> bytes:
+        return encode_clock(int(round(sample_time_of(k, self.T) * 1e9)))
+
     def _publish_clock_at(self, k: int) -> None:
-        cdr = encode_clock(int(round(sample_time_of(k, self.T) * 1e9)))
+        cdr = self._clock_cdr(k)
         for publish in self._publish_clocks:
             publish(cdr)
 
@@ -515,24 +518,22 @@ class PlantNode(NodeBase):
         arrived[0], newest_k = 1, 0
         u = 0.0 if d else commands[0]  # before the first d commands: 0 V, as CommandDelay
         self.in_slack = True
+        slack, publish_held = self.slack, self._publish_held
         t0 = self._wall0 = fresh_at = now()
         while limit is None or k < limit:
             deadline = t0 + (k + 1) * T
             if deadline <= now():  # behind: composed, the controller runs only in our spin
                 loop.serve_ready(sub)
-            slack = self.slack
             while (remaining := deadline - now()) > 0.0:
                 buf = loop.take(sub, remaining)
                 if buf is not None:
                     receive(buf)
                     if slack and arrived[k]:  # command k is in: the sample's slack
-                        publish, cdr = slack.popleft()
-                        publish(cdr)
+                        publish_held()
             while (buf := sub.take()) is not None:
                 receive(buf)
             if slack and not arrived[k]:  # command k did not come in time
-                publish, cdr = slack.popleft()
-                publish(cdr)
+                publish_held()
             self.check_ok()
             j = k - d  # the command due at this step
             if j >= 0:
@@ -566,11 +567,15 @@ class PlantNode(NodeBase):
                     grown.extend(array("d", bytes(8 * (len(arrived) - len(grown)))))
         return k
 
+    def _publish_held(self) -> None:
+        """The oldest publication held for the slack."""
+        publish, cdr = self.slack.popleft()
+        publish(cdr)
+
     def _run_slack(self) -> None:
         """Every publication still held for the slack, in the order they were held."""
         while self.slack:
-            publish, cdr = self.slack.popleft()
-            publish(cdr)
+            self._publish_held()
 
     def _safe_episode(self, k: int, stale: bool, since: int | None) -> int | None:
         """Log the start / end of a stretch stepped with the safe command (the first ten,

@@ -171,8 +171,8 @@ class ControllerNode(NodeBase):
         """Output codecs labelled with the run id (again once it is adopted from the plant)."""
         run_id = self.run_identity.id
         self.cmd_codec = RawArray(COMMAND, 1, run_id)
-        self.diag_codec = RawArray(self.diagnostics, self.batch, run_id)
-        self.diag_codecs = {self.batch: self.diag_codec}  # a block cut short: its row count
+        # by row count: full blocks, and the blocks cut short (BLOCK_PHASE, skips, the end)
+        self.diag_codecs = {self.batch: RawArray(self.diagnostics, self.batch, run_id)}
 
     # -- parameters ---------------------------------------------------------------------
     def _core(self, values: dict) -> dict:
