@@ -126,6 +126,7 @@
     adaptation_rate_4: 70.0  # Adaptation rate Gamma_44 of Eq. (33) for theta_4 = -D_1 = -f/m [m/s^2] (sign: Eq. 10/11) [(see docs)]
     adaptation_rate_5: 5.0e-10  # Adaptation rate Gamma_55 of Eq. (33) for theta_5 = C_t [m^5/(N s)] [(see docs)]
     adaptation_rate_6: 1000000.0  # Adaptation rate Gamma_66 of Eq. (33) for theta_6 = -D_2 [m/s^3] (sign: Eq. 10/11) [(see docs)]
+    aac_adaptation_rate_4: 70.0  # AAC only: adaptation rate Gamma_44 of theta_4 that AAC uses in place of adaptation_rate_4 (before aac_gamma_normalization) [(see docs)]
     adaptation_leakage: 1.0e-07  # Leakage kappa of Eq. (33) (sigma-modification times h(t)) [1]
     theta_hat_initial_1: 2000.0  # Initial estimate theta_hat_1(0) of a_1 [N s/m] [N s/m]
     theta_hat_initial_2: 1.0  # Initial estimate theta_hat_2(0) of a_2 [N] [N]

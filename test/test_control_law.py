@@ -32,6 +32,8 @@ class Direct:
         self.p = p
         self.ppc = p["controller_type"] == "aappc"
         self.gamma = np.array([p[f"adaptation_rate_{i}"] for i in range(1, 7)])
+        if not self.ppc:  # AAC's own Gamma_44
+            self.gamma[3] = p["aac_adaptation_rate_4"]
         if not self.ppc and p["aac_gamma_normalization"] == "final_bounds":
             self.gamma = self.gamma / np.array([p["phi2_final"] ** 2] * 4 + [p["phi3_final"] ** 2] * 2)
 
@@ -139,11 +141,13 @@ def _random_case(rng, law, direct, p, consistent=False):
     return (t, y, v, p1, p2, r, rd), terms, theta
 
 
-CASES = [dict(controller_type=c, gain_scaling=g, filter_error_feedback=f)
+#: distinct Gamma_44 of AAPPC and AAC (each law must use its own)
+CASES = [dict(controller_type=c, gain_scaling=g, filter_error_feedback=f,
+              adaptation_rate_4=2400.0, aac_adaptation_rate_4=900.0)
          for c in ("aappc", "aac") for g in ("z", "chi") for f in ("none", "previous_sample")]
 
 
-@pytest.mark.parametrize("changes", CASES, ids=lambda c: "-".join(c.values()))
+@pytest.mark.parametrize("changes", CASES, ids=lambda c: "-".join(v for v in c.values() if isinstance(v, str)))
 def test_law_matches_direct_evaluation(changes):
     rng = np.random.default_rng(7)
     p = _params(valve_command_limit=1000.0, **changes)
@@ -170,7 +174,7 @@ def test_law_matches_direct_evaluation(changes):
 
 
 @pytest.mark.parametrize("changes", [c for c in CASES if c["filter_error_feedback"] == "previous_sample"],
-                         ids=lambda c: "-".join(c.values()))
+                         ids=lambda c: "-".join(v for v in c.values() if isinstance(v, str)))
 def test_lyapunov_identities_31_and_34(changes):
     """dL3/dt along the true dynamics (10) equals the right-hand sides of (31) and (34)."""
     rng = np.random.default_rng(11)

@@ -106,6 +106,9 @@ DEFAULT_TUNED = {
     "adaptation_rate_5": 0.0,
     "adaptation_rate_6": 103000.0,
 }
+#: AAC's own Gamma_44 (``aac_adaptation_rate_4``): the robust search's value, which AAPPC used
+#: until its adaptation_rate_4 was raised (docs/tuning_robust_r9.json).
+AAC_ADAPTATION_RATE_4 = 1640.0
 
 
 def _gain(name: str, default: float, paper: float, unit: str, description: str,
@@ -168,6 +171,12 @@ _ADAPTATION = tuple(
           allow_zero=True)
     for i in range(6)
 ) + (
+    _gain("aac_adaptation_rate_4", AAC_ADAPTATION_RATE_4, PAPER_GAMMA[3], "(see docs)",
+          "AAC only: adaptation rate Gamma_44 of theta_4 that AAC uses in place of "
+          "adaptation_rate_4 (before aac_gamma_normalization)", allow_zero=True,
+          note="AAPPC's default adaptation_rate_4 is tuned over the envelope; AAC at that rate "
+               "reaches the end stop in some envelope runs, so AAC keeps the rate it was "
+               "checked with (docs/ROBUSTNESS.md)"),
     _gain("adaptation_leakage", 1e-7, 1e-7, "1", "Leakage kappa of Eq. (33) (sigma-modification times h(t))",
           allow_zero=True),
 ) + tuple(
@@ -267,6 +276,7 @@ class AAPPCGains(LawInputs):
     adaptation_rate_4: float
     adaptation_rate_5: float
     adaptation_rate_6: float
+    aac_adaptation_rate_4: float
     adaptation_leakage: float
     theta_hat_initial_1: float
     theta_hat_initial_2: float
@@ -317,6 +327,8 @@ class _Coefficients:
 def _coefficients(g: AAPPCGains, prescribed: bool) -> _Coefficients:
     gamma = (g.adaptation_rate_1, g.adaptation_rate_2, g.adaptation_rate_3,
              g.adaptation_rate_4, g.adaptation_rate_5, g.adaptation_rate_6)
+    if not prescribed:
+        gamma = gamma[:3] + (g.aac_adaptation_rate_4,) + gamma[4:]
     if not prescribed and g.aac_gamma_normalization == "final_bounds":
         # AAC is driven by z_i where AAPPC's (33) is driven by chi_i/Phi_i = z_i/Phi_i^2.
         gamma = (tuple(rate / g.phi2_final ** 2 for rate in gamma[:4])
@@ -422,7 +434,8 @@ class AAPPC(KernelLaw):
 class AAC(AAPPC):
     """AAC: the AAPPC design without prescribed performance functions (``x_i = z_i``,
     ``b_i = 1``, ``B_i = 1``); chi_i are reported against the same Phi_i(t), never a fault.
-    Same parameters (``aac_gamma_normalization`` applies here only)."""
+    Same parameters, except that ``aac_adaptation_rate_4`` replaces ``adaptation_rate_4`` and
+    ``aac_gamma_normalization`` applies (both to AAC only)."""
 
     controller_type = "aac"
     SUMMARY = "the same law without prescribed performance functions"
