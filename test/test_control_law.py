@@ -243,3 +243,54 @@ def test_saturation_limits_the_applied_command_only():
     u = law.compute(0.0, 0.0, 0.0, 5e6, 5e6, 1e-4, 0.0, 0.0)
     assert u == pytest.approx(0.01 * math.copysign(1, law.diagnostics[1]))
     assert abs(law.diagnostics[1]) > 0.01
+
+
+def _filter_robust(eps, gain, h):
+    return -eps * gain ** 2 / (eps * gain * np.tanh(eps / h) + h)
+
+
+@pytest.mark.parametrize("controller_type", ["aappc", "aac"])
+def test_backward_euler_filters_use_this_samples_alpha(controller_type):
+    """command_filter_discretization = backward_euler: alpha_if of this sample is
+    (alpha_if + T (omega_i alpha_i + robust(alpha_if - alpha_i))) / (1 + T omega_i) with this
+    sample's alpha_i (the robust term at the previous filter state), the law then runs on it
+    (z_2 = v - alpha_1f, z_3 = zeta_3 - alpha_2f, alpha_if' = -omega_i eps_i + robust) and
+    keeps it: no forward step after the sample."""
+    rng = np.random.default_rng(11)
+    p = _params(controller_type=controller_type, valve_command_limit=1000.0,
+                command_filter_discretization="backward_euler", filter_gain_2=40000.0)
+    direct = Direct(p)
+    T = p["sample_time"]
+    checked = 0
+    for _ in range(300):
+        law = _law(p)
+        inputs, _, theta = _random_case(rng, law, direct, p)
+        t = inputs[0]
+        h = p["h_numerator"] / (t ** 2 + p["h_offset"])
+        a1f, a2f = law.state.alpha1f, law.state.alpha2f
+        eps0 = np.zeros(2)
+
+        def implicit(prev, alpha, i):
+            w = p[f"filter_gain_{i}"]
+            robust = _filter_robust(prev - alpha, p[f"filter_robust_gain_{i}"], h)
+            return (prev + T * (w * alpha + robust)) / (1 + T * w)
+
+        alpha1 = direct.evaluate(*inputs, a1f, a2f, theta, eps0)["alpha1"]  # no a1f in it
+        new1 = implicit(a1f, alpha1, 1)
+        alpha2 = direct.evaluate(*inputs, new1, a2f, theta, eps0)["alpha2"]  # no a2f in it
+        new2 = implicit(a2f, alpha2, 2)
+        d = direct.evaluate(*inputs, new1, new2, theta, eps0)
+        if controller_type == "aappc" and not (np.abs(d["x"]) < 1).all():
+            with pytest.raises(ControllerFault):  # the new filter states leave a bound
+                law.compute(*inputs, 0.0)
+            continue
+        law.compute(*inputs, 0.0)
+        checked += 1
+        diag = named_diagnostics(law)
+        assert diag["alpha1f"] == pytest.approx(new1, rel=1e-12, abs=1e-15)
+        assert diag["alpha2f"] == pytest.approx(new2, rel=1e-10, abs=1e-12)
+        assert law.state.alpha1f == diag["alpha1f"] and law.state.alpha2f == diag["alpha2f"]
+        assert diag["u_unsaturated"] == pytest.approx(d["u"], rel=1e-9, abs=1e-12)
+        for i in range(3):
+            assert diag[f"z{i + 1}"] == pytest.approx(d["z"][i], rel=1e-12, abs=1e-15)
+    assert checked >= 50

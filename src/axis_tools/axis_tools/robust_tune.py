@@ -10,7 +10,8 @@ candidates per call, so the cores stay busy). Its result:
 * ``worst``: the largest ``M_e / target`` over the spec runs (targets per scenario,
   :data:`TARGETS`: 5 um for steps, 8 um for sines and multisines), ``p95`` the 95th
   percentile of that ratio;
-* ``paper``: M_e of the paper's cases (step, sine; default plant) against last round's
+* ``paper``: M_e of the paper's cases (step, sine; default plant; the label's controller
+  overrides and the candidate's values) against last round's
   targets (:data:`PAPER_TARGETS`: 2 um and 3 um, max|u| <= 0.25 V in the step case).
 
 Ranking (:func:`rank_key`): candidates that meet the paper targets and succeed on every spec
@@ -26,6 +27,7 @@ import numpy as np
 
 from .batch import run_batch
 from .config import resolve
+from .study_runs import set_text
 
 __all__ = ["TARGETS", "PAPER_TARGETS", "evaluate", "rank_key", "candidate_sets"]
 
@@ -62,12 +64,14 @@ def evaluate(points: list[dict], spec, controller: str, threads: int | None = No
     for label in [controller, *sorted(wanted - {r.controller for r in guard_runs})]:
         if not any(r.controller == label for r in runs + guard_runs):
             raise ValueError(f"the spec has no run of controller '{label}'")
-    ctype = spec.controllers[controller].controller_type
+    label = spec.controllers[controller]
+    # the paper cases run the label's configuration too (its controller overrides)
+    own = [f"ppc_controller/{name}={set_text(value, name)}" for name, value in label.set]
     configs, owners = [], []
     for c, point in enumerate(points):
         extra = candidate_sets(point)
         configs += [resolve(spec.preset, sets=list(r.sets) + extra) for r in runs + guard_runs]
-        configs += [resolve("default", sets=extra, scenario=s, controller=ctype)
+        configs += [resolve("default", sets=own + extra, scenario=s, controller=label.controller_type)
                     for s in ("step", "sine")]
         owners.append(len(runs) + len(guard_runs) + 2)
     results = run_batch(configs, spec.duration, spec.steady_window, threads=threads)

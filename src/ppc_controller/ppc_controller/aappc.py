@@ -106,8 +106,9 @@ DEFAULT_TUNED = {
     "adaptation_rate_5": 0.0,
     "adaptation_rate_6": 103000.0,
 }
-#: AAC's own Gamma_44 (``aac_adaptation_rate_4``): the robust search's value, which AAPPC used
-#: until its adaptation_rate_4 was raised (docs/tuning_robust_r9.json).
+#: AAC's own Gamma_44 (``aac_adaptation_rate_4``): the robust search's value, AAPPC's default too
+#: (a separate parameter so that AAPPC's can be tuned without moving AAC: at 2400 AAC reaches
+#: the end stop in 10 of 435 runs of config/studies/envelope.yaml).
 AAC_ADAPTATION_RATE_4 = 1640.0
 
 
@@ -127,6 +128,11 @@ _STRUCTURE = (
               "Algebraic loop of Eqs. (19)/(23): previous_sample = use eps_i of sample k-1 in alpha_i; "
               "none = drop the -eps_i term", choices=("previous_sample", "none"), read_only=True, paper="previous_sample",
               note="previous_sample is marginally stable at filter_gain * sample_time = 1 (docs)"),
+    ParamSpec("command_filter_discretization", "forward_euler", "",
+              "How the command filters (13) are stepped: forward_euler = alpha_if of sample k+1 "
+              "from alpha_i of sample k (alpha_if lags alpha_i by a sample); backward_euler = "
+              "alpha_if of sample k from alpha_i of sample k (no sample of lag; docs/CONTROLLER.md)",
+              choices=("forward_euler", "backward_euler"), read_only=True, paper="forward_euler"),
     ParamSpec("bound_policy", "fault", "",
               "AAPPC: what a violated prescribed bound (|chi_i| >= 1) does. fault = stop with a "
               "controller fault (the paper's claim is that it never happens; the reproduction "
@@ -174,9 +180,8 @@ _ADAPTATION = tuple(
     _gain("aac_adaptation_rate_4", AAC_ADAPTATION_RATE_4, PAPER_GAMMA[3], "(see docs)",
           "AAC only: adaptation rate Gamma_44 of theta_4 that AAC uses in place of "
           "adaptation_rate_4 (before aac_gamma_normalization)", allow_zero=True,
-          note="AAPPC's default adaptation_rate_4 is tuned over the envelope; AAC at that rate "
-               "reaches the end stop in some envelope runs, so AAC keeps the rate it was "
-               "checked with (docs/ROBUSTNESS.md)"),
+          note="a separate parameter so that AAPPC's adaptation_rate_4 can be tuned without "
+               "moving AAC (docs/CONTROLLER.md)"),
     _gain("adaptation_leakage", 1e-7, 1e-7, "1", "Leakage kappa of Eq. (33) (sigma-modification times h(t))",
           allow_zero=True),
 ) + tuple(
@@ -256,6 +261,7 @@ class AAPPCGains(LawInputs):
 
     gain_scaling: str
     filter_error_feedback: str
+    command_filter_discretization: str
     bound_policy: str
     aac_gamma_normalization: str
     k1: float
@@ -362,6 +368,7 @@ def _kernel_values(g: AAPPCGains, c: _Coefficients, prescribed: bool) -> dict:
     values = {name: getattr(g, name) for name in aappc_kernel.GAINS if hasattr(g, name)}
     values.update(prescribed=prescribed, scale_z=c.scale_z, use_eps=c.use_eps,
                   clamp=g.bound_policy == "clamp", minus_c=c.minus_c,
+                  implicit=g.command_filter_discretization == "backward_euler",
                   theta4_from_state=g.load_estimate_start == "first_state",
                   kq_A_beta_over_m=c.kq_A_beta_over_m, beta_A2=c.beta_A2)
     for i in range(3):

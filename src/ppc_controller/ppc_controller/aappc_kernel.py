@@ -36,7 +36,7 @@ FAULT_SIZE = 5
 
 #: The packed gains vector: flags (1.0 / 0.0), then values and products of values named after
 #: the paper's symbols (see ``aappc._Coefficients``).
-GAINS = ("prescribed", "scale_z", "use_eps", "clamp", "minus_c", "theta4_from_state",
+GAINS = ("prescribed", "scale_z", "use_eps", "clamp", "minus_c", "theta4_from_state", "implicit",
          "phi_delta_1", "phi_delta_2", "phi_delta_3", "phi1_final", "phi2_final", "phi3_final",
          "minus_c_phi_delta_1", "minus_c_phi_delta_2", "minus_c_phi_delta_3",
          "omega_k_1", "omega_k_2", "omega_k_3", "h_numerator", "h_offset", "load_mass",
@@ -53,7 +53,7 @@ GAINS = ("prescribed", "scale_z", "use_eps", "clamp", "minus_c", "theta4_from_st
 STATE = ("theta1", "theta2", "theta3", "theta4", "theta5", "theta6", "alpha1f", "alpha2f",
          "eps1_prev", "eps2_prev", "started", "bound_violations", "counted_at")
 
-(_PRESCRIBED, _SCALE_Z, _USE_EPS, _CLAMP, _MINUS_C, _TH4_STATE, _D1, _D2, _D3, _F1, _F2, _F3,
+(_PRESCRIBED, _SCALE_Z, _USE_EPS, _CLAMP, _MINUS_C, _TH4_STATE, _IMPLICIT, _D1, _D2, _D3, _F1, _F2, _F3,
  _CD1, _CD2, _CD3, _WK1, _WK2, _WK3, _HN, _HO, _M, _AREA, _FG1, _FR1, _FG2, _FR2, _C1, _C2, _C3, _RG2, _RG3,
  _V01, _V02, _BA2, _BETA, _PS, _PR, _KABM, _LIM, _LEAK, _TG1, _TG2, _TG3, _TG4, _TG5, _TG6,
  _TS) = range(len(GAINS) - 12)
@@ -95,11 +95,19 @@ def _robust(x, delta, bound, b, h):
 @njit(cache=True, error_model="numpy", inline="always")
 def _filter(g, s, alpha, use_eps, started, prev, out, gain, robust_gain, h):
     """Command filter (13) of stage i: ``(alpha_i, eps_i, alpha_if')``, alpha_i less the
-    previous sample's eps_i with ``previous_sample``; alpha_if(0) = alpha_i(0) at sample 0."""
+    previous sample's eps_i with ``previous_sample``; alpha_if(0) = alpha_i(0) at sample 0.
+    Backward Euler (``implicit``): alpha_if of this sample is updated from this sample's
+    alpha_i first, ``(alpha_if + T (omega_i alpha_i + robust)) / (1 + T omega_i)`` with the
+    robust term of the previous sample's eps_i (explicit), so alpha_if' is its increment
+    over the sample just ended; forward Euler updates it after the sample (end of the step)."""
     if use_eps:
         alpha -= s[prev]
     if not started:
         s[out] = alpha
+    elif g[_IMPLICIT] != 0.0:
+        ts, w = g[_TS], g[gain]
+        robust = _robust(s[out] - alpha, g[robust_gain], 1.0, 1.0, h)
+        s[out] = (s[out] + ts * (w * alpha + robust)) / (1.0 + ts * w)
     eps = s[out] - alpha
     return alpha, eps, -g[gain] * eps + _robust(eps, g[robust_gain], 1.0, 1.0, h)
 
@@ -194,10 +202,11 @@ def aappc_step(g, s, d, fault, t, y, v, p1, p2, r, r_dot, r_ddot):
     s[5] = th6 - g[_TG6] * (w3 + leak * th6)
     for j in range(6):  # projection onto [theta_min_j, theta_max_j]
         s[j] = min(max(s[j], g[_TMIN + j]), g[_TMAX + j])
-    # Eq. (13): filters, forward Euler
-    ts = g[_TS]
-    s[_A1F] += ts * da1f
-    s[_A2F] += ts * da2f
+    # Eq. (13): filters, forward Euler (backward Euler: updated in _filter)
+    if g[_IMPLICIT] == 0.0:
+        ts = g[_TS]
+        s[_A1F] += ts * da1f
+        s[_A2F] += ts * da2f
     s[_E1P], s[_E2P] = eps1, eps2
     s[_STARTED] = 1.0
     return u_applied

@@ -1,0 +1,57 @@
+# A second check of the envelope of config/studies/envelope.yaml on points no search was scored
+# on (seed 777, 64 random corners and 300 draws per scenario): the default against the winner
+# of docs/tuning_robust_r9.json (labels *_r9), for AAPPC and AAC, and AAPPC with
+# adaptation_rate_4 = 2400. docs/CONTROLLER.md, "Every
+# vertex of the envelope", quotes it:
+#   scripts/study.sh --spec config/studies/envelope_unseen.yaml --out out/envelope_unseen
+name: envelope_unseen
+preset: default
+duration: 40.0
+steady_window: 10.0
+seed: 777
+draws: 300
+corners: 64
+nominal: true
+controllers:
+  aappc: {controller_type: aappc}
+  aappc_r9: {controller_type: aappc, set: {k1: 353.0, k2: 312.0, k3: 942.0, phi1_initial: 0.000888, phi2_initial: 0.282, phi3_initial: 533.0, adaptation_rate_1: 46900000.0, adaptation_rate_2: 2470.0, adaptation_rate_3: 228000.0, adaptation_rate_4: 2920.0, adaptation_rate_6: 144000.0, robust_gain_2: 0.113, robust_gain_3: 21.9, phi1_final: 0.000444, phi2_final: 0.141, phi3_final: 177.66666666666666}}
+  aappc_2400: {controller_type: aappc, set: {adaptation_rate_4: 2400.0}}
+  aac: {controller_type: aac}
+  aac_r9: {controller_type: aac, set: {k1: 353.0, k2: 312.0, k3: 942.0, phi1_initial: 0.000888, phi2_initial: 0.282, phi3_initial: 533.0, adaptation_rate_1: 46900000.0, adaptation_rate_2: 2470.0, adaptation_rate_3: 228000.0, adaptation_rate_4: 2920.0, adaptation_rate_6: 144000.0, robust_gain_2: 0.113, robust_gain_3: 21.9, phi1_final: 0.000444, phi2_final: 0.141, phi3_final: 177.66666666666666}}
+scenarios:
+  step:
+    set: {scenario: step, step.low: 0.0}
+    uncertain:
+      step_height: {params: reference_gen/step.high, value: {uniform: [0.001, 0.02]}}
+      step_ramp: {params: reference_gen/step.ramp_time, value: {uniform: [0.5, 2.0]}}
+      step_period: {params: reference_gen/step.period, value: {uniform: [4.0, 10.0]}}
+  sine:
+    set: {scenario: sine, sine.offset: 0.0}
+    uncertain:
+      sine_amplitude: {params: reference_gen/sine.amplitude, value: {uniform: [0.001, 0.015]}}
+      sine_frequency: {params: reference_gen/sine.frequency, value: {uniform: [0.25, 1.0]}}
+  multisine:
+    set: {scenario: multisine}
+uncertain:
+  load_force: {params: hydraulic_plant/load_force.offset, value: {uniform: [0.0, 1500.0]}}
+  load_force_amplitude: {params: hydraulic_plant/load_force.amplitude, value: {uniform: [0.0, 200.0]}}
+  load_mass: {params: hydraulic_plant/load_mass, value: {uniform: [24.0, 45.0]}}
+  bulk_modulus: {params: hydraulic_plant/bulk_modulus, value: {uniform: [5.6e8, 8.4e8]}}
+  flow_gain: {params: hydraulic_plant/flow_gain, factor: {uniform: [0.9, 1.1]}}
+  supply_pressure: {params: hydraulic_plant/supply_pressure, value: {uniform: [9.0e6, 11.0e6]}}
+  internal_leakage:
+    params: [hydraulic_plant/internal_leakage.offset, hydraulic_plant/internal_leakage.amplitude]
+    factor: {uniform: [0.0, 3.0]}
+  viscous_friction:
+    params: [hydraulic_plant/viscous_friction.offset, hydraulic_plant/viscous_friction.amplitude]
+    factor: {uniform: [0.5, 2.0]}
+  coulomb_friction:
+    params: [hydraulic_plant/coulomb_friction.offset, hydraulic_plant/coulomb_friction.amplitude]
+    factor: {uniform: [0.5, 2.0]}
+  stribeck_friction:
+    params: [hydraulic_plant/stribeck_friction.offset, hydraulic_plant/stribeck_friction.amplitude]
+    factor: {uniform: [0.5, 2.0]}
+figures:
+  success_grid: [load_force, load_mass]
+  bins: 6
+
