@@ -71,11 +71,14 @@ PPF_RATIO = {"phi1": 2.0, "phi2": 2.0, "phi3": 3.0}  # Phi_i0 / Phi_i_inf as pri
 
 
 def overrides(point: dict) -> dict:
-    out = dict(point)
+    """The parameter values of a searched point: each PPF final = its initial / the ratio
+    (``phi<i>_ratio`` when searched, else :data:`PPF_RATIO`)."""
+    out = {k: v for k, v in point.items() if not k.endswith("_ratio")}
     for i in (1, 2, 3):
         key = f"phi{i}_initial"
         if key in out:
-            out[f"phi{i}_final"] = out[key] / PPF_RATIO[f"phi{i}"]
+            ratio = point.get(f"phi{i}_ratio", PPF_RATIO[f"phi{i}"])
+            out[f"phi{i}_final"] = out[key] / ratio
     return out
 
 
@@ -252,10 +255,36 @@ ROBUST_SPACE = dict(SPACE, phi1_initial=(5e-5, 2e-3, True), phi2_initial=(0.05, 
 
 
 def current_point(space) -> dict:
-    """The declared default of every searched parameter (candidate 0)."""
+    """The declared default of every searched parameter (candidate 0); ``phi<i>_ratio`` is the
+    default's Phi_i0 / Phi_iinf."""
     from ppc_controller.parameters import CONTROLLER_CORE
     defaults = CONTROLLER_CORE.preset("default")
-    return {name: defaults[name] for name in space}
+    return {name: (defaults[f"{name[:4]}_initial"] / defaults[f"{name[:4]}_final"]
+                   if name.endswith("_ratio") else defaults[name]) for name in space}
+
+
+def search_space(extra: list[str]) -> dict:
+    """:data:`ROBUST_SPACE` with the ``--search NAME=LO:HI`` ranges (log scale when LO > 0);
+    NAME is a double parameter of the controller or ``phi<i>_ratio`` (Phi_i0 / Phi_iinf)."""
+    from ppc_controller.parameters import CONTROLLER_CORE
+    space = dict(ROBUST_SPACE)
+    doubles = {s.name for s in CONTROLLER_CORE.specs if s.type_name == "double"}
+    for item in extra:
+        name, _, rng = item.partition("=")
+        lo, _, hi = rng.partition(":")
+        try:
+            low, high = float(lo), float(hi)
+        except ValueError:
+            raise SystemExit(f"tune.sh: error: --search {item!r}: expected NAME=LO:HI") from None
+        if name not in doubles and name not in ("phi1_ratio", "phi2_ratio", "phi3_ratio"):
+            raise SystemExit(f"tune.sh: error: --search {item!r}: '{name}' is not a double "
+                             "parameter of the controller nor phi1_ratio/phi2_ratio/phi3_ratio")
+        if not low < high:
+            raise SystemExit(f"tune.sh: error: --search {item!r}: needs LO < HI")
+        if name.endswith("_ratio") and low <= 1.0:
+            raise SystemExit(f"tune.sh: error: --search {item!r}: a PPF ratio must be > 1")
+        space[name] = (low, high, low > 0.0)
+    return space
 
 
 def robust_main(args, argv) -> int:
@@ -271,10 +300,12 @@ def robust_main(args, argv) -> int:
             return 2
     rng = np.random.default_rng(args.seed)
     start = time.time()
-    first = current_point(ROBUST_SPACE)
+    space = search_space(args.search)
+    first = current_point(space)
     if args.start:  # continue a search: its winner (the searched values) is candidate 0
-        first = json.loads(open(args.start).read())["winner_result"]["searched"]
-    stages = [[first] + [sample(rng, None, 0.0, ROBUST_SPACE) for _ in range(args.candidates)]]
+        earlier = json.loads(open(args.start).read())["winner_result"]["searched"]
+        first.update({k: v for k, v in earlier.items() if k in space})
+    stages = [[first] + [sample(rng, None, 0.0, space) for _ in range(args.candidates)]]
     spreads = [0.3, 0.15, 0.08, 0.04][:max(0, args.rounds)]
     total = len(stages[0]) + args.refine * len(spreads)
     results: list[dict] = []
@@ -282,7 +313,7 @@ def robust_main(args, argv) -> int:
         for stage in range(1 + len(spreads)):
             if stage:
                 top = robust_tune.best(results)
-                stages.append([sample(rng, top["point"], spreads[stage - 1], ROBUST_SPACE)
+                stages.append([sample(rng, top["searched"], spreads[stage - 1], space)
                                for _ in range(args.refine)])
             batch = stages[stage]
             for i in range(0, len(batch), args.batch):
@@ -346,6 +377,10 @@ def main(argv=None) -> int:
                     help="with --spec: start from the winner of an earlier robust search")
     ap.add_argument("--batch", type=int, default=6,
                     help="with --spec: candidates per batch-engine call")
+    ap.add_argument("--search", action="append", default=[], metavar="NAME=LO:HI",
+                    help="with --spec: also search NAME in [LO, HI] (log scale when LO > 0); "
+                         "NAME = a double parameter of the controller or phi<i>_ratio "
+                         "(Phi_i0 / Phi_iinf, default 2, 2, 3); repeatable")
     args = ap.parse_args(argv)
     if args.spec:
         return robust_main(args, argv)

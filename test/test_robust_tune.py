@@ -54,3 +54,59 @@ def test_a_spec_without_the_controller_is_refused():
         assert "lqr" in str(exc)
     else:
         raise AssertionError("no error")
+
+
+def test_the_paper_cases_run_the_labels_overrides():
+    """A label with controller overrides: its paper cases get them too (with the candidate's)."""
+    spec_dict = dict(SPEC, controllers={"aappc_be": {
+        "controller_type": "aappc",
+        "set": {"command_filter_discretization": "backward_euler", "filter_gain_2": 40000.0}}})
+    spec = parse_spec(spec_dict)
+    (good,) = robust_tune.evaluate([GOOD], spec, "aappc_be")
+    sets = ["ppc_controller/command_filter_discretization=backward_euler",
+            "ppc_controller/filter_gain_2=40000.0", "ppc_controller/k1=431.0"]
+    step = simulate(resolve("default", sets=sets, scenario="step", controller="aappc"),
+                    spec.duration, steady_window=spec.steady_window)
+    plain = simulate(resolve("default", sets=sets[2:], scenario="step", controller="aappc"),
+                     spec.duration, steady_window=spec.steady_window)
+    assert good["paper_um"]["step"] == step.metrics["max_abs_z1"] * 1e6
+    assert step.metrics["max_abs_z1"] != plain.metrics["max_abs_z1"]
+
+
+def _tune(*args):
+    import subprocess
+    import sys
+    from pathlib import Path
+    script = Path(__file__).resolve().parent.parent / "scripts" / "tune.py"
+    spec = Path(__file__).resolve().parent.parent / "config" / "studies" / "envelope_tune_r9.yaml"
+    return subprocess.run([sys.executable, str(script), "--spec", str(spec), *args],
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_a_bad_search_range_is_one_line_naming_it():
+    for arg, words in (("k9=1:2", "'k9' is not a double parameter"),
+                       ("k1=5:1", "needs LO < HI"), ("k1=a:b", "expected NAME=LO:HI"),
+                       ("phi3_ratio=0.5:3", "must be > 1")):
+        proc = _tune("--search", arg, "--candidates", "0", "--refine", "0", "--out", "/dev/null")
+        assert proc.returncode != 0, arg
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1 and words in lines[0] and "Traceback" not in proc.stderr, proc.stderr
+
+
+def test_a_searched_ppf_ratio_sets_the_final_bound():
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parent.parent / "scripts" / "tune.py"
+    module_spec = importlib.util.spec_from_file_location("tune_script", path)
+    tune = importlib.util.module_from_spec(module_spec)
+    module_spec.loader.exec_module(tune)
+    out = tune.overrides({"phi3_initial": 300.0, "phi3_ratio": 1.5, "phi2_initial": 0.2})
+    assert out == {"phi3_initial": 300.0, "phi3_final": 200.0, "phi2_initial": 0.2,
+                   "phi2_final": 0.1}
+    space = tune.search_space(["phi3_ratio=1.2:4", "filter_gain_2=5000:200000"])
+    assert space["phi3_ratio"] == (1.2, 4.0, True) and space["filter_gain_2"][:2] == (5000.0, 2e5)
+    from ppc_controller.parameters import CONTROLLER_CORE
+    default = CONTROLLER_CORE.preset("default")
+    start = tune.current_point(space)
+    assert start["phi3_ratio"] == default["phi3_initial"] / default["phi3_final"]
+    assert start["filter_gain_2"] == default["filter_gain_2"]
