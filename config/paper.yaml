@@ -106,7 +106,7 @@
     # -- AAPPC (Eqs. 12-33) and AAC (controller_type: aappc, aac)
     gain_scaling: 'chi'  # Where k_i acts: 'chi' = literal -omega_i k_i (1-chi_i^2) chi_i; 'z' = the same term times Phi_i(t), i.e. on z_i (keeps the Lyapunov argument, see docs), read-only
     filter_error_feedback: 'previous_sample'  # Algebraic loop of Eqs. (19)/(23): previous_sample = use eps_i of sample k-1 in alpha_i; none = drop the -eps_i term, read-only
-    command_filter_discretization: 'forward_euler'  # How the command filters (13) are stepped: forward_euler = alpha_if of sample k+1 from alpha_i of sample k (alpha_if lags alpha_i by a sample); backward_euler = alpha_if of sample k from alpha_i of sample k (no sample of lag; docs/CONTROLLER.md), read-only
+    command_filter_discretization: 'forward_euler'  # How the command filters (13) are stepped: forward_euler = alpha_if of sample k+1 from alpha_i of sample k (alpha_if lags alpha_i by a sample); backward_euler = alpha_if of sample k from alpha_i of sample k (less than a sample of lag; docs/CONTROLLER.md), read-only
     bound_policy: 'fault'  # AAPPC: what a violated prescribed bound (|chi_i| >= 1) does. fault = stop with a controller fault (the paper's claim is that it never happens; the reproduction uses this); clamp = go on with chi_i clamped just inside +-1 (|chi_i| = 1 - 1e-6 in the law) and count the clamped samples in the diagnostics (bound_violations)
     aac_gamma_normalization: 'final_bounds'  # AAC only: adaptation rates used by AAC. final_bounds = Gamma_jj / Phi_2inf^2 (j <= 4) and Gamma_jj / Phi_3inf^2 (j = 5, 6), the rates AAPPC's law (33) has in steady state; none = the printed Gamma unchanged (diverges in SI, see docs), read-only
     k1: 500.0  # Stabilising gain k_1 (Eq. 19) [1/s]

@@ -310,7 +310,8 @@ def _report(results, figures, args, docs: Path) -> list[str]:
 
 #: the robust searches behind the default preset, in order (each continues the previous one)
 ROBUST_CHAIN = ("tuning_robust_stage1.json", "tuning_robust.json", "tuning_robust_r4.json",
-                "tuning_robust_r5.json", "tuning_robust_r6.json", "tuning_robust_r8.json")
+                "tuning_robust_r5.json", "tuning_robust_r6.json", "tuning_robust_r8.json",
+                "tuning_robust_r10.json")
 
 
 def _robust_tuning_section(docs, first: dict, ratios: dict) -> list[str]:

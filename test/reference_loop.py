@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from test_control_law import Direct
+from test_control_law import Direct, _filter_robust
 from test_plant_model import ref_rhs
 
 
@@ -86,6 +86,13 @@ def _backstepping_run(plant_params, law_params, samples):
                     lambda x, r, rd, rdd: law.step(x[0], x[1], x[2], x[3], r, rd, rdd)["u"])
 
 
+def _implicit(p, previous, alpha, i, h):
+    """Backward-Euler step of filter (13) i, the robust term at the previous filter state."""
+    T, w = p["sample_time"], p[f"filter_gain_{i}"]
+    robust = _filter_robust(previous - alpha, p[f"filter_robust_gain_{i}"], h)
+    return (previous + T * (w * alpha + robust)) / (1 + T * w)
+
+
 def straightforward_run(plant_params, law_params, samples):
     """Returns arrays (y, u) of ``samples`` samples (AAPPC, AAC, PID or backstepping by
     ``controller_type``)."""
@@ -103,6 +110,7 @@ def straightforward_run(plant_params, law_params, samples):
         zeta3, _, _, H1, _ = direct.model(*x, 1)
         theta[3] = min(max(zeta3 - theta[:3] @ H1[:3], low[3]), high[3])
     a1f = a2f = None
+    implicit = law_params["command_filter_discretization"] == "backward_euler"
     eps = np.zeros(2)
     lim = law_params["valve_command_limit"]
     ys, us = [], []
@@ -113,12 +121,19 @@ def straightforward_run(plant_params, law_params, samples):
             first = direct.evaluate(t, *x, r, rd, 0.0, 0.0, theta, eps)
             a1f = first["alpha1"]
             a2f = direct.evaluate(t, *x, r, rd, a1f, 0.0, theta, eps)["alpha2"]
+        elif implicit:  # backward Euler: this sample's alpha_i moves alpha_if first
+            h = law_params["h_numerator"] / (t * t + law_params["h_offset"])
+            alpha1 = direct.evaluate(t, *x, r, rd, a1f, a2f, theta, eps)["alpha1"]
+            a1f = _implicit(law_params, a1f, alpha1, 1, h)
+            alpha2 = direct.evaluate(t, *x, r, rd, a1f, a2f, theta, eps)["alpha2"]
+            a2f = _implicit(law_params, a2f, alpha2, 2, h)
         d = direct.evaluate(t, *x, r, rd, a1f, a2f, theta, eps)
         u = min(lim, max(-lim, d["u"]))
         ys.append(x[0])
         us.append(u)
         theta = np.clip(theta + T * d["theta_dot"], low, high)  # projection
-        a1f, a2f = a1f + T * d["da1f"], a2f + T * d["da2f"]
+        if not implicit:
+            a1f, a2f = a1f + T * d["da1f"], a2f + T * d["da2f"]
         if law_params["filter_error_feedback"] == "previous_sample":
             eps = np.array([d["e1"], d["e2"]])
         x = _rk4(plant_params, t, x, u)

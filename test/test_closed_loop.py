@@ -45,7 +45,11 @@ def test_aappc_at_most_half_of_aac_once_adapted():
     (docs/REPRODUCTION.md, Tuning); the 40 s figures are in the report."""
     root = Path(__file__).resolve().parent.parent
     first = json.loads((root / "docs" / "tuning_result.json").read_text())["winner"]
-    sets = [f"ppc_controller/{k}={v!r}" for k, v in first.items()]
+    sets = [f"ppc_controller/{k}={v!r}" for k, v in first.items()] + [
+        # the command filters of that tuning, and AAC's Gamma_44 shared with AAPPC's as then
+        f"ppc_controller/aac_adaptation_rate_4={first['adaptation_rate_4']!r}",
+        "ppc_controller/command_filter_discretization=forward_euler",
+        "ppc_controller/filter_gain_1=2000.0", "ppc_controller/filter_gain_2=2000.0"]
     runs = {c: simulate(resolve(controller=c, scenario="step", sets=sets), 12.0)
             for c in ("aappc", "aac")}
     window = lambda r: np.abs(r["z1"][r["t"] >= 8.0]).max()  # noqa: E731

@@ -143,6 +143,7 @@ def _random_case(rng, law, direct, p, consistent=False):
 
 #: distinct Gamma_44 of AAPPC and AAC (each law must use its own)
 CASES = [dict(controller_type=c, gain_scaling=g, filter_error_feedback=f,
+              command_filter_discretization="forward_euler",
               adaptation_rate_4=2400.0, aac_adaptation_rate_4=900.0)
          for c in ("aappc", "aac") for g in ("z", "chi") for f in ("none", "previous_sample")]
 

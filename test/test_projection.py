@@ -98,7 +98,8 @@ DRIFT_CORNER = [
     phi1_final=0.00051, phi2_final=0.123, phi3_final=180.66666666666666,
     adaptation_rate_1=3.35e7, adaptation_rate_2=2440.0, adaptation_rate_3=82800.0,
     adaptation_rate_4=1940.0, adaptation_rate_6=147000.0, robust_gain_2=0.0414,
-    robust_gain_3=16.8).items()]
+    robust_gain_3=16.8, filter_gain_1=2000.0, filter_gain_2=2000.0,
+    command_filter_discretization="forward_euler").items()]  # the command filters of that time
 
 
 def test_projection_stops_the_drift_that_undamps_the_axis():

@@ -1,5 +1,6 @@
-# The tuning spec of docs/tuning_robust_r9_be.json: config/studies/envelope_tune_r9.yaml with
-# AAPPC and AAC on backward-Euler command filters and filter_gain_2 = 40000 1/s.
+# The tuning spec of docs/tuning_robust_r10.json: config/studies/envelope_tune_r9.yaml with
+# AAPPC and AAC on backward-Euler command filters (filter_gain_2 = 40000 1/s here; the search
+# of r10 sets filter_gain_2 of every candidate itself, --search filter_gain_2=...).
 name: envelope_tune_r9_be
 preset: default
 duration: 40.0

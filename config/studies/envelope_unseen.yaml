@@ -1,8 +1,7 @@
 # A second check of the envelope of config/studies/envelope.yaml on points no search was scored
-# on (seed 777, 64 random corners and 300 draws per scenario): the default against the winner
-# of docs/tuning_robust_r9.json (labels *_r9), for AAPPC and AAC, and AAPPC with
-# adaptation_rate_4 = 2400. docs/CONTROLLER.md, "Every
-# vertex of the envelope", quotes it:
+# on (seed 777, 64 random corners and 300 draws per scenario): the default (docs/tuning_robust_r10.json)
+# against the previous one (docs/tuning_robust_r8.json, forward-Euler command filters; labels *_r8),
+# for AAPPC and AAC. docs/CONTROLLER.md, "Every vertex of the envelope", quotes it:
 #   scripts/study.sh --spec config/studies/envelope_unseen.yaml --out out/envelope_unseen
 name: envelope_unseen
 preset: default
@@ -14,10 +13,9 @@ corners: 64
 nominal: true
 controllers:
   aappc: {controller_type: aappc}
-  aappc_r9: {controller_type: aappc, set: {k1: 353.0, k2: 312.0, k3: 942.0, phi1_initial: 0.000888, phi2_initial: 0.282, phi3_initial: 533.0, adaptation_rate_1: 46900000.0, adaptation_rate_2: 2470.0, adaptation_rate_3: 228000.0, adaptation_rate_4: 2920.0, adaptation_rate_6: 144000.0, robust_gain_2: 0.113, robust_gain_3: 21.9, phi1_final: 0.000444, phi2_final: 0.141, phi3_final: 177.66666666666666}}
-  aappc_2400: {controller_type: aappc, set: {adaptation_rate_4: 2400.0}}
+  aappc_r8: {controller_type: aappc, set: {k1: 427.0, k2: 286.0, k3: 1000.0, phi1_initial: 0.000933, phi2_initial: 0.147, phi3_initial: 268.0, adaptation_rate_1: 28800000.0, adaptation_rate_2: 2840.0, adaptation_rate_3: 211000.0, adaptation_rate_4: 1640.0, adaptation_rate_6: 103000.0, robust_gain_2: 0.0658, robust_gain_3: 40.7, phi1_final: 0.0004665, phi2_final: 0.0735, phi3_final: 89.33333333333333, filter_gain_1: 2000.0, filter_gain_2: 2000.0, command_filter_discretization: forward_euler}}
   aac: {controller_type: aac}
-  aac_r9: {controller_type: aac, set: {k1: 353.0, k2: 312.0, k3: 942.0, phi1_initial: 0.000888, phi2_initial: 0.282, phi3_initial: 533.0, adaptation_rate_1: 46900000.0, adaptation_rate_2: 2470.0, adaptation_rate_3: 228000.0, adaptation_rate_4: 2920.0, adaptation_rate_6: 144000.0, robust_gain_2: 0.113, robust_gain_3: 21.9, phi1_final: 0.000444, phi2_final: 0.141, phi3_final: 177.66666666666666}}
+  aac_r8: {controller_type: aac, set: {k1: 427.0, k2: 286.0, k3: 1000.0, phi1_initial: 0.000933, phi2_initial: 0.147, phi3_initial: 268.0, adaptation_rate_1: 28800000.0, adaptation_rate_2: 2840.0, adaptation_rate_3: 211000.0, adaptation_rate_4: 1640.0, adaptation_rate_6: 103000.0, robust_gain_2: 0.0658, robust_gain_3: 40.7, phi1_final: 0.0004665, phi2_final: 0.0735, phi3_final: 89.33333333333333, filter_gain_1: 2000.0, filter_gain_2: 2000.0, command_filter_discretization: forward_euler}}
 scenarios:
   step:
     set: {scenario: step, step.low: 0.0}

@@ -79,36 +79,36 @@ THETA_MEANING = ("a_1 [N s/m]", "a_2 [N]", "a_3 [N]", "-D_1 = -f/m [m/s^2] (sign
 THETA_UNITS = ("N s/m", "N", "N", "m/s^2", "m^5/(N s)", "m/s^3")
 
 #: Tuned default preset: the robust searches of scripts/tune.py --spec (the last one
-#: docs/tuning_robust_r8.json, over config/studies/envelope_tune_corners.yaml with AAC as a
-#: guard; docs/REPRODUCTION.md, "Tuning"; docs/ROBUSTNESS.md), the other values from the first
-#: tuning (docs/tuning_result.json).
+#: docs/tuning_robust_r10.json, over config/studies/envelope_tune_r9_be.yaml with AAC as a
+#: guard and backward-Euler command filters; docs/REPRODUCTION.md, "Tuning"; docs/ROBUSTNESS.md,
+#: docs/ROBUSTNESS_CORNERS.md), the other values from the first tuning (docs/tuning_result.json).
 DEFAULT_TUNED = {
-    "k1": 427.0,
-    "k2": 286.0,
-    "k3": 1000.0,
+    "k1": 344.0,
+    "k2": 223.0,
+    "k3": 934.0,
     "control_weight_1": 2.0,
     "control_weight_2": 2.0,
     "control_weight_3": 2.0,
-    "filter_gain_1": 2000.0,
-    "filter_gain_2": 2000.0,
-    "robust_gain_2": 0.0658,
-    "robust_gain_3": 40.7,
-    "phi1_initial": 0.000933,
-    "phi1_final": 0.0004665,
-    "phi2_initial": 0.147,
-    "phi2_final": 0.0735,
-    "phi3_initial": 268.0,
-    "phi3_final": 89.33333333333333,
-    "adaptation_rate_1": 28800000.0,
-    "adaptation_rate_2": 2840.0,
-    "adaptation_rate_3": 211000.0,
-    "adaptation_rate_4": 1640.0,
+    "filter_gain_1": 1530.0,
+    "filter_gain_2": 5130.0,
+    "robust_gain_2": 0.0586,
+    "robust_gain_3": 45.3,
+    "phi1_initial": 0.000688,
+    "phi1_final": 0.000344,
+    "phi2_initial": 0.215,
+    "phi2_final": 0.09817351598173515,
+    "phi3_initial": 287.0,
+    "phi3_final": 127.55555555555556,
+    "adaptation_rate_1": 26900000.0,
+    "adaptation_rate_2": 2220.0,
+    "adaptation_rate_3": 234000.0,
+    "adaptation_rate_4": 2110.0,
     "adaptation_rate_5": 0.0,
-    "adaptation_rate_6": 103000.0,
+    "adaptation_rate_6": 100000.0,
 }
-#: AAC's own Gamma_44 (``aac_adaptation_rate_4``): the robust search's value, AAPPC's default too
-#: (a separate parameter so that AAPPC's can be tuned without moving AAC: at 2400 AAC reaches
-#: the end stop in 10 of 435 runs of config/studies/envelope.yaml).
+#: AAC's own Gamma_44 (``aac_adaptation_rate_4``): the value of docs/tuning_robust_r8.json, which
+#: AAPPC had too until r10 (a separate parameter so that AAPPC's can be tuned without moving AAC,
+#: which the searches guard with this value).
 AAC_ADAPTATION_RATE_4 = 1640.0
 
 
@@ -128,11 +128,13 @@ _STRUCTURE = (
               "Algebraic loop of Eqs. (19)/(23): previous_sample = use eps_i of sample k-1 in alpha_i; "
               "none = drop the -eps_i term", choices=("previous_sample", "none"), read_only=True, paper="previous_sample",
               note="previous_sample is marginally stable at filter_gain * sample_time = 1 (docs)"),
-    ParamSpec("command_filter_discretization", "forward_euler", "",
+    ParamSpec("command_filter_discretization", "backward_euler", "",
               "How the command filters (13) are stepped: forward_euler = alpha_if of sample k+1 "
               "from alpha_i of sample k (alpha_if lags alpha_i by a sample); backward_euler = "
-              "alpha_if of sample k from alpha_i of sample k (no sample of lag; docs/CONTROLLER.md)",
-              choices=("forward_euler", "backward_euler"), read_only=True, paper="forward_euler"),
+              "alpha_if of sample k from alpha_i of sample k (less than a sample of lag; docs/CONTROLLER.md)",
+              choices=("forward_euler", "backward_euler"), read_only=True, paper="forward_euler",
+              note="forward Euler lags alpha_i by a sample and is unstable for filter_gain * "
+                   "sample_time > 2 (the default filter_gain_2 gives 2.6); docs/CONTROLLER.md"),
     ParamSpec("bound_policy", "fault", "",
               "AAPPC: what a violated prescribed bound (|chi_i| >= 1) does. fault = stop with a "
               "controller fault (the paper's claim is that it never happens; the reproduction "
