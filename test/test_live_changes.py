@@ -31,7 +31,7 @@ from reference_gen.signals import ReferenceGenerator  # noqa: E402
 from test_live_tuning import Client  # noqa: E402
 from test_nodes_lockstep import Graph, unique_rows  # noqa: E402
 
-DURATION = 8.0
+DURATION = 30.0  # long enough that the changes land inside the run on a fast machine (3-10x real time)
 CHANGES = {  # node -> (parameter, typed value, the value ros2 param set would send)
     "reference_gen": ("step.high", 0.0195, "0.0195"),
     "hydraulic_plant": ("load_force.offset", 350.0, "350"),
