@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from test_control_law import Direct, _filter_robust
+from test_control_law import Direct, backward_euler_filter
 from test_plant_model import ref_rhs
 
 
@@ -86,13 +86,6 @@ def _backstepping_run(plant_params, law_params, samples):
                     lambda x, r, rd, rdd: law.step(x[0], x[1], x[2], x[3], r, rd, rdd)["u"])
 
 
-def _implicit(p, previous, alpha, i, h):
-    """Backward-Euler step of filter (13) i, the robust term at the previous filter state."""
-    T, w = p["sample_time"], p[f"filter_gain_{i}"]
-    robust = _filter_robust(previous - alpha, p[f"filter_robust_gain_{i}"], h)
-    return (previous + T * (w * alpha + robust)) / (1 + T * w)
-
-
 def straightforward_run(plant_params, law_params, samples):
     """Returns arrays (y, u) of ``samples`` samples (AAPPC, AAC, PID or backstepping by
     ``controller_type``)."""
@@ -124,9 +117,9 @@ def straightforward_run(plant_params, law_params, samples):
         elif implicit:  # backward Euler: this sample's alpha_i moves alpha_if first
             h = law_params["h_numerator"] / (t * t + law_params["h_offset"])
             alpha1 = direct.evaluate(t, *x, r, rd, a1f, a2f, theta, eps)["alpha1"]
-            a1f = _implicit(law_params, a1f, alpha1, 1, h)
+            a1f = backward_euler_filter(law_params, a1f, alpha1, 1, h)
             alpha2 = direct.evaluate(t, *x, r, rd, a1f, a2f, theta, eps)["alpha2"]
-            a2f = _implicit(law_params, a2f, alpha2, 2, h)
+            a2f = backward_euler_filter(law_params, a2f, alpha2, 2, h)
         d = direct.evaluate(t, *x, r, rd, a1f, a2f, theta, eps)
         u = min(lim, max(-lim, d["u"]))
         ys.append(x[0])

@@ -250,6 +250,13 @@ def _filter_robust(eps, gain, h):
     return -eps * gain ** 2 / (eps * gain * np.tanh(eps / h) + h)
 
 
+def backward_euler_filter(p, previous, alpha, i, h):
+    """Backward-Euler step of filter (13) i, its robust term at the previous filter state."""
+    T, w = p["sample_time"], p[f"filter_gain_{i}"]
+    robust = _filter_robust(previous - alpha, p[f"filter_robust_gain_{i}"], h)
+    return (previous + T * (w * alpha + robust)) / (1 + T * w)
+
+
 @pytest.mark.parametrize("controller_type", ["aappc", "aac"])
 def test_backward_euler_filters_use_this_samples_alpha(controller_type):
     """command_filter_discretization = backward_euler: alpha_if of this sample is
@@ -261,7 +268,6 @@ def test_backward_euler_filters_use_this_samples_alpha(controller_type):
     p = _params(controller_type=controller_type, valve_command_limit=1000.0,
                 command_filter_discretization="backward_euler", filter_gain_2=40000.0)
     direct = Direct(p)
-    T = p["sample_time"]
     checked = 0
     for _ in range(300):
         law = _law(p)
@@ -271,15 +277,10 @@ def test_backward_euler_filters_use_this_samples_alpha(controller_type):
         a1f, a2f = law.state.alpha1f, law.state.alpha2f
         eps0 = np.zeros(2)
 
-        def implicit(prev, alpha, i):
-            w = p[f"filter_gain_{i}"]
-            robust = _filter_robust(prev - alpha, p[f"filter_robust_gain_{i}"], h)
-            return (prev + T * (w * alpha + robust)) / (1 + T * w)
-
         alpha1 = direct.evaluate(*inputs, a1f, a2f, theta, eps0)["alpha1"]  # no a1f in it
-        new1 = implicit(a1f, alpha1, 1)
+        new1 = backward_euler_filter(p, a1f, alpha1, 1, h)
         alpha2 = direct.evaluate(*inputs, new1, a2f, theta, eps0)["alpha2"]  # no a2f in it
-        new2 = implicit(a2f, alpha2, 2)
+        new2 = backward_euler_filter(p, a2f, alpha2, 2, h)
         d = direct.evaluate(*inputs, new1, new2, theta, eps0)
         if controller_type == "aappc" and not (np.abs(d["x"]) < 1).all():
             with pytest.raises(ControllerFault):  # the new filter states leave a bound

@@ -335,12 +335,12 @@ class _Coefficients:
 def _coefficients(g: AAPPCGains, prescribed: bool) -> _Coefficients:
     gamma = (g.adaptation_rate_1, g.adaptation_rate_2, g.adaptation_rate_3,
              g.adaptation_rate_4, g.adaptation_rate_5, g.adaptation_rate_6)
-    if not prescribed:
+    if not prescribed:  # AAC: its own Gamma_44, and the normalisation
         gamma = gamma[:3] + (g.aac_adaptation_rate_4,) + gamma[4:]
-    if not prescribed and g.aac_gamma_normalization == "final_bounds":
-        # AAC is driven by z_i where AAPPC's (33) is driven by chi_i/Phi_i = z_i/Phi_i^2.
-        gamma = (tuple(rate / g.phi2_final ** 2 for rate in gamma[:4])
-                 + tuple(rate / g.phi3_final ** 2 for rate in gamma[4:]))
+        if g.aac_gamma_normalization == "final_bounds":
+            # AAC is driven by z_i where AAPPC's (33) is driven by chi_i/Phi_i = z_i/Phi_i^2.
+            gamma = (tuple(rate / g.phi2_final ** 2 for rate in gamma[:4])
+                     + tuple(rate / g.phi3_final ** 2 for rate in gamma[4:]))
     delta = (g.phi1_initial - g.phi1_final, g.phi2_initial - g.phi2_final,
              g.phi3_initial - g.phi3_final)
     return _Coefficients(
