@@ -13,4 +13,4 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST
 export AXIS_RELIABILITY_DOCS=1
 cd "$REPO_ROOT" || exit 1
 exec "$PYTHON" -m pytest -q test/test_faults.py test/test_run_identity.py test/test_orphans.py \
-    test/test_long_runs.py test/test_fail_safe.py "$@"
+    test/test_long_runs.py test/test_fail_safe.py test/test_exit_timer.py "$@"

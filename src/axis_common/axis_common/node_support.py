@@ -27,6 +27,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from .contract import DEFAULT_NAMESPACE
+from .exit_timer import exit_later
 from .paramspec import ParamError
 from .ros_params import (EXIT_BAD_PARAMETERS, drop_overrides, node_options, startup_error,
                          unused_overrides)
@@ -354,7 +355,10 @@ def teardown(nodes: Sequence[NodeBase], name: str, code: int, executors: Sequenc
 
     Fast DDS 2.14 was seen (once in about a hundred runs) spinning for minutes at 100 % CPU in
     ``DomainParticipant::set_listener`` inside ``rcl_node_fini`` after a finished run. The work
-    is done and flushed by then, so after ``_TEARDOWN_S`` the process exits with its status.
+    is done and flushed by then, so after ``_TEARDOWN_S`` the process exits with its status:
+    a Python timer that says so, and, for a spin inside a C call that holds the GIL (the timer
+    cannot run then), :func:`~axis_common.exit_timer.exit_later` one second later, which
+    prints every thread's stack first.
     """
     def hard_exit() -> None:
         print(f"[WARN] [{time.time():.9f}] [{name}]: middleware teardown did not finish within "
@@ -364,6 +368,7 @@ def teardown(nodes: Sequence[NodeBase], name: str, code: int, executors: Sequenc
     watchdog = threading.Timer(_TEARDOWN_S, hard_exit)
     watchdog.daemon = True
     watchdog.start()
+    last_resort = exit_later(_TEARDOWN_S + 1.0, code, dump_after_s=_TEARDOWN_S + 0.5)
     try:
         for node in nodes:
             try:
@@ -378,6 +383,8 @@ def teardown(nodes: Sequence[NodeBase], name: str, code: int, executors: Sequenc
     finally:
         rclpy.try_shutdown()
         watchdog.cancel()
+        if last_resort is not None:
+            last_resort.cancel()
 
 
 def log_line(node, level: str, text: str, name: str = "") -> None:

@@ -108,7 +108,7 @@ from axis_common.codec import (CLOCK_TYPE, FLOAT64_MULTIARRAY, SampleTimeReader,
                                decode_clock_ns, decode_rows)
 from axis_common.contract import (DEFAULT_NAMESPACE, DIAGNOSTICS_NAME, PLANT_LOG, PLANT_STATUS,
                                   REFERENCE, STATE, qualify)
-from axis_common.node_support import EXIT_DATA_LOST, EXIT_FOREIGN, arm_parent_death
+from axis_common.node_support import EXIT_DATA_LOST, EXIT_FOREIGN, arm_parent_death, teardown
 from axis_common.paramspec import ParamError
 from axis_common.ros_params import declare_group, node_options, unused_overrides
 from axis_common.run_identity import ForeignRun, RunIdentity
@@ -471,6 +471,10 @@ class RecorderNode(Node):
             if self.received == before:
                 break
 
+    def close(self) -> None:
+        """Destroy the node (what :func:`~axis_common.node_support.teardown` calls)."""
+        self.destroy_node()
+
     def finish(self) -> dict[str, int]:
         """Register silent topics, write the ``counts`` record, close; returns the counts."""
         views = [self.state_view] if self.state_view is not None else []
@@ -507,9 +511,21 @@ def _fatal(message: str) -> None:
 
 
 def main(args: Optional[list[str]] = None) -> int:
-    """Console-script entry point: record until finished / SIGINT / SIGTERM."""
-    node = None
+    """Console-script entry point: record until finished / SIGINT / SIGTERM; the node is then
+    destroyed and rclpy shut down under the nodes' teardown watchdog (the file is closed by
+    then: a middleware that hangs in its teardown cannot keep the process alive)."""
     arm_parent_death()  # started by launch.sh: a SIGTERM when it dies, even by SIGKILL
+    holder: list[RecorderNode] = []
+    code = EXIT_IO_ERROR
+    try:
+        code = _record(args, holder)
+    finally:
+        teardown(holder, "recorder", code)
+    return code
+
+
+def _record(args: Optional[list[str]], holder: list) -> int:
+    node = None
     try:
         try:
             rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -518,6 +534,7 @@ def main(args: Optional[list[str]] = None) -> int:
             return EXIT_BAD_INPUT
         try:
             node = RecorderNode()
+            holder.append(node)
         except (ParamError, RecordingError) as exc:
             _fatal(str(exc))
             return EXIT_BAD_INPUT
@@ -566,13 +583,6 @@ def main(args: Optional[list[str]] = None) -> int:
         if node is not None and not node.writer.closed:
             node.finish()
         return 0
-    finally:
-        if node is not None:
-            try:
-                node.destroy_node()
-            except Exception:
-                pass
-        rclpy.try_shutdown()
 
 
 if __name__ == "__main__":
