@@ -283,18 +283,22 @@ def _report(results, figures, args, docs: Path) -> list[str]:
     else:
         L.append("docs/tuning_result.json is missing: run scripts/tune.sh.")
     L += _pid_section(results, docs)
+    rate5 = AAPPC_PARAMS.preset("default")["adaptation_rate_5"]
+    leak = ("theta_5 is not adapted (Gamma_55 = 0), so" if rate5 == 0.0 else
+            f"theta_5 is adapted (Gamma_55 = {rate5:g}, docs/CONTROLLER.md item 9) from its initial "
+            "1e-13; whatever it has not learnt of C_t")
     L += ["", "## Parameter estimates", "", "Means over the steady window [30, 40] s (AAPPC) against the "
-          "true values in the law's sign convention (theta_4 -> -f/m, theta_6 -> -D_2). theta_5 is not "
-          "adapted (Gamma_55 = 0), so theta_6 also absorbs the leakage term G_3 (C_t - theta_5_hat); "
+          f"true values in the law's sign convention (theta_4 -> -f/m, theta_6 -> -D_2). {leak} "
+          "theta_6 also absorbs, the leakage term G_3 (C_t - theta_5_hat); "
           "the column 'lumped' is -D_2 + G_3 (C_t - theta_5_hat), computed from the recorded states.", "",
-          "| case | theta_1 | theta_2 | theta_3 | theta_4 | theta_6 | true a_1, a_2, a_3, -f/m | lumped theta_6 target |",
-          "|---|---|---|---|---|---|---|---|"]
+          "| case | theta_1 | theta_2 | theta_3 | theta_4 | theta_5 | theta_6 | true a_1, a_2, a_3, -f/m, C_t | lumped theta_6 target |",
+          "|---|---|---|---|---|---|---|---|---|"]
     for scenario, title, _ in CASES:
         c = R(scenario, "aappc").columns
         w = c["t"] >= args.duration - 10.0
         lumped = c["true_theta6"] + _g3(c) * (c["true_theta5"] - c["theta5"])
-        est = " | ".join(f"{c[f'theta{i}'][w].mean():.4g}" for i in (1, 2, 3, 4, 6))
-        true = ", ".join(f"{c[f'true_theta{i}'][w].mean():.4g}" for i in (1, 2, 3, 4))
+        est = " | ".join(f"{c[f'theta{i}'][w].mean():.4g}" for i in (1, 2, 3, 4, 5, 6))
+        true = ", ".join(f"{c[f'true_theta{i}'][w].mean():.4g}" for i in (1, 2, 3, 4, 5))
         L.append(f"| {title} | {est} | {true} | {lumped[w].mean():.4g} |")
     L += ["", "theta_4 converges to -f/m and theta_6 to the lumped term; the friction estimates "
           "theta_1..theta_3 do not converge to a_1..a_3: over these commands v, tanh(c_1 v) and "
@@ -311,7 +315,7 @@ def _report(results, figures, args, docs: Path) -> list[str]:
 #: the robust searches behind the default preset, in order (each continues the previous one)
 ROBUST_CHAIN = ("tuning_robust_stage1.json", "tuning_robust.json", "tuning_robust_r4.json",
                 "tuning_robust_r5.json", "tuning_robust_r6.json", "tuning_robust_r8.json",
-                "tuning_robust_r10.json")
+                "tuning_robust_r10.json", "tuning_robust_r11.json")
 
 
 def _robust_tuning_section(docs, first: dict, ratios: dict) -> list[str]:

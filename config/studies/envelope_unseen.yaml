@@ -1,6 +1,6 @@
 # A second check of the envelope of config/studies/envelope.yaml on points no search was scored
-# on (seed 777, 64 random corners and 300 draws per scenario): the default (docs/tuning_robust_r10.json)
-# against the previous one (docs/tuning_robust_r8.json, forward-Euler command filters; labels *_r8),
+# on (seed 777, 64 random corners and 300 draws per scenario): the default (docs/tuning_robust_r11.json)
+# against the previous one (docs/tuning_robust_r10.json, theta_5 not adapted; labels *_r10),
 # for AAPPC and AAC. docs/CONTROLLER.md, "Every vertex of the envelope", quotes it:
 #   scripts/study.sh --spec config/studies/envelope_unseen.yaml --out out/envelope_unseen
 name: envelope_unseen
@@ -13,9 +13,9 @@ corners: 64
 nominal: true
 controllers:
   aappc: {controller_type: aappc}
-  aappc_r8: {controller_type: aappc, set: {k1: 427.0, k2: 286.0, k3: 1000.0, phi1_initial: 0.000933, phi2_initial: 0.147, phi3_initial: 268.0, adaptation_rate_1: 28800000.0, adaptation_rate_2: 2840.0, adaptation_rate_3: 211000.0, adaptation_rate_4: 1640.0, adaptation_rate_6: 103000.0, robust_gain_2: 0.0658, robust_gain_3: 40.7, phi1_final: 0.0004665, phi2_final: 0.0735, phi3_final: 89.33333333333333, filter_gain_1: 2000.0, filter_gain_2: 2000.0, command_filter_discretization: forward_euler}}
+  aappc_r10: {controller_type: aappc, set: {k1: 344.0, k2: 223.0, k3: 934.0, phi1_initial: 0.000688, phi2_initial: 0.215, phi3_initial: 287.0, adaptation_rate_1: 26900000.0, adaptation_rate_2: 2220.0, adaptation_rate_3: 234000.0, adaptation_rate_4: 2110.0, adaptation_rate_6: 100000.0, robust_gain_2: 0.0586, robust_gain_3: 45.3, filter_gain_1: 1530.0, filter_gain_2: 5130.0, phi1_final: 0.000344, phi2_final: 0.09817351598173515, phi3_final: 127.55555555555556, adaptation_rate_5: 0.0}}
   aac: {controller_type: aac}
-  aac_r8: {controller_type: aac, set: {k1: 427.0, k2: 286.0, k3: 1000.0, phi1_initial: 0.000933, phi2_initial: 0.147, phi3_initial: 268.0, adaptation_rate_1: 28800000.0, adaptation_rate_2: 2840.0, adaptation_rate_3: 211000.0, adaptation_rate_4: 1640.0, adaptation_rate_6: 103000.0, robust_gain_2: 0.0658, robust_gain_3: 40.7, phi1_final: 0.0004665, phi2_final: 0.0735, phi3_final: 89.33333333333333, filter_gain_1: 2000.0, filter_gain_2: 2000.0, command_filter_discretization: forward_euler}}
+  aac_r10: {controller_type: aac, set: {k1: 344.0, k2: 223.0, k3: 934.0, phi1_initial: 0.000688, phi2_initial: 0.215, phi3_initial: 287.0, adaptation_rate_1: 26900000.0, adaptation_rate_2: 2220.0, adaptation_rate_3: 234000.0, adaptation_rate_4: 2110.0, adaptation_rate_6: 100000.0, robust_gain_2: 0.0586, robust_gain_3: 45.3, filter_gain_1: 1530.0, filter_gain_2: 5130.0, phi1_final: 0.000344, phi2_final: 0.09817351598173515, phi3_final: 127.55555555555556, adaptation_rate_5: 0.0}}
 scenarios:
   step:
     set: {scenario: step, step.low: 0.0}
