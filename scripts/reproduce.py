@@ -293,6 +293,7 @@ def _report(results, figures, args, docs: Path) -> list[str]:
           "the column 'lumped' is -D_2 + G_3 (C_t - theta_5_hat), computed from the recorded states.", "",
           "| case | theta_1 | theta_2 | theta_3 | theta_4 | theta_5 | theta_6 | true a_1, a_2, a_3, -f/m, C_t | lumped theta_6 target |",
           "|---|---|---|---|---|---|---|---|---|"]
+    shares = []
     for scenario, title, _ in CASES:
         c = R(scenario, "aappc").columns
         w = c["t"] >= args.duration - 10.0
@@ -300,7 +301,12 @@ def _report(results, figures, args, docs: Path) -> list[str]:
         est = " | ".join(f"{c[f'theta{i}'][w].mean():.4g}" for i in (1, 2, 3, 4, 5, 6))
         true = ", ".join(f"{c[f'true_theta{i}'][w].mean():.4g}" for i in (1, 2, 3, 4, 5))
         L.append(f"| {title} | {est} | {true} | {lumped[w].mean():.4g} |")
-    L += ["", "theta_4 converges to -f/m and theta_6 to the lumped term; the friction estimates "
+        shares.append(f"{title}: theta_4 at {c['theta4'][w].mean() / c['true_theta4'][w].mean():.0%} "
+                      f"of -f/m, theta_5 at {c['theta5'][w].mean() / c['true_theta5'][w].mean():.0%} "
+                      f"of C_t, theta_6 at {c['theta6'][w].mean() / lumped[w].mean():.0%} of its "
+                      "lumped target")
+    L += ["", "; ".join(shares) + " (the law needs only a combination of the estimates that keeps the errors inside "
+          "their bounds, not each parameter). The friction estimates "
           "theta_1..theta_3 do not converge to a_1..a_3: over these commands v, tanh(c_1 v) and "
           "tanh(c_2 v) - tanh(c_3 v) are nearly collinear and not persistently exciting, so the "
           "adaptation only needs their combination. The paper reports 'good convergence'; this "

@@ -83,13 +83,17 @@ def test_a_faulted_lane_stops_alone_and_order_does_not_matter():
 
 
 def test_clamped_lanes_count_violations_like_the_single_run():
+    # a 7000 N load-force sine at 300 rad/s drives the bounds over (the default holds a 1500 N
+    # offset with Phi_3 = 10 m/s^2 inside them since theta_5 is adapted); clamped, the lane goes
+    # on past the violations until the plant faults, and both paths count the same samples
     config = resolve("default", sets=["ppc_controller/bound_policy=clamp",
-                                      "ppc_controller/phi3_initial=30.0",
-                                      "ppc_controller/phi3_final=10.0",
-                                      "hydraulic_plant/load_force.offset=1500"],
+                                      "hydraulic_plant/load_force.amplitude=7000",
+                                      "hydraulic_plant/load_force.angular_frequency=300"],
                      scenario="step", controller="aappc")
     result = run_batch([config], DURATION)[0]
     single = simulate(config, DURATION)
+    assert result["status"] == "plant_fault"
+    assert result["samples"] == len(single["chi1"])  # the same samples computed
     assert result["bound_violations"] == int(single["bound_violations"][-1])
     assert result["bound_violations"] > 0
     assert result["metrics"]["bounds_held"] is False
