@@ -283,13 +283,13 @@ def _report(results, figures, args, docs: Path) -> list[str]:
     else:
         L.append("docs/tuning_result.json is missing: run scripts/tune.sh.")
     L += _pid_section(results, docs)
-    rate5 = AAPPC_PARAMS.preset("default")["adaptation_rate_5"]
-    leak = ("theta_5 is not adapted (Gamma_55 = 0), so" if rate5 == 0.0 else
-            f"theta_5 is adapted (Gamma_55 = {rate5:g}, docs/CONTROLLER.md item 9) from its initial "
-            "1e-13; whatever it has not learnt of C_t")
+    default = AAPPC_PARAMS.preset("default")
+    rate5, start5 = default["adaptation_rate_5"], default["theta_hat_initial_5"]
+    leak = ("theta_5 is not adapted (Gamma_55 = 0)" if rate5 == 0.0 else
+            f"theta_5 is adapted (Gamma_55 = {rate5:g}, docs/CONTROLLER.md item 9) from {start5:g}")
     L += ["", "## Parameter estimates", "", "Means over the steady window [30, 40] s (AAPPC) against the "
-          f"true values in the law's sign convention (theta_4 -> -f/m, theta_6 -> -D_2). {leak} "
-          "theta_6 also absorbs, the leakage term G_3 (C_t - theta_5_hat); "
+          f"true values in the law's sign convention (theta_4 -> -f/m, theta_6 -> -D_2). {leak}; "
+          "theta_6 also absorbs what it has not learnt of the leakage term, G_3 (C_t - theta_5_hat); "
           "the column 'lumped' is -D_2 + G_3 (C_t - theta_5_hat), computed from the recorded states.", "",
           "| case | theta_1 | theta_2 | theta_3 | theta_4 | theta_5 | theta_6 | true a_1, a_2, a_3, -f/m, C_t | lumped theta_6 target |",
           "|---|---|---|---|---|---|---|---|---|"]

@@ -80,8 +80,9 @@ THETA_UNITS = ("N s/m", "N", "N", "m/s^2", "m^5/(N s)", "m/s^3")
 
 #: Tuned default preset: the robust searches of scripts/tune.py --spec (the last one
 #: docs/tuning_robust_r11.json, over config/studies/envelope_tune_r11.yaml with AAC as a
-#: guard, backward-Euler command filters and the leakage estimate theta_5 adapted; docs/REPRODUCTION.md, "Tuning"; docs/ROBUSTNESS.md,
-#: docs/ROBUSTNESS_CORNERS.md), the other values from the first tuning (docs/tuning_result.json).
+#: guard, backward-Euler command filters and the leakage estimate theta_5 adapted;
+#: docs/REPRODUCTION.md, "Tuning"; docs/ROBUSTNESS.md, docs/ROBUSTNESS_CORNERS.md), the other
+#: values from the first tuning (docs/tuning_result.json).
 DEFAULT_TUNED = {
     "k1": 302.0,
     "k2": 342.0,
