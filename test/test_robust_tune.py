@@ -110,3 +110,21 @@ def test_a_searched_ppf_ratio_sets_the_final_bound():
     start = tune.current_point(space)
     assert start["phi3_ratio"] == default["phi3_initial"] / default["phi3_final"]
     assert start["filter_gain_2"] == default["filter_gain_2"]
+
+
+def test_targets_follow_the_reference_and_the_realtime_timing():
+    """The target is the reference signal's (whatever the scenario's label), twice it when the
+    plant applies its commands one sample late; the scores divide by it."""
+    step = resolve("default", scenario="step")
+    late = resolve("default", sets=["hydraulic_plant/command_delay=1"], scenario="multisine")
+    assert robust_tune.target(step) == 5e-6
+    assert robust_tune.target(late) == 2 * 8e-6
+    spec = parse_spec(dict(SPEC, scenarios={"late_step": {"set": {"scenario": "step"}, "uncertain": {
+        "delay": {"params": "hydraulic_plant/command_delay", "value": {"fixed": 1}},
+        "compensation": {"params": "ppc_controller/delay_compensation", "value": {"fixed": 1}}}}}))
+    (good,) = robust_tune.evaluate([GOOD], spec, "aappc")
+    runs = [r for r in spec.runs() if r.controller == "aappc"]
+    direct = run_batch([resolve(spec.preset, sets=list(r.sets) + ["ppc_controller/k1=431.0"])
+                        for r in runs], spec.duration, spec.steady_window)
+    held = [d for d in direct if d["status"] == "ok" and d["bound_violations"] == 0]
+    assert held and good["worst"] == max(d["metrics"]["max_abs_z1"] / 10e-6 for d in held)

@@ -7,9 +7,11 @@ candidates per call, so the cores stay busy). Its result:
 
 * ``succeeded``: the spec runs that finished with every prescribed bound held and no clamped
   sample (whatever the bound policy) -- the envelope goal of the real-time conditions issue;
-* ``worst``: the largest ``M_e / target`` over the spec runs (targets per scenario,
-  :data:`TARGETS`: 5 um for steps, 8 um for sines and multisines), ``p95`` the 95th
-  percentile of that ratio;
+* ``worst``: the largest ``M_e / target`` over the spec runs (:func:`target`: per reference
+  signal, :data:`TARGETS`: 5 um for steps, 8 um for sines and multisines; times
+  :data:`REALTIME_FACTOR` for a run whose plant applies its commands one sample late, the
+  realtime timing, against which the issue's realtime goal allows twice the lockstep M_e),
+  ``p95`` the 95th percentile of that ratio;
 * ``paper``: M_e of the paper's cases (step, sine; default plant; the label's controller
   overrides and the candidate's values) against last round's
   targets (:data:`PAPER_TARGETS`: 2 um and 3 um, max|u| <= 0.25 V in the step case).
@@ -29,10 +31,13 @@ from .batch import run_batch
 from .config import resolve
 from .study_runs import set_text
 
-__all__ = ["TARGETS", "PAPER_TARGETS", "evaluate", "rank_key", "candidate_sets"]
+__all__ = ["TARGETS", "REALTIME_FACTOR", "PAPER_TARGETS", "target", "evaluate", "rank_key",
+           "candidate_sets"]
 
-#: M_e target [m] per scenario of the envelope
+#: M_e target [m] of the envelope per reference signal (``reference_gen/scenario``)
 TARGETS = {"step": 5e-6, "sine": 8e-6, "multisine": 8e-6}
+#: the target's factor under the realtime timing (``hydraulic_plant/command_delay`` >= 1)
+REALTIME_FACTOR = 2.0
 #: last round's targets of the paper cases: M_e [m] per case, and max |u| [V] of the step case
 PAPER_TARGETS = {"step": 2e-6, "sine": 3e-6, "max_abs_u_step": 0.25}
 
@@ -47,8 +52,10 @@ def _succeeded(result: dict) -> bool:
             and result["metrics"]["bounds_held"] is not False)
 
 
-def _target(scenario: str) -> float:
-    return TARGETS.get(scenario, TARGETS["sine"])
+def target(config) -> float:
+    """The M_e target [m] of a run's configuration (see the module docstring)."""
+    base = TARGETS[config.reference["scenario"]]
+    return base * (REALTIME_FACTOR if config.plant["command_delay"] >= 1 else 1.0)
 
 
 def evaluate(points: list[dict], spec, controller: str, threads: int | None = None,
@@ -71,6 +78,8 @@ def evaluate(points: list[dict], spec, controller: str, threads: int | None = No
     for c, point in enumerate(points):
         extra = candidate_sets(point)
         configs += [resolve(spec.preset, sets=list(r.sets) + extra) for r in runs + guard_runs]
+        if c == 0:
+            targets = [target(cfg) for cfg in configs[:len(runs)]]
         configs += [resolve("default", sets=own + extra, scenario=s, controller=label.controller_type)
                     for s in ("step", "sine")]
         owners.append(len(runs) + len(guard_runs) + 2)
@@ -78,7 +87,7 @@ def evaluate(points: list[dict], spec, controller: str, threads: int | None = No
     out, at = [], 0
     for point, n in zip(points, owners):
         mine = results[at:at + n]
-        scored = _score(point, runs, mine[:len(runs)], mine[n - 2:])
+        scored = _score(point, runs, targets, mine[:len(runs)], mine[n - 2:])
         guarded = mine[len(runs):n - 2]
         scored["guard_runs"] = len(guarded)
         scored["guard_failed"] = sum(r["status"] != "ok" for r in guarded)
@@ -87,10 +96,11 @@ def evaluate(points: list[dict], spec, controller: str, threads: int | None = No
     return out
 
 
-def _score(point: dict, runs, spec_results: list[dict], paper: list[dict]) -> dict:
+def _score(point: dict, runs, targets: list[float], spec_results: list[dict],
+           paper: list[dict]) -> dict:
     ok = [_succeeded(r) for r in spec_results]
-    ratios = [r["metrics"]["max_abs_z1"] / _target(run.scenario)
-              for run, r, good in zip(runs, spec_results, ok) if good]
+    ratios = [r["metrics"]["max_abs_z1"] / goal
+              for goal, r, good in zip(targets, spec_results, ok) if good]
     step, sine = paper
     paper_ok = (all(_succeeded(r) for r in paper)
                 and step["metrics"]["max_abs_z1"] <= PAPER_TARGETS["step"]
