@@ -287,6 +287,11 @@ def search_space(extra: list[str]) -> dict:
     return space
 
 
+def _late(result: dict) -> str:
+    late = result.get("worst_realtime")
+    return "" if late is None else f"realtime {late:.3f} "
+
+
 def robust_main(args, argv) -> int:
     """``--spec``: candidates scored over every run of the spec on the batch engine."""
     from axis_tools import robust_tune
@@ -327,7 +332,7 @@ def robust_main(args, argv) -> int:
                     bar.write(f"[{len(results)}/{total} {time.time() - start:6.1f} s] "
                               f"succeeded {r['succeeded']}/{r['runs']} guards failed "
                               f"{r['guard_failed']}/{r['guard_runs']} worst {r['worst']:.3f} "
-                              f"paper_ok {r['paper_ok']} {r['paper_um']} <- "
+                              f"{_late(r)}paper_ok {r['paper_ok']} {r['paper_um']} <- "
                               f"{json.dumps(raw)}", file=sys.stdout)
                     sys.stdout.flush()
     results.sort(key=robust_tune.rank_key)
@@ -343,7 +348,7 @@ def robust_main(args, argv) -> int:
         json.dump(summary, fh, indent=1, default=float)
     print("winner overrides:", json.dumps(winner["point"]))
     print(f"winner: succeeded {winner['succeeded']}/{winner['runs']}, worst M_e/target "
-          f"{winner['worst']:.3f}, paper cases {winner['paper_um']} um (targets met: "
+          f"{winner['worst']:.3f}, {_late(winner)}paper cases {winner['paper_um']} um (targets met: "
           f"{winner['paper_ok']})")
     print(f"{len(results)} candidates in {summary['wall_time_s']} s -> {out_path}")
     return 0

@@ -114,17 +114,29 @@ def test_a_searched_ppf_ratio_sets_the_final_bound():
 
 def test_targets_follow_the_reference_and_the_realtime_timing():
     """The target is the reference signal's (whatever the scenario's label), twice it when the
-    plant applies its commands one sample late; the scores divide by it."""
+    plant applies its commands one sample late; realtime-timing runs are scored apart
+    (worst_realtime) and rank only after the lockstep worst."""
     step = resolve("default", scenario="step")
     late = resolve("default", sets=["hydraulic_plant/command_delay=1"], scenario="multisine")
-    assert robust_tune.target(step) == 5e-6
-    assert robust_tune.target(late) == 2 * 8e-6
-    spec = parse_spec(dict(SPEC, scenarios={"late_step": {"set": {"scenario": "step"}, "uncertain": {
-        "delay": {"params": "hydraulic_plant/command_delay", "value": {"fixed": 1}},
-        "compensation": {"params": "ppc_controller/delay_compensation", "value": {"fixed": 1}}}}}))
+    assert robust_tune.target(step) == 5e-6 and not robust_tune.realtime_timing(step)
+    assert robust_tune.target(late) == 2 * 8e-6 and robust_tune.realtime_timing(late)
+    delayed = {"delay": {"params": "hydraulic_plant/command_delay", "value": {"fixed": 1}},
+               "compensation": {"params": "ppc_controller/delay_compensation", "value": {"fixed": 1}}}
+    spec = parse_spec(dict(SPEC, scenarios={"step": {"set": {"scenario": "step"}},
+                                            "late_step": {"set": {"scenario": "step"},
+                                                          "uncertain": delayed}}))
     (good,) = robust_tune.evaluate([GOOD], spec, "aappc")
     runs = [r for r in spec.runs() if r.controller == "aappc"]
     direct = run_batch([resolve(spec.preset, sets=list(r.sets) + ["ppc_controller/k1=431.0"])
                         for r in runs], spec.duration, spec.steady_window)
-    held = [d for d in direct if d["status"] == "ok" and d["bound_violations"] == 0]
-    assert held and good["worst"] == max(d["metrics"]["max_abs_z1"] / 10e-6 for d in held)
+    by = {False: [], True: []}
+    for r, d in zip(runs, direct):
+        if d["status"] == "ok" and d["bound_violations"] == 0:
+            by[r.scenario == "late_step"].append(d["metrics"]["max_abs_z1"])
+    assert by[False] and by[True] and good["succeeded"] == len(by[False]) + len(by[True])
+    assert good["worst"] == max(by[False]) / 5e-6
+    assert good["worst_realtime"] == max(by[True]) / 10e-6
+    better_late = dict(good, worst_realtime=good["worst_realtime"] / 2)
+    worse_lockstep = dict(good, worst=good["worst"] * 1.01, worst_realtime=0.0)
+    assert sorted([good, worse_lockstep, better_late], key=robust_tune.rank_key) == [
+        better_late, good, worse_lockstep]

@@ -7,18 +7,21 @@ candidates per call, so the cores stay busy). Its result:
 
 * ``succeeded``: the spec runs that finished with every prescribed bound held and no clamped
   sample (whatever the bound policy) -- the envelope goal of the real-time conditions issue;
-* ``worst``: the largest ``M_e / target`` over the spec runs (:func:`target`: per reference
-  signal, :data:`TARGETS`: 5 um for steps, 8 um for sines and multisines; times
-  :data:`REALTIME_FACTOR` for a run whose plant applies its commands one sample late, the
-  realtime timing, against which the issue's realtime goal allows twice the lockstep M_e),
-  ``p95`` the 95th percentile of that ratio;
+* ``worst``: the largest ``M_e / target`` over the spec's succeeded runs in the lockstep
+  timing (:func:`target`: per reference signal, :data:`TARGETS`: 5 um for steps, 8 um for
+  sines and multisines -- the envelope goal), ``p95`` the 95th percentile of that ratio;
+* ``worst_realtime``: the same over the runs whose plant applies its commands one sample late
+  (the realtime timing), against :data:`REALTIME_FACTOR` times the target (the issue's
+  realtime goal allows twice the lockstep M_e). Reported, not ranked: such runs count through
+  ``succeeded`` (no fault, every bound held), so the lockstep targets are never traded for a
+  realtime M_e (``worst`` is ``worst_realtime`` for a spec with realtime runs only);
 * ``paper``: M_e of the paper's cases (step, sine; default plant; the label's controller
   overrides and the candidate's values) against last round's
   targets (:data:`PAPER_TARGETS`: 2 um and 3 um, max|u| <= 0.25 V in the step case).
 
 Ranking (:func:`rank_key`): candidates that meet the paper targets and succeed on every spec
-run (and every guard run, see :func:`evaluate`) come first, by ``worst``; then by the number of
-failed runs. No rclpy.
+run (and every guard run, see :func:`evaluate`) come first, by ``worst``, then
+``worst_realtime``; then by the number of failed runs. No rclpy.
 """
 from __future__ import annotations
 
@@ -31,8 +34,8 @@ from .batch import run_batch
 from .config import resolve
 from .study_runs import set_text
 
-__all__ = ["TARGETS", "REALTIME_FACTOR", "PAPER_TARGETS", "target", "evaluate", "rank_key",
-           "candidate_sets"]
+__all__ = ["TARGETS", "REALTIME_FACTOR", "PAPER_TARGETS", "target", "realtime_timing",
+           "evaluate", "rank_key", "candidate_sets"]
 
 #: M_e target [m] of the envelope per reference signal (``reference_gen/scenario``)
 TARGETS = {"step": 5e-6, "sine": 8e-6, "multisine": 8e-6}
@@ -52,10 +55,15 @@ def _succeeded(result: dict) -> bool:
             and result["metrics"]["bounds_held"] is not False)
 
 
+def realtime_timing(config) -> bool:
+    """Whether a run's plant applies its commands one sample (or more) late."""
+    return config.plant["command_delay"] >= 1
+
+
 def target(config) -> float:
     """The M_e target [m] of a run's configuration (see the module docstring)."""
     base = TARGETS[config.reference["scenario"]]
-    return base * (REALTIME_FACTOR if config.plant["command_delay"] >= 1 else 1.0)
+    return base * (REALTIME_FACTOR if realtime_timing(config) else 1.0)
 
 
 def evaluate(points: list[dict], spec, controller: str, threads: int | None = None,
@@ -79,7 +87,7 @@ def evaluate(points: list[dict], spec, controller: str, threads: int | None = No
         extra = candidate_sets(point)
         configs += [resolve(spec.preset, sets=list(r.sets) + extra) for r in runs + guard_runs]
         if c == 0:
-            targets = [target(cfg) for cfg in configs[:len(runs)]]
+            targets = [(target(cfg), realtime_timing(cfg)) for cfg in configs[:len(runs)]]
         configs += [resolve("default", sets=own + extra, scenario=s, controller=label.controller_type)
                     for s in ("step", "sine")]
         owners.append(len(runs) + len(guard_runs) + 2)
@@ -96,11 +104,15 @@ def evaluate(points: list[dict], spec, controller: str, threads: int | None = No
     return out
 
 
-def _score(point: dict, runs, targets: list[float], spec_results: list[dict],
+def _score(point: dict, runs, targets: list[tuple[float, bool]], spec_results: list[dict],
            paper: list[dict]) -> dict:
+    """``targets``: (M_e target [m], realtime timing) of each spec run."""
     ok = [_succeeded(r) for r in spec_results]
-    ratios = [r["metrics"]["max_abs_z1"] / goal
-              for goal, r, good in zip(targets, spec_results, ok) if good]
+    ratios = {False: [], True: []}  # lockstep / realtime timing
+    for (goal, late), r, good in zip(targets, spec_results, ok):
+        if good:
+            ratios[late].append(r["metrics"]["max_abs_z1"] / goal)
+    scored = ratios[False] or ratios[True]
     step, sine = paper
     paper_ok = (all(_succeeded(r) for r in paper)
                 and step["metrics"]["max_abs_z1"] <= PAPER_TARGETS["step"]
@@ -109,8 +121,9 @@ def _score(point: dict, runs, targets: list[float], spec_results: list[dict],
     failures = [(run.run, run.scenario, r["status"], r["fault_cause"])
                 for run, r, good in zip(runs, spec_results, ok) if not good]
     return {"point": dict(point), "runs": len(runs), "succeeded": int(sum(ok)),
-            "worst": max(ratios) if ratios else math.inf,
-            "p95": float(np.percentile(ratios, 95)) if ratios else math.inf,
+            "worst": max(scored) if scored else math.inf,
+            "p95": float(np.percentile(scored, 95)) if scored else math.inf,
+            "worst_realtime": max(ratios[True]) if ratios[True] else None,
             "paper_ok": bool(paper_ok),
             "paper_um": {name: (None if r["metrics"]["max_abs_z1"] is None
                                 else r["metrics"]["max_abs_z1"] * 1e6)
@@ -119,11 +132,14 @@ def _score(point: dict, runs, targets: list[float], spec_results: list[dict],
 
 
 def rank_key(result: dict):
-    """Sort key: meeting everything first (by worst ratio), then fewest failures."""
+    """Sort key: meeting everything first (by worst ratio, then worst realtime ratio), then
+    fewest failures."""
     guard_failed = result.get("guard_failed", 0)
     complete = result["paper_ok"] and result["succeeded"] == result["runs"] and not guard_failed
+    late = result.get("worst_realtime")
     return (not complete, result["runs"] - result["succeeded"] + guard_failed
-            + (0 if result["paper_ok"] else 1), result["worst"])
+            + (0 if result["paper_ok"] else 1), result["worst"],
+            math.inf if late is None else late)
 
 
 def best(results: Iterable[dict]) -> dict:
