@@ -24,6 +24,7 @@ from pathlib import Path
 from axis_tools.config import NODE_GROUPS, resolve
 from axis_tools.figures import case_figures, law_comparison_figure, markdown, save_figure
 from axis_tools.report import progress_bar
+from axis_tools.robust_tune import adopted
 from ppc_controller.aappc import AAPPC_PARAMS
 from ppc_controller.registry import LAWS, law_class
 from axis_tools.simulation import simulate, write_outputs
@@ -321,7 +322,8 @@ def _report(results, figures, args, docs: Path) -> list[str]:
 #: the robust searches behind the default preset, in order (each continues the previous one)
 ROBUST_CHAIN = ("tuning_robust_stage1.json", "tuning_robust.json", "tuning_robust_r4.json",
                 "tuning_robust_r5.json", "tuning_robust_r6.json", "tuning_robust_r8.json",
-                "tuning_robust_r10.json", "tuning_robust_r11.json")
+                "tuning_robust_r10.json", "tuning_robust_r11.json", "tuning_robust_r13.json",
+                "tuning_robust_r14.json")
 
 
 def _robust_tuning_section(docs, first: dict, ratios: dict) -> list[str]:
@@ -331,7 +333,7 @@ def _robust_tuning_section(docs, first: dict, ratios: dict) -> list[str]:
         return ["docs/tuning_robust.json is missing: run scripts/tune.sh --spec "
                 "config/studies/envelope_tune.yaml."]
     t = chain[-1]
-    w = t["winner_result"]
+    w = adopted(t)
     steps = ", then ".join(f"`{c['command']}` ({c['evaluated']} candidates, {c['wall_time_s']} s wall)"
                            for c in chain)
     lines = ["The default preset's gains and prescribed bounds come from robust searches over "
@@ -341,18 +343,21 @@ def _robust_tuning_section(docs, first: dict, ratios: dict) -> list[str]:
              "config/studies/envelope.yaml) and the two paper cases; it must hold every bound "
              "with no clamped sample in every run and keep the paper cases at M_e <= 2 um (step) "
              "and 3 um (sine) with max abs u <= 0.25 V; among those the smallest worst M_e / "
-             "target (5 um steps, 8 um sines) wins."]
+             "target (5 um steps, 8 um sines) wins, over the runs in the lockstep timing (runs of "
+             "a spec in the realtime timing must succeed, their own worst breaks ties; "
+             "axis_tools.robust_tune)."]
     lines += [f"- `{c['command'].split('--out ')[-1].split()[0]}`: {c['note']}"
               for c in chain if c.get("note")]
-    lines += ["", f"Winner: every bound held in {w['succeeded']} of {w['runs']} tuning runs, "
+    which = "Winner" if "adopted_id" not in t else f"Adopted (candidate {t['adopted_id']})"
+    lines += ["", f"{which}: every bound held in {w['succeeded']} of {w['runs']} tuning runs, "
               f"worst M_e / target {w['worst']:.2f}, paper cases {w['paper_um']['step']:.3f} um "
               f"and {w['paper_um']['sine']:.3f} um. Its bounds against the first tuning's: Phi_1 "
-              f"final {t['winner']['phi1_final'] * 1e6:.0f} um against "
-              f"{first['phi1_final'] * 1e6:.0f} um, Phi_3 final {t['winner']['phi3_final']:.0f} "
+              f"final {w['point']['phi1_final'] * 1e6:.0f} um against "
+              f"{first['phi1_final'] * 1e6:.0f} um, Phi_3 final {w['point']['phi3_final']:.0f} "
               f"against {first['phi3_final']:.0f} m/s^2. M_e(AAPPC)/M_e(AAC) in the targets table "
               "above: " + ", ".join(f"{100 * r:.1f} % ({sc})" for sc, r in ratios.items())
               + " (AAC shares the preset).",
-              "", "    " + json.dumps(t["winner"])]
+              "", "    " + json.dumps(w["point"])]
     return lines
 
 

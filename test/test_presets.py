@@ -42,9 +42,11 @@ def test_paper_preset_holds_the_printed_values():
 
 
 def test_default_preset_is_the_tuning_result():
-    """The last robust search's winner (docs/tuning_robust_r11.json), and for the values it did
-    not search the first tuning's (docs/tuning_result.json)."""
-    robust = json.loads((ROOT / "docs" / "tuning_robust_r11.json").read_text())["winner"]
+    """The last robust search's adopted candidate (docs/tuning_robust_r14.json), and for the
+    values it did not search the first tuning's (docs/tuning_result.json)."""
+    from axis_tools.robust_tune import adopted
+    record = json.loads((ROOT / "docs" / "tuning_robust_r14.json").read_text())
+    robust = adopted(record)["point"]
     first = json.loads((ROOT / "docs" / "tuning_result.json").read_text())["winner"]
     default = resolve("default").controller
     assert set(robust) <= set(DEFAULT_TUNED)
@@ -54,7 +56,6 @@ def test_default_preset_is_the_tuning_result():
     # the search's spec ran AAPPC with controller overrides (the command filters' stepping):
     # those the search did not set are the default's too
     from axis_tools.study_spec import load_spec
-    record = json.loads((ROOT / "docs" / "tuning_robust_r11.json").read_text())
     label = load_spec(ROOT / record["spec"]).controllers[record["controller"]]
     assert label.controller_type == "aappc"
     fixed = {name: value for name, value in label.set if name not in robust}

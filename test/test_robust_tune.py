@@ -140,3 +140,17 @@ def test_targets_follow_the_reference_and_the_realtime_timing():
     worse_lockstep = dict(good, worst=good["worst"] * 1.01, worst_realtime=0.0)
     assert sorted([good, worse_lockstep, better_late], key=robust_tune.rank_key) == [
         better_late, good, worse_lockstep]
+
+
+def test_the_adopted_result_of_a_record():
+    """A record's preset comes from its winner, or from the candidate its adopted_id names."""
+    a, b = {"id": 0, "point": {"k1": 1.0}}, {"id": 7, "point": {"k1": 2.0}}
+    record = {"winner_result": a, "top": [a, b]}
+    assert robust_tune.adopted(record) is a
+    assert robust_tune.adopted(dict(record, adopted_id=7)) is b
+    try:
+        robust_tune.adopted(dict(record, adopted_id=3))
+    except ValueError as exc:
+        assert "adopted_id 3" in str(exc)
+    else:
+        raise AssertionError("no error")

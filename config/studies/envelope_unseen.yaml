@@ -1,6 +1,6 @@
 # A second check of the envelope of config/studies/envelope.yaml on points no search was scored
-# on (seed 777, 64 random corners and 300 draws per scenario): the default (docs/tuning_robust_r11.json)
-# against the previous one (docs/tuning_robust_r10.json, theta_5 not adapted; labels *_r10),
+# on (seed 777, 64 random corners and 300 draws per scenario): the default (candidate 30 of
+# docs/tuning_robust_r14.json) against the previous one (docs/tuning_robust_r11.json; labels *_r11),
 # for AAPPC and AAC. docs/CONTROLLER.md, "Every vertex of the envelope", quotes it:
 #   scripts/study.sh --spec config/studies/envelope_unseen.yaml --out out/envelope_unseen
 name: envelope_unseen
@@ -13,9 +13,9 @@ corners: 64
 nominal: true
 controllers:
   aappc: {controller_type: aappc}
-  aappc_r10: {controller_type: aappc, set: {k1: 344.0, k2: 223.0, k3: 934.0, phi1_initial: 0.000688, phi2_initial: 0.215, phi3_initial: 287.0, adaptation_rate_1: 26900000.0, adaptation_rate_2: 2220.0, adaptation_rate_3: 234000.0, adaptation_rate_4: 2110.0, adaptation_rate_6: 100000.0, robust_gain_2: 0.0586, robust_gain_3: 45.3, filter_gain_1: 1530.0, filter_gain_2: 5130.0, phi1_final: 0.000344, phi2_final: 0.09817351598173515, phi3_final: 127.55555555555556, adaptation_rate_5: 0.0}}
+  aappc_r11: {controller_type: aappc, set: {k1: 302.0, k2: 342.0, k3: 1670.0, phi1_initial: 0.000787, phi2_initial: 0.178, phi3_initial: 269.0, adaptation_rate_1: 31000000.0, adaptation_rate_2: 2910.0, adaptation_rate_3: 112000.0, adaptation_rate_4: 3090.0, adaptation_rate_6: 225000.0, robust_gain_2: 0.0375, robust_gain_3: 51.4, filter_gain_1: 2860.0, filter_gain_2: 6410.0, phi1_final: 0.0003935, phi2_final: 0.07265306122448979, phi3_final: 129.95169082125605, adaptation_rate_5: 9.56e-25}}
   aac: {controller_type: aac}
-  aac_r10: {controller_type: aac, set: {k1: 344.0, k2: 223.0, k3: 934.0, phi1_initial: 0.000688, phi2_initial: 0.215, phi3_initial: 287.0, adaptation_rate_1: 26900000.0, adaptation_rate_2: 2220.0, adaptation_rate_3: 234000.0, adaptation_rate_4: 2110.0, adaptation_rate_6: 100000.0, robust_gain_2: 0.0586, robust_gain_3: 45.3, filter_gain_1: 1530.0, filter_gain_2: 5130.0, phi1_final: 0.000344, phi2_final: 0.09817351598173515, phi3_final: 127.55555555555556, adaptation_rate_5: 0.0}}
+  aac_r11: {controller_type: aac, set: {k1: 302.0, k2: 342.0, k3: 1670.0, phi1_initial: 0.000787, phi2_initial: 0.178, phi3_initial: 269.0, adaptation_rate_1: 31000000.0, adaptation_rate_2: 2910.0, adaptation_rate_3: 112000.0, adaptation_rate_4: 3090.0, adaptation_rate_6: 225000.0, robust_gain_2: 0.0375, robust_gain_3: 51.4, filter_gain_1: 2860.0, filter_gain_2: 6410.0, phi1_final: 0.0003935, phi2_final: 0.07265306122448979, phi3_final: 129.95169082125605, adaptation_rate_5: 9.56e-25}}
 scenarios:
   step:
     set: {scenario: step, step.low: 0.0}

@@ -35,7 +35,7 @@ from .config import resolve
 from .study_runs import set_text
 
 __all__ = ["TARGETS", "REALTIME_FACTOR", "PAPER_TARGETS", "target", "realtime_timing",
-           "evaluate", "rank_key", "candidate_sets"]
+           "evaluate", "rank_key", "candidate_sets", "adopted"]
 
 #: M_e target [m] of the envelope per reference signal (``reference_gen/scenario``)
 TARGETS = {"step": 5e-6, "sine": 8e-6, "multisine": 8e-6}
@@ -140,6 +140,18 @@ def rank_key(result: dict):
     return (not complete, result["runs"] - result["succeeded"] + guard_failed
             + (0 if result["paper_ok"] else 1), result["worst"],
             math.inf if late is None else late)
+
+
+def adopted(record: dict) -> dict:
+    """The result a search record's preset was taken from: its ``winner_result``, or the
+    candidate ``adopted_id`` names (one of ``top``, chosen on checks outside the tuning spec;
+    its ``note`` says why)."""
+    if "adopted_id" not in record:
+        return record["winner_result"]
+    chosen = [r for r in record["top"] if r["id"] == record["adopted_id"]]
+    if not chosen:
+        raise ValueError(f"adopted_id {record['adopted_id']} is not among the record's top results")
+    return chosen[0]
 
 
 def best(results: Iterable[dict]) -> dict:

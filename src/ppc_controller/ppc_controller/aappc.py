@@ -79,33 +79,34 @@ THETA_MEANING = ("a_1 [N s/m]", "a_2 [N]", "a_3 [N]", "-D_1 = -f/m [m/s^2] (sign
 THETA_UNITS = ("N s/m", "N", "N", "m/s^2", "m^5/(N s)", "m/s^3")
 
 #: Tuned default preset: the robust searches of scripts/tune.py --spec (the last one
-#: docs/tuning_robust_r11.json, over config/studies/envelope_tune_r11.yaml with AAC as a
-#: guard, backward-Euler command filters and the leakage estimate theta_5 adapted;
+#: docs/tuning_robust_r14.json, its candidate 30 (``adopted_id``), over
+#: config/studies/envelope_tune_r13.yaml with AAC as a guard, backward-Euler command filters
+#: and the leakage estimate theta_5 adapted;
 #: docs/REPRODUCTION.md, "Tuning"; docs/ROBUSTNESS.md, docs/ROBUSTNESS_CORNERS.md), the other
 #: values from the first tuning (docs/tuning_result.json).
 DEFAULT_TUNED = {
-    "k1": 302.0,
-    "k2": 342.0,
-    "k3": 1670.0,
+    "k1": 313.0,
+    "k2": 380.0,
+    "k3": 1430.0,
     "control_weight_1": 2.0,
     "control_weight_2": 2.0,
     "control_weight_3": 2.0,
-    "filter_gain_1": 2860.0,
-    "filter_gain_2": 6410.0,
-    "robust_gain_2": 0.0375,
-    "robust_gain_3": 51.4,
-    "phi1_initial": 0.000787,
-    "phi1_final": 0.0003935,
-    "phi2_initial": 0.178,
-    "phi2_final": 0.07265306122448979,
-    "phi3_initial": 269.0,
-    "phi3_final": 129.95169082125605,
-    "adaptation_rate_1": 31000000.0,
-    "adaptation_rate_2": 2910.0,
-    "adaptation_rate_3": 112000.0,
-    "adaptation_rate_4": 3090.0,
-    "adaptation_rate_5": 9.56e-25,
-    "adaptation_rate_6": 225000.0,
+    "filter_gain_1": 1420.0,
+    "filter_gain_2": 6530.0,
+    "robust_gain_2": 0.0227,
+    "robust_gain_3": 42.4,
+    "phi1_initial": 0.00114,
+    "phi1_final": 0.00057,
+    "phi2_initial": 0.152,
+    "phi2_final": 0.07238095238095238,
+    "phi3_initial": 209.0,
+    "phi3_final": 72.82229965156795,
+    "adaptation_rate_1": 23600000.0,
+    "adaptation_rate_2": 2400.0,
+    "adaptation_rate_3": 98900.0,
+    "adaptation_rate_4": 3410.0,
+    "adaptation_rate_5": 4.74e-25,
+    "adaptation_rate_6": 163000.0,
 }
 #: AAC's own Gamma_44 (``aac_adaptation_rate_4``): the value of docs/tuning_robust_r8.json, which
 #: AAPPC had too until r10 (a separate parameter so that AAPPC's can be tuned without moving AAC,
