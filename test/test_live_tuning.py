@@ -107,10 +107,11 @@ def test_live_tuning_accepts_and_refuses_with_reasons(tmp_path, ros_domain_id):
                        5.0)
 
         # refused, each with a reason naming it; the running value stays
+        wide = repr(2 * ros.get(ctl, "phi1_initial").double_value)  # Phi_1inf > Phi_10
         refusals = {
             ("k1", "-1.0"): ["'k1'", "out of range"],
             ("k1", "fast"): ["'k1'", "expects a double"],
-            ("phi1_final", "0.001"): ["'phi1_final'", "'phi1_initial'"],  # Phi_inf >= Phi_0
+            ("phi1_final", wide): ["'phi1_final'", "'phi1_initial'"],
             ("sample_time", "0.001"): ["sample_time", "read-only"],
             ("controller_type", "aac"): ["controller_type", "read-only"],
         }

@@ -206,11 +206,12 @@ def test_lockstep_over_ros_equals_simulate_bit_for_bit(run_dir, ros_domain_id, c
 
 
 def test_controller_fault_ends_the_run_without_a_nan_command(run_dir, ros_domain_id):
-    """|chi_1| > 1 at sample 0 (the plant starts 1 mm off, Phi_1(0) = 0.142 mm): the controller
-    sends the safe command (0 V) for that sample, records the fault row, exits 1; the plant
-    applies it and then notices the controller left (3)."""
+    """|chi_1| > 1 at sample 0 (the plant starts 2 Phi_1(0) off): the controller sends the safe
+    command (0 V) for that sample, records the fault row, exits 1; the plant applies it and
+    then notices the controller left (3)."""
+    offset = 2 * resolve("default").controller["phi1_initial"]
     graph = Graph(run_dir, ros_domain_id,
-                  ["--duration", "2", "--set", "hydraulic_plant/initial_position=0.001"])
+                  ["--duration", "2", "--set", f"hydraulic_plant/initial_position={offset!r}"])
     codes = graph.wait(60.0)
     assert codes == {"recorder": 0, "reference_gen": 0, "ppc_controller": 1,
                      "hydraulic_plant": 3}, graph.logs()

@@ -248,12 +248,12 @@ def _write_params(tmp_path, node_name: str, values: dict) -> str:
 def test_params_file_is_loaded_and_validated(tmp_path, domain_id, ros):
     name = "ctrl_params_file_ok"
     path = _write_params(tmp_path, name, {"k1": 123, "controller_type": "aac",
-                                          "phi1_initial": 5e-4})
+                                          "phi1_initial": 5e-3})
     proc = NodeProcess("param_node.py", ["-r", f"__node:={name}", "--params-file", path],
                        domain_id)
     try:
         startup = json.loads(proc.wait_for(lambda s: s.startswith('{"startup"'), 30.0))["startup"]
-        assert startup == {"k1": 123.0, "controller_type": "aac", "phi1_initial": 5e-4}
+        assert startup == {"k1": 123.0, "controller_type": "aac", "phi1_initial": 5e-3}
         proc.wait_ready()
         client = ros.client(f"/{name}")
         k1 = param_get(ros, client, "k1")
@@ -264,15 +264,16 @@ def test_params_file_is_loaded_and_validated(tmp_path, domain_id, ros):
 
 
 def test_exponent_without_dot_in_a_params_file_is_a_double(tmp_path, domain_id):
-    # rcl's YAML parser, unlike yaml.safe_load, reads 5e-4 as a double
+    # rcl's YAML parser, unlike yaml.safe_load, reads 5e-3 as a double (above the default
+    # phi1_final, so the value is valid)
     name = "ctrl_params_file_exp"
     path = tmp_path / "params.yaml"
-    path.write_text(f"{name}:\n  ros__parameters:\n    phi1_initial: 5e-4\n")
+    path.write_text(f"{name}:\n  ros__parameters:\n    phi1_initial: 5e-3\n")
     proc = NodeProcess("param_node.py", ["-r", f"__node:={name}", "--params-file", str(path)],
                        domain_id)
     try:
         startup = json.loads(proc.wait_for(lambda s: s.startswith('{"startup"'), 30.0))["startup"]
-        assert startup["phi1_initial"] == 5e-4
+        assert startup["phi1_initial"] == 5e-3
     finally:
         proc.stop()
 
@@ -281,7 +282,7 @@ def test_exponent_without_dot_in_a_params_file_is_a_double(tmp_path, domain_id):
     ({"k1": -5.0}, ["k1"]),
     ({"k2": "fast"}, ["k2"]),
     ({"controller_type": "lqr"}, ["controller_type"]),
-    ({"phi1_final": 1e-3}, ["phi1_final", "phi1_initial"]),
+    ({"phi1_final": 1e-2}, ["phi1_final", "phi1_initial"]),  # above any sensible Phi_10
     ({"sample_time": 1.0}, ["sample_time"]),
 ])
 def test_invalid_params_file_exits_with_status_2(tmp_path, domain_id, values, names):

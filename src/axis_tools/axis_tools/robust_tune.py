@@ -12,7 +12,7 @@ candidates per call, so the cores stay busy). Its result:
   sines and multisines -- the envelope goal), ``p95`` the 95th percentile of that ratio;
 * ``worst_realtime``: the same over the runs whose plant applies its commands one sample late
   (the realtime timing), against :data:`REALTIME_FACTOR` times the target (the issue's
-  realtime goal allows twice the lockstep M_e). Reported, not ranked: such runs count through
+  realtime goal allows twice the lockstep M_e). It only breaks ties: such runs count through
   ``succeeded`` (no fault, every bound held), so the lockstep targets are never traded for a
   realtime M_e (``worst`` is ``worst_realtime`` for a spec with realtime runs only);
 * ``paper``: M_e of the paper's cases (step, sine; default plant; the label's controller
