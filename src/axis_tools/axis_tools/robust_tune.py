@@ -83,14 +83,14 @@ def evaluate(points: list[dict], spec, controller: str, threads: int | None = No
     # the paper cases run the label's configuration too (its controller overrides)
     own = [f"ppc_controller/{name}={set_text(value, name)}" for name, value in label.set]
     configs, owners = [], []
-    for c, point in enumerate(points):
+    for point in points:
         extra = candidate_sets(point)
         configs += [resolve(spec.preset, sets=list(r.sets) + extra) for r in runs + guard_runs]
-        if c == 0:
-            targets = [(target(cfg), realtime_timing(cfg)) for cfg in configs[:len(runs)]]
         configs += [resolve("default", sets=own + extra, scenario=s, controller=label.controller_type)
                     for s in ("step", "sine")]
         owners.append(len(runs) + len(guard_runs) + 2)
+    # the targets do not depend on the candidate: candidate 0's configurations give them
+    targets = [(target(cfg), realtime_timing(cfg)) for cfg in configs[:len(runs)]]
     results = run_batch(configs, spec.duration, spec.steady_window, threads=threads)
     out, at = [], 0
     for point, n in zip(points, owners):
