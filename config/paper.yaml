@@ -95,6 +95,7 @@
     friction_shape_c3: 100.0  # Stribeck shape c_3 in tanh(c_2 v) - tanh(c_3 v) (not given in the paper) [s/m]
     delay_compensation: 0  # Samples of computational delay the controller compensates (0 or 1): with 1 it predicts the state of sample k + 1 with its nominal model and the command in flight, and computes the command for t_{k+1} (set it to hydraulic_plant/command_delay; launch.sh sets both to 1 in realtime) [1], read-only
     delay_compensation_gain: 0.2  # Predictor: fraction of the one-sample velocity prediction error turned into the load force estimate per sample (1 = dead-beat, smaller = smoother with noisy sensors) [1]
+    delay_compensation_adaptation: 0.001  # Predictor: forgetting rate (1 - lambda) per informative sample of the least-squares estimate of the valve flow gain scale (the pressure change a command makes in the plant, beta_e k_q sqrt(dP), over the model's; 0 = predict with the nominal k_q) [1]
     velocity_source: 'measured'  # Velocity the law gets: measured = v of the state message; estimated = the observer's v_hat from the measured y, P1, P2 (ppc_controller.velocity), read-only
     velocity_observer:
       model: 'pressure'  # Velocity observer: pressure = nominal load model driven by A (P1 - P2) with a lumped disturbance state; luenberger = the same without it (biased by any unmodelled force); kinematic = third-order observer of y alone (no model), read-only

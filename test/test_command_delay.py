@@ -45,6 +45,9 @@ def test_bad_delays_are_refused_with_the_reason():
             CONTROLLER_NODE["delay_compensation"].validate(bad)
     with pytest.raises(ParamError, match="delay_compensation_gain"):
         CONTROLLER_NODE["delay_compensation_gain"].validate(0.0)
+    for bad in (-0.1, 1.5):
+        with pytest.raises(ParamError, match="delay_compensation_adaptation"):
+            CONTROLLER_NODE["delay_compensation_adaptation"].validate(bad)
     # noise parameters, at start (the path of simulate.sh and launch.sh)
     for bad in ("hydraulic_plant/sensor.pressure_noise_std=-1",
                 "hydraulic_plant/sensor.position_resolution=0.5",

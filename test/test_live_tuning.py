@@ -142,6 +142,7 @@ def test_live_tuning_accepts_and_refuses_with_reasons(tmp_path, ros_domain_id):
                 (plant, "sensor.seed", "3", "read-only"),
                 (ctl, "delay_compensation", "1", "read-only"),
                 (ctl, "delay_compensation_gain", "0.0", "out of range"),
+                (ctl, "delay_compensation_adaptation", "-0.1", "out of range"),
                 (ctl, "velocity_observer.bandwidth", "-5.0", "out of range")):
             result = ros.set(client, name, text)
             assert not result.successful and name in result.reason and word in result.reason, \

@@ -4,8 +4,12 @@
   prediction is the plant's next state bit for bit and the load estimate does not move.
 * With a load force the model does not know, the estimate converges to it from the velocity
   prediction errors (computed from the plant here, independently of the predictor's update).
+* With a valve flow gain the model does not know, the flow scale converges to the plant's
+  ratio (set on the plant here), and a hold keeps it.
 * In the closed loop: AAPPC's default preset faults at once with the one-sample delay; with the
-  compensation it holds every bound and tracks within 2x of the ideal hold's error.
+  compensation it holds every bound and tracks within 2x of the ideal hold's error. On the
+  stiffest corner of the envelope the compensation needs the flow scale: with the nominal
+  valve it leaves a bound within a second.
 """
 from __future__ import annotations
 
@@ -20,6 +24,7 @@ from ppc_controller.predictor import PREDICTOR_VECTOR, Predictor, model_values
 from ppc_controller.registry import core_group
 
 _LOAD = PREDICTOR_VECTOR.index("load_force")
+_SCALE = PREDICTOR_VECTOR.index("flow_scale")
 
 
 def _law_inputs(**changes):
@@ -42,6 +47,51 @@ def test_an_exact_model_predicts_the_next_state_bit_for_bit():
         u_in_flight = 0.2 * np.sin(2 * np.pi * 5.0 * k * T)
         predictor.sent(u_in_flight)
     assert predictor.vector[_LOAD] == 300.0  # no prediction error: nothing to learn
+    assert predictor.vector[_SCALE] == 1.0
+
+
+def _excited(predictor, plant, samples, command, k0=0):
+    """Open loop: each sample the predictor's prediction, then the plant's step with the
+    command in flight; the absolute pressure prediction errors [Pa] per sample."""
+    T = plant.sample_time
+    u_in_flight, errors = predictor.vector[PREDICTOR_VECTOR.index("u_in_flight")], []
+    for k in range(k0, k0 + samples):
+        y, v, p1, p2 = plant.state
+        predicted = predictor.predict(k * T, y, v, p1, p2)
+        plant.step(u_in_flight)
+        errors.append(abs(predicted[2] - plant.state[2]) + abs(predicted[3] - plant.state[3]))
+        u_in_flight = command(k * T)
+        predictor.sent(u_in_flight)
+    return np.array(errors)
+
+
+@pytest.mark.parametrize("ratio", [0.8, 1.3])
+def test_an_unknown_flow_gain_is_learned_and_a_hold_keeps_it(ratio):
+    inputs = _law_inputs()
+    values = model_values(inputs)
+    values["flow_gain"] *= ratio  # the plant's valve passes `ratio` times the model's flow
+    plant = HydraulicPlant(values)
+    predictor = Predictor(inputs)
+    command = lambda t: 0.1 * np.sin(2 * np.pi * 2.0 * t) + 0.05 * np.sin(2 * np.pi * 37.0 * t)
+    errors = _excited(predictor, plant, 4000, command)
+    learned = predictor.vector[_SCALE]
+    assert abs(learned - ratio) < 0.01 * ratio, learned
+    assert errors[-200:].max() < 0.2 * errors[10:210].max()  # the forced part is now predicted
+    # the valve centred: after the change of command itself, no sample teaches or forgets
+    _excited(predictor, plant, 3, lambda t: 0.0, k0=4000)
+    held = predictor.vector[_SCALE]
+    assert abs(held - learned) < 1e-3 * ratio
+    _excited(predictor, plant, 2000, lambda t: 0.0, k0=4003)
+    assert predictor.vector[_SCALE] == held
+
+
+def test_without_adaptation_the_valve_stays_nominal():
+    inputs = _law_inputs(delay_compensation_adaptation=0.0)
+    values = model_values(inputs)
+    values["flow_gain"] *= 1.3
+    predictor = Predictor(inputs)
+    _excited(predictor, HydraulicPlant(values), 1000, lambda t: 0.1 * np.sin(2 * np.pi * 2.0 * t))
+    assert predictor.vector[_SCALE] == 1.0
 
 
 @pytest.mark.parametrize("gain", [0.2, 1.0])
@@ -80,3 +130,25 @@ def test_compensation_keeps_aappc_inside_its_bounds_with_the_delay():
     e_comp = np.abs(compensated["y"] - compensated["r"]).max()
     assert compensated.metrics["max_abs_z1"] == e_comp  # the metric is the plant's y - r
     assert e_comp < 2.0 * e_ideal
+
+
+_STIFF = ["hydraulic_plant/command_delay=1", "ppc_controller/delay_compensation=1",
+          "hydraulic_plant/load_mass=24.0", "hydraulic_plant/bulk_modulus=8.4e8",
+          "hydraulic_plant/flow_gain=8.7307e-8", "hydraulic_plant/supply_pressure=11e6",
+          "hydraulic_plant/internal_leakage.offset=0.0",
+          "hydraulic_plant/internal_leakage.amplitude=0.0",
+          "hydraulic_plant/load_force.offset=0.0", "hydraulic_plant/load_force.amplitude=0.0",
+          "hydraulic_plant/viscous_friction.offset=2000.0", "reference_gen/step.high=0.02",
+          "reference_gen/step.ramp_time=0.5", "reference_gen/step.period=4.0"]
+
+
+def test_the_stiffest_corner_needs_the_flow_scale():
+    """24 kg, 840 MPa, flow gain x1.1, 11 MPa, no leakage: the plant's valve makes about 1.4
+    times the model's pressure change; a step of 20 mm in 0.5 s."""
+    nominal = simulate(resolve(controller="aappc", scenario="step", sets=_STIFF + [
+        "ppc_controller/delay_compensation_adaptation=0"]), 2.0, steady_window=2.0)
+    assert not nominal.ok and "chi_" in nominal.status
+    adaptive = simulate(resolve(controller="aappc", scenario="step", sets=_STIFF), 2.0,
+                        steady_window=2.0)
+    assert adaptive.ok and adaptive.metrics["bounds_held"]
+    assert adaptive.metrics["max_abs_z1"] < 10e-6  # the realtime target: twice the 5 um

@@ -24,7 +24,8 @@ from axis_common.common_params import PHYSICAL, SAMPLE_TIME
 from axis_common.jit import compiled
 from axis_common.paramspec import ParamError, ParamGroup, ParamSpec
 from . import predictor
-from .predictor import DELAY_COMPENSATION, DELAY_COMPENSATION_GAIN
+from .predictor import (DELAY_COMPENSATION, DELAY_COMPENSATION_ADAPTATION,
+                        DELAY_COMPENSATION_GAIN)
 from .velocity import VELOCITY_SPECS
 
 __all__ = ["ControllerFault", "FAULT_NONE", "FAULT_BOUND", "FAULT_NONFINITE", "ControlLaw",
@@ -178,7 +179,7 @@ VALVE_COMMAND_LIMIT = ParamSpec(
 
 #: What every law gets besides its own parameters (declared once, shared by every law).
 LAW_INPUTS: tuple[ParamSpec, ...] = (SAMPLE_TIME, VALVE_COMMAND_LIMIT) + PHYSICAL + (
-    DELAY_COMPENSATION, DELAY_COMPENSATION_GAIN)
+    DELAY_COMPENSATION, DELAY_COMPENSATION_GAIN, DELAY_COMPENSATION_ADAPTATION)
 
 
 @dataclasses.dataclass(frozen=True, slots=True)
@@ -204,6 +205,7 @@ class LawInputs:
     friction_shape_c3: float    # c_3 [s/m]
     delay_compensation: int     # samples predicted ahead (ppc_controller.predictor)
     delay_compensation_gain: float  # predictor load-estimate gain [1]
+    delay_compensation_adaptation: float  # predictor hydraulic-gain-scale rate [1]
 
 
 @runtime_checkable

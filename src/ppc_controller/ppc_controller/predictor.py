@@ -19,6 +19,17 @@ is compared with the measured one, and the force that explains the difference is
 offset of the plant (0-1500 N in the robustness envelope) does not bias the prediction; it
 starts from the nominal load force of Table 1 (300 N).
 
+The valve's flow gain is scaled by a second on-line estimate. What the one-sample prediction
+must get right is the pressure change the command in flight makes, ``beta_e k_q u sqrt(dP)``
+over the chamber volume (Eqs. 2-3); on a stiffer or better-fed axis than the model (beta_e,
+k_q, P_s at the top of their ranges: 1.4 times the model's) the law, which sees less of its
+own command than the plant then makes, over-corrects at about 450 Hz and leaves its bounds
+within a second (docs/CONTROLLER.md, "The realtime timing"). The scale ``s`` multiplying the
+model's ``k_q`` is the least-squares ratio of the measured to the predicted forced pressure
+change, on sample-to-sample differences and with forgetting per informative sample
+(``delay_compensation_adaptation``; :func:`_learn_scale`); it starts at 1 and is kept in
+:data:`FLOW_SCALE_RANGE`.
+
 ``delay_compensation = 0`` (the default) is the uncompensated law, bit for bit. The kernel is
 shared by the controller node and the compiled closed loop of ``axis_tools`` (same numbers on
 every path). No rclpy.
@@ -35,7 +46,8 @@ from axis_common.paramspec import ParamSpec
 from hydraulic_plant.kernel import PLANT_VECTOR, pack as pack_plant, plant_step
 from hydraulic_plant.parameters import PLANT_CORE
 
-__all__ = ["DELAY_COMPENSATION", "DELAY_COMPENSATION_GAIN", "PREDICTOR_VECTOR", "model_values",
+__all__ = ["DELAY_COMPENSATION", "DELAY_COMPENSATION_GAIN", "DELAY_COMPENSATION_ADAPTATION",
+           "FLOW_SCALE_RANGE", "PREDICTOR_VECTOR", "model_values",
            "pack", "repack", "predict", "sent", "Predictor"]
 
 DELAY_COMPENSATION = ParamSpec(
@@ -49,19 +61,44 @@ DELAY_COMPENSATION_GAIN = ParamSpec(
     "Predictor: fraction of the one-sample velocity prediction error turned into the load "
     "force estimate per sample (1 = dead-beat, smaller = smoother with noisy sensors)",
     min=0.0, min_exclusive=True, max=1.0)
+DELAY_COMPENSATION_ADAPTATION = ParamSpec(
+    "delay_compensation_adaptation", 0.001, "1",
+    "Predictor: forgetting rate (1 - lambda) per informative sample of the least-squares "
+    "estimate of the valve flow gain scale (the pressure change a command makes in the "
+    "plant, beta_e k_q sqrt(dP), over the model's; 0 = predict with the nominal k_q)",
+    min=0.0, max=1.0)
+
+#: the range the flow gain scale estimate is kept in (projection) [1]
+FLOW_SCALE_RANGE = (0.5, 2.0)
 
 #: the packed predictor (one float64 vector, so the compiled loop carries one array per run):
-#: switch, gain, running state, then the plant vector of the model. The running state: the
-#: velocity predicted for this sample, whether that prediction exists, the command in flight
-#: [V], the load force estimate [N].
-PREDICTOR_VECTOR = ("delay_compensation", "delay_compensation_gain", "v_predicted",
-                    "has_prediction", "u_in_flight", "load_force") + tuple(
+#: switches and gains, running state, then the plant vector of the model. The running state:
+#: the velocity predicted for this sample, whether that prediction exists, the command in
+#: flight [V], the load force estimate [N], the flow gain scale estimate [1] with its
+#: least-squares sums [Pa^2], the pressures measured at the last sample, predicted for this
+#: one, and predicted for this one with no command [Pa], then the last forced and measured
+#: changes the next sample is differenced against [Pa].
+PREDICTOR_VECTOR = ("delay_compensation", "delay_compensation_gain",
+                    "delay_compensation_adaptation", "flow_gain_nominal", "v_predicted",
+                    "has_prediction", "u_in_flight", "load_force", "flow_scale",
+                    "flow_scale_information", "flow_scale_residual", "p1_last", "p2_last",
+                    "p1_predicted", "p2_predicted", "p1_unforced", "p2_unforced",
+                    "has_difference", "f1_last", "f2_last", "m1_last", "m2_last") + tuple(
     f"model.{name}" for name in PLANT_VECTOR)
-_ON, _GAIN, _VP, _HAS, _U, _F = range(6)
-_MODEL = 6
+(_ON, _GAIN, _RATE, _KQ0, _VP, _HAS, _U, _F, _S, _SR, _SC, _P1L, _P2L, _P1P, _P2P, _P10,
+ _P20, _HASD, _F1L, _F2L, _M1L, _M2L) = range(22)
+_MODEL = 22
+_RUNNING = slice(_VP, _M2L + 1)  # what a live change keeps
+_S_MIN, _S_MAX = FLOW_SCALE_RANGE
 _I_F = _MODEL + PLANT_VECTOR.index("load_force.offset")
 _I_M = _MODEL + PLANT_VECTOR.index("load_mass")
 _I_T = _MODEL + PLANT_VECTOR.index("sample_time")
+_I_KQ = _MODEL + PLANT_VECTOR.index("flow_gain")
+_I_PS = _MODEL + PLANT_VECTOR.index("supply_pressure")
+#: the pressure change a command makes in one sample [in units of P_s] below which a sample
+#: is not informative: it neither teaches the scale nor makes it forget (a hold at zero
+#: command); also the weight of the initial scale 1
+_QUIET = 0.01
 
 
 def model_values(law_inputs: Mapping[str, object]) -> dict:
@@ -78,35 +115,71 @@ def model_values(law_inputs: Mapping[str, object]) -> dict:
 
 def pack(law_inputs: Mapping[str, object]) -> np.ndarray:
     """The :data:`PREDICTOR_VECTOR` before the first sample: no prediction, 0 V in flight,
-    the nominal load force (Table 1)."""
+    the nominal load force (Table 1) and flow gain (scale 1)."""
     model = pack_plant(model_values(law_inputs))
     head = np.zeros(_MODEL)
     head[_ON] = float(int(law_inputs["delay_compensation"]))
     head[_GAIN] = float(law_inputs["delay_compensation_gain"])
+    head[_RATE] = float(law_inputs["delay_compensation_adaptation"])
     out = np.concatenate((head, model))
+    out[_KQ0] = out[_I_KQ]
     out[_F] = out[_I_F]
+    out[_S] = 1.0
+    out[_SR] = (_QUIET * out[_I_PS]) ** 2  # the initial scale 1 weighs one quiet sample
     return out
 
 
 def repack(vector: np.ndarray, law_inputs: Mapping[str, object]) -> np.ndarray:
-    """New nominal values and gain (a live change); the running state is kept."""
+    """New nominal values and gains (a live change); the running state is kept."""
     out = pack(law_inputs)
-    out[_VP:_F + 1] = vector[_VP:_F + 1]
+    out[_RUNNING] = vector[_RUNNING]
     out[_I_F] = out[_F]
+    out[_I_KQ] = out[_KQ0] * out[_S]
     return out
 
 
 @njit(cache=True, error_model="numpy")
 def predict(pv, t, y, v, p1, p2):
     """``(y, v, P1, P2)`` predicted for ``t + T`` from the measured state at ``t`` and the
-    command in flight; first the load estimate takes the last prediction's velocity error.
-    The running state in ``pv`` is advanced in place."""
+    command in flight; first the load estimate takes the last prediction's velocity error
+    and the flow gain scale the last sample's pressure change. The running state in ``pv``
+    is advanced in place."""
     if pv[_HAS] != 0.0:
         pv[_F] += pv[_GAIN] * pv[_I_M] * (v - pv[_VP]) / pv[_I_T]
+        if pv[_RATE] != 0.0:
+            _learn_scale(pv, p1, p2)
     pv[_I_F] = pv[_F]
+    pv[_I_KQ] = pv[_KQ0] * pv[_S]
     code, _tf, y1, v1, q1, q2 = plant_step(pv[_MODEL:], y, v, p1, p2, pv[_U], t)
     pv[_VP], pv[_HAS] = v1, 1.0
+    pv[_P1L], pv[_P2L], pv[_P1P], pv[_P2P] = p1, p2, q1, q2
+    if pv[_RATE] != 0.0:
+        code, _tf, _y, _v, pv[_P10], pv[_P20] = plant_step(pv[_MODEL:], y, v, p1, p2, 0.0, t)
     return y1, v1, q1, q2
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _learn_scale(pv, p1, p2):
+    """The flow gain scale by least squares on sample-to-sample differences: ``f``, the part
+    of the last sample's pressure change the command made in the model (prediction minus
+    the unforced prediction, at scale 1), against ``m``, the measured change beyond the
+    model's unforced one; differenced, so what the model gets wrong slowly (the leakage a
+    hold works against, the piston flow) drops out. The sums forget in proportion to each
+    sample's information (``df^2`` against the quiet level), so a hold keeps the estimate."""
+    f1, f2 = (pv[_P1P] - pv[_P10]) / pv[_S], (pv[_P2P] - pv[_P20]) / pv[_S]
+    m1, m2 = p1 - pv[_P10], p2 - pv[_P20]
+    df1, df2, dm1, dm2 = f1 - pv[_F1L], f2 - pv[_F2L], m1 - pv[_M1L], m2 - pv[_M2L]
+    pv[_F1L], pv[_F2L], pv[_M1L], pv[_M2L] = f1, f2, m1, m2
+    if pv[_HASD] == 0.0:  # the first pair: nothing to difference against yet
+        pv[_HASD] = 1.0
+        return
+    ff = df1 * df1 + df2 * df2
+    quiet = (_QUIET * pv[_I_PS]) ** 2
+    forget = 1.0 - pv[_RATE] * ff / (ff + quiet)
+    pv[_SR] = forget * pv[_SR] + ff
+    # the sum of the residuals (dm - df) df: zero to the bit for an exact model
+    pv[_SC] = forget * pv[_SC] + (dm1 - df1) * df1 + (dm2 - df2) * df2
+    pv[_S] = min(max(1.0 + pv[_SC] / pv[_SR], _S_MIN), _S_MAX)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
