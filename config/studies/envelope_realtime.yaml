@@ -1,7 +1,9 @@
 # The envelope of config/studies/envelope.yaml (same seed, draws and corners) with the realtime
 # timing: the plant applies command k from k + 1 on (command_delay 1) and the controllers
-# compensate it with their nominal model (delay_compensation 1), as launch.sh --mode realtime
-# runs them. Regenerate docs/ROBUSTNESS_REALTIME.md with
+# compensate it (delay_compensation 1, with the on-line flow scale of the valve), as
+# launch.sh --mode realtime runs them; labels *_nominal_valve predict with the model's nominal
+# valve (delay_compensation_adaptation 0, the default before). Regenerate
+# docs/ROBUSTNESS_REALTIME.md with
 #   scripts/study.sh --spec config/studies/envelope_realtime.yaml --out out/envelope_realtime --report docs/ROBUSTNESS_REALTIME.md
 name: envelope_realtime
 preset: default
@@ -14,6 +16,8 @@ nominal: true
 controllers:
   aappc: {controller_type: aappc, set: {delay_compensation: 1}}
   aac: {controller_type: aac, set: {delay_compensation: 1}}
+  aappc_nominal_valve: {controller_type: aappc, set: {delay_compensation: 1, delay_compensation_adaptation: 0.0}}
+  aac_nominal_valve: {controller_type: aac, set: {delay_compensation: 1, delay_compensation_adaptation: 0.0}}
 scenarios:
   step:
     set: {scenario: step, step.low: 0.0}

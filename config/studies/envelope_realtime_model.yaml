@@ -1,10 +1,11 @@
-# Why AAPPC faults at the stiffest corner of the envelope under the realtime timing
-# (docs/ROBUSTNESS_REALTIME.md): every step vertex of the face 24 kg, 840 MPa, flow gain x1.1,
-# 11 MPa, no leakage (load, load sine, friction and the step's height, ramp and period at their
-# corners), with the plant applying command k from k + 1 on and the law compensating it; the
-# law's nominal model (aappc), its bulk modulus set to the plant's (aappc_beta), its flow gain
-# set to the plant's (aappc_kq); the defaults r11 and r10 (aappc_r11, aappc_r10).
-# docs/CONTROLLER.md, "Every vertex of the envelope", quotes
+# Why the realtime timing needs the flow scale of the valve in its prediction: every vertex of
+# the stiffest face of the envelope (24 kg, 840 MPa, flow gain x1.1, 11 MPa, no leakage; load,
+# load sine, friction and the references' height, ramp, period, amplitude and frequency at their
+# corners), with the plant applying command k from k + 1 on and the law compensating it. Labels:
+# the default (on-line flow scale), *_nominal_valve (the model's nominal valve,
+# delay_compensation_adaptation 0, the default before), aappc_beta (the nominal valve but the
+# law's bulk modulus set to the plant's: the diagnosis). docs/CONTROLLER.md, "The realtime
+# timing", quotes
 #   scripts/study.sh --spec config/studies/envelope_realtime_model.yaml --out out/envelope_realtime_model
 name: envelope_realtime_model
 preset: default
@@ -16,12 +17,18 @@ corners: all
 nominal: false
 controllers:
   aappc: {controller_type: aappc, set: {delay_compensation: 1}}
-  aappc_beta: {controller_type: aappc, set: {delay_compensation: 1, bulk_modulus: 8.4e8}}
-  aappc_kq: {controller_type: aappc, set: {delay_compensation: 1, flow_gain: 8.7307e-8}}
-  # the two defaults before (docs/tuning_robust_r11.json, docs/tuning_robust_r10.json)
-  aappc_r11: {controller_type: aappc, set: {delay_compensation: 1, k1: 302.0, k2: 342.0, k3: 1670.0, phi1_initial: 0.000787, phi2_initial: 0.178, phi3_initial: 269.0, adaptation_rate_1: 31000000.0, adaptation_rate_2: 2910.0, adaptation_rate_3: 112000.0, adaptation_rate_4: 3090.0, adaptation_rate_6: 225000.0, robust_gain_2: 0.0375, robust_gain_3: 51.4, filter_gain_1: 2860.0, filter_gain_2: 6410.0, phi1_final: 0.0003935, phi2_final: 0.07265306122448979, phi3_final: 129.95169082125605, adaptation_rate_5: 9.56e-25}}
-  aappc_r10: {controller_type: aappc, set: {delay_compensation: 1, k1: 344.0, k2: 223.0, k3: 934.0, phi1_initial: 0.000688, phi2_initial: 0.215, phi3_initial: 287.0, adaptation_rate_1: 26900000.0, adaptation_rate_2: 2220.0, adaptation_rate_3: 234000.0, adaptation_rate_4: 2110.0, adaptation_rate_6: 100000.0, robust_gain_2: 0.0586, robust_gain_3: 45.3, filter_gain_1: 1530.0, filter_gain_2: 5130.0, phi1_final: 0.000344, phi2_final: 0.09817351598173515, phi3_final: 127.55555555555556, adaptation_rate_5: 0.0}}
+  aac: {controller_type: aac, set: {delay_compensation: 1}}
+  aappc_nominal_valve: {controller_type: aappc, set: {delay_compensation: 1, delay_compensation_adaptation: 0.0}}
+  aac_nominal_valve: {controller_type: aac, set: {delay_compensation: 1, delay_compensation_adaptation: 0.0}}
+  aappc_beta: {controller_type: aappc, set: {delay_compensation: 1, delay_compensation_adaptation: 0.0, bulk_modulus: 8.4e8}}
 scenarios:
+  sine:
+    set: {scenario: sine, sine.offset: 0.0}
+    uncertain:
+      sine_amplitude: {params: reference_gen/sine.amplitude, value: {uniform: [0.001, 0.015]}}
+      sine_frequency: {params: reference_gen/sine.frequency, value: {uniform: [0.25, 1.0]}}
+  multisine:
+    set: {scenario: multisine}
   step:
     set: {scenario: step, step.low: 0.0}
     uncertain:
