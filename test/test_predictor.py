@@ -83,6 +83,13 @@ def test_an_unknown_flow_gain_is_learned_and_a_hold_keeps_it(ratio):
     assert abs(held - learned) < 1e-3 * ratio
     _excited(predictor, plant, 2000, lambda t: 0.0, k0=4003)
     assert predictor.vector[_SCALE] == held
+    # learning switched off and on again live: the scale is kept, no stale sample enters
+    predictor.update(_law_inputs(delay_compensation_adaptation=0.0))
+    _excited(predictor, plant, 500, lambda t: 0.15, k0=6003)  # the pressures move on
+    assert predictor.vector[_SCALE] == held
+    predictor.update(_law_inputs())
+    _excited(predictor, plant, 2, command, k0=6503)  # one fresh unforced prediction, one pair
+    assert predictor.vector[_SCALE] == held
 
 
 def test_without_adaptation_the_valve_stays_nominal():

@@ -205,7 +205,7 @@ class LawInputs:
     friction_shape_c3: float    # c_3 [s/m]
     delay_compensation: int     # samples predicted ahead (ppc_controller.predictor)
     delay_compensation_gain: float  # predictor load-estimate gain [1]
-    delay_compensation_adaptation: float  # predictor hydraulic-gain-scale rate [1]
+    delay_compensation_adaptation: float  # predictor flow-scale forgetting rate [1]
 
 
 @runtime_checkable

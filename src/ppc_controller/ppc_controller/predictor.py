@@ -76,18 +76,18 @@ FLOW_SCALE_RANGE = (0.5, 2.0)
 #: the velocity predicted for this sample, whether that prediction exists, the command in
 #: flight [V], the load force estimate [N], the flow gain scale estimate [1] with its
 #: least-squares sums [Pa^2], the pressures measured at the last sample, predicted for this
-#: one, and predicted for this one with no command [Pa], then the last forced and measured
-#: changes the next sample is differenced against [Pa].
+#: one, and predicted for this one with no command [Pa] (whether that exists), then the last
+#: forced and measured changes the next sample is differenced against [Pa].
 PREDICTOR_VECTOR = ("delay_compensation", "delay_compensation_gain",
                     "delay_compensation_adaptation", "flow_gain_nominal", "v_predicted",
                     "has_prediction", "u_in_flight", "load_force", "flow_scale",
                     "flow_scale_information", "flow_scale_residual", "p1_last", "p2_last",
                     "p1_predicted", "p2_predicted", "p1_unforced", "p2_unforced",
-                    "has_difference", "f1_last", "f2_last", "m1_last", "m2_last") + tuple(
-    f"model.{name}" for name in PLANT_VECTOR)
+                    "has_unforced", "has_difference", "f1_last", "f2_last", "m1_last",
+                    "m2_last") + tuple(f"model.{name}" for name in PLANT_VECTOR)
 (_ON, _GAIN, _RATE, _KQ0, _VP, _HAS, _U, _F, _S, _SR, _SC, _P1L, _P2L, _P1P, _P2P, _P10,
- _P20, _HASD, _F1L, _F2L, _M1L, _M2L) = range(22)
-_MODEL = 22
+ _P20, _HAS0, _HASD, _F1L, _F2L, _M1L, _M2L) = range(23)
+_MODEL = 23
 _RUNNING = slice(_VP, _M2L + 1)  # what a live change keeps
 _S_MIN, _S_MAX = FLOW_SCALE_RANGE
 _I_F = _MODEL + PLANT_VECTOR.index("load_force.offset")
@@ -146,13 +146,16 @@ def predict(pv, t, y, v, p1, p2):
     is advanced in place."""
     if pv[_HAS] != 0.0:
         pv[_F] += pv[_GAIN] * pv[_I_M] * (v - pv[_VP]) / pv[_I_T]
-        if pv[_RATE] != 0.0:
+        if pv[_RATE] != 0.0 and pv[_HAS0] != 0.0:
             _learn_scale(pv, p1, p2)
+        else:  # learning off (or just switched on live): start the differences afresh
+            pv[_HASD] = 0.0
     pv[_I_F] = pv[_F]
     pv[_I_KQ] = pv[_KQ0] * pv[_S]
     code, _tf, y1, v1, q1, q2 = plant_step(pv[_MODEL:], y, v, p1, p2, pv[_U], t)
     pv[_VP], pv[_HAS] = v1, 1.0
     pv[_P1L], pv[_P2L], pv[_P1P], pv[_P2P] = p1, p2, q1, q2
+    pv[_HAS0] = 1.0 if pv[_RATE] != 0.0 else 0.0
     if pv[_RATE] != 0.0:
         code, _tf, _y, _v, pv[_P10], pv[_P20] = plant_step(pv[_MODEL:], y, v, p1, p2, 0.0, t)
     return y1, v1, q1, q2
