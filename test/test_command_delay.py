@@ -20,6 +20,9 @@ from hydraulic_plant.delay import CommandDelay
 from hydraulic_plant.model import HydraulicPlant
 from hydraulic_plant.parameters import PLANT_CORE, PLANT_NODE
 from ppc_controller.parameters import CONTROLLER_NODE
+from ppc_controller.predictor import PREDICTOR_VECTOR
+
+_LOAD, _SCALE = PREDICTOR_VECTOR.index("load_force"), PREDICTOR_VECTOR.index("flow_scale")
 
 
 #: a 1 um encoder, 20 kPa pressure noise, the estimated velocity (issue: sensors)
@@ -103,3 +106,24 @@ def test_lockstep_with_delay_1_and_compensation_equals_simulate_bit_for_bit(tmp_
     codes = graph.wait(90.0)
     assert set(codes.values()) == {0}, graph.logs()
     assert _check_identical(out, graph.config, 0.5) > 0
+    # the node's summary states what its prediction learned: the in-process loop's values
+    # after the same states (0 .. N, the node answers the final state too)
+    loop = _loop_run(graph.config, 0.5)
+    loop.advance(int(round(0.5 / loop.sample_time)) + 1, record=False)
+    learned = (f"delay compensation learned load force {loop.predictor[_LOAD]:.6g} N, "
+               f"flow scale {loop.predictor[_SCALE]:.6g}")
+    assert loop.predictor[_SCALE] != 1.0  # the noisy sensors moved it
+    assert learned in graph.log("ppc_controller"), graph.log("ppc_controller")
+
+
+def _loop_run(config, duration):
+    """The compiled closed loop of ``config`` as simulate.sh builds it."""
+    from axis_tools.simulation import LoopRun
+    from ppc_controller.registry import make_law
+    from reference_gen.parameters import REFERENCE
+    from reference_gen.signals import ReferenceGenerator
+
+    plant = HydraulicPlant(PLANT_CORE.select(config.plant))
+    reference = ReferenceGenerator(REFERENCE.select(config.reference))
+    return LoopRun(plant, make_law(config.controller), reference,
+                   int(config.plant["command_delay"]), duration, duration, config.controller)

@@ -457,9 +457,18 @@ class ControllerNode(NodeBase):
             f"was queued, so not commanded), waited for the reference {self.ref_waits} times, "
             f"compute time mean {mean * 1e6:.1f} us max {self.compute_max * 1e6:.1f} us, "
             f"{self.live.revision} parameter change(s); cpu={time.process_time():.2f} s"
+            + self._learned()
             + (f"; node clock (use_sim_time) {self.get_clock().now().nanoseconds * 1e-9:.3f} s"
                if self.get_parameter("use_sim_time").value else ""))
         return EXIT_OK
+
+    def _learned(self) -> str:
+        """The delay compensation's estimates for the summary line (none when it is off)."""
+        if not self.predictor.enabled:
+            return ""
+        learned = self.predictor.estimates()
+        return (f"; delay compensation learned load force {learned['load_force']:.6g} N, "
+                f"flow scale {learned['flow_scale']:.6g}")
 
     # -- hosted on the plant's executor (composed graph) --------------------------------
     def host(self) -> Hosting:

@@ -208,3 +208,8 @@ class Predictor:
 
     def sent(self, u: float) -> None:
         self.vector[_U] = u
+
+    def estimates(self) -> dict:
+        """What the prediction has learned: the lumped load force [N] and the valve's flow
+        scale [1]."""
+        return {"load_force": float(self.vector[_F]), "flow_scale": float(self.vector[_S])}
