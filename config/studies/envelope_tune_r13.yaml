@@ -6,7 +6,9 @@
 #   20 mm in 0.5 s; sine: 1 Hz);
 # * *_rt: the whole envelope under the realtime timing (the plant applies command k from k + 1
 #   on, the law compensates it: command_delay = delay_compensation = 1, as
-#   launch.sh --mode realtime runs them); their M_e target is twice the lockstep one.
+#   launch.sh --mode realtime runs them); their M_e target is twice the lockstep one. They
+#   predict with the nominal valve (delay_compensation_adaptation 0), as they were searched:
+#   the flow scale came later (docs/CONTROLLER.md, "The realtime timing").
 # AAPPC and AAC with the preset as it is, AAC as the search's guard.
 name: envelope_tune_r13
 preset: default
@@ -78,18 +80,21 @@ scenarios:
       <<: *step_full
       command_delay: &delay {params: hydraulic_plant/command_delay, value: {fixed: 1}}
       delay_compensation: &compensation {params: ppc_controller/delay_compensation, value: {fixed: 1}}
+      nominal_valve: &nominal_valve {params: ppc_controller/delay_compensation_adaptation, value: {fixed: 0.0}}
   sine_rt:
     set: {scenario: sine, sine.offset: 0.0}
     uncertain:
       <<: *sine_full
       command_delay: *delay
       delay_compensation: *compensation
+      nominal_valve: *nominal_valve
   multisine_rt:
     set: {scenario: multisine}
     uncertain:
       <<: *multisine_full
       command_delay: *delay
       delay_compensation: *compensation
+      nominal_valve: *nominal_valve
 uncertain:
   load_force: {params: hydraulic_plant/load_force.offset, value: {uniform: [0.0, 1500.0]}}
   load_force_amplitude: {params: hydraulic_plant/load_force.amplitude, value: {uniform: [0.0, 200.0]}}

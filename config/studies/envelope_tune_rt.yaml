@@ -1,7 +1,9 @@
 # A tuning spec that also scores the realtime timing: the scenarios of envelope_tune_r11.yaml
 # (48 random corners and 4 draws, seed 43) and the same three with the plant applying command k
 # from k + 1 on and the law compensating it (command_delay = delay_compensation = 1, as
-# launch.sh --mode realtime runs them).
+# launch.sh --mode realtime runs them), predicting with the nominal valve
+# (delay_compensation_adaptation 0) as they were searched: the flow scale came later
+# (docs/CONTROLLER.md, "The realtime timing").
 name: envelope_tune_rt
 preset: default
 duration: 40.0
@@ -33,6 +35,7 @@ scenarios:
     uncertain:
       command_delay: {params: hydraulic_plant/command_delay, value: {fixed: 1}}
       delay_compensation: {params: ppc_controller/delay_compensation, value: {fixed: 1}}
+      nominal_valve: {params: ppc_controller/delay_compensation_adaptation, value: {fixed: 0.0}}
       step_height: {params: reference_gen/step.high, value: {uniform: [0.001, 0.02]}}
       step_ramp: {params: reference_gen/step.ramp_time, value: {uniform: [0.5, 2.0]}}
       step_period: {params: reference_gen/step.period, value: {uniform: [4.0, 10.0]}}
@@ -41,6 +44,7 @@ scenarios:
     uncertain:
       command_delay: {params: hydraulic_plant/command_delay, value: {fixed: 1}}
       delay_compensation: {params: ppc_controller/delay_compensation, value: {fixed: 1}}
+      nominal_valve: {params: ppc_controller/delay_compensation_adaptation, value: {fixed: 0.0}}
       sine_amplitude: {params: reference_gen/sine.amplitude, value: {uniform: [0.001, 0.015]}}
       sine_frequency: {params: reference_gen/sine.frequency, value: {uniform: [0.25, 1.0]}}
   multisine_rt:
@@ -48,6 +52,7 @@ scenarios:
     uncertain:
       command_delay: {params: hydraulic_plant/command_delay, value: {fixed: 1}}
       delay_compensation: {params: ppc_controller/delay_compensation, value: {fixed: 1}}
+      nominal_valve: {params: ppc_controller/delay_compensation_adaptation, value: {fixed: 0.0}}
 uncertain:
   load_force: {params: hydraulic_plant/load_force.offset, value: {uniform: [0.0, 1500.0]}}
   load_force_amplitude: {params: hydraulic_plant/load_force.amplitude, value: {uniform: [0.0, 200.0]}}
