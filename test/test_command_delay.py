@@ -15,7 +15,7 @@ import pytest
 from axis_common.paramspec import ParamError
 from axis_tools.config import resolve
 from axis_tools.launch_config import build_parser, resolve_launch
-from axis_tools.simulation import simulate
+from axis_tools.simulation import loop_run, simulate
 from hydraulic_plant.delay import CommandDelay
 from hydraulic_plant.model import HydraulicPlant
 from hydraulic_plant.parameters import PLANT_CORE, PLANT_NODE
@@ -108,22 +108,10 @@ def test_lockstep_with_delay_1_and_compensation_equals_simulate_bit_for_bit(tmp_
     assert _check_identical(out, graph.config, 0.5) > 0
     # the node's summary states what its prediction learned: the in-process loop's values
     # after the same states (0 .. N, the node answers the final state too)
-    loop = _loop_run(graph.config, 0.5)
+    loop = loop_run(graph.config, 0.5)
     loop.advance(int(round(0.5 / loop.sample_time)) + 1, record=False)
     learned = (f"delay compensation learned load force {loop.predictor[_LOAD]:.6g} N, "
                f"flow scale {loop.predictor[_SCALE]:.6g}")
     assert loop.predictor[_SCALE] != 1.0  # the noisy sensors moved it
     assert learned in graph.log("ppc_controller"), graph.log("ppc_controller")
 
-
-def _loop_run(config, duration):
-    """The compiled closed loop of ``config`` as simulate.sh builds it."""
-    from axis_tools.simulation import LoopRun
-    from ppc_controller.registry import make_law
-    from reference_gen.parameters import REFERENCE
-    from reference_gen.signals import ReferenceGenerator
-
-    plant = HydraulicPlant(PLANT_CORE.select(config.plant))
-    reference = ReferenceGenerator(REFERENCE.select(config.reference))
-    return LoopRun(plant, make_law(config.controller), reference,
-                   int(config.plant["command_delay"]), duration, duration, config.controller)

@@ -2,6 +2,8 @@
 run directly and against the single-run simulator."""
 import math
 
+import pytest
+
 from axis_tools import robust_tune
 from axis_tools.batch import run_batch
 from axis_tools.config import resolve
@@ -148,9 +150,5 @@ def test_the_adopted_result_of_a_record():
     record = {"winner_result": a, "top": [a, b]}
     assert robust_tune.adopted(record) is a
     assert robust_tune.adopted(dict(record, adopted_id=7)) is b
-    try:
+    with pytest.raises(ValueError, match="adopted_id 3"):
         robust_tune.adopted(dict(record, adopted_id=3))
-    except ValueError as exc:
-        assert "adopted_id 3" in str(exc)
-    else:
-        raise AssertionError("no error")

@@ -32,7 +32,7 @@ from .config import RunConfig
 from .law_dispatch import kernel_code
 from .metrics import RunningMetrics
 
-__all__ = ["SimulationResult", "simulate", "LoopRun", "csv_columns", "write_outputs", "write_run_files",
+__all__ = ["SimulationResult", "simulate", "LoopRun", "loop_run", "csv_columns", "write_outputs", "write_run_files",
            "CsvSink", "NpySink", "result_bytes", "csv_bytes", "npy_bytes", "BLOCK", "RESULT_FILES"]
 
 #: what a run writes into its output directory (one of the two timeseries files)
@@ -266,6 +266,16 @@ def _block_columns(rows: np.ndarray, names: tuple, plant: HydraulicPlant, law) -
     return {name: cols[name] for name in csv_columns(law.controller_type)}
 
 
+def loop_run(config: RunConfig, duration: float, steady_window: float = 10.0) -> LoopRun:
+    """The compiled closed loop of ``config`` with its core objects, before its first sample
+    (what :func:`simulate` advances)."""
+    plant = HydraulicPlant(PLANT_CORE.select(config.plant))
+    reference = ReferenceGenerator(REFERENCE.select(config.reference))
+    return LoopRun(plant, make_law(config.controller), reference,
+                   int(config.plant.get("command_delay", 0)), duration, steady_window,
+                   config.controller)
+
+
 def simulate(config: RunConfig, duration: float, progress=None,
              progress_every: float = 5.0, sink=None, keep: bool = True,
              steady_window: float = 10.0) -> SimulationResult:
@@ -280,11 +290,8 @@ def simulate(config: RunConfig, duration: float, progress=None,
     ``steady_window`` seconds."""
     sample_time = config.controller["sample_time"]
     samples = int(round(duration / sample_time))
-    plant = HydraulicPlant(PLANT_CORE.select(config.plant))
-    law = make_law(config.controller)
-    reference = ReferenceGenerator(REFERENCE.select(config.reference))
-    loop = LoopRun(plant, law, reference, int(config.plant.get("command_delay", 0)), duration,
-                   steady_window, config.controller)
+    loop = loop_run(config, duration, steady_window)
+    plant, law = loop.plant, loop.law
     running = RunningMetrics(duration, law.BOUND_RATIOS, steady_window)
     kept: list[dict] = []
     start = last = time.perf_counter()

@@ -155,9 +155,11 @@ def predict(pv, t, y, v, p1, p2):
     code, _tf, y1, v1, q1, q2 = plant_step(pv[_MODEL:], y, v, p1, p2, pv[_U], t)
     pv[_VP], pv[_HAS] = v1, 1.0
     pv[_P1L], pv[_P2L], pv[_P1P], pv[_P2P] = p1, p2, q1, q2
-    pv[_HAS0] = 1.0 if pv[_RATE] != 0.0 else 0.0
-    if pv[_RATE] != 0.0:
+    if pv[_RATE] != 0.0:  # the unforced prediction the next sample's learning needs
         code, _tf, _y, _v, pv[_P10], pv[_P20] = plant_step(pv[_MODEL:], y, v, p1, p2, 0.0, t)
+        pv[_HAS0] = 1.0
+    else:
+        pv[_HAS0] = 0.0
     return y1, v1, q1, q2
 
 
