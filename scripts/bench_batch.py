@@ -34,8 +34,8 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def _single(duration: float, repeats: int) -> float:
-    from axis_tools.config import resolve
-    from axis_tools.simulation import simulate
+    from axis_runtime.config import resolve
+    from axis_offline.simulation import simulate
 
     config = resolve("default", scenario="step", controller="aappc")
     simulate(config, 0.01)  # load the compiled kernels
@@ -48,7 +48,7 @@ def _single(duration: float, repeats: int) -> float:
 
 
 def _lane_configs(runs: int) -> list:
-    from axis_tools.config import resolve
+    from axis_runtime.config import resolve
 
     out = []
     for i in range(runs):
@@ -61,7 +61,7 @@ def _lane_configs(runs: int) -> list:
 
 
 def _batch(runs: int, duration: float) -> tuple[float, int]:
-    from axis_tools.batch import run_batch
+    from axis_offline.batch import run_batch
 
     configs = _lane_configs(runs)
     run_batch(configs[:2], 0.01)  # load the compiled kernels

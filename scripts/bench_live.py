@@ -11,7 +11,7 @@ as in ``scripts/bench_lockstep.py``, whose run helper this script reuses). Varia
 interleaved in ``--repeats`` rounds (the shared machine is noisy: compare within one round):
 
 ``off``       no bridge (launch.sh without ``--live``)
-``idle``      the bridge (``python -m axis_tools.live_bridge``, same domain, namespace and Fast
+``idle``      the bridge (``python -m axis_runtime.live_bridge``, same domain, namespace and Fast
               DDS profile as the graph) is up, no viewer: no subscription exists
 ``viewed``    the bridge with a WebSocket client (``websockets``, subprotocol
               ``foxglove.sdk.v1``, in this process) subscribed to every channel from before
@@ -90,7 +90,7 @@ class BridgeProcess:
                    FASTRTPS_DEFAULT_PROFILES_FILE=str(fastdds_profile(out)))
         with open(self.log_path, "w") as log:
             self.proc = subprocess.Popen(
-                [sys.executable, "-m", "axis_tools.live_bridge", "--ros-args", "-p", "port:=0",
+                [sys.executable, "-m", "axis_runtime.live_bridge", "--ros-args", "-p", "port:=0",
                  *ros_args], env=env, stdout=log, stderr=subprocess.STDOUT,
                 stdin=subprocess.DEVNULL)
         self.port = int(self.wait_for(r"live view on ws://127\.0\.0\.1:(\d+)").group(1))

@@ -280,7 +280,8 @@ def profile(tmp: Path, domain: int, duration: float) -> None:
           f"samples/s under cProfile")
     import pstats
 
-    for name in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_tools"):
+    for name in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_runtime",
+     "axis_offline"):
         path = tmp / f"{name}.prof"
         if path.exists():
             print(f"--- {name}: top functions by own time")

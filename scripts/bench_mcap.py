@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Benchmark of the run recorder's MCAP writing (axis_tools.mcap_writer.RunWriter).
+"""Benchmark of the run recorder's MCAP writing (axis_runtime.mcap_writer.RunWriter).
 
 Messages are the graph's real ones, encoded once with axis_common.codec (CDR exactly as the
 nodes publish it): per 2 kHz sample /axis/state, /axis/reference, /axis/valve_command,
@@ -29,14 +29,15 @@ import time
 import numpy as np
 
 _REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-for _pkg in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_tools"):
+for _pkg in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_runtime",
+     "axis_offline"):
     _p = os.path.join(_REPO, "src", _pkg)
     if _p not in sys.path:
         sys.path.insert(0, _p)
 
 from axis_common import contract  # noqa: E402
 from axis_common.codec import CLOCK_TYPE, FLOAT64_MULTIARRAY, RawArray, encode_clock  # noqa: E402
-from axis_tools import mcap_reader, mcap_writer  # noqa: E402
+from axis_runtime import mcap_reader, mcap_writer  # noqa: E402
 from ppc_controller.registry import diagnostics_contract  # noqa: E402
 
 RATE = 2000.0

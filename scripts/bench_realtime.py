@@ -40,8 +40,8 @@ ARRANGEMENTS = {"composed+fifo": COMPOSED + FIFO, "composed": COMPOSED,
 
 
 def lockstep_metrics(law: str, scenario: str, duration: float) -> dict:
-    from axis_tools.config import resolve
-    from axis_tools.simulation import simulate
+    from axis_runtime.config import resolve
+    from axis_offline.simulation import simulate
 
     return simulate(resolve(controller=law, scenario=scenario), duration, keep=False).metrics
 

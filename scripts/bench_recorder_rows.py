@@ -31,7 +31,8 @@ from types import SimpleNamespace
 import numpy as np
 
 _REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-for _pkg in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_tools"):
+for _pkg in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_runtime",
+     "axis_offline"):
     sys.path.insert(0, os.path.join(_REPO, "src", _pkg))
 
 from mcap.writer import CompressionType, IndexType, Writer  # noqa: E402
@@ -39,8 +40,8 @@ from mcap.writer import CompressionType, IndexType, Writer  # noqa: E402
 from axis_common import contract  # noqa: E402
 from axis_common.codec import (CLOCK_TYPE, FLOAT64_MULTIARRAY, RawArray,  # noqa: E402
                                RowSplitter, encode_clock)
-from axis_tools import mcap_writer  # noqa: E402
-from axis_tools.recorder_rows import RowQueue  # noqa: E402
+from axis_runtime import mcap_writer  # noqa: E402
+from axis_runtime.recorder_rows import RowQueue  # noqa: E402
 from ppc_controller.registry import diagnostics_contract  # noqa: E402
 
 RUN = "bench"

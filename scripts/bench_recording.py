@@ -64,7 +64,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve()
 ROOT = HERE.parent.parent
 SRC = ROOT / "src"
-for _pkg in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_tools"):
+for _pkg in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_runtime",
+     "axis_offline"):
     _p = str(SRC / _pkg)
     if _p not in sys.path:
         sys.path.insert(0, _p)
@@ -80,7 +81,8 @@ def _env(domain: int) -> dict:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env["PYTHONPATH"] = os.pathsep.join(
-        [str(SRC / p) for p in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_tools")]
+        [str(SRC / p) for p in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_runtime",
+     "axis_offline")]
         + [str(ROOT / "test"), env.get("PYTHONPATH", "")])
     return env
 
@@ -94,7 +96,7 @@ RECORDER_ARGS: list = []
 
 
 def _start_recorder(out: str, env: dict) -> subprocess.Popen:
-    rec = subprocess.Popen([sys.executable, "-m", "axis_tools.recorder_node", "--ros-args",
+    rec = subprocess.Popen([sys.executable, "-m", "axis_runtime.recorder_node", "--ros-args",
                             "-r", f"__ns:={NAMESPACE}", "-p", f"output_path:={out}",
                             "-p", "drain_time:=0.3", *RECORDER_ARGS],
                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -115,7 +117,7 @@ def _stop(rec: subprocess.Popen, grace_s: float = 5.0) -> None:
 
 
 def _counts(path: str) -> dict:
-    from axis_tools.mcap_reader import read_metadata
+    from axis_runtime.mcap_reader import read_metadata
 
     return read_metadata(path).get("counts", {})
 
@@ -172,7 +174,7 @@ def _child(role: str, samples: int, depth: int) -> int:
     qos = lockstep_qos(depth)
     loop = NodeLoop(node)
     if role == "null":  # an extra subscriber that only takes and drops (what DDS costs)
-        from axis_tools.recording import default_topics, message_class
+        from axis_runtime.recording import default_topics, message_class
 
         subs = [loop.inbox(message_class(t), topic, lockstep_qos(1000))
                 for topic, t in default_topics(NAMESPACE).items()]

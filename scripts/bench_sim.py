@@ -24,10 +24,10 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "test"))
 
 from hydraulic_plant.parameters import PLANT_CORE  # noqa: E402
-from axis_tools.config import resolve  # noqa: E402
+from axis_runtime.config import resolve  # noqa: E402
 from ppc_controller.parameters import CONTROLLER_CORE  # noqa: E402
 from ppc_controller.registry import LAWS  # noqa: E402
-from axis_tools.simulation import simulate  # noqa: E402
+from axis_offline.simulation import simulate  # noqa: E402
 
 
 def main(argv=None) -> int:

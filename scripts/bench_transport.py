@@ -54,7 +54,8 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve()
 SRC = HERE.parent.parent / "src"
-for _pkg in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_tools"):
+for _pkg in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_runtime",
+     "axis_offline"):
     _p = str(SRC / _pkg)
     if _p not in sys.path:
         sys.path.insert(0, _p)
@@ -368,7 +369,8 @@ def main(argv: list[str] | None = None) -> int:
     if any(v.startswith("lean") for v in variants):
         env["BENCH_BASELINE_SRC"] = _extract_baseline(args.baseline_rev, Path(tmp.name))
     env["PYTHONPATH"] = os.pathsep.join(
-        [str(SRC / p) for p in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_tools")]
+        [str(SRC / p) for p in ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_runtime",
+     "axis_offline")]
         + [env.get("PYTHONPATH", "")])
     for v in variants:
         if v not in VARIANTS:

@@ -13,7 +13,7 @@
 # graphs in two namespaces run side by side on one ROS_DOMAIN_ID; the plant of each publishes
 # the global /clock unless --no-clock (give it to every graph but one).
 #
-# 1. `python -m axis_tools.launch_config` resolves the parameters exactly as simulate.sh
+# 1. `python -m axis_runtime.launch_config` resolves the parameters exactly as simulate.sh
 #    does and writes DIR/params.yaml (every effective parameter of every node; mode and duration
 #    included). A bad argument exits 2 with a message before anything starts.
 # 2. Starts the recorder (the rosbag2 bag DIR/run/: run_0.mcap and metadata.yaml; waits until it
@@ -45,7 +45,7 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 # shellcheck source=env.sh
 source "$here/env.sh" || { echo "launch.sh: environment set-up failed" >&2; exit 1; }
 
-cfg="$("$PYTHON" -m axis_tools.launch_config "$@")"
+cfg="$("$PYTHON" -m axis_runtime.launch_config "$@")"
 rc=$?
 [ "$rc" = 0 ] || exit "$rc"
 if ! grep -q '^LAUNCH_OUT=' <<<"$cfg"; then  # --help
@@ -95,8 +95,8 @@ exes="$("$PYTHON" - <<'EOF'
 import os
 from ament_index_python.packages import PackageNotFoundError, get_package_prefix
 for pkg, exe in (("hydraulic_plant", "plant_node"), ("reference_gen", "reference_node"),
-                 ("ppc_controller", "controller_node"), ("axis_tools", "recorder_node"),
-                 ("axis_tools", "live_bridge"), ("axis_tools", "composed_node")):
+                 ("ppc_controller", "controller_node"), ("axis_runtime", "recorder_node"),
+                 ("axis_runtime", "live_bridge"), ("axis_runtime", "composed_node")):
     try:
         path = os.path.join(get_package_prefix(pkg), "lib", pkg, exe)
     except PackageNotFoundError:
@@ -147,7 +147,7 @@ start_node() {  # name pkg exe [args...]
     local logfile="$OUT/$name.log"
     set -m  # own process group: the terminal's Ctrl-C goes to this script only
     local prio=()  # --rt-priority: the graph's nodes (not the recorder / live bridge)
-    if [ "$LAUNCH_RT_PRIORITY" != 0 ] && { [ "$pkg" != axis_tools ] || [ "$exe" = composed_node ]; }; then
+    if [ "$LAUNCH_RT_PRIORITY" != 0 ] && { [ "$pkg" != axis_runtime ] || [ "$exe" = composed_node ]; }; then
         prio=(chrt -f "$LAUNCH_RT_PRIORITY")
     fi
     if [ -n "${PPC_NODE_WRAPPER:-}" ]; then  # e.g. a profiler: WRAPPER NAME EXECUTABLE ARGS..
@@ -307,7 +307,7 @@ ROS=(--ros-args -r "__ns:=$LAUNCH_NAMESPACE" --params-file "$PARAMS")
 log "run $LAUNCH_RUN_ID: $LAUNCH_LABELS, ${LAUNCH_DURATION} s ($LAUNCH_SAMPLES samples), ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-0}, discovery ${ROS_AUTOMATIC_DISCOVERY_RANGE} -> $OUT"
 START=$SECONDS
 if [ -n "$LAUNCH_LIVE" ]; then  # first: a busy port fails before anything else starts
-    start_node live_bridge axis_tools live_bridge --ros-args -r "__ns:=$LAUNCH_NAMESPACE" \
+    start_node live_bridge axis_runtime live_bridge --ros-args -r "__ns:=$LAUNCH_NAMESPACE" \
         -p "port:=$LAUNCH_LIVE"
     wait_ready live_bridge "live view on ws://" "the live bridge"
     log "$(grep -o 'live view on ws://[0-9.:]*' "$OUT/live_bridge.log" | head -n 1): open it in Foxglove (Open connection > Foxglove WebSocket)"
@@ -316,15 +316,15 @@ if [ "$LAUNCH_RECORD" = 1 ]; then
     # The recorder's queue_depth default (20000) is sized for this: with 1000 (0.36 s at 1.4x
     # real time) its reader history overflowed while it was starved on the shared cores (379
     # states lost in 1 of 3 10 s runs). PPC_RECORDER_ARGS adds -p options.
-    start_node recorder axis_tools recorder_node "${ROS[@]}" \
+    start_node recorder axis_runtime recorder_node "${ROS[@]}" \
         -p "output_path:=$OUT/run" -p "run_config:=$PARAMS" -p "run_id:='$LAUNCH_RUN_ID'" \
         ${PPC_RECORDER_ARGS:-}
     wait_ready recorder "recording " "the recorder"
 fi
 PLANT=hydraulic_plant  # the process whose end is the run's end (and whose log has the summary)
-if [ "$LAUNCH_COMPOSE" = 1 ]; then  # the three nodes in one process (axis_tools.composed)
+if [ "$LAUNCH_COMPOSE" = 1 ]; then  # the three nodes in one process (axis_runtime.composed)
     PLANT=composed_node
-    start_node composed_node axis_tools composed_node "${ROS[@]}"
+    start_node composed_node axis_runtime composed_node "${ROS[@]}"
 else
     start_node reference_gen reference_gen reference_node "${ROS[@]}"
     start_node ppc_controller ppc_controller controller_node "${ROS[@]}"

@@ -21,13 +21,13 @@ import sys
 from multiprocessing import Pool
 from pathlib import Path
 
-from axis_tools.config import NODE_GROUPS, resolve
-from axis_tools.figures import case_figures, law_comparison_figure, markdown, save_figure
-from axis_tools.report import progress_bar
-from axis_tools.robust_tune import adopted
+from axis_runtime.config import NODE_GROUPS, resolve
+from axis_offline.figures import case_figures, law_comparison_figure, markdown, save_figure
+from axis_offline.report import progress_bar
+from axis_offline.robust_tune import adopted
 from ppc_controller.aappc import AAPPC_PARAMS
 from ppc_controller.registry import LAWS, law_class
-from axis_tools.simulation import simulate, write_outputs
+from axis_offline.simulation import simulate, write_outputs
 
 ROOT = Path(__file__).resolve().parent.parent
 CASES = (("step", "Case 1 (step-like)", 3), ("sine", "Case 2 (sine-like)", 10))
@@ -345,7 +345,7 @@ def _robust_tuning_section(docs, first: dict, ratios: dict) -> list[str]:
              "and 3 um (sine) with max abs u <= 0.25 V; among those the smallest worst M_e / "
              "target (5 um steps, 8 um sines) wins, over the runs in the lockstep timing (runs of "
              "a spec in the realtime timing must succeed, their own worst breaks ties; "
-             "axis_tools.robust_tune)."]
+             "axis_offline.robust_tune)."]
     lines += [f"- `{c['command'].split('--out ')[-1].split()[0]}`: {c['note']}"
               for c in chain if c.get("note")]
     which = "Winner" if "adopted_id" not in t else f"Adopted (candidate {t['adopted_id']})"

@@ -21,7 +21,7 @@ spec for ``--study-controller`` (default aappc) and on the paper's two cases, on
 engine (``--batch`` candidates per call); it must hold every bound with no clamped sample in
 every run and keep the paper cases within last round's targets (2 um, 3 um, max|u| <= 0.25 V);
 among those the smallest worst ``M_e / target`` (5 um steps, 8 um sines) wins
-(``axis_tools.robust_tune``). Stages: ``--candidates`` random points (log-uniform over
+(``axis_offline.robust_tune``). Stages: ``--candidates`` random points (log-uniform over
 :data:`ROBUST_SPACE`) plus the current default, then ``--rounds`` refinements of ``--refine``
 points around the best. Result -> ``--out`` (docs/tuning_robust.json).
 
@@ -50,9 +50,9 @@ from multiprocessing import Pool
 
 import numpy as np
 
-from axis_tools.config import resolve
-from axis_tools.report import progress_bar
-from axis_tools.simulation import simulate
+from axis_runtime.config import resolve
+from axis_offline.report import progress_bar
+from axis_offline.simulation import simulate
 from ppc_controller.registry import LAWS
 
 DURATION = 40.0
@@ -294,8 +294,8 @@ def _late(result: dict) -> str:
 
 def robust_main(args, argv) -> int:
     """``--spec``: candidates scored over every run of the spec on the batch engine."""
-    from axis_tools import robust_tune
-    from axis_tools.study_spec import load_spec
+    from axis_offline import robust_tune
+    from axis_offline.study_spec import load_spec
 
     spec = load_spec(args.spec)
     for label in [args.study_controller] + args.guard:
@@ -370,7 +370,7 @@ def main(argv=None) -> int:
                     "is a terminal")
     ap.add_argument("--spec", metavar="FILE.yaml", default=None,
                     help="robust search: score every candidate over the runs of this study "
-                    "spec on the batch engine (AAPPC; see axis_tools.robust_tune)")
+                    "spec on the batch engine (AAPPC; see axis_offline.robust_tune)")
     ap.add_argument("--study-controller", default="aappc", metavar="LABEL",
                     help="with --spec: the spec's controller label whose runs are scored")
     ap.add_argument("--guard", action="append", default=[], metavar="LABEL",

@@ -16,9 +16,9 @@ import time
 
 def main() -> int:
     t0 = time.perf_counter()
-    from axis_tools.batch import run_batch
-    from axis_tools.config import resolve
-    from axis_tools.simulation import simulate
+    from axis_offline.batch import run_batch
+    from axis_runtime.config import resolve
+    from axis_offline.simulation import simulate
     from hydraulic_plant.model import HydraulicPlant
     from hydraulic_plant.parameters import PLANT_CORE
     from ppc_controller.predictor import Predictor

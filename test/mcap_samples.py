@@ -19,11 +19,12 @@ from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from axis_tools import mcap_schema, mcap_writer
+from axis_runtime import mcap_schema, mcap_writer
 
 REPO = Path(__file__).resolve().parents[1]
 PYPATH = os.pathsep.join(str(REPO / "src" / p) for p in (
-    "axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_tools"))
+    "axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_runtime",
+    "axis_offline"))
 TYPES = ("std_msgs/msg/Float64MultiArray", "rosgraph_msgs/msg/Clock",
          "rcl_interfaces/msg/ParameterEvent", "rcl_interfaces/msg/Log")
 STATE_F = ("k", "t", "y", "v", "P1", "P2")

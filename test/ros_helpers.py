@@ -30,22 +30,23 @@ __all__ = [
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
 # Package dependency order: each package may depend only on those before it
-# (axis_common <- hydraulic_plant, reference_gen, ppc_controller <- axis_tools).
-PACKAGES = ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_tools")
+# (axis_common <- hydraulic_plant, reference_gen, ppc_controller <- axis_runtime <- axis_offline).
+PACKAGES = ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller",
+            "axis_runtime", "axis_offline")
 
 # (package, executable, module providing main) for every console script the packages declare.
 EXECUTABLES = (
     ("hydraulic_plant", "plant_node", "hydraulic_plant.plant_node"),
     ("reference_gen", "reference_node", "reference_gen.reference_node"),
     ("ppc_controller", "controller_node", "ppc_controller.controller_node"),
-    ("axis_tools", "recorder_node", "axis_tools.recorder_node"),
-    ("axis_tools", "simulate", "axis_tools.simulate_cli"),
-    ("axis_tools", "study", "axis_tools.study_cli"),
-    ("axis_tools", "report", "axis_tools.report"),
-    ("axis_tools", "composed_node", "axis_tools.composed"),
-    ("axis_tools", "play", "axis_tools.playback"),
-    ("axis_tools", "param", "axis_tools.param_cli"),
-    ("axis_tools", "live_bridge", "axis_tools.live_bridge"),
+    ("axis_runtime", "recorder_node", "axis_runtime.recorder_node"),
+    ("axis_offline", "simulate", "axis_offline.simulate_cli"),
+    ("axis_offline", "study", "axis_offline.study_cli"),
+    ("axis_offline", "report", "axis_offline.report"),
+    ("axis_runtime", "composed_node", "axis_runtime.composed"),
+    ("axis_runtime", "play", "axis_runtime.playback"),
+    ("axis_runtime", "param", "axis_runtime.param_cli"),
+    ("axis_runtime", "live_bridge", "axis_runtime.live_bridge"),
 )
 
 

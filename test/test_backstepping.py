@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from axis_common.paramspec import ParamError
-from axis_tools.config import load_params_file, resolve
-from axis_tools.simulate_cli import build_parser
-from axis_tools.simulation import simulate
-from hydraulic_plant import kernel as plant_kernel
+from axis_runtime.config import load_params_file, resolve
+from axis_offline.simulate_cli import build_parser
+from axis_offline.simulation import simulate
+from axis_common import physics as plant_kernel
 from hydraulic_plant.parameters import PLANT_CORE
 from ppc_controller.backstepping import (BACKSTEPPING_PARAMS, PREFIX, Backstepping,
                                          BacksteppingGains)

@@ -22,7 +22,7 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip("rclpy.serialization")
-from axis_tools import mcap_reader  # noqa: E402
+from axis_runtime import mcap_reader  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 SCRIPTS = REPO / "scripts"
@@ -112,7 +112,7 @@ def test_out_on_a_read_only_directory_is_refused(tmp_path):
                 pytest.skip("running as root (mode bits do not stop it) and no setpriv to "
                             "drop to user nobody")
             proc = run([setpriv, "--reuid=65534", "--regid=65534", "--clear-groups",
-                        sys.executable, "-m", "axis_tools.simulate_cli", "--duration", "0.05",
+                        sys.executable, "-m", "axis_offline.simulate_cli", "--duration", "0.05",
                         "--out", out], cwd="/tmp", env=dict(os.environ, HOME="/tmp"))
             if proc.stderr.startswith(("setpriv:", "Failed to bootstrap")):
                 pytest.skip(f"running as root; user nobody cannot run Python: {proc.stderr}")

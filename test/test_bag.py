@@ -28,9 +28,9 @@ rosbags_highlevel = pytest.importorskip("rosbags.highlevel")
 
 from axis_common.codec import decode_rows  # noqa: E402
 from axis_common.contract import STATE  # noqa: E402
-from axis_tools import mcap_reader  # noqa: E402
-from axis_tools.config import resolve  # noqa: E402
-from axis_tools.simulation import simulate  # noqa: E402
+from axis_runtime import mcap_reader  # noqa: E402
+from axis_runtime.config import resolve  # noqa: E402
+from axis_offline.simulation import simulate  # noqa: E402
 
 SCRIPTS = REPO_ROOT / "scripts"
 DURATION = 1.0
@@ -175,7 +175,7 @@ def test_every_sample_is_a_message_so_plots_by_name_see_every_sample(bag_run):
 
 
 def test_the_shipped_foxglove_layout_resolves_against_a_recording(bag_run):
-    from axis_tools.layouts import check_layout, foxglove_layout
+    from axis_runtime.layouts import check_layout, foxglove_layout
 
     shipped = yaml.safe_load((REPO_ROOT / "config" / "foxglove_layout.json").read_text())
     assert shipped == foxglove_layout("aappc")  # generated, in sync with the contracts
@@ -191,7 +191,7 @@ def test_a_layout_for_a_topic_that_is_not_there_is_reported(bag_run, tmp_path):
         {"value": "/axis/state.data[99]", "label": "z [m]"}]}}}
     path = tmp_path / "layout.json"
     path.write_text(json.dumps(layout))
-    proc = subprocess.run([sys.executable, "-m", "axis_tools.layouts",
+    proc = subprocess.run([sys.executable, "-m", "axis_runtime.layouts",
                            str(path), str(bag_run / "run")], capture_output=True, text=True)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     lines = proc.stderr.splitlines()
@@ -203,7 +203,7 @@ def test_a_layout_for_a_topic_that_is_not_there_is_reported(bag_run, tmp_path):
 def test_the_plotjuggler_layout_names_the_same_fields(bag_run):
     import xml.etree.ElementTree as ET
 
-    from axis_tools.layouts import series
+    from axis_runtime.layouts import series
 
     root = ET.parse(REPO_ROOT / "config" / "plotjuggler_layout.xml").getroot()
     curves = {c.get("name") for c in root.iter("curve")}

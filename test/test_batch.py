@@ -10,9 +10,9 @@ import math
 
 import pytest
 
-from axis_tools.batch import run_batch
-from axis_tools.config import resolve
-from axis_tools.simulation import simulate
+from axis_offline.batch import run_batch
+from axis_runtime.config import resolve
+from axis_offline.simulation import simulate
 from ppc_controller.registry import LAWS
 
 DURATION = 3.0
@@ -118,7 +118,7 @@ def test_the_loops_cache_is_dropped_when_a_kernel_source_changes():
     differs (here: a stamp of other sources), so an edited kernel is never run stale."""
     from pathlib import Path
 
-    from axis_tools import closed_loop
+    from axis_offline import closed_loop
 
     cache = Path(closed_loop.__file__).parent / "__pycache__"
     stamp = cache / "closed_loop.kernels"

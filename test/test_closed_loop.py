@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from hydraulic_plant.parameters import PLANT_CORE
-from axis_tools.config import resolve
+from axis_runtime.config import resolve
 from ppc_controller.parameters import CONTROLLER_CORE
 from ppc_controller.registry import LAWS
-from axis_tools.simulation import csv_columns, simulate, write_outputs
+from axis_offline.simulation import csv_columns, simulate, write_outputs
 from reference_loop import straightforward_run
 
 
@@ -72,7 +72,7 @@ def test_faulted_run_keeps_what_it_has_and_says_why():
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "axis_tools.simulate_cli", *args],
+    return subprocess.run([sys.executable, "-m", "axis_offline.simulate_cli", *args],
                           capture_output=True, text=True, timeout=120)
 
 

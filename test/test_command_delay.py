@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from axis_common.paramspec import ParamError
-from axis_tools.config import resolve
-from axis_tools.launch_config import build_parser, resolve_launch
-from axis_tools.simulation import loop_run, simulate
+from axis_runtime.config import resolve
+from axis_runtime.launch_config import build_parser, resolve_launch
+from axis_offline.simulation import loop_run, simulate
 from hydraulic_plant.delay import CommandDelay
 from hydraulic_plant.model import HydraulicPlant
 from hydraulic_plant.parameters import PLANT_CORE, PLANT_NODE

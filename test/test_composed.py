@@ -1,4 +1,4 @@
-"""The composed graph (``axis_tools composed_node``): the three nodes on one executor, one thread.
+"""The composed graph (``axis_runtime composed_node``): the three nodes on one executor, one thread.
 
 The controller and the reference generator run callback-driven inside the plant's spin
 (:mod:`axis_common.hosting`); these runs check that this changes no number (lockstep equals
@@ -26,7 +26,7 @@ from test_nodes_lockstep import Graph, _check_identical  # noqa: E402
 def _composed_graph(out, domain_id: int, launch_args: list[str]) -> Graph:
     """The recorder (Graph's) plus one composed_node process with the run's parameters."""
     graph = Graph(out, domain_id, launch_args, nodes=("recorder",))
-    argv = [resolve_executable("axis_tools", "composed_node"), "--ros-args", "--params-file",
+    argv = [resolve_executable("axis_runtime", "composed_node"), "--ros-args", "--params-file",
             str(graph.params)]
     with open(graph.out / "composed_node.log", "w") as log:
         graph.procs["composed_node"] = subprocess.Popen(

@@ -19,9 +19,9 @@ import pytest
 pytest.importorskip("rclpy")
 
 from axis_common.contract import PLANT_STATUS  # noqa: E402
-from axis_tools import mcap_reader  # noqa: E402
-from axis_tools.config import resolve  # noqa: E402
-from axis_tools.simulation import simulate  # noqa: E402
+from axis_runtime import mcap_reader  # noqa: E402
+from axis_runtime.config import resolve  # noqa: E402
+from axis_offline.simulation import simulate  # noqa: E402
 from reliability_table import Case, record_case  # noqa: E402
 from test_nodes_lockstep import Graph  # noqa: E402
 

@@ -33,7 +33,7 @@ pytest.importorskip("rclpy")
 
 from axis_common.codec import decode_rows  # noqa: E402
 from axis_common.contract import PLANT_LOG, STATE  # noqa: E402
-from axis_tools import mcap_reader  # noqa: E402
+from axis_runtime import mcap_reader  # noqa: E402
 from process_helpers import alive, processes_with, wait_text  # noqa: E402
 from reliability_table import Case, record_case  # noqa: E402
 

@@ -20,7 +20,7 @@ import pytest
 matplotlib = pytest.importorskip("matplotlib")
 from matplotlib.lines import Line2D  # noqa: E402
 
-from axis_tools import figures  # noqa: E402
+from axis_offline import figures  # noqa: E402
 from ros_helpers import REPO_ROOT  # noqa: E402
 
 T, DURATION = 1e-3, 12.0

@@ -6,9 +6,9 @@ import sys
 
 CHECK = """
 import sys
-import axis_tools.config, axis_tools.recorder_node, axis_tools.report, ppc_controller.registry
+import axis_runtime.config, axis_runtime.recorder_node, axis_offline.report, ppc_controller.registry
 assert 'numba' not in sys.modules, 'numba imported by a module that runs no kernel'
-from hydraulic_plant import kernel
+from axis_common import physics as kernel
 from axis_common.jit import LazyKernel
 assert isinstance(kernel.plant_step, LazyKernel)
 import numpy as np

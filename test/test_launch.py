@@ -20,7 +20,7 @@ from ros_helpers import REPO_ROOT
 
 pytest.importorskip("rclpy")
 
-from axis_tools import mcap_reader  # noqa: E402
+from axis_runtime import mcap_reader  # noqa: E402
 from test_nodes_lockstep import unique_rows  # noqa: E402
 
 LAUNCH = str(REPO_ROOT / "scripts" / "launch.sh")

@@ -1,6 +1,6 @@
-"""The live bridge (axis_tools.live_bridge) with a real WebSocket client and a real graph.
+"""The live bridge (axis_runtime.live_bridge) with a real WebSocket client and a real graph.
 
-The bridge runs as its own process (``python -m axis_tools.live_bridge``) on a free port of
+The bridge runs as its own process (``python -m axis_runtime.live_bridge``) on a free port of
 127.0.0.1 (``port:=0``, the port taken is read from its log), with the Fast DDS profile
 launch.sh gives the nodes; the client is the ``websockets`` library speaking the Foxglove
 SDK's subprotocol. Every test has its own ROS_DOMAIN_ID (``ros_env`` / ``ros_domain_id``).
@@ -27,10 +27,10 @@ websockets_sync = pytest.importorskip("websockets.sync.client")
 
 from axis_common.codec import FLOAT64_MULTIARRAY, decode_clock_ns, decode_rows  # noqa: E402
 from axis_common.contract import STATE, sample_time_of  # noqa: E402
-from axis_tools import mcap_reader  # noqa: E402
-from axis_tools.live_bridge import READY_TEXT, SUBPROTOCOL  # noqa: E402
-from axis_tools.mcap_schema import ros2msg_schema  # noqa: E402
-from axis_tools.recording import graph_topics  # noqa: E402
+from axis_runtime import mcap_reader  # noqa: E402
+from axis_runtime.live_bridge import READY_TEXT, SUBPROTOCOL  # noqa: E402
+from axis_runtime.mcap_schema import ros2msg_schema  # noqa: E402
+from axis_runtime.recording import graph_topics  # noqa: E402
 from test_nodes_lockstep import Graph, _fastdds_profile  # noqa: E402
 
 class Bridge:
@@ -41,7 +41,7 @@ class Bridge:
         profile.write_text(_fastdds_profile())
         env = dict(env, FASTRTPS_DEFAULT_PROFILES_FILE=str(profile))
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "axis_tools.live_bridge", "--ros-args", "-p", "port:=0",
+            [sys.executable, "-m", "axis_runtime.live_bridge", "--ros-args", "-p", "port:=0",
              *ros_args], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
             stdin=subprocess.DEVNULL)
         self.lines: list[str] = []
@@ -140,7 +140,7 @@ def test_bad_input_is_one_line_and_status_2(ros_env):
     try:
         for args, word in cases:
             argv = args if args[0].startswith("--") else ["--ros-args", *args]
-            result = subprocess.run([sys.executable, "-m", "axis_tools.live_bridge", *argv],
+            result = subprocess.run([sys.executable, "-m", "axis_runtime.live_bridge", *argv],
                                     env=ros_env, capture_output=True, text=True, timeout=60,
                                     stdin=subprocess.DEVNULL)
             lines = [ln for ln in (result.stdout + result.stderr).splitlines() if ln.strip()]
@@ -153,7 +153,7 @@ def test_bad_input_is_one_line_and_status_2(ros_env):
 
 
 def test_help_lists_the_parameters(ros_env):
-    result = subprocess.run([sys.executable, "-m", "axis_tools.live_bridge", "--help"],
+    result = subprocess.run([sys.executable, "-m", "axis_runtime.live_bridge", "--help"],
                             env=ros_env, capture_output=True, text=True, timeout=60)
     assert result.returncode == 0 and result.stdout.startswith("usage:"), result
     for name in ("port", "topics", "queue_depth", "read_period", "nice", "message_backlog"):

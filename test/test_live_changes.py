@@ -20,9 +20,9 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from axis_tools.config import resolve  # noqa: E402
-from axis_tools.mcap_reader import read_arrays  # noqa: E402
-from axis_tools.simulation import simulate  # noqa: E402
+from axis_runtime.config import resolve  # noqa: E402
+from axis_runtime.mcap_reader import read_arrays  # noqa: E402
+from axis_offline.simulation import simulate  # noqa: E402
 from hydraulic_plant.model import HydraulicPlant  # noqa: E402
 from hydraulic_plant.parameters import PLANT_CORE  # noqa: E402
 from ppc_controller.registry import core_group, make_law  # noqa: E402

@@ -22,10 +22,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from axis_tools.config import resolve
+from axis_runtime.config import resolve
 from reliability_table import Case, record_case
-from axis_tools.metrics import bound_ratio_matrix, compute_metrics
-from axis_tools.simulation import CsvSink, csv_columns, simulate, write_outputs
+from axis_offline.metrics import bound_ratio_matrix, compute_metrics
+from axis_offline.simulation import CsvSink, csv_columns, simulate, write_outputs
 
 REPO = Path(__file__).resolve().parents[1]
 SIMULATE = str(REPO / "scripts" / "simulate.sh")
@@ -144,7 +144,7 @@ def test_simulate_on_a_full_disk_fails_in_one_line_with_whole_rows_written(tmp_p
 
 
 def test_recorder_on_a_full_disk_ends_in_one_line_and_keeps_what_it_wrote(tmp_path, ros_env):
-    from axis_tools import mcap_reader
+    from axis_runtime import mcap_reader
 
     wrapper = tmp_path / "limit.sh"  # launch.sh's PPC_NODE_WRAPPER: NAME EXECUTABLE ARGS...
     wrapper.write_text("#!/bin/bash\nname=$1; shift\n"

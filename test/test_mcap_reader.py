@@ -1,4 +1,4 @@
-"""Tests of axis_tools.mcap_reader: the message iterator, tables, counts, cut and bad files.
+"""Tests of axis_runtime.mcap_reader: the message iterator, tables, counts, cut and bad files.
 
 Recordings are written with RunWriter from CDR produced by rclpy's serialize_message (helpers
 in mcap_samples.py); mcap-ros2-support's decoder is the independent reference for the values.
@@ -18,8 +18,8 @@ from mcap_ros2.reader import read_ros2_messages  # noqa: E402
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension  # noqa: E402
 
 from axis_common import codec  # noqa: E402
-from axis_tools import mcap_reader, mcap_writer  # noqa: E402
-from axis_tools.mcap_reader import RecordingError  # noqa: E402
+from axis_runtime import mcap_reader, mcap_writer  # noqa: E402
+from axis_runtime.mcap_reader import RecordingError  # noqa: E402
 from mcap_samples import (DIAG_F, F64MA, STATE_F, cdr, decoder, f64ma,  # noqa: E402
                           write_sample_recording, write_small_file)
 

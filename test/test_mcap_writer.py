@@ -1,7 +1,7 @@
-"""Tests of axis_tools.mcap_writer (and mcap_schema): schemas, QoS, writing, killed writers.
+"""Tests of axis_runtime.mcap_writer (and mcap_schema): schemas, QoS, writing, killed writers.
 
 Real files, real mcap / mcap-ros2-support as the independent readers, CDR produced by rclpy's
-serialize_message (helpers in mcap_samples.py). Reading back uses axis_tools.mcap_reader only
+serialize_message (helpers in mcap_samples.py). Reading back uses axis_runtime.mcap_reader only
 where the file is cut (mcap's own readers need the footer).
 """
 from __future__ import annotations
@@ -22,8 +22,8 @@ pytest.importorskip("rclpy.serialization")
 from mcap.reader import make_reader  # noqa: E402
 from mcap_ros2.reader import read_ros2_messages  # noqa: E402
 
-from axis_tools import mcap_reader, mcap_schema, mcap_writer  # noqa: E402
-from axis_tools.mcap_writer import RecordingError  # noqa: E402
+from axis_runtime import mcap_reader, mcap_schema, mcap_writer  # noqa: E402
+from axis_runtime.mcap_writer import RecordingError  # noqa: E402
 from mcap_samples import (  # noqa: E402
     F64MA, TYPES, assert_log, assert_param_event, cdr, child_env, clock, decoder, f64ma, log_msg,
     param_event, write_sample_recording)
@@ -153,7 +153,7 @@ def test_file_layout_profile_channels_summary(recording):
         header = reader.get_header()
         summary = reader.get_summary()
     assert header.profile == "ros2"
-    assert header.library.startswith(f"axis_tools.mcap_writer/{mcap_writer.__version__}")
+    assert header.library.startswith(f"axis_runtime.mcap_writer/{mcap_writer.__version__}")
     assert summary is not None and summary.statistics is not None
     topics = {c.topic: c for c in summary.channels.values()}
     for t, c in topics.items():
@@ -284,7 +284,7 @@ CHILD = textwrap.dedent("""
     import math, signal, sys, time
     from rclpy.serialization import serialize_message
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-    from axis_tools import mcap_writer
+    from axis_runtime import mcap_writer
 
     mode, path = sys.argv[1], sys.argv[2]
     fields = ("k", "t", "y", "v", "P1", "P2", "u", "z1", "z2", "z3")

@@ -17,9 +17,9 @@ from ros_helpers import REPO_ROOT
 
 pytest.importorskip("rclpy")
 
-from axis_tools.config import resolve  # noqa: E402
-from axis_tools.mcap_reader import read_arrays, read_metadata  # noqa: E402
-from axis_tools.simulation import simulate  # noqa: E402
+from axis_runtime.config import resolve  # noqa: E402
+from axis_runtime.mcap_reader import read_arrays, read_metadata  # noqa: E402
+from axis_offline.simulation import simulate  # noqa: E402
 from test_nodes_lockstep import unique_rows  # noqa: E402
 
 LAUNCH = str(REPO_ROOT / "scripts" / "launch.sh")

@@ -2,7 +2,7 @@
 
 The executables are resolved through the ament index of the built workspace, as ``ros2 run``
 does (:func:`ros_helpers.resolve_executable`), and started as processes with the run's
-``params.yaml`` (written by ``axis_tools.launch_config``, the launch script's helper). The
+``params.yaml`` (written by ``axis_runtime.launch_config``, the launch script's helper). The
 recorder writes the run to MCAP; ``mcap_reader.read_arrays`` reads it back.
 
 :class:`Graph` (also used by test_live_tuning.py and test_realtime.py) starts the nodes as
@@ -25,15 +25,15 @@ from ros_helpers import REPO_ROOT, resolve_executable
 
 pytest.importorskip("rclpy")
 
-from axis_tools import mcap_reader  # noqa: E402
-from axis_tools.config import resolve  # noqa: E402
-from axis_tools.launch_config import build_parser, resolve_launch, write_params  # noqa: E402
-from axis_tools.simulation import simulate  # noqa: E402
-from axis_tools.recording import DEFAULT_TOPICS  # noqa: E402
+from axis_runtime import mcap_reader  # noqa: E402
+from axis_runtime.config import resolve  # noqa: E402
+from axis_runtime.launch_config import build_parser, resolve_launch, write_params  # noqa: E402
+from axis_offline.simulation import simulate  # noqa: E402
+from axis_runtime.recording import DEFAULT_TOPICS  # noqa: E402
 from axis_common.contract import COMMAND  # noqa: E402
 
 NODES = {  # log name -> (package, executable)
-    "recorder": ("axis_tools", "recorder_node"),
+    "recorder": ("axis_runtime", "recorder_node"),
     "reference_gen": ("reference_gen", "reference_node"),
     "ppc_controller": ("ppc_controller", "controller_node"),
     "hydraulic_plant": ("hydraulic_plant", "plant_node"),

@@ -30,7 +30,7 @@ from ros_helpers import REPO_ROOT, resolve_executable
 
 pytest.importorskip("rclpy")
 
-from axis_tools import mcap_reader  # noqa: E402
+from axis_runtime import mcap_reader  # noqa: E402
 
 LAUNCH = str(REPO_ROOT / "scripts" / "launch.sh")
 CONFIG = str(REPO_ROOT / "config" / "default.yaml")
@@ -156,7 +156,7 @@ def test_sigterm_to_a_hand_started_plant_ends_every_peer_and_the_recording(tmp_p
     out.mkdir()
     mcap = out / "run.mcap"
     common = ["--ros-args", "--params-file", CONFIG]
-    nodes = [("recorder", "axis_tools", "recorder_node",
+    nodes = [("recorder", "axis_runtime", "recorder_node",
               ["-p", f"output_path:={mcap}", "-p", "peer_lost_time:=2.0"]),
              ("reference_gen", "reference_gen", "reference_node", []),
              ("ppc_controller", "ppc_controller", "controller_node", []),

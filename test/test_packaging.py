@@ -1,12 +1,10 @@
-"""The five packages are well-formed ament_python packages (no build needed for these tests).
+"""The six packages are well-formed ament_python packages whose imports follow their roles.
 
-package.xml parses with catkin_pkg (the parser colcon uses: an invalid one makes colcon build
-the package as plain Python, without the ament index entry), declares its dependencies by role
-(axis_common <- hydraulic_plant, reference_gen, ppc_controller <- axis_tools: no package imports
-a sibling or one above it), and covers what the code imports: every third-party module a
-package imports (found with ast) has its rosdep key in package.xml and its distribution in
-setup.py's install_requires; setup.py / setup.cfg install the executables where ``ros2 run``
-looks for them.
+Roles (docs/ARCHITECTURE.md): axis_common <- hydraulic_plant, reference_gen, ppc_controller
+<- axis_runtime <- axis_offline; no package imports a sibling or one above it, so the
+controller needs no simulator and the runtime no study stack. package.xml parses with
+catkin_pkg (colcon's parser), its dependencies match the code's imports (ast), setup.py's
+install_requires match package.xml, and the executables land where ``ros2 run`` looks.
 """
 from __future__ import annotations
 
@@ -28,9 +26,15 @@ COMMON_EXEC_DEPENDS = {"rclpy", "std_msgs", "rosgraph_msgs", "rcl_interfaces"}
 ROLES = ("hydraulic_plant", "reference_gen", "ppc_controller")
 #: package -> the project packages it may (and must) depend on
 ALLOWED = {"axis_common": set(), **{pkg: {"axis_common"} for pkg in ROLES},
-           # the controller predicts with the plant model (ppc_controller.predictor)
-           "ppc_controller": {"axis_common", "hydraulic_plant"},
-           "axis_tools": {"axis_common", *ROLES}}
+           "axis_runtime": {"axis_common", *ROLES},
+           "axis_offline": {"axis_common", *ROLES, "axis_runtime"}}
+#: third-party modules a package must not declare or import (what a machine that only records
+#: or only controls would otherwise have to install)
+FORBIDDEN_THIRD_PARTY = {"axis_runtime": {"numba", "dask", "distributed", "matplotlib", "tqdm"},
+                         "ppc_controller": {"dask", "distributed", "matplotlib"},
+                         "hydraulic_plant": {"dask", "distributed", "matplotlib"},
+                         "reference_gen": {"dask", "distributed", "matplotlib"},
+                         "axis_common": {"dask", "distributed", "matplotlib"}}
 assert set(ALLOWED) == set(PACKAGES)
 
 #: Third-party top-level module -> (package.xml key, setup.py install_requires name; None for
@@ -233,11 +237,48 @@ def test_console_scripts_name_existing_modules_with_main(monkeypatch):
                 f"{script}: {path} defines no {func}()")
 
 
-def test_config_files_are_installed_by_axis_tools(monkeypatch):
+def test_config_files_are_installed_by_axis_runtime(monkeypatch):
     configs = sorted(p.name for ext in ("*.yaml", "*.json", "*.xml")
                      for p in (REPO_ROOT / "config").glob(ext))  # presets and layouts
     assert "foxglove_layout.json" in configs and "default.yaml" in configs
-    kw = _setup_kwargs("axis_tools", monkeypatch)
+    kw = _setup_kwargs("axis_runtime", monkeypatch)
     data_files = {dest: list(files) for dest, files in kw["data_files"]}
-    installed = sorted(Path(f).name for f in data_files.get("share/axis_tools/config", []))
+    installed = sorted(Path(f).name for f in data_files.get("share/axis_runtime/config", []))
     assert installed == configs
+
+
+@pytest.mark.parametrize("pkg", sorted(FORBIDDEN_THIRD_PARTY))
+def test_no_forbidden_third_party_dependency(pkg):
+    """The runtime declares and imports neither numba, Dask nor matplotlib; no node package
+    declares or imports the study stack."""
+    forbidden = FORBIDDEN_THIRD_PARTY[pkg]
+    imported = {m: f for m, f in _third_party_imports(pkg).items() if m in forbidden}
+    assert not imported, f"{pkg} imports {imported}"
+    keys = {THIRD_PARTY[m][0] for m in forbidden}
+    declared = keys & _exec_depends(pkg)
+    assert not declared, f"{pkg}/package.xml declares {sorted(declared)}"
+
+
+def test_controller_does_not_depend_on_the_plant():
+    """An axis installs the controller without the simulator (the predictor's model is the
+    shared axis_common.physics)."""
+    assert "hydraulic_plant" not in _exec_depends("ppc_controller")
+    users = sorted({str(p.relative_to(SRC)) for p, name in _absolute_imports("ppc_controller")
+                    if name.split(".")[0] == "hydraulic_plant"})
+    assert not users, f"ppc_controller imports hydraulic_plant in {users}"
+
+
+def test_recording_tools_load_without_numba_dask_or_matplotlib():
+    """Importing the recorder, bag I/O, playback, live bridge and parameter CLI loads none of
+    the offline stack (numba is imported only when a kernel first runs)."""
+    import subprocess
+
+    code = ("import sys\n"
+            "import axis_runtime.recorder_node, axis_runtime.bag, axis_runtime.playback, "
+            "axis_runtime.live_bridge, axis_runtime.param_cli, axis_runtime.mcap_reader\n"
+            "print(' '.join(sorted(m for m in ('numba', 'dask', 'distributed', 'matplotlib') "
+            "if m in sys.modules)))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "", f"loaded: {out.stdout.strip()}"

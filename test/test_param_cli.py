@@ -21,7 +21,7 @@ def target():
 
 
 def cli(domain_id, *args):
-    return subprocess.run([sys.executable, "-m", "axis_tools.param_cli", *args], env=child_env(domain_id),
+    return subprocess.run([sys.executable, "-m", "axis_runtime.param_cli", *args], env=child_env(domain_id),
                           capture_output=True, text=True, timeout=60)
 
 

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from hydraulic_plant.model import HydraulicPlant, PlantFault, Profile
-from hydraulic_plant.parameters import PLANT_CORE, PROFILES
+from axis_common.physics_params import PROFILES
+from hydraulic_plant.parameters import PLANT_CORE
 from axis_common.paramspec import ParamError
 
 DEFAULT = PLANT_CORE.preset("default")

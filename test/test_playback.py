@@ -32,8 +32,8 @@ import pytest
 pytest.importorskip("rclpy")
 from axis_common.codec import CLOCK_TYPE, FLOAT64_MULTIARRAY, RawArray, encode_clock  # noqa: E402
 from axis_common.contract import REFERENCE, SAMPLE_CLOCK, STATE, qualify  # noqa: E402
-from axis_tools import mcap_reader, playback  # noqa: E402
-from axis_tools.mcap_writer import RunWriter  # noqa: E402
+from axis_runtime import mcap_reader, playback  # noqa: E402
+from axis_runtime.mcap_writer import RunWriter  # noqa: E402
 from ros_helpers import REPO_ROOT  # noqa: E402
 
 from nodes.script_process import ScriptProcess, script_argv  # noqa: E402
@@ -77,11 +77,11 @@ def env_for(domain_id: int) -> dict:
 
 
 def play(domain_id: int, *args, timeout: float = 60) -> subprocess.CompletedProcess:
-    """``python -m axis_tools.playback`` (what play.sh executes after sourcing env.sh; the
+    """``python -m axis_runtime.playback`` (what play.sh executes after sourcing env.sh; the
     script itself is run by the bad-input test). On a timeout the player's threads are dumped
     (faulthandler, SIGABRT) into the failure message."""
     env = dict(env_for(domain_id), PYTHONFAULTHANDLER="1")
-    argv = [sys.executable, "-m", "axis_tools.playback", *map(str, args)]
+    argv = [sys.executable, "-m", "axis_runtime.playback", *map(str, args)]
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=env)
     try:

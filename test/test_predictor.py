@@ -16,8 +16,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from axis_tools.config import resolve
-from axis_tools.simulation import simulate
+from axis_runtime.config import resolve
+from axis_offline.simulation import simulate
 from hydraulic_plant.model import HydraulicPlant
 from hydraulic_plant.parameters import PLANT_CORE
 from ppc_controller.predictor import PREDICTOR_VECTOR, Predictor, model_values
@@ -27,6 +27,11 @@ _LOAD = PREDICTOR_VECTOR.index("load_force")
 _SCALE = PREDICTOR_VECTOR.index("flow_scale")
 
 
+
+def _plant_values(inputs) -> dict:
+    """A plant (sensors off, the default) whose model is the controller's."""
+    return {**PLANT_CORE.preset("default"), **model_values(inputs)}
+
 def _law_inputs(**changes):
     values = core_group("aappc").preset("default")
     values.update(delay_compensation=1, **changes)
@@ -35,7 +40,7 @@ def _law_inputs(**changes):
 
 def test_an_exact_model_predicts_the_next_state_bit_for_bit():
     inputs = _law_inputs()
-    plant = HydraulicPlant(model_values(inputs))  # the plant is the controller's model
+    plant = HydraulicPlant(_plant_values(inputs))  # the plant is the controller's model
     predictor = Predictor(inputs)
     T = plant.sample_time
     u_in_flight = 0.0
@@ -68,7 +73,7 @@ def _excited(predictor, plant, samples, command, k0=0):
 @pytest.mark.parametrize("ratio", [0.8, 1.3])
 def test_an_unknown_flow_gain_is_learned_and_a_hold_keeps_it(ratio):
     inputs = _law_inputs()
-    values = model_values(inputs)
+    values = _plant_values(inputs)
     values["flow_gain"] *= ratio  # the plant's valve passes `ratio` times the model's flow
     plant = HydraulicPlant(values)
     predictor = Predictor(inputs)
@@ -94,7 +99,7 @@ def test_an_unknown_flow_gain_is_learned_and_a_hold_keeps_it(ratio):
 
 def test_without_adaptation_the_valve_stays_nominal():
     inputs = _law_inputs(delay_compensation_adaptation=0.0)
-    values = model_values(inputs)
+    values = _plant_values(inputs)
     values["flow_gain"] *= 1.3
     predictor = Predictor(inputs)
     _excited(predictor, HydraulicPlant(values), 1000, lambda t: 0.1 * np.sin(2 * np.pi * 2.0 * t))
@@ -104,7 +109,7 @@ def test_without_adaptation_the_valve_stays_nominal():
 @pytest.mark.parametrize("gain", [0.2, 1.0])
 def test_an_unknown_load_force_is_learned(gain):
     inputs = _law_inputs(delay_compensation_gain=gain)
-    values = model_values(inputs)
+    values = _plant_values(inputs)
     values["load_force.offset"] = 1300.0  # 1000 N more than the model's Table 1 value
     plant = HydraulicPlant(values)
     predictor = Predictor(inputs)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from axis_tools.config import NODE_GROUPS, load_params_file, resolve
+from axis_runtime.config import NODE_GROUPS, load_params_file, resolve
 from ppc_controller.parameters import CONTROLLER_CORE, DEFAULT_TUNED
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -44,7 +44,7 @@ def test_paper_preset_holds_the_printed_values():
 def test_default_preset_is_the_tuning_result():
     """The last robust search's adopted candidate (docs/tuning_robust_r14.json), and for the
     values it did not search the first tuning's (docs/tuning_result.json)."""
-    from axis_tools.robust_tune import adopted
+    from axis_offline.robust_tune import adopted
     record = json.loads((ROOT / "docs" / "tuning_robust_r14.json").read_text())
     robust = adopted(record)["point"]
     first = json.loads((ROOT / "docs" / "tuning_result.json").read_text())["winner"]
@@ -55,7 +55,7 @@ def test_default_preset_is_the_tuning_result():
         assert DEFAULT_TUNED[name] == pytest.approx(value, rel=1e-12), name
     # the search's spec ran AAPPC with controller overrides (the command filters' stepping):
     # those the search did not set are the default's too
-    from axis_tools.study_spec import load_spec
+    from axis_offline.study_spec import load_spec
     label = load_spec(ROOT / record["spec"]).controllers[record["controller"]]
     assert label.controller_type == "aappc"
     fixed = {name: value for name, value in label.set if name not in robust}

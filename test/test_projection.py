@@ -9,8 +9,8 @@ import math
 import pytest
 
 from axis_common.paramspec import ParamError
-from axis_tools.config import resolve
-from axis_tools.simulation import simulate
+from axis_runtime.config import resolve
+from axis_offline.simulation import simulate
 from ppc_controller.law import named_diagnostics
 from ppc_controller.registry import core_group, make_law
 

@@ -244,7 +244,7 @@ def _real_groups() -> dict[str, ParamGroup]:
     or absent is skipped, not an error)."""
     groups: dict[str, ParamGroup] = {}
     for module in ("hydraulic_plant.parameters", "reference_gen.parameters",
-                   "ppc_controller.parameters", "axis_tools.parameters"):
+                   "ppc_controller.parameters"):
         try:
             mod = importlib.import_module(module)
         except Exception:  # noqa: BLE001 - a module under refactoring must not break this file

@@ -17,7 +17,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from axis_tools import mcap_reader  # noqa: E402
+from axis_runtime import mcap_reader  # noqa: E402
 from test_nodes_lockstep import NODES, Graph, unique_rows  # noqa: E402
 
 DURATION = 3.0

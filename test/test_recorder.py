@@ -1,6 +1,6 @@
 """The recorder node with real processes, real DDS and real files.
 
-The recorder is started as ``ros2 run axis_tools recorder_node`` would start it (the
+The recorder is started as ``ros2 run axis_runtime recorder_node`` would start it (the
 installed executable, resolved through the ament index). ``test/nodes/contract_publisher.py``
 publishes the graph's topics in contract shape (numbers of the in-process simulator, or a
 synthetic pattern), paced at a few kHz, and a final ``/axis/plant_status`` with
@@ -27,11 +27,12 @@ from mcap_ros2.reader import read_ros2_messages  # noqa: E402
 
 from axis_common.contract import (COMMAND, PLANT_STATUS, REFERENCE,  # noqa: E402
                                   SAMPLE_CLOCK, STATE, qualify)
-from axis_tools import mcap_reader, report  # noqa: E402
-from axis_tools.config import resolve  # noqa: E402
-from axis_tools.metrics import METRIC_KEYS  # noqa: E402
-from axis_tools.recording import software_versions  # noqa: E402
-from axis_tools.simulation import simulate, write_outputs  # noqa: E402
+from axis_runtime import mcap_reader  # noqa: E402
+from axis_offline import report
+from axis_runtime.config import resolve  # noqa: E402
+from axis_offline.metrics import METRIC_KEYS  # noqa: E402
+from axis_runtime.recording import software_versions  # noqa: E402
+from axis_offline.simulation import simulate, write_outputs  # noqa: E402
 from ros_helpers import REPO_ROOT, resolve_executable  # noqa: E402
 
 from nodes.contract_publisher import (ARRAYS, DIAGNOSTICS, SAMPLE_TIME,  # noqa: E402
@@ -50,7 +51,7 @@ PUBLISHED_TOPICS = "state,reference,valve_command,controller_diagnostics,plant_s
 
 def recorder(domain_id: int, output, *params: str) -> ScriptProcess:
     """A recorder of what contract_publisher.py publishes, every message as published."""
-    argv = [resolve_executable("axis_tools", "recorder_node"), "--ros-args",
+    argv = [resolve_executable("axis_runtime", "recorder_node"), "--ros-args",
             "-p", f"output_path:={output}",
             "-p", f"topics:={PUBLISHED_TOPICS},/rosout,/parameter_events",
             "-p", "split_rows:=false", *sum((["-p", p] for p in params), [])]
@@ -236,7 +237,7 @@ def test_bad_parameters_exit_2_with_a_message(ros_domain_id, tmp_path):
     }
     procs = {}
     for expect, params in cases.items():
-        argv = [resolve_executable("axis_tools", "recorder_node"), "--ros-args",
+        argv = [resolve_executable("axis_runtime", "recorder_node"), "--ros-args",
                 *sum((["-p", p] for p in params), [])]
         procs[expect] = ScriptProcess(argv, ros_domain_id)
     for expect, proc in procs.items():

@@ -1,8 +1,8 @@
 """The recorder's bulk write path against the mcap library, message for message and byte for byte.
 
-:class:`axis_tools.mcap_chunks.ChunkedWriter` must write exactly the file mcap's own Python
+:class:`axis_runtime.mcap_chunks.ChunkedWriter` must write exactly the file mcap's own Python
 ``Writer`` writes (same settings) for the same calls, also when whole blocks of records go in
-at once and a chunk fills in the middle of a block; :class:`axis_tools.recorder_rows.RowQueue`
+at once and a chunk fills in the middle of a block; :class:`axis_runtime.recorder_rows.RowQueue`
 must write exactly what the recorder wrote before it: one mcap ``add_message`` per row of
 :class:`axis_common.codec.RowSplitter` and per state of :class:`axis_common.codec.RawArray`,
 stamped with the row's ``t``. The files are then read by mcap's reader, mcap-ros2-support and
@@ -22,10 +22,10 @@ from mcap.writer import CompressionType, IndexType, Writer
 
 from axis_common.codec import CodecError, RawArray, RowSplitter, encode_array, encode_clock
 from axis_common.contract import PLANT_LOG, REFERENCE, SAMPLE_CLOCK, STATE, qualify
-from axis_tools import mcap_reader, mcap_writer
-from axis_tools.mcap_chunks import ChunkedWriter
-from axis_tools.mcap_rows import RowPart, RowRecords
-from axis_tools.recorder_rows import RowQueue
+from axis_runtime import mcap_reader, mcap_writer
+from axis_runtime.mcap_chunks import ChunkedWriter
+from axis_runtime.mcap_rows import RowPart, RowRecords
+from axis_runtime.recorder_rows import RowQueue
 
 pytest.importorskip("rclpy.serialization")
 from mcap_ros2.reader import read_ros2_messages  # noqa: E402

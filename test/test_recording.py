@@ -1,4 +1,4 @@
-"""The recorder's ROS-free rules (axis_tools.recording): topics by namespace, message classes,
+"""The recorder's ROS-free rules (axis_runtime.recording): topics by namespace, message classes,
 the ``run`` metadata's namespace. No DDS."""
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import pytest
 
 from axis_common.codec import CLOCK_TYPE, FLOAT64_MULTIARRAY
 from axis_common.paramspec import ParamError
-from axis_tools.recording import (DEFAULT_TOPICS, default_topics, message_class, parse_topics,
+from axis_runtime.recording import (DEFAULT_TOPICS, default_topics, message_class, parse_topics,
                                   run_metadata)
 
 #: recorded by default: the blocks, not the 2 kHz control topics (state, valve_command)

@@ -10,9 +10,9 @@ import pytest
 
 from axis_common.contract import DIAGNOSTICS_TAIL
 from axis_common.paramspec import ParamError
-from axis_tools.config import load_params_file, resolve
-from axis_tools.simulate_cli import build_parser
-from axis_tools.simulation import csv_columns, simulate
+from axis_runtime.config import load_params_file, resolve
+from axis_offline.simulate_cli import build_parser
+from axis_offline.simulation import csv_columns, simulate
 from ppc_controller import law as law_module
 from ppc_controller.law import (LAW_INPUTS, ControlLaw, check_law_class, law_group,
                                 named_diagnostics)

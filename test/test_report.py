@@ -21,12 +21,13 @@ pytest.importorskip("rclpy")
 from axis_common.codec import FLOAT64_MULTIARRAY, RawArray  # noqa: E402
 from axis_common.contract import (COMMAND, DEFAULT_NAMESPACE, PLANT_STATUS,  # noqa: E402
                                   REFERENCE, STATE)
-from axis_tools import mcap_reader, report  # noqa: E402
-from axis_tools.mcap_writer import DEFAULT_CHUNK_SIZE, RunWriter  # noqa: E402
-from axis_tools.config import resolve  # noqa: E402
-from axis_tools.metrics import METRIC_KEYS  # noqa: E402
-from axis_tools.recording import run_metadata  # noqa: E402
-from axis_tools.simulation import simulate, write_outputs  # noqa: E402
+from axis_runtime import mcap_reader  # noqa: E402
+from axis_offline import report
+from axis_runtime.mcap_writer import DEFAULT_CHUNK_SIZE, RunWriter  # noqa: E402
+from axis_runtime.config import resolve  # noqa: E402
+from axis_offline.metrics import METRIC_KEYS  # noqa: E402
+from axis_runtime.recording import run_metadata  # noqa: E402
+from axis_offline.simulation import simulate, write_outputs  # noqa: E402
 from ros_helpers import REPO_ROOT  # noqa: E402
 
 from nodes.contract_publisher import diagnostics_contract, status_row  # noqa: E402

@@ -4,11 +4,11 @@ import math
 
 import pytest
 
-from axis_tools import robust_tune
-from axis_tools.batch import run_batch
-from axis_tools.config import resolve
-from axis_tools.simulation import simulate
-from axis_tools.study_spec import parse_spec
+from axis_offline import robust_tune
+from axis_offline.batch import run_batch
+from axis_runtime.config import resolve
+from axis_offline.simulation import simulate
+from axis_offline.study_spec import parse_spec
 
 SPEC = {
     "name": "tiny", "duration": 1.5, "steady_window": 0.5, "seed": 3, "draws": 3,

@@ -51,12 +51,12 @@ def test_share_directory_has_package_xml(pkg):
     assert f"<name>{pkg}</name>" in xml.read_text(encoding="utf-8")
 
 
-def test_config_files_in_axis_tools_share():
+def test_config_files_in_axis_runtime_share():
     configs = sorted(p.name for p in (REPO_ROOT / "config").glob("*.yaml"))
     if not configs:
         pytest.skip("no config/*.yaml in the repository yet")
-    _prefix("axis_tools")
-    share = Path(package_share("axis_tools")) / "config"
+    _prefix("axis_runtime")
+    share = Path(package_share("axis_runtime")) / "config"
     missing = [c for c in configs if not (share / c).is_file()]
     assert not missing, (f"not installed in {share}: {missing} "
                          "(rebuild: PPC_ENV_FORCE_BUILD=1 source scripts/env.sh)")
@@ -120,7 +120,7 @@ TOOLS = [e for e in EXECUTABLES if not e[1].endswith("_node")]
 
 @pytest.mark.parametrize("pkg,exe,module", TOOLS, ids=[e[1] for e in TOOLS])
 def test_tool_executable_answers_help(pkg, exe, module, ros_env, tmp_path):
-    """`ros2 run axis_tools TOOL --help` reaches the tool (the scripts call the same code)."""
+    """`ros2 run axis_runtime|axis_offline TOOL --help` reaches the tool (the scripts call the same code)."""
     _prefix(pkg)
     proc = subprocess.run([resolve_executable(pkg, exe), "--help"], env=ros_env, cwd=tmp_path,
                           capture_output=True, text=True, timeout=60)

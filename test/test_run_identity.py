@@ -120,7 +120,7 @@ def _tails(out: Path, lines: int = 6) -> str:
 
 def _runs_in(mcap: Path) -> dict[str, int]:
     """Run id -> number of array messages in a recording (read back independently)."""
-    from axis_tools import mcap_reader
+    from axis_runtime import mcap_reader
 
     found: dict[str, int] = {}
     for message in mcap_reader.iter_messages(mcap):
@@ -182,7 +182,7 @@ def test_a_stray_command_publisher_stops_the_plant_before_it_acts(tmp_path, ros_
     from std_msgs.msg import Float64MultiArray
 
     from axis_common.transport import lockstep_qos
-    from axis_tools import mcap_reader
+    from axis_runtime import mcap_reader
 
     out = tmp_path / "run"
     proc = _launch(out, ros_domain_id, "--duration", "60")
@@ -241,7 +241,7 @@ def test_a_leftover_recorder_does_not_append_the_next_run(tmp_path, ros_domain_i
     stale = tmp_path / "stale.mcap"
     log = open(tmp_path / "stale.log", "w")
     rec = subprocess.Popen(
-        [resolve_executable("axis_tools", "recorder_node"), "--ros-args",
+        [resolve_executable("axis_runtime", "recorder_node"), "--ros-args",
          "-p", f"output_path:={stale}", "-p", "stop_on_finish:=false",
          "-p", "peer_lost_time:=0.0"],
         env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
@@ -261,7 +261,7 @@ def test_a_leftover_recorder_does_not_append_the_next_run(tmp_path, ros_domain_i
     text = (tmp_path / "stale.log").read_text()
     assert code == 4, text
     assert "run id earlier (adopted" in text and "run 'later', not of this run 'earlier'" in text
-    from axis_tools import mcap_reader
+    from axis_runtime import mcap_reader
 
     assert not mcap_reader.recording_info(stale).truncated  # closed properly
     counts = mcap_reader.read_metadata(stale)["counts"]
@@ -283,7 +283,7 @@ def test_a_run_id_of_digits_only_stays_a_string_for_every_node(tmp_path, ros_dom
     """launch.sh passes the id to the recorder on its command line, where ROS reads a value as
     YAML: 12 random hex digits are all decimal digits in about 1 of 300 runs (once an int, the
     recorder refused it and the run failed). The id must reach every node as the string."""
-    from axis_tools import mcap_reader
+    from axis_runtime import mcap_reader
 
     out = tmp_path / "run"
     proc = _launch(out, ros_domain_id, "--duration", "0.5", "--run-id", "012345678901")

@@ -289,8 +289,8 @@ def test_the_law_sees_the_measured_state_and_the_run_records_the_true_one():
     """simulate with the sensors on: the recorded y is the plant's (a replay of the plant
     with the recorded commands gives it), the law's z1 is the measured y - r, computed here
     from the recorded y with the sensor model's own formula."""
-    from axis_tools.config import resolve
-    from axis_tools.simulation import simulate
+    from axis_runtime.config import resolve
+    from axis_offline.simulation import simulate
     from hydraulic_plant.model import HydraulicPlant
     from hydraulic_plant.parameters import PLANT_CORE
 

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import pytest
 
-from axis_tools.simulation import simulate
-from axis_tools.study_spec import load_spec
+from axis_offline.simulation import simulate
+from axis_offline.study_spec import load_spec
 from process_helpers import free_port
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -1,4 +1,4 @@
-"""The execution layer of a robustness study (axis_tools.study_exec): execute and the journal.
+"""The execution layer of a robustness study (axis_offline.study_exec): execute and the journal.
 
 Real parts only: chunks run in process, on a local Dask cluster that ``execute`` starts
 (``workers=2``) and on an external one started here (``scheduler=``); the journal is a real
@@ -21,7 +21,7 @@ import pytest
 
 from process_helpers import free_port
 
-from axis_tools.study_exec import (Journal, StudyExecError, chunk_runs, execute,
+from axis_offline.study_exec import (Journal, StudyExecError, chunk_runs, execute,
                                    normalise_address, runs_of, spec_hash)
 
 N_RUNS = 10

@@ -1,4 +1,4 @@
-"""axis_tools.study_report: the table, summary, figures, worst cases and page of a study.
+"""axis_offline.study_report: the table, summary, figures, worst cases and page of a study.
 
 Synthetic rows (no simulation) for the runs of a real spec: two controllers (aappc, pid),
 two scenarios (step with its own step_height, sine) and two global quantities (load_mass,
@@ -15,10 +15,10 @@ import textwrap
 import numpy as np
 import pytest
 
-from axis_tools import study_figures as sf
-from axis_tools import study_report as sr
-from axis_tools.simulate_cli import build_parser
-from axis_tools.study_spec import load_spec
+from axis_offline import study_figures as sf
+from axis_offline import study_report as sr
+from axis_offline.simulate_cli import build_parser
+from axis_offline.study_spec import load_spec
 
 SPEC = """\
 name: report

@@ -1,4 +1,4 @@
-"""axis_tools.study_spec: a robustness-study YAML spec -> the list of runs (no simulation)."""
+"""axis_offline.study_spec: a robustness-study YAML spec -> the list of runs (no simulation)."""
 from __future__ import annotations
 
 import itertools
@@ -11,9 +11,9 @@ import pytest
 import yaml
 
 from axis_common.paramspec import ParamError
-from axis_tools import config
-from axis_tools.simulate_cli import build_parser
-from axis_tools.study_spec import (MAX_SPEC_FILE, load_spec, parse_spec, quantity_columns,
+from axis_runtime import config
+from axis_offline.simulate_cli import build_parser
+from axis_offline.study_spec import (MAX_SPEC_FILE, load_spec, parse_spec, quantity_columns,
                                    simulate_command)
 
 #: the example of the module docstring / the brief, with the load_force quantity the figure

@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>axis_common</name>
-  <version>0.2.0</version>
+  <version>0.3.0</version>
   <description>What every node of a hydraulic servo axis graph shares: parameter declarations, the wire contract and its CDR codec, the ROS parameter bridge and node support.</description>
   <maintainer email="maintainer@example.com">Project maintainers</maintainer>
   <license>Apache-2.0</license>

@@ -12,7 +12,7 @@ data_files = [
 
 setup(
     name=package_name,
-    version='0.2.0',
+    version='0.3.0',
     packages=find_packages(exclude=['test', 'test.*']),
     data_files=data_files,
     # the Python distributions of package.xml's python3-* keys (ROS packages are not

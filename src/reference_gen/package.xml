@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>reference_gen</name>
-  <version>0.2.0</version>
+  <version>0.3.0</version>
   <description>Reference trajectory generator node for the hydraulic servo axis.</description>
   <maintainer email="maintainer@example.com">Project maintainers</maintainer>
   <license>Apache-2.0</license>

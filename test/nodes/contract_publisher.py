@@ -12,7 +12,7 @@ reliable, volatile, keep_last 10).
 
 Sources of the numbers (:func:`sample_rows`):
 
-* ``sim``: the in-process closed loop (``axis_tools.simulation.simulate``) of the default
+* ``sim``: the in-process closed loop (``axis_offline.simulation.simulate``) of the default
   configuration with ``duration = samples * T``: what a lockstep run of the nodes publishes;
 * ``synthetic``: field ``j`` of sample ``k`` is ``k + j / 1000`` (``k`` and ``t`` exact), any
   number of samples, no simulation.
@@ -62,7 +62,7 @@ ARRAYS = (STATE, REFERENCE, COMMAND, DIAGNOSTICS, PLANT_STATUS)
 
 def sim_config(samples: int):
     """The configuration a ``sim`` stream comes from (default preset, step, duration)."""
-    from axis_tools.config import resolve
+    from axis_runtime.config import resolve
 
     return resolve("default", None, [f"duration={samples * SAMPLE_TIME!r}"])
 
@@ -79,7 +79,7 @@ def sample_rows(source: str, samples: int) -> dict[str, np.ndarray]:
             rows[:, 0], rows[:, 1] = k, t
             out[c.name] = rows
         return out
-    from axis_tools.simulation import simulate
+    from axis_offline.simulation import simulate
 
     cfg = sim_config(samples)
     res = simulate(cfg, samples * SAMPLE_TIME)

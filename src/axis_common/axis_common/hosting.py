@@ -1,7 +1,7 @@
 """A node driven by callbacks on a shared executor: the composed graph's controller and reference.
 
 In separate processes every node runs its own loop (``run()``) and pulls its inputs. Hosted on
-one executor with the plant (:mod:`axis_tools.composed`), only the plant keeps a loop; the
+one executor with the plant (:mod:`axis_runtime.composed`), only the plant keeps a loop; the
 controller and the reference generator do their per-message work in their subscriptions'
 callbacks, which the plant's ``spin_once`` calls run (:mod:`axis_common.transport`). So no
 thread has to be woken between state k and command k.

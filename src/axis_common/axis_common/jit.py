@@ -18,7 +18,8 @@ from typing import Callable
 __all__ = ["njit", "compile_all", "compiled", "LazyKernel", "PACKAGES"]
 
 #: packages whose module globals are rebound from pending kernels to their dispatchers
-PACKAGES = ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller", "axis_tools")
+PACKAGES = ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller",
+            "axis_runtime", "axis_offline")
 _pending: list["LazyKernel"] = []
 _numba = None
 

@@ -24,7 +24,7 @@ by side.
 
 Composition: one executor for several nodes
 -------------------------------------------
-The composed graph (:mod:`axis_tools.composed`) hosts the plant, the controller and the
+The composed graph (:mod:`axis_runtime.composed`) hosts the plant, the controller and the
 reference generator on ONE executor in one thread (:func:`new_executor`,
 :meth:`NodeLoop.share`): the plant's loop is the only loop, and every ``take`` / ``wait`` of it
 also serves the other nodes' events, whose nodes then run callback-driven

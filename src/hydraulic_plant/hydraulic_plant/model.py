@@ -27,7 +27,7 @@ Sampling: ``u`` is held over one sample (zero-order hold), ``t_k = k * T`` and t
 instants are ``t_k + j * h`` (``h = T / integrator_substeps``) with midpoints ``t_k + (j + 0.5) * h``,
 always computed by these expressions so that runs are bit-identical.
 
-The arithmetic is :mod:`hydraulic_plant.kernel` (compiled, shared with the batch engine); this
+The arithmetic is :mod:`axis_common.physics` (compiled, shared with the batch engine); this
 class holds the parameters, the state and the faults. It does not import rclpy.
 """
 from __future__ import annotations
@@ -35,9 +35,11 @@ from __future__ import annotations
 import math
 from typing import Mapping
 
-from . import kernel, sensors
-from .kernel import PROFILE_ORDER
-from .parameters import PLANT_CORE, PROFILES, initial_pressures
+from axis_common import physics
+from . import sensors
+from axis_common.physics import PROFILE_ORDER
+from axis_common.physics_params import PROFILES, initial_pressures
+from .parameters import PLANT_CORE
 from axis_common.jit import compiled
 from axis_common.paramspec import ParamError
 
@@ -133,7 +135,7 @@ class HydraulicPlant:
     def _configure(self, params: dict[str, object]) -> None:
         self.params = params
         self.profiles = tuple(Profile.from_params(params, n) for n in PROFILE_ORDER)
-        self.vector = kernel.pack(params)  # hydraulic_plant.kernel.PLANT_VECTOR
+        self.vector = physics.pack(params)  # axis_common.physics.PLANT_VECTOR
         self.sensor_vector = sensors.pack(params)  # hydraulic_plant.sensors.SENSOR_VECTOR
         self.sensed = sensors.enabled(params)
         self._measure = compiled(sensors.measure)
@@ -185,8 +187,8 @@ class HydraulicPlant:
     def warm_up(self) -> None:
         """Load (or compile) the compiled step now, not at the first sample: one step from
         the current state computed and thrown away (the state is not changed)."""
-        kernel.plant_step(self.vector, self._y, self._v, self._P1, self._P2, 0.0, self.t)
-        kernel.true_theta(self.vector, 0.0, self._y)
+        physics.plant_step(self.vector, self._y, self._v, self._P1, self._P2, 0.0, self.t)
+        physics.true_theta(self.vector, 0.0, self._y)
 
     # -- read access --------------------------------------------------------------------------
     @property
@@ -217,7 +219,7 @@ class HydraulicPlant:
 
     def profile_values(self, t: float) -> dict[str, float]:
         """Values of every time-varying quantity at ``t``, keyed by profile name."""
-        return dict(zip(PROFILE_ORDER, kernel.profile_values(self.vector, float(t))))
+        return dict(zip(PROFILE_ORDER, physics.profile_values(self.vector, float(t))))
 
     def derivatives(self, t: float, y: float, v: float, P1: float, P2: float,
                     u: float) -> tuple[float, float, float, float]:
@@ -225,7 +227,7 @@ class HydraulicPlant:
 
         The same function the integrator uses.
         """
-        return kernel.derivatives(self.vector, float(t), float(y), float(v), float(P1), float(P2),
+        return physics.derivatives(self.vector, float(t), float(y), float(v), float(P1), float(P2),
                                   float(u))
 
     def true_theta(self, t: float, y: float) -> tuple[float, ...]:
@@ -252,7 +254,7 @@ class HydraulicPlant:
         y : float
             Piston position [m] (sets ``V1``, ``V2``).
         """
-        return kernel.true_theta(self.vector, float(t), float(y))
+        return physics.true_theta(self.vector, float(t), float(y))
 
     # -- integration --------------------------------------------------------------------------
     def step(self, u: float) -> tuple[float, float, float, float]:
@@ -271,9 +273,9 @@ class HydraulicPlant:
             raise self.fault
         tk = self.k * self._T
         u = float(u)
-        code, t, y, v, P1, P2 = kernel.plant_step(self.vector, self._y, self._v, self._P1,
+        code, t, y, v, P1, P2 = physics.plant_step(self.vector, self._y, self._v, self._P1,
                                                   self._P2, u, tk)
-        if code != kernel.OK:
+        if code != physics.OK:
             self._raise(self.fault_of(code, t, (y, v, P1, P2), u))
         self._y, self._v, self._P1, self._P2 = y, v, P1, P2
         self.k += 1
@@ -282,7 +284,7 @@ class HydraulicPlant:
     def fault_of(self, code: int, t: float, state, u: float) -> PlantFault:
         """The :class:`PlantFault` of a plant-kernel status ``code`` at ``t`` [s] with the
         state ``(y, v, P1, P2)`` the kernel returned and the command ``u`` [V]."""
-        if code == kernel.BAD_INPUT:
+        if code == physics.BAD_INPUT:
             return PlantFault(t, f"non-finite valve command u={u!r}")
         y, v, P1, P2 = state
         V1, V2 = self.chamber_volumes(y)

@@ -20,7 +20,7 @@ Lockstep (``run_mode = lockstep``, deterministic)
     the command of sample ``k`` (stale ones are dropped, malformed ones logged and ignored);
     apply pending parameter changes; ``plant.step(u)``. After the last sample: state ``N``, the
     clocks, the final status, then ``wait_for_all_acked`` on its publishers. These are the calls
-    of :func:`axis_tools.simulation.run_loop` with the same floats (``t = k * T``; float64 over
+    of :func:`axis_offline.simulation.run_loop` with the same floats (``t = k * T``; float64 over
     the wire is lossless), so ``y`` and ``u`` equal ``scripts/simulate.sh`` bit for bit. Command
     0 may take up to ``peer_timeout`` (start-up); should it not come within 2 s, state 0 is
     sent once more (the controller ignores repeated samples).

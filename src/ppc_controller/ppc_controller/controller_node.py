@@ -44,7 +44,7 @@ without a final status, exits 3 with a message naming the missing node; SIGINT/S
 ``use_sim_time`` is rclpy's: its ``/clock`` subscription is served by the node's executor
 between samples.
 
-In the composed graph (:mod:`axis_tools.composed`) the node has no loop of its own: it is hosted
+In the composed graph (:mod:`axis_runtime.composed`) the node has no loop of its own: it is hosted
 on the plant's executor (:meth:`ControllerNode.host`) and answers each state in that state's
 callback, inside the plant's own spin, with the same per-state body (:meth:`_answer`) and the
 same end; in its own process it runs :meth:`ControllerNode.run`.

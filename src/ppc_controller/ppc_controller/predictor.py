@@ -10,7 +10,7 @@ that. With ``delay_compensation = 1`` the controller first predicts the state of
 ``t_{k+1}`` with the reference of ``t_{k+1}``: the law sees the state its command will act on,
 as if the hold were ideal (a Smith predictor for one sample).
 
-The model is the plant's own step (:func:`hydraulic_plant.kernel.plant_step`: Eqs. 1-3, RK4)
+The model is the plant's own step (:func:`axis_common.physics.plant_step`: Eqs. 1-3, RK4)
 with the controller's nominal copy of the physical description (``LAW_INPUTS``: Table 1 under
 the plant's names), the constant parts of the Section 4 friction and leakage profiles, and a
 lumped load force that is estimated on line: the velocity the prediction gave for sample ``k``
@@ -31,7 +31,7 @@ change, on sample-to-sample differences and with forgetting per informative samp
 :data:`FLOW_SCALE_RANGE`.
 
 ``delay_compensation = 0`` (the default) is the uncompensated law, bit for bit. The kernel is
-shared by the controller node and the compiled closed loop of ``axis_tools`` (same numbers on
+shared by the controller node and the compiled closed loop of ``axis_offline`` (same numbers on
 every path). No rclpy.
 """
 from __future__ import annotations
@@ -43,8 +43,8 @@ import numpy as np
 from axis_common.common_params import PHYSICAL
 from axis_common.jit import compiled, njit
 from axis_common.paramspec import ParamSpec
-from hydraulic_plant.kernel import PLANT_VECTOR, pack as pack_plant, plant_step
-from hydraulic_plant.parameters import PLANT_CORE
+from axis_common.physics import PLANT_VECTOR, pack as pack_plant, plant_step
+from axis_common.physics_params import AXIS_MODEL
 
 __all__ = ["DELAY_COMPENSATION", "DELAY_COMPENSATION_GAIN", "DELAY_COMPENSATION_ADAPTATION",
            "FLOW_SCALE_RANGE", "PREDICTOR_VECTOR", "model_values",
@@ -104,7 +104,7 @@ _QUIET = 0.01
 def model_values(law_inputs: Mapping[str, object]) -> dict:
     """The plant values of the controller's model: the plant's defaults (Table 1, Section 4
     offsets, no sine parts) with the law's nominal physical values and sample time."""
-    values = PLANT_CORE.preset("default")
+    values = AXIS_MODEL.preset("default")
     for name in [n for n in values if n.endswith(".amplitude")]:
         values[name] = 0.0
     for spec in PHYSICAL:

@@ -24,7 +24,7 @@ reference_batch`` samples ahead, i.e. that many sample times) keep the old value
 lead. The node logs the first sample of the new values (``applied from sample K``), and every
 row carries the ``param_revision`` it was computed with.
 
-In the composed graph (:mod:`axis_tools.composed`) the node has no loop of its own: hosted on
+In the composed graph (:mod:`axis_runtime.composed`) the node has no loop of its own: hosted on
 the plant's executor (:meth:`ReferenceNode.host`), it does the same work in the callbacks of
 its inputs.
 

@@ -1,0 +1,249 @@
+"""The compiled closed loop: reference, law and plant kernels of one run, sample by sample.
+
+Sample ``k`` (``t_k = k T``): ``reference_eval`` gives ``r, r', r''``; the law kernel maps the
+state of sample ``k`` and that reference to ``u_k``; the command delay (a FIFO of ``d``
+commands, :class:`hydraulic_plant.delay.CommandDelay`) gives the command to apply; the plant
+kernel integrates to ``t_{k+1}``. These are the calls the lockstep node graph makes, through
+the same compiled functions, so every path computes the same numbers bit for bit:
+:func:`closed_loop` is what the in-process simulator runs block by block (recording rows) and
+what each lane of the batch engine runs (:func:`run_lanes`, accumulating metrics only).
+
+Metrics accumulated per run (:data:`ACC`, over the samples whose command was computed; the
+steady window is the samples from ``steady_k0`` on): the definitions of
+:func:`axis_offline.metrics.compute_metrics`, as running sums and extrema (the std of |z1| by
+Welford's update). No rclpy.
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+from pathlib import Path
+
+import numpy as np
+from numba import prange
+
+from axis_common import jit
+from axis_common.physics import plant_step
+from hydraulic_plant.sensors import measure
+from ppc_controller.predictor import predict, sent
+from ppc_controller.velocity import law_state
+from reference_gen.kernel import reference_eval
+from ppc_controller import law_dispatch
+from ppc_controller.law_dispatch import law_step
+
+jit.compile_all()  # the kernels called here are numba dispatchers before anything compiles
+njit = jit.njit
+
+__all__ = ["refresh_cache", "ACC", "ROW_HEAD", "closed_loop", "run_lanes", "lane_layout", "steady_start", "new_accumulator", "new_ring", "OK",
+           "PLANT_FAULT", "CONTROLLER_FAULT"]
+
+def _kernel_sources() -> list[Path]:
+    """The source files whose code the compiled loop contains."""
+    import importlib
+
+    modules = ["axis_common.physics", "hydraulic_plant.sensors", "reference_gen.kernel",
+               "ppc_controller.predictor", "ppc_controller.velocity"]
+    modules += [module for module, _ in law_dispatch.KERNELS]
+    files = [Path(importlib.import_module(m).__file__) for m in modules]
+    return files + [Path(law_dispatch.__file__), Path(__file__)]
+
+
+def refresh_cache() -> bool:
+    """Drop the cached machine code of this loop and of the law dispatch when a kernel they
+    call has changed since it was compiled; True if it did.
+
+    numba checks a cached function against its own source file only, not against the files of
+    the functions it calls, so after an edit of a plant, reference or law kernel the loop would
+    go on running the old code. A hash of every kernel source is kept beside the cache
+    (``__pycache__/closed_loop.kernels``); when it differs, this module's and
+    ``law_dispatch``'s cache files are removed before anything is compiled or loaded. (A cache
+    moved elsewhere with ``NUMBA_CACHE_DIR`` is not covered.)"""
+    digest = hashlib.sha256()
+    for path in _kernel_sources():
+        digest.update(path.read_bytes())
+    cache = Path(__file__).parent / "__pycache__"
+    stamp = cache / "closed_loop.kernels"
+    try:
+        if stamp.read_text() == digest.hexdigest():
+            return False
+    except OSError:
+        pass
+    for pattern in ("closed_loop.*.nb[ic]", "law_dispatch.*.nb[ic]"):
+        for old in cache.glob(pattern):
+            old.unlink(missing_ok=True)
+    try:
+        cache.mkdir(exist_ok=True)
+        stamp.write_text(digest.hexdigest())
+    except OSError:  # a read-only install: numba then caches elsewhere or not at all
+        pass
+    return True
+
+
+refresh_cache()
+
+#: loop status: all samples done, the plant stopped (plant kernel code returned), the law
+#: faulted (its fault record filled)
+OK, PLANT_FAULT, CONTROLLER_FAULT = 0, 1, 2
+#: the columns of a recorded row before the law's diagnostics
+ROW_HEAD = ("t", "r", "r_dot", "r_ddot", "y", "v", "P1", "P2")
+#: the accumulator of one run; chi entries for up to three bound ratios
+ACC = ("samples", "steady_samples", "max_abs_z1", "sum_abs_z1", "sum_z1_sq", "max_abs_u",
+       "u_max", "u_min", "max_abs_u_steady", "max_abs_du_steady", "last_u_steady",
+       "max_abs_chi1", "max_abs_chi2", "max_abs_chi3", "first_phi1_exit_time",
+       "bound_violations", "running_mean_abs_z1", "running_m2_abs_z1")
+(_N, _NS, _MAXE, _SUME, _SUME2, _MAXU, _UMAX, _UMIN, _MAXUS, _MAXDU, _LASTU, _CHI,
+ _CHI2, _CHI3, _EXIT, _VIOL, _WMEAN, _WM2) = range(len(ACC))
+
+
+def lane_layout(law_cls: type) -> tuple[np.ndarray, int]:
+    """``(chi_index, viol_index)`` of a law's diagnostics for :func:`closed_loop`: the
+    positions of its ``BOUND_RATIOS`` and of ``bound_violations`` (-1: none)."""
+    names = [name for name, _ in law_cls.DIAGNOSTICS]
+    chi = np.array([names.index(b) for b in law_cls.BOUND_RATIOS], dtype=np.int64)
+    if chi.size > 3:
+        raise ValueError(f"{law_cls.__name__}: at most 3 bound ratios are accumulated")
+    viol = names.index("bound_violations") if "bound_violations" in names else -1
+    return chi, viol
+
+
+def steady_start(duration: float, steady_window: float, sample_time: float) -> int:
+    """First sample of the steady window, as :func:`axis_offline.metrics.compute_metrics`
+    selects it: the smallest ``k`` with ``k T >= max(0, duration - steady_window) - 1e-12``."""
+    t0 = max(0.0, float(duration) - float(steady_window)) - 1e-12
+    k = max(0, int(math.floor(t0 / sample_time)) - 1)
+    while k * sample_time < t0:
+        k += 1
+    return k
+
+
+def new_ring(delays, width: int | None = None) -> np.ndarray:
+    """``(lanes, 2 + width)`` command-delay FIFOs ``[head, d, d zeros (0 V)...]`` for the
+    delays ``d`` of the lanes (whole samples >= 0)."""
+    delays = np.asarray(delays, dtype=np.int64).reshape(-1)
+    width = int(delays.max(initial=0)) if width is None else width
+    ring = np.zeros((delays.size, 2 + width))
+    ring[:, 1] = delays
+    return ring
+
+
+def new_accumulator(lanes: int = 1) -> np.ndarray:
+    """``(lanes, len(ACC))`` accumulators at their start values."""
+    acc = np.zeros((lanes, len(ACC)))
+    acc[:, [_MAXU, _UMAX, _MAXUS, _MAXDU, _CHI, _CHI2, _CHI3]] = -np.inf
+    acc[:, _UMIN] = np.inf
+    acc[:, [_LASTU, _EXIT]] = np.nan
+    return acc
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _accumulate(acc, k, t, z1, u, diag, chi_index, steady_k0):
+    acc[_N] += 1.0
+    au = abs(u)
+    # max/min propagate NaN as numpy's reductions do
+    acc[_MAXU] = au if not au <= acc[_MAXU] else acc[_MAXU]
+    acc[_UMAX] = u if not u <= acc[_UMAX] else acc[_UMAX]
+    acc[_UMIN] = u if not u >= acc[_UMIN] else acc[_UMIN]
+    for i in range(chi_index.size):
+        c = abs(diag[chi_index[i]])
+        acc[_CHI + i] = c if not c <= acc[_CHI + i] else acc[_CHI + i]
+        if i == 0 and c >= 1.0 and math.isnan(acc[_EXIT]):
+            acc[_EXIT] = t
+    if k >= steady_k0:
+        e = abs(z1)
+        acc[_NS] += 1.0
+        acc[_MAXE] = e if not e <= acc[_MAXE] else acc[_MAXE]
+        acc[_SUME] += e
+        acc[_SUME2] += z1 * z1
+        # Welford's update of mean and M2 of |z1| (the std without the cancellation of
+        # mean(e^2) - mean(e)^2)
+        delta = e - acc[_WMEAN]
+        acc[_WMEAN] += delta / acc[_NS]
+        acc[_WM2] += delta * (e - acc[_WMEAN])
+        acc[_MAXUS] = au if not au <= acc[_MAXUS] else acc[_MAXUS]
+        if not math.isnan(acc[_LASTU]):
+            du = abs(u - acc[_LASTU])
+            acc[_MAXDU] = du if not du <= acc[_MAXDU] else acc[_MAXDU]
+        acc[_LASTU] = u
+
+
+@njit(cache=True, error_model="numpy")
+def closed_loop(law_code, pv, sv, rv, gv, ls, x, ring, pred, vs, k0, k1, sample_time, rows,
+                diag, fault, acc, chi_index, viol_index, steady_k0):
+    """Samples ``k0 .. k1-1`` of one run; returns ``(k_done, status, plant_code, plant_t)``.
+
+    ``law_code``: the law's kernel (:func:`ppc_controller.law_dispatch.kernel_code`).
+    ``pv``, ``sv``, ``rv``, ``gv``: packed plant, sensor, reference and law vectors (the law
+    gets the state as the sensors report it, :func:`hydraulic_plant.sensors.measure`, and
+    the velocity of the velocity source ``vs``, :func:`ppc_controller.velocity.law_state`);
+    ``ls`` the law state and
+    ``x = [y, v, P1, P2]`` the plant state (both advanced in place); ``ring`` the command
+    delay ``[head, d, d commands...]`` (:func:`new_ring`); ``pred`` the packed delay
+    compensation (:mod:`ppc_controller.predictor`; when on, the law gets the state predicted
+    for ``t_{k+1}`` and the reference of ``t_{k+1}``). ``rows`` gets one row per
+    computed sample (:data:`ROW_HEAD` + diagnostics) when it has ``k1 - k0`` rows (0 rows:
+    nothing recorded). ``acc`` (:data:`ACC`) accumulates the metrics (the tracking error is
+    the plant's ``y - r`` at ``t_k``, whatever the law saw): ``chi_index`` are the
+    diagnostics positions of the bound ratios, ``viol_index`` of the
+    bound-violation count (-1: none). A plant fault leaves ``x`` at the last good sample.
+    """
+    record = rows.shape[0] > 0
+    d = int(ring[1])
+    compensate = pred[0] != 0.0
+    sensed = False
+    for i in range(sv.size - 1):  # every noise and resolution (the last entry is the seed)
+        sensed = sensed or sv[i] != 0.0
+    for k in range(k0, k1):
+        t = k * sample_time
+        y, v, p1, p2 = x[0], x[1], x[2], x[3]
+        r, r_dot, r_ddot = reference_eval(rv, t)
+        my, mv, mp1, mp2 = measure(sv, k, y, v, p1, p2) if sensed else (y, v, p1, p2)
+        my, mv, mp1, mp2 = law_state(vs, my, mv, mp1, mp2)
+        if compensate:
+            tl = (k + 1) * sample_time
+            ly, lv, lp1, lp2 = predict(pred, t, my, mv, mp1, mp2)
+            lr, lr_dot, lr_ddot = reference_eval(rv, tl)
+            u = law_step(law_code, gv, ls, diag, fault, tl, ly, lv, lp1, lp2, lr, lr_dot,
+                         lr_ddot)
+            sent(pred, u)
+        else:
+            u = law_step(law_code, gv, ls, diag, fault, t, my, mv, mp1, mp2, r, r_dot, r_ddot)
+        if fault[0] != 0.0:
+            return k - k0, CONTROLLER_FAULT, 0, t
+        if record:
+            row = rows[k - k0]
+            row[0], row[1], row[2], row[3] = t, r, r_dot, r_ddot
+            row[4], row[5], row[6], row[7] = y, v, p1, p2
+            row[8:] = diag
+        _accumulate(acc, k, t, y - r, u, diag, chi_index, steady_k0)
+        if viol_index >= 0:
+            acc[_VIOL] = diag[viol_index]
+        if d > 0:  # FIFO: apply the command of sample k - d
+            head = int(ring[0])
+            u_now = ring[2 + head]
+            ring[2 + head] = u
+            ring[0] = (head + 1) % d
+            u = u_now
+        code, tf, y, v, p1, p2 = plant_step(pv, y, v, p1, p2, u, t)
+        if code != 0:
+            x[0], x[1], x[2], x[3] = y, v, p1, p2  # the faulted substep, for the message
+            return k - k0 + 1, PLANT_FAULT, code, tf
+        x[0], x[1], x[2], x[3] = y, v, p1, p2
+    return k1 - k0, OK, 0, 0.0
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def run_lanes(law_code, PV, SV, RV, GV, LS, X, RING, PRED, VS, samples, sample_time, steady_k0,
+              ACC_, STATUS, FAULT, chi_index, viol_index, n_diag):
+    """Every lane ``i`` of the batch as one whole run (:func:`closed_loop`, nothing recorded),
+    lanes in parallel. ``STATUS[i] = (k_done, status, plant_code, fault_time)``, ``FAULT[i]``
+    the law's fault record."""
+    lanes = PV.shape[0]
+    for i in prange(lanes):
+        diag = np.zeros(n_diag)
+        rows = np.zeros((0, 8 + n_diag))
+        k_done, status, code, tf = closed_loop(
+            law_code, PV[i], SV[i], RV[i], GV[i], LS[i], X[i], RING[i], PRED[i], VS[i], 0,
+            samples[i],
+            sample_time[i], rows, diag, FAULT[i], ACC_[i], chi_index, viol_index,
+            steady_k0[i])
+        STATUS[i, 0], STATUS[i, 1], STATUS[i, 2], STATUS[i, 3] = k_done, status, code, tf

@@ -1,0 +1,159 @@
+"""Robust tuning on the batch engine: score a law's parameter candidates over a study spec.
+
+A candidate is a set of ``ppc_controller`` values. It is run on every run of a study spec
+(:mod:`axis_offline.study_spec`) for one controller label, plus the paper's two cases on the
+default plant, all as lanes of one :func:`axis_offline.batch.run_batch` call (several
+candidates per call, so the cores stay busy). Its result:
+
+* ``succeeded``: the spec runs that finished with every prescribed bound held and no clamped
+  sample (whatever the bound policy) -- the envelope goal of the real-time conditions issue;
+* ``worst``: the largest ``M_e / target`` over the spec's succeeded runs in the lockstep
+  timing (:func:`target`: per reference signal, :data:`TARGETS`: 5 um for steps, 8 um for
+  sines and multisines -- the envelope goal), ``p95`` the 95th percentile of that ratio;
+* ``worst_realtime``: the same over the runs whose plant applies its commands one sample late
+  (the realtime timing), against :data:`REALTIME_FACTOR` times the target (the issue's
+  realtime goal allows twice the lockstep M_e). It only breaks ties: such runs count through
+  ``succeeded`` (no fault, every bound held), so the lockstep targets are never traded for a
+  realtime M_e (``worst`` is ``worst_realtime`` for a spec with realtime runs only);
+* ``paper``: M_e of the paper's cases (step, sine; default plant; the label's controller
+  overrides and the candidate's values) against last round's
+  targets (:data:`PAPER_TARGETS`: 2 um and 3 um, max|u| <= 0.25 V in the step case).
+
+Ranking (:func:`rank_key`): candidates that meet the paper targets and succeed on every spec
+run (and every guard run, see :func:`evaluate`) come first, by ``worst``, then
+``worst_realtime``; then by the number of failed runs. No rclpy.
+"""
+from __future__ import annotations
+
+import math
+from typing import Iterable
+
+import numpy as np
+
+from .batch import run_batch
+from axis_runtime.config import resolve
+from .study_runs import set_text
+
+__all__ = ["TARGETS", "REALTIME_FACTOR", "PAPER_TARGETS", "target", "realtime_timing",
+           "evaluate", "rank_key", "candidate_sets", "adopted"]
+
+#: M_e target [m] of the envelope per reference signal (``reference_gen/scenario``)
+TARGETS = {"step": 5e-6, "sine": 8e-6, "multisine": 8e-6}
+#: the target's factor under the realtime timing (``hydraulic_plant/command_delay`` >= 1)
+REALTIME_FACTOR = 2.0
+#: last round's targets of the paper cases: M_e [m] per case, and max |u| [V] of the step case
+PAPER_TARGETS = {"step": 2e-6, "sine": 3e-6, "max_abs_u_step": 0.25}
+
+
+def candidate_sets(point: dict) -> list[str]:
+    """``ppc_controller/NAME=VALUE`` overrides of a candidate."""
+    return [f"ppc_controller/{name}={value!r}" for name, value in point.items()]
+
+
+def _succeeded(result: dict) -> bool:
+    return (result["status"] == "ok" and result["bound_violations"] == 0
+            and result["metrics"]["bounds_held"] is not False)
+
+
+def realtime_timing(config) -> bool:
+    """Whether a run's plant applies its commands one sample (or more) late."""
+    return config.plant["command_delay"] >= 1
+
+
+def target(config) -> float:
+    """The M_e target [m] of a run's configuration (see the module docstring)."""
+    base = TARGETS[config.reference["scenario"]]
+    return base * (REALTIME_FACTOR if realtime_timing(config) else 1.0)
+
+
+def evaluate(points: list[dict], spec, controller: str, threads: int | None = None,
+             guards: Iterable[str] = ()) -> list[dict]:
+    """The result dict of every candidate of ``points`` (see the module docstring).
+
+    ``guards``: other controller labels of the spec whose runs must also end without a fault
+    with the candidate's values (a law that shares the preset, e.g. AAC); each guard run that
+    does not counts as a failed run (``guard_failed``)."""
+    every, wanted = spec.runs(), set(guards)
+    runs = [r for r in every if r.controller == controller]
+    guard_runs = [r for r in every if r.controller in wanted]
+    for label in [controller, *sorted(wanted - {r.controller for r in guard_runs})]:
+        if not any(r.controller == label for r in runs + guard_runs):
+            raise ValueError(f"the spec has no run of controller '{label}'")
+    label = spec.controllers[controller]
+    # the paper cases run the label's configuration too (its controller overrides)
+    own = [f"ppc_controller/{name}={set_text(value, name)}" for name, value in label.set]
+    configs, owners = [], []
+    for point in points:
+        extra = candidate_sets(point)
+        configs += [resolve(spec.preset, sets=list(r.sets) + extra) for r in runs + guard_runs]
+        configs += [resolve("default", sets=own + extra, scenario=s, controller=label.controller_type)
+                    for s in ("step", "sine")]
+        owners.append(len(runs) + len(guard_runs) + 2)
+    # the targets do not depend on the candidate: candidate 0's configurations give them
+    targets = [(target(cfg), realtime_timing(cfg)) for cfg in configs[:len(runs)]]
+    results = run_batch(configs, spec.duration, spec.steady_window, threads=threads)
+    out, at = [], 0
+    for point, n in zip(points, owners):
+        mine = results[at:at + n]
+        scored = _score(point, runs, targets, mine[:len(runs)], mine[n - 2:])
+        guarded = mine[len(runs):n - 2]
+        scored["guard_runs"] = len(guarded)
+        scored["guard_failed"] = sum(r["status"] != "ok" for r in guarded)
+        out.append(scored)
+        at += n
+    return out
+
+
+def _score(point: dict, runs, targets: list[tuple[float, bool]], spec_results: list[dict],
+           paper: list[dict]) -> dict:
+    """``targets``: (M_e target [m], realtime timing) of each spec run."""
+    ok = [_succeeded(r) for r in spec_results]
+    ratios = {False: [], True: []}  # lockstep / realtime timing
+    for (goal, late), r, good in zip(targets, spec_results, ok):
+        if good:
+            ratios[late].append(r["metrics"]["max_abs_z1"] / goal)
+    scored = ratios[False] or ratios[True]
+    step, sine = paper
+    paper_ok = (all(_succeeded(r) for r in paper)
+                and step["metrics"]["max_abs_z1"] <= PAPER_TARGETS["step"]
+                and sine["metrics"]["max_abs_z1"] <= PAPER_TARGETS["sine"]
+                and step["metrics"]["max_abs_u"] <= PAPER_TARGETS["max_abs_u_step"])
+    failures = [(run.run, run.scenario, r["status"], r["fault_cause"])
+                for run, r, good in zip(runs, spec_results, ok) if not good]
+    return {"point": dict(point), "runs": len(runs), "succeeded": int(sum(ok)),
+            "worst": max(scored) if scored else math.inf,
+            "p95": float(np.percentile(scored, 95)) if scored else math.inf,
+            "worst_realtime": max(ratios[True]) if ratios[True] else None,
+            "paper_ok": bool(paper_ok),
+            "paper_um": {name: (None if r["metrics"]["max_abs_z1"] is None
+                                else r["metrics"]["max_abs_z1"] * 1e6)
+                         for name, r in zip(("step", "sine"), paper)},
+            "first_failures": failures[:5]}
+
+
+def rank_key(result: dict):
+    """Sort key: meeting everything first (by worst ratio, then worst realtime ratio), then
+    fewest failures."""
+    guard_failed = result.get("guard_failed", 0)
+    complete = result["paper_ok"] and result["succeeded"] == result["runs"] and not guard_failed
+    late = result.get("worst_realtime")
+    return (not complete, result["runs"] - result["succeeded"] + guard_failed
+            + (0 if result["paper_ok"] else 1), result["worst"],
+            math.inf if late is None else late)
+
+
+def adopted(record: dict) -> dict:
+    """The result a search record's preset was taken from: its ``winner_result``, or the
+    candidate ``adopted_id`` names (one of ``top``, chosen on checks outside the tuning spec;
+    its ``note`` says why)."""
+    if "adopted_id" not in record:
+        return record["winner_result"]
+    chosen = [r for r in record["top"] if r["id"] == record["adopted_id"]]
+    if not chosen:
+        raise ValueError(f"adopted_id {record['adopted_id']} is not among the record's top results")
+    return chosen[0]
+
+
+def best(results: Iterable[dict]) -> dict:
+    """The best result by :func:`rank_key`."""
+    return min(results, key=rank_key)

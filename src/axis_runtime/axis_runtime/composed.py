@@ -1,0 +1,148 @@
+"""The graph's three nodes in one process, on one executor: ROS 2's composition pattern.
+
+``ros2 run axis_runtime composed_node --ros-args --params-file params.yaml [-r __ns:=/axis]``
+(``scripts/launch.sh --compose`` starts it in place of the three node processes).
+
+The reference generator, the controller and the plant are built in one rclpy context, from the
+same parameter file (each node takes its own ``/**/node`` section), and hosted on ONE
+``EventsExecutor`` served by ONE thread, the main one: the plant's loop (``PlantNode.run``:
+lockstep or the realtime schedule) is the only loop, and the controller and the
+reference generator do their work in their subscriptions' callbacks
+(:mod:`axis_common.hosting`), which the plant's own ``spin_once`` calls run. So state k ->
+controller callback -> command k happens inside the plant's spin while it waits for its next
+deadline: no thread is woken, no GIL changes hands (a plant behind its schedule still serves
+the events that are ready, ``NodeLoop.serve_ready``). The nodes still talk over their topics
+(``state``, ``valve_command``, ``reference``, ...): every message is published and taken as in
+separate processes (Fast DDS delivers inside the participant), and a recorder or ``ros2 topic
+echo`` outside sees the same graph; a lockstep run equals ``scripts/simulate.sh`` bit for bit
+(test/test_composed.py).
+
+Why one thread: with each node's loop in a thread of its own (the arrangement before this
+one) every sample cost two thread wake-ups and GIL hand-offs (plant -> controller -> plant).
+Measured side by side (the ``scripts/bench_lockstep.sh`` realtime ``composed`` variants with
+a temporary switch back to the threads, 10 s AAPPC step runs, 3 interleaved rounds per call, on
+this shared 2-core machine): command latency p50 / p99 0.13 /
+0.39-0.44 ms on one thread against 0.22 / 0.60-0.62 ms threaded under SCHED_FIFO, late commands
+0.20-0.23 % against 0.30-0.33 %; when the machine was overloaded (the bare SCHED_FIFO sleep
+loop itself 4-15 % late) the single thread stayed at 0.5-0.8 % late while most threaded runs
+ended in a controller fault.
+
+After the plant's loop has ended the main thread goes on serving the executor until the other
+two have ended too (the controller answers the final state, both see the final status; a plant
+that ended without one is closed after 1 s, so that they see it gone), then waits for their
+last messages to be acknowledged.
+
+Exit status: that of the first node to end with a non-zero status (logged with its name), else
+0. SIGINT / SIGTERM stop every node (130). Interaction with the launcher (parent-death signal)
+is that of a single node (:func:`axis_common.node_support.arm_parent_death`).
+"""
+from __future__ import annotations
+
+import faulthandler
+import gc
+import signal
+import sys
+import time
+
+from axis_common.node_support import (EXIT_FAULT, EXIT_INTERRUPTED, arm_parent_death,
+                                      guarded_run, init_ros, log_line, teardown)
+from axis_common.paramspec import ParamError
+from axis_common.ros_params import EXIT_BAD_PARAMETERS, startup_error
+from axis_common.transport import new_executor
+from hydraulic_plant.plant_node import PlantNode
+from ppc_controller.controller_node import ControllerNode
+from reference_gen.reference_node import ReferenceNode
+
+__all__ = ["NODES", "main"]
+
+NAME = "composed_node"
+#: built in this order (the plant last, as launch.sh starts them)
+NODES = (ReferenceNode, ControllerNode, PlantNode)
+_PLANT_GRACE_S = 1.0  # after the plant's loop: then it is closed if the others still wait
+
+
+def _build(nodes: list) -> int:
+    """Build every node into ``nodes``; 0, or the exit status of the first that fails."""
+    for cls in NODES:
+        try:
+            nodes.append(cls())
+        except ParamError as exc:
+            return startup_error(exc, NAME)
+    return 0
+
+
+def _first_failure(results: list[tuple[float, str, int]]) -> int:
+    """130 if any node was interrupted, else the first non-zero status in time (logged with
+    the node's name), else 0."""
+    if any(code == EXIT_INTERRUPTED for _, _, code in results):
+        return EXIT_INTERRUPTED
+    failed = sorted(r for r in results if r[2] != 0)
+    if not failed:
+        return 0
+    _, name, code = failed[0]
+    log_line(None, "error", f"node {name} ended with status {code}; the composed graph exits "
+                            f"with it", NAME)
+    return code
+
+
+def _run_hosted(nodes: list, executors: list) -> int:
+    """One executor, one thread: the plant's loop here, the other two hosted on its executor."""
+    plant = nodes[-1]
+    executor = new_executor(plant.context)
+    executors.append(executor)
+    for node in nodes:
+        node.loop.share(executor)
+    hosted = [node.host() for node in nodes[:-1]]
+    code = guarded_run(plant, plant.get_name())
+    results = [(time.monotonic(), plant.get_name(), code)]
+    _serve_until_ended(executor, plant, hosted, nodes)
+    results += [(h.ended_at, h.name, h.conclude()) for h in hosted]
+    return _first_failure(results)
+
+
+def _serve_until_ended(executor, plant, hosted: list, nodes: list) -> None:
+    """After the plant's loop: serve the executor until every hosted node has ended (their
+    timers hold their timeouts); the plant is closed after ``_PLANT_GRACE_S`` if they still
+    wait, so that they see it gone, as in separate processes."""
+    grace = time.monotonic() + _PLANT_GRACE_S
+    while any(h.running for h in hosted):
+        if plant in nodes and time.monotonic() > grace:
+            nodes.remove(plant)
+            plant.close()
+        try:
+            if plant.context.ok():
+                executor.spin_once(timeout_sec=0.05)
+                continue
+        except Exception:  # noqa: BLE001 - the executor ends when the context is shut down
+            if plant.context.ok():
+                raise
+        for h in hosted:  # interrupted: their callbacks may never come again
+            h.end(EXIT_INTERRUPTED)
+        return
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console-script entry point ``composed_node``."""
+    faulthandler.enable()
+    arm_parent_death()
+    if not init_ros(args, NAME):
+        return EXIT_BAD_PARAMETERS
+    nodes: list = []
+    executors: list = []
+    code = EXIT_FAULT
+    try:
+        code = _build(nodes)
+        if code == 0:
+            gc.collect()
+            gc.freeze()  # as run_node does: the start-up objects stay out of the collector
+            code = _run_hosted(nodes, executors)
+    except KeyboardInterrupt:
+        code = EXIT_INTERRUPTED
+    finally:
+        teardown(nodes, NAME, code, executors)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))
