@@ -16,5 +16,5 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST
 cd "$REPO_ROOT" || exit 1
 # compile every kernel once here (a fresh checkout has no numba cache), not in many node
 # processes at once during the tests
-"$PYTHON" scripts/warm_kernels.py || { echo "test.sh: compiling the kernels failed" >&2; exit 1; }
+"$PYTHON" scripts/dev/warm_kernels.py || { echo "test.sh: compiling the kernels failed" >&2; exit 1; }
 exec "$PYTHON" -m pytest test/ -q --durations=25 "$@"

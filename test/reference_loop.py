@@ -4,7 +4,7 @@ Plant: ``test_plant_model.ref_rhs`` (numpy, Eqs. 1-3) with plain RK4; law:
 ``test_control_law.Direct`` (numpy vector form of Eqs. 12-33), ``test_pid.Reference`` or
 ``test_backstepping.Reference``; reference: the quintic blend
 written out here. None of it shares code with the product's cores. Used by
-``test_closed_loop.py`` and ``scripts/bench_sim.py`` ("same results as the straightforward
+``test_closed_loop.py`` and ``scripts/bench.sh sim`` ("same results as the straightforward
 implementation").
 """
 import math

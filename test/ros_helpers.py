@@ -43,6 +43,8 @@ EXECUTABLES = (
     ("axis_offline", "simulate", "axis_offline.simulate_cli"),
     ("axis_offline", "study", "axis_offline.study_cli"),
     ("axis_offline", "report", "axis_offline.report"),
+    ("axis_offline", "tune", "axis_offline.tuning"),
+    ("axis_offline", "reproduce", "axis_offline.reproduction"),
     ("axis_runtime", "composed_node", "axis_runtime.composed"),
     ("axis_runtime", "play", "axis_runtime.playback"),
     ("axis_runtime", "param", "axis_runtime.param_cli"),

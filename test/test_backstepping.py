@@ -321,7 +321,7 @@ def test_registry_lists_it():
 
 
 def test_generated_configuration_holds_the_parameters():
-    done = subprocess.run([sys.executable, str(ROOT / "scripts" / "gen_config.py"), "--check"],
+    done = subprocess.run([sys.executable, str(ROOT / "scripts" / "dev" / "gen_config.py"), "--check"],
                           capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     docs = (ROOT / "docs" / "PARAMETERS.md").read_text()

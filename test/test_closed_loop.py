@@ -41,10 +41,10 @@ def test_aappc_keeps_every_bound_and_small_input(short_runs):
 
 def test_aappc_at_most_half_of_aac_once_adapted():
     """The 50 % claim on the third transition (8-12 s) with the preset tuned for the paper's
-    cases (the first tuning, docs/tuning_result.json); the robust default trades it away
+    cases (the tuning on the paper cases, docs/records/tuning/paper_cases.json); the robust default trades it away
     (docs/REPRODUCTION.md, Tuning); the 40 s figures are in the report."""
     root = Path(__file__).resolve().parent.parent
-    first = json.loads((root / "docs" / "tuning_result.json").read_text())["winner"]
+    first = json.loads((root / "docs" / "records" / "tuning" / "paper_cases.json").read_text())["winner"]
     sets = [f"ppc_controller/{k}={v!r}" for k, v in first.items()] + [
         # the command filters of that tuning, and AAC's Gamma_44 shared with AAPPC's as then
         f"ppc_controller/aac_adaptation_rate_4={first['adaptation_rate_4']!r}",

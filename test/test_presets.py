@@ -42,12 +42,12 @@ def test_paper_preset_holds_the_printed_values():
 
 
 def test_default_preset_is_the_tuning_result():
-    """The last robust search's adopted candidate (docs/tuning_robust_r14.json), and for the
-    values it did not search the first tuning's (docs/tuning_result.json)."""
+    """The adopted robust search's candidate (docs/records/tuning/adopted.json), and for the
+    values it did not search the paper-case tuning's (docs/records/tuning/paper_cases.json)."""
     from axis_offline.robust_tune import adopted
-    record = json.loads((ROOT / "docs" / "tuning_robust_r14.json").read_text())
+    record = json.loads((ROOT / "docs" / "records" / "tuning" / "adopted.json").read_text())
     robust = adopted(record)["point"]
-    first = json.loads((ROOT / "docs" / "tuning_result.json").read_text())["winner"]
+    first = json.loads((ROOT / "docs" / "records" / "tuning" / "paper_cases.json").read_text())["winner"]
     default = resolve("default").controller
     assert set(robust) <= set(DEFAULT_TUNED)
     for name, value in {**first, **robust}.items():
@@ -67,7 +67,7 @@ def test_pid_preset_is_its_tuning_result():
     """The PID's tuned values (no printed PID: the paper preset is the same)."""
     from ppc_controller.pid import PID_PARAMS, PID_TUNED
 
-    tuning = json.loads((ROOT / "docs" / "tuning_pid.json").read_text())
+    tuning = json.loads((ROOT / "docs" / "records" / "tuning" / "pid.json").read_text())
     assert tuning["controller"] == "pid"
     default, paper = resolve("default").controller, resolve("paper").controller
     for name, value in tuning["winner"].items():
@@ -78,7 +78,7 @@ def test_pid_preset_is_its_tuning_result():
 
 
 def test_generated_files_are_in_sync_with_the_declarations():
-    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "gen_config.py"), "--check"],
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "dev" / "gen_config.py"), "--check"],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
 

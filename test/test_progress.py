@@ -13,15 +13,14 @@ import sys
 
 import pytest
 
-from ros_helpers import REPO_ROOT
-
-SCRIPTS = REPO_ROOT / "scripts"
+#: the tools' modules, run as ``scripts/tune.sh`` and ``scripts/reproduce.sh`` run them
+MODULES = {"tune": "axis_offline.tuning", "reproduce": "axis_offline.reproduction"}
 BAR = re.compile(r"(\d+)/(\d+) \[[0-9:]+<[0-9:?]+")  # tqdm's "n/total [elapsed<remaining"
 
 
-def run(script: str, *args) -> subprocess.CompletedProcess:
+def run(tool: str, *args) -> subprocess.CompletedProcess:
     env = dict(os.environ, MPLBACKEND="Agg")
-    return subprocess.run([sys.executable, str(SCRIPTS / script), *map(str, args)],
+    return subprocess.run([sys.executable, "-m", MODULES[tool], *map(str, args)],
                           capture_output=True, text=True, env=env, timeout=300)
 
 
@@ -49,7 +48,7 @@ def assert_stdout_of_tune(stdout: str) -> None:
 def tune(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("tune")
     args = ("--candidates", 1, "--refine", 1, "--jobs", 1, "--duration", 0.2)
-    return tmp, {flag: run("tune.py", *args, "--out", tmp / f"{flag or 'auto'}.json",
+    return tmp, {flag: run("tune", *args, "--out", tmp / f"{flag or 'auto'}.json",
                            *([flag] if flag else []))
                  for flag in ("--progress", "", "--no-progress")}
 
@@ -73,7 +72,7 @@ def test_tune_has_no_bar_on_a_pipe_or_when_turned_off(tune, flag):
 
 
 def test_reproduce_progress_is_on_stderr_and_stdout_is_one_line(tmp_path):
-    proc = run("reproduce.py", "--duration", 0.2, "--jobs", 1, "--out", tmp_path / "out",
+    proc = run("reproduce", "--duration", 0.2, "--jobs", 1, "--out", tmp_path / "out",
                "--docs", tmp_path / "docs", "--progress")
     assert proc.returncode == 0, proc.stderr
     runs, figs = bars(proc.stderr, "runs"), bars(proc.stderr, "figures")
@@ -86,7 +85,7 @@ def test_reproduce_progress_is_on_stderr_and_stdout_is_one_line(tmp_path):
 
 
 def test_help_documents_the_progress_flags():
-    for script in ("tune.py", "reproduce.py"):
+    for script in ("tune", "reproduce"):
         proc = run(script, "--help")
         assert proc.returncode == 0
         assert "--progress, --no-progress" in proc.stdout

@@ -79,9 +79,8 @@ def _tune(*args):
     import subprocess
     import sys
     from pathlib import Path
-    script = Path(__file__).resolve().parent.parent / "scripts" / "tune.py"
-    spec = Path(__file__).resolve().parent.parent / "config" / "studies" / "envelope_tune_r9.yaml"
-    return subprocess.run([sys.executable, str(script), "--spec", str(spec), *args],
+    spec = Path(__file__).resolve().parent.parent / "config" / "studies" / "tune_default.yaml"
+    return subprocess.run([sys.executable, "-m", "axis_offline.tuning", "--spec", str(spec), *args],
                           capture_output=True, text=True, timeout=120)
 
 
@@ -96,12 +95,7 @@ def test_a_bad_search_range_is_one_line_naming_it():
 
 
 def test_a_searched_ppf_ratio_sets_the_final_bound():
-    import importlib.util
-    from pathlib import Path
-    path = Path(__file__).resolve().parent.parent / "scripts" / "tune.py"
-    module_spec = importlib.util.spec_from_file_location("tune_script", path)
-    tune = importlib.util.module_from_spec(module_spec)
-    module_spec.loader.exec_module(tune)
+    from axis_offline import tuning as tune
     out = tune.overrides({"phi3_initial": 300.0, "phi3_ratio": 1.5, "phi2_initial": 0.2})
     assert out == {"phi3_initial": 300.0, "phi3_final": 200.0, "phi2_initial": 0.2,
                    "phi2_final": 0.1}

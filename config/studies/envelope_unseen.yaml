@@ -1,7 +1,7 @@
 # A second check of the envelope of config/studies/envelope.yaml on points no search was scored
-# on (seed 777, 64 random corners and 300 draws per scenario): the default (candidate 30 of
-# docs/tuning_robust_r14.json) against the previous one (docs/tuning_robust_r11.json; labels *_r11),
-# for AAPPC and AAC. docs/CONTROLLER.md, "Every vertex of the envelope", quotes it:
+# on (seed 777, 64 random corners and 300 draws per scenario): the default (the adopted candidate
+# of docs/records/tuning/adopted.json) against the default before it (labels *_previous; its
+# record is listed in docs/records/README.md), for AAPPC and AAC. docs/CONTROLLER.md, "Every vertex of the envelope", quotes it:
 #   scripts/study.sh --spec config/studies/envelope_unseen.yaml --out out/envelope_unseen
 name: envelope_unseen
 preset: default
@@ -13,9 +13,9 @@ corners: 64
 nominal: true
 controllers:
   aappc: {controller_type: aappc}
-  aappc_r11: {controller_type: aappc, set: &r11 {k1: 302.0, k2: 342.0, k3: 1670.0, phi1_initial: 0.000787, phi2_initial: 0.178, phi3_initial: 269.0, adaptation_rate_1: 31000000.0, adaptation_rate_2: 2910.0, adaptation_rate_3: 112000.0, adaptation_rate_4: 3090.0, adaptation_rate_6: 225000.0, robust_gain_2: 0.0375, robust_gain_3: 51.4, filter_gain_1: 2860.0, filter_gain_2: 6410.0, phi1_final: 0.0003935, phi2_final: 0.07265306122448979, phi3_final: 129.95169082125605, adaptation_rate_5: 9.56e-25}}
+  aappc_previous: {controller_type: aappc, set: &previous {k1: 302.0, k2: 342.0, k3: 1670.0, phi1_initial: 0.000787, phi2_initial: 0.178, phi3_initial: 269.0, adaptation_rate_1: 31000000.0, adaptation_rate_2: 2910.0, adaptation_rate_3: 112000.0, adaptation_rate_4: 3090.0, adaptation_rate_6: 225000.0, robust_gain_2: 0.0375, robust_gain_3: 51.4, filter_gain_1: 2860.0, filter_gain_2: 6410.0, phi1_final: 0.0003935, phi2_final: 0.07265306122448979, phi3_final: 129.95169082125605, adaptation_rate_5: 9.56e-25}}
   aac: {controller_type: aac}
-  aac_r11: {controller_type: aac, set: *r11}
+  aac_previous: {controller_type: aac, set: *previous}
 scenarios:
   step:
     set: {scenario: step, step.low: 0.0}

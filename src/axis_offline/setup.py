@@ -24,6 +24,8 @@ setup(
             'simulate = axis_offline.simulate_cli:main',
             'study = axis_offline.study_cli:main',
             'report = axis_offline.report:main',
+            'tune = axis_offline.tuning:main',
+            'reproduce = axis_offline.reproduction:main',
         ],
     },
 )

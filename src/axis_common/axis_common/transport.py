@@ -19,7 +19,7 @@ The executor is ``rclpy.experimental.EventsExecutor``: the general ``SingleThrea
 rebuilds a wait set and goes through tasks and futures for every callback, which at 2 kHz
 costs more than DDS itself (563 us against 283 us per lockstep round trip measured here on
 two processes; the earlier hand-made wait-set loop on rclpy's private layer measured
-268 us). ``scripts/bench_lockstep.sh`` compares the graph on this path with that old loop side
+268 us). ``scripts/bench.sh lockstep`` compares the graph on this path with that old loop side
 by side.
 
 Composition: one executor for several nodes

@@ -19,7 +19,7 @@ echo`` outside sees the same graph; a lockstep run equals ``scripts/simulate.sh`
 
 Why one thread: with each node's loop in a thread of its own (the arrangement before this
 one) every sample cost two thread wake-ups and GIL hand-offs (plant -> controller -> plant).
-Measured side by side (the ``scripts/bench_lockstep.sh`` realtime ``composed`` variants with
+Measured side by side (the ``scripts/bench.sh lockstep`` realtime ``composed`` variants with
 a temporary switch back to the threads, 10 s AAPPC step runs, 3 interleaved rounds per call, on
 this shared 2-core machine): command latency p50 / p99 0.13 /
 0.39-0.44 ms on one thread against 0.22 / 0.60-0.62 ms threaded under SCHED_FIFO, late commands

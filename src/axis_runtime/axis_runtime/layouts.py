@@ -3,7 +3,7 @@
 A recording holds one row per message on every array topic (the recorder writes the rows of
 batched topics one by one), so ``/axis/state.data[2]`` is y at every sample. Which index a name
 has is the contract's business (:mod:`axis_common.contract`, the law's ``DIAGNOSTICS``): the
-layouts are generated from it (``python scripts/gen_config.py`` writes
+layouts are generated from it (``python scripts/dev/gen_config.py`` writes
 ``config/foxglove_layout.json`` and ``config/plotjuggler_layout.xml``), never typed, and every
 series is labelled with its name and SI unit. :func:`series` lists them, for the test that
 resolves every path against a recording.

@@ -26,7 +26,7 @@ Cost to the graph
     so it wakes ~100 times per second, not once per message, and hands each burst to the
     server at once (its writer then wakes once per burst: 39 instead of 51 us of CPU per
     message here). Every thread of the bridge runs at niceness ``nice`` (19): it gets the CPU
-    the graph leaves. Figures: ``scripts/bench_live.py``.
+    the graph leaves. Figures: ``scripts/bench.sh live``.
 
 Stopping
     SIGINT / SIGTERM (and, started by launch.sh, the launcher's death: ``AXIS_PARENT_PID``)

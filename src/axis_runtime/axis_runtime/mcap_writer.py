@@ -80,7 +80,7 @@ LIBRARY = f"axis_runtime.mcap_writer/{__version__}; mcap-python/{_mcap_version()
 
 #: Uncompressed bytes after which a chunk is closed and written (see :class:`RunWriter`).
 DEFAULT_CHUNK_SIZE = 256 * 1024
-#: Chunk compression of :class:`RunWriter` (measured in scripts/bench_mcap.py, see there).
+#: Chunk compression of :class:`RunWriter` (measured in scripts/bench.sh mcap_io, see there).
 DEFAULT_COMPRESSION = "zstd" if _zstd is not None else ("lz4" if _lz4 is not None else "none")
 #: Wall-clock age after which an open chunk is written even if it is not full [s].
 DEFAULT_MAX_CHUNK_AGE = 0.25
@@ -166,18 +166,18 @@ class RunWriter:
     state 116 B, reference 108 B, valve command 84 B, diagnostics 452 B, sample_clock 12 B, i.e.
     5 messages, 772 B + 5 x 31 B of MCAP record overhead = 927 B/sample = 1.85 MB/s) a
     256 KiB chunk holds 1408 messages = 0.141 s of data. At-risk window measured by
-    scripts/bench_mcap.py --paced (real-time 2 kHz): chunks written every 0.141 s on
+    scripts/bench.sh mcap_io --paced (real-time 2 kHz): chunks written every 0.141 s on
     average, longest gap 0.15-0.21 s (pacing jitter of the shared machine); at lower data
     rates the age limit bounds it at ~0.25 s.
 
     Compression: ``"zstd"`` (default, level 3), ``"lz4"`` or ``"none"``. Measured on this
-    2-core machine (scripts/bench_mcap.py, 20000 samples x 5 topics, medians): one
+    2-core machine (scripts/bench.sh mcap_io, 20000 samples x 5 topics, medians): one
     :meth:`write` costs ~2.6-3.0 us CPU for all three (mcap's ``Writer.add_message`` took
     ~4.5-5.1 us); closing a chunk costs 0.46 / 0.60 / 0.73 ms (none / lz4 / zstd) every
     0.14 s; files are 21.1 / 5.7 / 3.6 MB (ratio 0.92 / 3.4 / 5.4). zstd: smallest file for
     nearly the same CPU (on a real run's chunks zstd takes 0.57 ms, lz4 0.28 ms per 256 KiB).
     The rows of blocks go in through :meth:`write_rows` / :meth:`write_records` at ~2-3 us
-    per message including their decoding (scripts/bench_recorder_rows.py: 9-14 us per 2 kHz
+    per message including their decoding (scripts/bench.sh recorder_rows: 9-14 us per 2 kHz
     sample of the recorder's 4.1 messages, against 38-42 us with one mcap call per message).
 
     Signals: :meth:`close` is idempotent and may be called from a signal handler. If the

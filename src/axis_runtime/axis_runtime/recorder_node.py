@@ -50,7 +50,7 @@ Nothing lost, and saying so when something is
     events executor, so publication sequence numbers are not available; the sample index is
     the contract's own and also catches losses before DDS.)
 
-Cost on the 2 kHz loop (numbers: ``scripts/bench_recording.py``)
+Cost on the 2 kHz loop (numbers: ``scripts/bench.sh recording``)
     The subscriptions are served by the node's events executor (:class:`axis_common.transport
     .NodeLoop`); each callback queues its message, and what a drain took is written at its end
     in one call (:mod:`axis_runtime.recorder_rows`: the records of all blocks of a layout built

@@ -4,7 +4,7 @@ Adding a law = its module (a class implementing :class:`ppc_controller.law.Contr
 one line in :data:`LAWS`. Everything else follows from here: the ``controller_type`` choices,
 the parameters the node declares (:func:`core_group`), the diagnostics layout
 (:func:`diagnostics_contract`), the YAML files and docs/PARAMETERS.md
-(``scripts/gen_config.py``), the ``--controller`` choices of simulate.sh / launch.sh and the
+(``scripts/dev/gen_config.py``), the ``--controller`` choices of simulate.sh / launch.sh and the
 scripts that loop over laws. No rclpy.
 """
 from __future__ import annotations

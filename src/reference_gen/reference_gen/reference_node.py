@@ -8,7 +8,7 @@ row ``k`` of ``reference`` (in the node's namespace, default ``/axis``) is
 in blocks of ``reference_batch`` and the node keeps ``lead_samples`` ahead of the plant's
 progress, which it follows on the plant's ``sample_clock`` of the same namespace (published
 every ``clock_divider`` samples; ``follow = state`` reads ``state`` instead, see
-``scripts/bench_lockstep.py`` for what each costs). It never paces on the global ``/clock``,
+``scripts/bench.sh lockstep`` for what each costs). It never paces on the global ``/clock``,
 which another graph may publish. ``lead_samples`` must be at least the plant's
 ``clock_divider``, or the controller would wait for a block that only the next sample clock
 (which needs that block) triggers; ``launch_config`` checks it.

@@ -1,0 +1,57 @@
+# Why the realtime timing needs the flow scale of the valve in its prediction: every vertex of
+# the stiffest face of the envelope (24 kg, 840 MPa, flow gain x1.1, 11 MPa, no leakage; load,
+# load sine, friction and the references' height, ramp, period, amplitude and frequency at their
+# corners), with the plant applying command k from k + 1 on and the law compensating it. Labels:
+# the default (on-line flow scale), *_nominal_valve (the model's nominal valve,
+# delay_compensation_adaptation 0, the default before), aappc_beta (the nominal valve but the
+# law's bulk modulus set to the plant's: the diagnosis). docs/CONTROLLER.md, "The realtime
+# timing", quotes
+#   scripts/study.sh --spec config/studies/envelope_realtime_stiff.yaml --out out/envelope_realtime_stiff
+name: envelope_realtime_stiff
+preset: default
+duration: 40.0
+steady_window: 10.0
+seed: 20261222
+draws: 1
+corners: all
+nominal: false
+controllers:
+  aappc: {controller_type: aappc, set: {delay_compensation: 1}}
+  aac: {controller_type: aac, set: {delay_compensation: 1}}
+  aappc_nominal_valve: {controller_type: aappc, set: {delay_compensation: 1, delay_compensation_adaptation: 0.0}}
+  aac_nominal_valve: {controller_type: aac, set: {delay_compensation: 1, delay_compensation_adaptation: 0.0}}
+  aappc_beta: {controller_type: aappc, set: {delay_compensation: 1, delay_compensation_adaptation: 0.0, bulk_modulus: 8.4e8}}
+scenarios:
+  sine:
+    set: {scenario: sine, sine.offset: 0.0}
+    uncertain:
+      sine_amplitude: {params: reference_gen/sine.amplitude, value: {uniform: [0.001, 0.015]}}
+      sine_frequency: {params: reference_gen/sine.frequency, value: {uniform: [0.25, 1.0]}}
+  multisine:
+    set: {scenario: multisine}
+  step:
+    set: {scenario: step, step.low: 0.0}
+    uncertain:
+      step_height: {params: reference_gen/step.high, value: {uniform: [0.001, 0.02]}}
+      step_ramp: {params: reference_gen/step.ramp_time, value: {uniform: [0.5, 2.0]}}
+      step_period: {params: reference_gen/step.period, value: {uniform: [4.0, 10.0]}}
+uncertain:
+  command_delay: {params: hydraulic_plant/command_delay, value: {fixed: 1}}
+  load_mass: {params: hydraulic_plant/load_mass, value: {fixed: 24.0}}
+  bulk_modulus: {params: hydraulic_plant/bulk_modulus, value: {fixed: 8.4e8}}
+  flow_gain: {params: hydraulic_plant/flow_gain, factor: {fixed: 1.1}}
+  supply_pressure: {params: hydraulic_plant/supply_pressure, value: {fixed: 11.0e6}}
+  internal_leakage:
+    params: [hydraulic_plant/internal_leakage.offset, hydraulic_plant/internal_leakage.amplitude]
+    factor: {fixed: 0.0}
+  load_force: {params: hydraulic_plant/load_force.offset, value: {uniform: [0.0, 1500.0]}}
+  load_force_amplitude: {params: hydraulic_plant/load_force.amplitude, value: {uniform: [0.0, 200.0]}}
+  viscous_friction:
+    params: [hydraulic_plant/viscous_friction.offset, hydraulic_plant/viscous_friction.amplitude]
+    factor: {uniform: [0.5, 2.0]}
+  coulomb_friction:
+    params: [hydraulic_plant/coulomb_friction.offset, hydraulic_plant/coulomb_friction.amplitude]
+    factor: {uniform: [0.5, 2.0]}
+  stribeck_friction:
+    params: [hydraulic_plant/stribeck_friction.offset, hydraulic_plant/stribeck_friction.amplitude]
+    factor: {uniform: [0.5, 2.0]}
