@@ -21,6 +21,8 @@ from ppc_controller.velocity import VELOCITY_SPECS
 from ppc_controller.registry import (CONTROLLER_TYPE, LAWS, core_group, diagnostics_contract,
                                      law_class, make_law)
 
+pytestmark = pytest.mark.unit
+
 ROOT = Path(__file__).resolve().parent.parent
 NAMES = tuple(LAWS)
 _INPUTS = []
@@ -75,6 +77,96 @@ def test_law_declares_the_interface(name):
     assert set(cls.BOUND_RATIOS) <= set(fields)
     assert isinstance(cls.ENFORCES_BOUNDS, bool)
     assert law.diagnostics == ()
+
+
+class _Reads:
+    """A gains value that records the attributes read through it."""
+
+    def __init__(self, gains):
+        self.gains, self.read = gains, set()
+
+    def __getattr__(self, name):
+        self.read.add(name)
+        return getattr(self.gains, name)
+
+
+def _another_value(core, values, name):
+    """A valid value of parameter ``name`` other than ``values[name]``."""
+    spec, now = core[name], values[name]
+    if spec.choices:
+        candidates = list(spec.choices)
+    elif spec.python_type is int:
+        candidates = [now + 1, now - 1]
+    else:
+        candidates = [now * 1.25, now * 0.8, now + 1.0, now - 1.0]
+    for value in candidates:
+        if value == now:
+            continue
+        try:
+            core.validate({**values, name: value})
+        except ParamError:
+            continue
+        return value
+    pytest.fail(f"no other valid value of {name}")
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_parameters_gains_and_packed_vector_come_from_one_table(name):
+    """A law's PARAMS, its gains fields and its kernel's vector layout are the rows of its one
+    TABLE, in the table's order; a new value of any parameter lands at the vector entry that
+    packs it as its value and at the entries derived from it, and nowhere else."""
+    cls = law_class(name)
+    table = cls.TABLE
+    rows = [e.spec for e in table.entries if e.spec is not None]
+    assert cls.PARAMS is table.params and list(cls.PARAMS.specs) == rows
+    values = _values(name)
+    law = make_law(values)
+    assert type(law.gains) is table.gains
+    assert [f.name for f in dataclasses.fields(law.gains)] == (
+        [s.name for s in LAW_INPUTS] + [table.attribute(s.name) for s in rows])
+    assert table.keys == tuple(e.key for e in table.entries if e.key is not None)
+    assert law.vector.shape == (len(table.keys),)
+    reads = {}
+    for entry in table.entries:
+        if entry.key is not None:
+            recorder = _Reads(law.gains)
+            entry.value(recorder, cls)
+            reads[entry.key] = recorder.read
+    core = core_group(name)
+    for spec in law_group(cls).specs:
+        new = _another_value(core, values, spec.name)
+        vector = make_law({**values, spec.name: new}).vector
+        attribute = table.attribute(spec.name)
+        changed = {table.keys[i] for i in np.flatnonzero(vector != law.vector)}
+        assert changed == {key for key, read in reads.items() if attribute in read}, spec.name
+        if attribute in table.keys:  # packed as its value
+            assert vector[table.index(attribute)] == float(new), spec.name
+
+
+def test_a_law_table_refuses_an_inconsistent_declaration():
+    from axis_common.paramspec import ParamSpec
+    from ppc_controller.law import LawTable, derived, law_input, packed, param
+
+    gain = ParamSpec("test.k", 1.0, "1/s", "a gain", min=0.0, max=10.0)
+    other = ParamSpec("test.c", 2.0, "1", "another", min=0.0, max=10.0)
+    table = LawTable("TestGains", (param(other), packed(gain), law_input("sample_time"),
+                                   derived("kT", lambda g, _: g.k * g.sample_time)),
+                     module=__name__, title="test", prefix="test.")
+    assert table.params.names() == ["test.c", "test.k"] and table.keys == ("k", "sample_time", "kT")
+    assert table.index("kT") == 2 and table.index("k", "kT") == (0, 2)
+    assert table.block("k", "sample_time") == 0
+    with pytest.raises(TypeError, match="consecutive"):
+        table.block("k", "kT")
+    with pytest.raises(TypeError, match="twice"):
+        LawTable("T", (packed(gain), derived("k_T", abs), derived("k_T", abs)), module=__name__,
+                 title="t", prefix="test.")
+    with pytest.raises(TypeError, match="names a parameter"):
+        LawTable("T", (param(gain), derived("k", lambda g, _: 2 * g.k)), module=__name__,
+                 title="t", prefix="test.")
+    with pytest.raises(TypeError, match="LAW_INPUTS"):
+        law_input("no_such_input")
+    with pytest.raises(TypeError, match="both"):
+        packed(gain, "kT")
 
 
 @pytest.mark.parametrize("name", NAMES)

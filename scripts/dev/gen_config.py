@@ -8,9 +8,10 @@ config/plotjuggler_layout.xml the topic contracts (axis_runtime.layouts).
     python scripts/dev/gen_config.py           # write the files
     python scripts/dev/gen_config.py --check   # exit 1 if a file differs from the declarations
 
-The parameter declarations (``*/parameters.py``, and each control law's ``PARAMS`` in
-``ppc_controller``) are the single source; never edit the outputs. The controller's section
-holds every law of ``ppc_controller.registry.LAWS`` (the node declares the selected law's).
+The parameter declarations (``*/parameters.py``, and each control law's ``LawTable`` in
+``ppc_controller``: its ``PARAMS``) are the single source; never edit the outputs. The
+controller's section holds every law of ``ppc_controller.registry.LAWS`` (the node declares the
+selected law's); adding a law there and running this script is all its configuration needs.
 """
 from __future__ import annotations
 

@@ -1,74 +1,322 @@
-"""The compiled step of AAPPC and AAC (Eqs. 12-33): the one implementation of their arithmetic.
+"""AAPPC and AAC (Eqs. 12-33): their one declaration and their compiled step.
 
-:class:`ppc_controller.aappc.AAPPC` (controller node, in-process simulator) calls
-:func:`aappc_step` once per sample; the batch engine calls it inside its compiled loop. The
-interpretations (one code path for both laws, gain scaling, the sampled algebraic loop, the
-valve branch, forward Euler, the theta_4/theta_6 signs, and the two additions that are not in
-the paper: the projection of (33) onto ``[theta_min_j, theta_max_j]`` and the load estimate's
-start from the first state) are documented in :mod:`ppc_controller.aappc` and
-docs/CONTROLLER.md; the expressions here are those, in the same order. Compiled with
-numba (cached, IEEE arithmetic, ``error_model="numpy"``).
-
-Calling convention shared by every law kernel (``ppc_controller.law``)::
-
-    u = step(gains, state, diag, fault, t, y, v, p1, p2, r, r_dot, r_ddot)
-
-``gains`` is the packed vector of :data:`GAINS` (:func:`pack`), ``state`` the law's running
-state (:data:`STATE`, updated in place), ``diag`` receives the values of the law's
-``DIAGNOSTICS``; ``fault`` (length :data:`FAULT_SIZE`) receives ``[code, index, a, b, c]``:
-code 0 ok, 1 bound violated (``a, b, c`` = chi_i, z_i, Phi_i), 2 non-finite value (bound
-index > 0: ``b`` = z_i; index 0: ``a, b, c`` = u, alpha_2, G_1). After a fault the returned
-``u`` is NaN and the state is undefined (reset before reuse). No rclpy.
+:data:`AAPPC_TABLE` declares every parameter of the two laws with how it is packed for
+:func:`aappc_step`, the one implementation of their arithmetic (the node and the in-process
+simulator call it through :class:`ppc_controller.aappc.AAPPC`, the batch engine inside its
+compiled loop). The table lives beside the kernel: numba checks a cached kernel against this
+file only. The interpretations the paper's text forces and the additions not in the paper
+(projection of (33), the load estimate's start): docs/CONTROLLER.md; the expressions here are
+those, in the same order. Kernel convention: :class:`ppc_controller.law.KernelLaw`; a
+non-finite value with index 0 records ``u, alpha_2, G_1``. No rclpy.
 """
 from __future__ import annotations
 
 import math
+from typing import Mapping
 
-import numpy as np
 from axis_common.jit import njit
+from axis_common.paramspec import ParamSpec, less_than
+from .law import LawTable, derived, law_input, packed, param
 
-__all__ = ["GAINS", "STATE", "FAULT_SIZE", "CHI_CLAMP", "pack", "aappc_step"]
+__all__ = ["AAPPC_TABLE", "AAPPC_PARAMS", "AAPPCGains", "DEFAULT_TUNED", "PAPER_THETA_HAT0",
+           "PAPER_GAMMA", "THETA_MEANING", "THETA_UNITS", "GAINS", "STATE", "FAULT_SIZE",
+           "CHI_CLAMP", "aappc_step"]
 
+BIG = 1e30
 #: |chi_i| a violated bound is clamped to with bound_policy = clamp
 CHI_CLAMP = 1.0 - 1e-6
 #: length of the fault record
 FAULT_SIZE = 5
 
-#: The packed gains vector: flags (1.0 / 0.0), then values and products of values named after
-#: the paper's symbols (see ``aappc._Coefficients``).
-GAINS = ("prescribed", "scale_z", "use_eps", "clamp", "minus_c", "theta4_from_state", "implicit",
-         "phi_delta_1", "phi_delta_2", "phi_delta_3", "phi1_final", "phi2_final", "phi3_final",
-         "minus_c_phi_delta_1", "minus_c_phi_delta_2", "minus_c_phi_delta_3",
-         "omega_k_1", "omega_k_2", "omega_k_3", "h_numerator", "h_offset", "load_mass",
-         "piston_area", "filter_gain_1", "filter_robust_gain_1", "filter_gain_2",
-         "filter_robust_gain_2", "friction_shape_c1", "friction_shape_c2", "friction_shape_c3",
-         "robust_gain_2", "robust_gain_3", "chamber1_volume", "chamber2_volume", "beta_A2",
-         "bulk_modulus", "supply_pressure", "return_pressure", "kq_A_beta_over_m",
-         "valve_command_limit", "adaptation_leakage", "T_Gamma_1", "T_Gamma_2", "T_Gamma_3",
-         "T_Gamma_4", "T_Gamma_5", "T_Gamma_6", "sample_time",
-         "theta_min_1", "theta_min_2", "theta_min_3", "theta_min_4", "theta_min_5", "theta_min_6",
-         "theta_max_1", "theta_max_2", "theta_max_3", "theta_max_4", "theta_max_5", "theta_max_6")
+# --------------------------------------------------------------------------- declarations
+#: Printed values (Section 4).
+PAPER_THETA_HAT0 = (2000.0, 1.0, 1.0, 0.0, 1e-13, 0.0)
+PAPER_GAMMA = (4e7, 2e4, 7e5, 70.0, 5e-10, 1e6)
+THETA_MEANING = ("a_1 [N s/m]", "a_2 [N]", "a_3 [N]", "-D_1 = -f/m [m/s^2] (sign: Eq. 10/11)",
+                 "C_t [m^5/(N s)]", "-D_2 [m/s^3] (sign: Eq. 10/11)")
+THETA_UNITS = ("N s/m", "N", "N", "m/s^2", "m^5/(N s)", "m/s^3")
+
+#: Tuned default preset: the point of the adopted robust search (docs/records/tuning/
+#: adopted.json, its ``adopted_id`` candidate; scripts/tune.sh --spec
+#: config/studies/tune_default.yaml, AAC run as a guard, backward-Euler command filters,
+#: theta_5 adapted); control_weight_i stay at the printed 2. The searches before it, from the
+#: first tuning on the paper's two cases (docs/records/tuning/paper_cases.json) on:
+#: docs/records/README.md; docs/REPRODUCTION.md, "Tuning".
+DEFAULT_TUNED = {
+    "k1": 313.0,
+    "k2": 380.0,
+    "k3": 1430.0,
+    "control_weight_1": 2.0,
+    "control_weight_2": 2.0,
+    "control_weight_3": 2.0,
+    "filter_gain_1": 1420.0,
+    "filter_gain_2": 6530.0,
+    "robust_gain_2": 0.0227,
+    "robust_gain_3": 42.4,
+    "phi1_initial": 0.00114,
+    "phi1_final": 0.00057,
+    "phi2_initial": 0.152,
+    "phi2_final": 0.07238095238095238,
+    "phi3_initial": 209.0,
+    "phi3_final": 72.82229965156795,
+    "adaptation_rate_1": 23600000.0,
+    "adaptation_rate_2": 2400.0,
+    "adaptation_rate_3": 98900.0,
+    "adaptation_rate_4": 3410.0,
+    "adaptation_rate_5": 4.74e-25,
+    "adaptation_rate_6": 163000.0,
+}
+#: AAC's own Gamma_44 (``aac_adaptation_rate_4``): 1640, the adaptation_rate_4 of an earlier
+#: default (docs/records/tuning/robust_r8.json; docs/records/README.md). A separate parameter
+#: so that AAPPC's can be tuned without moving AAC, which the robust searches run as a guard
+#: at this value.
+AAC_ADAPTATION_RATE_4 = 1640.0
+#: Projection of Eq. (33) (not in the paper): the default preset keeps the estimates of the
+#: physically non-negative coefficients (a_1, a_2, a_3, C_t) at or above 0; the paper preset
+#: does not project (bounds +-BIG are never reached).
+PROJECTION_MIN = (0.0, 0.0, 0.0, -BIG, 0.0, -BIG)
+#: ... and the Stribeck estimate at or below 5 x the Section 4 amplitude (100 N): without it,
+#: at a corner of the envelope the estimate climbs to 2500 N (the plant's a_3: 204 N) and feeds
+#: a limit cycle of the piston (docs/CONTROLLER.md)
+PROJECTION_MAX = (BIG, BIG, 500.0, BIG, BIG, BIG)
+
+
+def _gain(name: str, default: float, paper: float, unit: str, description: str,
+          note: str = "", allow_zero: bool = False, gap: bool = False) -> ParamSpec:
+    return ParamSpec(name, default, unit, description, min=0.0, min_exclusive=not allow_zero,
+                     max=BIG, paper=paper, note=note, gap=gap)
+
+
+def _flag(attribute: str, choice: str):
+    """Packs 1.0 if the choice parameter ``attribute`` is ``choice``, else 0.0."""
+    return lambda g, _: getattr(g, attribute) == choice
+
+
+def _omega_k(i: int):
+    """omega_i k_i of Eqs. (19), (23), (29)."""
+    return lambda g, _: getattr(g, f"control_weight_{i}") * getattr(g, f"k{i}")
+
+
+def _T_gamma(j: int):
+    """T Gamma_jj, the forward-Euler step of (33) with the law's Gamma_jj: AAC uses its own
+    Gamma_44 and, with ``aac_gamma_normalization = final_bounds``, Gamma_jj / Phi_2inf^2 (j <= 4)
+    and Gamma_jj / Phi_3inf^2 (j = 5, 6), since AAC's (33) is driven by z_i where AAPPC's is
+    driven by chi_i / Phi_i = z_i / Phi_i^2."""
+    def value(g, law_cls) -> float:
+        aac = not law_cls.ENFORCES_BOUNDS
+        rate = getattr(g, "aac_adaptation_rate_4" if aac and j == 4 else f"adaptation_rate_{j}")
+        if aac and g.aac_gamma_normalization == "final_bounds":
+            rate = rate / (g.phi2_final if j <= 4 else g.phi3_final) ** 2
+        return g.sample_time * rate
+    return value
+
+
+def _phi_delta(i: int):
+    """Phi_i0 - Phi_iinf of Eq. (15)."""
+    return lambda g, _: getattr(g, f"phi{i}_initial") - getattr(g, f"phi{i}_final")
+
+
+def _minus_c_phi_delta(i: int):
+    """-c (Phi_i0 - Phi_iinf): Phi_i' = this * exp(-c t), Eq. (15)."""
+    return lambda g, _: -g.ppf_decay_rate * _phi_delta(i)(g, _)
+
+
+_STRUCTURE = (
+    derived("prescribed", lambda g, law_cls: law_cls.ENFORCES_BOUNDS),  # AAPPC 1, AAC 0
+    packed(ParamSpec(
+        "gain_scaling", "z", "",
+        "Where k_i acts: 'chi' = literal -omega_i k_i (1-chi_i^2) chi_i; 'z' = the same term times "
+        "Phi_i(t), i.e. on z_i (keeps the Lyapunov argument, see docs)",
+        choices=("z", "chi"), read_only=True, paper="chi",
+        note="the literal chi scaling gives a position gain k1 w1/Phi1 = 1e7 1/s "
+             "(docs/CONTROLLER.md)"),
+        "scale_z", _flag("gain_scaling", "z")),
+    packed(ParamSpec(
+        "filter_error_feedback", "none", "",
+        "Algebraic loop of Eqs. (19)/(23): previous_sample = use eps_i of sample k-1 in alpha_i; "
+        "none = drop the -eps_i term", choices=("previous_sample", "none"), read_only=True,
+        paper="previous_sample",
+        note="previous_sample is marginally stable at filter_gain * sample_time = 1 (docs)"),
+        "use_eps", _flag("filter_error_feedback", "previous_sample")),
+    packed(ParamSpec(
+        "command_filter_discretization", "backward_euler", "",
+        "How the command filters (13) are stepped: forward_euler = alpha_if of sample k+1 "
+        "from alpha_i of sample k (alpha_if lags alpha_i by a sample); backward_euler = "
+        "alpha_if of sample k from alpha_i of sample k (less than a sample of lag; "
+        "docs/CONTROLLER.md)",
+        choices=("forward_euler", "backward_euler"), read_only=True, paper="forward_euler",
+        note="forward Euler lags alpha_i by a sample and is unstable for filter_gain * "
+             "sample_time > 2 (the default filter_gain_2 gives 2.6); docs/CONTROLLER.md"),
+        "implicit", _flag("command_filter_discretization", "backward_euler")),
+    packed(ParamSpec(
+        "bound_policy", "fault", "",
+        "AAPPC: what a violated prescribed bound (|chi_i| >= 1) does. fault = stop with a "
+        "controller fault (the paper's claim is that it never happens; the reproduction "
+        "uses this); clamp = go on with chi_i clamped just inside +-1 (|chi_i| = "
+        "1 - 1e-6 in the law) and count the clamped samples in the diagnostics "
+        "(bound_violations)", choices=("fault", "clamp")),
+        "clamp", _flag("bound_policy", "clamp")),
+    param(ParamSpec(  # read by T_Gamma_j
+        "aac_gamma_normalization", "final_bounds", "",
+        "AAC only: adaptation rates used by AAC. final_bounds = Gamma_jj / Phi_2inf^2 (j <= 4) and "
+        "Gamma_jj / Phi_3inf^2 (j = 5, 6), the rates AAPPC's law (33) has in steady state; "
+        "none = the printed Gamma unchanged (diverges in SI, see docs)",
+        choices=("final_bounds", "none"), read_only=True)),
+)
+
+_GAINS = tuple(
+    param(_gain(f"k{i}", DEFAULT_TUNED[f"k{i}"], p, "1/s", f"Stabilising gain k_{i} (Eq. {eq})"))
+    for i, p, eq in ((1, 500.0, 19), (2, 300.0, 23), (3, 200.0, 29))
+) + tuple(
+    param(_gain(f"control_weight_{i}", DEFAULT_TUNED[f"control_weight_{i}"], 2.0, "1",
+                f"Control weight omega_{i} of Eq. {eq} (multiplies k_{i})"))
+    for i, eq in ((1, 19), (2, 23), (3, 29))
+) + tuple(derived(f"omega_k_{i}", _omega_k(i)) for i in (1, 2, 3)) + (
+    packed(_gain("filter_gain_1", DEFAULT_TUNED["filter_gain_1"], 2000.0, "1/s",
+                 "Command-filter gain omega_1 of Eq. (13) for alpha_1")),
+    packed(_gain("filter_gain_2", DEFAULT_TUNED["filter_gain_2"], 2000.0, "1/s",
+                 "Command-filter gain omega_2 of Eq. (13) for alpha_2")),
+    packed(_gain("filter_robust_gain_1", 1e-4, 1e-4, "m/s^2",
+                 "Command-filter robust gain gamma_1 of Eq. (13) (bound on |d alpha_1/dt|)")),
+    packed(_gain("filter_robust_gain_2", 1e-4, 1e-4, "m/s^3",
+                 "Command-filter robust gain gamma_2 of Eq. (13) (bound on |d alpha_2/dt|)")),
+    packed(_gain("robust_gain_2", DEFAULT_TUNED["robust_gain_2"], 0.01, "m/s^2",
+                 "Robust gain delta_2 of Eq. (24)", gap=True,
+                 note="not given in the paper; the paper preset uses 0.01, the default is tuned")),
+    packed(_gain("robust_gain_3", DEFAULT_TUNED["robust_gain_3"], 1.0, "m/s^3",
+                 "Robust gain delta_3 of Eq. (30)", gap=True,
+                 note="not given in the paper; the paper preset uses 1.0, the default is tuned")),
+)
+
+_ADAPTATION = tuple(
+    param(_gain(f"adaptation_rate_{i + 1}",
+                DEFAULT_TUNED.get(f"adaptation_rate_{i + 1}", PAPER_GAMMA[i]), PAPER_GAMMA[i],
+                "(see docs)", f"Adaptation rate Gamma_{i + 1}{i + 1} of Eq. (33) for "
+                f"theta_{i + 1} = {THETA_MEANING[i]}", allow_zero=True))
+    for i in range(6)
+) + (
+    param(_gain("aac_adaptation_rate_4", AAC_ADAPTATION_RATE_4, PAPER_GAMMA[3], "(see docs)",
+                "AAC only: adaptation rate Gamma_44 of theta_4 that AAC uses in place of "
+                "adaptation_rate_4 (before aac_gamma_normalization)", allow_zero=True,
+                note="a separate parameter so that AAPPC's adaptation_rate_4 can be tuned "
+                     "without moving AAC (docs/CONTROLLER.md)")),
+    packed(_gain("adaptation_leakage", 1e-7, 1e-7, "1",
+                 "Leakage kappa of Eq. (33) (sigma-modification times h(t))", allow_zero=True)),
+) + tuple(derived(f"T_Gamma_{j}", _T_gamma(j)) for j in range(1, 7)) + tuple(
+    param(ParamSpec(f"theta_hat_initial_{i + 1}", PAPER_THETA_HAT0[i], THETA_UNITS[i],
+                    f"Initial estimate theta_hat_{i + 1}(0) of {THETA_MEANING[i]}",
+                    min=-BIG, max=BIG))  # the initial state, not packed
+    for i in range(6)
+) + (
+    packed(ParamSpec(
+        "load_estimate_start", "first_state", "",
+        "Where theta_hat_4(0) = -f/m comes from (not in the paper): parameter = "
+        "theta_hat_initial_4; first_state = the load that holds the first measured state "
+        "at zero acceleration with the initial friction estimates, theta_hat_4(0) = "
+        "A (P_1 - P_2)/m - (theta_hat_1 v + theta_hat_2 tanh(c_1 v) + theta_hat_3 "
+        "(tanh(c_2 v) - tanh(c_3 v)))/m (a bumpless start on an axis at rest under an "
+        "unknown load; projected like every update)",
+        choices=("parameter", "first_state"), read_only=True, paper="parameter"),
+        "theta4_from_state", _flag("load_estimate_start", "first_state")),
+)
+
+_PROJECTION = tuple(
+    packed(ParamSpec(
+        f"theta_min_{i + 1}", PROJECTION_MIN[i], THETA_UNITS[i],
+        f"Projection of Eq. (33) (not in the paper): theta_hat_{i + 1} of {THETA_MEANING[i]} "
+        f"is kept at or above this after every update (-1e30 = no lower bound)",
+        min=-BIG, max=BIG, paper=-BIG,
+        note="an adaptive estimate free to leave the physical range drifts (a negative "
+             "viscous friction a_1 undamps the axis; docs/CONTROLLER.md)"))
+    for i in range(6)
+) + tuple(
+    packed(ParamSpec(
+        f"theta_max_{i + 1}", PROJECTION_MAX[i], THETA_UNITS[i],
+        f"Projection of Eq. (33) (not in the paper): theta_hat_{i + 1} of {THETA_MEANING[i]} "
+        f"is kept at or below this after every update (1e30 = no upper bound)",
+        min=-BIG, max=BIG, paper=BIG))
+    for i in range(6)
+)
+
+_PPF = tuple(
+    (param if which == "initial" else packed)(
+        _gain(f"phi{i}_{which}", DEFAULT_TUNED[f"phi{i}_{which}"], paper, unit,
+              f"Prescribed performance function Phi_{i}: {label} (Eq. 15)"))
+    for i, unit in ((1, "m"), (2, "m/s"), (3, "m/s^2"))
+    for which, label, paper in (("initial", "Phi_{}0".format(i), (1e-4, 0.4, 150.0)[i - 1]),
+                                ("final", "Phi_{}inf".format(i), (5e-5, 0.2, 50.0)[i - 1]))
+) + (
+    packed(_gain("ppf_decay_rate", 1.5, 1.5, "1/s", "PPF decay rate c of Eq. (15)"),
+           "minus_c", lambda g, _: -g.ppf_decay_rate),
+) + tuple(derived(f"phi_delta_{i}", _phi_delta(i)) for i in (1, 2, 3)) + tuple(
+    derived(f"minus_c_phi_delta_{i}", _minus_c_phi_delta(i)) for i in (1, 2, 3)) + (
+    packed(_gain("h_numerator", 1.0, 1.0, "1/s",
+                 "h(t) = h_numerator / (t^2 + h_offset) (Section 4)")),
+    packed(_gain("h_offset", 500.0, 500.0, "s^2",
+                 "h(t) = h_numerator / (t^2 + h_offset) (Section 4)")),
+)
+
+#: The nominal model of ``law.LAW_INPUTS`` the kernel reads, and its products in G_1, G_2 of (9).
+_MODEL = tuple(law_input(name) for name in (
+    "load_mass", "piston_area", "friction_shape_c1", "friction_shape_c2", "friction_shape_c3",
+    "chamber1_volume", "chamber2_volume", "bulk_modulus", "supply_pressure", "return_pressure",
+    "valve_command_limit", "sample_time")) + (
+    derived("beta_A2", lambda g, _: g.bulk_modulus * g.piston_area * g.piston_area),
+    derived("kq_A_beta_over_m",
+            lambda g, _: g.flow_gain * g.piston_area * g.bulk_modulus / g.load_mass),
+)
+
+
+def _initial_inside_projection(values: Mapping[str, object]) -> "str | None":
+    for i in range(1, 7):
+        low, high = values[f"theta_min_{i}"], values[f"theta_max_{i}"]
+        start = values[f"theta_hat_initial_{i}"]
+        if not low <= start <= high:  # type: ignore[operator]
+            return (f"inconsistent parameters: 'theta_hat_initial_{i}' = {start!r} lies outside "
+                    f"the projection ['theta_min_{i}', 'theta_max_{i}'] = [{low!r}, {high!r}]")
+    return None
+
+
+#: The one declaration of AAPPC and AAC: their parameters (beside ``law.LAW_INPUTS``) with the
+#: PPF and projection rules, their gains value and the packed vector of :func:`aappc_step`.
+AAPPC_TABLE = LawTable(
+    "AAPPCGains", _STRUCTURE + _GAINS + _ADAPTATION + _PROJECTION + _PPF + _MODEL,
+    module=__name__, title="AAPPC (Eqs. 12-33) and AAC",
+    rules=tuple(less_than(f"phi{i}_final", f"phi{i}_initial") for i in (1, 2, 3))
+    + tuple(less_than(f"theta_min_{i}", f"theta_max_{i}") for i in range(1, 7))
+    + (_initial_inside_projection,))
+AAPPC_PARAMS = AAPPC_TABLE.params
+AAPPCGains = AAPPC_TABLE.gains
+#: The packed gains vector (the table's order): flags (1.0 / 0.0), values and products of
+#: values named after the paper's symbols.
+GAINS = AAPPC_TABLE.keys
+(_PRESCRIBED, _SCALE_Z, _USE_EPS, _CLAMP, _MINUS_C, _TH4_STATE, _IMPLICIT, _D1, _D2, _D3, _F1,
+ _F2, _F3, _CD1, _CD2, _CD3, _WK1, _WK2, _WK3, _HN, _HO, _M, _AREA, _FG1, _FR1, _FG2, _FR2,
+ _C1, _C2, _C3, _RG2, _RG3, _V01, _V02, _BA2, _BETA, _PS, _PR, _KABM, _LIM, _LEAK, _TG1, _TG2,
+ _TG3, _TG4, _TG5, _TG6, _TS) = AAPPC_TABLE.index(
+    "prescribed", "scale_z", "use_eps", "clamp", "minus_c", "theta4_from_state", "implicit",
+    "phi_delta_1", "phi_delta_2", "phi_delta_3", "phi1_final", "phi2_final", "phi3_final",
+    "minus_c_phi_delta_1", "minus_c_phi_delta_2", "minus_c_phi_delta_3",
+    "omega_k_1", "omega_k_2", "omega_k_3", "h_numerator", "h_offset", "load_mass",
+    "piston_area", "filter_gain_1", "filter_robust_gain_1", "filter_gain_2",
+    "filter_robust_gain_2", "friction_shape_c1", "friction_shape_c2", "friction_shape_c3",
+    "robust_gain_2", "robust_gain_3", "chamber1_volume", "chamber2_volume", "beta_A2",
+    "bulk_modulus", "supply_pressure", "return_pressure", "kq_A_beta_over_m",
+    "valve_command_limit", "adaptation_leakage", "T_Gamma_1", "T_Gamma_2", "T_Gamma_3",
+    "T_Gamma_4", "T_Gamma_5", "T_Gamma_6", "sample_time")
+#: theta_min_j and theta_max_j are read as start + j (projection of (33))
+_TMIN = AAPPC_TABLE.block(*(f"theta_min_{j}" for j in range(1, 7)))
+_TMAX = AAPPC_TABLE.block(*(f"theta_max_{j}" for j in range(1, 7)))
 #: The running state: theta_hat (33), alpha_if (13), eps_i of the previous sample, whether
 #: sample 0 was computed, samples computed with a clamped chi_i, time of the last one counted.
 STATE = ("theta1", "theta2", "theta3", "theta4", "theta5", "theta6", "alpha1f", "alpha2f",
          "eps1_prev", "eps2_prev", "started", "bound_violations", "counted_at")
-
-(_PRESCRIBED, _SCALE_Z, _USE_EPS, _CLAMP, _MINUS_C, _TH4_STATE, _IMPLICIT, _D1, _D2, _D3, _F1, _F2, _F3,
- _CD1, _CD2, _CD3, _WK1, _WK2, _WK3, _HN, _HO, _M, _AREA, _FG1, _FR1, _FG2, _FR2, _C1, _C2, _C3, _RG2, _RG3,
- _V01, _V02, _BA2, _BETA, _PS, _PR, _KABM, _LIM, _LEAK, _TG1, _TG2, _TG3, _TG4, _TG5, _TG6,
- _TS) = range(len(GAINS) - 12)
-_TMIN, _TMAX = len(GAINS) - 12, len(GAINS) - 6
 _TH, _A1F, _A2F, _E1P, _E2P, _STARTED, _VIOL, _COUNTED = 0, 6, 7, 8, 9, 10, 11, 12
-
-
-def pack(values: dict) -> np.ndarray:
-    """The :data:`GAINS` vector from ``{name: value}`` (every name of :data:`GAINS`)."""
-    return np.array([float(values[name]) for name in GAINS], dtype=np.float64)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _transformed(g, s, fault, t, index, z, phi, dphi):
-    """x_i, b_i, B_i, B_i' of the module docstring of ``aappc`` for one error; a violated bound
+    """x_i, b_i, B_i, B_i' (docs/CONTROLLER.md, interpretation 1) for one error; a violated bound
     is a fault (``fault[0]`` set, NaNs returned) or, with clamp, chi_i clamped and counted."""
     chi = z / phi
     if g[_PRESCRIBED] == 0.0:
@@ -114,7 +362,7 @@ def _filter(g, s, alpha, use_eps, started, prev, out, gain, robust_gain, h):
 
 @njit(cache=True, error_model="numpy")
 def aappc_step(g, s, d, fault, t, y, v, p1, p2, r, r_dot, r_ddot):
-    """Valve command [V] of AAPPC / AAC at sample time ``t``; see the module docstring."""
+    """Valve command [V] of AAPPC / AAC at sample time ``t`` (Eqs. 12-33; docs/CONTROLLER.md)."""
     fault[0] = 0.0
     m = g[_M]
     scale_z, use_eps, started = g[_SCALE_Z] != 0.0, g[_USE_EPS] != 0.0, s[_STARTED] != 0.0

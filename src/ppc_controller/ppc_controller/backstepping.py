@@ -1,61 +1,26 @@
-"""Nonlinear backstepping baseline: the design AAPPC adds its terms to, on the nominal model.
+"""Nonlinear backstepping baseline (not in the paper): the design AAPPC adds its terms to.
 
-Not in the paper. The backstepping controller of the model (8)/(10) with every uncertain
-quantity at its nominal value, **no adaptation, no prescribed performance functions and no
-command filter**: what is left of AAPPC (Eqs. 12-33) without theta_hat, Phi_i, alpha_if and the
-robust terms (the nominal theta: a_i, f/m and C_t at the Section 4 offsets, D_2 = 0).
-Implements :class:`ppc_controller.law.ControlLaw`; derivation, sampling effects and tuning in
-docs/CONTROLLER.md, "Backstepping baseline".
-
-Nominal model (``law.LAW_INPUTS`` for m, A, V_0i, beta_e, k_q, P_s, P_r, c_i; the law's own
-parameters for the friction amplitudes a_i, the load force f and the leakage C_t; no flow
-disturbance)::
-
-    y' = v
-    v' = zeta3 - F(v)/m + f/m,          F(v) = a1 v + a2 tanh(c1 v) + a3 (tanh(c2 v) - tanh(c3 v))
-    zeta3' = G1 u - G2 - G3 C_t,        zeta3 = A (P1 - P2) / m
-
-with G1, G2, G3 of Eq. (9) (G1 on the branch sg(u) of Eq. 7, chosen like AAPPC by the sign of
-the numerator, since G1 > 0 on both branches while the chamber volumes are positive).
-
-Law (sample ``k``; the derivatives are analytic, not filtered)::
-
-    z1 = y - r
-    alpha1  = r' - k1 z1                        alpha1' = r'' - k1 (v - r')
-    z2 = v - alpha1
-    a_n     = zeta3 - F(v)/m + f/m              (nominal acceleration, from measured v, P1, P2)
-    alpha2  = F(v)/m - f/m + alpha1' - k2 z2 - z1
-    z3 = zeta3 - alpha2
-    alpha2' = F'(v) a_n / m + r''' - k1 (a_n - r'') - k2 (a_n - alpha1') - (v - r')
-    u_unsat = (G2 + G3 C_t + alpha2' - k3 z3 - z2) / G1,   u = sat(u_unsat, valve_command_limit)
-
-``F'(v) = a1 + a2 c1 sech^2(c1 v) + a3 (c2 sech^2(c2 v) - c3 sech^2(c3 v))``. With the model
-exact, ``z1' = z2 - k1 z1``, ``z2' = z3 - k2 z2 - z1``, ``z3' = -k3 z3 - z2`` and
-``V = (z1^2 + z2^2 + z3^2)/2`` has ``V' = -k1 z1^2 - k2 z2^2 - k3 z3^2`` (continuous time,
-away from saturation; held over a sample the command only approximates this). r''' is not an
-input (the reference gives r, r', r''): it is the backward difference
-``(r''[k] - r''[k-1]) / T`` (0 at the first sample after a reset), exact to O(T) on the C2
-references of ``reference_gen`` (r'' continuous, so no spike).
-
-Diagnostics: ``u, u_unsaturated, z1, z2, z3, alpha1, alpha2, alpha1_dot, alpha2_dot,
-acceleration (a_n), r_dddot``. No prescribed bounds (``BOUND_RATIOS = ()``); a non-finite
-value is a :class:`~ppc_controller.law.ControllerFault` (code 2, index 0). The tuned defaults
-(:data:`BACKSTEPPING_TUNED`) come from the grid search of docs/CONTROLLER.md.
+The backstepping controller of the model (8)/(10) with every uncertain quantity at its nominal
+value (the law's own ``backstepping.*`` parameters: friction amplitudes, load force and leakage
+at the Section 4 offsets; D_2 = 0): AAPPC (Eqs. 12-33) without adaptation, prescribed
+performance functions, command filters and robust terms. Analytic derivatives; r''' is the
+backward difference of r'' over one sample (0 at the first sample after a reset). Nominal
+model, law, Lyapunov function, sampling and tuning: docs/CONTROLLER.md, "Backstepping
+baseline". No prescribed bounds; a non-finite value is a
+:class:`~ppc_controller.law.ControllerFault` (code 2, index 0). No rclpy.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
-from typing import Mapping
 
 import numpy as np
 from axis_common.jit import njit
 
-from axis_common.paramspec import ParamGroup, ParamSpec
-from .law import KernelLaw, LawInputs, check_law_class, gains_from_values
+from axis_common.paramspec import ParamSpec
+from .law import KernelLaw, LawTable, check_law_class, derived, law_input, packed
 
-__all__ = ["Backstepping", "BacksteppingGains", "BACKSTEPPING_PARAMS", "BACKSTEPPING_TUNED",
-           "PREFIX", "GAINS", "STATE", "backstepping_step", "pack"]
+__all__ = ["Backstepping", "BacksteppingGains", "BACKSTEPPING_PARAMS", "BACKSTEPPING_TABLE",
+           "BACKSTEPPING_TUNED", "PREFIX", "GAINS", "STATE", "backstepping_step"]
 
 #: Name prefix of the parameters (``backstepping.k1``); the gains' attributes drop it (``k1``).
 PREFIX = "backstepping."
@@ -82,63 +47,62 @@ def _spec(name: str, unit: str, description: str, low: float, high: float,
                      min=low, min_exclusive=exclusive, max=high)
 
 
-BACKSTEPPING_PARAMS = ParamGroup("ppc_controller", (
-    _spec("k1", "1/s", "damping gain k1 of z1 = y - r (alpha1 = r' - k1 z1)", 0.0, 1e6, True),
-    _spec("k2", "1/s", "damping gain k2 of z2 = v - alpha1 (in alpha2)", 0.0, 1e6, True),
-    _spec("k3", "1/s", "damping gain k3 of z3 = zeta3 - alpha2 (in u)", 0.0, 1e6, True),
-    _spec("viscous_friction", "N s/m",
-          "nominal viscous friction a1 of Eq. (1) (Section 4 offset)", 0.0, 1e9),
-    _spec("coulomb_friction", "N",
-          "nominal Coulomb friction amplitude a2 of Eq. (1) (Section 4 offset)", 0.0, 1e9),
-    _spec("stribeck_friction", "N",
-          "nominal Stribeck amplitude a3 of Eq. (1) (Section 4 offset)", -1e9, 1e9),
-    _spec("load_force", "N",
-          "nominal load force f of Eq. (1) (+f pushes towards +y; Section 4 offset)", -1e9, 1e9),
-    _spec("internal_leakage", "m^5/(N s)",
-          "nominal internal leakage C_t of Eq. (2) (Section 4 offset; 0 = none)", 0.0, 1e-6),
-), title="Nonlinear backstepping baseline (nominal model, no adaptation, no PPF)")
+def _per_mass(attribute: str):
+    """Packs ``attribute / m``: the nominal model (10) is written per unit mass."""
+    return lambda g, _: getattr(g, attribute) / g.load_mass
 
 
-@dataclasses.dataclass(frozen=True, slots=True)
-class BacksteppingGains(LawInputs):
-    """Every value the backstepping law is configured with; attribute = parameter name
-    without ``backstepping.`` (immutable)."""
+#: The one declaration of the law: its parameters, gains value and the packed vector of
+#: :func:`backstepping_step` (SI; products computed once per value set).
+BACKSTEPPING_TABLE = LawTable("BacksteppingGains", (
+    packed(_spec("k1", "1/s", "damping gain k1 of z1 = y - r (alpha1 = r' - k1 z1)",
+                 0.0, 1e6, True)),
+    packed(_spec("k2", "1/s", "damping gain k2 of z2 = v - alpha1 (in alpha2)", 0.0, 1e6, True)),
+    packed(_spec("k3", "1/s", "damping gain k3 of z3 = zeta3 - alpha2 (in u)", 0.0, 1e6, True)),
+    packed(_spec("viscous_friction", "N s/m",
+                 "nominal viscous friction a1 of Eq. (1) (Section 4 offset)", 0.0, 1e9),
+           "a1_m", _per_mass("viscous_friction")),
+    packed(_spec("coulomb_friction", "N",
+                 "nominal Coulomb friction amplitude a2 of Eq. (1) (Section 4 offset)", 0.0, 1e9),
+           "a2_m", _per_mass("coulomb_friction")),
+    packed(_spec("stribeck_friction", "N",
+                 "nominal Stribeck amplitude a3 of Eq. (1) (Section 4 offset)", -1e9, 1e9),
+           "a3_m", _per_mass("stribeck_friction")),
+    packed(_spec("load_force", "N",
+                 "nominal load force f of Eq. (1) (+f pushes towards +y; Section 4 offset)",
+                 -1e9, 1e9),
+           "f_m", _per_mass("load_force")),
+    packed(_spec("internal_leakage", "m^5/(N s)",
+                 "nominal internal leakage C_t of Eq. (2) (Section 4 offset; 0 = none)",
+                 0.0, 1e-6),
+           "beta_Ct", lambda g, _: g.bulk_modulus * g.internal_leakage),  # G3 C_t per inv_v zeta3
+    law_input("friction_shape_c1"), law_input("friction_shape_c2"),
+    law_input("friction_shape_c3"),
+    derived("A_m", lambda g, _: g.piston_area / g.load_mass),  # zeta3 = A (P1 - P2) / m
+    law_input("piston_area"), law_input("chamber1_volume"), law_input("chamber2_volume"),
+    derived("beta_A2_m",  # G2 of Eq. (9) per inv_v v
+            lambda g, _: g.bulk_modulus * g.piston_area * g.piston_area / g.load_mass),
+    derived("kq_A_beta_m",  # G1 of Eq. (9) per (S1/V1 + S2/V2)
+            lambda g, _: g.flow_gain * g.piston_area * g.bulk_modulus / g.load_mass),
+    law_input("supply_pressure"), law_input("return_pressure"),
+    law_input("valve_command_limit"),
+    derived("inv_T", lambda g, _: 1.0 / g.sample_time),  # the backward difference of r''
+), module=__name__, prefix=PREFIX,
+    title="Nonlinear backstepping baseline (nominal model, no adaptation, no PPF)")
 
-    k1: float                 # [1/s]
-    k2: float                 # [1/s]
-    k3: float                 # [1/s]
-    viscous_friction: float   # a1 [N s/m]
-    coulomb_friction: float   # a2 [N]
-    stribeck_friction: float  # a3 [N]
-    load_force: float         # f [N]
-    internal_leakage: float   # C_t [m^5/(N s)]
-
-
-#: The packed gains vector of :func:`backstepping_step` (SI; products computed once).
-GAINS = ("k1", "k2", "k3", "a1_m", "a2_m", "a3_m", "f_m", "c1", "c2", "c3", "A_m", "area",
-         "V01", "V02", "beta_A2_m", "beta_Ct", "kq_A_beta_m", "Ps", "Pr", "limit", "inv_T")
+BACKSTEPPING_PARAMS = BACKSTEPPING_TABLE.params
+BacksteppingGains = BACKSTEPPING_TABLE.gains
+#: The packed gains vector of :func:`backstepping_step` (the table's order).
+GAINS = BACKSTEPPING_TABLE.keys
 (_K1, _K2, _K3, _A1, _A2, _A3, _FM, _C1, _C2, _C3, _AM, _AREA, _V01, _V02, _BA2M, _BCT, _KABM,
- _PS, _PR, _LIM, _INV_T) = range(len(GAINS))
+ _PS, _PR, _LIM, _INV_T) = BACKSTEPPING_TABLE.index(
+    "k1", "k2", "k3", "a1_m", "a2_m", "a3_m", "f_m", "friction_shape_c1", "friction_shape_c2",
+    "friction_shape_c3", "A_m", "piston_area", "chamber1_volume", "chamber2_volume",
+    "beta_A2_m", "beta_Ct", "kq_A_beta_m", "supply_pressure", "return_pressure",
+    "valve_command_limit", "inv_T")
 #: The running state: r'' of the previous sample [m/s^2], whether one was computed.
 STATE = ("r_ddot_prev", "started")
 
-
-def pack(g: BacksteppingGains) -> np.ndarray:
-    """The :data:`GAINS` vector of a gains value (each entry as named)."""
-    m, A = g.load_mass, g.piston_area
-    values = {
-        "k1": g.k1, "k2": g.k2, "k3": g.k3,
-        "a1_m": g.viscous_friction / m, "a2_m": g.coulomb_friction / m,
-        "a3_m": g.stribeck_friction / m, "f_m": g.load_force / m,
-        "c1": g.friction_shape_c1, "c2": g.friction_shape_c2, "c3": g.friction_shape_c3,
-        "A_m": A / m, "area": A, "V01": g.chamber1_volume, "V02": g.chamber2_volume,
-        "beta_A2_m": g.bulk_modulus * A * A / m,
-        "beta_Ct": g.bulk_modulus * g.internal_leakage,
-        "kq_A_beta_m": g.flow_gain * A * g.bulk_modulus / m,
-        "Ps": g.supply_pressure, "Pr": g.return_pressure, "limit": g.valve_command_limit,
-        "inv_T": 1.0 / g.sample_time,
-    }
-    return np.array([float(values[n]) for n in GAINS], dtype=np.float64)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -164,7 +128,7 @@ def _g1(g, num, vol1, vol2, p1, p2):
 @njit(cache=True, error_model="numpy")
 def backstepping_step(g, s, d, fault, t, y, v, p1, p2, r, r_dot, r_ddot):
     """The backstepping command [V] at sample time ``t`` (kernel convention of
-    ``law.KernelLaw``; equations in the module docstring)."""
+    ``law.KernelLaw``; equations: docs/CONTROLLER.md, "Backstepping baseline")."""
     fault[0] = 0.0
     k1, k2, k3 = g[_K1], g[_K2], g[_K3]
     r_dddot = (r_ddot - s[0]) * g[_INV_T] if s[1] != 0.0 else 0.0
@@ -200,6 +164,7 @@ def backstepping_step(g, s, d, fault, t, y, v, p1, p2, r, r_dot, r_ddot):
     return u
 
 
+
 class Backstepping(KernelLaw):
     """Nonlinear backstepping on the nominal model (no adaptation, no PPF, no filter).
 
@@ -213,14 +178,15 @@ class Backstepping(KernelLaw):
     ----------
     gains : BacksteppingGains
     state : StateView
-        ``state.r_ddot_prev`` [m/s^2] (for r'''), ``state.started``.
+        ``state.r_ddot_prev`` [m/s^2] (for r'''), ``state.started``; kept by ``update_params``.
     diagnostics : tuple of float
         The values of :attr:`DIAGNOSTICS` after :meth:`compute`.
     """
 
     controller_type = "backstepping"
     SUMMARY = "nonlinear backstepping on the nominal model, no adaptation, no PPF (not in the paper)"
-    PARAMS = BACKSTEPPING_PARAMS
+    TABLE = BACKSTEPPING_TABLE
+    PARAMS = BACKSTEPPING_TABLE.params
     DIAGNOSTICS = (("u", "V"), ("u_unsaturated", "V"), ("z1", "m"), ("z2", "m/s"),
                    ("z3", "m/s^2"), ("alpha1", "m/s"), ("alpha2", "m/s^2"),
                    ("alpha1_dot", "m/s^2"), ("alpha2_dot", "m/s^3"), ("acceleration", "m/s^2"),
@@ -232,14 +198,9 @@ class Backstepping(KernelLaw):
     STATE = STATE
     NONFINITE_FIELDS = ("u_unsaturated", "alpha2", "alpha2_dot")
 
-    def update_params(self, values: Mapping[str, object]) -> None:
-        """Use a new complete value set (validated, all-or-nothing); the state is kept."""
-        gains = gains_from_values(BacksteppingGains, Backstepping, values, PREFIX)
-        self.gains, self.vector = gains, pack(gains)
-
     def initial_state(self) -> np.ndarray:
         """No previous r'' (r''' = 0 at the first sample)."""
         return np.zeros(len(STATE))
 
 
-check_law_class(Backstepping, BacksteppingGains, PREFIX)
+check_law_class(Backstepping)

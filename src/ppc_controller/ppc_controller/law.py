@@ -1,24 +1,19 @@
-"""The control-law interface: what every law of :mod:`ppc_controller.registry` provides.
+"""The control-law interface (:class:`ControlLaw`) and the one declaration a law is made of.
 
-A law is a ROS-free core object. One call of ``compute`` per sample ``k`` maps the measured
-state and the reference of sample ``k`` to the valve command applied from ``k`` to ``k + 1``;
-the controller node and the in-process simulator make exactly the same calls, so a lockstep
-run over ROS and an in-process run agree bit for bit.
-
-Every law gets the same inputs, :data:`LAW_INPUTS`: the sample time, the valve command limit
-and the nominal physical model (:data:`axis_common.common_params.PHYSICAL`, under the plant's
-names; ``ppc_controller/load_mass=31`` gives the controller a mismatched model). Its own
-parameters are its ``PARAMS`` group. Its gains are an immutable value validated as a whole and
-swapped by ``update_params``; its running state (filters, estimates, integrators) lives apart
-and is reset on its own.
-
-This module holds no control mathematics and does not import rclpy. The laws:
-:mod:`ppc_controller.aappc` (AAPPC, AAC), :mod:`ppc_controller.pid` (PID baseline).
+A law is a ROS-free object: one ``compute`` per sample maps the measured state and the
+reference of sample ``k`` to the command held from ``k`` to ``k + 1``; node and simulator make
+the same calls, so a lockstep run over ROS equals an in-process run bit for bit. Every law gets
+:data:`LAW_INPUTS` (the nominal model under the plant's names: ``ppc_controller/load_mass=31``
+gives the controller a mismatched one); its own parameters, its frozen gains value and its
+kernel's packed vector come from one :class:`LawTable`. docs/CONTROLLER.md, "The interface".
+No control mathematics, no rclpy.
 """
 from __future__ import annotations
 
 import dataclasses
-from typing import ClassVar, Mapping, Protocol, runtime_checkable
+from typing import Callable, ClassVar, Iterable, Mapping, Protocol, runtime_checkable
+
+import numpy as np
 
 from axis_common.common_params import PHYSICAL, SAMPLE_TIME
 from axis_common.jit import compiled
@@ -30,11 +25,13 @@ from .velocity import VELOCITY_SPECS
 
 __all__ = ["ControllerFault", "FAULT_NONE", "FAULT_BOUND", "FAULT_NONFINITE", "ControlLaw",
            "VALVE_COMMAND_LIMIT", "LAW_INPUTS", "LawInputs", "named_diagnostics", "law_group",
-           "law_values", "gains_from_values", "check_law_class", "FAULT_SIZE", "StateView",
-           "fault_from_record", "KernelLaw"]
+           "law_values", "check_law_class", "FAULT_SIZE", "StateView", "fault_from_record",
+           "KernelLaw", "Entry", "param", "packed", "derived", "law_input", "LawTable"]
 
 #: The ``fault`` field of the diagnostics: 0 ok, 1 bound violated, 2 non-finite value.
 FAULT_NONE, FAULT_BOUND, FAULT_NONFINITE = 0.0, 1.0, 2.0
+#: The node whose parameters the laws are (``config/*.yaml`` section).
+NODE_NAME = "ppc_controller"
 
 
 class ControllerFault(Exception):
@@ -109,20 +106,165 @@ class StateView:
             raise AttributeError(name)
 
 
-class KernelLaw:
-    """Base of a law whose arithmetic is a compiled kernel (the calling convention below); the
-    same kernel runs in the node, the in-process simulator and the batch engine.
+VALVE_COMMAND_LIMIT = ParamSpec(
+    "valve_command_limit", 10.0, "V", "Saturation |u| <= limit of the valve command",
+    min=0.0, min_exclusive=True, max=1e3, note="not given in the paper; a +-10 V servo valve",
+    gap=True)
 
-    Kernel: ``u = KERNEL(vector, state, diag, fault, t, y, v, p1, p2, r, r_dot, r_ddot)`` with
-    ``vector`` the packed gains (:meth:`pack`), ``state`` the running state (``STATE`` names,
-    updated in place), ``diag`` the ``DIAGNOSTICS`` values written, ``fault`` the record of
-    :func:`fault_from_record` (``fault[0] = 0`` when all is well).
+#: What every law gets besides its own parameters (declared once, shared by every law).
+LAW_INPUTS: tuple[ParamSpec, ...] = (SAMPLE_TIME, VALVE_COMMAND_LIMIT) + PHYSICAL + (
+    DELAY_COMPENSATION, DELAY_COMPENSATION_GAIN, DELAY_COMPENSATION_ADAPTATION)
 
-    A subclass sets ``KERNEL``, ``STATE``, ``STATE_GROUPS``, ``NONFINITE_FIELDS`` and
-    implements :meth:`update_params` (setting ``gains`` and ``vector``) and
-    :meth:`initial_state`.
+
+def _value_type(name: str, fields: Iterable[tuple[str, type]], module: str, doc: str,
+                bases: tuple = ()) -> type:
+    """A frozen, slotted dataclass ``name`` of ``module`` (importable there, so picklable)."""
+    cls = dataclasses.make_dataclass(name, list(fields), bases=bases, frozen=True, slots=True)
+    cls.__module__, cls.__qualname__, cls.__doc__ = module, name, doc
+    return cls
+
+
+#: The validated values of :data:`LAW_INPUTS` (attribute = parameter name); every law's gains
+#: value type derives from it, so one immutable value holds all a law was configured with.
+LawInputs = _value_type("LawInputs", ((s.name, s.python_type) for s in LAW_INPUTS), __name__,
+                        "The validated values of LAW_INPUTS (attribute = parameter name).")
+
+
+# --------------------------------------------------------------------------- the declaration
+@dataclasses.dataclass(frozen=True)
+class Entry:
+    """A row of a :class:`LawTable`: a parameter (``spec``), an entry of the packed vector
+    (``key``, packed as ``value(gains, law_cls)``), or both. Made by :func:`param`,
+    :func:`packed`, :func:`derived` and :func:`law_input`."""
+
+    spec: ParamSpec | None = None
+    key: str | None = None
+    value: Callable[[object, type], object] | None = None
+
+
+def param(spec: ParamSpec) -> Entry:
+    """A parameter the kernel does not get as such (the initial state, or an input of a
+    :func:`derived` entry)."""
+    return Entry(spec)
+
+
+def packed(spec: ParamSpec, key: str | None = None,
+           value: Callable[[object, type], object] | None = None) -> Entry:
+    """A parameter in the packed vector: its value under its attribute name, or, with ``key``,
+    ``value(gains, law_cls)`` (a scaled value, the flag of a choice) under ``key``."""
+    if (key is None) != (value is None):
+        raise TypeError(f"packed('{spec.name}'): give both key and value, or neither")
+    return Entry(spec, key or "", value)  # "": its attribute name (the table strips the prefix)
+
+
+def derived(key: str, value: Callable[[object, type], object]) -> Entry:
+    """A packed entry computed once per value set from the gains (a product of several
+    parameters, a flag of the law class): ``value(gains, law_cls)``."""
+    return Entry(None, key, value)
+
+
+def law_input(name: str) -> Entry:
+    """The value of the :data:`LAW_INPUTS` parameter ``name``, packed under its name."""
+    if name not in {s.name for s in LAW_INPUTS}:
+        raise TypeError(f"law_input('{name}'): not one of LAW_INPUTS")
+    return Entry(None, name, None)
+
+
+def _attribute(name: str, prefix: str) -> str:
+    return name[len(prefix):] if prefix and name.startswith(prefix) else name
+
+
+def _value_of(attribute: str) -> Callable[[object, type], object]:
+    def value(gains, law_cls):
+        return getattr(gains, attribute)
+    return value
+
+
+class LawTable:
+    """A law's one declaration: an ordered table of :class:`Entry` rows. From it:
+
+    * :attr:`params`: the law's ``PARAMS``, the rows' parameters in table order;
+    * :attr:`gains`: its frozen gains value type, :class:`LawInputs` plus one attribute per
+      parameter (its name without ``prefix``; ``gains_name`` in ``module``);
+    * :attr:`keys`: the packed vector's layout, the rows' keys in table order; :meth:`pack`
+      fills it, :meth:`index` gives the integer a kernel reads an entry at.
+
+    The layout is the table's order alone: a kernel's module keeps its table, because numba
+    checks a cached kernel against its own source file only.
     """
 
+    def __init__(self, gains_name: str, entries: Iterable[Entry], *, module: str, title: str,
+                 prefix: str = "", rules: Iterable = ()) -> None:
+        self.prefix = prefix
+        rows = tuple(entries)
+        specs = tuple(e.spec for e in rows if e.spec is not None)
+        self.params = ParamGroup(NODE_NAME, specs, rules=tuple(rules), title=title)
+        self.gains = _value_type(
+            gains_name, ((self.attribute(s.name), s.python_type) for s in specs), module,
+            f"Every value {title} is configured with; attribute = parameter name"
+            + (f" without '{prefix}'" if prefix else "") + " (immutable).", (LawInputs,))
+        attributes = frozenset(f.name for f in dataclasses.fields(self.gains))
+        self.entries = tuple(self._resolved(e, attributes) for e in rows)
+        self.keys = tuple(e.key for e in self.entries if e.key is not None)
+        self._index = {key: i for i, key in enumerate(self.keys)}
+        if len(self._index) != len(self.keys):
+            raise TypeError(f"{gains_name}: a packed key appears twice in {self.keys}")
+
+    def _resolved(self, entry: Entry, attributes: frozenset) -> Entry:
+        """``entry`` with its key and value filled in."""
+        if entry.key is None:  # not packed
+            return entry
+        if entry.value is None:  # packed as its value, under its name
+            name = entry.key or self.attribute(entry.spec.name)
+            return Entry(entry.spec, name, _value_of(name))
+        if entry.key in attributes:  # a key that names a value must be that value
+            raise TypeError(f"packed key '{entry.key}' names a parameter: pack it as its value")
+        return entry
+
+    def attribute(self, name: str) -> str:
+        """The gains attribute of parameter ``name`` (its name without the prefix)."""
+        return _attribute(name, self.prefix)
+
+    def index(self, *keys: str):
+        """The position of packed entry ``key`` (an int), or of each of several (a tuple);
+        a name not in the table is a ``KeyError`` at import."""
+        found = tuple(self._index[key] for key in keys)
+        return found[0] if len(found) == 1 else found
+
+    def block(self, *keys: str) -> int:
+        """The position of ``keys[0]``, checking that ``keys`` are consecutive in the vector
+        (a kernel reads them as ``start + j``)."""
+        start = self._index[keys[0]]
+        if self.index(*keys) != tuple(range(start, start + len(keys))):
+            raise TypeError(f"{keys} are not consecutive in the packed vector")
+        return start
+
+    def gains_from(self, law_cls: type, values: Mapping[str, object]):
+        """The gains value of a complete value set for ``law_cls``, validated as a whole
+        (:func:`law_values`; raises :class:`ParamError`)."""
+        checked = law_values(law_cls, values)
+        return self.gains(**{self.attribute(n): v for n, v in checked.items()})
+
+    def pack(self, gains, law_cls: type) -> np.ndarray:
+        """The packed vector (:attr:`keys` order) of a gains value for ``law_cls``."""
+        return np.array([float(e.value(gains, law_cls)) for e in self.entries
+                         if e.key is not None], dtype=np.float64)
+
+
+class KernelLaw:
+    """Base of a law whose arithmetic is a compiled kernel; the same kernel runs in the node,
+    the in-process simulator and the batch engine.
+
+    Kernel: ``u = KERNEL(vector, state, diag, fault, t, y, v, p1, p2, r, r_dot, r_ddot)`` with
+    ``vector`` the gains packed by ``TABLE`` (:meth:`LawTable.pack`), ``state`` the running
+    state (``STATE`` names, updated in place), ``diag`` the ``DIAGNOSTICS`` values written,
+    ``fault`` the record of :func:`fault_from_record` (``fault[0] = 0`` when all is well).
+
+    A subclass sets ``TABLE`` (and ``PARAMS = TABLE.params``), ``KERNEL``, ``STATE``,
+    ``STATE_GROUPS``, ``NONFINITE_FIELDS`` and implements :meth:`initial_state`.
+    """
+
+    TABLE: LawTable
     KERNEL = None
     STATE: tuple[str, ...] = ()
     STATE_GROUPS: dict = {}
@@ -132,14 +274,18 @@ class KernelLaw:
         self.update_params(params)
         self.reset()
 
-    def initial_state(self):
+    def update_params(self, values: Mapping[str, object]) -> None:
+        """Use a new complete value set (validated, all-or-nothing); the state is kept."""
+        cls = type(self)
+        gains = cls.TABLE.gains_from(cls, values)
+        self.gains, self.vector = gains, cls.TABLE.pack(gains, cls)
+
+    def initial_state(self) -> np.ndarray:
         """A fresh running-state vector for the gains in use (``STATE`` order)."""
         raise NotImplementedError
 
     def reset(self) -> None:
         """Back to the initial state; gains unchanged."""
-        import numpy as np
-
         self.state_vector = self.initial_state()
         self.state = StateView(self.state_vector, self.STATE, self.STATE_GROUPS)
         self._diag = np.zeros(len(self.DIAGNOSTICS))
@@ -150,8 +296,6 @@ class KernelLaw:
     def warm_up(self) -> None:
         """Load (or compile) the kernel now, not at the first sample: one call on a copy of
         the state, its result thrown away (state and diagnostics unchanged)."""
-        import numpy as np
-
         self._kernel(self.vector, self.state_vector.copy(), np.zeros(len(self.DIAGNOSTICS)),
                      np.zeros(FAULT_SIZE), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
@@ -170,42 +314,6 @@ class KernelLaw:
             raise fault_from_record(type(self), float(t), self._fault)
         self.diagnostics = tuple(self._diag.tolist())
         return u
-
-
-VALVE_COMMAND_LIMIT = ParamSpec(
-    "valve_command_limit", 10.0, "V", "Saturation |u| <= limit of the valve command",
-    min=0.0, min_exclusive=True, max=1e3, note="not given in the paper; a +-10 V servo valve",
-    gap=True)
-
-#: What every law gets besides its own parameters (declared once, shared by every law).
-LAW_INPUTS: tuple[ParamSpec, ...] = (SAMPLE_TIME, VALVE_COMMAND_LIMIT) + PHYSICAL + (
-    DELAY_COMPENSATION, DELAY_COMPENSATION_GAIN, DELAY_COMPENSATION_ADAPTATION)
-
-
-@dataclasses.dataclass(frozen=True, slots=True)
-class LawInputs:
-    """The validated values of :data:`LAW_INPUTS` (attribute = parameter name).
-
-    A law's gains class derives from this one and adds its own parameters, so one immutable
-    value holds everything the law was configured with.
-    """
-
-    sample_time: float          # T [s]
-    valve_command_limit: float  # |u| <= limit [V]
-    load_mass: float            # m_l [kg]
-    piston_area: float          # A [m^2]
-    supply_pressure: float      # P_s [Pa]
-    return_pressure: float      # P_r [Pa]
-    chamber1_volume: float      # V_01 [m^3]
-    chamber2_volume: float      # V_02 [m^3]
-    bulk_modulus: float         # beta_e [Pa]
-    flow_gain: float            # k_q [m^4/(s V sqrt(N))]
-    friction_shape_c1: float    # c_1 [s/m]
-    friction_shape_c2: float    # c_2 [s/m]
-    friction_shape_c3: float    # c_3 [s/m]
-    delay_compensation: int     # samples predicted ahead (ppc_controller.predictor)
-    delay_compensation_gain: float  # predictor load-estimate gain [1]
-    delay_compensation_adaptation: float  # predictor flow-scale forgetting rate [1]
 
 
 @runtime_checkable
@@ -314,20 +422,6 @@ def law_values(law_cls: type, params: Mapping[str, object]) -> dict[str, object]
     return law_group(law_cls).validate(values)
 
 
-def _attribute(name: str, prefix: str) -> str:
-    return name[len(prefix):] if prefix and name.startswith(prefix) else name
-
-
-def gains_from_values(gains_cls: type, law_cls: type, params: Mapping[str, object],
-                      prefix: str = ""):
-    """The frozen gains value of ``law_cls`` from a value set, validated as a whole.
-
-    Attribute names are the parameter names with ``prefix`` (``"pid."``) removed.
-    """
-    values = law_values(law_cls, params)
-    return gains_cls(**{_attribute(name, prefix): value for name, value in values.items()})
-
-
 def _gains_fields_match(gains_cls: type, law_cls: type, prefix: str) -> str | None:
     fields = {f.name for f in dataclasses.fields(gains_cls) if f.init}
     names = {_attribute(n, prefix) for n in law_group(law_cls).names()}
@@ -337,13 +431,22 @@ def _gains_fields_match(gains_cls: type, law_cls: type, prefix: str) -> str | No
     return None
 
 
-def check_law_class(law_cls: type, gains_cls: type, prefix: str = "") -> None:
+def _table_problem(law_cls: type) -> str | None:
+    table = getattr(law_cls, "TABLE", None)
+    if table is not None and law_cls.PARAMS is not table.params:
+        return f"{law_cls.__name__}.PARAMS is not {law_cls.__name__}.TABLE.params"
+    return None
+
+
+def check_law_class(law_cls: type, gains_cls: type | None = None,
+                    prefix: str | None = None) -> None:
     """Check a law's declaration (at import, by the registry and the tests).
 
     Raises ``TypeError`` naming what is wrong: a missing interface attribute, a diagnostics
     layout that does not start with u, u_unsaturated or lacks z1 [m], an unknown bound ratio,
-    a parameter that clashes with :data:`LAW_INPUTS`, or gains fields that are not the
-    parameter names.
+    a parameter that clashes with :data:`LAW_INPUTS`, ``PARAMS`` not its ``TABLE``'s, or gains
+    fields that are not the parameter names (``gains_cls``, ``prefix``: the ``TABLE``'s if
+    not given).
     """
     name = law_cls.__name__
     for attr in ("controller_type", "SUMMARY", "PARAMS", "DIAGNOSTICS", "BOUND_RATIOS",
@@ -364,6 +467,10 @@ def check_law_class(law_cls: type, gains_cls: type, prefix: str = "") -> None:
     clash = {s.name for s in LAW_INPUTS} & set(law_cls.PARAMS.names())
     if clash or "controller_type" in law_cls.PARAMS:
         raise TypeError(f"{name}.PARAMS redeclares {sorted(clash) or ['controller_type']}")
-    problem = _gains_fields_match(gains_cls, law_cls, prefix)
+    table = getattr(law_cls, "TABLE", None)
+    gains_cls = gains_cls or (table.gains if table is not None else None)
+    prefix = prefix if prefix is not None else (table.prefix if table is not None else "")
+    problem = _table_problem(law_cls) or (
+        _gains_fields_match(gains_cls, law_cls, prefix) if gains_cls is not None else None)
     if problem:
         raise TypeError(problem)

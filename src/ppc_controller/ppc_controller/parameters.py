@@ -1,16 +1,12 @@
 """The controller node's parameters: the selected law's group plus the node's own.
 
-* :func:`node_group` ``(controller_type)``: what the controller node declares, i.e.
-  ``registry.core_group(controller_type)`` (``law.LAW_INPUTS``, ``controller_type``, the law's
-  ``PARAMS``) followed by :data:`NODE_SPECS` (transport).
-* :data:`CONTROLLER_NODE`: the union over every law of ``registry.LAWS``, plus
-  :data:`NODE_SPECS`. A parameter file (``config/*.yaml``), the docs and the run configuration
-  carry every law's parameters under ``ppc_controller``; a law uses only its own, and the
-  node declares only the selected law's (the others in a file are accepted and not used).
-  :data:`CONTROLLER_CORE` is the same union without the node's transport parameters.
-
-The laws declare their parameters themselves (``ppc_controller.aappc``: AAPPC/AAC,
-``ppc_controller.pid``: PID); :data:`DEFAULT_TUNED` is AAPPC's tuned preset (scripts/tune.py).
+:func:`node_group` ``(controller_type)`` is what the node declares (``registry.core_group``,
+then :data:`NODE_SPECS`, transport); :data:`CONTROLLER_NODE` is the union over every law of
+``registry.LAWS`` plus :data:`NODE_SPECS`, what a parameter file (``config/*.yaml``) and the
+docs carry (a law uses its own, the others are accepted and not used); :data:`CONTROLLER_CORE`
+is that union without the transport. Each law declares its parameters in its ``LawTable``
+(``ppc_controller.law``); :data:`DEFAULT_TUNED` is AAPPC's tuned preset
+(docs/records/tuning/adopted.json). docs/CONTROLLER.md, "The interface".
 """
 from __future__ import annotations
 

@@ -1,69 +1,33 @@
-"""PID baseline: the industrial position controller with model feed-forward and anti-windup.
+"""PID baseline (not in the paper): position PID with model feed-forward and anti-windup.
 
-Not in the paper; here as the baseline a hydraulic axis would otherwise get, and as the proof
-that a law plugs in through :mod:`ppc_controller.law` and one line of
-:mod:`ppc_controller.registry`. Implements :class:`ppc_controller.law.ControlLaw`.
-
-Law (sample ``k``, ``t = k T``; errors as in the paper, ``z_1 = y - r``, ``z_2 = v - r'``)::
-
-    u_unsat = u_ff + u_p + u_i + u_d
-    u_p  = -k_p z_1                       (pid.kp [V/m])
-    u_d  = -k_d z_2 = k_d (r' - v)        (pid.kd [V s/m]; measured velocity, no filter)
-    u_i  = I[k]                           (integrator state [V])
-    u    = sat(u_unsat, valve_command_limit)
-
-**Feed-forward through the nominal valve and cylinder model.** With the nominal model of
-``law.LAW_INPUTS`` (the plant's names): to follow r the cylinder needs the flow ``q = A r'``
-(Eq. 2 without compressibility, leakage and disturbances) and, for the mass alone, the load
-pressure ``P_L = P_1 - P_2 = m r'' / A`` (Eq. 1 without friction and load force). With
-``P_1 + P_2 = P_s + P_r`` (the symmetric cylinder's operating point) both orifices of the valve
-of Eq. (3) see the same drop, ``P_s - P_1 = P_2 - P_r = (P_s - P_r - P_L)/2`` for ``u >= 0``
-and ``P_1 - P_r = P_s - P_2 = (P_s - P_r + P_L)/2`` for ``u < 0``, so ``q = k_q u
-sqrt((P_s - P_r -+ P_L)/2)``. The sign of ``u`` is the sign of ``r'``; solving for ``u``::
-
-    u_ff = pid.feedforward * A r' / (k_q sqrt(max(D_min, (P_s - P_r - sgn(r') m r''/A) / 2)))
-
-``D_min`` = :data:`MIN_VALVE_DROP` of ``(P_s - P_r)/2`` keeps the root away from zero when
-the demanded load pressure would use up the supply (then the valve cannot deliver the flow
-anyway and the feedback takes over). ``pid.feedforward`` scales it: 1 = full model
-feed-forward, 0 = plain PID.
-
-**Integrator with back-calculation anti-windup** (tracking time ``T_t`` =
-``pid.antiwindup_time``)::
-
-    I' = k_i (r - y) + (u - u_unsat) / T_t
-
-integrated over one sample with forward Euler for the error term and exactly for the tracking
-term (``I += T k_i (r - y) + (1 - exp(-T/T_t)) (u - u_unsat)``), so the tracking stays stable
-for any ``T_t`` relative to ``T``; then ``|I| <= pid.integral_limit``. While the valve
-saturates, ``I`` settles where ``k_i (r - y) T_t = u_unsat - u`` instead of winding up, and
-``u_unsat`` returns inside the limit as soon as the error allows. ``update_params`` keeps
-``I`` (it is held in volts, so a new ``k_i`` does not bump the command).
-
-Diagnostics: ``u, u_unsaturated, z1, z2, u_feedforward, u_p, u_i, u_d``. No prescribed bounds
-(``BOUND_RATIOS = ()``); a non-finite value is a :class:`~ppc_controller.law.ControllerFault`.
-The tuned defaults come from ``scripts/tune.sh --controller pid`` (docs/CONTROLLER.md, PID).
+The baseline a hydraulic axis would otherwise get, and the proof that a law plugs in through
+:mod:`ppc_controller.law` and one line of :mod:`ppc_controller.registry`. The law, the
+feed-forward through the nominal valve and cylinder model (``D_min`` = :data:`MIN_VALVE_DROP`),
+the back-calculation anti-windup and the tuning: docs/CONTROLLER.md, "PID baseline".
+Diagnostics ``u, u_unsaturated, z1, z2, u_feedforward, u_p, u_i, u_d``; no prescribed bounds;
+a non-finite value is a :class:`~ppc_controller.law.ControllerFault`. No rclpy.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
-from typing import Mapping
 
 import numpy as np
 from axis_common.jit import njit
 
-from axis_common.paramspec import ParamGroup, ParamSpec
-from .law import KernelLaw, LawInputs, check_law_class, gains_from_values
+from axis_common.paramspec import ParamSpec
+from .law import KernelLaw, LawTable, check_law_class, derived, law_input, packed
 
-__all__ = ["PID", "PIDGains", "PID_PARAMS", "PREFIX", "MIN_VALVE_DROP", "GAINS", "STATE", "pid_step"]
+__all__ = ["PID", "PIDGains", "PID_PARAMS", "PID_TABLE", "PID_TUNED", "PREFIX",
+           "MIN_VALVE_DROP", "GAINS", "STATE", "pid_step"]
 
 #: Name prefix of the PID parameters (``pid.kp``); the gains' attributes drop it (``kp``).
 PREFIX = "pid."
 #: Smallest valve pressure drop the feed-forward divides by, as a fraction of (P_s - P_r)/2.
 MIN_VALVE_DROP = 0.05
 
-#: Tuned defaults (scripts/tune.sh --controller pid; docs/CONTROLLER.md, PID).
+#: Tuned defaults: the winner of scripts/tune.sh --controller pid (docs/records/tuning/pid.json:
+#: kp, ki, kd, feedforward); antiwindup_time and integral_limit are chosen, not tuned (the valve
+#: does not saturate on the paper's set-ups; docs/CONTROLLER.md, "PID baseline").
 PID_TUNED = {
     "pid.kp": 1050.0,
     "pid.ki": 235000.0,
@@ -73,72 +37,58 @@ PID_TUNED = {
     "pid.integral_limit": 2.0,
 }
 
-PID_PARAMS = ParamGroup("ppc_controller", (
-    ParamSpec("pid.kp", PID_TUNED["pid.kp"], "V/m",
-              "PID: proportional gain on the position error r - y", min=0.0, max=1e7),
-    ParamSpec("pid.ki", PID_TUNED["pid.ki"], "V/(m s)",
-              "PID: integral gain on the position error r - y", min=0.0, max=1e9),
-    ParamSpec("pid.kd", PID_TUNED["pid.kd"], "V s/m",
-              "PID: derivative gain on the measured velocity error r' - v", min=0.0, max=1e5),
-    ParamSpec("pid.feedforward", PID_TUNED["pid.feedforward"], "1",
-              "PID: share of the model feed-forward A r' / (k_q sqrt(valve drop)) (1 = full, "
-              "0 = none; nominal valve and cylinder model, see docs)", min=0.0, max=1.0),
-    ParamSpec("pid.antiwindup_time", PID_TUNED["pid.antiwindup_time"], "s",
-              "PID: back-calculation tracking time T_t of the anti-windup (smaller = the "
-              "integrator follows the saturated command faster)",
-              min=0.0, min_exclusive=True, max=1e3),
-    ParamSpec("pid.integral_limit", PID_TUNED["pid.integral_limit"], "V",
-              "PID: clamp |integrator| <= limit (a hard bound besides the back-calculation)",
-              min=0.0, min_exclusive=True, max=1e3),
-), title="PID baseline (feed-forward, back-calculation anti-windup)")
+
+def _half_drop(g, law_cls) -> float:
+    """(P_s - P_r) / 2 [Pa]: each orifice's drop at the operating point P_1 + P_2 = P_s + P_r."""
+    return 0.5 * (g.supply_pressure - g.return_pressure)
 
 
-@dataclasses.dataclass(frozen=True, slots=True)
-class PIDGains(LawInputs):
-    """Every value the PID law is configured with; attribute = parameter name without
-    ``pid.`` (immutable)."""
+#: The one declaration of the PID: parameters, gains value and packed vector of :func:`pid_step`.
+PID_TABLE = LawTable("PIDGains", (
+    packed(ParamSpec("pid.kp", PID_TUNED["pid.kp"], "V/m",
+                     "PID: proportional gain on the position error r - y", min=0.0, max=1e7)),
+    packed(ParamSpec("pid.ki", PID_TUNED["pid.ki"], "V/(m s)",
+                     "PID: integral gain on the position error r - y", min=0.0, max=1e9),
+           "T_ki", lambda g, _: g.sample_time * g.ki),  # the integrator's forward-Euler step
+    packed(ParamSpec("pid.kd", PID_TUNED["pid.kd"], "V s/m",
+                     "PID: derivative gain on the measured velocity error r' - v",
+                     min=0.0, max=1e5)),
+    packed(ParamSpec("pid.feedforward", PID_TUNED["pid.feedforward"], "1",
+                     "PID: share of the model feed-forward A r' / (k_q sqrt(valve drop)) (1 = "
+                     "full, 0 = none; nominal valve and cylinder model, see docs)",
+                     min=0.0, max=1.0),
+           "ff_gain", lambda g, _: g.feedforward * g.piston_area / g.flow_gain),
+    packed(ParamSpec("pid.antiwindup_time", PID_TUNED["pid.antiwindup_time"], "s",
+                     "PID: back-calculation tracking time T_t of the anti-windup (smaller = the "
+                     "integrator follows the saturated command faster)",
+                     min=0.0, min_exclusive=True, max=1e3),
+           # 1 - exp(-T/T_t): the tracking term integrated exactly over a sample, stable for
+           # any T_t relative to T
+           "tracking", lambda g, _: -math.expm1(-g.sample_time / g.antiwindup_time)),
+    packed(ParamSpec("pid.integral_limit", PID_TUNED["pid.integral_limit"], "V",
+                     "PID: clamp |integrator| <= limit (a hard bound besides the "
+                     "back-calculation)", min=0.0, min_exclusive=True, max=1e3)),
+    derived("m_over_A", lambda g, _: g.load_mass / g.piston_area),  # P_L = m r'' / A
+    derived("half_drop", _half_drop),
+    derived("min_drop", lambda g, law_cls: MIN_VALVE_DROP * _half_drop(g, law_cls)),  # D_min
+    law_input("valve_command_limit"),
+), module=__name__, prefix=PREFIX,
+    title="PID baseline (feed-forward, back-calculation anti-windup)")
 
-    kp: float               # k_p [V/m]
-    ki: float               # k_i [V/(m s)]
-    kd: float               # k_d [V s/m]
-    feedforward: float      # share of u_ff [1]
-    antiwindup_time: float  # T_t [s]
-    integral_limit: float   # |I| <= limit [V]
-
-
-@dataclasses.dataclass(frozen=True, slots=True)
-class _Coefficients:
-    ff_gain: float      # pid.feedforward * A / k_q [V s/m sqrt(Pa)]
-    m_over_A: float     # m / A: P_L = m r'' / A [Pa s^2/m]
-    half_drop: float    # (P_s - P_r) / 2 [Pa]
-    min_drop: float     # D_min [Pa]
-    T_ki: float         # T k_i [V/m]
-    tracking: float     # 1 - exp(-T / T_t): exact back-calculation step [1]
-
-
-def _coefficients(g: PIDGains) -> _Coefficients:
-    half_drop = 0.5 * (g.supply_pressure - g.return_pressure)
-    return _Coefficients(
-        ff_gain=g.feedforward * g.piston_area / g.flow_gain,
-        m_over_A=g.load_mass / g.piston_area,
-        half_drop=half_drop,
-        min_drop=MIN_VALVE_DROP * half_drop,
-        T_ki=g.sample_time * g.ki,
-        tracking=-math.expm1(-g.sample_time / g.antiwindup_time),
-    )
-
-
-#: The packed gains vector of :func:`pid_step`.
-GAINS = ("ff_gain", "m_over_A", "half_drop", "min_drop", "T_ki", "tracking", "kp", "kd",
-         "valve_command_limit", "integral_limit")
-(_FF, _M_A, _HALF, _MIN, _TKI, _TRACK, _KP, _KD, _LIM, _ILIM) = range(len(GAINS))
+PID_PARAMS = PID_TABLE.params
+PIDGains = PID_TABLE.gains
+#: The packed gains vector of :func:`pid_step` (the table's order).
+GAINS = PID_TABLE.keys
+(_FF, _M_A, _HALF, _MIN, _TKI, _TRACK, _KP, _KD, _LIM, _ILIM) = PID_TABLE.index(
+    "ff_gain", "m_over_A", "half_drop", "min_drop", "T_ki", "tracking", "kp", "kd",
+    "valve_command_limit", "integral_limit")
 #: The running state: the integrator I [V].
 STATE = ("integral",)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _feedforward(g, r_dot, r_ddot):
-    """u_ff [V] of the module docstring."""
+    """u_ff [V] (docs/CONTROLLER.md, "PID baseline")."""
     if r_dot == 0.0:
         return 0.0
     load_pressure = g[_M_A] * r_ddot  # P_L = m r'' / A
@@ -183,14 +133,16 @@ class PID(KernelLaw):
     ----------
     gains : PIDGains
     state : StateView
-        ``state.integral`` [V], a view of ``state_vector``.
+        ``state.integral`` [V], a view of ``state_vector``; kept by ``update_params`` (held
+        in volts, so a new k_i does not bump the command).
     diagnostics : tuple of float
         ``u, u_unsaturated, z1, z2, u_feedforward, u_p, u_i, u_d`` after :meth:`compute`.
     """
 
     controller_type = "pid"
     SUMMARY = "PID baseline with model feed-forward and anti-windup (not in the paper)"
-    PARAMS = PID_PARAMS
+    TABLE = PID_TABLE
+    PARAMS = PID_TABLE.params
     DIAGNOSTICS = (("u", "V"), ("u_unsaturated", "V"), ("z1", "m"), ("z2", "m/s"),
                    ("u_feedforward", "V"), ("u_p", "V"), ("u_i", "V"), ("u_d", "V"))
     BOUND_RATIOS = ()
@@ -200,21 +152,14 @@ class PID(KernelLaw):
     STATE = STATE
     NONFINITE_FIELDS = ("u", "z1", "z2")
 
-    def update_params(self, values: Mapping[str, object]) -> None:
-        """Use a new complete value set (validated, all-or-nothing); the integrator is kept."""
-        gains = gains_from_values(PIDGains, PID, values, PREFIX)
-        c = _coefficients(gains)
-        vector = np.array([float(getattr(c, n) if hasattr(c, n) else getattr(gains, n))
-                           for n in GAINS])
-        self.gains, self._coef, self.vector = gains, c, vector
-
     def initial_state(self) -> np.ndarray:
         """Integrator at 0."""
         return np.zeros(len(STATE))
 
     def feedforward(self, r_dot: float, r_ddot: float) -> float:
-        """u_ff [V] of the module docstring for reference velocity and acceleration."""
+        """u_ff [V] (docs/CONTROLLER.md, "PID baseline") for reference velocity and
+        acceleration."""
         return _feedforward(self.vector, float(r_dot), float(r_ddot))
 
 
-check_law_class(PID, PIDGains, PREFIX)
+check_law_class(PID)

@@ -1,11 +1,12 @@
 """The control laws by ``controller_type``, and what derives from that choice.
 
-Adding a law = its module (a class implementing :class:`ppc_controller.law.ControlLaw`) and
-one line in :data:`LAWS`. Everything else follows from here: the ``controller_type`` choices,
-the parameters the node declares (:func:`core_group`), the diagnostics layout
-(:func:`diagnostics_contract`), the YAML files and docs/PARAMETERS.md
-(``scripts/dev/gen_config.py``), the ``--controller`` choices of simulate.sh / launch.sh and the
-scripts that loop over laws. No rclpy.
+Adding a law = its module (a class implementing :class:`ppc_controller.law.ControlLaw`; a
+compiled one declares its parameters, gains and packed vector in one
+:class:`ppc_controller.law.LawTable`), one line in :data:`LAWS` and
+``scripts/dev/gen_config.py`` (the YAML files, docs/PARAMETERS.md, the compiled loop's law
+dispatch). Everything else follows from here: the ``controller_type`` choices, the node's
+parameters (:func:`core_group`), the diagnostics layout (:func:`diagnostics_contract`), the
+``--controller`` choices of the scripts. No rclpy.
 """
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ from axis_common import contract
 from axis_common.paramspec import ParamError, ParamGroup, ParamSpec
 from .aappc import AAC, AAPPC
 from .backstepping import Backstepping
-from .law import LAW_INPUTS, ControlLaw
+from .law import LAW_INPUTS, ControlLaw, check_law_class
 from .velocity import VELOCITY_SPECS
 from .pid import PID
 
@@ -31,6 +32,8 @@ LAWS: dict[str, type] = {
     "pid": PID,
     "backstepping": Backstepping,
 }
+for _cls in LAWS.values():  # a law added here that breaks the interface fails at import
+    check_law_class(_cls)
 
 CONTROLLER_TYPE = ParamSpec(
     "controller_type", "aappc", "",
