@@ -5,7 +5,7 @@
 #
 # 1. source scripts/env.sh (venv or system ROS 2 Jazzy, colcon build);
 # 2. scripts/launch.sh for every control law of the registry (ppc_controller/registry.py: AAPPC,
-#    AAC, PID): Case 1 (step), default preset, lockstep, 40 s, recorded to out/demo/<law>/
+#    AAC, PID, backstepping): Case 1 (step), default preset, lockstep, 40 s, recorded to out/demo/<law>/
 #    (the bag run/ with run_0.mcap, params.yaml, logs);
 # 3. scripts/report.sh on the recordings -> out/demo/report.
 # Earlier demo output (out/demo/<law>, report) is replaced. DEMO_OUT=DIR moves it.

@@ -6,7 +6,7 @@
 # It exports REPO_ROOT, PYTHON (the interpreter to use) and ROS_AUTOMATIC_DISCOVERY_RANGE
 # (LOCALHOST unless already set), provides ROS 2 Jazzy, builds the workspace with colcon into
 # <repo>/build, <repo>/install (logs in <repo>/log) and sources <repo>/install/setup.bash, so
-# that `ament_index_python.get_package_prefix()` finds the five packages of src/, exactly as after `source install/setup.bash` in a normal ROS 2 workspace.
+# that `ament_index_python.get_package_prefix()` finds the packages of src/, exactly as after `source install/setup.bash` in a normal ROS 2 workspace.
 #
 # Where ROS 2 comes from:
 #   * a sourced system ROS 2 Jazzy (ROS_DISTRO=jazzy and `python3 -c 'import rclpy'` works):

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """What the live bridge costs the lockstep loop: one graph, with and without the bridge.
 
-    python scripts/bench.sh live [--duration 10] [--repeats 3] [--variants off,idle,viewed]
+    scripts/bench.sh live [--duration 10] [--repeats 3] [--variants off,idle,viewed]
                                  [--record] [--domain-id 33] [--json FILE]
 
 (after ``source scripts/env.sh``). Every run is a real ``scripts/launch.sh`` run (reference

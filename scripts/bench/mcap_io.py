@@ -14,7 +14,7 @@ Measures, for each chunk compression (none / lz4 / zstd):
   * optionally (--paced S) a real-time 2 kHz run of S seconds: wall time between chunk writes.
   * read-back speed of mcap_reader.read_arrays and of the bare iterator (iter_messages).
 
-Usage: python scripts/bench.sh mcap_io [--samples 20000] [--paced 2] [--repeat 3]
+Usage: scripts/bench.sh mcap_io [--samples 20000] [--paced 2] [--repeat 3]
 No DDS and no rclpy are used, so no ROS_DOMAIN_ID is needed.
 """
 from __future__ import annotations

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Measure the plant core's speed: samples per second of ``HydraulicPlant.step``.
 
-Usage: ``python scripts/bench.sh plant [--samples N] [--substeps S ...]``. The input is a
+Usage: ``scripts/bench.sh plant [--samples N] [--substeps S ...]``. The input is a
 0.05 V sine with sign changes (both valve branches of Eq. 3) plus a weak position feedback
 ``-200 V/m * y`` that keeps the open-loop-integrating piston off its end-stops. A 40 s run at
 T = 0.5 ms is 80,000 samples; the closed loop has to finish it in about 2 s.

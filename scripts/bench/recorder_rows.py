@@ -15,7 +15,7 @@ messages (the files are compared: equal bytes, or the script fails):
              drain (``--drain`` received messages; at ~3000 samples/s a 10 ms drain takes
              ~10) queued, then written with one ``RunWriter.write_records`` (numpy).
 
-Usage: python scripts/bench.sh recorder_rows [--samples 40000] [--repeat 5] [--drain 10]
+Usage: scripts/bench.sh recorder_rows [--samples 40000] [--repeat 5] [--drain 10]
 [--compression zstd]. No DDS, no rclpy.
 """
 from __future__ import annotations

@@ -31,7 +31,7 @@ interleaved and compared as ratios within one invocation):
 
 Usage::
 
-    python scripts/bench.sh recording [--seconds 5] [--samples 10000] [--repeat 2]
+    scripts/bench.sh recording [--seconds 5] [--samples 10000] [--repeat 2]
                                       [--depth 1000] [--domain 90] [--only paced,burst,lockstep]
                                       [--modes none,null,recorder] [--launch]
                                       [--launch-duration 10] [--recorder-param NAME:=VALUE]

@@ -36,7 +36,7 @@ the service latency. Every process uses ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOS
 
 Usage::
 
-    python scripts/bench.sh transport [--samples 4000] [--repeat 2] [--domain 62]
+    scripts/bench.sh transport [--samples 4000] [--repeat 2] [--domain 62]
                                       [--variants executor,lean,...] [--no-probe]
 """
 from __future__ import annotations
