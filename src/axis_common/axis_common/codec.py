@@ -1,31 +1,10 @@
 """The one codec of the wire format: labelled ``Float64MultiArray`` and ``rosgraph_msgs/Clock``.
 
-Every array of the graph is a ``std_msgs/msg/Float64MultiArray`` laid out by
-:mod:`axis_common.contract`: ``layout.dim[0]`` = (``"samples@RUN"``, rows, rows * width) where
-RUN is the run identity (:mod:`axis_common.run_identity`; plain ``"samples"`` for a message of
-no run, e.g. typed on a command line),
-``layout.dim[1]`` = (``"k,t,..."``, width, width), ``data_offset`` 0, ``data`` row-major. Its CDR
-(XCDR1, what rmw_fastrtps writes; little endian here) is::
-
-    encapsulation 00 01 00 00 | u32 ndim | per dim: u32 len, label + NUL, pad4, u32 size, u32 stride
-    | u32 data_offset | u32 n | pad8 | n float64
-
-Three views of those bytes, all here and nowhere else:
-
-* :class:`RawArray`: one layout with a fixed number of rows; the bytes before the doubles do
-  not depend on the values, so :meth:`RawArray.encode` is a constant prefix plus ``struct.pack``
-  (0.2 us instead of ~6 us for ``rclpy.serialization``) and :meth:`RawArray.decode` checks every
-  layout byte and unpacks (0.3 us). Nodes use it on the 2 kHz path.
-* :func:`parse_array` / :func:`decode_array`: any ``Float64MultiArray`` (either byte order,
-  XCDR1 or plain XCDR2, any dims), for recordings written by anyone; :func:`decode_rows` checks
-  a message against a contract and returns its rows or the reason it does not fit.
-* :class:`SampleTimeReader`: ``t`` of row 0 at a cached offset (0.4 us), for the recorder's
-  time stamps.
-
-``Clock`` (``builtin_interfaces/Time``: i32 sec, u32 nanosec): :func:`encode_clock`,
-:func:`decode_clock_ns`.
-
-No rclpy, no numpy on the node path (:func:`decode_array` returns a numpy array and imports it).
+Main entries: :class:`RawArray` (one fixed layout: the nodes' 2 kHz path), :func:`decode_rows`
+and :func:`parse_array` (any ``Float64MultiArray``, e.g. a recording's), :class:`SampleTimeReader`
+(the recorder's time stamps), :class:`RowSplitter`, :func:`encode_clock`. The CDR layout and what
+each view costs: docs/NODES.md, "The wire format". No rclpy; numpy only in
+:func:`decode_array`.
 """
 from __future__ import annotations
 
@@ -116,7 +95,7 @@ def encode_array(dims: Sequence[tuple[str, int, int]], data: Sequence[float],
 
 
 class RawArray:
-    """Serialized form of one contract array with a fixed number of rows (see the module doc).
+    """Serialized form of one contract array with a fixed number of rows (the nodes' fast path).
 
     A message that is not byte for byte this layout (another row count, another run's label, a
     big-endian writer, a malformed message) decodes to ``None``: use :func:`decode_rows` for
@@ -305,7 +284,7 @@ class SampleTimeReader:
 
     In a contract array only ``dim[0].size``/``stride`` and the data length vary between
     messages of one stream, so the position of ``k`` and ``t`` does not: the bytes around them
-    are compared and two doubles are read (0.4 us). Any other message is parsed in full.
+    are compared and two doubles are read. Any other message is parsed in full.
     """
 
     __slots__ = ("_cached", "run")

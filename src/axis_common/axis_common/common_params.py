@@ -1,8 +1,8 @@
-"""Parameters several nodes of the graph declare with the same meaning (one declaration each).
+"""Parameters several nodes declare with the same meaning, one declaration each.
 
-``PHYSICAL`` is the axis's physical description (Table 1 of the paper and the friction shapes):
-the plant simulates it, and a model-based controller holds a nominal copy of it under the same
-names (``NODE/NAME`` in ``--set`` gives one node a different value: a model mismatch).
+``PHYSICAL`` is the axis's physical description (Table 1 and the friction shapes), simulated by
+the plant and held as a nominal copy by a model-based controller (``NODE/NAME`` in ``--set``
+gives one node another value: a model mismatch); docs/ARCHITECTURE.md, "The physics kernel".
 """
 from __future__ import annotations
 

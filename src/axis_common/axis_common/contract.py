@@ -1,21 +1,8 @@
-"""The graph's wire contract: topic names and the field order of every Float64MultiArray.
+"""The graph's wire contract: relative topic names and the field order of every array topic.
 
-Declared once here; nodes, recorder, simulator and report all use it. Topic names are
-*relative* (``state``, not ``/axis/state``): a node resolves them in its namespace, so one
-graph runs per namespace (default :data:`DEFAULT_NAMESPACE`, ``/axis``), and tools that look
-at a graph from outside qualify them with :func:`qualify` / :meth:`ArrayContract.topic`.
-The diagnostics layout depends on the control law (its named fields): the controller package
-builds it with :func:`diagnostics_contract` from the law's declaration.
-
-Every array is a table of ``rows x fields`` (row-major). Its ``layout.dim`` carries the
-labels, so a recording can be read without this code:
-
-* ``dim[0]``: ``label = "samples"``, ``size = rows``, ``stride = rows * len(fields)``
-* ``dim[1]``: ``label = "k,t,y,..."`` (comma-separated field names), ``size = len(fields)``,
-  ``stride = len(fields)``
-
-Every row starts with ``k`` (sample index, integral) and ``t`` (sample time ``k * T`` [s]).
-This module does not import rclpy.
+Main entries: the contracts (:data:`STATE`, :data:`REFERENCE`, ...), :func:`diagnostics_contract`
+(a law's layout) and :func:`qualify`. The message layout and why the names are relative:
+docs/NODES.md, "The wire format" and "One graph, one namespace". No rclpy.
 """
 from __future__ import annotations
 
@@ -156,12 +143,9 @@ FIXED_ARRAYS = (STATE, REFERENCE, COMMAND, PLANT_LOG, PLANT_STATUS)
 
 
 #: Where the blocks of the batched topics end, as a fraction of a block after the plant's sample
-#: clock (``k = 0 mod clock_divider``, when the reference generator publishes its next block).
-#: Each publication costs about 0.1 ms on this machine's 2 cores when another process (the
-#: recorder) reads the topic; with equal block sizes (the defaults: 50 samples) the plant_log,
-#: the reference and the diagnostics blocks then fall on three different samples instead of one
-#: (the composed graph does all three on its one thread; docs/ARCHITECTURE.md, "Realtime on
-#: one thread").
+#: clock (``k = 0 mod clock_divider``, when the reference generator publishes its next block):
+#: with equal block sizes the plant_log, reference and diagnostics publications fall on three
+#: samples, not one (docs/NODES.md, "Realtime on one thread").
 BLOCK_PHASE = {PLANT_LOG.name: 1.0 / 3.0, DIAGNOSTICS_NAME: 2.0 / 3.0}
 
 

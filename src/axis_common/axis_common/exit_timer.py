@@ -1,19 +1,8 @@
 """A process exit that fires even while a thread holds the GIL: the teardown's last resort.
 
-A finished node destroys its node and shuts rclpy down. Once in a while (about one run in a
-hundred, under load) the middleware spins at 100 % CPU inside that teardown, in a C call
-that holds the GIL. A ``threading.Timer`` cannot fire then (it needs the GIL to run), so the
-process spun for minutes after its work was done and flushed, and its launcher waited.
-
-:func:`exit_later` arms a POSIX timer whose expiry runs ``_exit(status)`` in a thread of the C
-library (``timer_create`` with ``SIGEV_THREAD``: the C library starts a thread that calls the
-notify function with the timer's value, here the status). No Python code runs when it fires,
-so the GIL does not matter. Before it, ``faulthandler.dump_traceback_later`` (also GIL-free)
-prints every thread's Python stack to stderr under a ``Timeout`` header, so a stuck teardown
-says where it was.
-
-Linux with glibc only (the layout of ``struct sigevent`` below is the x86-64 / aarch64 one);
-elsewhere :func:`exit_later` returns None and the caller keeps its Python timer.
+Main entry: :func:`exit_later` (a POSIX ``SIGEV_THREAD`` timer whose expiry calls ``_exit``,
+after a GIL-free stack dump). Why a Python timer is not enough: docs/ARCHITECTURE.md, "A node's
+start and end". Linux with glibc only; elsewhere :func:`exit_later` returns None.
 """
 from __future__ import annotations
 

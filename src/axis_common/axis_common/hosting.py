@@ -1,23 +1,8 @@
 """A node driven by callbacks on a shared executor: the composed graph's controller and reference.
 
-In separate processes every node runs its own loop (``run()``) and pulls its inputs. Hosted on
-one executor with the plant (:mod:`axis_runtime.composed`), only the plant keeps a loop; the
-controller and the reference generator do their per-message work in their subscriptions'
-callbacks, which the plant's ``spin_once`` calls run (:mod:`axis_common.transport`). So no
-thread has to be woken between state k and command k.
-
-:class:`Hosting` is what such a node shares with the others:
-
-* every handler (an inbox's callback, the timer) returns ``None`` while the node goes on, or
-  the node's exit status when it ends; exceptions map to exit statuses exactly as around
-  ``run()`` (:func:`~axis_common.node_support.guarded_run`: :class:`PeerError` 3,
-  ``ForeignRun`` 4, interrupted 130, anything else logged with its traceback, 1). An exception
-  never leaves a callback: it would come out of the plant's ``spin_once``, in the plant's loop.
-* a timer every ``period_s`` does what a loop does between messages: timeouts, a vanished
-  peer, a start-up wait (:class:`~axis_common.node_support.ReadyGate`).
-* what blocks (``wait_for_all_acked`` at the end) is not done in a callback, where it would
-  stall the plant's schedule: the node leaves it to :meth:`conclude`, which the host calls once
-  the plant's loop is over.
+Main entry: :class:`Hosting` (handlers per inbox, a timer for timeouts, the blocking end left to
+:meth:`Hosting.conclude`). How the composed graph runs and why nothing may block in a callback:
+docs/NODES.md, "The composed graph".
 """
 from __future__ import annotations
 
@@ -33,7 +18,7 @@ Handler = Callable[[], Optional[int]]
 
 
 class Hosting:
-    """The callback-driven mode of ``node`` (see the module docstring).
+    """The callback-driven mode of ``node`` (docs/NODES.md, "The composed graph").
 
     Parameters
     ----------

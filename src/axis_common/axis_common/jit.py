@@ -1,14 +1,8 @@
 """Compiled kernels whose compiler is imported when a kernel is first needed, not before.
 
-Every kernel of the project (the plant step, the reference, the laws, the closed loop) is
-declared with :func:`njit`, numba's decorator with the same options. Importing numba costs
-about half a second, which a process that only declares parameters, records, reports or
-refuses a bad flag should not pay. So until a kernel is first called (or :func:`compile_all`
-is), a decorated function is a :class:`LazyKernel`; then numba is imported, every pending
-kernel becomes a numba dispatcher (compiled, or loaded from numba's cache, at its first call
-as usual) and every module global of the project's packages that held a pending kernel is
-rebound to its dispatcher, so that compiled callers find compiled callees. Kernels declared
-after that are dispatchers at once. The arithmetic is numba's in every case. No rclpy.
+Main entries: :func:`njit` (numba's decorator, applied lazily), :func:`compile_all`,
+:func:`compiled`. A process that only declares parameters, records or reports never imports
+numba: docs/ARCHITECTURE.md, "One implementation, three paths: the kernels". No rclpy.
 """
 from __future__ import annotations
 

@@ -1,13 +1,8 @@
 """Shared by the graph's nodes: node base class, ``main`` wrapper, peer checks, exit codes.
 
-Imported by the plant, controller and reference nodes (and the recorder uses the same
-parameter bridge). Exit statuses of every node: 0 finished, 1 fault, 2 invalid start-up
-parameter, 3 missing peer or timeout, 4 a message of another run on one of its topics
-(:mod:`axis_common.run_identity`), 5 (recorder) the recording is incomplete, 130 interrupted. Only rclpy's public API is used.
-
-Started by ``scripts/launch.sh`` (``AXIS_PARENT_PID`` set to its pid), a node ends with its
-launcher, even a SIGKILLed one: :func:`arm_parent_death` (called by :func:`run_node` and by
-the recorder's ``main``).
+Main entries: :class:`NodeBase`, :func:`run_node` (every node's ``main``), :func:`guarded_run`,
+:func:`teardown`, the ``EXIT_*`` statuses. Exit statuses, the parent-death signal and the
+teardown watchdog: docs/ARCHITECTURE.md, "A node's start and end". Only rclpy's public API.
 """
 from __future__ import annotations
 
@@ -53,9 +48,9 @@ PARENT_PID_ENV = "AXIS_PARENT_PID"
 _PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 _WATCH_S = 0.5         # poll period of the launcher watch (launcher not the direct parent)
 #: History of the per-sample writers. Reliable keep_last drops the oldest sample when full, even
-#: if a slow subscriber (the recorder, starved for CPU on the shared cores) has not acknowledged
-#: it yet: 1 s of samples at 2 kHz covers such stalls. Publishing cost the same (43 vs 48 us per
-#: state at depth 1000 vs 10).
+#: if a slow subscriber (the recorder, starved for CPU) has not acknowledged it yet: 1 s of
+#: samples at 2 kHz covers such stalls, at no measurable publishing cost (docs/PERFORMANCE.md,
+#: "Figures behind constants in the code").
 WRITER_DEPTH = 2000
 _TEARDOWN_S = 5.0     # longest wait for the middleware to tear down, then exit anyway
 
@@ -204,17 +199,10 @@ def _proc_stat(pid: int) -> tuple[int, str] | None:
 def arm_parent_death(sig: int = signal.SIGTERM) -> str:
     """End this process with ``sig`` when the launcher named by ``AXIS_PARENT_PID`` dies, even
     by SIGKILL (which it cannot pass on to its nodes). Returns how: ``""`` (not asked, not
-    Linux, or the launcher is no ancestor: a leaked variable), ``"pdeathsig"`` or ``"watch"``.
-
-    * The launcher is the direct parent (launch.sh runs the executable itself): Linux
-      ``prctl(PR_SET_PDEATHSIG, sig)``, then ``getppid()`` is checked once more, so a launcher
-      that died before the call (the node was re-parented already) still ends the node.
-    * A process in between (under ``ros2 run`` the node's parent is the ros2 process, which
-      outlives a SIGKILLed launch.sh; or PPC_NODE_WRAPPER): the parent-death signal is armed
-      for that parent and a daemon thread checks every 0.5 s that the launcher (same pid and
-      start time) still exists.
-    The signal reaches the node's handlers like a ``kill``: the plant, controller and reference
-    generator end with 130, the recorder finishes its file. No-op off Linux.
+    Linux, or the launcher is no ancestor: a leaked variable), ``"pdeathsig"`` (the launcher is
+    the direct parent: ``prctl(PR_SET_PDEATHSIG)``) or ``"watch"`` (a process in between, e.g.
+    ``ros2 run``: a thread polls the launcher every 0.5 s). docs/ARCHITECTURE.md, "A node's
+    start and end". No-op off Linux.
     """
     value = os.environ.get(PARENT_PID_ENV, "")
     if not value or not sys.platform.startswith("linux"):
@@ -318,7 +306,7 @@ def _build_and_run(factory: Callable[[], NodeBase], name: str, holder: list) -> 
     holder.append(node)
     # Everything allocated so far (rclpy, numpy, the node) is long-lived: keep it out of the
     # cyclic collector, so that a full collection during the 2 kHz loop scans only what the
-    # loop allocates (a gen-2 pass over ~10^5 start-up objects would be a pause of ms).
+    # loop allocates, not the start-up objects (a pause of milliseconds otherwise).
     gc.collect()
     gc.freeze()
     return guarded_run(node, name)
@@ -353,12 +341,11 @@ def teardown(nodes: Sequence[NodeBase], name: str, code: int, executors: Sequenc
     """Destroy the nodes, shut down ``executors`` (shared ones, once their nodes are gone) and
     shut rclpy down, under a watchdog.
 
-    Fast DDS 2.14 was seen (once in about a hundred runs) spinning for minutes at 100 % CPU in
-    ``DomainParticipant::set_listener`` inside ``rcl_node_fini`` after a finished run. The work
-    is done and flushed by then, so after ``_TEARDOWN_S`` the process exits with its status:
-    a Python timer that says so, and, for a spin inside a C call that holds the GIL (the timer
-    cannot run then), :func:`~axis_common.exit_timer.exit_later` one second later, which
-    prints every thread's stack first.
+    The middleware can spin at 100 % CPU inside ``rcl_node_fini`` after a finished run
+    (docs/ARCHITECTURE.md, "A node's start and end"). The work is done and flushed by then, so
+    after ``_TEARDOWN_S`` the process exits with its status: a Python timer that says so, and,
+    for a spin inside a C call that holds the GIL, :func:`~axis_common.exit_timer.exit_later`
+    one second later, which prints every thread's stack first.
     """
     def hard_exit() -> None:
         print(f"[WARN] [{time.time():.9f}] [{name}]: middleware teardown did not finish within "

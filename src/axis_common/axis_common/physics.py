@@ -1,20 +1,9 @@
 """The compiled step of the plant: Eqs. (1)-(4) with RK4, on a packed parameter vector.
 
-The one implementation of the plant's arithmetic. :class:`hydraulic_plant.model.HydraulicPlant`
-(what the plant node and the in-process simulator hold) calls :func:`plant_step` once per
-sample; the batch engine (``axis_offline.batch``) calls the same function inside its compiled
-loop, so a lane of a batch, an in-process run and a lockstep run over ROS compute the same
-numbers bit for bit. Compiled with numba (``cache=True``: the first use on a machine compiles
-and stores the machine code next to this file, later processes load it), IEEE arithmetic
-(no fast-math, no fused multiply-add), ``error_model="numpy"`` (a division by zero gives
-inf/nan, which the finiteness check then reports, instead of raising).
-
-Parameters travel as one float64 vector laid out by :data:`PLANT_VECTOR` (:func:`pack`);
-the state as ``(y, v, P1, P2)``. :func:`plant_step` returns a status code
-(:data:`OK`, :data:`BAD_INPUT`, :data:`END_STOP_1`, :data:`END_STOP_2`,
-:data:`NON_FINITE`), the instant it refers to and the new state (the last substep's state for
-a fault, so the message can show it). The expressions and their order are those of the model
-documented in :mod:`hydraulic_plant.model`. No rclpy.
+Main entries: :func:`pack` (:data:`PLANT_VECTOR` of a validated value set), :func:`plant_step`
+(one sample: a status code such as :data:`OK`, the instant and the state). The one implementation
+of the plant's arithmetic, shared by the plant and the controller's predictor:
+docs/ARCHITECTURE.md, "The physics kernel"; the model: docs/MODEL.md. No rclpy.
 """
 from __future__ import annotations
 

@@ -1,9 +1,9 @@
 """The axis's physical model description: Table 1, the Section 4 profiles, the initial state
 and the integrator, with the rules that keep them consistent (no sensors, no transport).
 
-The plant simulates it and a model-based controller's predictor holds a nominal copy of it
-(docs/MODEL.md). Values are SI; a time-varying quantity is a profile ``offset + amplitude *
-sin(angular_frequency * t + phase)`` with four parameters each (``<profile>.offset`` ...).
+Main entry: :data:`AXIS_MODEL`. A time-varying quantity is a profile ``offset + amplitude *
+sin(angular_frequency * t + phase)`` (four parameters ``<profile>.offset`` ...); values are SI.
+The model: docs/MODEL.md; who holds it: docs/ARCHITECTURE.md, "The physics kernel".
 """
 from __future__ import annotations
 

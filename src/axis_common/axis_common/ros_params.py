@@ -1,57 +1,9 @@
 """ROS side of the parameter declarations: descriptors, checked start-up values, live updates.
 
-Everything here is derived from :mod:`axis_common.paramspec`; no rule is written twice. Only
-rclpy's public API is used: a node made with :func:`node_options` has its overrides declared by
-rclpy, :func:`declare_group` validates and re-declares them.
-
-Declaration (:func:`declare_group`)
-    Every :class:`ParamSpec` becomes a ROS parameter with a ``ParameterDescriptor``: the
-    description with its unit (``spec.full_description()``), the static type, ``read_only``, a
-    ``FloatingPointRange``/``IntegerRange`` (``step = 0``) from the bounds and, for strings with
-    choices, ``additional_constraints = "one of: ..."``. Values from ``--ros-args --params-file``
-    or ``-p`` are validated with the same :meth:`ParamGroup.validate` as everything else before
-    anything is declared; an invalid one raises :class:`ParamError` naming the parameter (the
-    node's ``main`` exits with :data:`EXIT_BAD_PARAMETERS` = 2, see :func:`startup_error`).
-
-What rclpy 7.1.6 does, and what this module adds
-    * rclpy checks the range itself (``Node._apply_floating_point_range``): it orders
-      ``from_value``/``to_value`` with min/max, always accepts values within ``rel_tol = 1e-6``
-      of an end, skips the step test for ``step = 0.0``, and accepts ``1e30``, ``DBL_MAX`` and
-      ``inf`` bounds. One-sided bounds are therefore declared with ``+-DBL_MAX`` (``inf`` works in
-      rclpy but not every tool prints it). rclpy's ranges are inclusive; ``min_exclusive`` is
-      written into ``additional_constraints`` and enforced by :meth:`ParamSpec.validate`.
-    * A statically typed DOUBLE refuses an INTEGER (``Wrong parameter type, expected
-      'Type.DOUBLE' got 'Type.INTEGER'``), yet ``ros2 param set /node k1 500`` sends one (the CLI
-      value goes through ``yaml.safe_load``). ``dynamic_typing=True`` would avoid that but lets
-      rclpy overwrite the stored descriptor's type with whatever arrives (even when the value is
-      then refused) and allows undeclaring. Instead the parameters stay statically typed and one
-      ``add_pre_set_parameters_callback`` per node (Jazzy; it may rewrite the list) passes every
-      incoming value through :meth:`ParamSpec.validate`: a valid value is replaced by the coerced
-      one of the declared type (INTEGER 500 -> DOUBLE 500.0, stored as DOUBLE); an invalid one
-      (wrong type, out of range, non-finite, undeclare request) is replaced by a placeholder
-      carrying the current value and the reason, which rclpy's own checks let through and the
-      on-set callback refuses with exactly that reason (``parameter 'k1' = -5.0 is out of range:
-      must be > 0.0``). Read-only parameters are left to rclpy, whose reason is
-      ``Trying to set a read-only parameter: sample_time.``
-    * A name the node does not declare gets ``parameter 'k_1' is not declared by /node; did you
-      mean 'k1'?`` (rclpy's own reason lists no name: ``Invalid access to undeclared
-      parameter(s): []``).
-    * rclpy calls *all* pre-set callbacks and concatenates their lists, so a node must not add a
-      second pre-set callback of its own.
-    * ``ros2 param set`` parses its value with ``yaml.safe_load`` (YAML 1.1): ``5e-4`` is a
-      *string* there (a float needs a dot: ``5.0e-4``), while rcl's parameter-file parser reads
-      ``5e-4`` as a double. A numeric string for a double is still refused, with a hint.
-    * The pre-set callback runs only for ``set_parameters*`` (service or local), never for
-      declarations; start-up values are checked by :func:`declare_group` instead.
-
-Live updates (:class:`LiveParameters`)
-    Validation in the on-set callback (all-or-nothing with :meth:`ParamGroup.merged`, so a rule
-    such as ``phi1_final < phi1_initial`` is checked against the other current values), commit in
-    the post-set callback (runs only when every on-set callback accepted): the new snapshot is
-    logged, ``revision`` is incremented and the snapshot is left pending; the control loop picks
-    it up between two samples with :meth:`LiveParameters.take_pending`, which calls
-    ``on_change(values, changed_names)``. The ``SetParameters`` service sets parameters one at a
-    time; to change two parameters that constrain each other use ``set_parameters_atomically``.
+Main entries: :func:`node_options` with :func:`declare_group` (declares a group, start-up values
+validated first) and :class:`LiveParameters` (validated live changes, applied between two
+samples). Everything is derived from :mod:`axis_common.paramspec`, on rclpy's public API only.
+What rclpy does and what this module adds: docs/ARCHITECTURE.md, "The path of one parameter".
 """
 from __future__ import annotations
 

@@ -1,22 +1,9 @@
 """Run identity: which graph run a message belongs to, and what a node does with another's.
 
-Two graphs on one ROS_DOMAIN_ID and namespace, a stray publisher, or a recorder left over from
-an earlier run would otherwise mix runs silently. So every run has an id, and every array
-message carries it in its ``layout.dim[0]`` label (``samples@<id>``,
-:func:`axis_common.codec.samples_label`). The id is the ``run_id`` parameter of every node
-(:data:`RUN_ID`; ``scripts/launch.sh`` gives all nodes of a run the same fresh one). Left empty,
-the plant makes one up (:func:`new_run_id`) and the other nodes adopt the id of the first
-message they receive from the plant.
-
-A node checks the id of every array message before it acts on it: the fast decoders
-(:class:`axis_common.codec.RawArray`) hold the label in their constant prefix, so a message of
-another run never decodes on the fast path, and the checked path raises :class:`ForeignRun`,
-whose text names the topic, both ids and the publishers DDS lists for the topic. The node then
-stops with fault :data:`axis_common.node_support.FAULT_FOREIGN` (exit status 4). ``Clock``
-messages (``sample_clock``) cannot carry an id: a node following them refuses a second
-publisher instead (:func:`check_single_publisher`).
-
-No rclpy import: the node is passed in where the graph is queried.
+Main entries: :class:`RunIdentity` (a node's id: fixed by ``run_id`` or adopted from the
+plant), :class:`RunRows` (a topic's decoder that refuses other runs' messages),
+:class:`ForeignRun`, :func:`check_single_publisher` (for ``Clock`` topics, which carry no id).
+Why and how: docs/NODES.md, "Run identity". No rclpy import.
 """
 from __future__ import annotations
 

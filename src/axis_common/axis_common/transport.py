@@ -1,41 +1,9 @@
-"""The 2 kHz transport on rclpy's public API: serialized messages, one executor per node.
+"""The 2 kHz transport on rclpy's public API: serialized messages, one EventsExecutor per node.
 
-Messages travel as CDR bytes: publishers get ``bytes`` from :mod:`axis_common.codec`
-(``Publisher.publish`` accepts them), subscriptions are ``raw=True`` and deliver bytes. So
-nothing is (de)serialized by rclpy on the sample path, and the nodes never touch a message
-object.
-
-The loop
---------
-A node's loop is written as a sequence (publish state k, wait for command k, step), so it
-pulls its inputs: every subscription is an :class:`Inbox` whose callback only appends the bytes
-to a queue, and :meth:`NodeLoop.take` runs the node's executor one event at a time
-(``spin_once``) until the inbox it waits for has something or the timeout passes. Everything
-else the executor serves in between (the parameter services behind ``ros2 param set``, the
-``/clock`` subscription of ``use_sim_time``, the other inboxes) runs on the loop's thread, so
-parameter callbacks never race the control step.
-
-The executor is ``rclpy.experimental.EventsExecutor``: the general ``SingleThreadedExecutor``
-rebuilds a wait set and goes through tasks and futures for every callback, which at 2 kHz
-costs more than DDS itself (563 us against 283 us per lockstep round trip measured here on
-two processes; the earlier hand-made wait-set loop on rclpy's private layer measured
-268 us). ``scripts/bench.sh lockstep`` compares the graph on this path with that old loop side
-by side.
-
-Composition: one executor for several nodes
--------------------------------------------
-The composed graph (:mod:`axis_runtime.composed`) hosts the plant, the controller and the
-reference generator on ONE executor in one thread (:func:`new_executor`,
-:meth:`NodeLoop.share`): the plant's loop is the only loop, and every ``take`` / ``wait`` of it
-also serves the other nodes' events, whose nodes then run callback-driven
-(:meth:`Inbox.notify`: the per-message work runs in the subscription's callback). So state k ->
-controller -> command k happens inside the plant's own ``spin_once`` calls, with no thread
-wake-up in between. A callback must never spin the executor itself (the EventsExecutor refuses
-a re-entrant spin): a node that must wait for an input keeps its work pending and finishes it in
-that input's callback.
-
-Ctrl-C / SIGTERM: rclpy's signal handler shuts the context down, which wakes the executor;
-:meth:`NodeLoop.ok` turns false and the loop ends.
+Main entries: :class:`NodeLoop` (a node's loop pulls its inputs with :meth:`NodeLoop.take`,
+serving the node's other events meanwhile; :meth:`NodeLoop.share` puts several nodes on one
+executor) and :class:`Inbox` (a raw subscription that queues bytes). Why this executor, and how
+the composed graph runs on it: docs/NODES.md, "Transport".
 """
 from __future__ import annotations
 
@@ -126,7 +94,7 @@ def new_executor(context):
 
 
 class NodeLoop:
-    """The node's executor, driven by the node's own loop (see the module docstring).
+    """The node's executor, driven by the node's own loop (docs/NODES.md, "Transport").
 
     Parameters
     ----------
@@ -203,8 +171,8 @@ class NodeLoop:
 
     def drain(self, inbox: Inbox, limit: int = 100_000) -> int:
         """Serve the events already queued at the executor until one adds nothing to ``inbox``;
-        returns how many messages it added. Costs one idle ``spin_once(0)`` at the end
-        (about 60 us here): for catching up after a pause, not for every sample."""
+        returns how many messages it added. Costs one idle ``spin_once(0)`` at the end: for
+        catching up after a pause, not for every sample."""
         start = len(inbox)
         for _ in range(limit):
             before = len(inbox)
@@ -221,7 +189,7 @@ class NodeLoop:
         instead of waiting: hosted with it, the controller runs only inside its spin, and
         state k -> command k takes two events (the state's callback, the command's); without
         them every step of a catch-up would miss its command. With an own executor the peers
-        run elsewhere and this is a no-op (an idle ``spin_once(0)`` costs ~65 us)."""
+        run elsewhere and this is a no-op (an idle ``spin_once(0)`` is not free)."""
         if not self.shared:
             return
         spin_once = self._spin_once

@@ -1,19 +1,9 @@
 """Batch engine: N closed-loop runs advanced together by the compiled loop, one lane each.
 
-Each lane has its own plant parameters (and with them its disturbance profiles), reference,
-command delay and controller parameters: one :class:`~axis_runtime.config.RunConfig` per lane,
-resolved and validated as for ``simulate.sh``. The lanes of one law run in one call of
-:func:`axis_offline.closed_loop.run_lanes` (numba ``prange`` over lanes, ``threads`` of them at
-once); a lane that faults stops alone, with its time and cause, and the others go on.
-
-Every lane runs exactly the calls of the in-process simulator (the same compiled
-``closed_loop`` over the same kernels, the same vectors), so its trajectory is bit for bit
-the ``simulate.sh`` trajectory of its configuration. Its metrics are accumulated while it
-runs (:data:`axis_offline.closed_loop.ACC`) instead of computed from the stored series: the
-extrema are identical, the sums are taken in another order, so ``mean_abs_z1``,
-``std_abs_z1`` and ``rms_z1`` agree with :func:`axis_offline.metrics.compute_metrics` to about
-1e-13 relative (tested at 1e-12). No time series is kept; re-run a lane with ``simulate.sh``
-(the study's worst cases list the command) to see one. No rclpy.
+Main entry: :func:`run_batch` (one :class:`~axis_runtime.config.RunConfig` per lane; the lanes of
+one law in one :func:`axis_offline.closed_loop.run_lanes` call; a faulting lane stops alone).
+Each lane is bit for bit its ``simulate.sh`` trajectory; its metrics are accumulated, not
+stored: docs/OFFLINE.md, "Offline runs". No rclpy.
 """
 from __future__ import annotations
 

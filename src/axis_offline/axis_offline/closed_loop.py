@@ -1,17 +1,9 @@
 """The compiled closed loop: reference, law and plant kernels of one run, sample by sample.
 
-Sample ``k`` (``t_k = k T``): ``reference_eval`` gives ``r, r', r''``; the law kernel maps the
-state of sample ``k`` and that reference to ``u_k``; the command delay (a FIFO of ``d``
-commands, :class:`hydraulic_plant.delay.CommandDelay`) gives the command to apply; the plant
-kernel integrates to ``t_{k+1}``. These are the calls the lockstep node graph makes, through
-the same compiled functions, so every path computes the same numbers bit for bit:
-:func:`closed_loop` is what the in-process simulator runs block by block (recording rows) and
-what each lane of the batch engine runs (:func:`run_lanes`, accumulating metrics only).
-
-Metrics accumulated per run (:data:`ACC`, over the samples whose command was computed; the
-steady window is the samples from ``steady_k0`` on): the definitions of
-:func:`axis_offline.metrics.compute_metrics`, as running sums and extrema (the std of |z1| by
-Welford's update). No rclpy.
+Main entries: :func:`closed_loop` (samples ``k0 .. k1-1`` of one run: the calls of the lockstep
+node graph, through the same kernels) and :func:`run_lanes` (the batch engine's lanes); the
+metrics accumulator :data:`ACC`. docs/ARCHITECTURE.md, "One implementation, three paths: the
+kernels" and "Offline runs". No rclpy.
 """
 from __future__ import annotations
 
@@ -68,8 +60,9 @@ def refresh_cache() -> bool:
             return False
     except OSError:
         pass
-    for pattern in ("closed_loop.*.nb[ic]", "law_dispatch.*.nb[ic]"):
-        for old in cache.glob(pattern):
+    dispatch_cache = Path(law_dispatch.__file__).parent / "__pycache__"
+    for folder, pattern in ((cache, "closed_loop.*.nb[ic]"), (dispatch_cache, "law_dispatch.*.nb[ic]")):
+        for old in folder.glob(pattern):
             old.unlink(missing_ok=True)
     try:
         cache.mkdir(exist_ok=True)

@@ -1,23 +1,9 @@
 """The paper's figures (Figs. 3-9 for Case 1, 10-16 for Case 2) and the law comparison, from
 run tables.
 
-A *run* is a mapping of column name -> array with at least ``t, r, y, u, z1``, as produced by
-the in-process simulator or decoded from a recording; a law's other diagnostics are drawn when
-present: ``theta1..6`` (``true_theta1..6`` optional), ``z2``, ``z3``, and the bounds ``Phi1..3``
-around z1..z3. A law without them (the PID baseline) gets the tracking, z1 and input figures
-(and z2 when it has one) without bound curves. Several runs overlay in the z1 figure (for
-example AAPPC vs AAC).
-
-How they are drawn
-    Symbols in mathtext (``$z_1$``, ``$\\pm\\Phi_1$``, ``$\\theta_4 \\to -f/m$``); every axis
-    names its SI unit (mm, µm where the paper's magnitudes need it). The legend is one per
-    figure, above the axes (never over data). Where runs overlay, :data:`TOP` (AAPPC, the
-    paper's law) is drawn last and with the highest zorder. A zoom panel shows the steady-state
-    window of the metrics (the last :data:`ZOOM_WINDOW_S` seconds) with a y range over every
-    sample of every run in that window plus a margin (:func:`zoom_limits`), so it holds every
-    peak the metrics count. The caption is not in the image: :attr:`PaperFigure.caption`
-    (markdown, :func:`markdown`) goes next to it in the document. Each figure is saved in every
-    format of :data:`FORMATS` (PNG and SVG).
+Main entries: :func:`paper_figures`, :func:`law_comparison`, :func:`markdown` (the captions).
+A run is a mapping column -> array with at least ``t, r, y, u, z1``. What is drawn and how:
+docs/OFFLINE.md, "Reports and figures".
 """
 from __future__ import annotations
 
@@ -231,7 +217,8 @@ def _input(m: Run):
 
 def case_figures(runs: Mapping[str, Run], case: str, first_number: int,
                  main: Optional[str] = None, top: Optional[str] = TOP) -> list[PaperFigure]:
-    """The figures of one case (up to seven, see the module docstring), drawn and open.
+    """The figures of one case (up to seven: docs/OFFLINE.md, "Reports and figures"),
+    drawn and open.
 
     Parameters
     ----------

@@ -1,23 +1,8 @@
 """Run metrics shared by the in-process simulator and the recording report.
 
-The steady-state window is the last ``steady_window`` seconds of the run (10 s by default,
-[30 s, 40 s] for the paper's 40 s runs). Metrics of the literature, reported in metres here
-(the report shows micrometres): M_e = max|e|, mu = mean|e|, sigma = sqrt(mean((|e| - mu)^2)),
-RMS e, of the tracking error ``e = y - r`` of the plant at each sample (:func:`tracking_error`;
-the keys keep the paper's name z1). That is the law's z1 when the law sees the plant's state at
-its own sample; a law that acts on a predicted state (``delay_compensation``) or on measured
-values (sensor noise) has a z1 of its own, which the figures show but the metrics do not use.
-
-Bound metrics use the law's bound ratios chi_i = z_i / Phi_i (``BOUND_RATIOS`` of
-``ppc_controller.law.ControlLaw``, any number, the first being z1's): ``max_abs_chi`` has one
-entry per ratio, and ``bounds_held``, ``z1_left_phi1``, ``first_phi1_exit_time`` are ``None``
-for a law without bound ratios (no prescribed bound to hold or leave).
-
-A recording of a realtime run may lack the controller's row of a few samples (the controller
-acts on the newest state and skips one it is too late for): ``computed`` marks the samples
-that have one. The tracking error metrics use every sample (``y`` and ``r`` are recorded for
-each); ``u`` and the bound ratios only the computed ones, so ``bounds_held`` means "held at
-every sample the controller computed".
+Main entries: :func:`compute_metrics` (M_e, mu, sigma, RMS of the tracking error over the steady
+window; bound metrics from the law's bound ratios) and :class:`RunningMetrics`. The definitions,
+and which samples each metric uses: docs/OFFLINE.md, "Metrics".
 """
 from __future__ import annotations
 
@@ -55,8 +40,8 @@ def bound_ratios_of(controller_type: str, columns) -> tuple[str, ...]:
 
 
 def tracking_error(columns) -> np.ndarray:
-    """``e = y - r`` [m] of a block of columns (the true tracking error, see the module
-    docstring)."""
+    """``e = y - r`` [m] of a block of columns (the true tracking error, docs/OFFLINE.md,
+    "Metrics")."""
     return np.asarray(columns["y"], float) - np.asarray(columns["r"], float)
 
 
@@ -84,7 +69,7 @@ def compute_metrics(t: np.ndarray, z1: np.ndarray, u: np.ndarray, chi: np.ndarra
         Requested run length [s]; the steady window is ``[duration - steady_window, duration]``.
     computed : bool array of shape (n,), optional
         The samples the controller computed (default: all); ``u`` and ``chi`` of the others
-        are not used (see the module docstring).
+        are not used (docs/OFFLINE.md, "Metrics").
     """
     t = np.asarray(t, float)
     z1 = np.asarray(z1, float)

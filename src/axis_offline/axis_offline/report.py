@@ -1,62 +1,8 @@
 """``scripts/report.sh BAG|FILE.mcap [BAG2 ...] --out DIR [--csv TOPIC ...]``.
 
-Turns recordings into the paper's figures, a metrics table and ``metrics.json``, without the
-project's nodes and without rclpy: :func:`axis_runtime.mcap_reader.read_arrays` decodes the
-``Float64MultiArray`` topics by their layout labels.
-
-The run's topics (:func:`run_namespace`)
-    A recording holds one graph's topics in its namespace (``/axis/state``, ...): the one
-    named by the ``run`` metadata's ``namespace`` (the recorder writes the namespace it ran
-    in), else the namespace of the one ``Float64MultiArray`` topic whose name ends with
-    ``/state``. ``--csv`` takes relative names (``state``: in the run's namespace) or absolute
-    ones.
-
-A run's columns (:func:`run_columns`)
-    ``/axis/state`` (``y, v, P1, P2``), ``/axis/reference`` (``r, r_dot, r_ddot``) and
-    ``/axis/controller_diagnostics`` (``u, z1..3, chi1..3, Phi1..3, theta1..6, ...``) rows are
-    joined by the sample index ``k``: a sample is in the run when the state and the reference
-    have it (the reference runs ahead of the plant) and ``k < N = round(duration / T)`` (the
-    plant's final state ``N``, and the controller's answer to it, are not part of the run, as
-    in the simulator). ``computed`` is 1 where the sample has its diagnostics row; where it
-    has none, the diagnostics columns are nan. In lockstep the controller answers every state,
-    so a missing row makes the run ``incomplete``; in realtime the controller acts on the
-    newest state and skips one it is too late for, so the run stays ``ok``, the samples
-    without a row are counted (``samples_not_computed`` in ``metrics.json``, and a warning)
-    and ``u`` and the bound metrics are taken over the computed samples
-    (:func:`axis_offline.metrics.compute_metrics`).
-    Rows from the first diagnostics row with ``fault != 0`` on are left out, as the in-process
-    simulator leaves out the faulting sample. ``true_theta1..6`` come from the recorded plant
-    parameters through the plant *model* (``HydraulicPlant.true_theta``), when the recording's
-    ``run`` metadata holds every plant parameter.
-
-Metrics (:func:`axis_offline.metrics.compute_metrics`, the in-process simulator's keys)
-    ``duration`` = the recorded ``hydraulic_plant/duration`` when > 0, else samples x T.
-    ``status``: ``ok``; ``controller fault at t=... s (chi_i): ...`` (first diagnostics row
-    with ``fault != 0``; ``fault_time`` = its ``t``, as the simulator's ``ControllerFault``);
-    ``plant fault at t=... s: ...`` (last ``/axis/plant_status``); or ``incomplete: ...`` when
-    samples are missing (a truncated file, a recorder that stopped early, messages lost) --
-    a run that is not ``ok`` has no steady-state metrics, as in the simulator. A lockstep
-    recording of a run gives exactly the in-process simulator's numbers (same values, same
-    formulas; checked on a launch.sh run: every column and metric identical).
-
-Outputs in DIR
-    ``metrics.json`` (one entry per file, keyed ``controller/scenario`` from the metadata or
-    the file stem), ``metrics.md`` (M_e, mu, sigma, RMS of z1 in um over the steady window,
-    max |u|, bounds held; then the figures with their captions), the seven figures per
-    scenario as PNG and SVG (``figures.paper_figures``: Case 1 = step, Figs. 3-9; Case 2 =
-    sine, Figs. 10-16; every run of a scenario overlaid in the z1 figure, AAPPC on top) and,
-    with ``--csv TOPIC``, ``<topic>.csv`` (``axis_state.csv``; prefixed with the run label
-    when several files are given) headed by the layout labels.
-
-Progress
-    A bar on stderr (files decoded, figures written, with ETA) when stderr is a terminal;
-    ``--progress`` shows it anyway, ``--no-progress`` never. stdout carries only the summary
-    lines.
-
-Exit status: 0; 2 bad input (missing or non-regular file, not MCAP, a corrupt record, a file
-with no run in it, unknown ``--csv`` topic) with a message, never a traceback; a truncated
-file, or one with corrupt chunks (skipped), is reported as far as it is readable, with a
-warning, and also gives 2.
+Main entries: :func:`main`, :func:`load_run` (a recording -> the run's columns, status and
+metrics, without rclpy), :func:`write_report`. How a run is found, joined and judged, the
+outputs and the exit statuses: docs/OFFLINE.md, "Reports and figures".
 """
 from __future__ import annotations
 
@@ -177,7 +123,7 @@ def _rows_by_k(table: mcap_reader.ArrayTable, topic: str, warnings: list
 def run_columns(arrays: Mapping[str, mcap_reader.ArrayTable], warnings: list,
                 namespace: str = DEFAULT_NAMESPACE) -> dict[str, np.ndarray]:
     """Join the state, reference and diagnostics rows of ``namespace`` by ``k``; ``computed``
-    marks the samples with a diagnostics row (see the module docstring)."""
+    marks the samples with a diagnostics row (docs/OFFLINE.md, "Reports and figures")."""
     state, reference, diagnostics = (qualify(n, namespace) for n in (
         STATE.name, REFERENCE.name, DIAGNOSTICS_NAME))
     parts = {}
@@ -485,7 +431,8 @@ def _fail(message: str) -> int:
 
 
 def main(argv: Optional[list[str]] = None) -> int:
-    """Entry point of report.sh; returns the exit status (see the module docstring)."""
+    """Entry point of report.sh; returns the exit status (docs/ARCHITECTURE.md, "Reports and
+    figures")."""
     return run_cli("report.sh", _main, build_parser().parse_args(argv), interrupted=130)
 
 

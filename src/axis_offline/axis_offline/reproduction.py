@@ -2,15 +2,8 @@
 
     scripts/reproduce.sh [--duration 40] [--jobs 2] [--out out/reproduce] [--[no-]progress]
 
-Cases 1 (step-like) and 2 (sine-like) for every law of ``ppc_controller.registry.LAWS``
-(AAPPC, AAC and the PID baseline) with the default preset; the paper preset as printed (a law
-without printed values, PID, runs its default); and, for each AAPPC parameter where the
-default preset departs from the printed value, the default preset with that one value put
-back (Case 1), to show why it departs.
-
-Progress: a bar on stderr (runs done, then figures written, with ETA) when stderr is a
-terminal; ``--progress`` shows it anyway, ``--no-progress`` never. stdout gets one line at the
-end.
+Main entry: :func:`main`. Which runs it makes (every law on both cases, the paper preset, each
+departure from the printed values put back): docs/OFFLINE.md, "Reports and figures".
 """
 from __future__ import annotations
 
@@ -317,8 +310,8 @@ def _report(results, figures, args, docs: Path) -> list[str]:
     return L
 
 
-#: the robust searches behind the default preset, in order (each continues the previous one)
-#: the robust searches the default came from, in order (docs/records/README.md), the adopted last
+#: the robust searches behind the default preset, in order, each continuing the previous one
+#: (docs/records/README.md lists them); the last is the adopted one
 ROBUST_CHAIN = tuple(f"records/tuning/{name}.json" for name in (
     "robust_stage1", "robust", "robust_r4", "robust_r5", "robust_r6", "robust_r8", "robust_r10",
     "robust_r11", "robust_r13", "adopted"))
@@ -329,14 +322,14 @@ def _robust_tuning_section(docs, first: dict, ratios: dict) -> list[str]:
     chain = [json.loads((docs / name).read_text()) for name in ROBUST_CHAIN if (docs / name).exists()]
     if not chain:
         return ["docs/records/tuning/adopted.json is missing: run scripts/tune.sh --spec "
-                "config/studies/envelope_tune.yaml."]
+                "config/studies/tune_default.yaml."]
     t = chain[-1]
     w = adopted(t)
-    steps = ", then ".join(f"`{c['command']}` ({c['evaluated']} candidates, {c['wall_time_s']} s wall)"
-                           for c in chain)
-    lines = ["The default preset's gains and prescribed bounds come from robust searches over "
-             "the envelope of docs/ROBUSTNESS.md, on the batch engine, each starting from the "
-             f"previous one's winner: {steps}. "
+    lines = [f"The default preset's gains and prescribed bounds come from {len(chain)} robust "
+             "searches over the envelope of docs/ROBUSTNESS.md, on the batch engine, each "
+             "starting from the previous one's winner (docs/records/README.md lists them with "
+             f"their commands and notes); the last, docs/records/tuning/adopted.json, ran "
+             f"`{t['command']}` ({t['evaluated']} candidates, {t['wall_time_s']} s wall). "
              "Each candidate runs every AAPPC run of the tuning spec (another seed than "
              "config/studies/envelope.yaml) and the two paper cases; it must hold every bound "
              "with no clamped sample in every run and keep the paper cases at M_e <= 2 um (step) "
@@ -344,8 +337,6 @@ def _robust_tuning_section(docs, first: dict, ratios: dict) -> list[str]:
              "target (5 um steps, 8 um sines) wins, over the runs in the lockstep timing (runs of "
              "a spec in the realtime timing must succeed, their own worst breaks ties; "
              "axis_offline.robust_tune)."]
-    lines += [f"- `{c['command'].split('--out ')[-1].split()[0]}`: {c['note']}"
-              for c in chain if c.get("note")]
     which = "Winner" if "adopted_id" not in t else f"Adopted (candidate {t['adopted_id']})"
     lines += ["", f"{which}: every bound held in {w['succeeded']} of {w['runs']} tuning runs, "
               f"worst M_e / target {w['worst']:.2f}, paper cases {w['paper_um']['step']:.3f} um "

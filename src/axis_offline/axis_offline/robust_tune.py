@@ -1,27 +1,9 @@
 """Robust tuning on the batch engine: score a law's parameter candidates over a study spec.
 
-A candidate is a set of ``ppc_controller`` values. It is run on every run of a study spec
-(:mod:`axis_offline.study_spec`) for one controller label, plus the paper's two cases on the
-default plant, all as lanes of one :func:`axis_offline.batch.run_batch` call (several
-candidates per call, so the cores stay busy). Its result:
-
-* ``succeeded``: the spec runs that finished with every prescribed bound held and no clamped
-  sample (whatever the bound policy) -- the envelope goal of the real-time conditions issue;
-* ``worst``: the largest ``M_e / target`` over the spec's succeeded runs in the lockstep
-  timing (:func:`target`: per reference signal, :data:`TARGETS`: 5 um for steps, 8 um for
-  sines and multisines -- the envelope goal), ``p95`` the 95th percentile of that ratio;
-* ``worst_realtime``: the same over the runs whose plant applies its commands one sample late
-  (the realtime timing), against :data:`REALTIME_FACTOR` times the target (the issue's
-  realtime goal allows twice the lockstep M_e). It only breaks ties: such runs count through
-  ``succeeded`` (no fault, every bound held), so the lockstep targets are never traded for a
-  realtime M_e (``worst`` is ``worst_realtime`` for a spec with realtime runs only);
-* ``paper``: M_e of the paper's cases (step, sine; default plant; the label's controller
-  overrides and the candidate's values) against last round's
-  targets (:data:`PAPER_TARGETS`: 2 um and 3 um, max|u| <= 0.25 V in the step case).
-
-Ranking (:func:`rank_key`): candidates that meet the paper targets and succeed on every spec
-run (and every guard run, see :func:`evaluate`) come first, by ``worst``, then
-``worst_realtime``; then by the number of failed runs. No rclpy.
+Main entries: :func:`evaluate` (candidates x the spec's runs for one controller label, plus the
+paper's two cases, as lanes of batch calls) and :func:`rank_key`. The scores (``succeeded``,
+``worst``, ``worst_realtime``, ``paper``) and the ranking: docs/OFFLINE.md, "Tuning". No
+rclpy.
 """
 from __future__ import annotations
 
@@ -61,14 +43,14 @@ def realtime_timing(config) -> bool:
 
 
 def target(config) -> float:
-    """The M_e target [m] of a run's configuration (see the module docstring)."""
+    """The M_e target [m] of a run's configuration (docs/OFFLINE.md, "Tuning")."""
     base = TARGETS[config.reference["scenario"]]
     return base * (REALTIME_FACTOR if realtime_timing(config) else 1.0)
 
 
 def evaluate(points: list[dict], spec, controller: str, threads: int | None = None,
              guards: Iterable[str] = ()) -> list[dict]:
-    """The result dict of every candidate of ``points`` (see the module docstring).
+    """The result dict of every candidate of ``points`` (docs/OFFLINE.md, "Tuning").
 
     ``guards``: other controller labels of the spec whose runs must also end without a fault
     with the candidate's values (a law that shares the preset, e.g. AAC); each guard run that

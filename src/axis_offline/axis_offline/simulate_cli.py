@@ -1,16 +1,8 @@
 """``scripts/simulate.sh``: one closed-loop run in process, written to a directory.
 
-The run streams: the timeseries (``timeseries.npy`` by default, ``--format csv`` for
-``timeseries.csv``) is written block by block while the loop runs and only
-the steady-state window is kept for the metrics, so memory stays flat for any duration
-(``--no-timeseries`` writes only params.yaml and metrics.json). A long run prints a progress
-line on stderr every few seconds.
-
-Exit codes: 0 ok, 1 the run faulted (outputs still written), 2 bad command line, parameter
-or output directory (checked before the run: created, writable, not holding a run unless
-``--overwrite``, room on its disk for the estimated timeseries file), or a write that failed
-during the run (a full disk: the rows written so far stay a readable file). Never a
-traceback.
+Main entry: :func:`main`. The timeseries is streamed block by block, so memory stays flat for any
+duration; the output directory is checked before the run. Outputs and exit codes:
+docs/OFFLINE.md, "Offline runs".
 """
 from __future__ import annotations
 

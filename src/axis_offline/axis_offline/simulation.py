@@ -1,9 +1,9 @@
 """In-process closed loop: the same core objects the ROS nodes hold, in one Python loop.
 
-Sample ``k`` (``t_k = k T``): the reference core gives ``r, r', r''`` at ``t_k``; the control
-law maps the plant state of sample ``k`` and that reference to ``u_k``; the plant integrates
-from ``t_k`` to ``t_{k+1}`` holding ``u_k``. The lockstep node graph performs exactly these
-calls in this order, so both give the same numbers bit for bit.
+Main entries: :func:`simulate` (one run of a :class:`~axis_runtime.config.RunConfig`),
+:func:`loop_run` / :class:`LoopRun` (the compiled loop advanced block by block),
+:func:`write_outputs`. The calls per sample are the lockstep graph's, so both give the same
+numbers bit for bit (docs/OFFLINE.md, "Offline runs").
 """
 from __future__ import annotations
 
@@ -39,7 +39,8 @@ __all__ = ["SimulationResult", "simulate", "LoopRun", "loop_run", "csv_columns",
 RESULT_FILES = ("timeseries.npy", "timeseries.csv", "params.yaml", "metrics.json")
 #: samples per block of the loop (and per write of a streamed run)
 BLOCK = 4000
-#: measured peak per sample and column of an in-memory result (rows, table, columns): 49 B
+#: peak bytes per sample and column of an in-memory result (rows, table, columns), the
+#: measurement rounded up (docs/PERFORMANCE.md, "Figures behind constants in the code")
 _BYTES_PER_VALUE = 50
 #: bytes per value in timeseries.csv (%.17g and a separator: 20-25 characters)
 _CSV_BYTES_PER_VALUE = 24
@@ -209,8 +210,8 @@ class NpySink:
     The header is written for ``capacity`` records and rewritten with the number actually
     written when the file is closed (its length is kept: padded with spaces, as the .npy
     format allows), so a run that stops early or meets a full disk leaves a loadable file
-    of its whole rows. Writing costs about 8 bytes per value and no text formatting (a CSV
-    of a 40 s run takes seconds to format; this takes milliseconds)."""
+    of its whole rows. Writing costs 8 bytes per value and no text formatting, far cheaper than
+    a CSV."""
 
     def __init__(self, path: str | Path, names: tuple[str, ...], capacity: int) -> None:
         self.path, self.names, self.rows = Path(path), names, 0

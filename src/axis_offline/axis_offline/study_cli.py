@@ -1,24 +1,10 @@
 """``scripts/study.sh``: a robustness study over a spec, on the batch engine, here or on Dask.
 
-    scripts/study.sh --spec config/studies/envelope.yaml --out out/envelope
-    scripts/study.sh --spec FILE --out DIR --workers 2             # a local Dask cluster
-    scripts/study.sh --spec FILE --out DIR --scheduler tcp://HOST:8786   # a running cluster
+    scripts/study.sh --spec config/studies/envelope.yaml --out out/envelope [--workers 2]
 
-The spec (:mod:`axis_offline.study_spec`) gives the runs; they are executed in chunks of
-``--chunk`` runs (:mod:`axis_offline.study_exec`), each chunk by the batch engine
-(:func:`axis_offline.batch.run_batch`), and every finished chunk is appended to the journal
-``DIR/runs.jsonl``. At the end DIR holds ``runs.csv`` (one row per run), ``metrics.json``
-(the summary per controller and scenario, the worst cases with the ``simulate.sh`` command that
-reproduces each), ``figures/`` and ``REPORT.md``; ``--report FILE.md`` writes the page there
-instead (figures beside it, under ``figures/<study name>/``), which is how docs/ROBUSTNESS.md
-is made.
-
-The per-run table depends only on the spec and its seed: not on the chunking, the number of
-workers or where they run (each lane is an independent, deterministic run; rows are sorted).
-Ctrl-C keeps the finished chunks in the journal and prints the command that resumes.
-
-Exit codes: 0 done, 1 a run could not be executed (an engine error), 2 bad input (spec,
-flags, output directory, scheduler), 130 interrupted (resumable).
+Main entry: :func:`main` (the spec's runs in chunks on the batch engine, each chunk journalled in
+``DIR/runs.jsonl``; then the table, metrics.json, figures and the report page). The outputs,
+resuming and the exit codes: docs/OFFLINE.md, "Studies".
 """
 from __future__ import annotations
 

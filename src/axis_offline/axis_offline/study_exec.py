@@ -1,32 +1,8 @@
 """Execution layer of a robustness study: run chunks of runs, in process or on Dask, and journal.
 
-A study is a list of runs (indices ``0 .. n-1``). They are executed in *chunks*: each chunk is
-a payload handed to ``fn(payload) -> list[dict]``, which returns one row per run of the chunk,
-each row with an int key ``"run"``. A payload is either the list of its run indices (what
-:func:`chunk_runs` gives) or a mapping with the key ``"runs"`` holding that list plus whatever
-``fn`` needs (for example the study spec). :func:`execute` runs the chunks
-
-* in this process, one after another (the default: nothing is started),
-* on a local Dask cluster it starts and closes (``workers=N``: N worker processes of one
-  thread each, every socket on 127.0.0.1, no dashboard), or
-* on a running Dask cluster (``scheduler="tcp://HOST:PORT"``; its workers must be able to
-  import ``fn``'s module).
-
-Rows reach ``on_rows`` in the calling process as each chunk finishes (the CLI appends them to a
-:class:`Journal`), and the result is sorted by ``"run"``, so it does not depend on completion
-order or chunking. Errors are :class:`StudyExecError` with a one-line message. On Ctrl-C
-(``KeyboardInterrupt``) the pending chunks are cancelled, the rows that finished are passed to
-``on_rows`` and the KeyboardInterrupt is re-raised once the cluster is closed.
-
-With ``workers=N`` the worker processes are started with the ``spawn`` method: the program's
-main module must guard its entry point with ``if __name__ == "__main__":``. A Ctrl-C in a
-terminal reaches them too; they stop quietly and the cluster is closed within about a second.
-
-:class:`Journal` is the resume journal: JSON Lines, a header line ``{"journal": 1,
-"spec_hash": "..."}`` and then one row per line, flushed and fsync'ed after each chunk. Floats
-are written with ``json`` ``allow_nan=True``: finite values exactly (shortest repr), and the
-non-finite ones as the bare tokens ``NaN``, ``Infinity``, ``-Infinity``, which Python's
-``json`` reads back (strict JSON readers do not). No rclpy.
+Main entries: :func:`chunk_runs`, :func:`execute` (in process, on a local Dask cluster or on a
+running one; rows sorted by run) and :class:`Journal` (the resume journal, JSON Lines). How
+chunks, Ctrl-C and the journal behave: docs/OFFLINE.md, "Studies". No rclpy.
 """
 from __future__ import annotations
 

@@ -1,8 +1,7 @@
 """Figures of a robustness study: success over a 2-D grid of two quantities, CDF of M_e.
 
-Rows and their meaning: :mod:`axis_offline.study_report`. Each figure is written as PNG and SVG
-(:func:`axis_offline.figures.save_figure`), symbols in mathtext, legends outside the data; the
-captions are in the report page, not in the image. No rclpy.
+Main entries: :func:`success_grid`, :func:`write_figures` (PNG and SVG, captions in the report
+page). The rows: :mod:`axis_offline.study_report`. No rclpy.
 """
 from __future__ import annotations
 

@@ -1,25 +1,8 @@
 """Report of a robustness study: per-run table, metrics.json, figures, worst cases, markdown.
 
-``scripts/study.sh`` collects one *row* (a dict) per run of a :class:`~axis_offline.study_spec.
-StudySpec`. Its keys, in table order:
-
-* :data:`HEAD`: ``run`` (int), ``controller``, ``scenario`` (labels), ``point`` (int, the same
-  case across controllers), ``kind`` (nominal, corner or draw);
-* one key per label of :func:`~axis_offline.study_spec.quantity_columns`: the drawn value (the
-  factor for a ``factor`` quantity), None (or absent) where the run's scenario lacks it;
-* :data:`METRICS`: ``status`` ("ok", "plant_fault", "controller_fault"), ``fault_time`` [s]
-  and ``fault_cause`` (None without a fault); ``M_e``, ``mu``, ``sigma``, ``rms`` [m] (max,
-  mean and standard deviation of |z1|, RMS of z1 over the steady window; None if faulted);
-  ``max_abs_u`` [V]; ``max_abs_chi1..3`` [1] and ``bounds_held`` (None for a law without
-  bounds); ``bound_violations`` (samples computed with a clamped chi) and ``samples``.
-
-A run *succeeds* (:func:`succeeded`) when its status is "ok", ``bounds_held`` is not False
-and ``bound_violations`` is 0. A fault's *kind* (:func:`fault_kind`) comes from its cause:
-"bound violated" (a prescribed bound), "end-stop", "non-finite" or "other".
-
-Outputs: the CSV table (:func:`write_table`, :func:`read_table`), metrics.json
-(:func:`summarize`), the worst runs with their commands (:func:`worst_cases`) and the report
-page (:func:`markdown`); the figures are :mod:`axis_offline.study_figures`. No rclpy.
+Main entries: :func:`write_table` / :func:`read_table`, :func:`summarize`, :func:`worst_cases`,
+:func:`markdown`, :func:`succeeded`, :func:`fault_kind`. The row's keys and what a success is:
+docs/OFFLINE.md, "Studies". No rclpy.
 """
 from __future__ import annotations
 
@@ -106,7 +89,8 @@ def write_table(rows: Iterable[Mapping[str, Any]], spec: StudySpec, path: "str |
     Parameters
     ----------
     rows : iterable of mapping
-        The runs (keys: the module docstring; a missing key is None), in the order written.
+        The runs (keys: docs/OFFLINE.md, "Studies"; a missing key is None), in the order
+        written.
     spec : StudySpec
         The study (its quantity columns).
     path : str or Path
@@ -232,7 +216,7 @@ def summarize(rows: Sequence[Mapping[str, Any]], spec: StudySpec) -> dict:
 
     Parameters
     ----------
-    rows, spec : the runs (keys: the module docstring) and their study.
+    rows, spec : the runs (keys: docs/OFFLINE.md, "Studies") and their study.
 
     Returns
     -------

@@ -1,9 +1,9 @@
 """The runs of a robustness study: the parsed spec's values and how they become runs.
 
-:class:`StudySpec` (built and checked by :func:`axis_offline.study_spec.parse_spec`, whose
-docstring holds the file format) gives its points per scenario and its runs, every
-controller on the same points; :class:`RunSpec` is one run with its ``--set`` overrides;
-:func:`simulate_command` is the one command that reproduces a run. No rclpy.
+Main entries: :class:`StudySpec` (built and checked by
+:func:`axis_offline.study_spec.parse_spec`; its points per scenario and its runs),
+:class:`RunSpec` (one run with its ``--set`` overrides), :func:`simulate_command` (the command
+that reproduces a run). The file format: docs/OFFLINE.md, "The study spec". No rclpy.
 """
 from __future__ import annotations
 
@@ -129,7 +129,7 @@ class RunSpec:
 
 @dataclass(frozen=True)
 class StudySpec:
-    """A parsed and checked study (fields: see the module docstring). ``duration`` and
+    """A parsed and checked study (fields: docs/OFFLINE.md, "The study spec"). ``duration`` and
     ``steady_window`` are in s; ``corners`` is None, ``"all"`` or an int; ``controllers``,
     ``scenarios`` and ``uncertain`` are read-only mappings by label; ``origin`` is the file."""
     name: str

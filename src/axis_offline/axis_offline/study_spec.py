@@ -1,64 +1,10 @@
 """Specification of a robustness study: a YAML file -> the list of runs to execute.
 
-``scripts/study.sh --spec FILE.yaml --out DIR`` reads the file with :func:`load_spec` and
-executes :meth:`StudySpec.runs`. Whatever is wrong with the file is reported before any run
-starts, as one :class:`~axis_common.paramspec.ParamError` line naming the file, the key and
-the problem. No rclpy.
-
-Format (a YAML mapping; only ``name``, ``controllers`` and ``scenarios`` are required)::
-
-    name: envelope            # [A-Za-z0-9_-]+
-    preset: default           # default | paper (default: default)
-    duration: 40.0            # simulated time per run [s], > 0 (default 40)
-    steady_window: 10.0       # final window of the metrics [s], 0 < w <= duration (default 10)
-    seed: 20261215            # int >= 0 (default 0)
-    draws: 100                # random draws per scenario (and grid point), int >= 1 (default 1)
-    corners: 32               # none | all | N (default none), see below
-    nominal: true             # a run with every quantity at its nominal (default true)
-    controllers:              # label -> controller_type and ppc_controller parameters
-      aappc: {controller_type: aappc}
-      aac:   {controller_type: aac, set: {k1: 500}}
-    scenarios:                # label -> reference_gen parameters and its own quantities
-      step:
-        set: {scenario: step}
-        uncertain:
-          step_height: {params: reference_gen/step.high, value: {uniform: [0.002, 0.02]}}
-      sine: {set: {scenario: sine}}
-    uncertain:                # quantities of every scenario
-      load_mass: {params: hydraulic_plant/load_mass, value: {uniform: [24, 45]}}
-      flow_gain: {params: hydraulic_plant/flow_gain, factor: {uniform: [0.9, 1.1]}}
-    figures:
-      success_grid: [flow_gain, load_mass]   # two quantity labels (the 2-D success figure)
-      bins: 6                                # 1 ... 100 (default 6)
-
-Labels match ``[A-Za-z0-9_-]+``. A quantity label is a column of the per-run table: ``run``,
-``controller``, ``scenario``, ``point`` and ``kind`` are refused, and so is a label both
-global and in a scenario. A ``set`` holds parameters of that node (nested or dotted names),
-validated. A parameter has one source per scenario: the scenario's ``set``, the controllers'
-``set`` (and ``controller_type``) or one quantity. YAML keys given twice are refused.
-
-A quantity has ``params`` (``NODE/NAME`` or a list of them, of ``config.NODE_GROUPS``) and
-exactly one of ``value`` (a distribution of the value, written to every listed parameter) or
-``factor`` (a distribution of a multiplier of each parameter's preset value). Distributions:
-``{uniform: [lo, hi]}``, ``{loguniform: [lo, hi]}`` (lo > 0), ``{normal: [mean, sd]}``
-(truncated at mean +- 6 sd), ``{choice: [a, ...]}``, ``{grid: [v1, ...]}``, ``{fixed: v}``;
-the first three need double parameters. The nominal of a ``value`` quantity is the preset's
-value of its first parameter, of a ``factor`` quantity 1; a ``fixed`` one is at its value in
-every run. Every value a run can give a parameter (the support; mean +- 6 sd for a normal;
-times the nominal for a factor) is checked against its declaration, then every run's
-configuration is resolved (``config.resolve``: the cross-parameter rules) and the first
-refused run is reported.
-
-Points of a scenario, in order: the nominal point; the corners, vertices of the ranges of
-its uniform/loguniform quantities with the others at their nominal (``all`` = the 2^n
-factorial, refused if 2^n > 4096; ``N`` = min(N, 2^n) distinct vertices drawn at random;
-none if n = 0); then the factorial of its grid quantities crossed with the ``draws`` random
-draws (every grid point gets the same draws). Each scenario draws from a fresh
-``numpy.random.Generator(PCG64(seed))``: ``draws`` values of each random quantity in spec
-order (global first, so those are the same in every scenario), then the random corners.
-Every controller runs the same points; runs are ordered by scenario, point, controller.
-The parsed values and the runs they give are :mod:`axis_offline.study_runs`; this module reads
-and checks the file.
+Main entries: :func:`load_spec`, :func:`parse_spec` (-> :class:`~axis_offline.study_runs.
+StudySpec`). Whatever is wrong with the file is reported before any run starts, as one
+:class:`~axis_common.paramspec.ParamError` line naming the file, the key and the problem. The
+format, the distributions and how points and runs follow: docs/ARCHITECTURE.md, "The study
+spec". No rclpy.
 """
 from __future__ import annotations
 
@@ -84,7 +30,7 @@ __all__ = ["StudySpec", "RunSpec", "Quantity", "Distribution", "Controller", "Sc
            "MAX_SPEC_FILE", "MAX_VERTICES", "MAX_RUNS"]
 
 MAX_SPEC_FILE = 1 << 20  #: largest spec file read [bytes] (1 MiB)
-MAX_RUNS = 100_000  #: most runs of one study (each resolved once, about 0.4 ms)
+MAX_RUNS = 100_000  #: most runs of one study (each is resolved once before any runs)
 
 LABEL = re.compile(r"[A-Za-z0-9_-]+")
 TOP_KEYS = ("name", "preset", "duration", "steady_window", "seed", "draws", "corners", "nominal",
@@ -359,7 +305,7 @@ def parse_spec(mapping: object, origin: str = "<spec>") -> StudySpec:
     Parameters
     ----------
     mapping : object
-        The YAML document (format: the module docstring).
+        The YAML document (format: docs/OFFLINE.md, "The study spec").
     origin : str
         Its file, the start of every error message.
 

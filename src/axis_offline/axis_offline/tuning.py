@@ -3,40 +3,9 @@
     scripts/tune.sh [--controller aappc|pid] [--seed 1] [--candidates 48] [--refine 24] [--jobs 2]
                     [--out FILE.json] [--duration S] [--[no-]progress]
 
-``--controller aappc`` (default; AAPPC and AAC share the preset): each candidate is evaluated
-on the paper's set-up (40 s, 0.5 ms, default plant) for AAPPC and AAC on Case 1 (step) and
-Case 2 (sine) with the candidate's parameters (AAC uses the same ones).
-Constraints: AAPPC keeps every |chi_i| < 1, max|u| <= 0.25 V in Case 1, and the largest
-sample-to-sample change of u after the first second (steady state and every later transition)
-is at most 1 % of u's range. The gain ranges keep omega_i k_i T <= 1. The score is the
-worst of the target ratios (smaller is better, <= 1 meets every target):
-``max|z1|_step / 2 um``, ``max|z1|_sine / 3 um``, ``2 max|z1|_AAPPC / max|z1|_AAC`` (each case).
-The result table and the winner go to ``--out`` (docs/records/tuning/paper_cases.json);
-``ppc_controller/aappc.py`` (``DEFAULT_TUNED``) holds the winner, and a test checks that the
-two agree.
-
-``--spec FILE.yaml`` (robust search, AAPPC): every candidate is run on every run of the study
-spec for ``--study-controller`` (default aappc) and on the paper's two cases, on the batch
-engine (``--batch`` candidates per call); it must hold every bound with no clamped sample in
-every run and keep the paper cases within last round's targets (2 um, 3 um, max|u| <= 0.25 V);
-among those the smallest worst ``M_e / target`` (5 um steps, 8 um sines) wins
-(``axis_offline.robust_tune``). Stages: ``--candidates`` random points (log-uniform over
-:data:`ROBUST_SPACE`) plus the current default, then ``--rounds`` refinements of ``--refine``
-points around the best. Result -> ``--out`` (out/tune/robust.json; the adopted search's record is
-docs/records/tuning/adopted.json).
-
-``--controller pid``: the PID baseline on a class of set-ups, not only the paper's two: Cases 1
-and 2 (40 s) plus a faster, larger step, a faster sine, and each case with a different plant
-(heavier/softer and lighter/stiffer, other friction, load and flow gain; the controller keeps
-its nominal model), 20 s each (:data:`PID_RUNS`). Constraints: every run ok, max|u| <= 0.25 V
-in Case 1, no chatter (the 1 % rule above) in any run. Score: the worst of
-``max|z1| / 2 um`` over the step runs and ``max|z1| / 3 um`` over the sine runs. Winner ->
-``--out`` (docs/records/tuning/pid.json) and ``ppc_controller/pid.py`` (``PID_TUNED``).
-
-Every candidate's result is printed on stdout as it comes in, then the table and the winner.
-Progress: a bar on stderr (candidates done, rate, ETA) when stderr is a terminal;
-``--progress`` shows it anyway, ``--no-progress`` never. ``--duration S`` shortens every run
-to at most S seconds (a quick check of the search; the presets come from the full runs).
+Main entry: :func:`main` (paper cases for AAPPC/AAC, ``--spec FILE.yaml`` robust search on the
+batch engine, ``--controller pid`` over a class of set-ups). Constraints, scores and where the
+winners go: docs/OFFLINE.md, "Tuning".
 """
 from __future__ import annotations
 
@@ -91,7 +60,7 @@ def _chatter(run) -> float:
 
 
 def evaluate(point: dict, duration: float = DURATION) -> dict:
-    """One AAPPC/AAC candidate (see the module docstring)."""
+    """One AAPPC/AAC candidate (docs/OFFLINE.md, "Tuning")."""
     sets = [f"ppc_controller/{k}={v!r}" for k, v in overrides(point).items()]
     res = {}
     for scenario in ("step", "sine"):
@@ -166,7 +135,7 @@ PID_TARGET = {"step": 2e-6, "sine": 3e-6}
 
 
 def evaluate_pid(point: dict, duration: float = DURATION) -> dict:
-    """One PID candidate over :data:`PID_RUNS` (see the module docstring), each run at most
+    """One PID candidate over :data:`PID_RUNS` (docs/OFFLINE.md, "Tuning"), each run at most
     ``duration`` seconds."""
     sets = [f"ppc_controller/{k}={v!r}" for k, v in point.items()]
     z1, chatter, ok, worst = {}, {}, True, 0.0
@@ -229,8 +198,8 @@ def _table_aappc(results) -> list[str]:
 #: law (family) -> (evaluate, search space, starting point, derived overrides, table, default --out)
 SEARCHES = {
     "aappc": (evaluate, SPACE, baseline, overrides, _table_aappc,
-              "docs/records/tuning/paper_cases.json"),
-    "pid": (evaluate_pid, PID_SPACE, baseline_pid, dict, _table_pid, "docs/records/tuning/pid.json"),
+              "out/tune/paper_cases.json"),
+    "pid": (evaluate_pid, PID_SPACE, baseline_pid, dict, _table_pid, "out/tune/pid.json"),
 }
 
 
@@ -251,8 +220,8 @@ def _each(results, done: int, total: int, bar, start: float):
 ROBUST_SPACE = dict(SPACE, phi1_initial=(5e-5, 2e-3, True), phi2_initial=(0.05, 2.0, True),
                     phi3_initial=(50.0, 3000.0, True), k3=(50.0, 1000.0, True),
                     adaptation_rate_2=(20.0, 2e5, True), adaptation_rate_3=(700.0, 7e6, True),
-                    # theta_4 (-f/m) must follow the envelope's 0-200 N load sine: a study of
-                    # the rate alone over the envelope put its useful range near 1e3-3e3
+                    # theta_4 (-f/m) must follow the envelope's 0-200 N load sine: the range
+                    # spans the rate's useful values (docs/OFFLINE.md, "Tuning")
                     adaptation_rate_4=(7.0, 2e4, True))
 
 
@@ -417,6 +386,7 @@ def main(argv=None) -> int:
                "winner": derived(winner["point"]), "winner_result": winner,
                "baseline_result": next(r for r in results if r["id"] == 0), "table": table,
                "all": results}
+    os.makedirs(os.path.dirname(out_path) or ".", exist_ok=True)
     with open(out_path, "w") as fh:
         json.dump(summary, fh, indent=1, default=float)
     print("\n".join(table))

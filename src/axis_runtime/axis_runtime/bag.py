@@ -1,17 +1,8 @@
 """rosbag2 bag directories: the recorder's MCAP file inside, ``metadata.yaml`` beside it.
 
-A bag is a directory ``NAME/`` holding ``NAME_0.mcap`` and ``metadata.yaml`` (rosbag2 metadata
-version 9, what ROS 2 Jazzy writes: ``rosbag2_bagfile_information`` with the storage id
-``mcap``, the relative file path, start time and duration, message counts per topic with the
-topic's type, serialization format, offered QoS profiles and type description hash, and
-``ros_distro``). The same information goes into the MCAP file as the ``rosbag2`` metadata record
-(``serialized_metadata``), as the rosbag2 MCAP storage plugin writes it. The times are the
-run's *sample* times (the recorder's log times), so a bag of a 40 s run starts at 0 ns.
-
-:func:`write_metadata` is called when the bag is opened (no message yet, so that the directory
-is a bag from the start) and when it is closed (the final counts). :func:`resolve` maps what a
-user passes to the tools (a bag directory or an ``.mcap`` file) to the MCAP file to read.
-No rclpy.
+Main entries: :func:`write_metadata` (at open and at close), :func:`serialized_metadata` (the
+``rosbag2`` metadata record), :func:`resolve` (a bag directory or ``.mcap`` file -> the MCAP file
+to read). The bag's layout: docs/NODES.md, "Recording". No rclpy.
 """
 from __future__ import annotations
 

@@ -1,40 +1,10 @@
 """The graph's three nodes in one process, on one executor: ROS 2's composition pattern.
 
-``ros2 run axis_runtime composed_node --ros-args --params-file params.yaml [-r __ns:=/axis]``
-(``scripts/launch.sh --compose`` starts it in place of the three node processes).
-
-The reference generator, the controller and the plant are built in one rclpy context, from the
-same parameter file (each node takes its own ``/**/node`` section), and hosted on ONE
-``EventsExecutor`` served by ONE thread, the main one: the plant's loop (``PlantNode.run``:
-lockstep or the realtime schedule) is the only loop, and the controller and the
-reference generator do their work in their subscriptions' callbacks
-(:mod:`axis_common.hosting`), which the plant's own ``spin_once`` calls run. So state k ->
-controller callback -> command k happens inside the plant's spin while it waits for its next
-deadline: no thread is woken, no GIL changes hands (a plant behind its schedule still serves
-the events that are ready, ``NodeLoop.serve_ready``). The nodes still talk over their topics
-(``state``, ``valve_command``, ``reference``, ...): every message is published and taken as in
-separate processes (Fast DDS delivers inside the participant), and a recorder or ``ros2 topic
-echo`` outside sees the same graph; a lockstep run equals ``scripts/simulate.sh`` bit for bit
-(test/test_composed.py).
-
-Why one thread: with each node's loop in a thread of its own (the arrangement before this
-one) every sample cost two thread wake-ups and GIL hand-offs (plant -> controller -> plant).
-Measured side by side (the ``scripts/bench.sh lockstep`` realtime ``composed`` variants with
-a temporary switch back to the threads, 10 s AAPPC step runs, 3 interleaved rounds per call, on
-this shared 2-core machine): command latency p50 / p99 0.13 /
-0.39-0.44 ms on one thread against 0.22 / 0.60-0.62 ms threaded under SCHED_FIFO, late commands
-0.20-0.23 % against 0.30-0.33 %; when the machine was overloaded (the bare SCHED_FIFO sleep
-loop itself 4-15 % late) the single thread stayed at 0.5-0.8 % late while most threaded runs
-ended in a controller fault.
-
-After the plant's loop has ended the main thread goes on serving the executor until the other
-two have ended too (the controller answers the final state, both see the final status; a plant
-that ended without one is closed after 1 s, so that they see it gone), then waits for their
-last messages to be acknowledged.
-
-Exit status: that of the first node to end with a non-zero status (logged with its name), else
-0. SIGINT / SIGTERM stop every node (130). Interaction with the launcher (parent-death signal)
-is that of a single node (:func:`axis_common.node_support.arm_parent_death`).
+``ros2 run axis_runtime composed_node --ros-args --params-file params.yaml`` (what
+``scripts/launch.sh --compose`` starts). Main entry: :func:`main` (reference generator,
+controller and plant in one context on one EventsExecutor and one thread; the plant's loop
+drives it). Why one thread, the end of a run and the exit status: docs/ARCHITECTURE.md, "The
+composed graph".
 """
 from __future__ import annotations
 

@@ -1,20 +1,9 @@
 """Resolve a run configuration: preset, parameter file, ``--set`` overrides, shortcuts.
 
-Used by the in-process simulator, the tuning and reproduction scripts and the launch script,
-so that a run over ROS and a run in process see the same effective parameters. No rclpy.
-
-Order of precedence (later wins): preset ``default``/``paper`` -> ``--params FILE.yaml`` ->
-``--set NAME=VALUE`` -> ``--scenario``/``--controller``. A bare ``NAME`` applies to every node
-that declares it (the physical constants live in both the plant and the controller);
-``NODE/NAME`` targets one node (for example ``ppc_controller/load_mass=31`` to study a model
-mismatch). Values are converted with ``yaml.safe_load`` rules, as ``ros2 param set`` does,
-except that a number YAML 1.1 reads as text (``5e-05``) is taken as the number.
-
-The controller's section holds every law's parameters (``ppc_controller.parameters.
-CONTROLLER_NODE``, the union over ``ppc_controller.registry.LAWS``): a parameter of a law that
-is not selected (``pid.kp`` with ``controller_type: aappc``) is accepted in a file or
-``--set``, validated by its declaration, kept in the configuration (and in a written
-``params.yaml``) and simply not used by the selected law.
+Main entries: :func:`resolve` (-> :class:`RunConfig`), :func:`add_run_arguments`,
+:func:`parse_set`. Shared by the in-process simulator, tuning, reproduction and launch.sh, so a
+run over ROS and in process see the same parameters. Precedence and the ``NODE/NAME`` rules:
+docs/ARCHITECTURE.md, "The path of one parameter". No rclpy.
 """
 from __future__ import annotations
 

@@ -1,16 +1,8 @@
 """Foxglove and PlotJuggler layouts with the paper's plots, by signal name, from the contracts.
 
-A recording holds one row per message on every array topic (the recorder writes the rows of
-batched topics one by one), so ``/axis/state.data[2]`` is y at every sample. Which index a name
-has is the contract's business (:mod:`axis_common.contract`, the law's ``DIAGNOSTICS``): the
-layouts are generated from it (``python scripts/dev/gen_config.py`` writes
-``config/foxglove_layout.json`` and ``config/plotjuggler_layout.xml``), never typed, and every
-series is labelled with its name and SI unit. :func:`series` lists them, for the test that
-resolves every path against a recording.
-
-The plots (Figs. 3-9 of the paper, for the law the layout is made for, AAPPC by default):
-tracking (r, y), z1 with +-Phi1, z2 with +-Phi2, z3 with +-Phi3, the control input u, the
-estimates theta1..6, and the plant's pressures P1, P2.
+Main entries: :func:`series` (every plotted path, for the test against a recording) and the
+layout builders that ``scripts/dev/gen_config.py`` writes to ``config/foxglove_layout.json`` and
+``config/plotjuggler_layout.xml``. What they show: docs/NODES.md, "Viewing a run".
 """
 from __future__ import annotations
 

@@ -1,38 +1,9 @@
 """Live bridge node: the running graph's topics over the Foxglove WebSocket protocol.
 
-``ros2 run axis_runtime live_bridge --ros-args -r __ns:=/axis -p port:=8765`` (parameters:
-:mod:`axis_runtime.live_bridge_parameters`; ``scripts/launch.sh --live [PORT]`` starts it with
-the graph), then open ``ws://127.0.0.1:8765`` in Foxglove (Open connection, Foxglove
-WebSocket). The server listens on 127.0.0.1 only and speaks the SDK's subprotocol
-``foxglove.sdk.v1``.
-
-What is served
-    One channel per topic, named by the fully qualified topic (``/axis/state``, ...,
-    ``/axis/sample_clock``, ``/parameter_events``, ``/rosout``: the recorder's topic rules,
-    :func:`axis_runtime.recording.parse_topics`), message encoding ``cdr``, schema encoding
-    ``ros2msg`` with the type's definition as rosbag2 stores it
-    (:func:`axis_runtime.mcap_schema.ros2msg_schema`, the recordings' schemas). The CDR bytes
-    are forwarded exactly as published (``raw=True`` subscriptions: nothing is deserialized).
-    ``log_time`` is the run's sample time where it is known, as in a recording: ``t`` of row 0
-    of a ``Float64MultiArray``, the value of a ``Clock``, else the latest sample time seen
-    (0 before the first); the server also announces that time (capability ``time``).
-
-Cost to the graph
-    Subscriptions are made on demand: a topic gets its ROS subscription when the first
-    WebSocket client subscribes to its channel and loses it when the last one leaves. With no
-    viewer the bridge adds no reader to any topic; a viewed topic costs its publisher one more
-    best-effort reader (volatile, keep_last ``queue_depth``: a slow bridge loses messages, it
-    never holds a publisher back). After a burst of messages the node sleeps ``read_period``,
-    so it wakes ~100 times per second, not once per message, and hands each burst to the
-    server at once (its writer then wakes once per burst: 39 instead of 51 us of CPU per
-    message here). Every thread of the bridge runs at niceness ``nice`` (19): it gets the CPU
-    the graph leaves. Figures: ``scripts/bench.sh live``.
-
-Stopping
-    SIGINT / SIGTERM (and, started by launch.sh, the launcher's death: ``AXIS_PARENT_PID``)
-    stop the server and end the node with status 0. Exit status: 0 stopped, 1 the Foxglove SDK
-    is missing or the node failed, 2 bad parameters (port out of range, unknown topic or
-    parameter, a port that cannot be listened on) with a one-line message, never a traceback.
+``ros2 run axis_runtime live_bridge --ros-args -r __ns:=/axis -p port:=8765`` (``launch.sh
+--live [PORT]``), then open ``ws://127.0.0.1:8765`` in Foxglove. Main entry: :class:`LiveBridge`
+(parameters: :mod:`axis_runtime.live_bridge_parameters`). What it serves, what it costs the graph
+and its exit statuses: docs/NODES.md, "Viewing a run".
 """
 from __future__ import annotations
 
@@ -115,7 +86,7 @@ class _Listener:
 
 
 class LiveBridge(NodeBase):
-    """The bridge (see the module docstring). Raises ParamError / SetupError."""
+    """The bridge (docs/NODES.md, "Viewing a run"). Raises ParamError / SetupError."""
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)

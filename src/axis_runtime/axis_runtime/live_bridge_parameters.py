@@ -1,10 +1,7 @@
 """Declaration of every live-bridge parameter (one ``ParamSpec`` each; no rclpy).
 
-The live bridge (``axis_runtime.live_bridge``) declares these with
-:func:`axis_common.ros_params.declare_group`, so they are validated, typed, ranged and
-documented like the other nodes' parameters. They are structural (``read_only``): the server
-and its channels are set up once. The host is not a parameter: the server listens on
-127.0.0.1 only.
+Declared with :func:`axis_common.ros_params.declare_group` like every node's; all structural
+(``read_only``): the server and its channels are set up once, on 127.0.0.1 only.
 """
 from __future__ import annotations
 

@@ -1,28 +1,9 @@
 """An MCAP writer that takes whole blocks of prebuilt Message records (the recorder's hot path).
 
-Why: mcap's Python ``Writer.add_message`` builds every record field by field through a
-``BytesIO`` (~6 us of Python per message); at 4 messages per 2 kHz sample that was a quarter of
-the recorder's CPU, on a 2-core machine where the recorder competes with the control loop.
-:class:`ChunkedWriter` writes exactly the bytes mcap's ``Writer`` writes with the settings
-:class:`~axis_runtime.mcap_writer.RunWriter` uses (chunked, ``IndexType.ALL``, repeated schemas
-and channels, statistics, summary offsets, chunk and summary CRCs, no data-section CRC; tested
-byte for byte in test/test_mcap_writer.py), but
-
-* :meth:`ChunkedWriter.add_records` appends many Message records at once, built elsewhere into
-  one buffer (:class:`axis_runtime.mcap_rows.RowRecords`), with their channel ids and log times
-  as arrays: one ``bytearray`` extend per block instead of ~25 Python calls per message;
-* the per-chunk bookkeeping (message indexes, chunk time range, statistics) is done with numpy
-  when a chunk is closed (~7 times a second), not per message.
-
-A chunk is closed after the record that takes its uncompressed size past ``chunk_size``, also
-in the middle of a block, as mcap's ``Writer`` does. The cold records (header, schema, channel,
-metadata, chunk, summary, footer) are mcap's own record classes. The layouts are those of the
-MCAP specification (https://mcap.dev/spec): Message = opcode 0x05, u64 length, u16 channel id,
-u32 sequence, u64 log_time, u64 publish_time, data; Message Index = opcode 0x07, u64 length,
-u16 channel id, u32 byte length of the entries, then (u64 log_time, u64 offset) per message in
-write order, the offset counted from the start of the uncompressed chunk records.
-
-No rclpy.
+Main entry: :class:`ChunkedWriter` (the bytes mcap's ``Writer`` writes with
+:class:`~axis_runtime.mcap_writer.RunWriter`'s settings, tested byte for byte; many records per
+:meth:`~ChunkedWriter.add_records` call, per-chunk bookkeeping with numpy). Why, and the record
+layouts: docs/NODES.md, "MCAP files". No rclpy.
 """
 from __future__ import annotations
 
@@ -111,7 +92,7 @@ class _OpenChunk:
 
 
 class ChunkedWriter:
-    """MCAP file writer, output equal to mcap's ``Writer`` (see the module docstring).
+    """MCAP file writer, output equal to mcap's ``Writer`` (docs/NODES.md, "MCAP files").
 
     ``stream`` needs ``write`` and ``tell``. Not thread-safe (RunWriter holds the lock).
     """

@@ -1,27 +1,9 @@
 """Reading run recordings (MCAP, ROS 2 profile) without rosbag2, also when the writer was killed.
 
-Everything here rests on one record scanner that walks the file front to back and stops
-cleanly at a cut: every record's length is checked against the file size before its body is
-read, so a file cut anywhere (killed writer, copied while recording) yields every complete
-record before the cut; chunks are checked against their CRC, and a chunk that does not parse,
-decompress or match its CRC costs that chunk only: it is skipped and counted (with the
-messages its message indexes list) and every other chunk is read. mcap 1.6.0's own readers do not
-do this: ``make_reader`` / ``read_ros2_messages`` need the footer (on a cut file they fail,
-e.g. RecordLengthLimitExceeded), and ``StreamReader`` takes short reads as data, so a cut ends
-in EndOfFile or, when it falls in a fixed-size field, in ``struct.error``. Records are parsed
-with mcap's record classes; messages inside chunks are parsed here.
-
-Public API
-    :func:`iter_messages` -> :class:`MessageStream`, an iterator of :class:`MessageRecord`
-    (topic, type name, log / publish time, CDR bytes) whose :attr:`MessageStream.info` is the
-    file's :class:`RecordingInfo` once the iteration is over; :func:`recording_info` (channels,
-    schemas, counts, metadata, completeness, without decoding a message); and, built on them,
-    :func:`read_arrays` (every ``Float64MultiArray`` topic as a table, decoded with
-    :mod:`axis_common.codec`, field names from the layout labels), :func:`read_metadata`,
-    :func:`topic_counts`, :func:`export_csv`. Every failure is a
-    :class:`~axis_runtime.mcap_schema.RecordingError` with a one-line reason.
-
-This module does not import rclpy.
+Main entries: :func:`iter_messages`, :func:`recording_info`, :func:`read_arrays`,
+:func:`read_metadata`, :func:`topic_counts`, :func:`export_csv`; every failure is a
+:class:`~axis_runtime.mcap_schema.RecordingError` with a one-line reason. How a cut or corrupt
+file is read, and why not with mcap's own readers: docs/NODES.md, "MCAP files". No rclpy.
 """
 from __future__ import annotations
 

@@ -1,19 +1,8 @@
 """The MCAP Message records of a block's rows, built with numpy in one buffer.
 
-Why: the recorder writes every row of a batched topic (``plant_log``, ``reference``,
-``controller_diagnostics``) as a message of its own, and the ``plant_log`` rows also as ``state``
-messages: 4 messages per 2 kHz sample. Built one at a time (a ``bytes`` per row, then mcap's
-``add_message``) that cost ~20 us of Python per message, a quarter of the recorder's CPU.
-All rows of a block have the same size, so their records are one numpy structured array:
-per row and per *part* (a channel the row goes to, e.g. ``plant_log`` and ``state``) the
-Message record header (opcode 0x05, u64 record length, u16 channel id, u32 sequence, u64
-log_time, u64 publish_time), the constant CDR prefix of a one-row message and the row's
-first ``width`` doubles (little endian). Filling a block is a dozen numpy assignments,
-whatever its row count; :meth:`axis_runtime.mcap_chunks.ChunkedWriter.add_records` appends it.
-
-The bytes of each message are exactly those of ``prefix + struct.pack('<%dd' % width, *row)``,
-i.e. what :class:`axis_common.codec.RowSplitter` and :meth:`axis_common.codec.RawArray.encode`
-give (tested). No rclpy.
+Main entry: :class:`RowRecords` (per row and channel: the record header, the one-row CDR prefix
+and the row's doubles; the same bytes as :class:`axis_common.codec.RowSplitter` gives, tested).
+Why: docs/NODES.md, "MCAP files". No rclpy.
 """
 from __future__ import annotations
 

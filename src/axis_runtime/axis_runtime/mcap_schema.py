@@ -1,15 +1,9 @@
 """The ROS 2 side of a recording's MCAP records: schemas, type hashes, QoS, metadata strings.
 
-Shared by :mod:`axis_runtime.mcap_writer` and :mod:`axis_runtime.mcap_reader` (and the recorder):
-
-* :func:`ros2msg_schema`: a type's ``ros2msg`` schema text exactly as rosbag2 (Jazzy) stores
-  it, from the installed ``share/<pkg>/msg/<Type>.msg`` files; :func:`type_hash`: its
-  ``RIHS01_...`` hash; :func:`split_type_name` / :func:`full_type_name`: ``pkg/msg/Type``;
-* :func:`qos_profiles_yaml`: the ``offered_qos_profiles`` channel metadata;
-* :func:`metadata_strings`: parameter values as exact metadata strings;
-* the errors of reading and writing recordings, and the MCAP magic.
-
-No rclpy, no mcap.
+Main entries: :func:`ros2msg_schema` (a type's schema exactly as rosbag2 Jazzy stores it),
+:func:`type_hash`, :func:`qos_profiles_yaml`, :func:`metadata_strings`, the recording errors.
+Shared by the writer, the reader and the recorder (docs/NODES.md, "MCAP files"). No
+rclpy, no mcap.
 """
 from __future__ import annotations
 

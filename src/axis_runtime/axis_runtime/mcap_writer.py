@@ -1,27 +1,9 @@
 """Writing run recordings: MCAP files (ROS 2 profile) from already-serialized CDR bytes.
 
-A recording is an MCAP file with profile ``ros2`` laid out the way rosbag2's MCAP storage
-plugin (Jazzy) lays it out, so ``ros2 bag info/play``, Foxglove and ``mcap-ros2-support`` read it:
-
-* one Schema per message type, ``name`` = ``pkg/msg/Type``, ``encoding`` = ``ros2msg``, data =
-  the full .msg text with every nested type appended
-  (:func:`~axis_runtime.mcap_schema.ros2msg_schema`);
-* one Channel per topic, ``message_encoding`` = ``cdr``, metadata ``offered_qos_profiles``
-  (rosbag2's YAML, :func:`~axis_runtime.mcap_schema.qos_profiles_yaml`) and ``topic_type_hash``
-  (``RIHS01_...``);
-* Message records carrying the CDR bytes exactly as published (``log_time`` = when the recorder
-  received it, ``publish_time`` = when it was sent, both ns);
-* Metadata records for the run description (scenario, controller, preset, parameters, version).
-
-Writing (:class:`RunWriter`) is cheap on purpose: the recorder stores bytes that rclpy already
-serialized; nothing is decoded on the 2 kHz path, and the records are built by this package
-(:mod:`axis_runtime.mcap_chunks`, the same bytes as mcap's own Python ``Writer``; whole blocks
-of rows at once with :mod:`axis_runtime.mcap_rows`), not one mcap call per message. Reading is
-:mod:`axis_runtime.mcap_reader`.
-The schema, QoS and metadata helpers and the errors live in :mod:`axis_runtime.mcap_schema` and
-are re-exported here, so a writer needs one import.
-
-This module does not import rclpy.
+Main entry: :class:`RunWriter` (rosbag2's MCAP layout, so ``ros2 bag``, Foxglove and
+``mcap-ros2-support`` read it; nothing decoded on the 2 kHz path). The schema, QoS and metadata
+helpers of :mod:`axis_runtime.mcap_schema` are re-exported here. The file layout, chunking and
+what writing costs: docs/NODES.md, "MCAP files". No rclpy.
 """
 from __future__ import annotations
 
@@ -80,7 +62,8 @@ LIBRARY = f"axis_runtime.mcap_writer/{__version__}; mcap-python/{_mcap_version()
 
 #: Uncompressed bytes after which a chunk is closed and written (see :class:`RunWriter`).
 DEFAULT_CHUNK_SIZE = 256 * 1024
-#: Chunk compression of :class:`RunWriter` (measured in scripts/bench.sh mcap_io, see there).
+#: Chunk compression of :class:`RunWriter`: zstd gives the smallest file for about the same CPU
+#: (docs/NODES.md, "MCAP files").
 DEFAULT_COMPRESSION = "zstd" if _zstd is not None else ("lz4" if _lz4 is not None else "none")
 #: Wall-clock age after which an open chunk is written even if it is not full [s].
 DEFAULT_MAX_CHUNK_AGE = 0.25
@@ -157,28 +140,14 @@ class RunWriter:
         w.write("/axis/state", cdr_bytes, log_time_ns, publish_time_ns)
         w.close()
 
-    Chunking and the at-risk window: messages are grouped in chunks of ``chunk_size``
-    uncompressed bytes (default 256 KiB); a chunk is also closed when it has been open for
-    ``max_chunk_age`` s of wall time (default 0.25 s; checked on each write, so a topic that
-    goes silent leaves its last chunk open until the next write or close). The file object is
-    unbuffered (:class:`_FileSink`): every finished chunk is handed to the kernel at once, so a
-    SIGKILL loses at most the open chunk. With the graph's stream at 2 kHz (CDR per sample:
-    state 116 B, reference 108 B, valve command 84 B, diagnostics 452 B, sample_clock 12 B, i.e.
-    5 messages, 772 B + 5 x 31 B of MCAP record overhead = 927 B/sample = 1.85 MB/s) a
-    256 KiB chunk holds 1408 messages = 0.141 s of data. At-risk window measured by
-    scripts/bench.sh mcap_io --paced (real-time 2 kHz): chunks written every 0.141 s on
-    average, longest gap 0.15-0.21 s (pacing jitter of the shared machine); at lower data
-    rates the age limit bounds it at ~0.25 s.
-
-    Compression: ``"zstd"`` (default, level 3), ``"lz4"`` or ``"none"``. Measured on this
-    2-core machine (scripts/bench.sh mcap_io, 20000 samples x 5 topics, medians): one
-    :meth:`write` costs ~2.6-3.0 us CPU for all three (mcap's ``Writer.add_message`` took
-    ~4.5-5.1 us); closing a chunk costs 0.46 / 0.60 / 0.73 ms (none / lz4 / zstd) every
-    0.14 s; files are 21.1 / 5.7 / 3.6 MB (ratio 0.92 / 3.4 / 5.4). zstd: smallest file for
-    nearly the same CPU (on a real run's chunks zstd takes 0.57 ms, lz4 0.28 ms per 256 KiB).
-    The rows of blocks go in through :meth:`write_rows` / :meth:`write_records` at ~2-3 us
-    per message including their decoding (scripts/bench.sh recorder_rows: 9-14 us per 2 kHz
-    sample of the recorder's 4.1 messages, against 38-42 us with one mcap call per message).
+    Chunking: messages are grouped in chunks of ``chunk_size`` uncompressed bytes (default
+    256 KiB); a chunk is also closed when it has been open for ``max_chunk_age`` s of wall time
+    (default 0.25 s; checked on each write, so a topic that goes silent leaves its last chunk
+    open until the next write or close). The file object is unbuffered (:class:`_FileSink`):
+    every finished chunk is handed to the kernel at once, so a SIGKILL loses at most the open
+    chunk. Compression: ``"zstd"`` (default, level 3), ``"lz4"`` or ``"none"``. The rows of
+    blocks go in through :meth:`write_rows` / :meth:`write_records`. The at-risk window and
+    what each compression costs: docs/NODES.md, "MCAP files".
 
     Signals: :meth:`close` is idempotent and may be called from a signal handler. If the
     handler interrupted a :meth:`write` of this writer in the same thread, close() only marks

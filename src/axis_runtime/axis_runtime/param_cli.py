@@ -1,16 +1,10 @@
 """``scripts/param.sh``: what ``ros2 param get/set/describe/list`` do, for machines without ros2cli.
 
     scripts/param.sh set /axis/ppc_controller k1 500
-    scripts/param.sh get /axis/ppc_controller k1
-    scripts/param.sh describe /axis/ppc_controller phi1_final
-    scripts/param.sh list /axis/ppc_controller
 
-Values are converted with ``yaml.safe_load`` exactly as ``ros2 param set`` does (``500`` is an
-INTEGER, ``500.0`` a DOUBLE; the node accepts an INTEGER for a DOUBLE gain) and sent with
-``rclpy.parameter_client.AsyncParameterClient``, i.e. the same ``SetParameters`` service call.
-Exit codes: 0 done, 1 refused by the node (the reason is printed), 2 bad arguments (a node name
-that is not a valid fully qualified ROS name, checked before anything is created) or the node
-does not answer. Never a traceback.
+Main entry: :func:`main`. Values are converted with ``yaml.safe_load`` as ``ros2 param set``
+does and sent with rclpy's ``AsyncParameterClient``; exit codes and conversion rules:
+docs/ARCHITECTURE.md, "The path of one parameter".
 """
 from __future__ import annotations
 

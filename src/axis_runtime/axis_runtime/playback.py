@@ -1,33 +1,8 @@
 """``scripts/play.sh BAG|FILE.mcap [--rate X] [--topics T ...] [--loop] [--clock-rate HZ]``.
 
-Republishes a recording's topics with their recorded types and timing, and ``/clock``, so a
-controller can run against a recorded plant or a plot tool can be fed live.
-
-* Types: each channel's schema name (``std_msgs/msg/Float64MultiArray``) is imported as
-  ``std_msgs.msg.Float64MultiArray``; the recorded CDR bytes are published as they are
-  (``publish_raw``: nothing is deserialized).
-* QoS: the recorded ``offered_qos_profiles`` (reliability, durability), with a keep_last depth
-  of at least 1000 so that reliable repair can still resend a sample a busy subscriber missed.
-* Timing: message ``i`` is published at wall time ``start + (log_time_i - log_time_0) / rate``
-  on an absolute schedule (``time.perf_counter``), so sleep errors do not accumulate; messages
-  with the same log time go out back to back in file order. Lateness (publish time minus
-  schedule) is summarised at the end.
-* ``/clock``: a recording of the graph holds the plant's ``<namespace>/sample_clock`` (replayed
-  like any other topic) and ``/clock`` only if the recorder was asked for it. The recorded
-  ``/clock`` is replayed if the file has it; otherwise, or with ``--clock-rate``, a
-  ``rosgraph_msgs/Clock`` is synthesised from the log times at HZ (default 100 Hz, at most
-  :data:`MAX_CLOCK_RATE`). The ticks are generated while playing (:func:`events`), so memory
-  does not grow with the rate. ``--no-clock`` publishes none.
-* ``--loop`` replays until Ctrl-C (the next pass starts one median message spacing after the
-  last message). The lateness summary keeps a bounded sample, so a long loop does not grow.
-* Options are checked before the file is read: ``--rate`` and ``--clock-rate`` finite and
-  > 0, ``--delay`` and ``--wait-subscribers`` finite and >= 0.
-
-Exit status: 0 played (or stopped with Ctrl-C / SIGTERM); 2 bad input: missing file, not a
-regular file (a FIFO, a device), not MCAP, a corrupt record, unknown topic (the message names
-it and lists the recorded ones), a type that is not installed, or a truncated file or one with
-corrupt chunks -- which is still played as far as it is readable (every intact chunk), with a
-warning saying how many messages were recovered and lost. Never a traceback.
+Main entry: :func:`main`. Republishes a recording's topics as recorded (types, CDR bytes, QoS,
+timing) and ``/clock``, so a controller can run against a recorded plant or a plot tool be fed
+live. Timing, the clock, ``--loop`` and the exit statuses: docs/NODES.md, "Viewing a run".
 """
 from __future__ import annotations
 
@@ -216,7 +191,7 @@ def _fail(message: str) -> int:
 
 
 def main(argv: Optional[list[str]] = None) -> int:
-    """Entry point of play.sh; returns the exit status (see the module docstring)."""
+    """Entry point of play.sh; returns the exit status (docs/NODES.md, "Viewing a run")."""
     return run_cli("play.sh", _main, build_parser().parse_args(argv), interrupted=0)
 
 

@@ -1,97 +1,9 @@
 """Recorder node: every topic of one graph (its namespace) into one MCAP file, losslessly.
 
 ``ros2 run axis_runtime recorder_node --ros-args -r __ns:=/axis -p output_path:=run.mcap
--p run_config:=params.yaml`` (parameters: :mod:`axis_runtime.recorder_parameters`).
-
-Where
-    ``output_path`` NAME: a rosbag2 bag directory (``NAME/NAME_0.mcap`` and ``metadata.yaml``,
-    :mod:`axis_runtime.bag`; launch.sh records ``DIR/run``), or ``NAME.mcap``: a bare MCAP file.
-
-What is stored
-    By default the recorder reads no 2 kHz control topic (one more reader of ``state`` and
-    ``valve_command`` cost the lockstep loop as much as the whole recording): it reads the
-    plant's ``plant_log`` (the state of every sample and the command the plant applied, in
-    blocks of ``log_batch`` rows), the reference and diagnostics blocks, the status and the
-    sample clock. Every row of a block is written as a message of its own, stamped with its
-    own sample time, so a plot of ``data[i]`` shows every sample; the rows of ``plant_log``
-    are also written as the ``state`` messages they hold (byte for byte what the plant
-    published on ``state``). ``topics`` may add ``state`` or ``valve_command`` (then recorded
-    as published, at the cost of a reader on the loop). Otherwise the CDR bytes are stored as
-    published (``raw=True`` subscriptions: nothing is deserialized),
-    one channel per topic with the schema, ``offered_qos_profiles`` (of the publishers seen
-    when the first message of the topic arrives) and type hash, written by
-    :class:`axis_runtime.mcap_writer.RunWriter`. The topics are the graph's, resolved in the
-    recorder's namespace (``/axis/state``, ..., ``/axis/sample_clock``), plus the global
-    ``/parameter_events`` and ``/rosout``. Metadata record ``run``: labels (scenario,
-    controller, preset), the namespace, software versions, the run_config path, its full text
-    (``params_yaml``) and every effective parameter as ``<node>/<name>`` (see
-    :func:`axis_runtime.recording.run_metadata`). Metadata record ``counts`` at close: messages
-    per topic, total, samples missing, why the recording stopped.
-
-Time stamps
-    ``log_time`` = ``publish_time`` = the run's *sample time* (so a replay keeps the simulated
-    timeline): for a ``Float64MultiArray`` the ``t`` of its row 0 (only that double is read,
-    :class:`axis_common.codec.SampleTimeReader`); for a ``Clock`` the clock value; for every
-    other topic (``/rosout``, ``/parameter_events``) the latest sample time seen so far on any
-    array or clock topic (0 before the first).
-
-Nothing lost, and saying so when something is
-    Subscriptions are reliable, volatile, keep_last ``queue_depth``. The streams whose rows are
-    contiguous by contract (``state``, ``reference``, ``controller_diagnostics``) are checked
-    for gaps in the sample index ``k``: a gap means samples never reached the file (DDS dropped
-    them when the machine was saturated and a history overflowed, or the recorder was stopped);
-    it is logged and counted per topic in ``counts`` (``lost/axis/state``, ``lost_total``), so a
-    report knows the file is incomplete. ``k`` restarting at 0 means a second run is being
-    recorded into the same file (counted as ``restarts``). ``valve_command`` is not checked:
-    in realtime mode the controller deliberately skips commands it computed while behind; nor
-    are the diagnostics of a realtime run (``run_config`` says the mode), where the controller
-    skips the states that never reached it.
-    (rclpy's public executors deliver no rmw message info to raw subscriptions on the
-    events executor, so publication sequence numbers are not available; the sample index is
-    the contract's own and also catches losses before DDS.)
-
-Cost on the 2 kHz loop (numbers: ``scripts/bench.sh recording``)
-    The subscriptions are served by the node's events executor (:class:`axis_common.transport
-    .NodeLoop`); each callback queues its message, and what a drain took is written at its end
-    in one call (:mod:`axis_runtime.recorder_rows`: the records of all blocks of a layout built
-    at once with numpy). After a burst the node sleeps ``read_period`` (50 ms), so messages
-    arrive at the executor in batches: ~20 wake-ups per second instead of ~4600. ``nice`` can
-    lower the Python thread's priority, but a lockstep run uses all the CPU and a niced
-    recorder then falls behind its queues, so it defaults to 0.
-
-Only its own run
-    Every array message carries its run's id (:mod:`axis_common.run_identity`). The recorder
-    takes ``run_id`` (launch.sh sets it) or adopts the id of the first message; a message of
-    another run is never written: on ``plant_log``, ``state`` or ``plant_status`` (another
-    plant: a second graph in this namespace, or a new run reaching a recorder left over from
-    an earlier one)
-    the recorder closes the file with ``stopped_by`` naming the foreign run and its
-    publishers; on another topic (a stray publisher) it drops and counts them
-    (``foreign/<topic>`` in ``counts``) and goes on. Either way it exits 4. The id is stored as
-    ``run_id`` in the ``run`` and ``counts`` records.
-
-Stopping
-    * ``/axis/plant_status`` with ``finished = 1`` (or ``fault != 0``: the plant ends the run)
-      and ``stop_on_finish``: keep recording ``drain_time`` s, then close and exit 0.
-    * The plant is gone without a final status (killed, or interrupted under a shut-down
-      context): once ``plant_status`` has had a publisher and has had none for
-      ``peer_lost_time`` s (matched publishers checked every 0.2 s), close and exit 0; ``counts``
-      ``stopped_by`` says ``plant lost (...)``.
-    * Started by launch.sh (``AXIS_PARENT_PID``): a SIGTERM when launch.sh dies, even by SIGKILL
-      (:func:`axis_common.node_support.arm_parent_death`).
-    * SIGINT (Ctrl-C) / SIGTERM: rclpy's own handlers are not installed
-      (``SignalHandlerOptions.NO``); this node's handlers only set a flag. The loop sees it
-      within 50 ms, takes what is still queued (until a pass finds nothing, at most
-      ``drain_time``), finishes the file (summary, footer) and exits 0.
-    * SIGKILL: every chunk already written stays readable (``RunWriter``: unbuffered file,
-      chunks closed every 256 KiB or ``max_chunk_age`` = 0.25 s); at most the open chunk is
-      lost.
-
-Exit status: 0 done, 1 an I/O error while recording (the file written so far stays
-readable), 4 a message of another run (see above), 5 done but samples were lost (counted in
-``counts`` and logged), 2 bad parameters (missing
-``output_path``, existing file without ``overwrite``, unwritable directory, unreadable
-``run_config``, unknown topic type) with a one-line message, never a traceback.
+-p run_config:=params.yaml`` (parameters: :mod:`axis_runtime.recorder_parameters`). Main entry:
+:class:`RecorderNode`. What it stores, its time stamps, how it detects losses and foreign runs,
+when it stops and its exit statuses: docs/NODES.md, "Recording".
 """
 from __future__ import annotations
 
@@ -163,7 +75,7 @@ class _Stream:
 
 
 class RecorderNode(Node):
-    """The recorder (see the module docstring). Raises ParamError / RecordingError."""
+    """The recorder (docs/NODES.md, "Recording"). Raises ParamError / RecordingError."""
 
     def __init__(self) -> None:
         super().__init__("recorder", namespace=DEFAULT_NAMESPACE, **node_options())

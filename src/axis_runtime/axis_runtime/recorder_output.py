@@ -1,8 +1,7 @@
 """Where the recorder writes: a rosbag2 bag directory (default) or a bare MCAP file.
 
-:func:`open_output` checks ``output_path`` (and ``overwrite``) before anything is recorded, and
-creates the bag directory with its first ``metadata.yaml`` (see :mod:`axis_runtime.bag`). No
-rclpy.
+Main entry: :func:`open_output` (checks ``output_path`` and ``overwrite`` before anything is
+recorded, creates the bag with its first ``metadata.yaml``). No rclpy.
 """
 from __future__ import annotations
 

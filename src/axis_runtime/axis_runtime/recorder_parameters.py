@@ -1,9 +1,7 @@
 """Declaration of every recorder-node parameter (one ``ParamSpec`` each; no rclpy).
 
-The recorder (``axis_runtime.recorder_node``) declares these with
-:func:`axis_common.ros_params.declare_group`, so they are validated, typed, ranged and
-documented like the other nodes' parameters. They are structural (``read_only``): a recording's
-set-up does not change while it is written.
+Declared with :func:`axis_common.ros_params.declare_group` like every node's; all structural
+(``read_only``): a recording's set-up does not change while it is written.
 """
 from __future__ import annotations
 

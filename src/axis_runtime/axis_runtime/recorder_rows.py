@@ -1,20 +1,9 @@
 """The recorder's write path: what one drain of the subscriptions took, written in one call.
 
-Why: at 2 kHz the recorder writes 4 messages per sample (every row of ``plant_log``,
-``reference`` and ``controller_diagnostics`` as a message of its own, the ``plant_log`` rows
-also as ``state`` messages). One mcap ``add_message`` per row cost ~20 us of Python per
-message, and even one numpy build per block (~20 numpy calls) was most of the recorder's CPU
-on the shared 2-core machine, where every recorder cycle is taken from the control loop.
-So the callbacks only queue (:meth:`RowQueue.add_block`, :meth:`RowQueue.add_one`: a few
-Python operations, no numpy), and :meth:`RowQueue.flush` (the recorder calls it when a drain
-ends, ~100 times a second) builds the records of all queued blocks of one layout with one
-:class:`axis_runtime.mcap_rows.RowRecords` build, lays every record out in arrival order and
-hands them to :meth:`axis_runtime.mcap_writer.RunWriter.write_records` at once.
-
-What is written is exactly what one ``RunWriter.write`` per message wrote before, for the rows
-that :class:`axis_common.codec.RowSplitter` gave and the states
-:meth:`axis_common.codec.RawArray.encode` gave: the same bytes, channels, sequence numbers,
-log and publish times, in the same order (test/test_recorder_rows.py). No rclpy.
+Main entry: :class:`RowQueue` (callbacks only queue; :meth:`RowQueue.flush` builds the records of
+all queued blocks of a layout at once and hands them to ``RunWriter.write_records``). The bytes
+equal one ``RunWriter.write`` per message (test/test_recorder_rows.py). Why:
+docs/NODES.md, "Recording". No rclpy.
 """
 from __future__ import annotations
 

@@ -1,15 +1,9 @@
 """ROS-free parts of the recorder: topics, message classes, run metadata, versions.
 
-Used by :mod:`axis_runtime.recorder_node` (and :mod:`axis_runtime.playback` for
-:func:`message_class`). No rclpy: the topic rules and the ``run`` metadata can be used and
-tested without ROS. Time stamps come from :mod:`axis_common.codec`
-(:class:`~axis_common.codec.SampleTimeReader`, :func:`~axis_common.codec.decode_clock_ns`).
-See the recorder node's docstring for what the rules mean.
-
-Topics: the graph's topics are *relative* (``state``, ``sample_clock``: one graph per
-namespace) and the recorder records the namespace it runs in: :func:`default_topics` resolves
-:data:`DEFAULT_TOPICS` there, :func:`parse_topics` qualifies relative entries of its
-``topics`` parameter there and keeps absolute ones.
+Main entries: :func:`default_topics` and :func:`parse_topics` (the graph's relative topics
+resolved in the recorder's namespace, absolute ones kept), :func:`run_metadata`,
+:func:`message_class` (also for playback). What the rules mean: docs/NODES.md,
+"Recording". No rclpy.
 """
 from __future__ import annotations
 

@@ -1,13 +1,8 @@
 """The computational delay of a digital servo: command k is applied from sample k + d on.
 
-A real controller needs time to compute: the command computed from the state of sample k is
-applied at the next sample instant at the earliest. ``CommandDelay(d)`` models that as a FIFO of
-``d`` commands between the controller and the valve: :meth:`push` takes the command of sample k
-and returns the one of sample k - d (``initial``, 0 V = valve centred, before the first d
-commands). ``d = 0`` is the paper's ideal zero-order hold (the command acts over the interval
-of the state it was computed from), the reproduction's default; ``d = 1`` is what a realtime
-loop does when the command arrives within its sample. The plant node and the in-process
-simulator hold one each, so lockstep over ROS and simulate.sh stay equal bit for bit at any d.
+Main entry: :class:`CommandDelay` (a FIFO of d commands, 0 V before the first d). The plant node
+and the in-process loop hold one each, so they stay equal bit for bit at any d; why d = 0 and
+d = 1: docs/MODEL.md, "Between the controller and the valve: delay and the safe command".
 """
 from __future__ import annotations
 
@@ -17,7 +12,7 @@ __all__ = ["CommandDelay"]
 
 
 class CommandDelay:
-    """FIFO of ``samples`` commands (see the module docstring)."""
+    """FIFO of ``samples`` commands: :meth:`push` takes command k, returns command k - d."""
 
     __slots__ = ("samples", "_queue")
 

@@ -1,7 +1,7 @@
 """The plant's 1 us histograms of durations (realtime step periods, command latencies).
 
-A module of its own so that :mod:`hydraulic_plant.plant_node`, which reports from them in every
-``plant_status`` and its last log line, keeps to the node's loop and its topics.
+Main entry: :class:`Histogram`. A module of its own so that the plant node keeps to its loop and
+its topics.
 """
 from __future__ import annotations
 
@@ -19,10 +19,9 @@ class Histogram:
     """Durations in a 1 us histogram: O(1) per value, percentiles at any time.
 
     ``tick(now)`` adds the time since the previous tick (step periods), ``add(seconds)`` a value.
-    A percentile sums the bins up to the highest one used only (``top``): the periods of a
-    realtime run fill the first thousand or so of the 50 001, and the sum over all of them
-    cost about 0.5 ms per percentile here, a stall the realtime loop took once a second (at
-    every ``plant_status``), long enough for a few late commands each time.
+    A percentile sums the bins up to the highest one used only (``top``): a sum over all
+    50 001 bins at every ``plant_status`` stalled the realtime loop long enough for late
+    commands (docs/PERFORMANCE.md, "Figures behind constants in the code").
     """
 
     def __init__(self) -> None:

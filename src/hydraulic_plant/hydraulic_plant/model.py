@@ -1,34 +1,8 @@
 """Valve-controlled hydraulic cylinder: Eqs. (1)-(4) of the paper, integrated with RK4.
 
-State ``x = (y, v, P1, P2)``: piston position [m], velocity [m/s], chamber pressures [Pa].
-
-* Load, Eq. (1)::
-
-      m v' = A (P1 - P2) - a1(t) v - a2(t) tanh(c1 v) - a3(t) [tanh(c2 v) - tanh(c3 v)] + f(t)
-
-* Chambers, Eq. (2), with ``V1 = V01 + A y`` and ``V2 = V02 - A y``::
-
-      V1 P1' / beta_e = -A v - Ct(t) (P1 - P2) + Delta1(t) + q1
-      V2 P2' / beta_e =  A v - Ct(t) (P2 - P1) + Delta2(t) - q2
-
-* Valve, Eqs. (3)-(4), ``sg(x) = 1 if x >= 0 else 0``::
-
-      q1 = kq u [sg(u) sqrt|Ps - P1| + sg(-u) sqrt|P1 - Pr|]
-      q2 = kq u [sg(u) sqrt|P2 - Pr| + sg(-u) sqrt|Ps - P2|]
-
-  At ``u = 0`` both ``sg`` are 1, but the factor ``u`` makes both flows 0, so the code takes the
-  ``u >= 0`` branch there.
-
-The plant integrates Eq. (2) directly, not Eq. (5)/(6): the printed Eq. (5)/(6) lose the minus sign
-of the Delta_2 term (docs/MODEL.md, "Signs"). Every time-varying quantity is a
-:class:`Profile` ``offset + amplitude sin(angular_frequency t + phase)`` (Section 4).
-
-Sampling: ``u`` is held over one sample (zero-order hold), ``t_k = k * T`` and the RK4 substep
-instants are ``t_k + j * h`` (``h = T / integrator_substeps``) with midpoints ``t_k + (j + 0.5) * h``,
-always computed by these expressions so that runs are bit-identical.
-
-The arithmetic is :mod:`axis_common.physics` (compiled, shared with the batch engine); this
-class holds the parameters, the state and the faults. It does not import rclpy.
+Main entry: :class:`HydraulicPlant` (parameters, state ``(y, v, P1, P2)``, faults); the arithmetic
+is :mod:`axis_common.physics`. The equations as integrated: docs/ARCHITECTURE.md, "The physics
+kernel"; their signs and gaps: docs/MODEL.md. No rclpy.
 """
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """Declaration of every hydraulic-plant parameter: the axis model (axis_common.physics_params),
-its sensors and the node's transport and run control. Values are SI.
+its sensors and the node's transport and run control. Values are SI; docs/PARAMETERS.md.
 """
 from __future__ import annotations
 

@@ -1,63 +1,9 @@
 """Plant node ``hydraulic_plant``: the valve-controlled cylinder core behind the wire contract.
 
-``ros2 run hydraulic_plant plant_node --ros-args --params-file config/default.yaml
-[-r __ns:=/axis2]``
-
-The node holds a :class:`hydraulic_plant.model.HydraulicPlant` and adds no mathematics. It is
-the node that knows the run: in its namespace (default ``/axis``) it publishes ``state`` (one
-row per sample), ``sample_clock`` (every ``clock_divider`` samples; the reference generator
-paces on it) and ``plant_status`` (every ``status_period`` of sample time, and a last one with
-``finished = 1`` or ``fault != 0``), with ``publish_clock`` also the global ``/clock`` (the time
-master for ``use_sim_time``), and ends the run.
-
-Lockstep (``run_mode = lockstep``, deterministic)
-    Waits up to ``peer_timeout`` for a controller (a node subscribing ``state`` and publishing
-    ``valve_command``), a reference generator (a publisher of ``reference``) and, with
-    ``wait_for_subscriber``, that node (the recorder), and until every discovered subscriber
-    of its topics is matched (a volatile reader matched late would miss the first samples; the
-    controller and the reference generator wait for it before their first message too). Then
-    for ``k = 0 .. N-1`` (``N = round(duration / sample_time)``): publish state ``k``; wait for
-    the command of sample ``k`` (stale ones are dropped, malformed ones logged and ignored);
-    apply pending parameter changes; ``plant.step(u)``. After the last sample: state ``N``, the
-    clocks, the final status, then ``wait_for_all_acked`` on its publishers. These are the calls
-    of :func:`axis_offline.simulation.run_loop` with the same floats (``t = k * T``; float64 over
-    the wire is lossless), so ``y`` and ``u`` equal ``scripts/simulate.sh`` bit for bit. Command
-    0 may take up to ``peer_timeout`` (start-up); should it not come within 2 s, state 0 is
-    sent once more (the controller ignores repeated samples).
-
-Realtime (``run_mode = realtime``)
-    Sample 0 goes like lockstep (the schedule starts once command 0 is there, so start-up is
-    not counted as late). Then the plant steps on a 2 kHz wall-clock schedule with absolute
-    deadlines ``t0 + k T`` (serving its executor until the next deadline, so commands
-    are taken as they arrive). The step ``k -> k+1`` applies command ``k - d``
-    (``d = command_delay``; launch.sh sets 1 in realtime, the digital servo's computational
-    delay: the controller has one whole sample to compute and deliver command ``k``, and
-    compensates it with ``delay_compensation``); 0 V before the first. A command that has
-    not arrived when its step comes is *late* and the valve holds the last command applied;
-    one that never arrives is also *missing* (this includes commands the controller skipped
-    while catching up, see ``ppc_controller.controller_node``). The last log line
-    also counts ``late_on_schedule``: late although the plant stepped within one period of
-    its deadline, i.e. not while catching up after a stall of the machine. The step periods
-    (wall time between two steps) go into a 1 us histogram: p50/p99/max in every status.
-    A step that falls behind its deadline is taken at once (the schedule catches up; it does not
-    drift). The state writer keeps the newest state only (keep_last 1): a controller that fell
-    behind gets the newest, not a repair of the states it missed. What is not on the control
-    path waits for the slack of a sample: the sample clock (and with it the reference
-    generator's next block), ``/clock`` and a full block of ``plant_log`` are held, and one
-    of them is published once command ``k`` has come in, while the plant waits for its next
-    deadline (at that deadline if it has not: a missing controller does not hold them back).
-    In the composed graph, where all three nodes share one thread, that keeps about 0.5 ms of
-    work every ``clock_divider`` samples out of the way between state ``k`` and command ``k``
-    and spreads it over several samples.
-
-Exit status: 0 finished, 1 plant fault (end-stop, non-finite: logged with its time and cause,
-status ``fault = 1``), 2 invalid start-up parameter, 3 missing peer or command timeout
-(status ``fault = 2``), 130 interrupted (SIGINT/SIGTERM; a last status with ``fault = 3`` if
-the context still allows). Started by launch.sh, the plant also ends when launch.sh dies
-(:func:`axis_common.node_support.arm_parent_death`).
-
-What the nodes share (the loop, main wrapper, peer checks) is in :mod:`axis_common.node_support`,
-the wire codec in :mod:`axis_common.codec`.
+``ros2 run hydraulic_plant plant_node --ros-args --params-file config/default.yaml``. Main entry:
+:class:`PlantNode` (holds a :class:`~hydraulic_plant.model.HydraulicPlant`, adds no mathematics,
+owns the run: state, sample clock, ``/clock``, plant_log, plant_status). Its lockstep and
+realtime loops, and its exit statuses: docs/NODES.md, "The plant node".
 """
 from __future__ import annotations
 
@@ -97,7 +43,7 @@ _SETTLE_S = 0.1       # after the peers matched, before sample 0
 
 
 class PlantNode(NodeBase):
-    """The plant node (see the module docstring)."""
+    """The plant node (docs/NODES.md, "The plant node")."""
 
     def __init__(self) -> None:
         super().__init__(PLANT_NODE.node_name)
@@ -150,7 +96,7 @@ class PlantNode(NodeBase):
                                   run_id)
         self.log_rows: list[float] = []
         # realtime, once the schedule runs: publications held for the slack of the sample
-        # (see the module docstring)
+        # (docs/NODES.md, "The plant node")
         self.in_slack = False
         self.slack: deque = deque()  # (publish, cdr), oldest first
         self.cmd_rows = RunRows(COMMAND, self.run_identity, self.cmd_sub.topic,

@@ -1,34 +1,8 @@
 """The plant-side measurement model: what the sensors of the axis report of the state.
 
-Off by default (every noise and every resolution 0): then :func:`measure` returns its inputs
-unchanged, bit for bit, and every reproduction stays exact. Per sample ``k`` and channel
-(0: position ``y``, 1: velocity ``v``, 2: pressure ``P1``, 3: pressure ``P2``)::
-
-    y_m  = Q(y + sigma_y n_0, q_y)        encoder: noise first, then the resolution
-    v_m  = v + sigma_v n_1
-    P1_m = Q(P1 + sigma_P n_2, q_P)       transducer + ADC: noise, then the resolution
-    P2_m = Q(P2 + sigma_P n_3, q_P)
-
-``Q(x, q) = q rint(x / q)`` rounds to the nearest multiple of ``q`` (ties to even, symmetric
-about 0; ``|Q(x, q) - x| <= q/2``), ``Q(x, 0) = x``; a term with a zero noise or resolution is
-skipped, not computed with 0, so an ``x`` passes through exactly (-0.0 stays -0.0). The
-quantisation acts on the noisy analog value because that is what an encoder's counter or a
-transducer's converter sees; the velocity channel (a tachometer or the plant's own v) has noise
-only. A non-finite input stays non-finite.
-
-**Noise: counter-based, stateless.** ``n_c`` is a standard normal that is a pure function of
-``(seed, k, c)``: with ``i = 4 k + c`` and SplitMix64 (Steele, Lea, Flood 2014; its output
-function ``mix64`` is Stafford's "Mix13" finaliser) seeded with ``mix64(seed)``, the outputs
-number ``2 i + 1`` and ``2 i + 2`` of that generator,
-``b_j = mix64(mix64(seed) + j * 0x9E3779B97F4A7C15 mod 2^64)``, give two uniforms
-``u_1 = ((b_{2i+1} >> 11) + 1) 2^-53`` in (0, 1] and ``u_2 = (b_{2i+2} >> 11) 2^-53`` in
-[0, 1), and Box-Muller ``n = sqrt(-2 ln u_1) cos(2 pi u_2)``. No generator state is carried, so
-the plant node, the in-process simulator and the batch engine (which call this one compiled
-kernel) produce the same numbers bit for bit at any sample, a run is reproducible from its
-``sensor.seed``, and a lane of a batch gets its own stream from its own seed.
-
-Parameters: :data:`SENSOR_SPECS` (names ``sensor.*``), packed by :func:`pack` in the order of
-:data:`SENSOR_VECTOR`. No rclpy.
+Main entries: :data:`SENSOR_SPECS` (``sensor.*``), :func:`pack`, :func:`measure` (compiled; off by
+default, then it returns its inputs bit for bit). The model: docs/MODEL.md, "Sensors and the
+velocity estimate"; the exact noise generator: docs/ARCHITECTURE.md, "Sensor noise". No rclpy.
 """
 from __future__ import annotations
 
@@ -115,8 +89,9 @@ def splitmix64_output(seed, j):
 
 @njit(cache=True, error_model="numpy")
 def standard_normal(seed, k, channel):
-    """The standard normal of sample ``k`` (>= 0) and ``channel`` (0..3) under ``seed``
-    (module docstring: SplitMix64 outputs 2i+1, 2i+2 with i = 4k + c, Box-Muller)."""
+    """The standard normal of sample ``k`` (>= 0) and ``channel`` (0..3) under ``seed``:
+    SplitMix64 outputs 2i+1, 2i+2 with i = 4k + c, Box-Muller (docs/ARCHITECTURE.md, "Sensor
+    noise")."""
     base = mix64(np.uint64(seed))
     i = np.uint64(k) * _FOUR + np.uint64(channel)
     b1 = mix64(base + _GAMMA * (_TWO * i + _ONE))

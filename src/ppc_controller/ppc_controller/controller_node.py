@@ -1,53 +1,10 @@
 """Controller node ``ppc_controller``: a control law between state, reference and valve.
 
-``ros2 run ppc_controller controller_node --ros-args --params-file config/default.yaml``
-
-The node holds one control law of :data:`ppc_controller.registry.LAWS` (``controller_type``,
-read-only: ``aappc``, ``aac``, ``pid``, ...) and adds no mathematics. It declares the
-parameters of that law only (a parameter file may carry every law's; the others are dropped
-silently, unknown names are refused), and its diagnostics layout is the law's declaration
-(:func:`ppc_controller.registry.diagnostics_contract`).
-
-Before its first command the node waits until every discovered reader of its topics is matched
-(and, with ``wait_for_subscriber``, that node is subscribed). Then per sample ``k`` of ``state``
-(topics in the node's namespace, default ``/axis``):
-
-1. reference ``k`` from the blocks the reference generator publishes ahead (kept by ``k``; if
-   it is not there yet the node waits for it, at most ``input_timeout``);
-2. pending parameter changes (``ros2 param set``) are applied: ``law.update_params``, filter and
-   adaptation state kept, so a change takes effect at this sample;
-3. ``u = law.compute(t, y, v, P1, P2, r, r', r'')`` with ``t = k T``, the call
-   ``scripts/simulate.sh`` makes, and ``valve_command`` ``(k, t, u)`` is published at once.
-   With ``delay_compensation = 1`` (the plant applies command k from k + 1 on) the law gets
-   the state predicted for ``t_{k+1}`` by the nominal model (:mod:`ppc_controller.predictor`)
-   and the reference of sample ``k + 1`` instead (still published as command ``k``);
-4. only then the diagnostics row ``k, t, law.diagnostics, fault, compute_time, param_revision``
-   is appended; every ``diagnostics_batch`` rows go out as one ``controller_diagnostics``
-   message (the partial batch at the end).
-
-A repeated or older state sample is ignored (the plant resends state 0 if command 0 does not
-come). The state subscription keeps the newest state only (keep_last 1), and in realtime the
-plant's state writer keeps only the newest too: a controller that fell behind (a stall, a
-SIGSTOP) resumes at the newest state, the ones in between never arrive (logged as a gap,
-counted in the summary), instead of DDS repairing a backlog it would work through sample by
-sample and never catch up on. Should several states still be in the inbox at once, all are
-computed in order (the law's filters and estimates advance sample by sample) but only the
-newest gets a command. In lockstep there is never more than one.
-
-On a :class:`~ppc_controller.law.ControllerFault` the node publishes a last diagnostics row for
-that sample (``fault`` = 1 bound violated / 2 non-finite, the law's fields NaN, no command for
-it: never a NaN command), logs time, sample and chi index, and exits 1. It ends with 0 once the plant's final ``/axis/plant_status`` (``finished = 1`` or ``fault != 0``) has come
-and every state up to it is answered (the plant's final state ``N`` gets a command too; the
-plant does not apply it). No state or reference within ``input_timeout``, or the plant leaving
-without a final status, exits 3 with a message naming the missing node; SIGINT/SIGTERM 130.
-
-``use_sim_time`` is rclpy's: its ``/clock`` subscription is served by the node's executor
-between samples.
-
-In the composed graph (:mod:`axis_runtime.composed`) the node has no loop of its own: it is hosted
-on the plant's executor (:meth:`ControllerNode.host`) and answers each state in that state's
-callback, inside the plant's own spin, with the same per-state body (:meth:`_answer`) and the
-same end; in its own process it runs :meth:`ControllerNode.run`.
+``ros2 run ppc_controller controller_node --ros-args --params-file config/default.yaml``. Main
+entry: :class:`ControllerNode` (one law of :data:`ppc_controller.registry.LAWS`, its parameters
+only; per state: reference, parameter changes, front end, ``law.compute``, command, diagnostics;
+hosted on the plant's executor in the composed graph). Its loop, faults and exit statuses:
+docs/NODES.md, "The controller node"; the laws: docs/CONTROLLER.md.
 """
 from __future__ import annotations
 
@@ -109,7 +66,7 @@ def _controller_type(node) -> str:
 
 
 class ControllerNode(NodeBase):
-    """The controller node (see the module docstring)."""
+    """The controller node (docs/NODES.md, "The controller node")."""
 
     def __init__(self) -> None:
         super().__init__(CONTROLLER_NODE.node_name)
@@ -270,7 +227,7 @@ class ControllerNode(NodeBase):
 
     # -- the loop -----------------------------------------------------------------------
     def run(self) -> int:
-        """Separate process: the node's own loop, pulling states (see the module docstring)."""
+        """Separate process: the node's own loop, pulling states (docs/ARCHITECTURE.md)."""
         loop, state_sub = self.loop, self.state_sub
         take_state, decode_state = state_sub.take, self.state_rows.rows
         last_input = time.monotonic()

@@ -1,38 +1,10 @@
 """Compensation of the one-sample computational delay by prediction with the nominal model.
 
-A digital servo applies the command computed from the state of sample ``k`` from ``k + 1`` on
-(``hydraulic_plant/command_delay = 1``; what the realtime mode does). A law tuned for the ideal
-hold (``command_delay = 0``) then acts on a state that is one sample old when its command takes
-effect; the high-gain laws here (poles near 1000 1/s against a 0.5 ms sample) do not survive
-that. With ``delay_compensation = 1`` the controller first predicts the state of sample
-``k + 1`` from the measured state of ``k`` and the command already on its way to the valve
-(``u_{k-1}``, applied over ``[t_k, t_{k+1}]``), then asks the law for the command of
-``t_{k+1}`` with the reference of ``t_{k+1}``: the law sees the state its command will act on,
-as if the hold were ideal (a Smith predictor for one sample).
-
-The model is the plant's own step (:func:`axis_common.physics.plant_step`: Eqs. 1-3, RK4)
-with the controller's nominal copy of the physical description (``LAW_INPUTS``: Table 1 under
-the plant's names), the constant parts of the Section 4 friction and leakage profiles, and a
-lumped load force that is estimated on line: the velocity the prediction gave for sample ``k``
-is compared with the measured one, and the force that explains the difference is added in
-(``f_hat += gain m (v_k - v_hat_k) / T``; ``gain = delay_compensation_gain``). So a load
-offset of the plant (0-1500 N in the robustness envelope) does not bias the prediction; it
-starts from the nominal load force of Table 1 (300 N).
-
-The valve's flow gain is scaled by a second on-line estimate. What the one-sample prediction
-must get right is the pressure change the command in flight makes, ``beta_e k_q u sqrt(dP)``
-over the chamber volume (Eqs. 2-3); on a stiffer or better-fed axis than the model (beta_e,
-k_q, P_s at the top of their ranges: 1.4 times the model's) the law, which sees less of its
-own command than the plant then makes, over-corrects at about 450 Hz and leaves its bounds
-within a second (docs/CONTROLLER.md, "The realtime timing"). The scale ``s`` multiplying the
-model's ``k_q`` is the least-squares ratio of the measured to the predicted forced pressure
-change, on sample-to-sample differences and with forgetting per informative sample
-(``delay_compensation_adaptation``; :func:`_learn_scale`); it starts at 1 and is kept in
-:data:`FLOW_SCALE_RANGE`.
-
-``delay_compensation = 0`` (the default) is the uncompensated law, bit for bit. The kernel is
-shared by the controller node and the compiled closed loop of ``axis_offline`` (same numbers on
-every path). No rclpy.
+Main entries: :func:`pack`, :func:`predict` (compiled: the state of k + 1 from the state of k and
+the command in flight, with :func:`axis_common.physics.plant_step` on the nominal model, a load
+force and a flow gain scale learned on line), :class:`Predictor` (the node's holder).
+``delay_compensation = 0`` (the default) is the uncompensated law, bit for bit. Why and how:
+docs/CONTROLLER.md, "The controller's front end" and "The realtime timing". No rclpy.
 """
 from __future__ import annotations
 

@@ -1,13 +1,8 @@
 """The reference rows the controller has received and not used yet, kept as the blocks they came in.
 
-The reference generator publishes ``reference_batch`` consecutive rows per message, ahead of
-the plant. The controller needs one row per sample, in increasing ``k``. Unpacking every block
-into a ``{k: row}`` table cost about 70 us per 50-row block on the composed graph's one
-thread, all of it on the sample that receives the block. So the queue keeps each decoded
-message as it is, ``(k0, n, values)``, and :meth:`ReferenceQueue.take` indexes into it: one
-lookup per sample, whatever the block size. Blocks whose rows are all older than the sample
-asked for are dropped, so the rows of samples the controller skipped (realtime) do not pile
-up. No rclpy.
+Main entry: :class:`ReferenceQueue` (``add`` a decoded block, ``take(k)`` one row by index).
+Blocks are kept as they came, not unpacked into a table, so a block's arrival costs the
+controller's sample nothing (docs/NODES.md, "Realtime on one thread"). No rclpy.
 """
 from __future__ import annotations
 

@@ -1,60 +1,9 @@
 """The controller's velocity source: the measured v, or an observer's estimate from y (and P).
 
-``velocity_source`` = ``measured`` (default) feeds the law the velocity of the state message
-as it is, so every reproduction stays exact; ``estimated`` feeds it :func:`estimate`'s
-``v_hat``, computed from the measured position ``y_m`` (and, for the model-based observers,
-the chamber pressures ``P1_m, P2_m``): a real axis has an encoder and pressure transducers,
-rarely a velocity sensor.
-
-**Three observers, one kernel** (``velocity_observer.model``). Each is the discrete observer
-of a linear model ``x' = A_c x + B dP`` (``dP = P1 - P2``) with the measurement ``y``:
-
-* ``pressure`` (default): the nominal load model of Eq. (1) with the known force ``A dP`` as
-  the input and everything else (load force ``f``, Coulomb and Stribeck friction, the error of
-  the nominal ``a_1, m``) lumped into an unknown acceleration ``d``: ``y' = v, v' = (A dP -
-  a_1 v)/m + d, d' = 0``, an extended-state observer, ``x = (y_hat, v_hat, d_hat)``.
-* ``luenberger``: the same without ``d``: ``y_hat' = v_hat + l_1 e, v_hat' = (A dP -
-  a_1 v_hat)/m + l_2 e``. Any unmodelled acceleration ``D`` biases it, in steady state by
-  ``l_1 D / (l_2 + l_1 a_1 / m)``: the plant's 300 N load force alone (10 m/s^2 on 30 kg)
-  gives about 55, 26, 9 mm/s at 100, 500, 2000 rad/s, against peak velocities of 30 mm/s.
-  For a plant that matches the nominal model only.
-* ``kinematic``: ``y' = v, v' = a, a' = 0``, no pressure: a third-order tracking observer
-  of the position alone, ``x = (y_hat, v_hat, a_hat)``.
-
-``A`` = ``piston_area``, ``m`` = ``load_mass`` (the law's nominal model, ``LAW_INPUTS``),
-``a_1`` = ``velocity_observer.viscous_friction`` (the Section 4 offset, 4000 N s/m).
-
-*Why pressure at 1500 rad/s.* In closed loop the laws excite the hydraulic mode (980 rad/s),
-whose accelerations the measured pressures explain at once and a kinematic observer only
-with lag: with the kinematic observer in the loop the AAPPC faults (a prescribed bound) at
-every bandwidth tried from 200 to 3000 rad/s, exact sensors or not. With a 1 um encoder and
-20 kPa pressure noise the AAPPC of the current default preset tracks best between 1200 and
-2000 rad/s (below, the estimate lags the sine; from 3000 on, Case 2 picks up the pressure
-noise): 1500 rad/s gives M_e at most 3.3 / 3.7 um in Case 1 / 2 over 20 unseen noise seeds,
-against 3.4 / 5.3 um at the 800 rad/s of the earlier preset (config/studies/
-sensors_bandwidth.yaml, docs/MODEL.md). Replayed open loop on recorded runs the kinematic observer is the
-more accurate one (friction switches by about 200 N at each velocity reversal and the
-pressures follow it, so ``d`` jumps where the acceleration does not), which is why it stays
-available.
-
-**Discretisation: exact, first-order hold on the pressure.** Over one sample ``T`` the model
-is integrated exactly with ``dP`` linear between the samples ``k-1`` and ``k`` (both are known
-when ``v_hat_k`` is computed): ``x_bar_k = Phi x_hat_{k-1} + Gamma_0 dP_{k-1} + Gamma_1
-(dP_k - dP_{k-1})``, ``Phi = exp(A_c T)``, ``Gamma_0, Gamma_1`` from the exponential of the
-augmented matrix. The measurement ``y_m,k`` corrects the prediction at once (the "current
-estimator" of Franklin, Powell and Workman, *Digital Control of Dynamic Systems*, Sec. 8.2):
-``x_hat_k = x_bar_k + K (y_m,k - y_bar_k)``, so ``v_hat_k`` uses the sample it is computed
-at, no extra delay. ``K`` puts every eigenvalue of the error dynamics ``(I - K C) Phi`` at
-``z = exp(-omega_o T)`` (Ackermann's formula), ``omega_o`` = ``velocity_observer.bandwidth``:
-the discrete image of the continuous poles ``(s + omega_o)^n`` (``l_1 = 2 omega_o, l_2 =
-omega_o^2`` for ``luenberger``, ``3 omega_o, 3 omega_o^2, omega_o^3`` for ``kinematic``).
-
-**Start.** :func:`initial_state` sets ``y_hat = y_0``, ``v_hat = v_0``; the first call does no
-prediction (there is no previous pressure), takes the third state such that the acceleration
-is zero (the axis starts at rest: ``a_hat = 0``; for ``pressure`` ``A dP_0 + m d_hat =
-a_1 v_0``, so the equilibrium pressures against the load force cause no transient) and
-corrects with ``y_m,0``. A non-finite input makes the estimate non-finite from then on (the
-law reports it); start again with :func:`initial_state`. No rclpy.
+Main entries: :func:`pack_source` (a run's velocity source), :func:`law_state` (compiled, one
+call per sample), :func:`discretise` (the observer design). The three observers, why
+``pressure`` at 1500 rad/s is the default: docs/MODEL.md, "Sensors and the velocity estimate";
+their discretisation and start: docs/ARCHITECTURE.md, "The velocity observer". No rclpy.
 """
 from __future__ import annotations
 
@@ -137,7 +86,7 @@ def _expm(M: np.ndarray) -> np.ndarray:
 
 def discretise(T: float, A_over_m: float, a1_over_m: float, omega: float,
                order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``(Phi, Gamma_0, Gamma_1, K)`` of the module docstring for the sample time ``T``: the
+    """``(Phi, Gamma_0, Gamma_1, K)`` (docs/ARCHITECTURE.md, "The velocity observer") at ``T``: the
     model ``y' = v, v' = A/m dP - a_1/m v + x_3, x_3' = 0``, gains for its first ``order``
     (2 or 3) states (``K[2] = 0`` for 2). ``A/m = a_1/m = 0`` is the kinematic model."""
     M = np.zeros((5, 5))  # (y, v, x3, dP, dP'): x' = Ac x + B dP, dP' = w, w' = 0

@@ -1,9 +1,8 @@
 """The compiled reference: ``(r, r', r'')`` of every scenario on a packed parameter vector.
 
-The one implementation of the formulas of :mod:`reference_gen.signals` (documented there):
-:class:`~reference_gen.signals.ReferenceGenerator` (reference node, in-process simulator)
-calls :func:`reference_eval`, and the batch engine calls it inside its compiled loop. Compiled
-with numba (cached, IEEE arithmetic). No rclpy.
+Main entries: :func:`pack`, :func:`reference_eval`, :func:`reference_block`. The one
+implementation of the formulas (docs/ARCHITECTURE.md, "The reference formulas"), shared by the
+reference node, the in-process loop and the batch engine. No rclpy.
 """
 from __future__ import annotations
 

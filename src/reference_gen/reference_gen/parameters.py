@@ -1,7 +1,7 @@
-"""Declaration of every reference-generator parameter.
+"""Declaration of every reference-generator parameter (docs/PARAMETERS.md).
 
 The paper calls its commands only "step-like" (Case 1) and "sine-like" (Case 2); the formulas
-here are this project's choice, documented in ``reference_gen.signals``.
+are this project's choice (docs/ARCHITECTURE.md, "The reference formulas").
 """
 from __future__ import annotations
 

@@ -1,35 +1,9 @@
 """Reference node ``reference_gen``: the reference command r, r', r'' ahead of the plant.
 
-``ros2 run reference_gen reference_node --ros-args --params-file config/default.yaml``
-
-The node holds a :class:`reference_gen.signals.ReferenceGenerator` and adds no mathematics:
-row ``k`` of ``reference`` (in the node's namespace, default ``/axis``) is
-``(k, t, *evaluate(t))`` with ``t = k T``, the call the in-process simulator makes. Rows go out
-in blocks of ``reference_batch`` and the node keeps ``lead_samples`` ahead of the plant's
-progress, which it follows on the plant's ``sample_clock`` of the same namespace (published
-every ``clock_divider`` samples; ``follow = state`` reads ``state`` instead, see
-``scripts/bench.sh lockstep`` for what each costs). It never paces on the global ``/clock``,
-which another graph may publish. ``lead_samples`` must be at least the plant's
-``clock_divider``, or the controller would wait for a block that only the next sample clock
-(which needs that block) triggers; ``launch_config`` checks it.
-
-The first blocks go out at the plant's first sample clock (with ``wait_for_subscriber``, once
-that node, the recorder, is subscribed too; the controller waits for block 0 once, about a
-millisecond). The topic is reliable and transient local with room for the lead, so a
-controller that matches later still receives them.
-
-Parameter changes (``ros2 param set /axis/reference_gen step.high 0.01``) take effect for the
-blocks computed after the change: rows already published (up to ``lead_samples +
-reference_batch`` samples ahead, i.e. that many sample times) keep the old values. This is the
-lead. The node logs the first sample of the new values (``applied from sample K``), and every
-row carries the ``param_revision`` it was computed with.
-
-In the composed graph (:mod:`axis_runtime.composed`) the node has no loop of its own: hosted on
-the plant's executor (:meth:`ReferenceNode.host`), it does the same work in the callbacks of
-its inputs.
-
-Exit status: 0 after the plant's final ``plant_status`` (``finished = 1`` or a fault),
-2 invalid start-up parameter, 3 the plant left without a final status, 130 interrupted.
+``ros2 run reference_gen reference_node --ros-args --params-file config/default.yaml``. Main
+entry: :class:`ReferenceNode` (blocks of ``reference_batch`` rows, ``lead_samples`` ahead of the
+plant's ``sample_clock``; hosted on the plant's executor in the composed graph). Pacing, the lead
+of a parameter change and the exit statuses: docs/NODES.md, "The reference node".
 """
 from __future__ import annotations
 
@@ -73,7 +47,7 @@ def publisher_depth(lead_samples: int, batch: int) -> int:
 
 
 class ReferenceNode(NodeBase):
-    """The reference node (see the module docstring)."""
+    """The reference node (docs/NODES.md, "The reference node")."""
 
     def __init__(self) -> None:
         super().__init__(REFERENCE_NODE.node_name)
@@ -207,7 +181,7 @@ class ReferenceNode(NodeBase):
                             f"{self.progress} ({sub.topic} has no publisher)")
 
     def run(self) -> int:
-        """Separate process: the node's own loop (see the module docstring)."""
+        """Separate process: the node's own loop (docs/NODES.md, "The reference node")."""
         loop, sub = self.loop, self.progress_sub
         while True:
             buf = loop.take(sub, _SLICE_S)
