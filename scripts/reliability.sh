@@ -5,6 +5,9 @@
 #   scripts/reliability.sh [pytest args]
 #
 # The same tests run in every scripts/test.sh run (table in out/reliability/RELIABILITY.md).
+# These modules are the `faults` kind (pytestmark = pytest.mark.faults; test/conftest.py):
+# a new fault-injection module gets that marker and its place in the list below. Their
+# in-process tests are `unit` (in scripts/test.sh --fast) and run here too.
 set -uo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 # shellcheck source=env.sh

@@ -11,6 +11,14 @@
   discovery) for tests that start processes.
 * Helpers such as ``resolve_executable`` (what ``ros2 run`` does) live in ros_helpers.py:
   ``from ros_helpers import resolve_executable``.
+* Kinds of tests (markers): every test has exactly one of ``unit`` (no process started, no
+  rclpy node, no DDS), ``graph`` (starts processes or nodes, uses DDS) and ``faults`` (the
+  fault-injection modules that scripts/reliability.sh runs); ``slow`` marks, whatever its
+  kind, a test that alone takes more than about 15 s. A module states its kind with one
+  ``pytestmark = pytest.mark.KIND`` line after its imports; a test of another kind in it
+  carries its own ``@pytest.mark.KIND``, which replaces the module's (the nearest kind wins).
+  Collection fails, naming the test, if a test has no kind or two at the same level.
+  ``scripts/test.sh --fast`` runs ``-m "unit and not slow"``.
 """
 from __future__ import annotations
 
@@ -53,10 +61,55 @@ def _add_sources_if_needed() -> list[str]:
 _SOURCES_ADDED = _add_sources_if_needed()
 
 
+KINDS = ("unit", "graph", "faults")
+
+
 def pytest_configure(config):
-    config.addinivalue_line("markers", "faults: the fault-injection suite (test_faults.py): "
-                            "signals to the nodes of real runs; its table is "
-                            "docs/RELIABILITY.md")
+    config.addinivalue_line("markers", "unit: starts no process, no rclpy node, no DDS "
+                            "(scripts/test.sh --fast runs the unit tests that are not slow)")
+    config.addinivalue_line("markers", "graph: starts processes or ROS nodes, uses DDS")
+    config.addinivalue_line("markers", "faults: the fault-injection modules that "
+                            "scripts/reliability.sh runs (signals, full disks, foreign "
+                            "runs); their table is docs/RELIABILITY.md")
+    config.addinivalue_line("markers", "slow: takes more than about 15 s on its own, "
+                            "whatever its kind (not in scripts/test.sh --fast)")
+
+
+def _kind_marks(item) -> tuple[list, object]:
+    """The kind marks at the level nearest to ``item`` that has any (the test itself, its
+    class, its module) and that node; ``([], None)`` if no level has one."""
+    for node in reversed(item.listchain()):  # the test itself first
+        marks = [m for m in node.own_markers if m.name in KINDS]
+        if marks:
+            return marks, node
+    return [], None
+
+
+@pytest.hookimpl(tryfirst=True)  # before -m deselects: every collected test is checked
+def pytest_collection_modifyitems(session, config, items):
+    """Every collected test has exactly one kind (KINDS); a test's own kind replaces its
+    module's. The kind is moved onto each test, so that ``-m`` sees only that one."""
+    bad = []
+    for item in items:
+        marks, node = _kind_marks(item)
+        if len(marks) != 1:
+            bad.append((item, marks))
+        elif node is not item:
+            item.own_markers.append(marks[0])
+    if bad:
+        item, marks = bad[0]
+        more = (f" (and {len(bad) - 1} more test{'s' if len(bad) > 2 else ''})"
+                if len(bad) > 1 else "")
+        what = ("no kind marker" if not marks else
+                "more than one kind marker (" + ", ".join(m.name for m in marks) + ")")
+        raise pytest.UsageError(
+            f"{item.nodeid}{more}: {what}; give its module one `pytestmark = "
+            f"pytest.mark.unit` (or graph, faults) line, or the test its own decorator "
+            f"(see test/conftest.py)")
+    for item in items:
+        for node in item.listchain():
+            if node is not item:
+                node.own_markers[:] = [m for m in node.own_markers if m.name not in KINDS]
 
 
 def pytest_sessionfinish(session, exitstatus):

@@ -49,6 +49,7 @@ EXECUTABLES = (
     ("axis_runtime", "play", "axis_runtime.playback"),
     ("axis_runtime", "param", "axis_runtime.param_cli"),
     ("axis_runtime", "live_bridge", "axis_runtime.live_bridge"),
+    ("axis_runtime", "launch", "axis_runtime.launcher"),
 )
 
 

@@ -21,6 +21,8 @@ from ppc_controller.backstepping import (BACKSTEPPING_PARAMS, PREFIX, Backsteppi
 from ppc_controller.law import ControllerFault, check_law_class, named_diagnostics
 from ppc_controller.registry import CONTROLLER_TYPE, LAWS, core_group, law_class, make_law
 
+pytestmark = pytest.mark.unit
+
 ROOT = Path(__file__).resolve().parent.parent
 T = 5e-4
 #: M_e [m] of the tuned default preset, 40 s (docs/CONTROLLER.md, "Backstepping baseline")
@@ -320,6 +322,7 @@ def test_registry_lists_it():
     assert set(BACKSTEPPING_PARAMS.names()) <= set(core_group("backstepping").names())
 
 
+@pytest.mark.graph
 def test_generated_configuration_holds_the_parameters():
     done = subprocess.run([sys.executable, str(ROOT / "scripts" / "dev" / "gen_config.py"), "--check"],
                           capture_output=True, text=True)

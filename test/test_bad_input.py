@@ -24,6 +24,8 @@ import pytest
 pytest.importorskip("rclpy.serialization")
 from axis_runtime import mcap_reader  # noqa: E402
 
+pytestmark = pytest.mark.graph
+
 REPO = Path(__file__).resolve().parents[1]
 SCRIPTS = REPO / "scripts"
 MEMORY_LIMIT = 3 << 30  # address space of every process started here

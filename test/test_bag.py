@@ -32,6 +32,8 @@ from axis_runtime import mcap_reader  # noqa: E402
 from axis_runtime.config import resolve  # noqa: E402
 from axis_offline.simulation import simulate  # noqa: E402
 
+pytestmark = pytest.mark.graph
+
 SCRIPTS = REPO_ROOT / "scripts"
 DURATION = 1.0
 

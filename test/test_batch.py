@@ -15,6 +15,8 @@ from axis_runtime.config import resolve
 from axis_offline.simulation import simulate
 from ppc_controller.registry import LAWS
 
+pytestmark = pytest.mark.unit
+
 DURATION = 3.0
 WINDOW = 1.0
 SUMS = ("mean_abs_z1", "std_abs_z1", "rms_z1")
@@ -119,15 +121,20 @@ def test_the_loops_cache_is_dropped_when_a_kernel_source_changes():
     from pathlib import Path
 
     from axis_offline import closed_loop
+    from ppc_controller import law_dispatch
 
     cache = Path(closed_loop.__file__).parent / "__pycache__"
+    dispatch_cache = Path(law_dispatch.__file__).parent / "__pycache__"  # beside the laws
     stamp = cache / "closed_loop.kernels"
+    config = resolve("default", scenario="step", controller="pid")
+    assert run_batch([config], 0.01)[0]["status"] == "ok"  # both caches written
+    assert list(cache.glob("closed_loop.*.nb[ic]")) and list(dispatch_cache.glob(
+        "law_dispatch.*.nb[ic]"))
     assert closed_loop.refresh_cache() is False  # unchanged sources: kept
     good = stamp.read_text()
     stamp.write_text("0" * 64)  # as if a kernel had been edited since the loop was compiled
     assert closed_loop.refresh_cache() is True
-    assert not list(cache.glob("closed_loop.*.nb[ic]")) and not list(cache.glob(
+    assert not list(cache.glob("closed_loop.*.nb[ic]")) and not list(dispatch_cache.glob(
         "law_dispatch.*.nb[ic]"))
     assert stamp.read_text() == good
-    config = resolve("default", scenario="step", controller="pid")
     assert run_batch([config], 0.01)[0]["status"] == "ok"  # compiled afresh, runs

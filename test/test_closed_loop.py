@@ -14,6 +14,8 @@ from ppc_controller.registry import LAWS
 from axis_offline.simulation import csv_columns, simulate, write_outputs
 from reference_loop import straightforward_run
 
+pytestmark = pytest.mark.unit
+
 
 @pytest.mark.parametrize("controller", tuple(LAWS))
 def test_simulator_equals_straightforward_loop(controller):
@@ -76,6 +78,7 @@ def _cli(*args):
                           capture_output=True, text=True, timeout=120)
 
 
+@pytest.mark.graph
 def test_cli_npy_and_csv_hold_the_same_numbers(tmp_path):
     args = ("--scenario", "step", "--controller", "pid", "--duration", "0.3")
     npy, csv = _cli(*args, "--out", str(tmp_path / "n")), _cli(*args, "--format", "csv", "--out",
@@ -89,6 +92,7 @@ def test_cli_npy_and_csv_hold_the_same_numbers(tmp_path):
     assert not (tmp_path / "n" / "timeseries.csv").exists()
 
 
+@pytest.mark.graph
 def test_cli_writes_the_three_outputs(tmp_path):
     proc = _cli("--scenario", "sine", "--controller", "aac", "--duration", "0.5", "--out", str(tmp_path),
                 "--set", "k1=600", "--format", "csv")
@@ -112,6 +116,7 @@ def test_cli_writes_the_three_outputs(tmp_path):
     assert again.controller["k1"] == 600.0 and again.reference["scenario"] == "sine"
 
 
+@pytest.mark.graph
 def test_cli_fault_exits_1_and_still_writes(tmp_path):
     proc = _cli("--preset", "paper", "--duration", "1", "--out", str(tmp_path))
     assert proc.returncode == 1
@@ -134,6 +139,7 @@ def test_cli_fault_exits_1_and_still_writes(tmp_path):
     (["--duration", "-1"], "duration"),
     (["--params", "/nonexistent.yaml"], "/nonexistent.yaml"),
 ])
+@pytest.mark.graph
 def test_cli_bad_input_exits_2_naming_it(tmp_path, args, needle):
     proc = _cli(*args, "--out", str(tmp_path / "o"))
     assert proc.returncode == 2, proc.stdout + proc.stderr
@@ -141,6 +147,7 @@ def test_cli_bad_input_exits_2_naming_it(tmp_path, args, needle):
     assert "Traceback" not in proc.stderr
 
 
+@pytest.mark.graph
 def test_params_file_with_unknown_parameter_is_refused(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("ppc_controller:\n  ros__parameters:\n    k9: 1.0\n")

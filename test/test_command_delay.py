@@ -22,6 +22,8 @@ from hydraulic_plant.parameters import PLANT_CORE, PLANT_NODE
 from ppc_controller.parameters import CONTROLLER_NODE
 from ppc_controller.predictor import PREDICTOR_VECTOR
 
+pytestmark = pytest.mark.unit
+
 _LOAD, _SCALE = PREDICTOR_VECTOR.index("load_force"), PREDICTOR_VECTOR.index("flow_scale")
 
 
@@ -92,12 +94,13 @@ def test_in_process_delay_applies_the_previous_command(controller, duration):
     assert not np.array_equal(ideal["y"], run["y"])  # the delay changes the run
 
 
+@pytest.mark.graph
 def test_lockstep_with_delay_1_and_compensation_equals_simulate_bit_for_bit(tmp_path,
                                                                            ros_domain_id):
     """The controller node predicts and looks one reference sample ahead exactly as the
     compiled loop does (AAPPC, whose bounds would not survive the delay uncompensated), here
     with the sensor model and the estimated velocity on as well (the whole front end)."""
-    from test_nodes_lockstep import Graph, _check_identical
+    from test_nodes_lockstep import Graph, check_identical
 
     out = tmp_path / "run"
     sets = ["hydraulic_plant/command_delay=1", "ppc_controller/delay_compensation=1"] + SENSORS
@@ -105,7 +108,7 @@ def test_lockstep_with_delay_1_and_compensation_equals_simulate_bit_for_bit(tmp_
                   + [a for s in sets for a in ("--set", s)])
     codes = graph.wait(90.0)
     assert set(codes.values()) == {0}, graph.logs()
-    assert _check_identical(out, graph.config, 0.5) > 0
+    assert check_identical(out, graph.config, 0.5) > 0
     # the node's summary states what its prediction learned: the in-process loop's values
     # after the same states (0 .. N, the node answers the final state too)
     loop = loop_run(graph.config, 0.5)

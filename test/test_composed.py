@@ -20,7 +20,9 @@ from ros_helpers import resolve_executable
 pytest.importorskip("rclpy")
 
 from test_command_delay import SENSORS  # noqa: E402
-from test_nodes_lockstep import Graph, _check_identical  # noqa: E402
+from test_nodes_lockstep import Graph, check_identical  # noqa: E402
+
+pytestmark = pytest.mark.graph
 
 
 def _composed_graph(out, domain_id: int, launch_args: list[str]) -> Graph:
@@ -45,7 +47,7 @@ def test_composed_lockstep_with_delay_and_front_end_equals_simulate_bit_for_bit(
         "hydraulic_plant/command_delay=1", "ppc_controller/delay_compensation=1", *SENSORS))
     codes = graph.wait(90.0)
     assert set(codes.values()) == {0}, graph.logs()
-    assert _check_identical(out, graph.config, 0.5) > 0
+    assert check_identical(out, graph.config, 0.5) > 0
     log = graph.log("composed_node")
     assert "answered 1001 states (ignored 0 repeated, 0 never arrived" in log, log
 

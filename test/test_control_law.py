@@ -12,6 +12,8 @@ import pytest
 from ppc_controller.law import ControllerFault, named_diagnostics
 from ppc_controller.registry import core_group, make_law
 
+pytestmark = pytest.mark.unit
+
 
 def _params(**changes):
     group = core_group(changes.get("controller_type", "aappc"))

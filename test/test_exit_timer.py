@@ -15,7 +15,8 @@ import pytest
 
 from reliability_table import Case, record_case
 
-pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="Linux timers")
+pytestmark = [pytest.mark.faults,
+              pytest.mark.skipif(not sys.platform.startswith("linux"), reason="Linux timers")]
 
 HOLD_GIL = "import ctypes; ctypes.PyDLL(None).sleep(30)"  # a C call that keeps the GIL
 

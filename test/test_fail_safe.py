@@ -25,6 +25,8 @@ from axis_offline.simulation import simulate  # noqa: E402
 from reliability_table import Case, record_case  # noqa: E402
 from test_nodes_lockstep import Graph  # noqa: E402
 
+pytestmark = pytest.mark.faults
+
 REALTIME = ["--mode", "realtime", "--duration", "4", "--controller", "aac", "--scenario",
             "constant", "--set", "ppc_controller/valve_command_limit=0.2"]
 
@@ -34,6 +36,7 @@ def _final_status(out) -> dict:
     return dict(zip(status.fields, status.data[-1]))
 
 
+@pytest.mark.slow
 def test_a_killed_controller_leaves_the_valve_centred(tmp_path, ros_domain_id):
     graph = Graph(tmp_path / "run", ros_domain_id, REALTIME)
     graph.wait_log("hydraulic_plant", "present: starting", 60.0)
@@ -73,6 +76,7 @@ def test_a_controller_fault_sends_the_safe_command_before_it_stops(tmp_path, ros
                      ok=True))
 
 
+@pytest.mark.unit
 def test_clamp_policy_goes_on_and_counts_every_clamped_sample():
     sets = ["hydraulic_plant/initial_position=0.001"]
     faulted = simulate(resolve(controller="aappc", scenario="step", sets=sets), 1.0)

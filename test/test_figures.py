@@ -23,6 +23,8 @@ from matplotlib.lines import Line2D  # noqa: E402
 from axis_offline import figures  # noqa: E402
 from ros_helpers import REPO_ROOT  # noqa: E402
 
+pytestmark = pytest.mark.unit
+
 T, DURATION = 1e-3, 12.0
 WINDOW = (DURATION - figures.ZOOM_WINDOW_S, DURATION)
 

@@ -4,6 +4,10 @@ the project's module globals, so compiled callers find compiled callees."""
 import subprocess
 import sys
 
+import pytest
+
+pytestmark = pytest.mark.graph
+
 CHECK = """
 import sys
 import axis_runtime.config, axis_runtime.recorder_node, axis_offline.report, ppc_controller.registry

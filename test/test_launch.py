@@ -23,6 +23,8 @@ pytest.importorskip("rclpy")
 from axis_runtime import mcap_reader  # noqa: E402
 from test_nodes_lockstep import unique_rows  # noqa: E402
 
+pytestmark = pytest.mark.graph
+
 LAUNCH = str(REPO_ROOT / "scripts" / "launch.sh")
 
 

@@ -31,14 +31,16 @@ from axis_runtime import mcap_reader  # noqa: E402
 from axis_runtime.live_bridge import READY_TEXT, SUBPROTOCOL  # noqa: E402
 from axis_runtime.mcap_schema import ros2msg_schema  # noqa: E402
 from axis_runtime.recording import graph_topics  # noqa: E402
-from test_nodes_lockstep import Graph, _fastdds_profile  # noqa: E402
+from test_nodes_lockstep import Graph, fastdds_profile  # noqa: E402
+
+pytestmark = pytest.mark.graph
 
 class Bridge:
     """The bridge process; its output collected line by line."""
 
     def __init__(self, env: dict, tmp: Path, *ros_args: str) -> None:
         profile = tmp / "fastdds.xml"
-        profile.write_text(_fastdds_profile())
+        profile.write_text(fastdds_profile())
         env = dict(env, FASTRTPS_DEFAULT_PROFILES_FILE=str(profile))
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "axis_runtime.live_bridge", "--ros-args", "-p", "port:=0",

@@ -31,6 +31,8 @@ from reference_gen.signals import ReferenceGenerator  # noqa: E402
 from test_live_tuning import Client  # noqa: E402
 from test_nodes_lockstep import Graph, unique_rows  # noqa: E402
 
+pytestmark = [pytest.mark.graph, pytest.mark.slow]
+
 DURATION = 30.0  # long enough that the changes land inside the run on a fast machine (3-10x real time)
 CHANGES = {  # node -> (parameter, typed value, the value ros2 param set would send)
     "reference_gen": ("step.high", 0.0195, "0.0195"),

@@ -26,6 +26,8 @@ from axis_common.transport import lockstep_qos  # noqa: E402
 from ppc_controller.registry import diagnostics_contract  # noqa: E402
 from test_nodes_lockstep import Graph  # noqa: E402
 
+pytestmark = pytest.mark.graph
+
 DIAGNOSTICS = diagnostics_contract("aappc")
 I_K, I_REV = DIAGNOSTICS.index("k"), DIAGNOSTICS.index("param_revision")
 

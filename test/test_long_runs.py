@@ -27,6 +27,8 @@ from reliability_table import Case, record_case
 from axis_offline.metrics import bound_ratio_matrix, compute_metrics
 from axis_offline.simulation import CsvSink, csv_columns, simulate, write_outputs
 
+pytestmark = pytest.mark.faults
+
 REPO = Path(__file__).resolve().parents[1]
 SIMULATE = str(REPO / "scripts" / "simulate.sh")
 LAUNCH = str(REPO / "scripts" / "launch.sh")
@@ -59,6 +61,7 @@ def _file_limit(nbytes: int):
 
 # ------------------------------------------------------------------------------- streaming
 @pytest.mark.parametrize("controller", ["aappc", "pid"])
+@pytest.mark.unit
 def test_streamed_run_equals_the_in_memory_run(tmp_path, controller):
     config = resolve(controller=controller, scenario="step")
     duration = 12.5  # blocks of 4000 samples: 6.25 of them, and a steady window of 10 s
@@ -75,6 +78,7 @@ def test_streamed_run_equals_the_in_memory_run(tmp_path, controller):
     assert streamed["t"].size == 20000 and streamed["t"][0] == pytest.approx(2.5)
 
 
+@pytest.mark.unit
 def test_a_faulted_streamed_run_keeps_the_metrics_of_its_samples():
     config = resolve(controller="aappc", scenario="step", sets=["ppc_controller/phi1_final=1e-9"])
     full = simulate(config, 3.0)
@@ -83,6 +87,7 @@ def test_a_faulted_streamed_run_keeps_the_metrics_of_its_samples():
     assert streamed.metrics == full.metrics and streamed.metrics["samples"] == full["t"].size
 
 
+@pytest.mark.slow
 def test_a_long_run_streams_at_flat_memory_and_stops_cleanly_on_ctrl_c(tmp_path):
     proc = subprocess.Popen([SIMULATE, "--duration", "1e6", "--no-timeseries",
                              "--progress-every", "0.5", "--out", str(tmp_path / "out")],

@@ -23,6 +23,8 @@ from axis_runtime.mcap_reader import RecordingError  # noqa: E402
 from mcap_samples import (DIAG_F, F64MA, STATE_F, cdr, decoder, f64ma,  # noqa: E402
                           write_sample_recording, write_small_file)
 
+pytestmark = pytest.mark.unit
+
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):

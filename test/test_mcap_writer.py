@@ -28,6 +28,8 @@ from mcap_samples import (  # noqa: E402
     F64MA, TYPES, assert_log, assert_param_event, cdr, child_env, clock, decoder, f64ma, log_msg,
     param_event, write_sample_recording)
 
+pytestmark = pytest.mark.unit
+
 
 def share_msg(type_name):
     return mcap_schema.definition_file(type_name, ".msg").read_text()
@@ -336,6 +338,7 @@ def start_child(tmp_path, mode):
     return proc, path
 
 
+@pytest.mark.graph
 def test_sigkill_mid_write_recovers_every_flushed_chunk(tmp_path):
     proc, path = start_child(tmp_path, "kill")
     last = (0, 0)
@@ -379,6 +382,7 @@ def test_sigkill_mid_write_recovers_every_flushed_chunk(tmp_path):
     assert info.truncated and info.chunks >= last[0]
 
 
+@pytest.mark.graph
 def test_close_from_sigterm_handler_finishes_the_file(tmp_path):
     proc, path = start_child(tmp_path, "term")
     try:

@@ -22,6 +22,8 @@ from axis_runtime.mcap_reader import read_arrays, read_metadata  # noqa: E402
 from axis_offline.simulation import simulate  # noqa: E402
 from test_nodes_lockstep import unique_rows  # noqa: E402
 
+pytestmark = pytest.mark.graph
+
 LAUNCH = str(REPO_ROOT / "scripts" / "launch.sh")
 DURATION = 2.0
 GRAPHS = (("/axis", ["--scenario", "step", "--controller", "aappc"]),

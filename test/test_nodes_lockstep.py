@@ -32,6 +32,8 @@ from axis_offline.simulation import simulate  # noqa: E402
 from axis_runtime.recording import DEFAULT_TOPICS  # noqa: E402
 from axis_common.contract import COMMAND  # noqa: E402
 
+pytestmark = pytest.mark.graph
+
 NODES = {  # log name -> (package, executable)
     "recorder": ("axis_runtime", "recorder_node"),
     "reference_gen": ("reference_gen", "reference_node"),
@@ -40,11 +42,11 @@ NODES = {  # log name -> (package, executable)
 }
 
 
-def _fastdds_profile() -> str:
-    """The profile launch.sh writes (taken from the script itself, so both stay the same)."""
-    text = (REPO_ROOT / "scripts" / "launch.sh").read_text()
-    start = text.index("<?xml")
-    return text[start:text.index("</profiles>", start) + len("</profiles>")] + "\n"
+def fastdds_profile() -> str:
+    """The profile launch.sh writes (the launcher's own text, so both stay the same)."""
+    from axis_runtime.launch_processes import FASTDDS_PROFILE
+
+    return FASTDDS_PROFILE
 
 
 #: what Graph's recorder records: launch.sh's default topics and valve_command
@@ -63,7 +65,7 @@ class Graph:
         self.out.mkdir(parents=True, exist_ok=True)
         self.params = self.out / "params.yaml"
         write_params(self.config, self.params, launch_args)
-        (self.out / "fastdds.xml").write_text(_fastdds_profile())
+        (self.out / "fastdds.xml").write_text(fastdds_profile())
         self.env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED="1",
                         ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                         FASTRTPS_DEFAULT_PROFILES_FILE=str(self.out / "fastdds.xml"))
@@ -147,7 +149,7 @@ def unique_rows(data: np.ndarray) -> np.ndarray:
     return data[np.sort(first)]
 
 
-def _check_identical(out: Path, config, duration: float) -> int:
+def check_identical(out: Path, config, duration: float) -> int:
     arrays = mcap_reader.read_arrays(out / "run.mcap")
     assert not arrays.truncated, arrays.problem
     ref = simulate(config, duration)
@@ -196,7 +198,7 @@ def test_lockstep_over_ros_equals_simulate_bit_for_bit(run_dir, ros_domain_id, c
     assert codes == {name: 0 for name in NODES}, graph.logs()
     config = resolve("default", run_dir / "params.yaml")  # the file reproduces the run
     assert config.controller["controller_type"] == controller
-    n = _check_identical(run_dir, config, duration)
+    n = check_identical(run_dir, config, duration)
     plant_log = graph.log("hydraulic_plant")
     assert f"run finished: samples={n} " in plant_log
     assert "answered 4001 states" in graph.log("ppc_controller")
@@ -256,6 +258,7 @@ def test_bad_startup_parameter_exits_2(run_dir, ros_domain_id):
     assert "Traceback" not in graph.logs()
 
 
+@pytest.mark.unit
 def test_raw_codec_matches_rclpy_serialization():
     from rclpy.serialization import deserialize_message, serialize_message
     from std_msgs.msg import Float64MultiArray
@@ -281,6 +284,7 @@ def test_raw_codec_matches_rclpy_serialization():
             assert codec.decode(other.encode([0.0] * (rows * other.contract.width))) is None
 
 
+@pytest.mark.unit
 def test_namespace_cli_parses_like_launch():
     args = build_parser().parse_args(["--mode", "realtime", "--duration", "3"])
     assert isinstance(args, argparse.Namespace) and args.mode == "realtime"

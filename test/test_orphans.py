@@ -32,6 +32,8 @@ pytest.importorskip("rclpy")
 
 from axis_runtime import mcap_reader  # noqa: E402
 
+pytestmark = pytest.mark.faults
+
 LAUNCH = str(REPO_ROOT / "scripts" / "launch.sh")
 CONFIG = str(REPO_ROOT / "config" / "default.yaml")
 

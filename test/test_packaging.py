@@ -19,6 +19,8 @@ import pytest
 
 from ros_helpers import EXECUTABLES, PACKAGES, REPO_ROOT
 
+pytestmark = pytest.mark.unit
+
 catkin_pkg_package = pytest.importorskip("catkin_pkg.package")
 
 SRC = REPO_ROOT / "src"
@@ -268,6 +270,7 @@ def test_controller_does_not_depend_on_the_plant():
     assert not users, f"ppc_controller imports hydraulic_plant in {users}"
 
 
+@pytest.mark.graph
 def test_recording_tools_load_without_numba_dask_or_matplotlib():
     """Importing the recorder, bag I/O, playback, live bridge and parameter CLI loads none of
     the offline stack (numba is imported only when a kernel first runs)."""

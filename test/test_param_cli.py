@@ -7,6 +7,8 @@ import pytest
 from nodes.node_process import NodeProcess, child_env
 from ros_helpers import allocate_domain_id
 
+pytestmark = pytest.mark.graph
+
 NODE = "param_cli_target"
 
 

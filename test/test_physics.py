@@ -46,6 +46,8 @@ from hypothesis import given, settings, strategies as st
 from hydraulic_plant.model import HydraulicPlant
 from hydraulic_plant.parameters import PLANT_CORE
 
+pytestmark = pytest.mark.unit
+
 DEFAULT = PLANT_CORE.preset("default")
 _PROFILE_KEYS = ("offset", "amplitude", "angular_frequency", "phase")
 

@@ -11,6 +11,8 @@ from axis_offline.simulation import simulate
 from ppc_controller.law import ControllerFault, named_diagnostics
 from ppc_controller.registry import core_group, make_law
 
+pytestmark = pytest.mark.unit
+
 P_MID = 5.05e6  # (P_s + P_r) / 2 of the default model
 
 

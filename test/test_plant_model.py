@@ -15,6 +15,8 @@ from axis_common.physics_params import PROFILES
 from hydraulic_plant.parameters import PLANT_CORE
 from axis_common.paramspec import ParamError
 
+pytestmark = pytest.mark.unit
+
 DEFAULT = PLANT_CORE.preset("default")
 
 

@@ -38,6 +38,8 @@ from ros_helpers import REPO_ROOT  # noqa: E402
 
 from nodes.script_process import ScriptProcess, script_argv  # noqa: E402
 
+pytestmark = pytest.mark.graph
+
 PLAY_SH = str(REPO_ROOT / "scripts" / "play.sh")
 N_STATE = 320
 CLOCK_EVERY_NS = 10_000_000
@@ -174,6 +176,7 @@ def test_rate_and_synthesised_clock(ros_domain_id, tmp_path):
     assert f"published {N_STATE + len(ticks) + len(recorded)} messages on 3 topics" in proc.stdout
 
 
+@pytest.mark.unit
 def test_clock_ticks_are_merged_lazily_clock_first():
     times, chan = [10, 20, 20, 35], [0, 1, 0, 1]
     got = list(playback.events(times, chan, 10, clock_channel=2))
@@ -195,6 +198,7 @@ def test_clock_ticks_are_merged_lazily_clock_first():
     (["--clock-rate", "0"], "--clock-rate must be > 0"),
     (["--rate", "inf"], "--rate must be > 0"),
 ])
+@pytest.mark.unit
 def test_bad_options_are_refused_before_reading(tmp_path, capsys, args, needle):
     missing = tmp_path / "missing.mcap"  # options are checked first: no 'does not exist'
     assert playback.main([str(missing), *args]) == 2

@@ -23,6 +23,8 @@ from hydraulic_plant.parameters import PLANT_CORE
 from ppc_controller.predictor import PREDICTOR_VECTOR, Predictor, model_values
 from ppc_controller.registry import core_group
 
+pytestmark = pytest.mark.unit
+
 _LOAD = PREDICTOR_VECTOR.index("load_force")
 _SCALE = PREDICTOR_VECTOR.index("flow_scale")
 

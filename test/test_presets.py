@@ -9,6 +9,8 @@ import pytest
 from axis_runtime.config import NODE_GROUPS, load_params_file, resolve
 from ppc_controller.parameters import CONTROLLER_CORE, DEFAULT_TUNED
 
+pytestmark = pytest.mark.unit
+
 ROOT = Path(__file__).resolve().parent.parent
 
 #: Section 4 of the paper, typed in again here (not read from the declarations).
@@ -77,6 +79,7 @@ def test_pid_preset_is_its_tuning_result():
         assert spec.value_for("paper") == spec.default and not spec.gap, spec.name
 
 
+@pytest.mark.graph
 def test_generated_files_are_in_sync_with_the_declarations():
     proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "dev" / "gen_config.py"), "--check"],
                           capture_output=True, text=True)

@@ -13,6 +13,8 @@ import sys
 
 import pytest
 
+pytestmark = pytest.mark.graph
+
 #: the tools' modules, run as ``scripts/tune.sh`` and ``scripts/reproduce.sh`` run them
 MODULES = {"tune": "axis_offline.tuning", "reproduce": "axis_offline.reproduction"}
 BAR = re.compile(r"(\d+)/(\d+) \[[0-9:]+<[0-9:?]+")  # tqdm's "n/total [elapsed<remaining"

@@ -14,6 +14,8 @@ from axis_offline.simulation import simulate
 from ppc_controller.law import named_diagnostics
 from ppc_controller.registry import core_group, make_law
 
+pytestmark = pytest.mark.unit
+
 M, A = 30.0, 904.778e-6
 
 

@@ -40,6 +40,8 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
+pytestmark = pytest.mark.unit
+
 
 def fast(n: int):
     """Deterministic settings with ``n`` examples and no example database (hypothesis still

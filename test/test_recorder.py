@@ -39,6 +39,8 @@ from nodes.contract_publisher import (ARRAYS, DIAGNOSTICS, SAMPLE_TIME,  # noqa:
                                       sample_rows, sim_config)
 from nodes.script_process import ScriptProcess, script_argv  # noqa: E402
 
+pytestmark = pytest.mark.graph
+
 ARRAY_TOPICS = [c.topic() for c in ARRAYS]
 LAUNCH = REPO_ROOT / "scripts" / "launch.sh"
 CLOCK = qualify(SAMPLE_CLOCK)  # /axis/sample_clock

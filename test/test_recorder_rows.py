@@ -30,6 +30,8 @@ from axis_runtime.recorder_rows import RowQueue
 pytest.importorskip("rclpy.serialization")
 from mcap_ros2.reader import read_ros2_messages  # noqa: E402
 
+pytestmark = pytest.mark.unit
+
 COMPRESSION = {"none": CompressionType.NONE, "lz4": CompressionType.LZ4,
                "zstd": CompressionType.ZSTD}
 LOG, REF, STATE_T, CLOCK = (PLANT_LOG.topic(), REFERENCE.topic(), STATE.topic(),

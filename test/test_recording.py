@@ -9,6 +9,8 @@ from axis_common.paramspec import ParamError
 from axis_runtime.recording import (DEFAULT_TOPICS, default_topics, message_class, parse_topics,
                                   run_metadata)
 
+pytestmark = pytest.mark.unit
+
 #: recorded by default: the blocks, not the 2 kHz control topics (state, valve_command)
 GRAPH = ("plant_log", "reference", "controller_diagnostics", "plant_status")
 

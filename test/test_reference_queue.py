@@ -1,8 +1,12 @@
 """ppc_controller.reference_queue: rows by sample from the blocks they came in."""
 from __future__ import annotations
 
+import pytest
+
 from axis_common.contract import REFERENCE
 from ppc_controller.reference_queue import ReferenceQueue
+
+pytestmark = pytest.mark.unit
 
 W = REFERENCE.width
 I_K = REFERENCE.index("k")

@@ -10,6 +10,8 @@ from axis_common.paramspec import ParamError
 from reference_gen.parameters import REFERENCE, STROKE
 from reference_gen.signals import ReferenceGenerator, quintic_blend
 
+pytestmark = pytest.mark.unit
+
 DEFAULT = REFERENCE.preset("default")
 EPS = np.finfo(float).eps
 

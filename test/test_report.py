@@ -32,6 +32,8 @@ from ros_helpers import REPO_ROOT  # noqa: E402
 
 from nodes.contract_publisher import diagnostics_contract, status_row  # noqa: E402
 
+pytestmark = pytest.mark.graph
+
 T = 5e-4
 SAMPLES = 2000  # 1 s: the steady window is then the whole run
 REPORT_SH = str(REPO_ROOT / "scripts" / "report.sh")
@@ -158,6 +160,7 @@ def test_progress_bar_on_stderr_when_forced_and_stdout_unchanged(runs, tmp_path)
     assert lines[2].startswith("report written to ") and "7 figures" in lines[2]
 
 
+@pytest.mark.unit
 def test_columns_are_the_simulators_bit_for_bit(runs):
     result, path = runs[("step", "aac")]
     run = report.load_run(str(path))
@@ -180,6 +183,7 @@ def test_csv_export_has_the_layout_labels(runs, tmp_path):
         np.testing.assert_array_equal(table[:, 2], result.columns[name])
 
 
+@pytest.mark.unit
 def test_a_controller_fault_is_reported_like_the_simulator(tmp_path):
     sets = ["ppc_controller/phi1_initial=3e-6", "ppc_controller/phi1_final=2e-6"]
     cfg = resolve("default", None, [f"duration={SAMPLES * T!r}", *sets])
@@ -324,6 +328,7 @@ def test_a_realtime_run_with_skipped_states_is_reported_on_every_sample(tmp_path
     assert next(iter(entry.values()))["samples_not_computed"] == 3
 
 
+@pytest.mark.unit
 def test_missing_controller_rows_are_incomplete_in_lockstep_or_at_the_end(tmp_path):
     run = skipped_run(tmp_path, "lockstep", [40])
     assert run.metrics["status"] == ("incomplete: 1 of 400 samples have no controller "

@@ -10,6 +10,8 @@ from axis_runtime.config import resolve
 from axis_offline.simulation import simulate
 from axis_offline.study_spec import parse_spec
 
+pytestmark = pytest.mark.unit
+
 SPEC = {
     "name": "tiny", "duration": 1.5, "steady_window": 0.5, "seed": 3, "draws": 3,
     "controllers": {"aappc": {"controller_type": "aappc"}, "pid": {"controller_type": "pid"}},
@@ -84,6 +86,7 @@ def _tune(*args):
                           capture_output=True, text=True, timeout=120)
 
 
+@pytest.mark.graph
 def test_a_bad_search_range_is_one_line_naming_it():
     for arg, words in (("k9=1:2", "'k9' is not a double parameter"),
                        ("k1=5:1", "needs LO < HI"), ("k1=a:b", "expected NAME=LO:HI"),

@@ -18,6 +18,8 @@ import pytest
 
 from ros_helpers import EXECUTABLES, PACKAGES, REPO_ROOT, package_share, resolve_executable
 
+pytestmark = pytest.mark.unit
+
 ament_packages = pytest.importorskip("ament_index_python.packages")
 
 HINT = ("not in the ament index of this workspace: run the tests with scripts/test.sh "
@@ -100,6 +102,7 @@ def _colcon_list() -> dict[str, tuple[str, str]]:
     return rows
 
 
+@pytest.mark.graph
 def test_colcon_identifies_ament_python_packages():
     rows = _colcon_list()
     for pkg in PACKAGES:
@@ -119,6 +122,7 @@ TOOLS = [e for e in EXECUTABLES if not e[1].endswith("_node")]
 
 
 @pytest.mark.parametrize("pkg,exe,module", TOOLS, ids=[e[1] for e in TOOLS])
+@pytest.mark.graph
 def test_tool_executable_answers_help(pkg, exe, module, ros_env, tmp_path):
     """`ros2 run axis_runtime|axis_offline TOOL --help` reaches the tool (the scripts call the same code)."""
     _prefix(pkg)
@@ -129,6 +133,7 @@ def test_tool_executable_answers_help(pkg, exe, module, ros_env, tmp_path):
 
 
 @pytest.mark.parametrize("pkg,exe,module", NODES, ids=[e[1] for e in NODES])
+@pytest.mark.graph
 def test_executable_starts_and_stops_on_sigint(pkg, exe, module, ros_env, tmp_path):
     """`ros2 run PKG EXE` with no arguments: it starts (no crash within a few seconds, or a
     clean exit 0) and ends after SIGINT (Ctrl-C), as under ros2 run."""

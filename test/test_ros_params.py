@@ -30,6 +30,8 @@ from ros_helpers import allocate_domain_id  # noqa: E402
 
 from nodes.node_process import NodeProcess  # noqa: E402
 
+pytestmark = pytest.mark.graph
+
 NODE = "ctrl_params_under_test"
 TYPE_OF = {"double": ParameterType.PARAMETER_DOUBLE, "integer": ParameterType.PARAMETER_INTEGER,
            "string": ParameterType.PARAMETER_STRING, "bool": ParameterType.PARAMETER_BOOL}
@@ -226,6 +228,7 @@ def test_descriptor_examples(ros, client):
     assert law.read_only and law.additional_constraints == "one of: " + ", ".join(LAWS)
 
 
+@pytest.mark.unit
 def test_one_sided_and_infinite_bounds_are_valid_ros_ranges():
     from axis_common.paramspec import ParamSpec
 

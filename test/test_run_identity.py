@@ -31,6 +31,8 @@ from axis_common.contract import COMMAND, PLANT_STATUS, STATE
 from axis_common.paramspec import ParamError
 from axis_common.run_identity import ForeignRun, RunIdentity, RunRows
 
+pytestmark = pytest.mark.faults
+
 LAUNCH = str(REPO_ROOT / "scripts" / "launch.sh")
 ROW = (3.0, 0.0015, 0.001, 0.0, 5e6, 5e6)
 
@@ -41,6 +43,7 @@ def _serialize(msg) -> bytes:
 
 
 # ------------------------------------------------------------------------------- wire format
+@pytest.mark.unit
 def test_labels_carry_the_run_id_and_rclpy_agrees_on_the_bytes():
     assert samples_label("") == "samples" and samples_label("ab12") == "samples@ab12"
     assert label_run("samples") == "" and label_run("samples@ab12") == "ab12"
@@ -55,6 +58,7 @@ def test_labels_carry_the_run_id_and_rclpy_agrees_on_the_bytes():
     assert problem is None and rows == [ROW]
 
 
+@pytest.mark.unit
 def test_the_fast_decoder_of_one_run_refuses_another_runs_bytes():
     mine, theirs = RawArray(STATE, 1, "run-a"), RawArray(STATE, 1, "run-b")
     assert mine.decode(mine.encode(ROW)) == ROW
@@ -62,6 +66,7 @@ def test_the_fast_decoder_of_one_run_refuses_another_runs_bytes():
     assert mine.decode(RawArray(STATE).encode(ROW)) is None
 
 
+@pytest.mark.unit
 def test_identity_adopts_the_first_id_and_refuses_any_other():
     run = RunIdentity("")
     run.check(RawArray(STATE, 1, "first").encode(ROW), "/axis/state")
@@ -72,6 +77,7 @@ def test_identity_adopts_the_first_id_and_refuses_any_other():
         run.check(RawArray(STATE).encode(ROW), "/axis/state")
 
 
+@pytest.mark.unit
 def test_rows_decoder_passes_its_run_warns_on_malformed_and_raises_on_foreign():
     warnings = []
     rows = RunRows(COMMAND, RunIdentity("r1"), "/axis/valve_command", warnings.append)
@@ -83,6 +89,7 @@ def test_rows_decoder_passes_its_run_warns_on_malformed_and_raises_on_foreign():
 
 
 @pytest.mark.parametrize("bad", ["has space", "a" * 33, "semi;colon", "ünï"])
+@pytest.mark.unit
 def test_run_id_parameter_is_validated(bad):
     with pytest.raises(ParamError, match="run_id"):
         RUN_ID.validate(bad)
@@ -142,6 +149,7 @@ def _stop(*procs: subprocess.Popen) -> None:
 
 
 # ------------------------------------------------------------------------------- real graphs
+@pytest.mark.slow
 def test_two_graphs_on_one_domain_stop_on_each_others_messages(tmp_path, ros_domain_id):
     one, two = tmp_path / "one", tmp_path / "two"
     first = _launch(one, ros_domain_id, "--duration", "30", "--run-id", "graph1")
@@ -232,11 +240,11 @@ def _launch_run_id(out: Path) -> str:
 
 
 def test_a_leftover_recorder_does_not_append_the_next_run(tmp_path, ros_domain_id):
-    from test_nodes_lockstep import _fastdds_profile
+    from test_nodes_lockstep import fastdds_profile
 
     env = _env(ros_domain_id)
     profile = tmp_path / "fastdds.xml"  # discovery as fast as the launched nodes'
-    profile.write_text(_fastdds_profile())
+    profile.write_text(fastdds_profile())
     env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
     stale = tmp_path / "stale.mcap"
     log = open(tmp_path / "stale.log", "w")

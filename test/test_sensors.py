@@ -19,6 +19,8 @@ from axis_common.paramspec import ParamError
 from hydraulic_plant import sensors
 from ppc_controller import velocity
 
+pytestmark = pytest.mark.unit
+
 T, M, AREA, A1 = 5e-4, 30.0, 904.778e-6, 4000.0
 PHYSICAL = {"sample_time": T, "load_mass": M, "piston_area": AREA}
 U64 = (1 << 64) - 1
@@ -41,7 +43,7 @@ def _mix64(z: int) -> int:
 
 
 def _normal(seed: int, k: int, channel: int) -> float:
-    """The module docstring's definition, in Python integers and floats."""
+    """The definition of docs/ARCHITECTURE.md, "Sensor noise", in Python integers and floats."""
     base, i = _mix64(seed), 4 * k + channel
     b1 = _mix64((base + (2 * i + 1) * 0x9E3779B97F4A7C15) & U64)
     b2 = _mix64((base + (2 * i + 2) * 0x9E3779B97F4A7C15) & U64)

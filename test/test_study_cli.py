@@ -21,6 +21,8 @@ from axis_offline.simulation import simulate
 from axis_offline.study_spec import load_spec
 from process_helpers import free_port
 
+pytestmark = pytest.mark.graph
+
 ROOT = Path(__file__).resolve().parent.parent
 STUDY = str(ROOT / "scripts" / "study.sh")
 

@@ -24,6 +24,8 @@ from process_helpers import free_port
 from axis_offline.study_exec import (Journal, StudyExecError, chunk_runs, execute,
                                    normalise_address, runs_of, spec_hash)
 
+pytestmark = pytest.mark.unit
+
 N_RUNS = 10
 #: The clusters started here serve HTTP on a free loopback port, not 8787 (maybe taken).
 LOCAL_HTTP = {"dashboard_address": "127.0.0.1:0"}
@@ -241,6 +243,7 @@ def test_unreachable_scheduler_fails_fast_before_any_run():
 # ----------------------------------------------------------------------------- local cluster
 
 
+@pytest.mark.graph
 def test_local_cluster_same_rows_any_chunk_size():
     for size in (1, 4):
         rec = Recorder()
@@ -258,6 +261,7 @@ def test_local_cluster_same_rows_any_chunk_size():
         assert rec.calls[-1] == (N_RUNS, N_RUNS, 2)
 
 
+@pytest.mark.graph
 def test_local_cluster_task_error_cancels_the_rest():
     start = time.monotonic()
     with pytest.raises(StudyExecError) as info:
@@ -267,6 +271,7 @@ def test_local_cluster_task_error_cancels_the_rest():
     assert time.monotonic() - start < 6.0  # did not wait for the 4 other chunks of 3 s
 
 
+@pytest.mark.graph
 def test_local_cluster_ctrl_c():
     """SIGINT to this process while chunks run: KeyboardInterrupt, finished rows kept."""
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
@@ -293,6 +298,7 @@ def test_local_cluster_ctrl_c():
 # ----------------------------------------------------------------------------- external cluster
 
 
+@pytest.mark.graph
 def test_external_scheduler_same_rows(external_scheduler):
     assert external_scheduler.startswith("tcp://127.0.0.1:")
     rec = Recorder()
@@ -305,6 +311,7 @@ def test_external_scheduler_same_rows(external_scheduler):
     assert strip(execute(chunk_runs(N_RUNS, 7), square_rows, scheduler=bare)) == expected()
 
 
+@pytest.mark.graph
 def test_external_scheduler_task_error(external_scheduler):
     with pytest.raises(StudyExecError, match="^the chunk starting at run 3 failed: ValueError"):
         execute(payloads(3, fail_run=4), square_rows, scheduler=external_scheduler)
@@ -312,6 +319,7 @@ def test_external_scheduler_task_error(external_scheduler):
     assert strip(execute(payloads(5), square_rows, scheduler=external_scheduler)) == expected()
 
 
+@pytest.mark.graph
 def test_external_scheduler_without_workers():
     import distributed
 

@@ -20,6 +20,8 @@ from axis_offline import study_report as sr
 from axis_offline.simulate_cli import build_parser
 from axis_offline.study_spec import load_spec
 
+pytestmark = pytest.mark.unit
+
 SPEC = """\
 name: report
 seed: 11

@@ -16,7 +16,9 @@ from axis_offline.simulate_cli import build_parser
 from axis_offline.study_spec import (MAX_SPEC_FILE, load_spec, parse_spec, quantity_columns,
                                    simulate_command)
 
-#: the example of the module docstring / the brief, with the load_force quantity the figure
+pytestmark = pytest.mark.unit
+
+#: the example of docs/OFFLINE.md, "The study spec" (the brief), with the load_force quantity the figure
 #: names (the brief's example lists load_force in figures.success_grid but defines no such
 #: quantity; see test_brief_example_without_load_force_is_refused)
 EXAMPLE = """\

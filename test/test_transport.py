@@ -38,6 +38,8 @@ from ros_helpers import allocate_domain_id  # noqa: E402
 from nodes.contract_publisher import DIAGNOSTICS  # noqa: E402
 from nodes.node_process import NodeProcess  # noqa: E402
 
+pytestmark = pytest.mark.unit
+
 STATE_ROW = [7.0, 7 * 5e-4, 0.0123, -0.25, 5.1e6, 4.9e6]
 CONTRACTS = (*FIXED_ARRAYS, DIAGNOSTICS)
 
@@ -283,6 +285,7 @@ def _error_text(g, timeout_s=10.0):
     return None if raw is None else deserialize_message(raw, String).data
 
 
+@pytest.mark.graph
 def test_lockstep_echo_through_the_loop(graph):
     # the first sample may race the reliable match on the echo side: resend until echoed
     got = None
@@ -303,6 +306,7 @@ def test_lockstep_echo_through_the_loop(graph):
         assert problem is None and [list(r) for r in rows] == [row]
 
 
+@pytest.mark.graph
 def test_bad_message_is_refused_and_the_node_keeps_running(graph, echo):
     bad = make_array_message(STATE, 1, STATE_ROW)
     bad.layout.dim[1].label = "k,t,y,v,P2,P1"
@@ -321,6 +325,7 @@ def test_bad_message_is_refused_and_the_node_keeps_running(graph, echo):
     assert echo.wait_for_stderr("ignored message")
 
 
+@pytest.mark.graph
 def test_waiting_on_one_inbox_does_not_spin_on_another(graph):
     loop, out, errors = graph["loop"], graph["out"], graph["errors"]
     graph["pub"].publish(Float64MultiArray(data=array("d", STATE_ROW[:4])))  # refused: no echo
@@ -335,6 +340,7 @@ def test_waiting_on_one_inbox_does_not_spin_on_another(graph):
     assert "whole number" in deserialize_message(errors.take(), String).data
 
 
+@pytest.mark.graph
 def test_parameter_services_answer_while_the_loop_runs(graph):
     client = AsyncParameterClient(graph["client_node"], "/echo")
     assert client.wait_for_services(timeout_sec=20.0)
@@ -353,6 +359,7 @@ def test_parameter_services_answer_while_the_loop_runs(graph):
     assert sorted(latencies)[len(latencies) // 2] < 0.5  # generous: shared, noisy machine
 
 
+@pytest.mark.graph
 def test_sigint_stops_the_loop_cleanly(domain_id):
     proc = NodeProcess("echo_node.py", ["-r", "__node:=echo_sigint"], domain_id)
     proc.wait_ready()

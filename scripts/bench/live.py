@@ -46,7 +46,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from lockstep import LAUNCH, REALTIME_ARGS, _fmt, run_launch  # noqa: E402
+from lockstep import REALTIME_ARGS, fmt, run_launch  # noqa: E402
 
 SUBPROTOCOL = "foxglove.sdk.v1"
 ALL = None  # the viewer subscribes to every channel
@@ -61,11 +61,11 @@ DEFAULT = ("off", "idle", "viewed:state", "viewed", "viewed:nice0")
 
 
 def fastdds_profile(out: Path) -> Path:
-    """The Fast DDS profile launch.sh gives its nodes (taken from the script itself)."""
-    text = LAUNCH.read_text()
-    start = text.index("<?xml")
+    """The Fast DDS profile the launcher gives its nodes, written to ``out``."""
+    from axis_runtime.launch_processes import FASTDDS_PROFILE
+
     path = out / "fastdds.xml"
-    path.write_text(text[start:text.index("</profiles>", start) + len("</profiles>")] + "\n")
+    path.write_text(FASTDDS_PROFILE)
     return path
 
 
@@ -211,18 +211,18 @@ def report(results: dict[str, list[dict]], duration: float) -> None:
           f"{'bridge CPU s':>16} {'client CPU s':>16} {'forwarded':>10} {'received':>10}")
     for name, runs in results.items():
         ok = [r for r in runs if r.get("ok") and r.get("samples")]
-        print(f"{name:13} {_fmt([r.get('realtime_ratio', 0.0) for r in ok]):>22} "
-              f"{_fmt([r.get('samples_per_s', 0.0) for r in ok], 0):>20} "
-              f"{_fmt([_cpu_per_sample(r) for r in ok], 0):>16} "
-              f"{_fmt([r['bridge_cpu'] for r in ok if 'bridge_cpu' in r], 2):>16} "
-              f"{_fmt([r['viewer_cpu'] for r in ok if 'viewer_cpu' in r], 2):>16} "
-              f"{_fmt([r['forwarded'] for r in ok if 'forwarded' in r], 0):>10} "
-              f"{_fmt([r['viewer_frames'] for r in ok if 'viewer_frames' in r], 0):>10}"
+        print(f"{name:13} {fmt([r.get('realtime_ratio', 0.0) for r in ok]):>22} "
+              f"{fmt([r.get('samples_per_s', 0.0) for r in ok], 0):>20} "
+              f"{fmt([_cpu_per_sample(r) for r in ok], 0):>16} "
+              f"{fmt([r['bridge_cpu'] for r in ok if 'bridge_cpu' in r], 2):>16} "
+              f"{fmt([r['viewer_cpu'] for r in ok if 'viewer_cpu' in r], 2):>16} "
+              f"{fmt([r['forwarded'] for r in ok if 'forwarded' in r], 0):>10} "
+              f"{fmt([r['viewer_frames'] for r in ok if 'viewer_frames' in r], 0):>10}"
               + ("" if len(ok) == len(runs) else f"  ({len(runs) - len(ok)} failed)"))
         if name.startswith("rt:") and ok:
             late = [100.0 * r.get("late", 0.0) / r["samples"] for r in ok]
-            print(f"{'':13} late commands {_fmt(late, 2)} %, step period p99 "
-                  f"{_fmt([r.get('period_p99', 0.0) for r in ok])} ms")
+            print(f"{'':13} late commands {fmt(late, 2)} %, step period p99 "
+                  f"{fmt([r.get('period_p99', 0.0) for r in ok])} ms")
     for name, runs in results.items():
         base = results.get("rt:off" if name.startswith("rt:") else "off")
         if base is None or runs is base or name.startswith("rt:"):

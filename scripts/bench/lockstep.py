@@ -198,7 +198,7 @@ def sleep_loop(duration: float, period: float = 5e-4, fifo: int = 0) -> dict:
             "period_p99": 1e3 * periods[int(0.99 * n)], "period_max": 1e3 * periods[-1]}
 
 
-def _fmt(values: list[float], digits: int = 3) -> str:
+def fmt(values: list[float], digits: int = 3) -> str:
     if not values:
         return "-"
     med = statistics.median(values)
@@ -237,8 +237,8 @@ def report(results: dict[str, list[dict]], duration: float) -> None:
             continue
         ok = [r for r in runs if r.get("ok") and r.get("samples_per_s")]
         cpu = [1e6 * r["cpu"] / r["samples"] for r in ok if r.get("samples")]
-        print(f"{name:22} {_fmt([r['realtime_ratio'] for r in ok]):>22} "
-              f"{_fmt([r['samples_per_s'] for r in ok], 0):>22} {_fmt(cpu, 0):>18}"
+        print(f"{name:22} {fmt([r['realtime_ratio'] for r in ok]):>22} "
+              f"{fmt([r['samples_per_s'] for r in ok], 0):>22} {fmt(cpu, 0):>18}"
               + ("" if len(ok) == len(runs) else f"  ({len(runs) - len(ok)} failed)"))
     for name in BASELINE:
         new = name.split(":", 1)[1]
@@ -261,10 +261,10 @@ def report(results: dict[str, list[dict]], duration: float) -> None:
         if ok and "command_latency_p50" in ok[0]:
             lat = (f"{statistics.median(r['command_latency_p50'] for r in ok):.3f} / "
                    f"{statistics.median(r['command_latency_p99'] for r in ok):.3f}")
-        print(f"{name:14} {_fmt(late, 2):>20} {_fmt(on_time, 2):>20} "
-              f"{_fmt([r['period_p50'] for r in ok]):>20} "
-              f"{_fmt([r['period_p99'] for r in ok]):>22} "
-              f"{_fmt([r['period_max'] for r in ok], 1):>24} {lat:>24}"
+        print(f"{name:14} {fmt(late, 2):>20} {fmt(on_time, 2):>20} "
+              f"{fmt([r['period_p50'] for r in ok]):>20} "
+              f"{fmt([r['period_p99'] for r in ok]):>22} "
+              f"{fmt([r['period_max'] for r in ok], 1):>24} {lat:>24}"
               + ("" if all(r.get("ok") for r in runs) else
                  f"  ({sum(not r.get('ok') for r in runs)} run(s) ended early)"))
 

@@ -44,6 +44,7 @@ setup(
             'param = axis_runtime.param_cli:main',
             'live_bridge = axis_runtime.live_bridge:main',
             'composed_node = axis_runtime.composed:main',
+            'launch = axis_runtime.launcher:main',
         ],
     },
 )

@@ -1,25 +1,29 @@
-"""``scripts/launch.sh`` argument handling: resolve the run and write ``DIR/params.yaml``.
+"""The launcher's argument handling: resolve the run and write ``DIR/params.yaml``.
 
-``python -m axis_runtime.launch_config [launch.sh arguments]`` resolves the run configuration
-exactly as ``scripts/simulate.sh`` does (:func:`axis_runtime.config.resolve`: preset ->
-``--params`` -> ``--set`` -> ``--scenario``/``--controller``), with ``--mode`` and
-``--duration`` as the plant's ``run_mode`` and ``duration`` (they win over ``--set``), checks
-what only the whole graph can check (the reference generator's lead against the plant's
-``/clock`` divider), and writes ``DIR/params.yaml``: every effective parameter of every node in
-ROS 2 parameter-file form (``node: {ros__parameters: ...}``, floats exact), labels in the
-leading comment (``scenario=.. controller=.. preset=.. mode=..``, read by the recorder). The
-same file given back as ``--params`` reproduces the run.
+:func:`prepare` (called in process by :mod:`axis_runtime.launcher`, i.e. ``scripts/launch.sh``
+and ``ros2 run axis_runtime launch``) resolves the run configuration exactly as
+``scripts/simulate.sh`` does (:func:`axis_runtime.config.resolve`: preset -> ``--params`` ->
+``--set`` -> ``--scenario``/``--controller``), with ``--mode`` and ``--duration`` as the plant's
+``run_mode`` and ``duration`` (they win over ``--set``), checks what only the whole graph can
+check (the reference generator's lead against the plant's ``/clock`` divider), and writes
+``DIR/params.yaml``: every effective parameter of every node in ROS 2 parameter-file form
+(``node: {ros__parameters: ...}``, floats exact), labels in the leading comment
+(``scenario=.. controller=.. preset=.. mode=..``, read by the recorder). The same file given
+back as ``--params`` reproduces the run. It returns a :class:`Launch`, or the exit status 2
+after a one-line message naming the offending argument or parameter, before anything is
+started; ``--help`` prints the usage and exits 0 (argparse's ``SystemExit``).
 
-On success it prints ``KEY=VALUE`` lines for the script (``LAUNCH_OUT``, ``LAUNCH_SAMPLES``,
-...). Exit status 2 with a message naming the offending argument or parameter, before anything
-is started; ``--help`` prints the usage and exits 0 without ``LAUNCH_*`` lines.
+``python -m axis_runtime.launch_config [launch.sh arguments]`` does the same and prints the
+:class:`Launch` as shell-quoted ``KEY=VALUE`` lines (``LAUNCH_OUT``, ``LAUNCH_SAMPLES``, ...).
 """
 from __future__ import annotations
 
 import argparse
 import datetime as _dt
+import os
 import shlex
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
@@ -35,7 +39,8 @@ from .live_bridge_parameters import DEFAULT_PORT, LIVE_BRIDGE
 from .config import RunConfig, add_run_arguments, resolve
 from ppc_controller.parameters import CONTROLLER_NODE
 
-__all__ = ["build_parser", "resolve_launch", "write_params", "check_graph", "main"]
+__all__ = ["build_parser", "resolve_launch", "write_params", "check_graph", "Launch", "prepare",
+           "main"]
 
 PLANT, CONTROLLER, REFERENCE = PLANT_NODE.node_name, CONTROLLER_NODE.node_name, \
     REFERENCE_NODE.node_name
@@ -150,18 +155,26 @@ def _priority(text: str) -> int:
     if not 0 <= value <= 99:
         raise argparse.ArgumentTypeError(f"{value} is outside 0-99 (SCHED_FIFO priorities 1-99)")
     if value:
-        import os
-
         try:
-            low = os.sched_get_priority_min(os.SCHED_FIFO)
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(max(low, value)))
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+            _probe_fifo(value)
         except (OSError, AttributeError) as exc:
             raise argparse.ArgumentTypeError(
                 f"priority {value}: this user may not use SCHED_FIFO "
                 f"({getattr(exc, 'strerror', None) or exc}); give it an rtprio limit "
                 f"(/etc/security/limits.conf) or run without --rt-priority") from None
     return value
+
+
+def _probe_fifo(value: int) -> None:
+    """Whether ``chrt -f value`` will be allowed: this thread takes SCHED_FIFO for a moment and
+    gets its own policy back (the launcher runs this in process: it must stay as started)."""
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    low = os.sched_get_priority_min(os.SCHED_FIFO)
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(max(low, value)))  # raises if refused
+    try:
+        os.sched_setscheduler(0, policy, param)
+    except OSError:  # lowering is always allowed; never stay SCHED_FIFO
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
 def check_graph(config: RunConfig) -> None:
@@ -234,7 +247,46 @@ def _out_dir(text: str | None) -> Path:
     return Path("out") / f"run-{stamp}"
 
 
-def main(argv: list[str] | None = None) -> int:
+@dataclass(frozen=True)
+class Launch:
+    """A resolved run, what the launcher starts (``DIR/params.yaml`` is written)."""
+
+    out: Path  #: absolute output directory
+    params: Path  #: absolute DIR/params.yaml
+    mode: str  #: the plant's run_mode
+    duration: float
+    samples: int
+    sample_time: float
+    domain_id: int | None  #: --domain-id, None: the environment's ROS_DOMAIN_ID
+    record: bool
+    labels: str  #: "scenario=.. controller=.. preset=.. mode=.. namespace=.."
+    namespace: str
+    run_id: str
+    live: int | None  #: --live port, None: no live bridge
+    compose: bool
+    rt_priority: int  #: 0: the normal scheduler
+    keep_awake: bool
+
+    def shell_lines(self) -> list[str]:
+        """``KEY=VALUE`` lines, shell-quoted (``python -m axis_runtime.launch_config``)."""
+        info = {
+            "LAUNCH_OUT": str(self.out), "LAUNCH_PARAMS": str(self.params),
+            "LAUNCH_MODE": self.mode, "LAUNCH_DURATION": repr(self.duration),
+            "LAUNCH_SAMPLES": str(self.samples), "LAUNCH_SAMPLE_TIME": repr(self.sample_time),
+            "LAUNCH_DOMAIN_ID": "" if self.domain_id is None else str(self.domain_id),
+            "LAUNCH_RECORD": "1" if self.record else "0", "LAUNCH_LABELS": self.labels,
+            "LAUNCH_NAMESPACE": self.namespace, "LAUNCH_RUN_ID": self.run_id,
+            "LAUNCH_LIVE": "" if self.live is None else str(self.live),
+            "LAUNCH_COMPOSE": "1" if self.compose else "0",
+            "LAUNCH_RT_PRIORITY": str(self.rt_priority),
+            "LAUNCH_KEEP_AWAKE": "1" if self.keep_awake else "0",
+        }
+        return [f"{key}={shlex.quote(value)}" for key, value in info.items()]
+
+
+def prepare(argv: list[str] | None = None) -> Launch | int:
+    """Resolve ``argv`` (launch.sh's arguments) and write ``DIR/params.yaml``: the
+    :class:`Launch`, or 2 after a one-line error (argparse exits 2 itself, or 0 for --help)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)  # exits 2 naming a bad argument
     try:
@@ -256,25 +308,21 @@ def main(argv: list[str] | None = None) -> int:
     plant = config[PLANT]
     sample_time = float(plant["sample_time"])
     duration = float(plant["duration"])
-    info = {
-        "LAUNCH_OUT": str(out.resolve()),
-        "LAUNCH_PARAMS": str((out / "params.yaml").resolve()),
-        "LAUNCH_MODE": plant["run_mode"],
-        "LAUNCH_DURATION": repr(duration),
-        "LAUNCH_SAMPLES": str(int(round(duration / sample_time))),
-        "LAUNCH_SAMPLE_TIME": repr(sample_time),
-        "LAUNCH_DOMAIN_ID": "" if args.domain_id is None else str(args.domain_id),
-        "LAUNCH_RECORD": "0" if args.no_record else "1",
-        "LAUNCH_LABELS": " ".join(f"{k}={v}" for k, v in labels_of(config, args.namespace).items()),
-        "LAUNCH_NAMESPACE": args.namespace,
-        "LAUNCH_RUN_ID": str(plant["run_id"]),
-        "LAUNCH_LIVE": "" if args.live is None else str(args.live),
-        "LAUNCH_COMPOSE": "1" if args.compose else "0",
-        "LAUNCH_RT_PRIORITY": str(args.rt_priority),
-        "LAUNCH_KEEP_AWAKE": "1" if args.keep_cpus_awake else "0",
-    }
-    for key, value in info.items():
-        print(f"{key}={shlex.quote(value)}")
+    return Launch(
+        out=out.resolve(), params=(out / "params.yaml").resolve(), mode=str(plant["run_mode"]),
+        duration=duration, samples=int(round(duration / sample_time)), sample_time=sample_time,
+        domain_id=args.domain_id, record=not args.no_record,
+        labels=" ".join(f"{k}={v}" for k, v in labels_of(config, args.namespace).items()),
+        namespace=args.namespace, run_id=str(plant["run_id"]), live=args.live,
+        compose=args.compose, rt_priority=args.rt_priority, keep_awake=args.keep_cpus_awake)
+
+
+def main(argv: list[str] | None = None) -> int:
+    launch = prepare(argv)
+    if isinstance(launch, int):
+        return launch
+    for line in launch.shell_lines():
+        print(line)
     return 0
 
 

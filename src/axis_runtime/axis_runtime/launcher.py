@@ -1,0 +1,380 @@
+"""Start the node graph for one run and wait for it to finish (``scripts/launch.sh``, which
+execs this module after ``source scripts/env.sh``, and ``ros2 run axis_runtime launch``)::
+
+  launch.sh [--scenario step|sine|constant|multisine] [--controller aappc|aac|pid]
+            [--preset default|paper] [--params FILE.yaml] [--set [NODE/]NAME=VALUE ..]
+            [--mode lockstep|realtime] [--duration S] [--out DIR] [--domain-id N]
+            [--namespace NS] [--run-id ID] [--no-clock] [--no-record]
+            [--live [PORT]] [--compose] [--rt-priority N] [--keep-cpus-awake]
+
+Defaults: preset default, scenario step (Case 1), controller aappc, lockstep, 40 s, namespace
+/axis, out/run-<timestamp>, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless set. Every node runs
+in the namespace (``--ros-args -r __ns:=NS``) and talks on relative topics, so graphs in two
+namespaces run side by side on one ROS_DOMAIN_ID; the plant of each publishes the global /clock
+unless --no-clock (give it to every graph but one).
+
+1. :func:`axis_runtime.launch_config.prepare` resolves the parameters exactly as simulate.sh
+   does and writes DIR/params.yaml (every effective parameter of every node; mode and duration
+   included). A bad argument exits 2 with a message before anything starts.
+2. Starts the live bridge first if --live (a busy port fails before anything else starts; it
+   must log its URL within 30 s), the recorder (the rosbag2 bag DIR/run/: run_0.mcap and
+   metadata.yaml; waited for until it is subscribed, 30 s), the reference generator, the
+   controller and the plant last (or the composed node), each with ``--ros-args --params-file
+   DIR/params.yaml``, through ``ros2 run PKG EXE`` when the ros2 CLI exists, else the executable
+   that ros2 run would execute, $(get_package_prefix PKG)/lib/PKG/EXE (every one checked
+   first). Each logs to DIR/<node name>.log and leads its own process group (Ctrl-C reaches only
+   the launcher, which stops the nodes in order). --rt-priority N: the graph's nodes (not the
+   recorder / live bridge) run as ``chrt -f N EXECUTABLE``; --keep-cpus-awake: one SCHED_IDLE
+   busy loop per CPU (``chrt -i 0``) while the run lasts.
+3. Waits for the plant to finish and the others to exit by themselves within 15 s (then
+   SIGINT, SIGTERM, SIGKILL). A node exiting non-zero stops the rest; the launcher then exits
+   with that node's status, naming it and printing the tail of its log (the live bridge's end
+   is only a warning). SIGINT / SIGTERM / SIGHUP (the terminal closed) stop every node, the
+   recorder last with SIGINT so it finishes the file (exit 130 / 143 / 129); a signal ignored
+   when the launcher started stays ignored (nohup). SIGKILL cannot be handled: every node gets
+   AXIS_PARENT_PID=<the launcher's pid> and arms a parent-death SIGTERM with it
+   (axis_common.node_support.arm_parent_death), so it ends, the recorder finishing its file.
+   Children are started from the main thread only (a parent-death signal follows the thread).
+
+Leaves DIR/ with the bag run/, params.yaml, the logs and fastdds.xml (the Fast DDS profile the
+nodes used, :data:`~axis_runtime.launch_processes.FASTDDS_PROFILE`); prints a one-line summary
+(samples, loop wall time, x real time). Exit status: 0 done (every node finished, the
+recording complete); 2 bad arguments; 1 a missing executable or a node not ready in 30 s; the
+status of the node that failed (1 fault, 3 missing peer, 4 a message of another run on its
+topics, 5 the recorder lost samples (the count is printed), 128+N killed by signal N; 127 / 126
+a command that cannot be executed); 130 / 143 / 129 interrupted (SIGINT / SIGTERM / SIGHUP).
+Environment: ROS_AUTOMATIC_DISCOVERY_RANGE (default LOCALHOST), ROS_DOMAIN_ID (or --domain-id),
+FASTRTPS_DEFAULT_PROFILES_FILE (yours replaces ours), PPC_RECORDER_ARGS (more -p options for
+the recorder), PPC_NODE_WRAPPER="CMD ARGS" (profiling: each node is started as CMD ARGS NAME
+EXECUTABLE --ros-args ...).
+"""
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from .launch_processes import (FASTDDS_PROFILE, LaunchError, Node, NodeSpec, Interrupts,
+                               cpu_count, describe, graph_plan, node_argv, plant_name,
+                               resolve_executables, spawn_error_status, start_awake_loops,
+                               stop_awake_loops, summary_field, tail_lines)
+
+if TYPE_CHECKING:
+    from .launch_config import Launch
+
+__all__ = ["Launcher", "main", "set_environment"]
+
+PROG = "launch.sh"
+READY_TIMEOUT_S = 30.0  # the live bridge's URL, the recorder's subscription
+FINISH_TIMEOUT_S = 15.0  # the others' own end after the plant's
+STOP_STEPS = (("INT", 5.0), ("TERM", 3.0), ("KILL", 2.0))  # stop_group: signal, seconds
+
+
+def _write(line: str, err: bool = False) -> None:
+    """One line, flushed (stdout and stderr may share a file); a closed reader is dropped."""
+    stream = sys.stderr if err else sys.stdout
+    try:
+        print(line, file=stream, flush=True)
+    except (OSError, ValueError):  # the run goes on; what is still buffered goes nowhere
+        try:
+            fd = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(fd, stream.fileno())
+            os.close(fd)
+        except (OSError, ValueError):
+            pass
+
+
+def log(text: str, err: bool = False) -> None:
+    _write(f"{PROG}: {text}", err)
+
+
+def _read(path: Path) -> str:
+    try:
+        return path.read_text(errors="replace")
+    except OSError:
+        return ""
+
+
+class Exit(Exception):
+    """The launch ends with this status (everything it started is stopped already)."""
+
+    def __init__(self, status: int) -> None:
+        super().__init__(status)
+        self.status = status
+
+
+class Launcher:
+    """One run: the nodes of :func:`graph_plan` started, watched, stopped and reaped."""
+
+    def __init__(self, launch: Launch, paths: dict, interrupts: Interrupts, *,
+                 use_ros2: bool = False, wrapper: str = "",
+                 recorder_args: tuple[str, ...] = ()) -> None:
+        self.launch, self.paths, self.interrupts = launch, paths, interrupts
+        self.use_ros2, self.wrapper, self.recorder_args = use_ros2, wrapper, recorder_args
+        self.out = launch.out
+        self.plant = plant_name(launch.compose)
+        self.nodes: dict[str, Node] = {}  # in start order
+        self.awake: list = []
+
+    # ------------------------------------------------------------------ the run
+    def run(self) -> int:
+        try:
+            self.check_interrupt()
+            if self.launch.keep_awake:
+                self._keep_awake()
+            return self._run()
+        except Exit as done:
+            return done.status
+        finally:  # whatever happened: no node and no busy loop outlives the launcher
+            if any(node.running() for node in self.nodes.values()):
+                self.stop_all()
+            stop_awake_loops(self.awake)
+
+    def _run(self) -> int:
+        launch = self.launch
+        log(f"run {launch.run_id}: {launch.labels}, {launch.duration!r} s ({launch.samples} "
+            f"samples), ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID') or '0'}, discovery "
+            f"{os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '')} -> {self.out}")
+        start = time.monotonic()
+        for spec in graph_plan(launch, self.recorder_args):
+            self.start_node(spec)
+            if spec.ready:
+                self.wait_ready(spec.name, *spec.ready)
+            if spec.name == "live_bridge":
+                url = re.search(r"live view on ws://[0-9.:]*", _read(self._log(spec.name)))
+                log(f"{url.group(0) if url else ''}: open it in Foxglove (Open connection > "
+                    f"Foxglove WebSocket)")
+        self.wait_plant()
+        self.wait_others_end()
+        for name, node in self.nodes.items():
+            # a node the launcher stopped may exit non-zero, except the recorder: its status
+            # says whether the file is finished and complete (5: samples lost, 4: foreign)
+            if (node.rc or 0) != 0 and (not node.stopped or name == "recorder"):
+                self.fail(name, node.rc)
+        log(self.summary(time.monotonic() - start))
+        self.finish_message()
+        return 0
+
+    def _keep_awake(self) -> None:
+        count = cpu_count()
+        try:
+            self.awake = start_awake_loops(count)
+        except OSError as exc:
+            log(f"WARNING: cannot keep the CPUs awake (chrt: {exc.strerror or exc}); the run "
+                f"goes on without", err=True)
+            return
+        log(f"keeping {count} CPU(s) awake: SCHED_IDLE busy loops "
+            + " ".join(str(proc.pid) for proc in self.awake))
+
+    def _log(self, name: str) -> Path:
+        return self.out / f"{name}.log"
+
+    def start_node(self, spec: NodeSpec) -> None:
+        self.check_interrupt()  # nothing more starts once a signal came
+        path = self._log(spec.name)
+        argv = node_argv(spec.name, spec.pkg, spec.exe, spec.args,
+                         self.paths[spec.pkg, spec.exe], self.launch.rt_priority,
+                         self.wrapper, self.use_ros2)
+        try:
+            node = Node(spec.name, argv, path)
+        except OSError as exc:
+            log(f"ERROR: cannot start {spec.name} ({argv[0]}: {exc.strerror or exc}); stopping "
+                f"the others", err=True)
+            self.stop_all()
+            self.finish_message()
+            raise Exit(spawn_error_status(exc)) from None
+        self.nodes[spec.name] = node
+        log(f"started {spec.name} (pid {node.pid}) -> {path}")
+
+    def wait_ready(self, name: str, text: str, what: str) -> None:
+        """Until the node logs ``text``; its end fails the run, and so does a 30 s wait."""
+        node, path = self.nodes[name], self._log(name)
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while text not in _read(path):
+            self.check_interrupt()
+            node.reap()
+            if node.rc is not None:
+                self.fail(name, node.rc)
+            if time.monotonic() >= deadline:
+                log(f"ERROR: {what} did not get ready within {READY_TIMEOUT_S:.0f} s", err=True)
+                self.stop_all()
+                raise Exit(1)
+            self.interrupts.pause(0.1)
+
+    def wait_plant(self) -> None:
+        plant = self.nodes[self.plant]
+        while True:
+            self.check_interrupt()
+            self.watch_others()
+            plant.reap()
+            if plant.rc is not None:
+                if plant.rc != 0:
+                    self.fail(self.plant, plant.rc)
+                return
+            self.interrupts.pause(0.2)
+
+    def wait_others_end(self) -> None:
+        """The plant finished: the others stop on its final status (15 s, else stopped); the
+        live bridge ends with the run."""
+        deadline = time.monotonic() + FINISH_TIMEOUT_S
+        while True:
+            self.check_interrupt()
+            self.watch_others()
+            if not any(node.running() for name, node in self.nodes.items()
+                       if name != "live_bridge"):
+                break
+            if time.monotonic() >= deadline:
+                log(f"nodes still running {FINISH_TIMEOUT_S:.0f} s after the plant finished: "
+                    f"stopping them")
+                self.stop_all()
+                break
+            self.interrupts.pause(0.2)
+        if "live_bridge" in self.nodes:
+            self.stop_group(["live_bridge"])
+
+    def watch_others(self) -> None:
+        """A node other than the plant exiting non-zero is a failure (the live bridge's end is
+        a warning: the viewer is optional)."""
+        for name, node in list(self.nodes.items()):
+            if name == self.plant or not node.reap():
+                continue
+            if name == "live_bridge" and not node.stopped:
+                node.stopped = True
+                log(f"WARNING: the live bridge {describe(node.rc, self.out)}; the run goes on "
+                    f"without the live view (see {self._log(name)})", err=True)
+                continue
+            if node.rc != 0 and not node.stopped:
+                self.fail(name, node.rc)
+
+    def summary(self, elapsed: float) -> str:
+        found = re.findall(r"run finished: .*", _read(self._log(self.plant)))
+        line = found[-1] if found else ""
+
+        def field(key: str) -> str:
+            return summary_field(line, key)
+
+        extra = ""
+        if self.launch.mode == "realtime":
+            extra = (f", late commands {field('late')}, period p50 {field('period_p50')} ms "
+                     f"p99 {field('period_p99')} ms max {field('period_max')} ms")
+        return (f"done: {self.launch.labels}: {field('samples') or '?'} samples in "
+                f"{field('wall') or '?'} s wall ({field('realtime_ratio') or '?'}x real time)"
+                f"{extra}; {int(elapsed)} s in all")
+
+    # ------------------------------------------------------------------ ending
+    def check_interrupt(self) -> None:
+        if not self.interrupts.received:
+            return
+        log(f"{self.interrupts.received} received: stopping every node (recorder last)")
+        self.stop_all()
+        self.finish_message()
+        raise Exit(self.interrupts.status())  # of the latest signal, as a shell's trap
+
+    def fail(self, name: str, rc: int) -> None:
+        log(f"ERROR: node {name} {describe(rc, self.out)}; stopping the others. Last lines of "
+            f"{self._log(name)}:", err=True)
+        for line in tail_lines(self._log(name), 15):
+            _write("    " + line, err=True)
+        self.stop_all()
+        self.finish_message()
+        raise Exit(rc or 1)
+
+    def finish_message(self) -> None:
+        if (self.out / "run").is_dir():
+            log(f"recording: {self.out}/run (rosbag2 bag: metadata.yaml, run_0.mcap)")
+        log(f"parameters: {self.launch.params}; logs: {self.out}/*.log")
+
+    def stop_all(self) -> None:
+        """The nodes first, the recorder last (SIGINT: it finishes the file); all reaped."""
+        others = [name for name in self.nodes if name != "recorder"]
+        if others:
+            self.stop_group(others)
+        if "recorder" in self.nodes:
+            self.stop_group(["recorder"])
+        for node in self.nodes.values():
+            node.reap()
+
+    def stop_group(self, names: list[str]) -> None:
+        """SIGINT, then SIGTERM, then SIGKILL, each to those still running."""
+        alive = [name for name in names if self.nodes[name].running()]
+        for i, (sig, seconds) in enumerate(STOP_STEPS):
+            if not alive or self.signal_and_wait(seconds, sig, alive):
+                return
+            if i + 1 < len(STOP_STEPS):
+                log(f"still running after SIG{sig}: {self.running_names(alive)}: sending "
+                    f"SIG{STOP_STEPS[i + 1][0]}")
+
+    def signal_and_wait(self, seconds: float, sig: str, names: list[str]) -> bool:
+        """Send ``sig`` to each that runs, then wait until they are all gone (True) or
+        ``seconds`` have passed (False)."""
+        for name in names:
+            node = self.nodes[name]
+            if node.running() and node.signal(getattr(signal, f"SIG{sig}")):
+                node.stopped = True
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            left = False
+            for name in names:
+                node = self.nodes[name]
+                if not node.reap() and node.running():
+                    left = True
+            if not left:
+                return True
+            self.interrupts.pause(0.1)
+        return False
+
+    def running_names(self, names: list[str]) -> str:
+        return ",".join(name for name in names if self.nodes[name].running())
+
+
+def set_environment(launch: Launch) -> dict:
+    """What every node inherits (ROS_DOMAIN_ID, discovery range, unbuffered output, the
+    launcher's pid, the Fast DDS profile written to DIR/fastdds.xml unless the user has one);
+    returns the executables as ``ros2 run`` resolves them. Raises :class:`LaunchError`."""
+    env = os.environ
+    if launch.domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(launch.domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") or "LOCALHOST"
+    env["PYTHONUNBUFFERED"] = "1"
+    env["AXIS_PARENT_PID"] = str(os.getpid())  # the nodes end with the launcher, even SIGKILLed
+    if not (env.get("FASTRTPS_DEFAULT_PROFILES_FILE") or env.get("FASTDDS_DEFAULT_PROFILES_FILE")) \
+            and (env.get("RMW_IMPLEMENTATION") or "rmw_fastrtps_cpp").startswith("rmw_fastrtps"):
+        path = launch.out / "fastdds.xml"
+        try:
+            path.write_text(FASTDDS_PROFILE)
+        except OSError as exc:
+            raise LaunchError(f"ERROR: cannot write {path}: {exc.strerror or exc}") from None
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(path)
+    return resolve_executables()
+
+
+def main(argv: list[str] | None = None) -> int:
+    interrupts = Interrupts()  # first: from here on a signal is noted, never a traceback
+    try:
+        from .launch_config import prepare  # numpy, yaml, rclpy: after the handlers
+
+        launch = prepare(argv)  # argparse exits 2 (bad argument) or 0 (--help) itself
+        if isinstance(launch, int):
+            return launch
+        paths = set_environment(launch)
+        launcher = Launcher(launch, paths, interrupts, use_ros2=shutil.which("ros2") is not None,
+                            wrapper=os.environ.get("PPC_NODE_WRAPPER", ""),
+                            recorder_args=tuple(os.environ.get("PPC_RECORDER_ARGS", "").split()))
+        return launcher.run()
+    except LaunchError as exc:
+        log(str(exc), err=True)
+        return exc.status
+    except Exception as exc:  # noqa: BLE001 - one line, never a traceback
+        log(f"ERROR: {type(exc).__name__}: {exc}", err=True)
+        return 1
+    finally:
+        interrupts.close(restore_handlers=False)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
