@@ -57,9 +57,12 @@ def test_a_killed_controller_leaves_the_valve_centred(tmp_path, ros_domain_id):
 
 
 def test_a_controller_fault_sends_the_safe_command_before_it_stops(tmp_path, ros_domain_id):
+    # 2 Phi_1(0) off: chi_1 = 2 at sample 0, whatever the preset's bound (a start inside the
+    # bound let the law drive the axis until a later fault, an end stop when commands were late)
+    offset = 2 * resolve("default").controller["phi1_initial"]
     graph = Graph(tmp_path / "run", ros_domain_id,
                   ["--mode", "realtime", "--duration", "2", "--set",
-                   "hydraulic_plant/initial_position=0.001"])
+                   f"hydraulic_plant/initial_position={offset!r}"])
     codes = graph.wait(60.0)
     assert codes["ppc_controller"] == 1, graph.log("ppc_controller")
     assert "sent the safe command u = 0 V for this sample" in graph.log("ppc_controller")
@@ -69,7 +72,7 @@ def test_a_controller_fault_sends_the_safe_command_before_it_stops(tmp_path, ros
     assert command.shape[0] >= 1 and command[-1][2] == 0.0  # the last command: 0 V
     assert _final_status(tmp_path / "run")["fault"] == 0.0  # no end stop
     assert PLANT_STATUS.index("safe_samples") > 0
-    record_case(Case("controller fault on a bound (plant 1 mm off Phi_1)", "realtime",
+    record_case(Case("controller fault on a bound (plant 2 Phi_1(0) off)", "realtime",
                      "the controller sends u = 0 V for that sample and exits 1; the plant goes "
                      "on with the valve centred, no end stop",
                      f"controller 1, plant 0, last command {command[-1][2]:g} V, fault 0",

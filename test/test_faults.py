@@ -81,8 +81,9 @@ def expected(node: str, action: str, mode: str) -> Expected:
     if mode == "lockstep":
         return Expected((0,), None, True, True,
                         "lockstep waits for the stopped node and finishes the run, if the pause "
-                        "plus DDS's repair of what the stopped reader missed (up to its 3 s "
-                        "heartbeat period) stays within command_timeout (5 s); else status 3")
+                        "plus DDS's repair of what the stopped reader missed (within a writer "
+                        "heartbeat period, 0.1 s in launch.sh's profile) stays within "
+                        "command_timeout (5 s); else status 3")
     return Expected((0,), None, True, True,
                     "realtime: after safe_command_timeout without a command the plant applies "
                     "u = 0 V (valve centred) until commands return (safe_samples counted); the "

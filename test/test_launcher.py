@@ -166,13 +166,20 @@ def test_summary_fields():
     assert summary_field("run finished: samples=1 samples=2", "samples") == "2"
 
 
-def test_fastdds_profile_announces_every_quarter_second():
+def test_fastdds_profile_announces_every_quarter_second_and_beats_every_tenth():
     root = ET.fromstring(FASTDDS_PROFILE)
     ns = {"p": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
     lease = root.find(".//p:leaseAnnouncement", ns)
     assert (lease.find("p:sec", ns).text, lease.find("p:nanosec", ns).text) == ("0",
                                                                                 "250000000")
     assert root.find("p:participant", ns).get("is_default_profile") == "true"
+    # writers announce their state (heartbeat) every 0.1 s: a node's wait for its readers'
+    # acknowledgements at its end, and a repair after a pause, take about that
+    writer = root.find("p:data_writer", ns)
+    period = writer.find("p:times/p:heartbeatPeriod", ns)
+    assert writer.get("is_default_profile") == "true"
+    assert (period.find("p:sec", ns).text, period.find("p:nanosec", ns).text) == ("0",
+                                                                                 "100000000")
 
 
 def test_rt_priority_check_leaves_the_callers_policy_as_it_was():

@@ -85,7 +85,7 @@ def test_inconsistent_projection_is_refused_with_the_reason(changes, message):
 
 
 #: a corner of config/studies/envelope.yaml (multisine; 1500 N, 24 kg, 560 MPa, Ps 9 MPa, no
-#: leakage, friction x0.5 / x2 / x2) with the aggressive gains of an early robust search (docs/records/tuning/robust_r4.json)
+#: leakage, friction x0.5 / x2 / x2) with the aggressive gains of an early robust search (docs/records/README.md)
 DRIFT_CORNER = [
     "reference_gen/scenario=multisine", "hydraulic_plant/load_force.offset=1500.0",
     "hydraulic_plant/load_force.amplitude=0.0", "hydraulic_plant/load_mass=24.0",

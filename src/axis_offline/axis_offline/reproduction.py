@@ -310,16 +310,17 @@ def _report(results, figures, args, docs: Path) -> list[str]:
     return L
 
 
-#: the robust searches behind the default preset, in order, each continuing the previous one
-#: (docs/records/README.md lists them); the last is the adopted one
-ROBUST_CHAIN = tuple(f"records/tuning/{name}.json" for name in (
-    "robust_stage1", "robust", "robust_r4", "robust_r5", "robust_r6", "robust_r8", "robust_r10",
-    "robust_r11", "robust_r13", "adopted"))
+#: the list of the robust searches behind the default preset, in order (each continuing the
+#: previous one; the last is the adopted one), kept with the records
+ROBUST_CHAIN = "records/tuning/chain.json"
 
 
 def _robust_tuning_section(docs, first: dict, ratios: dict) -> list[str]:
     """The robust re-tuning of the default preset over the envelope (docs/records/tuning/)."""
-    chain = [json.loads((docs / name).read_text()) for name in ROBUST_CHAIN if (docs / name).exists()]
+    names = (json.loads((docs / ROBUST_CHAIN).read_text())["default_preset"]
+             if (docs / ROBUST_CHAIN).exists() else [])
+    chain = [json.loads((docs / "records" / "tuning" / name).read_text()) for name in names
+             if (docs / "records" / "tuning" / name).exists()]
     if not chain:
         return ["docs/records/tuning/adopted.json is missing: run scripts/tune.sh --spec "
                 "config/studies/tune_default.yaml."]

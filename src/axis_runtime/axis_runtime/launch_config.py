@@ -1,20 +1,9 @@
-"""The launcher's argument handling: resolve the run and write ``DIR/params.yaml``.
+"""The launcher's arguments: resolve the run exactly as ``scripts/simulate.sh`` does and write
+``DIR/params.yaml`` (every effective parameter of every node, reusable as ``--params``).
 
-:func:`prepare` (called in process by :mod:`axis_runtime.launcher`, i.e. ``scripts/launch.sh``
-and ``ros2 run axis_runtime launch``) resolves the run configuration exactly as
-``scripts/simulate.sh`` does (:func:`axis_runtime.config.resolve`: preset -> ``--params`` ->
-``--set`` -> ``--scenario``/``--controller``), with ``--mode`` and ``--duration`` as the plant's
-``run_mode`` and ``duration`` (they win over ``--set``), checks what only the whole graph can
-check (the reference generator's lead against the plant's ``/clock`` divider), and writes
-``DIR/params.yaml``: every effective parameter of every node in ROS 2 parameter-file form
-(``node: {ros__parameters: ...}``, floats exact), labels in the leading comment
-(``scenario=.. controller=.. preset=.. mode=..``, read by the recorder). The same file given
-back as ``--params`` reproduces the run. It returns a :class:`Launch`, or the exit status 2
-after a one-line message naming the offending argument or parameter, before anything is
-started; ``--help`` prints the usage and exits 0 (argparse's ``SystemExit``).
-
-``python -m axis_runtime.launch_config [launch.sh arguments]`` does the same and prints the
-:class:`Launch` as shell-quoted ``KEY=VALUE`` lines (``LAUNCH_OUT``, ``LAUNCH_SAMPLES``, ...).
+Main entry: :func:`prepare` (a :class:`Launch`, or exit status 2 after a one-line message,
+before anything starts). ``python -m axis_runtime.launch_config ARGS`` prints the Launch as
+shell-quoted ``KEY=VALUE`` lines. docs/NODES.md, "The launcher".
 """
 from __future__ import annotations
 

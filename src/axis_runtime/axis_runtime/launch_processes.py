@@ -36,7 +36,9 @@ EXECUTABLES = (("hydraulic_plant", "plant_node"), ("reference_gen", "reference_n
 #: this one (DIR/fastdds.xml): an announcement every 0.25 s (discovery traffic only).
 FASTDDS_PROFILE = """\
 <?xml version="1.0" encoding="UTF-8" ?>
-<!-- written by scripts/launch.sh: SPDP announcement every 0.25 s instead of 3 s -->
+<!-- written by scripts/launch.sh: SPDP announcement every 0.25 s instead of 3 s; writers'
+     heartbeat every 0.1 s instead of 3 s, so a reader's acknowledgement (what a node waits for
+     before it exits) and a repair after a pause come within 0.1 s -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <participant profile_name="ppc_launch_participant" is_default_profile="true">
     <rtps>
@@ -47,6 +49,11 @@ FASTDDS_PROFILE = """\
       </builtin>
     </rtps>
   </participant>
+  <data_writer profile_name="ppc_launch_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
 </profiles>
 """
 

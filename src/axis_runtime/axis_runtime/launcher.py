@@ -1,52 +1,9 @@
-"""Start the node graph for one run and wait for it to finish (``scripts/launch.sh``, which
-execs this module after ``source scripts/env.sh``, and ``ros2 run axis_runtime launch``)::
+"""Start the node graph of one run, wait for it to finish, stop it cleanly on a signal.
 
-  launch.sh [--scenario step|sine|constant|multisine] [--controller aappc|aac|pid]
-            [--preset default|paper] [--params FILE.yaml] [--set [NODE/]NAME=VALUE ..]
-            [--mode lockstep|realtime] [--duration S] [--out DIR] [--domain-id N]
-            [--namespace NS] [--run-id ID] [--no-clock] [--no-record]
-            [--live [PORT]] [--compose] [--rt-priority N] [--keep-cpus-awake]
-
-Defaults: preset default, scenario step (Case 1), controller aappc, lockstep, 40 s, namespace
-/axis, out/run-<timestamp>, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless set. Every node runs
-in the namespace (``--ros-args -r __ns:=NS``) and talks on relative topics, so graphs in two
-namespaces run side by side on one ROS_DOMAIN_ID; the plant of each publishes the global /clock
-unless --no-clock (give it to every graph but one).
-
-1. :func:`axis_runtime.launch_config.prepare` resolves the parameters exactly as simulate.sh
-   does and writes DIR/params.yaml (every effective parameter of every node; mode and duration
-   included). A bad argument exits 2 with a message before anything starts.
-2. Starts the live bridge first if --live (a busy port fails before anything else starts; it
-   must log its URL within 30 s), the recorder (the rosbag2 bag DIR/run/: run_0.mcap and
-   metadata.yaml; waited for until it is subscribed, 30 s), the reference generator, the
-   controller and the plant last (or the composed node), each with ``--ros-args --params-file
-   DIR/params.yaml``, through ``ros2 run PKG EXE`` when the ros2 CLI exists, else the executable
-   that ros2 run would execute, $(get_package_prefix PKG)/lib/PKG/EXE (every one checked
-   first). Each logs to DIR/<node name>.log and leads its own process group (Ctrl-C reaches only
-   the launcher, which stops the nodes in order). --rt-priority N: the graph's nodes (not the
-   recorder / live bridge) run as ``chrt -f N EXECUTABLE``; --keep-cpus-awake: one SCHED_IDLE
-   busy loop per CPU (``chrt -i 0``) while the run lasts.
-3. Waits for the plant to finish and the others to exit by themselves within 15 s (then
-   SIGINT, SIGTERM, SIGKILL). A node exiting non-zero stops the rest; the launcher then exits
-   with that node's status, naming it and printing the tail of its log (the live bridge's end
-   is only a warning). SIGINT / SIGTERM / SIGHUP (the terminal closed) stop every node, the
-   recorder last with SIGINT so it finishes the file (exit 130 / 143 / 129); a signal ignored
-   when the launcher started stays ignored (nohup). SIGKILL cannot be handled: every node gets
-   AXIS_PARENT_PID=<the launcher's pid> and arms a parent-death SIGTERM with it
-   (axis_common.node_support.arm_parent_death), so it ends, the recorder finishing its file.
-   Children are started from the main thread only (a parent-death signal follows the thread).
-
-Leaves DIR/ with the bag run/, params.yaml, the logs and fastdds.xml (the Fast DDS profile the
-nodes used, :data:`~axis_runtime.launch_processes.FASTDDS_PROFILE`); prints a one-line summary
-(samples, loop wall time, x real time). Exit status: 0 done (every node finished, the
-recording complete); 2 bad arguments; 1 a missing executable or a node not ready in 30 s; the
-status of the node that failed (1 fault, 3 missing peer, 4 a message of another run on its
-topics, 5 the recorder lost samples (the count is printed), 128+N killed by signal N; 127 / 126
-a command that cannot be executed); 130 / 143 / 129 interrupted (SIGINT / SIGTERM / SIGHUP).
-Environment: ROS_AUTOMATIC_DISCOVERY_RANGE (default LOCALHOST), ROS_DOMAIN_ID (or --domain-id),
-FASTRTPS_DEFAULT_PROFILES_FILE (yours replaces ours), PPC_RECORDER_ARGS (more -p options for
-the recorder), PPC_NODE_WRAPPER="CMD ARGS" (profiling: each node is started as CMD ARGS NAME
-EXECUTABLE --ros-args ...).
+The program behind ``scripts/launch.sh`` and ``ros2 run axis_runtime launch`` (options:
+``--help``). Main entry: :func:`main`; the processes: :mod:`axis_runtime.launch_processes`, the
+arguments: :mod:`axis_runtime.launch_config`. What it starts, in which order, its outputs,
+signals and exit statuses: docs/NODES.md, "The launcher".
 """
 from __future__ import annotations
 

@@ -67,7 +67,7 @@ DEFAULT_TUNED = {
     "adaptation_rate_6": 163000.0,
 }
 #: AAC's own Gamma_44 (``aac_adaptation_rate_4``): 1640, the adaptation_rate_4 of an earlier
-#: default (docs/records/tuning/robust_r8.json; docs/records/README.md). A separate parameter
+#: default (an earlier robust search; docs/records/README.md). A separate parameter
 #: so that AAPPC's can be tuned without moving AAC, which the robust searches run as a guard
 #: at this value.
 AAC_ADAPTATION_RATE_4 = 1640.0
