@@ -27,7 +27,7 @@ _ppc_env_log() { printf 'env.sh: %s\n' "$*" >&2; }
 _ppc_env_hash() { sha256sum | cut -d' ' -f1; }
 
 # Python modules the project needs at run and test time -> pip requirement name.
-_PPC_ENV_MODULES="numpy:numpy yaml:PyYAML mcap:mcap mcap_ros2:mcap-ros2-support matplotlib:matplotlib pytest:pytest hypothesis:hypothesis colcon_core:colcon-common-extensions tqdm:tqdm foxglove:foxglove-sdk websockets:websockets rosbags:rosbags numba:numba dask:dask distributed:distributed"
+_PPC_ENV_MODULES="numpy:numpy yaml:PyYAML mcap:mcap mcap_ros2:mcap-ros2-support matplotlib:matplotlib pytest:pytest xdist:pytest-xdist hypothesis:hypothesis colcon_core:colcon-common-extensions tqdm:tqdm foxglove:foxglove-sdk websockets:websockets rosbags:rosbags numba:numba dask:dask distributed:distributed"
 
 # Pinned requirement line ("name==version") of $1 in requirements.txt.
 _ppc_env_pin() {

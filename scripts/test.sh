@@ -19,12 +19,14 @@ usage: scripts/test.sh [--fast] [pytest arguments...]
 
 Sets up the environment (scripts/env.sh), compiles the kernels, runs pytest on test/.
 
-  (no flag)   every test: unit, graph (processes, DDS) and faults (fault injection)
+  (no flag)   every test: unit, graph (processes, DDS) and faults (fault injection);
+              first the tests that measure no timing on 2 workers, then the serial ones
   --fast      only -m "unit and not slow": no processes, no DDS, nothing over ~15 s
   -h, --help  this text
 
 Other arguments go to pytest, e.g. `scripts/test.sh --fast -k packaging -x`
-(a -m of yours replaces the --fast selection). pytest's own options:
+(a -m of yours replaces the --fast selection); without --fast they run as one pytest
+without workers. pytest's own options:
 `source scripts/env.sh && "$PYTHON" -m pytest --help`.
 EOF
 }
@@ -50,8 +52,20 @@ cd "$REPO_ROOT" || exit 1
 # compile every kernel once here (a fresh checkout has no numba cache), not in many node
 # processes at once during the tests
 "$PYTHON" scripts/dev/warm_kernels.py || { echo "test.sh: compiling the kernels failed" >&2; exit 1; }
-select=()
 if [ "$fast" = 1 ]; then
-    select=(-m "unit and not slow")
+    exec "$PYTHON" -m pytest test/ -q --durations=25 -m "unit and not slow" ${args[@]+"${args[@]}"}
 fi
-exec "$PYTHON" -m pytest test/ -q --durations=25 ${select[@]+"${select[@]}"} ${args[@]+"${args[@]}"}
+if [ "${#args[@]}" != 0 ]; then  # a selection of yours: one pytest, no workers
+    exec "$PYTHON" -m pytest test/ -q --durations=25 "${args[@]}"
+fi
+# The whole suite in two phases. 1: every test whose outcome does not depend on wall-clock
+# timing, on two workers (pytest-xdist; a module stays on one worker, so its module fixtures
+# are made once; every test leases its own ROS_DOMAIN_ID). 2: the serial tests (realtime runs,
+# fault injection: marker serial, test/conftest.py) alone, as before.
+workers=2
+status=0
+echo "test.sh: phase 1 of 2: the tests that measure no timing, on $workers workers"
+"$PYTHON" -m pytest test/ -q --durations=15 -m "not serial" -n "$workers" --dist loadfile || status=$?
+echo "test.sh: phase 2 of 2: the serial tests (realtime runs, fault injection), one at a time"
+"$PYTHON" -m pytest test/ -q --durations=15 -m serial || { rc=$?; [ "$status" = 0 ] && status=$rc; }
+exit "$status"

@@ -73,6 +73,10 @@ def pytest_configure(config):
                             "runs); their table is docs/RELIABILITY.md")
     config.addinivalue_line("markers", "slow: takes more than about 15 s on its own, "
                             "whatever its kind (not in scripts/test.sh --fast)")
+    config.addinivalue_line("markers", "serial: its outcome depends on wall-clock timing "
+                            "(realtime runs, fault injection): scripts/test.sh runs these "
+                            "alone, after the others ran on two workers; every faults test "
+                            "is serial")
 
 
 def _kind_marks(item) -> tuple[list, object]:
@@ -110,6 +114,9 @@ def pytest_collection_modifyitems(session, config, items):
         for node in item.listchain():
             if node is not item:
                 node.own_markers[:] = [m for m in node.own_markers if m.name not in KINDS]
+    for item in items:  # fault injection measures timing too: never beside another test
+        if item.get_closest_marker("faults") and not item.get_closest_marker("serial"):
+            item.add_marker(pytest.mark.serial)
 
 
 def pytest_sessionfinish(session, exitstatus):

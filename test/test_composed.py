@@ -52,6 +52,7 @@ def test_composed_lockstep_with_delay_and_front_end_equals_simulate_bit_for_bit(
     assert "answered 1001 states (ignored 0 repeated, 0 never arrived" in log, log
 
 
+@pytest.mark.serial  # a realtime run
 def test_composed_realtime_run_finishes_without_fault(tmp_path, ros_domain_id):
     """1 s realtime, the fault-tolerant set-up of test_realtime.py (AAC holding r = 0, 0.2 V):
     every node ends with 0, the plant's report is complete."""

@@ -208,6 +208,7 @@ def _gone(pids, timeout_s: float) -> bool:
     return True
 
 
+@pytest.mark.serial  # a realtime run
 def test_keep_cpus_awake_runs_one_idle_loop_per_cpu_that_ends_with_the_run(tmp_path,
                                                                            ros_domain_id):
     args = ["--mode", "realtime", "--compose", "--no-record", "--keep-cpus-awake",

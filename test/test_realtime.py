@@ -20,7 +20,7 @@ pytest.importorskip("rclpy")
 from axis_runtime import mcap_reader  # noqa: E402
 from test_nodes_lockstep import NODES, Graph, unique_rows  # noqa: E402
 
-pytestmark = pytest.mark.graph
+pytestmark = [pytest.mark.graph, pytest.mark.serial]  # realtime runs: timing measured
 
 DURATION = 3.0
 SAMPLES = int(DURATION / 5e-4)
