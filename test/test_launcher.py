@@ -201,7 +201,6 @@ def test_prepare_writes_params_and_returns_the_run(tmp_path):
     assert (launch.out, launch.params) == (out.resolve(), (out / "params.yaml").resolve())
     assert (launch.samples, launch.record, launch.compose, launch.live, launch.run_id) == (
         4000, False, True, 0, "r1")
-    assert "LAUNCH_SAMPLES=4000" in launch.shell_lines()
     assert prepare(["--out", str(out)]) == 2  # already holds a run
 
 

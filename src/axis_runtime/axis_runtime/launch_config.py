@@ -2,8 +2,7 @@
 ``DIR/params.yaml`` (every effective parameter of every node, reusable as ``--params``).
 
 Main entry: :func:`prepare` (a :class:`Launch`, or exit status 2 after a one-line message,
-before anything starts). ``python -m axis_runtime.launch_config ARGS`` prints the Launch as
-shell-quoted ``KEY=VALUE`` lines. docs/NODES.md, "The launcher".
+before anything starts). docs/NODES.md, "The launcher".
 """
 from __future__ import annotations
 
@@ -256,22 +255,6 @@ class Launch:
     rt_priority: int  #: 0: the normal scheduler
     keep_awake: bool
 
-    def shell_lines(self) -> list[str]:
-        """``KEY=VALUE`` lines, shell-quoted (``python -m axis_runtime.launch_config``)."""
-        info = {
-            "LAUNCH_OUT": str(self.out), "LAUNCH_PARAMS": str(self.params),
-            "LAUNCH_MODE": self.mode, "LAUNCH_DURATION": repr(self.duration),
-            "LAUNCH_SAMPLES": str(self.samples), "LAUNCH_SAMPLE_TIME": repr(self.sample_time),
-            "LAUNCH_DOMAIN_ID": "" if self.domain_id is None else str(self.domain_id),
-            "LAUNCH_RECORD": "1" if self.record else "0", "LAUNCH_LABELS": self.labels,
-            "LAUNCH_NAMESPACE": self.namespace, "LAUNCH_RUN_ID": self.run_id,
-            "LAUNCH_LIVE": "" if self.live is None else str(self.live),
-            "LAUNCH_COMPOSE": "1" if self.compose else "0",
-            "LAUNCH_RT_PRIORITY": str(self.rt_priority),
-            "LAUNCH_KEEP_AWAKE": "1" if self.keep_awake else "0",
-        }
-        return [f"{key}={shlex.quote(value)}" for key, value in info.items()]
-
 
 def prepare(argv: list[str] | None = None) -> Launch | int:
     """Resolve ``argv`` (launch.sh's arguments) and write ``DIR/params.yaml``: the
@@ -304,16 +287,3 @@ def prepare(argv: list[str] | None = None) -> Launch | int:
         labels=" ".join(f"{k}={v}" for k, v in labels_of(config, args.namespace).items()),
         namespace=args.namespace, run_id=str(plant["run_id"]), live=args.live,
         compose=args.compose, rt_priority=args.rt_priority, keep_awake=args.keep_cpus_awake)
-
-
-def main(argv: list[str] | None = None) -> int:
-    launch = prepare(argv)
-    if isinstance(launch, int):
-        return launch
-    for line in launch.shell_lines():
-        print(line)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
