@@ -23,6 +23,7 @@ from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from axis_common.transport import lockstep_qos  # noqa: E402
+from axis_runtime.param_cli import wait_until_answering  # noqa: E402
 from ppc_controller.registry import diagnostics_contract  # noqa: E402
 from test_nodes_lockstep import Graph  # noqa: E402
 
@@ -51,7 +52,7 @@ class Client:
 
     def client(self, name: str) -> AsyncParameterClient:
         client = AsyncParameterClient(self.node, name)
-        assert client.wait_for_services(timeout_sec=20.0), f"no parameter services of {name}"
+        assert wait_until_answering(client, self.executor, 20.0), f"{name} does not answer"
         return client
 
     def call(self, future, timeout_s: float = 10.0):

@@ -25,6 +25,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 
 from axis_common.ros_params import EXIT_BAD_PARAMETERS, descriptor_for  # noqa: E402
+from axis_runtime.param_cli import wait_until_answering  # noqa: E402
 from ppc_controller.parameters import CONTROLLER_CORE  # noqa: E402
 from ros_helpers import allocate_domain_id  # noqa: E402
 
@@ -49,7 +50,7 @@ class Ros:
 
     def client(self, node_name: str) -> AsyncParameterClient:
         client = AsyncParameterClient(self.node, node_name)
-        assert client.wait_for_services(timeout_sec=20.0), f"no parameter services of {node_name}"
+        assert wait_until_answering(client, self.executor, 20.0), f"{node_name} does not answer"
         return client
 
     def call(self, future, timeout_s: float = 10.0):

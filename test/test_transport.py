@@ -33,6 +33,7 @@ from axis_common.codec import (RawArray, SampleTimeReader, decode_array,  # noqa
                                make_array_message, parse_array)
 from axis_common.contract import COMMAND, FIXED_ARRAYS, STATE  # noqa: E402
 from axis_common.transport import NodeLoop, lockstep_qos  # noqa: E402
+from axis_runtime.param_cli import wait_until_answering  # noqa: E402
 from ros_helpers import allocate_domain_id  # noqa: E402
 
 from nodes.contract_publisher import DIAGNOSTICS  # noqa: E402
@@ -343,7 +344,7 @@ def test_waiting_on_one_inbox_does_not_spin_on_another(graph):
 @pytest.mark.graph
 def test_parameter_services_answer_while_the_loop_runs(graph):
     client = AsyncParameterClient(graph["client_node"], "/echo")
-    assert client.wait_for_services(timeout_sec=20.0)
+    assert wait_until_answering(client, graph["executor"], 20.0)
     latencies = []
     for i in range(10):
         # keep the echo loop busy in between

@@ -40,6 +40,32 @@ def check_node_name(name: str) -> str | None:
     return None
 
 
+def wait_until_answering(client, executor, timeout_s: float, probe_s: float = 0.5) -> bool:
+    """True once ``client``'s node has answered a request, within ``timeout_s``.
+
+    ``AsyncParameterClient.wait_for_services`` is true once this side sees the service's
+    request reader and response writer; the service's side may not yet have matched this
+    client's response reader. Fast DDS then waits only briefly before it drops the response
+    ("client will not receive response"), so under load the first call can go unanswered
+    forever. An empty ``get_parameters`` is answered by every node and changes nothing: it is
+    sent again every ``probe_s`` until one comes back, after which the response path is known
+    to be matched.
+    """
+    import time
+
+    if not client.wait_for_services(timeout_sec=timeout_s):
+        return False
+    deadline = time.monotonic() + timeout_s
+    while True:
+        future = client.get_parameters([])
+        remaining = deadline - time.monotonic()
+        executor.spin_until_future_complete(future, timeout_sec=max(0.0, min(probe_s, remaining)))
+        if future.done():
+            return True
+        if time.monotonic() >= deadline:
+            return False
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="param.sh", description=__doc__.split("\n")[0])
     ap.add_argument("verb", choices=("get", "set", "describe", "list"))
@@ -68,7 +94,7 @@ def main(argv=None) -> int:
     target = "/" + args.node.lstrip("/")
     client = AsyncParameterClient(node, target)
     try:
-        if not client.wait_for_services(timeout_sec=args.timeout):
+        if not wait_until_answering(client, executor, args.timeout):
             print(f"param.sh: node '{target}' does not answer (is it running, same ROS_DOMAIN_ID?)",
                   file=sys.stderr)
             return 2
