@@ -58,6 +58,40 @@
     sample_time: 0.0005  # Controller sample time; the plant holds u over one sample [s], read-only
     integrator_substeps: 2  # RK4 substeps per sample (zero-order hold on u over the sample) [1]
     minimum_chamber_volume: 1.0e-07  # End-stop: the plant faults when V_1 or V_2 falls to this volume or below [m^3]
+    stroke:
+      position_min: -0.04  # Soft stroke limit, lower: the plant (valve amplifier) centres the valve before the piston would pass it, and the reference generator refuses a reference below it. Inside the end stop [m], read-only
+      position_max: 0.04  # Soft stroke limit, upper: the plant (valve amplifier) centres the valve before the piston would pass it, and the reference generator refuses a reference above it. Inside the end stop [m], read-only
+      max_velocity: 0.5  # Velocity limit of the axis: above it the plant applies the safe command u = 0 V (valve centred) [m/s], read-only
+      braking_deceleration: 50.0  # Deceleration the axis is assumed to reach with the valve centred: the guard centres the valve when the piston, moving one more sample and braking at this rate, would pass a soft limit (lower = earlier, more conservative) [m/s^2], read-only
+      rearm_velocity: 0.02  # limit_action = hold: once a limit is active the safe command stays until the piston has been slower than this for stroke.rearm_time (then the guard checks afresh), so that a command that keeps pushing cannot pump the axis sample by sample [m/s], read-only
+      rearm_time: 0.1  # limit_action = hold: how long the piston must stay slower than stroke.rearm_velocity before commands pass again (the oil spring of the closed chambers rings after the valve is centred: its velocity crosses zero long before it is at rest) [s], read-only
+      limit_action: 'stop'  # What a limit does: stop = the run ends at that sample (a fault naming the limit, valve centred); hold = the safe command is applied for as long as the limit is active and the run goes on (limit samples counted), read-only
+    valve:
+      natural_frequency: 0.0  # Servo valve: natural frequency f_n of the spool, x_v'' = omega_n^2 (u - x_v) - 2 zeta omega_n x_v' with omega_n = 2 pi f_n; the flows of Eqs. (3)-(4) take the spool position x_v. 0 = the ideal valve, x_v = u (the paper's) [Hz], read-only
+      damping_ratio: 0.7  # Servo valve: damping ratio zeta of the spool dynamics (> 0) [1]
+      position_limit: 10.0  # Servo valve: spool travel limit |x_v| <= x_max in the command's unit (the command is limited to it and the spool stops there; with the spool dynamics on) [V]
+      rate_limit: 0.0  # Servo valve: spool velocity limit |x_v'| <= r_max (with the spool dynamics on); 0 = none [V/s]
+      overlap: 0.0  # Servo valve: overlap of each metering edge, in spool travel: > 0 a dead band (no flow while |x_v| <= overlap), < 0 underlap (every edge open by |overlap| at null: flow around null); 0 = critical centre (the paper's) [V]
+    end_stop:
+      stiffness: 0.0  # End stops: contact stiffness k_c of the spring-damper at each end of the stroke (contact where V_1 or V_2 equals end_stop.dead_volume); 0 = off, the plant faults at minimum_chamber_volume (the paper's ideal) [N/m]
+      damping: 50000.0  # End stops: contact damping c_c; the contact force k_c d + c_c d' pushes the piston out and never pulls (0 when negative) [N s/m]
+      dead_volume: 2.0e-06  # End stops: chamber volume left where the piston touches the stop (more than minimum_chamber_volume; 2e-6 puts the stops at +-41.8 mm with Table 1) [m^3]
+    supply:
+      pump_flow: 0.0  # Supply: flow Q_p of the fixed-displacement pump; the supply pressure P_s is then a state, from supply_pressure at t = 0, that sags under the valve's flow and recovers. 0 = the ideal supply at the constant supply_pressure (the paper's) [m^3/s], read-only
+      relief_pressure: 9500000.0  # Supply: relief valve cracking pressure P_cr (the pump's idle pressure is P_cr + Q_p / K_r: 10 MPa with Q_p = 5e-4 m^3/s and the default K_r) [Pa]
+      relief_gain: 1.0e-09  # Supply: relief valve flow per pressure above cracking, Q_r = K_r (P_s - P_cr) [m^3/(s Pa)]
+      line_volume: 0.001  # Supply: oil volume between pump, accumulator and valve (its compressibility V_l / beta_e is the supply's capacity without the accumulator) [m^3]
+      accumulator_volume: 0.0  # Supply: accumulator gas volume V_a at the precharge pressure; 0 = none [m^3]
+      accumulator_precharge: 5000000.0  # Supply: accumulator gas precharge pressure p_0 (below it the accumulator is empty of oil) [Pa]
+      polytropic_exponent: 1.0  # Supply: polytropic exponent n of the accumulator gas, p V^n = const (1 = isothermal, slow cycles; 1.4 = adiabatic nitrogen, fast ones) [1]
+    oil:
+      cavitation: false  # Oil: a chamber pressure cannot fall below oil.vapour_pressure: the oil that would be stretched below it leaves a cavity, which the inflow refills before the pressure rises again (the volume balance kept); false = no floor (the paper's)
+      vapour_pressure: 2000.0  # Oil: the cavitation floor, absolute (the pressures of the model are absolute: return_pressure 0.1 MPa); also the floor of the air-oil mix's pressure [Pa]
+      air_fraction: 0.0  # Oil: entrained free air per volume of oil at atmospheric pressure; the effective bulk modulus of the isothermal air-oil mix falls at low pressure; 0 = none [1]
+      temperature: 40.0  # Oil temperature: away from 40 C the viscous friction a_1 scales with the viscosity nu(T)/nu_40, the internal leakage C_t with nu_40/nu(T) and beta_e with 1 - k_beta (T - 40 C); at 40 C every factor is 1 (the part is off) [degC]
+      viscosity_40: 4.6e-05  # Oil: kinematic viscosity at 40 C (ISO VG 46) [m^2/s]
+      viscosity_100: 6.8e-06  # Oil: kinematic viscosity at 100 C (ISO VG 46, viscosity index about 100); Walther's law (ASTM D341) runs through both points [m^2/s]
+      bulk_modulus_temperature_coefficient: 0.004  # Oil: relative decline of beta_e per kelvin above 40 C (mineral oil: about 0.4 %/K) [1/K]
     sensor:
       position_resolution: 0.0  # Sensors: position encoder resolution q_y; y_m is rounded to the nearest multiple, after the noise (0 = exact) [m]
       position_noise_std: 0.0  # Sensors: standard deviation sigma_y of the white Gaussian noise on the position y (0 = none) [m]
@@ -65,6 +99,8 @@
       pressure_noise_std: 0.0  # Sensors: standard deviation sigma_P of the white Gaussian noise on each chamber pressure P1, P2 (independent; 0 = none) [Pa]
       pressure_resolution: 0.0  # Sensors: pressure transducer resolution q_P; P1_m, P2_m are rounded to the nearest multiple, after the noise (0 = exact) [Pa]
       seed: 0  # Sensors: seed of the counter-based noise; the noise of sample k and channel c is a pure function of (seed, k, c), so a run is reproducible from it [1], read-only
+      delay: 0  # Sensors: measurement delay in whole samples d; the state published at sample k is the one measured at k - d (the first measurement before that); 0 = none [1], read-only
+      bandwidth: 0.0  # Sensors: first-order bandwidth f_c of every channel, tau x_f' = x - x_f with tau = 1 / (2 pi f_c), before the noise and the resolution; 0 = none [Hz]
     run_mode: 'lockstep'  # lockstep: integrate to k+1 only when command k has arrived (deterministic); realtime: step on a 2 kHz wall-clock timer holding the latest command, read-only
     duration: 40.0  # Run length; the plant stops after round(duration / sample_time) samples (0 = until stopped) [s], read-only
     peer_timeout: 30.0  # Startup: how long to wait for the controller and the reference generator before giving up [s], read-only
@@ -103,12 +139,15 @@
       viscous_friction: 4000.0  # Velocity observer: nominal viscous friction a_1 of its load model (the Section 4 offset) [N s/m]
       coulomb_friction: 0.0  # Velocity observer: Coulomb friction a_2 taken as a known input of the pressure models at the estimated velocity (shape friction_shape_c1); 0 = lumped into the disturbance (default: at rest the steep tanh feeds the estimate's error back, docs/MODEL.md) [N]
       stribeck_friction: 0.0  # Velocity observer: Stribeck friction a_3 as a known input like a_2 (shapes friction_shape_c2, c3); 0 = lumped into the disturbance [N]
+    valve_compensation:
+      natural_frequency: 0.0  # The controller's valve-lag term: natural frequency f_n of the servo valve's spool (second order) the command is sent through the inverse of (0 = off: the law's command is sent as it is, the paper's ideal valve) [Hz], read-only
+      damping: 0.7  # The controller's valve-lag term: damping ratio zeta of the valve's spool [1], read-only
     controller_type: 'aappc'  # Control law: aappc = adaptive full-state prescribed performance control (Eqs. 12-33); aac = the same law without prescribed performance functions; pid = PID baseline with model feed-forward and anti-windup (not in the paper); backstepping = nonlinear backstepping on the nominal model, no adaptation, no PPF (not in the paper), read-only
     # -- AAPPC (Eqs. 12-33) and AAC (controller_type: aappc, aac)
     gain_scaling: 'z'  # Where k_i acts: 'chi' = literal -omega_i k_i (1-chi_i^2) chi_i; 'z' = the same term times Phi_i(t), i.e. on z_i (keeps the Lyapunov argument, see docs), read-only
     filter_error_feedback: 'none'  # Algebraic loop of Eqs. (19)/(23): previous_sample = use eps_i of sample k-1 in alpha_i; none = drop the -eps_i term, read-only
     command_filter_discretization: 'backward_euler'  # How the command filters (13) are stepped: forward_euler = alpha_if of sample k+1 from alpha_i of sample k (alpha_if lags alpha_i by a sample); backward_euler = alpha_if of sample k from alpha_i of sample k (less than a sample of lag; docs/CONTROLLER.md), read-only
-    bound_policy: 'fault'  # AAPPC: what a violated prescribed bound (|chi_i| >= 1) does. fault = stop with a controller fault (the paper's claim is that it never happens; the reproduction uses this); clamp = go on with chi_i clamped just inside +-1 (|chi_i| = 1 - 1e-6 in the law) and count the clamped samples in the diagnostics (bound_violations)
+    bound_policy: 'fault'  # AAPPC: what a violated prescribed bound (|chi_i| >= 1) does. fault = stop with a controller fault (the paper's claim is that it never happens; the reproduction uses this); clamp = go on with chi_i clamped just inside +-1 (|chi_i| = 1 - 1e-6 in the law) and count the clamped samples in the diagnostics (bound_violations). Read-only while the node runs: clamp switches a safety check off, so it is chosen at start, read-only
     aac_gamma_normalization: 'final_bounds'  # AAC only: adaptation rates used by AAC. final_bounds = Gamma_jj / Phi_2inf^2 (j <= 4) and Gamma_jj / Phi_3inf^2 (j = 5, 6), the rates AAPPC's law (33) has in steady state; none = the printed Gamma unchanged (diverges in SI, see docs), read-only
     k1: 313.0  # Stabilising gain k_1 (Eq. 19) [1/s]
     k2: 380.0  # Stabilising gain k_2 (Eq. 23) [1/s]
@@ -205,6 +244,13 @@
       frequency_2: 0.7  # Multi-sine: frequency of component 2 [Hz]
       amplitude_3: 0.001  # Multi-sine: amplitude of component 3 [m]
       frequency_3: 2.3  # Multi-sine: frequency of component 3 [Hz]
+    stroke:
+      position_min: -0.04  # Soft stroke limit, lower: the plant (valve amplifier) centres the valve before the piston would pass it, and the reference generator refuses a reference below it. Inside the end stop [m], read-only
+      position_max: 0.04  # Soft stroke limit, upper: the plant (valve amplifier) centres the valve before the piston would pass it, and the reference generator refuses a reference above it. Inside the end stop [m], read-only
+    limits:
+      max_velocity: 0.25  # Largest |r'| a reference may ask for: a scenario whose peak |r'| (upper bound, fade-in included) is above it is refused, and a live change's transition stays within it [m/s]
+      max_acceleration: 10.0  # Largest |r''| a reference may ask for: a scenario whose peak |r''| (upper bound, fade-in included) is above it is refused, and a live change's transition stays within it [m/s^2]
+    transition_time: 0.5  # Shortest duration of the smooth (quintic, C2) blend from the running reference to the new one after a live parameter change (longer when the velocity and acceleration limits require it) [s]
     lead_samples: 200  # Publish the reference this many samples ahead of the plant's progress (keeps the reference off the critical path; at least the plant's clock_divider). A reference parameter change shows after this lead (200 = 0.1 s at 2 kHz) [1], read-only
     reference_batch: 50  # Samples (rows) per /axis/reference message [1], read-only
     follow: 'clock'  # How the node follows the plant's progress: clock = /clock (published every clock_divider samples; lead_samples must be >= clock_divider), state = /axis/state (one more reader on the lockstep topic, read every 5 ms), read-only

@@ -87,12 +87,14 @@ def test_clamp_policy_goes_on_and_counts_every_clamped_sample():
     clamped = simulate(resolve(controller="aappc", scenario="step",
                                sets=sets + ["ppc_controller/bound_policy=clamp"]), 1.0)
     # the law goes on past the violation (no bound fault); it keeps the run, not its
-    # performance: from this start it saturates, and the plant may end on its end stop
+    # performance: from this start it saturates, and the safety guard stops the run on a
+    # limit before the piston reaches its end stop
     assert "prescribed bound violated" not in clamped.status, clamped.status
-    assert clamped.ok or clamped.status.startswith("end-stop"), clamped.status
+    assert clamped.ok or clamped.status.startswith(("velocity limit", "soft limit")), \
+        clamped.status
     assert len(clamped["chi1"]) > 1
     counted = clamped["bound_violations"]
     outside = np.any(np.abs(np.column_stack([clamped["chi1"], clamped["chi2"],
                                              clamped["chi3"]])) >= 1.0, axis=1)
     assert counted[-1] == np.count_nonzero(outside) > 0  # every clamped sample, once
-    assert clamped.metrics["bounds_held"] is False and clamped.metrics["max_abs_chi"][0] > 1
+    assert clamped.metrics["bounds_held"] is False and max(clamped.metrics["max_abs_chi"]) >= 1

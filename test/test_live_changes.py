@@ -3,10 +3,10 @@
 A recorded lockstep run of the whole graph (real processes, real DDS); while it runs, this
 process changes one parameter of each node the way ``ros2 param set`` does (the reference's
 ``step.high``, the plant's ``load_force.offset``, the controller's ``k1``) and tries a refused
-one (``step.high`` beyond the stroke). The law is AAC: a new ``step.high`` makes r jump by up to
-0.5 mm at the sample it takes effect (a command that is not C2, outside Assumption 1), which
-AAPPC refuses by design (its prescribed bound on z_1 is 0.5 mm: a fault) while AAC follows. (A
-10 mm jump drives AAC with the envelope-tuned default preset into an end stop.) Each node logs the first sample of its new values and
+one (``step.high`` beyond the stroke). The law is AAC. A new ``step.high`` takes effect through
+the reference generator's C2 transition from the sample it states (before it, the old
+reference bit for bit; docs/ARCHITECTURE.md, "Transitions and limits"). Each node logs the
+first sample of its new values and
 stamps its rows with ``param_revision``. The proof that the signals changed exactly there, and
 that the refused value changed nothing: an in-process replica that applies the three accepted
 changes at the stated samples (and only those) gives the recorded y and u bit for bit.
@@ -53,9 +53,9 @@ def _replica(config, samples: int, at: dict[str, int]):
     T = config.controller["sample_time"]
     plant = HydraulicPlant(PLANT_CORE.select(config.plant))
     law = make_law(config.controller)
-    gen = ReferenceGenerator(REFERENCE.select(config.reference))
     name, value, _ = CHANGES["reference_gen"]
-    new_gen = ReferenceGenerator(dict(REFERENCE.select(config.reference), **{name: value}))
+    gen = ReferenceGenerator(REFERENCE.select(config.reference)).transition_to(
+        dict(REFERENCE.select(config.reference), **{name: value}), at["reference_gen"])
     name, value, _ = CHANGES["hydraulic_plant"]
     new_plant = dict(PLANT_CORE.select(config.plant), **{name: value})
     name, value, _ = CHANGES["ppc_controller"]
@@ -65,7 +65,7 @@ def _replica(config, samples: int, at: dict[str, int]):
     for k in range(samples):
         t = k * T
         y, v, p1, p2 = plant.state
-        r, r_dot, r_ddot = (new_gen if k >= at["reference_gen"] else gen).evaluate(t)
+        r, r_dot, r_ddot = gen.evaluate(t)
         if k == at["ppc_controller"]:
             law.update_params(new_law)  # before compute at k (the node: take_pending, compute)
         u = law.compute(t, y, v, p1, p2, r, r_dot, r_ddot)
@@ -115,9 +115,13 @@ def test_each_node_applies_a_live_change_at_its_stated_sample(tmp_path, ros_doma
     states = unique_rows(state.data)
     assert np.array_equal(states[:n, state.fields.index("y")], y), "y differs from the replica"
     assert np.array_equal(command.data[:n, command.fields.index("u")], u), "u differs"
-    # the changes did change the signals: r stays at or below the new step.high from the
-    # stated sample on, and the run without the changes is another run
+    # the changes did change the signals: r stays at or below the new step.high once the
+    # transition from the stated sample is over, and the run without the changes is another run
+    new_reference = dict(REFERENCE.select(config.reference), **{"step.high": 0.0195})
+    settled = ReferenceGenerator(REFERENCE.select(config.reference)).transition_to(
+        new_reference, at["reference_gen"]).settled_from
     r = rows[:, reference.fields.index("r")]
-    assert r[rows[:, 0] >= at["reference_gen"]].max() <= 0.0195
+    assert settled > at["reference_gen"] and rows[-1, 0] > settled
+    assert r[rows[:, 0] >= settled].max() <= 0.0195
     unchanged = simulate(config, DURATION)
     assert not np.array_equal(unchanged["y"], y)

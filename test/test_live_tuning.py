@@ -117,6 +117,10 @@ def test_live_tuning_accepts_and_refuses_with_reasons(tmp_path, ros_domain_id):
             ("phi1_final", wide): ["'phi1_final'", "'phi1_initial'"],
             ("sample_time", "0.001"): ["sample_time", "read-only"],
             ("controller_type", "aac"): ["controller_type", "read-only"],
+            # switches a safety check off: chosen at start only
+            ("bound_policy", "clamp"): ["bound_policy", "read-only"],
+            # a final bound under the error the loop holds now (|z1| of some um)
+            ("phi1_final", "1.0e-9"): ["refused: phi1_final", "below what this loop holds"],
         }
         for (name, text), words in refusals.items():
             old = ros.get(ctl, name)

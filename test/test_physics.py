@@ -102,6 +102,10 @@ def linear_config(*, viscous=4000.0, leakage=7e-12, load=0.0, friction_shapes=(0
         constant_profile(p, name, 0.0)
     for c, value in zip(("c1", "c2", "c3"), friction_shapes):
         p[f"friction_shape_{c}"] = float(value)
+    # the soft stroke limits halfway to the end stops of these volumes (a rule of the model)
+    A, vmin = p["piston_area"], p["minimum_chamber_volume"]
+    p["stroke.position_min"] = max(-1.0, 0.5 * (vmin - p["chamber1_volume"]) / A)
+    p["stroke.position_max"] = min(1.0, 0.5 * (p["chamber2_volume"] - vmin) / A)
     return p
 
 

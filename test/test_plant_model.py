@@ -218,11 +218,13 @@ def test_default_equilibrium_pressures_balance_the_load():
 @pytest.mark.parametrize("vmin", [1e-7, 2e-6])
 @pytest.mark.parametrize("u, chamber, sign", [(5.0, 2, 1.0), (-5.0, 1, -1.0)])
 def test_end_stop_raises_plant_fault(u, chamber, sign, vmin):
+    """The model's own end stop (the safety guard bypassed: ``advance``, as with the guard's
+    limits out of the way)."""
     params = make_params(minimum_chamber_volume=vmin)
     plant = HydraulicPlant(params)
     with pytest.raises(PlantFault) as info:
         for _ in range(100_000):
-            plant.step(u)
+            plant.advance(u)
     fault = info.value
     text = str(fault)
     assert f"chamber {chamber}" in text and "end-stop" in fault.cause
@@ -410,3 +412,30 @@ def test_equilibrium_start_that_needs_a_negative_pressure_is_refused():
     with pytest.raises(ParamError, match="initial_pressures = equilibrium needs a negative"):
         HydraulicPlant({**DEFAULT, "load_force.offset": 1e4})
     HydraulicPlant({**DEFAULT, "load_force.offset": 1e4, "initial_pressures": "parameters"})
+
+
+def test_the_real_axis_state_and_live_changes():
+    """``axis_state`` carries the real axis (docs/MODEL.md, "The real axis"); structural parts
+    are read-only, the others change between steps, a dry run on a copy changes nothing, and a
+    sensor bandwidth switched on live starts its filter at the current state."""
+    import copy
+
+    from axis_common.physics import AXIS_STATE
+
+    plant = HydraulicPlant(make_params(supply__pump_flow=5e-4))
+    x = plant.axis_state
+    assert x.shape == (len(AXIS_STATE),) and tuple(x[:4]) == plant.state
+    assert x[AXIS_STATE.index("supply_pressure")] == DEFAULT["supply_pressure"]
+    for _ in range(20):
+        plant.step(1.0)
+    for name, value in (("valve.natural_frequency", 100.0), ("supply.pump_flow", 1e-4),
+                        ("sensor.delay", 2)):
+        with pytest.raises(ParamError, match="read-only"):
+            plant.update_params({name: value})
+    before = plant.axis_state
+    copy.copy(plant).update_params({"sensor.bandwidth": 200.0, "oil.temperature": 60.0})
+    assert not plant.lagged and np.array_equal(plant.axis_state, before)
+    plant.update_params({"sensor.bandwidth": 200.0, "end_stop.stiffness": 1e8})
+    assert plant.lagged and plant.measured() == plant.state
+    plant.step(1.0)
+    assert plant.measured() != plant.state  # lags behind the moving piston

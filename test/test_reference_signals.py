@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from axis_common.paramspec import ParamError
-from reference_gen.parameters import REFERENCE, STROKE
+from axis_common.stroke import SOFT_LIMIT as STROKE
+from reference_gen.parameters import REFERENCE
 from reference_gen.signals import ReferenceGenerator, quintic_blend
 
 pytestmark = pytest.mark.unit
@@ -178,7 +179,7 @@ def test_starts_at_rest(name):
 
 
 @pytest.mark.parametrize("changes", [
-    {"scenario": "sine", "sine.amplitude": 0.025, "sine.offset": -0.015, "sine.frequency": 3.0},
+    {"scenario": "sine", "sine.amplitude": 0.025, "sine.offset": -0.015, "sine.frequency": 1.2},
     {"scenario": "multisine", "multisine.amplitude_1": 0.02, "multisine.amplitude_2": 0.015,
      "multisine.amplitude_3": 0.005},
     {"scenario": "step", "step.low": -0.04, "step.high": 0.04},
@@ -221,7 +222,8 @@ def test_ramp_longer_than_half_period_is_refused():
     ({"step.ramp_time": -1.0}, "step.ramp_time"),
     ({"sine.start_time": 0.0}, "sine.start_time"),
     ({"scenario": "square"}, "scenario"),
-    ({"step.high": 0.05}, "step.high"),
+    ({"step.high": 0.05}, "step.high"),             # beyond stroke.position_max
+    ({"step.high": 1.5}, "step.high"),              # beyond its static range
 ])
 def test_bad_values_are_refused_by_name(changes, name):
     with pytest.raises(ParamError, match=name.replace(".", r"\.")):

@@ -17,6 +17,7 @@ from ppc_controller import law as law_module
 from ppc_controller.law import (LAW_INPUTS, ControlLaw, check_law_class, law_group,
                                 named_diagnostics)
 from ppc_controller.parameters import CONTROLLER_NODE, NODE_SPECS, node_group
+from ppc_controller.valve_compensation import VALVE_COMPENSATION_SPECS
 from ppc_controller.velocity import VELOCITY_SPECS
 from ppc_controller.registry import (CONTROLLER_TYPE, LAWS, core_group, diagnostics_contract,
                                      law_class, make_law)
@@ -247,6 +248,7 @@ def test_groups_and_diagnostics_contract_derive_from_the_law(name):
     cls = law_class(name)
     core = core_group(name)
     assert core.names() == ([s.name for s in LAW_INPUTS] + [s.name for s in VELOCITY_SPECS]
+                            + [s.name for s in VALVE_COMPENSATION_SPECS]
                             + ["controller_type"] + cls.PARAMS.names())
     assert node_group(name).names() == core.names() + [s.name for s in NODE_SPECS]
     assert set(node_group(name).names()) <= set(CONTROLLER_NODE.names())

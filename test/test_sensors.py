@@ -55,23 +55,33 @@ def _normal(seed: int, k: int, channel: int) -> float:
 
 def test_sensor_declarations():
     names = [s.name for s in sensors.SENSOR_SPECS]
-    assert tuple(names) == sensors.SENSOR_VECTOR and all(n.startswith("sensor.") for n in names)
+    assert tuple(names) == sensors.SENSOR_VECTOR[:len(names)]
+    assert all(n.startswith("sensor.") for n in sensors.SENSOR_VECTOR)
     units = {s.name: s.unit for s in sensors.SENSOR_SPECS}
     assert units == {"sensor.position_resolution": "m", "sensor.position_noise_std": "m",
                      "sensor.velocity_noise_std": "m/s", "sensor.pressure_noise_std": "Pa",
-                     "sensor.pressure_resolution": "Pa", "sensor.seed": "1"}
+                     "sensor.pressure_resolution": "Pa", "sensor.seed": "1",
+                     "sensor.delay": "1", "sensor.bandwidth": "Hz"}
     for spec in sensors.SENSOR_SPECS:
         assert spec.default == 0 and spec.min == 0 and spec.max > 0 and spec.description
-    assert isinstance(sensors.SENSOR_SPECS[-1].default, int)
+    assert isinstance(sensors.SENSOR_SPECS[names.index("sensor.seed")].default, int)
     with pytest.raises(ParamError, match="position_noise_std"):
         _sv(position_noise_std=-1.0)
     with pytest.raises(ParamError, match="missing"):
         sensors.pack({})
+    with pytest.raises(ParamError, match="sample_time"):
+        _sv(bandwidth=100.0)  # the filter's coefficients need T
     defaults = {s.name: s.default for s in sensors.SENSOR_SPECS}
-    assert not sensors.enabled(defaults)
+    assert not sensors.enabled(defaults) and not sensors.lagged(defaults)
     assert not sensors.enabled(dict(defaults, **{"sensor.seed": 5}))
-    for name in sensors.SENSOR_VECTOR[:-1]:
+    noise = names[:names.index("sensor.seed")]
+    for name in noise:
         assert sensors.enabled(dict(defaults, **{name: 1e-9}))
+    for name in ("sensor.delay", "sensor.bandwidth"):
+        assert sensors.lagged(dict(defaults, **{name: 1})) and not sensors.enabled(
+            dict(defaults, **{name: 1}))
+    off = _sv()
+    assert not sensors.noise_on(off) and not sensors.lag_on(off)
 
 
 def test_off_returns_the_inputs_bit_for_bit():

@@ -94,7 +94,7 @@ def status_row(k: int, finished: bool) -> list[float]:
     values = dict(k=k, t=k * SAMPLE_TIME, late_commands=0, missing_commands=0,
                   period_p50=SAMPLE_TIME, period_p99=SAMPLE_TIME, period_max=SAMPLE_TIME,
                   fault=0, finished=1.0 if finished else 0.0, states_published=k + 1,
-                  param_revision=0, safe_samples=0)
+                  param_revision=0, safe_samples=0, limit_samples=0)
     return PLANT_STATUS.row(values)
 
 

@@ -129,11 +129,13 @@ PLANT_STATUS = ArrayContract(
     *_fields(*_KT, ("late_commands", "1"), ("missing_commands", "1"),
              ("period_p50", "s"), ("period_p99", "s"), ("period_max", "s"), ("fault", "1"),
              ("finished", "1"), ("states_published", "1"), ("param_revision", "1"),
-             ("safe_samples", "1")),
+             ("safe_samples", "1"), ("limit_samples", "1")),
     "Plant run statistics (realtime mode: commands late / missing, step-period jitter); "
     "fault = 1 plant fault (end-stop, non-finite), 2 missing peer or command timeout, "
-    "3 interrupted (SIGINT/SIGTERM), 4 a command of another run; safe_samples = realtime "
-    "samples stepped with the safe command u = 0 V (no command within safe_command_timeout); "
+    "3 interrupted (SIGINT/SIGTERM), 4 a command of another run, 5 a stroke or velocity "
+    "limit (stroke.limit_action = stop); safe_samples = realtime samples stepped with the "
+    "safe command u = 0 V (no command within safe_command_timeout); limit_samples = samples "
+    "stepped with the safe command because a limit was active (stroke.limit_action = hold); "
     "finished = 1 on the last message of a completed run; param_revision = accepted parameter "
     "changes of the plant applied so far",
 )

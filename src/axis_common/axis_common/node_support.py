@@ -32,7 +32,7 @@ from .transport import Inbox, NodeLoop, latched_qos
 
 __all__ = ["run_node", "init_ros", "guarded_run", "teardown", "PeerError", "Interrupted", "NodeBase",
            "ReadyGate", "EXIT_OK", "EXIT_FAULT",
-           "EXIT_PEER", "EXIT_FOREIGN", "EXIT_DATA_LOST", "EXIT_INTERRUPTED", "FAULT_PLANT",
+           "EXIT_PEER", "EXIT_FOREIGN", "EXIT_DATA_LOST", "EXIT_INTERRUPTED", "FAULT_PLANT", "FAULT_LIMIT",
            "FAULT_PEER", "FAULT_FOREIGN", "WRITER_DEPTH",
            "FAULT_INTERRUPTED", "status_qos", "peers_matched", "log_line",
            "arm_parent_death", "PARENT_PID_ENV"]
@@ -42,7 +42,7 @@ EXIT_OK, EXIT_FAULT, EXIT_PEER, EXIT_FOREIGN, EXIT_DATA_LOST, EXIT_INTERRUPTED =
 #: plant_status ``fault``: 1 plant fault, 2 missing peer / command timeout, 3 interrupted
 #: (SIGINT / SIGTERM: the plant's last status, sent if its context still allows), 4 a command
 #: of another run (a second graph, a stray publisher)
-FAULT_PLANT, FAULT_PEER, FAULT_INTERRUPTED, FAULT_FOREIGN = 1.0, 2.0, 3.0, 4.0
+FAULT_PLANT, FAULT_PEER, FAULT_INTERRUPTED, FAULT_FOREIGN, FAULT_LIMIT = 1.0, 2.0, 3.0, 4.0, 5.0
 #: set by scripts/launch.sh to its pid: the node arms a parent-death signal (arm_parent_death)
 PARENT_PID_ENV = "AXIS_PARENT_PID"
 _PR_SET_PDEATHSIG = 1  # <linux/prctl.h>

@@ -1,9 +1,13 @@
 """The compiled step of the plant: Eqs. (1)-(4) with RK4, on a packed parameter vector.
 
 Main entries: :func:`pack` (:data:`PLANT_VECTOR` of a validated value set), :func:`plant_step`
-(one sample: a status code such as :data:`OK`, the instant and the state). The one implementation
-of the plant's arithmetic, shared by the plant and the controller's predictor:
-docs/ARCHITECTURE.md, "The physics kernel"; the model: docs/MODEL.md. No rclpy.
+(one sample of the paper's ideal axis: a status code such as :data:`OK`, the instant and the
+state) and :func:`axis_step` (one sample of the axis on the state array :data:`AXIS_STATE`,
+in place: ``plant_step`` itself while every part of the real axis is off, else the real
+kernel: spool dynamics, end-stop contacts, supply, cavitation and air, oil temperature). The
+one implementation of the plant's arithmetic, shared by the plant and the controller's
+predictor: docs/ARCHITECTURE.md, "The physics kernel"; the model: docs/MODEL.md, "The real
+axis" for the parts (declared in :mod:`axis_common.physics_real`). No rclpy.
 """
 from __future__ import annotations
 
@@ -12,36 +16,92 @@ from typing import Mapping
 
 import numpy as np
 from axis_common.jit import njit
+from axis_common import physics_real, stroke
+from axis_common.physics_params import initial_pressures
 
-__all__ = ["PLANT_VECTOR", "PROFILE_ORDER", "pack", "plant_step", "profile_values", "derivatives",
-           "true_theta", "true_theta_rows", "OK", "BAD_INPUT", "END_STOP_1", "END_STOP_2", "NON_FINITE"]
+__all__ = ["GUARD", "PLANT_VECTOR", "PROFILE_ORDER", "pack", "plant_step", "profile_values", "derivatives",
+           "true_theta", "true_theta_rows", "OK", "LIMIT_BASE", "BAD_INPUT", "END_STOP_1", "END_STOP_2", "NON_FINITE",
+           "REAL_VECTOR", "REAL", "AXIS_STATE", "initial_state", "axis_step", "axis_rates",
+           "valve_flows", "contact_force", "bulk_modulus_at", "supply_capacity", "stiffest_rate"]
 
 #: Order of the profile values inside the plant: a1, a2, a3, f, Ct, Delta1, Delta2.
 PROFILE_ORDER = ("viscous_friction", "coulomb_friction", "stribeck_friction", "load_force",
                  "internal_leakage", "flow_disturbance_1", "flow_disturbance_2")
 _PROFILE_FIELDS = ("offset", "amplitude", "angular_frequency", "phase")
 
+#: The real axis's block (:func:`axis_common.physics_real.real_entries`): the flag (1.0 when
+#: any part is on), then the parts' values; derived: omega_n = 2 pi f_n, the contact
+#: positions, 1/n and the oil's temperature factors.
+REAL_VECTOR = ("real_axis", "valve.angular_frequency", "valve.damping_ratio",
+               "valve.position_limit", "valve.rate_limit", "valve.overlap", "end_stop.stiffness",
+               "end_stop.damping", "end_stop.position_low", "end_stop.position_high",
+               "supply.pump_flow", "supply.relief_pressure", "supply.relief_gain",
+               "supply.line_volume", "supply.accumulator_volume",
+               "supply.accumulator_precharge", "supply.inverse_exponent", "oil.cavitation",
+               "oil.vapour_pressure", "oil.air_fraction", "oil.viscosity_factor",
+               "oil.bulk_modulus_factor")
 #: The packed parameter vector: scalar parameters, then 4 values per profile of
-#: :data:`PROFILE_ORDER`. ``inverse_mass`` and ``substep`` are derived (1/m, T/substeps).
+#: :data:`PROFILE_ORDER`, the real axis (:data:`REAL_VECTOR`), the guard (last).
+#: ``inverse_mass`` and ``substep`` are derived (1/m, T/substeps).
 PLANT_VECTOR = ("sample_time", "integrator_substeps", "substep", "flow_gain", "piston_area",
                 "chamber1_volume", "chamber2_volume", "minimum_chamber_volume", "inverse_mass",
                 "load_mass", "bulk_modulus", "supply_pressure", "return_pressure",
                 "friction_shape_c1", "friction_shape_c2", "friction_shape_c3") + tuple(
-    f"{name}.{field}" for name in PROFILE_ORDER for field in _PROFILE_FIELDS)
+    f"{name}.{field}" for name in PROFILE_ORDER for field in _PROFILE_FIELDS) + REAL_VECTOR + tuple(
+    f"guard.{name}" for name in stroke.GUARD_VECTOR)
 # positions in the vector (module constants: compiled in as literals)
 _T, _SUBSTEPS, _H, _KQ, _A, _V01, _V02, _VMIN, _INV_M, _M, _BETA, _PS, _PR, _C1, _C2, _C3 = (
     PLANT_VECTOR.index(n) for n in PLANT_VECTOR[:16])
 _P0 = PLANT_VECTOR.index("viscous_friction.offset")  # first profile entry
+#: where the safety guard's vector (axis_common.stroke.GUARD_VECTOR) starts in the plant vector
+GUARD = PLANT_VECTOR.index("guard." + stroke.GUARD_VECTOR[0])
+#: where the real axis's block starts (its flag)
+REAL = PLANT_VECTOR.index("real_axis")
+(_REAL, _WN, _ZETA, _XLIM, _RATE, _LAP, _KC, _CC, _YLO, _YHI, _QP, _PCR, _KR, _VL, _VA, _PA0,
+ _INV_N, _CAV, _PV, _AIR, _FNU, _FBETA) = range(REAL, REAL + len(REAL_VECTOR))
+#: the pressure the free air fraction oil.air_fraction is given at [Pa]
+ATMOSPHERE = _ATM = 1.01325e5
+#: the real kernel's largest |lambda| h per RK4 step (axis_common.physics_real.STEP_BOUND), the
+#: smallest orifice drop its stiffness estimate resolves [Pa] and the most steps per substep
+_BOUND, _DP_FLOOR, _SPLIT_MAX = 0.5, 1e5, 256
+#: how much finer than _BOUND the steps are near an end-stop contact
+_CONTACT = 10.0
+
+#: The state array of :func:`axis_step` [SI; spool in V, V/s]: the paper's four, the spool
+#: position and velocity, the supply pressure, the cavity volume of each chamber, the pumped,
+#: relieved and valve-drawn supply volumes since t = 0 (integrals of the flows), and the
+#: end-stop contact force at the sample instant (+ pushes y up). All but the last are
+#: integrated (:data:`_NZ`).
+AXIS_STATE = ("y", "v", "P1", "P2", "spool_position", "spool_velocity", "supply_pressure",
+              "cavity_volume_1", "cavity_volume_2", "pump_volume", "relief_volume",
+              "valve_supply_volume", "contact_force")
+_XS, _VS, _PSS, _VC1, _VC2, _QPV, _QRV, _QSV, _FC = range(4, len(AXIS_STATE))
+_NZ = len(AXIS_STATE) - 1
 
 OK, BAD_INPUT, END_STOP_1, END_STOP_2, NON_FINITE = 0, 1, 2, 3, 4
+#: a soft limit stopped the run (axis_common.stroke: LIMIT_BASE + POSITION_MIN ...)
+LIMIT_BASE = 4
 
 
 def pack(params: Mapping[str, object]) -> np.ndarray:
     """The :data:`PLANT_VECTOR` of a validated plant value set."""
     derived = {"substep": float(params["sample_time"]) / int(params["integrator_substeps"]),
                "inverse_mass": 1.0 / float(params["load_mass"])}
-    return np.array([derived[n] if n in derived else float(params[n]) for n in PLANT_VECTOR],
-                    dtype=np.float64)
+    derived.update(physics_real.real_entries(params))
+    head = [derived[n] if n in derived else float(params[n]) for n in PLANT_VECTOR[:GUARD]]
+    return np.concatenate([np.array(head, dtype=np.float64), stroke.pack(params)])
+
+
+def initial_state(params: Mapping[str, object], p: np.ndarray) -> np.ndarray:
+    """The :data:`AXIS_STATE` at ``t = 0`` of a validated value set and its vector ``p``:
+    ``y(0), v(0), P1(0), P2(0)``, the spool centred at rest, ``P_s = supply_pressure``, no
+    cavity, no volume moved, the contact force at ``(y(0), v(0))``."""
+    x = np.zeros(len(AXIS_STATE))
+    x[0], x[1] = float(params["initial_position"]), float(params["initial_velocity"])  # type: ignore[arg-type]
+    x[2], x[3] = initial_pressures(params)
+    x[_PSS] = float(params["supply_pressure"])  # type: ignore[arg-type]
+    x[_FC] = contact_force.py_func(p, x[0], x[1])  # no compiler needed here
+    return x
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -172,3 +232,276 @@ def true_theta_rows(p, t, y):
         out[i, 0], out[i, 1], out[i, 2], out[i, 3], out[i, 4], out[i, 5] = true_theta(
             p, t[i], y[i])
     return out
+
+
+# -- the real axis (docs/MODEL.md, "The real axis") ------------------------------------------
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _root(dp):
+    """``sign(dp) sqrt|dp|``: an orifice's flow follows its pressure drop."""
+    return math.sqrt(dp) if dp >= 0.0 else -math.sqrt(-dp)
+
+
+@njit(cache=True, error_model="numpy")
+def valve_flows(p, xs, P1, P2, Ps):
+    """``(q1, q2, qs)`` [m^3/s] of the four metering edges at spool position ``xs`` [V]: into
+    chamber 1, out of chamber 2 (the signs of Eq. 2) and from the supply at ``Ps``. Edge
+    openings ``xs - overlap`` (P->A, B->T) and ``-xs - overlap`` (A->T, P->B), each
+    ``>= 0``; with ``overlap = 0`` and the drops of Eq. (3) positive these are Eq. (3)."""
+    kq, Pr, lap = p[_KQ], p[_PR], p[_LAP]
+    a = xs - lap
+    b = -xs - lap
+    a = a if a > 0.0 else 0.0
+    b = b if b > 0.0 else 0.0
+    q_pa = kq * a * _root(Ps - P1)
+    q_bt = kq * a * _root(P2 - Pr)
+    q_at = kq * b * _root(P1 - Pr)
+    q_pb = kq * b * _root(Ps - P2)
+    return q_pa - q_at, q_bt - q_pb, q_pa + q_pb
+
+
+@njit(cache=True, error_model="numpy")
+def contact_force(p, y, v):
+    """End-stop force [N] on the piston at ``(y, v)``: ``k_c d + c_c d'`` at a penetration
+    ``d > 0`` past a stop, pushing out, never pulling; 0 with ``end_stop.stiffness = 0``."""
+    k = p[_KC]
+    if k == 0.0:
+        return 0.0
+    d = p[_YLO] - y
+    if d > 0.0:
+        f = k * d - p[_CC] * v
+        return f if f > 0.0 else 0.0
+    d = y - p[_YHI]
+    if d > 0.0:
+        f = k * d + p[_CC] * v
+        return -f if f > 0.0 else 0.0
+    return 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def bulk_modulus_at(p, P):
+    """Effective bulk modulus [Pa] at pressure ``P`` [Pa]: ``beta_e`` at the oil temperature,
+    with entrained air the isothermal air-oil mix ``beta (1 + x) / (1 + x beta / P)``, ``x``
+    the air's volume per oil volume at ``P``: ``air_fraction (P_atm / P) exp((P - P_atm) /
+    beta)`` (``P`` floored at the vapour pressure)."""
+    beta = p[_BETA] * p[_FBETA]
+    if p[_AIR] == 0.0:
+        return beta
+    P = P if P > p[_PV] else p[_PV]
+    x = p[_AIR] * _ATM / P * math.exp((P - _ATM) / beta)
+    return beta * (1.0 + x) / (1.0 + x * beta / P)
+
+
+@njit(cache=True, error_model="numpy")
+def supply_capacity(p, Ps):
+    """``dV/dP_s`` [m^3/Pa] of the supply: the line's oil ``V_l / beta(P_s)`` and, above the
+    precharge, the accumulator's ``V_g / (n P_s)`` with ``V_g = V_a (p_0 / P_s)^(1/n)``."""
+    c = p[_VL] / bulk_modulus_at(p, Ps)
+    if p[_VA] > 0.0 and Ps > p[_PA0]:
+        c += p[_VA] * (p[_PA0] / Ps) ** p[_INV_N] * p[_INV_N] / Ps
+    return c
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _chamber(p, z, i, j, net, V, dz):
+    """``P_i'`` and the cavity's ``V_c'`` of a chamber of volume ``V`` with net inflow
+    ``net``: a cavity (``z[j] > 0``) holds the pressure and takes the flow."""
+    if p[_CAV] != 0.0 and z[j] > 0.0:
+        dz[i] = 0.0
+        dz[j] = -net
+    else:
+        dz[i] = bulk_modulus_at(p, z[i]) * net / V
+        dz[j] = 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def _real_rhs(p, z, u, prof, dz):
+    """``dz`` = the time derivative of the integrated :data:`AXIS_STATE` entries ``z``."""
+    a1, a2, a3, f, Ct, D1, D2 = prof
+    a1 = a1 * p[_FNU]
+    Ct = Ct / p[_FNU]
+    y, v, P1, P2 = z[0], z[1], z[2], z[3]
+    wn = p[_WN]
+    if wn != 0.0:  # second-order spool on the command limited to the travel
+        xs, vs, rate, lim = z[_XS], z[_VS], p[_RATE], p[_XLIM]
+        dz[_XS] = vs if rate == 0.0 else min(max(vs, -rate), rate)
+        dz[_VS] = wn * (wn * (min(max(u, -lim), lim) - xs) - 2.0 * p[_ZETA] * vs)
+    else:
+        xs = u
+        dz[_XS] = 0.0
+        dz[_VS] = 0.0
+    pumped = p[_QP] != 0.0
+    Ps = z[_PSS] if pumped else p[_PS]
+    q1, q2, qs = valve_flows(p, xs, P1, P2, Ps)
+    A = p[_A]
+    dP = P1 - P2
+    dz[0] = v
+    dz[1] = (A * dP - a1 * v - a2 * math.tanh(p[_C1] * v)
+             - a3 * (math.tanh(p[_C2] * v) - math.tanh(p[_C3] * v)) + f
+             + contact_force(p, y, v)) * p[_INV_M]
+    Av, leak = A * v, Ct * dP
+    _chamber(p, z, 2, _VC1, -Av - leak + D1 + q1, p[_V01] + A * y, dz)
+    _chamber(p, z, 3, _VC2, Av + leak + D2 - q2, p[_V02] - A * y, dz)
+    if pumped:
+        qr = p[_KR] * (Ps - p[_PCR]) if Ps > p[_PCR] else 0.0
+        dz[_PSS] = (p[_QP] - qr - qs) / supply_capacity(p, Ps)
+        dz[_QPV], dz[_QRV] = p[_QP], qr
+    else:
+        dz[_PSS], dz[_QPV], dz[_QRV] = 0.0, 0.0, 0.0
+    dz[_QSV] = qs
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _floor(p, z, i, j, V):
+    """Cavitation after a substep: a cavity over-refilled (``z[j] < 0``) compresses the oil by
+    the rest; a pressure below the floor is raised to it, the volume that takes kept as
+    cavity (``dV = dP V / beta``)."""
+    if z[j] < 0.0:
+        z[i] += -z[j] * bulk_modulus_at(p, z[i]) / V
+        z[j] = 0.0
+    if z[i] < p[_PV]:
+        z[j] += (p[_PV] - z[i]) * V / bulk_modulus_at(p, p[_PV])
+        z[i] = p[_PV]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _limit(p, z):
+    """The spool's rate and travel limits and the cavitation floor, after each substep."""
+    if p[_WN] != 0.0:
+        rate, lim = p[_RATE], p[_XLIM]
+        if rate != 0.0:
+            z[_VS] = min(max(z[_VS], -rate), rate)
+        if z[_XS] > lim:
+            z[_XS], z[_VS] = lim, min(z[_VS], 0.0)
+        elif z[_XS] < -lim:
+            z[_XS], z[_VS] = -lim, max(z[_VS], 0.0)
+    if p[_CAV] != 0.0:
+        A = p[_A]
+        _floor(p, z, 2, _VC1, p[_V01] + A * z[0])
+        _floor(p, z, 3, _VC2, p[_V02] - A * z[0])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _conductance(p, a, b, Pa, Pb):
+    """``dq/dP`` [m^3/(s Pa)] of a chamber's two edges (openings ``a``, ``b`` [V]) at the
+    drops ``Pa``, ``Pb``, each floored at :data:`_DP_FLOOR` (the orifice's is unbounded at 0)."""
+    Pa = abs(Pa) if abs(Pa) > _DP_FLOOR else _DP_FLOOR
+    Pb = abs(Pb) if abs(Pb) > _DP_FLOOR else _DP_FLOOR
+    return 0.5 * p[_KQ] * (a / math.sqrt(Pa) + b / math.sqrt(Pb))
+
+
+@njit(cache=True, error_model="numpy")
+def stiffest_rate(p, x, u):
+    """The fastest rate [1/s] of the real axis at the state ``x``: each chamber's pressure
+    through its open edges ``beta g / V``, the supply's, and the piston on the oil columns
+    ``sqrt(beta A^2 (1/V1 + 1/V2) / m)``; near a stop (touching it or reaching it within the
+    substep) the piston with the contact, ``sqrt((k_c + beta A^2 (1/V1 + 1/V2)) / m)``, times
+    :data:`_CONTACT` (the contact's onset, a jump of ``c_c v`` in the force, is not located
+    in the step: finer steps keep its error small)."""
+    xs = x[_XS] if p[_WN] != 0.0 else u
+    a, b = xs - p[_LAP], -xs - p[_LAP]
+    a = a if a > 0.0 else 0.0
+    b = b if b > 0.0 else 0.0
+    A, Ps, Pr = p[_A], (x[_PSS] if p[_QP] != 0.0 else p[_PS]), p[_PR]
+    V1, V2 = p[_V01] + A * x[0], p[_V02] - A * x[0]
+    b1, b2 = bulk_modulus_at(p, x[2]), bulk_modulus_at(p, x[3])
+    rate = max(b1 * _conductance(p, a, b, Ps - x[2], x[2] - Pr) / V1,
+               b2 * _conductance(p, a, b, x[3] - Pr, Ps - x[3]) / V2)
+    if p[_QP] != 0.0:
+        rate = max(rate, (p[_KR] + _conductance(p, a, b, Ps - x[2], Ps - x[3]))
+                   / supply_capacity(p, Ps))
+    piston = math.sqrt(A * A * (b1 / V1 + b2 / V2) * p[_INV_M])
+    if p[_KC] != 0.0:  # touching a stop, or reaching one within the substep
+        reach = abs(x[1]) * p[_H]
+        if x[0] < p[_YLO] + reach or x[0] > p[_YHI] - reach:
+            piston = _CONTACT * math.sqrt((A * A * (b1 / V1 + b2 / V2) + p[_KC]) * p[_INV_M])
+    return max(rate, piston)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _rk4(p, x, u, h, pa, pm, pb, k, z):
+    """One classic RK4 step of length ``h`` on the integrated entries of ``x``, in place
+    (profiles ``pa``, ``pm``, ``pb`` at its start, middle and end); False if not finite."""
+    half, sixth = 0.5 * h, h / 6.0
+    _real_rhs(p, x, u, pa, k[0])
+    for i in range(_NZ):
+        z[i] = x[i] + half * k[0, i]
+    _real_rhs(p, z, u, pm, k[1])
+    for i in range(_NZ):
+        z[i] = x[i] + half * k[1, i]
+    _real_rhs(p, z, u, pm, k[2])
+    for i in range(_NZ):
+        z[i] = x[i] + h * k[2, i]
+    _real_rhs(p, z, u, pb, k[3])
+    finite = True
+    for i in range(_NZ):
+        x[i] += sixth * (k[0, i] + 2.0 * (k[1, i] + k[2, i]) + k[3, i])
+        finite = finite and math.isfinite(x[i])
+    return finite
+
+
+@njit(cache=True, error_model="numpy")
+def _real_step(p, x, u, tk):
+    """:func:`axis_step` of the real axis: RK4 on the integrated entries of ``x`` with the
+    substep instants of :func:`plant_step`, the limits after each step. A substep whose
+    :func:`stiffest_rate` times ``h`` exceeds :data:`_BOUND` (a drained dead volume at a
+    stop, a wide-open valve on a small chamber) is cut into equal RK4 steps that keep it
+    (at most :data:`_SPLIT_MAX`)."""
+    h = p[_H]
+    k = np.empty((4, _NZ))
+    z = np.empty(_NZ)
+    if p[_QP] == 0.0:
+        x[_PSS] = p[_PS]
+    A, V01, V02, vmin = p[_A], p[_V01], p[_V02], p[_VMIN]
+    p0 = profile_values(p, tk)
+    for j in range(int(p[_SUBSTEPS])):
+        t0, t_end = tk + j * h, tk + (j + 1) * h
+        p1 = profile_values(p, t_end)
+        r = stiffest_rate(p, x, u) * h / _BOUND  # NaN and inf kept out of int()
+        split = 1 if not r > 1.0 else (int(math.ceil(r)) if r < _SPLIT_MAX else _SPLIT_MAX)
+        if split == 1:
+            finite = _rk4(p, x, u, h, p0, profile_values(p, tk + (j + 0.5) * h), p1, k, z)
+        else:
+            hs, pa, finite = h / split, p0, True
+            for i in range(split):
+                pb = p1 if i == split - 1 else profile_values(p, t0 + (i + 1) * hs)
+                finite = finite and _rk4(p, x, u, hs, pa, profile_values(
+                    p, t0 + (i + 0.5) * hs), pb, k, z)
+                if i < split - 1:
+                    _limit(p, x)
+                pa = pb
+        if not finite:
+            return NON_FINITE, t_end
+        _limit(p, x)
+        if not V01 + A * x[0] > vmin:
+            return END_STOP_1, t_end
+        if not V02 - A * x[0] > vmin:
+            return END_STOP_2, t_end
+        p0 = p1
+    x[_FC] = contact_force(p, x[0], x[1])
+    return OK, tk + p[_SUBSTEPS] * h
+
+
+@njit(cache=True, error_model="numpy")
+def axis_step(p, x, u, tk):
+    """One sample ``t_k -> t_k + T`` with ``u`` [V] held, on the :data:`AXIS_STATE` array
+    ``x`` in place: ``(code, t)`` as :func:`plant_step` (on a fault ``x`` holds the state of
+    the substep where it was detected). With every part of the real axis off (its flag 0) this
+    is :func:`plant_step` on ``x[0:4]``, bit for bit; the other entries are not touched."""
+    if p[_REAL] == 0.0:
+        code, t, y, v, P1, P2 = plant_step(p, x[0], x[1], x[2], x[3], u, tk)
+        x[0], x[1], x[2], x[3] = y, v, P1, P2
+        return code, t
+    if not math.isfinite(u):
+        return BAD_INPUT, tk
+    return _real_step(p, x, u, tk)
+
+
+@njit(cache=True, error_model="numpy")
+def axis_rates(p, t, x, u):
+    """The time derivative of the integrated :data:`AXIS_STATE` entries of the real axis at
+    ``t``, ``x``, ``u`` (what the real kernel's RK4 stages use; the flows are
+    :func:`valve_flows`)."""
+    dz = np.empty(_NZ)
+    _real_rhs(p, x, u, profile_values(p, t), dz)
+    return dz

@@ -1,5 +1,6 @@
 """The axis's physical model description: Table 1, the Section 4 profiles, the initial state
-and the integrator, with the rules that keep them consistent (no sensors, no transport).
+and the integrator, with the rules that keep them consistent (no sensors, no transport); the
+real axis's parts (off by default) are declared in :mod:`axis_common.physics_real`.
 
 Main entry: :data:`AXIS_MODEL`. A time-varying quantity is a profile ``offset + amplitude *
 sin(angular_frequency * t + phase)`` (four parameters ``<profile>.offset`` ...); values are SI.
@@ -11,6 +12,8 @@ import math
 
 from .common_params import PHYSICAL, SAMPLE_TIME
 from .paramspec import ParamGroup, ParamSpec
+from .stroke import GUARD_SPECS, stroke_rule
+from .physics_real import REAL_AXIS, REAL_RULES
 
 __all__ = ["AXIS_MODEL", "INITIAL", "INTEGRATOR", "PROFILES", "PROFILE_SPECS",
            "equilibrium_pressures", "initial_pressures"]
@@ -103,6 +106,20 @@ def _volumes_positive(values) -> str | None:
     return None
 
 
+def _soft_limits_inside_end_stops(values) -> str | None:
+    area, vmin = values["piston_area"], values["minimum_chamber_volume"]
+    low, high = values["stroke.position_min"], values["stroke.position_max"]
+    stop_low = (vmin - values["chamber1_volume"]) / area   # V_1 = minimum_chamber_volume
+    stop_high = (values["chamber2_volume"] - vmin) / area  # V_2 = minimum_chamber_volume
+    if not stop_low < low:
+        return (f"inconsistent parameters: 'stroke.position_min' = {low!r} m is at or beyond the "
+                f"end stop at {stop_low:.6g} m (chamber 1 at minimum_chamber_volume)")
+    if not high < stop_high:
+        return (f"inconsistent parameters: 'stroke.position_max' = {high!r} m is at or beyond the "
+                f"end stop at {stop_high:.6g} m (chamber 2 at minimum_chamber_volume)")
+    return None
+
+
 def _pressures_ordered(values) -> str | None:
     if not values["return_pressure"] < values["supply_pressure"]:
         return "inconsistent parameters: 'return_pressure' must be smaller than 'supply_pressure'"
@@ -123,7 +140,8 @@ def _equilibrium_possible(values) -> str | None:
 #: The model's parameters (the plant adds its sensors, the node its transport on top).
 AXIS_MODEL = ParamGroup(
     "hydraulic_plant",
-    PHYSICAL + PROFILE_SPECS + INITIAL + INTEGRATOR,
-    rules=(_volumes_positive, _pressures_ordered, _equilibrium_possible),
+    PHYSICAL + PROFILE_SPECS + INITIAL + INTEGRATOR + GUARD_SPECS + REAL_AXIS,
+    rules=(_volumes_positive, _pressures_ordered, _equilibrium_possible, stroke_rule,
+           _soft_limits_inside_end_stops) + REAL_RULES,
     title="Hydraulic axis model (Eqs. 1-3, Section 4, Table 1)",
 )

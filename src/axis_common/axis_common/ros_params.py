@@ -272,6 +272,9 @@ class LiveParameters:
         Called by :meth:`take_pending` (on the loop's thread, between two samples).
     overrides : mapping, optional
         Passed to :func:`declare_group` when the group is not declared yet.
+    check : callable(values: dict, changed: frozenset[str]) -> str | None, optional
+        Called with a valid new snapshot when a change is requested; a returned reason refuses
+        the change (what depends on the running state, e.g. the controller's present error).
 
     Attributes
     ----------
@@ -286,10 +289,12 @@ class LiveParameters:
 
     def __init__(self, node, group: ParamGroup,
                  on_change: Callable[[dict, frozenset], None] | None = None,
-                 overrides: Mapping[str, object] | None = None) -> None:
+                 overrides: Mapping[str, object] | None = None,
+                 check: Callable[[dict, frozenset], str | None] | None = None) -> None:
         self.node = node
         self.group = group
         self.on_change = on_change
+        self.check = check
         ours = _Coercer.of(node).specs
         declared = [n for n in group.names() if n in ours]
         if not declared or overrides is not None:
@@ -321,9 +326,13 @@ class LiveParameters:
         changes = self._changes(parameters)
         if changes:
             try:
-                self.group.merged(self.values, changes)
+                new = self.group.merged(self.values, changes)
             except ParamError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
+            if self.check is not None:
+                reason = self.check(new, frozenset(n for n in changes if new[n] != self.values[n]))
+                if reason:
+                    return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 
     def _post_set(self, parameters: list[Parameter]) -> None:

@@ -16,10 +16,12 @@ import numpy as np
 
 from hydraulic_plant.model import HydraulicPlant
 from hydraulic_plant.parameters import PLANT_CORE
+from hydraulic_plant.sensors import new_lag_states
 from reference_gen.parameters import REFERENCE
 from reference_gen.signals import ReferenceGenerator
 from ppc_controller.law import FAULT_SIZE, fault_from_record
 from ppc_controller.registry import make_law
+from ppc_controller.valve_compensation import pack as pack_valve
 from ppc_controller.velocity import pack_source
 from .closed_loop import (ACC, CONTROLLER_FAULT, OK, PLANT_FAULT, lane_layout, new_accumulator,
                           new_ring, run_lanes, steady_start)
@@ -96,16 +98,18 @@ def _run_group(law_cls: type, lanes: list[Lane], duration: float,
     RV = np.stack([lane.reference.vector for lane in lanes])
     GV = np.stack([lane.law.vector for lane in lanes])
     LS = np.stack([lane.law.state_vector for lane in lanes])
-    X = np.array([lane.plant.state for lane in lanes], dtype=float)
+    X = np.stack([lane.plant.axis_state for lane in lanes])  # axis_common.physics.AXIS_STATE
     RING = new_ring([lane.delay for lane in lanes])
     acc, status = new_accumulator(n), np.zeros((n, 4))
     fault = np.zeros((n, FAULT_SIZE))
     PRED = np.stack([lane.law.predictor_vector() for lane in lanes])
     SV = np.stack([lane.plant.sensor_vector for lane in lanes])
+    SS = new_lag_states(SV)  # the sensors' lag states, before sample 0
     VS = np.stack([pack_source(lane.config.controller) for lane in lanes])
+    CV = np.stack([pack_valve(lane.config.controller) for lane in lanes])
     chi_index, viol_index = lane_layout(law_cls)
-    run_lanes(kernel_code(law_cls), PV, SV, RV, GV, LS, X, RING, PRED, VS, samples, T, steady,
-              acc, status, fault, chi_index, viol_index, len(law_cls.DIAGNOSTICS))
+    run_lanes(kernel_code(law_cls), PV, SV, RV, GV, LS, X, SS, RING, PRED, VS, CV, samples, T,
+              steady, acc, status, fault, chi_index, viol_index, len(law_cls.DIAGNOSTICS))
     return [_result(lanes[i], acc[i], status[i], fault[i], X[i], duration, steady_window,
                     chi_index.size) for i in range(n)]
 

@@ -15,9 +15,11 @@ import numpy as np
 from numba import prange
 
 from axis_common import jit
-from axis_common.physics import plant_step
-from hydraulic_plant.sensors import measure
+from axis_common.physics import GUARD, LIMIT_BASE, axis_step
+from axis_common.stroke import GUARD_VECTOR, guard
+from hydraulic_plant.sensors import lag_on, measure, noise_on, sense
 from ppc_controller.predictor import predict, sent
+from ppc_controller.valve_compensation import compensate as valve_command
 from ppc_controller.velocity import law_state
 from reference_gen.kernel import reference_eval
 from ppc_controller import law_dispatch
@@ -33,8 +35,9 @@ def _kernel_sources() -> list[Path]:
     """The source files whose code the compiled loop contains."""
     import importlib
 
-    modules = ["axis_common.physics", "hydraulic_plant.sensors", "reference_gen.kernel",
-               "ppc_controller.predictor", "ppc_controller.velocity"]
+    modules = ["axis_common.physics", "axis_common.stroke", "hydraulic_plant.sensors",
+               "reference_gen.kernel", "ppc_controller.predictor", "ppc_controller.velocity",
+               "ppc_controller.valve_compensation"]
     modules += [module for module, _ in law_dispatch.KERNELS]
     files = [Path(importlib.import_module(m).__file__) for m in modules]
     return files + [Path(law_dispatch.__file__), Path(__file__)]
@@ -83,9 +86,11 @@ ROW_HEAD = ("t", "r", "r_dot", "r_ddot", "y", "v", "P1", "P2")
 ACC = ("samples", "steady_samples", "max_abs_z1", "sum_abs_z1", "sum_z1_sq", "max_abs_u",
        "u_max", "u_min", "max_abs_u_steady", "max_abs_du_steady", "last_u_steady",
        "max_abs_chi1", "max_abs_chi2", "max_abs_chi3", "first_phi1_exit_time",
-       "bound_violations", "running_mean_abs_z1", "running_m2_abs_z1")
+       "bound_violations", "running_mean_abs_z1", "running_m2_abs_z1", "limit_samples")
 (_N, _NS, _MAXE, _SUME, _SUME2, _MAXU, _UMAX, _UMIN, _MAXUS, _MAXDU, _LASTU, _CHI,
- _CHI2, _CHI3, _EXIT, _VIOL, _WMEAN, _WM2) = range(len(ACC))
+ _CHI2, _CHI3, _EXIT, _VIOL, _WMEAN, _WM2, _LIMITS) = range(len(ACC))
+_GUARD_END = GUARD + len(GUARD_VECTOR)
+_HOLD = GUARD + GUARD_VECTOR.index("stroke.limit_action")
 
 
 def lane_layout(law_cls: type) -> tuple[np.ndarray, int]:
@@ -160,36 +165,49 @@ def _accumulate(acc, k, t, z1, u, diag, chi_index, steady_k0):
 
 
 @njit(cache=True, error_model="numpy")
-def closed_loop(law_code, pv, sv, rv, gv, ls, x, ring, pred, vs, k0, k1, sample_time, rows,
+def closed_loop(law_code, pv, sv, rv, gv, ls, x, ss, ring, pred, vs, cv, k0, k1, sample_time,
+                rows,
                 diag, fault, acc, chi_index, viol_index, steady_k0):
     """Samples ``k0 .. k1-1`` of one run; returns ``(k_done, status, plant_code, plant_t)``.
 
     ``law_code``: the law's kernel (:func:`ppc_controller.law_dispatch.kernel_code`).
     ``pv``, ``sv``, ``rv``, ``gv``: packed plant, sensor, reference and law vectors (the law
-    gets the state as the sensors report it, :func:`hydraulic_plant.sensors.measure`, and
-    the velocity of the velocity source ``vs``, :func:`ppc_controller.velocity.law_state`);
-    ``ls`` the law state and
-    ``x = [y, v, P1, P2]`` the plant state (both advanced in place); ``ring`` the command
+    gets the state as the sensors report it, :func:`hydraulic_plant.sensors.measure`, or
+    with a sensor lag :func:`hydraulic_plant.sensors.sense` on the lag state ``ss``
+    (:func:`hydraulic_plant.sensors.new_lag_state`), and the velocity of the velocity source
+    ``vs``, :func:`ppc_controller.velocity.law_state`); ``ls`` the law state and ``x`` the
+    axis state (:data:`axis_common.physics.AXIS_STATE`, ``x[0:4] = y, v, P1, P2``, stepped
+    by :func:`axis_common.physics.axis_step`) (all advanced in place); ``ring`` the command
     delay ``[head, d, d commands...]`` (:func:`new_ring`); ``pred`` the packed delay
     compensation (:mod:`ppc_controller.predictor`; when on, the law gets the state predicted
-    for ``t_{k+1}`` and the reference of ``t_{k+1}``). ``rows`` gets one row per
+    for ``t_{k+1}`` and the reference of ``t_{k+1}``); ``cv`` the controller's valve-lag term
+    (:mod:`ppc_controller.valve_compensation`: the command sent, recorded and accumulated is
+    the law's through it; off, the law's as it is). ``rows`` gets one row per
     computed sample (:data:`ROW_HEAD` + diagnostics) when it has ``k1 - k0`` rows (0 rows:
     nothing recorded). ``acc`` (:data:`ACC`) accumulates the metrics (the tracking error is
     the plant's ``y - r`` at ``t_k``, whatever the law saw): ``chi_index`` are the
     diagnostics positions of the bound ratios, ``viol_index`` of the
-    bound-violation count (-1: none). A plant fault leaves ``x`` at the last good sample.
+    bound-violation count (-1: none). The safety guard (:func:`axis_common.stroke.guard`)
+    sees the applied command first: a limit either stops the run (plant code
+    ``LIMIT_BASE + limit``, ``x`` at sample ``k``) or, with ``limit_action = hold``, the sample
+    is stepped with 0 V and counted in ``limit_samples``. A plant fault leaves ``x`` at the
+    last good sample.
     """
     record = rows.shape[0] > 0
     d = int(ring[1])
     compensate = pred[0] != 0.0
-    sensed = False
-    for i in range(sv.size - 1):  # every noise and resolution (the last entry is the seed)
-        sensed = sensed or sv[i] != 0.0
+    gd = pv[GUARD:_GUARD_END]
+    hold = pv[_HOLD] != 0.0
+    sensed = noise_on(sv)
+    lagged = lag_on(sv)
     for k in range(k0, k1):
         t = k * sample_time
         y, v, p1, p2 = x[0], x[1], x[2], x[3]
         r, r_dot, r_ddot = reference_eval(rv, t)
-        my, mv, mp1, mp2 = measure(sv, k, y, v, p1, p2) if sensed else (y, v, p1, p2)
+        if lagged:
+            my, mv, mp1, mp2 = sense(sv, ss, k, y, v, p1, p2)
+        else:
+            my, mv, mp1, mp2 = measure(sv, k, y, v, p1, p2) if sensed else (y, v, p1, p2)
         my, mv, mp1, mp2 = law_state(vs, my, mv, mp1, mp2)
         if compensate:
             tl = (k + 1) * sample_time
@@ -202,6 +220,7 @@ def closed_loop(law_code, pv, sv, rv, gv, ls, x, ring, pred, vs, k0, k1, sample_
             u = law_step(law_code, gv, ls, diag, fault, t, my, mv, mp1, mp2, r, r_dot, r_ddot)
         if fault[0] != 0.0:
             return k - k0, CONTROLLER_FAULT, 0, t
+        u = valve_command(cv, u)
         if record:
             row = rows[k - k0]
             row[0], row[1], row[2], row[3] = t, r, r_dot, r_ddot
@@ -216,27 +235,31 @@ def closed_loop(law_code, pv, sv, rv, gv, ls, x, ring, pred, vs, k0, k1, sample_
             ring[2 + head] = u
             ring[0] = (head + 1) % d
             u = u_now
-        code, tf, y, v, p1, p2 = plant_step(pv, y, v, p1, p2, u, t)
-        if code != 0:
-            x[0], x[1], x[2], x[3] = y, v, p1, p2  # the faulted substep, for the message
+        u, limit = guard(gd, y, v, u)
+        if limit != 0:
+            if not hold:
+                return k - k0 + 1, PLANT_FAULT, LIMIT_BASE + limit, t
+            acc[_LIMITS] += 1.0
+        code, tf = axis_step(pv, x, u, t)
+        if code != 0:  # x: the faulted substep, for the message
             return k - k0 + 1, PLANT_FAULT, code, tf
-        x[0], x[1], x[2], x[3] = y, v, p1, p2
     return k1 - k0, OK, 0, 0.0
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def run_lanes(law_code, PV, SV, RV, GV, LS, X, RING, PRED, VS, samples, sample_time, steady_k0,
-              ACC_, STATUS, FAULT, chi_index, viol_index, n_diag):
+def run_lanes(law_code, PV, SV, RV, GV, LS, X, SS, RING, PRED, VS, CV, samples, sample_time,
+              steady_k0, ACC_, STATUS, FAULT, chi_index, viol_index, n_diag):
     """Every lane ``i`` of the batch as one whole run (:func:`closed_loop`, nothing recorded),
-    lanes in parallel. ``STATUS[i] = (k_done, status, plant_code, fault_time)``, ``FAULT[i]``
-    the law's fault record."""
+    lanes in parallel. ``X`` the axis states, ``SS`` the sensor lag states (one row each).
+    ``STATUS[i] = (k_done, status, plant_code, fault_time)``, ``FAULT[i]`` the law's fault
+    record."""
     lanes = PV.shape[0]
     for i in prange(lanes):
         diag = np.zeros(n_diag)
         rows = np.zeros((0, 8 + n_diag))
         k_done, status, code, tf = closed_loop(
-            law_code, PV[i], SV[i], RV[i], GV[i], LS[i], X[i], RING[i], PRED[i], VS[i], 0,
-            samples[i],
+            law_code, PV[i], SV[i], RV[i], GV[i], LS[i], X[i], SS[i], RING[i], PRED[i], VS[i],
+            CV[i], 0, samples[i],
             sample_time[i], rows, diag, FAULT[i], ACC_[i], chi_index, viol_index,
             steady_k0[i])
         STATUS[i, 0], STATUS[i, 1], STATUS[i, 2], STATUS[i, 3] = k_done, status, code, tf

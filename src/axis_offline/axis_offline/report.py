@@ -33,7 +33,8 @@ __all__ = ["RecordedRun", "load_run", "run_columns", "run_namespace", "run_param
 CASES = {"step": ("Case 1 (step-like)", 3), "sine": ("Case 2 (sine-like)", 10)}
 _FAULTS = {1.0: "bound violated", 2.0: "non-finite value"}
 _PLANT_FAULTS = {1.0: "end-stop or non-finite state", 2.0: "missing peer or command timeout",
-                 3.0: "interrupted (SIGINT or SIGTERM)"}
+                 3.0: "interrupted (SIGINT or SIGTERM)", 4.0: "a command of another run",
+                 5.0: "a stroke or velocity limit (stroke.limit_action = stop)"}
 
 
 def progress_bar(iterable=None, *, total: Optional[int] = None, desc: str = "",

@@ -18,6 +18,7 @@ from typing import Mapping
 import numpy as np
 
 from hydraulic_plant.delay import CommandDelay
+from hydraulic_plant.sensors import new_lag_state
 from axis_common.physics import true_theta_rows
 from hydraulic_plant.model import HydraulicPlant
 from hydraulic_plant.parameters import PLANT_CORE
@@ -25,6 +26,8 @@ from reference_gen.parameters import REFERENCE
 from reference_gen.signals import ReferenceGenerator
 from ppc_controller.law import FAULT_SIZE, fault_from_record
 from ppc_controller.registry import law_class, make_law
+from ppc_controller.valve_compensation import VALVE_COMPENSATION_VECTOR
+from ppc_controller.valve_compensation import pack as pack_valve
 from ppc_controller.velocity import pack_source
 from .closed_loop import (CONTROLLER_FAULT, PLANT_FAULT, ROW_HEAD, closed_loop, lane_layout,
                           new_accumulator, new_ring, steady_start)
@@ -120,8 +123,9 @@ class LoopRun:
     duration, steady_window : float
         [s]: the metrics' steady window starts at ``max(0, duration - steady_window)``.
     velocity_values : Mapping, optional
-        The controller values holding the velocity source (``velocity_*``, the nominal model);
-        none: the measured velocity.
+        The controller values holding the velocity source (``velocity_*``, the nominal model)
+        and the valve-lag term (``valve_compensation.*``); none: the measured velocity, no
+        valve-lag term.
     """
 
     def __init__(self, plant: HydraulicPlant, law, reference: ReferenceGenerator, delay: int,
@@ -129,10 +133,13 @@ class LoopRun:
                  velocity_values: Mapping[str, object] | None = None) -> None:
         self.plant, self.law, self.reference = plant, law, reference
         self.sample_time = plant.sample_time
-        self.x = np.array(plant.state, dtype=float)
+        self.x = plant.axis_state  # axis_common.physics.AXIS_STATE
+        self.lag = new_lag_state(plant.sensor_vector)  # the sensors' lag, before sample 0
         self.ring = new_ring([CommandDelay(delay).samples])[0]
         self.predictor = law.predictor_vector()
         self.velocity = pack_source(velocity_values or {})
+        self.valve = (pack_valve(velocity_values) if velocity_values else  # its valve-lag term
+                      np.zeros(len(VALVE_COMPENSATION_VECTOR)))
         self.acc = new_accumulator()[0]
         self.diag = np.zeros(len(law.DIAGNOSTICS))
         self.fault_record = np.zeros(FAULT_SIZE)
@@ -149,8 +156,9 @@ class LoopRun:
         chi_index, viol_index = self.layout
         done, status, code, t_fault = closed_loop(
             kernel_code(type(self.law)), self.plant.vector, self.plant.sensor_vector,
-            self.reference.vector, self.law.vector, self.law.state_vector, self.x, self.ring,
-            self.predictor, self.velocity, self.k, k_end,
+            self.reference.vector, self.law.vector, self.law.state_vector, self.x, self.lag,
+            self.ring,
+            self.predictor, self.velocity, self.valve, self.k, k_end,
             self.sample_time, rows, self.diag, self.fault_record, self.acc, chi_index, viol_index,
             self.steady_k0)
         self.k += done

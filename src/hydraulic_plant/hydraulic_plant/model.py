@@ -1,15 +1,19 @@
 """Valve-controlled hydraulic cylinder: Eqs. (1)-(4) of the paper, integrated with RK4.
 
-Main entry: :class:`HydraulicPlant` (parameters, state ``(y, v, P1, P2)``, faults); the arithmetic
-is :mod:`axis_common.physics`. The equations as integrated: docs/ARCHITECTURE.md, "The physics
-kernel"; their signs and gaps: docs/MODEL.md. No rclpy.
+Main entry: :class:`HydraulicPlant` (parameters, state ``(y, v, P1, P2)`` and the real axis's
+:data:`~axis_common.physics.AXIS_STATE`, faults); the arithmetic is
+:func:`axis_common.physics.axis_step` (the compiled loop calls the same). The equations as
+integrated: docs/ARCHITECTURE.md, "The physics kernel"; their signs and gaps, and the real
+axis's parts: docs/MODEL.md. No rclpy.
 """
 from __future__ import annotations
 
 import math
 from typing import Mapping
 
-from axis_common import physics
+import numpy as np
+
+from axis_common import physics, stroke
 from . import sensors
 from axis_common.physics import PROFILE_ORDER
 from axis_common.physics_params import PROFILES, initial_pressures
@@ -66,15 +70,20 @@ class PlantFault(Exception):
     time : float
         Instant of the fault [s] (the RK4 substep end at which it was detected, or ``t_k`` for a
         refused input).
+    limit : int
+        The safety guard's limit that stopped the run (``axis_common.stroke.POSITION_MIN``
+        ...), 0 for a physical fault.
     cause : str
         What happened, e.g. ``"end-stop: chamber 2 volume 9.8e-08 m^3 <= minimum_chamber_volume
         1e-07 m^3"``.
     """
 
-    def __init__(self, time: float, cause: str, position: float | None = None) -> None:
+    def __init__(self, time: float, cause: str, position: float | None = None,
+                 limit: int = 0) -> None:
         self.time = float(time)
         self.cause = cause
         self.position = position
+        self.limit = limit
         where = f" at t={self.time:.9g} s"
         if position is not None:
             where += f", y={position:.9g} m"
@@ -110,9 +119,17 @@ class HydraulicPlant:
         self.params = params
         self.profiles = tuple(Profile.from_params(params, n) for n in PROFILE_ORDER)
         self.vector = physics.pack(params)  # axis_common.physics.PLANT_VECTOR
+        self.guard_vector = self.vector[physics.GUARD:].copy()  # axis_common.stroke.GUARD_VECTOR
+        self.hold_at_limits = params["stroke.limit_action"] == "hold"
+        self._guard = compiled(stroke.guard)
         self.sensor_vector = sensors.pack(params)  # hydraulic_plant.sensors.SENSOR_VECTOR
         self.sensed = sensors.enabled(params)
         self._measure = compiled(sensors.measure)
+        was_lagged, self.lagged = getattr(self, "lagged", False), sensors.lagged(params)
+        self._sense = compiled(sensors.sense)
+        self._axis_step = compiled(physics.axis_step)
+        if self.lagged and not was_lagged and hasattr(self, "_x"):  # switched on live
+            self._start_lag()
         self._T = float(params["sample_time"])  # type: ignore[arg-type]
         self._A = float(params["piston_area"])  # type: ignore[arg-type]
         self._V01 = float(params["chamber1_volume"])  # type: ignore[arg-type]
@@ -155,14 +172,30 @@ class HydraulicPlant:
         self._y = float(p["initial_position"])  # type: ignore[arg-type]
         self._v = float(p["initial_velocity"])  # type: ignore[arg-type]
         self._P1, self._P2 = initial_pressures(p)
+        #: the axis state (axis_common.physics.AXIS_STATE) and the step's scratch copy
+        self._x = physics.initial_state(p, self.vector)
+        self._work = np.empty_like(self._x)
         self.k = 0
+        self._start_lag()
         self.fault: PlantFault | None = None
+        #: the limit the guard found at the last step (axis_common.stroke.NO_LIMIT ...) and
+        #: how many steps were taken with the safe command because of one (limit_action hold)
+        self.limit = stroke.NO_LIMIT
+        self.limit_samples = 0
 
     def warm_up(self) -> None:
         """Load (or compile) the compiled step now, not at the first sample: one step from
         the current state computed and thrown away (the state is not changed)."""
-        physics.plant_step(self.vector, self._y, self._v, self._P1, self._P2, 0.0, self.t)
+        self._axis_step(self.vector, self._x.copy(), 0.0, self.t)
         physics.true_theta(self.vector, 0.0, self._y)
+        if self.lagged:
+            self._sense(self.sensor_vector, self._lag.copy(), self.k, *self.state)
+
+    def _start_lag(self) -> None:
+        """A new sensor lag state (hydraulic_plant.sensors.sense), started at sample k."""
+        self._lag = sensors.new_lag_state(self.sensor_vector)
+        if self.lagged:
+            self._measured = self._sense(self.sensor_vector, self._lag, self.k, *self.state)
 
     # -- read access --------------------------------------------------------------------------
     @property
@@ -180,9 +213,20 @@ class HydraulicPlant:
         """``(y [m], v [m/s], P1 [Pa], P2 [Pa])`` at sample ``k``."""
         return (self._y, self._v, self._P1, self._P2)
 
+    @property
+    def axis_state(self) -> np.ndarray:
+        """A copy of the whole axis state at sample ``k``, laid out as
+        :data:`axis_common.physics.AXIS_STATE` (``y, v, P1, P2``, spool, supply pressure,
+        cavities, the supply's volumes, the end-stop contact force)."""
+        return self._x.copy()
+
     def measured(self) -> tuple[float, float, float, float]:
         """:attr:`state` as the sensors report it at sample ``k`` (``sensor.*``; the state
-        itself when they are off)."""
+        itself when they are off). With a sensor lag (``sensor.delay``,
+        ``sensor.bandwidth``) the value :func:`~hydraulic_plant.sensors.sense` gave when the
+        plant reached sample ``k``."""
+        if self.lagged:
+            return self._measured
         if not self.sensed:
             return self.state
         return self._measure(self.sensor_vector, self.k, self._y, self._v, self._P1, self._P2)
@@ -231,11 +275,35 @@ class HydraulicPlant:
         return physics.true_theta(self.vector, float(t), float(y))
 
     # -- integration --------------------------------------------------------------------------
+    def guarded(self, u: float) -> float:
+        """The command the valve amplifier applies for ``u`` [V] at sample ``k``: ``u``, or the
+        safe command 0 V when the safety guard (:func:`axis_common.stroke.guard`) finds a
+        stroke or velocity limit active (:attr:`limit`). With ``stroke.limit_action = stop``
+        an active limit is a :class:`PlantFault` naming it; with ``hold`` it is counted in
+        :attr:`limit_samples`."""
+        if self.fault is not None:
+            raise self.fault
+        u, self.limit = self._guard(self.guard_vector, self._y, self._v, float(u))
+        if self.limit != stroke.NO_LIMIT:
+            if not self.hold_at_limits:
+                self._raise(self.fault_of(physics.LIMIT_BASE + self.limit, self.k * self._T,
+                                          self.state, 0.0))
+            self.limit_samples += 1
+        return u
+
     def step(self, u: float) -> tuple[float, float, float, float]:
+        """:meth:`advance` with :meth:`guarded` ``(u)``: one guarded sample."""
+        return self.advance(self.guarded(u))
+
+    def advance(self, u: float) -> tuple[float, float, float, float]:
         """Advance one sample ``k -> k + 1`` with ``u`` [V] held (ZOH); return the new state.
 
-        Classic RK4 with ``integrator_substeps`` substeps. After every substep the chamber
-        volumes and the finiteness of the state are checked.
+        ``u`` is applied as given: :meth:`step` (or the caller, with :meth:`guarded`) puts the
+        safety guard first. Classic RK4 with ``integrator_substeps`` substeps
+        (:func:`axis_common.physics.axis_step` on :attr:`axis_state`: the paper's
+        ``plant_step`` while every part of the real axis is off). After every substep the
+        chamber volumes and the finiteness of the state are checked. With a sensor lag the
+        sensors take the new state (:meth:`measured`).
 
         Raises
         ------
@@ -247,23 +315,32 @@ class HydraulicPlant:
             raise self.fault
         tk = self.k * self._T
         u = float(u)
-        code, t, y, v, P1, P2 = physics.plant_step(self.vector, self._y, self._v, self._P1,
-                                                  self._P2, u, tk)
+        work = self._work
+        work[:] = self._x
+        code, t = self._axis_step(self.vector, work, u, tk)
+        y, v, P1, P2 = work[:4].tolist()
         if code != physics.OK:
-            self._raise(self.fault_of(code, t, (y, v, P1, P2), u))
+            self._raise(self.fault_of(code, t, tuple(work.tolist()), u))
+        self._x, self._work = work, self._x
         self._y, self._v, self._P1, self._P2 = y, v, P1, P2
         self.k += 1
+        if self.lagged:
+            self._measured = self._sense(self.sensor_vector, self._lag, self.k, y, v, P1, P2)
         return (y, v, P1, P2)
 
     def fault_of(self, code: int, t: float, state, u: float) -> PlantFault:
         """The :class:`PlantFault` of a plant-kernel status ``code`` at ``t`` [s] with the
-        state ``(y, v, P1, P2)`` the kernel returned and the command ``u`` [V]."""
+        state ``(y, v, P1, P2)`` (or the whole axis state) the kernel returned and the
+        command ``u`` [V]."""
         if code == physics.BAD_INPUT:
             return PlantFault(t, f"non-finite valve command u={u!r}")
-        y, v, P1, P2 = state
+        y, v, P1, P2 = state[:4]
+        if code - physics.LIMIT_BASE in stroke.LIMIT_NAMES:
+            limit = code - physics.LIMIT_BASE
+            return PlantFault(t, stroke.limit_text(limit, self.guard_vector, y, v), y, limit)
         V1, V2 = self.chamber_volumes(y)
         vmin = self._vmin
-        for name, value in (("y", y), ("v", v), ("P1", P1), ("P2", P2)):
+        for name, value in zip(physics.AXIS_STATE, state):  # y, v, P1, P2 (, the real axis)
             if not math.isfinite(value):
                 return PlantFault(t, f"non-finite state {name}={value!r}")
         if not V1 > vmin:

@@ -21,9 +21,10 @@ from std_msgs.msg import Float64MultiArray
 from axis_common.codec import RawArray, encode_clock
 from axis_common.contract import (CLOCK_TOPIC, COMMAND, PLANT_LOG, PLANT_STATUS, REFERENCE,
                                   SAMPLE_CLOCK, STATE, first_block_rows, sample_time_of)
+from axis_common.stroke import limit_text
 from axis_common.node_support import (EXIT_FAULT, EXIT_FOREIGN, EXIT_OK, EXIT_PEER,
                                       FAULT_FOREIGN, FAULT_INTERRUPTED, FAULT_PEER,
-                                      FAULT_PLANT, WRITER_DEPTH, Interrupted,
+                                      FAULT_LIMIT, FAULT_PLANT, WRITER_DEPTH, Interrupted,
                                       NodeBase, PeerError, log_line, peers_matched, run_node,
                                       status_qos)
 from axis_common.paramspec import ParamError
@@ -63,6 +64,8 @@ class PlantNode(NodeBase):
         self.command_delay = int(values["command_delay"])
         self.safe_samples = 0
         self.safe_episodes = 0
+        self.limit_shown = 0  # the guard's limit last logged (axis_common.stroke)
+        self.limit_episodes = 0
         self.peer_timeout = float(values["peer_timeout"])
         self.wait_for = str(values["wait_for_subscriber"])
         self.add_on_set_parameters_callback(self._check_with_plant)
@@ -194,7 +197,7 @@ class PlantNode(NodeBase):
         row = (k, sample_time_of(k, self.T), self.late, self.missing, s.percentile(0.5),
                s.percentile(0.99), s.max if s.count else math.nan, fault,
                1.0 if finished else 0.0, self.published, self.live.applied_revision,
-               self.safe_samples)
+               self.safe_samples, self.plant.limit_samples)
         self._publish_status(self.status_codec.encode(row))
 
     # -- peers --------------------------------------------------------------------------
@@ -336,8 +339,9 @@ class PlantNode(NodeBase):
             self._wall1 = time.perf_counter()
         except PlantFault as fault:
             k = self.plant.k
-            self._fail(k, FAULT_PLANT, f"plant fault at t = {fault.time:.9g} s (sample {k}): "
-                                       f"{fault.cause}")
+            code = FAULT_LIMIT if fault.limit else FAULT_PLANT
+            self._fail(k, code, f"plant fault at t = {fault.time:.9g} s (sample {k}): "
+                                f"{fault.cause}")
             self._report("run stopped by a plant fault", k)
             return EXIT_FAULT
         except PeerError as exc:
@@ -401,8 +405,8 @@ class PlantNode(NodeBase):
 
     def _run_lockstep(self) -> int:
         plant, stats, live = self.plant, self.stats, self.live
-        step, tick, now, has_pending = plant.step, stats.tick, time.perf_counter, \
-            live.has_pending
+        guarded, advance, tick, now, has_pending = plant.guarded, plant.advance, stats.tick, \
+            time.perf_counter, live.has_pending
         state, wait_command = self._state, self._wait_command
         status_every = self.status_every
         k = 0
@@ -415,8 +419,11 @@ class PlantNode(NodeBase):
             if has_pending():
                 live.take_pending()
             tick(now())
+            u = guarded(u)
+            if plant.limit != self.limit_shown:
+                self._limit_episode(k)
             log(k, u)
-            step(u)
+            advance(u)
             k += 1
             state(k)
             if k % status_every == 0:
@@ -496,8 +503,11 @@ class PlantNode(NodeBase):
             if stale != (safe_since is not None):
                 safe_since = self._safe_episode(k, stale, safe_since)
             stats.tick(now())
-            self._log(k, 0.0 if stale else u)
-            plant.step(0.0 if stale else u)
+            applied = plant.guarded(0.0 if stale else u)
+            if plant.limit != self.limit_shown:
+                self._limit_episode(k)
+            self._log(k, applied)
+            plant.advance(applied)
             if stale:
                 self.safe_samples += 1
             k += 1
@@ -522,6 +532,22 @@ class PlantNode(NodeBase):
         """Every publication still held for the slack, in the order they were held."""
         while self.slack:
             self._publish_held()
+
+    def _limit_episode(self, k: int) -> None:
+        """Log a limit becoming active or clearing (stroke.limit_action = hold; the first ten
+        episodes, then every hundredth)."""
+        limit, self.limit_shown = self.plant.limit, self.plant.limit
+        if limit:
+            self.limit_episodes += 1
+        if not (self.limit_episodes <= 10 or self.limit_episodes % 100 == 0):
+            return
+        if limit:
+            y, v = self.plant.state[:2]
+            self.get_logger().warning(f"sample {k}: " + limit_text(
+                limit, self.plant.guard_vector, y, v) + " (stroke.limit_action = hold)")
+        else:
+            self.get_logger().warning(f"sample {k}: clear of every limit again "
+                                      f"({self.plant.limit_samples} limit samples so far)")
 
     def _safe_episode(self, k: int, stale: bool, since: int | None) -> int | None:
         """Log the start / end of a stretch stepped with the safe command (the first ten,

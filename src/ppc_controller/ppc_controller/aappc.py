@@ -35,6 +35,25 @@ _PPF_AT = AAPPC_TABLE.index("minus_c", "phi_delta_1", "phi_delta_2", "phi_delta_
                             "minus_c_phi_delta_2", "minus_c_phi_delta_3")
 
 
+#: the parameters of the prescribed bounds Phi_i(t) (Eq. 15)
+BOUND_PARAMS = frozenset({f"phi{i}_{w}" for i in (1, 2, 3) for w in ("initial", "final")}
+                         | {"ppf_decay_rate"})
+#: the largest |z_i| / Phi_i(t) a live change of the bounds may leave at the moment it is made
+#: (the law faults at 1; the margin keeps the next samples' motion inside)
+BOUND_CHANGE_MARGIN = 0.8
+#: the window [s] over which the errors the loop holds are remembered (two buckets of it)
+HELD_ERROR_WINDOW = 1.0
+_BOUND_UNITS = ("m", "m/s", "m/s^2")
+
+
+def _ppf(vector, t: float):
+    minus_c, *rest = (float(vector[i]) for i in _PPF_AT)
+    delta, final, minus_c_delta = rest[0:3], rest[3:6], rest[6:9]
+    e = math.exp(minus_c * t)
+    return (tuple(d * e + f for d, f in zip(delta, final)),
+            tuple(cd * e for cd in minus_c_delta))
+
+
 class AAPPC(KernelLaw):
     """AAPPC control law (Eqs. 12-33) with its filter and adaptation state.
 
@@ -80,11 +99,57 @@ class AAPPC(KernelLaw):
 
     def ppf(self, t: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         """Phi_i(t) and Phi_i'(t), Eq. (15), as the kernel evaluates them."""
-        minus_c, *rest = (float(self.vector[i]) for i in _PPF_AT)
-        delta, final, minus_c_delta = rest[0:3], rest[3:6], rest[6:9]
-        e = math.exp(minus_c * t)
-        return (tuple(d * e + f for d, f in zip(delta, final)),
-                tuple(cd * e for cd in minus_c_delta))
+        return _ppf(self.vector, t)
+
+    def compute(self, t: float, y: float, v: float, p1: float, p2: float,
+                r: float, r_dot: float, r_ddot: float) -> float:
+        u = KernelLaw.compute(self, t, y, v, p1, p2, r, r_dot, r_ddot)
+        bucket = int(t // HELD_ERROR_WINDOW)
+        if bucket != self._bucket:
+            self._held_before = self._held_now if bucket == self._bucket + 1 else [0.0] * 3
+            self._held_now, self._bucket = [0.0] * 3, bucket
+        d, held = self._diag, self._held_now
+        for i, at in enumerate(self._z_at):
+            z = abs(d[at])
+            if z > held[i]:
+                held[i] = z
+        return u
+
+    def held_errors(self) -> tuple[float, float, float]:
+        """The largest |z_1|, |z_2|, |z_3| of the last one to two :data:`HELD_ERROR_WINDOW`
+        (what the loop holds now, as far as :meth:`compute` has seen)."""
+        return tuple(max(a, b) for a, b in zip(self._held_now, self._held_before))
+
+    def reset(self) -> None:
+        KernelLaw.reset(self)
+        names = [name for name, _ in self.DIAGNOSTICS]
+        self._z_at = tuple(names.index(f"z{i}") for i in (1, 2, 3))
+        self._bucket, self._held_now, self._held_before = -1, [0.0] * 3, [0.0] * 3
+
+    def change_refusal(self, values, changed) -> str | None:
+        """Why the complete value set ``values`` (``changed`` names) cannot be applied now, or
+        None: a change of the prescribed bounds Phi_i whose final value Phi_iinf is under
+        what the loop holds, the largest |z_i| of the last second or two
+        (:meth:`held_errors`) over :data:`BOUND_CHANGE_MARGIN` (violated once Phi_i has
+        decayed if the error stays as it is; since Phi_i(t) >= Phi_iinf, also at once if the
+        present error is outside). AAC reports its ratios and never faults on them: nothing
+        to refuse."""
+        if not self.ENFORCES_BOUNDS or not (changed & BOUND_PARAMS) or not self.diagnostics:
+            return None
+        touched = [i for i in range(3) if "ppf_decay_rate" in changed
+                   or changed & {f"phi{i + 1}_initial", f"phi{i + 1}_final"}]
+        held_errors = self.held_errors()
+        for i in touched:
+            held = held_errors[i]
+            final = float(values[f"phi{i + 1}_final"])
+            if not held < BOUND_CHANGE_MARGIN * final:
+                unit = _BOUND_UNITS[i]
+                return (f"refused: phi{i + 1}_final = {final:.6g} {unit} is below what this "
+                        f"loop holds: |z{i + 1}| reached {held:.6g} {unit} within the last "
+                        f"{2 * HELD_ERROR_WINDOW:g} s (a final bound must be over "
+                        f"{held / BOUND_CHANGE_MARGIN:.6g} {unit}, the error / "
+                        f"{BOUND_CHANGE_MARGIN:g})")
+        return None
 
 
 class AAC(AAPPC):

@@ -154,7 +154,8 @@ _STRUCTURE = (
         "controller fault (the paper's claim is that it never happens; the reproduction "
         "uses this); clamp = go on with chi_i clamped just inside +-1 (|chi_i| = "
         "1 - 1e-6 in the law) and count the clamped samples in the diagnostics "
-        "(bound_violations)", choices=("fault", "clamp")),
+        "(bound_violations). Read-only while the node runs: clamp switches a safety "
+        "check off, so it is chosen at start", choices=("fault", "clamp"), read_only=True),
         "clamp", _flag("bound_policy", "clamp")),
     param(ParamSpec(  # read by T_Gamma_j
         "aac_gamma_normalization", "final_bounds", "",

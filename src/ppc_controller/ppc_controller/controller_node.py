@@ -31,6 +31,7 @@ from .predictor import Predictor
 from .reference_queue import ReferenceQueue
 from .velocity import law_state, pack_source, repack_source
 from .parameters import CONTROLLER_NODE, node_group
+from .valve_compensation import ValveCompensation
 from .registry import CONTROLLER_TYPE, core_group, diagnostics_contract, make_law
 
 __all__ = ["ControllerNode", "main", "reference_qos", "REFERENCE_DEPTH"]
@@ -72,13 +73,15 @@ class ControllerNode(NodeBase):
         super().__init__(CONTROLLER_NODE.node_name)
         controller_type = _controller_type(self)
         group = node_group(controller_type)
-        self.live = LiveParameters(self, group, on_change=self._apply)
+        self.live = LiveParameters(self, group, on_change=self._apply, check=self._refusal)
         self.core_names = frozenset(core_group(controller_type).names())
         self.check_overrides(ignore=CONTROLLER_NODE.names())
         values = self.live.values
         self.law = make_law(self._core(values))
         self.law.warm_up()  # the compiled law loaded before the first sample
         self.predictor = Predictor(self._core(values))
+        self.valve = ValveCompensation(self._core(values))  # the valve-lag term (off: None)
+        self.valve_on = self.valve.on
         self.lead = 1 if self.predictor.enabled else 0  # samples the law looks ahead
         self.velocity = pack_source(values)  # the velocity source (measured or estimated)
         self._law_state = compiled(law_state)
@@ -136,10 +139,16 @@ class ControllerNode(NodeBase):
         """The node's values without its transport parameters: the law's value set."""
         return {n: v for n, v in values.items() if n in self.core_names}
 
+    def _refusal(self, values: dict, changed: frozenset) -> str | None:
+        """A change the law cannot take in its present state (e.g. bounds the error is
+        already outside of): the set request fails with the reason."""
+        return self.law.change_refusal(self._core(values), changed) if changed else None
+
     def _apply(self, values: dict, changed: frozenset) -> None:
         if any(n in self.core_names for n in changed):
             self.law.update_params(self._core(values))
             self.predictor.update(self._core(values))
+            self.valve.update(self._core(values))
             self.velocity = repack_source(self.velocity, values)
             self.get_logger().info(f"parameter change (revision {self.live.applied_revision}) "
                                    f"applied from sample {self.next_k}")
@@ -326,6 +335,8 @@ class ControllerNode(NodeBase):
                                 values[i + _I_P2], ref[0], ref[1], ref[2])
         except ControllerFault as fault:
             return self._fault(k, t, fault, now() - c0)
+        if self.valve_on:
+            u = self.valve(u)
         dt = now() - c0
         if command:
             self.cmd_pub.publish(self.cmd_codec.encode((k, t, u)))

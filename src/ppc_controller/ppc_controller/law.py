@@ -22,6 +22,7 @@ from . import predictor
 from .predictor import (DELAY_COMPENSATION, DELAY_COMPENSATION_ADAPTATION,
                         DELAY_COMPENSATION_GAIN)
 from .velocity import VELOCITY_SPECS
+from .valve_compensation import VALVE_COMPENSATION_SPECS
 
 __all__ = ["ControllerFault", "FAULT_NONE", "FAULT_BOUND", "FAULT_NONFINITE", "ControlLaw",
            "VALVE_COMMAND_LIMIT", "LAW_INPUTS", "LawInputs", "named_diagnostics", "law_group",
@@ -315,6 +316,11 @@ class KernelLaw:
         self.diagnostics = tuple(self._diag.tolist())
         return u
 
+    def change_refusal(self, values: Mapping[str, object], changed: frozenset) -> str | None:
+        """Why the complete value set ``values`` (the names ``changed``) cannot be applied
+        in the law's present state, or None (the default: every valid set can)."""
+        return None
+
 
 @runtime_checkable
 class ControlLaw(Protocol):
@@ -407,13 +413,15 @@ def law_group(law_cls: type) -> ParamGroup:
     return group
 
 
-#: the controller's front end, not the law's: in a controller value set, not given to the law
-_FRONT_END = frozenset(spec.name for spec in VELOCITY_SPECS)
+#: the controller's front and back end, not the law's: in a controller value set, not given to
+#: the law
+_FRONT_END = frozenset(spec.name for spec in VELOCITY_SPECS + VALVE_COMPENSATION_SPECS)
 
 
 def law_values(law_cls: type, params: Mapping[str, object]) -> dict[str, object]:
     """Validate a complete value set for ``law_cls`` (a ``controller_type`` entry, if given,
-    must name this law; the velocity-source entries of a controller value set are left out).
+    must name this law; the velocity-source and valve-lag entries of a controller value set
+    are left out).
     Raises :class:`ParamError`."""
     values = {n: v for n, v in params.items() if n not in _FRONT_END}
     chosen = values.pop("controller_type", law_cls.controller_type)

@@ -17,6 +17,7 @@ from axis_common.paramspec import ParamGroup, ParamSpec
 from .aappc import DEFAULT_TUNED
 from .law import LAW_INPUTS
 from .registry import CONTROLLER_TYPE, LAWS, core_group
+from .valve_compensation import VALVE_COMPENSATION_SPECS
 from .velocity import VELOCITY_SPECS
 
 __all__ = ["NODE_SPECS", "node_group", "CONTROLLER_CORE", "CONTROLLER_NODE", "DEFAULT_TUNED"]
@@ -44,7 +45,7 @@ def node_group(controller_type: str) -> ParamGroup:
 
 def _union() -> ParamGroup:
     specs: dict[str, ParamSpec] = {s.name: s for s in LAW_INPUTS + VELOCITY_SPECS
-                                   + (CONTROLLER_TYPE,)}
+                                   + VALVE_COMPENSATION_SPECS + (CONTROLLER_TYPE,)}
     rules: list = []
     seen: set[int] = set()
     for name, cls in LAWS.items():

@@ -19,6 +19,7 @@ from axis_common.paramspec import ParamError, ParamGroup, ParamSpec
 from .aappc import AAC, AAPPC
 from .backstepping import Backstepping
 from .law import LAW_INPUTS, ControlLaw, check_law_class
+from .valve_compensation import VALVE_COMPENSATION_SPECS
 from .velocity import VELOCITY_SPECS
 from .pid import PID
 
@@ -53,13 +54,15 @@ def law_class(controller_type: str) -> type:
 @lru_cache(maxsize=None)
 def core_group(controller_type: str) -> ParamGroup:
     """``LAW_INPUTS`` + the velocity source (``ppc_controller.velocity``, the controller's
-    front end, not the law's) + ``controller_type`` + the law's ``PARAMS``: what the
+    front end, not the law's) + the valve-lag term (``ppc_controller.valve_compensation``,
+    its back end) + ``controller_type`` + the law's ``PARAMS``: what the
     controller validates and its node declares (besides its transport parameters). Its ``controller_type``
     declaration defaults to this law, so ``core_group(name).preset()`` is that law's preset."""
     cls = law_class(controller_type)
     chosen = dataclasses.replace(CONTROLLER_TYPE, default=controller_type)
     return ParamGroup(cls.PARAMS.node_name,
-                      LAW_INPUTS + VELOCITY_SPECS + (chosen,) + tuple(cls.PARAMS.specs),
+                      LAW_INPUTS + VELOCITY_SPECS + VALVE_COMPENSATION_SPECS + (chosen,)
+                      + tuple(cls.PARAMS.specs),
                       rules=cls.PARAMS.rules, title=f"Controller `{controller_type}`: {cls.SUMMARY}")
 
 

@@ -1,8 +1,10 @@
 """The compiled reference: ``(r, r', r'')`` of every scenario on a packed parameter vector.
 
-Main entries: :func:`pack`, :func:`reference_eval`, :func:`reference_block`. The one
-implementation of the formulas (docs/ARCHITECTURE.md, "The reference formulas"), shared by the
-reference node, the in-process loop and the batch engine. No rclpy.
+Main entries: :func:`pack`, :func:`pack_transition`, :func:`reference_eval`,
+:func:`reference_block`. The one implementation of the formulas (docs/ARCHITECTURE.md, "The
+reference formulas"), shared by the reference node, the in-process loop and the batch engine; a
+live change's C2 blend from one packed scenario to another is one more code of the same vector
+("Transitions and limits"). No rclpy.
 """
 from __future__ import annotations
 
@@ -12,8 +14,8 @@ from typing import Mapping
 import numpy as np
 from axis_common.jit import njit
 
-__all__ = ["SCENARIOS", "VECTOR_SIZE", "pack", "reference_eval", "reference_block",
-           "quintic_blend"]
+__all__ = ["SCENARIOS", "VECTOR_SIZE", "TRANSITION", "TRANSITION_SIZE", "pack",
+           "pack_transition", "reference_eval", "reference_block", "quintic_blend"]
 
 #: scenario -> its code in the vector's first entry
 SCENARIOS = {"constant": 0.0, "step": 1.0, "sine": 2.0, "multisine": 3.0}
@@ -22,6 +24,12 @@ TWO_PI = 2.0 * math.pi
 #: d2 | sines: offset, start, 1/start, 1/start^2, count, (a, w, a w, a w^2) x count]
 VECTOR_SIZE = 18
 _SINES = 6  # first (a, w, a w, a w^2) entry of the sines layout
+#: code of a transition vector: [code, t0, 1/T_tr, 1/T_tr^2, T_tr, old scenario vector
+#: (VECTOR_SIZE), new scenario vector (VECTOR_SIZE)]
+TRANSITION = 4.0
+_OLD = 5
+_NEW = _OLD + VECTOR_SIZE
+TRANSITION_SIZE = _NEW + VECTOR_SIZE
 
 
 def pack(p: Mapping[str, object]) -> np.ndarray:
@@ -48,6 +56,16 @@ def pack(p: Mapping[str, object]) -> np.ndarray:
         out[1:6] = (offset, start, 1.0 / start, 1.0 / (start * start), len(comps))
         for i, (a, w) in enumerate(comps):
             out[_SINES + 4 * i:_SINES + 4 * i + 4] = (a, w, a * w, a * w * w)
+    return out
+
+
+def pack_transition(t0: float, duration: float, old: np.ndarray, new: np.ndarray) -> np.ndarray:
+    """The vector of the blend from scenario vector ``old`` to ``new`` over ``[t0, t0 +
+    duration]`` [s] (both :func:`pack` vectors)."""
+    out = np.zeros(TRANSITION_SIZE)
+    out[:_OLD] = (TRANSITION, t0, 1.0 / duration, 1.0 / (duration * duration), duration)
+    out[_OLD:_NEW] = old
+    out[_NEW:] = new
     return out
 
 
@@ -106,15 +124,46 @@ def _sines(c, t):
     return offset + g * q, dg * q + g * dq, ddg * q + 2.0 * dg * dq + g * ddq
 
 
-@njit(cache=True, error_model="numpy")
-def reference_eval(c, t):
-    """``(r [m], r' [m/s], r'' [m/s^2])`` at ``t`` [s] of the packed scenario ``c``."""
+@njit(cache=True, error_model="numpy", inline="always")
+def _scenario(c, t):
     code = c[0]
     if code == 1.0:
         return _step(c, t)
     if code == 0.0:
         return c[1], 0.0, 0.0
     return _sines(c, t)
+
+
+@njit(cache=True, error_model="numpy")
+def _transition(c, t):
+    """``r = (1 - s) r_old + s r_new = r_old + s d``, ``d = r_new - r_old``,
+    ``s = quintic_blend((t - t0) / T_tr)``: ``r' = r_old' + s d' + s' d``,
+    ``r'' = r_old'' + s d'' + 2 s' d' + s'' d`` (``s', s''`` per second). Before ``t0`` the old
+    scenario, from ``t0 + T_tr`` on the new one, each exactly. ``r`` is clamped to
+    ``[min(r_old, r_new), max(r_old, r_new)]`` (rounding)."""
+    x = (t - c[1]) * c[2]
+    if x <= 0.0:
+        return _scenario(c[_OLD:_NEW], t)
+    if x >= 1.0:
+        return _scenario(c[_NEW:], t)
+    ro, dro, ddro = _scenario(c[_OLD:_NEW], t)
+    rn, drn, ddrn = _scenario(c[_NEW:], t)
+    s, ds, dds = quintic_blend(x)
+    ds *= c[2]
+    dds *= c[3]
+    d, dd, ddd = rn - ro, drn - dro, ddrn - ddro
+    # between r_old and r_new also after rounding (both inside the stroke)
+    r = min(max(ro + s * d, min(ro, rn)), max(ro, rn))
+    return r, dro + s * dd + ds * d, ddro + s * ddd + 2.0 * ds * dd + dds * d
+
+
+@njit(cache=True, error_model="numpy")
+def reference_eval(c, t):
+    """``(r [m], r' [m/s], r'' [m/s^2])`` at ``t`` [s] of the packed scenario (or transition)
+    ``c``."""
+    if c[0] == TRANSITION:
+        return _transition(c, t)
+    return _scenario(c, t)
 
 
 @njit(cache=True, error_model="numpy")

@@ -1,57 +1,233 @@
 """Declaration of every reference-generator parameter (docs/PARAMETERS.md).
 
 The paper calls its commands only "step-like" (Case 1) and "sine-like" (Case 2); the formulas
-are this project's choice (docs/ARCHITECTURE.md, "The reference formulas").
+are this project's choice (docs/ARCHITECTURE.md, "The reference formulas"). Main entries:
+:data:`REFERENCE`, :data:`REFERENCE_NODE`, :func:`envelope` (range of ``r`` and upper bounds of
+``|r'|``, ``|r''|`` of the active scenario, what the rules check against the stroke and the
+limits: docs/ARCHITECTURE.md, "Transitions and limits"). No numpy, no numba.
 """
 from __future__ import annotations
 
-from typing import Mapping
+import math
+from dataclasses import dataclass
+from typing import Mapping, Sequence
 
 from axis_common.paramspec import ParamGroup, ParamSpec
 from axis_common.common_params import SAMPLE_TIME, RUN_ID, WAIT_FOR_SUBSCRIBER
+from axis_common.stroke import STROKE_LIMITS, stroke_rule
 
-STROKE = 0.04  # |r| must stay well inside V0/A = 44 mm
+__all__ = ["REFERENCE_SPECS", "REFERENCE", "NODE_SPECS", "REFERENCE_NODE", "POSITION_RANGE",
+           "TRANSITION_TIME_MAX", "BLEND_PEAK_1", "BLEND_PEAK_2", "Envelope", "envelope",
+           "faded_peaks",
+           "ramp_fits_period", "inside_stroke", "within_velocity", "within_acceleration"]
 
+#: static bound of every position parameter [m]; the real bound is the stroke limits (rules)
+POSITION_RANGE = 1.0
+#: longest transition after a live change [s] (``transition_time`` and the limits' need)
+TRANSITION_TIME_MAX = 1e3
+#: max |s'| and max |s''| of the quintic blend s on [0, 1] (at x = 1/2 and x = 1/2 +- sqrt(3)/6)
+BLEND_PEAK_1 = 1.875
+BLEND_PEAK_2 = 10.0 / math.sqrt(3.0)
+
+_P = POSITION_RANGE
 REFERENCE_SPECS = (
     SAMPLE_TIME,
     ParamSpec("scenario", "step", "", "Reference command shape",
               choices=("step", "sine", "constant", "multisine")),
     # step-like (Case 1)
-    ParamSpec("step.low", 0.0, "m", "Step-like command: lower level", min=-STROKE, max=STROKE),
-    ParamSpec("step.high", 0.02, "m", "Step-like command: upper level", min=-STROKE, max=STROKE),
+    ParamSpec("step.low", 0.0, "m", "Step-like command: lower level", min=-_P, max=_P),
+    ParamSpec("step.high", 0.02, "m", "Step-like command: upper level", min=-_P, max=_P),
     ParamSpec("step.period", 8.0, "s", "Step-like command: period of one low-high-low cycle",
               min=0.0, min_exclusive=True, max=1e4),
     ParamSpec("step.ramp_time", 1.0, "s",
               "Step-like command: duration of each smooth (quintic, C2) transition",
               min=0.0, min_exclusive=True, max=1e4),
     # sine-like (Case 2)
-    ParamSpec("sine.amplitude", 0.01, "m", "Sine-like command: amplitude", min=0.0, max=STROKE),
+    ParamSpec("sine.amplitude", 0.01, "m", "Sine-like command: amplitude", min=0.0, max=_P),
     ParamSpec("sine.frequency", 0.5, "Hz", "Sine-like command: frequency", min=0.0, max=100.0),
-    ParamSpec("sine.offset", 0.0, "m", "Sine-like command: centre position", min=-STROKE, max=STROKE),
+    ParamSpec("sine.offset", 0.0, "m", "Sine-like command: centre position", min=-_P, max=_P),
     ParamSpec("sine.start_time", 1.0, "s",
               "Sine-like command: duration of the smooth (C2) amplitude fade-in from rest",
               min=0.0, min_exclusive=True, max=1e4),
     # constant
-    ParamSpec("constant.value", 0.0, "m", "Constant command", min=-STROKE, max=STROKE),
+    ParamSpec("constant.value", 0.0, "m", "Constant command", min=-_P, max=_P),
     # multi-sine: sum of three sines, same fade-in as the sine-like command
-    ParamSpec("multisine.amplitude_1", 0.005, "m", "Multi-sine: amplitude of component 1", min=0.0, max=STROKE),
+    ParamSpec("multisine.amplitude_1", 0.005, "m", "Multi-sine: amplitude of component 1", min=0.0, max=_P),
     ParamSpec("multisine.frequency_1", 0.2, "Hz", "Multi-sine: frequency of component 1", min=0.0, max=100.0),
-    ParamSpec("multisine.amplitude_2", 0.003, "m", "Multi-sine: amplitude of component 2", min=0.0, max=STROKE),
+    ParamSpec("multisine.amplitude_2", 0.003, "m", "Multi-sine: amplitude of component 2", min=0.0, max=_P),
     ParamSpec("multisine.frequency_2", 0.7, "Hz", "Multi-sine: frequency of component 2", min=0.0, max=100.0),
-    ParamSpec("multisine.amplitude_3", 0.001, "m", "Multi-sine: amplitude of component 3", min=0.0, max=STROKE),
+    ParamSpec("multisine.amplitude_3", 0.001, "m", "Multi-sine: amplitude of component 3", min=0.0, max=_P),
     ParamSpec("multisine.frequency_3", 2.3, "Hz", "Multi-sine: frequency of component 3", min=0.0, max=100.0),
+    # what a reference may ask of the axis, and how a live change gets there
+    *STROKE_LIMITS,
+    ParamSpec("limits.max_velocity", 0.25, "m/s",
+              "Largest |r'| a reference may ask for: a scenario whose peak |r'| (upper bound, "
+              "fade-in included) is above it is refused, and a live change's transition stays "
+              "within it", min=0.0, min_exclusive=True, max=100.0),
+    ParamSpec("limits.max_acceleration", 10.0, "m/s^2",
+              "Largest |r''| a reference may ask for: a scenario whose peak |r''| (upper "
+              "bound, fade-in included) is above it is refused, and a live change's "
+              "transition stays within it", min=0.0, min_exclusive=True, max=1e6),
+    ParamSpec("transition_time", 0.5, "s",
+              "Shortest duration of the smooth (quintic, C2) blend from the running reference "
+              "to the new one after a live parameter change (longer when the velocity and "
+              "acceleration limits require it)",
+              min=0.0, min_exclusive=True, max=TRANSITION_TIME_MAX),
 )
 
 
-def _inside_stroke(values) -> str | None:
-    peak = values["multisine.amplitude_1"] + values["multisine.amplitude_2"] + values["multisine.amplitude_3"]
-    if peak > STROKE:
-        return f"inconsistent parameters: multi-sine amplitudes sum to {peak} m, beyond the {STROKE} m stroke"
-    if abs(values["sine.offset"]) + values["sine.amplitude"] > STROKE:
-        return "inconsistent parameters: |sine.offset| + sine.amplitude exceeds the stroke"
-    return None
+# ----------------------------------------------------------------------------- envelope
+@dataclass(frozen=True)
+class Envelope:
+    """What the active scenario asks for: ``r`` in ``[low, high]`` [m], ``|r'| <= velocity``
+    [m/s], ``|r''| <= acceleration`` [m/s^2] at every ``t`` (upper bounds, docs/ARCHITECTURE.md,
+    "Transitions and limits"); ``range_text`` / ``rate_text`` name the parameters behind them."""
+
+    low: float
+    high: float
+    velocity: float
+    acceleration: float
+    range_text: str
+    rate_text: str
 
 
+# s, s', s'' of the quintic blend, ascending coefficients
+_S = (0.0, 0.0, 0.0, 10.0, -15.0, 6.0)
+_S1 = (0.0, 0.0, 30.0, -60.0, 30.0)
+_S2 = (0.0, 60.0, -180.0, 120.0)
+
+
+def _poly(c: Sequence[float], x: float) -> float:
+    out = 0.0
+    for a in reversed(c):
+        out = out * x + a
+    return out
+
+
+def _derivative(c: Sequence[float]) -> list[float]:
+    return [i * c[i] for i in range(1, len(c))]
+
+
+def _roots(c: Sequence[float], a: float, b: float) -> list[float]:
+    """Real roots of the polynomial ``c`` in ``[a, b]``: the roots of its derivative cut the
+    interval into monotone pieces, each bisected to the last bit."""
+    c = list(c)
+    while c and c[-1] == 0.0:
+        c.pop()
+    if len(c) <= 1:
+        return []
+    if len(c) == 2:
+        x = -c[0] / c[1]
+        return [x] if a <= x <= b else []
+    points = [a, *_roots(_derivative(c), a, b), b]
+    out = []
+    for lo, hi in zip(points, points[1:]):
+        f_lo, f_hi = _poly(c, lo), _poly(c, hi)
+        if f_lo == 0.0:
+            out.append(lo)
+            continue
+        if f_lo * f_hi > 0.0:
+            continue
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            if mid in (lo, hi):
+                break
+            if (_poly(c, mid) > 0.0) == (f_lo > 0.0):
+                lo = mid
+            else:
+                hi = mid
+        out.append(hi if _poly(c, hi) == 0.0 else lo)
+    return out
+
+
+def _max_on(c: Sequence[float], a: float, b: float) -> float:
+    """Maximum of the polynomial ``c`` on ``[a, b]`` (end points and critical points)."""
+    return max(_poly(c, x) for x in (a, b, *_roots(_derivative(c), a, b)))
+
+
+def _combine(*terms: tuple[float, Sequence[float]]) -> list[float]:
+    out = [0.0] * max(len(c) for _, c in terms)
+    for k, c in terms:
+        for i, a in enumerate(c):
+            out[i] += k * a
+    return out
+
+
+def faded_peaks(a0: float, a1: float, a2: float, start: float) -> tuple[float, float]:
+    """Upper bounds of ``|r'|`` and ``|r''|`` of ``g(t) q(t)``, ``g = s(t / start)`` for
+    ``t < start`` and 1 after, where ``q = sum a_i sin(w_i t)``: ``|q| <= a0``, ``|q'| <= a1``,
+    ``|q''| <= a2``, and ``|q(t)| <= min(a0, a1 t)`` (``q(0) = 0``).
+
+    By the product rule and the triangle inequality, with ``x = t / start`` and
+    ``m(x) = min(a0, a1 start x)``: ``|r'| <= m(x) s'(x) / start + a1 s(x)`` and
+    ``|r''| <= m(x) |s''(x)| / start^2 + 2 a1 s'(x) / start + a2 s(x)``; their maxima over
+    ``x`` in [0, 1] (exact, piece by piece on polynomials: ``m`` bends at ``a0 / (a1 start)``,
+    ``s''`` is >= 0 on [0, 1/2], <= 0 after) bound ``r'``, ``r''`` during the fade-in, and at
+    ``x = 1`` they are ``a1``, ``a2``, the bounds after it.
+    """
+    bend = min(1.0, a0 / (a1 * start)) if a1 > 0.0 else 1.0
+    x_s1 = [0.0, *_S1]  # x s'(x)
+    x_s2 = [0.0, *_S2]  # x s''(x)
+    velocity = max(_max_on(_combine((a1, x_s1), (a1, _S)), 0.0, bend),
+                   _max_on(_combine((a0 / start, _S1), (a1, _S)), bend, 1.0))
+    rest = ((2.0 * a1 / start, _S1), (a2, _S))
+    cuts = sorted({0.0, bend, 0.5, 1.0})
+    acceleration = 0.0
+    for lo, hi in zip(cuts, cuts[1:]):
+        sign = 1.0 if hi <= 0.5 else -1.0
+        q_term = (sign * a1 / start, x_s2) if hi <= bend else (sign * a0 / (start * start), _S2)
+        acceleration = max(acceleration, _max_on(_combine(q_term, *rest), lo, hi))
+    return velocity, acceleration
+
+
+def envelope(values: Mapping[str, object]) -> Envelope:
+    """The :class:`Envelope` of the scenario ``values["scenario"]`` selects.
+
+    * step: ``r`` in ``[min(L, H), max(L, H)]``, ``|r'| <= 1.875 |H - L| / Tr``,
+      ``|r''| <= (10 / sqrt(3)) |H - L| / Tr^2`` (the peaks of the quintic ramp, reached);
+    * sine / multisine: ``r`` in ``c +- sum a_i`` (``c = 0`` for multisine), rates from
+      :func:`faded_peaks` with ``a0 = sum a_i``, ``a1 = sum a_i w_i``, ``a2 = sum a_i w_i^2``;
+    * constant: ``r = constant.value``, no motion.
+    """
+    v = values
+    scenario = v["scenario"]
+    if scenario == "step":
+        low, high, ramp = float(v["step.low"]), float(v["step.high"]), float(v["step.ramp_time"])  # type: ignore[arg-type]
+        span = abs(high - low)
+        return Envelope(min(low, high), max(low, high), BLEND_PEAK_1 * span / ramp,
+                        BLEND_PEAK_2 * span / (ramp * ramp),
+                        f"'step.low' = {low!r} m, 'step.high' = {high!r} m",
+                        f"'step.low' = {low!r} m, 'step.high' = {high!r} m, "
+                        f"'step.ramp_time' = {ramp!r} s")
+    if scenario == "constant":
+        value = float(v["constant.value"])  # type: ignore[arg-type]
+        return Envelope(value, value, 0.0, 0.0, f"'constant.value' = {value!r} m", "")
+    start = float(v["sine.start_time"])  # type: ignore[arg-type]
+    if scenario == "sine":
+        offset = float(v["sine.offset"])  # type: ignore[arg-type]
+        a, f = float(v["sine.amplitude"]), float(v["sine.frequency"])  # type: ignore[arg-type]
+        comps = [(a, f)]
+        range_text = f"'sine.offset' = {offset!r} m +- 'sine.amplitude' = {a!r} m"
+        rate_text = f"'sine.amplitude' = {a!r} m, 'sine.frequency' = {f!r} Hz"
+    else:
+        offset = 0.0
+        comps = [(float(v[f"multisine.amplitude_{i}"]), float(v[f"multisine.frequency_{i}"]))  # type: ignore[arg-type]
+                 for i in (1, 2, 3)]
+        range_text = ("+- ('multisine.amplitude_1' + 'multisine.amplitude_2' + "
+                      "'multisine.amplitude_3') = +- ("
+                      + " + ".join(repr(a) for a, _ in comps) + ") m")
+        rate_text = ", ".join(f"'multisine.amplitude_{i}' = {a!r} m, 'multisine.frequency_{i}' = "
+                              f"{f!r} Hz" for i, (a, f) in enumerate(comps, 1))
+    two_pi = 2.0 * math.pi
+    a0 = sum(a for a, _ in comps)
+    a1 = sum(a * two_pi * f for a, f in comps)
+    a2 = sum(a * (two_pi * f) ** 2 for a, f in comps)
+    velocity, acceleration = faded_peaks(a0, a1, a2, start)
+    return Envelope(offset - a0, offset + a0, velocity, acceleration, range_text,
+                    f"{rate_text}, fade-in 'sine.start_time' = {start!r} s")
+
+
+# ----------------------------------------------------------------------------- rules
 def ramp_fits_period(values: Mapping[str, object]) -> str | None:
     """Rule ``step.ramp_time <= step.period / 2`` in :class:`ParamGroup` rule form.
 
@@ -64,7 +240,41 @@ def ramp_fits_period(values: Mapping[str, object]) -> str | None:
     return None
 
 
-REFERENCE = ParamGroup("reference_gen", REFERENCE_SPECS, rules=(_inside_stroke, ramp_fits_period),
+def inside_stroke(values: Mapping[str, object]) -> str | None:
+    """Rule: the active scenario's ``r`` stays in ``[stroke.position_min, stroke.position_max]``."""
+    e = envelope(values)
+    low, high = values["stroke.position_min"], values["stroke.position_max"]
+    if e.low < low or e.high > high:  # type: ignore[operator]
+        return (f"inconsistent parameters: scenario '{values['scenario']}' moves r over "
+                f"[{e.low:.6g}, {e.high:.6g}] m ({e.range_text}), outside the stroke limits "
+                f"'stroke.position_min' = {low!r} m .. 'stroke.position_max' = {high!r} m")
+    return None
+
+
+def within_velocity(values: Mapping[str, object]) -> str | None:
+    """Rule: the active scenario's peak ``|r'|`` (:func:`envelope`) <= ``limits.max_velocity``."""
+    e, limit = envelope(values), values["limits.max_velocity"]
+    if e.velocity > limit:  # type: ignore[operator]
+        return (f"inconsistent parameters: scenario '{values['scenario']}' asks for |r'| up to "
+                f"{e.velocity:.6g} m/s ({e.rate_text}), beyond 'limits.max_velocity' = "
+                f"{limit!r} m/s")
+    return None
+
+
+def within_acceleration(values: Mapping[str, object]) -> str | None:
+    """Rule: the active scenario's peak ``|r''|`` (:func:`envelope`) <=
+    ``limits.max_acceleration``."""
+    e, limit = envelope(values), values["limits.max_acceleration"]
+    if e.acceleration > limit:  # type: ignore[operator]
+        return (f"inconsistent parameters: scenario '{values['scenario']}' asks for |r''| up to "
+                f"{e.acceleration:.6g} m/s^2 ({e.rate_text}), beyond 'limits.max_acceleration' "
+                f"= {limit!r} m/s^2")
+    return None
+
+
+REFERENCE = ParamGroup("reference_gen", REFERENCE_SPECS,
+                       rules=(stroke_rule, ramp_fits_period, inside_stroke, within_velocity,
+                              within_acceleration),
                        title="Reference generator")
 
 NODE_SPECS = (

@@ -3,7 +3,10 @@
 ``ros2 run reference_gen reference_node --ros-args --params-file config/default.yaml``. Main
 entry: :class:`ReferenceNode` (blocks of ``reference_batch`` rows, ``lead_samples`` ahead of the
 plant's ``sample_clock``; hosted on the plant's executor in the composed graph). Pacing, the lead
-of a parameter change and the exit statuses: docs/NODES.md, "The reference node".
+of a parameter change and the exit statuses: docs/NODES.md, "The reference node". A live change
+goes through the C2 transition of ``ReferenceGenerator.transition_to`` (a change that comes
+during one waits for its end; one whose transition cannot keep the limits is refused when it is
+set): docs/ARCHITECTURE.md, "Transitions and limits".
 """
 from __future__ import annotations
 
@@ -12,6 +15,7 @@ import sys
 import time
 
 import numpy as np
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
@@ -22,11 +26,12 @@ from axis_common.contract import REFERENCE as REFERENCE_TOPIC
 from axis_common.hosting import Hosting
 from axis_common.node_support import (EXIT_OK, WRITER_DEPTH, NodeBase, PeerError, ReadyGate,
                                       run_node, status_qos)
+from axis_common.paramspec import ParamError
 from axis_common.ros_params import LiveParameters
 from axis_common.run_identity import RunIdentity, RunRows, check_single_publisher
 from axis_common.transport import latched_qos, lockstep_qos
 from .parameters import REFERENCE, REFERENCE_NODE
-from .signals import ReferenceGenerator
+from .signals import ReferenceGenerator, transition_duration
 
 __all__ = ["ReferenceNode", "main", "publisher_depth"]
 
@@ -56,6 +61,8 @@ class ReferenceNode(NodeBase):
         values = self.live.values
         self.gen = ReferenceGenerator(REFERENCE.select(values))
         self.gen.warm_up()  # the compiled reference loaded before the first sample
+        # runs before LiveParameters' check (rclpy calls the newest on-set callback first)
+        self.add_on_set_parameters_callback(self._check_transition)
         self.T = float(values["sample_time"])
         self.lead = int(values["lead_samples"])
         self.batch = int(values["reference_batch"])
@@ -87,10 +94,34 @@ class ReferenceNode(NodeBase):
     # -- parameters ---------------------------------------------------------------------
     def _apply(self, values: dict, changed: frozenset) -> None:
         if any(n in REFERENCE for n in changed):
-            self.gen = ReferenceGenerator(REFERENCE.select(values))
+            k0 = self.next_k
+            self.gen = self.gen.transition_to(REFERENCE.select(values), k0)
+            if self.gen.transition is None:
+                how = "the reference signal is unchanged"
+            else:
+                how = (f"smooth transition of {self.gen.transition_time:.6g} s, the new "
+                       f"reference alone from sample {self.gen.settled_from}")
             self.get_logger().info(f"parameter change (revision {self.live.applied_revision}) "
-                                   f"applied from sample {self.next_k} (published ahead up to "
-                                   f"{self.next_k - 1} with the previous values)")
+                                   f"applied from sample {k0} (published ahead up to "
+                                   f"{k0 - 1} with the previous values): {how}")
+
+    def _check_transition(self, parameters) -> SetParametersResult:
+        """On-set: refuse a reference change whose transition cannot keep the limits (the
+        values themselves are LiveParameters' to check). The change starts from the running
+        generator's target, or from the accepted values still pending (taken meanwhile)."""
+        changes = {p.name: p.value for p in parameters if p.name in REFERENCE}
+        if changes:
+            running = REFERENCE.select(self.live.values)
+            try:
+                new = REFERENCE.merged(running, changes)
+            except ParamError:
+                return SetParametersResult(successful=True)  # LiveParameters says why
+            try:
+                for old in (self.gen.params, running):
+                    transition_duration(old, new)
+            except ParamError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
 
     # -- progress -----------------------------------------------------------------------
     def _progress_of(self, buf: bytes) -> int:
@@ -137,8 +168,9 @@ class ReferenceNode(NodeBase):
     # -- publishing ---------------------------------------------------------------------
     def _publish_until(self, target: int) -> None:
         """Publish whole blocks until sample ``target`` is out."""
-        if self.live.has_pending():
-            self.live.take_pending()  # applies from the next block: sample self.next_k
+        if self.live.has_pending() and self.next_k >= self.gen.settled_from:
+            self.live.take_pending()  # from the next block (sample self.next_k); not while a
+            # transition runs: a change during one waits for its end (transition_to)
         block, rows = self.gen.block, self.rows
         publish, encode = self.pub.publish, self.codec.encode_doubles
         rows[:, _I_REVISION] = self.live.applied_revision

@@ -1,0 +1,91 @@
+"""The controller's valve-lag term: the law's command through the inverse of a second-order valve.
+
+Main entries: :data:`VALVE_COMPENSATION_SPECS` (``valve_compensation.*``), :func:`pack`,
+:func:`compensate` (compiled: the command sent for the law's command of this sample). Off by
+default (natural frequency 0): then the law's command is sent as it is, bit for bit. Why and
+what it costs: docs/CONTROLLER.md, "The valve-lag term". No rclpy.
+
+A servo valve whose spool follows its command as ``x_v'' = w_n^2 (u - x_v) - 2 zeta w_n x_v'``
+lags the law's command by about ``2 zeta / w_n`` (2.2 ms at 100 Hz, four samples). The laws are
+designed for the paper's valve, whose spool is the command. Sent through the inverse,
+``u_sent = u + (2 zeta / w_n) u' + u'' / w_n^2`` with backward differences of ``u`` over the
+sample, the spool of such a valve follows the law's command within the differences' error;
+``u_sent`` is limited to ``valve_command_limit``.
+"""
+from __future__ import annotations
+
+import math
+from typing import Mapping
+
+import numpy as np
+
+from axis_common.jit import njit
+from axis_common.paramspec import ParamSpec
+
+__all__ = ["VALVE_COMPENSATION_SPECS", "VALVE_COMPENSATION_VECTOR", "pack", "compensate",
+           "ValveCompensation"]
+
+VALVE_COMPENSATION_SPECS = (
+    ParamSpec("valve_compensation.natural_frequency", 0.0, "Hz",
+              "The controller's valve-lag term: natural frequency f_n of the servo valve's "
+              "spool (second order) the command is sent through the inverse of (0 = off: the "
+              "law's command is sent as it is, the paper's ideal valve)",
+              min=0.0, max=1e5, read_only=True),
+    ParamSpec("valve_compensation.damping", 0.7, "1",
+              "The controller's valve-lag term: damping ratio zeta of the valve's spool",
+              min=0.0, min_exclusive=True, max=10.0, read_only=True),
+)
+
+#: the packed vector: switch, 2 zeta / (w_n T), 1 / (w_n T)^2, the command limit [V], then the
+#: law's last two commands [V] (running state, 0 V at start)
+VALVE_COMPENSATION_VECTOR = ("on", "first", "second", "limit", "u_last", "u_before")
+_ON, _FIRST, _SECOND, _LIMIT, _U1, _U2 = range(len(VALVE_COMPENSATION_VECTOR))
+
+
+def pack(values: Mapping[str, object]) -> np.ndarray:
+    """The :data:`VALVE_COMPENSATION_VECTOR` of a controller value set (``sample_time``,
+    ``valve_command_limit`` and :data:`VALVE_COMPENSATION_SPECS`)."""
+    out = np.zeros(len(VALVE_COMPENSATION_VECTOR))
+    f_n = float(values["valve_compensation.natural_frequency"])  # type: ignore[arg-type]
+    if f_n > 0.0:
+        w_T = 2.0 * math.pi * f_n * float(values["sample_time"])  # type: ignore[arg-type]
+        zeta = float(values["valve_compensation.damping"])  # type: ignore[arg-type]
+        out[_ON], out[_FIRST], out[_SECOND] = 1.0, 2.0 * zeta / w_T, 1.0 / (w_T * w_T)
+    out[_LIMIT] = float(values["valve_command_limit"])  # type: ignore[arg-type]
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def compensate(cv, u):
+    """The command [V] to send for the law's command ``u`` [V] of this sample (``u`` itself
+    when off); advances the running state of ``cv``."""
+    if cv[_ON] == 0.0:
+        return u
+    u1, u2 = cv[_U1], cv[_U2]
+    sent = u + cv[_FIRST] * (u - u1) + cv[_SECOND] * (u - 2.0 * u1 + u2)
+    cv[_U2], cv[_U1] = u1, u
+    limit = cv[_LIMIT]
+    return max(-limit, min(limit, sent))
+
+
+class ValveCompensation:
+    """The node's holder of a packed compensation (:func:`pack`, :func:`compensate`)."""
+
+    def __init__(self, values: Mapping[str, object]) -> None:
+        self.vector = pack(values)
+        from axis_common.jit import compiled
+
+        self._compensate = compiled(compensate)
+
+    @property
+    def on(self) -> bool:
+        return self.vector[_ON] != 0.0
+
+    def update(self, values: Mapping[str, object]) -> None:
+        """New values (a live change of the limit); the last commands are kept."""
+        running = self.vector[_U1:].copy()
+        self.vector = pack(values)
+        self.vector[_U1:] = running
+
+    def __call__(self, u: float) -> float:
+        return self._compensate(self.vector, u) if self.vector[_ON] != 0.0 else u
