@@ -131,6 +131,7 @@ def _result(lane: Lane, acc, status, fault_record, x, duration: float, window: f
     return {"status": STATUS_NAMES[code], "fault_time": None if fault is None else fault.time,
             "fault_cause": None if fault is None else fault.cause,
             "samples": int(status[0]), "bound_violations": int(acc[_I["bound_violations"]]),
+            "limit_samples": int(acc[_I["limit_samples"]]),
             "metrics": _metrics(acc, text, None if fault is None else fault.time, duration,
                                 window, ratios)}
 
