@@ -48,6 +48,8 @@ def test_bad_delays_are_refused_with_the_reason():
     for bad in (-1, 2, 0.5):
         with pytest.raises(ParamError, match="delay_compensation"):
             CONTROLLER_NODE["delay_compensation"].validate(bad)
+        with pytest.raises(ParamError, match="measurement_delay"):
+            CONTROLLER_NODE["measurement_delay"].validate(bad)
     with pytest.raises(ParamError, match="delay_compensation_gain"):
         CONTROLLER_NODE["delay_compensation_gain"].validate(0.0)
     for bad in (-0.1, 1.5):

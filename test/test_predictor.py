@@ -166,3 +166,25 @@ def test_the_stiffest_corner_needs_the_flow_scale():
                         steady_window=2.0)
     assert adaptive.ok and adaptive.metrics["bounds_held"]
     assert adaptive.metrics["max_abs_z1"] < 10e-6  # the realtime target: twice the 5 um
+
+
+def test_a_measurement_delay_is_predicted_across():
+    """Sensors a sample late: the law on the late state faults on a bound; told the delay
+    (measurement_delay 1) the controller predicts the present state from the late one and the
+    command that acted meanwhile, and every bound holds."""
+    late = ["hydraulic_plant/sensor.delay=1"]
+    blind = simulate(resolve(controller="aappc", scenario="step", sets=late), 1.0,
+                     steady_window=1.0)
+    assert not blind.ok and "chi_" in blind.status
+    told = simulate(resolve(controller="aappc", scenario="step",
+                            sets=late + ["ppc_controller/measurement_delay=1"]), 3.0,
+                    steady_window=2.0)
+    assert told.ok and told.metrics["bounds_held"], told.status
+    # and across both a late sensor and the valve-lag term's sample: two samples predicted
+    both = late + ["ppc_controller/measurement_delay=1", "ppc_controller/delay_compensation=1",
+                   "hydraulic_plant/valve.natural_frequency=100.0",
+                   "ppc_controller/valve_compensation.natural_frequency=100.0"]
+    result = simulate(resolve(controller="aappc", scenario="step", sets=both), 3.0,
+                      steady_window=2.0)
+    assert result.ok and result.metrics["bounds_held"], result.status
+    assert result.metrics["max_abs_z1"] < 5e-6

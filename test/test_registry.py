@@ -120,7 +120,8 @@ def test_parameters_gains_and_packed_vector_come_from_one_table(name):
     table = cls.TABLE
     rows = [e.spec for e in table.entries if e.spec is not None]
     assert cls.PARAMS is table.params and list(cls.PARAMS.specs) == rows
-    values = _values(name)
+    # one sample predicted, so that measurement_delay has another valid value alone (1)
+    values = {**_values(name), "delay_compensation": 1}
     law = make_law(values)
     assert type(law.gains) is table.gains
     assert [f.name for f in dataclasses.fields(law.gains)] == (

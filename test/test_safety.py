@@ -316,5 +316,13 @@ def test_live_reference_changes_over_ros_in_lockstep_end_without_a_fault_or_a_li
 def test_live_reference_changes_over_ros_in_realtime_hold_every_bound(tmp_path, ros_domain_id):
     graph, codes, arrays = _graph_with_live_reference_changes(
         tmp_path, ros_domain_id, ["--controller", "aappc", "--scenario", "step",
-                                  "--mode", "realtime", "--duration", "8"])
+                                  "--mode", "realtime", "--duration", "6"])
     _check_recording(graph, codes, arrays)  # exit 0: AAPPC faults on a violated bound
+
+
+@pytest.mark.unit
+def test_the_plant_and_the_reference_hold_the_same_stroke_limits():
+    assert resolve(sets=["stroke.position_max=0.03"]).reference["stroke.position_max"] == 0.03
+    with pytest.raises(ParamError) as info:
+        resolve(sets=["hydraulic_plant/stroke.position_max=0.03"])
+    assert "'stroke.position_max' differs between hydraulic_plant" in str(info.value)

@@ -88,3 +88,16 @@ def test_a_live_limit_change_keeps_the_last_commands():
 def test_a_damping_at_or_below_zero_is_refused():
     with pytest.raises(ParamError, match="valve_compensation.damping"):
         core_group("aappc").validate(_values(**{"valve_compensation.damping": 0.0}))
+
+
+def test_the_term_needs_the_prediction_and_no_command_delay():
+    term = "ppc_controller/valve_compensation.natural_frequency=150.0"
+    with pytest.raises(ParamError) as info:
+        resolve(sets=[term])
+    assert "needs 'delay_compensation' = 1" in str(info.value)
+    with pytest.raises(ParamError) as info:
+        resolve(sets=[term, "ppc_controller/delay_compensation=1",
+                      "hydraulic_plant/command_delay=1"])
+    assert "command_delay = 1" in str(info.value) and "not implemented" in str(info.value)
+    config = resolve(sets=[term, "ppc_controller/delay_compensation=1"])
+    assert config.controller["valve_compensation.natural_frequency"] == 150.0

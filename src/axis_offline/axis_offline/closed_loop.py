@@ -18,7 +18,7 @@ from axis_common import jit
 from axis_common.physics import GUARD, LIMIT_BASE, axis_step
 from axis_common.stroke import GUARD_VECTOR, guard
 from hydraulic_plant.sensors import lag_on, measure, noise_on, sense
-from ppc_controller.predictor import predict, sent
+from ppc_controller.predictor import PREDICTOR_VECTOR, predict, sent
 from ppc_controller.valve_compensation import compensate as valve_command
 from ppc_controller.velocity import law_state
 from reference_gen.kernel import reference_eval
@@ -90,6 +90,7 @@ ACC = ("samples", "steady_samples", "max_abs_z1", "sum_abs_z1", "sum_z1_sq", "ma
 (_N, _NS, _MAXE, _SUME, _SUME2, _MAXU, _UMAX, _UMIN, _MAXUS, _MAXDU, _LASTU, _CHI,
  _CHI2, _CHI3, _EXIT, _VIOL, _WMEAN, _WM2, _LIMITS) = range(len(ACC))
 _GUARD_END = GUARD + len(GUARD_VECTOR)
+_PRED_LEAD = PREDICTOR_VECTOR.index("lead")
 _HOLD = GUARD + GUARD_VECTOR.index("stroke.limit_action")
 
 
@@ -210,7 +211,7 @@ def closed_loop(law_code, pv, sv, rv, gv, ls, x, ss, ring, pred, vs, cv, k0, k1,
             my, mv, mp1, mp2 = measure(sv, k, y, v, p1, p2) if sensed else (y, v, p1, p2)
         my, mv, mp1, mp2 = law_state(vs, my, mv, mp1, mp2)
         if compensate:
-            tl = (k + 1) * sample_time
+            tl = (k + pred[_PRED_LEAD]) * sample_time
             ly, lv, lp1, lp2 = predict(pred, t, my, mv, mp1, mp2)
             lr, lr_dot, lr_ddot = reference_eval(rv, tl)
             u = law_step(law_code, gv, ls, diag, fault, tl, ly, lv, lp1, lp2, lr, lr_dot,

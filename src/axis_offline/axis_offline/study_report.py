@@ -24,13 +24,14 @@ HEAD = ("run", "controller", "scenario", "point", "kind")  #: first columns of t
 METRICS = ("status", "fault_time", "fault_cause", "M_e", "mu", "sigma", "rms", "max_abs_u",
            "max_abs_chi1", "max_abs_chi2", "max_abs_chi3", "bounds_held", "bound_violations",
            "samples")  #: last columns of the table
-FAULT_KINDS = ("bound violated", "end-stop", "non-finite", "other")  #: fault causes by kind
+FAULT_KINDS = ("bound violated", "limit", "end-stop", "non-finite", "other")  #: fault causes by kind
 PERCENTILES = (50, 90, 95, 99)  #: percentiles of M_e in the summary
 REFERENCE = "aappc"  #: the controller compared with the others in the report
 _INTS = ("run", "point", "bound_violations", "samples")
 _FLOATS = ("fault_time", "M_e", "mu", "sigma", "rms", "max_abs_u", "max_abs_chi1",
            "max_abs_chi2", "max_abs_chi3")
-_CAUSES = (("prescribed bound", "bound violated"), ("end-stop", "end-stop"),
+_CAUSES = (("prescribed bound", "bound violated"), ("soft limit", "limit"),
+           ("velocity limit", "limit"), ("end-stop", "end-stop"),
            ("non-finite", "non-finite"))
 
 

@@ -192,11 +192,35 @@ def resolve(preset: str = "default", params_file: str | Path | None = None,
         assign(CONTROLLER_CORE.node_name, "controller_type", controller, "--controller")
     config = RunConfig({node: groups[node].validate(v) for node, v in values.items()})
     config.preset = preset
+    _check_across_nodes(config)
     times = {node: v["sample_time"] for node, v in config.items() if "sample_time" in v}
     if len(set(times.values())) > 1:
         raise ParamError("inconsistent parameters: 'sample_time' differs between nodes: "
                          + ", ".join(f"{n}={t}" for n, t in times.items()))
     return config
+
+
+def _check_across_nodes(config: RunConfig) -> None:
+    """Rules across nodes: the plant and the reference generator hold the same stroke limits;
+    the controller's valve-lag term takes its one sample of prediction, so a command delay of
+    the plant (which would need a second) is refused."""
+    controller, plant = config.get(CONTROLLER_CORE.node_name), config.get(PLANT_CORE.node_name)
+    reference = config.get(REFERENCE.node_name)
+    if plant and reference:
+        for name in ("stroke.position_min", "stroke.position_max"):
+            if name in plant and name in reference and plant[name] != reference[name]:
+                raise ParamError(f"inconsistent parameters: '{name}' differs between "
+                                 f"hydraulic_plant ({plant[name]!r} m) and reference_gen "
+                                 f"({reference[name]!r} m): set it without a node prefix")
+    if not controller or not plant:
+        return
+    if float(controller.get("valve_compensation.natural_frequency", 0.0)) > 0.0 and \
+            int(plant.get("command_delay", 0)) > 0:
+        raise ParamError("inconsistent parameters: ppc_controller/valve_compensation."
+                         "natural_frequency > 0 with hydraulic_plant/command_delay = "
+                         f"{plant['command_delay']}: the valve-lag term uses the controller's "
+                         "one sample of prediction, a command delay would need another (not "
+                         "implemented; the realtime timing runs without the term)")
 
 
 def duration_seconds(text: str) -> float:

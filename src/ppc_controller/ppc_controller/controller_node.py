@@ -82,11 +82,11 @@ class ControllerNode(NodeBase):
         self.predictor = Predictor(self._core(values))
         self.valve = ValveCompensation(self._core(values))  # the valve-lag term (off: None)
         self.valve_on = self.valve.on
-        self.lead = 1 if self.predictor.enabled else 0  # samples the law looks ahead
+        self.lead = self.predictor.lead  # samples the law looks ahead (0 or 1)
         self.velocity = pack_source(values)  # the velocity source (measured or estimated)
         self._law_state = compiled(law_state)
         self._law_state(self.velocity.copy(), 0.0, 0.0, 0.0, 0.0)  # load before sample 0
-        self.front = bool(self.lead or self.velocity[0])  # anything between state and law
+        self.front = bool(self.predictor.enabled or self.velocity[0])  # between state and law
         self.diagnostics = diagnostics_contract(controller_type)
         self.T = float(values["sample_time"])
         self.batch = int(values["diagnostics_batch"])
@@ -373,10 +373,10 @@ class ControllerNode(NodeBase):
         of ``k + 1`` (``ref`` is that one; :mod:`ppc_controller.predictor`)."""
         y, v, p1, p2 = self._law_state(self.velocity, values[i + _I_Y], values[i + _I_V],
                                        values[i + _I_P1], values[i + _I_P2])
-        if not self.lead:
+        if not self.predictor.enabled:
             return self.law.compute(sample_time_of(k, self.T), y, v, p1, p2, *ref)
         y, v, p1, p2 = self.predictor.predict(sample_time_of(k, self.T), y, v, p1, p2)
-        u = self.law.compute(sample_time_of(k + 1, self.T), y, v, p1, p2, *ref)
+        u = self.law.compute(sample_time_of(k + self.lead, self.T), y, v, p1, p2, *ref)
         self.predictor.sent(u)
         return u
 

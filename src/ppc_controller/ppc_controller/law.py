@@ -19,7 +19,7 @@ from axis_common.common_params import PHYSICAL, SAMPLE_TIME
 from axis_common.jit import compiled
 from axis_common.paramspec import ParamError, ParamGroup, ParamSpec
 from . import predictor
-from .predictor import (DELAY_COMPENSATION, DELAY_COMPENSATION_ADAPTATION,
+from .predictor import (DELAY_COMPENSATION, MEASUREMENT_DELAY, DELAY_COMPENSATION_ADAPTATION,
                         DELAY_COMPENSATION_GAIN)
 from .velocity import VELOCITY_SPECS
 from .valve_compensation import VALVE_COMPENSATION_SPECS
@@ -114,7 +114,8 @@ VALVE_COMMAND_LIMIT = ParamSpec(
 
 #: What every law gets besides its own parameters (declared once, shared by every law).
 LAW_INPUTS: tuple[ParamSpec, ...] = (SAMPLE_TIME, VALVE_COMMAND_LIMIT) + PHYSICAL + (
-    DELAY_COMPENSATION, DELAY_COMPENSATION_GAIN, DELAY_COMPENSATION_ADAPTATION)
+    DELAY_COMPENSATION, MEASUREMENT_DELAY, DELAY_COMPENSATION_GAIN,
+    DELAY_COMPENSATION_ADAPTATION)
 
 
 def _value_type(name: str, fields: Iterable[tuple[str, type]], module: str, doc: str,

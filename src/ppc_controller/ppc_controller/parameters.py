@@ -17,7 +17,7 @@ from axis_common.paramspec import ParamGroup, ParamSpec
 from .aappc import DEFAULT_TUNED
 from .law import LAW_INPUTS
 from .registry import CONTROLLER_TYPE, LAWS, core_group
-from .valve_compensation import VALVE_COMPENSATION_SPECS
+from .valve_compensation import VALVE_COMPENSATION_SPECS, predicted_with
 from .velocity import VELOCITY_SPECS
 
 __all__ = ["NODE_SPECS", "node_group", "CONTROLLER_CORE", "CONTROLLER_NODE", "DEFAULT_TUNED"]
@@ -57,7 +57,8 @@ def _union() -> ParamGroup:
             if specs.setdefault(spec.name, spec) is not spec:
                 raise TypeError(f"law '{name}' declares parameter '{spec.name}' that another "
                                 "law declares differently")
-    return ParamGroup(NODE_NAME, tuple(specs.values()), rules=tuple(rules),
+    return ParamGroup(NODE_NAME, tuple(specs.values()),
+                      rules=tuple(rules) + (predicted_with,),
                       title="Controller (every law: " + ", ".join(LAWS) + ")")
 
 

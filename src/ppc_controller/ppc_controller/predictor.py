@@ -18,16 +18,23 @@ from axis_common.paramspec import ParamSpec
 from axis_common.physics import PLANT_VECTOR, pack as pack_plant, plant_step
 from axis_common.physics_params import AXIS_MODEL
 
-__all__ = ["DELAY_COMPENSATION", "DELAY_COMPENSATION_GAIN", "DELAY_COMPENSATION_ADAPTATION",
+__all__ = ["DELAY_COMPENSATION", "MEASUREMENT_DELAY", "DELAY_COMPENSATION_GAIN", "DELAY_COMPENSATION_ADAPTATION",
            "FLOW_SCALE_RANGE", "PREDICTOR_VECTOR", "model_values",
            "pack", "repack", "predict", "sent", "Predictor"]
 
 DELAY_COMPENSATION = ParamSpec(
     "delay_compensation", 0, "1",
-    "Samples of computational delay the controller compensates (0 or 1): with 1 it predicts "
-    "the state of sample k + 1 with its nominal model and the command in flight, and "
-    "computes the command for t_{k+1} (set it to hydraulic_plant/command_delay; launch.sh "
-    "sets both to 1 in realtime)", min=0, max=1, read_only=True)
+    "Samples of delay between the command and its action the controller compensates (0 or "
+    "1: the plant's command_delay, or the valve-lag term's sample): with 1 it predicts the "
+    "state of sample k + 1 with its nominal model and the command in flight, and computes "
+    "the command for t_{k+1} (launch.sh sets it and hydraulic_plant/command_delay to 1 in "
+    "realtime)", min=0, max=1, read_only=True)
+MEASUREMENT_DELAY = ParamSpec(
+    "measurement_delay", 0, "1",
+    "Samples by which the measured state is late (the sensors' data: hydraulic_plant/"
+    "sensor.delay): the controller predicts that many samples more, from the measured state "
+    "to the present one, with the commands that acted meanwhile (0 or 1)", min=0, max=1,
+    read_only=True)
 DELAY_COMPENSATION_GAIN = ParamSpec(
     "delay_compensation_gain", 0.2, "1",
     "Predictor: fraction of the one-sample velocity prediction error turned into the load "
@@ -56,11 +63,11 @@ PREDICTOR_VECTOR = ("delay_compensation", "delay_compensation_gain",
                     "flow_scale_information", "flow_scale_residual", "p1_last", "p2_last",
                     "p1_predicted", "p2_predicted", "p1_unforced", "p2_unforced",
                     "has_unforced", "has_difference", "f1_last", "f2_last", "m1_last",
-                    "m2_last") + tuple(f"model.{name}" for name in PLANT_VECTOR)
+                    "m2_last", "u_before", "lead") + tuple(f"model.{name}" for name in PLANT_VECTOR)
 (_ON, _GAIN, _RATE, _KQ0, _VP, _HAS, _U, _F, _S, _SR, _SC, _P1L, _P2L, _P1P, _P2P, _P10,
- _P20, _HAS0, _HASD, _F1L, _F2L, _M1L, _M2L) = range(23)
-_MODEL = 23
-_RUNNING = slice(_VP, _M2L + 1)  # what a live change keeps
+ _P20, _HAS0, _HASD, _F1L, _F2L, _M1L, _M2L, _U2, _LEAD) = range(25)
+_MODEL = 25
+_RUNNING = slice(_VP, _U2 + 1)  # what a live change keeps
 _S_MIN, _S_MAX = FLOW_SCALE_RANGE
 _I_F = _MODEL + PLANT_VECTOR.index("load_force.offset")
 _I_M = _MODEL + PLANT_VECTOR.index("load_mass")
@@ -90,7 +97,8 @@ def pack(law_inputs: Mapping[str, object]) -> np.ndarray:
     the nominal load force (Table 1) and flow gain (scale 1)."""
     model = pack_plant(model_values(law_inputs))
     head = np.zeros(_MODEL)
-    head[_ON] = float(int(law_inputs["delay_compensation"]))
+    head[_LEAD] = float(int(law_inputs["delay_compensation"]))
+    head[_ON] = head[_LEAD] + float(int(law_inputs["measurement_delay"]))  # samples predicted
     head[_GAIN] = float(law_inputs["delay_compensation_gain"])
     head[_RATE] = float(law_inputs["delay_compensation_adaptation"])
     out = np.concatenate((head, model))
@@ -112,10 +120,12 @@ def repack(vector: np.ndarray, law_inputs: Mapping[str, object]) -> np.ndarray:
 
 @njit(cache=True, error_model="numpy")
 def predict(pv, t, y, v, p1, p2):
-    """``(y, v, P1, P2)`` predicted for ``t + T`` from the measured state at ``t`` and the
-    command in flight; first the load estimate takes the last prediction's velocity error
-    and the flow gain scale the last sample's pressure change. The running state in ``pv``
-    is advanced in place."""
+    """``(y, v, P1, P2)`` predicted ``measurement_delay + delay_compensation`` samples on from
+    the measured state at ``t`` and the commands in flight (with 2, the one before the last,
+    then the last);
+    first the load estimate takes the last prediction's velocity error and the flow gain
+    scale the last sample's pressure change (both of the first sample predicted: the next
+    measurement). The running state in ``pv`` is advanced in place."""
     if pv[_HAS] != 0.0:
         pv[_F] += pv[_GAIN] * pv[_I_M] * (v - pv[_VP]) / pv[_I_T]
         if pv[_RATE] != 0.0 and pv[_HAS0] != 0.0:
@@ -124,7 +134,9 @@ def predict(pv, t, y, v, p1, p2):
             pv[_HASD] = 0.0
     pv[_I_F] = pv[_F]
     pv[_I_KQ] = pv[_KQ0] * pv[_S]
-    code, _tf, y1, v1, q1, q2 = plant_step(pv[_MODEL:], y, v, p1, p2, pv[_U], t)
+    two = pv[_ON] == 2.0
+    first = pv[_U2] if two else pv[_U]
+    code, _tf, y1, v1, q1, q2 = plant_step(pv[_MODEL:], y, v, p1, p2, first, t)
     pv[_VP], pv[_HAS] = v1, 1.0
     pv[_P1L], pv[_P2L], pv[_P1P], pv[_P2P] = p1, p2, q1, q2
     if pv[_RATE] != 0.0:  # the unforced prediction the next sample's learning needs
@@ -132,6 +144,9 @@ def predict(pv, t, y, v, p1, p2):
         pv[_HAS0] = 1.0
     else:
         pv[_HAS0] = 0.0
+    if two:
+        code, _tf, y1, v1, q1, q2 = plant_step(pv[_MODEL:], y1, v1, q1, q2, pv[_U],
+                                               t + pv[_I_T])
     return y1, v1, q1, q2
 
 
@@ -161,7 +176,9 @@ def _learn_scale(pv, p1, p2):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def sent(pv, u):
-    """The command just computed: in flight over the next sample."""
+    """The command just computed: in flight over the next sample (the one before it, over
+    the sample after the next, is kept for ``delay_compensation = 2``)."""
+    pv[_U2] = pv[_U]
     pv[_U] = u
 
 
@@ -171,6 +188,8 @@ class Predictor:
     def __init__(self, law_inputs: Mapping[str, object]) -> None:
         self.vector = pack(law_inputs)
         self.enabled = bool(self.vector[_ON])
+        #: samples the law looks ahead of the measurement's sample (0 or 1)
+        self.lead = int(self.vector[_LEAD]) if self.enabled else 0
         self._predict = compiled(predict)
 
     def update(self, law_inputs: Mapping[str, object]) -> None:
@@ -181,6 +200,7 @@ class Predictor:
         return self._predict(self.vector, t, y, v, p1, p2)
 
     def sent(self, u: float) -> None:
+        self.vector[_U2] = self.vector[_U]
         self.vector[_U] = u
 
     def estimates(self) -> dict:

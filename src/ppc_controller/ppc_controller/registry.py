@@ -19,7 +19,7 @@ from axis_common.paramspec import ParamError, ParamGroup, ParamSpec
 from .aappc import AAC, AAPPC
 from .backstepping import Backstepping
 from .law import LAW_INPUTS, ControlLaw, check_law_class
-from .valve_compensation import VALVE_COMPENSATION_SPECS
+from .valve_compensation import VALVE_COMPENSATION_SPECS, predicted_with
 from .velocity import VELOCITY_SPECS
 from .pid import PID
 
@@ -63,7 +63,8 @@ def core_group(controller_type: str) -> ParamGroup:
     return ParamGroup(cls.PARAMS.node_name,
                       LAW_INPUTS + VELOCITY_SPECS + VALVE_COMPENSATION_SPECS + (chosen,)
                       + tuple(cls.PARAMS.specs),
-                      rules=cls.PARAMS.rules, title=f"Controller `{controller_type}`: {cls.SUMMARY}")
+                      rules=tuple(cls.PARAMS.rules) + (predicted_with,),
+                      title=f"Controller `{controller_type}`: {cls.SUMMARY}")
 
 
 def make_law(values: Mapping[str, object]) -> ControlLaw:

@@ -10,7 +10,10 @@ lags the law's command by about ``2 zeta / w_n`` (2.2 ms at 100 Hz, four samples
 designed for the paper's valve, whose spool is the command. Sent through the inverse,
 ``u_sent = u + (2 zeta / w_n) u' + u'' / w_n^2`` with backward differences of ``u`` over the
 sample, the spool of such a valve follows the law's command within the differences' error;
-``u_sent`` is limited to ``valve_command_limit``.
+``u_sent`` is limited to ``valve_command_limit``. The backward differences make the inverse act
+a sample late, so the term goes with the one-sample prediction of ``delay_compensation = 1``
+(:func:`predicted_with`), which leaves no sample for a command delay of the plant
+(``command_delay``, the realtime timing): not implemented, refused.
 """
 from __future__ import annotations
 
@@ -23,7 +26,7 @@ from axis_common.jit import njit
 from axis_common.paramspec import ParamSpec
 
 __all__ = ["VALVE_COMPENSATION_SPECS", "VALVE_COMPENSATION_VECTOR", "pack", "compensate",
-           "ValveCompensation"]
+           "ValveCompensation", "predicted_with"]
 
 VALVE_COMPENSATION_SPECS = (
     ParamSpec("valve_compensation.natural_frequency", 0.0, "Hz",
@@ -37,9 +40,19 @@ VALVE_COMPENSATION_SPECS = (
 )
 
 #: the packed vector: switch, 2 zeta / (w_n T), 1 / (w_n T)^2, the command limit [V], then the
-#: law's last two commands [V] (running state, 0 V at start)
-VALVE_COMPENSATION_VECTOR = ("on", "first", "second", "limit", "u_last", "u_before")
-_ON, _FIRST, _SECOND, _LIMIT, _U1, _U2 = range(len(VALVE_COMPENSATION_VECTOR))
+#: running state: whether a command was seen, the law's last two commands [V]
+VALVE_COMPENSATION_VECTOR = ("on", "first", "second", "limit", "started", "u_last", "u_before")
+_ON, _FIRST, _SECOND, _LIMIT, _STARTED, _U1, _U2 = range(len(VALVE_COMPENSATION_VECTOR))
+
+
+def predicted_with(values: Mapping[str, object]) -> str | None:
+    """Rule (ParamGroup form): the valve-lag term needs ``delay_compensation = 1``."""
+    if float(values["valve_compensation.natural_frequency"]) > 0.0 and \
+            int(values["delay_compensation"]) != 1:  # type: ignore[arg-type]
+        return ("inconsistent parameters: 'valve_compensation.natural_frequency' > 0 needs "
+                "'delay_compensation' = 1 (the valve-lag term's inverse acts a sample late; "
+                "the prediction makes up for it)")
+    return None
 
 
 def pack(values: Mapping[str, object]) -> np.ndarray:
@@ -61,6 +74,8 @@ def compensate(cv, u):
     when off); advances the running state of ``cv``."""
     if cv[_ON] == 0.0:
         return u
+    if cv[_STARTED] == 0.0:  # the first command: as if held before (no step from 0 V)
+        cv[_STARTED], cv[_U1], cv[_U2] = 1.0, u, u
     u1, u2 = cv[_U1], cv[_U2]
     sent = u + cv[_FIRST] * (u - u1) + cv[_SECOND] * (u - 2.0 * u1 + u2)
     cv[_U2], cv[_U1] = u1, u
@@ -83,9 +98,9 @@ class ValveCompensation:
 
     def update(self, values: Mapping[str, object]) -> None:
         """New values (a live change of the limit); the last commands are kept."""
-        running = self.vector[_U1:].copy()
+        running = self.vector[_STARTED:].copy()
         self.vector = pack(values)
-        self.vector[_U1:] = running
+        self.vector[_STARTED:] = running
 
     def __call__(self, u: float) -> float:
         return self._compensate(self.vector, u) if self.vector[_ON] != 0.0 else u
