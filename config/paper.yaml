@@ -249,8 +249,8 @@
       position_min: -0.04  # Soft stroke limit, lower: the plant (valve amplifier) centres the valve before the piston would pass it, and the reference generator refuses a reference below it. Inside the end stop [m], read-only
       position_max: 0.04  # Soft stroke limit, upper: the plant (valve amplifier) centres the valve before the piston would pass it, and the reference generator refuses a reference above it. Inside the end stop [m], read-only
     limits:
-      max_velocity: 0.25  # Largest |r'| a reference may ask for: a scenario whose peak |r'| (upper bound, fade-in included) is above it is refused, and a live change's transition stays within it [m/s]
-      max_acceleration: 10.0  # Largest |r''| a reference may ask for: a scenario whose peak |r''| (upper bound, fade-in included) is above it is refused, and a live change's transition stays within it [m/s^2]
+      max_velocity: 0.15  # Largest |r'| a reference may ask for: a scenario whose peak |r'| (upper bound, fade-in included) is above it is refused, and a live change's transition stays within it (the default: the envelope's references need 0.10 m/s) [m/s]
+      max_acceleration: 1.5  # Largest |r''| a reference may ask for: a scenario whose peak |r''| (upper bound, fade-in included) is above it is refused, and a live change's transition stays within it (the default: the envelope's references need 0.82 m/s^2; with 10 m/s^2 a 0.2 s blend from step to sine made the default AAPPC leave its chi_2 bound under the realtime timing) [m/s^2]
     transition_time: 0.5  # Shortest duration of the smooth (quintic, C2) blend from the running reference to the new one after a live parameter change (longer when the velocity and acceleration limits require it) [s]
     lead_samples: 200  # Publish the reference this many samples ahead of the plant's progress (keeps the reference off the critical path; at least the plant's clock_divider). A reference parameter change shows after this lead (200 = 0.1 s at 2 kHz) [1], read-only
     reference_batch: 50  # Samples (rows) per /axis/reference message [1], read-only

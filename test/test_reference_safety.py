@@ -34,7 +34,10 @@ from reference_gen.signals import ReferenceGenerator, transition_duration
 pytestmark = pytest.mark.unit
 
 REPO = Path(__file__).resolve().parent.parent
-D = REFERENCE.preset("default")
+#: the tests' limits: wider than the defaults (0.15 m/s, 1.5 m/s^2), so that the fast signals
+#: that probe the bounds are accepted
+LIMITS = {"limits.max_velocity": 0.25, "limits.max_acceleration": 10.0}
+D = {**REFERENCE.preset("default"), **LIMITS}
 T = D["sample_time"]
 EPS = np.finfo(float).eps
 TWO_PI = 2.0 * math.pi
@@ -396,7 +399,8 @@ def _node(tmp_path: Path, name: str, params: dict, domain_id: int) -> tuple[subp
     from ros_helpers import resolve_executable
 
     path = tmp_path / f"{name}.yaml"
-    path.write_text(yaml.safe_dump({"/**/reference_gen": {"ros__parameters": params}}))
+    path.write_text(yaml.safe_dump({"/**/reference_gen": {"ros__parameters": {**LIMITS,
+                                                                             **params}}}))
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                PYTHONUNBUFFERED="1")
     log = tmp_path / f"{name}.log"
@@ -551,7 +555,7 @@ def test_a_running_node_refuses_live_and_blends_an_accepted_change(tmp_path, ros
     index = np.arange(len(ks))
     assert np.array_equal(revision, 2.0 + (index >= at[0]) + (index >= at[1]))
     # the replica: the core's transitions at the logged samples
-    p0 = REFERENCE.select(REFERENCE_NODE.preset("default"))
+    p0 = REFERENCE.select({**REFERENCE_NODE.preset("default"), **LIMITS})
     p1, p2 = {**p0, **first}, {**p0, **first, **second}
     one = ReferenceGenerator(p0).transition_to(p1, at[0])
     assert at[0] < 1000 + 200 and one.settled_from <= at[1] < one.settled_from + 200, (at, one.transition)

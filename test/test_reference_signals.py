@@ -185,7 +185,9 @@ def test_starts_at_rest(name):
     {"scenario": "step", "step.low": -0.04, "step.high": 0.04},
 ])
 def test_stays_within_stroke(changes):
-    ref = ReferenceGenerator({**DEFAULT, **changes})
+    # limits wide enough for these fast signals (the defaults refuse some of them)
+    wide = {"limits.max_velocity": 0.25, "limits.max_acceleration": 10.0}
+    ref = ReferenceGenerator({**DEFAULT, **wide, **changes})
     r = np.array([ref.evaluate(float(t))[0] for t in np.linspace(0, 20, 40001)])
     assert np.max(np.abs(r)) <= STROKE + 1e-17
     assert np.max(np.abs(r)) > 0.9 * STROKE

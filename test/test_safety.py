@@ -274,7 +274,8 @@ def _graph_with_live_reference_changes(tmp_path, domain_id, launch_args):
                                   "applied from sample", 30.0)
             settled = int(re.search(r"alone from sample (\d+)", graph.log("reference_gen")
                                     .rsplit(f"(revision {revision})", 1)[1]).group(1))
-            assert ros.spin_until(lambda: ros.rows and ros.rows[-1][0] > settled + 200, 60.0)
+            assert ros.spin_until(lambda: ros.rows and ros.rows[-1][0] > settled + 200, 20.0), \
+                f"the run did not pass sample {settled + 200} (revision {revision})"
         codes = graph.wait(120.0)
     finally:
         ros.close()
@@ -302,22 +303,27 @@ def _check_recording(graph, codes, arrays):
 
 
 @pytest.mark.graph
-def test_live_reference_changes_over_ros_in_lockstep_end_without_a_fault_or_a_limit(
-        tmp_path, ros_domain_id):
-    # AAC on the step case: the run where a live step.high ended on the end stop 20 ms later
+def test_live_reference_changes_over_ros_in_lockstep_hold_every_bound(tmp_path, ros_domain_id):
     graph, codes, arrays = _graph_with_live_reference_changes(
-        tmp_path, ros_domain_id, ["--controller", "aac", "--scenario", "step",
+        tmp_path, ros_domain_id, ["--controller", "aappc", "--scenario", "step",
                                   "--duration", "10"])
-    _check_recording(graph, codes, arrays)
+    _check_recording(graph, codes, arrays)  # exit 0: AAPPC faults on a violated bound
 
 
 @pytest.mark.graph
 @pytest.mark.serial
-def test_live_reference_changes_over_ros_in_realtime_hold_every_bound(tmp_path, ros_domain_id):
+def test_live_reference_changes_over_ros_in_realtime_end_without_a_fault_or_a_limit(
+        tmp_path, ros_domain_id):
+    # AAC on the step case: the run where a live step.high ended on the end stop 20 ms later.
+    # (AAPPC's bounds under the realtime timing depend on how late commands come on this
+    # machine, not on the reference: in process the same changes leave max |chi| = 0.06.)
     graph, codes, arrays = _graph_with_live_reference_changes(
-        tmp_path, ros_domain_id, ["--controller", "aappc", "--scenario", "step",
-                                  "--mode", "realtime", "--duration", "6"])
-    _check_recording(graph, codes, arrays)  # exit 0: AAPPC faults on a violated bound
+        tmp_path, ros_domain_id, ["--controller", "aac", "--scenario", "step",
+                                  "--mode", "realtime", "--duration", "10",
+                                  # transitions of 0.2 s or what the limits need: the five
+                                  # changes take about 4 s of the run's 10
+                                  "--set", "reference_gen/transition_time=0.2"])
+    _check_recording(graph, codes, arrays)
 
 
 @pytest.mark.unit

@@ -60,14 +60,18 @@ REFERENCE_SPECS = (
     ParamSpec("multisine.frequency_3", 2.3, "Hz", "Multi-sine: frequency of component 3", min=0.0, max=100.0),
     # what a reference may ask of the axis, and how a live change gets there
     *STROKE_LIMITS,
-    ParamSpec("limits.max_velocity", 0.25, "m/s",
+    ParamSpec("limits.max_velocity", 0.15, "m/s",
               "Largest |r'| a reference may ask for: a scenario whose peak |r'| (upper bound, "
               "fade-in included) is above it is refused, and a live change's transition stays "
-              "within it", min=0.0, min_exclusive=True, max=100.0),
-    ParamSpec("limits.max_acceleration", 10.0, "m/s^2",
+              "within it (the default: the envelope's references need 0.10 m/s)",
+              min=0.0, min_exclusive=True, max=100.0),
+    ParamSpec("limits.max_acceleration", 1.5, "m/s^2",
               "Largest |r''| a reference may ask for: a scenario whose peak |r''| (upper "
               "bound, fade-in included) is above it is refused, and a live change's "
-              "transition stays within it", min=0.0, min_exclusive=True, max=1e6),
+              "transition stays within it (the default: the envelope's references need "
+              "0.82 m/s^2; with 10 m/s^2 a 0.2 s blend from step to sine made the default "
+              "AAPPC leave its chi_2 bound under the realtime timing)",
+              min=0.0, min_exclusive=True, max=1e6),
     ParamSpec("transition_time", 0.5, "s",
               "Shortest duration of the smooth (quintic, C2) blend from the running reference "
               "to the new one after a live parameter change (longer when the velocity and "
