@@ -248,7 +248,7 @@ def test_every_law_follows_live_reference_changes_without_a_fault_or_a_limit(law
         assert chi < 1.0  # every prescribed bound held (AAPPC faults otherwise)
 
 
-def _graph_with_live_reference_changes(tmp_path, domain_id, launch_args):
+def _graph_with_live_reference_changes(tmp_path, domain_id, launch_args, composed=False):
     """A recorded graph run; each of :data:`LIVE_CHANGES` set with ``ros2 param set``'s path
     once the controller has passed the previous change's transition. Returns the graph, its
     exit codes and the recording."""
@@ -257,10 +257,17 @@ def _graph_with_live_reference_changes(tmp_path, domain_id, launch_args):
     from test_nodes_lockstep import Graph
     from axis_runtime import mcap_reader
 
-    graph = Graph(tmp_path / "run", domain_id, launch_args)
+    if composed:  # the three nodes in one process (launch.sh --compose), the recorder apart
+        from test_composed import _composed_graph
+
+        graph = _composed_graph(tmp_path / "run", domain_id, launch_args)
+        plant_log = ref_log = "composed_node"
+    else:
+        graph = Graph(tmp_path / "run", domain_id, launch_args)
+        plant_log, ref_log = "hydraulic_plant", "reference_gen"
     ros = Client(domain_id)
     try:
-        graph.wait_log("hydraulic_plant", "present: starting", 30.0)
+        graph.wait_log(plant_log, "present: starting", 30.0)
         ref = ros.client("/axis/reference_gen")
         revision = 0
         for _, changes in LIVE_CHANGES:
@@ -270,9 +277,9 @@ def _graph_with_live_reference_changes(tmp_path, domain_id, launch_args):
             results = ros.call(ref.set_parameters([Parameter(n, value=v)
                                                    for n, v in changes.items()])).results
             assert all(x.successful for x in results), (changes, [x.reason for x in results])
-            graph.wait_log("reference_gen", f"parameter change (revision {revision}) "
+            graph.wait_log(ref_log, f"parameter change (revision {revision}) "
                                   "applied from sample", 30.0)
-            settled = int(re.search(r"alone from sample (\d+)", graph.log("reference_gen")
+            settled = int(re.search(r"alone from sample (\d+)", graph.log(ref_log)
                                     .rsplit(f"(revision {revision})", 1)[1]).group(1))
             assert ros.spin_until(lambda: ros.rows and ros.rows[-1][0] > settled + 200, 20.0), \
                 f"the run did not pass sample {settled + 200} (revision {revision})"
@@ -315,14 +322,15 @@ def test_live_reference_changes_over_ros_in_lockstep_hold_every_bound(tmp_path, 
 def test_live_reference_changes_over_ros_in_realtime_end_without_a_fault_or_a_limit(
         tmp_path, ros_domain_id):
     # AAC on the step case: the run where a live step.high ended on the end stop 20 ms later.
-    # (AAPPC's bounds under the realtime timing depend on how late commands come on this
-    # machine, not on the reference: in process the same changes leave max |chi| = 0.06.)
+    # Composed (launch.sh --compose): with three processes, how late commands come depends on
+    # the machine's load (one loaded rehearsal lost 10 % of the states, and AAC ended on the
+    # guard's velocity limit), not on the reference.
     graph, codes, arrays = _graph_with_live_reference_changes(
         tmp_path, ros_domain_id, ["--controller", "aac", "--scenario", "step",
                                   "--mode", "realtime", "--duration", "10",
                                   # transitions of 0.2 s or what the limits need: the five
                                   # changes take about 4 s of the run's 10
-                                  "--set", "reference_gen/transition_time=0.2"])
+                                  "--set", "reference_gen/transition_time=0.2"], composed=True)
     _check_recording(graph, codes, arrays)
 
 

@@ -11,8 +11,6 @@ from __future__ import annotations
 
 from typing import Mapping
 
-import numpy as np
-
 from .jit import njit
 from .paramspec import ParamSpec
 
@@ -75,9 +73,12 @@ LIMIT_NAMES = {POSITION_MIN: "stroke.position_min", POSITION_MAX: "stroke.positi
                VELOCITY: "stroke.max_velocity"}
 
 
-def pack(values: Mapping[str, object]) -> np.ndarray:
+def pack(values: Mapping[str, object]):
     """The :data:`GUARD_VECTOR` of a validated plant value set (``limit_action`` as 1.0 for
-    hold, 0.0 for stop)."""
+    hold, 0.0 for stop), a float64 array. (numpy is imported here, not with the module: the
+    parameter declarations load without it, so a CLI can check its arguments first.)"""
+    import numpy as np
+
     out = np.zeros(len(GUARD_VECTOR))
     for i, name in enumerate(GUARD_VECTOR[:_LATCHED]):
         value = values[name]
@@ -121,7 +122,7 @@ def _limit(g, y, v, u):
     return NO_LIMIT
 
 
-def limit_text(limit: int, g: np.ndarray, y: float, v: float) -> str:
+def limit_text(limit: int, g, y: float, v: float) -> str:
     """One line saying which limit the guard found at ``(y, v)``."""
     if limit == VELOCITY:
         return (f"velocity limit: |v| = {abs(v):.6g} m/s over stroke.max_velocity = "
