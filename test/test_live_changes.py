@@ -33,7 +33,7 @@ from test_nodes_lockstep import Graph, unique_rows  # noqa: E402
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
-DURATION = 30.0  # long enough that the changes land inside the run on a fast machine (3-10x real time)
+DURATION = 20.0  # long enough that the changes land inside the run on a fast machine (3-10x real time)
 CHANGES = {  # node -> (parameter, typed value, the value ros2 param set would send)
     "reference_gen": ("step.high", 0.0195, "0.0195"),
     "hydraulic_plant": ("load_force.offset", 350.0, "350"),

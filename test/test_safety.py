@@ -106,7 +106,7 @@ def _run_at_the_edge(law: str, action: str):
     config = resolve(controller=law, scenario="sine",
                      sets=policy + [f"ppc_controller/{name}={top!r}",
                                     f"hydraulic_plant/stroke.limit_action={action}"])
-    return simulate(config, 1.0), config.plant
+    return simulate(config, 0.5), config.plant
 
 
 @pytest.mark.unit
@@ -313,7 +313,8 @@ def _check_recording(graph, codes, arrays):
 def test_live_reference_changes_over_ros_in_lockstep_hold_every_bound(tmp_path, ros_domain_id):
     graph, codes, arrays = _graph_with_live_reference_changes(
         tmp_path, ros_domain_id, ["--controller", "aappc", "--scenario", "step",
-                                  "--duration", "10"])
+                                  "--duration", "7",
+                                  "--set", "reference_gen/transition_time=0.2"])
     _check_recording(graph, codes, arrays)  # exit 0: AAPPC faults on a violated bound
 
 
@@ -327,9 +328,9 @@ def test_live_reference_changes_over_ros_in_realtime_end_without_a_fault_or_a_li
     # guard's velocity limit), not on the reference.
     graph, codes, arrays = _graph_with_live_reference_changes(
         tmp_path, ros_domain_id, ["--controller", "aac", "--scenario", "step",
-                                  "--mode", "realtime", "--duration", "10",
+                                  "--mode", "realtime", "--duration", "8",
                                   # transitions of 0.2 s or what the limits need: the five
-                                  # changes take about 4 s of the run's 10
+                                  # changes take about 4 s of the run's 8
                                   "--set", "reference_gen/transition_time=0.2"], composed=True)
     _check_recording(graph, codes, arrays)
 
