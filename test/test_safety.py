@@ -202,6 +202,12 @@ LIVE_CHANGES = (
 )
 
 
+def _assert_c2(r, r_dot, r_ddot, T: float = 5e-4) -> None:
+    """C2 at sample resolution: r moves by its mean slope, r' by its mean curvature, no jump."""
+    assert np.all(np.abs(np.diff(r) - 0.5 * T * (r_dot[1:] + r_dot[:-1])) < 1e-9)
+    assert np.all(np.abs(np.diff(r_dot) - 0.5 * T * (r_ddot[1:] + r_ddot[:-1])) < 1e-6)
+
+
 def _node_loop_with_live_changes(law: str, samples: int = 26000):
     """The core objects stepped as the three nodes step them, the reference changed live."""
     from reference_gen.parameters import REFERENCE
@@ -236,11 +242,10 @@ def _node_loop_with_live_changes(law: str, samples: int = 26000):
 def test_every_law_follows_live_reference_changes_without_a_fault_or_a_limit(law):
     refs, ys, chi, plant = _node_loop_with_live_changes(law)
     r, r_dot, r_ddot = refs.T
-    T = 5e-4
-    # C2 at sample resolution: r moves by its mean slope, r' by its mean curvature, no jump
-    assert np.all(np.abs(np.diff(r) - 0.5 * T * (r_dot[1:] + r_dot[:-1])) < 1e-9)
-    assert np.all(np.abs(np.diff(r_dot) - 0.5 * T * (r_ddot[1:] + r_ddot[:-1])) < 1e-6)
-    assert np.abs(r_dot).max() <= 0.25 and np.abs(r_ddot).max() <= 10.0
+    _assert_c2(r, r_dot, r_ddot)
+    limits = resolve().reference  # the transitions keep the declared limits
+    assert np.abs(r_dot).max() <= limits["limits.max_velocity"]
+    assert np.abs(r_ddot).max() <= limits["limits.max_acceleration"]
     assert plant.limit_samples == 0 and plant.fault is None  # no fault raised, no limit
     assert -0.04 < ys.min() and ys.max() < 0.04
     assert r[-1] == -0.03  # the last change took effect
@@ -302,10 +307,8 @@ def _check_recording(graph, codes, arrays):
     reference = arrays["/axis/" + REFERENCE_TOPIC.name]
     rows = unique_rows(reference.data)
     r, r_dot, r_ddot = (rows[:, reference.fields.index(n)] for n in ("r", "r_dot", "r_ddot"))
-    T = 5e-4
     assert np.all(np.diff(rows[:, 0]) == 1.0)
-    assert np.all(np.abs(np.diff(r) - 0.5 * T * (r_dot[1:] + r_dot[:-1])) < 1e-9)
-    assert np.all(np.abs(np.diff(r_dot) - 0.5 * T * (r_ddot[1:] + r_ddot[:-1])) < 1e-6)
+    _assert_c2(r, r_dot, r_ddot)
     assert r[-1] == -0.03  # every change arrived
 
 

@@ -108,11 +108,9 @@ class AAPPC(KernelLaw):
         if bucket != self._bucket:
             self._held_before = self._held_now if bucket == self._bucket + 1 else [0.0] * 3
             self._held_now, self._bucket = [0.0] * 3, bucket
-        d, held = self._diag, self._held_now
-        for i, at in enumerate(self._z_at):
-            z = abs(d[at])
-            if z > held[i]:
-                held[i] = z
+        d, held, (a1, a2, a3) = self.diagnostics, self._held_now, self._z_at
+        held[0], held[1], held[2] = (max(held[0], abs(d[a1])), max(held[1], abs(d[a2])),
+                                     max(held[2], abs(d[a3])))
         return u
 
     def held_errors(self) -> tuple[float, float, float]:
