@@ -16,6 +16,7 @@ import time
 import pytest
 
 from ros_helpers import resolve_executable
+from axis_runtime.launch_processes import rt_prefix
 
 pytest.importorskip("rclpy")
 
@@ -25,10 +26,12 @@ from test_nodes_lockstep import Graph, check_identical  # noqa: E402
 pytestmark = pytest.mark.graph
 
 
-def _composed_graph(out, domain_id: int, launch_args: list[str]) -> Graph:
-    """The recorder (Graph's) plus one composed_node process with the run's parameters."""
+def _composed_graph(out, domain_id: int, launch_args: list[str], rt_priority: int = 0) -> Graph:
+    """The recorder (Graph's) plus one composed_node process with the run's parameters, under
+    SCHED_FIFO at ``rt_priority`` when it is not 0 (as ``launch.sh --rt-priority`` runs it)."""
     graph = Graph(out, domain_id, launch_args, nodes=("recorder",))
-    argv = [resolve_executable("axis_runtime", "composed_node"), "--ros-args", "--params-file",
+    argv = [*rt_prefix("axis_runtime", "composed_node", rt_priority),
+            resolve_executable("axis_runtime", "composed_node"), "--ros-args", "--params-file",
             str(graph.params)]
     with open(graph.out / "composed_node.log", "w") as log:
         graph.procs["composed_node"] = subprocess.Popen(

@@ -253,7 +253,8 @@ def test_every_law_follows_live_reference_changes_without_a_fault_or_a_limit(law
         assert chi < 1.0  # every prescribed bound held (AAPPC faults otherwise)
 
 
-def _graph_with_live_reference_changes(tmp_path, domain_id, launch_args, composed=False):
+def _graph_with_live_reference_changes(tmp_path, domain_id, launch_args, composed=False,
+                                       rt_priority=0):
     """A recorded graph run; each of :data:`LIVE_CHANGES` set with ``ros2 param set``'s path
     once the controller has passed the previous change's transition. Returns the graph, its
     exit codes and the recording."""
@@ -265,7 +266,7 @@ def _graph_with_live_reference_changes(tmp_path, domain_id, launch_args, compose
     if composed:  # the three nodes in one process (launch.sh --compose), the recorder apart
         from test_composed import _composed_graph
 
-        graph = _composed_graph(tmp_path / "run", domain_id, launch_args)
+        graph = _composed_graph(tmp_path / "run", domain_id, launch_args, rt_priority)
         plant_log = ref_log = "composed_node"
     else:
         graph = Graph(tmp_path / "run", domain_id, launch_args)
@@ -287,7 +288,8 @@ def _graph_with_live_reference_changes(tmp_path, domain_id, launch_args, compose
             settled = int(re.search(r"alone from sample (\d+)", graph.log(ref_log)
                                     .rsplit(f"(revision {revision})", 1)[1]).group(1))
             assert ros.spin_until(lambda: ros.rows and ros.rows[-1][0] > settled + 200, 20.0), \
-                f"the run did not pass sample {settled + 200} (revision {revision})"
+                (f"the run did not pass sample {settled + 200} (revision {revision}); last row "
+                 f"{ros.rows[-1] if ros.rows else None}", graph.logs())
         codes = graph.wait(120.0)
     finally:
         ros.close()
@@ -326,15 +328,18 @@ def test_live_reference_changes_over_ros_in_lockstep_hold_every_bound(tmp_path, 
 def test_live_reference_changes_over_ros_in_realtime_end_without_a_fault_or_a_limit(
         tmp_path, ros_domain_id):
     # AAC on the step case: the run where a live step.high ended on the end stop 20 ms later.
-    # Composed (launch.sh --compose): with three processes, how late commands come depends on
-    # the machine's load (one loaded rehearsal lost 10 % of the states, and AAC ended on the
-    # guard's velocity limit), not on the reference.
+    # Realtime as a user who needs it runs it (launch.sh --compose --rt-priority 20): under the
+    # normal scheduler how late commands come depends on the machine's load, not on the
+    # reference (with three processes one loaded rehearsal lost 10 % of the states; composed,
+    # one CI run and every run beside two busy loops lost a third of them, and AAC ended on the
+    # guard's velocity limit, the safety layer doing its job).
     graph, codes, arrays = _graph_with_live_reference_changes(
         tmp_path, ros_domain_id, ["--controller", "aac", "--scenario", "step",
                                   "--mode", "realtime", "--duration", "8",
                                   # transitions of 0.2 s or what the limits need: the five
                                   # changes take about 4 s of the run's 8
-                                  "--set", "reference_gen/transition_time=0.2"], composed=True)
+                                  "--set", "reference_gen/transition_time=0.2"], composed=True,
+        rt_priority=20)
     _check_recording(graph, codes, arrays)
 
 
