@@ -109,7 +109,7 @@
     safe_command_timeout: 0.02  # Realtime: after this wall time without a new valve command the plant (standing in for the valve amplifier) applies the safe command u = 0 V, valve centred, until commands return; counted in plant_status safe_samples and logged. At least one sample_time [s]
     clock_divider: 50  # Publish the sample clock (sample_clock in the node's namespace, and /clock if publish_clock) every N samples (1 = every sample) [1], read-only
     publish_clock: true  # Also publish the global /clock (for use_sim_time and tools): the time master. With several graphs on one ROS_DOMAIN_ID, at most one plant may publish it (launch.sh --no-clock for the others), read-only
-    log_batch: 50  # Rows per plant_log message (the plant's record for the recorder: state and applied command of every sample) [1], read-only
+    log_batch: 50  # Rows per plant_log message (the plant's record for the recorder: measured state, applied command and, for checking, true state of every sample) [1], read-only
     status_period: 1.0  # Period of plant_status (sample time) [s], read-only
     wait_for_subscriber: ''  # Start-up: publish nothing until the node of this name in this node's namespace subscribes to this node's topics, so that it records from sample 0 (the plant fails after peer_timeout, the others warn after 10 s); empty = do not wait. launch.sh sets the recorder's name unless --no-record, read-only
     run_id: ''  # Identity of the graph run this node belongs to, carried by every array message (layout.dim[0] label samples@RUN_ID); a message of another run stops the node with a fault naming its publishers. Empty: the plant makes one up, the other nodes adopt the plant's. launch.sh gives every node of a run the same fresh id, read-only

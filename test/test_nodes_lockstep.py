@@ -30,7 +30,9 @@ from axis_runtime.config import resolve  # noqa: E402
 from axis_runtime.launch_config import build_parser, resolve_launch, write_params  # noqa: E402
 from axis_offline.simulation import simulate  # noqa: E402
 from axis_runtime.recording import DEFAULT_TOPICS  # noqa: E402
-from axis_common.contract import COMMAND  # noqa: E402
+from axis_common.contract import COMMAND, PLANT_LOG, STATE  # noqa: E402
+from hydraulic_plant import sensors  # noqa: E402
+from hydraulic_plant.parameters import PLANT_CORE  # noqa: E402
 
 pytestmark = pytest.mark.graph
 
@@ -149,6 +151,34 @@ def unique_rows(data: np.ndarray) -> np.ndarray:
     return data[np.sort(first)]
 
 
+def check_measured_and_true(state, log, config, ref, n: int) -> None:
+    """The recorded ``state`` (rebuilt from plant_log) is plant_log's first columns, what the
+    plant published (measured); plant_log's ``*_true`` columns are simulate()'s states; with
+    the sensors on the two differ (with noise and resolution only: measured = sensors.measure
+    of the true state, a pure function of (seed, k, channel)), with them off they are equal."""
+    logged = log.data
+    np.testing.assert_array_equal(logged[:, 0], np.arange(n + 1))  # one row per state
+    states = unique_rows(state.data)
+    assert np.array_equal(states, logged[:, :STATE.width]), \
+        "the recorded state is not plant_log's measured columns"
+    names = STATE.fields[2:]  # y, v, P1, P2
+    truth = np.column_stack([logged[:, log.fields.index(f"{f}_true")] for f in names])
+    for j, f in enumerate(names):
+        assert np.array_equal(truth[:n, j], ref[f]), f"{f}_true differs from simulate's {f}"
+    measured = logged[:, 2:STATE.width]
+    plant = PLANT_CORE.select(config.plant)
+    if not (sensors.enabled(plant) or sensors.lagged(plant)):
+        assert np.array_equal(measured, truth), "sensors off: measured != true state"
+        return
+    assert not np.array_equal(measured[:, 0], truth[:, 0]), \
+        "sensors on, yet the recorded y is the true y"
+    if not sensors.lagged(plant):
+        sv = sensors.pack(plant)
+        expected = [sensors.measure(sv, k, *row) for k, row in enumerate(truth.tolist())]
+        assert np.array_equal(measured, np.array(expected)), \
+            "the recorded state is not the sensors' measurement of the true state"
+
+
 def check_identical(out: Path, config, duration: float) -> int:
     arrays = mcap_reader.read_arrays(out / "run.mcap")
     assert not arrays.truncated, arrays.problem
@@ -164,7 +194,8 @@ def check_identical(out: Path, config, duration: float) -> int:
     for data in (states, diag.data, command.data):
         np.testing.assert_array_equal(data[:, 0], np.arange(n + 1))
     np.testing.assert_array_equal(states[:n, 1], ref["t"])
-    assert np.array_equal(states[:n, state.fields.index("y")], ref["y"]), "y differs"
+    # simulate()'s y is the true state: plant_log's y_true (state's y is what was measured)
+    check_measured_and_true(state, arrays[PLANT_LOG.topic()], config, ref, n)
     assert np.array_equal(diag.data[:n, diag.fields.index("u")], ref["u"]), "u differs"
     assert np.array_equal(command.data[:n, 2], ref["u"]), "commanded u differs"
     for field in diag.fields[2:]:  # the law's fields (and the tail, not in ref)

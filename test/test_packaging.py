@@ -63,6 +63,8 @@ THIRD_PARTY = {
     "numba": ("python3-numba", "numba"),
     "distributed": ("python3-distributed", "distributed"),
     "dask": ("python3-dask", "dask"),
+    "scipy": ("python3-scipy", "scipy"),
+    "cma": ("python3-cma-pip", "cma"),
 }
 # Top-level import name -> the package.xml (rosdep) key that provides it.
 IMPORT_KEYS = {**{m: key for m, (key, _) in THIRD_PARTY.items()}, **{pkg: pkg for pkg in PACKAGES}}

@@ -6,7 +6,8 @@ at once and a chunk fills in the middle of a block; :class:`axis_runtime.recorde
 must write exactly what the recorder wrote before it: one mcap ``add_message`` per row of
 :class:`axis_common.codec.RowSplitter` and per state of :class:`axis_common.codec.RawArray`,
 stamped with the row's ``t``. The files are then read by mcap's reader, mcap-ros2-support and
-our reader. No DDS; a few seconds.
+our reader. And the plant node's plant_log rows with sensors on: the rebuilt state is what
+it published (measured), the true state beside it. No DDS; a few seconds.
 """
 from __future__ import annotations
 
@@ -259,6 +260,70 @@ def test_queued_rows_are_the_old_recorders_file_byte_for_byte(tmp_path, compress
     assert np.array_equal(states, arrays[LOG].data[:, :STATE.width], equal_nan=True)
     assert len(states) == sum(1 for m in decoded if m.channel.topic == STATE_T)
     assert sorted(states[:, 0].tolist()) == list(range(len(states)))  # every sample
+
+
+def test_with_sensors_the_recorded_state_is_what_the_plant_published(tmp_path):
+    """Sensors on (1 um encoder, 20 kPa pressure noise): the plant node's plant_log rows (its
+    own ``_state``/``_log``/``_flush_log``, on a stand-in for the node, no DDS), rebuilt by the
+    recorder's queue into ``state``, are byte for byte the state messages the plant published,
+    i.e. what the controller received: ``sensors.measure`` of the true state (a pure function
+    of (seed, k, channel)); ``y_true ... P2_true`` are the plant's true state. A live change
+    of the noise between publishing state k and logging row k leaves row k as published."""
+    import math
+
+    from hydraulic_plant import sensors
+    from hydraulic_plant.model import HydraulicPlant
+    from hydraulic_plant.parameters import PLANT_CORE
+    from hydraulic_plant.plant_node import PlantNode
+
+    plant = HydraulicPlant({**PLANT_CORE.preset("default"), "sensor.position_resolution": 1e-6,
+                            "sensor.pressure_noise_std": 2e4, "sensor.seed": 5})
+    run, published, blocks = "r1", [], []
+    node = SimpleNamespace(
+        plant=plant, T=plant.sample_time, clock_divider=1 << 30, in_slack=False, slack=[],
+        published=0, state_codec=RawArray(STATE, 1, run), _publish_state=published.append,
+        _publish_clock_at=lambda k: None, log_rows=[], log_codec=RawArray(PLANT_LOG, 7, run),
+        log_block=RawArray(PLANT_LOG, 3, run), log_pub=SimpleNamespace(publish=blocks.append),
+        _run_slack=lambda: None, run_identity=SimpleNamespace(id=run), sent=plant.measured())
+    n, changed_at, truth, applied = 40, 17, [], []
+    vectors = [plant.sensor_vector.copy()]
+    for k in range(n):  # as _run_lockstep: state k, (live change), command, row k, step
+        PlantNode._state(node, k)
+        if k == changed_at:
+            plant.update_params({"sensor.pressure_noise_std": 5e4})
+            vectors.append(plant.sensor_vector.copy())
+        u = plant.guarded(0.3 * math.sin(k / 4.0))
+        PlantNode._log(node, k, u)
+        truth.append(plant.state)
+        applied.append(u)
+        plant.advance(u)
+    PlantNode._state(node, n)
+    truth.append(plant.state)
+    PlantNode._flush_log(node, n)  # the last state, u = nan
+
+    w = open_run_writer(tmp_path / "p.mcap", "none")
+    queue = RowQueue(w)
+    streams = {t: SimpleNamespace(topic=t, count=0) for t in (LOG, STATE_T)}
+    for data in blocks:
+        queue.add_block(queue.parse(data, 0), streams[LOG], streams[STATE_T], run)
+    queue.flush()
+    w.close()
+    path = tmp_path / "p.mcap"
+    assert [bytes(m.data) for m in mcap_reader.iter_messages(path, [STATE_T])] == \
+        [bytes(cdr) for cdr in published]
+    log = mcap_reader.read_arrays(path, [LOG])[LOG]
+    assert log.fields == PLANT_LOG.fields and len(log.data) == n + 1
+    col = {f: log.data[:, i] for i, f in enumerate(log.fields)}
+    true = np.column_stack([col[f"{f}_true"] for f in STATE.fields[2:]])
+    measured = np.column_stack([col[f] for f in STATE.fields[2:]])
+    assert np.array_equal(true, np.array(truth))
+    expected = [sensors.measure(vectors[k > changed_at], k, *row) for k, row in enumerate(truth)]
+    assert np.array_equal(measured, np.array(expected))
+    assert not np.array_equal(measured[:, 0], true[:, 0])  # the encoder rounds
+    # row changed_at: published before the change, so not measure() after it
+    assert not np.array_equal(sensors.measure(vectors[1], changed_at, *truth[changed_at]),
+                              measured[changed_at])
+    assert np.array_equal(col["u"][:n], applied) and math.isnan(col["u"][n])
 
 
 def test_a_closed_writer_drops_the_queue_and_counts_it(tmp_path):

@@ -152,7 +152,7 @@ def test_a_running_graph_given_the_top_gain_stops_on_a_limit_inside_the_stroke(
     status = arrays[PLANT_STATUS.topic()]
     assert status.data[-1][status.fields.index("fault")] == 5.0
     log_table = arrays[PLANT_LOG.topic()]
-    y = log_table.data[:, log_table.fields.index("y")]
+    y = log_table.data[:, log_table.fields.index("y_true")]  # the axis itself, not a sensor
     y = y[np.isfinite(y)]
     assert y.size > 1000 and -0.04 < y.min() and y.max() < 0.04
 

@@ -104,10 +104,14 @@ COMMAND = ArrayContract(
 
 PLANT_LOG = ArrayContract(
     "plant_log",
-    *_fields(*_KT, ("y", "m"), ("v", "m/s"), ("P1", "Pa"), ("P2", "Pa"), ("u", "V")),
+    *_fields(*_KT, ("y", "m"), ("v", "m/s"), ("P1", "Pa"), ("P2", "Pa"), ("u", "V"),
+             ("y_true", "m"), ("v_true", "m/s"), ("P1_true", "Pa"), ("P2_true", "Pa")),
     "The plant's own record, in blocks of log_batch rows for the recorder (which then needs no "
-    "reader on the 2 kHz control topics): the state of sample k and the command u the plant "
-    "applied from k to k+1 (nan after the last state: none)")
+    "reader on the 2 kHz control topics): the state of sample k as the sensors measured it "
+    "(y, v, P1, P2: exactly the row published on state, which the recorder rebuilds from these "
+    "first columns), the command u the plant applied from k to k+1 (nan after the last state: "
+    "none), then the simulator's true state of sample k (y_true ... P2_true), kept beside it "
+    "only for checking: a real axis has no such columns")
 
 DIAGNOSTICS_NAME = "controller_diagnostics"
 #: What the controller node appends to the law's own fields in every diagnostics row.

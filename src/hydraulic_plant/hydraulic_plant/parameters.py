@@ -49,8 +49,9 @@ NODE_SPECS = (
               "tools): the time master. With several graphs on one ROS_DOMAIN_ID, at most one "
               "plant may publish it (launch.sh --no-clock for the others)", read_only=True),
     ParamSpec("log_batch", 50, "1",
-              "Rows per plant_log message (the plant's record for the recorder: state and "
-              "applied command of every sample)", min=1, max=100000, read_only=True),
+              "Rows per plant_log message (the plant's record for the recorder: measured "
+              "state, applied command and, for checking, true state of every sample)",
+              min=1, max=100000, read_only=True),
     ParamSpec("status_period", 1.0, "s", "Period of plant_status (sample time)",
               min=0.0, min_exclusive=True, max=3600.0, read_only=True),
     WAIT_FOR_SUBSCRIBER,

@@ -98,6 +98,7 @@ class PlantNode(NodeBase):
         self.log_block = RawArray(PLANT_LOG, first_block_rows(PLANT_LOG.name, self.log_batch),
                                   run_id)
         self.log_rows: list[float] = []
+        self.sent = self.plant.measured()  # the state last published (_state)
         # realtime, once the schedule runs: publications held for the slack of the sample
         # (docs/NODES.md, "The plant node")
         self.in_slack = False
@@ -146,7 +147,9 @@ class PlantNode(NodeBase):
 
     # -- publishing ---------------------------------------------------------------------
     def _state(self, k: int) -> None:
-        y, v, p1, p2 = self.plant.measured()  # the state itself unless sensor.* are set
+        # the state itself unless sensor.* are set; kept for plant_log row k (_log): a live
+        # sensor.* change before it would make measured() give another value for sample k
+        self.sent = y, v, p1, p2 = self.plant.measured()
         self._publish_state(self.state_codec.encode((k, sample_time_of(k, self.T), y, v, p1, p2)))
         self.published += 1
         if k % self.clock_divider == 0:
@@ -157,12 +160,14 @@ class PlantNode(NodeBase):
                 self._publish_clock_at(k)
 
     def _log(self, k: int, u: float) -> None:
-        """plant_log: the state of sample k and the command applied from k to k+1."""
+        """plant_log: the state of sample k as published (measured), the command applied
+        from k to k+1, the true state of sample k (contract.PLANT_LOG)."""
         rows = self.log_rows
         rows.append(k)
         rows.append(sample_time_of(k, self.T))
-        rows.extend(self.plant.state)
+        rows.extend(self.sent)  # _state(k) came first
         rows.append(u)
+        rows.extend(self.plant.state)
         if len(rows) == self.log_block.size_values:
             cdr = self.log_block.encode(rows)
             rows.clear()
@@ -176,8 +181,9 @@ class PlantNode(NodeBase):
         """The publications still held for the slack, the rows still held and (``k``) the last
         state with u = nan: before a final status."""
         self._run_slack()
-        if k is not None:
-            self.log_rows.extend((k, sample_time_of(k, self.T), *self.plant.state, math.nan))
+        if k is not None:  # state k was published (the last _state call)
+            self.log_rows.extend((k, sample_time_of(k, self.T), *self.sent, math.nan,
+                                  *self.plant.state))
         n = len(self.log_rows) // PLANT_LOG.width
         if n:
             self.log_pub.publish(RawArray(PLANT_LOG, n, self.run_identity.id).encode(
