@@ -1,0 +1,156 @@
+"""The grey-box model that :mod:`axis_offline.identify_fit` fits: the axis of Eqs. (1)-(3)
+with constant coefficients, driven by the recorded command.
+
+Main entries: :data:`FIT_PARAMETERS` (what a fit can estimate: the plant parameter each one
+sets, its symbol, unit and scale), :data:`KNOWN` (the geometry and constants it takes as
+given), :func:`theta_of` / :func:`known_of` (the vectors of a plant parameter set) and
+:func:`shoot` (compiled: every shooting segment simulated from its own initial state). The
+integrator is the plant's (classic RK4, ``integrator_substeps`` per sample, the command held
+over the sample), so a model with the true constant coefficients predicts a recording of the
+simulated axis exactly up to its time-varying parts (docs/IDENTIFICATION.md, "The model").
+No rclpy.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
+from axis_common.jit import njit
+from numba import prange
+
+__all__ = ["FitParameter", "FIT_PARAMETERS", "DEFAULT_FREE", "KNOWN", "STATE_SCALE",
+           "theta_of", "known_of", "shoot", "free_run"]
+
+
+@dataclass(frozen=True)
+class FitParameter:
+    """A coefficient of the model: the plant parameter it sets (``plant``), its symbol and
+    unit, the scale the optimiser sees it in, its lower bound, the controller parameters that
+    take the estimate (the nominal model) and the excitation that determines it."""
+
+    plant: str
+    symbol: str
+    unit: str
+    scale: float
+    lower: float
+    controller: tuple[str, ...]
+    excitation: str
+
+
+#: Every coefficient a fit can estimate, in the order of the model's theta vector.
+FIT_PARAMETERS = (
+    FitParameter("load_mass", "m", "kg", 30.0, 1e-3, ("load_mass",),
+                 "accelerations: a band of 5-40 Hz at a few 0.1 mm"),
+    FitParameter("bulk_modulus", "beta_e", "Pa", 7e8, 1e6, ("bulk_modulus",),
+                 "fast pressure transients (V dP/dt / beta_e next to the flow A v): the band "
+                 "above 20 Hz, where the oil spring carries the load's acceleration"),
+    FitParameter("flow_gain", "k_q", "m^4/(s V sqrt(N))", 7.937e-8, 1e-12, ("flow_gain",),
+                 "valve openings of both signs over a range of pressure drops"),
+    FitParameter("internal_leakage.offset", "C_t", "m^5/(N s)", 7e-12, 0.0,
+                 ("backstepping.internal_leakage",),
+                 "holds under a load (a steady pressure difference with the piston at rest)"),
+    FitParameter("viscous_friction.offset", "a_1", "N s/m", 4000.0, 0.0,
+                 ("velocity_observer.viscous_friction", "backstepping.viscous_friction"),
+                 "motion over a range of speeds (slow ramps and fast sweeps)"),
+    FitParameter("coulomb_friction.offset", "a_2", "N", 100.0, 0.0,
+                 ("velocity_observer.coulomb_friction", "backstepping.coulomb_friction"),
+                 "slow ramps through zero velocity in both directions"),
+    FitParameter("stribeck_friction.offset", "a_3", "N", 100.0, 0.0,
+                 ("velocity_observer.stribeck_friction", "backstepping.stribeck_friction"),
+                 "very slow motion (|v| < 10 mm/s), where the Stribeck term lives"),
+    FitParameter("load_force.offset", "f_0", "N", 1000.0, -math.inf,
+                 ("backstepping.load_force",),
+                 "holds and slow motion (the pressure difference at rest carries it)"),
+    FitParameter("supply_pressure", "P_s", "Pa", 1e7, 0.0, ("supply_pressure",),
+                 "large openings of both signs (the flow's square root of P_s - P1 and "
+                 "P1 - P_r)"),
+)
+_INDEX = {p.plant: i for i, p in enumerate(FIT_PARAMETERS)}
+#: what a fit estimates unless told otherwise (every coefficient)
+DEFAULT_FREE = tuple(p.plant for p in FIT_PARAMETERS)
+#: the plant parameters the model takes as given (geometry, return line, friction shapes,
+#: the sample time and the integrator), in the order of the known vector
+KNOWN = ("piston_area", "chamber1_volume", "chamber2_volume", "return_pressure",
+         "friction_shape_c1", "friction_shape_c2", "friction_shape_c3", "sample_time",
+         "integrator_substeps")
+#: the scale of each state (y [m], v [m/s], P1 [Pa], P2 [Pa]) as the optimiser sees it
+STATE_SCALE = np.array([1e-3, 1e-2, 1e6, 1e6])
+
+
+def theta_of(plant: Mapping[str, object]) -> np.ndarray:
+    """The model's theta vector (:data:`FIT_PARAMETERS` order) of a plant parameter set."""
+    return np.array([float(plant[p.plant]) for p in FIT_PARAMETERS])  # type: ignore[arg-type]
+
+
+def known_of(plant: Mapping[str, object]) -> np.ndarray:
+    """The known vector (:data:`KNOWN` order) of a plant parameter set."""
+    return np.array([float(plant[name]) for name in KNOWN])  # type: ignore[arg-type]
+
+
+@njit(cache=True, error_model="numpy")
+def _rhs(th, kn, y, v, P1, P2, u):
+    m, beta, kq, Ct, a1, a2, a3, f, Ps = th[0], th[1], th[2], th[3], th[4], th[5], th[6], \
+        th[7], th[8]
+    A, V01, V02, Pr, c1, c2, c3 = kn[0], kn[1], kn[2], kn[3], kn[4], kn[5], kn[6]
+    dP = P1 - P2
+    dv = (A * dP - a1 * v - a2 * math.tanh(c1 * v)
+          - a3 * (math.tanh(c2 * v) - math.tanh(c3 * v)) + f) / m
+    kqu = kq * u
+    if u >= 0.0:
+        q1 = kqu * math.sqrt(abs(Ps - P1))
+        q2 = kqu * math.sqrt(abs(P2 - Pr))
+    else:
+        q1 = kqu * math.sqrt(abs(P1 - Pr))
+        q2 = kqu * math.sqrt(abs(Ps - P2))
+    leak = Ct * dP
+    dP1 = beta * (-A * v - leak + q1) / (V01 + A * y)
+    dP2 = beta * (A * v + leak - q2) / (V02 - A * y)
+    return v, dv, dP1, dP2
+
+
+@njit(cache=True, error_model="numpy")
+def _sample(th, kn, y, v, P1, P2, u):
+    """One sample with ``u`` held: ``integrator_substeps`` classic RK4 steps."""
+    n = int(kn[8])
+    h = kn[7] / n
+    half, sixth = 0.5 * h, h / 6.0
+    for _ in range(n):
+        k1y, k1v, k1a, k1b = _rhs(th, kn, y, v, P1, P2, u)
+        k2y, k2v, k2a, k2b = _rhs(th, kn, y + half * k1y, v + half * k1v, P1 + half * k1a,
+                                  P2 + half * k1b, u)
+        k3y, k3v, k3a, k3b = _rhs(th, kn, y + half * k2y, v + half * k2v, P1 + half * k2a,
+                                  P2 + half * k2b, u)
+        k4y, k4v, k4a, k4b = _rhs(th, kn, y + h * k3y, v + h * k3v, P1 + h * k3a,
+                                  P2 + h * k3b, u)
+        y += sixth * (k1y + 2.0 * (k2y + k3y) + k4y)
+        v += sixth * (k1v + 2.0 * (k2v + k3v) + k4v)
+        P1 += sixth * (k1a + 2.0 * (k2a + k3a) + k4a)
+        P2 += sixth * (k1b + 2.0 * (k2b + k3b) + k4b)
+    return y, v, P1, P2
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def shoot(th, kn, x0, u, starts, length, out):
+    """Segment ``s`` from state ``x0[s]`` at sample ``starts[s]`` over ``length`` samples of
+    the command ``u``: ``out[s, j]`` is the state at sample ``starts[s] + j`` (j = 0 ..
+    length; ``out[s, 0] = x0[s]``). A state that stops being finite stays NaN."""
+    for s in prange(x0.shape[0]):
+        y, v, P1, P2 = x0[s, 0], x0[s, 1], x0[s, 2], x0[s, 3]
+        k0 = starts[s]
+        out[s, 0, 0], out[s, 0, 1], out[s, 0, 2], out[s, 0, 3] = y, v, P1, P2
+        for j in range(length):
+            y, v, P1, P2 = _sample(th, kn, y, v, P1, P2, u[k0 + j])
+            out[s, j + 1, 0], out[s, j + 1, 1], out[s, j + 1, 2], out[s, j + 1, 3] = \
+                y, v, P1, P2
+
+
+def free_run(theta: np.ndarray, known: np.ndarray, x0: np.ndarray,
+             u: np.ndarray) -> np.ndarray:
+    """The model simulated freely from ``x0`` over the whole command ``u``: ``(len(u) + 1,
+    4)`` states (the validation's free simulation, not a one-step prediction)."""
+    out = np.empty((1, len(u) + 1, 4))
+    shoot(theta, known, np.asarray(x0, float).reshape(1, 4), np.ascontiguousarray(u, float),
+          np.zeros(1, np.int64), len(u), out)
+    return out[0]

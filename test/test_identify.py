@@ -1,0 +1,177 @@
+"""Identification: the grey-box fit and what it reads and writes (scripts/identify.sh fit).
+
+* the fit's model (:mod:`axis_offline.identify_model`, its own RK4) against the plant's kernel:
+  a recording of the plant with constant coefficients and no noise gives the coefficients back
+  to 1e-6 and a held-out fit of 100 %;
+* a closed-loop recording with the sensors of a real axis (1 um encoder, 20 kPa pressure
+  noise, the controller on an estimated velocity) and the paper's time-varying load, friction
+  and flows, of an axis that is not Table 1: mass, bulk modulus, flow gain within the goal;
+* a recording that cannot determine a coefficient names it and writes nothing; bad data
+  (missing columns, NaN, gaps, mixed sample times, too short, no excitation) one line each;
+* the written plant.yaml is a parameter file the tools load, holding the estimates.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from axis_runtime.config import resolve
+from axis_offline.identify_cli import main
+from axis_offline.identify_data import DataError, check_signals, load_signals
+from axis_offline.identify_fit import Signals, fit, fit_percent
+from axis_offline.simulation import simulate
+from hydraulic_plant import sensors
+
+pytestmark = pytest.mark.unit
+
+SENSORS = ["sensor.position_resolution=1e-6", "sensor.pressure_noise_std=2e4", "sensor.seed=3",
+           "ppc_controller/velocity_source=estimated"]
+#: a multisine that reaches the oil spring (31 Hz) and the friction (0.5 Hz, 8 mm)
+EXCITE = ["multisine.frequency_1=0.5", "multisine.amplitude_1=0.008",
+          "multisine.frequency_2=7", "multisine.amplitude_2=0.0005",
+          "multisine.frequency_3=31", "multisine.amplitude_3=0.0001",
+          "reference_gen/limits.max_acceleration=20"]
+CONSTANT = [f"hydraulic_plant/{name}.amplitude=0" for name in (
+    "viscous_friction", "coulomb_friction", "stribeck_friction", "internal_leakage",
+    "load_force", "flow_disturbance_1", "flow_disturbance_2")]
+AXIS = ["hydraulic_plant/load_mass=40", "hydraulic_plant/bulk_modulus=6e8",
+        "hydraulic_plant/flow_gain=8.3e-8", "hydraulic_plant/load_force.offset=900"]
+
+
+def _recording(duration: float, sets: list[str], sensed: bool = True):
+    """A closed-loop run (PID on the multisine) as the sensors measured it, and its config."""
+    config = resolve(controller="pid", scenario="multisine",
+                     sets=(SENSORS if sensed else []) + EXCITE + sets)
+    run = simulate(config, duration)
+    assert run.ok, run.status
+    sv = sensors.pack(config.plant)
+    m = np.array([sensors.measure(sv, k, run["y"][k], run["v"][k], run["P1"][k], run["P2"][k])
+                  for k in range(len(run["t"]))])
+    return Signals(5e-4, run["u"], m[:, 0], m[:, 2], m[:, 3], "test"), config
+
+
+def _save_npy(path, data: Signals, n: int | None = None) -> None:
+    n = len(data) if n is None else n
+    a = np.zeros(n, dtype=[(f, float) for f in ("t", "u", "y", "P1", "P2")])
+    a["t"] = np.arange(n) * data.T
+    a["u"], a["y"], a["P1"], a["P2"] = data.u[:n], data.y[:n], data.P1[:n], data.P2[:n]
+    np.save(path, a)
+
+
+def test_the_model_with_the_true_coefficients_is_the_plant():
+    data, config = _recording(3.0, CONSTANT + AXIS, sensed=False)
+    result = fit(data, resolve().plant)  # starts from Table 1, not from the truth
+    for name in result.free:
+        true = float(config.plant[name])
+        assert result.estimate[name] == pytest.approx(true, rel=1e-6), name
+        assert result.interval[name][0] <= result.estimate[name] <= result.interval[name][1]
+    assert min(result.validation_fit.values()) > 99.99
+
+
+@pytest.mark.slow
+def test_a_sensed_closed_loop_recording_of_another_axis_gives_its_mass_and_oil():
+    data, config = _recording(8.0, AXIS)
+    result = fit(data, resolve().plant)
+    err = {n: result.estimate[n] / float(config.plant[n]) - 1.0 for n in result.free}
+    assert abs(err["bulk_modulus"]) < 0.03 and abs(err["flow_gain"]) < 0.03, err
+    assert abs(err["load_mass"]) < 0.05, err
+    assert result.validation_fit["y"] > 95.0, result.validation_fit
+    # the noise found is the sensors' (a 1 um step: 0.29 um; 20 kPa), plus what the model
+    # does not hold (the time-varying parts), not more than twice that
+    assert 2.9e-7 < result.noise["y"] < 5e-6 and 1.9e4 < result.noise["P1"] < 4e4
+
+
+def test_fit_percent_is_matlabs_compare():
+    x = np.sin(np.linspace(0.0, 10.0, 500))
+    assert fit_percent(x, x) == 100.0
+    assert fit_percent(x, np.full_like(x, x.mean())) == pytest.approx(0.0)
+    assert fit_percent(x, x * np.nan) == -np.inf
+
+
+def test_a_recording_without_fast_motion_names_what_it_cannot_determine(tmp_path, capsys):
+    slow = ["multisine.amplitude_2=0", "multisine.amplitude_3=0"]
+    data, _ = _recording(3.0, CONSTANT + slow)
+    _save_npy(tmp_path / "slow.npy", data)
+    status = main(["fit", str(tmp_path / "slow.npy"), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip()
+    assert status == 2 and err.count("\n") == 0, err
+    assert "does not determine" in err and "no estimate written" in err, err
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+def test_the_fit_writes_a_parameter_file_the_tools_load(tmp_path, capsys):
+    data, config = _recording(3.0, CONSTANT + AXIS, sensed=False)
+    _save_npy(tmp_path / "run.npy", data)
+    assert main(["fit", str(tmp_path / "run.npy"), "--out", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    assert "validation fit y 100.0 %" in out, out
+    loaded = resolve(params_file=tmp_path / "out" / "plant.yaml")
+    for node in (loaded.plant, loaded.controller):
+        assert node["load_mass"] == pytest.approx(40.0, rel=1e-6)
+        assert node["flow_gain"] == pytest.approx(8.3e-8, rel=1e-6)
+    record = json.loads((tmp_path / "out" / "identification.json").read_text())
+    # an estimate the data determine is written; one they do not (here the leakage and the
+    # load offset: a multisine without holds, |correlation| > 0.95) keeps its nominal value
+    for name, entry in record["estimates"].items():
+        want = entry["value"] if entry["determined"] else resolve().plant[name]
+        assert loaded.plant[name] == pytest.approx(want, rel=1e-9), name
+    assert not record["estimates"]["load_force.offset"]["determined"]
+    assert loaded.controller["backstepping.load_force"] == 300.0
+    assert record["estimates"]["bulk_modulus"]["value"] == pytest.approx(6e8, rel=1e-6)
+    assert record["validation_fit_percent"]["P1"] > 99.99
+    assert (tmp_path / "out" / "residuals.png").stat().st_size > 10000
+    assert "| load_mass | m | 40 |" in (tmp_path / "out" / "identification.md").read_text()
+
+
+def _columns(n: int = 8000, T: float = 5e-4) -> dict[str, np.ndarray]:
+    t = np.arange(n) * T
+    return {"t": t, "u": np.sin(t), "y": 1e-3 * np.sin(t), "P1": 5e6 + 0 * t, "P2": 5e6 + 0 * t}
+
+
+@pytest.mark.parametrize("change,message", [
+    (lambda c: c["P1"].__setitem__(100, np.nan), "1 samples of P1 are NaN or infinite (the "
+     "first at t = 0.05 s)"),
+    (lambda c: c.__setitem__("t", np.concatenate([c["t"][:50], c["t"][50:] + 0.01])),
+     "a gap: the step at t = 0.0245 s is 0.0105 s"),
+    (lambda c: c.__setitem__("t", np.concatenate([c["t"][:4000], c["t"][4000] + np.arange(
+        4000) * 1e-3])), "mixed sample times"),
+    (lambda c: [c.__setitem__(k, v[:1000]) for k, v in list(c.items())], "0.5 s of samples: "
+     "too short"),
+    (lambda c: c.__setitem__("u", 0.0 * c["u"]), "no excitation (u is constant)"),
+])
+def test_bad_signals_are_refused_in_one_line(change, message):
+    cols = _columns()
+    change(cols)
+    with pytest.raises(DataError) as info:
+        check_signals(cols, "rec")
+    assert message in str(info.value) and "\n" not in str(info.value), str(info.value)
+
+
+def test_files_without_a_signal_name_it(tmp_path):
+    a = np.zeros(10, dtype=[(f, float) for f in ("t", "u", "y")])
+    np.save(tmp_path / "a.npy", a)
+    with pytest.raises(DataError, match="no column P1, P2"):
+        load_signals(tmp_path / "a.npy")
+    (tmp_path / "b.csv").write_text("t,u,y,P1\n0,0,0,0\n")
+    with pytest.raises(DataError, match="no column P2 in the header"):
+        load_signals(tmp_path / "b.csv")
+    (tmp_path / "c.csv").write_text("t,u,y,P1,P2\n0,0,0,0,0\n0.0005,x,0,0,0\n")
+    with pytest.raises(DataError, match="line 3 is not a row of numbers"):
+        load_signals(tmp_path / "c.csv")
+    with pytest.raises(DataError, match="no such file"):
+        load_signals(tmp_path / "none.npy")
+
+
+def test_cli_refuses_bad_options_in_one_line(tmp_path, capsys):
+    _save_npy(tmp_path / "r.npy", Signals(5e-4, *(np.zeros(10) for _ in range(4))))
+    for argv, message in (
+            (["--fix", "mass"], "--fix mass: not a coefficient"),
+            (["--set", "load_mass=-1"], "load_mass"),
+            (["--segment", "3"], "--segment 3: at least 10"),
+            (["--train-share", "1"], "--train-share 1: between 0.2 and 0.95")):
+        assert main(["fit", str(tmp_path / "r.npy"), "--out", str(tmp_path / "o"), *argv]) == 2
+        err = capsys.readouterr().err.strip()
+        assert message in err and err.count("\n") == 0, err
+    assert not (tmp_path / "o").exists()
