@@ -245,6 +245,17 @@
       frequency_2: 0.7  # Multi-sine: frequency of component 2 [Hz]
       amplitude_3: 0.001  # Multi-sine: amplitude of component 3 [m]
       frequency_3: 2.3  # Multi-sine: frequency of component 3 [Hz]
+    excitation:
+      low: 0.0  # Excitation: lower level of its slow step-like part (holds show leakage), where r starts at rest (the default is the plant's default initial_position, 0 m; another level needs the plant started there, or the loop begins with that error) [m]
+      high: 0.02  # Excitation: upper level of its slow step-like part [m]
+      period: 8.0  # Excitation: period of one low-high-low cycle of its slow part [s]
+      ramp_time: 2.0  # Excitation: duration of each smooth (quintic, C2) ramp of its slow part (slow ramps show friction at low speeds) [s]
+      components: 8  # Excitation: number of sines in its band, log-spaced from band_low to band_high with Schroeder phases -pi i (i - 1) / N (1: band_low alone) [1]
+      band_low: 2.0  # Excitation: lowest frequency of its band [Hz]
+      band_high: 40.0  # Excitation: highest frequency of its band (below the Nyquist frequency of sample_time) [Hz]
+      band_acceleration: 1.0  # Excitation: acceleration amplitude of each sine of its band, a_i = min(this / (2 pi f_i)^2, band_amplitude_max); 0 turns the band off. The default (8 sines: r'' up to 5.7 m/s^2) is beyond the default limits.max_acceleration (1.5 m/s^2) and refused: an identification experiment raises that limit explicitly [m/s^2]
+      band_amplitude_max: 0.0005  # Excitation: largest amplitude of a sine of its band (caps the low frequencies) [m]
+      start_time: 1.0  # Excitation: duration of the smooth (C2) fade-in of its band from rest [s]
     stroke:
       position_min: -0.04  # Soft stroke limit, lower: the plant (valve amplifier) centres the valve before the piston would pass it, and the reference generator refuses a reference below it. Inside the end stop [m], read-only
       position_max: 0.04  # Soft stroke limit, upper: the plant (valve amplifier) centres the valve before the piston would pass it, and the reference generator refuses a reference above it. Inside the end stop [m], read-only

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Start the node graph for one run and wait for it to finish:
 #
-#   scripts/launch.sh [--scenario step|sine|constant|multisine] [--controller aappc|aac|pid]
+#   scripts/launch.sh [--scenario step|sine|constant|multisine|excitation]
+#                     [--controller aappc|aac|pid]
 #                     [--preset default|paper] [--params FILE.yaml] [--set [NODE/]NAME=VALUE ..]
 #                     [--mode lockstep|realtime] [--duration S] [--out DIR] [--domain-id N]
 #                     [--namespace NS] [--run-id ID] [--no-clock] [--no-record]

@@ -70,7 +70,6 @@ def test_the_model_with_the_true_coefficients_is_the_plant():
     assert min(result.validation_fit.values()) > 99.99
 
 
-@pytest.mark.slow
 def test_a_sensed_closed_loop_recording_of_another_axis_gives_its_mass_and_oil():
     data, config = _recording(8.0, AXIS)
     result = fit(data, resolve().plant)
@@ -91,10 +90,18 @@ def test_fit_percent_is_matlabs_compare():
 
 
 def test_a_recording_without_fast_motion_names_what_it_cannot_determine(tmp_path, capsys):
+    # a slow sine alone (0.5 Hz, 8 mm: m a is 2.4 N, 3 kPa of pressure difference) from a
+    # loop without noise (noise in the loop dithers the valve: with the encoder's alone the
+    # mass came out within 2 %), recorded by poor sensors (5 um, 0.2 MPa)
     slow = ["multisine.amplitude_2=0", "multisine.amplitude_3=0"]
-    data, _ = _recording(3.0, CONSTANT + slow)
+    data, _ = _recording(3.0, CONSTANT + slow, sensed=False)
+    rng = np.random.default_rng(5)
+    data = Signals(data.T, data.u, data.y + rng.normal(0.0, 5e-6, len(data)),
+                   data.P1 + rng.normal(0.0, 2e5, len(data)),
+                   data.P2 + rng.normal(0.0, 2e5, len(data)), "slow")
     _save_npy(tmp_path / "slow.npy", data)
-    status = main(["fit", str(tmp_path / "slow.npy"), "--out", str(tmp_path / "out")])
+    status = main(["fit", str(tmp_path / "slow.npy"), "--out", str(tmp_path / "out"), "--fix",
+                   "viscous_friction.offset,coulomb_friction.offset,stribeck_friction.offset"])
     err = capsys.readouterr().err.strip()
     assert status == 2 and err.count("\n") == 0, err
     assert "does not determine" in err and "no estimate written" in err, err
@@ -112,17 +119,28 @@ def test_the_fit_writes_a_parameter_file_the_tools_load(tmp_path, capsys):
         assert node["load_mass"] == pytest.approx(40.0, rel=1e-6)
         assert node["flow_gain"] == pytest.approx(8.3e-8, rel=1e-6)
     record = json.loads((tmp_path / "out" / "identification.json").read_text())
-    # an estimate the data determine is written; one they do not (here the leakage and the
-    # load offset: a multisine without holds, |correlation| > 0.95) keeps its nominal value
     for name, entry in record["estimates"].items():
-        want = entry["value"] if entry["determined"] else resolve().plant[name]
-        assert loaded.plant[name] == pytest.approx(want, rel=1e-9), name
-    assert not record["estimates"]["load_force.offset"]["determined"]
-    assert loaded.controller["backstepping.load_force"] == 300.0
+        assert entry["determined"], name
+        assert loaded.plant[name] == pytest.approx(entry["value"], rel=1e-9), name
+    assert loaded.controller["backstepping.load_force"] == pytest.approx(900.0, rel=1e-6)
     assert record["estimates"]["bulk_modulus"]["value"] == pytest.approx(6e8, rel=1e-6)
     assert record["validation_fit_percent"]["P1"] > 99.99
     assert (tmp_path / "out" / "residuals.png").stat().st_size > 10000
     assert "| load_mass | m | 40 |" in (tmp_path / "out" / "identification.md").read_text()
+
+
+def test_an_undetermined_estimate_keeps_its_nominal_value_in_the_parameter_file():
+    from axis_offline.identify_report import plant_sections
+
+    data, _ = _recording(2.5, CONSTANT + ["hydraulic_plant/load_mass=40",
+                                          "hydraulic_plant/flow_gain=8.3e-8"], sensed=False)
+    result = fit(data, resolve().plant, ["load_mass", "flow_gain"], load_drift=None)
+    assert plant_sections(result)["hydraulic_plant"]["load_mass"] == pytest.approx(40.0)
+    result.warnings.append("load_mass: undetermined by this recording (test)")
+    sections = plant_sections(result)
+    assert "load_mass" not in sections["hydraulic_plant"]  # the preset's value stays
+    assert "load_mass" not in sections["ppc_controller"]
+    assert sections["ppc_controller"]["flow_gain"] == pytest.approx(8.3e-8)
 
 
 def _columns(n: int = 8000, T: float = 5e-4) -> dict[str, np.ndarray]:

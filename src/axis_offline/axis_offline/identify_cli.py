@@ -5,6 +5,7 @@
                                    [--levels -0.01:0.01] [--set [NODE/]NAME=VALUE ...]
     scripts/identify.sh fit RECORDING --out DIR [--set NAME=VALUE ...] [--params FILE.yaml]
                                    [--fix NAME,...] [--segment 100] [--train-share 0.7]
+    scripts/identify.sh check [--axes 6] [--corners 2] [--timing lockstep|realtime]
 
 ``experiment`` runs the node graph (launch.sh) in closed loop with a conservative controller
 and the ``excitation`` reference, inside the stroke limits, and records a bag in DIR.
@@ -12,7 +13,8 @@ and the ``excitation`` reference, inside the stroke limits, and records a bag in
 P2) and writes plant.yaml, identification.json / .md and residuals.png to DIR. The nominal
 values (the fit's first guess) and the geometry it takes as known (piston area, chamber
 volumes, return pressure, friction shapes) come from the preset and ``--set`` / ``--params``,
-never from the recording. Exit status: 0 done, 2 bad input (one line), 130 interrupted.
+never from the recording. ``check`` identifies axes drawn from a study spec with their values
+hidden (:mod:`axis_offline.identify_check`). Exit status: 0 done, 2 bad input (one line), 130 interrupted.
 docs/IDENTIFICATION.md.
 """
 from __future__ import annotations
@@ -28,7 +30,7 @@ from axis_common.paramspec import ParamError
 from axis_runtime.cli import fail, run_cli
 from axis_runtime.config import resolve
 
-__all__ = ["main", "build_parser", "experiment_argv"]
+__all__ = ["main", "build_parser", "experiment_sets", "experiment_argv"]
 
 PROG = "identify.sh"
 
@@ -44,7 +46,9 @@ def _pair(text: str) -> tuple[float, float]:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[1],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest="command", required=True, metavar="experiment|fit")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="experiment|fit|check")
+    sub.add_parser("check", help="identify axes drawn from a study spec, their values hidden, "
+                                 "and compare (identify.sh check --help)", add_help=False)
     ex = sub.add_parser("experiment", help="record an identification experiment (a bag)")
     ex.add_argument("--out", required=True, metavar="DIR", help="the run directory (its bag)")
     ex.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
@@ -81,35 +85,41 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def experiment_argv(args) -> list[str]:
-    """The launcher's arguments of an experiment: the excitation, the limits it needs (its own
-    peaks, so nothing else may exceed them), the conservative controller, the user's sets.
-    Raises ParamError for a set-up the reference generator would refuse."""
+def experiment_sets(controller: str, sets: list[str], band=None, band_acceleration=None,
+                    levels=None) -> list[str]:
+    """The ``--set`` list of an experiment: the user's sets, the excitation's options, then
+    the limits it needs (its own peaks, so that nothing asks more; identify.sh asks for them
+    knowingly, every other rule, the stroke limits first, still applies). Raises ParamError
+    for a set-up the reference generator would refuse."""
     from reference_gen.parameters import REFERENCE, envelope
 
-    sets = list(args.set)
-    if args.band is not None:
-        sets += [f"reference_gen/excitation.band_low={args.band[0]}",
-                 f"reference_gen/excitation.band_high={args.band[1]}"]
-    if args.band_acceleration is not None:
-        sets.append(f"reference_gen/excitation.band_acceleration={args.band_acceleration}")
-    if args.levels is not None:
-        sets += [f"reference_gen/excitation.low={args.levels[0]}",
-                 f"reference_gen/excitation.high={args.levels[1]}"]
-    # the excitation's own peaks become the limits (identify.sh asks for them knowingly);
-    # every other rule (the stroke limits first) still applies
-    loose = resolve(scenario="excitation", controller=args.controller, sets=sets + [
+    sets = list(sets)
+    if band is not None:
+        sets += [f"reference_gen/excitation.band_low={band[0]}",
+                 f"reference_gen/excitation.band_high={band[1]}"]
+    if band_acceleration is not None:
+        sets.append(f"reference_gen/excitation.band_acceleration={band_acceleration}")
+    if levels is not None:
+        sets += [f"reference_gen/excitation.low={levels[0]}",
+                 f"reference_gen/excitation.high={levels[1]}"]
+    loose = resolve(scenario="excitation", controller=controller, sets=sets + [
         "reference_gen/limits.max_velocity=100", "reference_gen/limits.max_acceleration=1e6"])
     peak = envelope(REFERENCE.select(loose.reference))
-    limits = [f"reference_gen/limits.max_velocity={max(peak.velocity * 1.001, 1e-6):.6g}",
-              f"reference_gen/limits.max_acceleration="
-              f"{max(peak.acceleration * 1.001, 1e-6):.6g}"]
-    resolve(scenario="excitation", controller=args.controller, sets=sets + limits)
+    sets += [f"reference_gen/limits.max_velocity={max(peak.velocity * 1.001, 1e-6):.6g}",
+             f"reference_gen/limits.max_acceleration={max(peak.acceleration * 1.001, 1e-6):.6g}"]
+    resolve(scenario="excitation", controller=controller, sets=sets)
+    return sets
+
+
+def experiment_argv(args) -> list[str]:
+    """The launcher's arguments of ``identify.sh experiment``."""
+    sets = experiment_sets(args.controller, args.set, args.band, args.band_acceleration,
+                           args.levels)
     argv = ["--scenario", "excitation", "--controller", args.controller, "--mode", args.mode,
             "--duration", f"{args.duration:g}", "--out", args.out]
     if args.compose:
         argv.append("--compose")
-    for s in sets + limits:
+    for s in sets:
         argv += ["--set", s]
     return argv
 
@@ -188,6 +198,11 @@ def _main(args) -> int:
 
 
 def main(argv: Optional[list[str]] = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["check"]:  # axes drawn from a study spec: axis_offline.identify_check
+        from .identify_check import main as check
+
+        return run_cli(PROG, check, argv[1:], interrupted=130)
     return run_cli(PROG, _main, build_parser().parse_args(argv), interrupted=130)
 
 

@@ -14,17 +14,20 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from .identify_model import (DEFAULT_FREE, FIT_PARAMETERS, STATE_SCALE, free_run, known_of,
-                             shoot, theta_of)
+from .identify_model import DEFAULT_FREE, FIT_PARAMETERS, STATE_SCALE, free_run, known_of, \
+    theta_of
+from .identify_shooting import NOT_FINITE, ShootingProblem, covariance, solve, velocity_guess
 
-__all__ = ["Signals", "FitResult", "fit", "fit_percent", "INTERVAL_SHARE", "CORRELATION_LIMIT"]
+__all__ = ["Signals", "FitResult", "fit", "fit_percent", "load_profile", "INTERVAL_SHARE", "CORRELATION_LIMIT"]
 
 #: a 95 % interval wider than this share of the estimate (either side) flags it undetermined
 INTERVAL_SHARE = 0.2
 #: |correlation| above this between two estimates flags both
 CORRELATION_LIMIT = 0.95
-#: a residual that is not finite (the model left its domain): this many noise levels
-_NOT_FINITE = 1e3
+#: how fast the load force may drift [N/sqrt(s)]: the random walk between segments
+LOAD_DRIFT = 100.0
+#: a sine that explains this share of the segment loads' variance is the load's periodic part
+PERIODIC_SHARE = 0.8
 _Z95 = 1.959963984540054
 _CHANNELS = ("y", "P1", "P2")
 
@@ -70,11 +73,23 @@ class FitResult:
     validation: dict[str, np.ndarray] = field(default_factory=dict)
     source: str = ""
     seconds: float = 0.0
+    #: the segments' load forces [N] (a slowly varying load), None when f_0 is one constant
+    segment_load: np.ndarray | None = None
+    #: the load's periodic part (:func:`load_profile`), None if it has none
+    load_profile: dict | None = None
 
     @property
     def undetermined(self) -> tuple[str, ...]:
-        return tuple(name for name in self.free if any(w.startswith(name + ":")
-                                                       for w in self.warnings))
+        """The estimates whose 95 % interval is wider than :data:`INTERVAL_SHARE` (not
+        written to plant.yaml: the nominal value stays)."""
+        return tuple(n for n in self.free if any(w.startswith(n + ": undetermined")
+                                                 for w in self.warnings))
+
+    @property
+    def flagged(self) -> tuple[str, ...]:
+        """Every estimate with a warning: undetermined, or correlated above
+        :data:`CORRELATION_LIMIT` with another."""
+        return tuple(n for n in self.free if any(w.startswith(n + ":") for w in self.warnings))
 
 
 def fit_percent(measured: np.ndarray, simulated: np.ndarray) -> float:
@@ -98,115 +113,6 @@ def _noise_level(x: np.ndarray, floor: float) -> float:
     return max(level, q / np.sqrt(12.0), floor)
 
 
-def _velocity(y: np.ndarray, T: float, half: int = 5) -> np.ndarray:
-    """A smoothed central-difference velocity of ``y`` (the shooting's first guess of v)."""
-    pad = np.pad(y, half, mode="edge")
-    return (pad[2 * half:] - pad[:-2 * half]) / (2 * half * T)
-
-
-class _Problem:
-    """The shooting problem of one training part: variables ``z`` = the free coefficients
-    over their scales, then every segment's initial state over :data:`STATE_SCALE`."""
-
-    def __init__(self, data: Signals, theta0: np.ndarray, known: np.ndarray,
-                 free_index: np.ndarray, length: int) -> None:
-        self.theta0, self.known, self.free_index, self.length = theta0, known, free_index, length
-        self.scale = np.array([FIT_PARAMETERS[i].scale for i in free_index])
-        segments = (len(data) - 1) // length
-        if segments < 2:
-            raise ValueError(f"the training part has {len(data)} samples: too short for two "
-                             f"shooting segments of {length}")
-        self.starts = np.arange(segments, dtype=np.int64) * length
-        idx = self.starts[:, None] + np.arange(length)
-        self.measured = np.stack([data.y[idx], data.P1[idx], data.P2[idx]])  # (3, S, L)
-        self.u = np.ascontiguousarray(data.u, float)
-        self.out = np.empty((segments, length + 1, 4))
-        self.sigma = np.ones(3)
-        self.defect_sigma = np.ones(4)
-        v = _velocity(data.y, data.T)
-        s = self.starts
-        self.x0_guess = np.stack([data.y[s], v[s], data.P1[s], data.P2[s]], axis=1)
-
-    @property
-    def segments(self) -> int:
-        return len(self.starts)
-
-    def split(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        p = len(self.free_index)
-        theta = self.theta0.copy()
-        theta[self.free_index] = z[:p] * self.scale
-        return theta, z[p:].reshape(-1, 4) * STATE_SCALE
-
-    def z0(self, theta: np.ndarray, x0: np.ndarray) -> np.ndarray:
-        return np.concatenate([theta[self.free_index] / self.scale,
-                               (x0 / STATE_SCALE).ravel()])
-
-    def predict(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        theta, x0 = self.split(z)
-        shoot(theta, self.known, np.ascontiguousarray(x0), self.u, self.starts, self.length,
-              self.out)
-        return self.out, x0
-
-    def residuals(self, z: np.ndarray) -> np.ndarray:
-        out, x0 = self.predict(z)
-        L = self.length
-        meas = (np.moveaxis(out[:, :L, [0, 2, 3]], 2, 0) - self.measured) \
-            / self.sigma[:, None, None]
-        defect = (out[:-1, L, :] - x0[1:]) / self.defect_sigma
-        r = np.concatenate([meas.ravel(), defect.ravel()])
-        r[~np.isfinite(r)] = _NOT_FINITE
-        return r
-
-    def sparsity(self):
-        from scipy.sparse import coo_matrix, hstack
-
-        S, L, p = self.segments, self.length, len(self.free_index)
-        rows_meas = 3 * S * L
-        seg_of_row = np.tile(np.repeat(np.arange(S), L), 3)  # (channel, segment, j) order
-        r = np.repeat(np.arange(rows_meas), 4)
-        c = (seg_of_row[:, None] * 4 + np.arange(4)).ravel()
-        d_rows = rows_meas + np.arange((S - 1) * 4)
-        d_seg = np.repeat(np.arange(S - 1), 4)
-        r = np.concatenate([r, np.repeat(d_rows, 4), d_rows])
-        c = np.concatenate([c, (d_seg[:, None] * 4 + np.arange(4)).ravel(),
-                            (d_seg + 1) * 4 + np.tile(np.arange(4), S - 1)])
-        n_rows = rows_meas + (S - 1) * 4
-        states = coo_matrix((np.ones(len(r)), (r, c)), shape=(n_rows, 4 * S))
-        return hstack([np.ones((n_rows, p)), states]).tocsr()
-
-    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        p = len(self.free_index)
-        low = np.full(p + 4 * self.segments, -np.inf)
-        low[:p] = [FIT_PARAMETERS[i].lower / FIT_PARAMETERS[i].scale for i in self.free_index]
-        return low, np.full_like(low, np.inf)
-
-
-def _solve(problem: _Problem, z0: np.ndarray, max_nfev: int):
-    from scipy.optimize import least_squares
-
-    low, high = problem.bounds()
-    finite = np.isfinite(low)
-    z0 = z0.copy()
-    z0[finite] = np.maximum(z0[finite], low[finite] + 1e-6)
-    return least_squares(problem.residuals, z0, jac_sparsity=problem.sparsity(),
-                         bounds=(low, high), method="trf", tr_solver="lsmr", x_scale="jac",
-                         ftol=1e-8, xtol=1e-8, gtol=1e-8, max_nfev=max_nfev)
-
-
-def _covariance(jac, p: int, dof: int, cost: float) -> np.ndarray:
-    """Covariance of the first ``p`` variables (the coefficients), the segments' states
-    marginalised through the Schur complement of the Gauss-Newton matrix J^T J."""
-    from scipy.sparse.linalg import splu
-
-    H = (jac.T @ jac).tocsc()
-    Hpp = H[:p, :p].toarray()
-    Hpx = H[:p, p:].toarray()
-    lu = splu(H[p:, p:].tocsc())
-    schur = Hpp - Hpx @ lu.solve(Hpx.T.copy())
-    s2 = 2.0 * cost / max(dof, 1)
-    return s2 * np.linalg.pinv(schur, rcond=1e-14)
-
-
 def _warnings(free: Sequence[str], est: np.ndarray, std: np.ndarray,
               corr: np.ndarray) -> list[str]:
     out = []
@@ -221,35 +127,76 @@ def _warnings(free: Sequence[str], est: np.ndarray, std: np.ndarray,
                            f"(over {100 * INTERVAL_SHARE:.0f} %)")
         partners = [free[j] for j in range(len(free))
                     if j != i and abs(corr[i, j]) > CORRELATION_LIMIT]
-        if partners:
-            reasons.append("correlated with " + ", ".join(
-                f"{n} ({corr[i, free.index(n)]:+.3f})" for n in partners))
+        pairs = ", ".join(f"{n} ({corr[i, free.index(n)]:+.3f})" for n in partners)
         if reasons:
-            out.append(f"{name}: undetermined by this recording ({'; '.join(reasons)}); "
-                       f"the excitation that determines it: {q.excitation}")
+            out.append(f"{name}: undetermined by this recording ({reasons[0]}"
+                       f"{'; correlated with ' + pairs if partners else ''}): its nominal "
+                       f"value stays; the excitation that determines it: {q.excitation}")
+        elif partners:
+            out.append(f"{name}: correlated with {pairs} (|r| > {CORRELATION_LIMIT}): the "
+                       f"data tell them apart only through the model; written, but check it "
+                       f"with a recording of {q.excitation}")
     return out
 
 
-def _validation(theta, known, data: Signals, length: int) -> tuple[dict, dict]:
-    """The held-out part in free simulation from an initial state fitted to its first
-    ``length`` samples (the coefficients fixed): fit % and the traces."""
+def load_profile(t: np.ndarray, load: np.ndarray) -> dict | None:
+    """The periodic part of a segment load trajectory (``load`` [N] at times ``t`` [s]): the
+    sine ``amplitude sin(angular_frequency t + phase)`` of the strongest spectral peak, refined
+    by least squares, if it explains at least :data:`PERIODIC_SHARE` of the load's variance
+    around its mean; else None (the load is then taken as its mean)."""
     from scipy.optimize import least_squares
 
-    v = _velocity(data.y, data.T)
+    x = load - load.mean()
+    if len(x) < 8 or not np.any(x):
+        return None
+    dt = float(np.median(np.diff(t)))
+    spectrum = np.abs(np.fft.rfft(x, 8 * len(x)))
+    freqs = np.fft.rfftfreq(8 * len(x), dt)
+    k = int(np.argmax(spectrum[1:]) + 1)
+    w0 = 2.0 * np.pi * freqs[k]
+
+    def res(p):
+        return p[0] * np.sin(p[1] * t) + p[2] * np.cos(p[1] * t) + p[3] - x
+
+    p = least_squares(res, [np.std(x) * np.sqrt(2.0), w0, 0.0, 0.0],
+                      x_scale=[100.0, 0.1, 100.0, 100.0]).x
+    explained = 1.0 - float(np.var(res(p)) / np.var(x))
+    if explained < PERIODIC_SHARE or p[1] <= 0.0:
+        return None
+    # the offset is the sine's centre, not the window's mean (a window of a non-whole number
+    # of periods has its mean off the centre)
+    return {"offset": float(load.mean() + p[3]), "amplitude": float(np.hypot(p[0], p[2])),
+            "angular_frequency": float(p[1]), "phase": float(np.arctan2(p[2], p[0])),
+            "explained": explained}
+
+
+def _validation(theta, known, data: Signals, length: int, t0: float = 0.0,
+                profile: dict | None = None) -> tuple[dict, dict]:
+    """The held-out part (its first sample at ``t0`` [s] of the recording) in free simulation
+    from an initial state fitted to its first ``length`` samples (the coefficients fixed; the
+    load f_0 plus the periodic ``profile`` when there is one): fit % and the traces."""
+    from scipy.optimize import least_squares
+
+    v = velocity_guess(data.y, data.T)
     x_init = np.array([data.y[0], v[0], data.P1[0], data.P2[0]])
     head = np.stack([data.y[:length], data.P1[:length], data.P2[:length]])
     sig = np.array([_noise_level(data.y, 1e-9), _noise_level(data.P1, 1e2),
                     _noise_level(data.P2, 1e2)])
     u = np.ascontiguousarray(data.u[:length - 1], float)
+    t = t0 + np.arange(len(data)) * data.T
+    force = np.zeros(len(data))
+    if profile is not None:
+        force = profile["amplitude"] * np.sin(profile["angular_frequency"] * t
+                                              + profile["phase"])
 
     def res(x):
-        run = free_run(theta, known, x * STATE_SCALE, u)
+        run = free_run(theta, known, x * STATE_SCALE, u, force[:length - 1])
         r = ((run[:, [0, 2, 3]].T - head) / sig[:, None]).ravel()
-        r[~np.isfinite(r)] = _NOT_FINITE
+        r[~np.isfinite(r)] = NOT_FINITE
         return r
 
     x0 = least_squares(res, x_init / STATE_SCALE, method="lm").x * STATE_SCALE
-    run = free_run(theta, known, x0, data.u[:-1])
+    run = free_run(theta, known, x0, data.u[:-1], force[:-1])
     traces = {"t": np.arange(len(data)) * data.T}
     scores = {}
     for c, col in zip(_CHANNELS, (0, 2, 3)):
@@ -260,12 +207,14 @@ def _validation(theta, known, data: Signals, length: int) -> tuple[dict, dict]:
 
 
 def fit(data: Signals, nominal: Mapping[str, object], free: Sequence[str] = DEFAULT_FREE,
-        segment_samples: int = 100, train_share: float = 0.7,
-        max_nfev: int = 200) -> FitResult:
+        segment_samples: int = 100, train_share: float = 0.7, max_nfev: int = 200,
+        load_drift: float | None = LOAD_DRIFT) -> FitResult:
     """Fit the coefficients ``free`` (plant parameter names) of the model to ``data``; every
     other coefficient and the geometry come from ``nominal`` (a plant parameter set). The
     first ``train_share`` of the samples are fitted, the rest is the held-out validation.
-    Raises ValueError naming the problem for data a fit cannot use."""
+    With ``load_drift`` and the load offset free, every segment has its own load force (a
+    random walk of that drift [N/sqrt(s)]) and f_0 is their mean. Raises ValueError naming
+    the problem for data a fit cannot use."""
     start = time.perf_counter()
     free = tuple(free)
     names = [q.plant for q in FIT_PARAMETERS]
@@ -273,32 +222,47 @@ def fit(data: Signals, nominal: Mapping[str, object], free: Sequence[str] = DEFA
     if unknown:
         raise ValueError(f"cannot fit {', '.join(unknown)}: the model's coefficients are "
                          f"{', '.join(names)}")
-    free_index = np.array([names.index(n) for n in free], dtype=np.int64)
+    load_name = "load_force.offset"
+    per_segment = load_drift is not None and load_name in free
+    coeffs = tuple(n for n in free if not (per_segment and n == load_name))
+    free_index = np.array([names.index(n) for n in coeffs], dtype=np.int64)
     theta0, known = theta_of(nominal), known_of(nominal)
+    load0 = float(theta0[names.index(load_name)])
+    if per_segment:
+        theta0[names.index(load_name)] = 0.0
     train = int(len(data) * train_share)
-    problem = _Problem(data.part(0, train), theta0, known, free_index, segment_samples)
+    problem = ShootingProblem(data.part(0, train), theta0, known, free_index, segment_samples,
+                              load_drift if per_segment else None, load0)
     problem.sigma = np.array([_noise_level(data.y, 1e-9), _noise_level(data.P1, 1e2),
                               _noise_level(data.P2, 1e2)])
     problem.defect_sigma = _defect_sigma(problem.sigma, data.T)
-    z = problem.z0(theta0, problem.x0_guess)
-    solution = _solve(problem, z, max_nfev)
+    solution = solve(problem, problem.z0(theta0, problem.guess), max_nfev)
     # second pass: weights from the residuals' own levels, so that J^T J gives covariances
-    out, _ = problem.predict(solution.x)
-    L = problem.length
-    err = np.moveaxis(out[:, :L, [0, 2, 3]], 2, 0) - problem.measured
+    err = problem.errors(solution.x)
     problem.sigma = np.maximum(np.sqrt(np.nanmean(err ** 2, axis=(1, 2))), [1e-9, 1e2, 1e2])
     problem.defect_sigma = _defect_sigma(problem.sigma, data.T)
-    solution = _solve(problem, solution.x, max_nfev)
-    theta, _ = problem.split(solution.x)
-    p = len(free)
-    dof = len(solution.fun) - len(solution.x)
-    cov = _covariance(solution.jac, p, dof, solution.cost) * np.outer(problem.scale,
-                                                                        problem.scale)
+    solution = solve(problem, solution.x, max_nfev)
+    theta, _, load = problem.split(solution.x)
+    cov = covariance(problem, solution)
+    # the estimates in ``free`` order: the coefficients, the mean load where it is per segment
+    order = [coeffs.index(n) if n in coeffs else problem.p for n in free]
+    cov = cov[np.ix_(order, order)]
+    est = np.array([theta[names.index(n)] if n in coeffs else float(load.mean())
+                    for n in free])
     std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(std, std)
-    est = theta[free_index]
-    scores, traces = _validation(theta, known, data.part(train, len(data)), segment_samples)
+    theta_run = theta.copy()
+    if per_segment:
+        theta_run[names.index(load_name)] = float(load.mean())
+    profile = None
+    if per_segment:
+        mid = (problem.starts + 0.5 * segment_samples) * data.T
+        profile = load_profile(mid, load)
+        if profile is not None:
+            est[free.index(load_name)] = theta_run[names.index(load_name)] = profile["offset"]
+    scores, traces = _validation(theta_run, known, data.part(train, len(data)),
+                                 segment_samples, train * data.T, profile)
     plant = dict(nominal)
     plant.update({n: float(est[i]) for i, n in enumerate(free)})
     return FitResult(
@@ -310,7 +274,8 @@ def fit(data: Signals, nominal: Mapping[str, object], free: Sequence[str] = DEFA
         _warnings(free, est, std, corr), plant,
         {"train": train, "validation": len(data) - train, "segments": problem.segments,
          "segment_samples": segment_samples}, int(solution.nfev), float(solution.cost),
-        traces, data.source, time.perf_counter() - start)
+        traces, data.source, time.perf_counter() - start,
+        load if per_segment else None, profile)
 
 
 def _defect_sigma(sigma: np.ndarray, T: float) -> np.ndarray:

@@ -90,9 +90,8 @@ def known_of(plant: Mapping[str, object]) -> np.ndarray:
 
 
 @njit(cache=True, error_model="numpy")
-def _rhs(th, kn, y, v, P1, P2, u):
-    m, beta, kq, Ct, a1, a2, a3, f, Ps = th[0], th[1], th[2], th[3], th[4], th[5], th[6], \
-        th[7], th[8]
+def _rhs(th, kn, y, v, P1, P2, u, f):
+    m, beta, kq, Ct, a1, a2, a3, Ps = th[0], th[1], th[2], th[3], th[4], th[5], th[6], th[8]
     A, V01, V02, Pr, c1, c2, c3 = kn[0], kn[1], kn[2], kn[3], kn[4], kn[5], kn[6]
     dP = P1 - P2
     dv = (A * dP - a1 * v - a2 * math.tanh(c1 * v)
@@ -111,19 +110,20 @@ def _rhs(th, kn, y, v, P1, P2, u):
 
 
 @njit(cache=True, error_model="numpy")
-def _sample(th, kn, y, v, P1, P2, u):
-    """One sample with ``u`` held: ``integrator_substeps`` classic RK4 steps."""
+def _sample(th, kn, y, v, P1, P2, u, f):
+    """One sample with ``u`` held and the load force ``f``: ``integrator_substeps`` classic
+    RK4 steps."""
     n = int(kn[8])
     h = kn[7] / n
     half, sixth = 0.5 * h, h / 6.0
     for _ in range(n):
-        k1y, k1v, k1a, k1b = _rhs(th, kn, y, v, P1, P2, u)
+        k1y, k1v, k1a, k1b = _rhs(th, kn, y, v, P1, P2, u, f)
         k2y, k2v, k2a, k2b = _rhs(th, kn, y + half * k1y, v + half * k1v, P1 + half * k1a,
-                                  P2 + half * k1b, u)
+                                  P2 + half * k1b, u, f)
         k3y, k3v, k3a, k3b = _rhs(th, kn, y + half * k2y, v + half * k2v, P1 + half * k2a,
-                                  P2 + half * k2b, u)
+                                  P2 + half * k2b, u, f)
         k4y, k4v, k4a, k4b = _rhs(th, kn, y + h * k3y, v + h * k3v, P1 + h * k3a,
-                                  P2 + h * k3b, u)
+                                  P2 + h * k3b, u, f)
         y += sixth * (k1y + 2.0 * (k2y + k3y) + k4y)
         v += sixth * (k1v + 2.0 * (k2v + k3v) + k4v)
         P1 += sixth * (k1a + 2.0 * (k2a + k3a) + k4a)
@@ -132,25 +132,38 @@ def _sample(th, kn, y, v, P1, P2, u):
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def shoot(th, kn, x0, u, starts, length, out):
+def shoot(th, kn, x0, load, u, starts, length, out):
     """Segment ``s`` from state ``x0[s]`` at sample ``starts[s]`` over ``length`` samples of
-    the command ``u``: ``out[s, j]`` is the state at sample ``starts[s] + j`` (j = 0 ..
-    length; ``out[s, 0] = x0[s]``). A state that stops being finite stays NaN."""
+    the command ``u``, its load force ``theta``'s f_0 + ``load[s]``: ``out[s, j]`` is the
+    state at sample ``starts[s] + j`` (j = 0 .. length; ``out[s, 0] = x0[s]``). A state that
+    stops being finite stays NaN."""
     for s in prange(x0.shape[0]):
         y, v, P1, P2 = x0[s, 0], x0[s, 1], x0[s, 2], x0[s, 3]
+        f = th[7] + load[s]
         k0 = starts[s]
         out[s, 0, 0], out[s, 0, 1], out[s, 0, 2], out[s, 0, 3] = y, v, P1, P2
         for j in range(length):
-            y, v, P1, P2 = _sample(th, kn, y, v, P1, P2, u[k0 + j])
+            y, v, P1, P2 = _sample(th, kn, y, v, P1, P2, u[k0 + j], f)
             out[s, j + 1, 0], out[s, j + 1, 1], out[s, j + 1, 2], out[s, j + 1, 3] = \
                 y, v, P1, P2
 
 
-def free_run(theta: np.ndarray, known: np.ndarray, x0: np.ndarray,
-             u: np.ndarray) -> np.ndarray:
-    """The model simulated freely from ``x0`` over the whole command ``u``: ``(len(u) + 1,
-    4)`` states (the validation's free simulation, not a one-step prediction)."""
-    out = np.empty((1, len(u) + 1, 4))
-    shoot(theta, known, np.asarray(x0, float).reshape(1, 4), np.ascontiguousarray(u, float),
-          np.zeros(1, np.int64), len(u), out)
-    return out[0]
+@njit(cache=True, error_model="numpy")
+def _free_run(th, kn, x0, u, force, out):
+    y, v, P1, P2 = x0[0], x0[1], x0[2], x0[3]
+    out[0, 0], out[0, 1], out[0, 2], out[0, 3] = y, v, P1, P2
+    for k in range(u.size):
+        y, v, P1, P2 = _sample(th, kn, y, v, P1, P2, u[k], th[7] + force[k])
+        out[k + 1, 0], out[k + 1, 1], out[k + 1, 2], out[k + 1, 3] = y, v, P1, P2
+
+
+def free_run(theta: np.ndarray, known: np.ndarray, x0: np.ndarray, u: np.ndarray,
+             force: np.ndarray | None = None) -> np.ndarray:
+    """The model simulated freely from ``x0`` over the whole command ``u`` (and a load force
+    ``force[k]`` [N] on top of theta's f_0 over sample k): ``(len(u) + 1, 4)`` states (the
+    validation's free simulation, not a one-step prediction)."""
+    u = np.ascontiguousarray(u, float)
+    force = np.zeros(u.size) if force is None else np.ascontiguousarray(force, float)
+    out = np.empty((u.size + 1, 4))
+    _free_run(theta, known, np.asarray(x0, float).ravel(), u, force, out)
+    return out

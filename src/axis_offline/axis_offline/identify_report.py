@@ -40,6 +40,10 @@ def plant_sections(result: FitResult) -> dict[str, dict[str, object]]:
         plant[name] = value
         for target in _BY_NAME[name].controller:
             controller[target] = value
+    profile = result.load_profile
+    if profile is not None and "load_force.offset" in plant:  # the load's periodic part
+        for key in ("amplitude", "angular_frequency", "phase"):
+            plant[f"load_force.{key}"] = float(profile[key])
     for name in KNOWN[:-2]:  # the geometry the fit assumed, stated with the estimates
         plant[name] = float(result.plant[name])  # type: ignore[arg-type]
         if name in ("piston_area", "chamber1_volume", "chamber2_volume", "return_pressure",
@@ -81,12 +85,14 @@ def summary(result: FitResult) -> dict:
         "estimates": {n: {"value": result.estimate[n], "std": result.std[n],
                           "interval_95": list(result.interval[n]),
                           "symbol": _BY_NAME[n].symbol, "unit": _BY_NAME[n].unit,
-                          "determined": n not in result.undetermined}
+                          "determined": n not in result.undetermined,
+                          "flagged": n in result.flagged}
                       for n in result.free},
         "correlation": [[float(x) for x in row] for row in np.nan_to_num(result.correlation)],
         "noise": result.noise,
         "validation_fit_percent": result.validation_fit,
         "warnings": result.warnings,
+        "load_profile": result.load_profile,
         "samples": result.samples,
         "function_evaluations": result.iterations,
         "cost": result.cost,
@@ -105,7 +111,8 @@ def _markdown(result: FitResult) -> str:
              "|---|---|---|---|---|---|"]
     for n in result.free:
         lo, hi = result.interval[n]
-        flag = "undetermined" if n in result.undetermined else ""
+        flag = "undetermined" if n in result.undetermined else \
+            "correlated" if n in result.flagged else ""
         lines.append(f"| {n} | {_BY_NAME[n].symbol} | {result.estimate[n]:.5g} | "
                      f"[{lo:.5g}, {hi:.5g}] | {_BY_NAME[n].unit} | {flag} |")
     fit = result.validation_fit
@@ -118,6 +125,12 @@ def _markdown(result: FitResult) -> str:
     pairs = [(result.free[i], result.free[j], corr[i, j]) for i in range(len(result.free))
              for j in range(i + 1, len(result.free)) if abs(corr[i, j]) > 0.5]
     lines += [f"- {a} / {b}: {r:+.3f}" for a, b, r in pairs] or ["- none"]
+    profile = result.load_profile
+    lines += ["", "Load force: " + (
+        f"f_0 plus a periodic part {profile['amplitude']:.4g} N sin({profile['angular_frequency']:.4g} "
+        f"rad/s t + {profile['phase']:.3f}), {100 * profile['explained']:.0f} % of the segment "
+        "loads' variance" if profile else "f_0 (no periodic part explains 80 % of the segment "
+        "loads' variance)")]
     lines += ["", "Warnings:", ""] + ([f"- {w}" for w in result.warnings] or ["- none"])
     lines += ["", "![residuals](residuals.png)", ""]
     return "\n".join(lines)

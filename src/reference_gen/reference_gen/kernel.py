@@ -14,16 +14,22 @@ from typing import Mapping
 import numpy as np
 from axis_common.jit import njit
 
+from .parameters import EXCITATION_COMPONENTS_MAX, excitation_band
+
 __all__ = ["SCENARIOS", "VECTOR_SIZE", "TRANSITION", "TRANSITION_SIZE", "pack",
            "pack_transition", "reference_eval", "reference_block", "quintic_blend"]
 
-#: scenario -> its code in the vector's first entry
-SCENARIOS = {"constant": 0.0, "step": 1.0, "sine": 2.0, "multisine": 3.0}
+#: scenario -> its code in the vector's first entry (4.0 is :data:`TRANSITION`)
+SCENARIOS = {"constant": 0.0, "step": 1.0, "sine": 2.0, "multisine": 3.0, "excitation": 5.0}
 TWO_PI = 2.0 * math.pi
 #: [code, then per scenario: constant: value | step: low, high, span, period, ramp, half, d1,
-#: d2 | sines: offset, start, 1/start, 1/start^2, count, (a, w, a w, a w^2) x count]
-VECTOR_SIZE = 18
+#: d2 | sines: offset, start, 1/start, 1/start^2, count, (a, w, a w, a w^2) x count |
+#: excitation: the step's 8 entries (its slow part), start, 1/start, 1/start^2, count,
+#: (a, w, phi, a w, a w^2) x count (its band without the zero amplitudes, count <=
+#: EXCITATION_COMPONENTS_MAX)]
 _SINES = 6  # first (a, w, a w, a w^2) entry of the sines layout
+_BAND = 13  # first (a, w, phi, a w, a w^2) entry of the excitation layout
+VECTOR_SIZE = _BAND + 5 * EXCITATION_COMPONENTS_MAX
 #: code of a transition vector: [code, t0, 1/T_tr, 1/T_tr^2, T_tr, old scenario vector
 #: (VECTOR_SIZE), new scenario vector (VECTOR_SIZE)]
 TRANSITION = 4.0
@@ -44,6 +50,17 @@ def pack(p: Mapping[str, object]) -> np.ndarray:
         period, ramp = float(p["step.period"]), float(p["step.ramp_time"])  # type: ignore[arg-type]
         span = high - low
         out[1:9] = (low, high, span, period, ramp, 0.5 * period, span / ramp, span / (ramp * ramp))
+    elif scenario == "excitation":
+        low, high = float(p["excitation.low"]), float(p["excitation.high"])  # type: ignore[arg-type]
+        period = float(p["excitation.period"])  # type: ignore[arg-type]
+        ramp = float(p["excitation.ramp_time"])  # type: ignore[arg-type]
+        span = high - low
+        out[1:9] = (low, high, span, period, ramp, 0.5 * period, span / ramp, span / (ramp * ramp))
+        start = float(p["excitation.start_time"])  # type: ignore[arg-type]
+        band = [(a, TWO_PI * f, phi) for a, f, phi in excitation_band(p) if a > 0.0]
+        out[9:_BAND] = (start, 1.0 / start, 1.0 / (start * start), len(band))
+        for i, (a, w, phi) in enumerate(band):
+            out[_BAND + 5 * i:_BAND + 5 * i + 5] = (a, w, phi, a * w, a * w * w)
     else:
         if scenario == "sine":
             offset = float(p["sine.offset"])  # type: ignore[arg-type]
@@ -125,12 +142,40 @@ def _sines(c, t):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _excitation(c, t):
+    # the step's slow part (same entries) plus the faded band g(t) q(t)
+    r, dr, ddr = _step(c, t)
+    n = int(c[12])
+    if t <= 0.0 or n == 0:  # at rest before 0; no band: the step itself, bit for bit
+        return r, dr, ddr
+    start, inv, inv2 = c[9], c[10], c[11]
+    # q = sum a sin(w t + phi), q' and q''
+    q = dq = ddq = 0.0
+    for i in range(n):
+        j = _BAND + 5 * i
+        x = c[j + 1] * t + c[j + 2]
+        sn, cs = math.sin(x), math.cos(x)
+        q += c[j] * sn
+        dq += c[j + 3] * cs
+        ddq -= c[j + 4] * sn
+    if t >= start:
+        return r + q, dr + dq, ddr + ddq
+    g, dg, ddg = quintic_blend(t * inv)
+    dg *= inv
+    ddg *= inv2
+    # product rule, as in _sines
+    return r + g * q, dr + dg * q + g * dq, ddr + ddg * q + 2.0 * dg * dq + g * ddq
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _scenario(c, t):
     code = c[0]
     if code == 1.0:
         return _step(c, t)
     if code == 0.0:
         return c[1], 0.0, 0.0
+    if code == 5.0:
+        return _excitation(c, t)
     return _sines(c, t)
 
 

@@ -18,8 +18,9 @@ from axis_common.stroke import STROKE_LIMITS, stroke_rule
 
 __all__ = ["REFERENCE_SPECS", "REFERENCE", "NODE_SPECS", "REFERENCE_NODE", "POSITION_RANGE",
            "TRANSITION_TIME_MAX", "BLEND_PEAK_1", "BLEND_PEAK_2", "Envelope", "envelope",
-           "faded_peaks",
-           "ramp_fits_period", "inside_stroke", "within_velocity", "within_acceleration"]
+           "faded_peaks", "EXCITATION_COMPONENTS_MAX", "BAND_FREQUENCY_MAX", "excitation_band",
+           "ramp_fits_period", "excitation_ramp_fits_period", "band_in_order",
+           "band_below_nyquist", "inside_stroke", "within_velocity", "within_acceleration"]
 
 #: static bound of every position parameter [m]; the real bound is the stroke limits (rules)
 POSITION_RANGE = 1.0
@@ -28,12 +29,16 @@ TRANSITION_TIME_MAX = 1e3
 #: max |s'| and max |s''| of the quintic blend s on [0, 1] (at x = 1/2 and x = 1/2 +- sqrt(3)/6)
 BLEND_PEAK_1 = 1.875
 BLEND_PEAK_2 = 10.0 / math.sqrt(3.0)
+#: most sines in the excitation's band (``excitation.components``; the kernel's vector holds them)
+EXCITATION_COMPONENTS_MAX = 16
+#: static bound of the excitation's band [Hz] (the rule: below the Nyquist frequency, too)
+BAND_FREQUENCY_MAX = 200.0
 
 _P = POSITION_RANGE
 REFERENCE_SPECS = (
     SAMPLE_TIME,
     ParamSpec("scenario", "step", "", "Reference command shape",
-              choices=("step", "sine", "constant", "multisine")),
+              choices=("step", "sine", "constant", "multisine", "excitation")),
     # step-like (Case 1)
     ParamSpec("step.low", 0.0, "m", "Step-like command: lower level", min=-_P, max=_P),
     ParamSpec("step.high", 0.02, "m", "Step-like command: upper level", min=-_P, max=_P),
@@ -58,6 +63,42 @@ REFERENCE_SPECS = (
     ParamSpec("multisine.frequency_2", 0.7, "Hz", "Multi-sine: frequency of component 2", min=0.0, max=100.0),
     ParamSpec("multisine.amplitude_3", 0.001, "m", "Multi-sine: amplitude of component 3", min=0.0, max=_P),
     ParamSpec("multisine.frequency_3", 2.3, "Hz", "Multi-sine: frequency of component 3", min=0.0, max=100.0),
+    # identification experiments: a slow step-like part plus a band multisine
+    ParamSpec("excitation.low", 0.0, "m",
+              "Excitation: lower level of its slow step-like part (holds show leakage), where r "
+              "starts at rest (the default is the plant's default initial_position, 0 m; "
+              "another level needs the plant started there, or the loop begins with that "
+              "error)",
+              min=-_P, max=_P),
+    ParamSpec("excitation.high", 0.02, "m",
+              "Excitation: upper level of its slow step-like part", min=-_P, max=_P),
+    ParamSpec("excitation.period", 8.0, "s",
+              "Excitation: period of one low-high-low cycle of its slow part",
+              min=0.0, min_exclusive=True, max=1e4),
+    ParamSpec("excitation.ramp_time", 2.0, "s",
+              "Excitation: duration of each smooth (quintic, C2) ramp of its slow part (slow "
+              "ramps show friction at low speeds)", min=0.0, min_exclusive=True, max=1e4),
+    ParamSpec("excitation.components", 8, "1",
+              "Excitation: number of sines in its band, log-spaced from band_low to band_high "
+              "with Schroeder phases -pi i (i - 1) / N (1: band_low alone)",
+              min=1, max=EXCITATION_COMPONENTS_MAX),
+    ParamSpec("excitation.band_low", 2.0, "Hz", "Excitation: lowest frequency of its band",
+              min=0.0, min_exclusive=True, max=BAND_FREQUENCY_MAX),
+    ParamSpec("excitation.band_high", 40.0, "Hz",
+              "Excitation: highest frequency of its band (below the Nyquist frequency of "
+              "sample_time)", min=0.0, min_exclusive=True, max=BAND_FREQUENCY_MAX),
+    ParamSpec("excitation.band_acceleration", 1.0, "m/s^2",
+              "Excitation: acceleration amplitude of each sine of its band, a_i = min(this / "
+              "(2 pi f_i)^2, band_amplitude_max); 0 turns the band off. The default (8 sines: "
+              "r'' up to 5.7 m/s^2) is beyond the default limits.max_acceleration (1.5 m/s^2) "
+              "and refused: an identification experiment raises that limit explicitly",
+              min=0.0, max=1e4),
+    ParamSpec("excitation.band_amplitude_max", 5e-4, "m",
+              "Excitation: largest amplitude of a sine of its band (caps the low frequencies)",
+              min=0.0, max=_P),
+    ParamSpec("excitation.start_time", 1.0, "s",
+              "Excitation: duration of the smooth (C2) fade-in of its band from rest",
+              min=0.0, min_exclusive=True, max=1e4),
     # what a reference may ask of the axis, and how a live change gets there
     *STROKE_LIMITS,
     ParamSpec("limits.max_velocity", 0.15, "m/s",
@@ -157,31 +198,61 @@ def _combine(*terms: tuple[float, Sequence[float]]) -> list[float]:
     return out
 
 
-def faded_peaks(a0: float, a1: float, a2: float, start: float) -> tuple[float, float]:
+def faded_peaks(a0: float, a1: float, a2: float, start: float,
+                q0: float = 0.0) -> tuple[float, float]:
     """Upper bounds of ``|r'|`` and ``|r''|`` of ``g(t) q(t)``, ``g = s(t / start)`` for
-    ``t < start`` and 1 after, where ``q = sum a_i sin(w_i t)``: ``|q| <= a0``, ``|q'| <= a1``,
-    ``|q''| <= a2``, and ``|q(t)| <= min(a0, a1 t)`` (``q(0) = 0``).
+    ``t < start`` and 1 after, where ``q = sum a_i sin(w_i t + phi_i)``: ``|q| <= a0``,
+    ``|q'| <= a1``, ``|q''| <= a2``, and ``|q(t)| <= min(a0, q0 + a1 t)`` (``q0 >= |q(0)|``; 0
+    without phases).
 
     By the product rule and the triangle inequality, with ``x = t / start`` and
-    ``m(x) = min(a0, a1 start x)``: ``|r'| <= m(x) s'(x) / start + a1 s(x)`` and
+    ``m(x) = min(a0, q0 + a1 start x)``: ``|r'| <= m(x) s'(x) / start + a1 s(x)`` and
     ``|r''| <= m(x) |s''(x)| / start^2 + 2 a1 s'(x) / start + a2 s(x)``; their maxima over
-    ``x`` in [0, 1] (exact, piece by piece on polynomials: ``m`` bends at ``a0 / (a1 start)``,
-    ``s''`` is >= 0 on [0, 1/2], <= 0 after) bound ``r'``, ``r''`` during the fade-in, and at
-    ``x = 1`` they are ``a1``, ``a2``, the bounds after it.
+    ``x`` in [0, 1] (exact, piece by piece on polynomials: ``m`` bends at ``(a0 - q0) / (a1
+    start)``, ``s''`` is >= 0 on [0, 1/2], <= 0 after) bound ``r'``, ``r''`` during the
+    fade-in, and at ``x = 1`` they are ``a1``, ``a2``, the bounds after it.
     """
-    bend = min(1.0, a0 / (a1 * start)) if a1 > 0.0 else 1.0
+    bend = min(1.0, max(0.0, a0 - q0) / (a1 * start)) if a1 > 0.0 else 1.0
     x_s1 = [0.0, *_S1]  # x s'(x)
     x_s2 = [0.0, *_S2]  # x s''(x)
-    velocity = max(_max_on(_combine((a1, x_s1), (a1, _S)), 0.0, bend),
+    rise = ((q0 / start, _S1),) if q0 else ()  # the q0 part of m(x) before the bend
+    velocity = max(_max_on(_combine((a1, x_s1), (a1, _S), *rise), 0.0, bend),
                    _max_on(_combine((a0 / start, _S1), (a1, _S)), bend, 1.0))
     rest = ((2.0 * a1 / start, _S1), (a2, _S))
     cuts = sorted({0.0, bend, 0.5, 1.0})
     acceleration = 0.0
     for lo, hi in zip(cuts, cuts[1:]):
         sign = 1.0 if hi <= 0.5 else -1.0
-        q_term = (sign * a1 / start, x_s2) if hi <= bend else (sign * a0 / (start * start), _S2)
-        acceleration = max(acceleration, _max_on(_combine(q_term, *rest), lo, hi))
+        if hi <= bend:
+            q_terms = ((sign * a1 / start, x_s2),
+                       *(((sign * q0 / (start * start), _S2),) if q0 else ()))
+        else:
+            q_terms = ((sign * a0 / (start * start), _S2),)
+        acceleration = max(acceleration, _max_on(_combine(*q_terms, *rest), lo, hi))
     return velocity, acceleration
+
+
+def excitation_band(values: Mapping[str, object]) -> list[tuple[float, float, float]]:
+    """``(a_i [m], f_i [Hz], phi_i [rad])`` of the excitation's band, ``i = 1..N``:
+    ``f_i = f_lo (f_hi / f_lo)^((i - 1) / (N - 1))`` (``f_1 = f_lo``, ``f_N = f_hi``; N = 1:
+    ``f_lo``), Schroeder phases ``phi_i = -pi i (i - 1) / N``, ``a_i = min(A / (2 pi f_i)^2,
+    a_max)`` (``A = excitation.band_acceleration``, ``a_max =
+    excitation.band_amplitude_max``). The one computation, for the kernel and the envelope."""
+    n = int(values["excitation.components"])  # type: ignore[call-overload]
+    f_lo, f_hi = float(values["excitation.band_low"]), float(values["excitation.band_high"])  # type: ignore[arg-type]
+    accel = float(values["excitation.band_acceleration"])  # type: ignore[arg-type]
+    a_max = float(values["excitation.band_amplitude_max"])  # type: ignore[arg-type]
+    out = []
+    for i in range(1, n + 1):
+        if i == 1:
+            f = f_lo
+        elif i == n:
+            f = f_hi
+        else:
+            f = f_lo * (f_hi / f_lo) ** ((i - 1) / (n - 1))
+        w = 2.0 * math.pi * f
+        out.append((min(accel / (w * w), a_max), f, -math.pi * i * (i - 1) / n))
+    return out
 
 
 def envelope(values: Mapping[str, object]) -> Envelope:
@@ -191,10 +262,15 @@ def envelope(values: Mapping[str, object]) -> Envelope:
       ``|r''| <= (10 / sqrt(3)) |H - L| / Tr^2`` (the peaks of the quintic ramp, reached);
     * sine / multisine: ``r`` in ``c +- sum a_i`` (``c = 0`` for multisine), rates from
       :func:`faded_peaks` with ``a0 = sum a_i``, ``a1 = sum a_i w_i``, ``a2 = sum a_i w_i^2``;
+    * excitation: the step's bounds of its slow part plus the band's: ``r`` in ``[min(L, H) -
+      a0, max(L, H) + a0]``, rates the step's plus :func:`faded_peaks` of the band (``a0 = sum
+      a_i``, ``a1 = sum a_i w_i``, ``a2 = sum a_i w_i^2``, ``q0 = |sum a_i sin(phi_i)|``);
     * constant: ``r = constant.value``, no motion.
     """
     v = values
     scenario = v["scenario"]
+    if scenario == "excitation":
+        return _excitation_envelope(v)
     if scenario == "step":
         low, high, ramp = float(v["step.low"]), float(v["step.high"]), float(v["step.ramp_time"])  # type: ignore[arg-type]
         span = abs(high - low)
@@ -231,16 +307,69 @@ def envelope(values: Mapping[str, object]) -> Envelope:
                     f"{rate_text}, fade-in 'sine.start_time' = {start!r} s")
 
 
+def _excitation_envelope(v: Mapping[str, object]) -> Envelope:
+    low, high = float(v["excitation.low"]), float(v["excitation.high"])  # type: ignore[arg-type]
+    ramp, start = float(v["excitation.ramp_time"]), float(v["excitation.start_time"])  # type: ignore[arg-type]
+    span = abs(high - low)
+    band = excitation_band(v)
+    two_pi = 2.0 * math.pi
+    a0 = sum(a for a, _, _ in band)
+    a1 = sum(a * two_pi * f for a, f, _ in band)
+    a2 = sum(a * (two_pi * f) ** 2 for a, f, _ in band)
+    q0 = min(a0, abs(sum(a * math.sin(phi) for a, _, phi in band)))
+    velocity, acceleration = faded_peaks(a0, a1, a2, start, q0)
+    slow = f"'excitation.low' = {low!r} m, 'excitation.high' = {high!r} m"
+    names = ("band_low", "band_high", "components", "band_acceleration", "band_amplitude_max")
+    units = ("Hz", "Hz", "", "m/s^2", "m")
+    band_text = ", ".join(f"'excitation.{n}' = {v['excitation.' + n]!r}" + (f" {u}" if u else "")
+                          for n, u in zip(names, units))
+    return Envelope(min(low, high) - a0, max(low, high) + a0,
+                    BLEND_PEAK_1 * span / ramp + velocity,
+                    BLEND_PEAK_2 * span / (ramp * ramp) + acceleration,
+                    f"{slow} +- the band's sum of amplitudes {a0:.6g} m ({band_text})",
+                    f"{slow}, 'excitation.ramp_time' = {ramp!r} s; {band_text}, fade-in "
+                    f"'excitation.start_time' = {start!r} s")
+
+
 # ----------------------------------------------------------------------------- rules
+def _ramp_fits(values: Mapping[str, object], prefix: str) -> str | None:
+    ramp, period = values[f"{prefix}.ramp_time"], values[f"{prefix}.period"]
+    if ramp > 0.5 * period:  # type: ignore[operator]
+        return (f"inconsistent parameters: '{prefix}.ramp_time' = {ramp!r} s must be at most "
+                f"half of '{prefix}.period' = {period!r} s (one rise and one fall per period)")
+    return None
+
+
 def ramp_fits_period(values: Mapping[str, object]) -> str | None:
     """Rule ``step.ramp_time <= step.period / 2`` in :class:`ParamGroup` rule form.
 
     Returns an error message naming both parameters, or ``None``.
     """
-    ramp, period = values["step.ramp_time"], values["step.period"]
-    if ramp > 0.5 * period:  # type: ignore[operator]
-        return (f"inconsistent parameters: 'step.ramp_time' = {ramp!r} s must be at most half of "
-                f"'step.period' = {period!r} s (one rise and one fall per period)")
+    return _ramp_fits(values, "step")
+
+
+def excitation_ramp_fits_period(values: Mapping[str, object]) -> str | None:
+    """Rule ``excitation.ramp_time <= excitation.period / 2`` (its slow part, as the step)."""
+    return _ramp_fits(values, "excitation")
+
+
+def band_in_order(values: Mapping[str, object]) -> str | None:
+    """Rule ``excitation.band_low <= excitation.band_high``."""
+    low, high = values["excitation.band_low"], values["excitation.band_high"]
+    if low > high:  # type: ignore[operator]
+        return (f"inconsistent parameters: 'excitation.band_low' = {low!r} Hz must be at most "
+                f"'excitation.band_high' = {high!r} Hz (the band's lowest and highest "
+                f"frequency)")
+    return None
+
+
+def band_below_nyquist(values: Mapping[str, object]) -> str | None:
+    """Rule ``excitation.band_high < 1 / (2 sample_time)`` (the Nyquist frequency)."""
+    high, T = values["excitation.band_high"], values["sample_time"]
+    nyquist = 0.5 / T  # type: ignore[operator]
+    if not high < nyquist:  # type: ignore[operator]
+        return (f"inconsistent parameters: 'excitation.band_high' = {high!r} Hz must be below "
+                f"the Nyquist frequency {nyquist:.6g} Hz of 'sample_time' = {T!r} s")
     return None
 
 
@@ -277,7 +406,8 @@ def within_acceleration(values: Mapping[str, object]) -> str | None:
 
 
 REFERENCE = ParamGroup("reference_gen", REFERENCE_SPECS,
-                       rules=(stroke_rule, ramp_fits_period, inside_stroke, within_velocity,
+                       rules=(stroke_rule, ramp_fits_period, excitation_ramp_fits_period,
+                              band_in_order, band_below_nyquist, inside_stroke, within_velocity,
                               within_acceleration),
                        title="Reference generator")
 

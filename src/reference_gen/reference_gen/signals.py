@@ -2,9 +2,10 @@
 
 Main entry: :class:`ReferenceGenerator` (``evaluate(t)``, ``block(k0, n)``,
 ``transition_to(params, k0)``); the arithmetic is :mod:`reference_gen.kernel`. The formulas of
-every scenario (step, sine, multisine, constant): docs/ARCHITECTURE.md, "The reference formulas";
-the C2 blend of a live change and the limits it keeps: "Transitions and limits" there; why they
-are C2 and start at rest: docs/MODEL.md, "Gaps in the paper, and the values chosen". No rclpy.
+every scenario (step, sine, multisine, constant, excitation): docs/ARCHITECTURE.md, "The
+reference formulas"; the C2 blend of a live change and the limits it keeps: "Transitions and
+limits" there; why they are C2 and start at rest: docs/MODEL.md, "Gaps in the paper, and the
+values chosen". No rclpy.
 """
 from __future__ import annotations
 
@@ -92,7 +93,7 @@ class ReferenceGenerator:
     ------
     ParamError
         If a value is missing, wrong, out of range, or a rule of the group fails (stroke and
-        limits, ``step.ramp_time > step.period / 2``).
+        limits, ``step.ramp_time > step.period / 2``, the excitation's ramp and band).
     """
 
     def __init__(self, params: Mapping[str, object]) -> None:

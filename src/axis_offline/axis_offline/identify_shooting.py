@@ -1,0 +1,174 @@
+"""The multiple-shooting least-squares problem of :func:`axis_offline.identify_fit.fit`.
+
+Main entries: :class:`ShootingProblem` (variables, residuals, the Jacobian's sparsity, bounds),
+:func:`solve` (scipy's trust-region reflective least squares with a sparse finite-difference
+Jacobian) and :func:`covariance` (of the coefficients and the mean load, every segment's state
+marginalised). The problem: docs/IDENTIFICATION.md, "The fit". No rclpy.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .identify_model import FIT_PARAMETERS, STATE_SCALE, shoot
+
+__all__ = ["ShootingProblem", "solve", "covariance", "velocity_guess", "LOAD_SCALE"]
+
+#: the scale of a segment's load force [N] as the optimiser sees it
+LOAD_SCALE = 100.0
+#: a residual that is not finite (the model left its domain): this many noise levels
+NOT_FINITE = 1e3
+
+
+def velocity_guess(y: np.ndarray, T: float, half: int = 5) -> np.ndarray:
+    """A smoothed central-difference velocity of ``y`` (the shooting's first guess of v)."""
+    pad = np.pad(y, half, mode="edge")
+    return (pad[2 * half:] - pad[:-2 * half]) / (2 * half * T)
+
+
+class ShootingProblem:
+    """Segments of ``length`` samples of the recording ``data``, each from its own initial
+    state, joined by continuity defects. Variables ``z``: the free coefficients over their
+    scales, then per segment its state over :data:`STATE_SCALE` and, with ``load_drift``
+    [N/sqrt(s)], its own load force over :data:`LOAD_SCALE` (a slowly varying load, a random
+    walk of that drift between segments; f_0 is then the segments' mean)."""
+
+    def __init__(self, data, theta0: np.ndarray, known: np.ndarray, free_index: np.ndarray,
+                 length: int, load_drift: float | None, load0: float) -> None:
+        self.theta0, self.known, self.length = theta0.copy(), known, length
+        self.free_index = free_index
+        self.scale = np.array([FIT_PARAMETERS[i].scale for i in free_index])
+        self.width = 4 if load_drift is None else 5
+        segments = (len(data) - 1) // length
+        if segments < 2:
+            raise ValueError(f"the training part has {len(data)} samples: too short for two "
+                             f"shooting segments of {length}")
+        self.starts = np.arange(segments, dtype=np.int64) * length
+        idx = self.starts[:, None] + np.arange(length)
+        self.measured = np.stack([data.y[idx], data.P1[idx], data.P2[idx]])  # (3, S, L)
+        self.u = np.ascontiguousarray(data.u, float)
+        self.out = np.empty((segments, length + 1, 4))
+        self.sigma = np.ones(3)
+        self.defect_sigma = np.ones(4)
+        self.load_sigma = (load_drift * np.sqrt(length * data.T)) if load_drift else 1.0
+        v = velocity_guess(data.y, data.T)
+        s = self.starts
+        x0 = np.stack([data.y[s], v[s], data.P1[s], data.P2[s]], axis=1)
+        self.guess = np.concatenate([x0, np.full((segments, 1), load0)], axis=1) \
+            if self.width == 5 else x0
+
+    @property
+    def segments(self) -> int:
+        return len(self.starts)
+
+    @property
+    def p(self) -> int:
+        return len(self.free_index)
+
+    def split(self, z: np.ndarray):
+        """``(theta, x0 (S, 4), load (S,))`` of the variables ``z``."""
+        theta = self.theta0.copy()
+        theta[self.free_index] = z[:self.p] * self.scale
+        seg = z[self.p:].reshape(-1, self.width)
+        x0 = seg[:, :4] * STATE_SCALE
+        load = seg[:, 4] * LOAD_SCALE if self.width == 5 else np.zeros(len(seg))
+        return theta, x0, load
+
+    def z0(self, theta: np.ndarray, segments: np.ndarray) -> np.ndarray:
+        scale = np.append(STATE_SCALE, LOAD_SCALE)[:self.width]
+        return np.concatenate([theta[self.free_index] / self.scale,
+                               (segments / scale).ravel()])
+
+    def predict(self, z: np.ndarray):
+        theta, x0, load = self.split(z)
+        shoot(theta, self.known, np.ascontiguousarray(x0), np.ascontiguousarray(load), self.u,
+              self.starts, self.length, self.out)
+        return self.out, x0, load
+
+    def errors(self, z: np.ndarray) -> np.ndarray:
+        """Prediction minus measurement of y, P1, P2: ``(3, S, L)``."""
+        out, _, _ = self.predict(z)
+        return np.moveaxis(out[:, :self.length, [0, 2, 3]], 2, 0) - self.measured
+
+    def residuals(self, z: np.ndarray) -> np.ndarray:
+        out, x0, load = self.predict(z)
+        L = self.length
+        meas = (np.moveaxis(out[:, :L, [0, 2, 3]], 2, 0) - self.measured) \
+            / self.sigma[:, None, None]
+        parts = [meas.ravel(), ((out[:-1, L, :] - x0[1:]) / self.defect_sigma).ravel()]
+        if self.width == 5:
+            parts.append(np.diff(load) / self.load_sigma)
+        r = np.concatenate(parts)
+        r[~np.isfinite(r)] = NOT_FINITE
+        return r
+
+    def sparsity(self):
+        """Which residual depends on which variable (the coefficients: every residual)."""
+        from scipy.sparse import coo_matrix, hstack
+
+        S, L, W = self.segments, self.length, self.width
+        rows_meas = 3 * S * L
+        seg_of_row = np.tile(np.repeat(np.arange(S), L), 3)  # (channel, segment, j) order
+        r = [np.repeat(np.arange(rows_meas), W)]
+        c = [(seg_of_row[:, None] * W + np.arange(W)).ravel()]
+        d_rows = rows_meas + np.arange((S - 1) * 4)
+        d_seg = np.repeat(np.arange(S - 1), 4)
+        r += [np.repeat(d_rows, W), d_rows]
+        c += [(d_seg[:, None] * W + np.arange(W)).ravel(),
+              (d_seg + 1) * W + np.tile(np.arange(4), S - 1)]
+        n_rows = rows_meas + (S - 1) * 4
+        if W == 5:
+            prior = n_rows + np.arange(S - 1)
+            r += [prior, prior]
+            c += [np.arange(S - 1) * W + 4, np.arange(1, S) * W + 4]
+            n_rows += S - 1
+        r, c = np.concatenate(r), np.concatenate(c)
+        states = coo_matrix((np.ones(len(r)), (r, c)), shape=(n_rows, W * S))
+        return hstack([np.ones((n_rows, self.p)), states]).tocsr()
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        low = np.full(self.p + self.width * self.segments, -np.inf)
+        low[:self.p] = [FIT_PARAMETERS[i].lower / FIT_PARAMETERS[i].scale
+                        for i in self.free_index]
+        return low, np.full_like(low, np.inf)
+
+    def mean_load_weights(self) -> np.ndarray:
+        """The linear functional of ``z`` that is the segments' mean load [N]."""
+        w = np.zeros(self.p + self.width * self.segments)
+        if self.width == 5:
+            w[self.p + 4::self.width] = LOAD_SCALE / self.segments
+        return w
+
+
+def solve(problem: ShootingProblem, z0: np.ndarray, max_nfev: int):
+    from scipy.optimize import least_squares
+
+    low, high = problem.bounds()
+    finite = np.isfinite(low)
+    z0 = z0.copy()
+    z0[finite] = np.maximum(z0[finite], low[finite] + 1e-6)
+    return least_squares(problem.residuals, z0, jac_sparsity=problem.sparsity(),
+                         bounds=(low, high), method="trf", tr_solver="lsmr", x_scale="jac",
+                         ftol=1e-8, xtol=1e-8, gtol=1e-8, max_nfev=max_nfev)
+
+
+def covariance(problem: ShootingProblem, solution) -> np.ndarray:
+    """Covariance of the free coefficients (their physical units) and, last, the mean load
+    [N]: ``s^2 E^T (J^T J)^-1 E`` for the functionals E, with the residual variance s^2.
+    A direction the data do not determine gives an infinite variance."""
+    from scipy.sparse import diags
+    from scipy.sparse.linalg import splu
+
+    jac = solution.jac
+    H = (jac.T @ jac).tocsc()
+    d = H.diagonal()
+    H = (H + diags(1e-12 * max(float(d.max()), 1e-300) * np.ones(len(d)))).tocsc()
+    E = np.zeros((H.shape[0], problem.p + 1))
+    E[:problem.p, :problem.p] = np.diag(problem.scale)
+    E[:, -1] = problem.mean_load_weights()
+    dof = max(len(solution.fun) - len(solution.x), 1)
+    s2 = 2.0 * solution.cost / dof
+    try:
+        X = splu(H).solve(E)
+    except RuntimeError:  # exactly singular
+        return np.full((problem.p + 1, problem.p + 1), np.inf)
+    return s2 * (E.T @ X)
