@@ -193,3 +193,44 @@ def test_cli_refuses_bad_options_in_one_line(tmp_path, capsys):
         err = capsys.readouterr().err.strip()
         assert message in err and err.count("\n") == 0, err
     assert not (tmp_path / "o").exists()
+
+
+def test_tuning_for_the_axis_covers_its_intervals_widened_to_the_checked_accuracy(tmp_path):
+    from axis_offline.plant_tune import axis_runs, score
+
+    data, _ = _recording(3.0, CONSTANT + AXIS, sensed=False)
+    _save_npy(tmp_path / "run.npy", data)
+    assert main(["fit", str(tmp_path / "run.npy"), "--out", str(tmp_path / "out")]) == 0
+    runs = axis_runs(tmp_path / "out" / "plant.yaml")
+    assert len(runs) == 18 and runs[0][0] == "step centre" and runs[9][0] == "sine centre"
+    masses = sorted({float(s.split("=")[1]) for _, sets in runs for s in sets
+                     if s.startswith("hydraulic_plant/load_mass=")})
+    # noise-free data: the 95 % interval is far inside 5 %, so the corners are at +-5 %
+    assert masses == pytest.approx([38.0, 40.0, 42.0], rel=1e-5)
+    ok = {"status": "ok", "bound_violations": 0, "fault_time": None,
+          "metrics": {"bounds_held": True, "max_abs_z1": 4e-6}}
+    bad = {"status": "controller_fault", "bound_violations": 0, "fault_time": 5.0,
+           "metrics": {"bounds_held": None, "max_abs_z1": None}}
+    assert score([ok, ok], 1e-5, 20.0)["objective"] == pytest.approx(0.4)
+    later = score([ok, dict(bad, fault_time=15.0)], 1e-5, 20.0)
+    assert later["failed"] == 1 and later["objective"] < score([ok, bad], 1e-5, 20.0)["objective"]
+
+
+@pytest.mark.parametrize("method", ["cma", "random"])
+def test_tuning_for_the_axis_writes_a_preset_with_the_asked_accuracy(tmp_path, method, capsys):
+    from axis_offline.plant_tune import main as tune
+
+    data, _ = _recording(3.0, CONSTANT + AXIS, sensed=False)
+    _save_npy(tmp_path / "run.npy", data)
+    assert main(["fit", str(tmp_path / "run.npy"), "--out", str(tmp_path / "out")]) == 0
+    status = tune(["--plant", str(tmp_path / "out" / "plant.yaml"), "--accuracy", "100e-6",
+                   "--method", method, "--budget", "3", "--duration", "0.5",
+                   "--out", str(tmp_path / "tuned.yaml")])
+    out = capsys.readouterr().out
+    assert status == 0 and f"{method}, 3 candidates" in out, out
+    preset = resolve(params_file=tmp_path / "tuned.yaml")
+    assert preset.controller["phi1_final"] == 100e-6
+    assert preset.controller["phi1_initial"] >= 200e-6
+    assert preset.plant["load_mass"] == pytest.approx(40.0, rel=1e-6)  # the identified axis
+    assert tune(["--plant", str(tmp_path / "none.yaml")]) == 2
+    assert "--plant" in capsys.readouterr().err

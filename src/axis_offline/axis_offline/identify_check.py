@@ -105,15 +105,42 @@ def check_axis(label: str, plant_sets: Sequence[str], timing: str, duration: flo
     fit_ok = all(result.validation_fit[c] >= g for c, g in FIT_GOALS.items())
     return {"axis": label, "timing": timing, "sets": list(plant_sets), "seconds": seconds,
             "parameters": rows, "validation_fit": result.validation_fit, "fit_ok": fit_ok,
-            "ok": fit_ok and all(r["ok"] for r in rows.values()), "warnings": result.warnings}
+            "ok": fit_ok and all(r["ok"] for r in rows.values()), "warnings": result.warnings,
+            "control": control_gain(result, plant_sets, timing)}
+
+
+def control_gain(result, plant_sets: Sequence[str], timing: str,
+                 duration: float = 40.0) -> dict:
+    """The paper's two cases on the true axis with AAPPC's nominal model from Table 1 and from
+    the identification (its ppc_controller section): steady M_e of each and their ratio."""
+    from .batch import run_batch
+    from .identify_report import plant_sections
+
+    model = [f"ppc_controller/{n}={v!r}"
+             for n, v in plant_sections(result)["ppc_controller"].items()]
+    late = ["hydraulic_plant/command_delay=1", "ppc_controller/delay_compensation=1"] \
+        if timing == "realtime" else []
+    configs = [resolve(scenario=s, controller="aappc", sets=list(plant_sets) + late + extra)
+               for s in ("step", "sine") for extra in ([], model)]
+    runs = run_batch(configs, duration)
+    out = {}
+    for i, s in enumerate(("step", "sine")):
+        nominal, identified = runs[2 * i], runs[2 * i + 1]
+        m_n, m_i = nominal["metrics"]["max_abs_z1"], identified["metrics"]["max_abs_z1"]
+        out[s] = {"nominal": m_n, "identified": m_i, "status": [nominal["status"],
+                                                             identified["status"]],
+                  "ratio": (m_i / m_n) if m_n and m_i is not None else None}
+    return out
 
 
 def _line(r: dict) -> str:
     cells = " ".join(f"{100 * p['error']:+6.1f}{'?' if p['undetermined'] else ' '}"
                      for p in r["parameters"].values())
     f = r["validation_fit"]
+    ratios = " ".join("n/a" if c["ratio"] is None else f"{c['ratio']:.2f}"
+                      for c in r["control"].values())
     return (f"{r['axis']:>9} {r['timing']:>8} {cells}  {f['y']:5.1f} {f['P1']:5.1f} "
-            f"{f['P2']:5.1f} {r['seconds']:5.1f} {'ok' if r['ok'] else 'MISSED'}")
+            f"{f['P2']:5.1f} {r['seconds']:5.1f} {ratios:>9} {'ok' if r['ok'] else 'MISSED'}")
 
 
 def main(argv=None) -> int:
@@ -129,8 +156,8 @@ def main(argv=None) -> int:
     parser.add_argument("--json", default=None, metavar="FILE")
     args = parser.parse_args(argv)
     head = " ".join(f"{q.symbol:>7}" for q in FIT_PARAMETERS)
-    print(f"{'axis':>9} {'timing':>8} {head}  fit y    P1    P2  fit s  (errors in %, ? = "
-          f"flagged undetermined)", flush=True)
+    print(f"{'axis':>9} {'timing':>8} {head}  fit y    P1    P2  fit s  M_e ratio (errors "
+          f"in %, ? = flagged; M_e ratio: identified / nominal model, step and sine)", flush=True)
     results = []
     for timing in args.timing or ["lockstep"]:
         for i, (label, sets) in enumerate(axis_points(args.spec, args.axes, args.corners)):

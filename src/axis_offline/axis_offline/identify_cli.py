@@ -141,7 +141,8 @@ def _experiment(args) -> int:
             signal.signal(s, handler)
     if status == 0:
         print(f"{PROG}: experiment recorded in {args.out}; identify it with: "
-              f"scripts/identify.sh fit {args.out} --out {os.path.join(args.out, 'identified')}",
+              f"scripts/identify.sh fit {os.path.join(args.out, 'run')} --out "
+              f"{os.path.join(args.out, 'identified')}",
               flush=True)
     return status if status >= 0 else 128 - status
 

@@ -99,7 +99,8 @@ class ShootingProblem:
             parts.append(np.diff(load) / self.load_sigma)
         r = np.concatenate(parts)
         r[~np.isfinite(r)] = NOT_FINITE
-        return r
+        # a trial step far off (the model near its domain's edge): large, but its square finite
+        return np.clip(r, -1e100, 1e100)
 
     def sparsity(self):
         """Which residual depends on which variable (the coefficients: every residual)."""

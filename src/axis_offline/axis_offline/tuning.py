@@ -327,6 +327,11 @@ def robust_main(args, argv) -> int:
 
 
 def main(argv=None) -> int:
+    argv_list = sys.argv[1:] if argv is None else list(argv)
+    if any(a == "--plant" or a.startswith("--plant=") for a in argv_list):
+        from axis_offline.plant_tune import main as plant_main  # tuning for an identified axis
+
+        return plant_main(argv_list)
     ap = argparse.ArgumentParser(prog="tune.sh", description=__doc__.split("\n")[0])
     ap.add_argument("--controller", choices=[c for c in SEARCHES if c in LAWS], default="aappc",
                     help="the law whose preset is tuned (aappc: AAPPC and AAC together)")
