@@ -253,7 +253,7 @@
       components: 8  # Excitation: number of sines in its band, log-spaced from band_low to band_high with Schroeder phases -pi i (i - 1) / N (1: band_low alone) [1]
       band_low: 2.0  # Excitation: lowest frequency of its band [Hz]
       band_high: 40.0  # Excitation: highest frequency of its band (below the Nyquist frequency of sample_time) [Hz]
-      band_acceleration: 1.0  # Excitation: acceleration amplitude of each sine of its band, a_i = min(this / (2 pi f_i)^2, band_amplitude_max); 0 turns the band off. The default (8 sines: r'' up to 5.7 m/s^2) is beyond the default limits.max_acceleration (1.5 m/s^2) and refused: an identification experiment raises that limit explicitly [m/s^2]
+      band_acceleration: 5.0  # Excitation: acceleration amplitude of each sine of its band, a_i = min(this / (2 pi f_i)^2, band_amplitude_max); 0 turns the band off. The default (8 sines: r'' up to 19.2 m/s^2, pressure swings well above 20 kPa of sensor noise) is beyond the default limits.max_acceleration (1.5 m/s^2) and refused: an identification experiment raises that limit explicitly [m/s^2]
       band_amplitude_max: 0.0005  # Excitation: largest amplitude of a sine of its band (caps the low frequencies) [m]
       start_time: 1.0  # Excitation: duration of the smooth (C2) fade-in of its band from rest [s]
     stroke:

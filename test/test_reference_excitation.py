@@ -22,9 +22,11 @@ from reference_gen.signals import ReferenceGenerator
 
 pytestmark = pytest.mark.unit
 
-#: the default limits refuse the default excitation (peak |r''| 5.7 m/s^2): raised here
+#: the default limits refuse the excitation (here 1 m/s^2 per sine: peak |r''| 5.7 m/s^2;
+#: the default 5 m/s^2 asks 19.2): raised here
 WIDE = {"limits.max_acceleration": 10.0}
-DEFAULT = REFERENCE.preset("default")
+#: the preset with a band of 1 m/s^2 per sine, the level these cases were written for
+DEFAULT = {**REFERENCE.preset("default"), "excitation.band_acceleration": 1.0}
 T = DEFAULT["sample_time"]
 EPS = np.finfo(float).eps
 TWO_PI = 2.0 * math.pi

@@ -28,6 +28,8 @@ CORRELATION_LIMIT = 0.95
 LOAD_DRIFT = 100.0
 #: a sine that explains this share of the segment loads' variance is the load's periodic part
 PERIODIC_SHARE = 0.8
+#: the first pass fits every COARSE_STRIDE-th segment alone
+COARSE_STRIDE = 3
 _Z95 = 1.959963984540054
 _CHANNELS = ("y", "P1", "P2")
 
@@ -231,17 +233,25 @@ def fit(data: Signals, nominal: Mapping[str, object], free: Sequence[str] = DEFA
     if per_segment:
         theta0[names.index(load_name)] = 0.0
     train = int(len(data) * train_share)
-    problem = ShootingProblem(data.part(0, train), theta0, known, free_index, segment_samples,
-                              load_drift if per_segment else None, load0)
-    problem.sigma = np.array([_noise_level(data.y, 1e-9), _noise_level(data.P1, 1e2),
-                              _noise_level(data.P2, 1e2)])
-    problem.defect_sigma = _defect_sigma(problem.sigma, data.T)
-    solution = solve(problem, problem.z0(theta0, problem.guess), max_nfev)
-    # second pass: weights from the residuals' own levels, so that J^T J gives covariances
-    err = problem.errors(solution.x)
+    part = data.part(0, train)
+    drift = load_drift if per_segment else None
+    # first every third segment alone (no defects: a third of the work, and a first guess far
+    # off cannot be dragged along by the joins), weighted by noise levels from the data
+    coarse = ShootingProblem(part, theta0, known, free_index, segment_samples, drift, load0,
+                             stride=COARSE_STRIDE)
+    coarse.sigma = np.array([_noise_level(data.y, 1e-9), _noise_level(data.P1, 1e2),
+                             _noise_level(data.P2, 1e2)])
+    first = solve(coarse, coarse.z0(theta0, coarse.guess), max_nfev)
+    theta1, _, load1 = coarse.split(first.x)
+    err = coarse.errors(first.x)
+    # then every segment, joined, from there, weighted by the residuals' own levels (so that
+    # J^T J gives the covariance)
+    problem = ShootingProblem(part, theta0, known, free_index, segment_samples, drift,
+                              np.interp(np.arange((train - 1) // segment_samples),
+                                        np.arange(len(load1)) * COARSE_STRIDE, load1))
     problem.sigma = np.maximum(np.sqrt(np.nanmean(err ** 2, axis=(1, 2))), [1e-9, 1e2, 1e2])
     problem.defect_sigma = _defect_sigma(problem.sigma, data.T)
-    solution = solve(problem, solution.x, max_nfev)
+    solution = solve(problem, problem.z0(theta1, problem.guess), max_nfev)
     theta, _, load = problem.split(solution.x)
     cov = covariance(problem, solution)
     # the estimates in ``free`` order: the coefficients, the mean load where it is per segment

@@ -27,43 +27,52 @@ __all__ = ["FitParameter", "FIT_PARAMETERS", "DEFAULT_FREE", "KNOWN", "STATE_SCA
 @dataclass(frozen=True)
 class FitParameter:
     """A coefficient of the model: the plant parameter it sets (``plant``), its symbol and
-    unit, the scale the optimiser sees it in, its lower bound, the controller parameters that
-    take the estimate (the nominal model) and the excitation that determines it."""
+    unit, the scale the optimiser sees it in, the range a fit searches (``span``: factors of
+    the nominal value, or of the scale where the nominal is smaller; None: unbounded), the
+    controller parameters that take the estimate (the nominal model) and the excitation that
+    determines it."""
 
     plant: str
     symbol: str
     unit: str
     scale: float
-    lower: float
+    span: tuple[float, float] | None
     controller: tuple[str, ...]
     excitation: str
+
+    def limits(self, nominal: float) -> tuple[float, float]:
+        """``(low, high)`` a fit searches, around the nominal value."""
+        if self.span is None:
+            return -math.inf, math.inf
+        ref = max(abs(nominal), 0.1 * self.scale)
+        return self.span[0] * ref, self.span[1] * ref
 
 
 #: Every coefficient a fit can estimate, in the order of the model's theta vector.
 FIT_PARAMETERS = (
-    FitParameter("load_mass", "m", "kg", 30.0, 1e-3, ("load_mass",),
+    FitParameter("load_mass", "m", "kg", 30.0, (0.2, 5.0), ("load_mass",),
                  "accelerations: a band of 5-40 Hz at a few 0.1 mm"),
-    FitParameter("bulk_modulus", "beta_e", "Pa", 7e8, 1e6, ("bulk_modulus",),
+    FitParameter("bulk_modulus", "beta_e", "Pa", 7e8, (0.2, 5.0), ("bulk_modulus",),
                  "fast pressure transients (V dP/dt / beta_e next to the flow A v): the band "
                  "above 20 Hz, where the oil spring carries the load's acceleration"),
-    FitParameter("flow_gain", "k_q", "m^4/(s V sqrt(N))", 7.937e-8, 1e-12, ("flow_gain",),
+    FitParameter("flow_gain", "k_q", "m^4/(s V sqrt(N))", 7.937e-8, (0.2, 5.0), ("flow_gain",),
                  "valve openings of both signs over a range of pressure drops"),
-    FitParameter("internal_leakage.offset", "C_t", "m^5/(N s)", 7e-12, 0.0,
+    FitParameter("internal_leakage.offset", "C_t", "m^5/(N s)", 7e-12, (0.0, 20.0),
                  ("backstepping.internal_leakage",),
                  "holds under a load (a steady pressure difference with the piston at rest)"),
-    FitParameter("viscous_friction.offset", "a_1", "N s/m", 4000.0, 0.0,
+    FitParameter("viscous_friction.offset", "a_1", "N s/m", 4000.0, (0.0, 10.0),
                  ("velocity_observer.viscous_friction", "backstepping.viscous_friction"),
                  "motion over a range of speeds (slow ramps and fast sweeps)"),
-    FitParameter("coulomb_friction.offset", "a_2", "N", 100.0, 0.0,
+    FitParameter("coulomb_friction.offset", "a_2", "N", 100.0, (0.0, 10.0),
                  ("velocity_observer.coulomb_friction", "backstepping.coulomb_friction"),
                  "slow ramps through zero velocity in both directions"),
-    FitParameter("stribeck_friction.offset", "a_3", "N", 100.0, 0.0,
+    FitParameter("stribeck_friction.offset", "a_3", "N", 100.0, (0.0, 10.0),
                  ("velocity_observer.stribeck_friction", "backstepping.stribeck_friction"),
                  "very slow motion (|v| < 10 mm/s), where the Stribeck term lives"),
-    FitParameter("load_force.offset", "f_0", "N", 1000.0, -math.inf,
+    FitParameter("load_force.offset", "f_0", "N", 1000.0, None,
                  ("backstepping.load_force",),
                  "holds and slow motion (the pressure difference at rest carries it)"),
-    FitParameter("supply_pressure", "P_s", "Pa", 1e7, 0.0, ("supply_pressure",),
+    FitParameter("supply_pressure", "P_s", "Pa", 1e7, (0.5, 2.0), ("supply_pressure",),
                  "large openings of both signs (the flow's square root of P_s - P1 and "
                  "P1 - P_r)"),
 )

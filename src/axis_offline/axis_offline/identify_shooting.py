@@ -33,8 +33,9 @@ class ShootingProblem:
     walk of that drift between segments; f_0 is then the segments' mean)."""
 
     def __init__(self, data, theta0: np.ndarray, known: np.ndarray, free_index: np.ndarray,
-                 length: int, load_drift: float | None, load0: float) -> None:
+                 length: int, load_drift: float | None, load0, stride: int = 1) -> None:
         self.theta0, self.known, self.length = theta0.copy(), known, length
+        self.theta_nominal = theta0.copy()
         self.free_index = free_index
         self.scale = np.array([FIT_PARAMETERS[i].scale for i in free_index])
         self.width = 4 if load_drift is None else 5
@@ -42,19 +43,22 @@ class ShootingProblem:
         if segments < 2:
             raise ValueError(f"the training part has {len(data)} samples: too short for two "
                              f"shooting segments of {length}")
-        self.starts = np.arange(segments, dtype=np.int64) * length
+        # every stride-th segment; only adjacent segments are joined by defects
+        self.joined = stride == 1
+        self.starts = np.arange(0, segments, stride, dtype=np.int64) * length
+        segments = len(self.starts)
         idx = self.starts[:, None] + np.arange(length)
         self.measured = np.stack([data.y[idx], data.P1[idx], data.P2[idx]])  # (3, S, L)
         self.u = np.ascontiguousarray(data.u, float)
         self.out = np.empty((segments, length + 1, 4))
         self.sigma = np.ones(3)
         self.defect_sigma = np.ones(4)
-        self.load_sigma = (load_drift * np.sqrt(length * data.T)) if load_drift else 1.0
+        self.load_sigma = (load_drift * np.sqrt(stride * length * data.T)) if load_drift else 1.0
         v = velocity_guess(data.y, data.T)
         s = self.starts
         x0 = np.stack([data.y[s], v[s], data.P1[s], data.P2[s]], axis=1)
-        self.guess = np.concatenate([x0, np.full((segments, 1), load0)], axis=1) \
-            if self.width == 5 else x0
+        loads = np.broadcast_to(np.asarray(load0, float), (segments,)).reshape(-1, 1)
+        self.guess = np.concatenate([x0, loads], axis=1) if self.width == 5 else x0
 
     @property
     def segments(self) -> int:
@@ -94,7 +98,9 @@ class ShootingProblem:
         L = self.length
         meas = (np.moveaxis(out[:, :L, [0, 2, 3]], 2, 0) - self.measured) \
             / self.sigma[:, None, None]
-        parts = [meas.ravel(), ((out[:-1, L, :] - x0[1:]) / self.defect_sigma).ravel()]
+        parts = [meas.ravel()]
+        if self.joined:
+            parts.append(((out[:-1, L, :] - x0[1:]) / self.defect_sigma).ravel())
         if self.width == 5:
             parts.append(np.diff(load) / self.load_sigma)
         r = np.concatenate(parts)
@@ -111,12 +117,14 @@ class ShootingProblem:
         seg_of_row = np.tile(np.repeat(np.arange(S), L), 3)  # (channel, segment, j) order
         r = [np.repeat(np.arange(rows_meas), W)]
         c = [(seg_of_row[:, None] * W + np.arange(W)).ravel()]
-        d_rows = rows_meas + np.arange((S - 1) * 4)
-        d_seg = np.repeat(np.arange(S - 1), 4)
-        r += [np.repeat(d_rows, W), d_rows]
-        c += [(d_seg[:, None] * W + np.arange(W)).ravel(),
-              (d_seg + 1) * W + np.tile(np.arange(4), S - 1)]
-        n_rows = rows_meas + (S - 1) * 4
+        n_rows = rows_meas
+        if self.joined:
+            d_rows = rows_meas + np.arange((S - 1) * 4)
+            d_seg = np.repeat(np.arange(S - 1), 4)
+            r += [np.repeat(d_rows, W), d_rows]
+            c += [(d_seg[:, None] * W + np.arange(W)).ravel(),
+                  (d_seg + 1) * W + np.tile(np.arange(4), S - 1)]
+            n_rows += (S - 1) * 4
         if W == 5:
             prior = n_rows + np.arange(S - 1)
             r += [prior, prior]
@@ -127,10 +135,17 @@ class ShootingProblem:
         return hstack([np.ones((n_rows, self.p)), states]).tocsr()
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The coefficients within :meth:`FitParameter.limits` of their nominal values (a
+        model far outside them is not this axis, and its stiffness may leave the integrator's
+        stable range: a fit let free went to m = 1.8 kg there and stalled on non-finite
+        segments); the states unbounded."""
         low = np.full(self.p + self.width * self.segments, -np.inf)
-        low[:self.p] = [FIT_PARAMETERS[i].lower / FIT_PARAMETERS[i].scale
-                        for i in self.free_index]
-        return low, np.full_like(low, np.inf)
+        high = np.full_like(low, np.inf)
+        for j, i in enumerate(self.free_index):
+            q = FIT_PARAMETERS[i]
+            lo, hi = q.limits(float(self.theta_nominal[i]))
+            low[j], high[j] = lo / q.scale, hi / q.scale
+        return low, high
 
     def mean_load_weights(self) -> np.ndarray:
         """The linear functional of ``z`` that is the segments' mean load [N]."""
@@ -144,9 +159,12 @@ def solve(problem: ShootingProblem, z0: np.ndarray, max_nfev: int):
     from scipy.optimize import least_squares
 
     low, high = problem.bounds()
-    finite = np.isfinite(low)
     z0 = z0.copy()
-    z0[finite] = np.maximum(z0[finite], low[finite] + 1e-6)
+    inside = 1e-6 * np.maximum(1.0, np.abs(z0))
+    finite = np.isfinite(low)
+    z0[finite] = np.maximum(z0[finite], low[finite] + inside[finite])
+    finite = np.isfinite(high)
+    z0[finite] = np.minimum(z0[finite], high[finite] - inside[finite])
     return least_squares(problem.residuals, z0, jac_sparsity=problem.sparsity(),
                          bounds=(low, high), method="trf", tr_solver="lsmr", x_scale="jac",
                          ftol=1e-8, xtol=1e-8, gtol=1e-8, max_nfev=max_nfev)

@@ -87,11 +87,12 @@ REFERENCE_SPECS = (
     ParamSpec("excitation.band_high", 40.0, "Hz",
               "Excitation: highest frequency of its band (below the Nyquist frequency of "
               "sample_time)", min=0.0, min_exclusive=True, max=BAND_FREQUENCY_MAX),
-    ParamSpec("excitation.band_acceleration", 1.0, "m/s^2",
+    ParamSpec("excitation.band_acceleration", 5.0, "m/s^2",
               "Excitation: acceleration amplitude of each sine of its band, a_i = min(this / "
               "(2 pi f_i)^2, band_amplitude_max); 0 turns the band off. The default (8 sines: "
-              "r'' up to 5.7 m/s^2) is beyond the default limits.max_acceleration (1.5 m/s^2) "
-              "and refused: an identification experiment raises that limit explicitly",
+              "r'' up to 19.2 m/s^2, pressure swings well above 20 kPa of sensor noise) is "
+              "beyond the default limits.max_acceleration (1.5 m/s^2) and refused: an "
+              "identification experiment raises that limit explicitly",
               min=0.0, max=1e4),
     ParamSpec("excitation.band_amplitude_max", 5e-4, "m",
               "Excitation: largest amplitude of a sine of its band (caps the low frequencies)",
