@@ -78,6 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="a nominal value or the geometry (plant parameter names; repeatable)")
     ft.add_argument("--fix", default="", metavar="NAME,...",
                     help="coefficients held at their nominal values instead of fitted")
+    ft.add_argument("--free-damping", action="store_true",
+                    help="with a nominal valve (valve.natural_frequency > 0): also fit its "
+                         "damping ratio")
     ft.add_argument("--segment", type=int, default=100, metavar="N",
                     help="samples per shooting segment (default 100 = 50 ms at 0.5 ms)")
     ft.add_argument("--train-share", type=float, default=0.7, metavar="F",
@@ -150,7 +153,7 @@ def _experiment(args) -> int:
 def _fit(args) -> int:
     from .identify_data import DataError, load_signals
     from .identify_fit import fit
-    from .identify_model import DEFAULT_FREE
+    from .identify_model import DEFAULT_FREE, VALVE
     from .identify_report import write_outputs
 
     try:
@@ -158,10 +161,14 @@ def _fit(args) -> int:
     except ParamError as exc:
         return fail(PROG, str(exc))
     fixed = [n.strip() for n in args.fix.split(",") if n.strip()]
-    unknown = [n for n in fixed if n not in DEFAULT_FREE]
+    unknown = [n for n in fixed if n not in DEFAULT_FREE + VALVE]
     if unknown:
         return fail(PROG, f"--fix {', '.join(unknown)}: not a coefficient of the model "
-                          f"({', '.join(DEFAULT_FREE)})")
+                          f"({', '.join(DEFAULT_FREE + VALVE)})")
+    # a nominal valve that is not ideal: its natural frequency is fitted too (the damping
+    # ratio only with --free-damping)
+    valve = float(nominal["valve.natural_frequency"]) > 0.0  # type: ignore[arg-type]
+    extra = [VALVE[0]] + ([VALVE[1]] if args.free_damping else []) if valve else []
     if args.segment < 10:
         return fail(PROG, f"--segment {args.segment}: at least 10 samples")
     if not 0.2 <= args.train_share <= 0.95:
@@ -174,7 +181,7 @@ def _fit(args) -> int:
         return fail(PROG, f"{args.recording}: sampled at {data.T:g} s, the model at "
                           f"{nominal['sample_time']} s (--set sample_time={data.T:g})")
     try:
-        result = fit(data, nominal, [n for n in DEFAULT_FREE if n not in fixed],
+        result = fit(data, nominal, [n for n in DEFAULT_FREE + tuple(extra) if n not in fixed],
                      args.segment, args.train_share)
     except ValueError as exc:
         return fail(PROG, f"{args.recording}: {exc}")

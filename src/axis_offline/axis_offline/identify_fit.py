@@ -14,8 +14,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from .identify_model import DEFAULT_FREE, FIT_PARAMETERS, STATE_SCALE, free_run, known_of, \
-    theta_of
+from .identify_model import DEFAULT_FREE, FIT_PARAMETERS, STATE_SCALE, VALVE, free_run, \
+    known_of, theta_of
 from .identify_shooting import NOT_FINITE, ShootingProblem, covariance, solve, velocity_guess
 
 __all__ = ["Signals", "FitResult", "fit", "fit_percent", "load_profile", "INTERVAL_SHARE", "CORRELATION_LIMIT"]
@@ -181,6 +181,9 @@ def _validation(theta, known, data: Signals, length: int, t0: float = 0.0,
 
     v = velocity_guess(data.y, data.T)
     x_init = np.array([data.y[0], v[0], data.P1[0], data.P2[0]])
+    if theta[9] > 0.0:  # the spool at the first command, at rest
+        x_init = np.append(x_init, [data.u[0], 0.0])
+    scale = STATE_SCALE[:len(x_init)]
     head = np.stack([data.y[:length], data.P1[:length], data.P2[:length]])
     sig = np.array([_noise_level(data.y, 1e-9), _noise_level(data.P1, 1e2),
                     _noise_level(data.P2, 1e2)])
@@ -192,12 +195,12 @@ def _validation(theta, known, data: Signals, length: int, t0: float = 0.0,
                                               + profile["phase"])
 
     def res(x):
-        run = free_run(theta, known, x * STATE_SCALE, u, force[:length - 1])
+        run = free_run(theta, known, x * scale, u, force[:length - 1])
         r = ((run[:, [0, 2, 3]].T - head) / sig[:, None]).ravel()
         r[~np.isfinite(r)] = NOT_FINITE
         return r
 
-    x0 = least_squares(res, x_init / STATE_SCALE, method="lm").x * STATE_SCALE
+    x0 = least_squares(res, x_init / scale, method="lm").x * scale
     run = free_run(theta, known, x0, data.u[:-1], force[:-1])
     traces = {"t": np.arange(len(data)) * data.T}
     scores = {}
@@ -229,6 +232,10 @@ def fit(data: Signals, nominal: Mapping[str, object], free: Sequence[str] = DEFA
     coeffs = tuple(n for n in free if not (per_segment and n == load_name))
     free_index = np.array([names.index(n) for n in coeffs], dtype=np.int64)
     theta0, known = theta_of(nominal), known_of(nominal)
+    valve = bool(theta0[names.index("valve.natural_frequency")] > 0.0)
+    if not valve and any(n in VALVE for n in free):
+        raise ValueError("the valve's coefficients need a nominal valve (--set "
+                         "valve.natural_frequency=HZ): the model's valve is ideal")
     load0 = float(theta0[names.index(load_name)])
     if per_segment:
         theta0[names.index(load_name)] = 0.0
@@ -238,7 +245,7 @@ def fit(data: Signals, nominal: Mapping[str, object], free: Sequence[str] = DEFA
     # first every third segment alone (no defects: a third of the work, and a first guess far
     # off cannot be dragged along by the joins), weighted by noise levels from the data
     coarse = ShootingProblem(part, theta0, known, free_index, segment_samples, drift, load0,
-                             stride=COARSE_STRIDE)
+                             stride=COARSE_STRIDE, valve=valve)
     coarse.sigma = np.array([_noise_level(data.y, 1e-9), _noise_level(data.P1, 1e2),
                              _noise_level(data.P2, 1e2)])
     first = solve(coarse, coarse.z0(theta0, coarse.guess), max_nfev)
@@ -248,9 +255,10 @@ def fit(data: Signals, nominal: Mapping[str, object], free: Sequence[str] = DEFA
     # J^T J gives the covariance)
     problem = ShootingProblem(part, theta0, known, free_index, segment_samples, drift,
                               np.interp(np.arange((train - 1) // segment_samples),
-                                        np.arange(len(load1)) * COARSE_STRIDE, load1))
+                                        np.arange(len(load1)) * COARSE_STRIDE, load1),
+                              valve=valve)
     problem.sigma = np.maximum(np.sqrt(np.nanmean(err ** 2, axis=(1, 2))), [1e-9, 1e2, 1e2])
-    problem.defect_sigma = _defect_sigma(problem.sigma, data.T)
+    problem.defect_sigma = _defect_sigma(problem.sigma, data.T, problem.nx)
     solution = solve(problem, problem.z0(theta1, problem.guess), max_nfev)
     theta, _, load = problem.split(solution.x)
     cov = covariance(problem, solution)
@@ -288,10 +296,12 @@ def fit(data: Signals, nominal: Mapping[str, object], free: Sequence[str] = DEFA
         load if per_segment else None, profile)
 
 
-def _defect_sigma(sigma: np.ndarray, T: float) -> np.ndarray:
+def _defect_sigma(sigma: np.ndarray, T: float, nx: int = 4) -> np.ndarray:
     """The continuity defects' scale: each state's measurement noise, v's from y's over ten
     samples. As soft as a measurement: a segment may start off its predecessor's end by what
     the sensors cannot see, so that a slow disturbance the model does not hold (a drifting
     load, a flow offset) is absorbed there instead of biasing the coefficients (with a tenth
     of it, the paper's time-varying load and flows moved m and beta_e by 16 %)."""
-    return np.array([sigma[0], sigma[0] / (10 * T), sigma[1], sigma[2]])
+    # the spool's (not measured): 1 % of the command range, and that over ten samples
+    spool = [0.1, 0.1 / (10 * T)] if nx == 6 else []
+    return np.array([sigma[0], sigma[0] / (10 * T), sigma[1], sigma[2], *spool])

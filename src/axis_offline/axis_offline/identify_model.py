@@ -20,8 +20,8 @@ import numpy as np
 from axis_common.jit import njit
 from numba import prange
 
-__all__ = ["FitParameter", "FIT_PARAMETERS", "DEFAULT_FREE", "KNOWN", "STATE_SCALE",
-           "theta_of", "known_of", "shoot", "free_run"]
+__all__ = ["FitParameter", "FIT_PARAMETERS", "DEFAULT_FREE", "VALVE", "KNOWN", "STATE_SCALE",
+           "theta_of", "known_of", "shoot", "shoot_valve", "free_run"]
 
 
 @dataclass(frozen=True)
@@ -75,17 +75,29 @@ FIT_PARAMETERS = (
     FitParameter("supply_pressure", "P_s", "Pa", 1e7, (0.5, 2.0), ("supply_pressure",),
                  "large openings of both signs (the flow's square root of P_s - P1 and "
                  "P1 - P_r)"),
+    # the servo valve's spool (docs/MODEL.md, "The real axis"): fitted where the nominal valve
+    # is not ideal (valve.natural_frequency > 0); the controller's valve-lag term needs
+    # delay_compensation = 1, so plant.yaml gives the estimate to the plant only
+    FitParameter("valve.natural_frequency", "f_n", "Hz", 100.0, (0.2, 5.0), (),
+                 "a band up to and above a third of the valve's bandwidth (the spool's phase "
+                 "lag shows in the pressures' response to the command)"),
+    FitParameter("valve.damping_ratio", "zeta", "1", 0.7, (0.1, 4.0), (),
+                 "a band around the valve's bandwidth (its resonance)"),
 )
 _INDEX = {p.plant: i for i, p in enumerate(FIT_PARAMETERS)}
-#: what a fit estimates unless told otherwise (every coefficient)
-DEFAULT_FREE = tuple(p.plant for p in FIT_PARAMETERS)
+#: what a fit estimates unless told otherwise (every coefficient of the ideal-valve axis)
+DEFAULT_FREE = tuple(p.plant for p in FIT_PARAMETERS[:9])
+#: the spool's coefficients, fitted where the nominal valve is not ideal (the damping only
+#: when asked: the data rarely reach the resonance)
+VALVE = ("valve.natural_frequency", "valve.damping_ratio")
 #: the plant parameters the model takes as given (geometry, return line, friction shapes,
 #: the sample time and the integrator), in the order of the known vector
 KNOWN = ("piston_area", "chamber1_volume", "chamber2_volume", "return_pressure",
          "friction_shape_c1", "friction_shape_c2", "friction_shape_c3", "sample_time",
          "integrator_substeps")
-#: the scale of each state (y [m], v [m/s], P1 [Pa], P2 [Pa]) as the optimiser sees it
-STATE_SCALE = np.array([1e-3, 1e-2, 1e6, 1e6])
+#: the scale of each state (y [m], v [m/s], P1 [Pa], P2 [Pa], with the valve the spool's
+#: position [V] and velocity [V/s]) as the optimiser sees it
+STATE_SCALE = np.array([1e-3, 1e-2, 1e6, 1e6, 1.0, 1e3])
 
 
 def theta_of(plant: Mapping[str, object]) -> np.ndarray:
@@ -100,6 +112,7 @@ def known_of(plant: Mapping[str, object]) -> np.ndarray:
 
 @njit(cache=True, error_model="numpy")
 def _rhs(th, kn, y, v, P1, P2, u, f):
+    """``(y', v', P1', P2')`` with the valve's flows of the opening ``u`` [V]."""
     m, beta, kq, Ct, a1, a2, a3, Ps = th[0], th[1], th[2], th[3], th[4], th[5], th[6], th[8]
     A, V01, V02, Pr, c1, c2, c3 = kn[0], kn[1], kn[2], kn[3], kn[4], kn[5], kn[6]
     dP = P1 - P2
@@ -140,6 +153,54 @@ def _sample(th, kn, y, v, P1, P2, u, f):
     return y, v, P1, P2
 
 
+@njit(cache=True, error_model="numpy")
+def _sample_valve(th, kn, y, v, P1, P2, xs, vs, u, f):
+    """One sample with the spool: x_v'' = w_n (w_n (u - x_v) - 2 zeta x_v'), the flows of
+    x_v; RK4 as :func:`_sample`."""
+    n = int(kn[8])
+    h = kn[7] / n
+    half, sixth = 0.5 * h, h / 6.0
+    wn = 2.0 * math.pi * th[9]
+    zeta = th[10]
+    for _ in range(n):
+        k1y, k1v, k1a, k1b = _rhs(th, kn, y, v, P1, P2, xs, f)
+        k1x, k1s = vs, wn * (wn * (u - xs) - 2.0 * zeta * vs)
+        x2, s2 = xs + half * k1x, vs + half * k1s
+        k2y, k2v, k2a, k2b = _rhs(th, kn, y + half * k1y, v + half * k1v, P1 + half * k1a,
+                                  P2 + half * k1b, x2, f)
+        k2x, k2s = s2, wn * (wn * (u - x2) - 2.0 * zeta * s2)
+        x3, s3 = xs + half * k2x, vs + half * k2s
+        k3y, k3v, k3a, k3b = _rhs(th, kn, y + half * k2y, v + half * k2v, P1 + half * k2a,
+                                  P2 + half * k2b, x3, f)
+        k3x, k3s = s3, wn * (wn * (u - x3) - 2.0 * zeta * s3)
+        x4, s4 = xs + h * k3x, vs + h * k3s
+        k4y, k4v, k4a, k4b = _rhs(th, kn, y + h * k3y, v + h * k3v, P1 + h * k3a,
+                                  P2 + h * k3b, x4, f)
+        k4x, k4s = s4, wn * (wn * (u - x4) - 2.0 * zeta * s4)
+        y += sixth * (k1y + 2.0 * (k2y + k3y) + k4y)
+        v += sixth * (k1v + 2.0 * (k2v + k3v) + k4v)
+        P1 += sixth * (k1a + 2.0 * (k2a + k3a) + k4a)
+        P2 += sixth * (k1b + 2.0 * (k2b + k3b) + k4b)
+        xs += sixth * (k1x + 2.0 * (k2x + k3x) + k4x)
+        vs += sixth * (k1s + 2.0 * (k2s + k3s) + k4s)
+    return y, v, P1, P2, xs, vs
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def shoot_valve(th, kn, x0, load, u, starts, length, out):
+    """:func:`shoot` with the spool: states (y, v, P1, P2, x_v, x_v')."""
+    for s in prange(x0.shape[0]):
+        y, v, P1, P2, xs, vs = x0[s, 0], x0[s, 1], x0[s, 2], x0[s, 3], x0[s, 4], x0[s, 5]
+        f = th[7] + load[s]
+        k0 = starts[s]
+        out[s, 0, 0], out[s, 0, 1], out[s, 0, 2] = y, v, P1
+        out[s, 0, 3], out[s, 0, 4], out[s, 0, 5] = P2, xs, vs
+        for j in range(length):
+            y, v, P1, P2, xs, vs = _sample_valve(th, kn, y, v, P1, P2, xs, vs, u[k0 + j], f)
+            out[s, j + 1, 0], out[s, j + 1, 1], out[s, j + 1, 2] = y, v, P1
+            out[s, j + 1, 3], out[s, j + 1, 4], out[s, j + 1, 5] = P2, xs, vs
+
+
 @njit(cache=True, error_model="numpy", parallel=True)
 def shoot(th, kn, x0, load, u, starts, length, out):
     """Segment ``s`` from state ``x0[s]`` at sample ``starts[s]`` over ``length`` samples of
@@ -173,6 +234,22 @@ def free_run(theta: np.ndarray, known: np.ndarray, x0: np.ndarray, u: np.ndarray
     validation's free simulation, not a one-step prediction)."""
     u = np.ascontiguousarray(u, float)
     force = np.zeros(u.size) if force is None else np.ascontiguousarray(force, float)
+    x0 = np.asarray(x0, float).ravel()
+    if x0.size == 6:  # with the spool: one segment of shoot_valve, the force per sample
+        out = np.empty((u.size + 1, 6))
+        _free_run_valve(theta, known, x0, u, force, out)
+        return out
     out = np.empty((u.size + 1, 4))
-    _free_run(theta, known, np.asarray(x0, float).ravel(), u, force, out)
+    _free_run(theta, known, x0, u, force, out)
     return out
+
+
+@njit(cache=True, error_model="numpy")
+def _free_run_valve(th, kn, x0, u, force, out):
+    y, v, P1, P2, xs, vs = x0[0], x0[1], x0[2], x0[3], x0[4], x0[5]
+    out[0, 0], out[0, 1], out[0, 2], out[0, 3], out[0, 4], out[0, 5] = y, v, P1, P2, xs, vs
+    for k in range(u.size):
+        y, v, P1, P2, xs, vs = _sample_valve(th, kn, y, v, P1, P2, xs, vs, u[k],
+                                             th[7] + force[k])
+        out[k + 1, 0], out[k + 1, 1], out[k + 1, 2] = y, v, P1
+        out[k + 1, 3], out[k + 1, 4], out[k + 1, 5] = P2, xs, vs

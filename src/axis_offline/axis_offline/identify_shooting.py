@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .identify_model import FIT_PARAMETERS, STATE_SCALE, shoot
+from .identify_model import FIT_PARAMETERS, STATE_SCALE, shoot, shoot_valve
 
 __all__ = ["ShootingProblem", "solve", "covariance", "velocity_guess", "LOAD_SCALE"]
 
@@ -33,12 +33,14 @@ class ShootingProblem:
     walk of that drift between segments; f_0 is then the segments' mean)."""
 
     def __init__(self, data, theta0: np.ndarray, known: np.ndarray, free_index: np.ndarray,
-                 length: int, load_drift: float | None, load0, stride: int = 1) -> None:
+                 length: int, load_drift: float | None, load0, stride: int = 1,
+                 valve: bool = False) -> None:
         self.theta0, self.known, self.length = theta0.copy(), known, length
+        self.nx = 6 if valve else 4  # with the valve, the spool's position and velocity
         self.theta_nominal = theta0.copy()
         self.free_index = free_index
         self.scale = np.array([FIT_PARAMETERS[i].scale for i in free_index])
-        self.width = 4 if load_drift is None else 5
+        self.width = self.nx + (0 if load_drift is None else 1)
         segments = (len(data) - 1) // length
         if segments < 2:
             raise ValueError(f"the training part has {len(data)} samples: too short for two "
@@ -50,15 +52,18 @@ class ShootingProblem:
         idx = self.starts[:, None] + np.arange(length)
         self.measured = np.stack([data.y[idx], data.P1[idx], data.P2[idx]])  # (3, S, L)
         self.u = np.ascontiguousarray(data.u, float)
-        self.out = np.empty((segments, length + 1, 4))
+        self.out = np.empty((segments, length + 1, self.nx))
         self.sigma = np.ones(3)
-        self.defect_sigma = np.ones(4)
+        self.defect_sigma = np.ones(self.nx)
         self.load_sigma = (load_drift * np.sqrt(stride * length * data.T)) if load_drift else 1.0
         v = velocity_guess(data.y, data.T)
         s = self.starts
-        x0 = np.stack([data.y[s], v[s], data.P1[s], data.P2[s]], axis=1)
+        x0 = [data.y[s], v[s], data.P1[s], data.P2[s]]
+        if valve:  # the spool where the last command sent it, at rest
+            x0 += [self.u[np.maximum(s - 1, 0)], np.zeros(len(s))]
+        x0 = np.stack(x0, axis=1)
         loads = np.broadcast_to(np.asarray(load0, float), (segments,)).reshape(-1, 1)
-        self.guess = np.concatenate([x0, loads], axis=1) if self.width == 5 else x0
+        self.guess = np.concatenate([x0, loads], axis=1) if self.width > self.nx else x0
 
     @property
     def segments(self) -> int:
@@ -73,19 +78,21 @@ class ShootingProblem:
         theta = self.theta0.copy()
         theta[self.free_index] = z[:self.p] * self.scale
         seg = z[self.p:].reshape(-1, self.width)
-        x0 = seg[:, :4] * STATE_SCALE
-        load = seg[:, 4] * LOAD_SCALE if self.width == 5 else np.zeros(len(seg))
+        nx = self.nx
+        x0 = seg[:, :nx] * STATE_SCALE[:nx]
+        load = seg[:, nx] * LOAD_SCALE if self.width > nx else np.zeros(len(seg))
         return theta, x0, load
 
     def z0(self, theta: np.ndarray, segments: np.ndarray) -> np.ndarray:
-        scale = np.append(STATE_SCALE, LOAD_SCALE)[:self.width]
+        scale = np.append(STATE_SCALE[:self.nx], LOAD_SCALE)[:self.width]
         return np.concatenate([theta[self.free_index] / self.scale,
                                (segments / scale).ravel()])
 
     def predict(self, z: np.ndarray):
         theta, x0, load = self.split(z)
-        shoot(theta, self.known, np.ascontiguousarray(x0), np.ascontiguousarray(load), self.u,
-              self.starts, self.length, self.out)
+        (shoot_valve if self.nx == 6 else shoot)(
+            theta, self.known, np.ascontiguousarray(x0), np.ascontiguousarray(load), self.u,
+            self.starts, self.length, self.out)
         return self.out, x0, load
 
     def errors(self, z: np.ndarray) -> np.ndarray:
@@ -101,7 +108,7 @@ class ShootingProblem:
         parts = [meas.ravel()]
         if self.joined:
             parts.append(((out[:-1, L, :] - x0[1:]) / self.defect_sigma).ravel())
-        if self.width == 5:
+        if self.width > self.nx:
             parts.append(np.diff(load) / self.load_sigma)
         r = np.concatenate(parts)
         r[~np.isfinite(r)] = NOT_FINITE
@@ -112,23 +119,23 @@ class ShootingProblem:
         """Which residual depends on which variable (the coefficients: every residual)."""
         from scipy.sparse import coo_matrix, hstack
 
-        S, L, W = self.segments, self.length, self.width
+        S, L, W, nx = self.segments, self.length, self.width, self.nx
         rows_meas = 3 * S * L
         seg_of_row = np.tile(np.repeat(np.arange(S), L), 3)  # (channel, segment, j) order
         r = [np.repeat(np.arange(rows_meas), W)]
         c = [(seg_of_row[:, None] * W + np.arange(W)).ravel()]
         n_rows = rows_meas
         if self.joined:
-            d_rows = rows_meas + np.arange((S - 1) * 4)
-            d_seg = np.repeat(np.arange(S - 1), 4)
+            d_rows = rows_meas + np.arange((S - 1) * nx)
+            d_seg = np.repeat(np.arange(S - 1), nx)
             r += [np.repeat(d_rows, W), d_rows]
             c += [(d_seg[:, None] * W + np.arange(W)).ravel(),
-                  (d_seg + 1) * W + np.tile(np.arange(4), S - 1)]
-            n_rows += (S - 1) * 4
-        if W == 5:
+                  (d_seg + 1) * W + np.tile(np.arange(nx), S - 1)]
+            n_rows += (S - 1) * nx
+        if W > nx:
             prior = n_rows + np.arange(S - 1)
             r += [prior, prior]
-            c += [np.arange(S - 1) * W + 4, np.arange(1, S) * W + 4]
+            c += [np.arange(S - 1) * W + nx, np.arange(1, S) * W + nx]
             n_rows += S - 1
         r, c = np.concatenate(r), np.concatenate(c)
         states = coo_matrix((np.ones(len(r)), (r, c)), shape=(n_rows, W * S))
@@ -150,8 +157,8 @@ class ShootingProblem:
     def mean_load_weights(self) -> np.ndarray:
         """The linear functional of ``z`` that is the segments' mean load [N]."""
         w = np.zeros(self.p + self.width * self.segments)
-        if self.width == 5:
-            w[self.p + 4::self.width] = LOAD_SCALE / self.segments
+        if self.width > self.nx:
+            w[self.p + self.nx::self.width] = LOAD_SCALE / self.segments
         return w
 
 
