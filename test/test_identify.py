@@ -234,3 +234,34 @@ def test_tuning_for_the_axis_writes_a_preset_with_the_asked_accuracy(tmp_path, m
     assert preset.plant["load_mass"] == pytest.approx(40.0, rel=1e-6)  # the identified axis
     assert tune(["--plant", str(tmp_path / "none.yaml")]) == 2
     assert "--plant" in capsys.readouterr().err
+
+
+def test_a_servo_valve_s_bandwidth_is_fitted_where_the_nominal_valve_is_not_ideal():
+    data, _ = _recording(2.5, CONSTANT + ["hydraulic_plant/valve.natural_frequency=100"],
+                         sensed=False)
+    nominal = resolve(sets=["hydraulic_plant/valve.natural_frequency=150"]).plant
+    result = fit(data, nominal, ["load_mass", "flow_gain", "valve.natural_frequency"],
+                 load_drift=None, max_nfev=20)
+    assert result.estimate["valve.natural_frequency"] == pytest.approx(100.0, rel=1e-3)
+    assert result.estimate["load_mass"] == pytest.approx(30.0, rel=1e-3)
+    with pytest.raises(ValueError, match="need a nominal valve"):
+        fit(data, resolve().plant, ["valve.natural_frequency"])
+
+
+def test_check_identifies_an_axis_of_the_envelope_with_its_values_hidden():
+    from axis_offline.identify_check import axis_points, check_axis
+
+    points = axis_points("config/studies/envelope.yaml", 1, 0)
+    assert [label for label, _ in points] == ["draw 1"]
+    label, sets = points[0]
+    truth = resolve(sets=sets).plant
+    assert truth["load_mass"] != resolve().plant["load_mass"]  # not Table 1's axis
+    row = check_axis(label, sets, "lockstep", 3.0, control_duration=4.0)
+    for name, entry in row["parameters"].items():
+        assert entry["true"] == truth[name]
+        assert entry["error"] == pytest.approx((entry["estimate"] - entry["true"])
+                                               / max(abs(entry["true"]), 1e-30), rel=1e-6) \
+            or name == "load_force.offset"
+    assert abs(row["parameters"]["bulk_modulus"]["error"]) < 0.03, row["parameters"]
+    assert set(row["control"]) == {"step", "sine"}
+    assert all(c["nominal"] > 0 and c["identified"] > 0 for c in row["control"].values())

@@ -13,6 +13,7 @@ Main entries: :func:`record`, :func:`check_axis`, :data:`GOALS`. docs/IDENTIFICA
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from typing import Sequence
@@ -78,13 +79,13 @@ def axis_points(spec_path: str, axes: int, corners: int) -> list[tuple[str, list
 
 
 def check_axis(label: str, plant_sets: Sequence[str], timing: str, duration: float,
-               seed: int = 1) -> dict:
+               seed: int = 1, control_duration: float = 40.0) -> dict:
     """Record, fit (from Table 1, the drawn values hidden) and compare one axis."""
     from .identify_cli import experiment_sets
 
     sets = list(SENSORS) + [f"hydraulic_plant/sensor.seed={seed}"] + list(plant_sets)
-    if timing == "realtime":
-        sets.append("hydraulic_plant/command_delay=1")
+    if timing == "realtime":  # as launch.sh --mode realtime runs it: the law compensates
+        sets += ["hydraulic_plant/command_delay=1", "ppc_controller/delay_compensation=1"]
     config = resolve(scenario="excitation", controller="pid",
                      sets=experiment_sets("pid", sets))
     data = record(config, duration)
@@ -93,6 +94,8 @@ def check_axis(label: str, plant_sets: Sequence[str], timing: str, duration: flo
     seconds = time.perf_counter() - start
     rows = {}
     for q in FIT_PARAMETERS:
+        if q.plant not in result.free:
+            continue
         true, est = float(config.plant[q.plant]), result.estimate[q.plant]
         err = (est - true) / max(abs(true), 0.1 * q.scale)  # a zero load: against 100 N
         undetermined = q.plant in result.flagged
@@ -106,7 +109,7 @@ def check_axis(label: str, plant_sets: Sequence[str], timing: str, duration: flo
     return {"axis": label, "timing": timing, "sets": list(plant_sets), "seconds": seconds,
             "parameters": rows, "validation_fit": result.validation_fit, "fit_ok": fit_ok,
             "ok": fit_ok and all(r["ok"] for r in rows.values()), "warnings": result.warnings,
-            "control": control_gain(result, plant_sets, timing)}
+            "control": control_gain(result, plant_sets, timing, control_duration)}
 
 
 def control_gain(result, plant_sets: Sequence[str], timing: str,
@@ -155,22 +158,35 @@ def main(argv=None) -> int:
     parser.add_argument("--duration", type=float, default=60.0)
     parser.add_argument("--json", default=None, metavar="FILE")
     args = parser.parse_args(argv)
-    head = " ".join(f"{q.symbol:>7}" for q in FIT_PARAMETERS)
+    head = " ".join(f"{q.symbol:>7}" for q in FIT_PARAMETERS[:9])
     print(f"{'axis':>9} {'timing':>8} {head}  fit y    P1    P2  fit s  M_e ratio (errors "
           f"in %, ? = flagged; M_e ratio: identified / nominal model, step and sine)", flush=True)
     results = []
     for timing in args.timing or ["lockstep"]:
         for i, (label, sets) in enumerate(axis_points(args.spec, args.axes, args.corners)):
-            r = check_axis(label, sets, timing, args.duration, seed=i + 1)
+            try:
+                r = check_axis(label, sets, timing, args.duration, seed=i + 1)
+            except RuntimeError as exc:  # the experiment itself faulted: a row that says so
+                results.append({"axis": label, "timing": timing, "sets": list(sets),
+                                "ok": False, "error": str(exc), "seconds": 0.0})
+                print(f"{label:>9} {timing:>8} {exc}", flush=True)
+                _save(args.json, results)
+                continue
             results.append(r)
             print(_line(r), flush=True)
+            _save(args.json, results)  # after every axis: an interrupted check keeps its rows
     missed = [r for r in results if not r["ok"]]
     print(f"{len(results) - len(missed)} of {len(results)} axes meet every goal; longest fit "
           f"{max(r['seconds'] for r in results):.1f} s", flush=True)
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(results, f, indent=1)
+    _save(args.json, results)
     return 0
+
+
+def _save(path: str | None, results: list[dict]) -> None:
+    if path:
+        with open(path + ".tmp", "w") as f:
+            json.dump(results, f, indent=1)
+        os.replace(path + ".tmp", path)
 
 
 if __name__ == "__main__":
