@@ -33,6 +33,8 @@ from axis_runtime.config import resolve
 __all__ = ["main", "build_parser", "experiment_sets", "experiment_argv"]
 
 PROG = "identify.sh"
+#: the experiment's PID derivative gain [V s/m] (half the preset's 1.27)
+EXPERIMENT_KD = 0.6
 
 
 def _pair(text: str) -> tuple[float, float]:
@@ -97,6 +99,11 @@ def experiment_sets(controller: str, sets: list[str], band=None, band_accelerati
     from reference_gen.parameters import REFERENCE, envelope
 
     sets = list(sets)
+    if controller == "pid" and not any(s.split("=")[0].endswith("pid.kd") for s in sets):
+        # the PID preset with half its derivative gain: under the realtime timing, on an
+        # estimated velocity, the preset's made a light, stiff axis of the envelope ring past
+        # the guard's 0.5 m/s (with a band of 3 or 5 m/s^2 alike); with half, 0.2 m/s
+        sets.insert(0, f"ppc_controller/pid.kd={EXPERIMENT_KD}")
     if band is not None:
         sets += [f"reference_gen/excitation.band_low={band[0]}",
                  f"reference_gen/excitation.band_high={band[1]}"]
