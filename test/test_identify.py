@@ -12,6 +12,7 @@
 """
 from __future__ import annotations
 
+import functools
 import json
 
 import numpy as np
@@ -41,9 +42,14 @@ AXIS = ["hydraulic_plant/load_mass=40", "hydraulic_plant/bulk_modulus=6e8",
 
 
 def _recording(duration: float, sets: list[str], sensed: bool = True):
+    return _cached_recording(duration, tuple(sets), sensed)
+
+
+@functools.lru_cache(maxsize=8)
+def _cached_recording(duration: float, sets: tuple, sensed: bool):
     """A closed-loop run (PID on the multisine) as the sensors measured it, and its config."""
     config = resolve(controller="pid", scenario="multisine",
-                     sets=(SENSORS if sensed else []) + EXCITE + sets)
+                     sets=(SENSORS if sensed else []) + EXCITE + list(sets))
     run = simulate(config, duration)
     assert run.ok, run.status
     sv = sensors.pack(config.plant)
@@ -71,7 +77,7 @@ def test_the_model_with_the_true_coefficients_is_the_plant():
 
 
 def test_a_sensed_closed_loop_recording_of_another_axis_gives_its_mass_and_oil():
-    data, config = _recording(8.0, AXIS)
+    data, config = _recording(5.0, AXIS)
     result = fit(data, resolve().plant)
     err = {n: result.estimate[n] / float(config.plant[n]) - 1.0 for n in result.free}
     assert abs(err["bulk_modulus"]) < 0.03 and abs(err["flow_gain"]) < 0.03, err
@@ -101,32 +107,46 @@ def test_a_recording_without_fast_motion_names_what_it_cannot_determine(tmp_path
                    data.P2 + rng.normal(0.0, 2e5, len(data)), "slow")
     _save_npy(tmp_path / "slow.npy", data)
     status = main(["fit", str(tmp_path / "slow.npy"), "--out", str(tmp_path / "out"), "--fix",
-                   "viscous_friction.offset,coulomb_friction.offset,stribeck_friction.offset"])
+                   "viscous_friction.offset,coulomb_friction.offset,stribeck_friction.offset,"
+                   "internal_leakage.offset,supply_pressure"])
     err = capsys.readouterr().err.strip()
     assert status == 2 and err.count("\n") == 0, err
     assert "does not determine" in err and "no estimate written" in err, err
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
 
 
-def test_the_fit_writes_a_parameter_file_the_tools_load(tmp_path, capsys):
-    data, config = _recording(3.0, CONSTANT + AXIS, sensed=False)
-    _save_npy(tmp_path / "run.npy", data)
-    assert main(["fit", str(tmp_path / "run.npy"), "--out", str(tmp_path / "out")]) == 0
-    out = capsys.readouterr().out
+@pytest.fixture(scope="module")
+def fitted(tmp_path_factory):
+    """identify.sh fit of a noise-free recording of the AXIS (once per module): its directory
+    and what the command printed."""
+    import contextlib
+    import io
+
+    tmp = tmp_path_factory.mktemp("fitted")
+    data, _ = _recording(3.0, CONSTANT + AXIS, sensed=False)
+    _save_npy(tmp / "run.npy", data)
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        assert main(["fit", str(tmp / "run.npy"), "--out", str(tmp / "out")]) == 0
+    return tmp / "out", printed.getvalue()
+
+
+def test_the_fit_writes_a_parameter_file_the_tools_load(fitted):
+    out_dir, out = fitted
     assert "validation fit y 100.0 %" in out, out
-    loaded = resolve(params_file=tmp_path / "out" / "plant.yaml")
+    loaded = resolve(params_file=out_dir / "plant.yaml")
     for node in (loaded.plant, loaded.controller):
         assert node["load_mass"] == pytest.approx(40.0, rel=1e-6)
         assert node["flow_gain"] == pytest.approx(8.3e-8, rel=1e-6)
-    record = json.loads((tmp_path / "out" / "identification.json").read_text())
+    record = json.loads((out_dir / "identification.json").read_text())
     for name, entry in record["estimates"].items():
         assert entry["determined"], name
         assert loaded.plant[name] == pytest.approx(entry["value"], rel=1e-9), name
     assert loaded.controller["backstepping.load_force"] == pytest.approx(900.0, rel=1e-6)
     assert record["estimates"]["bulk_modulus"]["value"] == pytest.approx(6e8, rel=1e-6)
     assert record["validation_fit_percent"]["P1"] > 99.99
-    assert (tmp_path / "out" / "residuals.png").stat().st_size > 10000
-    assert "| load_mass | m | 40 |" in (tmp_path / "out" / "identification.md").read_text()
+    assert (out_dir / "residuals.png").stat().st_size > 10000
+    assert "| load_mass | m | 40 |" in (out_dir / "identification.md").read_text()
 
 
 def test_an_undetermined_estimate_keeps_its_nominal_value_in_the_parameter_file():
@@ -195,13 +215,10 @@ def test_cli_refuses_bad_options_in_one_line(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
-def test_tuning_for_the_axis_covers_its_intervals_widened_to_the_checked_accuracy(tmp_path):
+def test_tuning_for_the_axis_covers_its_intervals_widened_to_the_checked_accuracy(fitted):
     from axis_offline.plant_tune import axis_runs, score
 
-    data, _ = _recording(3.0, CONSTANT + AXIS, sensed=False)
-    _save_npy(tmp_path / "run.npy", data)
-    assert main(["fit", str(tmp_path / "run.npy"), "--out", str(tmp_path / "out")]) == 0
-    runs = axis_runs(tmp_path / "out" / "plant.yaml")
+    runs = axis_runs(fitted[0] / "plant.yaml")
     assert len(runs) == 18 and runs[0][0] == "step centre" and runs[9][0] == "sine centre"
     masses = sorted({float(s.split("=")[1]) for _, sets in runs for s in sets
                      if s.startswith("hydraulic_plant/load_mass=")})
@@ -217,13 +234,11 @@ def test_tuning_for_the_axis_covers_its_intervals_widened_to_the_checked_accurac
 
 
 @pytest.mark.parametrize("method", ["cma", "random"])
-def test_tuning_for_the_axis_writes_a_preset_with_the_asked_accuracy(tmp_path, method, capsys):
+def test_tuning_for_the_axis_writes_a_preset_with_the_asked_accuracy(tmp_path, method, capsys,
+                                                                    fitted):
     from axis_offline.plant_tune import main as tune
 
-    data, _ = _recording(3.0, CONSTANT + AXIS, sensed=False)
-    _save_npy(tmp_path / "run.npy", data)
-    assert main(["fit", str(tmp_path / "run.npy"), "--out", str(tmp_path / "out")]) == 0
-    status = tune(["--plant", str(tmp_path / "out" / "plant.yaml"), "--accuracy", "100e-6",
+    status = tune(["--plant", str(fitted[0] / "plant.yaml"), "--accuracy", "100e-6",
                    "--method", method, "--budget", "3", "--duration", "0.5",
                    "--out", str(tmp_path / "tuned.yaml")])
     out = capsys.readouterr().out

@@ -32,7 +32,7 @@ def _experiment(out, domain_id: int, extra: list[str]) -> subprocess.CompletedPr
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     argv = [sys.executable, "-m", "axis_offline.identify_cli", "experiment", "--out", str(out),
-            "--duration", "6", *extra]
+            "--duration", "4", *extra]
     for s in SENSORS + AXIS + ["reference_gen/excitation.band_acceleration=3"]:
         argv += ["--set", s]
     return subprocess.run(argv, env=env, capture_output=True, text=True, timeout=120)

@@ -193,7 +193,13 @@ def main(argv=None) -> int:
     if args.counts:
         Path(args.counts).write_text(json.dumps(result))
     print("DONE " + json.dumps(result), flush=True)
-    time.sleep(0.3)  # let reliable delivery finish before the writers go away
+    # every reliable writer delivered to its readers before it goes away: a reader that
+    # matched late (a loaded machine; a fixed 0.3 s sleep here once lost every plant_status
+    # message of a round trip) still gets the samples the writer's history holds
+    from rclpy.duration import Duration
+
+    for pub in pubs.values():
+        pub.wait_for_all_acked(Duration(seconds=10.0))
     node.destroy_node()
     rclpy.try_shutdown()
     return 0
