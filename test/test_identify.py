@@ -280,3 +280,11 @@ def test_check_identifies_an_axis_of_the_envelope_with_its_values_hidden():
     assert abs(row["parameters"]["bulk_modulus"]["error"]) < 0.03, row["parameters"]
     assert set(row["control"]) == {"step", "sine"}
     assert all(c["nominal"] > 0 and c["identified"] > 0 for c in row["control"].values())
+
+
+def test_an_experiment_the_reference_would_refuse_is_refused_before_anything_starts(tmp_path,
+                                                                                  capsys):
+    status = main(["experiment", "--out", str(tmp_path / "exp"), "--levels", "0:0.05"])
+    err = capsys.readouterr().err.strip()  # 50 mm: past the 40 mm soft stroke limit
+    assert status == 2 and err.count("\n") == 0 and "stroke" in err, err
+    assert not (tmp_path / "exp").exists()

@@ -59,13 +59,3 @@ def test_a_recorded_experiment_is_identified_from_what_the_sensors_measured(tmp_
     assert record["noise"]["y"] > 2.5e-7 and record["noise"]["P1"] > 1.5e4, record["noise"]
     out = capsys.readouterr().out
     assert "validation fit y" in out
-
-
-def test_an_experiment_the_reference_would_refuse_is_refused_in_one_line(tmp_path,
-                                                                        ros_domain_id):
-    done = _experiment(tmp_path / "exp", ros_domain_id,
-                       ["--levels", "0:0.05"])  # past the 40 mm soft stroke limit
-    assert done.returncode == 2, done.stdout + done.stderr
-    err = done.stderr.strip()
-    assert err.count("\n") == 0 and "stroke" in err, err
-    assert not (tmp_path / "exp").exists()

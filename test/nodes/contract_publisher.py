@@ -198,8 +198,12 @@ def main(argv=None) -> int:
     # message of a round trip) still gets the samples the writer's history holds
     from rclpy.duration import Duration
 
+    deadline = time.monotonic() + 5.0  # all writers together (a killed reader never acks)
     for pub in pubs.values():
-        pub.wait_for_all_acked(Duration(seconds=10.0))
+        remaining = deadline - time.monotonic()
+        if remaining <= 0.0:
+            break
+        pub.wait_for_all_acked(Duration(seconds=remaining))
     node.destroy_node()
     rclpy.try_shutdown()
     return 0
