@@ -112,7 +112,11 @@ def known_of(plant: Mapping[str, object]) -> np.ndarray:
 
 @njit(cache=True, error_model="numpy")
 def _rhs(th, kn, y, v, P1, P2, u, f):
-    """``(y', v', P1', P2')`` with the valve's flows of the opening ``u`` [V]."""
+    """``(y', v', P1', P2')`` with the valve's flows of the opening ``u`` [V]: Eqs. (1)-(3)
+    as the plant kernel (axis_common.physics) has them, written apart on purpose: constant coefficients
+    in the fit's theta layout and a load force per segment (the plant's kernel reads profiles
+    from its packed vector), and an independent implementation is what test_identify.py
+    checks against the plant."""
     m, beta, kq, Ct, a1, a2, a3, Ps = th[0], th[1], th[2], th[3], th[4], th[5], th[6], th[8]
     A, V01, V02, Pr, c1, c2, c3 = kn[0], kn[1], kn[2], kn[3], kn[4], kn[5], kn[6]
     dP = P1 - P2
