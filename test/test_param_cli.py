@@ -53,3 +53,21 @@ def test_list_names_every_declared_parameter(target):
 def test_absent_node_is_a_clear_error(target):
     proc = cli(target, "get", "/no_such_node", "k1", "--timeout", "1")
     assert proc.returncode == 2 and "no_such_node" in proc.stderr
+
+
+def test_a_hint_fed_back_ends_the_circle(target):
+    """The text ros2 param set sends for 1e31 is refused with a suggestion; fed back as
+    typed, the suggestion is read as the double (a range refusal, no further suggestion).
+    Accepted suggestions: test_hostile_input."""
+    proc = cli(target, "set", f"/{NODE}", "theta_max_1", "'1e31'")  # a text, as ros2cli sends
+    assert proc.returncode == 1 and "write 1.0e+31)" in proc.stdout, proc.stdout
+    suggestion = proc.stdout.rsplit("write ", 1)[1].split(")")[0]
+    proc = cli(target, "set", f"/{NODE}", "theta_max_1", suggestion)
+    assert proc.returncode == 1 and "= 1e+31 is out of range: must be <= 1e+30" in proc.stdout
+    assert "write" not in proc.stdout, proc.stdout
+
+
+def test_a_value_that_is_no_parameter_is_one_line_before_any_call(target):
+    proc = cli(target, "set", f"/{NODE}", "k1", "[1, a]")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "not a ROS parameter value" in proc.stderr

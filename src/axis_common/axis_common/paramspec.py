@@ -6,12 +6,14 @@ docs/ARCHITECTURE.md, "The path of one parameter". No rclpy.
 """
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass, field
 from typing import Callable, Iterable, Mapping
 
-__all__ = ["ParamError", "ParamSpec", "ParamGroup", "SAME_AS_DEFAULT"]
+from .numbers import hint_for_text, non_finite_word
+
+__all__ = ["ParamError", "ParamSpec", "ParamGroup", "SAME_AS_DEFAULT", "show_value",
+           "show_text"]
 
 
 class ParamError(ValueError):
@@ -29,14 +31,51 @@ SAME_AS_DEFAULT = _SameAsDefault()
 _TYPE_NAMES = {float: "double", int: "integer", str: "string", bool: "bool"}
 
 
-def _show(value: object) -> str:
-    """``repr(value)`` for a message, short: a huge int is described, a long text cut."""
+_SCALARS = (bool, int, float, type(None))
+_CONTAINERS = (list, tuple, dict, set, frozenset)
+
+
+def show_value(value: object, limit: int = 80) -> str:
+    """``value`` for a message, at most about ``limit`` characters, without formatting more of
+    it than that: a huge integer is described, a text cut before it is quoted, a container of
+    more than 8 items (or nested more than twice) named by its size, never expanded."""
+    return _cut(_show(value, 0), limit)
+
+
+def show_text(text: str, limit: int = 80) -> str:
+    """``text`` for a message, unquoted, cut to ``limit`` characters (``...`` at the end)."""
+    return _cut(str(text), limit)
+
+
+def _cut(text: str, limit: int) -> str:
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def _show(value: object, depth: int) -> str:
     if isinstance(value, int) and not isinstance(value, bool) and \
             not -10 ** 30 < value < 10 ** 30:
         digits = value.bit_length() * 30103 // 100000 + 1  # log10(2): no int-to-str limit
         return f"{'-' if value < 0 else ''}<an integer of about {digits} digits>"
-    text = repr(value)
-    return text if len(text) <= 80 else text[:77] + "..."
+    if isinstance(value, _SCALARS):
+        return repr(value)
+    if isinstance(value, (str, bytes)):
+        return _cut(repr(value[:200]), 200) if len(value) <= 200 else repr(value[:100]) + "..."
+    if isinstance(value, _CONTAINERS):
+        if len(value) > 8 or depth >= 2:
+            return f"<a {type(value).__name__} of {len(value)} items>"
+        if isinstance(value, dict):
+            inner = ", ".join(f"{_show(k, depth + 1)}: {_show(v, depth + 1)}"
+                              for k, v in value.items())
+            return "{" + inner + "}"
+        inner = ", ".join(_show(x, depth + 1) for x in value)
+        return {list: "[{}]", tuple: "({})"}.get(type(value), "{{{}}}").format(inner)
+    size = f", {len(value)} items" if hasattr(value, "__len__") else ""
+    return f"<a value of type {type(value).__name__}{size}>"
+
+
+def _described(value: object) -> str:
+    """``float 1.5``, ``str 'abc'``, ``list <a list of 10 items>``: the type, then the value."""
+    return f"{type(value).__name__} {show_value(value)}"
 
 
 @dataclass(frozen=True)
@@ -121,63 +160,70 @@ class ParamSpec:
         """Return ``value`` coerced to the declared type, or raise :class:`ParamError`.
 
         An integer is accepted for a double (users type ``500``); a bool is never accepted
-        for a number; a non-finite double is refused.
+        for a number; a non-finite double is refused. The type is checked before any of the
+        value is formatted: a message shows at most :func:`show_value` of it.
         """
         kind = self.python_type
         if kind is float:
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                hint = ""
-                if isinstance(value, str):
-                    try:
-                        float(value)
-                        hint = " (YAML reads exponents without a '.' as text: write e.g. 7.0e-12)"
-                    except ValueError:
-                        pass
-                raise ParamError(
-                    f"parameter '{self.name}' expects a double [{self.unit}], got "
-                    f"{type(value).__name__} {_show(value)}{hint}")
-            try:
-                value = float(value)
-            except OverflowError:
-                raise ParamError(f"parameter '{self.name}' = {_show(value)} is out of range: "
-                                 f"beyond any double") from None
-            if not math.isfinite(value):
-                raise ParamError(f"parameter '{self.name}' must be finite, got {_show(value)}")
+            value = self._double(value)
         elif kind is int:
-            if isinstance(value, bool) or not isinstance(value, int):
-                if isinstance(value, float) and value.is_integer():
-                    value = int(value)
-                else:
-                    raise ParamError(
-                        f"parameter '{self.name}' expects an integer, got "
-                        f"{type(value).__name__} {_show(value)}")
+            value = self._integer(value)
         elif kind is bool:
             if not isinstance(value, bool):
-                raise ParamError(
-                    f"parameter '{self.name}' expects a bool, got {type(value).__name__} {_show(value)}")
-        else:
-            if not isinstance(value, str):
-                raise ParamError(
-                    f"parameter '{self.name}' expects a string, got {type(value).__name__} {_show(value)}")
-            if self.choices is not None and value not in self.choices:
-                raise ParamError(
-                    f"parameter '{self.name}' must be one of {', '.join(self.choices)}; got '{value}'")
-            if self.pattern is not None and re.fullmatch(self.pattern, value) is None:
-                raise ParamError(f"parameter '{self.name}' = {_show(value)} is not valid: "
-                                 f"{self.pattern_hint or 'must match ' + self.pattern}")
+                raise ParamError(f"parameter '{self.name}' expects a bool, got {_described(value)}")
             return value
-        if kind in (float, int):
-            if self.min is not None:
-                if value < self.min or (self.min_exclusive and value == self.min):
-                    op = ">" if self.min_exclusive else ">="
-                    raise ParamError(
-                        f"parameter '{self.name}' = {_show(value)} is out of range: must be {op} {self.min!r}"
-                        + (f" {self.unit}" if self.unit not in ("", "1") else ""))
-            if self.max is not None and value > self.max:
-                raise ParamError(
-                    f"parameter '{self.name}' = {_show(value)} is out of range: must be <= {self.max!r}"
-                    + (f" {self.unit}" if self.unit not in ("", "1") else ""))
+        else:
+            return self._string(value)
+        self._check_range(value)
         return value
+
+    def _double(self, value: object) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            hint = hint_for_text(value, "double") if isinstance(value, str) else ""
+            raise ParamError(f"parameter '{self.name}' expects a double [{self.unit}], got "
+                             f"{_described(value)}{hint}")
+        try:
+            value = float(value)
+        except OverflowError:
+            raise ParamError(f"parameter '{self.name}' = {show_value(value)} is out of range: "
+                             f"beyond any double") from None
+        word = non_finite_word(value)
+        if word:
+            raise ParamError(f"parameter '{self.name}': {word} is not a finite number (a double "
+                             f"parameter must be finite)")
+        return value
+
+    def _integer(self, value: object) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            hint = hint_for_text(value, "integer") if isinstance(value, str) else \
+                (f" ({non_finite_word(value)} is not a finite number)"
+                 if non_finite_word(value) else "")
+            raise ParamError(f"parameter '{self.name}' expects an integer, got "
+                             f"{_described(value)}{hint}")
+        return value
+
+    def _string(self, value: object) -> str:
+        if not isinstance(value, str):
+            raise ParamError(f"parameter '{self.name}' expects a string, got {_described(value)}")
+        if self.choices is not None and value not in self.choices:
+            raise ParamError(f"parameter '{self.name}' must be one of {', '.join(self.choices)}; "
+                             f"got {show_value(value)}")
+        if self.pattern is not None and re.fullmatch(self.pattern, value) is None:
+            raise ParamError(f"parameter '{self.name}' = {show_value(value)} is not valid: "
+                             f"{self.pattern_hint or 'must match ' + self.pattern}")
+        return value
+
+    def _check_range(self, value: float | int) -> None:
+        unit = f" {self.unit}" if self.unit not in ("", "1") else ""
+        if self.min is not None and (value < self.min or (self.min_exclusive and value == self.min)):
+            op = ">" if self.min_exclusive else ">="
+            raise ParamError(f"parameter '{self.name}' = {show_value(value)} is out of range: "
+                             f"must be {op} {self.min!r}{unit}")
+        if self.max is not None and value > self.max:
+            raise ParamError(f"parameter '{self.name}' = {show_value(value)} is out of range: "
+                             f"must be <= {self.max!r}{unit}")
 
 
 #: A consistency rule over a whole set of values; returns an error message or None.
@@ -260,6 +306,19 @@ class ParamGroup:
         new = dict(base)
         new.update(self.validate(changes, partial=True))
         return self.validate(new)
+
+    def changed(self, valid: Mapping[str, object], changes: Mapping[str, object]
+                ) -> dict[str, object]:
+        """:meth:`merged` for a ``valid`` set (one this group's :meth:`validate` returned, as
+        a node's live snapshot): only ``changes`` and the rules are checked (a live change on
+        another thread costs a few values, not the whole group)."""
+        new = dict(valid)
+        new.update(self.validate(changes, partial=True))
+        for rule in self.rules:
+            message = rule(new)
+            if message:
+                raise ParamError(message)
+        return new
 
 
 def less_than(small: str, large: str) -> Rule:

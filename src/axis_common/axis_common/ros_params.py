@@ -18,6 +18,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 from rclpy.parameter import Parameter
 
+from .side_work import SLACK
 from .paramspec import ParamError, ParamGroup, ParamSpec
 
 __all__ = ["EXIT_BAD_PARAMETERS", "descriptor_for", "node_options", "declare_group",
@@ -175,25 +176,6 @@ def _first_refusal(parameters: Iterable[Parameter]) -> SetParametersResult | Non
     return None
 
 
-def _yaml_hint(spec: ParamSpec, value: object) -> str:
-    """``ros2 param set`` reads ``5e-4`` with YAML 1.1 rules, i.e. as a string: say so."""
-    if spec.type_name != "double" or not isinstance(value, str):
-        return ""
-    try:
-        number = float(value)
-    except ValueError:
-        return ""
-    if not math.isfinite(number):
-        return ""
-    mantissa, _, exponent = value.strip().lower().partition("e")
-    if "." not in mantissa and exponent:
-        suggestion = f"{mantissa}.0e{exponent}"
-    else:
-        suggestion = repr(number)
-    return (f" (the command line reads '{value}' as a string under YAML 1.1 rules; "
-            f"write {suggestion})")
-
-
 class _Coercer:
     """The node's single pre-set callback (coercion) and the on-set refusal of placeholders."""
 
@@ -217,6 +199,7 @@ class _Coercer:
             self.specs.setdefault(spec.name, spec)
 
     def pre_set(self, parameters: list[Parameter]) -> list[Parameter]:
+        SLACK.wait()  # the node's side thread: in the loop's slack (axis_common.side_work)
         return [self._coerce(p) for p in parameters]
 
     def _coerce(self, p: Parameter) -> Parameter:
@@ -230,7 +213,7 @@ class _Coercer:
         try:
             value = spec.validate(p.value)
         except ParamError as exc:
-            return self._refuse(p, spec, str(exc) + _yaml_hint(spec, p.value))
+            return self._refuse(p, spec, str(exc))  # with the hint of numbers.hint_for_text
         if type(value) is type(p.value):
             return p
         return Parameter(p.name, _ROS_TYPE[spec.type_name], value)
@@ -275,6 +258,12 @@ class LiveParameters:
     check : callable(values: dict, changed: frozenset[str]) -> str | None, optional
         Called with a valid new snapshot when a change is requested; a returned reason refuses
         the change (what depends on the running state, e.g. the controller's present error).
+    prepare : callable(values: dict) -> object, optional
+        Called with each accepted snapshot where the change was requested (the node's side
+        thread, :mod:`axis_common.side_work`): the costly part of applying it (designs,
+        packed vectors), so that ``on_change(values, changed, prepared)`` on the loop only
+        swaps them in. ``prepared`` is None if ``prepare`` raised (``on_change`` then does
+        the whole work, and meets the error, itself).
 
     Attributes
     ----------
@@ -290,11 +279,13 @@ class LiveParameters:
     def __init__(self, node, group: ParamGroup,
                  on_change: Callable[[dict, frozenset], None] | None = None,
                  overrides: Mapping[str, object] | None = None,
-                 check: Callable[[dict, frozenset], str | None] | None = None) -> None:
+                 check: Callable[[dict, frozenset], str | None] | None = None,
+                 prepare: Callable[[dict], object] | None = None) -> None:
         self.node = node
         self.group = group
         self.on_change = on_change
         self.check = check
+        self.prepare = prepare
         ours = _Coercer.of(node).specs
         declared = [n for n in group.names() if n in ours]
         if not declared or overrides is not None:
@@ -309,7 +300,8 @@ class LiveParameters:
         self.applied_revision = 0
         self._names = frozenset(group.names())
         self._lock = threading.Lock()
-        self._pending: tuple[dict, frozenset, int] | None = None
+        self._pending: tuple[dict, frozenset, int, object] | None = None
+        self._checked: tuple | None = None  # (base, changes, merged) of the last _on_set
         node.add_on_set_parameters_callback(self._on_set)
         node.add_post_set_parameters_callback(self._post_set)
 
@@ -320,15 +312,17 @@ class LiveParameters:
         return {p.name: p.value for p in parameters if p.name in self._names}
 
     def _on_set(self, parameters: list[Parameter]) -> SetParametersResult:
+        SLACK.wait()
         refusal = _first_refusal(parameters)
         if refusal is not None:
             return refusal
         changes = self._changes(parameters)
         if changes:
             try:
-                new = self.group.merged(self.values, changes)
+                new = self.group.changed(self.values, changes)
             except ParamError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
+            self._checked = (self.values, changes, new)  # _post_set's, if it is this change
             if self.check is not None:
                 reason = self.check(new, frozenset(n for n in changes if new[n] != self.values[n]))
                 if reason:
@@ -340,21 +334,35 @@ class LiveParameters:
         if not changes:
             return
         old = self.values
-        new = self.group.merged(old, changes)  # validated by _on_set already
+        checked, self._checked = self._checked, None
+        if checked is not None and checked[0] is old and checked[1] == changes:
+            new = checked[2]
+        else:
+            new = self.group.changed(old, changes)  # validated by _on_set already
         changed = frozenset(n for n in changes if new[n] != old[n])
         if not changed:
             return
-        logger = self.node.get_logger()
-        for name in sorted(changed):
-            unit = self.group[name].unit
-            unit = f" {unit}" if unit not in ("", "1") else ""
-            logger.info(f"parameter {name}: {old[name]!r} -> {new[name]!r}{unit}")
+        prepared = None
+        SLACK.wait()
+        if self.prepare is not None:
+            try:
+                prepared = self.prepare(new)
+            except Exception:  # noqa: BLE001 - on_change meets the error on the loop
+                prepared = None
         with self._lock:
             self.values = new
             self.revision += 1
-            if self._pending is not None:
-                changed = changed | self._pending[1]
-            self._pending = (new, changed, self.revision)
+            every = changed if self._pending is None else changed | self._pending[1]
+            self._pending = (new, every, self.revision, prepared)
+        log = getattr(self.node, "log", None)  # NodeBase: coalesced, on the side thread
+        for name in sorted(changed):
+            unit = self.group[name].unit
+            unit = f" {unit}" if unit not in ("", "1") else ""
+            text = f"parameter {name}: {old[name]!r} -> {new[name]!r}{unit}"
+            if callable(log):
+                log("info", text, f"parameter {name}")
+            else:
+                self.node.get_logger().info(text)
 
     def has_pending(self) -> bool:
         return self._pending is not None
@@ -372,8 +380,11 @@ class LiveParameters:
             pending, self._pending = self._pending, None
         if pending is None:
             return None
-        values, changed, revision = pending
+        values, changed, revision, prepared = pending
         self.applied_revision = revision
         if self.on_change is not None:
-            self.on_change(values, changed)
+            if self.prepare is not None:
+                self.on_change(values, changed, prepared)
+            else:
+                self.on_change(values, changed)
         return values, changed

@@ -7,18 +7,19 @@ docs/OFFLINE.md, "Offline runs".
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import tempfile
 from pathlib import Path
 
 from axis_common.paramspec import ParamError
-from axis_runtime.cli import fail
-from axis_runtime.config import add_run_arguments, duration_seconds, resolve
+from axis_common.yaml_io import read_number
+from axis_runtime.cli import Parser, fail
+from axis_runtime.config import (add_run_arguments, check_duration, duration_seconds,
+                                 foreign_law_sets, resolve)
 
 
 def build_parser(prog: str = "simulate.sh") -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog=prog, description="Run the closed loop of one control law in process (no ROS) and write "
         "timeseries.csv, params.yaml and metrics.json.")
     add_run_arguments(parser)
@@ -33,7 +34,7 @@ def build_parser(prog: str = "simulate.sh") -> argparse.ArgumentParser:
                         help="write only params.yaml and metrics.json (no timeseries file)")
     parser.add_argument("--steady-window", type=_window, default=10.0, metavar="S",
                         help="the metrics' steady-state window: the last S seconds (default 10)")
-    parser.add_argument("--progress-every", type=float, default=5.0, metavar="S",
+    parser.add_argument("--progress-every", type=_every, default=5.0, metavar="S",
                         help="seconds of wall time between progress lines on stderr (default 5)")
     return parser
 
@@ -112,21 +113,38 @@ def _progress(t: float, duration: float, wall: float) -> None:
 def _window(text: str) -> float:
     try:
         return duration_seconds(text)
-    except argparse.ArgumentTypeError:
-        raise argparse.ArgumentTypeError(f"the steady window must be > 0 s, got '{text}'") from None
+    except argparse.ArgumentTypeError as exc:
+        raise argparse.ArgumentTypeError(f"the steady window must be > 0 s: {exc}") from None
+
+
+def _every(text: str) -> float:
+    try:
+        value = float(read_number(text))
+    except (ValueError, OverflowError) as exc:
+        raise argparse.ArgumentTypeError(f"{exc} (seconds of wall time > 0)") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0 s, got {value:g}")
+    return value
+
+
+def _resolve(args):
+    """The run's configuration, or the one-line problem: a bad parameter, a ``--set`` the
+    chosen law does not use, a duration under one sample."""
+    try:
+        config = resolve(args.preset, args.params, args.sets, args.scenario, args.controller)
+        check_duration(args.duration, float(config.controller["sample_time"]))
+    except ParamError as exc:
+        return None, str(exc)
+    return config, foreign_law_sets(config, args.sets)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    try:
-        config = resolve(args.preset, args.params, args.sets, args.scenario, args.controller)
-    except ParamError as exc:
-        return fail("simulate.sh", str(exc))
-    if not (math.isfinite(args.progress_every) and args.progress_every > 0):
-        return fail("simulate.sh", f"--progress-every must be > 0 s, got {args.progress_every:g}")
-    problem = (None if args.no_timeseries else check_disk(args.out, config, args.duration,
-                                                           args.format)) \
-        or check_out_dir(args.out, args.overwrite)
+    config, problem = _resolve(args)
+    if not problem:
+        problem = (None if args.no_timeseries else check_disk(args.out, config, args.duration,
+                                                               args.format)) \
+            or check_out_dir(args.out, args.overwrite)
     if problem:
         return fail("simulate.sh", problem)
     try:

@@ -11,14 +11,13 @@ from __future__ import annotations
 import difflib
 import math
 import re
-import stat
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
-import yaml
-
-from axis_common.paramspec import ParamError, ParamSpec
+from axis_common.numbers import SHORTHAND, non_finite_word
+from axis_common.paramspec import ParamError, ParamSpec, show_text, show_value
+from axis_common.yaml_io import parse_yaml, read_text
 from ppc_controller.registry import LAWS
 from axis_runtime import config
 from .study_runs import (CONTROLLER, MAX_VERTICES, NORMAL_SDS, REFERENCE, Controller,
@@ -27,10 +26,15 @@ from .study_runs import (CONTROLLER, MAX_VERTICES, NORMAL_SDS, REFERENCE, Contro
 
 __all__ = ["StudySpec", "RunSpec", "Quantity", "Distribution", "Controller", "Scenario",
            "Figures", "load_spec", "parse_spec", "simulate_command", "quantity_columns",
-           "MAX_SPEC_FILE", "MAX_VERTICES", "MAX_RUNS"]
+           "MAX_SPEC_FILE", "MAX_VERTICES", "MAX_RUNS", "MAX_DURATION", "MAX_SIMULATED"]
 
 MAX_SPEC_FILE = 1 << 20  #: largest spec file read [bytes] (1 MiB)
 MAX_RUNS = 100_000  #: most runs of one study (each is resolved once before any runs)
+#: longest run of a study [s] (2e8 samples at 0.5 ms, about 17 minutes of one core)
+MAX_DURATION = 1e5
+#: most simulated time of one study, runs times duration [s]: about a day of one core (the
+#: batch engine runs a closed loop at about 100 times real time here)
+MAX_SIMULATED = 1e7
 
 LABEL = re.compile(r"[A-Za-z0-9_-]+")
 TOP_KEYS = ("name", "preset", "duration", "steady_window", "seed", "draws", "corners", "nominal",
@@ -57,7 +61,8 @@ class _At:
     key: str = ""
 
     def __truediv__(self, key: object) -> "_At":
-        return _At(self.origin, f"{self.key}.{key}" if self.key else str(key))
+        key = show_text(key, 60) if isinstance(key, str) else show_value(key, 60)
+        return _At(self.origin, f"{self.key}.{key}" if self.key else key)
 
     def error(self, message: str) -> ParamError:
         return ParamError(f"{self.origin}: {self.key or 'top level'}: {message}")
@@ -82,10 +87,10 @@ def _labels(value: object, at: _At, what: str, least_one: bool = True) -> dict:
     if value is None and not least_one:
         return {}
     if not isinstance(value, dict) or (least_one and not value):
-        raise at.error(f"expected a mapping of {what} labels (at least one), got {value!r}")
+        raise at.error(f"expected a mapping of {what} labels (at least one), got {show_value(value)}")
     for key in value:
         if not isinstance(key, str) or LABEL.fullmatch(key) is None:
-            raise (at / key).error(f"{what} label {key!r} is not valid: use letters, digits, '_' "
+            raise (at / key).error(f"{what} label {show_value(key)} is not valid: use letters, digits, '_' "
                                    f"and '-' (quote words YAML reads as booleans or numbers)")
         if what == "quantity" and key in RESERVED_LABELS:
             raise (at / key).error(f"quantity label '{key}' is reserved ({', '.join(RESERVED_LABELS)})")
@@ -93,24 +98,26 @@ def _labels(value: object, at: _At, what: str, least_one: bool = True) -> dict:
 
 
 def _scalar(value: object, at: _At, numeric: bool = False) -> Any:
-    """A finite number, text or bool (``numeric``: a number); a text such as ``1e-12``, which
-    YAML 1.1 reads as a string, is taken as the number."""
-    if isinstance(value, str):
-        try:
-            value = float(value) if math.isfinite(float(value)) else value
-        except ValueError:
-            pass
+    """A finite number, text or bool (``numeric``: a number); a text such as ``1e-12`` (the
+    number grammar's shorthand, for a mapping not read by :func:`load_spec`) is the number."""
+    if isinstance(value, str) and SHORTHAND.fullmatch(value.strip()):
+        value = float(value)
+    word = non_finite_word(value)
+    if word and (numeric or not isinstance(value, str)):
+        raise at.error(f"{word} is not a finite number")
     number = isinstance(value, (int, float)) and not isinstance(value, bool)
-    if (number and not math.isfinite(value)) or (numeric and not number) \
-            or not isinstance(value, (int, float, str, bool)):
-        raise at.error(f"expected {'a number' if numeric else 'a number, text or bool'}, got {value!r}")
+    if (numeric and not number) or not isinstance(value, (int, float, str, bool)):
+        raise at.error(f"expected {'a number' if numeric else 'a number, text or bool'}, got "
+                       f"{show_value(value)}")
+    if numeric and isinstance(value, int) and not -2 ** 1023 < value < 2 ** 1023:
+        raise at.error(f"{show_value(value)} is beyond the range of a double")
     return float(value) if numeric else value
 
 
 def _integer(value: object, at: _At, least: int, most: float = math.inf) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or not least <= value <= most:
-        raise at.error(f"expected an integer {least} ... {most:g}, got {value!r}" if most < math.inf
-                       else f"expected an integer >= {least}, got {value!r}")
+        raise at.error(f"expected an integer {least} ... {most:g}, got {show_value(value)}" if most < math.inf
+                       else f"expected an integer >= {least}, got {show_value(value)}")
     return value
 
 
@@ -123,7 +130,7 @@ def _unknown_param(node: str, name: str) -> str:
 def _param_ref(text: object, at: _At) -> tuple[str, str]:
     nodes = ", ".join(config.NODE_GROUPS)
     if not isinstance(text, str) or "/" not in text:
-        raise at.error(f"expected NODE/NAME (nodes: {nodes}), got {text!r}")
+        raise at.error(f"expected NODE/NAME (nodes: {nodes}), got {show_value(text)}")
     node, name = text.split("/", 1)
     if node not in config.NODE_GROUPS:
         raise at.error(f"unknown node '{node}' (nodes: {nodes})")
@@ -155,7 +162,7 @@ def _settings(value: object, at: _At, node: str) -> tuple[tuple[str, Any], ...]:
 def _distribution(value: object, at: _At, numeric: bool) -> Distribution:
     if not isinstance(value, dict) or len(value) != 1:
         raise at.error(f"expected one distribution {{KIND: ARGS}} ({', '.join(DISTRIBUTIONS)}), "
-                       f"got {value!r}")
+                       f"got {show_value(value)}")
     (kind, args), = value.items()
     if kind not in DISTRIBUTIONS:
         raise at.error(f"unknown distribution '{kind}' (allowed: {', '.join(DISTRIBUTIONS)})")
@@ -163,14 +170,14 @@ def _distribution(value: object, at: _At, numeric: bool) -> Distribution:
     if kind == "fixed":
         return Distribution(kind, (_scalar(args, at, numeric),))
     if not isinstance(args, list) or not args:
-        raise at.error(f"expected a list of values, got {args!r}")
+        raise at.error(f"expected a list of values, got {show_value(args)}")
     if kind in ("choice", "grid"):
         values = tuple(_scalar(a, at, numeric) for a in args)
         if kind == "grid" and len(set(values)) != len(values):
-            raise at.error(f"grid values must be distinct, got {args!r}")
+            raise at.error(f"grid values must be distinct, got {show_value(args)}")
         return Distribution(kind, values)
     if len(args) != 2:
-        raise at.error(f"expected [{'mean, sd' if kind == 'normal' else 'lo, hi'}], got {args!r}")
+        raise at.error(f"expected [{'mean, sd' if kind == 'normal' else 'lo, hi'}], got {show_value(args)}")
     a, b = (_scalar(x, at, numeric=True) for x in args)
     if kind == "normal" and not b > 0:
         raise at.error(f"normal needs sd > 0, got sd = {b!r} (use fixed for a constant)")
@@ -190,7 +197,7 @@ def _quantity(label: str, value: object, at: _At, preset: str) -> Quantity:
     raw = entry["params"] if isinstance(entry["params"], list) else [entry["params"]]
     params = tuple(_param_ref(p, at / "params") for p in raw)
     if not params or len(set(params)) != len(params):
-        raise (at / "params").error(f"expected distinct NODE/NAME entries, got {raw!r}")
+        raise (at / "params").error(f"expected distinct NODE/NAME entries, got {show_value(raw)}")
     dist = _distribution(entry[mode], at / mode, numeric=mode == "factor")
     specs = [config.NODE_GROUPS[n][p] for n, p in params]
     bases = tuple(s.value_for(preset) for s in specs)
@@ -231,7 +238,7 @@ def _controllers(value: object, at: _At) -> Mapping[str, Controller]:
         entry = _mapping(raw, at / label, ("controller_type", "set"), required=("controller_type",))
         if entry["controller_type"] not in LAWS:
             raise (at / label / "controller_type").error(
-                f"unknown controller_type {entry['controller_type']!r} (choose {', '.join(LAWS)})")
+                f"unknown controller_type {show_value(entry['controller_type'])} (choose {', '.join(LAWS)})")
         out[label] = Controller(label, entry["controller_type"],
                                 _settings(entry.get("set"), at / label / "set", CONTROLLER))
     return _ReadOnly(out)
@@ -273,13 +280,27 @@ def _figures(value: object, at: _At, labels: set[str]) -> Figures:
     grid = entry.get("success_grid")
     if grid is not None:
         if not isinstance(grid, list) or len(grid) != 2 or grid[0] == grid[1]:
-            raise (at / "success_grid").error(f"expected two different quantity labels, got {grid!r}")
+            raise (at / "success_grid").error(f"expected two different quantity labels, got {show_value(grid)}")
         for name in grid:
             if name not in labels:
                 raise (at / "success_grid").error(
-                    f"{name!r} is not a quantity label (labels: {', '.join(sorted(labels)) or 'none'})")
+                    f"{show_value(name)} is not a quantity label (labels: {', '.join(sorted(labels)) or 'none'})")
         grid = tuple(grid)
     return Figures(grid, _integer(entry.get("bins", 6), at / "bins", 1, 100))
+
+
+def _duration(value: object, at: _At, preset: str) -> float:
+    """The runs' duration: at least one sample of the preset, at most :data:`MAX_DURATION`."""
+    duration = _scalar(value, at, numeric=True)
+    sample_time = float(config.NODE_GROUPS["hydraulic_plant"]["sample_time"].value_for(preset))
+    if not duration > 0:
+        raise at.error(f"must be > 0 s, got {duration!r}")
+    if duration < sample_time:
+        raise at.error(f"{duration:g} s is under one sample (sample_time = {sample_time:g} s of "
+                       f"preset '{preset}'): every run would end with no sample")
+    if duration > MAX_DURATION:
+        raise at.error(f"{duration:g} s is over the limit of {MAX_DURATION:g} s per run")
+    return duration
 
 
 def _count_runs(spec: StudySpec, at: _At) -> None:
@@ -297,6 +318,10 @@ def _count_runs(spec: StudySpec, at: _At) -> None:
         total += (int(spec.nominal) + corners + grid * spec.draws) * len(spec.controllers)
     if total > MAX_RUNS:
         raise at.error(f"the study has {total} runs, over the limit of {MAX_RUNS}")
+    if total * spec.duration > MAX_SIMULATED:
+        raise at.error(f"the study simulates {total} runs of {spec.duration:g} s = "
+                       f"{total * spec.duration:.3g} s, over the limit of {MAX_SIMULATED:g} s "
+                       f"(about a day of one core at 100 times real time)")
 
 
 def parse_spec(mapping: object, origin: str = "<spec>") -> StudySpec:
@@ -317,23 +342,21 @@ def parse_spec(mapping: object, origin: str = "<spec>") -> StudySpec:
     at = _At(origin)
     top = _mapping(mapping, at, TOP_KEYS, required=("name", "controllers", "scenarios"))
     if not isinstance(top["name"], str) or LABEL.fullmatch(top["name"]) is None:
-        raise (at / "name").error(f"expected a name of letters, digits, '_' and '-', got {top['name']!r}")
+        raise (at / "name").error(f"expected a name of letters, digits, '_' and '-', got {show_value(top['name'])}")
     preset = top.get("preset", "default")
     if preset not in config.PRESETS:
-        raise (at / "preset").error(f"unknown preset {preset!r} (choose {' or '.join(config.PRESETS)})")
-    duration = _scalar(top.get("duration", 40.0), at / "duration", numeric=True)
-    if not duration > 0:
-        raise (at / "duration").error(f"must be > 0 s, got {duration!r}")
+        raise (at / "preset").error(f"unknown preset {show_value(preset)} (choose {' or '.join(config.PRESETS)})")
+    duration = _duration(top.get("duration", 40.0), at / "duration", preset)
     window = _scalar(top.get("steady_window", 10.0), at / "steady_window", numeric=True)
     if not 0 < window <= duration:
         raise (at / "steady_window").error(f"must be > 0 s and <= duration = {duration!r} s, got {window!r}")
     if not isinstance(top.get("nominal", True), bool):
-        raise (at / "nominal").error(f"expected true or false, got {top['nominal']!r}")
+        raise (at / "nominal").error(f"expected true or false, got {show_value(top['nominal'])}")
     corners = top.get("corners")
     if corners not in (None, "none", "all") and (isinstance(corners, bool) or not isinstance(corners, int)
                                                 or not 1 <= corners <= MAX_VERTICES):
         raise (at / "corners").error(f"expected none, all or an integer 1 ... {MAX_VERTICES}, "
-                                     f"got {corners!r}")
+                                     f"got {show_value(corners)}")
     uncertain = _quantities(top.get("uncertain"), at / "uncertain", preset)
     scenarios = _scenarios(top["scenarios"], at / "scenarios", preset, uncertain)
     labels = set(uncertain) | {q for s in scenarios.values() for q in s.uncertain}
@@ -347,39 +370,8 @@ def parse_spec(mapping: object, origin: str = "<spec>") -> StudySpec:
     return spec
 
 
-class _Loader(yaml.SafeLoader):
-    """Safe YAML that refuses a key given twice in one mapping."""
-    def construct_mapping(self, node, deep=False):
-        seen = set()
-        for key, _ in node.value:
-            if isinstance(key, yaml.ScalarNode) and key.value != "<<":
-                if key.value in seen:
-                    raise yaml.constructor.ConstructorError(None, None, f"duplicate key '{key.value}'",
-                                                            key.start_mark)
-                seen.add(key.value)
-        return super().construct_mapping(node, deep)
-
-
 def load_spec(path: "str | Path") -> StudySpec:
-    """:func:`parse_spec` of ``path``, a regular UTF-8 YAML file of at most 1 MiB."""
-    path = Path(path)
-    try:
-        mode = path.stat().st_mode
-        if not stat.S_ISREG(mode):
-            kind = "a directory" if stat.S_ISDIR(mode) else "a FIFO or device"
-            raise ParamError(f"{path}: the study spec is not a regular file ({kind})")
-        with path.open("rb") as f:
-            raw = f.read(MAX_SPEC_FILE + 1)
-        if len(raw) > MAX_SPEC_FILE:
-            raise ParamError(f"{path}: the study spec is over the limit of {MAX_SPEC_FILE} bytes (1 MiB)")
-        data = yaml.load(raw.decode("utf-8"), Loader=_Loader)
-    except FileNotFoundError:
-        raise ParamError(f"{path}: the study spec does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ParamError(f"{path}: the study spec cannot be read: {exc}") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc).replace("\n", " ")
-        raise ParamError(f"{path}: malformed YAML{where}: {problem}") from None
-    return parse_spec(data, origin=str(path))
+    """:func:`parse_spec` of ``path``, a regular UTF-8 YAML file of at most 1 MiB, read with
+    :mod:`axis_common.yaml_io` (bounded aliases and nesting, no key twice in a mapping)."""
+    text = read_text(path, f"{path}: the study spec", MAX_SPEC_FILE)
+    return parse_spec(parse_yaml(text, str(path), MAX_SPEC_FILE), origin=str(path))

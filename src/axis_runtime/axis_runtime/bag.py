@@ -13,6 +13,8 @@ from typing import Iterable, Optional, Union
 
 import yaml
 
+from axis_common.yaml_io import YamlError, parse_yaml, read_yaml
+
 from .mcap_schema import RecordingError
 
 __all__ = ["BAG_VERSION", "METADATA_FILE", "ROS_DISTRO", "BagTopic", "mcap_name",
@@ -57,7 +59,8 @@ def bagfile_information(bag_dir: PathLike, topics: Iterable[BagTopic], start_ns:
         "topics_with_message_count": [
             {"topic_metadata": {"name": t.name, "type": t.type, "serialization_format": "cdr",
                                 "offered_qos_profiles":
-                                    yaml.safe_load(t.offered_qos_profiles) or [],
+                                    parse_yaml(t.offered_qos_profiles,
+                                               f"QoS profiles of {t.name}") or [],
                                 "type_description_hash": t.type_description_hash},
              "message_count": int(t.message_count)} for t in topics],
         "compression_format": "",
@@ -104,9 +107,9 @@ def resolve(path: PathLike) -> tuple[Path, str]:
         raise RecordingError(f"'{p}' is a directory without {METADATA_FILE} and "
                              f"{'no' if not found else len(found)} .mcap files: not a bag")
     try:
-        info = (yaml.safe_load(meta.read_text()) or {}).get("rosbag2_bagfile_information")
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, AttributeError) as exc:
-        why = " ".join(str(exc).split())  # YAML errors span lines: one line
+        info = (read_yaml(meta, str(meta)) or {}).get("rosbag2_bagfile_information")
+    except (YamlError, AttributeError) as exc:
+        why = " ".join(str(exc).split())  # one line
         raise RecordingError(f"{meta}: not a rosbag2 metadata file ({why[:160]})") from None
     if not isinstance(info, dict):
         raise RecordingError(f"{meta}: no rosbag2_bagfile_information mapping")

@@ -1,10 +1,11 @@
 """What the command-line tools share: one-line errors and exit statuses, never a traceback."""
 from __future__ import annotations
 
+import argparse
 import sys
 from typing import Callable
 
-__all__ = ["EXIT_BAD_INPUT", "fail", "run_cli"]
+__all__ = ["EXIT_BAD_INPUT", "fail", "run_cli", "Parser"]
 
 #: Exit status for bad input (a file, a flag, a parameter).
 EXIT_BAD_INPUT = 2
@@ -25,3 +26,13 @@ def run_cli(prog: str, body: Callable[[object], int], args: object,
         return interrupted
     except Exception as exc:  # noqa: BLE001 - never a traceback for a user
         return fail(prog, f"{type(exc).__name__}: {exc}", 1)
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse whose refusal of an argument is one line, ``prog: error: message (usage:
+    prog --help)``, with status :data:`EXIT_BAD_INPUT` (argparse prints the usage first)."""
+
+    def error(self, message: str):
+        text = " ".join(str(message).split())
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {text[:400]} (usage: {self.prog} "
+                                  f"--help)\n")

@@ -8,26 +8,27 @@ docs/ARCHITECTURE.md, "The path of one parameter". No rclpy.
 from __future__ import annotations
 
 import argparse
-import math
-import stat
 from pathlib import Path
 from typing import Iterable, Mapping
 
-import yaml
-
-from axis_common.paramspec import ParamError, ParamGroup
+from axis_common.paramspec import ParamError, ParamGroup, show_text, show_value
+from axis_common.yaml_io import read_number, read_value, read_yaml
 from hydraulic_plant.parameters import PLANT_CORE, PLANT_NODE
 from reference_gen.parameters import REFERENCE, REFERENCE_NODE
-from ppc_controller.parameters import CONTROLLER_CORE, CONTROLLER_NODE
+from ppc_controller.parameters import CONTROLLER_CORE, CONTROLLER_NODE, node_group
 from ppc_controller.registry import LAWS
 
-__all__ = ["add_run_arguments", "duration_seconds", "CORE_GROUPS", "NODE_GROUPS", "RunConfig", "resolve", "load_params_file", "parse_set",
-           "PRESETS", "node_of_key", "flatten_params"]
+__all__ = ["add_run_arguments", "duration_seconds", "check_duration", "foreign_law_sets",
+           "CORE_GROUPS", "NODE_GROUPS", "RunConfig", "resolve", "load_params_file", "parse_set",
+           "PRESETS", "node_of_key", "flatten_params", "MAX_DURATION"]
 
 PRESETS = ("default", "paper")
 
 #: largest parameter file read (bytes); config/default.yaml is about 10 KiB
 MAX_PARAMS_FILE = 1 << 20
+
+#: longest run [s] of simulate.sh and launch.sh: the range of hydraulic_plant/duration
+MAX_DURATION = float(PLANT_NODE["duration"].max)
 
 #: node name -> parameter group of the core that node wraps
 CORE_GROUPS: dict[str, ParamGroup] = {
@@ -68,40 +69,24 @@ def load_params_file(path: str | Path) -> dict[str, dict[str, object]]:
     """Read a ROS 2 parameter file: ``node: {ros__parameters: {...}}`` with nested keys.
 
     Node keys may carry a leading ``/``; ``/**`` applies to every node. Nested mappings are
-    flattened with dots (``step: {period: 8.0}`` -> ``step.period``). Checked before it is
-    read: a regular file (not a FIFO or a device) of at most :data:`MAX_PARAMS_FILE` bytes.
+    flattened with dots (``step: {period: 8.0}`` -> ``step.period``). Read with
+    :func:`axis_common.yaml_io.read_yaml`: a regular file (not a FIFO or a device) of at most
+    :data:`MAX_PARAMS_FILE` bytes, aliases expanded to at most ``yaml_io.MAX_VALUES`` values,
+    numbers by the grammar of :mod:`axis_common.numbers`.
     """
-    path = Path(path)
-    try:
-        st = path.stat()
-        if not stat.S_ISREG(st.st_mode):
-            raise ParamError(f"parameter file '{path}' is not a regular file "
-                             f"({'a directory' if stat.S_ISDIR(st.st_mode) else 'a FIFO or device'})")
-        if st.st_size > MAX_PARAMS_FILE:
-            raise ParamError(f"parameter file '{path}' is {st.st_size} bytes, over the limit of "
-                             f"{MAX_PARAMS_FILE} bytes (1 MiB) for a parameter file")
-        with path.open("rb") as f:
-            raw = f.read(MAX_PARAMS_FILE + 1)
-        if len(raw) > MAX_PARAMS_FILE:
-            raise ParamError(f"parameter file '{path}' grew over the limit of "
-                             f"{MAX_PARAMS_FILE} bytes (1 MiB) while read")
-        data = yaml.safe_load(raw.decode("utf-8"))
-    except FileNotFoundError:
-        raise ParamError(f"parameter file '{path}' does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ParamError(f"parameter file '{path}' cannot be read: {exc}") from None
-    except yaml.YAMLError as exc:
-        raise ParamError(f"parameter file '{path}' is not valid YAML: {exc}") from None
+    data = read_yaml(path, f"parameter file '{path}'", MAX_PARAMS_FILE)
     if not isinstance(data, dict):
         raise ParamError(f"parameter file '{path}': expected 'node_name: {{ros__parameters: ...}}'")
     out: dict[str, dict[str, object]] = {}
     for node, section in data.items():
-        name = node_of_key(str(node))
+        name = node_of_key(str(node)[:200])
         if not isinstance(section, dict) or "ros__parameters" not in section:
-            raise ParamError(f"parameter file '{path}': section '{node}' has no 'ros__parameters'")
+            raise ParamError(f"parameter file '{path}': section {show_value(node)} has no "
+                             f"'ros__parameters'")
         params = section["ros__parameters"] or {}
         if not isinstance(params, dict):
-            raise ParamError(f"parameter file '{path}': '{node}.ros__parameters' is not a mapping")
+            raise ParamError(f"parameter file '{path}': {show_value(node)}.ros__parameters is "
+                             f"not a mapping")
         out.setdefault(name, {}).update(flatten_params(params))
     return out
 
@@ -130,26 +115,19 @@ def flatten_params(tree: Mapping, prefix: str = "") -> dict[str, object]:
 
 
 def parse_set(item: str) -> tuple[str | None, str, object]:
-    """``[NODE/]NAME=VALUE`` -> (node or None, name, value converted like ``ros2 param set``)."""
+    """``[NODE/]NAME=VALUE`` -> (node or None, name, value): the value text read with the
+    number grammar (:func:`axis_common.yaml_io.read_value`: ``500`` int, ``5e-4`` float,
+    ``true`` bool, ``'0123'`` text)."""
     if "=" not in item:
-        raise ParamError(f"--set expects NAME=VALUE, got '{item}'")
+        raise ParamError(f"--set expects NAME=VALUE, got {show_value(item)}")
     key, text = item.split("=", 1)
     key = key.strip()
     node = None
     if "/" in key:
         node, key = key.split("/", 1)
     if not key:
-        raise ParamError(f"--set expects NAME=VALUE, got '{item}'")
-    try:
-        value = yaml.safe_load(text) if text.strip() else ""
-    except yaml.YAMLError:
-        value = text
-    if isinstance(value, str):  # YAML 1.1 reads '5e-05' as text; a number is meant
-        try:
-            value = float(value) if value.strip().lower() not in ("nan", "inf", "-inf", "+inf") else value
-        except ValueError:
-            pass
-    return node, key, value
+        raise ParamError(f"--set expects NAME=VALUE, got {show_value(item)}")
+    return node, key, read_value(text, f"--set {show_text(item)}")
 
 
 def resolve(preset: str = "default", params_file: str | Path | None = None,
@@ -165,19 +143,23 @@ def resolve(preset: str = "default", params_file: str | Path | None = None,
     def assign(node: str | None, name: str, value: object, origin: str) -> None:
         targets = [node] if node else [n for n, g in groups.items() if name in g]
         if node and node not in groups:
-            raise ParamError(f"{origin}: unknown node '{node}' (nodes: {', '.join(groups)})")
+            raise ParamError(f"{origin}: unknown node {show_value(node)} (nodes: "
+                             f"{', '.join(groups)})")
         if not targets or (node and name not in groups[node]):
             where = f"node '{node}'" if node else "any node"
-            raise ParamError(f"{origin}: unknown parameter '{name}' for {where}")
+            raise ParamError(f"{origin}: unknown parameter {show_value(name)} for {where}")
         for target in targets:
-            values[target][name] = groups[target][name].validate(value)
+            try:
+                values[target][name] = groups[target][name].validate(value)
+            except ParamError as exc:
+                raise ParamError(f"{origin}: {exc}") from None
 
     if params_file is not None:
         for node, params in load_params_file(params_file).items():
             nodes = list(groups) if node == "**" else [node]
             if node != "**" and node not in groups:
-                raise ParamError(f"parameter file '{params_file}': unknown node '{node}' "
-                                 f"(nodes: {', '.join(groups)})")
+                raise ParamError(f"parameter file '{params_file}': unknown node "
+                                 f"{show_value(node)} (nodes: {', '.join(groups)})")
             for name, value in params.items():
                 for target in nodes:
                     if node == "**" and name not in groups[target]:
@@ -185,7 +167,7 @@ def resolve(preset: str = "default", params_file: str | Path | None = None,
                     assign(target, name, value, f"parameter file '{params_file}'")
     for item in sets:
         node, name, value = parse_set(item)
-        assign(node, name, value, f"--set {item}")
+        assign(node, name, value, f"--set {show_text(item)}")
     if scenario is not None:
         assign(REFERENCE.node_name, "scenario", scenario, "--scenario")
     if controller is not None:
@@ -224,14 +206,47 @@ def _check_across_nodes(config: RunConfig) -> None:
 
 
 def duration_seconds(text: str) -> float:
-    """argparse type of a run duration: a finite number of seconds > 0."""
+    """argparse type of a run duration: a finite number of seconds > 0 (the number grammar
+    of :mod:`axis_common.numbers`); :func:`check_duration` then checks it against the run."""
     try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"duration must be a number of seconds, got '{text}'") from None
-    if not (math.isfinite(value) and value > 0.0):
-        raise argparse.ArgumentTypeError(f"duration must be > 0 s, got '{text}'")
-    return value
+        value = read_number(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"{exc} (a duration is a number of seconds > 0)") \
+            from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0 s, got {show_value(value)}")
+    if value > MAX_DURATION:
+        shown = f"{value:g}" if isinstance(value, float) else show_value(value)
+        raise argparse.ArgumentTypeError(f"{shown} s is over the longest run, "
+                                         f"{MAX_DURATION:g} s (hydraulic_plant/duration's range)")
+    return float(value)
+
+
+def check_duration(duration: float, sample_time: float, origin: str = "--duration") -> None:
+    """A run of ``duration`` seconds has at least one sample: ``duration >= sample_time``
+    (T; a shorter run would end before its first). Raises :class:`ParamError` naming
+    ``origin``."""
+    if duration < sample_time:
+        raise ParamError(f"{origin} {duration:g} s: under one sample (sample_time = "
+                         f"{sample_time:g} s), the run would have no sample; give at least "
+                         f"{sample_time:g} s")
+
+
+def foreign_law_sets(config: RunConfig, sets: Iterable[str]) -> str | None:
+    """Why one of ``sets`` (``--set`` items) names a controller parameter that the chosen law
+    does not declare (it would be accepted and never used), or None."""
+    chosen = str(config.controller["controller_type"])
+    own = set(node_group(chosen).names())
+    for item in sets:
+        node, name, _ = parse_set(item)
+        if node not in (None, CONTROLLER_NODE.node_name) or name in own \
+                or name not in CONTROLLER_NODE:
+            continue
+        laws = [law for law in LAWS if name in node_group(law)]
+        return (f"--set {show_text(item)}: controller_type '{chosen}' has no parameter "
+                f"'{name}' ({'it is a parameter of ' + ', '.join(laws) if laws else 'unused'}"
+                f"); choose --controller {laws[0] if laws else chosen} or drop the --set")
+    return None
 
 
 def add_run_arguments(parser: argparse.ArgumentParser) -> None:

@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
+import errno
 import os
 import shlex
+import socket
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,13 +24,13 @@ from axis_common.run_identity import new_run_id
 from axis_common.paramspec import ParamError
 from hydraulic_plant.parameters import PLANT_NODE
 from reference_gen.parameters import REFERENCE_NODE
-from .cli import fail
-from .live_bridge_parameters import DEFAULT_PORT, LIVE_BRIDGE
-from .config import RunConfig, add_run_arguments, resolve
+from .cli import Parser, fail
+from .live_bridge_parameters import DEFAULT_PORT, HOST, LIVE_BRIDGE
+from .config import RunConfig, add_run_arguments, check_duration, foreign_law_sets, resolve
 from ppc_controller.parameters import CONTROLLER_NODE
 
 __all__ = ["build_parser", "resolve_launch", "write_params", "check_graph", "Launch", "prepare",
-           "main"]
+           "port_problem", "main"]
 
 PLANT, CONTROLLER, REFERENCE = PLANT_NODE.node_name, CONTROLLER_NODE.node_name, \
     REFERENCE_NODE.node_name
@@ -81,8 +83,28 @@ def _port(text: str) -> int:
         raise argparse.ArgumentTypeError(f"must be a TCP port 0..65535, got '{text}'") from None
 
 
+def port_problem(port: int | None) -> str | None:
+    """Why the live bridge could not listen on ``HOST:port`` (another program has it), or None
+    (``port`` None: no live bridge; 0: any free port). A probe bind, as the bridge's server
+    binds (``SO_REUSEADDR``: a port left in TIME_WAIT is free)."""
+    if not port:
+        return None
+    probe = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    try:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        probe.bind((HOST, port))
+    except OSError as exc:
+        why = "in use by another program" if exc.errno == errno.EADDRINUSE else \
+            (exc.strerror or str(exc))
+        return (f"--live {port}: cannot listen on {HOST}:{port} ({why}); nothing was "
+                f"started: choose another port, or --live 0 for any free one")
+    finally:
+        probe.close()
+    return None
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="launch.sh",
         description="Start the recorder, reference generator, controller and plant nodes "
         "(plant last), wait for the run to finish and leave DIR/ with the bag run/, params.yaml "
@@ -187,6 +209,13 @@ def resolve_launch(args: argparse.Namespace) -> RunConfig:
     if args.no_clock:
         sets.append(f"{PLANT}/publish_clock=false")
     config = resolve(args.preset, args.params, sets, args.scenario, args.controller)
+    plant = config[PLANT]
+    if plant["duration"] > 0:  # 0: until stopped
+        check_duration(float(plant["duration"]), float(plant["sample_time"]),
+                       "--duration" if args.duration is not None else f"{PLANT}/duration =")
+    foreign = foreign_law_sets(config, args.sets)
+    if foreign:
+        raise ParamError(foreign)
     run_id = args.run_id or new_run_id()
     for node in (PLANT, CONTROLLER, REFERENCE):
         config[node]["wait_for_subscriber"] = "" if args.no_record else RECORDER_NAME
@@ -265,6 +294,9 @@ def prepare(argv: list[str] | None = None) -> Launch | int:
         config = resolve_launch(args)
     except ParamError as exc:
         return fail("launch.sh", str(exc))
+    problem = port_problem(args.live)
+    if problem:
+        return fail("launch.sh", problem)
     out = _out_dir(args.out)
     if out.exists() and not out.is_dir():
         return fail("launch.sh", f"--out {out}: exists and is not a directory")

@@ -2,18 +2,20 @@
 
     scripts/param.sh set /axis/ppc_controller k1 500
 
-Main entry: :func:`main`. Values are converted with ``yaml.safe_load`` as ``ros2 param set``
-does and sent with rclpy's ``AsyncParameterClient``; exit codes and conversion rules:
-docs/ARCHITECTURE.md, "The path of one parameter".
+Main entry: :func:`main`. Values are read with the project's number grammar
+(:mod:`axis_common.numbers`; docs/PARAMETERS.md): YAML 1.1 as ``ros2 param set`` reads them,
+and ``5e-4`` / ``1e31`` as doubles too; they are sent with rclpy's ``AsyncParameterClient``.
+Exit codes: docs/ARCHITECTURE.md, "The path of one parameter".
 """
 from __future__ import annotations
 
 import argparse
 import sys
 
-import yaml
+from axis_common.paramspec import show_value
+from axis_common.yaml_io import YamlError, read_number, read_value
 
-from .cli import fail
+from .cli import Parser, fail
 
 _TYPE_NAMES = {1: "bool", 2: "integer", 3: "double", 4: "string", 5: "byte array", 6: "bool array",
                7: "integer array", 8: "double array", 9: "string array"}
@@ -66,13 +68,70 @@ def wait_until_answering(client, executor, timeout_s: float, probe_s: float = 0.
             return False
 
 
+def _print_descriptor(d) -> None:
+    """What ``ros2 param describe`` prints of a ``ParameterDescriptor``."""
+    print(f"Parameter name: {d.name}\n  Type: {_TYPE_NAMES.get(d.type, d.type)}\n"
+          f"  Description: {d.description}\n  Read only: {d.read_only}")
+    if d.additional_constraints:
+        print(f"  Constraints: {d.additional_constraints}")
+    for r in list(d.floating_point_range) + list(d.integer_range):
+        print(f"  Min value: {r.from_value}\n  Max value: {r.to_value}")
+
+
+def _parameter(name: str, text: str):
+    """The ``Parameter`` that ``set NAME TEXT`` sends: TEXT read with the number grammar.
+    Raises ValueError (one line) for a value that is no ROS parameter value."""
+    from rclpy.parameter import Parameter
+
+    value = read_value(text, f"value {show_value(text)}")
+    try:
+        parameter = Parameter(name, value=value)
+        parameter.to_parameter_msg()  # a 65-bit integer fails here, not in the request
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"value {show_value(text)} is not a ROS parameter value (a bool, "
+                         f"an integer of 64 bits, a double, a text or a list of one of "
+                         f"these)") from None
+    return parameter
+
+
+def _timeout(text: str) -> float:
+    try:
+        value = float(read_number(text))
+    except (ValueError, OverflowError) as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    if not 0 < value <= 3600:
+        raise argparse.ArgumentTypeError(f"must be > 0 and <= 3600 s, got {value:g}")
+    return value
+
+
+def answer(send, executor, timeout_s: float, target: str, resend_s: float = 1.0):
+    """The result of the request ``send()`` makes, sent again every ``resend_s`` until one is
+    answered (within ``timeout_s``). A service's first answers to a new client can be lost
+    until its writer has matched the client's reader (see :func:`wait_until_answering`,
+    which proves that for ``get_parameters`` only); every request here is idempotent (a set
+    of the value just set changes nothing), so sending it again is safe."""
+    import time
+
+    deadline, futures = time.monotonic() + timeout_s, []
+    while True:
+        futures.append(send())
+        remaining = deadline - time.monotonic()
+        executor.spin_until_future_complete(futures[-1],
+                                            timeout_sec=max(0.0, min(resend_s, remaining)))
+        done = next((f for f in futures if f.done()), None)
+        if done is not None:
+            return done.result()
+        if time.monotonic() >= deadline:
+            raise TimeoutError(f"no answer from '{target}' within {timeout_s:g} s")
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="param.sh", description=__doc__.split("\n")[0])
+    ap = Parser(prog="param.sh", description=__doc__.split("\n")[0])
     ap.add_argument("verb", choices=("get", "set", "describe", "list"))
     ap.add_argument("node", help="fully qualified node name, e.g. /axis/ppc_controller")
     ap.add_argument("name", nargs="?")
     ap.add_argument("value", nargs="?")
-    ap.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the node")
+    ap.add_argument("--timeout", type=_timeout, default=5.0, help="seconds to wait for the node")
     args = ap.parse_args(argv)
     if args.verb != "list" and not args.name:
         ap.error(f"'{args.verb}' needs a parameter name")
@@ -81,10 +140,13 @@ def main(argv=None) -> int:
     problem = check_node_name(args.node)
     if problem:
         return fail("param.sh", problem)
+    try:
+        parameter = _parameter(args.name, args.value) if args.verb == "set" else None
+    except (YamlError, ValueError) as exc:
+        return fail("param.sh", str(exc))
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
 
     rclpy.init()
@@ -99,39 +161,27 @@ def main(argv=None) -> int:
                   file=sys.stderr)
             return 2
 
-        def call(future):
-            executor.spin_until_future_complete(future, timeout_sec=args.timeout)
-            if not future.done():
-                raise TimeoutError(f"no answer from '{target}' within {args.timeout} s")
-            return future.result()
+        def call(send):
+            return answer(send, executor, args.timeout, target)
 
         if args.verb == "set":
-            value = yaml.safe_load(args.value)
-            result = call(client.set_parameters([Parameter(args.name, value=value)])).results[0]
+            result = call(lambda: client.set_parameters([parameter])).results[0]
             if result.successful:
                 print("Set parameter successful")
                 return 0
             print(f"Setting parameter failed: {result.reason}")
             return 1
         if args.verb == "get":
-            values = call(client.get_parameters([args.name])).values
+            values = call(lambda: client.get_parameters([args.name])).values
             if not values or values[0].type == 0:
                 print(f"Parameter not set: {args.name}")
                 return 1
             print(f"{_TYPE_NAMES.get(values[0].type, values[0].type)} value is: {_value(values[0])}")
             return 0
         if args.verb == "describe":
-            d = call(client.describe_parameters([args.name])).descriptors[0]
-            print(f"Parameter name: {d.name}\n  Type: {_TYPE_NAMES.get(d.type, d.type)}\n"
-                  f"  Description: {d.description}\n  Read only: {d.read_only}")
-            if d.additional_constraints:
-                print(f"  Constraints: {d.additional_constraints}")
-            for r in d.floating_point_range:
-                print(f"  Min value: {r.from_value}\n  Max value: {r.to_value}")
-            for r in d.integer_range:
-                print(f"  Min value: {r.from_value}\n  Max value: {r.to_value}")
+            _print_descriptor(call(lambda: client.describe_parameters([args.name])).descriptors[0])
             return 0
-        names = call(client.list_parameters()).result.names
+        names = call(lambda: client.list_parameters()).result.names
         print("\n".join(f"  {n}" for n in sorted(names)))
         return 0
     except TimeoutError as exc:

@@ -17,10 +17,9 @@ from dataclasses import dataclass, field
 from typing import Iterator, Optional, Sequence
 
 import numpy as np
-import yaml
-
 from axis_common.codec import CLOCK_TYPE, encode_clock
 from axis_common.contract import CLOCK_TOPIC
+from axis_common.yaml_io import YamlError, parse_yaml
 from .cli import EXIT_BAD_INPUT, fail, run_cli
 from .mcap_reader import RecordingError, iter_messages, resolve_input
 
@@ -149,8 +148,8 @@ def _qos(text: str):
 
     reliability, durability, depth = ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE, 10
     try:
-        profiles = yaml.safe_load(text) if text else None
-    except yaml.YAMLError:
+        profiles = parse_yaml(text, "the recorded QoS profiles") if text else None
+    except YamlError:  # malformed or outside the bounds: the defaults
         profiles = None
     if isinstance(profiles, list) and profiles and isinstance(profiles[0], dict):
         p = profiles[0]

@@ -15,13 +15,12 @@ import subprocess
 from pathlib import Path
 from typing import Mapping, Optional
 
-import yaml
-
 from axis_common.codec import CLOCK_TYPE, FLOAT64_MULTIARRAY
 from axis_common.contract import (CLOCK_TOPIC, COMMAND, DEFAULT_NAMESPACE, DIAGNOSTICS_NAME,
                                   PLANT_LOG, PLANT_STATUS, REFERENCE, SAMPLE_CLOCK, STATE,
                                   normalize_namespace, qualify)
 from axis_common.paramspec import ParamError
+from axis_common.yaml_io import parse_yaml, read_text
 from .config import flatten_params, node_of_key
 from .mcap_schema import metadata_strings, qos_profiles_yaml, split_type_name
 from .mcap_writer import LIBRARY
@@ -171,14 +170,8 @@ def run_metadata(run_config: str = "", labels: Optional[Mapping[str, str]] = Non
     found: dict[str, str] = {}
     if run_config:
         path = Path(run_config)
-        try:
-            text = path.read_text()
-            data = yaml.safe_load(text) or {}
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ParamError(f"run_config '{run_config}' cannot be read: "
-                             f"{getattr(exc, 'strerror', None) or exc}") from None
-        except yaml.YAMLError as exc:
-            raise ParamError(f"run_config '{run_config}' is not valid YAML: {exc}") from None
+        text = read_text(path, f"run_config '{run_config}'")
+        data = parse_yaml(text, f"run_config '{run_config}'") or {}
         if not isinstance(data, dict):
             raise ParamError(f"run_config '{run_config}': expected node: {{ros__parameters: ...}}")
         file_labels = data.pop("labels", None)
