@@ -21,8 +21,8 @@ import pytest
 
 from process_helpers import free_port
 
-from axis_offline.study_exec import (Journal, StudyExecError, chunk_runs, execute,
-                                   normalise_address, runs_of, spec_hash)
+from axis_offline.study_exec import (ChunkInterrupted, Journal, StudyExecError, chunk_runs,
+                                   execute, normalise_address, runs_of, spec_hash)
 
 pytestmark = pytest.mark.unit
 
@@ -36,9 +36,10 @@ def square_rows(payload):
 
     ``payload`` is a list of runs or a mapping with ``"runs"`` and optionally ``"scale"``,
     ``"sleep"`` (seconds, for chunks not starting at run 0), ``"fail_run"`` (raise a
-    ValueError if that run is in the chunk) and ``"interrupt_run"`` (raise KeyboardInterrupt
-    likewise, as Ctrl-C in process does). Rows come back in reverse run order and every run
-    ``% 4 == 3`` is a fault.
+    ValueError if that run is in the chunk), ``"interrupt_run"`` (raise KeyboardInterrupt
+    likewise, as Ctrl-C in process does) and ``"stop_run"`` (raise ChunkInterrupted with the
+    rows of the chunk's runs before it, as the batch engine stopped part way). Rows come back in
+    reverse run order and every run ``% 4 == 3`` is a fault.
     """
     options = payload if isinstance(payload, dict) else {}
     runs = runs_of(payload)
@@ -49,9 +50,12 @@ def square_rows(payload):
     if options.get("interrupt_run") in runs:
         raise KeyboardInterrupt
     scale = options.get("scale", 1.0)
-    return [{"run": run, "status": "fault" if run % 4 == 3 else "ok",
+    rows = [{"run": run, "status": "fault" if run % 4 == 3 else "ok",
              "value": scale * run * run, "label": f"r{run}", "pid": os.getpid()}
             for run in reversed(runs)]
+    if options.get("stop_run") in runs:
+        raise ChunkInterrupted([row for row in rows if row["run"] < options["stop_run"]])
+    return rows
 
 
 def payloads(chunk_size, n_runs=N_RUNS, **options):
@@ -199,6 +203,23 @@ def test_in_process_keyboard_interrupt_keeps_finished_rows_and_resume(tmp_path):
     assert todo == [[6, 7, 8], [9]]
     execute([{"runs": runs} for runs in todo], square_rows, on_rows=again.append)
     assert strip(Journal(tmp_path / "journal.jsonl", "abc").rows()) == expected()
+
+
+def test_in_process_chunk_interrupted_keeps_its_finished_rows(tmp_path):
+    """A chunk stopped part way (ChunkInterrupted) passes on the rows of its finished runs,
+    then the KeyboardInterrupt goes on; the resumed study runs only the others."""
+    journal = Journal(tmp_path / "journal.jsonl", "abc")
+    with pytest.raises(KeyboardInterrupt):
+        execute(payloads(4, stop_run=6), square_rows, on_rows=journal.append)
+    assert journal.done_runs() == set(range(6))  # chunk [4, 5, 6, 7]: runs 4 and 5 kept
+    todo = chunk_runs(N_RUNS, 4, skip=Journal(tmp_path / "journal.jsonl", "abc").done_runs())
+    assert todo == [[6, 7, 8, 9]]
+
+    def stray(payload):
+        raise ChunkInterrupted([{"run": 5}])  # a row of a run not in the chunk
+
+    with pytest.raises(StudyExecError, match="not one row for each"):
+        execute([[0, 1]], stray)
 
 
 # ----------------------------------------------------------------------------- arguments

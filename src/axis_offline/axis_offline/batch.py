@@ -1,18 +1,24 @@
 """Batch engine: N closed-loop runs advanced together by the compiled loop, one lane each.
 
 Main entry: :func:`run_batch` (one :class:`~axis_runtime.config.RunConfig` per lane; the lanes of
-one law in one :func:`axis_offline.closed_loop.run_lanes` call; a faulting lane stops alone).
+one law advanced together, a few at a time, in blocks of samples; a faulting lane stops alone).
 Each lane is bit for bit its ``simulate.sh`` trajectory; its metrics are accumulated, not
-stored: docs/OFFLINE.md, "Offline runs". No rclpy.
+stored: docs/OFFLINE.md, "Offline runs". Between two blocks (about :data:`BLOCK_S` of wall time)
+a Ctrl-C is noticed: :class:`BatchInterrupted` then carries the lanes that finished. No rclpy.
 """
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Iterable
 
 import numba
 import numpy as np
+from numba import prange
+
+from axis_common import jit
 
 from hydraulic_plant.model import HydraulicPlant
 from hydraulic_plant.parameters import PLANT_CORE
@@ -23,17 +29,33 @@ from ppc_controller.law import FAULT_SIZE, fault_from_record
 from ppc_controller.registry import make_law
 from ppc_controller.valve_compensation import pack as pack_valve
 from ppc_controller.velocity import pack_source
-from .closed_loop import (ACC, CONTROLLER_FAULT, OK, PLANT_FAULT, lane_layout, new_accumulator,
-                          new_ring, run_lanes, steady_start)
+from . import closed_loop as loop_module
+from .closed_loop import (ACC, CONTROLLER_FAULT, OK, PLANT_FAULT, closed_loop, lane_layout,
+                          new_accumulator, new_ring, steady_start)
 from axis_runtime.config import RunConfig
 from ppc_controller.law_dispatch import kernel_code
 from .metrics import METRIC_KEYS
 
-__all__ = ["Lane", "prepare", "run_batch", "STATUS_NAMES"]
+__all__ = ["Lane", "prepare", "run_batch", "STATUS_NAMES", "BatchInterrupted", "BLOCK_S",
+           "LANES_PER_THREAD", "refresh_cache"]
 
 #: loop status -> the per-run table's ``status``
 STATUS_NAMES = {OK: "ok", PLANT_FAULT: "plant_fault", CONTROLLER_FAULT: "controller_fault"}
+#: wall time [s] one block of samples aims at: how soon a Ctrl-C is noticed
+BLOCK_S = 0.1
+#: lanes advanced at once per thread (a lane that finishes makes room for the next)
+LANES_PER_THREAD = 2
+_FIRST_BLOCK = 2000  # samples per lane in the first block, then sized to BLOCK_S
 _I = {name: i for i, name in enumerate(ACC)}
+
+
+class BatchInterrupted(KeyboardInterrupt):
+    """A Ctrl-C (or another stop) during :func:`run_batch`: ``results`` maps the index of every
+    configuration whose lane had finished to its result dict."""
+
+    def __init__(self, results: dict[int, dict]) -> None:
+        super().__init__(f"{len(results)} lanes finished")
+        self.results = results
 
 
 @dataclass
@@ -67,51 +89,141 @@ def run_batch(configs: Iterable[RunConfig], duration: float, steady_window: floa
     [s] and ``fault_cause`` (None when ok), ``samples`` computed, ``metrics`` (the keys of
     :data:`axis_offline.metrics.METRIC_KEYS`, as ``simulate.sh`` writes them) and
     ``bound_violations`` (samples with a clamped chi_i; 0 for a law without). ``threads``:
-    lanes computed at once (default: numba's, the number of cores).
+    lanes computed at once (default: numba's, the number of cores). A KeyboardInterrupt
+    between two blocks becomes :class:`BatchInterrupted` with the finished lanes' results.
     """
     lanes = [prepare(c) for c in configs]
-    results: list[dict | None] = [None] * len(lanes)
+    results: dict[int, dict] = {}
     by_law: dict[type, list[int]] = {}
     for i, lane in enumerate(lanes):
         by_law.setdefault(lane.law_class, []).append(i)
     previous = numba.get_num_threads()
-    if threads is not None:
-        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
     try:
+        if threads is not None:
+            numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+        width = LANES_PER_THREAD * numba.get_num_threads()
         for law_cls, members in by_law.items():
-            group = [lanes[i] for i in members]
-            for i, result in zip(members, _run_group(law_cls, group, duration, steady_window)):
-                results[i] = result
+            group = _Group(law_cls, [lanes[i] for i in members], duration, steady_window)
+            try:
+                group.run(width)
+            finally:
+                results.update({members[j]: r for j, r in group.finished().items()})
+    except KeyboardInterrupt as exc:
+        raise BatchInterrupted(results) from exc
     finally:
         numba.set_num_threads(previous)
-    return results  # type: ignore[return-value]
+    return [results[i] for i in range(len(lanes))]
 
 
-def _run_group(law_cls: type, lanes: list[Lane], duration: float,
-               steady_window: float) -> list[dict]:
-    """The lanes of one law in one compiled call."""
-    n = len(lanes)
-    T = np.array([lane.plant.sample_time for lane in lanes])
-    samples = np.array([int(round(duration / t)) for t in T], dtype=np.int64)
-    steady = np.array([steady_start(duration, steady_window, t) for t in T], dtype=np.int64)
-    PV = np.stack([lane.plant.vector for lane in lanes])
-    RV = np.stack([lane.reference.vector for lane in lanes])
-    GV = np.stack([lane.law.vector for lane in lanes])
-    LS = np.stack([lane.law.state_vector for lane in lanes])
-    X = np.stack([lane.plant.axis_state for lane in lanes])  # axis_common.physics.AXIS_STATE
-    RING = new_ring([lane.delay for lane in lanes])
-    acc, status = new_accumulator(n), np.zeros((n, 4))
-    fault = np.zeros((n, FAULT_SIZE))
-    PRED = np.stack([lane.law.predictor_vector() for lane in lanes])
-    SV = np.stack([lane.plant.sensor_vector for lane in lanes])
-    SS = new_lag_states(SV)  # the sensors' lag states, before sample 0
-    VS = np.stack([pack_source(lane.config.controller) for lane in lanes])
-    CV = np.stack([pack_valve(lane.config.controller) for lane in lanes])
-    chi_index, viol_index = lane_layout(law_cls)
-    run_lanes(kernel_code(law_cls), PV, SV, RV, GV, LS, X, SS, RING, PRED, VS, CV, samples, T,
-              steady, acc, status, fault, chi_index, viol_index, len(law_cls.DIAGNOSTICS))
-    return [_result(lanes[i], acc[i], status[i], fault[i], X[i], duration, steady_window,
-                    chi_index.size) for i in range(n)]
+def refresh_cache() -> bool:
+    """Drop the cached machine code of this module's block kernel when the compiled loop's
+    kernel sources have changed since it was compiled; True if it did. The kernel holds
+    :func:`~axis_offline.closed_loop.closed_loop`'s code, and numba checks a cached function
+    against its own file only: the stamp ``__pycache__/closed_loop.kernels`` (the hash of every
+    kernel source, :func:`axis_offline.closed_loop.refresh_cache`) is copied beside this
+    module's cache (``__pycache__/batch.kernels``) when that cache is written."""
+    cache = Path(__file__).parent / "__pycache__"
+    try:
+        want = (Path(loop_module.__file__).parent / "__pycache__"
+                / "closed_loop.kernels").read_text()
+    except OSError:
+        want = ""  # no stamp (a read-only install): the cache cannot be trusted
+    stamp = cache / "batch.kernels"
+    try:
+        if want and stamp.read_text() == want:
+            return False
+    except OSError:
+        pass
+    for old in cache.glob("batch.*.nb[ic]"):
+        old.unlink(missing_ok=True)
+    try:
+        cache.mkdir(exist_ok=True)
+        stamp.write_text(want)
+    except OSError:
+        pass
+    return True
+
+
+refresh_cache()
+
+
+@jit.njit(cache=True, error_model="numpy", parallel=True)
+def _advance(law_code, active, block, K, PV, SV, RV, GV, LS, X, SS, RING, PRED, VS, CV, DIAG,
+             samples, sample_time, steady_k0, ACC_, STATUS, FAULT, chi_index, viol_index):
+    """Lanes ``active``: each from its sample ``K[i]`` on, at most ``block`` samples
+    (:func:`~axis_offline.closed_loop.closed_loop`, nothing recorded); ``K`` advanced.
+    ``STATUS[i] = (k_done, status, plant_code, fault_time)``."""
+    for j in prange(active.size):
+        i = active[j]
+        k0 = K[i]
+        k1 = min(k0 + block, samples[i])
+        rows = np.zeros((0, 8 + DIAG.shape[1]))
+        done, status, code, tf = closed_loop(
+            law_code, PV[i], SV[i], RV[i], GV[i], LS[i], X[i], SS[i], RING[i], PRED[i], VS[i],
+            CV[i], k0, k1, sample_time[i], rows, DIAG[i], FAULT[i], ACC_[i], chi_index,
+            viol_index, steady_k0[i])
+        K[i] = k0 + done
+        STATUS[i, 0], STATUS[i, 1], STATUS[i, 2], STATUS[i, 3] = k0 + done, status, code, tf
+
+
+class _Group:
+    """The lanes of one law: their packed vectors and states, advanced block by block."""
+
+    def __init__(self, law_cls: type, lanes: list[Lane], duration: float,
+                 steady_window: float) -> None:
+        self.law_cls, self.lanes = law_cls, lanes
+        self.duration, self.window = duration, steady_window
+        n = len(lanes)
+        T = np.array([lane.plant.sample_time for lane in lanes])
+        self.T = T
+        self.samples = np.array([int(round(duration / t)) for t in T], dtype=np.int64)
+        self.steady = np.array([steady_start(duration, steady_window, t) for t in T],
+                               dtype=np.int64)
+        self.PV = np.stack([lane.plant.vector for lane in lanes])
+        self.RV = np.stack([lane.reference.vector for lane in lanes])
+        self.GV = np.stack([lane.law.vector for lane in lanes])
+        self.LS = np.stack([lane.law.state_vector for lane in lanes])
+        self.X = np.stack([lane.plant.axis_state for lane in lanes])  # physics.AXIS_STATE
+        self.RING = new_ring([lane.delay for lane in lanes])
+        self.acc, self.status = new_accumulator(n), np.zeros((n, 4))
+        self.fault = np.zeros((n, FAULT_SIZE))
+        self.PRED = np.stack([lane.law.predictor_vector() for lane in lanes])
+        self.SV = np.stack([lane.plant.sensor_vector for lane in lanes])
+        self.SS = new_lag_states(self.SV)  # the sensors' lag states, before sample 0
+        self.VS = np.stack([pack_source(lane.config.controller) for lane in lanes])
+        self.CV = np.stack([pack_valve(lane.config.controller) for lane in lanes])
+        self.DIAG = np.zeros((n, len(law_cls.DIAGNOSTICS)))
+        self.K = np.zeros(n, dtype=np.int64)
+        self.layout = lane_layout(law_cls)
+        self.code = kernel_code(law_cls)
+
+    def done(self, i: int) -> bool:
+        return self.K[i] >= self.samples[i] or int(self.status[i, 1]) != OK
+
+    def run(self, width: int) -> None:
+        """Advance every lane to its end, ``width`` lanes at a time."""
+        waiting = [i for i in range(len(self.lanes)) if not self.done(i)][::-1]
+        active: list[int] = []
+        block = _FIRST_BLOCK
+        chi_index, viol_index = self.layout
+        while waiting or active:
+            while waiting and len(active) < width:
+                active.append(waiting.pop())
+            start = time.perf_counter()
+            _advance(self.code, np.array(active, dtype=np.int64), block, self.K, self.PV,
+                     self.SV, self.RV, self.GV, self.LS, self.X, self.SS, self.RING, self.PRED,
+                     self.VS, self.CV, self.DIAG, self.samples, self.T, self.steady, self.acc,
+                     self.status, self.fault, chi_index, viol_index)
+            spent = time.perf_counter() - start
+            block = int(min(max(block * BLOCK_S / max(spent, 1e-6), 100), 4 * block, 10**7))
+            active = [i for i in active if not self.done(i)]
+
+    def finished(self) -> dict[int, dict]:
+        """Result dict of every lane that has finished, by its index in the group."""
+        ratios = self.layout[0].size
+        return {i: _result(self.lanes[i], self.acc[i], self.status[i], self.fault[i], self.X[i],
+                           self.duration, self.window, ratios)
+                for i in range(len(self.lanes)) if self.done(i)}
 
 
 def _num(x: float) -> float | None:

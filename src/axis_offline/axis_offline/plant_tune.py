@@ -2,6 +2,7 @@
 
     scripts/tune.sh --plant DIR/plant.yaml [--accuracy 10e-6] [--method cma|random]
                     [--budget 96] [--duration 20] [--seed 1] [--out FILE.yaml]
+    scripts/tune.sh --resume FILE.record.json
 
 The runs: the paper's two cases (step, sine) on the identified axis at the centre and at the
 corners of its identified intervals (identification.json beside plant.yaml) of mass, bulk
@@ -12,7 +13,10 @@ and the gains are searched to hold every bound on every run; without it Phi_1,in
 Phi_1,0 as in the envelope tuning. ``--method cma`` searches
 with CMA-ES (the ``cma`` package), ``random`` with the seeded random search and refinement of
 the envelope tuning; both spend ``--budget`` candidates. The winner is written as a preset
-(a parameter file: the identified plant, its nominal model and the gains).
+(a parameter file: the identified plant, its nominal model and the gains). The search's record
+(``FILE.record.json`` beside the preset) is written after every batch of candidates; SIGINT or
+SIGTERM ends the search with one line and 130 or 143, and ``--resume`` replays it (same seed,
+same candidates, the recorded ones not run again) to the preset of an uninterrupted search.
 
 Main entries: :func:`axis_runs`, :func:`score`, :func:`search`, :func:`main`.
 docs/IDENTIFICATION.md, "Tuning for the axis". No rclpy.
@@ -20,9 +24,12 @@ docs/IDENTIFICATION.md, "Tuning for the axis". No rclpy.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import itertools
 import json
 import math
+import os
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -31,9 +38,12 @@ import numpy as np
 import yaml
 
 from axis_common.paramspec import ParamError
-from axis_runtime.cli import fail, run_cli
+from axis_common.yaml_io import read_yaml
+from axis_runtime.cli import fail
 from axis_runtime.config import resolve
 from .batch import run_batch
+from .stopping import catch_signals, exit_status, held_signals, signal_name, unwritable
+from .tune_record import RecordError, SearchRecord, check_counts, fresh_out, load_record
 from .tuning import ROBUST_SPACE, current_point, overrides
 
 __all__ = ["WIDEN", "axis_runs", "score", "search", "main"]
@@ -96,12 +106,32 @@ def score(results: list[dict], accuracy: float | None, duration: float) -> dict:
 
 
 class _Evaluator:
-    def __init__(self, plant_file: Path, accuracy: float | None, duration: float) -> None:
+    """Scores of candidates, in id order; those ``record`` holds are taken from it, the others'
+    written into it after each call."""
+
+    def __init__(self, plant_file: Path, accuracy: float | None, duration: float,
+                 record: SearchRecord | None = None) -> None:
         self.plant_file, self.accuracy, self.duration = plant_file, accuracy, duration
         self.runs = axis_runs(plant_file)
         self.evaluated: list[dict] = []
+        self.record = record
 
     def __call__(self, points: list[dict]) -> list[dict]:
+        known = [self.record.known(len(self.evaluated) + i, dict(p)) if self.record else None
+                 for i, p in enumerate(points)]
+        fresh = iter(self.run([p for p, k in zip(points, known) if k is None]))
+        out = [k if k is not None else next(fresh) for k in known]
+        for s in out:
+            s["id"] = len(self.evaluated)
+            self.evaluated.append(s)
+        if self.record:
+            self.record.add([s for s, k in zip(out, known) if k is None])
+        return out
+
+    def run(self, points: list[dict]) -> list[dict]:
+        """The scores of ``points`` on the batch engine (no id yet)."""
+        if not points:
+            return []
         configs = []
         for point in points:
             extra = [f"ppc_controller/{n}={v!r}" for n, v in
@@ -111,14 +141,9 @@ class _Evaluator:
                 configs.append(resolve(params_file=self.plant_file, scenario=scenario,
                                        controller="aappc", sets=sets[1:] + extra))
         results = run_batch(configs, self.duration, min(10.0, self.duration / 2))
-        out = []
         n = len(self.runs)
-        for i, point in enumerate(points):
-            s = score(results[i * n:(i + 1) * n], self.accuracy, self.duration)
-            s.update(point=dict(point), id=len(self.evaluated))
-            self.evaluated.append(s)
-            out.append(s)
-        return out
+        return [dict(score(results[i * n:(i + 1) * n], self.accuracy, self.duration),
+                     point=dict(point)) for i, point in enumerate(points)]
 
 
 def _space(accuracy: float | None) -> dict:
@@ -177,7 +202,7 @@ def search(evaluate: _Evaluator, method: str, budget: int, seed: int, batch: int
 
 def _write_preset(path: Path, plant_file: Path, winner: dict, accuracy, command: str) -> None:
     values = _candidate(winner["point"], accuracy)
-    base = yaml.safe_load(plant_file.read_text())
+    base = read_yaml(plant_file, f"--plant {plant_file}")
     controller = next(k for k in base if k.endswith("ppc_controller"))
     base[controller]["ros__parameters"].update(values)
     head = (f"# Tuned for the axis of {plant_file} by {command}\n# worst steady M_e "
@@ -186,18 +211,82 @@ def _write_preset(path: Path, plant_file: Path, winner: dict, accuracy, command:
     path.write_text(head + yaml.safe_dump(base, sort_keys=False))
 
 
-def _main(args) -> int:
-    plant_file = Path(args.plant)
-    if not plant_file.is_file():
-        return fail(PROG, f"--plant {plant_file}: no such file")
+#: what defines a search (a resumed one must have the same), with its default
+DEFAULTS = {"plant": None, "accuracy": None, "method": "cma", "budget": 96, "duration": 20.0,
+            "seed": 1, "out": None}
+
+
+def _settle(args, earlier: dict | None) -> str | None:
+    """The search's settings (the record's with ``--resume``, else the defaults), checked."""
+    if earlier:
+        settings = earlier["settings"]
+        for key in DEFAULTS:
+            given = getattr(args, key)
+            if given is not None and given != settings.get(key):
+                return f"--{key} {given}: the search of {args.resume} has {settings.get(key)!r}"
+            setattr(args, key, settings.get(key))
+        try:
+            os.chdir(earlier["cwd"])  # the search's relative paths mean what they meant
+        except OSError as exc:
+            return f"--resume {args.resume}: the search's directory {earlier['cwd']}: " \
+                   f"{exc.strerror}"
+    else:
+        for key, value in DEFAULTS.items():
+            if getattr(args, key) is None:
+                setattr(args, key, value)
+    if args.plant is None:
+        return "--plant DIR/plant.yaml is required"
+    if not Path(args.plant).is_file():
+        return f"--plant {args.plant}: no such file"
     if args.accuracy is not None and not 1e-7 <= args.accuracy <= 1e-3:
-        return fail(PROG, f"--accuracy {args.accuracy:g}: between 1e-7 and 1e-3 m")
-    if args.budget < 2:
-        return fail(PROG, f"--budget {args.budget}: at least 2 candidates")
+        return f"--accuracy {args.accuracy:g}: between 1e-7 and 1e-3 m"
+    return check_counts(args, ("budget", "duration", "seed"))
+
+
+def _paths(args, earlier: dict | None) -> tuple[Path, Path, str | None]:
+    """The preset, the record and why one of them cannot be written (or None)."""
+    out = Path(args.out or Path(args.plant).parent / "tuned.yaml")
+    record = Path(args.resume) if earlier else out.with_suffix(".record.json")
+    problem = unwritable(out)
+    if problem:
+        return out, record, f"--out {args.out or out}: {problem}"
+    return out, record, None if earlier else fresh_out(record, "the record")
+
+
+def _main(args, argv: list[str], earlier: dict | None) -> int:
+    if earlier and earlier["search"] != "plant":
+        return fail(PROG, f"--resume {args.resume}: a record of the {earlier['search']} "
+                    "search, not of --plant")
+    if earlier:
+        args.resume = os.path.abspath(args.resume)
+    problem = _settle(args, earlier)
+    if problem:
+        return fail(PROG, problem)
+    out, record_path, problem = _paths(args, earlier)
+    if problem:
+        return fail(PROG, problem)
+    plant_file = Path(args.plant)
+    settings = dict({k: getattr(args, k) for k in DEFAULTS},
+                    plant_sha256=hashlib.sha256(plant_file.read_bytes()).hexdigest())
+    if earlier and earlier["settings"].get("plant_sha256") != settings["plant_sha256"]:
+        return fail(PROG, f"--resume {args.resume}: {plant_file} changed since the search began")
+    record = SearchRecord(record_path, "plant", settings, "scripts/tune.sh " + " ".join(argv),
+                          earlier=earlier)
     try:
-        evaluate = _Evaluator(plant_file, args.accuracy, args.duration)
+        evaluate = _Evaluator(plant_file, args.accuracy, args.duration, record)
     except (ParamError, ValueError, KeyError) as exc:
         return fail(PROG, f"--plant {plant_file}: {exc}")
+    try:
+        record.write()
+        return _tune(args, evaluate, record, out)
+    except KeyboardInterrupt:
+        print(f"{PROG}: stopped by {signal_name()} after {len(record.results)} of {args.budget} "
+              f"candidates; {record.path} keeps them; continue with: scripts/tune.sh --resume "
+              f"{shlex.quote(str(record.path))}", file=sys.stderr, flush=True)
+        return exit_status()
+
+
+def _tune(args, evaluate: _Evaluator, record: SearchRecord, out: Path) -> int:
     start = time.time()
 
     def progress(done):
@@ -206,10 +295,12 @@ def _main(args) -> int:
               f"/{best['runs']} failed, worst M_e {best['worst_m_e'] * 1e6:.3g} um", flush=True)
 
     winner = search(evaluate, args.method, args.budget, args.seed, progress=progress)
-    out = Path(args.out or plant_file.parent / "tuned.yaml")
-    command = "scripts/tune.sh " + " ".join(sys.argv[1:])
-    _write_preset(out, plant_file, winner, args.accuracy, command)
     baseline = evaluate.evaluated[0]
+    with held_signals():  # a stop signal waits until both are written
+        _write_preset(out, Path(args.plant), winner, args.accuracy, record.command)
+        record.finish({"command": record.command, "evaluated": len(evaluate.evaluated),
+                       "wall_time_s": record.wall_time(), "preset": str(out), "winner": winner,
+                       "baseline": baseline, "results": evaluate.evaluated})
     print(f"{PROG}: {args.method}, {len(evaluate.evaluated)} candidates in "
           f"{time.time() - start:.0f} s: winner {winner['failed']}/{winner['runs']} runs failed, "
           f"worst M_e {winner['worst_m_e'] * 1e6:.3g} um (the preset's gains: "
@@ -219,21 +310,39 @@ def _main(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The options; those of :data:`DEFAULTS` parse to None when not given (see --resume)."""
     ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
-    ap.add_argument("--plant", required=True, metavar="DIR/plant.yaml")
-    ap.add_argument("--accuracy", type=float, default=None, metavar="M",
+    ap.add_argument("--plant", metavar="DIR/plant.yaml")
+    ap.add_argument("--accuracy", type=float, metavar="M",
                     help="Phi_1,inf, the prescribed final bound [m] the gains must hold")
-    ap.add_argument("--method", choices=("cma", "random"), default="cma")
-    ap.add_argument("--budget", type=int, default=96, help="candidates evaluated")
-    ap.add_argument("--duration", type=float, default=20.0, metavar="S")
-    ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--out", default=None, metavar="FILE.yaml",
-                    help="the preset (default: tuned.yaml beside plant.yaml)")
+    ap.add_argument("--method", choices=("cma", "random"), help="default cma")
+    ap.add_argument("--budget", type=int, help="candidates evaluated (default 96)")
+    ap.add_argument("--duration", type=float, metavar="S", help="default 20")
+    ap.add_argument("--seed", type=int, help="default 1")
+    ap.add_argument("--out", metavar="FILE.yaml",
+                    help="the preset (default: tuned.yaml beside plant.yaml); the search's "
+                    "record goes beside it, FILE.record.json")
+    ap.add_argument("--resume", metavar="FILE.record.json",
+                    help="continue the search of this record (its settings)")
     return ap
 
 
-def main(argv=None) -> int:
-    return run_cli(PROG, _main, build_parser().parse_args(argv), interrupted=130)
+def main(argv=None, earlier: dict | None = None) -> int:
+    """``tune.sh --plant``; ``earlier``: the record ``--resume`` names, read by the caller."""
+    argv_list = sys.argv[1:] if argv is None else list(argv)
+    catch_signals()
+    try:
+        args = build_parser().parse_args(argv_list)
+        if args.resume and earlier is None:
+            earlier = load_record(args.resume)
+        return _main(args, argv_list, earlier)
+    except RecordError as exc:
+        return fail(PROG, str(exc), exc.status)
+    except KeyboardInterrupt:
+        print(f"{PROG}: stopped by {signal_name()} before the search began", file=sys.stderr)
+        return exit_status()
+    except Exception as exc:  # noqa: BLE001 - an engine error: one line, never a traceback
+        return fail(PROG, f"{type(exc).__name__}: {exc}", 1)
 
 
 if __name__ == "__main__":

@@ -1,23 +1,30 @@
 """Robust tuning on the batch engine: score a law's parameter candidates over a study spec.
 
 Main entries: :func:`evaluate` (candidates x the spec's runs for one controller label, plus the
-paper's two cases, as lanes of batch calls) and :func:`rank_key`. The scores (``succeeded``,
+paper's two cases, as lanes of batch calls), :func:`rank_key` and :func:`search` (the search of
+``tune.sh --spec``, its record kept as it goes: docs/OFFLINE.md, "Tuning"). The scores (``succeeded``,
 ``worst``, ``worst_realtime``, ``paper``) and the ranking: docs/OFFLINE.md, "Tuning". No
 rclpy.
 """
 from __future__ import annotations
 
+import hashlib
+import itertools
+import json
 import math
+from pathlib import Path
 from typing import Iterable
 
 import numpy as np
 
+from axis_common.paramspec import ParamError
 from .batch import run_batch
 from axis_runtime.config import resolve
 from .study_runs import set_text
 
 __all__ = ["TARGETS", "REALTIME_FACTOR", "PAPER_TARGETS", "target", "realtime_timing",
-           "evaluate", "rank_key", "candidate_sets", "adopted"]
+           "evaluate", "rank_key", "candidate_sets", "adopted", "best", "inputs", "search",
+           "search_main"]
 
 #: M_e target [m] of the envelope per reference signal (``reference_gen/scenario``)
 TARGETS = {"step": 5e-6, "sine": 8e-6, "multisine": 8e-6}
@@ -139,3 +146,99 @@ def adopted(record: dict) -> dict:
 def best(results: Iterable[dict]) -> dict:
     """The best result by :func:`rank_key`."""
     return min(results, key=rank_key)
+
+
+# ----------------------------------------------------------------------------- the search
+def _late(result: dict) -> str:
+    late = result.get("worst_realtime")
+    return "" if late is None else f"realtime {late:.3f} "
+
+
+def _batches(points, size: int):
+    it = iter(points)
+    while chunk := list(itertools.islice(it, size)):
+        yield chunk
+
+
+def inputs(args, earlier: dict | None):
+    """``(spec, space, first, settings)`` of ``tune.sh --spec``: the spec, the searched space,
+    candidate 0 and what defines the search (a ValueError: one line naming the problem)."""
+    from .study_spec import load_spec
+    from .tuning import ROBUST_SETTINGS, current_point, search_space
+
+    try:
+        spec = load_spec(args.spec)
+        digest = hashlib.sha256(Path(args.spec).read_bytes()).hexdigest()
+    except (ParamError, OSError) as exc:
+        raise ValueError(f"--spec {args.spec}: {exc}") from None
+    for label in [args.study_controller] + args.guard:
+        if label not in spec.controllers:
+            raise ValueError(f"{args.spec} has no controller '{label}' (controllers: "
+                             f"{', '.join(spec.controllers)})")
+    space = search_space(args.search)
+    first = current_point(space)
+    if args.start:  # continue a search: its winner (the searched values) is candidate 0
+        try:
+            won = json.loads(Path(args.start).read_text())["winner_result"]["searched"]
+            first.update({k: v for k, v in won.items() if k in space})
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+            raise ValueError(f"--start {args.start}: not a finished robust search "
+                             f"({type(exc).__name__}: {exc})") from None
+    settings = dict({k: getattr(args, k) for k in ROBUST_SETTINGS}, spec_sha256=digest)
+    if earlier and earlier["settings"].get("spec_sha256") != digest:
+        raise ValueError(f"--resume {args.resume}: {args.spec} changed since the search began")
+    return spec, space, first, settings
+
+
+def search(args, spec, space: dict, first: dict, record, report) -> list[dict]:
+    """``tune.sh --spec``: candidate 0 (``first``) and ``--candidates`` random points, then
+    ``--rounds`` rounds of ``--refine`` points around the best, ``--batch`` candidates per
+    batch-engine call; every batch's results into ``record`` (those it holds are taken from
+    it), each new one's line to ``report``."""
+    from .tuning import ROUND_SPREADS, around, first_stage, overrides
+
+    rng = np.random.default_rng(args.seed)
+    results: list[dict] = []
+    spreads = ROUND_SPREADS[:args.rounds]
+    for stage in range(1 + len(spreads)):
+        points = (first_stage(rng, first, space, args.candidates) if stage == 0 else
+                  around(rng, best(results)["searched"], spreads[stage - 1], space,
+                         args.refine))
+        for chunk in _batches(points, args.batch):
+            ids = range(len(results), len(results) + len(chunk))
+            known = [record.known(i, raw) for i, raw in zip(ids, chunk)]
+            todo = [overrides(raw) for raw, k in zip(chunk, known) if k is None]
+            fresh = iter(evaluate(todo, spec, args.study_controller, guards=args.guard)
+                         if todo else [])
+            new = []
+            for i, raw, r in zip(ids, chunk, known):
+                if r is None:
+                    r = next(fresh)
+                    r.update(id=i, stage=stage + 1, searched=raw)
+                    new.append(r)
+                results.append(r)
+            record.add(new)
+            for r in new:
+                report.line(f"succeeded {r['succeeded']}/{r['runs']} guards failed "
+                            f"{r['guard_failed']}/{r['guard_runs']} worst {r['worst']:.3f} "
+                            f"{_late(r)}paper_ok {r['paper_ok']} {r['paper_um']} <- "
+                            f"{json.dumps(r['searched'])}")
+    return results
+
+
+def search_main(args, spec, space: dict, first: dict, record, report) -> int:
+    """:func:`search`, then the result into ``record`` (finished) and the winner on stdout."""
+    results = sorted(search(args, spec, space, first, record, report), key=rank_key)
+    winner = results[0]
+    record.finish({"command": record.command, "spec": args.spec,
+                   "controller": args.study_controller, "seed": args.seed,
+                   "evaluated": len(results), "wall_time_s": record.wall_time(),
+                   "winner": winner["point"], "winner_result": winner,
+                   "baseline_result": next(r for r in results if r["id"] == 0),
+                   "top": results[:10]})
+    print("winner overrides:", json.dumps(winner["point"]))
+    print(f"winner: succeeded {winner['succeeded']}/{winner['runs']}, worst M_e/target "
+          f"{winner['worst']:.3f}, {_late(winner)}paper cases {winner['paper_um']} um (targets "
+          f"met: {winner['paper_ok']})")
+    print(f"{len(results)} candidates in {record.wall_time()} s -> {record.path}")
+    return 0

@@ -3,8 +3,10 @@
     scripts/study.sh --spec config/studies/envelope.yaml --out out/envelope [--workers 2]
 
 Main entry: :func:`main` (the spec's runs in chunks on the batch engine, each chunk journalled in
-``DIR/runs.jsonl``; then the table, metrics.json, figures and the report page). The outputs,
-resuming and the exit codes: docs/OFFLINE.md, "Studies".
+``DIR/runs.jsonl``; then the table, metrics.json, figures and the report page). SIGINT or SIGTERM
+ends a study within about a second, with one line, 130 or 143 and every finished run in the
+journal (in this process also those of the chunk under way). The outputs, resuming and the exit
+codes: docs/OFFLINE.md, "Studies".
 """
 from __future__ import annotations
 
@@ -17,6 +19,8 @@ from pathlib import Path
 
 from axis_common.paramspec import ParamError
 from axis_runtime.cli import fail
+
+from .stopping import catch_signals, exit_status, signal_name, unwritable
 
 __all__ = ["main", "run_chunk", "make_row", "build_parser"]
 
@@ -71,13 +75,18 @@ def make_row(run_spec, result: dict) -> dict:
 def run_chunk(payload: dict) -> list[dict]:
     """Rows of the runs ``payload["runs"]`` of ``payload["spec"]`` (a task: runs anywhere the
     package imports, in this process or on a Dask worker)."""
-    from .batch import run_batch
+    from .batch import BatchInterrupted, run_batch
+    from .study_exec import ChunkInterrupted
 
     spec = payload["spec"]
     runs = spec.runs()
     chosen = [runs[i] for i in payload["runs"]]
-    results = run_batch([r.config(spec.preset) for r in chosen], spec.duration,
-                        spec.steady_window, threads=payload.get("threads"))
+    try:
+        results = run_batch([r.config(spec.preset) for r in chosen], spec.duration,
+                            spec.steady_window, threads=payload.get("threads"))
+    except BatchInterrupted as stop:  # the runs that finished are kept
+        raise ChunkInterrupted([make_row(chosen[i], res)
+                                for i, res in sorted(stop.results.items())]) from None
     return [make_row(r, res) for r, res in zip(chosen, results)]
 
 
@@ -90,6 +99,12 @@ def _check_args(args) -> str | None:
         return f"--workers must be >= 1, got {args.workers}"
     if args.resume and args.overwrite:
         return "--resume and --overwrite exclude each other"
+    if args.report:
+        page = Path(args.report)
+        problem = (f"{page} exists and is not a regular file"
+                   if page.exists() and not page.is_file() else unwritable(page))
+        if problem:
+            return f"--report {args.report}: {problem}"
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         return f"--out {args.out}: exists and is not a directory"
@@ -180,17 +195,17 @@ def _body(args) -> int:
     start = time.perf_counter()
     try:
         rows = _execute(args, spec, journal)
+        wall = time.perf_counter() - start
+        _write_outputs(args, spec, rows, wall)
     except KeyboardInterrupt:
-        left = total - len(journal.done_runs())
-        print(f"{PROG}: interrupted: {total - left} of {total} runs are kept in "
+        kept = len(journal.done_runs())
+        print(f"{PROG}: stopped by {signal_name()}: {kept} of {total} runs are kept in "
               f"{out / JOURNAL}; resume with: scripts/study.sh --spec {shlex.quote(args.spec)} "
-              f"--out {shlex.quote(args.out)} --resume", file=sys.stderr)
-        return 130
+              f"--out {shlex.quote(args.out)} --resume", file=sys.stderr, flush=True)
+        return exit_status()
     except StudyExecError as exc:
         status = 2 if "scheduler" in str(exc) or "worker" in str(exc) else 1
         return fail(PROG, str(exc), status)
-    wall = time.perf_counter() - start
-    _write_outputs(args, spec, rows, wall)
     faults = sum(r["status"] != "ok" for r in rows)
     print(f"{PROG}: {len(rows)} runs ({faults} faulted) in {wall:.1f} s; results in {out}"
           + (f", report {args.report}" if args.report else ""), file=sys.stderr)
@@ -198,10 +213,17 @@ def _body(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from axis_runtime.cli import run_cli
-
+    """``scripts/study.sh``; SIGINT/SIGTERM: one line, 130/143, the journal kept."""
     args = build_parser().parse_args(argv)
-    return run_cli(PROG, _body, args)
+    catch_signals()
+    try:
+        return _body(args)
+    except KeyboardInterrupt:  # before the journal was open
+        print(f"{PROG}: stopped by {signal_name()} before the runs began", file=sys.stderr,
+              flush=True)
+        return exit_status()
+    except Exception as exc:  # noqa: BLE001 - never a traceback for a user
+        return fail(PROG, f"{type(exc).__name__}: {exc}", 1)
 
 
 if __name__ == "__main__":

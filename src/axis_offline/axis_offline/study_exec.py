@@ -2,7 +2,8 @@
 
 Main entries: :func:`chunk_runs`, :func:`execute` (in process, on a local Dask cluster or on a
 running one; rows sorted by run) and :class:`Journal` (the resume journal, JSON Lines). How
-chunks, Ctrl-C and the journal behave: docs/OFFLINE.md, "Studies". No rclpy.
+chunks, Ctrl-C (:class:`ChunkInterrupted`: the finished runs of a chunk in process) and the
+journal behave: docs/OFFLINE.md, "Studies". No rclpy.
 """
 from __future__ import annotations
 
@@ -14,8 +15,9 @@ import re
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Optional, Sequence, Union
 
-__all__ = ["StudyExecError", "CONNECT_TIMEOUT_S", "LOCAL_HTTP_ADDRESS", "JOURNAL_VERSION",
-           "chunk_runs", "runs_of", "normalise_address", "execute", "spec_hash", "Journal"]
+__all__ = ["StudyExecError", "ChunkInterrupted", "CONNECT_TIMEOUT_S", "LOCAL_HTTP_ADDRESS",
+           "JOURNAL_VERSION", "chunk_runs", "runs_of", "normalise_address", "execute", "spec_hash",
+           "Journal"]
 
 #: Seconds to reach an external scheduler (and to see one of its workers) before giving up.
 CONNECT_TIMEOUT_S = 5.0
@@ -38,6 +40,15 @@ _ADDRESS = re.compile(r"(?:tcp://)?(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_](?:[A
 
 class StudyExecError(Exception):
     """A study cannot be executed or journalled; the message is one line for the user."""
+
+
+class ChunkInterrupted(KeyboardInterrupt):
+    """Raised by a chunk function stopped by a Ctrl-C (or SIGTERM) part way: ``rows`` are those
+    of the runs of the chunk it had finished (one per run, any subset of the chunk's)."""
+
+    def __init__(self, rows: Rows) -> None:
+        super().__init__(f"{len(rows)} runs of the chunk finished")
+        self.rows = rows
 
 
 def _one_line(text: object, limit: int = 300) -> str:
@@ -133,9 +144,10 @@ class _Collector:
         self.rows: Rows = []
         self.faults = 0
 
-    def accept(self, runs: list[int], rows: Any) -> None:
-        """Take the rows ``fn`` returned for the chunk of ``runs``."""
-        rows = _checked_rows(runs, rows)
+    def accept(self, runs: list[int], rows: Any, part: bool = False) -> None:
+        """Take the rows ``fn`` returned for the chunk of ``runs`` (``part``: for some of
+        them, an interrupted chunk's)."""
+        rows = _checked_rows(runs, rows, part)
         self.rows.extend(rows)
         self.faults += sum(1 for row in rows if row.get("status") != "ok")
         if self.on_rows is not None:
@@ -148,13 +160,19 @@ class _Collector:
         return sorted(self.rows, key=lambda row: row["run"])
 
 
-def _checked_rows(runs: list[int], rows: Any) -> Rows:
-    """``rows`` as a list, if it is one dict per run of ``runs`` (a ``StudyExecError`` if not)."""
+def _checked_rows(runs: list[int], rows: Any, part: bool = False) -> Rows:
+    """``rows`` as a list, if it is one dict per run of ``runs`` (``part``: of some of them; a
+    ``StudyExecError`` if not)."""
     where = f"the chunk starting at run {runs[0]}"
     if not isinstance(rows, (list, tuple)) or not all(isinstance(row, dict) for row in rows):
         raise StudyExecError(f"{where} returned {type(rows).__name__}, not a list of dicts")
     got = [row.get("run") for row in rows]
-    if not all(_is_int(run) for run in got) or sorted(got) != sorted(runs):
+    fits = all(_is_int(run) for run in got)
+    if fits and part:
+        fits = len(set(got)) == len(got) and set(got) <= set(runs)
+    elif fits:
+        fits = sorted(got) == sorted(runs)
+    if not fits:
         raise StudyExecError(f"{where} returned rows for runs {_one_line(got, 80)}, "
                              f"not one row for each of {_one_line(runs, 80)}")
     return list(rows)
@@ -222,7 +240,8 @@ def execute(chunks: Iterable[Any], fn: Callable[[Any], Rows], *,
         (the rest cancelled) or returned rows that are not one per run.
     KeyboardInterrupt
         Re-raised after the pending chunks were cancelled, the rows of the finished ones
-        passed to ``on_rows`` and the cluster closed.
+        passed to ``on_rows`` and the cluster closed. In this process, a chunk whose ``fn``
+        raises :class:`ChunkInterrupted` passes the rows of its finished runs on first.
     """
     if scheduler is not None and workers is not None:
         raise StudyExecError("give either a Dask scheduler address or a number of workers, "
@@ -238,6 +257,9 @@ def execute(chunks: Iterable[Any], fn: Callable[[Any], Rows], *,
         for payload, runs in plan:
             try:
                 rows = fn(payload)
+            except ChunkInterrupted as stop:
+                collector.accept(runs, stop.rows, part=True)
+                raise
             except Exception as exc:
                 raise _task_error(runs, exc) from exc
             collector.accept(runs, rows)

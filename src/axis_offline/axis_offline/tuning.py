@@ -2,10 +2,13 @@
 
     scripts/tune.sh [--controller aappc|pid] [--seed 1] [--candidates 48] [--refine 24] [--jobs 2]
                     [--out FILE.json] [--duration S] [--[no-]progress]
+    scripts/tune.sh --resume FILE.json [--jobs N]
 
 Main entry: :func:`main` (paper cases for AAPPC/AAC, ``--spec FILE.yaml`` robust search on the
-batch engine, ``--controller pid`` over a class of set-ups). Constraints, scores and where the
-winners go: docs/OFFLINE.md, "Tuning".
+batch engine, ``--controller pid`` over a class of set-ups). The result file is the search's
+record while it runs (every finished candidate, :mod:`axis_offline.tune_record`); SIGINT or
+SIGTERM ends it with one line and 130 or 143, ``--resume`` continues it to the result of an
+uninterrupted search. Constraints, scores and where the winners go: docs/OFFLINE.md, "Tuning".
 """
 from __future__ import annotations
 
@@ -13,16 +16,22 @@ import argparse
 import json
 import math
 import os
+import shlex
 import sys
 import time
+from collections import deque
 from functools import partial
 from multiprocessing import Pool
 
 import numpy as np
 
+from axis_runtime.cli import fail
 from axis_runtime.config import resolve
 from axis_offline.report import progress_bar
 from axis_offline.simulation import simulate
+from axis_offline.stopping import catch_signals, exit_status, quiet_worker, signal_name
+from axis_offline.tune_record import (RecordError, SearchRecord, check_counts, fresh_out,
+                                      load_record)
 from ppc_controller.registry import LAWS
 
 DURATION = 40.0
@@ -203,19 +212,6 @@ SEARCHES = {
 }
 
 
-def _each(results, done: int, total: int, bar, start: float):
-    """Yield every candidate's result as it comes in: its line on stdout, the bar advanced
-    (a disabled bar does not count, hence ``done``)."""
-    for r in results:
-        done += 1
-        bar.update(1)
-        z = ", ".join(f"{k} {_fmt(v)}" for k, v in r["z1_um"].items())
-        bar.write(f"[{done}/{total} {time.time() - start:6.1f} s] feasible={r['feasible']} "
-                  f"score={r['score']:.3f}: {z} um <- {json.dumps(r['point'])}", file=sys.stdout)
-        sys.stdout.flush()
-        yield r
-
-
 #: the robust search (``--spec``): SPACE with wider prescribed bounds
 ROBUST_SPACE = dict(SPACE, phi1_initial=(5e-5, 2e-3, True), phi2_initial=(0.05, 2.0, True),
                     phi3_initial=(50.0, 3000.0, True), k3=(50.0, 1000.0, True),
@@ -236,7 +232,8 @@ def current_point(space) -> dict:
 
 def search_space(extra: list[str]) -> dict:
     """:data:`ROBUST_SPACE` with the ``--search NAME=LO:HI`` ranges (log scale when LO > 0);
-    NAME is a double parameter of the controller or ``phi<i>_ratio`` (Phi_i0 / Phi_iinf)."""
+    NAME is a double parameter of the controller or ``phi<i>_ratio`` (Phi_i0 / Phi_iinf). A
+    ValueError (one line, naming the item) for a bad one."""
     from ppc_controller.parameters import CONTROLLER_CORE
     space = dict(ROBUST_SPACE)
     doubles = {s.name for s in CONTROLLER_CORE.specs if s.type_name == "double"}
@@ -246,101 +243,140 @@ def search_space(extra: list[str]) -> dict:
         try:
             low, high = float(lo), float(hi)
         except ValueError:
-            raise SystemExit(f"tune.sh: error: --search {item!r}: expected NAME=LO:HI") from None
+            raise ValueError(f"--search {item!r}: expected NAME=LO:HI") from None
         if name not in doubles and name not in ("phi1_ratio", "phi2_ratio", "phi3_ratio"):
-            raise SystemExit(f"tune.sh: error: --search {item!r}: '{name}' is not a double "
-                             "parameter of the controller nor phi1_ratio/phi2_ratio/phi3_ratio")
-        if not low < high:
-            raise SystemExit(f"tune.sh: error: --search {item!r}: needs LO < HI")
+            raise ValueError(f"--search {item!r}: '{name}' is not a double parameter of the "
+                             "controller nor phi1_ratio/phi2_ratio/phi3_ratio")
+        if not (math.isfinite(low) and math.isfinite(high) and low < high):
+            raise ValueError(f"--search {item!r}: needs LO < HI, both finite")
         if name.endswith("_ratio") and low <= 1.0:
-            raise SystemExit(f"tune.sh: error: --search {item!r}: a PPF ratio must be > 1")
+            raise ValueError(f"--search {item!r}: a PPF ratio must be > 1")
         space[name] = (low, high, low > 0.0)
     return space
 
 
-def _late(result: dict) -> str:
-    late = result.get("worst_realtime")
-    return "" if late is None else f"realtime {late:.3f} "
+# ----------------------------------------------------------------------------- the searches
+PROG = "tune.sh"
+#: what defines a search (a resumed one must have the same), with its default
+DEFAULTS = {"controller": "aappc", "seed": 1, "candidates": 48, "refine": 24,
+            "duration": DURATION, "spec": None, "study_controller": "aappc", "guard": [],
+            "rounds": 2, "start": None, "search": []}
+PAPER_SETTINGS = ("controller", "seed", "candidates", "refine", "duration")
+ROBUST_SETTINGS = ("spec", "study_controller", "guard", "seed", "candidates", "refine",
+                   "rounds", "search", "start")
+#: refinement spreads of the robust search, one per round
+ROUND_SPREADS = (0.3, 0.15, 0.08, 0.04)
+_COUNTS = ("seed", "candidates", "refine", "jobs", "rounds", "batch", "duration")
 
 
-def robust_main(args, argv) -> int:
-    """``--spec``: candidates scored over every run of the spec on the batch engine."""
-    from axis_offline import robust_tune
-    from axis_offline.study_spec import load_spec
+def first_stage(rng: np.random.Generator, first: dict, space: dict, n: int):
+    """Candidate 0 (``first``), then ``n`` seeded random points, each drawn when it is taken."""
+    yield first
+    for _ in range(n):
+        yield sample(rng, None, 0.0, space)
 
-    spec = load_spec(args.spec)
-    for label in [args.study_controller] + args.guard:
-        if label not in spec.controllers:
-            print(f"tune.sh: error: {args.spec} has no controller '{label}' (controllers: "
-                  f"{', '.join(spec.controllers)})", file=sys.stderr)
-            return 2
+
+def around(rng: np.random.Generator, center: dict, spread: float, space: dict, n: int):
+    """``n`` seeded points around ``center``, each drawn when it is taken."""
+    for _ in range(n):
+        yield sample(rng, center, spread, space)
+
+
+def _ordered(pool, job, items, width: int):
+    """``(i, point, result)`` of every ``(i, point, known)`` of ``items``, in order: ``known``
+    when it is not None, else ``job(point)`` in ``pool`` (at most ``width`` at once)."""
+    window: deque = deque()
+
+    def head():
+        i, point, got = window.popleft()
+        return i, point, got if isinstance(got, dict) else got.get()
+
+    for i, point, known in items:
+        window.append((i, point, known if known is not None else pool.apply_async(job, (point,))))
+        while window and (len(window) >= width or isinstance(window[0][2], dict)):
+            yield head()
+    while window:
+        yield head()
+
+
+class _Reporter:
+    """Each new candidate's line on stdout and the progress bar (stderr)."""
+
+    def __init__(self, total: int, record: SearchRecord, progress) -> None:
+        self.total, self.record, self.start = total, record, time.time()
+        self.bar = progress_bar(total=total, desc="candidates", unit="cand", enabled=progress)
+        self.bar.update(record.recorded)
+        if record.recorded:
+            self.bar.write(f"{PROG}: {record.recorded} candidates taken from {record.path}",
+                           file=sys.stdout)
+
+    def line(self, text: str) -> None:
+        self.bar.update(1)
+        self.bar.write(f"[{len(self.record.results)}/{self.total} "
+                       f"{time.time() - self.start:6.1f} s] {text}", file=sys.stdout)
+        sys.stdout.flush()
+
+
+def paper_search(args, record: SearchRecord, report: _Reporter) -> list[dict]:
+    """The paper-case (or PID) search: candidate 0 and ``--candidates`` random points, then
+    ``--refine`` points around the best, in a pool of ``--jobs`` processes."""
+    evaluate_one, space, start_point, *_ = SEARCHES[args.controller]
     rng = np.random.default_rng(args.seed)
-    start = time.time()
-    space = search_space(args.search)
-    first = current_point(space)
-    if args.start:  # continue a search: its winner (the searched values) is candidate 0
-        earlier = json.loads(open(args.start).read())["winner_result"]["searched"]
-        first.update({k: v for k, v in earlier.items() if k in space})
-    stages = [[first] + [sample(rng, None, 0.0, space) for _ in range(args.candidates)]]
-    spreads = [0.3, 0.15, 0.08, 0.04][:max(0, args.rounds)]
-    total = len(stages[0]) + args.refine * len(spreads)
+    job = partial(evaluate_one, duration=args.duration)
     results: list[dict] = []
-    with progress_bar(total=total, desc="candidates", unit="cand", enabled=args.progress) as bar:
-        for stage in range(1 + len(spreads)):
-            if stage:
-                top = robust_tune.best(results)
-                stages.append([sample(rng, top["searched"], spreads[stage - 1], space)
-                               for _ in range(args.refine)])
-            batch = stages[stage]
-            for i in range(0, len(batch), args.batch):
-                chunk = [overrides(p) for p in batch[i:i + args.batch]]
-                for r, raw in zip(robust_tune.evaluate(chunk, spec, args.study_controller,
-                                                       guards=args.guard),
-                                  batch[i:i + args.batch]):
-                    r.update(id=len(results), stage=stage + 1, searched=raw)
-                    results.append(r)
-                    bar.update(1)
-                    bar.write(f"[{len(results)}/{total} {time.time() - start:6.1f} s] "
-                              f"succeeded {r['succeeded']}/{r['runs']} guards failed "
-                              f"{r['guard_failed']}/{r['guard_runs']} worst {r['worst']:.3f} "
-                              f"{_late(r)}paper_ok {r['paper_ok']} {r['paper_um']} <- "
-                              f"{json.dumps(raw)}", file=sys.stdout)
-                    sys.stdout.flush()
-    results.sort(key=robust_tune.rank_key)
+    with Pool(args.jobs, initializer=quiet_worker) as pool:
+        for stage in (1, 2):
+            if stage == 1:
+                points = first_stage(rng, start_point(), space, args.candidates)
+            else:
+                best = min(results, key=rank_key)
+                points = around(rng, best["point"], 0.25, space, args.refine)
+            items = ((i, p, record.known(i, p)) for i, p in enumerate(points, len(results)))
+            for i, point, r in _ordered(pool, job, items, 2 * args.jobs):
+                if "id" not in r:
+                    r.update(id=i, stage=stage)
+                    record.add([r])
+                    z = ", ".join(f"{k} {_fmt(v)}" for k, v in r["z1_um"].items())
+                    report.line(f"feasible={r['feasible']} score={r['score']:.3f}: {z} um <- "
+                                f"{json.dumps(point)}")
+                results.append(r)
+    return results
+
+
+def paper_main(args, record: SearchRecord, report: _Reporter) -> int:
+    _, _, _, derived, make_table, _ = SEARCHES[args.controller]
+    results = sorted(paper_search(args, record, report), key=rank_key)
     winner = results[0]
-    summary = {"command": "scripts/tune.sh " + " ".join(argv if argv is not None else sys.argv[1:]),
-               "spec": args.spec, "controller": args.study_controller, "seed": args.seed,
-               "evaluated": len(results), "wall_time_s": round(time.time() - start, 1),
-               "winner": winner["point"], "winner_result": winner,
-               "baseline_result": next(r for r in results if r["id"] == 0),
-               "top": results[:10]}
-    out_path = args.out or "out/tune/robust.json"
-    os.makedirs(os.path.dirname(out_path) or ".", exist_ok=True)
-    with open(out_path, "w") as fh:
-        json.dump(summary, fh, indent=1, default=float)
-    print("winner overrides:", json.dumps(winner["point"]))
-    print(f"winner: succeeded {winner['succeeded']}/{winner['runs']}, worst M_e/target "
-          f"{winner['worst']:.3f}, {_late(winner)}paper cases {winner['paper_um']} um (targets met: "
-          f"{winner['paper_ok']})")
-    print(f"{len(results)} candidates in {summary['wall_time_s']} s -> {out_path}")
+    table = make_table(results)
+    record.finish({"command": record.command, "controller": args.controller,
+                   "seed": args.seed, "evaluated": len(results),
+                   "wall_time_s": record.wall_time(), "winner": derived(winner["point"]),
+                   "winner_result": winner,
+                   "baseline_result": next(r for r in results if r["id"] == 0),
+                   "table": table, "all": results})
+    print("\n".join(table))
+    print("winner overrides:", json.dumps(derived(winner["point"])))
+    print(f"{len(results)} candidates in {record.wall_time()} s -> {record.path}")
     return 0
 
 
-def main(argv=None) -> int:
-    argv_list = sys.argv[1:] if argv is None else list(argv)
-    if any(a == "--plant" or a.startswith("--plant=") for a in argv_list):
-        from axis_offline.plant_tune import main as plant_main  # tuning for an identified axis
-
-        return plant_main(argv_list)
-    ap = argparse.ArgumentParser(prog="tune.sh", description=__doc__.split("\n")[0])
-    ap.add_argument("--controller", choices=[c for c in SEARCHES if c in LAWS], default="aappc",
-                    help="the law whose preset is tuned (aappc: AAPPC and AAC together)")
-    ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--candidates", type=int, default=48)
-    ap.add_argument("--refine", type=int, default=24)
-    ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--out", default=None, help="result file (default: per law, see --help)")
-    ap.add_argument("--duration", type=float, default=DURATION, metavar="S",
+# ----------------------------------------------------------------------------- command line
+def build_parser() -> argparse.ArgumentParser:
+    """The options; those of :data:`DEFAULTS` parse to None when not given (see ``--resume``)."""
+    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n")[0])
+    ap.add_argument("--controller", choices=[c for c in SEARCHES if c in LAWS],
+                    help="the law whose preset is tuned (aappc, the default: AAPPC and AAC "
+                    "together)")
+    ap.add_argument("--seed", type=int, help="default 1")
+    ap.add_argument("--candidates", type=int, help="random candidates (default 48)")
+    ap.add_argument("--refine", type=int, help="refinement candidates (default 24)")
+    ap.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    ap.add_argument("--out", default=None, help="result file, the search's record while it "
+                    "runs (default: per law, see docs/OFFLINE.md)")
+    ap.add_argument("--resume", metavar="FILE.json", default=None,
+                    help="continue the search whose record FILE is (interrupted); its "
+                    "settings are the record's")
+    ap.add_argument("--duration", type=float, metavar="S",
                     help="every run at most S seconds (default 40: the paper's runs)")
     ap.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                     help="progress bar on stderr (candidates, ETA); default: only when stderr "
@@ -348,56 +384,129 @@ def main(argv=None) -> int:
     ap.add_argument("--spec", metavar="FILE.yaml", default=None,
                     help="robust search: score every candidate over the runs of this study "
                     "spec on the batch engine (AAPPC; see axis_offline.robust_tune)")
-    ap.add_argument("--study-controller", default="aappc", metavar="LABEL",
-                    help="with --spec: the spec's controller label whose runs are scored")
-    ap.add_argument("--guard", action="append", default=[], metavar="LABEL",
+    ap.add_argument("--study-controller", metavar="LABEL",
+                    help="with --spec: the spec's controller label whose runs are scored "
+                    "(default aappc)")
+    ap.add_argument("--guard", action="append", metavar="LABEL",
                     help="with --spec: another controller label of the spec whose runs must "
                          "also end without a fault (a law sharing the preset, e.g. aac); "
                          "repeatable")
-    ap.add_argument("--rounds", type=int, default=2, help="with --spec: refinement rounds")
+    ap.add_argument("--rounds", type=int, help="with --spec: refinement rounds (default 2)")
     ap.add_argument("--start", metavar="RESULT.json", default=None,
                     help="with --spec: start from the winner of an earlier robust search")
     ap.add_argument("--batch", type=int, default=6,
                     help="with --spec: candidates per batch-engine call")
-    ap.add_argument("--search", action="append", default=[], metavar="NAME=LO:HI",
+    ap.add_argument("--search", action="append", metavar="NAME=LO:HI",
                     help="with --spec: also search NAME in [LO, HI] (log scale when LO > 0); "
                          "NAME = a double parameter of the controller or phi<i>_ratio "
                          "(Phi_i0 / Phi_iinf, default 2, 2, 3); repeatable")
-    args = ap.parse_args(argv)
-    if args.spec:
-        return robust_main(args, argv)
-    evaluate_one, space, start_point, derived, make_table, default_out = SEARCHES[args.controller]
-    out_path = args.out or default_out
-    rng = np.random.default_rng(args.seed)
-    start = time.time()
-    stage1 = [start_point()] + [sample(rng, None, 0.0, space) for _ in range(args.candidates)]
-    job = partial(evaluate_one, duration=args.duration)
-    total = len(stage1) + args.refine
-    with Pool(args.jobs) as pool, progress_bar(total=total, desc="candidates", unit="cand",
-                                               enabled=args.progress) as bar:
-        results = list(_each(pool.imap(job, stage1), 0, total, bar, start))
-        best = min(results, key=rank_key)
-        stage2 = [sample(rng, best["point"], 0.25, space) for _ in range(args.refine)]
-        results += list(_each(pool.imap(job, stage2), len(results), total, bar, start))
-    for i, r in enumerate(results):
-        r["id"] = i
-        r["stage"] = 1 if i < len(stage1) else 2
-    results.sort(key=rank_key)
-    winner = results[0]
-    table = make_table(results)
-    summary = {"command": "scripts/tune.sh " + " ".join(argv if argv is not None else sys.argv[1:]),
-               "controller": args.controller,
-               "seed": args.seed, "evaluated": len(results), "wall_time_s": round(time.time() - start, 1),
-               "winner": derived(winner["point"]), "winner_result": winner,
-               "baseline_result": next(r for r in results if r["id"] == 0), "table": table,
-               "all": results}
-    os.makedirs(os.path.dirname(out_path) or ".", exist_ok=True)
-    with open(out_path, "w") as fh:
-        json.dump(summary, fh, indent=1, default=float)
-    print("\n".join(table))
-    print("winner overrides:", json.dumps(derived(winner["point"])))
-    print(f"{len(results)} candidates in {summary['wall_time_s']} s -> {out_path}")
-    return 0
+    return ap
+
+
+def _resume_path(argv: list[str]) -> str | None:
+    pre = argparse.ArgumentParser(add_help=False, exit_on_error=False)
+    pre.add_argument("--resume")
+    try:
+        return pre.parse_known_args(argv)[0].resume
+    except argparse.ArgumentError:
+        return None  # the full parser says what is wrong
+
+
+def _settle(args, earlier: dict | None) -> str | None:
+    """Fill in the search's settings (the record's with ``--resume``, else the defaults) and
+    check them; the problem (one line) or None."""
+    robust = earlier["search"] == "robust" if earlier else args.spec is not None
+    if earlier:
+        if args.out is not None:
+            return f"--resume {args.resume} continues that record: give no --out"
+        settings = {key: earlier["settings"].get(key, value) for key, value in DEFAULTS.items()}
+        for key, value in settings.items():
+            given = getattr(args, key)
+            if given is not None and given != value:
+                return (f"--{key.replace('_', '-')} {given}: the search of {args.resume} has "
+                        f"{value!r}")
+            setattr(args, key, value)
+        args.out = os.path.abspath(args.resume)
+        try:
+            os.chdir(earlier["cwd"])  # the search's relative paths mean what they meant
+        except OSError as exc:
+            return f"--resume {args.resume}: the search's directory {earlier['cwd']}: " \
+                   f"{exc.strerror}"
+    else:
+        for key, value in DEFAULTS.items():
+            if getattr(args, key) is None:
+                setattr(args, key, value)
+    problem = check_counts(args, _COUNTS)
+    if problem:
+        return problem
+    args.out = args.out or ("out/tune/robust.json" if robust else SEARCHES[args.controller][5])
+    return None
+
+
+def _search(args, argv: list[str], earlier: dict | None) -> int:
+    from axis_offline import robust_tune
+
+    problem = _settle(args, earlier)
+    if problem:
+        return fail(PROG, problem)
+    robust = args.spec is not None
+    try:
+        inputs = robust_tune.inputs(args, earlier) if robust else None
+    except ValueError as exc:
+        return fail(PROG, str(exc))
+    problem = None if earlier else fresh_out(args.out, "--out")
+    if problem:
+        return fail(PROG, problem)
+    settings = inputs[3] if robust else {k: getattr(args, k) for k in PAPER_SETTINGS}
+    record = SearchRecord(args.out, "robust" if robust else args.controller, settings,
+                          "scripts/tune.sh " + " ".join(argv),
+                          key="searched" if robust else "point", earlier=earlier)
+    total = 1 + args.candidates + args.refine * (len(ROUND_SPREADS[:args.rounds]) if robust
+                                                 else 1)
+    try:
+        record.write()  # from the start: a stop before the first candidate keeps the settings
+        report = _Reporter(total, record, args.progress)
+        try:
+            if robust:
+                return robust_tune.search_main(args, *inputs[:3], record, report)
+            return paper_main(args, record, report)
+        finally:
+            report.bar.close()
+    except KeyboardInterrupt:
+        print(f"{PROG}: stopped by {signal_name()} after {len(record.results)} of {total} "
+              f"candidates; {record.path} keeps them; continue with: scripts/tune.sh "
+              f"--resume {shlex.quote(str(record.path))}", file=sys.stderr, flush=True)
+        return exit_status()
+
+
+def _dispatch(argv: list[str]) -> int:
+    resume = _resume_path(argv)
+    earlier = load_record(resume) if resume else None
+    if earlier and earlier["complete"]:
+        print(f"{PROG}: {resume}: the search is complete ({earlier.get('evaluated')} "
+              "candidates): nothing to resume")
+        return 0
+    if any(a == "--plant" or a.startswith("--plant=") for a in argv) or (
+            earlier and earlier["search"] == "plant"):
+        from axis_offline.plant_tune import main as plant_main  # tuning for an identified axis
+
+        return plant_main(argv, earlier)
+    return _search(build_parser().parse_args(argv), argv, earlier)
+
+
+def main(argv=None) -> int:
+    """``scripts/tune.sh``: SIGINT/SIGTERM end it with one line and 130/143, the record kept."""
+    argv_list = sys.argv[1:] if argv is None else list(argv)
+    catch_signals()
+    try:
+        return _dispatch(argv_list)
+    except RecordError as exc:
+        return fail(PROG, str(exc), exc.status)
+    except KeyboardInterrupt:
+        print(f"{PROG}: stopped by {signal_name()} before the search began", file=sys.stderr)
+        return exit_status()
+    except Exception as exc:  # noqa: BLE001 - an engine error: one line, never a traceback
+        return fail(PROG, f"{type(exc).__name__}: {exc}", 1)
 
 
 if __name__ == "__main__":
