@@ -325,11 +325,6 @@ def test_live_reference_changes_over_ros_in_lockstep_hold_every_bound(tmp_path, 
 
 @pytest.mark.graph
 @pytest.mark.serial
-@pytest.mark.xfail(strict=False, reason=(
-    "known product bug (issue 27): in the composed node one EventsExecutor thread serves the "
-    "reference generator's parameter callback and the plant's 2 kHz loop, and a live change "
-    "stalled the loop for 21 ms (period_max 21.1 ms, 2 samples on the safe command, then AAC "
-    "on the guard's velocity limit) in 1 of 2 clean-clone rehearsals under SCHED_FIFO"))
 def test_live_reference_changes_over_ros_in_realtime_end_without_a_fault_or_a_limit(
         tmp_path, ros_domain_id):
     # AAC on the step case: the run where a live step.high ended on the end stop 20 ms later.
@@ -337,7 +332,9 @@ def test_live_reference_changes_over_ros_in_realtime_end_without_a_fault_or_a_li
     # normal scheduler how late commands come depends on the machine's load, not on the
     # reference (with three processes one loaded rehearsal lost 10 % of the states; composed,
     # one CI run and every run beside two busy loops lost a third of them, and AAC ended on the
-    # guard's velocity limit, the safety layer doing its job).
+    # guard's velocity limit, the safety layer doing its job). A change is prepared on the
+    # reference generator's side thread (axis_common.side_work): on the loop, building the new
+    # generator and its transition once stalled the composed node's loop for 21 ms.
     graph, codes, arrays = _graph_with_live_reference_changes(
         tmp_path, ros_domain_id, ["--controller", "aac", "--scenario", "step",
                                   "--mode", "realtime", "--duration", "8",

@@ -27,6 +27,7 @@ from .paramspec import ParamError
 from .ros_params import (EXIT_BAD_PARAMETERS, drop_overrides, node_options, startup_error,
                          unused_overrides)
 from .run_identity import ForeignRun
+from .side_work import SideWork, hold_gil_briefly
 from .transport import Inbox, NodeLoop, latched_qos
 
 
@@ -95,8 +96,18 @@ class NodeBase(Node):
     """
 
     def __init__(self, name: str, namespace: str = DEFAULT_NAMESPACE) -> None:
-        super().__init__(name, namespace=namespace, **node_options())
+        super().__init__(name, namespace=namespace, start_parameter_services=False,
+                         **node_options())
         self.loop = NodeLoop(self)
+        #: parameter services and deferred log lines, off the sample path (start() them once
+        #: the node is built: run_node and the composed graph do)
+        self.side = SideWork(self)
+
+    def log(self, level: str, text: str, kind: str = "") -> None:
+        """Log ``text`` from the sample path: queued for the side thread (``level`` is
+        ``info``, ``warning`` or ``error``; lines of one ``kind`` are coalesced:
+        :meth:`~axis_common.side_work.SideWork.log`)."""
+        self.side.log(level, text, kind)
 
     def inbox(self, topic: str, qos, msg_type=Float64MultiArray) -> Inbox:
         """A raw (bytes) :class:`~axis_common.transport.Inbox` served by the node's loop."""
@@ -141,6 +152,7 @@ class NodeBase(Node):
 
     def close(self) -> None:
         self.loop.close()
+        self.side.close()
         self.destroy_node()
 
 
@@ -261,6 +273,7 @@ def run_node(factory: Callable[[], NodeBase], name: str, args: list[str] | None)
     turn the exit status into a death by signal.
     """
     faulthandler.enable()  # a crash in the middleware prints the Python stack
+    hold_gil_briefly()  # the side thread lets the loop have the GIL within 0.1 ms
     arm_parent_death()  # started by launch.sh: end with it, even if it is SIGKILLed
     try:
         code = _run_node(factory, name, args)
@@ -304,6 +317,7 @@ def _build_and_run(factory: Callable[[], NodeBase], name: str, holder: list) -> 
         log_line(None, "fatal", f"unhandled error: {exc!r}\n{traceback.format_exc()}", name)
         return EXIT_FAULT
     holder.append(node)
+    node.side.start()
     # Everything allocated so far (rclpy, numpy, the node) is long-lived: keep it out of the
     # cyclic collector, so that a full collection during the 2 kHz loop scans only what the
     # loop allocates, not the start-up objects (a pause of milliseconds otherwise).

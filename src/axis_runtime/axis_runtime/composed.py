@@ -18,6 +18,7 @@ from axis_common.node_support import (EXIT_FAULT, EXIT_INTERRUPTED, arm_parent_d
                                       guarded_run, init_ros, log_line, teardown)
 from axis_common.paramspec import ParamError
 from axis_common.ros_params import EXIT_BAD_PARAMETERS, startup_error
+from axis_common.side_work import hold_gil_briefly
 from axis_common.transport import new_executor
 from hydraulic_plant.plant_node import PlantNode
 from ppc_controller.controller_node import ControllerNode
@@ -94,6 +95,7 @@ def _serve_until_ended(executor, plant, hosted: list, nodes: list) -> None:
 def main(args: list[str] | None = None) -> int:
     """Console-script entry point ``composed_node``."""
     faulthandler.enable()
+    hold_gil_briefly()  # the side threads let the loop have the GIL within 0.1 ms
     arm_parent_death()
     if not init_ros(args, NAME):
         return EXIT_BAD_PARAMETERS
@@ -103,6 +105,8 @@ def main(args: list[str] | None = None) -> int:
     try:
         code = _build(nodes)
         if code == 0:
+            for node in nodes:
+                node.side.start()
             gc.collect()
             gc.freeze()  # as run_node does: the start-up objects stay out of the collector
             code = _run_hosted(nodes, executors)

@@ -301,6 +301,7 @@ def main(args: Optional[list[str]] = None) -> int:
 
         signal.signal(signal.SIGINT, on_signal)
         signal.signal(signal.SIGTERM, on_signal)
+        node.side.start()
         node.run()
         node.get_logger().info(f"stopped ({node.stop_reason or 'shutdown'}): "
                                f"{node.summary()}")

@@ -29,6 +29,7 @@ from axis_common.node_support import (EXIT_FAULT, EXIT_FOREIGN, EXIT_OK, EXIT_PE
                                       status_qos)
 from axis_common.paramspec import ParamError
 from axis_common.ros_params import LiveParameters
+from axis_common.side_work import SLACK
 from axis_common.run_identity import ForeignRun, RunIdentity, RunRows, new_run_id
 from axis_common.transport import lockstep_qos
 from .delay import CommandDelay
@@ -124,12 +125,12 @@ class PlantNode(NodeBase):
         core = PLANT_CORE.select(values)
         if any(name in core for name in changed):
             self.plant.update_params(core)
-            self.get_logger().info(f"parameter change (revision {self.live.applied_revision}) "
-                                   f"applied from sample {self.plant.k} (the step "
-                                   f"{self.plant.k} -> {self.plant.k + 1} on)")
+            self.log("info", f"parameter change (revision {self.live.applied_revision}) "
+                             f"applied from sample {self.plant.k} (the step "
+                             f"{self.plant.k} -> {self.plant.k + 1} on)", "parameter change")
             later = sorted(n for n in changed if n.startswith("initial_"))
             if later:
-                self.get_logger().info(f"{', '.join(later)}: take effect at the next run only")
+                self.log("info", f"{', '.join(later)}: take effect at the next run only")
         self.command_timeout = float(values["command_timeout"])
         self.safe_timeout = float(values["safe_command_timeout"])
 
@@ -137,6 +138,7 @@ class PlantNode(NodeBase):
         """Dry-run a change on a copy of the plant (position-dependent end-stop rule)."""
         from rcl_interfaces.msg import SetParametersResult
 
+        SLACK.wait()  # on the side thread: in the loop's slack (axis_common.side_work)
         changes = {p.name: p.value for p in parameters if p.name in PLANT_CORE}
         if changes:
             try:
@@ -281,7 +283,7 @@ class PlantNode(NodeBase):
     # -- commands -----------------------------------------------------------------------
     def _warn_bad_command(self, text: str) -> None:
         self.bad_commands += 1
-        self.get_logger().warning(text)
+        self.log("warning", text)
 
     def _decode_command(self, buf: bytes) -> list | None:
         """Rows of a command message (of this run: raises ForeignRun otherwise), None if
@@ -341,7 +343,10 @@ class PlantNode(NodeBase):
         self._wall0 = time.perf_counter()
         self._wall1 = None
         try:
-            k = self._run_lockstep() if self.mode == "lockstep" else self._run_realtime()
+            try:
+                k = self._run_lockstep() if self.mode == "lockstep" else self._run_realtime()
+            finally:
+                SLACK.release()  # no schedule any more: the side threads run freely
             self._wall1 = time.perf_counter()
         except PlantFault as fault:
             k = self.plant.k
@@ -478,6 +483,7 @@ class PlantNode(NodeBase):
         u = 0.0 if d else commands[0]  # before the first d commands: 0 V, as CommandDelay
         self.in_slack = True
         slack, publish_held = self.slack, self._publish_held
+        open_slack, opened = SLACK.open_until, -1
         t0 = self._wall0 = fresh_at = now()
         while limit is None or k < limit:
             deadline = t0 + (k + 1) * T
@@ -487,7 +493,10 @@ class PlantNode(NodeBase):
                 buf = loop.take(sub, remaining)
                 if buf is not None:
                     receive(buf)
-                    if slack and arrived[k]:  # command k is in: the sample's slack
+                    if arrived[k] and opened < k:  # command k is in: the sample's slack
+                        opened = k
+                        open_slack(deadline)  # the side threads' turn (axis_common.side_work)
+                    if slack and arrived[k]:
                         publish_held()
             while (buf := sub.take()) is not None:
                 receive(buf)
@@ -549,11 +558,11 @@ class PlantNode(NodeBase):
             return
         if limit:
             y, v = self.plant.state[:2]
-            self.get_logger().warning(f"sample {k}: " + limit_text(
+            self.log("warning", f"sample {k}: " + limit_text(
                 limit, self.plant.guard_vector, y, v) + " (stroke.limit_action = hold)")
         else:
-            self.get_logger().warning(f"sample {k}: clear of every limit again "
-                                      f"({self.plant.limit_samples} limit samples so far)")
+            self.log("warning", f"sample {k}: clear of every limit again "
+                                f"({self.plant.limit_samples} limit samples so far)")
 
     def _safe_episode(self, k: int, stale: bool, since: int | None) -> int | None:
         """Log the start / end of a stretch stepped with the safe command (the first ten,
@@ -563,13 +572,13 @@ class PlantNode(NodeBase):
         if not (self.safe_episodes <= 10 or self.safe_episodes % 100 == 0):
             return k if stale else None
         if stale:
-            self.get_logger().warning(
-                f"no new valve command for {self.safe_timeout * 1e3:g} ms "
+            self.log(
+                "warning", f"no new valve command for {self.safe_timeout * 1e3:g} ms "
                 f"(safe_command_timeout): applying the safe command u = 0 V (valve centred) "
                 f"from sample {k}")
             return k
-        self.get_logger().warning(f"valve commands again from sample {k}: {k - since} "
-                                  f"sample(s) were stepped with the safe command")
+        self.log("warning", f"valve commands again from sample {k}: {k - since} "
+                            f"sample(s) were stepped with the safe command")
         return None
 
     def _drain_late_commands(self) -> None:

@@ -25,14 +25,15 @@ from axis_common.node_support import (EXIT_FAULT, EXIT_OK, WRITER_DEPTH, NodeBas
 from axis_common.paramspec import ParamError
 from axis_common.ros_params import LiveParameters
 from axis_common.run_identity import RunIdentity, RunRows
+from axis_common.side_work import SLACK
 from axis_common.transport import latched_qos, lockstep_qos
 from .law import FAULT_NONE, ControllerFault
-from .predictor import Predictor
+from .predictor import Predictor, pack as predictor_pack
 from .reference_queue import ReferenceQueue
-from .velocity import law_state, pack_source, repack_source
+from .velocity import carry_source, law_state, pack_source
 from .parameters import CONTROLLER_NODE, node_group
-from .valve_compensation import ValveCompensation
-from .registry import CONTROLLER_TYPE, core_group, diagnostics_contract, make_law
+from .valve_compensation import ValveCompensation, pack as valve_pack
+from .registry import CONTROLLER_TYPE, LAWS, core_group, diagnostics_contract, make_law
 
 __all__ = ["ControllerNode", "main", "reference_qos", "REFERENCE_DEPTH"]
 
@@ -73,8 +74,12 @@ class ControllerNode(NodeBase):
         super().__init__(CONTROLLER_NODE.node_name)
         controller_type = _controller_type(self)
         group = node_group(controller_type)
-        self.live = LiveParameters(self, group, on_change=self._apply, check=self._refusal)
+        self.live = LiveParameters(self, group, on_change=self._apply, check=self._refusal,
+                                   prepare=self._prepare)
         self.core_names = frozenset(core_group(controller_type).names())
+        self.law_names = frozenset(LAWS[controller_type].PARAMS.names())  # its own gains
+        self._front: tuple | None = None  # (values key, packed front end): _prepare
+        self._law_last: tuple | None = None  # (core values, (gains, vector)): _prepare_law
         self.check_overrides(ignore=CONTROLLER_NODE.names())
         values = self.live.values
         self.law = make_law(self._core(values))
@@ -144,14 +149,43 @@ class ControllerNode(NodeBase):
         already outside of): the set request fails with the reason."""
         return self.law.change_refusal(self._core(values), changed) if changed else None
 
-    def _apply(self, values: dict, changed: frozenset) -> None:
-        if any(n in self.core_names for n in changed):
-            self.law.update_params(self._core(values))
-            self.predictor.update(self._core(values))
-            self.valve.update(self._core(values))
-            self.velocity = repack_source(self.velocity, values)
-            self.get_logger().info(f"parameter change (revision {self.live.applied_revision}) "
-                                   f"applied from sample {self.next_k}")
+    def _prepare(self, values: dict) -> tuple:
+        """A change's designs and packed vectors, made on the side thread (LiveParameters).
+        The front end (predictor, valve term, velocity source) reads none of the law's own
+        gains: it is packed again only when another value changed."""
+        core = self._core(values)
+        key = tuple((n, values[n]) for n in sorted(values) if n not in self.law_names)
+        front = self._front
+        if front is None or front[0] != key:
+            front = self._front = (key, (predictor_pack(core), valve_pack(core),
+                                         pack_source(values)))
+        return (self._prepare_law(core), *(packed.copy() for packed in front[1]))
+
+    def _prepare_law(self, core: dict) -> tuple:
+        """The law's ``(gains, vector)`` for ``core``: from the last one prepared, only the
+        changed entries (:meth:`LawTable.repack`), or packed whole."""
+        last, law = self._law_last, type(self.law)
+        if last is None:
+            prepared = law.prepare(core, checked=True)
+        else:
+            changes = {n: v for n, v in core.items() if last[0].get(n) != v}
+            prepared = law.TABLE.repack(*last[1], changes, law)
+        self._law_last = (core, prepared)
+        return prepared
+
+    def _apply(self, values: dict, changed: frozenset, prepared: tuple | None) -> None:
+        """Between two samples: swap in what :meth:`_prepare` made (only that)."""
+        if not any(n in self.core_names for n in changed):
+            return
+        if prepared is None:  # _prepare failed: meet its error here
+            prepared = self._prepare(values)
+        gains, predicted, valve, velocity = prepared
+        self.law.adopt(gains)
+        self.predictor.adopt(predicted)
+        self.valve.adopt(valve)
+        self.velocity = carry_source(velocity, self.velocity)
+        self.log("info", f"parameter change (revision {self.live.applied_revision}) applied "
+                         f"from sample {self.next_k}", "parameter change")
 
     # -- inputs -------------------------------------------------------------------------
     def _add_references(self, buf: bytes) -> None:
@@ -237,6 +271,12 @@ class ControllerNode(NodeBase):
     # -- the loop -----------------------------------------------------------------------
     def run(self) -> int:
         """Separate process: the node's own loop, pulling states (docs/ARCHITECTURE.md)."""
+        try:
+            return self._run_states()
+        finally:
+            SLACK.release()  # no loop any more: the side threads run freely
+
+    def _run_states(self) -> int:
         loop, state_sub = self.loop, self.state_sub
         take_state, decode_state = state_sub.take, self.state_rows.rows
         last_input = time.monotonic()
@@ -250,6 +290,7 @@ class ControllerNode(NodeBase):
                 if self._idle(started, last_input):
                     break
                 continue
+            arrived = time.perf_counter()
             values, n = decode_state(buf)
             if not started:
                 self._adopted_run()
@@ -259,6 +300,8 @@ class ControllerNode(NodeBase):
             code = self._answer_pending(wait=True)
             if code is not None:
                 return code
+            # the command is out: the side threads' turn until about when the next state comes
+            SLACK.open_until(arrived + self.T)
             if not started:
                 started = True
                 self.get_logger().info("first state received: running")
@@ -395,8 +438,8 @@ class ControllerNode(NodeBase):
         skipped = k - self.next_k
         self.skipped += skipped
         if self.skipped == skipped or self.skipped % 1000 < skipped:
-            self.get_logger().warning(f"{skipped} state sample(s) before {k} never arrived "
-                                      f"({self.skipped} so far); computing sample {k}")
+            self.log("warning", f"{skipped} state sample(s) before {k} never arrived "
+                                f"({self.skipped} so far); computing sample {k}")
 
     def _idle(self, started: bool, last_input: float) -> bool:
         """No state for a slice: status, peers, timeouts. True when the run is over."""

@@ -209,6 +209,11 @@ class LawTable:
         self.entries = tuple(self._resolved(e, attributes) for e in rows)
         self.keys = tuple(e.key for e in self.entries if e.key is not None)
         self._index = {key: i for i, key in enumerate(self.keys)}
+        packed = [e for e in self.entries if e.key is not None]
+        #: packed positions of the entries that are a gains attribute as it is, by attribute;
+        #: the others (derived) are computed again by :meth:`repack`
+        self._plain = {e.key: i for i, e in enumerate(packed) if e.key in attributes}
+        self._derived = tuple((i, e) for i, e in enumerate(packed) if e.key not in attributes)
         if len(self._index) != len(self.keys):
             raise TypeError(f"{gains_name}: a packed key appears twice in {self.keys}")
 
@@ -247,6 +252,30 @@ class LawTable:
         checked = law_values(law_cls, values)
         return self.gains(**{self.attribute(n): v for n, v in checked.items()})
 
+    def gains_of(self, law_cls: type, checked: Mapping[str, object]):
+        """The gains value of a complete value set validated already (:meth:`gains_from`
+        without the validation)."""
+        names = law_group(law_cls).by_name
+        return self.gains(**{self.attribute(n): v for n, v in checked.items() if n in names
+                             and n != "controller_type"})
+
+    def repack(self, gains, vector: np.ndarray, changes: Mapping[str, object], law_cls: type
+               ) -> tuple:
+        """``(gains, vector)`` of ``gains`` with the validated ``changes`` (parameter names),
+        from its packed ``vector``: equal to :meth:`pack` of the new gains, computing only the
+        changed entries and the derived ones (a live change of one gain)."""
+        attrs = {self.attribute(n): v for n, v in changes.items() if n != "controller_type"}
+        new = dataclasses.replace(gains, **attrs)
+        out = vector.copy()
+        plain = self._plain
+        for attribute in attrs:
+            i = plain.get(attribute)
+            if i is not None:
+                out[i] = float(getattr(new, attribute))
+        for i, entry in self._derived:
+            out[i] = float(entry.value(new, law_cls))
+        return new, out
+
     def pack(self, gains, law_cls: type) -> np.ndarray:
         """The packed vector (:attr:`keys` order) of a gains value for ``law_cls``."""
         return np.array([float(e.value(gains, law_cls)) for e in self.entries
@@ -278,9 +307,20 @@ class KernelLaw:
 
     def update_params(self, values: Mapping[str, object]) -> None:
         """Use a new complete value set (validated, all-or-nothing); the state is kept."""
-        cls = type(self)
-        gains = cls.TABLE.gains_from(cls, values)
-        self.gains, self.vector = gains, cls.TABLE.pack(gains, cls)
+        self.adopt(self.prepare(values))
+
+    @classmethod
+    def prepare(cls, values: Mapping[str, object], checked: bool = False) -> tuple:
+        """The costly half of :meth:`update_params` (validation, packing), for another
+        thread: its result goes to :meth:`adopt`. ``checked``: ``values`` is a complete set
+        the law's group validated already (a node's live snapshot): only packed."""
+        table = cls.TABLE
+        gains = table.gains_of(cls, values) if checked else table.gains_from(cls, values)
+        return gains, table.pack(gains, cls)
+
+    def adopt(self, prepared: tuple) -> None:
+        """Swap in what :meth:`prepare` made (between two samples; the state is kept)."""
+        self.gains, self.vector = prepared
 
     def initial_state(self) -> np.ndarray:
         """A fresh running-state vector for the gains in use (``STATE`` order)."""

@@ -111,7 +111,11 @@ def pack(law_inputs: Mapping[str, object]) -> np.ndarray:
 
 def repack(vector: np.ndarray, law_inputs: Mapping[str, object]) -> np.ndarray:
     """New nominal values and gains (a live change); the running state is kept."""
-    out = pack(law_inputs)
+    return rerun(pack(law_inputs), vector)
+
+
+def rerun(out: np.ndarray, vector: np.ndarray) -> np.ndarray:
+    """``out`` (a new :func:`pack`) with the running state of ``vector``."""
     out[_RUNNING] = vector[_RUNNING]
     out[_I_F] = out[_F]
     out[_I_KQ] = out[_KQ0] * out[_S]
@@ -194,7 +198,12 @@ class Predictor:
 
     def update(self, law_inputs: Mapping[str, object]) -> None:
         """A live change (gain, nominal model); ``delay_compensation`` itself is read-only."""
-        self.vector = repack(self.vector, law_inputs)
+        self.adopt(pack(law_inputs))
+
+    def adopt(self, packed: np.ndarray) -> None:
+        """:meth:`update` with the new values packed already (:func:`pack`, e.g. on another
+        thread): the running state is carried over into ``packed``."""
+        self.vector = rerun(packed, self.vector)
 
     def predict(self, t: float, y: float, v: float, p1: float, p2: float):
         return self._predict(self.vector, t, y, v, p1, p2)

@@ -98,9 +98,13 @@ class ValveCompensation:
 
     def update(self, values: Mapping[str, object]) -> None:
         """New values (a live change of the limit); the last commands are kept."""
-        running = self.vector[_STARTED:].copy()
-        self.vector = pack(values)
-        self.vector[_STARTED:] = running
+        self.adopt(pack(values))
+
+    def adopt(self, packed: np.ndarray) -> None:
+        """:meth:`update` with the new values packed already (:func:`pack`): the last
+        commands are carried over into ``packed``."""
+        packed[_STARTED:] = self.vector[_STARTED:]
+        self.vector = packed
 
     def __call__(self, u: float) -> float:
         return self._compensate(self.vector, u) if self.vector[_ON] != 0.0 else u

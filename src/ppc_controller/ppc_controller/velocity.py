@@ -187,7 +187,11 @@ def pack_source(values: Mapping[str, object]) -> np.ndarray:
 
 def repack_source(vector: np.ndarray, values: Mapping[str, object]) -> np.ndarray:
     """A live change of the observer's tuning: a new design, the running state kept."""
-    out = pack_source(values)
+    return carry_source(pack_source(values), vector)
+
+
+def carry_source(out: np.ndarray, vector: np.ndarray) -> np.ndarray:
+    """``out`` (a new :func:`pack_source`) with the running state of ``vector``."""
     out[_ES:] = vector[_ES:]
     return out
 

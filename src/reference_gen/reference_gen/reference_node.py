@@ -27,6 +27,7 @@ from axis_common.hosting import Hosting
 from axis_common.node_support import (EXIT_OK, WRITER_DEPTH, NodeBase, PeerError, ReadyGate,
                                       run_node, status_qos)
 from axis_common.paramspec import ParamError
+from axis_common.side_work import SLACK
 from axis_common.ros_params import LiveParameters
 from axis_common.run_identity import RunIdentity, RunRows, check_single_publisher
 from axis_common.transport import latched_qos, lockstep_qos
@@ -56,7 +57,8 @@ class ReferenceNode(NodeBase):
 
     def __init__(self) -> None:
         super().__init__(REFERENCE_NODE.node_name)
-        self.live = LiveParameters(self, REFERENCE_NODE, on_change=self._apply)
+        self.live = LiveParameters(self, REFERENCE_NODE, on_change=self._apply,
+                                   prepare=self._prepare)
         self.check_overrides()
         values = self.live.values
         self.gen = ReferenceGenerator(REFERENCE.select(values))
@@ -92,23 +94,28 @@ class ReferenceNode(NodeBase):
             f"samples ahead of the plant (following {self.follow})")
 
     # -- parameters ---------------------------------------------------------------------
-    def _apply(self, values: dict, changed: frozenset) -> None:
+    def _prepare(self, values: dict):
+        """The new generator and its transition's duration, made on the side thread."""
+        return self.gen.prepare(REFERENCE.select(values))
+
+    def _apply(self, values: dict, changed: frozenset, prepared) -> None:
         if any(n in REFERENCE for n in changed):
             k0 = self.next_k
-            self.gen = self.gen.transition_to(REFERENCE.select(values), k0)
+            self.gen = self.gen.transition_to(REFERENCE.select(values), k0, prepared)
             if self.gen.transition is None:
                 how = "the reference signal is unchanged"
             else:
                 how = (f"smooth transition of {self.gen.transition_time:.6g} s, the new "
                        f"reference alone from sample {self.gen.settled_from}")
-            self.get_logger().info(f"parameter change (revision {self.live.applied_revision}) "
-                                   f"applied from sample {k0} (published ahead up to "
-                                   f"{k0 - 1} with the previous values): {how}")
+            self.log("info", f"parameter change (revision {self.live.applied_revision}) "
+                             f"applied from sample {k0} (published ahead up to "
+                             f"{k0 - 1} with the previous values): {how}", "parameter change")
 
     def _check_transition(self, parameters) -> SetParametersResult:
         """On-set: refuse a reference change whose transition cannot keep the limits (the
         values themselves are LiveParameters' to check). The change starts from the running
         generator's target, or from the accepted values still pending (taken meanwhile)."""
+        SLACK.wait()  # on the side thread: in the loop's slack (axis_common.side_work)
         changes = {p.name: p.value for p in parameters if p.name in REFERENCE}
         if changes:
             running = REFERENCE.select(self.live.values)
@@ -194,8 +201,8 @@ class ReferenceNode(NodeBase):
         if newest >= 0:
             if self.progress >= 0 and newest - self.progress > self.lead and not self._warned:
                 self._warned = True  # this node was not scheduled for a while (shared cores)
-                self.get_logger().warning(
-                    f"the plant advanced {newest - self.progress} samples between two "
+                self.log(
+                    "warning", f"the plant advanced {newest - self.progress} samples between two "
                     f"reads, more than lead_samples = {self.lead}: the controller had to "
                     f"wait for the reference (a larger lead_samples avoids that)")
             self.progress = max(self.progress, newest)

@@ -10,7 +10,7 @@ values chosen". No rclpy.
 from __future__ import annotations
 
 import math
-from typing import Mapping
+from typing import Mapping, NamedTuple
 
 import numpy as np
 from axis_common.paramspec import ParamError
@@ -145,7 +145,24 @@ class ReferenceGenerator:
         """``evaluate(k * T)``, the sample instant computed as everywhere else."""
         return kernel.reference_eval(self.vector, k * self._T)
 
-    def transition_to(self, params: Mapping[str, object], k0: int) -> "ReferenceGenerator":
+    def prepare(self, params: Mapping[str, object]) -> "PreparedChange":
+        """The costly part of :meth:`transition_to` ``(params, k0)`` for any ``k0``: the new
+        generator and the transition's duration (None if there is none within the limits).
+
+        Raises
+        ------
+        ParamError
+            ``params`` invalid.
+        """
+        new = ReferenceGenerator(params)
+        try:
+            duration = transition_duration(self.params, new.params)
+        except ParamError:
+            duration = None
+        return PreparedChange(self.params, new, duration)
+
+    def transition_to(self, params: Mapping[str, object], k0: int,
+                      prepared: "PreparedChange | None" = None) -> "ReferenceGenerator":
         """The generator that goes on from sample ``k0`` with the values ``params``.
 
         It equals this generator's target signal up to ``k0`` (``r_old``) and blends C2 into the
@@ -160,15 +177,22 @@ class ReferenceGenerator:
         ParamError
             ``params`` invalid, no transition within the limits, or ``k0`` before
             :attr:`settled_from` (a transition is running: the next change waits for its end).
+
+        ``prepared`` (:meth:`prepare`, made from ``params`` while this generator ran, e.g. on
+        another thread) saves building the new generator and its transition's duration here.
         """
-        new = ReferenceGenerator(params)
+        if prepared is not None and prepared.old is self.params:
+            new, duration = prepared.new, prepared.duration
+        else:
+            new, duration = ReferenceGenerator(params), None
         if new._T != self._T:
             raise ParamError(f"'sample_time' cannot change ({self._T!r} -> {new._T!r} s)")
         k0 = int(k0)
         if k0 < self.settled_from:
             raise ParamError(f"a transition is running until sample {self.settled_from}: the "
                              f"next change starts there at the earliest (asked for {k0})")
-        duration = transition_duration(self.params, new.params)  # self.params: its target's
+        if duration is None:
+            duration = transition_duration(self.params, new.params)  # self.params: its target's
         if duration == 0.0:
             return new
         t0 = k0 * self._T
@@ -176,6 +200,13 @@ class ReferenceGenerator:
         new.vector = vector
         new.transition = (k0, duration, _first_sample_after(t0, vector[2], k0, duration, self._T))
         return new
+
+
+class PreparedChange(NamedTuple):
+    """What :meth:`ReferenceGenerator.transition_to` needs besides ``k0``, made ahead."""
+    old: Mapping[str, object]  # the target values it was made against (``params`` of it)
+    new: "ReferenceGenerator"
+    duration: float | None  # None: transition_to meets the error itself
 
 
 def _first_sample_after(t0: float, inv: float, k0: int, duration: float, T: float) -> int:
