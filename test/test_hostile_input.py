@@ -436,3 +436,33 @@ def test_a_busy_live_port_is_refused_before_anything_starts(tmp_path, ros_env):
     one_line(proc, f"--live {port}", "in use", "nothing was started", "--live 0")
     assert "started" not in proc.stdout and not (tmp_path / "run").exists()
     assert elapsed < QUICK_S
+
+
+# --------------------------------------------------------- the number grammar on every command
+_EVERY_CLI = (
+    ("axis_offline.study_cli", ["--chunk", "inf", "spec.yaml", "--out", "x"], "inf is not a finite number"),
+    ("axis_offline.study_cli", ["--chunk", "2.5", "spec.yaml", "--out", "x"], "is not an integer"),
+    ("axis_offline.tuning", ["--duration", "nan"], "nan is not a finite number"),
+    ("axis_offline.tuning", ["--candidates", "1e400"], "beyond the range of a double"),
+    ("axis_offline.tuning", ["--plant", "p.yaml", "--budget", "abc"], "'abc' is not a number"),
+    ("axis_offline.identify_cli", ["experiment", "--out", "x", "--duration", ".inf"],
+     "inf is not a finite number"),
+    ("axis_offline.reproduction", ["--duration", "inf"], "inf is not a finite number"),
+    ("axis_runtime.playback", ["--rate", "nan", "bag"], "nan is not a finite number"),
+)
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("module, argv, reason", _EVERY_CLI,
+                         ids=[f"{m.split('.')[-1]}-{a[-1] if a[0] == '--chunk' else a[1]}"
+                              for m, a, _ in _EVERY_CLI])
+def test_every_command_reads_numbers_by_one_grammar_and_refuses_in_one_line(
+        module, argv, reason, capsys):
+    import importlib
+
+    main = importlib.import_module(module).main
+    with pytest.raises(SystemExit) as stop:
+        main(argv)
+    err = capsys.readouterr().err.strip()
+    assert stop.value.code == 2, err
+    assert len(err.splitlines()) == 1 and reason in err, err

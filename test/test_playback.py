@@ -190,18 +190,23 @@ def test_clock_ticks_are_merged_lazily_clock_first():
 
 
 @pytest.mark.parametrize("args,needle", [
-    (["--delay", "nan"], "--delay must be a finite number >= 0, got nan"),
+    (["--delay", "nan"], "argument --delay: nan is not a finite number"),
     (["--delay", "-1"], "--delay must be a finite number >= 0"),
     (["--wait-subscribers", "-0.5"], "--wait-subscribers must be a finite number >= 0"),
-    (["--wait-subscribers", "nan"], "--wait-subscribers must be a finite number >= 0"),
+    (["--wait-subscribers", "nan"], "argument --wait-subscribers: nan is not a finite number"),
     (["--clock-rate", "1e8"], "--clock-rate must be <= 100000 Hz"),
     (["--clock-rate", "0"], "--clock-rate must be > 0"),
-    (["--rate", "inf"], "--rate must be > 0"),
+    (["--rate", "inf"], "argument --rate: inf is not a finite number"),
+    (["--rate", "0"], "--rate must be > 0"),
 ])
 @pytest.mark.unit
 def test_bad_options_are_refused_before_reading(tmp_path, capsys, args, needle):
     missing = tmp_path / "missing.mcap"  # options are checked first: no 'does not exist'
-    assert playback.main([str(missing), *args]) == 2
+    try:
+        status = playback.main([str(missing), *args])
+    except SystemExit as stop:  # refused by the argument parser (the number grammar)
+        status = stop.code
+    assert status == 2
     err = capsys.readouterr().err
     assert needle in err and "does not exist" not in err and len(err.splitlines()) == 1, err
 

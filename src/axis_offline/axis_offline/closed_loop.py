@@ -1,8 +1,8 @@
 """The compiled closed loop: reference, law and plant kernels of one run, sample by sample.
 
 Main entries: :func:`closed_loop` (samples ``k0 .. k1-1`` of one run: the calls of the lockstep
-node graph, through the same kernels) and :func:`run_lanes` (the batch engine's lanes); the
-metrics accumulator :data:`ACC`. docs/ARCHITECTURE.md, "One implementation, three paths: the
+node graph, through the same kernels; the batch engine advances its lanes with it, block by
+block: ``axis_offline.batch``); the metrics accumulator :data:`ACC`. docs/ARCHITECTURE.md, "One implementation, three paths: the
 kernels" and "Offline runs". No rclpy.
 """
 from __future__ import annotations
@@ -12,7 +12,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-from numba import prange
 
 from axis_common import jit
 from axis_common.physics import GUARD, LIMIT_BASE, axis_step
@@ -28,7 +27,7 @@ from ppc_controller.law_dispatch import law_step
 jit.compile_all()  # the kernels called here are numba dispatchers before anything compiles
 njit = jit.njit
 
-__all__ = ["refresh_cache", "ACC", "ROW_HEAD", "closed_loop", "run_lanes", "lane_layout", "steady_start", "new_accumulator", "new_ring", "OK",
+__all__ = ["refresh_cache", "ACC", "ROW_HEAD", "closed_loop", "lane_layout", "steady_start", "new_accumulator", "new_ring", "OK",
            "PLANT_FAULT", "CONTROLLER_FAULT"]
 
 def _kernel_sources() -> list[Path]:
@@ -245,22 +244,3 @@ def closed_loop(law_code, pv, sv, rv, gv, ls, x, ss, ring, pred, vs, cv, k0, k1,
         if code != 0:  # x: the faulted substep, for the message
             return k - k0 + 1, PLANT_FAULT, code, tf
     return k1 - k0, OK, 0, 0.0
-
-
-@njit(cache=True, error_model="numpy", parallel=True)
-def run_lanes(law_code, PV, SV, RV, GV, LS, X, SS, RING, PRED, VS, CV, samples, sample_time,
-              steady_k0, ACC_, STATUS, FAULT, chi_index, viol_index, n_diag):
-    """Every lane ``i`` of the batch as one whole run (:func:`closed_loop`, nothing recorded),
-    lanes in parallel. ``X`` the axis states, ``SS`` the sensor lag states (one row each).
-    ``STATUS[i] = (k_done, status, plant_code, fault_time)``, ``FAULT[i]`` the law's fault
-    record."""
-    lanes = PV.shape[0]
-    for i in prange(lanes):
-        diag = np.zeros(n_diag)
-        rows = np.zeros((0, 8 + n_diag))
-        k_done, status, code, tf = closed_loop(
-            law_code, PV[i], SV[i], RV[i], GV[i], LS[i], X[i], SS[i], RING[i], PRED[i], VS[i],
-            CV[i], 0, samples[i],
-            sample_time[i], rows, diag, FAULT[i], ACC_[i], chi_index, viol_index,
-            steady_k0[i])
-        STATUS[i, 0], STATUS[i, 1], STATUS[i, 2], STATUS[i, 3] = k_done, status, code, tf

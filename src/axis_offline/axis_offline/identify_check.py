@@ -23,6 +23,7 @@ import numpy as np
 from axis_runtime.config import resolve
 from .identify_fit import Signals, fit
 from .identify_model import FIT_PARAMETERS
+from axis_runtime.cli import Parser, real, whole
 
 __all__ = ["SENSORS", "GOALS", "record", "check_axis", "axis_points", "main"]
 
@@ -149,13 +150,13 @@ def _line(r: dict) -> str:
 def main(argv=None) -> int:
     import argparse
 
-    parser = argparse.ArgumentParser(prog="identify.sh check", description=__doc__.split(
+    parser = Parser(prog="identify.sh check", description=__doc__.split(
         "\n\n")[0])
     parser.add_argument("--spec", default="config/studies/envelope.yaml")
-    parser.add_argument("--axes", type=int, default=6)
-    parser.add_argument("--corners", type=int, default=2)
+    parser.add_argument("--axes", type=whole, default=6)
+    parser.add_argument("--corners", type=whole, default=2)
     parser.add_argument("--timing", choices=("lockstep", "realtime"), action="append")
-    parser.add_argument("--duration", type=float, default=60.0)
+    parser.add_argument("--duration", type=real, default=60.0)
     parser.add_argument("--json", default=None, metavar="FILE")
     args = parser.parse_args(argv)
     head = " ".join(f"{q.symbol:>7}" for q in FIT_PARAMETERS[:9])

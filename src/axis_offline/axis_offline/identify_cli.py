@@ -27,7 +27,7 @@ import sys
 from typing import Optional
 
 from axis_common.paramspec import ParamError
-from axis_runtime.cli import fail, run_cli
+from axis_runtime.cli import Parser, fail, real, run_cli, whole
 from axis_runtime.config import resolve
 
 __all__ = ["main", "build_parser", "experiment_sets", "experiment_argv"]
@@ -46,7 +46,7 @@ def _pair(text: str) -> tuple[float, float]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[1],
+    parser = Parser(prog=PROG, description=__doc__.split("\n\n")[1],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True, metavar="experiment|fit|check")
     sub.add_parser("check", help="identify axes drawn from a study spec, their values hidden, "
@@ -55,13 +55,13 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--out", required=True, metavar="DIR", help="the run directory (its bag)")
     ex.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
                     help="plant run mode (default lockstep)")
-    ex.add_argument("--duration", type=float, default=60.0, metavar="S",
+    ex.add_argument("--duration", type=real, default=60.0, metavar="S",
                     help="length of the recording [s] (default 60)")
     ex.add_argument("--controller", default="pid", metavar="LAW",
                     help="the conservative controller that holds the axis (default pid)")
     ex.add_argument("--band", type=_pair, default=None, metavar="LOW:HIGH",
                     help="the band multisine's frequency band [Hz] (excitation.band_low/high)")
-    ex.add_argument("--band-acceleration", type=float, default=None, metavar="A",
+    ex.add_argument("--band-acceleration", type=real, default=None, metavar="A",
                     help="each band component's acceleration amplitude [m/s^2]")
     ex.add_argument("--levels", type=_pair, default=None, metavar="LOW:HIGH",
                     help="the slow part's hold levels [m] (excitation.low/high)")
@@ -83,9 +83,9 @@ def build_parser() -> argparse.ArgumentParser:
     ft.add_argument("--free-damping", action="store_true",
                     help="with a nominal valve (valve.natural_frequency > 0): also fit its "
                          "damping ratio")
-    ft.add_argument("--segment", type=int, default=100, metavar="N",
+    ft.add_argument("--segment", type=whole, default=100, metavar="N",
                     help="samples per shooting segment (default 100 = 50 ms at 0.5 ms)")
-    ft.add_argument("--train-share", type=float, default=0.7, metavar="F",
+    ft.add_argument("--train-share", type=real, default=0.7, metavar="F",
                     help="share of the recording fitted; the rest is the held-out validation")
     return parser
 

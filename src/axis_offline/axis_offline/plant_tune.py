@@ -39,7 +39,7 @@ import yaml
 
 from axis_common.paramspec import ParamError
 from axis_common.yaml_io import read_yaml
-from axis_runtime.cli import fail
+from axis_runtime.cli import Parser, fail, real, whole
 from axis_runtime.config import resolve
 from .batch import run_batch
 from .stopping import catch_signals, exit_status, held_signals, signal_name, unwritable
@@ -311,14 +311,14 @@ def _tune(args, evaluate: _Evaluator, record: SearchRecord, out: Path) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The options; those of :data:`DEFAULTS` parse to None when not given (see --resume)."""
-    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
+    ap = Parser(prog=PROG, description=__doc__.split("\n\n")[0])
     ap.add_argument("--plant", metavar="DIR/plant.yaml")
-    ap.add_argument("--accuracy", type=float, metavar="M",
+    ap.add_argument("--accuracy", type=real, metavar="M",
                     help="Phi_1,inf, the prescribed final bound [m] the gains must hold")
     ap.add_argument("--method", choices=("cma", "random"), help="default cma")
-    ap.add_argument("--budget", type=int, help="candidates evaluated (default 96)")
-    ap.add_argument("--duration", type=float, metavar="S", help="default 20")
-    ap.add_argument("--seed", type=int, help="default 1")
+    ap.add_argument("--budget", type=whole, help="candidates evaluated (default 96)")
+    ap.add_argument("--duration", type=real, metavar="S", help="default 20")
+    ap.add_argument("--seed", type=whole, help="default 1")
     ap.add_argument("--out", metavar="FILE.yaml",
                     help="the preset (default: tuned.yaml beside plant.yaml); the search's "
                     "record goes beside it, FILE.record.json")

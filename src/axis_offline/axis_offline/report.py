@@ -20,7 +20,7 @@ from tqdm import tqdm
 from axis_common.codec import FLOAT64_MULTIARRAY
 from axis_common.contract import (DEFAULT_NAMESPACE, DIAGNOSTICS_NAME, PLANT_STATUS, REFERENCE,
                                   STATE, normalize_namespace, qualify)
-from axis_runtime.cli import EXIT_BAD_INPUT, fail, run_cli
+from axis_runtime.cli import EXIT_BAD_INPUT, Parser, fail, run_cli
 from axis_runtime import mcap_reader
 from axis_runtime.config import NODE_GROUPS
 from .metrics import bound_ratio_matrix, bound_ratios_of, compute_metrics, tracking_error
@@ -413,7 +413,7 @@ def _check_csv_topics(run: RecordedRun, topics: Sequence[str]) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = Parser(
         prog="report.sh", description="Figures, metrics and CSV tables from recorded runs "
         "(MCAP), decoded without the project's nodes.")
     ap.add_argument("files", nargs="+", metavar="BAG|FILE.mcap",

@@ -20,6 +20,7 @@ from axis_offline.robust_tune import adopted
 from ppc_controller.aappc import AAPPC_PARAMS
 from ppc_controller.registry import LAWS, law_class
 from axis_offline.simulation import simulate, write_outputs
+from axis_runtime.cli import Parser, real, whole
 
 CASES = (("step", "Case 1 (step-like)", 3), ("sine", "Case 2 (sine-like)", 10))
 #: The laws of the paper's own study (its Figs. 3-16 and printed values); every law of
@@ -72,9 +73,9 @@ def um(x) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="reproduce.sh", description=__doc__.split("\n")[0])
-    ap.add_argument("--duration", type=float, default=40.0)
-    ap.add_argument("--jobs", type=int, default=2)
+    ap = Parser(prog="reproduce.sh", description=__doc__.split("\n")[0])
+    ap.add_argument("--duration", type=real, default=40.0)
+    ap.add_argument("--jobs", type=whole, default=2)
     ap.add_argument("--out", default="out/reproduce")
     ap.add_argument("--docs", default="docs")
     ap.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,

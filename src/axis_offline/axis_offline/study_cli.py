@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from axis_common.paramspec import ParamError
-from axis_runtime.cli import fail
+from axis_runtime.cli import Parser, fail, whole
 
 from .stopping import catch_signals, exit_status, signal_name, unwritable
 
@@ -30,20 +30,20 @@ OUTPUTS = ("runs.csv", "metrics.json", "REPORT.md")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog=PROG, description="Run a robustness study (a YAML spec of controllers, scenarios and "
         "uncertain quantities) on the batch engine; write runs.csv, metrics.json, figures and "
         "REPORT.md into --out.")
     parser.add_argument("--spec", required=True, metavar="FILE.yaml", help="the study spec")
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
     where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, metavar="N",
+    where.add_argument("--workers", type=whole, metavar="N",
                        help="start a local Dask cluster of N worker processes (localhost only)")
     where.add_argument("--scheduler", metavar="ADDRESS",
                        help="use the running Dask cluster at tcp://HOST:PORT")
-    parser.add_argument("--chunk", type=int, default=32, metavar="RUNS",
+    parser.add_argument("--chunk", type=whole, default=32, metavar="RUNS",
                         help="runs per task (default 32)")
-    parser.add_argument("--threads", type=int, default=None, metavar="N",
+    parser.add_argument("--threads", type=whole, default=None, metavar="N",
                         help="lanes computed at once per process (default: every core here, "
                         "1 per Dask worker)")
     parser.add_argument("--resume", action="store_true",

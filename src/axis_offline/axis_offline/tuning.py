@@ -25,7 +25,7 @@ from multiprocessing import Pool
 
 import numpy as np
 
-from axis_runtime.cli import fail
+from axis_runtime.cli import Parser, fail, real, whole
 from axis_runtime.config import resolve
 from axis_offline.report import progress_bar
 from axis_offline.simulation import simulate
@@ -363,20 +363,20 @@ def paper_main(args, record: SearchRecord, report: _Reporter) -> int:
 # ----------------------------------------------------------------------------- command line
 def build_parser() -> argparse.ArgumentParser:
     """The options; those of :data:`DEFAULTS` parse to None when not given (see ``--resume``)."""
-    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n")[0])
+    ap = Parser(prog=PROG, description=__doc__.split("\n")[0])
     ap.add_argument("--controller", choices=[c for c in SEARCHES if c in LAWS],
                     help="the law whose preset is tuned (aappc, the default: AAPPC and AAC "
                     "together)")
-    ap.add_argument("--seed", type=int, help="default 1")
-    ap.add_argument("--candidates", type=int, help="random candidates (default 48)")
-    ap.add_argument("--refine", type=int, help="refinement candidates (default 24)")
-    ap.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    ap.add_argument("--seed", type=whole, help="default 1")
+    ap.add_argument("--candidates", type=whole, help="random candidates (default 48)")
+    ap.add_argument("--refine", type=whole, help="refinement candidates (default 24)")
+    ap.add_argument("--jobs", type=whole, default=2, help="worker processes (default 2)")
     ap.add_argument("--out", default=None, help="result file, the search's record while it "
                     "runs (default: per law, see docs/OFFLINE.md)")
     ap.add_argument("--resume", metavar="FILE.json", default=None,
                     help="continue the search whose record FILE is (interrupted); its "
                     "settings are the record's")
-    ap.add_argument("--duration", type=float, metavar="S",
+    ap.add_argument("--duration", type=real, metavar="S",
                     help="every run at most S seconds (default 40: the paper's runs)")
     ap.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                     help="progress bar on stderr (candidates, ETA); default: only when stderr "
@@ -391,10 +391,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="with --spec: another controller label of the spec whose runs must "
                          "also end without a fault (a law sharing the preset, e.g. aac); "
                          "repeatable")
-    ap.add_argument("--rounds", type=int, help="with --spec: refinement rounds (default 2)")
+    ap.add_argument("--rounds", type=whole, help="with --spec: refinement rounds (default 2)")
     ap.add_argument("--start", metavar="RESULT.json", default=None,
                     help="with --spec: start from the winner of an earlier robust search")
-    ap.add_argument("--batch", type=int, default=6,
+    ap.add_argument("--batch", type=whole, default=6,
                     help="with --spec: candidates per batch-engine call")
     ap.add_argument("--search", action="append", metavar="NAME=LO:HI",
                     help="with --spec: also search NAME in [LO, HI] (log scale when LO > 0); "

@@ -5,7 +5,7 @@ import argparse
 import sys
 from typing import Callable
 
-__all__ = ["EXIT_BAD_INPUT", "fail", "run_cli", "Parser"]
+__all__ = ["EXIT_BAD_INPUT", "fail", "run_cli", "Parser", "real", "whole"]
 
 #: Exit status for bad input (a file, a flag, a parameter).
 EXIT_BAD_INPUT = 2
@@ -36,3 +36,27 @@ class Parser(argparse.ArgumentParser):
         text = " ".join(str(message).split())
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {text[:400]} (usage: {self.prog} "
                                   f"--help)\n")
+
+
+def real(text: str) -> float:
+    """argparse type: a finite number, read with the project's number grammar
+    (docs/PARAMETERS.md, "How values are read"; ``inf`` and ``nan`` named as such)."""
+    from axis_common.yaml_io import read_number
+
+    try:
+        return float(read_number(text))
+    except (ValueError, OverflowError) as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def whole(text: str) -> int:
+    """argparse type: an integer, read with the project's number grammar."""
+    from axis_common.yaml_io import read_number
+
+    try:
+        value = read_number(text)
+    except (ValueError, OverflowError) as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    if not isinstance(value, int):
+        raise argparse.ArgumentTypeError(f"'{text[:40]}' is not an integer")
+    return value

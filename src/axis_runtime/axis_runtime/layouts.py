@@ -14,6 +14,7 @@ from xml.sax.saxutils import quoteattr
 
 from axis_common.contract import DEFAULT_NAMESPACE, REFERENCE, STATE, ArrayContract
 from ppc_controller.registry import diagnostics_contract
+from .cli import Parser
 
 __all__ = ["Series", "series", "plots", "foxglove_layout", "foxglove_layout_text",
            "plotjuggler_layout", "check_layout", "main"]
@@ -181,7 +182,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     from .cli import fail
     from .mcap_reader import RecordingError
 
-    ap = argparse.ArgumentParser(prog="python -m axis_runtime.layouts",
+    ap = Parser(prog="python -m axis_runtime.layouts",
                                  description=main.__doc__.split("\n")[0])
     ap.add_argument("layout", metavar="LAYOUT.json")
     ap.add_argument("recording", metavar="BAG|FILE.mcap")

@@ -20,7 +20,7 @@ import numpy as np
 from axis_common.codec import CLOCK_TYPE, encode_clock
 from axis_common.contract import CLOCK_TOPIC
 from axis_common.yaml_io import YamlError, parse_yaml
-from .cli import EXIT_BAD_INPUT, fail, run_cli
+from .cli import EXIT_BAD_INPUT, Parser, fail, real, run_cli
 from .mcap_reader import RecordingError, iter_messages, resolve_input
 
 __all__ = ["Recording", "PlaybackError", "load_recording", "drop_topic", "events", "main",
@@ -164,22 +164,22 @@ def _qos(text: str):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = Parser(
         prog="play.sh", description="Republish a recorded run (MCAP) with its recorded timing.")
     ap.add_argument("file", metavar="BAG|FILE.mcap",
                     help="a rosbag2 bag directory (as launch.sh writes: DIR/run) or an MCAP file")
-    ap.add_argument("--rate", type=float, default=1.0,
+    ap.add_argument("--rate", type=real, default=1.0,
                     help="playback speed factor (2 = twice as fast; default 1)")
     ap.add_argument("--topics", nargs="+", metavar="TOPIC", default=None,
                     help="play only these topics (default: all recorded)")
     ap.add_argument("--loop", action="store_true", help="replay until Ctrl-C")
-    ap.add_argument("--clock-rate", type=float, default=None, metavar="HZ",
+    ap.add_argument("--clock-rate", type=real, default=None, metavar="HZ",
                     help="synthesise /clock at HZ from the log times instead of replaying the "
                     f"recorded one (default: recorded /clock, else {DEFAULT_CLOCK_RATE:g} Hz)")
     ap.add_argument("--no-clock", action="store_true", help="publish no /clock")
-    ap.add_argument("--delay", type=float, default=0.2, metavar="S",
+    ap.add_argument("--delay", type=real, default=0.2, metavar="S",
                     help="wait S seconds after creating the publishers (discovery; default 0.2)")
-    ap.add_argument("--wait-subscribers", type=float, default=0.0, metavar="S",
+    ap.add_argument("--wait-subscribers", type=real, default=0.0, metavar="S",
                     help="before playing, wait up to S seconds until every topic has a "
                     "subscriber")
     return ap
