@@ -232,8 +232,8 @@ def test_bad_parameters_exit_2_with_a_message(ros_domain_id, tmp_path):
         "output_path' is required": [],
         "is not a directory": ["output_path:=" + str(tmp_path / "a_file" / "run.mcap")],
         "exists; remove it or set overwrite": ["output_path:=" + str(tmp_path / "exists.mcap")],
-        "cannot be read": ["output_path:=" + str(tmp_path / "r.mcap"),
-                           "run_config:=" + str(tmp_path / "missing.yaml")],
+        "missing.yaml' does not exist": ["output_path:=" + str(tmp_path / "r.mcap"),
+                                         "run_config:=" + str(tmp_path / "missing.yaml")],
         "give its type": ["output_path:=" + str(tmp_path / "r2.mcap"), "topics:=/nope"],
         "out of range": ["output_path:=" + str(tmp_path / "r3.mcap"), "drain_time:=-1.0"],
     }

@@ -494,6 +494,14 @@ def test_a_running_node_refuses_live_and_blends_an_accepted_change(tmp_path, ros
             assert time.monotonic() < deadline, log.read_text()
             advance(k + 50)
 
+    def advance_until_revision(revision: int) -> None:
+        """Until a published row carries ``revision`` (the data, not the log: log lines are
+        written by the node's side thread, a few ms after the change is applied)."""
+        i_rev, deadline = TOPIC.index("param_revision"), time.monotonic() + 30.0
+        while not any(row[i_rev] >= revision for row in rows.values()):
+            assert time.monotonic() < deadline, log.read_text()
+            advance(k + 50)
+
     first = {"scenario": "constant", "constant.value": -0.04}  # mid-ramp to the far end
     second = {"constant.value": 0.03}
     try:
@@ -523,7 +531,7 @@ def test_a_running_node_refuses_live_and_blends_an_accepted_change(tmp_path, ros
 
         advance(800)  # the default ramp is steepest at sample 1000, what the change meets
         assert set_(first).successful
-        advance_until("smooth transition of")
+        advance_until_revision(3)
         advance(k + 200)
         assert set_(second).successful  # during the first transition: it waits
         advance_until("revision 4) applied")

@@ -112,7 +112,7 @@ def test_log_lines_of_one_kind_are_coalesced_and_the_last_one_is_kept(ros_domain
     import rclpy
     from rclpy.node import Node
 
-    from axis_common.side_work import SideWork
+    from axis_common.side_work import BURST_LINES, SideWork
 
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=ros_domain_id)
@@ -128,9 +128,10 @@ def test_log_lines_of_one_kind_are_coalesced_and_the_last_one_is_kept(ros_domain
         rclpy.shutdown(context=context)
     err = capfd.readouterr().err
     lines = [ln for ln in err.splitlines() if "parameter k1:" in ln]
-    assert len(lines) == 2, err  # the first at once, then the newest with its count
-    assert lines[0].endswith("parameter k1: 0")
-    assert "parameter k1: 49 (the last of 49 such lines" in lines[1]
+    # the first BURST_LINES at once, then the newest of the rest with its count
+    assert len(lines) == BURST_LINES + 1, err
+    assert [ln.rsplit(": ", 1)[1] for ln in lines[:BURST_LINES]] == ["0", "1", "2", "3"]
+    assert f"parameter k1: 49 (the last of {50 - BURST_LINES} such lines" in lines[-1]
     assert "another kind" in err
 
 

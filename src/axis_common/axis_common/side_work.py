@@ -21,10 +21,13 @@ __all__ = ["SideWork", "SLACK", "Slack", "SWITCH_INTERVAL_S", "hold_gil_briefly"
 #: not by the whole request (docs/NODES.md, "Work beside the samples").
 SWITCH_INTERVAL_S = 1e-4
 _POLL_S = 0.02  # the side thread's longest wait: queued log lines are written at least this often
-#: lines of one kind (:meth:`SideWork.log` with ``kind``) are written at most this often; the
-#: newest waits, with a count of the ones it stands for (a burst of ``ros2 param set`` is one
-#: line per kind and period, not a line per set: each costs the process about 0.4 ms of GIL)
+#: lines of one kind (:meth:`SideWork.log` with ``kind``): the first :data:`BURST_LINES` at
+#: once, then at most one every :data:`COALESCE_S` (a token bucket), the newest of those held,
+#: with a count of the ones it stands for: a burst of ``ros2 param set`` is a few lines, not a
+#: line per set (each costs the process about 0.4 ms of GIL), and a few changes by hand are
+#: each logged as they are applied
 COALESCE_S = 0.25
+BURST_LINES = 4
 
 
 class Slack:
@@ -143,8 +146,8 @@ class SideWork:
         self.executor = new_executor(node.context)
         self.executor.add_node(self.host)
         self._lines: deque = deque()
-        self._held: dict[str, list] = {}  # kind -> [level, text, lines it stands for, due]
-        self._last: dict[str, float] = {}  # kind -> when a line of it was written last
+        self._held: dict[str, list] = {}  # kind -> [level, text, lines it stands for, since]
+        self._tokens: dict[str, list] = {}  # kind -> [tokens, when counted]
         self._stop = threading.Event()
         self._writing = threading.Lock()
         self._thread: threading.Thread | None = None
@@ -172,31 +175,40 @@ class SideWork:
 
     def log(self, level: str, text: str, kind: str = "") -> None:
         """Queue ``text`` at ``level`` (``info``, ``warning``, ``error``): written by the side
-        thread within :data:`_POLL_S`, or at once if it is not running. Lines of the same
-        ``kind`` (if given) are written at most every :data:`COALESCE_S`: the newest, saying how
-        many it stands for."""
+        thread as soon as it runs (in the loop's slack), or at once if it is not running. Lines of the same
+        ``kind`` (if given): :data:`BURST_LINES` at once, then one every :data:`COALESCE_S`,
+        the newest, saying how many it stands for."""
         self._lines.append((level, text, kind))
         if self._thread is None or not self._thread.is_alive():
             self.write_lines()
+        else:
+            self.executor.wake()  # written now, not at the next poll
+
+    def _take_token(self, kind: str, now: float) -> bool:
+        """One line of ``kind`` may be written now (the bucket refills one per COALESCE_S)."""
+        bucket = self._tokens.setdefault(kind, [float(BURST_LINES), now])
+        bucket[0] = min(float(BURST_LINES), bucket[0] + (now - bucket[1]) / COALESCE_S)
+        bucket[1] = now
+        if bucket[0] >= 1.0:
+            bucket[0] -= 1.0
+            return True
+        return False
 
     def _coalesce(self, level: str, text: str, kind: str, now: float) -> bool:
         """True if the line is to be written now; else it is held (the newest of its kind)."""
         held = self._held.get(kind)
-        if held is None and now - self._last.get(kind, -1e9) >= COALESCE_S:
-            self._last[kind] = now
+        if held is None and self._take_token(kind, now):
             return True
-        count = held[2] + 1 if held is not None else 1
-        due = held[3] if held is not None else self._last[kind] + COALESCE_S
-        self._held[kind] = [level, text, count, due]
+        count, since = (held[2] + 1, held[3]) if held is not None else (1, now)
+        self._held[kind] = [level, text, count, since]
         return False
 
     def _release(self, now: float, final: bool) -> list[tuple[str, str]]:
         out = []
-        for kind, (level, text, count, due) in list(self._held.items()):
-            if final or now >= due:
+        for kind, (level, text, count, since) in list(self._held.items()):
+            if final or self._take_token(kind, now):
                 del self._held[kind]
-                self._last[kind] = now
-                more = f" (the last of {count} such lines in {now - due + COALESCE_S:.2g} s)"
+                more = f" (the last of {count} such lines in {now - since:.2g} s)"
                 out.append((level, text + (more if count > 1 else "")))
         return out
 
