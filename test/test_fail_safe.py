@@ -87,11 +87,11 @@ def test_clamp_policy_goes_on_and_counts_every_clamped_sample():
     clamped = simulate(resolve(controller="aappc", scenario="step",
                                sets=sets + ["ppc_controller/bound_policy=clamp"]), 1.0)
     # the law goes on past the violation (no bound fault); it keeps the run, not its
-    # performance: from this start it saturates, and the safety guard stops the run on a
-    # limit before the piston reaches its end stop
+    # performance: from this start it saturates, and the safety guard stops the run on its
+    # velocity limit (3 ms in) before the piston reaches its end stop
     assert "prescribed bound violated" not in clamped.status, clamped.status
-    assert clamped.ok or clamped.status.startswith(("velocity limit", "soft limit")), \
-        clamped.status
+    assert clamped.status.startswith("velocity limit: |v| = "), clamped.status
+    assert clamped.fault_time < faulted.fault_time + 0.01
     assert len(clamped["chi1"]) > 1
     counted = clamped["bound_violations"]
     outside = np.any(np.abs(np.column_stack([clamped["chi1"], clamped["chi2"],

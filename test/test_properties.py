@@ -241,16 +241,17 @@ def test_validate_property_on_generated_specs(spec, data):
     check_validate(spec, data.draw(values_for(spec)))
 
 
+#: every module that declares a node's parameters (an import error fails the test)
+PARAMETER_MODULES = ("hydraulic_plant.parameters", "reference_gen.parameters",
+                     "ppc_controller.parameters", "axis_runtime.recorder_parameters",
+                     "axis_runtime.live_bridge_parameters")
+
+
 def _real_groups() -> dict[str, ParamGroup]:
-    """Every ParamGroup the packages declare (imported defensively: a package being refactored
-    or absent is skipped, not an error)."""
+    """Every ParamGroup the packages declare."""
     groups: dict[str, ParamGroup] = {}
-    for module in ("hydraulic_plant.parameters", "reference_gen.parameters",
-                   "ppc_controller.parameters"):
-        try:
-            mod = importlib.import_module(module)
-        except Exception:  # noqa: BLE001 - a module under refactoring must not break this file
-            continue
+    for module in PARAMETER_MODULES:
+        mod = importlib.import_module(module)
         for attr, value in vars(mod).items():
             if isinstance(value, ParamGroup):
                 groups[f"{module}.{attr}"] = value
@@ -265,6 +266,8 @@ REAL_SPECS = {spec.name + "@" + g.node_name: spec for g in REAL_GROUPS.values()
 def test_real_groups_found():
     assert "hydraulic_plant.parameters.PLANT_NODE" in REAL_GROUPS
     assert "reference_gen.parameters.REFERENCE_NODE" in REAL_GROUPS
+    nodes = {g.node_name for g in REAL_GROUPS.values()}
+    assert {"recorder", "live_bridge"} <= nodes, nodes  # the runtime nodes' too
     assert len(REAL_SPECS) > 50
 
 

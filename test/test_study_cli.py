@@ -86,9 +86,11 @@ def test_rows_equal_the_single_run_simulator(tmp_path):
     assert proc.returncode == 0, proc.stderr
     spec = load_spec(spec_path)
     rows = list(csv.DictReader((tmp_path / "o" / "runs.csv").open()))
-    for run, row in zip(spec.runs(), rows):
+    runs = spec.runs()
+    assert len(rows) == len(runs) > 0
+    for run, row in zip(runs, rows):
         single = simulate(run.config(spec.preset), spec.duration, steady_window=spec.steady_window)
-        assert row["status"] == ("ok" if single.ok else row["status"])
+        assert (row["status"] == "ok") == single.ok, (row["status"], single.status)
         if single.ok:
             assert float(row["M_e"]) == single.metrics["max_abs_z1"]
             assert float(row["max_abs_u"]) == single.metrics["max_abs_u"]
