@@ -135,10 +135,10 @@ def test_tool_executable_answers_help(pkg, exe, module, ros_env, tmp_path):
 @pytest.mark.parametrize("pkg,exe,module", NODES, ids=[e[1] for e in NODES])
 @pytest.mark.graph
 def test_executable_starts_and_stops_on_sigint(pkg, exe, module, ros_env, tmp_path):
-    """`ros2 run PKG EXE` with no arguments: it starts (no crash within a few seconds, or a
-    clean exit 0) and ends after SIGINT (Ctrl-C), as under ros2 run."""
-    if importlib.util.find_spec(module) is None:
-        pytest.skip("node module not written yet")
+    """`ros2 run PKG EXE` with no arguments: it starts (no crash within a few seconds; the
+    composed graph may have finished its whole run by then, exit 0) and ends after SIGINT
+    (Ctrl-C), as under ros2 run."""
+    assert importlib.util.find_spec(module) is not None, module
     _prefix(pkg)
     argv = [resolve_executable(pkg, exe)]
     if exe == "recorder_node":  # the recorder refuses to start without a file (exit 2)
@@ -165,6 +165,8 @@ def test_executable_starts_and_stops_on_sigint(pkg, exe, module, ros_env, tmp_pa
             if proc.poll() is None:
                 proc.kill()
                 proc.wait()
-    assert early in (None, 0), (
+    text = err.read_text(errors="replace")
+    finished = exe == "composed_node" and early == 0 and "run finished" in text
+    assert early is None or finished, (
         f"`ros2 run {pkg} {exe}` exited with {early} within {STARTUP_S} s; stderr:\n"
-        + err.read_text(errors="replace")[-3000:])
+        + text[-3000:])
