@@ -23,21 +23,6 @@ import time
 import yaml
 
 
-def probe_set(client, executor, name: str, value, timeout_s: float) -> bool:
-    """Set ``name`` to ``value`` until an answer comes (every 0.5 s, at most ``timeout_s``):
-    the set service's answers can be lost until its writer has matched this client's reader
-    (as ``param_cli.wait_until_answering`` says of ``get_parameters``). Not counted."""
-    from rclpy.parameter import Parameter
-
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        future = client.set_parameters([Parameter(name, value=value)])
-        executor.spin_until_future_complete(future, timeout_sec=0.5)
-        if future.done():
-            return True
-    return False
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("node")
@@ -56,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.parameter_client import AsyncParameterClient
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    from axis_runtime.param_cli import wait_until_answering
+    from axis_runtime.param_cli import answer, wait_until_answering
 
     values = [yaml.safe_load(v) for v in args.values.split(",")]
     rclpy.init()
@@ -67,10 +52,13 @@ def main(argv: list[str] | None = None) -> int:
     qos = QoSProfile(depth=args.count + 10, reliability=ReliabilityPolicy.RELIABLE)
     client = AsyncParameterClient(node, args.node, qos_profile=qos)
     try:
-        if not wait_until_answering(client, executor, args.timeout) or \
-                not probe_set(client, executor, args.name, values[0], args.timeout):
+        if not wait_until_answering(client, executor, args.timeout):
             print(f"param_burst: {args.node} does not answer", file=sys.stderr)
             return 2
+        # the set service's answers can be lost until it has matched this client: set the
+        # first value until one is answered (param.sh's way; not counted)
+        answer(lambda: client.set_parameters([Parameter(args.name, value=values[0])]),
+               executor, args.timeout, args.node)
         end_wait = time.monotonic() + args.start_after
         while time.monotonic() < end_wait:
             executor.spin_once(timeout_sec=end_wait - time.monotonic())
@@ -101,6 +89,9 @@ def main(argv: list[str] | None = None) -> int:
                    "unanswered": [i for i, (_, f) in enumerate(pending) if not f.done()][:10]}
         print("DONE " + json.dumps(summary), flush=True)
         return 0 if summary["answered"] == summary["sent"] else 1
+    except TimeoutError as exc:
+        print(f"param_burst: {exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         return 130
     finally:

@@ -43,7 +43,8 @@ from axis_runtime.cli import Parser, fail, real, whole
 from axis_runtime.config import resolve
 from .batch import run_batch
 from .stopping import catch_signals, exit_status, held_signals, signal_name, unwritable
-from .tune_record import RecordError, SearchRecord, check_counts, fresh_out, load_record
+from .tune_record import (RecordError, SearchRecord, adopt_settings, check_counts, fresh_out,
+                          load_record)
 from .tuning import ROBUST_SPACE, current_point, overrides
 
 __all__ = ["WIDEN", "axis_runs", "score", "search", "main"]
@@ -218,22 +219,9 @@ DEFAULTS = {"plant": None, "accuracy": None, "method": "cma", "budget": 96, "dur
 
 def _settle(args, earlier: dict | None) -> str | None:
     """The search's settings (the record's with ``--resume``, else the defaults), checked."""
-    if earlier:
-        settings = earlier["settings"]
-        for key in DEFAULTS:
-            given = getattr(args, key)
-            if given is not None and given != settings.get(key):
-                return f"--{key} {given}: the search of {args.resume} has {settings.get(key)!r}"
-            setattr(args, key, settings.get(key))
-        try:
-            os.chdir(earlier["cwd"])  # the search's relative paths mean what they meant
-        except OSError as exc:
-            return f"--resume {args.resume}: the search's directory {earlier['cwd']}: " \
-                   f"{exc.strerror}"
-    else:
-        for key, value in DEFAULTS.items():
-            if getattr(args, key) is None:
-                setattr(args, key, value)
+    problem = adopt_settings(args, earlier, DEFAULTS)
+    if problem:
+        return problem
     if args.plant is None:
         return "--plant DIR/plant.yaml is required"
     if not Path(args.plant).is_file():

@@ -57,6 +57,30 @@ def check_counts(args, names: Iterable[str]) -> str | None:
     return None
 
 
+def adopt_settings(args, earlier: dict | None, defaults: dict) -> str | None:
+    """Fill ``args`` with the search's settings: with ``earlier`` (a record to resume) its
+    own, an option given that differs being the problem, and the record's directory made the
+    working one (its relative paths mean what they meant); else ``defaults`` for what is not
+    given. The problem (one line) or None."""
+    if earlier is None:
+        for key, value in defaults.items():
+            if getattr(args, key) is None:
+                setattr(args, key, value)
+        return None
+    for key, default in defaults.items():
+        value = earlier["settings"].get(key, default)
+        given = getattr(args, key)
+        if given is not None and given != value:
+            return (f"--{key.replace('_', '-')} {given}: the search of {args.resume} has "
+                    f"{value!r}")
+        setattr(args, key, value)
+    try:
+        os.chdir(earlier["cwd"])
+    except OSError as exc:
+        return f"--resume {args.resume}: the search's directory {earlier['cwd']}: {exc.strerror}"
+    return None
+
+
 def fresh_out(path: str | os.PathLike, option: str) -> str | None:
     """Why ``path`` cannot take a new search's record (not a regular file, unwritable, or an
     unfinished search in it, which a new one would overwrite), or None."""

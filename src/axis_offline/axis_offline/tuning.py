@@ -30,8 +30,8 @@ from axis_runtime.config import resolve
 from axis_offline.report import progress_bar
 from axis_offline.simulation import simulate
 from axis_offline.stopping import catch_signals, exit_status, quiet_worker, signal_name
-from axis_offline.tune_record import (RecordError, SearchRecord, check_counts, fresh_out,
-                                      load_record)
+from axis_offline.tune_record import (RecordError, SearchRecord, adopt_settings, check_counts,
+                                      fresh_out, load_record)
 from ppc_controller.registry import LAWS
 
 DURATION = 40.0
@@ -419,23 +419,10 @@ def _settle(args, earlier: dict | None) -> str | None:
     if earlier:
         if args.out is not None:
             return f"--resume {args.resume} continues that record: give no --out"
-        settings = {key: earlier["settings"].get(key, value) for key, value in DEFAULTS.items()}
-        for key, value in settings.items():
-            given = getattr(args, key)
-            if given is not None and given != value:
-                return (f"--{key.replace('_', '-')} {given}: the search of {args.resume} has "
-                        f"{value!r}")
-            setattr(args, key, value)
         args.out = os.path.abspath(args.resume)
-        try:
-            os.chdir(earlier["cwd"])  # the search's relative paths mean what they meant
-        except OSError as exc:
-            return f"--resume {args.resume}: the search's directory {earlier['cwd']}: " \
-                   f"{exc.strerror}"
-    else:
-        for key, value in DEFAULTS.items():
-            if getattr(args, key) is None:
-                setattr(args, key, value)
+    problem = adopt_settings(args, earlier, DEFAULTS)
+    if problem:
+        return problem
     problem = check_counts(args, _COUNTS)
     if problem:
         return problem
