@@ -329,9 +329,57 @@ def test_linearisation_property(mass, v01, v02, beta, area, viscous, leakage, wh
     assert_eigenvalues_match(lam, expected, max(wh, np.max(np.abs(expected))))
     assert np.all(lam.real <= _EIG_RTOL * wh)
     pair = lam[np.abs(lam.imag) > 1e-6 * wh]
-    if len(pair):
+    # under- or over-damped: decided by the linear model's damping ratio, not the Jacobian
+    # (within 1 % of critical damping the pair's split is below the differencing error)
+    zeta = damping_ratio(p, y)
+    if abs(zeta - 1.0) > 1e-2:
+        assert len(pair) == (2 if zeta < 1.0 else 0), (zeta, lam)
+    if zeta < 1.0 - 1e-2:
         shift = math.sqrt(1.0 + viscous * leakage / area ** 2)
         assert wh * (1 - _EIG_RTOL) <= abs(pair[0]) <= wh * shift * (1 + _EIG_RTOL)
+
+
+def damping_ratio(p: dict, y: float) -> float:
+    """The linear model's damping ratio ``(b/m + beta_e Ct Sigma) / (2 sqrt(beta_e Sigma (A^2 +
+    b Ct) / m))`` (module docstring; friction shapes 0, so ``b`` is the viscous term)."""
+    A, m, beta = p["piston_area"], p["load_mass"], p["bulk_modulus"]
+    V1, V2 = p["chamber1_volume"] + A * y, p["chamber2_volume"] - A * y
+    k, b = beta * (1.0 / V1 + 1.0 / V2), profile_value(p, "viscous_friction", 0.0)
+    ct = profile_value(p, "internal_leakage", 0.0)
+    return (b / m + k * ct) / (2.0 * math.sqrt(k * (A * A + b * ct) / m))
+
+
+@settings(derandomize=True, deadline=None, max_examples=40, database=None)
+@given(mass=st.floats(1.0, 2000.0), v01=st.floats(5e-6, 5e-4), v02=st.floats(5e-6, 5e-4),
+       beta=st.floats(1e8, 2e9), area=st.floats(1e-4, 5e-3), zeta=st.floats(0.0, 0.9),
+       leak_share=st.floats(0.0, 0.99), where=st.floats(-0.8, 0.8))
+def test_linearisation_property_under_damped(mass, v01, v02, beta, area, zeta, leak_share,
+                                             where):
+    """The under-damped case of :func:`test_linearisation_property` for every draw: the
+    damping ``a1`` and leakage ``Ct`` are solved from a damping ratio ``zeta`` in [0, 0.9]
+    (``leak_share`` of it from the leakage alone), so the pair always exists: two complex
+    conjugate eigenvalues with ``omega_h <= |lambda| <= omega_h sqrt(1 + a1 Ct / A^2)`` and
+    ``-Re(lambda) / |lambda| = zeta``."""
+    y = where * (v01 if where < 0 else v02) / area
+    k = beta * (1.0 / (v01 + area * y) + 1.0 / (v02 - area * y))
+    # zeta = (x + k Ct) / (2 sqrt(k (A^2/m + x Ct))) with x = a1 / m: with b = 0 the leakage
+    # alone gives Ct sqrt(k m) / (2 A), so a Ct below 2 zeta A / sqrt(k m) leaves x > 0, the
+    # positive root of x^2 + 2 k Ct (1 - 2 zeta^2) x + k^2 Ct^2 - 4 zeta^2 k A^2 / m = 0
+    leakage = leak_share * 2.0 * zeta * area / math.sqrt(k * mass)
+    lin, const = 2.0 * k * leakage * (1.0 - 2.0 * zeta ** 2), \
+        (k * leakage) ** 2 - 4.0 * zeta ** 2 * k * area ** 2 / mass
+    viscous = mass * 0.5 * (-lin + math.sqrt(max(0.0, lin * lin - 4.0 * const)))
+    p = linear_config(viscous=viscous, leakage=leakage, load_mass=mass, chamber1_volume=v01,
+                      chamber2_volume=v02, bulk_modulus=beta, piston_area=area)
+    assert damping_ratio(p, y) == pytest.approx(zeta, rel=1e-9, abs=1e-12)  # the set-up
+    lam = plant_eigenvalues(p, y)[0]
+    wh = hydraulic_frequency(p, y)
+    assert_eigenvalues_match(lam, expected_eigenvalues(p, y), wh)
+    pair = lam[np.abs(lam.imag) > 1e-6 * wh]
+    assert len(pair) == 2 and pair[0] == pytest.approx(np.conj(pair[1]), rel=1e-9), lam
+    shift = math.sqrt(1.0 + viscous * leakage / area ** 2)
+    assert wh * (1 - _EIG_RTOL) <= abs(pair[0]) <= wh * shift * (1 + _EIG_RTOL)
+    assert -pair[0].real / abs(pair[0]) == pytest.approx(zeta, abs=1e-6), (zeta, pair)
 
 
 def test_default_friction_slopes_overdamp_the_pair():

@@ -173,9 +173,15 @@ def test_two_graphs_on_one_domain_stop_on_each_others_messages(tmp_path, ros_dom
     assert 4 in codes and set(codes) <= {0, 3, 4}, (codes, texts)
     assert any("foreign publisher" in t and ("run 'graph1'" in t or "run 'graph2'" in t)
                for t in texts), texts
+    # each recorder opens its recording before any message, so both exist; the first graph
+    # ran for seconds before the second started: its recording holds its own run's messages
+    # (the second's may hold none: its recorder met the first's states at once)
+    runs = {}
     for out, run in ((one, "graph1"), (two, "graph2")):
-        if (out / "run").exists():
-            assert set(_runs_in(out / "run")) <= {run}, (out, _runs_in(out / "run"))
+        assert (out / "run").exists(), (out, sorted(p.name for p in out.iterdir()))
+        runs[run] = _runs_in(out / "run")
+        assert set(runs[run]) <= {run}, (out, runs[run])
+    assert runs["graph1"].get("graph1", 0) > 0, runs
     record_case(Case("two graphs in one namespace on one ROS_DOMAIN_ID", "lockstep",
                      "the graph that meets the other's messages stops (status 4) naming the "
                      "foreign run and its publishers; no recording mixes runs",

@@ -335,29 +335,33 @@ def test_waiting_on_one_inbox_does_not_spin_on_another(graph):
         loop.wait(0.1)
     assert len(errors), "the error message did not arrive"
     cpu, t0 = time.process_time(), time.monotonic()
-    assert loop.take(out, 0.3) is None  # nothing to echo
-    assert time.monotonic() - t0 >= 0.25
-    assert time.process_time() - cpu < 0.15, "busy-waited while another inbox held a message"
+    assert loop.take(out, 0.5) is None  # nothing to echo
+    wall = time.monotonic() - t0
+    assert wall >= 0.45  # it waited its timeout (a load only makes the wait longer)
+    # a spin takes ~100 % of a core (less only if the machine starves it); a wait ~1 %. The
+    # figure itself: scripts/bench.sh transport (busy-wait check)
+    share = (time.process_time() - cpu) / wall
+    assert share < 0.5, f"busy-waited while another inbox held a message: CPU {share:.0%}"
     assert "whole number" in deserialize_message(errors.take(), String).data
 
 
 @pytest.mark.graph
 def test_parameter_services_answer_while_the_loop_runs(graph):
+    """Every set answered (within 5 s each) and applied in order, between round trips of the
+    loop; the service latency is a figure of scripts/bench.sh transport, not asserted."""
     client = AsyncParameterClient(graph["client_node"], "/echo")
     assert wait_until_answering(client, graph["executor"], 20.0)
-    latencies = []
     for i in range(10):
         # keep the echo loop busy in between
         assert _round_trip(graph, [float(20000 + i)] + STATE_ROW[1:]) is not None
-        t = time.perf_counter()
         future = client.set_parameters([Parameter("gain", value=float(i))])
         graph["executor"].spin_until_future_complete(future, timeout_sec=5.0)
-        assert future.done() and future.result().results[0].successful
-        latencies.append(time.perf_counter() - t)
-    future = client.get_parameters(["gain"])
-    graph["executor"].spin_until_future_complete(future, timeout_sec=5.0)
-    assert future.result().values[0].double_value == 9.0
-    assert sorted(latencies)[len(latencies) // 2] < 0.5  # generous: shared, noisy machine
+        assert future.done() and future.result().results[0].successful, i
+        future = client.get_parameters(["gain"])
+        graph["executor"].spin_until_future_complete(future, timeout_sec=5.0)
+        assert future.done() and future.result().values[0].double_value == float(i)
+    # and the loop still echoes after the last change
+    assert _round_trip(graph, [30000.0] + STATE_ROW[1:]) is not None
 
 
 @pytest.mark.graph

@@ -14,8 +14,11 @@ realtime run's metrics come from its recording (``scripts/report.sh``), its timi
 plant's last log line. Printed per run: outcome, every bound held (the default
 ``bound_policy = fault`` stops at the first violated bound, so a run that finishes has no
 clamped sample), M_e of both runs and their ratio (goal <= 2), late commands (goal <= 1 %)
-and the step period p99 (goal < 1 ms), the late fraction of a bare Python loop sleeping to
-the same 2 kHz deadlines just before the run, under the same scheduler (``scripts/
+and missing ones, the step period p50 (goal: the sample time, 0.5 ms), p99 (goal < 1 ms) and
+max, the loop's wall time against its sample time (goal: within 0.2 s, no drift; the
+plant's ``wall``, from the start of the schedule, not start-up), the late fraction of a bare
+Python loop sleeping to the same 2 kHz deadlines just before the run, under the same
+scheduler (``scripts/
 bench_lockstep.py``'s ``sleep`` / ``sleep:fifo``; late = woken more than one period after
 its deadline), and their ratio (goal <= 3), and the states the controller skipped (it acts on the
 newest state: those samples have no controller row, and the report checks u and the bounds
@@ -88,7 +91,10 @@ def one(law: str, scenario: str, args, tmp: Path) -> dict:
             "samples": timing.get("samples"), "late": timing.get("late"),
             "late_percent": None if not timing.get("samples") else
             100.0 * timing["late"] / timing["samples"],
-            "period_p99_ms": timing.get("period_p99"),
+            "missing": timing.get("missing"),
+            "period_p50_ms": timing.get("period_p50"), "period_p99_ms": timing.get("period_p99"),
+            "period_max_ms": timing.get("period_max"),
+            "sim_time_s": timing.get("sim_time"), "wall_s": timing.get("wall"),
             "bare_late_percent": 100.0 * bare["late"] / bare["samples"],
             "command_latency_p99_ms": timing.get("command_latency_p99")}
 
@@ -100,6 +106,12 @@ def _ratio(row: dict):
     if late is None or bare is None:
         return None
     return late / bare if bare else (0.0 if late == 0 else float("inf"))
+
+
+def _drift(row: dict):
+    """The loop's wall time minus its sample time [s] (None when either is unknown)."""
+    wall, sim = row["wall_s"], row["sim_time_s"]
+    return None if wall is None or sim is None else wall - sim
 
 
 def _cell(value, fmt: str) -> str:
@@ -128,18 +140,22 @@ def main(argv: list[str] | None = None) -> int:
     awake = ", CPUs kept awake" if args.keep_cpus_awake else ""
     print(f"\nrealtime ({args.arrangement}{awake}, recorder on) against lockstep, {args.duration:g} s "
           f"each; goals: no fault, bounds held, M_e ratio <= 2, late <= 1 % and <= 3 x the bare "
-          f"loop, p99 < 1 ms")
+          f"loop, p50 0.5 ms, p99 < 1 ms, |wall - sample time| < 0.2 s")
     print(f"{'run':12} {'launch':>7} {'status':>8} {'bounds':>7} {'M_e lockstep um':>16} "
-          f"{'M_e realtime um':>16} {'ratio':>6} {'late %':>7} {'bare %':>7} {'x bare':>7} "
-          f"{'p99 ms':>7} {'skipped':>8}")
+          f"{'M_e realtime um':>16} {'ratio':>6} {'late %':>7} {'missing':>8} {'bare %':>7} "
+          f"{'x bare':>7} {'p50 ms':>7} {'p99 ms':>7} {'max ms':>7} {'wall s':>7} "
+          f"{'drift s':>8} {'skipped':>8}")
     for r in rows:
         status = "ok" if r["status"] == "ok" else "FAULT"
         print(f"{r['law'] + '/' + r['scenario']:12} {r['launch_status']:>7} {status:>8} "
               f"{str(r['bounds_held']):>7} "
               f"{_cell(r['me_lockstep_um'], '.3f'):>16} {_cell(r['me_realtime_um'], '.3f'):>16} "
               f"{_cell(r['me_ratio'], '.2f'):>6} {_cell(r['late_percent'], '.3f'):>7} "
+              f"{_cell(r['missing'], '.0f'):>8} "
               f"{_cell(r['bare_late_percent'], '.3f'):>7} {_cell(_ratio(r), '.1f'):>7} "
-              f"{_cell(r['period_p99_ms'], '.3f'):>7} {_cell(r['not_computed'], 'd'):>8}")
+              f"{_cell(r['period_p50_ms'], '.3f'):>7} {_cell(r['period_p99_ms'], '.3f'):>7} "
+              f"{_cell(r['period_max_ms'], '.3f'):>7} {_cell(r['wall_s'], '.3f'):>7} "
+              f"{_cell(_drift(r), '+.3f'):>8} {_cell(r['not_computed'], 'd'):>8}")
         if status != "ok":
             print(f"    {r['status']}")
         if r["launch_status"] != 0:  # the run's numbers may still be whole: say why it failed

@@ -32,12 +32,20 @@ Fast DDS's included): on two shared cores the CPU figure is what the other nodes
 
 While each variant runs, this parent process sets a parameter of the pong node through
 ``AsyncParameterClient.set_parameters`` (what ``ros2 param set`` does) every 50 ms and reports
-the service latency. Every process uses ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``.
+the service latency (p50, p99, max per run; the summary: per variant over all its runs; the
+old test's goal: p50 < 0.5 s). Every process uses ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``.
+
+Busy-wait check (``--idle-wait S``, default 1 s; 0 leaves it out): one more process with a
+:class:`~axis_common.transport.NodeLoop` and two inboxes waits ``S`` seconds in ``take`` on the
+empty one, once while the other holds a message and once with nothing pending, and reports
+the CPU time of the process (all threads) as a share of the wait: a wait ~1 %, a busy spin
+~100 % of a core (the old test's goal: < 50 %, what test_transport.py still asserts).
 
 Usage::
 
     scripts/bench.sh transport [--samples 4000] [--repeat 2] [--domain 62]
                                       [--variants executor,lean,...] [--no-probe]
+                                      [--idle-wait 1.0]
 """
 from __future__ import annotations
 
@@ -259,6 +267,58 @@ def _child(role: str, variant: str, samples: int, tag: str) -> int:
     return status
 
 
+def _idle_child(seconds: float) -> int:
+    """The busy-wait check: ``NodeLoop.take`` on an empty inbox, with and without a message
+    waiting in another inbox of the same loop; prints the CPU shares as JSON."""
+    import rclpy
+    from rclpy.node import Node
+    from std_msgs.msg import Float64MultiArray
+
+    from axis_common.codec import RawArray
+    from axis_common.contract import STATE
+    from axis_common.transport import NodeLoop, lockstep_qos
+
+    rclpy.init()
+    node = Node(f"bench_idle_{os.getpid()}")
+    qos = lockstep_qos(10)
+    pub = node.create_publisher(Float64MultiArray, "/bench/idle_full", qos)
+    result: dict = {}
+    with NodeLoop(node) as loop:
+        empty = loop.inbox(Float64MultiArray, "/bench/idle_empty", qos)
+        full = loop.inbox(Float64MultiArray, "/bench/idle_full", qos)
+        deadline = time.monotonic() + 20.0
+        while (pub.get_subscription_count() < 1 or full.publisher_count() < 1) \
+                and time.monotonic() < deadline:
+            loop.wait(0.05)
+        pub.publish(RawArray(STATE, 1).encode([0.0, 0.0, 0.01, 0.2, 5e6, 4e6]))
+        while not len(full) and time.monotonic() < deadline:
+            loop.wait(0.05)
+        if not len(full):
+            result["error"] = "the message to hold did not arrive"
+        else:
+            for case in ("other_inbox_full", "nothing_pending"):
+                if case == "nothing_pending":
+                    full.take()
+                cpu, t0 = time.process_time(), time.monotonic()
+                got = loop.take(empty, seconds)
+                wall = time.monotonic() - t0
+                result[case] = {"cpu_share": (time.process_time() - cpu) / wall,
+                                "wall_s": wall, "returned": got is not None}
+    node.destroy_node()
+    rclpy.try_shutdown()
+    print(json.dumps(result), flush=True)
+    return 0
+
+
+def idle_wait(seconds: float, env: dict) -> dict:
+    proc = subprocess.run([sys.executable, str(HERE), "--role", "idle", "--idle-wait",
+                           repr(seconds)], env=env, capture_output=True, text=True,
+                          timeout=60 + 3 * seconds)
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
+    return json.loads(lines[-1]) if lines else {"error": f"exit {proc.returncode}: "
+                                                         f"{proc.stderr.strip()[-300:]}"}
+
+
 # ------------------------------------------------------------------------------ parent
 class _Prober:
     """Sets ``gain`` on the pong node every ``period_s`` and records the service latency."""
@@ -338,7 +398,9 @@ def _run_pair(variant: str, samples: int, tag: str, env: dict, probe: bool) -> d
         lat = sorted(prober.latencies)
         if lat:
             result["param_set_ms_p50"] = 1e3 * statistics.median(lat)
+            result["param_set_ms_p99"] = 1e3 * lat[min(len(lat) - 1, int(0.99 * len(lat)))]
             result["param_set_ms_max"] = 1e3 * lat[-1]
+        result["param_set_ms"] = [1e3 * x for x in lat]
         result["param_set_count"] = len(lat)
         result["param_set_failures"] = prober.failures
         prober.close()
@@ -354,10 +416,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-probe", action="store_true", help="do not set parameters meanwhile")
     parser.add_argument("--baseline-rev", default=BASELINE_REV, metavar="REV",
                         help=f"git revision of the lean* variants' loop (default {BASELINE_REV})")
-    parser.add_argument("--role", choices=("ping", "pong"), help=argparse.SUPPRESS)
+    parser.add_argument("--idle-wait", type=float, default=1.0, metavar="S",
+                        help="seconds of each busy-wait check wait (0: no check)")
+    parser.add_argument("--role", choices=("ping", "pong", "idle"), help=argparse.SUPPRESS)
     parser.add_argument("--variant", choices=VARIANTS, help=argparse.SUPPRESS)
     parser.add_argument("--tag", default="0", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.role == "idle":
+        return _idle_child(args.idle_wait)
     if args.role:
         return _child(args.role, args.variant, args.samples, args.tag)
 
@@ -386,7 +452,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"{r['round_trips_per_s']:8.0f} rt/s {r['mean_us']:7.1f} us/rt "
                 f"(p50 {r['p50_us']:.0f}, p99 {r['p99_us']:.0f}, max {r['max_us']:.0f} us) "
                 f"CPU {r.get('cpu_us', float('nan')):5.0f} us/rt"
-                + (f"  param set p50 {r['param_set_ms_p50']:.2f} ms max "
+                + (f"  param set p50 {r['param_set_ms_p50']:.2f} ms p99 "
+                   f"{r['param_set_ms_p99']:.2f} ms max "
                    f"{r['param_set_ms_max']:.2f} ms ({r['param_set_count']} ok, "
                    f"{r['param_set_failures']} failed)" if "param_set_ms_p50" in r else "")
                 if "error" not in r else f"ERROR {r['error']}"), flush=True)
@@ -405,6 +472,30 @@ def main(argv: list[str] | None = None) -> int:
         cpu_ratio = f" x{min(base_cpu) / cpu:.2f}" if base_cpu else ""
         print(f"  {v:15s} {best['round_trips_per_s']:8.0f} rt/s {best['mean_us']:7.1f} us/rt"
               f"{ratio}   CPU (both processes) {cpu:5.0f} us/rt{cpu_ratio}")
+    lat = {v: sorted(x for r in results[v] for x in r.get("param_set_ms", [])) for v in variants}
+    if any(lat.values()):
+        print("\nparameter service latency while the loop runs (set_parameters every 50 ms, "
+              "all runs of a variant; the old test's goal: p50 < 500 ms):")
+        for v in variants:
+            ms = lat[v]
+            failed = sum(r.get("param_set_failures", 0) for r in results[v])
+            print(f"  {v:15s} " + (f"p50 {statistics.median(ms):7.2f} ms  p99 "
+                                   f"{ms[min(len(ms) - 1, int(0.99 * len(ms)))]:7.2f} ms  max "
+                                   f"{ms[-1]:7.2f} ms  ({len(ms)} ok, {failed} failed)"
+                                   if ms else "-"))
+    if args.idle_wait > 0:
+        idle = idle_wait(args.idle_wait, env)
+        print(f"\nbusy-wait check: NodeLoop.take on an empty inbox for {args.idle_wait:g} s, "
+              f"CPU of the process as a share of the wait (a spin ~100 %; the old test's "
+              f"goal: < 50 %):")
+        if "error" in idle:
+            print(f"  ERROR {idle['error']}")
+        for case, label in (("other_inbox_full", "another inbox holds a message"),
+                            ("nothing_pending", "nothing pending")):
+            if case in idle:
+                c = idle[case]
+                print(f"  {label:30s} CPU {100 * c['cpu_share']:5.1f} % of {c['wall_s']:.3f} s"
+                      + ("  (take returned a message!)" if c["returned"] else ""))
     try:
         import rclpy
         rclpy.try_shutdown()
