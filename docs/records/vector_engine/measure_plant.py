@@ -1,6 +1,6 @@
 import sys, time, math, numpy as np
 sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
-from vplant import lanes_run, one_run, lanes_step
+from vplant import lanes_run, one_run, lanes_step_w as lanes_step
 from axis_runtime.config import resolve
 from hydraulic_plant.model import HydraulicPlant
 from hydraulic_plant.parameters import PLANT_CORE
@@ -9,7 +9,7 @@ from numba import njit
 c = resolve("default", scenario="step", controller="aappc")
 pl = HydraulicPlant(PLANT_CORE.select(c.plant))
 p = pl.vector
-L = 64
+L = 256
 P = np.repeat(p[:, None], L, axis=1).copy()
 P[list(pl.vector).index(p[9]) if False else 9, :] = np.linspace(24, 45, L)  # load mass
 P[8, :] = 1.0 / P[9, :]

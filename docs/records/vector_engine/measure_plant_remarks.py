@@ -1,8 +1,10 @@
 import llvmlite.binding as llvm
-llvm.set_option("", "-runtime-memory-check-threshold=200")
-llvm.set_option("", "-memory-check-merge-threshold=200")
-import sys
-if len(sys.argv) > 1:
-    llvm.set_option("", "-pass-remarks-missed=loop-vectorize")
-    llvm.set_option("", "-pass-remarks-analysis=loop-vectorize")
-exec(open(__import__("pathlib").Path(__file__).with_name("measure_plant.py")).read())
+llvm.set_option("", "-pass-remarks-missed=loop-vectorize|slp-vectorizer")
+llvm.set_option("", "-pass-remarks-analysis=loop-vectorize")
+llvm.set_option("", "-pass-remarks=loop-vectorize|slp-vectorizer")
+import sys; sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
+import numpy as np
+from vplant import lanes_step_w
+P = np.ones((120, 64)); X = np.ones((5, 64)); U = np.ones(64); code = np.zeros(8, np.int64)
+print("compiling", flush=True)
+lanes_step_w(P.ravel(), X.ravel(), U, 0.0, 2)
