@@ -17,4 +17,4 @@ export AXIS_RELIABILITY_DOCS=1
 cd "$REPO_ROOT" || exit 1
 exec "$PYTHON" -m pytest -q test/test_faults.py test/test_run_identity.py test/test_orphans.py \
     test/test_long_runs.py test/test_fail_safe.py test/test_exit_timer.py test/test_hostile_input.py \
-    test/test_interruptions.py test/test_param_burst.py "$@"
+    test/test_interruptions.py test/test_param_burst.py test/test_teardown.py "$@"

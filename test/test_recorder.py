@@ -37,6 +37,7 @@ from ros_helpers import REPO_ROOT, resolve_executable  # noqa: E402
 
 from nodes.contract_publisher import (ARRAYS, DIAGNOSTICS, SAMPLE_TIME,  # noqa: E402
                                       sample_rows, sim_config)
+from nodes.node_process import dds_env  # noqa: E402
 from nodes.script_process import ScriptProcess, script_argv  # noqa: E402
 
 pytestmark = pytest.mark.graph
@@ -57,11 +58,12 @@ def recorder(domain_id: int, output, *params: str) -> ScriptProcess:
             "-p", f"output_path:={output}",
             "-p", f"topics:={PUBLISHED_TOPICS},/rosout,/parameter_events",
             "-p", "split_rows:=false", *sum((["-p", p] for p in params), [])]
-    return ScriptProcess(argv, domain_id)
+    return ScriptProcess(argv, domain_id, dds_env(domain_id))
 
 
 def publisher(domain_id: int, *args: str) -> ScriptProcess:
-    return ScriptProcess(script_argv("contract_publisher.py", *args), domain_id)
+    return ScriptProcess(script_argv("contract_publisher.py", *args), domain_id,
+                         dds_env(domain_id))
 
 
 def wait_subscribed(rec: ScriptProcess, timeout_s: float = 20.0) -> None:

@@ -39,6 +39,7 @@ from axis_common.contract import (CLOCK_TOPIC, COMMAND, PLANT_STATUS, REFERENCE,
                                   STATE)
 
 SAMPLE_TIME = 5e-4
+ACK_WAIT_S = 5.0  #: the longest wait for the acknowledgements of one writer (the plant's)
 #: The law fields of the AAPPC diagnostics row, for when ppc_controller.registry is missing.
 _AAPPC_DIAGNOSTICS = tuple((n, "") for n in (
     "u", "u_unsaturated", "z1", "z2", "z3", "chi1", "chi2", "chi3", "Phi1", "Phi2", "Phi3",
@@ -193,17 +194,19 @@ def main(argv=None) -> int:
     if args.counts:
         Path(args.counts).write_text(json.dumps(result))
     print("DONE " + json.dumps(result), flush=True)
-    # every reliable writer delivered to its readers before it goes away: a reader that
-    # matched late (a loaded machine; a fixed 0.3 s sleep here once lost every plant_status
-    # message of a round trip) still gets the samples the writer's history holds
+    # every reliable writer delivered to its readers before it goes away, as the plant waits
+    # (up to ACK_WAIT_S for each writer): a reader that matched late or stalled (a loaded
+    # machine) still gets what the writer's history holds. A fixed 0.3 s sleep here once lost
+    # every plant_status message of a round trip; then 5 s for all writers together did too,
+    # the earlier writers' waits having used it up before plant_status, whose reader had not
+    # matched yet (discovery is per side: a writer can match a reader before that reader has
+    # matched it). A writer not acknowledged in its time (a killed reader never acks) ends
+    # the waiting: the others would wait for the same reader.
     from rclpy.duration import Duration
 
-    deadline = time.monotonic() + 5.0  # all writers together (a killed reader never acks)
     for pub in pubs.values():
-        remaining = deadline - time.monotonic()
-        if remaining <= 0.0:
+        if not pub.wait_for_all_acked(Duration(seconds=ACK_WAIT_S)):
             break
-        pub.wait_for_all_acked(Duration(seconds=remaining))
     node.destroy_node()
     rclpy.try_shutdown()
     return 0

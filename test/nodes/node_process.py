@@ -12,6 +12,7 @@ import queue
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -26,6 +27,22 @@ def child_env(domain_id: int) -> dict:
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env["PYTHONUNBUFFERED"] = "1"
     env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
+    return env
+
+
+def dds_env(domain_id: int) -> dict:
+    """:func:`child_env` plus launch.sh's Fast DDS profile, as the nodes run under it (unless
+    the environment names a profile of its own): a writer's heartbeat every 0.1 s instead of
+    Fast DDS's 3 s, so what a reader stalled on a loaded machine missed is repaired within
+    0.1 s of its resuming, not up to 3 s later, when its publisher may be gone."""
+    from axis_runtime.launch_processes import FASTDDS_PROFILE
+
+    env = child_env(domain_id)
+    if not (env.get("FASTRTPS_DEFAULT_PROFILES_FILE") or env.get("FASTDDS_DEFAULT_PROFILES_FILE")):
+        path = Path(tempfile.gettempdir()) / f"ppc_test_fastdds_{os.getpid()}.xml"
+        if not path.exists():
+            path.write_text(FASTDDS_PROFILE)
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(path)
     return env
 
 

@@ -1,8 +1,9 @@
 """Shared by the graph's nodes: node base class, ``main`` wrapper, peer checks, exit codes.
 
 Main entries: :class:`NodeBase`, :func:`run_node` (every node's ``main``), :func:`guarded_run`,
-:func:`teardown`, the ``EXIT_*`` statuses. Exit statuses, the parent-death signal and the
-teardown watchdog: docs/ARCHITECTURE.md, "A node's start and end". Only rclpy's public API.
+:func:`teardown`, :func:`end_process`, the ``EXIT_*`` statuses. Exit statuses, the parent-death
+signal, the teardown watchdog and why a node's process ends with ``_exit``: docs/ARCHITECTURE.md,
+"A node's start and end". Only rclpy's public API.
 """
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ import sys
 import threading
 import time
 import traceback
-from typing import Callable, Iterable, Sequence
+from typing import Callable, Iterable, NoReturn, Sequence
 
 import rclpy
 from rclpy.node import Node
@@ -31,7 +32,8 @@ from .side_work import SideWork, hold_gil_briefly
 from .transport import Inbox, NodeLoop, latched_qos
 
 
-__all__ = ["run_node", "init_ros", "guarded_run", "teardown", "PeerError", "Interrupted", "NodeBase",
+__all__ = ["run_node", "init_ros", "guarded_run", "teardown", "end_process", "PeerError",
+           "Interrupted", "NodeBase", "TEARDOWN_LAST_RESORT_S",
            "ReadyGate", "EXIT_OK", "EXIT_FAULT",
            "EXIT_PEER", "EXIT_FOREIGN", "EXIT_DATA_LOST", "EXIT_INTERRUPTED", "FAULT_PLANT", "FAULT_LIMIT",
            "FAULT_PEER", "FAULT_FOREIGN", "WRITER_DEPTH",
@@ -54,6 +56,11 @@ _WATCH_S = 0.5         # poll period of the launcher watch (launcher not the dir
 #: "Figures behind constants in the code").
 WRITER_DEPTH = 2000
 _TEARDOWN_S = 5.0     # longest wait for the middleware to tear down, then exit anyway
+#: when a node's process has ended at the latest after its teardown started: the last resort
+#: of :func:`teardown` (``exit_later``) fires then, GIL or not. The launcher's escalation to
+#: SIGKILL leaves a node more than this (axis_runtime.launcher.STOP_STEPS).
+TEARDOWN_LAST_RESORT_S = _TEARDOWN_S + 1.0
+_END_S = 2.0  # end_process: longest time to flush the output before _exit anyway
 
 
 # =========================================================================== shared by the nodes
@@ -262,29 +269,51 @@ def arm_parent_death(sig: int = signal.SIGTERM) -> str:
     return "watch"
 
 
-def run_node(factory: Callable[[], NodeBase], name: str, args: list[str] | None) -> int:
-    """The ``main`` of every node: init, build (bad parameter -> 2), ``run()``, clean up.
+def run_node(factory: Callable[[], NodeBase], name: str, args: list[str] | None) -> NoReturn:
+    """The ``main`` of every node: init, build (bad parameter -> 2), ``run()``, clean up, exit.
 
     ``run()`` returns the exit status. KeyboardInterrupt / context shut down -> 130;
     :class:`PeerError` -> 3 with its message; :class:`~axis_common.run_identity.ForeignRun`
     -> 4 with its message; any other exception -> logged with its
-    traceback, 1. The node is always destroyed and rclpy shut down. A SIGINT that arrives
-    while the node is already ending (e.g. during its last ``wait_for_all_acked``) does not
-    turn the exit status into a death by signal.
+    traceback, 1. The node is always destroyed and rclpy shut down (:func:`teardown`), then
+    the process ends with the status (:func:`end_process`: never through the interpreter's
+    finalization). Only the first SIGINT interrupts (:func:`init_ros`): one that arrives
+    while the node is already ending (e.g. during its last acknowledgement wait or its
+    teardown) neither aborts the teardown half way nor turns the exit status into a death
+    by signal.
     """
     faulthandler.enable()  # a crash in the middleware prints the Python stack
     hold_gil_briefly()  # the side thread lets the loop have the GIL within 0.1 ms
     arm_parent_death()  # started by launch.sh: end with it, even if it is SIGKILLed
     try:
         code = _run_node(factory, name, args)
-        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a pending SIGINT is raised here
-        return code
-    except KeyboardInterrupt:
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt:  # before init_ros installed the handlers
+        code = EXIT_INTERRUPTED
+    end_process(code)
+
+
+def _interrupt_once(signum, frame) -> None:
+    """SIGINT: KeyboardInterrupt the first time, nothing after (the node is ending by then)."""
+    if _interrupt_once.seen:
+        return
+    _interrupt_once.seen = True
+    raise KeyboardInterrupt
+
+
+_interrupt_once.seen = False
 
 
 def init_ros(args: list[str] | None, name: str) -> bool:
-    """``rclpy.init(args)``; False after printing why (bad ``--ros-args``: exit status 2)."""
+    """``rclpy.init(args)``; False after printing why (bad ``--ros-args``: exit status 2).
+
+    Before that, SIGINT gets :func:`_interrupt_once` as its Python handler: rclpy's own
+    handler (which shuts the context down) calls the Python handler it finds installed, so
+    the first SIGINT still raises KeyboardInterrupt and shuts the context down, and a second
+    one (Ctrl-C twice, or the launcher's SIGINT to a node that is ending by itself) cannot
+    raise another KeyboardInterrupt inside the node's teardown or in the interpreter's exit.
+    """
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, _interrupt_once)
     try:
         rclpy.init(args=args)
     except Exception as exc:  # bad --ros-args
@@ -301,6 +330,8 @@ def _run_node(factory: Callable[[], NodeBase], name: str, args: list[str] | None
     code = EXIT_FAULT
     try:
         code = _build_and_run(factory, name, holder)
+    except KeyboardInterrupt:  # outside run() (start-up, gc.freeze): an interruption too
+        code = EXIT_INTERRUPTED
     finally:
         teardown(holder, name, code)
     return code
@@ -353,14 +384,22 @@ def guarded_run(node: NodeBase, name: str, run: Callable[[], int | None] | None 
 
 def teardown(nodes: Sequence[NodeBase], name: str, code: int, executors: Sequence = ()) -> None:
     """Destroy the nodes, shut down ``executors`` (shared ones, once their nodes are gone) and
-    shut rclpy down, under a watchdog.
+    shut rclpy down, under a watchdog; SIGINT is ignored from here on.
 
-    The middleware can spin at 100 % CPU inside ``rcl_node_fini`` after a finished run
-    (docs/ARCHITECTURE.md, "A node's start and end"). The work is done and flushed by then, so
-    after ``_TEARDOWN_S`` the process exits with its status: a Python timer that says so, and,
-    for a spin inside a C call that holds the GIL, :func:`~axis_common.exit_timer.exit_later`
-    one second later, which prints every thread's stack first.
+    A SIGINT during the teardown (Ctrl-C twice; the launcher stopping a node that is ending
+    by itself) would otherwise raise KeyboardInterrupt half way through it: executors and
+    the side thread left running, the node's DDS participant never deleted (its peers see it
+    go only when its lease expires). The middleware can spin at 100 % CPU inside
+    ``rcl_node_fini`` after a finished run (docs/ARCHITECTURE.md, "A node's start and end").
+    The work is done and flushed by then, so after ``_TEARDOWN_S`` the process exits with its
+    status: a Python timer that says so, and, for a spin inside a C call that holds the GIL,
+    :func:`~axis_common.exit_timer.exit_later` one second later
+    (:data:`TEARDOWN_LAST_RESORT_S`), which prints every thread's stack first. The caller ends
+    the process right after (:func:`end_process`).
     """
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
     def hard_exit() -> None:
         print(f"[WARN] [{time.time():.9f}] [{name}]: middleware teardown did not finish within "
               f"{_TEARDOWN_S:g} s: exiting with status {code}", file=sys.stderr, flush=True)
@@ -369,7 +408,7 @@ def teardown(nodes: Sequence[NodeBase], name: str, code: int, executors: Sequenc
     watchdog = threading.Timer(_TEARDOWN_S, hard_exit)
     watchdog.daemon = True
     watchdog.start()
-    last_resort = exit_later(_TEARDOWN_S + 1.0, code, dump_after_s=_TEARDOWN_S + 0.5)
+    last_resort = exit_later(TEARDOWN_LAST_RESORT_S, code, dump_after_s=_TEARDOWN_S + 0.5)
     try:
         for node in nodes:
             try:
@@ -386,6 +425,42 @@ def teardown(nodes: Sequence[NodeBase], name: str, code: int, executors: Sequenc
         watchdog.cancel()
         if last_resort is not None:
             last_resort.cancel()
+
+
+def end_process(code: int) -> NoReturn:
+    """End this node's process with ``code`` now: flush the output, then ``os._exit``.
+
+    Called after :func:`teardown`, when the node's work is done and its participant deleted.
+    The interpreter's finalization is skipped on purpose: it would run with daemon threads
+    still inside rclpy's C++ code (a side thread's executor spin, the middleware's threads),
+    and a thread the finalization stops there aborts the process (``terminate called without
+    an active exception``, status 134) or leaves it waiting on a lock that thread holds, with
+    no watchdog armed any more: a node that needs SIGKILL. Nothing of value runs there (the
+    files are closed, the log flushed by ``rclpy.try_shutdown``). If flushing the output
+    blocks (a full pipe nobody reads), the process still ends after ``_END_S``.
+    """
+    exit_later(_END_S, code)
+    coverage = sys.modules.get("coverage")  # measured subprocesses (COVERAGE_PROCESS_START)
+    if coverage is not None:
+        try:
+            current = coverage.Coverage.current()
+            if current is not None:
+                current.stop()
+                current.save()
+        except Exception:  # noqa: BLE001
+            pass
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:  # noqa: BLE001 - a closed reader: nothing more to say
+            pass
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).fflush(None)  # what C code (rcutils) still buffers
+    except Exception:  # noqa: BLE001
+        pass
+    os._exit(code)
 
 
 def log_line(node, level: str, text: str, name: str = "") -> None:

@@ -11,7 +11,11 @@ import time
 from collections import deque
 from typing import Callable, Optional
 
-__all__ = ["lockstep_qos", "latched_qos", "Inbox", "NodeLoop", "new_executor"]
+__all__ = ["lockstep_qos", "latched_qos", "Inbox", "NodeLoop", "new_executor", "wait_acked"]
+
+#: the longest single ``wait_for_all_acked`` call of :func:`wait_acked`: rclpy holds the GIL
+#: for the whole call, so a signal's handler (SIGINT) and every other thread wait that long
+ACK_SLICE_S = 0.05
 
 
 def lockstep_qos(depth: int = 10):
@@ -83,6 +87,27 @@ class Inbox:
 
     def publisher_count(self) -> int:
         return self.subscription.get_publisher_count()
+
+
+def wait_acked(publishers, timeout_s: float, ok: Callable[[], bool] = lambda: True) -> bool:
+    """``wait_for_all_acked`` on every publisher, up to ``timeout_s`` each, in slices of
+    :data:`ACK_SLICE_S`; True if all were acknowledged. Stops (False) as soon as ``ok()`` is
+    false (the context shut down by SIGINT / SIGTERM). One call of the whole timeout would
+    hold the GIL that long: a SIGINT's KeyboardInterrupt could come only after it, and a
+    reader that never acknowledges (a stopped or killed process, still matched until its
+    lease expires) would keep the node from ending for ``timeout_s`` per publisher."""
+    from rclpy.duration import Duration
+
+    piece, clock, acked = Duration(seconds=ACK_SLICE_S), time.monotonic, True
+    for pub in publishers:
+        deadline = clock() + timeout_s
+        while not pub.wait_for_all_acked(piece):
+            if clock() >= deadline or not ok():
+                acked = False
+                break
+        if not ok():
+            return False
+    return acked
 
 
 def new_executor(context):
@@ -206,16 +231,14 @@ class NodeLoop:
 
     def flush(self, publishers, timeout_s: float) -> bool:
         """``wait_for_all_acked`` on every publisher (up to ``timeout_s`` each); True if all
-        were acknowledged. On a shared executor the other nodes are served meanwhile: the
+        were acknowledged. Interruptible: it stops once the context is shut down
+        (:func:`wait_acked`). On a shared executor the other nodes are served meanwhile: the
         plant's last messages (final state, status) are answered by the hosted controller
         while the plant waits for the recorder's acknowledgements, as in separate processes."""
         from rclpy.duration import Duration
 
         if not self.shared:
-            ok = True
-            for pub in publishers:
-                ok &= pub.wait_for_all_acked(Duration(seconds=timeout_s))
-            return ok
+            return wait_acked(publishers, timeout_s, self.ok)
         instant, clock, ok = Duration(seconds=0.0), time.monotonic, True
         for pub in publishers:
             deadline = clock() + timeout_s

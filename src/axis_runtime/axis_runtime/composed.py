@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import faulthandler
 import gc
-import signal
 import sys
 import time
+from typing import NoReturn
 
 from axis_common.node_support import (EXIT_FAULT, EXIT_INTERRUPTED, arm_parent_death,
-                                      guarded_run, init_ros, log_line, teardown)
+                                      end_process, guarded_run, init_ros, log_line, teardown)
 from axis_common.paramspec import ParamError
 from axis_common.ros_params import EXIT_BAD_PARAMETERS, startup_error
 from axis_common.side_work import hold_gil_briefly
@@ -92,13 +92,14 @@ def _serve_until_ended(executor, plant, hosted: list, nodes: list) -> None:
         return
 
 
-def main(args: list[str] | None = None) -> int:
-    """Console-script entry point ``composed_node``."""
+def main(args: list[str] | None = None) -> NoReturn:
+    """Console-script entry point ``composed_node``: as ``node_support.run_node``, the process
+    ends with the status right after the teardown (``end_process``)."""
     faulthandler.enable()
     hold_gil_briefly()  # the side threads let the loop have the GIL within 0.1 ms
     arm_parent_death()
     if not init_ros(args, NAME):
-        return EXIT_BAD_PARAMETERS
+        end_process(EXIT_BAD_PARAMETERS)
     nodes: list = []
     executors: list = []
     code = EXIT_FAULT
@@ -114,8 +115,7 @@ def main(args: list[str] | None = None) -> int:
         code = EXIT_INTERRUPTED
     finally:
         teardown(nodes, NAME, code, executors)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    return code
+    end_process(code)
 
 
 if __name__ == "__main__":

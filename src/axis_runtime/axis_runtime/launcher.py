@@ -29,7 +29,14 @@ __all__ = ["Launcher", "main", "set_environment"]
 PROG = "launch.sh"
 READY_TIMEOUT_S = 30.0  # the live bridge's URL, the recorder's subscription
 FINISH_TIMEOUT_S = 15.0  # the others' own end after the plant's
-STOP_STEPS = (("INT", 5.0), ("TERM", 3.0), ("KILL", 2.0))  # stop_group: signal, seconds
+#: stop_group: signal, seconds to wait after it. SIGKILL comes 10 s after SIGINT: a node ends
+#: by itself within axis_common.node_support.TEARDOWN_LAST_RESORT_S (6 s) of starting its
+#: teardown, even with a middleware stuck in it, and the recorder starts its teardown within
+#: drain_time (0.5 s) + finishing the file; a SIGKILL before that (8 s until now) killed a
+#: recorder that was about to exit by itself (launch.sh status 137). SIGTERM changes nothing
+#: for the graph's nodes (rclpy's and the recorder's handlers treat it as SIGINT), it is for
+#: a wrapper or a process that has no handler.
+STOP_STEPS = (("INT", 5.0), ("TERM", 5.0), ("KILL", 2.0))
 
 
 def _write(line: str, err: bool = False) -> None:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import signal
 import sys
 import time
-from typing import Optional
+from typing import NoReturn, Optional
 
 import rclpy
 from rclpy.node import Node
@@ -20,7 +20,8 @@ from axis_common.codec import (CLOCK_TYPE, FLOAT64_MULTIARRAY, SampleTimeReader,
                                decode_clock_ns, decode_rows)
 from axis_common.contract import (DEFAULT_NAMESPACE, DIAGNOSTICS_NAME, PLANT_LOG, PLANT_STATUS,
                                   REFERENCE, STATE, qualify)
-from axis_common.node_support import EXIT_DATA_LOST, EXIT_FOREIGN, arm_parent_death, teardown
+from axis_common.node_support import (EXIT_DATA_LOST, EXIT_FOREIGN, arm_parent_death,
+                                      end_process, teardown)
 from axis_common.paramspec import ParamError
 from axis_common.ros_params import declare_group, node_options, unused_overrides
 from axis_common.run_identity import ForeignRun, RunIdentity
@@ -46,6 +47,9 @@ _PEER_CHECK_S = 0.2  # wall time between two checks for the plant's publisher (p
 _CONTIGUOUS = (STATE.name, PLANT_LOG.name, REFERENCE.name, DIAGNOSTICS_NAME)
 #: relative names of the batched streams written one row per message
 _SPLIT = (PLANT_LOG.name, REFERENCE.name, DIAGNOSTICS_NAME)
+#: relative names of the plant's own per-sample streams: rows 0 .. k of a run whose final
+#: plant_status says finished at sample k (the last state, the last plant_log row)
+_UP_TO_FINAL = (STATE.name, PLANT_LOG.name)
 
 
 # ------------------------------------------------------------------------------- the node
@@ -108,6 +112,7 @@ class RecorderNode(Node):
         self.writer.add_metadata("run", meta)
         self.stop_reason = ""
         self.finish_deadline: Optional[float] = None
+        self.final_k: Optional[int] = None  # the sample of the latest "finished" plant_status
         self.latest_ns = 0
         self.streams: list[_Stream] = []
         self.received = 0
@@ -254,6 +259,8 @@ class RecorderNode(Node):
         row = rows[-1]
         finished = row[PLANT_STATUS.index("finished")] == 1.0
         fault = row[PLANT_STATUS.index("fault")]
+        if finished and fault == 0.0:
+            self.final_k = int(row[PLANT_STATUS.index("k")])
         if (finished or fault != 0.0) and self.finish_deadline is None \
                 and self.values["stop_on_finish"]:
             why = "finished" if finished else f"fault {fault:g}"
@@ -387,11 +394,36 @@ class RecorderNode(Node):
         """Destroy the node (what :func:`~axis_common.node_support.teardown` calls)."""
         self.destroy_node()
 
+    def _count_missing_tail(self) -> None:
+        """The run finished at sample k (its final plant_status): rows the plant's per-sample
+        streams never delivered after the last one recorded (up to k) are lost too. A gap
+        between two messages is counted as it comes (``_check_contiguous``); a stream whose
+        last messages never arrived (the plant gone before DDS repaired what the recorder
+        missed: a recorder stalled for longer than the plant waits for acknowledgements) has
+        no message after the gap to show it, and the file would end short without a word."""
+        if self.final_k is None or self.closing_foreign or self.write_error is not None:
+            return
+        sample_streams = {qualify(n, self.namespace) for n in _UP_TO_FINAL}
+        for stream in self.streams:
+            if stream.topic not in sample_streams or not stream.track:
+                continue
+            first = 0 if stream.next_k is None else stream.next_k
+            if first > self.final_k:
+                continue
+            missing = self.final_k + 1 - first
+            self.get_logger().warning(
+                f"{stream.topic}: samples {first}..{self.final_k} never reached the recorder "
+                f"(the plant's final status is sample {self.final_k}; {missing} sample(s)); "
+                f"the recording is incomplete")
+            stream.lost += missing
+            stream.next_k = self.final_k + 1
+
     def finish(self) -> dict[str, int]:
         """Register silent topics, write the ``counts`` record, close; returns the counts."""
         views = [self.state_view] if self.state_view is not None else []
         counts = {s.topic: s.count for s in (*self.streams, *views)}
         if not self.writer.closed:
+            self._count_missing_tail()
             self.rows.flush()
             for stream in self.streams:
                 if not stream.registered:
@@ -422,10 +454,12 @@ def _fatal(message: str) -> None:
     print(f"[FATAL] [recorder]: {message}", file=sys.stderr, flush=True)
 
 
-def main(args: Optional[list[str]] = None) -> int:
+def main(args: Optional[list[str]] = None) -> NoReturn:
     """Console-script entry point: record until finished / SIGINT / SIGTERM; the node is then
     destroyed and rclpy shut down under the nodes' teardown watchdog (the file is closed by
-    then: a middleware that hangs in its teardown cannot keep the process alive)."""
+    then: a middleware that hangs in its teardown cannot keep the process alive), and the
+    process ends with the status at once (``end_process``: not through the interpreter's
+    finalization, where no watchdog is armed any more)."""
     arm_parent_death()  # started by launch.sh: a SIGTERM when it dies, even by SIGKILL
     holder: list[RecorderNode] = []
     code = EXIT_IO_ERROR
@@ -433,7 +467,7 @@ def main(args: Optional[list[str]] = None) -> int:
         code = _record(args, holder)
     finally:
         teardown(holder, "recorder", code)
-    return code
+    end_process(code)
 
 
 def _record(args: Optional[list[str]], holder: list) -> int:

@@ -12,7 +12,6 @@ import math
 import sys
 import time
 
-from rclpy.duration import Duration
 from std_msgs.msg import Float64MultiArray
 
 from axis_common.codec import RawArray
@@ -26,7 +25,7 @@ from axis_common.paramspec import ParamError
 from axis_common.ros_params import LiveParameters
 from axis_common.run_identity import RunIdentity, RunRows
 from axis_common.side_work import SLACK
-from axis_common.transport import latched_qos, lockstep_qos
+from axis_common.transport import latched_qos, lockstep_qos, wait_acked
 from .law import FAULT_NONE, ControllerFault
 from .predictor import Predictor, pack as predictor_pack
 from .reference_queue import ReferenceQueue
@@ -251,8 +250,8 @@ class ControllerNode(NodeBase):
             self._acknowledged()
 
     def _acknowledged(self) -> None:
-        for pub in (self.cmd_pub, self.diag_pub):
-            pub.wait_for_all_acked(Duration(seconds=5.0))
+        # in slices: a SIGINT or a reader that never acknowledges does not hold the end 5 s
+        wait_acked((self.cmd_pub, self.diag_pub), 5.0, self.loop.ok)
 
     def _fault(self, k: int, t: float, fault: ControllerFault, compute_time: float) -> int:
         """A fault: the safe command (0 V, valve centred) for this sample, the fault row in

@@ -16,7 +16,6 @@ import time
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
@@ -30,7 +29,7 @@ from axis_common.paramspec import ParamError
 from axis_common.side_work import SLACK
 from axis_common.ros_params import LiveParameters
 from axis_common.run_identity import RunIdentity, RunRows, check_single_publisher
-from axis_common.transport import latched_qos, lockstep_qos
+from axis_common.transport import latched_qos, lockstep_qos, wait_acked
 from .parameters import REFERENCE, REFERENCE_NODE
 from .signals import ReferenceGenerator, transition_duration
 
@@ -244,7 +243,7 @@ class ReferenceNode(NodeBase):
                 time.sleep(_STATE_READ_PERIOD)
 
     def _acknowledged(self) -> None:
-        self.pub.wait_for_all_acked(Duration(seconds=2.0))
+        wait_acked((self.pub,), 2.0, self.loop.ok)  # in slices: a SIGINT is not held 2 s
 
     def _finish(self) -> int:
         if self.hosting is None:  # hosted: after the plant's loop (Hosting.conclude)
