@@ -32,7 +32,7 @@ from ros_helpers import REPO_ROOT
 pytest.importorskip("rclpy")
 
 from axis_common.codec import decode_rows  # noqa: E402
-from axis_common.contract import PLANT_LOG, STATE  # noqa: E402
+from axis_common.contract import PLANT_LOG, PLANT_STATUS, STATE  # noqa: E402
 from axis_runtime import mcap_reader  # noqa: E402
 from process_helpers import alive, processes_with, wait_text  # noqa: E402
 from reliability_table import Case, record_case  # noqa: E402
@@ -92,16 +92,25 @@ def expected(node: str, action: str, mode: str) -> Expected:
 
 # ------------------------------------------------------------------------------- helpers
 def _recording(mcap: Path) -> tuple[bool, int, int, int, int]:
-    """(finished, states, samples missing between 0 and the last state, the recorder's own
-    count of lost states, its lost_total over every stream) of a recording: the gaps are
-    counted from the states read back."""
+    """(finished, states, samples missing, the recorder's own count of lost states, its
+    lost_total over every stream) of a recording. The missing states are counted from the
+    states read back: the gaps between 0 and the last one, and, when the plant's final status
+    says it finished at sample k, every state after the last recorded one up to k (a tail that
+    never reached the recorder)."""
     info = mcap_reader.recording_info(mcap)
     ks = []
     for message in mcap_reader.iter_messages(mcap, [STATE.topic()]):
         rows, _ = decode_rows(message.data, STATE)
         ks.extend(int(row[0]) for row in rows or ())
+    final = None
+    for message in mcap_reader.iter_messages(mcap, [PLANT_STATUS.topic()]):
+        rows, _ = decode_rows(message.data, PLANT_STATUS)
+        for row in rows or ():
+            if row[PLANT_STATUS.index("finished")] == 1.0 and row[PLANT_STATUS.index("fault")] == 0.0:
+                final = int(row[PLANT_STATUS.index("k")])
     unique = set(ks)
-    missing = max(unique) + 1 - len(unique) if unique else 0
+    last = max(unique) if unique else -1
+    missing = (max(last, -1 if final is None else final) + 1 - len(unique)) if unique else 0
     counts = mcap_reader.read_metadata(mcap).get("counts", {})
     return (not info.truncated, len(unique), missing,
             # states are recorded from plant_log (or, if asked, from state itself)
@@ -132,7 +141,12 @@ def test_fault(tmp_path, ros_env, node, action, mode):
                                 stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
     pids: dict[str, int] = {}
     try:
-        wait_text(out / "hydraulic_plant.log", "present: starting", 60.0)
+        try:
+            wait_text(out / "hydraulic_plant.log", "present: starting", 60.0)
+        except AssertionError:  # say where the start-up stood: launch.sh's and every log
+            logs = [log, *sorted(out.glob("*.log"))] if out.exists() else [log]
+            pytest.fail("the plant did not start its run within 60 s; the logs:\n" + "\n".join(
+                f"--- {p.name}:\n{p.read_text(errors='replace')[-1500:]}" for p in logs))
         time.sleep(1.0)
         pids = {m[0]: int(m[1]) for m in re.findall(r"started (\S+) \(pid (\d+)\)",
                                                      log.read_text())}
