@@ -20,7 +20,7 @@ usage: scripts/test.sh [--fast] [pytest arguments...]
 Sets up the environment (scripts/env.sh), compiles the kernels, runs pytest on test/.
 
   (no flag)   every test: unit, graph (processes, DDS) and faults (fault injection);
-              first the tests that measure no timing on 2 workers, then the serial ones
+              first the tests that measure no timing on 3 workers, then the serial ones
   --fast      only -m "unit and not slow": no processes, no DDS, nothing over ~15 s
   -h, --help  this text
 
@@ -59,10 +59,12 @@ if [ "${#args[@]}" != 0 ]; then  # a selection of yours: one pytest, no workers
     exec "$PYTHON" -m pytest test/ -q --durations=25 "${args[@]}"
 fi
 # The whole suite in two phases. 1: every test whose outcome does not depend on wall-clock
-# timing, on two workers (pytest-xdist; a module stays on one worker, so its module fixtures
+# timing, on three workers (pytest-xdist; a module stays on one worker, so its module fixtures
 # are made once; every test leases its own ROS_DOMAIN_ID). 2: the serial tests (realtime runs,
 # fault injection: marker serial, test/conftest.py) alone, as before.
-workers=2
+# 3 workers on 2 cores: a graph test waits on its processes part of the time; measured on
+# this machine, phase 1 took 285 s on 3 workers (CPU 96 % busy) against 299 s on 2
+workers=3
 status=0
 echo "test.sh: phase 1 of 2: the tests that measure no timing, on $workers workers"
 "$PYTHON" -m pytest test/ -q --durations=15 -m "not serial" -n "$workers" --dist loadfile || status=$?

@@ -75,7 +75,7 @@ def pytest_configure(config):
                             "whatever its kind (not in scripts/test.sh --fast)")
     config.addinivalue_line("markers", "serial: its outcome depends on wall-clock timing "
                             "(realtime runs, fault injection): scripts/test.sh runs these "
-                            "alone, after the others ran on two workers; every faults test "
+                            "alone, after the others ran on three workers; every faults test "
                             "is serial")
 
 

@@ -99,7 +99,7 @@ def test_a_long_run_streams_at_flat_memory_and_stops_cleanly_on_ctrl_c(tmp_path)
             time.sleep(0.2)
         time.sleep(4.0)  # past start-up: imports, first blocks
         early = _rss_kib(proc.pid)
-        time.sleep(12.0)
+        time.sleep(6.0)
         late = _rss_kib(proc.pid)
         os.killpg(proc.pid, signal.SIGINT)
         out, err = proc.communicate(timeout=60)
@@ -107,14 +107,14 @@ def test_a_long_run_streams_at_flat_memory_and_stops_cleanly_on_ctrl_c(tmp_path)
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.communicate()
-    assert early > 0 and late - early < 16 * 1024, (early, late)  # KiB: no growth with time
+    assert early > 0 and late - early < 8 * 1024, (early, late)  # KiB: no growth with time
     lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith("env.sh:")]
     assert sum("s simulated" in ln for ln in lines) >= 3, err
     assert "Traceback" not in out + err and proc.returncode == 130, (proc.returncode, err)
     assert "interrupted" in lines[-1]
     record_case(Case("simulate.sh --duration 1e6 --no-timeseries, then Ctrl-C", "in process",
                      "flat memory with progress lines; Ctrl-C: one line, status 130",
-                     f"RSS {early // 1024} MiB -> {late // 1024} MiB over 12 s; status "
+                     f"RSS {early // 1024} MiB -> {late // 1024} MiB over 6 s; status "
                      f"{proc.returncode}", ok=True))
 
 

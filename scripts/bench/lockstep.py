@@ -23,6 +23,11 @@ the shared machine is noisy: compare within one round):
                       the three nodes in one process (``--compose``)
 ``realtime:composed+fifo+rec``, ``realtime:composed+fifo``
                       one process under SCHED_FIFO 20: the recommended realtime arrangement
+``realtime:fifo+pin1+rec``, ``realtime:fifo+pin10+rec``
+                      separate processes under SCHED_FIFO 20 with a CPU affinity
+                      (``scripts/bench/pin_nodes.sh`` as ``PPC_NODE_WRAPPER``): every node on
+                      CPU 1, or the plant on CPU 1 and the controller and reference generator
+                      on CPU 0 (not run by default)
 ``sleep``             no ROS: a Python loop sleeping to absolute 0.5 ms deadlines, i.e. what
                       the machine's scheduler alone does to a 2 kHz schedule (run just before
                       the realtime variants, for comparison); ``sleep:fifo`` the same under
@@ -93,6 +98,16 @@ VARIANTS = {
     "realtime:composed+fifo+rec": REALTIME_ARGS + COMPOSED + FIFO,
     "realtime:composed+fifo": REALTIME_ARGS + COMPOSED + FIFO + ["--no-record"],
 }
+#: pinned variants: REALTIME_ARGS through pin_nodes.sh (SCHED_FIFO 20 and a CPU affinity per
+#: node), the environment each needs
+_PIN = str(Path(__file__).resolve().parent / "pin_nodes.sh")
+PINNED = {
+    "realtime:fifo+pin1+rec": {"PPC_NODE_WRAPPER": _PIN, "PIN_hydraulic_plant": "1",
+                               "PIN_ppc_controller": "1", "PIN_reference_gen": "1"},
+    "realtime:fifo+pin10+rec": {"PPC_NODE_WRAPPER": _PIN, "PIN_hydraulic_plant": "1",
+                                "PIN_ppc_controller": "0", "PIN_reference_gen": "0"},
+}
+VARIANTS.update({name: REALTIME_ARGS for name in PINNED})
 BASELINE = {"old:lockstep+rec": [], "old:lockstep": ["--no-record"]}
 VARIANTS.update(BASELINE)
 DEFAULT = ("lockstep+rec", "old:lockstep+rec", "lockstep", "old:lockstep", "lockstep+rec:state",
@@ -323,6 +338,7 @@ def main(argv: list[str] | None = None) -> int:
                 else:
                     out = tmp / f"{name.replace(':', '_').replace('+', '_')}-{rnd}"
                     fields = run_launch(VARIANTS[name], out, args.domain_id, args.duration,
+                                        env_extra=PINNED.get(name),
                                         root=old_root if name in BASELINE else None)
                 results[name].append(fields)
                 brief = {k: fields.get(k) for k in ("samples_per_s", "realtime_ratio", "late",
