@@ -65,6 +65,10 @@ class Direct:
         H2 = np.array([0, 0, 0, 0, G3, 1.0])
         return zeta3, G1, G2, H1, H2
 
+    def chi(self, i, value):
+        """The transformed error chi_i the equations go on with (as measured here)."""
+        return value
+
     def evaluate(self, t, y, v, p1, p2, r, rd, a1f, a2f, theta, eps_used):
         p = self.p
         P, dP, _ = self.bounds(t)
@@ -78,7 +82,7 @@ class Direct:
 
         def transform(i, zi):
             z[i] = zi
-            x[i] = zi / P[i]
+            x[i] = self.chi(i, zi / P[i])
             b[i] = 1 - x[i] ** 2 if self.ppc else 1.0
 
         transform(0, y - r)                                                     # (12), (16)

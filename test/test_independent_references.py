@@ -25,7 +25,6 @@ import pytest
 
 import reference_loop
 from axis_offline.simulation import simulate
-from axis_runtime.config import resolve
 from hydraulic_plant.model import HydraulicPlant
 from hydraulic_plant.parameters import PLANT_CORE
 from ppc_controller.law import ControllerFault, named_diagnostics
@@ -36,27 +35,15 @@ from reference_loop import _rk4, initial_state, step_reference
 from test_control_law import Direct
 from test_pid import Reference as PidReference
 
+from independent_common import assert_within as _assert_within
+from independent_common import config as _config, states as _states
+
 pytestmark = pytest.mark.unit
 
-STATE = ("y", "v", "P1", "P2")
 #: the law's nominal model (LAW_INPUTS' physical values, docs/CONTROLLER.md "The interface")
 PHYSICAL_NAMES = ("load_mass", "piston_area", "supply_pressure", "return_pressure",
                   "chamber1_volume", "chamber2_volume", "bulk_modulus", "flow_gain",
                   "friction_shape_c1", "friction_shape_c2", "friction_shape_c3")
-
-
-def _states(run) -> np.ndarray:
-    return np.column_stack([run[name] for name in STATE])
-
-
-def _config(controller="pid", scenario="step", sets=()):
-    return resolve(controller=controller, scenario=scenario, sets=list(sets))
-
-
-def _assert_within(got, expected, atol, what=""):
-    """|got - expected| <= atol elementwise (atol broadcast, e.g. one per state entry)."""
-    error = np.abs(np.asarray(got, dtype=float) - np.asarray(expected, dtype=float))
-    assert np.all(error <= atol), f"{what}: |error| {error.max(axis=0)} over {atol}"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -324,49 +311,16 @@ class ClampedDirect(Direct):
     transformed error with |chi_i| >= 1 enters every term as +-(1 - 1e-6), b_i = 1 - chi_i^2
     with it; ``clamped`` lists the indices clamped, ``last[t]`` the last evaluation at t."""
 
+    def chi(self, i, value):
+        if self.ppc and abs(value) >= 1.0:
+            self.clamped.append(i)
+            return math.copysign(CHI_CLAMP, value)
+        return value
+
     def evaluate(self, t, y, v, p1, p2, r, rd, a1f, a2f, theta, eps_used):
-        p = self.p
-        P, dP, _ = self.bounds(t)
-        h = p["h_numerator"] / (t ** 2 + p["h_offset"])
-        wk = np.array([p[f"control_weight_{i}"] * p[f"k{i}"] for i in (1, 2, 3)])
-        s = P if p["gain_scaling"] == "z" else np.ones(3)
-        zeta3, _, G2, H1, H2 = self.model(y, v, p1, p2, 1)
-        x, b, z, clamped = np.zeros(3), np.ones(3), np.zeros(3), []
-
-        def transform(i, zi):
-            z[i] = zi
-            chi = zi / P[i]
-            if self.ppc and abs(chi) >= 1.0:
-                chi = math.copysign(CHI_CLAMP, chi)
-                clamped.append(i)
-            x[i] = chi
-            b[i] = 1 - chi ** 2 if self.ppc else 1.0
-
-        transform(0, y - r)                                                     # (12), (16)
-        alpha1 = rd + x[0] * dP[0] - eps_used[0] - wk[0] * b[0] * x[0] * s[0]   # (19)
-        e1 = a1f - alpha1
-        g1 = p["filter_robust_gain_1"]
-        da1f = -p["filter_gain_1"] * e1 - e1 * g1 ** 2 / (e1 * g1 * np.tanh(e1 / h) + h)  # (13)
-        transform(1, v - a1f)
-        d2 = p["robust_gain_2"]
-        a2s = -x[1] * d2 ** 2 / (x[1] * d2 * np.tanh(x[1] / h) + P[1] * b[1] * h)  # (24)
-        alpha2 = (theta @ H1 + da1f + x[1] * dP[1] - eps_used[1] - wk[1] * b[1] * x[1] * s[1]
-                  - P[1] ** 2 * x[0] * b[1] / (P[0] * b[0]) + a2s)                # (23)
-        e2 = a2f - alpha2
-        g2 = p["filter_robust_gain_2"]
-        da2f = -p["filter_gain_2"] * e2 - e2 * g2 ** 2 / (e2 * g2 * np.tanh(e2 / h) + h)
-        transform(2, zeta3 - a2f)
-        d3 = p["robust_gain_3"]
-        us = -x[2] * d3 ** 2 / (x[2] * d3 * np.tanh(x[2] / h) + P[2] * b[2] * h)  # (30)
-        num = G2 + theta @ H2 + da2f + x[2] * dP[2] - wk[2] * b[2] * x[2] * s[2] + us
-        cross = P[2] ** 2 * x[1] * b[2] / (P[1] * b[1])
-        _, G1, _, _, _ = self.model(y, v, p1, p2, num - cross)
-        u = num / G1 - cross / G1                                                  # (29)
-        theta_dot = (-self.gamma * H1 * x[1] / (P[1] * b[1])
-                     - self.gamma * H2 * x[2] / (P[2] * b[2])
-                     - p["adaptation_leakage"] * self.gamma * theta * h)            # (33)
-        out = dict(z=z, x=x, P=P, alpha1=alpha1, alpha2=alpha2, e1=e1, e2=e2, da1f=da1f,
-                   da2f=da2f, u=u, theta_dot=theta_dot, clamped=clamped)
+        self.clamped = []
+        out = super().evaluate(t, y, v, p1, p2, r, rd, a1f, a2f, theta, eps_used)
+        out["clamped"] = self.clamped
         self.last = getattr(self, "last", {})
         self.last[t] = out  # the evaluation of each instant, the last one kept
         return out

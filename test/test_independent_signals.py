@@ -22,29 +22,15 @@ import numpy as np
 import pytest
 
 from axis_offline.simulation import simulate
-from axis_runtime.config import resolve
 from hydraulic_plant.model import HydraulicPlant
 from hydraulic_plant.parameters import PLANT_CORE
 from reference_gen.parameters import REFERENCE
 from reference_gen.signals import ReferenceGenerator
 
+from independent_common import assert_within as _assert_within
+from independent_common import config as _config, states as _states
+
 pytestmark = pytest.mark.unit
-
-STATE = ("y", "v", "P1", "P2")
-
-
-def _states(run) -> np.ndarray:
-    return np.column_stack([run[name] for name in STATE])
-
-
-def _config(controller="pid", scenario="step", sets=()):
-    return resolve(controller=controller, scenario=scenario, sets=list(sets))
-
-
-def _assert_within(got, expected, atol, what=""):
-    """|got - expected| <= atol elementwise (atol broadcast, e.g. one per state entry)."""
-    error = np.abs(np.asarray(got, dtype=float) - np.asarray(expected, dtype=float))
-    assert np.all(error <= atol), f"{what}: |error| {error.max(axis=0)} over {atol}"
 
 
 # ---------------------------------------------------------------------------------------------
