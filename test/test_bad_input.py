@@ -216,7 +216,7 @@ def test_report_reads_every_intact_chunk_of_a_corrupt_recording(tmp_path):
         got = {tuple(r) for r in part[topic].data.tolist()}
         want = [tuple(r) for r in table.data.tolist()]
         assert got <= set(want) and len(want) - len(got) <= part.lost_messages * 10
-    proc = script("report.sh", bad, "--out", tmp_path / "report", timeout=120)
+    proc = script("report.sh", bad, "--out", tmp_path / "report", "--no-figures", timeout=120)
     assert "Traceback" not in proc.stdout + proc.stderr
     assert proc.returncode == 2, proc.stderr
     assert "corrupt chunk" in proc.stderr and f"at byte {pos}" in proc.stderr

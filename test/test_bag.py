@@ -122,7 +122,8 @@ def test_metadata_counts_are_the_files_and_the_mcap_carries_them_too(bag_run):
 
 
 def test_report_and_play_take_the_bag_directory(bag_run, tmp_path, ros_env):
-    rep = subprocess.run([SCRIPTS / "report.sh", bag_run / "run", "--out", tmp_path / "rep"],
+    rep = subprocess.run([SCRIPTS / "report.sh", bag_run / "run", "--out", tmp_path / "rep",
+                          "--no-figures"],
                          capture_output=True, text=True, timeout=300)
     assert rep.returncode == 0, rep.stderr
     assert (tmp_path / "rep" / "metrics.json").is_file()
@@ -144,7 +145,7 @@ def test_a_bag_without_metadata_is_read_with_a_warning(bag_run, tmp_path):
     copy = tmp_path / "copy"
     copy.mkdir()
     shutil.copy(bag_run / "run" / "run_0.mcap", copy / "run_0.mcap")
-    rep = subprocess.run([SCRIPTS / "report.sh", copy, "--out", tmp_path / "rep"],
+    rep = subprocess.run([SCRIPTS / "report.sh", copy, "--out", tmp_path / "rep", "--no-figures"],
                          capture_output=True, text=True, timeout=300)
     assert rep.returncode == 0, rep.stderr
     assert "has no metadata.yaml (not a complete bag): reading run_0.mcap" in rep.stderr

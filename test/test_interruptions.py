@@ -237,7 +237,8 @@ def test_sigint_inside_a_chunk_keeps_its_finished_runs(tmp_path):
     SIGINT 2 s after the journal is opened."""
     spec = tmp_path / "spec.yaml"
     spec.write_text(STUDY_SPEC.format(duration=40.0, draws=21))
-    common = ["--no-progress", "--spec", spec, "--chunk", "1000", "--threads", "1"]
+    common = ["--no-progress", "--no-figures", "--spec", spec, "--chunk", "1000", "--threads",
+              "1"]
     reference = _start("study_cli", *common, "--out", tmp_path / "whole", cwd=tmp_path)
     proc = _start("study_cli", *common, "--out", tmp_path / "i", cwd=tmp_path)
     opened = []

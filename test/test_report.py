@@ -171,7 +171,8 @@ def test_columns_are_the_simulators_bit_for_bit(runs):
 def test_csv_export_has_the_layout_labels(runs, tmp_path):
     result, path = runs[("step", "aappc")]
     # an absolute name and a relative one (in the run's namespace)
-    proc = report_sh(path, "--out", tmp_path, "--csv", STATE.topic(), DIAGNOSTICS.name)
+    proc = report_sh(path, "--out", tmp_path, "--csv", STATE.topic(), DIAGNOSTICS.name,
+                     "--no-figures")
     assert proc.returncode == 0, proc.stderr
     for c, name in ((STATE, "axis_state"), (DIAGNOSTICS, DIAGNOSTICS.name)):
         lines = (tmp_path / f"{name}.csv").read_text().splitlines()
@@ -224,7 +225,7 @@ def test_truncated_recording_is_reported_as_far_as_readable(runs, tmp_path):
     data = full.read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[:len(data) // 2])
-    proc = report_sh(cut, "--out", tmp_path / "out")
+    proc = report_sh(cut, "--out", tmp_path / "out", "--no-figures")
     assert_clean_failure(proc, "truncated", "messages of its complete chunks")
     entry = json.loads((tmp_path / "out" / "metrics.json").read_text())["aappc/step"]
     assert entry["truncated"] is True
@@ -260,10 +261,14 @@ def test_the_runs_topics_are_found_by_namespace(tmp_path, namespace, meta):
     assert run.namespace == namespace
     assert run.columns["k"].tolist() == list(range(400))
     assert run.metrics["status"] == "ok"
-    proc = report_sh(path, "--out", tmp_path / "out", "--csv", "state")
+    proc = report_sh(path, "--out", tmp_path / "out", "--csv", "state", "--no-figures")
     assert proc.returncode == 0, proc.stderr
     lines = (tmp_path / "out" / "state.csv").read_text().splitlines()
     assert lines[0] == STATE.label and len(lines) == 401
+    # --no-figures: the metrics and the table, no figure and no figure section
+    assert "0 figures, 1 CSV tables" in proc.stdout, proc.stdout
+    assert not list((tmp_path / "out").glob("fig*"))
+    assert "## Figures" not in (tmp_path / "out" / "metrics.md").read_text()
 
 
 def test_two_graphs_need_the_namespace_metadata(tmp_path):
@@ -322,7 +327,7 @@ def test_a_realtime_run_with_skipped_states_is_reported_on_every_sample(tmp_path
     assert m["max_abs_du_steady"] == pytest.approx(np.abs(np.diff(u)).max())
     assert m["bounds_held"] is True and m["max_abs_chi"][0] == pytest.approx(0.1)
     assert any("3 of 400 samples have no controller row" in w for w in run.warnings)
-    proc = report_sh(tmp_path / "realtime.mcap", "--out", tmp_path / "out")
+    proc = report_sh(tmp_path / "realtime.mcap", "--out", tmp_path / "out", "--no-figures")
     assert proc.returncode == 0, proc.stderr
     entry = json.loads((tmp_path / "out" / "metrics.json").read_text())
     assert next(iter(entry.values()))["samples_not_computed"] == 3

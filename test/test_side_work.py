@@ -108,12 +108,18 @@ def test_a_side_thread_waits_for_the_loops_slack_and_is_never_starved():
     assert slack.until == math.inf
 
 
-def test_log_lines_of_one_kind_are_coalesced_and_the_last_one_is_kept(ros_domain_id, capfd):
+def test_log_lines_of_one_kind_are_coalesced_and_the_last_one_is_kept(ros_domain_id, capfd,
+                                                                     monkeypatch):
     import rclpy
     from rclpy.node import Node
 
+    from axis_common import side_work
     from axis_common.side_work import BURST_LINES, SideWork
 
+    # the bucket refills one line per COALESCE_S of real time: with the default 0.25 s a pause
+    # of this process (a loaded machine: the first logger call took that long in one run)
+    # between two of the 50 calls rightly lets one more through. An hour: no pause refills it
+    monkeypatch.setattr(side_work, "COALESCE_S", 3600.0)
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=ros_domain_id)
     node = Node("coalescing", context=context, start_parameter_services=False)
@@ -122,17 +128,24 @@ def test_log_lines_of_one_kind_are_coalesced_and_the_last_one_is_kept(ros_domain
         for i in range(50):  # the thread is not started: each is written at once, coalesced
             side.log("info", f"parameter k1: {i}", "parameter k1")
         side.log("info", "another kind")
+        held = capfd.readouterr().err
+        # a refill (one line per 10 ms, 30 ms later) releases the newest held line
+        monkeypatch.setattr(side_work, "COALESCE_S", 0.01)
+        time.sleep(0.03)
+        side.log("info", "parameter k1: 50", "parameter k1")
+        released = capfd.readouterr().err
         side.close()
     finally:
         node.destroy_node()
         rclpy.shutdown(context=context)
-    err = capfd.readouterr().err
-    lines = [ln for ln in err.splitlines() if "parameter k1:" in ln]
-    # the first BURST_LINES at once, then the newest of the rest with its count
-    assert len(lines) == BURST_LINES + 1, err
-    assert [ln.rsplit(": ", 1)[1] for ln in lines[:BURST_LINES]] == ["0", "1", "2", "3"]
-    assert f"parameter k1: 49 (the last of {50 - BURST_LINES} such lines" in lines[-1]
-    assert "another kind" in err
+    lines = [ln for ln in held.splitlines() if "parameter k1:" in ln]
+    # the first BURST_LINES at once, the rest held
+    assert [ln.rsplit(": ", 1)[1] for ln in lines] == [str(i) for i in range(BURST_LINES)], held
+    assert "another kind" in held
+    lines = [ln for ln in released.splitlines() if "parameter k1:" in ln]
+    assert len(lines) == 1 and \
+        f"parameter k1: 50 (the last of {51 - BURST_LINES} such lines" in lines[0], released
+    assert "parameter k1" not in capfd.readouterr().err  # nothing left for close to write
 
 
 def test_the_parameter_services_answer_from_the_side_thread(ros_domain_id):

@@ -64,9 +64,11 @@ def test_same_table_in_process_on_a_cluster_and_chunked(tmp_path):
     spec = _spec(tmp_path)
     first = _study("--spec", spec, "--out", tmp_path / "a")
     assert first.returncode == 0, first.stderr
-    clustered = _study("--spec", spec, "--out", tmp_path / "b", "--workers", 2, "--chunk", 3)
+    clustered = _study("--spec", spec, "--out", tmp_path / "b", "--workers", 2, "--chunk", 3,
+                       "--no-figures")
     assert clustered.returncode == 0, clustered.stderr
-    chunked = _study("--spec", spec, "--out", tmp_path / "c", "--chunk", 1, "--threads", 1)
+    chunked = _study("--spec", spec, "--out", tmp_path / "c", "--chunk", 1, "--threads", 1,
+                     "--no-figures")
     assert chunked.returncode == 0, chunked.stderr
     table = (tmp_path / "a" / "runs.csv").read_bytes()
     assert table == (tmp_path / "b" / "runs.csv").read_bytes()
@@ -78,11 +80,16 @@ def test_same_table_in_process_on_a_cluster_and_chunked(tmp_path):
     assert (tmp_path / "a" / "REPORT.md").read_text().count("scripts/simulate.sh") >= 1
     figures = list((tmp_path / "a" / "figures").iterdir())
     assert any(f.suffix == ".png" for f in figures) and any(f.suffix == ".svg" for f in figures)
+    # --no-figures: the same table and page, no figure, and the page's command says so
+    assert not (tmp_path / "b" / "figures").exists()
+    page = (tmp_path / "b" / "REPORT.md").read_text()
+    assert "None drawn (`--no-figures`)" in page and "![" not in page
+    assert "--no-figures" in page.split("```sh", 1)[1].split("```", 1)[0]
 
 
 def test_rows_equal_the_single_run_simulator(tmp_path):
     spec_path = _spec(tmp_path, draws=2)
-    proc = _study("--spec", spec_path, "--out", tmp_path / "o")
+    proc = _study("--spec", spec_path, "--out", tmp_path / "o", "--no-figures")
     assert proc.returncode == 0, proc.stderr
     spec = load_spec(spec_path)
     rows = list(csv.DictReader((tmp_path / "o" / "runs.csv").open()))
@@ -128,9 +135,9 @@ def test_bad_flags_and_an_unreachable_scheduler(tmp_path):
     lines = _errors(proc)
     assert proc.returncode == 2 and len(lines) == 1 and "scheduler" in lines[0], proc.stderr
     assert time.monotonic() - start < 30
-    done = _study("--spec", spec, "--out", tmp_path / "d")
+    done = _study("--spec", spec, "--out", tmp_path / "d", "--no-figures")
     assert done.returncode == 0
-    again = _study("--spec", spec, "--out", tmp_path / "d")
+    again = _study("--spec", spec, "--out", tmp_path / "d", "--no-figures")
     assert again.returncode == 2 and "--resume" in _errors(again)[0]
 
 
@@ -138,7 +145,7 @@ def test_ctrl_c_keeps_the_rows_and_resume_gives_the_uninterrupted_table(tmp_path
     spec = _spec(tmp_path, duration=4.0, draws=20)
     out = tmp_path / "i"
     proc = subprocess.Popen([STUDY, "--no-progress", "--spec", str(spec), "--out", str(out),
-                             "--chunk", "2", "--threads", "1"], stdout=subprocess.PIPE,
+                             "--chunk", "2", "--threads", "1", "--no-figures"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
     journal = out / "runs.jsonl"
     deadline = time.monotonic() + 120
@@ -151,9 +158,9 @@ def test_ctrl_c_keeps_the_rows_and_resume_gives_the_uninterrupted_table(tmp_path
     assert "resume with" in err and "--resume" in err and "Traceback" not in err
     kept = len(journal.read_text().splitlines()) - 1
     assert 3 <= kept < 2 * 23
-    resumed = _study("--spec", spec, "--out", out, "--resume")
+    resumed = _study("--spec", spec, "--out", out, "--resume", "--no-figures")
     assert resumed.returncode == 0, resumed.stderr
-    whole = _study("--spec", spec, "--out", tmp_path / "w")
+    whole = _study("--spec", spec, "--out", tmp_path / "w", "--no-figures")
     assert whole.returncode == 0
     assert (out / "runs.csv").read_bytes() == (tmp_path / "w" / "runs.csv").read_bytes()
 

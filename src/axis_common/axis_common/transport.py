@@ -90,23 +90,25 @@ class Inbox:
 
 
 def wait_acked(publishers, timeout_s: float, ok: Callable[[], bool] = lambda: True) -> bool:
-    """``wait_for_all_acked`` on every publisher, up to ``timeout_s`` each, in slices of
+    """``wait_for_all_acked`` on every publisher, up to ``timeout_s`` in all, in slices of
     :data:`ACK_SLICE_S`; True if all were acknowledged. Stops (False) as soon as ``ok()`` is
-    false (the context shut down by SIGINT / SIGTERM). One call of the whole timeout would
-    hold the GIL that long: a SIGINT's KeyboardInterrupt could come only after it, and a
+    false (the context shut down by SIGINT / SIGTERM). One budget for all: the messages are
+    all sent before the wait, so DDS delivers to every live reader during any of it, while a
     reader that never acknowledges (a stopped or killed process, still matched until its
-    lease expires) would keep the node from ending for ``timeout_s`` per publisher."""
+    lease expires) holds the end ``timeout_s`` once, not once per publisher it reads. One
+    call of the whole timeout would hold the GIL that long: a SIGINT's KeyboardInterrupt
+    could come only after it."""
     from rclpy.duration import Duration
 
-    piece, clock, acked = Duration(seconds=ACK_SLICE_S), time.monotonic, True
+    piece, clock = Duration(seconds=ACK_SLICE_S), time.monotonic
+    deadline, acked = clock() + timeout_s, True
     for pub in publishers:
-        deadline = clock() + timeout_s
-        while not pub.wait_for_all_acked(piece):
-            if clock() >= deadline or not ok():
+        while not pub.wait_for_all_acked(piece if acked else Duration(seconds=0.0)):
+            if not ok():
+                return False
+            if not acked or clock() >= deadline:
                 acked = False
                 break
-        if not ok():
-            return False
     return acked
 
 
@@ -230,7 +232,7 @@ class NodeLoop:
             self._spin_once(timeout_sec=remaining)
 
     def flush(self, publishers, timeout_s: float) -> bool:
-        """``wait_for_all_acked`` on every publisher (up to ``timeout_s`` each); True if all
+        """``wait_for_all_acked`` on every publisher (up to ``timeout_s`` in all); True if all
         were acknowledged. Interruptible: it stops once the context is shut down
         (:func:`wait_acked`). On a shared executor the other nodes are served meanwhile: the
         plant's last messages (final state, status) are answered by the hosted controller
@@ -239,11 +241,11 @@ class NodeLoop:
 
         if not self.shared:
             return wait_acked(publishers, timeout_s, self.ok)
-        instant, clock, ok = Duration(seconds=0.0), time.monotonic, True
+        instant, clock = Duration(seconds=0.0), time.monotonic
+        deadline, ok = clock() + timeout_s, True
         for pub in publishers:
-            deadline = clock() + timeout_s
             while not pub.wait_for_all_acked(instant):
-                if clock() >= deadline or not self.ok():
+                if not ok or clock() >= deadline or not self.ok():
                     ok = False
                     break
                 self._spin_once(timeout_sec=0.002)

@@ -362,11 +362,10 @@ def _sanitize(text: str) -> str:
 
 
 def write_report(runs: Sequence[RecordedRun], out_dir, csv_topics: Sequence[str] = (),
-                 progress: Optional[bool] = None) -> dict[str, list[Path]]:
-    """Write metrics.json, metrics.md, the figures and the CSV tables; returns the paths
-    (``figures``: one PNG per figure; ``figure_files``: every file of every figure)."""
-    from .figures import markdown
-
+                 progress: Optional[bool] = None, figures: bool = True) -> dict[str, list[Path]]:
+    """Write metrics.json, metrics.md, the figures (unless ``figures`` is false: matplotlib
+    is then not imported) and the CSV tables; returns the paths (``figures``: one PNG per
+    figure; ``figure_files``: every file of every figure)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     _label_runs(runs)
@@ -379,14 +378,16 @@ def write_report(runs: Sequence[RecordedRun], out_dir, csv_topics: Sequence[str]
                             messages_lost=int(lost) if lost.isdigit()
                             else None, warnings=list(r.warnings))
     (out / "metrics.json").write_text(json.dumps(doc, indent=2) + "\n")
-    figures = _figures(runs, out, progress)
+    drawn = _figures(runs, out, progress) if figures else []
     table = metrics_table(runs)
-    if figures:
-        table += "\n".join(["", "## Figures", ""] + markdown(figures))
+    if drawn:
+        from .figures import markdown
+
+        table += "\n".join(["", "## Figures", ""] + markdown(drawn))
     (out / "metrics.md").write_text(table)
     written = {"metrics": [out / "metrics.json", out / "metrics.md"],
-               "figures": [f.png for f in figures],
-               "figure_files": [p for f in figures for p in f.files], "csv": []}
+               "figures": [f.png for f in drawn],
+               "figure_files": [p for f in drawn for p in f.files], "csv": []}
     for r in runs:
         for topic in csv_topics:
             name = _sanitize(topic) + ".csv"
@@ -424,6 +425,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                     help="progress bar on stderr (files, figures, ETA); default: only when "
                     "stderr is a terminal")
+    ap.add_argument("--figures", action=argparse.BooleanOptionalAction, default=True,
+                    help="draw the paper's figures (PNG and SVG); --no-figures: metrics and "
+                    "CSV tables only, without matplotlib (default: draw)")
     return ap
 
 
@@ -460,7 +464,7 @@ def _main(args) -> int:
     except (RecordingError, ReportError) as exc:
         return _fail(str(exc))
     try:
-        written = write_report(runs, args.out, args.csv, args.progress)
+        written = write_report(runs, args.out, args.csv, args.progress, args.figures)
     except (RecordingError, OSError) as exc:
         return _fail(str(exc))
     bad = False

@@ -53,6 +53,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--report", metavar="FILE.md",
                         help="also write the report page at FILE.md (figures beside it)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--no-figures", action="store_true",
+                        help="the table, metrics.json and the report page without figures "
+                        "(no matplotlib)")
     return parser
 
 
@@ -153,7 +156,6 @@ def _execute(args, spec, journal) -> list[dict]:
 
 def _write_outputs(args, spec, rows: list[dict], wall: float) -> None:
     from . import study_report as report
-    from .study_figures import write_figures
 
     out = Path(args.out)
     report.write_table(rows, spec, out / "runs.csv")
@@ -161,14 +163,19 @@ def _write_outputs(args, spec, rows: list[dict], wall: float) -> None:
     worst = report.worst_cases(rows, spec)
     page = Path(args.report) if args.report else out / "REPORT.md"
     fig_dir = page.parent / "figures" / spec.name if args.report else out / "figures"
-    figures = write_figures(rows, spec, fig_dir)
+    figures = []
+    if not args.no_figures:
+        from .study_figures import write_figures
+
+        figures = write_figures(rows, spec, fig_dir)
     links = [str(Path(f).relative_to(page.parent)) for f in figures]
     (out / "metrics.json").write_text(json.dumps(
         {"study": spec.name, "spec": str(args.spec), "runs": len(rows), "wall_time": wall,
          "summary": summary, "worst_cases": worst}, indent=2, allow_nan=False) + "\n")
     command = " ".join(["scripts/study.sh", "--spec", shlex.quote(str(args.spec)), "--out",
                         shlex.quote(str(args.out))] + (
-        ["--report", shlex.quote(str(args.report))] if args.report else []))
+        ["--report", shlex.quote(str(args.report))] if args.report else []) + (
+        ["--no-figures"] if args.no_figures else []))
     page.parent.mkdir(parents=True, exist_ok=True)
     page.write_text(report.markdown(spec, summary, worst, links, command))
 

@@ -353,6 +353,8 @@ _CAPTIONS = {
 
 
 def _figure_lines(spec: StudySpec, figures: Sequence["str | Path"]) -> list[str]:
+    if not figures:
+        return ["", "None drawn (`--no-figures`)."]
     stems: dict[str, list[str]] = {}
     for f in figures:
         path = Path(f).as_posix()
