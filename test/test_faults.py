@@ -43,11 +43,13 @@ LAUNCH = str(REPO_ROOT / "scripts" / "launch.sh")
 LOG = PLANT_LOG.topic()
 STOP_S = 1.5  # a pause DDS recovers from within command_timeout (5 s): see expected()
 NODES = ("hydraulic_plant", "ppc_controller", "reference_gen", "recorder")
+# long enough that the run is still going when the node is signalled (0.5 s of wall time after
+# the plant starts, about 0.7 s of a lockstep run) and, after a SIGSTOP, for 1.5 s more
 MODES = {
-    "lockstep": ["--duration", "5"],
+    "lockstep": ["--duration", "3"],
     # realtime: AAC holding r = 0, as the realtime tests, in separate processes (the fault of
     # one node must not take the others with it: the composed node is one process)
-    "realtime": ["--mode", "realtime", "--duration", "5", "--controller", "aac",
+    "realtime": ["--mode", "realtime", "--duration", "3.5", "--controller", "aac",
                  "--scenario", "constant", "--set", "ppc_controller/valve_command_limit=0.2"],
 }
 
@@ -147,7 +149,7 @@ def test_fault(tmp_path, ros_env, node, action, mode):
             logs = [log, *sorted(out.glob("*.log"))] if out.exists() else [log]
             pytest.fail("the plant did not start its run within 60 s; the logs:\n" + "\n".join(
                 f"--- {p.name}:\n{p.read_text(errors='replace')[-1500:]}" for p in logs))
-        time.sleep(0.5)  # into the run (lockstep: about 2 s of wall time)
+        time.sleep(0.5)  # into the run
         pids = {m[0]: int(m[1]) for m in re.findall(r"started (\S+) \(pid (\d+)\)",
                                                      log.read_text())}
         _inject(pids[node], action)

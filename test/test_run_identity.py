@@ -152,10 +152,11 @@ def _stop(*procs: subprocess.Popen) -> None:
 @pytest.mark.slow
 def test_two_graphs_on_one_domain_stop_on_each_others_messages(tmp_path, ros_domain_id):
     one, two = tmp_path / "one", tmp_path / "two"
-    first = _launch(one, ros_domain_id, "--duration", "30", "--run-id", "graph1")
+    # 20 s of lockstep (some 14 s of wall time): the second graph starts within it
+    first = _launch(one, ros_domain_id, "--duration", "20", "--run-id", "graph1")
     try:
         wait_text(one / "hydraulic_plant.log", "present: starting", 60.0)
-        second = _launch(two, ros_domain_id, "--duration", "30", "--run-id", "graph2")
+        second = _launch(two, ros_domain_id, "--duration", "20", "--run-id", "graph2")
         try:
             codes = (first.wait(timeout=90), second.wait(timeout=90))
         except subprocess.TimeoutExpired:
