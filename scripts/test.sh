@@ -60,14 +60,15 @@ if [ "${#args[@]}" != 0 ]; then  # a selection of yours: one pytest, no workers
 fi
 # The whole suite in two phases. 1: every test whose outcome does not depend on wall-clock
 # timing, on three workers (pytest-xdist; a module stays on one worker, so its module fixtures
-# are made once; every test leases its own ROS_DOMAIN_ID). 2: the serial tests (realtime runs,
-# fault injection: marker serial, test/conftest.py) alone, as before.
+# are made once; every test leases its own ROS_DOMAIN_ID), lockstep fault injection among them
+# (marker untimed). 2: the serial tests (realtime runs, the other fault injection: marker
+# serial, test/conftest.py) alone.
 # 3 workers on 2 cores: a graph test waits on its processes part of the time; measured on
 # this machine, phase 1 took 285 s on 3 workers (CPU 96 % busy) against 299 s on 2
 workers=3
 status=0
 echo "test.sh: phase 1 of 2: the tests that measure no timing, on $workers workers"
 "$PYTHON" -m pytest test/ -q --durations=15 -m "not serial" -n "$workers" --dist loadfile || status=$?
-echo "test.sh: phase 2 of 2: the serial tests (realtime runs, fault injection), one at a time"
+echo "test.sh: phase 2 of 2: the serial tests (realtime runs, timed fault injection), one at a time"
 "$PYTHON" -m pytest test/ -q --durations=15 -m serial || { rc=$?; [ "$status" = 0 ] && status=$rc; }
 exit "$status"

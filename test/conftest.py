@@ -76,7 +76,11 @@ def pytest_configure(config):
     config.addinivalue_line("markers", "serial: its outcome depends on wall-clock timing "
                             "(realtime runs, fault injection): scripts/test.sh runs these "
                             "alone, after the others ran on three workers; every faults test "
-                            "is serial")
+                            "is serial unless it is untimed")
+    config.addinivalue_line("markers", "untimed: a faults test whose outcome does not depend "
+                            "on wall-clock timing (lockstep runs: the plant waits for every "
+                            "command, a pause only makes the run longer): it runs beside "
+                            "the others, not alone")
 
 
 def _kind_marks(item) -> tuple[list, object]:
@@ -115,7 +119,8 @@ def pytest_collection_modifyitems(session, config, items):
             if node is not item:
                 node.own_markers[:] = [m for m in node.own_markers if m.name not in KINDS]
     for item in items:  # fault injection measures timing too: never beside another test
-        if item.get_closest_marker("faults") and not item.get_closest_marker("serial"):
+        if item.get_closest_marker("faults") and not item.get_closest_marker("serial") \
+                and not item.get_closest_marker("untimed"):
             item.add_marker(pytest.mark.serial)
 
 

@@ -130,7 +130,10 @@ def _inject(pid: int, action: str) -> None:
 
 
 # ------------------------------------------------------------------------------- the cases
-@pytest.mark.parametrize("mode", tuple(MODES))
+# lockstep: the plant waits for every command, so a pause only lengthens the run (untimed:
+# it runs beside other tests); realtime measures lateness and runs alone (serial)
+@pytest.mark.parametrize("mode", [pytest.param(m, marks=pytest.mark.untimed)
+                                  if m == "lockstep" else m for m in MODES])
 @pytest.mark.parametrize("action", ("SIGKILL", "SIGSTOP"))
 @pytest.mark.parametrize("node", NODES)
 def test_fault(tmp_path, ros_env, node, action, mode):

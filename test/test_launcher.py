@@ -66,6 +66,7 @@ def test_default_plan_is_recorder_then_reference_controller_plant(tmp_path):
                              "-p", "run_id:='012345678901'",  # quoted: stays a string
                              "-p", "queue_depth:=5")
     assert recorder.ready == ("recording ", "the recorder")
+    assert not recorder.first  # waited for once the others are started too
     for spec in plan[1:]:
         assert (spec.pkg, spec.exe) == GRAPH_NODES[spec.name]
         assert spec.args == ros and spec.ready is None
@@ -80,7 +81,7 @@ def test_plan_without_recorder_composed_and_live(tmp_path):
     assert [s.name for s in plan] == ["live_bridge", "recorder", "composed_node"]
     bridge = plan[0]
     assert bridge.args == ("--ros-args", "-r", "__ns:=/cell2", "-p", "port:=0")  # no params
-    assert bridge.ready == (READY_LIVE, "the live bridge")
+    assert bridge.ready == (READY_LIVE, "the live bridge") and bridge.first  # before the rest
     assert plan[2].args[:3] == ("--ros-args", "-r", "__ns:=/cell2")
     assert plant_name(launch.compose) == "composed_node"
     assert [s.name for s in graph_plan(_launch(tmp_path, compose=True, record=False))] == [

@@ -32,7 +32,8 @@ pytest.importorskip("rclpy")
 
 from axis_runtime import mcap_reader  # noqa: E402
 
-pytestmark = pytest.mark.faults
+# untimed: signals to lockstep graphs: no outcome depends on wall-clock timing
+pytestmark = [pytest.mark.faults, pytest.mark.untimed]
 
 LAUNCH = str(REPO_ROOT / "scripts" / "launch.sh")
 CONFIG = str(REPO_ROOT / "config" / "default.yaml")

@@ -31,7 +31,8 @@ from axis_common.contract import COMMAND, PLANT_STATUS, STATE
 from axis_common.paramspec import ParamError
 from axis_common.run_identity import ForeignRun, RunIdentity, RunRows
 
-pytestmark = pytest.mark.faults
+# untimed: lockstep graphs and in-process checks: no outcome depends on wall-clock timing
+pytestmark = [pytest.mark.faults, pytest.mark.untimed]
 
 LAUNCH = str(REPO_ROOT / "scripts" / "launch.sh")
 ROW = (3.0, 0.0015, 0.001, 0.0, 5e6, 5e6)

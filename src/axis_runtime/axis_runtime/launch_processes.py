@@ -78,7 +78,9 @@ class NodeSpec(NamedTuple):
     pkg: str
     exe: str
     args: tuple[str, ...]
-    ready: tuple[str, str] | None  #: (log text, what) to wait for before the next start
+    ready: tuple[str, str] | None  #: (log text, what) the node logs once it is ready
+    #: its ready line is waited for before the next node starts (else once all are started)
+    first: bool = False
 
 
 # ------------------------------------------------------------------------------- pure parts
@@ -89,16 +91,17 @@ def plant_name(compose: bool) -> str:
 
 def graph_plan(launch, recorder_args: tuple[str, ...] = ()) -> list[NodeSpec]:
     """The nodes of ``launch`` (a :class:`axis_runtime.launch_config.Launch`) in start order:
-    the live bridge first (a busy port fails before anything else starts), the recorder (its
-    start is waited for: the others wait for it to subscribe), then the reference generator,
-    the controller and the plant last, or the composed node."""
+    the live bridge first (waited for: a busy port fails before anything else starts), the
+    recorder, then the reference generator, the controller and the plant last, or the
+    composed node. The recorder's start is waited for once all are started: they start
+    alongside it (each waits for it to subscribe before the run starts)."""
     ns = f"__ns:={launch.namespace}"
     ros = ("--ros-args", "-r", ns, "--params-file", str(launch.params))
     plan = []
     if launch.live is not None:
         plan.append(NodeSpec("live_bridge", "axis_runtime", "live_bridge",
                              ("--ros-args", "-r", ns, "-p", f"port:={launch.live}"),
-                             (READY_LIVE, "the live bridge")))
+                             (READY_LIVE, "the live bridge"), first=True))
     if launch.record:
         # quoted: ROS reads a -p value as YAML, and an id of digits only would be an integer
         plan.append(NodeSpec("recorder", "axis_runtime", "recorder_node",

@@ -104,15 +104,19 @@ class Launcher:
         log(f"run {launch.run_id}: {launch.labels}, {launch.duration!r} s ({launch.samples} "
             f"samples), ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID') or '0'}, discovery "
             f"{os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '')} -> {self.out}")
-        start = time.monotonic()
+        start, later = time.monotonic(), []
         for spec in graph_plan(launch, self.recorder_args):
             self.start_node(spec)
-            if spec.ready:
+            if spec.ready and spec.first:
                 self.wait_ready(spec.name, *spec.ready)
+            elif spec.ready:
+                later.append(spec)
             if spec.name == "live_bridge":
                 url = re.search(r"live view on ws://[0-9.:]*", _read(self._log(spec.name)))
                 log(f"{url.group(0) if url else ''}: open it in Foxglove (Open connection > "
                     f"Foxglove WebSocket)")
+        for spec in later:
+            self.wait_ready(spec.name, *spec.ready)
         self.wait_plant()
         self.wait_others_end()
         for name, node in self.nodes.items():
