@@ -193,7 +193,6 @@ def test_sigterm_to_a_hand_started_plant_ends_every_peer_and_the_recording(tmp_p
     logs = {name: (out / f"{name}.log").read_text(errors="replace") for name in procs}
     assert all(code is not None for code in codes.values()), (codes, logs)
     assert codes["hydraulic_plant"] == 130, logs["hydraulic_plant"]
-    assert codes["recorder"] == 0, logs["recorder"]
     assert not any(alive(p.pid) for p in procs.values())
     info = mcap_reader.recording_info(mcap)
     assert not info.truncated, (info, logs["recorder"])
@@ -201,8 +200,15 @@ def test_sigterm_to_a_hand_started_plant_ends_every_peer_and_the_recording(tmp_p
     # the plant's last status (fault 3, interrupted) if its context allowed, else the topic's
     # publisher gone for peer_lost_time
     assert counts["stopped_by"].startswith(("plant fault 3", "plant lost")), counts
+    # without that last status the recorder cannot know the run's end arrived: status 5, said
+    if counts["stopped_by"].startswith("plant lost"):
+        assert codes["recorder"] == 5 and counts["end_missing"] == "1", (codes, counts)
+        assert "went away before its final status" in logs["recorder"], logs["recorder"]
+    else:
+        assert codes["recorder"] == 0 and "end_missing" not in counts, (codes, counts)
     record_case(Case("SIGTERM to a hand-started plant", "lockstep",
                      "the controller, reference generator and recorder end by themselves; "
-                     "the recorder closes its file (peer_lost_time)",
+                     "the recorder closes its file (peer_lost_time); without the plant's "
+                     "last status it exits 5 (the run's end unknown), else 0",
                      f"plant 130, recorder {codes['recorder']}; stopped_by "
                      f"'{counts['stopped_by'][:40]}'; 0 processes left", ok=True))

@@ -130,6 +130,9 @@ def assert_spacing(arrivals, times_ns, rate: float) -> None:
     assert stats["long_gap_ms"] > 1.5 * stats["short_gap_ms"], stats  # not a fixed rate
 
 
+# the arrivals' wall-clock spacing: a listener starved for CPU by other tests reads in
+# bunches (a median gap of 0.11-0.28 of the recorded one, the span right)
+@pytest.mark.serial
 def test_plays_recorded_samples_in_order_with_recorded_spacing(ros_domain_id, tmp_path):
     rec = tmp_path / "run.mcap"
     write_recording(rec)
@@ -151,6 +154,9 @@ def test_plays_recorded_samples_in_order_with_recorded_spacing(ros_domain_id, tm
     assert clock == list(range(int(times[0]), int(times[-1]) + 1, CLOCK_EVERY_NS))  # filtered
 
 
+# the arrivals' wall-clock spacing: a listener starved for CPU by other tests reads in
+# bunches (a median gap of 0.11-0.28 of the recorded one, the span right)
+@pytest.mark.serial
 def test_rate_and_synthesised_clock(ros_domain_id, tmp_path):
     """A graph recording (sample_clock, no /clock): /clock is synthesised from the log times,
     the recorded sample clock is replayed as it is."""

@@ -346,11 +346,18 @@ def test_a_recorder_stalled_while_the_run_ends_never_exits_0_with_samples_missin
     record_case(Case("recorder stopped 3 s while the run ends (contract publisher)", "any",
                      "every message recorded (status 0), or the missing samples counted "
                      "(status 5); never status 0 with samples missing",
-                     f"status {code}; states {got} of {want}, {lost} counted lost",
-                     ok=(code, got) == (0, want) or (code == 5 and got + lost >= want)))
+                     f"status {code}; states {got} of {want}, {lost} counted lost"
+                     + ("; the end missing (final status never arrived)"
+                        if counts.get("end_missing") == "1" else ""),
+                     ok=(code, got) == (0, want) or (code == 5 and (
+                         got + lost >= want or counts.get("end_missing") == "1"))))
     assert code in (0, 5), text
     if code == 0:
         assert got == want and counts.get(PLANT_STATUS.topic()) == str(
             published[PLANT_STATUS.topic()]), (counts, published, text)
-    else:
-        assert got + lost >= want and "recording incomplete" in text, (counts, published, text)
+    else:  # every missing sample counted, or the run's end said to be missing (the plant
+        # gone before the recorder, resumed, got its final status: never repaired)
+        assert "recording incomplete" in text, (counts, published, text)
+        assert got + lost >= want or (counts.get("end_missing") == "1" and
+                                      "went away before its final status" in text), \
+            (counts, published, text)

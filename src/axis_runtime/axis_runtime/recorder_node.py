@@ -113,6 +113,10 @@ class RecorderNode(Node):
         self.stop_reason = ""
         self.finish_deadline: Optional[float] = None
         self.final_k: Optional[int] = None  # the sample of the latest "finished" plant_status
+        self.status_k: Optional[int] = None  # the sample of the latest plant_status
+        #: the plant went away before any final status (finished or fault): the run's end
+        #: never reached the recorder, however many samples that was
+        self.end_missing = False
         self.latest_ns = 0
         self.streams: list[_Stream] = []
         self.received = 0
@@ -257,6 +261,7 @@ class RecorderNode(Node):
         if not rows:
             return
         row = rows[-1]
+        self.status_k = int(row[PLANT_STATUS.index("k")])
         finished = row[PLANT_STATUS.index("finished")] == 1.0
         fault = row[PLANT_STATUS.index("fault")]
         if finished and fault == 0.0:
@@ -358,7 +363,8 @@ class RecorderNode(Node):
             self._plant_gone_since = now
         elif now - self._plant_gone_since >= self.peer_lost_time:
             why = (f"plant lost ({self.status_topic} has had no publisher for "
-                   f"{self.peer_lost_time:g} s)")
+                   f"{self.peer_lost_time:g} s, without a final status)")
+            self.end_missing = True
             self.get_logger().warning(f"{why}: closing the recording")
             self.stop_reason = self.stop_reason or why
             self.finish_deadline = now
@@ -435,6 +441,7 @@ class RecorderNode(Node):
                 {**counts, "total": sum(counts.values()), **lost,
                  "lost_total": sum(lost.values()), "restarts": restarts,
                  **foreign, "run_id": self.run_identity.id,
+                 **({"end_missing": 1} if self.end_missing else {}),
                  "stopped_by": self.stop_reason or "shutdown"}))
             information = self._bag_information(counts) if self.bag_dir else None
             if information is not None:  # what the rosbag2 MCAP storage plugin writes
@@ -519,6 +526,13 @@ def _record(args: Optional[list[str]], holder: list) -> int:
             + f"; total {sum(counts.values())}")
         if node.foreign:
             return EXIT_FOREIGN
+        if node.end_missing:
+            last = "none" if node.status_k is None else f"sample {node.status_k}"
+            node.get_logger().error(
+                f"recording incomplete: the plant went away before its final status (its last "
+                f"status: {last}), so the run's end never reached the recorder"
+                + (f"; lost_total={sum(lost.values())} samples in the gaps" if lost else ""))
+            return EXIT_DATA_LOST
         if lost:
             node.get_logger().error(
                 f"recording incomplete: lost_total={sum(lost.values())} samples never reached "
