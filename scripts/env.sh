@@ -19,6 +19,8 @@
 # in .venv/.ppc-env-stamp), colcon only when package metadata, the package set or the config
 # file list change (hash in install/.ppc-build-stamp; --symlink-install makes edits to Python
 # modules and config files visible without a rebuild). PPC_ENV_FORCE_BUILD=1 forces a build.
+# Sourced again where it was set up (a command run from a shell that sourced it: the exported
+# _PPC_ENV_READY mark matches) it checks the mark and returns.
 # On an error it prints a message and returns non-zero; it never exits the calling shell and
 # leaves the caller's shell options (set -e/-u) as they were.
 
@@ -145,6 +147,15 @@ _ppc_env_build_inputs() {
     return 0
 }
 
+# What the whole set-up depends on: the same mark where it was done already (the shell or script
+# that sourced this file before) means there is nothing to do.
+_ppc_env_mark() {
+    printf '%s|%s|%s|' "$REPO_ROOT" "${ROS_DISTRO:-}" "${PYTHON:-}"
+    cat "$REPO_ROOT/requirements.txt" "$REPO_ROOT/requirements-lock.txt" "$REPO_ROOT/.venv/.ppc-env-stamp" \
+        "$REPO_ROOT/install/.ppc-build-stamp" 2>/dev/null | _ppc_env_hash
+    _ppc_env_build_inputs | _ppc_env_hash
+}
+
 _ppc_env_build() {
     local want have start log="$REPO_ROOT/log/env-colcon-build.log"
     want="$(_ppc_env_build_inputs | _ppc_env_hash)"
@@ -187,6 +198,12 @@ _ppc_env_main() {
     REPO_ROOT="$(cd "$here/.." && pwd)" || return 1
     export REPO_ROOT
     export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+    # Sourced again below a shell or script that set it up (its exports inherited): about
+    # 0.3 s of interpreter starts saved per command when nothing changed since
+    if [ -n "${_PPC_ENV_READY:-}" ] && [ -x "${PYTHON:-}" ] \
+            && [ "$_PPC_ENV_READY" = "$(_ppc_env_mark)" ]; then
+        return 0
+    fi
 
     # One set-up at a time (scripts may source this concurrently).
     mkdir -p "$REPO_ROOT/log"
@@ -243,6 +260,8 @@ print(os.path.realpath(sys._base_executable if sys.prefix != sys.base_prefix els
         _ppc_env_log "ERROR: sourcing $REPO_ROOT/install/setup.bash failed"
         return "$rc"
     fi
+    _PPC_ENV_READY="$(_ppc_env_mark)"
+    export _PPC_ENV_READY
     return 0
 }
 
@@ -254,6 +273,7 @@ fi
 _ppc_env_rc=0
 _ppc_env_main "$@" || _ppc_env_rc=$?
 unset -f _ppc_env_log _ppc_env_hash _ppc_env_pin _ppc_env_pip_install _ppc_env_make_venv \
-    _ppc_env_setup_system _ppc_env_setup_wheels _ppc_env_build_inputs _ppc_env_build _ppc_env_main
+    _ppc_env_setup_system _ppc_env_setup_wheels _ppc_env_build_inputs _ppc_env_mark _ppc_env_build \
+    _ppc_env_main
 unset _PPC_ENV_MODULES
 eval "unset _ppc_env_rc; return $_ppc_env_rc"
