@@ -45,9 +45,10 @@ def test_the_fifo_shifts_by_d_samples_with_0_volt_first():
 def test_bad_delays_are_refused_with_the_reason():
     with pytest.raises(ParamError, match="command_delay"):
         PLANT_NODE["command_delay"].validate(-1)
-    for bad in (-1, 2, 0.5):
+    for bad in (-1, 3, 0.5):  # 2: the valve-lag term's sample and a command delay
         with pytest.raises(ParamError, match="delay_compensation"):
             CONTROLLER_NODE["delay_compensation"].validate(bad)
+    for bad in (-1, 2, 0.5):
         with pytest.raises(ParamError, match="measurement_delay"):
             CONTROLLER_NODE["measurement_delay"].validate(bad)
     with pytest.raises(ParamError, match="delay_compensation_gain"):
@@ -120,3 +121,24 @@ def test_lockstep_with_delay_1_and_compensation_equals_simulate_bit_for_bit(tmp_
     assert loop.predictor[_SCALE] != 1.0  # the noisy sensors moved it
     assert learned in graph.log("ppc_controller"), graph.log("ppc_controller")
 
+
+
+#: the realtime timing with a 100 Hz servo valve and the valve-lag term: two samples predicted
+VALVE_REALTIME = ["hydraulic_plant/command_delay=1", "ppc_controller/delay_compensation=2",
+                  "hydraulic_plant/valve.natural_frequency=100.0",
+                  "ppc_controller/valve_compensation.natural_frequency=100.0"]
+
+
+@pytest.mark.graph
+def test_lockstep_with_delay_1_and_the_valve_term_equals_simulate_bit_for_bit(tmp_path,
+                                                                              ros_domain_id):
+    """The controller node predicts two samples and looks two reference samples ahead
+    exactly as the compiled loop does."""
+    from test_nodes_lockstep import Graph, check_identical
+
+    out = tmp_path / "run"
+    graph = Graph(out, ros_domain_id, ["--duration", "0.5"]
+                  + [a for s in VALVE_REALTIME for a in ("--set", s)])
+    codes = graph.wait(90.0)
+    assert set(codes.values()) == {0}, graph.logs()
+    assert check_identical(out, graph.config, 0.5) > 0

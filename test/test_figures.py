@@ -182,6 +182,7 @@ def test_docs_reference_the_shipped_figures():
     pngs = {str(p.with_suffix("")) for p in (docs / "figures").rglob("*.png")}
     assert pngs == {str(p.with_suffix("")) for p in (docs / "figures").rglob("*.svg")}
     studies = ("/envelope/", "/envelope_corners/", "/envelope_realtime/", "/envelope_real/",
+               "/envelope_real_realtime/",
                "/sensors/", "/phi1_envelope/")  # study.sh figures
     assert len([p for p in pngs if not any(d in p for d in studies)]) == 16  # Figs. 3-18
     assert len([p for p in pngs if "/envelope/" in p]) == 2  # docs/ROBUSTNESS.md

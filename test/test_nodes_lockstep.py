@@ -179,6 +179,22 @@ def check_measured_and_true(state, log, config, ref, n: int) -> None:
             "the recorded state is not the sensors' measurement of the true state"
 
 
+def valve_sent(u: np.ndarray, controller) -> np.ndarray:
+    """The commands the controller sends for the law's commands ``u``: ``u`` itself, or with
+    the valve-lag term on (docs/CONTROLLER.md, "The valve-lag term") its inverse of the
+    valve, written here from the formula: u + (2 zeta / w) u' + u'' / w^2 with backward
+    differences over the sample, the first command as if held, within valve_command_limit."""
+    f_n = float(controller["valve_compensation.natural_frequency"])
+    if f_n <= 0.0:
+        return u
+    w_T = 2.0 * np.pi * f_n * float(controller["sample_time"])
+    first, second = 2.0 * float(controller["valve_compensation.damping"]) / w_T, 1.0 / (w_T * w_T)
+    u1 = np.concatenate(([u[0]], u[:-1]))
+    u2 = np.concatenate(([u[0], u[0]], u[:-2]))[:u.size]
+    limit = float(controller["valve_command_limit"])
+    return np.clip(u + first * (u - u1) + second * (u - 2.0 * u1 + u2), -limit, limit)
+
+
 def check_identical(out: Path, config, duration: float) -> int:
     arrays = mcap_reader.read_arrays(out / "run.mcap")
     assert not arrays.truncated, arrays.problem
@@ -197,7 +213,8 @@ def check_identical(out: Path, config, duration: float) -> int:
     # simulate()'s y is the true state: plant_log's y_true (state's y is what was measured)
     check_measured_and_true(state, arrays[PLANT_LOG.topic()], config, ref, n)
     assert np.array_equal(diag.data[:n, diag.fields.index("u")], ref["u"]), "u differs"
-    assert np.array_equal(command.data[:n, 2], ref["u"]), "commanded u differs"
+    assert np.array_equal(command.data[:n, 2], valve_sent(ref["u"], config.controller)), \
+        "commanded u differs"
     for field in diag.fields[2:]:  # the law's fields (and the tail, not in ref)
         if field in ref.columns:
             assert np.array_equal(diag.data[:n, diag.fields.index(field)], ref[field]), field

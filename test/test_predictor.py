@@ -188,3 +188,21 @@ def test_a_measurement_delay_is_predicted_across():
                       steady_window=2.0)
     assert result.ok and result.metrics["bounds_held"], result.status
     assert result.metrics["max_abs_z1"] < 5e-6
+
+
+def test_the_realtime_timing_with_a_servo_valve_is_predicted_two_samples():
+    """A 100 Hz servo valve (zeta 0.7) under the realtime timing (command k acts from k + 1):
+    the valve-lag term's sample and the command delay, two samples predicted
+    (delay_compensation 2), hold every bound; without the term the law faults on one."""
+    valve = ["hydraulic_plant/command_delay=1", "hydraulic_plant/valve.natural_frequency=100.0"]
+    blind = simulate(resolve(controller="aappc", scenario="step",
+                             sets=valve + ["ppc_controller/delay_compensation=1"]), 1.0,
+                     steady_window=1.0)
+    assert not blind.ok and "chi_" in blind.status
+    for scenario, target in (("step", 10e-6), ("sine", 16e-6)):  # twice the lockstep goals
+        result = simulate(resolve(controller="aappc", scenario=scenario, sets=valve + [
+            "ppc_controller/delay_compensation=2",
+            "ppc_controller/valve_compensation.natural_frequency=100.0"]), 3.0,
+            steady_window=2.0)
+        assert result.ok and result.metrics["bounds_held"], (scenario, result.status)
+        assert result.metrics["max_abs_z1"] < target, (scenario, result.metrics["max_abs_z1"])

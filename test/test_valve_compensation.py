@@ -90,14 +90,23 @@ def test_a_damping_at_or_below_zero_is_refused():
         core_group("aappc").validate(_values(**{"valve_compensation.damping": 0.0}))
 
 
-def test_the_term_needs_the_prediction_and_no_command_delay():
+def test_the_term_needs_one_sample_of_prediction_besides_the_command_delay():
     term = "ppc_controller/valve_compensation.natural_frequency=150.0"
     with pytest.raises(ParamError) as info:
         resolve(sets=[term])
-    assert "needs 'delay_compensation' = 1" in str(info.value)
-    with pytest.raises(ParamError) as info:
-        resolve(sets=[term, "ppc_controller/delay_compensation=1",
-                      "hydraulic_plant/command_delay=1"])
-    assert "command_delay = 1" in str(info.value) and "not implemented" in str(info.value)
-    config = resolve(sets=[term, "ppc_controller/delay_compensation=1"])
-    assert config.controller["valve_compensation.natural_frequency"] == 150.0
+    assert "needs 'delay_compensation' = 1, or 2 with hydraulic_plant/command_delay = 1" in \
+        str(info.value)
+    for delay, compensation in ((1, 1), (0, 2)):
+        with pytest.raises(ParamError) as info:
+            resolve(sets=[term, f"ppc_controller/delay_compensation={compensation}",
+                          f"hydraulic_plant/command_delay={delay}"])
+        assert (f"command_delay = {delay} needs ppc_controller/delay_compensation = "
+                f"{1 + delay}") in str(info.value), info.value
+    for delay in (0, 1):  # the term's sample, and the realtime timing's besides
+        config = resolve(sets=[term, f"ppc_controller/delay_compensation={1 + delay}",
+                               f"hydraulic_plant/command_delay={delay}"])
+        assert config.controller["valve_compensation.natural_frequency"] == 150.0
+    # two samples are the most the prediction covers
+    with pytest.raises(ParamError, match=r"'measurement_delay' = 3: the prediction covers at "
+                                         r"most 2 samples"):
+        resolve(sets=["ppc_controller/delay_compensation=2", "ppc_controller/measurement_delay=1"])

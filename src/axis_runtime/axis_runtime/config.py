@@ -184,8 +184,8 @@ def resolve(preset: str = "default", params_file: str | Path | None = None,
 
 def _check_across_nodes(config: RunConfig) -> None:
     """Rules across nodes: the plant and the reference generator hold the same stroke limits;
-    the controller's valve-lag term takes its one sample of prediction, so a command delay of
-    the plant (which would need a second) is refused."""
+    the controller's valve-lag term takes one sample of prediction besides the plant's
+    command delay: delay_compensation = 1 + command_delay."""
     controller, plant = config.get(CONTROLLER_CORE.node_name), config.get(PLANT_CORE.node_name)
     reference = config.get(REFERENCE.node_name)
     if plant and reference:
@@ -196,13 +196,14 @@ def _check_across_nodes(config: RunConfig) -> None:
                                  f"({reference[name]!r} m): set it without a node prefix")
     if not controller or not plant:
         return
+    delay = int(plant.get("command_delay", 0))
     if float(controller.get("valve_compensation.natural_frequency", 0.0)) > 0.0 and \
-            int(plant.get("command_delay", 0)) > 0:
+            int(controller.get("delay_compensation", 0)) != 1 + delay:
         raise ParamError("inconsistent parameters: ppc_controller/valve_compensation."
-                         "natural_frequency > 0 with hydraulic_plant/command_delay = "
-                         f"{plant['command_delay']}: the valve-lag term uses the controller's "
-                         "one sample of prediction, a command delay would need another (not "
-                         "implemented; the realtime timing runs without the term)")
+                         f"natural_frequency > 0 with hydraulic_plant/command_delay = {delay} "
+                         f"needs ppc_controller/delay_compensation = {1 + delay} (the valve-lag "
+                         "term's sample and the command delay are both predicted; it is "
+                         f"{controller.get('delay_compensation', 0)})")
 
 
 def duration_seconds(text: str) -> float:

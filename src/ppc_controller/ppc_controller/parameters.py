@@ -16,6 +16,7 @@ from axis_common.common_params import RUN_ID, WAIT_FOR_SUBSCRIBER
 from axis_common.paramspec import ParamGroup, ParamSpec
 from .aappc import DEFAULT_TUNED
 from .law import LAW_INPUTS
+from .predictor import within_two_samples
 from .registry import CONTROLLER_TYPE, LAWS, core_group
 from .valve_compensation import VALVE_COMPENSATION_SPECS, predicted_with
 from .velocity import VELOCITY_SPECS
@@ -58,7 +59,7 @@ def _union() -> ParamGroup:
                 raise TypeError(f"law '{name}' declares parameter '{spec.name}' that another "
                                 "law declares differently")
     return ParamGroup(NODE_NAME, tuple(specs.values()),
-                      rules=tuple(rules) + (predicted_with,),
+                      rules=tuple(rules) + (predicted_with, within_two_samples),
                       title="Controller (every law: " + ", ".join(LAWS) + ")")
 
 

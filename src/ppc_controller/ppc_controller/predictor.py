@@ -18,17 +18,19 @@ from axis_common.paramspec import ParamSpec
 from axis_common.physics import PLANT_VECTOR, pack as pack_plant, plant_step
 from axis_common.physics_params import AXIS_MODEL
 
-__all__ = ["DELAY_COMPENSATION", "MEASUREMENT_DELAY", "DELAY_COMPENSATION_GAIN", "DELAY_COMPENSATION_ADAPTATION",
-           "FLOW_SCALE_RANGE", "PREDICTOR_VECTOR", "model_values",
-           "pack", "repack", "predict", "sent", "Predictor"]
+__all__ = ["DELAY_COMPENSATION", "MEASUREMENT_DELAY", "DELAY_COMPENSATION_GAIN",
+           "DELAY_COMPENSATION_ADAPTATION", "FLOW_SCALE_RANGE", "MAX_PREDICTED",
+           "PREDICTOR_VECTOR", "model_values", "within_two_samples", "pack", "repack", "predict",
+           "sent", "Predictor"]
 
 DELAY_COMPENSATION = ParamSpec(
     "delay_compensation", 0, "1",
-    "Samples of delay between the command and its action the controller compensates (0 or "
-    "1: the plant's command_delay, or the valve-lag term's sample): with 1 it predicts the "
-    "state of sample k + 1 with its nominal model and the command in flight, and computes "
-    "the command for t_{k+1} (launch.sh sets it and hydraulic_plant/command_delay to 1 in "
-    "realtime)", min=0, max=1, read_only=True)
+    "Samples of delay between the command and its action the controller compensates (0, 1 "
+    "or 2: the plant's command_delay plus the valve-lag term's sample): with d > 0 it "
+    "predicts the state of sample k + d with its nominal model and the commands in flight, "
+    "and computes the command for t_{k+d} (launch.sh sets it and hydraulic_plant/"
+    "command_delay to 1 in realtime; 2 with the valve-lag term)", min=0, max=2,
+    read_only=True)
 MEASUREMENT_DELAY = ParamSpec(
     "measurement_delay", 0, "1",
     "Samples by which the measured state is late (the sensors' data: hydraulic_plant/"
@@ -46,6 +48,21 @@ DELAY_COMPENSATION_ADAPTATION = ParamSpec(
     "estimate of the valve flow gain scale (the pressure change a command makes in the "
     "plant, beta_e k_q sqrt(dP), over the model's; 0 = predict with the nominal k_q)",
     min=0.0, max=1.0)
+
+#: the most samples :func:`predict` looks ahead of the measurement
+MAX_PREDICTED = 2
+
+
+def within_two_samples(values: Mapping[str, object]) -> str | None:
+    """Rule (ParamGroup form): at most :data:`MAX_PREDICTED` samples predicted in all."""
+    span = (int(values["delay_compensation"])  # type: ignore[arg-type]
+            + int(values["measurement_delay"]))  # type: ignore[arg-type]
+    if span > MAX_PREDICTED:
+        return (f"inconsistent parameters: 'delay_compensation' + 'measurement_delay' = {span}"
+                f": the prediction covers at most {MAX_PREDICTED} samples (more are not "
+                "implemented)")
+    return None
+
 
 #: the range the flow gain scale estimate is kept in (projection) [1]
 FLOW_SCALE_RANGE = (0.5, 2.0)
@@ -126,7 +143,7 @@ def rerun(out: np.ndarray, vector: np.ndarray) -> np.ndarray:
 def predict(pv, t, y, v, p1, p2):
     """``(y, v, P1, P2)`` predicted ``measurement_delay + delay_compensation`` samples on from
     the measured state at ``t`` and the commands in flight (with 2, the one before the last,
-    then the last);
+    then the last: a late sensor and one sample of delay, or two samples of delay);
     first the load estimate takes the last prediction's velocity error and the flow gain
     scale the last sample's pressure change (both of the first sample predicted: the next
     measurement). The running state in ``pv`` is advanced in place."""
@@ -192,7 +209,7 @@ class Predictor:
     def __init__(self, law_inputs: Mapping[str, object]) -> None:
         self.vector = pack(law_inputs)
         self.enabled = bool(self.vector[_ON])
-        #: samples the law looks ahead of the measurement's sample (0 or 1)
+        #: samples the law looks ahead of the measurement's sample (0, 1 or 2)
         self.lead = int(self.vector[_LEAD]) if self.enabled else 0
         self._predict = compiled(predict)
 

@@ -19,6 +19,7 @@ from axis_common.paramspec import ParamError, ParamGroup, ParamSpec
 from .aappc import AAC, AAPPC
 from .backstepping import Backstepping
 from .law import LAW_INPUTS, ControlLaw, check_law_class
+from .predictor import within_two_samples
 from .valve_compensation import VALVE_COMPENSATION_SPECS, predicted_with
 from .velocity import VELOCITY_SPECS
 from .pid import PID
@@ -63,7 +64,7 @@ def core_group(controller_type: str) -> ParamGroup:
     return ParamGroup(cls.PARAMS.node_name,
                       LAW_INPUTS + VELOCITY_SPECS + VALVE_COMPENSATION_SPECS + (chosen,)
                       + tuple(cls.PARAMS.specs),
-                      rules=tuple(cls.PARAMS.rules) + (predicted_with,),
+                      rules=tuple(cls.PARAMS.rules) + (predicted_with, within_two_samples),
                       title=f"Controller `{controller_type}`: {cls.SUMMARY}")
 
 

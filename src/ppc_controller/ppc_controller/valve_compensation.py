@@ -46,12 +46,13 @@ _ON, _FIRST, _SECOND, _LIMIT, _STARTED, _U1, _U2 = range(len(VALVE_COMPENSATION_
 
 
 def predicted_with(values: Mapping[str, object]) -> str | None:
-    """Rule (ParamGroup form): the valve-lag term needs ``delay_compensation = 1``."""
+    """Rule (ParamGroup form): the valve-lag term needs ``delay_compensation >= 1`` (1, or 2
+    with a command delay of the plant: checked across the nodes, ``axis_runtime.config``)."""
     if float(values["valve_compensation.natural_frequency"]) > 0.0 and \
-            int(values["delay_compensation"]) != 1:  # type: ignore[arg-type]
+            int(values["delay_compensation"]) < 1:  # type: ignore[arg-type]
         return ("inconsistent parameters: 'valve_compensation.natural_frequency' > 0 needs "
-                "'delay_compensation' = 1 (the valve-lag term's inverse acts a sample late; "
-                "the prediction makes up for it)")
+                "'delay_compensation' = 1, or 2 with hydraulic_plant/command_delay = 1 (the "
+                "valve-lag term's inverse acts a sample late; the prediction makes up for it)")
     return None
 
 
