@@ -21,7 +21,8 @@ Sets up the environment (scripts/env.sh), compiles the kernels, runs pytest on t
 
   (no flag)   every test: unit, graph (processes, DDS) and faults (fault injection);
               first the tests that measure no timing on 3 workers, then the serial ones
-  --fast      only -m "unit and not slow": no processes, no DDS, nothing over ~15 s
+  --fast      only -m "unit and not slow": no processes, no DDS, nothing over ~15 s;
+              on two workers
   -h, --help  this text
 
 Other arguments go to pytest, e.g. `scripts/test.sh --fast -k packaging -x`
@@ -53,7 +54,9 @@ cd "$REPO_ROOT" || exit 1
 # processes at once during the tests
 "$PYTHON" scripts/dev/warm_kernels.py || { echo "test.sh: compiling the kernels failed" >&2; exit 1; }
 if [ "$fast" = 1 ]; then
-    exec "$PYTHON" -m pytest test/ -q --durations=25 -m "unit and not slow" ${args[@]+"${args[@]}"}
+    # on two workers, one per core here: unit tests wait on nothing (102 s on one, measured)
+    exec "$PYTHON" -m pytest test/ -q --durations=25 -m "unit and not slow" -n 2 --dist load \
+        ${args[@]+"${args[@]}"}
 fi
 if [ "${#args[@]}" != 0 ]; then  # a selection of yours: one pytest, no workers
     exec "$PYTHON" -m pytest test/ -q --durations=25 "${args[@]}"

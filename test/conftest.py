@@ -63,6 +63,12 @@ _SOURCES_ADDED = _add_sources_if_needed()
 
 KINDS = ("unit", "graph", "faults")
 
+#: test modules by their time in the parallel phase, longest first (see the sort below)
+LONGEST_MODULES = ("test_run_identity.py", "test_faults.py", "test_identify.py",
+                   "test_recorder.py", "test_study_cli.py", "test_report.py", "test_launch.py",
+                   "test_progress.py", "test_nodes_lockstep.py", "test_live_bridge.py",
+                   "test_safety.py", "test_identify_graph.py", "test_bag.py")
+
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "unit: starts no process, no rclpy node, no DDS "
@@ -118,6 +124,11 @@ def pytest_collection_modifyitems(session, config, items):
         for node in item.listchain():
             if node is not item:
                 node.own_markers[:] = [m for m in node.own_markers if m.name not in KINDS]
+    # the modules that take longest beside the others first (scripts/test.sh's durations):
+    # pytest-xdist hands out modules in this order, so none of them is left for the end, run
+    # by one worker while the others have nothing left to do
+    first = {name: i for i, name in enumerate(LONGEST_MODULES)}
+    items.sort(key=lambda it: first.get(it.path.name, len(first)))
     for item in items:  # fault injection measures timing too: never beside another test
         if item.get_closest_marker("faults") and not item.get_closest_marker("serial") \
                 and not item.get_closest_marker("untimed"):

@@ -140,7 +140,15 @@ def test_killed_controller_stops_the_rest_and_leaves_a_readable_recording(tmp_pa
             "Z" in Path(f"/proc/{other}/stat").read_text().split()[2], other
     arrays = mcap_reader.read_arrays(out / "run")  # finished or truncated: readable
     states = unique_rows(arrays["/axis/state"].data)
-    assert len(states) >= 500, len(states)
+    # the plant, stopped while it waited for the dead controller's command, says where: the
+    # recording holds the states it published up to there (as many as the machine's load
+    # allowed in that second: 467 once on a loaded machine)
+    plant_log = (out / "hydraulic_plant.log").read_text()
+    stopped = re.search(r"run interrupted: samples=(\d+)", plant_log)
+    assert stopped and int(stopped.group(1)) > 0, plant_log
+    # up to its last whole log batch (log_batch 50): an interrupted plant's context is down
+    # before it could publish the partial one
+    assert len(states) > int(stopped.group(1)) - 50, (len(states), stopped.group(0))
     assert (states[:, 0] == range(len(states))).all()
 
 

@@ -168,7 +168,7 @@ def test_round_trip_sim_run_counts_values_schema_metadata_and_report(ros_domain_
         np.testing.assert_array_equal(run.columns[name], result.columns[name], err_msg=name)
     assert {k: run.metrics[k] for k in METRIC_KEYS} == {k: result.metrics[k] for k in METRIC_KEYS}
     json_sim = json.loads((tmp_path / "sim" / "metrics.json").read_text())
-    report.write_report([run], tmp_path / "report")
+    report.write_report([run], tmp_path / "report", figures=False)  # the metrics only
     json_rec = json.loads((tmp_path / "report" / "metrics.json").read_text())["aappc/step"]
     assert {k: json_rec[k] for k in METRIC_KEYS} == {k: json_sim[k] for k in METRIC_KEYS}
 
