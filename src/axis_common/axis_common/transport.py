@@ -100,10 +100,10 @@ def wait_acked(publishers, timeout_s: float, ok: Callable[[], bool] = lambda: Tr
     could come only after it."""
     from rclpy.duration import Duration
 
-    piece, clock = Duration(seconds=ACK_SLICE_S), time.monotonic
+    piece, instant, clock = Duration(seconds=ACK_SLICE_S), Duration(seconds=0.0), time.monotonic
     deadline, acked = clock() + timeout_s, True
-    for pub in publishers:
-        while not pub.wait_for_all_acked(piece if acked else Duration(seconds=0.0)):
+    for pub in publishers:  # once the budget is spent, the others are only checked
+        while not pub.wait_for_all_acked(piece if acked else instant):
             if not ok():
                 return False
             if not acked or clock() >= deadline:
