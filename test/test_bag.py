@@ -200,7 +200,7 @@ def test_a_layout_for_a_topic_that_is_not_there_is_reported(bag_run, tmp_path):
     lines = proc.stderr.splitlines()
     assert any("no messages on /axis/nothing" in ln for ln in lines), lines
     assert any("labelled 'y', the recording's field 3 is 'v'" in ln for ln in lines), lines
-    assert any("index 99 past the 6 fields" in ln for ln in lines), lines
+    assert any("index 99 past the 7 fields" in ln for ln in lines), lines
 
 
 def test_the_plotjuggler_layout_names_the_same_fields(bag_run):

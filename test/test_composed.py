@@ -119,11 +119,11 @@ def test_nodes_on_one_shared_executor_answer_inside_the_drivers_spin(ros_domain_
             assert time.monotonic() < deadline, "no match inside the process"
             loops[0].wait(0.05)
         for k in range(200):
-            state_pub.publish(codec.encode([float(k), 0.0, 1.0, 2.0, 3.0, 4.0]))
+            state_pub.publish(codec.encode([float(k), 0.0, 1.0, 2.0, 3.0, 4.0, 1.0]))
             buf = loops[0].take(cmd_in, 2.0)
             assert buf is not None and codec.decode(buf)[0] == k
         assert threads == {threading.get_ident()}  # answered in this thread's spin
-        state_pub.publish(codec.encode([-1.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+        state_pub.publish(codec.encode([-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]))
         assert loops[0].take(cmd_in, 0.3) is None  # no exception came out of the spin
         assert hosting.exit_code == EXIT_PEER and not hosting.running
         loops[1].close()

@@ -120,6 +120,31 @@ def _recording(mcap: Path) -> tuple[bool, int, int, int, int]:
             int(counts.get("lost_total", 0)))
 
 
+def _steps_not_applied(mcap: Path) -> int:
+    """The plant_log rows whose state says the step into it did not apply the command due
+    (``command_applied == 0``: late, stale or limited)."""
+    log = mcap_reader.read_arrays(mcap, [LOG]).get(LOG)
+    if log is None or not len(log.data):
+        return 0
+    return int((log.data[:, log.fields.index("command_applied")] == 0.0).sum())
+
+
+def _check_steps_not_applied(mcap: Path, plant_log: str, mode: str) -> None:
+    """A complete recording's ``command_applied`` against the plant's own counts: none in
+    lockstep (no limit in these runs); in realtime at least every safe sample and at most
+    the late and safe ones together."""
+    done = re.search(r"run finished: .*", plant_log)
+    if done is None:  # the plant itself was stopped: no counts to hold it against
+        return
+    late, safe = (int(re.search(rf"\b{name}=(\d+)", done.group(0)).group(1))
+                  for name in ("late", "safe_samples"))
+    unapplied = _steps_not_applied(mcap)
+    if mode == "lockstep":
+        assert unapplied == 0, (unapplied, done.group(0))
+    else:
+        assert safe <= unapplied <= late + safe, (unapplied, done.group(0))
+
+
 def _inject(pid: int, action: str) -> None:
     if action == "SIGKILL":
         os.killpg(pid, signal.SIGKILL)
@@ -200,5 +225,7 @@ def test_fault(tmp_path, ros_env, node, action, mode):
     assert (status == 5) == (lost_total > 0), (status, lost_total, text)
     if status == 5:
         assert "lost_total=" in text, text
+    if finished and lost_total == 0:
+        _check_steps_not_applied(out / "run", (out / "hydraulic_plant.log").read_text(), mode)
     assert "Traceback" not in text + "".join(p.read_text(errors="replace")
                                              for p in out.glob("*.log"))

@@ -161,11 +161,13 @@ def check_measured_and_true(state, log, config, ref, n: int) -> None:
     states = unique_rows(state.data)
     assert np.array_equal(states, logged[:, :STATE.width]), \
         "the recorded state is not plant_log's measured columns"
-    names = STATE.fields[2:]  # y, v, P1, P2
+    names = ("y", "v", "P1", "P2")
     truth = np.column_stack([logged[:, log.fields.index(f"{f}_true")] for f in names])
     for j, f in enumerate(names):
         assert np.array_equal(truth[:n, j], ref[f]), f"{f}_true differs from simulate's {f}"
-    measured = logged[:, 2:STATE.width]
+    measured = np.column_stack([logged[:, log.fields.index(f)] for f in names])
+    # lockstep: every step took the command due (no stroke limit in these runs)
+    assert (logged[:, log.fields.index("command_applied")] == 1.0).all()
     plant = PLANT_CORE.select(config.plant)
     if not (sensors.enabled(plant) or sensors.lagged(plant)):
         assert np.array_equal(measured, truth), "sensors off: measured != true state"

@@ -71,7 +71,7 @@ def write_recording(path: Path, with_clock: bool = True, chunk_size: int = 256 *
                 w.write(clock_topic, encode_clock(next_clock), next_clock, next_clock)
                 next_clock += CLOCK_EVERY_NS
             t = ns * 1e-9
-            w.write(STATE_TOPIC, state.encode([k, t, 1e-3 * k, 0.0, 5e6, 4e6]), ns, ns)
+            w.write(STATE_TOPIC, state.encode([k, t, 1e-3 * k, 0.0, 5e6, 4e6, 1.0]), ns, ns)
             if k % 10 == 0:
                 w.write(REFERENCE_TOPIC, ref.encode([k, t, 0.01, 0.0, 0.0, 0.0]), ns, ns)
 

@@ -427,7 +427,7 @@ def contract_rows(draw):
 
 @fast(150)
 @given(case=contract_rows())
-@example(case=(FIXED_ARRAYS[0], 1, [0.0, -0.0, 5e-324, -1.7976931348623157e308, 1.0, 2.0]))
+@example(case=(FIXED_ARRAYS[0], 1, [0.0, -0.0, 5e-324, -1.7976931348623157e308, 1.0, 2.0, 1.0]))
 def test_raw_array_round_trip(case):
     """``RawArray.encode`` -> ``decode`` / ``decode_rows`` bit for bit; rclpy reads the same
     layout and values from the bytes."""

@@ -318,7 +318,7 @@ def test_gaps_and_restarts_of_the_sample_index_are_counted_and_logged(ros_domain
         codec = RawArray(STATE)
         ks = [*range(0, 10), *range(20, 30), *range(0, 5)]  # 10 lost, then a restart
         for k in ks:
-            state.publish(codec.encode((k, k * SAMPLE_TIME, 0.0, 0.0, 5e6, 5e6)))
+            state.publish(codec.encode((k, k * SAMPLE_TIME, 0.0, 0.0, 5e6, 5e6, 1.0)))
             time.sleep(0.002)
         status.publish(RawArray(PLANT_STATUS).encode(status_row(4, True)))
         for pub in (state, status):

@@ -284,7 +284,8 @@ def test_with_sensors_the_recorded_state_is_what_the_plant_published(tmp_path):
         published=0, state_codec=RawArray(STATE, 1, run), _publish_state=published.append,
         _publish_clock_at=lambda k: None, log_rows=[], log_codec=RawArray(PLANT_LOG, 7, run),
         log_block=RawArray(PLANT_LOG, 3, run), log_pub=SimpleNamespace(publish=blocks.append),
-        _run_slack=lambda: None, run_identity=SimpleNamespace(id=run), sent=plant.measured())
+        _run_slack=lambda: None, run_identity=SimpleNamespace(id=run),
+        sent=(*plant.measured(), 1.0), command_applied=1.0)
     n, changed_at, truth, applied = 40, 17, [], []
     vectors = [plant.sensor_vector.copy()]
     for k in range(n):  # as _run_lockstep: state k, (live change), command, row k, step
@@ -314,8 +315,9 @@ def test_with_sensors_the_recorded_state_is_what_the_plant_published(tmp_path):
     log = mcap_reader.read_arrays(path, [LOG])[LOG]
     assert log.fields == PLANT_LOG.fields and len(log.data) == n + 1
     col = {f: log.data[:, i] for i, f in enumerate(log.fields)}
-    true = np.column_stack([col[f"{f}_true"] for f in STATE.fields[2:]])
-    measured = np.column_stack([col[f] for f in STATE.fields[2:]])
+    true = np.column_stack([col[f"{f}_true"] for f in ("y", "v", "P1", "P2")])
+    measured = np.column_stack([col[f] for f in ("y", "v", "P1", "P2")])
+    assert (col["command_applied"] == 1.0).all()  # lockstep, no limit: every step as due
     assert np.array_equal(true, np.array(truth))
     expected = [sensors.measure(vectors[k > changed_at], k, *row) for k, row in enumerate(truth)]
     assert np.array_equal(measured, np.array(expected))

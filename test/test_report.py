@@ -77,7 +77,8 @@ def write_recording(path: Path, result, params_yaml: Path, batch: int = 10,
     n = result.columns["t"].size
     diag = diagnostics_contract(controller)
     cols = dict(result.columns, k=np.arange(n, dtype=float), fault=np.zeros(n),
-                compute_time=np.zeros(n), param_revision=np.zeros(n))
+                compute_time=np.zeros(n), param_revision=np.zeros(n),
+                command_applied=np.ones(n))
     tables = {c: np.column_stack([cols[f] for f in c.fields])
               for c in (STATE, REFERENCE, COMMAND, diag)}
     if extra_diag_row is not None:

@@ -35,7 +35,7 @@ from axis_common.run_identity import ForeignRun, RunIdentity, RunRows
 pytestmark = [pytest.mark.faults, pytest.mark.untimed]
 
 LAUNCH = str(REPO_ROOT / "scripts" / "launch.sh")
-ROW = (3.0, 0.0015, 0.001, 0.0, 5e6, 5e6)
+ROW = (3.0, 0.0015, 0.001, 0.0, 5e6, 5e6, 1.0)
 
 
 def _serialize(msg) -> bytes:

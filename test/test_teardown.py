@@ -278,7 +278,7 @@ def test_a_run_whose_last_states_never_arrive_is_counted_as_incomplete(tmp_path,
         time.sleep(0.2)
         codec = RawArray(STATE)
         for k in range(10):
-            state.publish(codec.encode((k, k * SAMPLE_TIME, 0.0, 0.0, 5e6, 5e6)))
+            state.publish(codec.encode((k, k * SAMPLE_TIME, 0.0, 0.0, 5e6, 5e6, 1.0)))
         status.publish(RawArray(PLANT_STATUS).encode(status_row(19, True)))
         for pub in (state, status):
             pub.wait_for_all_acked(Duration(seconds=5.0))

@@ -41,7 +41,7 @@ from nodes.node_process import NodeProcess  # noqa: E402
 
 pytestmark = pytest.mark.unit
 
-STATE_ROW = [7.0, 7 * 5e-4, 0.0123, -0.25, 5.1e6, 4.9e6]
+STATE_ROW = [7.0, 7 * 5e-4, 0.0123, -0.25, 5.1e6, 4.9e6, 1.0]
 CONTRACTS = (*FIXED_ARRAYS, DIAGNOSTICS)
 
 
@@ -70,7 +70,7 @@ def test_layout_is_labelled_per_contract(contract, rows):
 
 
 @pytest.mark.parametrize("values", [STATE_ROW, tuple(STATE_ROW), array("d", STATE_ROW),
-                                    [7, 0.0035, 0.0123, -0.25, 5100000, 4900000]])
+                                    [7, 0.0035, 0.0123, -0.25, 5100000, 4900000, 1]])
 def test_round_trips_through_the_wire_format(values):
     want = [float(v) for v in values]
     msg = make_array_message(STATE, 1, values)
@@ -85,7 +85,7 @@ def test_round_trips_through_the_wire_format(values):
 
 
 def test_wrong_lengths_and_row_counts_are_refused():
-    with pytest.raises(ValueError, match="5 values for 1 rows of 6"):
+    with pytest.raises(ValueError, match="5 values for 1 rows of 7"):
         make_array_message(STATE, 1, STATE_ROW[:5])
     for bad in (0, -1):
         with pytest.raises(ValueError):
@@ -116,12 +116,12 @@ def _bad(mutate) -> bytes:
 
 
 @pytest.mark.parametrize("mutate,expected", [
-    (lambda m: setattr(m.layout.dim[1], "label", "k,t,y,v,P2,P1"), "labels"),
+    (lambda m: setattr(m.layout.dim[1], "label", "k,t,y,v,P2,P1,command_applied"), "labels"),
     (lambda m: setattr(m.layout.dim[1], "label", COMMAND.label), "labels"),
     (lambda m: setattr(m.layout.dim[0], "label", "rows"), "samples"),
-    (lambda m: setattr(m.layout.dim[1], "size", 5), "width"),
-    (lambda m: setattr(m, "data", array("d", STATE_ROW[:5])), "5 values"),
-    (lambda m: setattr(m, "data", array("d", STATE_ROW * 2)), "12 values"),
+    (lambda m: setattr(m.layout.dim[1], "size", 6), "width"),
+    (lambda m: setattr(m, "data", array("d", STATE_ROW[:6])), "6 values"),
+    (lambda m: setattr(m, "data", array("d", STATE_ROW * 2)), "14 values"),
     (lambda m: setattr(m.layout, "dim", m.layout.dim[:1]), "1 dimensions"),
     (lambda m: setattr(m.layout, "data_offset", 1), "data_offset"),
 ], ids=["swapped-fields", "other-contract", "dim0-label", "width", "short", "long",
@@ -194,7 +194,7 @@ def _big_endian(dims, values, data_offset=0) -> bytes:
 
 
 def test_big_endian_messages_decode():
-    buf = _big_endian((("samples", 1, 6), (STATE.label, 6, 6)), STATE_ROW)
+    buf = _big_endian((("samples", 1, 7), (STATE.label, 7, 7)), STATE_ROW)
     layout, data = decode_array(buf)
     assert layout.byteorder == ">" and data.tolist() == STATE_ROW
     rows, problem = decode_rows(buf, STATE)
@@ -207,7 +207,7 @@ def test_sample_time_reader_follows_changing_row_counts():
     read = SampleTimeReader()
     for k in (0, 1, 17, 3999, 80000):
         rows = 1 + k % 10
-        values = [v for j in range(rows) for v in (k + j, (k + j) * 5e-4, 0.5, 0.0, 1.0, 2.0)]
+        values = [v for j in range(rows) for v in (k + j, (k + j) * 5e-4, 0.5, 0.0, 1.0, 2.0, 1.0)]
         buf = serialize_message(make_array_message(STATE, rows, values))
         assert read(buf) == int(round(k * 5e-4 * 1e9)), k
         assert read.head(buf) == (k, int(round(k * 5e-4 * 1e9)), rows)
@@ -300,7 +300,7 @@ def test_lockstep_echo_through_the_loop(graph):
     while graph["loop"].take(graph["out"], 0.5) is not None:
         pass
     for k in range(1, 301):
-        row = [float(k), k * 5e-4, 1e-3 * k, -0.5, 5e6 + k, 4e6 - k]
+        row = [float(k), k * 5e-4, 1e-3 * k, -0.5, 5e6 + k, 4e6 - k, 1.0]
         got = _round_trip(graph, row)
         assert got is not None, f"lost sample {k}"
         rows, problem = decode_rows(got, STATE)
@@ -310,7 +310,7 @@ def test_lockstep_echo_through_the_loop(graph):
 @pytest.mark.graph
 def test_bad_message_is_refused_and_the_node_keeps_running(graph, echo):
     bad = make_array_message(STATE, 1, STATE_ROW)
-    bad.layout.dim[1].label = "k,t,y,v,P2,P1"
+    bad.layout.dim[1].label = "k,t,y,v,P2,P1,command_applied"
     graph["pub"].publish(bad)
     reason = _error_text(graph)
     assert reason is not None and "labels" in reason and STATE.name in reason

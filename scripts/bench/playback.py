@@ -67,7 +67,7 @@ def write_recording(path: Path, n: int) -> np.ndarray:
             while next_clock <= ns:
                 w.write("/clock", encode_clock(next_clock), next_clock, next_clock)
                 next_clock += CLOCK_EVERY_NS
-            w.write(STATE_TOPIC, state.encode([k, ns * 1e-9, 1e-3 * k, 0.0, 5e6, 4e6]), ns, ns)
+            w.write(STATE_TOPIC, state.encode([k, ns * 1e-9, 1e-3 * k, 0.0, 5e6, 4e6, 1.0]), ns, ns)
     return times
 
 

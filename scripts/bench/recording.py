@@ -231,7 +231,7 @@ def _child(role: str, samples: int, depth: int) -> int:
             if k % 10 == 0:
                 publish_ref(ref.encode(ref_rows))
                 publish_clock(encode_clock(int(round(t * 1e9))))
-            publish_state(state.encode([k, t, 0.0, 0.0, 5e6, 4e6]))
+            publish_state(state.encode([k, t, 0.0, 0.0, 5e6, 4e6, 1.0]))
             while True:
                 got = loop.take(sub, 5.0)
                 if got is None:
@@ -247,7 +247,7 @@ def _child(role: str, samples: int, depth: int) -> int:
         values = [0.0] * PLANT_STATUS.width
         values[0], values[PLANT_STATUS.index("finished")] = k, 1.0
         status_pub.publish(RawArray(PLANT_STATUS).encode(values))
-        publish_state(state.encode([-1.0, 0, 0, 0, 0, 0]))
+        publish_state(state.encode([-1.0, 0, 0, 0, 0, 0, 1.0]))
         time.sleep(0.3)
     loop.close()
     node.destroy_node()

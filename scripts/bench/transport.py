@@ -108,7 +108,7 @@ def _child(role: str, variant: str, samples: int, tag: str) -> int:
     out_topic, in_topic = (PING_TOPIC, PONG_TOPIC) if role == "ping" else (PONG_TOPIC, PING_TOPIC)
     pub = node.create_publisher(Float64MultiArray, out_topic, qos)
     codec = RawArray(STATE, 1)
-    values = [0.0, 0.0, 0.01, 0.2, 5e6, 4e6]
+    values = [0.0, 0.0, 0.01, 0.2, 5e6, 4e6, 1.0]
 
     def pack(_msg, vals):
         return codec.encode(vals)
@@ -290,7 +290,7 @@ def _idle_child(seconds: float) -> int:
         while (pub.get_subscription_count() < 1 or full.publisher_count() < 1) \
                 and time.monotonic() < deadline:
             loop.wait(0.05)
-        pub.publish(RawArray(STATE, 1).encode([0.0, 0.0, 0.01, 0.2, 5e6, 4e6]))
+        pub.publish(RawArray(STATE, 1).encode([0.0, 0.0, 0.01, 0.2, 5e6, 4e6, 1.0]))
         while not len(full) and time.monotonic() < deadline:
             loop.wait(0.05)
         if not len(full):

@@ -41,7 +41,7 @@ def main() -> int:
         law_values = core_group(name).preset("default")
         make_law(law_values).warm_up()
         law_values.update(delay_compensation=1, velocity_source="estimated")
-        Predictor(law_values).predict(0.0, 0.0, 0.0, 5e6, 5e6)
+        Predictor(law_values).predict(0.0, 0.0, 0.0, 5e6, 5e6, 1.0)
         compiled(law_state)(pack_source(law_values), 0.0, 0.0, 5e6, 5e6)
         for sets in ([], front):
             simulate(resolve(controller=name, sets=sets), 0.01)

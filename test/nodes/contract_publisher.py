@@ -85,7 +85,7 @@ def sample_rows(source: str, samples: int) -> dict[str, np.ndarray]:
     cfg = sim_config(samples)
     res = simulate(cfg, samples * SAMPLE_TIME)
     cols = dict(res.columns, k=k, fault=np.zeros(samples), compute_time=np.zeros(samples),
-                param_revision=np.zeros(samples))
+                param_revision=np.zeros(samples), command_applied=np.ones(samples))
     for c in (STATE, REFERENCE, COMMAND, DIAGNOSTICS):
         out[c.name] = np.column_stack([cols[f] for f in c.fields])
     return out

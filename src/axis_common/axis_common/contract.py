@@ -85,8 +85,13 @@ _KT = (("k", "1"), ("t", "s"))
 
 STATE = ArrayContract(
     "state",
-    *_fields(*_KT, ("y", "m"), ("v", "m/s"), ("P1", "Pa"), ("P2", "Pa")),
-    "Plant state at sample k (published by the plant, before integrating to k+1)",
+    *_fields(*_KT, ("y", "m"), ("v", "m/s"), ("P1", "Pa"), ("P2", "Pa"),
+             ("command_applied", "1")),
+    "Plant state at sample k (published by the plant, before integrating to k+1); "
+    "command_applied = 1 if the step from k-1 to k applied the command due for it, 0 if the "
+    "valve held an older one (the due command came late or not at all) or the safe command "
+    "(a safety limit, a stale command), nan if not known (a source that cannot tell): the "
+    "controller's predictor learns only from steps whose command it knows",
 )
 
 REFERENCE = ArrayContract(
@@ -104,12 +109,13 @@ COMMAND = ArrayContract(
 
 PLANT_LOG = ArrayContract(
     "plant_log",
-    *_fields(*_KT, ("y", "m"), ("v", "m/s"), ("P1", "Pa"), ("P2", "Pa"), ("u", "V"),
+    *_fields(*_KT, ("y", "m"), ("v", "m/s"), ("P1", "Pa"), ("P2", "Pa"),
+             ("command_applied", "1"), ("u", "V"),
              ("y_true", "m"), ("v_true", "m/s"), ("P1_true", "Pa"), ("P2_true", "Pa")),
     "The plant's own record, in blocks of log_batch rows for the recorder (which then needs no "
     "reader on the 2 kHz control topics): the state of sample k as the sensors measured it "
-    "(y, v, P1, P2: exactly the row published on state, which the recorder rebuilds from these "
-    "first columns), the command u the plant applied from k to k+1 (nan after the last state: "
+    "(y, v, P1, P2 and command_applied: exactly the row published on state, which the recorder "
+    "rebuilds from these first columns), the command u the plant applied from k to k+1 (nan after the last state: "
     "none), then the simulator's true state of sample k (y_true ... P2_true), kept beside it "
     "only for checking: a real axis has no such columns")
 

@@ -115,12 +115,14 @@ def steady_start(duration: float, steady_window: float, sample_time: float) -> i
 
 
 def new_ring(delays, width: int | None = None) -> np.ndarray:
-    """``(lanes, 2 + width)`` command-delay FIFOs ``[head, d, d zeros (0 V)...]`` for the
-    delays ``d`` of the lanes (whole samples >= 0)."""
+    """``(lanes, 3 + width)`` command-delay FIFOs ``[head, d, applied, d zeros (0 V)...]`` for
+    the delays ``d`` of the lanes (whole samples >= 0); ``applied`` is the next state's
+    ``command_applied`` (1: the last step applied its due command; 0: the safety guard's)."""
     delays = np.asarray(delays, dtype=np.int64).reshape(-1)
     width = int(delays.max(initial=0)) if width is None else width
-    ring = np.zeros((delays.size, 2 + width))
+    ring = np.zeros((delays.size, 3 + width))
     ring[:, 1] = delays
+    ring[:, 2] = 1.0
     return ring
 
 
@@ -178,7 +180,7 @@ def closed_loop(law_code, pv, sv, rv, gv, ls, x, ss, ring, pred, vs, cv, k0, k1,
     ``vs``, :func:`ppc_controller.velocity.law_state`); ``ls`` the law state and ``x`` the
     axis state (:data:`axis_common.physics.AXIS_STATE`, ``x[0:4] = y, v, P1, P2``, stepped
     by :func:`axis_common.physics.axis_step`) (all advanced in place); ``ring`` the command
-    delay ``[head, d, d commands...]`` (:func:`new_ring`); ``pred`` the packed delay
+    delay ``[head, d, applied, d commands...]`` (:func:`new_ring`); ``pred`` the packed delay
     compensation (:mod:`ppc_controller.predictor`; when on, the law gets the state predicted
     for ``t_{k+1}`` and the reference of ``t_{k+1}``); ``cv`` the controller's valve-lag term
     (:mod:`ppc_controller.valve_compensation`: the command sent, recorded and accumulated is
@@ -211,7 +213,7 @@ def closed_loop(law_code, pv, sv, rv, gv, ls, x, ss, ring, pred, vs, cv, k0, k1,
         my, mv, mp1, mp2 = law_state(vs, my, mv, mp1, mp2)
         if compensate:
             tl = (k + pred[_PRED_LEAD]) * sample_time
-            ly, lv, lp1, lp2 = predict(pred, t, my, mv, mp1, mp2)
+            ly, lv, lp1, lp2 = predict(pred, t, my, mv, mp1, mp2, ring[2])
             lr, lr_dot, lr_ddot = reference_eval(rv, tl)
             u = law_step(law_code, gv, ls, diag, fault, tl, ly, lv, lp1, lp2, lr, lr_dot,
                          lr_ddot)
@@ -231,11 +233,12 @@ def closed_loop(law_code, pv, sv, rv, gv, ls, x, ss, ring, pred, vs, cv, k0, k1,
             acc[_VIOL] = diag[viol_index]
         if d > 0:  # FIFO: apply the command of sample k - d
             head = int(ring[0])
-            u_now = ring[2 + head]
-            ring[2 + head] = u
+            u_now = ring[3 + head]
+            ring[3 + head] = u
             ring[0] = (head + 1) % d
             u = u_now
         u, limit = guard(gd, y, v, u)
+        ring[2] = 1.0 if limit == 0 else 0.0  # the next state's command_applied
         if limit != 0:
             if not hold:
                 return k - k0 + 1, PLANT_FAULT, LIMIT_BASE + limit, t

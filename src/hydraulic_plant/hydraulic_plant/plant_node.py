@@ -21,7 +21,7 @@ from std_msgs.msg import Float64MultiArray
 from axis_common.codec import RawArray, encode_clock
 from axis_common.contract import (CLOCK_TOPIC, COMMAND, PLANT_LOG, PLANT_STATUS, REFERENCE,
                                   SAMPLE_CLOCK, STATE, first_block_rows, sample_time_of)
-from axis_common.stroke import limit_text
+from axis_common.stroke import NO_LIMIT, limit_text
 from axis_common.node_support import (EXIT_FAULT, EXIT_FOREIGN, EXIT_OK, EXIT_PEER,
                                       FAULT_FOREIGN, FAULT_INTERRUPTED, FAULT_PEER,
                                       FAULT_LIMIT, FAULT_PLANT, WRITER_DEPTH, Interrupted,
@@ -99,7 +99,9 @@ class PlantNode(NodeBase):
         self.log_block = RawArray(PLANT_LOG, first_block_rows(PLANT_LOG.name, self.log_batch),
                                   run_id)
         self.log_rows: list[float] = []
-        self.sent = self.plant.measured()  # the state last published (_state)
+        #: the state row's command_applied: the step into this sample applied its due command
+        self.command_applied = 1.0
+        self.sent = (*self.plant.measured(), 1.0)  # the state last published (_state)
         # realtime, once the schedule runs: publications held for the slack of the sample
         # (docs/NODES.md, "The plant node")
         self.in_slack = False
@@ -151,8 +153,10 @@ class PlantNode(NodeBase):
     def _state(self, k: int) -> None:
         # the state itself unless sensor.* are set; kept for plant_log row k (_log): a live
         # sensor.* change before it would make measured() give another value for sample k
-        self.sent = y, v, p1, p2 = self.plant.measured()
-        self._publish_state(self.state_codec.encode((k, sample_time_of(k, self.T), y, v, p1, p2)))
+        y, v, p1, p2 = self.plant.measured()
+        self.sent = y, v, p1, p2, ok = y, v, p1, p2, self.command_applied
+        self._publish_state(self.state_codec.encode((k, sample_time_of(k, self.T), y, v, p1, p2,
+                                                     ok)))
         self.published += 1
         if k % self.clock_divider == 0:
             if self.in_slack:
@@ -431,6 +435,7 @@ class PlantNode(NodeBase):
                 live.take_pending()
             tick(now())
             u = guarded(u)
+            self.command_applied = 1.0 if plant.limit == NO_LIMIT else 0.0
             if plant.limit != self.limit_shown:
                 self._limit_episode(k)
             log(k, u)
@@ -504,10 +509,12 @@ class PlantNode(NodeBase):
                 publish_held()
             self.check_ok()
             j = k - d  # the command due at this step
+            on_time = True
             if j >= 0:
                 if j < len(arrived) and arrived[j]:
                     u = commands[j]
                 else:  # late: the valve holds the last command applied
+                    on_time = False
                     self.late += 1
                     late_pending.add(j)
                     if now() - deadline < T:  # on schedule, not catching up after a stall
@@ -519,6 +526,8 @@ class PlantNode(NodeBase):
                 safe_since = self._safe_episode(k, stale, safe_since)
             stats.tick(now())
             applied = plant.guarded(0.0 if stale else u)
+            self.command_applied = 1.0 if on_time and not stale and plant.limit == NO_LIMIT \
+                else 0.0
             if plant.limit != self.limit_shown:
                 self._limit_episode(k)
             self._log(k, applied)

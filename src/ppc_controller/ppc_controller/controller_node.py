@@ -45,7 +45,8 @@ _FINISH_S = 1.0      # after the final status: how long to wait for states still
 _I_STATUS_FAULT = PLANT_STATUS.index("fault")
 _I_STATUS_FINISHED = PLANT_STATUS.index("finished")
 #: positions of the fields the node reads, from the contract by name
-_I_Y, _I_V, _I_P1, _I_P2 = (STATE.index(f) for f in ("y", "v", "P1", "P2"))
+_I_Y, _I_V, _I_P1, _I_P2, _I_OK = (STATE.index(f) for f in ("y", "v", "P1", "P2",
+                                                              "command_applied"))
 _I_K, _I_R, _I_RD, _I_RDD = (REFERENCE.index(f) for f in ("k", "r", "r_dot", "r_ddot"))
 
 
@@ -371,7 +372,7 @@ class ControllerNode(NodeBase):
         c0 = now()
         try:
             if self.front:
-                u = self._compute_front(k, values, i, ref)
+                u = self._compute_front(k, values, i, ref, command)
             else:
                 u = law.compute(t, values[i + _I_Y], values[i + _I_V], values[i + _I_P1],
                                 values[i + _I_P2], ref[0], ref[1], ref[2])
@@ -408,18 +409,24 @@ class ControllerNode(NodeBase):
             self._bind_run()
             self.get_logger().info(f"run id {self.run_identity.id} (the plant's)")
 
-    def _compute_front(self, k: int, values, i: int, ref) -> float:
+    def _compute_front(self, k: int, values, i: int, ref, command: bool = True) -> float:
         """The command of sample ``k`` (state row at ``values[i:]``) through the front end,
         in the order of the compiled loop: the velocity source (:mod:`ppc_controller.velocity`),
         then, with delay compensation, the state predicted for ``t_{k+1}`` and the reference
-        of ``k + 1`` (``ref`` is that one; :mod:`ppc_controller.predictor`)."""
+        of ``k + 1`` (``ref`` is that one; :mod:`ppc_controller.predictor`). A command that
+        will not be sent (``command`` false: a newer state is queued) leaves the one in
+        flight held."""
         y, v, p1, p2 = self._law_state(self.velocity, values[i + _I_Y], values[i + _I_V],
                                        values[i + _I_P1], values[i + _I_P2])
         if not self.predictor.enabled:
             return self.law.compute(sample_time_of(k, self.T), y, v, p1, p2, *ref)
-        y, v, p1, p2 = self.predictor.predict(sample_time_of(k, self.T), y, v, p1, p2)
+        y, v, p1, p2 = self.predictor.predict(sample_time_of(k, self.T), y, v, p1, p2,
+                                              values[i + _I_OK])
         u = self.law.compute(sample_time_of(k + self.lead, self.T), y, v, p1, p2, *ref)
-        self.predictor.sent(u)
+        if command:
+            self.predictor.sent(u)
+        else:
+            self.predictor.held()
         return u
 
     def _await_readers(self, timeout_s: float = 1.0) -> None:

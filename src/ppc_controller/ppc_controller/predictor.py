@@ -73,17 +73,19 @@ FLOW_SCALE_RANGE = (0.5, 2.0)
 #: flight [V], the load force estimate [N], the flow gain scale estimate [1] with its
 #: least-squares sums [Pa^2], the pressures measured at the last sample, predicted for this
 #: one, and predicted for this one with no command [Pa] (whether that exists), then the last
-#: forced and measured changes the next sample is differenced against [Pa].
+#: forced and measured changes the next sample is differenced against [Pa], the command
+#: before the last, the samples the law looks ahead, and whether the step into the last
+#: measurement applied its command (``command_applied`` of the last state row).
 PREDICTOR_VECTOR = ("delay_compensation", "delay_compensation_gain",
                     "delay_compensation_adaptation", "flow_gain_nominal", "v_predicted",
                     "has_prediction", "u_in_flight", "load_force", "flow_scale",
                     "flow_scale_information", "flow_scale_residual", "p1_last", "p2_last",
                     "p1_predicted", "p2_predicted", "p1_unforced", "p2_unforced",
                     "has_unforced", "has_difference", "f1_last", "f2_last", "m1_last",
-                    "m2_last", "u_before", "lead") + tuple(f"model.{name}" for name in PLANT_VECTOR)
+                    "m2_last", "u_before", "lead", "applied_before") + tuple(f"model.{name}" for name in PLANT_VECTOR)
 (_ON, _GAIN, _RATE, _KQ0, _VP, _HAS, _U, _F, _S, _SR, _SC, _P1L, _P2L, _P1P, _P2P, _P10,
- _P20, _HAS0, _HASD, _F1L, _F2L, _M1L, _M2L, _U2, _LEAD) = range(25)
-_MODEL = 25
+ _P20, _HAS0, _HASD, _F1L, _F2L, _M1L, _M2L, _U2, _LEAD, _OKP) = range(26)
+_MODEL = 26
 _RUNNING = slice(_VP, _U2 + 1)  # what a live change keeps
 _S_MIN, _S_MAX = FLOW_SCALE_RANGE
 _I_F = _MODEL + PLANT_VECTOR.index("load_force.offset")
@@ -122,6 +124,7 @@ def pack(law_inputs: Mapping[str, object]) -> np.ndarray:
     out[_KQ0] = out[_I_KQ]
     out[_F] = out[_I_F]
     out[_S] = 1.0
+    out[_OKP] = 1.0
     out[_SR] = (_QUIET * out[_I_PS]) ** 2  # the initial scale 1 weighs one quiet sample
     return out
 
@@ -134,20 +137,28 @@ def repack(vector: np.ndarray, law_inputs: Mapping[str, object]) -> np.ndarray:
 def rerun(out: np.ndarray, vector: np.ndarray) -> np.ndarray:
     """``out`` (a new :func:`pack`) with the running state of ``vector``."""
     out[_RUNNING] = vector[_RUNNING]
+    out[_OKP] = vector[_OKP]
     out[_I_F] = out[_F]
     out[_I_KQ] = out[_KQ0] * out[_S]
     return out
 
 
 @njit(cache=True, error_model="numpy")
-def predict(pv, t, y, v, p1, p2):
+def predict(pv, t, y, v, p1, p2, applied):
     """``(y, v, P1, P2)`` predicted ``measurement_delay + delay_compensation`` samples on from
     the measured state at ``t`` and the commands in flight (with 2, the one before the last,
     then the last: a late sensor and one sample of delay, or two samples of delay);
     first the load estimate takes the last prediction's velocity error and the flow gain
     scale the last sample's pressure change (both of the first sample predicted: the next
-    measurement). The running state in ``pv`` is advanced in place."""
-    if pv[_HAS] != 0.0:
+    measurement), but only if the step into the measurement applied the command the
+    prediction assumed: ``applied`` is the state row's ``command_applied`` (0: the valve held
+    another command, a late one or the safe one; 1 or nan: as sent), taken a sample later with
+    ``measurement_delay = 1``. The running state in ``pv`` is advanced in place."""
+    if pv[_ON] != pv[_LEAD]:  # a late sensor: its measurement is of the step before
+        applied, pv[_OKP] = pv[_OKP], applied
+    if pv[_HAS] != 0.0 and applied == 0.0:  # the model's step was not the plant's
+        pv[_HASD] = 0.0  # no learning from it; the differences start afresh
+    elif pv[_HAS] != 0.0:
         pv[_F] += pv[_GAIN] * pv[_I_M] * (v - pv[_VP]) / pv[_I_T]
         if pv[_RATE] != 0.0 and pv[_HAS0] != 0.0:
             _learn_scale(pv, p1, p2)
@@ -222,12 +233,17 @@ class Predictor:
         thread): the running state is carried over into ``packed``."""
         self.vector = rerun(packed, self.vector)
 
-    def predict(self, t: float, y: float, v: float, p1: float, p2: float):
-        return self._predict(self.vector, t, y, v, p1, p2)
+    def predict(self, t: float, y: float, v: float, p1: float, p2: float,
+                applied: float = 1.0):
+        return self._predict(self.vector, t, y, v, p1, p2, applied)
 
     def sent(self, u: float) -> None:
         self.vector[_U2] = self.vector[_U]
         self.vector[_U] = u
+
+    def held(self) -> None:
+        """No command sent this sample: the valve holds the one in flight a sample more."""
+        self.vector[_U2] = self.vector[_U]
 
     def estimates(self) -> dict:
         """What the prediction has learned: the lumped load force [N] and the valve's flow
