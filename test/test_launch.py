@@ -20,6 +20,7 @@ from ros_helpers import REPO_ROOT
 
 pytest.importorskip("rclpy")
 
+from axis_common.contract import STATE  # noqa: E402
 from axis_runtime import mcap_reader  # noqa: E402
 from test_nodes_lockstep import unique_rows  # noqa: E402
 
@@ -78,7 +79,7 @@ def test_short_run_leaves_recording_parameters_and_logs(tmp_path, ros_domain_id)
         result.stdout
     arrays = mcap_reader.read_arrays(out / "run")
     assert not arrays.truncated
-    assert unique_rows(arrays["/axis/state"].data).shape == (2001, 6)
+    assert unique_rows(arrays["/axis/state"].data).shape == (2001, STATE.width)
     meta = mcap_reader.read_metadata(out / "run")["run"]
     assert (meta["scenario"], meta["controller"], meta["preset"]) == ("step", "aappc", "default")
     assert meta["hydraulic_plant/run_mode"] == "lockstep"
