@@ -32,6 +32,7 @@ from ppc_controller.parameters import CONTROLLER_CORE
 from ppc_controller.predictor import Predictor
 from ppc_controller.registry import core_group, make_law
 from reference_loop import _rk4, initial_state, step_reference
+from test_plant_model import ref_rhs
 from test_control_law import Direct
 from test_pid import Reference as PidReference
 
@@ -144,7 +145,9 @@ class PredictorReference:
     law's physical values, the plant defaults' constant Section 4 parts (every sine amplitude
     0), the load force ``f_hat`` (from Table 1's 300 N, ``f_hat += gain m (v_k - v_hat_k) / T``
     with ``v_hat_k`` the velocity the last prediction gave) and ``k_q`` times the flow scale
-    ``s``. Two samples predicted: the command before the last, then the last.
+    ``s``. Two samples predicted: the command before the last, then the last. With
+    ``delay_compensation_start = at_rest`` the first state sets ``f_hat`` so that Eq. (1)
+    gives it no acceleration: ``f_hat -= m v'`` once (``ref_rhs`` with 0 V).
 
     The flow scale: per sample and chamber ``f`` = the pressure change the command in flight
     made in the model (prediction minus the prediction with 0 V, brought to scale 1 by
@@ -157,6 +160,7 @@ class PredictorReference:
     def __init__(self, law):
         self.T, self.m = law["sample_time"], law["load_mass"]
         self.gain = law["delay_compensation_gain"]
+        self.at_rest = law["delay_compensation_start"] == "at_rest"
         self.rate = law["delay_compensation_adaptation"]
         self.steps = int(law["delay_compensation"]) + int(law["measurement_delay"])
         model = dict(PLANT_CORE.preset("default"))
@@ -178,6 +182,10 @@ class PredictorReference:
 
     def predict(self, y, v, p1, p2):
         x = np.array([y, v, p1, p2])
+        if self.v_pred is None and self.at_rest:  # the first state, held at rest
+            p = dict(self.model)
+            p["load_force.offset"], p["flow_gain"] = self.f, self.kq0 * self.s
+            self.f -= self.m * ref_rhs(p, 0.0, x, 0.0)[1]
         if self.v_pred is not None:
             self.f += self.gain * self.m * (v - self.v_pred) / self.T
             if self.rate and self.p_unforced is not None:

@@ -36,7 +36,8 @@ def _open_loop(late: set[int], flag: bool, measurement_delay: int = 0):
     the predictor gets the state of the sample before (from sample 1 on), and the flag of the
     step into the present one, as the plant publishes it."""
     values = core_group("aappc").preset("default")
-    values.update(delay_compensation=1, measurement_delay=measurement_delay)
+    values.update(delay_compensation=1, measurement_delay=measurement_delay,
+                  delay_compensation_start="nominal")
     plant = HydraulicPlant({**PLANT_CORE.preset("default"), **model_values(values)})
     predictor = Predictor(values)
     T = plant.sample_time

@@ -41,7 +41,7 @@ def _law_inputs(**changes):
 
 
 def test_an_exact_model_predicts_the_next_state_bit_for_bit():
-    inputs = _law_inputs()
+    inputs = _law_inputs(delay_compensation_start="nominal")
     plant = HydraulicPlant(_plant_values(inputs))  # the plant is the controller's model
     predictor = Predictor(inputs)
     T = plant.sample_time
@@ -110,7 +110,8 @@ def test_without_adaptation_the_valve_stays_nominal():
 
 @pytest.mark.parametrize("gain", [0.2, 1.0])
 def test_an_unknown_load_force_is_learned(gain):
-    inputs = _law_inputs(delay_compensation_gain=gain)
+    # from the nominal load: the learning itself (at_rest would start at the load)
+    inputs = _law_inputs(delay_compensation_gain=gain, delay_compensation_start="nominal")
     values = _plant_values(inputs)
     values["load_force.offset"] = 1300.0  # 1000 N more than the model's Table 1 value
     plant = HydraulicPlant(values)
@@ -206,3 +207,38 @@ def test_the_realtime_timing_with_a_servo_valve_is_predicted_two_samples():
             steady_window=2.0)
         assert result.ok and result.metrics["bounds_held"], (scenario, result.status)
         assert result.metrics["max_abs_z1"] < target, (scenario, result.metrics["max_abs_z1"])
+
+
+def test_a_run_starts_with_the_load_that_holds_the_axis_at_rest():
+    """``delay_compensation_start = at_rest`` (the default): a plant at rest against a load
+    the model does not know (1500 N, its pressures balancing it) gives the load estimate of
+    that load at the first state (within the 1 mPa rounding of the pressures: 1e-6 N), where
+    ``nominal`` starts from Table 1's 300 N."""
+    inputs = _law_inputs()
+    plant = HydraulicPlant({**_plant_values(inputs), "load_force.offset": 1500.0})
+    for start, want in (("at_rest", 1500.0), ("nominal", 300.0)):
+        predictor = Predictor({**inputs, "delay_compensation_start": start})
+        predictor.predict(0.0, *plant.state)
+        assert predictor.vector[_LOAD] == pytest.approx(want, abs=1e-6), start
+
+
+@pytest.mark.parametrize("scenario", ["step", "sine"])
+def test_a_heavy_load_at_the_start_of_a_realtime_run_is_held(scenario):
+    """The realtime timing with a 300 Hz servo valve (delay_compensation 2) and a 1500 N load
+    on a 45 kg axis (a corner of the real-axis envelope): starting from the nominal load the
+    predicted state moves, the commands swing from sample to sample and AAPPC leaves a bound
+    within 10 ms (measured: 7.5 ms); starting at rest it holds every bound."""
+    sets = ["hydraulic_plant/command_delay=1", "ppc_controller/delay_compensation=2",
+            "hydraulic_plant/load_force.offset=1500.0", "hydraulic_plant/load_force.amplitude=0",
+            "hydraulic_plant/load_mass=45.0", "hydraulic_plant/valve.natural_frequency=300.0",
+            "ppc_controller/valve_compensation.natural_frequency=300.0",
+            "hydraulic_plant/valve.damping_ratio=0.9", "ppc_controller/valve_compensation.damping=0.9",
+            "reference_gen/step.high=0.001", "reference_gen/sine.amplitude=0.001"]
+    results = {}
+    for start in ("at_rest", "nominal"):
+        config = resolve("default", None, sets + [f"ppc_controller/delay_compensation_start={start}"],
+                         scenario)
+        results[start] = simulate(config, 0.5)
+    assert results["at_rest"].ok and results["at_rest"].metrics["bounds_held"], \
+        results["at_rest"].status
+    assert not results["nominal"].ok and results["nominal"].fault_time < 0.01

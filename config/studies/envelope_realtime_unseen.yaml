@@ -11,11 +11,14 @@ seed: 31337
 draws: 150
 corners: 48
 nominal: true
+# The predictor starts from the nominal load (delay_compensation_start: nominal), as these
+# results were measured before the at-rest start became the default (docs/CONTROLLER.md,
+# "The controller's front end").
 controllers:
-  aappc: {controller_type: aappc, set: {delay_compensation: 1}}
-  aac: {controller_type: aac, set: {delay_compensation: 1}}
-  aappc_nominal_valve: {controller_type: aappc, set: {delay_compensation: 1, delay_compensation_adaptation: 0.0}}
-  aac_nominal_valve: {controller_type: aac, set: {delay_compensation: 1, delay_compensation_adaptation: 0.0}}
+  aappc: {controller_type: aappc, set: {delay_compensation: 1, delay_compensation_start: nominal}}
+  aac: {controller_type: aac, set: {delay_compensation: 1, delay_compensation_start: nominal}}
+  aappc_nominal_valve: {controller_type: aappc, set: {delay_compensation: 1, delay_compensation_adaptation: 0.0, delay_compensation_start: nominal}}
+  aac_nominal_valve: {controller_type: aac, set: {delay_compensation: 1, delay_compensation_adaptation: 0.0, delay_compensation_start: nominal}}
 scenarios:
   step:
     set: {scenario: step, step.low: 0.0}

@@ -20,7 +20,7 @@ from axis_common.jit import compiled
 from axis_common.paramspec import ParamError, ParamGroup, ParamSpec
 from . import predictor
 from .predictor import (DELAY_COMPENSATION, MEASUREMENT_DELAY, DELAY_COMPENSATION_ADAPTATION,
-                        DELAY_COMPENSATION_GAIN)
+                        DELAY_COMPENSATION_GAIN, DELAY_COMPENSATION_START)
 from .velocity import VELOCITY_SPECS
 from .valve_compensation import VALVE_COMPENSATION_SPECS
 
@@ -115,7 +115,7 @@ VALVE_COMMAND_LIMIT = ParamSpec(
 #: What every law gets besides its own parameters (declared once, shared by every law).
 LAW_INPUTS: tuple[ParamSpec, ...] = (SAMPLE_TIME, VALVE_COMMAND_LIMIT) + PHYSICAL + (
     DELAY_COMPENSATION, MEASUREMENT_DELAY, DELAY_COMPENSATION_GAIN,
-    DELAY_COMPENSATION_ADAPTATION)
+    DELAY_COMPENSATION_ADAPTATION, DELAY_COMPENSATION_START)
 
 
 def _value_type(name: str, fields: Iterable[tuple[str, type]], module: str, doc: str,

@@ -15,11 +15,11 @@ import numpy as np
 from axis_common.common_params import PHYSICAL
 from axis_common.jit import compiled, njit
 from axis_common.paramspec import ParamSpec
-from axis_common.physics import PLANT_VECTOR, pack as pack_plant, plant_step
+from axis_common.physics import PLANT_VECTOR, derivatives, pack as pack_plant, plant_step
 from axis_common.physics_params import AXIS_MODEL
 
 __all__ = ["DELAY_COMPENSATION", "MEASUREMENT_DELAY", "DELAY_COMPENSATION_GAIN",
-           "DELAY_COMPENSATION_ADAPTATION", "FLOW_SCALE_RANGE", "MAX_PREDICTED",
+           "DELAY_COMPENSATION_ADAPTATION", "DELAY_COMPENSATION_START", "FLOW_SCALE_RANGE", "MAX_PREDICTED",
            "PREDICTOR_VECTOR", "model_values", "within_two_samples", "pack", "repack", "predict",
            "sent", "Predictor"]
 
@@ -48,6 +48,13 @@ DELAY_COMPENSATION_ADAPTATION = ParamSpec(
     "estimate of the valve flow gain scale (the pressure change a command makes in the "
     "plant, beta_e k_q sqrt(dP), over the model's; 0 = predict with the nominal k_q)",
     min=0.0, max=1.0)
+
+DELAY_COMPENSATION_START = ParamSpec(
+    "delay_compensation_start", "at_rest", "",
+    "Predictor: the load force estimate at the first state of a run: at_rest = the force that "
+    "holds the measured state without acceleration (Eq. 1 with v' = 0) (a run starts from rest against whatever "
+    "load the axis carries), nominal = the model's load force (Table 1's f)",
+    choices=("at_rest", "nominal"), read_only=True)
 
 #: the most samples :func:`predict` looks ahead of the measurement
 MAX_PREDICTED = 2
@@ -82,10 +89,10 @@ PREDICTOR_VECTOR = ("delay_compensation", "delay_compensation_gain",
                     "flow_scale_information", "flow_scale_residual", "p1_last", "p2_last",
                     "p1_predicted", "p2_predicted", "p1_unforced", "p2_unforced",
                     "has_unforced", "has_difference", "f1_last", "f2_last", "m1_last",
-                    "m2_last", "u_before", "lead", "applied_before") + tuple(f"model.{name}" for name in PLANT_VECTOR)
+                    "m2_last", "u_before", "lead", "applied_before", "start_at_rest") + tuple(f"model.{name}" for name in PLANT_VECTOR)
 (_ON, _GAIN, _RATE, _KQ0, _VP, _HAS, _U, _F, _S, _SR, _SC, _P1L, _P2L, _P1P, _P2P, _P10,
- _P20, _HAS0, _HASD, _F1L, _F2L, _M1L, _M2L, _U2, _LEAD, _OKP) = range(26)
-_MODEL = 26
+ _P20, _HAS0, _HASD, _F1L, _F2L, _M1L, _M2L, _U2, _LEAD, _OKP, _REST) = range(27)
+_MODEL = 27
 _RUNNING = slice(_VP, _U2 + 1)  # what a live change keeps
 _S_MIN, _S_MAX = FLOW_SCALE_RANGE
 _I_F = _MODEL + PLANT_VECTOR.index("load_force.offset")
@@ -120,6 +127,7 @@ def pack(law_inputs: Mapping[str, object]) -> np.ndarray:
     head[_ON] = head[_LEAD] + float(int(law_inputs["measurement_delay"]))  # samples predicted
     head[_GAIN] = float(law_inputs["delay_compensation_gain"])
     head[_RATE] = float(law_inputs["delay_compensation_adaptation"])
+    head[_REST] = float(law_inputs["delay_compensation_start"] == "at_rest")
     out = np.concatenate((head, model))
     out[_KQ0] = out[_I_KQ]
     out[_F] = out[_I_F]
@@ -156,6 +164,8 @@ def predict(pv, t, y, v, p1, p2, applied):
     ``measurement_delay = 1``. The running state in ``pv`` is advanced in place."""
     if pv[_ON] != pv[_LEAD]:  # a late sensor: its measurement is of the step before
         applied, pv[_OKP] = pv[_OKP], applied
+    if pv[_HAS] == 0.0 and pv[_REST] != 0.0:  # the run's first state: held at rest
+        _start_at_rest(pv, t, y, v, p1, p2)
     if pv[_HAS] != 0.0 and applied == 0.0:  # the model's step was not the plant's
         pv[_HASD] = 0.0  # no learning from it; the differences start afresh
     elif pv[_HAS] != 0.0:
@@ -180,6 +190,16 @@ def predict(pv, t, y, v, p1, p2, applied):
         code, _tf, y1, v1, q1, q2 = plant_step(pv[_MODEL:], y1, v1, q1, q2, pv[_U],
                                                t + pv[_I_T])
     return y1, v1, q1, q2
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _start_at_rest(pv, t, y, v, p1, p2):
+    """The load force estimate that gives the measured state no acceleration (Eq. 1 is
+    linear in the load: one correction of the nominal estimate, by ``m`` times the
+    acceleration the model gives the state)."""
+    pv[_I_F] = pv[_F]
+    _dy, dv, _dp1, _dp2 = derivatives(pv[_MODEL:], t, y, v, p1, p2, 0.0)
+    pv[_F] -= pv[_I_M] * dv
 
 
 @njit(cache=True, error_model="numpy", inline="always")
