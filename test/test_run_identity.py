@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import time
 from pathlib import Path
@@ -153,14 +154,22 @@ def _stop(*procs: subprocess.Popen) -> None:
 @pytest.mark.slow
 def test_two_graphs_on_one_domain_stop_on_each_others_messages(tmp_path, ros_domain_id):
     one, two = tmp_path / "one", tmp_path / "two"
-    # 20 s of lockstep (some 14 s of wall time): the second graph starts within it
-    first = _launch(one, ros_domain_id, "--duration", "20", "--run-id", "graph1")
+    # runs long enough for the second graph to start within it (60 s of lockstep, some 40 s of
+    # wall time); once one graph has ended, the other is interrupted (Ctrl-C: status 130)
+    first = _launch(one, ros_domain_id, "--duration", "60", "--run-id", "graph1")
+    interrupted = None
     try:
         wait_text(one / "hydraulic_plant.log", "present: starting", 60.0)
-        second = _launch(two, ros_domain_id, "--duration", "20", "--run-id", "graph2")
+        second = _launch(two, ros_domain_id, "--duration", "60", "--run-id", "graph2")
         try:
-            codes = (first.wait(timeout=90), second.wait(timeout=90))
-        except subprocess.TimeoutExpired:
+            deadline = time.monotonic() + 90.0
+            while first.poll() is None and second.poll() is None:
+                assert time.monotonic() < deadline, "neither graph ended within 90 s"
+                time.sleep(0.1)
+            interrupted = first if first.poll() is None else second
+            interrupted.send_signal(signal.SIGINT)
+            codes = (first.wait(timeout=30), second.wait(timeout=30))
+        except (subprocess.TimeoutExpired, AssertionError):
             codes = None  # say what every node logged last, once both are stopped
         finally:
             _stop(second)
@@ -170,9 +179,11 @@ def test_two_graphs_on_one_domain_stop_on_each_others_messages(tmp_path, ros_dom
     if codes is None:
         pytest.fail("a graph did not end within 90 s; the last lines of each log:\n"
                     + "\n".join(_tails(out) for out in (one, two)))
-    # the graph that meets the other's messages stops (4); the other may finish (0), or stop
-    # because a peer of its own stopped on a foreign message (3)
-    assert 4 in codes and set(codes) <= {0, 3, 4}, (codes, texts)
+    # the graph that meets the other's messages stops (4); the other may have stopped because
+    # a peer of its own stopped on a foreign message (3), or was interrupted here (130)
+    ended = codes[0] if interrupted is second else codes[1]
+    other = codes[1] if interrupted is second else codes[0]
+    assert 4 in codes and ended in {3, 4} and other in {3, 4, 130}, (codes, texts)
     assert any("foreign publisher" in t and ("run 'graph1'" in t or "run 'graph2'" in t)
                for t in texts), texts
     # each recorder opens its recording before any message, so both exist; the first graph
