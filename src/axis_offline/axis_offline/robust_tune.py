@@ -166,6 +166,7 @@ def inputs(args, earlier: dict | None):
     from .study_spec import load_spec
     from .tuning import ROBUST_SETTINGS, current_point, search_space
 
+    space = search_space(args.search)  # a bad range is refused before the spec's runs are built
     try:
         spec = load_spec(args.spec)
         digest = hashlib.sha256(Path(args.spec).read_bytes()).hexdigest()
@@ -175,7 +176,6 @@ def inputs(args, earlier: dict | None):
         if label not in spec.controllers:
             raise ValueError(f"{args.spec} has no controller '{label}' (controllers: "
                              f"{', '.join(spec.controllers)})")
-    space = search_space(args.search)
     first = current_point(space)
     if args.start:  # continue a search: its winner (the searched values) is candidate 0
         try:
