@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from axis_runtime.config import resolve
+from axis_offline.closed_loop import RING_APPLIED, RING_FIFO
 from axis_offline.simulation import loop_run
 from hydraulic_plant.model import HydraulicPlant
 from hydraulic_plant.parameters import PLANT_CORE
@@ -26,7 +27,6 @@ pytestmark = pytest.mark.unit
 
 _LOAD = PREDICTOR_VECTOR.index("load_force")
 _SCALE = PREDICTOR_VECTOR.index("flow_scale")
-_RING_APPLIED, _RING_FIRST = 2, 3  # closed_loop.new_ring: [head, d, applied, commands...]
 
 
 def _open_loop(late: set[int], flag: bool, measurement_delay: int = 0):
@@ -76,17 +76,17 @@ def _closed_loop(seed: int, flag: bool, seconds: float = 4.0):
     rng = np.random.default_rng(seed)
     left, mark = 0, False
     for k in range(int(round(seconds / cfg.controller["sample_time"]))):
-        before = run.ring[_RING_FIRST]  # the command the step k -> k+1 applies
+        before = run.ring[RING_FIFO]  # the command the step k -> k+1 applies
         _rows, fault = run.advance(k + 1, record=False)
         if fault is not None:
             return fault, run.predictor[_SCALE]
         if mark and flag:  # the step k -> k+1 held the command: state k+1 says so
-            run.ring[_RING_APPLIED] = 0.0
+            run.ring[RING_APPLIED] = 0.0
         mark = False
         if left == 0 and rng.random() < 0.05 / 20:
             left = 20
         if left:  # command k comes late: the next step holds the one before
-            run.ring[_RING_FIRST] = before
+            run.ring[RING_FIFO] = before
             mark, left = True, left - 1
     return None, run.predictor[_SCALE]
 

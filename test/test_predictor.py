@@ -232,12 +232,13 @@ def test_a_heavy_load_at_the_start_of_a_realtime_run_is_held(scenario):
             "hydraulic_plant/load_force.offset=1500.0", "hydraulic_plant/load_force.amplitude=0",
             "hydraulic_plant/load_mass=45.0", "hydraulic_plant/valve.natural_frequency=300.0",
             "ppc_controller/valve_compensation.natural_frequency=300.0",
-            "hydraulic_plant/valve.damping_ratio=0.9", "ppc_controller/valve_compensation.damping=0.9",
+            "hydraulic_plant/valve.damping_ratio=0.9",
+            "ppc_controller/valve_compensation.damping=0.9",
             "reference_gen/step.high=0.001", "reference_gen/sine.amplitude=0.001"]
     results = {}
     for start in ("at_rest", "nominal"):
-        config = resolve("default", None, sets + [f"ppc_controller/delay_compensation_start={start}"],
-                         scenario)
+        config = resolve("default", None,
+                         sets + [f"ppc_controller/delay_compensation_start={start}"], scenario)
         results[start] = simulate(config, 0.5)
     assert results["at_rest"].ok and results["at_rest"].metrics["bounds_held"], \
         results["at_rest"].status

@@ -114,9 +114,9 @@ PLANT_LOG = ArrayContract(
              ("y_true", "m"), ("v_true", "m/s"), ("P1_true", "Pa"), ("P2_true", "Pa")),
     "The plant's own record, in blocks of log_batch rows for the recorder (which then needs no "
     "reader on the 2 kHz control topics): the state of sample k as the sensors measured it "
-    "(y, v, P1, P2 and command_applied: exactly the row published on state, which the recorder "
-    "rebuilds from these first columns), the command u the plant applied from k to k+1 (nan after the last state: "
-    "none), then the simulator's true state of sample k (y_true ... P2_true), kept beside it "
+    "(y, v, P1, P2 and command_applied: exactly the row published on state, which the "
+    "recorder rebuilds from these first columns), the command u the plant applied from k to "
+    "k+1 (nan after the last state: none), then the simulator's true state of sample k (y_true ... P2_true), kept beside it "
     "only for checking: a real axis has no such columns")
 
 DIAGNOSTICS_NAME = "controller_diagnostics"

@@ -28,7 +28,7 @@ jit.compile_all()  # the kernels called here are numba dispatchers before anythi
 njit = jit.njit
 
 __all__ = ["refresh_cache", "ACC", "ROW_HEAD", "closed_loop", "lane_layout", "steady_start", "new_accumulator", "new_ring", "OK",
-           "PLANT_FAULT", "CONTROLLER_FAULT"]
+           "PLANT_FAULT", "CONTROLLER_FAULT", "RING_APPLIED", "RING_FIFO"]
 
 def _kernel_sources() -> list[Path]:
     """The source files whose code the compiled loop contains."""
@@ -114,15 +114,19 @@ def steady_start(duration: float, steady_window: float, sample_time: float) -> i
     return k
 
 
+#: positions in a :func:`new_ring` row: the next state's ``command_applied``, the first command
+RING_APPLIED, RING_FIFO = 2, 3
+
+
 def new_ring(delays, width: int | None = None) -> np.ndarray:
     """``(lanes, 3 + width)`` command-delay FIFOs ``[head, d, applied, d zeros (0 V)...]`` for
     the delays ``d`` of the lanes (whole samples >= 0); ``applied`` is the next state's
     ``command_applied`` (1: the last step applied its due command; 0: the safety guard's)."""
     delays = np.asarray(delays, dtype=np.int64).reshape(-1)
     width = int(delays.max(initial=0)) if width is None else width
-    ring = np.zeros((delays.size, 3 + width))
+    ring = np.zeros((delays.size, RING_FIFO + width))
     ring[:, 1] = delays
-    ring[:, 2] = 1.0
+    ring[:, RING_APPLIED] = 1.0
     return ring
 
 
@@ -213,7 +217,7 @@ def closed_loop(law_code, pv, sv, rv, gv, ls, x, ss, ring, pred, vs, cv, k0, k1,
         my, mv, mp1, mp2 = law_state(vs, my, mv, mp1, mp2)
         if compensate:
             tl = (k + pred[_PRED_LEAD]) * sample_time
-            ly, lv, lp1, lp2 = predict(pred, t, my, mv, mp1, mp2, ring[2])
+            ly, lv, lp1, lp2 = predict(pred, t, my, mv, mp1, mp2, ring[RING_APPLIED])
             lr, lr_dot, lr_ddot = reference_eval(rv, tl)
             u = law_step(law_code, gv, ls, diag, fault, tl, ly, lv, lp1, lp2, lr, lr_dot,
                          lr_ddot)
@@ -233,12 +237,12 @@ def closed_loop(law_code, pv, sv, rv, gv, ls, x, ss, ring, pred, vs, cv, k0, k1,
             acc[_VIOL] = diag[viol_index]
         if d > 0:  # FIFO: apply the command of sample k - d
             head = int(ring[0])
-            u_now = ring[3 + head]
-            ring[3 + head] = u
+            u_now = ring[RING_FIFO + head]
+            ring[RING_FIFO + head] = u
             ring[0] = (head + 1) % d
             u = u_now
         u, limit = guard(gd, y, v, u)
-        ring[2] = 1.0 if limit == 0 else 0.0  # the next state's command_applied
+        ring[RING_APPLIED] = 1.0 if limit == 0 else 0.0  # the next state's command_applied
         if limit != 0:
             if not hold:
                 return k - k0 + 1, PLANT_FAULT, LIMIT_BASE + limit, t

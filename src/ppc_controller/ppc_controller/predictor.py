@@ -19,8 +19,8 @@ from axis_common.physics import PLANT_VECTOR, derivatives, pack as pack_plant, p
 from axis_common.physics_params import AXIS_MODEL
 
 __all__ = ["DELAY_COMPENSATION", "MEASUREMENT_DELAY", "DELAY_COMPENSATION_GAIN",
-           "DELAY_COMPENSATION_ADAPTATION", "DELAY_COMPENSATION_START", "FLOW_SCALE_RANGE", "MAX_PREDICTED",
-           "PREDICTOR_VECTOR", "model_values", "within_two_samples", "pack", "repack", "predict",
+           "DELAY_COMPENSATION_ADAPTATION", "DELAY_COMPENSATION_START", "FLOW_SCALE_RANGE",
+           "MAX_PREDICTED", "PREDICTOR_VECTOR", "model_values", "within_two_samples", "pack", "repack", "predict",
            "sent", "Predictor"]
 
 DELAY_COMPENSATION = ParamSpec(
@@ -52,8 +52,8 @@ DELAY_COMPENSATION_ADAPTATION = ParamSpec(
 DELAY_COMPENSATION_START = ParamSpec(
     "delay_compensation_start", "at_rest", "",
     "Predictor: the load force estimate at the first state of a run: at_rest = the force that "
-    "holds the measured state without acceleration (Eq. 1 with v' = 0) (a run starts from rest against whatever "
-    "load the axis carries), nominal = the model's load force (Table 1's f)",
+    "holds the measured state without acceleration (Eq. 1 with v' = 0; a run starts from rest "
+    "against whatever load the axis carries), nominal = the model's load force (Table 1's f)",
     choices=("at_rest", "nominal"), read_only=True)
 
 #: the most samples :func:`predict` looks ahead of the measurement
@@ -89,7 +89,8 @@ PREDICTOR_VECTOR = ("delay_compensation", "delay_compensation_gain",
                     "flow_scale_information", "flow_scale_residual", "p1_last", "p2_last",
                     "p1_predicted", "p2_predicted", "p1_unforced", "p2_unforced",
                     "has_unforced", "has_difference", "f1_last", "f2_last", "m1_last",
-                    "m2_last", "u_before", "lead", "applied_before", "start_at_rest") + tuple(f"model.{name}" for name in PLANT_VECTOR)
+                    "m2_last", "u_before", "lead", "applied_before", "start_at_rest") \
+    + tuple(f"model.{name}" for name in PLANT_VECTOR)
 (_ON, _GAIN, _RATE, _KQ0, _VP, _HAS, _U, _F, _S, _SR, _SC, _P1L, _P2L, _P1P, _P2P, _P10,
  _P20, _HAS0, _HASD, _F1L, _F2L, _M1L, _M2L, _U2, _LEAD, _OKP, _REST) = range(27)
 _MODEL = 27
