@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 
+from axis_common.paramspec import ParamError
 from axis_runtime.config import NODE_GROUPS, load_params_file, resolve
 from ppc_controller.parameters import CONTROLLER_CORE, DEFAULT_TUNED
 
@@ -110,3 +111,24 @@ def test_departures_from_the_paper_are_explained():
     for spec in CONTROLLER_CORE.specs:
         if spec.name in PRINTED and spec.default != PRINTED[spec.name]:
             assert spec.name in DEFAULT_TUNED or spec.note, spec.name
+
+
+def test_resolve_validates_each_value_once_and_the_rules_on_the_final_set():
+    """resolve() takes each preset's values validated once (ParamGroup.valid_preset) and
+    checks the rules on the set after every --set: the result equals a full validate() of
+    the same values, a rule broken only on the way is no error, one broken at the end is."""
+    sets = ["ppc_controller/phi1_initial=0.0003", "ppc_controller/phi1_final=0.0001",
+            "hydraulic_plant/load_mass=40", "reference_gen/scenario=sine"]
+    config = resolve("default", sets=sets)
+    for node, values in config.items():
+        assert values == NODE_GROUPS[node].validate(dict(values)), node
+    assert config.controller["phi1_initial"] == 0.0003
+    assert config.controller["phi1_final"] == 0.0001
+    with pytest.raises(ParamError, match="phi1_final"):
+        resolve("default", sets=["ppc_controller/phi1_final=0.002"])
+    with pytest.raises(ParamError, match="load_mass"):
+        resolve("default", sets=["hydraulic_plant/load_mass=-1"])
+    group = NODE_GROUPS["hydraulic_plant"]
+    first = group.valid_preset("default")
+    first["load_mass"] = -1.0  # a copy: the next run's preset is untouched
+    assert group.valid_preset("default")["load_mass"] == group.preset("default")["load_mass"]

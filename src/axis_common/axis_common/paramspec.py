@@ -250,6 +250,8 @@ class ParamGroup:
     rules: Iterable[Rule] = ()
     title: str = ""
     by_name: dict[str, ParamSpec] = field(init=False)
+    _valid_presets: dict[str, dict[str, object]] = field(init=False, default_factory=dict,
+                                                         compare=False, repr=False)
 
     def __post_init__(self) -> None:
         self.specs = tuple(self.specs)
@@ -281,6 +283,13 @@ class ParamGroup:
     def preset(self, preset: str = "default") -> dict[str, object]:
         """All values of a preset (``default`` or ``paper``)."""
         return {s.name: s.value_for(preset) for s in self.specs}
+
+    def valid_preset(self, preset: str = "default") -> dict[str, object]:
+        """:meth:`preset` with each value validated (not the rules), once per preset; a new
+        copy each call (a study resolves thousands of runs from one preset)."""
+        if preset not in self._valid_presets:
+            self._valid_presets[preset] = self.validate(self.preset(preset), partial=True)
+        return dict(self._valid_presets[preset])
 
     def validate(self, values: Mapping[str, object], partial: bool = False) -> dict[str, object]:
         """Validate a complete value set (or, with ``partial``, a subset to merge later).

@@ -138,7 +138,9 @@ def resolve(preset: str = "default", params_file: str | Path | None = None,
     groups = dict(groups or NODE_GROUPS)
     if preset not in PRESETS:
         raise ParamError(f"unknown preset '{preset}' (choose {' or '.join(PRESETS)})")
-    values = {node: group.preset(preset) for node, group in groups.items()}
+    # each value is validated where it is assigned (below) or with its preset: what is left
+    # for the whole set is its rules (ParamGroup.changed with no change)
+    values = {node: group.valid_preset(preset) for node, group in groups.items()}
 
     def assign(node: str | None, name: str, value: object, origin: str) -> None:
         targets = [node] if node else [n for n, g in groups.items() if name in g]
@@ -172,7 +174,7 @@ def resolve(preset: str = "default", params_file: str | Path | None = None,
         assign(REFERENCE.node_name, "scenario", scenario, "--scenario")
     if controller is not None:
         assign(CONTROLLER_CORE.node_name, "controller_type", controller, "--controller")
-    config = RunConfig({node: groups[node].validate(v) for node, v in values.items()})
+    config = RunConfig({node: groups[node].changed(v, {}) for node, v in values.items()})
     config.preset = preset
     _check_across_nodes(config)
     times = {node: v["sample_time"] for node, v in config.items() if "sample_time" in v}

@@ -8,6 +8,7 @@ limits: docs/ARCHITECTURE.md, "Transitions and limits"). No numpy, no numba.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Mapping, Sequence
@@ -199,6 +200,7 @@ def _combine(*terms: tuple[float, Sequence[float]]) -> list[float]:
     return out
 
 
+@functools.lru_cache(maxsize=4096)  # pure; a parameter check asks up to three times per set
 def faded_peaks(a0: float, a1: float, a2: float, start: float,
                 q0: float = 0.0) -> tuple[float, float]:
     """Upper bounds of ``|r'|`` and ``|r''|`` of ``g(t) q(t)``, ``g = s(t / start)`` for
