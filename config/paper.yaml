@@ -111,6 +111,9 @@
     publish_clock: true  # Also publish the global /clock (for use_sim_time and tools): the time master. With several graphs on one ROS_DOMAIN_ID, at most one plant may publish it (launch.sh --no-clock for the others), read-only
     log_batch: 50  # Rows per plant_log message (the plant's record for the recorder: measured state, applied command and, for checking, true state of every sample) [1], read-only
     status_period: 1.0  # Period of plant_status (sample time) [s], read-only
+    joint_state:
+      rate: 100.0  # Rate of sensor_msgs/JointState on joint_states (the axis as a prismatic joint: the measured piston position y [m], velocity v [m/s] and effort A (P1 - P2) [N], stamped with the sample time): the sample rate 1/sample_time divided by a whole number (2000 Hz = every sample, 100 Hz = every 20th) [Hz], read-only
+      joint_name: 'piston'  # Name of the axis's joint in joint_states (the prismatic joint of the runtime package's axis.urdf), read-only
     wait_for_subscriber: ''  # Start-up: publish nothing until the node of this name in this node's namespace subscribes to this node's topics, so that it records from sample 0 (the plant fails after peer_timeout, the others warn after 10 s); empty = do not wait. launch.sh sets the recorder's name unless --no-record, read-only
     run_id: ''  # Identity of the graph run this node belongs to, carried by every array message (layout.dim[0] label samples@RUN_ID); a message of another run stops the node with a fault naming its publishers. Empty: the plant makes one up, the other nodes adopt the plant's. launch.sh gives every node of a run the same fresh id, read-only
 

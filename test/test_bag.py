@@ -27,7 +27,7 @@ pytest.importorskip("rclpy")
 rosbags_highlevel = pytest.importorskip("rosbags.highlevel")
 
 from axis_common.codec import decode_rows  # noqa: E402
-from axis_common.contract import STATE  # noqa: E402
+from axis_common.contract import JOINT_STATES, STATE, qualify  # noqa: E402
 from axis_runtime import mcap_reader  # noqa: E402
 from axis_runtime.config import resolve  # noqa: E402
 from axis_offline.simulation import simulate  # noqa: E402
@@ -35,6 +35,7 @@ from axis_offline.simulation import simulate  # noqa: E402
 pytestmark = pytest.mark.graph
 
 SCRIPTS = REPO_ROOT / "scripts"
+JOINT_STATES_TOPIC = qualify(JOINT_STATES)
 DURATION = 1.0
 
 
@@ -104,6 +105,26 @@ def test_recorded_states_equal_the_in_process_run_bit_for_bit(bag_run):
     assert ks == list(range(len(ks))) and len(ks) == int(DURATION / 5e-4) + 1
     y = np.array([by_k[k][STATE.index("y")] for k in ks[:-1]])
     assert np.array_equal(y, sim["y"])
+
+
+def test_the_axis_is_a_joint_every_twentieth_sample(bag_run):
+    """joint_states (sensor_msgs/JointState, joint_state.rate 100 Hz at 2 kHz), read back by
+    rosbags: one message per 20 states, stamped with the sample time, position and velocity
+    the measured y and v of that state row, effort A (P1 - P2) with the run's piston area."""
+    got = _rosbags_messages(bag_run / "run")
+    states = {int(msg.data[0]): np.asarray(msg.data) for _, _, msg in got[STATE.topic()]}
+    joints = [msg for _, _, msg in got[JOINT_STATES_TOPIC]]
+    area = resolve(params_file=str(bag_run / "params.yaml")).plant["piston_area"]
+    assert [k for k in sorted(states) if k % 20 == 0] == \
+        [round((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9) / 5e-4) for m in joints]
+    for m in joints:
+        k = round((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9) / 5e-4)
+        row = states[k]
+        assert m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == round(row[1] * 1e9)
+        assert list(m.name) == ["piston"]
+        assert m.position[0] == row[STATE.index("y")] and m.velocity[0] == row[STATE.index("v")]
+        assert m.effort[0] == area * (row[STATE.index("P1")] - row[STATE.index("P2")])
+    assert len(joints) == int(DURATION / 5e-4) // 20 + 1
 
 
 def test_metadata_counts_are_the_files_and_the_mcap_carries_them_too(bag_run):

@@ -46,6 +46,8 @@ assert set(ALLOWED) == set(PACKAGES)
 THIRD_PARTY = {
     "rclpy": ("rclpy", None),
     "std_msgs": ("std_msgs", None),
+    "sensor_msgs": ("sensor_msgs", None),
+    "diagnostic_msgs": ("diagnostic_msgs", None),
     "rosgraph_msgs": ("rosgraph_msgs", None),
     "rcl_interfaces": ("rcl_interfaces", None),
     "builtin_interfaces": ("builtin_interfaces", None),

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 __all__ = ["ArrayContract", "STATE", "REFERENCE", "COMMAND", "PLANT_LOG", "PLANT_STATUS",
            "FIXED_ARRAYS",
            "DIAGNOSTICS_NAME", "DIAGNOSTICS_TAIL", "diagnostics_contract", "SAMPLE_CLOCK",
-           "CLOCK_TOPIC", "DEFAULT_NAMESPACE", "qualify", "normalize_namespace",
+           "CLOCK_TOPIC", "JOINT_STATES", "JOINT_STATE_TYPE", "DEFAULT_NAMESPACE", "qualify", "normalize_namespace",
            "sample_time_of", "BLOCK_PHASE", "first_block_rows"]
 
 #: Namespace of a graph when none is given (``launch.sh --namespace``, ``__ns:=``).
@@ -21,6 +21,10 @@ DEFAULT_NAMESPACE = "/axis"
 SAMPLE_CLOCK = "sample_clock"
 #: The global ROS time (``use_sim_time``, playback), published by one time master at most.
 CLOCK_TOPIC = "/clock"
+#: The axis as a ROS joint (``sensor_msgs/JointState``, ``joint_state.rate``), relative: what
+#: joint-state consumers (robot_state_publisher, RViz, Foxglove) read in the graph's namespace.
+JOINT_STATES = "joint_states"
+JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
 
 
 def normalize_namespace(namespace: str) -> str:

@@ -17,8 +17,8 @@ from typing import Mapping, Optional
 
 from axis_common.codec import CLOCK_TYPE, FLOAT64_MULTIARRAY
 from axis_common.contract import (CLOCK_TOPIC, COMMAND, DEFAULT_NAMESPACE, DIAGNOSTICS_NAME,
-                                  PLANT_LOG, PLANT_STATUS, REFERENCE, SAMPLE_CLOCK, STATE,
-                                  normalize_namespace, qualify)
+                                  JOINT_STATE_TYPE, JOINT_STATES, PLANT_LOG, PLANT_STATUS,
+                                  REFERENCE, SAMPLE_CLOCK, STATE, normalize_namespace, qualify)
 from axis_common.paramspec import ParamError
 from axis_common.yaml_io import parse_yaml, read_text
 from .config import flatten_params, node_of_key
@@ -35,6 +35,7 @@ DEFAULT_TOPICS: dict[str, str] = {
     **{name: FLOAT64_MULTIARRAY for name in (PLANT_LOG.name, REFERENCE.name, DIAGNOSTICS_NAME,
                                              PLANT_STATUS.name)},
     SAMPLE_CLOCK: CLOCK_TYPE,
+    JOINT_STATES: JOINT_STATE_TYPE,
     "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
     "/rosout": "rcl_interfaces/msg/Log",
 }

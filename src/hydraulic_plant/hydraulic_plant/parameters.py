@@ -6,6 +6,7 @@ from __future__ import annotations
 from axis_common.common_params import RUN_ID, WAIT_FOR_SUBSCRIBER
 from axis_common.paramspec import ParamGroup, ParamSpec
 from axis_common.physics_params import AXIS_MODEL
+from .joint_state import JOINT_STATE_SPECS, rate_divides_sample_rate
 from .sensors import SENSOR_SPECS
 
 #: Every parameter of the plant core (the node adds its transport parameters on top).
@@ -54,6 +55,7 @@ NODE_SPECS = (
               min=1, max=100000, read_only=True),
     ParamSpec("status_period", 1.0, "s", "Period of plant_status (sample time)",
               min=0.0, min_exclusive=True, max=3600.0, read_only=True),
+    *JOINT_STATE_SPECS,
     WAIT_FOR_SUBSCRIBER,
     RUN_ID,
 )
@@ -67,5 +69,6 @@ def _safe_timeout_rule(values) -> "str | None":
 
 
 PLANT_NODE = ParamGroup("hydraulic_plant", PLANT_CORE.specs + NODE_SPECS,
-                        rules=tuple(PLANT_CORE.rules) + (_safe_timeout_rule,),
+                        rules=tuple(PLANT_CORE.rules) + (_safe_timeout_rule,
+                                                             rate_divides_sample_rate),
                         title="Hydraulic plant node (Eqs. 1-3, Section 4, Table 1)")

@@ -16,11 +16,13 @@ from array import array
 
 from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from axis_common.codec import RawArray, encode_clock
-from axis_common.contract import (CLOCK_TOPIC, COMMAND, PLANT_LOG, PLANT_STATUS, REFERENCE,
-                                  SAMPLE_CLOCK, STATE, first_block_rows, sample_time_of)
+from axis_common.contract import (CLOCK_TOPIC, COMMAND, JOINT_STATES, PLANT_LOG, PLANT_STATUS,
+                                  REFERENCE, SAMPLE_CLOCK, STATE, first_block_rows,
+                                  sample_time_of)
 from axis_common.stroke import NO_LIMIT, limit_text
 from axis_common.node_support import (EXIT_FAULT, EXIT_FOREIGN, EXIT_OK, EXIT_PEER,
                                       FAULT_FOREIGN, FAULT_INTERRUPTED, FAULT_PEER,
@@ -34,6 +36,7 @@ from axis_common.run_identity import ForeignRun, RunIdentity, RunRows, new_run_i
 from axis_common.transport import lockstep_qos
 from .delay import CommandDelay
 from .histogram import Histogram as _Histogram
+from .joint_state import JointStateEncoder
 from .model import HydraulicPlant, PlantFault
 from .parameters import PLANT_CORE, PLANT_NODE
 
@@ -85,6 +88,9 @@ class PlantNode(NodeBase):
         self.log_batch = int(values["log_batch"])
         self.log_pub = self.create_publisher(Float64MultiArray, PLANT_LOG.name,
                                              lockstep_qos(max(10, WRITER_DEPTH // self.log_batch)))
+        self.joint_state = JointStateEncoder(values)  # every joint_state.every samples
+        self.joint_pub = self.create_publisher(
+            JointState, JOINT_STATES, lockstep_qos(max(10, WRITER_DEPTH // self.joint_state.every)))
         self.cmd_sub = self.inbox(COMMAND.name, lockstep_qos(100))
         self._publish_state = self.state_pub.publish
         self._publish_status = self.status_pub.publish
@@ -127,6 +133,7 @@ class PlantNode(NodeBase):
         core = PLANT_CORE.select(values)
         if any(name in core for name in changed):
             self.plant.update_params(core)
+            self.joint_state.update(values)
             self.log("info", f"parameter change (revision {self.live.applied_revision}) "
                              f"applied from sample {self.plant.k} (the step "
                              f"{self.plant.k} -> {self.plant.k + 1} on)", "parameter change")
@@ -158,6 +165,12 @@ class PlantNode(NodeBase):
         self._publish_state(self.state_codec.encode((k, sample_time_of(k, self.T), y, v, p1, p2,
                                                      ok)))
         self.published += 1
+        if k % self.joint_state.every == 0:
+            cdr = self.joint_state.encode(sample_time_of(k, self.T), y, v, p1, p2)
+            if self.in_slack:
+                self.slack.append((self.joint_pub.publish, cdr))
+            else:
+                self.joint_pub.publish(cdr)
         if k % self.clock_divider == 0:
             if self.in_slack:
                 cdr = self._clock_cdr(k)
