@@ -114,6 +114,8 @@
     joint_state:
       rate: 100.0  # Rate of sensor_msgs/JointState on joint_states (the axis as a prismatic joint: the measured piston position y [m], velocity v [m/s] and effort A (P1 - P2) [N], stamped with the sample time): the sample rate 1/sample_time divided by a whole number (2000 Hz = every sample, 100 Hz = every 20th) [Hz], read-only
       joint_name: 'piston'  # Name of the axis's joint in joint_states (the prismatic joint of the runtime package's axis.urdf), read-only
+    diagnostics:
+      late_warn: 0.01  # Diagnostics: the share of a status period's samples with a late command (or a safe or limited step) above which the plant's status on /diagnostics is WARN [1], read-only
     wait_for_subscriber: ''  # Start-up: publish nothing until the node of this name in this node's namespace subscribes to this node's topics, so that it records from sample 0 (the plant fails after peer_timeout, the others warn after 10 s); empty = do not wait. launch.sh sets the recorder's name unless --no-record, read-only
     run_id: ''  # Identity of the graph run this node belongs to, carried by every array message (layout.dim[0] label samples@RUN_ID); a message of another run stops the node with a fault naming its publishers. Empty: the plant makes one up, the other nodes adopt the plant's. launch.sh gives every node of a run the same fresh id, read-only
 
@@ -223,6 +225,8 @@
     # -- the controller node (every law)
     diagnostics_batch: 50  # Samples per /axis/controller_diagnostics message (rows of the array) [1], read-only
     input_timeout: 30.0  # How long the controller waits for a state or reference sample before reporting a missing peer [s], read-only
+    diagnostics:
+      margin_warn: 0.1  # Diagnostics: the margin 1 - max |chi_i| of a prescribed bound over a status period below which the controller's status on /diagnostics is WARN (laws without bounds: never) [1], read-only
     wait_for_subscriber: ''  # Start-up: publish nothing until the node of this name in this node's namespace subscribes to this node's topics, so that it records from sample 0 (the plant fails after peer_timeout, the others warn after 10 s); empty = do not wait. launch.sh sets the recorder's name unless --no-record, read-only
     run_id: ''  # Identity of the graph run this node belongs to, carried by every array message (layout.dim[0] label samples@RUN_ID); a message of another run stops the node with a fault naming its publishers. Empty: the plant makes one up, the other nodes adopt the plant's. launch.sh gives every node of a run the same fresh id, read-only
 

@@ -8,6 +8,9 @@ SIGKILL, or SIGSTOP and SIGCONT ``STOP_S`` seconds later. Checked for each:
 * the recording up to the fault is readable, its states run from sample 0, and every gap
   (counted here from the states read back) is the recorder's own ``lost_total`` and shows in
   the exit status (5);
+* the plant's status on /diagnostics in the recording (after a pause: OK with the run
+  finished in lockstep, WARN for the late commands in realtime; after a kill nobody says the
+  run finished: the statuses stop);
 * no process of the run is left.
 
 The measured outcome of every case (and the other reliability cases of the suite's sibling
@@ -34,6 +37,7 @@ pytest.importorskip("rclpy")
 from axis_common.codec import decode_rows  # noqa: E402
 from axis_common.contract import PLANT_LOG, PLANT_STATUS, STATE  # noqa: E402
 from axis_runtime import mcap_reader  # noqa: E402
+from axis_runtime.health_log import read_statuses, worst  # noqa: E402
 from process_helpers import alive, processes_with, wait_text  # noqa: E402
 from reliability_table import Case, record_case  # noqa: E402
 
@@ -64,6 +68,15 @@ class Expected:
     finished: bool
     complete: bool | None  # None: either, but a loss is counted and gives status 5
     what: str  # the documented behaviour, one line
+
+    def health(self, action: str, mode: str) -> tuple[str, str] | None:
+        """The plant's worst status on /diagnostics, (level, words of its message): a pause
+        finishes the run (lockstep: OK; realtime: WARN, late commands); after a kill none
+        (launch.sh interrupts the others at once: their statuses stop, nobody says the run
+        finished, which an aggregator shows as stale)."""
+        if action == "SIGKILL":
+            return None
+        return ("OK", "run finished") if mode == "lockstep" else ("WARN", "late commands")
 
 
 def expected(node: str, action: str, mode: str) -> Expected:
@@ -196,6 +209,13 @@ def test_fault(tmp_path, ros_env, node, action, mode):
     got_named = named.group(1) if named else None
     if want.complete is None and lost_total:  # a counted loss: the recorder and launch.sh say so
         want.named = "recorder"
+    statuses = read_statuses(out / "run")
+    health = worst(statuses)
+    plant = health.get("/axis/hydraulic_plant: axis")
+    want_health = want.health(action, mode)
+    health_ok = (plant is not None and plant.level_name == want_health[0]
+                 and want_health[1] in plant.message) if want_health else \
+        not any(s.message == "run finished" for s in statuses)
     done = re.search(r"done: .*", text)
     timing = re.search(r"late commands (\d+).*max ([\d.]+) ms", done.group(0)) if done else None
     safe = re.findall(r"safe_samples=(\d+)", (out / "hydraulic_plant.log").read_text())
@@ -205,7 +225,7 @@ def test_fault(tmp_path, ros_env, node, action, mode):
     ok = (not stopped_late and status in want.status and got_named == want.named
           and finished == want.finished
           and states > 0 and missing == lost and want.complete in (None, lost_total == 0)
-          and (status == 5) == (lost_total > 0) and not left)
+          and (status == 5) == (lost_total > 0) and not left and health_ok)
     record_case(Case(f"{action} {node}", mode, want.what,
                      f"status {status}" + (f", names {got_named}" if named else "")
                      + f"; recording {'finished' if finished else 'without summary'}, "
@@ -214,6 +234,8 @@ def test_fault(tmp_path, ros_env, node, action, mode):
                      + (f"; late commands {timing.group(1)}, period max {timing.group(2)} ms"
                         if timing and mode == "realtime" else "")
                      + (f", safe_samples {safe[-1]}" if safe and mode == "realtime" else "")
+                     + (f"; plant diagnostics {plant.level_name} ({plant.message})" if plant
+                        else "; no plant diagnostics")
                      + f"; {len(left)} process(es) left", ok=ok))
     assert not left, (left, text)
     assert not stopped_late, text
@@ -227,5 +249,6 @@ def test_fault(tmp_path, ros_env, node, action, mode):
         assert "lost_total=" in text, text
     if finished and lost_total == 0:
         _check_steps_not_applied(out / "run", (out / "hydraulic_plant.log").read_text(), mode)
+    assert health_ok, (want_health, {n: (h.level_name, h.message) for n, h in health.items()})
     assert "Traceback" not in text + "".join(p.read_text(errors="replace")
                                              for p in out.glob("*.log"))

@@ -25,7 +25,10 @@ from ros_helpers import REPO_ROOT, resolve_executable
 
 pytest.importorskip("rclpy")
 
+from axis_common.health import ERROR, OK  # noqa: E402
 from axis_runtime import mcap_reader  # noqa: E402
+from axis_runtime.health_log import read_statuses, worst  # noqa: E402
+from ppc_controller.registry import LAWS  # noqa: E402
 from axis_runtime.config import resolve  # noqa: E402
 from axis_runtime.launch_config import build_parser, resolve_launch, write_params  # noqa: E402
 from axis_offline.simulation import simulate  # noqa: E402
@@ -230,6 +233,30 @@ def check_identical(out: Path, config, duration: float) -> int:
     return n
 
 
+def check_health(mcap: Path, config) -> None:
+    """/diagnostics of a clean run: every status OK, the plant's last 'run finished', and each
+    of the controller's holding the largest |chi_i| of the diagnostics rows since the one
+    before (computed here from the recorded rows; printed to 6 digits)."""
+    statuses = read_statuses(mcap)
+    assert statuses and all(s.level == OK for s in statuses), statuses
+    assert len({s.values["run_id"] for s in statuses}) == 1 and statuses[0].values["run_id"]
+    named: dict[str, list] = {}
+    for s in statuses:
+        named.setdefault(s.name, []).append(s)
+    assert named["/axis/hydraulic_plant: axis"][-1].message == "run finished"
+    controller = named["/axis/ppc_controller: control"]
+    diag = mcap_reader.read_arrays(mcap)["/axis/controller_diagnostics"]
+    bounds = LAWS[config.controller["controller_type"]].BOUND_RATIOS
+    k, before = diag.data[:, 0], -1.0
+    for s in controller:
+        rows = (k > before) & (k <= float(s.values["k"]))
+        for name in bounds:
+            peak = np.abs(diag.data[rows, diag.fields.index(name)]).max()
+            assert float(s.values[f"max_abs_{name}"]) == pytest.approx(peak, rel=1e-5), s
+        before = float(s.values["k"])
+    assert before == float(k.max()), (before, k.max())
+
+
 @pytest.mark.parametrize("controller,scenario,sim_time", [("aappc", "step", False),
                                                           ("aac", "sine", True),
                                                           ("pid", "step", False)])
@@ -252,6 +279,7 @@ def test_lockstep_over_ros_equals_simulate_bit_for_bit(run_dir, ros_domain_id, c
     plant_log = graph.log("hydraulic_plant")
     assert f"run finished: samples={n} " in plant_log
     assert "answered 4001 states" in graph.log("ppc_controller")
+    check_health(run_dir / "run.mcap", config)
     if sim_time:  # the node clock followed the plant's /clock
         clock = re.search(r"node clock \(use_sim_time\) (\S+) s", graph.log("ppc_controller"))
         assert clock and 1.9 <= float(clock.group(1)) <= duration, graph.log("ppc_controller")
@@ -279,6 +307,12 @@ def test_controller_fault_ends_the_run_without_a_nan_command(run_dir, ros_domain
     assert command.shape[0] == 1 and tuple(command[0]) == (0.0, 0.0, 0.0)  # safe, never NaN
     status = arrays["/axis/plant_status"]
     assert dict(zip(status.fields, status.data[-1]))["fault"] == 2.0
+    # and on /diagnostics: the controller's fault, then the plant's missing peer, both ERROR
+    health = worst(read_statuses(run_dir / "run.mcap"))
+    controller, plant = health["/axis/ppc_controller: control"], health["/axis/hydraulic_plant: axis"]
+    assert (controller.level, plant.level) == (ERROR, ERROR), health
+    assert "prescribed bound violated" in controller.message and controller.t == 0.0
+    assert plant.message == "missing peer or command timeout" and plant.values["fault"] == "2"
 
 
 def test_plant_alone_reports_the_missing_peers(run_dir, ros_domain_id):

@@ -133,7 +133,10 @@ def _runs_in(mcap: Path) -> dict[str, int]:
 
     found: dict[str, int] = {}
     for message in mcap_reader.iter_messages(mcap):
-        if message.topic.startswith("/axis/") and message.topic != "/axis/sample_clock":
+        # the labelled arrays (not the sample clock, nor joint_states: a JointState has no
+        # place for a run id, docs/NODES.md "Run identity")
+        if message.topic.startswith("/axis/") and message.topic not in ("/axis/sample_clock",
+                                                                        "/axis/joint_states"):
             run = message_run(message.data)
             found[run] = found.get(run, 0) + 1
     return found

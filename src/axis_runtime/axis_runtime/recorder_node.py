@@ -150,6 +150,8 @@ class RecorderNode(Node):
                 classes[topic], topic, lambda data, s=stream: self._on_message(s, data), qos,
                 raw=True)
             self.streams.append(stream)
+        #: plant_log's stream until the run's first rows are on disk (drain), then None
+        self.first_rows = next((s for s in self.streams if s.topic == self.log_topic), None)
         self.get_logger().info(
             f"recording {len(topics)} topics of {self.namespace or '/'} to "
             f"{self.bag_dir or self.writer.path} "
@@ -336,6 +338,11 @@ class RecorderNode(Node):
             if self.received == before:
                 break
         self._flush()
+        if self.first_rows is not None and self.first_rows.count and not self.writer.closed:
+            # the chunk holding the run's first samples goes to disk at once (not after
+            # max_chunk_age): a recorder killed early in a run still leaves its start
+            self.writer.flush()
+            self.first_rows = None
         return self.received - start
 
     def request_stop(self, reason: str) -> None:

@@ -19,6 +19,7 @@ from axis_common.codec import CLOCK_TYPE, FLOAT64_MULTIARRAY
 from axis_common.contract import (CLOCK_TOPIC, COMMAND, DEFAULT_NAMESPACE, DIAGNOSTICS_NAME,
                                   JOINT_STATE_TYPE, JOINT_STATES, PLANT_LOG, PLANT_STATUS,
                                   REFERENCE, SAMPLE_CLOCK, STATE, normalize_namespace, qualify)
+from axis_common.health import DIAGNOSTIC_ARRAY_TYPE, DIAGNOSTICS_TOPIC
 from axis_common.paramspec import ParamError
 from axis_common.yaml_io import parse_yaml, read_text
 from .config import flatten_params, node_of_key
@@ -38,6 +39,7 @@ DEFAULT_TOPICS: dict[str, str] = {
     JOINT_STATES: JOINT_STATE_TYPE,
     "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
     "/rosout": "rcl_interfaces/msg/Log",
+    DIAGNOSTICS_TOPIC: DIAGNOSTIC_ARRAY_TYPE,
 }
 #: Topics whose type is known without being recorded by default (``topics:=/clock``); the
 #: relative ones are the 2 kHz control topics, which the recorder leaves to the control loop

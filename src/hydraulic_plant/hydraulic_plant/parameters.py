@@ -4,6 +4,7 @@ its sensors and the node's transport and run control. Values are SI; docs/PARAME
 from __future__ import annotations
 
 from axis_common.common_params import RUN_ID, WAIT_FOR_SUBSCRIBER
+from axis_common.health import LATE_WARN
 from axis_common.paramspec import ParamGroup, ParamSpec
 from axis_common.physics_params import AXIS_MODEL
 from .joint_state import JOINT_STATE_SPECS, rate_divides_sample_rate
@@ -56,6 +57,7 @@ NODE_SPECS = (
     ParamSpec("status_period", 1.0, "s", "Period of plant_status (sample time)",
               min=0.0, min_exclusive=True, max=3600.0, read_only=True),
     *JOINT_STATE_SPECS,
+    LATE_WARN,
     WAIT_FOR_SUBSCRIBER,
     RUN_ID,
 )

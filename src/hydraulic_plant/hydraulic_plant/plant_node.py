@@ -20,6 +20,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from axis_common.codec import RawArray, encode_clock
+from axis_common.health import DiagnosticsPublisher, plant_health
 from axis_common.contract import (CLOCK_TOPIC, COMMAND, JOINT_STATES, PLANT_LOG, PLANT_STATUS,
                                   REFERENCE, SAMPLE_CLOCK, STATE, first_block_rows,
                                   sample_time_of)
@@ -88,6 +89,10 @@ class PlantNode(NodeBase):
         self.log_batch = int(values["log_batch"])
         self.log_pub = self.create_publisher(Float64MultiArray, PLANT_LOG.name,
                                              lockstep_qos(max(10, WRITER_DEPTH // self.log_batch)))
+        self.diagnostics = DiagnosticsPublisher(  # with every plant_status
+            self, "axis", lambda: self.run_identity.id)
+        self.late_warn = float(values["diagnostics.late_warn"])
+        self.last_status: dict | None = None
         self.joint_state = JointStateEncoder(values)  # every joint_state.every samples
         self.joint_pub = self.create_publisher(
             JointState, JOINT_STATES, lockstep_qos(max(10, WRITER_DEPTH // self.joint_state.every)))
@@ -224,6 +229,10 @@ class PlantNode(NodeBase):
                1.0 if finished else 0.0, self.published, self.live.applied_revision,
                self.safe_samples, self.plant.limit_samples)
         self._publish_status(self.status_codec.encode(row))
+        status = dict(zip(PLANT_STATUS.fields, row))
+        self.diagnostics.publish(plant_health(status, self.last_status, self.late_warn),
+                                 status["t"])
+        self.last_status = status
 
     # -- peers --------------------------------------------------------------------------
     def _missing_peers(self) -> list[str]:
@@ -294,7 +303,8 @@ class PlantNode(NodeBase):
         self._flush(2.0)
 
     def _flush(self, timeout_s: float) -> bool:
-        pubs = (self.state_pub, *self.clock_pubs, self.log_pub, self.status_pub)
+        pubs = (self.state_pub, *self.clock_pubs, self.log_pub, self.status_pub,
+                self.diagnostics.pub)
         return self.loop.flush(pubs, timeout_s)  # composed: serving the others meanwhile
 
     # -- commands -----------------------------------------------------------------------

@@ -25,6 +25,7 @@ from axis_common.paramspec import ParamError
 from axis_common.ros_params import LiveParameters
 from axis_common.run_identity import RunIdentity, RunRows
 from axis_common.side_work import SLACK
+from axis_common.health import BoundMonitor, DiagnosticsPublisher
 from axis_common.transport import latched_qos, lockstep_qos, wait_acked
 from .law import FAULT_NONE, ControllerFault
 from .predictor import Predictor, pack as predictor_pack
@@ -100,6 +101,11 @@ class ControllerNode(NodeBase):
                                              lockstep_qos(WRITER_DEPTH))
         self.diag_pub = self.create_publisher(Float64MultiArray, self.diagnostics.name,
                                               lockstep_qos(max(10, WRITER_DEPTH // self.batch)))
+        self.health = BoundMonitor(DiagnosticsPublisher(self, "control",
+                                                        lambda: self.run_identity.id),
+                                   self.diagnostics.fields, self.law.BOUND_RATIOS,
+                                   float(values["diagnostics.margin_warn"]),
+                                   round(1.0 / self.T))  # a status per second of samples
         self.state_sub = self.inbox(STATE.name, lockstep_qos(1))
         self.ref_sub = self.inbox(REFERENCE.name, reference_qos())
         self.status_sub = self.inbox(PLANT_STATUS.name, status_qos())
@@ -242,17 +248,19 @@ class ControllerNode(NodeBase):
             codec = self.diag_codecs[self.diag_rows] = RawArray(
                 self.diagnostics, self.diag_rows, self.run_identity.id)
         self.diag_pub.publish(codec.encode(self.diag))
+        self.health.block(self.diag)
         self.diag.clear()
         self.diag_rows = 0
 
-    def _finish(self) -> None:
+    def _finish(self, fault: str = "") -> None:
         self._flush_diagnostics()
+        self.health.publish(fault)  # the run's last status
         if self.hosting is None:  # hosted: after the plant's loop (Hosting.conclude)
             self._acknowledged()
 
     def _acknowledged(self) -> None:
         # in slices: a SIGINT or a reader that never acknowledges does not hold the end 5 s
-        wait_acked((self.cmd_pub, self.diag_pub), 5.0, self.loop.ok)
+        wait_acked((self.cmd_pub, self.diag_pub, self.health.publisher.pub), 5.0, self.loop.ok)
 
     def _fault(self, k: int, t: float, fault: ControllerFault, compute_time: float) -> int:
         """A fault: the safe command (0 V, valve centred) for this sample, the fault row in
@@ -261,7 +269,7 @@ class ControllerNode(NodeBase):
         self.diag.extend((k, t) + self._nan_row + (fault.code, compute_time,
                                                    self.live.applied_revision))
         self.diag_rows += 1
-        self._finish()
+        self._finish(f"controller fault at t = {fault.time:.6f} s: {fault.cause}")
         where = f", chi_{fault.index}" if fault.index else ""
         self.get_logger().error(f"controller fault at t = {fault.time:.6f} s (sample {k}{where}):"
                                 f" {fault.cause}; sent the safe command u = {SAFE_COMMAND:g} V "

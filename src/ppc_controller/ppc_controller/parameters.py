@@ -13,6 +13,7 @@ from __future__ import annotations
 from functools import lru_cache
 
 from axis_common.common_params import RUN_ID, WAIT_FOR_SUBSCRIBER
+from axis_common.health import MARGIN_WARN
 from axis_common.paramspec import ParamGroup, ParamSpec
 from .aappc import DEFAULT_TUNED
 from .law import LAW_INPUTS
@@ -32,6 +33,7 @@ NODE_SPECS = (
     ParamSpec("input_timeout", 30.0, "s",
               "How long the controller waits for a state or reference sample before reporting "
               "a missing peer", min=0.0, min_exclusive=True, max=3600.0, read_only=True),
+    MARGIN_WARN,
     WAIT_FOR_SUBSCRIBER,
     RUN_ID,
 )

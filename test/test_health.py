@@ -1,0 +1,74 @@
+"""The nodes' health as diagnostics levels: the plant's from its status rows, the
+controller's from its bound ratios (axis_common.health). The statuses of real runs:
+test_nodes_lockstep.py (clean and faulted lockstep runs), test_faults.py (fault injection).
+"""
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from axis_common.contract import PLANT_STATUS
+from axis_common.health import ERROR, OK, WARN, bound_health, plant_health
+
+pytestmark = pytest.mark.unit
+
+
+def status(k, **values):
+    row = dict.fromkeys(PLANT_STATUS.fields, 0.0)
+    row.update(k=float(k), t=k * 5e-4, **values)
+    return row
+
+
+def test_a_clean_period_is_ok_and_the_last_status_says_finished():
+    before = status(2000)
+    assert plant_health(status(4000), before, 0.01).level == OK
+    assert plant_health(status(4000), before, 0.01).message == "ok"
+    done = plant_health(status(4000, finished=1.0), before, 0.01)
+    assert (done.level, done.message) == (OK, "run finished")
+    assert dict(done.values)["k"] == "4000"
+
+
+@pytest.mark.parametrize("fault, level, words", [
+    (1.0, ERROR, "plant fault"), (2.0, ERROR, "missing peer"), (3.0, WARN, "interrupted"),
+    (4.0, ERROR, "another run"), (5.0, ERROR, "limit"), (9.0, ERROR, "fault 9")])
+def test_a_fault_is_an_error_an_interruption_a_warning(fault, level, words):
+    health = plant_health(status(100, fault=fault), None, 0.01)
+    assert health.level == level and words in health.message
+
+
+def test_late_commands_warn_over_the_share_of_the_period_only():
+    """Counted since the status before: 25 late of 2000 samples is 1.25 % (> 1 %), whatever
+    came late before that status."""
+    before = status(2000, late_commands=500.0)
+    assert plant_health(status(4000, late_commands=520.0), before, 0.01).level == OK
+    warn = plant_health(status(4000, late_commands=525.0), before, 0.01)
+    assert warn.level == WARN and "late commands 1.25% of the last 2000 samples" in warn.message
+    assert plant_health(status(4000, late_commands=525.0), before, 0.02).level == OK
+
+
+@pytest.mark.parametrize("name, words", [("safe_samples", "safe command (no command"),
+                                         ("limit_samples", "stroke or velocity limit")])
+def test_any_safe_or_limited_sample_warns(name, words):
+    before = status(2000, **{name: 7.0})
+    assert plant_health(status(4000, **{name: 7.0}), before, 0.01).level == OK
+    health = plant_health(status(4000, **{name: 8.0}), before, 0.01)
+    assert health.level == WARN and words in health.message and "1 of the last 2000" in \
+        health.message
+
+
+def test_a_fault_keeps_its_error_beside_the_warnings():
+    health = plant_health(status(4000, fault=2.0, safe_samples=40.0), status(2000), 0.01)
+    assert health.level == ERROR
+    assert health.message.startswith("missing peer") and "safe command" in health.message
+
+
+def test_a_bound_margin_under_the_threshold_warns():
+    names = ("chi1", "chi2", "chi3")
+    assert bound_health(names, [0.2, 0.5, 0.89], "", 0.1, 10, 0.005).level == OK
+    warn = bound_health(names, [0.2, 0.95, math.nan], "", 0.1, 10, 0.005)
+    assert warn.level == WARN and "bound chi2 margin 0.050" in warn.message
+    assert "chi3" not in warn.message and dict(warn.values)["max_abs_chi3"] == "nan"
+    fault = bound_health(names, [1.2, 0.1, 0.1], "prescribed bound violated", 0.1, 10, 0.005)
+    assert fault.level == ERROR and fault.message.startswith("prescribed bound violated")
+    assert bound_health((), [], "", 0.1, 10, 0.005).level == OK  # a law without bounds
