@@ -72,3 +72,25 @@ def test_a_bound_margin_under_the_threshold_warns():
     fault = bound_health(names, [1.2, 0.1, 0.1], "prescribed bound violated", 0.1, 10, 0.005)
     assert fault.level == ERROR and fault.message.startswith("prescribed bound violated")
     assert bound_health((), [], "", 0.1, 10, 0.005).level == OK  # a law without bounds
+
+
+def test_the_recorder_warns_while_samples_are_lost_and_errs_when_writing_fails():
+    from axis_common.health import recorder_health
+
+    assert recorder_health(5, 5, "", 100, 1.0).level == OK  # lost before the last status
+    warn = recorder_health(12, 5, "", 100, 1.0)
+    assert warn.level == WARN and warn.message.startswith("7 sample(s) never reached")
+    assert dict(warn.values)["lost_total"] == "12"
+    error = recorder_health(12, 12, "[Errno 28] No space left on device", 100, 1.0)
+    assert error.level == ERROR and "No space left" in error.message
+
+
+def test_the_reference_warns_when_the_plant_ran_ahead_and_says_a_transition_runs():
+    from axis_common.health import reference_health
+
+    assert reference_health("step", 2249, 2000, 0, 0, 0, 1.0).message == "ok"
+    warn = reference_health("step", 2249, 2000, 3, 0, 0, 1.0)
+    assert warn.level == WARN and "ran ahead of the published reference 3 time(s)" in \
+        warn.message
+    moving = reference_health("sine", 2249, 2000, 0, 6000, 1, 1.0)
+    assert moving.level == OK and "transition runs until sample 6000" in moving.message

@@ -239,11 +239,17 @@ def check_health(mcap: Path, config) -> None:
     before (computed here from the recorded rows; printed to 6 digits)."""
     statuses = read_statuses(mcap)
     assert statuses and all(s.level == OK for s in statuses), statuses
-    assert len({s.values["run_id"] for s in statuses}) == 1 and statuses[0].values["run_id"]
+    # one run id (the recorder and the reference generator may report before they learn it)
+    assert len({s.values["run_id"] for s in statuses} - {""}) == 1, statuses
+    assert all(s.values["run_id"] for s in statuses if "plant" in s.name or "ppc" in s.name)
     named: dict[str, list] = {}
     for s in statuses:
         named.setdefault(s.name, []).append(s)
     assert named["/axis/hydraulic_plant: axis"][-1].message == "run finished"
+    assert set(named) == {"/axis/hydraulic_plant: axis", "/axis/ppc_controller: control",
+                          "/axis/reference_gen: reference", "/axis/recorder: recording"}
+    assert named["/axis/reference_gen: reference"][-1].values["plant_progress"] == \
+        str(int(config.plant["duration"] / config.plant["sample_time"]))
     controller = named["/axis/ppc_controller: control"]
     diag = mcap_reader.read_arrays(mcap)["/axis/controller_diagnostics"]
     bounds = LAWS[config.controller["controller_type"]].BOUND_RATIOS

@@ -20,6 +20,7 @@ from axis_common.paramspec import ParamSpec
 
 __all__ = ["DIAGNOSTICS_TOPIC", "DIAGNOSTIC_ARRAY_TYPE", "OK", "WARN", "ERROR", "LEVEL_NAMES",
            "Health", "LATE_WARN", "MARGIN_WARN", "PLANT_FAULTS", "plant_health", "bound_health",
+           "recorder_health", "reference_health",
            "DiagnosticsPublisher", "BoundMonitor"]
 
 #: Where every node's diagnostics go: the global topic diagnostic aggregators, rqt_robot_monitor
@@ -114,6 +115,41 @@ def bound_health(names: Sequence[str], peaks: Sequence[float], fault: str,
                            f"diagnostics.margin_warn {margin_warn:g})")
     values = (("k", _text(k)), ("t", _text(t)),
               *((f"max_abs_{n}", _text(p)) for n, p in zip(names, peaks)))
+    return Health(level, "; ".join(reasons) or "ok", values)
+
+
+def recorder_health(lost: int, lost_before: int, error: str, messages: int,
+                    t: float) -> Health:
+    """The recorder's health: ERROR once writing failed (``error``, the reason), WARN while
+    samples never reached it since the status before (``lost`` against ``lost_before``, the
+    gaps it counts); values: messages received, samples lost in all, the newest sample time."""
+    level, reasons = OK, []
+    if error:
+        level = ERROR
+        reasons.append(f"writing failed: {error}")
+    if lost > lost_before:
+        level = max(level, WARN)
+        reasons.append(f"{lost - lost_before} sample(s) never reached the recorder "
+                       f"({lost} in all): the recording is incomplete")
+    return Health(level, "; ".join(reasons) or "ok",
+                  (("messages", str(messages)), ("lost_total", str(lost)), ("t", _text(t))))
+
+
+def reference_health(scenario: str, published_to: int, progress: int, overruns: int,
+                     settled_from: int, revision: int, t: float) -> Health:
+    """The reference generator's health: WARN if the plant ran ahead of what it had published
+    since the status before (``overruns`` times: the controller waited for the reference);
+    OK otherwise, saying a live change's transition while it runs (until ``settled_from``)."""
+    level, reasons = OK, []
+    if overruns:
+        level = WARN
+        reasons.append(f"the plant ran ahead of the published reference {overruns} time(s) "
+                       f"(a larger lead_samples avoids that)")
+    if settled_from > published_to >= 0:
+        reasons.append(f"a parameter change's transition runs until sample {settled_from}")
+    values = (("scenario", scenario), ("published_to", str(published_to)),
+              ("plant_progress", str(progress)), ("param_revision", str(revision)),
+              ("t", _text(t)))
     return Health(level, "; ".join(reasons) or "ok", values)
 
 

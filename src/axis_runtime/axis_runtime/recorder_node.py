@@ -22,6 +22,7 @@ from axis_common.contract import (DEFAULT_NAMESPACE, DIAGNOSTICS_NAME, PLANT_LOG
                                   REFERENCE, STATE, qualify)
 from axis_common.node_support import (EXIT_DATA_LOST, EXIT_FOREIGN, arm_parent_death,
                                       end_process, teardown)
+from axis_common.health import DiagnosticsPublisher, recorder_health
 from axis_common.paramspec import ParamError
 from axis_common.ros_params import declare_group, node_options, unused_overrides
 from axis_common.run_identity import ForeignRun, RunIdentity
@@ -152,6 +153,8 @@ class RecorderNode(Node):
             self.streams.append(stream)
         #: plant_log's stream until the run's first rows are on disk (drain), then None
         self.first_rows = next((s for s in self.streams if s.topic == self.log_topic), None)
+        self.health = DiagnosticsPublisher(self, "recording", lambda: self.run_identity.id)
+        self._health_at, self._lost_reported = 0.0, 0  # wall time of the next status
         self.get_logger().info(
             f"recording {len(topics)} topics of {self.namespace or '/'} to "
             f"{self.bag_dir or self.writer.path} "
@@ -381,6 +384,7 @@ class RecorderNode(Node):
         loop = self.loop
         while loop.ok():
             self._check_plant_present(time.monotonic())
+            self._diagnose(time.monotonic())
             deadline = self.finish_deadline
             if deadline is not None and time.monotonic() >= deadline:
                 break
@@ -393,6 +397,17 @@ class RecorderNode(Node):
                 if read_period > 0.0 and self.finish_deadline is None:
                     time.sleep(read_period)
         self._final_drain()
+
+    def _diagnose(self, now: float, last: bool = False) -> None:
+        """The recorder's status on /diagnostics about once a second of wall time."""
+        if not last and now < self._health_at:
+            return
+        self._health_at = now + 1.0
+        lost = sum(s.lost for s in self.streams)
+        error = "" if self.write_error is None else str(self.write_error)
+        self.health.publish(recorder_health(lost, self._lost_reported, error, self.received,
+                                            self.latest_ns * 1e-9), self.latest_ns * 1e-9)
+        self._lost_reported = lost
 
     def _final_drain(self) -> None:
         limit = time.monotonic() + max(0.05, float(self.values["drain_time"]))
@@ -437,6 +452,7 @@ class RecorderNode(Node):
         counts = {s.topic: s.count for s in (*self.streams, *views)}
         if not self.writer.closed:
             self._count_missing_tail()
+            self._diagnose(time.monotonic(), last=True)  # for the viewers: after the drain
             self.rows.flush()
             for stream in self.streams:
                 if not stream.registered:

@@ -22,6 +22,7 @@ from std_msgs.msg import Float64MultiArray
 from axis_common.codec import RawArray, clock_sample, decode_clock_ns
 from axis_common.contract import PLANT_STATUS, SAMPLE_CLOCK, STATE
 from axis_common.contract import REFERENCE as REFERENCE_TOPIC
+from axis_common.health import DiagnosticsPublisher, reference_health
 from axis_common.hosting import Hosting
 from axis_common.node_support import (EXIT_OK, WRITER_DEPTH, NodeBase, PeerError, ReadyGate,
                                       run_node, status_qos)
@@ -87,6 +88,10 @@ class ReferenceNode(NodeBase):
         self.blocks = 0
         self.started = False
         self._warned = False
+        self.overruns = 0  # the plant ahead of the published reference, since the last status
+        self.health = DiagnosticsPublisher(self, "reference", lambda: self.run_identity.id)
+        self.status_every = max(1, round(1.0 / self.T))  # a status per second of samples
+        self.next_status = 0
         self.hosting = None  # callback-driven on a shared executor (composed): host()
         self.get_logger().info(
             f"scenario {values['scenario']}: blocks of {self.batch} samples, {self.lead} "
@@ -188,6 +193,18 @@ class ReferenceNode(NodeBase):
             publish(encode(rows.astype("<f8", copy=False).tobytes()))
             self.next_k += self.batch
             self.blocks += 1
+        if self.next_k >= self.next_status:
+            self._diagnose()
+            self.next_status = (self.next_k // self.status_every + 1) * self.status_every
+
+    def _diagnose(self) -> None:
+        """The node's status on /diagnostics (axis_common.health.reference_health)."""
+        values = self.live.values
+        self.health.publish(reference_health(
+            str(values["scenario"]), self.next_k - 1, self.progress, self.overruns,
+            self.gen.settled_from, self.live.applied_revision, max(self.progress, 0) * self.T),
+            max(self.progress, 0) * self.T)
+        self.overruns = 0
 
     def _read_progress(self, buf) -> int:
         """The newest sample of ``buf`` and of every progress message still queued (-1: none);
@@ -198,6 +215,8 @@ class ReferenceNode(NodeBase):
             newest = max(newest, self._progress_of(buf))
             buf = sub.take()
         if newest >= 0:
+            if self.progress >= 0 and newest - self.progress > self.lead:
+                self.overruns += 1
             if self.progress >= 0 and newest - self.progress > self.lead and not self._warned:
                 self._warned = True  # this node was not scheduled for a while (shared cores)
                 self.log(
@@ -243,9 +262,11 @@ class ReferenceNode(NodeBase):
                 time.sleep(_STATE_READ_PERIOD)
 
     def _acknowledged(self) -> None:
-        wait_acked((self.pub,), 2.0, self.loop.ok)  # in slices: a SIGINT is not held 2 s
+        # in slices: a SIGINT is not held 2 s
+        wait_acked((self.pub, self.health.pub), 2.0, self.loop.ok)
 
     def _finish(self) -> int:
+        self._diagnose()  # the last status
         if self.hosting is None:  # hosted: after the plant's loop (Hosting.conclude)
             self._acknowledged()
         self.get_logger().info(f"plant finished at or after sample {self.progress}: published "
