@@ -285,7 +285,9 @@ def test_with_sensors_the_recorded_state_is_what_the_plant_published(tmp_path):
         _publish_clock_at=lambda k: None, log_rows=[], log_codec=RawArray(PLANT_LOG, 7, run),
         log_block=RawArray(PLANT_LOG, 3, run), log_pub=SimpleNamespace(publish=blocks.append),
         _run_slack=lambda: None, run_identity=SimpleNamespace(id=run),
-        sent=(*plant.measured(), 1.0), command_applied=1.0)
+        sent=(*plant.measured(), 1.0), command_applied=1.0,
+        joint_state=SimpleNamespace(every=1 << 30, encode=lambda *values: b""),
+        joint_pub=SimpleNamespace(publish=lambda cdr: None))
     n, changed_at, truth, applied = 40, 17, [], []
     vectors = [plant.sensor_vector.copy()]
     for k in range(n):  # as _run_lockstep: state k, (live change), command, row k, step

@@ -16,12 +16,15 @@ GRAPH = ("plant_log", "reference", "controller_diagnostics", "plant_status")
 
 
 def test_default_topics_are_relative_and_resolve_in_a_namespace():
-    assert list(DEFAULT_TOPICS) == [*GRAPH, "sample_clock", "/parameter_events", "/rosout"]
+    assert list(DEFAULT_TOPICS) == [*GRAPH, "sample_clock", "joint_states", "/parameter_events",
+                                    "/rosout", "/diagnostics"]
     got = default_topics("/bench")
     assert got == {**{f"/bench/{n}": FLOAT64_MULTIARRAY for n in GRAPH},
                    "/bench/sample_clock": CLOCK_TYPE,
+                   "/bench/joint_states": "sensor_msgs/msg/JointState",
                    "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
-                   "/rosout": "rcl_interfaces/msg/Log"}
+                   "/rosout": "rcl_interfaces/msg/Log",
+                   "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}
     assert "/axis/plant_log" in default_topics()  # the default namespace
     assert "/plant_log" in default_topics("/") and "/plant_log" in default_topics("")
     assert "/axis/state" not in default_topics()
