@@ -143,7 +143,9 @@ _ppc_env_build_inputs() {
         ls -1 "$d/resource" 2>/dev/null
         [ -d "$REPO_ROOT/build/$(basename "$d")" ] || printf 'not built: %s\n' "$d"
     done
-    ls -1 "$REPO_ROOT"/config/*.yaml 2>/dev/null
+    # the config files src/axis_runtime/setup.py installs (a new one needs a build)
+    ls -1 "$REPO_ROOT"/config/*.yaml "$REPO_ROOT"/config/*.json "$REPO_ROOT"/config/*.xml \
+        "$REPO_ROOT"/config/*.urdf 2>/dev/null
     return 0
 }
 

@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
-"""Generate config/default.yaml, config/paper.yaml, the layouts, docs/PARAMETERS.md and the
-compiled loop's law dispatch (src/ppc_controller/ppc_controller/law_dispatch.py).
+"""Generate config/default.yaml, config/paper.yaml, the layouts, config/axis.urdf,
+docs/PARAMETERS.md and the compiled loop's law dispatch
+(src/ppc_controller/ppc_controller/law_dispatch.py).
 
 From the declarations: the parameters, and for config/foxglove_layout.json and
 config/plotjuggler_layout.xml the topic contracts (axis_runtime.layouts).
@@ -180,11 +181,14 @@ def law_dispatch_py() -> str:
 
 def outputs() -> dict[Path, str]:
     from axis_runtime.layouts import foxglove_layout_text, plotjuggler_layout
+    from axis_runtime.urdf import axis_urdf
+    from hydraulic_plant.parameters import PLANT_NODE
 
     return {ROOT / "config" / "default.yaml": preset_yaml("default"),
             ROOT / "config" / "paper.yaml": preset_yaml("paper"),
             ROOT / "config" / "foxglove_layout.json": foxglove_layout_text("aappc"),
             ROOT / "config" / "plotjuggler_layout.xml": plotjuggler_layout("aappc"),
+            ROOT / "config" / "axis.urdf": axis_urdf(PLANT_NODE.valid_preset("default")),
             ROOT / "docs" / "PARAMETERS.md": parameters_md(),
             ROOT / "src" / "ppc_controller" / "ppc_controller" / "law_dispatch.py": law_dispatch_py()}
 

@@ -12,11 +12,11 @@ data_files = [
     ('share/' + package_name, ['package.xml']),
 ]
 
-# The repository's config/ (presets *.yaml, layouts *.json / *.xml; at the repo root, two
+# The repository's config/ (presets *.yaml, layouts *.json / *.xml, axis.urdf; at the repo root, two
 # levels up) go to share/<pkg>/config.
 # Relative to the working directory (setuptools wants that; colcon runs this file from the
 # source or, with --symlink-install, the build directory). Nothing is added outside this repo.
-_config = sorted(p for ext in ('*.yaml', '*.json', '*.xml')
+_config = sorted(p for ext in ('*.yaml', '*.json', '*.xml', '*.urdf')
                  for p in glob.glob(os.path.join(_HERE, '..', '..', 'config', ext)))
 if _config:
     data_files.append((os.path.join('share', package_name, 'config'),
