@@ -315,7 +315,8 @@ def test_controller_fault_ends_the_run_without_a_nan_command(run_dir, ros_domain
     assert dict(zip(status.fields, status.data[-1]))["fault"] == 2.0
     # and on /diagnostics: the controller's fault, then the plant's missing peer, both ERROR
     health = worst(read_statuses(run_dir / "run.mcap"))
-    controller, plant = health["/axis/ppc_controller: control"], health["/axis/hydraulic_plant: axis"]
+    controller = health["/axis/ppc_controller: control"]
+    plant = health["/axis/hydraulic_plant: axis"]
     assert (controller.level, plant.level) == (ERROR, ERROR), health
     assert "prescribed bound violated" in controller.message and controller.t == 0.0
     assert plant.message == "missing peer or command timeout" and plant.values["fault"] == "2"

@@ -11,7 +11,8 @@ from dataclasses import dataclass
 __all__ = ["ArrayContract", "STATE", "REFERENCE", "COMMAND", "PLANT_LOG", "PLANT_STATUS",
            "FIXED_ARRAYS",
            "DIAGNOSTICS_NAME", "DIAGNOSTICS_TAIL", "diagnostics_contract", "SAMPLE_CLOCK",
-           "CLOCK_TOPIC", "JOINT_STATES", "JOINT_STATE_TYPE", "DEFAULT_NAMESPACE", "qualify", "normalize_namespace",
+           "CLOCK_TOPIC", "JOINT_STATES", "JOINT_STATE_TYPE", "DEFAULT_NAMESPACE", "qualify",
+           "normalize_namespace",
            "sample_time_of", "BLOCK_PHASE", "first_block_rows"]
 
 #: Namespace of a graph when none is given (``launch.sh --namespace``, ``__ns:=``).

@@ -31,7 +31,8 @@ def axis_urdf(values: Mapping[str, object]) -> str:
     high = (float(values["chamber2_volume"]) - v_min) / area  # type: ignore[arg-type]
     radius = math.sqrt(area / math.pi)
     body = high - low
-    force = area * (float(values["supply_pressure"]) - float(values["return_pressure"]))  # type: ignore[arg-type]
+    force = area * (float(values["supply_pressure"])  # type: ignore[arg-type]
+                    - float(values["return_pressure"]))  # type: ignore[arg-type]
     joint = quoteattr(str(values["joint_state.joint_name"]))
     rod = 2.0 * body
     lines = [

@@ -31,7 +31,8 @@ JOINT_STATE_SPECS = (
 
 def divider(values: Mapping[str, object]) -> int:
     """Samples between two joint states: ``round(1 / (rate sample_time))``, at least 1."""
-    rate, T = float(values["joint_state.rate"]), float(values["sample_time"])  # type: ignore[arg-type]
+    rate = float(values["joint_state.rate"])  # type: ignore[arg-type]
+    T = float(values["sample_time"])  # type: ignore[arg-type]
     return max(1, round(1.0 / (rate * T)))
 
 

@@ -20,10 +20,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from axis_common.codec import RawArray, encode_clock
-from axis_common.health import DiagnosticsPublisher, plant_health
 from axis_common.contract import (CLOCK_TOPIC, COMMAND, JOINT_STATES, PLANT_LOG, PLANT_STATUS,
                                   REFERENCE, SAMPLE_CLOCK, STATE, first_block_rows,
                                   sample_time_of)
+from axis_common.health import DiagnosticsPublisher, plant_health
 from axis_common.stroke import NO_LIMIT, limit_text
 from axis_common.node_support import (EXIT_FAULT, EXIT_FOREIGN, EXIT_OK, EXIT_PEER,
                                       FAULT_FOREIGN, FAULT_INTERRUPTED, FAULT_PEER,
