@@ -244,9 +244,9 @@ def test_console_scripts_name_existing_modules_with_main(monkeypatch):
 
 
 def test_config_files_are_installed_by_axis_runtime(monkeypatch):
-    configs = sorted(p.name for ext in ("*.yaml", "*.json", "*.xml")
-                     for p in (REPO_ROOT / "config").glob(ext))  # presets and layouts
-    assert "foxglove_layout.json" in configs and "default.yaml" in configs
+    configs = sorted(p.name for ext in ("*.yaml", "*.json", "*.xml", "*.urdf")
+                     for p in (REPO_ROOT / "config").glob(ext))  # presets, layouts, the URDF
+    assert {"foxglove_layout.json", "default.yaml", "axis.urdf"} <= set(configs)
     kw = _setup_kwargs("axis_runtime", monkeypatch)
     data_files = {dest: list(files) for dest, files in kw["data_files"]}
     installed = sorted(Path(f).name for f in data_files.get("share/axis_runtime/config", []))
