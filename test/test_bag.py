@@ -147,7 +147,15 @@ def test_report_and_play_take_the_bag_directory(bag_run, tmp_path, ros_env):
                           "--no-figures"],
                          capture_output=True, text=True, timeout=300)
     assert rep.returncode == 0, rep.stderr
-    assert (tmp_path / "rep" / "metrics.json").is_file()
+    # the report's diagnostics: every node of the clean run OK, the plant's last says finished
+    (run,) = json.loads((tmp_path / "rep" / "metrics.json").read_text()).values()
+    assert {n: d["level"] for n, d in run["diagnostics"].items()} == {
+        f"/axis/{node}: {task}": "OK" for node, task in (
+            ("hydraulic_plant", "axis"), ("ppc_controller", "control"),
+            ("reference_gen", "reference"), ("recorder", "recording"))}
+    assert run["diagnostics"]["/axis/hydraulic_plant: axis"]["message"] == "run finished"
+    assert "| /axis/hydraulic_plant: axis | OK | 1 | run finished |" in \
+        (tmp_path / "rep" / "metrics.md").read_text()
     play = subprocess.run([SCRIPTS / "play.sh", bag_run / "run", "--rate", "20", "--no-clock",
                            "--wait-subscribers", "0", "--topics", STATE.topic()],
                           capture_output=True, text=True, timeout=300, env=ros_env)

@@ -94,3 +94,35 @@ def test_the_reference_warns_when_the_plant_ran_ahead_and_says_a_transition_runs
         warn.message
     moving = reference_health("sine", 2249, 2000, 0, 6000, 1, 1.0)
     assert moving.level == OK and "transition runs until sample 6000" in moving.message
+
+
+def test_a_recording_s_diagnostics_read_back_and_a_foreign_message_skipped(tmp_path):
+    """health_log reads the statuses rclpy serialized into an MCAP file (this project's
+    writer) and skips a /diagnostics message that is not a DiagnosticArray."""
+    pytest.importorskip("diagnostic_msgs")
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from rclpy.serialization import serialize_message
+
+    from axis_runtime.health_log import read_statuses, worst
+    from axis_runtime.mcap_writer import RunWriter
+
+    def array(t_ns, level, message):
+        msg = DiagnosticArray()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 10**9)
+        msg.status = [DiagnosticStatus(level=bytes([level]), name="/axis/x: y", message=message,
+                                       values=[KeyValue(key="k", value="1")])]
+        return serialize_message(msg)
+
+    path = tmp_path / "d.mcap"
+    with RunWriter(path) as writer:
+        writer.add_topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray")
+        writer.write("/diagnostics", array(0, OK, "ok"), 0)
+        writer.write("/diagnostics", b"\x00\x01\x00\x00garbage", 1)
+        writer.write("/diagnostics", array(1_500_000_000, WARN, "late"), 2)
+        writer.write("/diagnostics", array(2_000_000_000, OK, "run finished"), 3)
+    statuses = read_statuses(path)
+    assert [(s.t, s.level, s.message) for s in statuses] == [
+        (0.0, OK, "ok"), (1.5, WARN, "late"), (2.0, OK, "run finished")]
+    assert statuses[0].values == {"k": "1"}
+    (only,) = worst(statuses).values()
+    assert (only.level_name, only.message, only.t) == ("WARN", "late", 1.5)

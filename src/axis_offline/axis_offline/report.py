@@ -23,6 +23,7 @@ from axis_common.contract import (DEFAULT_NAMESPACE, DIAGNOSTICS_NAME, PLANT_STA
 from axis_runtime.cli import EXIT_BAD_INPUT, Parser, fail, run_cli
 from axis_runtime import mcap_reader
 from axis_runtime.config import NODE_GROUPS
+from axis_runtime.health_log import read_statuses, worst
 from .metrics import bound_ratio_matrix, bound_ratios_of, compute_metrics, tracking_error
 from axis_runtime.mcap_reader import RecordingError, resolve_input
 
@@ -67,6 +68,7 @@ class RecordedRun:
     namespace: str = DEFAULT_NAMESPACE  # of the run's topics ('' = root)
     corrupt_chunks: int = 0  # chunks skipped (CRC mismatch, not decompressible)
     samples_not_computed: int = 0  # samples without a controller row (realtime skips)
+    health: dict = field(default_factory=dict)  # /diagnostics: status name -> its worst
 
     @property
     def stem(self) -> str:
@@ -292,7 +294,15 @@ def load_run(path: str) -> RecordedRun:
         warnings.append("no 'counts' metadata: the recorder did not close this file itself")
     return RecordedRun(str(path), labels, params, cols, metrics, arrays.truncated,
                        arrays.problem, warnings, counts=counts, namespace=namespace,
-                       corrupt_chunks=arrays.corrupt_chunks, samples_not_computed=skipped)
+                       corrupt_chunks=arrays.corrupt_chunks, samples_not_computed=skipped,
+                       health=run_health(path, namespace))
+
+
+def run_health(path, namespace: str) -> dict:
+    """The worst status of each of the run's nodes on /diagnostics (names under its
+    namespace; a recording without the topic: none)."""
+    return {name: s for name, s in worst(read_statuses(path)).items()
+            if name.startswith(f"{namespace}/")}
 
 
 # ------------------------------------------------------------------------------- outputs
@@ -327,6 +337,20 @@ def metrics_table(runs: Sequence[RecordedRun]) -> str:
                      f"{_um(m['max_abs_z1'])} | {_um(m['mean_abs_z1'])} | "
                      f"{_um(m['std_abs_z1'])} | {_um(m['rms_z1'])} | {umax} | "
                      f"{'n/a' if m['bounds_held'] is None else 'yes' if m['bounds_held'] else 'no'} |")
+    return "\n".join(lines) + "\n"
+
+
+def health_table(runs: Sequence[RecordedRun]) -> str:
+    """``metrics.md``'s diagnostics: each node's worst status on /diagnostics."""
+    lines = ["## Diagnostics", "",
+             "Each node's worst status on /diagnostics (docs/NODES.md, \"Diagnostics\").", "",
+             "| run | status | level | t [s] | message |", "|---|---|---|---|---|"]
+    for r in runs:
+        for name, s in sorted(r.health.items()):
+            lines.append(f"| {r.label} | {name} | {s.level_name} | {s.t:g} | "
+                         f"{s.message.replace('|', '/')} |")
+        if not r.health:
+            lines.append(f"| {r.label} | (none recorded) | - | - | - |")
     return "\n".join(lines) + "\n"
 
 
@@ -376,10 +400,13 @@ def write_report(runs: Sequence[RecordedRun], out_dir, csv_topics: Sequence[str]
                             truncated=r.truncated, corrupt_chunks=r.corrupt_chunks,
                             samples_not_computed=r.samples_not_computed,
                             messages_lost=int(lost) if lost.isdigit()
-                            else None, warnings=list(r.warnings))
+                            else None, warnings=list(r.warnings),
+                            diagnostics={n: {"level": h.level_name, "t": h.t,
+                                             "message": h.message}
+                                         for n, h in sorted(r.health.items())})
     (out / "metrics.json").write_text(json.dumps(doc, indent=2) + "\n")
     drawn = _figures(runs, out, progress) if figures else []
-    table = metrics_table(runs)
+    table = metrics_table(runs) + "\n" + health_table(runs)
     if drawn:
         from .figures import markdown
 

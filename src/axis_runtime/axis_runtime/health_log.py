@@ -33,13 +33,17 @@ class Status:
 
 def read_statuses(path) -> list[Status]:
     """Every status of every DiagnosticArray on ``/diagnostics`` in the recording ``path``
-    (file order; none if it has no such topic). Raises mcap_reader.RecordingError."""
+    (file order; none if it has no such topic; a message that is not a DiagnosticArray is
+    skipped). Raises mcap_reader.RecordingError."""
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.serialization import deserialize_message
 
     out = []
     for message in mcap_reader.iter_messages(path, [DIAGNOSTICS_TOPIC]):
-        array = deserialize_message(bytes(message.data), DiagnosticArray)
+        try:
+            array = deserialize_message(bytes(message.data), DiagnosticArray)
+        except RuntimeError:  # rclpy: not a DiagnosticArray's CDR (another tool's topic)
+            continue
         t = array.header.stamp.sec + array.header.stamp.nanosec * 1e-9
         for s in array.status:
             out.append(Status(t, s.name, s.level[0] if isinstance(s.level, bytes) else s.level,
