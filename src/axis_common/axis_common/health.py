@@ -207,14 +207,12 @@ class BoundMonitor:
         status once its last sample reaches the next multiple of ``every``."""
         if not len(rows):
             return
-        data = np.asarray(rows, dtype=float).reshape(-1, self.width)
         self.fresh = True
-        if self.columns:
-            chi = np.abs(data[:, self.columns])
-            if np.isfinite(chi).any():
-                self.peaks = np.fmax(self.peaks, np.nanmax(np.where(np.isfinite(chi), chi,
-                                                                    np.nan), axis=0))
-        self.k, self.t = float(data[-1, 0]), float(data[-1, 1])
+        if self.columns:  # a law without bounds needs no array
+            chi = np.abs(np.asarray(rows, dtype=float).reshape(-1, self.width)[:, self.columns])
+            chi[~np.isfinite(chi)] = np.nan  # a non-finite row (a fault) is no peak
+            self.peaks = np.fmax(self.peaks, np.fmax.reduce(chi, axis=0))
+        self.k, self.t = float(rows[-self.width]), float(rows[-self.width + 1])
         if self.k >= self.next_k:
             self.publish()
             self.next_k = (int(self.k) // self.every + 1) * self.every
