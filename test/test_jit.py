@@ -36,3 +36,29 @@ def test_no_numba_until_a_kernel_runs_then_every_kernel_is_a_dispatcher():
                           timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "True"
+
+
+LOADED_WITHOUT = """
+import sys
+from hydraulic_plant.model import HydraulicPlant
+from hydraulic_plant.parameters import PLANT_CORE
+HydraulicPlant(PLANT_CORE.preset()).step(0.1)  # numba loaded, a cached kernel run
+from axis_common.jit import NOT_FOR_NUMBA
+print(sorted(n for n in NOT_FOR_NUMBA if n in sys.modules))
+import numba, numpy as np
+import scipy.linalg, coverage  # afterwards they import as usual
+print(float(scipy.linalg.solve(np.array([[2.0]]), np.array([4.0]))[0]))
+
+@numba.njit
+def inner(a, b):
+    return np.dot(a, b)  # numba's BLAS path still there: it finds scipy when compiled
+
+print(inner(np.arange(3.0), np.arange(3.0)))
+"""
+
+
+def test_numba_loads_without_scipy_linalg_and_coverage_which_still_import_afterwards():
+    proc = subprocess.run([sys.executable, "-c", LOADED_WITHOUT], capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["[]", "2.0", "5.0"]

@@ -12,9 +12,13 @@ interleaved round by round because the machine is noisy):
 4. ``import numba`` and one cached kernel loaded and called: numba's first use initialises its
    typing and lowering registries (on this machine that includes importing scipy.linalg for
    its BLAS check);
-5. ``python -m axis_offline.simulate_cli --duration 0.0005``: one sample with its outputs,
+5. the plant's kernels loaded and one sample stepped, as every node and tool loads numba
+   (``axis_common.jit``: scipy.linalg and coverage kept out of numba's loading), beside
+6. the same with scipy.linalg and coverage imported first, which is what numba's own loading
+   costs;
+7. ``python -m axis_offline.simulate_cli --duration 0.0005``: one sample with its outputs,
    without ``scripts/env.sh``;
-6. ``scripts/simulate.sh --duration 0.0005``: the same through the script (env.sh's checks).
+8. ``scripts/simulate.sh --duration 0.0005``: the same through the script (env.sh's checks).
 
 Exit 0 always: it measures, it does not judge.
 """
@@ -34,6 +38,9 @@ _KERNEL = ("import numba\n"
            "@numba.njit(cache=True)\n"
            "def f(x):\n    return x + 1.0\n"
            "f(1.0)\n")
+_PLANT = ("from hydraulic_plant.model import HydraulicPlant\n"
+          "from hydraulic_plant.parameters import PLANT_CORE\n"
+          "HydraulicPlant(PLANT_CORE.preset()).step(0.1)\n")
 
 
 def _rows(tmp: Path) -> list[tuple[str, list[str]]]:
@@ -46,6 +53,8 @@ def _rows(tmp: Path) -> list[tuple[str, list[str]]]:
         ("import numpy, yaml", [py, "-c", "import numpy, yaml"]),
         ("import numba", [py, "-c", "import numba"]),
         ("import numba + one cached kernel", [py, str(probe)]),
+        ("plant's kernels, one step", [py, "-c", _PLANT]),
+        ("the same, numba's own loading", [py, "-c", "import scipy.linalg, coverage\n" + _PLANT]),
         ("simulate_cli, one sample", [py, "-m", "axis_offline.simulate_cli", "--duration",
                                       "0.0005", "OUT"]),
         ("scripts/simulate.sh, one sample", ["bash", str(ROOT / "scripts" / "simulate.sh"),

@@ -9,7 +9,7 @@ from __future__ import annotations
 import sys
 from typing import Callable
 
-__all__ = ["njit", "compile_all", "compiled", "LazyKernel", "PACKAGES"]
+__all__ = ["njit", "compile_all", "compiled", "LazyKernel", "PACKAGES", "NOT_FOR_NUMBA"]
 
 #: packages whose module globals are rebound from pending kernels to their dispatchers
 PACKAGES = ("axis_common", "hydraulic_plant", "reference_gen", "ppc_controller",
@@ -52,9 +52,7 @@ def compile_all() -> None:
     globals that hold one (idempotent)."""
     global _numba
     if _numba is None:
-        import numba
-
-        _numba = numba
+        _numba = _import_numba()
     if not _pending:
         return
     for kernel in _pending:
@@ -67,6 +65,38 @@ def compile_all() -> None:
         for key, value in list(namespace.items()):
             if isinstance(value, LazyKernel):
                 namespace[key] = value.dispatcher
+
+
+#: modules numba imports for options no kernel here uses, kept out while numba loads
+#: (:func:`_import_numba`): scipy.linalg for its BLAS probe, coverage for its coverage hooks
+NOT_FOR_NUMBA = ("scipy.linalg", "coverage")
+
+
+def _import_numba():
+    """numba with its array functions loaded, without the modules of :data:`NOT_FOR_NUMBA`.
+
+    Loading numba's array functions (``numba.np.arraymath``, on the first kernel compiled or
+    loaded from the cache) probes for a BLAS by importing ``scipy.linalg``, and numba imports
+    ``coverage`` (installed here with colcon) to report jitted lines: 0.3 s of every process
+    that runs a kernel (docs/PERFORMANCE.md, "Start-up"). Only ``np.convolve`` and
+    ``np.correlate`` in a kernel depend on the probe (a loop instead of BLAS; no kernel here
+    calls them); ``np.dot`` and ``np.linalg`` look for scipy when a kernel using them is
+    compiled; coverage of jitted lines needs coverage running before numba is imported, and
+    then it is in ``sys.modules`` already. So numba loads with each of them absent (Python's
+    import system: a ``None`` in ``sys.modules`` makes the import fail) and the entries are
+    removed at once: the process imports them as usual afterwards. A module already loaded is
+    left as it is."""
+    absent = [name for name in NOT_FOR_NUMBA if name not in sys.modules]
+    for name in absent:
+        sys.modules[name] = None
+    try:
+        import numba
+        import numba.np.arraymath  # noqa: F401  (the BLAS probe, now)
+    finally:
+        for name in absent:
+            if name in sys.modules and sys.modules[name] is None:
+                del sys.modules[name]
+    return numba
 
 
 def compiled(kernel):
