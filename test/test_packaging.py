@@ -41,8 +41,8 @@ assert set(ALLOWED) == set(PACKAGES)
 
 #: Third-party top-level module -> (package.xml key, setup.py install_requires name; None for
 #: a ROS package, which comes from the ROS install). The keys are rosdep keys of ros/rosdistro
-#: (rosdep/python.yaml) where one exists; where none does (mcap, zstandard, lz4, foxglove-sdk)
-#: the pip key convention python3-<name>-pip.
+#: (rosdep/python.yaml) where one exists; where none does (mcap, zstandard, lz4, foxglove-sdk,
+#: pythonfmu) the pip key convention python3-<name>-pip.
 THIRD_PARTY = {
     "rclpy": ("rclpy", None),
     "std_msgs": ("std_msgs", None),
@@ -67,6 +67,7 @@ THIRD_PARTY = {
     "dask": ("python3-dask", "dask"),
     "scipy": ("python3-scipy", "scipy"),
     "cma": ("python3-cma-pip", "cma"),
+    "pythonfmu": ("python3-pythonfmu-pip", "pythonfmu"),
 }
 # Top-level import name -> the package.xml (rosdep) key that provides it.
 IMPORT_KEYS = {**{m: key for m, (key, _) in THIRD_PARTY.items()}, **{pkg: pkg for pkg in PACKAGES}}

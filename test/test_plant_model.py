@@ -439,3 +439,23 @@ def test_the_real_axis_state_and_live_changes():
     assert plant.lagged and plant.measured() == plant.state
     plant.step(1.0)
     assert plant.measured() != plant.state  # lags behind the moving piston
+
+
+def test_an_external_load_adds_to_the_load_profile_and_survives_a_parameter_change():
+    values = PLANT_CORE.preset("default")
+    pushed, moved = HydraulicPlant(values), HydraulicPlant(values)
+    pushed.set_external_load(-250.0)
+    moved.update_params({"load_force.offset": values["load_force.offset"] - 250.0})
+    for k in range(400):
+        if k == 200:  # a live change keeps the external load
+            pushed.update_params({"bulk_modulus": 7e8})
+            moved.update_params({"bulk_modulus": 7e8})
+        assert pushed.step(0.2) == moved.step(0.2)
+    assert pushed.external_load == -250.0
+    plain = HydraulicPlant(values)
+    for _ in range(400):
+        plain.step(0.2)
+    assert plain.state != pushed.state  # the load acted
+    for bad in (math.nan, math.inf):
+        with pytest.raises(ParamError, match="not finite"):
+            pushed.set_external_load(bad)

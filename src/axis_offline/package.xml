@@ -24,6 +24,7 @@
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-cma-pip</exec_depend>
+  <exec_depend>python3-pythonfmu-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -12,11 +12,11 @@ setup(
     ],
     # the Python distributions of package.xml's python3-* keys (ROS packages are not
     # listed: they come from the ROS install)
-    install_requires=['setuptools', 'numpy', 'PyYAML', 'matplotlib', 'tqdm', 'numba', 'distributed', 'scipy', 'cma'],
+    install_requires=['setuptools', 'numpy', 'PyYAML', 'matplotlib', 'tqdm', 'numba', 'distributed', 'scipy', 'cma', 'pythonfmu'],
     zip_safe=True,
     maintainer='Project maintainers',
     maintainer_email='maintainer@example.com',
-    description='Offline work on the axis: the compiled closed loop, the in-process simulator, the batch engine, robustness studies, robust tuning, identification of an axis from its recordings, the reproduction of the paper study, reports and figures.',
+    description='Offline work on the axis: the compiled closed loop, the in-process simulator, the batch engine, robustness studies, robust tuning, identification of an axis from its recordings, the reproduction of the paper study, reports and figures, the plant as an FMU.',
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

@@ -24,6 +24,8 @@ from axis_common.paramspec import ParamError
 __all__ = ["Profile", "PlantFault", "HydraulicPlant", "PROFILE_ORDER"]
 
 assert set(PROFILE_ORDER) == set(PROFILES)
+#: where the load force's offset sits in the plant vector (an external load adds to it)
+_LOAD_OFFSET = physics.PLANT_VECTOR.index("load_force.offset")
 
 
 class Profile:
@@ -111,6 +113,8 @@ class HydraulicPlant:
     """
 
     def __init__(self, params: Mapping[str, object]) -> None:
+        #: an external load force [N] on top of the load_force profile (:meth:`set_external_load`)
+        self.external_load = 0.0
         self._configure(PLANT_CORE.validate(params))
         self.reset()
 
@@ -119,6 +123,8 @@ class HydraulicPlant:
         self.params = params
         self.profiles = tuple(Profile.from_params(params, n) for n in PROFILE_ORDER)
         self.vector = physics.pack(params)  # axis_common.physics.PLANT_VECTOR
+        if self.external_load != 0.0:
+            self.vector[_LOAD_OFFSET] += self.external_load
         self.guard_vector = self.vector[physics.GUARD:].copy()  # axis_common.stroke.GUARD_VECTOR
         self.hold_at_limits = params["stroke.limit_action"] == "hold"
         self._guard = compiled(stroke.guard)
@@ -165,6 +171,18 @@ class HydraulicPlant:
                              "put a chamber volume at or below minimum_chamber_volume")
         self._configure(new)
         return new
+
+    def set_external_load(self, force: float) -> None:
+        """Hold the external load force ``force`` [N] from the next sample on, added to the
+        load_force profile (Eq. (1)'s f, the same sign): the plant vector's load offset is
+        ``load_force.offset + force``, so a plant with ``load_force.offset`` set to that sum
+        steps the same bits. Kept across :meth:`update_params` and :meth:`reset` (the FMU's
+        load input, docs/FMU.md). Raises :class:`ParamError` for a force that is not finite."""
+        force = float(force)
+        if not math.isfinite(force):
+            raise ParamError(f"external load force {force!r} N is not finite")
+        self.external_load = force
+        self.vector[_LOAD_OFFSET] = float(self.params["load_force.offset"]) + force  # type: ignore[arg-type]
 
     def reset(self) -> None:
         """Return to the initial state of the parameters, ``k = 0``, and clear any fault."""
