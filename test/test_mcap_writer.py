@@ -213,6 +213,39 @@ def test_compressions_round_trip(tmp_path, compression):
     assert sum(1 for _ in read_ros2_messages(str(p))) == 300
 
 
+def test_memory_does_not_grow_with_the_chunks_written(tmp_path):
+    """The summary's chunk indexes wait on disk, not in memory: 3000 more chunks (12 min of
+    recording at 4 chunks a second) grow the traced memory by less than 64 KiB (1.5 MB when
+    they were kept as records), and the summary still indexes every chunk."""
+    import tracemalloc
+
+    p = tmp_path / "long.mcap"
+    w = mcap_writer.RunWriter(p, compression="none", chunk_size=64, max_chunk_age=None)
+    w.add_topic("/a", F64MA)
+    w.add_topic("/b", F64MA)
+    payload = cdr(f64ma(("k", "t"), [[1.0, 2.0]]))
+
+    def chunks(start: int, count: int) -> None:
+        for k in range(start, start + count):
+            w.write("/a" if k % 2 else "/b", payload, k + 1)
+
+    chunks(0, 500)  # every cache warm
+    tracemalloc.start()
+    before = tracemalloc.get_traced_memory()[0]
+    chunks(500, 3000)
+    grown = tracemalloc.get_traced_memory()[0] - before
+    tracemalloc.stop()
+    w.close()
+    assert w.chunks_flushed >= 3000
+    assert grown < 64 * 1024, grown
+    with open(p, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert len(summary.chunk_indexes) == w.chunks_flushed
+    assert summary.statistics.message_count == 3500
+    assert [c.chunk_start_offset for c in summary.chunk_indexes] == sorted(
+        c.chunk_start_offset for c in summary.chunk_indexes)
+
+
 def test_file_being_written_is_readable_up_to_last_chunk(tmp_path):
     p = tmp_path / "live.mcap"
     w = mcap_writer.RunWriter(p, chunk_size=1 << 20, max_chunk_age=0.05)

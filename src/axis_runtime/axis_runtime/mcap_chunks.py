@@ -8,6 +8,7 @@ layouts: docs/NODES.md, "MCAP files". No rclpy.
 from __future__ import annotations
 
 import struct
+import tempfile
 import zlib
 from typing import Dict, Optional
 
@@ -104,7 +105,10 @@ class ChunkedWriter:
         self._chunk = _OpenChunk()
         self._schemas: Dict[int, Schema] = {}
         self._channels: Dict[int, Channel] = {}
-        self._chunk_indexes: list[ChunkIndex] = []
+        #: the summary's Chunk Index records, serialized as each chunk is written, kept in an
+        #: unnamed temporary file (gone with the process): memory stays flat however long
+        #: the recording (docs/NODES.md, "MCAP files")
+        self._chunk_indexes = tempfile.TemporaryFile(prefix="mcap-chunk-index-")
         self._metadata_indexes: list[MetadataIndex] = []
         self._counts: Dict[int, int] = {}  # channel -> messages, in order of first message
         self._message_count = 0
@@ -225,11 +229,11 @@ class ChunkedWriter:
         self._stream.write(record)
         indexes, index_offsets = self._message_indexes(ch, log, off, offset + len(record))
         self._stream.write(indexes)
-        self._chunk_indexes.append(ChunkIndex(
+        self._chunk_indexes.write(_record(ChunkIndex(
             message_start_time=start, message_end_time=end, chunk_start_offset=offset,
             chunk_length=len(record), message_index_offsets=index_offsets,
             message_index_length=len(indexes), compression=self._compression,
-            compressed_size=len(compressed), uncompressed_size=len(data)))
+            compressed_size=len(compressed), uncompressed_size=len(data))))
         self._account(chunk.messages, start, end)
         self.chunk_count += 1
         chunk.reset()
@@ -282,6 +286,13 @@ class ChunkedWriter:
         if flush is not None:
             flush()
 
+    def _chunk_index_pieces(self, size: int = 1 << 20):
+        """The serialized Chunk Index records, read back in pieces of ``size`` bytes."""
+        self._chunk_indexes.flush()
+        self._chunk_indexes.seek(0)
+        while piece := self._chunk_indexes.read(size):
+            yield piece
+
     # -- the end -----------------------------------------------------------------------
     def finish(self) -> None:
         """The last chunk, Data End, the summary section, its offsets, the footer, the magic
@@ -289,7 +300,6 @@ class ChunkedWriter:
         self._close_chunk()
         self._stream.write(_record(DataEnd(0)))
         summary_start = self._stream.tell()
-        summary, offsets = bytearray(), []
         statistics = Statistics(
             attachment_count=0, channel_count=len(self._channels),
             channel_message_counts=self._counts, chunk_count=self.chunk_count,
@@ -299,23 +309,26 @@ class ChunkedWriter:
         groups = ((Opcode.SCHEMA, self._schemas.values()),
                   (Opcode.CHANNEL, self._channels.values()),
                   (Opcode.STATISTICS, (statistics,)),
-                  (Opcode.CHUNK_INDEX, self._chunk_indexes),
+                  (Opcode.CHUNK_INDEX, None),
                   (Opcode.ATTACHMENT_INDEX, ()),
                   (Opcode.METADATA_INDEX, self._metadata_indexes))
-        for opcode, records in groups:
-            group_start = len(summary)
-            for record in records:
-                summary += _record(record)
+        written, crc, offsets = 0, 0, []
+        for opcode, records in groups:  # written piece by piece, the CRC carried along
+            pieces = self._chunk_index_pieces() if records is None else map(_record, records)
+            group_start = written
+            for piece in pieces:
+                self._stream.write(piece)
+                crc, written = zlib.crc32(piece, crc), written + len(piece)
             offsets.append(SummaryOffset(group_opcode=opcode,
                                          group_start=summary_start + group_start,
-                                         group_length=len(summary) - group_start))
-        offset_start = summary_start + len(summary)
-        for record in offsets:
-            summary += _record(record)
+                                         group_length=written - group_start))
+        offset_start = summary_start + written
+        tail = b"".join(_record(record) for record in offsets)
         crc = zlib.crc32(_FOOTER_HEAD.pack(Opcode.FOOTER, 20, summary_start, offset_start),
-                         zlib.crc32(summary))
-        self._stream.write(bytes(summary))
+                         zlib.crc32(tail, crc))
+        self._stream.write(tail)
         self._stream.write(_record(Footer(summary_start=summary_start,
                                           summary_offset_start=offset_start,
                                           summary_crc=crc)))
         self._stream.write(MAGIC)
+        self._chunk_indexes.close()
