@@ -114,6 +114,9 @@ def test_the_axis_is_a_joint_every_twentieth_sample(bag_run):
     got = _rosbags_messages(bag_run / "run")
     states = {int(msg.data[0]): np.asarray(msg.data) for _, _, msg in got[STATE.topic()]}
     joints = [msg for _, _, msg in got[JOINT_STATES_TOPIC]]
+    # the recorder stamps each with its header's stamp, not the newest sample time it saw
+    assert [stamp for stamp, _, _ in got[JOINT_STATES_TOPIC]] == [
+        m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in joints]
     area = resolve(params_file=str(bag_run / "params.yaml")).plant["piston_area"]
     assert [k for k in sorted(states) if k % 20 == 0] == \
         [round((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9) / 5e-4) for m in joints]

@@ -5,8 +5,8 @@
 
 Starts ``scripts/launch.sh --duration D --out DIR`` (lockstep by default), samples the VmRSS of
 each node every ``--every`` s of wall time, and prints one line per node: RSS after the first
-sample period, at the end, the growth, and the growth per minute of the run after the first
-period (start-up allocations and the first chunks excluded). Flat memory shows as growth near
+sample period, at the end, its peak after the first period, the growth, and the growth per
+minute of the run after the first period (start-up allocations and the first chunks excluded). Flat memory shows as growth near
 0 MiB/min. Needs the environment of scripts/env.sh (the script is run by $PYTHON).
 """
 from __future__ import annotations
@@ -61,16 +61,18 @@ def main(argv=None) -> int:
             if value is not None:
                 series.setdefault(name, []).append((time.monotonic() - t0, value))
     print(f"launch.sh exited {proc.returncode}; {log}")
-    print(f"{'node':<16} {'RSS first':>10} {'RSS last':>10} {'growth':>9} {'per minute':>11}"
-          f"  samples over")
+    print(f"{'node':<16} {'RSS first':>10} {'RSS last':>10} {'RSS peak':>10} {'growth':>9} "
+          f"{'per minute':>11}  samples over")
     for name, points in series.items():
         if len(points) < 3:
             print(f"{name:<16} (too few samples: {len(points)})")
             continue
         (ta, a), (tb, b) = points[1], points[-1]  # skip the first period: start-up
+        peak = max(value for _, value in points[1:])
         rate = (b - a) / 1024 / ((tb - ta) / 60) if tb > ta else float("nan")
-        print(f"{name:<16} {a / 1024:>8.1f} MiB {b / 1024:>6.1f} MiB {(b - a) / 1024:>+7.1f} MiB"
-              f" {rate:>+7.2f} MiB/min  {len(points)} x {args.every:g} s, {tb - ta:.0f} s")
+        print(f"{name:<16} {a / 1024:>8.1f} MiB {b / 1024:>6.1f} MiB {peak / 1024:>6.1f} MiB "
+              f"{(b - a) / 1024:>+7.1f} MiB {rate:>+7.2f} MiB/min  {len(points)} x "
+              f"{args.every:g} s, {tb - ta:.0f} s")
     return 0 if proc.returncode == 0 else 1
 
 

@@ -18,11 +18,11 @@ from rclpy.signals import SignalHandlerOptions
 
 from axis_common.codec import (CLOCK_TYPE, FLOAT64_MULTIARRAY, SampleTimeReader,
                                decode_clock_ns, decode_rows)
-from axis_common.contract import (DEFAULT_NAMESPACE, DIAGNOSTICS_NAME, PLANT_LOG, PLANT_STATUS,
-                                  REFERENCE, STATE, qualify)
+from axis_common.contract import (DEFAULT_NAMESPACE, DIAGNOSTICS_NAME, JOINT_STATE_TYPE,
+                                  PLANT_LOG, PLANT_STATUS, REFERENCE, STATE, qualify)
 from axis_common.node_support import (EXIT_DATA_LOST, EXIT_FOREIGN, arm_parent_death,
                                       end_process, teardown)
-from axis_common.health import DiagnosticsPublisher, recorder_health
+from axis_common.health import DIAGNOSTIC_ARRAY_TYPE, DiagnosticsPublisher, recorder_health
 from axis_common.paramspec import ParamError
 from axis_common.ros_params import declare_group, node_options, unused_overrides
 from axis_common.run_identity import ForeignRun, RunIdentity
@@ -51,6 +51,11 @@ _SPLIT = (PLANT_LOG.name, REFERENCE.name, DIAGNOSTICS_NAME)
 #: relative names of the plant's own per-sample streams: rows 0 .. k of a run whose final
 #: plant_status says finished at sample k (the last state, the last plant_log row)
 _UP_TO_FINAL = (STATE.name, PLANT_LOG.name)
+
+
+#: message types whose first field is a std_msgs/Header: stamped with the header's stamp (the
+#: nodes write the sample time there), not with the latest sample time seen
+HEADER_FIRST = frozenset((JOINT_STATE_TYPE, DIAGNOSTIC_ARRAY_TYPE))
 
 
 # ------------------------------------------------------------------------------- the node
@@ -144,7 +149,8 @@ class RecorderNode(Node):
         for topic, type_name in topics.items():
             kind = ("status" if topic == status else
                     "array" if type_name == FLOAT64_MULTIARRAY else
-                    "clock" if type_name == CLOCK_TYPE else "latest")
+                    "clock" if type_name == CLOCK_TYPE else
+                    "stamped" if type_name in HEADER_FIRST else "latest")
             stream = _Stream(topic, type_name, kind, topic in contiguous)
             stream.split = topic in split
             stream.sub = self.create_subscription(
@@ -193,6 +199,9 @@ class RecorderNode(Node):
         kind = stream.kind
         if kind == "latest":
             return self.latest_ns
+        if kind == "stamped":  # the header's stamp: a Time first, as a Clock's
+            ns = decode_clock_ns(data)
+            return self.latest_ns if ns is None else ns
         if kind == "clock":
             ns = decode_clock_ns(data)
         elif stream.track:
