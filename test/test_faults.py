@@ -10,7 +10,8 @@ SIGKILL, or SIGSTOP and SIGCONT ``STOP_S`` seconds later. Checked for each:
   the exit status (5);
 * the plant's status on /diagnostics in the recording (after a pause: OK with the run
   finished in lockstep, WARN for the late commands in realtime; after a kill nobody says the
-  run finished: the statuses stop);
+  run finished: the statuses stop); in lockstep also every other node's worst status (OK,
+  the recorder WARN when samples never reached it: ``Expected.others``);
 * no process of the run is left.
 
 The measured outcome of every case (and the other reliability cases of the suite's sibling
@@ -37,6 +38,7 @@ pytest.importorskip("rclpy")
 from axis_common.codec import decode_rows  # noqa: E402
 from axis_common.contract import PLANT_LOG, PLANT_STATUS, STATE  # noqa: E402
 from axis_runtime import mcap_reader  # noqa: E402
+from axis_common.health import TASKS  # noqa: E402
 from axis_runtime.health_log import read_statuses, worst  # noqa: E402
 from process_helpers import alive, processes_with, wait_text  # noqa: E402
 from reliability_table import Case, record_case  # noqa: E402
@@ -77,6 +79,20 @@ class Expected:
         if action == "SIGKILL":
             return None
         return ("OK", "run finished") if mode == "lockstep" else ("WARN", "late commands")
+
+    @staticmethod
+    def others(node: str, action: str, lost_total: int) -> dict[str, tuple[str, str]]:
+        """The worst status of each node besides the plant, (level, words of its message), in
+        lockstep: every node that ran OK, the recorder WARN when samples never reached it
+        (its counted loss). A node whose statuses the recording lacks fails the check, except
+        a killed one and a controller killed before its first (once per second of samples)."""
+        want = {name: ("OK", "") for name in ("recorder", "reference_gen", "ppc_controller")}
+        if lost_total:
+            want["recorder"] = ("WARN", "never reached the recorder")
+        if action == "SIGKILL":
+            want.pop(node, None)
+            want.pop("ppc_controller", None)
+        return want
 
 
 def expected(node: str, action: str, mode: str) -> Expected:
@@ -211,11 +227,16 @@ def test_fault(tmp_path, ros_env, node, action, mode):
         want.named = "recorder"
     statuses = read_statuses(out / "run")
     health = worst(statuses)
-    plant = health.get("/axis/hydraulic_plant: axis")
+    plant = health.get(f"/axis/hydraulic_plant: {TASKS['hydraulic_plant']}")
     want_health = want.health(action, mode)
     health_ok = (plant is not None and plant.level_name == want_health[0]
                  and want_health[1] in plant.message) if want_health else \
         not any(s.message == "run finished" for s in statuses)
+    if mode == "lockstep":
+        for name, (level, words) in want.others(node, action, lost_total).items():
+            got = health.get(f"/axis/{name}: {TASKS[name]}")
+            health_ok = health_ok and got is not None and got.level_name == level \
+                and words in got.message
     done = re.search(r"done: .*", text)
     timing = re.search(r"late commands (\d+).*max ([\d.]+) ms", done.group(0)) if done else None
     safe = re.findall(r"safe_samples=(\d+)", (out / "hydraulic_plant.log").read_text())
@@ -236,6 +257,8 @@ def test_fault(tmp_path, ros_env, node, action, mode):
                      + (f", safe_samples {safe[-1]}" if safe and mode == "realtime" else "")
                      + (f"; plant diagnostics {plant.level_name} ({plant.message})" if plant
                         else "; no plant diagnostics")
+                     + "".join(f", {name.split(': ')[0].rsplit('/', 1)[-1]} {got.level_name}"
+                               for name, got in sorted(health.items()) if got is not plant)
                      + f"; {len(left)} process(es) left", ok=ok))
     assert not left, (left, text)
     assert not stopped_late, text

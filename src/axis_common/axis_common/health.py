@@ -20,13 +20,16 @@ from axis_common.paramspec import ParamSpec
 
 __all__ = ["DIAGNOSTICS_TOPIC", "DIAGNOSTIC_ARRAY_TYPE", "OK", "WARN", "ERROR", "LEVEL_NAMES",
            "Health", "LATE_WARN", "MARGIN_WARN", "PLANT_FAULTS", "plant_health", "bound_health",
-           "recorder_health", "reference_health",
+           "recorder_health", "reference_health", "TASKS",
            "DiagnosticsPublisher", "BoundMonitor"]
 
 #: Where every node's diagnostics go: the global topic diagnostic aggregators, rqt_robot_monitor
 #: and Foxglove's Diagnostics panel read (the node's name and namespace are in each status).
 DIAGNOSTICS_TOPIC = "/diagnostics"
 DIAGNOSTIC_ARRAY_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
+#: each node's task, by its default name: its status is named "<node's full name>: <task>"
+TASKS = {"hydraulic_plant": "axis", "ppc_controller": "control", "reference_gen": "reference",
+         "recorder": "recording"}
 OK, WARN, ERROR = 0, 1, 2
 LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR"}
 

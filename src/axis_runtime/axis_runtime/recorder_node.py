@@ -22,7 +22,8 @@ from axis_common.contract import (DEFAULT_NAMESPACE, DIAGNOSTICS_NAME, JOINT_STA
                                   PLANT_LOG, PLANT_STATUS, REFERENCE, STATE, qualify)
 from axis_common.node_support import (EXIT_DATA_LOST, EXIT_FOREIGN, arm_parent_death,
                                       end_process, teardown)
-from axis_common.health import DIAGNOSTIC_ARRAY_TYPE, DiagnosticsPublisher, recorder_health
+from axis_common.health import (DIAGNOSTIC_ARRAY_TYPE, TASKS, DiagnosticsPublisher,
+                                recorder_health)
 from axis_common.paramspec import ParamError
 from axis_common.ros_params import declare_group, node_options, unused_overrides
 from axis_common.run_identity import ForeignRun, RunIdentity
@@ -159,7 +160,7 @@ class RecorderNode(Node):
             self.streams.append(stream)
         #: plant_log's stream until the run's first rows are on disk (drain), then None
         self.first_rows = next((s for s in self.streams if s.topic == self.log_topic), None)
-        self.health = DiagnosticsPublisher(self, "recording", lambda: self.run_identity.id)
+        self.health = DiagnosticsPublisher(self, TASKS["recorder"], lambda: self.run_identity.id)
         self._health_at, self._lost_reported = 0.0, 0  # wall time of the next status
         self.get_logger().info(
             f"recording {len(topics)} topics of {self.namespace or '/'} to "

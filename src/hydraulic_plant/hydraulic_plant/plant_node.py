@@ -23,7 +23,7 @@ from axis_common.codec import RawArray, encode_clock
 from axis_common.contract import (CLOCK_TOPIC, COMMAND, JOINT_STATES, PLANT_LOG, PLANT_STATUS,
                                   REFERENCE, SAMPLE_CLOCK, STATE, first_block_rows,
                                   sample_time_of)
-from axis_common.health import DiagnosticsPublisher, plant_health
+from axis_common.health import TASKS, DiagnosticsPublisher, plant_health
 from axis_common.stroke import NO_LIMIT, limit_text
 from axis_common.node_support import (EXIT_FAULT, EXIT_FOREIGN, EXIT_OK, EXIT_PEER,
                                       FAULT_FOREIGN, FAULT_INTERRUPTED, FAULT_PEER,
@@ -90,7 +90,7 @@ class PlantNode(NodeBase):
         self.log_pub = self.create_publisher(Float64MultiArray, PLANT_LOG.name,
                                              lockstep_qos(max(10, WRITER_DEPTH // self.log_batch)))
         self.diagnostics = DiagnosticsPublisher(  # with every plant_status
-            self, "axis", lambda: self.run_identity.id)
+            self, TASKS["hydraulic_plant"], lambda: self.run_identity.id)
         self.late_warn = float(values["diagnostics.late_warn"])
         self.last_status: dict | None = None
         self.joint_state = JointStateEncoder(values)  # every joint_state.every samples

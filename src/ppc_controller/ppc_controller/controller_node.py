@@ -25,7 +25,7 @@ from axis_common.paramspec import ParamError
 from axis_common.ros_params import LiveParameters
 from axis_common.run_identity import RunIdentity, RunRows
 from axis_common.side_work import SLACK
-from axis_common.health import BoundMonitor, DiagnosticsPublisher
+from axis_common.health import TASKS, BoundMonitor, DiagnosticsPublisher
 from axis_common.transport import latched_qos, lockstep_qos, wait_acked
 from .law import FAULT_NONE, ControllerFault
 from .predictor import Predictor, pack as predictor_pack
@@ -101,7 +101,7 @@ class ControllerNode(NodeBase):
                                              lockstep_qos(WRITER_DEPTH))
         self.diag_pub = self.create_publisher(Float64MultiArray, self.diagnostics.name,
                                               lockstep_qos(max(10, WRITER_DEPTH // self.batch)))
-        self.health = BoundMonitor(DiagnosticsPublisher(self, "control",
+        self.health = BoundMonitor(DiagnosticsPublisher(self, TASKS["ppc_controller"],
                                                         lambda: self.run_identity.id),
                                    self.diagnostics.fields, self.law.BOUND_RATIOS,
                                    float(values["diagnostics.margin_warn"]),

@@ -22,7 +22,7 @@ from std_msgs.msg import Float64MultiArray
 from axis_common.codec import RawArray, clock_sample, decode_clock_ns
 from axis_common.contract import PLANT_STATUS, SAMPLE_CLOCK, STATE
 from axis_common.contract import REFERENCE as REFERENCE_TOPIC
-from axis_common.health import DiagnosticsPublisher, reference_health
+from axis_common.health import TASKS, DiagnosticsPublisher, reference_health
 from axis_common.hosting import Hosting
 from axis_common.node_support import (EXIT_OK, WRITER_DEPTH, NodeBase, PeerError, ReadyGate,
                                       run_node, status_qos)
@@ -89,7 +89,7 @@ class ReferenceNode(NodeBase):
         self.started = False
         self._warned = False
         self.overruns = 0  # the plant ahead of the published reference, since the last status
-        self.health = DiagnosticsPublisher(self, "reference", lambda: self.run_identity.id)
+        self.health = DiagnosticsPublisher(self, TASKS["reference_gen"], lambda: self.run_identity.id)
         self.status_every = max(1, round(1.0 / self.T))  # a status per second of samples
         self.next_status = 0
         self.hosting = None  # callback-driven on a shared executor (composed): host()
