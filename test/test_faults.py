@@ -10,8 +10,9 @@ SIGKILL, or SIGSTOP and SIGCONT ``STOP_S`` seconds later. Checked for each:
   the exit status (5);
 * the plant's status on /diagnostics in the recording (after a pause: OK with the run
   finished in lockstep, WARN for the late commands in realtime; after a kill nobody says the
-  run finished: the statuses stop); in lockstep also every other node's worst status (OK,
-  the recorder WARN when samples never reached it: ``Expected.others``);
+  run finished: the statuses stop); every other node's worst status (OK; the recorder WARN
+  when samples never reached it; in realtime the paused controller WARN:
+  ``Expected.others``);
 * no process of the run is left.
 
 The measured outcome of every case (and the other reliability cases of the suite's sibling
@@ -81,17 +82,29 @@ class Expected:
         return ("OK", "run finished") if mode == "lockstep" else ("WARN", "late commands")
 
     @staticmethod
-    def others(node: str, action: str, lost_total: int) -> dict[str, tuple[str, str]]:
-        """The worst status of each node besides the plant, (level, words of its message), in
-        lockstep: every node that ran OK, the recorder WARN when samples never reached it
-        (its counted loss). A node whose statuses the recording lacks fails the check, except
-        a killed one and a controller killed before its first (once per second of samples)."""
+    def others(node: str, action: str, mode: str,
+               lost_total: int) -> dict[str, tuple[str, str]]:
+        """The worst status of each node besides the plant, (level, words of its message):
+        OK for a node that ran through; the recorder WARN when samples never reached it (its
+        counted loss). Realtime, after a pause: the stopped controller WARN (it resumes at
+        the newest state, its bounds' margins gone while the valve was centred); not checked
+        there: the controller when another node was paused (its margins then depend on when)
+        and the paused reference generator (WARN when the plant outran the samples it had
+        published: on an idle machine, not under load). A node whose statuses the recording lacks fails the check, except a killed one
+        and a controller killed before its first status (once per second of samples)."""
         want = {name: ("OK", "") for name in ("recorder", "reference_gen", "ppc_controller")}
         if lost_total:
             want["recorder"] = ("WARN", "never reached the recorder")
         if action == "SIGKILL":
             want.pop(node, None)
             want.pop("ppc_controller", None)
+        elif mode == "realtime":
+            if node == "reference_gen":  # WARN when the plant outran its lead: timing
+                want.pop("reference_gen")
+            if node == "ppc_controller":
+                want["ppc_controller"] = ("WARN", "margin")
+            else:
+                want.pop("ppc_controller")
         return want
 
 
@@ -232,11 +245,10 @@ def test_fault(tmp_path, ros_env, node, action, mode):
     health_ok = (plant is not None and plant.level_name == want_health[0]
                  and want_health[1] in plant.message) if want_health else \
         not any(s.message == "run finished" for s in statuses)
-    if mode == "lockstep":
-        for name, (level, words) in want.others(node, action, lost_total).items():
-            got = health.get(f"/axis/{name}: {TASKS[name]}")
-            health_ok = health_ok and got is not None and got.level_name == level \
-                and words in got.message
+    for name, (level, words) in want.others(node, action, mode, lost_total).items():
+        got = health.get(f"/axis/{name}: {TASKS[name]}")
+        health_ok = health_ok and got is not None and got.level_name == level \
+            and words in got.message
     done = re.search(r"done: .*", text)
     timing = re.search(r"late commands (\d+).*max ([\d.]+) ms", done.group(0)) if done else None
     safe = re.findall(r"safe_samples=(\d+)", (out / "hydraulic_plant.log").read_text())

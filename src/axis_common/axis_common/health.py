@@ -185,9 +185,12 @@ class DiagnosticsPublisher:
         msg.status = [status]
         return msg
 
-    def publish(self, health: Health, t: float) -> None:
+    def publish(self, health: Health, t: float):
+        """Publish the status of ``health`` at sample time ``t`` [s]; returns the message."""
         self.last = health
-        self.pub.publish(self.message(health, t))
+        msg = self.message(health, t)
+        self.pub.publish(msg)
+        return msg
 
 
 class BoundMonitor:

@@ -22,8 +22,8 @@ from axis_common.contract import (DEFAULT_NAMESPACE, DIAGNOSTICS_NAME, JOINT_STA
                                   PLANT_LOG, PLANT_STATUS, REFERENCE, STATE, qualify)
 from axis_common.node_support import (EXIT_DATA_LOST, EXIT_FOREIGN, arm_parent_death,
                                       end_process, teardown)
-from axis_common.health import (DIAGNOSTIC_ARRAY_TYPE, TASKS, DiagnosticsPublisher,
-                                recorder_health)
+from axis_common.health import (DIAGNOSTIC_ARRAY_TYPE, DIAGNOSTICS_TOPIC, TASKS,
+                                DiagnosticsPublisher, recorder_health)
 from axis_common.paramspec import ParamError
 from axis_common.ros_params import declare_group, node_options, unused_overrides
 from axis_common.run_identity import ForeignRun, RunIdentity
@@ -408,16 +408,33 @@ class RecorderNode(Node):
                     time.sleep(read_period)
         self._final_drain()
 
-    def _diagnose(self, now: float, last: bool = False) -> None:
-        """The recorder's status on /diagnostics about once a second of wall time."""
+    def _diagnose(self, now: float, last: bool = False):
+        """The recorder's status on /diagnostics about once a second of wall time; returns
+        the message published (None when it was not time yet)."""
         if not last and now < self._health_at:
-            return
+            return None
         self._health_at = now + 1.0
         lost = sum(s.lost for s in self.streams)
         error = "" if self.write_error is None else str(self.write_error)
-        self.health.publish(recorder_health(lost, self._lost_reported, error, self.received,
-                                            self.latest_ns * 1e-9), self.latest_ns * 1e-9)
+        msg = self.health.publish(recorder_health(lost, self._lost_reported, error,
+                                                  self.received, self.latest_ns * 1e-9),
+                                  self.latest_ns * 1e-9)
         self._lost_reported = lost
+        return msg
+
+    def _record_own_status(self, msg) -> None:
+        """The recorder's last status into its own file too: it comes after the last drain
+        (a loss counted at the end, :meth:`_count_missing_tail`, would otherwise be on
+        /diagnostics for the viewers but not in the recording)."""
+        from rclpy.serialization import serialize_message
+
+        stream = next((s for s in self.streams if s.topic == DIAGNOSTICS_TOPIC), None)
+        if stream is None or msg is None:
+            return
+        if not stream.registered:
+            self._register(stream)
+        if self.writer.write(stream.topic, serialize_message(msg), self.latest_ns):
+            stream.count += 1
 
     def _final_drain(self) -> None:
         limit = time.monotonic() + max(0.05, float(self.values["drain_time"]))
@@ -459,10 +476,12 @@ class RecorderNode(Node):
     def finish(self) -> dict[str, int]:
         """Register silent topics, write the ``counts`` record, close; returns the counts."""
         views = [self.state_view] if self.state_view is not None else []
-        counts = {s.topic: s.count for s in (*self.streams, *views)}
         if not self.writer.closed:
             self._count_missing_tail()
-            self._diagnose(time.monotonic(), last=True)  # for the viewers: after the drain
+            # for the viewers and the file: after the drain
+            self._record_own_status(self._diagnose(time.monotonic(), last=True))
+        counts = {s.topic: s.count for s in (*self.streams, *views)}
+        if not self.writer.closed:
             self.rows.flush()
             for stream in self.streams:
                 if not stream.registered:
