@@ -98,7 +98,8 @@ class ChunkedWriter:
     ``stream`` needs ``write`` and ``tell``. Not thread-safe (RunWriter holds the lock).
     """
 
-    def __init__(self, stream, chunk_size: int, compression: str = "zstd") -> None:
+    def __init__(self, stream, chunk_size: int, compression: str = "zstd",
+                 index_dir: Optional[str] = None) -> None:
         self._stream = stream
         self._chunk_size = int(chunk_size)
         self._compression, self._compress = _compressor(compression)
@@ -106,9 +107,11 @@ class ChunkedWriter:
         self._schemas: Dict[int, Schema] = {}
         self._channels: Dict[int, Channel] = {}
         #: the summary's Chunk Index records, serialized as each chunk is written, kept in an
-        #: unnamed temporary file (gone with the process): memory stays flat however long
-        #: the recording (docs/NODES.md, "MCAP files")
-        self._chunk_indexes = tempfile.TemporaryFile(prefix="mcap-chunk-index-")
+        #: unnamed temporary file in ``index_dir`` (the recording's directory: the same disk;
+        #: gone with the process): memory stays flat however long the recording
+        #: (docs/NODES.md, "MCAP files")
+        self._chunk_indexes = tempfile.TemporaryFile(prefix=".mcap-chunk-index-",
+                                                     dir=index_dir)
         self._metadata_indexes: list[MetadataIndex] = []
         self._counts: Dict[int, int] = {}  # channel -> messages, in order of first message
         self._message_count = 0

@@ -179,7 +179,8 @@ class RunWriter:
         self.chunk_size = int(chunk_size)
         self._max_age_ns = None if max_chunk_age is None else int(max_chunk_age * 1e9)
         self._fsync_on_close = fsync_on_close
-        self._writer = ChunkedWriter(self._sink, self.chunk_size, compression)
+        self._writer = ChunkedWriter(self._sink, self.chunk_size, compression,
+                                     index_dir=os.path.dirname(os.path.abspath(self.path)))
         self._writer.start(profile="ros2", library=library)
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
