@@ -90,8 +90,9 @@ class Expected:
         the newest state, its bounds' margins gone while the valve was centred); not checked
         there: the controller when another node was paused (its margins then depend on when)
         and the paused reference generator (WARN when the plant outran the samples it had
-        published: on an idle machine, not under load). A node whose statuses the recording lacks fails the check, except a killed one
-        and a controller killed before its first status (once per second of samples)."""
+        published: on an idle machine, not under load). A node whose statuses the recording
+        lacks fails the check, except a killed one and a controller killed before its first
+        status (once per second of samples)."""
         want = {name: ("OK", "") for name in ("recorder", "reference_gen", "ppc_controller")}
         if lost_total:
             want["recorder"] = ("WARN", "never reached the recorder")

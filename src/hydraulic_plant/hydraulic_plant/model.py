@@ -182,7 +182,8 @@ class HydraulicPlant:
         if not math.isfinite(force):
             raise ParamError(f"external load force {force!r} N is not finite")
         self.external_load = force
-        self.vector[_LOAD_OFFSET] = float(self.params["load_force.offset"]) + force  # type: ignore[arg-type]
+        offset = float(self.params["load_force.offset"])  # type: ignore[arg-type]
+        self.vector[_LOAD_OFFSET] = offset + force
 
     def reset(self) -> None:
         """Return to the initial state of the parameters, ``k = 0``, and clear any fault."""
