@@ -170,7 +170,6 @@ class DiagnosticsPublisher:
         self.name = f"{node.get_fully_qualified_name()}: {task}"
         self.hardware_id = node.get_namespace()
         self.pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, QoSProfile(depth=10))
-        self.last: Health | None = None
 
     def message(self, health: Health, t: float):
         """The DiagnosticArray of ``health`` at sample time ``t`` [s]."""
@@ -187,7 +186,6 @@ class DiagnosticsPublisher:
 
     def publish(self, health: Health, t: float):
         """Publish the status of ``health`` at sample time ``t`` [s]; returns the message."""
-        self.last = health
         msg = self.message(health, t)
         self.pub.publish(msg)
         return msg

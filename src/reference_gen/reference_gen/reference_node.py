@@ -89,7 +89,8 @@ class ReferenceNode(NodeBase):
         self.started = False
         self._warned = False
         self.overruns = 0  # the plant ahead of the published reference, since the last status
-        self.health = DiagnosticsPublisher(self, TASKS["reference_gen"], lambda: self.run_identity.id)
+        self.health = DiagnosticsPublisher(self, TASKS["reference_gen"],
+                                           lambda: self.run_identity.id)
         self.status_every = max(1, round(1.0 / self.T))  # a status per second of samples
         self.next_status = 0
         self.hosting = None  # callback-driven on a shared executor (composed): host()
@@ -215,9 +216,9 @@ class ReferenceNode(NodeBase):
             newest = max(newest, self._progress_of(buf))
             buf = sub.take()
         if newest >= 0:
-            if self.progress >= 0 and newest - self.progress > self.lead:
-                self.overruns += 1
-            if self.progress >= 0 and newest - self.progress > self.lead and not self._warned:
+            overran = self.progress >= 0 and newest - self.progress > self.lead
+            self.overruns += overran
+            if overran and not self._warned:
                 self._warned = True  # this node was not scheduled for a while (shared cores)
                 self.log(
                     "warning", f"the plant advanced {newest - self.progress} samples between two "
