@@ -118,6 +118,8 @@
       late_warn: 0.01  # Diagnostics: the share of a status period's samples with a late command (or a safe or limited step) above which the plant's status on /diagnostics is WARN [1], read-only
     wait_for_subscriber: ''  # Start-up: publish nothing until the node of this name in this node's namespace subscribes to this node's topics, so that it records from sample 0 (the plant fails after peer_timeout, the others warn after 10 s); empty = do not wait. launch.sh sets the recorder's name unless --no-record, read-only
     run_id: ''  # Identity of the graph run this node belongs to, carried by every array message (layout.dim[0] label samples@RUN_ID); a message of another run stops the node with a fault naming its publishers. Empty: the plant makes one up, the other nodes adopt the plant's. launch.sh gives every node of a run the same fresh id, read-only
+    lifecycle:
+      autostart: true  # Managed node: true = configure and activate itself at start (a plain node's behaviour); false = start unconfigured and wait for the lifecycle transitions (scripts/lifecycle.sh, ros2 lifecycle set; launch.sh --managed brings the graph up in order), read-only
 
 /**/ppc_controller:
   ros__parameters:
@@ -229,6 +231,11 @@
       margin_warn: 0.1  # Diagnostics: the margin 1 - max |chi_i| of a prescribed bound over a status period below which the controller's status on /diagnostics is WARN (laws without bounds: never) [1], read-only
     wait_for_subscriber: ''  # Start-up: publish nothing until the node of this name in this node's namespace subscribes to this node's topics, so that it records from sample 0 (the plant fails after peer_timeout, the others warn after 10 s); empty = do not wait. launch.sh sets the recorder's name unless --no-record, read-only
     run_id: ''  # Identity of the graph run this node belongs to, carried by every array message (layout.dim[0] label samples@RUN_ID); a message of another run stops the node with a fault naming its publishers. Empty: the plant makes one up, the other nodes adopt the plant's. launch.sh gives every node of a run the same fresh id, read-only
+    lifecycle:
+      autostart: true  # Managed node: true = configure and activate itself at start (a plain node's behaviour); false = start unconfigured and wait for the lifecycle transitions (scripts/lifecycle.sh, ros2 lifecycle set; launch.sh --managed brings the graph up in order), read-only
+    switch:
+      max_step: 0.05  # Bumpless activation: when the controller is activated during a run (a law switch), its command starts from the last command on the axis and moves towards the law's by at most this much per sample until it meets it; every step between two commands is at most this large meanwhile [V]
+      valve_hold: 0.02  # Bumpless activation: the last command on the axis counts as the valve's if it is at most this old (sample time); older, the plant has centred the valve and the command starts from 0 V. Set it to the plant's safe_command_timeout [s]
 
 /**/reference_gen:
   ros__parameters:

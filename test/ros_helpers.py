@@ -48,6 +48,7 @@ EXECUTABLES = (
     ("axis_runtime", "composed_node", "axis_runtime.composed"),
     ("axis_runtime", "play", "axis_runtime.playback"),
     ("axis_runtime", "param", "axis_runtime.param_cli"),
+    ("axis_runtime", "lifecycle", "axis_runtime.lifecycle_cli"),
     ("axis_runtime", "live_bridge", "axis_runtime.live_bridge"),
     ("axis_runtime", "launch", "axis_runtime.launcher"),
 )

@@ -48,7 +48,7 @@ def _launch(tmp_path: Path, **changes) -> Launch:
     base = dict(out=tmp_path, params=tmp_path / "params.yaml", mode="lockstep", duration=1.0,
                 samples=2000, sample_time=5e-4, domain_id=None, record=True,
                 labels="scenario=step", namespace="/axis", run_id="012345678901", live=None,
-                compose=False, rt_priority=0, keep_awake=False)
+                compose=False, managed=False, rt_priority=0, keep_awake=False)
     return Launch(**{**base, **changes})
 
 

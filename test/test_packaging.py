@@ -50,6 +50,7 @@ THIRD_PARTY = {
     "diagnostic_msgs": ("diagnostic_msgs", None),
     "rosgraph_msgs": ("rosgraph_msgs", None),
     "rcl_interfaces": ("rcl_interfaces", None),
+    "lifecycle_msgs": ("lifecycle_msgs", None),
     "builtin_interfaces": ("builtin_interfaces", None),
     "ament_index_python": ("ament_index_python", None),
     "numpy": ("python3-numpy", "numpy"),

@@ -42,6 +42,7 @@ setup(
             'recorder_node = axis_runtime.recorder_node:main',
             'play = axis_runtime.playback:main',
             'param = axis_runtime.param_cli:main',
+            'lifecycle = axis_runtime.lifecycle_cli:main',
             'live_bridge = axis_runtime.live_bridge:main',
             'composed_node = axis_runtime.composed:main',
             'launch = axis_runtime.launcher:main',

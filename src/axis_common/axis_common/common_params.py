@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from .paramspec import ParamSpec
 
-__all__ = ["PHYSICAL", "RUN_ID", "SAMPLE_TIME", "WAIT_FOR_SUBSCRIBER"]
+__all__ = ["AUTOSTART", "PHYSICAL", "RUN_ID", "SAMPLE_TIME", "WAIT_FOR_SUBSCRIBER"]
 
 SAMPLE_TIME = ParamSpec(
     "sample_time", 5e-4, "s", "Controller sample time; the plant holds u over one sample",
@@ -30,6 +30,13 @@ RUN_ID = ParamSpec(
     "plant's. launch.sh gives every node of a run the same fresh id",
     pattern=r"[A-Za-z0-9_-]{0,32}", pattern_hint="up to 32 letters, digits, '_' or '-'",
     read_only=True)
+
+#: the managed nodes (plant, controller): axis_common.lifecycle
+AUTOSTART = ParamSpec(
+    "lifecycle.autostart", True, "",
+    "Managed node: true = configure and activate itself at start (a plain node's behaviour); "
+    "false = start unconfigured and wait for the lifecycle transitions (scripts/lifecycle.sh, "
+    "ros2 lifecycle set; launch.sh --managed brings the graph up in order)", read_only=True)
 
 # Table 1 -----------------------------------------------------------------------------------
 PHYSICAL = (

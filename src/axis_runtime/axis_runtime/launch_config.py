@@ -135,6 +135,11 @@ def build_parser() -> argparse.ArgumentParser:
                         help="run the reference generator, controller and plant as one process "
                         "(ROS 2 composition: axis_runtime composed_node; their messages stay "
                         "inside it), the recorder and live bridge apart")
+    parser.add_argument("--managed", action="store_true",
+                        help="start the plant and the controller as managed nodes waiting "
+                        "unconfigured (lifecycle.autostart = false), then bring them up in "
+                        "order: configure the plant, the controller, activate the plant, the "
+                        "controller (scripts/lifecycle.sh bringup); not with --compose")
     parser.add_argument("--rt-priority", type=_priority, default=0, metavar="N",
                         help="run the graph's nodes under the SCHED_FIFO real-time policy at "
                         "priority N (1-99; chrt); 0 = the normal scheduler (default). Needs "
@@ -208,6 +213,11 @@ def resolve_launch(args: argparse.Namespace) -> RunConfig:
         sets.append(f"{PLANT}/duration={args.duration!r}")
     if args.no_clock:
         sets.append(f"{PLANT}/publish_clock=false")
+    if args.managed:
+        if args.compose:
+            raise ParamError("--managed needs the nodes in their own processes: not with "
+                             "--compose")
+        sets += [f"{PLANT}/lifecycle.autostart=false", f"{CONTROLLER}/lifecycle.autostart=false"]
     config = resolve(args.preset, args.params, sets, args.scenario, args.controller)
     plant = config[PLANT]
     if plant["duration"] > 0:  # 0: until stopped
@@ -281,6 +291,7 @@ class Launch:
     run_id: str
     live: int | None  #: --live port, None: no live bridge
     compose: bool
+    managed: bool  #: bring the plant and controller up through their lifecycle
     rt_priority: int  #: 0: the normal scheduler
     keep_awake: bool
 
@@ -318,4 +329,4 @@ def prepare(argv: list[str] | None = None) -> Launch | int:
         domain_id=args.domain_id, record=not args.no_record,
         labels=" ".join(f"{k}={v}" for k, v in labels_of(config, args.namespace).items()),
         namespace=args.namespace, run_id=str(plant["run_id"]), live=args.live,
-        compose=args.compose, rt_priority=args.rt_priority, keep_awake=args.keep_cpus_awake)
+        compose=args.compose, managed=args.managed, rt_priority=args.rt_priority, keep_awake=args.keep_cpus_awake)

@@ -11,6 +11,7 @@ import os
 import re
 import shutil
 import signal
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -117,6 +118,8 @@ class Launcher:
                     f"Foxglove WebSocket)")
         for spec in later:
             self.wait_ready(spec.name, *spec.ready)
+        if launch.managed:
+            self.bring_up()
         self.wait_plant()
         self.wait_others_end()
         for name, node in self.nodes.items():
@@ -173,6 +176,41 @@ class Launcher:
                 self.stop_all()
                 raise Exit(1)
             self.interrupts.pause(0.1)
+
+    def bring_up(self) -> None:
+        """``--managed``: configure the plant and the controller, then activate them, in that
+        order (``lifecycle_cli bringup``, its lines in DIR/lifecycle.log); its failure fails
+        the run."""
+        from .launch_config import CONTROLLER, PLANT
+
+        ns = self.launch.namespace.rstrip("/")
+        names = [f"{ns}/{PLANT}", f"{ns}/{CONTROLLER}"]
+        path = self.out / "lifecycle.log"
+        with open(path, "wb") as out:
+            proc = subprocess.Popen([sys.executable, "-m", "axis_runtime.lifecycle_cli",
+                                     "bringup", *names, "--timeout", f"{READY_TIMEOUT_S:g}"],
+                                    stdout=out, stderr=subprocess.STDOUT,
+                                    stdin=subprocess.DEVNULL)
+        try:
+            while proc.poll() is None:
+                self.check_interrupt()
+                for node in self.nodes.values():
+                    node.reap()
+                    if node.rc is not None and node.rc != 0:
+                        self.fail(node.name, node.rc)
+                self.interrupts.pause(0.1)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        lines = _read(path).strip().splitlines()
+        for line in lines:
+            log(f"lifecycle: {line}")
+        if proc.returncode != 0:
+            log(f"ERROR: the managed bring-up failed (status {proc.returncode}): "
+                f"{lines[-1] if lines else 'no output'}; stopping the others", err=True)
+            self.stop_all()
+            raise Exit(1)
 
     def wait_plant(self) -> None:
         plant = self.nodes[self.plant]

@@ -94,7 +94,8 @@ def _parameter(name: str, text: str):
     return parameter
 
 
-def _timeout(text: str) -> float:
+def timeout_arg(text: str) -> float:
+    """argparse type of ``--timeout``: seconds, > 0 and <= 3600."""
     try:
         value = float(read_number(text))
     except (ValueError, OverflowError) as exc:
@@ -131,7 +132,7 @@ def main(argv=None) -> int:
     ap.add_argument("node", help="fully qualified node name, e.g. /axis/ppc_controller")
     ap.add_argument("name", nargs="?")
     ap.add_argument("value", nargs="?")
-    ap.add_argument("--timeout", type=_timeout, default=5.0, help="seconds to wait for the node")
+    ap.add_argument("--timeout", type=timeout_arg, default=5.0, help="seconds to wait for the node")
     args = ap.parse_args(argv)
     if args.verb != "list" and not args.name:
         ap.error(f"'{args.verb}' needs a parameter name")

@@ -3,7 +3,7 @@ its sensors and the node's transport and run control. Values are SI; docs/PARAME
 """
 from __future__ import annotations
 
-from axis_common.common_params import RUN_ID, WAIT_FOR_SUBSCRIBER
+from axis_common.common_params import AUTOSTART, RUN_ID, WAIT_FOR_SUBSCRIBER
 from axis_common.health import LATE_WARN
 from axis_common.paramspec import ParamGroup, ParamSpec
 from axis_common.physics_params import AXIS_MODEL
@@ -60,6 +60,7 @@ NODE_SPECS = (
     LATE_WARN,
     WAIT_FOR_SUBSCRIBER,
     RUN_ID,
+    AUTOSTART,
 )
 
 def _safe_timeout_rule(values) -> "str | None":

@@ -12,7 +12,6 @@ import math
 import sys
 import time
 from collections import deque
-from array import array
 
 from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
@@ -28,8 +27,9 @@ from axis_common.stroke import NO_LIMIT, limit_text
 from axis_common.node_support import (EXIT_FAULT, EXIT_FOREIGN, EXIT_OK, EXIT_PEER,
                                       FAULT_FOREIGN, FAULT_INTERRUPTED, FAULT_PEER,
                                       FAULT_LIMIT, FAULT_PLANT, WRITER_DEPTH, Interrupted,
-                                      NodeBase, PeerError, log_line, peers_matched, run_node,
+                                      PeerError, log_line, peers_matched, run_node,
                                       status_qos)
+from axis_common.lifecycle import COMMANDING, ManagedNode, peer_states
 from axis_common.paramspec import ParamError
 from axis_common.ros_params import LiveParameters
 from axis_common.side_work import SLACK
@@ -40,6 +40,7 @@ from .histogram import Histogram as _Histogram
 from .joint_state import JointStateEncoder
 from .model import HydraulicPlant, PlantFault
 from .parameters import PLANT_CORE, PLANT_NODE
+from .realtime_loop import RealtimeLoop
 
 __all__ = ["PlantNode", "main"]
 
@@ -48,7 +49,7 @@ _SLICE_S = 0.25       # longest single wait (checks for a vanished peer in betwe
 _SETTLE_S = 0.1       # after the peers matched, before sample 0
 
 
-class PlantNode(NodeBase):
+class PlantNode(RealtimeLoop, ManagedNode):
     """The plant node (docs/NODES.md, "The plant node")."""
 
     def __init__(self) -> None:
@@ -74,6 +75,7 @@ class PlantNode(NodeBase):
         self.peer_timeout = float(values["peer_timeout"])
         self.wait_for = str(values["wait_for_subscriber"])
         self.add_on_set_parameters_callback(self._check_with_plant)
+        self.running = False  # the run has started (lifecycle: cleanup refused then)
 
         # realtime: only the newest state matters (a reader that fell behind gets it, not a
         # repair of the backlog); lockstep: every state, repaired if a reader missed one
@@ -357,8 +359,49 @@ class PlantNode(NodeBase):
                 raise PeerError(f"the controller left while the plant waited for the "
                                 f"command of sample {k} ({self.cmd_sub.topic} has no publisher)")
 
+    # -- lifecycle ----------------------------------------------------------------------
+    def refusal(self, transition: str) -> str | None:
+        if transition == "cleanup" and self.running:
+            return ("the run is in progress (deactivate centres the valve, shutdown ends the "
+                    "run)")
+        if transition == "activate" and self.running:
+            # its command would reach the valve in one step: the controller starts bumpless
+            # (ppc_controller.switch) only when it is activated after the plant
+            active = sorted(f"{name} ({state})" for name, state
+                            in peer_states(self, self.cmd_sub.topic).items() if state in COMMANDING)
+            if active:
+                return (f"a controller may command {self.cmd_sub.topic}: {', '.join(active)}; "
+                        f"deactivate it first, then activate the plant, then the controller "
+                        f"(its command then starts from the centred valve)")
+        return None
+
+    def entered(self, transition: str, previous: str) -> None:
+        if not self.running:
+            return
+        if transition == "deactivate":
+            self.get_logger().warning(f"inactive from sample {self.plant.k}: the safe command "
+                                      f"u = 0 V (valve centred), valve commands ignored")
+        elif transition == "activate":
+            self.get_logger().info(f"active again from sample {self.plant.k}: valve commands "
+                                   f"applied")
+
+    def _start_managed(self) -> bool:
+        """``lifecycle.autostart``, then wait until active; False: shut down before that."""
+        self.autostart(bool(self.live.values["lifecycle.autostart"]))
+        try:
+            self.wait_for_state("active")
+        except Interrupted:
+            if self.state != "finalized":
+                raise
+            self.get_logger().info("shut down before the run started")
+            return False
+        return True
+
     # -- runs ---------------------------------------------------------------------------
     def run(self) -> int:
+        if not self._start_managed():
+            return EXIT_OK
+        self.running = True
         try:
             self.wait_for_peers(float(self.live.values["peer_timeout"]))
         except PeerError as exc:
@@ -398,13 +441,14 @@ class PlantNode(NodeBase):
             if not self.context.ok():  # a publish under a context SIGINT just shut down
                 self._report("run interrupted", self.plant.k)
             raise
+        ended = "run finished" if k == self.samples else "run ended by the shutdown transition"
         if k % self.clock_divider:
             self._publish_clock_at(k)
         self._drain_late_commands()
         self._flush_log(k)
         self._status(k, finished=True)
         acked = self._flush(5.0)
-        self._report("run finished", k, "" if acked else
+        self._report(ended, k, "" if acked else
                      " (not every subscriber acknowledged the last messages)")
         return EXIT_OK
 
@@ -452,13 +496,17 @@ class PlantNode(NodeBase):
         delayed = CommandDelay(self.command_delay).push
         state(0)
         log = self._log
-        while limit is None or k < limit:
+        while (limit is None or k < limit) and self.state != "finalized":
             u = delayed(wait_command(k))
+            if self.state != "active":  # inactive: the valve centred, the command ignored
+                u = 0.0
+                self.safe_samples += 1
             if has_pending():
                 live.take_pending()
             tick(now())
             u = guarded(u)
-            self.command_applied = 1.0 if plant.limit == NO_LIMIT else 0.0
+            self.command_applied = 1.0 if plant.limit == NO_LIMIT and self.state == "active" \
+                else 0.0
             if plant.limit != self.limit_shown:
                 self._limit_episode(k)
             log(k, u)
@@ -468,117 +516,6 @@ class PlantNode(NodeBase):
             if k % status_every == 0:
                 self._status(k)
         return k
-
-    def _run_realtime(self) -> int:
-        """Absolute 2 kHz deadlines, ZOH on the newest command, late/missing bookkeeping."""
-        plant, stats, live, loop, sub = self.plant, self.stats, self.live, self.loop, \
-            self.cmd_sub
-        T, now, has_pending = self.T, time.perf_counter, live.has_pending
-        limit = self.samples
-        arrived = bytearray(limit + 1 if limit is not None else 1 << 20)
-        commands = array("d", bytes(8 * len(arrived)))  # command j, once arrived[j]
-        late_pending: set[int] = set()
-        self._late_pending = late_pending
-        d = self.command_delay  # command j is applied at the step j + d -> j + d + 1
-        newest_k, u, fresh_at = -1, 0.0, 0.0
-        safe_since = None  # sample from which the safe command is applied
-        decode = self.cmd_codec.decode
-        status_every = self.status_every
-        sent = array("d", bytes(8 * len(arrived)))
-        latency = self.latency.add
-
-        def receive(buf) -> None:
-            nonlocal newest_k, u, fresh_at
-            row = decode(buf)
-            for j, _t, cmd in ((row,) if row is not None else (self._decode_command(buf) or ())):
-                j = int(j)
-                if 0 <= j < len(arrived):
-                    if not arrived[j]:
-                        latency(now() - sent[j])
-                    arrived[j] = 1
-                    commands[j] = cmd
-                late_pending.discard(j)
-                if j > newest_k:
-                    newest_k, fresh_at = j, now()
-
-        self._receive = receive
-        k = 0
-        # prime the loop: the schedule starts once command 0 is there (like lockstep for one
-        # sample), so start-up (first reference block, first calls) does not count as late
-        self._state(0)
-        commands[0] = self._wait_command(0)
-        arrived[0], newest_k = 1, 0
-        u = 0.0 if d else commands[0]  # before the first d commands: 0 V, as CommandDelay
-        self.in_slack = True
-        slack, publish_held = self.slack, self._publish_held
-        open_slack, opened = SLACK.open_until, -1
-        t0 = self._wall0 = fresh_at = now()
-        while limit is None or k < limit:
-            deadline = t0 + (k + 1) * T
-            if deadline <= now():  # behind: composed, the controller runs only in our spin
-                loop.serve_ready(sub)
-            while (remaining := deadline - now()) > 0.0:
-                buf = loop.take(sub, remaining)
-                if buf is not None:
-                    receive(buf)
-                    if arrived[k] and opened < k:  # command k is in: the sample's slack
-                        opened = k
-                        open_slack(deadline)  # the side threads' turn (axis_common.side_work)
-                    if slack and arrived[k]:
-                        publish_held()
-            while (buf := sub.take()) is not None:
-                receive(buf)
-            if slack and not arrived[k]:  # command k did not come in time
-                publish_held()
-            self.check_ok()
-            j = k - d  # the command due at this step
-            on_time = True
-            if j >= 0:
-                if j < len(arrived) and arrived[j]:
-                    u = commands[j]
-                else:  # late: the valve holds the last command applied
-                    on_time = False
-                    self.late += 1
-                    late_pending.add(j)
-                    if now() - deadline < T:  # on schedule, not catching up after a stall
-                        self.late_on_schedule += 1
-            if has_pending():
-                live.take_pending()
-            stale = now() - fresh_at > self.safe_timeout
-            if stale != (safe_since is not None):
-                safe_since = self._safe_episode(k, stale, safe_since)
-            stats.tick(now())
-            applied = plant.guarded(0.0 if stale else u)
-            self.command_applied = 1.0 if on_time and not stale and plant.limit == NO_LIMIT \
-                else 0.0
-            if plant.limit != self.limit_shown:
-                self._limit_episode(k)
-            self._log(k, applied)
-            plant.advance(applied)
-            if stale:
-                self.safe_samples += 1
-            k += 1
-            if k < len(sent):
-                sent[k] = now()
-            self._state(k)
-            if k % status_every == 0:
-                self.missing = len(late_pending)
-                self._status(k)
-            if limit is None and k + 1 >= len(arrived):
-                arrived.extend(bytes(len(arrived)))
-                for grown in (sent, commands):
-                    grown.extend(array("d", bytes(8 * (len(arrived) - len(grown)))))
-        return k
-
-    def _publish_held(self) -> None:
-        """The oldest publication held for the slack."""
-        publish, cdr = self.slack.popleft()
-        publish(cdr)
-
-    def _run_slack(self) -> None:
-        """Every publication still held for the slack, in the order they were held."""
-        while self.slack:
-            self._publish_held()
 
     def _limit_episode(self, k: int) -> None:
         """Log a limit becoming active or clearing (stroke.limit_action = hold; the first ten
@@ -595,35 +532,6 @@ class PlantNode(NodeBase):
         else:
             self.log("warning", f"sample {k}: clear of every limit again "
                                 f"({self.plant.limit_samples} limit samples so far)")
-
-    def _safe_episode(self, k: int, stale: bool, since: int | None) -> int | None:
-        """Log the start / end of a stretch stepped with the safe command (the first ten,
-        then every hundredth); returns the new state."""
-        if stale:
-            self.safe_episodes += 1
-        if not (self.safe_episodes <= 10 or self.safe_episodes % 100 == 0):
-            return k if stale else None
-        if stale:
-            self.log(
-                "warning", f"no new valve command for {self.safe_timeout * 1e3:g} ms "
-                f"(safe_command_timeout): applying the safe command u = 0 V (valve centred) "
-                f"from sample {k}")
-            return k
-        self.log("warning", f"valve commands again from sample {k}: {k - since} "
-                            f"sample(s) were stepped with the safe command")
-        return None
-
-    def _drain_late_commands(self) -> None:
-        """Realtime: give late commands 0.1 s to arrive, then count the missing ones."""
-        if self.mode != "realtime":
-            return
-        deadline = time.monotonic() + 0.1
-        while self._late_pending and (remaining := deadline - time.monotonic()) > 0.0:
-            buf = self.loop.take(self.cmd_sub, remaining)
-            if buf is not None:
-                self._receive(buf)
-        self.missing = len(self._late_pending)
-
 
 def main(args: list[str] | None = None) -> int:
     """Console-script entry point ``plant_node``."""

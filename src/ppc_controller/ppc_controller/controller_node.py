@@ -18,9 +18,9 @@ from axis_common.codec import RawArray
 from axis_common.jit import compiled
 from axis_common.contract import (COMMAND, PLANT_STATUS, REFERENCE, STATE, first_block_rows,
                                   sample_time_of)
-from axis_common.hosting import Hosting
-from axis_common.node_support import (EXIT_FAULT, EXIT_OK, WRITER_DEPTH, NodeBase, PeerError,
-                                      ReadyGate, peers_matched, run_node, status_qos)
+from axis_common.lifecycle import ManagedNode
+from axis_common.node_support import (EXIT_FAULT, EXIT_OK, WRITER_DEPTH, PeerError,
+                                      peers_matched, run_node, status_qos)
 from axis_common.paramspec import ParamError
 from axis_common.ros_params import LiveParameters
 from axis_common.run_identity import RunIdentity, RunRows
@@ -34,6 +34,8 @@ from .velocity import carry_source, law_state, pack_source
 from .parameters import CONTROLLER_NODE, node_group
 from .valve_compensation import ValveCompensation, pack as valve_pack
 from .registry import CONTROLLER_TYPE, LAWS, core_group, diagnostics_contract, make_law
+from .switch import Switch
+from .hosted import FINISH_S, SLICE_S, HostedController
 
 __all__ = ["ControllerNode", "main", "reference_qos", "REFERENCE_DEPTH"]
 
@@ -41,8 +43,6 @@ __all__ = ["ControllerNode", "main", "reference_qos", "REFERENCE_DEPTH"]
 SAFE_COMMAND = 0.0
 #: keep_last depth of the reference subscription: blocks that may queue between two takes
 REFERENCE_DEPTH = 1000
-_SLICE_S = 0.05      # longest single wait for a state (then: status, timeouts, /clock)
-_FINISH_S = 1.0      # after the final status: how long to wait for states still in flight
 _I_STATUS_FAULT = PLANT_STATUS.index("fault")
 _I_STATUS_FINISHED = PLANT_STATUS.index("finished")
 #: positions of the fields the node reads, from the contract by name
@@ -68,7 +68,7 @@ def _controller_type(node) -> str:
                          ) from None
 
 
-class ControllerNode(NodeBase):
+class ControllerNode(HostedController, ManagedNode):
     """The controller node (docs/NODES.md, "The controller node")."""
 
     def __init__(self) -> None:
@@ -133,6 +133,8 @@ class ControllerNode(NodeBase):
         self.hosting = None  # callback-driven on a shared executor (composed): host()
         self._pending: list | None = None  # [values, n, offset, newest] not all answered yet
         self._waiting: tuple[int, float] | None = None  # hosted: (k, since) state k waits
+        #: lifecycle: commands only while active; the bumpless start (ppc_controller.switch)
+        self.switch = Switch(self, values)
         self.get_logger().info(
             f"{values['controller_type']} controller (T = {self.T * 1e3:g} ms, diagnostics "
             f"every {self.batch} samples): waiting for {self.state_sub.topic} and "
@@ -181,6 +183,7 @@ class ControllerNode(NodeBase):
 
     def _apply(self, values: dict, changed: frozenset, prepared: tuple | None) -> None:
         """Between two samples: swap in what :meth:`_prepare` made (only that)."""
+        self.switch.configure(values)
         if not any(n in self.core_names for n in changed):
             return
         if prepared is None:  # _prepare failed: meet its error here
@@ -214,7 +217,7 @@ class ControllerNode(NodeBase):
             remaining = deadline - time.monotonic()
             if remaining <= 0.0:
                 raise self._no_reference(k)
-            buf = self.loop.take(self.ref_sub, min(remaining, _SLICE_S))
+            buf = self.loop.take(self.ref_sub, min(remaining, SLICE_S))
             if buf is None:
                 self.check_ok()
                 continue
@@ -242,6 +245,10 @@ class ControllerNode(NodeBase):
     # -- outputs ------------------------------------------------------------------------
     def _flush_diagnostics(self) -> None:
         if not self.diag_rows:
+            return
+        if not self.switch.commanding:  # not active: the rows of the law in standby unsent
+            self.diag.clear()
+            self.diag_rows = 0
             return
         codec = self.diag_codecs.get(self.diag_rows)
         if codec is None:
@@ -285,6 +292,7 @@ class ControllerNode(NodeBase):
             SLACK.release()  # no loop any more: the side threads run freely
 
     def _run_states(self) -> int:
+        self.autostart(bool(self.live.values["lifecycle.autostart"]))
         loop, state_sub = self.loop, self.state_sub
         take_state, decode_state = state_sub.take, self.state_rows.rows
         last_input = time.monotonic()
@@ -292,10 +300,10 @@ class ControllerNode(NodeBase):
         while True:
             buf = take_state()
             if buf is None:
-                buf = loop.take(state_sub, _SLICE_S)
+                buf = loop.take(state_sub, SLICE_S)
             if buf is None:
                 self.check_ok()
-                if self._idle(started, last_input):
+                if self.state == "finalized" or self._idle(started, last_input):
                     break
                 continue
             arrived = time.perf_counter()
@@ -377,6 +385,9 @@ class ControllerNode(NodeBase):
         live, law, now = self.live, self.law, time.perf_counter
         if live.has_pending():
             live.take_pending()
+        if self.switch.broken is not None:  # its law faulted in standby: it computes no more
+            self.next_k = k + 1
+            return None
         c0 = now()
         try:
             if self.front:
@@ -385,12 +396,22 @@ class ControllerNode(NodeBase):
                 u = law.compute(t, values[i + _I_Y], values[i + _I_V], values[i + _I_P1],
                                 values[i + _I_P2], ref[0], ref[1], ref[2])
         except ControllerFault as fault:
+            if not self.switch.commanding:  # standby: this law cannot take over any more
+                self.switch.broke(k, fault)
+                self.next_k = k + 1
+                return None
             return self._fault(k, t, fault, now() - c0)
         if self.valve_on:
             u = self.valve(u)
         dt = now() - c0
-        if command:
+        switch = self.switch
+        if not switch.commanding:
+            switch.standby(k, u)
+        elif command:
+            if switch.blending:
+                u = switch.blend(k, u)
             self.cmd_pub.publish(self.cmd_codec.encode((k, t, u)))
+            switch.last = (k, u)
         else:
             self.not_commanded += 1
         # bookkeeping after the command is out
@@ -412,7 +433,9 @@ class ControllerNode(NodeBase):
         return None
 
     def _adopted_run(self) -> None:
-        """After the first state: label the outputs with the plant's run id if adopted."""
+        """After the first state: label the outputs with the plant's run id if adopted; follow
+        the plant's lifecycle (ppc_controller.switch)."""
+        self.switch.follow_plant()
         if self.run_identity.adopted:
             self._bind_run()
             self.get_logger().info(f"run id {self.run_identity.id} (the plant's)")
@@ -460,12 +483,12 @@ class ControllerNode(NodeBase):
         self._poll_status()
         if self.final is not None:
             final_k = self.final[0]
-            return self.next_k > final_k or time.monotonic() - self._final_seen > _FINISH_S
+            return self.next_k > final_k or time.monotonic() - self._final_seen > FINISH_S
         if started and self.state_sub.publisher_count() == 0:
             raise PeerError(f"the plant left without a final status after sample "
                             f"{self.next_k - 1} ({self.state_sub.topic} has no publisher)")
         if time.monotonic() - last_input > self.input_timeout:
-            what = "any state" if not started else f"the state of sample {self.next_k}"
+            what = "state at all" if not started else f"the state of sample {self.next_k}"
             raise PeerError(f"no {what} within {self.input_timeout:g} s (input_timeout): is the "
                             f"plant running? {self.state_sub.topic} has "
                             f"{self.state_sub.publisher_count()} publisher(s)")
@@ -473,11 +496,15 @@ class ControllerNode(NodeBase):
 
     def _summary(self) -> int:
         self._finish()
-        final_k, fault = self.final
+        if self.final is None:  # the shutdown transition
+            how = f"shut down after sample {self.next_k - 1}"
+        else:
+            final_k, fault = self.final
+            how = (f"plant {'finished' if fault == 0.0 else f'ended with fault {fault:g}'} at "
+                   f"sample {final_k}")
         mean = self.compute_total / self.answered if self.answered else math.nan
         self.get_logger().info(
-            f"plant {'finished' if fault == 0.0 else f'ended with fault {fault:g}'} at sample "
-            f"{final_k}: answered {self.answered} states (ignored {self.ignored} repeated, "
+            f"{how}: answered {self.answered} states (ignored {self.ignored} repeated, "
             f"{self.skipped} never arrived, {self.not_commanded} computed while a newer one "
             f"was queued, so not commanded), waited for the reference {self.ref_waits} times, "
             f"compute time mean {mean * 1e6:.1f} us max {self.compute_max * 1e6:.1f} us, "
@@ -495,87 +522,29 @@ class ControllerNode(NodeBase):
         return (f"; delay compensation learned load force {learned['load_force']:.6g} N, "
                 f"flow scale {learned['flow_scale']:.6g}")
 
-    # -- hosted on the plant's executor (composed graph) --------------------------------
-    def host(self) -> Hosting:
-        """From now on callback-driven, on the executor the plant's loop spins
-        (:mod:`axis_common.hosting`): the body of :meth:`run` per state in the ``state``
-        callback. A state whose reference has not come yet stays pending (a callback must not
-        spin to wait) and is answered in the ``reference`` callback that brings it; the timer
-        does what :meth:`run` does between states (final status, timeouts, a vanished plant).
-        The end is :meth:`run`'s, its acknowledgement wait left to ``Hosting.conclude``."""
-        self._last_input = time.monotonic()
-        self._started = False
-        self._gate = ReadyGate(self, str(self.live.values["wait_for_subscriber"]),
-                               (self.diag_pub,), 10.0)
-        self._matched_by: float | None = None
-        self.hosting = Hosting(self, ((self.state_sub, self._serve),
-                                      (self.ref_sub, self._on_reference),
-                                      (self.status_sub, self._on_status)),
-                               self._tick, _SLICE_S, self._acknowledged)
-        self.hosting.kick(self._on_reference)  # what was queued before
-        return self.hosting
+    # -- lifecycle (ppc_controller.switch) ----------------------------------------------
+    def refusal(self, transition: str) -> str | None:
+        return self.switch.refusal(transition)
 
-    def _readers_ready(self) -> bool:
-        """:meth:`_await_readers` as a question (hosted): asked until it says yes."""
-        if not self._gate.ready():
-            return False
-        now = time.monotonic()
-        if self._matched_by is None:
-            self._matched_by = now + 1.0
-        return now >= self._matched_by or peers_matched(self, (self.cmd_pub, self.diag_pub), ())
+    def entered(self, transition: str, previous: str) -> None:
+        self.switch.entered(transition)
 
-    def _serve(self) -> int | None:
-        """Hosted: answer the queued states (all whose reference is there)."""
-        if not self._started and not self._readers_ready():
-            return None  # the first state stays queued: asked again at the next event / tick
-        while True:
-            if self._pending is None:
-                buf = self.state_sub.take()
-                if buf is None:
-                    break
-                values, n = self.state_rows.rows(buf)
-                if not self._started:
-                    self._adopted_run()
-                values, n, newest = self._with_queued(values, n)
-                self._pending = [values, n, 0, newest]
-            code = self._answer_pending()
-            if code is not None or self._pending is not None:
-                return code  # ended, or waiting for a reference
-            self._last_input = time.monotonic()
-            if not self._started:
-                self._started = True
-                self.get_logger().info("first state received: running")
-        return self._check_end()
+    def keep_diagnostics_after(self, j: int) -> None:
+        """Lifecycle: the diagnostics rows gathered so far are sent now (deactivated: they are
+        of commanded samples) if ``j`` is None, else only those after sample ``j`` are kept
+        (activated: the standby rows of samples another controller did not command)."""
+        if j is None:
+            self._flush_diagnostics()
+            return
+        w = self.diagnostics.width
+        kept = [self.diag[i:i + w] for i in range(0, len(self.diag), w) if self.diag[i] > j]
+        self.diag[:] = [x for row in kept for x in row]
+        self.diag_rows = len(kept)
 
-    def _on_reference(self) -> int | None:
-        self._take_references()
-        return self._serve() if self._pending is not None else None
-
-    def _on_status(self) -> int | None:
-        self._poll_status()
-        return self._check_end()
-
-    def _check_end(self) -> int | None:
-        """Hosted: the run is over once the final status has come and every state up to it is
-        answered (or ``_FINISH_S`` after it)."""
-        if self.final is None:
-            return None
-        if self.next_k > self.final[0] or time.monotonic() - self._final_seen > _FINISH_S:
-            return self._summary()
-        return None
-
-    def _tick(self) -> int | None:
-        """Hosted, every ``_SLICE_S``: what :meth:`run` checks while it waits."""
-        self.check_ok()
-        if self._waiting is not None and self._pending is not None:  # as in _reference
-            k, since = self._waiting
-            if time.monotonic() - since > self.input_timeout:
-                raise self._no_reference(k + self.lead)
-            return None
-        if len(self.state_sub):  # held back by the start-up gate
-            return self._serve()
-        return self._summary() if self._idle(self._started, self._last_input) else None
-
+    def send_now(self, k: int, u: float) -> None:
+        """Activated during a run: the command of the newest state answered in standby,
+        sent at once (lockstep: the plant is waiting for it)."""
+        self.cmd_pub.publish(self.cmd_codec.encode((k, sample_time_of(k, self.T), u)))
 
 def main(args: list[str] | None = None) -> int:
     """Console-script entry point ``controller_node``."""

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 
-from axis_common.common_params import RUN_ID, WAIT_FOR_SUBSCRIBER
+from axis_common.common_params import AUTOSTART, RUN_ID, WAIT_FOR_SUBSCRIBER
 from axis_common.health import MARGIN_WARN
 from axis_common.paramspec import ParamGroup, ParamSpec
 from .aappc import DEFAULT_TUNED
@@ -36,6 +36,18 @@ NODE_SPECS = (
     MARGIN_WARN,
     WAIT_FOR_SUBSCRIBER,
     RUN_ID,
+    AUTOSTART,
+    ParamSpec("switch.max_step", 0.05, "V",
+              "Bumpless activation: when the controller is activated during a run (a law "
+              "switch), its command starts from the last command on the axis and moves "
+              "towards the law's by at most this much per sample until it meets it; every "
+              "step between two commands is at most this large meanwhile",
+              min=0.0, min_exclusive=True, max=20.0),
+    ParamSpec("switch.valve_hold", 0.02, "s",
+              "Bumpless activation: the last command on the axis counts as the valve's if it "
+              "is at most this old (sample time); older, the plant has centred the valve and "
+              "the command starts from 0 V. Set it to the plant's safe_command_timeout",
+              min=0.0, max=3600.0),
 )
 
 

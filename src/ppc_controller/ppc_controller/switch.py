@@ -1,0 +1,173 @@
+"""The controller's lifecycle: standby while not active, one commanding controller per axis,
+and a bumpless start when activated during a run.
+
+Main entry: :class:`Switch` (one per controller node). docs/NODES.md, "Managed nodes".
+
+- Not active (unconfigured, inactive): the law keeps running on every state and reference
+  (standby: its adaptive estimates and filters stay warm), but the node publishes no command
+  and no diagnostics rows; it listens to the commands on the axis instead (what another
+  controller sends).
+- Activation is refused while another node that publishes on the command topic is active (or
+  is a plain node, which may command at any time), asked through its ``~/get_state`` service.
+- Activated during a run, the first command is the one of the newest state answered in
+  standby, sent at once; it and the following ones start from the last command on the axis
+  (0 V when that is older than ``switch.valve_hold``: the plant has centred the valve) and move
+  towards the law's command by at most ``switch.max_step`` per sample until they meet it.
+  Activated before any command was sent on the axis (a managed bring-up), the law commands
+  from its first sample, as an unmanaged controller does.
+"""
+from __future__ import annotations
+
+import math
+
+from axis_common.contract import COMMAND
+from axis_common.lifecycle import COMMANDING, peer_states
+from axis_common.transport import lockstep_qos
+
+__all__ = ["Switch"]
+
+
+
+class Switch:
+    """Standby, activation and the bumpless start of one controller node."""
+
+    def __init__(self, node, values: dict) -> None:
+        self.node = node
+        self.commanding = False
+        self.blending = False
+        self.start_from = 0.0   # the blend's last command [V]
+        #: (k, u): the newest state answered (standby) or commanded (active) and its command
+        self.last: tuple[int, float] | None = None
+        self.seen: tuple[int, float] | None = None  # the newest command of another controller
+        self.watch = None  # Inbox on the command topic while not active
+        self.blend_samples = 0
+        #: the plant applies commands (its lifecycle state, followed from its
+        #: ~/transition_event; an inactive plant centres the valve and ignores them)
+        self.plant_active = True
+        #: the fault of the law in standby (its bounds broken while another controller, or
+        #: none, commanded): it computes no more and cannot be activated
+        self.broken: str | None = None
+        self.configure(values)
+
+    def configure(self, values: dict) -> None:
+        """(Re)read ``switch.max_step`` [V] and ``switch.valve_hold`` [s] (live parameters)."""
+        self.max_step = float(values["switch.max_step"])
+        self.valve_hold = int(math.floor(float(values["switch.valve_hold"])
+                                         / float(values["sample_time"]) + 1e-9))
+
+    # -- per sample -------------------------------------------------------------------------
+    def standby(self, k: int, u: float) -> None:
+        """Not active: sample ``k``'s command ``u`` computed and not sent; the commands other
+        controllers sent meanwhile noted."""
+        self.last = (k, u)
+        if self.watch is None:
+            self.watch = self.node.inbox(COMMAND.name, lockstep_qos(100))
+        self._drain()
+
+    def _drain(self) -> None:
+        """The newest command another controller sent, from what the watch queued (ignored
+        while the plant is inactive: it does not apply them)."""
+        decode, take = self.node.cmd_codec.decode, self.watch.take
+        while (buf := take()) is not None:
+            row = decode(buf)
+            if row is not None and self.plant_active and \
+                    (self.seen is None or row[0] >= self.seen[0]):
+                self.seen = (int(row[0]), row[2])
+
+    def follow_plant(self) -> None:
+        """At the first state: subscribe to the lifecycle transitions of the node that
+        publishes it (the plant's ``~/transition_event``)."""
+        from lifecycle_msgs.msg import TransitionEvent
+
+        node = self.node
+        for info in node.get_publishers_info_by_topic(node.state_sub.topic):
+            name = info.node_namespace.rstrip("/") + "/" + info.node_name
+            node.create_subscription(TransitionEvent, f"{name}/transition_event",
+                                     self._plant_event, 10)
+
+    def _plant_event(self, event) -> None:
+        """The plant reached a primary state: inactive (or any but active) centres the
+        valve, so a later start is from 0 V."""
+        label = event.goal_state.label
+        if label.endswith("ing"):  # configuring, activating, ...: not there yet
+            return
+        active = label == "active"
+        if self.plant_active and not active:
+            self.seen = (self.node.next_k - 1, 0.0)
+        self.plant_active = active
+
+    def broke(self, k: int, fault) -> None:
+        """The law faulted in standby at sample ``k``: said once, activation refused."""
+        where = f", chi_{fault.index}" if fault.index else ""
+        self.broken = (f"its law faulted in standby at t = {fault.time:.6f} s (sample {k}"
+                       f"{where}): {fault.cause}")
+        self.node.get_logger().warning(f"{self.broken}; it computes no more (restart the node "
+                                       f"to use it again)")
+
+    def blend(self, k: int, u: float) -> float:
+        """The command sent for the law's ``u`` while the bumpless start lasts."""
+        step = u - self.start_from
+        self.blend_samples += 1
+        if abs(step) <= self.max_step:
+            self.blending = False
+            self.node.log("info", f"bumpless start: the law's command reached at sample {k} "
+                                  f"after {self.blend_samples} sample(s)", "switch")
+            return u
+        self.start_from += math.copysign(self.max_step, step)
+        return self.start_from
+
+    # -- transitions ------------------------------------------------------------------------
+    def refusal(self, transition: str) -> str | None:
+        if transition != "activate":
+            return None
+        if self.broken is not None:
+            return self.broken
+        topic = self.node.cmd_pub.topic_name
+        others = {name: state for name, state in peer_states(self.node, topic).items()
+                  if state in COMMANDING}
+        if not others:
+            return None
+        return ("another controller commands this axis: " + ", ".join(
+            f"{name} ({state})" for name, state in sorted(others.items()))
+            + f" on {topic}; deactivate it first")
+
+    def entered(self, transition: str) -> None:
+        node = self.node
+        if transition == "activate":
+            self._activated()
+        elif self.commanding:  # deactivate, shutdown: no command from now on
+            node.keep_diagnostics_after(None)  # the rows of the samples it commanded
+            self.commanding = False
+            self.blending = False
+            if self.last is not None and self.plant_active:
+                self.seen = self.last  # its own last command: the valve's until it is held
+            node.get_logger().info(f"{node.state}: no commands after sample "
+                                   f"{node.next_k - 1} (the law runs on in standby)")
+
+    def _activated(self) -> None:
+        node = self.node
+        self.commanding = True
+        if self.watch is not None:
+            self._drain()
+            node.destroy_subscription(self.watch.subscription)
+            self.watch = None
+        if self.last is None:  # before the first state: the run starts with this law
+            return
+        # the standby rows of samples another controller commanded are not this one's record
+        node.keep_diagnostics_after(self.seen[0] if self.seen is not None else -1)
+        k, u = self.last
+        if self.seen is None:  # no command on the axis yet: the law's own, at once
+            node.send_now(k, u)
+            return
+        j, u_seen = self.seen
+        # the newest state may be commanded already (by the controller just deactivated):
+        # then the next state's command is the first
+        first = k if k > j else j + 1
+        origin = u_seen if first - 1 - j <= self.valve_hold else 0.0
+        self.start_from, self.blending, self.blend_samples = origin, True, 0
+        node.get_logger().info(
+            f"active from sample {first}: bumpless start from {origin:.17g} V (the last "
+            f"command on the axis, sample {j}{'' if origin == u_seen else ', centred since'}) "
+            f"towards the law's {u:.17g} V, at most {self.max_step:g} V per sample")
+        if first == k:
+            node.send_now(k, self.blend(k, u))

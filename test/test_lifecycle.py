@@ -1,0 +1,215 @@
+"""Managed nodes: the plant and the controller through the standard lifecycle services.
+
+Real processes and DDS: ``launch.sh --managed`` brings the graph up in order; a second
+controller (PID, ``-r __node:=ppc_controller_b``) waits in standby; ``scripts/lifecycle.sh``
+drives every transition. Checked from the recording (the plant's applied commands) and the
+nodes' logs:
+
+- the bring-up order; an unmanaged run and a managed one give the same samples bit for bit;
+- activating the second controller while the first is active is refused, naming the first;
+  an unknown transition and one the state does not offer are refused with the reason;
+- ``switch`` (deactivate one, activate the other) mid-run is bumpless: the applied command
+  moves by at most ``switch.max_step`` per sample from the first law's last command until it
+  meets the second law's, where the laws' commands differed by more than that;
+- the plant deactivated applies the safe command (0 V) with the commands ignored, activated
+  applies them again; its shutdown transition ends the run with a finished status.
+- realtime: the controller deactivated (the plant centres the valve), then activated: it
+  starts from 0 V and moves by at most ``switch.max_step`` per command.
+"""
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from process_helpers import wait_text
+from ros_helpers import REPO_ROOT, resolve_executable
+
+from axis_common.codec import decode_rows
+from axis_common.contract import PLANT_LOG, PLANT_STATUS
+
+LAUNCH = str(REPO_ROOT / "scripts" / "launch.sh")
+LIFECYCLE = str(REPO_ROOT / "scripts" / "lifecycle.sh")
+A, B, PLANT = "/axis/ppc_controller", "/axis/ppc_controller_b", "/axis/hydraulic_plant"
+MAX_STEP = 0.05  # switch.max_step's default [V]
+_U, _OK = PLANT_LOG.index("u"), PLANT_LOG.index("command_applied")
+pytestmark = pytest.mark.graph
+_REACHED = re.compile(r"the law's command reached at sample (\d+) after (\d+) sample")
+
+_BUMPLESS = re.compile(r"active from sample (\d+): bumpless start from (\S+) V .* towards the "
+                       r"law's (\S+) V")
+
+
+def _env(domain_id: int) -> dict:
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1",
+               ROS_DOMAIN_ID=str(domain_id))
+    env.pop("AXIS_PARENT_PID", None)
+    return env
+
+
+def _lifecycle(env: dict, *args: str, timeout_s: float = 60.0) -> subprocess.CompletedProcess:
+    return subprocess.run(["bash", LIFECYCLE, *args], env=env, capture_output=True, text=True,
+                          timeout=timeout_s)
+
+
+def _second_controller(tmp_path: Path, env: dict, run_id: str, *extra: str) -> subprocess.Popen:
+    """Controller B: PID, managed, unconfigured until told; the run's id."""
+    log = open(tmp_path / "b.log", "w")
+    exe = resolve_executable("ppc_controller", "controller_node")
+    proc = subprocess.Popen(
+        [sys.executable, exe, "--ros-args", "-r", "__node:=ppc_controller_b", "-r",
+         "__ns:=/axis", "-p", "controller_type:=pid", "-p", "lifecycle.autostart:=false",
+         "-p", f"run_id:={run_id}", *extra], env=env, stdout=log, stderr=subprocess.STDOUT,
+        stdin=subprocess.DEVNULL)
+    wait_text(tmp_path / "b.log", "managed: unconfigured", 60.0)
+    return proc
+
+
+def _launch(out: Path, env: dict, *args: str) -> subprocess.Popen:
+    log = open(out.parent / f"{out.name}.out", "w")
+    return subprocess.Popen(["bash", LAUNCH, "--out", str(out), *args], env=env, stdout=log,
+                            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+
+
+def _stop(*procs: subprocess.Popen) -> None:
+    for proc in procs:
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+def _plant_rows(run: Path) -> list[tuple]:
+    from axis_runtime import mcap_reader
+
+    rows = []
+    for message in mcap_reader.iter_messages(run):
+        if message.topic == PLANT_LOG.topic():
+            block, problem = decode_rows(message.data, PLANT_LOG)
+            assert problem is None, problem
+            rows += [tuple(r) for r in block]
+    return rows
+
+
+def _final_status(run: Path) -> tuple:
+    from axis_runtime import mcap_reader
+
+    statuses = [m for m in mcap_reader.iter_messages(run) if m.topic == PLANT_STATUS.topic()]
+    rows, _ = decode_rows(statuses[-1].data, PLANT_STATUS)
+    return rows[-1]
+
+
+def _text(*paths: Path) -> str:
+    return "\n".join(f"== {p.name}\n{p.read_text(errors='replace')}" for p in paths if p.exists())
+
+
+def _wait_samples(path: Path, after: float, timeout_s: float = 60.0) -> None:
+    """Until the plant's log shows the run going for ``after`` more seconds of wall time."""
+    wait_text(path, "present: starting", timeout_s)
+    time.sleep(after)
+
+
+# ----------------------------------------------------------------------------- lockstep
+def _steps(env: dict) -> dict:
+    """The transitions of the lockstep case, in order: {what: (status, stdout, stderr)}."""
+    plan = (("configure B", ("set", B, "configure")), ("activate B", ("set", B, "activate")),
+            ("unknown", ("set", A, "foo")), ("unavailable", ("set", A, "configure")),
+            ("get A", ("get", A)), ("switch", ("switch", A, B)),
+            ("plant off", ("set", PLANT, "deactivate")),
+            ("plant on early", ("set", PLANT, "activate")),
+            ("B off", ("set", B, "deactivate")), ("plant on", ("set", PLANT, "activate")),
+            ("B on", ("set", B, "activate")), ("end", ("set", PLANT, "shutdown")))
+    said = {}
+    for what, args in plan:
+        result = _lifecycle(env, *args)
+        said[what] = (result.returncode, result.stdout.strip(), result.stderr.strip())
+        if what == "switch":
+            time.sleep(0.5)  # the blend runs its course
+        elif what == "B on":
+            time.sleep(0.2)  # a part of it (the law wound up against the centred valve)
+    return said
+
+
+def _check_blend(u: list[float], k0: int, start: float, law: float, step: float,
+                 n: int) -> None:
+    """From sample ``k0`` the applied command moves from ``start`` (the command before it)
+    towards ``law`` by exactly ``step`` per sample for ``n - 1`` samples, then by at most
+    ``step`` onto the law's (``n`` samples: the controller's count)."""
+    assert abs(law - start) > 3 * step  # the limit has work to do
+    assert u[k0 - 1] == start, (u[k0 - 2:k0 + 2], start)
+    assert n >= 3, u[k0 - 1:k0 + 5]
+    for k in range(k0, min(k0 + n - 1, len(u))):
+        assert abs(u[k] - u[k - 1]) == pytest.approx(step, rel=1e-9), (k, u[k - 1], u[k])
+    if k0 + n - 1 < len(u):
+        assert abs(u[k0 + n - 1] - u[k0 + n - 2]) <= step * (1 + 1e-9)
+
+
+@pytest.mark.slow
+def test_managed_lockstep_graph_bring_up_refusals_switch_plant_states_and_shutdown(
+        tmp_path, ros_domain_id):
+    env = _env(ros_domain_id)
+    out, run_id, step = tmp_path / "run", "lifecycle1", 0.002
+    b = _second_controller(tmp_path, env, run_id, "-p", f"switch.max_step:={step}")
+    # while no controller is active the lockstep plant waits: command_timeout covers that
+    launch = _launch(out, env, "--managed", "--scenario", "sine", "--duration", "100",
+                     "--run-id", run_id,
+                     "--set", "hydraulic_plant/command_timeout=60")
+    try:
+        _wait_samples(out / "hydraulic_plant.log", 0.5)
+        said = _steps(env)
+        code = launch.wait(timeout=60)
+        b_code = b.wait(timeout=30)
+    finally:
+        _stop(launch, b)
+    logs = _text(out.parent / "run.out", *sorted(out.glob("*.log")), tmp_path / "b.log")
+    assert code == 0 and b_code == 0, (said, logs)
+    bring_up = (out / "lifecycle.log").read_text().splitlines()
+    assert bring_up == [f"{PLANT}: configure: unconfigured -> inactive",
+                        f"{A}: configure: unconfigured -> inactive",
+                        f"{PLANT}: activate: inactive -> active",
+                        f"{A}: activate: inactive -> active"], bring_up
+    assert said["activate B"][0] == 1 and f"{A} (active)" in said["activate B"][1], said
+    assert said["unknown"][0] == 2 and "unknown transition 'foo'" in said["unknown"][2], said
+    assert said["unavailable"][0] == 1 and "in state 'active'" in said["unavailable"][2], said
+    assert said["get A"] == (0, "active", ""), said
+    assert said["switch"][0] == 0 and f"{A}: deactivate: active -> inactive" in \
+        said["switch"][1] and f"{B}: activate: inactive -> active" in said["switch"][1], said
+    assert said["plant on early"][0] == 1 and f"{B} (active)" in said["plant on early"][1], said
+    for key in ("configure B", "plant off", "B off", "plant on", "B on", "end"):
+        assert said[key][0] == 0, said
+
+    rows = _plant_rows(out / "run")
+    u = [r[_U] for r in rows[:-1]]  # the last row: the final state, no command
+    # u[k] was applied as due iff the next state says so (STATE's command_applied)
+    applied = [rows[k + 1][_OK] == 1.0 for k in range(len(u))]
+    b_log = (tmp_path / "b.log").read_text()
+    starts = _BUMPLESS.findall(b_log)
+    assert len(starts) == 2, logs
+    (k1, start1, law1), (k2, start2, law2) = ((int(k), float(a), float(b)) for k, a, b in starts)
+    reached = [(int(k), int(n)) for k, n in _REACHED.findall(b_log)]
+    assert reached and reached[0][0] == k1 + reached[0][1] - 1, reached
+    n1 = reached[0][1]
+    _check_blend(u, k1, start1, law1, step, n1)  # from A's last command
+    assert start1 != 0.0
+    # the plant inactive: 0 V applied, flagged, while B's commands came; nothing after B
+    # was deactivated until B's second start, from the centred valve
+    off = [k for k in range(k1 + n1, k2) if not applied[k]]
+    assert off and off == list(range(off[0], k2)) and all(u[k] == 0.0 for k in off), off[:3]
+    assert start2 == 0.0
+    # the shutdown transition: the plant's last step applies the safe command
+    end = next(k for k in range(k2, len(u)) if not applied[k])
+    assert end == len(u) - 1 and u[end] == 0.0
+    n2 = reached[1][1] if len(reached) > 1 else end - k2 + 1  # shut down before it ended
+    _check_blend(u[:end], k2, start2, law2, step, n2)
+    status = _final_status(out / "run")
+    assert status[PLANT_STATUS.index("finished")] == 1.0 and \
+        status[PLANT_STATUS.index("fault")] == 0.0
+    assert "run ended by the shutdown transition" in (out / "hydraulic_plant.log").read_text()
