@@ -41,6 +41,7 @@ _U, _OK = PLANT_LOG.index("u"), PLANT_LOG.index("command_applied")
 pytestmark = pytest.mark.graph
 _REACHED = re.compile(r"the law's command reached at sample (\d+) after (\d+) sample")
 
+_FIFO = 50  # SCHED_FIFO priority of the realtime case's graph
 _BUMPLESS = re.compile(r"active from sample (\d+): bumpless start from (\S+) V .* towards the "
                        r"law's (\S+) V")
 
@@ -57,12 +58,14 @@ def _lifecycle(env: dict, *args: str, timeout_s: float = 60.0) -> subprocess.Com
                           timeout=timeout_s)
 
 
-def _second_controller(tmp_path: Path, env: dict, run_id: str, *extra: str) -> subprocess.Popen:
-    """Controller B: PID, managed, unconfigured until told; the run's id."""
+def _second_controller(tmp_path: Path, env: dict, run_id: str, *extra: str,
+                       fifo: int = 0) -> subprocess.Popen:
+    """Controller B: PID, managed, unconfigured until told; the run's id; under SCHED_FIFO
+    at priority ``fifo`` if not 0 (as launch.sh --rt-priority starts the graph's nodes)."""
     log = open(tmp_path / "b.log", "w")
     exe = resolve_executable("ppc_controller", "controller_node")
     proc = subprocess.Popen(
-        [sys.executable, exe, "--ros-args", "-r", "__node:=ppc_controller_b", "-r",
+        (["chrt", "-f", str(fifo)] if fifo else []) + [sys.executable, exe, "--ros-args", "-r", "__node:=ppc_controller_b", "-r",
          "__ns:=/axis", "-p", "controller_type:=pid", "-p", "lifecycle.autostart:=false",
          "-p", f"run_id:={run_id}", *extra], env=env, stdout=log, stderr=subprocess.STDOUT,
         stdin=subprocess.DEVNULL)
@@ -138,14 +141,15 @@ def _steps(env: dict) -> dict:
     return said
 
 
-def _check_blend(u: list[float], k0: int, start: float, law: float, step: float,
+def _check_blend(u: list[float], k0: int, start: float, law: float | None, step: float,
                  n: int) -> None:
     """From sample ``k0`` the applied command moves from ``start`` (the command before it)
     towards ``law`` by exactly ``step`` per sample for ``n - 1`` samples, then by at most
-    ``step`` onto the law's (``n`` samples: the controller's count)."""
-    assert abs(law - start) > 3 * step  # the limit has work to do
+    ``step`` onto the law's (``n`` samples: the controller's count). ``law`` None: a law
+    that restarted, whose target is its own."""
+    if law is not None:
+        assert abs(law - start) > 3 * step and n >= 3  # the limit had work to do
     assert u[k0 - 1] == start, (u[k0 - 2:k0 + 2], start)
-    assert n >= 3, u[k0 - 1:k0 + 5]
     for k in range(k0, min(k0 + n - 1, len(u))):
         assert abs(u[k] - u[k - 1]) == pytest.approx(step, rel=1e-9), (k, u[k - 1], u[k])
     if k0 + n - 1 < len(u):
@@ -203,13 +207,89 @@ def test_managed_lockstep_graph_bring_up_refusals_switch_plant_states_and_shutdo
     # was deactivated until B's second start, from the centred valve
     off = [k for k in range(k1 + n1, k2) if not applied[k]]
     assert off and off == list(range(off[0], k2)) and all(u[k] == 0.0 for k in off), off[:3]
-    assert start2 == 0.0
+    # the second start, from the centred valve: the law restarted, sample k2 got 0 V, then
+    # the blend (to its own target)
+    assert start2 == 0.0 and "the law restarts" in b_log and u[k2] == 0.0
     # the shutdown transition: the plant's last step applies the safe command
     end = next(k for k in range(k2, len(u)) if not applied[k])
     assert end == len(u) - 1 and u[end] == 0.0
-    n2 = reached[1][1] if len(reached) > 1 else end - k2 + 1  # shut down before it ended
-    _check_blend(u[:end], k2, start2, law2, step, n2)
+    n2 = reached[1][1] if len(reached) > 1 else end - k2  # shut down before it ended
+    assert len(reached) < 2 or reached[1][0] == k2 + n2
+    _check_blend(u[:end], k2 + 1, start2, None, step, n2)
     status = _final_status(out / "run")
     assert status[PLANT_STATUS.index("finished")] == 1.0 and \
         status[PLANT_STATUS.index("fault")] == 0.0
     assert "run ended by the shutdown transition" in (out / "hydraulic_plant.log").read_text()
+
+
+# ----------------------------------------------------------------------------- realtime
+def _known_commands(rows: list[tuple], delay: int) -> dict[int, float]:
+    """The commands the plant applied as due, by sample: command j acts over the step
+    j + delay -> j + delay + 1, and the state after it says whether it came in time (else the
+    plant held the one before, or centred the valve)."""
+    return {k - delay: rows[k][_U] for k in range(len(rows) - 1) if rows[k + 1][_OK] == 1.0
+            and k >= delay}
+
+
+def _check_blend_commands(known: dict[int, float], k0: int, start: float, step: float,
+                          end: int | None) -> int:
+    """The commands from sample ``k0`` (to ``end``) move from ``start`` by at most ``step``
+    per sample between two known ones; returns how many are known there."""
+    ks = sorted(k for k in known if k >= k0 and (end is None or k <= end))
+    assert ks, k0
+    assert abs(known[ks[0]] - start) <= step * (ks[0] - k0 + 1) * (1 + 1e-9), (ks[0], start)
+    for a, b in zip(ks, ks[1:]):
+        assert abs(known[b] - known[a]) <= step * (b - a) * (1 + 1e-9), (a, b)
+    return len(ks)
+
+
+@pytest.mark.serial
+def test_realtime_switch_and_restart_of_a_controller_are_bumpless(tmp_path, ros_domain_id):
+    env = _env(ros_domain_id)
+    out, run_id, step = tmp_path / "run", "lifecycle2", 0.001
+    # under SCHED_FIFO (how realtime is run here): a starting lifecycle.sh takes about 0.6 s
+    # of CPU, which under the normal scheduler makes enough commands late on 2 cores for
+    # the realtime loop to fault (docs/NODES.md, "Managed nodes"); B with the realtime
+    # timing launch.sh gives the graph's controller
+    b = _second_controller(tmp_path, env, run_id, "-p", f"switch.max_step:={step}",
+                           "-p", "delay_compensation:=1", fifo=_FIFO)
+    launch = _launch(out, env, "--managed", "--mode", "realtime", "--controller", "aac",
+                     "--duration", "60", "--run-id", run_id, "--rt-priority", str(_FIFO))
+    try:
+        _wait_samples(out / "hydraulic_plant.log", 1.0)
+        said = {}
+        for what, args in (("configure B", ("set", B, "configure")),
+                           ("switch", ("switch", A, B)), ("B off", ("set", B, "deactivate")),
+                           ("B on", ("set", B, "activate")),
+                           ("end", ("set", PLANT, "shutdown"))):
+            result = _lifecycle(env, *args, "--timeout", "30")
+            said[what] = (result.returncode, result.stdout.strip(), result.stderr.strip())
+            time.sleep(0.5)
+        code = launch.wait(timeout=60)
+        b_code = b.wait(timeout=30)
+    finally:
+        _stop(launch, b)
+    logs = _text(out.parent / "run.out", *sorted(out.glob("*.log")), tmp_path / "b.log")
+    assert code == 0 and b_code == 0 and all(v[0] == 0 for v in said.values()), (said, logs)
+    b_log = (tmp_path / "b.log").read_text()
+    starts = [(int(k), float(a), float(c)) for k, a, c in _BUMPLESS.findall(b_log)]
+    reached = [int(k) for k, _n in _REACHED.findall(b_log)]
+    stopped = [int(k) for k in re.findall(r"no commands after sample (\d+)", b_log)]
+    assert len(starts) == 2 and len(stopped) == 1, logs
+    (k1, start1, _), (k2, start2, _) = starts
+    rows = _plant_rows(out / "run")
+    known = _known_commands(rows, 1)  # launch.sh --mode realtime: command_delay 1
+    # the switch: from A's last command, or from 0 V once the valve was centred
+    first_line = next(line for line in b_log.splitlines() if "bumpless start from" in line)
+    if "centred since" in first_line:
+        assert start1 == 0.0
+    elif k1 - 1 in known:
+        assert start1 == known[k1 - 1]  # A's last command, as the plant applied it
+    _check_blend_commands(known, k1, start1, step, reached[0] if reached else None)
+    # deactivated: no command of B after its last; the plant centres the valve after
+    # safe_command_timeout (40 samples) and holds it there until B's restart, from 0 V
+    assert not [k for k in known if stopped[0] < k < k2 - 1], "commands while inactive"
+    centred = [r[_U] for r in rows if stopped[0] + 1 + 40 + 1 < r[0] < k2]
+    assert centred and all(u == 0.0 for u in centred)
+    assert start2 == 0.0 and "centred since" in b_log
+    _check_blend_commands(known, k2, start2, step, reached[1] if len(reached) > 1 else None)

@@ -8,7 +8,7 @@
 NEW right after (both services reached first, so the gap is one round trip: NEW's bumpless
 start begins from OLD's last command).
 
-Main entry: :func:`main`. The standard lifecycle services of a managed node (``~/get_state``,
+Main entry: :func:`main` (:func:`run` without ending the process). The standard lifecycle services of a managed node (``~/get_state``,
 ``~/get_available_transitions``, ``~/change_state``; lifecycle_msgs). ``set`` checks the
 transition against the node's available ones first (an unknown or unavailable transition is
 refused with the ones there are), sends it once, and on a refusal prints the reason the node
@@ -182,7 +182,8 @@ def _nodes(timeout_s: float) -> int:
         rclpy.try_shutdown()
 
 
-def main(argv=None) -> int:
+def run(argv=None) -> int:
+    """The tool's work: its exit status (:func:`main` ends the process with it)."""
     ap = Parser(prog=_PROG, description=__doc__.split("\n")[0])
     ap.add_argument("verb", choices=("nodes", "get", "list", "set", "bringup", "switch"))
     ap.add_argument("node", nargs="?", help="fully qualified node name, e.g. /axis/ppc_controller")
@@ -230,5 +231,19 @@ def main(argv=None) -> int:
         session.close()
 
 
+def main(argv=None) -> None:
+    """The console script: :func:`run`, then the process ends at once with its status.
+
+    A transition is often sent to a running realtime graph (``switch``, ``bringup`` just
+    before the run's first sample): the interpreter's and rclpy's teardown (about 0.2 s of
+    CPU here) would compete with the graph's nodes right then. The client's participant is
+    dropped instead of deleted; its peers forget it when its lease ends.
+    """
+    code = run_cli(_PROG, run, argv)
+    for stream in (sys.stdout, sys.stderr):
+        stream.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(run_cli(_PROG, main, None))
+    main()

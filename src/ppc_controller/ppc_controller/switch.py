@@ -11,8 +11,14 @@ Main entry: :class:`Switch` (one per controller node). docs/NODES.md, "Managed n
   is a plain node, which may command at any time), asked through its ``~/get_state`` service.
 - Activated during a run, the first command is the one of the newest state answered in
   standby, sent at once; it and the following ones start from the last command on the axis
-  (0 V when that is older than ``switch.valve_hold``: the plant has centred the valve) and move
-  towards the law's command by at most ``switch.max_step`` per sample until they meet it.
+  and move towards the law's command by at most ``switch.max_step`` per sample until they
+  meet it. When the valve was centred meanwhile (that command is older than
+  ``switch.valve_hold``, or the plant was deactivated: followed on its
+  ``~/transition_event``), the standby run did not close the loop: the law is reset (its
+  integrators and estimates wound up against a valve it did not move), the newest state gets
+  0 V and the blend starts from 0 V.
+- A law that faults in standby (its prescribed bounds broken while another law, or none,
+  commanded) computes no more; its activation is refused with the fault.
   Activated before any command was sent on the axis (a managed bring-up), the law commands
   from its first sample, as an unmanaged controller does.
 """
@@ -39,6 +45,7 @@ class Switch:
         #: (k, u): the newest state answered (standby) or commanded (active) and its command
         self.last: tuple[int, float] | None = None
         self.seen: tuple[int, float] | None = None  # the newest command of another controller
+        self.seen_centred = False  # seen is the plant's centring of the valve, no command
         self.watch = None  # Inbox on the command topic while not active
         self.blend_samples = 0
         #: the plant applies commands (its lifecycle state, followed from its
@@ -72,7 +79,7 @@ class Switch:
             row = decode(buf)
             if row is not None and self.plant_active and \
                     (self.seen is None or row[0] >= self.seen[0]):
-                self.seen = (int(row[0]), row[2])
+                self.seen, self.seen_centred = (int(row[0]), row[2]), False
 
     def follow_plant(self) -> None:
         """At the first state: subscribe to the lifecycle transitions of the node that
@@ -93,7 +100,7 @@ class Switch:
             return
         active = label == "active"
         if self.plant_active and not active:
-            self.seen = (self.node.next_k - 1, 0.0)
+            self.seen, self.seen_centred = (self.node.next_k - 1, 0.0), True
         self.plant_active = active
 
     def broke(self, k: int, fault) -> None:
@@ -140,7 +147,8 @@ class Switch:
             self.commanding = False
             self.blending = False
             if self.last is not None and self.plant_active:
-                self.seen = self.last  # its own last command: the valve's until it is held
+                # its own last command: the valve's until the plant stops holding it
+                self.seen, self.seen_centred = self.last, False
             node.get_logger().info(f"{node.state}: no commands after sample "
                                    f"{node.next_k - 1} (the law runs on in standby)")
 
@@ -163,11 +171,17 @@ class Switch:
         # the newest state may be commanded already (by the controller just deactivated):
         # then the next state's command is the first
         first = k if k > j else j + 1
-        origin = u_seen if first - 1 - j <= self.valve_hold else 0.0
-        self.start_from, self.blending, self.blend_samples = origin, True, 0
+        centred = self.seen_centred or first - 1 - j > self.valve_hold
+        self.start_from, self.blending, self.blend_samples = \
+            (0.0 if centred else u_seen), True, 0
+        how = f"the last command on the axis, sample {j}"
+        if centred:
+            # its standby run did not close the loop (the valve was centred): the law's
+            # integrators and estimates start again; the newest state gets the centred valve
+            node.law.reset()
+            how += ", centred since: the law restarts"
         node.get_logger().info(
-            f"active from sample {first}: bumpless start from {origin:.17g} V (the last "
-            f"command on the axis, sample {j}{'' if origin == u_seen else ', centred since'}) "
-            f"towards the law's {u:.17g} V, at most {self.max_step:g} V per sample")
+            f"active from sample {first}: bumpless start from {self.start_from:.17g} V ({how})"
+            f" towards the law's {u:.17g} V, at most {self.max_step:g} V per sample")
         if first == k:
-            node.send_now(k, self.blend(k, u))
+            node.send_now(k, self.start_from if centred else self.blend(k, u))
