@@ -293,3 +293,33 @@ def test_realtime_switch_and_restart_of_a_controller_are_bumpless(tmp_path, ros_
     assert centred and all(u == 0.0 for u in centred)
     assert start2 == 0.0 and "centred since" in b_log
     _check_blend_commands(known, k2, start2, step, reached[1] if len(reached) > 1 else None)
+
+
+# ----------------------------------------------------------------------------- bad input
+def test_bad_transitions_names_and_graph_shapes_are_refused_with_the_reason(tmp_path,
+                                                                           ros_domain_id):
+    env = _env(ros_domain_id)
+    cases = {
+        ("set", A, "reboot"): (2, "unknown transition 'reboot' (one of configure, cleanup, "
+                                  "activate, deactivate, shutdown)"),
+        ("set", "/axis/no such", "activate"): (2, "is not a valid node name"),
+        ("set", A, "activate", "--timeout", "1"): (2, f"node '{A}' offers no get_state service"),
+        ("set", A): (2, "'set' needs one transition"),
+        ("switch", A): (2, "'switch' needs two controllers"),
+    }
+    for args, (status, text) in cases.items():
+        result = _lifecycle(env, *args)
+        assert result.returncode == status and text in result.stderr, (args, result.stderr)
+        assert "Traceback" not in result.stderr
+    launch = subprocess.run(["bash", LAUNCH, "--managed", "--compose", "--out",
+                             str(tmp_path / "c")], env=env, capture_output=True, text=True,
+                            timeout=120)
+    assert launch.returncode == 2 and "--managed needs the nodes in their own processes" in \
+        launch.stderr, launch.stderr
+    params = tmp_path / "managed.yaml"
+    params.write_text("/**/hydraulic_plant:\n  ros__parameters:\n    lifecycle.autostart: false\n")
+    composed = subprocess.run(
+        [sys.executable, resolve_executable("axis_runtime", "composed_node"), "--ros-args",
+         "--params-file", str(params)], env=env, capture_output=True, text=True, timeout=120)
+    assert composed.returncode == 2 and "lifecycle.autostart = false needs the nodes in " \
+        "their own processes" in composed.stderr, composed.stderr[-2000:]

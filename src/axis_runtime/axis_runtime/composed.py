@@ -17,6 +17,7 @@ from typing import NoReturn
 from axis_common.node_support import (EXIT_FAULT, EXIT_INTERRUPTED, arm_parent_death,
                                       end_process, guarded_run, init_ros, log_line, teardown)
 from axis_common.paramspec import ParamError
+from axis_common.common_params import AUTOSTART
 from axis_common.ros_params import EXIT_BAD_PARAMETERS, startup_error
 from axis_common.side_work import hold_gil_briefly
 from axis_common.transport import new_executor
@@ -37,6 +38,11 @@ def _build(nodes: list) -> int:
     for cls in NODES:
         try:
             nodes.append(cls())
+            if nodes[-1].has_parameter(AUTOSTART.name) and \
+                    not nodes[-1].get_parameter(AUTOSTART.name).value:
+                raise ParamError(f"{nodes[-1].get_fully_qualified_name()}: "
+                                 f"{AUTOSTART.name} = false needs the nodes in their own "
+                                 f"processes (launch.sh --managed), not the composed graph")
         except ParamError as exc:
             return startup_error(exc, NAME)
     return 0
