@@ -234,7 +234,7 @@
     lifecycle:
       autostart: true  # Managed node: true = configure and activate itself at start (a plain node's behaviour); false = start unconfigured and wait for the lifecycle transitions (scripts/lifecycle.sh, ros2 lifecycle set; launch.sh --managed brings the graph up in order), read-only
     switch:
-      max_step: 0.05  # Bumpless activation: when the controller is activated during a run (a law switch), its command starts from the last command on the axis and moves towards the law's by at most this much per sample until it meets it; every step between two commands is at most this large meanwhile [V]
+      max_step: 0.05  # Bumpless activation: when the controller is activated during a run (a law switch), its first command is at most this far from the last command on the axis; the offset between that command and the law's shrinks linearly to 0 by at most this much per sample (the step between two commands is the law's own plus at most this) [V]
       valve_hold: 0.02  # Bumpless activation: the last command on the axis counts as the valve's if it is at most this old (sample time); older, the plant has centred the valve and the command starts from 0 V. Set it to the plant's safe_command_timeout [s]
 
 /**/reference_gen:

@@ -130,6 +130,40 @@ def test_the_axis_is_a_joint_every_twentieth_sample(bag_run):
     assert len(joints) == int(DURATION / 5e-4) // 20 + 1
 
 
+def test_the_axis_moves_in_3d_by_tf_from_its_joint_states(bag_run):
+    """/robot_description (std_msgs/String, once, latched) holds the run's URDF and /tf
+    (tf2_msgs/TFMessage, which rosbags decodes with its own typestore) one transform per joint
+    state, parent -> child the URDF's joint, translation along its axis the joint position,
+    stamped alike; the shipped layout's 3D panel draws that URDF following its base link."""
+    import xml.etree.ElementTree as ET
+
+    got = _rosbags_messages(bag_run / "run")
+    (description,) = [msg.data for _, _, msg in got["/robot_description"]]
+    joint = ET.fromstring(description).find("joint")
+    assert joint.get("type") == "prismatic" and joint.find("axis").get("xyz") == "1 0 0"
+    parent, child = joint.find("parent").get("link"), joint.find("child").get("link")
+    limit = joint.find("limit")
+    plant = resolve(params_file=str(bag_run / "params.yaml")).plant
+    assert float(limit.get("upper")) == plant["stroke.position_max"]
+    joints, tfs = got[JOINT_STATES_TOPIC], got["/tf"]
+    assert len(tfs) == len(joints) > 0
+    for (stamp, _, state), (tf_stamp, _, tf) in zip(joints, tfs):
+        (t,) = tf.transforms
+        assert tf_stamp == stamp and (t.header.stamp.sec, t.header.stamp.nanosec) == \
+            (state.header.stamp.sec, state.header.stamp.nanosec)
+        assert (t.header.frame_id, t.child_frame_id) == (parent, child)
+        assert (t.transform.translation.x, t.transform.translation.y,
+                t.transform.translation.z) == (state.position[0], 0.0, 0.0)
+        assert (t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z,
+                t.transform.rotation.w) == (0.0, 0.0, 0.0, 1.0)
+    panel = yaml.safe_load((REPO_ROOT / "config" / "foxglove_layout.json").read_text())[
+        "configById"]["3D!axis"]
+    assert panel["followTf"] == parent
+    assert [(layer["layerId"], layer["sourceType"], layer["topic"])
+            for layer in panel["layers"].values()] == [("foxglove.Urdf", "topic",
+                                                        "/robot_description")]
+
+
 def test_metadata_counts_are_the_files_and_the_mcap_carries_them_too(bag_run):
     bag = bag_run / "run"
     info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
@@ -215,7 +249,7 @@ def test_the_shipped_foxglove_layout_resolves_against_a_recording(bag_run):
     shipped = yaml.safe_load((REPO_ROOT / "config" / "foxglove_layout.json").read_text())
     assert shipped == foxglove_layout("aappc")  # generated, in sync with the contracts
     assert check_layout(shipped, bag_run / "run") == []
-    labels = {p["label"] for c in shipped["configById"].values() for p in c["paths"]}
+    labels = {p["label"] for c in shipped["configById"].values() for p in c.get("paths", [])}
     assert {"y [m]", "r [m]", "z1 [m]", "Phi1 [m]", "-Phi1 [m]", "u [V]"} <= labels
 
 

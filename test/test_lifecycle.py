@@ -18,6 +18,7 @@ nodes' logs:
 """
 from __future__ import annotations
 
+import math
 import os
 import re
 import subprocess
@@ -40,6 +41,8 @@ MAX_STEP = 0.05  # switch.max_step's default [V]
 _U, _OK = PLANT_LOG.index("u"), PLANT_LOG.index("command_applied")
 pytestmark = pytest.mark.graph
 _REACHED = re.compile(r"the law's command reached at sample (\d+) after (\d+) sample")
+_OFFSET = re.compile(r"bumpless start at sample (\d+): offset (\S+) V \(from (\S+) V, the "
+                     r"law's (\S+) V\) to 0 over (\d+) sample")
 
 _FIFO = 50  # SCHED_FIFO priority of the realtime case's graph
 _BUMPLESS = re.compile(r"active from sample (\d+): bumpless start from (\S+) V .* towards the "
@@ -64,11 +67,11 @@ def _second_controller(tmp_path: Path, env: dict, run_id: str, *extra: str,
     at priority ``fifo`` if not 0 (as launch.sh --rt-priority starts the graph's nodes)."""
     log = open(tmp_path / "b.log", "w")
     exe = resolve_executable("ppc_controller", "controller_node")
-    proc = subprocess.Popen(
-        (["chrt", "-f", str(fifo)] if fifo else []) + [sys.executable, exe, "--ros-args", "-r", "__node:=ppc_controller_b", "-r",
-         "__ns:=/axis", "-p", "controller_type:=pid", "-p", "lifecycle.autostart:=false",
-         "-p", f"run_id:={run_id}", *extra], env=env, stdout=log, stderr=subprocess.STDOUT,
-        stdin=subprocess.DEVNULL)
+    argv = [sys.executable, exe, "--ros-args", "-r", "__node:=ppc_controller_b", "-r",
+            "__ns:=/axis", "-p", "controller_type:=pid", "-p", "lifecycle.autostart:=false",
+            "-p", f"run_id:={run_id}", *extra]
+    proc = subprocess.Popen((["chrt", "-f", str(fifo)] if fifo else []) + argv, env=env,
+                            stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
     wait_text(tmp_path / "b.log", "managed: unconfigured", 60.0)
     return proc
 
@@ -141,19 +144,32 @@ def _steps(env: dict) -> dict:
     return said
 
 
-def _check_blend(u: list[float], k0: int, start: float, law: float | None, step: float,
-                 n: int) -> None:
-    """From sample ``k0`` the applied command moves from ``start`` (the command before it)
-    towards ``law`` by exactly ``step`` per sample for ``n - 1`` samples, then by at most
-    ``step`` onto the law's (``n`` samples: the controller's count). ``law`` None: a law
-    that restarted, whose target is its own."""
-    if law is not None:
-        assert abs(law - start) > 3 * step and n >= 3  # the limit had work to do
-    assert u[k0 - 1] == start, (u[k0 - 2:k0 + 2], start)
-    for k in range(k0, min(k0 + n - 1, len(u))):
-        assert abs(u[k] - u[k - 1]) == pytest.approx(step, rel=1e-9), (k, u[k - 1], u[k])
-    if k0 + n - 1 < len(u):
-        assert abs(u[k0 + n - 1] - u[k0 + n - 2]) <= step * (1 + 1e-9)
+def _blends(log: str) -> list[tuple[int, float, float, float, int]]:
+    """Each bumpless start the controller logged: (sample, offset, from, the law's, samples),
+    the numbers as it printed them (repr: exact)."""
+    return [(int(k), float(e), float(f), float(law), int(n))
+            for k, e, f, law, n in _OFFSET.findall(log)]
+
+
+def _check_blend(command: dict[int, float], blend: tuple, step: float, before: float,
+                 reached: list[tuple[int, int]], run_end: int, exact: bool = True) -> None:
+    """A bumpless start in the commands (by sample): from ``before`` (the command before
+    it), the first is the law's plus the offset less one share (the controller's formula,
+    the same floating-point operations), at most ``step`` from ``before``; the offset is
+    ``from - law`` and lasts the fewest samples that keep a share within ``step``; the
+    controller said when it ended (if before ``run_end``, the run's last sample): at its
+    last sample when ``exact`` (lockstep), else possibly later (realtime: the first sample
+    a controller that fell behind commanded after it)."""
+    k, offset, start, law, n = blend
+    assert start == before and offset == start - law, (blend, before)
+    assert n == max(1, math.ceil(abs(offset) / step - 1e-12)), blend
+    if k in command:
+        assert command[k] == (law + offset * (n - 1) / n if n > 1 else law), (command[k], blend)
+        assert abs(command[k] - before) <= step * (1 + 1e-12)
+    # at sample k + n - 1, or (realtime, a controller behind) the first it commanded after
+    ends = [(K, done) for K, done in reached if K == k + done - 1 and done >= n]
+    assert ends or k + n - 1 > run_end, (blend, reached, run_end)
+    assert not ends or not exact or ends[0][1] == n, (blend, ends)
 
 
 @pytest.mark.slow
@@ -196,13 +212,15 @@ def test_managed_lockstep_graph_bring_up_refusals_switch_plant_states_and_shutdo
     applied = [rows[k + 1][_OK] == 1.0 for k in range(len(u))]
     b_log = (tmp_path / "b.log").read_text()
     starts = _BUMPLESS.findall(b_log)
-    assert len(starts) == 2, logs
-    (k1, start1, law1), (k2, start2, law2) = ((int(k), float(a), float(b)) for k, a, b in starts)
+    blends = _blends(b_log)
     reached = [(int(k), int(n)) for k, n in _REACHED.findall(b_log)]
-    assert reached and reached[0][0] == k1 + reached[0][1] - 1, reached
-    n1 = reached[0][1]
-    _check_blend(u, k1, start1, law1, step, n1)  # from A's last command
-    assert start1 != 0.0
+    assert len(starts) == 2 and len(blends) == 2, logs
+    (k1, start1, _), (k2, start2, _) = ((int(k), float(a), float(b)) for k, a, b in starts)
+    command = dict(enumerate(u))  # lockstep, command_delay 0: command k acts at step k
+    assert blends[0][0] == k1 and start1 != 0.0
+    _check_blend(command, blends[0], step, u[k1 - 1], reached, len(u) - 1)  # A's last
+    assert blends[0][4] >= 3  # the laws' commands differed by more than 2 steps: a blend
+    n1 = blends[0][4]
     # the plant inactive: 0 V applied, flagged, while B's commands came; nothing after B
     # was deactivated until B's second start, from the centred valve
     off = [k for k in range(k1 + n1, k2) if not applied[k]]
@@ -210,16 +228,29 @@ def test_managed_lockstep_graph_bring_up_refusals_switch_plant_states_and_shutdo
     # the second start, from the centred valve: the law restarted, sample k2 got 0 V, then
     # the blend (to its own target)
     assert start2 == 0.0 and "the law restarts" in b_log and u[k2] == 0.0
+    assert blends[1][0] == k2 + 1
+    _check_blend(command, blends[1], step, 0.0, reached, len(u) - 1)
     # the shutdown transition: the plant's last step applies the safe command
     end = next(k for k in range(k2, len(u)) if not applied[k])
     assert end == len(u) - 1 and u[end] == 0.0
-    n2 = reached[1][1] if len(reached) > 1 else end - k2  # shut down before it ended
-    assert len(reached) < 2 or reached[1][0] == k2 + n2
-    _check_blend(u[:end], k2 + 1, start2, None, step, n2)
     status = _final_status(out / "run")
     assert status[PLANT_STATUS.index("finished")] == 1.0 and \
         status[PLANT_STATUS.index("fault")] == 0.0
     assert "run ended by the shutdown transition" in (out / "hydraulic_plant.log").read_text()
+    # /diagnostics: B said standby (OK) before its start; A after the switch says standby,
+    # OK, or, once its law faulted there (the PID's looser tracking can leave AAPPC's
+    # bounds), WARN with the fault: its activation is refused
+    from axis_runtime.health_log import read_statuses
+
+    statuses = read_statuses(out / "run")
+    b_standby = [st for st in statuses if st.name.startswith(B + ":") and st.t < k1 * 5e-4]
+    assert b_standby and all(st.level == 0 and "standby" in st.message for st in b_standby)
+    a_after = [st for st in statuses if st.name.startswith(A + ":") and st.t > k1 * 5e-4]
+    broken = "its law faulted in standby" in (out / "ppc_controller.log").read_text()
+    assert a_after and all((st.level, "standby" in st.message) == (0, True) or
+                           (st.level, "activation refused" in st.message) == (1, True)
+                           for st in a_after), [(st.level, st.message) for st in a_after]
+    assert broken == any(st.level == 1 for st in a_after)
 
 
 # ----------------------------------------------------------------------------- realtime
@@ -229,18 +260,6 @@ def _known_commands(rows: list[tuple], delay: int) -> dict[int, float]:
     plant held the one before, or centred the valve)."""
     return {k - delay: rows[k][_U] for k in range(len(rows) - 1) if rows[k + 1][_OK] == 1.0
             and k >= delay}
-
-
-def _check_blend_commands(known: dict[int, float], k0: int, start: float, step: float,
-                          end: int | None) -> int:
-    """The commands from sample ``k0`` (to ``end``) move from ``start`` by at most ``step``
-    per sample between two known ones; returns how many are known there."""
-    ks = sorted(k for k in known if k >= k0 and (end is None or k <= end))
-    assert ks, k0
-    assert abs(known[ks[0]] - start) <= step * (ks[0] - k0 + 1) * (1 + 1e-9), (ks[0], start)
-    for a, b in zip(ks, ks[1:]):
-        assert abs(known[b] - known[a]) <= step * (b - a) * (1 + 1e-9), (a, b)
-    return len(ks)
 
 
 @pytest.mark.serial
@@ -273,26 +292,24 @@ def test_realtime_switch_and_restart_of_a_controller_are_bumpless(tmp_path, ros_
     assert code == 0 and b_code == 0 and all(v[0] == 0 for v in said.values()), (said, logs)
     b_log = (tmp_path / "b.log").read_text()
     starts = [(int(k), float(a), float(c)) for k, a, c in _BUMPLESS.findall(b_log)]
-    reached = [int(k) for k, _n in _REACHED.findall(b_log)]
+    blends = _blends(b_log)
+    reached = [(int(k), int(n)) for k, n in _REACHED.findall(b_log)]
     stopped = [int(k) for k in re.findall(r"no commands after sample (\d+)", b_log)]
-    assert len(starts) == 2 and len(stopped) == 1, logs
+    assert len(starts) == 2 and len(blends) == 2 and len(stopped) == 1, logs
     (k1, start1, _), (k2, start2, _) = starts
     rows = _plant_rows(out / "run")
     known = _known_commands(rows, 1)  # launch.sh --mode realtime: command_delay 1
     # the switch: from A's last command, or from 0 V once the valve was centred
     first_line = next(line for line in b_log.splitlines() if "bumpless start from" in line)
-    if "centred since" in first_line:
-        assert start1 == 0.0
-    elif k1 - 1 in known:
-        assert start1 == known[k1 - 1]  # A's last command, as the plant applied it
-    _check_blend_commands(known, k1, start1, step, reached[0] if reached else None)
+    before = 0.0 if "centred since" in first_line else known.get(blends[0][0] - 1, start1)
+    _check_blend(known, blends[0], step, before, reached, len(rows) - 1, exact=False)
     # deactivated: no command of B after its last; the plant centres the valve after
     # safe_command_timeout (40 samples) and holds it there until B's restart, from 0 V
     assert not [k for k in known if stopped[0] < k < k2 - 1], "commands while inactive"
     centred = [r[_U] for r in rows if stopped[0] + 1 + 40 + 1 < r[0] < k2]
     assert centred and all(u == 0.0 for u in centred)
     assert start2 == 0.0 and "centred since" in b_log
-    _check_blend_commands(known, k2, start2, step, reached[1] if len(reached) > 1 else None)
+    _check_blend(known, blends[1], step, 0.0, reached, len(rows) - 1, exact=False)
 
 
 # ----------------------------------------------------------------------------- bad input

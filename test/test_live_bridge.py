@@ -165,7 +165,9 @@ def test_help_lists_the_parameters(ros_env):
 def test_advertises_the_namespace_topics_and_subscribes_only_while_viewed(ros_env, tmp_path):
     bridge = Bridge(ros_env, tmp_path, "-r", "__ns:=/cell2")
     try:
-        expected = graph_topics("/cell2")
+        # the graph's topics and the 3D view's: /tf from the joint states, the URDF
+        expected = {**graph_topics("/cell2"), "/tf": "tf2_msgs/msg/TFMessage",
+                    "/robot_description": "std_msgs/msg/String"}
         with bridge.connect() as ws:
             assert ws.subprotocol == SUBPROTOCOL
             info, channels = _advertised(ws, set(expected))
@@ -234,3 +236,23 @@ def test_messages_arrive_while_a_run_goes_on(ros_env, ros_domain_id, tmp_path):
     assert all(b > a for a, b in zip(ks, ks[1:])), "state sample times not increasing"
     clock = by_topic["/axis/sample_clock"]
     assert all(log_time == decode_clock_ns(payload) for log_time, payload in clock)
+    # the 3D view: the URDF once, and per joint state the rod's transform, decoded by rosbags
+    from rosbags.typesys import Stores, get_typestore
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    (description,) = [deserialize_message(p, String).data
+                      for _, p in by_topic["/robot_description"]]
+    assert '<joint name="piston" type="prismatic">' in description
+    joints = [(t, deserialize_message(p, JointState)) for t, p in
+              by_topic["/axis/joint_states"]]
+    tfs = by_topic["/tf"]  # each sent right after its joint state, in order
+    assert len(tfs) == len(joints) > 0
+    for (log_time, payload), (joint_time, joint) in zip(tfs, joints):
+        (t,) = store.deserialize_cdr(payload, "tf2_msgs/msg/TFMessage").transforms
+        assert (t.header.frame_id, t.child_frame_id) == ("cylinder", "rod")
+        assert t.transform.translation.x == joint.position[0] and log_time == joint_time
+        assert (t.header.stamp.sec, t.header.stamp.nanosec) == \
+            (joint.header.stamp.sec, joint.header.stamp.nanosec)

@@ -20,7 +20,7 @@ from axis_common.paramspec import ParamSpec
 
 __all__ = ["DIAGNOSTICS_TOPIC", "DIAGNOSTIC_ARRAY_TYPE", "OK", "WARN", "ERROR", "LEVEL_NAMES",
            "Health", "LATE_WARN", "MARGIN_WARN", "PLANT_FAULTS", "plant_health", "bound_health",
-           "recorder_health", "reference_health", "TASKS",
+           "recorder_health", "reference_health", "standby_health", "TASKS",
            "DiagnosticsPublisher", "BoundMonitor"]
 
 #: Where every node's diagnostics go: the global topic diagnostic aggregators, rqt_robot_monitor
@@ -119,6 +119,16 @@ def bound_health(names: Sequence[str], peaks: Sequence[float], fault: str,
     values = (("k", _text(k)), ("t", _text(t)),
               *((f"max_abs_{n}", _text(p)) for n, p in zip(names, peaks)))
     return Health(level, "; ".join(reasons) or "ok", values)
+
+
+def standby_health(state: str, broken: str, k: float, t: float) -> Health:
+    """A managed controller that is not active (``state``): OK in standby (its law runs, no
+    command), WARN once its law faulted there (``broken``, the reason: activation refused)."""
+    if broken:
+        return Health(WARN, f"{state}: {broken}; activation refused",
+                      (("state", state), ("k", _text(k)), ("t", _text(t))))
+    return Health(OK, f"{state}: standby, the law runs without commanding",
+                  (("state", state), ("k", _text(k)), ("t", _text(t))))
 
 
 def recorder_health(lost: int, lost_before: int, error: str, messages: int,

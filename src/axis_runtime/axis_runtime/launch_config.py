@@ -329,4 +329,5 @@ def prepare(argv: list[str] | None = None) -> Launch | int:
         domain_id=args.domain_id, record=not args.no_record,
         labels=" ".join(f"{k}={v}" for k, v in labels_of(config, args.namespace).items()),
         namespace=args.namespace, run_id=str(plant["run_id"]), live=args.live,
-        compose=args.compose, managed=args.managed, rt_priority=args.rt_priority, keep_awake=args.keep_cpus_awake)
+        compose=args.compose, managed=args.managed, rt_priority=args.rt_priority,
+        keep_awake=args.keep_cpus_awake)

@@ -17,6 +17,7 @@ from ppc_controller.registry import diagnostics_contract
 from .cli import Parser
 
 __all__ = ["Series", "series", "plots", "foxglove_layout", "foxglove_layout_text",
+           "axis_3d_panel",
            "plotjuggler_layout", "check_layout", "main"]
 
 
@@ -74,7 +75,8 @@ def _foxglove_path(s: Series) -> str:
 
 def foxglove_layout(controller_type: str = "aappc", namespace: str = DEFAULT_NAMESPACE) -> dict:
     """A Foxglove layout (Layouts > Import): one Plot panel per plot, stacked in two columns;
-    x axis = the message log time, which the recorder sets to the sample time."""
+    x axis = the message log time, which the recorder sets to the sample time; beside them
+    the 3D panel of the axis (:func:`axis_3d_panel`)."""
     config, ids = {}, []
     for n, (title, group) in enumerate(plots(controller_type, namespace).items()):
         panel = f"Plot!axis{n}"
@@ -95,10 +97,37 @@ def foxglove_layout(controller_type: str = "aappc", namespace: str = DEFAULT_NAM
                 "second": stack(panels[half:]), "splitPercentage": 100 * half / len(panels)}
 
     half = (len(ids) + 1) // 2
+    config[_PANEL_3D] = axis_3d_panel()
+    plots_grid = {"direction": "row", "first": stack(ids[:half]),
+                  "second": stack(ids[half:]), "splitPercentage": 50}
     return {"configById": config, "globalVariables": {}, "userNodes": {},
             "playbackConfig": {"speed": 1.0},
-            "layout": {"direction": "row", "first": stack(ids[:half]),
-                       "second": stack(ids[half:]), "splitPercentage": 50}}
+            "layout": {"direction": "row", "first": plots_grid, "second": _PANEL_3D,
+                       "splitPercentage": 75}}
+
+
+_PANEL_3D = "3D!axis"
+
+
+def axis_3d_panel() -> dict:
+    """Foxglove's 3D panel for the axis: the URDF from ``/robot_description`` (a layer of
+    the panel), its rod moved by ``/tf`` (both written by the recorder:
+    :mod:`axis_runtime.recorder_tf`), the view following the cylinder."""
+    from .recorder_tf import DESCRIPTION_TOPIC
+    from .urdf import BASE_LINK
+
+    return {
+        "followTf": BASE_LINK, "followMode": "follow-pose",
+        "cameraState": {"distance": 0.5, "perspective": True, "phi": 60.0, "thetaOffset": 45.0,
+                        "target": [0, 0, 0], "targetOffset": [0.05, 0, 0],
+                        "targetOrientation": [0, 0, 0, 1], "fovy": 45, "near": 0.01,
+                        "far": 100},
+        "scene": {}, "transforms": {}, "topics": {},
+        "layers": {"axis": {"layerId": "foxglove.Urdf", "instanceId": "axis",
+                            "label": "axis (URDF)", "visible": True, "sourceType": "topic",
+                            "topic": DESCRIPTION_TOPIC, "framePrefix": "",
+                            "displayMode": "visual"}},
+    }
 
 
 def foxglove_layout_text(controller_type: str = "aappc") -> str:

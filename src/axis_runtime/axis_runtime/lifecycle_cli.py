@@ -8,12 +8,13 @@
 NEW right after (both services reached first, so the gap is one round trip: NEW's bumpless
 start begins from OLD's last command).
 
-Main entry: :func:`main` (:func:`run` without ending the process). The standard lifecycle services of a managed node (``~/get_state``,
-``~/get_available_transitions``, ``~/change_state``; lifecycle_msgs). ``set`` checks the
-transition against the node's available ones first (an unknown or unavailable transition is
-refused with the ones there are), sends it once, and on a refusal prints the reason the node
-logged (read from /rosout). Exit statuses: 0 done, 1 the node refused, 2 bad input or no
-answer. docs/NODES.md, "Managed nodes".
+Main entry: :func:`main` (:func:`run` without ending the process). The standard lifecycle
+services of a managed node (``~/get_state``, ``~/get_available_transitions``,
+``~/change_state``; lifecycle_msgs). ``set`` checks the transition against the node's
+available ones first (an unknown or unavailable transition is refused with the ones there
+are), sends it once, and on a refusal prints the reason the node logged (read from
+/rosout). Exit statuses: 0 done, 1 the node refused, 2 bad input or no answer.
+docs/NODES.md, "Managed nodes".
 """
 from __future__ import annotations
 

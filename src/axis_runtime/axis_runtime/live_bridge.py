@@ -18,11 +18,14 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 
 from axis_common.codec import CLOCK_TYPE, FLOAT64_MULTIARRAY, SampleTimeReader, decode_clock_ns
+from axis_common.contract import JOINT_STATES, qualify
 from axis_common.node_support import EXIT_FAULT, EXIT_OK, NodeBase, arm_parent_death
 from axis_common.paramspec import ParamError
 from axis_common.ros_params import EXIT_BAD_PARAMETERS, declare_group, startup_error
 from .live_bridge_parameters import HOST, LIVE_BRIDGE
 from .mcap_schema import MessageDefinitionError, ros2msg_schema
+from .recorder_tf import (DESCRIPTION_TOPIC, DESCRIPTION_TYPE, TF_TOPIC, TF_TYPE,
+                          AxisTransforms)
 from .recording import graph_topics, message_class, parse_topics, renice
 
 __all__ = ["LiveBridge", "SetupError", "main", "NODE_NAME", "SUBPROTOCOL", "READY_TEXT"]
@@ -92,6 +95,7 @@ class LiveBridge(NodeBase):
         super().__init__(NODE_NAME)
         self.server = None
         self.streams: list[_Stream] = []
+        self.axis, self.joints = None, ""  # the 3D view (_axis_view)
         try:
             self._setup()
         except BaseException:
@@ -127,11 +131,27 @@ class LiveBridge(NodeBase):
             channel = fox.Channel(topic, schema=schema, message_encoding="cdr",
                                   context=self.context_fg)
             self.streams.append(_Stream(topic, type_name, classes[topic], channel))
+        self._axis_view(fox, topics)
         self.server = self._start_server(fox, int(p["port"]), int(p["message_backlog"]))
         self.port = self.server.port
         self.get_logger().info(
             f"{READY_TEXT}{HOST}:{self.port} (Foxglove WebSocket, subprotocol {SUBPROTOCOL}): "
             f"{len(self.streams)} topics of {self.namespace or '/'}, subscribed while viewed")
+
+    def _axis_view(self, fox, topics: dict) -> None:
+        """With the joint states served: ``/tf`` (the rod's transform from each joint state,
+        while viewed) and ``/robot_description`` (the default preset's URDF, sent to each
+        new viewer), as the recorder writes them (:mod:`axis_runtime.recorder_tf`)."""
+        self.joints = qualify(JOINT_STATES, self.namespace)
+        self.axis = AxisTransforms({}) if self.joints in topics else None
+        if self.axis is None:
+            return
+        self.tf_channel, self.description_channel = (
+            fox.Channel(topic, schema=fox.Schema(name=type_name, encoding="ros2msg",
+                                                 data=ros2msg_schema(type_name).encode()),
+                        message_encoding="cdr", context=self.context_fg)
+            for topic, type_name in ((TF_TOPIC, TF_TYPE), (DESCRIPTION_TOPIC, DESCRIPTION_TYPE)))
+        self.description_sent = False
 
     def _start_server(self, fox, port: int, backlog: int):
         try:
@@ -160,9 +180,15 @@ class LiveBridge(NodeBase):
 
     def _on_message(self, stream: _Stream, data: bytes) -> None:
         """Subscription callback: queue the bytes, stamped with sample time, for :meth:`flush`."""
-        self.pending.append((stream.channel, data, self._stamp(stream, data)))
+        log_time = self._stamp(stream, data)
+        self.pending.append((stream.channel, data, log_time))
         stream.count += 1
         self.forwarded += 1
+        if stream.topic == self.joints and self.axis is not None and \
+                self.tf_channel.has_sinks():
+            tf = self.axis.transform(data)
+            if tf is not None:
+                self.pending.append((self.tf_channel, tf, log_time))
 
     def flush(self) -> None:
         """Forward the queued messages unchanged, in one burst: the server's writer then wakes
@@ -173,8 +199,15 @@ class LiveBridge(NodeBase):
 
     def reconcile(self) -> None:
         """Subscribe to the topics whose channel has a viewer, drop the others."""
+        axis = self.axis is not None
+        if axis and self.description_channel.has_sinks() != self.description_sent:
+            self.description_sent = not self.description_sent  # sent again to a new viewer
+            text = self.axis.description_message() if self.description_sent else None
+            if text is not None:
+                self.description_channel.log(text, log_time=self.latest_ns)
         for stream in self.streams:
-            wanted = stream.channel.has_sinks()
+            wanted = stream.channel.has_sinks() or (
+                axis and stream.topic == self.joints and self.tf_channel.has_sinks())
             if wanted and stream.sub is None:
                 stream.sub = self.create_subscription(
                     stream.msg_class, stream.topic,
@@ -231,9 +264,10 @@ class LiveBridge(NodeBase):
             except Exception:  # noqa: BLE001
                 pass
             self.server = None
-        for stream in self.streams:
+        extra = (self.tf_channel, self.description_channel) if self.axis is not None else ()
+        for channel in (*(stream.channel for stream in self.streams), *extra):
             try:
-                stream.channel.close()
+                channel.close()
             except Exception:  # noqa: BLE001
                 pass
         super().close()

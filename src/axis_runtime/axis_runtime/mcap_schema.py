@@ -108,10 +108,20 @@ def definition_file(type_name: str, ext: str = ".msg") -> Path:
         f"set AMENT_PREFIX_PATH)")
 
 
+#: definitions of types the recorder writes whose package may not be installed (the ROS 2
+#: Jazzy .msg text): tf2_msgs has no wheel here (axis_runtime.recorder_tf)
+KNOWN_DEFINITIONS = {"tf2_msgs/msg/TFMessage": "geometry_msgs/TransformStamped[] transforms\n"}
+
+
 @lru_cache(maxsize=None)
 def _msg_text(type_name: str) -> str:
     # bytes as stored: rosbag2 copies the file contents unchanged (comments, trailing newline)
-    return definition_file(type_name, ".msg").read_bytes().decode("utf-8")
+    try:
+        return definition_file(type_name, ".msg").read_bytes().decode("utf-8")
+    except MessageDefinitionError:
+        if type_name in KNOWN_DEFINITIONS:
+            return KNOWN_DEFINITIONS[type_name]
+        raise
 
 
 def _msg_dependencies(text: str, package: str) -> list[str]:

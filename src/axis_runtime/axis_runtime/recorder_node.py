@@ -19,7 +19,8 @@ from rclpy.signals import SignalHandlerOptions
 from axis_common.codec import (CLOCK_TYPE, FLOAT64_MULTIARRAY, SampleTimeReader,
                                decode_clock_ns, decode_rows)
 from axis_common.contract import (DEFAULT_NAMESPACE, DIAGNOSTICS_NAME, JOINT_STATE_TYPE,
-                                  PLANT_LOG, PLANT_STATUS, REFERENCE, STATE, qualify)
+                                  JOINT_STATES, PLANT_LOG, PLANT_STATUS, REFERENCE, STATE,
+                                  qualify)
 from axis_common.node_support import (EXIT_DATA_LOST, EXIT_FOREIGN, arm_parent_death,
                                       end_process, teardown)
 from axis_common.health import (DIAGNOSTIC_ARRAY_TYPE, DIAGNOSTICS_TOPIC, TASKS,
@@ -34,12 +35,14 @@ from .mcap_writer import (MessageDefinitionError, RecordingError, metadata_strin
 from .recorder_output import open_output
 from .recorder_parameters import RECORDER
 from .recorder_rows import RowQueue
+from .recorder_tf import TfStreams
 from .recording import message_class, parse_topics, qos_text, renice, run_metadata
 
 __all__ = ["RecorderNode", "main", "EXIT_BAD_INPUT", "EXIT_IO_ERROR"]
 
 #: QoS written for a topic whose publishers are unknown when its channel is registered
 _FALLBACK_QOS = {"/rosout": dict(depth=1000, durability="transient_local"),
+                 "/robot_description": dict(depth=1, durability="transient_local"),
                  "/parameter_events": dict(depth=1000)}
 EXIT_IO_ERROR = 1
 EXIT_BAD_INPUT = 2
@@ -158,6 +161,9 @@ class RecorderNode(Node):
                 classes[topic], topic, lambda data, s=stream: self._on_message(s, data), qos,
                 raw=True)
             self.streams.append(stream)
+        joints = qualify(JOINT_STATES, self.namespace)
+        self.tf = TfStreams(joints, meta, lambda t, n: _Stream(t, n, "view", False),
+                            self._register, self.rows.add_one) if joints in topics else None
         #: plant_log's stream until the run's first rows are on disk (drain), then None
         self.first_rows = next((s for s in self.streams if s.topic == self.log_topic), None)
         self.health = DiagnosticsPublisher(self, TASKS["recorder"], lambda: self.run_identity.id)
@@ -313,6 +319,8 @@ class RecorderNode(Node):
     def _write_one(self, stream: _Stream, data, ns: int) -> None:
         self.rows.add_one(stream.topic, data, ns, stream.count)
         stream.count += 1
+        if self.tf is not None and stream.topic == self.tf.source:  # the 3D view's streams
+            self.tf.write(data, ns)
 
     def _write_rows(self, stream: _Stream, data: bytes, ns: int) -> None:
         """A batched topic: every row as a message of its own, stamped with its own t (so a
@@ -476,6 +484,7 @@ class RecorderNode(Node):
     def finish(self) -> dict[str, int]:
         """Register silent topics, write the ``counts`` record, close; returns the counts."""
         views = [self.state_view] if self.state_view is not None else []
+        views += list(self.tf.streams) if self.tf is not None else []
         if not self.writer.closed:
             self._count_missing_tail()
             # for the viewers and the file: after the drain

@@ -386,6 +386,7 @@ class ControllerNode(HostedController, ManagedNode):
         if live.has_pending():
             live.take_pending()
         if self.switch.broken is not None:  # its law faulted in standby: it computes no more
+            self.switch.standby(k, None)
             self.next_k = k + 1
             return None
         c0 = now()

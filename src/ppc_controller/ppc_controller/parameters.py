@@ -39,10 +39,10 @@ NODE_SPECS = (
     AUTOSTART,
     ParamSpec("switch.max_step", 0.05, "V",
               "Bumpless activation: when the controller is activated during a run (a law "
-              "switch), its command starts from the last command on the axis and moves "
-              "towards the law's by at most this much per sample until it meets it; every "
-              "step between two commands is at most this large meanwhile",
-              min=0.0, min_exclusive=True, max=20.0),
+              "switch), its first command is at most this far from the last command on the "
+              "axis; the offset between that command and the law's shrinks linearly to 0 by "
+              "at most this much per sample (the step between two commands is the law's own "
+              "plus at most this)", min=0.0, min_exclusive=True, max=20.0),
     ParamSpec("switch.valve_hold", 0.02, "s",
               "Bumpless activation: the last command on the axis counts as the valve's if it "
               "is at most this old (sample time); older, the plant has centred the valve and "

@@ -10,9 +10,11 @@ Main entry: :class:`Switch` (one per controller node). docs/NODES.md, "Managed n
 - Activation is refused while another node that publishes on the command topic is active (or
   is a plain node, which may command at any time), asked through its ``~/get_state`` service.
 - Activated during a run, the first command is the one of the newest state answered in
-  standby, sent at once; it and the following ones start from the last command on the axis
-  and move towards the law's command by at most ``switch.max_step`` per sample until they
-  meet it. When the valve was centred meanwhile (that command is older than
+  standby, sent at once. The commands are the law's own plus an offset that starts as the
+  difference between the last command on the axis and the law's first, and shrinks
+  linearly to 0 by at most ``switch.max_step`` per sample: the first command is at most that
+  far from the last one on the axis, and the law's own dynamics pass unchanged (a rate limit
+  would sit inside the loop, and an integrating law would wind up against it). When the valve was centred meanwhile (that command is older than
   ``switch.valve_hold``, or the plant was deactivated: followed on its
   ``~/transition_event``), the standby run did not close the loop: the law is reset (its
   integrators and estimates wound up against a valve it did not move), the newest state gets
@@ -26,7 +28,8 @@ from __future__ import annotations
 
 import math
 
-from axis_common.contract import COMMAND
+from axis_common.contract import COMMAND, sample_time_of
+from axis_common.health import standby_health
 from axis_common.lifecycle import COMMANDING, peer_states
 from axis_common.transport import lockstep_qos
 
@@ -41,7 +44,9 @@ class Switch:
         self.node = node
         self.commanding = False
         self.blending = False
-        self.start_from = 0.0   # the blend's last command [V]
+        self.start_from = 0.0   # the command the start begins from [V]
+        self.offset, self.blend_n = 0.0, 1  # its offset from the law's first command [V]
+        self.blend_k0 = 0  # the sample of that command
         #: (k, u): the newest state answered (standby) or commanded (active) and its command
         self.last: tuple[int, float] | None = None
         self.seen: tuple[int, float] | None = None  # the newest command of another controller
@@ -54,6 +59,7 @@ class Switch:
         #: the fault of the law in standby (its bounds broken while another controller, or
         #: none, commanded): it computes no more and cannot be activated
         self.broken: str | None = None
+        self.status_at = 0  # the sample of the next standby status
         self.configure(values)
 
     def configure(self, values: dict) -> None:
@@ -63,13 +69,24 @@ class Switch:
                                          / float(values["sample_time"]) + 1e-9))
 
     # -- per sample -------------------------------------------------------------------------
-    def standby(self, k: int, u: float) -> None:
-        """Not active: sample ``k``'s command ``u`` computed and not sent; the commands other
-        controllers sent meanwhile noted."""
+    def standby(self, k: int, u: float | None) -> None:
+        """Not active: sample ``k``'s command ``u`` computed and not sent (None: the law is
+        broken, nothing computed); the commands other controllers sent meanwhile noted; a
+        status on /diagnostics once per second of samples."""
+        if k >= self.status_at:
+            self._status(k)
+        if u is None:
+            return
         self.last = (k, u)
         if self.watch is None:
             self.watch = self.node.inbox(COMMAND.name, lockstep_qos(100))
         self._drain()
+
+    def _status(self, k: int) -> None:
+        node = self.node
+        t = sample_time_of(k, node.T)
+        node.health.publisher.publish(standby_health(node.state, self.broken or "", k, t), t)
+        self.status_at = k + node.health.every
 
     def _drain(self) -> None:
         """The newest command another controller sent, from what the watch queued (ignored
@@ -110,18 +127,30 @@ class Switch:
                        f"{where}): {fault.cause}")
         self.node.get_logger().warning(f"{self.broken}; it computes no more (restart the node "
                                        f"to use it again)")
+        self._status(k)
 
     def blend(self, k: int, u: float) -> float:
-        """The command sent for the law's ``u`` while the bumpless start lasts."""
-        step = u - self.start_from
-        self.blend_samples += 1
-        if abs(step) <= self.max_step:
+        """The command sent for the law's ``u`` while the bumpless start lasts: the law's
+        own plus an offset that shrinks linearly to 0 over ``n`` samples, ``n`` the fewest
+        that keep each sample's share within ``switch.max_step``. The law's dynamics pass
+        unchanged (no rate limit inside the loop for an integrating law to wind up
+        against); the step between two commands is the law's own plus at most
+        ``switch.max_step``, the first from the command before it at most that."""
+        if self.blend_samples == 0:  # the first command of the start: fix the offset
+            self.offset, self.blend_k0 = self.start_from - u, k
+            self.blend_n = max(1, math.ceil(abs(self.offset) / self.max_step - 1e-12))
+            self.node.log("info", f"bumpless start at sample {k}: offset {self.offset!r} V "
+                                  f"(from {self.start_from!r} V, the law's {u!r} V) to 0 over "
+                                  f"{self.blend_n} sample(s)", "switch")
+        self.blend_samples += 1  # commands sent (realtime: fewer than samples if behind)
+        done = k - self.blend_k0 + 1  # samples, this one included
+        left = self.blend_n - done
+        if left <= 0:
             self.blending = False
             self.node.log("info", f"bumpless start: the law's command reached at sample {k} "
-                                  f"after {self.blend_samples} sample(s)", "switch")
+                                  f"after {done} sample(s)", "switch")
             return u
-        self.start_from += math.copysign(self.max_step, step)
-        return self.start_from
+        return u + self.offset * left / self.blend_n
 
     # -- transitions ------------------------------------------------------------------------
     def refusal(self, transition: str) -> str | None:
