@@ -89,7 +89,12 @@ def test_rosbags_reads_every_message_as_our_reader_does(bag_run):
         ours.setdefault(m.topic, []).append((m.log_time, bytes(m.data)))
     assert set(theirs) == set(ours)
     for topic, messages in ours.items():
-        assert [(t, raw) for t, raw, _ in theirs[topic]] == messages, topic
+        # rosbags merges by log time, ours is file order: the same messages and times (on
+        # /diagnostics several nodes' statuses, each stamped with its own sample time, can
+        # arrive out of that order)
+        assert sorted((t, raw) for t, raw, _ in theirs[topic]) == sorted(messages), topic
+        if topic != "/diagnostics":
+            assert [(t, raw) for t, raw, _ in theirs[topic]] == messages, topic
     # decoded by rosbags' own CDR code: the state rows, every field
     rows = [tuple(msg.data) for _, _, msg in theirs[STATE.topic()]]
     assert rows == [tuple(decode_rows(raw, STATE)[0][0]) for _, raw in ours[STATE.topic()]]

@@ -253,6 +253,26 @@ def test_managed_lockstep_graph_bring_up_refusals_switch_plant_states_and_shutdo
     assert broken == any(st.level == 1 for st in a_after)
 
 
+def test_a_managed_lockstep_run_equals_an_unmanaged_one_bit_for_bit(tmp_path, ros_domain_id):
+    """launch.sh --managed (the plant and the controller brought up through their lifecycle)
+    and a plain launch of the same run: every recorded plant row alike, NaN where NaN."""
+    env = _env(ros_domain_id)
+    rows = {}
+    for name, extra in (("plain", ()), ("managed", ("--managed",))):
+        out = tmp_path / name
+        proc = _launch(out, env, "--duration", "1", *extra)
+        assert proc.wait(timeout=120) == 0, _text(out.parent / f"{name}.out")
+        rows[name] = _plant_rows(out / "run")
+    assert len(rows["plain"]) == len(rows["managed"]) == 2001
+
+    def same(a: float, b: float) -> bool:
+        return a == b or (math.isnan(a) and math.isnan(b))
+
+    assert all(same(a, b) for ra, rb in zip(rows["plain"], rows["managed"])
+               for a, b in zip(ra, rb))
+    assert (tmp_path / "managed" / "lifecycle.log").read_text().count("-> active") == 2
+
+
 # ----------------------------------------------------------------------------- realtime
 def _known_commands(rows: list[tuple], delay: int) -> dict[int, float]:
     """The commands the plant applied as due, by sample: command j acts over the step

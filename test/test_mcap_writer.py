@@ -98,6 +98,24 @@ def test_schema_texts_build_decoders_that_match_rclpy():
             assert_log(got, want)
 
 
+def test_a_type_not_installed_gets_its_definition_and_the_hash_rosidl_gives():
+    """tf2_msgs/TFMessage (no wheel here) is written with its Jazzy .msg text and the nested
+    types' installed texts, and a type hash computed as rosidl does: the same computation
+    on an installed type with a nested sequence (DiagnosticArray) gives its installed hash."""
+    assert mcap_schema.definition_file("geometry_msgs/msg/TransformStamped").is_file()
+    text = mcap_schema.ros2msg_schema("tf2_msgs/msg/TFMessage")
+    assert text.startswith("geometry_msgs/TransformStamped[] transforms\n")
+    assert "MSG: geometry_msgs/TransformStamped\n" in text and "MSG: std_msgs/Header\n" in text
+    assert mcap_schema.described_type_hash(
+        "diagnostic_msgs/msg/DiagnosticArray",
+        (("header", 1, "std_msgs/msg/Header"),
+         ("status", 145, "diagnostic_msgs/msg/DiagnosticStatus"))) == \
+        mcap_schema.type_hash("diagnostic_msgs/msg/DiagnosticArray")
+    tf_hash = mcap_schema.type_hash("tf2_msgs/msg/TFMessage")
+    assert tf_hash.startswith("RIHS01_") and len(tf_hash) == 7 + 64
+    assert tf_hash != mcap_schema.type_hash("geometry_msgs/msg/TransformStamped")
+
+
 def test_missing_definition_names_the_type():
     with pytest.raises(mcap_writer.MessageDefinitionError, match="nope_msgs/msg/Nothing"):
         mcap_writer.ros2msg_schema("nope_msgs/msg/Nothing")

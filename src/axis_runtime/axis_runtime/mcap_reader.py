@@ -383,8 +383,10 @@ def iter_messages(path: PathLike, topics: Optional[Iterable[str]] = None) -> Mes
     """Iterate over the messages of ``topics`` (default: every topic) of a recording.
 
     Yields :class:`MessageRecord` in file order (the writer's order; a recorder writes in
-    arrival order, which is log-time order per topic). Works on a file whose writer was killed
-    or that was cut: every complete chunk is read and ``stream.info.truncated`` is then True;
+    arrival order, which is log-time order per topic except ``/diagnostics``: stamped with
+    each status's own sample time, several nodes' statuses can arrive out of that order;
+    readers that merge by time, as rosbags does, order them by it). Works on a file whose
+    writer was killed or that was cut: every complete chunk is read and ``stream.info.truncated`` is then True;
     a corrupt chunk is skipped and counted (``stream.info.corrupt_chunks``). A topic in
     ``topics`` that the file lacks is simply not met (see ``stream.info.topics``). Raises
     :class:`RecordingError` at once for a missing / empty / non-regular / non-MCAP file, and

@@ -108,9 +108,12 @@ def definition_file(type_name: str, ext: str = ".msg") -> Path:
         f"set AMENT_PREFIX_PATH)")
 
 
-#: definitions of types the recorder writes whose package may not be installed (the ROS 2
-#: Jazzy .msg text): tf2_msgs has no wheel here (axis_runtime.recorder_tf)
-KNOWN_DEFINITIONS = {"tf2_msgs/msg/TFMessage": "geometry_msgs/TransformStamped[] transforms\n"}
+#: types the recorder writes whose package may not be installed (tf2_msgs has no wheel here:
+#: axis_runtime.recorder_tf): the ROS 2 Jazzy .msg text and the fields as rosidl describes them
+#: (name, type_description_interfaces/FieldType id, nested type), for the type hash
+KNOWN_TYPES = {"tf2_msgs/msg/TFMessage": (
+    "geometry_msgs/TransformStamped[] transforms\n",
+    (("transforms", 145, "geometry_msgs/msg/TransformStamped"),))}  # 145: unbounded sequence
 
 
 @lru_cache(maxsize=None)
@@ -119,8 +122,8 @@ def _msg_text(type_name: str) -> str:
     try:
         return definition_file(type_name, ".msg").read_bytes().decode("utf-8")
     except MessageDefinitionError:
-        if type_name in KNOWN_DEFINITIONS:
-            return KNOWN_DEFINITIONS[type_name]
+        if type_name in KNOWN_TYPES:
+            return KNOWN_TYPES[type_name][0]
         raise
 
 
@@ -167,14 +170,53 @@ def ros2msg_schema(type_name: str) -> str:
     return append(type_name, 50)
 
 
+def computed_type_hash(description: dict, referenced: list) -> str:
+    """The RIHS01 hash of a type description (REP 2011, as rosidl computes it: the description
+    and its sorted referenced descriptions without default values, as JSON with ``", "`` and
+    ``": "`` separators, then SHA-256)."""
+    import copy
+    import hashlib
+
+    doc = copy.deepcopy({"type_description": description,
+                         "referenced_type_descriptions": referenced})
+    for desc in (doc["type_description"], *doc["referenced_type_descriptions"]):
+        for field in desc["fields"]:
+            field.pop("default_value", None)
+    text = json.dumps(doc, separators=(", ", ": "))
+    return "RIHS01_" + hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def described_type_hash(type_name: str, described: tuple) -> str:
+    """The hash of a type from its fields ``(name, type id, nested type)`` (nested types only,
+    as :data:`KNOWN_TYPES` holds them) and the installed descriptions of the types it holds
+    ('' if one is missing)."""
+    fields, referenced = [], {}
+    for name, type_id, nested in described:
+        fields.append({"name": name, "type": {"type_id": type_id, "capacity": 0,
+                                              "string_capacity": 0,
+                                              "nested_type_name": nested},
+                       "default_value": ""})
+        try:
+            doc = json.loads(definition_file(nested, ".json").read_text())
+        except (MessageDefinitionError, OSError, ValueError):
+            return ""
+        msg = doc["type_description_msg"]
+        for desc in (msg["type_description"], *msg["referenced_type_descriptions"]):
+            referenced[desc["type_name"]] = desc
+    return computed_type_hash({"type_name": type_name, "fields": fields},
+                              [referenced[n] for n in sorted(referenced)])
+
+
 @lru_cache(maxsize=None)
 def type_hash(type_name: str) -> str:
-    """ROS 2 type hash (``RIHS01_<sha256 hex>``) from the installed ``<Type>.json``, or ''."""
+    """ROS 2 type hash (``RIHS01_<sha256 hex>``) from the installed ``<Type>.json`` (of a
+    :data:`KNOWN_TYPES` type not installed: computed), or ''."""
     try:
         path = definition_file(type_name, ".json")
         doc = json.loads(path.read_text())
     except (MessageDefinitionError, OSError, ValueError):
-        return ""
+        full = "/".join(split_type_name(type_name))
+        return described_type_hash(full, KNOWN_TYPES[full][1]) if full in KNOWN_TYPES else ""
     pkg, ns, name = split_type_name(type_name)
     full = f"{pkg}/{ns}/{name}"
     for h in doc.get("type_hashes", []):
