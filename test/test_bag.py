@@ -203,6 +203,13 @@ def test_report_and_play_take_the_bag_directory(bag_run, tmp_path, ros_env):
                           capture_output=True, text=True, timeout=300, env=ros_env)
     assert play.returncode == 0, play.stderr
     assert f"published {int(DURATION / 5e-4) + 1}" in play.stdout, play.stdout
+    # every topic: /tf's type (tf2_msgs) is not installed here, so it is said and left out
+    every = subprocess.run([SCRIPTS / "play.sh", bag_run / "run", "--rate", "50", "--no-clock",
+                            "--wait-subscribers", "0"], capture_output=True, text=True,
+                           timeout=300, env=ros_env)
+    assert every.returncode == 0, every.stderr
+    assert "play.sh: warning: /tf is not played: message type 'tf2_msgs/msg/TFMessage'" in \
+        every.stderr and "/robot_description" in every.stdout, every.stdout + every.stderr
 
 
 def _one_line(proc) -> str:

@@ -56,9 +56,11 @@ def _env(domain_id: int) -> dict:
     return env
 
 
-def _lifecycle(env: dict, *args: str, timeout_s: float = 60.0) -> subprocess.CompletedProcess:
-    return subprocess.run(["bash", LIFECYCLE, *args], env=env, capture_output=True, text=True,
-                          timeout=timeout_s)
+def _lifecycle(env: dict, *args: str, timeout_s: float = 60.0,
+               fifo: int = 0) -> subprocess.CompletedProcess:
+    """scripts/lifecycle.sh ARGS; under SCHED_FIFO at priority ``fifo`` if not 0."""
+    return subprocess.run((["chrt", "-f", str(fifo)] if fifo else []) + ["bash", LIFECYCLE, *args],
+                          env=env, capture_output=True, text=True, timeout=timeout_s)
 
 
 def _second_controller(tmp_path: Path, env: dict, run_id: str, *extra: str,
@@ -292,15 +294,18 @@ def test_realtime_switch_and_restart_of_a_controller_are_bumpless(tmp_path, ros_
     # timing launch.sh gives the graph's controller
     b = _second_controller(tmp_path, env, run_id, "-p", f"switch.max_step:={step}",
                            "-p", "delay_compensation:=1", fifo=_FIFO)
+    configured = _lifecycle(env, "set", B, "configure")  # before the graph: at once
     launch = _launch(out, env, "--managed", "--mode", "realtime", "--controller", "aac",
                      "--duration", "60", "--run-id", run_id, "--rt-priority", str(_FIFO))
     try:
         _wait_samples(out / "hydraulic_plant.log", 1.0)
-        said = {}
-        for what, args in (("configure B", ("set", B, "configure")),
-                           ("switch", ("switch", A, B)), ("B off", ("set", B, "deactivate")),
+        said = {"configure B": (configured.returncode, configured.stdout, configured.stderr)}
+        for what, args in (("switch", ("switch", A, B)), ("B off", ("set", B, "deactivate")),
                            ("B on", ("set", B, "activate")),
                            ("end", ("set", PLANT, "shutdown"))):
+            # at the normal scheduler: a few seconds a call beside the SCHED_FIFO graph; under
+            # SCHED_FIFO (below the graph) it used the RT budget the kernel shares among all
+            # such tasks, the graph was throttled and its commands came late (1 of 2 tries)
             result = _lifecycle(env, *args, "--timeout", "30")
             said[what] = (result.returncode, result.stdout.strip(), result.stderr.strip())
             time.sleep(0.5)

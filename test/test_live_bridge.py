@@ -246,13 +246,17 @@ def test_messages_arrive_while_a_run_goes_on(ros_env, ros_domain_id, tmp_path):
     (description,) = [deserialize_message(p, String).data
                       for _, p in by_topic["/robot_description"]]
     assert '<joint name="piston" type="prismatic">' in description
-    joints = [(t, deserialize_message(p, JointState)) for t, p in
-              by_topic["/axis/joint_states"]]
-    tfs = by_topic["/tf"]  # each sent right after its joint state, in order
-    assert len(tfs) == len(joints) > 0
-    for (log_time, payload), (joint_time, joint) in zip(tfs, joints):
+    joints = {}  # header stamp -> (log time, position)
+    for log_time, payload in by_topic["/axis/joint_states"]:
+        joint = deserialize_message(payload, JointState)
+        joints[(joint.header.stamp.sec, joint.header.stamp.nanosec)] = \
+            (log_time, joint.position[0])
+    tfs = by_topic["/tf"]  # each sent with the joint state it is made of
+    # the viewer's two subscriptions start at slightly different moments: a joint state
+    # forwarded before /tf had its viewer has no transform
+    assert 0 < len(tfs) and len(joints) - 3 <= len(tfs) <= len(joints), (len(tfs), len(joints))
+    for log_time, payload in tfs:
         (t,) = store.deserialize_cdr(payload, "tf2_msgs/msg/TFMessage").transforms
         assert (t.header.frame_id, t.child_frame_id) == ("cylinder", "rod")
-        assert t.transform.translation.x == joint.position[0] and log_time == joint_time
-        assert (t.header.stamp.sec, t.header.stamp.nanosec) == \
-            (joint.header.stamp.sec, joint.header.stamp.nanosec)
+        assert joints[(t.header.stamp.sec, t.header.stamp.nanosec)] == \
+            (log_time, t.transform.translation.x)

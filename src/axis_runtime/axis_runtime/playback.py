@@ -233,6 +233,8 @@ def _main(args) -> int:
                                         or CLOCK_TOPIC not in rec.available)
     if args.no_clock or synthesize:  # the recorded /clock (if any) is not replayed
         rec = drop_topic(rec, CLOCK_TOPIC)
+    if args.topics is None:  # all of them: the ones whose type is not installed are said
+        rec = _drop_uninstalled(rec)
     if rec.times.size == 0:
         print(f"play.sh: {args.file}: no messages to play", file=sys.stderr, flush=True)
         return EXIT_BAD_INPUT if rec.damaged else 0
@@ -243,6 +245,22 @@ def _main(args) -> int:
         return _play(args, rec, order, types, period_ns)
     except PlaybackError as exc:
         return _fail(str(exc))
+
+
+def _drop_uninstalled(rec: Recording) -> Recording:
+    """``rec`` without the topics whose message type this machine cannot import (a recording
+    holds ``/tf``, whose tf2_msgs may not be installed), each said in one warning line; asked
+    for by ``--topics``, such a topic is an error instead."""
+    from .recording import message_class
+
+    for topic in list(rec.topic_order):
+        try:
+            message_class(rec.topics[topic]["type"])
+        except ImportError as exc:
+            print(f"play.sh: warning: {topic} is not played: {exc}", file=sys.stderr,
+                  flush=True)
+            rec = drop_topic(rec, topic)
+    return rec
 
 
 def _play(args, rec: Recording, order: list, types: dict, period_ns: int) -> int:

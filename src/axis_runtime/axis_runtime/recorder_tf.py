@@ -65,7 +65,6 @@ class AxisTransforms:
                                          "parameters")
         else:
             self.joint, self.description = "", _installed_urdf()
-        self.transforms = 0
 
     def description_message(self) -> Optional[bytes]:
         """``/robot_description``'s CDR (std_msgs/String), None without a URDF."""
@@ -92,15 +91,16 @@ class AxisTransforms:
             return None
         y = float(msg.position[names.index(joint)])
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        self.transforms += 1
         return tf_message(stamp, BASE_LINK, MOVING_LINK, (y, 0.0, 0.0))
 
 
 def _installed_urdf() -> Optional[str]:
+    """The default preset's URDF as installed (share/axis_runtime/config), None if not."""
+    from pathlib import Path
+
     try:
         from ament_index_python.packages import get_package_share_directory
 
-        from pathlib import Path
         return (Path(get_package_share_directory("axis_runtime")) / "config" /
                 "axis.urdf").read_text()
     except Exception:  # noqa: BLE001 - not installed: no description
