@@ -36,7 +36,6 @@ from axis_common.transport import lockstep_qos
 __all__ = ["Switch"]
 
 
-
 class Switch:
     """Standby, activation and the bumpless start of one controller node."""
 
