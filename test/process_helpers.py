@@ -1,14 +1,15 @@
 """Process and log helpers for tests that start real processes (/proc, log files).
 
-``from process_helpers import alive, processes_with, wait_text``.
+``from process_helpers import alive, processes_with, wait_text, stop_processes``.
 """
 from __future__ import annotations
 
 import os
+import subprocess
 import time
 from pathlib import Path
 
-__all__ = ["alive", "processes_with", "wait_text"]
+__all__ = ["alive", "processes_with", "wait_text", "free_port", "stop_processes"]
 
 
 def alive(pid: int) -> bool:
@@ -55,3 +56,15 @@ def free_port() -> int:
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         return sock.getsockname()[1]
+
+
+def stop_processes(*procs) -> None:
+    """SIGTERM each ``subprocess.Popen`` still running, SIGKILL after 20 s, and reap it."""
+    for proc in procs:
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()

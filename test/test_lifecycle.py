@@ -28,7 +28,7 @@ from pathlib import Path
 
 import pytest
 
-from process_helpers import wait_text
+from process_helpers import stop_processes, wait_text
 from ros_helpers import REPO_ROOT, resolve_executable
 
 from axis_common.codec import decode_rows
@@ -82,17 +82,6 @@ def _launch(out: Path, env: dict, *args: str) -> subprocess.Popen:
     log = open(out.parent / f"{out.name}.out", "w")
     return subprocess.Popen(["bash", LAUNCH, "--out", str(out), *args], env=env, stdout=log,
                             stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
-
-
-def _stop(*procs: subprocess.Popen) -> None:
-    for proc in procs:
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
 
 
 def _plant_rows(run: Path) -> list[tuple]:
@@ -190,7 +179,7 @@ def test_managed_lockstep_graph_bring_up_refusals_switch_plant_states_and_shutdo
         code = launch.wait(timeout=60)
         b_code = b.wait(timeout=30)
     finally:
-        _stop(launch, b)
+        stop_processes(launch, b)
     logs = _text(out.parent / "run.out", *sorted(out.glob("*.log")), tmp_path / "b.log")
     assert code == 0 and b_code == 0, (said, logs)
     bring_up = (out / "lifecycle.log").read_text().splitlines()
@@ -312,7 +301,7 @@ def test_realtime_switch_and_restart_of_a_controller_are_bumpless(tmp_path, ros_
         code = launch.wait(timeout=60)
         b_code = b.wait(timeout=30)
     finally:
-        _stop(launch, b)
+        stop_processes(launch, b)
     logs = _text(out.parent / "run.out", *sorted(out.glob("*.log")), tmp_path / "b.log")
     assert code == 0 and b_code == 0 and all(v[0] == 0 for v in said.values()), (said, logs)
     b_log = (tmp_path / "b.log").read_text()

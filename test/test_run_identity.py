@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from process_helpers import wait_text
+from process_helpers import stop_processes, wait_text
 from reliability_table import Case, record_case
 from ros_helpers import REPO_ROOT, resolve_executable
 
@@ -142,17 +142,6 @@ def _runs_in(mcap: Path) -> dict[str, int]:
     return found
 
 
-def _stop(*procs: subprocess.Popen) -> None:
-    for proc in procs:
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-
-
 # ------------------------------------------------------------------------------- real graphs
 @pytest.mark.slow
 def test_two_graphs_on_one_domain_stop_on_each_others_messages(tmp_path, ros_domain_id):
@@ -175,9 +164,9 @@ def test_two_graphs_on_one_domain_stop_on_each_others_messages(tmp_path, ros_dom
         except (subprocess.TimeoutExpired, AssertionError):
             codes = None  # say what every node logged last, once both are stopped
         finally:
-            _stop(second)
+            stop_processes(second)
     finally:
-        _stop(first)
+        stop_processes(first)
     texts = (_text(one), _text(two))
     if codes is None:
         pytest.fail("a graph did not end within 90 s; the last lines of each log:\n"
@@ -234,7 +223,7 @@ def test_a_stray_command_publisher_stops_the_plant_before_it_acts(tmp_path, ros_
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
-        _stop(proc)
+        stop_processes(proc)
     text = _text(out)
     plant_log = (out / "hydraulic_plant.log").read_text()
     assert code == 4, text
@@ -287,7 +276,7 @@ def test_a_leftover_recorder_does_not_append_the_next_run(tmp_path, ros_domain_i
         assert second.wait(timeout=90) == 0, _text(tmp_path / "b")
         code = rec.wait(timeout=30)
     finally:
-        _stop(rec)
+        stop_processes(rec)
     text = (tmp_path / "stale.log").read_text()
     assert code == 4, text
     assert "run id earlier (adopted" in text and "run 'later', not of this run 'earlier'" in text
@@ -320,6 +309,6 @@ def test_a_run_id_of_digits_only_stays_a_string_for_every_node(tmp_path, ros_dom
     try:
         assert proc.wait(timeout=90) == 0, _text(out)
     finally:
-        _stop(proc)
+        stop_processes(proc)
     assert set(_runs_in(out / "run")) == {"012345678901"}
     assert mcap_reader.read_metadata(out / "run")["counts"]["run_id"] == "012345678901"

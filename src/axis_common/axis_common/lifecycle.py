@@ -45,15 +45,10 @@ class ManagedNode(NodeBase, LifecycleNodeMixin):
 
     def __init__(self, name: str) -> None:
         super().__init__(name)
+        LifecycleNodeMixin.__init__(self)  # after Node's: it uses the node's handle
         self.state = "unconfigured"
         self.refused = ""  # the reason of the last transition refused
         self._quiet = False  # autostart: the two transitions are not logged one by one
-
-    def before_loop(self) -> None:
-        """The lifecycle's state machine and services, after Node's construction (they use
-        its handle) and before the node joins its executor, which then has them from the
-        start (rclpy adds them to the node's lists directly)."""
-        LifecycleNodeMixin.__init__(self)
 
     # -- what a subclass says -------------------------------------------------------------
     def refusal(self, transition: str) -> str | None:

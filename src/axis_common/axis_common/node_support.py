@@ -105,15 +105,10 @@ class NodeBase(Node):
     def __init__(self, name: str, namespace: str = DEFAULT_NAMESPACE) -> None:
         super().__init__(name, namespace=namespace, start_parameter_services=False,
                          **node_options())
-        self.before_loop()
         self.loop = NodeLoop(self)
         #: parameter services and deferred log lines, off the sample path (start() them once
         #: the node is built: run_node and the composed graph do)
         self.side = SideWork(self)
-
-    def before_loop(self) -> None:
-        """Create what must exist before the node joins its executor (entities that rclpy
-        adds to a node without telling an executor it is on: the lifecycle services)."""
 
     def log(self, level: str, text: str, kind: str = "") -> None:
         """Log ``text`` from the sample path: queued for the side thread (``level`` is

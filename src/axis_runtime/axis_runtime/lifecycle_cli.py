@@ -25,7 +25,7 @@ import time
 from axis_common.lifecycle import TRANSITIONS
 
 from .cli import Parser, fail, run_cli
-from .param_cli import check_node_name, timeout_arg
+from .param_cli import answer, check_node_name, timeout_arg
 
 _PROG = "lifecycle.sh"
 _REASON_WAIT_S = 1.0  # after a refusal: how long to wait for the node's log line
@@ -63,19 +63,9 @@ class _Session:
         if not client.wait_for_service(timeout_sec=self.timeout_s):
             raise TimeoutError(f"node '{self.target}' offers no {name} service (is it running, "
                                f"a managed node, same ROS_DOMAIN_ID?)")
-        deadline = time.monotonic() + self.timeout_s
-        futures = []
-        while True:
-            if not futures or not once:
-                futures.append(client.call_async(request))
-            remaining = deadline - time.monotonic()
-            self.executor.spin_until_future_complete(
-                futures[-1], timeout_sec=max(0.0, min(0.5, remaining)))
-            done = next((f for f in futures if f.done()), None)
-            if done is not None:
-                return done.result()
-            if time.monotonic() >= deadline:
-                raise TimeoutError(f"no answer from '{self.target}' within {self.timeout_s:g} s")
+        # param_cli.answer sends again every resend_s: once = a resend period of the timeout
+        return answer(lambda: client.call_async(request), self.executor, self.timeout_s,
+                      self.target, resend_s=self.timeout_s if once else 0.5)
 
     def state(self) -> str:
         from lifecycle_msgs.srv import GetState
