@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import pathlib
 import signal
 import socket
 import threading
@@ -35,7 +36,8 @@ def square_rows(payload):
     """Chunk function of the tests: one row per run, ``value = scale * run**2``.
 
     ``payload`` is a list of runs or a mapping with ``"runs"`` and optionally ``"scale"``,
-    ``"sleep"`` (seconds, for chunks not starting at run 0), ``"fail_run"`` (raise a
+    ``"sleep"`` (seconds, for chunks not starting at run 0; with ``"mark_dir"`` such a chunk
+    leaves a file there when it wakes), ``"fail_run"`` (raise a
     ValueError if that run is in the chunk), ``"interrupt_run"`` (raise KeyboardInterrupt
     likewise, as Ctrl-C in process does) and ``"stop_run"`` (raise ChunkInterrupted with the
     rows of the chunk's runs before it, as the batch engine stopped part way). Rows come back in
@@ -45,6 +47,8 @@ def square_rows(payload):
     runs = runs_of(payload)
     if options.get("sleep") and runs[0] != 0:
         time.sleep(options["sleep"])
+        if options.get("mark_dir"):  # a file per chunk that slept to its end
+            pathlib.Path(options["mark_dir"], f"slept-{runs[0]}").touch()
     if options.get("fail_run") in runs:
         raise ValueError(f"run {options['fail_run']} is broken\nsecond line")
     if options.get("interrupt_run") in runs:
@@ -283,13 +287,16 @@ def test_local_cluster_same_rows_any_chunk_size():
 
 
 @pytest.mark.graph
-def test_local_cluster_task_error_cancels_the_rest():
-    start = time.monotonic()
+def test_local_cluster_task_error_cancels_the_rest(tmp_path):
     with pytest.raises(StudyExecError) as info:
-        execute(payloads(2, fail_run=0, sleep=3.0), square_rows, workers=2)
+        execute(payloads(2, fail_run=0, sleep=3.0, mark_dir=str(tmp_path)), square_rows,
+                workers=2)
     assert str(info.value) == ("the chunk starting at run 0 failed: ValueError: run 0 is "
                                "broken second line")
-    assert time.monotonic() - start < 6.0  # did not wait for the 4 other chunks of 3 s
+    # did not wait for the 4 other chunks of 3 s: at most the two the workers had started
+    # (one each) slept to their end; waiting for every chunk would leave four files
+    time.sleep(3.5)  # a chunk still sleeping in a worker that was not stopped would wake now
+    assert len(list(tmp_path.glob("slept-*"))) <= 2
 
 
 @pytest.mark.graph
