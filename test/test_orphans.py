@@ -109,10 +109,20 @@ def _assert_finished_recording(out: Path, stopped_by: str) -> None:
 
 
 # ------------------------------------------------------------------------------- launch.sh
-def test_sighup_to_launch_stops_every_node_and_exits_129(tmp_path, ros_domain_id):
-    out, proc, log, pids = _running_launch(tmp_path, ros_domain_id)
+def _sighup(tmp_path: Path, domain_id: int, slow: str = "") -> tuple[int, str, Path]:
+    """SIGHUP to a running launch.sh; with ``slow`` (a node's name) that node is held
+    stopped (SIGSTOP) from just before the SIGHUP for SLOW_S, as a teardown that takes that
+    long: launch.sh's status, its output, the run's directory."""
+    out, proc, log, pids = _running_launch(tmp_path, domain_id)
     try:
+        held = {int(m) for m in re.findall(rf"started {slow} \(pid (\d+)\)", log.read_text())}
+        for pid in held:
+            os.killpg(pid, signal.SIGSTOP)
         proc.send_signal(signal.SIGHUP)  # the terminal closed
+        if held:
+            time.sleep(SLOW_S)
+            for pid in held:
+                os.killpg(pid, signal.SIGCONT)
         try:
             code = proc.wait(timeout=30.0)
         except subprocess.TimeoutExpired:
@@ -125,12 +135,31 @@ def test_sighup_to_launch_stops_every_node_and_exits_129(tmp_path, ros_domain_id
         _kill_leftovers(pids, str(out))
     text = log.read_text()
     assert not left, f"left running after SIGHUP: {left}\n{text}"
+    return code, text, out
+
+
+#: longer than the recorder's peer_lost_time (3 s), shorter than launch.sh's SIGINT wait (5 s)
+SLOW_S = 4.0
+
+
+def test_sighup_to_launch_stops_every_node_and_exits_129(tmp_path, ros_domain_id):
+    code, text, out = _sighup(tmp_path, ros_domain_id)
     assert code == 129, text
     assert "HUP received: stopping every node (recorder last)" in text
     _assert_finished_recording(out, "SIGINT")  # stopped last, with SIGINT
     record_case(Case("SIGHUP to launch.sh (terminal closed)", "lockstep",
                      "every node stopped, the recorder last; file finished; status 129",
                      f"status {code}; 0 processes left; file finished", ok=True))
+
+
+def test_a_slow_node_teardown_does_not_keep_the_recorder_past_its_peer_lost_time(
+        tmp_path, ros_domain_id):
+    """The reference generator ends 4 s after the SIGHUP (held stopped): the recorder still
+    ends on launch.sh's SIGINT (or the plant's last status), not 3 s after the plant's
+    publishers went, as if the plant had been lost (the failure this guards against)."""
+    code, text, out = _sighup(tmp_path, ros_domain_id, slow="reference_gen")
+    assert code == 129, text
+    _assert_finished_recording(out, "SIGINT")
 
 
 def test_sigkill_of_launch_leaves_no_node_running(tmp_path, ros_domain_id):

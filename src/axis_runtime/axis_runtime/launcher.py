@@ -38,6 +38,11 @@ FINISH_TIMEOUT_S = 15.0  # the others' own end after the plant's
 #: for the graph's nodes (rclpy's and the recorder's handlers treat it as SIGINT), it is for
 #: a wrapper or a process that has no handler.
 STOP_STEPS = (("INT", 5.0), ("TERM", 5.0), ("KILL", 2.0))
+#: stop_all: the recorder's SIGINT comes when the others are gone or this long after theirs.
+#: A node publishes nothing after its SIGINT (rclpy shuts its context down at once), but its
+#: teardown can take up to TEARDOWN_LAST_RESORT_S; a recorder kept waiting for that past its
+#: peer_lost_time (3 s) closed the file by itself, as if the plant had been lost.
+RECORDER_GRACE_S = 1.5
 
 
 def _write(line: str, err: bool = False) -> None:
@@ -296,31 +301,39 @@ class Launcher:
         log(f"parameters: {self.launch.params}; logs: {self.out}/*.log")
 
     def stop_all(self) -> None:
-        """The nodes first, the recorder last (SIGINT: it finishes the file); all reaped."""
+        """The nodes first, the recorder last (SIGINT: it finishes the file) once they are
+        gone or RECORDER_GRACE_S after their SIGINT; then the rest of each one's stop steps;
+        all reaped."""
         others = [name for name in self.nodes if name != "recorder"]
-        if others:
-            self.stop_group(others)
-        if "recorder" in self.nodes:
-            self.stop_group(["recorder"])
+        recorder = ["recorder"] if "recorder" in self.nodes else []
+        gone = not others or self.signal_and_wait(RECORDER_GRACE_S, "INT", others)
+        if recorder:
+            self.signal_and_wait(0.0, "INT", recorder)
+        if not gone:  # SIGINT sent: its wait goes on, then SIGTERM and SIGKILL
+            self.stop_group(others, ((None, STOP_STEPS[0][1] - RECORDER_GRACE_S),
+                                     *STOP_STEPS[1:]))
+        if recorder:
+            self.stop_group(recorder, ((None, STOP_STEPS[0][1]), *STOP_STEPS[1:]))
         for node in self.nodes.values():
             node.reap()
 
-    def stop_group(self, names: list[str]) -> None:
-        """SIGINT, then SIGTERM, then SIGKILL, each to those still running."""
+    def stop_group(self, names: list[str], steps=STOP_STEPS) -> None:
+        """Each step in turn (by default SIGINT, then SIGTERM, then SIGKILL; a signal None:
+        only the wait) to those still running."""
         alive = [name for name in names if self.nodes[name].running()]
-        for i, (sig, seconds) in enumerate(STOP_STEPS):
+        for i, (sig, seconds) in enumerate(steps):
             if not alive or self.signal_and_wait(seconds, sig, alive):
                 return
-            if i + 1 < len(STOP_STEPS):
-                log(f"still running after SIG{sig}: {self.running_names(alive)}: sending "
-                    f"SIG{STOP_STEPS[i + 1][0]}")
+            if i + 1 < len(steps):
+                log(f"still running after SIG{sig or 'INT'}: "
+                    f"{self.running_names(alive)}: sending SIG{steps[i + 1][0]}")
 
-    def signal_and_wait(self, seconds: float, sig: str, names: list[str]) -> bool:
-        """Send ``sig`` to each that runs, then wait until they are all gone (True) or
-        ``seconds`` have passed (False)."""
+    def signal_and_wait(self, seconds: float, sig: str | None, names: list[str]) -> bool:
+        """Send ``sig`` (None: none) to each that runs, then wait until they are all gone
+        (True) or ``seconds`` have passed (False)."""
         for name in names:
             node = self.nodes[name]
-            if node.running() and node.signal(getattr(signal, f"SIG{sig}")):
+            if sig and node.running() and node.signal(getattr(signal, f"SIG{sig}")):
                 node.stopped = True
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
