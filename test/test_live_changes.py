@@ -20,6 +20,9 @@ import pytest
 
 pytest.importorskip("rclpy")
 
+from lifecycle_msgs.msg import Transition  # noqa: E402
+from lifecycle_msgs.srv import ChangeState  # noqa: E402
+
 from axis_runtime.config import resolve  # noqa: E402
 from axis_runtime.mcap_reader import read_arrays  # noqa: E402
 from axis_offline.simulation import simulate  # noqa: E402
@@ -33,7 +36,9 @@ from test_nodes_lockstep import Graph, unique_rows  # noqa: E402
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
-DURATION = 20.0  # long enough that the changes land inside the run on a fast machine (3-10x real time)
+#: long enough that the changes land inside the run on a fast machine (3-10x real time); the
+#: run is ended sooner, once they have taken effect, by the plant's shutdown transition
+DURATION = 20.0
 CHANGES = {  # node -> (parameter, typed value, the value ros2 param set would send)
     "reference_gen": ("step.high", 0.0195, "0.0195"),
     "hydraulic_plant": ("load_force.offset", 350.0, "350"),
@@ -77,10 +82,33 @@ def _replica(config, samples: int, at: dict[str, int]):
     return np.array(ys), np.array(us)
 
 
+def _settled_from(config, at_reference: int) -> int:
+    """The first sample after the reference's transition to the new step.high."""
+    new_reference = dict(REFERENCE.select(config.reference), **{"step.high": 0.0195})
+    return ReferenceGenerator(REFERENCE.select(config.reference)).transition_to(
+        new_reference, at_reference).settled_from
+
+
+def _end_run(ros: Client, graph: Graph, config) -> None:
+    """Once every change took effect and the reference's transition is over (plus 0.1 s),
+    end the run with the plant's shutdown transition (a finished run, sooner)."""
+    assert ros.spin_until(lambda: all(_APPLIED.search(graph.log(n)) for n in CHANGES), 30.0), \
+        graph.logs()
+    settled = _settled_from(config, _applied_from(graph, "reference_gen"))
+    if not ros.spin_until(lambda: ros.rows[-1][0] > settled + 200, 30.0):
+        return  # the run ended first: it finished by itself
+    client = ros.node.create_client(ChangeState, "/axis/hydraulic_plant/change_state")
+    if client.wait_for_service(timeout_sec=5.0):
+        request = ChangeState.Request(
+            transition=Transition(id=Transition.TRANSITION_ACTIVE_SHUTDOWN))
+        ros.call(client.call_async(request))
+
+
 def test_each_node_applies_a_live_change_at_its_stated_sample(tmp_path, ros_domain_id):
     ros = Client(ros_domain_id)  # discovered before the run starts
     graph = Graph(tmp_path / "run", ros_domain_id, ["--duration", str(DURATION), "--controller",
                                                     "aac"])
+    config = resolve("default", tmp_path / "run" / "params.yaml")
     try:
         clients = {node: ros.client(f"/axis/{node}") for node in CHANGES}
         assert ros.spin_until(lambda: len(ros.rows) > 2500, 30.0), graph.logs()
@@ -90,15 +118,18 @@ def test_each_node_applies_a_live_change_at_its_stated_sample(tmp_path, ros_doma
         refused = ros.set(clients["reference_gen"], "step.high", "0.5")
         assert not refused.successful and "'step.high'" in refused.reason, refused.reason
         assert ros.get(clients["reference_gen"], "step.high").double_value == 0.0195
+        _end_run(ros, graph, config)
     finally:
         ros.close()
     codes = graph.wait(90.0)
     assert set(codes.values()) == {0}, (codes, graph.logs())
     at = {node: _applied_from(graph, node) for node in CHANGES}
-    n = int(round(DURATION / 5e-4))
+    arrays = read_arrays(tmp_path / "run" / "run.mcap")
+    status = arrays["/axis/plant_status"]
+    n = int(status.data[-1, status.fields.index("k")])  # the samples the run stepped
+    assert status.data[-1, status.fields.index("finished")] == 1.0
     assert all(0 < k < n for k in at.values()), at
 
-    arrays = read_arrays(tmp_path / "run" / "run.mcap")
     reference = arrays["/axis/reference"]
     rows = unique_rows(reference.data)
     revision = rows[:, reference.fields.index("param_revision")]
@@ -106,10 +137,8 @@ def test_each_node_applies_a_live_change_at_its_stated_sample(tmp_path, ros_doma
     diag = arrays["/axis/controller_diagnostics"]
     rev = diag.data[:, diag.fields.index("param_revision")]
     np.testing.assert_array_equal(rev, (diag.data[:, 0] >= at["ppc_controller"]).astype(float))
-    status = arrays["/axis/plant_status"]
     assert status.data[-1, status.fields.index("param_revision")] == 1.0
 
-    config = resolve("default", tmp_path / "run" / "params.yaml")
     y, u = _replica(config, n, at)
     state, command = arrays["/axis/state"], arrays["/axis/valve_command"]
     states = unique_rows(state.data)
@@ -117,11 +146,9 @@ def test_each_node_applies_a_live_change_at_its_stated_sample(tmp_path, ros_doma
     assert np.array_equal(command.data[:n, command.fields.index("u")], u), "u differs"
     # the changes did change the signals: r stays at or below the new step.high once the
     # transition from the stated sample is over, and the run without the changes is another run
-    new_reference = dict(REFERENCE.select(config.reference), **{"step.high": 0.0195})
-    settled = ReferenceGenerator(REFERENCE.select(config.reference)).transition_to(
-        new_reference, at["reference_gen"]).settled_from
+    settled = _settled_from(config, at["reference_gen"])
     r = rows[:, reference.fields.index("r")]
     assert settled > at["reference_gen"] and rows[-1, 0] > settled
     assert r[rows[:, 0] >= settled].max() <= 0.0195
-    unchanged = simulate(config, DURATION)
+    unchanged = simulate(config, n * 5e-4)
     assert not np.array_equal(unchanged["y"], y)
