@@ -203,7 +203,7 @@ def test_messages_arrive_while_a_run_goes_on(ros_env, ros_domain_id, tmp_path):
             _subscribe(ws, channels.values())
             bridge.wait_for(r"viewed: subscribed to /axis/state")
             collector = Collector(ws)
-            graph = Graph(tmp_path / "run", ros_domain_id, ["--duration", "4"])
+            graph = Graph(tmp_path / "run", ros_domain_id, ["--duration", "1.5"])
             codes = graph.wait(120.0)
             time.sleep(0.5)  # let the last frames in flight reach the client
             collector.done.set()
