@@ -216,14 +216,18 @@ class ReferenceNode(NodeBase):
             newest = max(newest, self._progress_of(buf))
             buf = sub.take()
         if newest >= 0:
-            overran = self.progress >= 0 and newest - self.progress > self.lead
+            # the plant at a sample whose reference is not out yet: the controller waits for
+            # it (lockstep) or commands late (realtime). Not "advanced more than the lead
+            # since the last read": whole blocks go out, up to reference_batch - 1 beyond it
+            overran = self.started and newest >= self.next_k
             self.overruns += overran
             if overran and not self._warned:
                 self._warned = True  # this node was not scheduled for a while (shared cores)
                 self.log(
-                    "warning", f"the plant advanced {newest - self.progress} samples between two "
-                    f"reads, more than lead_samples = {self.lead}: the controller had to "
-                    f"wait for the reference (a larger lead_samples avoids that)")
+                    "warning", f"the plant reached sample {newest} before its reference was "
+                    f"published ({newest - self.progress} samples since the last read, "
+                    f"lead_samples = {self.lead}): the controller had to wait for the "
+                    f"reference (a larger lead_samples avoids that)")
             self.progress = max(self.progress, newest)
         return newest
 
