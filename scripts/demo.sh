@@ -14,6 +14,11 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 # shellcheck source=env.sh
 source "$here/env.sh" || { echo "demo.sh: environment set-up failed" >&2; exit 1; }
 
+# the kernels compiled once here (and ahead of time, so that the nodes start without numba),
+# not in each node of the first run: seconds when they are current
+"$PYTHON" "$REPO_ROOT/scripts/dev/warm_kernels.py" || {
+    echo "demo.sh: compiling the kernels failed" >&2; exit 1; }
+
 out="${DEMO_OUT:-$REPO_ROOT/out/demo}"
 laws="$("$PYTHON" -c 'from ppc_controller.registry import LAWS; print(" ".join(LAWS))')" || {
     echo "demo.sh: cannot read the control-law registry" >&2; exit 1; }

@@ -1,6 +1,8 @@
 """Kernels compile lazily: a process that only declares, records or reports never imports
 numba; the first kernel call turns every pending kernel into a numba dispatcher and rebinds
-the project's module globals, so compiled callers find compiled callees."""
+the project's module globals, so compiled callers find compiled callees. Here with the
+ahead-of-time module off (AXIS_KERNELS=jit): the JIT path itself (the module: test_aot.py)."""
+import os
 import subprocess
 import sys
 
@@ -8,6 +10,7 @@ import pytest
 
 pytestmark = pytest.mark.graph
 
+JIT = dict(os.environ, AXIS_KERNELS="jit")
 CHECK = """
 import sys
 import axis_runtime.config, axis_runtime.recorder_node, axis_offline.report, ppc_controller.registry
@@ -33,7 +36,7 @@ print(plant.state != y0)
 
 def test_no_numba_until_a_kernel_runs_then_every_kernel_is_a_dispatcher():
     proc = subprocess.run([sys.executable, "-c", CHECK], capture_output=True, text=True,
-                          timeout=300)
+                          timeout=300, env=JIT)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "True"
 
@@ -59,6 +62,6 @@ print(inner(np.arange(3.0), np.arange(3.0)))
 
 def test_numba_loads_without_scipy_linalg_and_coverage_which_still_import_afterwards():
     proc = subprocess.run([sys.executable, "-c", LOADED_WITHOUT], capture_output=True,
-                          text=True, timeout=300)
+                          text=True, timeout=300, env=JIT)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split() == ["[]", "2.0", "5.0"]

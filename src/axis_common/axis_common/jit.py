@@ -9,6 +9,8 @@ from __future__ import annotations
 import sys
 from typing import Callable
 
+from . import aot
+
 __all__ = ["njit", "compile_all", "compiled", "LazyKernel", "PACKAGES", "NOT_FOR_NUMBA"]
 
 #: packages whose module globals are rebound from pending kernels to their dispatchers
@@ -29,7 +31,7 @@ class LazyKernel:
 
     def __call__(self, *args):
         if self.dispatcher is None:
-            compile_all()
+            _bind(self)
         return self.dispatcher(*args)
 
     def __repr__(self) -> str:
@@ -99,11 +101,20 @@ def _import_numba():
     return numba
 
 
+def _bind(kernel: LazyKernel) -> None:
+    """The kernel's ahead-of-time compiled function if there is one (:mod:`axis_common.aot`:
+    no numba import), else its dispatcher (:func:`compile_all`)."""
+    kernel.dispatcher = aot.function(kernel.py_func)
+    if kernel.dispatcher is None:
+        compile_all()
+
+
 def compiled(kernel):
-    """The numba dispatcher of ``kernel`` (compiling every pending kernel first if it is still
-    lazy), for callers that call it every sample and keep it: no wrapper call per sample."""
+    """What runs ``kernel``: its ahead-of-time compiled function, or else its numba dispatcher
+    (compiling every pending kernel first if it is still lazy), for callers that call it every
+    sample and keep it: no wrapper call per sample."""
     if isinstance(kernel, LazyKernel):
         if kernel.dispatcher is None:
-            compile_all()
+            _bind(kernel)
         return kernel.dispatcher
     return kernel

@@ -24,7 +24,9 @@ from reference_gen.kernel import reference_eval
 from ppc_controller import law_dispatch
 from ppc_controller.law_dispatch import law_step
 
-jit.compile_all()  # the kernels called here are numba dispatchers before anything compiles
+# the kernels called here are LazyKernels until the first kernel call: then either the
+# ahead-of-time module serves it (axis_common.aot, no numba) or jit.compile_all rebinds
+# these names to numba dispatchers before anything compiles
 njit = jit.njit
 
 __all__ = ["refresh_cache", "ACC", "ROW_HEAD", "closed_loop", "lane_layout", "steady_start", "new_accumulator", "new_ring", "OK",
