@@ -204,11 +204,16 @@ class HydraulicPlant:
 
     def warm_up(self) -> None:
         """Load (or compile) the compiled step now, not at the first sample: one step from
-        the current state computed and thrown away (the state is not changed)."""
+        the current state computed and thrown away (the state is not changed), and the safety
+        guard on it. A kernel first called inside a realtime loop stalls it while it loads
+        (a cold cache: compiles) and the valve goes without commands (test_warm_up)."""
         self._axis_step(self.vector, self._x.copy(), 0.0, self.t)
         physics.true_theta(self.vector, 0.0, self._y)
+        self._guard(self.guard_vector, self._y, self._v, 0.0)
         if self.lagged:
             self._sense(self.sensor_vector, self._lag.copy(), self.k, *self.state)
+        elif self.sensed:
+            self._measure(self.sensor_vector, self.k, *self.state)
 
     def _start_lag(self) -> None:
         """A new sensor lag state (hydraulic_plant.sensors.sense), started at sample k."""

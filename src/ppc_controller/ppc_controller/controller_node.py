@@ -30,7 +30,7 @@ from axis_common.transport import latched_qos, lockstep_qos, wait_acked
 from .law import FAULT_NONE, ControllerFault
 from .predictor import Predictor, pack as predictor_pack
 from .reference_queue import ReferenceQueue
-from .velocity import carry_source, law_state, pack_source
+from .velocity import carry_source, law_state, pack_source, warm_up as warm_up_source
 from .parameters import CONTROLLER_NODE, node_group
 from .valve_compensation import ValveCompensation, pack as valve_pack
 from .registry import CONTROLLER_TYPE, LAWS, core_group, diagnostics_contract, make_law
@@ -91,7 +91,10 @@ class ControllerNode(HostedController, ManagedNode):
         self.lead = self.predictor.lead  # samples the law looks ahead (0 or 1)
         self.velocity = pack_source(values)  # the velocity source (measured or estimated)
         self._law_state = compiled(law_state)
-        self._law_state(self.velocity.copy(), 0.0, 0.0, 0.0, 0.0)  # load before sample 0
+        # every kernel of the loop loaded before sample 0 (test_warm_up)
+        warm_up_source(self.velocity, self._law_state)
+        self.predictor.warm_up()
+        self.valve.warm_up()
         self.front = bool(self.predictor.enabled or self.velocity[0])  # between state and law
         self.diagnostics = diagnostics_contract(controller_type)
         self.T = float(values["sample_time"])

@@ -254,6 +254,11 @@ class Predictor:
         thread): the running state is carried over into ``packed``."""
         self.vector = rerun(packed, self.vector)
 
+    def warm_up(self) -> None:
+        """Load (or compile) the prediction now, not at the first sample: one call on a copy
+        of the vector, its result thrown away."""
+        self._predict(self.vector.copy(), 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+
     def predict(self, t: float, y: float, v: float, p1: float, p2: float,
                 applied: float = 1.0):
         return self._predict(self.vector, t, y, v, p1, p2, applied)

@@ -107,5 +107,10 @@ class ValveCompensation:
         packed[_STARTED:] = self.vector[_STARTED:]
         self.vector = packed
 
+    def warm_up(self) -> None:
+        """Load (or compile) the compensation now, not at the first sample: one call on a copy
+        of the vector, its result thrown away."""
+        self._compensate(self.vector.copy(), 0.0)
+
     def __call__(self, u: float) -> float:
         return self._compensate(self.vector, u) if self.vector[_ON] != 0.0 else u

@@ -196,6 +196,12 @@ def carry_source(out: np.ndarray, vector: np.ndarray) -> np.ndarray:
     return out
 
 
+def warm_up(vs: np.ndarray, kernel=None) -> None:
+    """Load (or compile) :func:`law_state` (or the ``kernel`` bound to it) now, not at the
+    first sample: one call on a copy of the packed source, thrown away."""
+    (kernel or law_state)(vs.copy(), 0.0, 0.0, 0.0, 0.0)
+
+
 @njit(cache=True, error_model="numpy")
 def law_state(vs, y_m, v_m, P1_m, P2_m):
     """The state the law gets from the measured one: ``(y, v, P1, P2)`` with ``v`` the

@@ -127,8 +127,10 @@ class ReferenceGenerator:
         return 0 if self.transition is None else self.transition[2]
 
     def warm_up(self) -> None:
-        """Load (or compile) the compiled reference now, not at the first sample."""
+        """Load (or compile) the compiled reference now, not at the first sample: a point and
+        a block of one row (the node's blocks), thrown away."""
         kernel.reference_eval(self.vector, 0.0)
+        self.block(0, 1)
 
     def evaluate(self, t: float) -> tuple[float, float, float]:
         """``(r [m], r' [m/s], r'' [m/s^2])`` at time ``t`` [s]."""
