@@ -254,7 +254,8 @@ def test_a_timeseries_larger_than_the_free_disk_is_refused_at_once(tmp_path):
 
 
 def test_a_long_run_prints_progress(tmp_path):
-    proc = script("simulate.sh", "--duration", "8", "--progress-every", "0.1",
+    # progress is by wall time: 80,000 samples take about 0.1 s here, ten intervals
+    proc = script("simulate.sh", "--duration", "40", "--progress-every", "0.01",
                   "--out", tmp_path / "out", timeout=120)
     assert proc.returncode == 0, proc.stderr
     progress = [ln for ln in error_lines(proc) if "s simulated" in ln]

@@ -10,9 +10,9 @@ one JSON line: ``{"ok": bool, "error": str, "log": [...], "modules": [...]}``; w
 outputs (time, then :data:`OUTPUTS`) to ``out`` when the run ends.
 
 ``reasons``: FMPy's debug logging on, without which pythonfmu 0.7.0 passes no message (a
-refusal's reason included). With it on, this process aborted at its exit in about 3 of 8
-runs here (glibc: a corrupted heap found by an exit handler, after the results were out),
-never with it off (docs/FMU.md): such a run ends with ``os._exit`` once its line is printed.
+refusal's reason included). This process can abort at its exit (glibc: a corrupted heap
+found by an exit handler, after the results were out; docs/FMU.md), so it ends with
+``os._exit`` once its line is printed and the outputs are written.
 """
 import json
 import os
@@ -46,5 +46,4 @@ except Exception as exc:  # noqa: BLE001 - the error is what the test checks
 result["modules"] = sorted(m for m in ("rclpy", "axis_runtime", "axis_offline", "ppc_controller")
                            if m in sys.modules)
 print(json.dumps(result), flush=True)
-if case.get("reasons"):
-    os._exit(0)
+os._exit(0)
