@@ -20,6 +20,10 @@ interleaved round by round because the machine is noisy):
    without ``scripts/env.sh``;
 8. ``scripts/simulate.sh --duration 0.0005``: the same through the script (env.sh's checks).
 
+Rows 1-8 with the kernels JIT-compiled by numba (``AXIS_KERNELS=jit``); then 5, 7 and 8 again
+with the kernels compiled ahead of time (``axis_common.aot``: no numba import; built by
+``scripts/dev/warm_kernels.py``, which ``scripts/test.sh`` and ``scripts/demo.sh`` run).
+
 Exit 0 always: it measures, it does not judge.
 """
 from __future__ import annotations
@@ -48,18 +52,22 @@ def _rows(tmp: Path) -> list[tuple[str, list[str]]]:
     probe = tmp / "kernel_probe.py"
     probe.write_text(_KERNEL)
     out = lambda i: ["--out", str(tmp / f"run{i}")]  # noqa: E731 - a fresh directory each
-    return [
+    cli = [py, "-m", "axis_offline.simulate_cli", "--duration", "0.0005", "OUT"]
+    script = ["bash", str(ROOT / "scripts" / "simulate.sh"), "--duration", "0.0005", "OUT"]
+    jit = [
         ("python -c pass", [py, "-c", "pass"]),
         ("import numpy, yaml", [py, "-c", "import numpy, yaml"]),
         ("import numba", [py, "-c", "import numba"]),
         ("import numba + one cached kernel", [py, str(probe)]),
         ("plant's kernels, one step", [py, "-c", _PLANT]),
         ("the same, numba's own loading", [py, "-c", "import scipy.linalg, coverage\n" + _PLANT]),
-        ("simulate_cli, one sample", [py, "-m", "axis_offline.simulate_cli", "--duration",
-                                      "0.0005", "OUT"]),
-        ("scripts/simulate.sh, one sample", ["bash", str(ROOT / "scripts" / "simulate.sh"),
-                                             "--duration", "0.0005", "OUT"]),
-    ], out
+        ("simulate_cli, one sample", cli),
+        ("scripts/simulate.sh, one sample", script),
+    ]
+    ahead = [("plant's kernels, one step [aot]", [py, "-c", _PLANT]),
+             ("simulate_cli, one sample [aot]", cli),
+             ("scripts/simulate.sh, one sample [aot]", script)]
+    return [(n, a, "jit") for n, a in jit] + [(n, a, "aot") for n, a in ahead], out
 
 
 def main() -> int:
@@ -69,24 +77,27 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         rows, out = _rows(tmp)
-        times: dict[str, list[float]] = {name: [] for name, _ in rows}
+        times: dict[str, list[float]] = {name: [] for name, _, _ in rows}
         run = 0
         for _ in range(max(1, args.repeats) + 1):  # the first round warms the page cache
-            for name, argv in rows:
+            for name, argv, mode in rows:
                 if argv[-1] == "OUT":
                     run += 1
                     argv = argv[:-1] + out(run)
                 start = time.perf_counter()
                 proc = subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                      text=True, env=dict(os.environ), cwd=tmp)
+                                      text=True, env=dict(os.environ, AXIS_KERNELS=mode),
+                                      cwd=tmp)
                 spent = time.perf_counter() - start
                 if proc.returncode != 0:
                     print(f"{name}: failed ({proc.stderr.strip()[-200:]})")
                     return 0
                 times[name].append(spent)
         print(f"start-up, whole processes, median of {args.repeats} (first round dropped):")
-        for name, _ in rows:
-            print(f"  {name:36s} {statistics.median(times[name][1:]):.3f} s")
+        for name, _, _ in rows:
+            print(f"  {name:42s} {statistics.median(times[name][1:]):.3f} s")
+        from axis_common import aot
+        print(f"  ({aot.status()})")
     return 0
 
 
