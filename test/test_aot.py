@@ -87,7 +87,8 @@ print("numba" in sys.modules)
 """
 
 
-@pytest.mark.parametrize("change", ["source", "environment", "missing"])
+@pytest.mark.parametrize("change", ["source", "constants", "environment", "missing",
+                                    "layout"])
 def test_a_module_that_is_not_current_is_not_used(tmp_path, change):
     from axis_common import aot
 
@@ -95,14 +96,21 @@ def test_a_module_that_is_not_current_is_not_used(tmp_path, change):
     shutil.copytree(aot.directory(), copy)
     manifest = json.loads((copy / "manifest.json").read_text())
     if change == "source":
-        manifest["sources"]["axis_common.physics"] = "0" * 64
+        manifest["sources"]["axis_common.physics"][1] = "0" * 64
         want = "built from another axis_common.physics"
+    elif change == "constants":  # a module without kernels: the real axis's layout
+        manifest["sources"]["axis_common.physics_real"][1] = "0" * 64
+        want = "built from another axis_common.physics_real"
     elif change == "environment":
         manifest["environment"]["numba"] = "0.1"
         want = "built for another numba, llvmlite, Python or CPU"
-    else:
+    elif change == "missing":
         (copy / manifest["file"]).unlink()
         want = "cannot be loaded"
+    else:  # a manifest written by an earlier layout (digests without their files)
+        manifest["sources"] = {name: digest for name, (_, digest) in
+                               manifest["sources"].items()}
+        want = "its manifest cannot be read"
     (copy / "manifest.json").write_text(json.dumps(manifest))
     proc = subprocess.run([sys.executable, "-c", STALE, str(copy)], capture_output=True,
                           text=True, timeout=300)

@@ -241,3 +241,46 @@ def test_sigterm_to_a_hand_started_plant_ends_every_peer_and_the_recording(tmp_p
                      "last status it exits 5 (the run's end unknown), else 0",
                      f"plant 130, recorder {codes['recorder']}; stopped_by "
                      f"'{counts['stopped_by'][:40]}'; 0 processes left", ok=True))
+
+
+def test_a_controller_waiting_for_a_reference_ends_when_the_plant_leaves(tmp_path, ros_env):
+    """The controller has the plant's state 0 and waits for its reference, which never comes
+    (its reference topic remapped to one nobody publishes): the plant's SIGTERM ends the wait
+    at once, not the 30 s ``input_timeout``. Seen under load in a clean-clone run: the first
+    reference not there within the plant's first second, the plant's SIGTERM, and the
+    controller still waiting 20 s later."""
+    env = dict(ros_env)
+    env.pop("AXIS_PARENT_PID", None)
+    out = tmp_path / "byhand"
+    out.mkdir()
+    common = ["--ros-args", "--params-file", CONFIG]
+    nodes = [("reference_gen", "reference_gen", "reference_node", []),
+             ("ppc_controller", "ppc_controller", "controller_node",
+              ["-r", "reference:=reference_nobody_publishes"]),
+             ("hydraulic_plant", "hydraulic_plant", "plant_node", ["-p", "duration:=600.0"])]
+    procs: dict[str, subprocess.Popen] = {}
+    try:
+        for name, pkg, exe, extra in nodes:
+            with open(out / f"{name}.log", "w") as f:
+                procs[name] = subprocess.Popen(
+                    [resolve_executable(pkg, exe), *common, *extra],
+                    env=env, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                    start_new_session=True)
+        wait_text(out / "hydraulic_plant.log", "present: starting", 40.0)
+        time.sleep(1.0)  # the controller has state 0 and waits for reference 0
+        procs["hydraulic_plant"].send_signal(signal.SIGTERM)
+        assert procs["hydraulic_plant"].wait(timeout=20) == 130
+        sent = time.monotonic()
+        code = procs["ppc_controller"].wait(timeout=25)
+        waited = time.monotonic() - sent
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    log = (out / "ppc_controller.log").read_text(errors="replace")
+    assert "first state received" not in log, log  # it never commanded: it did wait
+    assert "the plant left without a final status while sample 0 waited for its reference" \
+        in log, log
+    # the plant's participant is gone within DDS's departure notice, far within 30 s
+    assert code != 0 and waited < 15.0, (code, waited, log)

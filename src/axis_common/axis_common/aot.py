@@ -12,7 +12,9 @@ called from Python) is exported with the one signature the warm-up called it wit
 compiled into it; a kernel seen with several signatures is left to the JIT.
 
 The module is used only for what it was built from: the manifest beside it holds the hash of
-every kernel module's source, the numba, llvmlite and Python versions and the CPU; any
+the source of every project module loaded when it was built (the kernels' modules and those
+their constants come from: a layout offset imported from a module without kernels is frozen
+into the code too), the numba, llvmlite and Python versions and the CPU; any
 difference, a missing module, or ``AXIS_KERNELS=jit`` and the kernels are JIT-compiled as
 before. Bit for bit the same results either way: test/test_aot.py.
 """
@@ -66,11 +68,6 @@ def _environment() -> dict:
             "python": sys.version, "cpu": _cpu()}
 
 
-def _source_of(module: str) -> str | None:
-    spec = importlib.util.find_spec(module)
-    return spec.origin if spec is not None else None
-
-
 def _manifest() -> dict | None:
     try:
         return json.loads((directory() / _MANIFEST).read_text())
@@ -80,7 +77,16 @@ def _manifest() -> dict | None:
 
 def _lookup(mode: bool = True) -> dict:
     """The exported functions if the module is current, else {} (``_why`` says why);
-    ``mode``: heed :data:`MODE_ENV`."""
+    ``mode``: heed :data:`MODE_ENV`. A manifest that cannot be read is not current."""
+    global _why
+    try:
+        return _read(mode)
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        _why = f"its manifest cannot be read ({type(exc).__name__}: {exc})"
+        return {}
+
+
+def _read(mode: bool) -> dict:
     global _why
     if mode and os.environ.get(MODE_ENV, "aot") == "jit":
         _why = f"{MODE_ENV}=jit"
@@ -92,9 +98,12 @@ def _lookup(mode: bool = True) -> dict:
     if manifest.get("environment") != _environment():
         _why = "built for another numba, llvmlite, Python or CPU"
         return {}
-    for module, digest in manifest["sources"].items():
-        origin = _source_of(module)
-        if origin is None or _digest(origin) != digest:
+    for module, (origin, digest) in manifest["sources"].items():
+        try:
+            current = _digest(origin)
+        except (OSError, TypeError):
+            current = None
+        if current != digest:
             _why = f"built from another {module}"
             return {}
     path = directory() / manifest["file"]
@@ -128,18 +137,20 @@ def status() -> str:
 
 def _entries(packages: tuple[str, ...]) -> tuple[list, dict]:
     """Every kernel of ``packages`` called from Python so far with exactly one signature
-    and not parallel ((module, name, dispatcher, signature)), and the source digest of each module that
-    defines a kernel (a callee's changes change the entry kernels that inline it)."""
+    and not parallel ((module, name, dispatcher, signature)), and (file, source digest) of
+    every module of ``packages`` loaded (a callee's or a constant's module changes the code
+    of the entry kernels that inline it)."""
     from numba.core.registry import CPUDispatcher
 
     entries, sources = [], {}
     for name, module in sorted(sys.modules.items()):
         if module is None or name.split(".")[0] not in packages:
             continue
+        if getattr(module, "__file__", None):
+            sources[name] = (module.__file__, _digest(module.__file__))
         for key, value in sorted(vars(module).items()):
             if not isinstance(value, CPUDispatcher) or value.py_func.__module__ != name:
                 continue
-            sources[name] = _digest(module.__file__)
             if len(value.signatures) == 1 and key == value.py_func.__qualname__ \
                     and not value.targetoptions.get("parallel"):  # pycc: no prange
                 entries.append((name, key, value, value.signatures[0]))

@@ -223,11 +223,20 @@ class ControllerNode(HostedController, ManagedNode):
             buf = self.loop.take(self.ref_sub, min(remaining, SLICE_S))
             if buf is None:
                 self.check_ok()
+                self._plant_present(k)
                 continue
             self._add_references(buf)
             self._take_references()
             ref = self.refs.take(k)
         return ref
+
+    def _plant_present(self, k: int) -> None:
+        """While the state of sample ``k`` waits for its reference: a plant that has left
+        (its state was here, now the topic has no publisher) ends the wait, not the
+        ``input_timeout`` (test_orphans)."""
+        if self.state_sub.publisher_count() == 0:
+            raise PeerError(f"the plant left without a final status while sample {k} waited "
+                            f"for its reference ({self.state_sub.topic} has no publisher)")
 
     def _no_reference(self, k: int) -> PeerError:
         return PeerError(f"no reference for sample {k} within {self.input_timeout:g} s "
