@@ -163,12 +163,22 @@ def _check_blend(command: dict[int, float], blend: tuple, step: float, before: f
     assert not ends or not exact or ends[0][1] == n, (blend, ends)
 
 
+#: B's subscription to the plant's transition events moved to a topic nobody publishes (a
+#: remapping of B's own names): B hears none of the plant's transitions, as when its
+#: subscription was made on a name the graph did not know yet (a clean-clone run under load:
+#: B restarted from its own wound-up 10 V after the plant had been inactive, and the plant
+#: stopped at its velocity limit); what the plant's ~/get_state says at B's transitions decides
+DEAF = ["-r", f"{PLANT}/transition_event:=/axis/transition_events_nobody_publishes"]
+
+
 @pytest.mark.slow
+@pytest.mark.parametrize("events", ["heard", "missed"])
 def test_managed_lockstep_graph_bring_up_refusals_switch_plant_states_and_shutdown(
-        tmp_path, ros_domain_id):
+        tmp_path, ros_domain_id, events):
     env = _env(ros_domain_id)
     out, run_id, step = tmp_path / "run", "lifecycle1", 0.002
-    b = _second_controller(tmp_path, env, run_id, "-p", f"switch.max_step:={step}")
+    b = _second_controller(tmp_path, env, run_id, "-p", f"switch.max_step:={step}",
+                           *(DEAF if events == "missed" else []))
     # while no controller is active the lockstep plant waits: command_timeout covers that
     launch = _launch(out, env, "--managed", "--scenario", "sine", "--duration", "100",
                      "--run-id", run_id,
@@ -210,7 +220,9 @@ def test_managed_lockstep_graph_bring_up_refusals_switch_plant_states_and_shutdo
     command = dict(enumerate(u))  # lockstep, command_delay 0: command k acts at step k
     assert blends[0][0] == k1 and start1 != 0.0
     _check_blend(command, blends[0], step, u[k1 - 1], reached, len(u) - 1)  # A's last
-    assert blends[0][4] >= 3  # the laws' commands differed by more than 2 steps: a blend
+    # the fewest samples that keep each share within the step (1 when the two laws happened
+    # to agree within it at the switch: 1.5 mV apart in one run)
+    assert blends[0][4] == max(1, math.ceil(abs(blends[0][1]) / step - 1e-12)), blends[0]
     n1 = blends[0][4]
     # the plant inactive: 0 V applied, flagged, while B's commands came; nothing after B
     # was deactivated until B's second start, from the centred valve

@@ -58,3 +58,15 @@ def test_rows_that_are_not_consecutive_are_kept_row_by_row():
                                                  (5.0, 50.0, 500.0), (9.0, 90.0, 900.0)]
     q.add((), 0)  # a malformed message decodes to no rows
     assert q.take(10) is None and not q.blocks
+
+
+def test_a_row_older_than_every_block_held_has_passed():
+    """A reader that matched late gets the writer's history, which may start after the state
+    it has: that row will not come (the controller skips the state instead of waiting)."""
+    q = queue()
+    assert not q.passed(0) and q.oldest() is None  # nothing yet: it may still come
+    q.add(block(range(850, 900)), 50)
+    assert q.oldest() == 850
+    assert q.passed(0) and q.passed(849) and q.take(849) is None
+    assert not q.passed(850) and q.take(850) == (850.0, 8500.0, 85000.0)
+    assert not q.passed(2000)  # after every row held: not come yet

@@ -125,6 +125,7 @@ class ControllerNode(HostedController, ManagedNode):
         # blocks end after sample k = block_end (mod batch): contract.BLOCK_PHASE
         self.block_end = first_block_rows(self.diagnostics.name, self.batch) - 1
         self.next_k = 0
+        self.ignored_unreferenced = 0  # states whose reference never came (_unreferenced)
         self.answered = 0
         self.ignored = 0
         self.not_commanded = 0
@@ -208,11 +209,12 @@ class ControllerNode(HostedController, ManagedNode):
         while (buf := take()) is not None:
             add(buf)
 
-    def _reference(self, k: int) -> tuple[float, float, float]:
-        """Reference of sample ``k``: queued blocks first, then wait (``input_timeout``)."""
+    def _reference(self, k: int) -> tuple[float, float, float] | None:
+        """Reference of sample ``k``: queued blocks first, then wait (``input_timeout``);
+        None once it will not come (:meth:`ReferenceQueue.passed`)."""
         self._take_references()
         ref = self.refs.take(k)
-        if ref is not None:
+        if ref is not None or self.refs.passed(k):
             return ref
         self.ref_waits += 1
         deadline = time.monotonic() + self.input_timeout
@@ -228,7 +230,19 @@ class ControllerNode(HostedController, ManagedNode):
             self._add_references(buf)
             self._take_references()
             ref = self.refs.take(k)
+            if ref is None and self.refs.passed(k):
+                return None  # it will not come: the caller skips the state
         return ref
+
+    def _unreferenced(self, k: int) -> None:
+        """State ``k`` whose reference will not come (the reference's history this node got
+        starts after it: a node that joined a running graph): not answered, said once."""
+        if self.ignored_unreferenced == 0:
+            self.log("warning", f"the reference of sample {k + self.lead} will not come "
+                                f"(the reference rows that reached this node start at sample "
+                                f"{self.refs.oldest()}): the states before are not answered")
+        self.ignored_unreferenced += 1
+        self.next_k = k + 1
 
     def _plant_present(self, k: int) -> None:
         """While the state of sample ``k`` waits for its reference: a plant that has left
@@ -353,7 +367,11 @@ class ControllerNode(HostedController, ManagedNode):
             ref = refs.take(k + lead)
             if ref is None and wait:
                 ref = self._reference(k + lead)
-            elif ref is None:
+            if ref is None and refs.passed(k + lead):
+                self._unreferenced(k)
+                i += w
+                continue
+            if ref is None:
                 if self._waiting is None or self._waiting[0] != k:
                     self._waiting = (k, time.monotonic())
                     self.ref_waits += 1

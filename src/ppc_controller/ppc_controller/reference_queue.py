@@ -46,6 +46,16 @@ class ReferenceQueue:
         else:
             blocks.insert(next(j for j, b in enumerate(blocks) if b[0] > k0), block)
 
+    def passed(self, k: int) -> bool:
+        """True when every row held is of a sample after ``k``: the row of ``k`` will not
+        come (one generator publishes in order; a reader that matched late gets the
+        writer's history, which may start after ``k``)."""
+        return bool(self.blocks) and self.blocks[0][0] > k
+
+    def oldest(self) -> Optional[int]:
+        """The first sample of the rows held (None: none)."""
+        return self.blocks[0][0] if self.blocks else None
+
     def take(self, k: int) -> Optional[tuple[float, float, float]]:
         """The row of sample ``k`` (None if it has not come), after dropping every block that
         ends before ``k``: ``k`` must not decrease from one call to the next."""

@@ -55,6 +55,7 @@ class Switch:
         #: the plant applies commands (its lifecycle state, followed from its
         #: ~/transition_event; an inactive plant centres the valve and ignores them)
         self.plant_active = True
+        self.followed: set[str] = set()  # the nodes whose ~/transition_event it follows
         #: the fault of the law in standby (its bounds broken while another controller, or
         #: none, commanded): it computes no more and cannot be activated
         self.broken: str | None = None
@@ -82,6 +83,7 @@ class Switch:
         self._drain()
 
     def _status(self, k: int) -> None:
+        self.follow_plant()  # a publisher of the state whose name was not known yet
         node = self.node
         t = sample_time_of(k, node.T)
         node.health.publisher.publish(standby_health(node.state, self.broken or "", k, t), t)
@@ -98,15 +100,22 @@ class Switch:
                 self.seen, self.seen_centred = (int(row[0]), row[2]), False
 
     def follow_plant(self) -> None:
-        """At the first state: subscribe to the lifecycle transitions of the node that
-        publishes it (the plant's ``~/transition_event``)."""
+        """Subscribe to the lifecycle transitions (``~/transition_event``) of each node that
+        publishes the state and is not followed yet. Asked at the first state, at each
+        standby status and at each transition: the graph can know a publisher before its
+        node's name (rmw's ``_NODE_NAME_UNKNOWN_`` until that node's discovery message came),
+        and a subscription made on that name would never hear the plant."""
         from lifecycle_msgs.msg import TransitionEvent
 
         node = self.node
         for info in node.get_publishers_info_by_topic(node.state_sub.topic):
+            if info.node_name.startswith("_NODE_NAME_UNKNOWN"):
+                continue
             name = info.node_namespace.rstrip("/") + "/" + info.node_name
-            node.create_subscription(TransitionEvent, f"{name}/transition_event",
-                                     self._plant_event, 10)
+            if name not in self.followed:
+                self.followed.add(name)
+                node.create_subscription(TransitionEvent, f"{name}/transition_event",
+                                         self._plant_event, 10)
 
     def _plant_event(self, event) -> None:
         """The plant reached a primary state: inactive (or any but active) centres the
@@ -114,10 +123,21 @@ class Switch:
         label = event.goal_state.label
         if label.endswith("ing"):  # configuring, activating, ...: not there yet
             return
-        active = label == "active"
+        self._plant_is(label == "active")
+
+    def _plant_is(self, active: bool) -> None:
         if self.plant_active and not active:
             self.seen, self.seen_centred = (self.node.next_k - 1, 0.0), True
         self.plant_active = active
+
+    def _ask_plant(self) -> None:
+        """At a transition: the plant's state asked through its ``~/get_state``, so that a
+        transition event not heard (or not yet) does not decide where a start begins."""
+        self.follow_plant()
+        states = [state for state in peer_states(self.node, self.node.state_sub.topic).values()
+                  if state != "no answer"]
+        if states:
+            self._plant_is(any(state in ("active", "plain") for state in states))
 
     def broke(self, k: int, fault) -> None:
         """The law faulted in standby at sample ``k``: said once, activation refused."""
@@ -168,6 +188,8 @@ class Switch:
 
     def entered(self, transition: str) -> None:
         node = self.node
+        if node.next_k > 0:  # a run is on: where the plant stands decides the next start
+            self._ask_plant()
         if transition == "activate":
             self._activated()
         elif self.commanding:  # deactivate, shutdown: no command from now on
