@@ -181,6 +181,34 @@ def test_ctrl_c_stops_every_node_and_the_recording_is_finished(tmp_path, ros_dom
     assert "closed" in (out / "recorder.log").read_text()
 
 
+def test_a_ctrl_c_while_the_launcher_ends_leaves_its_status(tmp_path, ros_domain_id):
+    """SIGINT after the run, while the launcher prints its last lines and ends: its status
+    stays the run's (0), never death by the signal (-2: a clean-clone run, when Python's
+    finalization had given SIGINT its default action back)."""
+    out = tmp_path / "run"
+    proc = subprocess.Popen(["bash", LAUNCH, "--duration", "0.5", "--no-record", "--out",
+                             str(out), "--domain-id", str(ros_domain_id)], env=_env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            stdin=subprocess.DEVNULL)
+    lines = []
+    try:
+        for line in proc.stdout:  # up to its last line, then Ctrl-C until it has ended
+            lines.append(line)
+            if "parameters: " in line:
+                break
+        sent = 0
+        while proc.poll() is None and sent < 2000:
+            proc.send_signal(signal.SIGINT)
+            sent += 1
+            time.sleep(0.001)
+        code = proc.wait(timeout=30.0)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert sent > 0 and code == 0, (sent, code, "".join(lines) + proc.stdout.read())
+
+
 def test_live_view_starts_serves_and_ends_with_the_run(tmp_path, ros_domain_id):
     """``--live 0``: the bridge starts first, on a free localhost port, and ends with the run."""
     out = tmp_path / "run"

@@ -15,7 +15,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NoReturn
 
 from .launch_processes import (FASTDDS_PROFILE, LaunchError, Node, NodeSpec, Interrupts,
                                cpu_count, describe, graph_plan, node_argv, plant_name,
@@ -372,7 +372,24 @@ def set_environment(launch: Launch) -> dict:
     return resolve_executables()
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None) -> NoReturn:
+    """The launcher's process (``scripts/launch.sh``, ``ros2 run axis_runtime launch``):
+    :func:`launch_graph`, then the process ends with its status at once, output flushed
+    (``os._exit``). The interpreter's finalization gives every Python signal handler back
+    to the default, so a Ctrl-C there ended the launcher by the signal (status -2, its
+    status 4 lost: a clean-clone run, the SIGINT while a stopped graph's launcher was
+    ending); nothing of the launcher's is left to finalize by then."""
+    code = launch_graph(argv)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
+
+
+def launch_graph(argv: list[str] | None = None) -> int:
+    """Prepare, start and run one graph; its exit status."""
     interrupts = Interrupts()  # first: from here on a signal is noted, never a traceback
     try:
         from .launch_config import prepare  # numpy, yaml, rclpy: after the handlers
@@ -396,4 +413,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()
