@@ -177,8 +177,11 @@ def test_managed_lockstep_graph_bring_up_refusals_switch_plant_states_and_shutdo
         tmp_path, ros_domain_id, events):
     env = _env(ros_domain_id)
     out, run_id, step = tmp_path / "run", "lifecycle1", 0.002
+    # B's diagnostics in messages of one row: every standby row ends a batch, and the row of
+    # the sample its activation commands at once must still reach the recording (lost at a
+    # batch's end before: the recorder's status 5 in one clean-clone run)
     b = _second_controller(tmp_path, env, run_id, "-p", f"switch.max_step:={step}",
-                           *(DEAF if events == "missed" else []))
+                           "-p", "diagnostics_batch:=1", *(DEAF if events == "missed" else []))
     # while no controller is active the lockstep plant waits: command_timeout covers that
     launch = _launch(out, env, "--managed", "--scenario", "sine", "--duration", "100",
                      "--run-id", run_id,

@@ -272,9 +272,11 @@ class ControllerNode(HostedController, ManagedNode):
     def _flush_diagnostics(self) -> None:
         if not self.diag_rows:
             return
-        if not self.switch.commanding:  # not active: the rows of the law in standby unsent
-            self.diag.clear()
-            self.diag_rows = 0
+        if not self.switch.commanding:  # not active: the rows of the law in standby unsent,
+            # but the newest: an activation may command its sample at once (Switch: send_now),
+            # and then its row is the first commanded one (lost at a batch's end before)
+            del self.diag[:-self.diagnostics.width]
+            self.diag_rows = 1
             return
         codec = self.diag_codecs.get(self.diag_rows)
         if codec is None:

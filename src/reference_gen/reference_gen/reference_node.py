@@ -45,11 +45,18 @@ _I_K, _I_T, _I_REVISION = (REFERENCE_TOPIC.index(n) for n in ("k", "t", "param_r
 _I_SIGNAL = [REFERENCE_TOPIC.index(n) for n in ("r", "r_dot", "r_ddot")]  # ReferenceGenerator.block
 
 
+#: samples of blocks the reference's writer keeps for a reader that stalls (5 s at 2 kHz):
+#: a reliable writer whose history is all unacknowledged waits, so a controller paused
+#: longer than the history stalled the generator (1.5 s against 1 s: the plant then outran
+#: the published reference, in one realtime fault case of a clean-clone run)
+HISTORY_SAMPLES = 5 * WRITER_DEPTH
+
+
 def publisher_depth(lead_samples: int, batch: int) -> int:
     """History depth of the reference publisher: the lead twice over plus margin, and at least
-    1 s of blocks (``WRITER_DEPTH`` samples) for a subscriber that falls behind."""
+    :data:`HISTORY_SAMPLES` of blocks for a subscriber that falls behind."""
     return max(2 * math.ceil((lead_samples + batch) / batch) + 10,
-               math.ceil(WRITER_DEPTH / batch))
+               math.ceil(HISTORY_SAMPLES / batch))
 
 
 class ReferenceNode(NodeBase):
