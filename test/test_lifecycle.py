@@ -167,7 +167,7 @@ def _check_blend(command: dict[int, float], blend: tuple, step: float, before: f
 #: remapping of B's own names): B hears none of the plant's transitions, as when its
 #: subscription was made on a name the graph did not know yet (a clean-clone run under load:
 #: B restarted from its own wound-up 10 V after the plant had been inactive, and the plant
-#: stopped at its velocity limit); what the plant's ~/get_state says at B's transitions decides
+#: stopped at its velocity limit); the command_applied of the states B commanded decides
 DEAF = ["-r", f"{PLANT}/transition_event:=/axis/transition_events_nobody_publishes"]
 
 

@@ -445,6 +445,7 @@ class ControllerNode(HostedController, ManagedNode):
                 u = switch.blend(k, u)
             self.cmd_pub.publish(self.cmd_codec.encode((k, t, u)))
             switch.last = (k, u)
+            switch.applied = values[i + _I_OK]  # did the plant apply the command before?
         else:
             self.not_commanded += 1
         # bookkeeping after the command is out

@@ -56,6 +56,9 @@ class Switch:
         #: ~/transition_event; an inactive plant centres the valve and ignores them)
         self.plant_active = True
         self.followed: set[str] = set()  # the nodes whose ~/transition_event it follows
+        #: command_applied of the newest state it commanded: 0 when the plant did not apply
+        #: the command before (inactive: the valve centred; realtime: also a late one)
+        self.applied = 1.0
         #: the fault of the law in standby (its bounds broken while another controller, or
         #: none, commanded): it computes no more and cannot be activated
         self.broken: str | None = None
@@ -130,15 +133,6 @@ class Switch:
             self.seen, self.seen_centred = (self.node.next_k - 1, 0.0), True
         self.plant_active = active
 
-    def _ask_plant(self) -> None:
-        """At a transition: the plant's state asked through its ``~/get_state``, so that a
-        transition event not heard (or not yet) does not decide where a start begins."""
-        self.follow_plant()
-        states = [state for state in peer_states(self.node, self.node.state_sub.topic).values()
-                  if state != "no answer"]
-        if states:
-            self._plant_is(any(state in ("active", "plain") for state in states))
-
     def broke(self, k: int, fault) -> None:
         """The law faulted in standby at sample ``k``: said once, activation refused."""
         where = f", chi_{fault.index}" if fault.index else ""
@@ -188,17 +182,19 @@ class Switch:
 
     def entered(self, transition: str) -> None:
         node = self.node
-        if node.next_k > 0:  # a run is on: where the plant stands decides the next start
-            self._ask_plant()
         if transition == "activate":
             self._activated()
         elif self.commanding:  # deactivate, shutdown: no command from now on
             node.keep_diagnostics_after(None)  # the rows of the samples it commanded
             self.commanding = False
             self.blending = False
-            if self.last is not None and self.plant_active:
+            if self.last is not None and self.plant_active and self.applied != 0.0:
                 # its own last command: the valve's until the plant stops holding it
                 self.seen, self.seen_centred = self.last, False
+            elif self.last is not None and self.plant_active:
+                # the plant did not apply its command before (inactive, its transition event
+                # not heard; in realtime also a late one): a later start is from 0 V
+                self.seen, self.seen_centred = (node.next_k - 1, 0.0), True
             node.get_logger().info(f"{node.state}: no commands after sample "
                                    f"{node.next_k - 1} (the law runs on in standby)")
 
