@@ -142,6 +142,20 @@ def _sighup(tmp_path: Path, domain_id: int, slow: str = "") -> tuple[int, str, P
 SLOW_S = 4.0
 
 
+def _start_by_hand(out: Path, env: dict, nodes, procs: dict) -> None:
+    """Each (name, package, executable, extra arguments) of ``nodes`` in its own session, as
+    a user starts it (``ros2 run``), logging to ``out/NAME.log``, into ``procs``; the recorder
+    is waited for until it records."""
+    for name, pkg, exe, extra in nodes:
+        with open(out / f"{name}.log", "w") as f:
+            procs[name] = subprocess.Popen(
+                [resolve_executable(pkg, exe), "--ros-args", "--params-file", CONFIG, *extra],
+                env=env, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                start_new_session=True)
+        if name == "recorder":
+            wait_text(out / "recorder.log", "recording ", 30.0)
+
+
 def test_sighup_to_launch_stops_every_node_and_exits_129(tmp_path, ros_domain_id):
     code, text, out = _sighup(tmp_path, ros_domain_id)
     assert code == 129, text
@@ -187,7 +201,6 @@ def test_sigterm_to_a_hand_started_plant_ends_every_peer_and_the_recording(tmp_p
     out = tmp_path / "byhand"
     out.mkdir()
     mcap = out / "run.mcap"
-    common = ["--ros-args", "--params-file", CONFIG]
     nodes = [("recorder", "axis_runtime", "recorder_node",
               ["-p", f"output_path:={mcap}", "-p", "peer_lost_time:=2.0"]),
              ("reference_gen", "reference_gen", "reference_node", []),
@@ -196,14 +209,7 @@ def test_sigterm_to_a_hand_started_plant_ends_every_peer_and_the_recording(tmp_p
               ["-p", "duration:=600.0", "-p", "wait_for_subscriber:=recorder"])]
     procs: dict[str, subprocess.Popen] = {}
     try:
-        for name, pkg, exe, extra in nodes:
-            with open(out / f"{name}.log", "w") as f:
-                procs[name] = subprocess.Popen(
-                    [resolve_executable(pkg, exe), *common, *extra],
-                    env=env, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                    start_new_session=True)
-            if name == "recorder":
-                wait_text(out / "recorder.log", "recording ", 30.0)
+        _start_by_hand(out, env, nodes, procs)
         wait_text(out / "hydraulic_plant.log", "present: starting", 40.0)
         time.sleep(1.0)
         procs["hydraulic_plant"].send_signal(signal.SIGTERM)
@@ -253,19 +259,13 @@ def test_a_controller_waiting_for_a_reference_ends_when_the_plant_leaves(tmp_pat
     env.pop("AXIS_PARENT_PID", None)
     out = tmp_path / "byhand"
     out.mkdir()
-    common = ["--ros-args", "--params-file", CONFIG]
     nodes = [("reference_gen", "reference_gen", "reference_node", []),
              ("ppc_controller", "ppc_controller", "controller_node",
               ["-r", "reference:=reference_nobody_publishes"]),
              ("hydraulic_plant", "hydraulic_plant", "plant_node", ["-p", "duration:=600.0"])]
     procs: dict[str, subprocess.Popen] = {}
     try:
-        for name, pkg, exe, extra in nodes:
-            with open(out / f"{name}.log", "w") as f:
-                procs[name] = subprocess.Popen(
-                    [resolve_executable(pkg, exe), *common, *extra],
-                    env=env, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                    start_new_session=True)
+        _start_by_hand(out, env, nodes, procs)
         wait_text(out / "hydraulic_plant.log", "present: starting", 40.0)
         time.sleep(1.0)  # the controller has state 0 and waits for reference 0
         procs["hydraulic_plant"].send_signal(signal.SIGTERM)
