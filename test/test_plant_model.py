@@ -131,6 +131,29 @@ def test_rk4_matches_fine_independent_solution(reference_trajectory):
     assert err[2] < 40.0 and err[3] < 40.0
 
 
+@pytest.mark.parametrize("substeps", [1, 2, 3])
+def test_profiles_at_the_stage_instants_equal_their_sines(substeps):
+    """The plant turns each profile's phase from t_k to the later stage instants by the
+    angle-sum formula instead of a sine there: against the same RK4 with a sine at every stage
+    instant (ref_simulate), every profile varying fast, with its own frequency and phase (one
+    pair sharing both), the trajectories agree to rounding."""
+    changes = {"integrator_substeps": substeps}
+    for i, name in enumerate(PROFILES):
+        mean = DEFAULT[f"{name}.offset"] or (1e-7 if "disturbance" in name else 50.0)
+        changes[f"{name}__offset"] = mean
+        changes[f"{name}__amplitude"] = 0.4 * abs(mean)
+        changes[f"{name}__angular_frequency"] = 2 * math.pi * (3.0 + 7.3 * i)
+        changes[f"{name}__phase"] = 0.3 + 0.9 * i
+    changes["stribeck_friction__angular_frequency"] = changes["coulomb_friction__angular_frequency"]
+    changes["stribeck_friction__phase"] = changes["coulomb_friction__phase"]
+    p = make_params(**changes)
+    fast = fast_simulate(p, INPUTS)
+    # the plant's initial pressures balance the load force at t = 0: the reference starts there
+    p["initial_pressure_1"], p["initial_pressure_2"] = fast[0, 2], fast[0, 3]
+    ref = ref_simulate(p, INPUTS, substeps)
+    assert scaled_error(fast, ref) < 1e-9  # 1 fm, 1 pm/s, 1 uPa: rounding (measured 5e-12)
+
+
 def test_rk4_is_fourth_order(reference_trajectory):
     errors = {}
     for substeps in (2, 4, 8, 16):

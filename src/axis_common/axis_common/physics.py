@@ -28,6 +28,9 @@ __all__ = ["GUARD", "PLANT_VECTOR", "PROFILE_ORDER", "pack", "plant_step", "prof
 PROFILE_ORDER = ("viscous_friction", "coulomb_friction", "stribeck_friction", "load_force",
                  "internal_leakage", "flow_disturbance_1", "flow_disturbance_2")
 _PROFILE_FIELDS = ("offset", "amplitude", "angular_frequency", "phase")
+#: derived per profile: the cosine and sine of its phase advance over half a substep,
+#: ``omega h / 2`` (:func:`plant_step` turns the phase by it instead of a new sine)
+_TURN_FIELDS = ("half_substep_cos", "half_substep_sin")
 
 #: The real axis's block (:func:`axis_common.physics_real.real_entries`): the flag (1.0 when
 #: any part is on), then the parts' values; derived: omega_n = 2 pi f_n, the contact
@@ -41,18 +44,21 @@ REAL_VECTOR = ("real_axis", "valve.angular_frequency", "valve.damping_ratio",
                "oil.vapour_pressure", "oil.air_fraction", "oil.viscosity_factor",
                "oil.bulk_modulus_factor")
 #: The packed parameter vector: scalar parameters, then 4 values per profile of
-#: :data:`PROFILE_ORDER`, the real axis (:data:`REAL_VECTOR`), the guard (last).
-#: ``inverse_mass`` and ``substep`` are derived (1/m, T/substeps).
+#: :data:`PROFILE_ORDER`, 2 derived per profile (:data:`_TURN_FIELDS`), the real axis
+#: (:data:`REAL_VECTOR`), the guard (last). ``inverse_mass`` and ``substep`` are derived (1/m,
+#: T/substeps).
 PLANT_VECTOR = ("sample_time", "integrator_substeps", "substep", "flow_gain", "piston_area",
                 "chamber1_volume", "chamber2_volume", "minimum_chamber_volume", "inverse_mass",
                 "load_mass", "bulk_modulus", "supply_pressure", "return_pressure",
                 "friction_shape_c1", "friction_shape_c2", "friction_shape_c3") + tuple(
-    f"{name}.{field}" for name in PROFILE_ORDER for field in _PROFILE_FIELDS) + REAL_VECTOR + tuple(
+    f"{name}.{field}" for name in PROFILE_ORDER for field in _PROFILE_FIELDS) + tuple(
+    f"{name}.{turn}" for name in PROFILE_ORDER for turn in _TURN_FIELDS) + REAL_VECTOR + tuple(
     f"guard.{name}" for name in stroke.GUARD_VECTOR)
 # positions in the vector (module constants: compiled in as literals)
 _T, _SUBSTEPS, _H, _KQ, _A, _V01, _V02, _VMIN, _INV_M, _M, _BETA, _PS, _PR, _C1, _C2, _C3 = (
     PLANT_VECTOR.index(n) for n in PLANT_VECTOR[:16])
 _P0 = PLANT_VECTOR.index("viscous_friction.offset")  # first profile entry
+_R0 = PLANT_VECTOR.index("viscous_friction.half_substep_cos")  # first turn entry
 #: where the safety guard's vector (axis_common.stroke.GUARD_VECTOR) starts in the plant vector
 GUARD = PLANT_VECTOR.index("guard." + stroke.GUARD_VECTOR[0])
 #: where the real axis's block starts (its flag)
@@ -88,6 +94,10 @@ def pack(params: Mapping[str, object]) -> np.ndarray:
     derived = {"substep": float(params["sample_time"]) / int(params["integrator_substeps"]),
                "inverse_mass": 1.0 / float(params["load_mass"])}
     derived.update(physics_real.real_entries(params))
+    for name in PROFILE_ORDER:
+        half_turn = float(params[f"{name}.angular_frequency"]) * 0.5 * derived["substep"]
+        derived[f"{name}.half_substep_cos"] = math.cos(half_turn)
+        derived[f"{name}.half_substep_sin"] = math.sin(half_turn)
     head = [derived[n] if n in derived else float(params[n]) for n in PLANT_VECTOR[:GUARD]]
     return np.concatenate([np.array(head, dtype=np.float64), stroke.pack(params)])
 
@@ -140,6 +150,63 @@ def profile_values(p, t):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _phase(p, i, t, j, s_j, c_j):
+    """``(sin, cos)`` of the phase ``w t + phase`` of the profile at ``p[i:i+4]``: ``(0, 1)``
+    for a zero amplitude (never used), the pair ``(s_j, c_j)`` of the profile at ``j`` when it
+    has the same ``w`` and phase and a non-zero amplitude (the same arguments)."""
+    if p[i + 1] == 0.0:
+        return 0.0, 1.0
+    if p[j + 1] != 0.0 and p[i + 2] == p[j + 2] and p[i + 3] == p[j + 3]:
+        return s_j, c_j
+    x = p[i + 2] * t + p[i + 3]
+    return math.sin(x), math.cos(x)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _phases(p, t):
+    """The phases of the seven profiles at ``t``: ``(sines, cosines)``, two 7-tuples."""
+    i1, i2, i3, i4, i5, i6, i7 = _P0, _P0 + 4, _P0 + 8, _P0 + 12, _P0 + 16, _P0 + 20, _P0 + 24
+    x1 = p[i1 + 2] * t + p[i1 + 3]
+    s1, c1 = (math.sin(x1), math.cos(x1)) if p[i1 + 1] != 0.0 else (0.0, 1.0)
+    s2, c2 = _phase(p, i2, t, i1, s1, c1)
+    s3, c3 = _phase(p, i3, t, i2, s2, c2)
+    s4, c4 = _phase(p, i4, t, i3, s3, c3)
+    s5, c5 = _phase(p, i5, t, i1, s1, c1)
+    s6, c6 = _phase(p, i6, t, i5, s5, c5)
+    s7, c7 = _phase(p, i7, t, i6, s6, c6)
+    return (s1, s2, s3, s4, s5, s6, s7), (c1, c2, c3, c4, c5, c6, c7)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _turn(p, i, s, c):
+    """The phase ``(s, c)`` of profile ``i`` (0..6) advanced by half a substep."""
+    C, S = p[_R0 + 2 * i], p[_R0 + 2 * i + 1]
+    return s * C + c * S, c * C - s * S
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _turned(p, sines, cosines):
+    """:func:`_phases` advanced by half a substep (the angle-sum formula)."""
+    s1, c1 = _turn(p, 0, sines[0], cosines[0])
+    s2, c2 = _turn(p, 1, sines[1], cosines[1])
+    s3, c3 = _turn(p, 2, sines[2], cosines[2])
+    s4, c4 = _turn(p, 3, sines[3], cosines[3])
+    s5, c5 = _turn(p, 4, sines[4], cosines[4])
+    s6, c6 = _turn(p, 5, sines[5], cosines[5])
+    s7, c7 = _turn(p, 6, sines[6], cosines[6])
+    return (s1, s2, s3, s4, s5, s6, s7), (c1, c2, c3, c4, c5, c6, c7)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _profiles_of(p, sines):
+    """The seven profile values (as :func:`profile_values`) of the phases' sines."""
+    i1, i2, i3, i4, i5, i6, i7 = _P0, _P0 + 4, _P0 + 8, _P0 + 12, _P0 + 16, _P0 + 20, _P0 + 24
+    return (_value(p, i1, sines[0]), _value(p, i2, sines[1]), _value(p, i3, sines[2]),
+            _value(p, i4, sines[3]), _value(p, i5, sines[4]), _value(p, i6, sines[5]),
+            _value(p, i7, sines[6]))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _rhs(p, y, v, P1, P2, kq_u, u_nonneg, prof):
     """``(y', v', P1', P2')`` of Eqs. (1)-(3); ``kq_u = k_q u``, ``u_nonneg = u >= 0``."""
     a1, a2, a3, f, Ct, D1, D2 = prof
@@ -177,10 +244,15 @@ def plant_step(p, y, v, P1, P2, u, tk):
     half, sixth = 0.5 * h, h / 6.0
     kq_u, u_nonneg = p[_KQ] * u, u >= 0.0
     A, V01, V02, vmin = p[_A], p[_V01], p[_V02], p[_VMIN]
-    p0 = profile_values(p, tk)
+    # the profiles' sines at t_k, then turned by half a substep for each later stage instant
+    # (the angle-sum formula: two products and a sum instead of a sine)
+    sines, cosines = _phases(p, tk)
+    p0 = _profiles_of(p, sines)
     for j in range(int(p[_SUBSTEPS])):
-        pm = profile_values(p, tk + (j + 0.5) * h)
-        p1 = profile_values(p, tk + (j + 1) * h)
+        sines, cosines = _turned(p, sines, cosines)
+        pm = _profiles_of(p, sines)
+        sines, cosines = _turned(p, sines, cosines)
+        p1 = _profiles_of(p, sines)
         # classic RK4 stages at t, t + h/2, t + h/2, t + h
         k1y, k1v, k1a, k1b = _rhs(p, y, v, P1, P2, kq_u, u_nonneg, p0)
         k2y, k2v, k2a, k2b = _rhs(p, y + half * k1y, v + half * k1v, P1 + half * k1a,
@@ -482,7 +554,7 @@ def _real_step(p, x, u, tk):
     return OK, tk + p[_SUBSTEPS] * h
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def axis_step(p, x, u, tk):
     """One sample ``t_k -> t_k + T`` with ``u`` [V] held, on the :data:`AXIS_STATE` array
     ``x`` in place: ``(code, t)`` as :func:`plant_step` (on a fault ``x`` holds the state of

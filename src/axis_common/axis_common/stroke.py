@@ -86,7 +86,7 @@ def pack(values: Mapping[str, object]):
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def guard(g, y, v, u):
     """``(u_applied, limit)``: ``u`` [V] if the axis at ``(y [m], v [m/s])`` is clear of every
     limit, else the safe command 0.0 and which limit (:data:`POSITION_MIN` ...).

@@ -160,7 +160,7 @@ def quantise(x, q):
     return q * np.rint(x / q)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def measure(sv, k, y, v, P1, P2):
     """The measured ``(y_m, v_m, P1_m, P2_m)`` of the true state at sample ``k`` (>= 0, the
     plant's sample index). Every zero entry of ``sv`` leaves its channel untouched."""

@@ -316,22 +316,37 @@ _TH, _A1F, _A2F, _E1P, _E2P, _STARTED, _VIOL, _COUNTED = 0, 6, 7, 8, 9, 10, 11, 
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _transformed(g, s, fault, t, index, z, phi, dphi):
-    """x_i, b_i, B_i, B_i' (docs/CONTROLLER.md, interpretation 1) for one error; a violated bound
-    is a fault (``fault[0]`` set, NaNs returned) or, with clamp, chi_i clamped and counted."""
+def _transformed(prescribed, clamp, z, phi, dphi):
+    """``(x_i, b_i, B_i, B_i', status)`` (docs/CONTROLLER.md, interpretation 1) for one error:
+    status 0 inside its bound; 1 a violated bound, 2 a non-finite ratio (a fault: NaNs
+    returned); 3 with clamp, chi_i clamped (to be counted). Scalars in and out: a kernel helper
+    that takes no array costs no reference counting where it is inlined."""
     chi = z / phi
-    if g[_PRESCRIBED] == 0.0:
-        return z, 1.0, 1.0, 0.0
+    if not prescribed:
+        return z, 1.0, 1.0, 0.0, 0
     if not -1.0 < chi < 1.0:
-        if g[_CLAMP] == 0.0 or not math.isfinite(chi):
-            fault[0] = 1.0 if math.isfinite(chi) else 2.0
-            fault[1], fault[2], fault[3], fault[4] = index, chi, z, phi
-            return math.nan, math.nan, math.nan, math.nan
+        if not clamp or not math.isfinite(chi):
+            return chi, math.nan, math.nan, math.nan, 1 if math.isfinite(chi) else 2
+        chi = math.copysign(CHI_CLAMP, chi)
+        return chi, 1.0 - chi * chi, phi, dphi, 3
+    return chi, 1.0 - chi * chi, phi, dphi, 0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _bound_status(s, fault, t, index, status, chi, z, phi):
+    """Act on a non-zero status of :func:`_transformed`: a fault recorded (True: the law
+    stops), a clamped sample counted once per instant. Called only then: each array argument
+    of an inlined call costs a reference count where it is called."""
+    if status == 3:
         if s[_COUNTED] != t:
             s[_COUNTED] = t
             s[_VIOL] += 1.0
-        chi = math.copysign(CHI_CLAMP, chi)
-    return chi, 1.0 - chi * chi, phi, dphi
+        return False
+    if status == 0:
+        return False
+    fault[0] = float(status)
+    fault[1], fault[2], fault[3], fault[4] = index, chi, z, phi
+    return True
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -342,23 +357,22 @@ def _robust(x, delta, bound, b, h):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _filter(g, s, alpha, use_eps, started, prev, out, gain, robust_gain, h):
-    """Command filter (13) of stage i: ``(alpha_i, eps_i, alpha_if')``, alpha_i less the
-    previous sample's eps_i with ``previous_sample``; alpha_if(0) = alpha_i(0) at sample 0.
-    Backward Euler (``implicit``): alpha_if of this sample is updated from this sample's
-    alpha_i first, ``(alpha_if + T (omega_i alpha_i + robust)) / (1 + T omega_i)`` with the
-    robust term of the previous sample's eps_i (explicit), so alpha_if' is its increment
-    over the sample just ended; forward Euler updates it after the sample (end of the step)."""
-    if use_eps:
-        alpha -= s[prev]
+def _filter(implicit, ts, alpha, previous_eps, started, alpha_f, gain, robust_gain, h):
+    """Command filter (13) of stage i: ``(alpha_i, eps_i, alpha_if', alpha_if)``, alpha_i less
+    the previous sample's eps_i ``previous_eps`` (0 without ``previous_sample``);
+    alpha_if(0) = alpha_i(0) at sample 0. Backward Euler (``implicit``): alpha_if of this
+    sample is updated from this sample's alpha_i first, ``(alpha_if + T (omega_i alpha_i +
+    robust)) / (1 + T omega_i)`` with the robust term of the previous sample's eps_i
+    (explicit), so alpha_if' is its increment over the sample just ended; forward Euler
+    updates it after the sample (end of the step). Scalars only (see :func:`_transformed`)."""
+    alpha -= previous_eps
     if not started:
-        s[out] = alpha
-    elif g[_IMPLICIT] != 0.0:
-        ts, w = g[_TS], g[gain]
-        robust = _robust(s[out] - alpha, g[robust_gain], 1.0, 1.0, h)
-        s[out] = (s[out] + ts * (w * alpha + robust)) / (1.0 + ts * w)
-    eps = s[out] - alpha
-    return alpha, eps, -g[gain] * eps + _robust(eps, g[robust_gain], 1.0, 1.0, h)
+        alpha_f = alpha
+    elif implicit:
+        robust = _robust(alpha_f - alpha, robust_gain, 1.0, 1.0, h)
+        alpha_f = (alpha_f + ts * (gain * alpha + robust)) / (1.0 + ts * gain)
+    eps = alpha_f - alpha
+    return alpha, eps, -gain * eps + _robust(eps, robust_gain, 1.0, 1.0, h), alpha_f
 
 
 @njit(cache=True, error_model="numpy")
@@ -367,6 +381,8 @@ def aappc_step(g, s, d, fault, t, y, v, p1, p2, r, r_dot, r_ddot):
     fault[0] = 0.0
     m = g[_M]
     scale_z, use_eps, started = g[_SCALE_Z] != 0.0, g[_USE_EPS] != 0.0, s[_STARTED] != 0.0
+    prescribed, clamp = g[_PRESCRIBED] != 0.0, g[_CLAMP] != 0.0
+    implicit, ts = g[_IMPLICIT] != 0.0, g[_TS]
     # Eq. (15) prescribed performance functions and h(t)
     e = math.exp(g[_MINUS_C] * t)
     phi1 = g[_D1] * e + g[_F1]
@@ -376,17 +392,18 @@ def aappc_step(g, s, d, fault, t, y, v, p1, p2, r, r_dot, r_ddot):
     zeta3 = g[_AREA] * (p1 - p2) / m
     # Eq. (12), (16): z_1; x_i, b_i, bound B_i and B_i'
     z1 = y - r
-    x1, b1, bound1, bound1_dot = _transformed(g, s, fault, t, 1.0, z1, phi1, g[_CD1] * e)
-    if fault[0] != 0.0:
+    x1, b1, bound1, bound1_dot, status = _transformed(prescribed, clamp, z1, phi1, g[_CD1] * e)
+    if status != 0 and _bound_status(s, fault, t, 1.0, status, x1, z1, phi1):
         return math.nan
     scale1 = bound1 if scale_z else 1.0  # gain_scaling
     # Eq. (19): alpha_1
     alpha1 = r_dot + x1 * bound1_dot - g[_WK1] * b1 * x1 * scale1
-    alpha1, eps1, da1f = _filter(g, s, alpha1, use_eps, started, _E1P, _A1F, _FG1, _FR1, h)
+    alpha1, eps1, da1f, s[_A1F] = _filter(implicit, ts, alpha1, s[_E1P] if use_eps else 0.0,
+                                          started, s[_A1F], g[_FG1], g[_FR1], h)
     # Eq. (12), (16): z_2
     z2 = v - s[_A1F]
-    x2, b2, bound2, bound2_dot = _transformed(g, s, fault, t, 2.0, z2, phi2, g[_CD2] * e)
-    if fault[0] != 0.0:
+    x2, b2, bound2, bound2_dot, status = _transformed(prescribed, clamp, z2, phi2, g[_CD2] * e)
+    if status != 0 and _bound_status(s, fault, t, 2.0, status, x2, z2, phi2):
         return math.nan
     # Eq. (11): H_1 (regressor of theta_1..theta_4)
     h11 = v / m
@@ -401,11 +418,12 @@ def aappc_step(g, s, d, fault, t, y, v, p1, p2, r, r_dot, r_ddot):
     # Eq. (23): alpha_2
     alpha2 = (th_h1 + da1f + x2 * bound2_dot - g[_WK2] * b2 * x2 * scale2
               - bound2 * bound2 * x1 * b2 / (bound1 * b1) + alpha2s)
-    alpha2, eps2, da2f = _filter(g, s, alpha2, use_eps, started, _E2P, _A2F, _FG2, _FR2, h)
+    alpha2, eps2, da2f, s[_A2F] = _filter(implicit, ts, alpha2, s[_E2P] if use_eps else 0.0,
+                                          started, s[_A2F], g[_FG2], g[_FR2], h)
     # z_3
     z3 = zeta3 - s[_A2F]
-    x3, b3, bound3, bound3_dot = _transformed(g, s, fault, t, 3.0, z3, phi3, g[_CD3] * e)
-    if fault[0] != 0.0:
+    x3, b3, bound3, bound3_dot, status = _transformed(prescribed, clamp, z3, phi3, g[_CD3] * e)
+    if status != 0 and _bound_status(s, fault, t, 3.0, status, x3, z3, phi3):
         return math.nan
     # Eq. (9): G_2, G_3 with the controller's model volumes V_1, V_2
     area = g[_AREA]

@@ -96,7 +96,7 @@ def _feedforward(g, r_dot, r_ddot):
     return g[_FF] * r_dot / math.sqrt(drop if drop > g[_MIN] else g[_MIN])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def pid_step(g, s, d, fault, t, y, v, p1, p2, r, r_dot, r_ddot):
     """The PID command [V] at sample time ``t`` (kernel convention of ``law.KernelLaw``)."""
     fault[0] = 0.0

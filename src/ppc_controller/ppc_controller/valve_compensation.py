@@ -69,7 +69,7 @@ def pack(values: Mapping[str, object]) -> np.ndarray:
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def compensate(cv, u):
     """The command [V] to send for the law's command ``u`` [V] of this sample (``u`` itself
     when off); advances the running state of ``cv``."""

@@ -202,7 +202,7 @@ def warm_up(vs: np.ndarray, kernel=None) -> None:
     (kernel or law_state)(vs.copy(), 0.0, 0.0, 0.0, 0.0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def law_state(vs, y_m, v_m, P1_m, P2_m):
     """The state the law gets from the measured one: ``(y, v, P1, P2)`` with ``v`` the
     measured velocity or the estimate (the observer starts at the first measured position, at

@@ -202,7 +202,7 @@ def _transition(c, t):
     return r, dro + s * dd + ds * d, ddro + s * ddd + 2.0 * ds * dd + dds * d
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def reference_eval(c, t):
     """``(r [m], r' [m/s], r'' [m/s^2])`` at ``t`` [s] of the packed scenario (or transition)
     ``c``."""
