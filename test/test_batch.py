@@ -113,28 +113,3 @@ def test_plant_fault_cause_is_the_single_runs():
     assert single.status.startswith(result["fault_cause"])
     assert math.isclose(result["fault_time"], single.fault_time, rel_tol=0, abs_tol=0)
 
-
-def test_the_loops_cache_is_dropped_when_a_kernel_source_changes():
-    """numba checks a cached function against its own file only; closed_loop.refresh_cache
-    keeps a hash of every kernel source the loop calls and drops the loop's cache when it
-    differs (here: a stamp of other sources), so an edited kernel is never run stale."""
-    from pathlib import Path
-
-    from axis_offline import closed_loop
-    from ppc_controller import law_dispatch
-
-    cache = Path(closed_loop.__file__).parent / "__pycache__"
-    dispatch_cache = Path(law_dispatch.__file__).parent / "__pycache__"  # beside the laws
-    stamp = cache / "closed_loop.kernels"
-    config = resolve("default", scenario="step", controller="pid")
-    assert run_batch([config], 0.01)[0]["status"] == "ok"  # both caches written
-    assert list(cache.glob("closed_loop.*.nb[ic]")) and list(dispatch_cache.glob(
-        "law_dispatch.*.nb[ic]"))
-    assert closed_loop.refresh_cache() is False  # unchanged sources: kept
-    good = stamp.read_text()
-    stamp.write_text("0" * 64)  # as if a kernel had been edited since the loop was compiled
-    assert closed_loop.refresh_cache() is True
-    assert not list(cache.glob("closed_loop.*.nb[ic]")) and not list(dispatch_cache.glob(
-        "law_dispatch.*.nb[ic]"))
-    assert stamp.read_text() == good
-    assert run_batch([config], 0.01)[0]["status"] == "ok"  # compiled afresh, runs

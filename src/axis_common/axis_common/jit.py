@@ -9,7 +9,7 @@ from __future__ import annotations
 import sys
 from typing import Callable
 
-from . import aot
+from . import aot, kernel_cache
 
 __all__ = ["njit", "compile_all", "compiled", "LazyKernel", "PACKAGES", "NOT_FOR_NUMBA"]
 
@@ -54,6 +54,7 @@ def compile_all() -> None:
     globals that hold one (idempotent)."""
     global _numba
     if _numba is None:
+        kernel_cache.refresh(PACKAGES)  # before numba loads a cached kernel
         _numba = _import_numba()
     if not _pending:
         return

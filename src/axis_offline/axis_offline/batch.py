@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Iterable
 
 import numba
@@ -29,7 +28,6 @@ from ppc_controller.law import FAULT_SIZE, fault_from_record
 from ppc_controller.registry import make_law
 from ppc_controller.valve_compensation import pack as pack_valve
 from ppc_controller.velocity import pack_source
-from . import closed_loop as loop_module
 from .closed_loop import (ACC, CONTROLLER_FAULT, OK, PLANT_FAULT, closed_loop, lane_layout,
                           new_accumulator, new_ring, steady_start)
 from axis_runtime.config import RunConfig
@@ -37,7 +35,7 @@ from ppc_controller.law_dispatch import kernel_code
 from .metrics import METRIC_KEYS
 
 __all__ = ["Lane", "prepare", "run_batch", "STATUS_NAMES", "BatchInterrupted", "BLOCK_S",
-           "LANES_PER_THREAD", "refresh_cache"]
+           "LANES_PER_THREAD"]
 
 #: loop status -> the per-run table's ``status``
 STATUS_NAMES = {OK: "ok", PLANT_FAULT: "plant_fault", CONTROLLER_FAULT: "controller_fault"}
@@ -113,38 +111,6 @@ def run_batch(configs: Iterable[RunConfig], duration: float, steady_window: floa
     finally:
         numba.set_num_threads(previous)
     return [results[i] for i in range(len(lanes))]
-
-
-def refresh_cache() -> bool:
-    """Drop the cached machine code of this module's block kernel when the compiled loop's
-    kernel sources have changed since it was compiled; True if it did. The kernel holds
-    :func:`~axis_offline.closed_loop.closed_loop`'s code, and numba checks a cached function
-    against its own file only: the stamp ``__pycache__/closed_loop.kernels`` (the hash of every
-    kernel source, :func:`axis_offline.closed_loop.refresh_cache`) is copied beside this
-    module's cache (``__pycache__/batch.kernels``) when that cache is written."""
-    cache = Path(__file__).parent / "__pycache__"
-    try:
-        want = (Path(loop_module.__file__).parent / "__pycache__"
-                / "closed_loop.kernels").read_text()
-    except OSError:
-        want = ""  # no stamp (a read-only install): the cache cannot be trusted
-    stamp = cache / "batch.kernels"
-    try:
-        if want and stamp.read_text() == want:
-            return False
-    except OSError:
-        pass
-    for old in cache.glob("batch.*.nb[ic]"):
-        old.unlink(missing_ok=True)
-    try:
-        cache.mkdir(exist_ok=True)
-        stamp.write_text(want)
-    except OSError:
-        pass
-    return True
-
-
-refresh_cache()
 
 
 @jit.njit(cache=True, error_model="numpy", parallel=True)

@@ -7,9 +7,7 @@ kernels" and "Offline runs". No rclpy.
 """
 from __future__ import annotations
 
-import hashlib
 import math
-from pathlib import Path
 
 import numpy as np
 
@@ -21,7 +19,6 @@ from ppc_controller.predictor import PREDICTOR_VECTOR, predict, sent
 from ppc_controller.valve_compensation import compensate as valve_command
 from ppc_controller.velocity import law_state
 from reference_gen.kernel import reference_eval
-from ppc_controller import law_dispatch
 from ppc_controller.law_dispatch import law_step
 
 # the kernels called here are LazyKernels until the first kernel call: then either the
@@ -29,54 +26,8 @@ from ppc_controller.law_dispatch import law_step
 # these names to numba dispatchers before anything compiles
 njit = jit.njit
 
-__all__ = ["refresh_cache", "ACC", "ROW_HEAD", "closed_loop", "lane_layout", "steady_start", "new_accumulator", "new_ring", "OK",
+__all__ = ["ACC", "ROW_HEAD", "closed_loop", "lane_layout", "steady_start", "new_accumulator", "new_ring", "OK",
            "PLANT_FAULT", "CONTROLLER_FAULT", "RING_APPLIED", "RING_FIFO"]
-
-def _kernel_sources() -> list[Path]:
-    """The source files whose code the compiled loop contains."""
-    import importlib
-
-    modules = ["axis_common.physics", "axis_common.stroke", "hydraulic_plant.sensors",
-               "reference_gen.kernel", "ppc_controller.predictor", "ppc_controller.velocity",
-               "ppc_controller.valve_compensation"]
-    modules += [module for module, _ in law_dispatch.KERNELS]
-    files = [Path(importlib.import_module(m).__file__) for m in modules]
-    return files + [Path(law_dispatch.__file__), Path(__file__)]
-
-
-def refresh_cache() -> bool:
-    """Drop the cached machine code of this loop and of the law dispatch when a kernel they
-    call has changed since it was compiled; True if it did.
-
-    numba checks a cached function against its own source file only, not against the files of
-    the functions it calls, so after an edit of a plant, reference or law kernel the loop would
-    go on running the old code. A hash of every kernel source is kept beside the cache
-    (``__pycache__/closed_loop.kernels``); when it differs, this module's and
-    ``law_dispatch``'s cache files are removed before anything is compiled or loaded. (A cache
-    moved elsewhere with ``NUMBA_CACHE_DIR`` is not covered.)"""
-    digest = hashlib.sha256()
-    for path in _kernel_sources():
-        digest.update(path.read_bytes())
-    cache = Path(__file__).parent / "__pycache__"
-    stamp = cache / "closed_loop.kernels"
-    try:
-        if stamp.read_text() == digest.hexdigest():
-            return False
-    except OSError:
-        pass
-    dispatch_cache = Path(law_dispatch.__file__).parent / "__pycache__"
-    for folder, pattern in ((cache, "closed_loop.*.nb[ic]"), (dispatch_cache, "law_dispatch.*.nb[ic]")):
-        for old in folder.glob(pattern):
-            old.unlink(missing_ok=True)
-    try:
-        cache.mkdir(exist_ok=True)
-        stamp.write_text(digest.hexdigest())
-    except OSError:  # a read-only install: numba then caches elsewhere or not at all
-        pass
-    return True
-
-
-refresh_cache()
 
 #: loop status: all samples done, the plant stopped (plant kernel code returned), the law
 #: faulted (its fault record filled)

@@ -1,0 +1,89 @@
+"""numba's cache of a kernel that calls a kernel of another module, after that module changed.
+
+numba checks a cached function against its own source file only; ``axis_common.kernel_cache``
+drops every cached kernel of the project when any of its sources changed. Here, in a copy of
+the packages: the controller's delay predictor (``ppc_controller.predictor.predict``) holds the
+code of the plant's step (``axis_common.physics``); after an edit of the plant's equations a
+fresh process must predict with the edited plant, as one that compiles everything afresh does.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from axis_common import jit, kernel_cache
+
+pytestmark = pytest.mark.unit
+
+ROOT = Path(__file__).resolve().parents[1]
+
+_PREDICT = """
+from axis_runtime.config import resolve
+from ppc_controller.registry import make_law
+from ppc_controller.predictor import predict
+config = resolve("default", sets=["ppc_controller/delay_compensation=1"], scenario="step",
+                 controller="pid")
+pv = make_law(config.controller).predictor_vector()
+import ppc_controller.predictor as module
+print(repr(module.predict(pv, 0.0, 0.001, 0.01, 6.0e6, 4.0e6, 1.0)), module.__file__)
+"""
+
+
+def _copy_packages(dest: Path) -> None:
+    for folder in kernel_cache.package_dirs(jit.PACKAGES):
+        shutil.copytree(folder, dest / folder.name, ignore=shutil.ignore_patterns("__pycache__"))
+
+
+def _predict(pkgs: Path) -> str:
+    env = dict(os.environ, PYTHONPATH=f"{pkgs}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
+               AXIS_KERNELS="jit")
+    env.pop("NUMBA_CACHE_DIR", None)
+    out = subprocess.run([sys.executable, "-c", _PREDICT], env=env, capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    value, where = out.stdout.split(" /", 1)
+    assert ("/" + where.strip()).startswith(str(pkgs)), where  # the copy ran, not the tree
+    return value
+
+
+def test_an_edit_of_a_callee_in_another_module_is_not_run_from_a_stale_cache(tmp_path):
+    pkgs = tmp_path / "pkgs"
+    _copy_packages(pkgs)
+    before = _predict(pkgs)  # compiled and cached
+    physics = pkgs / "axis_common" / "physics.py"
+    text = physics.read_text()
+    edited = text.replace("+ f) * p[_INV_M]", "+ f) * (2.0 * p[_INV_M])", 1)
+    assert edited != text
+    physics.write_text(edited)  # the plant's Eq. (1) edited; predictor.py untouched
+    after = _predict(pkgs)
+    for cached in pkgs.glob("*/__pycache__/*.nb[ic]"):
+        cached.unlink()
+    fresh = _predict(pkgs)  # everything compiled from the sources as they are
+    assert after == fresh and after != before, (before, after, fresh)
+
+
+def test_a_removed_module_does_not_break_the_next_load(tmp_path):
+    """A cached kernel names the modules whose code it holds; one removed since (a helper
+    renamed away in an update) must not make the next process fail to load it."""
+    pkgs = tmp_path / "pkgs"
+    _copy_packages(pkgs)
+    helper = pkgs / "axis_common" / "gone_helper.py"
+    helper.write_text("from axis_common.jit import njit\n\n\n"
+                      "@njit(cache=True)\ndef twice(x):\n    return 2.0 * x\n")
+    physics = pkgs / "axis_common" / "physics.py"
+    original = physics.read_text()
+    edited = original.replace("from axis_common.jit import njit",
+                              "from axis_common.jit import njit\n"
+                              "from axis_common.gone_helper import twice", 1)
+    edited = edited.replace("dv = (A * dP", "dv = (twice(0.5 * A) * dP", 1)  # 2 (A / 2) = A
+    assert edited.count("twice(") == 1
+    physics.write_text(edited)
+    through_helper = _predict(pkgs)  # cached: the predictor's code holds the helper's
+    helper.unlink()
+    physics.write_text(original)
+    assert _predict(pkgs) == through_helper  # loads (or compiles) without the helper
