@@ -470,8 +470,7 @@ def aappc_step(g, s, d, fault, t, y, v, p1, p2, r, r_dot, r_ddot):
     for j in range(6):  # projection onto [theta_min_j, theta_max_j]
         s[j] = min(max(s[j], g[_TMIN + j]), g[_TMAX + j])
     # Eq. (13): filters, forward Euler (backward Euler: updated in _filter)
-    if g[_IMPLICIT] == 0.0:
-        ts = g[_TS]
+    if not implicit:
         s[_A1F] += ts * da1f
         s[_A2F] += ts * da2f
     s[_E1P], s[_E2P] = eps1, eps2
