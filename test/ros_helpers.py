@@ -51,6 +51,7 @@ EXECUTABLES = (
     ("axis_runtime", "lifecycle", "axis_runtime.lifecycle_cli"),
     ("axis_runtime", "live_bridge", "axis_runtime.live_bridge"),
     ("axis_runtime", "launch", "axis_runtime.launcher"),
+    ("axis_runtime", "graph_agent", "axis_runtime.graph_agent"),
 )
 
 

@@ -319,6 +319,10 @@ def test_realtime_switch_and_restart_of_a_controller_are_bumpless(tmp_path, ros_
         stop_processes(launch, b)
     logs = _text(out.parent / "run.out", *sorted(out.glob("*.log")), tmp_path / "b.log")
     assert code == 0 and b_code == 0 and all(v[0] == 0 for v in said.values()), (said, logs)
+    # the bring-up and the four calls into the run went through the graph agent: no new DDS
+    # participant joined the running graph (docs/NODES.md, "Tools beside a running graph")
+    served = (out / "graph_agent.log").read_text()
+    assert served.count("graph agent: served lifecycle ") == 5, served
     b_log = (tmp_path / "b.log").read_text()
     starts = [(int(k), float(a), float(c)) for k, a, c in _BUMPLESS.findall(b_log)]
     blends = _blends(b_log)

@@ -25,13 +25,23 @@ CLIENT = Path(__file__).resolve().parent / "nodes" / "param_burst.py"
 _FIELD = re.compile(r"(\w+)=([-+0-9.eE]+)")
 
 
-def _burst(domain_id: int, node: str, name: str, values: str, count: int) -> dict:
+def _client(domain_id: int, node: str, name: str, values: str, count: int,
+            go: Path) -> subprocess.Popen:
+    """The burst's client, started before the graph: it joins the domain before the run (a
+    participant that joins a running realtime graph can stall it for up to a third of a
+    second, docs/NODES.md, "Tools beside a running graph": not what this case measures) and
+    bursts once ``go`` exists."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    proc = subprocess.run([sys.executable, str(CLIENT), node, name, "--values", values,
-                           "--rate", "100", "--count", str(count), "--timeout", "30"],
-                          env=env, capture_output=True, text=True, timeout=120)
-    done = [ln for ln in proc.stdout.splitlines() if ln.startswith("DONE ")]
-    assert done, (proc.returncode, proc.stdout[-500:], proc.stderr[-1500:])
+    return subprocess.Popen([sys.executable, str(CLIENT), node, name, "--values", values,
+                             "--rate", "100", "--count", str(count), "--timeout", "60",
+                             "--go-file", str(go)],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _result(proc: subprocess.Popen) -> dict:
+    out, err = proc.communicate(timeout=120)
+    done = [ln for ln in out.splitlines() if ln.startswith("DONE ")]
+    assert done, (proc.returncode, out[-500:], err[-1500:])
     return json.loads(done[0][5:])
 
 
@@ -40,15 +50,20 @@ def test_a_burst_of_sets_into_a_realtime_composed_run_is_applied_without_a_fault
     from test_composed import _composed_graph
 
     count = 400  # 4 s at 100 Hz into an 8 s run
+    go = tmp_path / "go"
+    proc = _client(ros_domain_id, "/axis/ppc_controller", "k1", "314,313", count, go)
     graph = _composed_graph(tmp_path / "run", ros_domain_id,
                             ["--mode", "realtime", "--scenario", "sine", "--duration", "8"],
                             rt_priority=20)
     try:
         graph.wait_log("composed_node", "present: starting", 30.0)
-        client = _burst(ros_domain_id, "/axis/ppc_controller", "k1", "314,313", count)
+        go.touch()
+        client = _result(proc)
         codes = graph.wait(120.0)
     finally:
         graph.stop()
+        if proc.poll() is None:
+            proc.kill()
     log = graph.log("composed_node")
     summary = next(ln for ln in reversed(log.splitlines()) if "run finished:" in ln)
     fields = {k: float(v) for k, v in _FIELD.findall(summary.split("run finished:")[1])}

@@ -46,6 +46,7 @@ setup(
             'live_bridge = axis_runtime.live_bridge:main',
             'composed_node = axis_runtime.composed:main',
             'launch = axis_runtime.launcher:main',
+            'graph_agent = axis_runtime.graph_agent:main',
         ],
     },
 )

@@ -9,8 +9,11 @@ the first value until it is answered), prints
 ``BURSTING`` when the first call goes out and ``DONE <json>`` at the end: calls sent, answered,
 successful, the first refusal's reason and the answer latencies (median, max) in ms.
 
+``--go-file PATH``: after the node first answers, wait until PATH exists before the burst
+(the client joins the graph before a run starts, then bursts into the run).
+
 Usage: ``param_burst.py NODE NAME --values 313,314 [--rate 100] [--count 1000]
-[--start-after S] [--timeout 10]``.
+[--start-after S] [--go-file PATH] [--timeout 10]``.
 """
 from __future__ import annotations
 
@@ -32,8 +35,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--count", type=int, default=1000)
     ap.add_argument("--start-after", type=float, default=0.0,
                     help="seconds after the node first answers")
+    ap.add_argument("--go-file", default="", help="wait for this file before the burst")
     ap.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the node")
     args = ap.parse_args(argv)
+    from pathlib import Path
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -59,6 +64,12 @@ def main(argv: list[str] | None = None) -> int:
         # first value until one is answered (param.sh's way; not counted)
         answer(lambda: client.set_parameters([Parameter(args.name, value=values[0])]),
                executor, args.timeout, args.node)
+        print("ANSWERING", flush=True)
+        go_deadline = time.monotonic() + args.timeout
+        while args.go_file and not Path(args.go_file).exists():
+            if time.monotonic() > go_deadline:
+                raise TimeoutError(f"no {args.go_file} within {args.timeout:g} s")
+            executor.spin_once(timeout_sec=0.01)
         end_wait = time.monotonic() + args.start_after
         while time.monotonic() < end_wait:
             executor.spin_once(timeout_sec=end_wait - time.monotonic())

@@ -5,10 +5,35 @@ import argparse
 import sys
 from typing import Callable
 
-__all__ = ["EXIT_BAD_INPUT", "fail", "run_cli", "Parser", "real", "whole"]
+__all__ = ["EXIT_BAD_INPUT", "fail", "run_cli", "Parser", "real", "whole", "ros_init",
+           "ros_shutdown", "host_ros"]
 
 #: Exit status for bad input (a file, a flag, a parameter).
 EXIT_BAD_INPUT = 2
+#: whether the ROS context belongs to a host (axis_runtime.graph_agent) that runs the tools
+_HOSTED: list[bool] = [False]
+
+
+def host_ros() -> None:
+    """This process's default ROS context is initialised and stays: the tools run in it
+    (:func:`ros_init` and :func:`ros_shutdown` leave it alone)."""
+    _HOSTED[0] = True
+
+
+def ros_init() -> None:
+    """A tool's ``rclpy.init()``, unless a host's context serves it."""
+    if not _HOSTED[0]:
+        import rclpy
+
+        rclpy.init()
+
+
+def ros_shutdown() -> None:
+    """A tool's ``rclpy.try_shutdown()``, unless a host's context serves it."""
+    if not _HOSTED[0]:
+        import rclpy
+
+        rclpy.try_shutdown()
 
 
 def fail(prog: str, message: str, status: int = EXIT_BAD_INPUT) -> int:

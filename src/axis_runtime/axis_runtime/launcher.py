@@ -90,6 +90,7 @@ class Launcher:
         self.plant = plant_name(launch.compose)
         self.nodes: dict[str, Node] = {}  # in start order
         self.awake: list = []
+        self.agent: subprocess.Popen | None = None
 
     # ------------------------------------------------------------------ the run
     def run(self) -> int:
@@ -104,6 +105,7 @@ class Launcher:
             if any(node.running() for node in self.nodes.values()):
                 self.stop_all()
             stop_awake_loops(self.awake)
+            self.stop_agent()
 
     def _run(self) -> int:
         launch = self.launch
@@ -111,6 +113,7 @@ class Launcher:
             f"samples), ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID') or '0'}, discovery "
             f"{os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '')} -> {self.out}")
         start, later = time.monotonic(), []
+        self.start_agent()
         for spec in graph_plan(launch, self.recorder_args):
             self.start_node(spec)
             if spec.ready and spec.first:
@@ -146,6 +149,45 @@ class Launcher:
             return
         log(f"keeping {count} CPU(s) awake: SCHED_IDLE busy loops "
             + " ".join(str(proc.pid) for proc in self.awake))
+
+    def start_agent(self) -> None:
+        """The graph agent (:mod:`axis_runtime.graph_agent`) before the nodes, so that
+        lifecycle.sh and param.sh join no new participant into the running graph. Without it
+        (it did not start, or another serves the domain) they join as before: said."""
+        from .graph_agent import READY
+
+        path = self._log("graph_agent")
+        try:
+            with open(path, "wb") as out:
+                self.agent = subprocess.Popen([sys.executable, "-m", "axis_runtime.graph_agent"],
+                                              stdout=out, stderr=subprocess.STDOUT,
+                                              stdin=subprocess.DEVNULL)
+        except OSError as exc:
+            log(f"WARNING: no graph agent ({exc.strerror or exc}): lifecycle.sh and param.sh "
+                f"join the graph with a participant of their own", err=True)
+            return
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while READY not in (text := _read(path)) and self.agent.poll() is None \
+                and time.monotonic() < deadline:
+            self.check_interrupt()
+            self.interrupts.pause(0.05)
+        if READY in text:
+            log(f"graph agent (pid {self.agent.pid}) serves lifecycle.sh and param.sh -> {path}")
+        else:
+            last = (text.strip().splitlines() or ["no output"])[-1]
+            log(f"WARNING: no graph agent of this run ({last}): lifecycle.sh and param.sh "
+                f"join the graph with a participant of their own", err=True)
+
+    def stop_agent(self) -> None:
+        agent, self.agent = self.agent, None
+        if agent is None or agent.poll() is not None:
+            return
+        agent.terminate()
+        try:
+            agent.wait(timeout=3.0)
+        except subprocess.TimeoutExpired:
+            agent.kill()
+            agent.wait()
 
     def _log(self, name: str) -> Path:
         return self.out / f"{name}.log"

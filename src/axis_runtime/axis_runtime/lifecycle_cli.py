@@ -24,7 +24,7 @@ import time
 
 from axis_common.lifecycle import TRANSITIONS
 
-from .cli import Parser, fail, run_cli
+from .cli import Parser, fail, ros_init, ros_shutdown, run_cli
 from .param_cli import answer, check_node_name, timeout_arg
 
 _PROG = "lifecycle.sh"
@@ -43,7 +43,7 @@ class _Session:
         from rclpy.qos import QoSProfile, ReliabilityPolicy
 
         if init:
-            rclpy.init()
+            ros_init()
         self.node = rclpy.create_node(f"lifecycle_cli_{os.getpid()}_{len(_Session.made)}",
                                       start_parameter_services=False)
         _Session.made.append(target)
@@ -88,10 +88,8 @@ class _Session:
         return "the node gave no reason on /rosout"
 
     def close(self) -> None:
-        import rclpy
-
         self.node.destroy_node()
-        rclpy.try_shutdown()
+        ros_shutdown()
 
 
 def _set(session: _Session, transition: str, quiet: bool = False) -> int:
@@ -116,8 +114,6 @@ def _set(session: _Session, transition: str, quiet: bool = False) -> int:
 
 def _switch(targets: list[str], timeout_s: float) -> int:
     """deactivate ``targets[0]``, then at once activate ``targets[1]``."""
-    import rclpy
-
     old, new = (_Session(t, timeout_s, init=i == 0) for i, t in enumerate(targets))
     try:
         for session, wanted in ((old, "deactivate"), (new, "activate")):
@@ -131,13 +127,11 @@ def _switch(targets: list[str], timeout_s: float) -> int:
     finally:
         for session in (old, new):
             session.node.destroy_node()
-        rclpy.try_shutdown()
+        ros_shutdown()
 
 
 def _bringup(targets: list[str], timeout_s: float) -> int:
     """configure each node of ``targets`` (unless past it), then activate each, in order."""
-    import rclpy
-
     sessions = [_Session(t, timeout_s, init=i == 0) for i, t in enumerate(targets)]
     try:
         for transition, before in (("configure", "unconfigured"), ("activate", "inactive")):
@@ -152,14 +146,14 @@ def _bringup(targets: list[str], timeout_s: float) -> int:
     finally:
         for session in sessions:
             session.node.destroy_node()
-        rclpy.try_shutdown()
+        ros_shutdown()
 
 
 def _nodes(timeout_s: float) -> int:
     """Every node of the graph with a ``~/change_state`` service (after discovery)."""
     import rclpy
 
-    rclpy.init()
+    ros_init()
     node = rclpy.create_node("lifecycle_cli", start_parameter_services=False)
     try:
         time.sleep(min(timeout_s, 1.0))  # discovery
@@ -170,7 +164,7 @@ def _nodes(timeout_s: float) -> int:
         return 0
     finally:
         node.destroy_node()
-        rclpy.try_shutdown()
+        ros_shutdown()
 
 
 def run(argv=None) -> int:
@@ -228,9 +222,15 @@ def main(argv=None) -> None:
     A transition is often sent to a running realtime graph (``switch``, ``bringup`` just
     before the run's first sample): the interpreter's and rclpy's teardown (about 0.2 s of
     CPU here) would compete with the graph's nodes right then. The client's participant is
-    dropped instead of deleted; its peers forget it when its lease ends.
+    dropped instead of deleted; its peers forget it when its lease ends. While a launched
+    graph runs, the call goes through its graph agent (axis_runtime.graph_agent).
     """
-    code = run_cli(_PROG, run, argv)
+    from .graph_agent import forward
+
+    args = sys.argv[1:] if argv is None else list(argv)
+    code = forward("lifecycle", args)
+    if code is None:  # no graph agent serves this domain: this process joins it
+        code = run_cli(_PROG, run, args)
     for stream in (sys.stdout, sys.stderr):
         stream.flush()
     os._exit(code)

@@ -15,7 +15,7 @@ import sys
 from axis_common.paramspec import show_value
 from axis_common.yaml_io import YamlError, read_number, read_value
 
-from .cli import Parser, fail
+from .cli import Parser, fail, ros_init, ros_shutdown, run_cli
 
 _TYPE_NAMES = {1: "bool", 2: "integer", 3: "double", 4: "string", 5: "byte array", 6: "bool array",
                7: "integer array", 8: "double array", 9: "string array"}
@@ -127,6 +127,17 @@ def answer(send, executor, timeout_s: float, target: str, resend_s: float = 1.0)
 
 
 def main(argv=None) -> int:
+    """The console script: through the graph agent of this ROS_DOMAIN_ID when one serves it
+    (axis_runtime.graph_agent: no new participant joins a running graph), else :func:`run`."""
+    from .graph_agent import forward
+
+    args = sys.argv[1:] if argv is None else list(argv)
+    code = forward("param", args)
+    return run_cli("param.sh", run, args) if code is None else code
+
+
+def run(argv=None) -> int:
+    """The tool's work (``get``, ``set``, ``describe``, ``list``): its exit status."""
     ap = Parser(prog="param.sh", description=__doc__.split("\n")[0])
     ap.add_argument("verb", choices=("get", "set", "describe", "list"))
     ap.add_argument("node", help="fully qualified node name, e.g. /axis/ppc_controller")
@@ -150,7 +161,7 @@ def main(argv=None) -> int:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter_client import AsyncParameterClient
 
-    rclpy.init()
+    ros_init()
     node = rclpy.create_node("param_cli", start_parameter_services=False)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
@@ -190,7 +201,7 @@ def main(argv=None) -> int:
         return 2
     finally:
         node.destroy_node()
-        rclpy.try_shutdown()
+        ros_shutdown()
 
 
 if __name__ == "__main__":

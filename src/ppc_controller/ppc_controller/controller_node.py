@@ -43,6 +43,8 @@ __all__ = ["ControllerNode", "main", "reference_qos", "REFERENCE_DEPTH"]
 SAFE_COMMAND = 0.0
 #: keep_last depth of the reference subscription: blocks that may queue between two takes
 REFERENCE_DEPTH = 1000
+#: a run of lost state samples at least this long [s] is logged on its own (an outage)
+OUTAGE_S = 0.02
 _I_STATUS_FAULT = PLANT_STATUS.index("fault")
 _I_STATUS_FINISHED = PLANT_STATUS.index("finished")
 #: positions of the fields the node reads, from the contract by name
@@ -508,9 +510,12 @@ class ControllerNode(HostedController, ManagedNode):
     def _gap(self, k: int) -> None:
         skipped = k - self.next_k
         self.skipped += skipped
-        if self.skipped == skipped or self.skipped % 1000 < skipped:
+        # the first gap, every thousandth sample lost, and each outage of OUTAGE_S or more
+        if self.skipped == skipped or self.skipped % 1000 < skipped \
+                or skipped * self.T >= OUTAGE_S:
             self.log("warning", f"{skipped} state sample(s) before {k} never arrived "
-                                f"({self.skipped} so far); computing sample {k}")
+                                f"({skipped * self.T * 1e3:.1f} ms of samples, "
+                                f"{self.skipped} so far); computing sample {k}")
 
     def _idle(self, started: bool, last_input: float) -> bool:
         """No state for a slice: status, peers, timeouts. True when the run is over."""
