@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import time
 from pathlib import Path
@@ -68,3 +69,17 @@ def stop_processes(*procs) -> None:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
+
+
+#: a line of Fast DDS's own log (its stdout consumer: time stamp, ``[CATEGORY Kind]``), colour
+#: codes removed: e.g. its shared-memory transport's "Failed init_port" when it replaced a port
+#: a killed process left in /dev/shm (the middleware's, printed whatever our code does)
+_FASTDDS_LINE = re.compile(r"^\d{4}-\d\d-\d\d \d\d:\d\d:\d\d\.\d{3} \[[A-Z0-9_]+ "
+                           r"(Error|Warning|Info)\] ")
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+
+
+def own_lines(text: str) -> list[str]:
+    """The non-empty lines of a process's output that are not Fast DDS's own log lines."""
+    lines = [_ANSI.sub("", ln) for ln in text.splitlines() if ln.strip()]
+    return [ln for ln in lines if not _FASTDDS_LINE.match(ln)]

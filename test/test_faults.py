@@ -104,6 +104,11 @@ class Expected:
                 want.pop("reference_gen")
             if node == "ppc_controller":
                 want["ppc_controller"] = ("WARN", "margin")
+                # or WARN, outrun: a sender to the stopped controller's shared-memory port can
+                # stand up to 1 s in Fast DDS's health check of that port, send lock held
+                # (docs/NODES.md, "Tools beside a running graph"): the generator, once in a
+                # clean-clone run (1900 samples between two of its reads)
+                want["reference_gen"] = ("OK|WARN", "|before its reference was published")
             else:
                 want.pop("ppc_controller")
         return want
@@ -246,10 +251,11 @@ def test_fault(tmp_path, ros_env, node, action, mode):
     health_ok = (plant is not None and plant.level_name == want_health[0]
                  and want_health[1] in plant.message) if want_health else \
         not any(s.message == "run finished" for s in statuses)
-    for name, (level, words) in want.others(node, action, mode, lost_total).items():
-        got = health.get(f"/axis/{name}: {TASKS[name]}")
-        health_ok = health_ok and got is not None and got.level_name == level \
-            and words in got.message
+    for name, (levels, phrases) in want.others(node, action, mode, lost_total).items():
+        got = health.get(f"/axis/{name}: {TASKS[name]}")  # "A|B": either (level, words)
+        health_ok = health_ok and got is not None and any(
+            got.level_name == level and words in got.message
+            for level, words in zip(levels.split("|"), phrases.split("|")))
     done = re.search(r"done: .*", text)
     timing = re.search(r"late commands (\d+).*max ([\d.]+) ms", done.group(0)) if done else None
     safe = re.findall(r"safe_samples=(\d+)", (out / "hydraulic_plant.log").read_text())

@@ -31,6 +31,7 @@ from axis_runtime import mcap_reader  # noqa: E402
 from axis_runtime.live_bridge import READY_TEXT, SUBPROTOCOL  # noqa: E402
 from axis_runtime.mcap_schema import ros2msg_schema  # noqa: E402
 from axis_runtime.recording import graph_topics  # noqa: E402
+from process_helpers import own_lines  # noqa: E402
 from test_nodes_lockstep import Graph, fastdds_profile  # noqa: E402
 
 pytestmark = pytest.mark.graph
@@ -145,7 +146,9 @@ def test_bad_input_is_one_line_and_status_2(ros_env):
             result = subprocess.run([sys.executable, "-m", "axis_runtime.live_bridge", *argv],
                                     env=ros_env, capture_output=True, text=True, timeout=60,
                                     stdin=subprocess.DEVNULL)
-            lines = [ln for ln in (result.stdout + result.stderr).splitlines() if ln.strip()]
+            # ours: one line (Fast DDS may add a line of its own about /dev/shm: a clean-clone
+            # run had its "Failed init_port" beside the FATAL line)
+            lines = own_lines(result.stdout + result.stderr)
             assert result.returncode == 2, (args, result.stdout, result.stderr)
             assert len(lines) == 1 and lines[0].startswith("[FATAL] [live_bridge]: "), \
                 (args, lines)
