@@ -115,39 +115,52 @@ def _run_tool(request: dict) -> dict:
     return {"code": int(code or 0), "stdout": out.getvalue(), "stderr": err.getvalue()}
 
 
-def serve(server: socket.socket, stop) -> int:
-    """Answer calls one at a time until ``stop()`` is true (checked every 0.5 s)."""
-    served = 0
+class _Stop(Exception):
+    """SIGINT/SIGTERM while the agent waits for a call."""
+
+
+def serve(server: socket.socket, stop, state: dict) -> None:
+    """Answer calls one at a time until ``stop()`` is true (checked every 0.5 s);
+    ``state["busy"]`` is true while a call is served, ``state["served"]`` counts them."""
     server.settimeout(0.5)
     while not stop():
         try:
             conn, _ = server.accept()
         except socket.timeout:
             continue
-        with conn:
-            conn.settimeout(10.0)
+        state["busy"] = True
+        try:
+            state["served"] += _answer(conn)
+        finally:
+            state["busy"] = False
+
+
+def _answer(conn: socket.socket) -> int:
+    """One connection: 1 when a call was served."""
+    with conn:
+        conn.settimeout(10.0)
+        try:
+            if _peer_uid(conn) != os.getuid():
+                conn.sendall(json.dumps({"code": 2, "stdout": "", "stderr":
+                                         "graph agent: error: another user's process\n"})
+                             .encode())
+                return 0
+            line = conn.makefile("rb").readline()
+            t0 = time.monotonic()
             try:
-                if _peer_uid(conn) != os.getuid():
-                    conn.sendall(json.dumps({"code": 2, "stdout": "", "stderr":
-                                             "graph agent: error: another user's process\n"})
-                                 .encode())
-                    continue
-                line = conn.makefile("rb").readline()
-                t0 = time.monotonic()
-                try:
-                    request = json.loads(line)
-                except ValueError:
-                    request = {}
-                reply = _run_tool(request if isinstance(request, dict) else {})
-                conn.sendall(json.dumps(reply).encode())
-            except OSError as exc:  # the tool went away: its call is done anyway
-                print(f"graph agent: a call ended early ({exc})", flush=True)
-                continue
-            served += 1
-            words = " ".join(request.get("argv", [])[:6]) if isinstance(request, dict) else ""
-            print(f"graph agent: served {request.get('tool')} {words} -> {reply['code']} "
-                  f"({time.monotonic() - t0:.3f} s)", flush=True)
-    return served
+                request = json.loads(line)
+            except ValueError:
+                request = {}
+            request = request if isinstance(request, dict) else {}
+            reply = _run_tool(request)
+            conn.sendall(json.dumps(reply).encode())
+        except OSError as exc:  # the tool went away: its call is done anyway
+            print(f"graph agent: a call ended early ({exc})", flush=True)
+            return 0
+        words = " ".join(str(a) for a in (request.get("argv") or [])[:6])
+        print(f"graph agent: served {request.get('tool')} {words} -> {reply['code']} "
+              f"({time.monotonic() - t0:.3f} s)", flush=True)
+        return 1
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -169,8 +182,15 @@ def main(argv: list[str] | None = None) -> int:
 
     os.environ[OFF_ENV] = "off"  # a tool run here never forwards (to this very agent)
     stopped: list[int] = []
+    state = {"busy": False, "served": 0}
+
+    def on_signal(signum, _frame) -> None:  # idle: at once (the launcher waits for the end)
+        stopped.append(signum)
+        if not state["busy"]:
+            raise _Stop()
+
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda s, _f: stopped.append(s))
+        signal.signal(sig, on_signal)
     arm_parent_death()
     server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     try:
@@ -182,19 +202,21 @@ def main(argv: list[str] | None = None) -> int:
     server.listen(8)
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     host_ros()
-    import importlib
-
-    for module, _, _ in TOOLS.values():  # imported now, not in the first call
-        importlib.import_module(module)
     node = rclpy.create_node("graph_agent", start_parameter_services=False)  # discovered now
     print(f"{READY} (ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID') or '0'}, pid "
           f"{os.getpid()})", flush=True)
     try:
-        served = serve(server, lambda: bool(stopped))
+        import importlib
+
+        for module, _, _ in TOOLS.values():  # now, not in the first call
+            importlib.import_module(module)
+        serve(server, lambda: bool(stopped), state)
+    except _Stop:
+        pass
     finally:
         server.close()
         node.destroy_node()
-    print(f"graph agent: {served} call(s) served; stopping", flush=True)
+    print(f"graph agent: {state['served']} call(s) served; stopping", flush=True)
     sys.stdout.flush()
     os._exit(0)  # the context is dropped with the process, as the tools' own (lifecycle_cli)
 

@@ -91,6 +91,7 @@ class Launcher:
         self.nodes: dict[str, Node] = {}  # in start order
         self.awake: list = []
         self.agent: subprocess.Popen | None = None
+        self.agent_said = False  # wait_agent's line printed
 
     # ------------------------------------------------------------------ the run
     def run(self) -> int:
@@ -115,7 +116,13 @@ class Launcher:
         start, later = time.monotonic(), []
         self.start_agent()
         for spec in graph_plan(launch, self.recorder_args):
+            # realtime: the agent there before the plant can start its run (a join would
+            # stall it); lockstep: only delayed by one, so not waited for before the plant
+            if spec.name == self.plant and launch.mode == "realtime":
+                self.wait_agent()
             self.start_node(spec)
+            if spec.name == self.plant:
+                self.wait_agent()
             if spec.ready and spec.first:
                 self.wait_ready(spec.name, *spec.ready)
             elif spec.ready:
@@ -151,21 +158,34 @@ class Launcher:
             + " ".join(str(proc.pid) for proc in self.awake))
 
     def start_agent(self) -> None:
-        """The graph agent (:mod:`axis_runtime.graph_agent`) before the nodes, so that
-        lifecycle.sh and param.sh join no new participant into the running graph. Without it
-        (it did not start, or another serves the domain) they join as before: said."""
-        from .graph_agent import READY
+        """The graph agent (:mod:`axis_runtime.graph_agent`) first, so that lifecycle.sh and
+        param.sh join no new participant into the running graph (waited for by
+        :meth:`wait_agent` before the plant starts: the other nodes start meanwhile); none
+        with ``AXIS_GRAPH_AGENT=off``."""
+        from .graph_agent import OFF_ENV
 
-        path = self._log("graph_agent")
+        if os.environ.get(OFF_ENV, "").lower() == "off":
+            log(f"no graph agent ({OFF_ENV}=off): lifecycle.sh and param.sh join the graph "
+                f"with a participant of their own")
+            return
         try:
-            with open(path, "wb") as out:
+            with open(self._log("graph_agent"), "wb") as out:
                 self.agent = subprocess.Popen([sys.executable, "-m", "axis_runtime.graph_agent"],
                                               stdout=out, stderr=subprocess.STDOUT,
                                               stdin=subprocess.DEVNULL)
         except OSError as exc:
             log(f"WARNING: no graph agent ({exc.strerror or exc}): lifecycle.sh and param.sh "
                 f"join the graph with a participant of their own", err=True)
+
+    def wait_agent(self) -> None:
+        """Until the agent serves (30 s at most). Without it (it did not start, or another
+        one serves the domain) the tools join as before: said."""
+        from .graph_agent import READY
+
+        if self.agent is None or self.agent_said:
             return
+        self.agent_said = True
+        path = self._log("graph_agent")
         deadline = time.monotonic() + READY_TIMEOUT_S
         while READY not in (text := _read(path)) and self.agent.poll() is None \
                 and time.monotonic() < deadline:
