@@ -318,8 +318,11 @@ def _check_recording(graph, codes, arrays):
 def test_live_reference_changes_over_ros_in_lockstep_hold_every_bound(tmp_path, ros_domain_id):
     graph, codes, arrays = _graph_with_live_reference_changes(
         tmp_path, ros_domain_id, ["--controller", "aappc", "--scenario", "step",
-                                  "--duration", "7",
+                                  "--duration", "12",
                                   "--set", "reference_gen/transition_time=0.2"])
+    # 12 s of samples, not 7: lockstep runs at the machine's pace (2100 samples/s), and under
+    # the parallel phase's load the five changes, each waited for, took a clean-clone run's
+    # whole 14000 samples (the last one settled at sample 14484)
     _check_recording(graph, codes, arrays)  # exit 0: AAPPC faults on a violated bound
 
 
