@@ -270,3 +270,30 @@ def test_keep_cpus_awake_runs_one_idle_loop_per_cpu_that_ends_with_the_run(tmp_p
         proc.wait()
     assert _gone(pids, 20.0), [p for p in pids if _running(p)]
     assert _gone([node], 20.0)  # the node's parent-death signal
+
+
+def test_a_graph_stopped_while_its_recorder_starts_still_leaves_its_recording(
+        tmp_path, ros_domain_id):
+    """SIGINT to launch.sh right after it started the recorder, which is then still in its
+    imports: the recorder gets its SIGINT only once it has opened the recording (before: a
+    KeyboardInterrupt traceback in its imports and no recording, test_run_identity's two
+    graphs in a clean-clone run)."""
+    out = tmp_path / "run"
+    env = dict(_env(), ROS_DOMAIN_ID=str(ros_domain_id))
+    log = tmp_path / "launch.out"
+    with open(log, "w") as stream:
+        proc = subprocess.Popen(["bash", LAUNCH, "--duration", "5", "--out", str(out)],
+                                env=env, stdout=stream, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL)
+    try:
+        wait_text(log, "started recorder", 60.0)
+        assert "recording " not in (out / "recorder.log").read_text(errors="replace")
+        proc.send_signal(signal.SIGINT)
+        code = proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    recorder = (out / "recorder.log").read_text(errors="replace")
+    assert code == 130, log.read_text()
+    assert "Traceback" not in recorder and "recording " in recorder, recorder
+    assert (out / "run" / "metadata.yaml").exists(), sorted(p.name for p in out.iterdir())

@@ -17,8 +17,8 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
-from .launch_processes import (FASTDDS_PROFILE, LaunchError, Node, NodeSpec, Interrupts,
-                               cpu_count, describe, graph_plan, node_argv, plant_name,
+from .launch_processes import (FASTDDS_PROFILE, READY_RECORDER, LaunchError, Node, NodeSpec,
+                               Interrupts, cpu_count, describe, graph_plan, node_argv, plant_name,
                                resolve_executables, spawn_error_status, start_awake_loops,
                                stop_awake_loops, summary_field, tail_lines)
 
@@ -43,6 +43,9 @@ STOP_STEPS = (("INT", 5.0), ("TERM", 5.0), ("KILL", 2.0))
 #: teardown can take up to TEARDOWN_LAST_RESORT_S; a recorder kept waiting for that past its
 #: peer_lost_time (3 s) closed the file by itself, as if the plant had been lost.
 RECORDER_GRACE_S = 1.5
+#: stop_all: how long a recorder still starting may take to open its recording before its
+#: SIGINT (in its imports a SIGINT ended it with a traceback and no recording at all)
+RECORDER_OPEN_S = 10.0
 
 
 def _write(line: str, err: bool = False) -> None:
@@ -370,6 +373,7 @@ class Launcher:
         recorder = ["recorder"] if "recorder" in self.nodes else []
         gone = not others or self.signal_and_wait(RECORDER_GRACE_S, "INT", others)
         if recorder:
+            self.let_recorder_open()
             self.signal_and_wait(0.0, "INT", recorder)
         if not gone:  # SIGINT sent: its wait goes on, then SIGTERM and SIGKILL
             self.stop_group(others, ((None, STOP_STEPS[0][1] - RECORDER_GRACE_S),
@@ -378,6 +382,18 @@ class Launcher:
             self.stop_group(recorder, ((None, STOP_STEPS[0][1]), *STOP_STEPS[1:]))
         for node in self.nodes.values():
             node.reap()
+
+    def let_recorder_open(self) -> None:
+        """Until the recorder has opened its recording (its ready line), it has ended, or
+        RECORDER_OPEN_S have passed: the graph may stop while the recorder still starts (a
+        second graph on the domain, met at once), and a recording is then still written, if
+        empty (test_run_identity's two graphs: no recording and a traceback in one
+        clean-clone run)."""
+        node, path = self.nodes["recorder"], self._log("recorder")
+        deadline = time.monotonic() + RECORDER_OPEN_S
+        while READY_RECORDER not in _read(path) and not node.reap() and node.running() \
+                and time.monotonic() < deadline:
+            time.sleep(0.05)
 
     def stop_group(self, names: list[str], steps=STOP_STEPS) -> None:
         """Each step in turn (by default SIGINT, then SIGTERM, then SIGKILL; a signal None:
