@@ -176,7 +176,10 @@ def test_two_graphs_on_one_domain_stop_on_each_others_messages(tmp_path, ros_dom
     ended = codes[0] if interrupted is second else codes[1]
     other = codes[1] if interrupted is second else codes[0]
     assert 4 in codes and ended in {3, 4} and other in {3, 4, 130}, (codes, texts)
-    assert any("foreign publisher" in t and ("run 'graph1'" in t or "run 'graph2'" in t)
+    # named by the foreign message's run, or (the check that fired first in a clean-clone
+    # run) by a second publisher of a topic that has one: "a second graph in this namespace"
+    assert any("foreign publisher" in t and ("run 'graph1'" in t or "run 'graph2'" in t
+                                             or "a second graph in this namespace" in t)
                for t in texts), texts
     # each recorder opens its recording before any message, so both exist; the first graph
     # ran for seconds before the second started: its recording holds its own run's messages
