@@ -299,8 +299,10 @@ def _play(args, rec: Recording, order: list, types: dict, period_ns: int) -> int
         start = time.perf_counter() + 0.01
         t_begin = start
         while not stop:
-            _one_pass(publish, events(times, rec.channel.tolist(), period_ns, len(order) - 1),
-                      rec.payloads, times[0], 1e-9 / args.rate, start, stop, lateness)
+            start = _one_pass(publish, events(times, rec.channel.tolist(), period_ns,
+                                              len(order) - 1),
+                              rec.payloads, times[0], 1e-9 / args.rate, start, stop, lateness,
+                              anchor=passes == 0)
             passes += 1
             if not args.loop:
                 break
@@ -315,8 +317,12 @@ def _play(args, rec: Recording, order: list, types: dict, period_ns: int) -> int
 
 
 def _one_pass(publish, stream, payloads, t0_ns: int, scale: float, start: float, stop: list,
-              lateness: _Lateness) -> None:
-    """Publish every event of ``stream`` at ``start + (t - t0) * scale`` (wall clock)."""
+              lateness: _Lateness, anchor: bool = False) -> float:
+    """Publish every event of ``stream`` at ``start + (t - t0) * scale`` (wall clock); returns
+    ``start``. ``anchor``: the schedule moves by the time the first publish took beyond its
+    target. That first message opens each subscriber's shared-memory port in Fast DDS, which can
+    take a third of a second (docs/NODES.md, "Tools beside a running graph"); without the move
+    the messages due meanwhile went out at once, one bunch, instead of spaced."""
     now = time.perf_counter
     sleep = time.sleep
     for t_ns, ch, i in stream:
@@ -330,7 +336,11 @@ def _one_pass(publish, stream, payloads, t0_ns: int, scale: float, start: float,
         if stop:
             return
         publish[ch](payloads[i] if i >= 0 else encode_clock(t_ns))
-        lateness.add(now() - target)
+        late = now() - target
+        lateness.add(late)
+        if anchor:
+            start, anchor = start + max(late, 0.0), False
+    return start
 
 
 def _wait_acked(pubs, timeout_s: float) -> None:

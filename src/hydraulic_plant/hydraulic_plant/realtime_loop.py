@@ -13,7 +13,10 @@ from array import array
 from axis_common.side_work import SLACK
 from axis_common.stroke import NO_LIMIT
 
-__all__ = ["RealtimeLoop"]
+__all__ = ["RealtimeLoop", "MISSING_AFTER_S"]
+
+#: a late command not arrived this long [s] after its step is missing (counted once)
+MISSING_AFTER_S = 0.1
 
 
 class RealtimeLoop:
@@ -113,7 +116,7 @@ class RealtimeLoop:
                 sent[k] = now()
             self._state(k)
             if k % status_every == 0:
-                self.missing = len(late_pending)
+                self._count_missing(k - d)
                 self._status(k)
             if limit is None and k + 1 >= len(arrived):
                 arrived.extend(bytes(len(arrived)))
@@ -148,13 +151,23 @@ class RealtimeLoop:
                             f"sample(s) were stepped with the safe command")
         return None
 
+    def _count_missing(self, due: int) -> None:
+        """The late commands still not in MISSING_AFTER_S after their step are missing from
+        now on (counted once: the count only grows, a later arrival changes nothing)."""
+        horizon = due - int(round(MISSING_AFTER_S / self.T))
+        gone = [j for j in self._late_pending if j <= horizon]
+        self._late_pending.difference_update(gone)
+        self.missing += len(gone)
+
     def _drain_late_commands(self) -> None:
-        """Realtime: give late commands 0.1 s to arrive, then count the missing ones."""
+        """Realtime: give late commands MISSING_AFTER_S more to arrive after the run, then
+        count the missing ones."""
         if self.mode != "realtime":
             return
-        deadline = time.monotonic() + 0.1
+        deadline = time.monotonic() + MISSING_AFTER_S
         while self._late_pending and (remaining := deadline - time.monotonic()) > 0.0:
             buf = self.loop.take(self.cmd_sub, remaining)
             if buf is not None:
                 self._receive(buf)
-        self.missing = len(self._late_pending)
+        self.missing += len(self._late_pending)
+        self._late_pending.clear()
