@@ -275,7 +275,9 @@ class PlantNode(RealtimeLoop, ManagedNode):
         Checked twice, ``_SETTLE_S`` apart, so endpoints discovered meanwhile are matched too.
         """
         deadline = time.monotonic() + timeout_s
-        pubs = (self.state_pub, *self.clock_pubs, self.log_pub, self.status_pub)
+        # the joint states too: a recorder's reader of them matched late missed sample 0's
+        # (test_bag in a clean-clone run: joint states from sample 20 on)
+        pubs = (self.state_pub, *self.clock_pubs, self.log_pub, self.status_pub, self.joint_pub)
         settled = False
         while True:
             self.check_ok()
