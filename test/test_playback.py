@@ -248,3 +248,20 @@ def test_bad_input_exits_2_with_a_message(ros_domain_id, tmp_path):
     arrays = mcap_reader.read_arrays(cut)
     played = sum(t.data.shape[0] for t in arrays.values())  # one row per message here
     assert 0 < played and f"published {played} messages" in outputs["truncated"]
+
+
+def test_a_looped_playback_ends_on_sigint_with_status_0(ros_domain_id, tmp_path):
+    """--loop until Ctrl-C: the pass in progress stops, the summary is printed, status 0 (a
+    stop inside a pass once ended the loop with a TypeError, status 1)."""
+    import time
+
+    rec = tmp_path / "loop.mcap"
+    write_recording(rec)
+    proc = subprocess.Popen([sys.executable, "-m", "axis_runtime.playback", str(rec), "--loop"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env_for(ros_domain_id))
+    time.sleep(3.0)  # start-up, then inside a pass (each takes 1 s)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, (out, err)
+    assert "Traceback" not in err and "error" not in err and "published" in out + err, (out, err)

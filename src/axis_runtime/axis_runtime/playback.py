@@ -330,11 +330,11 @@ def _one_pass(publish, stream, payloads, t0_ns: int, scale: float, start: float,
         d = target - now()
         while d > 0.0:
             if stop:
-                return
+                return start
             sleep(min(d, 0.1))
             d = target - now()
         if stop:
-            return
+            return start
         publish[ch](payloads[i] if i >= 0 else encode_clock(t_ns))
         late = now() - target
         lateness.add(late)
