@@ -236,7 +236,13 @@ def test_messages_arrive_while_a_run_goes_on(ros_env, ros_domain_id, tmp_path):
         assert k == int(k) and t == sample_time_of(int(k), sample_time)
         assert log_time == round(t * 1e9)
         ks.append(k)
-    assert all(b > a for a, b in zip(ks, ks[1:])), "state sample times not increasing"
+    # the plant sends state 0 once more when command 0 is slow to come (docs/NODES.md): then,
+    # and only then, the viewer sees it twice
+    if ks[:2] == [0.0, 0.0]:
+        assert "sending state 0 again" in graph.log("hydraulic_plant"), ks[:5]
+        ks = ks[1:]
+    bad = [i for i in range(1, len(ks)) if ks[i] <= ks[i - 1]]
+    assert not bad, ("state sample times not increasing", [ks[i - 1:i + 2] for i in bad[:5]])
     clock = by_topic["/axis/sample_clock"]
     assert all(log_time == decode_clock_ns(payload) for log_time, payload in clock)
     # the 3D view: the URDF once, and per joint state the rod's transform, decoded by rosbags
