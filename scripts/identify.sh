@@ -8,4 +8,4 @@ set -uo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 # shellcheck source=env.sh
 source "$here/env.sh" || { echo "identify.sh: environment set-up failed" >&2; exit 1; }
-exec "$PYTHON" -m axis_offline.identify_cli "$@"
+exec "$PYTHON" -m axis_common.entry axis_offline.identify_cli "$@"

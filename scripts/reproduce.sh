@@ -4,4 +4,4 @@ set -uo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 # shellcheck source=env.sh
 source "$here/env.sh" || { echo "reproduce.sh: environment set-up failed" >&2; exit 1; }
-exec "$PYTHON" -m axis_offline.reproduction --docs "$REPO_ROOT/docs" --out "$REPO_ROOT/out/reproduce" "$@"
+exec "$PYTHON" -m axis_common.entry axis_offline.reproduction --docs "$REPO_ROOT/docs" --out "$REPO_ROOT/out/reproduce" "$@"

@@ -171,8 +171,9 @@ def test_setup_py(pkg, monkeypatch):
     assert f"resource/{pkg}" in data_files["share/ament_index/resource_index/packages"]
     assert "package.xml" in data_files[f"share/{pkg}"]
     scripts = set(kw["entry_points"]["console_scripts"])
-    expected = {f"{exe} = {module}:main" for p, exe, module in (*EXECUTABLES, *PLANNED_EXECUTABLES)
-                if p == pkg}
+    # each through the package's entry module (axis_common.entry.guarded)
+    expected = {f"{exe} = {pkg}.entry:{exe}" for p, exe, _module in
+                (*EXECUTABLES, *PLANNED_EXECUTABLES) if p == pkg}
     assert {s.replace(" ", "") for s in scripts} == {s.replace(" ", "") for s in expected}
 
 
@@ -230,12 +231,28 @@ def test_the_import_scan_sees_a_third_party_import(tmp_path, monkeypatch):
     assert _third_party_imports("axis_common") == {"zstandard": "axis_common/axis_common/m.py"}
 
 
+def _guarded_targets(path: Path) -> dict[str, str]:
+    """``name = guarded("module:function")`` assignments of an entry module: name -> target."""
+    found = {}
+    for node in ast.parse(path.read_text(encoding="utf-8")).body:
+        if isinstance(node, ast.Assign) and isinstance(node.value, ast.Call) \
+                and getattr(node.value.func, "id", None) == "guarded":
+            found[node.targets[0].id] = node.value.args[0].value
+    return found
+
+
 def test_console_scripts_name_existing_modules_with_main(monkeypatch):
-    """Every console script's module exists and defines main (planned ones once written)."""
+    """Every console script is its package's entry module's guard of the module EXECUTABLES
+    names, and that module exists and defines main (planned ones once written)."""
+    modules = {(p, exe): module for p, exe, module in EXECUTABLES}
     for pkg in PACKAGES:
-        for script in _setup_kwargs(pkg, monkeypatch)["entry_points"]["console_scripts"]:
+        scripts = _setup_kwargs(pkg, monkeypatch)["entry_points"]["console_scripts"]
+        targets = _guarded_targets(SRC / pkg / pkg / "entry.py") if scripts else {}
+        for script in scripts:
             exe, target = (x.strip() for x in script.split("="))
-            module, func = target.split(":")
+            assert target == f"{pkg}.entry:{exe}", script
+            module, func = targets[exe].split(":")
+            assert (func, modules.get((pkg, exe))) == ("main", module), (script, targets[exe])
             path = SRC / pkg / (module.replace(".", "/") + ".py")
             if not path.is_file():
                 assert (pkg, exe, module) in PLANNED_EXECUTABLES, f"{script}: no {path}"

@@ -21,11 +21,11 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'simulate = axis_offline.simulate_cli:main',
-            'study = axis_offline.study_cli:main',
-            'report = axis_offline.report:main',
-            'tune = axis_offline.tuning:main',
-            'reproduce = axis_offline.reproduction:main',
+            'simulate = axis_offline.entry:simulate',
+            'study = axis_offline.entry:study',
+            'report = axis_offline.entry:report',
+            'tune = axis_offline.entry:tune',
+            'reproduce = axis_offline.entry:reproduce',
         ],
     },
 )

@@ -39,14 +39,14 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'recorder_node = axis_runtime.recorder_node:main',
-            'play = axis_runtime.playback:main',
-            'param = axis_runtime.param_cli:main',
-            'lifecycle = axis_runtime.lifecycle_cli:main',
-            'live_bridge = axis_runtime.live_bridge:main',
-            'composed_node = axis_runtime.composed:main',
-            'launch = axis_runtime.launcher:main',
-            'graph_agent = axis_runtime.graph_agent:main',
+            'recorder_node = axis_runtime.entry:recorder_node',
+            'play = axis_runtime.entry:play',
+            'param = axis_runtime.entry:param',
+            'lifecycle = axis_runtime.entry:lifecycle',
+            'live_bridge = axis_runtime.entry:live_bridge',
+            'composed_node = axis_runtime.entry:composed_node',
+            'launch = axis_runtime.entry:launch',
+            'graph_agent = axis_runtime.entry:graph_agent',
         ],
     },
 )

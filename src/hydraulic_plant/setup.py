@@ -26,7 +26,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'plant_node = hydraulic_plant.plant_node:main',
+            'plant_node = hydraulic_plant.entry:plant_node',
         ],
     },
 )

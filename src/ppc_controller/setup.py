@@ -21,7 +21,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'controller_node = ppc_controller.controller_node:main',
+            'controller_node = ppc_controller.entry:controller_node',
         ],
     },
 )

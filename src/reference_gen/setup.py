@@ -26,7 +26,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'reference_node = reference_gen.reference_node:main',
+            'reference_node = reference_gen.entry:reference_node',
         ],
     },
 )

@@ -46,6 +46,9 @@ RECORDER_GRACE_S = 1.5
 #: stop_all: how long a recorder still starting may take to open its recording before its
 #: SIGINT (in its imports a SIGINT ended it with a traceback and no recording at all)
 RECORDER_OPEN_S = 10.0
+#: the launcher's own helper processes run as ``python -m MODULE`` through the entry guard
+#: (a Ctrl-C in their imports: status 130, no traceback)
+_GUARDED = (sys.executable, "-m", "axis_common.entry")
 
 
 def _write(line: str, err: bool = False) -> None:
@@ -173,7 +176,7 @@ class Launcher:
             return
         try:
             with open(self._log("graph_agent"), "wb") as out:
-                self.agent = subprocess.Popen([sys.executable, "-m", "axis_runtime.graph_agent"],
+                self.agent = subprocess.Popen([*_GUARDED, "axis_runtime.graph_agent"],
                                               stdout=out, stderr=subprocess.STDOUT,
                                               stdin=subprocess.DEVNULL)
         except OSError as exc:
@@ -257,7 +260,7 @@ class Launcher:
         names = [f"{ns}/{PLANT}", f"{ns}/{CONTROLLER}"]
         path = self.out / "lifecycle.log"
         with open(path, "wb") as out:
-            proc = subprocess.Popen([sys.executable, "-m", "axis_runtime.lifecycle_cli",
+            proc = subprocess.Popen([*_GUARDED, "axis_runtime.lifecycle_cli",
                                      "bringup", *names, "--timeout", f"{READY_TIMEOUT_S:g}"],
                                     stdout=out, stderr=subprocess.STDOUT,
                                     stdin=subprocess.DEVNULL)

@@ -87,8 +87,13 @@ class _Session:
             self.executor.spin_once(timeout_sec=0.05)
         return "the node gave no reason on /rosout"
 
-    def close(self) -> None:
+    def destroy(self) -> None:
+        """Its executor shut down, its node destroyed (a graph agent runs many sessions)."""
+        self.executor.shutdown()
         self.node.destroy_node()
+
+    def close(self) -> None:
+        self.destroy()
         ros_shutdown()
 
 
@@ -126,7 +131,7 @@ def _switch(targets: list[str], timeout_s: float) -> int:
         return fail(_PROG, str(exc))
     finally:
         for session in (old, new):
-            session.node.destroy_node()
+            session.destroy()
         ros_shutdown()
 
 
@@ -145,7 +150,7 @@ def _bringup(targets: list[str], timeout_s: float) -> int:
         return fail(_PROG, str(exc))
     finally:
         for session in sessions:
-            session.node.destroy_node()
+            session.destroy()
         ros_shutdown()
 
 

@@ -200,6 +200,7 @@ def run(argv=None) -> int:
         print(f"param.sh: {exc}", file=sys.stderr)
         return 2
     finally:
+        executor.shutdown()  # the graph agent runs one call after another in one process
         node.destroy_node()
         ros_shutdown()
 

@@ -1,0 +1,78 @@
+"""A Ctrl-C while a program is still starting ends it quietly: status 130, no traceback.
+
+Real processes, the ways users start them: a console script (``ros2 run``'s path) and the
+scripts. Each gets SIGINT to its process group (what a terminal's Ctrl-C sends) at several
+instants of its first second: in the interpreter's imports (rclpy, numpy, numba, the kernels)
+and after. Before axis_common.entry guarded the imports, the early ones ended with a
+KeyboardInterrupt traceback and a death by the signal (status -2).
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+
+import pytest
+
+from ros_helpers import REPO_ROOT, resolve_executable
+
+pytestmark = pytest.mark.graph
+
+#: the imports after whose end the SIGINT comes (Python's own PYTHONPROFILEIMPORTTIME lines
+#: say when each import ends): the guard's own module, then the heavy ones still going on
+MARKERS = {
+    "plant_node": ("axis_common.entry", "rclpy", "numpy"),
+    "simulate": ("axis_common.entry", "numpy", "axis_offline.closed_loop"),
+    "simulate.sh": ("numpy", "axis_offline.closed_loop"),
+    "launch.sh": ("numpy", "rclpy"),
+}
+
+
+def _command(kind: str, out: str) -> list[str]:
+    if kind == "plant_node":  # a node waiting for its peers after its imports
+        return [resolve_executable("hydraulic_plant", "plant_node")]
+    if kind == "simulate":
+        return [resolve_executable("axis_offline", "simulate"), "--duration", "20",
+                "--out", out]
+    if kind == "simulate.sh":
+        return ["bash", str(REPO_ROOT / "scripts" / "simulate.sh"), "--duration", "20",
+                "--out", out]
+    return ["bash", str(REPO_ROOT / "scripts" / "launch.sh"), "--duration", "5",
+            "--no-record", "--out", out]
+
+
+def _interrupt_after(command: list[str], marker: str, env: dict, cwd) -> tuple[int, str]:
+    """Start ``command``, SIGINT its group once the import of ``marker`` ended: status, text
+    (without the import-time lines)."""
+    env = {**env, "PYTHONPROFILEIMPORTTIME": "1"}
+    proc = subprocess.Popen(command, env=env, cwd=cwd, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                            start_new_session=True)
+    lines = []
+    try:
+        for raw in proc.stdout:
+            line = raw.decode(errors="replace")
+            lines.append(line)
+            if line.startswith("import time:") and line.rsplit("|", 1)[-1].strip() == marker:
+                os.killpg(proc.pid, signal.SIGINT)
+                break
+        else:
+            pytest.fail(f"no import of {marker} seen: {''.join(lines)[-2000:]}")
+        lines.append(proc.communicate(timeout=60)[0].decode(errors="replace"))
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    text = "".join(line for line in "".join(lines).splitlines(keepends=True)
+                   if not line.startswith("import time:"))
+    return proc.returncode, text
+
+
+@pytest.mark.parametrize("kind", MARKERS)
+def test_a_ctrl_c_during_the_imports_is_status_130_without_a_traceback(kind, ros_env, tmp_path):
+    for marker in MARKERS[kind]:
+        code, text = _interrupt_after(_command(kind, str(tmp_path / marker)), marker, ros_env,
+                                      tmp_path)
+        assert "Traceback" not in text and "KeyboardInterrupt" not in text, (marker, text)
+        assert code == 130, (marker, code, text)
