@@ -20,7 +20,8 @@ from ros_helpers import REPO_ROOT, resolve_executable
 pytestmark = pytest.mark.graph
 
 #: the imports after whose end the SIGINT comes (Python's own PYTHONPROFILEIMPORTTIME lines
-#: say when each import ends): the guard's own module, then the heavy ones still going on
+#: say when each import by an import statement ends): the guard's own module (its handler is
+#: in place from then on, the package's entry module still running), then heavy ones
 MARKERS = {
     "plant_node": ("axis_common.entry", "rclpy", "numpy"),
     "simulate": ("axis_common.entry", "numpy", "axis_offline.closed_loop"),

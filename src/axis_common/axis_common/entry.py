@@ -2,23 +2,25 @@
 
 A program's imports (rclpy, numpy, numba, the kernels) take up to about a second, and a
 SIGINT then raised KeyboardInterrupt inside some module's import: its traceback printed and
-the process died by the signal. Every executable starts through this module instead, so a
-KeyboardInterrupt that reaches it (one during the imports; a program's ``main`` handles
-SIGINT itself from then on) ends the process at once with status 130 (128 + SIGINT, as a
-shell reports it) and nothing printed:
+the process died by the signal. Every executable starts through this module instead:
 
 * the console scripts (``ros2 run``): each package's ``entry`` module names its executables
   with :func:`guarded`;
-* the scripts: ``python -m axis_common.entry MODULE [ARG ...]`` runs MODULE as ``python -m
-  MODULE [ARG ...]`` would.
+* the scripts: ``python -m axis_common.entry MODULE [ARG ...]`` runs ``MODULE.main()`` with
+  ``sys.argv`` as ``python -m MODULE [ARG ...]`` would give it.
 
-Only the standard library is imported here.
+From this module's import on, until the program's ``main`` starts, a SIGINT ends the process
+at once with status 130 (128 + SIGINT, as a shell reports it) and nothing printed (its
+handler, installed at import: so import this module from entry points only; a SIGINT that
+was ignored, as in a shell's background job, stays ignored). ``main`` then gets Python's
+usual KeyboardInterrupt, and one that it lets escape ends the process the same way. Only the
+standard library is imported here.
 """
 from __future__ import annotations
 
 import importlib
 import os
-import runpy
+import signal
 import sys
 from typing import Callable, NoReturn
 
@@ -28,9 +30,26 @@ __all__ = ["guarded", "run_module", "EXIT_INTERRUPTED"]
 EXIT_INTERRUPTED = 130
 
 
-def _interrupted() -> NoReturn:
+def _interrupted(*_signal) -> NoReturn:
     sys.stderr.flush()
     os._exit(EXIT_INTERRUPTED)  # modules may be half imported: no interpreter teardown
+
+
+if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+    signal.signal(signal.SIGINT, _interrupted)
+
+
+def _start(module_name: str, function: str, as_script: bool = False):
+    try:
+        module = importlib.import_module(module_name)
+        run = getattr(module, function)
+        if as_script:
+            sys.argv[0] = module.__file__  # what ``python -m MODULE`` puts there
+        if signal.getsignal(signal.SIGINT) is _interrupted:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+        return run()
+    except KeyboardInterrupt:
+        _interrupted()
 
 
 def guarded(target: str) -> Callable[[], object]:
@@ -38,22 +57,17 @@ def guarded(target: str) -> Callable[[], object]:
     module_name, _, function = target.partition(":")
 
     def main():
-        try:
-            return getattr(importlib.import_module(module_name), function)()
-        except KeyboardInterrupt:
-            _interrupted()
+        return _start(module_name, function)
 
     main.__qualname__ = main.__name__ = function
-    main.__doc__ = f"Run {target}; a Ctrl-C it does not handle: status 130, no traceback."
+    main.__doc__ = f"Run {target}; a Ctrl-C before or out of it: status 130, no traceback."
     return main
 
 
-def run_module(module_name: str) -> None:
-    """``python -m module_name`` (``sys.argv[0]`` its file), the same guard."""
-    try:
-        runpy.run_module(module_name, run_name="__main__", alter_sys=True)
-    except KeyboardInterrupt:
-        _interrupted()
+def run_module(module_name: str) -> NoReturn:
+    """``python -m module_name``'s run of its ``main()``, the same guard; exits with its
+    status."""
+    sys.exit(_start(module_name, "main", as_script=True))
 
 
 if __name__ == "__main__":
