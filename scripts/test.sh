@@ -70,8 +70,18 @@ fi
 # this machine, phase 1 took 285 s on 3 workers (CPU 96 % busy) against 299 s on 2
 workers=3
 status=0
+# Fast DDS's shared-memory files of processes that died without closing them (the fault tests
+# SIGKILL nodes on purpose) stay in /dev/shm, in RAM, until removed: Fast DDS's own
+# `fastdds shm clean` removes those whose owner is gone, before each phase
+clean_shm() {
+    if command -v fastdds > /dev/null 2>&1; then
+        fastdds shm clean 2>&1 | tr '\n' ' ' | sed 's/^/test.sh: /; s/ *$/\n/'
+    fi
+}
+clean_shm
 echo "test.sh: phase 1 of 2: the tests that measure no timing, on $workers workers"
 "$PYTHON" -m pytest test/ -q --durations=15 -m "not serial" -n "$workers" --dist loadfile || status=$?
+clean_shm
 echo "test.sh: phase 2 of 2: the serial tests (realtime runs, timed fault injection), one at a time"
 "$PYTHON" -m pytest test/ -q --durations=15 -m serial || { rc=$?; [ "$status" = 0 ] && status=$rc; }
 exit "$status"
