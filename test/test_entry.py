@@ -77,3 +77,29 @@ def test_a_ctrl_c_during_the_imports_is_status_130_without_a_traceback(kind, ros
                                       tmp_path)
         assert "Traceback" not in text and "KeyboardInterrupt" not in text, (marker, text)
         assert code == 130, (marker, code, text)
+
+
+@pytest.mark.parametrize("tool,args", [("param.sh", ["get", "/axis/nobody", "x"]),
+                                       ("lifecycle.sh", ["get", "/axis/nobody"])])
+def test_a_ctrl_c_of_a_tool_waiting_for_a_node_is_status_130_and_quiet(tool, args, ros_env,
+                                                                      tmp_path):
+    """param.sh / lifecycle.sh waiting for a node that is not there: Ctrl-C ends them at once
+    with 130 and nothing printed, not after their timeout."""
+    env = {**ros_env, "AXIS_GRAPH_AGENT": "off"}
+    proc = subprocess.Popen(["bash", str(REPO_ROOT / "scripts" / tool), *args, "--timeout", "30"],
+                            env=env, cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                            start_new_session=True)
+    try:
+        time.sleep(3.0)  # imports done, waiting for the node's services
+        assert proc.poll() is None, proc.communicate()[0]
+        t0 = time.monotonic()
+        os.killpg(proc.pid, signal.SIGINT)
+        text = proc.communicate(timeout=30)[0].decode(errors="replace")
+        took = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert (proc.returncode, text) == (130, ""), (proc.returncode, text)
+    assert took < 10.0, took  # not the 30 s timeout
