@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
+import sys
 import time
 
 import pytest
@@ -103,3 +104,39 @@ def test_a_ctrl_c_of_a_tool_waiting_for_a_node_is_status_130_and_quiet(tool, arg
             proc.wait()
     assert (proc.returncode, text) == (130, ""), (proc.returncode, text)
     assert took < 10.0, took  # not the 30 s timeout
+
+
+def test_a_ctrl_c_after_main_returned_keeps_its_status(tmp_path, ros_env):
+    """A program whose main has returned 3 and whose exit still works (an atexit handler of 3
+    s, as a Dask cluster's closing): the first SIGINT then is ignored, status 3, nothing
+    printed (Python raised KeyboardInterrupt in the handler: a traceback; a study.sh SIGINTed
+    just as it finished died by the signal, status -2, in a clean-clone run); a second SIGINT
+    ends it at once with 130."""
+    (tmp_path / "late_exit.py").write_text(
+        "import atexit, sys, time\n"
+        "def main():\n"
+        "    atexit.register(time.sleep, 3.0)\n"
+        "    print('main returned', flush=True)\n"
+        "    return 3\n")
+    env = {**ros_env, "PYTHONPATH": f"{tmp_path}:{ros_env.get('PYTHONPATH', '')}"}
+    for sigints in (1, 2):
+        proc = subprocess.Popen([sys.executable, "-m", "axis_common.entry", "late_exit"], env=env,
+                                cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                start_new_session=True)
+        try:
+            assert proc.stdout.readline() == b"main returned\n"
+            time.sleep(0.5)  # in the atexit handler
+            for _ in range(sigints):
+                os.killpg(proc.pid, signal.SIGINT)
+                time.sleep(0.2)
+            t0 = time.monotonic()
+            text = proc.communicate(timeout=30)[0].decode(errors="replace")
+            took = time.monotonic() - t0
+        finally:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+        assert text == "", (sigints, text)
+        assert proc.returncode == (3 if sigints == 1 else 130), (sigints, proc.returncode)
+        if sigints == 2:
+            assert took < 1.5, took  # not the rest of the 3 s

@@ -233,10 +233,11 @@ def _journal_rows(out: Path) -> int:
 
 
 def test_sigint_inside_a_chunk_keeps_its_finished_runs(tmp_path):
-    """One chunk of all 44 runs (some 6 s of work), two lanes at a time (``--threads 1``):
-    SIGINT 2 s after the journal is opened."""
+    """One chunk of all 44 runs of 120 s, two lanes at a time
+    (``--threads 1``): SIGINT 2 s after the journal is opened. (With runs of 40 s a clean-clone
+    run did all 44 in 1.9 s: the SIGINT came as the study ended, not inside the chunk.)"""
     spec = tmp_path / "spec.yaml"
-    spec.write_text(STUDY_SPEC.format(duration=40.0, draws=21))
+    spec.write_text(STUDY_SPEC.format(duration=120.0, draws=21))
     common = ["--no-progress", "--no-figures", "--spec", spec, "--chunk", "1000", "--threads",
               "1"]
     reference = _start("study_cli", *common, "--out", tmp_path / "whole", cwd=tmp_path)

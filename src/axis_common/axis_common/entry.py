@@ -13,7 +13,8 @@ From this module's import on, until the program's ``main`` starts, a SIGINT ends
 at once with status 130 (128 + SIGINT, as a shell reports it) and nothing printed (its
 handler, installed at import: so import this module from entry points only; a SIGINT that
 was ignored, as in a shell's background job, stays ignored). ``main`` then gets Python's
-usual KeyboardInterrupt, and one that it lets escape ends the process the same way. Only the
+usual KeyboardInterrupt, and one that it lets escape ends the process the same way. Once
+``main`` has returned, the first SIGINT is ignored (:func:`_finishing`). Only the
 standard library is imported here.
 """
 from __future__ import annotations
@@ -35,7 +36,18 @@ def _interrupted(*_signal) -> NoReturn:
     os._exit(EXIT_INTERRUPTED)  # modules may be half imported: no interpreter teardown
 
 
-if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+def _finishing(*_signal) -> None:
+    """SIGINT once ``main`` has returned: its work is done and its status decided, so the first
+    Ctrl-C in the interpreter's exit (atexit work, a Dask cluster closing) is ignored instead of
+    raising there (a traceback, a death by the signal: status -2); a second one ends at once."""
+    if _finishing.seen:
+        _interrupted()
+    _finishing.seen = True
+
+
+_finishing.seen = False
+_GUARDING = signal.getsignal(signal.SIGINT) is signal.default_int_handler
+if _GUARDING:
     signal.signal(signal.SIGINT, _interrupted)
 
 
@@ -47,7 +59,11 @@ def _start(module_name: str, function: str, as_script: bool = False):
             sys.argv[0] = module.__file__  # what ``python -m MODULE`` puts there
         if signal.getsignal(signal.SIGINT) is _interrupted:
             signal.signal(signal.SIGINT, signal.default_int_handler)
-        return run()
+        try:
+            return run()
+        finally:
+            if _GUARDING:
+                signal.signal(signal.SIGINT, _finishing)
     except KeyboardInterrupt:
         _interrupted()
 
