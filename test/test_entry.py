@@ -8,6 +8,7 @@ KeyboardInterrupt traceback and a death by the signal (status -2).
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -44,15 +45,26 @@ def _command(kind: str, out: str) -> list[str]:
             "--no-record", "--out", out]
 
 
-def _interrupt_after(command: list[str], marker: str, env: dict, cwd) -> tuple[int, str]:
-    """Start ``command``, SIGINT its group once the import of ``marker`` ended: status, text
-    (without the import-time lines)."""
-    env = {**env, "PYTHONPROFILEIMPORTTIME": "1"}
+@contextlib.contextmanager
+def _group(command: list[str], env: dict, cwd):
+    """``command`` in a process group of its own (a terminal's foreground job), output in one
+    pipe; SIGKILLed on the way out if still running."""
     proc = subprocess.Popen(command, env=env, cwd=cwd, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                             start_new_session=True)
-    lines = []
     try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
+def _interrupt_after(command: list[str], marker: str, env: dict, cwd) -> tuple[int, str]:
+    """Start ``command``, SIGINT its group once the import of ``marker`` ended: status, text
+    (without the import-time lines)."""
+    lines = []
+    with _group(command, {**env, "PYTHONPROFILEIMPORTTIME": "1"}, cwd) as proc:
         for raw in proc.stdout:
             line = raw.decode(errors="replace")
             lines.append(line)
@@ -62,10 +74,6 @@ def _interrupt_after(command: list[str], marker: str, env: dict, cwd) -> tuple[i
         else:
             pytest.fail(f"no import of {marker} seen: {''.join(lines)[-2000:]}")
         lines.append(proc.communicate(timeout=60)[0].decode(errors="replace"))
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
     text = "".join(line for line in "".join(lines).splitlines(keepends=True)
                    if not line.startswith("import time:"))
     return proc.returncode, text
@@ -87,21 +95,14 @@ def test_a_ctrl_c_of_a_tool_waiting_for_a_node_is_status_130_and_quiet(tool, arg
     """param.sh / lifecycle.sh waiting for a node that is not there: Ctrl-C ends them at once
     with 130 and nothing printed, not after their timeout."""
     env = {**ros_env, "AXIS_GRAPH_AGENT": "off"}
-    proc = subprocess.Popen(["bash", str(REPO_ROOT / "scripts" / tool), *args, "--timeout", "30"],
-                            env=env, cwd=tmp_path, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                            start_new_session=True)
-    try:
+    command = ["bash", str(REPO_ROOT / "scripts" / tool), *args, "--timeout", "30"]
+    with _group(command, env, tmp_path) as proc:
         time.sleep(3.0)  # imports done, waiting for the node's services
         assert proc.poll() is None, proc.communicate()[0]
         t0 = time.monotonic()
         os.killpg(proc.pid, signal.SIGINT)
         text = proc.communicate(timeout=30)[0].decode(errors="replace")
         took = time.monotonic() - t0
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
     assert (proc.returncode, text) == (130, ""), (proc.returncode, text)
     assert took < 10.0, took  # not the 30 s timeout
 
@@ -120,10 +121,8 @@ def test_a_ctrl_c_after_main_returned_keeps_its_status(tmp_path, ros_env):
         "    return 3\n")
     env = {**ros_env, "PYTHONPATH": f"{tmp_path}:{ros_env.get('PYTHONPATH', '')}"}
     for sigints in (1, 2):
-        proc = subprocess.Popen([sys.executable, "-m", "axis_common.entry", "late_exit"], env=env,
-                                cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                start_new_session=True)
-        try:
+        with _group([sys.executable, "-m", "axis_common.entry", "late_exit"], env,
+                    tmp_path) as proc:
             assert proc.stdout.readline() == b"main returned\n"
             time.sleep(0.5)  # in the atexit handler
             for _ in range(sigints):
@@ -132,10 +131,6 @@ def test_a_ctrl_c_after_main_returned_keeps_its_status(tmp_path, ros_env):
             t0 = time.monotonic()
             text = proc.communicate(timeout=30)[0].decode(errors="replace")
             took = time.monotonic() - t0
-        finally:
-            if proc.poll() is None:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
         assert text == "", (sigints, text)
         assert proc.returncode == (3 if sigints == 1 else 130), (sigints, proc.returncode)
         if sigints == 2:
