@@ -25,19 +25,25 @@ def lanes(loop, Wn):
     X = X0.copy(); S = np.zeros(L); acc = np.zeros(L)
     t = time.perf_counter()
     for b in range(0, L, Wn):
-        Pb = np.ascontiguousarray(P[:, b:b + Wn]).ravel(); Xb = np.ascontiguousarray(X[:, b:b + Wn]).ravel()
-        Gb = np.ascontiguousarray(G[:, b:b + Wn]).ravel(); Sb = S[b:b + Wn].copy(); ab = acc[b:b + Wn].copy()
+        Pb = np.ascontiguousarray(P[:, b:b + Wn]).ravel()
+        Xb = np.ascontiguousarray(X[:, b:b + Wn]).ravel()
+        Gb = np.ascontiguousarray(G[:, b:b + Wn]).ravel()
+        Sb, ab = S[b:b + Wn].copy(), acc[b:b + Wn].copy()
         loop(Pb, Xb, Gb, Sb, R, RD, RDD, n, p[0], int(p[1]), ab)
         X[:, b:b + Wn] = Xb.reshape(5, Wn); acc[b:b + Wn] = ab
     return time.perf_counter() - t, X, acc
 for loop, Wn in ((loop_w, W), (loop_1, 1)):  # compile
-    Pb = np.ascontiguousarray(P[:, :Wn]).ravel(); Xb = np.ascontiguousarray(X0[:, :Wn]).ravel()
-    loop(Pb, Xb, np.ascontiguousarray(G[:, :Wn]).ravel(), np.zeros(Wn), R, RD, RDD, 10, p[0], int(p[1]), np.zeros(Wn))
+    Pb = np.ascontiguousarray(P[:, :Wn]).ravel()
+    Xb = np.ascontiguousarray(X0[:, :Wn]).ravel()
+    Gb = np.ascontiguousarray(G[:, :Wn]).ravel()
+    loop(Pb, Xb, Gb, np.zeros(Wn), R, RD, RDD, 10, p[0], int(p[1]), np.zeros(Wn))
 tw, Xw, aw = lanes(loop_w, W)
 t1, X1, a1 = lanes(loop_1, 1)
-print("lanes == one lane at a time, bit for bit:", np.array_equal(Xw, X1), np.array_equal(aw, a1), "faulted", Xw[4].max())
+print("lanes == one lane at a time, bit for bit:", np.array_equal(Xw, X1),
+      np.array_equal(aw, a1), "faulted", Xw[4].max())
 print("max|z1| [um] lane 0 / last: %.3f %.3f" % (aw[0] * 1e6, aw[-1] * 1e6))
 simulate(c, 0.01)
 t = time.perf_counter(); simulate(c, n * p[0], keep=False); ts = time.perf_counter() - t
-print("ns per lane-sample: closed loop in lanes (W=%d) %.0f; the same code one lane at a time %.0f; "
-      "the product's single run (simulate, PID step, %d samples) %.0f" % (W, tw / (n * L) * 1e9, t1 / (n * L) * 1e9, n, ts / n * 1e9))
+print("ns per lane-sample: closed loop in lanes (W=%d) %.0f; the same code one lane at a time "
+      "%.0f; the product's single run (simulate, PID step, %d samples) %.0f"
+      % (W, tw / (n * L) * 1e9, t1 / (n * L) * 1e9, n, ts / n * 1e9))

@@ -141,7 +141,8 @@ def _experiment(args) -> int:
         argv = experiment_argv(args)
     except ParamError as exc:
         return fail(PROG, str(exc))
-    child = subprocess.Popen([sys.executable, "-m", "axis_common.entry", "axis_runtime.launcher", *argv])
+    child = subprocess.Popen([sys.executable, "-m", "axis_common.entry", "axis_runtime.launcher",
+                              *argv])
     forward = lambda signum, _frame: child.send_signal(signum)  # noqa: E731
     old = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
