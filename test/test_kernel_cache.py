@@ -57,7 +57,7 @@ def test_an_edit_of_a_callee_in_another_module_is_not_run_from_a_stale_cache(tmp
     before = _predict(pkgs)  # compiled and cached
     physics = pkgs / "axis_common" / "physics.py"
     text = physics.read_text()
-    edited = text.replace("+ f) * p[_INV_M]", "+ f) * (2.0 * p[_INV_M])", 1)
+    edited = text.replace("+ f) * inv_m", "+ f) * (2.0 * inv_m)", 1)
     assert edited != text
     physics.write_text(edited)  # the plant's Eq. (1) edited; predictor.py untouched
     after = _predict(pkgs)

@@ -17,10 +17,11 @@ from typing import Mapping
 import numpy as np
 from axis_common.jit import njit
 from axis_common import physics_real, stroke
+from axis_common.vmath import vexp, vsin, vsincos, vtanh
 from axis_common.physics_params import initial_pressures
 
 __all__ = ["GUARD", "PLANT_VECTOR", "PROFILE_ORDER", "pack", "plant_step", "profile_values", "derivatives",
-           "true_theta", "true_theta_rows", "OK", "LIMIT_BASE", "BAD_INPUT", "END_STOP_1", "END_STOP_2", "NON_FINITE",
+           "true_theta", "true_theta_rows", "rates", "OK", "LIMIT_BASE", "BAD_INPUT", "END_STOP_1", "END_STOP_2", "NON_FINITE",
            "REAL_VECTOR", "REAL", "AXIS_STATE", "initial_state", "axis_step", "axis_rates",
            "valve_flows", "contact_force", "bulk_modulus_at", "supply_capacity", "stiffest_rate"]
 
@@ -121,7 +122,7 @@ def _sine(p, i, t, j, s_j):
     same arguments of the same function)."""
     if p[j + 1] != 0.0 and p[i + 2] == p[j + 2] and p[i + 3] == p[j + 3]:
         return s_j
-    return math.sin(p[i + 2] * t + p[i + 3])
+    return vsin(p[i + 2] * t + p[i + 3])
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -138,7 +139,7 @@ def profile_values(p, t):
     phase)`` each. A sine is computed once per distinct ``(w, phase)`` among neighbours (the
     Table 1 profiles share three frequencies) and not at all for zero amplitudes."""
     i1, i2, i3, i4, i5, i6, i7 = _P0, _P0 + 4, _P0 + 8, _P0 + 12, _P0 + 16, _P0 + 20, _P0 + 24
-    s1 = math.sin(p[i1 + 2] * t + p[i1 + 3]) if p[i1 + 1] != 0.0 else 0.0
+    s1 = vsin(p[i1 + 2] * t + p[i1 + 3]) if p[i1 + 1] != 0.0 else 0.0
     s2 = _sine(p, i2, t, i1, s1) if p[i2 + 1] != 0.0 else 0.0
     s3 = _sine(p, i3, t, i2, s2) if p[i3 + 1] != 0.0 else 0.0
     s4 = _sine(p, i4, t, i3, s3) if p[i4 + 1] != 0.0 else 0.0
@@ -158,8 +159,7 @@ def _phase(p, i, t, j, s_j, c_j):
         return 0.0, 1.0
     if p[j + 1] != 0.0 and p[i + 2] == p[j + 2] and p[i + 3] == p[j + 3]:
         return s_j, c_j
-    x = p[i + 2] * t + p[i + 3]
-    return math.sin(x), math.cos(x)
+    return vsincos(p[i + 2] * t + p[i + 3])
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -167,7 +167,7 @@ def _phases(p, t):
     """The phases of the seven profiles at ``t``: ``(sines, cosines)``, two 7-tuples."""
     i1, i2, i3, i4, i5, i6, i7 = _P0, _P0 + 4, _P0 + 8, _P0 + 12, _P0 + 16, _P0 + 20, _P0 + 24
     x1 = p[i1 + 2] * t + p[i1 + 3]
-    s1, c1 = (math.sin(x1), math.cos(x1)) if p[i1 + 1] != 0.0 else (0.0, 1.0)
+    s1, c1 = vsincos(x1) if p[i1 + 1] != 0.0 else (0.0, 1.0)
     s2, c2 = _phase(p, i2, t, i1, s1, c1)
     s3, c3 = _phase(p, i3, t, i2, s2, c2)
     s4, c4 = _phase(p, i4, t, i3, s3, c3)
@@ -207,28 +207,34 @@ def _profiles_of(p, sines):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _rhs(p, y, v, P1, P2, kq_u, u_nonneg, prof):
-    """``(y', v', P1', P2')`` of Eqs. (1)-(3); ``kq_u = k_q u``, ``u_nonneg = u >= 0``."""
-    a1, a2, a3, f, Ct, D1, D2 = prof
-    A, beta = p[_A], p[_BETA]
-    Ps, Pr = p[_PS], p[_PR]
+def rates(A, beta, Ps, Pr, c1, c2, c3, inv_m, V01, V02, y, v, P1, P2, kq_u, u_nonneg, a1, a2,
+          a3, f, Ct, D1, D2):
+    """``(y', v', P1', P2')`` of Eqs. (1)-(3) from scalars only (the plant's parameters, the
+    state, ``kq_u = k_q u``, ``u_nonneg = u >= 0``, the profile values): the one implementation
+    of the ideal axis's right-hand side, in :func:`plant_step` and across lanes
+    (:mod:`axis_common.physics_lanes`); selects, no branches."""
     dP = P1 - P2
     # Eq. (1): load dynamics
-    dv = (A * dP - a1 * v - a2 * math.tanh(p[_C1] * v)
-          - a3 * (math.tanh(p[_C2] * v) - math.tanh(p[_C3] * v)) + f) * p[_INV_M]
+    dv = (A * dP - a1 * v - a2 * vtanh(c1 * v)
+          - a3 * (vtanh(c2 * v) - vtanh(c3 * v)) + f) * inv_m
     # Eqs. (3)-(4): valve flows, branch fixed by sg(u) over the sample
-    if u_nonneg:
-        q1 = kq_u * math.sqrt(abs(Ps - P1))
-        q2 = kq_u * math.sqrt(abs(P2 - Pr))
-    else:
-        q1 = kq_u * math.sqrt(abs(P1 - Pr))
-        q2 = kq_u * math.sqrt(abs(Ps - P2))
+    q1 = kq_u * math.sqrt(abs(Ps - P1) if u_nonneg else abs(P1 - Pr))
+    q2 = kq_u * math.sqrt(abs(P2 - Pr) if u_nonneg else abs(Ps - P2))
     # Eq. (2): chamber pressures; -Ct (P2 - P1) == +Ct (P1 - P2) exactly in IEEE arithmetic
     Av = A * v
     leak = Ct * dP
-    dP1 = beta * (-Av - leak + D1 + q1) / (p[_V01] + A * y)
-    dP2 = beta * (Av + leak + D2 - q2) / (p[_V02] - A * y)
+    dP1 = beta * (-Av - leak + D1 + q1) / (V01 + A * y)
+    dP2 = beta * (Av + leak + D2 - q2) / (V02 - A * y)
     return v, dv, dP1, dP2
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _rhs(p, y, v, P1, P2, kq_u, u_nonneg, prof):
+    """:func:`rates` with the parameters of the packed vector ``p`` and the profile values
+    ``prof``."""
+    a1, a2, a3, f, Ct, D1, D2 = prof
+    return rates(p[_A], p[_BETA], p[_PS], p[_PR], p[_C1], p[_C2], p[_C3], p[_INV_M], p[_V01],
+                 p[_V02], y, v, P1, P2, kq_u, u_nonneg, a1, a2, a3, f, Ct, D1, D2)
 
 
 @njit(cache=True, error_model="numpy")
@@ -360,7 +366,7 @@ def bulk_modulus_at(p, P):
     if p[_AIR] == 0.0:
         return beta
     P = P if P > p[_PV] else p[_PV]
-    x = p[_AIR] * _ATM / P * math.exp((P - _ATM) / beta)
+    x = p[_AIR] * _ATM / P * vexp((P - _ATM) / beta)
     return beta * (1.0 + x) / (1.0 + x * beta / P)
 
 
@@ -408,8 +414,8 @@ def _real_rhs(p, z, u, prof, dz):
     A = p[_A]
     dP = P1 - P2
     dz[0] = v
-    dz[1] = (A * dP - a1 * v - a2 * math.tanh(p[_C1] * v)
-             - a3 * (math.tanh(p[_C2] * v) - math.tanh(p[_C3] * v)) + f
+    dz[1] = (A * dP - a1 * v - a2 * vtanh(p[_C1] * v)
+             - a3 * (vtanh(p[_C2] * v) - vtanh(p[_C3] * v)) + f
              + contact_force(p, y, v)) * p[_INV_M]
     Av, leak = A * v, Ct * dP
     _chamber(p, z, 2, _VC1, -Av - leak + D1 + q1, p[_V01] + A * y, dz)

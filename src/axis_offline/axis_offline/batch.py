@@ -32,13 +32,16 @@ from .closed_loop import (ACC, CONTROLLER_FAULT, OK, PLANT_FAULT, closed_loop, l
                           new_accumulator, new_ring, steady_start)
 from axis_runtime.config import RunConfig
 from ppc_controller.law_dispatch import kernel_code
+from .lanes import advance_blocks, blocks_of, lane_diagnostics, lane_runs
 from .metrics import METRIC_KEYS
 
-__all__ = ["Lane", "prepare", "run_batch", "STATUS_NAMES", "BatchInterrupted", "BLOCK_S",
+__all__ = ["ENGINES", "Lane", "prepare", "run_batch", "STATUS_NAMES", "BatchInterrupted", "BLOCK_S",
            "LANES_PER_THREAD"]
 
 #: loop status -> the per-run table's ``status``
 STATUS_NAMES = {OK: "ok", PLANT_FAULT: "plant_fault", CONTROLLER_FAULT: "controller_fault"}
+#: the engines of :func:`run_batch`
+ENGINES = ("lanes", "scalar")
 #: wall time [s] one block of samples aims at: how soon a Ctrl-C is noticed
 BLOCK_S = 0.1
 #: lanes advanced at once per thread (a lane that finishes makes room for the next)
@@ -80,16 +83,20 @@ def prepare(config: RunConfig) -> Lane:
 
 
 def run_batch(configs: Iterable[RunConfig], duration: float, steady_window: float = 10.0,
-              threads: int | None = None) -> list[dict]:
+              threads: int | None = None, engine: str = "lanes") -> list[dict]:
     """Run every configuration for ``duration`` [s]; one result dict per configuration, in order.
 
     Each dict holds ``status`` (``ok``, ``plant_fault``, ``controller_fault``), ``fault_time``
     [s] and ``fault_cause`` (None when ok), ``samples`` computed, ``metrics`` (the keys of
     :data:`axis_offline.metrics.METRIC_KEYS`, as ``simulate.sh`` writes them) and
     ``bound_violations`` (samples with a clamped chi_i; 0 for a law without). ``threads``:
-    lanes computed at once (default: numba's, the number of cores). A KeyboardInterrupt
+    lanes computed at once (default: numba's, the number of cores). ``engine``: ``lanes``
+    (the runs :mod:`axis_offline.lanes` takes in SIMD blocks, the others one at a time) or
+    ``scalar`` (every run one at a time); the same results bit for bit. A KeyboardInterrupt
     between two blocks becomes :class:`BatchInterrupted` with the finished lanes' results.
     """
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {', '.join(ENGINES)}, not {engine!r}")
     lanes = [prepare(c) for c in configs]
     results: dict[int, dict] = {}
     by_law: dict[type, list[int]] = {}
@@ -103,7 +110,7 @@ def run_batch(configs: Iterable[RunConfig], duration: float, steady_window: floa
         for law_cls, members in by_law.items():
             group = _Group(law_cls, [lanes[i] for i in members], duration, steady_window)
             try:
-                group.run(width)
+                group.run(width, engine)
             finally:
                 results.update({members[j]: r for j, r in group.finished().items()})
     except KeyboardInterrupt as exc:
@@ -162,13 +169,39 @@ class _Group:
         self.K = np.zeros(n, dtype=np.int64)
         self.layout = lane_layout(law_cls)
         self.code = kernel_code(law_cls)
+        self.kept = lane_diagnostics(law_cls)
 
     def done(self, i: int) -> bool:
         return self.K[i] >= self.samples[i] or int(self.status[i, 1]) != OK
 
-    def run(self, width: int) -> None:
-        """Advance every lane to its end, ``width`` lanes at a time."""
-        waiting = [i for i in range(len(self.lanes)) if not self.done(i)][::-1]
+    def run(self, width: int, engine: str = "lanes") -> None:
+        """Advance every lane to its end: with ``engine`` ``lanes`` the runs of
+        :func:`~axis_offline.lanes.lane_runs` (a law with a lane kernel) in blocks of SIMD
+        lanes, the others ``width`` at a time."""
+        simd = []
+        if engine == "lanes" and self.kept is not None:
+            ok = lane_runs(self.PV, self.SV, self.RING, self.PRED, self.VS, self.CV)
+            simd = [i for i in range(len(self.lanes)) if ok[i]]
+        self._run_blocks(simd)
+        chosen = set(simd)
+        self._run_scalar([i for i in range(len(self.lanes)) if i not in chosen], width)
+
+    def _run_blocks(self, members: list[int]) -> None:
+        block = _FIRST_BLOCK // 10
+        chi_index, viol_index = self.layout
+        active = [i for i in members if not self.done(i)]
+        while active:
+            start = time.perf_counter()
+            advance_blocks(blocks_of(active), block, self.K, self.PV, self.RV, self.GV, self.LS,
+                           self.X, self.RING, self.DIAG, self.samples, self.T, self.steady,
+                           self.acc, self.status, self.fault, chi_index, viol_index,
+                           self.kept)
+            spent = time.perf_counter() - start
+            block = int(min(max(block * BLOCK_S / max(spent, 1e-6), 10), 4 * block, 10**7))
+            active = [i for i in active if not self.done(i)]
+
+    def _run_scalar(self, members: list[int], width: int) -> None:
+        waiting = [i for i in members if not self.done(i)][::-1]
         active: list[int] = []
         block = _FIRST_BLOCK
         chi_index, viol_index = self.layout

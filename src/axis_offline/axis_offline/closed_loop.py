@@ -26,7 +26,8 @@ from ppc_controller.law_dispatch import law_step
 # these names to numba dispatchers before anything compiles
 njit = jit.njit
 
-__all__ = ["ACC", "ROW_HEAD", "closed_loop", "lane_layout", "steady_start", "new_accumulator", "new_ring", "OK",
+__all__ = ["ACC", "ROW_HEAD", "closed_loop", "lane_layout", "steady_start", "new_accumulator", "new_ring",
+           "accumulate", "OK",
            "PLANT_FAULT", "CONTROLLER_FAULT", "RING_APPLIED", "RING_FIFO"]
 
 #: loop status: all samples done, the plant stopped (plant kernel code returned), the law
@@ -93,7 +94,10 @@ def new_accumulator(lanes: int = 1) -> np.ndarray:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _accumulate(acc, k, t, z1, u, diag, chi_index, steady_k0):
+def accumulate(acc, k, t, z1, u, diag, chi_index, steady_k0):
+    """Sample ``k`` at ``t`` into the accumulator ``acc`` (:data:`ACC`): the tracking error
+    ``z1``, the command ``u``, the bound ratios ``diag[chi_index]`` (the batch engine's lanes
+    share it: :mod:`axis_offline.lanes`)."""
     acc[_N] += 1.0
     au = abs(u)
     # max/min propagate NaN as numpy's reductions do
@@ -185,7 +189,7 @@ def closed_loop(law_code, pv, sv, rv, gv, ls, x, ss, ring, pred, vs, cv, k0, k1,
             row[0], row[1], row[2], row[3] = t, r, r_dot, r_ddot
             row[4], row[5], row[6], row[7] = y, v, p1, p2
             row[8:] = diag
-        _accumulate(acc, k, t, y - r, u, diag, chi_index, steady_k0)
+        accumulate(acc, k, t, y - r, u, diag, chi_index, steady_k0)
         if viol_index >= 0:
             acc[_VIOL] = diag[viol_index]
         if d > 0:  # FIFO: apply the command of sample k - d

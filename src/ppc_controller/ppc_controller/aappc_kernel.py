@@ -15,12 +15,13 @@ import math
 from typing import Mapping
 
 from axis_common.jit import njit
+from axis_common.vmath import vexp, vtanh
 from axis_common.paramspec import ParamSpec, less_than
 from .law import LawTable, derived, law_input, packed, param
 
 __all__ = ["AAPPC_TABLE", "AAPPC_PARAMS", "AAPPCGains", "DEFAULT_TUNED", "PAPER_THETA_HAT0",
            "PAPER_GAMMA", "THETA_MEANING", "THETA_UNITS", "GAINS", "STATE", "FAULT_SIZE",
-           "CHI_CLAMP", "aappc_step"]
+           "CHI_CLAMP", "aappc_step", "transformed", "robust_term", "command_filter"]
 
 BIG = 1e30
 #: |chi_i| a violated bound is clamped to with bound_policy = clamp
@@ -316,7 +317,7 @@ _TH, _A1F, _A2F, _E1P, _E2P, _STARTED, _VIOL, _COUNTED = 0, 6, 7, 8, 9, 10, 11, 
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _transformed(prescribed, clamp, z, phi, dphi):
+def transformed(prescribed, clamp, z, phi, dphi):
     """``(x_i, b_i, B_i, B_i', status)`` (docs/CONTROLLER.md, interpretation 1) for one error:
     status 0 inside its bound; 1 a violated bound, 2 a non-finite ratio (a fault: NaNs
     returned); 3 with clamp, chi_i clamped (to be counted). Scalars in and out: a kernel helper
@@ -334,7 +335,7 @@ def _transformed(prescribed, clamp, z, phi, dphi):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _bound_status(s, fault, t, index, status, chi, z, phi):
-    """Act on a non-zero status of :func:`_transformed`: a fault recorded (True: the law
+    """Act on a non-zero status of :func:`transformed`: a fault recorded (True: the law
     stops), a clamped sample counted once per instant. Called only then: each array argument
     of an inlined call costs a reference count where it is called."""
     if status == 3:
@@ -350,29 +351,29 @@ def _bound_status(s, fault, t, index, status, chi, z, phi):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _robust(x, delta, bound, b, h):
+def robust_term(x, delta, bound, b, h):
     """``-x delta^2 / (x delta tanh(x/h) + B b h)``: Eqs. (24), (30); with ``B b = 1`` the
     robust term of filter (13)."""
-    return -x * delta * delta / (x * delta * math.tanh(x / h) + bound * b * h)
+    return -x * delta * delta / (x * delta * vtanh(x / h) + bound * b * h)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _filter(implicit, ts, alpha, previous_eps, started, alpha_f, gain, robust_gain, h):
+def command_filter(implicit, ts, alpha, previous_eps, started, alpha_f, gain, robust_gain, h):
     """Command filter (13) of stage i: ``(alpha_i, eps_i, alpha_if', alpha_if)``, alpha_i less
     the previous sample's eps_i ``previous_eps`` (0 without ``previous_sample``);
     alpha_if(0) = alpha_i(0) at sample 0. Backward Euler (``implicit``): alpha_if of this
     sample is updated from this sample's alpha_i first, ``(alpha_if + T (omega_i alpha_i +
     robust)) / (1 + T omega_i)`` with the robust term of the previous sample's eps_i
     (explicit), so alpha_if' is its increment over the sample just ended; forward Euler
-    updates it after the sample (end of the step). Scalars only (see :func:`_transformed`)."""
+    updates it after the sample (end of the step). Scalars only (see :func:`transformed`)."""
     alpha -= previous_eps
     if not started:
         alpha_f = alpha
     elif implicit:
-        robust = _robust(alpha_f - alpha, robust_gain, 1.0, 1.0, h)
+        robust = robust_term(alpha_f - alpha, robust_gain, 1.0, 1.0, h)
         alpha_f = (alpha_f + ts * (gain * alpha + robust)) / (1.0 + ts * gain)
     eps = alpha_f - alpha
-    return alpha, eps, -gain * eps + _robust(eps, robust_gain, 1.0, 1.0, h), alpha_f
+    return alpha, eps, -gain * eps + robust_term(eps, robust_gain, 1.0, 1.0, h), alpha_f
 
 
 @njit(cache=True, error_model="numpy")
@@ -384,7 +385,7 @@ def aappc_step(g, s, d, fault, t, y, v, p1, p2, r, r_dot, r_ddot):
     prescribed, clamp = g[_PRESCRIBED] != 0.0, g[_CLAMP] != 0.0
     implicit, ts = g[_IMPLICIT] != 0.0, g[_TS]
     # Eq. (15) prescribed performance functions and h(t)
-    e = math.exp(g[_MINUS_C] * t)
+    e = vexp(g[_MINUS_C] * t)
     phi1 = g[_D1] * e + g[_F1]
     phi2 = g[_D2] * e + g[_F2]
     phi3 = g[_D3] * e + g[_F3]
@@ -392,37 +393,37 @@ def aappc_step(g, s, d, fault, t, y, v, p1, p2, r, r_dot, r_ddot):
     zeta3 = g[_AREA] * (p1 - p2) / m
     # Eq. (12), (16): z_1; x_i, b_i, bound B_i and B_i'
     z1 = y - r
-    x1, b1, bound1, bound1_dot, status = _transformed(prescribed, clamp, z1, phi1, g[_CD1] * e)
+    x1, b1, bound1, bound1_dot, status = transformed(prescribed, clamp, z1, phi1, g[_CD1] * e)
     if status != 0 and _bound_status(s, fault, t, 1.0, status, x1, z1, phi1):
         return math.nan
     scale1 = bound1 if scale_z else 1.0  # gain_scaling
     # Eq. (19): alpha_1
     alpha1 = r_dot + x1 * bound1_dot - g[_WK1] * b1 * x1 * scale1
-    alpha1, eps1, da1f, s[_A1F] = _filter(implicit, ts, alpha1, s[_E1P] if use_eps else 0.0,
+    alpha1, eps1, da1f, s[_A1F] = command_filter(implicit, ts, alpha1, s[_E1P] if use_eps else 0.0,
                                           started, s[_A1F], g[_FG1], g[_FR1], h)
     # Eq. (12), (16): z_2
     z2 = v - s[_A1F]
-    x2, b2, bound2, bound2_dot, status = _transformed(prescribed, clamp, z2, phi2, g[_CD2] * e)
+    x2, b2, bound2, bound2_dot, status = transformed(prescribed, clamp, z2, phi2, g[_CD2] * e)
     if status != 0 and _bound_status(s, fault, t, 2.0, status, x2, z2, phi2):
         return math.nan
     # Eq. (11): H_1 (regressor of theta_1..theta_4)
     h11 = v / m
-    h12 = math.tanh(g[_C1] * v) / m
-    h13 = (math.tanh(g[_C2] * v) - math.tanh(g[_C3] * v)) / m
+    h12 = vtanh(g[_C1] * v) / m
+    h13 = (vtanh(g[_C2] * v) - vtanh(g[_C3] * v)) / m
     if not started and g[_TH4_STATE] != 0.0:  # load_estimate_start = first_state
         s[3] = min(max(zeta3 - (s[0] * h11 + s[1] * h12 + s[2] * h13), g[_TMIN + 3]), g[_TMAX + 3])
     th1, th2, th3, th4, th5, th6 = s[0], s[1], s[2], s[3], s[4], s[5]
     th_h1 = th1 * h11 + th2 * h12 + th3 * h13 + th4
-    alpha2s = _robust(x2, g[_RG2], bound2, b2, h)  # Eq. (24)
+    alpha2s = robust_term(x2, g[_RG2], bound2, b2, h)  # Eq. (24)
     scale2 = bound2 if scale_z else 1.0
     # Eq. (23): alpha_2
     alpha2 = (th_h1 + da1f + x2 * bound2_dot - g[_WK2] * b2 * x2 * scale2
               - bound2 * bound2 * x1 * b2 / (bound1 * b1) + alpha2s)
-    alpha2, eps2, da2f, s[_A2F] = _filter(implicit, ts, alpha2, s[_E2P] if use_eps else 0.0,
+    alpha2, eps2, da2f, s[_A2F] = command_filter(implicit, ts, alpha2, s[_E2P] if use_eps else 0.0,
                                           started, s[_A2F], g[_FG2], g[_FR2], h)
     # z_3
     z3 = zeta3 - s[_A2F]
-    x3, b3, bound3, bound3_dot, status = _transformed(prescribed, clamp, z3, phi3, g[_CD3] * e)
+    x3, b3, bound3, bound3_dot, status = transformed(prescribed, clamp, z3, phi3, g[_CD3] * e)
     if status != 0 and _bound_status(s, fault, t, 3.0, status, x3, z3, phi3):
         return math.nan
     # Eq. (9): G_2, G_3 with the controller's model volumes V_1, V_2
@@ -433,7 +434,7 @@ def aappc_step(g, s, d, fault, t, y, v, p1, p2, r, r_dot, r_ddot):
     g2 = g[_BA2] * inv_v * v / m
     g3 = g[_BETA] * inv_v * zeta3
     th_h2 = th5 * g3 + th6  # H_2 = [0,0,0,0,G_3,1], Eq. (11)
-    u_s = _robust(x3, g[_RG3], bound3, b3, h)  # Eq. (30)
+    u_s = robust_term(x3, g[_RG3], bound3, b3, h)  # Eq. (30)
     scale3 = bound3 if scale_z else 1.0
     # Eq. (29): numerator; u = numerator / G_1
     num = (g2 + th_h2 + da2f + x3 * bound3_dot - g[_WK3] * b3 * x3 * scale3 + u_s
@@ -469,7 +470,7 @@ def aappc_step(g, s, d, fault, t, y, v, p1, p2, r, r_dot, r_ddot):
     s[5] = th6 - g[_TG6] * (w3 + leak * th6)
     for j in range(6):  # projection onto [theta_min_j, theta_max_j]
         s[j] = min(max(s[j], g[_TMIN + j]), g[_TMAX + j])
-    # Eq. (13): filters, forward Euler (backward Euler: updated in _filter)
+    # Eq. (13): filters, forward Euler (backward Euler: updated in command_filter)
     if not implicit:
         s[_A1F] += ts * da1f
         s[_A2F] += ts * da2f

@@ -25,7 +25,7 @@ import numpy as np
 from axis_common.jit import njit
 from axis_common.paramspec import ParamSpec
 
-__all__ = ["VALVE_COMPENSATION_SPECS", "VALVE_COMPENSATION_VECTOR", "pack", "compensate",
+__all__ = ["VALVE_COMPENSATION_SPECS", "VALVE_COMPENSATION_VECTOR", "pack", "compensate", "compensating",
            "ValveCompensation", "predicted_with"]
 
 VALVE_COMPENSATION_SPECS = (
@@ -70,10 +70,16 @@ def pack(values: Mapping[str, object]) -> np.ndarray:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def compensating(cv):
+    """Whether ``cv`` is on (else :func:`compensate` returns the law's command unchanged)."""
+    return cv[_ON] != 0.0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def compensate(cv, u):
     """The command [V] to send for the law's command ``u`` [V] of this sample (``u`` itself
     when off); advances the running state of ``cv``."""
-    if cv[_ON] == 0.0:
+    if not compensating(cv):
         return u
     if cv[_STARTED] == 0.0:  # the first command: as if held before (no step from 0 V)
         cv[_STARTED], cv[_U1], cv[_U2] = 1.0, u, u

@@ -16,7 +16,7 @@ from axis_common.paramspec import ParamSpec
 
 __all__ = ["VELOCITY_SPECS", "VELOCITY_SOURCES", "OBSERVER_MODELS", "ESTIMATOR_VECTOR",
            "ESTIMATOR_STATE", "pack", "initial_state", "estimate", "discretise", "pack_source",
-           "repack_source", "law_state"]
+           "repack_source", "law_state", "estimating"]
 
 VELOCITY_SOURCES = ("measured", "estimated")
 OBSERVER_MODELS = ("pressure", "luenberger", "kinematic")
@@ -203,6 +203,13 @@ def warm_up(vs: np.ndarray, kernel=None) -> None:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def estimating(vs):
+    """Whether the source ``vs`` estimates the velocity (else :func:`law_state` passes the
+    measured state on unchanged)."""
+    return vs[0] != 0.0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def law_state(vs, y_m, v_m, P1_m, P2_m):
     """The state the law gets from the measured one: ``(y, v, P1, P2)`` with ``v`` the
     measured velocity or the estimate (the observer starts at the first measured position, at
@@ -210,7 +217,7 @@ def law_state(vs, y_m, v_m, P1_m, P2_m):
     models as a known force, i.e. as a pressure difference ``F(v_hat) / A`` taken off
     ``P1 - P2``, so that their switch at a velocity reversal is not left to the lumped
     disturbance. One call per sample, in order."""
-    if vs[0] == 0.0:
+    if not estimating(vs):
         return y_m, v_m, P1_m, P2_m
     es = vs[_ES:]
     if es[_STARTED] == 0.0:
