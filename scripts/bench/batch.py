@@ -8,8 +8,9 @@ Figures (each the median of ``--repeats`` where it is cheap to repeat):
 
 1. the single-run simulator, ``simulate()`` of a 40 s AAPPC step run in this process;
 2. the batch engine, ``run_batch()`` of ``--runs`` runs of ``--duration`` s (AAPPC, step,
-   every lane its own load mass, bulk modulus and load force), and the ratio against
-   ``--runs`` x the single run of (1) measured in the same process;
+   every lane its own load mass, bulk modulus and load force), in SIMD lanes (the default)
+   and with every run one at a time (``engine="scalar"``), each against ``--runs`` x the
+   single run of (1) measured in the same process, and whether both gave the same results;
 3. ``scripts/simulate.sh --duration 40`` with its outputs, as a whole process, against the
    same command for one sample (``--duration 0.0005``: the process start-up, imports and
    loading the compiled kernels), and the difference;
@@ -60,15 +61,15 @@ def _lane_configs(runs: int) -> list:
     return out
 
 
-def _batch(runs: int, duration: float) -> tuple[float, int]:
+def _batch(runs: int, duration: float, engine: str) -> tuple[float, int, list]:
     from axis_offline.batch import run_batch
 
     configs = _lane_configs(runs)
-    run_batch(configs[:2], 0.01)  # load the compiled kernels
+    run_batch(configs[:2], 0.01, engine=engine)  # load the compiled kernels
     start = time.perf_counter()
-    results = run_batch(configs, duration)
+    results = run_batch(configs, duration, engine=engine)
     wall = time.perf_counter() - start
-    return wall, sum(r["status"] != "ok" for r in results)
+    return wall, sum(r["status"] != "ok" for r in results), results
 
 
 def _process(cmd: list[str]) -> tuple[float, int]:
@@ -127,12 +128,16 @@ def main(argv=None) -> int:
     single = _single(40.0, args.repeats)
     print(f"1. single-run simulator, 40 s AAPPC step: {single:.3f} s "
           f"({80000 / single / 1e3:.0f} k samples/s)")
-    wall, faults = _batch(args.runs, args.duration)
     per_run_single = single * args.duration / 40.0
-    print(f"2. batch engine, {args.runs} runs of {args.duration:g} s: {wall:.1f} s wall "
-          f"({wall / args.runs * 1e3:.1f} ms per run, {faults} faulted); "
-          f"{args.runs} x single = {args.runs * per_run_single:.1f} s, ratio "
-          f"{args.runs * per_run_single / wall:.2f}x")
+    walls, results = {}, {}
+    for engine in ("lanes", "scalar"):
+        walls[engine], faults, results[engine] = _batch(args.runs, args.duration, engine)
+        print(f"2. batch engine ({engine}), {args.runs} runs of {args.duration:g} s: "
+              f"{walls[engine]:.1f} s wall ({walls[engine] / args.runs * 1e3:.1f} ms per run, "
+              f"{faults} faulted); {args.runs} x single = {args.runs * per_run_single:.1f} s, "
+              f"ratio {args.runs * per_run_single / walls[engine]:.2f}x")
+    print(f"   lanes against scalar: {walls['scalar'] / walls['lanes']:.2f}x faster; results "
+          f"{'identical' if results['lanes'] == results['scalar'] else 'DIFFERENT'}")
     if not args.skip_cli:
         full, start = _simulate_cli(args.repeats)
         print(f"3. simulate.sh --duration 40 with outputs: {full:.2f} s; one sample (start-up, "

@@ -58,7 +58,8 @@ def main() -> int:
         ValveCompensation(law_values)(0.1)
         for sets in ([], front):
             simulate(resolve(controller=name, sets=sets), 0.01)
-    run_batch([resolve(sets=front)], 0.01)
+    run_batch([resolve(sets=front)], 0.01)  # one at a time
+    run_batch([resolve()], 0.01)  # in SIMD lanes (axis_offline.lanes)
     print(f"warm_kernels: every kernel compiled or loaded in {time.perf_counter() - t0:.1f} s",
           flush=True)
     # every entry kernel of the nodes and of the single run has been called once: their

@@ -18,9 +18,14 @@ import time
 from pathlib import Path
 
 from axis_common.paramspec import ParamError
+from axis_common.physics_lanes import LANES
 from axis_runtime.cli import Parser, fail, whole
 
 from .stopping import catch_signals, exit_status, signal_name, unwritable
+
+#: runs per task: two blocks of the batch engine's SIMD lanes (a chunk of fewer runs leaves
+#: lanes idle, and with one block a core)
+DEFAULT_CHUNK = 2 * LANES
 
 __all__ = ["main", "run_chunk", "make_row", "build_parser"]
 
@@ -41,8 +46,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="start a local Dask cluster of N worker processes (localhost only)")
     where.add_argument("--scheduler", metavar="ADDRESS",
                        help="use the running Dask cluster at tcp://HOST:PORT")
-    parser.add_argument("--chunk", type=whole, default=32, metavar="RUNS",
-                        help="runs per task (default 32)")
+    parser.add_argument("--chunk", type=whole, default=DEFAULT_CHUNK, metavar="RUNS",
+                        help=f"runs per task (default {DEFAULT_CHUNK}: two blocks of the batch "
+                        "engine's SIMD lanes, one per core here)")
     parser.add_argument("--threads", type=whole, default=None, metavar="N",
                         help="lanes computed at once per process (default: every core here, "
                         "1 per Dask worker)")
