@@ -13,7 +13,7 @@ The forms are Cephes' (S. L. Moshier, *Methods and Programs for Mathematical Fun
   ``1 + 2 r P(r^2) / (Q(r^2) - r P(r^2))``, times ``2^n`` built from a table; ``x``
   clamped to [-708, 709] (no overflow to inf, no subnormals);
 - ``tanh``: ``x + x^3 P(x^2)/Q(x^2)`` below ``|x| = 0.625``, ``1 - 2/(e^{2|x|} + 1)`` above
-  (``|x|`` clamped at 22, where ``tanh`` is 1 in double precision); NaN stays NaN;
+  (``|x|`` clamped at 20: ``tanh`` rounds to 1 from 19.1 on); NaN stays NaN;
 - ``sin``/``cos``: reduction by ``pi/4`` in three parts (exact for ``|x| < 2^30``), the two
   minimax polynomials on [-pi/4, pi/4] and the octant's selection.
 
@@ -47,9 +47,8 @@ _LN2_LO = 1.42860682030941723212e-6
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def vexp(x):
-    """``e^x`` (``x`` clamped to [-708, 709]; NaN gives NaN)."""
-    x = 709.0 if x > 709.0 else (-708.0 if x < -708.0 else x)
+def _exp_reduced(x):
+    """``(e^r, n)`` with ``x = n ln 2 + r``, ``|r| <= ln 2 / 2`` (Cephes' Pade form)."""
     n = math.floor(x * _LOG2E + 0.5)
     r = x - n * _LN2_HI
     r = r - n * _LN2_LO
@@ -58,10 +57,26 @@ def vexp(x):
               + 9.99999999999999999910e-1)
     q = (((3.00198505138664455042e-6 * rr + 2.52448340349684104192e-3) * rr
           + 2.27265548208155028766e-1) * rr + 2.00000000000000000009e0)
-    e = 1.0 + 2.0 * (px / (q - px))
+    return 1.0 + 2.0 * (px / (q - px)), n
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def vexp(x):
+    """``e^x`` (``x`` clamped to [-708, 709]; NaN gives NaN)."""
+    x = 709.0 if x > 709.0 else (-708.0 if x < -708.0 else x)
+    e, n = _exp_reduced(x)
     # a NaN x: n is NaN, its integer conversion arbitrary, e is NaN and so is the product
     n = 0.0 if n != n else n
     return e * _POW2[np.int64(n) + 1022]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _exp_tanh(x):
+    """``e^x`` for ``0 <= x <= 40`` (:func:`vtanh`'s range): ``2^n`` as the integer ``1 << n``
+    converted (exact), no table (a table lookup is a gather across lanes: a third of the
+    plant step's time when every ``tanh`` did one)."""
+    e, n = _exp_reduced(x)
+    return e * float(np.int64(1) << np.int64(n))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -73,7 +88,7 @@ def vtanh(x):
                           - 1.61468768441708447952e3)
                          / (((z + 1.12811678491632931402e2) * z + 2.23548839060100448583e3) * z
                             + 4.84406305325125486048e3))
-    big = 1.0 - 2.0 / (vexp(2.0 * (22.0 if a > 22.0 else a)) + 1.0)
+    big = 1.0 - 2.0 / (_exp_tanh(2.0 * (20.0 if a > 20.0 else a)) + 1.0)
     big = big if x >= 0.0 else -big
     return big if a >= 0.625 else small  # NaN: small (NaN)
 

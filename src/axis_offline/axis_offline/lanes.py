@@ -97,8 +97,10 @@ def _advance_plain(slots, block, K, PV, RV, GV, LS, X, RING, DIAG, samples, samp
             load_lane(P, XB, l, PV[i], X[i, 0], X[i, 1], X[i, 2], X[i, 3])
             load_law(G, S, l, GV[i], LS[i])
             CODE[l], loaded[l] = 0.0, True
+    shared = _one_reference(slots, loaded, K, RV, sample_time)
     for s in range(block):
-        if _references(slots, K, RV, samples, sample_time, STATUS, CODE, LIVE, TK, R, RD) == 0:
+        if _references(slots, K, RV, samples, sample_time, STATUS, CODE, LIVE, TK, R, RD,
+                       shared) == 0:
             break
         aappc_lanes(G, S, D, F, LIVE, TK, XB, R, RD, U)
         for l in range(LANES):
@@ -115,10 +117,30 @@ def _advance_plain(slots, block, K, PV, RV, GV, LS, X, RING, DIAG, samples, samp
 
 
 @jit.njit(cache=True, error_model="numpy")
-def _references(slots, K, RV, samples, sample_time, STATUS, CODE, LIVE, TK, R, RD):
+def _one_reference(slots, loaded, K, RV, sample_time):
+    """Whether the loaded lanes share one reference: the same vector, sample time and sample
+    (then they stay at one sample: a lane only ever parks)."""
+    first = -1
+    for l in range(LANES):
+        if not loaded[l]:
+            continue
+        i = slots[l]
+        if first < 0:
+            first = i
+        elif (K[i] != K[first] or sample_time[i] != sample_time[first]
+              or not np.array_equal(RV[i], RV[first])):
+            return False
+    return True
+
+
+@jit.njit(cache=True, error_model="numpy")
+def _references(slots, K, RV, samples, sample_time, STATUS, CODE, LIVE, TK, R, RD, shared):
     """Each live lane's sample instant and reference (a lane at its last sample parks,
-    finished); the number of lanes live."""
+    finished); computed once for the block when ``shared`` (:func:`_one_reference`: the same
+    function of the same arguments); the number of lanes live."""
     live = 0
+    done = False
+    r = r_dot = 0.0
     for l in range(LANES):
         LIVE[l] = False
         if CODE[l] != 0.0:
@@ -130,7 +152,10 @@ def _references(slots, K, RV, samples, sample_time, STATUS, CODE, LIVE, TK, R, R
             STATUS[i, 0], STATUS[i, 1] = k, OK
             continue
         TK[l] = k * sample_time[i]
-        R[l], RD[l], _ = reference_eval(RV[i], TK[l])
+        if not (shared and done):
+            r, r_dot, _ = reference_eval(RV[i], TK[l])
+            done = True
+        R[l], RD[l] = r, r_dot
         LIVE[l] = True
         live += 1
     return live
