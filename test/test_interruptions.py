@@ -233,11 +233,14 @@ def _journal_rows(out: Path) -> int:
 
 
 def test_sigint_inside_a_chunk_keeps_its_finished_runs(tmp_path):
-    """One chunk of all 44 runs of 120 s, two lanes at a time
-    (``--threads 1``): SIGINT 2 s after the journal is opened. (With runs of 40 s a clean-clone
-    run did all 44 in 1.9 s: the SIGINT came as the study ended, not inside the chunk.)"""
+    """One chunk of all 44 runs of 120 s, PID (its runs go one at a time, two lanes at a time
+    with ``--threads 1``, so they finish one after the other; AAPPC's go in SIMD blocks of 64
+    that finish together: a SIGINT inside the block keeps none of them): SIGINT 2 s after the
+    journal is opened. (With runs of 40 s a clean-clone run did all 44 in 1.9 s: the SIGINT
+    came as the study ended, not inside the chunk.)"""
     spec = tmp_path / "spec.yaml"
-    spec.write_text(STUDY_SPEC.format(duration=120.0, draws=21))
+    spec.write_text(STUDY_SPEC.format(duration=120.0, draws=43).replace(
+        "  aappc: {controller_type: aappc}\n", ""))
     common = ["--no-progress", "--no-figures", "--spec", spec, "--chunk", "1000", "--threads",
               "1"]
     reference = _start("study_cli", *common, "--out", tmp_path / "whole", cwd=tmp_path)

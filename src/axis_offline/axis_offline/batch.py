@@ -32,7 +32,8 @@ from .closed_loop import (ACC, CONTROLLER_FAULT, OK, PLANT_FAULT, closed_loop, l
                           new_accumulator, new_ring, steady_start)
 from axis_runtime.config import RunConfig
 from ppc_controller.law_dispatch import kernel_code
-from .lanes import advance_blocks, blocks_of, lane_diagnostics, lane_runs
+from axis_common.physics_lanes import LANES
+from .lanes import advance_blocks, blocks_of, lane_law, lane_runs
 from .metrics import METRIC_KEYS
 
 __all__ = ["ENGINES", "Lane", "prepare", "run_batch", "STATUS_NAMES", "BatchInterrupted", "BLOCK_S",
@@ -169,7 +170,7 @@ class _Group:
         self.K = np.zeros(n, dtype=np.int64)
         self.layout = lane_layout(law_cls)
         self.code = kernel_code(law_cls)
-        self.kept = lane_diagnostics(law_cls)
+        self.lane_law = lane_law(law_cls)
 
     def done(self, i: int) -> bool:
         return self.K[i] >= self.samples[i] or int(self.status[i, 1]) != OK
@@ -179,23 +180,28 @@ class _Group:
         :func:`~axis_offline.lanes.lane_runs` (a law with a lane kernel) in blocks of SIMD
         lanes, the others ``width`` at a time."""
         simd = []
-        if engine == "lanes" and self.kept is not None:
+        if engine == "lanes" and self.lane_law:
             ok = lane_runs(self.PV, self.SV, self.RING, self.PRED, self.VS, self.CV)
             simd = [i for i in range(len(self.lanes)) if ok[i]]
-        self._run_blocks(simd)
+        self._run_blocks(simd, numba.get_num_threads())
         chosen = set(simd)
         self._run_scalar([i for i in range(len(self.lanes)) if i not in chosen], width)
 
-    def _run_blocks(self, members: list[int]) -> None:
+    def _run_blocks(self, members: list[int], blocks: int) -> None:
+        """``members`` in SIMD blocks, ``blocks`` at a time (one per thread), a lane that
+        finishes making room for the next run (so runs finish a block at a time, not all at
+        the end; a Ctrl-C keeps them)."""
         block = _FIRST_BLOCK // 10
         chi_index, viol_index = self.layout
-        active = [i for i in members if not self.done(i)]
-        while active:
+        waiting = [i for i in members if not self.done(i)][::-1]
+        active: list[int] = []
+        while waiting or active:
+            while waiting and len(active) < blocks * LANES:
+                active.append(waiting.pop())
             start = time.perf_counter()
             advance_blocks(blocks_of(active), block, self.K, self.PV, self.RV, self.GV, self.LS,
-                           self.X, self.RING, self.DIAG, self.samples, self.T, self.steady,
-                           self.acc, self.status, self.fault, chi_index, viol_index,
-                           self.kept)
+                           self.X, self.RING, self.samples, self.T, self.steady, self.acc,
+                           self.status, self.fault, chi_index, viol_index)
             spent = time.perf_counter() - start
             block = int(min(max(block * BLOCK_S / max(spent, 1e-6), 10), 4 * block, 10**7))
             active = [i for i in active if not self.done(i)]

@@ -27,7 +27,7 @@ from ppc_controller.law_dispatch import law_step
 njit = jit.njit
 
 __all__ = ["ACC", "ROW_HEAD", "closed_loop", "lane_layout", "steady_start", "new_accumulator", "new_ring",
-           "accumulate", "OK",
+           "accumulate", "every_sample", "bound_ratio", "steady_sample", "OK",
            "PLANT_FAULT", "CONTROLLER_FAULT", "RING_APPLIED", "RING_FIFO"]
 
 #: loop status: all samples done, the plant stopped (plant kernel code returned), the law
@@ -94,37 +94,57 @@ def new_accumulator(lanes: int = 1) -> np.ndarray:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _larger(value, held):
+    """``max`` that propagates NaN as numpy's reductions do."""
+    return value if not value <= held else held
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def every_sample(n, maxu, umax, umin, u):
+    """The accumulator entries every sample updates: ``(samples, max|u|, u_max, u_min)``."""
+    return (n + 1.0, _larger(abs(u), maxu), _larger(u, umax),
+            u if not u >= umin else umin)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def bound_ratio(held, exit_time, c, t, first):
+    """``(max |chi_i|, first_phi1_exit_time)`` after ``|chi_i| = c`` at ``t`` (the exit time
+    of the first ratio only)."""
+    exit_time = t if (first and c >= 1.0 and math.isnan(exit_time)) else exit_time
+    return _larger(c, held), exit_time
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def steady_sample(ns, maxe, sume, sume2, wmean, wm2, maxus, maxdu, lastu, z1, u):
+    """The steady window's entries after a sample inside it: ``(steady_samples, max|z1|,
+    sum|z1|, sum z1^2, running mean and M2 of |z1| (Welford: the std without the cancellation
+    of mean(e^2) - mean(e)^2), max|u|, max|du|, last u)``."""
+    e = abs(z1)
+    ns += 1.0
+    delta = e - wmean
+    wmean += delta / ns
+    wm2 += delta * (e - wmean)
+    maxdu = _larger(abs(u - lastu), maxdu) if not math.isnan(lastu) else maxdu
+    return (ns, _larger(e, maxe), sume + e, sume2 + z1 * z1, wmean, wm2,
+            _larger(abs(u), maxus), maxdu, u)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def accumulate(acc, k, t, z1, u, diag, chi_index, steady_k0):
     """Sample ``k`` at ``t`` into the accumulator ``acc`` (:data:`ACC`): the tracking error
-    ``z1``, the command ``u``, the bound ratios ``diag[chi_index]`` (the batch engine's lanes
-    share it: :mod:`axis_offline.lanes`)."""
-    acc[_N] += 1.0
-    au = abs(u)
-    # max/min propagate NaN as numpy's reductions do
-    acc[_MAXU] = au if not au <= acc[_MAXU] else acc[_MAXU]
-    acc[_UMAX] = u if not u <= acc[_UMAX] else acc[_UMAX]
-    acc[_UMIN] = u if not u >= acc[_UMIN] else acc[_UMIN]
+    ``z1``, the command ``u``, the bound ratios ``diag[chi_index]``. Through the scalar helpers
+    :func:`every_sample`, :func:`bound_ratio`, :func:`steady_sample`, which the batch engine's
+    lanes call too (:mod:`axis_offline.lanes`)."""
+    acc[_N], acc[_MAXU], acc[_UMAX], acc[_UMIN] = every_sample(
+        acc[_N], acc[_MAXU], acc[_UMAX], acc[_UMIN], u)
     for i in range(chi_index.size):
-        c = abs(diag[chi_index[i]])
-        acc[_CHI + i] = c if not c <= acc[_CHI + i] else acc[_CHI + i]
-        if i == 0 and c >= 1.0 and math.isnan(acc[_EXIT]):
-            acc[_EXIT] = t
+        acc[_CHI + i], acc[_EXIT] = bound_ratio(acc[_CHI + i], acc[_EXIT],
+                                                abs(diag[chi_index[i]]), t, i == 0)
     if k >= steady_k0:
-        e = abs(z1)
-        acc[_NS] += 1.0
-        acc[_MAXE] = e if not e <= acc[_MAXE] else acc[_MAXE]
-        acc[_SUME] += e
-        acc[_SUME2] += z1 * z1
-        # Welford's update of mean and M2 of |z1| (the std without the cancellation of
-        # mean(e^2) - mean(e)^2)
-        delta = e - acc[_WMEAN]
-        acc[_WMEAN] += delta / acc[_NS]
-        acc[_WM2] += delta * (e - acc[_WMEAN])
-        acc[_MAXUS] = au if not au <= acc[_MAXUS] else acc[_MAXUS]
-        if not math.isnan(acc[_LASTU]):
-            du = abs(u - acc[_LASTU])
-            acc[_MAXDU] = du if not du <= acc[_MAXDU] else acc[_MAXDU]
-        acc[_LASTU] = u
+        (acc[_NS], acc[_MAXE], acc[_SUME], acc[_SUME2], acc[_WMEAN], acc[_WM2], acc[_MAXUS],
+         acc[_MAXDU], acc[_LASTU]) = steady_sample(
+            acc[_NS], acc[_MAXE], acc[_SUME], acc[_SUME2], acc[_WMEAN], acc[_WM2], acc[_MAXUS],
+            acc[_MAXDU], acc[_LASTU], z1, u)
 
 
 @njit(cache=True, error_model="numpy")

@@ -1,10 +1,12 @@
 """The batch engine's lanes: blocks of runs advanced together, the plant and the law in SIMD code.
 
-Main entries: :func:`lane_runs` (which runs go in blocks), :func:`lane_diagnostics`,
+Main entries: :func:`lane_runs` and :func:`lane_law` (which runs go in blocks),
 :func:`blocks_of`, :func:`advance_blocks` (every block of lanes a given number of samples
 further). Per sample: each lane's reference, lane after lane (the scalar kernel); the law
-across the lanes (:func:`ppc_controller.aappc_lanes.aappc_lanes`); each lane's fault check,
-accumulators and safety guard (the scalar kernels); the plants across the lanes
+across the lanes (:func:`ppc_controller.aappc_lanes.aappc_lanes`); each lane's fault check;
+the metrics accumulators across the lanes (the scalar helpers of
+:func:`axis_offline.closed_loop.accumulate`); each lane's safety guard (the scalar kernel);
+the plants across the lanes
 (:func:`axis_common.physics_lanes.plant_lanes`): the order of
 :func:`axis_offline.closed_loop.closed_loop`, so each lane equals its single run bit for bit
 (test/test_lanes.py). A run goes in a block when its axis is the paper's ideal one, its law is
@@ -27,24 +29,29 @@ from ppc_controller.aappc_lanes import DIAG_KEPT, aappc_lanes, law_block, load_l
 from ppc_controller.valve_compensation import compensating
 from ppc_controller.velocity import estimating
 from reference_gen.kernel import reference_eval
-from .closed_loop import ACC, CONTROLLER_FAULT, OK, PLANT_FAULT, RING_APPLIED, accumulate
+from .closed_loop import (ACC, CONTROLLER_FAULT, OK, PLANT_FAULT, RING_APPLIED, bound_ratio,
+                          every_sample, steady_sample)
 
-__all__ = ["lane_runs", "lane_diagnostics", "advance_blocks", "blocks_of"]
+__all__ = ["lane_runs", "lane_law", "advance_blocks", "blocks_of"]
 
 _NP = len(PLANT_VECTOR)
 _GUARD_END = GUARD + len(GUARD_VECTOR)
 _HOLD = GUARD + GUARD_VECTOR.index("stroke.limit_action")
-_VIOL, _LIMITS = ACC.index("bound_violations"), ACC.index("limit_samples")
+(_N, _NS, _MAXE, _SUME, _SUME2, _MAXU, _UMAX, _UMIN, _MAXUS, _MAXDU, _LASTU, _CHI, _CHI2,
+ _CHI3, _EXIT, _VIOL, _WMEAN, _WM2, _LIMITS) = (ACC.index(n) for n in (
+    "samples", "steady_samples", "max_abs_z1", "sum_abs_z1", "sum_z1_sq", "max_abs_u", "u_max",
+    "u_min", "max_abs_u_steady", "max_abs_du_steady", "last_u_steady", "max_abs_chi1",
+    "max_abs_chi2", "max_abs_chi3", "first_phi1_exit_time", "bound_violations",
+    "running_mean_abs_z1", "running_m2_abs_z1", "limit_samples"))
+_NA = len(ACC)
 
 
-def lane_diagnostics(law_cls: type) -> np.ndarray:
-    """The positions in ``law_cls.DIAGNOSTICS`` of the diagnostics the law's lane kernel keeps
-    (:data:`ppc_controller.aappc_lanes.DIAG_KEPT`) when its kernel is AAPPC's (AAPPC, AAC);
-    None for a law without a lane kernel (its runs go one at a time)."""
-    if getattr(law_cls.KERNEL, "py_func", None) is not aappc_step.py_func:
-        return None
-    names = [name for name, _ in law_cls.DIAGNOSTICS]
-    return np.array([names.index(name) for name in DIAG_KEPT], dtype=np.int64)
+def lane_law(law_cls: type) -> bool:
+    """Whether ``law_cls`` has a lane kernel: AAPPC's kernel (AAPPC, AAC), its bound ratios the
+    first of :data:`ppc_controller.aappc_lanes.DIAG_KEPT` (the lanes read them there); a law
+    without one has its runs go one at a time."""
+    return (getattr(law_cls.KERNEL, "py_func", None) is aappc_step.py_func
+            and tuple(law_cls.BOUND_RATIOS) == DIAG_KEPT[:len(law_cls.BOUND_RATIOS)])
 
 
 @jit.njit(cache=True, error_model="numpy")
@@ -69,44 +76,47 @@ def blocks_of(members: list[int]) -> np.ndarray:
 
 
 @jit.njit(cache=True, error_model="numpy", parallel=True)
-def advance_blocks(SLOTS, block, K, PV, RV, GV, LS, X, RING, DIAG, samples, sample_time,
-                   steady_k0, ACC_, STATUS, FAULT, chi_index, viol_index, kept):
+def advance_blocks(SLOTS, block, K, PV, RV, GV, LS, X, RING, samples, sample_time, steady_k0,
+                   ACC_, STATUS, FAULT, chi_index, viol_index):
     """Every block of run indices in ``SLOTS`` (-1: an empty lane; every run one of
     :func:`lane_runs`, its law AAPPC or AAC), each from its sample ``K[i]`` on, at most
     ``block`` samples; the arguments as ``axis_offline.batch``'s scalar advance takes them,
-    ``STATUS[i] = (k_done, status, plant_code, fault_time)``; ``kept``:
-    :func:`lane_diagnostics`."""
+    ``STATUS[i] = (k_done, status, plant_code, fault_time)``."""
     for b in prange(SLOTS.shape[0]):
-        _advance_plain(SLOTS[b], block, K, PV, RV, GV, LS, X, RING, DIAG, samples, sample_time,
-                       steady_k0, ACC_, STATUS, FAULT, chi_index, viol_index, kept)
+        _advance_plain(SLOTS[b], block, K, PV, RV, GV, LS, X, RING, samples, sample_time,
+                       steady_k0, ACC_, STATUS, FAULT, chi_index, viol_index)
 
 
 @jit.njit(cache=True, error_model="numpy")
-def _advance_plain(slots, block, K, PV, RV, GV, LS, X, RING, DIAG, samples, sample_time,
-                   steady_k0, ACC_, STATUS, FAULT, chi_index, viol_index, kept):
+def _advance_plain(slots, block, K, PV, RV, GV, LS, X, RING, samples, sample_time, steady_k0,
+                   ACC_, STATUS, FAULT, chi_index, viol_index):
     """One block of :func:`advance_blocks`; its state in and out of the blocks of lanes."""
     P, XB = np.zeros(_NP * LANES), np.zeros(STATE_ROWS * LANES)
     G, S, D, F = law_block()
     CODE, U, TK, TF = np.full(LANES, PARKED), np.zeros(LANES), np.zeros(LANES), np.zeros(LANES)
     R, RD = np.zeros(LANES), np.zeros(LANES)
-    LIVE = np.zeros(LANES, dtype=np.bool_)
+    A = np.zeros(_NA * LANES)
+    LIVE, STEADY = np.zeros(LANES, dtype=np.bool_), np.zeros(LANES, dtype=np.bool_)
     loaded = np.zeros(LANES, dtype=np.bool_)
     for l in range(LANES):
         i = slots[l]
         if i >= 0 and K[i] < samples[i] and STATUS[i, 1] == OK:
             load_lane(P, XB, l, PV[i], X[i, 0], X[i, 1], X[i, 2], X[i, 3])
             load_law(G, S, l, GV[i], LS[i])
+            for q in range(_NA):
+                A[q * LANES + l] = ACC_[i, q]
             CODE[l], loaded[l] = 0.0, True
     shared = _one_reference(slots, loaded, K, RV, sample_time)
     for s in range(block):
-        if _references(slots, K, RV, samples, sample_time, STATUS, CODE, LIVE, TK, R, RD,
-                       shared) == 0:
+        if _references(slots, K, RV, samples, sample_time, steady_k0, STATUS, CODE, LIVE,
+                       STEADY, TK, R, RD, shared) == 0:
             break
         aappc_lanes(G, S, D, F, LIVE, TK, XB, R, RD, U)
+        _law_faults(slots, K, STATUS, CODE, LIVE, F, TK)
+        _accumulated(A, LIVE, STEADY, TK, XB, R, U, D, chi_index.size, viol_index >= 0)
         for l in range(LANES):
             if LIVE[l]:
-                _commanded(l, slots[l], K, PV, RING, DIAG, ACC_, STATUS, chi_index, viol_index,
-                           kept, steady_k0, CODE, XB, D, F, U, TK, R)
+                _guarded(l, slots[l], K, PV, RING, STATUS, CODE, XB, U, TK, A)
         plant_lanes(P, XB, U, TK, CODE, TF)
         _stepped(slots, K, STATUS, CODE, TF)
     for l in range(LANES):
@@ -114,6 +124,8 @@ def _advance_plain(slots, block, K, PV, RV, GV, LS, X, RING, DIAG, samples, samp
             i = slots[l]
             store_lane(XB, l, X[i])
             store_law(S, F, l, LS[i], FAULT[i])
+            for q in range(_NA):
+                ACC_[i, q] = A[q * LANES + l]
 
 
 @jit.njit(cache=True, error_model="numpy")
@@ -134,10 +146,12 @@ def _one_reference(slots, loaded, K, RV, sample_time):
 
 
 @jit.njit(cache=True, error_model="numpy")
-def _references(slots, K, RV, samples, sample_time, STATUS, CODE, LIVE, TK, R, RD, shared):
-    """Each live lane's sample instant and reference (a lane at its last sample parks,
-    finished); computed once for the block when ``shared`` (:func:`_one_reference`: the same
-    function of the same arguments); the number of lanes live."""
+def _references(slots, K, RV, samples, sample_time, steady_k0, STATUS, CODE, LIVE, STEADY,
+                TK, R, RD, shared):
+    """Each live lane's sample instant, whether it is in the steady window, and its reference
+    (a lane at its last sample parks, finished); computed once for the block when ``shared``
+    (:func:`_one_reference`: the same function of the same arguments); the number of lanes
+    live."""
     live = 0
     done = False
     r = r_dot = 0.0
@@ -152,6 +166,7 @@ def _references(slots, K, RV, samples, sample_time, STATUS, CODE, LIVE, TK, R, R
             STATUS[i, 0], STATUS[i, 1] = k, OK
             continue
         TK[l] = k * sample_time[i]
+        STEADY[l] = k >= steady_k0[i]
         if not (shared and done):
             r, r_dot, _ = reference_eval(RV[i], TK[l])
             done = True
@@ -161,24 +176,62 @@ def _references(slots, K, RV, samples, sample_time, STATUS, CODE, LIVE, TK, R, R
     return live
 
 
+@jit.njit(cache=True, error_model="numpy")
+def _law_faults(slots, K, STATUS, CODE, LIVE, F, TK):
+    """A lane whose law faulted stops at its sample (not counted), as the scalar loop."""
+    for l in range(LANES):
+        if LIVE[l] and F[l] != 0.0:
+            i = slots[l]
+            CODE[l], LIVE[l] = PARKED, False
+            STATUS[i, 0], STATUS[i, 1], STATUS[i, 2], STATUS[i, 3] = (
+                K[i], CONTROLLER_FAULT, 0, TK[l])
+
+
+@jit.njit(cache=True, error_model="numpy")
+def _accumulated(A, LIVE, STEADY, TK, XB, R, U, D, ratios, violations):
+    """Every live lane's sample into its accumulator (the rows of ``A``, :data:`ACC`), with the
+    scalar helpers of :func:`axis_offline.closed_loop.accumulate`: the tracking error, the law's
+    command ``U``, the first ``ratios`` bound ratios (``D``'s first rows) and, with
+    ``violations``, the law's violation count (its fourth row)."""
+    L = LANES
+    for l in range(L):
+        live, steady, u, t = LIVE[l], LIVE[l] & STEADY[l], U[l], TK[l]
+        n, maxu, umax, umin = every_sample(A[_N * L + l], A[_MAXU * L + l], A[_UMAX * L + l],
+                                           A[_UMIN * L + l], u)
+        A[_N * L + l] = n if live else A[_N * L + l]
+        A[_MAXU * L + l] = maxu if live else A[_MAXU * L + l]
+        A[_UMAX * L + l] = umax if live else A[_UMAX * L + l]
+        A[_UMIN * L + l] = umin if live else A[_UMIN * L + l]
+        exit0 = A[_EXIT * L + l]
+        c1, exit1 = bound_ratio(A[_CHI * L + l], exit0, abs(D[l]), t, True)
+        c2, _e = bound_ratio(A[_CHI2 * L + l], exit1, abs(D[L + l]), t, False)
+        c3, _e = bound_ratio(A[_CHI3 * L + l], exit1, abs(D[2 * L + l]), t, False)
+        A[_CHI * L + l] = c1 if live & (ratios > 0) else A[_CHI * L + l]
+        A[_EXIT * L + l] = exit1 if live & (ratios > 0) else exit0
+        A[_CHI2 * L + l] = c2 if live & (ratios > 1) else A[_CHI2 * L + l]
+        A[_CHI3 * L + l] = c3 if live & (ratios > 2) else A[_CHI3 * L + l]
+        A[_VIOL * L + l] = D[3 * L + l] if live & violations else A[_VIOL * L + l]
+        ns, maxe, sume, sume2, wmean, wm2, maxus, maxdu, lastu = steady_sample(
+            A[_NS * L + l], A[_MAXE * L + l], A[_SUME * L + l], A[_SUME2 * L + l],
+            A[_WMEAN * L + l], A[_WM2 * L + l], A[_MAXUS * L + l], A[_MAXDU * L + l],
+            A[_LASTU * L + l], XB[l] - R[l], u)
+        A[_NS * L + l] = ns if steady else A[_NS * L + l]
+        A[_MAXE * L + l] = maxe if steady else A[_MAXE * L + l]
+        A[_SUME * L + l] = sume if steady else A[_SUME * L + l]
+        A[_SUME2 * L + l] = sume2 if steady else A[_SUME2 * L + l]
+        A[_WMEAN * L + l] = wmean if steady else A[_WMEAN * L + l]
+        A[_WM2 * L + l] = wm2 if steady else A[_WM2 * L + l]
+        A[_MAXUS * L + l] = maxus if steady else A[_MAXUS * L + l]
+        A[_MAXDU * L + l] = maxdu if steady else A[_MAXDU * L + l]
+        A[_LASTU * L + l] = lastu if steady else A[_LASTU * L + l]
+
+
 @jit.njit(cache=True, error_model="numpy", inline="always")
-def _commanded(l, i, K, PV, RING, DIAG, ACC_, STATUS, chi_index, viol_index, kept, steady_k0,
-               CODE, XB, D, F, U, TK, R):
-    """Lane ``l`` (run ``i``) after the law: its fault, or its accumulators and the guard (the
-    command ``U[l]`` to step the plant with)."""
-    k, t = K[i], TK[l]
-    if F[l] != 0.0:
-        CODE[l] = PARKED
-        STATUS[i, 0], STATUS[i, 1], STATUS[i, 2], STATUS[i, 3] = k, CONTROLLER_FAULT, 0, t
-        return
-    diag, acc, pv = DIAG[i], ACC_[i], PV[i]
-    for q in range(kept.size):
-        diag[kept[q]] = D[q * LANES + l]
-    y, v, u = XB[l], XB[LANES + l], U[l]
-    accumulate(acc, k, t, y - R[l], u, diag, chi_index, steady_k0[i])
-    if viol_index >= 0:
-        acc[_VIOL] = diag[viol_index]
-    u, limit = guard(pv[GUARD:_GUARD_END], y, v, u)
+def _guarded(l, i, K, PV, RING, STATUS, CODE, XB, U, TK, A):
+    """Lane ``l`` (run ``i``) through the safety guard (the scalar kernel): the command
+    ``U[l]`` to step the plant with, or the run's stop at a limit."""
+    k, t, pv = K[i], TK[l], PV[i]
+    u, limit = guard(pv[GUARD:_GUARD_END], XB[l], XB[LANES + l], U[l])
     RING[i, RING_APPLIED] = 1.0 if limit == 0 else 0.0
     if limit != 0:
         if pv[_HOLD] == 0.0:
@@ -187,7 +240,7 @@ def _commanded(l, i, K, PV, RING, DIAG, ACC_, STATUS, chi_index, viol_index, kep
             STATUS[i, 0], STATUS[i, 1], STATUS[i, 2], STATUS[i, 3] = (
                 k + 1, PLANT_FAULT, LIMIT_BASE + limit, t)
             return
-        acc[_LIMITS] += 1.0
+        A[_LIMITS * LANES + l] += 1.0
     U[l] = u
 
 
