@@ -26,8 +26,8 @@ from ppc_controller.law_dispatch import law_step
 # these names to numba dispatchers before anything compiles
 njit = jit.njit
 
-__all__ = ["ACC", "ROW_HEAD", "closed_loop", "lane_layout", "steady_start", "new_accumulator", "new_ring",
-           "accumulate", "every_sample", "bound_ratio", "steady_sample", "OK",
+__all__ = ["ACC", "ROW_HEAD", "closed_loop", "lane_layout", "steady_start", "new_accumulator",
+           "new_ring", "accumulate", "every_sample", "bound_ratio", "steady_sample", "OK",
            "PLANT_FAULT", "CONTROLLER_FAULT", "RING_APPLIED", "RING_FIFO"]
 
 #: loop status: all samples done, the plant stopped (plant kernel code returned), the law

@@ -6,8 +6,9 @@ Main entries: :func:`law_block` (the blocks of a lane set), :func:`load_law` /
 live lane). The same scalar helpers as the scalar kernel (:func:`transformed`,
 :func:`command_filter`, :func:`robust_term`), the same operations in the same order, every
 branch a select: each lane's command, diagnostics and fault record equal the scalar kernel's bit
-for bit (test/test_lanes.py); of the diagnostics only :data:`DIAG_KEPT`. After a fault the lane's state is left as it stands (the run has
-ended; the scalar kernel's partial updates before its early return are not reproduced).
+for bit (test/test_lanes.py); of the diagnostics only :data:`DIAG_KEPT`. After a fault the
+lane's state is left as it stands (the run has ended; the scalar kernel's partial updates
+before its early return are not reproduced).
 docs/ARCHITECTURE.md, "Lanes". No rclpy.
 """
 from __future__ import annotations
