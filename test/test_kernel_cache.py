@@ -40,8 +40,10 @@ def _copy_packages(dest: Path) -> None:
 
 
 def _predict(pkgs: Path) -> str:
+    # NUMBA_OPT=0: these tests ask which code runs, not how fast; LLVM's optimiser is most of a
+    # compile (three per test), and without fast-math it does not change a result's bits
     env = dict(os.environ, PYTHONPATH=f"{pkgs}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
-               AXIS_KERNELS="jit")
+               AXIS_KERNELS="jit", NUMBA_OPT="0")
     env.pop("NUMBA_CACHE_DIR", None)
     out = subprocess.run([sys.executable, "-c", _PREDICT], env=env, capture_output=True,
                          text=True, timeout=300)

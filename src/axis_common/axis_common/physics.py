@@ -17,7 +17,7 @@ from typing import Mapping
 import numpy as np
 from axis_common.jit import njit
 from axis_common import physics_real, stroke
-from axis_common.vmath import vexp, vsin, vsincos, vtanh
+from axis_common.vmath import exp_of, sin_of, sincos_of, tanh_of, vtanh
 from axis_common.physics_params import initial_pressures
 
 __all__ = ["GUARD", "PLANT_VECTOR", "PROFILE_ORDER", "pack", "plant_step", "profile_values", "derivatives",
@@ -122,7 +122,7 @@ def _sine(p, i, t, j, s_j):
     same arguments of the same function)."""
     if p[j + 1] != 0.0 and p[i + 2] == p[j + 2] and p[i + 3] == p[j + 3]:
         return s_j
-    return vsin(p[i + 2] * t + p[i + 3])
+    return sin_of(p[i + 2] * t + p[i + 3])
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -139,7 +139,7 @@ def profile_values(p, t):
     phase)`` each. A sine is computed once per distinct ``(w, phase)`` among neighbours (the
     Table 1 profiles share three frequencies) and not at all for zero amplitudes."""
     i1, i2, i3, i4, i5, i6, i7 = _P0, _P0 + 4, _P0 + 8, _P0 + 12, _P0 + 16, _P0 + 20, _P0 + 24
-    s1 = vsin(p[i1 + 2] * t + p[i1 + 3]) if p[i1 + 1] != 0.0 else 0.0
+    s1 = sin_of(p[i1 + 2] * t + p[i1 + 3]) if p[i1 + 1] != 0.0 else 0.0
     s2 = _sine(p, i2, t, i1, s1) if p[i2 + 1] != 0.0 else 0.0
     s3 = _sine(p, i3, t, i2, s2) if p[i3 + 1] != 0.0 else 0.0
     s4 = _sine(p, i4, t, i3, s3) if p[i4 + 1] != 0.0 else 0.0
@@ -159,7 +159,7 @@ def _phase(p, i, t, j, s_j, c_j):
         return 0.0, 1.0
     if p[j + 1] != 0.0 and p[i + 2] == p[j + 2] and p[i + 3] == p[j + 3]:
         return s_j, c_j
-    return vsincos(p[i + 2] * t + p[i + 3])
+    return sincos_of(p[i + 2] * t + p[i + 3])
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -167,7 +167,7 @@ def _phases(p, t):
     """The phases of the seven profiles at ``t``: ``(sines, cosines)``, two 7-tuples."""
     i1, i2, i3, i4, i5, i6, i7 = _P0, _P0 + 4, _P0 + 8, _P0 + 12, _P0 + 16, _P0 + 20, _P0 + 24
     x1 = p[i1 + 2] * t + p[i1 + 3]
-    s1, c1 = vsincos(x1) if p[i1 + 1] != 0.0 else (0.0, 1.0)
+    s1, c1 = sincos_of(x1) if p[i1 + 1] != 0.0 else (0.0, 1.0)
     s2, c2 = _phase(p, i2, t, i1, s1, c1)
     s3, c3 = _phase(p, i3, t, i2, s2, c2)
     s4, c4 = _phase(p, i4, t, i3, s3, c3)
@@ -228,13 +228,22 @@ def rates(A, beta, Ps, Pr, c1, c2, c3, inv_m, V01, V02, y, v, P1, P2, kq_u, u_no
     return v, dv, dP1, dP2
 
 
+@njit(cache=True, error_model="numpy")
+def _rates_of(A, beta, Ps, Pr, c1, c2, c3, inv_m, V01, V02, y, v, P1, P2, kq_u, u_nonneg, a1,
+              a2, a3, f, Ct, D1, D2):
+    """:func:`rates`, not inlined: the scalar step calls it eight times a substep, and numba's
+    inlining of each (with its three tanh) made a cold compile about 4x slower."""
+    return rates(A, beta, Ps, Pr, c1, c2, c3, inv_m, V01, V02, y, v, P1, P2, kq_u, u_nonneg, a1,
+                 a2, a3, f, Ct, D1, D2)
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def _rhs(p, y, v, P1, P2, kq_u, u_nonneg, prof):
     """:func:`rates` with the parameters of the packed vector ``p`` and the profile values
     ``prof``."""
     a1, a2, a3, f, Ct, D1, D2 = prof
-    return rates(p[_A], p[_BETA], p[_PS], p[_PR], p[_C1], p[_C2], p[_C3], p[_INV_M], p[_V01],
-                 p[_V02], y, v, P1, P2, kq_u, u_nonneg, a1, a2, a3, f, Ct, D1, D2)
+    return _rates_of(p[_A], p[_BETA], p[_PS], p[_PR], p[_C1], p[_C2], p[_C3], p[_INV_M],
+                     p[_V01], p[_V02], y, v, P1, P2, kq_u, u_nonneg, a1, a2, a3, f, Ct, D1, D2)
 
 
 @njit(cache=True, error_model="numpy")
@@ -366,7 +375,7 @@ def bulk_modulus_at(p, P):
     if p[_AIR] == 0.0:
         return beta
     P = P if P > p[_PV] else p[_PV]
-    x = p[_AIR] * _ATM / P * vexp((P - _ATM) / beta)
+    x = p[_AIR] * _ATM / P * exp_of((P - _ATM) / beta)
     return beta * (1.0 + x) / (1.0 + x * beta / P)
 
 
@@ -414,8 +423,8 @@ def _real_rhs(p, z, u, prof, dz):
     A = p[_A]
     dP = P1 - P2
     dz[0] = v
-    dz[1] = (A * dP - a1 * v - a2 * vtanh(p[_C1] * v)
-             - a3 * (vtanh(p[_C2] * v) - vtanh(p[_C3] * v)) + f
+    dz[1] = (A * dP - a1 * v - a2 * tanh_of(p[_C1] * v)
+             - a3 * (tanh_of(p[_C2] * v) - tanh_of(p[_C3] * v)) + f
              + contact_force(p, y, v)) * p[_INV_M]
     Av, leak = A * v, Ct * dP
     _chamber(p, z, 2, _VC1, -Av - leak + D1 + q1, p[_V01] + A * y, dz)

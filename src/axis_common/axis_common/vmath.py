@@ -32,7 +32,8 @@ import numpy as np
 
 from axis_common.jit import njit
 
-__all__ = ["vexp", "vtanh", "vsincos", "vsin", "vcos", "SIN_COS_EXACT_BELOW"]
+__all__ = ["vexp", "vtanh", "vsincos", "vsin", "vcos", "exp_of", "tanh_of", "sincos_of", "sin_of",
+           "SIN_COS_EXACT_BELOW"]
 
 #: |x| below which the reduction of :func:`vsincos` is exact (2^30)
 SIN_COS_EXACT_BELOW = 1073741824.0
@@ -137,3 +138,33 @@ def vsin(x):
 def vcos(x):
     """``cos(x)`` (:func:`vsincos`)."""
     return vsincos(x)[1]
+
+
+# Not inlined: the scalar kernels call these (the same arithmetic, so the same bits). numba's
+# inlining of every call site of the forms above into a kernel with many of them (the plant step:
+# 24 tanh) made a cold compile about 4x slower; the lane kernels inline the forms above (their
+# loops are vectorised only then).
+
+
+@njit(cache=True, error_model="numpy")
+def exp_of(x):
+    """:func:`vexp`, not inlined."""
+    return vexp(x)
+
+
+@njit(cache=True, error_model="numpy")
+def tanh_of(x):
+    """:func:`vtanh`, not inlined."""
+    return vtanh(x)
+
+
+@njit(cache=True, error_model="numpy")
+def sincos_of(x):
+    """:func:`vsincos`, not inlined."""
+    return vsincos(x)
+
+
+@njit(cache=True, error_model="numpy")
+def sin_of(x):
+    """:func:`vsin`, not inlined."""
+    return vsincos(x)[0]
