@@ -21,7 +21,8 @@ from .law import LawTable, derived, law_input, packed, param
 
 __all__ = ["AAPPC_TABLE", "AAPPC_PARAMS", "AAPPCGains", "DEFAULT_TUNED", "PAPER_THETA_HAT0",
            "PAPER_GAMMA", "THETA_MEANING", "THETA_UNITS", "GAINS", "STATE", "FAULT_SIZE",
-           "CHI_CLAMP", "aappc_step", "transformed", "robust_term", "command_filter"]
+           "CHI_CLAMP", "KERNEL_ENTRIES", "THETA_MIN_AT", "THETA_MAX_AT", "aappc_step",
+           "transformed", "robust_term", "command_filter"]
 
 BIG = 1e30
 #: |chi_i| a violated bound is clamped to with bound_policy = clamp
@@ -292,10 +293,9 @@ AAPPCGains = AAPPC_TABLE.gains
 #: The packed gains vector (the table's order): flags (1.0 / 0.0), values and products of
 #: values named after the paper's symbols.
 GAINS = AAPPC_TABLE.keys
-(_PRESCRIBED, _SCALE_Z, _USE_EPS, _CLAMP, _MINUS_C, _TH4_STATE, _IMPLICIT, _D1, _D2, _D3, _F1,
- _F2, _F3, _CD1, _CD2, _CD3, _WK1, _WK2, _WK3, _HN, _HO, _M, _AREA, _FG1, _FR1, _FG2, _FR2,
- _C1, _C2, _C3, _RG2, _RG3, _V01, _V02, _BA2, _BETA, _PS, _PR, _KABM, _LIM, _LEAK, _TG1, _TG2,
- _TG3, _TG4, _TG5, _TG6, _TS) = AAPPC_TABLE.index(
+#: The entries the kernel reads, in the order of its position constants (the lane kernel,
+#: ppc_controller.aappc_lanes, unpacks the same)
+KERNEL_ENTRIES = (
     "prescribed", "scale_z", "use_eps", "clamp", "minus_c", "theta4_from_state", "implicit",
     "phi_delta_1", "phi_delta_2", "phi_delta_3", "phi1_final", "phi2_final", "phi3_final",
     "minus_c_phi_delta_1", "minus_c_phi_delta_2", "minus_c_phi_delta_3",
@@ -306,9 +306,13 @@ GAINS = AAPPC_TABLE.keys
     "bulk_modulus", "supply_pressure", "return_pressure", "kq_A_beta_over_m",
     "valve_command_limit", "adaptation_leakage", "T_Gamma_1", "T_Gamma_2", "T_Gamma_3",
     "T_Gamma_4", "T_Gamma_5", "T_Gamma_6", "sample_time")
+(_PRESCRIBED, _SCALE_Z, _USE_EPS, _CLAMP, _MINUS_C, _TH4_STATE, _IMPLICIT, _D1, _D2, _D3, _F1,
+ _F2, _F3, _CD1, _CD2, _CD3, _WK1, _WK2, _WK3, _HN, _HO, _M, _AREA, _FG1, _FR1, _FG2, _FR2,
+ _C1, _C2, _C3, _RG2, _RG3, _V01, _V02, _BA2, _BETA, _PS, _PR, _KABM, _LIM, _LEAK, _TG1, _TG2,
+ _TG3, _TG4, _TG5, _TG6, _TS) = AAPPC_TABLE.index(*KERNEL_ENTRIES)
 #: theta_min_j and theta_max_j are read as start + j (projection of (33))
-_TMIN = AAPPC_TABLE.block(*(f"theta_min_{j}" for j in range(1, 7)))
-_TMAX = AAPPC_TABLE.block(*(f"theta_max_{j}" for j in range(1, 7)))
+THETA_MIN_AT = _TMIN = AAPPC_TABLE.block(*(f"theta_min_{j}" for j in range(1, 7)))
+THETA_MAX_AT = _TMAX = AAPPC_TABLE.block(*(f"theta_max_{j}" for j in range(1, 7)))
 #: The running state: theta_hat (33), alpha_if (13), eps_i of the previous sample, whether
 #: sample 0 was computed, samples computed with a clamped chi_i, time of the last one counted.
 STATE = ("theta1", "theta2", "theta3", "theta4", "theta5", "theta6", "alpha1f", "alpha2f",

@@ -20,8 +20,8 @@ import numpy as np
 from axis_common.jit import njit
 from axis_common.physics_lanes import LANES
 from axis_common.vmath import vexp, vtanh
-from .aappc_kernel import (AAPPC_TABLE, FAULT_SIZE, GAINS, STATE, command_filter, robust_term,
-                           transformed)
+from .aappc_kernel import (AAPPC_TABLE, FAULT_SIZE, GAINS, KERNEL_ENTRIES, STATE, THETA_MAX_AT,
+                           THETA_MIN_AT, command_filter, robust_term, transformed)
 
 __all__ = ["law_block", "load_law", "store_law", "aappc_lanes", "DIAG_KEPT"]
 
@@ -33,19 +33,8 @@ _NG, _NS = len(GAINS), len(STATE)
 (_PRESCRIBED, _SCALE_Z, _USE_EPS, _CLAMP, _MINUS_C, _TH4_STATE, _IMPLICIT, _D1, _D2, _D3, _F1,
  _F2, _F3, _CD1, _CD2, _CD3, _WK1, _WK2, _WK3, _HN, _HO, _M, _AREA, _FG1, _FR1, _FG2, _FR2,
  _C1, _C2, _C3, _RG2, _RG3, _V01, _V02, _BA2, _BETA, _PS, _PR, _KABM, _LIM, _LEAK, _TG1, _TG2,
- _TG3, _TG4, _TG5, _TG6, _TS) = AAPPC_TABLE.index(
-    "prescribed", "scale_z", "use_eps", "clamp", "minus_c", "theta4_from_state", "implicit",
-    "phi_delta_1", "phi_delta_2", "phi_delta_3", "phi1_final", "phi2_final", "phi3_final",
-    "minus_c_phi_delta_1", "minus_c_phi_delta_2", "minus_c_phi_delta_3",
-    "omega_k_1", "omega_k_2", "omega_k_3", "h_numerator", "h_offset", "load_mass",
-    "piston_area", "filter_gain_1", "filter_robust_gain_1", "filter_gain_2",
-    "filter_robust_gain_2", "friction_shape_c1", "friction_shape_c2", "friction_shape_c3",
-    "robust_gain_2", "robust_gain_3", "chamber1_volume", "chamber2_volume", "beta_A2",
-    "bulk_modulus", "supply_pressure", "return_pressure", "kq_A_beta_over_m",
-    "valve_command_limit", "adaptation_leakage", "T_Gamma_1", "T_Gamma_2", "T_Gamma_3",
-    "T_Gamma_4", "T_Gamma_5", "T_Gamma_6", "sample_time")
-_TMIN = AAPPC_TABLE.block(*(f"theta_min_{j}" for j in range(1, 7)))
-_TMAX = AAPPC_TABLE.block(*(f"theta_max_{j}" for j in range(1, 7)))
+ _TG3, _TG4, _TG5, _TG6, _TS) = AAPPC_TABLE.index(*KERNEL_ENTRIES)
+_TMIN, _TMAX = THETA_MIN_AT, THETA_MAX_AT
 _A1F, _A2F, _E1P, _E2P, _STARTED, _VIOL, _COUNTED = (STATE.index(n) for n in (
     "alpha1f", "alpha2f", "eps1_prev", "eps2_prev", "started", "bound_violations",
     "counted_at"))
