@@ -134,9 +134,14 @@ def test_the_plant_step_across_lanes_equals_plant_step_lane_by_lane():
     assert list(CODE[used:]) == [pl.PARKED] * 3
 
 
+#: the realtime timing: a command acts a sample late, the law compensates it
+_RT = ["hydraulic_plant/command_delay=1", "ppc_controller/delay_compensation=1"]
+
+
 def _mix() -> list:
-    """Runs of AAPPC and AAC that go in blocks (most) and some that cannot (sensor noise, a
-    command delay), with faults of each kind; more than one block of lanes."""
+    """Runs of AAPPC and AAC that go in blocks (most: also with a command delay and its
+    compensation) and some that cannot (sensor noise; a late sensor, two samples predicted),
+    with faults of each kind; more than one block of lanes."""
     cases = [[], ["hydraulic_plant/load_mass=40", "hydraulic_plant/bulk_modulus=6e8"],
              ["reference_gen/step.high=0.015", "reference_gen/step.ramp_time=0.6"],
              ["ppc_controller/bound_policy=clamp", "hydraulic_plant/load_force.amplitude=7000",
@@ -147,9 +152,17 @@ def _mix() -> list:
              ["hydraulic_plant/sample_time=0.001", "ppc_controller/sample_time=0.001",
               "reference_gen/sample_time=0.001"],
              ["hydraulic_plant/command_delay=1"],
-             ["sensor.position_noise_std=1e-7"]]
+             ["sensor.position_noise_std=1e-7"],
+             ["hydraulic_plant/command_delay=2"],
+             _RT + ["ppc_controller/delay_compensation_adaptation=0.0"],
+             _RT,  # the flow scale learned: the unforced prediction too
+             _RT + ["ppc_controller/delay_compensation_start=nominal",
+                    "hydraulic_plant/load_mass=40", "reference_gen/step.high=0.015"],
+             _RT + ["stroke.max_velocity=0.02", "stroke.limit_action=hold"],  # applied = 0
+             ["ppc_controller/delay_compensation=1", "ppc_controller/measurement_delay=1",
+              "hydraulic_plant/command_delay=1", "sensor.delay=1"]]
     out = []
-    for i in range(70):
+    for i in range(96):
         law = "aappc" if i % 3 else "aac"
         sets = list(cases[i % len(cases)]) + [
             f"hydraulic_plant/load_force.offset={1500.0 * (i % 7) / 6.0!r}"]
@@ -178,7 +191,7 @@ def test_which_runs_go_in_blocks():
     from axis_offline.lanes import lane_runs
     from ppc_controller.velocity import pack_source
     from ppc_controller.valve_compensation import pack as pack_valve
-    configs = _mix()[:10]
+    configs = _mix()[:16]
     lanes = [prepare(c) for c in configs]
     ok = lane_runs(np.stack([lane.plant.vector for lane in lanes]),
                    np.stack([lane.plant.sensor_vector for lane in lanes]),
@@ -186,7 +199,8 @@ def test_which_runs_go_in_blocks():
                    np.stack([lane.law.predictor_vector() for lane in lanes]),
                    np.stack([pack_source(c.controller) for c in configs]),
                    np.stack([pack_valve(c.controller) for c in configs]))
-    assert list(ok) == [True] * 8 + [False, False]  # the delay and the noise run one at a time
+    # the noise and the late sensor run one at a time
+    assert list(ok) == [True] * 9 + [False] + [True] * 5 + [False]
 
 
 def test_an_unknown_engine_is_refused():

@@ -200,8 +200,8 @@ class _Group:
                 active.append(waiting.pop())
             start = time.perf_counter()
             advance_blocks(blocks_of(active), block, self.K, self.PV, self.RV, self.GV, self.LS,
-                           self.X, self.RING, self.samples, self.T, self.steady, self.acc,
-                           self.status, self.fault, chi_index, viol_index)
+                           self.X, self.RING, self.PRED, self.samples, self.T, self.steady,
+                           self.acc, self.status, self.fault, chi_index, viol_index)
             spent = time.perf_counter() - start
             block = int(min(max(block * BLOCK_S / max(spent, 1e-6), 10), 4 * block, 10**7))
             active = [i for i in active if not self.done(i)]

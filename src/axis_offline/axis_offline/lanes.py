@@ -26,11 +26,14 @@ from axis_common.stroke import GUARD_VECTOR, guard
 from hydraulic_plant.sensors import lag_on, noise_on
 from ppc_controller.aappc_kernel import aappc_step
 from ppc_controller.aappc_lanes import DIAG_KEPT, aappc_lanes, law_block, load_law, store_law
+from ppc_controller.predictor import PREDICTOR_VECTOR, sent
+from ppc_controller.predictor_lanes import (lane_prediction, load_model, predict_lanes,
+                                            predictor_block)
 from ppc_controller.valve_compensation import compensating
 from ppc_controller.velocity import estimating
 from reference_gen.kernel import reference_eval
-from .closed_loop import (ACC, CONTROLLER_FAULT, OK, PLANT_FAULT, RING_APPLIED, bound_ratio,
-                          every_sample, steady_sample)
+from .closed_loop import (ACC, CONTROLLER_FAULT, OK, PLANT_FAULT, RING_APPLIED, RING_FIFO,
+                          bound_ratio, every_sample, steady_sample)
 
 __all__ = ["lane_runs", "lane_law", "advance_blocks", "blocks_of"]
 
@@ -44,6 +47,7 @@ _HOLD = GUARD + GUARD_VECTOR.index("stroke.limit_action")
     "max_abs_chi2", "max_abs_chi3", "first_phi1_exit_time", "bound_violations",
     "running_mean_abs_z1", "running_m2_abs_z1", "limit_samples"))
 _NA = len(ACC)
+_LEAD = PREDICTOR_VECTOR.index("lead")
 
 
 def lane_law(law_cls: type) -> bool:
@@ -58,11 +62,12 @@ def lane_law(law_cls: type) -> bool:
 def lane_runs(PV, SV, RING, PRED, VS, CV):
     """Per run (a row of each packed array, as ``axis_offline.batch`` stacks them): whether it
     can go in a block: the paper's ideal axis (every part of the real axis off), no sensor
-    model, no command delay or compensation, no velocity estimate, no valve-lag term."""
+    model, no velocity estimate, no valve-lag term, a delay compensation of at most one
+    sample (:func:`ppc_controller.predictor_lanes.lane_prediction`); any command delay."""
     out = np.zeros(PV.shape[0], dtype=np.bool_)
     for i in range(PV.shape[0]):
         out[i] = not (PV[i, REAL] != 0.0 or noise_on(SV[i]) or lag_on(SV[i])
-                      or RING[i, 1] != 0.0 or PRED[i, 0] != 0.0 or estimating(VS[i])
+                      or not lane_prediction(PRED[i]) or estimating(VS[i])
                       or compensating(CV[i]))
     return out
 
@@ -76,20 +81,20 @@ def blocks_of(members: list[int]) -> np.ndarray:
 
 
 @jit.njit(cache=True, error_model="numpy", parallel=True)
-def advance_blocks(SLOTS, block, K, PV, RV, GV, LS, X, RING, samples, sample_time, steady_k0,
-                   ACC_, STATUS, FAULT, chi_index, viol_index):
+def advance_blocks(SLOTS, block, K, PV, RV, GV, LS, X, RING, PRED, samples, sample_time,
+                   steady_k0, ACC_, STATUS, FAULT, chi_index, viol_index):
     """Every block of run indices in ``SLOTS`` (-1: an empty lane; every run one of
     :func:`lane_runs`, its law AAPPC or AAC), each from its sample ``K[i]`` on, at most
     ``block`` samples; the arguments as ``axis_offline.batch``'s scalar advance takes them,
     ``STATUS[i] = (k_done, status, plant_code, fault_time)``."""
     for b in prange(SLOTS.shape[0]):
-        _advance_plain(SLOTS[b], block, K, PV, RV, GV, LS, X, RING, samples, sample_time,
-                       steady_k0, ACC_, STATUS, FAULT, chi_index, viol_index)
+        _advance_block(SLOTS[b], block, K, PV, RV, GV, LS, X, RING, PRED, samples,
+                       sample_time, steady_k0, ACC_, STATUS, FAULT, chi_index, viol_index)
 
 
 @jit.njit(cache=True, error_model="numpy")
-def _advance_plain(slots, block, K, PV, RV, GV, LS, X, RING, samples, sample_time, steady_k0,
-                   ACC_, STATUS, FAULT, chi_index, viol_index):
+def _advance_block(slots, block, K, PV, RV, GV, LS, X, RING, PRED, samples, sample_time,
+                   steady_k0, ACC_, STATUS, FAULT, chi_index, viol_index):
     """One block of :func:`advance_blocks`; its state in and out of the blocks of lanes."""
     P, XB = np.zeros(_NP * LANES), np.zeros(STATE_ROWS * LANES)
     G, S, D, F = law_block()
@@ -98,6 +103,10 @@ def _advance_plain(slots, block, K, PV, RV, GV, LS, X, RING, samples, sample_tim
     A = np.zeros(_NA * LANES)
     LIVE, STEADY = np.zeros(LANES, dtype=np.bool_), np.zeros(LANES, dtype=np.bool_)
     loaded = np.zeros(LANES, dtype=np.bool_)
+    ON, ONL = np.zeros(LANES, dtype=np.bool_), np.zeros(LANES, dtype=np.bool_)
+    predictions = predictor_block()
+    APPLIED, TL, RL, RDL, XL = (np.zeros(LANES), np.zeros(LANES), np.zeros(LANES),
+                                np.zeros(LANES), np.zeros(4 * LANES))
     for l in range(LANES):
         i = slots[l]
         if i >= 0 and K[i] < samples[i] and STATUS[i, 1] == OK:
@@ -106,12 +115,25 @@ def _advance_plain(slots, block, K, PV, RV, GV, LS, X, RING, samples, sample_tim
             for q in range(_NA):
                 A[q * LANES + l] = ACC_[i, q]
             CODE[l], loaded[l] = 0.0, True
+            if PRED[i, 0] != 0.0:
+                ON[l] = True
+                load_model(predictions[0], l, PRED[i])
     shared = _one_reference(slots, loaded, K, RV, sample_time)
+    compensated = np.any(ON)
     for s in range(block):
         if _references(slots, K, RV, samples, sample_time, steady_k0, STATUS, CODE, LIVE,
                        STEADY, TK, R, RD, shared) == 0:
             break
-        aappc_lanes(G, S, D, F, LIVE, TK, XB, R, RD, U)
+        if compensated:  # the law at t_{k+1} on the state predicted for it
+            _lead(slots, K, RV, sample_time, PRED, RING, LIVE, ON, ONL, TK, R, RD, TL, RL, RDL,
+                  APPLIED, shared)
+            predict_lanes(PRED, slots, ONL, TK, XB, APPLIED, predictions, XL)
+            aappc_lanes(G, S, D, F, LIVE, TL, XL, RL, RDL, U)
+            for l in range(LANES):
+                if ONL[l]:
+                    sent(PRED[slots[l]], U[l])
+        else:
+            aappc_lanes(G, S, D, F, LIVE, TK, XB, R, RD, U)
         _law_faults(slots, K, STATUS, CODE, LIVE, F, TK)
         _accumulated(A, LIVE, STEADY, TK, XB, R, U, D, chi_index.size, viol_index >= 0)
         for l in range(LANES):
@@ -177,6 +199,28 @@ def _references(slots, K, RV, samples, sample_time, steady_k0, STATUS, CODE, LIV
 
 
 @jit.njit(cache=True, error_model="numpy")
+def _lead(slots, K, RV, sample_time, PRED, RING, LIVE, ON, ONL, TK, R, RD, TL, RL, RDL,
+          APPLIED, shared):
+    """For a block with compensating lanes: which live lanes compensate (``ONL``), the instant
+    their law computes for, ``(k + lead) T``, and its reference (once for the block when
+    ``shared``), and their ``command_applied``; the other lanes' law gets ``t_k`` and its
+    reference."""
+    done = False
+    r = r_dot = 0.0
+    for l in range(LANES):
+        ONL[l] = LIVE[l] & ON[l]
+        TL[l], RL[l], RDL[l], APPLIED[l] = TK[l], R[l], RD[l], 1.0
+        if not ONL[l]:
+            continue
+        i = slots[l]
+        TL[l] = (K[i] + PRED[i, _LEAD]) * sample_time[i]
+        if not (shared and done):
+            r, r_dot, _ = reference_eval(RV[i], TL[l])
+            done = True
+        RL[l], RDL[l], APPLIED[l] = r, r_dot, RING[i, RING_APPLIED]
+
+
+@jit.njit(cache=True, error_model="numpy")
 def _law_faults(slots, K, STATUS, CODE, LIVE, F, TK):
     """A lane whose law faulted stops at its sample (not counted), as the scalar loop."""
     for l in range(LANES):
@@ -230,8 +274,13 @@ def _accumulated(A, LIVE, STEADY, TK, XB, R, U, D, ratios, violations):
 def _guarded(l, i, K, PV, RING, STATUS, CODE, XB, U, TK, A):
     """Lane ``l`` (run ``i``) through the safety guard (the scalar kernel): the command
     ``U[l]`` to step the plant with, or the run's stop at a limit."""
-    k, t, pv = K[i], TK[l], PV[i]
-    u, limit = guard(pv[GUARD:_GUARD_END], XB[l], XB[LANES + l], U[l])
+    k, t, pv, u = K[i], TK[l], PV[i], U[l]
+    d = int(RING[i, 1])
+    if d > 0:  # the command delay's FIFO: apply the command of sample k - d
+        head = int(RING[i, 0])
+        u, RING[i, RING_FIFO + head] = RING[i, RING_FIFO + head], u
+        RING[i, 0] = (head + 1) % d
+    u, limit = guard(pv[GUARD:_GUARD_END], XB[l], XB[LANES + l], u)
     RING[i, RING_APPLIED] = 1.0 if limit == 0 else 0.0
     if limit != 0:
         if pv[_HOLD] == 0.0:

@@ -20,8 +20,8 @@ from axis_common.physics_params import AXIS_MODEL
 
 __all__ = ["DELAY_COMPENSATION", "MEASUREMENT_DELAY", "DELAY_COMPENSATION_GAIN",
            "DELAY_COMPENSATION_ADAPTATION", "DELAY_COMPENSATION_START", "FLOW_SCALE_RANGE",
-           "MAX_PREDICTED", "PREDICTOR_VECTOR", "model_values", "within_two_samples", "pack", "repack", "predict",
-           "sent", "Predictor"]
+           "MAX_PREDICTED", "PREDICTOR_VECTOR", "model_values", "within_two_samples", "pack",
+           "repack", "predict", "learned", "predicted", "sent", "Predictor"]
 
 DELAY_COMPENSATION = ParamSpec(
     "delay_compensation", 0, "1",
@@ -162,7 +162,27 @@ def predict(pv, t, y, v, p1, p2, applied):
     measurement), but only if the step into the measurement applied the command the
     prediction assumed: ``applied`` is the state row's ``command_applied`` (0: the valve held
     another command, a late one or the safe one; 1 or nan: as sent), taken a sample later with
-    ``measurement_delay = 1``. The running state in ``pv`` is advanced in place."""
+    ``measurement_delay = 1``. The running state in ``pv`` is advanced in place. In three
+    parts the lanes of the batch engine call too (:mod:`ppc_controller.predictor_lanes`):
+    :func:`learned`, the model's step, :func:`predicted`."""
+    first = learned(pv, t, y, v, p1, p2, applied)
+    code, _tf, y1, v1, q1, q2 = plant_step(pv[_MODEL:], y, v, p1, p2, first, t)
+    learning = pv[_RATE] != 0.0
+    q10 = q20 = 0.0
+    if learning:  # the unforced prediction the next sample's learning needs
+        code, _tf, _y, _v, q10, q20 = plant_step(pv[_MODEL:], y, v, p1, p2, 0.0, t)
+    predicted(pv, p1, p2, v1, q1, q2, learning, q10, q20)
+    if pv[_ON] == 2.0:
+        code, _tf, y1, v1, q1, q2 = plant_step(pv[_MODEL:], y1, v1, q1, q2, pv[_U],
+                                               t + pv[_I_T])
+    return y1, v1, q1, q2
+
+
+@njit(cache=True, error_model="numpy")
+def learned(pv, t, y, v, p1, p2, applied):
+    """:func:`predict` before the model's first step: the estimates updated from the
+    measurement (the arguments of :func:`predict`) and written into the model; returns the
+    command that step holds."""
     if pv[_ON] != pv[_LEAD]:  # a late sensor: its measurement is of the step before
         applied, pv[_OKP] = pv[_OKP], applied
     if pv[_HAS] == 0.0 and pv[_REST] != 0.0:  # the run's first state: held at rest
@@ -177,20 +197,21 @@ def predict(pv, t, y, v, p1, p2, applied):
             pv[_HASD] = 0.0
     pv[_I_F] = pv[_F]
     pv[_I_KQ] = pv[_KQ0] * pv[_S]
-    two = pv[_ON] == 2.0
-    first = pv[_U2] if two else pv[_U]
-    code, _tf, y1, v1, q1, q2 = plant_step(pv[_MODEL:], y, v, p1, p2, first, t)
+    return pv[_U2] if pv[_ON] == 2.0 else pv[_U]
+
+
+@njit(cache=True, error_model="numpy")
+def predicted(pv, p1, p2, v1, q1, q2, learning, q10, q20):
+    """:func:`predict` after the model's first step from the measured pressures ``p1``, ``p2``
+    to ``v1``, ``q1``, ``q2``; with ``learning`` (``delay_compensation_adaptation`` not 0)
+    ``q10``, ``q20`` are the pressures of the same step with no command."""
     pv[_VP], pv[_HAS] = v1, 1.0
     pv[_P1L], pv[_P2L], pv[_P1P], pv[_P2P] = p1, p2, q1, q2
-    if pv[_RATE] != 0.0:  # the unforced prediction the next sample's learning needs
-        code, _tf, _y, _v, pv[_P10], pv[_P20] = plant_step(pv[_MODEL:], y, v, p1, p2, 0.0, t)
+    if learning:
+        pv[_P10], pv[_P20] = q10, q20
         pv[_HAS0] = 1.0
     else:
         pv[_HAS0] = 0.0
-    if two:
-        code, _tf, y1, v1, q1, q2 = plant_step(pv[_MODEL:], y1, v1, q1, q2, pv[_U],
-                                               t + pv[_I_T])
-    return y1, v1, q1, q2
 
 
 @njit(cache=True, error_model="numpy", inline="always")
