@@ -15,8 +15,8 @@ from .jit import njit
 from .paramspec import ParamSpec
 
 __all__ = ["STROKE_LIMITS", "GUARD_SPECS", "GUARD_VECTOR", "LIMIT_NAMES", "NO_LIMIT",
-           "POSITION_MIN", "POSITION_MAX", "VELOCITY", "pack", "guard", "stroke_rule",
-           "limit_text"]
+           "POSITION_MIN", "POSITION_MAX", "VELOCITY", "pack", "guard", "guard_step",
+           "stroke_rule", "limit_text"]
 
 #: default soft limits [m]: inside the Table 1 end stops at V_0 / A = 44 mm
 SOFT_LIMIT = 0.04
@@ -97,29 +97,31 @@ def guard(g, y, v, u):
     limit is active when ``|v| > stroke.max_velocity``. An active limit stays latched in ``g``
     until the piston has stayed at ``|v| <= stroke.rearm_velocity`` for ``stroke.rearm_time``
     (only hold mode steps on after one). A non-finite
-    ``u`` is passed on (the plant refuses it with its own fault).
+    ``u`` is passed on (the plant refuses it with its own fault). Through :func:`guard_step`.
     """
-    limit = _limit(g, y, v, u)
-    if limit == NO_LIMIT and g[_LATCHED] != 0.0:
-        g[_QUIET] = g[_QUIET] + 1.0 if abs(v) <= g[_REARM] else 0.0
-        if g[_QUIET] * g[_T] < g[_REARM_T]:
-            limit = int(g[_LATCHED])
-    if limit != NO_LIMIT and g[_LATCHED] == 0.0:
-        g[_QUIET] = 0.0
-    g[_LATCHED] = limit
-    return (u if limit == NO_LIMIT else 0.0), limit
+    u, limit, g[_LATCHED], g[_QUIET] = guard_step(
+        g[_YMIN], g[_YMAX], g[_VMAX], g[_ABRAKE], g[_REARM], g[_REARM_T], g[_T], g[_LATCHED],
+        g[_QUIET], y, v, u)
+    return u, limit
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _limit(g, y, v, u):
-    if abs(v) > g[_VMAX]:
-        return VELOCITY
-    reach = v * g[_T] + v * abs(v) / (2.0 * g[_ABRAKE])
-    if (v > 0.0 and y + reach >= g[_YMAX]) or (y >= g[_YMAX] and u > 0.0):
-        return POSITION_MAX
-    if (v < 0.0 and y + reach <= g[_YMIN]) or (y <= g[_YMIN] and u < 0.0):
-        return POSITION_MIN
-    return NO_LIMIT
+def guard_step(ymin, ymax, vmax, abrake, rearm, rearm_t, T, latched, quiet, y, v, u):
+    """:func:`guard` from scalars only (its :data:`GUARD_VECTOR` entries but
+    ``limit_action``, the state, the command): ``(u_applied, limit, latched, quiet)``, the
+    last two the guard's running state after the sample. Selects, no branches: the one
+    implementation of the rule, for the scalar guard and across the batch engine's lanes."""
+    reach = v * T + v * abs(v) / (2.0 * abrake)
+    upper = ((v > 0.0) & (y + reach >= ymax)) | ((y >= ymax) & (u > 0.0))
+    lower = ((v < 0.0) & (y + reach <= ymin)) | ((y <= ymin) & (u < 0.0))
+    limit = POSITION_MAX if upper else (POSITION_MIN if lower else NO_LIMIT)
+    limit = VELOCITY if abs(v) > vmax else limit
+    rearming = (limit == NO_LIMIT) & (latched != 0.0)
+    counted = quiet + 1.0 if abs(v) <= rearm else 0.0
+    quiet = counted if rearming else quiet
+    limit = int(latched) if rearming & (quiet * T < rearm_t) else limit
+    quiet = 0.0 if (limit != NO_LIMIT) & (latched == 0.0) else quiet
+    return (u if limit == NO_LIMIT else 0.0), limit, float(limit), quiet
 
 
 def limit_text(limit: int, g, y: float, v: float) -> str:

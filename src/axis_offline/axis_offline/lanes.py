@@ -2,16 +2,19 @@
 
 Main entries: :func:`lane_runs` and :func:`lane_law` (which runs go in blocks),
 :func:`blocks_of`, :func:`advance_blocks` (every block of lanes a given number of samples
-further). Per sample: each lane's reference, lane after lane (the scalar kernel); the law
+further). Per sample: each lane's reference, lane after lane (the scalar kernel); with the
+delay compensation the state predicted for ``t_{k+1}``
+(:func:`ppc_controller.predictor_lanes.predict_lanes`) and the reference there; the law
 across the lanes (:func:`ppc_controller.aappc_lanes.aappc_lanes`); each lane's fault check;
 the metrics accumulators across the lanes (the scalar helpers of
-:func:`axis_offline.closed_loop.accumulate`); each lane's safety guard (the scalar kernel);
-the plants across the lanes
+:func:`axis_offline.closed_loop.accumulate`); each lane's command delay; the safety guard
+across the lanes (:func:`axis_common.stroke.guard_step`); the plants across the lanes
 (:func:`axis_common.physics_lanes.plant_lanes`): the order of
 :func:`axis_offline.closed_loop.closed_loop`, so each lane equals its single run bit for bit
 (test/test_lanes.py). A run goes in a block when its axis is the paper's ideal one, its law is
-AAPPC or AAC and it sees its state as it is and sends the law's command as it is; the batch
-engine runs any other one at a time. docs/ARCHITECTURE.md, "Lanes". No rclpy.
+AAPPC or AAC, it sees its state as it is, sends the law's command as it is and predicts at
+most one sample; the batch engine runs any other one at a time. docs/ARCHITECTURE.md,
+"Lanes". No rclpy.
 """
 from __future__ import annotations
 
@@ -22,7 +25,7 @@ from axis_common import jit
 from axis_common.physics import GUARD, LIMIT_BASE, PLANT_VECTOR, REAL
 from axis_common.physics_lanes import (LANES, PARKED, STATE_ROWS, load_lane, plant_lanes,
                                        store_lane)
-from axis_common.stroke import GUARD_VECTOR, guard
+from axis_common.stroke import GUARD_VECTOR, guard_step
 from hydraulic_plant.sensors import lag_on, noise_on
 from ppc_controller.aappc_kernel import aappc_step
 from ppc_controller.aappc_lanes import DIAG_KEPT, aappc_lanes, law_block, load_law, store_law
@@ -38,8 +41,12 @@ from .closed_loop import (ACC, CONTROLLER_FAULT, OK, PLANT_FAULT, RING_APPLIED, 
 __all__ = ["lane_runs", "lane_law", "advance_blocks", "blocks_of"]
 
 _NP = len(PLANT_VECTOR)
-_GUARD_END = GUARD + len(GUARD_VECTOR)
-_HOLD = GUARD + GUARD_VECTOR.index("stroke.limit_action")
+# the guard's entries in the plant vector (and rows of the block of plant vectors)
+(_YMIN, _YMAX, _VMAX, _ABRAKE, _REARM, _REARM_T, _HOLD, _GT, _LATCHED, _QUIET) = (
+    GUARD + GUARD_VECTOR.index(n) for n in (
+        "stroke.position_min", "stroke.position_max", "stroke.max_velocity",
+        "stroke.braking_deceleration", "stroke.rearm_velocity", "stroke.rearm_time",
+        "stroke.limit_action", "sample_time", "latched", "quiet_samples"))
 (_N, _NS, _MAXE, _SUME, _SUME2, _MAXU, _UMAX, _UMIN, _MAXUS, _MAXDU, _LASTU, _CHI, _CHI2,
  _CHI3, _EXIT, _VIOL, _WMEAN, _WM2, _LIMITS) = (ACC.index(n) for n in (
     "samples", "steady_samples", "max_abs_z1", "sum_abs_z1", "sum_z1_sq", "max_abs_u", "u_max",
@@ -100,6 +107,7 @@ def _advance_block(slots, block, K, PV, RV, GV, LS, X, RING, PRED, samples, samp
     G, S, D, F = law_block()
     CODE, U, TK, TF = np.full(LANES, PARKED), np.zeros(LANES), np.zeros(LANES), np.zeros(LANES)
     R, RD = np.zeros(LANES), np.zeros(LANES)
+    LIMIT = np.zeros(LANES, dtype=np.int64)
     A = np.zeros(_NA * LANES)
     LIVE, STEADY = np.zeros(LANES, dtype=np.bool_), np.zeros(LANES, dtype=np.bool_)
     loaded = np.zeros(LANES, dtype=np.bool_)
@@ -136,9 +144,9 @@ def _advance_block(slots, block, K, PV, RV, GV, LS, X, RING, PRED, samples, samp
             aappc_lanes(G, S, D, F, LIVE, TK, XB, R, RD, U)
         _law_faults(slots, K, STATUS, CODE, LIVE, F, TK)
         _accumulated(A, LIVE, STEADY, TK, XB, R, U, D, chi_index.size, viol_index >= 0)
-        for l in range(LANES):
-            if LIVE[l]:
-                _guarded(l, slots[l], K, PV, RING, STATUS, CODE, XB, U, TK, A)
+        _delayed(slots, LIVE, RING, U)
+        _guards(P, LIVE, XB, U, LIMIT)
+        _limits(slots, K, RING, STATUS, CODE, LIVE, P, LIMIT, TK, A)
         plant_lanes(P, XB, U, TK, CODE, TF)
         _stepped(slots, K, STATUS, CODE, TF)
     for l in range(LANES):
@@ -146,6 +154,7 @@ def _advance_block(slots, block, K, PV, RV, GV, LS, X, RING, PRED, samples, samp
             i = slots[l]
             store_lane(XB, l, X[i])
             store_law(S, F, l, LS[i], FAULT[i])
+            PV[i, _LATCHED], PV[i, _QUIET] = P[_LATCHED * LANES + l], P[_QUIET * LANES + l]
             for q in range(_NA):
                 ACC_[i, q] = A[q * LANES + l]
 
@@ -270,27 +279,59 @@ def _accumulated(A, LIVE, STEADY, TK, XB, R, U, D, ratios, violations):
         A[_LASTU * L + l] = lastu if steady else A[_LASTU * L + l]
 
 
-@jit.njit(cache=True, error_model="numpy", inline="always")
-def _guarded(l, i, K, PV, RING, STATUS, CODE, XB, U, TK, A):
-    """Lane ``l`` (run ``i``) through the safety guard (the scalar kernel): the command
-    ``U[l]`` to step the plant with, or the run's stop at a limit."""
-    k, t, pv, u = K[i], TK[l], PV[i], U[l]
-    d = int(RING[i, 1])
-    if d > 0:  # the command delay's FIFO: apply the command of sample k - d
-        head = int(RING[i, 0])
-        u, RING[i, RING_FIFO + head] = RING[i, RING_FIFO + head], u
-        RING[i, 0] = (head + 1) % d
-    u, limit = guard(pv[GUARD:_GUARD_END], XB[l], XB[LANES + l], u)
-    RING[i, RING_APPLIED] = 1.0 if limit == 0 else 0.0
-    if limit != 0:
-        if pv[_HOLD] == 0.0:
+@jit.njit(cache=True, error_model="numpy")
+def _delayed(slots, LIVE, RING, U):
+    """Each live lane's command delay (its run's FIFO ``RING[i]``,
+    :func:`axis_offline.closed_loop.new_ring`): ``U`` becomes the command of sample ``k - d``."""
+    for l in range(LANES):
+        if not LIVE[l]:
+            continue
+        i = slots[l]
+        d = int(RING[i, 1])
+        if d > 0:
+            head = int(RING[i, 0])
+            U[l], RING[i, RING_FIFO + head] = RING[i, RING_FIFO + head], U[l]
+            RING[i, 0] = (head + 1) % d
+
+
+@jit.njit(cache=True, error_model="numpy")
+def _guards(P, LIVE, XB, U, LIMIT):
+    """Every live lane's safety guard (:func:`axis_common.stroke.guard_step` on the guard's
+    rows of the plant block ``P``, its running state kept there): ``U`` the command to step
+    with, ``LIMIT`` the limit found (0: none)."""
+    L = LANES
+    for l in range(L):
+        u, limit, latched, quiet = guard_step(
+            P[_YMIN * L + l], P[_YMAX * L + l], P[_VMAX * L + l], P[_ABRAKE * L + l],
+            P[_REARM * L + l], P[_REARM_T * L + l], P[_GT * L + l], P[_LATCHED * L + l],
+            P[_QUIET * L + l], XB[l], XB[L + l], U[l])
+        live = LIVE[l]
+        P[_LATCHED * L + l] = latched if live else P[_LATCHED * L + l]
+        P[_QUIET * L + l] = quiet if live else P[_QUIET * L + l]
+        U[l] = u if live else U[l]
+        LIMIT[l] = limit if live else 0
+
+
+@jit.njit(cache=True, error_model="numpy")
+def _limits(slots, K, RING, STATUS, CODE, LIVE, P, LIMIT, TK, A):
+    """After the guard: each live lane's ``command_applied``; a lane at a limit stops its run
+    (plant code ``LIMIT_BASE + limit``) or, with ``limit_action = hold``, counts the sample
+    in ``limit_samples`` and steps with the safe command."""
+    for l in range(LANES):
+        if not LIVE[l]:
+            continue
+        i, limit = slots[l], LIMIT[l]
+        RING[i, RING_APPLIED] = 1.0 if limit == 0 else 0.0
+        if limit == 0:
+            continue
+        if P[_HOLD * LANES + l] == 0.0:
+            k = K[i]
             CODE[l] = PARKED
             K[i] = k + 1
             STATUS[i, 0], STATUS[i, 1], STATUS[i, 2], STATUS[i, 3] = (
-                k + 1, PLANT_FAULT, LIMIT_BASE + limit, t)
-            return
-        A[_LIMITS * LANES + l] += 1.0
-    U[l] = u
+                k + 1, PLANT_FAULT, LIMIT_BASE + limit, TK[l])
+        else:
+            A[_LIMITS * LANES + l] += 1.0
 
 
 @jit.njit(cache=True, error_model="numpy")
