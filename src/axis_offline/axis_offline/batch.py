@@ -75,12 +75,28 @@ class Lane:
         return type(self.law)
 
 
-def prepare(config: RunConfig) -> Lane:
-    """The core objects of one configuration (validated; raises ``ParamError``)."""
-    plant = HydraulicPlant(PLANT_CORE.select(config.plant))
-    law = make_law(config.controller)
-    reference = ReferenceGenerator(REFERENCE.select(config.reference))
+def prepare(config: RunConfig, shared: dict | None = None) -> Lane:
+    """The core objects of one configuration (validated; raises ``ParamError``). With
+    ``shared`` (a dict kept across calls) a plant, law or reference generator of the same
+    values as an earlier configuration's is that object again, not a new one: the batch
+    engine only reads them (it copies their vectors and states), and a tuning batch has many
+    runs with one axis or one candidate's law."""
+    cache = {} if shared is None else shared
+    plant = _once(cache, "plant", config.plant,
+                  lambda: HydraulicPlant(PLANT_CORE.select(config.plant)))
+    law = _once(cache, "controller", config.controller, lambda: make_law(config.controller))
+    reference = _once(cache, "reference", config.reference,
+                      lambda: ReferenceGenerator(REFERENCE.select(config.reference)))
     return Lane(config, plant, law, reference, int(config.plant.get("command_delay", 0)))
+
+
+def _once(cache: dict, section: str, values: dict, make):
+    """``make()``, or the object it made for the same ``values`` before (their repr: exact for
+    floats, and 0.0 and -0.0 differ)."""
+    key = (section, repr(sorted(values.items())))
+    if key not in cache:
+        cache[key] = make()
+    return cache[key]
 
 
 def run_batch(configs: Iterable[RunConfig], duration: float, steady_window: float = 10.0,
@@ -98,7 +114,8 @@ def run_batch(configs: Iterable[RunConfig], duration: float, steady_window: floa
     """
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {', '.join(ENGINES)}, not {engine!r}")
-    lanes = [prepare(c) for c in configs]
+    shared: dict = {}
+    lanes = [prepare(c, shared) for c in configs]
     results: dict[int, dict] = {}
     by_law: dict[type, list[int]] = {}
     for i, lane in enumerate(lanes):
@@ -161,11 +178,11 @@ class _Group:
         self.RING = new_ring([lane.delay for lane in lanes])
         self.acc, self.status = new_accumulator(n), np.zeros((n, 4))
         self.fault = np.zeros((n, FAULT_SIZE))
-        self.PRED = np.stack([lane.law.predictor_vector() for lane in lanes])
+        self.PRED = _per_law(lanes, lambda lane: lane.law.predictor_vector())
         self.SV = np.stack([lane.plant.sensor_vector for lane in lanes])
         self.SS = new_lag_states(self.SV)  # the sensors' lag states, before sample 0
-        self.VS = np.stack([pack_source(lane.config.controller) for lane in lanes])
-        self.CV = np.stack([pack_valve(lane.config.controller) for lane in lanes])
+        self.VS = _per_law(lanes, lambda lane: pack_source(lane.config.controller))
+        self.CV = _per_law(lanes, lambda lane: pack_valve(lane.config.controller))
         self.DIAG = np.zeros((n, len(law_cls.DIAGNOSTICS)))
         self.K = np.zeros(n, dtype=np.int64)
         self.layout = lane_layout(law_cls)
@@ -229,6 +246,16 @@ class _Group:
         return {i: _result(self.lanes[i], self.acc[i], self.status[i], self.fault[i], self.X[i],
                            self.duration, self.window, ratios)
                 for i in range(len(self.lanes)) if self.done(i)}
+
+
+def _per_law(lanes: list[Lane], vector) -> np.ndarray:
+    """``vector(lane)`` of every lane stacked (a copy per lane), computed once per law object
+    (lanes of equal controller values share one: :func:`prepare`)."""
+    made: dict[int, np.ndarray] = {}
+    for lane in lanes:
+        if id(lane.law) not in made:
+            made[id(lane.law)] = vector(lane)
+    return np.stack([made[id(lane.law)] for lane in lanes])
 
 
 def _num(x: float) -> float | None:

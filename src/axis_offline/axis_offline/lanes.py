@@ -108,6 +108,7 @@ def _advance_block(slots, block, K, PV, RV, GV, LS, X, RING, PRED, samples, samp
     CODE, U, TK, TF = np.full(LANES, PARKED), np.zeros(LANES), np.zeros(LANES), np.zeros(LANES)
     R, RD = np.zeros(LANES), np.zeros(LANES)
     LIMIT = np.zeros(LANES, dtype=np.int64)
+    NEXT = np.full((3, LANES), np.nan)  # a compensating lane's last (t_{k+1}, r, r')
     A = np.zeros(_NA * LANES)
     LIVE, STEADY = np.zeros(LANES, dtype=np.bool_), np.zeros(LANES, dtype=np.bool_)
     loaded = np.zeros(LANES, dtype=np.bool_)
@@ -130,11 +131,11 @@ def _advance_block(slots, block, K, PV, RV, GV, LS, X, RING, PRED, samples, samp
     compensated = np.any(ON)
     for s in range(block):
         if _references(slots, K, RV, samples, sample_time, steady_k0, STATUS, CODE, LIVE,
-                       STEADY, TK, R, RD, shared) == 0:
+                       STEADY, TK, R, RD, shared, NEXT) == 0:
             break
         if compensated:  # the law at t_{k+1} on the state predicted for it
             _lead(slots, K, RV, sample_time, PRED, RING, LIVE, ON, ONL, TK, R, RD, TL, RL, RDL,
-                  APPLIED, shared)
+                  APPLIED, shared, NEXT)
             predict_lanes(PRED, slots, ONL, TK, XB, APPLIED, predictions, XL)
             aappc_lanes(G, S, D, F, LIVE, TL, XL, RL, RDL, U)
             for l in range(LANES):
@@ -178,7 +179,7 @@ def _one_reference(slots, loaded, K, RV, sample_time):
 
 @jit.njit(cache=True, error_model="numpy")
 def _references(slots, K, RV, samples, sample_time, steady_k0, STATUS, CODE, LIVE, STEADY,
-                TK, R, RD, shared):
+                TK, R, RD, shared, NEXT):
     """Each live lane's sample instant, whether it is in the steady window, and its reference
     (a lane at its last sample parks, finished); computed once for the block when ``shared``
     (:func:`_one_reference`: the same function of the same arguments); the number of lanes
@@ -198,10 +199,13 @@ def _references(slots, K, RV, samples, sample_time, steady_k0, STATUS, CODE, LIV
             continue
         TK[l] = k * sample_time[i]
         STEADY[l] = k >= steady_k0[i]
-        if not (shared and done):
-            r, r_dot, _ = reference_eval(RV[i], TK[l])
-            done = True
-        R[l], RD[l] = r, r_dot
+        if NEXT[0, l] == TK[l]:  # computed a sample ago for the law (:func:`_lead`)
+            R[l], RD[l] = NEXT[1, l], NEXT[2, l]
+        else:
+            if not (shared and done):
+                r, r_dot, _ = reference_eval(RV[i], TK[l])
+                done = True
+            R[l], RD[l] = r, r_dot
         LIVE[l] = True
         live += 1
     return live
@@ -209,7 +213,7 @@ def _references(slots, K, RV, samples, sample_time, steady_k0, STATUS, CODE, LIV
 
 @jit.njit(cache=True, error_model="numpy")
 def _lead(slots, K, RV, sample_time, PRED, RING, LIVE, ON, ONL, TK, R, RD, TL, RL, RDL,
-          APPLIED, shared):
+          APPLIED, shared, NEXT):
     """For a block with compensating lanes: which live lanes compensate (``ONL``), the instant
     their law computes for, ``(k + lead) T``, and its reference (once for the block when
     ``shared``), and their ``command_applied``; the other lanes' law gets ``t_k`` and its
@@ -227,6 +231,7 @@ def _lead(slots, K, RV, sample_time, PRED, RING, LIVE, ON, ONL, TK, R, RD, TL, R
             r, r_dot, _ = reference_eval(RV[i], TL[l])
             done = True
         RL[l], RDL[l], APPLIED[l] = r, r_dot, RING[i, RING_APPLIED]
+        NEXT[0, l], NEXT[1, l], NEXT[2, l] = TL[l], r, r_dot
 
 
 @jit.njit(cache=True, error_model="numpy")
