@@ -210,6 +210,10 @@ class _Group:
         the end; a Ctrl-C keeps them)."""
         block = _FIRST_BLOCK // 10
         chi_index, viol_index = self.layout
+        # side by side: the runs that predict (a block with one does it for every lane) and
+        # those of one reference (the lanes share its evaluation)
+        members = sorted(members, key=lambda i: (self.PRED[i, 0], self.T[i],
+                                                 self.RV[i].tobytes()))
         waiting = [i for i in members if not self.done(i)][::-1]
         active: list[int] = []
         while waiting or active:

@@ -127,15 +127,15 @@ def _advance_block(slots, block, K, PV, RV, GV, LS, X, RING, PRED, samples, samp
             if PRED[i, 0] != 0.0:
                 ON[l] = True
                 load_model(predictions[0], l, PRED[i])
-    shared = _one_reference(slots, loaded, K, RV, sample_time)
+    SAME = _same_references(slots, loaded, K, RV, sample_time, PRED)
     compensated = np.any(ON)
     for s in range(block):
         if _references(slots, K, RV, samples, sample_time, steady_k0, STATUS, CODE, LIVE,
-                       STEADY, TK, R, RD, shared, NEXT) == 0:
+                       STEADY, TK, R, RD, SAME, NEXT) == 0:
             break
         if compensated:  # the law at t_{k+1} on the state predicted for it
             _lead(slots, K, RV, sample_time, PRED, RING, LIVE, ON, ONL, TK, R, RD, TL, RL, RDL,
-                  APPLIED, shared, NEXT)
+                  APPLIED, SAME, NEXT)
             predict_lanes(PRED, slots, ONL, TK, XB, APPLIED, predictions, XL)
             aappc_lanes(G, S, D, F, LIVE, TL, XL, RL, RDL, U)
             for l in range(LANES):
@@ -161,32 +161,29 @@ def _advance_block(slots, block, K, PV, RV, GV, LS, X, RING, PRED, samples, samp
 
 
 @jit.njit(cache=True, error_model="numpy")
-def _one_reference(slots, loaded, K, RV, sample_time):
-    """Whether the loaded lanes share one reference: the same vector, sample time and sample
-    (then they stay at one sample: a lane only ever parks)."""
-    first = -1
-    for l in range(LANES):
-        if not loaded[l]:
-            continue
-        i = slots[l]
-        if first < 0:
-            first = i
-        elif (K[i] != K[first] or sample_time[i] != sample_time[first]
-              or not np.array_equal(RV[i], RV[first])):
-            return False
-    return True
+def _same_references(slots, loaded, K, RV, sample_time, PRED):
+    """Per lane, whether its reference is the lane before's: both loaded with the same
+    reference vector, sample time, sample and lead (then they stay at one sample: a lane only
+    ever parks), so the same function of the same instant (``axis_offline.batch`` puts such
+    runs side by side)."""
+    same = np.zeros(LANES, dtype=np.bool_)
+    for l in range(1, LANES):
+        i, h = slots[l], slots[l - 1]
+        same[l] = (loaded[l] and loaded[l - 1] and K[i] == K[h]
+                   and sample_time[i] == sample_time[h] and PRED[i, 0] == PRED[h, 0]
+                   and PRED[i, _LEAD] == PRED[h, _LEAD] and np.array_equal(RV[i], RV[h]))
+    return same
 
 
 @jit.njit(cache=True, error_model="numpy")
 def _references(slots, K, RV, samples, sample_time, steady_k0, STATUS, CODE, LIVE, STEADY,
-                TK, R, RD, shared, NEXT):
+                TK, R, RD, SAME, NEXT):
     """Each live lane's sample instant, whether it is in the steady window, and its reference
-    (a lane at its last sample parks, finished); computed once for the block when ``shared``
-    (:func:`_one_reference`: the same function of the same arguments); the number of lanes
+    (a lane at its last sample parks, finished): the lane before's when ``SAME``
+    (:func:`_same_references`) and that lane is live, the one computed a sample ago for the
+    law when it was of this instant (:func:`_lead`), else computed; the number of lanes
     live."""
     live = 0
-    done = False
-    r = r_dot = 0.0
     for l in range(LANES):
         LIVE[l] = False
         if CODE[l] != 0.0:
@@ -199,13 +196,12 @@ def _references(slots, K, RV, samples, sample_time, steady_k0, STATUS, CODE, LIV
             continue
         TK[l] = k * sample_time[i]
         STEADY[l] = k >= steady_k0[i]
-        if NEXT[0, l] == TK[l]:  # computed a sample ago for the law (:func:`_lead`)
+        if SAME[l] and LIVE[l - 1]:
+            R[l], RD[l] = R[l - 1], RD[l - 1]
+        elif NEXT[0, l] == TK[l]:
             R[l], RD[l] = NEXT[1, l], NEXT[2, l]
         else:
-            if not (shared and done):
-                r, r_dot, _ = reference_eval(RV[i], TK[l])
-                done = True
-            R[l], RD[l] = r, r_dot
+            R[l], RD[l], _ = reference_eval(RV[i], TK[l])
         LIVE[l] = True
         live += 1
     return live
@@ -213,13 +209,11 @@ def _references(slots, K, RV, samples, sample_time, steady_k0, STATUS, CODE, LIV
 
 @jit.njit(cache=True, error_model="numpy")
 def _lead(slots, K, RV, sample_time, PRED, RING, LIVE, ON, ONL, TK, R, RD, TL, RL, RDL,
-          APPLIED, shared, NEXT):
+          APPLIED, SAME, NEXT):
     """For a block with compensating lanes: which live lanes compensate (``ONL``), the instant
-    their law computes for, ``(k + lead) T``, and its reference (once for the block when
-    ``shared``), and their ``command_applied``; the other lanes' law gets ``t_k`` and its
-    reference."""
-    done = False
-    r = r_dot = 0.0
+    their law computes for, ``(k + lead) T``, and its reference (the lane before's when
+    ``SAME`` and it compensates too), and their ``command_applied``; the other lanes' law gets
+    ``t_k`` and its reference."""
     for l in range(LANES):
         ONL[l] = LIVE[l] & ON[l]
         TL[l], RL[l], RDL[l], APPLIED[l] = TK[l], R[l], RD[l], 1.0
@@ -227,11 +221,12 @@ def _lead(slots, K, RV, sample_time, PRED, RING, LIVE, ON, ONL, TK, R, RD, TL, R
             continue
         i = slots[l]
         TL[l] = (K[i] + PRED[i, _LEAD]) * sample_time[i]
-        if not (shared and done):
-            r, r_dot, _ = reference_eval(RV[i], TL[l])
-            done = True
-        RL[l], RDL[l], APPLIED[l] = r, r_dot, RING[i, RING_APPLIED]
-        NEXT[0, l], NEXT[1, l], NEXT[2, l] = TL[l], r, r_dot
+        if SAME[l] and ONL[l - 1]:
+            RL[l], RDL[l] = RL[l - 1], RDL[l - 1]
+        else:
+            RL[l], RDL[l], _ = reference_eval(RV[i], TL[l])
+        APPLIED[l] = RING[i, RING_APPLIED]
+        NEXT[0, l], NEXT[1, l], NEXT[2, l] = TL[l], RL[l], RDL[l]
 
 
 @jit.njit(cache=True, error_model="numpy")
