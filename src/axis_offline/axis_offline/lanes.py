@@ -42,11 +42,8 @@ __all__ = ["lane_runs", "lane_law", "advance_blocks", "blocks_of"]
 
 _NP = len(PLANT_VECTOR)
 # the guard's entries in the plant vector (and rows of the block of plant vectors)
-(_YMIN, _YMAX, _VMAX, _ABRAKE, _REARM, _REARM_T, _HOLD, _GT, _LATCHED, _QUIET) = (
-    GUARD + GUARD_VECTOR.index(n) for n in (
-        "stroke.position_min", "stroke.position_max", "stroke.max_velocity",
-        "stroke.braking_deceleration", "stroke.rearm_velocity", "stroke.rearm_time",
-        "stroke.limit_action", "sample_time", "latched", "quiet_samples"))
+(_YMIN, _YMAX, _VMAX, _ABRAKE, _REARM, _REARM_T, _HOLD, _GT, _LATCHED, _QUIET) = range(
+    GUARD, GUARD + len(GUARD_VECTOR))  # in stroke.GUARD_VECTOR's order
 (_N, _NS, _MAXE, _SUME, _SUME2, _MAXU, _UMAX, _UMIN, _MAXUS, _MAXDU, _LASTU, _CHI, _CHI2,
  _CHI3, _EXIT, _VIOL, _WMEAN, _WM2, _LIMITS) = (ACC.index(n) for n in (
     "samples", "steady_samples", "max_abs_z1", "sum_abs_z1", "sum_z1_sq", "max_abs_u", "u_max",
@@ -114,8 +111,7 @@ def _advance_block(slots, block, K, PV, RV, GV, LS, X, RING, PRED, samples, samp
     loaded = np.zeros(LANES, dtype=np.bool_)
     ON, ONL = np.zeros(LANES, dtype=np.bool_), np.zeros(LANES, dtype=np.bool_)
     predictions = predictor_block()
-    APPLIED, TL, RL, RDL, XL = (np.zeros(LANES), np.zeros(LANES), np.zeros(LANES),
-                                np.zeros(LANES), np.zeros(4 * LANES))
+    APPLIED, TL, RL, RDL = np.zeros(LANES), np.zeros(LANES), np.zeros(LANES), np.zeros(LANES)
     for l in range(LANES):
         i = slots[l]
         if i >= 0 and K[i] < samples[i] and STATUS[i, 1] == OK:
@@ -136,8 +132,8 @@ def _advance_block(slots, block, K, PV, RV, GV, LS, X, RING, PRED, samples, samp
         if compensated:  # the law at t_{k+1} on the state predicted for it
             _lead(slots, K, RV, sample_time, PRED, RING, LIVE, ON, ONL, TK, R, RD, TL, RL, RDL,
                   APPLIED, SAME, NEXT)
-            predict_lanes(PRED, slots, ONL, TK, XB, APPLIED, predictions, XL)
-            aappc_lanes(G, S, D, F, LIVE, TL, XL, RL, RDL, U)
+            predict_lanes(PRED, slots, ONL, TK, XB, APPLIED, predictions)
+            aappc_lanes(G, S, D, F, LIVE, TL, predictions[1], RL, RDL, U)
             for l in range(LANES):
                 if ONL[l]:
                     sent(PRED[slots[l]], U[l])

@@ -57,12 +57,12 @@ def load_model(PM, lane, pred):
 
 
 @njit(cache=True, error_model="numpy")
-def predict_lanes(PRED, slots, ON, TK, X, APPLIED, blocks, XL):
+def predict_lanes(PRED, slots, ON, TK, X, APPLIED, blocks):
     """Every lane with ``ON`` (run ``slots[l]``, its packed predictor ``PRED[slots[l]]``
     advanced in place) at ``TK`` from the state rows of ``X`` (y, v, P1, P2) and
-    ``command_applied`` ``APPLIED``: its predicted state into the rows of ``XL`` (the state
-    the law gets); the other lanes' ``XL`` rows are their ``X`` rows. ``blocks``: the
-    :func:`predictor_block` of the lanes."""
+    ``command_applied`` ``APPLIED``. ``blocks``: the :func:`predictor_block` of the lanes;
+    its state block ``XM`` (``blocks[1]``) then holds the state the law gets: the predicted
+    one in the lanes with ``ON``, the rows of ``X`` in the others."""
     PM, XM, XU, UM, ZM, CM, CU, TM = blocks
     L = LANES
     learning = False
@@ -70,7 +70,6 @@ def predict_lanes(PRED, slots, ON, TK, X, APPLIED, blocks, XL):
         CM[l], CU[l] = PARKED, PARKED
         for q in range(4):
             XM[q * L + l] = X[q * L + l]
-            XU[q * L + l] = X[q * L + l]
         if ON[l]:
             pv = PRED[slots[l]]
             UM[l] = learned(pv, TK[l], X[l], X[L + l], X[2 * L + l], X[3 * L + l], APPLIED[l])
@@ -80,12 +79,12 @@ def predict_lanes(PRED, slots, ON, TK, X, APPLIED, blocks, XL):
                 CU[l] = 0.0
                 learning = True
     plant_lanes(PM, XM, UM, TK, CM, TM)
-    if learning:
+    if learning:  # the unforced step of the lanes that learn the flow scale
+        for q in range(4 * L):
+            XU[q] = X[q]
         plant_lanes(PM, XU, ZM, TK, CU, TM)
     for l in range(L):
         if ON[l]:
             pv = PRED[slots[l]]
             predicted(pv, X[2 * L + l], X[3 * L + l], XM[L + l], XM[2 * L + l],
                       XM[3 * L + l], pv[_RATE] != 0.0, XU[2 * L + l], XU[3 * L + l])
-        for q in range(4):
-            XL[q * L + l] = XM[q * L + l] if ON[l] else X[q * L + l]
