@@ -4,7 +4,9 @@ numba checks a cached function against its own source file only; ``axis_common.k
 drops every cached kernel of the project when any of its sources changed. Here, in a copy of
 the packages: the controller's delay predictor (``ppc_controller.predictor.predict``) holds the
 code of the plant's step (``axis_common.physics``); after an edit of the plant's equations a
-fresh process must predict with the edited plant, as one that compiles everything afresh does.
+fresh process must predict with the edited plant: the value of the edited source run by the
+Python interpreter (``NUMBA_DISABLE_JIT=1``, the same operations in the same order, so the same
+bits), not the cached kernel's.
 """
 from __future__ import annotations
 
@@ -30,7 +32,8 @@ config = resolve("default", sets=["ppc_controller/delay_compensation=1"], scenar
                  controller="pid")
 pv = make_law(config.controller).predictor_vector()
 import ppc_controller.predictor as module
-print(repr(module.predict(pv, 0.0, 0.001, 0.01, 6.0e6, 4.0e6, 1.0)), module.__file__)
+value = module.predict(pv, 0.0, 0.001, 0.01, 6.0e6, 4.0e6, 1.0)
+print(repr(tuple(float(x) for x in value)), module.__file__)
 """
 
 
@@ -39,12 +42,16 @@ def _copy_packages(dest: Path) -> None:
         shutil.copytree(folder, dest / folder.name, ignore=shutil.ignore_patterns("__pycache__"))
 
 
-def _predict(pkgs: Path) -> str:
-    # NUMBA_OPT=0: these tests ask which code runs, not how fast; LLVM's optimiser is most of a
-    # compile (three per test), and without fast-math it does not change a result's bits
+def _predict(pkgs: Path, interpreted: bool = False) -> str:
+    """The predictor's value in a fresh process on the copy ``pkgs``: its kernels loaded from
+    the copy's cache or compiled into it; ``interpreted``: run as Python, nothing compiled.
+    (Not NUMBA_OPT=0 to compile faster: at that level numba cannot cache a kernel that reads a
+    global array, vmath's table of powers of two, so nothing stale could be loaded.)"""
     env = dict(os.environ, PYTHONPATH=f"{pkgs}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
-               AXIS_KERNELS="jit", NUMBA_OPT="0")
+               AXIS_KERNELS="jit")
     env.pop("NUMBA_CACHE_DIR", None)
+    if interpreted:
+        env["NUMBA_DISABLE_JIT"] = "1"
     out = subprocess.run([sys.executable, "-c", _PREDICT], env=env, capture_output=True,
                          text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
@@ -57,16 +64,20 @@ def test_an_edit_of_a_callee_in_another_module_is_not_run_from_a_stale_cache(tmp
     pkgs = tmp_path / "pkgs"
     _copy_packages(pkgs)
     before = _predict(pkgs)  # compiled and cached
+    assert _cached(pkgs, "predictor.predict-") and _cached(pkgs, "physics.plant_step-")
     physics = pkgs / "axis_common" / "physics.py"
     text = physics.read_text()
     edited = text.replace("+ f) * inv_m", "+ f) * (2.0 * inv_m)", 1)
     assert edited != text
     physics.write_text(edited)  # the plant's Eq. (1) edited; predictor.py untouched
     after = _predict(pkgs)
-    for cached in pkgs.glob("*/__pycache__/*.nb[ic]"):
-        cached.unlink()
-    fresh = _predict(pkgs)  # everything compiled from the sources as they are
-    assert after == fresh and after != before, (before, after, fresh)
+    source = _predict(pkgs, interpreted=True)  # the edited sources as they read
+    assert after == source and after != before, (before, after, source)
+
+
+def _cached(pkgs: Path, prefix: str) -> list[Path]:
+    """The cache index files of the kernels whose names start with ``prefix``."""
+    return [p for p in pkgs.glob("*/__pycache__/*.nbi") if p.name.startswith(prefix)]
 
 
 def test_a_removed_module_does_not_break_the_next_load(tmp_path):
@@ -86,6 +97,7 @@ def test_a_removed_module_does_not_break_the_next_load(tmp_path):
     assert edited.count("twice(") == 1
     physics.write_text(edited)
     through_helper = _predict(pkgs)  # cached: the predictor's code holds the helper's
+    assert _cached(pkgs, "predictor.predict-") and _cached(pkgs, "gone_helper.twice-")
     helper.unlink()
     physics.write_text(original)
     assert _predict(pkgs) == through_helper  # loads (or compiles) without the helper
