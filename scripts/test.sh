@@ -80,7 +80,9 @@ clean_shm() {
 }
 clean_shm
 echo "test.sh: phase 1 of 2: the tests that measure no timing, on $workers workers"
-"$PYTHON" -m pytest test/ -q --durations=15 -m "not serial" -n "$workers" --dist loadfile || status=$?
+# modules handed out longest first (test/conftest.py), not reordered by their number of tests
+"$PYTHON" -m pytest test/ -q --durations=15 -m "not serial" -n "$workers" --dist loadfile \
+    --no-loadscope-reorder || status=$?
 clean_shm
 echo "test.sh: phase 2 of 2: the serial tests (realtime runs, timed fault injection), one at a time"
 "$PYTHON" -m pytest test/ -q --durations=15 -m serial || { rc=$?; [ "$status" = 0 ] && status=$rc; }

@@ -63,11 +63,16 @@ _SOURCES_ADDED = _add_sources_if_needed()
 
 KINDS = ("unit", "graph", "faults")
 
-#: test modules by their time in the parallel phase, longest first (see the sort below)
-LONGEST_MODULES = ("test_run_identity.py", "test_faults.py", "test_identify.py",
-                   "test_recorder.py", "test_study_cli.py", "test_report.py", "test_launch.py",
-                   "test_progress.py", "test_nodes_lockstep.py", "test_live_bridge.py",
-                   "test_safety.py", "test_identify_graph.py", "test_bag.py")
+def module_seconds() -> dict[str, float]:
+    """Seconds of each test module in the parallel phase, as last measured
+    (test/module_durations.txt, written by scripts/dev/module_durations.py)."""
+    table = Path(__file__).with_name("module_durations.txt")
+    seconds = {}
+    for line in table.read_text().splitlines():
+        if line.strip() and not line.startswith("#"):
+            value, name = line.split()
+            seconds[name] = float(value)
+    return seconds
 
 
 def pytest_configure(config):
@@ -124,11 +129,12 @@ def pytest_collection_modifyitems(session, config, items):
         for node in item.listchain():
             if node is not item:
                 node.own_markers[:] = [m for m in node.own_markers if m.name not in KINDS]
-    # the modules that take longest beside the others first (scripts/test.sh's durations):
-    # pytest-xdist hands out modules in this order, so none of them is left for the end, run
-    # by one worker while the others have nothing left to do
-    first = {name: i for i, name in enumerate(LONGEST_MODULES)}
-    items.sort(key=lambda it: first.get(it.path.name, len(first)))
+    # the modules that take longest first (a module not in the table last): pytest-xdist
+    # hands out modules in this order (scripts/test.sh: --no-loadscope-reorder, else it orders
+    # them by their number of tests), so none of them is left for the end, run by one worker
+    # while the others have nothing left to do
+    seconds = module_seconds()
+    items.sort(key=lambda it: -seconds.get(it.path.name, 0.0))
     for item in items:  # fault injection measures timing too: never beside another test
         if item.get_closest_marker("faults") and not item.get_closest_marker("serial") \
                 and not item.get_closest_marker("untimed"):
