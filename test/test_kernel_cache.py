@@ -45,10 +45,12 @@ def _copy_packages(dest: Path) -> None:
 def _predict(pkgs: Path, interpreted: bool = False) -> str:
     """The predictor's value in a fresh process on the copy ``pkgs``: its kernels loaded from
     the copy's cache or compiled into it; ``interpreted``: run as Python, nothing compiled.
-    (Not NUMBA_OPT=0 to compile faster: at that level numba cannot cache a kernel that reads a
-    global array, vmath's table of powers of two, so nothing stale could be loaded.)"""
+    NUMBA_OPT=1: these tests ask which code runs, not how fast (a compile 7.4 s instead of
+    10.4 s at the default 3, measured; without fast-math the level changes no bits). Not 0:
+    at that level numba cannot cache a kernel that reads a global array (vmath's powers of
+    two), so nothing stale could be loaded and these tests could not fail."""
     env = dict(os.environ, PYTHONPATH=f"{pkgs}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
-               AXIS_KERNELS="jit")
+               AXIS_KERNELS="jit", NUMBA_OPT="1")
     env.pop("NUMBA_CACHE_DIR", None)
     if interpreted:
         env["NUMBA_DISABLE_JIT"] = "1"
