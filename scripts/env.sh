@@ -184,6 +184,11 @@ _ppc_env_build() {
         rm -f -- "$REPO_ROOT/install/.ppc-build-stamp"
         return 1
     fi
+    # Byte-compile the packages' modules (--symlink-install installs none): where
+    # PYTHONDONTWRITEBYTECODE is set no process writes them, and every process would compile
+    # each module it imports again (about 0.5 s of CPU per launch.sh run, measured)
+    "$PYTHON" -m compileall -q -j 0 "$REPO_ROOT/src" >/dev/null 2>&1 \
+        || _ppc_env_log "warning: byte-compiling $REPO_ROOT/src failed (the modules still load)"
     # Stamp what was built (recomputed: build/<pkg> exists now).
     _ppc_env_build_inputs | _ppc_env_hash >"$REPO_ROOT/install/.ppc-build-stamp"
     _ppc_env_log "colcon build done in $((SECONDS - start)) s ($(grep -c '^Finished' "$log") packages)"

@@ -50,6 +50,10 @@ export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 
 cd "$REPO_ROOT" || exit 1
+# the tests' processes write their bytecode (into this checkout's __pycache__ folders): with
+# PYTHONDONTWRITEBYTECODE set, each of them compiled every module it imported again, and each
+# pytest process rewrote every test module (collection 7.0 s instead of 2.6 s, measured)
+unset PYTHONDONTWRITEBYTECODE
 # compile every kernel once here (a fresh checkout has no numba cache), not in many node
 # processes at once during the tests
 "$PYTHON" scripts/dev/warm_kernels.py || { echo "test.sh: compiling the kernels failed" >&2; exit 1; }
