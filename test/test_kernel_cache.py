@@ -62,31 +62,22 @@ def _predict(pkgs: Path, interpreted: bool = False) -> str:
     return value
 
 
-def test_an_edit_of_a_callee_in_another_module_is_not_run_from_a_stale_cache(tmp_path):
+def test_an_edit_of_a_callee_in_another_module_and_a_module_removed_since(tmp_path):
+    """One copy of the packages, a fresh process after each change:
+
+    1. as they are: the predictor compiled and cached;
+    2. the plant's Eq. (1) edited in physics.py through a kernel of a new module (the
+       acceleration's 1/m doubled by ``gone_helper.twice``), predictor.py untouched: the
+       prediction is the edited plant's (the edited sources run by the interpreter), not the
+       stale cached one; the new cache holds the helper's code;
+    3. the helper removed and physics.py as it was (a helper renamed away in an update): a
+       cached kernel names that module, and the next process must still load, or compile,
+       and predict as in 1."""
     pkgs = tmp_path / "pkgs"
     _copy_packages(pkgs)
-    before = _predict(pkgs)  # compiled and cached
+    before = _predict(pkgs)
     assert _cached(pkgs, "predictor.predict-") and _cached(pkgs, "physics.plant_step-")
-    physics = pkgs / "axis_common" / "physics.py"
-    text = physics.read_text()
-    edited = text.replace("+ f) * inv_m", "+ f) * (2.0 * inv_m)", 1)
-    assert edited != text
-    physics.write_text(edited)  # the plant's Eq. (1) edited; predictor.py untouched
-    after = _predict(pkgs)
-    source = _predict(pkgs, interpreted=True)  # the edited sources as they read
-    assert after == source and after != before, (before, after, source)
 
-
-def _cached(pkgs: Path, prefix: str) -> list[Path]:
-    """The cache index files of the kernels whose names start with ``prefix``."""
-    return [p for p in pkgs.glob("*/__pycache__/*.nbi") if p.name.startswith(prefix)]
-
-
-def test_a_removed_module_does_not_break_the_next_load(tmp_path):
-    """A cached kernel names the modules whose code it holds; one removed since (a helper
-    renamed away in an update) must not make the next process fail to load it."""
-    pkgs = tmp_path / "pkgs"
-    _copy_packages(pkgs)
     helper = pkgs / "axis_common" / "gone_helper.py"
     helper.write_text("from axis_common.jit import njit\n\n\n"
                       "@njit(cache=True)\ndef twice(x):\n    return 2.0 * x\n")
@@ -95,11 +86,19 @@ def test_a_removed_module_does_not_break_the_next_load(tmp_path):
     edited = original.replace("from axis_common.jit import njit",
                               "from axis_common.jit import njit\n"
                               "from axis_common.gone_helper import twice", 1)
-    edited = edited.replace("dv = (A * dP", "dv = (twice(0.5 * A) * dP", 1)  # 2 (A / 2) = A
+    edited = edited.replace("+ f) * inv_m", "+ f) * twice(inv_m)", 1)
     assert edited.count("twice(") == 1
     physics.write_text(edited)
-    through_helper = _predict(pkgs)  # cached: the predictor's code holds the helper's
+    after = _predict(pkgs)
+    source = _predict(pkgs, interpreted=True)
+    assert after == source and after != before, (before, after, source)
     assert _cached(pkgs, "predictor.predict-") and _cached(pkgs, "gone_helper.twice-")
+
     helper.unlink()
     physics.write_text(original)
-    assert _predict(pkgs) == through_helper  # loads (or compiles) without the helper
+    assert _predict(pkgs) == before
+
+
+def _cached(pkgs: Path, prefix: str) -> list[Path]:
+    """The cache index files of the kernels whose names start with ``prefix``."""
+    return [p for p in pkgs.glob("*/__pycache__/*.nbi") if p.name.startswith(prefix)]
