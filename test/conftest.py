@@ -60,6 +60,12 @@ def _add_sources_if_needed() -> list[str]:
 
 _SOURCES_ADDED = _add_sources_if_needed()
 
+from axis_common.threads import one_blas_thread  # noqa: E402
+
+# the project's executables run with one BLAS thread (axis_common.threads), and so do the
+# tests that call its code in this process, and every process they start
+one_blas_thread()
+
 
 KINDS = ("unit", "graph", "faults")
 

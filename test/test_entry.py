@@ -135,3 +135,24 @@ def test_a_ctrl_c_after_main_returned_keeps_its_status(tmp_path, ros_env):
         assert proc.returncode == (3 if sigints == 1 else 130), (sigints, proc.returncode)
         if sigints == 2:
             assert took < 1.5, took  # not the rest of the 3 s
+
+
+@pytest.mark.unit
+def test_a_program_runs_with_one_blas_thread_unless_the_user_set_a_count(tmp_path):
+    """axis_common.threads: every executable (through axis_common.entry) and the processes it
+    starts see OPENBLAS_NUM_THREADS=1 before numpy loads OpenBLAS; a count of the user's
+    stays."""
+    (tmp_path / "blas_probe.py").write_text(
+        "import os, subprocess, sys\n"
+        "def main():\n"
+        "    import numpy\n"
+        "    child = subprocess.run([sys.executable, '-c', 'import os; "
+        "print(os.environ.get(\"OPENBLAS_NUM_THREADS\"))'], capture_output=True, text=True)\n"
+        "    print(os.environ.get('OPENBLAS_NUM_THREADS'), child.stdout.strip())\n")
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    env["PYTHONPATH"] = f"{tmp_path}:{env.get('PYTHONPATH', '')}"
+    for given, want in ((None, "1 1"), ("3", "3 3")):
+        run_env = env if given is None else {**env, "OPENBLAS_NUM_THREADS": given}
+        out = subprocess.run([sys.executable, "-m", "axis_common.entry", "blas_probe"],
+                             env=run_env, capture_output=True, text=True, timeout=60)
+        assert (out.returncode, out.stdout.strip()) == (0, want), (given, out.stderr)

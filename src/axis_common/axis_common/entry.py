@@ -14,7 +14,8 @@ at once with status 130 (128 + SIGINT, as a shell reports it) and nothing printe
 handler, installed at import: so import this module from entry points only; a SIGINT that
 was ignored, as in a shell's background job, stays ignored). ``main`` then gets Python's
 usual KeyboardInterrupt, and one that it lets escape ends the process the same way. Once
-``main`` has returned, the first SIGINT is ignored (:func:`_finishing`). Only the
+``main`` has returned, the first SIGINT is ignored (:func:`_finishing`). At import, too:
+one BLAS thread unless the user set a count (:mod:`axis_common.threads`). Only the
 standard library is imported here.
 """
 from __future__ import annotations
@@ -24,6 +25,10 @@ import os
 import signal
 import sys
 from typing import Callable, NoReturn
+
+from axis_common.threads import one_blas_thread
+
+one_blas_thread()  # before the program imports numpy
 
 __all__ = ["guarded", "run_module", "EXIT_INTERRUPTED"]
 
