@@ -256,14 +256,22 @@ def test_messages_arrive_while_a_run_goes_on(ros_env, ros_domain_id, tmp_path):
                       for _, p in by_topic["/robot_description"]]
     assert '<joint name="piston" type="prismatic">' in description
     joints = {}  # header stamp -> (log time, position)
+    seen: dict[tuple, list] = {}
     for log_time, payload in by_topic["/axis/joint_states"]:
         joint = deserialize_message(payload, JointState)
-        joints[(joint.header.stamp.sec, joint.header.stamp.nanosec)] = \
-            (log_time, joint.position[0])
-    tfs = by_topic["/tf"]  # each sent with the joint state it is made of
+        stamp = (joint.header.stamp.sec, joint.header.stamp.nanosec)
+        joints[stamp] = (log_time, joint.position[0])
+        seen.setdefault(stamp, []).append((log_time, payload))
+    # one stamp, one state: a stamp forwarded twice is the same message twice (once in a
+    # clean-clone run: 61 joint states of 60 stamps, the states all distinct; not reproduced
+    # in 24 runs of this test, with and without load)
+    conflicting = {stamp: len(v) for stamp, v in seen.items() if len({p for _, p in v}) > 1}
+    assert not conflicting, ("two joint states with one stamp", conflicting)
+    messages = len(by_topic["/axis/joint_states"])
+    tfs = by_topic["/tf"]  # each sent with the joint state message it is made of
     # the viewer's two subscriptions start at slightly different moments: a joint state
     # forwarded before /tf had its viewer has no transform
-    assert 0 < len(tfs) and len(joints) - 3 <= len(tfs) <= len(joints), (len(tfs), len(joints))
+    assert 0 < len(tfs) and messages - 3 <= len(tfs) <= messages, (len(tfs), messages)
     for log_time, payload in tfs:
         (t,) = store.deserialize_cdr(payload, "tf2_msgs/msg/TFMessage").transforms
         assert (t.header.frame_id, t.child_frame_id) == ("cylinder", "rod")
